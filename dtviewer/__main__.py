@@ -1,0 +1,3 @@
+from dtviewer.cli import main
+
+raise SystemExit(main())

@@ -1,0 +1,1 @@
+"""Subcommands of the ``dtviewer`` command line, one module each (``register(subparsers)``)."""

@@ -1,0 +1,94 @@
+"""Shared CLI plumbing: error reporting, progress bars, JSON output."""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+from typing import Any
+
+from dtviewer.core.progress import Progress, Work
+
+
+class InputError(ValueError):
+    """Bad command-line input: exit code 2 with this message."""
+
+
+def report_error(exc: BaseException) -> int:
+    """Print ``dtviewer: error: <message>`` to stderr and return exit code 2."""
+    msg = str(exc) if str(exc) else type(exc).__name__
+    if isinstance(exc, OSError) and getattr(exc, "filename", None) and exc.strerror:
+        msg = f"{exc.filename}: {exc.strerror}"
+    print(f"dtviewer: error: {msg}", file=sys.stderr)
+    return 2
+
+
+class ProgressBar:
+    """A one-line progress bar on stderr (silent when ``enabled`` is False)."""
+
+    def __init__(self, label: str, enabled: bool = True, width: int = 28) -> None:
+        self.label = label
+        self.enabled = enabled and sys.stderr is not None
+        self.width = width
+        self.t0 = time.perf_counter()
+        self._last = 0.0
+        self._shown = False
+
+    def update(self, p: Progress) -> None:
+        if not self.enabled:
+            return
+        now = time.perf_counter()
+        if p.total and p.done < p.total and now - self._last < 0.05:
+            return
+        self._last = now
+        frac = p.fraction if p.total else 0.0
+        fill = int(round(frac * self.width))
+        bar = "#" * fill + "-" * (self.width - fill)
+        count = f"{p.done}/{p.total}" if p.total else str(p.done)
+        msg = f"\r{self.label} [{bar}] {count} {p.message[:40]:<40} {now - self.t0:6.1f}s"
+        sys.stderr.write(msg)
+        sys.stderr.flush()
+        self._shown = True
+
+    def close(self) -> None:
+        if self.enabled and self._shown:
+            sys.stderr.write("\n")
+            sys.stderr.flush()
+
+
+def drive(work: Work, label: str, enabled: bool = True, on_item=None):
+    """Run a progress generator with a bar; return its result."""
+    bar = ProgressBar(label, enabled)
+    try:
+        while True:
+            try:
+                item = next(work)
+            except StopIteration as stop:
+                return stop.value
+            bar.update(item)
+            if on_item is not None:
+                on_item(item)
+    finally:
+        bar.close()
+
+
+def print_json(obj: Any) -> None:
+    """One JSON object on stdout."""
+    json.dump(obj, sys.stdout, indent=None, default=_default)
+    sys.stdout.write("\n")
+    sys.stdout.flush()
+
+
+def _default(o):
+    import numpy as np
+    from pathlib import Path
+
+    if isinstance(o, Path):
+        return str(o)
+    if isinstance(o, np.integer):
+        return int(o)
+    if isinstance(o, np.floating):
+        return float(o)
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    raise TypeError(f"not JSON serializable: {type(o).__name__}")

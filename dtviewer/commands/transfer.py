@@ -1,0 +1,93 @@
+"""``dtviewer transfer``: transfer a source pose sequence onto a target, headless."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+from ._common import InputError, drive, print_json
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "transfer", help="transfer source poses onto the target",
+        description="Transfer the deformation of each source pose onto the target reference. "
+                    "Without --correspondence, source and target must share topology.")
+    p.add_argument("--source", required=True, type=Path, help="source reference mesh")
+    p.add_argument("--target", required=True, type=Path, help="target reference mesh")
+    p.add_argument("--poses", required=True, nargs="+",
+                   help="source poses: files, a folder, a glob, or an .npz of (frames, n, 3)")
+    p.add_argument("-o", "--output", required=True, type=Path, help="output folder")
+    p.add_argument("--correspondence", type=Path, help="triangle map from `dtviewer correspond` (.npz)")
+    p.add_argument("--format", default="obj", help="output format: obj, ply, npz (default obj)")
+    p.add_argument("--anchor", default="centroid",
+                   help="placement: centroid (default; follows the source's centroid), none, vertex:K")
+    p.add_argument("--normals", action="store_true", help="write vertex normals (obj, ply)")
+    p.add_argument("--force", action="store_true", help="overwrite existing outputs")
+    p.add_argument("--solver", default="cholespy", help="sparse solver: cholespy (default), splu")
+    p.add_argument("--json", action="store_true", help="print one JSON summary object on stdout")
+    p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=run)
+
+
+def load_mapping(args, source, target):
+    """The triangle map for ``args``: from --correspondence, else None (identity)."""
+    if args.correspondence is None:
+        return None
+    from dtviewer.core.correspondence import load_correspondence
+
+    return load_correspondence(args.correspondence, source, target).pairs
+
+
+def run(args) -> int:
+    from dtviewer.core import export
+    from dtviewer.core.atomic import atomic_write
+    from dtviewer.core.meshio import load_mesh, load_poses
+    from dtviewer.core.transfer import Transfer, TransferError, parse_anchor
+
+    fmt = args.format.lower()
+    if fmt not in export.FORMATS:
+        raise InputError(f"--format {args.format!r}: choose one of {', '.join(export.FORMATS)}")
+    parse_anchor(args.anchor)
+    source = load_mesh(args.source)
+    target = load_mesh(args.target)
+    poses = load_poses(args.poses, source)
+    planned = export.output_paths(args.output, poses.names, fmt)
+    existing = [p for p in planned + [args.output / "manifest.json"] if p.exists()]
+    if existing and not args.force:
+        raise InputError(f"{existing[0]}: already exists; pass --force to overwrite, "
+                         "or choose another output folder.")
+    mapping = load_mapping(args, source, target)
+    try:
+        solver = Transfer(target, mapping, source=source, anchor=args.anchor, backend=args.solver)
+    except TransferError as exc:
+        raise InputError(f"{args.source} -> {args.target}: {exc}") from None
+    per_pose: list[float] = []
+    result = drive(solver.sequence(poses.vertices), "transfer", enabled=not args.quiet,
+                   on_item=lambda p: per_pose.append(p.data["seconds"]))
+    t0 = time.perf_counter()
+    outputs = drive(export.export_sequence(args.output, result, target.faces, poses.names, fmt,
+                                           force=args.force, normals=args.normals),
+                    "write", enabled=not args.quiet)
+    write_seconds = time.perf_counter() - t0
+    frames = [{"index": i, "source_pose": str(src) if src else name, "name": name,
+               "output": str(outputs[min(i, len(outputs) - 1)].name)}
+              for i, (name, src) in enumerate(zip(poses.names, poses.paths))]
+    manifest = {"format": "dtviewer-transfer", "version": 1, "source": str(args.source),
+                "target": str(args.target),
+                "correspondence": str(args.correspondence) if args.correspondence else None,
+                "anchor": args.anchor, "output_format": fmt, "frames": frames}
+    with atomic_write(args.output / "manifest.json") as fh:
+        json.dump(manifest, fh, indent=1)
+        fh.write("\n")
+    if args.json:
+        print_json({"outputs": [str(p) for p in outputs], "manifest": str(args.output / "manifest.json"),
+                    "frames": len(poses), "factor_seconds": solver.factor_seconds,
+                    "per_pose_seconds": per_pose, "write_seconds": write_seconds,
+                    "solver": solver.backend, "pairs": len(solver.pairs)})
+    elif args.quiet is False:
+        print(f"wrote {len(outputs)} file(s) to {args.output} (factor {solver.factor_seconds:.2f} s, "
+              f"{1000 * sum(per_pose) / max(len(per_pose), 1):.1f} ms per pose)")
+    return 0

@@ -1,0 +1,108 @@
+"""Per-triangle frames and deformation gradients (Sumner & Popovic 2004, section 3).
+
+For triangle ``(v1, v2, v3)`` a fourth vertex is added along the normal,
+scaled by the square root of twice the area,
+
+    v4 = v1 + (v2 - v1) x (v3 - v1) / sqrt(|(v2 - v1) x (v3 - v1)|),
+
+and the frame is ``V = [v2 - v1, v3 - v1, v4 - v1]`` (3 x 3, edges as columns).
+The deformation gradient from a reference to a deformed triangle is
+``S = V_def @ inv(V_ref)``.
+
+Degenerate (zero-area) triangles have a singular frame; their inverse is
+replaced by the pseudo-inverse so no NaN or inf is produced, and
+:func:`degenerate_faces` reports them so solvers can drop them.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+#: relative area below which a triangle counts as degenerate
+DEGENERATE_RTOL = 1e-12
+
+
+def face_normals_raw(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """Unnormalized face normals ``(m, 3)``: ``(v2 - v1) x (v3 - v1)``."""
+    V = np.asarray(vertices, np.float64)
+    F = np.asarray(faces)
+    return np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
+
+
+def face_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """Unit face normals ``(m, 3)`` (zero for degenerate faces)."""
+    n = face_normals_raw(vertices, faces)
+    length = np.linalg.norm(n, axis=1, keepdims=True)
+    return np.divide(n, length, out=np.zeros_like(n), where=length > 0)
+
+
+def fourth_vertices(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """The paper's auxiliary vertices ``v4 (m, 3)``; ``v4 = v1`` for degenerate faces."""
+    V = np.asarray(vertices, np.float64)
+    F = np.asarray(faces)
+    n = face_normals_raw(V, F)
+    length = np.sqrt(np.linalg.norm(n, axis=1, keepdims=True))
+    return V[F[:, 0]] + np.divide(n, length, out=np.zeros_like(n), where=length > 0)
+
+
+def frames(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """Triangle frames ``(m, 3, 3)``: columns ``v2 - v1``, ``v3 - v1``, ``v4 - v1``."""
+    V = np.asarray(vertices, np.float64)
+    F = np.asarray(faces)
+    v1 = V[F[:, 0]]
+    e1 = V[F[:, 1]] - v1
+    e2 = V[F[:, 2]] - v1
+    n = np.cross(e1, e2)
+    length = np.sqrt(np.linalg.norm(n, axis=1, keepdims=True))
+    e3 = np.divide(n, length, out=np.zeros_like(n), where=length > 0)
+    return np.stack([e1, e2, e3], axis=2)
+
+
+def degenerate_faces(vertices: np.ndarray, faces: np.ndarray, rtol: float = DEGENERATE_RTOL) -> np.ndarray:
+    """Boolean mask ``(m,)`` of triangles whose area is negligible for the mesh size."""
+    V = np.asarray(vertices, np.float64)
+    area2 = np.linalg.norm(face_normals_raw(V, faces), axis=1)
+    scale = float(np.ptp(V, axis=0).max()) if len(V) else 1.0
+    return area2 <= rtol * (scale or 1.0) ** 2
+
+
+def inverse_frames(frames_: np.ndarray) -> np.ndarray:
+    """Batched inverse of frames ``(m, 3, 3)``; pseudo-inverse where singular."""
+    F = np.asarray(frames_, np.float64)
+    det = np.linalg.det(F)
+    scale = np.einsum("mij,mij->m", F, F) ** 1.5
+    ok = np.abs(det) > 1e-12 * np.maximum(scale, 1e-300)
+    out = np.empty_like(F)
+    if ok.any():
+        out[ok] = np.linalg.inv(F[ok])
+    if (~ok).any():
+        out[~ok] = np.linalg.pinv(F[~ok])
+    return out
+
+
+def deformation_gradients(ref_vertices: np.ndarray, def_vertices: np.ndarray, faces: np.ndarray,
+                          ref_inverse: np.ndarray | None = None) -> np.ndarray:
+    """Deformation gradients ``S (m, 3, 3)`` with ``S = V_def @ inv(V_ref)``.
+
+    Parameters
+    ----------
+    ref_vertices, def_vertices : (n, 3) reference and deformed positions
+    faces : (m, 3)
+    ref_inverse : optional precomputed ``inverse_frames(frames(ref, faces))``
+    """
+    if ref_inverse is None:
+        ref_inverse = inverse_frames(frames(ref_vertices, faces))
+    return np.matmul(frames(def_vertices, faces), ref_inverse)
+
+
+def frame_operator_coefficients(ref_inverse: np.ndarray) -> np.ndarray:
+    """Coefficients ``G (m, 4, 3)`` with ``T = X @ G`` for ``X = [x1 x2 x3 x4]`` (3 x 4).
+
+    ``G = D @ inv(V_ref)`` with ``D = [[-1, -1, -1], [1, 0, 0], [0, 1, 0], [0, 0, 1]]``,
+    so that the gradient of a deformed triangle is linear in its four vertices.
+    """
+    Vi = np.asarray(ref_inverse)
+    G = np.empty((Vi.shape[0], 4, 3))
+    G[:, 1:] = Vi
+    G[:, 0] = -Vi.sum(axis=1)
+    return G

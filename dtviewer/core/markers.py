@@ -1,0 +1,190 @@
+"""Marker pairs: source vertex <-> target vertex.
+
+Two file formats:
+
+- ``.cons`` (the public C implementation of Sumner & Popovic): the first line
+  is the number of pairs, then one ``source, target`` pair per line, both
+  0-based vertex indices.
+- ``.json`` (dtviewer's own)::
+
+      {"format": "dtviewer-markers", "version": 1,
+       "markers": [{"source": 750, "target": 3386, "name": "nose"}, ...]}
+
+  ``name`` is optional.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .atomic import atomic_write
+
+JSON_FORMAT = "dtviewer-markers"
+
+
+class MarkerError(ValueError):
+    """Bad marker input; the message names the file and the fix."""
+
+
+@dataclass
+class Markers:
+    """Marker pairs.
+
+    Attributes
+    ----------
+    pairs : (k, 2) int64, columns (source vertex, target vertex), 0-based
+    names : list[str] of length k ("" when unnamed)
+    """
+
+    pairs: np.ndarray = field(default_factory=lambda: np.zeros((0, 2), np.int64))
+    names: list[str] = field(default_factory=list)
+
+    def __post_init__(self) -> None:
+        self.pairs = np.asarray(self.pairs, dtype=np.int64).reshape(-1, 2)
+        if not self.names:
+            self.names = [""] * len(self.pairs)
+        if len(self.names) != len(self.pairs):
+            raise MarkerError(f"{len(self.names)} names for {len(self.pairs)} marker pairs")
+        self.names = [str(n) for n in self.names]
+
+    def __len__(self) -> int:
+        return int(self.pairs.shape[0])
+
+    @property
+    def source(self) -> np.ndarray:
+        """(k,) source vertex indices."""
+        return self.pairs[:, 0]
+
+    @property
+    def target(self) -> np.ndarray:
+        """(k,) target vertex indices."""
+        return self.pairs[:, 1]
+
+    def copy(self) -> "Markers":
+        return Markers(self.pairs.copy(), list(self.names))
+
+    def validate(self, n_source: int, n_target: int, where: str | os.PathLike | None = None) -> "Markers":
+        """Raise :class:`MarkerError` on out-of-range indices or a vertex used twice on one side."""
+        label = str(where) if where is not None else "markers"
+        for col, side, n in ((0, "source", n_source), (1, "target", n_target)):
+            idx = self.pairs[:, col]
+            bad = np.flatnonzero((idx < 0) | (idx >= n))
+            if bad.size:
+                k = int(bad[0])
+                raise MarkerError(f"{label}: marker {k} uses {side} vertex {int(idx[k])}, but the {side} "
+                                  f"mesh has {n} vertices (valid 0..{n - 1}); the markers belong to "
+                                  "other meshes, or the file is 1-based (.cons is 0-based).")
+            uniq, counts = np.unique(idx, return_counts=True)
+            if (counts > 1).any():
+                v = int(uniq[counts > 1][0])
+                rows = np.flatnonzero(idx == v).tolist()
+                raise MarkerError(f"{label}: {side} vertex {v} is used by markers {rows}; each vertex may "
+                                  "carry one marker: delete the duplicates.")
+        return self
+
+
+def read_cons(path: str | os.PathLike) -> Markers:
+    """Read a ``.cons`` file (count line, then ``source, target`` 0-based pairs)."""
+    path = Path(path)
+    try:
+        lines = [ln.strip() for ln in path.read_text(encoding="utf-8").splitlines()]
+    except (OSError, UnicodeDecodeError) as exc:
+        raise MarkerError(f"{path}: cannot be read ({exc}).") from None
+    lines = [ln for ln in lines if ln and not ln.startswith("#")]
+    if not lines:
+        raise MarkerError(f"{path}: is empty; a .cons file starts with the number of pairs.")
+    try:
+        count = int(lines[0])
+    except ValueError:
+        raise MarkerError(f"{path}: first line {lines[0]!r} should be the number of pairs.") from None
+    pairs = []
+    for lineno, ln in enumerate(lines[1:], start=2):
+        parts = ln.replace(",", " ").split()
+        try:
+            if len(parts) != 2:
+                raise ValueError
+            pairs.append((int(parts[0]), int(parts[1])))
+        except ValueError:
+            raise MarkerError(f"{path}: line {lineno} {ln!r} is not 'source, target' (two integers).") from None
+    if len(pairs) != count:
+        raise MarkerError(f"{path}: the first line says {count} pairs but {len(pairs)} follow; "
+                          "fix the count.")
+    return Markers(np.array(pairs, np.int64).reshape(-1, 2))
+
+
+def write_cons(path: str | os.PathLike, markers: Markers) -> None:
+    """Write a ``.cons`` file atomically (names are not kept by this format)."""
+    with atomic_write(path) as fh:
+        fh.write(f"{len(markers)}\n")
+        fh.write("".join(f"{s}, {t}\n" for s, t in markers.pairs.tolist()))
+
+
+def read_json(path: str | os.PathLike) -> Markers:
+    """Read dtviewer's JSON marker format."""
+    path = Path(path)
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError) as exc:
+        raise MarkerError(f"{path}: not valid JSON ({exc}).") from None
+    items = data.get("markers") if isinstance(data, dict) else data
+    if not isinstance(items, list):
+        raise MarkerError(f"{path}: expected an object with a 'markers' list.")
+    pairs, names = [], []
+    for i, item in enumerate(items):
+        try:
+            s, t = item["source"], item["target"]
+            if isinstance(s, bool) or isinstance(t, bool) or int(s) != s or int(t) != t:
+                raise TypeError
+            pairs.append((int(s), int(t)))
+        except (KeyError, TypeError, ValueError):
+            raise MarkerError(f"{path}: marker {i} needs integer 'source' and 'target' vertex "
+                              "indices.") from None
+        names.append(str(item.get("name", "") or ""))
+    return Markers(np.array(pairs, np.int64).reshape(-1, 2), names)
+
+
+def write_json(path: str | os.PathLike, markers: Markers) -> None:
+    """Write dtviewer's JSON marker format atomically."""
+    items = []
+    for (s, t), name in zip(markers.pairs.tolist(), markers.names):
+        item = {"source": s, "target": t}
+        if name:
+            item["name"] = name
+        items.append(item)
+    with atomic_write(path) as fh:
+        json.dump({"format": JSON_FORMAT, "version": 1, "markers": items}, fh, indent=1)
+        fh.write("\n")
+
+
+def load_markers(path: str | os.PathLike, n_source: int | None = None,
+                 n_target: int | None = None) -> Markers:
+    """Read ``.cons`` or ``.json`` by suffix; validate against the vertex counts if given."""
+    path = Path(path)
+    if not path.exists():
+        raise MarkerError(f"{path}: no such marker file; check the path.")
+    suffix = path.suffix.lower()
+    if suffix == ".json":
+        markers = read_json(path)
+    elif suffix in (".cons", ".txt"):
+        markers = read_cons(path)
+    else:
+        raise MarkerError(f"{path}: unknown marker format {suffix!r}; use .cons or .json.")
+    if n_source is not None and n_target is not None:
+        markers.validate(n_source, n_target, path)
+    return markers
+
+
+def save_markers(path: str | os.PathLike, markers: Markers) -> None:
+    """Write ``.cons`` or ``.json`` by suffix, atomically."""
+    suffix = Path(path).suffix.lower()
+    if suffix == ".json":
+        write_json(path, markers)
+    elif suffix in (".cons", ".txt"):
+        write_cons(path, markers)
+    else:
+        raise MarkerError(f"{path}: unknown marker format {suffix!r}; use .cons or .json.")

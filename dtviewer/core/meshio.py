@@ -1,0 +1,484 @@
+"""Mesh and pose-sequence loading, validation and writing.
+
+Meshes are loaded through trimesh with ``process=False, maintain_order=True``:
+trimesh's default processing merges and reorders vertices, which silently
+breaks marker indices and the vertex correspondence between poses.
+
+A mesh is a pair of arrays: ``vertices (n, 3) float64`` and
+``faces (m, 3) int64`` (0-based).  Every error raised here is a
+``ValueError`` (:class:`MeshError`) whose message names the file and says how to
+fix the input.
+"""
+
+from __future__ import annotations
+
+import glob
+import os
+import re
+import warnings
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Iterable, Sequence
+
+import numpy as np
+
+MESH_SUFFIXES = (".obj", ".ply", ".off", ".stl", ".glb", ".gltf")
+
+
+class MeshError(ValueError):
+    """Bad mesh input. The message names the file and the fix."""
+
+
+class MeshWarning(UserWarning):
+    """Input was usable but was changed or is suspicious (triangulated, degenerate...)."""
+
+
+@dataclass
+class Mesh:
+    """A triangle mesh.
+
+    Attributes
+    ----------
+    vertices : (n, 3) float64
+    faces : (m, 3) int64, 0-based vertex indices
+    name : str, a display name (the file stem when loaded from a file)
+    path : Path or None
+    """
+
+    vertices: np.ndarray
+    faces: np.ndarray
+    name: str = "mesh"
+    path: Path | None = None
+    notes: list[str] = field(default_factory=list)
+
+    def __post_init__(self) -> None:
+        self.vertices = np.ascontiguousarray(self.vertices, dtype=np.float64)
+        self.faces = np.ascontiguousarray(self.faces, dtype=np.int64)
+
+    @property
+    def n_vertices(self) -> int:
+        return int(self.vertices.shape[0])
+
+    @property
+    def n_faces(self) -> int:
+        return int(self.faces.shape[0])
+
+    def copy(self, vertices: np.ndarray | None = None, name: str | None = None) -> "Mesh":
+        return Mesh(
+            self.vertices.copy() if vertices is None else vertices,
+            self.faces.copy(),
+            self.name if name is None else name,
+            self.path,
+        )
+
+
+@dataclass
+class PoseSequence:
+    """Poses of one mesh: same faces and vertex order as its reference.
+
+    Attributes
+    ----------
+    vertices : (frames, n, 3) float64
+    names : list[str], one per frame (the file stem, or ``frame-0007`` for npz input)
+    paths : list[Path | None], the file each frame came from
+    """
+
+    vertices: np.ndarray
+    names: list[str]
+    paths: list[Path | None]
+
+    def __len__(self) -> int:
+        return int(self.vertices.shape[0])
+
+
+def _label(path) -> str:
+    return str(path) if path is not None else "<array>"
+
+
+# ---------------------------------------------------------------------------
+# validation
+
+
+def validate_mesh(
+    vertices: np.ndarray,
+    faces: np.ndarray,
+    source: str | os.PathLike | None = None,
+    *,
+    allow_unreferenced: bool = True,
+) -> list[str]:
+    """Check a mesh and return a list of non-fatal notes.
+
+    Raises :class:`MeshError` for: no vertices or no faces, wrong shapes,
+    non-finite coordinates, face indices out of range, faces repeating a
+    vertex.  Zero-area triangles and unreferenced vertices are not fatal (the
+    solvers handle them); they are reported in the returned notes and as a
+    :class:`MeshWarning`.
+
+    Parameters
+    ----------
+    vertices : (n, 3) array
+    faces : (m, 3) integer array
+    source : the file the mesh came from, named in messages
+    """
+    where = _label(source)
+    V = np.asarray(vertices)
+    F = np.asarray(faces)
+    if V.ndim != 2 or V.shape[1] != 3 or V.shape[0] == 0:
+        raise MeshError(f"{where}: the mesh has no vertices (expected an (n, 3) array, got {V.shape}); "
+                        "check that the file is a triangle mesh and not empty.")
+    if F.ndim != 2 or F.shape[0] == 0:
+        raise MeshError(f"{where}: the mesh has no faces ({V.shape[0]} vertices only, e.g. a point "
+                        "cloud); dtviewer needs a triangle mesh.")
+    if F.shape[1] != 3:
+        raise MeshError(f"{where}: faces must be triangles, got {F.shape[1]} corners per face; "
+                        "triangulate the mesh first.")
+    if not np.issubdtype(F.dtype, np.integer):
+        raise MeshError(f"{where}: face indices must be integers, got {F.dtype}.")
+    bad = ~np.isfinite(V).all(axis=1)
+    if bad.any():
+        idx = np.flatnonzero(bad)
+        raise MeshError(f"{where}: {idx.size} vertices have non-finite coordinates (NaN or inf), "
+                        f"first at vertex {idx[0]}; fix or remove them in the file.")
+    n = V.shape[0]
+    if F.min() < 0 or F.max() >= n:
+        row = int(np.flatnonzero((F < 0).any(1) | (F >= n).any(1))[0])
+        raise MeshError(f"{where}: face {row} uses vertex index {F[row].tolist()} but the mesh has "
+                        f"only {n} vertices (valid 0..{n - 1}); the file is truncated or its "
+                        "indices are off.")
+    rep = (F[:, 0] == F[:, 1]) | (F[:, 1] == F[:, 2]) | (F[:, 0] == F[:, 2])
+    notes: list[str] = []
+    if rep.any():
+        notes.append(f"{int(rep.sum())} faces repeat a vertex (collapsed triangles), first face "
+                     f"{int(np.flatnonzero(rep)[0])}; they carry no deformation and are handled as "
+                     "degenerate")
+    area2 = np.linalg.norm(np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]]), axis=1)
+    scale = float(np.ptp(V, axis=0).max()) or 1.0
+    degenerate = (area2 <= (1e-12 * scale) ** 2) & ~rep
+    if degenerate.any():
+        notes.append(f"{int(degenerate.sum())} zero-area triangles (first face "
+                     f"{int(np.flatnonzero(degenerate)[0])}); dtviewer regularizes them so no NaN "
+                     "reaches the output")
+    used = np.zeros(n, bool)
+    used[F.ravel()] = True
+    if not used.all():
+        k = int((~used).sum())
+        msg = (f"{k} vertices are not used by any face (first vertex {int(np.flatnonzero(~used)[0])}); "
+               "they keep their reference position")
+        if not allow_unreferenced:
+            raise MeshError(f"{where}: {msg}. Remove them from the file.")
+        notes.append(msg)
+    for note in notes:
+        warnings.warn(f"{where}: {note}", MeshWarning, stacklevel=3)
+    return notes
+
+
+# ---------------------------------------------------------------------------
+# loading
+
+
+def _count_polygons(path: Path) -> int:
+    """Number of faces with more than three corners in a text OBJ/OFF file."""
+    suffix = path.suffix.lower()
+    count = 0
+    try:
+        with open(path, "r", encoding="utf-8", errors="replace") as fh:
+            if suffix == ".obj":
+                for line in fh:
+                    if line.startswith("f ") and len(line.split()) > 4:
+                        count += 1
+            elif suffix == ".off":
+                head = fh.readline().strip()
+                if head.upper().startswith("OFF") and len(head.split()) == 1:
+                    head = fh.readline()
+                while head.strip().startswith("#") or not head.strip():
+                    head = fh.readline()
+                nv, nf = (int(x) for x in head.split()[:2])
+                for _ in range(nv):
+                    fh.readline()
+                for _ in range(nf):
+                    parts = fh.readline().split()
+                    if parts and int(parts[0]) > 3:
+                        count += 1
+    except (OSError, ValueError):
+        return 0
+    return count
+
+
+def _obj_vertex_count(path: Path) -> int | None:
+    if path.suffix.lower() != ".obj":
+        return None
+    with open(path, "rb") as fh:
+        return sum(1 for line in fh if line.startswith(b"v "))
+
+
+def load_mesh(path: str | os.PathLike, *, validate: bool = True) -> Mesh:
+    """Load a triangle mesh, keeping the file's vertex order.
+
+    Supported: OBJ, PLY, OFF, STL, GLB/glTF (a scene's geometries are
+    concatenated in file order).  Polygons with more than three corners are
+    triangulated, with a :class:`MeshWarning`.
+
+    Returns
+    -------
+    Mesh with ``vertices (n, 3) float64`` and ``faces (m, 3) int64``.
+
+    Raises
+    ------
+    MeshError (a ValueError) naming the file: missing, unreadable, unknown
+    format, or failing :func:`validate_mesh`.
+    """
+    import trimesh
+
+    path = Path(path)
+    if not path.exists():
+        raise MeshError(f"{path}: no such file; check the path.")
+    if path.is_dir():
+        raise MeshError(f"{path}: is a folder, expected a mesh file ({', '.join(MESH_SUFFIXES)}).")
+    suffix = path.suffix.lower()
+    if suffix not in MESH_SUFFIXES:
+        raise MeshError(f"{path}: unknown mesh format {suffix or '(no suffix)'!r}; "
+                        f"use one of {', '.join(MESH_SUFFIXES)}.")
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            loaded = trimesh.load(str(path), process=False, maintain_order=True)
+    except Exception as exc:  # trimesh raises many types for bad files
+        raise MeshError(f"{path}: could not be read as {suffix[1:].upper()} ({exc}); "
+                        "check that the file is a valid mesh.") from None
+    if isinstance(loaded, trimesh.Scene):
+        geoms = [g for g in loaded.dump() if isinstance(g, trimesh.Trimesh)] if loaded.geometry else []
+        if not geoms:
+            raise MeshError(f"{path}: the file holds no triangle mesh.")
+        offsets = np.cumsum([0] + [len(g.vertices) for g in geoms])
+        V = np.concatenate([g.vertices for g in geoms])
+        F = np.concatenate([g.faces + o for g, o in zip(geoms, offsets)])
+    elif isinstance(loaded, trimesh.Trimesh):
+        V, F = np.asarray(loaded.vertices), np.asarray(loaded.faces)
+    else:
+        raise MeshError(f"{path}: holds a {type(loaded).__name__}, not a triangle mesh "
+                        "(point clouds and lines cannot be deformed).")
+    V = np.asarray(V, dtype=np.float64).reshape(-1, 3)
+    F = np.asarray(F, dtype=np.int64).reshape(-1, 3) if np.size(F) else np.zeros((0, 3), np.int64)
+    expected = _obj_vertex_count(path)
+    if expected is not None and expected != len(V):
+        raise MeshError(f"{path}: has {expected} 'v' lines but {len(V)} vertices were read; the file "
+                        "mixes per-corner attributes in a way that changes vertex order.")
+    notes: list[str] = []
+    polys = _count_polygons(path)
+    if polys:
+        msg = f"{polys} faces with more than three corners were triangulated"
+        notes.append(msg)
+        warnings.warn(f"{path}: {msg}", MeshWarning, stacklevel=2)
+    if validate:
+        notes += validate_mesh(V, F, path)
+    return Mesh(V, F, name=path.stem, path=path, notes=notes)
+
+
+def as_mesh(obj, name: str = "mesh") -> Mesh:
+    """A :class:`Mesh` from a Mesh, a path, or a ``(vertices, faces)`` pair."""
+    if isinstance(obj, Mesh):
+        return obj
+    if isinstance(obj, (str, os.PathLike)):
+        return load_mesh(obj)
+    V, F = obj
+    validate_mesh(V, F, name)
+    return Mesh(V, F, name=name)
+
+
+def _natural_key(text: str):
+    return [int(t) if t.isdigit() else t.lower() for t in re.split(r"(\d+)", text)]
+
+
+def natural_sorted(paths: Iterable[Path]) -> list[Path]:
+    """Sort paths so that ``pose-2`` comes before ``pose-10``."""
+    return sorted(paths, key=lambda p: _natural_key(p.name))
+
+
+def expand_pose_paths(specs: Sequence[str | os.PathLike]) -> list[Path]:
+    """Expand pose arguments: files (kept in the given order), folders and globs
+    (each expanded in natural order).
+
+    Raises MeshError when a folder or glob matches no mesh file.
+    """
+    out: list[Path] = []
+    for spec in specs:
+        p = Path(spec)
+        if p.is_dir():
+            found = natural_sorted(q for q in p.iterdir() if q.suffix.lower() in MESH_SUFFIXES + (".npz",))
+            if not found:
+                raise MeshError(f"{p}: the folder holds no mesh files ({', '.join(MESH_SUFFIXES)}).")
+            out += found
+        elif any(ch in str(spec) for ch in "*?["):
+            found = natural_sorted(Path(q) for q in glob.glob(str(spec)))
+            if not found:
+                raise MeshError(f"{spec}: the pattern matches no file.")
+            out += found
+        else:
+            out.append(p)
+    return out
+
+
+def load_npz_poses(path: str | os.PathLike, n_vertices: int | None = None) -> PoseSequence:
+    """Poses from an ``.npz`` holding a ``(frames, n, 3)`` array.
+
+    The array is taken from key ``vertices`` (or ``poses``, or the only array
+    in the file).  An optional ``names`` array of strings names the frames.
+    Loaded with ``allow_pickle=False``.
+    """
+    path = Path(path)
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            keys = list(data.keys())
+            key = next((k for k in ("vertices", "poses") if k in keys), keys[0] if len(keys) == 1 else None)
+            if key is None:
+                raise MeshError(f"{path}: holds arrays {keys}; name the pose array 'vertices' "
+                                "(frames, n, 3).")
+            V = np.asarray(data[key], dtype=np.float64)
+            names = [str(s) for s in data["names"]] if "names" in keys else None
+    except MeshError:
+        raise
+    except (OSError, ValueError) as exc:
+        raise MeshError(f"{path}: not a readable .npz without pickle ({exc}); save plain arrays "
+                        "with numpy.savez.") from None
+    if V.ndim != 3 or V.shape[2] != 3:
+        raise MeshError(f"{path}: pose array {key!r} has shape {V.shape}; expected (frames, n, 3).")
+    if not np.isfinite(V).all():
+        frame = int(np.flatnonzero(~np.isfinite(V).all(axis=(1, 2)))[0])
+        raise MeshError(f"{path}: frame {frame} has non-finite coordinates (NaN or inf).")
+    if n_vertices is not None and V.shape[1] != n_vertices:
+        raise MeshError(f"{path}: poses have {V.shape[1]} vertices but the reference has "
+                        f"{n_vertices}; poses must share the reference's vertices and order.")
+    if names is None or len(names) != len(V):
+        names = [f"{path.stem}-{i:04d}" for i in range(len(V))]
+    return PoseSequence(V, names, [path] * len(V))
+
+
+def load_poses(specs: Sequence[str | os.PathLike] | str | os.PathLike, reference: Mesh) -> PoseSequence:
+    """Load a pose sequence of ``reference``.
+
+    ``specs`` is a list of files, folders or globs (see :func:`expand_pose_paths`)
+    or a single ``.npz`` with a ``(frames, n, 3)`` array.  Every pose must have
+    the reference's vertex count and exactly its faces.
+
+    Returns
+    -------
+    PoseSequence with ``vertices (frames, n, 3)``.
+    """
+    if isinstance(specs, (str, os.PathLike)):
+        specs = [specs]
+    paths = expand_pose_paths(specs)
+    if not paths:
+        raise MeshError("no pose files given; pass files, a folder, a glob or an .npz.")
+    frames: list[np.ndarray] = []
+    names: list[str] = []
+    where: list[Path | None] = []
+    for p in paths:
+        if p.suffix.lower() == ".npz":
+            seq = load_npz_poses(p, reference.n_vertices)
+            frames += list(seq.vertices)
+            names += seq.names
+            where += seq.paths
+            continue
+        mesh = load_mesh(p, validate=False)
+        if mesh.n_vertices != reference.n_vertices:
+            raise MeshError(f"{p}: has {mesh.n_vertices} vertices but the reference "
+                            f"{_label(reference.path)} has {reference.n_vertices}; a pose must be "
+                            "the reference mesh moved, with the same vertices in the same order.")
+        if mesh.faces.shape != reference.faces.shape or not np.array_equal(mesh.faces, reference.faces):
+            if mesh.faces.shape != reference.faces.shape:
+                what = f"{mesh.n_faces} faces vs {reference.n_faces}"
+            else:
+                row = int(np.flatnonzero((mesh.faces != reference.faces).any(1))[0])
+                what = f"face {row} is {mesh.faces[row].tolist()} vs {reference.faces[row].tolist()}"
+            raise MeshError(f"{p}: its faces differ from the reference's ({what}); export poses "
+                            "with the reference's topology and vertex order.")
+        if not np.isfinite(mesh.vertices).all():
+            raise MeshError(f"{p}: has non-finite coordinates (NaN or inf).")
+        frames.append(mesh.vertices)
+        names.append(p.stem)
+        where.append(p)
+    return PoseSequence(np.stack(frames), names, where)
+
+
+# ---------------------------------------------------------------------------
+# writing
+
+
+def write_obj(path: str | os.PathLike, vertices: np.ndarray, faces: np.ndarray,
+              normals: np.ndarray | None = None, header: str | None = None) -> None:
+    """Write a triangle mesh as OBJ, atomically, in the given vertex order.
+
+    ``vertices (n, 3)``, ``faces (m, 3)`` 0-based, optional ``normals (n, 3)``
+    per vertex (written as ``f v//vn``).  Coordinates use ``%.9g``: float32-exact.
+    """
+    from .atomic import atomic_write
+
+    V = np.asarray(vertices, np.float64)
+    F = np.asarray(faces, np.int64) + 1
+    parts = []
+    if header:
+        parts += [f"# {line}\n" for line in header.splitlines()]
+    parts.append("".join(f"v {x:.9g} {y:.9g} {z:.9g}\n" for x, y, z in V.tolist()))
+    if normals is not None:
+        N = np.asarray(normals, np.float64)
+        parts.append("".join(f"vn {x:.6g} {y:.6g} {z:.6g}\n" for x, y, z in N.tolist()))
+        parts.append("".join(f"f {a}//{a} {b}//{b} {c}//{c}\n" for a, b, c in F.tolist()))
+    else:
+        parts.append("".join(f"f {a} {b} {c}\n" for a, b, c in F.tolist()))
+    with atomic_write(path) as fh:
+        fh.write("".join(parts))
+
+
+def write_ply(path: str | os.PathLike, vertices: np.ndarray, faces: np.ndarray,
+              normals: np.ndarray | None = None) -> None:
+    """Write a binary little-endian PLY atomically (float32 vertices, int32 faces)."""
+    from .atomic import atomic_write
+
+    V = np.asarray(vertices, np.float32)
+    F = np.asarray(faces, np.int32)
+    props = ["property float x", "property float y", "property float z"]
+    if normals is not None:
+        props += ["property float nx", "property float ny", "property float nz"]
+        vert = np.concatenate([V, np.asarray(normals, np.float32)], axis=1)
+    else:
+        vert = V
+    header = "\n".join(["ply", "format binary_little_endian 1.0", f"element vertex {len(V)}", *props,
+                        f"element face {len(F)}", "property list uchar int vertex_indices",
+                        "end_header"]) + "\n"
+    face_rec = np.zeros(len(F), dtype=[("n", "u1"), ("idx", "<i4", (3,))])
+    face_rec["n"] = 3
+    face_rec["idx"] = F
+    with atomic_write(path, "wb") as fh:
+        fh.write(header.encode("ascii"))
+        fh.write(np.ascontiguousarray(vert, "<f4").tobytes())
+        fh.write(face_rec.tobytes())
+
+
+def write_mesh(path: str | os.PathLike, vertices: np.ndarray, faces: np.ndarray,
+               normals: np.ndarray | None = None) -> None:
+    """Write OBJ or PLY by suffix, atomically."""
+    suffix = Path(path).suffix.lower()
+    if suffix == ".obj":
+        write_obj(path, vertices, faces, normals)
+    elif suffix == ".ply":
+        write_ply(path, vertices, faces, normals)
+    else:
+        raise ValueError(f"{path}: can write .obj or .ply, not {suffix!r}.")
+
+
+def vertex_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """Area-weighted unit vertex normals ``(n, 3)``; zero for isolated vertices."""
+    V = np.asarray(vertices, np.float64)
+    F = np.asarray(faces, np.int64)
+    fn = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
+    n = len(V)
+    N = np.stack([sum(np.bincount(F[:, k], fn[:, c], minlength=n) for k in range(3))
+                  for c in range(3)], axis=1)
+    length = np.linalg.norm(N, axis=1, keepdims=True)
+    return np.divide(N, length, out=np.zeros_like(N), where=length > 0)
+
+
+def bbox_diagonal(vertices: np.ndarray) -> float:
+    """Length of the axis-aligned bounding-box diagonal of ``vertices (n, 3)``."""
+    V = np.asarray(vertices)
+    return float(np.linalg.norm(V.max(axis=0) - V.min(axis=0)))

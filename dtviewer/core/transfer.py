@@ -1,0 +1,368 @@
+"""Deformation transfer (Sumner & Popovic 2004, section 4).
+
+Given a target reference mesh, a triangle map ``M`` of ``(s, t)`` pairs and a
+deformed source, find the deformed target vertices ``x`` minimizing
+
+    sum_{(s, t) in M} || S_s - T_t(x) ||_F^2
+
+where ``S_s`` is source triangle ``s``'s deformation gradient and
+``T_t(x) = [x2-x1, x3-x1, x4-x1] inv(V_t)`` the target's, linear in the
+target's vertices and the auxiliary fourth vertices ``x4``.
+
+The matrix depends only on the target reference and ``M``, so it is built and
+factorized once (:class:`Transfer`); each pose then costs the source
+gradients, one sparse product for the right-hand side and one
+back-substitution for x, y and z together.
+
+Elimination of the fourth vertices.  Each ``x4_t`` appears only in the rows of
+its own triangle ``t``, so the columns ``A4`` of the least-squares matrix
+``A = [Av A4]`` are mutually orthogonal and ``A4^T A4 = D`` is diagonal.
+Minimizing over ``x4`` exactly leaves ``Av^T P Av x = Av^T P c`` with the
+projector ``P = I - A4 D^-1 A4^T``: a system of the target's vertex count
+with the same vertex solution as the full one.
+
+Placement.  Gradients fix each connected component up to a translation.
+One vertex per component is held while solving and the component is then
+translated according to ``anchor``:
+
+- ``"centroid"`` (default): the target's centroid follows the source's
+  centroid displacement, scaled by the ratio of the references' bounding-box
+  diagonals;
+- ``"none"``: the centroid stays at the target reference's;
+- ``"vertex:K"`` (or an int ``K``): target vertex ``K`` stays at its reference
+  position.
+
+Positional constraints (``constraints=`` target vertex indices, with
+per-pose positions) are eliminated from the unknowns, so they change the
+right-hand side only: no refactorization per pose.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from typing import Iterable, Sequence
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.sparse.csgraph import connected_components
+
+from .gradients import degenerate_faces, frame_operator_coefficients, frames, inverse_frames
+from .linalg import Factor
+from .meshio import Mesh, as_mesh, bbox_diagonal
+from .progress import Progress, Work
+
+
+class TransferError(ValueError):
+    """Inputs that cannot be transferred (mapping missing or mismatched...)."""
+
+
+def identity_mapping(n_faces: int) -> np.ndarray:
+    """The identity triangle map ``(n_faces, 2)``: ``(i, i)`` for every face."""
+    idx = np.arange(n_faces, dtype=np.int64)
+    return np.stack([idx, idx], axis=1)
+
+
+def _check_mapping(mapping, n_source_faces: int | None, n_target_faces: int) -> np.ndarray:
+    M = np.asarray(mapping)
+    if M.ndim != 2 or M.shape[1] != 2 or len(M) == 0:
+        raise TransferError(f"the triangle map must be a non-empty (k, 2) array of (source, target) "
+                            f"triangle pairs, got shape {M.shape}")
+    if not np.issubdtype(M.dtype, np.integer):
+        raise TransferError("the triangle map must hold integer triangle indices")
+    M = M.astype(np.int64)
+    if M[:, 1].min() < 0 or M[:, 1].max() >= n_target_faces:
+        raise TransferError(f"the triangle map names target triangle {int(M[:, 1].max())} but the target "
+                            f"has {n_target_faces}; the correspondence belongs to another target mesh")
+    if n_source_faces is not None and (M[:, 0].min() < 0 or M[:, 0].max() >= n_source_faces):
+        raise TransferError(f"the triangle map names source triangle {int(M[:, 0].max())} but the source "
+                            f"has {n_source_faces}; the correspondence belongs to another source mesh")
+    return M
+
+
+def parse_anchor(anchor) -> tuple[str, int | None]:
+    """``"centroid" | "none" | "vertex:K" | K`` -> ``(mode, K)``."""
+    if isinstance(anchor, (int, np.integer)) and not isinstance(anchor, bool):
+        return "vertex", int(anchor)
+    text = str(anchor).strip().lower()
+    if text in ("centroid", "none"):
+        return text, None
+    if text.startswith("vertex:"):
+        try:
+            return "vertex", int(text.split(":", 1)[1])
+        except ValueError:
+            pass
+    raise TransferError(f"anchor {anchor!r} is not one of centroid, none, vertex:K")
+
+
+def assemble(target_vertices: np.ndarray, target_faces: np.ndarray, pairs: np.ndarray
+             ) -> tuple[sp.csr_matrix, sp.csr_matrix]:
+    """Least-squares blocks ``Av (3k, n)`` and ``A4 (3k, m)`` of the transfer.
+
+    Row ``3p + c`` of ``[Av A4] @ X`` is column ``c`` of ``T_t`` (for one
+    coordinate), for pair ``p = (s, t)``; the matching right-hand side row is
+    ``S_s[:, c]``.  ``X`` stacks the ``n`` target vertices, then the ``m``
+    fourth vertices.
+    """
+    V = np.asarray(target_vertices, np.float64)
+    F = np.asarray(target_faces, np.int64)
+    n, m = len(V), len(F)
+    G = frame_operator_coefficients(inverse_frames(frames(V, F)))  # (m, 4, 3)
+    t = pairs[:, 1]
+    k = len(pairs)
+    rows = (3 * np.arange(k)[:, None] + np.arange(3)[None, :])  # (k, 3)
+    Gt = G[t]  # (k, 4, 3)
+    r_v = np.repeat(rows[:, None, :], 3, axis=1)  # (k, 3 corners, 3 cols)
+    c_v = np.repeat(F[t][:, :, None], 3, axis=2)
+    Av = sp.csr_matrix((Gt[:, :3, :].ravel(), (r_v.ravel(), c_v.ravel())), shape=(3 * k, n))
+    A4 = sp.csr_matrix((Gt[:, 3, :].ravel(), (rows.ravel(), np.repeat(t, 3))), shape=(3 * k, m))
+    return Av, A4
+
+
+def rhs_from_gradients(S: np.ndarray, pairs: np.ndarray) -> np.ndarray:
+    """Right-hand side ``C (3k, 3)`` for source gradients ``S (m_s, 3, 3)``."""
+    return np.ascontiguousarray(S[pairs[:, 0]].transpose(0, 2, 1)).reshape(-1, 3)
+
+
+@dataclass
+class _Layout:
+    free: np.ndarray        # (nf,) unknown vertices
+    fixed: np.ndarray       # (nc,) eliminated vertices: user constraints first, then gauges
+    n_user: int             # how many of ``fixed`` are user constraints
+    labels: np.ndarray      # (n,) component label of every vertex
+    translate: np.ndarray   # (n_comp,) bool: component placed by the anchor rule
+
+
+class Transfer:
+    """Deformation transfer onto one target, factorized once.
+
+    Parameters
+    ----------
+    target : Mesh or (vertices (n, 3), faces (m, 3)): the target reference
+    mapping : (k, 2) int array of (source triangle, target triangle) pairs, or
+        None for the identity (source and target share topology)
+    source : Mesh or (vertices, faces): the source reference; needed by
+        :meth:`pose` (gradients are measured against it) and for the centroid
+        anchor
+    anchor : ``"centroid"`` (default), ``"none"``, ``"vertex:K"`` or ``K``
+    constraints : (c,) target vertex indices held at given positions per pose
+        (default positions: the target reference's)
+    backend : sparse solver, see :mod:`dtviewer.core.linalg`
+
+    Attributes
+    ----------
+    factor_seconds : time spent assembling and factorizing
+    pairs : (k, 2) the pairs used (degenerate triangles dropped)
+    """
+
+    def __init__(self, target, mapping=None, *, source=None, anchor="centroid",
+                 constraints: Sequence[int] | np.ndarray | None = None, backend: str = "cholespy") -> None:
+        t0 = time.perf_counter()
+        self.target = as_mesh(target, "target")
+        self.source = as_mesh(source, "source") if source is not None else None
+        n, m = self.target.n_vertices, self.target.n_faces
+        if mapping is None:
+            if self.source is not None and (self.source.faces.shape != self.target.faces.shape
+                                            or not np.array_equal(self.source.faces, self.target.faces)):
+                raise TransferError(
+                    f"source ({self.source.n_vertices} vertices, {self.source.n_faces} triangles) and target "
+                    f"({n} vertices, {m} triangles) do not share topology, so the identity map does not "
+                    "apply; compute a correspondence first (dtviewer correspond, or --markers).")
+            mapping = identity_mapping(m)
+        pairs = _check_mapping(mapping, self.source.n_faces if self.source else None, m)
+        keep = ~degenerate_faces(self.target.vertices, self.target.faces)[pairs[:, 1]]
+        if self.source is not None:
+            keep &= ~degenerate_faces(self.source.vertices, self.source.faces)[pairs[:, 0]]
+        self.dropped_pairs = int((~keep).sum())
+        pairs = pairs[keep]
+        if len(pairs) == 0:
+            raise TransferError("every triangle pair involves a degenerate (zero-area) triangle")
+        self.pairs = pairs
+        self.anchor = parse_anchor(anchor)
+        if self.anchor[0] == "vertex" and not 0 <= self.anchor[1] < n:
+            raise TransferError(f"anchor vertex {self.anchor[1]} is out of range for the target "
+                                f"({n} vertices)")
+        cons = np.unique(np.asarray([] if constraints is None else constraints, np.int64))
+        if cons.size and (cons.min() < 0 or cons.max() >= n):
+            raise TransferError(f"constrained vertex {int(cons.max())} is out of range for the target "
+                                f"({n} vertices)")
+        self.constraints = np.asarray([] if constraints is None else constraints, np.int64).ravel()
+        if len(cons) != len(self.constraints):
+            raise TransferError("a constrained target vertex is listed twice")
+
+        Av, A4 = assemble(self.target.vertices, self.target.faces, pairs)
+        d = np.asarray(A4.multiply(A4).sum(axis=0)).ravel()
+        used4 = d > 0
+        Dinv = sp.diags(np.divide(1.0, d, out=np.zeros_like(d), where=used4))
+        AvT = Av.T.tocsr()
+        B = (AvT @ A4).tocsr()
+        R = (AvT - B @ Dinv @ A4.T).tocsr()           # Av^T P, (n, 3k)
+        K = (R @ Av).tocsr()                           # Av^T P Av, (n, n)
+        K = ((K + K.T) * 0.5).tocsr()
+        self._R = R
+        self._layout = self._make_layout(K, self.constraints)
+        free, fixed = self._layout.free, self._layout.fixed
+        Kc = K[free]
+        self._K_ff = Kc[:, free].tocsc()
+        self._K_fc = Kc[:, fixed].tocsr()
+        self._factor = Factor(self._K_ff, backend)
+        self.backend = self._factor.backend
+
+        self._src_inv = None
+        self._src_used = np.unique(pairs[:, 0])
+        if self.source is not None:
+            self._src_inv = inverse_frames(frames(self.source.vertices, self.source.faces))
+            self._scale = bbox_diagonal(self.target.vertices) / max(bbox_diagonal(self.source.vertices), 1e-300)
+            self._src_centroid = self.source.vertices.mean(axis=0)
+        self.factor_seconds = time.perf_counter() - t0
+
+    # -- set-up helpers -------------------------------------------------
+
+    def _make_layout(self, K: sp.csr_matrix, user: np.ndarray) -> _Layout:
+        n = K.shape[0]
+        diag = K.diagonal()
+        active = diag > 1e-14 * max(float(np.abs(diag).max()), 1e-300)
+        coupling = sp.csr_matrix((np.ones(K.nnz), K.indices, K.indptr), shape=K.shape)
+        _, labels = connected_components(coupling, directed=False)
+        n_comp = int(labels.max()) + 1
+        has_user = np.zeros(n_comp, bool)
+        has_user[labels[user]] = True
+        fixed = list(user.tolist())
+        is_fixed = np.zeros(n, bool)
+        is_fixed[user] = True
+        # one gauge vertex per component without a user constraint: its first active vertex
+        order = np.argsort(labels, kind="stable")
+        first = np.searchsorted(labels[order], np.arange(n_comp))
+        for c in np.flatnonzero(~has_user):
+            members = order[first[c]: first[c + 1] if c + 1 < n_comp else n]
+            act = members[active[members]]
+            pick = act[0] if act.size else members[0]
+            fixed.append(int(pick))
+            is_fixed[pick] = True
+        # inactive vertices (no equation at all) become singleton components, pinned
+        for v in np.flatnonzero(~active & ~is_fixed):
+            fixed.append(int(v))
+            is_fixed[v] = True
+        fixed_arr = np.asarray(fixed, np.int64)
+        return _Layout(np.flatnonzero(~is_fixed), fixed_arr, len(user), labels, ~has_user)
+
+    # -- per pose -------------------------------------------------------
+
+    def gradients(self, source_pose: np.ndarray) -> np.ndarray:
+        """Source deformation gradients ``S (m_s, 3, 3)`` for ``source_pose (n_s, 3)``."""
+        if self.source is None:
+            raise TransferError("Transfer was built without source=; pass the source reference to use pose()")
+        P = np.asarray(source_pose, np.float64)
+        if P.shape != self.source.vertices.shape:
+            raise TransferError(f"source pose has shape {P.shape}, the source reference "
+                                f"{self.source.vertices.shape}")
+        S = np.zeros((self.source.n_faces, 3, 3))
+        u = self._src_used
+        S[u] = np.matmul(frames(P, self.source.faces[u]), self._src_inv[u])
+        return S
+
+    def displacement(self, source_pose: np.ndarray) -> np.ndarray:
+        """Centroid displacement ``(3,)`` the target follows for ``source_pose`` under the centroid anchor."""
+        if self.source is None:
+            return np.zeros(3)
+        return self._scale * (np.asarray(source_pose).mean(axis=0) - self._src_centroid)
+
+    def solve(self, S: np.ndarray, *, displacement: np.ndarray | None = None,
+              constraint_positions: np.ndarray | None = None) -> np.ndarray:
+        """Deformed target ``(n, 3)`` whose gradients best match ``S (m_s, 3, 3)`` over the map.
+
+        ``displacement (3,)``: centroid displacement for the centroid anchor
+        (default zero).  ``constraint_positions (c, 3)``: positions of the
+        constrained vertices (default: their reference positions).
+        """
+        lay = self._layout
+        ref = self.target.vertices
+        C = rhs_from_gradients(np.asarray(S, np.float64), self.pairs)
+        r = self._R @ C                                     # (n, 3)
+        x_c = ref[lay.fixed].copy()
+        if lay.n_user:
+            if constraint_positions is not None:
+                pos = np.asarray(constraint_positions, np.float64)
+                if pos.shape != (lay.n_user, 3):
+                    raise TransferError(f"constraint positions must be ({lay.n_user}, 3), got {pos.shape}")
+                x_c[: lay.n_user] = pos
+        X = ref.copy()
+        X[lay.fixed] = x_c
+        X[lay.free] = self._factor.solve(r[lay.free] - self._K_fc @ x_c)
+        return self._place(X, displacement)
+
+    def _place(self, X: np.ndarray, displacement: np.ndarray | None) -> np.ndarray:
+        lay = self._layout
+        ref = self.target.vertices
+        labels = lay.labels
+        n_comp = len(lay.translate)
+        counts = np.bincount(labels, minlength=n_comp).astype(np.float64)[:, None]
+
+        def centroids(P):
+            return np.stack([np.bincount(labels, P[:, j], minlength=n_comp) for j in range(3)], 1) / counts
+
+        c_ref, c_x = centroids(ref), centroids(X)
+        mode, k = self.anchor
+        d = np.zeros(3)
+        if mode == "centroid" and displacement is not None:
+            d = np.asarray(displacement, np.float64)
+        elif mode == "vertex" and lay.translate[labels[k]]:
+            # the displacement every component's centroid gets so that vertex k lands home
+            ck = labels[k]
+            d = ref[k] - X[k] - c_ref[ck] + c_x[ck]
+        shift = c_ref - c_x + d
+        move = np.where(lay.translate[:, None], shift, 0.0)
+        return X + move[labels]
+
+    def pose(self, source_pose: np.ndarray, constraint_positions: np.ndarray | None = None) -> np.ndarray:
+        """Transfer one source pose ``(n_s, 3)``; returns the deformed target ``(n, 3)``."""
+        return self.solve(self.gradients(source_pose), displacement=self.displacement(source_pose),
+                          constraint_positions=constraint_positions)
+
+    def sequence(self, source_poses: Iterable[np.ndarray],
+                 constraint_positions: Sequence[np.ndarray] | None = None) -> Work[np.ndarray]:
+        """Generator over poses: yields ``Progress("pose", i + 1, total, data={"index", "vertices",
+        "seconds"})`` per pose and returns the ``(frames, n, 3)`` result.  Cancel with ``.close()``."""
+        poses = list(source_poses) if not isinstance(source_poses, np.ndarray) else source_poses
+        total = len(poses)
+        out = np.empty((total, self.target.n_vertices, 3))
+        for i, P in enumerate(poses):
+            t0 = time.perf_counter()
+            cp = None if constraint_positions is None else constraint_positions[i]
+            out[i] = self.pose(P, cp)
+            yield Progress("pose", i + 1, total, f"pose {i + 1}/{total}",
+                           {"index": i, "vertices": out[i], "seconds": time.perf_counter() - t0})
+        return out
+
+    # -- reference / testing ---------------------------------------------
+
+    def full_system(self) -> tuple[sp.csr_matrix, np.ndarray]:
+        """The uneliminated least-squares matrix ``A (3k, n + m)`` and the fixed vertex indices.
+
+        Solving ``A^T A [x; x4] = A^T C`` with the same vertices held gives
+        the same vertex solution as :meth:`solve` (used by tests and the
+        benchmark baseline).
+        """
+        Av, A4 = assemble(self.target.vertices, self.target.faces, self.pairs)
+        return sp.hstack([Av, A4]).tocsr(), self._layout.fixed
+
+
+def transfer(source_reference, source_poses, target_reference, mapping=None, **kwargs) -> np.ndarray:
+    """One-shot deformation transfer.
+
+    Parameters
+    ----------
+    source_reference, target_reference : Mesh or (vertices, faces)
+    source_poses : (frames, n_s, 3) or (n_s, 3) array
+    mapping : (k, 2) triangle map, None for the identity
+    **kwargs : passed to :class:`Transfer` (anchor, constraints, backend)
+
+    Returns
+    -------
+    (frames, n_t, 3) deformed target vertices ((n_t, 3) for a single pose).
+    """
+    T = Transfer(target_reference, mapping, source=source_reference, **kwargs)
+    P = np.asarray(source_poses, np.float64)
+    if P.ndim == 2:
+        return T.pose(P)
+    return np.stack([T.pose(p) for p in P])
