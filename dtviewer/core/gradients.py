@@ -67,14 +67,19 @@ def degenerate_faces(vertices: np.ndarray, faces: np.ndarray, rtol: float = DEGE
 
 
 def inverse_frames(frames_: np.ndarray) -> np.ndarray:
-    """Batched inverse of frames ``(m, 3, 3)``; pseudo-inverse where singular."""
+    """Batched inverse of frames ``(m, 3, 3)``; pseudo-inverse where singular.
+
+    Closed form: for columns ``a, b, c`` the rows of the inverse are
+    ``b x c``, ``c x a``, ``a x b`` divided by ``det = a . (b x c)``.
+    """
     F = np.asarray(frames_, np.float64)
-    det = np.linalg.det(F)
+    a, b, c = F[:, :, 0], F[:, :, 1], F[:, :, 2]
+    bc, ca, ab = np.cross(b, c), np.cross(c, a), np.cross(a, b)
+    det = np.einsum("ij,ij->i", a, bc)
     scale = np.einsum("mij,mij->m", F, F) ** 1.5
     ok = np.abs(det) > 1e-12 * np.maximum(scale, 1e-300)
-    out = np.empty_like(F)
-    if ok.any():
-        out[ok] = np.linalg.inv(F[ok])
+    out = np.stack([bc, ca, ab], axis=1)
+    out[ok] /= det[ok, None, None]
     if (~ok).any():
         out[~ok] = np.linalg.pinv(F[~ok])
     return out

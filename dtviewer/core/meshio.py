@@ -151,9 +151,9 @@ def validate_mesh(
         notes.append(f"{int(rep.sum())} faces repeat a vertex (collapsed triangles), first face "
                      f"{int(np.flatnonzero(rep)[0])}; they carry no deformation and are handled as "
                      "degenerate")
-    area2 = np.linalg.norm(np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]]), axis=1)
-    scale = float(np.ptp(V, axis=0).max()) or 1.0
-    degenerate = (area2 <= (1e-12 * scale) ** 2) & ~rep
+    from .gradients import degenerate_faces
+
+    degenerate = degenerate_faces(V, F) & ~rep
     if degenerate.any():
         notes.append(f"{int(degenerate.sum())} zero-area triangles (first face "
                      f"{int(np.flatnonzero(degenerate)[0])}); dtviewer regularizes them so no NaN "
@@ -242,13 +242,17 @@ def load_mesh(path: str | os.PathLike, *, validate: bool = True) -> Mesh:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             loaded = trimesh.load(str(path), process=False, maintain_order=True)
+    except IndexError as exc:
+        raise MeshError(f"{path}: a face uses a vertex index beyond the vertex list ({exc}); the file "
+                        "is truncated or its indices are off.") from None
     except Exception as exc:  # trimesh raises many types for bad files
         raise MeshError(f"{path}: could not be read as {suffix[1:].upper()} ({exc}); "
                         "check that the file is a valid mesh.") from None
     if isinstance(loaded, trimesh.Scene):
         geoms = [g for g in loaded.dump() if isinstance(g, trimesh.Trimesh)] if loaded.geometry else []
         if not geoms:
-            raise MeshError(f"{path}: the file holds no triangle mesh.")
+            raise MeshError(f"{path}: the file holds no triangle mesh (no vertices or no faces); "
+                            "check that it is a non-empty triangle mesh.")
         offsets = np.cumsum([0] + [len(g.vertices) for g in geoms])
         V = np.concatenate([g.vertices for g in geoms])
         F = np.concatenate([g.faces + o for g, o in zip(geoms, offsets)])

@@ -199,9 +199,9 @@ class Transfer:
         R = (AvT - B @ Dinv @ A4.T).tocsr()           # Av^T P, (n, 3k)
         K = (R @ Av).tocsr()                           # Av^T P Av, (n, n)
         K = ((K + K.T) * 0.5).tocsr()
-        self._R = R
         self._layout = self._make_layout(K, self.constraints)
         free, fixed = self._layout.free, self._layout.fixed
+        self._R_free = R[free]
         Kc = K[free]
         self._K_ff = Kc[:, free].tocsc()
         self._K_fc = Kc[:, fixed].tocsr()
@@ -214,7 +214,36 @@ class Transfer:
             self._src_inv = inverse_frames(frames(self.source.vertices, self.source.faces))
             self._scale = bbox_diagonal(self.target.vertices) / max(bbox_diagonal(self.source.vertices), 1e-300)
             self._src_centroid = self.source.vertices.mean(axis=0)
+            self._build_pose_operators()
         self.factor_seconds = time.perf_counter() - t0
+
+    def _build_pose_operators(self) -> None:
+        """Fold the source gradients into the right-hand side.
+
+        ``C`` is linear in the source pose's vertices ``P`` and its scaled
+        normals ``E = (v2-v1)x(v3-v1)/sqrt(|.|)``: ``C = Ml P + Mn E``.  So
+        the reduced right-hand side is ``r = (R Ml) P + (R Mn) E``, two sparse
+        products with precomputed matrices restricted to the free vertices:
+        no 3x3 products per triangle per pose.
+        """
+        src = self.source
+        pairs = self.pairs
+        k = len(pairs)
+        s = pairs[:, 0]
+        Vi = self._src_inv[s]                                   # (k, 3, 3)
+        rows = 3 * np.arange(k)[:, None] + np.arange(3)[None, :]  # (k, 3)
+        coef = np.stack([-(Vi[:, 0] + Vi[:, 1]), Vi[:, 0], Vi[:, 1]], axis=1)  # (k, corner, c)
+        cols = np.repeat(src.faces[s][:, :, None], 3, axis=2)
+        Ml = sp.csr_matrix((coef.ravel(), (np.repeat(rows[:, None, :], 3, axis=1).ravel(), cols.ravel())),
+                           shape=(3 * k, src.n_vertices))
+        used = self._src_used
+        col_of = np.full(src.n_faces, -1, np.int64)
+        col_of[used] = np.arange(len(used))
+        Mn = sp.csr_matrix((Vi[:, 2].ravel(), (rows.ravel(), np.repeat(col_of[s], 3))), shape=(3 * k, len(used)))
+        Rf = self._R_free
+        self._L_pos = (Rf @ Ml).tocsr()
+        self._L_nrm = (Rf @ Mn).tocsr()
+        self._src_used_faces = src.faces[used]
 
     # -- set-up helpers -------------------------------------------------
 
@@ -275,10 +304,13 @@ class Transfer:
         (default zero).  ``constraint_positions (c, 3)``: positions of the
         constrained vertices (default: their reference positions).
         """
+        C = rhs_from_gradients(np.asarray(S, np.float64), self.pairs)
+        r_free = self._R_free @ C
+        return self._solve_reduced(r_free, displacement, constraint_positions)
+
+    def _solve_reduced(self, r_free: np.ndarray, displacement, constraint_positions) -> np.ndarray:
         lay = self._layout
         ref = self.target.vertices
-        C = rhs_from_gradients(np.asarray(S, np.float64), self.pairs)
-        r = self._R @ C                                     # (n, 3)
         x_c = ref[lay.fixed].copy()
         if lay.n_user:
             if constraint_positions is not None:
@@ -288,7 +320,7 @@ class Transfer:
                 x_c[: lay.n_user] = pos
         X = ref.copy()
         X[lay.fixed] = x_c
-        X[lay.free] = self._factor.solve(r[lay.free] - self._K_fc @ x_c)
+        X[lay.free] = self._factor.solve(r_free - self._K_fc @ x_c)
         return self._place(X, displacement)
 
     def _place(self, X: np.ndarray, displacement: np.ndarray | None) -> np.ndarray:
@@ -315,9 +347,23 @@ class Transfer:
         return X + move[labels]
 
     def pose(self, source_pose: np.ndarray, constraint_positions: np.ndarray | None = None) -> np.ndarray:
-        """Transfer one source pose ``(n_s, 3)``; returns the deformed target ``(n, 3)``."""
-        return self.solve(self.gradients(source_pose), displacement=self.displacement(source_pose),
-                          constraint_positions=constraint_positions)
+        """Transfer one source pose ``(n_s, 3)``; returns the deformed target ``(n, 3)``.
+
+        Same result as ``solve(gradients(P), displacement=displacement(P))``
+        (to rounding), computed through the precomputed pose operators.
+        """
+        if self.source is None:
+            raise TransferError("Transfer was built without source=; pass the source reference to use pose()")
+        P = np.asarray(source_pose, np.float64)
+        if P.shape != self.source.vertices.shape:
+            raise TransferError(f"source pose has shape {P.shape}, the source reference "
+                                f"{self.source.vertices.shape}")
+        F = self._src_used_faces
+        n = np.cross(P[F[:, 1]] - P[F[:, 0]], P[F[:, 2]] - P[F[:, 0]])
+        length = np.sqrt(np.sqrt(np.einsum("ij,ij->i", n, n)))[:, None]
+        E = np.divide(n, length, out=np.zeros_like(n), where=length > 0)
+        r_free = self._L_pos @ P + self._L_nrm @ E
+        return self._solve_reduced(r_free, self.displacement(P), constraint_positions)
 
     def sequence(self, source_poses: Iterable[np.ndarray],
                  constraint_positions: Sequence[np.ndarray] | None = None) -> Work[np.ndarray]:

@@ -1,0 +1,41 @@
+"""The core stays pure: importing it never imports Qt, VTK or pyvista."""
+
+from __future__ import annotations
+
+import pkgutil
+import subprocess
+import sys
+
+import dtviewer.core
+
+
+def test_core_imports_no_gui_modules():
+    modules = [f"dtviewer.core.{m.name}" for m in pkgutil.iter_modules(dtviewer.core.__path__)]
+    assert "dtviewer.core.transfer" in modules
+    code = ("import sys\n" + "".join(f"import {m}\n" for m in modules) +
+            "bad = sorted(k for k in sys.modules if k.split('.')[0] in "
+            "('PySide6', 'pyvista', 'pyvistaqt', 'vtk', 'vtkmodules') or k.startswith('dtviewer.app'))\n"
+            "print(','.join(bad))\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == ""
+
+
+def test_headless_cli_imports_no_gui_modules():
+    code = ("import sys\nfrom dtviewer.cli import build_parser\nbuild_parser()\n"
+            "print(','.join(sorted(k for k in sys.modules if k.split('.')[0] in "
+            "('PySide6', 'pyvista', 'pyvistaqt', 'vtk', 'vtkmodules'))))\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == ""
+
+
+def test_import_linter_contracts_hold():
+    import shutil
+    from pathlib import Path
+
+    exe = Path(sys.executable).with_name("lint-imports")
+    exe = str(exe) if exe.exists() else shutil.which("lint-imports")
+    assert exe, "import-linter is part of the test extra"
+    out = subprocess.run([exe], capture_output=True, text=True, cwd=Path(__file__).resolve().parents[1])
+    assert out.returncode == 0, out.stdout + out.stderr

@@ -1,0 +1,215 @@
+"""Mesh, pose and marker loading: vertex order, validation messages, formats."""
+
+from __future__ import annotations
+
+import json
+import warnings
+
+import numpy as np
+import pytest
+
+from dtviewer.core.markers import MarkerError, Markers, load_markers, save_markers
+from dtviewer.core.meshio import (MeshError, MeshWarning, load_mesh, load_poses, validate_mesh,
+                                  write_obj, write_ply)
+from meshes import cylinder, grid
+
+
+def write_raw_obj(path, V, F, extra=""):
+    lines = [f"v {x!r} {y!r} {z!r}" for x, y, z in np.asarray(V).tolist()]
+    lines += ["f " + " ".join(str(i + 1) for i in f) for f in F]
+    path.write_text("\n".join(lines) + "\n" + extra)
+
+
+def test_vertex_order_survives_loading(tmp_path, rng):
+    V, F = cylinder()
+    perm = rng.permutation(len(V))
+    inv = np.argsort(perm)
+    Vs, Fs = V[perm], inv[F]
+    p = tmp_path / "shuffled.obj"
+    write_raw_obj(p, Vs, Fs)
+    m = load_mesh(p)
+    np.testing.assert_array_equal(m.vertices, Vs)
+    np.testing.assert_array_equal(m.faces, Fs)
+    # and writing it again keeps the order (float32-exact text)
+    write_obj(tmp_path / "again.obj", m.vertices, m.faces)
+    m2 = load_mesh(tmp_path / "again.obj")
+    np.testing.assert_array_equal(m2.faces, Fs)
+    np.testing.assert_array_equal(m2.vertices.astype(np.float32), Vs.astype(np.float32))
+
+
+def test_real_obj_keeps_every_vertex(horse, camel, horse_camel_dir):
+    for mesh, name in ((horse, "horse-reference.obj"), (camel, "camel-reference.obj")):
+        text = (horse_camel_dir / name).read_text().splitlines()
+        V = np.array([[float(x) for x in ln.split()[1:4]] for ln in text if ln.startswith("v ")])
+        np.testing.assert_array_equal(mesh.vertices, V)
+    assert horse.vertices.shape == (8431, 3) and horse.faces.shape == (16843, 3)
+    assert camel.vertices.shape == (21887, 3) and camel.faces.shape == (43814, 3)
+
+
+@pytest.mark.parametrize("suffix", [".ply", ".off", ".stl", ".glb"])
+def test_other_formats_round_trip(tmp_path, suffix):
+    import trimesh
+
+    V, F = cylinder(8, 4)
+    p = tmp_path / f"m{suffix}"
+    if suffix == ".ply":
+        write_ply(p, V, F)
+    else:
+        trimesh.Trimesh(V, F, process=False).export(p)
+    m = load_mesh(p)
+    if suffix == ".stl":  # STL stores triangle soup: 3 vertices per face
+        np.testing.assert_allclose(m.vertices[m.faces], V[F].astype(np.float32), atol=1e-6)
+    else:
+        np.testing.assert_allclose(m.vertices, V, atol=1e-6)
+        np.testing.assert_array_equal(m.faces, F)
+
+
+def test_quads_are_triangulated_with_a_warning(tmp_path):
+    p = tmp_path / "quad.obj"
+    p.write_text("v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nv 2 0 0\nf 1 2 3 4\nf 2 5 3\n")
+    with pytest.warns(MeshWarning, match="more than three corners were triangulated"):
+        m = load_mesh(p)
+    assert m.faces.shape == (3, 3)
+    assert m.n_vertices == 5
+
+
+def test_missing_and_unknown_files(tmp_path):
+    with pytest.raises(MeshError, match="no such file"):
+        load_mesh(tmp_path / "nope.obj")
+    (tmp_path / "x.xyz").write_text("1 2 3\n")
+    with pytest.raises(MeshError, match="unknown mesh format"):
+        load_mesh(tmp_path / "x.xyz")
+
+
+def test_empty_mesh(tmp_path):
+    p = tmp_path / "empty.obj"
+    p.write_text("# nothing\n")
+    with pytest.raises(MeshError, match=r"empty\.obj.*no (triangle mesh|vertices)"):
+        load_mesh(p)
+    p2 = tmp_path / "points.obj"
+    p2.write_text("v 0 0 0\nv 1 0 0\n")
+    with pytest.raises(MeshError, match=r"points\.obj.*(no faces|PointCloud, not a triangle mesh)"):
+        load_mesh(p2)
+
+
+def test_non_finite_coordinates(tmp_path):
+    p = tmp_path / "nan.obj"
+    p.write_text("v 0 0 0\nv 1 0 nan\nv 0 1 0\nf 1 2 3\n")
+    with pytest.raises(MeshError, match=r"nan\.obj.*non-finite.*vertex 1"):
+        load_mesh(p)
+
+
+def test_face_index_out_of_range():
+    V, F = grid(2, 2)
+    F = F.copy()
+    F[3, 1] = 99
+    with pytest.raises(MeshError, match=r"bad\.obj: face 3 uses vertex index .*99.*only 9 vertices"):
+        validate_mesh(V, F, "bad.obj")
+
+
+def test_zero_area_and_unreferenced_are_reported_not_fatal():
+    V, F = grid(2, 2)
+    V = np.vstack([V, [[5, 5, 5]], V[:1]])           # vertex 9 unused, vertex 10 duplicates 0
+    F = np.vstack([F, [[0, 10, 1]]])                   # zero-area sliver (0 and 10 coincide)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        notes = validate_mesh(V, F, "x.obj")
+    text = " ".join(notes)
+    assert "1 zero-area triangles" in text and "1 vertices are not used" in text
+    assert any(issubclass(w.category, MeshWarning) for w in caught)
+    with pytest.raises(MeshError, match="not used by any face"):
+        validate_mesh(V, F, "x.obj", allow_unreferenced=False)
+
+
+def test_pose_folder_natural_order_and_mismatch(tmp_path):
+    V, F = cylinder(8, 4)
+    ref = tmp_path / "ref.obj"
+    write_obj(ref, V, F)
+    folder = tmp_path / "poses"
+    for i in (10, 2, 1):
+        write_obj(folder / f"pose-{i}.obj", V + i, F)
+    reference = load_mesh(ref)
+    seq = load_poses(folder, reference)
+    assert seq.names == ["pose-1", "pose-2", "pose-10"]
+    np.testing.assert_allclose(seq.vertices[:, 0, 0], V[0, 0] + np.array([1, 2, 10]), atol=1e-6)
+    # a glob, and explicit files keep the given order
+    assert load_poses([str(folder / "pose-*.obj")], reference).names == ["pose-1", "pose-2", "pose-10"]
+    assert load_poses([folder / "pose-10.obj", folder / "pose-1.obj"], reference).names == ["pose-10", "pose-1"]
+    # wrong vertex count
+    write_obj(tmp_path / "bad" / "short.obj", V[:-1], F[F.max(1) < len(V) - 1])
+    with pytest.raises(MeshError, match=r"short\.obj: has \d+ vertices but the reference .*ref\.obj has"):
+        load_poses(tmp_path / "bad", reference)
+    # same count, different faces
+    write_obj(tmp_path / "bad2" / "flip.obj", V, F[:, ::-1])
+    with pytest.raises(MeshError, match=r"flip\.obj: its faces differ from the reference's \(face 0"):
+        load_poses(tmp_path / "bad2", reference)
+    with pytest.raises(MeshError, match="matches no file"):
+        load_poses([str(tmp_path / "nothing-*.obj")], reference)
+
+
+def test_npz_poses(tmp_path):
+    V, F = cylinder(8, 4)
+    ref_mesh = load_mesh_from_arrays(tmp_path, V, F)
+    frames = np.stack([V, V * 2, V + 1])
+    np.savez(tmp_path / "seq.npz", vertices=frames, names=np.array(["a", "b", "c"]))
+    seq = load_poses(tmp_path / "seq.npz", ref_mesh)
+    np.testing.assert_array_equal(seq.vertices, frames)
+    assert seq.names == ["a", "b", "c"]
+    np.savez(tmp_path / "wrong.npz", vertices=frames[:, :-1])
+    with pytest.raises(MeshError, match=r"wrong\.npz: poses have \d+ vertices but the reference has"):
+        load_poses(tmp_path / "wrong.npz", ref_mesh)
+    obj = np.empty(2, dtype=object)
+    obj[0], obj[1] = frames, "x"
+    np.save(tmp_path / "pickled.npy", obj, allow_pickle=True)
+    (tmp_path / "pickled.npz").write_bytes((tmp_path / "pickled.npy").read_bytes())
+    with pytest.raises(MeshError, match="pickled.npz"):
+        load_poses(tmp_path / "pickled.npz", ref_mesh)
+
+
+def load_mesh_from_arrays(tmp_path, V, F):
+    write_obj(tmp_path / "ref.obj", V, F)
+    return load_mesh(tmp_path / "ref.obj")
+
+
+# ---------------------------------------------------------------------------
+# markers
+
+
+def test_cons_reads_the_shared_markers(horse_camel_dir, horse_camel_markers):
+    m = horse_camel_markers
+    assert len(m) == 107
+    assert m.pairs[0].tolist() == [750, 3386] and m.pairs[1].tolist() == [524, 3737]
+
+
+def test_marker_formats_round_trip(tmp_path):
+    m = Markers(np.array([[1, 5], [2, 7], [9, 0]]), ["nose", "", "tail"])
+    save_markers(tmp_path / "m.cons", m)
+    back = load_markers(tmp_path / "m.cons", 10, 10)
+    np.testing.assert_array_equal(back.pairs, m.pairs)
+    assert (tmp_path / "m.cons").read_text().splitlines()[0] == "3"
+    save_markers(tmp_path / "m.json", m)
+    back = load_markers(tmp_path / "m.json", 10, 10)
+    np.testing.assert_array_equal(back.pairs, m.pairs)
+    assert back.names == ["nose", "", "tail"]
+    data = json.loads((tmp_path / "m.json").read_text())
+    assert data["format"] == "dtviewer-markers" and data["markers"][0] == {"source": 1, "target": 5, "name": "nose"}
+
+
+def test_bad_markers(tmp_path):
+    p = tmp_path / "m.cons"
+    p.write_text("2\n1, 5\n2, 70\n")
+    with pytest.raises(MarkerError, match=r"m\.cons: marker 1 uses target vertex 70, but the target mesh has 10"):
+        load_markers(p, 10, 10)
+    p.write_text("2\n1, 5\n1, 6\n")
+    with pytest.raises(MarkerError, match=r"source vertex 1 is used by markers \[0, 1\]"):
+        load_markers(p, 10, 10)
+    p.write_text("3\n1, 5\n2, 6\n")
+    with pytest.raises(MarkerError, match="says 3 pairs but 2 follow"):
+        load_markers(p, 10, 10)
+    p.write_text("2\n1 5\nx, 6\n")
+    with pytest.raises(MarkerError, match="line 3"):
+        load_markers(p, 10, 10)
+    j = tmp_path / "m.json"
+    j.write_text('{"markers": [{"source": 1}]}')
+    with pytest.raises(MarkerError, match=r"m\.json: marker 0 needs integer"):
+        load_markers(j, 10, 10)
