@@ -1,0 +1,36 @@
+"""Small helpers shared by the benchmark scripts."""
+
+from __future__ import annotations
+
+import os
+import statistics
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+SHARED = Path(os.environ.get("DTVIEWER_SHARED_DATA", ROOT.parent / "shared" / "data")) / "horse-camel"
+sys.path.insert(0, str(ROOT / "tests"))
+
+
+def shared_file(name: str) -> Path:
+    p = SHARED / name
+    if not p.exists():
+        raise SystemExit(f"benchmark needs {p} (the shared horse-camel data)")
+    return p
+
+
+def timed(fn, repeat: int) -> tuple[float, list[float], object]:
+    """Median seconds of ``repeat`` calls, all times, and the last result."""
+    times, out = [], None
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        out = fn()
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times), times, out
+
+
+def machine() -> str:
+    import platform
+
+    return f"{platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}"

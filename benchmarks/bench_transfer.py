@@ -1,0 +1,106 @@
+"""Deformation transfer speed on the camel (43,814 triangles), identity map.
+
+20 smooth synthetic poses of camel-reference.obj (a bend plus a twist along
+its length) are transferred onto the camel.  dtviewer (vertex-only system
+after the exact elimination of the fourth vertices, CHOLMOD via cholespy,
+source gradients folded into precomputed sparse operators) is compared, in
+the same run, with a straightforward baseline: the full vertices + fourth
+vertices system factorized once with SciPy's ``splu`` (default options),
+then per pose the gradients, ``A^T C`` and one back-substitution.
+
+    python benchmarks/bench_transfer.py [--runs 5]
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+
+import numpy as np
+import scipy.sparse.linalg as spla
+
+from _util import machine, shared_file, timed
+from dtviewer.core.meshio import load_mesh
+from dtviewer.core.transfer import Transfer, rhs_from_gradients
+from meshes import bend_twist
+
+
+def camel_poses(V: np.ndarray, count: int = 20) -> np.ndarray:
+    """Bend and twist the camel along z (its length), smoothly varying over the sequence."""
+    Vz = V[:, [2, 1, 0]]                       # put the length on x for bend_twist
+    out = []
+    for a in np.linspace(0.05, 1.0, count):
+        P = bend_twist(Vz, bend=0.8 * a, twist=1.2 * a)
+        out.append(P[:, [2, 1, 0]])
+    return np.stack(out)
+
+
+class Baseline:
+    """Full (n + m) normal equations, splu with default options, factorized once."""
+
+    def __init__(self, T: Transfer) -> None:
+        t0 = time.perf_counter()
+        A, fixed = T.full_system()
+        self.A = A
+        self.AT = A.T.tocsr()
+        K = (self.AT @ A).tocsc()
+        keep = np.setdiff1d(np.arange(A.shape[1]), fixed)
+        self.keep, self.fixed = keep, fixed
+        self.x_fixed = T.target.vertices[fixed]
+        self.K_kf = K[keep][:, fixed]
+        self.lu = spla.splu(K[keep][:, keep].tocsc())
+        self.T = T
+        self.seconds = time.perf_counter() - t0
+
+    def pose(self, P: np.ndarray) -> np.ndarray:
+        T = self.T
+        S = T.gradients(P)
+        C = rhs_from_gradients(S, T.pairs)
+        rhs = (self.AT @ C)[self.keep] - self.K_kf @ self.x_fixed
+        X = np.zeros((self.A.shape[1], 3))
+        X[self.fixed] = self.x_fixed
+        X[self.keep] = self.lu.solve(rhs)
+        return T._place(X[: T.target.n_vertices], T.displacement(P))
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--runs", type=int, default=5)
+    ap.add_argument("--backend", default="cholespy")
+    args = ap.parse_args()
+    camel = load_mesh(shared_file("camel-reference.obj"))
+    poses = camel_poses(camel.vertices)
+    print(f"camel: {camel.n_vertices} vertices, {camel.n_faces} triangles; {len(poses)} poses; {machine()}")
+
+    f_dt, _, T = timed(lambda: Transfer(camel, None, source=camel, backend=args.backend), args.runs)
+    per_pose = []
+    for _ in range(args.runs):
+        for P in poses:
+            t0 = time.perf_counter()
+            X = T.pose(P)
+            per_pose.append(time.perf_counter() - t0)
+    p_dt = statistics.median(per_pose)
+
+    f_bl, _, B = timed(lambda: Baseline(T), max(2, args.runs // 2))
+    per_pose_bl = []
+    for _ in range(max(1, args.runs // 2)):
+        for P in poses:
+            t0 = time.perf_counter()
+            Y = B.pose(P)
+            per_pose_bl.append(time.perf_counter() - t0)
+    p_bl = statistics.median(per_pose_bl)
+    diff = max(np.abs(T.pose(P) - B.pose(P)).max() for P in poses[::5])
+    err = max(np.abs(T.pose(P) - P).max() for P in poses[::5])  # self-transfer is exact
+
+    print(f"{'':28s}{'factorize s':>14s}{'per pose ms':>14s}")
+    print(f"{'dtviewer (' + T.backend + ', n)':28s}{f_dt:14.3f}{1000 * p_dt:14.2f}")
+    print(f"{'baseline (splu, n+m)':28s}{f_bl:14.3f}{1000 * p_bl:14.2f}")
+    print(f"ratio baseline/dtviewer: factorize {f_bl / f_dt:.1f}x, per pose {p_bl / p_dt:.1f}x")
+    print(f"max |dtviewer - baseline| = {diff:.2e}; max |result - pose| (self-transfer) = {err:.2e}")
+    print(f"medians over {args.runs} factorizations and {len(per_pose)} pose solves "
+          f"(baseline: {len(per_pose_bl)} solves)")
+
+
+if __name__ == "__main__":
+    main()
