@@ -1,0 +1,96 @@
+"""Inspection colours (numpy only, no Qt).
+
+- :func:`smooth_field`: a smooth colour per source vertex (low-frequency
+  functions of the position in the bounding box mapped to RGB);
+- :func:`transfer_face_colors`: each target triangle gets the mean colour of its
+  matched source triangles (unmatched ones :data:`UNMATCHED`), so regions the
+  correspondence maps wrongly show up as colour mismatches;
+- :func:`surface_distance`: per-vertex distance of points to a triangle surface,
+  for the fit heatmap.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+UNMATCHED = np.array([1.0, 0.0, 1.0])   # magenta
+PLAIN_SOURCE = (0.80, 0.82, 0.86)
+PLAIN_TARGET = (0.86, 0.80, 0.74)
+MATCHED_GREY = np.array([0.78, 0.78, 0.80])
+
+
+def smooth_field(vertices: np.ndarray) -> np.ndarray:
+    """Colours ``(n, 3)`` in [0, 1]: smooth over the surface, distinct across the bbox.
+
+    Uses the position normalized per bbox axis (longest first), passed through a
+    half-period of a cosine per channel with mixed axes so that every part of the
+    mesh gets a different hue.
+    """
+    V = np.asarray(vertices, np.float64)
+    lo, hi = V.min(axis=0), V.max(axis=0)
+    q = (V - lo) / np.maximum(hi - lo, 1e-12)               # per-axis [0, 1]
+    order = np.argsort(-(hi - lo))                          # longest axis first
+    a, b, c = q[:, order[0]], q[:, order[1]], q[:, order[2]]
+    r = 0.5 - 0.5 * np.cos(np.pi * a)
+    g = 0.5 - 0.5 * np.cos(np.pi * (0.6 * b + 0.4 * (1 - a)))
+    bl = 0.5 - 0.5 * np.cos(np.pi * (0.7 * c + 0.3 * (1 - b)))
+    return np.clip(np.stack([0.1 + 0.85 * r, 0.1 + 0.85 * g, 0.1 + 0.85 * bl], axis=1), 0, 1)
+
+
+def face_colors(vertex_colors: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """Per-face mean of ``vertex_colors (n, 3)`` over ``faces (m, 3)``: ``(m, 3)``."""
+    C = np.asarray(vertex_colors, np.float64)
+    return C[np.asarray(faces)].mean(axis=1)
+
+
+def transfer_face_colors(source_face_colors: np.ndarray, pairs: np.ndarray, n_target_faces: int,
+                         unmatched=UNMATCHED) -> np.ndarray:
+    """Target face colours ``(m_t, 3)``: the mean colour of each target triangle's matched
+    source triangles (``pairs (k, 2)`` of source/target triangle), ``unmatched`` where none."""
+    P = np.asarray(pairs, np.int64).reshape(-1, 2)
+    S = np.asarray(source_face_colors, np.float64)
+    count = np.bincount(P[:, 1], minlength=n_target_faces).astype(np.float64)
+    out = np.empty((n_target_faces, 3))
+    for ch in range(3):
+        out[:, ch] = np.bincount(P[:, 1], S[P[:, 0], ch], minlength=n_target_faces)
+    hit = count > 0
+    out[hit] /= count[hit, None]
+    out[~hit] = unmatched
+    return out
+
+
+def matched_mask(pairs: np.ndarray, n_faces: int, column: int) -> np.ndarray:
+    """(n_faces,) bool: faces appearing in ``pairs[:, column]``."""
+    mask = np.zeros(n_faces, bool)
+    P = np.asarray(pairs, np.int64).reshape(-1, 2)
+    mask[P[:, column]] = True
+    return mask
+
+
+def unmatched_colors(pairs: np.ndarray, n_faces: int, column: int) -> np.ndarray:
+    """(n_faces, 3): grey for matched faces, :data:`UNMATCHED` for the others."""
+    mask = matched_mask(pairs, n_faces, column)
+    out = np.tile(MATCHED_GREY, (n_faces, 1))
+    out[~mask] = UNMATCHED
+    return out
+
+
+def surface_distance(points: np.ndarray, vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """Distance ``(k,)`` of each of ``points (k, 3)`` to the triangle surface (V, F)."""
+    import trimesh
+
+    mesh = trimesh.Trimesh(np.asarray(vertices), np.asarray(faces), process=False)
+    _, dist, _ = trimesh.proximity.closest_point(mesh, np.asarray(points, np.float64))
+    return np.asarray(dist, np.float64)
+
+
+def heat_colors(values: np.ndarray, vmax: float | None = None) -> np.ndarray:
+    """Map ``values (k,) >= 0`` to a blue-yellow-red ramp ``(k, 3)`` (vmax: 95th percentile)."""
+    v = np.asarray(values, np.float64)
+    top = float(vmax) if vmax else float(np.percentile(v, 95)) if v.size else 1.0
+    t = np.clip(v / max(top, 1e-12), 0, 1)[:, None]
+    stops = np.array([[0.15, 0.25, 0.85], [0.95, 0.9, 0.25], [0.85, 0.1, 0.1]])
+    lo = np.where(t < 0.5, stops[0], stops[1])
+    hi = np.where(t < 0.5, stops[1], stops[2])
+    u = np.where(t < 0.5, t * 2, (t - 0.5) * 2)
+    return lo + (hi - lo) * u

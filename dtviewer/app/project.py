@@ -1,0 +1,238 @@
+"""The project file: paths, markers, correspondence and view settings (JSON).
+
+Current layout (version 2)::
+
+    {"format": "dtviewer-project", "version": 2,
+     "source": "horse.obj", "target": "camel.obj",       # relative to the project's folder
+     "poses": ["poses/"],                                 # files, folders, globs or an .npz
+     "markers": [{"id": 0, "source": 750, "target": 3386, "name": "nose"}, ...],
+     "correspondence": "horse-camel.corr.npz",          # or null
+     "view": {"link_cameras": false, "color_mode": "plain", ...}}
+
+Older layouts keep loading (:func:`migrate`):
+
+- version 0 (no ``version`` key): ``source_mesh``, ``target_mesh``, ``pose_files``
+  and ``marker_file`` (a path to a .cons/.json file);
+- version 1: ``markers`` as ``[[source, target], ...]`` with ``marker_names``,
+  no ``view``.
+
+Writes are atomic (:func:`dtviewer.core.atomic.atomic_write`).  Nothing here
+imports Qt.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from dtviewer.core.atomic import atomic_write
+
+from .state import AppState, Marker, ViewSettings
+
+FORMAT = "dtviewer-project"
+VERSION = 2
+SUFFIX = ".dtvproj"
+
+
+class ProjectError(ValueError):
+    """A project file that cannot be read; the message names the file."""
+
+
+@dataclass
+class Project:
+    """A parsed project (paths absolute)."""
+
+    source: Path | None = None
+    target: Path | None = None
+    poses: list[str] = field(default_factory=list)
+    markers: list[Marker] = field(default_factory=list)
+    correspondence: Path | None = None
+    view: dict = field(default_factory=dict)
+    version: int = VERSION
+
+
+def _rel(path, base: Path) -> str | None:
+    if path is None:
+        return None
+    path = Path(path).absolute()
+    try:
+        return Path(os.path.relpath(path, base)).as_posix()
+    except ValueError:  # other drive on Windows
+        return path.as_posix()
+
+
+def _abs(text, base: Path) -> Path | None:
+    if text in (None, ""):
+        return None
+    p = Path(str(text)).expanduser()
+    return p if p.is_absolute() else (base / p)
+
+
+def migrate(data: dict, path) -> dict:
+    """Bring any known project layout to the current one (relative paths kept)."""
+    if not isinstance(data, dict):
+        raise ProjectError(f"{path}: not a dtviewer project (expected a JSON object).")
+    fmt = data.get("format", FORMAT)
+    if fmt != FORMAT:
+        raise ProjectError(f"{path}: format {fmt!r} is not a dtviewer project; open it with the "
+                           "matching File menu entry.")
+    version = data.get("version", 0)
+    if not isinstance(version, int) or version < 0:
+        raise ProjectError(f"{path}: bad version {version!r}.")
+    if version > VERSION:
+        raise ProjectError(f"{path}: project version {version} is newer than this dtviewer "
+                           f"(reads up to {VERSION}); update dtviewer.")
+    data = dict(data)
+    if version == 0:
+        poses = data.get("pose_files") or []
+        data = {"source": data.get("source_mesh"), "target": data.get("target_mesh"),
+                "poses": [poses] if isinstance(poses, str) else list(poses),
+                "marker_file": data.get("marker_file"), "correspondence": data.get("correspondence"),
+                "version": 1}
+    if data.get("version") == 1:
+        pairs = data.get("markers") or []
+        names = data.get("marker_names") or [""] * len(pairs)
+        if len(names) != len(pairs):
+            raise ProjectError(f"{path}: {len(names)} marker names for {len(pairs)} markers.")
+        try:
+            markers = [{"id": i, "source": int(s), "target": int(t), "name": str(n)}
+                       for i, ((s, t), n) in enumerate(zip(pairs, names))]
+        except (TypeError, ValueError):
+            raise ProjectError(f"{path}: markers must be [source, target] integer pairs.") from None
+        data = {"source": data.get("source"), "target": data.get("target"),
+                "poses": data.get("poses") or [], "markers": markers,
+                "marker_file": data.get("marker_file"),
+                "correspondence": data.get("correspondence"), "view": {}, "version": 2}
+    data["format"] = FORMAT
+    return data
+
+
+def read_project(path) -> Project:
+    """Parse a project file of any known version (paths made absolute)."""
+    path = Path(path)
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise ProjectError(f"{path}: no such project file.") from None
+    except (OSError, ValueError) as exc:
+        raise ProjectError(f"{path}: not a readable project file ({exc}).") from None
+    original = data.get("version", 0) if isinstance(data, dict) else 0
+    data = migrate(data, path)
+    base = path.absolute().parent
+    markers = []
+    items = data.get("markers") or []
+    if not isinstance(items, list):
+        raise ProjectError(f"{path}: 'markers' must be a list.")
+    for i, item in enumerate(items):
+        try:
+            markers.append(Marker(int(item.get("id", i)), int(item["source"]), int(item["target"]),
+                                  str(item.get("name", "") or "")))
+        except (KeyError, TypeError, ValueError, AttributeError):
+            raise ProjectError(f"{path}: marker {i} needs integer 'source' and 'target'.") from None
+    if data.get("marker_file"):
+        from dtviewer.core.markers import load_markers
+
+        loaded = load_markers(_abs(data["marker_file"], base))
+        markers = [Marker(i, int(s), int(t), n)
+                   for i, ((s, t), n) in enumerate(zip(loaded.pairs.tolist(), loaded.names))]
+    poses = data.get("poses") or []
+    if isinstance(poses, str):
+        poses = [poses]
+    return Project(source=_abs(data.get("source"), base), target=_abs(data.get("target"), base),
+                   poses=[str(_abs(p, base)) for p in poses], markers=markers,
+                   correspondence=_abs(data.get("correspondence"), base),
+                   view=data.get("view") or {}, version=int(original))
+
+
+def write_project(path, project: Project) -> None:
+    """Write ``project`` atomically, paths relative to the project's folder."""
+    path = Path(path)
+    base = path.absolute().parent
+    data = {"format": FORMAT, "version": VERSION,
+            "source": _rel(project.source, base), "target": _rel(project.target, base),
+            "poses": [_rel(p, base) for p in project.poses],
+            "markers": [{"id": m.id, "source": m.source, "target": m.target, "name": m.name}
+                        for m in project.markers],
+            "correspondence": _rel(project.correspondence, base),
+            "view": dict(project.view)}
+    with atomic_write(path) as fh:
+        json.dump(data, fh, indent=1)
+        fh.write("\n")
+
+
+def correspondence_path_for(project_path) -> Path:
+    """Where an unsaved correspondence is written beside the project."""
+    p = Path(project_path)
+    return p.with_name(p.stem + ".corr.npz")
+
+
+def save_state(path, state: AppState) -> list[str]:
+    """Save the state as a project at ``path``; an in-memory correspondence is saved
+    beside it (``<name>.corr.npz``). Marks the state clean. Returns notes."""
+    path = Path(path)
+    notes = []
+    for side in ("source", "target"):
+        mesh = state.mesh(side)
+        if mesh is not None and mesh.path is None:
+            notes.append(f"the {side} mesh has no file; it is not stored in the project")
+    corr_path = state.correspondence_path
+    if state.correspondence is not None and corr_path is None:
+        corr_path = correspondence_path_for(path)
+        state.correspondence.save(corr_path)
+        state.correspondence_path = corr_path
+    project = Project(source=state.source.path if state.source is not None else None,
+                      target=state.target.path if state.target is not None else None,
+                      poses=list(state.pose_specs), markers=list(state.markers),
+                      correspondence=corr_path if state.correspondence is not None else None,
+                      view=state.view.to_dict())
+    write_project(path, project)
+    state.project_path = path
+    state.mark_clean()
+    return notes
+
+
+def restore_state(project: Project, state: AppState, path=None) -> list[str]:
+    """Load everything ``project`` names into ``state`` (replacing it).
+
+    Meshes and poses that fail to load raise their ValueError (naming the file);
+    a correspondence made for other meshes is skipped with a note.
+    """
+    from dtviewer.core.markers import Markers
+    from dtviewer.core.meshio import load_mesh, load_poses
+    import numpy as np
+
+    source = load_mesh(project.source) if project.source else None
+    target = load_mesh(project.target) if project.target else None
+    poses = load_poses(project.poses, source) if (project.poses and source is not None) else None
+    if source is not None and target is not None and project.markers:
+        core = Markers(np.array([[m.source, m.target] for m in project.markers]).reshape(-1, 2),
+                       [m.name for m in project.markers])
+        core.validate(source.n_vertices, target.n_vertices, path or "project")
+    notes: list[str] = []
+    state.clear()
+    state.source, state.target = source, target
+    if poses is not None:
+        state.poses, state.pose_specs = poses, list(project.poses)
+    state.markers = [Marker(m.id, m.source, m.target, m.name) for m in project.markers]
+    state._next_id = max([m.id for m in state.markers] + [-1]) + 1
+    state.view = ViewSettings.from_dict(project.view)
+    if state.poses is None:
+        state.view.pose_index = -1
+    if project.correspondence is not None:
+        if source is None or target is None:
+            notes.append("the correspondence needs both meshes; skipped")
+        else:
+            try:
+                from dtviewer.core.correspondence import load_correspondence
+
+                state.correspondence = load_correspondence(project.correspondence, source, target,
+                                                           state.to_markers())
+                state.correspondence_path = project.correspondence
+            except (ValueError, OSError) as exc:
+                notes.append(f"correspondence not loaded: {exc}")
+    state.project_path = Path(path) if path is not None else None
+    state.mark_clean()
+    state.emit("meshes", "markers", "pending", "selection", "correspondence", "dirty")
+    return notes
