@@ -21,10 +21,13 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="source poses: files, a folder, a glob, or an .npz of (frames, n, 3)")
     p.add_argument("-o", "--output", required=True, type=Path, help="output folder")
     p.add_argument("--correspondence", type=Path, help="triangle map from `dtviewer correspond` (.npz)")
-    p.add_argument("--format", default="obj", help="output format: obj, ply, npz (default obj)")
+    p.add_argument("--format", default="obj",
+                   help="output format: obj, ply (one file per pose), npz, glb (one file; default obj)")
+    p.add_argument("--fps", type=float, default=24.0,
+                   help="glb: animation frames per second, one key per pose (default 24)")
     p.add_argument("--anchor", default="centroid",
                    help="placement: centroid (default; follows the source's centroid), none, vertex:K")
-    p.add_argument("--normals", action="store_true", help="write vertex normals (obj, ply)")
+    p.add_argument("--normals", action="store_true", help="write vertex normals (obj, ply, glb)")
     p.add_argument("--force", action="store_true", help="overwrite existing outputs")
     p.add_argument("--solver", default="cholespy", help="sparse solver: cholespy (default), splu")
     p.add_argument("--json", action="store_true", help="print one JSON summary object on stdout")
@@ -50,6 +53,8 @@ def run(args) -> int:
     fmt = args.format.lower()
     if fmt not in export.FORMATS:
         raise InputError(f"--format {args.format!r}: choose one of {', '.join(export.FORMATS)}")
+    if not 0 < args.fps < float("inf"):
+        raise InputError(f"--fps {args.fps}: must be a positive number of frames per second")
     parse_anchor(args.anchor)
     source = load_mesh(args.source)
     target = load_mesh(args.target)
@@ -69,7 +74,8 @@ def run(args) -> int:
                    on_item=lambda p: per_pose.append(p.data["seconds"]))
     t0 = time.perf_counter()
     outputs = drive(export.export_sequence(args.output, result, target.faces, poses.names, fmt,
-                                           force=args.force, normals=args.normals),
+                                           force=args.force, normals=args.normals, fps=args.fps,
+                                           reference=target.vertices),
                     "write", enabled=not args.quiet)
     write_seconds = time.perf_counter() - t0
     frames = [{"index": i, "source_pose": str(src) if src else name, "name": name,

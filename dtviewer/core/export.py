@@ -3,9 +3,23 @@
 Formats:
 
 - ``obj`` / ``ply``: one file per frame, ``<name>.obj``, in the target
-  reference's vertex order with its faces (normals optional);
+  reference's vertex order with its faces (normals optional); coordinates are
+  float32 (OBJ prints 9 significant digits, which read back as exactly those
+  float32 values; PLY stores binary float32);
 - ``npz``: one ``sequence.npz`` with ``vertices (frames, n, 3)``,
-  ``faces (m, 3)`` and ``names (frames,)`` (unicode, loadable without pickle).
+  ``faces (m, 3)`` and ``names (frames,)`` (unicode, loadable without pickle);
+- ``glb``: one ``sequence.glb`` (glTF 2.0 binary) holding the base mesh (the
+  target reference), one morph target per frame (float32 ``POSITION`` deltas
+  ``frame - base`` with the min/max the spec requires, optional ``NORMAL``
+  deltas), the frame names in ``mesh.extras.targetNames`` and an animation
+  named ``sequence`` whose ``weights`` channel has one key per frame at
+  ``fps``.  With ``LINEAR`` interpolation (the default) key ``i`` is the
+  one-hot weight of target ``i``, so playback shows frame ``i`` exactly at
+  ``t = i / fps`` and blends adjacent frames linearly in between; ``STEP``
+  holds each frame for ``1 / fps``.
+
+:func:`write_glb_blendshapes` writes the subspace variant: the morph targets
+are the target's blendshapes and the animation drives the solved weights.
 
 Every file is written atomically, and nothing is overwritten unless
 ``force=True``: existing outputs are detected before anything is written.
@@ -13,17 +27,26 @@ Every file is written atomically, and nothing is overwritten unless
 
 from __future__ import annotations
 
+import math
 import os
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Sequence
 
 import numpy as np
 
-from .atomic import atomic_save_npz
+from .atomic import atomic_save_npz, atomic_write_bytes
 from .meshio import vertex_normals, write_obj, write_ply
-from .progress import Progress, Work
+from .progress import Progress, Work, run
 
-FORMATS = ("obj", "ply", "npz")
+FORMATS = ("obj", "ply", "npz", "glb")
+INTERPOLATIONS = ("LINEAR", "STEP")
+
+_ARRAY_BUFFER = 34962
+_ELEMENT_ARRAY_BUFFER = 34963
+_UNSIGNED_SHORT = 5123
+_UNSIGNED_INT = 5125
+_FLOAT = 5126
 
 
 class ExportError(ValueError):
@@ -49,12 +72,19 @@ def output_paths(outdir: str | os.PathLike, names: Sequence[str], fmt: str) -> l
 
 def export_sequence(outdir: str | os.PathLike, vertices: np.ndarray, faces: np.ndarray,
                     names: Sequence[str], fmt: str = "obj", *, force: bool = False,
-                    normals: bool = False) -> Work[list[Path]]:
+                    normals: bool = False, fps: float = 24.0, reference: np.ndarray | None = None,
+                    interpolation: str = "LINEAR") -> Work[list[Path]]:
     """Write ``vertices (frames, n, 3)`` with ``faces (m, 3)`` as ``fmt`` into ``outdir``.
 
-    A generator: yields one :class:`Progress` per file written and returns
-    the list of paths.  Raises :class:`ExportError` before writing anything if
-    an output exists and ``force`` is False.
+    A generator: yields :class:`Progress` records (one per file for obj/ply,
+    one per morph target for glb) and returns the list of paths.  Raises
+    :class:`ExportError` before writing anything if an output exists and
+    ``force`` is False.
+
+    ``fps``, ``reference`` and ``interpolation`` are used by ``glb`` only:
+    ``reference (n, 3)`` is the base mesh (pass the target reference; default
+    frame 0), the morph targets are ``frame - reference``, the animation has
+    one key per frame at ``fps``.
     """
     V = np.asarray(vertices, np.float64)
     if V.ndim != 3 or V.shape[2] != 3:
@@ -66,14 +96,365 @@ def export_sequence(outdir: str | os.PathLike, vertices: np.ndarray, faces: np.n
     if existing and not force:
         raise ExportError(f"{existing[0]}: already exists ({len(existing)} of {len(paths)} outputs do); "
                           "pass --force to overwrite, or choose another folder.")
-    Path(outdir).mkdir(parents=True, exist_ok=True)
     F = np.asarray(faces, np.int64)
+    if fmt == "glb":
+        # validate everything before creating the folder
+        base = V[0] if reference is None else np.asarray(reference, np.float64)
+        gen = _sequence_glb_iter(paths[0], base, F, V, list(names), fps, normals, interpolation)
+        Path(outdir).mkdir(parents=True, exist_ok=True)
+        yield from gen
+        return paths
+    Path(outdir).mkdir(parents=True, exist_ok=True)
     if fmt in ("obj", "ply"):
         writer = write_obj if fmt == "obj" else write_ply
         for i, (p, X) in enumerate(zip(paths, V)):
-            writer(p, X, F, vertex_normals(X, F) if normals else None)
+            # OBJ: round to float32 first, so the 9 significant digits write_obj
+            # prints read back as exactly these float32 values (a float64 printed
+            # with %.9g may land one float32 ulp away); PLY stores float32 anyway.
+            writer(p, X.astype(np.float32) if fmt == "obj" else X, F,
+                   vertex_normals(X, F) if normals else None)
             yield Progress("export", i + 1, len(paths), p.name)
     else:
         atomic_save_npz(paths[0], vertices=V, faces=F, names=np.asarray(list(names), dtype=str))
         yield Progress("export", 1, 1, paths[0].name)
     return paths
+
+
+# ---------------------------------------------------------------------------
+# glTF 2.0 binary (GLB) with morph targets
+
+
+def write_glb_sequence(path: str | os.PathLike, reference: np.ndarray, faces: np.ndarray,
+                       vertices: np.ndarray, names: Sequence[str], fps: float = 24.0, *,
+                       normals: bool = False, interpolation: str = "LINEAR",
+                       sparse: bool | str = "auto") -> Path:
+    """Write a transferred sequence as one GLB, atomically (overwrites ``path``).
+
+    ``reference (n, 3)`` is the base mesh, ``faces (m, 3)``, ``vertices
+    (frames, n, 3)`` the frames; one morph target per frame holds
+    ``frame - float32(reference)`` (float32), named by ``names (frames,)`` in
+    ``mesh.extras.targetNames``; the animation plays the frames at ``fps``.
+    """
+    F = np.asarray(faces, np.int64)
+    gen = _sequence_glb_iter(Path(path), np.asarray(reference, np.float64), F,
+                             np.asarray(vertices, np.float64), list(names), fps, normals,
+                             interpolation, sparse)
+    run(gen)
+    return Path(path)
+
+
+def write_glb_blendshapes(path: str | os.PathLike, neutral: np.ndarray, faces: np.ndarray,
+                          basis: np.ndarray, weights: np.ndarray, names: Sequence[str],
+                          target_names: Sequence[str], fps: float = 24.0, *,
+                          normals: bool = False, interpolation: str = "LINEAR",
+                          sparse: bool | str = "auto") -> Path:
+    """Write a blendshape rig and its animation as one GLB, atomically (overwrites ``path``).
+
+    Parameters
+    ----------
+    neutral : (n, 3) base mesh
+    faces : (m, 3)
+    basis : (K, n, 3) blendshape deltas (``blendshape_k - neutral``), the morph targets
+    weights : (frames, K) solved weights, one animation key per frame at ``fps``
+    names : (frames,) frame names, stored in ``animations[0].extras.frameNames``
+    target_names : (K,) blendshape names, stored in ``mesh.extras.targetNames``
+    normals : also write base normals and per-target normal deltas
+    interpolation : "LINEAR" (weights interpolate between keys) or "STEP"
+    sparse : "auto" stores a target as a sparse accessor when that is smaller
+        (blendshapes that move few vertices), True always, False never
+    """
+    V0 = np.asarray(neutral, np.float64)
+    F = np.asarray(faces, np.int64)
+    B = np.asarray(basis, np.float64)
+    W = np.asarray(weights, np.float64)
+    where = str(path)
+    _check_base(where, V0, F)
+    if B.ndim != 3 or B.shape[1:] != V0.shape:
+        raise ExportError(f"{where}: basis must be (K, {len(V0)}, 3) deltas, got {B.shape}")
+    if W.ndim != 2 or W.shape[1] != B.shape[0]:
+        raise ExportError(f"{where}: weights must be (frames, {B.shape[0]}), got {W.shape}")
+    if len(target_names) != B.shape[0]:
+        raise ExportError(f"{where}: {len(target_names)} target names for {B.shape[0]} blendshapes")
+    if len(names) != W.shape[0]:
+        raise ExportError(f"{where}: {len(names)} frame names for {W.shape[0]} frames")
+    if not (np.isfinite(B).all() and np.isfinite(W).all()):
+        raise ExportError(f"{where}: basis or weights hold NaN or inf")
+    targets = (B[k] for k in range(B.shape[0]))
+    normal_targets = None
+    if normals:
+        N0 = _unit_normals(V0, F)
+        normal_targets = (vertex_normals(V0 + B[k], F) - N0 for k in range(B.shape[0]))
+    gen = _glb_iter(Path(path), V0, F, targets, B.shape[0], [str(s) for s in target_names],
+                    W, [str(s) for s in names], fps, interpolation, sparse, normals, normal_targets)
+    run(gen)
+    return Path(path)
+
+
+def _check_base(where: str, V0: np.ndarray, F: np.ndarray) -> None:
+    if V0.ndim != 2 or V0.shape[1] != 3 or len(V0) == 0:
+        raise ExportError(f"{where}: the base mesh must be (n, 3) vertices, got {V0.shape}")
+    if F.ndim != 2 or F.shape[1] != 3 or len(F) == 0:
+        raise ExportError(f"{where}: faces must be (m, 3) triangles, got {F.shape}")
+    if F.min() < 0 or F.max() >= len(V0):
+        raise ExportError(f"{where}: face indices must be in 0..{len(V0) - 1}, got {F.min()}..{F.max()}")
+    if not np.isfinite(V0).all():
+        raise ExportError(f"{where}: the base mesh has NaN or inf coordinates")
+
+
+def _sequence_glb_iter(path: Path, base: np.ndarray, F: np.ndarray, V: np.ndarray,
+                       names: list[str], fps: float, normals: bool, interpolation: str,
+                       sparse: bool | str = "auto") -> Work[Path]:
+    """Validate, then return the generator writing the sequence GLB."""
+    where = str(path)
+    if V.ndim != 3 or V.shape[1:] != base.shape:
+        raise ExportError(f"{where}: frames must be (frames, n, 3) with the reference's n vertices; "
+                          f"got frames {V.shape} and reference {base.shape}")
+    _check_base(where, base, F)
+    if not np.isfinite(V).all():
+        raise ExportError(f"{where}: frames hold NaN or inf")
+    if len(names) != len(V):
+        raise ExportError(f"{where}: {len(names)} names for {len(V)} frames")
+    # deltas against the float32 base actually stored, so base + delta is the
+    # frame up to float32 rounding of the delta alone (not of the coordinates)
+    base32 = base.astype(np.float32).astype(np.float64)
+    targets = (X - base32 for X in V)
+    normal_targets = None
+    if normals:
+        N0 = _unit_normals(base, F)
+        normal_targets = (vertex_normals(X, F) - N0 for X in V)
+    return _glb_iter(path, base, F, targets, len(V), [str(s) for s in names], np.eye(len(V)),
+                     [str(s) for s in names], fps, interpolation, sparse, normals, normal_targets)
+
+
+def _unit_normals(V: np.ndarray, F: np.ndarray) -> np.ndarray:
+    """Vertex normals with unit length everywhere (+z for isolated vertices), as glTF requires."""
+    N = vertex_normals(V, F)
+    N[np.linalg.norm(N, axis=1) == 0] = (0.0, 0.0, 1.0)
+    return N
+
+
+def _glb_iter(path: Path, base: np.ndarray, F: np.ndarray, targets, n_targets: int,
+              target_names: list[str], weights: np.ndarray, frame_names: list[str], fps: float,
+              interpolation: str, sparse: bool | str, normals: bool, normal_targets) -> Work[Path]:
+    """Check the animation arguments, then (lazily) build and write the GLB."""
+    where = str(path)
+    interp = str(interpolation).upper()
+    if interp not in INTERPOLATIONS:
+        raise ExportError(f"{where}: interpolation {interpolation!r}; choose LINEAR or STEP")
+    try:
+        fps = float(fps)
+    except (TypeError, ValueError):
+        raise ExportError(f"{where}: fps must be a number, got {fps!r}") from None
+    if not math.isfinite(fps) or fps <= 0:
+        raise ExportError(f"{where}: fps must be a positive number, got {fps}")
+    if sparse not in (True, False, "auto"):
+        raise ExportError(f"{where}: sparse must be True, False or 'auto', got {sparse!r}")
+    if n_targets == 0:
+        raise ExportError(f"{where}: nothing to write (no frames / blendshapes)")
+    return _glb_build(path, base, F, targets, n_targets, target_names, weights, frame_names, fps,
+                      interp, sparse, normals, normal_targets)
+
+
+def _glb_build(path, base, F, targets, n_targets, target_names, weights, frame_names, fps,
+               interp, sparse, normals, normal_targets) -> Work[Path]:
+    import pygltflib as g
+
+    b = _Blob()
+    n = len(base)
+    attrs = g.Attributes(POSITION=b.vec3(base, min_max=True))
+    if normals:
+        attrs.NORMAL = b.vec3(_unit_normals(base, F))
+    index_type = _UNSIGNED_SHORT if n < 65535 else _UNSIGNED_INT
+    indices = b.add(np.ascontiguousarray(F.ravel(), "<u2" if index_type == _UNSIGNED_SHORT else "<u4"),
+                    "SCALAR", index_type, target=_ELEMENT_ARRAY_BUFFER)
+    morphs = []
+    normal_iter = iter(normal_targets) if normal_targets is not None else None
+    for k, D in enumerate(targets):
+        t = g.Attributes(POSITION=b.vec3(D, min_max=True, sparse=sparse))
+        if normal_iter is not None:
+            t.NORMAL = b.vec3(next(normal_iter), sparse=sparse)
+        morphs.append(t)
+        yield Progress("export", k + 1, n_targets + 1, f"morph target {target_names[k]}")
+    # delete_empty_keys in pygltflib drops None attributes (NORMAL, TEXCOORD_0, ...)
+    frames = weights.shape[0]
+    times = np.arange(frames, dtype=np.float64) / fps
+    t_acc = b.add(times.astype("<f4"), "SCALAR", _FLOAT, min_max=True)
+    w_acc = b.add(np.ascontiguousarray(weights, "<f4").ravel(), "SCALAR", _FLOAT)
+    gltf = g.GLTF2(
+        asset=g.Asset(version="2.0", generator="dtviewer"),
+        scene=0,
+        scenes=[g.Scene(nodes=[0], name="dtviewer")],
+        nodes=[g.Node(mesh=0, name=path.stem)],
+        meshes=[g.Mesh(name=path.stem, weights=[0.0] * n_targets,
+                       extras={"targetNames": list(target_names)},
+                       primitives=[g.Primitive(attributes=attrs, indices=indices, mode=g.TRIANGLES,
+                                               targets=morphs)])],
+        animations=[g.Animation(
+            name="sequence",
+            samplers=[g.AnimationSampler(input=t_acc, output=w_acc, interpolation=interp)],
+            channels=[g.AnimationChannel(sampler=0, target=g.AnimationChannelTarget(node=0, path="weights"))],
+            extras={"frameNames": list(frame_names), "fps": fps})],
+        accessors=b.accessors,
+        bufferViews=b.views,
+        buffers=[g.Buffer(byteLength=b.size)],
+    )
+    gltf.set_binary_blob(b.bytes())
+    atomic_write_bytes(path, b"".join(gltf.save_to_bytes()))
+    yield Progress("export", n_targets + 1, n_targets + 1, path.name)
+    return path
+
+
+class _Blob:
+    """Accumulates 4-byte-aligned buffer views and their accessors for one GLB buffer."""
+
+    def __init__(self) -> None:
+        self.parts: list[bytes] = []
+        self.size = 0
+        self.views: list = []
+        self.accessors: list = []
+
+    def view(self, data: np.ndarray, target: int | None = None) -> int:
+        import pygltflib as g
+
+        raw = np.ascontiguousarray(data).tobytes()
+        self.views.append(g.BufferView(buffer=0, byteOffset=self.size, byteLength=len(raw), target=target))
+        pad = -len(raw) % 4
+        self.parts += [raw, b"\0" * pad]
+        self.size += len(raw) + pad
+        return len(self.views) - 1
+
+    def add(self, data: np.ndarray, type_: str, component: int, *, target: int | None = None,
+            min_max: bool = False) -> int:
+        import pygltflib as g
+
+        width = {"SCALAR": 1, "VEC3": 3}[type_]
+        flat = data.reshape(-1, width)
+        acc = g.Accessor(bufferView=self.view(data, target), byteOffset=0, componentType=component,
+                         count=len(flat), type=type_)
+        if min_max:
+            acc.min, acc.max = _min_max(flat)
+        self.accessors.append(acc)
+        return len(self.accessors) - 1
+
+    def vec3(self, X: np.ndarray, *, min_max: bool = False, sparse: bool | str = False) -> int:
+        """A float32 VEC3 vertex attribute; ``sparse`` as in :func:`write_glb_blendshapes`."""
+        import pygltflib as g
+
+        X32 = np.ascontiguousarray(X, "<f4")
+        n = len(X32)
+        moved = np.flatnonzero(X32.any(axis=1))
+        index_dtype, index_type = ("<u2", _UNSIGNED_SHORT) if n <= 65536 else ("<u4", _UNSIGNED_INT)
+        sparse_bytes = len(moved) * (12 + np.dtype(index_dtype).itemsize)
+        use_sparse = sparse is True or (sparse == "auto" and sparse_bytes < n * 12)
+        if not use_sparse:
+            return self.add(X32, "VEC3", _FLOAT, target=_ARRAY_BUFFER, min_max=min_max)
+        acc = g.Accessor(bufferView=None, byteOffset=None, componentType=_FLOAT, count=n, type="VEC3")
+        if len(moved):  # no moved vertex: an accessor without bufferView is all zeros
+            acc.sparse = g.Sparse(
+                count=len(moved),
+                indices=g.AccessorSparseIndices(bufferView=self.view(moved.astype(index_dtype)),
+                                                byteOffset=0, componentType=index_type),
+                values=g.AccessorSparseValues(bufferView=self.view(X32[moved]), byteOffset=0))
+        if min_max:
+            acc.min, acc.max = _min_max(X32)
+        self.accessors.append(acc)
+        return len(self.accessors) - 1
+
+    def bytes(self) -> bytes:
+        return b"".join(self.parts)
+
+
+def _min_max(flat: np.ndarray) -> tuple[list[float], list[float]]:
+    """Per-component min and max, as the exact values stored (float32 or integer)."""
+    return [v.item() for v in flat.min(axis=0)], [v.item() for v in flat.max(axis=0)]
+
+
+# ---------------------------------------------------------------------------
+# reading a GLB back (tests, and importing what dtviewer wrote)
+
+
+@dataclass
+class GlbMorphs:
+    """What :func:`read_glb` finds in the first mesh primitive and first animation.
+
+    Attributes
+    ----------
+    base : (n, 3) float32 POSITION of the base mesh
+    faces : (m, 3) int64
+    targets : (K, n, 3) float32 POSITION deltas, one per morph target
+    normal_targets : (K, n, 3) float32 NORMAL deltas or None
+    target_names : list[str] from ``mesh.extras.targetNames``
+    times : (frames,) float32 key times of the weights animation
+    weights : (frames, K) float32 keyed weights
+    interpolation : "LINEAR" / "STEP" / "CUBICSPLINE"
+    frame_names : list[str] from the animation's extras (may be empty)
+    """
+
+    base: np.ndarray
+    faces: np.ndarray
+    targets: np.ndarray
+    normal_targets: np.ndarray | None
+    target_names: list[str]
+    times: np.ndarray
+    weights: np.ndarray
+    interpolation: str
+    frame_names: list[str]
+
+    def frames(self) -> np.ndarray:
+        """Vertices at each key: ``base + sum_k weights[f, k] * targets[k]`` (frames, n, 3) float64."""
+        return (self.base.astype(np.float64)[None]
+                + np.einsum("fk,knc->fnc", self.weights.astype(np.float64), self.targets.astype(np.float64)))
+
+
+def read_glb(path: str | os.PathLike) -> GlbMorphs:
+    """Read a GLB's first mesh primitive, its morph targets and first weights animation."""
+    import pygltflib as g
+
+    path = Path(path)
+    try:
+        gltf = g.GLTF2.load_binary(str(path))
+    except Exception as exc:
+        raise ExportError(f"{path}: not a readable GLB ({exc})") from None
+    blob = gltf.binary_blob()
+
+    def acc(i: int) -> np.ndarray:
+        a = gltf.accessors[i]
+        width = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4}[a.type]
+        dtype = {_FLOAT: "<f4", _UNSIGNED_INT: "<u4", _UNSIGNED_SHORT: "<u2", 5121: "u1"}[a.componentType]
+
+        def read(view: int, offset: int, count: int, dt: str, w: int) -> np.ndarray:
+            v = gltf.bufferViews[view]
+            start = (v.byteOffset or 0) + (offset or 0)
+            return np.frombuffer(blob, dt, count * w, start).reshape(count, w)
+
+        out = (read(a.bufferView, a.byteOffset, a.count, dtype, width).copy() if a.bufferView is not None
+               else np.zeros((a.count, width), dtype))
+        if a.sparse is not None:
+            s = a.sparse
+            idt = {_UNSIGNED_INT: "<u4", _UNSIGNED_SHORT: "<u2", 5121: "u1"}[s.indices.componentType]
+            idx = read(s.indices.bufferView, s.indices.byteOffset, s.count, idt, 1).ravel()
+            out[idx] = read(s.values.bufferView, s.values.byteOffset, s.count, dtype, width)
+        return out
+
+    mesh = gltf.meshes[0]
+    prim = mesh.primitives[0]
+    base = acc(prim.attributes.POSITION)
+    faces = acc(prim.indices).reshape(-1, 3).astype(np.int64)
+    targets = [t["POSITION"] if isinstance(t, dict) else t.POSITION for t in prim.targets or []]
+    ntargets = [t.get("NORMAL") if isinstance(t, dict) else getattr(t, "NORMAL", None)
+                for t in prim.targets or []]
+    T = np.stack([acc(i) for i in targets]) if targets else np.zeros((0,) + base.shape, np.float32)
+    NT = np.stack([acc(i) for i in ntargets]) if ntargets and all(i is not None for i in ntargets) else None
+    names = list((mesh.extras or {}).get("targetNames", []))
+    times = np.zeros(0, np.float32)
+    W = np.zeros((0, len(T)), np.float32)
+    interp, frame_names = "", []
+    if gltf.animations:
+        anim = gltf.animations[0]
+        ch = next(c for c in anim.channels if c.target.path == "weights")
+        smp = anim.samplers[ch.sampler]
+        times = acc(smp.input).ravel()
+        W = acc(smp.output).reshape(len(times), -1)
+        interp = smp.interpolation or "LINEAR"
+        frame_names = list((anim.extras or {}).get("frameNames", []))
+    return GlbMorphs(base, faces, T, NT, names, times, W, interp, frame_names)
