@@ -422,13 +422,14 @@ def write_obj(path: str | os.PathLike, vertices: np.ndarray, faces: np.ndarray,
     parts = []
     if header:
         parts += [f"# {line}\n" for line in header.splitlines()]
-    parts.append("".join(f"v {x:.9g} {y:.9g} {z:.9g}\n" for x, y, z in V.tolist()))
+    # one %-format over the whole array: same text as per-row f-strings, ~4x faster
+    parts.append(("v %.9g %.9g %.9g\n" * len(V)) % tuple(V.ravel().tolist()))
     if normals is not None:
         N = np.asarray(normals, np.float64)
-        parts.append("".join(f"vn {x:.6g} {y:.6g} {z:.6g}\n" for x, y, z in N.tolist()))
-        parts.append("".join(f"f {a}//{a} {b}//{b} {c}//{c}\n" for a, b, c in F.tolist()))
+        parts.append(("vn %.6g %.6g %.6g\n" * len(N)) % tuple(N.ravel().tolist()))
+        parts.append(("f %d//%d %d//%d %d//%d\n" * len(F)) % tuple(np.repeat(F, 2, axis=1).ravel().tolist()))
     else:
-        parts.append("".join(f"f {a} {b} {c}\n" for a, b, c in F.tolist()))
+        parts.append(("f %d %d %d\n" * len(F)) % tuple(F.ravel().tolist()))
     with atomic_write(path) as fh:
         fh.write("".join(parts))
 
