@@ -297,6 +297,25 @@ def test_glb_files_pass_the_khronos_validator_with_0_errors(tmp_path, seq, rig):
     assert ("ACCESSOR_MIN_MISMATCH", f"/accessors/{broken}/min/0") in issues(reports[bad])
 
 
+def test_large_mesh_uses_unsigned_int_indices(tmp_path):
+    from meshes import grid
+
+    V, F = grid(260, 260)  # 68,121 vertices: past UNSIGNED_SHORT
+    B = np.zeros((2, len(V), 3))
+    B[0, -1] = (0.0, 0.0, 0.5)  # one vertex beyond index 65535: sparse with UNSIGNED_INT indices
+    B[1, :, 2] = np.sin(V[:, 0])
+    path = write_glb_blendshapes(tmp_path / "big.glb", V, F, B, np.eye(2), ["a", "b"], ["tip", "wave"])
+    doc = glb_json(path)
+    prim = doc["meshes"][0]["primitives"][0]
+    assert doc["accessors"][prim["indices"]]["componentType"] == 5125
+    assert doc["accessors"][prim["targets"][0]["POSITION"]]["sparse"]["indices"]["componentType"] == 5125
+    g = read_glb(path)
+    np.testing.assert_array_equal(g.faces, F)
+    np.testing.assert_array_equal(g.targets, B.astype(np.float32))
+    r = validate([path])[path]
+    assert r["issues"]["numErrors"] == 0, issues(r)
+
+
 def test_camel_24_frame_glb_size_and_validity(tmp_path, camel):
     """24 frames on the camel (21,887 vertices): dense float32 deltas dominate the size."""
     rng = np.random.default_rng(7)
