@@ -173,3 +173,30 @@ def test_load_demo_regenerates_into_the_cache_when_resources_are_missing(tmp_pat
     monkeypatch.setattr(creature, "build", lambda outdir: pytest.fail("regenerated a cached demo"))
     again = demos.load_demo("creature")
     np.testing.assert_array_equal(again.target.faces, fresh.target.faces)
+
+
+def test_the_demo_solves_well_with_the_preset_markers(scene):
+    """Press Solve on the demo: the map covers both meshes and the camel walks like the pony."""
+    correspondence = pytest.importorskip("dtviewer.core.correspondence")
+    corr = correspondence.correspond(scene.source, scene.target, scene.markers)
+    report = corr.report
+    assert report["source_coverage"] > 0.95 and report["target_coverage"] > 0.99
+    assert report["mean_distance_pct"] < 0.5 and report["max_distance_pct"] < 3.0
+    T = Transfer(scene.target, corr.pairs, source=scene.source)
+    # the source at rest transfers to the target reference itself (all gradients are identities)
+    np.testing.assert_allclose(T.pose(scene.source.vertices), scene.target.vertices, rtol=0,
+                               atol=1e-9 * bbox_diagonal(scene.target.vertices))
+    # in a walk frame, each marker on the camel moves like its twin on the pony (same direction)
+    ratio = bbox_diagonal(scene.target.vertices) / bbox_diagonal(scene.source.vertices)
+    m = scene.markers
+    for frame in (4, 12, 20):
+        pose = scene.poses.vertices[frame]
+        out = T.pose(pose)
+        ds = (pose[m.source] - scene.source.vertices[m.source]) * ratio
+        dt = out[m.target] - scene.target.vertices[m.target]
+        moving = np.linalg.norm(ds, axis=1) > 0.03 * bbox_diagonal(scene.target.vertices)
+        assert moving.sum() >= 5
+        cos = np.einsum("ij,ij->i", ds[moving], dt[moving]) / (
+            np.linalg.norm(ds[moving], axis=1) * np.linalg.norm(dt[moving], axis=1))
+        assert np.median(cos) > 0.9 and cos.min() > 0.5, dict(zip(np.array(m.names)[moving], cos.round(2)))
+        assert not degenerate_faces(out, scene.target.faces).any()
