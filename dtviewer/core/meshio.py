@@ -413,7 +413,9 @@ def write_obj(path: str | os.PathLike, vertices: np.ndarray, faces: np.ndarray,
     """Write a triangle mesh as OBJ, atomically, in the given vertex order.
 
     ``vertices (n, 3)``, ``faces (m, 3)`` 0-based, optional ``normals (n, 3)``
-    per vertex (written as ``f v//vn``).  Coordinates use ``%.9g``: float32-exact.
+    per vertex (written as ``f v//vn``).  Coordinates use ``%.9g``: float32 input
+    reads back exactly; float64 input reads back within 5e-10 relative, which can be
+    one float32 ulp off after rounding to float32 (round to float32 first for exactness).
     """
     from .atomic import atomic_write
 
