@@ -1,0 +1,579 @@
+"""Expression transfer in a linear subspace (Face2Face; Sumner & Popovic 2004 restricted to a rig).
+
+The target is a linear model ``v(d) = neutral + sum_k d_k B_k`` (a blendshape
+rig: ``K`` deltas ``B (K, n, 3)``).  Instead of free vertices, each frame
+solves for the ``K`` coefficients ``d`` of a small dense least-squares problem
+``|| A d - b ||^2``.  Two objectives are offered:
+
+``"edge"`` (Face2Face, Thies et al. 2016)
+    ``sum_{(s,t) in M} || S_s V_t - Vhat_t(d) ||_F^2`` with ``S_s`` the source
+    triangle's deformation gradient (3 x 3, the paper's fourth vertex),
+    ``V_t = [v1 - v0, v2 - v0]`` the target triangle's two edges (3 x 2) in
+    the neutral and ``Vhat_t(d)`` the same edges of ``v(d)``: 6 rows per pair.
+
+``"full"`` (the deformation-transfer objective restricted to the subspace)
+    ``sum_{(s,t) in M} || S_s - T_t(x) ||_F^2`` over ``x = v(d)`` and the free
+    fourth vertices, exactly the objective of :class:`~dtviewer.core.transfer.Transfer`.
+    The fourth vertices are eliminated as there (projector ``P`` orthogonal to
+    ``A4``), leaving ``sum_j || P Av (N_j + B_j d) - P C_j ||^2`` over the three
+    coordinates ``j``.  When the rig contains the full transfer's answer, this
+    returns exactly that answer.
+
+Precomputation (once per target, rig and triangle map).  Both objectives have
+the normal equations ``G d = g`` with a constant Gram matrix ``G (K, K)``
+(Cholesky-factored once; plus ``tikhonov * mean(diag G) * I`` if asked) and
+a right-hand side linear in the source gradients,
+``g_k = sum_s < S_s - I, H_ks >``.  Writing ``S_s = E_s inv(V_s)`` with
+``E_s = [x1 - x0, x2 - x0, n_s]`` (two edges, linear in the source vertices,
+and the scaled normal ``n_s`` of the fourth vertex) folds every 3 x 3 product
+into two dense matrices::
+
+    g = Wv @ (P - P_ref)[used vertices].ravel() + Wn @ (n(P) - n(P_ref))[used triangles].ravel()
+
+so a frame costs the source triangles' scaled normals, two matrix-vector
+products of ``K`` rows and one ``K x K`` back-substitution.  Bounds
+(``0 <= d <= 1``, artists' weights) are solved by bounded-variable least
+squares (:func:`scipy.optimize.lsq_linear`, ``bvls``) on the equivalent
+``K x K`` problem ``|| R d - R^-T g ||`` with ``G = R^T R``.
+
+Translation: both objectives ignore a translation of the target, so the
+placement comes from the rig (the deltas carry it; :func:`build_target_rig`
+gives each shape the full transfer's placement).  A rig that contains a pure
+translation, or shapes that differ only by one, makes ``G`` singular: this is
+reported (naming the shapes) unless ``tikhonov > 0``.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Iterable, Sequence
+
+import numpy as np
+import scipy.linalg as sla
+import scipy.sparse as sp
+
+from .atomic import atomic_save_npz
+from .gradients import degenerate_faces, frames, inverse_frames
+from .meshio import MESH_SUFFIXES, Mesh, as_mesh, bbox_diagonal, load_poses, natural_sorted
+from .progress import Progress, Work, run
+from .transfer import Transfer, assemble, identity_mapping
+
+OBJECTIVES = ("edge", "full")
+
+#: relative deviation (of the bounding-box diagonal) allowed between a rig's neutral and the target
+NEUTRAL_RTOL = 1e-5
+
+
+class SubspaceError(ValueError):
+    """Bad rig or subspace-transfer input; the message names the file and the fix."""
+
+
+# ---------------------------------------------------------------------------
+# the rig
+
+
+@dataclass
+class TargetBasis:
+    """A linear model ``v(d) = neutral + sum_k d_k basis[k]``.
+
+    Attributes
+    ----------
+    neutral : (n, 3) float64
+    basis : (K, n, 3) float64 deltas (blendshape minus neutral)
+    names : list[str] of length K
+    path : the file or folder it came from (None when built in memory)
+    """
+
+    neutral: np.ndarray
+    basis: np.ndarray
+    names: list[str] = field(default_factory=list)
+    path: Path | None = None
+
+    def __post_init__(self) -> None:
+        self.neutral = np.ascontiguousarray(self.neutral, np.float64)
+        self.basis = np.ascontiguousarray(self.basis, np.float64)
+        if self.basis.ndim != 3 or self.basis.shape[1:] != self.neutral.shape:
+            raise SubspaceError(f"{self._where}: basis must be (K, {len(self.neutral)}, 3) deltas, "
+                                f"got {self.basis.shape}")
+        if not self.names:
+            self.names = [f"shape{k:02d}" for k in range(self.K)]
+        self.names = [str(s) for s in self.names]
+        if len(self.names) != self.K:
+            raise SubspaceError(f"{self._where}: {len(self.names)} names for {self.K} blendshapes")
+
+    @property
+    def _where(self) -> str:
+        return str(self.path) if self.path is not None else "rig"
+
+    @property
+    def K(self) -> int:
+        return int(self.basis.shape[0])
+
+    def evaluate(self, weights: np.ndarray) -> np.ndarray:
+        """Vertices for ``weights (K,)`` -> ``(n, 3)``, or ``(frames, K)`` -> ``(frames, n, 3)``."""
+        W = np.asarray(weights, np.float64)
+        flat = self.basis.reshape(self.K, -1)
+        out = self.neutral.ravel() + W @ flat
+        return out.reshape(W.shape[:-1] + self.neutral.shape)
+
+    def shapes(self) -> np.ndarray:
+        """The blendshapes themselves ``neutral + basis`` (K, n, 3)."""
+        return self.neutral[None] + self.basis
+
+    def save(self, path: str | os.PathLike) -> None:
+        """Write ``neutral``, ``basis`` and ``names`` to an ``.npz`` atomically (no pickle)."""
+        atomic_save_npz(path, neutral=self.neutral, basis=self.basis, names=np.asarray(self.names, dtype=str))
+
+
+def _check_neutral(neutral: np.ndarray, target: Mesh, where: str) -> None:
+    dev = float(np.abs(neutral - target.vertices).max()) if neutral.size else 0.0
+    tol = NEUTRAL_RTOL * max(bbox_diagonal(target.vertices), 1e-300)
+    if dev > tol:
+        raise SubspaceError(
+            f"{where}: the rig's neutral differs from the target reference "
+            f"{target.path or target.name} by up to {dev:.3g} (allowed {tol:.3g}); the rig belongs to "
+            "another mesh, or pass the rig's neutral as the target reference.")
+
+
+def load_target_basis(path_or_dir: str | os.PathLike, target: Mesh) -> TargetBasis:
+    """Load a rig for ``target``: an ``.npz`` or a folder of blendshape meshes.
+
+    ``.npz``: ``neutral (n, 3)``, ``basis (K, n, 3)`` deltas and optional
+    ``names (K,)`` strings (loaded without pickle).  Folder: every mesh file
+    (natural order) is a blendshape with the target's vertices and faces; its
+    delta is ``shape - neutral``.  A file whose stem is ``neutral`` is the
+    neutral (else the target reference is).  The neutral must equal the
+    target reference (to ``NEUTRAL_RTOL`` of its bounding-box diagonal).
+
+    Raises :class:`SubspaceError` naming the file and the fix.
+    """
+    target = as_mesh(target, "target")
+    p = Path(path_or_dir)
+    n = target.n_vertices
+    if p.is_dir():
+        files = natural_sorted(q for q in p.iterdir() if q.is_file() and q.suffix.lower() in MESH_SUFFIXES)
+        neutral_files = [q for q in files if q.stem.lower() == "neutral"]
+        shape_files = [q for q in files if q.stem.lower() != "neutral"]
+        if not shape_files:
+            raise SubspaceError(f"{p}: the folder holds no blendshape meshes ({', '.join(MESH_SUFFIXES)}); "
+                                "put one mesh per blendshape there, with the target's topology.")
+        neutral = target.vertices
+        if neutral_files:
+            neutral = load_poses([neutral_files[0]], target).vertices[0]
+            _check_neutral(neutral, target, str(neutral_files[0]))
+        shapes = load_poses(shape_files, target)   # names the file whose topology differs
+        basis = shapes.vertices - neutral[None]
+        rig = TargetBasis(neutral, basis, [q.stem for q in shape_files], p)
+    elif p.suffix.lower() == ".npz":
+        if not p.exists():
+            raise SubspaceError(f"{p}: no such rig file; pass an .npz with neutral and basis, or a folder "
+                                "of blendshape meshes.")
+        try:
+            with np.load(p, allow_pickle=False) as data:
+                keys = list(data.keys())
+                missing = [k for k in ("neutral", "basis") if k not in keys]
+                if missing:
+                    raise SubspaceError(f"{p}: holds arrays {keys} but not {missing}; a rig .npz needs "
+                                        "neutral (n, 3), basis (K, n, 3) deltas and optionally names (K,).")
+                neutral = np.asarray(data["neutral"], np.float64)
+                basis = np.asarray(data["basis"], np.float64)
+                names = [str(s) for s in data["names"]] if "names" in keys else []
+        except SubspaceError:
+            raise
+        except (OSError, ValueError) as exc:
+            raise SubspaceError(f"{p}: not a readable .npz without pickle ({exc}); save plain arrays with "
+                                "numpy.savez(neutral=..., basis=..., names=...).") from None
+        if neutral.shape != (n, 3):
+            raise SubspaceError(f"{p}: neutral has shape {neutral.shape} but the target reference "
+                                f"{target.path or target.name} has {n} vertices: expected ({n}, 3); the rig "
+                                "belongs to another mesh.")
+        if basis.ndim != 3 or basis.shape[1:] != (n, 3) or basis.shape[0] == 0:
+            raise SubspaceError(f"{p}: basis has shape {basis.shape}; expected (K, {n}, 3) deltas "
+                                "(blendshape minus neutral), K >= 1.")
+        if names and len(names) != len(basis):
+            raise SubspaceError(f"{p}: names has {len(names)} entries for {len(basis)} blendshapes; give "
+                                "one name per blendshape or leave names out.")
+        if not (np.isfinite(neutral).all() and np.isfinite(basis).all()):
+            raise SubspaceError(f"{p}: neutral or basis holds NaN or inf.")
+        _check_neutral(neutral, target, str(p))
+        rig = TargetBasis(neutral, basis, names, p)
+    else:
+        what = "no such file or folder" if not p.exists() else "neither an .npz nor a folder"
+        raise SubspaceError(f"{p}: {what}; a rig is an .npz (neutral, basis, names) or a folder of "
+                            "blendshape meshes.")
+    if len(set(rig.names)) != len(rig.names):
+        dup = next(s for s in rig.names if rig.names.count(s) > 1)
+        raise SubspaceError(f"{p}: blendshape name {dup!r} is used twice; names must be unique.")
+    return rig
+
+
+def save_target_basis(path: str | os.PathLike, rig: TargetBasis) -> None:
+    """Write ``rig`` as an ``.npz`` (see :func:`load_target_basis`)."""
+    rig.save(path)
+
+
+# ---------------------------------------------------------------------------
+# building a rig by full deformation transfer (the paper's Figure 7)
+
+
+def build_target_rig_iter(source, source_rig: TargetBasis, target, mapping=None,
+                          **transfer_kwargs) -> Work[TargetBasis]:
+    """Transfer every source blendshape with the full deformation transfer.
+
+    ``source`` is the source neutral (Mesh or (V, F)), ``source_rig`` its rig
+    (``source_rig.neutral`` must be the source's vertices), ``mapping`` the
+    triangle map (None: shared topology), ``transfer_kwargs`` go to
+    :class:`~dtviewer.core.transfer.Transfer` (anchor, backend).  Yields
+    ``Progress("rig", k + 1, K)`` and returns the target rig (same names).
+    """
+    source = as_mesh(source, "source")
+    target = as_mesh(target, "target")
+    if source_rig.neutral.shape != source.vertices.shape:
+        raise SubspaceError(f"{source_rig._where}: the source rig has {len(source_rig.neutral)} vertices but the "
+                            f"source mesh {source.path or source.name} has {source.n_vertices}.")
+    T = Transfer(target, mapping, source=source, **transfer_kwargs)
+    yield Progress("rig", 0, source_rig.K, "factorized")
+    shapes = source_rig.shapes()
+    basis = np.empty((source_rig.K,) + target.vertices.shape)
+    for k in range(source_rig.K):
+        basis[k] = T.pose(shapes[k]) - target.vertices
+        yield Progress("rig", k + 1, source_rig.K, source_rig.names[k])
+    return TargetBasis(target.vertices.copy(), basis, list(source_rig.names))
+
+
+def build_target_rig(source, source_rig: TargetBasis, target, mapping=None, callback=None,
+                     **transfer_kwargs) -> TargetBasis:
+    """Plain-function form of :func:`build_target_rig_iter`."""
+    return run(build_target_rig_iter(source, source_rig, target, mapping, **transfer_kwargs), callback)
+
+
+# ---------------------------------------------------------------------------
+# the solver
+
+
+def _scaled_normals(V: np.ndarray, F: np.ndarray) -> np.ndarray:
+    """The fourth-vertex offsets ``(v2-v1)x(v3-v1)/sqrt(|.|)`` (m, 3); zero for degenerate faces."""
+    n = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
+    length = np.sqrt(np.sqrt(np.einsum("ij,ij->i", n, n)))[:, None]
+    return np.divide(n, length, out=np.zeros_like(n), where=length > 0)
+
+
+class SubspaceTransfer:
+    """Subspace deformation transfer onto one rig, precomputed once.
+
+    Parameters
+    ----------
+    target : Mesh or (vertices (n, 3), faces (m, 3)): the target reference (the rig's neutral)
+    rig : :class:`TargetBasis`, or deltas ``(K, n, 3)``
+    mapping : (k, 2) triangle map (source triangle, target triangle), None for the identity
+    source : Mesh or (V, F): the source reference (gradients are measured against it)
+    objective : ``"edge"`` (Face2Face, default) or ``"full"`` (the full transfer's objective)
+    bounds : None (unbounded) or ``(lo, hi)`` (scalars or (K,) arrays), e.g. ``(0, 1)``
+    tikhonov : ``lam >= 0``; adds ``lam * mean(diag G) * |d|^2`` (scale-free)
+    chunk : pairs (edge) or shapes (full) processed at once while precomputing
+
+    Attributes
+    ----------
+    pairs : (k, 2) the pairs used (pairs with a degenerate triangle dropped)
+    gram : (K, K) the normal matrix (with the Tikhonov term)
+    precompute_seconds : set-up time
+    """
+
+    def __init__(self, target, rig, mapping=None, *, source, objective: str = "edge",
+                 bounds=None, tikhonov: float = 0.0, chunk: int | None = None) -> None:
+        t0 = time.perf_counter()
+        self.target = as_mesh(target, "target")
+        self.source = as_mesh(source, "source")
+        if not isinstance(rig, TargetBasis):
+            rig = TargetBasis(self.target.vertices, rig)
+        if rig.neutral.shape != self.target.vertices.shape:
+            raise SubspaceError(f"{rig._where}: the rig has {len(rig.neutral)} vertices but the target "
+                                f"{self.target.path or self.target.name} has {self.target.n_vertices}.")
+        self.rig = rig
+        self.names = list(rig.names)
+        if objective not in OBJECTIVES:
+            raise SubspaceError(f"objective {objective!r}: choose one of {', '.join(OBJECTIVES)}")
+        self.objective = objective
+        if tikhonov < 0 or not np.isfinite(tikhonov):
+            raise SubspaceError(f"tikhonov must be a finite number >= 0, got {tikhonov}")
+        self.tikhonov = float(tikhonov)
+        K = rig.K
+        self.bounds = None
+        if bounds is not None:
+            lo, hi = (np.broadcast_to(np.asarray(b, np.float64), (K,)).copy() for b in bounds)
+            if (lo > hi).any():
+                raise SubspaceError(f"bounds: lower bound above upper bound for blendshape "
+                                    f"{self.names[int(np.flatnonzero(lo > hi)[0])]!r}")
+            self.bounds = (lo, hi)
+
+        src, tgt = self.source, self.target
+        if mapping is None:
+            if src.faces.shape != tgt.faces.shape or not np.array_equal(src.faces, tgt.faces):
+                raise SubspaceError(
+                    f"source ({src.n_vertices} vertices, {src.n_faces} triangles) and target "
+                    f"({tgt.n_vertices} vertices, {tgt.n_faces} triangles) do not share topology, so the "
+                    "identity map does not apply; compute a correspondence first (dtviewer correspond).")
+            mapping = identity_mapping(tgt.n_faces)
+        M = np.asarray(mapping)
+        if M.ndim != 2 or M.shape[1] != 2 or len(M) == 0 or not np.issubdtype(M.dtype, np.integer):
+            raise SubspaceError(f"the triangle map must be a non-empty (k, 2) integer array, got {M.shape}")
+        M = M.astype(np.int64)
+        if M[:, 0].min() < 0 or M[:, 0].max() >= src.n_faces or M[:, 1].min() < 0 or M[:, 1].max() >= tgt.n_faces:
+            raise SubspaceError("the triangle map names triangles the source or target does not have; "
+                                "the correspondence belongs to other meshes")
+        keep = ~degenerate_faces(tgt.vertices, tgt.faces)[M[:, 1]]
+        keep &= ~degenerate_faces(src.vertices, src.faces)[M[:, 0]]
+        self.dropped_pairs = int((~keep).sum())
+        self.pairs = M[keep]
+        if len(self.pairs) == 0:
+            raise SubspaceError("every triangle pair involves a degenerate (zero-area) triangle")
+
+        # source side: the used triangles and vertices, their reference frames and normals
+        used, s_of_pair = np.unique(self.pairs[:, 0], return_inverse=True)
+        self._src_faces_used = src.faces[used]
+        uverts, local = np.unique(self._src_faces_used, return_inverse=True)
+        self._src_verts = uverts
+        self._src_local_faces = local.reshape(-1, 3)
+        self._src_ref_verts = src.vertices[uverts].ravel()
+        self._src_ref_normals = _scaled_normals(src.vertices, self._src_faces_used).ravel()
+        self._src_used = used
+        self._src_inv = inverse_frames(frames(src.vertices, self._src_faces_used))   # (mu, 3, 3)
+        mu, k = len(used), len(self.pairs)
+        self._agg = sp.csr_matrix((np.ones(k), (s_of_pair, np.arange(k))), shape=(mu, k))
+        nu = len(uverts)
+        self._inc = [sp.csr_matrix((np.ones(mu), (self._src_local_faces[:, c], np.arange(mu))), shape=(nu, mu))
+                     for c in range(3)]
+
+        self._Wv = np.zeros((K, 3 * nu))
+        self._Wn = np.zeros((K, 3 * mu))
+        self._H = None
+        self._chunk = chunk
+        G = np.zeros((K, K))
+        for q, Hp, G_part in self._passes():
+            self._fold(q, Hp)
+            if G_part is not None:
+                G += G_part
+        if objective == "full":
+            G = self._full_gram()
+        G = 0.5 * (G + G.T)
+        self._gram_plain = G
+        lam = self.tikhonov * float(np.mean(np.diag(G))) if self.tikhonov else 0.0
+        self.gram = G + lam * np.eye(K)
+        self._factor_gram()
+        self.precompute_seconds = time.perf_counter() - t0
+
+    # -- precomputation --------------------------------------------------
+
+    def _passes(self):
+        """Yield ``(slice of shapes, H per pair (kc, k, 3, 3), Gram contribution or None)``."""
+        tgt, B, pairs = self.target, self.rig.basis, self.pairs
+        K = self.rig.K
+        t = pairs[:, 1]
+        if self.objective == "edge":
+            F = tgt.faces[t]
+            N = tgt.vertices
+            step = self._chunk or max(1, int(4e6 // (K * 9)))
+            for a in range(0, len(pairs), step):
+                Fc = F[a:a + step]
+                Vt = np.stack([N[Fc[:, 1]] - N[Fc[:, 0]], N[Fc[:, 2]] - N[Fc[:, 0]]], axis=2)   # (kp, 3, 2)
+                Bt = np.stack([B[:, Fc[:, 1]] - B[:, Fc[:, 0]], B[:, Fc[:, 2]] - B[:, Fc[:, 0]]], axis=3)
+                # Bt (K, kp, 3, 2); H = Bt Vt^T
+                H = np.einsum("qpre,pce->qprc", Bt, Vt, optimize=True)
+                flat = Bt.reshape(K, -1)
+                yield slice(0, K), (a, H), flat @ flat.T
+            return
+        # full form: Y_k = P Av B_k, H_kp[j, c] = Y_k[3p + c, j]
+        Av, A4 = assemble(tgt.vertices, tgt.faces, pairs)
+        self._Av, self._A4 = Av, A4
+        d = np.asarray(A4.multiply(A4).sum(axis=0)).ravel()
+        self._dinv = np.divide(1.0, d, out=np.zeros_like(d), where=d > 0)
+        A4T = A4.T.tocsr()
+        step = self._chunk or max(1, int(4e6 // (len(pairs) * 9)))
+        n = tgt.n_vertices
+        for a in range(0, K, step):
+            q = slice(a, min(K, a + step))
+            kc = q.stop - q.start
+            Bm = B[q].transpose(1, 0, 2).reshape(n, kc * 3)     # column 3i + j: shape i, coordinate j
+            Z = Av @ Bm                                          # (3k, 3kc)
+            Y = Z - A4 @ (self._dinv[:, None] * (A4T @ Z))
+            H = Y.reshape(len(pairs), 3, kc, 3).transpose(2, 0, 3, 1)   # (kc, k, j, c)
+            yield q, (0, H), None
+
+    def _fold(self, q: slice, Hp) -> None:
+        """Add per-pair ``H`` for shapes ``q`` (pairs from offset ``a``) into ``Wv`` and ``Wn``."""
+        a, H = Hp
+        kc, kp = H.shape[0], H.shape[1]
+        agg = self._agg[:, a:a + kp]
+        Hs = (agg @ H.transpose(1, 0, 2, 3).reshape(kp, kc * 9)).reshape(-1, kc, 3, 3)   # (mu, kc, 3, 3)
+        if self._H is not None:
+            self._H[q] += Hs.transpose(1, 0, 2, 3).reshape(kc, -1)
+        J = np.einsum("sqrc,sac->sqra", Hs, self._src_inv, optimize=True)                  # (mu, kc, 3, 3)
+        J0 = J[..., 0].reshape(len(Hs), kc * 3)
+        J1 = J[..., 1].reshape(len(Hs), kc * 3)
+        inc = self._inc
+        Wv = inc[1] @ J0 + inc[2] @ J1 - inc[0] @ (J0 + J1)                                # (nu, kc*3)
+        nu = Wv.shape[0]
+        self._Wv[q] += Wv.reshape(nu, kc, 3).transpose(1, 0, 2).reshape(kc, 3 * nu)
+        self._Wn[q] += J[..., 2].transpose(1, 0, 2).reshape(kc, -1)
+
+    def _full_gram(self) -> np.ndarray:
+        """``G = sum_j B_j^T Av^T P Av B_j`` for the full form."""
+        B = self.rig.basis
+        K, n = B.shape[0], B.shape[1]
+        Bm = B.transpose(1, 2, 0).reshape(n, 3 * K)     # column j * K + k: coordinate j of shape k
+        Z = self._Av @ Bm
+        PZ = Z - self._A4 @ (self._dinv[:, None] * (self._A4.T @ Z))
+        PZ = PZ.reshape(-1, 3, K)
+        return np.einsum("rjk,rjl->kl", PZ, PZ, optimize=True)
+
+    def _factor_gram(self) -> None:
+        G = self.gram
+        K = len(G)
+        scale = float(np.abs(np.diag(G)).max()) if K else 1.0
+        w, U = np.linalg.eigh(G)
+        if scale <= 0 or w[0] <= 1e-12 * max(w[-1], 1e-300):
+            v = U[:, 0]
+            top = np.argsort(-np.abs(v))[:3]
+            names = [self.names[i] for i in top if abs(v[i]) > 0.1 * np.abs(v).max()]
+            where = self.rig._where
+            raise SubspaceError(
+                f"{where}: the rig is singular for this transfer: blendshape(s) {', '.join(map(repr, names))} "
+                "are (nearly) a rigid translation, zero, or a combination of the others as far as triangle "
+                "shapes go; remove them, or pass a small tikhonov (e.g. --tikhonov 1e-6).")
+        self._chol = sla.cho_factor(G, lower=False)
+        self._R = np.triu(self._chol[0])
+
+    def gradient_operator(self) -> np.ndarray:
+        """``H (K, 9 mu)`` with ``g = H @ vec(S_used - I)`` (built on first use; memory ``72 K mu`` bytes)."""
+        if self._H is None:
+            K = self.rig.K
+            self._H = np.zeros((K, 9 * len(self._src_used)))
+            keep_v, keep_n = self._Wv, self._Wn
+            self._Wv, self._Wn = np.zeros_like(keep_v), np.zeros_like(keep_n)
+            try:
+                for q, Hp, _ in self._passes():
+                    self._fold(q, Hp)
+            finally:
+                self._Wv, self._Wn = keep_v, keep_n
+        return self._H
+
+    # -- per frame -------------------------------------------------------
+
+    def rhs(self, source_pose: np.ndarray) -> np.ndarray:
+        """The normal equations' right-hand side ``g (K,)`` for ``source_pose (n_s, 3)``."""
+        P = np.asarray(source_pose, np.float64)
+        if P.shape != self.source.vertices.shape:
+            raise SubspaceError(f"source pose has shape {P.shape}, the source reference "
+                                f"{self.source.vertices.shape}")
+        dv = P[self._src_verts].ravel() - self._src_ref_verts
+        dn = _scaled_normals(P, self._src_faces_used).ravel() - self._src_ref_normals
+        return self._Wv @ dv + self._Wn @ dn
+
+    def rhs_from_gradients(self, S: np.ndarray) -> np.ndarray:
+        """``g (K,)`` for source gradients ``S (m_s, 3, 3)`` (any 3x3 fields, not only a pose's)."""
+        S = np.asarray(S, np.float64)[self._src_used] - np.eye(3)
+        return self.gradient_operator() @ S.ravel()
+
+    def solve_rhs(self, g: np.ndarray) -> np.ndarray:
+        """Weights ``d (K,)`` from the right-hand side ``g (K,)`` (bounded if the solver has bounds)."""
+        d = sla.cho_solve(self._chol, g)
+        if self.bounds is None:
+            return d
+        lo, hi = self.bounds
+        if ((d >= lo) & (d <= hi)).all():
+            return d
+        from scipy.optimize import lsq_linear
+
+        z = sla.solve_triangular(self._R, g, trans="T")
+        res = lsq_linear(self._R, z, bounds=(lo, hi), method="bvls", tol=1e-12)
+        return np.clip(res.x, lo, hi)
+
+    def weights(self, source_pose: np.ndarray) -> np.ndarray:
+        """Solved weights ``d (K,)`` for ``source_pose (n_s, 3)``."""
+        return self.solve_rhs(self.rhs(source_pose))
+
+    def pose(self, source_pose: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(weights (K,), target vertices (n, 3))`` for ``source_pose (n_s, 3)``."""
+        d = self.weights(source_pose)
+        return d, self.rig.evaluate(d)
+
+    def solve_gradients(self, S: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(weights, vertices)`` for source gradients ``S (m_s, 3, 3)``."""
+        d = self.solve_rhs(self.rhs_from_gradients(S))
+        return d, self.rig.evaluate(d)
+
+    def energy(self, d: np.ndarray, g: np.ndarray) -> float:
+        """The objective at ``d`` up to a constant: ``d^T G d - 2 g^T d`` (G without the Tikhonov term)."""
+        d = np.asarray(d, np.float64)
+        return float(d @ self._gram_plain @ d - 2 * g @ d)
+
+    def sequence(self, source_poses: Iterable[np.ndarray]) -> Work[tuple[np.ndarray, np.ndarray]]:
+        """Generator over poses: yields ``Progress("pose", i + 1, total, data={"index", "weights",
+        "vertices", "seconds"})`` and returns ``(weights (frames, K), vertices (frames, n, 3))``."""
+        poses = list(source_poses) if not isinstance(source_poses, np.ndarray) else source_poses
+        total = len(poses)
+        W = np.empty((total, self.rig.K))
+        out = np.empty((total,) + self.target.vertices.shape)
+        for i, P in enumerate(poses):
+            t0 = time.perf_counter()
+            W[i] = self.weights(P)
+            out[i] = self.rig.evaluate(W[i])
+            yield Progress("pose", i + 1, total, f"pose {i + 1}/{total}",
+                           {"index": i, "weights": W[i], "vertices": out[i],
+                            "seconds": time.perf_counter() - t0})
+        return W, out
+
+    # -- reference / testing ---------------------------------------------
+
+    def dense_system(self, source_pose: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The explicit least-squares problem ``(A, b)`` whose solution is :meth:`weights` (unbounded,
+        no Tikhonov).  Edge form: 6 rows per pair; full form: ``P Av B`` stacked over x, y, z.
+        For tests on small meshes."""
+        P = np.asarray(source_pose, np.float64)
+        src, tgt, B = self.source, self.target, self.rig.basis
+        S = np.matmul(frames(P, src.faces), inverse_frames(frames(src.vertices, src.faces)))[self.pairs[:, 0]]
+        N = tgt.vertices
+        if self.objective == "edge":
+            F = tgt.faces[self.pairs[:, 1]]
+            Vt = np.stack([N[F[:, 1]] - N[F[:, 0]], N[F[:, 2]] - N[F[:, 0]]], axis=2)
+            Bt = np.stack([B[:, F[:, 1]] - B[:, F[:, 0]], B[:, F[:, 2]] - B[:, F[:, 0]]], axis=3)
+            A = Bt.reshape(len(B), -1).T
+            b = (np.matmul(S, Vt) - Vt).ravel()
+            return A, b
+        Av, A4 = assemble(N, tgt.faces, self.pairs)
+        C = np.ascontiguousarray(S.transpose(0, 2, 1)).reshape(-1, 3)
+        d = np.asarray(A4.multiply(A4).sum(axis=0)).ravel()
+        dinv = np.divide(1.0, d, out=np.zeros_like(d), where=d > 0)
+
+        def proj(Z):
+            return Z - A4 @ (dinv[:, None] * (A4.T @ Z))
+
+        A = np.concatenate([proj(Av @ B[:, :, j].T) for j in range(3)])
+        b = np.concatenate([proj(C[:, [j]] - Av @ N[:, [j]]).ravel() for j in range(3)])
+        return A, b
+
+
+def subspace_transfer(source_reference, source_poses, target_reference, rig, mapping=None,
+                      **kwargs) -> tuple[np.ndarray, np.ndarray]:
+    """One-shot subspace transfer.
+
+    Parameters
+    ----------
+    source_reference, target_reference : Mesh or (vertices, faces)
+    source_poses : (frames, n_s, 3) or (n_s, 3)
+    rig : :class:`TargetBasis` or (K, n_t, 3) deltas
+    mapping : (k, 2) triangle map, None for the identity
+    **kwargs : objective, bounds, tikhonov (see :class:`SubspaceTransfer`)
+
+    Returns
+    -------
+    ``(weights (frames, K), vertices (frames, n_t, 3))``, or ``((K,), (n_t, 3))`` for one pose.
+    """
+    T = SubspaceTransfer(target_reference, rig, mapping, source=source_reference, **kwargs)
+    P = np.asarray(source_poses, np.float64)
+    if P.ndim == 2:
+        return T.pose(P)
+    return run(T.sequence(P))
