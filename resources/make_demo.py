@@ -29,7 +29,8 @@ def main(argv=None) -> int:
         total = sum(p.stat().st_size for p in paths.values())
         print(f"{name}: {total / 1024:.0f} KiB")
         for key, path in paths.items():
-            print(f"  {key:8s} {path.relative_to(HERE.parent)}  {path.stat().st_size / 1024:.0f} KiB")
+            shown = path.relative_to(HERE.parent) if path.is_relative_to(HERE.parent) else path
+            print(f"  {key:8s} {shown}  {path.stat().st_size / 1024:.0f} KiB")
     return 0
 
 

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import importlib.util
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -22,10 +24,20 @@ def scene():
     return demos.load_demo("creature")
 
 
+ROOT = Path(__file__).resolve().parents[1]
+
+
 @pytest.fixture(scope="module")
 def regenerated(tmp_path_factory):
-    out = tmp_path_factory.mktemp("creature")
-    return creature.build(out)
+    """The demo files as ``python resources/make_demo.py creature`` writes them (into a tmp folder)."""
+    out = tmp_path_factory.mktemp("resources")
+    spec = importlib.util.spec_from_file_location("make_demo", ROOT / "resources" / "make_demo.py")
+    make_demo = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(make_demo)
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(demos, "RESOURCES", out)
+        assert make_demo.main(["creature"]) == 0
+    return {key: out / "demo" / "creature" / fname for key, fname in creature.FILES.items()}
 
 
 def test_list_demos_has_creature_and_unknown_name_is_explained():
@@ -163,7 +175,8 @@ def test_load_demo_regenerates_into_the_cache_when_resources_are_missing(tmp_pat
     monkeypatch.setattr(demos, "RESOURCES", tmp_path / "no-resources")
     monkeypatch.setenv("DTVIEWER_CACHE", str(tmp_path / "cache"))
     fresh = demos.load_demo("creature")
-    cache = tmp_path / "cache" / "demo" / f"creature-v{creature.VERSION}"
+    cache = demos.cache_dir("creature")
+    assert cache.parent == tmp_path / "cache" / "demo" and cache.name.startswith(f"creature-v{creature.VERSION}-")
     assert fresh.source_path.parent == cache and fresh.markers_path.is_file()
     np.testing.assert_array_equal(fresh.source.faces, scene.source.faces)
     np.testing.assert_allclose(fresh.target.vertices, scene.target.vertices, atol=2e-6)
@@ -200,3 +213,12 @@ def test_the_demo_solves_well_with_the_preset_markers(scene):
             np.linalg.norm(ds[moving], axis=1) * np.linalg.norm(dt[moving], axis=1))
         assert np.median(cos) > 0.9 and cos.min() > 0.5, dict(zip(np.array(m.names)[moving], cos.round(2)))
         assert not degenerate_faces(out, scene.target.faces).any()
+
+
+def test_an_unwritable_cache_is_reported(tmp_path, monkeypatch):
+    blocker = tmp_path / "a-file"
+    blocker.write_text("")
+    monkeypatch.setattr(demos, "RESOURCES", tmp_path / "no-resources")
+    monkeypatch.setenv("DTVIEWER_CACHE", str(blocker / "cache"))
+    with pytest.raises(demos.DemoError, match="DTVIEWER_CACHE"):
+        demos.load_demo("creature")

@@ -9,7 +9,8 @@ The files live in the repository's ``resources/demo/<name>/`` (regenerate with
 ``python resources/make_demo.py``).  When that folder is absent (an installed,
 non-editable package) the scene is generated once, deterministically, into
 the user cache (``$DTVIEWER_CACHE``, else ``$XDG_CACHE_HOME/dtviewer``, else
-``~/.cache/dtviewer``) under ``demo/<name>-v<version>/`` and read from there.
+``~/.cache/dtviewer``) under ``demo/<name>-v<version>-<generator hash>/`` and
+read from there.
 
 Adding a scene: a module ``dtviewer/demos/<name>.py`` with ``NAME``,
 ``VERSION`` (int, bump when the output changes), ``FILES`` (a dict with keys
@@ -20,6 +21,7 @@ Adding a scene: a module ``dtviewer/demos/<name>.py`` with ``NAME``,
 
 from __future__ import annotations
 
+import hashlib
 import importlib
 import os
 from dataclasses import dataclass
@@ -91,7 +93,9 @@ def cache_dir(name: str) -> Path:
     else:
         xdg = os.environ.get("XDG_CACHE_HOME")
         root = (Path(xdg) if xdg else Path.home() / ".cache") / "dtviewer"
-    return root / "demo" / f"{name}-v{getattr(module, 'VERSION', 1)}"
+    # the generator's own hash too: a changed generator never reads a stale cache
+    digest = hashlib.sha256(Path(module.__file__).read_bytes()).hexdigest()[:10]
+    return root / "demo" / f"{name}-v{getattr(module, 'VERSION', 1)}-{digest}"
 
 
 def _paths(folder: Path, module: ModuleType) -> dict[str, Path]:
