@@ -84,7 +84,7 @@ def run(args) -> int:
     manifest = {"format": "dtviewer-transfer", "version": 1, "source": str(args.source),
                 "target": str(args.target),
                 "correspondence": str(args.correspondence) if args.correspondence else None,
-                "anchor": args.anchor, "output_format": fmt, "frames": frames}
+                "anchor": args.anchor, "output_format": fmt, "fps": args.fps, "frames": frames}
     with atomic_write(args.output / "manifest.json") as fh:
         json.dump(manifest, fh, indent=1)
         fh.write("\n")
