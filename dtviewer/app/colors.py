@@ -76,12 +76,13 @@ def unmatched_colors(pairs: np.ndarray, n_faces: int, column: int) -> np.ndarray
 
 
 def surface_distance(points: np.ndarray, vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
-    """Distance ``(k,)`` of each of ``points (k, 3)`` to the triangle surface (V, F)."""
-    import trimesh
+    """Distance ``(k,)`` of each of ``points (k, 3)`` to the triangle surface (V, F)
+    (certified nearest-triangle search of :class:`dtviewer.core.closest.SurfaceQuery`)."""
+    from dtviewer.core.closest import SurfaceQuery
 
-    mesh = trimesh.Trimesh(np.asarray(vertices), np.asarray(faces), process=False)
-    _, dist, _ = trimesh.proximity.closest_point(mesh, np.asarray(points, np.float64))
-    return np.asarray(dist, np.float64)
+    query = SurfaceQuery(np.asarray(vertices, np.float64), np.asarray(faces, np.int64))
+    res = query.query(np.asarray(points, np.float64), k=16, max_candidates=256)
+    return np.asarray(res.distances, np.float64)
 
 
 def heat_colors(values: np.ndarray, vmax: float | None = None) -> np.ndarray:

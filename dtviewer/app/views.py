@@ -1,0 +1,327 @@
+"""A pyvistaqt mesh view with vertex picking, hover and marker glyphs.
+
+One :class:`MeshView` per mesh (source left, target right).  Picking
+structures (a cell locator for the picker) are built once per mesh and
+rebuilt only when the displayed points change (a pose).  A left click that
+travels less than :data:`CLICK_SLOP` pixels between press and release is a
+pick; anything longer is left to VTK as a rotation.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pyvista as pv
+from PySide6 import QtCore, QtGui, QtWidgets
+from PySide6.QtCore import Qt, Signal
+from pyvistaqt import QtInteractor
+from vtkmodules.util.numpy_support import vtk_to_numpy
+from vtkmodules.vtkCommonDataModel import vtkStaticCellLocator
+from vtkmodules.vtkRenderingCore import vtkCellPicker, vtkWindowToImageFilter
+
+from . import colors
+
+CLICK_SLOP = 4          # pixels of mouse travel that still count as a click
+HOVER_MS = 40           # hover picking at most this often
+
+COMMITTED = (0.15, 0.45, 1.0)
+PENDING = (1.0, 0.55, 0.0)
+SELECTED = (0.1, 0.95, 0.3)
+BACKGROUND = (0.16, 0.17, 0.20)
+PREVIEW = (1.0, 0.62, 0.2)
+VIEW_DIRECTION = (0.55, 0.3, 1.0)     # default camera direction (from the focal point)
+
+
+def faces_to_vtk(F: np.ndarray) -> np.ndarray:
+    F = np.asarray(F, np.int64)
+    return np.hstack([np.full((len(F), 1), 3, np.int64), F]).ravel()
+
+
+class MeshView(QtWidgets.QWidget):
+    """A titled 3-D view of one mesh.
+
+    Signals
+    -------
+    vertex_clicked(int): a click (not a drag) snapped to the nearest vertex of the picked triangle
+    hovered(int): vertex under the cursor, -1 for none (throttled)
+    """
+
+    vertex_clicked = Signal(int)
+    hovered = Signal(int)
+
+    def __init__(self, side: str, parent=None) -> None:
+        super().__init__(parent)
+        self.side = side
+        self.title = QtWidgets.QLabel(side.capitalize())
+        self.title.setStyleSheet("font-weight: bold; padding: 2px 6px;")
+        self.plotter = QtInteractor(self, auto_update=False)
+        self.plotter.setAcceptDrops(False)     # drops go to the main window
+        self.plotter.set_background(BACKGROUND)
+        layout = QtWidgets.QVBoxLayout(self)
+        layout.setContentsMargins(0, 0, 0, 0)
+        layout.setSpacing(0)
+        layout.addWidget(self.title)
+        layout.addWidget(self.plotter, 1)
+        self.mesh = None
+        self.poly: pv.PolyData | None = None
+        self.actor = None
+        self.overlay: pv.PolyData | None = None
+        self.overlay_actor = None
+        self._points = None              # displayed vertex coordinates (n, 3)
+        self._locator = None
+        self._picker = vtkCellPicker()
+        self._picker.SetTolerance(0.0005)
+        self._picker.PickFromListOn()
+        self._press = None
+        self._hover_pos = None
+        self._hover_timer = QtCore.QTimer(self)
+        self._hover_timer.setSingleShot(True)
+        self._hover_timer.timeout.connect(self._do_hover)
+        self._last_hover = -2
+        self.color_mode = "plain"
+        self._marker_state = None
+        self.plotter.installEventFilter(self)
+        self.plotter.setMouseTracking(True)
+
+    # -- mesh -----------------------------------------------------------------
+    def set_mesh(self, mesh, reset_camera: bool = True) -> None:
+        """Show ``mesh`` (a core Mesh) or clear the view when None."""
+        self.mesh = mesh
+        self.plotter.clear_actors()
+        self.actor = self.overlay_actor = None
+        self.overlay = None
+        self._locator = None
+        if mesh is None:
+            self.poly = None
+            self._points = None
+            self.title.setText(self.side.capitalize())
+            self.render()
+            return
+        self.title.setText(f"{self.side.capitalize()}: {mesh.name}  ({mesh.n_vertices} vertices, "
+                           f"{mesh.n_faces} triangles)")
+        self.poly = pv.PolyData(mesh.vertices.copy(), faces_to_vtk(mesh.faces))
+        self._points = self.poly.points
+        self.set_colors("plain")
+        if reset_camera:
+            self.reset_camera()
+        self.render()
+
+    def set_points(self, vertices: np.ndarray) -> None:
+        """Move the displayed vertices (a pose) in place."""
+        if self.poly is None:
+            return
+        self.poly.points[:] = np.asarray(vertices, np.float32 if self.poly.points.dtype == np.float32
+                                         else np.float64)
+        self.poly.GetPoints().Modified()
+        self.poly.Modified()
+        self._points = self.poly.points
+        self._locator = None
+        if self._marker_state is not None:
+            self.set_markers(*self._marker_state)
+        self.render()
+
+    def set_colors(self, mode: str, point_rgb: np.ndarray | None = None,
+                   cell_rgb: np.ndarray | None = None) -> None:
+        """Colour the mesh: ``plain``, per-vertex ``point_rgb (n, 3)`` or per-face ``cell_rgb (m, 3)``
+        (floats in [0, 1])."""
+        if self.poly is None:
+            return
+        self.color_mode = mode
+        kwargs = dict(name="mesh", reset_camera=False, smooth_shading=False, show_scalar_bar=False,
+                      pickable=True, specular=0.15, ambient=0.15)
+        if point_rgb is not None:
+            self.poly.point_data["rgb"] = (np.clip(point_rgb, 0, 1) * 255).astype(np.uint8)
+            self.actor = self.plotter.add_mesh(self.poly, scalars="rgb", rgb=True, preference="point",
+                                               **kwargs)
+        elif cell_rgb is not None:
+            self.poly.cell_data["rgb"] = (np.clip(cell_rgb, 0, 1) * 255).astype(np.uint8)
+            self.actor = self.plotter.add_mesh(self.poly, scalars="rgb", rgb=True, preference="cell",
+                                               **kwargs)
+        else:
+            color = colors.PLAIN_SOURCE if self.side == "source" else colors.PLAIN_TARGET
+            self.actor = self.plotter.add_mesh(self.poly, color=color, scalars=None, **kwargs)
+        self._picker.InitializePickList()
+        self._picker.AddPickList(self.actor)
+        self.render()
+
+    # -- overlay (the deformed source drawn over the target) ----------------
+    def set_overlay(self, vertices: np.ndarray | None, faces: np.ndarray | None = None,
+                    visible: bool = True) -> None:
+        """Show ``vertices (k, 3)`` with ``faces`` as a wireframe overlay; update in place when
+        only the vertices change. None removes it."""
+        if vertices is None:
+            if self.overlay_actor is not None:
+                self.plotter.remove_actor(self.overlay_actor, render=False)
+            self.overlay = self.overlay_actor = None
+            self.render()
+            return
+        V = np.asarray(vertices)
+        if self.overlay is not None and faces is None and self.overlay.n_points == len(V):
+            self.overlay.points[:] = V
+            self.overlay.GetPoints().Modified()
+            self.overlay.Modified()
+        else:
+            if faces is None:
+                raise ValueError("faces are needed for a new overlay")
+            self.overlay = pv.PolyData(V.copy(), faces_to_vtk(faces))
+            self.overlay_actor = self.plotter.add_mesh(
+                self.overlay, name="overlay", color=PREVIEW, style="wireframe", opacity=0.55,
+                line_width=1, pickable=False, reset_camera=False, lighting=False)
+        self.overlay_actor.SetVisibility(bool(visible))
+        self.render()
+
+    # -- markers --------------------------------------------------------------
+    def glyph_radius(self) -> float:
+        if self.mesh is None:
+            return 0.01
+        return 0.008 * float(np.linalg.norm(np.ptp(self.mesh.vertices, axis=0)))
+
+    def set_markers(self, items: list[tuple[int, int, str]], labels: bool = True,
+                    visible: bool = True) -> None:
+        """Draw markers: ``items`` of (vertex, number, kind) with kind committed|pending|selected."""
+        self._marker_state = (items, labels, visible)
+        for name in [k for k in self.plotter.actors if k.split("-")[0] in ("markers", "labels", "selected")]:
+            self.plotter.remove_actor(name, render=False)
+        if self.poly is None or not items or not visible:
+            self.render()
+            return
+        pts = np.asarray(self._points)[[v for v, _, _ in items]]
+        color = {"committed": COMMITTED, "pending": PENDING, "selected": SELECTED}
+        rgb = np.array([color[k] for _, _, k in items])
+        big = np.array([k != "committed" for _, _, k in items])
+        r = self.glyph_radius()
+        for mask, name, scale in ((~big, "markers", 1.0), (big, "selected-markers", 1.6)):
+            if not mask.any():
+                continue
+            cloud = pv.PolyData(pts[mask])
+            cloud.point_data["rgb"] = (rgb[mask] * 255).astype(np.uint8)
+            glyphs = cloud.glyph(geom=pv.Sphere(radius=r * scale, theta_resolution=10, phi_resolution=8),
+                                 scale=False, orient=False)
+            self.plotter.add_mesh(glyphs, scalars="rgb", rgb=True, name=name, pickable=False,
+                                  reset_camera=False, show_scalar_bar=False)
+        if labels:
+            texts = [str(num) if num >= 0 else "?" for _, num, _ in items]
+            self.plotter.add_point_labels(pts, texts, name="labels", font_size=11, point_size=1,
+                                          shape_opacity=0.45, always_visible=True, show_points=False,
+                                          reset_camera=False, pickable=False, text_color="white")
+        self.render()
+
+    # -- camera ---------------------------------------------------------------
+    def reset_camera(self) -> None:
+        """A three-quarter view from +z (y up), framing the mesh."""
+        if self.poly is None:
+            return
+        self.plotter.view_vector(VIEW_DIRECTION, viewup=(0.0, 1.0, 0.0), render=False)
+        self.plotter.reset_camera(bounds=self.poly.bounds)
+        self.render()
+
+    def center_on(self, vertex: int) -> None:
+        """Move the camera focal point onto ``vertex`` (keeping its direction and distance)."""
+        if self._points is None:
+            return
+        cam = self.plotter.renderer.GetActiveCamera()
+        p = np.asarray(self._points[vertex], float)
+        fp = np.asarray(cam.GetFocalPoint())
+        pos = np.asarray(cam.GetPosition())
+        cam.SetFocalPoint(*p)
+        cam.SetPosition(*(pos + p - fp))
+        self.plotter.renderer.ResetCameraClippingRange()
+        self.render()
+
+    def render(self) -> None:
+        if not getattr(self.plotter, "_closed", True) and self.plotter.render_window is not None:
+            self.plotter._render() if self.plotter.isVisible() else None
+
+    # -- picking --------------------------------------------------------------
+    def _ensure_locator(self) -> None:
+        if self._locator is None and self.poly is not None:
+            loc = vtkStaticCellLocator()
+            loc.SetDataSet(self.poly)
+            loc.BuildLocator()
+            self._locator = loc
+            self._picker.RemoveAllLocators()
+            self._picker.AddLocator(loc)
+
+    def to_display(self, x: float, y: float) -> tuple[float, float]:
+        """Qt widget coordinates -> VTK display coordinates (origin bottom-left, device pixels)."""
+        ratio = self.plotter.devicePixelRatioF()
+        return x * ratio, (self.plotter.height() - y - 1) * ratio
+
+    def from_world(self, point) -> QtCore.QPoint:
+        """The widget pixel showing world ``point`` (for tests and tooltips)."""
+        ren = self.plotter.renderer
+        ren.SetWorldPoint(*np.asarray(point, float), 1.0)
+        ren.WorldToDisplay()
+        dx, dy, _ = ren.GetDisplayPoint()
+        ratio = self.plotter.devicePixelRatioF()
+        return QtCore.QPoint(int(round(dx / ratio)), int(round(self.plotter.height() - 1 - dy / ratio)))
+
+    def pick_vertex(self, x: float, y: float) -> int:
+        """The vertex nearest to the surface point under widget pixel (x, y); -1 for none."""
+        if self.poly is None or self.actor is None:
+            return -1
+        self._ensure_locator()
+        dx, dy = self.to_display(x, y)
+        if not self._picker.Pick(dx, dy, 0, self.plotter.renderer):
+            return -1
+        cell = self._picker.GetCellId()
+        if cell < 0 or cell >= self.mesh.n_faces:
+            return -1
+        corners = self.mesh.faces[cell]
+        pos = np.asarray(self._picker.GetPickPosition())
+        d = np.linalg.norm(np.asarray(self._points)[corners] - pos, axis=1)
+        return int(corners[int(np.argmin(d))])
+
+    def eventFilter(self, obj, event) -> bool:  # noqa: N802 - Qt API
+        et = event.type()
+        if et == QtCore.QEvent.Type.MouseButtonPress and event.button() == Qt.MouseButton.LeftButton:
+            self._press = event.position()
+        elif et == QtCore.QEvent.Type.MouseButtonRelease and event.button() == Qt.MouseButton.LeftButton:
+            start, self._press = self._press, None
+            pos = event.position()
+            if start is not None and (pos - start).manhattanLength() <= CLICK_SLOP:
+                vertex = self.pick_vertex(pos.x(), pos.y())
+                if vertex >= 0:
+                    self.vertex_clicked.emit(vertex)
+        elif et == QtCore.QEvent.Type.MouseMove and not event.buttons():
+            self._hover_pos = event.position()
+            if not self._hover_timer.isActive():
+                self._hover_timer.start(HOVER_MS)
+        elif et == QtCore.QEvent.Type.Leave:
+            self._hover_pos = None
+            self._emit_hover(-1)
+        return False
+
+    def _do_hover(self) -> None:
+        if self._hover_pos is None:
+            return
+        self._emit_hover(self.pick_vertex(self._hover_pos.x(), self._hover_pos.y()))
+
+    def _emit_hover(self, vertex: int) -> None:
+        if vertex != self._last_hover:
+            self._last_hover = vertex
+            self.hovered.emit(vertex)
+
+    # -- images ---------------------------------------------------------------
+    def image(self) -> np.ndarray:
+        """The rendered view as an (h, w, 3) uint8 array (top row first)."""
+        self.plotter._render()
+        w2i = vtkWindowToImageFilter()
+        w2i.SetInput(self.plotter.render_window)
+        w2i.SetInputBufferTypeToRGB()
+        w2i.ReadFrontBufferOff()
+        w2i.Update()
+        img = w2i.GetOutput()
+        w, h, _ = img.GetDimensions()
+        arr = vtk_to_numpy(img.GetPointData().GetScalars()).reshape(h, w, -1)
+        return np.ascontiguousarray(arr[::-1, :, :3])
+
+    def close_view(self) -> None:
+        self._hover_timer.stop()
+        self.plotter.close()
+
+
+def numpy_to_qimage(arr: np.ndarray) -> QtGui.QImage:
+    arr = np.ascontiguousarray(arr[:, :, :3], dtype=np.uint8)
+    h, w, _ = arr.shape
+    img = QtGui.QImage(arr.data, w, h, 3 * w, QtGui.QImage.Format.Format_RGB888)
+    return img.copy()

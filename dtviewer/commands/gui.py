@@ -1,0 +1,111 @@
+"""``dtviewer gui``: the viewer window (``dtviewer`` alone opens it on the built-in demo).
+
+Qt is imported inside :func:`run` only, so ``dtviewer --help`` and the
+headless commands never load it.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "gui", help="open the viewer (default: the built-in demo)",
+        description="Open the side-by-side viewer and correspondence editor. Without inputs it opens "
+                    "the built-in demo.")
+    p.add_argument("--source", type=Path, help="source reference mesh")
+    p.add_argument("--poses", nargs="+", help="source poses: files, a folder, a glob or an .npz")
+    p.add_argument("--target", type=Path, help="target reference mesh")
+    p.add_argument("--markers", type=Path, help="markers (.cons or .json)")
+    p.add_argument("--correspondence", type=Path, help="correspondence file (.npz)")
+    p.add_argument("--project", type=Path, help="project file (.dtvproj)")
+    p.add_argument("--demo", default=None, metavar="NAME",
+                   help="open a built-in demo (default when no input is given: creature)")
+    p.add_argument("--no-demo", action="store_true", help="start empty when no input is given")
+    p.add_argument("--screenshot", type=Path, metavar="OUT.png",
+                   help="open, load, render, save a PNG of the whole window and exit")
+    p.add_argument("--size", default="1400x820", help="window size WxH (default 1400x820)")
+    p.set_defaults(func=run)
+
+
+def _size(text: str) -> tuple[int, int]:
+    from ._common import InputError
+
+    try:
+        w, h = (int(x) for x in text.lower().split("x"))
+        if w < 200 or h < 150:
+            raise ValueError
+    except ValueError:
+        raise InputError(f"--size {text!r}: give WIDTHxHEIGHT, e.g. 1400x820") from None
+    return w, h
+
+
+def load_inputs(window, args) -> None:
+    """Load what ``args`` names into ``window`` (errors raise: the caller reports them)."""
+    has_input = any(getattr(args, k) for k in ("source", "target", "poses", "markers", "correspondence",
+                                                "project"))
+    if args.project:
+        window.open_project(args.project)
+    if args.source:
+        window.load_source(args.source)
+    if args.target:
+        window.load_target(args.target)
+    if args.poses:
+        window.load_poses(args.poses)
+    if args.markers:
+        window.load_markers(args.markers)
+    if args.correspondence:
+        window.load_correspondence(args.correspondence)
+    if args.demo or (not has_input and not args.no_demo):
+        window.open_demo(args.demo or "creature")
+    if has_input or args.demo:
+        window.state.mark_clean()
+
+
+def run(args) -> int:
+    import os
+    import sys
+
+    size = _size(args.size)
+    os.environ.setdefault("QT_API", "pyside6")
+    from PySide6 import QtWidgets
+
+    from dtviewer.app.main_window import MainWindow
+
+    app = QtWidgets.QApplication.instance() or QtWidgets.QApplication(sys.argv[:1])
+    app.setApplicationName("dtviewer")
+    window = MainWindow()
+    window.resize(*size)
+    previous_hook = sys.excepthook
+
+    def hook(exc_type, exc, tb):  # an exception escaping a Qt slot: a dialog, not a crash
+        if issubclass(exc_type, (KeyboardInterrupt, SystemExit)):
+            return previous_hook(exc_type, exc, tb)
+        import traceback
+
+        traceback.print_exception(exc_type, exc, tb)
+        window.show_error("Internal error", f"{exc_type.__name__}: {exc}")
+
+    sys.excepthook = hook
+    try:
+        if args.screenshot:
+            # headless use: bad inputs are reported on stderr with exit code 2 (no dialog to click)
+            window.ask_on_close = False
+            window.show()
+            app.processEvents()
+            load_inputs(window, args)
+            for _ in range(3):
+                app.processEvents()
+            window.save_screenshot(args.screenshot)
+            window.close()
+            return 0
+        window.show()
+        app.processEvents()
+        window.guard("Open", load_inputs, window, args)
+        window.offer_recovery()
+        return int(app.exec())
+    finally:
+        sys.excepthook = previous_hook
+        window.shutdown()

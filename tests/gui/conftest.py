@@ -1,0 +1,70 @@
+"""GUI fixtures: one real main window per test module (under Xvfb), dialogs captured."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+
+@pytest.fixture(scope="session", autouse=True)
+def _state_dir(tmp_path_factory):
+    """Autosave and recent files of the GUI tests go to a temporary folder."""
+    import os
+
+    folder = tmp_path_factory.mktemp("dtviewer-state")
+    old = os.environ.get("DTVIEWER_STATE_DIR")
+    os.environ["DTVIEWER_STATE_DIR"] = str(folder)
+    yield folder
+    if old is None:
+        os.environ.pop("DTVIEWER_STATE_DIR", None)
+    else:
+        os.environ["DTVIEWER_STATE_DIR"] = old
+
+
+@pytest.fixture
+def dialogs(monkeypatch):
+    """Record QMessageBox calls instead of blocking; ``dialogs.answer`` is what question() returns."""
+    from PySide6 import QtWidgets
+
+    class Recorder:
+        def __init__(self):
+            self.warnings: list[tuple[str, str]] = []
+            self.questions: list[str] = []
+            self.answer = QtWidgets.QMessageBox.StandardButton.Yes
+
+    rec = Recorder()
+
+    def warning(parent, title, text, *a, **k):
+        rec.warnings.append((title, text))
+        return QtWidgets.QMessageBox.StandardButton.Ok
+
+    def question(parent, title, text, *a, **k):
+        rec.questions.append(text)
+        return rec.answer
+
+    monkeypatch.setattr(QtWidgets.QMessageBox, "warning", staticmethod(warning))
+    monkeypatch.setattr(QtWidgets.QMessageBox, "question", staticmethod(question))
+    monkeypatch.setattr(QtWidgets.QMessageBox, "information", staticmethod(warning))
+    return rec
+
+
+@pytest.fixture(scope="module")
+def window(qapp, tmp_path_factory):
+    """A shown MainWindow, reused by the tests of one module (state cleared before each use)."""
+    from dtviewer.app.main_window import MainWindow
+
+    win = MainWindow(state_dir=tmp_path_factory.mktemp("win-state"))
+    win.ask_on_close = False
+    win.resize(1200, 700)
+    win.show()
+    qapp.processEvents()
+    yield win
+    win.shutdown()
+    win.close()
+    qapp.processEvents()
+
+
+def project_vertex(view, point):
+    """Widget pixel of world ``point`` in ``view`` (after a render)."""
+    view.plotter._render()
+    return view.from_world(np.asarray(point, float))
