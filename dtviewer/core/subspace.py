@@ -254,11 +254,23 @@ def build_target_rig(source, source_rig: TargetBasis, target, mapping=None, call
 # the solver
 
 
-def _scaled_normals(V: np.ndarray, F: np.ndarray) -> np.ndarray:
-    """The fourth-vertex offsets ``(v2-v1)x(v3-v1)/sqrt(|.|)`` (m, 3); zero for degenerate faces."""
-    n = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
-    length = np.sqrt(np.sqrt(np.einsum("ij,ij->i", n, n)))[:, None]
-    return np.divide(n, length, out=np.zeros_like(n), where=length > 0)
+def _scaled_normals(V: np.ndarray, F: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+    """The fourth-vertex offsets ``(v2-v1)x(v3-v1)/sqrt(|.|)`` (m, 3) (into ``out``); zero for degenerate faces."""
+    a = V[F[:, 0]]
+    e1 = V[F[:, 1]] - a
+    e2 = V[F[:, 2]] - a
+    n = np.empty_like(e1) if out is None else out
+    n[:, 0] = e1[:, 1] * e2[:, 2] - e1[:, 2] * e2[:, 1]
+    n[:, 1] = e1[:, 2] * e2[:, 0] - e1[:, 0] * e2[:, 2]
+    n[:, 2] = e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]
+    length = np.sqrt(np.sqrt(np.einsum("ij,ij->i", n, n)))
+    ok = length > 0
+    if ok.all():
+        n /= length[:, None]
+    else:
+        n[ok] /= length[ok, None]
+        n[~ok] = 0.0
+    return n
 
 
 class SubspaceTransfer:
@@ -273,6 +285,8 @@ class SubspaceTransfer:
     objective : ``"edge"`` (Face2Face, default) or ``"full"`` (the full transfer's objective)
     bounds : None (unbounded) or ``(lo, hi)`` (scalars or (K,) arrays), e.g. ``(0, 1)``
     tikhonov : ``lam >= 0``; adds ``lam * mean(diag G) * |d|^2`` (scale-free)
+    dtype : storage of the per-frame operator: float64 (default) or float32 (half the memory
+        traffic per frame; right-hand side to ~1e-7 relative)
     chunk : pairs (edge) or shapes (full) processed at once while precomputing
 
     Attributes
@@ -283,7 +297,7 @@ class SubspaceTransfer:
     """
 
     def __init__(self, target, rig, mapping=None, *, source, objective: str = "edge",
-                 bounds=None, tikhonov: float = 0.0, chunk: int | None = None) -> None:
+                 bounds=None, tikhonov: float = 0.0, dtype=np.float64, chunk: int | None = None) -> None:
         t0 = time.perf_counter()
         self.target = as_mesh(target, "target")
         self.source = as_mesh(source, "source")
@@ -347,10 +361,13 @@ class SubspaceTransfer:
         self._inc = [sp.csr_matrix((np.ones(mu), (self._src_local_faces[:, c], np.arange(mu))), shape=(nu, mu))
                      for c in range(3)]
 
-        self._Wv = np.zeros((K, 3 * nu))
-        self._Wn = np.zeros((K, 3 * mu))
+        self._W = np.zeros((K, 3 * nu + 3 * mu))     # [Wv | Wn], one matrix-vector product per frame
+        self._Wv, self._Wn = self._W[:, :3 * nu], self._W[:, 3 * nu:]
         self._H = None
         self._chunk = chunk
+        dtype = np.dtype(dtype)
+        if dtype not in (np.float64, np.float32):
+            raise SubspaceError(f"dtype must be float64 or float32, got {dtype}")
         G = np.zeros((K, K))
         for q, Hp, G_part in self._passes():
             self._fold(q, Hp)
@@ -358,6 +375,10 @@ class SubspaceTransfer:
                 G += G_part
         if objective == "full":
             G = self._full_gram()
+        if dtype != np.float64:
+            self._W = self._W.astype(dtype)
+        self._Wv = self._Wn = None
+        self._u = np.empty(self._W.shape[1], self._W.dtype)
         G = 0.5 * (G + G.T)
         self._gram_plain = G
         lam = self.tikhonov * float(np.mean(np.diag(G))) if self.tikhonov else 0.0
@@ -450,14 +471,18 @@ class SubspaceTransfer:
         """``H (K, 9 mu)`` with ``g = H @ vec(S_used - I)`` (built on first use; memory ``72 K mu`` bytes)."""
         if self._H is None:
             K = self.rig.K
-            self._H = np.zeros((K, 9 * len(self._src_used)))
-            keep_v, keep_n = self._Wv, self._Wn
-            self._Wv, self._Wn = np.zeros_like(keep_v), np.zeros_like(keep_n)
+            H = np.zeros((K, 9 * len(self._src_used)))
+            nu3 = 3 * len(self._src_verts)
+            scratch = np.zeros((K, nu3 + 3 * len(self._src_used)))
+            self._H, self._Wv, self._Wn = H, scratch[:, :nu3], scratch[:, nu3:]
             try:
                 for q, Hp, _ in self._passes():
                     self._fold(q, Hp)
+            except BaseException:
+                self._H = None
+                raise
             finally:
-                self._Wv, self._Wn = keep_v, keep_n
+                self._Wv = self._Wn = None
         return self._H
 
     # -- per frame -------------------------------------------------------
@@ -468,9 +493,12 @@ class SubspaceTransfer:
         if P.shape != self.source.vertices.shape:
             raise SubspaceError(f"source pose has shape {P.shape}, the source reference "
                                 f"{self.source.vertices.shape}")
-        dv = P[self._src_verts].ravel() - self._src_ref_verts
-        dn = _scaled_normals(P, self._src_faces_used).ravel() - self._src_ref_normals
-        return self._Wv @ dv + self._Wn @ dn
+        u = self._u
+        nv = len(self._src_ref_verts)
+        np.subtract(P[self._src_verts].ravel(), self._src_ref_verts, out=u[:nv], casting="unsafe")
+        n = _scaled_normals(P, self._src_faces_used).ravel()
+        np.subtract(n, self._src_ref_normals, out=u[nv:], casting="unsafe")
+        return (self._W @ u).astype(np.float64)
 
     def rhs_from_gradients(self, S: np.ndarray) -> np.ndarray:
         """``g (K,)`` for source gradients ``S (m_s, 3, 3)`` (any 3x3 fields, not only a pose's)."""

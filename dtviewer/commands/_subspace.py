@@ -1,0 +1,134 @@
+"""``dtviewer transfer --target-basis``: drive a target blendshape rig by subspace transfer.
+
+Called from :mod:`dtviewer.commands.transfer` once the meshes, poses and
+triangle map are loaded.  Writes the meshes (``--format``), ``weights.csv``
+(one row per frame, one named column per blendshape), a GLB whose morph
+targets are the rig's blendshapes and whose animation keys the solved weights
+(``animation.glb``; with ``--format glb`` that GLB is the mesh output
+``sequence.glb``) and ``manifest.json``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import io
+import json
+import time
+from pathlib import Path
+
+from ._common import InputError, drive, print_json
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    """The subspace options of ``dtviewer transfer``."""
+    g = p.add_argument_group("subspace transfer (drive a blendshape rig: Face2Face)")
+    g.add_argument("--target-basis", type=Path, metavar="RIG",
+                   help="the target's rig: .npz (neutral, basis (K, n, 3) deltas, names) or a folder of "
+                        "blendshape meshes with the target's topology; solve blendshape weights per frame")
+    g.add_argument("--source-basis", type=Path, metavar="RIG",
+                   help="the target has no rig: build one by transferring these source blendshapes with the "
+                        "full transfer (saved as OUTPUT/target-rig.npz), then drive it")
+    g.add_argument("--bounded", action="store_true", help="keep every weight in [0, 1]")
+    g.add_argument("--tikhonov", type=float, default=0.0, metavar="LAMBDA",
+                   help="regularize the weights: + LAMBDA * mean(diag(A^T A)) * |w|^2 (default 0)")
+    g.add_argument("--objective", default="edge", choices=("edge", "full"),
+                   help="edge: Face2Face's edge form (default); full: the full transfer's objective in "
+                        "the rig's span")
+
+
+def wanted(args) -> bool:
+    """Whether the subspace options ask for a subspace transfer (and they are consistent)."""
+    on = args.target_basis is not None or args.source_basis is not None
+    if args.target_basis is not None and args.source_basis is not None:
+        raise InputError("--target-basis and --source-basis: give one (a target rig, or source blendshapes "
+                         "to build it from)")
+    if not on and (args.bounded or args.tikhonov or args.objective != "edge"):
+        raise InputError("--bounded, --tikhonov and --objective need --target-basis (or --source-basis)")
+    if not (args.tikhonov >= 0 and args.tikhonov < float("inf")):
+        raise InputError(f"--tikhonov {args.tikhonov}: must be a finite number >= 0")
+    return on
+
+
+def weights_csv(frame_names, shape_names, weights) -> str:
+    """CSV text: header ``frame,<shape names>``, one row per frame (``%.9g``)."""
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(["frame", *shape_names])
+    for name, row in zip(frame_names, weights):
+        w.writerow([name, *(f"{x:.9g}" for x in row)])
+    return buf.getvalue()
+
+
+def run_subspace(args, source, target, poses, mapping, fmt: str) -> int:
+    from dtviewer.core import export
+    from dtviewer.core.atomic import atomic_write
+    from dtviewer.core.subspace import SubspaceTransfer, build_target_rig_iter, load_target_basis
+
+    out = Path(args.output)
+    mesh_paths = [] if fmt == "glb" else export.output_paths(out, poses.names, fmt)
+    glb_path = export.output_paths(out, poses.names, "glb")[0] if fmt == "glb" else out / "animation.glb"
+    extra = [out / "weights.csv", glb_path, out / "manifest.json"]
+    if args.source_basis is not None:
+        extra.append(out / "target-rig.npz")
+    existing = [p for p in mesh_paths + extra if p.exists()]
+    if existing and not args.force:
+        raise InputError(f"{existing[0]}: already exists; pass --force to overwrite, or choose another "
+                         "output folder.")
+    rig_seconds = 0.0
+    if args.source_basis is not None:
+        source_rig = load_target_basis(args.source_basis, source)
+        t0 = time.perf_counter()
+        rig = drive(build_target_rig_iter(source, source_rig, target, mapping, anchor=args.anchor,
+                                          backend=args.solver), "rig", enabled=not args.quiet)
+        rig_seconds = time.perf_counter() - t0
+        rig.path = out / "target-rig.npz"
+        out.mkdir(parents=True, exist_ok=True)
+        rig.save(rig.path)
+        rig_from = str(args.source_basis)
+    else:
+        rig = load_target_basis(args.target_basis, target)
+        rig_from = str(args.target_basis)
+    try:
+        solver = SubspaceTransfer(target, rig, mapping, source=source, objective=args.objective,
+                                  bounds=(0.0, 1.0) if args.bounded else None, tikhonov=args.tikhonov)
+    except ValueError as exc:
+        raise InputError(f"{args.source} -> {args.target}: {exc}") from None
+    per_pose: list[float] = []
+    weights, result = drive(solver.sequence(poses.vertices), "subspace", enabled=not args.quiet,
+                            on_item=lambda p: per_pose.append(p.data["seconds"]))
+    t0 = time.perf_counter()
+    outputs = []
+    if mesh_paths:
+        outputs = drive(export.export_sequence(out, result, target.faces, poses.names, fmt, force=args.force,
+                                               normals=args.normals), "write", enabled=not args.quiet)
+    out.mkdir(parents=True, exist_ok=True)
+    export.write_glb_blendshapes(glb_path, rig.neutral, target.faces, rig.basis, weights, list(poses.names),
+                                 rig.names, args.fps, normals=args.normals)
+    with atomic_write(out / "weights.csv") as fh:
+        fh.write(weights_csv(poses.names, rig.names, weights))
+    write_seconds = time.perf_counter() - t0
+    frames = [{"index": i, "source_pose": str(src) if src else name, "name": name,
+               "output": (outputs[i].name if outputs else glb_path.name)}
+              for i, (name, src) in enumerate(zip(poses.names, poses.paths))]
+    manifest = {"format": "dtviewer-transfer", "version": 1, "mode": "subspace",
+                "source": str(args.source), "target": str(args.target),
+                "correspondence": str(args.correspondence) if args.correspondence else None,
+                "rig": rig_from, "rig_built": args.source_basis is not None, "blendshapes": rig.names,
+                "objective": args.objective, "bounded": bool(args.bounded), "tikhonov": args.tikhonov,
+                "weights": "weights.csv", "glb": glb_path.name, "output_format": fmt, "fps": args.fps,
+                "frames": frames}
+    with atomic_write(out / "manifest.json") as fh:
+        json.dump(manifest, fh, indent=1)
+        fh.write("\n")
+    if args.json:
+        print_json({"outputs": [str(p) for p in outputs], "weights": str(out / "weights.csv"),
+                    "glb": str(glb_path), "manifest": str(out / "manifest.json"), "frames": len(poses),
+                    "blendshapes": rig.K, "objective": args.objective, "bounded": bool(args.bounded),
+                    "rig_seconds": rig_seconds, "precompute_seconds": solver.precompute_seconds,
+                    "per_pose_seconds": per_pose, "write_seconds": write_seconds, "pairs": len(solver.pairs)})
+    elif not args.quiet:
+        print(f"wrote {len(outputs)} mesh(es), weights.csv and {glb_path.name} to {out} "
+              f"({rig.K} blendshapes, precompute {solver.precompute_seconds:.2f} s, "
+              f"{1000 * sum(per_pose) / max(len(per_pose), 1):.2f} ms per pose)")
+    return 0
