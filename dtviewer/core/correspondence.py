@@ -1,0 +1,630 @@
+"""Marker-driven correspondence: the triangle map ``M`` (Sumner & Popovic 2004, section 5).
+
+Source and target usually differ in vertex count and connectivity.  A few
+marker pairs (source vertex, target vertex) drive a deformation of the source
+reference onto the target; triangles that then lie close together (and face
+the same way) are paired.
+
+Algorithm
+---------
+1. **Alignment.**  A similarity (rotation, translation, uniform scale) of the
+   target onto the source, fitted to the marker pairs
+   (:func:`dtviewer.core.align.fit_similarity`), then both meshes are scaled
+   so that the source's size (:func:`source_size`, 3 x its RMS radius, about
+   its bounding-box diagonal but rotation-invariant) is ``frame_size`` (2.0).  The solve happens in this
+   *work frame*, so the result does not depend on where either mesh sits or on
+   its size; results are reported in the target's own frame.
+2. **Unknowns.**  The deformed source vertices ``x`` and one auxiliary fourth
+   vertex per triangle (the paper's ``v4``).  Each triangle's deformation
+   gradient ``T_i = [x2-x1, x3-x1, x4-x1] V_i^-1`` is linear in them.  The
+   fourth vertices are kept as unknowns: the smoothness term couples them
+   across adjacent triangles, so they cannot be eliminated triangle by
+   triangle as in :mod:`dtviewer.core.transfer`.  The source marker vertices
+   are hard constraints (each sits exactly on its target marker vertex) and
+   are eliminated from the unknowns.
+3. **Energy.**  ``w_S E_S + w_I E_I + w_C E_C`` with
+   ``E_S = sum_{i~j} ||T_i - T_j||_F^2`` over edge-adjacent triangle pairs,
+   ``E_I = sum_i ||T_i - I||_F^2`` and ``E_C = sum_v ||x_v - c_v||^2`` where
+   ``c_v`` is the closest *valid* point of the target surface (on its
+   triangles): the target triangle's normal is within 90 degrees of the
+   deformed source vertex normal, recomputed at every iteration.
+   The x, y and z coordinates decouple and share one matrix
+   ``K = w_S K_S + w_I K_I + w_C diag(valid)``; only the diagonal changes
+   between iterations, so ``K_S``, ``K_I``, the sparsity pattern and the
+   right-hand-side operators are built once and each iteration costs one
+   closest-point query, one numeric Cholesky factorization and one
+   three-column solve.
+4. **Schedule.**  First ``w_C = 0`` (markers only), then ``w_C`` raised
+   through :attr:`CorrespondenceParams.w_closest`, ``iterations`` solves per
+   step, closest points recomputed before each.
+5. **Triangle map.**  A source and a target triangle are compatible when the
+   deformed source triangle's centroid is within ``map_threshold`` times the
+   target's bounding-box diagonal of the target triangle's centroid and their
+   normals are within 90 degrees.  Both directions are searched: every
+   triangle of either mesh gets its closest compatible partner where one
+   exists; the map is the union (duplicates removed).
+
+Connected components of the source without any marker get a vanishing
+Tikhonov weight (``1e-8``) toward their current position so the system stays
+definite; it only fixes their otherwise free translation.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import time
+from dataclasses import asdict, dataclass, field, fields
+from pathlib import Path
+from typing import Callable, Generator
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.sparse.csgraph import connected_components
+from scipy.spatial import cKDTree
+
+from .align import Similarity, fit_similarity
+from .atomic import atomic_save_npz
+from .closest import SurfaceQuery
+from .gradients import degenerate_faces, face_normals, frame_operator_coefficients, frames, inverse_frames
+from .linalg import Factor
+from .markers import Markers, MarkerError
+from .meshio import Mesh, as_mesh, bbox_diagonal, vertex_normals
+from .progress import Progress, run
+
+FILE_FORMAT = "dtviewer-correspondence"
+FILE_VERSION = 1
+
+#: Tikhonov weight keeping marker-less source components from drifting
+_GAUGE_WEIGHT = 1e-8
+
+
+class CorrespondenceError(ValueError):
+    """Inputs that cannot give a correspondence, or a correspondence file that does not fit."""
+
+
+@dataclass
+class CorrespondenceParams:
+    """Parameters of the correspondence solve (all JSON-able).
+
+    Attributes
+    ----------
+    w_smooth : weight of the smoothness term E_S (paper: 1.0)
+    w_identity : weight of the identity term E_I (paper: 0.001); must be > 0
+    w_closest : the closest-point weights w_C, one per step, after the
+        markers-only phase (paper: from 1.0 up to 5000.0); the last weight is
+        repeated so the closest points settle (default 1, 10, 100, 1000, then
+        5000 three times)
+    iterations : solves per w_C step (closest points recomputed before each)
+    map_threshold : centroid distance for compatible triangles, as a fraction
+        of the target's bounding-box diagonal (default 0.05: 5 %).  Each
+        triangle takes its *closest* compatible partner, so the threshold only
+        decides how far a triangle may reach when nothing closer is compatible.
+    frame_size : size of the source in the work frame (default 2.0; the size
+        is :func:`source_size`, 3 x the RMS distance of its vertices from their
+        centroid, close to the bounding-box diagonal).  E_C is a squared length, so w_C is relative to this
+        size; the defaults were tuned with it (the paper's horse has a diagonal
+        of 1.4 in its own units).  Larger values fit the target more tightly.
+    candidates : candidate triangles tested per closest-point query
+    backend : ``"auto"`` (QDLDL with one symbolic analysis when installed, else CHOLMOD),
+        ``"qdldl"``, or a :mod:`dtviewer.core.linalg` backend (``"cholespy"``, ``"splu"``)
+    """
+
+    w_smooth: float = 1.0
+    w_identity: float = 0.001
+    w_closest: tuple[float, ...] = (1.0, 10.0, 100.0, 1000.0, 5000.0, 5000.0, 5000.0)
+    iterations: int = 1
+    map_threshold: float = 0.05
+    candidates: int = 8
+    frame_size: float = 2.0
+    backend: str = "auto"
+
+    def __post_init__(self) -> None:
+        self.w_closest = tuple(float(w) for w in np.atleast_1d(np.asarray(self.w_closest, np.float64)))
+        self.w_smooth = float(self.w_smooth)
+        self.w_identity = float(self.w_identity)
+        self.map_threshold = float(self.map_threshold)
+        self.iterations = int(self.iterations)
+        self.candidates = int(self.candidates)
+        self.frame_size = float(self.frame_size)
+
+    def validate(self) -> "CorrespondenceParams":
+        if not (np.isfinite(self.w_smooth) and self.w_smooth >= 0):
+            raise CorrespondenceError(f"w_smooth must be >= 0, got {self.w_smooth}")
+        if not (np.isfinite(self.w_identity) and self.w_identity > 0):
+            raise CorrespondenceError(f"w_identity must be > 0 (it keeps the system definite), "
+                                      f"got {self.w_identity}")
+        if any(not np.isfinite(w) or w < 0 for w in self.w_closest):
+            raise CorrespondenceError(f"w_closest weights must be >= 0, got {list(self.w_closest)}")
+        if self.iterations < 1:
+            raise CorrespondenceError(f"iterations per step must be >= 1, got {self.iterations}")
+        if not (np.isfinite(self.map_threshold) and self.map_threshold > 0):
+            raise CorrespondenceError(f"map_threshold must be > 0, got {self.map_threshold}")
+        if not (np.isfinite(self.frame_size) and self.frame_size > 0):
+            raise CorrespondenceError(f"frame_size must be > 0, got {self.frame_size}")
+        if self.candidates < 1:
+            raise CorrespondenceError(f"candidates must be >= 1, got {self.candidates}")
+        return self
+
+    def to_dict(self) -> dict:
+        d = asdict(self)
+        d["w_closest"] = list(self.w_closest)
+        return d
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "CorrespondenceParams":
+        names = {f.name for f in fields(cls)}
+        return cls(**{k: v for k, v in d.items() if k in names})
+
+
+# ---------------------------------------------------------------------------
+# hashes and the file
+
+
+def mesh_hash(vertices: np.ndarray, faces: np.ndarray) -> str:
+    """SHA-256 (hex) of a mesh's vertex coordinates (float64) and faces (int64)."""
+    V = np.ascontiguousarray(vertices, dtype="<f8")
+    F = np.ascontiguousarray(faces, dtype="<i8")
+    h = hashlib.sha256(b"dtviewer-mesh\0")
+    h.update(np.asarray(V.shape + F.shape, "<i8").tobytes())
+    h.update(V.tobytes())
+    h.update(F.tobytes())
+    return h.hexdigest()
+
+
+def markers_hash(markers) -> str:
+    """SHA-256 (hex) of the marker pairs (``Markers`` or a ``(k, 2)`` array), names ignored."""
+    pairs = markers.pairs if isinstance(markers, Markers) else np.asarray(markers).reshape(-1, 2)
+    h = hashlib.sha256(b"dtviewer-markers\0")
+    h.update(np.ascontiguousarray(pairs, dtype="<i8").tobytes())
+    return h.hexdigest()
+
+
+@dataclass
+class Correspondence:
+    """A triangle map and how it was made.
+
+    Attributes
+    ----------
+    pairs : (k, 2) int64 (source triangle, target triangle): the triangle map M
+    deformed : (n_s, 3) deformed source vertices, in the target's own frame
+    params : parameters used (JSON-able dict, see :class:`CorrespondenceParams`)
+    source_hash, target_hash, markers_hash : see :func:`mesh_hash`, :func:`markers_hash`
+    report : quality report (:func:`quality_report`)
+    """
+
+    pairs: np.ndarray
+    deformed: np.ndarray
+    params: dict
+    source_hash: str
+    target_hash: str
+    markers_hash: str
+    report: dict = field(default_factory=dict)
+
+    def save(self, path: str | os.PathLike) -> None:
+        """Write an ``.npz`` atomically (plain arrays and strings; loadable without pickle)."""
+        atomic_save_npz(
+            path,
+            format=np.array(FILE_FORMAT), version=np.array(FILE_VERSION),
+            pairs=np.asarray(self.pairs, np.int64), deformed=np.asarray(self.deformed, np.float64),
+            params=np.array(json.dumps(self.params, sort_keys=True)),
+            report=np.array(json.dumps(self.report, sort_keys=True, default=_json_default)),
+            source_hash=np.array(self.source_hash), target_hash=np.array(self.target_hash),
+            markers_hash=np.array(self.markers_hash))
+
+
+def _json_default(o):
+    if isinstance(o, np.integer):
+        return int(o)
+    if isinstance(o, np.floating):
+        return float(o)
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    raise TypeError(f"not JSON serializable: {type(o).__name__}")
+
+
+def load_correspondence(path: str | os.PathLike, source, target, markers: Markers | None = None
+                        ) -> Correspondence:
+    """Read a correspondence file made for ``source`` and ``target`` (Mesh or (V, F)).
+
+    Raises :class:`CorrespondenceError` naming the file when it is not a
+    correspondence file or was made for other meshes (or other ``markers``).
+    """
+    path = Path(path)
+    src, tgt = as_mesh(source, "source"), as_mesh(target, "target")
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            data = {k: z[k] for k in z.files}
+    except FileNotFoundError:
+        raise CorrespondenceError(f"{path}: no such correspondence file; make one with "
+                                  "`dtviewer correspond`.") from None
+    except (OSError, ValueError) as exc:
+        raise CorrespondenceError(f"{path}: not a readable .npz correspondence file ({exc}).") from None
+    need = ("format", "pairs", "deformed", "params", "source_hash", "target_hash", "markers_hash")
+    if any(k not in data for k in need) or str(data["format"]) != FILE_FORMAT:
+        raise CorrespondenceError(f"{path}: not a dtviewer correspondence file (make one with "
+                                  "`dtviewer correspond`).")
+    corr = Correspondence(
+        pairs=np.asarray(data["pairs"], np.int64).reshape(-1, 2),
+        deformed=np.asarray(data["deformed"], np.float64),
+        params=json.loads(str(data["params"])),
+        source_hash=str(data["source_hash"]), target_hash=str(data["target_hash"]),
+        markers_hash=str(data["markers_hash"]),
+        report=json.loads(str(data["report"])) if "report" in data else {})
+    for side, mesh, stored in (("source", src, corr.source_hash), ("target", tgt, corr.target_hash)):
+        if mesh_hash(mesh.vertices, mesh.faces) != stored:
+            label = f" ({mesh.path})" if mesh.path else ""
+            raise CorrespondenceError(
+                f"{path}: was made for another {side} mesh than this one{label} ({mesh.n_vertices} "
+                f"vertices, {mesh.n_faces} triangles); recompute it with `dtviewer correspond`.")
+    if markers is not None and markers_hash(markers) != corr.markers_hash:
+        raise CorrespondenceError(f"{path}: was made with other markers; recompute it with "
+                                  "`dtviewer correspond`.")
+    P = corr.pairs
+    if len(P) and (P.min() < 0 or P[:, 0].max() >= src.n_faces or P[:, 1].max() >= tgt.n_faces):
+        raise CorrespondenceError(f"{path}: triangle indices out of range for these meshes.")
+    if corr.deformed.shape != src.vertices.shape:
+        raise CorrespondenceError(f"{path}: deformed source has shape {corr.deformed.shape}, "
+                                  f"the source {src.vertices.shape}.")
+    return corr
+
+
+# ---------------------------------------------------------------------------
+# geometry helpers
+
+
+def edge_adjacent_pairs(faces: np.ndarray) -> np.ndarray:
+    """Pairs ``(p, 2)`` of face indices sharing an edge (``i < j``); on a non-manifold edge the
+    faces around it are chained in index order."""
+    F = np.asarray(faces, np.int64)
+    m = len(F)
+    e = np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]])
+    e.sort(axis=1)
+    fid = np.tile(np.arange(m), 3)
+    key = e[:, 0] * (int(F.max()) + 1 if m else 1) + e[:, 1]
+    order = np.lexsort((fid, key))
+    key, fid = key[order], fid[order]
+    same = key[1:] == key[:-1]
+    a, b = fid[:-1][same], fid[1:][same]
+    P = np.stack([np.minimum(a, b), np.maximum(a, b)], 1)
+    P = P[P[:, 0] != P[:, 1]]
+    return np.unique(P, axis=0) if len(P) else P.reshape(0, 2)
+
+
+def triangle_map(source_vertices: np.ndarray, source_faces: np.ndarray, target_vertices: np.ndarray,
+                 target_faces: np.ndarray, threshold: float, k: int = 8) -> np.ndarray:
+    """Closest compatible triangle pairs, both directions: ``(k, 2)`` (source, target), sorted, unique.
+
+    Compatible: centroid distance ``<= threshold`` (absolute) and normals within
+    90 degrees.  ``source_vertices`` is the deformed source, in the same frame
+    as the target.
+    """
+    cs = np.asarray(source_vertices, np.float64)[source_faces].mean(axis=1)
+    ct = np.asarray(target_vertices, np.float64)[target_faces].mean(axis=1)
+    ns = face_normals(source_vertices, source_faces)
+    nt = face_normals(target_vertices, target_faces)
+
+    def closest(c_from, n_from, c_to, n_to):
+        tree = cKDTree(c_to)
+        best = np.full(len(c_from), -1, np.int64)
+        todo = np.arange(len(c_from))
+        kk = min(k, len(c_to))
+        while todo.size:
+            d, idx = tree.query(c_from[todo], k=kk, distance_upper_bound=threshold)
+            d, idx = d.reshape(len(todo), -1), idx.reshape(len(todo), -1)
+            found = np.isfinite(d)
+            safe = np.where(found, idx, 0)
+            ok = found & (np.einsum("qki,qi->qk", n_to[safe], n_from[todo]) > 0)
+            has = ok.any(axis=1)
+            first = ok.argmax(axis=1)
+            best[todo[has]] = safe[has, first[has]]
+            # retry with more candidates where all k were within the threshold but incompatible
+            more = ~has & found[:, -1]
+            if kk >= len(c_to) or not more.any():
+                break
+            todo = todo[more]
+            kk = min(kk * 4, len(c_to))
+        return best
+
+    s2t = closest(cs, ns, ct, nt)
+    t2s = closest(ct, nt, cs, ns)
+    si = np.flatnonzero(s2t >= 0)
+    ti = np.flatnonzero(t2s >= 0)
+    P = np.concatenate([np.stack([si, s2t[si]], 1), np.stack([t2s[ti], ti], 1)]).astype(np.int64)
+    return np.unique(P, axis=0) if len(P) else P.reshape(0, 2)
+
+
+def quality_report(source, target, markers: Markers, deformed: np.ndarray, pairs: np.ndarray) -> dict:
+    """Quality figures of a correspondence (``deformed (n_s, 3)`` in the target's frame).
+
+    Keys: ``source_coverage``, ``target_coverage`` (fraction 0..1 of each mesh's
+    triangles appearing in ``pairs``); ``mean_distance_pct``,
+    ``p95_distance_pct``, ``max_distance_pct`` (distance of the deformed
+    source's vertices to the target surface, % of the target's bounding-box
+    diagonal); ``marker_residual_max`` (largest marker distance, target units)
+    and ``marker_residual_max_pct``; ``flipped`` (deformed source triangles
+    whose normal points away, more than 90 degrees, from the target surface
+    normal at the point closest to their centroid); ``pairs`` (size of M).
+    """
+    src, tgt = as_mesh(source, "source"), as_mesh(target, "target")
+    X = np.asarray(deformed, np.float64)
+    P = np.asarray(pairs, np.int64).reshape(-1, 2)
+    diag = bbox_diagonal(tgt.vertices) or 1.0
+    query = SurfaceQuery(tgt.vertices, tgt.faces)
+    used = np.unique(src.faces)
+    res = query.query(X[used], k=16, max_candidates=64)
+    d = res.distances / diag * 100.0
+    good = ~degenerate_faces(X, src.faces)
+    cen = X[src.faces[good]].mean(axis=1)
+    rc = query.query(cen, k=8, max_candidates=8)
+    flipped = int((np.einsum("ij,ij->i", face_normals(X, src.faces)[good], query.normals[rc.faces]) < 0).sum())
+    mk = markers.pairs if isinstance(markers, Markers) else np.asarray(markers).reshape(-1, 2)
+    resid = np.linalg.norm(X[mk[:, 0]] - tgt.vertices[mk[:, 1]], axis=1) if len(mk) else np.zeros(1)
+    return {
+        "pairs": int(len(P)),
+        "source_coverage": float(len(np.unique(P[:, 0])) / max(src.n_faces, 1)),
+        "target_coverage": float(len(np.unique(P[:, 1])) / max(tgt.n_faces, 1)),
+        "mean_distance_pct": float(d.mean()),
+        "p95_distance_pct": float(np.percentile(d, 95)),
+        "max_distance_pct": float(d.max()),
+        "distance_certified": float(res.certified.mean()),
+        "marker_residual_max": float(resid.max()),
+        "marker_residual_max_pct": float(resid.max() / diag * 100.0),
+        "flipped": flipped,
+    }
+
+
+# ---------------------------------------------------------------------------
+# the solve
+
+
+def source_size(vertices: np.ndarray) -> float:
+    """Rotation-invariant size of a point set: 3 x the RMS distance of the points from their centroid
+    (close to the bounding-box diagonal for compact shapes: 3.2 x for the paper's horse, 2.8 x for
+    its camel)."""
+    V = np.asarray(vertices, np.float64)
+    return 3.0 * float(np.sqrt(np.mean(np.sum((V - V.mean(axis=0)) ** 2, axis=1)))) if len(V) else 0.0
+
+
+def _check_inputs(source: Mesh, target: Mesh, markers: Markers) -> None:
+    if not isinstance(markers, Markers):
+        markers = Markers(np.asarray(markers))
+    markers.validate(source.n_vertices, target.n_vertices, "markers")
+    if len(markers) < 3:
+        raise MarkerError(f"markers: {len(markers)} marker pair(s) given; the alignment needs at least 3 "
+                          "(not collinear): add markers.")
+
+
+class _System:
+    """The fixed part of the normal equations, in the work frame.
+
+    Unknown columns: ``n`` source vertices then ``ma`` fourth vertices (active,
+    i.e. non-degenerate, triangles only); ``free`` are the unknowns, ``fixed``
+    the eliminated vertices (markers, plus vertices in no active triangle).
+    """
+
+    def __init__(self, V: np.ndarray, F: np.ndarray, fixed: np.ndarray, params: CorrespondenceParams):
+        n = len(V)
+        active = np.flatnonzero(~degenerate_faces(V, F))
+        Fa = F[active]
+        ma = len(Fa)
+        N = n + ma
+        G = frame_operator_coefficients(inverse_frames(frames(V, Fa)))      # (ma, 4, 3)
+        cols = np.concatenate([Fa, (n + np.arange(ma))[:, None]], axis=1)   # (ma, 4)
+        rows = 3 * np.arange(ma)[:, None] + np.arange(3)[None, :]           # (ma, 3): T column c
+        r = np.broadcast_to(rows[:, None, :], (ma, 4, 3))
+        c = np.broadcast_to(cols[:, :, None], (ma, 4, 3))
+        A = sp.csr_matrix((G.ravel(), (r.ravel(), c.ravel())), shape=(3 * ma, N))
+        adj = edge_adjacent_pairs(Fa)
+        p = len(adj)
+        dr = np.repeat(np.arange(3 * p), 2)
+        dc = np.stack([3 * adj[:, 0:1] + np.arange(3), 3 * adj[:, 1:2] + np.arange(3)], axis=2).ravel()
+        Dsel = sp.csr_matrix((np.tile([1.0, -1.0], 3 * p), (dr, dc)), shape=(3 * p, 3 * ma))
+        DA = (Dsel @ A).tocsr()
+        CI = np.zeros((3 * ma, 3))
+        CI[rows.ravel(), np.tile(np.arange(3), ma)] = 1.0                  # T = I
+        self.A, self.DA, self.CI = A, DA, CI
+        K = params.w_smooth * (DA.T @ DA) + params.w_identity * (A.T @ A)
+        # vertices in no active triangle have no equation: fix them
+        in_face = np.zeros(n, bool)
+        in_face[Fa.ravel()] = True
+        fixed = np.unique(np.concatenate([np.asarray(fixed, np.int64), np.flatnonzero(~in_face)]))
+        is_fixed = np.zeros(N, bool)
+        is_fixed[fixed] = True
+        # components without a fixed vertex: vanishing pull to fix their translation
+        adjV = sp.csr_matrix((np.ones(3 * ma), (np.repeat(Fa[:, 0], 3), Fa.ravel())), shape=(n, n))
+        _, labels = connected_components(adjV, directed=False)
+        anchored = np.zeros(labels.max() + 1, bool)
+        anchored[labels[fixed]] = True
+        gauge = np.zeros(N)
+        gauge[:n] = np.where(anchored[labels] | ~in_face, 0.0, _GAUGE_WEIGHT)
+        self.gauge = gauge
+        K = (K + sp.diags(gauge)).tocsr()
+        self.b_identity = params.w_identity * (A.T @ CI)                   # (N, 3)
+        free = np.flatnonzero(~is_fixed)
+        self.n, self.ma, self.N = n, ma, N
+        self.free, self.fixed = free, fixed
+        Kf = K[free]
+        K_ff = sp.triu(Kf[:, free]).tocsc()
+        K_ff.sum_duplicates()
+        K_ff.sort_indices()
+        self.K_fc = Kf[:, fixed].tocsr()
+        self.upper = K_ff                                                   # pattern + base values
+        nf = len(free)
+        diag_slot = np.full(nf, -1, np.int64)
+        col_of = np.repeat(np.arange(nf), np.diff(K_ff.indptr))
+        on_diag = np.flatnonzero(K_ff.indices == col_of)
+        diag_slot[K_ff.indices[on_diag]] = on_diag
+        self.free_vertex = free < n                                          # (nf,)
+        self.diag_pos = diag_slot[self.free_vertex]                          # data slot of each free vertex
+        self.free_vertices = free[self.free_vertex]
+        self.backend = params.backend
+        self._ldl = None
+        self.factor_seconds = 0.0
+        self.factorizations = 0
+
+    def factor(self, w_c: np.ndarray):
+        """Factor ``K_ff + diag(w_c)`` with ``w_c (n_free_vertices,)`` added on the vertex diagonal.
+
+        Backend ``"auto"``: QDLDL when installed (the symbolic analysis is done
+        once and every later factorization is numeric only, as the sparsity
+        never changes), else CHOLMOD through cholespy.  Any other name goes to
+        :class:`dtviewer.core.linalg.Factor` (a full factorization each time).
+        """
+        t0 = time.perf_counter()
+        U = self.upper.copy()
+        U.data[self.diag_pos] += w_c
+        backend = self.backend
+        if backend in ("auto", "qdldl"):
+            try:
+                import qdldl
+            except ImportError:
+                if backend == "qdldl":
+                    raise CorrespondenceError("backend 'qdldl' requested but the qdldl package is not "
+                                              "installed (pip install qdldl), use 'auto'") from None
+                backend = "cholespy"
+            else:
+                if self._ldl is None:
+                    self._ldl = qdldl.Solver(U, upper=True)
+                else:
+                    self._ldl.update(U, upper=True)
+                fac = _Columns(self._ldl)
+        if backend not in ("auto", "qdldl"):
+            fac = Factor(U + sp.triu(U, 1).T, backend)
+        self.factor_seconds += time.perf_counter() - t0
+        self.factorizations += 1
+        return fac
+
+    def solve(self, X: np.ndarray, w_c: np.ndarray, targets: np.ndarray) -> np.ndarray:
+        """New unknowns: ``X (N, 3)`` holds the fixed values; ``w_c`` per free vertex and their
+        ``targets (n_free_vertices, 3)`` (closest points; ignored where ``w_c == 0``)."""
+        fac = self.factor(w_c)
+        b = self.b_identity[self.free] - self.K_fc @ X[self.fixed]
+        b[self.free_vertex] += w_c[:, None] * targets
+        out = X.copy()
+        out[self.free] = fac.solve(b)
+        return out
+
+    def energies(self, X: np.ndarray) -> tuple[float, float]:
+        """``(E_S, E_I)`` of unknowns ``X (N, 3)``."""
+        return float(np.sum((self.DA @ X) ** 2)), float(np.sum((self.A @ X - self.CI) ** 2))
+
+
+class _Columns:
+    """Multi-column solve over a one-column solver."""
+
+    def __init__(self, solver) -> None:
+        self._solver = solver
+
+    def solve(self, B: np.ndarray) -> np.ndarray:
+        B = np.asarray(B, np.float64)
+        return np.stack([self._solver.solve(np.ascontiguousarray(B[:, j])) for j in range(B.shape[1])], 1)
+
+
+def correspond_iter(source, target, markers: Markers, params: CorrespondenceParams | None = None
+                    ) -> Generator[Progress, None, Correspondence]:
+    """Compute the triangle map, yielding progress; the :class:`Correspondence` is the return value.
+
+    Yields ``Progress(phase, done, total, message, data)`` with phase ``"align"``,
+    ``"markers"``, ``"closest"`` (one per iteration) or ``"map"`` and ``data =
+    {"step", "iteration", "energy", "vertices" (n_s, 3) current deformed source in the
+    target's frame}``.  Cancel by no longer iterating (``.close()``): no work
+    happens between yields.
+
+    Parameters
+    ----------
+    source, target : Mesh or (vertices, faces): the two reference meshes
+    markers : :class:`Markers` (source vertex, target vertex) pairs, at least 3, not collinear
+    params : :class:`CorrespondenceParams` (defaults when None)
+    """
+    params = (params or CorrespondenceParams()).validate()
+    src, tgt = as_mesh(source, "source"), as_mesh(target, "target")
+    if not isinstance(markers, Markers):
+        markers = Markers(np.asarray(markers))
+    _check_inputs(src, tgt, markers)
+    n_steps = len(params.w_closest) * params.iterations
+    total = 3 + n_steps
+    t_start = time.perf_counter()
+
+    # 1. alignment: target onto source, then the work frame (source diagonal 1)
+    ms, mt = markers.source, markers.target
+    try:
+        sim = fit_similarity(tgt.vertices[mt], src.vertices[ms])
+    except ValueError as exc:
+        raise MarkerError(f"markers: {exc}") from None
+    s_center = src.vertices.mean(axis=0)
+    s_diag = (source_size(src.vertices) or 1.0) / params.frame_size
+    normalize = Similarity(1.0 / s_diag, np.eye(3), -s_center / s_diag)
+    to_work = Similarity(sim.scale / s_diag, sim.rotation, (sim.translation - s_center) / s_diag)
+    from_work = to_work.inverse()
+    Vs = normalize.apply(src.vertices)
+    Vt = to_work.apply(tgt.vertices)
+    yield Progress("align", 1, total, f"aligned target to source (scale {sim.scale:.4g})",
+                   {"step": 0, "iteration": 0, "energy": float("nan"),
+                    "vertices": from_work.apply(Vs)})
+
+    # 2. system, markers-only phase
+    system = _System(Vs, src.faces, ms, params)
+    surface = SurfaceQuery(Vt, tgt.faces)
+    X = np.zeros((system.N, 3))
+    X[: system.n] = Vs
+    X[ms] = Vt[mt]
+    n_fv = len(system.free_vertices)
+    X = system.solve(X, np.zeros(n_fv), np.zeros((n_fv, 3)))
+    e_s, e_i = system.energies(X)
+    energy = params.w_smooth * e_s + params.w_identity * e_i
+    yield Progress("markers", 2, total, f"markers only: energy {energy:.4g}",
+                   {"step": 0, "iteration": 0, "energy": energy,
+                    "vertices": from_work.apply(X[: system.n])})
+
+    # 3. closest-point phase
+    done = 2
+    fv = system.free_vertices
+    for step, w_c in enumerate(params.w_closest, start=1):
+        for it in range(1, params.iterations + 1):
+            Y = X[: system.n]
+            normals = vertex_normals(Y, src.faces)[fv]
+            res = surface.query(Y[fv], normals, k=params.candidates, max_candidates=params.candidates)
+            w = np.where(res.valid, w_c, 0.0)
+            X = system.solve(X, w, res.points)
+            e_s, e_i = system.energies(X)
+            e_c = float(np.sum(res.valid * np.sum((X[fv] - res.points) ** 2, axis=1)))
+            energy = params.w_smooth * e_s + params.w_identity * e_i + w_c * e_c
+            done += 1
+            yield Progress("closest", done, total,
+                           f"w_C {w_c:g} ({step}/{len(params.w_closest)}): "
+                           f"{res.valid.mean() * 100:.1f}% valid",
+                           {"step": step, "iteration": it, "energy": energy, "w_closest": w_c,
+                            "valid_fraction": float(res.valid.mean()),
+                            "vertices": from_work.apply(X[: system.n])})
+
+    # 4. triangle map (scale-free: in the work frame, threshold relative to the target diagonal)
+    Y = X[: system.n]
+    threshold = params.map_threshold * bbox_diagonal(tgt.vertices) * to_work.scale
+    pairs = triangle_map(Y, src.faces, Vt, tgt.faces, threshold)
+    deformed = from_work.apply(Y)
+    deformed[ms] = tgt.vertices[mt]          # exact in the target's frame (no round-off)
+    seconds = time.perf_counter() - t_start
+    report = quality_report(src, tgt, markers, deformed, pairs)
+    report["seconds"] = seconds
+    report["factorizations"] = system.factorizations
+    report["factor_seconds"] = system.factor_seconds
+    report["unknowns"] = int(len(system.free))
+    info = params.to_dict()
+    info["alignment"] = {"scale": float(sim.scale), "rotation": sim.rotation.tolist(),
+                         "translation": sim.translation.tolist()}
+    corr = Correspondence(pairs=pairs, deformed=deformed, params=info,
+                          source_hash=mesh_hash(src.vertices, src.faces),
+                          target_hash=mesh_hash(tgt.vertices, tgt.faces),
+                          markers_hash=markers_hash(markers), report=report)
+    yield Progress("map", total, total, f"{len(pairs)} triangle pairs",
+                   {"step": len(params.w_closest), "iteration": params.iterations, "energy": energy,
+                    "vertices": deformed})
+    return corr
+
+
+def correspond(source, target, markers: Markers, params: CorrespondenceParams | None = None,
+               callback: Callable[[Progress], object] | None = None) -> Correspondence:
+    """One-shot :func:`correspond_iter`; ``callback`` receives every :class:`Progress`."""
+    return run(correspond_iter(source, target, markers, params), callback)
