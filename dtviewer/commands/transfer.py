@@ -7,6 +7,7 @@ import json
 import time
 from pathlib import Path
 
+from . import _subspace
 from ._common import InputError, drive, print_json
 
 
@@ -21,6 +22,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="source poses: files, a folder, a glob, or an .npz of (frames, n, 3)")
     p.add_argument("-o", "--output", required=True, type=Path, help="output folder")
     p.add_argument("--correspondence", type=Path, help="triangle map from `dtviewer correspond` (.npz)")
+    p.add_argument("--markers", type=Path,
+                   help="marker pairs (.cons/.json): without --correspondence, compute the triangle map "
+                        "first (default parameters) and save it as <output>/correspondence.npz")
     p.add_argument("--format", default="obj",
                    help="output format: obj, ply (one file per pose), npz, glb (one file; default obj)")
     p.add_argument("--fps", type=float, default=24.0,
@@ -32,16 +36,28 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--solver", default="cholespy", help="sparse solver: cholespy (default), splu")
     p.add_argument("--json", action="store_true", help="print one JSON summary object on stdout")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
+    _subspace.add_arguments(p)   # --target-basis/--source-basis/--bounded/--tikhonov/--objective
     p.set_defaults(func=run)
 
 
 def load_mapping(args, source, target):
-    """The triangle map for ``args``: from --correspondence, else None (identity)."""
-    if args.correspondence is None:
+    """The triangle map for ``args``: from --correspondence, else computed from --markers (and saved
+    as ``<output>/correspondence.npz``), else None (identity)."""
+    markers_path = getattr(args, "markers", None)
+    if args.correspondence is None and markers_path is None:
         return None
     from dtviewer.core.correspondence import load_correspondence
+    from dtviewer.core.markers import load_markers
 
-    return load_correspondence(args.correspondence, source, target).pairs
+    markers = load_markers(markers_path) if markers_path is not None else None
+    if args.correspondence is not None:
+        return load_correspondence(args.correspondence, source, target, markers).pairs
+    from .correspond import compute
+
+    corr = compute(source, target, markers, markers_path, None, quiet=args.quiet)
+    args.correspondence = args.output / "correspondence.npz"
+    corr.save(args.correspondence)
+    return corr.pairs
 
 
 def run(args) -> int:
@@ -56,6 +72,7 @@ def run(args) -> int:
     if not 0 < args.fps < float("inf"):
         raise InputError(f"--fps {args.fps}: must be a positive number of frames per second")
     parse_anchor(args.anchor)
+    subspace = _subspace.wanted(args)
     source = load_mesh(args.source)
     target = load_mesh(args.target)
     poses = load_poses(args.poses, source)
@@ -65,6 +82,8 @@ def run(args) -> int:
         raise InputError(f"{existing[0]}: already exists; pass --force to overwrite, "
                          "or choose another output folder.")
     mapping = load_mapping(args, source, target)
+    if subspace:   # drive a blendshape rig instead of solving free vertices
+        return _subspace.run_subspace(args, source, target, poses, mapping, fmt)
     try:
         solver = Transfer(target, mapping, source=source, anchor=args.anchor, backend=args.solver)
     except TransferError as exc:

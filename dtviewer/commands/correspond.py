@@ -1,0 +1,117 @@
+"""``dtviewer correspond``: the triangle map between two meshes from marker pairs, headless."""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+from ._common import InputError, drive, print_json
+
+#: report keys printed by the CLI, in order, with their format
+_REPORT_LINES = (
+    ("pairs", "triangle pairs", "{:d}"),
+    ("source_coverage", "source coverage", "{:.2%}"),
+    ("target_coverage", "target coverage", "{:.2%}"),
+    ("mean_distance_pct", "mean distance", "{:.3f} % of the target's bbox diagonal"),
+    ("p95_distance_pct", "95th percentile distance", "{:.3f} %"),
+    ("max_distance_pct", "max distance", "{:.3f} %"),
+    ("marker_residual_max", "max marker residual", "{:.3g}"),
+    ("flipped", "flipped triangles", "{:d}"),
+)
+
+
+def _floats(text: str) -> tuple[float, ...]:
+    try:
+        values = tuple(float(v) for v in text.replace(",", " ").split())
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a comma-separated list of numbers") from None
+    if not values:
+        raise argparse.ArgumentTypeError("give at least one weight")
+    return values
+
+
+def add_params_arguments(p: argparse.ArgumentParser) -> None:
+    """The solve's parameters as options (defaults from CorrespondenceParams)."""
+    from dtviewer.core.correspondence import CorrespondenceParams
+
+    d = CorrespondenceParams()
+    g = p.add_argument_group("correspondence parameters")
+    g.add_argument("--w-smooth", type=float, default=d.w_smooth, help=f"smoothness weight (default {d.w_smooth:g})")
+    g.add_argument("--w-identity", type=float, default=d.w_identity,
+                   help=f"identity weight (default {d.w_identity:g})")
+    g.add_argument("--w-closest", type=_floats, default=d.w_closest,
+                   help="closest-point weights, one per step, comma-separated (default "
+                        + ",".join(f"{w:g}" for w in d.w_closest) + ")")
+    g.add_argument("--iterations", type=int, default=d.iterations,
+                   help=f"solves per closest-point step (default {d.iterations})")
+    g.add_argument("--map-threshold", type=float, default=d.map_threshold,
+                   help="centroid distance for compatible triangles, fraction of the target's bbox "
+                        f"diagonal (default {d.map_threshold:g})")
+
+
+def params_from_args(args):
+    from dtviewer.core.correspondence import CorrespondenceParams
+
+    return CorrespondenceParams(w_smooth=args.w_smooth, w_identity=args.w_identity, w_closest=args.w_closest,
+                                iterations=args.iterations, map_threshold=args.map_threshold).validate()
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "correspond", help="compute the triangle map between source and target from markers",
+        description="Deform the source reference onto the target, driven by marker pairs (Sumner & "
+                    "Popovic 2004, section 5), and pair up the triangles that end up close. Writes a "
+                    ".npz for `dtviewer transfer --correspondence` and prints a quality report.")
+    p.add_argument("--source", required=True, type=Path, help="source reference mesh")
+    p.add_argument("--target", required=True, type=Path, help="target reference mesh")
+    p.add_argument("--markers", required=True, type=Path, help="marker pairs (.cons or .json)")
+    p.add_argument("-o", "--output", required=True, type=Path, help="correspondence file to write (.npz)")
+    p.add_argument("--force", action="store_true", help="overwrite an existing output file")
+    add_params_arguments(p)
+    p.add_argument("--json", action="store_true", help="print one JSON object (report and timing) on stdout")
+    p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=run)
+
+
+def compute(source, target, markers, markers_path, params, quiet: bool = False):
+    """Run the solve with a progress bar; bad markers become an :class:`InputError` naming the file."""
+    from dtviewer.core.correspondence import correspond_iter
+    from dtviewer.core.markers import MarkerError
+
+    try:
+        markers.validate(source.n_vertices, target.n_vertices, markers_path)
+        return drive(correspond_iter(source, target, markers, params), "correspond", enabled=not quiet)
+    except MarkerError as exc:
+        msg = str(exc)
+        if not msg.startswith(str(markers_path)):
+            msg = f"{markers_path}: {msg.removeprefix('markers: ')}"
+        raise InputError(msg) from None
+
+
+def run(args) -> int:
+    from dtviewer.core.markers import load_markers
+    from dtviewer.core.meshio import load_mesh
+
+    if args.output.suffix.lower() != ".npz":
+        raise InputError(f"{args.output}: the correspondence file must end in .npz")
+    if args.output.exists() and not args.force:
+        raise InputError(f"{args.output}: already exists; pass --force to overwrite, or choose another name.")
+    params = params_from_args(args)
+    source = load_mesh(args.source)
+    target = load_mesh(args.target)
+    markers = load_markers(args.markers)
+    t0 = time.perf_counter()
+    corr = compute(source, target, markers, args.markers, params, args.quiet)
+    seconds = time.perf_counter() - t0
+    corr.save(args.output)
+    report = dict(corr.report)
+    if args.json:
+        print_json({**report, "seconds": seconds, "solve_seconds": report.get("seconds"),
+                    "output": str(args.output), "source": str(args.source), "target": str(args.target),
+                    "markers": str(args.markers)})
+    else:
+        print(f"wrote {args.output} in {seconds:.2f} s")
+        for key, label, fmt in _REPORT_LINES:
+            print(f"  {label + ':':<26} {fmt.format(report[key])}")
+    return 0
