@@ -37,11 +37,11 @@ import scipy.sparse as sp
 NAME = "creature"
 VERSION = 1
 FRAMES = 32
-FILES = {
-    "source": "source.obj",
-    "target": "target.obj",
-    "poses": "poses.npz",
-    "markers": "markers.json",
+FILES = {                      # the file stems are the names the viewer shows
+    "source": "pony.obj",
+    "target": "camel.obj",
+    "poses": "pony-walk.npz",
+    "markers": "pony-camel-markers.json",
 }
 DESCRIPTION = ("a pony-like creature walking (source, 32-frame loop) and a camel-like creature "
                "(target) with different proportions, vertex counts and connectivity")
