@@ -213,3 +213,25 @@ def test_bad_markers(tmp_path):
     j.write_text('{"markers": [{"source": 1}]}')
     with pytest.raises(MarkerError, match=r"m\.json: marker 0 needs integer"):
         load_markers(j, 10, 10)
+
+
+def test_atomic_writes_leave_nothing_on_failure_and_use_the_umask(tmp_path):
+    import os
+
+    from dtviewer.core.atomic import atomic_write
+
+    target = tmp_path / "out.txt"
+    target.write_text("old")
+    with pytest.raises(RuntimeError):
+        with atomic_write(target) as fh:
+            fh.write("half")
+            raise RuntimeError("interrupted")
+    assert target.read_text() == "old"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out.txt"]
+    old = os.umask(0o022)
+    try:
+        with atomic_write(tmp_path / "new.txt") as fh:
+            fh.write("x")
+    finally:
+        os.umask(old)
+    assert (tmp_path / "new.txt").stat().st_mode & 0o777 == 0o644
