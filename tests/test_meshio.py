@@ -228,10 +228,9 @@ def test_atomic_writes_leave_nothing_on_failure_and_use_the_umask(tmp_path):
             raise RuntimeError("interrupted")
     assert target.read_text() == "old"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["out.txt"]
-    old = os.umask(0o022)
-    try:
-        with atomic_write(tmp_path / "new.txt") as fh:
-            fh.write("x")
-    finally:
-        os.umask(old)
-    assert (tmp_path / "new.txt").stat().st_mode & 0o777 == 0o644
+    from dtviewer.core import atomic
+
+    with atomic_write(tmp_path / "new.txt") as fh:
+        fh.write("x")
+    assert (tmp_path / "new.txt").stat().st_mode & 0o777 == 0o666 & ~atomic._UMASK
+    assert atomic._UMASK == os.umask(atomic._UMASK)
