@@ -1,0 +1,94 @@
+"""``dtviewer check``: are the source and target references in a comparable pose?
+
+Exit code 0 when comparable, 1 when not, 2 on bad input.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from ._common import InputError, print_json
+
+#: exit code for "not comparable"
+NOT_COMPARABLE = 1
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    from dtviewer.core.check import DEFAULT_THRESHOLD_DEG
+
+    p = sub.add_parser(
+        "check", help="check that the two reference meshes are in a comparable (neutral) pose",
+        description="Compare the pose of the source and target reference meshes before a transfer: "
+                    "after a similarity alignment from the markers, local orientations around the "
+                    "markers are compared; a bent limb, an open jaw or a turned head is reported "
+                    "with its markers and vertices. Exit 0 when comparable, 1 when not, 2 on bad input.")
+    p.add_argument("--source", required=True, type=Path, help="source reference mesh")
+    p.add_argument("--target", required=True, type=Path, help="target reference mesh")
+    p.add_argument("--markers", required=True, type=Path, help="marker pairs (.cons or .json)")
+    p.add_argument("--correspondence", type=Path,
+                   help="triangle map from `dtviewer correspond` (.npz), for a denser analysis")
+    p.add_argument("--poses", nargs="+",
+                   help="source poses (files, a folder, a glob or an .npz): report the one closest "
+                        "to the target's pose")
+    p.add_argument("--threshold", type=float, default=DEFAULT_THRESHOLD_DEG,
+                   help=f"largest local rotation (degrees) still comparable (default {DEFAULT_THRESHOLD_DEG:g})")
+    p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    from dtviewer.core.check import check_neutral
+    from dtviewer.core.markers import load_markers
+    from dtviewer.core.meshio import load_mesh, load_poses
+
+    if not (0 < args.threshold < 180):
+        raise InputError(f"--threshold {args.threshold:g}: choose an angle in degrees between 0 and 180.")
+    source = load_mesh(args.source)
+    target = load_mesh(args.target)
+    markers = load_markers(args.markers, source.n_vertices, target.n_vertices)
+    correspondence = None
+    if args.correspondence is not None:
+        from dtviewer.core.correspondence import load_correspondence
+
+        correspondence = load_correspondence(args.correspondence, source, target, markers)
+    poses = load_poses(args.poses, source) if args.poses else None
+    result = check_neutral(source, target, markers, correspondence, poses, threshold_deg=args.threshold)
+    if args.json:
+        out = result.to_dict()
+        out["source"] = str(args.source)
+        out["target"] = str(args.target)
+        if out["best_source_pose"] is not None and poses is not None:
+            path = poses.paths[out["best_source_pose"]["index"]]
+            out["best_source_pose"]["file"] = str(path) if path is not None else None
+        print_json(out)
+    else:
+        print(format_report(result, args, poses))
+    return 0 if result.comparable else NOT_COMPARABLE
+
+
+def format_report(result, args, poses=None) -> str:
+    """The human-readable report."""
+    verdict = "COMPARABLE" if result.comparable else "NOT COMPARABLE"
+    mode = "markers + correspondence" if result.details.get("dense") else "markers only"
+    lines = [
+        f"{args.source.name} vs {args.target.name}: {verdict}",
+        f"  score {result.score:.1f} deg (threshold {result.threshold:g} deg; the largest local "
+        f"rotation left after aligning the meshes; {mode}, {result.details.get('markers')} markers)",
+    ]
+    if result.regions:
+        lines.append(f"  {len(result.regions)} region(s) in a different pose (worst first):")
+        for i, r in enumerate(result.regions, 1):
+            ids = ", ".join(str(m) for m in r["markers"][:12]) + (" ..." if len(r["markers"]) > 12 else "")
+            lines.append(f"    {i}. {r['name']}: rotated {r['angle_deg']:.0f} deg; markers {ids}; "
+                         f"{len(r['source_vertices'])} source / {len(r['target_vertices'])} target vertices")
+    if result.best_source_pose is not None:
+        b = result.best_source_pose
+        lines.append(f"  closest source pose to the target's pose: #{b['index']} {b['name']} "
+                     f"(score {b['score']:.1f} deg{'' if b['comparable'] else ', still not comparable'})")
+        if not result.comparable and b["comparable"]:
+            lines.append("  -> use that pose as the source reference instead.")
+    if not result.comparable and result.best_source_pose is None:
+        lines.append("  Pose the meshes alike (or pass --poses to find a source pose that matches) "
+                     "before transferring: the difference would be copied into every result.")
+    return "\n".join(lines)
