@@ -187,7 +187,7 @@ class SurfaceQuery:
         todo = np.arange(q)
         kk = min(max(int(k), 1), n_s)
         while todo.size:
-            dk, idx = self.tree.query(P[todo], k=kk)
+            dk, idx = self.tree.query(P[todo], k=kk, workers=-1)
             if kk == 1:
                 dk, idx = dk[:, None], idx[:, None]
             p_, d_, f_ = self._test(P[todo], self.sample_face[idx], None if Nrm is None else Nrm[todo])

@@ -311,7 +311,7 @@ def triangle_map(source_vertices: np.ndarray, source_faces: np.ndarray, target_v
         todo = np.arange(len(c_from))
         kk = min(k, len(c_to))
         while todo.size:
-            d, idx = tree.query(c_from[todo], k=kk, distance_upper_bound=threshold)
+            d, idx = tree.query(c_from[todo], k=kk, distance_upper_bound=threshold, workers=-1)
             d, idx = d.reshape(len(todo), -1), idx.reshape(len(todo), -1)
             found = np.isfinite(d)
             safe = np.where(found, idx, 0)
