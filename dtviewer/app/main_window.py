@@ -48,6 +48,7 @@ class MainWindow(QtWidgets.QMainWindow):
         self.autosave = Autosave(state_dir)
         self.recent = RecentFiles(state_dir)
         self.ask_on_close = True
+        self.interactive = True                     # False: errors go to stderr, no dialogs (--screenshot)
         self.errors: list[tuple[str, str]] = []   # (title, message) of every dialog shown
         self._shown: dict[str, object] = {"source": None, "target": None}
         self._transfer = None                       # (correspondence, Transfer) for posed targets
@@ -83,6 +84,9 @@ class MainWindow(QtWidgets.QMainWindow):
         self.markers_panel.repick_source.clicked.connect(lambda: self.repick("source"))
         self.markers_panel.repick_target.clicked.connect(lambda: self.repick("target"))
 
+        self._markers_timer = QtCore.QTimer(self)
+        self._markers_timer.setSingleShot(True)
+        self._markers_timer.timeout.connect(self.refresh_markers_now)
         self._autosave_timer = QtCore.QTimer(self)
         self._autosave_timer.setSingleShot(True)
         self._autosave_timer.timeout.connect(lambda: self.autosave.write(self.state))
@@ -270,7 +274,13 @@ class MainWindow(QtWidgets.QMainWindow):
         return None
 
     def show_error(self, title: str, message: str) -> None:
+        """A warning dialog (or, with ``interactive`` False, a line on stderr)."""
         self.errors.append((title, message))
+        if not self.interactive:
+            import sys
+
+            print(f"dtviewer: {title}: {message}", file=sys.stderr)
+            return
         QtWidgets.QMessageBox.warning(self, title, message)
 
     # ---------------------------------------------------------------- loading
@@ -562,6 +572,12 @@ class MainWindow(QtWidgets.QMainWindow):
             self.center_selected()
 
     def refresh_markers(self) -> None:
+        """Redraw the marker glyphs once, on the next event-loop pass (edits coalesce)."""
+        if not self._markers_timer.isActive():
+            self._markers_timer.start(0)
+
+    def refresh_markers_now(self) -> None:
+        self._markers_timer.stop()
         st = self.state
         moving = st.repick[0] if st.repick is not None else None
         for side, view in self.views.items():
@@ -699,7 +715,7 @@ class MainWindow(QtWidgets.QMainWindow):
                 b = np.array(bounds)
                 merged = [b[:, 0].min(), b[:, 1].max(), b[:, 2].min(), b[:, 3].max(), b[:, 4].min(),
                           b[:, 5].max()]
-                self.left.plotter.reset_camera(bounds=merged)
+                self.left.plotter.reset_camera(bounds=merged, render=False)
                 self.left.render()
                 self.right.render()
             return
@@ -789,6 +805,13 @@ class MainWindow(QtWidgets.QMainWindow):
             self.right.set_overlay(corr.deformed, st.source.faces, visible=st.view.show_deformed)
 
     # ---------------------------------------------------------------- poses
+    def set_pose(self, index: int) -> None:
+        """Select source pose ``index`` (0-based; -1 the reference) in the pose bar."""
+        n = self.pose_combo.count() - 1
+        if not -1 <= index < n:
+            raise ValueError(f"pose {index + 1}: there are {n} source poses (0 is the reference).")
+        self.pose_combo.setCurrentIndex(index + 1)
+
     def step_pose(self, delta: int) -> None:
         n = self.pose_combo.count()
         if n <= 1:
@@ -831,6 +854,7 @@ class MainWindow(QtWidgets.QMainWindow):
     # ------------------------------------------------------------ screenshot
     def render_all(self) -> None:
         QtWidgets.QApplication.processEvents()
+        self.refresh_markers_now()
         for view in self.views.values():
             view.plotter._render()
 
@@ -927,6 +951,7 @@ class MainWindow(QtWidgets.QMainWindow):
             return
         self._shut = True
         self._autosave_timer.stop()
+        self._markers_timer.stop()
         self.corr_panel.shutdown()
         self.autosave.clear()
         for view in self.views.values():

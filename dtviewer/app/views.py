@@ -28,6 +28,7 @@ PENDING = (1.0, 0.55, 0.0)
 SELECTED = (0.1, 0.95, 0.3)
 BACKGROUND = (0.16, 0.17, 0.20)
 PREVIEW = (1.0, 0.62, 0.2)
+MULTI_SAMPLES = int(__import__("os").environ.get("DTVIEWER_MSAA", "0"))
 VIEW_DIRECTION = (0.55, 0.3, 1.0)     # default camera direction (from the focal point)
 
 
@@ -53,7 +54,8 @@ class MeshView(QtWidgets.QWidget):
         self.side = side
         self.title = QtWidgets.QLabel(side.capitalize())
         self.title.setStyleSheet("font-weight: bold; padding: 2px 6px;")
-        self.plotter = QtInteractor(self, auto_update=False)
+        # no MSAA: with software GL (Mesa llvmpipe) it multiplies the cost of every frame
+        self.plotter = QtInteractor(self, auto_update=False, multi_samples=MULTI_SAMPLES)
         self.plotter.setAcceptDrops(False)     # drops go to the main window
         self.plotter.set_background(BACKGROUND)
         layout = QtWidgets.QVBoxLayout(self)
@@ -77,8 +79,13 @@ class MeshView(QtWidgets.QWidget):
         self._hover_timer.setSingleShot(True)
         self._hover_timer.timeout.connect(self._do_hover)
         self._last_hover = -2
+        self._render_timer = QtCore.QTimer(self)
+        self._render_timer.setSingleShot(True)
+        self._render_timer.timeout.connect(self.render_now)
         self.color_mode = "plain"
         self._marker_state = None
+        self._marker_key = None
+        self._points_version = 0
         self.plotter.installEventFilter(self)
         self.plotter.setMouseTracking(True)
 
@@ -86,10 +93,12 @@ class MeshView(QtWidgets.QWidget):
     def set_mesh(self, mesh, reset_camera: bool = True) -> None:
         """Show ``mesh`` (a core Mesh) or clear the view when None."""
         self.mesh = mesh
-        self.plotter.clear_actors()
+        self.plotter.renderer.clear_actors()
         self.actor = self.overlay_actor = None
         self.overlay = None
         self._locator = None
+        self._marker_key = self._marker_state = None
+        self._points_version += 1
         if mesh is None:
             self.poly = None
             self._points = None
@@ -114,6 +123,7 @@ class MeshView(QtWidgets.QWidget):
         self.poly.GetPoints().Modified()
         self.poly.Modified()
         self._points = self.poly.points
+        self._points_version += 1
         self._locator = None
         if self._marker_state is not None:
             self.set_markers(*self._marker_state)
@@ -126,7 +136,7 @@ class MeshView(QtWidgets.QWidget):
         if self.poly is None:
             return
         self.color_mode = mode
-        kwargs = dict(name="mesh", reset_camera=False, smooth_shading=False, show_scalar_bar=False,
+        kwargs = dict(name="mesh", reset_camera=False, render=False, smooth_shading=False, show_scalar_bar=False,
                       pickable=True, specular=0.15, ambient=0.15)
         if point_rgb is not None:
             self.poly.point_data["rgb"] = (np.clip(point_rgb, 0, 1) * 255).astype(np.uint8)
@@ -165,7 +175,7 @@ class MeshView(QtWidgets.QWidget):
             self.overlay = pv.PolyData(V.copy(), faces_to_vtk(faces))
             self.overlay_actor = self.plotter.add_mesh(
                 self.overlay, name="overlay", color=PREVIEW, style="wireframe", opacity=0.55,
-                line_width=1, pickable=False, reset_camera=False, lighting=False)
+                line_width=1, pickable=False, reset_camera=False, lighting=False, render=False)
         self.overlay_actor.SetVisibility(bool(visible))
         self.render()
 
@@ -173,11 +183,25 @@ class MeshView(QtWidgets.QWidget):
     def glyph_radius(self) -> float:
         if self.mesh is None:
             return 0.01
-        return 0.008 * float(np.linalg.norm(np.ptp(self.mesh.vertices, axis=0)))
+        if getattr(self, "_radius_for", None) is not self.mesh:
+            self._radius_for = self.mesh
+            self._radius = 0.008 * float(np.linalg.norm(np.ptp(self.mesh.vertices, axis=0)))
+        return self._radius
+
+    def _sphere(self, radius: float) -> pv.PolyData:
+        cache = self.__dict__.setdefault("_spheres", {})
+        if radius not in cache:
+            cache.clear() if len(cache) > 4 else None
+            cache[radius] = pv.Sphere(radius=radius, theta_resolution=10, phi_resolution=8)
+        return cache[radius]
 
     def set_markers(self, items: list[tuple[int, int, str]], labels: bool = True,
                     visible: bool = True) -> None:
         """Draw markers: ``items`` of (vertex, number, kind) with kind committed|pending|selected."""
+        key = (tuple(items), labels, visible, self._points_version)
+        if self._marker_state is not None and key == self._marker_key:
+            return                    # nothing changed on this side: no redraw
+        self._marker_key = key
         self._marker_state = (items, labels, visible)
         for name in [k for k in self.plotter.actors if k.split("-")[0] in ("markers", "labels", "selected")]:
             self.plotter.remove_actor(name, render=False)
@@ -194,15 +218,16 @@ class MeshView(QtWidgets.QWidget):
                 continue
             cloud = pv.PolyData(pts[mask])
             cloud.point_data["rgb"] = (rgb[mask] * 255).astype(np.uint8)
-            glyphs = cloud.glyph(geom=pv.Sphere(radius=r * scale, theta_resolution=10, phi_resolution=8),
-                                 scale=False, orient=False)
+            glyphs = cloud.glyph(geom=self._sphere(r * scale), scale=False, orient=False)
             self.plotter.add_mesh(glyphs, scalars="rgb", rgb=True, name=name, pickable=False,
-                                  reset_camera=False, show_scalar_bar=False)
+                                  reset_camera=False, show_scalar_bar=False, render=False)
         if labels:
             texts = [str(num) if num >= 0 else "?" for _, num, _ in items]
             self.plotter.add_point_labels(pts, texts, name="labels", font_size=11, point_size=1,
-                                          shape_opacity=0.45, always_visible=True, show_points=False,
-                                          reset_camera=False, pickable=False, text_color="white")
+                                          shape_opacity=0.45, shape=None, always_visible=True,
+                                          show_points=False, bold=True,
+                                          reset_camera=False, pickable=False, text_color="white",
+                                          render=False)
         self.render()
 
     # -- camera ---------------------------------------------------------------
@@ -211,7 +236,9 @@ class MeshView(QtWidgets.QWidget):
         if self.poly is None:
             return
         self.plotter.view_vector(VIEW_DIRECTION, viewup=(0.0, 1.0, 0.0), render=False)
-        self.plotter.reset_camera(bounds=self.poly.bounds)
+        self.plotter.reset_camera(bounds=self.poly.bounds, render=False)
+        self.plotter.renderer.GetActiveCamera().Zoom(1.3)   # reset frames the bounding sphere: loose
+        self.plotter.renderer.ResetCameraClippingRange()
         self.render()
 
     def center_on(self, vertex: int) -> None:
@@ -228,8 +255,15 @@ class MeshView(QtWidgets.QWidget):
         self.render()
 
     def render(self) -> None:
-        if not getattr(self.plotter, "_closed", True) and self.plotter.render_window is not None:
-            self.plotter._render() if self.plotter.isVisible() else None
+        """Schedule one render on the event loop (many edits coalesce into a single frame)."""
+        if not self._render_timer.isActive():
+            self._render_timer.start(0)
+
+    def render_now(self) -> None:
+        self._render_timer.stop()
+        if not getattr(self.plotter, "_closed", True) and self.plotter.render_window is not None \
+                and self.plotter.isVisible():
+            self.plotter._render()
 
     # -- picking --------------------------------------------------------------
     def _ensure_locator(self) -> None:
@@ -304,6 +338,7 @@ class MeshView(QtWidgets.QWidget):
     # -- images ---------------------------------------------------------------
     def image(self) -> np.ndarray:
         """The rendered view as an (h, w, 3) uint8 array (top row first)."""
+        self._render_timer.stop()
         self.plotter._render()
         w2i = vtkWindowToImageFilter()
         w2i.SetInput(self.plotter.render_window)
@@ -317,6 +352,7 @@ class MeshView(QtWidgets.QWidget):
 
     def close_view(self) -> None:
         self._hover_timer.stop()
+        self._render_timer.stop()
         self.plotter.close()
 
 

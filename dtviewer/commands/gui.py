@@ -24,6 +24,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--demo", default=None, metavar="NAME",
                    help="open a built-in demo (default when no input is given: creature)")
     p.add_argument("--no-demo", action="store_true", help="start empty when no input is given")
+    p.add_argument("--solve", action="store_true",
+                   help="solve the correspondence once loaded (needs source, target and markers)")
+    p.add_argument("--color", default=None, choices=("plain", "field", "heatmap", "unmatched"),
+                   help="inspection colouring to start with")
+    p.add_argument("--pose", type=int, default=None, metavar="K",
+                   help="show source pose K (1-based; 0 is the reference)")
     p.add_argument("--screenshot", type=Path, metavar="OUT.png",
                    help="open, load, render, save a PNG of the whole window and exit")
     p.add_argument("--size", default="1400x820", help="window size WxH (default 1400x820)")
@@ -62,6 +68,37 @@ def load_inputs(window, args) -> None:
         window.open_demo(args.demo or "creature")
     if has_input or args.demo:
         window.state.mark_clean()
+    if args.solve:
+        solve_and_wait(window)
+    if args.color:
+        window.set_color_mode(args.color)
+        if args.color == "heatmap":
+            wait_for(lambda: window.corr_panel.distance_job is None)
+            window.apply_colors()
+    if args.pose is not None:
+        window.set_pose(args.pose - 1)
+
+
+def wait_for(done, timeout: float = 600.0) -> None:
+    """Spin the Qt event loop until ``done()`` (the window stays responsive)."""
+    import time
+
+    from PySide6 import QtCore, QtWidgets
+
+    end = time.monotonic() + timeout
+    while not done() and time.monotonic() < end:
+        QtWidgets.QApplication.processEvents(QtCore.QEventLoop.ProcessEventsFlag.AllEvents, 50)
+
+
+def solve_and_wait(window) -> None:
+    """Run the correspondence solve of the window's panel to its end."""
+    panel = window.corr_panel
+    errors = len(window.errors)
+    if not panel.solve():
+        raise ValueError(window.errors[-1][1] if len(window.errors) > errors else "cannot solve")
+    wait_for(lambda: not panel.running and panel.job is None)
+    if window.state.correspondence is None:
+        raise ValueError(window.errors[-1][1] if len(window.errors) > errors else "the solve did not finish")
 
 
 def run(args) -> int:
@@ -93,6 +130,7 @@ def run(args) -> int:
         if args.screenshot:
             # headless use: bad inputs are reported on stderr with exit code 2 (no dialog to click)
             window.ask_on_close = False
+            window.interactive = False
             window.show()
             app.processEvents()
             load_inputs(window, args)

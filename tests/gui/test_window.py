@@ -42,6 +42,7 @@ def load_grids(window):
 def click_vertex(qtbot, view, vertex):
     pt = project_vertex(view, view.mesh.vertices[vertex])
     qtbot.mouseClick(view.plotter, Qt.MouseButton.LeftButton, pos=pt)
+    QtWidgets.QApplication.processEvents()
 
 
 def table_rows(window):

@@ -1,0 +1,125 @@
+"""GUI benchmark: open and draw horse -> camel; answer a pick on the camel.
+
+Run under an X display, e.g.::
+
+    xvfb-run -a python benchmarks/bench_gui.py [--repeat 3] [--picks 40]
+
+Figures (median of several runs):
+
+- open: a fresh window created, horse and camel references and the 75
+  markers loaded, both views drawn (budget 3 s).  Baseline in the same run:
+  reading the two OBJ files with ``load_mesh`` alone (the I/O floor).
+- pick: a left click on the camel (press/release through Qt, picked with the
+  cell locator, snapped to a vertex, marker state updated, glyphs redrawn,
+  frame rendered) (budget 100 ms); also the click that commits a pair (both
+  views redrawn).  Baseline: one render of the camel view.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import sys
+import time
+
+import numpy as np
+from _util import machine, shared_file, timed
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--picks", type=int, default=40)
+    args = ap.parse_args(argv)
+
+    import tempfile
+
+    from PySide6 import QtCore, QtWidgets
+    from PySide6.QtCore import Qt
+    from PySide6.QtTest import QTest
+
+    from dtviewer.app.main_window import MainWindow
+    from dtviewer.core.meshio import load_mesh
+
+    horse, camel, cons = (shared_file(n) for n in ("horse-reference.obj", "camel-reference.obj",
+                                                  "horse-camel.cons"))
+    app = QtWidgets.QApplication.instance() or QtWidgets.QApplication(sys.argv[:1])
+    state_dir = tempfile.mkdtemp(prefix="dtviewer-bench-")
+
+    base, base_times, _ = timed(lambda: (load_mesh(horse), load_mesh(camel)), args.repeat)
+
+    open_times = []
+    window = None
+    for i in range(args.repeat):
+        if window is not None:
+            window.shutdown()
+            window.deleteLater()
+            app.processEvents()
+        t0 = time.perf_counter()
+        window = MainWindow(state_dir=state_dir)
+        window.ask_on_close = False
+        window.resize(1400, 820)
+        window.show()
+        window.load_source(horse)
+        window.load_target(camel)
+        window.load_markers(cons)
+        app.processEvents()
+        window.render_all()
+        open_times.append(time.perf_counter() - t0)
+    assert window.state.source.n_vertices == 8431 and window.state.target.n_vertices == 21887
+    open_med = statistics.median(open_times)
+
+    # picks: pixels of camel vertices facing the camera, spread over the mesh
+    view = window.right
+    view.render_now()
+    cam = view.plotter.renderer.GetActiveCamera()
+    direction = np.asarray(cam.GetDirectionOfProjection())
+    from dtviewer.core.meshio import vertex_normals
+
+    V = window.state.target.vertices
+    facing = np.flatnonzero(vertex_normals(V, window.state.target.faces) @ direction < -0.7)
+    rng = np.random.default_rng(0)
+    chosen = rng.choice(facing, size=min(args.picks, len(facing)), replace=False)
+    window.markers_panel.center.setChecked(False)     # keep the camera still between clicks
+    window.state.set_markers(window.state.to_markers().__class__())   # start from no markers
+    app.processEvents()
+    window.render_all()
+    pick_times, commit_times, pure_times, hits = [], [], [], 0
+    for k, v in enumerate(chosen):
+        pt = view.from_world(V[v])
+        commit = k % 2 == 1
+        if commit:                                # the source end is pending: this click commits
+            window.state.pick("source", int(k))
+        app.processEvents()
+        window.render_all()
+        t0 = time.perf_counter()
+        QTest.mouseClick(view.plotter, Qt.MouseButton.LeftButton, Qt.KeyboardModifier.NoModifier, pt)
+        app.processEvents()                       # marker redraw and render of every changed view
+        (commit_times if commit else pick_times).append(time.perf_counter() - t0)
+        if not commit:
+            window.state.cancel_pick()
+        t0 = time.perf_counter()
+        got = view.pick_vertex(pt.x(), pt.y())
+        pure_times.append(time.perf_counter() - t0)
+        hits += got >= 0
+    render_med, _, _ = timed(view.render_now, 10)
+    pick_med = statistics.median(pick_times)
+    window.shutdown()
+
+    print(f"machine: {machine()}")
+    print(f"open horse+camel+markers, drawn: median {open_med:.2f} s over {args.repeat} "
+          f"(runs {', '.join(f'{t:.2f}' for t in open_times)}); budget 3 s")
+    print(f"  baseline load_mesh x2: {base:.2f} s; ratio open/baseline {open_med / base:.2f}")
+    print(f"pick on the camel (click -> pending marker drawn): median {pick_med * 1000:.1f} ms, "
+          f"max {max(pick_times) * 1000:.1f} ms over {len(pick_times)} clicks; budget 100 ms")
+    print(f"commit click (pair added, both views redrawn): median "
+          f"{statistics.median(commit_times) * 1000:.1f} ms, max {max(commit_times) * 1000:.1f} ms")
+    print(f"  picker only (cell locator + snap): median {statistics.median(pure_times) * 1000:.2f} ms, "
+          f"{hits}/{len(chosen)} hits")
+    print(f"  baseline one render of the camel view: {render_med * 1000:.1f} ms; "
+          f"ratio pick/render {pick_med / render_med:.2f}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
