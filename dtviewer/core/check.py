@@ -280,8 +280,12 @@ class NeutralCheck:
                 raise CheckError("the correspondence uses triangle ids outside the meshes "
                                  f"(source has {source.n_faces}, target {target.n_faces} triangles); "
                                  "it was made for other meshes: run `dtviewer correspond` again.")
-            cent = source.vertices[source.faces[pairs[:, 0]]].mean(axis=1)
-            pick = farthest_point_sample(cent, self.params.dense_points)
+            pool = np.arange(len(pairs))
+            if len(pool) > 20 * self.params.dense_points:  # sample from a fixed random subset: fast
+                pool = np.sort(np.random.default_rng(0).choice(pool, 20 * self.params.dense_points,
+                                                               replace=False))
+            cent = source.vertices[source.faces[pairs[pool, 0]]].mean(axis=1)
+            pick = pool[farthest_point_sample(cent, self.params.dense_points)]
             src_corners.append(source.faces[pairs[pick, 0]])
             tgt_corners.append(target.faces[pairs[pick, 1]])
         self.src_corners = np.concatenate(src_corners)

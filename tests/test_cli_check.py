@@ -1,0 +1,117 @@
+"""``dtviewer check`` on the command line: exit codes, report, JSON."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from dtviewer.cli import main
+from dtviewer.core.check import DEFAULT_THRESHOLD_DEG, farthest_point_sample
+from dtviewer.core.markers import Markers, save_markers
+from dtviewer.core.meshio import write_obj
+
+import facelike
+
+
+def run(capsys, *argv):
+    code = main(["check", *map(str, argv)])
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+@pytest.fixture
+def self_cons(tmp_path, horse):
+    idx = farthest_point_sample(horse.vertices, 107)
+    path = tmp_path / "self.cons"
+    save_markers(path, Markers(np.stack([idx, idx], axis=1)))
+    return path
+
+
+def test_horse_camel_exit_0_and_json(capsys, horse_camel_dir):
+    d = horse_camel_dir
+    code, out, _ = run(capsys, "--source", d / "horse-reference.obj", "--target", d / "camel-reference.obj",
+                       "--markers", d / "horse-camel.cons", "--json")
+    assert code == 0
+    obj = json.loads(out)
+    assert obj["comparable"] is True
+    assert obj["threshold"] == DEFAULT_THRESHOLD_DEG and 0 < obj["score"] < obj["threshold"]
+    assert obj["regions"] == [] and obj["best_source_pose"] is None
+
+
+def test_horse_camel_readable_report(capsys, horse_camel_dir):
+    d = horse_camel_dir
+    code, out, _ = run(capsys, "--source", d / "horse-reference.obj", "--target", d / "camel-reference.obj",
+                       "--markers", d / "horse-camel.cons")
+    assert code == 0
+    assert "horse-reference.obj vs camel-reference.obj: COMPARABLE" in out
+    assert "threshold 35 deg" in out
+
+
+def test_posed_target_exit_1_with_best_pose(capsys, horse_camel_dir, self_cons):
+    d = horse_camel_dir
+    args = ["--source", d / "horse-reference.obj", "--target", d / "horse-04.obj", "--markers", self_cons,
+            "--poses", d / "horse-[0-9]*.obj"]
+    code, out, _ = run(capsys, *args, "--json")
+    assert code == 1
+    obj = json.loads(out)
+    assert obj["comparable"] is False and obj["score"] > obj["threshold"]
+    assert obj["regions"] and all(r["angle_deg"] > obj["threshold"] for r in obj["regions"])
+    for r in obj["regions"]:
+        assert r["markers"] and r["source_vertices"] and r["target_vertices"] and r["name"]
+    best = obj["best_source_pose"]
+    assert best["index"] == 3 and best["name"] == "horse-04"
+    assert best["file"].endswith("horse-04.obj") and best["score"] < 1e-4
+    code, out, _ = run(capsys, *args)
+    assert code == 1
+    assert "NOT COMPARABLE" in out and "closest source pose to the target's pose: #3 horse-04" in out
+    assert "use that pose as the source reference instead" in out
+    assert f"region(s) in a different pose" in out
+
+
+def test_jaw_threshold_option(capsys, tmp_path):
+    V, F = facelike.head()
+    write_obj(tmp_path / "closed.obj", V, F)
+    write_obj(tmp_path / "open.obj", facelike.open_jaw(V, 20.0), F)
+    idx = farthest_point_sample(V, 80)
+    save_markers(tmp_path / "m.json", Markers(np.stack([idx, idx], axis=1)))
+    base = ["--source", tmp_path / "closed.obj", "--target", tmp_path / "open.obj", "--markers", tmp_path / "m.json"]
+    assert run(capsys, *base)[0] == 0
+    code, out, _ = run(capsys, *base, "--threshold", "10", "--json")
+    assert code == 1
+    obj = json.loads(out)
+    assert obj["threshold"] == 10.0 and len(obj["regions"]) == 1
+    jaw = set(facelike.jaw_vertices(V).tolist())
+    assert len(jaw & set(obj["regions"][0]["target_vertices"])) > 0.8 * len(jaw)
+
+
+def test_correspondence_option(capsys, tmp_path, horse, camel, horse_camel_dir, horse_camel_markers):
+    correspondence = pytest.importorskip("dtviewer.core.correspondence")
+    corr = correspondence.correspond(horse, camel, horse_camel_markers)
+    corr.save(tmp_path / "hc.npz")
+    d = horse_camel_dir
+    code, out, _ = run(capsys, "--source", d / "horse-reference.obj", "--target", d / "camel-reference.obj",
+                       "--markers", d / "horse-camel.cons", "--correspondence", tmp_path / "hc.npz", "--json")
+    assert code == 0
+    obj = json.loads(out)
+    assert obj["comparable"] is True and obj["details"]["dense"] is True
+
+
+def test_bad_input_exit_2(capsys, tmp_path, horse_camel_dir):
+    d = horse_camel_dir
+    code, _, err = run(capsys, "--source", tmp_path / "missing.obj", "--target", d / "camel-reference.obj",
+                       "--markers", d / "horse-camel.cons")
+    assert code == 2 and "missing.obj" in err and "Traceback" not in err
+    # markers made for other meshes (the small head has fewer vertices than marker ids)
+    V, F = facelike.head()
+    write_obj(tmp_path / "small.obj", V, F)
+    code, _, err = run(capsys, "--source", tmp_path / "small.obj", "--target", d / "camel-reference.obj",
+                       "--markers", d / "horse-camel.cons")
+    assert code == 2 and "horse-camel.cons" in err
+    code, _, err = run(capsys, "--source", d / "horse-reference.obj", "--target", d / "camel-reference.obj",
+                       "--markers", d / "horse-camel.cons", "--threshold", "0")
+    assert code == 2 and "--threshold" in err
+    code, _, err = run(capsys, "--source", d / "horse-reference.obj", "--target", d / "camel-reference.obj",
+                       "--markers", d / "horse-camel.cons", "--poses", d / "camel-reference.obj")
+    assert code == 2 and "camel-reference.obj" in err
