@@ -9,8 +9,10 @@ transfer, for the user's own meshes.
 Method (see the README section "dtviewer check")
 ------------------------------------------------
 1. **Control points.**  The marker pairs, plus, when a correspondence is
-   given, a farthest-point sample of its corresponded triangles (centroid to
-   centroid), which makes the analysis denser.
+   given, a farthest-point sample of ``dense_points`` of its corresponded
+   triangles (centroid to centroid).  Neighbourhood sizes then grow with the
+   density, so the analysis keeps the scale set by the markers and the dense
+   points add support (and coverage of the regions), not finer resolution.
 2. **Neighbourhoods on the surface.**  The geodesic (edge-graph) distances
    between control points are computed on both meshes; the neighbours of a
    point are its ``neighbours`` nearest other points under
@@ -20,13 +22,15 @@ Method (see the README section "dtviewer check")
    onto the target's: this removes translation, rotation and uniform scale.
 4. **Local rotations.**  For each control point, the rotation that best maps
    its aligned source neighbourhood onto the target neighbourhood (Kabsch on
-   the centred neighbour offsets; scale and proportion changes do not
+   the centred neighbour offsets, Gaussian weights with sigma = the distance
+   to the ``sigma``-th nearest marker; scale and proportion changes do not
    produce a rotation, which is what makes a horse and a camel comparable).
    Its angle is the local orientation disagreement left after the global
    alignment: a bent limb, an open jaw, a turned head show up as a cluster of
    large angles.
 5. **Robust re-alignment.**  The global alignment is refitted on the points
-   that agree (angle below the threshold) and steps 4-5 repeat, so a moved
+   that agree (angle below ``inlier_fraction * threshold``) and steps 4-5
+   repeat, so a moved
    part does not drag the alignment of the rest.
 6. **Score.**  Each angle is smoothed by the median over the point and its
    ``smooth`` nearest neighbours (one stray marker cannot fail the check; a
