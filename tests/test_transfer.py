@@ -194,6 +194,7 @@ def test_centroid_anchor_scales_with_the_size_ratio():
     np.testing.assert_allclose(X, Vt + 2.5 * np.array([0.1, 0.2, 0.3]), atol=1e-9)
 
 
+@pytest.mark.filterwarnings("ignore::dtviewer.core.meshio.MeshWarning")
 def test_degenerate_triangles_give_no_nan():
     V, F = grid(4, 4)
     V = np.vstack([V, V[6]])                      # a duplicate of vertex 6 ...
@@ -209,6 +210,7 @@ def test_degenerate_triangles_give_no_nan():
     np.testing.assert_allclose(X[-1], V[-1] + (P.mean(0) - V.mean(0)), atol=1e-12)
 
 
+@pytest.mark.filterwarnings("ignore::dtviewer.core.meshio.MeshWarning")
 def test_unreferenced_vertices_stay_finite_and_follow():
     V, F = grid(4, 4)
     V = np.vstack([V, [[9.0, 9.0, 9.0]]])
