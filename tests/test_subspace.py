@@ -285,7 +285,7 @@ def test_sequence_and_one_shot(pair, target_rig):
     src, srig, tgt, M = pair
     poses = np.stack([srig.evaluate(w) for w in np.random.default_rng(2).uniform(0, 1, (4, srig.K))])
     T = SubspaceTransfer(tgt, target_rig, M, source=src)
-    gen = T.sequence(poses)
+    gen = T.sequence(poses, batch=3)
     seen = []
     while True:
         try:
@@ -294,10 +294,10 @@ def test_sequence_and_one_shot(pair, target_rig):
             W, X = stop.value
             break
         seen.append((p.done, p.total))
-        np.testing.assert_array_equal(p.data["weights"], T.weights(poses[p.data["index"]]))
+        np.testing.assert_allclose(p.data["weights"], T.weights(poses[p.data["index"]]), rtol=0, atol=1e-12)
     assert seen == [(1, 4), (2, 4), (3, 4), (4, 4)]
     W2, X2 = subspace_transfer(src, poses, tgt, target_rig, M)
-    np.testing.assert_array_equal(W, W2)
+    np.testing.assert_allclose(W, W2, rtol=0, atol=1e-12)
     np.testing.assert_allclose(X, target_rig.evaluate(W), rtol=0, atol=1e-12)
     assert X.shape == (4, tgt.n_vertices, 3)
 
@@ -378,3 +378,21 @@ def test_load_folder_of_blendshapes(tmp_path, pair):
     empty.mkdir()
     with pytest.raises(SubspaceError, match="empty: the folder holds no blendshape"):
         load_target_basis(empty, src)
+
+
+def test_box_qp_matches_bvls_on_random_problems():
+    from dtviewer.core.subspace import box_qp
+
+    rng = np.random.default_rng(11)
+    for trial in range(40):
+        K = int(rng.integers(1, 30))
+        A = rng.standard_normal((K + int(rng.integers(0, 20)), K)) * rng.uniform(0.1, 10, K)
+        b = rng.standard_normal(len(A)) * 3
+        lo = rng.uniform(-1, 0, K) if trial % 2 else np.zeros(K)
+        hi = lo + rng.uniform(0, 2, K)
+        x = box_qp(A.T @ A, A.T @ b, lo, hi)
+        ref = lsq_linear(A, b, bounds=(lo, hi), method="bvls", tol=1e-15).x
+        assert (x >= lo).all() and (x <= hi).all()
+        f = lambda z: np.sum((A @ z - b) ** 2)  # noqa: E731
+        assert f(x) <= f(ref) * (1 + 1e-10) + 1e-12
+        assert np.abs(x - ref).max() <= 1e-6 * max(1.0, np.abs(ref).max())

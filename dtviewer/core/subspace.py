@@ -33,8 +33,9 @@ into two dense matrices::
 so a frame costs the source triangles' scaled normals, two matrix-vector
 products of ``K`` rows and one ``K x K`` back-substitution.  Bounds
 (``0 <= d <= 1``, artists' weights) are solved by bounded-variable least
-squares (:func:`scipy.optimize.lsq_linear`, ``bvls``) on the equivalent
-``K x K`` problem ``|| R d - R^-T g ||`` with ``G = R^T R``.
+squares on the normal equations: :func:`box_qp`, an active-set method on the
+``K x K`` problem ``min d^T G d / 2 - g^T d`` (tests check it against
+:func:`scipy.optimize.lsq_linear` ``bvls`` on the dense system).
 
 Translation: both objectives ignore a translation of the target, so the
 placement comes from the rig (the deltas carry it; :func:`build_target_rig`
@@ -273,6 +274,53 @@ def _scaled_normals(V: np.ndarray, F: np.ndarray, out: np.ndarray | None = None)
     return n
 
 
+def box_qp(G: np.ndarray, g: np.ndarray, lo: np.ndarray, hi: np.ndarray, x0: np.ndarray | None = None,
+           max_iter: int | None = None) -> np.ndarray:
+    """``argmin 1/2 x^T G x - g^T x`` subject to ``lo <= x <= hi``, for SPD ``G (K, K)``.
+
+    Primal active-set method (the box-constrained form of Lawson & Hanson's
+    NNLS, as in bounded-variable least squares): from a feasible point, solve
+    for the free variables with the others at their bounds; step towards that
+    solution until a bound is hit (fix that variable), or, once there, free the
+    fixed variable whose multiplier has the wrong sign.  The objective
+    decreases monotonically; the answer satisfies the KKT conditions to
+    rounding.  ``x0`` (feasible) is the start (default ``clip(0)``).
+    """
+    K = len(g)
+    x = np.clip(np.zeros(K) if x0 is None else np.asarray(x0, np.float64), lo, hi)
+    free = (x > lo) & (x < hi)
+    scale = max(float(np.abs(g).max()), float(np.abs(G).max()) * max(float(np.abs(x).max()), 1.0), 1e-300)
+    tol = 1e-12 * scale * K
+    for _ in range(max_iter or 10 * K + 10):
+        if free.any():
+            f = np.flatnonzero(free)
+            fx = np.flatnonzero(~free)
+            rhs = g[f] - G[np.ix_(f, fx)] @ x[fx]
+            z = np.linalg.solve(G[np.ix_(f, f)], rhs)
+            below, above = z < lo[f], z > hi[f]
+            if below.any() or above.any():
+                # step from x[f] towards z until the first bound
+                step = z - x[f]
+                with np.errstate(divide="ignore", invalid="ignore"):
+                    ratio = np.where(below, (lo[f] - x[f]) / step, np.where(above, (hi[f] - x[f]) / step, np.inf))
+                a = float(np.clip(np.min(ratio), 0.0, 1.0))
+                x[f] = np.clip(x[f] + a * step, lo[f], hi[f])
+                hit = f[np.argmin(ratio)]
+                x[hit] = lo[hit] if z[np.argmin(ratio)] < lo[hit] else hi[hit]
+                free[hit] = False
+                free &= (x > lo) & (x < hi)
+                continue
+            x[f] = z
+        grad = G @ x - g
+        at_lo, at_hi = ~free & (x <= lo), ~free & (x >= hi)
+        viol = np.where(at_lo, -grad, 0.0) + np.where(at_hi, grad, 0.0)
+        j = int(np.argmax(viol))
+        if viol[j] <= tol:
+            return x
+        free[j] = True
+    return x
+
+
 class SubspaceTransfer:
     """Subspace deformation transfer onto one rig, precomputed once.
 
@@ -465,7 +513,6 @@ class SubspaceTransfer:
                 "are (nearly) a rigid translation, zero, or a combination of the others as far as triangle "
                 "shapes go; remove them, or pass a small tikhonov (e.g. --tikhonov 1e-6).")
         self._chol = sla.cho_factor(G, lower=False)
-        self._R = np.triu(self._chol[0])
 
     def gradient_operator(self) -> np.ndarray:
         """``H (K, 9 mu)`` with ``g = H @ vec(S_used - I)`` (built on first use; memory ``72 K mu`` bytes)."""
@@ -500,6 +547,25 @@ class SubspaceTransfer:
         np.subtract(n, self._src_ref_normals, out=u[nv:], casting="unsafe")
         return (self._W @ u).astype(np.float64)
 
+    def rhs_many(self, source_poses: np.ndarray) -> np.ndarray:
+        """Right-hand sides ``(frames, K)`` for ``source_poses (frames, n_s, 3)``: one matrix-matrix
+        product for all frames (the operator is read once, not once per frame)."""
+        P = np.asarray(source_poses, np.float64)
+        if P.ndim != 3 or P.shape[1:] != self.source.vertices.shape:
+            raise SubspaceError(f"source poses have shape {P.shape}, expected (frames, "
+                                f"{self.source.n_vertices}, 3)")
+        nv = len(self._src_ref_verts)
+        U = np.empty((len(P), self._W.shape[1]), self._W.dtype)
+        U[:, :nv] = P[:, self._src_verts].reshape(len(P), -1) - self._src_ref_verts
+        for i, X in enumerate(P):
+            U[i, nv:] = _scaled_normals(X, self._src_faces_used).ravel() - self._src_ref_normals
+        return (U @ self._W.T).astype(np.float64)
+
+    def weights_many(self, source_poses: np.ndarray) -> np.ndarray:
+        """Solved weights ``(frames, K)`` for ``source_poses (frames, n_s, 3)`` (batched :meth:`weights`)."""
+        g = self.rhs_many(source_poses)
+        return np.stack([self.solve_rhs(row) for row in g]) if len(g) else np.zeros((0, self.rig.K))
+
     def rhs_from_gradients(self, S: np.ndarray) -> np.ndarray:
         """``g (K,)`` for source gradients ``S (m_s, 3, 3)`` (any 3x3 fields, not only a pose's)."""
         S = np.asarray(S, np.float64)[self._src_used] - np.eye(3)
@@ -513,11 +579,7 @@ class SubspaceTransfer:
         lo, hi = self.bounds
         if ((d >= lo) & (d <= hi)).all():
             return d
-        from scipy.optimize import lsq_linear
-
-        z = sla.solve_triangular(self._R, g, trans="T")
-        res = lsq_linear(self._R, z, bounds=(lo, hi), method="bvls", tol=1e-12)
-        return np.clip(res.x, lo, hi)
+        return box_qp(self.gram, g, lo, hi, np.clip(d, lo, hi))
 
     def weights(self, source_pose: np.ndarray) -> np.ndarray:
         """Solved weights ``d (K,)`` for ``source_pose (n_s, 3)``."""
@@ -538,20 +600,29 @@ class SubspaceTransfer:
         d = np.asarray(d, np.float64)
         return float(d @ self._gram_plain @ d - 2 * g @ d)
 
-    def sequence(self, source_poses: Iterable[np.ndarray]) -> Work[tuple[np.ndarray, np.ndarray]]:
+    def sequence(self, source_poses: Iterable[np.ndarray], batch: int = 16
+                 ) -> Work[tuple[np.ndarray, np.ndarray]]:
         """Generator over poses: yields ``Progress("pose", i + 1, total, data={"index", "weights",
-        "vertices", "seconds"})`` and returns ``(weights (frames, K), vertices (frames, n, 3))``."""
-        poses = list(source_poses) if not isinstance(source_poses, np.ndarray) else source_poses
+        "vertices", "seconds"})`` and returns ``(weights (frames, K), vertices (frames, n, 3))``.
+
+        Frames are solved ``batch`` at a time (:meth:`weights_many`: one
+        matrix-matrix product per batch); ``seconds`` is the batch's time per
+        frame.  Cancel with ``.close()`` (between batches' frames)."""
+        poses = np.asarray(source_poses if isinstance(source_poses, np.ndarray) else list(source_poses),
+                           np.float64)
         total = len(poses)
         W = np.empty((total, self.rig.K))
         out = np.empty((total,) + self.target.vertices.shape)
-        for i, P in enumerate(poses):
+        step = max(1, int(batch))
+        for a in range(0, total, step):
             t0 = time.perf_counter()
-            W[i] = self.weights(P)
-            out[i] = self.rig.evaluate(W[i])
-            yield Progress("pose", i + 1, total, f"pose {i + 1}/{total}",
-                           {"index": i, "weights": W[i], "vertices": out[i],
-                            "seconds": time.perf_counter() - t0})
+            b = min(total, a + step)
+            W[a:b] = self.weights_many(poses[a:b])
+            out[a:b] = self.rig.evaluate(W[a:b])
+            per = (time.perf_counter() - t0) / (b - a)
+            for i in range(a, b):
+                yield Progress("pose", i + 1, total, f"pose {i + 1}/{total}",
+                               {"index": i, "weights": W[i], "vertices": out[i], "seconds": per})
         return W, out
 
     # -- reference / testing ---------------------------------------------
