@@ -51,6 +51,7 @@ class CorrespondencePanel(QtWidgets.QWidget):
         self.state = window.state
         self.job: Job | None = None
         self._solving = False
+        self._inputs = (None, None)
         self.distance_job: Job | None = None
         self.distances: np.ndarray | None = None     # (n_s,) for the current correspondence
         self.progress_items = 0
@@ -170,6 +171,7 @@ class CorrespondencePanel(QtWidgets.QWidget):
         from dtviewer.core.correspondence import correspond_iter
 
         source, target, markers = st.source, st.target, st.to_markers()
+        self._inputs = (source, target)
         self.job = Job(lambda: correspond_iter(source, target, markers, params), self)
         self.job.progress.connect(self._progress)
         self.job.finished.connect(self._finished)
@@ -225,6 +227,10 @@ class CorrespondencePanel(QtWidgets.QWidget):
         self._preview_vertices = None
         self.bar.setRange(0, 1)
         self.bar.setValue(1)
+        if any(a is not b for a, b in zip(self._inputs, (self.state.source, self.state.target))):
+            self.phase.setText("discarded: the meshes changed during the solve")
+            self._restore_overlay()
+            return
         self.phase.setText(f"done: {len(corr.pairs)} triangle pairs")
         self.state.set_correspondence(corr)
         self.window.statusBar().showMessage(f"correspondence solved: {len(corr.pairs)} triangle pairs",

@@ -557,6 +557,8 @@ class MainWindow(QtWidgets.QMainWindow):
         self.pose_combo.blockSignals(False)
         if self.state.view.link_cameras:
             self._link(True)
+        if st.source is not None:
+            self.show_pose(st.view.pose_index)      # the views show the selected pose (or reference)
         self.apply_colors()
         self.refresh_markers()
 

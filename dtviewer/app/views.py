@@ -323,6 +323,11 @@ class MeshView(QtWidgets.QWidget):
         elif et == QtCore.QEvent.Type.Leave:
             self._hover_pos = None
             self._emit_hover(-1)
+        elif et in (QtCore.QEvent.Type.KeyPress, QtCore.QEvent.Type.KeyRelease):
+            # VTK's own keys ('q' exit, 'w' wireframe, '3' stereo, ...) would fight the window's
+            # shortcuts and can break software GL: keys are the window's business.
+            event.ignore()
+            return True
         return False
 
     def _do_hover(self) -> None:

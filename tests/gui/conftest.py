@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import numpy as np
 import pytest
 
 
@@ -63,8 +62,3 @@ def window(qapp, tmp_path_factory):
     win.close()
     qapp.processEvents()
 
-
-def project_vertex(view, point):
-    """Widget pixel of world ``point`` in ``view`` (after a render)."""
-    view.plotter._render()
-    return view.from_world(np.asarray(point, float))

@@ -9,11 +9,16 @@ import pytest
 from PySide6 import QtCore, QtGui, QtWidgets
 from PySide6.QtCore import Qt
 
-from conftest import project_vertex
 from dtviewer.core.meshio import Mesh, write_obj
 from meshes import cylinder, grid
 
 pytestmark = pytest.mark.gui
+
+
+def project_vertex(view, point):
+    """Widget pixel of world ``point`` in ``view`` (after a render)."""
+    view.plotter._render()
+    return view.from_world(np.asarray(point, float))
 
 
 def sym_grid(nx, ny, scale=1.0):
@@ -407,3 +412,72 @@ def test_pose_stepping_moves_the_source(window):
     window.act["prev_pose"].trigger()
     assert st.view.pose_index == -1
     assert np.allclose(window.left.poly.points, st.source.vertices, atol=1e-5)
+
+
+def test_drop_loads_by_kind_and_side(window, tmp_path, dialogs):
+    from dtviewer.core.markers import Markers, save_markers
+
+    window.state.clear()
+    src, tgt = sym_grid(8, 6), sym_grid(10, 4, scale=1.5)
+    write_obj(tmp_path / "a.obj", src.vertices, src.faces)
+    write_obj(tmp_path / "b.obj", tgt.vertices, tgt.faces)
+    save_markers(tmp_path / "m.json", Markers(np.array([[1, 2], [3, 4]]), ["x", "y"]))
+    np.savez(tmp_path / "poses.npz", vertices=np.stack([src.vertices, src.vertices + 0.1]))
+
+    def drop(paths, view):
+        mime = QtCore.QMimeData()
+        mime.setUrls([QtCore.QUrl.fromLocalFile(str(p)) for p in paths])
+        centre = view.mapTo(window, view.rect().center())
+        event = QtGui.QDropEvent(QtCore.QPointF(centre), Qt.DropAction.CopyAction, mime,
+                                 Qt.MouseButton.NoButton, Qt.KeyboardModifier.NoModifier)
+        window.dropEvent(event)
+
+    drop([tmp_path / "b.obj"], window.right)
+    assert window.state.target.name == "b" and window.state.source is None
+    drop([tmp_path / "a.obj"], window.left)
+    drop([tmp_path / "poses.npz"], window.left)
+    drop([tmp_path / "m.json"], window.right)
+    st = window.state
+    assert st.source.name == "a" and len(st.poses) == 2
+    assert [(m.source, m.target, m.name) for m in st.markers] == [(1, 2, "x"), (3, 4, "y")]
+    assert dialogs.warnings == []
+
+
+def test_linked_cameras_follow_each_other(window):
+    load_grids(window)
+    window.act["link"].setChecked(True)
+    try:
+        left = window.left.plotter.renderer.GetActiveCamera()
+        assert window.right.plotter.renderer.GetActiveCamera() is left
+        left.Azimuth(30)
+        assert window.right.plotter.renderer.GetActiveCamera().GetPosition() == left.GetPosition()
+    finally:
+        window.act["link"].setChecked(False)
+    right = window.right.plotter.renderer.GetActiveCamera()
+    assert right is not window.left.plotter.renderer.GetActiveCamera()
+    before = right.GetPosition()
+    window.left.plotter.renderer.GetActiveCamera().Azimuth(40)
+    assert right.GetPosition() == before
+
+
+def test_cli_bad_input_exits_2_without_traceback(tmp_path):
+    import os
+    import subprocess
+    import sys
+
+    bad = tmp_path / "bad.obj"
+    bad.write_text("v 0 0 0\nf 1 2 3\n")
+    out = tmp_path / "shot.png"
+    proc = subprocess.run([sys.executable, "-m", "dtviewer", "gui", "--source", str(bad), "--screenshot",
+                           str(out)], capture_output=True, text=True, timeout=120,
+                          env={**os.environ, "DTVIEWER_STATE_DIR": str(tmp_path)})
+    assert proc.returncode == 2, proc.stderr
+    assert "bad.obj" in proc.stderr and "Traceback" not in proc.stderr
+    assert not out.exists()
+
+
+def test_vtk_key_bindings_do_not_reach_the_views(window, qtbot):
+    load_grids(window)
+    qtbot.keyClick(window.left.plotter, "w")          # VTK would switch every actor to wireframe
+    QtWidgets.QApplication.processEvents()
+    assert window.left.actor.GetProperty().GetRepresentation() == 2      # still a surface
