@@ -40,12 +40,11 @@ def main(argv: list[str] | None = None) -> int:
     from dtviewer.commands._common import InputError, report_error
 
     parser = build_parser()
+    argv = list(sys.argv[1:] if argv is None else argv)
+    # no command, or options only: they are the viewer's (`dtviewer --screenshot out.png`)
+    if not argv or (argv[0].startswith("-") and argv[0] not in ("-h", "--help", "--version")):
+        argv = ["gui", *argv]
     args = parser.parse_args(argv)
-    if args.command is None:
-        if "gui" not in parser._subparsers._group_actions[0].choices:  # pragma: no cover
-            parser.print_help()
-            return 0
-        args = parser.parse_args(["gui", *(argv or [])])
     try:
         return int(args.func(args) or 0)
     except (InputError, ValueError, OSError) as exc:
