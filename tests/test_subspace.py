@@ -396,3 +396,16 @@ def test_box_qp_matches_bvls_on_random_problems():
         f = lambda z: np.sum((A @ z - b) ** 2)  # noqa: E731
         assert f(x) <= f(ref) * (1 + 1e-10) + 1e-12
         assert np.abs(x - ref).max() <= 1e-6 * max(1.0, np.abs(ref).max())
+
+
+def test_a_collapsed_source_triangle_gives_finite_weights(pair, target_rig):
+    """The per-frame normals of a zero-area source triangle are zero (as in the full transfer), not NaN."""
+    src, _, tgt, M = pair
+    P = _pose(src.vertices)
+    a, b, _ = src.faces[5]
+    P[b] = P[a]
+    T = SubspaceTransfer(tgt, target_rig, M, source=src, objective="edge")
+    A, rhs = T.dense_system(P)
+    d = T.weights(P)
+    assert np.isfinite(d).all()
+    np.testing.assert_allclose(d, np.linalg.lstsq(A, rhs, rcond=None)[0], rtol=0, atol=1e-9)

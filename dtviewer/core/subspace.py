@@ -321,6 +321,35 @@ def box_qp(G: np.ndarray, g: np.ndarray, lo: np.ndarray, hi: np.ndarray, x0: np.
     return x
 
 
+class _NormalsWorkspace:
+    """:func:`_scaled_normals` of a fixed face list into preallocated buffers (no per-frame
+    allocation: large temporaries are page-faulted in afresh on every call otherwise)."""
+
+    def __init__(self, faces: np.ndarray) -> None:
+        m = len(faces)
+        self.cols = [np.ascontiguousarray(faces[:, i]) for i in range(3)]
+        self.a, self.e1, self.e2, self.n = (np.empty((m, 3)) for _ in range(4))
+        self.t, self.t2 = np.empty(m), np.empty(m)
+
+    def __call__(self, V: np.ndarray) -> np.ndarray:
+        a, e1, e2, n, t, t2 = self.a, self.e1, self.e2, self.n, self.t, self.t2
+        np.take(V, self.cols[0], axis=0, out=a)
+        np.take(V, self.cols[1], axis=0, out=e1)
+        np.take(V, self.cols[2], axis=0, out=e2)
+        e1 -= a
+        e2 -= a
+        for i, j, k in ((0, 1, 2), (1, 2, 0), (2, 0, 1)):
+            np.multiply(e1[:, j], e2[:, k], out=t)
+            np.multiply(e1[:, k], e2[:, j], out=t2)
+            np.subtract(t, t2, out=n[:, i])
+        np.einsum("ij,ij->i", n, n, out=t)
+        np.sqrt(t, out=t)
+        np.sqrt(t, out=t)
+        t[t == 0] = np.inf            # degenerate: n is zero, stays zero
+        n /= t[:, None]
+        return n
+
+
 class SubspaceTransfer:
     """Subspace deformation transfer onto one rig, precomputed once.
 
@@ -426,7 +455,10 @@ class SubspaceTransfer:
         if dtype != np.float64:
             self._W = self._W.astype(dtype)
         self._Wv = self._Wn = None
+        # per-frame workspaces (so one instance is not for concurrent calls from several threads)
         self._u = np.empty(self._W.shape[1], self._W.dtype)
+        self._gather = np.empty((len(self._src_verts), 3))
+        self._normals = _NormalsWorkspace(self._src_faces_used)
         G = 0.5 * (G + G.T)
         self._gram_plain = G
         lam = self.tikhonov * float(np.mean(np.diag(G))) if self.tikhonov else 0.0
@@ -542,8 +574,9 @@ class SubspaceTransfer:
                                 f"{self.source.vertices.shape}")
         u = self._u
         nv = len(self._src_ref_verts)
-        np.subtract(P[self._src_verts].ravel(), self._src_ref_verts, out=u[:nv], casting="unsafe")
-        n = _scaled_normals(P, self._src_faces_used).ravel()
+        np.take(P, self._src_verts, axis=0, out=self._gather)
+        np.subtract(self._gather.ravel(), self._src_ref_verts, out=u[:nv], casting="unsafe")
+        n = self._normals(P).ravel()
         np.subtract(n, self._src_ref_normals, out=u[nv:], casting="unsafe")
         return (self._W @ u).astype(np.float64)
 
@@ -558,7 +591,7 @@ class SubspaceTransfer:
         U = np.empty((len(P), self._W.shape[1]), self._W.dtype)
         U[:, :nv] = P[:, self._src_verts].reshape(len(P), -1) - self._src_ref_verts
         for i, X in enumerate(P):
-            U[i, nv:] = _scaled_normals(X, self._src_faces_used).ravel() - self._src_ref_normals
+            np.subtract(self._normals(X).ravel(), self._src_ref_normals, out=U[i, nv:], casting="unsafe")
         return (U @ self._W.T).astype(np.float64)
 
     def weights_many(self, source_poses: np.ndarray) -> np.ndarray:
