@@ -523,12 +523,11 @@ class SubspaceTransfer:
     def _full_gram(self) -> np.ndarray:
         """``G = sum_j B_j^T Av^T P Av B_j`` for the full form."""
         B = self.rig.basis
-        K, n = B.shape[0], B.shape[1]
-        Bm = B.transpose(1, 2, 0).reshape(n, 3 * K)     # column j * K + k: coordinate j of shape k
-        Z = self._Av @ Bm
-        PZ = Z - self._A4 @ (self._dinv[:, None] * (self._A4.T @ Z))
-        PZ = PZ.reshape(-1, 3, K)
-        return np.einsum("rjk,rjl->kl", PZ, PZ, optimize=True)
+        Av, A4 = self._Av, self._A4
+        AvT = Av.T.tocsr()
+        X = (AvT @ A4).tocsr()
+        Kmat = (AvT @ Av - X @ sp.diags(self._dinv) @ X.T).tocsr()      # Av^T P Av (n, n), sparse
+        return sum(B[:, :, j] @ (Kmat @ B[:, :, j].T) for j in range(3))
 
     def _factor_gram(self) -> None:
         G = self.gram
