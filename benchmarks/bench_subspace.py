@@ -135,6 +135,11 @@ def main() -> int:
         for label, kw in (("", {}), (" float32", {"dtype": np.float32})):
             T = SubspaceTransfer(target, trig, mapping, source=source, objective=objective, **kw)
             t_w = median_per_frame(T.weights, poses, ARGS.runs)
+            if label:
+                D32 = np.stack([T.weights(P) for P in poses])
+                results[f"{objective} float32 vs float64"] = float(np.abs(D32 - D64).max())
+            else:
+                D64 = np.stack([T.weights(P) for P in poses])
             rows.append((f"subspace {objective}{label}: weights()", T.precompute_seconds, t_w))
             if not label:
                 rows.append((f"subspace {objective}: pose() (weights + mesh)", None,
@@ -150,7 +155,7 @@ def main() -> int:
     for name, pre, t in rows:
         pre_s = f"{pre:12.2f}" if pre is not None else f"{'':12s}"
         print(f"{name:44s} {pre_s} {1e3 * t:9.2f} {t_full / t:9.1f}")
-    print("\nmax |d - w| over the frames (source poses = combinations of the source rig): "
+    print("\nmax |d - w| over the frames (source poses = combinations of the source rig), and max |d32 - d64|: "
           + ", ".join(f"{k} {v:.2e}" for k, v in results.items()))
     return 0
 
