@@ -7,6 +7,7 @@ import sys
 import time
 from typing import Any
 
+from dtviewer.core.atomic import json_default
 from dtviewer.core.progress import Progress, Work
 
 
@@ -74,21 +75,6 @@ def drive(work: Work, label: str, enabled: bool = True, on_item=None):
 
 def print_json(obj: Any) -> None:
     """One JSON object on stdout."""
-    json.dump(obj, sys.stdout, indent=None, default=_default)
+    json.dump(obj, sys.stdout, indent=None, default=json_default)
     sys.stdout.write("\n")
     sys.stdout.flush()
-
-
-def _default(o):
-    import numpy as np
-    from pathlib import Path
-
-    if isinstance(o, Path):
-        return str(o)
-    if isinstance(o, np.integer):
-        return int(o)
-    if isinstance(o, np.floating):
-        return float(o)
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    raise TypeError(f"not JSON serializable: {type(o).__name__}")

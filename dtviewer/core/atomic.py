@@ -64,3 +64,20 @@ def atomic_save_npz(path: str | os.PathLike, **arrays) -> None:
             raise ValueError(f"refusing to store object array {key!r} in {path}")
     with atomic_write(path, "wb") as fh:
         np.savez_compressed(fh, **arrays)
+
+
+def json_default(o):
+    """``json.dump(default=...)`` for numpy scalars and arrays and paths."""
+    import numpy as np
+
+    if isinstance(o, os.PathLike):
+        return os.fspath(o)
+    if isinstance(o, np.integer):
+        return int(o)
+    if isinstance(o, np.floating):
+        return float(o)
+    if isinstance(o, np.bool_):
+        return bool(o)
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    raise TypeError(f"not JSON serializable: {type(o).__name__}")

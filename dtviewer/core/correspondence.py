@@ -65,7 +65,7 @@ from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
 from .align import Similarity, fit_similarity
-from .atomic import atomic_save_npz
+from .atomic import atomic_save_npz, json_default
 from .closest import SurfaceQuery
 from .gradients import degenerate_faces, face_normals, frame_operator_coefficients, frames, inverse_frames
 from .linalg import Factor
@@ -209,19 +209,9 @@ class Correspondence:
             format=np.array(FILE_FORMAT), version=np.array(FILE_VERSION),
             pairs=np.asarray(self.pairs, np.int64), deformed=np.asarray(self.deformed, np.float64),
             params=np.array(json.dumps(self.params, sort_keys=True)),
-            report=np.array(json.dumps(self.report, sort_keys=True, default=_json_default)),
+            report=np.array(json.dumps(self.report, sort_keys=True, default=json_default)),
             source_hash=np.array(self.source_hash), target_hash=np.array(self.target_hash),
             markers_hash=np.array(self.markers_hash))
-
-
-def _json_default(o):
-    if isinstance(o, np.integer):
-        return int(o)
-    if isinstance(o, np.floating):
-        return float(o)
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    raise TypeError(f"not JSON serializable: {type(o).__name__}")
 
 
 def load_correspondence(path: str | os.PathLike, source, target, markers: Markers | None = None

@@ -277,14 +277,18 @@ class Transfer:
 
     # -- per pose -------------------------------------------------------
 
-    def gradients(self, source_pose: np.ndarray) -> np.ndarray:
-        """Source deformation gradients ``S (m_s, 3, 3)`` for ``source_pose (n_s, 3)``."""
+    def _check_pose(self, source_pose: np.ndarray) -> np.ndarray:
         if self.source is None:
             raise TransferError("Transfer was built without source=; pass the source reference to use pose()")
         P = np.asarray(source_pose, np.float64)
         if P.shape != self.source.vertices.shape:
             raise TransferError(f"source pose has shape {P.shape}, the source reference "
                                 f"{self.source.vertices.shape}")
+        return P
+
+    def gradients(self, source_pose: np.ndarray) -> np.ndarray:
+        """Source deformation gradients ``S (m_s, 3, 3)`` for ``source_pose (n_s, 3)``."""
+        P = self._check_pose(source_pose)
         S = np.zeros((self.source.n_faces, 3, 3))
         u = self._src_used
         S[u] = np.matmul(frames(P, self.source.faces[u]), self._src_inv[u])
@@ -352,12 +356,7 @@ class Transfer:
         Same result as ``solve(gradients(P), displacement=displacement(P))``
         (to rounding), computed through the precomputed pose operators.
         """
-        if self.source is None:
-            raise TransferError("Transfer was built without source=; pass the source reference to use pose()")
-        P = np.asarray(source_pose, np.float64)
-        if P.shape != self.source.vertices.shape:
-            raise TransferError(f"source pose has shape {P.shape}, the source reference "
-                                f"{self.source.vertices.shape}")
+        P = self._check_pose(source_pose)
         F = self._src_used_faces
         n = np.cross(P[F[:, 1]] - P[F[:, 0]], P[F[:, 2]] - P[F[:, 0]])
         length = np.sqrt(np.sqrt(np.einsum("ij,ij->i", n, n)))[:, None]
