@@ -73,6 +73,22 @@ def test_quads_are_triangulated_with_a_warning(tmp_path):
     assert m.n_vertices == 5
 
 
+@pytest.mark.parametrize("suffix", [".ply", ".off"])
+def test_polygons_in_ply_and_off_are_triangulated_with_a_warning(tmp_path, suffix):
+    verts = "0 0 0\n1 0 0\n1 1 0\n0 1 0\n2 0 0\n"
+    faces = "4 0 1 2 3\n3 1 4 2\n"
+    if suffix == ".ply":
+        head = ("ply\nformat ascii 1.0\nelement vertex 5\nproperty float x\nproperty float y\n"
+                "property float z\nelement face 2\nproperty list uchar int vertex_indices\nend_header\n")
+    else:
+        head = "OFF\n5 2 0\n"
+    p = tmp_path / f"quad{suffix}"
+    p.write_text(head + verts + faces)
+    with pytest.warns(MeshWarning, match=r"triangulated \(2 faces in the file became 3 triangles\)"):
+        m = load_mesh(p)
+    assert m.faces.shape == (3, 3) and m.n_vertices == 5
+
+
 def test_missing_and_unknown_files(tmp_path):
     with pytest.raises(MeshError, match="no such file"):
         load_mesh(tmp_path / "nope.obj")

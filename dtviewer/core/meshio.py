@@ -176,39 +176,41 @@ def validate_mesh(
 # loading
 
 
-def _count_polygons(path: Path) -> int:
-    """Number of faces with more than three corners in a text OBJ/OFF file."""
+def _declared_counts(path: Path) -> tuple[int | None, int | None]:
+    """(vertex records, face records) as the file states them: OBJ ``v``/``f`` lines, or the
+    OFF/PLY header.  ``None`` where the format does not say (STL, glTF) or the file is odd."""
     suffix = path.suffix.lower()
-    count = 0
     try:
-        with open(path, "r", encoding="utf-8", errors="replace") as fh:
+        with open(path, "rb") as fh:
             if suffix == ".obj":
+                nv = nf = 0
                 for line in fh:
-                    if line.startswith("f ") and len(line.split()) > 4:
-                        count += 1
-            elif suffix == ".off":
-                head = fh.readline().strip()
-                if head.upper().startswith("OFF") and len(head.split()) == 1:
-                    head = fh.readline()
-                while head.strip().startswith("#") or not head.strip():
-                    head = fh.readline()
-                nv, nf = (int(x) for x in head.split()[:2])
-                for _ in range(nv):
-                    fh.readline()
-                for _ in range(nf):
-                    parts = fh.readline().split()
-                    if parts and int(parts[0]) > 3:
-                        count += 1
-    except (OSError, ValueError):
-        return 0
-    return count
-
-
-def _obj_vertex_count(path: Path) -> int | None:
-    if path.suffix.lower() != ".obj":
-        return None
-    with open(path, "rb") as fh:
-        return sum(1 for line in fh if line.startswith(b"v "))
+                    if line.startswith(b"v "):
+                        nv += 1
+                    elif line.startswith(b"f "):
+                        nf += 1
+                return nv, nf
+            if suffix == ".ply":
+                nv = nf = None
+                for _ in range(10000):
+                    words = fh.readline().split()
+                    if words[:1] == [b"end_header"] or not words and fh.tell() > 1 << 20:
+                        break
+                    if words[:2] == [b"element", b"vertex"]:
+                        nv = int(words[2])
+                    elif words[:2] == [b"element", b"face"]:
+                        nf = int(words[2])
+                return nv, nf
+            if suffix == ".off":
+                for _ in range(1000):
+                    words = fh.readline().split(b"#")[0].split()
+                    if words and words[0].upper().endswith(b"OFF"):
+                        words = words[1:]
+                    if len(words) >= 2:
+                        return int(words[0]), int(words[1])
+    except (OSError, ValueError, IndexError):
+        pass
+    return None, None
 
 
 def load_mesh(path: str | os.PathLike, *, validate: bool = True) -> Mesh:
@@ -263,14 +265,15 @@ def load_mesh(path: str | os.PathLike, *, validate: bool = True) -> Mesh:
                         "(point clouds and lines cannot be deformed).")
     V = np.asarray(V, dtype=np.float64).reshape(-1, 3)
     F = np.asarray(F, dtype=np.int64).reshape(-1, 3) if np.size(F) else np.zeros((0, 3), np.int64)
-    expected = _obj_vertex_count(path)
+    declared_v, declared_f = _declared_counts(path)
+    expected = declared_v if suffix == ".obj" else None
     if expected is not None and expected != len(V):
         raise MeshError(f"{path}: has {expected} 'v' lines but {len(V)} vertices were read; the file "
                         "mixes per-corner attributes in a way that changes vertex order.")
     notes: list[str] = []
-    polys = _count_polygons(path)
-    if polys:
-        msg = f"{polys} faces with more than three corners were triangulated"
+    if declared_f is not None and len(F) > declared_f:
+        msg = (f"faces with more than three corners were triangulated ({declared_f} faces in the "
+               f"file became {len(F)} triangles)")
         notes.append(msg)
         warnings.warn(f"{path}: {msg}", MeshWarning, stacklevel=2)
     if validate:
