@@ -73,10 +73,13 @@ class CorrespondencePanel(QtWidgets.QWidget):
 
         params = QtWidgets.QGroupBox("Parameters")
         form = QtWidgets.QFormLayout(params)
-        self.w_smooth = self._spin(1.0, 0.0, 1e3)
-        self.w_identity = self._spin(0.001, 1e-6, 1e3, decimals=4)
-        self.map_threshold = self._spin(0.05, 0.001, 1.0, decimals=3)
-        self.schedule = QtWidgets.QLineEdit("1, 10, 100, 1000, 5000")
+        from dtviewer.core.correspondence import CorrespondenceParams
+
+        defaults = CorrespondenceParams()  # the widgets start at the core's documented defaults
+        self.w_smooth = self._spin(defaults.w_smooth, 0.0, 1e3)
+        self.w_identity = self._spin(defaults.w_identity, 1e-6, 1e3, decimals=4)
+        self.map_threshold = self._spin(defaults.map_threshold, 0.001, 1.0, decimals=3)
+        self.schedule = QtWidgets.QLineEdit(", ".join(f"{w:g}" for w in defaults.w_closest))
         self.schedule.setToolTip("closest-point weights w_C, one solve step each")
         form.addRow("w smooth", self.w_smooth)
         form.addRow("w identity", self.w_identity)

@@ -333,7 +333,8 @@ def test_solve_can_be_cancelled_mid_run(window, qapp, qtbot, tube_files):
             panel.cancel()
         qtbot.waitUntil(lambda: not panel.running, timeout=10000)
     finally:
-        panel.schedule.setText("1, 10, 100, 1000, 5000")
+        from dtviewer.core.correspondence import CorrespondenceParams
+        panel.schedule.setText(", ".join(f"{w:g}" for w in CorrespondenceParams().w_closest))
     assert window.state.correspondence is None
     assert 0 < panel.progress_items < 3 + 400
     assert panel.phase.text() == "cancelled" and panel.solve_button.isEnabled()
@@ -481,3 +482,17 @@ def test_vtk_key_bindings_do_not_reach_the_views(window, qtbot):
     qtbot.keyClick(window.left.plotter, "w")          # VTK would switch every actor to wireframe
     QtWidgets.QApplication.processEvents()
     assert window.left.actor.GetProperty().GetRepresentation() == 2      # still a surface
+
+
+def test_parameter_widgets_start_at_the_core_defaults(window):
+    from dtviewer.app.correspondence_panel import CorrespondencePanel
+    from dtviewer.core.correspondence import CorrespondenceParams
+
+    panel = CorrespondencePanel(window)
+    try:
+        got, want = panel.params(), CorrespondenceParams()
+        assert got.w_closest == want.w_closest
+        assert (got.w_smooth, got.w_identity, got.map_threshold) == (want.w_smooth, want.w_identity,
+                                                                     want.map_threshold)
+    finally:
+        panel.deleteLater()
