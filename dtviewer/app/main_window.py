@@ -28,7 +28,9 @@ from . import colors
 from .autosave import Autosave, RecentFiles
 from .correspondence_panel import COLOR_MODES, CorrespondencePanel
 from .markers_panel import MarkersPanel
+from .playback import PinList
 from .state import SIDES, AppState, StateError
+from .timeline import PlaybackController, TimelinePanel
 from .views import MeshView, numpy_to_qimage
 
 MESH_FILTER = "Meshes (" + " ".join(f"*{s}" for s in MESH_SUFFIXES) + ");;All files (*)"
@@ -51,7 +53,7 @@ class MainWindow(QtWidgets.QMainWindow):
         self.interactive = True                     # False: errors go to stderr, no dialogs (--screenshot)
         self.errors: list[tuple[str, str]] = []   # (title, message) of every dialog shown
         self._shown: dict[str, object] = {"source": None, "target": None}
-        self._transfer = None                       # (correspondence, Transfer) for posed targets
+        self.pins = PinList()                       # pinned target vertices (the timeline's constraints)
         self.setWindowTitle("dtviewer")
         self.resize(1400, 820)
         self.setAcceptDrops(True)
@@ -74,11 +76,14 @@ class MainWindow(QtWidgets.QMainWindow):
         self.docks: dict[str, QtWidgets.QDockWidget] = {}
         self.markers_panel = MarkersPanel(self.state)
         self.corr_panel = CorrespondencePanel(self)
+        self.playback = PlaybackController(self)
         self._build_actions()
         self._build_menus()
         self._build_pose_bar()
         self.add_dock(self.markers_panel, "Markers", Qt.DockWidgetArea.LeftDockWidgetArea)
         self.add_dock(self.corr_panel, "Correspondence", Qt.DockWidgetArea.RightDockWidgetArea)
+        self.timeline = TimelinePanel(self)
+        self.add_dock(self.timeline, "Timeline", Qt.DockWidgetArea.BottomDockWidgetArea)
         self.markers_panel.delete_button.clicked.connect(self.delete_selected)
         self.markers_panel.mirror_button.clicked.connect(self.mirror_selected)
         self.markers_panel.repick_source.clicked.connect(lambda: self.repick("source"))
@@ -97,6 +102,7 @@ class MainWindow(QtWidgets.QMainWindow):
         st.subscribe("selection", self._selection_changed)
         st.subscribe("correspondence", self._correspondence_changed)
         st.subscribe("dirty", self._update_title)
+        self._build_gui2_panels()
         self._update_title()
         self._update_recent_menu()
         self.statusBar().showMessage("Load a source and a target (File menu or drag and drop), "
@@ -156,6 +162,11 @@ class MainWindow(QtWidgets.QMainWindow):
                                checkable=True, checked=True),
             "prev_pose": a("&Previous pose", lambda: self.step_pose(-1), "PgUp"),
             "next_pose": a("&Next pose", lambda: self.step_pose(1), "PgDown"),
+            "play": a("&Play / pause", lambda: self.timeline.toggle_play(), "Space"),
+            "frame_back": a("Step &back", lambda: self.timeline.step(-1), "Left"),
+            "frame_forward": a("Step &forward", lambda: self.timeline.step(1), "Right"),
+            "first_frame": a("&First pose", lambda: self.timeline.go(0), "Home"),
+            "last_frame": a("&Last pose", lambda: self.timeline.go(-1), "End"),
             "load_markers": a("&Load markers...", self.load_markers_dialog, "Ctrl+Shift+O"),
             "save_markers": a("&Save markers...", self.save_markers_dialog, "Ctrl+Shift+E"),
             "mirror": a("&Mirror selected markers", self.mirror_selected, "Ctrl+Shift+M",
@@ -222,6 +233,9 @@ class MainWindow(QtWidgets.QMainWindow):
         v.addSeparator()
         v.addAction(act["prev_pose"])
         v.addAction(act["next_pose"])
+        self.timeline_menu = v.addMenu("&Timeline")
+        for key in ("play", "frame_back", "frame_forward", "first_frame", "last_frame"):
+            self.timeline_menu.addAction(act[key])
         self.panels_menu = v.addMenu("&Panels")
         m = mb.addMenu("&Markers")
         for key in ("load_markers", "save_markers", None, "mirror", "repick_source", "repick_target",
@@ -546,7 +560,6 @@ class MainWindow(QtWidgets.QMainWindow):
             if self._shown[side] is not mesh:
                 self._shown[side] = mesh
                 view.set_mesh(mesh)
-        self._transfer = None
         self.pose_combo.blockSignals(True)
         self.pose_combo.clear()
         self.pose_combo.addItem("reference")
@@ -596,9 +609,12 @@ class MainWindow(QtWidgets.QMainWindow):
             view.set_markers(items, labels=st.view.show_labels, visible=st.view.show_markers)
 
     def _correspondence_changed(self) -> None:
-        self._transfer = None
         self.apply_colors()
         self.update_overlay()
+        st = self.state
+        shown = self._shown["source"] is st.source and self._shown["target"] is st.target
+        if shown and st.source is not None and st.view.pose_index >= 0:
+            self.show_pose(st.view.pose_index)     # transfer (or untransfer) the shown pose
 
     def _update_title(self) -> None:
         name = Path(self.state.project_path).name if self.state.project_path else "untitled"
@@ -821,40 +837,57 @@ class MainWindow(QtWidgets.QMainWindow):
         self.pose_combo.setCurrentIndex((self.pose_combo.currentIndex() + delta) % n)
 
     def show_pose(self, index: int) -> None:
-        """Show source pose ``index`` (-1: the reference) and, with a correspondence, its transfer."""
+        """Show source pose ``index`` (-1: the reference) and, with a correspondence, its transfer.
+
+        The transferred frame comes from the timeline's :class:`PlaybackController`: at once when
+        cached, else when the worker has solved it (only the newest request is drawn)."""
         st = self.state
         if st.source is None:
             return
         st.view.pose_index = index if st.poses is not None and 0 <= index < len(st.poses) else -1
         index = st.view.pose_index
         self.left.set_points(st.source.vertices if index < 0 else st.poses.vertices[index])
+        self.playback.reset()
         if st.target is not None:
             if index < 0 or st.correspondence is None:
+                self.playback.cancel_wanted()
                 self.right.set_points(st.target.vertices)
+                self._target_points_changed()
             else:
-                self.right.set_points(self._transferred(st.poses.vertices[index]))
+                self.playback.show(index)
         self.update_overlay()
+        self.timeline.sync(index)
+        if self.pose_combo.currentIndex() != index + 1:
+            self.pose_combo.blockSignals(True)
+            self.pose_combo.setCurrentIndex(index + 1)
+            self.pose_combo.blockSignals(False)
         if index >= 0:
             name = st.poses.names[index]
             how = " (transferred onto the target)" if st.correspondence is not None else \
                 " (solve the correspondence to transfer it)"
             self.statusBar().showMessage(f"pose {index + 1}/{len(st.poses)}: {name}{how}", 5000)
 
-    def _transferred(self, pose: np.ndarray) -> np.ndarray:
-        from dtviewer.core.transfer import Transfer
-
+    # ------------------------------------------------ timeline, pins, check, export
+    def _build_gui2_panels(self) -> None:
+        """Timeline wiring (after the window's own state subscriptions, so these run later)."""
+        for key in ("play", "frame_back", "frame_forward", "first_frame", "last_frame"):
+            self.act[key].setShortcutContext(Qt.ShortcutContext.WindowShortcut)
         st = self.state
-        corr = st.correspondence
-        if self._transfer is None or self._transfer[0] is not corr:
-            QtWidgets.QApplication.setOverrideCursor(Qt.CursorShape.WaitCursor)
-            try:
-                self._transfer = (corr, Transfer(st.target, corr.pairs, source=st.source))
-            finally:
-                QtWidgets.QApplication.restoreOverrideCursor()
-        return self._transfer[1].pose(pose)
+        st.subscribe("meshes", self.timeline.meshes_changed)
+        st.subscribe("meshes", self.timeline.inputs_changed)
+        st.subscribe("correspondence", self.timeline.inputs_changed)
+        self.playback.frameDrawn.connect(lambda i: self._target_points_changed())
+        self.timeline.meshes_changed()
+
+    def _target_points_changed(self) -> None:
+        """The target view's points moved (a frame, or the reference)."""
+        pins = getattr(self, "pins_panel", None)
+        if pins is not None:
+            pins.update_positions()
 
     # ------------------------------------------------------------ screenshot
     def render_all(self) -> None:
+        self.playback.flush()            # the shown pose's transfer, when it is being solved
         QtWidgets.QApplication.processEvents()
         self.refresh_markers_now()
         for view in self.views.values():
@@ -955,6 +988,8 @@ class MainWindow(QtWidgets.QMainWindow):
         self._autosave_timer.stop()
         self._markers_timer.stop()
         self.corr_panel.shutdown()
+        self.timeline.pause()
+        self.playback.shutdown()
         self.autosave.clear()
         for view in self.views.values():
             view.close_view()

@@ -1,0 +1,411 @@
+"""Qt-free playback model: the transfer session, its frame cache, pins and the solver loop.
+
+:class:`TransferSession` owns one :class:`dtviewer.core.transfer.Transfer`
+(built from the target reference, the correspondence's triangle map, the
+source reference and the pinned target vertices) and a frame cache
+``{pose index: (n_t, 3)}``.  Frames are solved on demand (:meth:`compute`)
+or by the cancellable background pass :meth:`precompute_iter`; changing
+frames never refactorizes (pins change the right-hand side only, through
+the core's positional constraints).  Changing the *set* of pinned vertices
+changes the factorization, so it means a new session.
+
+:class:`SolverLoop` serves one session on a single worker thread with the
+policy *latest request wins*: a request replaces any request not yet
+started, and a result is delivered only if no newer request was made
+meanwhile (request ids).  Between requests it advances the precompute pass
+one frame at a time, so scrubbing always has priority over the cache fill.
+The loop only calls back; the Qt layer (:mod:`dtviewer.app.timeline`) turns
+the callbacks into queued signals and does all rendering on the GUI thread.
+
+Pins
+----
+A :class:`Pin` holds target vertex ``vertex`` in one of two modes:
+
+- ``"reference"``: at its position in the target reference, in every frame;
+- ``"follow"``: it follows its matched source vertex ``s`` (the vertex of the
+  correspondence's deformed source nearest to the pinned target vertex),
+  scaled to the target: ``x_v = target_ref[v] + scale * (P[s] - source_ref[s])``
+  with ``P`` the source pose and ``scale`` the ratio of the references'
+  bounding-box diagonals (target / source).  Without a correspondence the
+  nearest source reference vertex is used.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+import traceback
+from dataclasses import dataclass
+from typing import Callable, Iterable, Sequence
+
+import numpy as np
+
+from dtviewer.core.meshio import Mesh, bbox_diagonal
+from dtviewer.core.progress import Progress, Work
+
+PIN_MODES = ("reference", "follow")
+
+
+# ---------------------------------------------------------------------------
+# pins
+
+
+@dataclass(frozen=True)
+class Pin:
+    """Target vertex ``vertex`` held in ``mode`` (``"reference"`` or ``"follow"``)."""
+
+    vertex: int
+    mode: str = "reference"
+
+    def __post_init__(self) -> None:
+        if self.mode not in PIN_MODES:
+            raise ValueError(f"pin mode {self.mode!r}: choose one of {', '.join(PIN_MODES)}")
+
+    def to_dict(self) -> dict:
+        return {"vertex": int(self.vertex), "mode": self.mode}
+
+    @classmethod
+    def from_dict(cls, data, where="project") -> "Pin":
+        try:
+            return cls(int(data["vertex"]), str(data.get("mode", "reference")))
+        except (KeyError, TypeError, AttributeError):
+            raise ValueError(f"{where}: a pin needs an integer 'vertex' (and a mode "
+                             f"{' or '.join(PIN_MODES)}), got {data!r}") from None
+
+
+class PinList:
+    """The pinned target vertices, in order, with change listeners (no Qt)."""
+
+    def __init__(self) -> None:
+        self.pins: list[Pin] = []
+        self._listeners: list[Callable[[], None]] = []
+
+    def subscribe(self, fn: Callable[[], None]) -> None:
+        self._listeners.append(fn)
+
+    def _changed(self) -> None:
+        for fn in list(self._listeners):
+            fn()
+
+    def __len__(self) -> int:
+        return len(self.pins)
+
+    def __iter__(self):
+        return iter(self.pins)
+
+    def vertices(self) -> list[int]:
+        return [p.vertex for p in self.pins]
+
+    def find(self, vertex: int) -> int:
+        """Row of the pin on ``vertex``, -1 for none."""
+        for i, p in enumerate(self.pins):
+            if p.vertex == vertex:
+                return i
+        return -1
+
+    def add(self, vertex: int, mode: str = "reference") -> Pin:
+        vertex = int(vertex)
+        if self.find(vertex) >= 0:
+            raise ValueError(f"target vertex {vertex} is already pinned")
+        pin = Pin(vertex, mode)
+        self.pins.append(pin)
+        self._changed()
+        return pin
+
+    def toggle(self, vertex: int, mode: str = "reference") -> bool:
+        """Pin ``vertex`` (True) or unpin it when already pinned (False)."""
+        row = self.find(vertex)
+        if row >= 0:
+            self.pins.pop(row)
+            self._changed()
+            return False
+        self.add(vertex, mode)
+        return True
+
+    def remove(self, vertices: Iterable[int]) -> int:
+        drop = {int(v) for v in vertices}
+        before = len(self.pins)
+        self.pins = [p for p in self.pins if p.vertex not in drop]
+        if len(self.pins) != before:
+            self._changed()
+        return before - len(self.pins)
+
+    def set_mode(self, vertex: int, mode: str) -> None:
+        row = self.find(vertex)
+        if row < 0:
+            raise ValueError(f"target vertex {vertex} is not pinned")
+        if self.pins[row].mode != mode:
+            self.pins[row] = Pin(self.pins[row].vertex, mode)
+            self._changed()
+
+    def replace(self, pins: Iterable[Pin]) -> None:
+        new = list(pins)
+        if len({p.vertex for p in new}) != len(new):
+            raise ValueError("a target vertex is pinned twice")
+        if new != self.pins:
+            self.pins = new
+            self._changed()
+
+    def clear(self) -> None:
+        self.replace([])
+
+
+def follow_sources(vertices: Sequence[int], target_reference: np.ndarray,
+                   matched: np.ndarray) -> np.ndarray:
+    """Source vertex followed by each pinned target vertex: the nearest row of ``matched``.
+
+    ``vertices (c,)`` target vertex ids, ``target_reference (n_t, 3)``,
+    ``matched (n_s, 3)`` source vertices in the target's frame (the
+    correspondence's deformed source). Returns ``(c,)`` source vertex ids.
+    """
+    from scipy.spatial import cKDTree
+
+    idx = np.asarray(list(vertices), np.int64)
+    if idx.size == 0:
+        return idx
+    return cKDTree(np.asarray(matched, np.float64)).query(np.asarray(target_reference)[idx])[1].astype(np.int64)
+
+
+# ---------------------------------------------------------------------------
+# the session
+
+
+class TransferSession:
+    """A factorized transfer of ``poses`` onto ``target`` with a frame cache.
+
+    Parameters
+    ----------
+    source, target : Mesh, the references
+    pairs : (k, 2) triangle map (the correspondence's ``pairs``), None for identity
+    poses : (frames, n_s, 3) source poses
+    pins : Pin objects (target vertices held, see the module docstring)
+    deformed : (n_s, 3) the correspondence's deformed source (for "follow" pins)
+
+    Building factorizes once (:attr:`factor`); every frame reuses it.
+    """
+
+    def __init__(self, source: Mesh, target: Mesh, pairs, poses: np.ndarray, *,
+                 pins: Sequence[Pin] = (), deformed: np.ndarray | None = None,
+                 backend: str = "cholespy") -> None:
+        from dtviewer.core.transfer import Transfer
+
+        self.source, self.target = source, target
+        self.poses = np.asarray(poses, np.float64)
+        if self.poses.ndim != 3 or self.poses.shape[1:] != source.vertices.shape:
+            raise ValueError(f"source poses have shape {self.poses.shape}; expected (frames, "
+                             f"{source.n_vertices}, 3)")
+        self.pins = tuple(pins)
+        for p in self.pins:
+            if not 0 <= p.vertex < target.n_vertices:
+                raise ValueError(f"pinned target vertex {p.vertex} is out of range "
+                                 f"(the target has {target.n_vertices} vertices); unpin it")
+        self.pairs = None if pairs is None else np.asarray(pairs, np.int64)
+        self.deformed = deformed
+        self.backend = backend
+        t0 = time.perf_counter()
+        self.transfer = Transfer(target, self.pairs, source=source, backend=backend,
+                                 constraints=[p.vertex for p in self.pins] or None)
+        self.build_seconds = time.perf_counter() - t0
+        self.scale = bbox_diagonal(target.vertices) / max(bbox_diagonal(source.vertices), 1e-300)
+        v = np.array([p.vertex for p in self.pins], np.int64)
+        follow = np.array([p.mode == "follow" for p in self.pins], bool)
+        self._pin_vertices = v
+        self._follow = follow
+        self._follow_src = np.zeros(len(v), np.int64)
+        if follow.any():
+            matched = deformed if deformed is not None else source.vertices
+            self._follow_src[follow] = follow_sources(v[follow], target.vertices, matched)
+        self.cache: dict[int, np.ndarray] = {}
+        self.solves = 0                      # frames actually solved (not served from the cache)
+        self._lock = threading.Lock()
+
+    # -- inputs -------------------------------------------------------------
+    @property
+    def n_frames(self) -> int:
+        return len(self.poses)
+
+    @property
+    def factor(self):
+        """The sparse factorization (the same object for every frame)."""
+        return self.transfer._factor
+
+    def followed_source_vertices(self) -> np.ndarray:
+        """``(c,)`` source vertex followed by each pin (meaningful for "follow" pins)."""
+        return self._follow_src.copy()
+
+    def constraint_positions(self, pose: np.ndarray) -> np.ndarray | None:
+        """Positions ``(c, 3)`` of the pinned vertices for source ``pose (n_s, 3)``; None without pins."""
+        if not len(self._pin_vertices):
+            return None
+        X = self.target.vertices[self._pin_vertices].copy()
+        if self._follow.any():
+            s = self._follow_src[self._follow]
+            X[self._follow] += self.scale * (np.asarray(pose)[s] - self.source.vertices[s])
+        return X
+
+    # -- frames -------------------------------------------------------------
+    def _check(self, index: int) -> int:
+        index = int(index)
+        if not 0 <= index < self.n_frames:
+            raise IndexError(f"frame {index} out of range (0..{self.n_frames - 1})")
+        return index
+
+    def cached(self, index: int) -> np.ndarray | None:
+        return self.cache.get(int(index))
+
+    def compute(self, index: int) -> np.ndarray:
+        """Transferred frame ``index`` ``(n_t, 3)`` (solved once, then cached)."""
+        index = self._check(index)
+        X = self.cache.get(index)
+        if X is not None:
+            return X
+        with self._lock:           # one solve at a time on the shared factorization
+            X = self.cache.get(index)
+            if X is None:
+                P = self.poses[index]
+                X = self.transfer.pose(P, self.constraint_positions(P))
+                X.setflags(write=False)
+                self.cache[index] = X
+                self.solves += 1
+        return X
+
+    def precompute_iter(self, order: Iterable[int] | None = None) -> Work[int]:
+        """Solve every frame not cached yet; yields ``Progress("cache", done, total, data={"index"})``
+        per frame (done counts cached frames) and returns how many it solved. Cancel: ``close()``."""
+        order = list(range(self.n_frames)) if order is None else [self._check(i) for i in order]
+        total = self.n_frames
+        solved = 0
+        for i in order:
+            if i in self.cache:
+                continue
+            self.compute(i)
+            solved += 1
+            yield Progress("cache", len(self.cache), total, f"cached {len(self.cache)}/{total}", {"index": i})
+        return solved
+
+
+# ---------------------------------------------------------------------------
+# the solver loop (one worker thread, latest request wins)
+
+
+class SolverLoop:
+    """Serve a :class:`TransferSession` on one worker thread.
+
+    ``build()`` runs first on the worker (the factorization); then the loop
+    solves requested frames (newest only) and, when idle, advances the
+    precompute pass. Callbacks run on the worker thread:
+
+    - ``on_ready(session)`` after the build, ``on_error(message)`` if it fails;
+    - ``on_frame(request_id, index, vertices)`` for a request that is still the newest;
+    - ``on_progress(Progress)`` per precomputed frame, ``on_cached(solved)`` at the end.
+    """
+
+    def __init__(self, build: Callable[[], TransferSession], *, on_ready=None, on_frame=None,
+                 on_progress=None, on_cached=None, on_error=None) -> None:
+        self._build = build
+        self.on_ready = on_ready or (lambda s: None)
+        self.on_frame = on_frame or (lambda r, i, X: None)
+        self.on_progress = on_progress or (lambda p: None)
+        self.on_cached = on_cached or (lambda n: None)
+        self.on_error = on_error or (lambda msg: None)
+        self.session: TransferSession | None = None
+        self._cond = threading.Condition()
+        self._pending: tuple[int, int] | None = None
+        self._latest = 0
+        self._precompute = False
+        self._gen = None
+        self._closed = False
+        self.dropped = 0                 # requests superseded before or while being solved
+        self._thread = threading.Thread(target=self._run, name="dtviewer-playback", daemon=True)
+
+    def start(self) -> None:
+        self._thread.start()
+
+    @property
+    def latest(self) -> int:
+        return self._latest
+
+    def request(self, index: int) -> int:
+        """Ask for frame ``index``; returns the request id (newer ids supersede older ones)."""
+        with self._cond:
+            if self._pending is not None:
+                self.dropped += 1
+            self._latest += 1
+            self._pending = (self._latest, int(index))
+            self._cond.notify()
+            return self._latest
+
+    def supersede(self) -> int:
+        """Invalidate every outstanding request (e.g. a cached frame was shown instead)."""
+        with self._cond:
+            if self._pending is not None:
+                self.dropped += 1
+            self._latest += 1
+            self._pending = None
+            return self._latest
+
+    def is_latest(self, request_id: int) -> bool:
+        return request_id == self._latest
+
+    def precompute(self, on: bool = True) -> None:
+        """Start (or stop) the background pass over every uncached frame."""
+        with self._cond:
+            self._precompute = bool(on)
+            self._cond.notify()
+
+    def close(self, wait: float = 10.0) -> None:
+        with self._cond:
+            self._closed = True
+            self._pending = None
+            self._cond.notify()
+        if self._thread.is_alive() and threading.current_thread() is not self._thread:
+            self._thread.join(wait)
+
+    def _run(self) -> None:
+        try:
+            session = self._build()
+        except (ValueError, OSError) as exc:
+            self.on_error(str(exc) or type(exc).__name__)
+            return
+        except Exception as exc:  # noqa: BLE001 - reported, never raised on the worker
+            traceback.print_exc()
+            self.on_error(f"internal error: {type(exc).__name__}: {exc}")
+            return
+        with self._cond:
+            if self._closed:
+                return
+            self.session = session
+        self.on_ready(session)
+        while True:
+            with self._cond:
+                while not self._closed and self._pending is None and not (self._precompute and
+                                                                          self._gen is not False):
+                    self._cond.wait()
+                if self._closed:
+                    break
+                job, self._pending = self._pending, None
+                if job is None and self._gen is None:
+                    self._gen = session.precompute_iter()
+                gen = self._gen
+            try:
+                if job is not None:
+                    rid, index = job
+                    X = session.compute(index)
+                    if rid == self._latest:
+                        self.on_frame(rid, index, X)
+                    else:
+                        self.dropped += 1
+                    continue
+                try:
+                    self.on_progress(next(gen))
+                except StopIteration as stop:
+                    with self._cond:
+                        self._gen = False          # done: nothing left to precompute
+                    self.on_cached(stop.value)
+            except (ValueError, OSError, IndexError) as exc:
+                self.on_error(str(exc) or type(exc).__name__)
+            except Exception as exc:  # noqa: BLE001
+                traceback.print_exc()
+                self.on_error(f"internal error: {type(exc).__name__}: {exc}")
+        if self._gen:
+            self._gen.close()
