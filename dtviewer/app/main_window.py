@@ -28,6 +28,7 @@ from . import colors
 from .autosave import Autosave, RecentFiles
 from .correspondence_panel import COLOR_MODES, CorrespondencePanel
 from .markers_panel import MarkersPanel
+from .pins import PinsPanel
 from .playback import PinList
 from .state import SIDES, AppState, StateError
 from .timeline import PlaybackController, TimelinePanel
@@ -376,6 +377,7 @@ class MainWindow(QtWidgets.QMainWindow):
             return
         project = read_project(path)
         notes = restore_state(project, self.state, path)
+        self._restore_pins(project, notes)
         self._sync_view_settings()
         self.recent.add(path)
         self._update_recent_menu()
@@ -384,7 +386,7 @@ class MainWindow(QtWidgets.QMainWindow):
     def save_project(self, path) -> None:
         from .project import save_state
 
-        notes = save_state(path, self.state)
+        notes = save_state(path, self.state, pins=list(self.pins))
         self.autosave.clear()
         self.recent.add(path)
         self._update_recent_menu()
@@ -646,6 +648,11 @@ class MainWindow(QtWidgets.QMainWindow):
 
     # -------------------------------------------------------------- markers
     def on_vertex_clicked(self, side: str, vertex: int) -> None:
+        if side == "target" and self.pins_panel.wants_click():
+            msg = self.guard("Pin", self.pins_panel.toggle, vertex)
+            if msg:
+                self.statusBar().showMessage(msg, 6000)
+            return
         msg = self.guard("Pick", self.state.pick, side, vertex)
         if msg:
             self.statusBar().showMessage(msg, 8000)
@@ -878,6 +885,29 @@ class MainWindow(QtWidgets.QMainWindow):
         st.subscribe("correspondence", self.timeline.inputs_changed)
         self.playback.frameDrawn.connect(lambda i: self._target_points_changed())
         self.timeline.meshes_changed()
+        self.pins_panel = PinsPanel(self)
+        self.add_dock(self.pins_panel, "Pins", Qt.DockWidgetArea.LeftDockWidgetArea)
+        st.subscribe("meshes", self.pins_panel.meshes_changed)
+        self.pins.subscribe(self._pins_changed)
+        self.pins_panel.meshes_changed()
+
+    def _pins_changed(self) -> None:
+        """A new pin set: one new factorization (on the worker), then the shown pose again."""
+        self.state._other_dirty = True
+        self.state.emit("dirty")
+        if self.state.source is not None and self._shown["target"] is self.state.target:
+            self.show_pose(self.state.view.pose_index)
+
+    def _restore_pins(self, project, notes: list) -> None:
+        from .playback import Pin
+
+        tgt = self.state.target
+        pins = [Pin.from_dict(p) for p in project.pins]
+        bad = [p for p in pins if tgt is None or p.vertex >= tgt.n_vertices]
+        if bad:
+            notes.append(f"{len(bad)} pins skipped: beyond the target's vertices")
+        self.pins.replace([p for p in pins if p not in bad])
+        self.state.mark_clean()
 
     def _target_points_changed(self) -> None:
         """The target view's points moved (a frame, or the reference)."""

@@ -1,20 +1,22 @@
 """The project file: paths, markers, correspondence and view settings (JSON).
 
-Current layout (version 2)::
+Current layout (version 3)::
 
-    {"format": "dtviewer-project", "version": 2,
+    {"format": "dtviewer-project", "version": 3,
      "source": "horse.obj", "target": "camel.obj",       # relative to the project's folder
      "poses": ["poses/"],                                 # files, folders, globs or an .npz
      "markers": [{"id": 0, "source": 750, "target": 3386, "name": "nose"}, ...],
      "correspondence": "horse-camel.corr.npz",          # or null
-     "view": {"link_cameras": false, "color_mode": "plain", ...}}
+     "view": {"link_cameras": false, "color_mode": "plain", ...},
+     "pins": [{"vertex": 1203, "mode": "reference"}, ...]}   # timeline pins (target vertices)
 
 Older layouts keep loading (:func:`migrate`):
 
 - version 0 (no ``version`` key): ``source_mesh``, ``target_mesh``, ``pose_files``
   and ``marker_file`` (a path to a .cons/.json file);
 - version 1: ``markers`` as ``[[source, target], ...]`` with ``marker_names``,
-  no ``view``.
+  no ``view``;
+- version 2: no ``pins``.
 
 Writes are atomic (:func:`dtviewer.core.atomic.atomic_write`).  Nothing here
 imports Qt.
@@ -32,7 +34,7 @@ from dtviewer.core.atomic import atomic_write
 from .state import AppState, Marker, ViewSettings
 
 FORMAT = "dtviewer-project"
-VERSION = 2
+VERSION = 3
 SUFFIX = ".dtvproj"
 
 
@@ -50,6 +52,7 @@ class Project:
     markers: list[Marker] = field(default_factory=list)
     correspondence: Path | None = None
     view: dict = field(default_factory=dict)
+    pins: list = field(default_factory=list)      # [{"vertex": int, "mode": str}, ...]
     version: int = VERSION
 
 
@@ -105,6 +108,8 @@ def migrate(data: dict, path) -> dict:
                 "poses": data.get("poses") or [], "markers": markers,
                 "marker_file": data.get("marker_file"),
                 "correspondence": data.get("correspondence"), "view": {}, "version": 2}
+    if data.get("version") == 2:
+        data = {**data, "pins": [], "version": 3}
     data["format"] = FORMAT
     return data
 
@@ -140,10 +145,18 @@ def read_project(path) -> Project:
     poses = data.get("poses") or []
     if isinstance(poses, str):
         poses = [poses]
+    pins = data.get("pins") or []
+    if not isinstance(pins, list):
+        raise ProjectError(f"{path}: 'pins' must be a list.")
+    for i, item in enumerate(pins):
+        if not isinstance(item, dict) or not isinstance(item.get("vertex"), int) or \
+                item.get("mode", "reference") not in ("reference", "follow"):
+            raise ProjectError(f"{path}: pin {i} needs an integer 'vertex' and a mode 'reference' or "
+                               "'follow'.")
     return Project(source=_abs(data.get("source"), base), target=_abs(data.get("target"), base),
                    poses=[str(_abs(p, base)) for p in poses], markers=markers,
                    correspondence=_abs(data.get("correspondence"), base),
-                   view=data.get("view") or {}, version=int(original))
+                   view=data.get("view") or {}, pins=[dict(p) for p in pins], version=int(original))
 
 
 def write_project(path, project: Project) -> None:
@@ -156,7 +169,9 @@ def write_project(path, project: Project) -> None:
             "markers": [{"id": m.id, "source": m.source, "target": m.target, "name": m.name}
                         for m in project.markers],
             "correspondence": _rel(project.correspondence, base),
-            "view": dict(project.view)}
+            "view": dict(project.view),
+            "pins": [{"vertex": int(p["vertex"]), "mode": str(p.get("mode", "reference"))}
+                     for p in project.pins]}
     with atomic_write(path) as fh:
         json.dump(data, fh, indent=1)
         fh.write("\n")
@@ -168,9 +183,10 @@ def correspondence_path_for(project_path) -> Path:
     return p.with_name(p.stem + ".corr.npz")
 
 
-def save_state(path, state: AppState) -> list[str]:
+def save_state(path, state: AppState, pins=()) -> list[str]:
     """Save the state as a project at ``path``; an in-memory correspondence is saved
-    beside it (``<name>.corr.npz``). Marks the state clean. Returns notes."""
+    beside it (``<name>.corr.npz``). ``pins``: the timeline's pins (objects with ``to_dict()``
+    or dicts). Marks the state clean. Returns notes."""
     path = Path(path)
     notes = []
     for side in ("source", "target"):
@@ -186,7 +202,8 @@ def save_state(path, state: AppState) -> list[str]:
                       target=state.target.path if state.target is not None else None,
                       poses=list(state.pose_specs), markers=list(state.markers),
                       correspondence=corr_path if state.correspondence is not None else None,
-                      view=state.view.to_dict())
+                      view=state.view.to_dict(),
+                      pins=[p.to_dict() if hasattr(p, "to_dict") else dict(p) for p in pins])
     write_project(path, project)
     state.project_path = path
     state.mark_clean()

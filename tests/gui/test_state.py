@@ -204,7 +204,7 @@ def test_project_round_trip(tmp_path, files):
     save_state(path, st)
     assert not st.dirty
     data = json.loads(path.read_text())
-    assert data["version"] == 2 and data["source"] == "../meshes/src.obj"
+    assert data["version"] == 3 and data["source"] == "../meshes/src.obj"
     back = AppState()
     notes = restore_state(read_project(path), back, path)
     assert notes == []
