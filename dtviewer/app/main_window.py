@@ -28,6 +28,7 @@ from . import colors
 from .autosave import Autosave, RecentFiles
 from .correspondence_panel import COLOR_MODES, CorrespondencePanel
 from .markers_panel import MarkersPanel
+from .neutral_panel import NeutralPanel
 from .pins import PinsPanel
 from .playback import PinList
 from .state import SIDES, AppState, StateError
@@ -890,6 +891,8 @@ class MainWindow(QtWidgets.QMainWindow):
         st.subscribe("meshes", self.pins_panel.meshes_changed)
         self.pins.subscribe(self._pins_changed)
         self.pins_panel.meshes_changed()
+        self.neutral_panel = NeutralPanel(self)
+        self.add_dock(self.neutral_panel, "Neutral pose", Qt.DockWidgetArea.RightDockWidgetArea)
 
     def _pins_changed(self) -> None:
         """A new pin set: one new factorization (on the worker), then the shown pose again."""
@@ -1020,6 +1023,7 @@ class MainWindow(QtWidgets.QMainWindow):
         self.corr_panel.shutdown()
         self.timeline.pause()
         self.playback.shutdown()
+        self.neutral_panel.shutdown()
         self.autosave.clear()
         for view in self.views.values():
             view.close_view()

@@ -1,0 +1,120 @@
+"""Neutral-pose panel: no warning for the demo's neutral pair, a warning with regions for a posed
+target reference, region highlight on both meshes, "use pose k as source reference", reruns."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from PySide6 import QtWidgets
+
+from dtviewer.core.meshio import Mesh
+
+pytestmark = pytest.mark.gui
+
+
+def wait_checked(qtbot, panel, runs_before=None, timeout=60000):
+    if runs_before is not None:
+        qtbot.waitUntil(lambda: panel.runs > runs_before, timeout=timeout)
+    qtbot.waitUntil(lambda: not panel.busy, timeout=timeout)
+    QtWidgets.QApplication.processEvents()
+
+
+def test_demo_neutral_pair_has_no_warning(window, qtbot, dialogs):
+    from dtviewer.core.check import check_neutral
+    from dtviewer.demos import load_demo
+
+    panel = window.neutral_panel
+    runs = panel.runs
+    window.open_demo("creature")
+    wait_checked(qtbot, panel, runs)
+    assert panel.runs == runs + 1                     # the load's many events: one debounced check
+    scene = load_demo("creature")
+    expect = check_neutral(scene.source, scene.target, scene.markers, poses=scene.poses)
+    r = panel.result
+    assert r is not None and r.comparable and r.regions == []
+    assert r.score == pytest.approx(expect.score, abs=1e-9)
+    assert panel.verdict.text() == "Comparable reference poses" and "Warning" not in panel.verdict.text()
+    assert panel.score.text() == f"score {expect.score:.1f} deg (threshold {expect.threshold:.1f} deg)"
+    assert panel.regions.count() == 0 and not panel.best_button.isEnabled()
+    # editing the markers reruns the check
+    runs = panel.runs
+    window.state.delete_markers([window.state.markers[0].id])
+    wait_checked(qtbot, panel, runs)
+    assert panel.runs == runs + 1 and panel.result is not r
+    assert dialogs.warnings == []
+
+
+def test_posed_target_reference_warns_and_best_pose_fixes_it(window, qtbot, dialogs, horse, horse_poses):
+    from dtviewer.core.check import farthest_point_sample
+    from dtviewer.core.markers import Markers
+
+    panel = window.neutral_panel
+    st = window.state
+    st.clear()
+    k = 3                                             # target = horse pose 3 (same topology)
+    posed = Mesh(horse_poses.vertices[k - 1], horse.faces, name="horse-posed")
+    idx = farthest_point_sample(horse.vertices, 107)
+    runs = panel.runs
+    st.set_mesh("source", horse)
+    st.set_mesh("target", posed)
+    st.set_poses(horse_poses, [])
+    st.set_markers(Markers(np.stack([idx, idx], axis=1)))
+    wait_checked(qtbot, panel, runs)
+    r = panel.result
+    assert r is not None and not r.comparable and r.score > r.threshold
+    assert panel.verdict.text().startswith("Warning: the reference poses differ")
+    assert panel.regions.count() == len(r.regions) > 0
+    assert panel.regions.item(0).text().startswith(f"{r.regions[0]['name']}: ")
+    # selecting a region highlights its vertices on both meshes
+    panel.regions.setCurrentRow(0)
+    for side, view in window.views.items():
+        ids = np.asarray(r.regions[0][f"{side}_vertices"])
+        assert np.array_equal(panel.highlighted[side], ids) and ids.size > 0
+        glyph = view.plotter.actors["check-region"].GetMapper().GetInput()
+        from vtkmodules.util.numpy_support import vtk_to_numpy
+
+        np.testing.assert_allclose(vtk_to_numpy(glyph.GetPoints().GetData()),
+                                   np.asarray(view.poly.points)[ids])
+    window.save_screenshot("/tmp/gui2/neutral.png")
+    # the best-matching source pose is the target's own pose
+    assert r.best_source_pose["index"] == k - 1
+    assert panel.best_button.isEnabled() and panel.best_button.text().startswith(f"Use pose {k} (")
+    runs = panel.runs
+    panel.best_button.click()
+    np.testing.assert_array_equal(st.source.vertices, horse_poses.vertices[k - 1])
+    assert st.source.n_vertices == horse.n_vertices and st.poses is not None and len(st.markers) == 107
+    assert "source reference is now pose 3" in dialogs.warnings[-1][1]
+    wait_checked(qtbot, panel, runs)
+    assert panel.result.comparable and panel.result.score < 1e-3
+    assert panel.verdict.text() == "Comparable reference poses"
+    assert "check-region" not in window.right.plotter.actors
+
+
+def test_best_pose_clears_the_correspondence_and_says_so(window, qtbot, dialogs, horse, horse_poses):
+    from dtviewer.core.transfer import identity_mapping
+
+    class FakeCorr:      # enough of a Correspondence for the panel's action (the state only holds it)
+        pairs = identity_mapping(horse.n_faces)
+        deformed = horse.vertices
+        report = {}
+
+    st = window.state
+    panel = window.neutral_panel
+    st.clear()
+    st.set_mesh("source", horse)
+    st.set_mesh("target", Mesh(horse_poses.vertices[7], horse.faces, name="horse-8"))
+    st.set_poses(horse_poses, [])
+    from dtviewer.core.check import farthest_point_sample
+    from dtviewer.core.markers import Markers
+
+    idx = farthest_point_sample(horse.vertices, 60)
+    st.set_markers(Markers(np.stack([idx, idx], axis=1)))
+    st.set_correspondence(FakeCorr())
+    runs = panel.runs
+    wait_checked(qtbot, panel, runs)
+    assert panel.best_button.isEnabled()
+    panel.use_best_pose()
+    assert st.correspondence is None
+    assert "correspondence was cleared" in dialogs.warnings[-1][1]
+    wait_checked(qtbot, panel)
+    st.clear()
