@@ -893,6 +893,11 @@ class MainWindow(QtWidgets.QMainWindow):
         self.pins_panel.meshes_changed()
         self.neutral_panel = NeutralPanel(self)
         self.add_dock(self.neutral_panel, "Neutral pose", Qt.DockWidgetArea.RightDockWidgetArea)
+        # tabs beside the existing docks: stacking them would raise the window's minimum height
+        self.tabifyDockWidget(self.docks["Markers"], self.docks["Pins"])
+        self.tabifyDockWidget(self.docks["Correspondence"], self.docks["Neutral pose"])
+        self.docks["Markers"].raise_()
+        self.docks["Correspondence"].raise_()
 
     def _pins_changed(self) -> None:
         """A new pin set: one new factorization (on the worker), then the shown pose again."""

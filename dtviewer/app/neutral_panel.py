@@ -134,6 +134,8 @@ class NeutralPanel(QtWidgets.QWidget):
         self._timer.stop()
         if self.job is not None:
             self.job.cancel()
+            # the worker's done -> thread.quit is queued to this (blocked) thread: quit directly
+            self.job.thread.quit()
             self.job.wait(30000)
 
     # -- display ------------------------------------------------------------
