@@ -149,6 +149,7 @@ class MainWindow(QtWidgets.QMainWindow):
             "load_pose_folder": a("Load source poses (&folder)...", self.load_pose_folder_dialog),
             "load_target": a("Load &target...", lambda: self._open_dialog("target"), "Ctrl+3"),
             "screenshot": a("Save screens&hot...", self.screenshot_dialog),
+            "export": a("&Export transferred sequence...", self.export_dialog, "Ctrl+E"),
             "quit": a("&Quit", self.close, "Ctrl+Q"),
             "undo": a("&Undo", self.undo, "Ctrl+Z"),
             "redo": a("&Redo", self.redo, "Ctrl+Shift+Z"),
@@ -221,6 +222,7 @@ class MainWindow(QtWidgets.QMainWindow):
         for name in names:
             self.demo_menu.addAction(name, lambda n=name: self.guard("Demo", self.open_demo, n))
         f.addSeparator()
+        f.addAction(act["export"])
         f.addAction(act["screenshot"])
         f.addAction(act["quit"])
         e = mb.addMenu("&Edit")
@@ -916,6 +918,16 @@ class MainWindow(QtWidgets.QMainWindow):
             notes.append(f"{len(bad)} pins skipped: beyond the target's vertices")
         self.pins.replace([p for p in pins if p not in bad])
         self.state.mark_clean()
+
+    def export_dialog(self):
+        """Open the export dialog (non-modal); returns it."""
+        from .export_dialog import ExportDialog
+
+        dialog = ExportDialog(self)
+        dialog.setAttribute(Qt.WidgetAttribute.WA_DeleteOnClose, False)
+        self._export_dialog = dialog
+        dialog.show()
+        return dialog
 
     def _target_points_changed(self) -> None:
         """The target view's points moved (a frame, or the reference)."""

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import json
 import time
 from pathlib import Path
 
@@ -62,7 +61,6 @@ def load_mapping(args, source, target):
 
 def run(args) -> int:
     from dtviewer.core import export
-    from dtviewer.core.atomic import atomic_write
     from dtviewer.core.meshio import load_mesh, load_poses
     from dtviewer.core.transfer import Transfer, TransferError, parse_anchor
 
@@ -97,16 +95,9 @@ def run(args) -> int:
                                            reference=target.vertices),
                     "write", enabled=not args.quiet)
     write_seconds = time.perf_counter() - t0
-    frames = [{"index": i, "source_pose": str(src) if src else name, "name": name,
-               "output": str(outputs[min(i, len(outputs) - 1)].name)}
-              for i, (name, src) in enumerate(zip(poses.names, poses.paths))]
-    manifest = {"format": "dtviewer-transfer", "version": 1, "source": str(args.source),
-                "target": str(args.target),
-                "correspondence": str(args.correspondence) if args.correspondence else None,
-                "anchor": args.anchor, "output_format": fmt, "fps": args.fps, "frames": frames}
-    with atomic_write(args.output / "manifest.json") as fh:
-        json.dump(manifest, fh, indent=1)
-        fh.write("\n")
+    export.write_manifest(args.output, outputs, poses.names, source=args.source, target=args.target,
+                          correspondence=args.correspondence, anchor=args.anchor, output_format=fmt,
+                          fps=args.fps, source_paths=poses.paths)
     if args.json:
         print_json({"outputs": [str(p) for p in outputs], "manifest": str(args.output / "manifest.json"),
                     "frames": len(poses), "factor_seconds": solver.factor_seconds,

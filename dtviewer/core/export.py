@@ -120,6 +120,44 @@ def export_sequence(outdir: str | os.PathLike, vertices: np.ndarray, faces: np.n
     return paths
 
 
+MANIFEST = "manifest.json"
+
+
+def write_manifest(outdir: str | os.PathLike, outputs: Sequence[os.PathLike], names: Sequence[str], *,
+                   source, target, correspondence=None, anchor: str = "centroid",
+                   output_format: str = "obj", fps: float = 24.0,
+                   source_paths: Sequence | None = None, indices: Sequence[int] | None = None,
+                   extra: dict | None = None) -> Path:
+    """Write ``<outdir>/manifest.json`` (atomically) describing an exported sequence.
+
+    Written last by the exporters, so a folder without a manifest is an
+    incomplete (cancelled or failed) export.  ``outputs`` are the files
+    written (one per frame, or one for npz/glb), ``names (frames,)`` the frame
+    names, ``source_paths`` the source pose files (None entries fall back to
+    the name), ``indices`` each frame's source pose index (default 0..),
+    ``extra`` more top-level keys.  Returns the manifest's path.
+    """
+    import json
+
+    from .atomic import atomic_write
+
+    outputs = [Path(p) for p in outputs]
+    srcs = list(source_paths) if source_paths is not None else [None] * len(names)
+    idx = list(indices) if indices is not None else list(range(len(names)))
+    frames = [{"index": int(i), "source_pose": str(src) if src else name, "name": name,
+               "output": str(outputs[min(k, len(outputs) - 1)].name)}
+              for k, (i, name, src) in enumerate(zip(idx, names, srcs))]
+    manifest = {"format": "dtviewer-transfer", "version": 1, "source": str(source),
+                "target": str(target), "correspondence": str(correspondence) if correspondence else None,
+                "anchor": anchor, "output_format": output_format, "fps": fps, "frames": frames}
+    manifest.update(extra or {})
+    path = Path(outdir) / MANIFEST
+    with atomic_write(path) as fh:
+        json.dump(manifest, fh, indent=1)
+        fh.write("\n")
+    return path
+
+
 # ---------------------------------------------------------------------------
 # glTF 2.0 binary (GLB) with morph targets
 

@@ -1,0 +1,261 @@
+"""Export dialog: write the transferred frames (File > Export transferred sequence, Ctrl+E).
+
+Format (:data:`dtviewer.core.export.FORMATS`), frame range (1-based, both
+ends included), output folder, fps (glb), normals, and optionally the
+markers (``markers.json`` and ``markers.cons``) and the correspondence
+(``correspondence.npz``).  The work runs on a :class:`~dtviewer.app.worker.Job`:
+frames not cached by the timeline are solved with an independent
+:class:`~dtviewer.app.playback.TransferSession` (same inputs and pins), then
+:func:`dtviewer.core.export.export_sequence` writes each file atomically,
+and ``manifest.json`` (:func:`dtviewer.core.export.write_manifest`, the
+CLI's format) is written last: a cancelled export leaves no manifest.
+Existing outputs are only overwritten after a confirmation.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+from PySide6 import QtCore, QtWidgets
+
+from dtviewer.core import export
+from dtviewer.core.progress import Progress
+
+from .worker import Job
+
+
+def export_iter(outdir: Path, session_args: dict, cached: dict, indices: list[int], names: list[str], fmt: str,
+                *, force: bool, normals: bool, fps: float, markers=None, correspondence=None,
+                manifest: dict):
+    """Generator: solve the frames (reusing ``cached``), write them, extras, then the manifest."""
+    from .playback import TransferSession
+
+    frames = []
+    session = None
+    for k, i in enumerate(indices):
+        X = cached.get(i)
+        if X is None:
+            if session is None:
+                session = TransferSession(**session_args)
+            X = session.compute(i)
+        frames.append(X)
+        yield Progress("transfer", k + 1, len(indices), f"frame {k + 1}/{len(indices)}")
+    target = session_args["target"]
+    outputs = yield from export.export_sequence(outdir, np.stack(frames), target.faces, names, fmt, force=force,
+                                                normals=normals, fps=fps, reference=target.vertices)
+    extras = []
+    if markers is not None:
+        from dtviewer.core.markers import save_markers
+
+        for name in ("markers.json", "markers.cons"):
+            save_markers(outdir / name, markers)
+            extras.append(name)
+        yield Progress("extras", 1, 2, "markers")
+    if correspondence is not None:
+        correspondence.save(outdir / "correspondence.npz")
+        extras.append("correspondence.npz")
+        yield Progress("extras", 2, 2, "correspondence")
+    path = export.write_manifest(outdir, outputs, names, indices=indices, output_format=fmt, fps=fps,
+                                 extra={**manifest.pop("extra", {}), "extras": extras}, **manifest)
+    return list(outputs) + [outdir / e for e in extras] + [path]
+
+
+class ExportDialog(QtWidgets.QDialog):
+    """Format, range, folder, progress, Export / Cancel."""
+
+    def __init__(self, window, parent=None) -> None:
+        super().__init__(parent or window)
+        self.window = window
+        self.state = window.state
+        self.setWindowTitle("Export transferred sequence")
+        self.job: Job | None = None
+        self.outputs: list[Path] | None = None
+        self.outcome = ""             # "", "done", "cancelled", "failed"
+        n = len(self.state.poses) if self.state.poses is not None else 0
+
+        self.format = QtWidgets.QComboBox()
+        self.format.addItems(list(export.FORMATS))
+        self.first = QtWidgets.QSpinBox()
+        self.last = QtWidgets.QSpinBox()
+        for s in (self.first, self.last):
+            s.setRange(1, max(n, 1))
+        self.last.setValue(max(n, 1))
+        self.folder = QtWidgets.QLineEdit(str(Path.cwd() / "export"))
+        browse = QtWidgets.QPushButton("Browse...")
+        browse.clicked.connect(self._browse)
+        self.fps = QtWidgets.QDoubleSpinBox()
+        self.fps.setRange(0.1, 240.0)
+        self.fps.setValue(float(window.timeline.fps.value()))
+        self.normals = QtWidgets.QCheckBox("Write vertex normals")
+        self.extras = QtWidgets.QCheckBox("Also export the markers (.json, .cons) and the correspondence (.npz)")
+        self.extras.setChecked(True)
+        self.bar = QtWidgets.QProgressBar()
+        self.bar.setRange(0, 1)
+        self.bar.setValue(0)
+        self.status = QtWidgets.QLabel(f"{n} source poses; "
+                                       f"{'pins: ' + str(len(window.pins)) if len(window.pins) else 'no pins'}")
+        self.status.setWordWrap(True)
+        self.export_button = QtWidgets.QPushButton("Export")
+        self.export_button.setDefault(True)
+        self.cancel_button = QtWidgets.QPushButton("Close")
+
+        folder_row = QtWidgets.QHBoxLayout()
+        folder_row.addWidget(self.folder, 1)
+        folder_row.addWidget(browse)
+        range_row = QtWidgets.QHBoxLayout()
+        range_row.addWidget(self.first)
+        range_row.addWidget(QtWidgets.QLabel("to"))
+        range_row.addWidget(self.last)
+        form = QtWidgets.QFormLayout()
+        form.addRow("Format", self.format)
+        form.addRow("Frames", range_row)
+        form.addRow("Folder", folder_row)
+        form.addRow("fps (glb)", self.fps)
+        buttons = QtWidgets.QHBoxLayout()
+        buttons.addStretch(1)
+        buttons.addWidget(self.export_button)
+        buttons.addWidget(self.cancel_button)
+        layout = QtWidgets.QVBoxLayout(self)
+        layout.addLayout(form)
+        layout.addWidget(self.normals)
+        layout.addWidget(self.extras)
+        layout.addWidget(self.bar)
+        layout.addWidget(self.status)
+        layout.addLayout(buttons)
+        self.export_button.clicked.connect(lambda: self.window.guard("Export", self.start))
+        self.cancel_button.clicked.connect(self.cancel_or_close)
+
+    def _browse(self) -> None:
+        path = QtWidgets.QFileDialog.getExistingDirectory(self, "Export folder", self.folder.text())
+        if path:
+            self.folder.setText(path)
+
+    # -- plan ---------------------------------------------------------------
+    def plan(self) -> tuple[Path, list[int], list[str], str]:
+        """(folder, pose indices, frame names, format) for the current settings."""
+        st = self.state
+        if st.source is None or st.target is None or st.poses is None:
+            raise ValueError("Load a source, its poses and a target before exporting.")
+        if st.correspondence is None:
+            raise ValueError("Solve (or load) the correspondence before exporting: the target poses are "
+                             "its transfer.")
+        a, b = self.first.value(), self.last.value()
+        if a > b:
+            raise ValueError(f"Frames {a} to {b}: the first frame comes after the last.")
+        text = self.folder.text().strip()
+        if not text:
+            raise ValueError("Choose an output folder.")
+        indices = list(range(a - 1, b))
+        return Path(text).expanduser(), indices, [st.poses.names[i] for i in indices], self.format.currentText()
+
+    def existing(self) -> list[Path]:
+        outdir, _, names, fmt = self.plan()
+        planned = export.output_paths(outdir, names, fmt) + [outdir / export.MANIFEST]
+        if self.extras.isChecked():
+            planned += [outdir / n for n in ("markers.json", "markers.cons", "correspondence.npz")]
+        return [p for p in planned if p.exists()]
+
+    # -- run ----------------------------------------------------------------
+    def start(self) -> bool:
+        """Start the export (asking before overwriting); False when nothing was started."""
+        if self.job is not None:
+            return False
+        outdir, indices, names, fmt = self.plan()
+        force = False
+        existing = self.existing()
+        if existing:
+            answer = QtWidgets.QMessageBox.question(
+                self, "Overwrite files?",
+                f"{len(existing)} of the output files already exist in {outdir} (e.g. {existing[0].name}). "
+                "Overwrite them?",
+                QtWidgets.QMessageBox.StandardButton.Yes | QtWidgets.QMessageBox.StandardButton.No)
+            if answer != QtWidgets.QMessageBox.StandardButton.Yes:
+                self.status.setText("nothing written: choose another folder, or confirm the overwrite")
+                return False
+            force = True
+        st, win = self.state, self.window
+        corr = st.correspondence
+        session_args = dict(source=st.source, target=st.target, pairs=corr.pairs, poses=st.poses.vertices,
+                            pins=tuple(win.pins), deformed=corr.deformed)
+        pb = win.playback.session
+        same = pb is not None and pb.source is st.source and pb.target is st.target and \
+            pb.pins == tuple(win.pins) and pb.pairs is not None and np.array_equal(pb.pairs, corr.pairs)
+        cached = dict(pb.cache) if same else {}
+        extras = self.extras.isChecked()
+        manifest = dict(source=st.source.path or st.source.name, target=st.target.path or st.target.name,
+                        correspondence=st.correspondence_path, anchor="centroid",
+                        source_paths=[st.poses.paths[i] if st.poses.paths else None for i in indices],
+                        extra={"pins": [p.to_dict() for p in win.pins], "frame_range": [indices[0], indices[-1]]})
+        markers = st.to_markers() if extras and st.markers else None
+        job = Job(lambda: export_iter(outdir, session_args, cached, indices, names, fmt, force=force,
+                                      normals=self.normals.isChecked(), fps=self.fps.value(),
+                                      markers=markers, correspondence=corr if extras else None,
+                                      manifest=manifest), self)
+        job.progress.connect(self._progress)
+        job.finished.connect(self._finished)
+        job.failed.connect(self._failed)
+        job.cancelled.connect(self._cancelled)
+        job.done.connect(self._done)
+        self.job = job
+        self.outcome = ""
+        self.outputs = None
+        self.bar.setRange(0, 0)
+        self.export_button.setEnabled(False)
+        self.cancel_button.setText("Cancel")
+        self.status.setText(f"exporting {len(indices)} frames as {fmt} to {outdir}...")
+        job.start()
+        return True
+
+    def cancel_or_close(self) -> None:
+        if self.job is not None:
+            self.status.setText("cancelling...")
+            self.job.cancel()
+        else:
+            self.reject()
+
+    def _progress(self, p) -> None:
+        if p.total:
+            self.bar.setRange(0, p.total)
+            self.bar.setValue(p.done)
+        self.status.setText(f"{p.phase} {p.done}/{p.total}: {p.message}")
+
+    def _finished(self, outputs) -> None:
+        self.outcome = "done"
+        self.outputs = [Path(p) for p in outputs]
+        self.bar.setRange(0, 1)
+        self.bar.setValue(1)
+        self.status.setText(f"done: {len(self.outputs)} files written to {self.outputs[-1].parent}")
+        self.window.statusBar().showMessage(self.status.text(), 10000)
+
+    def _failed(self, message: str) -> None:
+        self.outcome = "failed"
+        self.status.setText(f"failed: {message}")
+        self.window.show_error("Export", message)
+
+    def _cancelled(self) -> None:
+        self.outcome = "cancelled"
+        self.bar.setRange(0, 1)
+        self.bar.setValue(0)
+        self.status.setText("cancelled: the export is incomplete (no manifest.json was written)")
+
+    def _done(self) -> None:
+        if self.job is not None:
+            self.job.wait(5000)
+        self.job = None
+        self.export_button.setEnabled(True)
+        self.cancel_button.setText("Close")
+
+    def wait(self, timeout_ms: int = 60000) -> None:
+        """Spin the event loop until the export ends (tests, scripts)."""
+        timer = QtCore.QElapsedTimer()
+        timer.start()
+        while self.job is not None and timer.elapsed() < timeout_ms:
+            QtWidgets.QApplication.processEvents(QtCore.QEventLoop.ProcessEventsFlag.AllEvents, 20)
+
+    def closeEvent(self, event) -> None:  # noqa: N802
+        if self.job is not None:
+            self.job.cancel()
+            self.job.thread.quit()
+            self.job.wait(30000)
+        super().closeEvent(event)
