@@ -1,0 +1,177 @@
+"""Timeline benchmark: scrub latency and playback rate, horse -> camel.
+
+Run under an X display::
+
+    xvfb-run -a python benchmarks/bench_timeline.py [--frames 90] [--scrubs 40] [--seconds 3]
+
+Set-up (not timed): a window with the horse and camel references, the 107
+markers, the correspondence computed once (``correspond``), and a source
+sequence of ``--frames`` poses blended linearly between the 10 horse poses.
+
+Figures:
+
+- scrub, uncached: slider moved to a random frame whose transfer is not
+  cached (precompute off) -> the frame rendered in the target view
+  (median and 90th percentile over ``--scrubs`` jumps; goal 50 ms);
+- scrub, cached: the same once every frame is cached;
+- playback at 30 fps and at 120 fps requested (the maximum), frames cached:
+  distinct frames rendered per second over ``--seconds`` (goal >= 30);
+- baseline in the same run: a full actor rebuild per frame (``MeshView.set_mesh``
+  with the frame, then a render) instead of the in-place update, and the
+  uncached scrub done synchronously (solve on the GUI thread + rebuild).
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+
+import numpy as np
+from _util import machine, shared_file
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--frames", type=int, default=90)
+    ap.add_argument("--scrubs", type=int, default=40)
+    ap.add_argument("--seconds", type=float, default=3.0)
+    ap.add_argument("--markers", choices=("labels", "glyphs", "off"), default="labels",
+                    help="marker display during the run: glyphs with labels (default), glyphs only, hidden")
+    args = ap.parse_args(argv)
+
+    import glob
+    import tempfile
+
+    from PySide6 import QtCore, QtWidgets
+
+    from dtviewer.app.main_window import MainWindow
+    from dtviewer.core.correspondence import correspond
+    from dtviewer.core.markers import load_markers
+    from dtviewer.core.meshio import Mesh, PoseSequence, load_mesh, load_poses
+
+    app = QtWidgets.QApplication.instance() or QtWidgets.QApplication([])
+    horse = load_mesh(shared_file("horse-reference.obj"))
+    camel = load_mesh(shared_file("camel-reference.obj"))
+    markers = load_markers(shared_file("horse-camel.cons"), horse.n_vertices, camel.n_vertices)
+    base = load_poses(sorted(glob.glob(str(shared_file("horse-reference.obj").parent / "horse-[0-9]*.obj"))),
+                      horse).vertices
+    t = np.linspace(0, len(base) - 1, args.frames)
+    i0 = np.minimum(np.floor(t).astype(int), len(base) - 2)
+    w = (t - i0)[:, None, None]
+    V = (1 - w) * base[i0] + w * base[i0 + 1]
+    poses = PoseSequence(V, [f"blend-{k:03d}" for k in range(args.frames)], [None] * args.frames)
+    t0 = time.perf_counter()
+    corr = correspond(horse, camel, markers)
+    corr_s = time.perf_counter() - t0
+
+    win = MainWindow(state_dir=tempfile.mkdtemp())
+    win.ask_on_close = False
+    win.interactive = False
+    win.resize(1400, 820)
+    win.show()
+    app.processEvents()
+    st = win.state
+    st.set_mesh("source", horse)
+    st.set_mesh("target", camel)
+    st.set_poses(poses, [])
+    st.set_markers(markers)
+    win.set_show_labels(args.markers == "labels")
+    win.set_show_markers(args.markers != "off")
+    app.processEvents()
+
+    view = win.right
+    pb = win.playback
+    renders: list[tuple[float, int | None]] = []
+    view.plotter.render_window.AddObserver("EndEvent", lambda *_: renders.append((time.perf_counter(), pb.shown)))
+
+    def spin_until(cond, timeout=30.0):
+        end = time.monotonic() + timeout
+        while not cond() and time.monotonic() < end:
+            app.processEvents(QtCore.QEventLoop.ProcessEventsFlag.AllEvents, 1)
+        if not cond():
+            raise SystemExit("timed out")
+
+    def scrub(frames) -> list[float]:
+        out = []
+        for k in frames:
+            n = len(renders)
+            t0 = time.perf_counter()
+            win.timeline.slider.setValue(int(k))
+            spin_until(lambda: any(s == k for _, s in renders[n:]))
+            out.append(next(t for t, s in renders[n:] if s == k) - t0)
+        return out
+
+    rng = np.random.default_rng(0)
+    pb.precompute = False
+    st.set_correspondence(corr)
+    spin_until(lambda: pb.session is not None)
+    build_s = pb.session.build_seconds
+    jumps = rng.permutation(args.frames)[: args.scrubs]
+    uncached = scrub(jumps)
+    assert pb.session.solves >= len(jumps)
+    # cache everything, then scrub and play
+    pb.precompute = True
+    pb.loop.precompute(True)
+    spin_until(lambda: len(pb.session.cache) == args.frames, timeout=120)
+    cached = scrub(rng.permutation(args.frames)[: args.scrubs])
+
+    def play(fps: float) -> float:
+        win.timeline.fps.setValue(int(fps))
+        win.set_pose(0)
+        app.processEvents()
+        n = len(renders)
+        win.timeline.play()
+        end = time.perf_counter() + args.seconds
+        while time.perf_counter() < end:
+            app.processEvents(QtCore.QEventLoop.ProcessEventsFlag.AllEvents, 1)
+        win.timeline.pause()
+        shown = [s for _, s in renders[n:]]
+        distinct = sum(1 for a, b in zip([None] + shown, shown) if a != b)
+        span = renders[-1][0] - renders[n][0] if len(renders) > n + 1 else args.seconds
+        return distinct / max(span, 1e-9)
+
+    fps30 = play(30)
+    fps_max = play(120)
+
+    # baselines: rebuild the actor per frame; synchronous uncached scrub
+    def rebuild(X):
+        view.set_mesh(Mesh(X, camel.faces, name=camel.name), reset_camera=False)
+        view.render_now()
+
+    frames = [pb.session.cache[k] for k in range(args.frames)]
+    t0 = time.perf_counter()
+    for X in frames[: min(30, args.frames)]:
+        rebuild(X)
+    rebuild_fps = min(30, args.frames) / (time.perf_counter() - t0)
+    T = pb.session.transfer
+    sync = []
+    for k in jumps[:10]:
+        t0 = time.perf_counter()
+        X = T.pose(poses.vertices[k])
+        win.left.set_points(poses.vertices[k])
+        rebuild(X)
+        win.left.render_now()
+        sync.append(time.perf_counter() - t0)
+
+    def ms(xs):
+        return f"median {1000 * statistics.median(xs):6.1f} ms, p90 {1000 * np.percentile(xs, 90):6.1f} ms"
+
+    print(f"machine: {machine()}")
+    print(f"markers: {args.markers}; horse ({horse.n_vertices} v) -> camel ({camel.n_vertices} v), {args.frames} frames; "
+          f"correspondence {corr_s:.2f} s (once), transfer factorized in {build_s:.2f} s (worker)")
+    print(f"scrub, uncached     : {ms(uncached)}   (goal 50 ms)")
+    print(f"scrub, cached       : {ms(cached)}")
+    print(f"baseline scrub      : {ms(sync)}   (solve on the GUI thread + actor rebuild)")
+    print(f"playback @30 fps    : {fps30:5.1f} frames/s rendered (goal >= 30)")
+    print(f"playback @120 fps   : {fps_max:5.1f} frames/s rendered (maximum)")
+    print(f"baseline playback   : {rebuild_fps:5.1f} frames/s (full actor rebuild per frame)")
+    print(f"ratio in-place/rebuild playback: {fps_max / rebuild_fps:.2f}x; "
+          f"scrub baseline/uncached: {statistics.median(sync) / statistics.median(uncached):.2f}x")
+    win.shutdown()
+    win.close()
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
