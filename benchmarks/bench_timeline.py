@@ -16,9 +16,13 @@ Figures:
 - scrub, cached: the same once every frame is cached;
 - playback at 30 fps and at 120 fps requested (the maximum), frames cached:
   distinct frames rendered per second over ``--seconds`` (goal >= 30);
-- baseline in the same run: a full actor rebuild per frame (``MeshView.set_mesh``
-  with the frame, then a render) instead of the in-place update, and the
+- baseline in the same run: the straightforward way to draw a frame — the target's
+  actor rebuilt (``MeshView.set_mesh`` with the frame, markers redrawn), both views
+  rendered and the window composed — instead of the in-place update; and the
   uncached scrub done synchronously (solve on the GUI thread + rebuild).
+
+The measurements start once the neutral-pose check (rerun after the
+correspondence changes, on a Python worker that competes for the GIL) is idle.
 """
 
 from __future__ import annotations
@@ -85,10 +89,18 @@ def main(argv=None) -> int:
     renders: list[tuple[float, int | None]] = []
     view.plotter.render_window.AddObserver("EndEvent", lambda *_: renders.append((time.perf_counter(), pb.shown)))
 
+    # Wait the way the application does: blocked in the event loop (no busy polling, which would
+    # hold the GIL against the solver thread and take a core from the software rasterizer).
+    waker = QtCore.QTimer()
+    waker.start(2)
+
+    def wait_events():
+        app.processEvents(QtCore.QEventLoop.ProcessEventsFlag.WaitForMoreEvents)
+
     def spin_until(cond, timeout=30.0):
         end = time.monotonic() + timeout
         while not cond() and time.monotonic() < end:
-            app.processEvents(QtCore.QEventLoop.ProcessEventsFlag.AllEvents, 1)
+            wait_events()
         if not cond():
             raise SystemExit("timed out")
 
@@ -106,6 +118,9 @@ def main(argv=None) -> int:
     pb.precompute = False
     st.set_correspondence(corr)
     spin_until(lambda: pb.session is not None)
+    # the neutral-pose check reruns after the correspondence changes (a Python-heavy worker that
+    # competes for the GIL): measure once it is done, as a user scrubbing a moment later would
+    spin_until(lambda: not win.neutral_panel.busy, timeout=60)
     build_s = pb.session.build_seconds
     jumps = rng.permutation(args.frames)[: args.scrubs]
     uncached = scrub(jumps)
@@ -124,7 +139,7 @@ def main(argv=None) -> int:
         win.timeline.play()
         end = time.perf_counter() + args.seconds
         while time.perf_counter() < end:
-            app.processEvents(QtCore.QEventLoop.ProcessEventsFlag.AllEvents, 1)
+            wait_events()
         win.timeline.pause()
         shown = [s for _, s in renders[n:]]
         distinct = sum(1 for a, b in zip([None] + shown, shown) if a != b)
@@ -134,24 +149,28 @@ def main(argv=None) -> int:
     fps30 = play(30)
     fps_max = play(120)
 
-    # baselines: rebuild the actor per frame; synchronous uncached scrub
-    def rebuild(X):
+    # Baselines, drawn the straightforward way: the target's actor rebuilt per frame (set_mesh,
+    # markers redrawn), both views rendered synchronously, then Qt composes the window — the
+    # same work on screen as a frame of the timeline; and the uncached scrub solved on the GUI thread.
+    def rebuild(X, P):
         view.set_mesh(Mesh(X, camel.faces, name=camel.name), reset_camera=False)
+        win.refresh_markers_now()
+        win.left.set_points(P)
         view.render_now()
+        win.left.render_now()
+        app.processEvents()
 
     frames = [pb.session.cache[k] for k in range(args.frames)]
+    count = min(30, args.frames)
     t0 = time.perf_counter()
-    for X in frames[: min(30, args.frames)]:
-        rebuild(X)
-    rebuild_fps = min(30, args.frames) / (time.perf_counter() - t0)
+    for k in range(count):
+        rebuild(frames[k], poses.vertices[k])
+    rebuild_fps = count / (time.perf_counter() - t0)
     T = pb.session.transfer
     sync = []
     for k in jumps[:10]:
         t0 = time.perf_counter()
-        X = T.pose(poses.vertices[k])
-        win.left.set_points(poses.vertices[k])
-        rebuild(X)
-        win.left.render_now()
+        rebuild(T.pose(poses.vertices[k]), poses.vertices[k])
         sync.append(time.perf_counter() - t0)
 
     def ms(xs):

@@ -79,6 +79,9 @@ class MainWindow(QtWidgets.QMainWindow):
         self.markers_panel = MarkersPanel(self.state)
         self.corr_panel = CorrespondencePanel(self)
         self.playback = PlaybackController(self)
+        self._source_render_timer = QtCore.QTimer(self)   # see show_pose
+        self._source_render_timer.setSingleShot(True)
+        self._source_render_timer.timeout.connect(lambda: self.left.render())
         self._build_actions()
         self._build_menus()
         self._build_pose_bar()
@@ -856,15 +859,23 @@ class MainWindow(QtWidgets.QMainWindow):
             return
         st.view.pose_index = index if st.poses is not None and 0 <= index < len(st.poses) else -1
         index = st.view.pose_index
-        self.left.set_points(st.source.vertices if index < 0 else st.poses.vertices[index])
         self.playback.reset()
+        # An uncached transfer is being solved: the source view waits for it, so that both poses
+        # appear together (and the target as early as possible); a fallback timer bounds the wait.
+        waiting = False
         if st.target is not None:
             if index < 0 or st.correspondence is None:
                 self.playback.cancel_wanted()
                 self.right.set_points(st.target.vertices)
                 self._target_points_changed()
             else:
-                self.playback.show(index)
+                waiting = not self.playback.show(index) and self.playback.active
+        self.left.set_points(st.source.vertices if index < 0 else st.poses.vertices[index],
+                             render=not waiting)
+        if waiting:
+            self._source_render_timer.start(250)
+        else:
+            self._source_render_timer.stop()
         self.update_overlay()
         self.timeline.sync(index)
         if self.pose_combo.currentIndex() != index + 1:
@@ -887,6 +898,7 @@ class MainWindow(QtWidgets.QMainWindow):
         st.subscribe("meshes", self.timeline.inputs_changed)
         st.subscribe("correspondence", self.timeline.inputs_changed)
         self.playback.frameDrawn.connect(lambda i: self._target_points_changed())
+        self.playback.frameDrawn.connect(lambda i: self._render_waiting_source())
         self.timeline.meshes_changed()
         self.pins_panel = PinsPanel(self)
         self.add_dock(self.pins_panel, "Pins", Qt.DockWidgetArea.LeftDockWidgetArea)
@@ -928,6 +940,11 @@ class MainWindow(QtWidgets.QMainWindow):
         self._export_dialog = dialog
         dialog.show()
         return dialog
+
+    def _render_waiting_source(self) -> None:
+        if self._source_render_timer.isActive():
+            self._source_render_timer.stop()
+            self.left.render()
 
     def _target_points_changed(self) -> None:
         """The target view's points moved (a frame, or the reference)."""

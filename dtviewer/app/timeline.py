@@ -255,6 +255,8 @@ class TimelinePanel(QtWidgets.QWidget):
         self.timer.timeout.connect(self._tick)
         self.fps.valueChanged.connect(self._fps_changed)
         self.slider.valueChanged.connect(self._slider_moved)
+        self.slider.sliderPressed.connect(self._interaction_changed)
+        self.slider.sliderReleased.connect(self._interaction_changed)
         self.ghost_box.toggled.connect(lambda on: self.update_ghost())
         self.playback.cacheProgress.connect(self._cache_progress)
         self.playback.sessionReady.connect(self._session_ready)
@@ -359,15 +361,26 @@ class TimelinePanel(QtWidgets.QWidget):
         self.timer.start(max(1, int(round(1000 / self.fps.value()))))
         self.play_button.setChecked(True)
         self.play_button.setText("Pause")
+        self._interaction_changed()
 
     def pause(self) -> None:
         self.timer.stop()
         self.play_button.setChecked(False)
         self.play_button.setText("Play")
+        self._interaction_changed()
 
     @property
     def playing(self) -> bool:
         return self.timer.isActive()
+
+    def _interaction_changed(self) -> None:
+        """While playing or dragging the slider the marker numbers are hidden (glyphs stay): text
+        rendering costs more than the meshes under software OpenGL."""
+        busy = self.playing or self.slider.isSliderDown()
+        for side in ("left", "right"):
+            view = getattr(self.window, side, None)
+            if view is not None:
+                view.suppress_labels(busy)
 
     def _fps_changed(self, value: int) -> None:
         if self.timer.isActive():

@@ -55,7 +55,10 @@ class MeshView(QtWidgets.QWidget):
         self.title = QtWidgets.QLabel(side.capitalize())
         self.title.setStyleSheet("font-weight: bold; padding: 2px 6px;")
         # no MSAA: with software GL (Mesa llvmpipe) it multiplies the cost of every frame
-        self.plotter = QtInteractor(self, auto_update=False, multi_samples=MULTI_SAMPLES)
+        # one headlight instead of pyvista's five-light kit: each light costs per-pixel shading
+        # work, and under software OpenGL the kit made every frame ~35 % slower
+        self.plotter = QtInteractor(self, auto_update=False, multi_samples=MULTI_SAMPLES, lighting="none")
+        self.plotter.add_light(pv.Light(light_type="headlight", intensity=1.0))
         self.plotter.setAcceptDrops(False)     # drops go to the main window
         self.plotter.set_background(BACKGROUND)
         layout = QtWidgets.QVBoxLayout(self)
@@ -85,7 +88,10 @@ class MeshView(QtWidgets.QWidget):
         self.color_mode = "plain"
         self._marker_state = None
         self._marker_key = None
-        self._points_version = 0
+        self._glyph_sets: list = []
+        self._label_poly = None
+        self._label_actor = None
+        self._labels_suppressed = False
         self.plotter.installEventFilter(self)
         self.plotter.setMouseTracking(True)
 
@@ -98,7 +104,6 @@ class MeshView(QtWidgets.QWidget):
         self.overlay = None
         self._locator = None
         self._marker_key = self._marker_state = None
-        self._points_version += 1
         if mesh is None:
             self.poly = None
             self._points = None
@@ -114,8 +119,9 @@ class MeshView(QtWidgets.QWidget):
             self.reset_camera()
         self.render()
 
-    def set_points(self, vertices: np.ndarray) -> None:
-        """Move the displayed vertices (a pose) in place."""
+    def set_points(self, vertices: np.ndarray, render: bool = True) -> None:
+        """Move the displayed vertices (a pose) in place; ``render=False`` leaves the redraw to the
+        caller (to present two views together)."""
         if self.poly is None:
             return
         self.poly.points[:] = np.asarray(vertices, np.float32 if self.poly.points.dtype == np.float32
@@ -123,11 +129,11 @@ class MeshView(QtWidgets.QWidget):
         self.poly.GetPoints().Modified()
         self.poly.Modified()
         self._points = self.poly.points
-        self._points_version += 1
         self._locator = None
         if self._marker_state is not None:
-            self.set_markers(*self._marker_state)
-        self.render()
+            self._move_markers()
+        if render:
+            self.render()
 
     def set_colors(self, mode: str, point_rgb: np.ndarray | None = None,
                    cell_rgb: np.ndarray | None = None) -> None:
@@ -161,8 +167,8 @@ class MeshView(QtWidgets.QWidget):
         if vertices is None:
             if self.overlay_actor is not None:
                 self.plotter.remove_actor(self.overlay_actor, render=False)
+                self.render()
             self.overlay = self.overlay_actor = None
-            self.render()
             return
         V = np.asarray(vertices)
         if self.overlay is not None and faces is None and self.overlay.n_points == len(V):
@@ -197,18 +203,24 @@ class MeshView(QtWidgets.QWidget):
 
     def set_markers(self, items: list[tuple[int, int, str]], labels: bool = True,
                     visible: bool = True) -> None:
-        """Draw markers: ``items`` of (vertex, number, kind) with kind committed|pending|selected."""
-        key = (tuple(items), labels, visible, self._points_version)
+        """Draw markers: ``items`` of (vertex, number, kind) with kind committed|pending|selected.
+
+        The glyphs and labels are built here, when the markers change; when only the displayed
+        points move (a pose), :meth:`set_points` moves them in place instead."""
+        key = (tuple(items), labels, visible)
         if self._marker_state is not None and key == self._marker_key:
             return                    # nothing changed on this side: no redraw
         self._marker_key = key
         self._marker_state = (items, labels, visible)
         for name in [k for k in self.plotter.actors if k.split("-")[0] in ("markers", "labels", "selected")]:
             self.plotter.remove_actor(name, render=False)
+        self._glyph_sets = []
+        self._label_poly = self._label_actor = None
         if self.poly is None or not items or not visible:
             self.render()
             return
-        pts = np.asarray(self._points)[[v for v, _, _ in items]]
+        ids = np.array([v for v, _, _ in items], np.int64)
+        pts = np.asarray(self._points)[ids]
         color = {"committed": COMMITTED, "pending": PENDING, "selected": SELECTED}
         rgb = np.array([color[k] for _, _, k in items])
         big = np.array([k != "committed" for _, _, k in items])
@@ -216,19 +228,46 @@ class MeshView(QtWidgets.QWidget):
         for mask, name, scale in ((~big, "markers", 1.0), (big, "selected-markers", 1.6)):
             if not mask.any():
                 continue
-            cloud = pv.PolyData(pts[mask])
-            cloud.point_data["rgb"] = (rgb[mask] * 255).astype(np.uint8)
-            glyphs = cloud.glyph(geom=self._sphere(r * scale), scale=False, orient=False)
+            sphere = self._sphere(r * scale)
+            S = np.asarray(sphere.points, np.float64)
+            tri = np.asarray(sphere.faces).reshape(-1, 4)[:, 1:]
+            k = int(mask.sum())
+            glyphs = pv.PolyData((S[None] + pts[mask][:, None]).reshape(-1, 3),
+                                 faces_to_vtk((tri[None] + len(S) * np.arange(k)[:, None, None]).reshape(-1, 3)))
+            glyphs.point_data["rgb"] = np.repeat((rgb[mask] * 255).astype(np.uint8), len(S), axis=0)
             self.plotter.add_mesh(glyphs, scalars="rgb", rgb=True, name=name, pickable=False,
                                   reset_camera=False, show_scalar_bar=False, render=False)
+            self._glyph_sets.append((glyphs, ids[mask], S))
         if labels:
-            texts = [str(num) if num >= 0 else "?" for _, num, _ in items]
-            self.plotter.add_point_labels(pts, texts, name="labels", font_size=11, point_size=1,
-                                          shape_opacity=0.45, shape=None, always_visible=True,
-                                          show_points=False, bold=True,
-                                          reset_camera=False, pickable=False, text_color="white",
-                                          render=False)
+            self._label_poly = pv.PolyData(pts.copy())
+            self._label_poly.point_data["labels"] = np.array([str(num) if num >= 0 else "?"
+                                                              for _, num, _ in items])
+            self._label_actor = self.plotter.add_point_labels(
+                self._label_poly, "labels", name="labels", font_size=11, point_size=1,
+                shape_opacity=0.45, shape=None, always_visible=True, show_points=False, bold=True,
+                reset_camera=False, pickable=False, text_color="white", render=False)
+            self._label_actor.SetVisibility(not self._labels_suppressed)
         self.render()
+
+    def _move_markers(self) -> None:
+        """Follow the displayed points: move the glyphs and labels in place (no rebuild)."""
+        P = np.asarray(self._points, np.float64)
+        for glyphs, ids, S in getattr(self, "_glyph_sets", ()):
+            glyphs.points[:] = (S[None] + P[ids][:, None]).reshape(-1, 3)
+            glyphs.GetPoints().Modified()
+            glyphs.Modified()
+        if getattr(self, "_label_poly", None) is not None and self._marker_state is not None:
+            self._label_poly.points[:] = P[[v for v, _, _ in self._marker_state[0]]]
+            self._label_poly.GetPoints().Modified()
+            self._label_poly.Modified()
+
+    def suppress_labels(self, on: bool) -> None:
+        """Hide the marker numbers for a while (playback, slider drags): text is the costliest part
+        of a frame under software OpenGL. The glyphs stay."""
+        self._labels_suppressed = bool(on)
+        if getattr(self, "_label_actor", None) is not None:
+            self._label_actor.SetVisibility(not on)
+            self.render()
 
     # -- camera ---------------------------------------------------------------
     def reset_camera(self) -> None:
