@@ -60,7 +60,8 @@ def test_slider_frame_k_is_the_cores_transferred_pose(window, qtbot, demo, refer
     # the background pass caches every frame, then a cached frame shows synchronously
     qtbot.waitUntil(lambda: pb.session is not None and len(pb.session.cache) == len(reference_frames),
                     timeout=30000)
-    assert window.timeline.cache_bar.value() == len(reference_frames)
+    # the bar follows through queued progress signals: it may lag the cache by an event-loop pass
+    qtbot.waitUntil(lambda: window.timeline.cache_bar.value() == len(reference_frames), timeout=5000)
     assert pb.show(3) is True and pb.shown == 3
     np.testing.assert_allclose(np.asarray(window.right.poly.points), reference_frames[3], atol=1e-9)
 
