@@ -33,6 +33,7 @@ from .pins import PinsPanel
 from .playback import PinList
 from .state import SIDES, AppState, StateError
 from .timeline import PlaybackController, TimelinePanel
+from .worker import Job
 from .views import MeshView, numpy_to_qimage
 
 MESH_FILTER = "Meshes (" + " ".join(f"*{s}" for s in MESH_SUFFIXES) + ");;All files (*)"
@@ -1058,6 +1059,7 @@ class MainWindow(QtWidgets.QMainWindow):
         self.timeline.pause()
         self.playback.shutdown()
         self.neutral_panel.shutdown()
+        Job.shutdown_all()               # superseded checks, exports, distance maps still running
         self.autosave.clear()
         for view in self.views.values():
             view.close_view()

@@ -75,7 +75,14 @@ class GeneratorWorker(QtCore.QObject):
 
 
 class Job(QtCore.QObject):
-    """A generator running on its own thread. Re-emits the worker's signals."""
+    """A generator running on its own thread. Re-emits the worker's signals.
+
+    Every started job is kept in :attr:`running` until its thread has ended, so that a job
+    superseded by a newer one is never destroyed while its thread runs, and
+    :meth:`shutdown_all` can cancel and join them all when the window closes.
+    """
+
+    running: set["Job"] = set()
 
     progress = Signal(object)
     finished = Signal(object)
@@ -93,13 +100,17 @@ class Job(QtCore.QObject):
         self.worker.finished.connect(self.finished, queued)
         self.worker.failed.connect(self.failed, queued)
         self.worker.cancelled.connect(self.cancelled, queued)
-        self.worker.done.connect(self.thread.quit)
+        # direct: QThread.quit is thread-safe, and a GUI thread blocked in wait() could not run a
+        # queued quit
+        self.worker.done.connect(self.thread.quit, QtCore.Qt.ConnectionType.DirectConnection)
+        self.thread.finished.connect(lambda: Job.running.discard(self))
         self.worker.done.connect(self.done, queued)
         self.thread.started.connect(self.worker.run)
         self._started = False
 
     def start(self) -> None:
         self._started = True
+        Job.running.add(self)
         self.thread.start()
 
     def cancel(self) -> None:
@@ -111,3 +122,13 @@ class Job(QtCore.QObject):
     def wait(self, ms: int = 30000) -> bool:
         """Block until the thread ends (for shutdown and tests)."""
         return self.thread.wait(ms) if self._started else True
+
+    @classmethod
+    def shutdown_all(cls, ms: int = 30000) -> None:
+        """Cancel every running job and wait for its thread (window closing, test teardown)."""
+        for job in list(cls.running):
+            job.cancel()
+        for job in list(cls.running):
+            job.thread.quit()
+            job.thread.wait(ms)
+            cls.running.discard(job)

@@ -496,3 +496,28 @@ def test_parameter_widgets_start_at_the_core_defaults(window):
                                                                      want.map_threshold)
     finally:
         panel.deleteLater()
+
+
+def test_superseded_jobs_are_kept_and_joined_at_shutdown(qtbot):
+    import threading
+
+    from dtviewer.app.worker import Job
+    from dtviewer.core.progress import Progress
+
+    release = threading.Event()
+
+    def slow():
+        for i in range(1000):
+            release.wait(0.01)
+            yield Progress("x", i, 1000)
+        return "never"
+
+    jobs = [Job(slow) for _ in range(3)]
+    for job in jobs:
+        job.start()
+    del job
+    assert all(j in Job.running for j in jobs)
+    qtbot.waitUntil(lambda: all(j.thread.isRunning() for j in jobs), timeout=5000)
+    Job.shutdown_all(10000)
+    assert not Job.running
+    assert not any(j.thread.isRunning() for j in jobs)   # cancelled and joined, none left running
