@@ -34,7 +34,7 @@ def main(argv=None) -> int:
 
     import tempfile
 
-    from PySide6 import QtCore, QtWidgets
+    from PySide6 import QtWidgets
     from PySide6.QtCore import Qt
     from PySide6.QtTest import QTest
 

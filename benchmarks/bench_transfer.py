@@ -78,7 +78,7 @@ def main() -> None:
     for _ in range(args.runs):
         for P in poses:
             t0 = time.perf_counter()
-            X = T.pose(P)
+            T.pose(P)
             per_pose.append(time.perf_counter() - t0)
     p_dt = statistics.median(per_pose)
 
@@ -87,7 +87,7 @@ def main() -> None:
     for _ in range(max(1, args.runs // 2)):
         for P in poses:
             t0 = time.perf_counter()
-            Y = B.pose(P)
+            B.pose(P)
             per_pose_bl.append(time.perf_counter() - t0)
     p_bl = statistics.median(per_pose_bl)
     diff = max(np.abs(T.pose(P) - B.pose(P)).max() for P in poses[::5])

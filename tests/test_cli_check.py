@@ -67,7 +67,7 @@ def test_posed_target_exit_1_with_best_pose(capsys, horse_camel_dir, self_cons):
     assert code == 1
     assert "NOT COMPARABLE" in out and "closest source pose to the target's pose: #3 horse-04" in out
     assert "use that pose as the source reference instead" in out
-    assert f"region(s) in a different pose" in out
+    assert "region(s) in a different pose" in out
 
 
 def test_jaw_threshold_option(capsys, tmp_path):

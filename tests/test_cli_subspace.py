@@ -10,7 +10,7 @@ import pytest
 
 from dtviewer.cli import main
 from dtviewer.core.export import read_glb
-from dtviewer.core.meshio import Mesh, load_mesh, write_obj
+from dtviewer.core.meshio import load_mesh, write_obj
 from dtviewer.core.subspace import SubspaceTransfer, TargetBasis, load_target_basis
 from dtviewer.demos import face
 

@@ -9,7 +9,7 @@ import trimesh
 from dtviewer.core import correspondence as corr_mod
 from dtviewer.core.align import Similarity
 from dtviewer.core.closest import SurfaceQuery, closest_point_on_triangles
-from dtviewer.core.correspondence import (Correspondence, CorrespondenceError, CorrespondenceParams,
+from dtviewer.core.correspondence import (CorrespondenceError, CorrespondenceParams,
                                           correspond, correspond_iter, edge_adjacent_pairs,
                                           load_correspondence, markers_hash, mesh_hash, quality_report)
 from dtviewer.core.gradients import face_normals

@@ -7,9 +7,8 @@ import pytest
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-from dtviewer.core.gradients import deformation_gradients, frames, inverse_frames
+from dtviewer.core.gradients import deformation_gradients
 from dtviewer.core.linalg import Factor
-from dtviewer.core.meshio import Mesh
 from dtviewer.core.transfer import Transfer, TransferError, identity_mapping, transfer
 from meshes import bend_twist, cylinder, grid, rotation
 

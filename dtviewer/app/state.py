@@ -18,7 +18,7 @@ Events emitted (callbacks take no arguments):
 from __future__ import annotations
 
 import re
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Callable, Iterable
 
 import numpy as np

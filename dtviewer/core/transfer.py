@@ -49,7 +49,7 @@ from scipy.sparse.csgraph import connected_components
 
 from .gradients import degenerate_faces, frame_operator_coefficients, frames, inverse_frames
 from .linalg import Factor
-from .meshio import Mesh, as_mesh, bbox_diagonal
+from .meshio import as_mesh, bbox_diagonal
 from .progress import Progress, Work
 
 

@@ -62,3 +62,25 @@ def window(qapp, tmp_path_factory):
     win.close()
     qapp.processEvents()
 
+
+
+@pytest.fixture(scope="session")
+def demo():
+    """The creature demo and its correspondence with the preset markers (solved once)."""
+    from dtviewer.core.correspondence import correspond
+    from dtviewer.demos import load_demo
+
+    scene = load_demo("creature")
+    return scene, correspond(scene.source, scene.target, scene.markers)
+
+
+@pytest.fixture(scope="session")
+def reference_frames(demo):
+    """The core's transfer of every demo pose (built independently of the GUI)."""
+    import numpy as np
+
+    from dtviewer.core.transfer import Transfer
+
+    scene, corr = demo
+    T = Transfer(scene.target, corr.pairs, source=scene.source)
+    return np.stack([T.pose(P) for P in scene.poses.vertices])

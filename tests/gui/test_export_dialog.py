@@ -12,22 +12,9 @@ from PySide6 import QtCore, QtWidgets
 pytestmark = pytest.mark.gui
 
 
-@pytest.fixture(scope="module")
-def demo():
-    from dtviewer.core.correspondence import correspond
-    from dtviewer.demos import load_demo
-
-    scene = load_demo("creature")
-    return scene, correspond(scene.source, scene.target, scene.markers)
-
-
-@pytest.fixture(scope="module")
-def frames(demo):
-    from dtviewer.core.transfer import Transfer
-
-    scene, corr = demo
-    T = Transfer(scene.target, corr.pairs, source=scene.source)
-    return np.stack([T.pose(P) for P in scene.poses.vertices])
+@pytest.fixture
+def frames(reference_frames):
+    return reference_frames
 
 
 def open_solved_demo(window, demo):

@@ -17,15 +17,6 @@ pytestmark = pytest.mark.gui
 NOSE = 4089          # the camel's nose tip (demo marker "nose"): visible from the default camera
 
 
-@pytest.fixture(scope="module")
-def demo():
-    from dtviewer.core.correspondence import correspond
-    from dtviewer.demos import load_demo
-
-    scene = load_demo("creature")
-    return scene, correspond(scene.source, scene.target, scene.markers)
-
-
 def open_solved_demo(window, demo):
     # reuse the loaded demo: after a mesh is replaced in a view, picking in that view misses
     # (a MeshView issue, reported), and these tests click

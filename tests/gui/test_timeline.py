@@ -13,25 +13,6 @@ from PySide6.QtCore import Qt
 pytestmark = pytest.mark.gui
 
 
-@pytest.fixture(scope="module")
-def demo():
-    from dtviewer.core.correspondence import correspond
-    from dtviewer.demos import load_demo
-
-    scene = load_demo("creature")
-    return scene, correspond(scene.source, scene.target, scene.markers)
-
-
-@pytest.fixture(scope="module")
-def reference_frames(demo):
-    """The core's transfer of every demo pose (built independently of the GUI)."""
-    from dtviewer.core.transfer import Transfer
-
-    scene, corr = demo
-    T = Transfer(scene.target, corr.pairs, source=scene.source)
-    return np.stack([T.pose(P) for P in scene.poses.vertices])
-
-
 def open_solved_demo(window, demo, precompute=True):
     scene, corr = demo
     window.open_demo("creature")

@@ -262,7 +262,7 @@ def test_solve_emits_progress_and_finishes_with_a_map(window, solved):
     assert [p for p, _, _ in seen][:2] == ["align", "markers"] and seen[-1][0] == "map"
     assert seen[-1][1] == seen[-1][2] == 3 + 3                   # 3 + one per w_C step
     assert window.corr_panel.progress_items == len(seen)
-    src, tgt = window.state.source, window.state.target
+    src = window.state.source
     assert corr.pairs.shape[1] == 2 and len(corr.pairs) >= src.n_faces
     assert set(corr.pairs[:, 0]) == set(range(src.n_faces))       # every source triangle matched
     # the overlay over the target shows the final deformed source
