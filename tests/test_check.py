@@ -255,3 +255,16 @@ def test_bad_input(face):
         check_neutral(face, face, markers, wrong=1)
     with pytest.raises(CheckError, match="threshold"):
         check_neutral(face, face, markers, threshold_deg=0)
+
+
+def test_chunked_dijkstra_equals_one_call(horse):
+    from scipy.sparse.csgraph import dijkstra
+
+    from dtviewer.core.check import DIJKSTRA_CHUNK, dijkstra_rows, edge_graph
+
+    G = edge_graph(horse.vertices, horse.faces)
+    sources = np.arange(0, horse.n_vertices, 97)[: 3 * DIJKSTRA_CHUNK + 5]
+    cols = np.arange(0, horse.n_vertices, 13)
+    for limit in (np.inf, 0.2):
+        whole = dijkstra(G, directed=True, indices=sources, limit=limit)[:, cols]
+        np.testing.assert_array_equal(dijkstra_rows(G, sources, cols, limit), whole)

@@ -177,8 +177,24 @@ def geodesic_matrix(graph: sp.csr_matrix, points: np.ndarray, limit: float = np.
 
     Pairs farther than ``limit`` or unreachable (separate components) are ``inf``.
     """
-    D = dijkstra(graph, directed=True, indices=points, limit=limit)
-    return D[:, points]
+    return dijkstra_rows(graph, points, points, limit)
+
+
+#: sources per dijkstra call: scipy holds the GIL for a whole call, so long runs are split to let a
+#: GUI thread run between them (and to keep the (sources, n) intermediate small)
+DIJKSTRA_CHUNK = 16
+
+
+def dijkstra_rows(graph: sp.csr_matrix, sources: np.ndarray, columns: np.ndarray,
+                  limit: float = np.inf) -> np.ndarray:
+    """Geodesic distances ``(len(sources), len(columns))`` on the edge graph, in chunks of sources."""
+    sources = np.asarray(sources, np.int64)
+    columns = np.asarray(columns, np.int64)
+    out = np.empty((len(sources), len(columns)))
+    for i in range(0, len(sources), DIJKSTRA_CHUNK):
+        rows = dijkstra(graph, directed=True, indices=sources[i:i + DIJKSTRA_CHUNK], limit=limit)
+        out[i:i + DIJKSTRA_CHUNK] = rows[:, columns]
+    return out
 
 
 def geodesic_voronoi(graph: sp.csr_matrix, points: np.ndarray) -> np.ndarray:
@@ -368,8 +384,8 @@ class NeutralCheck:
         D = np.maximum(scale * Ds, Dt)
         short = np.flatnonzero(np.isfinite(D).sum(axis=1) < K + 1)
         if short.size:
-            rows_s = dijkstra(gs, directed=True, indices=us[inv_s[short]])[:, us[inv_s]]
-            rows_t = dijkstra(gt, directed=True, indices=ut[inv_t[short]])[:, ut[inv_t]]
+            rows_s = dijkstra_rows(gs, us[inv_s[short]], us[inv_s])
+            rows_t = dijkstra_rows(gt, ut[inv_t[short]], ut[inv_t])
             D[short] = np.maximum(scale * rows_s, rows_t)
             D[:, short] = D[short].T
         return D
