@@ -883,7 +883,7 @@ class MainWindow(QtWidgets.QMainWindow):
             self.pose_combo.blockSignals(True)
             self.pose_combo.setCurrentIndex(index + 1)
             self.pose_combo.blockSignals(False)
-        if index >= 0:
+        if index >= 0 and not self.timeline.playing:   # the timeline's label says it while playing
             name = st.poses.names[index]
             how = " (transferred onto the target)" if st.correspondence is not None else \
                 " (solve the correspondence to transfer it)"
