@@ -98,3 +98,18 @@ def test_transfer_horse_poses_onto_the_horse(horse_camel_dir, tmp_path):
     for p, name in zip(info["outputs"], ("horse-01", "horse-02", "horse-03")):
         want = load_mesh(d / f"{name}.obj").vertices
         np.testing.assert_allclose(load_mesh(p).vertices, want, atol=1e-5)
+
+
+def test_progress_bar_writes_quarter_lines_into_a_log(capsys):
+    from dtviewer.commands._common import drive
+    from dtviewer.core.progress import Progress
+
+    def work():
+        for i in range(1, 101):
+            yield Progress("pose", i, 100, f"pose {i}/100")
+        return "done"
+
+    assert drive(work(), "transfer") == "done"
+    lines = capsys.readouterr().err.splitlines()       # stderr is not a tty under pytest
+    assert [ln.split()[2] for ln in lines] == ["1/100", "25/100", "50/100", "75/100", "100/100"]
+    assert all(ln.startswith("transfer [") and "\r" not in ln for ln in lines)

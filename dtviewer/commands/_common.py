@@ -25,7 +25,11 @@ def report_error(exc: BaseException) -> int:
 
 
 class ProgressBar:
-    """A one-line progress bar on stderr (silent when ``enabled`` is False)."""
+    """A one-line progress bar on stderr (silent when ``enabled`` is False).
+
+    On a terminal the line is redrawn in place; into a file or a CI log (not a tty) a line is
+    written only at each quarter and at the end, so logs stay readable.
+    """
 
     def __init__(self, label: str, enabled: bool = True, width: int = 28) -> None:
         self.label = label
@@ -34,25 +38,32 @@ class ProgressBar:
         self.t0 = time.perf_counter()
         self._last = 0.0
         self._shown = False
+        self._tty = bool(self.enabled and getattr(sys.stderr, "isatty", lambda: False)())
+        self._quarter = -1
 
     def update(self, p: Progress) -> None:
         if not self.enabled:
             return
         now = time.perf_counter()
-        if p.total and p.done < p.total and now - self._last < 0.05:
+        if not self._tty:
+            quarter = int(4 * p.fraction) if p.total else 0
+            if quarter == self._quarter and not (p.total and p.done >= p.total):
+                return
+            self._quarter = quarter
+        elif p.total and p.done < p.total and now - self._last < 0.05:
             return
         self._last = now
         frac = p.fraction if p.total else 0.0
         fill = int(round(frac * self.width))
         bar = "#" * fill + "-" * (self.width - fill)
         count = f"{p.done}/{p.total}" if p.total else str(p.done)
-        msg = f"\r{self.label} [{bar}] {count} {p.message[:40]:<40} {now - self.t0:6.1f}s"
-        sys.stderr.write(msg)
+        msg = f"{self.label} [{bar}] {count} {p.message[:40]:<40} {now - self.t0:6.1f}s"
+        sys.stderr.write("\r" + msg if self._tty else msg.rstrip() + "\n")
         sys.stderr.flush()
         self._shown = True
 
     def close(self) -> None:
-        if self.enabled and self._shown:
+        if self.enabled and self._shown and self._tty:
             sys.stderr.write("\n")
             sys.stderr.flush()
 
