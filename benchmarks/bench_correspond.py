@@ -38,14 +38,7 @@ from dtviewer.core.markers import load_markers  # noqa: E402
 from dtviewer.core.meshio import load_mesh, load_poses, write_obj  # noqa: E402
 from dtviewer.core.transfer import Transfer  # noqa: E402
 
-
-def timed(fn, runs):
-    times, out = [], None
-    for _ in range(runs):
-        t0 = time.perf_counter()
-        out = fn()
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times), times, out
+from _util import timed  # noqa: E402  (benchmarks/ is on sys.path when run as a script)
 
 
 def main(argv=None) -> int:

@@ -9,25 +9,26 @@ import sys
 import dtviewer.core
 
 
+GUI_PACKAGES = ("PySide6", "pyvista", "pyvistaqt", "vtk", "vtkmodules")
+
+
+def gui_modules_loaded_by(code: str) -> str:
+    """Run ``code`` in a fresh interpreter; the GUI modules (and dtviewer.app) it imported."""
+    probe = (code + "\nimport sys\nprint(','.join(sorted(k for k in sys.modules if k.split('.')[0] in "
+             f"{GUI_PACKAGES!r} or k.startswith('dtviewer.app'))))\n")
+    out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr
+    return out.stdout.strip()
+
+
 def test_core_imports_no_gui_modules():
     modules = [f"dtviewer.core.{m.name}" for m in pkgutil.iter_modules(dtviewer.core.__path__)]
     assert "dtviewer.core.transfer" in modules
-    code = ("import sys\n" + "".join(f"import {m}\n" for m in modules) +
-            "bad = sorted(k for k in sys.modules if k.split('.')[0] in "
-            "('PySide6', 'pyvista', 'pyvistaqt', 'vtk', 'vtkmodules') or k.startswith('dtviewer.app'))\n"
-            "print(','.join(bad))\n")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
-    assert out.returncode == 0, out.stderr
-    assert out.stdout.strip() == ""
+    assert gui_modules_loaded_by("".join(f"import {m}\n" for m in modules)) == ""
 
 
 def test_headless_cli_imports_no_gui_modules():
-    code = ("import sys\nfrom dtviewer.cli import build_parser\nbuild_parser()\n"
-            "print(','.join(sorted(k for k in sys.modules if k.split('.')[0] in "
-            "('PySide6', 'pyvista', 'pyvistaqt', 'vtk', 'vtkmodules'))))\n")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
-    assert out.returncode == 0, out.stderr
-    assert out.stdout.strip() == ""
+    assert gui_modules_loaded_by("from dtviewer.cli import build_parser\nbuild_parser()") == ""
 
 
 def test_import_linter_contracts_hold():
