@@ -93,7 +93,7 @@ def main(argv=None) -> int:
         app.processEvents()
         window.render_all()
         t0 = time.perf_counter()
-        QTest.mouseClick(view.plotter, Qt.MouseButton.LeftButton, Qt.KeyboardModifier.NoModifier, pt)
+        QTest.mouseClick(view.widget, Qt.MouseButton.LeftButton, Qt.KeyboardModifier.NoModifier, pt)
         app.processEvents()                       # marker redraw and render of every changed view
         (commit_times if commit else pick_times).append(time.perf_counter() - t0)
         if not commit:

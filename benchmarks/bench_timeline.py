@@ -2,7 +2,7 @@
 
 Run under an X display::
 
-    xvfb-run -a python benchmarks/bench_timeline.py [--frames 90] [--scrubs 40] [--seconds 3]
+    xvfb-run -a python benchmarks/bench_timeline.py [--frames 90] [--scrubs 40] [--seconds 3] [--canvas image|gl|both]
 
 Set-up (not timed): a window with the horse and camel references, the 107
 markers, the correspondence computed once (``correspond``), and a source
@@ -11,11 +11,12 @@ sequence of ``--frames`` poses blended linearly between the 10 horse poses.
 Figures:
 
 - scrub, uncached: slider moved to a random frame whose transfer is not
-  cached (precompute off) -> the frame rendered in the target view
+  cached (precompute off) -> the frame on screen in the target view (painted, and the
+  event-loop pass that flushes it to the X server over)
   (median and 90th percentile over ``--scrubs`` jumps; goal 50 ms);
 - scrub, cached: the same once every frame is cached;
 - playback at 30 fps and at 120 fps requested (the maximum), frames cached:
-  distinct frames rendered per second over ``--seconds`` (goal >= 30);
+  distinct frames put on screen per second over ``--seconds`` (goal >= 30);
 - baseline in the same run: the straightforward way to draw a frame — the target's
   actor rebuilt (``MeshView.set_mesh`` with the frame, markers redrawn), both views
   rendered and the window composed — instead of the in-place update; and the
@@ -42,6 +43,9 @@ def main(argv=None) -> int:
     ap.add_argument("--seconds", type=float, default=3.0)
     ap.add_argument("--markers", choices=("labels", "glyphs", "off"), default="labels",
                     help="marker display during the run: glyphs with labels (default), glyphs only, hidden")
+    ap.add_argument("--canvas", choices=("image", "gl", "both"), default="both",
+                    help="how the views draw (dtviewer.app.canvas): off-screen image, GL widget, or both "
+                         "one after the other in this run (default, with their ratio)")
     args = ap.parse_args(argv)
 
     import glob
@@ -69,126 +73,148 @@ def main(argv=None) -> int:
     corr = correspond(horse, camel, markers)
     corr_s = time.perf_counter() - t0
 
-    win = MainWindow(state_dir=tempfile.mkdtemp())
-    win.ask_on_close = False
-    win.interactive = False
-    win.resize(1400, 820)
-    win.show()
-    app.processEvents()
-    st = win.state
-    st.set_mesh("source", horse)
-    st.set_mesh("target", camel)
-    st.set_poses(poses, [])
-    st.set_markers(markers)
-    win.set_show_labels(args.markers == "labels")
-    win.set_show_markers(args.markers != "off")
-    app.processEvents()
+    def measure(canvas: str) -> dict:
+        """One window drawing through ``canvas``: the scrub and playback figures and the baselines."""
+        win = MainWindow(state_dir=tempfile.mkdtemp(), canvas=canvas)
+        win.ask_on_close = False
+        win.interactive = False
+        win.resize(1400, 820)
+        win.show()
+        app.processEvents()
+        st = win.state
+        st.set_mesh("source", horse)
+        st.set_mesh("target", camel)
+        st.set_poses(poses, [])
+        st.set_markers(markers)
+        win.set_show_labels(args.markers == "labels")
+        win.set_show_markers(args.markers != "off")
+        app.processEvents()
 
-    view = win.right
-    pb = win.playback
-    renders: list[tuple[float, int | None]] = []
-    view.plotter.render_window.AddObserver("EndEvent", lambda *_: renders.append((time.perf_counter(), pb.shown)))
+        view = win.right
+        pb = win.playback
+        # (time on screen, frame shown): stamped when the event-loop pass that painted the target view
+        # is over (the paint flushed to the X server; for the GL canvas, after the window's swap)
+        renders: list[tuple[float, int | None]] = []
 
-    # Wait the way the application does: blocked in the event loop (no busy polling, which would
-    # hold the GIL against the solver thread and take a core from the software rasterizer).
-    waker = QtCore.QTimer()
-    waker.start(2)
+        def presented():
+            shown = pb.shown
+            QtCore.QTimer.singleShot(0, lambda: renders.append((time.perf_counter(), shown)))
 
-    def wait_events():
-        app.processEvents(QtCore.QEventLoop.ProcessEventsFlag.WaitForMoreEvents)
+        view.presented.connect(presented)
 
-    def spin_until(cond, timeout=30.0):
-        end = time.monotonic() + timeout
-        while not cond() and time.monotonic() < end:
-            wait_events()
-        if not cond():
-            raise SystemExit("timed out")
+        # Wait the way the application does: blocked in the event loop (no busy polling, which would
+        # hold the GIL against the solver thread and take a core from the software rasterizer).
+        waker = QtCore.QTimer()
+        waker.start(2)
 
-    def scrub(frames) -> list[float]:
-        out = []
-        for k in frames:
+        def wait_events():
+            app.processEvents(QtCore.QEventLoop.ProcessEventsFlag.WaitForMoreEvents)
+
+        def spin_until(cond, timeout=30.0):
+            end = time.monotonic() + timeout
+            while not cond() and time.monotonic() < end:
+                wait_events()
+            if not cond():
+                raise SystemExit("timed out")
+
+        def scrub(frames) -> list[float]:
+            out = []
+            for k in frames:
+                n = len(renders)
+                t0 = time.perf_counter()
+                win.timeline.slider.setValue(int(k))
+                spin_until(lambda: any(s == k for _, s in renders[n:]))
+                out.append(next(t for t, s in renders[n:] if s == k) - t0)
+            return out
+
+        rng = np.random.default_rng(0)
+        pb.precompute = False
+        st.set_correspondence(corr)
+        spin_until(lambda: pb.session is not None)
+        # the neutral-pose check reruns after the correspondence changes (a Python-heavy worker that
+        # competes for the GIL): measure once it is done, as a user scrubbing a moment later would
+        spin_until(lambda: not win.neutral_panel.busy, timeout=60)
+        jumps = rng.permutation(args.frames)[: args.scrubs]
+        uncached = scrub(jumps)
+        assert pb.session.solves >= len(jumps)
+        # cache everything, then scrub and play
+        pb.precompute = True
+        pb.loop.precompute(True)
+        spin_until(lambda: len(pb.session.cache) == args.frames, timeout=120)
+        cached = scrub(rng.permutation(args.frames)[: args.scrubs])
+
+        def play(fps: float) -> float:
+            win.timeline.fps.setValue(int(fps))
+            win.set_pose(0)
+            app.processEvents()
             n = len(renders)
-            t0 = time.perf_counter()
-            win.timeline.slider.setValue(int(k))
-            spin_until(lambda: any(s == k for _, s in renders[n:]))
-            out.append(next(t for t, s in renders[n:] if s == k) - t0)
-        return out
+            win.timeline.play()
+            end = time.perf_counter() + args.seconds
+            while time.perf_counter() < end:
+                wait_events()
+            win.timeline.pause()
+            shown = [s for _, s in renders[n:]]
+            distinct = sum(1 for a, b in zip([None] + shown, shown) if a != b)
+            span = renders[-1][0] - renders[n][0] if len(renders) > n + 1 else args.seconds
+            return distinct / max(span, 1e-9)
 
-    rng = np.random.default_rng(0)
-    pb.precompute = False
-    st.set_correspondence(corr)
-    spin_until(lambda: pb.session is not None)
-    # the neutral-pose check reruns after the correspondence changes (a Python-heavy worker that
-    # competes for the GIL): measure once it is done, as a user scrubbing a moment later would
-    spin_until(lambda: not win.neutral_panel.busy, timeout=60)
-    build_s = pb.session.build_seconds
-    jumps = rng.permutation(args.frames)[: args.scrubs]
-    uncached = scrub(jumps)
-    assert pb.session.solves >= len(jumps)
-    # cache everything, then scrub and play
-    pb.precompute = True
-    pb.loop.precompute(True)
-    spin_until(lambda: len(pb.session.cache) == args.frames, timeout=120)
-    cached = scrub(rng.permutation(args.frames)[: args.scrubs])
+        fps30 = play(30)
+        fps_max = play(120)
 
-    def play(fps: float) -> float:
-        win.timeline.fps.setValue(int(fps))
-        win.set_pose(0)
-        app.processEvents()
-        n = len(renders)
-        win.timeline.play()
-        end = time.perf_counter() + args.seconds
-        while time.perf_counter() < end:
-            wait_events()
-        win.timeline.pause()
-        shown = [s for _, s in renders[n:]]
-        distinct = sum(1 for a, b in zip([None] + shown, shown) if a != b)
-        span = renders[-1][0] - renders[n][0] if len(renders) > n + 1 else args.seconds
-        return distinct / max(span, 1e-9)
+        # Baselines, drawn the straightforward way: the target's actor rebuilt per frame (set_mesh,
+        # markers redrawn), both views rendered synchronously, then Qt composes the window — the
+        # same work on screen as a frame of the timeline; and the uncached scrub solved on the GUI thread.
+        def rebuild(X, P):
+            view.set_mesh(Mesh(X, camel.faces, name=camel.name), reset_camera=False)
+            win.refresh_markers_now()
+            win.left.set_points(P)
+            view.render_now()
+            win.left.render_now()
+            app.processEvents()
 
-    fps30 = play(30)
-    fps_max = play(120)
-
-    # Baselines, drawn the straightforward way: the target's actor rebuilt per frame (set_mesh,
-    # markers redrawn), both views rendered synchronously, then Qt composes the window — the
-    # same work on screen as a frame of the timeline; and the uncached scrub solved on the GUI thread.
-    def rebuild(X, P):
-        view.set_mesh(Mesh(X, camel.faces, name=camel.name), reset_camera=False)
-        win.refresh_markers_now()
-        win.left.set_points(P)
-        view.render_now()
-        win.left.render_now()
-        app.processEvents()
-
-    frames = [pb.session.cache[k] for k in range(args.frames)]
-    count = min(30, args.frames)
-    t0 = time.perf_counter()
-    for k in range(count):
-        rebuild(frames[k], poses.vertices[k])
-    rebuild_fps = count / (time.perf_counter() - t0)
-    T = pb.session.transfer
-    sync = []
-    for k in jumps[:10]:
+        frames = [pb.session.cache[k] for k in range(args.frames)]
+        count = min(30, args.frames)
         t0 = time.perf_counter()
-        rebuild(T.pose(poses.vertices[k]), poses.vertices[k])
-        sync.append(time.perf_counter() - t0)
+        for k in range(count):
+            rebuild(frames[k], poses.vertices[k])
+        rebuild_fps = count / (time.perf_counter() - t0)
+        T = pb.session.transfer
+        sync = []
+        for k in jumps[:10]:
+            t0 = time.perf_counter()
+            rebuild(T.pose(poses.vertices[k]), poses.vertices[k])
+            sync.append(time.perf_counter() - t0)
+        result = dict(build_s=pb.session.build_seconds, uncached=uncached, cached=cached, sync=sync,
+                      fps30=fps30, fps_max=fps_max, rebuild_fps=rebuild_fps)
+        win.shutdown()
+        win.close()
+        win.deleteLater()
+        app.processEvents()
+        return result
+
+    canvases = ("image", "gl") if args.canvas == "both" else (args.canvas,)
+    results = {c: measure(c) for c in canvases}
 
     def ms(xs):
         return f"median {1000 * statistics.median(xs):6.1f} ms, p90 {1000 * np.percentile(xs, 90):6.1f} ms"
 
     print(f"machine: {machine()}")
     print(f"markers: {args.markers}; horse ({horse.n_vertices} v) -> camel ({camel.n_vertices} v), {args.frames} frames; "
-          f"correspondence {corr_s:.2f} s (once), transfer factorized in {build_s:.2f} s (worker)")
-    print(f"scrub, uncached     : {ms(uncached)}   (goal 50 ms)")
-    print(f"scrub, cached       : {ms(cached)}")
-    print(f"baseline scrub      : {ms(sync)}   (solve on the GUI thread + actor rebuild)")
-    print(f"playback @30 fps    : {fps30:5.1f} frames/s rendered (goal >= 30)")
-    print(f"playback @120 fps   : {fps_max:5.1f} frames/s rendered (maximum)")
-    print(f"baseline playback   : {rebuild_fps:5.1f} frames/s (full actor rebuild per frame)")
-    print(f"ratio in-place/rebuild playback: {fps_max / rebuild_fps:.2f}x; "
-          f"scrub baseline/uncached: {statistics.median(sync) / statistics.median(uncached):.2f}x")
-    win.shutdown()
-    win.close()
+          f"correspondence {corr_s:.2f} s (once)")
+    for canvas, r in results.items():
+        print(f"-- canvas {canvas} (transfer factorized in {r['build_s']:.2f} s on the worker)")
+        print(f"scrub, uncached     : {ms(r['uncached'])}   (goal 50 ms)")
+        print(f"scrub, cached       : {ms(r['cached'])}")
+        print(f"baseline scrub      : {ms(r['sync'])}   (solve on the GUI thread + actor rebuild)")
+        print(f"playback @30 fps    : {r['fps30']:5.1f} frames/s on screen (goal >= 30)")
+        print(f"playback @120 fps   : {r['fps_max']:5.1f} frames/s on screen (maximum)")
+        print(f"baseline playback   : {r['rebuild_fps']:5.1f} frames/s (full actor rebuild per frame)")
+        print(f"ratio in-place/rebuild playback: {r['fps_max'] / r['rebuild_fps']:.2f}x; "
+              f"scrub baseline/uncached: {statistics.median(r['sync']) / statistics.median(r['uncached']):.2f}x")
+    if len(results) == 2:
+        a, b = results["image"], results["gl"]
+        print(f"image canvas vs GL widget: playback {a['fps_max'] / b['fps_max']:.2f}x the frame rate, "
+              f"uncached scrub {statistics.median(b['uncached']) / statistics.median(a['uncached']):.2f}x faster")
     return 0
 
 

@@ -45,9 +45,10 @@ AUTOSAVE_MS = 400
 
 
 class MainWindow(QtWidgets.QMainWindow):
-    """The viewer window. ``state_dir`` overrides where autosave/recent files live."""
+    """The viewer window. ``state_dir`` overrides where autosave/recent files live; ``canvas``
+    picks how the views draw (``image`` or ``gl``, see :mod:`dtviewer.app.canvas`)."""
 
-    def __init__(self, state: AppState | None = None, state_dir=None) -> None:
+    def __init__(self, state: AppState | None = None, state_dir=None, canvas: str | None = None) -> None:
         super().__init__()
         self.state = state or AppState()
         self.autosave = Autosave(state_dir)
@@ -61,8 +62,8 @@ class MainWindow(QtWidgets.QMainWindow):
         self.resize(1400, 820)
         self.setAcceptDrops(True)
 
-        self.left = MeshView("source")
-        self.right = MeshView("target")
+        self.left = MeshView("source", canvas=canvas)
+        self.right = MeshView("target", canvas=canvas)
         self.views = {"source": self.left, "target": self.right}
         self.splitter = QtWidgets.QSplitter(Qt.Orientation.Horizontal)
         self.splitter.addWidget(self.left)
@@ -959,10 +960,11 @@ class MainWindow(QtWidgets.QMainWindow):
         QtWidgets.QApplication.processEvents()
         self.refresh_markers_now()
         for view in self.views.values():
-            view.plotter._render()
+            view.canvas.draw()
 
     def grab_image(self) -> QtGui.QImage:
-        """The whole window as an image, with the VTK views read back from their render windows."""
+        """The whole window as an image. An image canvas paints its frame and labels as any widget
+        does; a GL canvas's frame is read back from its render window and painted in."""
         self.render_all()
         pixmap = self.grab()
         image = pixmap.toImage().convertToFormat(QtGui.QImage.Format.Format_RGB888)
@@ -970,10 +972,12 @@ class MainWindow(QtWidgets.QMainWindow):
         painter = QtGui.QPainter(image)
         try:
             for view in self.views.values():
+                if view.canvas.kind != "gl":
+                    continue
                 arr = view.image()
-                top_left = view.plotter.mapTo(self, QtCore.QPoint(0, 0))
+                top_left = view.widget.mapTo(self, QtCore.QPoint(0, 0))
                 target = QtCore.QRectF(top_left.x() * ratio, top_left.y() * ratio,
-                                       view.plotter.width() * ratio, view.plotter.height() * ratio)
+                                       view.widget.width() * ratio, view.widget.height() * ratio)
                 painter.drawImage(target, numpy_to_qimage(arr))
         finally:
             painter.end()

@@ -74,7 +74,7 @@ class PinsPanel(QtWidgets.QWidget):
         self.pins.subscribe(self._pins_changed)
         self._pins_changed()
         self._release_mods = Qt.KeyboardModifier.NoModifier
-        window.right.plotter.installEventFilter(self)     # runs before the view's own filter
+        window.right.widget.installEventFilter(self)     # runs before the view's own filter
 
     def eventFilter(self, obj, event) -> bool:  # noqa: N802 - Qt API
         if event.type() == QtCore.QEvent.Type.MouseButtonRelease:

@@ -13,12 +13,12 @@ import numpy as np
 import pyvista as pv
 from PySide6 import QtCore, QtGui, QtWidgets
 from PySide6.QtCore import Qt, Signal
-from pyvistaqt import QtInteractor
 from vtkmodules.util.numpy_support import vtk_to_numpy
 from vtkmodules.vtkCommonDataModel import vtkStaticCellLocator
 from vtkmodules.vtkRenderingCore import vtkCellPicker, vtkWindowToImageFilter
 
 from . import colors
+from .canvas import make_canvas
 
 CLICK_SLOP = 4          # pixels of mouse travel that still count as a click
 HOVER_MS = 40           # hover picking at most this often
@@ -49,7 +49,7 @@ class MeshView(QtWidgets.QWidget):
     vertex_clicked = Signal(int)
     hovered = Signal(int)
 
-    def __init__(self, side: str, parent=None) -> None:
+    def __init__(self, side: str, parent=None, canvas: str | None = None) -> None:
         super().__init__(parent)
         self.side = side
         self.title = QtWidgets.QLabel(side.capitalize())
@@ -57,15 +57,19 @@ class MeshView(QtWidgets.QWidget):
         # no MSAA: with software GL (Mesa llvmpipe) it multiplies the cost of every frame
         # one headlight instead of pyvista's five-light kit: each light costs per-pixel shading
         # work, and under software OpenGL the kit made every frame ~35 % slower
-        self.plotter = QtInteractor(self, auto_update=False, multi_samples=MULTI_SAMPLES, lighting="none")
+        # the canvas (see canvas.py): ``canvas.widget`` takes the events, ``plotter`` draws
+        self.canvas = make_canvas(canvas, self, multi_samples=MULTI_SAMPLES)
+        self.plotter = self.canvas.plotter
+        self.widget = self.canvas.widget
+        self.presented = self.canvas.presented
         self.plotter.add_light(pv.Light(light_type="headlight", intensity=1.0))
-        self.plotter.setAcceptDrops(False)     # drops go to the main window
+        self.widget.setAcceptDrops(False)     # drops go to the main window
         self.plotter.set_background(BACKGROUND)
         layout = QtWidgets.QVBoxLayout(self)
         layout.setContentsMargins(0, 0, 0, 0)
         layout.setSpacing(0)
         layout.addWidget(self.title)
-        layout.addWidget(self.plotter, 1)
+        layout.addWidget(self.widget, 1)
         self.mesh = None
         self.poly: pv.PolyData | None = None
         self.actor = None
@@ -89,17 +93,18 @@ class MeshView(QtWidgets.QWidget):
         self._marker_state = None
         self._marker_key = None
         self._glyph_sets: list = []
-        self._label_poly = None
-        self._label_actor = None
+        self._has_labels = False
         self._labels_suppressed = False
-        self.plotter.installEventFilter(self)
-        self.plotter.setMouseTracking(True)
+        self.widget.installEventFilter(self)
+        self.widget.setMouseTracking(True)
 
     # -- mesh -----------------------------------------------------------------
     def set_mesh(self, mesh, reset_camera: bool = True) -> None:
         """Show ``mesh`` (a core Mesh) or clear the view when None."""
         self.mesh = mesh
         self.plotter.renderer.clear_actors()
+        self.canvas.set_labels(None)
+        self._has_labels = False
         self.actor = self.overlay_actor = None
         self.overlay = None
         self._locator = None
@@ -212,10 +217,12 @@ class MeshView(QtWidgets.QWidget):
             return                    # nothing changed on this side: no redraw
         self._marker_key = key
         self._marker_state = (items, labels, visible)
-        for name in [k for k in self.plotter.actors if k.split("-")[0] in ("markers", "labels", "selected")]:
+        for name in [k for k in self.plotter.actors if k.split("-")[0] in ("markers", "selected")]:
             self.plotter.remove_actor(name, render=False)
         self._glyph_sets = []
-        self._label_poly = self._label_actor = None
+        if self._has_labels:
+            self.canvas.set_labels(None)
+            self._has_labels = False
         if self.poly is None or not items or not visible:
             self.render()
             return
@@ -239,14 +246,9 @@ class MeshView(QtWidgets.QWidget):
                                   reset_camera=False, show_scalar_bar=False, render=False)
             self._glyph_sets.append((glyphs, ids[mask], S))
         if labels:
-            self._label_poly = pv.PolyData(pts.copy())
-            self._label_poly.point_data["labels"] = np.array([str(num) if num >= 0 else "?"
-                                                              for _, num, _ in items])
-            self._label_actor = self.plotter.add_point_labels(
-                self._label_poly, "labels", name="labels", font_size=11, point_size=1,
-                shape_opacity=0.45, shape=None, always_visible=True, show_points=False, bold=True,
-                reset_camera=False, pickable=False, text_color="white", render=False)
-            self._label_actor.SetVisibility(not self._labels_suppressed)
+            self.canvas.set_labels(pts, [str(num) if num >= 0 else "?" for _, num, _ in items])
+            self._has_labels = True
+            self.canvas.show_labels(not self._labels_suppressed)
         self.render()
 
     def _move_markers(self) -> None:
@@ -256,17 +258,15 @@ class MeshView(QtWidgets.QWidget):
             glyphs.points[:] = (S[None] + P[ids][:, None]).reshape(-1, 3)
             glyphs.GetPoints().Modified()
             glyphs.Modified()
-        if getattr(self, "_label_poly", None) is not None and self._marker_state is not None:
-            self._label_poly.points[:] = P[[v for v, _, _ in self._marker_state[0]]]
-            self._label_poly.GetPoints().Modified()
-            self._label_poly.Modified()
+        if self._has_labels and self._marker_state is not None:
+            self.canvas.move_labels(P[[v for v, _, _ in self._marker_state[0]]])
 
     def suppress_labels(self, on: bool) -> None:
         """Hide the marker numbers for a while (playback, slider drags): text is the costliest part
         of a frame under software OpenGL. The glyphs stay."""
         self._labels_suppressed = bool(on)
-        if getattr(self, "_label_actor", None) is not None:
-            self._label_actor.SetVisibility(not on)
+        self.canvas.show_labels(not on)
+        if self._has_labels:
             self.render()
 
     # -- camera ---------------------------------------------------------------
@@ -299,10 +299,11 @@ class MeshView(QtWidgets.QWidget):
             self._render_timer.start(0)
 
     def render_now(self) -> None:
+        """Render at once (when the view is on screen)."""
         self._render_timer.stop()
         if not getattr(self.plotter, "_closed", True) and self.plotter.render_window is not None \
-                and self.plotter.isVisible():
-            self.plotter._render()
+                and self.widget.isVisible():
+            self.canvas.draw()
 
     # -- picking --------------------------------------------------------------
     def _ensure_locator(self) -> None:
@@ -316,8 +317,8 @@ class MeshView(QtWidgets.QWidget):
 
     def to_display(self, x: float, y: float) -> tuple[float, float]:
         """Qt widget coordinates -> VTK display coordinates (origin bottom-left, device pixels)."""
-        ratio = self.plotter.devicePixelRatioF()
-        return x * ratio, (self.plotter.height() - y - 1) * ratio
+        ratio = self.widget.devicePixelRatioF()
+        return x * ratio, (self.widget.height() - y - 1) * ratio
 
     def from_world(self, point) -> QtCore.QPoint:
         """The widget pixel showing world ``point`` (for tests and tooltips)."""
@@ -325,8 +326,8 @@ class MeshView(QtWidgets.QWidget):
         ren.SetWorldPoint(*np.asarray(point, float), 1.0)
         ren.WorldToDisplay()
         dx, dy, _ = ren.GetDisplayPoint()
-        ratio = self.plotter.devicePixelRatioF()
-        return QtCore.QPoint(int(round(dx / ratio)), int(round(self.plotter.height() - 1 - dy / ratio)))
+        ratio = self.widget.devicePixelRatioF()
+        return QtCore.QPoint(int(round(dx / ratio)), int(round(self.widget.height() - 1 - dy / ratio)))
 
     def pick_vertex(self, x: float, y: float) -> int:
         """The vertex nearest to the surface point under widget pixel (x, y); -1 for none."""
@@ -383,7 +384,7 @@ class MeshView(QtWidgets.QWidget):
     def image(self) -> np.ndarray:
         """The rendered view as an (h, w, 3) uint8 array (top row first)."""
         self._render_timer.stop()
-        self.plotter._render()
+        self.canvas.draw()
         w2i = vtkWindowToImageFilter()
         w2i.SetInput(self.plotter.render_window)
         w2i.SetInputBufferTypeToRGB()
@@ -397,7 +398,7 @@ class MeshView(QtWidgets.QWidget):
     def close_view(self) -> None:
         self._hover_timer.stop()
         self._render_timer.stop()
-        self.plotter.close()
+        self.canvas.close_canvas()
 
 
 def numpy_to_qimage(arr: np.ndarray) -> QtGui.QImage:

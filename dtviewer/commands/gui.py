@@ -33,6 +33,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--screenshot", type=Path, metavar="OUT.png",
                    help="open, load, render, save a PNG of the whole window and exit")
     p.add_argument("--size", default="1400x820", help="window size WxH (default 1400x820)")
+    p.add_argument("--canvas", choices=("image", "gl"), default=None,
+                   help="how the 3-D views draw: 'image' (default; VTK renders off screen and the frame is "
+                        "painted as an image, fastest under software OpenGL) or 'gl' (pyvistaqt's "
+                        "QOpenGLWidget); also $DTVIEWER_CANVAS")
     p.set_defaults(func=run)
 
 
@@ -113,7 +117,7 @@ def run(args) -> int:
 
     app = QtWidgets.QApplication.instance() or QtWidgets.QApplication(sys.argv[:1])
     app.setApplicationName("dtviewer")
-    window = MainWindow()
+    window = MainWindow(canvas=args.canvas)
     window.resize(*size)
     previous_hook = sys.excepthook
 

@@ -20,6 +20,28 @@ def _state_dir(tmp_path_factory):
         os.environ["DTVIEWER_STATE_DIR"] = old
 
 
+@pytest.fixture(scope="session", autouse=True)
+def _release_x_resources():
+    """Delete every window and close every VTK render window while the X server still runs.
+    pytest-xvfb stops the server before the interpreter exits; a render window destroyed after
+    that closes its X connection on a dead server, and Xlib ends the process with status 1."""
+    yield
+    import pyvista as pv
+    from PySide6 import QtCore, QtWidgets
+
+    from dtviewer.app import canvas
+
+    app = QtWidgets.QApplication.instance()
+    if app is not None:
+        for widget in app.topLevelWidgets():
+            widget.close()
+            widget.deleteLater()
+        app.sendPostedEvents(None, QtCore.QEvent.Type.DeferredDelete)
+        app.processEvents()
+    canvas.close_all()
+    pv.close_all()
+
+
 @pytest.fixture
 def dialogs(monkeypatch):
     """Record QMessageBox calls instead of blocking; ``dialogs.answer`` is what question() returns."""

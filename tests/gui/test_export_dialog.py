@@ -78,7 +78,6 @@ def test_export_writes_the_expected_files(window, demo, frames, tmp_path, dialog
         glb = read_glb(tmp_path / "glb" / "sequence.glb")
         np.testing.assert_allclose(glb.frames(), frames[2:7], atol=1e-5)
         assert glb.target_names == names
-        d.grab().save("/tmp/gui2/export.png")
     finally:
         d.close()
     assert dialogs.warnings == []

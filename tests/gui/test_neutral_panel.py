@@ -75,7 +75,6 @@ def test_posed_target_reference_warns_and_best_pose_fixes_it(window, qtbot, dial
 
         np.testing.assert_allclose(vtk_to_numpy(glyph.GetPoints().GetData()),
                                    np.asarray(view.poly.points)[ids])
-    window.save_screenshot("/tmp/gui2/neutral.png")
     # the best-matching source pose is the target's own pose
     assert r.best_source_pose["index"] == k - 1
     assert panel.best_button.isEnabled() and panel.best_button.text().startswith(f"Use pose {k} (")

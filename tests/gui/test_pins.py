@@ -41,9 +41,9 @@ def show(qtbot, window, k):
 
 def click_target(qtbot, window, vertex, modifier=Qt.KeyboardModifier.NoModifier):
     view = window.right
-    view.plotter._render()
+    view.canvas.draw()
     pt = view.from_world(view.mesh.vertices[vertex])
-    qtbot.mouseClick(view.plotter, Qt.MouseButton.LeftButton, modifier, pos=pt)
+    qtbot.mouseClick(view.widget, Qt.MouseButton.LeftButton, modifier, pos=pt)
     QtWidgets.QApplication.processEvents()
 
 

@@ -147,13 +147,11 @@ def test_ghost_shows_the_target_reference(window, qtbot, demo, tmp_path):
 
         np.testing.assert_array_equal(vtk_to_numpy(pts.GetData()), demo[0].target.vertices)
         assert ghost.GetProperty().GetOpacity() < 0.5 and not ghost.GetPickable()
-        out = tmp_path / "timeline.png"
-        window.save_screenshot(out)
-        import shutil
-        from pathlib import Path
+        out = window.save_screenshot(tmp_path / "timeline.png")
+        from PySide6 import QtGui
 
-        Path("/tmp/gui2").mkdir(exist_ok=True)
-        shutil.copy(out, "/tmp/gui2/timeline.png")
+        shot = QtGui.QImage(str(out))
+        assert (shot.width(), shot.height()) == (window.width(), window.height())
     finally:
         window.timeline.ghost_box.setChecked(False)
     assert "ghost" not in window.right.plotter.actors

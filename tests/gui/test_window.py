@@ -17,7 +17,7 @@ pytestmark = pytest.mark.gui
 
 def project_vertex(view, point):
     """Widget pixel of world ``point`` in ``view`` (after a render)."""
-    view.plotter._render()
+    view.canvas.draw()
     return view.from_world(np.asarray(point, float))
 
 
@@ -46,7 +46,7 @@ def load_grids(window):
 
 def click_vertex(qtbot, view, vertex):
     pt = project_vertex(view, view.mesh.vertices[vertex])
-    qtbot.mouseClick(view.plotter, Qt.MouseButton.LeftButton, pos=pt)
+    qtbot.mouseClick(view.widget, Qt.MouseButton.LeftButton, pos=pt)
     QtWidgets.QApplication.processEvents()
 
 
@@ -65,7 +65,7 @@ def test_click_on_each_view_adds_exactly_that_pair(window, qtbot, dialogs):
     assert table_rows(window) == [(0, "", s, t)]
     assert window.state.pending is None and window.state.selected == 0
     for view in window.views.values():
-        assert "selected-markers" in view.plotter.actors and "labels-labels" in view.plotter.actors
+        assert "selected-markers" in view.plotter.actors and view.canvas.labels() == ["0"]
     s2, t2 = gidx(5, 4, 6), gidx(2, 1, 4)
     click_vertex(qtbot, window.right, t2)         # target first
     click_vertex(qtbot, window.left, s2)
@@ -85,9 +85,9 @@ def test_drag_rotates_and_does_not_pick(window, qtbot):
     load_grids(window)
     view = window.left
     pt = project_vertex(view, view.mesh.vertices[gidx(4, 3, 6)])
-    qtbot.mousePress(view.plotter, Qt.MouseButton.LeftButton, pos=pt)
-    qtbot.mouseMove(view.plotter, pt + QtCore.QPoint(40, 25))
-    qtbot.mouseRelease(view.plotter, Qt.MouseButton.LeftButton, pos=pt + QtCore.QPoint(40, 25))
+    qtbot.mousePress(view.widget, Qt.MouseButton.LeftButton, pos=pt)
+    qtbot.mouseMove(view.widget, pt + QtCore.QPoint(40, 25))
+    qtbot.mouseRelease(view.widget, Qt.MouseButton.LeftButton, pos=pt + QtCore.QPoint(40, 25))
     assert window.state.pending is None and window.state.markers == []
 
 
@@ -132,7 +132,7 @@ def test_hover_shows_mesh_and_vertex(window, qtbot):
     load_grids(window)
     v = gidx(4, 2, 6)
     pt = project_vertex(window.left, window.left.mesh.vertices[v])
-    qtbot.mouseMove(window.left.plotter, pt)
+    qtbot.mouseMove(window.left.widget, pt)
     qtbot.waitUntil(lambda: f"vertex {v}" in window.hover_label.text(), timeout=2000)
     assert window.hover_label.text().startswith("source grid8x6")
 
@@ -394,14 +394,14 @@ def test_demo_screenshot_shows_both_meshes(window, tmp_path):
     arr = arr.reshape(img.height(), img.width(), 3)
     fractions = []
     for view in window.views.values():
-        tl = view.plotter.mapTo(window, QtCore.QPoint(0, 0))
-        fractions.append(non_background_fraction(arr, (tl.x(), tl.y(), view.plotter.width(),
-                                                         view.plotter.height())))
+        tl = view.widget.mapTo(window, QtCore.QPoint(0, 0))
+        fractions.append(non_background_fraction(arr, (tl.x(), tl.y(), view.widget.width(),
+                                                         view.widget.height())))
     assert all(f > 0.03 for f in fractions), fractions
     # and the two halves of the whole picture each hold one mesh view
-    left_view = window.left.plotter.mapTo(window, QtCore.QPoint(0, 0)).x()
-    assert left_view < img.width() / 2 < window.right.plotter.mapTo(window, QtCore.QPoint(0, 0)).x() \
-        + window.right.plotter.width()
+    left_view = window.left.widget.mapTo(window, QtCore.QPoint(0, 0)).x()
+    assert left_view < img.width() / 2 < window.right.widget.mapTo(window, QtCore.QPoint(0, 0)).x() \
+        + window.right.widget.width()
 
 
 def test_pose_stepping_moves_the_source(window):
@@ -479,7 +479,7 @@ def test_cli_bad_input_exits_2_without_traceback(tmp_path):
 
 def test_vtk_key_bindings_do_not_reach_the_views(window, qtbot):
     load_grids(window)
-    qtbot.keyClick(window.left.plotter, "w")          # VTK would switch every actor to wireframe
+    qtbot.keyClick(window.left.widget, "w")          # VTK would switch every actor to wireframe
     QtWidgets.QApplication.processEvents()
     assert window.left.actor.GetProperty().GetRepresentation() == 2      # still a surface
 
