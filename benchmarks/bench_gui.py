@@ -11,8 +11,8 @@ Figures (median of several runs):
   reading the two OBJ files with ``load_mesh`` alone (the I/O floor).
 - pick: a left click on the camel (press/release through Qt, picked with the
   cell locator, snapped to a vertex, marker state updated, glyphs redrawn,
-  frame rendered) (budget 100 ms); also the click that commits a pair (both
-  views redrawn).  Baseline: one render of the camel view.
+  frame on screen) (budget 100 ms); also the click that commits a pair (both
+  views redrawn).  Baseline: one frame of the camel view (render and paint).
 """
 
 from __future__ import annotations
@@ -84,6 +84,16 @@ def main(argv=None) -> int:
     window.state.set_markers(window.state.to_markers().__class__())   # start from no markers
     app.processEvents()
     window.render_all()
+    painted = {side: 0 for side in window.views}
+    for side, v in window.views.items():
+        v.presented.connect(lambda side=side: painted.__setitem__(side, painted[side] + 1))
+
+    def until_painted(sides, before):
+        """Spin the event loop until every view in ``sides`` painted a new frame."""
+        deadline = time.monotonic() + 10
+        while any(painted[s] == before[s] for s in sides) and time.monotonic() < deadline:
+            app.processEvents()
+
     pick_times, commit_times, pure_times, hits = [], [], [], 0
     for k, v in enumerate(chosen):
         pt = view.from_world(V[v])
@@ -92,9 +102,12 @@ def main(argv=None) -> int:
             window.state.pick("source", int(k))
         app.processEvents()
         window.render_all()
+        app.processEvents()
+        before = dict(painted)
         t0 = time.perf_counter()
         QTest.mouseClick(view.widget, Qt.MouseButton.LeftButton, Qt.KeyboardModifier.NoModifier, pt)
-        app.processEvents()                       # marker redraw and render of every changed view
+        # marker redraw, render and paint of every changed view
+        until_painted(("source", "target") if commit else ("target",), before)
         (commit_times if commit else pick_times).append(time.perf_counter() - t0)
         if not commit:
             window.state.cancel_pick()
@@ -102,7 +115,12 @@ def main(argv=None) -> int:
         got = view.pick_vertex(pt.x(), pt.y())
         pure_times.append(time.perf_counter() - t0)
         hits += got >= 0
-    render_med, _, _ = timed(view.render_now, 10)
+    def one_frame():
+        before = dict(painted)
+        view.render_now()
+        until_painted(("target",), before)
+
+    render_med, _, _ = timed(one_frame, 10)
     pick_med = statistics.median(pick_times)
     window.shutdown()
 
@@ -116,7 +134,7 @@ def main(argv=None) -> int:
           f"{statistics.median(commit_times) * 1000:.1f} ms, max {max(commit_times) * 1000:.1f} ms")
     print(f"  picker only (cell locator + snap): median {statistics.median(pure_times) * 1000:.2f} ms, "
           f"{hits}/{len(chosen)} hits")
-    print(f"  baseline one render of the camel view: {render_med * 1000:.1f} ms; "
+    print(f"  baseline one frame of the camel view (render + paint): {render_med * 1000:.1f} ms; "
           f"ratio pick/render {pick_med / render_med:.2f}")
     return 0
 

@@ -250,3 +250,31 @@ def test_atomic_writes_leave_nothing_on_failure_and_use_the_umask(tmp_path):
         fh.write("x")
     assert (tmp_path / "new.txt").stat().st_mode & 0o777 == 0o666 & ~atomic._UMASK
     assert atomic._UMASK == os.umask(atomic._UMASK)
+
+
+def test_closed_outward_surfaces_may_cull_back_faces(horse, camel):
+    import trimesh
+
+    from dtviewer.core.meshio import is_closed_outward
+
+    s = trimesh.creation.icosphere(subdivisions=3)          # 1280 faces, 1920 edges
+    V, F = np.asarray(s.vertices), np.asarray(s.faces)
+    assert is_closed_outward(V, F)
+    assert not is_closed_outward(V, F[:, ::-1])              # facing inward: back faces are the visible ones
+    assert not is_closed_outward(V + [5.0, -3.0, 2.0], F[:, ::-1])    # (wherever it sits)
+    assert is_closed_outward(V + [5.0, -3.0, 2.0], F)
+    assert is_closed_outward(V, F[1:])                      # one missing face: 3 of 1920 edges open
+    assert not is_closed_outward(V, F[1:], max_open_fraction=0.0)
+    half = F[V[F].mean(axis=1)[:, 2] > 0]                   # a hemisphere is open
+    assert not is_closed_outward(V, half)
+    flipped = F.copy()
+    flipped[::2] = flipped[::2, ::-1]                       # inconsistent orientation
+    assert not is_closed_outward(V, flipped)
+    gV, gF = grid(6, 4)
+    assert not is_closed_outward(gV, gF)
+    assert not is_closed_outward(V, np.zeros((0, 3), np.int64))
+    # the paper's meshes have a few defects (the horse 19 boundary edges, the camel 31 bad edges)
+    # but are closed enough: tiny holes
+    assert is_closed_outward(horse.vertices, horse.faces)
+    assert is_closed_outward(camel.vertices, camel.faces)
+    assert not is_closed_outward(horse.vertices, horse.faces, max_open_fraction=0.0)

@@ -109,6 +109,7 @@ class ImageCanvas(QtWidgets.QWidget):
         # first frame: a canvas that is never shown holds no X resources
         self._pixels = vtkUnsignedCharArray()
         self._buffer = None
+        self._fresh: tuple[int, int] | None = None         # (w, h) of a frame not read back yet
         self._image: QtGui.QImage | None = None
         self._button = None
         self._wheel = 0
@@ -140,20 +141,31 @@ class ImageCanvas(QtWidgets.QWidget):
         self.rw.Render()
 
     def _frame_done(self, *_) -> None:
+        """A render finished. The pixels are read back when painted, not now: OpenGL may still be
+        rasterizing (Mesa's llvmpipe does it on its own threads), and meanwhile the other view
+        renders. The labels are placed with this frame's camera."""
         w, h = self.rw.GetSize()
         if w < 1 or h < 1:
             return
+        self._fresh = (w, h)
+        self._project_labels(w, h)
+        self.update()
+
+    def _read_back(self) -> None:
+        if self._fresh is None or self._closed:
+            return
+        w, h = self._fresh
+        self._fresh = None
         self.rw.GetRGBACharPixelData(0, 0, w - 1, h - 1, 0, self._pixels)
         rows = vtk_to_numpy(self._pixels).reshape(h, w, 4)
         self._buffer = np.ascontiguousarray(rows[::-1])          # GL rows run bottom-up
         image = QtGui.QImage(self._buffer.data, w, h, 4 * w, QtGui.QImage.Format.Format_RGBX8888)
         image.setDevicePixelRatio(self.devicePixelRatioF())
         self._image = image
-        self._project_labels(w, h)
-        self.update()
 
     def frame(self) -> np.ndarray | None:
         """The last rendered frame, ``(h, w, 3)`` uint8, top row first (None before the first)."""
+        self._read_back()
         return None if self._buffer is None else self._buffer[:, :, :3].copy()
 
     # -- labels -----------------------------------------------------------------
@@ -226,6 +238,7 @@ class ImageCanvas(QtWidgets.QWidget):
             painter.drawText(at, text)
 
     def paintEvent(self, event) -> None:  # noqa: N802 - Qt API
+        self._read_back()
         painter = QtGui.QPainter(self)
         try:
             if self._image is None:

@@ -168,6 +168,8 @@ class MainWindow(QtWidgets.QMainWindow):
                              checked=True),
             "show_deformed": a("Show &deformed source over target", self.set_show_deformed, "D",
                                checkable=True, checked=True),
+            "cull": a("Hide &back faces of closed meshes", self.set_cull_back_faces, checkable=True,
+                      checked=True),
             "prev_pose": a("&Previous pose", lambda: self.step_pose(-1), "PgUp"),
             "next_pose": a("&Next pose", lambda: self.step_pose(1), "PgDown"),
             "play": a("&Play / pause", lambda: self.timeline.toggle_play(), "Space"),
@@ -234,8 +236,11 @@ class MainWindow(QtWidgets.QMainWindow):
         for key in ("undo", "redo", None, "delete", "cancel_pick"):
             e.addSeparator() if key is None else e.addAction(act[key])
         v = mb.addMenu("&View")
-        for key in ("link", "reset", "center", None, "show_markers", "show_labels", "show_deformed"):
+        for key in ("link", "reset", "center", None, "show_markers", "show_labels", "show_deformed", "cull"):
             v.addSeparator() if key is None else v.addAction(act[key])
+        act["cull"].setStatusTip("Closed surfaces only: their back faces cannot be seen from outside, and "
+                                 "skipping them makes each frame about a third cheaper under software "
+                                 "OpenGL. Turn off to look inside a closed mesh.")
         v.addSeparator()
         for mode in self.mode_actions.values():
             v.addAction(mode)
@@ -634,7 +639,8 @@ class MainWindow(QtWidgets.QMainWindow):
     def _sync_view_settings(self) -> None:
         v = self.state.view
         for key, act in (("link", v.link_cameras), ("show_markers", v.show_markers),
-                         ("show_labels", v.show_labels), ("show_deformed", v.show_deformed)):
+                         ("show_labels", v.show_labels), ("show_deformed", v.show_deformed),
+                         ("cull", v.cull_back_faces)):
             self.act[key].blockSignals(True)
             self.act[key].setChecked(act)
             self.act[key].blockSignals(False)
@@ -650,6 +656,8 @@ class MainWindow(QtWidgets.QMainWindow):
         self.corr_panel.show_deformed.setChecked(v.show_deformed)
         self.corr_panel.show_deformed.blockSignals(False)
         self._link(v.link_cameras)
+        for view in self.views.values():
+            view.set_back_face_culling(v.cull_back_faces)
         self.apply_colors()
         self.update_overlay()
         self.refresh_markers()
@@ -771,6 +779,11 @@ class MainWindow(QtWidgets.QMainWindow):
     def set_show_labels(self, on: bool) -> None:
         self.state.view.show_labels = bool(on)
         self.refresh_markers()
+
+    def set_cull_back_faces(self, on: bool) -> None:
+        self.state.view.cull_back_faces = bool(on)
+        for view in self.views.values():
+            view.set_back_face_culling(bool(on))
 
     def set_show_deformed(self, on: bool) -> None:
         self.state.view.show_deformed = bool(on)

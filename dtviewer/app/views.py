@@ -17,6 +17,7 @@ from vtkmodules.util.numpy_support import vtk_to_numpy
 from vtkmodules.vtkCommonDataModel import vtkStaticCellLocator
 from vtkmodules.vtkRenderingCore import vtkCellPicker, vtkWindowToImageFilter
 
+from ..core.meshio import is_closed_outward
 from . import colors
 from .canvas import make_canvas
 
@@ -95,6 +96,8 @@ class MeshView(QtWidgets.QWidget):
         self._glyph_sets: list = []
         self._has_labels = False
         self._labels_suppressed = False
+        self._cull = True                  # the window's "hide back faces of closed meshes"
+        self._closed_for = (None, False)   # (faces array, is_closed_outward) of the shown mesh
         self.widget.installEventFilter(self)
         self.widget.setMouseTracking(True)
 
@@ -162,7 +165,33 @@ class MeshView(QtWidgets.QWidget):
             self.actor = self.plotter.add_mesh(self.poly, color=color, scalars=None, **kwargs)
         self._picker.InitializePickList()
         self._picker.AddPickList(self.actor)
+        self._apply_culling()
         self.render()
+
+    # -- back faces -----------------------------------------------------------
+    def closed_surface(self) -> bool:
+        """Whether the shown mesh is closed and faces outward (computed once per topology)."""
+        if self.mesh is None:
+            return False
+        F = self.mesh.faces
+        if self._closed_for[0] is not F:
+            self._closed_for = (F, is_closed_outward(self.mesh.vertices, F))
+        return self._closed_for[1]
+
+    def culling(self) -> bool:
+        """Whether the mesh's back faces are skipped now."""
+        return self.actor is not None and bool(self.actor.GetProperty().GetBackfaceCulling())
+
+    def set_back_face_culling(self, on: bool) -> None:
+        """Skip back faces when ``on`` and the mesh is closed: the same picture from outside the
+        mesh for about a third less work per frame under software OpenGL."""
+        self._cull = bool(on)
+        self._apply_culling()
+        self.render()
+
+    def _apply_culling(self) -> None:
+        if self.actor is not None:
+            self.actor.GetProperty().SetBackfaceCulling(self._cull and self.closed_surface())
 
     # -- overlay (the deformed source drawn over the target) ----------------
     def set_overlay(self, vertices: np.ndarray | None, faces: np.ndarray | None = None,
@@ -243,7 +272,8 @@ class MeshView(QtWidgets.QWidget):
                                  faces_to_vtk((tri[None] + len(S) * np.arange(k)[:, None, None]).reshape(-1, 3)))
             glyphs.point_data["rgb"] = np.repeat((rgb[mask] * 255).astype(np.uint8), len(S), axis=0)
             self.plotter.add_mesh(glyphs, scalars="rgb", rgb=True, name=name, pickable=False,
-                                  reset_camera=False, show_scalar_bar=False, render=False)
+                                  reset_camera=False, show_scalar_bar=False, render=False,
+                                  culling="back")       # closed, outward spheres
             self._glyph_sets.append((glyphs, ids[mask], S))
         if labels:
             self.canvas.set_labels(pts, [str(num) if num >= 0 else "?" for _, num, _ in items])

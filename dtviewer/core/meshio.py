@@ -492,3 +492,32 @@ def bbox_diagonal(vertices: np.ndarray) -> float:
     """Length of the axis-aligned bounding-box diagonal of ``vertices (n, 3)``."""
     V = np.asarray(vertices)
     return float(np.linalg.norm(V.max(axis=0) - V.min(axis=0)))
+
+
+def is_closed_outward(vertices: np.ndarray, faces: np.ndarray, max_open_fraction: float = 0.002) -> bool:
+    """True when no back face of the surface ``(vertices (n, 3), faces (m, 3))`` can be seen from
+    outside it, so a renderer may skip back faces (backface culling) without changing the picture.
+
+    That holds for a closed, consistently oriented surface whose faces point outward (positive
+    signed volume). Scanned meshes often have a few defects: up to ``max_open_fraction`` of the
+    edges may be boundary, non-manifold or inconsistently oriented (tiny holes, whose far side then
+    shows the background instead of the inner wall). An open surface such as a face mask is not
+    closed: its back faces are visible.
+    """
+    V = np.asarray(vertices, np.float64)
+    F = np.asarray(faces, np.int64)
+    if len(F) == 0:
+        return False
+    directed = np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]])
+    n = np.int64(max(len(V), 1))
+    lo, hi = directed.min(axis=1), directed.max(axis=1)
+    forward = directed[:, 0] < directed[:, 1]
+    key = lo * n + hi
+    _, inverse, uses = np.unique(key, return_inverse=True, return_counts=True)
+    n_forward = np.bincount(inverse, forward.astype(np.int64), minlength=len(uses))
+    # a good edge is used twice, once in each direction
+    bad = (uses != 2) | (n_forward != 1)
+    if bad.mean() > max_open_fraction:
+        return False
+    volume = np.einsum("ij,ij->i", V[F[:, 0]], np.cross(V[F[:, 1]], V[F[:, 2]])).sum() / 6.0
+    return bool(volume > 0.0)

@@ -521,3 +521,21 @@ def test_superseded_jobs_are_kept_and_joined_at_shutdown(qtbot):
     Job.shutdown_all(10000)
     assert not Job.running
     assert not any(j.thread.isRunning() for j in jobs)   # cancelled and joined, none left running
+
+
+def test_back_faces_of_closed_meshes_are_culled_without_changing_the_picture(window):
+    window.open_demo("creature")                     # a closed pony and camel
+    assert window.state.view.cull_back_faces and window.act["cull"].isChecked()
+    assert all(view.closed_surface() and view.culling() for view in window.views.values())
+    culled = {side: view.image() for side, view in window.views.items()}
+    window.act["cull"].trigger()                     # off: every face drawn
+    assert not window.state.view.cull_back_faces
+    assert not any(view.culling() for view in window.views.values())
+    for side, view in window.views.items():
+        full = view.image()
+        differ = (np.abs(full.astype(int) - culled[side]).sum(axis=2) > 30).mean()
+        assert differ < 0.002, (side, differ)        # the same picture from outside
+    window.act["cull"].trigger()                     # on again
+    assert all(view.culling() for view in window.views.values())
+    window.open_demo("face")                         # open surfaces: their back faces are visible
+    assert not any(view.closed_surface() or view.culling() for view in window.views.values())
