@@ -34,3 +34,18 @@ def machine() -> str:
     import platform
 
     return f"{platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}"
+
+
+SCREEN_HINT = 'xvfb-run -a -s "-screen 0 1920x1080x24"'
+
+
+def screen_report(window) -> str:
+    """The screen the window is on, and a warning when the window does not fit on it (parts off
+    screen are never drawn, which would flatter every figure). xvfb-run's default screen is
+    1280x1024: run the GUI benchmarks with ``SCREEN_HINT``."""
+    screen = window.screen()
+    size, depth = screen.size(), screen.depth()
+    text = f"screen {size.width()}x{size.height()}, {depth}-bit; window {window.width()}x{window.height()}"
+    if not screen.geometry().contains(window.frameGeometry()):
+        text += f"  WARNING: the window does not fit on the screen; run under {SCREEN_HINT}"
+    return text

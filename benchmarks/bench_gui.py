@@ -2,7 +2,7 @@
 
 Run under an X display, e.g.::
 
-    xvfb-run -a python benchmarks/bench_gui.py [--repeat 3] [--picks 40]
+    xvfb-run -a -s "-screen 0 1920x1080x24" python benchmarks/bench_gui.py [--repeat 3] [--picks 40]
 
 Figures (median of several runs):
 
@@ -23,7 +23,7 @@ import sys
 import time
 
 import numpy as np
-from _util import machine, shared_file, timed
+from _util import machine, screen_report, shared_file, timed
 
 
 def main(argv=None) -> int:
@@ -121,10 +121,11 @@ def main(argv=None) -> int:
         until_painted(("target",), before)
 
     render_med, _, _ = timed(one_frame, 10)
+    screen = screen_report(window)
     pick_med = statistics.median(pick_times)
     window.shutdown()
 
-    print(f"machine: {machine()}")
+    print(f"machine: {machine()}; {screen}")
     print(f"open horse+camel+markers, drawn: median {open_med:.2f} s over {args.repeat} "
           f"(runs {', '.join(f'{t:.2f}' for t in open_times)}); budget 3 s")
     print(f"  baseline load_mesh x2: {base:.2f} s; ratio open/baseline {open_med / base:.2f}")

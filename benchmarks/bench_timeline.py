@@ -2,7 +2,7 @@
 
 Run under an X display::
 
-    xvfb-run -a python benchmarks/bench_timeline.py [--frames 90] [--scrubs 40] [--seconds 3] [--canvas image|gl|both]
+    xvfb-run -a -s "-screen 0 1920x1080x24" python benchmarks/bench_timeline.py [--frames 90] [--scrubs 40] [--seconds 3] [--canvas image|gl|both]
 
 Set-up (not timed): a window with the horse and camel references, the 107
 markers, the correspondence computed once (``correspond``), and a source
@@ -33,7 +33,7 @@ import statistics
 import time
 
 import numpy as np
-from _util import machine, shared_file
+from _util import machine, screen_report, shared_file
 
 
 def main(argv=None) -> int:
@@ -81,6 +81,7 @@ def main(argv=None) -> int:
         win.resize(1400, 820)
         win.show()
         app.processEvents()
+        screen = screen_report(win)
         st = win.state
         st.set_mesh("source", horse)
         st.set_mesh("target", camel)
@@ -184,7 +185,7 @@ def main(argv=None) -> int:
             t0 = time.perf_counter()
             rebuild(T.pose(poses.vertices[k]), poses.vertices[k])
             sync.append(time.perf_counter() - t0)
-        result = dict(build_s=pb.session.build_seconds, uncached=uncached, cached=cached, sync=sync,
+        result = dict(screen=screen, build_s=pb.session.build_seconds, uncached=uncached, cached=cached, sync=sync,
                       fps30=fps30, fps_max=fps_max, rebuild_fps=rebuild_fps)
         win.shutdown()
         win.close()
@@ -202,7 +203,7 @@ def main(argv=None) -> int:
     print(f"markers: {args.markers}; horse ({horse.n_vertices} v) -> camel ({camel.n_vertices} v), {args.frames} frames; "
           f"correspondence {corr_s:.2f} s (once)")
     for canvas, r in results.items():
-        print(f"-- canvas {canvas} (transfer factorized in {r['build_s']:.2f} s on the worker)")
+        print(f"-- canvas {canvas} (transfer factorized in {r['build_s']:.2f} s on the worker); {r['screen']}")
         print(f"scrub, uncached     : {ms(r['uncached'])}   (goal 50 ms)")
         print(f"scrub, cached       : {ms(r['cached'])}")
         print(f"baseline scrub      : {ms(r['sync'])}   (solve on the GUI thread + actor rebuild)")

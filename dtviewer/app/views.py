@@ -31,6 +31,7 @@ BACKGROUND = (0.16, 0.17, 0.20)
 PREVIEW = (1.0, 0.62, 0.2)
 MULTI_SAMPLES = int(__import__("os").environ.get("DTVIEWER_MSAA", "0"))
 VIEW_DIRECTION = (0.55, 0.3, 1.0)     # default camera direction (from the focal point)
+GLYPH_PIXELS = 10                     # marker glyph diameter on screen (selected/pending: 1.6x)
 
 
 def faces_to_vtk(F: np.ndarray) -> np.ndarray:
@@ -220,21 +221,6 @@ class MeshView(QtWidgets.QWidget):
         self.render()
 
     # -- markers --------------------------------------------------------------
-    def glyph_radius(self) -> float:
-        if self.mesh is None:
-            return 0.01
-        if getattr(self, "_radius_for", None) is not self.mesh:
-            self._radius_for = self.mesh
-            self._radius = 0.008 * float(np.linalg.norm(np.ptp(self.mesh.vertices, axis=0)))
-        return self._radius
-
-    def _sphere(self, radius: float) -> pv.PolyData:
-        cache = self.__dict__.setdefault("_spheres", {})
-        if radius not in cache:
-            cache.clear() if len(cache) > 4 else None
-            cache[radius] = pv.Sphere(radius=radius, theta_resolution=10, phi_resolution=8)
-        return cache[radius]
-
     def set_markers(self, items: list[tuple[int, int, str]], labels: bool = True,
                     visible: bool = True) -> None:
         """Draw markers: ``items`` of (vertex, number, kind) with kind committed|pending|selected.
@@ -260,21 +246,18 @@ class MeshView(QtWidgets.QWidget):
         color = {"committed": COMMITTED, "pending": PENDING, "selected": SELECTED}
         rgb = np.array([color[k] for _, _, k in items])
         big = np.array([k != "committed" for _, _, k in items])
-        r = self.glyph_radius()
-        for mask, name, scale in ((~big, "markers", 1.0), (big, "selected-markers", 1.6)):
+        ratio = self.widget.devicePixelRatioF()
+        for mask, name, pixels in ((~big, "markers", GLYPH_PIXELS), (big, "selected-markers", 1.6 * GLYPH_PIXELS)):
             if not mask.any():
                 continue
-            sphere = self._sphere(r * scale)
-            S = np.asarray(sphere.points, np.float64)
-            tri = np.asarray(sphere.faces).reshape(-1, 4)[:, 1:]
-            k = int(mask.sum())
-            glyphs = pv.PolyData((S[None] + pts[mask][:, None]).reshape(-1, 3),
-                                 faces_to_vtk((tri[None] + len(S) * np.arange(k)[:, None, None]).reshape(-1, 3)))
-            glyphs.point_data["rgb"] = np.repeat((rgb[mask] * 255).astype(np.uint8), len(S), axis=0)
+            # shaded point sprites (one vertex per marker) rather than sphere meshes: the same look
+            # for a fraction of the geometry, which is what a software rasterizer pays for
+            glyphs = pv.PolyData(pts[mask].copy())
+            glyphs.point_data["rgb"] = (rgb[mask] * 255).astype(np.uint8)
             self.plotter.add_mesh(glyphs, scalars="rgb", rgb=True, name=name, pickable=False,
                                   reset_camera=False, show_scalar_bar=False, render=False,
-                                  culling="back")       # closed, outward spheres
-            self._glyph_sets.append((glyphs, ids[mask], S))
+                                  style="points", point_size=pixels * ratio, render_points_as_spheres=True)
+            self._glyph_sets.append((glyphs, ids[mask]))
         if labels:
             self.canvas.set_labels(pts, [str(num) if num >= 0 else "?" for _, num, _ in items])
             self._has_labels = True
@@ -284,8 +267,8 @@ class MeshView(QtWidgets.QWidget):
     def _move_markers(self) -> None:
         """Follow the displayed points: move the glyphs and labels in place (no rebuild)."""
         P = np.asarray(self._points, np.float64)
-        for glyphs, ids, S in getattr(self, "_glyph_sets", ()):
-            glyphs.points[:] = (S[None] + P[ids][:, None]).reshape(-1, 3)
+        for glyphs, ids in self._glyph_sets:
+            glyphs.points[:] = P[ids]
             glyphs.GetPoints().Modified()
             glyphs.Modified()
         if self._has_labels and self._marker_state is not None:

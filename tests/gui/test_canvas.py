@@ -216,3 +216,25 @@ def test_marker_labels_come_and_go_on_either_canvas(view):
     view.set_markers([(7, 3, "committed")], labels=False)
     settle(view)
     assert view.canvas.labels() == [] and "markers" in view.plotter.actors
+
+
+def test_marker_glyphs_are_one_sprite_per_marker_and_follow_a_pose(view):
+    from vtkmodules.util.numpy_support import vtk_to_numpy
+
+    items = [(5, 0, "committed"), (60, 1, "committed"), (33, -1, "pending")]
+    view.set_markers(items)
+    settle(view)
+
+    def glyph_points(name):
+        return vtk_to_numpy(view.plotter.actors[name].GetMapper().GetInput().GetPoints().GetData())
+
+    np.testing.assert_array_equal(glyph_points("markers"), view.mesh.vertices[[5, 60]])
+    np.testing.assert_array_equal(glyph_points("selected-markers"), view.mesh.vertices[[33]])
+    actor = view.plotter.actors["markers"]
+    moved = view.mesh.vertices * 1.1 + np.array([0.2, 0.0, -0.1])
+    view.set_points(moved)
+    settle(view)
+    assert view.plotter.actors["markers"] is actor                 # moved in place, not rebuilt
+    np.testing.assert_allclose(glyph_points("markers"), moved[[5, 60]], rtol=0, atol=1e-6)
+    np.testing.assert_allclose(glyph_points("selected-markers"), moved[[33]], rtol=0, atol=1e-6)
+    assert actor.GetProperty().GetRenderPointsAsSpheres()
