@@ -1,9 +1,9 @@
 """Where a :class:`~dtviewer.app.views.MeshView` draws: two canvases, one interface.
 
 ``image`` (the default): :class:`ImageCanvas`, a plain ``QWidget`` in front of an off-screen
-pyvista ``Plotter``. VTK renders into its own off-screen framebuffer. Each finished frame is read back
-(``glReadPixels``: about 0.5 ms for a 420 x 660 view) and painted as a ``QImage``. Qt then
-flushes only the view's rectangle.
+pyvista ``Plotter``. VTK renders into its own off-screen framebuffer. When the widget paints, the
+frame is read back (``glReadPixels``: about 0.5 ms for a 420 x 660 view) and drawn as a
+``QImage``. Qt then flushes only the view's rectangle.
 
 ``gl``: pyvistaqt's ``QtInteractor``, a ``QOpenGLWidget``. Qt composes every GL widget's
 texture with the rest of the window and swaps the whole window on each frame.

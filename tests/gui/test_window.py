@@ -477,6 +477,20 @@ def test_cli_bad_input_exits_2_without_traceback(tmp_path):
     assert not out.exists()
 
 
+def test_cli_unknown_canvas_in_the_environment_exits_2(tmp_path):
+    import os
+    import subprocess
+    import sys
+
+    out = tmp_path / "shot.png"
+    proc = subprocess.run([sys.executable, "-m", "dtviewer", "gui", "--no-demo", "--screenshot", str(out)],
+                          capture_output=True, text=True, timeout=120,
+                          env={**os.environ, "DTVIEWER_STATE_DIR": str(tmp_path), "DTVIEWER_CANVAS": "vulkan"})
+    assert proc.returncode == 2, proc.stderr
+    assert "DTVIEWER_CANVAS='vulkan': use one of image, gl" in proc.stderr and "Traceback" not in proc.stderr
+    assert not out.exists()
+
+
 def test_vtk_key_bindings_do_not_reach_the_views(window, qtbot):
     load_grids(window)
     qtbot.keyClick(window.left.widget, "w")          # VTK would switch every actor to wireframe
