@@ -263,8 +263,7 @@ class ImageCanvas(QtWidgets.QWidget):
 
     def showEvent(self, event) -> None:  # noqa: N802 - Qt API
         super().showEvent(event)
-        if self._image is None:
-            self.draw()
+        self.draw()            # renders were skipped while hidden: the last frame may be stale
 
     def close_canvas(self) -> bool:
         """Release the render window (idempotent); True when this call closed it."""

@@ -238,3 +238,24 @@ def test_marker_glyphs_are_one_sprite_per_marker_and_follow_a_pose(view):
     np.testing.assert_allclose(glyph_points("markers"), moved[[5, 60]], rtol=0, atol=1e-6)
     np.testing.assert_allclose(glyph_points("selected-markers"), moved[[33]], rtol=0, atol=1e-6)
     assert actor.GetProperty().GetRenderPointsAsSpheres()
+
+
+def test_a_view_shown_again_shows_what_changed_while_hidden(image_view, qapp):
+    view = image_view
+    settle(view)
+    before = view.canvas.frame()
+    host = view.widget.window()
+    host.hide()
+    qapp.processEvents()
+    view.set_points(view.mesh.vertices + np.array([0.4, 0.0, 0.0]))     # render skipped: hidden
+    settle(view)
+    assert np.array_equal(view.canvas.frame(), before)
+    host.show()
+    qapp.processEvents()
+    settle(view)
+    after = view.canvas.frame()
+    moved = (np.abs(after.astype(int) - before).sum(axis=2) > 30).mean()
+    assert moved > 0.05                                   # the shifted mesh, not the stale frame
+    again = view.image()                                  # a fresh render of the same scene
+    # (llvmpipe may round a shaded pixel differently from one render to the next: one level at most)
+    assert np.abs(after.astype(int) - again).max() <= 1
