@@ -192,20 +192,19 @@ class NeutralPanel(QtWidgets.QWidget):
     # -- action -------------------------------------------------------------
     def use_best_pose(self) -> None:
         """Replace the source reference by the best-matching source pose."""
-        from dtviewer.core.meshio import Mesh
-
         st = self.state
         best = self.result.best_source_pose if self.result is not None else None
         if best is None or st.poses is None or st.source is None:
             raise ValueError("no better-matching source pose: load the source poses first")
         k = int(best["index"])
         had_corr = st.correspondence is not None
-        mesh = Mesh(st.poses.vertices[k].copy(), st.source.faces, name=f"{st.source.name}@{best['name']}",
-                    path=None)
-        notes = st.set_mesh("source", mesh)
+        notes = st.use_pose_as_source(k)
         msg = (f"The source reference is now pose {k + 1} ({best['name']}); the markers are kept."
                + (" The correspondence was cleared (it was made for the previous reference): press Solve "
                   "again." if had_corr else "")
-               + " Save the new reference to a file to keep it in a project.")
+               + (f" A saved project remembers it as pose {k + 1} of the source poses."
+                  if st.source_origin is not None and st.pose_specs else
+                  " The source or its poses came from no file, so a project cannot store this "
+                  "reference."))
         self.window._status(msg, [n for n in notes if "correspondence" not in n])
         QtWidgets.QMessageBox.information(self.window, "Source reference replaced", msg)

@@ -1,10 +1,13 @@
 """The project file: paths, markers, correspondence and view settings (JSON).
 
-Current layout (version 3)::
+Current layout (version 4)::
 
-    {"format": "dtviewer-project", "version": 3,
+    {"format": "dtviewer-project", "version": 4,
      "source": "horse.obj", "target": "camel.obj",       # relative to the project's folder
      "poses": ["poses/"],                                 # files, folders, globs or an .npz
+     "source_pose": null,        # or k: the source reference is pose k (0-based) of the poses
+                                 # ("Use pose k as source reference"); "source" is then the
+                                 # file the poses belong to
      "markers": [{"id": 0, "source": 750, "target": 3386, "name": "nose"}, ...],
      "correspondence": "horse-camel.corr.npz",          # or null
      "view": {"link_cameras": false, "color_mode": "plain", ...},
@@ -16,7 +19,8 @@ Older layouts keep loading (:func:`migrate`):
   and ``marker_file`` (a path to a .cons/.json file);
 - version 1: ``markers`` as ``[[source, target], ...]`` with ``marker_names``,
   no ``view``;
-- version 2: no ``pins``.
+- version 2: no ``pins``;
+- version 3: no ``source_pose``.
 
 Writes are atomic (:func:`dtviewer.core.atomic.atomic_write`).  Nothing here
 imports Qt.
@@ -34,7 +38,7 @@ from dtviewer.core.atomic import atomic_write
 from .state import AppState, Marker, ViewSettings
 
 FORMAT = "dtviewer-project"
-VERSION = 3
+VERSION = 4
 SUFFIX = ".dtvproj"
 
 
@@ -53,6 +57,7 @@ class Project:
     correspondence: Path | None = None
     view: dict = field(default_factory=dict)
     pins: list = field(default_factory=list)      # [{"vertex": int, "mode": str}, ...]
+    source_pose: int | None = None                # the source reference is this pose of the poses
     version: int = VERSION
 
 
@@ -110,6 +115,8 @@ def migrate(data: dict, path) -> dict:
                 "correspondence": data.get("correspondence"), "view": {}, "version": 2}
     if data.get("version") == 2:
         data = {**data, "pins": [], "version": 3}
+    if data.get("version") == 3:
+        data = {**data, "source_pose": None, "version": 4}
     data["format"] = FORMAT
     return data
 
@@ -153,10 +160,16 @@ def read_project(path) -> Project:
                 item.get("mode", "reference") not in ("reference", "follow"):
             raise ProjectError(f"{path}: pin {i} needs an integer 'vertex' and a mode 'reference' or "
                                "'follow'.")
+    source_pose = data.get("source_pose")
+    if source_pose is not None and (not isinstance(source_pose, int) or isinstance(source_pose, bool)
+                                    or source_pose < 0 or not poses or not data.get("source")):
+        raise ProjectError(f"{path}: 'source_pose' must be null or the index (from 0) of one of the "
+                           "source poses, with 'source' and 'poses' given.")
     return Project(source=_abs(data.get("source"), base), target=_abs(data.get("target"), base),
                    poses=[str(_abs(p, base)) for p in poses], markers=markers,
                    correspondence=_abs(data.get("correspondence"), base),
-                   view=data.get("view") or {}, pins=[dict(p) for p in pins], version=int(original))
+                   view=data.get("view") or {}, pins=[dict(p) for p in pins], source_pose=source_pose,
+                   version=int(original))
 
 
 def write_project(path, project: Project) -> None:
@@ -166,6 +179,7 @@ def write_project(path, project: Project) -> None:
     data = {"format": FORMAT, "version": VERSION,
             "source": _rel(project.source, base), "target": _rel(project.target, base),
             "poses": [_rel(p, base) for p in project.poses],
+            "source_pose": project.source_pose,
             "markers": [{"id": m.id, "source": m.source, "target": m.target, "name": m.name}
                         for m in project.markers],
             "correspondence": _rel(project.correspondence, base),
@@ -189,17 +203,20 @@ def save_state(path, state: AppState, pins=()) -> list[str]:
     or dicts). Marks the state clean. Returns notes."""
     path = Path(path)
     notes = []
+    origin = state.source_origin if (state.poses is not None and state.pose_specs) else None
     for side in ("source", "target"):
         mesh = state.mesh(side)
-        if mesh is not None and mesh.path is None:
+        if mesh is not None and mesh.path is None and not (side == "source" and origin is not None):
             notes.append(f"the {side} mesh has no file; it is not stored in the project")
     corr_path = state.correspondence_path
     if state.correspondence is not None and corr_path is None:
         corr_path = correspondence_path_for(path)
         state.correspondence.save(corr_path)
         state.correspondence_path = corr_path
-    project = Project(source=state.source.path if state.source is not None else None,
+    source_path = state.source.path if state.source is not None else None
+    project = Project(source=origin[1] if origin is not None else source_path,
                       target=state.target.path if state.target is not None else None,
+                      source_pose=origin[0] if origin is not None else None,
                       poses=list(state.pose_specs), markers=list(state.markers),
                       correspondence=corr_path if state.correspondence is not None else None,
                       view=state.view.to_dict(),
@@ -217,12 +234,21 @@ def restore_state(project: Project, state: AppState, path=None) -> list[str]:
     a correspondence made for other meshes is skipped with a note.
     """
     from dtviewer.core.markers import Markers
-    from dtviewer.core.meshio import load_mesh, load_poses
+    from dtviewer.core.meshio import Mesh, load_mesh, load_poses
     import numpy as np
 
     source = load_mesh(project.source) if project.source else None
     target = load_mesh(project.target) if project.target else None
     poses = load_poses(project.poses, source) if (project.poses and source is not None) else None
+    origin = None
+    if project.source_pose is not None and source is not None:
+        k = project.source_pose
+        if poses is None or k >= len(poses):
+            raise ProjectError(f"{path or 'project'}: 'source_pose' {k} names pose {k + 1}, but the source has "
+                               f"{0 if poses is None else len(poses)} poses; fix the poses or set it to null.")
+        origin = (k, project.source)
+        source = Mesh(poses.vertices[k].copy(), source.faces, name=f"{source.name}@{poses.names[k]}",
+                      path=None)
     if source is not None and target is not None and project.markers:
         core = Markers(np.array([[m.source, m.target] for m in project.markers]).reshape(-1, 2),
                        [m.name for m in project.markers])
@@ -230,6 +256,7 @@ def restore_state(project: Project, state: AppState, path=None) -> list[str]:
     notes: list[str] = []
     state.clear()
     state.source, state.target = source, target
+    state.source_origin = origin
     if poses is not None:
         state.poses, state.pose_specs = poses, list(project.poses)
     state.markers = [Marker(m.id, m.source, m.target, m.name) for m in project.markers]

@@ -300,6 +300,9 @@ class AppState:
         self.selected: int | None = None
         self.correspondence = None                     # dtviewer.core.correspondence.Correspondence
         self.correspondence_path = None
+        # (pose index, file of the original source) when the source reference is one of the source
+        # poses ("Use pose k as source reference"): a project stores it as that pose, not as a file
+        self.source_origin: tuple[int, object] | None = None
         self.view = ViewSettings()
         self.project_path = None
         self.undo_stack = UndoStack()
@@ -329,6 +332,8 @@ class AppState:
             raise StateError(f"unknown side {side!r}")
         notes: list[str] = []
         setattr(self, side, mesh)
+        if side == "source":
+            self.source_origin = None
         self._trees.pop(side, None)
         for key in [k for k in self._planes if k[0] == side]:
             self._planes.pop(key)
@@ -355,6 +360,22 @@ class AppState:
         self.emit("meshes", "markers", "pending", "dirty")
         return notes
 
+    def use_pose_as_source(self, k: int) -> list[str]:
+        """Make source pose ``k`` the source reference (the poses and markers stay: same topology;
+        the correspondence is dropped). A saved project remembers it as pose ``k`` of the poses.
+        Returns notes."""
+        if self.source is None or self.poses is None:
+            raise StateError("load the source and its poses first")
+        if not 0 <= k < len(self.poses):
+            raise StateError(f"pose {k + 1} does not exist: there are {len(self.poses)} source poses")
+        origin = self.source_origin[1] if self.source_origin is not None else self.source.path
+        base = self.source.name.split("@")[0]
+        mesh = Mesh(self.poses.vertices[k].copy(), self.source.faces, name=f"{base}@{self.poses.names[k]}",
+                    path=None)
+        notes = self.set_mesh("source", mesh)
+        self.source_origin = (int(k), origin) if origin is not None else None
+        return notes
+
     def set_poses(self, poses: PoseSequence | None, specs: Iterable[str] = ()) -> None:
         if poses is not None:
             if self.source is None:
@@ -364,6 +385,7 @@ class AppState:
                                  f"{self.source.n_vertices}; load the poses of this source")
         self.poses = poses
         self.pose_specs = [str(s) for s in specs]
+        self.source_origin = None      # a source taken from the previous poses no longer is "pose k"
         self.view.pose_index = -1
         self._other_dirty = True
         self.emit("meshes", "dirty")

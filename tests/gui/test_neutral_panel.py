@@ -83,6 +83,8 @@ def test_posed_target_reference_warns_and_best_pose_fixes_it(window, qtbot, dial
     np.testing.assert_array_equal(st.source.vertices, horse_poses.vertices[k - 1])
     assert st.source.n_vertices == horse.n_vertices and st.poses is not None and len(st.markers) == 107
     assert "source reference is now pose 3" in dialogs.warnings[-1][1]
+    assert st.source_origin == (k - 1, horse.path)
+    assert "poses came from no file, so a project cannot store" in dialogs.warnings[-1][1]   # poses: no specs
     wait_checked(qtbot, panel, runs)
     assert panel.result.comparable and panel.result.score < 1e-3
     assert panel.verdict.text() == "Comparable reference poses"

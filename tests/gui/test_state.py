@@ -204,7 +204,7 @@ def test_project_round_trip(tmp_path, files):
     save_state(path, st)
     assert not st.dirty
     data = json.loads(path.read_text())
-    assert data["version"] == 3 and data["source"] == "../meshes/src.obj"
+    assert data["version"] == 4 and data["source"] == "../meshes/src.obj" and data["source_pose"] is None
     back = AppState()
     notes = restore_state(read_project(path), back, path)
     assert notes == []
@@ -316,3 +316,64 @@ def test_surface_distance_exact_on_a_plane():
     V, F = grid(4, 4)
     pts = np.array([[0.5, 0.5, 0.3], [1.0, 1.0, -0.2]])
     assert colors.surface_distance(pts, V, F) == pytest.approx([0.3, 0.2], abs=1e-9)
+
+
+def test_a_pose_as_source_reference_survives_the_project(tmp_path, files):
+    from dtviewer.core.correspondence import correspond
+    from dtviewer.core.meshio import load_mesh, load_poses
+
+    sp, tp = files
+    src = load_mesh(sp)
+    pose_dir = tmp_path / "meshes" / "poses"
+    pose_dir.mkdir()
+    for k in range(3):
+        V = src.vertices.copy()
+        V[:, 2] += 0.1 * (k + 1) * np.sin(V[:, 0])          # a bend that grows with k
+        write_obj(pose_dir / f"p{k}.obj", V, src.faces)
+    st = AppState()
+    st.set_mesh("source", src)
+    st.set_mesh("target", load_mesh(tp))
+    poses = load_poses([str(pose_dir)], src)
+    st.set_poses(poses, [str(pose_dir)])
+    for s, t in ((gidx(0, 0, 6), gidx(0, 0, 4)), (gidx(8, 6, 6), gidx(10, 4, 4)),
+                 (gidx(8, 0, 6), gidx(10, 0, 4)), (gidx(4, 3, 6), gidx(5, 2, 4))):
+        st.add_marker(s, t)
+    st.use_pose_as_source(1)
+    assert np.array_equal(st.source.vertices, poses.vertices[1]) and st.source.path is None
+    assert st.source_origin == (1, sp) and len(st.poses) == 3 and len(st.markers) == 4
+    st.correspondence = correspond(st.source, st.target, st.to_markers())
+    path = tmp_path / "p.dtvproj"
+    assert save_state(path, st) == []                     # nothing left out
+    data = json.loads(path.read_text())
+    assert data["source"] == "meshes/src.obj" and data["source_pose"] == 1
+    back = AppState()
+    assert restore_state(read_project(path), back, path) == []
+    assert np.array_equal(back.source.vertices, poses.vertices[1])
+    assert np.array_equal(back.source.faces, src.faces)
+    assert back.source_origin[0] == 1 and back.source_origin[1].resolve() == sp.resolve()
+    assert back.correspondence is not None                # made for the pose reference, and it fits
+    np.testing.assert_array_equal(back.correspondence.pairs, st.correspondence.pairs)
+    assert table(back) == table(st)
+    # a chain of picks keeps pointing at the file the poses belong to
+    back.use_pose_as_source(2)
+    assert back.source_origin[0] == 2 and back.source_origin[1].resolve() == sp.resolve()
+    # another source or other poses: the reference is no longer "pose k"
+    back.set_poses(load_poses([str(pose_dir)], back.source), [str(pose_dir)])
+    assert back.source_origin is None
+    assert save_state(tmp_path / "q.dtvproj", back) == ["the source mesh has no file; it is not stored in "
+                                                        "the project"]
+    with pytest.raises(StateError, match="pose 4 does not exist"):
+        back.use_pose_as_source(3)
+
+
+def test_project_source_pose_out_of_range_names_the_file(tmp_path, files):
+    sp, tp = files
+    bad = tmp_path / "bad.dtvproj"
+    bad.write_text(json.dumps({"format": "dtviewer-project", "version": 4, "source": "meshes/src.obj",
+                               "target": "meshes/tgt.obj", "poses": ["meshes/src.obj"], "source_pose": 5}))
+    with pytest.raises(ProjectError, match=r"bad\.dtvproj: 'source_pose' 5 names pose 6, but the source has 1 poses"):
+        restore_state(read_project(bad), AppState(), bad)
+    bad.write_text(json.dumps({"format": "dtviewer-project", "version": 4, "source": "meshes/src.obj",
+                               "source_pose": 0}))
+    with pytest.raises(ProjectError, match=r"bad\.dtvproj: 'source_pose' must be null or the index"):
+        read_project(bad)
