@@ -278,3 +278,24 @@ def test_closed_outward_surfaces_may_cull_back_faces(horse, camel):
     assert is_closed_outward(horse.vertices, horse.faces)
     assert is_closed_outward(camel.vertices, camel.faces)
     assert not is_closed_outward(horse.vertices, horse.faces, max_open_fraction=0.0)
+
+
+def test_vertex_normals_are_the_area_weighted_face_normals(rng):
+    from dtviewer.core.meshio import VertexNormals, vertex_normals
+
+    V, F = cylinder(10, 6)
+    V = V + 0.01 * rng.standard_normal(V.shape)
+    V = np.vstack([V, [[9.0, 9.0, 9.0]]])                 # an isolated vertex
+    want = np.zeros_like(V)
+    for f in F:                                           # the definition, one face at a time
+        a, b, c = V[f]
+        want[f] += np.cross(b - a, c - a)
+    want[:-1] /= np.linalg.norm(want[:-1], axis=1, keepdims=True)
+    normals = VertexNormals(F, len(V))
+    np.testing.assert_allclose(normals(V), want, rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(normals(V)[-1], 0.0)
+    np.testing.assert_allclose(vertex_normals(V, F), want, rtol=0, atol=1e-12)
+    moved = V * [1.0, 2.0, 0.5]                           # the same topology, another pose
+    np.testing.assert_allclose(normals(moved), vertex_normals(moved, F), rtol=0, atol=1e-15)
+    with pytest.raises(ValueError, match="this topology has"):
+        normals(V[:-1])

@@ -65,6 +65,9 @@ class MainWindow(QtWidgets.QMainWindow):
         self.left = MeshView("source", canvas=canvas)
         self.right = MeshView("target", canvas=canvas)
         self.views = {"source": self.left, "target": self.right}
+        for view in self.views.values():
+            view.set_smooth_shading(self.state.view.smooth_shading)
+            view.set_back_face_culling(self.state.view.cull_back_faces)
         self.splitter = QtWidgets.QSplitter(Qt.Orientation.Horizontal)
         self.splitter.addWidget(self.left)
         self.splitter.addWidget(self.right)
@@ -170,6 +173,7 @@ class MainWindow(QtWidgets.QMainWindow):
                                checkable=True, checked=True),
             "cull": a("Hide &back faces of closed meshes", self.set_cull_back_faces, checkable=True,
                       checked=True),
+            "smooth": a("&Smooth shading", self.set_smooth_shading, checkable=True, checked=True),
             "prev_pose": a("&Previous pose", lambda: self.step_pose(-1), "PgUp"),
             "next_pose": a("&Next pose", lambda: self.step_pose(1), "PgDown"),
             "play": a("&Play / pause", lambda: self.timeline.toggle_play(), "Space"),
@@ -236,7 +240,7 @@ class MainWindow(QtWidgets.QMainWindow):
         for key in ("undo", "redo", None, "delete", "cancel_pick"):
             e.addSeparator() if key is None else e.addAction(act[key])
         v = mb.addMenu("&View")
-        for key in ("link", "reset", "center", None, "show_markers", "show_labels", "show_deformed", "cull"):
+        for key in ("link", "reset", "center", None, "show_markers", "show_labels", "show_deformed", "smooth", "cull"):
             v.addSeparator() if key is None else v.addAction(act[key])
         act["cull"].setStatusTip("Closed surfaces only: their back faces cannot be seen from outside, and "
                                  "skipping them makes each frame about a third cheaper under software "
@@ -640,7 +644,7 @@ class MainWindow(QtWidgets.QMainWindow):
         v = self.state.view
         for key, act in (("link", v.link_cameras), ("show_markers", v.show_markers),
                          ("show_labels", v.show_labels), ("show_deformed", v.show_deformed),
-                         ("cull", v.cull_back_faces)):
+                         ("cull", v.cull_back_faces), ("smooth", v.smooth_shading)):
             self.act[key].blockSignals(True)
             self.act[key].setChecked(act)
             self.act[key].blockSignals(False)
@@ -658,6 +662,7 @@ class MainWindow(QtWidgets.QMainWindow):
         self._link(v.link_cameras)
         for view in self.views.values():
             view.set_back_face_culling(v.cull_back_faces)
+            view.set_smooth_shading(v.smooth_shading)
         self.apply_colors()
         self.update_overlay()
         self.refresh_markers()
@@ -780,6 +785,14 @@ class MainWindow(QtWidgets.QMainWindow):
         self.state.view.show_labels = bool(on)
         self.refresh_markers()
 
+    def set_smooth_shading(self, on: bool) -> None:
+        self.state.view.smooth_shading = bool(on)
+        for view in self.views.values():
+            view.set_smooth_shading(bool(on))
+        session = self.playback.session
+        if session is not None:
+            session.want_normals = bool(on)     # the worker computes them with each frame
+
     def set_cull_back_faces(self, on: bool) -> None:
         self.state.view.cull_back_faces = bool(on)
         for view in self.views.values():
@@ -885,8 +898,9 @@ class MainWindow(QtWidgets.QMainWindow):
                 self._target_points_changed()
             else:
                 waiting = not self.playback.show(index) and self.playback.active
+        pair = self.playback.normals(index) if index >= 0 and st.correspondence is not None else None
         self.left.set_points(st.source.vertices if index < 0 else st.poses.vertices[index],
-                             render=not waiting)
+                             render=not waiting, normals=None if pair is None else pair[1])
         if waiting:
             self._source_render_timer.start(250)
         else:

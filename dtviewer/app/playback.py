@@ -40,7 +40,7 @@ from typing import Callable, Iterable, Sequence
 
 import numpy as np
 
-from dtviewer.core.meshio import Mesh, bbox_diagonal
+from dtviewer.core.meshio import Mesh, VertexNormals, bbox_diagonal
 from dtviewer.core.progress import Progress, Work
 
 PIN_MODES = ("reference", "follow")
@@ -216,6 +216,12 @@ class TransferSession:
             matched = deformed if deformed is not None else source.vertices
             self._follow_src[follow] = follow_sources(v[follow], target.vertices, matched)
         self.cache: dict[int, np.ndarray] = {}
+        # smooth shading's vertex normals of each solved frame, (target (n_t, 3), source pose
+        # (n_s, 3)) float32, computed on the worker with the frame: playback only uploads them
+        self.want_normals = True
+        self.normals: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+        self._target_normals = VertexNormals(target.faces, target.n_vertices)
+        self._source_normals = VertexNormals(source.faces, source.n_vertices)
         self.solves = 0                      # frames actually solved (not served from the cache)
         self._lock = threading.Lock()
 
@@ -253,6 +259,17 @@ class TransferSession:
     def cached(self, index: int) -> np.ndarray | None:
         return self.cache.get(int(index))
 
+    def frame_normals(self, index: int) -> tuple[np.ndarray, np.ndarray] | None:
+        """(target, source pose) vertex normals of frame ``index`` when computed, else None."""
+        return self.normals.get(int(index))
+
+    def _add_normals(self, index: int, X: np.ndarray) -> None:
+        if self.want_normals and index not in self.normals:
+            pair = (self._target_normals(X).astype(np.float32), self._source_normals(self.poses[index]).astype(np.float32))
+            for a in pair:
+                a.setflags(write=False)
+            self.normals[index] = pair
+
     def compute(self, index: int) -> np.ndarray:
         """Transferred frame ``index`` ``(n_t, 3)`` (solved once, then cached)."""
         index = self._check(index)
@@ -265,6 +282,7 @@ class TransferSession:
                 P = self.poses[index]
                 X = self.transfer.pose(P, self.constraint_positions(P))
                 X.setflags(write=False)
+                self._add_normals(index, X)        # before the frame shows up in the cache
                 self.cache[index] = X
                 self.solves += 1
         return X

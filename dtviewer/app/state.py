@@ -271,6 +271,7 @@ class ViewSettings:
     color_mode: str = "plain"     # plain | field | heatmap | unmatched
     show_deformed: bool = True    # the deformed source over the target
     cull_back_faces: bool = True  # skip back faces of closed meshes (same picture, faster)
+    smooth_shading: bool = True   # interpolated vertex normals (False: faceted)
     mirror_axis: str = "auto"     # auto | x | y | z
     pose_index: int = -1          # -1: the source reference
 

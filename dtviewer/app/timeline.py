@@ -98,8 +98,12 @@ class PlaybackController(QtCore.QObject):
         gen = self.generation
         V = poses.vertices
 
+        smooth = self.window.state.view.smooth_shading
+
         def build():
-            return TransferSession(source, target, corr.pairs, V, pins=pins, deformed=corr.deformed)
+            session = TransferSession(source, target, corr.pairs, V, pins=pins, deformed=corr.deformed)
+            session.want_normals = smooth           # computed with each frame for smooth shading
+            return session
 
         self.loop = SolverLoop(
             build,
@@ -160,8 +164,13 @@ class PlaybackController(QtCore.QObject):
             QtWidgets.QApplication.processEvents(QtCore.QEventLoop.ProcessEventsFlag.AllEvents, 20)
         return self.shown == self.wanted
 
+    def normals(self, index: int) -> tuple[np.ndarray, np.ndarray] | None:
+        """The session's (target, source) vertex normals of frame ``index``, if computed."""
+        return self.session.frame_normals(index) if self.session is not None else None
+
     def _draw(self, index: int, X: np.ndarray) -> None:
-        self.window.right.set_points(X)
+        pair = self.normals(index)
+        self.window.right.set_points(X, normals=None if pair is None else pair[0])
         self.shown = index
         self.drawn.append(index)
         if len(self.drawn) > 10000:

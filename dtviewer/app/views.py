@@ -17,7 +17,7 @@ from vtkmodules.util.numpy_support import vtk_to_numpy
 from vtkmodules.vtkCommonDataModel import vtkStaticCellLocator
 from vtkmodules.vtkRenderingCore import vtkCellPicker, vtkWindowToImageFilter
 
-from ..core.meshio import is_closed_outward
+from ..core.meshio import VertexNormals, is_closed_outward
 from . import colors
 from .canvas import make_canvas
 
@@ -98,6 +98,8 @@ class MeshView(QtWidgets.QWidget):
         self._has_labels = False
         self._labels_suppressed = False
         self._cull = True                  # the window's "hide back faces of closed meshes"
+        self._smooth = False               # the window's "smooth shading": per-vertex normals
+        self._normals: tuple | None = None  # (faces array, VertexNormals) of the shown topology
         self._closed_for = (None, False)   # (faces array, is_closed_outward) of the shown mesh
         self.widget.installEventFilter(self)
         self.widget.setMouseTracking(True)
@@ -128,9 +130,11 @@ class MeshView(QtWidgets.QWidget):
             self.reset_camera()
         self.render()
 
-    def set_points(self, vertices: np.ndarray, render: bool = True) -> None:
+    def set_points(self, vertices: np.ndarray, render: bool = True,
+                   normals: np.ndarray | None = None) -> None:
         """Move the displayed vertices (a pose) in place; ``render=False`` leaves the redraw to the
-        caller (to present two views together)."""
+        caller (to present two views together). ``normals (n, 3)``: the pose's vertex normals when
+        already known (smooth shading computes them otherwise)."""
         if self.poly is None:
             return
         self.poly.points[:] = np.asarray(vertices, np.float32 if self.poly.points.dtype == np.float32
@@ -139,6 +143,8 @@ class MeshView(QtWidgets.QWidget):
         self.poly.Modified()
         self._points = self.poly.points
         self._locator = None
+        if self._smooth and self.actor is not None:
+            self._update_normals(normals)
         if self._marker_state is not None:
             self._move_markers()
         if render:
@@ -167,7 +173,46 @@ class MeshView(QtWidgets.QWidget):
         self._picker.InitializePickList()
         self._picker.AddPickList(self.actor)
         self._apply_culling()
+        self._apply_shading()
         self.render()
+
+    # -- shading --------------------------------------------------------------
+    def set_smooth_shading(self, on: bool) -> None:
+        """Per-vertex normals, interpolated (``on``), or one normal per triangle (faceted). Smooth
+        normals are recomputed for every pose (about 3 ms for the camel's 22k vertices)."""
+        self._smooth = bool(on)
+        self._apply_shading()
+        self.render()
+
+    def smooth_shading(self) -> bool:
+        """Whether the mesh is drawn with interpolated vertex normals now."""
+        return self.actor is not None and self.actor.GetProperty().GetInterpolation() != 0
+
+    def _apply_shading(self) -> None:
+        if self.poly is None or self.actor is None:
+            return
+        prop = self.actor.GetProperty()
+        if self._smooth:
+            self._update_normals()
+            prop.SetInterpolationToGouraud()
+        else:
+            if "Normals" in self.poly.point_data:
+                self.poly.point_data.remove("Normals")
+            prop.SetInterpolationToFlat()
+
+    def _update_normals(self, N: np.ndarray | None = None) -> None:
+        if N is None or np.shape(N) != (self.mesh.n_vertices, 3):
+            F = self.mesh.faces
+            if self._normals is None or self._normals[0] is not F:
+                self._normals = (F, VertexNormals(F, self.mesh.n_vertices))
+            N = self._normals[1](np.asarray(self._points))
+        pd = self.poly.point_data
+        if "Normals" in pd and pd["Normals"].shape == N.shape:
+            pd["Normals"][:] = N
+            self.poly.GetPointData().GetNormals().Modified()
+        else:
+            pd["Normals"] = N
+            pd.active_normals_name = "Normals"
 
     # -- back faces -----------------------------------------------------------
     def closed_surface(self) -> bool:

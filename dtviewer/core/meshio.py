@@ -476,16 +476,41 @@ def write_mesh(path: str | os.PathLike, vertices: np.ndarray, faces: np.ndarray,
         raise ValueError(f"{path}: can write .obj or .ply, not {suffix!r}.")
 
 
+class VertexNormals:
+    """Area-weighted unit vertex normals for one topology, many poses.
+
+    ``VertexNormals(faces (m, 3), n_vertices)`` builds the vertex-face incidence once; calling it
+    with ``vertices (n, 3)`` returns the normals ``(n, 3)`` (zero for isolated vertices): the face
+    normals' cross products summed per vertex by one sparse product. For a pose sequence that
+    is several times faster than :func:`vertex_normals`, which rebuilds everything per call.
+    """
+
+    def __init__(self, faces: np.ndarray, n_vertices: int) -> None:
+        import scipy.sparse as sp
+
+        self.faces = np.asarray(faces, np.int64)
+        m = len(self.faces)
+        self.n_vertices = int(n_vertices)
+        self._incidence = sp.csr_matrix(
+            (np.ones(3 * m), (self.faces.ravel(), np.repeat(np.arange(m), 3))), shape=(self.n_vertices, m))
+
+    def __call__(self, vertices: np.ndarray) -> np.ndarray:
+        V = np.asarray(vertices, np.float64)
+        if V.shape != (self.n_vertices, 3):
+            raise ValueError(f"vertices have shape {V.shape}; this topology has {self.n_vertices} vertices")
+        F = self.faces
+        a = V[F[:, 0]]
+        fn = np.cross(V[F[:, 1]] - a, V[F[:, 2]] - a)
+        N = self._incidence @ fn
+        length = np.sqrt(np.einsum("ij,ij->i", N, N))[:, None]
+        return np.divide(N, length, out=np.zeros_like(N), where=length > 0)
+
+
 def vertex_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
-    """Area-weighted unit vertex normals ``(n, 3)``; zero for isolated vertices."""
+    """Area-weighted unit vertex normals ``(n, 3)``; zero for isolated vertices (one-shot
+    :class:`VertexNormals`)."""
     V = np.asarray(vertices, np.float64)
-    F = np.asarray(faces, np.int64)
-    fn = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
-    n = len(V)
-    N = np.stack([sum(np.bincount(F[:, k], fn[:, c], minlength=n) for k in range(3))
-                  for c in range(3)], axis=1)
-    length = np.linalg.norm(N, axis=1, keepdims=True)
-    return np.divide(N, length, out=np.zeros_like(N), where=length > 0)
+    return VertexNormals(faces, len(V))(V)
 
 
 def bbox_diagonal(vertices: np.ndarray) -> float:

@@ -186,6 +186,49 @@ def test_session_precompute_and_cache(demo, reference_frames):
     gen = s.precompute_iter()                       # nothing left to do
     with pytest.raises(StopIteration):
         next(gen)
+    # every solved frame carries its smooth-shading normals (target and source pose), float32
+    from dtviewer.core.meshio import vertex_normals
+
+    for i in (0, 3, len(reference_frames) - 1):
+        nt, ns = s.frame_normals(i)
+        assert nt.dtype == ns.dtype == np.float32
+        np.testing.assert_array_equal(nt, vertex_normals(s.cache[i], scene.target.faces).astype(np.float32))
+        np.testing.assert_array_equal(ns, vertex_normals(scene.poses.vertices[i], scene.source.faces)
+                                      .astype(np.float32))
+    off = TransferSession(scene.source, scene.target, corr.pairs, scene.poses.vertices)
+    off.want_normals = False
+    off.compute(2)
+    assert off.frame_normals(2) is None
+
+
+def test_smooth_shading_normals_follow_every_frame_and_can_be_turned_off(window, qtbot, demo, reference_frames):
+    from dtviewer.core.meshio import vertex_normals
+
+    scene = demo[0]
+    open_solved_demo(window, demo)
+    assert window.state.view.smooth_shading and window.act["smooth"].isChecked()
+
+    def shown_normals(view):
+        return np.asarray(view.poly.point_data["Normals"], np.float64)
+
+    for k in (4, 11):                       # solved on demand, then from the cache
+        window.set_pose(k)
+        wait_shown(qtbot, window, k)
+        assert window.right.smooth_shading() and window.left.smooth_shading()
+        np.testing.assert_allclose(shown_normals(window.right), vertex_normals(reference_frames[k], scene.target.faces),
+                                   rtol=0, atol=1e-6)
+        np.testing.assert_allclose(shown_normals(window.left), vertex_normals(scene.poses.vertices[k],
+                                                                              scene.source.faces), rtol=0, atol=1e-6)
+    window.act["smooth"].trigger()                                        # faceted
+    assert not window.state.view.smooth_shading
+    for view in window.views.values():
+        assert not view.smooth_shading() and "Normals" not in view.poly.point_data
+    window.set_pose(6)
+    wait_shown(qtbot, window, 6)
+    assert "Normals" not in window.right.poly.point_data
+    window.act["smooth"].trigger()                                        # smooth again, at once
+    np.testing.assert_allclose(shown_normals(window.right), vertex_normals(reference_frames[6], scene.target.faces),
+                               rtol=0, atol=1e-6)
 
 
 def test_solver_loop_latest_request_wins(demo):
