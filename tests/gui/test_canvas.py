@@ -259,3 +259,67 @@ def test_a_view_shown_again_shows_what_changed_while_hidden(image_view, qapp):
     again = view.image()                                  # a fresh render of the same scene
     # (llvmpipe may round a shaded pixel differently from one render to the next: one level at most)
     assert np.abs(after.astype(int) - again).max() <= 1
+
+
+HIDPI_SCRIPT = r"""
+import json, sys
+import numpy as np
+from PySide6 import QtWidgets
+from PySide6.QtCore import Qt
+from PySide6.QtTest import QTest
+app = QtWidgets.QApplication([])
+from dtviewer.app import canvas
+from dtviewer.app.views import MeshView
+from dtviewer.core.meshio import Mesh
+sys.path.insert(0, sys.argv[1])
+from meshes import grid
+V, F = grid(10, 8)
+V[:, 2] = 0.25 * np.sin(2 * V[:, 0])
+host = QtWidgets.QWidget()
+QtWidgets.QVBoxLayout(host).addWidget(view := MeshView("target", canvas="image"))
+host.resize(500, 400)
+host.show()
+app.processEvents()
+view.set_mesh(Mesh(V, F, name="g"))
+view.plotter.view_xy()
+hits = []
+view.vertex_clicked.connect(hits.append)
+for v in (10, 37, 88, 50):
+    view.render_now()
+    app.processEvents()
+    QTest.mouseClick(view.widget, Qt.MouseButton.LeftButton, Qt.KeyboardModifier.NoModifier, view.from_world(V[v]))
+    app.processEvents()
+view.set_markers([(3, 0, "committed"), (40, 1, "committed")])
+view.render_now()
+app.processEvents()
+xy, ok = view.canvas.label_positions()
+want = [[view.from_world(V[i]).x(), view.from_world(V[i]).y()] for i in (3, 40)]
+shot = view.widget.grab()
+out = dict(dpr=view.widget.devicePixelRatioF(), widget=[view.widget.width(), view.widget.height()],
+           rw=list(view.plotter.render_window.GetSize()), hits=hits, labels=xy.tolist(), want=want,
+           grab=[shot.width(), shot.height()])
+view.close_view()
+canvas.close_all()
+print("RESULT " + json.dumps(out))
+"""
+
+
+def test_high_dpi_screens_render_device_pixels_pick_and_place_labels(tmp_path):
+    import json
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    script = tmp_path / "hidpi.py"
+    script.write_text(HIDPI_SCRIPT)
+    proc = subprocess.run([sys.executable, str(script), str(Path(__file__).parents[1])], capture_output=True,
+                          text=True, timeout=120, env={**os.environ, "QT_SCALE_FACTOR": "2"})
+    assert proc.returncode == 0, proc.stderr
+    out = json.loads(proc.stdout.split("RESULT ", 1)[1])
+    assert out["dpr"] == 2.0
+    w, h = out["widget"]
+    assert out["rw"] == [2 * w, 2 * h]                  # VTK renders every device pixel
+    assert out["grab"] == [2 * w, 2 * h]                # and the widget shows them 1:1
+    assert out["hits"] == [10, 37, 88, 50]              # clicks land on the right vertices
+    assert np.abs(np.array(out["labels"]) - out["want"]).max() <= 1.0
