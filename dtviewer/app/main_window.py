@@ -936,11 +936,22 @@ class MainWindow(QtWidgets.QMainWindow):
         self.pins_panel.meshes_changed()
         self.neutral_panel = NeutralPanel(self)
         self.add_dock(self.neutral_panel, "Neutral pose", Qt.DockWidgetArea.RightDockWidgetArea)
-        # tabs beside the existing docks: stacking them would raise the window's minimum height
+        self._tabified = False           # see showEvent
+
+    def _tabify_docks(self) -> None:
+        """Tabs beside the existing docks: stacking them would raise the window's minimum height."""
+        self._tabified = True
         self.tabifyDockWidget(self.docks["Markers"], self.docks["Pins"])
         self.tabifyDockWidget(self.docks["Correspondence"], self.docks["Neutral pose"])
         self.docks["Markers"].raise_()
         self.docks["Correspondence"].raise_()
+
+    def showEvent(self, event) -> None:  # noqa: N802 - Qt API
+        # Tabified on the first show, not in __init__: a second tab group made before the window is
+        # shown gets a stray copy of its tab bar from Qt, which shows once the window is resized.
+        if not self._tabified:
+            self._tabify_docks()
+        super().showEvent(event)
 
     def _pins_changed(self) -> None:
         """A new pin set: one new factorization (on the worker), then the shown pose again."""

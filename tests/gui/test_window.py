@@ -553,3 +553,20 @@ def test_back_faces_of_closed_meshes_are_culled_without_changing_the_picture(win
     assert all(view.culling() for view in window.views.values())
     window.open_demo("face")                         # open surfaces: their back faces are visible
     assert not any(view.closed_surface() or view.culling() for view in window.views.values())
+
+
+def test_each_dock_tab_group_has_one_tab_bar_after_a_resize(window, qapp):
+    def groups():
+        bars = [b for b in window.findChildren(QtWidgets.QTabBar) if b.isVisible()]
+        return sorted(tuple(b.tabText(i) for i in range(b.count())) for b in bars)
+
+    size = window.size()
+    try:
+        for w, h in ((1400, 820), (1250, 700)):
+            window.resize(w, h)
+            for _ in range(5):
+                qapp.processEvents()
+            assert groups() == [("Correspondence", "Neutral pose"), ("Markers", "Pins")]
+    finally:
+        window.resize(size)
+        qapp.processEvents()
