@@ -937,6 +937,7 @@ class MainWindow(QtWidgets.QMainWindow):
         self.neutral_panel = NeutralPanel(self)
         self.add_dock(self.neutral_panel, "Neutral pose", Qt.DockWidgetArea.RightDockWidgetArea)
         self._tabified = False           # see showEvent
+        self._asked_size = None
 
     def _tabify_docks(self) -> None:
         """Tabs beside the existing docks: stacking them would raise the window's minimum height."""
@@ -946,11 +947,19 @@ class MainWindow(QtWidgets.QMainWindow):
         self.docks["Markers"].raise_()
         self.docks["Correspondence"].raise_()
 
+    def event(self, event) -> bool:
+        if event.type() == QtCore.QEvent.Type.Polish and self._asked_size is None:
+            self._asked_size = self.size()      # before show() grows it to fit the untabbed docks
+        return super().event(event)
+
     def showEvent(self, event) -> None:  # noqa: N802 - Qt API
-        # Tabified on the first show, not in __init__: a second tab group made before the window is
-        # shown gets a stray copy of its tab bar from Qt, which shows once the window is resized.
+        # Tabified on the first show, not in __init__: a second tab group made while the window is
+        # hidden gets a stray copy of its tab bar from Qt, which shows once the window is resized.
+        # show() has grown the window to fit the docks stacked: back to the size asked for.
         if not self._tabified:
             self._tabify_docks()
+            if self._asked_size is not None:
+                self.resize(self._asked_size)
         super().showEvent(event)
 
     def _pins_changed(self) -> None:

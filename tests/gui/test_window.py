@@ -570,3 +570,20 @@ def test_each_dock_tab_group_has_one_tab_bar_after_a_resize(window, qapp):
     finally:
         window.resize(size)
         qapp.processEvents()
+
+
+def test_a_new_window_opens_at_the_size_asked_for(qapp, tmp_path):
+    from dtviewer.app.main_window import MainWindow
+
+    win = MainWindow(state_dir=tmp_path)
+    win.ask_on_close = False
+    try:
+        win.resize(1300, 850)
+        win.show()
+        qapp.processEvents()
+        assert (win.width(), win.height()) == (1300, 850)      # (stacked docks would need more)
+    finally:
+        win.shutdown()
+        win.close()
+        win.deleteLater()
+        qapp.processEvents()
