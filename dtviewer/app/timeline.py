@@ -54,6 +54,7 @@ class PlaybackController(QtCore.QObject):
     _ready = Signal(int, object)
     _frame = Signal(int, int, int, object)
     _progress = Signal(int, object)
+    _all_cached = Signal(int)
     _error = Signal(int, str)
 
     def __init__(self, window) -> None:
@@ -72,6 +73,7 @@ class PlaybackController(QtCore.QObject):
         self._ready.connect(self._on_ready)
         self._frame.connect(self._on_frame)
         self._progress.connect(self._on_progress)
+        self._all_cached.connect(self._on_all_cached)
         self._error.connect(self._on_error)
 
     # -- inputs -------------------------------------------------------------
@@ -110,6 +112,7 @@ class PlaybackController(QtCore.QObject):
             on_ready=lambda s, g=gen: self._ready.emit(g, s),
             on_frame=lambda r, i, X, g=gen: self._frame.emit(g, r, i, X),
             on_progress=lambda p, g=gen: self._progress.emit(g, p),
+            on_cached=lambda n, g=gen: self._all_cached.emit(g),
             on_error=lambda m, g=gen: self._error.emit(g, m))
         self.builds += 1
         self.loop.precompute(self.precompute)
@@ -197,6 +200,12 @@ class PlaybackController(QtCore.QObject):
     def _on_progress(self, gen: int, p) -> None:
         if gen == self.generation:
             self.cacheProgress.emit(p.done, p.total)
+
+    def _on_all_cached(self, gen: int) -> None:
+        """The background pass is over. Frames solved on request emit no progress, so when the
+        last ones were requested the bar would stop short: report the full cache."""
+        if gen == self.generation and self.session is not None:
+            self.cacheProgress.emit(len(self.session.cache), self.session.n_frames)
 
     def _on_error(self, gen: int, message: str) -> None:
         if gen == self.generation:

@@ -250,3 +250,20 @@ def test_solver_loop_latest_request_wins(demo):
     assert done.wait(20)
     loop.close()
     assert got == [(ids[-1], 9)] and loop.session.solves == 1 and loop.dropped == 9
+
+
+def test_cache_bar_counts_frames_solved_on_request(window, qtbot, demo, reference_frames):
+    open_solved_demo(window, demo, precompute=False)
+    pb, n = window.playback, len(reference_frames)
+    try:
+        qtbot.waitUntil(lambda: pb.session is not None, timeout=20000)
+        for k in range(n):                        # every frame solved on request: no progress events
+            window.set_pose(k)
+            wait_shown(qtbot, window, k)
+        assert len(pb.session.cache) == n
+        pb.precompute = True
+        pb.loop.precompute(True)                  # nothing left to solve: the pass ends at once
+        qtbot.waitUntil(lambda: window.timeline.cache_bar.value() == n, timeout=5000)
+        assert window.timeline.cache_bar.maximum() == n
+    finally:
+        pb.precompute = True
