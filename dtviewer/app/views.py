@@ -1,6 +1,8 @@
-"""A pyvistaqt mesh view with vertex picking, hover and marker glyphs.
+"""A mesh view with vertex picking, hover, marker glyphs and labels.
 
-One :class:`MeshView` per mesh (source left, target right).  Picking
+One :class:`MeshView` per mesh (source left, target right). It draws through a canvas
+(:mod:`dtviewer.app.canvas`: the off-screen image by default, or pyvistaqt's GL widget) and
+uses the canvas's pyvista plotter for actors, camera and picking.  Picking
 structures (a cell locator for the picker) are built once per mesh and
 rebuilt only when the displayed points change (a pose).  A left click that
 travels less than :data:`CLICK_SLOP` pixels between press and release is a
