@@ -40,3 +40,10 @@ def test_import_linter_contracts_hold():
     assert exe, "import-linter is part of the test extra"
     out = subprocess.run([exe], capture_output=True, text=True, cwd=Path(__file__).resolve().parents[1])
     assert out.returncode == 0, out.stdout + out.stderr
+
+
+def test_the_viewers_models_import_no_gui_modules():
+    """The viewer's plain state (what its widgets are tested from) needs no Qt or VTK."""
+    models = ("state", "project", "autosave", "colors", "playback")
+    loaded = gui_modules_loaded_by("".join(f"import dtviewer.app.{m}\n" for m in models))
+    assert {m for m in loaded.split(",") if m} == {"dtviewer.app"} | {f"dtviewer.app.{m}" for m in models}
