@@ -491,6 +491,7 @@ class VertexNormals:
         self.faces = np.asarray(faces, np.int64)
         m = len(self.faces)
         self.n_vertices = int(n_vertices)
+        self._corners = [np.ascontiguousarray(self.faces[:, k]) for k in range(3)]
         self._incidence = sp.csr_matrix(
             (np.ones(3 * m), (self.faces.ravel(), np.repeat(np.arange(m), 3))), shape=(self.n_vertices, m))
 
@@ -498,9 +499,17 @@ class VertexNormals:
         V = np.asarray(vertices, np.float64)
         if V.shape != (self.n_vertices, 3):
             raise ValueError(f"vertices have shape {V.shape}; this topology has {self.n_vertices} vertices")
-        F = self.faces
-        a = V[F[:, 0]]
-        fn = np.cross(V[F[:, 1]] - a, V[F[:, 2]] - a)
+        # the cross product of the edges a->b, a->c, one coordinate at a time (contiguous gathers:
+        # about twice as fast as np.cross on gathered rows)
+        f0, f1, f2 = self._corners
+        x, y, z = (np.ascontiguousarray(V[:, k]) for k in range(3))
+        ax, ay, az = x[f0], y[f0], z[f0]
+        bx, by, bz = x[f1] - ax, y[f1] - ay, z[f1] - az
+        cx, cy, cz = x[f2] - ax, y[f2] - ay, z[f2] - az
+        fn = np.empty((len(f0), 3))
+        fn[:, 0] = by * cz - bz * cy
+        fn[:, 1] = bz * cx - bx * cz
+        fn[:, 2] = bx * cy - by * cx
         N = self._incidence @ fn
         length = np.sqrt(np.einsum("ij,ij->i", N, N))[:, None]
         return np.divide(N, length, out=np.zeros_like(N), where=length > 0)
