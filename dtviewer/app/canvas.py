@@ -359,8 +359,8 @@ class GLCanvas:
     _labels_on = True
 
     def set_labels(self, points: np.ndarray | None, texts: list[str] | None = None) -> None:
-        if "labels" in self.plotter.actors:
-            self.plotter.remove_actor("labels", render=False)
+        for name in [k for k in self.plotter.actors if k == "labels" or k.startswith("labels-")]:
+            self.plotter.remove_actor(name, render=False)       # pyvista names them labels-labels
         self._label_poly = self._label_actor = None
         if points is None or not len(points):
             return
@@ -389,7 +389,10 @@ class GLCanvas:
     def label_positions(self) -> None:
         return None
 
-    def close_canvas(self) -> None:
-        if not self._closed:
-            self._closed = True
-            self.plotter.close()
+    def close_canvas(self) -> bool:
+        """Close the widget's render window (idempotent); True when this call closed it."""
+        if self._closed:
+            return False
+        self._closed = True
+        self.plotter.close()
+        return True

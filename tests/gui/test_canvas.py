@@ -212,10 +212,14 @@ def test_marker_labels_come_and_go_on_either_canvas(view):
     assert view.canvas.labels() == ["0", "?"]
     view.set_markers([], labels=True)
     settle(view)
-    assert view.canvas.labels() == []
+
+    def label_actors():
+        return [k for k in view.plotter.actors if k.startswith("labels")]
+
+    assert view.canvas.labels() == [] and label_actors() == []       # nothing stale left drawn
     view.set_markers([(7, 3, "committed")], labels=False)
     settle(view)
-    assert view.canvas.labels() == [] and "markers" in view.plotter.actors
+    assert view.canvas.labels() == [] and "markers" in view.plotter.actors and label_actors() == []
 
 
 def test_marker_glyphs_are_one_sprite_per_marker_and_follow_a_pose(view):
