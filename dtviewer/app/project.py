@@ -35,7 +35,7 @@ from pathlib import Path
 
 from dtviewer.core.atomic import atomic_write
 
-from .state import AppState, Marker, ViewSettings
+from .state import AppState, Marker, ViewSettings, pose_reference
 
 FORMAT = "dtviewer-project"
 VERSION = 4
@@ -234,7 +234,7 @@ def restore_state(project: Project, state: AppState, path=None) -> list[str]:
     a correspondence made for other meshes is skipped with a note.
     """
     from dtviewer.core.markers import Markers
-    from dtviewer.core.meshio import Mesh, load_mesh, load_poses
+    from dtviewer.core.meshio import load_mesh, load_poses
     import numpy as np
 
     source = load_mesh(project.source) if project.source else None
@@ -247,8 +247,7 @@ def restore_state(project: Project, state: AppState, path=None) -> list[str]:
             raise ProjectError(f"{path or 'project'}: 'source_pose' {k} names pose {k + 1}, but the source has "
                                f"{0 if poses is None else len(poses)} poses; fix the poses or set it to null.")
         origin = (k, project.source)
-        source = Mesh(poses.vertices[k].copy(), source.faces, name=f"{source.name}@{poses.names[k]}",
-                      path=None)
+        source = pose_reference(source, poses, k)
     if source is not None and target is not None and project.markers:
         core = Markers(np.array([[m.source, m.target] for m in project.markers]).reshape(-1, 2),
                        [m.name for m in project.markers])

@@ -287,6 +287,13 @@ class ViewSettings:
         return out
 
 
+def pose_reference(source: Mesh, poses: PoseSequence, k: int) -> Mesh:
+    """Source pose ``k`` as a reference mesh (the source's faces, no file), named
+    ``<source>@<pose name>``."""
+    base = source.name.split("@")[0]
+    return Mesh(poses.vertices[k].copy(), source.faces, name=f"{base}@{poses.names[k]}", path=None)
+
+
 class AppState:
     """Everything the window shows, without any widget."""
 
@@ -370,10 +377,7 @@ class AppState:
         if not 0 <= k < len(self.poses):
             raise StateError(f"pose {k + 1} does not exist: there are {len(self.poses)} source poses")
         origin = self.source_origin[1] if self.source_origin is not None else self.source.path
-        base = self.source.name.split("@")[0]
-        mesh = Mesh(self.poses.vertices[k].copy(), self.source.faces, name=f"{base}@{self.poses.names[k]}",
-                    path=None)
-        notes = self.set_mesh("source", mesh)
+        notes = self.set_mesh("source", pose_reference(self.source, self.poses, k))
         self.source_origin = (int(k), origin) if origin is not None else None
         return notes
 

@@ -36,7 +36,7 @@ from typing import Sequence
 import numpy as np
 
 from .atomic import atomic_save_npz, atomic_write_bytes
-from .meshio import vertex_normals, write_obj, write_ply
+from .meshio import VertexNormals, vertex_normals, write_obj, write_ply
 from .progress import Progress, Work, run
 
 FORMATS = ("obj", "ply", "npz", "glb")
@@ -107,12 +107,13 @@ def export_sequence(outdir: str | os.PathLike, vertices: np.ndarray, faces: np.n
     Path(outdir).mkdir(parents=True, exist_ok=True)
     if fmt in ("obj", "ply"):
         writer = write_obj if fmt == "obj" else write_ply
+        frame_normals = VertexNormals(F, V.shape[1]) if normals else None   # one topology, every frame
         for i, (p, X) in enumerate(zip(paths, V)):
             # OBJ: round to float32 first, so the 9 significant digits write_obj
             # prints read back as exactly these float32 values (a float64 printed
             # with %.9g may land one float32 ulp away); PLY stores float32 anyway.
             writer(p, X.astype(np.float32) if fmt == "obj" else X, F,
-                   vertex_normals(X, F) if normals else None)
+                   frame_normals(X) if normals else None)
             yield Progress("export", i + 1, len(paths), p.name)
     else:
         atomic_save_npz(paths[0], vertices=V, faces=F, names=np.asarray(list(names), dtype=str))
@@ -221,7 +222,8 @@ def write_glb_blendshapes(path: str | os.PathLike, neutral: np.ndarray, faces: n
     normal_targets = None
     if normals:
         N0 = _unit_normals(V0, F)
-        normal_targets = (vertex_normals(V0 + B[k], F) - N0 for k in range(B.shape[0]))
+        shape_normals = VertexNormals(F, len(V0))
+        normal_targets = (shape_normals(V0 + B[k]) - N0 for k in range(B.shape[0]))
     gen = _glb_iter(Path(path), V0, F, targets, B.shape[0], [str(s) for s in target_names],
                     W, [str(s) for s in names], fps, interpolation, sparse, normals, normal_targets)
     run(gen)
@@ -259,7 +261,8 @@ def _sequence_glb_iter(path: Path, base: np.ndarray, F: np.ndarray, V: np.ndarra
     normal_targets = None
     if normals:
         N0 = _unit_normals(base, F)
-        normal_targets = (vertex_normals(X, F) - N0 for X in V)
+        frame_normals = VertexNormals(F, len(base))
+        normal_targets = (frame_normals(X) - N0 for X in V)
     return _glb_iter(path, base, F, targets, len(V), [str(s) for s in names], np.eye(len(V)),
                      [str(s) for s in names], fps, interpolation, sparse, normals, normal_targets)
 
