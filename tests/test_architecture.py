@@ -47,3 +47,26 @@ def test_the_viewers_models_import_no_gui_modules():
     models = ("state", "project", "autosave", "colors", "playback")
     loaded = gui_modules_loaded_by("".join(f"import dtviewer.app.{m}\n" for m in models))
     assert {m for m in loaded.split(",") if m} == {"dtviewer.app"} | {f"dtviewer.app.{m}" for m in models}
+
+
+def test_every_error_class_is_the_one_user_facing_error():
+    """Each module's error class derives from DtviewerError (a ValueError), so one handler
+    turns any of them into the one-line message."""
+    import importlib
+    import inspect
+
+    from dtviewer.core.errors import DtviewerError
+
+    names = ["dtviewer.core.meshio", "dtviewer.core.markers", "dtviewer.core.check",
+             "dtviewer.core.correspondence", "dtviewer.core.transfer", "dtviewer.core.export",
+             "dtviewer.core.subspace", "dtviewer.app.project", "dtviewer.app.state",
+             "dtviewer.demos", "dtviewer.commands._common"]
+    found = []
+    for name in names:
+        module = importlib.import_module(name)
+        for _, cls in inspect.getmembers(module, inspect.isclass):
+            if cls.__module__ == module.__name__ and issubclass(cls, Exception) \
+                    and not issubclass(cls, Warning):
+                assert issubclass(cls, DtviewerError), f"{name}.{cls.__name__} must derive from DtviewerError"
+                found.append(cls)
+    assert len(found) >= len(names)

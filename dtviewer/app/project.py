@@ -36,13 +36,14 @@ from pathlib import Path
 from dtviewer.core.atomic import atomic_write
 
 from .state import AppState, Marker, ViewSettings, pose_reference
+from dtviewer.core.errors import DtviewerError
 
 FORMAT = "dtviewer-project"
 VERSION = 4
 SUFFIX = ".dtvproj"
 
 
-class ProjectError(ValueError):
+class ProjectError(DtviewerError):
     """A project file that cannot be read; the message names the file."""
 
 

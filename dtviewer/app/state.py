@@ -25,11 +25,12 @@ import numpy as np
 
 from dtviewer.core.markers import Markers
 from dtviewer.core.meshio import Mesh, PoseSequence
+from dtviewer.core.errors import DtviewerError
 
 SIDES = ("source", "target")
 
 
-class StateError(ValueError):
+class StateError(DtviewerError):
     """An edit that cannot be made; the message says why and what to do."""
 
 

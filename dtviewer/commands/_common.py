@@ -9,9 +9,10 @@ from typing import Any
 
 from dtviewer.core.atomic import json_default
 from dtviewer.core.progress import Progress, Work
+from dtviewer.core.errors import DtviewerError
 
 
-class InputError(ValueError):
+class InputError(DtviewerError):
     """Bad command-line input: exit code 2 with this message."""
 
 

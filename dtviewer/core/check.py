@@ -58,6 +58,7 @@ from scipy.sparse.csgraph import dijkstra
 from .align import Similarity, fit_similarity
 from .markers import Markers
 from .meshio import Mesh, PoseSequence
+from .errors import DtviewerError
 
 #: documented default threshold on the score (degrees), see the README
 DEFAULT_THRESHOLD_DEG = 35.0
@@ -65,7 +66,7 @@ DEFAULT_THRESHOLD_DEG = 35.0
 MAX_NEIGHBOURS = 80
 
 
-class CheckError(ValueError):
+class CheckError(DtviewerError):
     """Bad input for the neutral-pose check; the message says how to fix it."""
 
 

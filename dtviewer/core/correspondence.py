@@ -72,6 +72,7 @@ from .linalg import Factor
 from .markers import Markers, MarkerError
 from .meshio import Mesh, as_mesh, bbox_diagonal, vertex_normals
 from .progress import Progress, run
+from .errors import DtviewerError
 
 FILE_FORMAT = "dtviewer-correspondence"
 FILE_VERSION = 1
@@ -80,7 +81,7 @@ FILE_VERSION = 1
 _GAUGE_WEIGHT = 1e-8
 
 
-class CorrespondenceError(ValueError):
+class CorrespondenceError(DtviewerError):
     """Inputs that cannot give a correspondence, or a correspondence file that does not fit."""
 
 

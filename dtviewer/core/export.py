@@ -38,6 +38,7 @@ import numpy as np
 from .atomic import atomic_save_npz, atomic_write_bytes
 from .meshio import VertexNormals, vertex_normals, write_obj, write_ply
 from .progress import Progress, Work, run
+from .errors import DtviewerError
 
 FORMATS = ("obj", "ply", "npz", "glb")
 INTERPOLATIONS = ("LINEAR", "STEP")
@@ -49,7 +50,7 @@ _UNSIGNED_INT = 5125
 _FLOAT = 5126
 
 
-class ExportError(ValueError):
+class ExportError(DtviewerError):
     """Export refused (existing files without force, bad arguments)."""
 
 

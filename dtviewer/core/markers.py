@@ -23,11 +23,12 @@ from pathlib import Path
 import numpy as np
 
 from .atomic import atomic_write
+from .errors import DtviewerError
 
 JSON_FORMAT = "dtviewer-markers"
 
 
-class MarkerError(ValueError):
+class MarkerError(DtviewerError):
     """Bad marker input; the message names the file and the fix."""
 
 

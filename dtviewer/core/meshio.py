@@ -21,11 +21,12 @@ from pathlib import Path
 from typing import Iterable, Sequence
 
 import numpy as np
+from .errors import DtviewerError
 
 MESH_SUFFIXES = (".obj", ".ply", ".off", ".stl", ".glb", ".gltf")
 
 
-class MeshError(ValueError):
+class MeshError(DtviewerError):
     """Bad mesh input. The message names the file and the fix."""
 
 

@@ -61,6 +61,7 @@ from .gradients import degenerate_faces, frames, inverse_frames
 from .meshio import MESH_SUFFIXES, Mesh, as_mesh, bbox_diagonal, load_poses, natural_sorted
 from .progress import Progress, Work, run
 from .transfer import Transfer, assemble, identity_mapping
+from .errors import DtviewerError
 
 OBJECTIVES = ("edge", "full")
 
@@ -68,7 +69,7 @@ OBJECTIVES = ("edge", "full")
 NEUTRAL_RTOL = 1e-5
 
 
-class SubspaceError(ValueError):
+class SubspaceError(DtviewerError):
     """Bad rig or subspace-transfer input; the message names the file and the fix."""
 
 

@@ -51,9 +51,10 @@ from .gradients import degenerate_faces, frame_operator_coefficients, frames, in
 from .linalg import Factor
 from .meshio import as_mesh, bbox_diagonal
 from .progress import Progress, Work
+from .errors import DtviewerError
 
 
-class TransferError(ValueError):
+class TransferError(DtviewerError):
     """Inputs that cannot be transferred (mapping missing or mismatched...)."""
 
 

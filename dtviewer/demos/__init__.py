@@ -30,6 +30,7 @@ from types import ModuleType
 
 from dtviewer.core.markers import Markers, load_markers
 from dtviewer.core.meshio import Mesh, PoseSequence, load_mesh, load_poses
+from dtviewer.core.errors import DtviewerError
 
 # scene name -> module (relative to this package) providing build(outdir) and FILES
 SCENES: dict[str, str] = {
@@ -41,7 +42,7 @@ RESOURCES = Path(__file__).resolve().parents[2] / "resources"
 FILE_KEYS = ("source", "target", "poses", "markers")
 
 
-class DemoError(ValueError):
+class DemoError(DtviewerError):
     """An unknown demo name, or demo files that cannot be produced."""
 
 
