@@ -100,8 +100,16 @@ def run_subspace(args, source, target, poses, mapping, fmt: str) -> int:
     t0 = time.perf_counter()
     outputs = []
     if mesh_paths:
+        blendshapes = None
+        if fmt in ("usd", "usda"):   # the USD file also carries the rig as a UsdSkel binding
+            from dtviewer.core.usd import BlendShapes
+
+            blendshapes = BlendShapes(rig.neutral, rig.basis, rig.names, weights)
         outputs = drive(export.export_sequence(out, result, target.faces, poses.names, fmt, force=args.force,
-                                               normals=args.normals), "write", enabled=not args.quiet)
+                                               normals=args.normals, fps=args.fps, reference=target.vertices,
+                                               blendshapes=blendshapes, meters_per_unit=args.meters_per_unit,
+                                               name=target.name),
+                        "write", enabled=not args.quiet)
     out.mkdir(parents=True, exist_ok=True)
     export.write_glb_blendshapes(glb_path, rig.neutral, target.faces, rig.basis, weights, list(poses.names),
                                  rig.names, args.fps, normals=args.normals)
@@ -109,7 +117,7 @@ def run_subspace(args, source, target, poses, mapping, fmt: str) -> int:
         fh.write(weights_csv(poses.names, rig.names, weights))
     write_seconds = time.perf_counter() - t0
     frames = [{"index": i, "source_pose": str(src) if src else name, "name": name,
-               "output": (outputs[i].name if outputs else glb_path.name)}
+               "output": (outputs[min(i, len(outputs) - 1)].name if outputs else glb_path.name)}
               for i, (name, src) in enumerate(zip(poses.names, poses.paths))]
     manifest = {"format": "dtviewer-transfer", "version": 1, "mode": "subspace",
                 "source": str(args.source), "target": str(args.target),

@@ -25,9 +25,12 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="marker pairs (.cons/.json): without --correspondence, compute the triangle map "
                         "first (default parameters) and save it as <output>/correspondence.npz")
     p.add_argument("--format", default="obj",
-                   help="output format: obj, ply (one file per pose), npz, glb (one file; default obj)")
+                   help="output format: obj, ply (one file per pose), npz, glb, usd (.usdc), usda "
+                        "(one file; default obj)")
     p.add_argument("--fps", type=float, default=24.0,
-                   help="glb: animation frames per second, one key per pose (default 24)")
+                   help="glb, usd: animation frames per second, one key per pose (default 24)")
+    p.add_argument("--meters-per-unit", type=float, default=1.0,
+                   help="usd: the stage's metersPerUnit, the length of one unit of the meshes (default 1)")
     p.add_argument("--anchor", default="centroid",
                    help="placement: centroid (default; follows the source's centroid), none, vertex:K")
     p.add_argument("--normals", action="store_true", help="write vertex normals (obj, ply, glb)")
@@ -69,6 +72,12 @@ def run(args) -> int:
         raise InputError(f"--format {args.format!r}: choose one of {', '.join(export.FORMATS)}")
     if not 0 < args.fps < float("inf"):
         raise InputError(f"--fps {args.fps}: must be a positive number of frames per second")
+    if not 0 < args.meters_per_unit < float("inf"):
+        raise InputError(f"--meters-per-unit {args.meters_per_unit}: must be a positive length in metres")
+    if fmt in ("usd", "usda"):
+        from dtviewer.core.usd import require_pxr
+
+        require_pxr()   # before any work: name the [usd] extra if usd-core is missing
     parse_anchor(args.anchor)
     subspace = _subspace.wanted(args)
     source = load_mesh(args.source)
@@ -92,7 +101,8 @@ def run(args) -> int:
     t0 = time.perf_counter()
     outputs = drive(export.export_sequence(args.output, result, target.faces, poses.names, fmt,
                                            force=args.force, normals=args.normals, fps=args.fps,
-                                           reference=target.vertices),
+                                           reference=target.vertices,
+                                           meters_per_unit=args.meters_per_unit, name=target.name),
                     "write", enabled=not args.quiet)
     write_seconds = time.perf_counter() - t0
     export.write_manifest(args.output, outputs, poses.names, source=args.source, target=args.target,

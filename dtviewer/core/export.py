@@ -8,6 +8,9 @@ Formats:
   float32 values; PLY stores binary float32);
 - ``npz``: one ``sequence.npz`` with ``vertices (frames, n, 3)``,
   ``faces (m, 3)`` and ``names (frames,)`` (unicode, loadable without pickle);
+- ``usd`` / ``usda``: one ``sequence.usdc`` (crate) / ``sequence.usda`` (text)
+  with the target as a ``UsdGeom.Mesh`` whose points are time-sampled at
+  ``fps`` (see :mod:`dtviewer.core.usd`; needs the ``[usd]`` extra);
 - ``glb``: one ``sequence.glb`` (glTF 2.0 binary) holding the base mesh (the
   target reference), one morph target per frame (float32 ``POSITION`` deltas
   ``frame - base`` with the min/max the spec requires, optional ``NORMAL``
@@ -40,7 +43,9 @@ from .meshio import VertexNormals, vertex_normals, write_obj, write_ply
 from .progress import Progress, Work, run
 from .errors import DtviewerError
 
-FORMATS = ("obj", "ply", "npz", "glb")
+FORMATS = ("obj", "ply", "npz", "glb", "usd", "usda")
+#: the file each single-file format writes
+_SEQUENCE_FILE = {"npz": "sequence.npz", "glb": "sequence.glb", "usd": "sequence.usdc", "usda": "sequence.usda"}
 INTERPOLATIONS = ("LINEAR", "STEP")
 
 _ARRAY_BUFFER = 34962
@@ -68,13 +73,14 @@ def output_paths(outdir: str | os.PathLike, names: Sequence[str], fmt: str) -> l
                 seen[s] = seen.get(s, 0) + 1
                 stems.append(s if seen[s] == 1 else f"{s}-{seen[s]}")
         return [outdir / f"{s}.{fmt}" for s in stems]
-    return [outdir / f"sequence.{fmt}"]
+    return [outdir / _SEQUENCE_FILE[fmt]]
 
 
 def export_sequence(outdir: str | os.PathLike, vertices: np.ndarray, faces: np.ndarray,
                     names: Sequence[str], fmt: str = "obj", *, force: bool = False,
                     normals: bool = False, fps: float = 24.0, reference: np.ndarray | None = None,
-                    interpolation: str = "LINEAR") -> Work[list[Path]]:
+                    interpolation: str = "LINEAR", blendshapes=None,
+                    meters_per_unit: float = 1.0, name: str | None = None) -> Work[list[Path]]:
     """Write ``vertices (frames, n, 3)`` with ``faces (m, 3)`` as ``fmt`` into ``outdir``.
 
     A generator: yields :class:`Progress` records (one per file for obj/ply,
@@ -86,6 +92,12 @@ def export_sequence(outdir: str | os.PathLike, vertices: np.ndarray, faces: np.n
     ``reference (n, 3)`` is the base mesh (pass the target reference; default
     frame 0), the morph targets are ``frame - reference``, the animation has
     one key per frame at ``fps``.
+
+    ``usd``/``usda`` use ``fps``, ``reference`` (the default points),
+    ``meters_per_unit``, ``name`` (the root prim's, made a valid identifier;
+    default the file stem) and ``blendshapes`` (a
+    :class:`dtviewer.core.usd.BlendShapes`: the rig and its weights, written
+    as a UsdSkel binding beside the points).
     """
     V = np.asarray(vertices, np.float64)
     if V.ndim != 3 or V.shape[2] != 3:
@@ -102,6 +114,15 @@ def export_sequence(outdir: str | os.PathLike, vertices: np.ndarray, faces: np.n
         # validate everything before creating the folder
         base = V[0] if reference is None else np.asarray(reference, np.float64)
         gen = _sequence_glb_iter(paths[0], base, F, V, list(names), fps, normals, interpolation)
+        Path(outdir).mkdir(parents=True, exist_ok=True)
+        yield from gen
+        return paths
+    if fmt in ("usd", "usda"):
+        from .usd import usd_sequence_iter
+
+        # validates (and checks usd-core is installed) before creating the folder
+        gen = usd_sequence_iter(paths[0], F, V, list(names), fps, reference=reference, normals=normals,
+                                blendshapes=blendshapes, meters_per_unit=meters_per_unit, name=name)
         Path(outdir).mkdir(parents=True, exist_ok=True)
         yield from gen
         return paths

@@ -1,0 +1,98 @@
+"""Names taken from files, made safe to use as one path component or as a USD prim name.
+
+A name read from a job file, a pose file or a rig (a character, a clip, a
+blendshape) may hold anything: ``../..``, a slash, a drive letter, control
+characters, a Windows device name, thousands of characters.  Nothing taken
+from a file may steer where outputs go, so such a name is never joined to a
+path as it is: :func:`safe_name` maps it to one harmless path component, and
+:func:`unique_names` makes a list of them distinct also on case-insensitive
+filesystems.  :func:`usd_identifier` does the same for USD prim names.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import re
+import unicodedata
+from typing import Iterable
+
+#: longest safe name, in characters (a path component is limited to 255 bytes on most filesystems)
+MAX_LENGTH = 80
+
+_UNSAFE = re.compile(r"[^\w.\-+=@,]+", re.UNICODE)   # keep letters, digits, _ . - + = @ ,
+_WINDOWS_DEVICES = {"con", "prn", "aux", "nul", *(f"com{i}" for i in range(10)), *(f"lpt{i}" for i in range(10))}
+
+
+def safe_name(name: object, fallback: str = "unnamed") -> str:
+    """One path component for ``name``: the same name when it is already harmless.
+
+    Unicode is NFC-normalized; every run of characters other than letters,
+    digits and ``_ . - + = @ ,`` (separators, spaces, controls, ``:`` ...)
+    becomes ``_``; leading dots and dashes are dropped (no ``..``, no hidden
+    file, no option-like name); Windows device names (``con``, ``nul.txt``)
+    get a ``_`` prefix; an empty result is ``fallback``.  A name longer than
+    :data:`MAX_LENGTH` is cut and ends with 8 hex digits of its hash, so two
+    long names that differ only at the end stay different.
+    """
+    text = unicodedata.normalize("NFC", str(name))
+    text = _UNSAFE.sub("_", text).lstrip(".-").rstrip(".")
+    if not text.strip("_"):
+        text = fallback
+    if text.split(".")[0].lower() in _WINDOWS_DEVICES:
+        text = "_" + text
+    if len(text) > MAX_LENGTH:
+        digest = hashlib.sha256(str(name).encode("utf-8", "surrogatepass")).hexdigest()[:8]
+        text = text[:MAX_LENGTH - 9].rstrip(".") + "-" + digest
+    return text
+
+
+def unique_names(names: Iterable[object], fallback: str = "unnamed") -> list[str]:
+    """:func:`safe_name` of each name, with ``-2``, ``-3`` ... added where two would clash.
+
+    Clashes are found case-insensitively (``Walk`` and ``walk`` are one file
+    on macOS and Windows), so the result is safe as file names in one folder.
+    """
+    out: list[str] = []
+    taken: set[str] = set()
+    for name in names:
+        base = safe_name(name, fallback)
+        candidate, k = base, 1
+        while candidate.casefold() in taken:
+            k += 1
+            candidate = f"{base}-{k}"
+        taken.add(candidate.casefold())
+        out.append(candidate)
+    return out
+
+
+def usd_identifier(name: object, fallback: str = "unnamed") -> str:
+    """A valid USD prim name (``[A-Za-z_][A-Za-z0-9_]*``) for ``name``.
+
+    Letters with accents lose them (``é`` -> ``e``); any other character
+    becomes ``_``; a leading digit gets a ``_`` prefix.
+    """
+    text = unicodedata.normalize("NFKD", str(name)).encode("ascii", "ignore").decode("ascii")
+    text = re.sub(r"[^A-Za-z0-9_]+", "_", text)
+    if len(text) > MAX_LENGTH:
+        digest = hashlib.sha256(str(name).encode("utf-8", "surrogatepass")).hexdigest()[:8]
+        text = text[:MAX_LENGTH - 9] + "_" + digest
+    if not text.strip("_"):
+        text = fallback
+    if text[0].isdigit():
+        text = "_" + text
+    return text
+
+
+def unique_identifiers(names: Iterable[object], fallback: str = "unnamed") -> list[str]:
+    """:func:`usd_identifier` of each name, with ``_2``, ``_3`` ... added where two would clash."""
+    out: list[str] = []
+    taken: set[str] = set()
+    for name in names:
+        base = usd_identifier(name, fallback)
+        candidate, k = base, 1
+        while candidate in taken:
+            k += 1
+            candidate = f"{base}_{k}"
+        taken.add(candidate)
+        out.append(candidate)
+    return out

@@ -1,0 +1,301 @@
+"""Write a transferred sequence as USD (Pixar's ``usd-core``, the optional extra ``[usd]``).
+
+One layer per sequence, crate (binary) for ``.usdc`` and ``.usd``, text for
+``.usda``.  Its stage declares ``upAxis = "Y"``, ``metersPerUnit``,
+``timeCodesPerSecond = framesPerSecond = fps`` and start/end time codes
+``0 .. frames - 1``: frame ``i`` of the sequence is time code ``i``.
+
+Layout (``<T>`` is the target's name made a valid identifier)::
+
+    /<T>                  SkelRoot, the default prim; extent per time sample
+      Mesh                UsdGeom.Mesh: faces, the target reference as the default
+                          points, subdivisionScheme "none", frame names in
+                          ``dtviewer:frameNames``
+        variantSet "deformation" (rig mode only, see below)
+
+Plain transfer: ``Mesh.points`` (and ``normals`` with ``normals=True``,
+interpolation "vertex") and ``extent`` hold one time sample per frame.
+
+Rig mode (a :class:`BlendShapes` given): a variant set ``deformation`` on the
+root chooses between
+
+- ``points`` (the default selection): the solved meshes as time samples, as
+  above, which every USD consumer plays;
+- ``blendshapes``: a UsdSkel blend-shape binding: the rig's blendshapes as
+  ``UsdSkel.BlendShape`` prims under the mesh (offsets, sparse ``pointIndices``
+  when that is smaller, ``normalOffsets`` with ``normals=True``), a Skeleton
+  whose ``UsdSkel.Animation`` keys ``blendShapeWeights`` once per frame, the
+  mesh bound to them with ``SkelBindingAPI``; the mesh's own points stay the
+  rig's neutral.  Both variants give the same vertices at every frame (to
+  float32 rounding).
+
+Having both in one file without a variant would deform twice (blendshapes on
+top of points that are already posed).
+
+The layer is written to a temporary file and moved into place with
+:mod:`dtviewer.core.atomic`, so a reader never sees a partial file.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+
+from .atomic import atomic_write_bytes
+from .errors import DtviewerError
+from .meshio import VertexNormals
+from .names import unique_identifiers, usd_identifier
+from .progress import Progress, Work
+
+#: file suffixes written as USD, and which are text
+SUFFIXES = (".usdc", ".usda", ".usd")
+
+MISSING = ("USD output needs Pixar's usd-core, which is not installed: install dtviewer with the "
+           "[usd] extra (pip install 'dtviewer[usd]'), or choose another format.")
+
+
+class UsdError(DtviewerError):
+    """USD output refused: usd-core missing, bad arguments."""
+
+
+def require_pxr():
+    """Import and return the ``pxr`` package, or raise :class:`UsdError` naming the ``[usd]`` extra."""
+    try:
+        import pxr
+        from pxr import Sdf, Usd, UsdGeom, UsdSkel, Vt  # noqa: F401  (the modules used here)
+    except ImportError:
+        raise UsdError(MISSING) from None
+    return pxr
+
+
+@dataclass
+class BlendShapes:
+    """A blendshape rig and its solved weights, for the ``blendshapes`` variant.
+
+    Attributes
+    ----------
+    neutral : (n, 3) the rig's neutral (the target reference)
+    basis : (K, n, 3) blendshape deltas ``shape_k - neutral``
+    names : (K,) blendshape names (made valid identifiers, unique, when written)
+    weights : (frames, K) solved weights, one time sample per frame
+    """
+
+    neutral: np.ndarray
+    basis: np.ndarray
+    names: Sequence[str]
+    weights: np.ndarray
+
+
+def write_usd_sequence(path: str | os.PathLike, faces: np.ndarray, vertices: np.ndarray,
+                       names: Sequence[str], fps: float = 24.0, *, reference: np.ndarray | None = None,
+                       normals: bool = False, blendshapes: BlendShapes | None = None,
+                       meters_per_unit: float = 1.0, name: str | None = None) -> Path:
+    """Write ``vertices (frames, n, 3)`` with ``faces (m, 3)`` as one USD layer (atomically; overwrites).
+
+    ``reference (n, 3)`` is the default (un-animated) points, default frame 0;
+    ``names (frames,)`` the frame names; ``name`` the root prim's name (default
+    the file stem), made a valid identifier.  See the module docstring.
+    """
+    from .progress import run
+
+    return run(usd_sequence_iter(path, faces, vertices, names, fps, reference=reference, normals=normals,
+                                 blendshapes=blendshapes, meters_per_unit=meters_per_unit, name=name))
+
+
+def usd_sequence_iter(path: str | os.PathLike, faces: np.ndarray, vertices: np.ndarray,
+                      names: Sequence[str], fps: float = 24.0, *, reference: np.ndarray | None = None,
+                      normals: bool = False, blendshapes: BlendShapes | None = None,
+                      meters_per_unit: float = 1.0, name: str | None = None) -> Work[Path]:
+    """Validate (before anything is written), then return the generator writing the layer.
+
+    Yields one :class:`Progress` per frame and one for the file; returns its path.
+    """
+    path = Path(path)
+    where = str(path)
+    if path.suffix.lower() not in SUFFIXES:
+        raise UsdError(f"{where}: a USD file name ends with .usdc, .usda or .usd")
+    V = np.asarray(vertices, np.float64)
+    F = np.asarray(faces, np.int64)
+    if V.ndim != 3 or V.shape[2] != 3 or len(V) == 0 or V.shape[1] == 0:
+        raise UsdError(f"{where}: frames must be (frames, n, 3) with at least one frame, got {V.shape}")
+    n = V.shape[1]
+    if F.ndim != 2 or F.shape[1] != 3 or len(F) == 0 or F.min() < 0 or F.max() >= n:
+        raise UsdError(f"{where}: faces must be (m, 3) triangles indexing the {n} vertices")
+    base = V[0] if reference is None else np.asarray(reference, np.float64)
+    if base.shape != (n, 3):
+        raise UsdError(f"{where}: the reference has shape {base.shape}, the frames {V.shape[1:]}")
+    if not (np.isfinite(V).all() and np.isfinite(base).all()):
+        raise UsdError(f"{where}: frames hold NaN or inf; nothing was written")
+    if len(names) != len(V):
+        raise UsdError(f"{where}: {len(names)} names for {len(V)} frames")
+    try:
+        fps = float(fps)
+        meters_per_unit = float(meters_per_unit)
+    except (TypeError, ValueError):
+        raise UsdError(f"{where}: fps and meters per unit must be numbers") from None
+    if not (math.isfinite(fps) and fps > 0):
+        raise UsdError(f"{where}: fps must be a positive number, got {fps}")
+    if not (math.isfinite(meters_per_unit) and meters_per_unit > 0):
+        raise UsdError(f"{where}: meters per unit must be a positive number, got {meters_per_unit}")
+    if blendshapes is not None:
+        _check_blendshapes(where, blendshapes, n, len(V))
+    require_pxr()
+    return _build(path, F, V, base, [str(s) for s in names], fps, normals, blendshapes, meters_per_unit,
+                  usd_identifier(name if name is not None else path.stem, "sequence"))
+
+
+def _check_blendshapes(where: str, bs: BlendShapes, n: int, frames: int) -> None:
+    B = np.asarray(bs.basis)
+    W = np.asarray(bs.weights)
+    if np.asarray(bs.neutral).shape != (n, 3):
+        raise UsdError(f"{where}: the rig's neutral must be ({n}, 3), got {np.asarray(bs.neutral).shape}")
+    if B.ndim != 3 or B.shape[1:] != (n, 3) or len(B) == 0:
+        raise UsdError(f"{where}: the rig's basis must be (K, {n}, 3) deltas, got {B.shape}")
+    if W.shape != (frames, len(B)):
+        raise UsdError(f"{where}: weights must be ({frames}, {len(B)}), got {W.shape}")
+    if len(bs.names) != len(B):
+        raise UsdError(f"{where}: {len(bs.names)} blendshape names for {len(B)} blendshapes")
+    if not (np.isfinite(B).all() and np.isfinite(W).all() and np.isfinite(bs.neutral).all()):
+        raise UsdError(f"{where}: the rig or its weights hold NaN or inf; nothing was written")
+
+
+def _vec3f(X: np.ndarray):
+    from pxr import Vt
+
+    return Vt.Vec3fArray.FromNumpy(np.ascontiguousarray(X, np.float32))
+
+
+def _extent(X: np.ndarray):
+    from pxr import Vt
+
+    X32 = np.asarray(X, np.float32)
+    return Vt.Vec3fArray.FromNumpy(np.stack([X32.min(axis=0), X32.max(axis=0)]))
+
+
+def _build(path: Path, F, V, base, names, fps, normals, bs, meters_per_unit, root_name) -> Work[Path]:
+    from pxr import Sdf, Usd, UsdGeom, UsdSkel, Vt
+
+    frames, n = V.shape[0], V.shape[1]
+    layer = Sdf.Layer.CreateAnonymous(".usda")
+    stage = Usd.Stage.Open(layer)
+    UsdGeom.SetStageUpAxis(stage, UsdGeom.Tokens.y)
+    UsdGeom.SetStageMetersPerUnit(stage, meters_per_unit)
+    stage.SetTimeCodesPerSecond(fps)
+    stage.SetFramesPerSecond(fps)
+    stage.SetStartTimeCode(0)
+    stage.SetEndTimeCode(frames - 1)
+    layer.documentation = "Transferred pose sequence written by dtviewer"
+
+    root_path = Sdf.Path("/" + root_name)
+    root = UsdSkel.Root.Define(stage, root_path)
+    stage.SetDefaultPrim(root.GetPrim())
+    UsdGeom.ModelAPI.Apply(root.GetPrim())
+    Usd.ModelAPI(root.GetPrim()).SetKind("component")
+    mesh = UsdGeom.Mesh.Define(stage, root_path.AppendChild("Mesh"))
+    mesh.CreateSubdivisionSchemeAttr(UsdGeom.Tokens.none)
+    mesh.CreateOrientationAttr(UsdGeom.Tokens.rightHanded)
+    mesh.CreateFaceVertexCountsAttr(Vt.IntArray.FromNumpy(np.full(len(F), 3, np.int32)))
+    mesh.CreateFaceVertexIndicesAttr(Vt.IntArray.FromNumpy(np.ascontiguousarray(F.ravel(), np.int32)))
+    frame_normals = VertexNormals(F, n) if normals else None
+    names_attr = mesh.GetPrim().CreateAttribute("dtviewer:frameNames", Sdf.ValueTypeNames.StringArray,
+                                                custom=True, variability=Sdf.VariabilityUniform)
+    names_attr.Set(Vt.StringArray(names))
+
+    def author_geometry(rest, frames_to_sample):
+        """Default points/extent/normals ``rest``, and time samples of ``frames_to_sample``.
+
+        In rig mode this runs inside a variant: a default authored outside the
+        variant would be a stronger opinion than the variant's time samples.
+        """
+        points = mesh.CreatePointsAttr(_vec3f(rest))
+        extent = mesh.CreateExtentAttr(_extent(rest))
+        root_extent = root.CreateExtentAttr(_extent(rest))
+        if normals:
+            mesh.CreateNormalsAttr(_vec3f(frame_normals(rest)))
+            mesh.SetNormalsInterpolation(UsdGeom.Tokens.vertex)
+        for i, X in enumerate(frames_to_sample):
+            points.Set(_vec3f(X), Usd.TimeCode(i))
+            e = _extent(X)
+            extent.Set(e, Usd.TimeCode(i))
+            root_extent.Set(e, Usd.TimeCode(i))
+            if normals:
+                mesh.GetNormalsAttr().Set(_vec3f(frame_normals(X)), Usd.TimeCode(i))
+            yield Progress("export", i + 1, frames + 1, f"time code {i} ({names[i]})")
+
+    if bs is None:
+        yield from author_geometry(base, V)
+    else:
+        vset = root.GetPrim().GetVariantSets().AddVariantSet("deformation")
+        vset.AddVariant("points")
+        vset.AddVariant("blendshapes")
+        vset.SetVariantSelection("blendshapes")
+        with vset.GetVariantEditContext():
+            for _ in author_geometry(np.asarray(bs.neutral, np.float64), ()):
+                pass
+            _author_blendshapes(stage, root, mesh, bs, frames, normals, frame_normals)
+        vset.SetVariantSelection("points")
+        with vset.GetVariantEditContext():
+            yield from author_geometry(base, V)
+        vset.SetVariantSelection("points")   # the default: what every consumer plays
+
+    with tempfile.TemporaryDirectory(prefix="dtviewer-usd-") as tmp:
+        # USD picks the file format from the suffix: .usda text, .usdc / .usd crate
+        suffix = path.suffix.lower()
+        staging = Path(tmp) / ("layer" + (".usda" if suffix == ".usda" else ".usdc"))
+        if not layer.Export(str(staging)):
+            raise UsdError(f"{path}: USD could not write the layer")
+        data = staging.read_bytes()
+    atomic_write_bytes(path, data)
+    yield Progress("export", frames + 1, frames + 1, path.name)
+    return path
+
+
+def _author_blendshapes(stage, root, mesh, bs: BlendShapes, frames: int, normals: bool, frame_normals) -> None:
+    """The UsdSkel binding (inside the ``blendshapes`` variant's edit context)."""
+    from pxr import Usd, UsdSkel, Vt
+
+    B = np.asarray(bs.basis, np.float64)
+    W = np.asarray(bs.weights, np.float64)
+    neutral = np.asarray(bs.neutral, np.float64)
+    tokens = unique_identifiers(bs.names, "shape")
+    root_path = root.GetPath()
+    skel = UsdSkel.Skeleton.Define(stage, root_path.AppendChild("Skel"))
+    skel.CreateJointsAttr(Vt.TokenArray([]))
+    anim = UsdSkel.Animation.Define(stage, skel.GetPath().AppendChild("Anim"))
+    anim.CreateBlendShapesAttr(Vt.TokenArray(tokens))
+    weights_attr = anim.CreateBlendShapeWeightsAttr()
+    for i in range(frames):
+        weights_attr.Set(Vt.FloatArray.FromNumpy(np.ascontiguousarray(W[i], np.float32)), Usd.TimeCode(i))
+    UsdSkel.BindingAPI.Apply(skel.GetPrim()).CreateAnimationSourceRel().SetTargets([anim.GetPath()])
+
+    binding = UsdSkel.BindingAPI.Apply(mesh.GetPrim())
+    binding.CreateSkeletonRel().SetTargets([skel.GetPath()])
+    binding.CreateBlendShapesAttr(Vt.TokenArray(tokens))
+    targets = []
+    n0 = frame_normals(neutral) if normals else None
+    for k, token in enumerate(tokens):
+        shape = UsdSkel.BlendShape.Define(stage, mesh.GetPath().AppendChild(token))
+        D = np.asarray(B[k], np.float32)
+        moved = np.flatnonzero(D.any(axis=1))
+        if len(moved) * 16 < len(D) * 12:   # sparse: 12 bytes of offset + 4 of index per moved vertex
+            shape.CreateOffsetsAttr(_vec3f(D[moved]))
+            shape.CreatePointIndicesAttr(Vt.IntArray.FromNumpy(moved.astype(np.int32)))
+        else:
+            shape.CreateOffsetsAttr(_vec3f(D))
+        if normals:
+            N = frame_normals(neutral + B[k]) - n0
+            shape.CreateNormalOffsetsAttr(_vec3f(N[moved] if shape.GetPointIndicesAttr().HasAuthoredValue()
+                                                 else N))
+        targets.append(shape.GetPath())
+    binding.CreateBlendShapeTargetsRel().SetTargets(targets)
+    # the posed extent per frame, so bounds are right while the blendshapes play
+    extent = root.GetExtentAttr()
+    for i in range(frames):
+        X = neutral + np.tensordot(W[i], B, axes=1)
+        extent.Set(_extent(X), Usd.TimeCode(i))
