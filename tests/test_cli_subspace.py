@@ -157,3 +157,64 @@ def test_errors_exit_2_with_the_file_named(files, tmp_path, capsys):
     assert code == 2 and "already exists" in msg and "--force" in msg
     assert main(_args(files, out, "--target-basis", str(files["target_rig"]), "--force")) == 0
     assert "Traceback" not in msg
+
+
+def _fit_csv(path):
+    with open(path, newline="") as fh:
+        rows = list(csv.reader(fh))
+    return rows[0], [r[0] for r in rows[1:]], np.array([[float(x) for x in r[1:]] for r in rows[1:]])
+
+
+def test_fit_error_is_zero_where_the_rig_expresses_the_pose_and_not_where_it_cannot(files, tmp_path, capsys):
+    """--fit-error: fit-error.csv per frame; the full rig reproduces every frame (same mesh up to a
+    similarity), a rig without jaw_open fails exactly on the frames that open the jaw."""
+    target = load_mesh(files["target"])
+    source = load_mesh(files["source"])
+    full = load_target_basis(files["target_rig"], target)
+    out = tmp_path / "fit"
+    assert main(_args(files, out, "--target-basis", str(files["target_rig"]), "--fit-error", "--json")) == 0
+    summary = json.loads(capsys.readouterr().out)
+    header, frames, E = _fit_csv(out / "fit-error.csv")
+    assert header == ["frame", "mean_pct", "max_pct"] and frames == files["names"]
+    assert E.max() <= 1e-4
+    np.testing.assert_allclose(summary["fit_error"]["max_pct"], E[:, 1], rtol=1e-8, atol=0)
+    assert json.loads((out / "manifest.json").read_text())["fit_error"] == "fit-error.csv"
+
+    jaw = list(face.SHAPES).index("jaw_open")
+    keep = [k for k in range(full.K) if k != jaw]
+    partial = tmp_path / "no-jaw.npz"
+    TargetBasis(full.neutral, full.basis[keep], [full.names[k] for k in keep]).save(partial)
+    out2 = tmp_path / "fit2"
+    assert main(_args(files, out2, "--target-basis", str(partial), "--fit-error")) == 0
+    _, _, E2 = _fit_csv(out2 / "fit-error.csv")
+    opens = files["weights"][:, jaw] > 0.05
+    closed = files["weights"][:, jaw] == 0
+    assert opens.any() and closed.any()
+    assert E2[opens, 1].min() > 0.1 and E2[closed, 1].max() <= 1e-4
+    # the file holds what the core computes from the written weights and the free transfer
+    from dtviewer.core.subspace import rig_fit_error
+    from dtviewer.core.transfer import Transfer
+
+    _, _, W = _read_csv(out2 / "weights.csv")
+    with np.load(files["poses"]) as z:
+        P = z["vertices"]
+    rig = load_target_basis(partial, target)
+    free = Transfer(target, source=source)
+    mean, worst = rig_fit_error(rig.evaluate(W), np.stack([free.pose(p) for p in P]), target.vertices)
+    np.testing.assert_allclose(E2[:, 0], mean, rtol=1e-6, atol=1e-9)
+    np.testing.assert_allclose(E2[:, 1], worst, rtol=1e-6, atol=1e-9)
+    # without --fit-error there is no such file, and the option needs a rig
+    out3 = tmp_path / "nofit"
+    assert main(_args(files, out3, "--target-basis", str(partial))) == 0
+    assert not (out3 / "fit-error.csv").exists()
+    assert json.loads((out3 / "manifest.json").read_text())["fit_error"] is None
+    capsys.readouterr()
+    assert main(_args(files, tmp_path / "x", "--fit-error")) == 2
+    assert "--fit-error" in capsys.readouterr().err
+
+
+def test_source_rig_errors_name_the_source(files, tmp_path, capsys):
+    """--source-basis with the target's rig: the message says it is checked against the source."""
+    code = main(_args(files, tmp_path / "s", "--source-basis", str(files["target_rig"])))
+    err = capsys.readouterr().err
+    assert code == 2 and "target-rig.npz" in err and "the source reference" in err

@@ -8,8 +8,9 @@ from scipy.optimize import lsq_linear
 
 from dtviewer.core.gradients import deformation_gradients
 from dtviewer.core.meshio import Mesh, bbox_diagonal, write_obj
+from dtviewer.core.errors import DtviewerError
 from dtviewer.core.subspace import (SubspaceError, SubspaceTransfer, TargetBasis, build_target_rig,
-                                    load_target_basis, subspace_transfer)
+                                    build_target_rig_iter, load_target_basis, rig_fit_error, subspace_transfer)
 from dtviewer.core.transfer import Transfer, assemble
 
 from meshes import bend_twist, cylinder
@@ -354,6 +355,52 @@ def test_load_npz_roundtrip_and_errors(tmp_path, pair):
         load_target_basis(tmp_path / "obj.npz", src)
 
 
+def test_bad_rig_files_raise_the_user_error_naming_the_file(tmp_path, pair):
+    """Whatever is wrong with a rig file, loading raises DtviewerError (never another exception type)
+    whose message names the file and says what to do."""
+    src, srig, _, _ = pair
+    V, B = src.vertices, srig.basis
+    good = tmp_path / "good.npz"
+    np.savez(good, neutral=V, basis=B)
+    raw = good.read_bytes()
+    cases = {
+        "names0d.npz": (dict(neutral=V, basis=B, names=np.array("abc")), "1-d array of strings"),
+        "names2d.npz": (dict(neutral=V, basis=B, names=np.array([["a"] * srig.K])), "1-d array of strings"),
+        "namesint.npz": (dict(neutral=V, basis=B, names=np.arange(srig.K)), "1-d array of strings"),
+        "emptyname.npz": (dict(neutral=V, basis=B, names=np.array(["", "b", "c", "d", "e"])), "empty name"),
+        "complex.npz": (dict(neutral=V, basis=B + 1j), "not real numbers"),
+        "text.npz": (dict(neutral=V, basis=np.full(B.shape, "x")), "not real numbers"),
+        "bool.npz": (dict(neutral=V, basis=B > 0), "not real numbers"),
+        "inf.npz": (dict(neutral=V, basis=np.where(np.arange(srig.K)[:, None, None] == 2, np.inf, B),
+                          names=np.array(srig.names)), "blendshape 's2' holds NaN"),
+        "nanneutral.npz": (dict(neutral=V * np.nan, basis=B), "neutral holds NaN"),
+    }
+    for name, (arrays, msg) in cases.items():
+        np.savez(tmp_path / name, **arrays)
+    (tmp_path / "badzip.npz").write_bytes(b"PK\x03\x04" + bytes(100))
+    cases["badzip.npz"] = (None, "not a readable .npz")
+    (tmp_path / "truncated.npz").write_bytes(raw[: len(raw) // 2])
+    cases["truncated.npz"] = (None, "not a readable .npz")
+    np.save(tmp_path / "single.npy", B)
+    (tmp_path / "single.npy").rename(tmp_path / "single.npz")
+    cases["single.npz"] = (None, "single array")
+    for name, (_, msg) in cases.items():
+        with pytest.raises(DtviewerError) as info:
+            load_target_basis(tmp_path / name, src)
+        assert str(tmp_path / name) in str(info.value) and msg in str(info.value), (name, str(info.value))
+    # a source rig is checked against the source and says so
+    with pytest.raises(SubspaceError, match="the source reference"):
+        load_target_basis(good, Mesh(V + 1.0, src.faces, "src"), role="source")
+    # two neutral files in a folder rig
+    d = tmp_path / "two"
+    write_obj(d / "neutral.obj", V, src.faces)
+    write_obj(d / "Neutral.obj.bak", V, src.faces)
+    write_obj(d / "NEUTRAL.OBJ", V, src.faces)
+    write_obj(d / "smile.obj", V + B[0], src.faces)
+    with pytest.raises(SubspaceError, match="2 neutral files"):
+        load_target_basis(d, src)
+
+
 def test_load_folder_of_blendshapes(tmp_path, pair):
     src, srig, _, _ = pair
     d = tmp_path / "shapes"
@@ -409,3 +456,117 @@ def test_a_collapsed_source_triangle_gives_finite_weights(pair, target_rig):
     d = T.weights(P)
     assert np.isfinite(d).all()
     np.testing.assert_allclose(d, np.linalg.lstsq(A, rhs, rcond=None)[0], rtol=0, atol=1e-9)
+
+
+# ---------------------------------------------------------------------------
+# rig fit error: how far the rig's result is from the free transfer
+
+
+def _extra(V):
+    """A deformation the rig does not contain: a bump where no rig shape has one."""
+    return _bump(V, V[40], 0.3, [0.1, -0.2, 0.15])
+
+
+def test_rig_fit_error_is_zero_for_poses_the_rig_contains(pair, target_rig):
+    """Figure 7 rig, full objective: each source blendshape transfers to exactly one rig shape, so the
+    rig's result is the free transfer's (to round-off), with or without removing a translation."""
+    src, srig, tgt, M = pair
+    free = Transfer(tgt, M, source=src)
+    T = SubspaceTransfer(tgt, target_rig, M, source=src, objective="full")
+    shapes = srig.shapes()
+    rig_v = np.stack([T.pose(P)[1] for P in shapes])
+    free_v = np.stack([free.pose(P) for P in shapes])
+    for align in ("translation", "none"):
+        mean, worst = rig_fit_error(rig_v, free_v, tgt.vertices, align=align)
+        assert mean.shape == worst.shape == (srig.K,)
+        assert worst.max() <= 1e-9 and (mean <= worst).all()
+
+
+def test_rig_fit_error_is_zero_for_any_rig_pose_on_the_same_mesh(pair):
+    """Source = target, rig = the source's own deltas: every combination of shapes is in the rig, and
+    both objectives return it, so the error is zero for random weights."""
+    src, srig, _, _ = pair
+    free = Transfer(src, source=src)
+    rng = np.random.default_rng(21)
+    for objective in ("edge", "full"):
+        T = SubspaceTransfer(src, srig, source=src, objective=objective)
+        for _ in range(3):
+            P = srig.evaluate(rng.uniform(-0.5, 1.5, srig.K))
+            mean, worst = rig_fit_error(T.pose(P)[1], free.pose(P), src.vertices, align="none")
+            assert isinstance(mean, float) and worst <= 1e-9
+
+
+@pytest.mark.parametrize("objective", ["edge", "full"])
+def test_rig_fit_error_grows_with_what_the_rig_cannot_express(pair, target_rig, objective):
+    """Pose = a rig shape + t * a bump no shape has: the error grows with t, from ~0 (full form) or
+    the edge form's own small gap, to several % of the diagonal."""
+    src, srig, tgt, M = pair
+    free = Transfer(tgt, M, source=src)
+    T = SubspaceTransfer(tgt, target_rig, M, source=src, objective=objective)
+    base, extra = srig.shapes()[1], _extra(src.vertices)
+    ts = [0.0, 0.25, 0.5, 1.0, 2.0]
+    errs = np.array([rig_fit_error(T.pose(base + t * extra)[1], free.pose(base + t * extra), tgt.vertices)
+                     for t in ts])
+    print(f"\n{objective}: (mean, max) % of the diagonal for t = {ts}: {errs.round(4).tolist()}")
+    assert (np.diff(errs[:, 0]) > 0).all() and (np.diff(errs[:, 1]) > 0).all()
+    assert errs[0, 1] <= (1e-9 if objective == "full" else 0.5)
+    assert errs[-1, 1] > 10 * max(errs[0, 1], 0.1)
+
+
+def test_rig_fit_error_definition():
+    """Mean and max per-vertex distance in % of the reference's diagonal; translation removed or not."""
+    rng = np.random.default_rng(5)
+    ref = rng.standard_normal((50, 3))
+    R = ref + 0.01 * rng.standard_normal((4, 50, 3))
+    X = ref + 0.01 * rng.standard_normal((4, 50, 3))
+    diag = bbox_diagonal(ref)
+    D = R - X
+    mean, worst = rig_fit_error(R, X, ref, align="none")
+    dist = np.linalg.norm(D, axis=2) * 100 / diag
+    np.testing.assert_allclose(mean, dist.mean(axis=1), rtol=1e-12)
+    np.testing.assert_allclose(worst, dist.max(axis=1), rtol=1e-12)
+    dist_t = np.linalg.norm(D - D.mean(axis=1, keepdims=True), axis=2) * 100 / diag
+    mean_t, worst_t = rig_fit_error(R, X, ref)
+    np.testing.assert_allclose(mean_t, dist_t.mean(axis=1), rtol=1e-12)
+    np.testing.assert_allclose(worst_t, dist_t.max(axis=1), rtol=1e-12)
+    # a pure offset counts only without alignment
+    shift = np.array([0.3, 0.0, -0.4])
+    m0, w0 = rig_fit_error(ref + shift, ref, ref)
+    assert w0 <= 1e-12
+    m1, w1 = rig_fit_error(ref + shift, ref, ref, align="none")
+    assert abs(m1 - 50.0 / diag) <= 1e-12 and abs(w1 - 50.0 / diag) <= 1e-12
+    with pytest.raises(SubspaceError, match="must be"):
+        rig_fit_error(R, X[:, :-1], ref)
+    with pytest.raises(SubspaceError, match="align"):
+        rig_fit_error(R, X, ref, align="rigid")
+
+
+# ---------------------------------------------------------------------------
+# building a rig: progress and cancel
+
+
+def test_build_target_rig_iter_reports_every_blendshape_and_stops_when_closed(pair):
+    src, srig, tgt, M = pair
+    free = Transfer(tgt, M, source=src)
+    calls = []
+    pose = free.pose
+    free.pose = lambda P, *a, **k: (calls.append(1), pose(P, *a, **k))[1]
+    records = []
+    rig = build_target_rig(src, srig, tgt, M, callback=records.append, transfer=free)
+    assert [(p.done, p.total) for p in records] == [(0, srig.K), (0, srig.K)] + [(k + 1, srig.K)
+                                                                                for k in range(srig.K)]
+    assert [p.message for p in records[2:]] == srig.names and len(calls) == srig.K
+    # the same rig as building its own transfer
+    np.testing.assert_array_equal(rig.basis, build_target_rig(src, srig, tgt, M).basis)
+    # cancel after two blendshapes: no further transfer runs
+    calls.clear()
+    gen = build_target_rig_iter(src, srig, tgt, M, transfer=free)
+    while next(gen).done < 2:
+        pass
+    gen.close()
+    assert len(calls) == 2
+    with pytest.raises(StopIteration):
+        next(gen)
+    # a transfer built for other meshes is refused
+    with pytest.raises(SubspaceError, match="other meshes"):
+        build_target_rig(src, srig, tgt, M, transfer=Transfer(src, source=src))

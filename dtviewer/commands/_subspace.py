@@ -5,7 +5,10 @@ triangle map are loaded.  Writes the meshes (``--format``), ``weights.csv``
 (one row per frame, one named column per blendshape), a GLB whose morph
 targets are the rig's blendshapes and whose animation keys the solved weights
 (``animation.glb``; with ``--format glb`` that GLB is the mesh output
-``sequence.glb``) and ``manifest.json``.
+``sequence.glb``) and ``manifest.json``.  With ``--fit-error`` the free
+transfer is solved too and ``fit-error.csv`` says, per frame, how far the
+rig's result is from it (mean and max, % of the target's bounding-box
+diagonal): where the rig cannot express what the source does.
 """
 
 from __future__ import annotations
@@ -35,6 +38,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     g.add_argument("--objective", default="edge", choices=("edge", "full"),
                    help="edge: Face2Face's edge form (default); full: the full transfer's objective in "
                         "the rig's span")
+    g.add_argument("--fit-error", action="store_true",
+                   help="also solve the free transfer and write fit-error.csv: per frame, the mean and max "
+                        "distance of the rig's result from it (%% of the target's bounding-box diagonal)")
 
 
 def wanted(args) -> bool:
@@ -43,8 +49,9 @@ def wanted(args) -> bool:
     if args.target_basis is not None and args.source_basis is not None:
         raise InputError("--target-basis and --source-basis: give one (a target rig, or source blendshapes "
                          "to build it from)")
-    if not on and (args.bounded or args.tikhonov or args.objective != "edge"):
-        raise InputError("--bounded, --tikhonov and --objective need --target-basis (or --source-basis)")
+    if not on and (args.bounded or args.tikhonov or args.objective != "edge" or getattr(args, "fit_error", False)):
+        raise InputError("--bounded, --tikhonov, --objective and --fit-error need --target-basis "
+                         "(or --source-basis)")
     if not (args.tikhonov >= 0 and args.tikhonov < float("inf")):
         raise InputError(f"--tikhonov {args.tikhonov}: must be a finite number >= 0")
     return on
@@ -60,15 +67,37 @@ def weights_csv(frame_names, shape_names, weights) -> str:
     return buf.getvalue()
 
 
+def fit_error_csv(frame_names, mean_pct, max_pct) -> str:
+    """CSV text: header ``frame,mean_pct,max_pct``, one row per frame (``%.9g``)."""
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(["frame", "mean_pct", "max_pct"])
+    for name, a, b in zip(frame_names, mean_pct, max_pct):
+        w.writerow([name, f"{a:.9g}", f"{b:.9g}"])
+    return buf.getvalue()
+
+
+def _free_transfer(args, source, target, mapping):
+    """The full (free-vertex) transfer with the command's anchor and solver."""
+    from dtviewer.core.transfer import Transfer, TransferError
+
+    try:
+        return Transfer(target, mapping, source=source, anchor=args.anchor, backend=args.solver)
+    except TransferError as exc:
+        raise InputError(f"{args.source} -> {args.target}: {exc}") from None
+
+
 def run_subspace(args, source, target, poses, mapping, fmt: str) -> int:
     from dtviewer.core import export
     from dtviewer.core.atomic import atomic_write
-    from dtviewer.core.subspace import SubspaceTransfer, build_target_rig_iter, load_target_basis
+    from dtviewer.core.subspace import SubspaceTransfer, build_target_rig_iter, load_target_basis, rig_fit_error
 
     out = Path(args.output)
     mesh_paths = [] if fmt == "glb" else export.output_paths(out, poses.names, fmt)
     glb_path = export.output_paths(out, poses.names, "glb")[0] if fmt == "glb" else out / "animation.glb"
     extra = [out / "weights.csv", glb_path, out / "manifest.json"]
+    if args.fit_error:
+        extra.append(out / "fit-error.csv")
     if args.source_basis is not None:
         extra.append(out / "target-rig.npz")
     existing = [p for p in mesh_paths + extra if p.exists()]
@@ -76,11 +105,13 @@ def run_subspace(args, source, target, poses, mapping, fmt: str) -> int:
         raise InputError(f"{existing[0]}: already exists; pass --force to overwrite, or choose another "
                          "output folder.")
     rig_seconds = 0.0
+    free = None   # the free transfer: builds the rig (--source-basis) and measures the fit (--fit-error)
     if args.source_basis is not None:
-        source_rig = load_target_basis(args.source_basis, source)
+        source_rig = load_target_basis(args.source_basis, source, role="source")
         t0 = time.perf_counter()
-        rig = drive(build_target_rig_iter(source, source_rig, target, mapping, anchor=args.anchor,
-                                          backend=args.solver), "rig", enabled=not args.quiet)
+        free = _free_transfer(args, source, target, mapping)
+        rig = drive(build_target_rig_iter(source, source_rig, target, mapping, transfer=free),
+                    "rig", enabled=not args.quiet)
         rig_seconds = time.perf_counter() - t0
         rig.path = out / "target-rig.npz"
         out.mkdir(parents=True, exist_ok=True)
@@ -97,6 +128,12 @@ def run_subspace(args, source, target, poses, mapping, fmt: str) -> int:
     per_pose: list[float] = []
     weights, result = drive(solver.sequence(poses.vertices), "subspace", enabled=not args.quiet,
                             on_item=lambda p: per_pose.append(p.data["seconds"]))
+    fit = None
+    if args.fit_error:
+        if free is None:
+            free = _free_transfer(args, source, target, mapping)
+        free_result = drive(free.sequence(poses.vertices), "free transfer", enabled=not args.quiet)
+        fit = rig_fit_error(result, free_result, target.vertices)
     t0 = time.perf_counter()
     outputs = []
     if mesh_paths:
@@ -115,6 +152,9 @@ def run_subspace(args, source, target, poses, mapping, fmt: str) -> int:
                                  rig.names, args.fps, normals=args.normals)
     with atomic_write(out / "weights.csv") as fh:
         fh.write(weights_csv(poses.names, rig.names, weights))
+    if fit is not None:
+        with atomic_write(out / "fit-error.csv") as fh:
+            fh.write(fit_error_csv(poses.names, *fit))
     write_seconds = time.perf_counter() - t0
     frames = [{"index": i, "source_pose": str(src) if src else name, "name": name,
                "output": (outputs[min(i, len(outputs) - 1)].name if outputs else glb_path.name)}
@@ -124,7 +164,8 @@ def run_subspace(args, source, target, poses, mapping, fmt: str) -> int:
                 "correspondence": str(args.correspondence) if args.correspondence else None,
                 "rig": rig_from, "rig_built": args.source_basis is not None, "blendshapes": rig.names,
                 "objective": args.objective, "bounded": bool(args.bounded), "tikhonov": args.tikhonov,
-                "weights": "weights.csv", "glb": glb_path.name, "output_format": fmt, "fps": args.fps,
+                "weights": "weights.csv", "fit_error": "fit-error.csv" if fit is not None else None,
+                "glb": glb_path.name, "output_format": fmt, "fps": args.fps,
                 "frames": frames}
     with atomic_write(out / "manifest.json") as fh:
         json.dump(manifest, fh, indent=1)
@@ -134,9 +175,16 @@ def run_subspace(args, source, target, poses, mapping, fmt: str) -> int:
                     "glb": str(glb_path), "manifest": str(out / "manifest.json"), "frames": len(poses),
                     "blendshapes": rig.K, "objective": args.objective, "bounded": bool(args.bounded),
                     "rig_seconds": rig_seconds, "precompute_seconds": solver.precompute_seconds,
-                    "per_pose_seconds": per_pose, "write_seconds": write_seconds, "pairs": len(solver.pairs)})
+                    "per_pose_seconds": per_pose, "write_seconds": write_seconds, "pairs": len(solver.pairs),
+                    "fit_error": None if fit is None else {
+                        "csv": str(out / "fit-error.csv"), "mean_pct": fit[0].tolist(),
+                        "max_pct": fit[1].tolist()}})
     elif not args.quiet:
         print(f"wrote {len(outputs)} mesh(es), weights.csv and {glb_path.name} to {out} "
               f"({rig.K} blendshapes, precompute {solver.precompute_seconds:.2f} s, "
               f"{1000 * sum(per_pose) / max(len(per_pose), 1):.2f} ms per pose)")
+        if fit is not None and len(poses):
+            worst = int(fit[1].argmax())
+            print(f"rig fit error (fit-error.csv): mean {fit[0].mean():.3g} % of the target's diagonal, "
+                  f"worst {fit[1][worst]:.3g} % at frame {poses.names[worst]}")
     return 0

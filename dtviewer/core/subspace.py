@@ -130,17 +130,60 @@ class TargetBasis:
         atomic_save_npz(path, neutral=self.neutral, basis=self.basis, names=np.asarray(self.names, dtype=str))
 
 
-def _check_neutral(neutral: np.ndarray, target: Mesh, where: str) -> None:
-    dev = float(np.abs(neutral - target.vertices).max()) if neutral.size else 0.0
-    tol = NEUTRAL_RTOL * max(bbox_diagonal(target.vertices), 1e-300)
+def _check_neutral(neutral: np.ndarray, mesh: Mesh, where: str, role: str = "target") -> None:
+    dev = float(np.abs(neutral - mesh.vertices).max()) if neutral.size else 0.0
+    tol = NEUTRAL_RTOL * max(bbox_diagonal(mesh.vertices), 1e-300)
     if dev > tol:
         raise SubspaceError(
-            f"{where}: the rig's neutral differs from the target reference "
-            f"{target.path or target.name} by up to {dev:.3g} (allowed {tol:.3g}); the rig belongs to "
-            "another mesh, or pass the rig's neutral as the target reference.")
+            f"{where}: the rig's neutral differs from the {role} reference "
+            f"{mesh.path or mesh.name} by up to {dev:.3g} (allowed {tol:.3g}); the rig belongs to "
+            f"another mesh, or pass the rig's neutral as the {role} reference.")
 
 
-def load_target_basis(path_or_dir: str | os.PathLike, target: Mesh) -> TargetBasis:
+_RIG_NPZ_HELP = "a rig .npz holds neutral (n, 3), basis (K, n, 3) deltas and optionally names (K,) strings"
+
+
+def _numeric(a: np.ndarray, key: str, where: Path) -> np.ndarray:
+    """``a`` as float64 if it holds real numbers (int, uint or float), else a :class:`SubspaceError`."""
+    if a.dtype.kind not in "iuf":
+        raise SubspaceError(f"{where}: {key} holds {a.dtype} values, not real numbers; {_RIG_NPZ_HELP}.")
+    return np.asarray(a, np.float64)
+
+
+def _read_rig_npz(p: Path) -> tuple[np.ndarray, np.ndarray, list[str]]:
+    """``(neutral, basis, names)`` as stored in the rig file ``p`` (no checks against a mesh)."""
+    import zipfile
+
+    try:
+        data = np.load(p, allow_pickle=False)
+        if not isinstance(data, np.lib.npyio.NpzFile):
+            raise SubspaceError(f"{p}: holds a single array, not named arrays; {_RIG_NPZ_HELP} "
+                                "(numpy.savez(path, neutral=..., basis=..., names=...)).")
+        with data:
+            keys = list(data.keys())
+            missing = [k for k in ("neutral", "basis") if k not in keys]
+            if missing:
+                raise SubspaceError(f"{p}: holds arrays {keys} but not {missing}; {_RIG_NPZ_HELP}.")
+            neutral = _numeric(data["neutral"], "neutral", p)
+            basis = _numeric(data["basis"], "basis", p)
+            names: list[str] = []
+            if "names" in keys:
+                raw = data["names"]
+                if raw.ndim != 1 or raw.dtype.kind not in "US":
+                    raise SubspaceError(f"{p}: names is a {raw.ndim}-d array of {raw.dtype}; it must be a "
+                                        "1-d array of strings, one per blendshape (or leave it out).")
+                names = [s.decode("utf-8", "replace") if isinstance(s, bytes) else str(s) for s in raw.tolist()]
+    except SubspaceError:
+        raise
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:
+        if isinstance(exc, PermissionError):
+            raise SubspaceError(f"{p}: permission denied; make the file readable.") from None
+        raise SubspaceError(f"{p}: not a readable .npz without pickle ({exc}); save plain arrays with "
+                            "numpy.savez(path, neutral=..., basis=..., names=...).") from None
+    return neutral, basis, names
+
+
+def load_target_basis(path_or_dir: str | os.PathLike, target: Mesh, role: str = "target") -> TargetBasis:
     """Load a rig for ``target``: an ``.npz`` or a folder of blendshape meshes.
 
     ``.npz``: ``neutral (n, 3)``, ``basis (K, n, 3)`` deltas and optional
@@ -149,23 +192,34 @@ def load_target_basis(path_or_dir: str | os.PathLike, target: Mesh) -> TargetBas
     delta is ``shape - neutral``.  A file whose stem is ``neutral`` is the
     neutral (else the target reference is).  The neutral must equal the
     target reference (to ``NEUTRAL_RTOL`` of its bounding-box diagonal).
+    ``role`` names the mesh in messages (``"source"`` for a source rig).
 
-    Raises :class:`SubspaceError` naming the file and the fix.
+    Raises :class:`SubspaceError` (a :class:`~dtviewer.core.errors.DtviewerError`)
+    naming the file and the fix; a blendshape mesh that cannot be read raises
+    the mesh reader's :class:`~dtviewer.core.meshio.MeshError` naming that file.
     """
-    target = as_mesh(target, "target")
+    target = as_mesh(target, role)
     p = Path(path_or_dir)
     n = target.n_vertices
+    ref = f"the {role} reference {target.path or target.name}"
     if p.is_dir():
-        files = natural_sorted(q for q in p.iterdir() if q.is_file() and q.suffix.lower() in MESH_SUFFIXES)
+        try:
+            entries = list(p.iterdir())
+        except OSError as exc:
+            raise SubspaceError(f"{p}: cannot list the folder ({exc.strerror or exc}); make it readable.") from None
+        files = natural_sorted(q for q in entries if q.is_file() and q.suffix.lower() in MESH_SUFFIXES)
         neutral_files = [q for q in files if q.stem.lower() == "neutral"]
         shape_files = [q for q in files if q.stem.lower() != "neutral"]
         if not shape_files:
             raise SubspaceError(f"{p}: the folder holds no blendshape meshes ({', '.join(MESH_SUFFIXES)}); "
-                                "put one mesh per blendshape there, with the target's topology.")
+                                f"put one mesh per blendshape there, with the {role}'s topology.")
+        if len(neutral_files) > 1:
+            raise SubspaceError(f"{p}: {len(neutral_files)} neutral files ({', '.join(q.name for q in neutral_files)}); "
+                                "keep one.")
         neutral = target.vertices
         if neutral_files:
             neutral = load_poses([neutral_files[0]], target).vertices[0]
-            _check_neutral(neutral, target, str(neutral_files[0]))
+            _check_neutral(neutral, target, str(neutral_files[0]), role)
         shapes = load_poses(shape_files, target)   # names the file whose topology differs
         basis = shapes.vertices - neutral[None]
         rig = TargetBasis(neutral, basis, [q.stem for q in shape_files], p)
@@ -173,39 +227,33 @@ def load_target_basis(path_or_dir: str | os.PathLike, target: Mesh) -> TargetBas
         if not p.exists():
             raise SubspaceError(f"{p}: no such rig file; pass an .npz with neutral and basis, or a folder "
                                 "of blendshape meshes.")
-        try:
-            with np.load(p, allow_pickle=False) as data:
-                keys = list(data.keys())
-                missing = [k for k in ("neutral", "basis") if k not in keys]
-                if missing:
-                    raise SubspaceError(f"{p}: holds arrays {keys} but not {missing}; a rig .npz needs "
-                                        "neutral (n, 3), basis (K, n, 3) deltas and optionally names (K,).")
-                neutral = np.asarray(data["neutral"], np.float64)
-                basis = np.asarray(data["basis"], np.float64)
-                names = [str(s) for s in data["names"]] if "names" in keys else []
-        except SubspaceError:
-            raise
-        except (OSError, ValueError) as exc:
-            raise SubspaceError(f"{p}: not a readable .npz without pickle ({exc}); save plain arrays with "
-                                "numpy.savez(neutral=..., basis=..., names=...).") from None
+        neutral, basis, names = _read_rig_npz(p)
         if neutral.shape != (n, 3):
-            raise SubspaceError(f"{p}: neutral has shape {neutral.shape} but the target reference "
-                                f"{target.path or target.name} has {n} vertices: expected ({n}, 3); the rig "
-                                "belongs to another mesh.")
+            raise SubspaceError(f"{p}: neutral has shape {neutral.shape} but {ref} has {n} vertices: "
+                                f"expected ({n}, 3); the rig belongs to another mesh.")
         if basis.ndim != 3 or basis.shape[1:] != (n, 3) or basis.shape[0] == 0:
             raise SubspaceError(f"{p}: basis has shape {basis.shape}; expected (K, {n}, 3) deltas "
                                 "(blendshape minus neutral), K >= 1.")
         if names and len(names) != len(basis):
             raise SubspaceError(f"{p}: names has {len(names)} entries for {len(basis)} blendshapes; give "
                                 "one name per blendshape or leave names out.")
-        if not (np.isfinite(neutral).all() and np.isfinite(basis).all()):
-            raise SubspaceError(f"{p}: neutral or basis holds NaN or inf.")
-        _check_neutral(neutral, target, str(p))
+        if not np.isfinite(neutral).all():
+            raise SubspaceError(f"{p}: neutral holds NaN or inf; save a finite neutral.")
+        bad = ~np.isfinite(basis).all(axis=(1, 2))
+        if bad.any():
+            k = int(np.flatnonzero(bad)[0])
+            label = repr(names[k]) if names else f"{k}"
+            raise SubspaceError(f"{p}: blendshape {label} holds NaN or inf; fix or remove that blendshape.")
+        _check_neutral(neutral, target, str(p), role)
         rig = TargetBasis(neutral, basis, names, p)
     else:
         what = "no such file or folder" if not p.exists() else "neither an .npz nor a folder"
         raise SubspaceError(f"{p}: {what}; a rig is an .npz (neutral, basis, names) or a folder of "
                             "blendshape meshes.")
+    empty = [k for k, s in enumerate(rig.names) if not s.strip()]
+    if empty:
+        raise SubspaceError(f"{p}: blendshape {empty[0]} has an empty name; give every blendshape a name "
+                            "(or leave names out to get shape00, shape01, ...).")
     if len(set(rig.names)) != len(rig.names):
         dup = next(s for s in rig.names if rig.names.count(s) > 1)
         raise SubspaceError(f"{p}: blendshape name {dup!r} is used twice; names must be unique.")
@@ -221,28 +269,42 @@ def save_target_basis(path: str | os.PathLike, rig: TargetBasis) -> None:
 # building a rig by full deformation transfer (the paper's Figure 7)
 
 
-def build_target_rig_iter(source, source_rig: TargetBasis, target, mapping=None,
-                          **transfer_kwargs) -> Work[TargetBasis]:
+def build_target_rig_iter(source, source_rig: TargetBasis, target, mapping=None, *,
+                          transfer: Transfer | None = None, **transfer_kwargs) -> Work[TargetBasis]:
     """Transfer every source blendshape with the full deformation transfer.
 
     ``source`` is the source neutral (Mesh or (V, F)), ``source_rig`` its rig
     (``source_rig.neutral`` must be the source's vertices), ``mapping`` the
     triangle map (None: shared topology), ``transfer_kwargs`` go to
-    :class:`~dtviewer.core.transfer.Transfer` (anchor, backend).  Yields
-    ``Progress("rig", k + 1, K)`` and returns the target rig (same names).
+    :class:`~dtviewer.core.transfer.Transfer` (anchor, backend); or pass an
+    already factorized ``transfer`` (built for this source and target) to
+    reuse it.  Yields ``Progress("rig", 0, K, "factorized")`` once the
+    transfer is ready, then ``Progress("rig", k + 1, K, name, {"index": k})``
+    after each blendshape, and returns the target rig (same names).  Closing
+    the generator between blendshapes stops the work there.
     """
     source = as_mesh(source, "source")
     target = as_mesh(target, "target")
     if source_rig.neutral.shape != source.vertices.shape:
         raise SubspaceError(f"{source_rig._where}: the source rig has {len(source_rig.neutral)} vertices but the "
-                            f"source mesh {source.path or source.name} has {source.n_vertices}.")
-    T = Transfer(target, mapping, source=source, **transfer_kwargs)
-    yield Progress("rig", 0, source_rig.K, "factorized")
+                            f"source mesh {source.path or source.name} has {source.n_vertices}; build the "
+                            "rig from the source it belongs to.")
+    K = source_rig.K
+    yield Progress("rig", 0, K, "factorizing the transfer")
+    if transfer is None:
+        transfer = Transfer(target, mapping, source=source, **transfer_kwargs)
+    elif (transfer.source is None or transfer.target.vertices.shape != target.vertices.shape
+          or transfer.source.vertices.shape != source.vertices.shape):
+        raise SubspaceError("build_target_rig: the given transfer was built for other meshes")
+    yield Progress("rig", 0, K, "factorized")
     shapes = source_rig.shapes()
-    basis = np.empty((source_rig.K,) + target.vertices.shape)
-    for k in range(source_rig.K):
-        basis[k] = T.pose(shapes[k]) - target.vertices
-        yield Progress("rig", k + 1, source_rig.K, source_rig.names[k])
+    basis = np.empty((K,) + target.vertices.shape)
+    for k in range(K):
+        basis[k] = transfer.pose(shapes[k]) - target.vertices
+        if not np.isfinite(basis[k]).all():
+            raise SubspaceError(f"{source_rig._where}: blendshape {source_rig.names[k]!r} transfers to "
+                                "non-finite vertices; check that shape for collapsed or NaN vertices.")
+        yield Progress("rig", k + 1, K, source_rig.names[k], {"index": k})
     return TargetBasis(target.vertices.copy(), basis, list(source_rig.names))
 
 
@@ -250,6 +312,66 @@ def build_target_rig(source, source_rig: TargetBasis, target, mapping=None, call
                      **transfer_kwargs) -> TargetBasis:
     """Plain-function form of :func:`build_target_rig_iter`."""
     return run(build_target_rig_iter(source, source_rig, target, mapping, **transfer_kwargs), callback)
+
+
+# ---------------------------------------------------------------------------
+# how well the rig reproduces the free transfer
+
+FIT_ALIGN = ("translation", "none")
+
+
+def rig_fit_error(rig_vertices: np.ndarray, free_vertices: np.ndarray, reference: np.ndarray, *,
+                  align: str = "translation") -> tuple[np.ndarray, np.ndarray]:
+    """Distance between the rig's result ``v(d)`` and the free transfer, per frame.
+
+    Where the rig cannot express what the source does, the subspace solve
+    has to settle for the nearest thing the rig offers; the free (full
+    deformation transfer) result is what the target would do without a rig.
+    This measures the gap, per vertex ``|v(d)_i - x_i|``, as a percentage of
+    the target reference's bounding-box diagonal.
+
+    Parameters
+    ----------
+    rig_vertices, free_vertices : (n, 3) or (frames, n, 3)
+    reference : (n, 3) the target reference (its bounding-box diagonal is 100 %)
+    align : ``"translation"`` (default): the best translation (the mean of
+        the differences) is removed first.  Both subspace objectives ignore
+        a translation of the target, and the free transfer places it by its
+        anchor, so an offset between the two is a placement convention, not
+        something the rig fails to express.  ``"none"``: the raw distance.
+
+    Returns
+    -------
+    ``(mean_pct, max_pct)``: the mean and the largest per-vertex distance,
+    each ``(frames,)`` (floats for one frame of ``(n, 3)``).
+    """
+    R = np.asarray(rig_vertices, np.float64)
+    X = np.asarray(free_vertices, np.float64)
+    ref = np.asarray(reference, np.float64)
+    if align not in FIT_ALIGN:
+        raise SubspaceError(f"align {align!r}: choose one of {', '.join(FIT_ALIGN)}")
+    if R.shape != X.shape or R.shape[-2:] != ref.shape or ref.ndim != 2 or ref.shape[1] != 3 or R.ndim not in (2, 3):
+        raise SubspaceError(f"rig fit error: rig vertices {R.shape}, free vertices {X.shape} and the "
+                            f"reference {ref.shape} must be (frames, n, 3), (frames, n, 3) and (n, 3)")
+    single = R.ndim == 2
+    if single:
+        R, X = R[None], X[None]
+    diag = bbox_diagonal(ref) if len(ref) else 0.0
+    if not diag > 0:
+        raise SubspaceError("rig fit error: the target reference has no extent (zero bounding-box diagonal)")
+    unit = 100.0 / diag
+    mean = np.empty(len(R))
+    worst = np.empty(len(R))
+    for i in range(len(R)):   # frame by frame: no (frames, n, 3) temporary
+        D = R[i] - X[i]
+        if align == "translation" and len(D):
+            D -= D.mean(axis=0)
+        dist = np.sqrt(np.einsum("ij,ij->i", D, D))
+        mean[i] = dist.mean() * unit if len(dist) else 0.0
+        worst[i] = dist.max() * unit if len(dist) else 0.0
+    if single:
+        return float(mean[0]), float(worst[0])
+    return mean, worst
 
 
 # ---------------------------------------------------------------------------
