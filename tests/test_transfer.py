@@ -108,7 +108,7 @@ def _full_solution(T: Transfer, S, displacement):
     """Solve the uneliminated (vertices + fourth vertices) system with the same held vertices."""
     A, fixed = T.full_system()
     n = T.target.n_vertices
-    C = np.ascontiguousarray(S[T.pairs[:, 0]].transpose(0, 2, 1)).reshape(-1, 3)
+    C = T.full_rhs(S)
     K = (A.T @ A).tocsr()
     rhs = A.T @ C
     x_fixed = T.target.vertices[fixed]

@@ -35,6 +35,25 @@ translated according to ``anchor``:
 Positional constraints (``constraints=`` target vertex indices, with
 per-pose positions) are eliminated from the unknowns, so they change the
 right-hand side only: no refactorization per pose.
+
+Partial maps.  A target triangle that no pair names (the source covers only
+part of the target: a face mask driving a whole head) adds the identity term
+``w_u || T_t(x) - I ||_F^2`` (``unmatched_weight``): its deformation gradient
+stays the identity, so the region keeps its shape and follows the matched
+region.  The rows touch only the triangle's own fourth vertex, so the
+elimination above stays exact; their right-hand side is constant, folded
+into one precomputed vector, and the matrix still depends only on the target
+reference and the map.  With ``unmatched_weight=0`` unmatched triangles get
+no equation (a vertex that no matched triangle uses is held at its reference
+position and follows the anchor's translation).
+
+Placement of a partly matched target (``unmatched_weight > 0`` and some
+triangles unmatched): the unmatched part says nothing about where the target
+is, so the centroid anchor compares the matched parts only.  The translation
+makes the mean over the map's pairs of the target triangle's centroid
+displacement equal the mean over the pairs of the source triangle's,
+scaled by the ratio of the matched regions' bounding-box diagonals.  When
+every target triangle is matched the rule above applies unchanged.
 """
 
 from __future__ import annotations
@@ -54,8 +73,32 @@ from .progress import Progress, Work
 from .errors import DtviewerError
 
 
+#: default weight ``w_u`` of the identity term on target triangles the map does not reach
+UNMATCHED_WEIGHT = 0.1
+
+
 class TransferError(DtviewerError):
     """Inputs that cannot be transferred (mapping missing or mismatched...)."""
+
+
+def check_unmatched_weight(weight) -> float:
+    """``weight`` as a float, or :class:`TransferError` when it is not finite and >= 0."""
+    try:
+        w = float(weight)
+    except (TypeError, ValueError):
+        raise TransferError(f"unmatched weight {weight!r} is not a number") from None
+    if not (np.isfinite(w) and w >= 0):
+        raise TransferError(f"unmatched weight {weight!r} must be a finite number >= 0 "
+                            "(0: unmatched target triangles get no equation)")
+    return w
+
+
+def unmatched_triangles(target_vertices: np.ndarray, target_faces: np.ndarray, pairs: np.ndarray) -> np.ndarray:
+    """Indices ``(u,)`` of the non-degenerate target triangles that no pair of ``pairs (k, 2)`` names."""
+    m = len(target_faces)
+    matched = np.zeros(m, bool)
+    matched[np.asarray(pairs, np.int64).reshape(-1, 2)[:, 1]] = True
+    return np.flatnonzero(~matched & ~degenerate_faces(target_vertices, target_faces))
 
 
 def identity_mapping(n_faces: int) -> np.ndarray:
@@ -125,6 +168,11 @@ def rhs_from_gradients(S: np.ndarray, pairs: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(S[pairs[:, 0]].transpose(0, 2, 1)).reshape(-1, 3)
 
 
+def identity_rhs(count: int) -> np.ndarray:
+    """Right-hand side ``(3 count, 3)`` of ``count`` triangles whose gradient should be the identity."""
+    return np.tile(np.eye(3), (count, 1))
+
+
 @dataclass
 class _Layout:
     free: np.ndarray        # (nf,) unknown vertices
@@ -148,16 +196,22 @@ class Transfer:
     anchor : ``"centroid"`` (default), ``"none"``, ``"vertex:K"`` or ``K``
     constraints : (c,) target vertex indices held at given positions per pose
         (default positions: the target reference's)
+    unmatched_weight : weight ``w_u >= 0`` of ``||T_t - I||^2`` for every target
+        triangle the map does not name (default :data:`UNMATCHED_WEIGHT`;
+        0: no equation for them)
     backend : sparse solver, see :mod:`dtviewer.core.linalg`
 
     Attributes
     ----------
     factor_seconds : time spent assembling and factorizing
     pairs : (k, 2) the pairs used (degenerate triangles dropped)
+    unmatched : (u,) the non-degenerate target triangles no pair names
+    unmatched_weight : the ``w_u`` used
     """
 
     def __init__(self, target, mapping=None, *, source=None, anchor="centroid",
-                 constraints: Sequence[int] | np.ndarray | None = None, backend: str = "cholespy") -> None:
+                 constraints: Sequence[int] | np.ndarray | None = None,
+                 unmatched_weight: float = UNMATCHED_WEIGHT, backend: str = "cholespy") -> None:
         t0 = time.perf_counter()
         self.target = as_mesh(target, "target")
         self.source = as_mesh(source, "source") if source is not None else None
@@ -190,19 +244,30 @@ class Transfer:
         self.constraints = np.asarray([] if constraints is None else constraints, np.int64).ravel()
         if len(cons) != len(self.constraints):
             raise TransferError("a constrained target vertex is listed twice")
+        self.unmatched_weight = check_unmatched_weight(unmatched_weight)
+        self.unmatched = unmatched_triangles(self.target.vertices, self.target.faces, pairs)
+        # the identity rows of unmatched triangles, and the placement that compares matched parts only
+        self._partial = self.unmatched_weight > 0 and len(self.unmatched) > 0
 
-        Av, A4 = assemble(self.target.vertices, self.target.faces, pairs)
+        Av, A4 = self._rows()
         d = np.asarray(A4.multiply(A4).sum(axis=0)).ravel()
         used4 = d > 0
         Dinv = sp.diags(np.divide(1.0, d, out=np.zeros_like(d), where=used4))
         AvT = Av.T.tocsr()
         B = (AvT @ A4).tocsr()
-        R = (AvT - B @ Dinv @ A4.T).tocsr()           # Av^T P, (n, 3k)
+        R = (AvT - B @ Dinv @ A4.T).tocsr()           # Av^T P, (n, 3k [+ 3u])
         K = (R @ Av).tocsr()                           # Av^T P Av, (n, n)
         K = ((K + K.T) * 0.5).tocsr()
         self._layout = self._make_layout(K, self.constraints)
         free, fixed = self._layout.free, self._layout.fixed
-        self._R_free = R[free]
+        k3 = 3 * len(pairs)
+        self._R_free = R[free][:, :k3] if self._partial else R[free]
+        # constant part of the reduced right-hand side: the identity rows' (None without them)
+        self._rhs_constant = None
+        if self._partial:
+            w = np.sqrt(self.unmatched_weight)
+            self._rhs_constant = np.asarray(R[free][:, k3:] @ (w * identity_rhs(len(self.unmatched))))
+        self._centroid_op = self._make_centroid_operator() if self._partial else None
         Kc = K[free]
         self._K_ff = Kc[:, free].tocsc()
         self._K_fc = Kc[:, fixed].tocsr()
@@ -213,10 +278,50 @@ class Transfer:
         self._src_used = np.unique(pairs[:, 0])
         if self.source is not None:
             self._src_inv = inverse_frames(frames(self.source.vertices, self.source.faces))
-            self._scale = bbox_diagonal(self.target.vertices) / max(bbox_diagonal(self.source.vertices), 1e-300)
-            self._src_centroid = self.source.vertices.mean(axis=0)
+            if self._partial:
+                # matched parts only: the source triangles of the pairs and the matched target triangles
+                src_used = np.unique(self.source.faces[pairs[:, 0]])
+                tgt_used = np.unique(self.target.faces[pairs[:, 1]])
+                self._scale = (bbox_diagonal(self.target.vertices[tgt_used])
+                               / max(bbox_diagonal(self.source.vertices[src_used]), 1e-300))
+                self._src_weights = np.bincount(self.source.faces[pairs[:, 0]].ravel(),
+                                                minlength=self.source.n_vertices) / (3.0 * len(pairs))
+                self._src_centroid = self._src_weights @ self.source.vertices
+            else:
+                self._scale = bbox_diagonal(self.target.vertices) / max(bbox_diagonal(self.source.vertices), 1e-300)
+                self._src_centroid = self.source.vertices.mean(axis=0)
             self._build_pose_operators()
         self.factor_seconds = time.perf_counter() - t0
+
+    def _rows(self) -> tuple[sp.csr_matrix, sp.csr_matrix]:
+        """``Av``, ``A4`` of the whole least-squares problem: the pairs' rows, then (if any) the
+        identity rows of the unmatched triangles scaled by ``sqrt(w_u)``."""
+        V, F = self.target.vertices, self.target.faces
+        Av, A4 = assemble(V, F, self.pairs)
+        if not self._partial:
+            return Av, A4
+        w = np.sqrt(self.unmatched_weight)
+        Uv, U4 = assemble(V, F, np.stack([self.unmatched, self.unmatched], axis=1))
+        return sp.vstack([Av, w * Uv]).tocsr(), sp.vstack([A4, w * U4]).tocsr()
+
+    def _make_centroid_operator(self) -> sp.csr_matrix:
+        """``(n_comp, n)``: per component, the mean over its pairs of the target triangle's centroid
+        (the mean of all its vertices when no pair lies in it)."""
+        labels = self._layout.labels
+        n, n_comp = len(labels), len(self._layout.translate)
+        t_faces = self.target.faces[self.pairs[:, 1]]                    # (k, 3)
+        comp = labels[t_faces[:, 0]]
+        per_comp = np.bincount(comp, minlength=n_comp).astype(np.float64)
+        rows = np.repeat(comp, 3)
+        vals = 1.0 / (3.0 * per_comp[rows])
+        op = sp.csr_matrix((vals, (rows, t_faces.ravel())), shape=(n_comp, n))
+        empty = per_comp == 0
+        if empty.any():
+            members = np.flatnonzero(empty[labels])
+            counts = np.bincount(labels[members], minlength=n_comp).astype(np.float64)
+            op = op + sp.csr_matrix((1.0 / counts[labels[members]], (labels[members], members)),
+                                    shape=(n_comp, n))
+        return op.tocsr()
 
     def _build_pose_operators(self) -> None:
         """Fold the source gradients into the right-hand side.
@@ -296,10 +401,13 @@ class Transfer:
         return S
 
     def displacement(self, source_pose: np.ndarray) -> np.ndarray:
-        """Centroid displacement ``(3,)`` the target follows for ``source_pose`` under the centroid anchor."""
+        """Centroid displacement ``(3,)`` the target follows for ``source_pose`` under the centroid anchor
+        (of a partly matched target: the matched part's, see the module's docstring)."""
         if self.source is None:
             return np.zeros(3)
-        return self._scale * (np.asarray(source_pose).mean(axis=0) - self._src_centroid)
+        P = np.asarray(source_pose)
+        c = self._src_weights @ P if self._partial else P.mean(axis=0)
+        return self._scale * (c - self._src_centroid)
 
     def solve(self, S: np.ndarray, *, displacement: np.ndarray | None = None,
               constraint_positions: np.ndarray | None = None) -> np.ndarray:
@@ -314,6 +422,10 @@ class Transfer:
         return self._solve_reduced(r_free, displacement, constraint_positions)
 
     def _solve_reduced(self, r_free: np.ndarray, displacement, constraint_positions) -> np.ndarray:
+        """``r_free (nf, 3)``: the pairs' part of the reduced right-hand side (the constant part of
+        the identity rows is added here)."""
+        if self._rhs_constant is not None:
+            r_free = r_free + self._rhs_constant
         lay = self._layout
         ref = self.target.vertices
         x_c = ref[lay.fixed].copy()
@@ -338,7 +450,10 @@ class Transfer:
         def centroids(P):
             return np.stack([np.bincount(labels, P[:, j], minlength=n_comp) for j in range(3)], 1) / counts
 
-        c_ref, c_x = centroids(ref), centroids(X)
+        if self._centroid_op is not None:
+            c_ref, c_x = self._centroid_op @ ref, self._centroid_op @ X
+        else:
+            c_ref, c_x = centroids(ref), centroids(X)
         mode, k = self.anchor
         d = np.zeros(3)
         if mode == "centroid" and displacement is not None:
@@ -383,14 +498,23 @@ class Transfer:
     # -- reference / testing ---------------------------------------------
 
     def full_system(self) -> tuple[sp.csr_matrix, np.ndarray]:
-        """The uneliminated least-squares matrix ``A (3k, n + m)`` and the fixed vertex indices.
+        """The uneliminated least-squares matrix ``A (3k [+ 3u], n + m)`` and the fixed vertex indices.
 
-        Solving ``A^T A [x; x4] = A^T C`` with the same vertices held gives
-        the same vertex solution as :meth:`solve` (used by tests and the
-        benchmark baseline).
+        Solving ``A^T A [x; x4] = A^T C`` (``C`` from :meth:`full_rhs`) with
+        the same vertices held gives the same vertex solution as
+        :meth:`solve` (used by tests and the benchmark baseline).  The rows
+        are the pairs', then the unmatched triangles' identity rows when
+        ``unmatched_weight > 0``.
         """
-        Av, A4 = assemble(self.target.vertices, self.target.faces, self.pairs)
+        Av, A4 = self._rows()
         return sp.hstack([Av, A4]).tocsr(), self._layout.fixed
+
+    def full_rhs(self, S: np.ndarray) -> np.ndarray:
+        """Right-hand side ``C`` of :meth:`full_system` for source gradients ``S (m_s, 3, 3)``."""
+        C = rhs_from_gradients(np.asarray(S, np.float64), self.pairs)
+        if not self._partial:
+            return C
+        return np.vstack([C, np.sqrt(self.unmatched_weight) * identity_rhs(len(self.unmatched))])
 
 
 def transfer(source_reference, source_poses, target_reference, mapping=None, **kwargs) -> np.ndarray:
@@ -401,7 +525,7 @@ def transfer(source_reference, source_poses, target_reference, mapping=None, **k
     source_reference, target_reference : Mesh or (vertices, faces)
     source_poses : (frames, n_s, 3) or (n_s, 3) array
     mapping : (k, 2) triangle map, None for the identity
-    **kwargs : passed to :class:`Transfer` (anchor, constraints, backend)
+    **kwargs : passed to :class:`Transfer` (anchor, constraints, unmatched_weight, backend)
 
     Returns
     -------
