@@ -15,7 +15,7 @@ import sys
 from dtviewer import __version__
 
 #: subcommand modules, in --help order; each defines register(subparsers)
-COMMANDS = ("gui", "transfer", "correspond", "check")
+COMMANDS = ("gui", "transfer", "correspond", "check", "batch")
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -21,8 +21,8 @@ from dtviewer.demos import face
 from meshes import bend_twist, cylinder
 import usdcheck
 
-pxr = pytest.importorskip("pxr") if False else __import__("pxr")   # CI installs [usd]: never skip
-from pxr import Usd, UsdGeom, UsdSkel  # noqa: E402
+import pxr   # CI installs the [usd] extra: these tests run there, never skip
+from pxr import Usd, UsdGeom, UsdSkel
 
 
 @pytest.fixture(scope="module")
@@ -33,14 +33,12 @@ def tube(tmp_path_factory):
     Vt = V * np.array([1.4, 0.8, 1.1]) + np.array([0.2, -0.5, 3.0])
     write_obj(root / "source.obj", V, F)
     write_obj(root / "my camel.v2.obj", Vt, F)
-    pose_dir = root / "poses"
     names = []
     for k in range(5):
         name = f"pose {k} é" if k == 2 else f"pose-{k}"
         names.append(name)
     P = np.stack([bend_twist(V, bend=0.3 * k, twist=0.25 * k) for k in range(5)])
     np.savez(root / "poses.npz", vertices=P, names=np.asarray(names))
-    del pose_dir
     return dict(root=root, source=root / "source.obj", target=root / "my camel.v2.obj",
                 poses=root / "poses.npz", names=names, faces=F)
 

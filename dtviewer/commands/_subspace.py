@@ -57,16 +57,6 @@ def wanted(args) -> bool:
     return on
 
 
-def weights_csv(frame_names, shape_names, weights) -> str:
-    """CSV text: header ``frame,<shape names>``, one row per frame (``%.9g``)."""
-    buf = io.StringIO()
-    w = csv.writer(buf, lineterminator="\n")
-    w.writerow(["frame", *shape_names])
-    for name, row in zip(frame_names, weights):
-        w.writerow([name, *(f"{x:.9g}" for x in row)])
-    return buf.getvalue()
-
-
 def fit_error_csv(frame_names, mean_pct, max_pct) -> str:
     """CSV text: header ``frame,mean_pct,max_pct``, one row per frame (``%.9g``)."""
     buf = io.StringIO()
@@ -90,7 +80,8 @@ def _free_transfer(args, source, target, mapping):
 def run_subspace(args, source, target, poses, mapping, fmt: str) -> int:
     from dtviewer.core import export
     from dtviewer.core.atomic import atomic_write
-    from dtviewer.core.subspace import SubspaceTransfer, build_target_rig_iter, load_target_basis, rig_fit_error
+    from dtviewer.core.subspace import (SubspaceTransfer, build_target_rig_iter, load_target_basis, rig_fit_error,
+                                        weights_csv)
 
     out = Path(args.output)
     mesh_paths = [] if fmt == "glb" else export.output_paths(out, poses.names, fmt)

@@ -831,3 +831,16 @@ def subspace_transfer(source_reference, source_poses, target_reference, rig, map
     if P.ndim == 2:
         return T.pose(P)
     return run(T.sequence(P))
+
+
+def weights_csv(frame_names, shape_names, weights) -> str:
+    """CSV text: header ``frame,<shape names>``, one row per frame (``%.9g``)."""
+    import csv
+    import io
+
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(["frame", *shape_names])
+    for name, row in zip(frame_names, weights):
+        w.writerow([name, *(f"{x:.9g}" for x in row)])
+    return buf.getvalue()

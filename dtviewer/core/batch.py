@@ -1,0 +1,806 @@
+"""Batch retargeting: a library of clips onto a set of characters, on a process pool or a Dask cluster.
+
+A job file (TOML, :func:`load_job`) lists **characters** (a target mesh, the
+markers or correspondence relating each source to it, options) and **clips**
+(a source reference and its poses), and which clips go onto which characters
+(default all x all).  :func:`plan` turns it into tasks:
+
+- one :class:`CorrespondenceTask` per (source, character) whose map comes
+  from markers: computed once, saved as
+  ``OUTDIR/<character>/correspondences/<source>.npz``, reused by every pair;
+- one :class:`PairTask` per (character, clip): solve the clip's poses on the
+  character and write ``OUTDIR/<character>/<clip>/`` (the outputs of
+  ``dtviewer transfer`` in the pair's format, and ``manifest.json`` last).
+
+Tasks are plain picklable data run by :func:`run_correspondence` and
+:func:`run_pair` in any process that sees the same files (a shared
+filesystem).  They are idempotent: every file is written atomically, and a
+pair whose ``manifest.json`` records the same input hashes and options (and
+whose outputs all exist) is skipped, so a rerun resumes and a task re-run
+after a lost worker finishes the same work.  Each worker process keeps the
+factorized solver of the characters it served (:data:`CACHE_SIZE`), so a
+character's factorization happens once per worker.
+
+:func:`batch_iter` drives the tasks on an executor (:class:`LocalExecutor`, a
+process pool; :class:`DaskExecutor`, a ``dask.distributed`` cluster, the
+optional extra ``[cluster]``), yields a :class:`Progress` per finished task
+and returns the :class:`BatchReport`.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures as cf
+import hashlib
+import json
+import math
+import os
+import socket
+import threading
+import time
+import tomllib
+import traceback
+from collections import OrderedDict
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+from .errors import DtviewerError
+from .names import safe_name
+from .progress import Progress, Work
+
+JOB_FORMAT_VERSION = 1
+REPORT = "batch-report.json"
+MANIFEST = "manifest.json"
+#: factorized solvers kept per worker process (a character's factorization is reused by its clips)
+CACHE_SIZE = 3
+
+#: options a job, a character or a clip may set (clip over character over job), with their defaults
+OPTIONS: dict[str, Any] = {
+    "format": "obj", "fps": 24.0, "anchor": "centroid", "normals": False, "solver": "cholespy",
+    "meters_per_unit": 1.0, "bounded": False, "tikhonov": 0.0, "objective": "edge",
+}
+_CHARACTER_KEYS = {"name", "target", "markers", "correspondence", "target_basis"}
+_CLIP_KEYS = {"name", "source", "poses", "characters"}
+_TOP_KEYS = {"version", "options", "sources", "characters", "clips"}
+
+MISSING_CLUSTER = ("--scheduler needs dask.distributed, which is not installed: install dtviewer with the "
+                   "[cluster] extra (pip install 'dtviewer[cluster]'), or leave --scheduler out to use the "
+                   "local process pool.")
+
+
+class BatchError(DtviewerError):
+    """A bad job file or batch setup (the message names the file and the fix)."""
+
+
+# ---------------------------------------------------------------------------
+# the job file
+
+
+@dataclass
+class Character:
+    """One target: ``name`` (as written), ``key`` (the safe folder name), its mesh, maps per source."""
+
+    name: str
+    key: str
+    target: Path
+    markers: dict[str | None, Path] = field(default_factory=dict)          # source name (None: any) -> file
+    correspondence: dict[str | None, Path] = field(default_factory=dict)
+    target_basis: Path | None = None
+    options: dict = field(default_factory=dict)
+
+
+@dataclass
+class Clip:
+    """One source sequence: ``source`` (the reference mesh), ``source_name``, ``poses`` specs."""
+
+    name: str
+    key: str
+    source: Path
+    source_name: str
+    poses: list[str]
+    characters: list[str] | None = None
+    options: dict = field(default_factory=dict)
+
+
+@dataclass
+class Job:
+    path: Path
+    characters: list[Character]
+    clips: list[Clip]
+    options: dict
+
+    def pairs(self) -> list[tuple[Character, Clip]]:
+        """The (character, clip) pairs to run, grouped by character (in file order)."""
+        out = []
+        for ch in self.characters:
+            for clip in self.clips:
+                if clip.characters is None or ch.name in clip.characters:
+                    out.append((ch, clip))
+        return out
+
+
+def _where(path: Path, what: str) -> str:
+    return f"{path}: {what}"
+
+
+def _check_options(path: Path, where: str, table: dict) -> dict:
+    """Validate the option keys and values of one table; returns them (unknown keys are refused)."""
+    from .export import FORMATS
+    from .transfer import parse_anchor
+
+    out = {}
+    for key, value in table.items():
+        if key not in OPTIONS:
+            raise BatchError(_where(path, f"{where}: unknown option {key!r}; options are "
+                                          f"{', '.join(sorted(OPTIONS))}"))
+        if key == "format":
+            if not isinstance(value, str) or value.lower() not in FORMATS:
+                raise BatchError(_where(path, f"{where}: format {value!r}; choose one of {', '.join(FORMATS)}"))
+            value = value.lower()
+        elif key in ("fps", "meters_per_unit", "tikhonov"):
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) \
+                    or value < 0 or (value == 0 and key != "tikhonov"):
+                raise BatchError(_where(path, f"{where}: {key} = {value!r} must be a "
+                                              f"{'number >= 0' if key == 'tikhonov' else 'positive number'}"))
+            value = float(value)
+        elif key in ("normals", "bounded"):
+            if not isinstance(value, bool):
+                raise BatchError(_where(path, f"{where}: {key} must be true or false, got {value!r}"))
+        elif key == "anchor":
+            try:
+                parse_anchor(value)
+            except (ValueError, TypeError) as exc:
+                raise BatchError(_where(path, f"{where}: {exc}")) from None
+        elif key == "solver":
+            if value not in ("cholespy", "splu"):
+                raise BatchError(_where(path, f"{where}: solver {value!r}; choose cholespy or splu"))
+        elif key == "objective":
+            if value not in ("edge", "full"):
+                raise BatchError(_where(path, f"{where}: objective {value!r}; choose edge or full"))
+        out[key] = value
+    return out
+
+
+def _path(base: Path, value, job: Path, where: str) -> Path:
+    if not isinstance(value, str) or not value:
+        raise BatchError(_where(job, f"{where} must be a path (a string), got {value!r}"))
+    p = Path(value).expanduser()
+    return p if p.is_absolute() else base / p
+
+
+def _per_source(base: Path, value, job: Path, where: str) -> dict[str | None, Path]:
+    """``markers`` / ``correspondence``: one file for every source, or a table source name -> file."""
+    if value is None:
+        return {}
+    if isinstance(value, dict):
+        return {str(k): _path(base, v, job, f"{where}.{k}") for k, v in value.items()}
+    return {None: _path(base, value, job, where)}
+
+
+def load_job(path: str | os.PathLike) -> Job:
+    """Read and check a job file (see the README's "Batch and clusters"); paths are relative to it.
+
+    Raises :class:`BatchError` naming the file, the entry and the fix: TOML
+    syntax, unknown keys, missing targets or poses, bad options, names that
+    clash once made safe, clips listing unknown characters.
+    """
+    path = Path(path)
+    try:
+        with open(path, "rb") as fh:
+            data = tomllib.load(fh)
+    except FileNotFoundError:
+        raise BatchError(f"{path}: no such job file; check the path.") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise BatchError(f"{path}: not a valid TOML job file ({exc}).") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise BatchError(f"{path}: cannot read the job file ({exc}).") from None
+    base = path.resolve().parent
+    unknown = set(data) - _TOP_KEYS
+    if unknown:
+        raise BatchError(_where(path, f"unknown top-level key(s) {', '.join(sorted(unknown))}; a job has "
+                                      "[options], [sources], [[characters]] and [[clips]]"))
+    version = data.get("version", JOB_FORMAT_VERSION)
+    if version != JOB_FORMAT_VERSION:
+        raise BatchError(_where(path, f"job format version {version!r}; this dtviewer reads version "
+                                      f"{JOB_FORMAT_VERSION}"))
+    options = _check_options(path, "[options]", data.get("options", {}))
+    sources_table = data.get("sources", {})
+    if not isinstance(sources_table, dict):
+        raise BatchError(_where(path, "[sources] must be a table: name = \"mesh path\""))
+    sources = {str(k): _path(base, v, path, f"sources.{k}") for k, v in sources_table.items()}
+
+    characters: list[Character] = []
+    for i, entry in enumerate(data.get("characters", [])):
+        where = f"characters[{i}]"
+        if not isinstance(entry, dict):
+            raise BatchError(_where(path, f"{where} must be a table ([[characters]])"))
+        opts = {k: v for k, v in entry.items() if k not in _CHARACTER_KEYS}
+        if "target" not in entry:
+            raise BatchError(_where(path, f"{where} has no target mesh (target = \"mesh.obj\")"))
+        target = _path(base, entry["target"], path, f"{where}.target")
+        name = str(entry.get("name", target.stem))
+        characters.append(Character(
+            name=name, key=safe_name(name, "character"), target=target,
+            markers=_per_source(base, entry.get("markers"), path, f"{where}.markers"),
+            correspondence=_per_source(base, entry.get("correspondence"), path, f"{where}.correspondence"),
+            target_basis=(_path(base, entry["target_basis"], path, f"{where}.target_basis")
+                          if "target_basis" in entry else None),
+            options=_check_options(path, f"character {name!r}", opts)))
+    clips: list[Clip] = []
+    for i, entry in enumerate(data.get("clips", [])):
+        where = f"clips[{i}]"
+        if not isinstance(entry, dict):
+            raise BatchError(_where(path, f"{where} must be a table ([[clips]])"))
+        opts = {k: v for k, v in entry.items() if k not in _CLIP_KEYS}
+        if "source" not in entry or "poses" not in entry:
+            raise BatchError(_where(path, f"{where} needs source (a [sources] name or a mesh path) and poses "
+                                          "(files, a folder, a glob or an .npz)"))
+        src = entry["source"]
+        if isinstance(src, str) and src in sources:
+            source, source_name = sources[src], src
+        else:
+            source = _path(base, src, path, f"{where}.source")
+            source_name = source.stem
+        poses = entry["poses"]
+        poses = [poses] if isinstance(poses, str) else poses
+        if not isinstance(poses, list) or not poses or not all(isinstance(p, str) for p in poses):
+            raise BatchError(_where(path, f"{where}.poses must be a path or a list of paths"))
+        poses = [str(_path(base, p, path, f"{where}.poses")) for p in poses]
+        name = str(entry.get("name", Path(poses[0]).stem if len(poses) == 1 else f"clip-{i + 1}"))
+        chars = entry.get("characters")
+        if chars is not None and (not isinstance(chars, list) or not all(isinstance(c, str) for c in chars)):
+            raise BatchError(_where(path, f"clip {name!r}: characters must be a list of character names"))
+        clips.append(Clip(name=name, key=safe_name(name, "clip"), source=source, source_name=source_name,
+                          poses=poses, characters=chars, options=_check_options(path, f"clip {name!r}", opts)))
+    if not characters or not clips:
+        raise BatchError(_where(path, "a job needs at least one [[characters]] and one [[clips]] entry"))
+    for what, items in (("character", characters), ("clip", clips)):
+        seen: dict[str, str] = {}
+        for item in items:
+            other = seen.get(item.key.casefold())
+            if other is not None:
+                raise BatchError(_where(path, f"{what}s {other!r} and {item.name!r} would share the folder "
+                                              f"{item.key!r}; give them distinct names"))
+            seen[item.key.casefold()] = item.name
+    names = {c.name for c in characters}
+    for clip in clips:
+        for c in clip.characters or []:
+            if c not in names:
+                raise BatchError(_where(path, f"clip {clip.name!r} lists character {c!r}, which the job does not "
+                                              f"define (characters: {', '.join(sorted(names))})"))
+    for ch in characters:
+        for key in list(ch.markers) + list(ch.correspondence):
+            if key is not None and key not in {c.source_name for c in clips}:
+                raise BatchError(_where(path, f"character {ch.name!r}: no clip uses a source named {key!r}"))
+    job = Job(path=path.resolve(), characters=characters, clips=clips, options=options)
+    if not job.pairs():
+        raise BatchError(_where(path, "no clip goes onto any character"))
+    return job
+
+
+# ---------------------------------------------------------------------------
+# tasks
+
+
+@dataclass
+class CorrespondenceTask:
+    """Compute the triangle map of ``source`` onto ``target`` from ``markers``, saved at ``output``."""
+
+    character: str
+    source_name: str
+    source: str
+    target: str
+    markers: str
+    output: str
+
+
+@dataclass
+class PairTask:
+    """Transfer one clip onto one character, into ``outdir``."""
+
+    character: str
+    clip: str
+    source: str
+    target: str
+    poses: list[str]
+    outdir: str
+    options: dict
+    correspondence: str | None = None        # a map file, given or computed
+    computed_from: str | None = None          # the markers file a computed map came from
+    target_basis: str | None = None
+    job: str = ""
+
+    @property
+    def label(self) -> str:
+        return f"{self.character}/{self.clip}"
+
+
+def plan(job: Job, outdir: str | os.PathLike) -> tuple[list[CorrespondenceTask], list[PairTask]]:
+    """The correspondence tasks and the pair tasks of ``job`` writing into ``outdir``."""
+    outdir = Path(outdir).resolve()
+    corr: dict[tuple[str, str], CorrespondenceTask] = {}
+    pairs: list[PairTask] = []
+    for ch, clip in job.pairs():
+        options = {**OPTIONS, **job.options, **ch.options, **clip.options}
+        if ch.target_basis is None and any(options[k] != OPTIONS[k] for k in ("bounded", "tikhonov", "objective")):
+            raise BatchError(_where(job.path, f"character {ch.name!r}: bounded, tikhonov and objective need "
+                                              "target_basis (the character's blendshape rig)"))
+        given = ch.correspondence.get(clip.source_name, ch.correspondence.get(None))
+        markers = ch.markers.get(clip.source_name, ch.markers.get(None))
+        mapping, computed_from = None, None
+        if given is not None:
+            mapping = str(given)
+        elif markers is not None:
+            key = (ch.key, clip.source_name)
+            if key not in corr:
+                out = outdir / ch.key / "correspondences" / f"{safe_name(clip.source_name, 'source')}.npz"
+                corr[key] = CorrespondenceTask(ch.name, clip.source_name, str(clip.source), str(ch.target),
+                                               str(markers), str(out))
+            mapping, computed_from = corr[key].output, str(markers)
+        pairs.append(PairTask(
+            character=ch.name, clip=clip.name, source=str(clip.source), target=str(ch.target),
+            poses=list(clip.poses), outdir=str(outdir / ch.key / clip.key), options=options,
+            correspondence=mapping, computed_from=computed_from,
+            target_basis=str(ch.target_basis) if ch.target_basis is not None else None, job=str(job.path)))
+    return list(corr.values()), pairs
+
+
+def file_sha256(path: str | os.PathLike) -> str:
+    """SHA-256 of a file's bytes (a folder: of its files' names and bytes, in name order)."""
+    p = Path(path)
+    h = hashlib.sha256()
+    if p.is_dir():
+        for q in sorted(x for x in p.iterdir() if x.is_file()):
+            h.update(q.name.encode("utf-8", "surrogatepass") + b"\0" + file_sha256(q).encode() + b"\0")
+        return h.hexdigest()
+    with open(p, "rb") as fh:
+        for chunk in iter(lambda: fh.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+def _worker_name() -> str:
+    return f"{socket.gethostname()}:{os.getpid()}"
+
+
+def _failure(exc: BaseException) -> dict:
+    """The error fields of a task record: the one-line message of a user error, or an internal error."""
+    if isinstance(exc, (DtviewerError, ValueError, OSError)):
+        msg = str(exc) or type(exc).__name__
+        if isinstance(exc, OSError) and getattr(exc, "filename", None) and exc.strerror:
+            msg = f"{exc.filename}: {exc.strerror}"
+        return {"status": "failed", "error": msg}
+    return {"status": "failed", "error": f"internal error: {type(exc).__name__}: {exc}",
+            "traceback": "".join(traceback.format_exception(exc))}
+
+
+def run_correspondence(task: CorrespondenceTask, force: bool = False) -> dict:
+    """Compute (or reuse, when the saved file matches the meshes and markers) one correspondence."""
+    from .correspondence import correspond, load_correspondence
+    from .markers import MarkerError, load_markers
+    from .meshio import load_mesh
+
+    t0 = time.perf_counter()
+    record = {"kind": "correspondence", "character": task.character, "source": task.source_name,
+              "output": task.output, "worker": _worker_name()}
+    try:
+        source, target = load_mesh(task.source), load_mesh(task.target)
+        markers = load_markers(task.markers, source.n_vertices, target.n_vertices)
+        out = Path(task.output)
+        if out.exists() and not force:
+            try:
+                load_correspondence(out, source, target, markers)
+                return {**record, "status": "reused", "seconds": time.perf_counter() - t0}
+            except DtviewerError:
+                pass   # made for other inputs: recompute
+        try:
+            corr = correspond(source, target, markers)
+        except MarkerError as exc:   # name the markers file, as `dtviewer transfer --markers` does
+            msg = str(exc)
+            raise MarkerError(msg if msg.startswith(task.markers)
+                              else f"{task.markers}: {msg.removeprefix('markers: ')}") from None
+        corr.save(out)
+        return {**record, "status": "computed", "seconds": time.perf_counter() - t0}
+    except Exception as exc:  # noqa: BLE001  (a task reports, never raises)
+        return {**record, **_failure(exc), "seconds": time.perf_counter() - t0}
+
+
+#: per process: solver key -> (source Mesh, target Mesh, solver, rig or None)
+_SOLVERS: OrderedDict = OrderedDict()
+_SOLVERS_LOCK = threading.Lock()
+_KEY_LOCKS: dict = {}
+
+
+def _solver(task: PairTask, hashes: dict) -> tuple[Any, Any, Any, Any, bool]:
+    """The factorized solver for the task's character and source (cached per process)."""
+    from .correspondence import load_correspondence
+    from .meshio import load_mesh
+    from .subspace import SubspaceTransfer, load_target_basis
+    from .transfer import Transfer
+
+    o = task.options
+    key = json.dumps([hashes.get("target"), hashes.get("source"), hashes.get("correspondence"),
+                      hashes.get("markers"), hashes.get("target_basis"), o["anchor"], o["solver"],
+                      o["bounded"], o["tikhonov"], o["objective"]])
+    with _SOLVERS_LOCK:
+        lock = _KEY_LOCKS.setdefault(key, threading.Lock())
+    with lock:        # two threads of one worker never factorize the same character twice
+        with _SOLVERS_LOCK:
+            if key in _SOLVERS:
+                _SOLVERS.move_to_end(key)
+                return (*_SOLVERS[key], False)
+        source, target = load_mesh(task.source), load_mesh(task.target)
+        mapping = None
+        if task.correspondence is not None:
+            mapping = load_correspondence(task.correspondence, source, target).pairs
+        rig = None
+        if task.target_basis is not None:
+            rig = load_target_basis(task.target_basis, target)
+            try:
+                solver = SubspaceTransfer(target, rig, mapping, source=source, objective=o["objective"],
+                                          bounds=(0.0, 1.0) if o["bounded"] else None, tikhonov=o["tikhonov"])
+            except ValueError as exc:
+                raise BatchError(f"{task.source} -> {task.target}: {exc}") from None
+        else:
+            try:
+                solver = Transfer(target, mapping, source=source, anchor=o["anchor"], backend=o["solver"])
+            except ValueError as exc:
+                raise BatchError(f"{task.source} -> {task.target}: {exc}") from None
+        entry = (source, target, solver, rig)
+        with _SOLVERS_LOCK:
+            _SOLVERS[key] = entry
+            while len(_SOLVERS) > CACHE_SIZE:
+                _SOLVERS.popitem(last=False)
+        return (*entry, True)
+
+
+def pair_inputs(task: PairTask) -> tuple[dict, list]:
+    """``(hashes by role, [(pose file, sha256)])`` of the files a pair reads."""
+    from .meshio import expand_pose_paths
+
+    hashes = {"target": file_sha256(task.target), "source": file_sha256(task.source)}
+    if task.computed_from is not None:
+        hashes["markers"] = file_sha256(task.computed_from)       # the map follows from markers + meshes
+    elif task.correspondence is not None:
+        hashes["correspondence"] = file_sha256(task.correspondence)
+    if task.target_basis is not None:
+        hashes["target_basis"] = file_sha256(task.target_basis)
+    poses = [(str(p), file_sha256(p)) for p in expand_pose_paths(task.poses)]
+    return hashes, poses
+
+
+def pair_key(hashes: dict, poses: list, options: dict) -> str:
+    """What makes a pair's outputs: input hashes and options (a change re-runs the pair)."""
+    blob = json.dumps({"version": JOB_FORMAT_VERSION, "inputs": hashes, "poses": [h for _, h in poses],
+                       "options": options}, sort_keys=True)
+    return hashlib.sha256(blob.encode()).hexdigest()
+
+
+def read_manifest(outdir: Path) -> dict | None:
+    try:
+        with open(outdir / MANIFEST, encoding="utf-8") as fh:
+            data = json.load(fh)
+        return data if isinstance(data, dict) else None
+    except (OSError, ValueError):
+        return None
+
+
+def _listed_outputs(outdir: Path, manifest: dict) -> list[Path]:
+    """The files a manifest says it wrote, kept only when they are plain names inside ``outdir``."""
+    names = {str(f.get("output", "")) for f in manifest.get("frames", []) if isinstance(f, dict)}
+    for key in ("weights", "glb"):
+        if isinstance(manifest.get(key), str):
+            names.add(manifest[key])
+    return [outdir / n for n in sorted(names) if n and n == Path(n).name and n not in (".", "..")]
+
+
+def is_complete(outdir: Path, key: str) -> bool:
+    """Whether ``outdir`` holds a finished pair made with ``key`` (its manifest, and every output it lists)."""
+    manifest = read_manifest(outdir)
+    if manifest is None or (manifest.get("batch") or {}).get("key") != key:
+        return False
+    return all(p.is_file() for p in _listed_outputs(outdir, manifest))
+
+
+def run_pair(task: PairTask, force: bool = False) -> dict:
+    """Run one pair (or skip it when its outputs are complete for the same inputs); never raises.
+
+    Returns a record: ``status`` (done / skipped / failed), ``seconds``,
+    ``frames``, ``error`` (the one-line message ``dtviewer transfer`` would
+    print), ``factorized`` (this call built the solver), ``worker``.
+    """
+    t0 = time.perf_counter()
+    record = {"kind": "pair", "character": task.character, "clip": task.clip, "outdir": task.outdir,
+              "worker": _worker_name(), "factorized": False, "frames": 0}
+    try:
+        out = Path(task.outdir)
+        hashes, poses_hashes = pair_inputs(task)
+        key = pair_key(hashes, poses_hashes, task.options)
+        if not force and is_complete(out, key):
+            manifest = read_manifest(out) or {}
+            return {**record, "status": "skipped", "frames": len(manifest.get("frames", [])),
+                    "seconds": time.perf_counter() - t0}
+        record.update(_transfer_pair(task, out, hashes, poses_hashes, key))
+        return {**record, "status": "done", "seconds": time.perf_counter() - t0}
+    except Exception as exc:  # noqa: BLE001  (a task reports, never raises)
+        return {**record, **_failure(exc), "seconds": time.perf_counter() - t0}
+
+
+def _transfer_pair(task: PairTask, out: Path, hashes: dict, poses_hashes: list, key: str) -> dict:
+    from . import export
+    from .atomic import atomic_write
+    from .meshio import load_poses
+    from .progress import run
+    from .subspace import weights_csv
+    from .usd import BlendShapes, require_pxr
+
+    o = task.options
+    fmt = o["format"]
+    if fmt in ("usd", "usda"):
+        require_pxr()
+    t_solve = time.perf_counter()
+    source, target, solver, rig, factorized = _solver(task, hashes)
+    poses = load_poses(task.poses, source)
+    if rig is None:
+        result = run(solver.sequence(poses.vertices))
+        weights = None
+    else:
+        weights, result = run(solver.sequence(poses.vertices))
+    solve_seconds = time.perf_counter() - t_solve
+    old = read_manifest(out)
+    # the folder is incomplete from here on: a kill leaves no manifest, so a rerun redoes the pair
+    (out / MANIFEST).unlink(missing_ok=True)
+    blendshapes = BlendShapes(rig.neutral, rig.basis, rig.names, weights) if rig is not None and fmt in ("usd", "usda") \
+        else None
+    outputs = []
+    if rig is None or fmt != "glb":
+        outputs = run(export.export_sequence(out, result, target.faces, poses.names, fmt, force=True,
+                                             normals=o["normals"], fps=o["fps"], reference=target.vertices,
+                                             blendshapes=blendshapes, meters_per_unit=o["meters_per_unit"],
+                                             name=target.name))
+    extra: dict = {}
+    written = {p.name for p in outputs}
+    if rig is not None:
+        glb = out / ("sequence.glb" if fmt == "glb" else "animation.glb")
+        export.write_glb_blendshapes(glb, rig.neutral, target.faces, rig.basis, weights, list(poses.names),
+                                     rig.names, o["fps"], normals=o["normals"])
+        with atomic_write(out / "weights.csv") as fh:
+            fh.write(weights_csv(poses.names, rig.names, weights))
+        if not outputs:
+            outputs = [glb]
+        written |= {glb.name, "weights.csv"}
+        extra.update({"mode": "subspace", "rig": task.target_basis, "blendshapes": rig.names,
+                      "objective": o["objective"], "bounded": o["bounded"], "tikhonov": o["tikhonov"],
+                      "weights": "weights.csv", "glb": glb.name})
+    if old is not None:        # outputs of an earlier run of this pair that this run does not write
+        for stale in _listed_outputs(out, old):
+            if stale.name not in written and stale.name != MANIFEST:
+                stale.unlink(missing_ok=True)
+    corr = None
+    if task.correspondence is not None:
+        corr = os.path.relpath(task.correspondence, out) if task.computed_from else task.correspondence
+    extra["batch"] = {"job": task.job, "character": task.character, "clip": task.clip, "key": key,
+                      "inputs": {role: {"path": _input_path(task, role), "sha256": h} for role, h in hashes.items()},
+                      "poses": [{"path": p, "sha256": h} for p, h in poses_hashes], "options": task.options}
+    export.write_manifest(out, outputs, poses.names, source=task.source, target=task.target, correspondence=corr,
+                          anchor=o["anchor"], output_format=fmt, fps=o["fps"], source_paths=poses.paths,
+                          extra=extra)
+    return {"frames": len(poses), "factorized": factorized, "solve_seconds": solve_seconds}
+
+
+def _input_path(task: PairTask, role: str) -> str:
+    return {"target": task.target, "source": task.source, "markers": task.computed_from,
+            "correspondence": task.correspondence, "target_basis": task.target_basis}[role]
+
+
+# ---------------------------------------------------------------------------
+# executors and the driver
+
+
+class LocalExecutor:
+    """A process pool over this machine's cores (``workers``, default ``os.cpu_count()``).
+
+    Worker processes are started with ``spawn`` and one BLAS thread each
+    (one solve per core, no oversubscription; Dask's workers do the same).
+    """
+
+    name = "local"
+
+    def __init__(self, workers: int | None = None) -> None:
+        import multiprocessing
+
+        self.workers = max(1, int(workers or os.cpu_count() or 1))
+        self._saved = {k: os.environ.get(k) for k in _THREAD_VARS}
+        for k in _THREAD_VARS:
+            os.environ[k] = "1"          # inherited by the spawned workers
+        self.pool = cf.ProcessPoolExecutor(self.workers, mp_context=multiprocessing.get_context("spawn"),
+                                           initializer=warm_up)
+
+    def submit(self, fn, *args):
+        return self.pool.submit(fn, *args)
+
+    def wait(self, pending: set) -> set:
+        done, _ = cf.wait(pending, return_when=cf.FIRST_COMPLETED)
+        return done
+
+    def result(self, fut) -> dict:
+        return fut.result()
+
+    def close(self, cancel: bool = False) -> None:
+        self.pool.shutdown(wait=not cancel, cancel_futures=cancel)
+        for k, v in self._saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+
+
+_THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+
+
+def warm_up() -> None:
+    """Import what the tasks use when a worker starts, not inside its first task."""
+    from . import correspondence, export, meshio, subspace, transfer  # noqa: F401
+
+
+def connect_dask(address: str, timeout: float = 30.0):
+    """A ``distributed.Client`` for the scheduler at ``address`` (needs the ``[cluster]`` extra)."""
+    try:
+        import distributed
+    except ImportError:
+        raise BatchError(MISSING_CLUSTER) from None
+    try:
+        return distributed.Client(address, timeout=timeout, set_as_default=False)
+    except (OSError, TimeoutError) as exc:
+        raise BatchError(f"--scheduler {address}: cannot reach a Dask scheduler there ({exc}); start one "
+                         "with `dask scheduler` or check the address.") from None
+
+
+class DaskExecutor:
+    """The same tasks on an existing ``dask.distributed`` cluster (workers must see the same paths)."""
+
+    name = "dask"
+
+    def __init__(self, address: str) -> None:
+        self.address = address
+        self.client = connect_dask(address)
+        self.workers = len(self.client.scheduler_info().get("workers", {}))
+        self._completed = None
+
+    def submit(self, fn, *args):
+        import distributed
+
+        fut = self.client.submit(fn, *args, pure=False)
+        if self._completed is None:    # made from a future: it finds the client through it
+            self._completed = distributed.as_completed([fut], loop=self.client.loop, with_results=False)
+        else:
+            self._completed.add(fut)
+        return fut
+
+    def wait(self, pending: set) -> set:
+        return {next(self._completed)}
+
+    def result(self, fut) -> dict:
+        return fut.result()
+
+    def close(self, cancel: bool = False) -> None:
+        if cancel and self._completed is not None:
+            self.client.cancel(list(self._completed.futures))
+        self.client.close()
+
+
+@dataclass
+class BatchReport:
+    """What a batch did: one record per correspondence and per pair (see :func:`run_pair`)."""
+
+    job: str
+    outdir: str
+    scheduler: str
+    workers: int
+    correspondences: list[dict] = field(default_factory=list)
+    pairs: list[dict] = field(default_factory=list)
+    seconds: float = 0.0
+    interrupted: bool = False
+
+    def counts(self) -> dict[str, int]:
+        out = {"done": 0, "skipped": 0, "failed": 0}
+        for r in self.pairs:
+            out[r["status"]] = out.get(r["status"], 0) + 1
+        return out
+
+    @property
+    def failed(self) -> bool:
+        return self.interrupted or any(r["status"] == "failed" for r in self.pairs) \
+            or any(r["status"] == "failed" for r in self.correspondences)
+
+    def to_dict(self) -> dict:
+        d = asdict(self)
+        d = {"format": "dtviewer-batch-report", "version": 1, **d, "summary": self.counts(),
+             "factorizations": sum(1 for r in self.pairs if r.get("factorized")),
+             "correspondences_computed": sum(1 for r in self.correspondences if r["status"] == "computed")}
+        return d
+
+    def save(self, path: str | os.PathLike) -> Path:
+        from .atomic import atomic_write, json_default
+
+        path = Path(path)
+        with atomic_write(path) as fh:
+            json.dump(self.to_dict(), fh, indent=1, default=json_default)
+            fh.write("\n")
+        return path
+
+
+def batch_iter(job: Job, outdir: str | os.PathLike, executor, *, force: bool = False) -> Work[BatchReport]:
+    """Run ``job`` on ``executor``; yields ``Progress("batch", pairs finished, pairs, data=record)``.
+
+    Correspondence tasks go first; a pair waits for its correspondence (and
+    fails with its error if it failed).  Pairs are submitted grouped by
+    character, so a worker mostly reuses the solver it has factorized.  Closing
+    the generator cancels what has not started.  Returns the
+    :class:`BatchReport` (also written to ``OUTDIR/batch-report.json``).
+    """
+    t0 = time.perf_counter()
+    outdir = Path(outdir).resolve()
+    corr_tasks, pair_tasks = plan(job, outdir)
+    report = BatchReport(job=str(job.path), outdir=str(outdir), scheduler=getattr(executor, "address", "local"),
+                         workers=executor.workers)
+    waiting: dict[str, list[PairTask]] = {}
+    pending: dict[Any, Any] = {}
+    finished = 0
+    total = len(pair_tasks)
+    frames = 0
+    for t in pair_tasks:
+        if t.computed_from is not None:
+            waiting.setdefault(t.correspondence, []).append(t)
+    for t in corr_tasks:
+        pending[executor.submit(run_correspondence, t, force)] = t
+    for t in pair_tasks:
+        if t.computed_from is None:
+            pending[executor.submit(run_pair, t, force)] = t
+    try:
+        while pending:
+            for fut in executor.wait(set(pending)):
+                task = pending.pop(fut)
+                try:
+                    record = executor.result(fut)
+                except Exception as exc:  # noqa: BLE001  (a lost worker, a cancelled future)
+                    record = {"kind": "pair" if isinstance(task, PairTask) else "correspondence",
+                              **_failure(exc), "seconds": 0.0}
+                    record.update({"character": task.character, "worker": None} |
+                                  ({"clip": task.clip, "outdir": task.outdir, "frames": 0, "factorized": False}
+                                   if isinstance(task, PairTask) else {"source": task.source_name,
+                                                                       "output": task.output}))
+                if isinstance(task, CorrespondenceTask):
+                    report.correspondences.append(record)
+                    yield Progress("batch", finished, total, f"correspondence {task.character} <- {task.source_name}: "
+                                   f"{record['status']}", record)
+                    for t in waiting.pop(task.output, []):
+                        if record["status"] == "failed":
+                            rec = {"kind": "pair", "character": t.character, "clip": t.clip, "outdir": t.outdir,
+                                   "worker": None, "factorized": False, "frames": 0, "status": "failed",
+                                   "seconds": 0.0, "error": f"correspondence failed: {record['error']}"}
+                            report.pairs.append(rec)
+                            finished += 1
+                            yield Progress("batch", finished, total, f"{t.label}: failed", rec)
+                        else:
+                            pending[executor.submit(run_pair, t, force)] = t
+                    continue
+                report.pairs.append(record)
+                finished += 1
+                frames += record.get("frames", 0)
+                yield Progress("batch", finished, total, f"{task.label}: {record['status']}, {frames} frames",
+                               record)
+    except GeneratorExit:
+        report.interrupted = True
+        raise
+    finally:
+        executor.close(cancel=bool(pending))
+        report.seconds = time.perf_counter() - t0
+        order = {(t.character, t.clip): i for i, t in enumerate(pair_tasks)}
+        report.pairs.sort(key=lambda r: order.get((r["character"], r.get("clip")), 0))
+        if report.interrupted or pending:
+            report.interrupted = True
+        outdir.mkdir(parents=True, exist_ok=True)
+        report.save(outdir / REPORT)
+    return report
+
