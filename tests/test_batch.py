@@ -324,7 +324,8 @@ def test_names_from_the_job_file_cannot_steer_outputs(tmp_path):
     assert _batch(job, out, "--workers", "1") == 0
     assert sorted(p.name for p in out.iterdir()) == sorted(["batch-report.json", safe_name("../../escaped"), "fat"])
     assert safe_name("../../escaped") == "_.._escaped"
-    assert (out / "_.._escaped" / "etc_bend" / "manifest.json").exists()
+    assert safe_name("/etc/bend") == "_etc_bend"
+    assert (out / "_.._escaped" / "_etc_bend" / "manifest.json").exists()
     assert sorted(p.name for p in (tmp_path / "deep").iterdir()) == ["out"]
     assert sorted(p.name for p in tmp_path.iterdir()) == ["deep", "lib"]
 
