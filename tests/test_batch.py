@@ -355,3 +355,33 @@ def test_unreachable_scheduler_is_a_one_line_error(library, tmp_path, capsys):
         batch.connect_dask.__defaults__ = monkey_timeout
     err = capsys.readouterr().err.strip()
     assert f"tcp://127.0.0.1:{port}" in err and "cannot reach a Dask scheduler" in err
+
+
+def test_rig_character_writes_what_transfer_target_basis_writes(tmp_path):
+    from dtviewer.core.meshio import load_mesh
+    from dtviewer.core.subspace import TargetBasis
+
+    lib = batchdata.write_library(tmp_path / "lib", frames=(3, 2, 2))
+    target = load_mesh(lib["targets"]["stretched"])
+    V = target.vertices
+    basis = np.stack([np.where(V[:, :1] > 1.5, [0.0, 0.3, 0.0], 0.0), 0.1 * (V - V.mean(axis=0))])
+    TargetBasis(V, basis, ["tip up", "grow"]).save(lib["data"] / "rig.npz")
+    job = lib["job"]
+    job.write_text(job.read_text().replace('target = "data/stretched.obj"\n',
+                                           'target = "data/stretched.obj"\ntarget_basis = "data/rig.npz"\n'
+                                           'bounded = true\n'))
+    out = tmp_path / "out"
+    assert _batch(job, out, "--workers", "1") == 0
+    pair = out / "stretched" / "bend"
+    ref = tmp_path / "ref"
+    assert main(["transfer", "--source", str(lib["source"]), "--target", str(lib["targets"]["stretched"]),
+                 "--poses", str(lib["data"] / "bend"), "-o", str(ref), "-q", "--normals",
+                 "--target-basis", str(lib["data"] / "rig.npz"), "--bounded"]) == 0
+    names = sorted(p.name for p in ref.iterdir())
+    assert names == sorted(p.name for p in pair.iterdir())
+    assert {"weights.csv", "animation.glb"} <= set(names)
+    for name in names:
+        if name != "manifest.json":
+            assert (pair / name).read_bytes() == (ref / name).read_bytes(), name
+    manifest = json.loads((pair / "manifest.json").read_text())
+    assert manifest["mode"] == "subspace" and manifest["bounded"] is True and manifest["blendshapes"] == ["tip up", "grow"]
