@@ -14,9 +14,6 @@ diagonal): where the rig cannot express what the source does.
 from __future__ import annotations
 
 import argparse
-import csv
-import io
-import json
 import time
 from pathlib import Path
 
@@ -57,16 +54,6 @@ def wanted(args) -> bool:
     return on
 
 
-def fit_error_csv(frame_names, mean_pct, max_pct) -> str:
-    """CSV text: header ``frame,mean_pct,max_pct``, one row per frame (``%.9g``)."""
-    buf = io.StringIO()
-    w = csv.writer(buf, lineterminator="\n")
-    w.writerow(["frame", "mean_pct", "max_pct"])
-    for name, a, b in zip(frame_names, mean_pct, max_pct):
-        w.writerow([name, f"{a:.9g}", f"{b:.9g}"])
-    return buf.getvalue()
-
-
 def _free_transfer(args, source, target, mapping):
     """The full (free-vertex) transfer with the command's anchor and solver."""
     from dtviewer.core.transfer import Transfer, TransferError
@@ -79,19 +66,14 @@ def _free_transfer(args, source, target, mapping):
 
 def run_subspace(args, source, target, poses, mapping, fmt: str) -> int:
     from dtviewer.core import export
-    from dtviewer.core.atomic import atomic_write
-    from dtviewer.core.subspace import (SubspaceTransfer, build_target_rig_iter, load_target_basis, rig_fit_error,
-                                        weights_csv)
+    from dtviewer.core.rig_export import export_rig_sequence, rig_glb_path, rig_output_paths
+    from dtviewer.core.subspace import SubspaceTransfer, build_target_rig_iter, load_target_basis, rig_fit_error
 
     out = Path(args.output)
-    mesh_paths = [] if fmt == "glb" else export.output_paths(out, poses.names, fmt)
-    glb_path = export.output_paths(out, poses.names, "glb")[0] if fmt == "glb" else out / "animation.glb"
-    extra = [out / "weights.csv", glb_path, out / "manifest.json"]
-    if args.fit_error:
-        extra.append(out / "fit-error.csv")
+    planned = rig_output_paths(out, poses.names, fmt, fit_error=args.fit_error)
     if args.source_basis is not None:
-        extra.append(out / "target-rig.npz")
-    existing = [p for p in mesh_paths + extra if p.exists()]
+        planned.append(out / "target-rig.npz")
+    existing = [p for p in planned if p.exists()]
     if existing and not args.force:
         raise InputError(f"{existing[0]}: already exists; pass --force to overwrite, or choose another "
                          "output folder.")
@@ -126,41 +108,17 @@ def run_subspace(args, source, target, poses, mapping, fmt: str) -> int:
         free_result = drive(free.sequence(poses.vertices), "free transfer", enabled=not args.quiet)
         fit = rig_fit_error(result, free_result, target.vertices)
     t0 = time.perf_counter()
-    outputs = []
-    if mesh_paths:
-        blendshapes = None
-        if fmt in ("usd", "usda"):   # the USD file also carries the rig as a UsdSkel binding
-            from dtviewer.core.usd import BlendShapes
-
-            blendshapes = BlendShapes(rig.neutral, rig.basis, rig.names, weights)
-        outputs = drive(export.export_sequence(out, result, target.faces, poses.names, fmt, force=args.force,
-                                               normals=args.normals, fps=args.fps, reference=target.vertices,
-                                               blendshapes=blendshapes, meters_per_unit=args.meters_per_unit,
-                                               name=target.name),
-                        "write", enabled=not args.quiet)
-    out.mkdir(parents=True, exist_ok=True)
-    export.write_glb_blendshapes(glb_path, rig.neutral, target.faces, rig.basis, weights, list(poses.names),
-                                 rig.names, args.fps, normals=args.normals)
-    with atomic_write(out / "weights.csv") as fh:
-        fh.write(weights_csv(poses.names, rig.names, weights))
-    if fit is not None:
-        with atomic_write(out / "fit-error.csv") as fh:
-            fh.write(fit_error_csv(poses.names, *fit))
+    written = drive(export_rig_sequence(
+        out, target.faces, rig, weights, result, poses.names, fmt, force=True, normals=args.normals,
+        fps=args.fps, meters_per_unit=args.meters_per_unit, name=target.name, fit_error=fit,
+        source=args.source, target=args.target, correspondence=args.correspondence, anchor=args.anchor,
+        source_paths=poses.paths,
+        manifest_extra={"rig": rig_from, "rig_built": args.source_basis is not None,
+                        "objective": args.objective, "bounded": bool(args.bounded), "tikhonov": args.tikhonov}),
+        "write", enabled=not args.quiet)
     write_seconds = time.perf_counter() - t0
-    frames = [{"index": i, "source_pose": str(src) if src else name, "name": name,
-               "output": (outputs[min(i, len(outputs) - 1)].name if outputs else glb_path.name)}
-              for i, (name, src) in enumerate(zip(poses.names, poses.paths))]
-    manifest = {"format": "dtviewer-transfer", "version": 1, "mode": "subspace",
-                "source": str(args.source), "target": str(args.target),
-                "correspondence": str(args.correspondence) if args.correspondence else None,
-                "rig": rig_from, "rig_built": args.source_basis is not None, "blendshapes": rig.names,
-                "objective": args.objective, "bounded": bool(args.bounded), "tikhonov": args.tikhonov,
-                "weights": "weights.csv", "fit_error": "fit-error.csv" if fit is not None else None,
-                "glb": glb_path.name, "output_format": fmt, "fps": args.fps,
-                "frames": frames}
-    with atomic_write(out / "manifest.json") as fh:
-        json.dump(manifest, fh, indent=1)
-        fh.write("\n")
+    glb_path = rig_glb_path(out, fmt)
+    outputs = [p for p in written if p in set(export.output_paths(out, poses.names, fmt))] if fmt != "glb" else []
     if args.json:
         print_json({"outputs": [str(p) for p in outputs], "weights": str(out / "weights.csv"),
                     "glb": str(glb_path), "manifest": str(out / "manifest.json"), "frames": len(poses),
