@@ -1,0 +1,210 @@
+"""Qt-free rig mode of the timeline: the target's blendshape rig driven per frame (Face2Face).
+
+:class:`RigSettings` are the subspace solve's options (objective, bounded, Tikhonov), saved with
+the project; a change makes the rig results out of date.
+
+:class:`RigSession` serves the frames of a pose sequence in rig mode.  It wraps the timeline's
+:class:`~dtviewer.app.playback.TransferSession` (the free transfer: factorized once, frame cache,
+pins) and a :class:`~dtviewer.core.subspace.SubspaceTransfer` onto the rig (precomputed once), and
+keeps per frame
+
+- the solved weights ``(K,)`` and the rig's result ``v(d) = neutral + sum_k d_k B_k`` (the frame
+  drawn in rig mode),
+- the free transfer's frame (the ghost in "both" mode, and the reference of the fit error),
+- the rig fit error (mean and max %, :func:`dtviewer.core.subspace.rig_fit_error`).
+
+It has the interface the timeline's :class:`~dtviewer.app.playback.SolverLoop` serves
+(``compute``, ``cached``, ``precompute_iter``, ``frame_normals``, ``cache``, ``n_frames``,
+``build_seconds``): a requested frame solves only what the display needs (the rig alone in rig
+mode: one ``K``-row product and a ``K x K`` back-substitution; the free frame too when
+:attr:`RigSession.need_free`), and the background pass completes every frame's weights, free
+frame and fit error.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from dtviewer.core.errors import DtviewerError
+from dtviewer.core.meshio import VertexNormals
+from dtviewer.core.progress import Progress, Work
+from dtviewer.core.subspace import OBJECTIVES, SubspaceTransfer, TargetBasis, rig_fit_error
+
+DISPLAY_MODES = ("rig", "free", "both")
+
+
+@dataclass(frozen=True)
+class RigSettings:
+    """The subspace solve's options (as ``dtviewer transfer --objective/--bounded/--tikhonov``)."""
+
+    objective: str = "edge"
+    bounded: bool = False
+    tikhonov: float = 0.0
+
+    def __post_init__(self) -> None:
+        if self.objective not in OBJECTIVES:
+            raise DtviewerError(f"rig objective {self.objective!r}: choose one of {', '.join(OBJECTIVES)}")
+        t = float(self.tikhonov)
+        if not (t >= 0 and np.isfinite(t)):
+            raise DtviewerError(f"rig Tikhonov {self.tikhonov!r}: must be a finite number >= 0")
+        object.__setattr__(self, "tikhonov", t)
+        object.__setattr__(self, "bounded", bool(self.bounded))
+
+    @property
+    def bounds(self) -> tuple[float, float] | None:
+        return (0.0, 1.0) if self.bounded else None
+
+    def to_dict(self) -> dict:
+        return {"objective": self.objective, "bounded": self.bounded, "tikhonov": self.tikhonov}
+
+    @classmethod
+    def from_dict(cls, data, where: str = "project") -> "RigSettings":
+        if data is None:
+            return cls()
+        if not isinstance(data, dict):
+            raise DtviewerError(f"{where}: the rig settings must be an object with objective, bounded and "
+                                f"tikhonov, got {data!r}")
+        try:
+            return cls(str(data.get("objective", "edge")), bool(data.get("bounded", False)),
+                       float(data.get("tikhonov", 0.0)))
+        except (TypeError, ValueError) as exc:
+            raise DtviewerError(f"{where}: rig settings {data!r}: {exc}") from None
+
+
+class RigSession:
+    """Rig-mode frames of ``free``'s pose sequence (see the module docstring).
+
+    Parameters
+    ----------
+    free : the timeline's :class:`~dtviewer.app.playback.TransferSession` (source, target, map,
+        poses, pins)
+    rig : the target's rig (its neutral is the target reference)
+    settings : objective, bounded, Tikhonov
+    """
+
+    def __init__(self, free, rig: TargetBasis, settings: RigSettings = RigSettings()) -> None:
+        t0 = time.perf_counter()
+        self.free = free
+        self.rig = rig
+        self.settings = settings
+        self.solver = SubspaceTransfer(free.target, rig, free.pairs, source=free.source,
+                                       objective=settings.objective, bounds=settings.bounds,
+                                       tikhonov=settings.tikhonov)
+        self.build_seconds = getattr(free, "build_seconds", 0.0) + time.perf_counter() - t0
+        n, K = free.n_frames, rig.K
+        self.weights = np.full((n, K), np.nan)
+        self.fit = np.full((n, 2), np.nan)
+        self.cache: dict[int, np.ndarray] = {}         # rig vertices v(d) per frame
+        self.normals: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+        self.want_normals = getattr(free, "want_normals", True)
+        self._target_normals = VertexNormals(free.target.faces, free.target.n_vertices)
+        self._source_normals = getattr(free, "_source_normals", None) or \
+            VertexNormals(free.source.faces, free.source.n_vertices)
+        self.need_free = False          # the display needs the free frame too ("free" or "both")
+        self.solves = 0
+        self._lock = threading.Lock()
+
+    # -- the TransferSession interface ----------------------------------------
+    @property
+    def n_frames(self) -> int:
+        return self.free.n_frames
+
+    @property
+    def source(self):
+        return self.free.source
+
+    @property
+    def target(self):
+        return self.free.target
+
+    @property
+    def poses(self) -> np.ndarray:
+        return self.free.poses
+
+    @property
+    def pins(self):
+        return self.free.pins
+
+    @property
+    def names(self) -> list[str]:
+        return list(self.rig.names)
+
+    def cached(self, index: int) -> np.ndarray | None:
+        """The rig frame ``index`` if solved (and, when :attr:`need_free`, the free frame too)."""
+        X = self.cache.get(int(index))
+        if X is None or (self.need_free and self.free.cached(index) is None):
+            return None
+        return X
+
+    def frame_normals(self, index: int):
+        """(target, source pose) vertex normals of the rig frame ``index`` when computed, else None."""
+        return self.normals.get(int(index))
+
+    def compute(self, index: int) -> np.ndarray:
+        """The rig's frame ``index`` ``(n_t, 3)``: solved once (weights kept), then cached; with
+        :attr:`need_free` the free frame is solved too (and then the fit error)."""
+        index = self.free._check(index)
+        X = self.cache.get(index)
+        if X is None:
+            with self._lock:
+                X = self.cache.get(index)
+                if X is None:
+                    d = self.solver.weights(self.poses[index])
+                    X = self.rig.evaluate(d)
+                    X.setflags(write=False)
+                    self.weights[index] = d
+                    if self.want_normals and index not in self.normals:
+                        src = self.free.frame_normals(index)
+                        pair = (self._target_normals(X).astype(np.float32),
+                                src[1] if src is not None else
+                                self._source_normals(self.poses[index]).astype(np.float32))
+                        for a in pair:
+                            a.setflags(write=False)
+                        self.normals[index] = pair
+                    self.cache[index] = X
+                    self.solves += 1
+        if self.need_free:
+            self.compute_free(index)
+        return X
+
+    def compute_free(self, index: int) -> np.ndarray:
+        """The free transfer's frame ``index`` (the ghost), and the fit error once both exist."""
+        Y = self.free.compute(index)
+        X = self.cache.get(int(index))
+        if X is not None and not np.isfinite(self.fit[index, 0]):
+            self.fit[index] = rig_fit_error(X, Y, self.target.vertices)
+        return Y
+
+    def frame(self, index: int) -> dict:
+        """Everything about frame ``index`` (solving what is missing): weights, rig and free
+        vertices, fit error."""
+        X = self.compute(index)
+        Y = self.compute_free(index)
+        return {"weights": self.weights[index].copy(), "vertices": X, "free": Y,
+                "mean_pct": float(self.fit[index, 0]), "max_pct": float(self.fit[index, 1])}
+
+    def complete(self, index: int) -> bool:
+        return bool(np.isfinite(self.fit[int(index), 0]))
+
+    def precompute_iter(self, order=None) -> Work[int]:
+        """Complete every frame (weights, rig frame, free frame, fit error); yields
+        ``Progress("cache", done, total, data={"index", "weights", "mean_pct", "max_pct"})`` per frame
+        (done counts complete frames) and returns how many frames it completed.  Cancel: ``close()``."""
+        order = list(range(self.n_frames)) if order is None else [self.free._check(i) for i in order]
+        total = self.n_frames
+        done = 0
+        for i in order:
+            if self.complete(i):
+                continue
+            self.compute(i)
+            self.compute_free(i)
+            done += 1
+            n_complete = int(np.isfinite(self.fit[:, 0]).sum())
+            yield Progress("cache", n_complete, total, f"cached {n_complete}/{total}",
+                           {"index": i, "weights": self.weights[i].copy(), "mean_pct": float(self.fit[i, 0]),
+                            "max_pct": float(self.fit[i, 1])})
+        return done
