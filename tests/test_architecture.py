@@ -44,7 +44,7 @@ def test_import_linter_contracts_hold():
 
 def test_the_viewers_models_import_no_gui_modules():
     """The viewer's plain state (what its widgets are tested from) needs no Qt or VTK."""
-    models = ("state", "project", "autosave", "colors", "playback")
+    models = ("state", "project", "autosave", "colors", "playback", "session", "actions")
     loaded = gui_modules_loaded_by("".join(f"import dtviewer.app.{m}\n" for m in models))
     assert {m for m in loaded.split(",") if m} == {"dtviewer.app"} | {f"dtviewer.app.{m}" for m in models}
 
@@ -70,3 +70,43 @@ def test_every_error_class_is_the_one_user_facing_error():
                 assert issubclass(cls, DtviewerError), f"{name}.{cls.__name__} must derive from DtviewerError"
                 found.append(cls)
     assert len(found) >= len(names)
+
+
+PANELS = ("markers_panel", "correspondence_panel", "neutral_panel", "pins", "timeline", "export_dialog")
+
+
+def test_panels_never_import_or_call_the_window():
+    """Panels talk to the document model and emit signals; the window wires them."""
+    import ast
+    from pathlib import Path
+
+    app = Path(dtviewer.__file__).parent / "app"
+    for name in PANELS:
+        tree = ast.parse((app / f"{name}.py").read_text())
+        imported = {n.module or "" for n in ast.walk(tree) if isinstance(n, ast.ImportFrom)} | \
+            {a.name for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names}
+        assert not any("main_window" in m for m in imported), name
+        attrs = {n.attr for n in ast.walk(tree) if isinstance(n, ast.Attribute)}
+        assert "window" not in attrs, f"{name} reaches for a window"
+    loaded = gui_modules_loaded_by("".join(f"import dtviewer.app.{m}\n" for m in PANELS))
+    assert "dtviewer.app.main_window" not in loaded.split(",")
+
+
+def test_the_document_model_session_and_actions_table_need_no_qt():
+    loaded = gui_modules_loaded_by("import dtviewer.app.session, dtviewer.app.actions\n"
+                                   "from dtviewer.app.actions import key_table, guide_text\nkey_table(); guide_text()")
+    assert not [m for m in loaded.split(",") if m.split(".")[0] in GUI_PACKAGES]
+
+
+def test_the_readme_key_table_is_the_actions_table():
+    from pathlib import Path
+
+    from dtviewer.app import actions
+
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text(encoding="utf-8")
+    assert actions.key_table() in readme
+    assert actions.unlisted_shortcuts() == []
+    shortcuts = [a.shortcut for a in actions.ACTIONS if a.shortcut]
+    assert len(shortcuts) == len(set(shortcuts)), "a shortcut is bound twice"
+    guide = actions.guide_text()
+    assert all(a.shortcut.split("+")[-1] in guide for a in actions.ACTIONS if a.shortcut)

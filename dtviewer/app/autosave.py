@@ -1,10 +1,16 @@
-"""Marker autosave (crash recovery) and the recent-files list.
+"""Session autosave (crash recovery) and the recent-files list (Qt-free).
 
 Both live in the per-user state folder: ``$DTVIEWER_STATE_DIR``, else
-``$XDG_STATE_HOME/dtviewer``, else ``~/.local/state/dtviewer``.  The
-autosave file is rewritten atomically after marker edits and removed on a
-clean save or close; when it is still there at start-up the window offers to
-recover it.  Qt-free.
+``$XDG_STATE_HOME/dtviewer``, else ``~/.local/state/dtviewer``.
+
+The autosave holds the whole session's inputs -- the mesh and pose files, the SHA-256 content hash
+of each mesh, the markers, the pins, the view settings and the project path -- and is rewritten
+atomically shortly after an edit, only while there are unsaved changes: an untouched session (a
+demo just opened, a project just loaded) writes none.  It is removed on a clean save or close.
+When it is still there at start-up, :mod:`dtviewer.app.session` works out what can be recovered
+(the whole session, or only the markers and pins onto the very meshes they were made for) and the
+window asks.  ``--screenshot`` runs use neither file (:class:`Autosave` and :class:`RecentFiles`
+with ``enabled=False``).
 """
 
 from __future__ import annotations
@@ -16,9 +22,10 @@ from pathlib import Path
 
 from dtviewer.core.atomic import atomic_write
 
-from .state import AppState, Marker
+from .state import AppState, Marker, mesh_fingerprint
 
 AUTOSAVE_FORMAT = "dtviewer-autosave"
+AUTOSAVE_VERSION = 2
 MAX_RECENT = 10
 
 
@@ -30,26 +37,39 @@ def state_dir() -> Path:
     return (Path(xdg) if xdg else Path.home() / ".local" / "state") / "dtviewer"
 
 
-class Autosave:
-    """The autosave file of the markers and the mesh paths they belong to."""
+def _path(p) -> str | None:
+    return str(Path(p).absolute()) if p else None
 
-    def __init__(self, folder: Path | None = None) -> None:
+
+class Autosave:
+    """The autosave file of the session (see the module docstring)."""
+
+    def __init__(self, folder: Path | None = None, enabled: bool = True) -> None:
+        self.enabled = enabled
         self.folder = Path(folder) if folder is not None else state_dir()
-        self.path = self.folder / "markers-autosave.json"
+        self.path = self.folder / "session-autosave.json"
 
     def write(self, state: AppState) -> Path | None:
-        """Save ``state``'s markers (and mesh/project paths); removes the file when there are none."""
-        if not state.markers:
+        """Save ``state``'s inputs; removes the file when there is nothing unsaved to recover."""
+        if not self.enabled:
+            return None
+        if not state.dirty or (not state.markers and not len(state.pins)):
             self.clear()
             return None
-        data = {"format": AUTOSAVE_FORMAT, "version": 1, "time": time.time(),
-                "source": str(state.source.path) if state.source is not None and state.source.path else None,
-                "target": str(state.target.path) if state.target is not None and state.target.path else None,
+        origin = state.source_origin
+        source_file = origin[1] if origin is not None else (state.source.path if state.source is not None else None)
+        data = {"format": AUTOSAVE_FORMAT, "version": AUTOSAVE_VERSION, "time": time.time(),
+                "source": _path(source_file), "source_pose": origin[0] if origin is not None else None,
+                "target": _path(state.target.path) if state.target is not None else None,
+                "poses": [str(p) for p in state.pose_specs],
+                "source_hash": mesh_fingerprint(state.source), "target_hash": mesh_fingerprint(state.target),
                 "n_source": state.source.n_vertices if state.source is not None else None,
                 "n_target": state.target.n_vertices if state.target is not None else None,
-                "project": str(state.project_path) if state.project_path else None,
+                "project": _path(state.project_path),
                 "markers": [{"id": m.id, "source": m.source, "target": m.target, "name": m.name}
-                            for m in state.markers]}
+                            for m in state.markers],
+                "pins": [p.to_dict() for p in state.pins],
+                "view": {k: v for k, v in state.view.to_dict().items() if k != "cameras"}}
         try:
             with atomic_write(self.path) as fh:
                 json.dump(data, fh)
@@ -58,22 +78,26 @@ class Autosave:
         return self.path
 
     def read(self) -> dict | None:
-        """The saved record (with ``markers`` as :class:`Marker` list), or None if absent/unreadable."""
+        """The saved record (``markers`` as :class:`Marker` list), or None if absent/unreadable."""
+        if not self.enabled:
+            return None
         try:
             data = json.loads(self.path.read_text(encoding="utf-8"))
-            if data.get("format") != AUTOSAVE_FORMAT:
+            if data.get("format") != AUTOSAVE_FORMAT or data.get("version") != AUTOSAVE_VERSION:
                 return None
             data["markers"] = [Marker(int(m["id"]), int(m["source"]), int(m["target"]),
                                       str(m.get("name", ""))) for m in data["markers"]]
+            data["pins"] = [dict(p) for p in data.get("pins") or []]
+            data["poses"] = [str(p) for p in data.get("poses") or []]
         except (OSError, ValueError, KeyError, TypeError, AttributeError):
             return None
-        return data if data["markers"] else None
+        return data if data["markers"] or data["pins"] else None
 
     def clear(self) -> None:
+        if not self.enabled:
+            return
         try:
             self.path.unlink()
-        except FileNotFoundError:
-            pass
         except OSError:
             pass
 
@@ -81,10 +105,13 @@ class Autosave:
 class RecentFiles:
     """Most recently opened files, newest first, stored as JSON in the state folder."""
 
-    def __init__(self, folder: Path | None = None) -> None:
+    def __init__(self, folder: Path | None = None, enabled: bool = True) -> None:
+        self.enabled = enabled
         self.path = (Path(folder) if folder is not None else state_dir()) / "recent.json"
 
     def list(self) -> list[str]:
+        if not self.enabled:
+            return []
         try:
             items = json.loads(self.path.read_text(encoding="utf-8"))
             return [str(x) for x in items if isinstance(x, str)][:MAX_RECENT]
@@ -92,6 +119,8 @@ class RecentFiles:
             return []
 
     def add(self, path) -> list[str]:
+        if not self.enabled:
+            return []
         p = str(Path(path).absolute())
         items = [p] + [x for x in self.list() if x != p]
         items = items[:MAX_RECENT]

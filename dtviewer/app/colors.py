@@ -6,7 +6,9 @@
   matched source triangles (unmatched ones :data:`UNMATCHED`), so regions the
   correspondence maps wrongly show up as colour mismatches;
 - :func:`surface_distance`: per-vertex distance of points to a triangle surface,
-  for the fit heatmap.
+  for the fit heatmap;
+- :func:`coloring`: the colouring policy -- what each view shows for a colour mode, given the
+  current correspondence and distances (plain when a result is missing or out of date).
 """
 
 from __future__ import annotations
@@ -95,3 +97,47 @@ def heat_colors(values: np.ndarray, vmax: float | None = None) -> np.ndarray:
     hi = np.where(t < 0.5, stops[1], stops[2])
     u = np.where(t < 0.5, t * 2, (t - 0.5) * 2)
     return lo + (hi - lo) * u
+
+
+def distance_iter(deformed: np.ndarray, target_vertices: np.ndarray, target_faces: np.ndarray):
+    """Generator: per-vertex distance of the deformed source to the target (for the heatmap)."""
+    from dtviewer.core.progress import Progress
+
+    yield Progress("distance", 0, 1, "fit distance")
+    return surface_distance(deformed, target_vertices, target_faces)
+
+
+def coloring(mode: str, source, target, corr, distances=None) -> tuple[dict, dict, str]:
+    """The colouring policy: ``(source view, target view, status line)``.
+
+    Each view's part is the keyword arguments of ``MeshView.set_colors``: ``{"mode": "plain"}``,
+    ``{"mode": ..., "point_rgb": (n, 3)}`` or ``{"mode": ..., "cell_rgb": (m, 3)}``. ``corr`` is the
+    *current* correspondence (None when missing or out of date: the views are plain, except the
+    source's own colour field); ``distances (n_s,)`` the fit distances (heatmap; None while they
+    are computed).
+    """
+    plain = {"mode": "plain"}
+    if source is None:
+        return plain, plain, ""
+    if mode == "field":
+        field = smooth_field(source.vertices)
+        left = {"mode": "field", "point_rgb": field}
+        if corr is None or target is None:
+            return left, plain, ""
+        cells = transfer_face_colors(face_colors(field, source.faces), corr.pairs, target.n_faces)
+        return left, {"mode": "field", "cell_rgb": cells}, ""
+    if corr is None or target is None or mode == "plain":
+        return plain, plain, ""
+    if mode == "unmatched":
+        return ({"mode": "unmatched", "cell_rgb": unmatched_colors(corr.pairs, source.n_faces, 0)},
+                {"mode": "unmatched", "cell_rgb": unmatched_colors(corr.pairs, target.n_faces, 1)}, "")
+    if mode == "heatmap":
+        if distances is None:
+            return plain, plain, "computing fit distances..."
+        d = np.asarray(distances)
+        diag = float(np.linalg.norm(np.ptp(target.vertices, axis=0))) or 1.0
+        rgb = heat_colors(d, vmax=max(float(np.percentile(d, 95)), 1e-3 * diag))
+        return ({"mode": "heatmap", "point_rgb": rgb}, plain,
+                f"fit distance: mean {d.mean() / diag * 100:.3f} %, max {d.max() / diag * 100:.3f} % "
+                "of the target diagonal (blue 0, red >= 95th percentile)")
+    return plain, plain, ""

@@ -1,25 +1,31 @@
-"""Correspondence: solve on a worker thread with a live preview, inspect, load and save.
+"""Correspondence: solve on a worker thread with a live preview, parameters, the quality report.
 
-The solve runs :func:`dtviewer.core.correspondence.correspond_iter` in a
-:class:`dtviewer.app.worker.Job`.  Progress items carry the current deformed
-source; the preview (a wireframe over the target) is redrawn at most every
-:data:`PREVIEW_MS` milliseconds, in place, on the GUI thread.
+The solve runs :func:`dtviewer.core.correspondence.correspond_iter` as a
+:class:`~dtviewer.app.worker.LatestJob` and stores the result in the document model with its
+fingerprint (the hashes of both meshes and the markers).  The panel shows the model's
+correspondence status: the report of a current correspondence; the report greyed with "out of
+date -- Solve again" when the markers or meshes changed since (the Solve button then reads "Solve
+again": one click recomputes); "not solved" otherwise.  Progress items carry the current deformed
+source: ``preview(vertices)`` asks the window to draw it over the target at most every
+:data:`PREVIEW_MS` milliseconds (``preview(None)``: the solve is over).
+
+The panel talks to the model only and emits signals (``preview``, ``status``, ``failed``); the
+colour-mode buttons and the overlay checkbox are bound to the model's view settings.
 """
 
 from __future__ import annotations
 
 import time
 
-import numpy as np
 from PySide6 import QtCore, QtWidgets
 
-from . import colors
-from .worker import Job
+from .state import COLOR_MODES as MODES
+from .worker import LatestJob
 
 PREVIEW_MS = 100
 
-COLOR_MODES = (("plain", "Plain"), ("field", "Colour field (source -> matched target)"),
-               ("heatmap", "Fit distance heatmap"), ("unmatched", "Unmatched triangles"))
+COLOR_MODES = tuple(zip(MODES, ("Plain", "Colour field (source -> matched target)", "Fit distance heatmap",
+                                "Unmatched triangles")))
 
 REPORT_ROWS = (("pairs", "Triangle pairs", "{:d}"),
                ("source_coverage", "Source coverage", "{:.1%}"),
@@ -31,29 +37,28 @@ REPORT_ROWS = (("pairs", "Triangle pairs", "{:d}"),
                ("flipped", "Flipped triangles", "{:d}"),
                ("seconds", "Solve time", "{:.1f} s"))
 
-
-def distance_iter(deformed: np.ndarray, target_vertices: np.ndarray, target_faces: np.ndarray):
-    """Generator: per-vertex distance of the deformed source to the target (for the heatmap)."""
-    from dtviewer.core.progress import Progress
-
-    yield Progress("distance", 0, 1, "fit distance")
-    return colors.surface_distance(deformed, target_vertices, target_faces)
+STALE_STYLE = "color: #d9822b; font-weight: bold;"
+GREY = "color: #888;"
 
 
 class CorrespondencePanel(QtWidgets.QWidget):
     """Solve / Cancel, progress, parameters, colour modes and the quality report."""
 
     solved = QtCore.Signal(object)        # the Correspondence, after a finished solve
+    preview = QtCore.Signal(object)       # (n_s, 3) deformed source while solving; None when over
+    status = QtCore.Signal(str)           # a status-bar line
+    failed = QtCore.Signal(str, object)   # (title, Failure or exception)
 
-    def __init__(self, window, parent=None) -> None:
+    def __init__(self, state, parent=None) -> None:
         super().__init__(parent)
-        self.window = window
-        self.state = window.state
-        self.job: Job | None = None
-        self._solving = False
-        self._inputs = (None, None)
-        self.distance_job: Job | None = None
-        self.distances: np.ndarray | None = None     # (n_s,) for the current correspondence
+        self.state = state
+        self.solver = LatestJob("solve", self)
+        self.solver.progress.connect(self._progress)
+        self.solver.finished.connect(self._finished)
+        self.solver.failed.connect(self._failed)
+        self.solver.cancelled.connect(self._cancelled)
+        self.solver.busyChanged.connect(self._busy_changed)
+        self._inputs = None
         self.progress_items = 0
         self._preview_vertices = None
         self._last_preview = 0.0
@@ -73,6 +78,7 @@ class CorrespondencePanel(QtWidgets.QWidget):
 
         params = QtWidgets.QGroupBox("Parameters")
         form = QtWidgets.QFormLayout(params)
+        form.setFieldGrowthPolicy(QtWidgets.QFormLayout.FieldGrowthPolicy.AllNonFixedFieldsGrow)
         from dtviewer.core.correspondence import CorrespondenceParams
 
         defaults = CorrespondenceParams()  # the widgets start at the core's documented defaults
@@ -95,16 +101,16 @@ class CorrespondencePanel(QtWidgets.QWidget):
             group.addButton(b)
             self.mode_buttons[key] = b
             vbox.addWidget(b)
-        self.mode_buttons["plain"].setChecked(True)
+        self.mode_buttons[state.view.color_mode].setChecked(True)
         for key, b in self.mode_buttons.items():
-            b.toggled.connect(lambda on, k=key: on and self.window.guard("Colour", self.window.set_color_mode, k))
+            b.toggled.connect(lambda on, k=key: on and self._guard("Colour", state.set_view, color_mode=k))
         self.show_deformed = QtWidgets.QCheckBox("Show deformed source over target")
-        self.show_deformed.setChecked(True)
-        self.show_deformed.toggled.connect(self.window.set_show_deformed)
+        self.show_deformed.setChecked(state.view.show_deformed)
+        self.show_deformed.toggled.connect(lambda on: self._guard("Overlay", state.set_view, show_deformed=on))
         vbox.addWidget(self.show_deformed)
 
-        report = QtWidgets.QGroupBox("Quality")
-        rform = QtWidgets.QFormLayout(report)
+        self.report = QtWidgets.QGroupBox("Quality")
+        rform = QtWidgets.QFormLayout(self.report)
         self.report_labels: dict[str, QtWidgets.QLabel] = {}
         for key, label, _ in REPORT_ROWS:
             lab = QtWidgets.QLabel("-")
@@ -119,13 +125,22 @@ class CorrespondencePanel(QtWidgets.QWidget):
         layout.addLayout(row)
         layout.addWidget(self.bar)
         layout.addWidget(self.phase)
-        layout.addWidget(params)
         layout.addWidget(show)
-        layout.addWidget(report)
+        layout.addWidget(self.report)
+        layout.addWidget(params)
         layout.addStretch(1)
-        self.solve_button.clicked.connect(self.solve)
+        self.solve_button.clicked.connect(lambda: self._guard("Solve", self.solve))
         self.cancel_button.clicked.connect(self.cancel)
-        self.state.subscribe("correspondence", self._correspondence_changed)
+        state.events.correspondence.connect(self.refresh)
+        state.events.view.connect(self._view_changed)
+        self.refresh()
+
+    def _guard(self, title, fn, *args, **kwargs):
+        try:
+            return fn(*args, **kwargs)
+        except Exception as exc:  # noqa: BLE001 - reported by the window
+            self.failed.emit(title, exc)
+        return None
 
     @staticmethod
     def _spin(value, lo, hi, decimals=3) -> QtWidgets.QDoubleSpinBox:
@@ -135,15 +150,28 @@ class CorrespondencePanel(QtWidgets.QWidget):
         s.setValue(value)
         return s
 
+    def _view_changed(self, name: str) -> None:
+        v = self.state.view
+        if name == "color_mode" and not self.mode_buttons[v.color_mode].isChecked():
+            b = self.mode_buttons[v.color_mode]
+            b.blockSignals(True)
+            b.setChecked(True)
+            b.blockSignals(False)
+        elif name == "show_deformed" and self.show_deformed.isChecked() != v.show_deformed:
+            self.show_deformed.blockSignals(True)
+            self.show_deformed.setChecked(v.show_deformed)
+            self.show_deformed.blockSignals(False)
+
     # -- parameters ---------------------------------------------------------
     def params(self):
         from dtviewer.core.correspondence import CorrespondenceParams
+        from dtviewer.core.errors import DtviewerError
 
         try:
             steps = tuple(float(x) for x in self.schedule.text().replace(";", ",").split(",") if x.strip())
         except ValueError:
-            raise ValueError(f"w closest steps {self.schedule.text()!r}: give comma-separated numbers, "
-                             "e.g. 1, 10, 100, 1000, 5000") from None
+            raise DtviewerError(f"w closest steps {self.schedule.text()!r}: give comma-separated numbers, "
+                                "e.g. 1, 10, 100, 1000, 5000") from None
         return CorrespondenceParams(w_smooth=self.w_smooth.value(), w_identity=self.w_identity.value(),
                                     w_closest=steps or (1.0,),
                                     map_threshold=self.map_threshold.value()).validate()
@@ -152,49 +180,48 @@ class CorrespondencePanel(QtWidgets.QWidget):
     @property
     def running(self) -> bool:
         """True while a solve is iterating (False from its last signal on)."""
-        return self.job is not None and self._solving
+        return self.solver.busy
+
+    @property
+    def job(self):
+        """The running solve's :class:`~dtviewer.app.worker.Job` (None when idle)."""
+        return self.solver.job
 
     def solve(self) -> bool:
-        """Start the solve; False (with a dialog) when inputs are missing."""
-        if self.job is not None:
-            return False
+        """Start the solve (superseding a running one); a missing input raises the user-facing error."""
+        from dtviewer.core.errors import DtviewerError
+
         st = self.state
         if st.source is None or st.target is None:
-            self.window.show_error("Solve", "Load a source and a target mesh first.")
-            return False
+            raise DtviewerError("Load a source and a target mesh first.")
         if len(st.markers) < 3:
-            self.window.show_error("Solve", f"The correspondence needs at least 3 markers; there are "
-                                            f"{len(st.markers)}. Click vertex pairs on both meshes.")
-            return False
-        try:
-            params = self.params()
-        except ValueError as exc:
-            self.window.show_error("Solve", str(exc))
-            return False
+            raise DtviewerError(f"The correspondence needs at least 3 markers; there are {len(st.markers)}. "
+                                "Click vertex pairs on both meshes.")
+        params = self.params()
         from dtviewer.core.correspondence import correspond_iter
 
         source, target, markers = st.source, st.target, st.to_markers()
-        self._inputs = (source, target)
-        self.job = Job(lambda: correspond_iter(source, target, markers, params), self)
-        self.job.progress.connect(self._progress)
-        self.job.finished.connect(self._finished)
-        self.job.failed.connect(self._failed)
-        self.job.cancelled.connect(self._cancelled)
-        self.job.done.connect(self._job_done)
+        self._inputs = st.fingerprint("correspondence")
         self.progress_items = 0
-        self._solving = True
         self.bar.setRange(0, 0)
         self.phase.setText("starting...")
-        self.solve_button.setEnabled(False)
-        self.cancel_button.setEnabled(True)
-        self.window.statusBar().showMessage("solving the correspondence...")
-        self.job.start()
+        self.phase.setStyleSheet("")
+        self.status.emit("solving the correspondence...")
+        self.solver.start(lambda: correspond_iter(source, target, markers, params))
         return True
 
     def cancel(self) -> None:
-        if self.job is not None:
+        if self.solver.busy:
             self.phase.setText("cancelling...")
-            self.job.cancel()
+            self.solver.cancel()
+
+    def _busy_changed(self, busy: bool) -> None:
+        self.solve_button.setEnabled(not busy)
+        self.cancel_button.setEnabled(busy)
+        if not busy:
+            self._preview_timer.stop()
+            self._preview_vertices = None
+            self.preview.emit(None)
 
     def _progress(self, p) -> None:
         self.progress_items += 1
@@ -214,69 +241,39 @@ class CorrespondencePanel(QtWidgets.QWidget):
                 self._preview_timer.start(int(PREVIEW_MS - elapsed) + 1)
 
     def _draw_preview(self) -> None:
-        V = self._preview_vertices
-        if V is None or self.state.source is None:
-            return
-        self._last_preview = time.perf_counter()
-        view = self.window.right
-        if view.overlay is not None and view.overlay.n_points == len(V):
-            view.set_overlay(V, visible=True)
-        else:
-            view.set_overlay(V, self.state.source.faces, visible=True)
+        if self._preview_vertices is not None and self.solver.busy:
+            self._last_preview = time.perf_counter()
+            self.preview.emit(self._preview_vertices)
 
     def _finished(self, corr) -> None:
-        self._solving = False
-        self._preview_timer.stop()
-        self._preview_vertices = None
         self.bar.setRange(0, 1)
         self.bar.setValue(1)
-        if any(a is not b for a, b in zip(self._inputs, (self.state.source, self.state.target))):
-            self.phase.setText("discarded: the meshes changed during the solve")
-            self._restore_overlay()
-            return
-        self.phase.setText(f"done: {len(corr.pairs)} triangle pairs")
+        # stored with the fingerprint of the inputs it was made from: if the markers or meshes
+        # changed during the solve it is out of date at once (and says so), never shown as current
         self.state.set_correspondence(corr)
-        self.window.statusBar().showMessage(f"correspondence solved: {len(corr.pairs)} triangle pairs",
-                                            8000)
+        if self.state.status("correspondence") == "current":
+            self.status.emit(f"correspondence solved: {len(corr.pairs)} triangle pairs")
         self.solved.emit(corr)
 
-    def _failed(self, message: str) -> None:
-        self._solving = False
+    def _failed(self, failure) -> None:
         self.bar.setRange(0, 1)
         self.bar.setValue(0)
         self.phase.setText("failed")
-        self._restore_overlay()
-        self.window.show_error("Correspondence", message)
+        self.failed.emit("Correspondence", failure)
 
     def _cancelled(self) -> None:
-        self._solving = False
-        self._preview_timer.stop()
         self.bar.setRange(0, 1)
         self.bar.setValue(0)
         self.phase.setText("cancelled")
-        self._restore_overlay()
-        self.window.statusBar().showMessage("correspondence cancelled", 5000)
+        self.status.emit("correspondence cancelled")
 
-    def _job_done(self) -> None:
-        if self.job is not None:
-            self.job.wait(5000)
-        self.job = None
-        self.solve_button.setEnabled(True)
-        self.cancel_button.setEnabled(False)
-
-    def _restore_overlay(self) -> None:
-        self._preview_vertices = None
-        corr = self.state.correspondence
-        if corr is None:
-            self.window.right.set_overlay(None)
-        else:
-            self.window.update_overlay()
-
-    # -- inspection ---------------------------------------------------------
-    def _correspondence_changed(self) -> None:
-        corr = self.state.correspondence
-        self.distances = None
-        report = corr.report if corr is not None else {}
+    # -- the model's correspondence -------------------------------------------
+    def refresh(self) -> None:
+        """Show the model's correspondence: current, out of date (greyed) or none."""
+        st = self.state
+        status = st.status("correspondence")
+        res = st.latest("correspondence")
+        report = res.value.report if res is not None and getattr(res.value, "report", None) else {}
         for key, _, fmt in REPORT_ROWS:
             value = report.get(key)
             try:
@@ -284,44 +281,21 @@ class CorrespondencePanel(QtWidgets.QWidget):
             except (ValueError, TypeError):
                 text = str(value)
             self.report_labels[key].setText(text)
-        if corr is None:
-            if not self.running:
-                self.phase.setText("not solved")
-        elif not self.running:
-            self.phase.setText(f"{len(corr.pairs)} triangle pairs")
-
-    def request_distances(self) -> bool:
-        """Start computing the heatmap distances if needed; True when they are ready now."""
-        corr = self.state.correspondence
-        if corr is None or self.state.target is None:
-            return False
-        if self.distances is not None:
-            return True
-        if self.distance_job is None:
-            tgt = self.state.target
-            job = Job(lambda: distance_iter(corr.deformed, tgt.vertices, tgt.faces), self)
-
-            def got(d, corr=corr):
-                if self.state.correspondence is corr:
-                    self.distances = d
-                    self.window.apply_colors()
-
-            job.finished.connect(got)
-            job.failed.connect(lambda msg: self.window.show_error("Heatmap", msg))
-            job.done.connect(self._distance_done)
-            self.distance_job = job
-            self.window.statusBar().showMessage("computing fit distances...")
-            job.start()
-        return False
-
-    def _distance_done(self) -> None:
-        if self.distance_job is not None:
-            self.distance_job.wait(5000)
-        self.distance_job = None
+            self.report_labels[key].setStyleSheet(GREY if status == "stale" else "")
+        self.report.setTitle("Quality (out of date)" if status == "stale" else "Quality")
+        self.solve_button.setText("Solve again" if status == "stale" else "Solve")
+        if self.running:
+            return
+        if status == "stale":
+            self.phase.setText(f"out of date ({st.stale_reason()}) -- Solve again")
+            self.phase.setStyleSheet(STALE_STYLE)
+        elif status == "current":
+            self.phase.setText(f"{len(res.value.pairs)} triangle pairs")
+            self.phase.setStyleSheet("")
+        else:
+            self.phase.setText("not solved")
+            self.phase.setStyleSheet("")
 
     def shutdown(self) -> None:
-        """Cancel and join running jobs (window closing)."""
-        for job in (self.job, self.distance_job):
-            if job is not None:
-                job.cancel()
-                job.wait(30000)
+        """Cancel and join a running solve (window closing)."""
+        self.solver.shutdown()

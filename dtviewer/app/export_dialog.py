@@ -3,7 +3,9 @@
 Format (:data:`dtviewer.core.export.FORMATS`), frame range (1-based, both
 ends included), output folder, fps (glb), normals, and optionally the
 markers (``markers.json`` and ``markers.cons``) and the correspondence
-(``correspondence.npz``).  The work runs on a :class:`~dtviewer.app.worker.Job`:
+(``correspondence.npz``).  Only a *current* correspondence is exported: an out-of-date one (the
+markers or meshes changed since it was solved) is refused with a message to solve again.  The work
+runs as a :class:`~dtviewer.app.worker.LatestJob` (the viewer's one worker policy):
 frames not cached by the timeline are solved with an independent
 :class:`~dtviewer.app.playback.TransferSession` (same inputs and pins), then
 :func:`dtviewer.core.export.export_sequence` writes each file atomically,
@@ -22,7 +24,7 @@ from PySide6 import QtCore, QtWidgets
 from dtviewer.core import export
 from dtviewer.core.progress import Progress
 
-from .worker import Job
+from .worker import LatestJob
 
 
 def export_iter(outdir: Path, session_args: dict, cached: dict, indices: list[int], names: list[str], fmt: str,
@@ -64,12 +66,20 @@ def export_iter(outdir: Path, session_args: dict, cached: dict, indices: list[in
 class ExportDialog(QtWidgets.QDialog):
     """Format, range, folder, progress, Export / Cancel."""
 
-    def __init__(self, window, parent=None) -> None:
-        super().__init__(parent or window)
-        self.window = window
-        self.state = window.state
+    status_message = QtCore.Signal(str)
+    failed = QtCore.Signal(str, object)
+
+    def __init__(self, state, playback=None, fps: float = 24.0, parent=None) -> None:
+        super().__init__(parent)
+        self.state = state
+        self.playback = playback        # the timeline's controller: its cached frames are reused
         self.setWindowTitle("Export transferred sequence")
-        self.job: Job | None = None
+        self.exporter = LatestJob("export", self)
+        self.exporter.progress.connect(self._progress)
+        self.exporter.finished.connect(self._finished)
+        self.exporter.failed.connect(self._failed)
+        self.exporter.cancelled.connect(self._cancelled)
+        self.exporter.busyChanged.connect(self._busy_changed)
         self.outputs: list[Path] | None = None
         self.outcome = ""             # "", "done", "cancelled", "failed"
         n = len(self.state.poses) if self.state.poses is not None else 0
@@ -86,15 +96,15 @@ class ExportDialog(QtWidgets.QDialog):
         browse.clicked.connect(self._browse)
         self.fps = QtWidgets.QDoubleSpinBox()
         self.fps.setRange(0.1, 240.0)
-        self.fps.setValue(float(window.timeline.fps.value()))
+        self.fps.setValue(float(fps))
         self.normals = QtWidgets.QCheckBox("Write vertex normals")
         self.extras = QtWidgets.QCheckBox("Also export the markers (.json, .cons) and the correspondence (.npz)")
         self.extras.setChecked(True)
         self.bar = QtWidgets.QProgressBar()
         self.bar.setRange(0, 1)
         self.bar.setValue(0)
-        self.status = QtWidgets.QLabel(f"{n} source poses; "
-                                       f"{'pins: ' + str(len(window.pins)) if len(window.pins) else 'no pins'}")
+        pins = len(state.pins)
+        self.status = QtWidgets.QLabel(f"{n} source poses; {'pins: ' + str(pins) if pins else 'no pins'}")
         self.status.setWordWrap(True)
         self.export_button = QtWidgets.QPushButton("Export")
         self.export_button.setDefault(True)
@@ -123,8 +133,18 @@ class ExportDialog(QtWidgets.QDialog):
         layout.addWidget(self.bar)
         layout.addWidget(self.status)
         layout.addLayout(buttons)
-        self.export_button.clicked.connect(lambda: self.window.guard("Export", self.start))
+        self.export_button.clicked.connect(self._start_clicked)
         self.cancel_button.clicked.connect(self.cancel_or_close)
+
+    @property
+    def job(self):
+        return self.exporter.job
+
+    def _start_clicked(self) -> None:
+        try:
+            self.start()
+        except Exception as exc:  # noqa: BLE001 - reported by the window
+            self.failed.emit("Export", exc)
 
     def _browse(self) -> None:
         path = QtWidgets.QFileDialog.getExistingDirectory(self, "Export folder", self.folder.text())
@@ -135,8 +155,13 @@ class ExportDialog(QtWidgets.QDialog):
     def plan(self) -> tuple[Path, list[int], list[str], str]:
         """(folder, pose indices, frame names, format) for the current settings."""
         st = self.state
+        from dtviewer.core.errors import DtviewerError as ValueError  # noqa: N806 - the user-facing error
+
         if st.source is None or st.target is None or st.poses is None:
             raise ValueError("Load a source, its poses and a target before exporting.")
+        if st.status("correspondence") == "stale":
+            raise ValueError(f"The correspondence is out of date ({st.stale_reason()}): press Solve again "
+                             "(Ctrl+R) before exporting; the target poses are its transfer.")
         if st.correspondence is None:
             raise ValueError("Solve (or load) the correspondence before exporting: the target poses are "
                              "its transfer.")
@@ -159,7 +184,7 @@ class ExportDialog(QtWidgets.QDialog):
     # -- run ----------------------------------------------------------------
     def start(self) -> bool:
         """Start the export (asking before overwriting); False when nothing was started."""
-        if self.job is not None:
+        if self.exporter.busy:
             return False
         outdir, indices, names, fmt = self.plan()
         force = False
@@ -174,43 +199,35 @@ class ExportDialog(QtWidgets.QDialog):
                 self.status.setText("nothing written: choose another folder, or confirm the overwrite")
                 return False
             force = True
-        st, win = self.state, self.window
+        st = self.state
         corr = st.correspondence
+        pins = tuple(st.pins)
         session_args = dict(source=st.source, target=st.target, pairs=corr.pairs, poses=st.poses.vertices,
-                            pins=tuple(win.pins), deformed=corr.deformed)
-        pb = win.playback.session
-        same = pb is not None and pb.source is st.source and pb.target is st.target and \
-            pb.pins == tuple(win.pins) and pb.pairs is not None and np.array_equal(pb.pairs, corr.pairs)
-        cached = dict(pb.cache) if same else {}
+                            pins=pins, deformed=corr.deformed)
+        kept = st.result("transfer")        # the timeline's session for exactly these inputs
+        cached = dict(kept.value.cache) if kept is not None else {}
         extras = self.extras.isChecked()
         manifest = dict(source=st.source.path or st.source.name, target=st.target.path or st.target.name,
                         correspondence=st.correspondence_path, anchor="centroid",
                         source_paths=[st.poses.paths[i] if st.poses.paths else None for i in indices],
-                        extra={"pins": [p.to_dict() for p in win.pins], "frame_range": [indices[0], indices[-1]]})
+                        extra={"pins": [p.to_dict() for p in pins], "frame_range": [indices[0], indices[-1]]})
         markers = st.to_markers() if extras and st.markers else None
-        job = Job(lambda: export_iter(outdir, session_args, cached, indices, names, fmt, force=force,
-                                      normals=self.normals.isChecked(), fps=self.fps.value(),
-                                      markers=markers, correspondence=corr if extras else None,
-                                      manifest=manifest), self)
-        job.progress.connect(self._progress)
-        job.finished.connect(self._finished)
-        job.failed.connect(self._failed)
-        job.cancelled.connect(self._cancelled)
-        job.done.connect(self._done)
-        self.job = job
+        normals, fps = self.normals.isChecked(), self.fps.value()
         self.outcome = ""
         self.outputs = None
         self.bar.setRange(0, 0)
         self.export_button.setEnabled(False)
         self.cancel_button.setText("Cancel")
         self.status.setText(f"exporting {len(indices)} frames as {fmt} to {outdir}...")
-        job.start()
+        self.exporter.start(lambda: export_iter(outdir, session_args, cached, indices, names, fmt, force=force,
+                                                normals=normals, fps=fps, markers=markers,
+                                                correspondence=corr if extras else None, manifest=manifest))
         return True
 
     def cancel_or_close(self) -> None:
-        if self.job is not None:
+        if self.exporter.busy:
             self.status.setText("cancelling...")
-            self.job.cancel()
+            self.exporter.cancel()
         else:
             self.reject()
 
@@ -226,12 +243,12 @@ class ExportDialog(QtWidgets.QDialog):
         self.bar.setRange(0, 1)
         self.bar.setValue(1)
         self.status.setText(f"done: {len(self.outputs)} files written to {self.outputs[-1].parent}")
-        self.window.statusBar().showMessage(self.status.text(), 10000)
+        self.status_message.emit(self.status.text())
 
-    def _failed(self, message: str) -> None:
+    def _failed(self, failure) -> None:
         self.outcome = "failed"
-        self.status.setText(f"failed: {message}")
-        self.window.show_error("Export", message)
+        self.status.setText(f"failed: {failure.message}")
+        self.failed.emit("Export", failure)
 
     def _cancelled(self) -> None:
         self.outcome = "cancelled"
@@ -239,23 +256,14 @@ class ExportDialog(QtWidgets.QDialog):
         self.bar.setValue(0)
         self.status.setText("cancelled: the export is incomplete (no manifest.json was written)")
 
-    def _done(self) -> None:
-        if self.job is not None:
-            self.job.wait(5000)
-        self.job = None
-        self.export_button.setEnabled(True)
-        self.cancel_button.setText("Close")
+    def _busy_changed(self, busy: bool) -> None:
+        self.export_button.setEnabled(not busy)
+        self.cancel_button.setText("Cancel" if busy else "Close")
 
     def wait(self, timeout_ms: int = 60000) -> None:
         """Spin the event loop until the export ends (tests, scripts)."""
-        timer = QtCore.QElapsedTimer()
-        timer.start()
-        while self.job is not None and timer.elapsed() < timeout_ms:
-            QtWidgets.QApplication.processEvents(QtCore.QEventLoop.ProcessEventsFlag.AllEvents, 20)
+        self.exporter.wait(timeout_ms)
 
     def closeEvent(self, event) -> None:  # noqa: N802
-        if self.job is not None:
-            self.job.cancel()
-            self.job.thread.quit()
-            self.job.wait(30000)
+        self.exporter.shutdown()
         super().closeEvent(event)

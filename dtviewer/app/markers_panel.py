@@ -1,7 +1,13 @@
 """The marker table: id, name (editable), source vertex, target vertex.
 
 A thin view of :class:`dtviewer.app.state.AppState`: every edit goes through
-the state (and so through undo/redo); the table is rebuilt on its events.
+the state (and so through undo/redo); the table is rebuilt on its events.  The buttons emit
+signals (``deleteRequested``, ``mirrorRequested``, ``repickRequested(side)``) the window wires to
+its actions; "Centre camera on selection" is the model's ``center_on_selection`` setting.
+
+An edit that keeps the rows (a rename, a moved end) updates the cells in place: resetting the table
+while its editor commits would destroy the editor under Qt, which then complains that
+``commitData`` was called with an editor that does not belong to this view.
 """
 
 from __future__ import annotations
@@ -18,7 +24,8 @@ class MarkerModel(QtCore.QAbstractTableModel):
     def __init__(self, state: AppState, parent=None) -> None:
         super().__init__(parent)
         self.state = state
-        self.on_error = None     # callable(str) for refused edits
+        self.on_error = None     # callable(exception) for refused edits
+        self._ids: list[int] = []
 
     def rowCount(self, parent=QtCore.QModelIndex()) -> int:  # noqa: N802
         return 0 if parent.isValid() else len(self.state.markers)
@@ -55,12 +62,24 @@ class MarkerModel(QtCore.QAbstractTableModel):
         return True
 
     def reset(self) -> None:
+        """Follow the model: the same rows (a rename, a moved end) only change their cells, so an
+        open editor stays valid; a new set of rows resets the table."""
+        ids = [m.id for m in self.state.markers]
+        if ids == self._ids and ids:
+            self.dataChanged.emit(self.index(0, 0), self.index(len(ids) - 1, len(COLUMNS) - 1))
+            return
+        self._ids = ids
         self.beginResetModel()
         self.endResetModel()
 
 
 class MarkersPanel(QtWidgets.QWidget):
     """Marker table with Delete, Re-pick, Mirror and Centre controls."""
+
+    deleteRequested = QtCore.Signal()
+    mirrorRequested = QtCore.Signal()
+    repickRequested = QtCore.Signal(str)
+    failed = QtCore.Signal(str, object)
 
     def __init__(self, state: AppState, parent=None) -> None:
         super().__init__(parent)
@@ -73,14 +92,16 @@ class MarkersPanel(QtWidgets.QWidget):
         self.table.verticalHeader().setVisible(False)
         self.table.verticalHeader().setDefaultSectionSize(22)
         self.table.setWordWrap(False)
-        self.table.setMinimumWidth(300)
+        self.table.setMinimumWidth(240)
+        self.table.setMinimumHeight(80)
         self.table.horizontalHeader().setStretchLastSection(True)
         self.table.horizontalHeader().setSectionResizeMode(1, QtWidgets.QHeaderView.ResizeMode.Stretch)
         self.table.setEditTriggers(QtWidgets.QAbstractItemView.EditTrigger.EditKeyPressed
                                    | QtWidgets.QAbstractItemView.EditTrigger.SelectedClicked)
         self.table.doubleClicked.connect(self._double_clicked)
         self.center = QtWidgets.QCheckBox("Centre camera on selection")
-        self.center.setChecked(True)
+        self.center.setChecked(state.view.center_on_selection)
+        self.center.toggled.connect(lambda on: state.set_view(center_on_selection=on))
         self.delete_button = QtWidgets.QPushButton("Delete")
         self.repick_source = QtWidgets.QPushButton("Re-pick source")
         self.repick_target = QtWidgets.QPushButton("Re-pick target")
@@ -102,10 +123,22 @@ class MarkersPanel(QtWidgets.QWidget):
         layout.addWidget(self.info)
         self._syncing = False
         self.table.selectionModel().selectionChanged.connect(self._selection_changed)
-        state.subscribe("markers", self.refresh)
-        state.subscribe("selection", self._sync_selection)
-        state.subscribe("pending", self._update_info)
+        self.delete_button.clicked.connect(self.deleteRequested)
+        self.mirror_button.clicked.connect(self.mirrorRequested)
+        self.repick_source.clicked.connect(lambda: self.repickRequested.emit("source"))
+        self.repick_target.clicked.connect(lambda: self.repickRequested.emit("target"))
+        ev = state.events
+        ev.markers.connect(self.refresh)
+        ev.selection.connect(self._sync_selection)
+        ev.pending.connect(self._update_info)
+        ev.view.connect(self._view_changed)
         self.refresh()
+
+    def _view_changed(self, name: str) -> None:
+        if name == "center_on_selection" and self.center.isChecked() != self.state.view.center_on_selection:
+            self.center.blockSignals(True)
+            self.center.setChecked(self.state.view.center_on_selection)
+            self.center.blockSignals(False)
 
     # -- state -> widget ------------------------------------------------------
     def refresh(self) -> None:
@@ -165,4 +198,7 @@ class MarkersPanel(QtWidgets.QWidget):
     def _double_clicked(self, index) -> None:
         if index.column() in (2, 3):
             m = self.state.markers[index.row()]
-            self.state.start_repick(m.id, "source" if index.column() == 2 else "target")
+            try:
+                self.state.start_repick(m.id, "source" if index.column() == 2 else "target")
+            except Exception as exc:  # noqa: BLE001 - reported by the window
+                self.failed.emit("Re-pick", exc)

@@ -43,111 +43,7 @@ import numpy as np
 from dtviewer.core.meshio import Mesh, VertexNormals, bbox_diagonal
 from dtviewer.core.progress import Progress, Work
 
-PIN_MODES = ("reference", "follow")
-
-
-# ---------------------------------------------------------------------------
-# pins
-
-
-@dataclass(frozen=True)
-class Pin:
-    """Target vertex ``vertex`` held in ``mode`` (``"reference"`` or ``"follow"``)."""
-
-    vertex: int
-    mode: str = "reference"
-
-    def __post_init__(self) -> None:
-        if self.mode not in PIN_MODES:
-            raise ValueError(f"pin mode {self.mode!r}: choose one of {', '.join(PIN_MODES)}")
-
-    def to_dict(self) -> dict:
-        return {"vertex": int(self.vertex), "mode": self.mode}
-
-    @classmethod
-    def from_dict(cls, data, where="project") -> "Pin":
-        try:
-            return cls(int(data["vertex"]), str(data.get("mode", "reference")))
-        except (KeyError, TypeError, AttributeError):
-            raise ValueError(f"{where}: a pin needs an integer 'vertex' (and a mode "
-                             f"{' or '.join(PIN_MODES)}), got {data!r}") from None
-
-
-class PinList:
-    """The pinned target vertices, in order, with change listeners (no Qt)."""
-
-    def __init__(self) -> None:
-        self.pins: list[Pin] = []
-        self._listeners: list[Callable[[], None]] = []
-
-    def subscribe(self, fn: Callable[[], None]) -> None:
-        self._listeners.append(fn)
-
-    def _changed(self) -> None:
-        for fn in list(self._listeners):
-            fn()
-
-    def __len__(self) -> int:
-        return len(self.pins)
-
-    def __iter__(self):
-        return iter(self.pins)
-
-    def vertices(self) -> list[int]:
-        return [p.vertex for p in self.pins]
-
-    def find(self, vertex: int) -> int:
-        """Row of the pin on ``vertex``, -1 for none."""
-        for i, p in enumerate(self.pins):
-            if p.vertex == vertex:
-                return i
-        return -1
-
-    def add(self, vertex: int, mode: str = "reference") -> Pin:
-        vertex = int(vertex)
-        if self.find(vertex) >= 0:
-            raise ValueError(f"target vertex {vertex} is already pinned")
-        pin = Pin(vertex, mode)
-        self.pins.append(pin)
-        self._changed()
-        return pin
-
-    def toggle(self, vertex: int, mode: str = "reference") -> bool:
-        """Pin ``vertex`` (True) or unpin it when already pinned (False)."""
-        row = self.find(vertex)
-        if row >= 0:
-            self.pins.pop(row)
-            self._changed()
-            return False
-        self.add(vertex, mode)
-        return True
-
-    def remove(self, vertices: Iterable[int]) -> int:
-        drop = {int(v) for v in vertices}
-        before = len(self.pins)
-        self.pins = [p for p in self.pins if p.vertex not in drop]
-        if len(self.pins) != before:
-            self._changed()
-        return before - len(self.pins)
-
-    def set_mode(self, vertex: int, mode: str) -> None:
-        row = self.find(vertex)
-        if row < 0:
-            raise ValueError(f"target vertex {vertex} is not pinned")
-        if self.pins[row].mode != mode:
-            self.pins[row] = Pin(self.pins[row].vertex, mode)
-            self._changed()
-
-    def replace(self, pins: Iterable[Pin]) -> None:
-        new = list(pins)
-        if len({p.vertex for p in new}) != len(new):
-            raise ValueError("a target vertex is pinned twice")
-        if new != self.pins:
-            self.pins = new
-            self._changed()
-
-    def clear(self) -> None:
-        self.replace([])
+from .state import PIN_MODES, Pin, PinList  # noqa: F401 - the pins live in the document model
 
 
 def follow_sources(vertices: Sequence[int], target_reference: np.ndarray,
@@ -307,15 +203,23 @@ class TransferSession:
 
 
 class SolverLoop:
-    """Serve a :class:`TransferSession` on one worker thread.
+    """Serve a :class:`TransferSession`: frames on request (newest only), the cache when idle.
 
-    ``build()`` runs first on the worker (the factorization); then the loop
-    solves requested frames (newest only) and, when idle, advances the
-    precompute pass. Callbacks run on the worker thread:
+    The loop is the generator :meth:`serve`: ``build()`` runs first (the factorization), then it
+    solves requested frames (a request replaces any not yet started; a result is delivered only if
+    no newer request was made meanwhile) and, when idle, advances the precompute pass one frame at
+    a time, so scrubbing always has priority over the cache fill.  It yields
 
-    - ``on_ready(session)`` after the build, ``on_error(message)`` if it fails;
-    - ``on_frame(request_id, index, vertices)`` for a request that is still the newest;
-    - ``on_progress(Progress)`` per precomputed frame, ``on_cached(solved)`` at the end.
+    - ``("ready", session)`` after the build,
+    - ``("frame", request_id, index, vertices)`` for a request that is still the newest,
+    - ``("cache", Progress)`` per precomputed frame and ``("cached", solved)`` at the end,
+    - ``("error", exception)`` for a frame that could not be solved (the loop goes on).
+
+    The viewer runs :meth:`serve` as a :class:`dtviewer.app.worker.LatestJob` (the one worker
+    policy: a new session supersedes the old one, ``close`` is its cancel hook, the window joins
+    it at shutdown).  Without Qt, :meth:`start` runs it on a thread of its own and calls back
+    ``on_ready(session)``, ``on_frame(request_id, index, vertices)``, ``on_progress(Progress)``,
+    ``on_cached(solved)`` and ``on_error(message)`` from that thread.
     """
 
     def __init__(self, build: Callable[[], TransferSession], *, on_ready=None, on_frame=None,
@@ -334,10 +238,31 @@ class SolverLoop:
         self._gen = None
         self._closed = False
         self.dropped = 0                 # requests superseded before or while being solved
-        self._thread = threading.Thread(target=self._run, name="dtviewer-playback", daemon=True)
+        self._thread: threading.Thread | None = None
 
     def start(self) -> None:
+        """Run :meth:`serve` on a thread of its own, dispatching to the callbacks."""
+        self._thread = threading.Thread(target=self._run, name="dtviewer-playback", daemon=True)
         self._thread.start()
+
+    def _run(self) -> None:
+        try:
+            for item in self.serve():
+                kind = item[0]
+                if kind == "ready":
+                    self.on_ready(item[1])
+                elif kind == "frame":
+                    self.on_frame(*item[1:])
+                elif kind == "cache":
+                    self.on_progress(item[1])
+                elif kind == "cached":
+                    self.on_cached(item[1])
+                elif kind == "error":
+                    self.on_error(str(item[1]) or type(item[1]).__name__)
+        except Exception as exc:  # noqa: BLE001 - reported, never raised on the worker
+            if not isinstance(exc, (ValueError, OSError)):
+                traceback.print_exc()
+            self.on_error(str(exc) or type(exc).__name__)
 
     @property
     def latest(self) -> int:
@@ -372,58 +297,54 @@ class SolverLoop:
             self._cond.notify()
 
     def close(self, wait: float = 10.0) -> None:
+        """End the loop after its current step (the cancel hook); waits for a :meth:`start` thread."""
         with self._cond:
             self._closed = True
             self._pending = None
             self._cond.notify()
-        if self._thread.is_alive() and threading.current_thread() is not self._thread:
-            self._thread.join(wait)
+        t = self._thread
+        if t is not None and t.is_alive() and threading.current_thread() is not t:
+            t.join(wait)
 
-    def _run(self) -> None:
-        try:
-            session = self._build()
-        except (ValueError, OSError) as exc:
-            self.on_error(str(exc) or type(exc).__name__)
-            return
-        except Exception as exc:  # noqa: BLE001 - reported, never raised on the worker
-            traceback.print_exc()
-            self.on_error(f"internal error: {type(exc).__name__}: {exc}")
-            return
+    def serve(self):
+        """The loop, as a generator (see the class docstring)."""
+        session = self._build()
         with self._cond:
             if self._closed:
                 return
             self.session = session
-        self.on_ready(session)
-        while True:
-            with self._cond:
-                while not self._closed and self._pending is None and not (self._precompute and
-                                                                          self._gen is not False):
-                    self._cond.wait()
-                if self._closed:
-                    break
-                job, self._pending = self._pending, None
-                if job is None and self._gen is None:
-                    self._gen = session.precompute_iter()
-                gen = self._gen
-            try:
-                if job is not None:
-                    rid, index = job
-                    X = session.compute(index)
-                    if rid == self._latest:
-                        self.on_frame(rid, index, X)
-                    else:
-                        self.dropped += 1
-                    continue
+        yield ("ready", session)
+        try:
+            while True:
+                with self._cond:
+                    while not self._closed and self._pending is None and not (self._precompute and
+                                                                              self._gen is not False):
+                        self._cond.wait()
+                    if self._closed:
+                        break
+                    job, self._pending = self._pending, None
+                    if job is None and self._gen is None:
+                        self._gen = session.precompute_iter()
+                    gen = self._gen
                 try:
-                    self.on_progress(next(gen))
-                except StopIteration as stop:
-                    with self._cond:
-                        self._gen = False          # done: nothing left to precompute
-                    self.on_cached(stop.value)
-            except (ValueError, OSError, IndexError) as exc:
-                self.on_error(str(exc) or type(exc).__name__)
-            except Exception as exc:  # noqa: BLE001
-                traceback.print_exc()
-                self.on_error(f"internal error: {type(exc).__name__}: {exc}")
-        if self._gen:
-            self._gen.close()
+                    if job is not None:
+                        rid, index = job
+                        X = session.compute(index)
+                        if rid == self._latest:
+                            yield ("frame", rid, index, X)
+                        else:
+                            self.dropped += 1
+                        continue
+                    try:
+                        item = next(gen)
+                    except StopIteration as stop:
+                        with self._cond:
+                            self._gen = False          # done: nothing left to precompute
+                        yield ("cached", stop.value)
+                    else:
+                        yield ("cache", item)
+                except (ValueError, OSError, IndexError) as exc:
+                    yield ("error", exc)
+        finally:
+            if self._gen:
+                self._gen.close()

@@ -198,10 +198,11 @@ def correspondence_path_for(project_path) -> Path:
     return p.with_name(p.stem + ".corr.npz")
 
 
-def save_state(path, state: AppState, pins=()) -> list[str]:
-    """Save the state as a project at ``path``; an in-memory correspondence is saved
-    beside it (``<name>.corr.npz``). ``pins``: the timeline's pins (objects with ``to_dict()``
-    or dicts). Marks the state clean. Returns notes."""
+def save_state(path, state: AppState, pins=None) -> list[str]:
+    """Save the state as a project at ``path``; an in-memory correspondence is saved beside it
+    (``<name>.corr.npz``). An out-of-date correspondence made for these meshes is saved too (it
+    reopens out of date); one made for other meshes is left out. ``pins``: default the state's.
+    Marks the state clean. Returns notes."""
     path = Path(path)
     notes = []
     origin = state.source_origin if (state.poses is not None and state.pose_specs) else None
@@ -209,17 +210,28 @@ def save_state(path, state: AppState, pins=()) -> list[str]:
         mesh = state.mesh(side)
         if mesh is not None and mesh.path is None and not (side == "source" and origin is not None):
             notes.append(f"the {side} mesh has no file; it is not stored in the project")
-    corr_path = state.correspondence_path
-    if state.correspondence is not None and corr_path is None:
-        corr_path = correspondence_path_for(path)
-        state.correspondence.save(corr_path)
-        state.correspondence_path = corr_path
+    res = state.latest("correspondence")
+    if res is not None and state.status("correspondence") == "stale":
+        if res.fingerprint[:2] != state.fingerprint("correspondence")[:2]:
+            notes.append("the correspondence was made for other meshes; it is not stored in the project")
+            res = None
+        else:
+            notes.append("the correspondence is out of date (the markers changed); it is saved as such: "
+                         "press Solve to recompute it")
+    corr_path = None
+    if res is not None:
+        corr_path = res.path
+        if corr_path is None:
+            corr_path = correspondence_path_for(path)
+            res.value.save(corr_path)
+            res.path = corr_path
     source_path = state.source.path if state.source is not None else None
+    pins = state.pins if pins is None else pins
     project = Project(source=origin[1] if origin is not None else source_path,
                       target=state.target.path if state.target is not None else None,
                       source_pose=origin[0] if origin is not None else None,
                       poses=list(state.pose_specs), markers=list(state.markers),
-                      correspondence=corr_path if state.correspondence is not None else None,
+                      correspondence=corr_path,
                       view=state.view.to_dict(),
                       pins=[p.to_dict() if hasattr(p, "to_dict") else dict(p) for p in pins])
     write_project(path, project)
@@ -229,15 +241,20 @@ def save_state(path, state: AppState, pins=()) -> list[str]:
 
 
 def restore_state(project: Project, state: AppState, path=None) -> list[str]:
-    """Load everything ``project`` names into ``state`` (replacing it).
+    """Load everything ``project`` names into ``state`` (replacing it; the undo history starts
+    anew).
 
-    Meshes and poses that fail to load raise their ValueError (naming the file);
-    a correspondence made for other meshes is skipped with a note.
+    Meshes and poses that fail to load raise their error (naming the file), and so do markers or
+    pins out of range; a correspondence made with other markers is restored out of date (the panel
+    offers to solve again), one made for other meshes is skipped; the notes say so.
     """
     from dtviewer.core.markers import Markers
     from dtviewer.core.meshio import load_mesh, load_poses
     import numpy as np
 
+    from .state import Pin
+
+    where = path or "project"
     source = load_mesh(project.source) if project.source else None
     target = load_mesh(project.target) if project.target else None
     poses = load_poses(project.poses, source) if (project.poses and source is not None) else None
@@ -245,15 +262,32 @@ def restore_state(project: Project, state: AppState, path=None) -> list[str]:
     if project.source_pose is not None and source is not None:
         k = project.source_pose
         if poses is None or k >= len(poses):
-            raise ProjectError(f"{path or 'project'}: 'source_pose' {k} names pose {k + 1}, but the source has "
+            raise ProjectError(f"{where}: 'source_pose' {k} names pose {k + 1}, but the source has "
                                f"{0 if poses is None else len(poses)} poses; fix the poses or set it to null.")
         origin = (k, project.source)
         source = pose_reference(source, poses, k)
     if source is not None and target is not None and project.markers:
         core = Markers(np.array([[m.source, m.target] for m in project.markers]).reshape(-1, 2),
                        [m.name for m in project.markers])
-        core.validate(source.n_vertices, target.n_vertices, path or "project")
+        core.validate(source.n_vertices, target.n_vertices, where)
+    pins = [Pin.from_dict(p, str(where)) for p in project.pins]
+    bad = [p for p in pins if target is None or p.vertex >= target.n_vertices]
     notes: list[str] = []
+    if bad:
+        notes.append(f"{len(bad)} pins skipped: beyond the target's vertices")
+        pins = [p for p in pins if p not in bad]
+    corr = None
+    if project.correspondence is not None:
+        if source is None or target is None:
+            notes.append("the correspondence needs both meshes; skipped")
+        else:
+            from dtviewer.core.correspondence import load_correspondence
+
+            try:
+                # markers not checked here: one made with other markers is restored out of date
+                corr = load_correspondence(project.correspondence, source, target, None)
+            except (ValueError, OSError) as exc:
+                notes.append(f"correspondence not loaded: {exc}")
     state.clear()
     state.source, state.target = source, target
     state.source_origin = origin
@@ -261,22 +295,20 @@ def restore_state(project: Project, state: AppState, path=None) -> list[str]:
         state.poses, state.pose_specs = poses, list(project.poses)
     state.markers = [Marker(m.id, m.source, m.target, m.name) for m in project.markers]
     state._next_id = max([m.id for m in state.markers] + [-1]) + 1
+    state.pins.pins = pins
     state.view = ViewSettings.from_dict(project.view)
-    if state.poses is None:
+    if state.poses is None or not -1 <= state.view.pose_index < len(state.poses):
         state.view.pose_index = -1
-    if project.correspondence is not None:
-        if source is None or target is None:
-            notes.append("the correspondence needs both meshes; skipped")
-        else:
-            try:
-                from dtviewer.core.correspondence import load_correspondence
-
-                state.correspondence = load_correspondence(project.correspondence, source, target,
-                                                           state.to_markers())
-                state.correspondence_path = project.correspondence
-            except (ValueError, OSError) as exc:
-                notes.append(f"correspondence not loaded: {exc}")
+    if corr is not None:
+        state.store("correspondence", corr,
+                    (corr.source_hash, corr.target_hash, corr.markers_hash), project.correspondence)
+        if state.status("correspondence") == "stale":
+            notes.append("the saved correspondence was made with other markers: it is out of date; "
+                         "press Solve (Ctrl+R) to recompute it")
     state.project_path = Path(path) if path is not None else None
     state.mark_clean()
-    state.emit("meshes", "markers", "pending", "selection", "correspondence", "dirty")
+    state.emit("meshes", "markers", "pending", "selection", "pins", "pose", "dirty")
+    state._announce_correspondence(force=True)
+    for name in ViewSettings().to_dict():
+        state.events.view.emit(name)
     return notes

@@ -1,37 +1,74 @@
-"""Plain-Python model of the viewer: meshes, markers, selection, undo/redo.
+"""The viewer's document model (Qt-free): inputs, derived results, undo, typed events.
 
-Nothing here imports Qt or VTK, so every edit an artist can make in the
-window is testable in milliseconds.  Widgets observe the state through
-:meth:`AppState.subscribe` and change it only through its methods; every
-marker edit is a :class:`Command` on the :class:`UndoStack`.
+Nothing here imports Qt or VTK, so every edit an artist can make in the window is testable in
+milliseconds.  Widgets observe the model through :attr:`AppState.events` (a psygnal
+:class:`StateEvents` group) and change it only through its methods.
 
-Events emitted (callbacks take no arguments):
+**Inputs** are the meshes (source and target reference), the source poses, the markers and the
+pins; the view settings (:class:`ViewSettings`) are saved with them but change no result.  Every
+input edit is a :class:`Command` on the :class:`UndoStack` (markers and pins one by one; loading a
+mesh, poses or a recovered session as one :class:`SessionEdit`).
 
-``"meshes"``          source, target or poses changed
-``"markers"``         the marker list changed (add, delete, rename, move, load)
-``"pending"``         the half-picked marker (one end clicked) changed
-``"selection"``       the selected marker changed
-``"correspondence"``  a correspondence was solved, loaded or dropped
-``"dirty"``           the unsaved-changes flag may have changed
+**Derived results** (the correspondence, the neutral-pose check, the fit distances, the transfer's
+factorization) are stored with the *fingerprint* of the inputs they were made from
+(:meth:`AppState.fingerprint`): for the correspondence the SHA-256 content hashes of both meshes
+and of the marker pairs, the same the correspondence file carries.  A result whose fingerprint is
+not the current one is *out of date* (:meth:`AppState.status`): it is kept, so that an undo that
+brings its inputs back makes it current again, but it is never handed out as current:
+``state.correspondence`` is the current correspondence or None, ``state.latest("correspondence")``
+the newest one whatever its state (for the panel that says "out of date -- Solve again").
+
+Events (psygnal signals; callbacks may take the arguments or none):
+
+``meshes``            source, target or poses changed
+``markers``           the marker list changed (add, delete, rename, move, load)
+``pending``           the half-picked marker (one end clicked) changed
+``selection``         the selected marker changed
+``pins``              the pinned target vertices changed
+``correspondence``    the current correspondence, or its status, may have changed
+``results(kind)``     a derived result was stored or its status changed
+``view(name)``        a view setting changed (``name`` is the ViewSettings field)
+``pose``              the shown pose (``view.pose_index``) changed
+``dirty``             the unsaved-changes flag may have changed
 """
 
 from __future__ import annotations
 
+import itertools
 import re
-from dataclasses import dataclass
+from dataclasses import dataclass, field, fields
 from typing import Callable, Iterable
 
 import numpy as np
+from psygnal import Signal, SignalGroup
 
+from dtviewer.core.errors import DtviewerError
 from dtviewer.core.markers import Markers
 from dtviewer.core.meshio import Mesh, PoseSequence
-from dtviewer.core.errors import DtviewerError
 
 SIDES = ("source", "target")
+PIN_MODES = ("reference", "follow")
+RESULT_KINDS = ("correspondence", "check", "distances", "transfer")
+KEEP_RESULTS = 4          # results kept per kind (newest first): undo can make an older one current
 
 
 class StateError(DtviewerError):
     """An edit that cannot be made; the message says why and what to do."""
+
+
+class StateEvents(SignalGroup):
+    """The model's typed events (see the module docstring)."""
+
+    meshes = Signal()
+    markers = Signal()
+    pending = Signal()
+    selection = Signal()
+    pins = Signal()
+    correspondence = Signal()
+    results = Signal(str)
+    view = Signal(str)
+    pose = Signal()
+    dirty = Signal()
 
 
 @dataclass
@@ -45,6 +82,115 @@ class Marker:
 
     def vertex(self, side: str) -> int:
         return self.source if side == "source" else self.target
+
+
+# ---------------------------------------------------------------------------
+# pins
+
+
+@dataclass(frozen=True)
+class Pin:
+    """Target vertex ``vertex`` held in ``mode`` (``"reference"`` or ``"follow"``)."""
+
+    vertex: int
+    mode: str = "reference"
+
+    def __post_init__(self) -> None:
+        if self.mode not in PIN_MODES:
+            raise StateError(f"pin mode {self.mode!r}: choose one of {', '.join(PIN_MODES)}")
+
+    def to_dict(self) -> dict:
+        return {"vertex": int(self.vertex), "mode": self.mode}
+
+    @classmethod
+    def from_dict(cls, data, where="project") -> "Pin":
+        try:
+            return cls(int(data["vertex"]), str(data.get("mode", "reference")))
+        except (KeyError, TypeError, AttributeError):
+            raise StateError(f"{where}: a pin needs an integer 'vertex' (and a mode "
+                             f"{' or '.join(PIN_MODES)}), got {data!r}") from None
+
+
+class PinList:
+    """The pinned target vertices, in order; ``changed`` fires after every edit.
+
+    Owned by an :class:`AppState`, every edit is an undoable command (``commit``); on its own
+    (tests, scripts) edits apply directly."""
+
+    changed = Signal()
+
+    def __init__(self, commit: Callable[[list, list, str], None] | None = None) -> None:
+        self.pins: list[Pin] = []
+        self._commit = commit
+
+    def _set(self, new: list[Pin], text: str) -> None:
+        if new == self.pins:
+            return
+        if self._commit is not None:
+            self._commit(list(self.pins), list(new), text)
+        else:
+            self._apply(new)
+
+    def _apply(self, new: list[Pin]) -> None:
+        self.pins = list(new)
+        self.changed.emit()
+
+    def __len__(self) -> int:
+        return len(self.pins)
+
+    def __iter__(self):
+        return iter(self.pins)
+
+    def vertices(self) -> list[int]:
+        return [p.vertex for p in self.pins]
+
+    def find(self, vertex: int) -> int:
+        """Row of the pin on ``vertex``, -1 for none."""
+        for i, p in enumerate(self.pins):
+            if p.vertex == vertex:
+                return i
+        return -1
+
+    def add(self, vertex: int, mode: str = "reference") -> Pin:
+        vertex = int(vertex)
+        if self.find(vertex) >= 0:
+            raise StateError(f"target vertex {vertex} is already pinned")
+        pin = Pin(vertex, mode)
+        self._set(self.pins + [pin], "pin vertex")
+        return pin
+
+    def toggle(self, vertex: int, mode: str = "reference") -> bool:
+        """Pin ``vertex`` (True) or unpin it when already pinned (False)."""
+        row = self.find(vertex)
+        if row >= 0:
+            self._set(self.pins[:row] + self.pins[row + 1:], "unpin vertex")
+            return False
+        self.add(vertex, mode)
+        return True
+
+    def remove(self, vertices: Iterable[int]) -> int:
+        drop = {int(v) for v in vertices}
+        new = [p for p in self.pins if p.vertex not in drop]
+        n = len(self.pins) - len(new)
+        self._set(new, "remove pins")
+        return n
+
+    def set_mode(self, vertex: int, mode: str) -> None:
+        row = self.find(vertex)
+        if row < 0:
+            raise StateError(f"target vertex {vertex} is not pinned")
+        new = list(self.pins)
+        new[row] = Pin(new[row].vertex, mode)
+        self._set(new, "pin mode")
+
+    def replace(self, pins: Iterable[Pin], text: str = "replace pins") -> None:
+        new = list(pins)
+        if len({p.vertex for p in new}) != len(new):
+            raise StateError("a target vertex is pinned twice")
+        self._set(new, text)
+
+    def clear(self) -> None:
+        self.replace([], "clear pins")
 
 
 # ---------------------------------------------------------------------------
@@ -193,6 +339,43 @@ class ReplaceMarkers(Command):
         self._put(state, self.old)
 
 
+class ReplacePins(Command):
+    def __init__(self, old: list[Pin], new: list[Pin], text: str) -> None:
+        self.old, self.new, self.text = old, new, text
+
+    def do(self, state):
+        state.pins._apply(self.new)
+
+    def undo(self, state):
+        state.pins._apply(self.old)
+
+
+@dataclass
+class Session:
+    """The inputs of a session, as one value (what a :class:`SessionEdit` swaps)."""
+
+    source: Mesh | None = None
+    target: Mesh | None = None
+    poses: PoseSequence | None = None
+    pose_specs: list = field(default_factory=list)
+    source_origin: tuple | None = None
+    markers: list = field(default_factory=list)
+    pins: list = field(default_factory=list)
+
+
+class SessionEdit(Command):
+    """A change of meshes or poses (with the markers and pins it drops): one undo step."""
+
+    def __init__(self, old: Session, new: Session, text: str) -> None:
+        self.old, self.new, self.text = old, new, text
+
+    def do(self, state):
+        state._put_session(self.new)
+
+    def undo(self, state):
+        state._put_session(self.old)
+
+
 # ---------------------------------------------------------------------------
 # mirror
 
@@ -264,7 +447,7 @@ def mirror_name(name: str) -> str:
 
 @dataclass
 class ViewSettings:
-    """View options saved in the project file."""
+    """View options saved in the project file (change them with :meth:`AppState.set_view`)."""
 
     link_cameras: bool = False
     show_markers: bool = True
@@ -274,10 +457,13 @@ class ViewSettings:
     cull_back_faces: bool = True  # skip back faces of closed meshes (same picture, faster)
     smooth_shading: bool = True   # interpolated vertex normals (False: faceted)
     mirror_axis: str = "auto"     # auto | x | y | z
+    center_on_selection: bool = True   # selecting a marker centres both cameras on it
+    ghost_target: bool = False    # the target reference drawn translucent under a transferred pose
     pose_index: int = -1          # -1: the source reference
+    cameras: dict = field(default_factory=dict)   # {"source": {"position": [..], ...}, "target": ...}
 
     def to_dict(self) -> dict:
-        return dict(self.__dict__)
+        return {f.name: getattr(self, f.name) for f in fields(self)}
 
     @classmethod
     def from_dict(cls, data: dict | None) -> "ViewSettings":
@@ -288,6 +474,11 @@ class ViewSettings:
         return out
 
 
+COLOR_MODES = ("plain", "field", "heatmap", "unmatched")
+MIRROR_AXES = ("auto", "x", "y", "z")
+_CHOICES = {"color_mode": COLOR_MODES, "mirror_axis": MIRROR_AXES}
+
+
 def pose_reference(source: Mesh, poses: PoseSequence, k: int) -> Mesh:
     """Source pose ``k`` as a reference mesh (the source's faces, no file), named
     ``<source>@<pose name>``."""
@@ -295,20 +486,62 @@ def pose_reference(source: Mesh, poses: PoseSequence, k: int) -> Mesh:
     return Mesh(poses.vertices[k].copy(), source.faces, name=f"{base}@{poses.names[k]}", path=None)
 
 
+# -- fingerprints -------------------------------------------------------------
+
+_tokens = itertools.count(1)
+
+
+def token(obj) -> int:
+    """A number unique to ``obj`` for this process (meshes and poses are never changed in place)."""
+    if obj is None:
+        return 0
+    tok = getattr(obj, "_dt_token", None)
+    if tok is None:
+        tok = next(_tokens)
+        object.__setattr__(obj, "_dt_token", tok)
+    return tok
+
+
+def mesh_fingerprint(mesh: Mesh | None) -> str | None:
+    """The mesh's content hash (:func:`dtviewer.core.correspondence.mesh_hash`), computed once."""
+    if mesh is None:
+        return None
+    fp = getattr(mesh, "_dt_hash", None)
+    if fp is None:
+        from dtviewer.core.correspondence import mesh_hash
+
+        fp = mesh_hash(mesh.vertices, mesh.faces)
+        object.__setattr__(mesh, "_dt_hash", fp)
+    return fp
+
+
+@dataclass
+class Result:
+    """A derived result and the fingerprint of the inputs it was made from."""
+
+    kind: str
+    value: object
+    fingerprint: tuple
+    path: object = None          # the file it was read from or saved to (correspondence)
+
+
 class AppState:
     """Everything the window shows, without any widget."""
 
     def __init__(self) -> None:
+        self.events = StateEvents()
+        self._init()
+
+    def _init(self) -> None:
         self.source: Mesh | None = None
         self.target: Mesh | None = None
         self.poses: PoseSequence | None = None
         self.pose_specs: list[str] = []
         self.markers: list[Marker] = []
+        self.pins = PinList(self._commit_pins)
         self.pending: tuple[str, int] | None = None
         self.repick: tuple[int, str] | None = None     # (marker id, side) being moved
         self.selected: int | None = None
-        self.correspondence = None                     # dtviewer.core.correspondence.Correspondence
-        self.correspondence_path = None
         # (pose index, file of the original source) when the source reference is one of the source
         # poses ("Use pose k as source reference"): a project stores it as that pose, not as a file
         self.source_origin: tuple[int, object] | None = None
@@ -317,84 +550,270 @@ class AppState:
         self.undo_stack = UndoStack()
         self._next_id = 0
         self._other_dirty = False
-        self._listeners: dict[str, list[Callable[[], None]]] = {}
+        self._results: dict[str, list[Result]] = {k: [] for k in RESULT_KINDS}
+        self._corr_seen: tuple | None = None          # (result id, status) last announced
         self._trees: dict[str, object] = {}
         self._planes: dict[tuple[str, str], tuple[np.ndarray, float]] = {}
 
     # -- events -------------------------------------------------------------
-    def subscribe(self, event: str, fn: Callable[[], None]) -> None:
-        self._listeners.setdefault(event, []).append(fn)
-
     def emit(self, *events: str) -> None:
-        for event in events:
-            for fn in list(self._listeners.get(event, [])):
-                fn()
+        """Emit the named events (in order). Input events also re-announce the correspondence when
+        its status changed."""
+        inputs = False
+        for name in events:
+            getattr(self.events, name).emit()
+            inputs |= name in ("meshes", "markers", "pins")
+        if inputs:
+            self._announce_correspondence()
+
+    def _announce_correspondence(self, force: bool = False) -> None:
+        latest = self.latest("correspondence")
+        seen = (id(latest), self.status("correspondence"))
+        if force or seen != self._corr_seen:
+            self._corr_seen = seen
+            self.events.correspondence.emit()
+            self.events.results.emit("correspondence")
+
+    # -- view settings --------------------------------------------------------
+    def set_view(self, **changes) -> None:
+        """Change view settings; emits ``view(name)`` for each one that changed."""
+        changed = []
+        for name, value in changes.items():
+            if not hasattr(self.view, name) or name in ("pose_index", "cameras"):
+                raise StateError(f"unknown view setting {name!r}")
+            if name in _CHOICES and value not in _CHOICES[name]:
+                raise StateError(f"{name} {value!r}: choose one of {', '.join(_CHOICES[name])}")
+            if isinstance(getattr(self.view, name), bool):
+                value = bool(value)
+            if getattr(self.view, name) != value:
+                setattr(self.view, name, value)
+                changed.append(name)
+        if "mirror_axis" in changed:
+            self._planes.clear()
+        for name in changed:
+            self.events.view.emit(name)
+
+    def set_pose_index(self, index: int) -> None:
+        """Show source pose ``index`` (-1: the reference). Out of range raises :class:`StateError`."""
+        n = len(self.poses) if self.poses is not None else 0
+        index = int(index)
+        if not -1 <= index < n:
+            raise StateError(f"pose {index + 1}: there are {n} source poses (0 is the reference)")
+        self.view.pose_index = index
+        self.events.pose.emit()
+
+    # -- derived results ------------------------------------------------------
+    def fingerprint(self, kind: str) -> tuple:
+        """The fingerprint of the current inputs of a result ``kind`` (see the module docstring)."""
+        if kind == "correspondence":
+            return (mesh_fingerprint(self.source), mesh_fingerprint(self.target),
+                    self._markers_fingerprint())
+        corr = self.result("correspondence")
+        corr_key = token(corr.value) if corr is not None else 0
+        if kind == "distances":
+            return (corr_key, token(self.target))
+        if kind == "check":
+            return (token(self.source), token(self.target), tuple((m.source, m.target) for m in self.markers),
+                    corr_key, token(self.poses))
+        if kind == "transfer":
+            return (token(self.source), token(self.target), token(self.poses), corr_key, tuple(self.pins))
+        raise StateError(f"unknown result kind {kind!r}")
+
+    def _markers_fingerprint(self) -> str:
+        from dtviewer.core.correspondence import markers_hash
+
+        pairs = np.array([[m.source, m.target] for m in self.markers], np.int64).reshape(-1, 2)
+        return markers_hash(pairs)
+
+    def store(self, kind: str, value, fingerprint: tuple | None = None, path=None) -> Result:
+        """Keep a derived result made from the inputs with ``fingerprint`` (default: the current
+        ones). The newest result of a kind comes first; older ones are kept for undo."""
+        fp = self.fingerprint(kind) if fingerprint is None else tuple(fingerprint)
+        res = Result(kind, value, fp, path)
+        kept = [r for r in self._results[kind] if r.value is not value]
+        self._results[kind] = [res] + kept[:KEEP_RESULTS - 1]
+        if kind == "correspondence":
+            self._announce_correspondence(force=True)
+        else:
+            self.events.results.emit(kind)
+        return res
+
+    def drop(self, kind: str) -> None:
+        """Forget every result of ``kind``."""
+        if self._results[kind]:
+            self._results[kind] = []
+            if kind == "correspondence":
+                self._announce_correspondence(force=True)
+            else:
+                self.events.results.emit(kind)
+
+    def result(self, kind: str) -> Result | None:
+        """The result made from the current inputs, or None (never an out-of-date one)."""
+        fp = self.fingerprint(kind)
+        for res in self._results[kind]:
+            if res.fingerprint == fp:
+                return res
+        return None
+
+    def latest(self, kind: str) -> Result | None:
+        """The newest result of ``kind``, current or not."""
+        items = self._results[kind]
+        return items[0] if items else None
+
+    def status(self, kind: str) -> str:
+        """``"none"`` (never computed), ``"current"`` or ``"stale"`` (made from other inputs)."""
+        if not self._results[kind]:
+            return "none"
+        return "current" if self.result(kind) is not None else "stale"
+
+    def stale_reason(self, kind: str = "correspondence") -> str:
+        """Which inputs changed since the newest result of ``kind`` was made ("" when current)."""
+        res = self.latest(kind)
+        if res is None or self.status(kind) != "stale":
+            return ""
+        if kind != "correspondence":
+            return "its inputs changed"
+        now = self.fingerprint(kind)
+        what = [name for name, a, b in zip(("the source", "the target", "the markers"), res.fingerprint, now)
+                if a != b]
+        return (" and ".join([", ".join(what[:-1]), what[-1]]) if len(what) > 1 else what[0]) + " changed"
+
+    # the correspondence: the current one only
+    @property
+    def correspondence(self):
+        """The current correspondence (made for these meshes and markers), or None."""
+        res = self.result("correspondence")
+        return res.value if res is not None else None
+
+    @correspondence.setter
+    def correspondence(self, corr) -> None:
+        self.set_correspondence(corr)
+
+    @property
+    def correspondence_path(self):
+        res = self.result("correspondence")
+        return res.path if res is not None else None
+
+    @correspondence_path.setter
+    def correspondence_path(self, path) -> None:
+        res = self.result("correspondence")
+        if res is not None:
+            res.path = path
+
+    def set_correspondence(self, corr, path=None) -> None:
+        """Store a correspondence. Its fingerprint is the hashes it carries (a loaded or solved
+        one); an object without them is taken as made for the current inputs. None drops them all."""
+        if corr is None:
+            self.drop("correspondence")
+        else:
+            hashes = tuple(getattr(corr, k, None) for k in ("source_hash", "target_hash", "markers_hash"))
+            self.store("correspondence", corr, hashes if all(hashes) else None, path)
+        self._other_dirty = True
+        self.emit("dirty")
 
     # -- meshes -------------------------------------------------------------
     def mesh(self, side: str) -> Mesh | None:
         return self.source if side == "source" else self.target
 
+    def session(self) -> Session:
+        """The current inputs as one value."""
+        return Session(self.source, self.target, self.poses, list(self.pose_specs), self.source_origin,
+                       [Marker(m.id, m.source, m.target, m.name) for m in self.markers], list(self.pins))
+
+    def _put_session(self, s: Session) -> None:
+        for side in SIDES:
+            if self.mesh(side) is not s.__dict__[side]:
+                self._trees.pop(side, None)
+                for key in [k for k in self._planes if k[0] == side]:
+                    self._planes.pop(key)
+        self.source, self.target, self.poses = s.source, s.target, s.poses
+        self.pose_specs, self.source_origin = list(s.pose_specs), s.source_origin
+        self.markers = [Marker(m.id, m.source, m.target, m.name) for m in s.markers]
+        self._next_id = max([m.id + 1 for m in self.markers] + [self._next_id])
+        self.pins.pins = list(s.pins)
+        if self.poses is None or not -1 <= self.view.pose_index < len(self.poses):
+            self.view.pose_index = -1
+        if self.pending and self.mesh(self.pending[0]) is None:
+            self.pending = None
+        if self.selected is not None and all(m.id != self.selected for m in self.markers):
+            self.selected = None
+        if self.repick is not None and all(m.id != self.repick[0] for m in self.markers):
+            self.repick = None
+        self.pins.changed.emit()
+
+    def _edit_session(self, new: Session, text: str) -> None:
+        self.undo_stack.push(SessionEdit(self.session(), new, text), self)
+        self.emit("meshes", "markers", "pending", "selection", "pins", "dirty")
+
     def set_mesh(self, side: str, mesh: Mesh | None) -> list[str]:
-        """Replace the source or target reference. Markers out of range for the new
-        mesh are dropped (the returned notes say so); the correspondence is dropped."""
+        """Replace the source or target reference (one undo step). Markers out of range for the
+        new mesh are dropped, a new target drops the pins, poses that no longer fit the source are
+        unloaded (the returned notes say so); the correspondence goes out of date."""
         if side not in SIDES:
             raise StateError(f"unknown side {side!r}")
         notes: list[str] = []
-        setattr(self, side, mesh)
+        new = self.session()
+        setattr(new, side, mesh)
         if side == "source":
-            self.source_origin = None
-        self._trees.pop(side, None)
-        for key in [k for k in self._planes if k[0] == side]:
-            self._planes.pop(key)
-        if side == "source" and self.poses is not None and (
-                mesh is None or self.poses.vertices.shape[1] != mesh.n_vertices):
-            self.poses, self.pose_specs = None, []
-            notes.append("the source poses were unloaded: they do not match the new source")
-        if self.pending and self.pending[0] == side:
-            self.pending = None
-        if mesh is not None and self.markers:
-            bad = [m for m in self.markers if m.vertex(side) >= mesh.n_vertices]
+            new.source_origin = None
+            if new.poses is not None and (mesh is None or new.poses.vertices.shape[1] != mesh.n_vertices):
+                new.poses, new.pose_specs = None, []
+                notes.append("the source poses were unloaded: they do not match the new source")
+        if side == "target" and new.pins and mesh is not self.target:
+            notes.append(f"{len(new.pins)} pins were removed: they belong to the previous target")
+            new.pins = []
+        if mesh is not None and new.markers:
+            bad = [m for m in new.markers if m.vertex(side) >= mesh.n_vertices]
             if bad:
-                old = list(self.markers)
-                self.undo_stack.push(ReplaceMarkers(old, [m for m in old if m not in bad],
-                                                    "drop markers"), self)
+                new.markers = [m for m in new.markers if m not in bad]
                 notes.append(f"{len(bad)} markers were dropped: their {side} vertex is beyond the new "
                              f"mesh's {mesh.n_vertices} vertices")
-        if self.correspondence is not None:
-            self.correspondence = None
-            self.correspondence_path = None
-            notes.append("the correspondence was dropped: it belongs to the previous mesh")
-            self.emit("correspondence")
-        self._other_dirty = True
-        self.emit("meshes", "markers", "pending", "dirty")
+        if self.pending and self.pending[0] == side:
+            self.pending = None
+        had_corr = self.status("correspondence") == "current"
+        self._edit_session(new, f"load {side}")
+        if had_corr and self.status("correspondence") == "stale":
+            notes.append("the correspondence is out of date (it was made for the previous mesh): "
+                         "press Solve again")
         return notes
 
     def use_pose_as_source(self, k: int) -> list[str]:
         """Make source pose ``k`` the source reference (the poses and markers stay: same topology;
-        the correspondence is dropped). A saved project remembers it as pose ``k`` of the poses.
-        Returns notes."""
+        the correspondence goes out of date). A saved project remembers it as pose ``k`` of the
+        poses. Returns notes."""
         if self.source is None or self.poses is None:
             raise StateError("load the source and its poses first")
         if not 0 <= k < len(self.poses):
             raise StateError(f"pose {k + 1} does not exist: there are {len(self.poses)} source poses")
         origin = self.source_origin[1] if self.source_origin is not None else self.source.path
-        notes = self.set_mesh("source", pose_reference(self.source, self.poses, k))
-        self.source_origin = (int(k), origin) if origin is not None else None
-        return notes
+        new = self.session()
+        new.source = pose_reference(self.source, self.poses, k)
+        new.source_origin = (int(k), origin) if origin is not None else None
+        had_corr = self.status("correspondence") == "current"
+        self._edit_session(new, f"use pose {k + 1} as source reference")
+        return ["the correspondence is out of date: press Solve again"] if had_corr else []
 
     def set_poses(self, poses: PoseSequence | None, specs: Iterable[str] = ()) -> None:
+        """Load (or with None unload) the source poses (one undo step)."""
         if poses is not None:
             if self.source is None:
                 raise StateError("load the source reference before its poses")
             if poses.vertices.shape[1] != self.source.n_vertices:
                 raise StateError(f"the poses have {poses.vertices.shape[1]} vertices but the source has "
                                  f"{self.source.n_vertices}; load the poses of this source")
-        self.poses = poses
-        self.pose_specs = [str(s) for s in specs]
-        self.source_origin = None      # a source taken from the previous poses no longer is "pose k"
+        new = self.session()
+        new.poses, new.pose_specs = poses, [str(s) for s in specs]
+        new.source_origin = None       # a source taken from the previous poses no longer is "pose k"
         self.view.pose_index = -1
-        self._other_dirty = True
-        self.emit("meshes", "dirty")
+        self._edit_session(new, "load poses")
+
+    def replace_session(self, new: Session, text: str) -> None:
+        """Swap every input at once (a recovered session): one undo step."""
+        if new.source is not None and new.poses is not None and \
+                new.poses.vertices.shape[1] != new.source.n_vertices:
+            raise StateError("the poses do not match the source")
+        self.pending = self.repick = None
+        self._edit_session(new, text)
 
     def kdtree(self, side: str):
         """A cKDTree over the side's reference vertices, built once per mesh."""
@@ -409,6 +828,17 @@ class AppState:
 
     def nearest_vertex(self, side: str, point) -> int:
         return int(self.kdtree(side).query(np.asarray(point, float))[1])
+
+    # -- pins -----------------------------------------------------------------
+    def _commit_pins(self, old: list, new: list, text: str) -> None:
+        tgt = self.target
+        bad = [p for p in new if tgt is None or not 0 <= p.vertex < tgt.n_vertices]
+        if bad:
+            raise StateError(f"target vertex {bad[0].vertex} cannot be pinned: "
+                             + ("load a target first" if tgt is None else
+                                f"the target has {tgt.n_vertices} vertices"))
+        self.undo_stack.push(ReplacePins(old, new, text), self)
+        self.emit("pins", "dirty")
 
     # -- markers ------------------------------------------------------------
     def marker(self, marker_id: int) -> Marker:
@@ -611,29 +1041,27 @@ class AppState:
         cmd = self.undo_stack.undo(self)
         if cmd is None:
             return None
-        self._after_history()
+        self._after_history(cmd)
         return cmd.text
 
     def redo(self) -> str | None:
         cmd = self.undo_stack.redo(self)
         if cmd is None:
             return None
-        self._after_history()
+        self._after_history(cmd)
         return cmd.text
 
-    def _after_history(self) -> None:
+    def _after_history(self, cmd: Command) -> None:
         if self.selected is not None and all(m.id != self.selected for m in self.markers):
             self.selected = None
         if self.repick is not None and all(m.id != self.repick[0] for m in self.markers):
             self.repick = None
-        self.emit("markers", "selection", "dirty")
-
-    # -- correspondence -----------------------------------------------------
-    def set_correspondence(self, corr, path=None) -> None:
-        self.correspondence = corr
-        self.correspondence_path = path
-        self._other_dirty = True
-        self.emit("correspondence", "dirty")
+        if isinstance(cmd, SessionEdit):
+            self.emit("meshes", "markers", "pending", "selection", "pins", "dirty")
+        elif isinstance(cmd, ReplacePins):
+            self.emit("pins", "dirty")
+        else:
+            self.emit("markers", "selection", "dirty")
 
     # -- dirty --------------------------------------------------------------
     @property
@@ -647,7 +1075,10 @@ class AppState:
 
     def clear(self) -> None:
         """Back to an empty state (File > New); subscribers stay."""
-        listeners = self._listeners
-        self.__init__()
-        self._listeners = listeners
-        self.emit("meshes", "markers", "pending", "selection", "correspondence", "dirty")
+        self._init()
+        self.emit("meshes", "markers", "pending", "selection", "pins", "pose", "dirty")
+        self._announce_correspondence(force=True)
+        for kind in RESULT_KINDS[1:]:
+            self.events.results.emit(kind)
+        for f in fields(ViewSettings):
+            self.events.view.emit(f.name)

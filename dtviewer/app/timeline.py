@@ -1,21 +1,22 @@
 """Timeline: scrub and play the source poses with their transfer onto the target.
 
-:class:`PlaybackController` wraps :class:`dtviewer.app.playback.SolverLoop`
-for the window: once a correspondence and source poses exist it builds the
-:class:`~dtviewer.app.playback.TransferSession` (the factorization) on the
-loop's worker thread, then precomputes every frame in the background.
-Showing a frame draws a cached frame at once; an uncached one is requested
-from the worker, and only the newest request is drawn (older results are
-dropped on the worker and again on arrival).  Drawing moves the target
-view's points in place (``MeshView.set_points``: no actor is rebuilt) and
-the view coalesces renders to one per event-loop pass.
+:class:`PlaybackController` serves the target view's frames: once a *current* correspondence and
+source poses exist it runs a :class:`dtviewer.app.playback.SolverLoop` as a
+:class:`~dtviewer.app.worker.LatestJob` (the viewer's one worker policy): the
+:class:`~dtviewer.app.playback.TransferSession` (the factorization) is built on the worker, then
+every frame is precomputed in the background.  The session is a derived result of the document
+model, stored with its fingerprint (meshes, poses, correspondence, pins): when the inputs change
+it goes out of date and is never shown, and when an undo brings them back it is current again
+(no new factorization).  Showing a frame draws a cached frame at once; an uncached one is
+requested from the worker, and only the newest request is drawn.  Drawing moves the target view's
+points in place (``MeshView.set_points``: no actor is rebuilt).
 
-:class:`TimelinePanel` is the dock: slider over the poses (its first stop is the source reference), play/pause,
-loop, frames per second, step buttons, the frame's name, the cache
-progress, and the "ghost" option (the target reference drawn translucent
-under the transferred pose).  Keys: Left/Right step, Home/End first/last
-pose, Space play/pause (window shortcuts), PgUp/PgDown as before (they
-include the reference).
+:class:`TimelinePanel` is the dock: slider over the poses (its first stop is the source
+reference), play/pause, loop, frames per second, step buttons, the frame's name, the cache
+progress, the "ghost" option (a model field) and, when the correspondence is out of date, a
+"Solve again" button.  It talks to the model (``state.set_pose_index``) and to the playback
+controller only; ``busyChanged(bool)`` says when it is playing or dragging (the window then hides
+the marker numbers).
 """
 
 from __future__ import annotations
@@ -23,115 +24,100 @@ from __future__ import annotations
 import time
 
 import numpy as np
-import pyvista as pv
 from PySide6 import QtCore, QtWidgets
 from PySide6.QtCore import Qt, Signal
 
 from .playback import SolverLoop, TransferSession
-from .views import faces_to_vtk
-
-GHOST_COLOR = (0.75, 0.78, 0.85)
-GHOST_OPACITY = 0.22
+from .worker import LatestJob
 
 
 class PlaybackController(QtCore.QObject):
-    """Frames of the transfer for the target view, solved on one worker thread.
+    """Frames of the transfer for the target view, solved on one worker (a LatestJob).
 
     Signals
     -------
     sessionReady(): the transfer is factorized (``session`` is set)
     frameDrawn(int): pose index just put into the target view
     cacheProgress(int, int): frames cached, total
-    failed(str): the session could not be built or a frame could not be solved
+    failed(object): a Failure (the session could not be built or a frame could not be solved)
+    message(str): a status-bar line
     """
 
     sessionReady = Signal()
     frameDrawn = Signal(int)
     cacheProgress = Signal(int, int)
-    failed = Signal(str)
+    failed = Signal(object)
+    message = Signal(str)
 
-    # worker -> GUI thread (queued: emitted from the loop's thread)
-    _ready = Signal(int, object)
-    _frame = Signal(int, int, int, object)
-    _progress = Signal(int, object)
-    _all_cached = Signal(int)
-    _error = Signal(int, str)
-
-    def __init__(self, window) -> None:
-        super().__init__(window)
-        self.window = window
-        self.state = window.state
+    def __init__(self, state, view, parent=None) -> None:
+        super().__init__(parent)
+        self.state = state
+        self.view = view                   # the target MeshView the frames are drawn into
+        self.worker = LatestJob("transfer", self)
+        self.worker.progress.connect(self._item)
+        self.worker.failed.connect(self._failed)
         self.loop: SolverLoop | None = None
         self.session: TransferSession | None = None
-        self.generation = 0
         self.builds = 0              # sessions built (factorizations)
         self.wanted: int | None = None     # pose index the target view should show
         self.shown: int | None = None      # pose index the target view shows
         self.drawn: list[int] = []         # every pose index drawn, in order (tests, benchmark)
         self.precompute = True
-        self._inputs = None
-        self._ready.connect(self._on_ready)
-        self._frame.connect(self._on_frame)
-        self._progress.connect(self._on_progress)
-        self._all_cached.connect(self._on_all_cached)
-        self._error.connect(self._on_error)
+        self._fp = None
+
+    @property
+    def generation(self) -> int:
+        return self.worker.generation
 
     # -- inputs -------------------------------------------------------------
-    def inputs(self):
+    def ready_inputs(self) -> bool:
         st = self.state
-        if st.source is None or st.target is None or st.poses is None or st.correspondence is None:
-            return None
-        return (st.source, st.target, st.poses, st.correspondence, tuple(self.window.pins))
+        return not (st.source is None or st.target is None or st.poses is None or st.correspondence is None)
 
     def reset(self) -> None:
-        """Inputs may have changed: rebuild the session if they did (once, on the worker)."""
-        inputs = self.inputs()
-        if inputs is not None and self._inputs is not None and all(
-                a is b for a, b in zip(inputs[:4], self._inputs[:4])) and inputs[4] == self._inputs[4]:
+        """Inputs may have changed: serve the session of the current inputs (a kept one when an
+        undo brought them back, else a new one built on the worker)."""
+        st = self.state
+        fp = st.fingerprint("transfer") if self.ready_inputs() else None
+        if fp is not None and fp == self._fp:
             return
         self._stop()
-        self._inputs = inputs
+        self._fp = fp
         self.session = None
         self.shown = None
-        if inputs is None:
+        if fp is None:
             self.cacheProgress.emit(0, 0)
             return
-        source, target, poses, corr, pins = inputs
-        gen = self.generation
+        kept = st.result("transfer")
+        source, target, poses, corr, pins = st.source, st.target, st.poses, st.correspondence, tuple(st.pins)
+        smooth = st.view.smooth_shading
         V = poses.vertices
 
-        smooth = self.window.state.view.smooth_shading
-
         def build():
+            if kept is not None:
+                return kept.value
             session = TransferSession(source, target, corr.pairs, V, pins=pins, deformed=corr.deformed)
             session.want_normals = smooth           # computed with each frame for smooth shading
             return session
 
-        self.loop = SolverLoop(
-            build,
-            on_ready=lambda s, g=gen: self._ready.emit(g, s),
-            on_frame=lambda r, i, X, g=gen: self._frame.emit(g, r, i, X),
-            on_progress=lambda p, g=gen: self._progress.emit(g, p),
-            on_cached=lambda n, g=gen: self._all_cached.emit(g),
-            on_error=lambda m, g=gen: self._error.emit(g, m))
-        self.builds += 1
-        self.loop.precompute(self.precompute)
-        self.loop.start()
-        self.cacheProgress.emit(0, len(V))
+        if kept is None:
+            self.builds += 1
+        loop = SolverLoop(build)
+        loop.precompute(self.precompute)
+        self.loop = loop
+        self.worker.start(loop.serve, on_cancel=loop.close)
+        self.cacheProgress.emit(len(kept.value.cache) if kept is not None else 0, len(V))
         if self.wanted is not None and self.wanted >= 0:
-            self.loop.request(self.wanted)
+            loop.request(self.wanted)
 
     def _stop(self) -> None:
-        self.generation += 1
         if self.loop is not None:
-            self.loop.close(wait=0)       # the thread ends after its current step; never block the GUI
+            self.worker.drop()           # the thread ends after its current step; never block the GUI
             self.loop = None
 
     def shutdown(self) -> None:
-        loop = self.loop
-        self._stop()
-        if loop is not None:
-            loop.close(wait=10)
+        self.loop = None
+        self.worker.shutdown(10000)
 
     @property
     def active(self) -> bool:
@@ -173,63 +159,70 @@ class PlaybackController(QtCore.QObject):
 
     def _draw(self, index: int, X: np.ndarray) -> None:
         pair = self.normals(index)
-        self.window.right.set_points(X, normals=None if pair is None else pair[0])
+        self.view.set_points(X, normals=None if pair is None else pair[0])
         self.shown = index
         self.drawn.append(index)
         if len(self.drawn) > 10000:
             del self.drawn[:5000]
         self.frameDrawn.emit(index)
 
-    def _on_ready(self, gen: int, session) -> None:
-        if gen != self.generation:
-            return
+    def _item(self, item) -> None:
+        kind = item[0]
+        if kind == "frame":
+            _, rid, index, X = item
+            if self.loop is None or not self.loop.is_latest(rid) or index != self.wanted:
+                return                              # stale: a newer request exists
+            self._draw(index, X)
+        elif kind == "cache":
+            p = item[1]
+            self.cacheProgress.emit(p.done, p.total)
+        elif kind == "cached":
+            # frames solved on request emit no progress: report the full cache at the end
+            if self.session is not None:
+                self.cacheProgress.emit(len(self.session.cache), self.session.n_frames)
+        elif kind == "ready":
+            self._ready(item[1])
+        elif kind == "error":
+            from .worker import Failure
+
+            self._failed(Failure.of(item[1]))
+
+    def _ready(self, session) -> None:
         self.session = session
-        self.window.statusBar().showMessage(
+        if self.state.result("transfer") is None or self.state.result("transfer").value is not session:
+            self.state.store("transfer", session, self._fp)
+        self.message.emit(
             f"transfer factorized in {session.build_seconds:.2f} s"
             + (f" with {len(session.pins)} pinned vertices" if session.pins else "")
-            + "; frames are solved on demand and cached in the background", 6000)
+            + "; frames are solved on demand and cached in the background")
         self.sessionReady.emit()
 
-    def _on_frame(self, gen: int, rid: int, index: int, X) -> None:
-        if gen != self.generation or self.loop is None or not self.loop.is_latest(rid):
-            return                              # stale: a newer request exists
-        if index != self.wanted:
-            return
-        self._draw(index, X)
-
-    def _on_progress(self, gen: int, p) -> None:
-        if gen == self.generation:
-            self.cacheProgress.emit(p.done, p.total)
-
-    def _on_all_cached(self, gen: int) -> None:
-        """The background pass is over. Frames solved on request emit no progress, so when the
-        last ones were requested the bar would stop short: report the full cache."""
-        if gen == self.generation and self.session is not None:
-            self.cacheProgress.emit(len(self.session.cache), self.session.n_frames)
-
-    def _on_error(self, gen: int, message: str) -> None:
-        if gen == self.generation:
-            self.failed.emit(message)
-            self.window.show_error("Transfer", message)
+    def _failed(self, failure) -> None:
+        self.failed.emit(failure)
 
 
 class TimelinePanel(QtWidgets.QWidget):
     """The timeline dock (see the module docstring)."""
 
-    def __init__(self, window, parent=None) -> None:
+    busyChanged = Signal(bool)          # playing or dragging: the window hides the marker numbers
+    solveRequested = Signal()
+    failed = Signal(str, object)        # (title, exception)
+
+    def __init__(self, state, playback: PlaybackController, parent=None) -> None:
         super().__init__(parent)
-        self.window = window
-        self.state = window.state
-        self.playback: PlaybackController = window.playback
-        self._ghost_for = None
+        self.state = state
+        self.playback = playback
 
         self.slider = QtWidgets.QSlider(Qt.Orientation.Horizontal)
         self.slider.setRange(-1, -1)      # -1: the source reference, then the poses
         self.slider.setPageStep(5)
         self.slider.setTracking(True)
         self.slider.setFocusPolicy(Qt.FocusPolicy.StrongFocus)
+        self.slider.setMinimumWidth(120)
         self.frame_label = QtWidgets.QLabel("no source poses")
-        self.frame_label.setMinimumWidth(220)
+        self.frame_label.setMinimumWidth(150)
+        self.frame_label.setSizePolicy(QtWidgets.QSizePolicy.Policy.Ignored,
+                                       QtWidgets.QSizePolicy.Policy.Preferred)
         self.first_button = self._button("|<", "first pose (Home)", lambda: self.go(0))
         self.prev_button = self._button("<", "previous pose (Left)", lambda: self.step(-1))
         self.play_button = self._button("Play", "play / pause (Space)", self.toggle_play)
@@ -242,29 +235,36 @@ class TimelinePanel(QtWidgets.QWidget):
         self.fps.setRange(1, 120)
         self.fps.setValue(24)
         self.fps.setSuffix(" fps")
-        self.ghost_box = QtWidgets.QCheckBox("Ghost target reference")
+        self.ghost_box = QtWidgets.QCheckBox("Ghost target")
         self.ghost_box.setToolTip("draw the target reference translucent under the transferred pose")
         self.cache_bar = QtWidgets.QProgressBar()
         self.cache_bar.setRange(0, 1)
         self.cache_bar.setValue(0)
         self.cache_bar.setFormat("cache %v/%m")
-        self.cache_bar.setMaximumWidth(170)
+        self.cache_bar.setMaximumWidth(150)
+        self.solve_button = QtWidgets.QPushButton("Solve again")
+        self.solve_button.setToolTip("the correspondence is out of date: solve it again (Ctrl+R)")
+        self.solve_button.setVisible(False)
+        self.solve_button.clicked.connect(self.solveRequested)
         self.info = QtWidgets.QLabel("")
         self.info.setStyleSheet("color: #888;")
+        self.info.setSizePolicy(QtWidgets.QSizePolicy.Policy.Ignored, QtWidgets.QSizePolicy.Policy.Preferred)
 
         row = QtWidgets.QHBoxLayout()
         for w in (self.first_button, self.prev_button, self.play_button, self.next_button, self.last_button):
             row.addWidget(w)
-        row.addWidget(self.slider, 1)
-        row.addWidget(self.frame_label)
+        row.addWidget(self.slider, 3)
+        row.addWidget(self.frame_label, 1)
         row2 = QtWidgets.QHBoxLayout()
         row2.addWidget(self.loop_box)
         row2.addWidget(self.fps)
         row2.addWidget(self.ghost_box)
         row2.addWidget(self.cache_bar)
+        row2.addWidget(self.solve_button)
         row2.addWidget(self.info, 1)
         layout = QtWidgets.QVBoxLayout(self)
         layout.setContentsMargins(4, 2, 4, 2)
+        layout.setSpacing(2)
         layout.addLayout(row)
         layout.addLayout(row2)
 
@@ -275,17 +275,35 @@ class TimelinePanel(QtWidgets.QWidget):
         self.slider.valueChanged.connect(self._slider_moved)
         self.slider.sliderPressed.connect(self._interaction_changed)
         self.slider.sliderReleased.connect(self._interaction_changed)
-        self.ghost_box.toggled.connect(lambda on: self.update_ghost())
+        self.ghost_box.setChecked(state.view.ghost_target)
+        self.ghost_box.toggled.connect(lambda on: self._guard("Ghost", state.set_view, ghost_target=on))
         self.playback.cacheProgress.connect(self._cache_progress)
         self.playback.sessionReady.connect(self._session_ready)
+        ev = state.events
+        ev.meshes.connect(self.meshes_changed)
+        ev.view.connect(self._view_changed)
+        ev.pose.connect(lambda: self.sync(state.view.pose_index))
         self.set_enabled(False)
+
+    def _guard(self, title, fn, *args, **kwargs):
+        try:
+            return fn(*args, **kwargs)
+        except Exception as exc:  # noqa: BLE001 - reported by the window
+            self.failed.emit(title, exc)
+        return None
 
     def _button(self, text, tip, slot) -> QtWidgets.QToolButton:
         b = QtWidgets.QToolButton()
         b.setText(text)
         b.setToolTip(tip)
-        b.clicked.connect(lambda *_: self.window.guard("Timeline", slot))
+        b.clicked.connect(lambda *_: self._guard("Timeline", slot))
         return b
+
+    def _view_changed(self, name: str) -> None:
+        if name == "ghost_target" and self.ghost_box.isChecked() != self.state.view.ghost_target:
+            self.ghost_box.blockSignals(True)
+            self.ghost_box.setChecked(self.state.view.ghost_target)
+            self.ghost_box.blockSignals(False)
 
     # -- state --------------------------------------------------------------
     @property
@@ -305,14 +323,23 @@ class TimelinePanel(QtWidgets.QWidget):
         self.slider.setRange(-1, n - 1)
         self.slider.blockSignals(False)
         self.set_enabled(n > 0)
-        self.update_ghost()
         self.sync(self.state.view.pose_index)
 
     def inputs_changed(self) -> None:
+        """The correspondence, meshes, poses or pins changed: serve the current transfer (or none)."""
+        st = self.state
         self.playback.reset()
-        if self.playback.active:
-            self.info.setText("factorizing the transfer...")
-        elif self.state.poses is not None and self.state.correspondence is None:
+        stale = st.poses is not None and st.status("correspondence") == "stale"
+        self.solve_button.setVisible(stale)
+        if stale:
+            self.cache_bar.setRange(0, 1)
+            self.cache_bar.setValue(0)
+            self.info.setText(f"correspondence out of date ({st.stale_reason()}): the poses are not "
+                              "transferred until you solve again")
+        elif self.playback.active:
+            s = self.playback.session
+            self.info.setText("factorizing the transfer..." if s is None else f"factorized in {s.build_seconds:.2f} s")
+        elif st.poses is not None and st.correspondence is None:
             self.info.setText("solve the correspondence to transfer the poses")
         else:
             self.info.setText("")
@@ -333,13 +360,15 @@ class TimelinePanel(QtWidgets.QWidget):
             self.frame_label.setText("no source poses")
             return
         index = index if 0 <= index < n else -1
-        self.slider.blockSignals(True)
-        self.slider.setValue(index)
-        self.slider.blockSignals(False)
+        if self.slider.value() != index:
+            self.slider.blockSignals(True)
+            self.slider.setValue(index)
+            self.slider.blockSignals(False)
         if index >= 0:
             self.frame_label.setText(f"frame {index + 1}/{n}: {st.poses.names[index]}")
         else:
             self.frame_label.setText(f"reference ({n} poses)")
+        self.frame_label.setToolTip(self.frame_label.text())
 
     # -- navigation ---------------------------------------------------------
     def current(self) -> int:
@@ -352,7 +381,7 @@ class TimelinePanel(QtWidgets.QWidget):
             return
         if index < 0:
             index += n
-        self.window.set_pose(min(max(index, 0), n - 1))
+        self.state.set_pose_index(min(max(index, 0), n - 1))
 
     def step(self, delta: int) -> None:
         n = self.n_frames
@@ -367,7 +396,7 @@ class TimelinePanel(QtWidgets.QWidget):
             self.go(min(max(cur + delta, 0), n - 1))
 
     def _slider_moved(self, value: int) -> None:
-        self.window.guard("Timeline", self.window.set_pose, int(value))
+        self._guard("Timeline", self.state.set_pose_index, int(value))
 
     # -- playback -----------------------------------------------------------
     def toggle_play(self) -> None:
@@ -394,11 +423,7 @@ class TimelinePanel(QtWidgets.QWidget):
     def _interaction_changed(self) -> None:
         """While playing or dragging the slider the marker numbers are hidden (glyphs stay): text
         rendering costs more than the meshes under software OpenGL."""
-        busy = self.playing or self.slider.isSliderDown()
-        for side in ("left", "right"):
-            view = getattr(self.window, side, None)
-            if view is not None:
-                view.suppress_labels(busy)
+        self.busyChanged.emit(self.playing or self.slider.isSliderDown())
 
     def _fps_changed(self, value: int) -> None:
         if self.timer.isActive():
@@ -409,33 +434,10 @@ class TimelinePanel(QtWidgets.QWidget):
         if pb.active and pb.wanted is not None and pb.wanted >= 0 and pb.shown != pb.wanted:
             return                     # the previous frame is still being solved: do not skip frames
         n = self.n_frames
-        cur = self.current()
-        nxt = cur + 1
+        nxt = self.current() + 1
         if nxt >= n:
             if not self.loop_box.isChecked():
                 self.pause()
                 return
             nxt = 0
-        self.window.guard("Timeline", self.window.set_pose, nxt)
-
-    # -- ghost --------------------------------------------------------------
-    def update_ghost(self) -> None:
-        """Draw (or remove) the translucent target reference in the target view."""
-        view = self.window.right
-        tgt = self.state.target
-        want = self.ghost_box.isChecked() and tgt is not None and view.poly is not None
-        present = "ghost" in view.plotter.actors
-        if not want:
-            if present:
-                view.plotter.remove_actor("ghost", render=False)
-                view.render()
-            self._ghost_for = None
-            return
-        if present and self._ghost_for is tgt:
-            return
-        ghost = pv.PolyData(tgt.vertices.copy(), faces_to_vtk(tgt.faces))
-        view.plotter.add_mesh(ghost, name="ghost", color=GHOST_COLOR, opacity=GHOST_OPACITY,
-                              pickable=False, reset_camera=False, render=False, lighting=True,
-                              smooth_shading=False)
-        self._ghost_for = tgt
-        view.render()
+        self._guard("Timeline", self.state.set_pose_index, nxt)

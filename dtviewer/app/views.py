@@ -47,6 +47,7 @@ class MeshView(QtWidgets.QWidget):
     Signals
     -------
     vertex_clicked(int): a click (not a drag) snapped to the nearest vertex of the picked triangle
+        (``click_modifiers`` holds the click's keyboard modifiers)
     hovered(int): vertex under the cursor, -1 for none (throttled)
     """
 
@@ -58,6 +59,9 @@ class MeshView(QtWidgets.QWidget):
         self.side = side
         self.title = QtWidgets.QLabel(side.capitalize())
         self.title.setStyleSheet("font-weight: bold; padding: 2px 6px;")
+        # a long mesh name must not widen the view (and so the window): the title may be cut
+        self.title.setSizePolicy(QtWidgets.QSizePolicy.Policy.Ignored, QtWidgets.QSizePolicy.Policy.Fixed)
+        self.title.setMinimumWidth(10)
         # no MSAA: with software GL (Mesa llvmpipe) it multiplies the cost of every frame
         # one headlight instead of pyvista's five-light kit: each light costs per-pixel shading
         # work, and under software OpenGL the kit made every frame ~35 % slower
@@ -85,6 +89,7 @@ class MeshView(QtWidgets.QWidget):
         self._picker.SetTolerance(0.0005)
         self._picker.PickFromListOn()
         self._press = None
+        self.click_modifiers = Qt.KeyboardModifier.NoModifier
         self._hover_pos = None
         self._hover_timer = QtCore.QTimer(self)
         self._hover_timer.setSingleShot(True)
@@ -340,6 +345,36 @@ class MeshView(QtWidgets.QWidget):
         self.plotter.renderer.ResetCameraClippingRange()
         self.render()
 
+    def camera(self) -> dict:
+        """The camera as plain numbers (saved in the project)."""
+        cam = self.plotter.renderer.GetActiveCamera()
+        return {"position": list(cam.GetPosition()), "focal_point": list(cam.GetFocalPoint()),
+                "view_up": list(cam.GetViewUp()), "view_angle": float(cam.GetViewAngle()),
+                "parallel_scale": float(cam.GetParallelScale()),
+                "parallel": bool(cam.GetParallelProjection())}
+
+    def set_camera(self, data: dict) -> bool:
+        """Restore :meth:`camera`'s numbers; False (camera unchanged) when they are not valid."""
+        try:
+            pos, fp, up = (np.asarray(data[k], float).reshape(3) for k in ("position", "focal_point", "view_up"))
+            angle = float(data.get("view_angle", 30.0))
+            scale = float(data.get("parallel_scale", 1.0))
+        except (KeyError, TypeError, ValueError):
+            return False
+        if not (np.isfinite(pos).all() and np.isfinite(fp).all() and np.isfinite(up).all()) \
+                or np.linalg.norm(pos - fp) == 0 or np.linalg.norm(up) == 0 or not 0 < angle < 180:
+            return False
+        cam = self.plotter.renderer.GetActiveCamera()
+        cam.SetPosition(*pos)
+        cam.SetFocalPoint(*fp)
+        cam.SetViewUp(*up)
+        cam.SetViewAngle(angle)
+        cam.SetParallelScale(scale)
+        cam.SetParallelProjection(bool(data.get("parallel", False)))
+        self.plotter.renderer.ResetCameraClippingRange()
+        self.render()
+        return True
+
     def center_on(self, vertex: int) -> None:
         """Move the camera focal point onto ``vertex`` (keeping its direction and distance)."""
         if self._points is None:
@@ -415,6 +450,7 @@ class MeshView(QtWidgets.QWidget):
             if start is not None and (pos - start).manhattanLength() <= CLICK_SLOP:
                 vertex = self.pick_vertex(pos.x(), pos.y())
                 if vertex >= 0:
+                    self.click_modifiers = event.modifiers()
                     self.vertex_clicked.emit(vertex)
         elif et == QtCore.QEvent.Type.MouseMove and not event.buttons():
             self._hover_pos = event.position()
@@ -459,6 +495,66 @@ class MeshView(QtWidgets.QWidget):
         self._hover_timer.stop()
         self._render_timer.stop()
         self.canvas.close_canvas()
+
+
+class CameraLink:
+    """Links the cameras of two views (one camera shared; each render follows the other) or
+    unlinks them (the right view gets its own copy of the shared camera)."""
+
+    def __init__(self, left: MeshView, right: MeshView) -> None:
+        self.left, self.right = left, right
+        self._observer = None
+        self._busy = False
+
+    @property
+    def linked(self) -> bool:
+        return self.right.plotter.renderer.GetActiveCamera() is self.left.plotter.renderer.GetActiveCamera()
+
+    def set(self, on: bool) -> None:
+        from vtkmodules.vtkRenderingCore import vtkCamera
+
+        left, right = self.left.plotter.renderer, self.right.plotter.renderer
+        shared = left.GetActiveCamera()
+        if self._observer is not None:
+            shared.RemoveObserver(self._observer)
+            self._observer = None
+        if on:
+            right.SetActiveCamera(shared)
+
+            def sync(*_):
+                if self._busy:
+                    return
+                self._busy = True
+                try:
+                    right.ResetCameraClippingRange()
+                    left.ResetCameraClippingRange()
+                    self.right.render()
+                    self.left.render()
+                finally:
+                    self._busy = False
+
+            self._observer = shared.AddObserver("ModifiedEvent", sync)
+            sync()
+        elif right.GetActiveCamera() is shared:
+            cam = vtkCamera()
+            cam.DeepCopy(shared)
+            right.SetActiveCamera(cam)
+            self.right.render()
+
+    def reset(self) -> None:
+        """Reset both cameras (linked: one view framing both meshes)."""
+        if self.linked:
+            bounds = [v.poly.bounds for v in (self.left, self.right) if v.poly is not None]
+            if bounds:
+                b = np.array(bounds)
+                merged = [b[:, 0].min(), b[:, 1].max(), b[:, 2].min(), b[:, 3].max(), b[:, 4].min(),
+                          b[:, 5].max()]
+                self.left.plotter.reset_camera(bounds=merged, render=False)
+                self.left.render()
+                self.right.render()
+            return
+        for v in (self.left, self.right):
+            v.reset_camera()
 
 
 def numpy_to_qimage(arr: np.ndarray) -> QtGui.QImage:

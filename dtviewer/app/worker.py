@@ -1,36 +1,77 @@
-"""Run any core ``Progress`` generator on a worker thread.
+"""The viewer's one worker policy: "latest job wins", on a worker thread.
 
-:class:`Job` owns a ``QThread`` and a :class:`GeneratorWorker`; the worker
-iterates the generator and emits ``progress(Progress)`` for every item,
-``finished(result)`` with the generator's return value, ``failed(str)`` with
-the message of a ValueError/OSError (or an internal error), or
-``cancelled()``.  Cancellation is checked between items (the generator is
-closed).  Signals cross threads as queued connections, so slots run on the
-GUI thread: the worker never touches a widget or VTK.
+Long work is a core generator yielding :class:`~dtviewer.core.progress.Progress`.  :class:`Job`
+runs one on its own ``QThread`` (the generator is closed between items when cancelled) and
+re-emits ``progress(Progress)``, ``finished(result)``, ``failed(Failure)`` and ``cancelled()``
+on the GUI thread (queued connections): the worker never touches a widget or VTK.
+
+:class:`LatestJob` is what the viewer uses for every kind of background work -- the
+correspondence solve, the neutral-pose check, the fit distances, the export and the timeline's
+transfer -- with one policy:
+
+- **generation counter**: ``start()`` supersedes the running job of that kind (it is cancelled, and
+  whatever it still emits is dropped); only the newest job's signals reach the slots;
+- **cancel**: ``cancel()`` stops the newest job between two steps (its ``cancelled`` is delivered);
+- **join at shutdown**: every job started is kept until its thread ends, and
+  :meth:`Job.shutdown_all` (or :meth:`LatestJob.shutdown`) cancels and joins them when the window
+  closes;
+- **one error path**: a failure arrives as a :class:`Failure` carrying the exception and its
+  traceback; :mod:`dtviewer.app.errors` shows a user-facing error's one line, or the internal-error
+  dialog.
+
+A long-lived job (the timeline's frame server) passes ``on_cancel``: called from ``cancel()`` so a
+worker waiting for requests wakes up and ends.
 
 Usage::
 
-    job = Job(lambda: correspond_iter(source, target, markers))
-    job.progress.connect(...); job.finished.connect(...)
-    job.start()
-    ...
-    job.cancel()
+    solver = LatestJob("solve")
+    solver.progress.connect(...); solver.finished.connect(...); solver.failed.connect(...)
+    solver.start(lambda: correspond_iter(source, target, markers))
 """
 
 from __future__ import annotations
 
 import threading
 import traceback
+from dataclasses import dataclass
 from typing import Callable
 
 from PySide6 import QtCore
 from PySide6.QtCore import Signal, Slot
 
 
+@dataclass
+class Failure:
+    """An exception raised by a job (or a slot): the exception, its traceback text, and whether it
+    is a user-facing error (bad input: its one-line message is for the user)."""
+
+    exc: BaseException
+    details: str
+
+    @property
+    def user(self) -> bool:
+        from .errors import is_user_error
+
+        return is_user_error(self.exc)
+
+    @property
+    def message(self) -> str:
+        from dtviewer.core.errors import user_message
+
+        return user_message(self.exc) if self.user else f"{type(self.exc).__name__}: {self.exc}"
+
+    def __str__(self) -> str:
+        return self.message
+
+    @classmethod
+    def of(cls, exc: BaseException) -> "Failure":
+        return cls(exc, "".join(traceback.format_exception(type(exc), exc, exc.__traceback__)))
+
+
 class GeneratorWorker(QtCore.QObject):
     progress = Signal(object)
     finished = Signal(object)
-    failed = Signal(str)
+    failed = Signal(object)    # Failure
     cancelled = Signal()
     done = Signal()            # after any of finished / failed / cancelled
 
@@ -65,11 +106,8 @@ class GeneratorWorker(QtCore.QObject):
                     self.finished.emit(stop.value)
                     return
                 self.progress.emit(item)
-        except (ValueError, OSError) as exc:
-            self.failed.emit(str(exc) or type(exc).__name__)
-        except Exception as exc:  # noqa: BLE001 - reported, never raised into Qt
-            traceback.print_exc()
-            self.failed.emit(f"internal error: {type(exc).__name__}: {exc}")
+        except Exception as exc:  # noqa: BLE001 - reported through ``failed``, never raised into Qt
+            self.failed.emit(Failure.of(exc))
         finally:
             self.done.emit()
 
@@ -86,15 +124,17 @@ class Job(QtCore.QObject):
 
     progress = Signal(object)
     finished = Signal(object)
-    failed = Signal(str)
+    failed = Signal(object)
     cancelled = Signal()
     done = Signal()
 
-    def __init__(self, factory: Callable[[], object], parent=None) -> None:
+    def __init__(self, factory: Callable[[], object], parent=None, on_cancel: Callable[[], None] | None = None
+                 ) -> None:
         super().__init__(parent)
         self.thread = QtCore.QThread()
         self.worker = GeneratorWorker(factory)
         self.worker.moveToThread(self.thread)
+        self._on_cancel = on_cancel
         queued = QtCore.Qt.ConnectionType.QueuedConnection
         self.worker.progress.connect(self.progress, queued)
         self.worker.finished.connect(self.finished, queued)
@@ -115,6 +155,8 @@ class Job(QtCore.QObject):
 
     def cancel(self) -> None:
         self.worker.cancel()
+        if self._on_cancel is not None:
+            self._on_cancel()
 
     def is_running(self) -> bool:
         return self._started and self.thread.isRunning()
@@ -132,3 +174,88 @@ class Job(QtCore.QObject):
             job.thread.quit()
             job.thread.wait(ms)
             cls.running.discard(job)
+
+
+class LatestJob(QtCore.QObject):
+    """One kind of background work under the latest-job policy (see the module docstring).
+
+    Signals carry only the newest job's items: ``progress(Progress)``, ``finished(result)``,
+    ``failed(Failure)``, ``cancelled()``; ``busyChanged(bool)`` when a job starts or the newest ends.
+    """
+
+    progress = Signal(object)
+    finished = Signal(object)
+    failed = Signal(object)
+    cancelled = Signal()
+    busyChanged = Signal(bool)
+
+    def __init__(self, name: str, parent=None) -> None:
+        super().__init__(parent)
+        self.name = name
+        self.generation = 0
+        self.job: Job | None = None
+        self.started = 0                  # jobs started (tests, benchmarks)
+
+    @property
+    def busy(self) -> bool:
+        """True from ``start()`` until the newest job's last signal has been delivered."""
+        return self.job is not None
+
+    def start(self, factory: Callable[[], object], on_cancel: Callable[[], None] | None = None) -> int:
+        """Run ``factory()``'s generator; supersedes (cancels, silences) the running job. Returns the
+        new generation."""
+        old = self.job
+        self.generation += 1
+        gen = self.generation
+        if old is not None:
+            old.cancel()
+        job = Job(factory, self, on_cancel)
+        job.progress.connect(lambda p, g=gen: g == self.generation and self.progress.emit(p))
+        job.finished.connect(lambda r, g=gen: g == self.generation and self.finished.emit(r))
+        job.failed.connect(lambda f, g=gen: g == self.generation and self.failed.emit(f))
+        job.cancelled.connect(lambda g=gen: g == self.generation and self.cancelled.emit())
+        job.done.connect(lambda g=gen, j=job: self._done(g, j))
+        self.job = job
+        self.started += 1
+        job.start()
+        if old is None:
+            self.busyChanged.emit(True)
+        return gen
+
+    def cancel(self) -> None:
+        """Stop the newest job between two steps (``cancelled`` follows)."""
+        if self.job is not None:
+            self.job.cancel()
+
+    def drop(self) -> None:
+        """Cancel the newest job and silence it (its inputs are gone)."""
+        if self.job is not None:
+            self.generation += 1
+            self.job.cancel()
+            self.job = None
+            self.busyChanged.emit(False)
+
+    def _done(self, gen: int, job: Job) -> None:
+        job.wait(5000)
+        if gen == self.generation and self.job is job:
+            self.job = None
+            self.busyChanged.emit(False)
+
+    def wait(self, timeout_ms: int = 60000) -> bool:
+        """Spin the event loop until no job of this kind runs (tests, scripts)."""
+        from PySide6 import QtWidgets
+
+        timer = QtCore.QElapsedTimer()
+        timer.start()
+        while self.job is not None and timer.elapsed() < timeout_ms:
+            QtWidgets.QApplication.processEvents(QtCore.QEventLoop.ProcessEventsFlag.AllEvents, 20)
+        return self.job is None
+
+    def shutdown(self, ms: int = 30000) -> None:
+        """Cancel and join the newest job (superseded ones are joined by :meth:`Job.shutdown_all`)."""
+        job, self.job = self.job, None
+        self.generation += 1
+        if job is not None:
+            job.cancel()
+            job.thread.quit()
+            job.wait(ms)

@@ -32,7 +32,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="show source pose K (1-based; 0 is the reference)")
     p.add_argument("--screenshot", type=Path, metavar="OUT.png",
                    help="open, load, render, save a PNG of the whole window and exit")
-    p.add_argument("--size", default="1400x820", help="window size WxH (default 1400x820)")
+    p.add_argument("--size", default="1400x820",
+                   help="window size WxH (default 1400x820; never more than the screen's available area)")
     p.add_argument("--canvas", choices=("image", "gl"), default=None,
                    help="how the 3-D views draw: 'image' (default; VTK renders off screen and the frame is "
                         "painted as an image, fastest under software OpenGL) or 'gl' (pyvistaqt's "
@@ -71,13 +72,14 @@ def load_inputs(window, args) -> None:
     if args.demo or (not has_input and not args.no_demo):
         window.open_demo(args.demo or "creature")
     if has_input or args.demo:
+        window.state.undo_stack.clear()
         window.state.mark_clean()
     if args.solve:
         solve_and_wait(window)
     if args.color:
         window.set_color_mode(args.color)
         if args.color == "heatmap":
-            wait_for(lambda: window.corr_panel.distance_job is None)
+            wait_for(lambda: not window.scene.distances.busy)
             window.apply_colors()
     if args.pose is not None:
         window.set_pose(args.pose - 1)
@@ -96,13 +98,14 @@ def wait_for(done, timeout: float = 600.0) -> None:
 
 def solve_and_wait(window) -> None:
     """Run the correspondence solve of the window's panel to its end."""
+    from dtviewer.core.errors import DtviewerError
+
     panel = window.corr_panel
     errors = len(window.errors)
-    if not panel.solve():
-        raise ValueError(window.errors[-1][1] if len(window.errors) > errors else "cannot solve")
-    wait_for(lambda: not panel.running and panel.job is None)
+    panel.solve()
+    wait_for(lambda: not panel.running)
     if window.state.correspondence is None:
-        raise ValueError(window.errors[-1][1] if len(window.errors) > errors else "the solve did not finish")
+        raise DtviewerError(window.errors[-1][1] if len(window.errors) > errors else "the solve did not finish")
 
 
 def run(args) -> int:
@@ -117,17 +120,16 @@ def run(args) -> int:
 
     app = QtWidgets.QApplication.instance() or QtWidgets.QApplication(sys.argv[:1])
     app.setApplicationName("dtviewer")
-    window = MainWindow(canvas=args.canvas)
-    window.resize(*size)
+    # a screenshot run is a throwaway session: it never reads, writes or deletes the autosave or
+    # the recent files of the user's own sessions
+    window = MainWindow(canvas=args.canvas, persistent=not args.screenshot)
+    window.fit_size(*size)
     previous_hook = sys.excepthook
 
-    def hook(exc_type, exc, tb):  # an exception escaping a Qt slot: a dialog, not a crash
+    def hook(exc_type, exc, tb):  # an exception escaping a Qt slot: the internal-error dialog
         if issubclass(exc_type, (KeyboardInterrupt, SystemExit)):
             return previous_hook(exc_type, exc, tb)
-        import traceback
-
-        traceback.print_exception(exc_type, exc, tb)
-        window.show_error("Internal error", f"{exc_type.__name__}: {exc}")
+        window.report("Internal error", exc.with_traceback(tb) if exc is not None else exc_type())
 
     sys.excepthook = hook
     try:

@@ -76,7 +76,7 @@ def window(qapp, tmp_path_factory):
 
     win = MainWindow(state_dir=tmp_path_factory.mktemp("win-state"))
     win.ask_on_close = False
-    win.resize(1200, 700)
+    win.resize(1400, 820)          # the default size (tests click projected vertices)
     win.show()
     qapp.processEvents()
     yield win

@@ -116,6 +116,6 @@ def test_best_pose_clears_the_correspondence_and_says_so(window, qtbot, dialogs,
     assert panel.best_button.isEnabled()
     panel.use_best_pose()
     assert st.correspondence is None
-    assert "correspondence was cleared" in dialogs.warnings[-1][1]
+    assert "correspondence is out of date" in dialogs.warnings[-1][1]
     wait_checked(qtbot, panel)
     st.clear()

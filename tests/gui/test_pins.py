@@ -56,7 +56,7 @@ def test_clicked_reference_pin_stays_put_across_frames(window, qtbot, demo):
     window.pins_panel.pin_mode.setChecked(True)
     click_target(qtbot, window, NOSE)
     window.pins_panel.pin_mode.setChecked(False)
-    assert window.pins.vertices() == [NOSE] and [p.mode for p in window.pins] == ["reference"]
+    assert window.pins.vertices() == [NOSE] and [p.mode for p in window.pins] == ["reference"], (window.errors, window.statusBar().currentMessage(), window.state.pending)
     assert len(window.state.markers) == markers_before and window.state.pending is None  # no marker pick
     assert window.pins_panel.table.item(0, 0).text() == str(NOSE)
     core = Transfer(scene.target, corr.pairs, source=scene.source, constraints=[NOSE])
@@ -68,7 +68,7 @@ def test_clicked_reference_pin_stays_put_across_frames(window, qtbot, demo):
         # the pin changed the pose (without it the nose moves with the walk)
         assert np.linalg.norm(unpinned.pose(scene.poses.vertices[k])[NOSE] - scene.target.vertices[NOSE]) > 1e-3
         # the pin glyph sits on the vertex
-        np.testing.assert_allclose(window.pins_panel._poly.points[0], X[NOSE], atol=1e-6)
+        np.testing.assert_allclose(window.scene._pins_poly.points[0], X[NOSE], atol=1e-6)
 
 
 def test_shift_click_unpins(window, qtbot, demo):
@@ -151,7 +151,7 @@ def test_pin_list_model():
 
     pins = PinList()
     events = []
-    pins.subscribe(lambda: events.append(pins.vertices()))
+    pins.changed.connect(lambda: events.append(pins.vertices()))
     assert pins.toggle(5) is True and pins.toggle(7, "follow") is True and pins.toggle(5) is False
     assert pins.vertices() == [7] and events == [[5], [5, 7], [7]]
     with pytest.raises(ValueError, match="already pinned"):

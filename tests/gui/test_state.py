@@ -34,6 +34,7 @@ def state():
     (src, _), (tgt, _) = sym_grid(8, 6), sym_grid(10, 4, scale=1.5)
     st.set_mesh("source", src)
     st.set_mesh("target", tgt)
+    st.undo_stack.clear()             # loading the meshes is undoable too; these tests start after it
     st.mark_clean()
     return st
 
@@ -44,7 +45,7 @@ def table(st):
 
 def test_pick_source_then_target_commits_exactly_that_pair(state):
     events = []
-    state.subscribe("markers", lambda: events.append("markers"))
+    state.events.markers.connect(lambda: events.append("markers"))
     state.pick("source", 5)
     assert state.pending == ("source", 5) and state.markers == []
     state.pick("source", 7)                       # re-click on the same side replaces
@@ -360,8 +361,9 @@ def test_a_pose_as_source_reference_survives_the_project(tmp_path, files):
     # another source or other poses: the reference is no longer "pose k"
     back.set_poses(load_poses([str(pose_dir)], back.source), [str(pose_dir)])
     assert back.source_origin is None
-    assert save_state(tmp_path / "q.dtvproj", back) == ["the source mesh has no file; it is not stored in "
-                                                        "the project"]
+    assert save_state(tmp_path / "q.dtvproj", back) == [
+        "the source mesh has no file; it is not stored in the project",
+        "the correspondence was made for other meshes; it is not stored in the project"]
     with pytest.raises(StateError, match="pose 4 does not exist"):
         back.use_pose_as_source(3)
 

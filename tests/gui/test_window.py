@@ -186,12 +186,13 @@ def test_autosave_and_recovery(window, qtbot, dialogs, tmp_path):
     other = MainWindow(state_dir=window.autosave.folder)
     try:
         other.ask_on_close = False
-        other.state.set_mesh("source", sym_grid(8, 6))
+        other.state.set_mesh("source", sym_grid(8, 6))      # the very meshes the markers were made on
         other.state.set_mesh("target", sym_grid(10, 4, scale=1.5))
+        other.user_session = True
         dialogs.answer = QtWidgets.QMessageBox.StandardButton.Yes
-        assert other.offer_recovery() is True
+        assert other.offer_recovery() is True, (dialogs.questions, dialogs.warnings, other.errors)
         assert [(m.source, m.target, m.name) for m in other.state.markers] == [(3, 4, "a"), (5, 6, "")]
-        assert "2 markers were autosaved" in dialogs.questions[-1]
+        assert "2 markers, made on the meshes loaded now" in dialogs.questions[-1]
     finally:
         other._autosave_timer.stop()
         other.corr_panel.shutdown()
@@ -245,7 +246,6 @@ def solved(window, qapp, tube_files):
     panel = window.corr_panel
     panel.schedule.setText("1, 10, 100")
     seen = []
-    panel.job = None
     assert panel.solve()
     job = panel.job
     job.progress.connect(lambda p: seen.append((p.phase, p.done, p.total)))
@@ -288,8 +288,8 @@ def test_inspection_colours(window, solved, qtbot):
     magenta = (un == [255, 0, 255]).all(axis=1)
     assert np.array_equal(magenta, ~colors.matched_mask(corr.pairs, tgt.n_faces, 1))
     window.set_color_mode("heatmap")
-    qtbot.waitUntil(lambda: window.corr_panel.distances is not None, timeout=20000)
-    d = window.corr_panel.distances
+    qtbot.waitUntil(lambda: window.state.result("distances") is not None, timeout=20000)
+    d = window.state.result("distances").value
     assert d.shape == (src.n_vertices,) and np.isfinite(d).all()
     assert window.left.color_mode == "heatmap"
     window.set_color_mode("plain")
@@ -340,21 +340,25 @@ def test_solve_can_be_cancelled_mid_run(window, qapp, qtbot, tube_files):
     assert panel.phase.text() == "cancelled" and panel.solve_button.isEnabled()
 
 
-def test_worker_reports_errors_as_messages(qtbot):
+def test_worker_reports_errors_as_failures(qtbot):
     from dtviewer.app.worker import Job
+    from dtviewer.core.errors import DtviewerError
     from dtviewer.core.progress import Progress
 
-    def gen():
+    def gen(exc):
         yield Progress("a", 1, 2)
-        raise ValueError("source.obj: broken on purpose")
+        raise exc
 
-    job = Job(gen)
     got = []
-    job.failed.connect(got.append)
-    with qtbot.waitSignal(job.done, timeout=5000):
-        job.start()
-    job.wait()
-    assert got == ["source.obj: broken on purpose"]
+    for exc in (DtviewerError("source.obj: broken on purpose"), KeyError("bug")):
+        job = Job(lambda exc=exc: gen(exc))
+        job.failed.connect(got.append)
+        with qtbot.waitSignal(job.done, timeout=5000):
+            job.start()
+        job.wait()
+    assert [(f.user, f.message) for f in got] == [(True, "source.obj: broken on purpose"),
+                                                  (False, "KeyError: 'bug'")]
+    assert "raise exc" in got[1].details and "Traceback" in got[1].details
 
     def ok():
         yield Progress("a", 1, 1)
@@ -502,7 +506,7 @@ def test_parameter_widgets_start_at_the_core_defaults(window):
     from dtviewer.app.correspondence_panel import CorrespondencePanel
     from dtviewer.core.correspondence import CorrespondenceParams
 
-    panel = CorrespondencePanel(window)
+    panel = CorrespondencePanel(window.state)
     try:
         got, want = panel.params(), CorrespondenceParams()
         assert got.w_closest == want.w_closest

@@ -1,0 +1,289 @@
+"""Every command of the viewer, declared once as data.
+
+:data:`ACTIONS` is the one table: each :class:`Action` has an id, a label, a shortcut, the menu it
+sits in (``"View/Timeline"`` for a submenu), and either a ``handler`` (the name of a method of the
+window's controller, called with ``args``) or a view-setting ``field`` of the document model
+(:class:`~dtviewer.app.state.ViewSettings`): a checkable toggle for a bool field, a radio item for
+``field == value``.  Bound toggles follow the model by themselves (the model's ``view`` event
+updates them), so menus, toolbar and panels never disagree.  From the table:
+
+- :func:`build` makes the ``QAction`` objects, :func:`build_menus` the menu bar (in table order,
+  ``SEPARATOR`` rows between groups, named placeholders for the dynamic submenus), and
+  :func:`build_toolbar` the toolbar (``toolbar=True`` rows);
+- :func:`guide_text` is the F1 quick guide and :func:`key_table` the README's key table (a test
+  checks that the README holds exactly that table).
+
+To add a command: add a row here (and a handler method on the window if it is not a model field).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from .state import COLOR_MODES, MIRROR_AXES
+
+
+@dataclass(frozen=True)
+class Action:
+    id: str
+    label: str
+    shortcut: str = ""
+    menu: str = ""                 # "File", "View/Timeline", ...; "" for none (toolbar or keys only)
+    handler: str = ""              # method of the window's controller
+    args: tuple = ()
+    field: str = ""                # a ViewSettings field: toggle (bool) or radio (value)
+    value: object = None
+    toolbar: bool = False
+    tip: str = ""
+    keys: str = ""                 # the key table row this action belongs to ("" for its own)
+    doc: str = ""                  # what the key does, for the guide and the README key table
+    window_only: bool = False      # shortcut only when the window has focus (Space, arrows)
+
+
+SEPARATOR = "-"
+
+
+def _sep(menu: str) -> Action:
+    return Action(id=f"{SEPARATOR}{menu}", label="", menu=menu)
+
+
+def _submenu(menu: str, name: str) -> Action:
+    return Action(id=f"@{name}", label="", menu=menu)
+
+
+_COLOR_LABELS = {"plain": "Plain", "field": "Colour field (source -> matched target)",
+                 "heatmap": "Fit distance heatmap", "unmatched": "Unmatched triangles"}
+
+ACTIONS: tuple[Action, ...] = (
+    Action("open_project", "&Open project...", "Ctrl+O", "File", "open_project_dialog",
+           keys="project", doc="open project"),
+    Action("save_project", "&Save project", "Ctrl+S", "File", "save_project_action", keys="project", doc="save"),
+    Action("save_project_as", "Save project &as...", "Ctrl+Shift+S", "File", "save_project_dialog",
+           keys="project", doc="save as"),
+    _submenu("File", "recent"),
+    _sep("File"),
+    Action("load_source", "Load &source...", "Ctrl+1", "File", "open_dialog", ("source",), keys="load",
+           doc="load source"),
+    Action("load_poses", "Load source &poses (files or .npz)...", "Ctrl+2", "File", "open_dialog", ("poses",),
+           keys="load", doc="source poses"),
+    Action("load_pose_folder", "Load source poses (&folder)...", "", "File", "open_dialog", ("pose_folder",)),
+    Action("load_target", "Load &target...", "Ctrl+3", "File", "open_dialog", ("target",), keys="load",
+           doc="target"),
+    _submenu("File", "demo"),
+    _sep("File"),
+    Action("export", "&Export transferred sequence...", "Ctrl+E", "File", "export_dialog",
+           doc="export the transferred sequence"),
+    Action("screenshot", "Save screens&hot...", "", "File", "open_dialog", ("screenshot",)),
+    Action("quit", "&Quit", "Ctrl+Q", "File", "close", keys="quit", doc="quit"),
+    Action("undo", "&Undo", "Ctrl+Z", "Edit", "undo", keys="undo", doc="undo"),
+    Action("redo", "&Redo", "Ctrl+Shift+Z", "Edit", "redo", keys="undo", doc="redo"),
+    _sep("Edit"),
+    Action("delete", "&Delete marker", "Del", "Edit", "delete_selected", keys="delete", doc="delete marker"),
+    Action("cancel_pick", "Cancel pick", "Esc", "Edit", "cancel_pick", keys="delete",
+           doc="cancel a pending pick"),
+    Action("link", "&Link cameras", "Ctrl+L", "View", field="link_cameras", toolbar=True, keys="camera",
+           doc="link cameras"),
+    Action("reset", "&Reset cameras", "Ctrl+0", "View", "reset_cameras", keys="camera", doc="reset cameras"),
+    Action("center", "&Centre on selected marker", "F", "View", "center_selected", keys="camera",
+           doc="centre on the selected marker"),
+    Action("center_on_selection", "Centre cameras on the selected &marker", "", "View",
+           field="center_on_selection", tip="selecting a marker in the table centres both cameras on it"),
+    _sep("View"),
+    Action("show_markers", "Show &markers", "M", "View", field="show_markers", keys="show", doc="markers"),
+    Action("show_labels", "Show marker &labels", "Shift+M", "View", field="show_labels", keys="show",
+           doc="labels"),
+    Action("show_deformed", "Show &deformed source over target", "D", "View", field="show_deformed",
+           keys="show", doc="deformed source overlay"),
+    Action("smooth", "&Smooth shading", "", "View", field="smooth_shading"),
+    Action("cull", "Hide &back faces of closed meshes", "", "View", field="cull_back_faces",
+           tip="Closed surfaces only: their back faces cannot be seen from outside, and skipping them "
+               "makes each frame about a third cheaper under software OpenGL. Turn off to look inside "
+               "a closed mesh."),
+    _sep("View"),
+    *(Action(f"color_{mode}", _COLOR_LABELS[mode], f"Alt+{i}", "View", field="color_mode", value=mode,
+             keys="colour", doc=mode) for i, mode in enumerate(COLOR_MODES, start=1)),
+    _sep("View"),
+    Action("prev_pose", "&Previous pose", "PgUp", "View", "step_pose", (-1,), keys="pose", doc="previous"),
+    Action("next_pose", "&Next pose", "PgDown", "View", "step_pose", (1,), keys="pose", doc="next pose"),
+    Action("play", "&Play / pause", "Space", "View/Timeline", "timeline_play", keys="timeline",
+           doc="play / pause", window_only=True),
+    Action("frame_back", "Step &back", "Left", "View/Timeline", "timeline_step", (-1,), keys="timeline",
+           doc="step", window_only=True),
+    Action("frame_forward", "Step &forward", "Right", "View/Timeline", "timeline_step", (1,), keys="timeline",
+           window_only=True),
+    Action("first_frame", "&First pose", "Home", "View/Timeline", "timeline_go", (0,), keys="timeline",
+           doc="first / last pose (timeline)", window_only=True),
+    Action("last_frame", "&Last pose", "End", "View/Timeline", "timeline_go", (-1,), keys="timeline",
+           window_only=True),
+    Action("ghost", "&Ghost target reference", "", "View/Timeline", field="ghost_target",
+           tip="draw the target reference translucent under the transferred pose"),
+    _submenu("View", "panels"),
+    Action("load_markers", "&Load markers...", "Ctrl+Shift+O", "Markers", "open_dialog", ("markers",),
+           keys="marker files", doc="load"),
+    Action("save_markers", "&Save markers...", "Ctrl+Shift+E", "Markers", "open_dialog", ("save_markers",),
+           keys="marker files", doc="save markers"),
+    _sep("Markers"),
+    Action("mirror", "&Mirror selected markers", "Ctrl+Shift+M", "Markers", "mirror_selected",
+           tip="create the mirrored partner on both meshes (all markers when none selected)",
+           doc="mirror markers"),
+    Action("repick_source", "Re-pick &source end", "Ctrl+Shift+1", "Markers", "repick", ("source",),
+           keys="repick", doc="re-pick the source"),
+    Action("repick_target", "Re-pick &target end", "Ctrl+Shift+3", "Markers", "repick", ("target",),
+           keys="repick", doc="target end"),
+    _sep("Markers"),
+    *(Action(f"mirror_{axis}", "Mirror plane: automatic" if axis == "auto" else f"Mirror plane: {axis}",
+             "", "Markers", field="mirror_axis", value=axis) for axis in MIRROR_AXES),
+    Action("solve", "&Solve", "Ctrl+R", "Correspondence", "solve", toolbar=True, keys="solve", doc="solve",
+           tip="compute the triangle map from the markers"),
+    Action("cancel_solve", "&Cancel solve", "Ctrl+.", "Correspondence", "cancel_solve", keys="solve",
+           doc="cancel"),
+    _sep("Correspondence"),
+    Action("load_corr", "&Load correspondence...", "", "Correspondence", "open_dialog", ("correspondence",)),
+    Action("save_corr", "Sa&ve correspondence...", "", "Correspondence", "open_dialog", ("save_correspondence",)),
+    Action("guide", "&Quick guide", "F1", "Help", "show_guide", keys="help", doc="quick guide"),
+    Action("about", "&About dtviewer", "", "Help", "show_about"),
+)
+
+MENUS = ("File", "Edit", "View", "Markers", "Correspondence", "Help")
+BY_ID = {a.id: a for a in ACTIONS if a.label}
+
+# The key table's rows, in the README's order; each row joins the shortcuts and docs of its actions.
+KEY_ROWS = ("project", "load", "undo", "delete", "mirror", "repick", "marker files", "solve", "colour",
+            "show", "camera", "pose", "timeline", "export", "help", "quit")
+
+
+def _row_of(a: Action) -> str:
+    return a.keys or a.id
+
+
+_COMMA_ROWS = ("delete", "show", "camera", "timeline")
+
+
+def key_rows() -> list[tuple[str, str]]:
+    """``(keys, what they do)`` per row of the key table, from :data:`ACTIONS`. Within a row, an
+    action without ``doc`` joins the previous one's keys ("Left / Right": step)."""
+    rows = []
+    for row in KEY_ROWS:
+        items = [a for a in ACTIONS if a.label and a.shortcut and _row_of(a) == row]
+        if row == "colour":
+            rows.append((f"{items[0].shortcut}…{items[-1].shortcut.split('+')[-1]}",
+                         "colouring: " + ", ".join(a.doc for a in items)))
+            continue
+        groups: list[list[Action]] = []
+        for a in items:
+            if a.doc or not groups:
+                groups.append([a])
+            else:
+                groups[-1].append(a)
+        sep = ", " if row in _COMMA_ROWS else " / "
+        rows.append((sep.join(" / ".join(a.shortcut for a in g) for g in groups),
+                     sep.join(g[0].doc for g in groups)))
+    return rows
+
+
+def key_table() -> str:
+    """The README's key table (markdown)."""
+    lines = ["| keys | action |", "| --- | --- |"]
+    lines += [f"| {k} | {w} |" for k, w in key_rows()]
+    return "\n".join(lines)
+
+
+def unlisted_shortcuts() -> list[str]:
+    """Action ids with a shortcut that no key-table row shows (the test keeps this empty)."""
+    return [a.id for a in ACTIONS if a.label and a.shortcut and _row_of(a) not in KEY_ROWS]
+
+
+GUIDE_INTRO = """Markers: click a vertex on the source, then its partner on the target (or the other way round).
+A click picks; a drag rotates. Select a row in the marker table to highlight the pair; double-click
+a vertex cell (or use Markers > Re-pick) to move that end. Markers > Mirror adds the mirrored partner.
+Correspondence: Solve needs at least 3 markers; the deformed source is drawn over the target while it
+converges. When the markers or meshes change, the result is out of date until you solve again.
+Pins: Shift+click the target (or tick Pin mode) to hold a vertex while the poses play."""
+
+
+def guide_text() -> str:
+    """The F1 quick guide: a few lines on the workflow, then every key from the table."""
+    return GUIDE_INTRO + "\n\nKeys:\n" + "\n".join(f"  {k}:  {w}" for k, w in key_rows())
+
+
+# ---------------------------------------------------------------------------
+# Qt: actions, menus, toolbar
+
+
+def build(window, controller, state, guard) -> dict:
+    """QActions for every row of :data:`ACTIONS` (by id). ``guard(title, fn, *args)`` runs handlers."""
+    from PySide6 import QtGui
+    from PySide6.QtCore import Qt
+
+    acts: dict[str, QtGui.QAction] = {}
+    groups: dict[str, QtGui.QActionGroup] = {}
+    for a in ACTIONS:
+        if not a.label:
+            continue
+        act = QtGui.QAction(a.label, window)
+        if a.shortcut:
+            act.setShortcut(QtGui.QKeySequence(a.shortcut))
+            act.setShortcutContext(Qt.ShortcutContext.WindowShortcut if a.window_only
+                                   else Qt.ShortcutContext.ApplicationShortcut)
+        if a.tip:
+            act.setStatusTip(a.tip)
+            act.setToolTip(a.tip)
+        title = a.label.replace("&", "").rstrip(".")
+        if a.field:
+            act.setCheckable(True)
+            if a.value is None:
+                act.setChecked(bool(getattr(state.view, a.field)))
+                act.toggled.connect(lambda on, f=a.field, t=title: guard(t, state.set_view, **{f: on}))
+            else:
+                group = groups.setdefault(a.field, QtGui.QActionGroup(window))
+                group.addAction(act)
+                act.setChecked(getattr(state.view, a.field) == a.value)
+                act.triggered.connect(lambda *_, f=a.field, v=a.value, t=title: guard(t, state.set_view, **{f: v}))
+        else:
+            act.triggered.connect(lambda *_, h=a.handler, args=a.args, t=title:
+                                  guard(t, getattr(controller, h), *args))
+        acts[a.id] = act
+
+    def sync(name: str) -> None:
+        for a in ACTIONS:
+            if a.field == name and a.id in acts:
+                want = bool(getattr(state.view, name)) if a.value is None else getattr(state.view, name) == a.value
+                if acts[a.id].isChecked() != want:
+                    acts[a.id].blockSignals(True)
+                    acts[a.id].setChecked(want)
+                    acts[a.id].blockSignals(False)
+
+    state.events.view.connect(sync)
+    window._sync_actions = sync          # kept alive with the window (psygnal holds callbacks weakly)
+    return acts
+
+
+def build_menus(menubar, acts: dict) -> dict:
+    """The menu bar from the table; returns ``{"File": QMenu, ..., "@recent": QMenu, ...}``."""
+    menus: dict[str, object] = {}
+
+    def menu(path: str):
+        if path not in menus:
+            parent, _, name = path.rpartition("/")
+            container = menu(parent) if parent else menubar
+            menus[path] = container.addMenu("&" + name if not parent else "&" + name)
+        return menus[path]
+
+    for top in MENUS:
+        menu(top)
+    names = {"recent": "Open &recent", "demo": "Open &demo", "panels": "&Panels"}
+    for a in ACTIONS:
+        if not a.menu:
+            continue
+        m = menu(a.menu)
+        if a.id.startswith(SEPARATOR):
+            m.addSeparator()
+        elif a.id.startswith("@"):
+            menus[a.id] = m.addMenu(names[a.id[1:]])
+        else:
+            m.addAction(acts[a.id])
+    return menus
+
+
+def toolbar_actions() -> list[str]:
+    return [a.id for a in ACTIONS if a.toolbar]

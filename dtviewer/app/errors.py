@@ -1,0 +1,147 @@
+"""The viewer's one error path.
+
+- A **user-facing error** (:class:`dtviewer.core.errors.DtviewerError`, and ``OSError`` of a file
+  the user named) shows its one-line message in a warning dialog (:meth:`ErrorReporter.report`).
+- **Anything else** raised by a worker or a slot is an internal error: the traceback is written to
+  the error log (:func:`write_log`) and a dialog says so, with a "Copy details" button that puts the
+  traceback on the clipboard (:class:`InternalErrorDialog`).
+
+:func:`guard` runs a callable under this policy; actions, panels and workers all go through the
+window's :class:`ErrorReporter`, so the event loop never sees an exception.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import time
+from pathlib import Path
+
+from PySide6 import QtGui, QtWidgets
+
+from dtviewer.core.errors import DtviewerError, user_message
+
+from .worker import Failure
+
+
+def is_user_error(exc: BaseException) -> bool:
+    """Bad input (its message is for the user), not a bug."""
+    return isinstance(exc, (DtviewerError, OSError))
+
+
+def log_path() -> Path:
+    """Where internal errors are logged: ``$DTVIEWER_LOG`` or ``errors.log`` in the state folder."""
+    env = os.environ.get("DTVIEWER_LOG")
+    if env:
+        return Path(env)
+    from .autosave import state_dir
+
+    return state_dir() / "errors.log"
+
+
+def write_log(failure: Failure, where: str = "viewer") -> Path | None:
+    """Append the internal error's traceback to :func:`log_path`; returns the path (None when it
+    cannot be written: logging must never raise)."""
+    path = log_path()
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        with open(path, "a", encoding="utf-8") as fh:
+            fh.write(f"--- {time.strftime('%Y-%m-%d %H:%M:%S')} dtviewer {where}: internal error\n")
+            fh.write(failure.details.rstrip() + "\n")
+    except OSError:
+        return None
+    return path
+
+
+class InternalErrorDialog(QtWidgets.QDialog):
+    """"Internal error": what failed, where the log is, the traceback, a "Copy details" button."""
+
+    def __init__(self, parent, title: str, failure: Failure, log: Path | None) -> None:
+        super().__init__(parent)
+        self.setWindowTitle("Internal error")
+        self.failure = failure
+        text = QtWidgets.QLabel(
+            f"<b>{title}</b> failed because of an internal error in dtviewer (not your files):<br>"
+            f"{type(failure.exc).__name__}: {failure.exc}<br><br>"
+            + (f"The details were written to {log}." if log else "The details could not be logged.")
+            + " Please send them with a report.")
+        text.setWordWrap(True)
+        text.setTextInteractionFlags(text.textInteractionFlags() | QtGui.Qt.TextInteractionFlag.TextSelectableByMouse)
+        self.details = QtWidgets.QPlainTextEdit(failure.details)
+        self.details.setReadOnly(True)
+        self.details.setMinimumHeight(140)
+        self.copy_button = QtWidgets.QPushButton("Copy details")
+        self.copy_button.clicked.connect(self.copy_details)
+        close = QtWidgets.QPushButton("Close")
+        close.setDefault(True)
+        close.clicked.connect(self.accept)
+        row = QtWidgets.QHBoxLayout()
+        row.addWidget(self.copy_button)
+        row.addStretch(1)
+        row.addWidget(close)
+        layout = QtWidgets.QVBoxLayout(self)
+        layout.addWidget(text)
+        layout.addWidget(self.details, 1)
+        layout.addLayout(row)
+        self.resize(560, 320)
+
+    def copy_details(self) -> None:
+        QtWidgets.QApplication.clipboard().setText(self.failure.details)
+
+
+class ErrorReporter:
+    """Shows errors for a window: dialogs when ``interactive``, else one line on stderr each.
+
+    ``shown`` lists ``(title, message)`` of every error reported; ``last_dialog`` is the newest
+    internal-error dialog (opened window-modal, without blocking the caller)."""
+
+    def __init__(self, parent: QtWidgets.QWidget | None = None) -> None:
+        self.parent = parent
+        self.interactive = True
+        self.shown: list[tuple[str, str]] = []
+        self.last_dialog: InternalErrorDialog | None = None
+        self.status = None          # callable(str): where refused edits (StateError) are said
+
+    def refused(self, exc: BaseException) -> bool:
+        """A refused edit (:class:`~dtviewer.app.state.StateError`) goes to the status bar."""
+        from .state import StateError
+
+        if isinstance(exc, StateError) and self.status is not None:
+            self.status(user_message(exc))
+            return True
+        return False
+
+    def report(self, title: str, error) -> None:
+        """``error``: an exception, a :class:`Failure` or a message (a user-facing one)."""
+        title = title.replace("&", "").rstrip(".")
+        failure = error if isinstance(error, Failure) else Failure.of(error) \
+            if isinstance(error, BaseException) else None
+        if failure is None or failure.user:
+            message = str(error) if failure is None else failure.message
+            self.shown.append((title, message))
+            if not self.interactive:
+                print(f"dtviewer: {title}: {message}", file=sys.stderr)
+                return
+            QtWidgets.QMessageBox.warning(self.parent, title, message)
+            return
+        log = write_log(failure)
+        message = f"internal error: {type(failure.exc).__name__}: {failure.exc}"
+        self.shown.append(("Internal error", message))
+        if not self.interactive:
+            print(f"dtviewer: {title}: {message}" + (f" (details in {log})" if log else ""), file=sys.stderr)
+            return
+        self.last_dialog = InternalErrorDialog(self.parent, title, failure, log)
+        self.last_dialog.open()
+
+    def guard(self, title: str, fn, *args, **kwargs):
+        """Run ``fn``; any exception is reported (see the module docstring) and None returned."""
+        try:
+            return fn(*args, **kwargs)
+        except Exception as exc:  # noqa: BLE001 - the last line of defence of every action
+            if not self.refused(exc):
+                self.report(title, exc)
+        return None
+
+
+def message_of(exc: BaseException) -> str:
+    return user_message(exc)

@@ -1,0 +1,281 @@
+"""Loading a session and recovering one, as Qt-free functions that return notes.
+
+Every function takes the :class:`~dtviewer.app.state.AppState`, changes it through its methods
+(so each load is one undo step) and returns ``(message, notes)`` for the status bar; bad input
+raises the user-facing error (:class:`dtviewer.core.errors.DtviewerError`, naming the file).
+:func:`file_kind` tells what a dropped or opened file is.
+
+Recovery: :func:`recovery_plan` compares an autosave record (:mod:`dtviewer.app.autosave`) with
+the session in the window and says exactly what can be restored -- the whole session (meshes,
+poses, markers, pins, view settings) when the window holds nothing of the user's, only the markers
+and pins when the loaded meshes are the very ones they were made for (same content hash), or the
+whole session *replacing* the loaded meshes, which the dialog then names.  :func:`apply_recovery`
+does it as one undo step.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+import warnings
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from dtviewer.core.errors import DtviewerError
+from dtviewer.core.meshio import MESH_SUFFIXES
+
+from .state import SIDES, AppState, Marker, Pin, Session, StateError, ViewSettings, mesh_fingerprint, \
+    pose_reference
+
+
+class SessionError(DtviewerError):
+    """A file that cannot be loaded into the session; the message names it and the fix."""
+
+
+def _load_mesh(path):
+    from dtviewer.core.meshio import load_mesh
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        mesh = load_mesh(path)
+    return mesh, [str(w.message) for w in caught]
+
+
+def load_reference(state: AppState, side: str, path) -> tuple[str, list[str]]:
+    """Load the source or target reference mesh from ``path``."""
+    mesh, notes = _load_mesh(path)
+    notes += state.set_mesh(side, mesh)
+    return f"{side}: {mesh.name} ({mesh.n_vertices} vertices)", notes
+
+
+def load_poses(state: AppState, specs) -> tuple[str, list[str]]:
+    from dtviewer.core.meshio import load_poses as read
+
+    if state.source is None:
+        raise SessionError("Load the source reference before its poses (File > Load source).")
+    specs = [str(s) for s in ([specs] if isinstance(specs, (str, os.PathLike)) else specs)]
+    with warnings.catch_warnings(record=True):
+        warnings.simplefilter("always")
+        poses = read(specs, state.source)
+    state.set_poses(poses, specs)
+    return f"{len(poses)} source poses loaded", []
+
+
+def load_markers(state: AppState, path) -> tuple[str, list[str]]:
+    from dtviewer.core.markers import load_markers as read
+
+    if state.source is None or state.target is None:
+        raise SessionError(f"{path}: load the source and the target before their markers.")
+    markers = read(path, state.source.n_vertices, state.target.n_vertices)
+    had = state.status("correspondence") == "current"
+    state.set_markers(markers)
+    notes = ["the correspondence is out of date (other markers): press Solve again"] \
+        if had and state.status("correspondence") == "stale" else []
+    return f"{len(markers)} markers loaded from {Path(path).name}", notes
+
+
+def save_markers(state: AppState, path) -> tuple[str, list[str]]:
+    from dtviewer.core.markers import save_markers as write
+
+    write(path, state.to_markers())
+    return f"{len(state.markers)} markers saved to {path}", []
+
+
+def load_correspondence(state: AppState, path) -> tuple[str, list[str]]:
+    from dtviewer.core.correspondence import load_correspondence as read
+
+    if state.source is None or state.target is None:
+        raise SessionError(f"{path}: load the source and the target before their correspondence.")
+    corr = read(path, state.source, state.target, state.to_markers() if state.markers else None)
+    state.set_correspondence(corr, Path(path))
+    return f"correspondence loaded: {len(corr.pairs)} triangle pairs", []
+
+
+def save_correspondence(state: AppState, path) -> tuple[str, list[str]]:
+    res = state.result("correspondence")
+    if res is None:
+        raise SessionError("There is no correspondence to save: press Solve first."
+                           if state.status("correspondence") == "none" else
+                           "The correspondence is out of date (" + state.stale_reason() + "): press Solve "
+                           "again before saving it.")
+    res.value.save(path)
+    res.path = Path(path)
+    return f"correspondence saved to {path}", []
+
+
+def open_project(state: AppState, path) -> tuple[str, list[str]]:
+    from .project import read_project, restore_state
+
+    notes = restore_state(read_project(path), state, path)
+    return f"project {Path(path).name} opened", notes
+
+
+def save_project(state: AppState, path) -> tuple[str, list[str]]:
+    from .project import save_state
+
+    return f"project saved to {path}", save_state(path, state)
+
+
+def open_demo(state: AppState, name: str = "creature") -> tuple[str, list[str]]:
+    """A built-in demo as a new, clean session (nothing to undo, nothing to autosave)."""
+    from dtviewer.demos import load_demo
+
+    scene = load_demo(name)
+    state.clear()
+    state.set_mesh("source", scene.source)
+    state.set_mesh("target", scene.target)
+    state.set_poses(scene.poses, [str(scene.poses_path)])
+    state.set_markers(scene.markers, "demo markers")
+    state.undo_stack.clear()
+    state.mark_clean()
+    return (f"demo {name!r}: {len(scene.markers)} preset markers. Press Solve (Ctrl+R), then step through "
+            "the poses (PgUp/PgDown)."), []
+
+
+# ---------------------------------------------------------------------------
+# file kinds
+
+
+def file_kind(paths) -> str:
+    """What ``paths`` (dropped or opened together) are: ``project``, ``markers``,
+    ``correspondence``, ``poses`` or ``mesh``. Unknown kinds raise :class:`SessionError`."""
+    paths = [Path(p) for p in paths]
+    first = paths[0]
+    suffix = first.suffix.lower()
+    if suffix == ".dtvproj":
+        return "project"
+    if suffix in (".cons", ".json"):
+        return "markers"
+    if suffix == ".npz":
+        try:
+            with np.load(first, allow_pickle=False) as z:
+                is_corr = "pairs" in z.files and "deformed" in z.files
+        except (OSError, ValueError) as exc:
+            raise SessionError(f"{first}: not a readable .npz file ({exc}).") from None
+        return "correspondence" if is_corr else "poses"
+    if first.is_dir() or len(paths) > 1:
+        return "poses"
+    if suffix in MESH_SUFFIXES:
+        return "mesh"
+    raise SessionError(f"{first}: unknown file kind {suffix or '(no suffix)'!r}; drop a mesh "
+                       f"({', '.join(MESH_SUFFIXES)}), poses (.npz or a folder), markers "
+                       "(.cons, .json), a correspondence (.npz) or a project (.dtvproj).")
+
+
+# ---------------------------------------------------------------------------
+# recovery
+
+
+@dataclass
+class RecoveryPlan:
+    """What an autosave can restore into the current session.
+
+    ``scope``: ``"session"`` (meshes, poses, markers, pins, view) or ``"markers"`` (markers and pins
+    onto the loaded meshes, which are the ones they were made for); ``replaces``: the loaded meshes
+    a session restore would replace (named in the dialog); ``text``: the dialog's question."""
+
+    scope: str
+    record: dict
+    text: str
+    replaces: list[str] = field(default_factory=list)
+    missing: list[str] = field(default_factory=list)
+
+
+def _describe(record: dict) -> str:
+    parts = []
+    for side in SIDES:
+        if record.get(side):
+            parts.append(f"{side} {Path(record[side]).name}")
+    if record.get("poses"):
+        parts.append(f"the source poses ({', '.join(Path(p).name for p in record['poses'][:2])}"
+                     f"{', ...' if len(record['poses']) > 2 else ''})")
+    return ", ".join(parts)
+
+
+def _counts(record: dict) -> str:
+    n, p = len(record["markers"]), len(record["pins"])
+    return f"{n} marker{'s' if n != 1 else ''}" + (f" and {p} pin{'s' if p != 1 else ''}" if p else "")
+
+
+def recovery_plan(record: dict | None, state: AppState, user_session: bool) -> RecoveryPlan | None:
+    """What ``record`` can restore. ``user_session``: the window holds meshes the user asked for
+    (command line, a project), not an empty window or the untouched demo. None: nothing to offer."""
+    if not record:
+        return None
+    when = time.strftime("%Y-%m-%d %H:%M", time.localtime(record.get("time", 0)))
+    head = f"Unsaved work was autosaved at {when}: {_counts(record)}"
+    hashes = [record.get("source_hash"), record.get("target_hash")]
+    loaded = [mesh_fingerprint(state.source), mesh_fingerprint(state.target)]
+    if user_session and all(loaded) and loaded == hashes:
+        return RecoveryPlan("markers", record,
+                            f"{head}, made on the meshes loaded now ({state.source.name}, "
+                            f"{state.target.name}).\n\nRestore the {_counts(record)} onto them? (The "
+                            "meshes and poses stay as they are; Undo takes it back.)")
+    missing = [record[s] for s in SIDES if record.get(s) and not Path(record[s]).exists()]
+    missing += [p for p in record.get("poses", []) if not any(Path(x).exists() for x in [p])
+                and "*" not in p]
+    if any(record.get(s) is None for s in SIDES):
+        missing.append("a mesh that came from no file")
+    replaces = [f"the {s} {state.mesh(s).name}" for s in SIDES if user_session and state.mesh(s) is not None]
+    text = f"{head}, on {_describe(record) or 'meshes from no file'}.\n\n"
+    if missing:
+        text += "It cannot be restored: " + "; ".join(f"{m} is missing" if m.startswith("/") else m
+                                                      for m in missing) + "."
+        return RecoveryPlan("session", record, text, replaces, missing)
+    text += "Restore that session (meshes, poses, markers, pins, view settings)?"
+    if replaces:
+        text += " It replaces " + " and ".join(replaces) + " loaded now; Undo brings them back."
+    return RecoveryPlan("session", record, text, replaces)
+
+
+def apply_recovery(state: AppState, plan: RecoveryPlan) -> tuple[str, list[str]]:
+    """Restore what ``plan`` says, as one undo step; the restored session is unsaved (dirty)."""
+    from dtviewer.core.markers import Markers
+    from dtviewer.core.meshio import load_poses as read_poses
+
+    rec = plan.record
+    if plan.missing:
+        raise SessionError("the autosaved session cannot be restored: " + "; ".join(plan.missing))
+    new = state.session()
+    notes: list[str] = []
+    if plan.scope == "session":
+        source = _load_mesh(rec["source"])[0] if rec.get("source") else None
+        target = _load_mesh(rec["target"])[0] if rec.get("target") else None
+        poses = read_poses(rec["poses"], source) if rec.get("poses") and source is not None else None
+        origin = None
+        k = rec.get("source_pose")
+        if k is not None and poses is not None and 0 <= int(k) < len(poses):
+            origin = (int(k), Path(rec["source"]))
+            source = pose_reference(source, poses, int(k))
+        for side, mesh in (("source", source), ("target", target)):
+            want = rec.get(f"{side}_hash")
+            if mesh is not None and want and mesh_fingerprint(mesh) != want:
+                raise SessionError(f"{rec[side]}: the file changed since the session was autosaved; the "
+                                   f"markers were made for its earlier content, so nothing was restored.")
+        new = Session(source, target, poses, list(rec.get("poses") or []) if poses is not None else [], origin)
+    if new.source is not None and new.target is not None:
+        pairs = np.array([[m.source, m.target] for m in rec["markers"]], np.int64).reshape(-1, 2)
+        Markers(pairs).validate(new.source.n_vertices, new.target.n_vertices, "autosave")
+    new.markers = [Marker(m.id, m.source, m.target, m.name) for m in rec["markers"]]
+    pins = [Pin.from_dict(p, "autosave") for p in rec["pins"]]
+    new.pins = [p for p in pins if new.target is not None and p.vertex < new.target.n_vertices]
+    if len(new.pins) != len(pins):
+        notes.append(f"{len(pins) - len(new.pins)} pins skipped: beyond the target's vertices")
+    state.replace_session(new, "recover session" if plan.scope == "session" else "recover markers")
+    if plan.scope == "session":
+        view = ViewSettings.from_dict(rec.get("view"))
+        keep = {k: v for k, v in view.to_dict().items() if k not in ("pose_index", "cameras")}
+        state.set_view(**keep)
+        if rec.get("project"):
+            state.project_path = Path(rec["project"])
+    state._other_dirty = True
+    state.emit("dirty")
+    what = "session" if plan.scope == "session" else "markers"
+    return f"recovered the {what}: {_counts(rec)}", notes
+
+
+def user_facing(exc: BaseException) -> bool:
+    """True for errors whose message is for the user (bad input), False for internal errors."""
+    return isinstance(exc, (DtviewerError, OSError, StateError))
