@@ -65,3 +65,63 @@ def rotation(axis, angle: float) -> np.ndarray:
     axis = axis / np.linalg.norm(axis)
     K = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
     return np.eye(3) + np.sin(angle) * K + (1 - np.cos(angle)) * K @ K
+
+
+def subdivide(V: np.ndarray, F: np.ndarray, s: int) -> tuple[np.ndarray, np.ndarray]:
+    """Cut every triangle into ``s * s`` similar triangles (flat: the surface does not change).
+
+    The original vertices keep their indices (so marker pairs stay valid); each edge gets ``s - 1``
+    new vertices shared by its two faces, each face ``(s - 1)(s - 2) / 2`` interior ones.
+    Returns ``V' (n', 3)``, ``F' (s^2 m, 3)`` with the orientation of ``F``.  ``s = 2, 4, 8`` take
+    the camel's 43,814 triangles to 175 k, 700 k and 2.8 M; ``s = 5`` gives about a million.
+    """
+    V = np.asarray(V, np.float64)
+    F = np.asarray(F, np.int64)
+    n, m = len(V), len(F)
+    if s < 1:
+        raise ValueError("s must be >= 1")
+    if s == 1:
+        return V.copy(), F.copy()
+    # unique edges, each with s - 1 points ordered from its lower to its higher vertex
+    e = np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]])          # (3m, 2) face edge k
+    lo, hi = e.min(axis=1), e.max(axis=1)
+    key = lo * n + hi
+    uniq, edge_of = np.unique(key, return_inverse=True)
+    ne = len(uniq)
+    elo, ehi = uniq // n, uniq % n
+    t = np.arange(1, s) / s                                                 # (s-1,)
+    edge_pts = V[elo][:, None] * (1 - t)[None, :, None] + V[ehi][:, None] * t[None, :, None]
+    edge_base = n + edge_of.reshape(3, m).T * (s - 1)                      # (m, 3) first point id
+    forward = (e[:, 0] < e[:, 1]).reshape(3, m).T                            # (m, 3): lo -> hi order
+    # interior points of each face, barycentric (i, j) with i, j >= 1, i + j <= s - 1
+    ii, jj = np.meshgrid(np.arange(s + 1), np.arange(s + 1), indexing="ij")
+    inner = (ii >= 1) & (jj >= 1) & (ii + jj <= s - 1)
+    ni = int(inner.sum())
+    face_base = n + ne * (s - 1) + np.arange(m) * ni
+    a, b, c = V[F[:, 0]], V[F[:, 1]], V[F[:, 2]]
+    ui, uj = ii[inner] / s, jj[inner] / s
+    inner_pts = (a[:, None] * (1 - ui - uj)[None, :, None] + b[:, None] * ui[None, :, None]
+                 + c[:, None] * uj[None, :, None])
+    # vertex id of lattice point (i, j) (weight i on corner 1, j on corner 2) for every face
+    ids = np.full((m, s + 1, s + 1), -1, np.int64)
+    ids[:, 0, 0], ids[:, s, 0], ids[:, 0, s] = F[:, 0], F[:, 1], F[:, 2]
+    k = np.arange(1, s)
+
+    def along(edge: int, step: np.ndarray) -> np.ndarray:
+        """Ids of the points at ``step/s`` from the edge's first face corner, (m, s-1)."""
+        fw = forward[:, edge][:, None]
+        pos = np.where(fw, step[None, :] - 1, s - 1 - step[None, :])
+        return edge_base[:, edge][:, None] + pos
+
+    ids[:, k, 0] = along(0, k)                       # corner 0 -> corner 1: i = k, j = 0
+    ids[:, s - k, k] = along(1, k)                   # corner 1 -> corner 2
+    ids[:, 0, s - k] = along(2, k)                   # corner 2 -> corner 0: j = s - k
+    if ni:
+        ids[:, ii[inner], jj[inner]] = face_base[:, None] + np.arange(ni)[None, :]
+    up_i, up_j = np.nonzero((ii + jj) <= s - 1)
+    dn_i, dn_j = np.nonzero((ii + jj) <= s - 2)
+    up = np.stack([ids[:, up_i, up_j], ids[:, up_i + 1, up_j], ids[:, up_i, up_j + 1]], axis=2)
+    dn = np.stack([ids[:, dn_i + 1, dn_j], ids[:, dn_i + 1, dn_j + 1], ids[:, dn_i, dn_j + 1]], axis=2)
+    Fs = np.concatenate([up, dn], axis=1).reshape(-1, 3)
+    Vs = np.concatenate([V, edge_pts.reshape(-1, 3), inner_pts.reshape(-1, 3)])
+    return Vs, Fs

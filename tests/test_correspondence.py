@@ -182,8 +182,8 @@ def test_cancellation_stops_within_one_iteration(tube, tube_markers, monkeypatch
 
     monkeypatch.setattr(corr_mod._System, "factor", counting)
     gen = correspond_iter(tube, _bent(tube), tube_markers)
-    phases = [next(gen).phase for _ in range(3)]
-    assert phases == ["align", "markers", "closest"]
+    phases = [next(gen).phase for _ in range(4)]
+    assert phases == ["align", "markers", "markers", "closest"]
     assert len(calls) == 2                                     # markers solve + one closest iteration
     gen.close()
     assert len(calls) == 2
@@ -195,8 +195,9 @@ def test_progress_records(tube, tube_markers):
     params = CorrespondenceParams(w_closest=(1.0, 100.0), iterations=2)
     items = []
     c = correspond(tube, _bent(tube), tube_markers, params, callback=items.append)
-    assert [p.phase for p in items] == ["align", "markers"] + ["closest"] * 4 + ["map"]
-    assert [p.done for p in items] == list(range(1, 8)) and {p.total for p in items} == {7}
+    # the markers phase reports its set-up (the first factorization follows), the map phase its start
+    assert [p.phase for p in items] == ["align", "markers", "markers"] + ["closest"] * 4 + ["map", "map"]
+    assert [p.done for p in items] == list(range(1, 10)) and {p.total for p in items} == {9}
     closest = [p.data for p in items if p.phase == "closest"]
     assert [(d["step"], d["iteration"]) for d in closest] == [(1, 1), (1, 2), (2, 1), (2, 2)]
     assert all(np.isfinite(d["energy"]) and d["vertices"].shape == tube.vertices.shape for d in closest)

@@ -35,7 +35,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="placement: centroid (default; follows the source's centroid), none, vertex:K")
     p.add_argument("--normals", action="store_true", help="write vertex normals (obj, ply, glb)")
     p.add_argument("--force", action="store_true", help="overwrite existing outputs")
-    p.add_argument("--solver", default="cholespy", help="sparse solver: cholespy (default), splu")
+    p.add_argument("--solver", default="cholespy",
+                   help="sparse solver: cholespy (default), cholmod (the [fast] extra), splu")
     p.add_argument("--json", action="store_true", help="print one JSON summary object on stdout")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     _subspace.add_arguments(p)   # --target-basis/--source-basis/--bounded/--tikhonov/--objective
@@ -92,7 +93,8 @@ def run(args) -> int:
     if subspace:   # drive a blendshape rig instead of solving free vertices
         return _subspace.run_subspace(args, source, target, poses, mapping, fmt)
     try:
-        solver = Transfer(target, mapping, source=source, anchor=args.anchor, backend=args.solver)
+        solver = drive(Transfer.prepare(target, mapping, source=source, anchor=args.anchor,
+                                        backend=args.solver), "factorize", enabled=not args.quiet)
     except TransferError as exc:
         raise InputError(f"{args.source} -> {args.target}: {exc}") from None
     per_pose: list[float] = []

@@ -68,8 +68,9 @@ from .align import Similarity, fit_similarity
 from .atomic import atomic_save_npz, json_default
 from .closest import SurfaceQuery
 from .gradients import degenerate_faces, face_normals, frame_operator_coefficients, frames, inverse_frames
-from .linalg import Factor
+from .linalg import Factor, cholmod_available
 from .markers import Markers, MarkerError
+from .memory import check_memory, estimate_correspondence_bytes
 from .meshio import Mesh, as_mesh, bbox_diagonal, vertex_normals
 from .progress import Progress, run
 from .errors import DtviewerError
@@ -79,6 +80,10 @@ FILE_VERSION = 1
 
 #: Tikhonov weight keeping marker-less source components from drifting
 _GAUGE_WEIGHT = 1e-8
+
+#: from this many unknowns on, backend "auto" factorizes with CHOLMOD (supernodal, BLAS) instead of
+#: QDLDL (simplicial): QDLDL is faster at the paper's horse (25 k unknowns), CHOLMOD about 3x faster at 100 k
+_CHOLMOD_MIN_UNKNOWNS = 60_000
 
 
 class CorrespondenceError(DtviewerError):
@@ -108,8 +113,10 @@ class CorrespondenceParams:
         size; the defaults were tuned with it (the paper's horse has a diagonal
         of 1.4 in its own units).  Larger values fit the target more tightly.
     candidates : candidate triangles tested per closest-point query
-    backend : ``"auto"`` (QDLDL with one symbolic analysis when installed, else CHOLMOD),
-        ``"qdldl"``, or a :mod:`dtviewer.core.linalg` backend (``"cholespy"``, ``"splu"``)
+    backend : ``"auto"`` (QDLDL for small systems; from 60 k unknowns CHOLMOD supernodal through
+        scikit-sparse when installed; both analyze the pattern once and refactor numerically), ``"cholmod"``, ``"qdldl"``, or a
+        :mod:`dtviewer.core.linalg` backend (``"cholespy"``, ``"splu"``: a full factorization
+        per step)
     """
 
     w_smooth: float = 1.0
@@ -452,36 +459,53 @@ class _System:
         self.free_vertices = free[self.free_vertex]
         self.backend = params.backend
         self._ldl = None
+        self._factor = None
         self.factor_seconds = 0.0
         self.factorizations = 0
 
     def factor(self, w_c: np.ndarray):
         """Factor ``K_ff + diag(w_c)`` with ``w_c (n_free_vertices,)`` added on the vertex diagonal.
 
-        Backend ``"auto"``: QDLDL when installed (the symbolic analysis is done
-        once and every later factorization is numeric only, as the sparsity
-        never changes), else CHOLMOD through cholespy.  Any other name goes to
-        :class:`dtviewer.core.linalg.Factor` (a full factorization each time).
+        The sparsity never changes, so the symbolic analysis is done once and every later
+        factorization is numeric only.  Backend ``"auto"``: QDLDL for small systems (fewer than
+        ``_CHOLMOD_MIN_UNKNOWNS`` unknowns, where its simplicial factorization is faster), else
+        CHOLMOD's supernodal factorization (scikit-sparse, the ``[fast]`` extra) when installed.  ``"cholmod"`` and
+        ``"qdldl"`` ask for one of them; any other name goes to
+        :class:`dtviewer.core.linalg.Factor` with a full factorization each time.
         """
         t0 = time.perf_counter()
         U = self.upper.copy()
         U.data[self.diag_pos] += w_c
         backend = self.backend
-        if backend in ("auto", "qdldl"):
+        if backend == "auto" and len(self.free) < _CHOLMOD_MIN_UNKNOWNS:
+            backend = "qdldl"
+        if backend in ("auto", "cholmod"):
+            if cholmod_available():
+                # CHOLMOD reads the lower triangle: the transpose of the upper one, same pattern
+                # every time, so the analysis of the first call is reused
+                lower = U.T.tocsc()
+                if self._factor is None:
+                    self._factor = Factor(lower, "cholmod", lower=True)
+                else:
+                    self._factor.refactor(lower)
+                fac = self._factor
+            elif backend == "cholmod":
+                raise CorrespondenceError("backend 'cholmod' requested but scikit-sparse is not installed "
+                                          "(pip install 'dtviewer[fast]'), use 'auto'")
+            else:
+                backend = "qdldl"
+        if backend == "qdldl":
             try:
                 import qdldl
             except ImportError:
-                if backend == "qdldl":
-                    raise CorrespondenceError("backend 'qdldl' requested but the qdldl package is not "
-                                              "installed (pip install qdldl), use 'auto'") from None
-                backend = "cholespy"
+                raise CorrespondenceError("backend 'qdldl' requested but the qdldl package is not "
+                                          "installed (pip install qdldl), use 'auto'") from None
+            if self._ldl is None:
+                self._ldl = qdldl.Solver(U, upper=True)
             else:
-                if self._ldl is None:
-                    self._ldl = qdldl.Solver(U, upper=True)
-                else:
-                    self._ldl.update(U, upper=True)
-                fac = _Columns(self._ldl)
-        if backend not in ("auto", "qdldl"):
+                self._ldl.update(U, upper=True)
+            fac = _Columns(self._ldl)
+        elif backend not in ("auto", "cholmod"):
             fac = Factor(U + sp.triu(U, 1).T, backend)
         self.factor_seconds += time.perf_counter() - t0
         self.factorizations += 1
@@ -535,8 +559,10 @@ def correspond_iter(source, target, markers: Markers, params: CorrespondencePara
         markers = Markers(np.asarray(markers))
     _check_inputs(src, tgt, markers)
     n_steps = len(params.w_closest) * params.iterations
-    total = 3 + n_steps
+    total = 5 + n_steps
     t_start = time.perf_counter()
+    check_memory(estimate_correspondence_bytes(src.n_vertices, src.n_faces, tgt.n_vertices, tgt.n_faces),
+                 f"the correspondence of a {src.n_faces:,}-triangle source and a {tgt.n_faces:,}-triangle target")
 
     # 1. alignment: target onto source, then the work frame (source diagonal 1)
     ms, mt = markers.source, markers.target
@@ -561,16 +587,19 @@ def correspond_iter(source, target, markers: Markers, params: CorrespondencePara
     X = np.zeros((system.N, 3))
     X[: system.n] = Vs
     X[ms] = Vt[mt]
+    yield Progress("markers", 2, total, f"factorizing {len(system.free):,} unknowns",
+                   {"step": 0, "iteration": 0, "energy": float("nan"),
+                    "vertices": from_work.apply(X[: system.n])})
     n_fv = len(system.free_vertices)
     X = system.solve(X, np.zeros(n_fv), np.zeros((n_fv, 3)))
     e_s, e_i = system.energies(X)
     energy = params.w_smooth * e_s + params.w_identity * e_i
-    yield Progress("markers", 2, total, f"markers only: energy {energy:.4g}",
+    yield Progress("markers", 3, total, f"markers only: energy {energy:.4g}",
                    {"step": 0, "iteration": 0, "energy": energy,
                     "vertices": from_work.apply(X[: system.n])})
 
     # 3. closest-point phase
-    done = 2
+    done = 3
     fv = system.free_vertices
     for step, w_c in enumerate(params.w_closest, start=1):
         for it in range(1, params.iterations + 1):
@@ -593,15 +622,19 @@ def correspond_iter(source, target, markers: Markers, params: CorrespondencePara
     # 4. triangle map (scale-free: in the work frame, threshold relative to the target diagonal)
     Y = X[: system.n]
     threshold = params.map_threshold * bbox_diagonal(tgt.vertices) * to_work.scale
+    solve_stats = {"factorizations": system.factorizations, "factor_seconds": system.factor_seconds,
+                   "unknowns": int(len(system.free))}
+    Y = Y.copy()
+    del system, surface, X                       # the factor and the closest-point tree: free them first
+    yield Progress("map", total - 1, total, "pairing triangles, quality report",
+                   {"step": len(params.w_closest), "iteration": params.iterations, "energy": energy})
     pairs = triangle_map(Y, src.faces, Vt, tgt.faces, threshold)
     deformed = from_work.apply(Y)
     deformed[ms] = tgt.vertices[mt]          # exact in the target's frame (no round-off)
     seconds = time.perf_counter() - t_start
     report = quality_report(src, tgt, markers, deformed, pairs)
     report["seconds"] = seconds
-    report["factorizations"] = system.factorizations
-    report["factor_seconds"] = system.factor_seconds
-    report["unknowns"] = int(len(system.free))
+    report.update(solve_stats)
     info = params.to_dict()
     info["alignment"] = {"scale": float(sim.scale), "rotation": sim.rotation.tolist(),
                          "translation": sim.translation.tolist()}

@@ -69,7 +69,8 @@ from scipy.sparse.csgraph import connected_components
 from .gradients import degenerate_faces, frame_operator_coefficients, frames, inverse_frames
 from .linalg import Factor
 from .meshio import as_mesh, bbox_diagonal
-from .progress import Progress, Work
+from .memory import check_memory, estimate_transfer_bytes
+from .progress import Progress, Work, run
 from .errors import DtviewerError
 
 
@@ -212,7 +213,24 @@ class Transfer:
     def __init__(self, target, mapping=None, *, source=None, anchor="centroid",
                  constraints: Sequence[int] | np.ndarray | None = None,
                  unmatched_weight: float = UNMATCHED_WEIGHT, backend: str = "cholespy") -> None:
+        run(self._prepare(target, mapping, source=source, anchor=anchor, constraints=constraints,
+                          unmatched_weight=unmatched_weight, backend=backend))
+
+    @classmethod
+    def prepare(cls, target, mapping=None, **kwargs) -> Work["Transfer"]:
+        """:class:`Transfer` as long work: yields ``Progress("factorize", done, total, message)``
+        between its steps (checking the inputs and the memory it needs, assembling, factorizing,
+        the pose operators) and returns the ready object.  Cancel with ``.close()``.  Same
+        arguments as the constructor."""
+        self = cls.__new__(cls)
+        yield from self._prepare(target, mapping, **kwargs)
+        return self
+
+    def _prepare(self, target, mapping=None, *, source=None, anchor="centroid",
+                 constraints: Sequence[int] | np.ndarray | None = None,
+                 unmatched_weight: float = UNMATCHED_WEIGHT, backend: str = "cholespy") -> Work[None]:
         t0 = time.perf_counter()
+        steps = 5
         self.target = as_mesh(target, "target")
         self.source = as_mesh(source, "source") if source is not None else None
         n, m = self.target.n_vertices, self.target.n_faces
@@ -249,6 +267,11 @@ class Transfer:
         # the identity rows of unmatched triangles, and the placement that compares matched parts only
         self._partial = self.unmatched_weight > 0 and len(self.unmatched) > 0
 
+        check_memory(estimate_transfer_bytes(n, m, len(pairs) + len(self.unmatched),
+                                             self.source.n_vertices if self.source else 0,
+                                             self.source.n_faces if self.source else 0),
+                     f"the transfer onto the target ({n:,} vertices, {m:,} triangles)")
+        yield Progress("factorize", 1, steps, f"assembling {len(pairs):,} triangle pairs")
         Av, A4 = self._rows()
         d = np.asarray(A4.multiply(A4).sum(axis=0)).ravel()
         used4 = d > 0
@@ -271,11 +294,14 @@ class Transfer:
         Kc = K[free]
         self._K_ff = Kc[:, free].tocsc()
         self._K_fc = Kc[:, fixed].tocsr()
+        del Kc, K, R, B, AvT, Av, A4
+        yield Progress("factorize", 2, steps, f"factorizing {len(free):,} unknowns")
         self._factor = Factor(self._K_ff, backend)
         self.backend = self._factor.backend
 
         self._src_inv = None
         self._src_used = np.unique(pairs[:, 0])
+        yield Progress("factorize", 3, steps, "source operators")
         if self.source is not None:
             self._src_inv = inverse_frames(frames(self.source.vertices, self.source.faces))
             if self._partial:
@@ -290,8 +316,10 @@ class Transfer:
             else:
                 self._scale = bbox_diagonal(self.target.vertices) / max(bbox_diagonal(self.source.vertices), 1e-300)
                 self._src_centroid = self.source.vertices.mean(axis=0)
+            yield Progress("factorize", 4, steps, "pose operators")
             self._build_pose_operators()
         self.factor_seconds = time.perf_counter() - t0
+        yield Progress("factorize", steps, steps, f"factorized in {self.factor_seconds:.1f} s")
 
     def _rows(self) -> tuple[sp.csr_matrix, sp.csr_matrix]:
         """``Av``, ``A4`` of the whole least-squares problem: the pairs' rows, then (if any) the

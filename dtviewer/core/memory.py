@@ -1,0 +1,93 @@
+"""Memory estimates: stop a solve that cannot fit before it starts, with a message.
+
+A mesh of a few million triangles needs gigabytes (the sparse factorization's fill grows a little
+faster than the mesh).  :func:`check_memory` compares an estimate of a solve's peak with the
+memory the machine has free and raises :class:`MemoryBudgetError` (a user-facing
+:class:`~dtviewer.core.errors.DtviewerError`) when it will not fit, rather than letting the
+machine swap or the kernel kill the process minutes later.
+
+The estimates (:func:`estimate_transfer_bytes`, :func:`estimate_correspondence_bytes`) are fitted
+to peak resident memory measured by ``benchmarks/bench_scale.py`` from 44 k to 2.8 M triangles,
+with a margin; they are upper bounds for typical meshes, not exact figures.
+
+``$DTVIEWER_MEMORY_LIMIT`` (bytes, or with a ``K``/``M``/``G`` suffix) replaces the free memory
+the check compares against (e.g. a cluster job's allotment); ``0`` turns the check off.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+
+from .errors import DtviewerError
+
+GiB = float(1 << 30)
+
+
+class MemoryBudgetError(DtviewerError):
+    """A solve would need more memory than the machine has free."""
+
+
+def _parse_size(text: str) -> int:
+    t = text.strip().upper().removesuffix("B")
+    scale = 1
+    if t and t[-1] in "KMGT":
+        scale = 1024 ** ("KMGT".index(t[-1]) + 1)
+        t = t[:-1]
+    value = float(t)
+    if not math.isfinite(value) or value < 0:
+        raise ValueError(text)
+    return int(value * scale)
+
+
+def available_bytes() -> int | None:
+    """Memory a new allocation can use without swapping: ``$DTVIEWER_MEMORY_LIMIT`` when set
+    (``0``: no limit, None), else the kernel's ``MemAvailable``; None when unknown."""
+    env = os.environ.get("DTVIEWER_MEMORY_LIMIT")
+    if env:
+        try:
+            limit = _parse_size(env)
+        except ValueError:
+            raise MemoryBudgetError(f"$DTVIEWER_MEMORY_LIMIT={env!r} is not a size (e.g. 8G, 512M, "
+                                    "or 0 for no limit)") from None
+        return limit or None
+    try:
+        with open("/proc/meminfo") as fh:
+            for line in fh:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    return None
+
+
+def _fill(unknowns: float) -> float:
+    """Relative growth of a surface mesh's Cholesky factor per unknown: ``log2`` of the size,
+    normalized to 1 at 100 k unknowns."""
+    return max(math.log2(max(unknowns, 2.0)) / math.log2(1e5), 0.5)
+
+
+def estimate_transfer_bytes(n_target: int, m_target: int, pairs: int, n_source: int = 0,
+                            m_source: int = 0) -> int:
+    """Peak bytes of :class:`~dtviewer.core.transfer.Transfer` (assembly, factorization and pose
+    operators) for a target of ``n_target`` vertices / ``m_target`` triangles, ``pairs`` triangle
+    pairs and a source of ``n_source`` / ``m_source``."""
+    return int(250e6 + 1100.0 * pairs + 600.0 * n_target * _fill(n_target) + 250.0 * m_source)
+
+
+def estimate_correspondence_bytes(n_source: int, m_source: int, n_target: int, m_target: int) -> int:
+    """Peak bytes of :func:`~dtviewer.core.correspondence.correspond_iter` for a source of
+    ``n_source`` vertices / ``m_source`` triangles and a target of ``n_target`` / ``m_target``."""
+    unknowns = n_source + m_source
+    return int(250e6 + 2600.0 * unknowns * _fill(unknowns) + 900.0 * m_target)
+
+
+def check_memory(need: int, what: str) -> None:
+    """Raise :class:`MemoryBudgetError` when ``need`` bytes for ``what`` exceed the free memory."""
+    free = available_bytes()
+    if free is None or need <= free:
+        return
+    raise MemoryBudgetError(
+        f"{what} needs about {need / GiB:.1f} GiB of memory but {free / GiB:.1f} GiB is free; "
+        "close other programs, use a machine with more memory or a decimated mesh "
+        "(set DTVIEWER_MEMORY_LIMIT to override the check).")

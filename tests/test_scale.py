@@ -1,0 +1,167 @@
+"""Scale: the fast paths give the reference paths' results, long set-ups report progress, and a
+solve that cannot fit in memory stops before it starts (dtviewer.core.memory)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import scipy.sparse as sp
+
+from dtviewer.core import correspondence as corr_mod
+from dtviewer.core.correspondence import CorrespondenceParams, correspond, correspond_iter
+from dtviewer.core.linalg import Factor, cholmod_available
+from dtviewer.core.markers import Markers
+from dtviewer.core.memory import (MemoryBudgetError, available_bytes, estimate_correspondence_bytes,
+                                  estimate_transfer_bytes)
+from dtviewer.core.meshio import Mesh, bbox_diagonal
+from dtviewer.core.progress import run
+from dtviewer.core.transfer import Transfer
+from meshes import bend_twist, cylinder, subdivide
+
+needs_cholmod = pytest.mark.skipif(not cholmod_available(),
+                                   reason="scikit-sparse (the [fast] extra) is not installed")
+
+
+def test_subdivide_keeps_the_surface_and_the_original_vertex_indices():
+    V, F = cylinder(10, 6)
+    for s in (2, 3, 5):
+        Vs, Fs = subdivide(V, F, s)
+        assert len(Fs) == s * s * len(F)
+        np.testing.assert_array_equal(Vs[: len(V)], V)                 # markers stay valid
+        area = lambda V_, F_: np.linalg.norm(np.cross(V_[F_[:, 1]] - V_[F_[:, 0]],  # noqa: E731
+                                                      V_[F_[:, 2]] - V_[F_[:, 0]]), axis=1)
+        np.testing.assert_allclose(area(Vs, Fs).sum(), area(V, F).sum(), rtol=1e-12)
+        edges = np.unique(np.sort(np.concatenate([Fs[:, [0, 1]], Fs[:, [1, 2]], Fs[:, [2, 0]]]), 1), axis=0)
+        assert len(Vs) - len(edges) + len(Fs) == 2                     # still one closed sphere
+        # consistent orientation: every interior edge is used once in each direction
+        directed = np.concatenate([Fs[:, [0, 1]], Fs[:, [1, 2]], Fs[:, [2, 0]]])
+        assert len(np.unique(directed, axis=0)) == len(directed)
+
+
+@needs_cholmod
+def test_cholmod_refactor_reuses_the_analysis_and_equals_a_dense_solve(rng):
+    V, F = subdivide(*cylinder(12, 8), 2)
+    T = Transfer((V, F), None, source=(V, F))
+    K = sp.csc_matrix(T._K_ff)
+    B = rng.normal(size=(K.shape[0], 5))
+    f = Factor(sp.tril(K, format="csc"), "cholmod", lower=True)
+    np.testing.assert_allclose(f.solve(B), np.linalg.solve(K.toarray(), B), atol=1e-9)
+    analysis = f._cholmod
+    K2 = (K + sp.diags(rng.uniform(0.5, 2.0, K.shape[0]))).tocsc()     # same pattern, new values
+    f.refactor(sp.tril(K2, format="csc"))
+    assert f._cholmod is analysis
+    np.testing.assert_allclose(f.solve(B), np.linalg.solve(K2.toarray(), B), atol=1e-9)
+    # the full matrix works as well (the lower triangle is taken)
+    np.testing.assert_allclose(Factor(K, "cholmod").solve(B), np.linalg.solve(K.toarray(), B), atol=1e-9)
+
+
+def _tube_case():
+    V, F = cylinder(24, 30)
+    src = Mesh(V, F)
+    tgt = Mesh(*subdivide(bend_twist(V, 0.5, 0.4) * [1.1, 0.9, 1.0], F, 2))
+    ids = np.linspace(0, len(V) - 3, 12).astype(int)
+    return src, tgt, Markers(np.stack([ids, ids], 1))
+
+
+@needs_cholmod
+def test_correspondence_with_cholmod_equals_qdldl():
+    src, tgt, markers = _tube_case()
+    a = correspond(src, tgt, markers, CorrespondenceParams(backend="qdldl"))
+    b = correspond(src, tgt, markers, CorrespondenceParams(backend="cholmod"))
+    assert np.abs(a.deformed - b.deformed).max() <= 1e-9 * bbox_diagonal(tgt.vertices)
+    np.testing.assert_array_equal(a.pairs, b.pairs)
+
+
+@needs_cholmod
+@pytest.mark.shared
+def test_horse_camel_correspondence_with_cholmod_equals_qdldl(horse, camel, horse_camel_markers):
+    a = correspond(horse, camel, horse_camel_markers, CorrespondenceParams(backend="qdldl"))
+    b = correspond(horse, camel, horse_camel_markers, CorrespondenceParams(backend="cholmod"))
+    assert np.abs(a.deformed - b.deformed).max() <= 1e-9 * bbox_diagonal(camel.vertices)
+    np.testing.assert_array_equal(a.pairs, b.pairs)
+    # "auto" keeps QDLDL at this size: the result is unchanged bit for bit
+    c = correspond(horse, camel, horse_camel_markers)
+    np.testing.assert_array_equal(c.deformed, a.deformed)
+
+
+def test_auto_backend_switches_to_cholmod_for_large_systems(monkeypatch):
+    src, tgt, markers = _tube_case()
+    used = []
+    original = corr_mod.Factor
+
+    def spy(K, backend="auto", **kw):
+        used.append(backend)
+        return original(K, backend, **kw)
+
+    monkeypatch.setattr(corr_mod, "Factor", spy)
+    monkeypatch.setattr(corr_mod, "_CHOLMOD_MIN_UNKNOWNS", 10)
+    c = correspond(src, tgt, markers, CorrespondenceParams(w_closest=(1.0, 10.0)))
+    assert used == (["cholmod"] if cholmod_available() else [])     # analyzed once, refactored after
+    assert c.report["factorizations"] == 3
+
+
+def test_transfer_prepare_reports_progress_and_equals_the_constructor():
+    V, F = cylinder(16, 12)
+    gen = Transfer.prepare((V, F), None, source=(V, F))
+    items = []
+    while True:
+        try:
+            items.append(next(gen))
+        except StopIteration as stop:
+            T = stop.value
+            break
+    assert {p.phase for p in items} == {"factorize"}
+    assert [p.done for p in items] == list(range(1, len(items) + 1)) and items[-1].done == items[-1].total
+    P = bend_twist(V, 0.6, 0.5)
+    np.testing.assert_array_equal(T.pose(P), Transfer((V, F), None, source=(V, F)).pose(P))
+    # cancelling between steps stops the work
+    gen = Transfer.prepare((V, F), None, source=(V, F))
+    next(gen)
+    gen.close()
+    with pytest.raises(StopIteration):
+        next(gen)
+
+
+def test_memory_check_stops_before_the_work(monkeypatch):
+    V, F = cylinder(16, 12)
+    src, tgt, markers = _tube_case()
+    monkeypatch.setenv("DTVIEWER_MEMORY_LIMIT", "1M")
+    assert available_bytes() == 1 << 20
+    with pytest.raises(MemoryBudgetError, match=r"needs about .* GiB of memory but 0.0 GiB is free"):
+        Transfer((V, F), None, source=(V, F))
+    gen = correspond_iter(src, tgt, markers)
+    with pytest.raises(MemoryBudgetError, match="correspondence"):
+        next(gen)
+    monkeypatch.setenv("DTVIEWER_MEMORY_LIMIT", "0")          # 0: no check
+    assert available_bytes() is None
+    Transfer((V, F), None, source=(V, F))
+    monkeypatch.setenv("DTVIEWER_MEMORY_LIMIT", "lots")
+    with pytest.raises(MemoryBudgetError, match="not a size"):
+        available_bytes()
+
+
+def test_memory_estimates_grow_with_the_mesh():
+    small = estimate_transfer_bytes(22_000, 44_000, 44_000, 8_400, 17_000)
+    big = estimate_transfer_bytes(1_400_000, 2_800_000, 2_800_000, 1_400_000, 2_800_000)
+    assert 0 < small < 1 << 30 < big
+    assert estimate_correspondence_bytes(8_400, 17_000, 22_000, 44_000) < 1 << 30
+    # a little faster than linear (the factor's fill): 16x the mesh needs more than 16x the memory
+    c1 = estimate_correspondence_bytes(170_000, 340_000, 22_000, 44_000) - estimate_correspondence_bytes(0, 0, 0, 0)
+    c16 = estimate_correspondence_bytes(2_720_000, 5_440_000, 22_000, 44_000) - estimate_correspondence_bytes(0, 0, 0, 0)
+    assert c16 > 16 * c1
+
+
+def test_cli_refuses_a_transfer_that_does_not_fit(tmp_path, monkeypatch, capsys):
+    from dtviewer.cli import main
+    from dtviewer.core.meshio import write_obj
+
+    V, F = cylinder(12, 8)
+    write_obj(tmp_path / "a.obj", V, F)
+    write_obj(tmp_path / "p.obj", bend_twist(V, 0.3, 0.2), F)
+    monkeypatch.setenv("DTVIEWER_MEMORY_LIMIT", "1M")
+    code = main(["transfer", "--source", str(tmp_path / "a.obj"), "--target", str(tmp_path / "a.obj"),
+                 "--poses", str(tmp_path / "p.obj"), "-o", str(tmp_path / "out"), "-q"])
+    assert code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "GiB of memory" in err[0] and "DTVIEWER_MEMORY_LIMIT" in err[0]
+    assert not (tmp_path / "out" / "p.obj").exists()
