@@ -39,7 +39,7 @@ from typing import Sequence
 import numpy as np
 
 from .atomic import atomic_save_npz, atomic_write_bytes
-from .meshio import VertexNormals, vertex_normals, write_obj, write_ply
+from .meshio import VertexNormals, obj_face_text, vertex_normals, write_obj, write_ply
 from .progress import Progress, Work, run
 from .errors import DtviewerError
 
@@ -128,14 +128,17 @@ def export_sequence(outdir: str | os.PathLike, vertices: np.ndarray, faces: np.n
         return paths
     Path(outdir).mkdir(parents=True, exist_ok=True)
     if fmt in ("obj", "ply"):
-        writer = write_obj if fmt == "obj" else write_ply
         frame_normals = VertexNormals(F, V.shape[1]) if normals else None   # one topology, every frame
+        faces_text = obj_face_text(F, normals) if fmt == "obj" else None   # the same for every frame
         for i, (p, X) in enumerate(zip(paths, V)):
             # OBJ: round to float32 first, so the 9 significant digits write_obj
             # prints read back as exactly these float32 values (a float64 printed
             # with %.9g may land one float32 ulp away); PLY stores float32 anyway.
-            writer(p, X.astype(np.float32) if fmt == "obj" else X, F,
-                   frame_normals(X) if normals else None)
+            if fmt == "obj":
+                write_obj(p, X.astype(np.float32), F, frame_normals(X) if normals else None,
+                          faces_text=faces_text)
+            else:
+                write_ply(p, X, F, frame_normals(X) if normals else None)
             yield Progress("export", i + 1, len(paths), p.name)
     else:
         atomic_save_npz(paths[0], vertices=V, faces=F, names=np.asarray(list(names), dtype=str))

@@ -230,8 +230,6 @@ def load_mesh(path: str | os.PathLike, *, validate: bool = True) -> Mesh:
     MeshError (a ValueError) naming the file: missing, unreadable, unknown
     format, or failing :func:`validate_mesh`.
     """
-    import trimesh
-
     path = Path(path)
     if not path.exists():
         raise MeshError(f"{path}: no such file; check the path.")
@@ -241,6 +239,14 @@ def load_mesh(path: str | os.PathLike, *, validate: bool = True) -> Mesh:
     if suffix not in MESH_SUFFIXES:
         raise MeshError(f"{path}: unknown mesh format {suffix or '(no suffix)'!r}; "
                         f"use one of {', '.join(MESH_SUFFIXES)}.")
+    if suffix == ".obj":
+        fast = _read_obj_fast(path)
+        if fast is not None:
+            V, F, _ = fast
+            notes = validate_mesh(V, F, path) if validate else []
+            return Mesh(V, F, name=path.stem, path=path, notes=notes)
+    import trimesh
+
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
@@ -280,6 +286,16 @@ def load_mesh(path: str | os.PathLike, *, validate: bool = True) -> Mesh:
     if validate:
         notes += validate_mesh(V, F, path)
     return Mesh(V, F, name=path.stem, path=path, notes=notes)
+
+
+def _read_obj_fast(path: Path, known_faces: tuple[bytes, np.ndarray] | None = None):
+    """:func:`parse_obj_fast` of a file; None when it cannot be read that way (trimesh reads it,
+    and reports read errors)."""
+    try:
+        data = path.read_bytes()
+    except OSError:
+        return None
+    return parse_obj_fast(data, known_faces)
 
 
 def as_mesh(obj, name: str = "mesh") -> Mesh:
@@ -380,6 +396,7 @@ def load_poses(specs: Sequence[str | os.PathLike] | str | os.PathLike, reference
     frames: list[np.ndarray] = []
     names: list[str] = []
     where: list[Path | None] = []
+    known_faces = None       # (face text, faces) of an OBJ pose already checked against the reference
     for p in paths:
         if p.suffix.lower() == ".npz":
             seq = load_npz_poses(p, reference.n_vertices)
@@ -387,7 +404,11 @@ def load_poses(specs: Sequence[str | os.PathLike] | str | os.PathLike, reference
             names += seq.names
             where += seq.paths
             continue
-        mesh = load_mesh(p, validate=False)
+        fast = _read_obj_fast(p, known_faces) if p.suffix.lower() == ".obj" else None
+        if fast is not None:
+            mesh = Mesh(fast[0], fast[1], name=p.stem, path=p)
+        else:
+            mesh = load_mesh(p, validate=False)
         if mesh.n_vertices != reference.n_vertices:
             raise MeshError(f"{p}: has {mesh.n_vertices} vertices but the reference "
                             f"{_label(reference.path)} has {reference.n_vertices}; a pose must be "
@@ -402,6 +423,8 @@ def load_poses(specs: Sequence[str | os.PathLike] | str | os.PathLike, reference
                             "with the reference's topology and vertex order.")
         if not np.isfinite(mesh.vertices).all():
             raise MeshError(f"{p}: has non-finite coordinates (NaN or inf).")
+        if fast is not None:
+            known_faces = (fast[2], reference.faces)
         frames.append(mesh.vertices)
         names.append(p.stem)
         where.append(p)
@@ -413,31 +436,29 @@ def load_poses(specs: Sequence[str | os.PathLike] | str | os.PathLike, reference
 
 
 def write_obj(path: str | os.PathLike, vertices: np.ndarray, faces: np.ndarray,
-              normals: np.ndarray | None = None, header: str | None = None) -> None:
+              normals: np.ndarray | None = None, header: str | None = None,
+              faces_text: bytes | None = None) -> None:
     """Write a triangle mesh as OBJ, atomically, in the given vertex order.
 
     ``vertices (n, 3)``, ``faces (m, 3)`` 0-based, optional ``normals (n, 3)``
-    per vertex (written as ``f v//vn``).  Coordinates use ``%.9g``: float32 input
-    reads back exactly; float64 input reads back within 5e-10 relative, which can be
-    one float32 ulp off after rounding to float32 (round to float32 first for exactness).
+    per vertex (written as ``f v//vn``).  Coordinates use ``%.9g`` (formatted vectorized,
+    :func:`obj_vertex_text`): float32 input reads back exactly; float64 input reads back within
+    5e-10 relative, which can be one float32 ulp off after rounding to float32 (round to float32
+    first for exactness).  ``faces_text``: the face lines already formatted by
+    :func:`obj_face_text` for these faces (a sequence of frames shares them).
     """
     from .atomic import atomic_write
 
-    V = np.asarray(vertices, np.float64)
-    F = np.asarray(faces, np.int64) + 1
     parts = []
     if header:
-        parts += [f"# {line}\n" for line in header.splitlines()]
-    # one %-format over the whole array: same text as per-row f-strings, ~4x faster
-    parts.append(("v %.9g %.9g %.9g\n" * len(V)) % tuple(V.ravel().tolist()))
+        parts += [f"# {line}\n".encode() for line in header.splitlines()]
+    parts.append(obj_vertex_text(vertices))
     if normals is not None:
         N = np.asarray(normals, np.float64)
-        parts.append(("vn %.6g %.6g %.6g\n" * len(N)) % tuple(N.ravel().tolist()))
-        parts.append(("f %d//%d %d//%d %d//%d\n" * len(F)) % tuple(np.repeat(F, 2, axis=1).ravel().tolist()))
-    else:
-        parts.append(("f %d %d %d\n" * len(F)) % tuple(F.ravel().tolist()))
-    with atomic_write(path) as fh:
-        fh.write("".join(parts))
+        parts.append((("vn %.6g %.6g %.6g\n" * len(N)) % tuple(N.ravel().tolist())).encode())
+    parts.append(faces_text if faces_text is not None else obj_face_text(faces, normals is not None))
+    with atomic_write(path, "wb") as fh:
+        fh.write(b"".join(parts))
 
 
 def write_ply(path: str | os.PathLike, vertices: np.ndarray, faces: np.ndarray,
@@ -556,3 +577,188 @@ def is_closed_outward(vertices: np.ndarray, faces: np.ndarray, max_open_fraction
         return False
     volume = np.einsum("ij,ij->i", V[F[:, 0]], np.cross(V[F[:, 1]], V[F[:, 2]])).sum() / 6.0
     return bool(volume > 0.0)
+
+
+# ---------------------------------------------------------------------------
+# fast OBJ text: vectorized parsing and formatting of the common case
+
+_OBJ_FALLBACK = re.compile(rb"^[ \t]*(?:l|p|curv|curv2|surf|cstype|deg|bmat|step|trim|hole)[ \t]", re.M)
+_OBJ_V = re.compile(rb"^v[ \t]+([^\n]*)", re.M)
+_OBJ_F = re.compile(rb"^f[ \t]+([^\n]*)", re.M)
+_OBJ_SLASH = re.compile(rb"/[^ \t\r\n]*")
+
+
+def _parse_numbers(text: bytes, dtype) -> np.ndarray | None:
+    convert = float if dtype == np.float64 else int
+    try:
+        return np.array(list(map(convert, text.split())), dtype)
+    except (ValueError, OverflowError):
+        return None
+
+
+def parse_obj_fast(data: bytes, known_faces: tuple[bytes, np.ndarray] | None = None
+                   ) -> tuple[np.ndarray, np.ndarray, bytes] | None:
+    """Vertices ``(n, 3)``, triangles ``(m, 3)`` (0-based) and the raw text of the face lines of an
+    OBJ file's bytes, parsed with vectorized numpy; ``None`` when the file is not the plain case
+    (polygons, vertex colours or ``w``, relative, zero or out-of-range indices, free-form
+    geometry, comments at the end of a line...), which the caller then reads with trimesh.  Vertices are in file order.
+
+    ``known_faces = (face text, faces)`` from an earlier file: when this file's face lines are the
+    same bytes, its faces are those (a pose sequence shares its reference's), without parsing."""
+    if _OBJ_FALLBACK.search(data):
+        return None
+    vlines = _OBJ_V.findall(data)
+    flines = _OBJ_F.findall(data)
+    if not vlines or not flines:
+        return None
+    V = _parse_numbers(b" ".join(vlines), np.float64)
+    if V is None or V.size != 3 * len(vlines):
+        return None
+    ftext = b" ".join(flines)
+    if known_faces is not None and ftext == known_faces[0]:
+        return V.reshape(-1, 3), known_faces[1], ftext
+    F = _parse_numbers(_OBJ_SLASH.sub(b"", ftext) if b"/" in ftext else ftext, np.int64)
+    if F is None or F.size != 3 * len(flines) or F.min() < 1 or F.max() > len(vlines):
+        return None
+    return V.reshape(-1, 3), F.reshape(-1, 3) - 1, ftext
+
+
+def _digit_table(width: int) -> np.ndarray:
+    """ASCII digits of 0 .. 10**width - 1, zero-padded: ``(10**width, width)`` uint8."""
+    n = np.arange(10 ** width)
+    return (48 + (n[:, None] // 10 ** np.arange(width - 1, -1, -1)[None, :]) % 10).astype(np.uint8)
+
+
+_TABLES: dict = {}
+
+
+def _tables():
+    """Digit tables and the ``%.9g`` layouts (built once)."""
+    if not _TABLES:
+        _TABLES["d5"], _TABLES["d4"], _TABLES["d2"] = _digit_table(5), _digit_table(4), _digit_table(2)
+        # source columns of one value: digits 0-8, '.', 'e', exponent sign, two exponent digits, '0', NUL
+        DOT, E, ES, E1, E2, ZERO, NUL = 9, 10, 11, 12, 13, 14, 15
+        layouts = np.full((14, 9, 15), NUL, np.int64)
+        for case in range(14):                  # 0..12: exponent -4..8 (positional), 13: scientific
+            for last in range(9):               # index of the last significant (non-zero) digit
+                if case == 13:
+                    cols = [0] + ([DOT] + list(range(1, last + 1)) if last else []) + [E, ES, E1, E2]
+                else:
+                    e = case - 4
+                    if e >= 0:
+                        cols = list(range(e + 1)) + ([DOT] + list(range(e + 1, last + 1)) if last > e else [])
+                    else:
+                        cols = [ZERO, DOT] + [ZERO] * (-e - 1) + list(range(last + 1))
+                layouts[case, last, :len(cols)] = cols
+        _TABLES["g9"] = layouts
+        int_layouts = np.full((10, 9), 9, np.int64)          # by digit count: the last k of 9 digits
+        for k in range(1, 10):
+            int_layouts[k, :k] = np.arange(9 - k, 9)
+        _TABLES["int"] = int_layouts
+    return _TABLES
+
+
+def _nine_digits(M: np.ndarray) -> np.ndarray:
+    """``(N, 9)`` ASCII digits of integers ``0 <= M < 10**9``, zero-padded."""
+    t = _tables()
+    return np.concatenate([np.take(t["d5"], M // 10000, axis=0), np.take(t["d4"], M % 10000, axis=0)], axis=1)
+
+
+def _by_layout(out: np.ndarray, src: np.ndarray, key: np.ndarray, layouts: np.ndarray, offset: int) -> None:
+    """``out[i, offset:] = src[i, layouts[key[i]]]``, one group of rows per layout present (a few)."""
+    for k in np.flatnonzero(np.bincount(key, minlength=len(layouts))):
+        rows = np.flatnonzero(key == k)
+        cols = layouts[k]
+        out[rows, offset:offset + len(cols)] = np.take(src, rows, axis=0)[:, cols]
+
+
+def format_g9(values: np.ndarray) -> np.ndarray:
+    """``"%.9g"`` of each of ``values (N,)`` (finite float32 values, or float64 the caller rounded
+    to float32; magnitudes within 1e-99 .. 1e99), vectorized: an ``(N, 16)`` uint8 array of ASCII
+    characters, 0 where unused.
+
+    The text is byte for byte that of ``"%.9g" % v`` (correctly rounded: the value is scaled by an
+    exact power of ten, exact for float32 input in the positional range; halfway cases round to
+    even); 9 significant digits read back as exactly the float32 value.
+    """
+    v = np.asarray(values, np.float64).ravel()
+    N = len(v)
+    a = np.abs(v)
+    zero = a == 0
+    safe = np.where(zero, 1.0, a)
+    e = np.floor(np.log10(safe)).astype(np.int64)
+    for _ in range(3):
+        k = 8 - e
+        scaled = np.where(k >= 0, safe * 10.0 ** np.clip(k, 0, 308), safe / 10.0 ** np.clip(-k, 0, 308))
+        M = np.rint(scaled).astype(np.int64)
+        high, low = M >= 1_000_000_000, M < 100_000_000
+        if not (high.any() or low.any()):
+            break
+        # log10 was off by one near a power of ten, or rounding carried into a tenth digit
+        e = e + high - low
+    over = M >= 1_000_000_000
+    M = np.where(over, M // 10, M)
+    e = np.where(zero, 0, e + over)
+    M = np.where(zero, 0, M)
+    D = _nine_digits(M)
+    last = np.where(zero, 0, 8 - np.argmax(D[:, ::-1] != 48, axis=1))
+    t = _tables()
+    ea = np.minimum(np.abs(e), 99)
+    src = np.empty((N, 16), np.uint8)
+    src[:, :9] = D
+    src[:, 9], src[:, 10], src[:, 14], src[:, 15] = 46, 101, 48, 0     # '.', 'e', '0', NUL
+    src[:, 11] = np.where(e < 0, 45, 43)                               # exponent sign
+    src[:, 12:14] = np.take(t["d2"], ea, axis=0)
+    case = np.where((e >= -4) & (e < 9), e + 4, 13)
+    out = np.zeros((N, 16), np.uint8)
+    out[:, 0] = np.where(np.signbit(v), 45, 0)
+    _by_layout(out, src, case * 9 + last, t["g9"].reshape(-1, 15), 1)
+    return out
+
+
+def format_int(values: np.ndarray) -> np.ndarray:
+    """``"%d"`` of integers ``0 <= values < 10**9`` (``(N,)``): an ``(N, 9)`` uint8 array, 0 where unused."""
+    v = np.asarray(values, np.int64).ravel()
+    D = np.zeros((len(v), 10), np.uint8)
+    D[:, :9] = _nine_digits(v)
+    count = np.where(v == 0, 1, 9 - np.argmax(D[:, :9] != 48, axis=1))
+    out = np.zeros((len(v), 9), np.uint8)
+    _by_layout(out, D, count, _tables()["int"], 0)
+    return out
+
+
+def _join_fields(prefix: bytes, fields: list[np.ndarray], sep: bytes = b" ") -> bytes:
+    """One line per row: ``prefix`` then the fields (``(N, w)`` uint8 arrays, 0 = unused)
+    separated by ``sep``, then a newline; the unused bytes removed."""
+    N = len(fields[0])
+    parts = [np.broadcast_to(np.frombuffer(prefix, np.uint8), (N, len(prefix)))]
+    for i, f in enumerate(fields):
+        if i:
+            parts.append(np.broadcast_to(np.frombuffer(sep, np.uint8), (N, len(sep))))
+        parts.append(f)
+    parts.append(np.full((N, 1), ord("\n"), np.uint8))
+    block = np.concatenate(parts, axis=1).ravel()
+    return block[block != 0].tobytes()
+
+
+def obj_vertex_text(vertices: np.ndarray, prefix: bytes = b"v ") -> bytes:
+    """``"v %.9g %.9g %.9g\\n"`` for every row of ``vertices (n, 3)`` (float32 values), vectorized."""
+    V = np.asarray(vertices)
+    A = np.abs(np.asarray(V, np.float64))
+    if not np.isfinite(A).all() or (A.size and (A.max() >= 1e99 or A[A > 0].min(initial=1.0) < 1e-99)):
+        # never the case for exports (checked finite float32); keep %-formatting's text
+        line = prefix.decode() + "%.9g %.9g %.9g\n"
+        return ((line * len(V)) % tuple(np.asarray(V, np.float64).ravel().tolist())).encode()
+    G = format_g9(V.ravel()).reshape(len(V), 3, -1)
+    return _join_fields(prefix, [G[:, 0], G[:, 1], G[:, 2]])
+
+
+def obj_face_text(faces: np.ndarray, with_normals: bool = False) -> bytes:
+    """``"f a b c\\n"`` (or ``"f a//a b//b c//c\\n"``) lines of 0-based ``faces (m, 3)``, 1-based."""
+    F = np.asarray(faces, np.int64) + 1
+    D = format_int(F.ravel()).reshape(len(F), 3, -1)
+    if not with_normals:
+        return _join_fields(b"f ", [D[:, 0], D[:, 1], D[:, 2]])
+    slash = np.broadcast_to(np.frombuffer(b"//", np.uint8), (len(F), 2))
+    fields = [np.concatenate([D[:, k], slash, D[:, k]], axis=1) for k in range(3)]
+    return _join_fields(b"f ", fields)
