@@ -260,7 +260,7 @@ def test_solve_emits_progress_and_finishes_with_a_map(window, solved):
     corr, seen = solved
     assert corr is not None, window.errors
     assert [p for p, _, _ in seen][:2] == ["align", "markers"] and seen[-1][0] == "map"
-    assert seen[-1][1] == seen[-1][2] == 3 + 3                   # 3 + one per w_C step
+    assert seen[-1][1] == seen[-1][2] == 5 + 3                   # 5 + one per w_C step
     assert window.corr_panel.progress_items == len(seen)
     src = window.state.source
     assert corr.pairs.shape[1] == 2 and len(corr.pairs) >= src.n_faces
