@@ -159,32 +159,53 @@ def test_recovery_says_what_it_restores_and_never_replaces_loaded_meshes_silentl
         qapp.processEvents()
 
 
-def test_renaming_a_marker_in_the_table_gives_no_qt_warning(window, qtbot, qtlog):
-    from test_window import load_grids
+RENAME_PROBE = r"""
+import sys
+from PySide6 import QtWidgets
+from PySide6.QtCore import Qt
+from PySide6.QtTest import QTest
+from dtviewer.app.main_window import MainWindow
+from dtviewer.core.meshio import Mesh
+sys.path.insert(0, "tests")
+from meshes import grid
+app = QtWidgets.QApplication([])
+win = MainWindow(state_dir=sys.argv[1])
+win.ask_on_close = False
+win.show()
+app.processEvents()
+V, F = grid(8, 6)
+win.state.set_mesh("source", Mesh(V, F, name="a"))
+win.state.set_mesh("target", Mesh(V * 1.5, F, name="b"))
+win.state.add_marker(1, 2)
+win.state.add_marker(3, 4)
+app.processEvents()
+table = win.markers_panel.table
+win.activateWindow()
+app.processEvents()
+# as an artist does: select the name cell, F2, type, Enter
+table.setCurrentIndex(win.markers_panel.model.index(0, 1))
+table.setFocus()
+QTest.keyClick(table, Qt.Key.Key_F2)
+app.processEvents()
+editors = [e for e in table.viewport().findChildren(QtWidgets.QLineEdit) if e.isVisible()]
+assert len(editors) == 1, editors
+QTest.keyClicks(editors[0], "nose")
+QTest.keyClick(editors[0], Qt.Key.Key_Return)
+app.processEvents()
+QTest.qWait(200)
+print("NAMES", [m.name for m in win.state.markers])
+win.shutdown()
+"""
 
-    load_grids(window)
-    window.state.add_marker(1, 2)
-    window.state.add_marker(3, 4)
-    table = window.markers_panel.table
-    window.docks["Markers"].raise_()
-    QtWidgets.QApplication.processEvents()
-    table.setFocus()
-    index = window.markers_panel.model.index(0, 1)
-    table.setCurrentIndex(index)
-    table.edit(index)
-    editors = [e for e in table.viewport().findChildren(QtWidgets.QLineEdit) if e.isVisible()]
-    assert len(editors) == 1
-    editor = editors[0]
-    window.activateWindow()
-    QtWidgets.QApplication.setActiveWindow(window)
-    editor.setFocus()
-    qtbot.waitUntil(editor.hasFocus, timeout=2000)       # as when typing: the editor has the focus
-    editor.setText("nose")
-    qtbot.keyClick(editor, Qt.Key.Key_Return)
-    QtWidgets.QApplication.processEvents()
-    assert window.state.markers[0].name == "nose"
-    messages = [r.message for r in qtlog.records]
-    assert not any("commitData" in m for m in messages), messages
+
+@pytest.mark.skipif(not __import__("shutil").which("xvfb-run"), reason="needs xvfb-run")
+def test_renaming_a_marker_in_the_table_gives_no_qt_warning(tmp_path):
+    proc = subprocess.run(["xvfb-run", "-a", "-s", "-screen 0 1920x1080x24", sys.executable, "-c", RENAME_PROBE,
+                           str(tmp_path)], capture_output=True, text=True, timeout=240, cwd=ROOT,
+                          env={**os.environ, "DTVIEWER_STATE_DIR": str(tmp_path)})
+    assert proc.returncode == 0, proc.stderr
+    assert "NAMES ['nose', '']" in proc.stdout
+    assert "does not belong to this view" not in proc.stderr, proc.stderr
 
 
 def test_the_camera_and_centre_on_selection_come_back_from_the_project(window, qtbot, demo, tmp_path):
