@@ -178,6 +178,7 @@ def test_autosave_and_recovery(window, qtbot, dialogs, tmp_path):
     from dtviewer.app.main_window import MainWindow
 
     load_grids(window)
+    window.autosave.clear()                       # an earlier test's session may have been autosaved
     window.state.add_marker(3, 4, "a")
     window.state.add_marker(5, 6)
     qtbot.waitUntil(lambda: window.autosave.read() is not None, timeout=3000)
