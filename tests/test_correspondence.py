@@ -253,7 +253,10 @@ def test_file_round_trip_and_refusals(tmp_path, tube, tube_markers):
     back = load_correspondence(path, tube, target, tube_markers)
     np.testing.assert_array_equal(back.pairs, c.pairs)
     np.testing.assert_array_equal(back.deformed, c.deformed)
-    assert back.params == c.params and back.report == pytest.approx(c.report)
+    assert back.params == c.params
+    scalars = {k: v for k, v in c.report.items() if not isinstance(v, list)}
+    assert {k: back.report[k] for k in scalars} == pytest.approx(scalars)
+    assert all(back.report[k] == v for k, v in c.report.items() if isinstance(v, list))   # region lists
     assert back.source_hash == mesh_hash(tube.vertices, tube.faces)
     assert back.markers_hash == markers_hash(tube_markers)
     with pytest.raises(CorrespondenceError, match="another target mesh"):

@@ -59,7 +59,8 @@ def _free_transfer(args, source, target, mapping):
     from dtviewer.core.transfer import Transfer, TransferError
 
     try:
-        return Transfer(target, mapping, source=source, anchor=args.anchor, backend=args.solver)
+        return Transfer(target, mapping, source=source, anchor=args.anchor, unmatched_weight=args.unmatched_weight,
+                        backend=args.solver)
     except TransferError as exc:
         raise InputError(f"{args.source} -> {args.target}: {exc}") from None
 
@@ -95,9 +96,13 @@ def run_subspace(args, source, target, poses, mapping, fmt: str) -> int:
         rig_from = str(args.target_basis)
     try:
         solver = SubspaceTransfer(target, rig, mapping, source=source, objective=args.objective,
-                                  bounds=(0.0, 1.0) if args.bounded else None, tikhonov=args.tikhonov)
+                                  bounds=(0.0, 1.0) if args.bounded else None, tikhonov=args.tikhonov,
+                                  unmatched_weight=args.unmatched_weight)
     except ValueError as exc:
         raise InputError(f"{args.source} -> {args.target}: {exc}") from None
+    from .transfer import say_partial
+
+    partial = say_partial(args, target, solver.unmatched, args.unmatched_weight)
     per_pose: list[float] = []
     weights, result = drive(solver.sequence(poses.vertices), "subspace", enabled=not args.quiet,
                             on_item=lambda p: per_pose.append(p.data["seconds"]))
@@ -114,7 +119,8 @@ def run_subspace(args, source, target, poses, mapping, fmt: str) -> int:
         source=args.source, target=args.target, correspondence=args.correspondence, anchor=args.anchor,
         source_paths=poses.paths,
         manifest_extra={"rig": rig_from, "rig_built": args.source_basis is not None,
-                        "objective": args.objective, "bounded": bool(args.bounded), "tikhonov": args.tikhonov}),
+                        "objective": args.objective, "bounded": bool(args.bounded), "tikhonov": args.tikhonov,
+                        "unmatched_weight": args.unmatched_weight, "target_unmatched": partial["target_unmatched"]}),
         "write", enabled=not args.quiet)
     write_seconds = time.perf_counter() - t0
     glb_path = rig_glb_path(out, fmt)
@@ -125,7 +131,7 @@ def run_subspace(args, source, target, poses, mapping, fmt: str) -> int:
                     "blendshapes": rig.K, "objective": args.objective, "bounded": bool(args.bounded),
                     "rig_seconds": rig_seconds, "precompute_seconds": solver.precompute_seconds,
                     "per_pose_seconds": per_pose, "write_seconds": write_seconds, "pairs": len(solver.pairs),
-                    "fit_error": None if fit is None else {
+                    "unmatched": partial, "fit_error": None if fit is None else {
                         "csv": str(out / "fit-error.csv"), "mean_pct": fit[0].tolist(),
                         "max_pct": fit[1].tolist()}})
     elif not args.quiet:

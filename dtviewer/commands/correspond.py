@@ -21,6 +21,21 @@ _REPORT_LINES = (
 )
 
 
+def unmatched_lines(report: dict) -> list[str]:
+    """Report lines for the parts of each mesh the map does not reach (none when it covers both)."""
+    out = []
+    for side in ("source", "target"):
+        regions = report.get(f"{side}_unmatched_regions") or []
+        if not regions:
+            continue
+        count = report.get(f"{side}_unmatched_region_count", len(regions))
+        shown = ", ".join(f"{r['name']} {r['area_share']:.1%}" for r in regions[:4])
+        more = f", {count - 4} more" if count > 4 else ""
+        out.append(f"  {side + ' unmatched:':<26} {report[f'{side}_unmatched']:.2%} of the triangles "
+                   f"({report[f'{side}_unmatched_area']:.2%} of the area) in {count} region(s): {shown}{more}")
+    return out
+
+
 def _floats(text: str) -> tuple[float, ...]:
     try:
         values = tuple(float(v) for v in text.replace(",", " ").split())
@@ -114,4 +129,6 @@ def run(args) -> int:
         print(f"wrote {args.output} in {seconds:.2f} s")
         for key, label, fmt in _REPORT_LINES:
             print(f"  {label + ':':<26} {fmt.format(report[key])}")
+        for line in unmatched_lines(report):
+            print(line)
     return 0

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import sys
 import time
 from pathlib import Path
 
@@ -33,6 +34,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="usd: the stage's metersPerUnit, the length of one unit of the meshes (default 1)")
     p.add_argument("--anchor", default="centroid",
                    help="placement: centroid (default; follows the source's centroid), none, vertex:K")
+    p.add_argument("--unmatched-weight", type=float, default=None, metavar="W",
+                   help="target triangles the correspondence does not reach keep their shape with weight W "
+                        f"(||T - I||^2; default {_default_unmatched_weight():g}); 0: they get no equation")
     p.add_argument("--normals", action="store_true", help="write vertex normals (obj, ply, glb)")
     p.add_argument("--force", action="store_true", help="overwrite existing outputs")
     p.add_argument("--solver", default="cholespy",
@@ -41,6 +45,56 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     _subspace.add_arguments(p)   # --target-basis/--source-basis/--bounded/--tikhonov/--objective
     p.set_defaults(func=run)
+
+
+def _default_unmatched_weight() -> float:
+    from dtviewer.core.transfer import UNMATCHED_WEIGHT
+
+    return UNMATCHED_WEIGHT
+
+
+def unmatched_weight(args) -> float:
+    """``--unmatched-weight`` checked (the default when not given)."""
+    from dtviewer.core.transfer import TransferError, check_unmatched_weight
+
+    if args.unmatched_weight is None:
+        args.unmatched_weight = _default_unmatched_weight()
+    try:
+        return check_unmatched_weight(args.unmatched_weight)
+    except TransferError as exc:
+        raise InputError(f"--unmatched-weight: {exc}") from None
+
+
+def partial_summary(target, unmatched, weight: float) -> tuple[dict, str | None]:
+    """What the transfer does with the target triangles the map does not reach: a JSON-able dict
+    (``target_unmatched`` share of triangles, ``target_unmatched_area``, ``regions``,
+    ``unmatched_weight``, ``treatment``) and the line to print (None when every triangle is matched)."""
+    from dtviewer.core.correspondence import REPORT_REGIONS
+    from dtviewer.core.regions import regions
+
+    found = regions(target.vertices, target.faces, unmatched)
+    share = float(sum(r.share for r in found))
+    area = float(sum(r.area_share for r in found))
+    treatment = "identity" if weight > 0 else "none"
+    info = {"target_unmatched": share, "target_unmatched_area": area,
+            "regions": [r.to_dict() for r in found[:REPORT_REGIONS]], "region_count": len(found),
+            "unmatched_weight": weight, "treatment": treatment if found else None}
+    if not found:
+        return info, None
+    shown = ", ".join(f"{r.name} {r.area_share:.1%}" for r in found[:3]) + (", ..." if len(found) > 3 else "")
+    how = (f"they keep their shape and follow the matched part (--unmatched-weight {weight:g})" if weight > 0
+           else "they get no equation and vertices only they use stay put (--unmatched-weight 0)")
+    line = (f"{target.path or target.name}: {share:.1%} of the target's triangles ({area:.1%} of its area) are "
+            f"not reached by the correspondence, in {len(found)} region(s) ({shown}); {how}")
+    return info, line
+
+
+def say_partial(args, target, unmatched, weight: float) -> dict:
+    """Print the partial-map line on stderr (unless --quiet) and return the JSON-able summary."""
+    info, line = partial_summary(target, unmatched, weight)
+    if line and not args.quiet:
+        print(line, file=sys.stderr)
+    return info
 
 
 def load_mapping(args, source, target):
@@ -80,6 +134,7 @@ def run(args) -> int:
 
         require_pxr()   # before any work: name the [usd] extra if usd-core is missing
     parse_anchor(args.anchor)
+    weight = unmatched_weight(args)
     subspace = _subspace.wanted(args)
     source = load_mesh(args.source)
     target = load_mesh(args.target)
@@ -94,9 +149,11 @@ def run(args) -> int:
         return _subspace.run_subspace(args, source, target, poses, mapping, fmt)
     try:
         solver = drive(Transfer.prepare(target, mapping, source=source, anchor=args.anchor,
-                                        backend=args.solver), "factorize", enabled=not args.quiet)
+                                        unmatched_weight=weight, backend=args.solver),
+                       "factorize", enabled=not args.quiet)
     except TransferError as exc:
         raise InputError(f"{args.source} -> {args.target}: {exc}") from None
+    partial = say_partial(args, target, solver.unmatched, weight)
     per_pose: list[float] = []
     result = drive(solver.sequence(poses.vertices), "transfer", enabled=not args.quiet,
                    on_item=lambda p: per_pose.append(p.data["seconds"]))
@@ -109,12 +166,13 @@ def run(args) -> int:
     write_seconds = time.perf_counter() - t0
     export.write_manifest(args.output, outputs, poses.names, source=args.source, target=args.target,
                           correspondence=args.correspondence, anchor=args.anchor, output_format=fmt,
-                          fps=args.fps, source_paths=poses.paths)
+                          fps=args.fps, source_paths=poses.paths,
+                          extra={"unmatched_weight": weight, "target_unmatched": partial["target_unmatched"]})
     if args.json:
         print_json({"outputs": [str(p) for p in outputs], "manifest": str(args.output / "manifest.json"),
                     "frames": len(poses), "factor_seconds": solver.factor_seconds,
                     "per_pose_seconds": per_pose, "write_seconds": write_seconds,
-                    "solver": solver.backend, "pairs": len(solver.pairs)})
+                    "solver": solver.backend, "pairs": len(solver.pairs), "unmatched": partial})
     elif args.quiet is False:
         print(f"wrote {len(outputs)} file(s) to {args.output} (factor {solver.factor_seconds:.2f} s, "
               f"{1000 * sum(per_pose) / max(len(per_pose), 1):.1f} ms per pose)")

@@ -58,6 +58,7 @@ from scipy.sparse.csgraph import dijkstra
 from .align import Similarity, fit_similarity
 from .markers import Markers
 from .meshio import Mesh, PoseSequence
+from .regions import box_name
 from .errors import DtviewerError
 
 #: documented default threshold on the score (degrees), see the README
@@ -483,12 +484,7 @@ class NeutralCheck:
 
     def _name(self, point: np.ndarray) -> str:
         center, axes, half, labels = self._axes
-        c = (point - center) @ axes.T / half
-        words = []
-        for coord, label in zip(c, labels):
-            if abs(coord) >= 1 / 3:
-                words.append(("+" if coord > 0 else "-") + label)
-        return " ".join(words) if words else "middle"
+        return box_name((point - center) @ axes.T, -half, half, labels)
 
     def result(self, poses: PoseSequence | np.ndarray | None = None, names: list[str] | None = None) -> CheckResult:
         """The full verdict; with ``poses`` (frames, n_s, 3), also the best-matching source pose."""

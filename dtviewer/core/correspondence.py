@@ -73,7 +73,11 @@ from .markers import Markers, MarkerError
 from .memory import check_memory, estimate_correspondence_bytes
 from .meshio import Mesh, as_mesh, bbox_diagonal, vertex_normals
 from .progress import Progress, run
+from .regions import Region, regions, unmatched_faces
 from .errors import DtviewerError
+
+#: unmatched regions listed in a report (the largest; the rest are counted)
+REPORT_REGIONS = 12
 
 FILE_FORMAT = "dtviewer-correspondence"
 FILE_VERSION = 1
@@ -333,6 +337,37 @@ def triangle_map(source_vertices: np.ndarray, source_faces: np.ndarray, target_v
     return np.unique(P, axis=0) if len(P) else P.reshape(0, 2)
 
 
+def unmatched_regions(source, target, pairs: np.ndarray) -> dict[str, list[Region]]:
+    """``{"source": [...], "target": [...]}``: each mesh's connected regions of triangles that no pair
+    of ``pairs (k, 2)`` names (non-degenerate ones), largest first, named by their place in that
+    mesh's bounding box (:func:`dtviewer.core.regions.regions`)."""
+    src, tgt = as_mesh(source, "source"), as_mesh(target, "target")
+    P = np.asarray(pairs, np.int64).reshape(-1, 2)
+    return {side: regions(mesh.vertices, mesh.faces, unmatched_faces(mesh.vertices, mesh.faces, P[:, col]))
+            for side, mesh, col in (("source", src, 0), ("target", tgt, 1))}
+
+
+def partial_map_report(source, target, pairs: np.ndarray, found: dict | None = None) -> dict:
+    """Report fields saying whether (and where) the map is partial.
+
+    For ``side`` in source, target: ``<side>_unmatched`` (fraction of the
+    mesh's triangles no pair names, degenerate ones aside),
+    ``<side>_unmatched_area`` (fraction of its area), ``<side>_unmatched_regions``
+    (the :data:`REPORT_REGIONS` largest connected regions, each ``name``,
+    ``triangles``, ``share``, ``area_share``, ``center``) and
+    ``<side>_unmatched_region_count`` (all of them).  ``found``: the result of
+    :func:`unmatched_regions`, if already computed.
+    """
+    found = found if found is not None else unmatched_regions(source, target, pairs)
+    out: dict = {}
+    for side, regs in found.items():
+        out[f"{side}_unmatched"] = float(sum(r.share for r in regs))
+        out[f"{side}_unmatched_area"] = float(sum(r.area_share for r in regs))
+        out[f"{side}_unmatched_regions"] = [r.to_dict() for r in regs[:REPORT_REGIONS]]
+        out[f"{side}_unmatched_region_count"] = len(regs)
+    return out
+
+
 def quality_report(source, target, markers: Markers, deformed: np.ndarray, pairs: np.ndarray) -> dict:
     """Quality figures of a correspondence (``deformed (n_s, 3)`` in the target's frame).
 
@@ -343,7 +378,9 @@ def quality_report(source, target, markers: Markers, deformed: np.ndarray, pairs
     diagonal); ``marker_residual_max`` (largest marker distance, target units)
     and ``marker_residual_max_pct``; ``flipped`` (deformed source triangles
     whose normal points away, more than 90 degrees, from the target surface
-    normal at the point closest to their centroid); ``pairs`` (size of M).
+    normal at the point closest to their centroid); ``pairs`` (size of M); and
+    the partial-map fields of :func:`partial_map_report` (unmatched share and
+    regions of each mesh).
     """
     src, tgt = as_mesh(source, "source"), as_mesh(target, "target")
     X = np.asarray(deformed, np.float64)
@@ -370,6 +407,7 @@ def quality_report(source, target, markers: Markers, deformed: np.ndarray, pairs
         "marker_residual_max": float(resid.max()),
         "marker_residual_max_pct": float(resid.max() / diag * 100.0),
         "flipped": flipped,
+        **partial_map_report(src, tgt, P),
     }
 
 

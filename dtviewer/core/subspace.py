@@ -37,6 +37,14 @@ squares on the normal equations: :func:`box_qp`, an active-set method on the
 ``K x K`` problem ``min d^T G d / 2 - g^T d`` (tests check it against
 :func:`scipy.optimize.lsq_linear` ``bvls`` on the dense system).
 
+Unmatched target triangles (the map covers only part of the target, e.g. a
+face mask driving a head rig): as in the full transfer, each adds
+``w_u || T_t(v(d)) - I ||^2`` (edge form: ``w_u || Vhat_t(d) - V_t ||^2``),
+``unmatched_weight``.  At ``d = 0`` that residual is zero, so the term only
+adds ``w_u G_u`` to the Gram matrix: shapes that move parts the source does
+not reach are held back, and a shape that moves only such parts gets weight
+0 instead of making ``G`` singular.
+
 Translation: both objectives ignore a translation of the target, so the
 placement comes from the rig (the deltas carry it; :func:`build_target_rig`
 gives each shape the full transfer's placement).  A rig that contains a pure
@@ -60,7 +68,7 @@ from .atomic import atomic_save_npz
 from .gradients import degenerate_faces, frames, inverse_frames
 from .meshio import MESH_SUFFIXES, Mesh, as_mesh, bbox_diagonal, load_poses, natural_sorted
 from .progress import Progress, Work, run
-from .transfer import Transfer, assemble, identity_mapping
+from .transfer import UNMATCHED_WEIGHT, Transfer, assemble, check_unmatched_weight, identity_mapping, unmatched_triangles
 from .errors import DtviewerError
 
 OBJECTIVES = ("edge", "full")
@@ -488,16 +496,20 @@ class SubspaceTransfer:
     dtype : storage of the per-frame operator: float64 (default) or float32 (half the memory
         traffic per frame; right-hand side to ~1e-7 relative)
     chunk : pairs (edge) or shapes (full) processed at once while precomputing
+    unmatched_weight : weight ``w_u >= 0`` of the identity term on target triangles the map
+        does not name (default :data:`~dtviewer.core.transfer.UNMATCHED_WEIGHT`, as the full transfer)
 
     Attributes
     ----------
     pairs : (k, 2) the pairs used (pairs with a degenerate triangle dropped)
+    unmatched : (u,) the non-degenerate target triangles no pair names
     gram : (K, K) the normal matrix (with the Tikhonov term)
     precompute_seconds : set-up time
     """
 
     def __init__(self, target, rig, mapping=None, *, source, objective: str = "edge",
-                 bounds=None, tikhonov: float = 0.0, dtype=np.float64, chunk: int | None = None) -> None:
+                 bounds=None, tikhonov: float = 0.0, dtype=np.float64, chunk: int | None = None,
+                 unmatched_weight: float = UNMATCHED_WEIGHT) -> None:
         t0 = time.perf_counter()
         self.target = as_mesh(target, "target")
         self.source = as_mesh(source, "source")
@@ -544,6 +556,11 @@ class SubspaceTransfer:
         self.pairs = M[keep]
         if len(self.pairs) == 0:
             raise SubspaceError("every triangle pair involves a degenerate (zero-area) triangle")
+        try:
+            self.unmatched_weight = check_unmatched_weight(unmatched_weight)
+        except DtviewerError as exc:
+            raise SubspaceError(str(exc)) from None
+        self.unmatched = unmatched_triangles(tgt.vertices, tgt.faces, self.pairs)
 
         # source side: the used triangles and vertices, their reference frames and normals
         used, s_of_pair = np.unique(self.pairs[:, 0], return_inverse=True)
@@ -575,6 +592,8 @@ class SubspaceTransfer:
                 G += G_part
         if objective == "full":
             G = self._full_gram()
+        if self.unmatched_weight > 0 and len(self.unmatched):
+            G = G + self.unmatched_weight * self._unmatched_gram()
         if dtype != np.float64:
             self._W = self._W.astype(dtype)
         self._Wv = self._Wn = None
@@ -651,6 +670,34 @@ class SubspaceTransfer:
         X = (AvT @ A4).tocsr()
         Kmat = (AvT @ Av - X @ sp.diags(self._dinv) @ X.T).tocsr()      # Av^T P Av (n, n), sparse
         return sum(B[:, :, j] @ (Kmat @ B[:, :, j].T) for j in range(3))
+
+    def _unmatched_rows(self, faces: np.ndarray, B: np.ndarray) -> np.ndarray:
+        """Rows ``(r, K)`` of the unmatched term (without ``sqrt(w_u)``) for target triangles ``faces``
+        and shapes ``B (K, n, 3)``: edge form, the 6 edge coordinates per triangle; full form, the
+        projected gradient rows ``P_u Av_u B_j`` stacked over x, y, z."""
+        tgt = self.target
+        if self.objective == "edge":
+            F = tgt.faces[faces]
+            Bt = np.stack([B[:, F[:, 1]] - B[:, F[:, 0]], B[:, F[:, 2]] - B[:, F[:, 0]]], axis=3)
+            return Bt.reshape(len(B), -1).T
+        Av, A4 = assemble(tgt.vertices, tgt.faces, np.stack([faces, faces], axis=1))
+        d = np.asarray(A4.multiply(A4).sum(axis=0)).ravel()
+        dinv = np.divide(1.0, d, out=np.zeros_like(d), where=d > 0)
+        out = []
+        for j in range(3):
+            Z = Av @ B[:, :, j].T
+            out.append(Z - A4 @ (dinv[:, None] * (A4.T @ Z)))
+        return np.concatenate(out)
+
+    def _unmatched_gram(self) -> np.ndarray:
+        """``G_u (K, K)``: the unmatched triangles' identity term (without ``w_u``)."""
+        B, U, K = self.rig.basis, self.unmatched, self.rig.K
+        G = np.zeros((K, K))
+        step = self._chunk or max(1, int(4e6 // (K * 9)))
+        for a in range(0, len(U), step):
+            Y = self._unmatched_rows(U[a:a + step], B)
+            G += Y.T @ Y
+        return G
 
     def _factor_gram(self) -> None:
         G = self.gram
@@ -784,8 +831,8 @@ class SubspaceTransfer:
 
     def dense_system(self, source_pose: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The explicit least-squares problem ``(A, b)`` whose solution is :meth:`weights` (unbounded,
-        no Tikhonov).  Edge form: 6 rows per pair; full form: ``P Av B`` stacked over x, y, z.
-        For tests on small meshes."""
+        no Tikhonov).  Edge form: 6 rows per pair; full form: ``P Av B`` stacked over x, y, z; then the
+        unmatched triangles' rows (zero right-hand side).  For tests on small meshes."""
         P = np.asarray(source_pose, np.float64)
         src, tgt, B = self.source, self.target, self.rig.basis
         S = np.matmul(frames(P, src.faces), inverse_frames(frames(src.vertices, src.faces)))[self.pairs[:, 0]]
@@ -796,7 +843,7 @@ class SubspaceTransfer:
             Bt = np.stack([B[:, F[:, 1]] - B[:, F[:, 0]], B[:, F[:, 2]] - B[:, F[:, 0]]], axis=3)
             A = Bt.reshape(len(B), -1).T
             b = (np.matmul(S, Vt) - Vt).ravel()
-            return A, b
+            return self._with_unmatched_rows(A, b)
         Av, A4 = assemble(N, tgt.faces, self.pairs)
         C = np.ascontiguousarray(S.transpose(0, 2, 1)).reshape(-1, 3)
         d = np.asarray(A4.multiply(A4).sum(axis=0)).ravel()
@@ -807,7 +854,13 @@ class SubspaceTransfer:
 
         A = np.concatenate([proj(Av @ B[:, :, j].T) for j in range(3)])
         b = np.concatenate([proj(C[:, [j]] - Av @ N[:, [j]]).ravel() for j in range(3)])
-        return A, b
+        return self._with_unmatched_rows(A, b)
+
+    def _with_unmatched_rows(self, A: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        if not (self.unmatched_weight > 0 and len(self.unmatched)):
+            return A, b
+        U = np.sqrt(self.unmatched_weight) * self._unmatched_rows(self.unmatched, self.rig.basis)
+        return np.vstack([A, U]), np.concatenate([b, np.zeros(len(U))])
 
 
 def subspace_transfer(source_reference, source_poses, target_reference, rig, mapping=None,
@@ -820,7 +873,7 @@ def subspace_transfer(source_reference, source_poses, target_reference, rig, map
     source_poses : (frames, n_s, 3) or (n_s, 3)
     rig : :class:`TargetBasis` or (K, n_t, 3) deltas
     mapping : (k, 2) triangle map, None for the identity
-    **kwargs : objective, bounds, tikhonov (see :class:`SubspaceTransfer`)
+    **kwargs : objective, bounds, tikhonov, unmatched_weight (see :class:`SubspaceTransfer`)
 
     Returns
     -------

@@ -49,11 +49,17 @@ position and follows the anchor's translation).
 
 Placement of a partly matched target (``unmatched_weight > 0`` and some
 triangles unmatched): the unmatched part says nothing about where the target
-is, so the centroid anchor compares the matched parts only.  The translation
-makes the mean over the map's pairs of the target triangle's centroid
-displacement equal the mean over the pairs of the source triangle's,
-scaled by the ratio of the matched regions' bounding-box diagonals.  When
-every target triangle is matched the rule above applies unchanged.
+is, so the centroid anchor compares the matched parts only, robustly: the
+translation makes the median over the map's pairs of the target triangle's
+centroid displacement equal the median over the pairs of the source
+triangle's, scaled by the ratio of the matched regions' bounding-box
+diagonals (medians per coordinate over at most :data:`PLACEMENT_PAIRS`
+evenly spaced pairs).  The median keeps what most of the face does: an
+opening jaw does not shift the skull, and the band of extra pairs a
+correspondence adds along the map's border does not bias it.  A component
+without pairs (an unmatched eyeball) has its centroid follow that
+displacement.  When every target triangle is matched the rule above applies
+unchanged.
 """
 
 from __future__ import annotations
@@ -71,11 +77,14 @@ from .linalg import Factor
 from .meshio import as_mesh, bbox_diagonal
 from .memory import check_memory, estimate_transfer_bytes
 from .progress import Progress, Work, run
+from .regions import unmatched_faces
 from .errors import DtviewerError
 
 
 #: default weight ``w_u`` of the identity term on target triangles the map does not reach
 UNMATCHED_WEIGHT = 0.1
+#: pairs sampled (evenly) for the median placement of a partly matched target
+PLACEMENT_PAIRS = 4096
 
 
 class TransferError(DtviewerError):
@@ -96,10 +105,7 @@ def check_unmatched_weight(weight) -> float:
 
 def unmatched_triangles(target_vertices: np.ndarray, target_faces: np.ndarray, pairs: np.ndarray) -> np.ndarray:
     """Indices ``(u,)`` of the non-degenerate target triangles that no pair of ``pairs (k, 2)`` names."""
-    m = len(target_faces)
-    matched = np.zeros(m, bool)
-    matched[np.asarray(pairs, np.int64).reshape(-1, 2)[:, 1]] = True
-    return np.flatnonzero(~matched & ~degenerate_faces(target_vertices, target_faces))
+    return unmatched_faces(target_vertices, target_faces, np.asarray(pairs, np.int64).reshape(-1, 2)[:, 1])
 
 
 def identity_mapping(n_faces: int) -> np.ndarray:
@@ -290,7 +296,7 @@ class Transfer:
         if self._partial:
             w = np.sqrt(self.unmatched_weight)
             self._rhs_constant = np.asarray(R[free][:, k3:] @ (w * identity_rhs(len(self.unmatched))))
-        self._centroid_op = self._make_centroid_operator() if self._partial else None
+        self._pair_groups = self._make_pair_groups() if self._partial else None
         Kc = K[free]
         self._K_ff = Kc[:, free].tocsc()
         self._K_fc = Kc[:, fixed].tocsr()
@@ -310,9 +316,8 @@ class Transfer:
                 tgt_used = np.unique(self.target.faces[pairs[:, 1]])
                 self._scale = (bbox_diagonal(self.target.vertices[tgt_used])
                                / max(bbox_diagonal(self.source.vertices[src_used]), 1e-300))
-                self._src_weights = np.bincount(self.source.faces[pairs[:, 0]].ravel(),
-                                                minlength=self.source.n_vertices) / (3.0 * len(pairs))
-                self._src_centroid = self._src_weights @ self.source.vertices
+                self._src_pair_faces = self.source.faces[pairs[self._placement_sample(), 0]]
+                self._src_centroid = self.source.vertices[self._src_pair_faces].mean(axis=1)
             else:
                 self._scale = bbox_diagonal(self.target.vertices) / max(bbox_diagonal(self.source.vertices), 1e-300)
                 self._src_centroid = self.source.vertices.mean(axis=0)
@@ -332,24 +337,24 @@ class Transfer:
         Uv, U4 = assemble(V, F, np.stack([self.unmatched, self.unmatched], axis=1))
         return sp.vstack([Av, w * Uv]).tocsr(), sp.vstack([A4, w * U4]).tocsr()
 
-    def _make_centroid_operator(self) -> sp.csr_matrix:
-        """``(n_comp, n)``: per component, the mean over its pairs of the target triangle's centroid
-        (the mean of all its vertices when no pair lies in it)."""
+    def _placement_sample(self) -> np.ndarray:
+        """Indices of the pairs the median placement looks at: all, or evenly spaced ones."""
+        k = len(self.pairs)
+        if k <= PLACEMENT_PAIRS:
+            return np.arange(k)
+        return np.unique(np.linspace(0, k - 1, PLACEMENT_PAIRS).round().astype(np.int64))
+
+    def _make_pair_groups(self) -> list[tuple[int, np.ndarray, np.ndarray]]:
+        """Per component holding sampled pairs: ``(component, target faces (p, 3), their reference
+        centroids (p, 3))``, for the median placement."""
         labels = self._layout.labels
-        n, n_comp = len(labels), len(self._layout.translate)
-        t_faces = self.target.faces[self.pairs[:, 1]]                    # (k, 3)
+        t_faces = self.target.faces[self.pairs[self._placement_sample(), 1]]
         comp = labels[t_faces[:, 0]]
-        per_comp = np.bincount(comp, minlength=n_comp).astype(np.float64)
-        rows = np.repeat(comp, 3)
-        vals = 1.0 / (3.0 * per_comp[rows])
-        op = sp.csr_matrix((vals, (rows, t_faces.ravel())), shape=(n_comp, n))
-        empty = per_comp == 0
-        if empty.any():
-            members = np.flatnonzero(empty[labels])
-            counts = np.bincount(labels[members], minlength=n_comp).astype(np.float64)
-            op = op + sp.csr_matrix((1.0 / counts[labels[members]], (labels[members], members)),
-                                    shape=(n_comp, n))
-        return op.tocsr()
+        out = []
+        for c in np.unique(comp):
+            f = t_faces[comp == c]
+            out.append((int(c), f, self.target.vertices[f].mean(axis=1)))
+        return out
 
     def _build_pose_operators(self) -> None:
         """Fold the source gradients into the right-hand side.
@@ -434,8 +439,9 @@ class Transfer:
         if self.source is None:
             return np.zeros(3)
         P = np.asarray(source_pose)
-        c = self._src_weights @ P if self._partial else P.mean(axis=0)
-        return self._scale * (c - self._src_centroid)
+        if self._partial:
+            return self._scale * np.median(P[self._src_pair_faces].mean(axis=1) - self._src_centroid, axis=0)
+        return self._scale * (P.mean(axis=0) - self._src_centroid)
 
     def solve(self, S: np.ndarray, *, displacement: np.ndarray | None = None,
               constraint_positions: np.ndarray | None = None) -> np.ndarray:
@@ -478,19 +484,19 @@ class Transfer:
         def centroids(P):
             return np.stack([np.bincount(labels, P[:, j], minlength=n_comp) for j in range(3)], 1) / counts
 
-        if self._centroid_op is not None:
-            c_ref, c_x = self._centroid_op @ ref, self._centroid_op @ X
-        else:
-            c_ref, c_x = centroids(ref), centroids(X)
+        # base: the shift that brings each component's reference point (its centroid; for a partly
+        # matched target, the median of its pairs' centroids) back to where it was in the reference
+        base = centroids(ref) - centroids(X)
+        for c, faces, c_ref in self._pair_groups or ():
+            base[c] = -np.median(X[faces].mean(axis=1) - c_ref, axis=0)
         mode, k = self.anchor
         d = np.zeros(3)
         if mode == "centroid" and displacement is not None:
             d = np.asarray(displacement, np.float64)
         elif mode == "vertex" and lay.translate[labels[k]]:
-            # the displacement every component's centroid gets so that vertex k lands home
-            ck = labels[k]
-            d = ref[k] - X[k] - c_ref[ck] + c_x[ck]
-        shift = c_ref - c_x + d
+            # the displacement every component's reference point gets so that vertex k lands home
+            d = ref[k] - X[k] - base[labels[k]]
+        shift = base + d
         move = np.where(lay.translate[:, None], shift, 0.0)
         return X + move[labels]
 
