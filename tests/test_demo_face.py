@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 import dtviewer.demos as demos
+from dtviewer.core.align import fit_similarity
 from dtviewer.core.gradients import degenerate_faces
 from dtviewer.core.meshio import bbox_diagonal, load_mesh
 from dtviewer.core.subspace import SubspaceTransfer, build_target_rig, load_target_basis
@@ -48,10 +49,12 @@ def test_scene_content(scene, rig_file):
         assert not degenerate_faces(mesh.vertices, mesh.faces).any()
     m = scene.markers
     assert len(m) >= 12 and len(set(m.names)) == len(m)
-    # markers sit on the same landmark: their positions relative to each face's bbox agree
-    rel = [(mesh.vertices[idx] - mesh.vertices.min(0)) / np.ptp(mesh.vertices, 0)
-           for mesh, idx in ((scene.source, m.source), (scene.target, m.target))]
-    assert np.abs(rel[0][:, :2] - rel[1][:, :2]).max() < 0.1
+    # markers sit on the same landmark: a similarity takes the source's onto the target's closely
+    # (the faces' proportions differ, so not exactly), relative to the size of the marked face
+    ps, pt = scene.source.vertices[m.source], scene.target.vertices[m.target]
+    sim = fit_similarity(ps, pt)
+    size = np.linalg.norm(np.ptp(pt, axis=0))
+    assert np.linalg.norm(sim.apply(ps) - pt, axis=1).max() < 0.08 * size
     rig = load_target_basis(rig_file, scene.source)
     assert rig.names == list(face.SHAPES) and rig.K >= 8
     with np.load(rig_file) as z:
@@ -100,3 +103,42 @@ def test_figure7_workflow_on_the_demo(scene, rig_file):
     for i in (3, 11, 20, 27):
         _, X = T.pose(scene.poses.vertices[i])
         assert np.abs(X - Tf.pose(scene.poses.vertices[i])).max() < 2e-3 * diag
+
+
+def test_the_demo_is_a_partial_map_and_the_head_keeps_its_shape(scene):
+    """The mask covers the face only: the head's back, ears and neck are unmatched, reported as one
+    region at the back, and they follow the face without a seam."""
+    from dtviewer.core.correspondence import correspond
+    from dtviewer.core.gradients import deformation_gradients
+    from dtviewer.core.meshio import is_closed_outward
+
+    head = scene.target
+    assert not is_closed_outward(head.vertices, head.faces)          # open at the neck
+    assert np.ptp(head.vertices[:, 2]) > 2.5 * np.ptp(scene.source.vertices[:, 2])   # a head, not a mask
+    corr = correspond(scene.source, head, scene.markers)
+    r = corr.report
+    assert r["source_coverage"] > 0.99 and 0.5 < r["target_unmatched"] < 0.85
+    assert r["target_unmatched_region_count"] == 1 and r["target_unmatched_regions"][0]["name"] == "-z"
+    T = Transfer(head, corr.pairs, source=scene.source)
+    T0 = Transfer(head, corr.pairs, source=scene.source, unmatched_weight=0.0)
+    unmatched = T.unmatched
+    assert len(unmatched) == round(r["target_unmatched"] * head.n_faces)
+    diag = bbox_diagonal(head.vertices)
+    V = head.vertices
+    far = (V[:, 2] < np.percentile(V[:, 2], 20)) & (V[:, 1] > np.median(V[:, 1]))   # the back of the skull
+    for i in (5, 13):                                   # frames with the jaw open
+        P = scene.poses.vertices[i]
+        X, X0 = T.pose(P), T0.pose(P)
+        # unmatched triangles keep their shape: strained less than half as much as the source's most
+        # strained triangle; with no equation for them (w_u = 0) the border tore, straining them more
+        # than anything the source does
+        source = np.linalg.norm(deformation_gradients(scene.source.vertices, P, scene.source.faces) - np.eye(3),
+                                axis=(1, 2)).max()
+        G = deformation_gradients(head.vertices, X, head.faces[unmatched]) - np.eye(3)
+        G0 = deformation_gradients(head.vertices, X0, head.faces[unmatched]) - np.eye(3)
+        worst, worst0 = np.linalg.norm(G, axis=(1, 2)).max(), np.linalg.norm(G0, axis=(1, 2)).max()
+        assert worst < 0.5 * source < source < worst0, (i, worst, source, worst0)
+        assert not degenerate_faces(X, head.faces).any()
+        # the back of the skull keeps its shape (up to a translation)
+        B = X[far] - V[far]
+        assert np.linalg.norm(B - B.mean(0), axis=1).max() < 0.005 * diag

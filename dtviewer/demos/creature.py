@@ -394,12 +394,20 @@ def _row_normalized(A: sp.csr_matrix) -> sp.csr_matrix:
 def polygonize(animal: Animal, cell: float, relax: int = 8) -> tuple[np.ndarray, np.ndarray]:
     """Mesh ``(V (n, 3), F (m, 3))`` of an animal's skin at grid spacing ``cell``."""
     lo, hi = _bounds(animal, 3 * cell)
-    V, Q = surface_nets(animal.field, lo, hi, cell)
+    return polygonize_field(animal.field, lo, hi, cell, relax)
+
+
+def polygonize_field(field, lo: np.ndarray, hi: np.ndarray, cell: float, relax: int = 8
+                     ) -> tuple[np.ndarray, np.ndarray]:
+    """Mesh ``(V (n, 3), F (m, 3))`` of ``field(P) = 0`` in the box ``lo``..``hi`` (field positive on
+    its boundary): surface nets at spacing ``cell``, vertices projected onto the surface and relaxed
+    ``relax`` times along it, quads split along their shorter diagonal."""
+    V, Q = surface_nets(field, lo, hi, cell)
     W = _row_normalized(_adjacency(len(V), Q))
     h = 0.05 * cell
-    V = project(animal.field, V, h)
+    V = project(field, V, h)
     for _ in range(relax):
-        V = project(animal.field, 0.4 * V + 0.6 * (W @ V), h, steps=2)
+        V = project(field, 0.4 * V + 0.6 * (W @ V), h, steps=2)
     return V, _split_quads(V, Q)
 
 
