@@ -64,7 +64,8 @@ def commands(root: Path, fmt: str) -> float:
     t0 = time.perf_counter()
     corr = root / "camel-corr.npz"
     subprocess.run([str(BIN / "dtviewer"), "correspond", "--source", str(horse), "--target", str(camel),
-                    "--markers", str(shared_file("horse-camel.cons")), "-o", str(corr), "-q"], check=True)
+                    "--markers", str(shared_file("horse-camel.cons")), "-o", str(corr), "-q"], check=True,
+                   stdout=subprocess.DEVNULL)
     for target, extra in ((camel, ["--correspondence", str(corr)]), (horse, [])):
         for k in range(8):
             subprocess.run([str(BIN / "dtviewer"), "transfer", "--source", str(horse), "--target", str(target),
@@ -115,10 +116,13 @@ def main() -> None:
             with tempfile.TemporaryDirectory() as tmp:
                 root = Path(tmp)
                 job = write_job(root, args.format)
-                rows["commands"].append(commands(root / "commands", args.format))
-                rows["batch 1 worker"].append(batch(job, root / "b1", "--workers", "1"))
-                rows["batch 2 workers"].append(batch(job, root / "b2", "--workers", "2"))
-                rows["dask 2 workers"].append(batch(job, root / "d2", "--scheduler", cluster.scheduler_address))
+                for key, fn in (("commands", lambda: commands(root / "commands", args.format)),
+                                ("batch 1 worker", lambda: batch(job, root / "b1", "--workers", "1")),
+                                ("batch 2 workers", lambda: batch(job, root / "b2", "--workers", "2")),
+                                ("dask 2 workers", lambda: batch(job, root / "d2", "--scheduler",
+                                                                 cluster.scheduler_address))):
+                    rows[key].append(fn())
+                    print(f"  {key}: {rows[key][-1]:.1f} s", flush=True)
                 rerun = batch(job, root / "b2", "--workers", "2")
             per_task.append(overhead(args.tasks, cluster.scheduler_address))
             print(f"run {run + 1}: " + ", ".join(f"{k} {v[-1]:.1f} s" for k, v in rows.items())

@@ -57,7 +57,11 @@ def tree(out) -> dict[str, bytes]:
 
 @pytest.fixture(scope="module")
 def library(tmp_path_factory):
-    return batchdata.write_library(tmp_path_factory.mktemp("library"))
+    """Read only: tests that change inputs write their own."""
+    return batchdata.write_library(tmp_path_factory.mktemp("library"), frames=FRAMES)
+
+
+FRAMES = (12, 12, 12)     # enough frames that a kill lands while pairs remain
 
 
 @pytest.fixture(scope="module")
@@ -78,7 +82,7 @@ def test_local_pool_writes_every_pair_like_transfer(library, local_run, tmp_path
     assert all(1 <= n <= 2 for n in per_character.values()), per_character
     workers = {r["worker"] for r in report["pairs"]}
     assert report["factorizations"] <= 2 * len(workers)
-    frames = {"bend": 4, "twist": 5, "wave": 3}
+    frames = dict(zip(("bend", "twist", "wave"), FRAMES))
     corr = local_run / "fat" / "correspondences" / "tube.npz"
     for character, clip in PAIRS:
         pair_dir = local_run / character / clip
@@ -132,7 +136,8 @@ def test_dask_local_cluster_gives_identical_outputs(library, local_run, tmp_path
 
 @pytest.fixture
 def dask_processes(tmp_path):
-    """`dask scheduler` and two `dask worker` processes on 127.0.0.1; yields the scheduler address."""
+    """`dask scheduler` and two `dask worker` processes on 127.0.0.1; yields (scheduler address, worker
+    processes)."""
     sched_file = tmp_path / "scheduler.json"
     procs = []
     log = open(tmp_path / "dask.log", "w")
@@ -154,7 +159,7 @@ def dask_processes(tmp_path):
 
         with distributed.Client(address, timeout=60) as client:
             client.wait_for_workers(2, timeout=120)
-        yield address
+        yield address, procs[1:]
     finally:
         for p in procs:
             if p.poll() is None:
@@ -169,13 +174,14 @@ def dask_processes(tmp_path):
 
 
 def test_dask_scheduler_and_worker_processes_give_identical_outputs(library, local_run, tmp_path, dask_processes):
+    address, _ = dask_processes
     out = tmp_path / "out"
-    env = {**os.environ, "DASK_SCHEDULER_ADDRESS": dask_processes}       # the address from the environment
+    env = {**os.environ, "DASK_SCHEDULER_ADDRESS": address}       # the address from the environment
     proc = subprocess.run([str(BIN / "dtviewer"), "batch", str(library["job"]), "-o", str(out), "--json"],
                           env=env, capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stderr
     summary = json.loads(proc.stdout)
-    assert summary["scheduler"] == dask_processes and summary["workers"] == 2
+    assert summary["scheduler"] == address and summary["workers"] == 2
     assert (summary["done"], summary["skipped"], summary["failed"]) == (6, 0, 0)
     # per-pair lines in the log
     for character, clip in PAIRS:
@@ -185,8 +191,27 @@ def test_dask_scheduler_and_worker_processes_give_identical_outputs(library, loc
     assert tree(out) == tree(local_run)
 
 
-def test_resume_after_kill_redoes_only_unfinished_pairs(tmp_path):
-    lib = batchdata.write_library(tmp_path / "lib", frames=(12, 12, 12))
+def test_a_lost_dask_worker_s_task_is_run_again(library, local_run, tmp_path, dask_processes):
+    address, workers = dask_processes
+    lib = library
+    out = tmp_path / "out"
+    proc = subprocess.Popen([str(BIN / "dtviewer"), "batch", str(lib["job"]), "-o", str(out), "--scheduler", address,
+                             "-q", "--json"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 300
+    while not list(out.glob("*/*/manifest.json")):
+        assert proc.poll() is None, proc.stderr.read()
+        assert time.monotonic() < deadline
+        time.sleep(0.02)
+    os.killpg(workers[0].pid, signal.SIGKILL)            # a worker (and its nanny) lost mid-batch
+    stdout, stderr = proc.communicate(timeout=600)
+    assert proc.returncode == 0, stderr
+    summary = json.loads(stdout)
+    assert (summary["done"], summary["failed"]) == (6, 0)
+    assert tree(out) == tree(local_run)
+
+
+def test_resume_after_kill_redoes_only_unfinished_pairs(library, local_run, tmp_path):
+    lib = library
     out = tmp_path / "out"
     proc = subprocess.Popen([str(BIN / "dtviewer"), "batch", str(lib["job"]), "-o", str(out), "--workers", "1", "-q"],
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
@@ -203,24 +228,26 @@ def test_resume_after_kill_redoes_only_unfinished_pairs(tmp_path):
     finished = {(p.parent.parent.name, p.parent.name) for p in out.glob("*/*/manifest.json")}
     assert 1 <= len(finished) < 6, finished
     assert not (out / "batch-report.json").exists()
+    unfinished = sorted(set(PAIRS) - finished)[0]
+    partial = out.joinpath(*unfinished) / f".{unfinished[1]}-1.obj.k1ll3d.part"   # a write the kill cut short
+    partial.parent.mkdir(parents=True, exist_ok=True)
+    partial.write_bytes(b"v 1 2")
     assert _batch(lib["job"], out, "--workers", "2") == 0
     status = _status(out)
     assert {p for p, s in status.items() if s == "skipped"} == finished
     assert {p for p, s in status.items() if s == "done"} == set(PAIRS) - finished
-    fresh = tmp_path / "fresh"
-    assert _batch(lib["job"], fresh, "--workers", "2") == 0
-    assert tree(out) == tree(fresh)
+    assert tree(out) == tree(local_run)          # also: the partial file is gone
     assert not list(out.rglob(".*.part"))                  # no temp file of the killed run is left
 
 
 def test_changed_input_or_option_reruns_only_that_pair(tmp_path):
     lib = batchdata.write_library(tmp_path / "lib")
     out = tmp_path / "out"
-    assert _batch(lib["job"], out, "--workers", "2") == 0
+    assert _batch(lib["job"], out, "--workers", "1") == 0
     job = lib["job"]
     # an option of one clip: format obj -> usd re-runs its two pairs; their OBJ files are removed
     job.write_text(job.read_text().replace('fps = 30\n', 'fps = 30\nformat = "usd"\n'))
-    assert _batch(job, out, "--workers", "2") == 0
+    assert _batch(job, out, "--workers", "1") == 0
     assert _status(out) == {p: "done" if p[1] == "twist" else "skipped" for p in PAIRS}
     for character in ("stretched", "fat"):
         names = sorted(p.name for p in (out / character / "twist").iterdir())
@@ -228,13 +255,13 @@ def test_changed_input_or_option_reruns_only_that_pair(tmp_path):
     # a pose file of one clip
     wave = lib["data"] / "wave-2.obj"
     wave.write_text(wave.read_text().replace("v 0 ", "v 0.01 ", 1))
-    assert _batch(job, out, "--workers", "2") == 0
+    assert _batch(job, out, "--workers", "1") == 0
     assert _status(out) == {p: "done" if p[1] == "wave" else "skipped" for p in PAIRS}
     # the markers of one character: its correspondence is recomputed and its pairs re-run
     markers = json.loads(lib["markers"].read_text())
     markers["markers"] = markers["markers"][:-1]
     lib["markers"].write_text(json.dumps(markers))
-    assert _batch(job, out, "--workers", "2") == 0
+    assert _batch(job, out, "--workers", "1") == 0
     assert _status(out) == {p: "done" if p[0] == "fat" else "skipped" for p in PAIRS}
     assert [c["status"] for c in _report(out)["correspondences"]] == ["computed"]
     # a deleted output makes its pair incomplete
@@ -267,12 +294,15 @@ def test_a_bad_clip_fails_alone_with_the_transfer_message(tmp_path, capsys):
     assert {k: v for k, v in report["summary"].items()} == {"done": 6, "skipped": 0, "failed": 2}
 
 
-def test_a_failed_correspondence_fails_its_pairs_only(tmp_path):
+def test_a_failed_correspondence_fails_its_pairs_only(tmp_path, monkeypatch, capsys):
     lib = batchdata.write_library(tmp_path / "lib")
     lib["markers"].write_text(json.dumps({"format": "dtviewer-markers", "version": 1,
                                           "markers": [{"source": 0, "target": 0}, {"source": 1, "target": 1}]}))
     out = tmp_path / "out"
-    assert _batch(lib["job"], out, "--workers", "1") == 1
+    monkeypatch.setenv("DASK_SCHEDULER_ADDRESS", "tcp://127.0.0.1:9")
+    assert _batch(lib["job"], out, "--workers", "1") == 2        # --workers with a scheduler in the environment
+    assert "--scheduler local" in capsys.readouterr().err
+    assert _batch(lib["job"], out, "--workers", "1", "--scheduler", "local") == 1
     report = _report(out)
     (corr,) = report["correspondences"]
     assert corr["status"] == "failed" and str(lib["markers"]) in corr["error"]

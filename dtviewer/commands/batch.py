@@ -22,7 +22,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="local process pool size (default: the machine's cores)")
     p.add_argument("--scheduler", default=None, metavar="ADDRESS",
                    help="a dask.distributed scheduler, e.g. tcp://HOST:8786 (default $DASK_SCHEDULER_ADDRESS; "
-                        "without either, the local pool); needs the [cluster] extra")
+                        "without either, or with 'local', the local pool); needs the [cluster] extra")
     p.add_argument("--force", action="store_true", help="redo every pair, even finished ones")
     p.add_argument("--json", action="store_true", help="print one JSON summary object on stdout")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar and no per-pair lines (failures "
@@ -44,8 +44,12 @@ def run(args) -> int:
     if args.workers is not None and args.workers < 1:
         raise InputError(f"--workers {args.workers}: must be at least 1")
     address = args.scheduler or os.environ.get("DASK_SCHEDULER_ADDRESS") or None
+    if address == "local":
+        address = None
     if address is not None and args.workers is not None:
-        raise InputError("--workers sets the local pool; with --scheduler the cluster's workers run the tasks")
+        raise InputError(f"--workers sets the local pool, but the batch goes to the Dask scheduler {address} "
+                         "(--scheduler or DASK_SCHEDULER_ADDRESS), whose workers run the tasks; pass "
+                         "--scheduler local to use the local pool")
     job = load_job(args.job)
     if args.output.exists() and not args.output.is_dir():
         raise InputError(f"{args.output}: exists and is not a folder; choose an output folder.")

@@ -47,6 +47,7 @@ from typing import Any
 from .errors import DtviewerError
 from .names import safe_name
 from .progress import Progress, Work
+from .transfer import UNMATCHED_WEIGHT
 
 JOB_FORMAT_VERSION = 1
 REPORT = "batch-report.json"
@@ -58,6 +59,7 @@ CACHE_SIZE = 3
 OPTIONS: dict[str, Any] = {
     "format": "obj", "fps": 24.0, "anchor": "centroid", "normals": False, "solver": "cholespy",
     "meters_per_unit": 1.0, "bounded": False, "tikhonov": 0.0, "objective": "edge",
+    "unmatched_weight": UNMATCHED_WEIGHT,
 }
 _CHARACTER_KEYS = {"name", "target", "markers", "correspondence", "target_basis"}
 _CLIP_KEYS = {"name", "source", "poses", "characters"}
@@ -137,11 +139,11 @@ def _check_options(path: Path, where: str, table: dict) -> dict:
             if not isinstance(value, str) or value.lower() not in FORMATS:
                 raise BatchError(_where(path, f"{where}: format {value!r}; choose one of {', '.join(FORMATS)}"))
             value = value.lower()
-        elif key in ("fps", "meters_per_unit", "tikhonov"):
+        elif key in ("fps", "meters_per_unit", "tikhonov", "unmatched_weight"):
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) \
-                    or value < 0 or (value == 0 and key != "tikhonov"):
+                    or value < 0 or (value == 0 and key in ("fps", "meters_per_unit")):
                 raise BatchError(_where(path, f"{where}: {key} = {value!r} must be a "
-                                              f"{'number >= 0' if key == 'tikhonov' else 'positive number'}"))
+                                              f"{'positive number' if key in ('fps', 'meters_per_unit') else 'number >= 0'}"))
             value = float(value)
         elif key in ("normals", "bounded"):
             if not isinstance(value, bool):
@@ -395,6 +397,7 @@ def run_correspondence(task: CorrespondenceTask, force: bool = False) -> dict:
                 pass   # made for other inputs: recompute
         try:
             corr = correspond(source, target, markers)
+            _remove_partial_files(out.parent, out.name)
         except MarkerError as exc:   # name the markers file, as `dtviewer transfer --markers` does
             msg = str(exc)
             raise MarkerError(msg if msg.startswith(task.markers)
@@ -421,7 +424,7 @@ def _solver(task: PairTask, hashes: dict) -> tuple[Any, Any, Any, Any, bool]:
     o = task.options
     key = json.dumps([hashes.get("target"), hashes.get("source"), hashes.get("correspondence"),
                       hashes.get("markers"), hashes.get("target_basis"), o["anchor"], o["solver"],
-                      o["bounded"], o["tikhonov"], o["objective"]])
+                      o["bounded"], o["tikhonov"], o["objective"], o["unmatched_weight"]])
     with _SOLVERS_LOCK:
         lock = _KEY_LOCKS.setdefault(key, threading.Lock())
     with lock:        # two threads of one worker never factorize the same character twice
@@ -443,7 +446,8 @@ def _solver(task: PairTask, hashes: dict) -> tuple[Any, Any, Any, Any, bool]:
                 raise BatchError(f"{task.source} -> {task.target}: {exc}") from None
         else:
             try:
-                solver = Transfer(target, mapping, source=source, anchor=o["anchor"], backend=o["solver"])
+                solver = Transfer(target, mapping, source=source, anchor=o["anchor"], backend=o["solver"],
+                                  unmatched_weight=o["unmatched_weight"])
             except ValueError as exc:
                 raise BatchError(f"{task.source} -> {task.target}: {exc}") from None
         entry = (source, target, solver, rig)
@@ -550,6 +554,7 @@ def _transfer_pair(task: PairTask, out: Path, hashes: dict, poses_hashes: list, 
     old = read_manifest(out)
     # the folder is incomplete from here on: a kill leaves no manifest, so a rerun redoes the pair
     (out / MANIFEST).unlink(missing_ok=True)
+    _remove_partial_files(out)
     blendshapes = BlendShapes(rig.neutral, rig.basis, rig.names, weights) if rig is not None and fmt in ("usd", "usda") \
         else None
     outputs = []
@@ -586,6 +591,14 @@ def _transfer_pair(task: PairTask, out: Path, hashes: dict, poses_hashes: list, 
                           anchor=o["anchor"], output_format=fmt, fps=o["fps"], source_paths=poses.paths,
                           extra=extra)
     return {"frames": len(poses), "factorized": factorized, "solve_seconds": solve_seconds}
+
+
+def _remove_partial_files(folder: Path, name: str = "*") -> None:
+    """Delete the temporary files (``.<name>.*.part``, see :mod:`.atomic`) a killed earlier run of this
+    task left in ``folder``: an atomic write that was never renamed into place."""
+    if folder.is_dir():
+        for p in folder.glob(f".{name}.*.part"):
+            p.unlink(missing_ok=True)
 
 
 def _input_path(task: PairTask, role: str) -> str:
