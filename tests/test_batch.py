@@ -124,7 +124,7 @@ def test_rerun_skips_finished_pairs_and_force_redoes_them(library, local_run, tm
 
 def test_dask_local_cluster_gives_identical_outputs(library, local_run, tmp_path):
     import distributed   # CI installs the [cluster] extra: this test runs there, never skips
-    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None,
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=":0",
                                   host="127.0.0.1") as cluster:
         out = tmp_path / "out"
         assert _batch(library["job"], out, "--scheduler", cluster.scheduler_address) == 0
@@ -206,7 +206,8 @@ def test_a_lost_dask_worker_s_task_is_run_again(library, local_run, tmp_path, da
     stdout, stderr = proc.communicate(timeout=600)
     assert proc.returncode == 0, stderr
     summary = json.loads(stdout)
-    assert (summary["done"], summary["failed"]) == (6, 0)
+    # a task the lost worker had finished (manifest written, result not delivered) is re-run as a skip
+    assert summary["done"] + summary["skipped"] == 6 and summary["failed"] == 0, summary
     assert tree(out) == tree(local_run)
 
 

@@ -4,7 +4,8 @@
 up to 25.x; from 26.x on those rules live in the validation framework
 (``UsdValidation``: every registered validator, which is what ``usdchecker``
 runs there).  :func:`check` runs whichever the installed usd-core has, once
-per variant selection of the root prim's variant sets, and returns the errors.
+per variant selection of the root prim's variant sets, and returns the errors
+and warnings.
 """
 
 from __future__ import annotations
@@ -21,7 +22,7 @@ def _compliance_errors(path: Path) -> list[str]:
         checker = UsdUtils.ComplianceChecker(arkit=False, skipARKitRootLayerCheck=False, rootPackageOnly=False,
                                              skipVariants=False, verbose=False)
         checker.CheckCompliance(str(path))
-        return list(checker.GetErrors()) + list(checker.GetFailedChecks())
+        return list(checker.GetErrors()) + list(checker.GetFailedChecks()) + list(checker.GetWarnings())
     from pxr import Usd, UsdValidation
 
     validators = UsdValidation.ValidationRegistry().GetOrLoadAllValidators()

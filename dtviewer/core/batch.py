@@ -613,8 +613,10 @@ def _input_path(task: PairTask, role: str) -> str:
 class LocalExecutor:
     """A process pool over this machine's cores (``workers``, default ``os.cpu_count()``).
 
-    Worker processes are started with ``spawn`` and one BLAS thread each
-    (one solve per core, no oversubscription; Dask's workers do the same).
+    Worker processes are forked from a fork server that has imported the
+    solver once (``spawn`` where there is no fork server, on Windows), with one
+    BLAS thread each (one solve per core, no oversubscription; Dask's workers
+    do the same).
     """
 
     name = "local"
@@ -626,8 +628,12 @@ class LocalExecutor:
         self._saved = {k: os.environ.get(k) for k in _THREAD_VARS}
         for k in _THREAD_VARS:
             os.environ[k] = "1"          # inherited by the spawned workers
-        self.pool = cf.ProcessPoolExecutor(self.workers, mp_context=multiprocessing.get_context("spawn"),
-                                           initializer=warm_up)
+        if "forkserver" in multiprocessing.get_all_start_methods():
+            context = multiprocessing.get_context("forkserver")
+            context.set_forkserver_preload([__name__, *(f"{__package__}.{m}" for m in _WARM)])
+        else:
+            context = multiprocessing.get_context("spawn")
+        self.pool = cf.ProcessPoolExecutor(self.workers, mp_context=context, initializer=warm_up)
 
     def submit(self, fn, *args):
         return self.pool.submit(fn, *args)
@@ -651,9 +657,15 @@ class LocalExecutor:
 _THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
 
 
+_WARM = ("correspondence", "export", "meshio", "subspace", "transfer")
+
+
 def warm_up() -> None:
     """Import what the tasks use when a worker starts, not inside its first task."""
-    from . import correspondence, export, meshio, subspace, transfer  # noqa: F401
+    import importlib
+
+    for m in _WARM:
+        importlib.import_module(f"{__package__}.{m}")
 
 
 def connect_dask(address: str, timeout: float = 30.0):
