@@ -22,6 +22,7 @@ import numpy as np
 from PySide6 import QtCore, QtWidgets
 
 from dtviewer.core import export
+from dtviewer.core.errors import DtviewerError
 from dtviewer.core.progress import Progress
 
 from .worker import LatestJob
@@ -155,22 +156,20 @@ class ExportDialog(QtWidgets.QDialog):
     def plan(self) -> tuple[Path, list[int], list[str], str]:
         """(folder, pose indices, frame names, format) for the current settings."""
         st = self.state
-        from dtviewer.core.errors import DtviewerError as ValueError  # noqa: N806 - the user-facing error
-
         if st.source is None or st.target is None or st.poses is None:
-            raise ValueError("Load a source, its poses and a target before exporting.")
+            raise DtviewerError("Load a source, its poses and a target before exporting.")
         if st.status("correspondence") == "stale":
-            raise ValueError(f"The correspondence is out of date ({st.stale_reason()}): press Solve again "
+            raise DtviewerError(f"The correspondence is out of date ({st.stale_reason()}): press Solve again "
                              "(Ctrl+R) before exporting; the target poses are its transfer.")
         if st.correspondence is None:
-            raise ValueError("Solve (or load) the correspondence before exporting: the target poses are "
+            raise DtviewerError("Solve (or load) the correspondence before exporting: the target poses are "
                              "its transfer.")
         a, b = self.first.value(), self.last.value()
         if a > b:
-            raise ValueError(f"Frames {a} to {b}: the first frame comes after the last.")
+            raise DtviewerError(f"Frames {a} to {b}: the first frame comes after the last.")
         text = self.folder.text().strip()
         if not text:
-            raise ValueError("Choose an output folder.")
+            raise DtviewerError("Choose an output folder.")
         indices = list(range(a - 1, b))
         return Path(text).expanduser(), indices, [st.poses.names[i] for i in indices], self.format.currentText()
 
