@@ -9,6 +9,12 @@ vertices system factorized once with SciPy's ``splu`` (default options),
 then per pose the gradients, ``A^T C`` and one back-substitution.
 
     python benchmarks/bench_transfer.py [--runs 5]
+
+``--end-to-end [--base DIR]`` times the whole ``dtviewer transfer`` command as a user runs it: a
+48-frame horse sequence (the ten horse poses repeated, one OBJ file per frame) onto the camel from
+a saved correspondence, writing 48 OBJ files, each run in a fresh process.  ``--base DIR`` is a
+checkout of another version of dtviewer (e.g. ``git worktree add /tmp/base <commit>``) run the same
+way in the same session, alternating with this one; the outputs of both must be the same bytes.
 """
 
 from __future__ import annotations
@@ -64,11 +70,63 @@ class Baseline:
         return T._place(X[: T.target.n_vertices], T.displacement(P))
 
 
+def end_to_end(args) -> None:
+    import os
+    import shutil
+    import subprocess
+    import sys
+    import tempfile
+    from pathlib import Path
+
+    work = Path(tempfile.mkdtemp(prefix="dtviewer-e2e-"))
+    try:
+        horse, camel = shared_file("horse-reference.obj"), shared_file("camel-reference.obj")
+        poses = work / "gallop"
+        poses.mkdir()
+        sources = sorted(horse.parent.glob("horse-[0-9]*.obj"))
+        for i in range(48):
+            shutil.copyfile(sources[i % len(sources)], poses / f"gallop-{i + 1:02d}.obj")
+        corr = work / "corr.npz"
+        here = Path(__file__).resolve().parents[1]
+        subprocess.run([sys.executable, "-m", "dtviewer", "correspond", "--source", str(horse), "--target",
+                        str(camel), "--markers", str(shared_file("horse-camel.cons")), "-o", str(corr), "-q"],
+                       check=True, cwd=here)
+        versions = {"dtviewer": here}
+        if args.base:
+            versions["base"] = Path(args.base).resolve()
+        times = {k: [] for k in versions}
+        for run in range(args.runs):
+            for name, root in versions.items():
+                out = work / f"out-{name}"
+                cmd = [sys.executable, "-m", "dtviewer", "transfer", "--source", str(horse), "--target", str(camel),
+                       "--poses", str(poses), "--correspondence", str(corr), "-o", str(out), "--force", "-q"]
+                env = dict(os.environ, PYTHONPATH=str(root))
+                t0 = time.perf_counter()
+                subprocess.run(cmd, check=True, cwd=root, env=env)
+                times[name].append(time.perf_counter() - t0)
+        print(f"48-frame horse -> camel `dtviewer transfer` from a saved correspondence, OBJ in and out; "
+              f"{args.runs} runs each, alternating; {machine()}")
+        for name, ts in times.items():
+            print(f"  {name:10s} median {statistics.median(ts):.3f} s   runs {['%.2f' % t for t in ts]}")
+        if args.base:
+            a, b = statistics.median(times["dtviewer"]), statistics.median(times["base"])
+            same = all((work / "out-dtviewer" / f.name).read_bytes() == f.read_bytes()
+                       for f in sorted((work / "out-base").glob("*.obj")))
+            print(f"  ratio base / dtviewer: {b / a:.2f}x; outputs identical: {same}")
+    finally:
+        shutil.rmtree(work, ignore_errors=True)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--runs", type=int, default=5)
     ap.add_argument("--backend", default="cholespy")
+    ap.add_argument("--end-to-end", action="store_true", help="time the whole 48-frame CLI command")
+    ap.add_argument("--base", help="--end-to-end: another dtviewer checkout to compare with")
     args = ap.parse_args()
+    if args.end_to_end:
+        end_to_end(args)
+        return
     camel = load_mesh(shared_file("camel-reference.obj"))
     poses = camel_poses(camel.vertices)
     print(f"camel: {camel.n_vertices} vertices, {camel.n_faces} triangles; {len(poses)} poses; {machine()}")

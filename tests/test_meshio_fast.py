@@ -118,3 +118,21 @@ def test_write_then_read_is_exact_and_pose_faces_are_checked(tmp_path):
     write_obj(tmp_path / "bad.obj", poses[0], G)
     with pytest.raises(MeshError, match="faces differ"):
         load_poses([tmp_path / "p0.obj", tmp_path / "bad.obj"], ref)
+
+
+def test_fast_reader_on_interleaved_lines_and_mixed_face_forms(tmp_path):
+    V, F = cylinder(6, 3)
+    lines = []
+    for i, v in enumerate(V):                       # v and vn interleaved, faces in two blocks
+        lines += ["v %.17g %.17g %.17g" % tuple(v), "vn 0 0 1"]
+    half = len(F) // 2
+    lines += [f"f {a}//{a} {b}//{b} {c}//{c}" for a, b, c in F[:half] + 1] + ["g second"]
+    lines += [f"f {a}//{a} {b}//{b} {c}//{c}" for a, b, c in F[half:] + 1]
+    fast = parse_obj_fast(("\n".join(lines)).encode())      # no newline at the end
+    assert fast is not None
+    np.testing.assert_array_equal(fast[0], V)
+    np.testing.assert_array_equal(fast[1], F)
+    # the corner forms differ between lines: left to trimesh
+    mixed = lines[:-1] + ["f %d/%d/%d %d/%d/%d %d/%d/%d" % tuple(np.repeat(F[-1] + 1, 3))]
+    assert parse_obj_fast(("\n".join(mixed)).encode()) is None
+    assert parse_obj_fast(b"v 0 0 0\nv 1 0 0\nv 1 1 0\nfo 1 2 3\n") is None

@@ -22,7 +22,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from .gradients import face_normals
 
@@ -148,6 +147,8 @@ class SurfaceQuery:
             sample_radius = 2.0 * float(np.median(radius)) if len(radius) else 1.0
         self.samples, self.sample_face, self.r_max = _subdivision_samples(self.corners, radius,
                                                                           sample_radius)
+        from scipy.spatial import cKDTree   # imported when needed: scipy.spatial is slow to import
+
         self.tree = cKDTree(self.samples)
 
     @property

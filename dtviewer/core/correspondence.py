@@ -62,7 +62,6 @@ from typing import Callable, Generator
 import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
-from scipy.spatial import cKDTree
 
 from .align import Similarity, fit_similarity
 from .atomic import atomic_save_npz, json_default
@@ -308,6 +307,8 @@ def triangle_map(source_vertices: np.ndarray, source_faces: np.ndarray, target_v
     nt = face_normals(target_vertices, target_faces)
 
     def closest(c_from, n_from, c_to, n_to):
+        from scipy.spatial import cKDTree   # imported when needed: scipy.spatial is slow to import
+
         tree = cKDTree(c_to)
         best = np.full(len(c_from), -1, np.int64)
         todo = np.arange(len(c_from))

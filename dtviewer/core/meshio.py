@@ -582,12 +582,6 @@ def is_closed_outward(vertices: np.ndarray, faces: np.ndarray, max_open_fraction
 # ---------------------------------------------------------------------------
 # fast OBJ text: vectorized parsing and formatting of the common case
 
-_OBJ_FALLBACK = re.compile(rb"^[ \t]*(?:l|p|curv|curv2|surf|cstype|deg|bmat|step|trim|hole)[ \t]", re.M)
-_OBJ_V = re.compile(rb"^v[ \t]+([^\n]*)", re.M)
-_OBJ_F = re.compile(rb"^f[ \t]+([^\n]*)", re.M)
-_OBJ_SLASH = re.compile(rb"/[^ \t\r\n]*")
-
-
 def _parse_numbers(text: bytes, dtype) -> np.ndarray | None:
     convert = float if dtype == np.float64 else int
     try:
@@ -596,29 +590,80 @@ def _parse_numbers(text: bytes, dtype) -> np.ndarray | None:
         return None
 
 
+#: first bytes of the OBJ lines the fast reader knows (anything else goes to trimesh): vertex data
+#: (v, vn, vt, vp), faces, comments, objects and groups, smoothing, materials, empty lines
+_OBJ_FIRST = np.zeros(256, bool)
+_OBJ_FIRST[list(b"vf#ogsum\r\n")] = True
+
+
+def _obj_lines(arr: np.ndarray, kind: int, starts: np.ndarray, ends: np.ndarray, first: np.ndarray,
+               second: np.ndarray) -> tuple[bytes, int]:
+    """The bytes of the lines ``"<kind> ..."`` (``kind`` followed by a space or tab), their
+    keyword blanked, joined; and their count."""
+    sel = (first == kind) & ((second == 32) | (second == 9))
+    count = int(sel.sum())
+    if not count:
+        return b"", 0
+    s, e = starts[sel], ends[sel]
+    if count == 1 or (s[1:] == e[:-1] + 1).all():          # one block of consecutive lines
+        text = bytearray(arr[s[0]:e[-1]].tobytes())
+        for i in (s - s[0]):
+            text[i] = 32
+        return bytes(text), count
+    mark = np.zeros(len(arr) + 1, np.int64)
+    np.add.at(mark, s, 1)
+    np.add.at(mark, e, -1)
+    keep = np.cumsum(mark[:-1]) > 0
+    keep[e[e < len(arr)]] = True                            # each line's newline separates it
+    out = arr.copy()
+    out[s] = 32
+    return out[keep].tobytes(), count
+
+
 def parse_obj_fast(data: bytes, known_faces: tuple[bytes, np.ndarray] | None = None
                    ) -> tuple[np.ndarray, np.ndarray, bytes] | None:
     """Vertices ``(n, 3)``, triangles ``(m, 3)`` (0-based) and the raw text of the face lines of an
     OBJ file's bytes, parsed with vectorized numpy; ``None`` when the file is not the plain case
     (polygons, vertex colours or ``w``, relative, zero or out-of-range indices, free-form
-    geometry, comments at the end of a line...), which the caller then reads with trimesh.  Vertices are in file order.
+    geometry, lines starting with blanks, comments at the end of a line...), which the caller then
+    reads with trimesh.  Vertices are in file order.
 
     ``known_faces = (face text, faces)`` from an earlier file: when this file's face lines are the
     same bytes, its faces are those (a pose sequence shares its reference's), without parsing."""
-    if _OBJ_FALLBACK.search(data):
+    arr = np.frombuffer(data, np.uint8)
+    if not len(arr):
         return None
-    vlines = _OBJ_V.findall(data)
-    flines = _OBJ_F.findall(data)
-    if not vlines or not flines:
+    nl = np.flatnonzero(arr == 10)
+    starts = np.concatenate([[0], nl + 1])
+    ends = np.concatenate([nl, [len(arr)]])
+    keep = starts < len(arr)
+    starts, ends = starts[keep], ends[keep]
+    pad = np.concatenate([arr, [10, 10]])
+    first, second = pad[starts], pad[starts + 1]
+    if not _OBJ_FIRST[first].all():
         return None
-    V = _parse_numbers(b" ".join(vlines), np.float64)
-    if V is None or V.size != 3 * len(vlines):
+    blank = (second == 32) | (second == 9)
+    if not (blank | (first != ord("f"))).all() or not (blank | np.isin(second, list(b"ntp")) | (first != ord("v"))).all():
+        return None                                          # e.g. the old "fo" faces
+    vtext, nv = _obj_lines(arr, ord("v"), starts, ends, first, second)
+    ftext, nf = _obj_lines(arr, ord("f"), starts, ends, first, second)
+    if not nv or not nf:
         return None
-    ftext = b" ".join(flines)
+    V = _parse_numbers(vtext, np.float64)
+    if V is None or V.size != 3 * nv:
+        return None
     if known_faces is not None and ftext == known_faces[0]:
         return V.reshape(-1, 3), known_faces[1], ftext
-    F = _parse_numbers(_OBJ_SLASH.sub(b"", ftext) if b"/" in ftext else ftext, np.int64)
-    if F is None or F.size != 3 * len(flines) or F.min() < 1 or F.max() > len(vlines):
+    if b"/" in ftext:
+        corner = ftext.split(None, 1)[0]                        # a/b, a//c or a/b/c
+        per, slashes = len([x for x in corner.split(b"/") if x]), corner.count(b"/")
+        F = _parse_numbers(ftext.replace(b"/", b" "), np.int64)
+        if F is None or F.size != 3 * per * nf or ftext.count(b"/") != 3 * nf * slashes:
+            return None
+        F = F[::per]
+    else:
+        F = _parse_numbers(ftext, np.int64)
+    if F is None or F.size != 3 * nf or F.min() < 1 or F.max() > nv:
         return None
     return V.reshape(-1, 3), F.reshape(-1, 3) - 1, ftext
 
