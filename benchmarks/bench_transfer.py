@@ -139,6 +139,14 @@ def main() -> None:
             T.pose(P)
             per_pose.append(time.perf_counter() - t0)
     p_dt = statistics.median(per_pose)
+    from dtviewer.core.progress import run as run_work
+
+    seq_times = []
+    for _ in range(args.runs):
+        t0 = time.perf_counter()
+        run_work(T.sequence(poses))
+        seq_times.append((time.perf_counter() - t0) / len(poses))
+    s_dt = statistics.median(seq_times)
 
     f_bl, _, B = timed(lambda: Baseline(T), max(2, args.runs // 2))
     per_pose_bl = []
@@ -154,7 +162,9 @@ def main() -> None:
     print(f"{'':28s}{'factorize s':>14s}{'per pose ms':>14s}")
     print(f"{'dtviewer (' + T.backend + ', n)':28s}{f_dt:14.3f}{1000 * p_dt:14.2f}")
     print(f"{'baseline (splu, n+m)':28s}{f_bl:14.3f}{1000 * p_bl:14.2f}")
-    print(f"ratio baseline/dtviewer: factorize {f_bl / f_dt:.1f}x, per pose {p_bl / p_dt:.1f}x")
+    print(f"{'dtviewer sequence() (batches of ' + str(T.BATCH) + ')':28s}{'':14s}{1000 * s_dt:14.2f}")
+    print(f"ratio baseline/dtviewer: factorize {f_bl / f_dt:.1f}x, per pose {p_bl / p_dt:.1f}x; "
+          f"pose()/sequence() per pose {p_dt / s_dt:.2f}x ({1 / s_dt:.0f} poses/s in a sequence)")
     print(f"max |dtviewer - baseline| = {diff:.2e}; max |result - pose| (self-transfer) = {err:.2e}")
     print(f"medians over {args.runs} factorizations and {len(per_pose)} pose solves "
           f"(baseline: {len(per_pose_bl)} solves)")

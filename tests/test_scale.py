@@ -165,3 +165,37 @@ def test_cli_refuses_a_transfer_that_does_not_fit(tmp_path, monkeypatch, capsys)
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "GiB of memory" in err[0] and "DTVIEWER_MEMORY_LIMIT" in err[0]
     assert not (tmp_path / "out" / "p.obj").exists()
+
+
+def test_batched_poses_equal_one_pose_at_a_time_and_the_gradient_path(rng):
+    V, F = cylinder(16, 12)
+    Vs, Fs = subdivide(V, F, 2)
+    target = (bend_twist(Vs, 0.2, 0.1) * [1.2, 1.0, 0.8], Fs)
+    pairs = np.stack([np.repeat(np.arange(len(F)), 4), np.arange(4 * len(F))], 1)   # coarse -> fine
+    feet = [0, 5, 9]
+    T = Transfer(target, pairs, source=(V, F), constraints=feet)
+    poses = np.stack([bend_twist(V, a, 0.7 * a) + rng.normal(scale=1e-3, size=V.shape) for a in np.linspace(0.1, 1, 37)])
+    cps = [target[0][feet] + 0.01 * i for i in range(len(poses))]
+    diag = bbox_diagonal(target[0])
+    one = np.stack([T.pose(P, cp) for P, cp in zip(poses, cps)])
+    batch = T.poses(poses, cps)
+    assert np.abs(batch - one).max() <= 1e-12 * diag
+    seq = run(T.sequence(poses, cps))                       # 37 poses: batches of 16, 16, 5
+    assert np.abs(seq - one).max() <= 1e-12 * diag
+    # and the fast path equals the reference path through the gradients
+    for P, cp, X in list(zip(poses, cps, one))[::9]:
+        ref = T.solve(T.gradients(P), displacement=T.displacement(P), constraint_positions=cp)
+        assert np.abs(ref - X).max() <= 1e-9 * diag
+
+
+@pytest.mark.shared
+def test_horse_camel_sequence_batched_equals_pose(horse, camel, horse_poses, horse_camel_markers):
+    from dtviewer.core.correspondence import correspond
+
+    c = correspond(horse, camel, horse_camel_markers)
+    T = Transfer(camel, c.pairs, source=horse)
+    one = np.stack([T.pose(P) for P in horse_poses.vertices])
+    seq = run(T.sequence(horse_poses.vertices))
+    assert np.abs(seq - one).max() <= 1e-9 * bbox_diagonal(camel.vertices)
+    ref = T.solve(T.gradients(horse_poses.vertices[3]), displacement=T.displacement(horse_poses.vertices[3]))
+    assert np.abs(ref - one[3]).max() <= 1e-9 * bbox_diagonal(camel.vertices)

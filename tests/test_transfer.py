@@ -236,7 +236,7 @@ def test_sequence_generator_yields_progress_and_can_stop():
     gen = T.sequence(poses)
     first = next(gen)
     assert (first.phase, first.done, first.total) == ("pose", 1, 4)
-    np.testing.assert_allclose(first.data["vertices"], T.pose(poses[0]))
+    np.testing.assert_allclose(first.data["vertices"], T.pose(poses[0]), atol=1e-12)   # batched: rounding only
     gen.close()
     from dtviewer.core.progress import run
 

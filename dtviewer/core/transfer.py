@@ -383,6 +383,7 @@ class Transfer:
         self._L_pos = (Rf @ Ml).tocsr()
         self._L_nrm = (Rf @ Mn).tocsr()
         self._src_used_faces = src.faces[used]
+        self._src_corners = [np.ascontiguousarray(self._src_used_faces[:, k]) for k in range(3)]
 
     # -- set-up helpers -------------------------------------------------
 
@@ -507,26 +508,86 @@ class Transfer:
         (to rounding), computed through the precomputed pose operators.
         """
         P = self._check_pose(source_pose)
-        F = self._src_used_faces
-        n = np.cross(P[F[:, 1]] - P[F[:, 0]], P[F[:, 2]] - P[F[:, 0]])
-        length = np.sqrt(np.sqrt(np.einsum("ij,ij->i", n, n)))[:, None]
-        E = np.divide(n, length, out=np.zeros_like(n), where=length > 0)
-        r_free = self._L_pos @ P + self._L_nrm @ E
-        return self._solve_reduced(r_free, self.displacement(P), constraint_positions)
+        return self.poses(P[None], None if constraint_positions is None else [constraint_positions])[0]
+
+    def _scaled_normals(self, Ps: np.ndarray) -> np.ndarray:
+        """``E (b, m_u, 3)``: ``(v2-v1)x(v3-v1)/sqrt(|.|)`` of the used source triangles of each of
+        the poses ``Ps (b, n_s, 3)`` (coordinate by coordinate: contiguous gathers)."""
+        f0, f1, f2 = self._src_corners
+        x, y, z = (np.ascontiguousarray(Ps[:, :, j]) for j in range(3))
+        ax, ay, az = x[:, f0], y[:, f0], z[:, f0]
+        bx, by, bz = x[:, f1] - ax, y[:, f1] - ay, z[:, f1] - az
+        cx, cy, cz = x[:, f2] - ax, y[:, f2] - ay, z[:, f2] - az
+        E = np.empty(ax.shape + (3,))
+        E[..., 0] = by * cz - bz * cy
+        E[..., 1] = bz * cx - bx * cz
+        E[..., 2] = bx * cy - by * cx
+        length = np.sqrt(np.sqrt(np.einsum("bij,bij->bi", E, E)))[..., None]
+        return np.divide(E, length, out=np.zeros_like(E), where=length > 0)
+
+    def poses(self, source_poses: np.ndarray, constraint_positions: Sequence[np.ndarray] | None = None
+              ) -> np.ndarray:
+        """Transfer several source poses ``(b, n_s, 3)`` at once; returns ``(b, n, 3)``.
+
+        One sparse product and one back-substitution for all ``b`` poses' right-hand sides
+        (``3 b`` columns), so the operators and the factor are read once per batch; the same
+        result as :meth:`pose` on each (to rounding).  ``constraint_positions``: ``b`` arrays
+        ``(c, 3)``, or None for the reference positions.
+        """
+        Ps = np.asarray(source_poses, np.float64)
+        if self.source is None:
+            raise TransferError("Transfer was built without source=; pass the source reference to use pose()")
+        if Ps.ndim != 3 or Ps.shape[1:] != self.source.vertices.shape:
+            raise TransferError(f"source poses have shape {Ps.shape}, expected (b, "
+                                f"{self.source.n_vertices}, 3) like the source reference")
+        b = len(Ps)
+        lay = self._layout
+        ref = self.target.vertices
+        nf = len(lay.free)
+        E = self._scaled_normals(Ps)
+        wide = lambda A: np.ascontiguousarray(A.transpose(1, 0, 2)).reshape(A.shape[1], 3 * b)  # noqa: E731
+        R = self._L_pos @ wide(Ps) + self._L_nrm @ wide(E)                 # (nf, 3 b)
+        if self._rhs_constant is not None:
+            R += np.tile(self._rhs_constant, (1, b))
+        x_c = np.repeat(ref[lay.fixed][None], b, axis=0)                    # (b, nc, 3)
+        if lay.n_user and constraint_positions is not None:
+            for i, cp in enumerate(constraint_positions):
+                if cp is None:
+                    continue
+                pos = np.asarray(cp, np.float64)
+                if pos.shape != (lay.n_user, 3):
+                    raise TransferError(f"constraint positions must be ({lay.n_user}, 3), got {pos.shape}")
+                x_c[i, : lay.n_user] = pos
+        if len(lay.fixed):
+            R -= self._K_fc @ wide(x_c)
+        X = np.repeat(ref[None], b, axis=0)
+        X[:, lay.fixed] = x_c
+        X[:, lay.free] = self._factor.solve(R).reshape(nf, b, 3).transpose(1, 0, 2)
+        return np.stack([self._place(X[i], self.displacement(Ps[i])) for i in range(b)])
+
+    #: poses solved together by :meth:`sequence`
+    BATCH = 16
 
     def sequence(self, source_poses: Iterable[np.ndarray],
                  constraint_positions: Sequence[np.ndarray] | None = None) -> Work[np.ndarray]:
         """Generator over poses: yields ``Progress("pose", i + 1, total, data={"index", "vertices",
-        "seconds"})`` per pose and returns the ``(frames, n, 3)`` result.  Cancel with ``.close()``."""
+        "seconds"})`` per pose and returns the ``(frames, n, 3)`` result.  Cancel with ``.close()``.
+
+        Poses are solved :attr:`BATCH` at a time (:meth:`poses`); ``seconds`` is the batch's time
+        per pose."""
         poses = list(source_poses) if not isinstance(source_poses, np.ndarray) else source_poses
         total = len(poses)
         out = np.empty((total, self.target.n_vertices, 3))
-        for i, P in enumerate(poses):
+        for start in range(0, total, self.BATCH):
             t0 = time.perf_counter()
-            cp = None if constraint_positions is None else constraint_positions[i]
-            out[i] = self.pose(P, cp)
-            yield Progress("pose", i + 1, total, f"pose {i + 1}/{total}",
-                           {"index": i, "vertices": out[i], "seconds": time.perf_counter() - t0})
+            stop = min(start + self.BATCH, total)
+            batch = np.stack([self._check_pose(P) for P in poses[start:stop]])
+            cps = None if constraint_positions is None else list(constraint_positions[start:stop])
+            out[start:stop] = self.poses(batch, cps)
+            seconds = (time.perf_counter() - t0) / (stop - start)
+            for i in range(start, stop):
+                yield Progress("pose", i + 1, total, f"pose {i + 1}/{total}",
+                               {"index": i, "vertices": out[i], "seconds": seconds})
         return out
 
     # -- reference / testing ---------------------------------------------
