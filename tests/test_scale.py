@@ -44,8 +44,9 @@ def test_cholmod_refactor_reuses_the_analysis_and_equals_a_dense_solve(rng):
     T = Transfer((V, F), None, source=(V, F))
     K = sp.csc_matrix(T._K_ff)
     B = rng.normal(size=(K.shape[0], 5))
-    f = Factor(sp.tril(K, format="csc"), "cholmod", lower=True)
-    np.testing.assert_allclose(f.solve(B), np.linalg.solve(K.toarray(), B), atol=1e-9)
+    for supernodal in (False, True):
+        f = Factor(sp.tril(K, format="csc"), "cholmod", lower=True, supernodal=supernodal)
+        np.testing.assert_allclose(f.solve(B), np.linalg.solve(K.toarray(), B), atol=1e-9)
     analysis = f._cholmod
     K2 = (K + sp.diags(rng.uniform(0.5, 2.0, K.shape[0]))).tocsc()     # same pattern, new values
     f.refactor(sp.tril(K2, format="csc"))
@@ -199,3 +200,14 @@ def test_horse_camel_sequence_batched_equals_pose(horse, camel, horse_poses, hor
     assert np.abs(seq - one).max() <= 1e-9 * bbox_diagonal(camel.vertices)
     ref = T.solve(T.gradients(horse_poses.vertices[3]), displacement=T.displacement(horse_poses.vertices[3]))
     assert np.abs(ref - one[3]).max() <= 1e-9 * bbox_diagonal(camel.vertices)
+
+
+@needs_cholmod
+def test_transfer_auto_backend_is_cholmod_and_equals_cholespy():
+    V, F = cylinder(20, 16)
+    P = bend_twist(V, 0.7, 0.4)
+    auto = Transfer((V, F), None, source=(V, F))
+    assert auto.backend == "cholmod"
+    other = Transfer((V, F), None, source=(V, F), backend="cholespy")
+    assert np.abs(auto.pose(P) - other.pose(P)).max() <= 1e-9 * bbox_diagonal(V)
+    np.testing.assert_allclose(auto.pose(P), P, atol=1e-9)           # self-transfer is exact

@@ -39,8 +39,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                         f"(||T - I||^2; default {_default_unmatched_weight():g}); 0: they get no equation")
     p.add_argument("--normals", action="store_true", help="write vertex normals (obj, ply, glb)")
     p.add_argument("--force", action="store_true", help="overwrite existing outputs")
-    p.add_argument("--solver", default="cholespy",
-                   help="sparse solver: cholespy (default), cholmod (the [fast] extra), splu")
+    p.add_argument("--solver", default="auto",
+                   help="sparse solver: auto (default: cholmod with the [fast] extra, else cholespy), "
+                        "cholmod, cholespy, splu")
     p.add_argument("--json", action="store_true", help="print one JSON summary object on stdout")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     _subspace.add_arguments(p)   # --target-basis/--source-basis/--bounded/--tikhonov/--objective

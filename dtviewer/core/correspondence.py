@@ -524,7 +524,7 @@ class _System:
                 # every time, so the analysis of the first call is reused
                 lower = U.T.tocsc()
                 if self._factor is None:
-                    self._factor = Factor(lower, "cholmod", lower=True)
+                    self._factor = Factor(lower, "cholmod", lower=True, supernodal=True)
                 else:
                     self._factor.refactor(lower)
                 fac = self._factor

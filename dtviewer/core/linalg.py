@@ -2,9 +2,11 @@
 
 Backends:
 
-- ``"cholmod"``: CHOLMOD supernodal Cholesky through scikit-sparse (the ``[fast]`` extra),
-  on the system's optimized BLAS.  The symbolic analysis (fill-reducing ordering, supernodes) is
-  kept, so :meth:`Factor.refactor` with a matrix of the same pattern is numeric only.
+- ``"cholmod"``: CHOLMOD through scikit-sparse (the ``[fast]`` extra), simplicial by default
+  (factorizes about twice as fast as cholespy, back-substitutes as fast), supernodal on the
+  system's optimized BLAS with ``supernodal=True`` (the fastest factorization, slower solves).
+  The symbolic analysis (fill-reducing ordering) is kept, so :meth:`Factor.refactor` with a matrix
+  of the same pattern is numeric only.
 - ``"cholespy"``: CHOLMOD through the self-contained ``cholespy`` wheel (reference BLAS, no
   reusable analysis), multi-column back-substitution.
 - ``"splu"``: SciPy SuperLU with a symmetric ordering (``MMD_AT_PLUS_A``,
@@ -44,13 +46,16 @@ class Factor:
     """A factorization of a sparse SPD matrix ``K (n, n)``; ``solve(B)`` for ``B (n,)`` or ``(n, k)``.
 
     ``lower=True`` says ``K`` holds only its lower triangle (CSC) -- enough for ``"cholmod"``,
-    completed to the full matrix for the other backends.
+    completed to the full matrix for the other backends.  ``supernodal``: CHOLMOD's supernodal
+    factorization (for ``"cholmod"``; many refactorizations, few solves).
     """
 
-    def __init__(self, K: sp.spmatrix, backend: str = "auto", *, lower: bool = False) -> None:
+    def __init__(self, K: sp.spmatrix, backend: str = "auto", *, lower: bool = False,
+                 supernodal: bool = False) -> None:
         self.backend = resolve_backend(backend)
         self.n = K.shape[0]
         self._lower = lower
+        self._supernodal = supernodal
         self._cholmod = None
         self.refactor(K)
 
@@ -68,7 +73,7 @@ class Factor:
 
             L = sp.csc_matrix(K) if self._lower else sp.tril(K, format="csc")
             if self._cholmod is None:
-                self._cholmod = analyze(L, mode="supernodal")
+                self._cholmod = analyze(L, mode="supernodal" if self._supernodal else "simplicial")
             self._cholmod.cholesky_inplace(L)
             return self
         K = self._full(K)

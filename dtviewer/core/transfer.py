@@ -218,7 +218,7 @@ class Transfer:
 
     def __init__(self, target, mapping=None, *, source=None, anchor="centroid",
                  constraints: Sequence[int] | np.ndarray | None = None,
-                 unmatched_weight: float = UNMATCHED_WEIGHT, backend: str = "cholespy") -> None:
+                 unmatched_weight: float = UNMATCHED_WEIGHT, backend: str = "auto") -> None:
         run(self._prepare(target, mapping, source=source, anchor=anchor, constraints=constraints,
                           unmatched_weight=unmatched_weight, backend=backend))
 
@@ -234,7 +234,7 @@ class Transfer:
 
     def _prepare(self, target, mapping=None, *, source=None, anchor="centroid",
                  constraints: Sequence[int] | np.ndarray | None = None,
-                 unmatched_weight: float = UNMATCHED_WEIGHT, backend: str = "cholespy") -> Work[None]:
+                 unmatched_weight: float = UNMATCHED_WEIGHT, backend: str = "auto") -> Work[None]:
         t0 = time.perf_counter()
         steps = 5
         self.target = as_mesh(target, "target")
