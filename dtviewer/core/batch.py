@@ -57,7 +57,7 @@ CACHE_SIZE = 3
 
 #: options a job, a character or a clip may set (clip over character over job), with their defaults
 OPTIONS: dict[str, Any] = {
-    "format": "obj", "fps": 24.0, "anchor": "centroid", "normals": False, "solver": "cholespy",
+    "format": "obj", "fps": 24.0, "anchor": "centroid", "normals": False, "solver": "auto",
     "meters_per_unit": 1.0, "bounded": False, "tikhonov": 0.0, "objective": "edge",
     "unmatched_weight": UNMATCHED_WEIGHT,
 }
@@ -154,8 +154,10 @@ def _check_options(path: Path, where: str, table: dict) -> dict:
             except (ValueError, TypeError) as exc:
                 raise BatchError(_where(path, f"{where}: {exc}")) from None
         elif key == "solver":
-            if value not in ("cholespy", "splu"):
-                raise BatchError(_where(path, f"{where}: solver {value!r}; choose cholespy or splu"))
+            from .linalg import BACKENDS
+
+            if value not in BACKENDS:
+                raise BatchError(_where(path, f"{where}: solver {value!r}; choose one of {', '.join(BACKENDS)}"))
         elif key == "objective":
             if value not in ("edge", "full"):
                 raise BatchError(_where(path, f"{where}: objective {value!r}; choose edge or full"))
