@@ -552,6 +552,8 @@ class AppState:
         self._other_dirty = False
         self._results: dict[str, list[Result]] = {k: [] for k in RESULT_KINDS}
         self._corr_seen: tuple | None = None          # (result id, status) last announced
+        self._revision = getattr(self, "_revision", 0) + 1    # bumped by every meshes/markers event
+        self._corr_fp: tuple = (None, None)           # (cache key, fingerprint)
         self._trees: dict[str, object] = {}
         self._planes: dict[tuple[str, str], tuple[np.ndarray, float]] = {}
 
@@ -560,6 +562,8 @@ class AppState:
         """Emit the named events (in order). Input events also re-announce the correspondence when
         its status changed."""
         inputs = False
+        if "meshes" in events or "markers" in events:
+            self._revision += 1             # the correspondence fingerprint is computed anew
         for name in events:
             getattr(self.events, name).emit()
             inputs |= name in ("meshes", "markers", "pins")
@@ -606,8 +610,12 @@ class AppState:
     def fingerprint(self, kind: str) -> tuple:
         """The fingerprint of the current inputs of a result ``kind`` (see the module docstring)."""
         if kind == "correspondence":
-            return (mesh_fingerprint(self.source), mesh_fingerprint(self.target),
-                    self._markers_fingerprint())
+            # computed once per edit (the timeline asks for it on every frame)
+            key = (self._revision, id(self.source), id(self.target), id(self.markers), len(self.markers))
+            if self._corr_fp[0] != key:
+                self._corr_fp = (key, (mesh_fingerprint(self.source), mesh_fingerprint(self.target),
+                                       self._markers_fingerprint()))
+            return self._corr_fp[1]
         corr = self.result("correspondence")
         corr_key = token(corr.value) if corr is not None else 0
         if kind == "distances":
