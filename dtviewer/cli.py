@@ -1,18 +1,47 @@
 """Command line: ``dtviewer <command> ...``.
 
 Thin and headless: every command calls the same core functions as the GUI.
-Bad input exits with code 2 and a one-line message naming the file and the
-fix (never a traceback).  Each subcommand lives in :mod:`dtviewer.commands`
-and registers itself through ``register(subparsers)``.
+One error path (:func:`dtviewer.core.errors.report`): bad input exits with
+code 2 and a one-line message naming the file and the fix; any other
+exception is an internal error, exit code 70, with one line naming the log
+file that holds the traceback (never a traceback on screen).  Ctrl-C and
+SIGTERM stop the work, remove temporary files and exit with 130 / 143.
+Warnings are one ``dtviewer: warning: ...`` line each.  Each subcommand lives
+in :mod:`dtviewer.commands` and registers itself through
+``register(subparsers)``.
 """
 
 from __future__ import annotations
 
-import argparse
-import importlib
+import os
+import signal
 import sys
 
-from dtviewer import __version__
+
+def _exit_quietly(signum, frame):  # pragma: no cover - timing dependent
+    """Until :func:`main` runs, an interrupt has nothing to clean up: exit without a traceback."""
+    try:
+        os.write(2, b"dtviewer: interrupted\n")
+    finally:
+        os._exit(128 + signum)
+
+
+def _started_as_dtviewer() -> bool:
+    """True when this process is the ``dtviewer`` program (not a test or script importing us)."""
+    a0 = os.path.normpath(sys.argv[0]) if sys.argv and sys.argv[0] else ""
+    name = os.path.basename(a0)
+    return name in ("dtviewer", "dtviewer.exe") or (
+        name == "__main__.py" and os.path.basename(os.path.dirname(a0)) == "dtviewer")
+
+
+# installed as soon as this module loads, so Ctrl-C while the rest of the imports run is quiet too
+if _started_as_dtviewer() and signal.getsignal(signal.SIGINT) is signal.default_int_handler:
+    signal.signal(signal.SIGINT, _exit_quietly)
+
+import argparse  # noqa: E402
+import importlib  # noqa: E402
+
+from dtviewer import __version__  # noqa: E402
 
 #: subcommand modules, in --help order; each defines register(subparsers)
 COMMANDS = ("gui", "transfer", "correspond", "check", "batch")
@@ -22,7 +51,10 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="dtviewer",
         description="Deformation transfer for triangle meshes (Sumner & Popovic 2004). "
-                    "Without a command, opens the viewer on the built-in demo.")
+                    "Without a command, opens the viewer on the built-in demo.",
+        epilog="Exit codes: 0 done, 1 check: not comparable, 2 bad input (one line naming the file "
+               "and the fix), 70 internal error (one line naming the log with the details), "
+               "130 / 143 interrupted (Ctrl-C / SIGTERM).")
     parser.add_argument("--version", action="version", version=f"dtviewer {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name in COMMANDS:
@@ -36,22 +68,104 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def main(argv: list[str] | None = None) -> int:
-    from dtviewer.commands._common import InputError, report_error
+class _Signals:
+    """SIGINT and SIGTERM raise :class:`~dtviewer.core.errors.Interrupted` in the main thread, so
+    ``finally`` blocks remove temporary files and staging folders; restored on exit."""
 
-    parser = build_parser()
+    def __init__(self, term: bool = True) -> None:
+        self.term = term
+        self.saved: dict[int, object] = {}
+        self.first: float | None = None
+
+    def handler(self, signum, frame):
+        import time
+
+        from dtviewer.core.errors import Interrupted
+
+        now = time.monotonic()
+        if self.first is not None and now - self.first < 5.0:
+            return        # already stopping: let the clean-up finish
+        self.first = now
+        raise Interrupted(signum)
+
+    def __enter__(self) -> "_Signals":
+        import threading
+
+        if threading.current_thread() is not threading.main_thread():
+            return self
+        sigs = [signal.SIGINT] + ([signal.SIGTERM] if self.term else [])
+        for s in sigs:
+            self.saved[s] = signal.signal(s, self.handler)
+        return self
+
+    def __exit__(self, *exc) -> None:
+        for s, h in self.saved.items():
+            signal.signal(s, h if h is not _exit_quietly else signal.default_int_handler)
+
+
+class _Warnings:
+    """Warnings as one ``dtviewer: warning: <message>`` line each (no source paths, no code lines);
+    a repeated message is shown once."""
+
+    def __init__(self) -> None:
+        self.seen: set[str] = set()
+
+    def show(self, message, category, filename, lineno, file=None, line=None):
+        from dtviewer.core.errors import DtviewerWarning
+
+        text = " ".join(str(message).split())
+        if not issubclass(category, DtviewerWarning):
+            if issubclass(category, RuntimeWarning) and "encountered" in text:
+                text = f"numerical trouble ({text}); results are checked before anything is written"
+            else:
+                text = f"{category.__name__}: {text}"
+        if text in self.seen:
+            return
+        self.seen.add(text)
+        stream = file or sys.stderr
+        if stream is not None:
+            try:
+                stream.write(f"dtviewer: warning: {text}\n")
+            except (OSError, ValueError):
+                pass
+
+    def __enter__(self) -> "_Warnings":
+        import warnings
+
+        self._catch = warnings.catch_warnings()
+        self._catch.__enter__()
+        warnings.simplefilter("always")
+        warnings.filterwarnings("ignore", category=DeprecationWarning)
+        warnings.filterwarnings("ignore", category=PendingDeprecationWarning)
+        warnings.showwarning = self.show
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self._catch.__exit__(*exc)
+
+
+def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     # no command, or options only: they are the viewer's (`dtviewer --screenshot out.png`)
     if not argv or (argv[0].startswith("-") and argv[0] not in ("-h", "--help", "--version")):
         argv = ["gui", *argv]
-    args = parser.parse_args(argv)
-    try:
-        return int(args.func(args) or 0)
-    except (InputError, ValueError, OSError) as exc:
-        return report_error(exc)
-    except KeyboardInterrupt:
-        print("dtviewer: interrupted", file=sys.stderr)
-        return 130
+    # the viewer keeps Qt's own SIGTERM handling; the headless commands clean up on SIGTERM
+    with _Signals(term=argv[0] != "gui"):
+        try:
+            with _Warnings():
+                parser = build_parser()
+                args = parser.parse_args(argv)
+                return int(args.func(args) or 0)
+        except KeyboardInterrupt as exc:
+            code = getattr(exc, "exit_code", 130)
+            print("dtviewer: terminated" if code == 143 else "dtviewer: interrupted", file=sys.stderr)
+            return code
+        except SystemExit:
+            raise
+        except BaseException as exc:  # noqa: BLE001 - the one error path
+            from dtviewer.commands._common import report_error
+
+            return report_error(exc, context=argv[0])
 
 
 if __name__ == "__main__":  # pragma: no cover

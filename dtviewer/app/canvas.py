@@ -40,6 +40,8 @@ from vtkmodules.vtkCommonCore import vtkUnsignedCharArray
 from vtkmodules.vtkInteractionStyle import vtkInteractorStyleTrackballCamera
 from vtkmodules.vtkRenderingUI import vtkGenericRenderWindowInteractor
 
+from dtviewer.core.errors import DtviewerError
+
 KINDS = ("image", "gl")
 LABEL_PIXELS = 12         # label font size (pixels)
 
@@ -47,7 +49,7 @@ LABEL_PIXELS = 12         # label font size (pixels)
 def default_kind() -> str:
     kind = os.environ.get("DTVIEWER_CANVAS", "image").strip().lower() or "image"
     if kind not in KINDS:
-        raise ValueError(f"DTVIEWER_CANVAS={kind!r}: use one of {', '.join(KINDS)}")
+        raise DtviewerError(f"DTVIEWER_CANVAS={kind!r}: use one of {', '.join(KINDS)}")
     return kind
 
 
@@ -78,7 +80,7 @@ def make_canvas(kind: str | None, parent: QtWidgets.QWidget, *, multi_samples: i
         return ImageCanvas(parent, multi_samples=multi_samples)
     if kind == "gl":
         return GLCanvas(parent, multi_samples=multi_samples)
-    raise ValueError(f"canvas {kind!r}: use one of {', '.join(KINDS)}")
+    raise DtviewerError(f"canvas {kind!r}: use one of {', '.join(KINDS)}")
 
 
 class ImageCanvas(QtWidgets.QWidget):

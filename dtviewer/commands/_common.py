@@ -9,20 +9,19 @@ from typing import Any
 
 from dtviewer.core.atomic import json_default
 from dtviewer.core.progress import Progress, Work
-from dtviewer.core.errors import DtviewerError
+from dtviewer.core.errors import DtviewerError, report
 
 
 class InputError(DtviewerError):
     """Bad command-line input: exit code 2 with this message."""
 
 
-def report_error(exc: BaseException) -> int:
-    """Print ``dtviewer: error: <message>`` to stderr and return exit code 2."""
-    msg = str(exc) if str(exc) else type(exc).__name__
-    if isinstance(exc, OSError) and getattr(exc, "filename", None) and exc.strerror:
-        msg = f"{exc.filename}: {exc.strerror}"
-    print(f"dtviewer: error: {msg}", file=sys.stderr)
-    return 2
+def report_error(exc: BaseException, context: str | None = None) -> int:
+    """Print ``dtviewer: error: <one line>`` to stderr and return the exit code: 2 for bad input,
+    70 for an internal error (its traceback goes to a log file the line names)."""
+    rep = report(exc, context)
+    print(f"dtviewer: error: {rep.message}", file=sys.stderr)
+    return rep.exit_code
 
 
 class ProgressBar:

@@ -38,7 +38,9 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args) -> int:
-    from dtviewer.core.check import check_neutral
+    from dtviewer.core.align import AlignmentError
+    from dtviewer.core.check import CheckError, check_neutral
+    from dtviewer.core.markers import MarkerError
     from dtviewer.core.markers import load_markers
     from dtviewer.core.meshio import load_mesh, load_poses
 
@@ -53,7 +55,11 @@ def run(args) -> int:
 
         correspondence = load_correspondence(args.correspondence, source, target, markers)
     poses = load_poses(args.poses, source) if args.poses else None
-    result = check_neutral(source, target, markers, correspondence, poses, threshold_deg=args.threshold)
+    try:
+        result = check_neutral(source, target, markers, correspondence, poses, threshold_deg=args.threshold)
+    except (CheckError, AlignmentError, MarkerError) as exc:
+        # the files are validated by now: what is left is about the markers
+        raise InputError(f"{args.markers}: {str(exc).removeprefix('markers: ')}") from None
     if args.json:
         out = result.to_dict()
         out["source"] = str(args.source)

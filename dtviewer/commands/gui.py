@@ -112,7 +112,13 @@ def run(args) -> int:
     import os
     import sys
 
+    from dtviewer.core.errors import DtviewerError
+
+    from ._common import InputError
+
     size = _size(args.size)
+    if args.screenshot is not None and (args.screenshot.is_dir() or args.screenshot.suffix.lower() != ".png"):
+        raise InputError(f"--screenshot {args.screenshot}: give the name of a .png file to write.")
     os.environ.setdefault("QT_API", "pyside6")
     from PySide6 import QtWidgets
 
@@ -139,7 +145,12 @@ def run(args) -> int:
             window.interactive = False
             window.show()
             app.processEvents()
-            load_inputs(window, args)
+            try:
+                load_inputs(window, args)
+            except ValueError as exc:   # the window's own messages (the viewer shows them in dialogs)
+                if isinstance(exc, DtviewerError):
+                    raise
+                raise InputError(str(exc)) from None
             for _ in range(3):
                 app.processEvents()
             window.save_screenshot(args.screenshot)

@@ -10,6 +10,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .errors import DtviewerError
+
+
+class AlignmentError(DtviewerError):
+    """The point pairs cannot define an alignment (fewer than 3, collinear or coincident)."""
+
 
 @dataclass(frozen=True)
 class Similarity:
@@ -46,14 +52,15 @@ class Similarity:
 def fit_similarity(src: np.ndarray, dst: np.ndarray, *, allow_scale: bool = True) -> Similarity:
     """Best similarity mapping ``src (k, 3)`` onto ``dst (k, 3)``.
 
-    Needs at least 3 non-collinear pairs; raises ``ValueError`` otherwise.
+    Needs at least 3 non-collinear pairs; raises :class:`AlignmentError` (a user-facing
+    ``ValueError``) otherwise.
     """
     P = np.asarray(src, np.float64)
     Q = np.asarray(dst, np.float64)
     if P.shape != Q.shape or P.ndim != 2 or P.shape[1] != 3:
         raise ValueError(f"point sets must both be (k, 3), got {P.shape} and {Q.shape}")
     if len(P) < 3:
-        raise ValueError(f"a similarity alignment needs at least 3 marker pairs, got {len(P)}; "
+        raise AlignmentError(f"a similarity alignment needs at least 3 marker pairs, got {len(P)}; "
                          "add markers.")
     mp, mq = P.mean(0), Q.mean(0)
     Pc, Qc = P - mp, Q - mq
@@ -61,7 +68,7 @@ def fit_similarity(src: np.ndarray, dst: np.ndarray, *, allow_scale: bool = True
     cov = Qc.T @ Pc / len(P)
     U, D, Vt = np.linalg.svd(cov)
     if D[1] <= 1e-12 * max(D[0], 1e-300):
-        raise ValueError("the markers are collinear (or coincide): a 3-D alignment is undefined; "
+        raise AlignmentError("the markers are collinear (or coincide): a 3-D alignment is undefined; "
                          "add markers off the line.")
     S = np.eye(3)
     if np.linalg.det(U) * np.linalg.det(Vt) < 0:

@@ -1,25 +1,210 @@
-"""The one user-facing error class.
+"""The one error path: user-facing errors, internal errors, warnings.
 
 Every error caused by the user's input (a bad file, a bad option, markers that
-cannot work) is a :class:`DtviewerError`, a ``ValueError`` subclass whose
-message names the file and says how to fix it.  The module-specific errors
-(``MeshError``, ``MarkerError``, ``CorrespondenceError``, ...) derive from it.
-The command line turns it into one line and exit code 2, the viewer into a
-dialog; any other exception is an internal error.
+cannot work, an output that cannot be written) is a :class:`DtviewerError`, a
+``ValueError`` subclass whose message names the file and says how to fix it.
+The module-specific errors (``MeshError``, ``MarkerError``,
+``CorrespondenceError``, ...) derive from it.  :func:`report` sorts any
+exception into one of the two kinds, and the command line, the viewer's error
+dialog and its workers all use it:
+
+- a :class:`DtviewerError`, or an ``OSError`` naming a file (permission denied,
+  disk full, ...: the environment, not a bug), is *user-facing*: one line
+  (:func:`user_message`), exit code 2;
+- anything else is an *internal error*: the traceback is written to a log file
+  in the state folder (:func:`log_internal_error`), the user sees one line
+  naming that file, exit code 70.  A numpy bug is never reported as bad
+  input, and bad input never shows a traceback.
+
+Warnings the user should see are :class:`DtviewerWarning` (``MeshWarning``
+derives from it); their message starts with the file they are about.
+
+Qt-free and numpy-free: imported by the command line before anything heavy.
 """
 
 from __future__ import annotations
+
+import errno
+import os
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+#: exit codes of the command line
+EXIT_OK = 0
+EXIT_USER = 2
+EXIT_INTERNAL = 70       # EX_SOFTWARE (sysexits.h)
+EXIT_INTERRUPTED = 130   # 128 + SIGINT
+EXIT_TERMINATED = 143    # 128 + SIGTERM
+
+#: internal-error logs kept in the state folder (the oldest are removed)
+MAX_ERROR_LOGS = 20
 
 
 class DtviewerError(ValueError):
     """Bad input. The message names the file (or option) and the fix."""
 
 
+class DtviewerWarning(UserWarning):
+    """Input was usable but was changed or is suspicious; the message starts with the file."""
+
+
+class Interrupted(KeyboardInterrupt):
+    """Ctrl-C (SIGINT) or SIGTERM: stop, clean up temporary files, exit 130 / 143."""
+
+    def __init__(self, signum: int = 2) -> None:
+        super().__init__(signum)
+        self.signum = signum
+
+    @property
+    def exit_code(self) -> int:
+        return 128 + self.signum
+
+
+def _one_line(text: str) -> str:
+    return " ".join(str(text).split())
+
+
+#: what to do about an OSError, by errno
+_OS_FIXES = {
+    errno.ENOSPC: "no space left on the device; free some space or write to another disk",
+    errno.EDQUOT: "the disk quota is exceeded; free some space or write to another disk",
+    errno.EACCES: "permission denied; choose a folder you can write to, or change its permissions",
+    errno.EPERM: "operation not permitted; choose a folder you can write to, or change its permissions",
+    errno.EROFS: "the file system is read-only; choose another output folder",
+    errno.ENOENT: "no such file or folder; check the path",
+    errno.ENOTDIR: "a part of the path is a file, not a folder; check the path",
+    errno.EISDIR: "is a folder; give a file name",
+    errno.ENAMETOOLONG: "the name is too long; choose a shorter path",
+    errno.EEXIST: "already exists",
+    errno.EIO: "input/output error (the disk or network share failed); check the device and retry",
+    errno.EMFILE: "too many open files; close other programs and retry",
+    errno.ETXTBSY: "the file is in use; close the program using it and retry",
+}
+
+
+def os_error_message(exc: OSError, path: str | os.PathLike | None = None) -> str:
+    """``<file>: <what happened and the fix>`` for an ``OSError``.
+
+    ``path`` is the file the user knows (the final output, not a hidden
+    temporary file); default: the error's own ``filename``.
+    """
+    where = os.fspath(path) if path is not None else getattr(exc, "filename", None)
+    what = _OS_FIXES.get(exc.errno or -1) or (exc.strerror or str(exc) or type(exc).__name__)
+    return _one_line(f"{where}: {what}" if where else what)
+
+
 def user_message(exc: BaseException) -> str:
     """The one-line message for a user-facing error (no traceback, no type name unless empty)."""
-    msg = str(exc).strip()
-    if isinstance(exc, OSError) and getattr(exc, "filename", None) and exc.strerror:
-        msg = f"{exc.filename}: {exc.strerror}"
-    if not msg:
-        msg = type(exc).__name__
-    return " ".join(msg.split())
+    if isinstance(exc, OSError) and not isinstance(exc, DtviewerError) and getattr(exc, "filename", None):
+        return os_error_message(exc)
+    msg = _one_line(str(exc))
+    return msg or type(exc).__name__
+
+
+def is_user_error(exc: BaseException) -> bool:
+    """True for errors the user can fix: a :class:`DtviewerError`, or an ``OSError`` naming a file."""
+    if isinstance(exc, DtviewerError):
+        return True
+    return isinstance(exc, OSError) and bool(getattr(exc, "filename", None))
+
+
+# ---------------------------------------------------------------------------
+# internal errors
+
+
+def state_dir() -> Path:
+    """The per-user state folder: ``$DTVIEWER_STATE_DIR``, else ``$XDG_STATE_HOME/dtviewer``, else
+    ``~/.local/state/dtviewer`` (the autosave, the recent files and the error logs live there)."""
+    env = os.environ.get("DTVIEWER_STATE_DIR")
+    if env:
+        return Path(env)
+    xdg = os.environ.get("XDG_STATE_HOME")
+    return (Path(xdg) if xdg else Path.home() / ".local" / "state") / "dtviewer"
+
+
+def _details(exc: BaseException, context: str | None) -> str:
+    import platform
+    import traceback
+
+    from dtviewer import __version__
+
+    lines = [f"dtviewer {__version__} internal error, {time.strftime('%Y-%m-%d %H:%M:%S')}",
+             f"python {sys.version.split()[0]} on {platform.platform()}",
+             f"command: {' '.join(sys.argv)}"]
+    if context:
+        lines.append(f"while: {context}")
+    lines.append("")
+    lines += traceback.format_exception(type(exc), exc, exc.__traceback__)
+    return "\n".join(line.rstrip("\n") for line in lines) + "\n"
+
+
+def _write_log(text: str) -> Path:
+    folder = state_dir() / "errors"
+    folder.mkdir(parents=True, exist_ok=True)
+    stamp = time.strftime("%Y%m%d-%H%M%S")
+    path = folder / f"internal-error-{stamp}-{os.getpid()}.log"
+    k = 1
+    while path.exists():
+        k += 1
+        path = folder / f"internal-error-{stamp}-{os.getpid()}-{k}.log"
+    with open(path, "x", encoding="utf-8") as fh:
+        fh.write(text)
+    logs = sorted(folder.glob("internal-error-*.log"), key=lambda p: p.stat().st_mtime)
+    for old in logs[:-MAX_ERROR_LOGS]:
+        try:
+            old.unlink()
+        except OSError:
+            pass
+    return path
+
+
+@dataclass
+class ErrorReport:
+    """What to show for an exception.
+
+    Attributes
+    ----------
+    internal : False for a user-facing error, True for an internal error (a bug)
+    message : the one line to show (for an internal error it names the log file)
+    exit_code : 2 (user-facing) or 70 (internal)
+    log_path : the log file holding the traceback (internal errors; None if it could not be written)
+    details : the full text written to the log (for a "copy details" button; "" for user errors)
+    """
+
+    internal: bool
+    message: str
+    exit_code: int
+    log_path: Path | None = None
+    details: str = ""
+
+
+def log_internal_error(exc: BaseException, context: str | None = None) -> ErrorReport:
+    """Write ``exc``'s traceback to a new log file in :func:`state_dir` ``/errors`` and return the
+    report whose one-line ``message`` names the file (never raises).
+
+    ``context`` says what was being done ("export", "solve", ...); it goes into the log.
+    """
+    details = _details(exc, context)
+    what = "ran out of memory" if isinstance(exc, MemoryError) else \
+        f"{type(exc).__name__}: {_one_line(str(exc))[:200]}".rstrip(": ")
+    try:
+        path = _write_log(details)
+        where = f"the details are in {path}; please report it with that file"
+    except Exception as log_exc:  # noqa: BLE001 - reporting must never fail
+        path = None
+        where = f"the details could not be saved ({user_message(log_exc)})"
+    message = f"internal error ({what}); {where}."
+    return ErrorReport(True, message, EXIT_INTERNAL, path, details)
+
+
+def report(exc: BaseException, context: str | None = None) -> ErrorReport:
+    """Sort ``exc`` into a user-facing error (one line, exit 2) or an internal one (logged, exit 70).
+
+    The command line prints ``dtviewer: error: <message>``; the viewer shows the message in a
+    dialog (with ``details`` behind a "copy details" button for internal errors).
+    """
+    if is_user_error(exc):
+        return ErrorReport(False, user_message(exc), EXIT_USER)
+    return log_internal_error(exc, context)
