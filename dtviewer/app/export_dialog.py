@@ -8,9 +8,10 @@ markers or meshes changed since it was solved) is refused with a message to solv
 runs as a :class:`~dtviewer.app.worker.LatestJob` (the viewer's one worker policy):
 frames not cached by the timeline are solved with an independent
 :class:`~dtviewer.app.playback.TransferSession` (same inputs and pins), then
-:func:`dtviewer.core.export.export_sequence` writes each file atomically,
-and ``manifest.json`` (:func:`dtviewer.core.export.write_manifest`, the
-CLI's format) is written last: a cancelled export leaves no manifest.
+:func:`dtviewer.core.export.export_sequence` writes each file into a
+staged, locked folder (:class:`dtviewer.core.atomic.StagedOutput`) that is
+moved into place with ``manifest.json`` (the CLI's format) last: a cancelled
+or failed export leaves the folder as it was.
 Existing outputs are only overwritten after a confirmation.
 """
 
@@ -31,37 +32,41 @@ from .worker import LatestJob
 def export_iter(outdir: Path, session_args: dict, cached: dict, indices: list[int], names: list[str], fmt: str,
                 *, force: bool, normals: bool, fps: float, markers=None, correspondence=None,
                 manifest: dict):
-    """Generator: solve the frames (reusing ``cached``), write them, extras, then the manifest."""
+    """Generator: lock and stage the folder, solve the frames (reusing ``cached``), write them and the
+    extras, then commit with the manifest (:class:`dtviewer.core.atomic.StagedOutput`)."""
+    from dtviewer.core.atomic import StagedOutput
+
     from .playback import TransferSession
 
-    frames = []
-    session = None
-    for k, i in enumerate(indices):
-        X = cached.get(i)
-        if X is None:
-            if session is None:
-                session = TransferSession(**session_args)
-            X = session.compute(i)
-        frames.append(X)
-        yield Progress("transfer", k + 1, len(indices), f"frame {k + 1}/{len(indices)}")
-    target = session_args["target"]
-    outputs = yield from export.export_sequence(outdir, np.stack(frames), target.faces, names, fmt, force=force,
-                                                normals=normals, fps=fps, reference=target.vertices)
-    extras = []
-    if markers is not None:
-        from dtviewer.core.markers import save_markers
+    extras = (["markers.json", "markers.cons"] if markers is not None else []) + \
+        (["correspondence.npz"] if correspondence is not None else [])
+    planned = export.output_names(names, fmt) + extras
+    with StagedOutput(outdir, planned, force=force, manifest=export.MANIFEST, error=export.ExportError) as out:
+        frames = []
+        session = None
+        for k, i in enumerate(indices):
+            X = cached.get(i)
+            if X is None:
+                if session is None:
+                    session = TransferSession(**session_args)
+                X = session.compute(i)
+            frames.append(X)
+            yield Progress("transfer", k + 1, len(indices), f"frame {k + 1}/{len(indices)}")
+        target = session_args["target"]
+        outputs = yield from export.export_sequence(out, np.stack(frames), target.faces, names, fmt,
+                                                    normals=normals, fps=fps, reference=target.vertices)
+        if markers is not None:
+            from dtviewer.core.markers import save_markers
 
-        for name in ("markers.json", "markers.cons"):
-            save_markers(outdir / name, markers)
-            extras.append(name)
-        yield Progress("extras", 1, 2, "markers")
-    if correspondence is not None:
-        correspondence.save(outdir / "correspondence.npz")
-        extras.append("correspondence.npz")
-        yield Progress("extras", 2, 2, "correspondence")
-    path = export.write_manifest(outdir, outputs, names, indices=indices, output_format=fmt, fps=fps,
-                                 extra={**manifest.pop("extra", {}), "extras": extras}, **manifest)
-    return list(outputs) + [outdir / e for e in extras] + [path]
+            for name in ("markers.json", "markers.cons"):
+                save_markers(out.path(name), markers)
+            yield Progress("extras", 1, 2, "markers")
+        if correspondence is not None:
+            correspondence.save(out.path("correspondence.npz"))
+            yield Progress("extras", 2, 2, "correspondence")
+        out.commit(export.manifest_data(outputs, names, indices=indices, output_format=fmt, fps=fps,
+                                        extra={**manifest.pop("extra", {}), "extras": extras}, **manifest))
+    return list(outputs) + [outdir / e for e in extras] + [outdir / export.MANIFEST]
 
 
 class ExportDialog(QtWidgets.QDialog):
@@ -253,7 +258,7 @@ class ExportDialog(QtWidgets.QDialog):
         self.outcome = "cancelled"
         self.bar.setRange(0, 1)
         self.bar.setValue(0)
-        self.status.setText("cancelled: the export is incomplete (no manifest.json was written)")
+        self.status.setText("cancelled: nothing was written (the folder is as it was)")
 
     def _busy_changed(self, busy: bool) -> None:
         self.export_button.setEnabled(not busy)

@@ -65,19 +65,28 @@ def _free_transfer(args, source, target, mapping):
         raise InputError(f"{args.source} -> {args.target}: {exc}") from None
 
 
-def run_subspace(args, source, target, poses, mapping, fmt: str) -> int:
-    from dtviewer.core import export
-    from dtviewer.core.rig_export import export_rig_sequence, rig_glb_path, rig_output_paths
-    from dtviewer.core.subspace import SubspaceTransfer, build_target_rig_iter, load_target_basis, rig_fit_error
+#: the rig built by --source-basis, saved with the outputs
+RIG = "target-rig.npz"
 
-    out = Path(args.output)
-    planned = rig_output_paths(out, poses.names, fmt, fit_error=args.fit_error)
+
+def extra_outputs(args, poses, fmt: str) -> list[str]:
+    """Every file of a subspace run (meshes, weights, rig GLB, fit error, built rig; not the manifest)."""
+    from dtviewer.core.rig_export import rig_output_names
+
+    names = rig_output_names(poses.names, fmt, fit_error=args.fit_error)
     if args.source_basis is not None:
-        planned.append(out / "target-rig.npz")
-    existing = [p for p in planned if p.exists()]
-    if existing and not args.force:
-        raise InputError(f"{existing[0]}: already exists; pass --force to overwrite, or choose another "
-                         "output folder.")
+        names.append(RIG)
+    return names
+
+
+def run_subspace(args, source, target, poses, mapping, fmt: str, out) -> int:
+    """Solve the weights and write everything into ``out`` (a
+    :class:`~dtviewer.core.atomic.StagedOutput`, committed with the manifest)."""
+    from dtviewer.core import export
+    from dtviewer.core.rig_export import export_rig_sequence, rig_glb_path
+    from dtviewer.core.subspace import (SubspaceError, SubspaceTransfer, build_target_rig_iter, load_target_basis,
+                                        rig_fit_error)
+
     rig_seconds = 0.0
     free = None   # the free transfer: builds the rig (--source-basis) and measures the fit (--fit-error)
     if args.source_basis is not None:
@@ -87,9 +96,8 @@ def run_subspace(args, source, target, poses, mapping, fmt: str) -> int:
         rig = drive(build_target_rig_iter(source, source_rig, target, mapping, transfer=free),
                     "rig", enabled=not args.quiet)
         rig_seconds = time.perf_counter() - t0
-        rig.path = out / "target-rig.npz"
-        out.mkdir(parents=True, exist_ok=True)
-        rig.save(rig.path)
+        rig.save(out.path(RIG))
+        rig.path = out.final(RIG)
         rig_from = str(args.source_basis)
     else:
         rig = load_target_basis(args.target_basis, target)
@@ -98,7 +106,7 @@ def run_subspace(args, source, target, poses, mapping, fmt: str) -> int:
         solver = SubspaceTransfer(target, rig, mapping, source=source, objective=args.objective,
                                   bounds=(0.0, 1.0) if args.bounded else None, tikhonov=args.tikhonov,
                                   unmatched_weight=args.unmatched_weight)
-    except ValueError as exc:
+    except SubspaceError as exc:
         raise InputError(f"{args.source} -> {args.target}: {exc}") from None
     from .transfer import say_partial
 
@@ -114,7 +122,7 @@ def run_subspace(args, source, target, poses, mapping, fmt: str) -> int:
         fit = rig_fit_error(result, free_result, target.vertices)
     t0 = time.perf_counter()
     written = drive(export_rig_sequence(
-        out, target.faces, rig, weights, result, poses.names, fmt, force=True, normals=args.normals,
+        out, target.faces, rig, weights, result, poses.names, fmt, normals=args.normals,
         fps=args.fps, meters_per_unit=args.meters_per_unit, name=target.name, fit_error=fit,
         source=args.source, target=args.target, correspondence=args.correspondence, anchor=args.anchor,
         source_paths=poses.paths,
@@ -123,6 +131,7 @@ def run_subspace(args, source, target, poses, mapping, fmt: str) -> int:
                         "unmatched_weight": args.unmatched_weight, "target_unmatched": partial["target_unmatched"]}),
         "write", enabled=not args.quiet)
     write_seconds = time.perf_counter() - t0
+    out = out.folder
     glb_path = rig_glb_path(out, fmt)
     outputs = [p for p in written if p in set(export.output_paths(out, poses.names, fmt))] if fmt != "glb" else []
     if args.json:

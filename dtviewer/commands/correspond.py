@@ -65,11 +65,24 @@ def add_params_arguments(p: argparse.ArgumentParser) -> None:
                         f"diagonal (default {d.map_threshold:g})")
 
 
-def params_from_args(args):
-    from dtviewer.core.correspondence import CorrespondenceParams
+#: parameter name -> its option, for messages
+_OPTIONS = {"w_smooth": "--w-smooth", "w_identity": "--w-identity", "w_closest": "--w-closest",
+            "iterations": "--iterations", "map_threshold": "--map-threshold"}
 
-    return CorrespondenceParams(w_smooth=args.w_smooth, w_identity=args.w_identity, w_closest=args.w_closest,
-                                iterations=args.iterations, map_threshold=args.map_threshold).validate()
+
+def params_from_args(args):
+    """The solve's parameters from the options; a bad value is an :class:`InputError` naming its option."""
+    import re
+
+    from dtviewer.core.correspondence import CorrespondenceError, CorrespondenceParams
+
+    try:
+        return CorrespondenceParams(w_smooth=args.w_smooth, w_identity=args.w_identity,
+                                    w_closest=args.w_closest, iterations=args.iterations,
+                                    map_threshold=args.map_threshold).validate()
+    except CorrespondenceError as exc:
+        msg = re.sub(r"\b(" + "|".join(_OPTIONS) + r")\b", lambda m: _OPTIONS[m.group(1)], str(exc))
+        raise InputError(msg) from None
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -105,21 +118,22 @@ def compute(source, target, markers, markers_path, params, quiet: bool = False):
 
 
 def run(args) -> int:
+    from dtviewer.core.atomic import claim_output_file
     from dtviewer.core.markers import load_markers
     from dtviewer.core.meshio import load_mesh
 
     if args.output.suffix.lower() != ".npz":
         raise InputError(f"{args.output}: the correspondence file must end in .npz")
-    if args.output.exists() and not args.force:
-        raise InputError(f"{args.output}: already exists; pass --force to overwrite, or choose another name.")
     params = params_from_args(args)
     source = load_mesh(args.source)
     target = load_mesh(args.target)
     markers = load_markers(args.markers)
-    t0 = time.perf_counter()
-    corr = compute(source, target, markers, args.markers, params, args.quiet)
-    seconds = time.perf_counter() - t0
-    corr.save(args.output)
+    # lock the output and check it can be written before the solve, not after
+    with claim_output_file(args.output, force=args.force):
+        t0 = time.perf_counter()
+        corr = compute(source, target, markers, args.markers, params, args.quiet)
+        seconds = time.perf_counter() - t0
+        corr.save(args.output)
     report = dict(corr.report)
     if args.json:
         print_json({**report, "seconds": seconds, "solve_seconds": report.get("seconds"),

@@ -98,9 +98,9 @@ def say_partial(args, target, unmatched, weight: float) -> dict:
     return info
 
 
-def load_mapping(args, source, target):
+def load_mapping(args, source, target, out=None):
     """The triangle map for ``args``: from --correspondence, else computed from --markers (and saved
-    as ``<output>/correspondence.npz``), else None (identity)."""
+    as ``correspondence.npz`` in the staged output ``out``), else None (identity)."""
     markers_path = getattr(args, "markers", None)
     if args.correspondence is None and markers_path is None:
         return None
@@ -113,13 +113,31 @@ def load_mapping(args, source, target):
     from .correspond import compute
 
     corr = compute(source, target, markers, markers_path, None, quiet=args.quiet)
-    args.correspondence = args.output / "correspondence.npz"
-    corr.save(args.correspondence)
+    corr.save(out.path(CORRESPONDENCE))
+    args.correspondence = out.final(CORRESPONDENCE)
     return corr.pairs
+
+
+#: the triangle map computed by ``--markers``, saved with the outputs
+CORRESPONDENCE = "correspondence.npz"
+
+
+def planned_outputs(args, poses, fmt: str) -> list[str]:
+    """Every file the run writes into the output folder (the manifest aside)."""
+    from dtviewer.core import export
+
+    if _subspace.wanted(args):
+        names = _subspace.extra_outputs(args, poses, fmt)
+    else:
+        names = export.output_names(poses.names, fmt)
+    if args.correspondence is None and getattr(args, "markers", None) is not None:
+        names.append(CORRESPONDENCE)
+    return names
 
 
 def run(args) -> int:
     from dtviewer.core import export
+    from dtviewer.core.atomic import StagedOutput
     from dtviewer.core.meshio import load_mesh, load_poses
     from dtviewer.core.transfer import Transfer, TransferError, parse_anchor
 
@@ -134,43 +152,44 @@ def run(args) -> int:
         from dtviewer.core.usd import require_pxr
 
         require_pxr()   # before any work: name the [usd] extra if usd-core is missing
+    from dtviewer.core.linalg import BACKENDS
+
+    if args.solver not in BACKENDS:
+        raise InputError(f"--solver {args.solver!r}: choose one of {', '.join(BACKENDS)}")
     parse_anchor(args.anchor)
     weight = unmatched_weight(args)
     subspace = _subspace.wanted(args)
     source = load_mesh(args.source)
     target = load_mesh(args.target)
     poses = load_poses(args.poses, source)
-    planned = export.output_paths(args.output, poses.names, fmt)
-    existing = [p for p in planned + [args.output / "manifest.json"] if p.exists()]
-    if existing and not args.force:
-        raise InputError(f"{existing[0]}: already exists; pass --force to overwrite, "
-                         "or choose another output folder.")
-    mapping = load_mapping(args, source, target)
-    if subspace:   # drive a blendshape rig instead of solving free vertices
-        return _subspace.run_subspace(args, source, target, poses, mapping, fmt)
-    try:
-        solver = drive(Transfer.prepare(target, mapping, source=source, anchor=args.anchor,
-                                        unmatched_weight=weight, backend=args.solver),
-                       "factorize", enabled=not args.quiet)
-    except TransferError as exc:
-        raise InputError(f"{args.source} -> {args.target}: {exc}") from None
-    partial = say_partial(args, target, solver.unmatched, weight)
-    per_pose: list[float] = []
-    result = drive(solver.sequence(poses.vertices), "transfer", enabled=not args.quiet,
-                   on_item=lambda p: per_pose.append(p.data["seconds"]))
-    t0 = time.perf_counter()
-    outputs = drive(export.export_sequence(args.output, result, target.faces, poses.names, fmt,
-                                           force=args.force, normals=args.normals, fps=args.fps,
-                                           reference=target.vertices,
-                                           meters_per_unit=args.meters_per_unit, name=target.name),
-                    "write", enabled=not args.quiet)
-    write_seconds = time.perf_counter() - t0
-    export.write_manifest(args.output, outputs, poses.names, source=args.source, target=args.target,
-                          correspondence=args.correspondence, anchor=args.anchor, output_format=fmt,
-                          fps=args.fps, source_paths=poses.paths,
-                          extra={"unmatched_weight": weight, "target_unmatched": partial["target_unmatched"]})
+    # lock the folder, refuse existing outputs (before any long work), stage every file
+    with StagedOutput(args.output, planned_outputs(args, poses, fmt), force=args.force,
+                      manifest=export.MANIFEST) as out:
+        mapping = load_mapping(args, source, target, out)
+        if subspace:   # drive a blendshape rig instead of solving free vertices
+            return _subspace.run_subspace(args, source, target, poses, mapping, fmt, out)
+        try:
+            solver = drive(Transfer.prepare(target, mapping, source=source, anchor=args.anchor,
+                                            unmatched_weight=weight, backend=args.solver),
+                           "factorize", enabled=not args.quiet)
+        except TransferError as exc:
+            raise InputError(f"{args.source} -> {args.target}: {exc}") from None
+        partial = say_partial(args, target, solver.unmatched, weight)
+        per_pose: list[float] = []
+        result = drive(solver.sequence(poses.vertices), "transfer", enabled=not args.quiet,
+                       on_item=lambda p: per_pose.append(p.data["seconds"]))
+        t0 = time.perf_counter()
+        outputs = drive(export.export_sequence(out, result, target.faces, poses.names, fmt,
+                                               normals=args.normals, fps=args.fps, reference=target.vertices,
+                                               meters_per_unit=args.meters_per_unit, name=target.name),
+                        "write", enabled=not args.quiet)
+        out.commit(export.manifest_data(
+            outputs, poses.names, source=args.source, target=args.target, correspondence=args.correspondence,
+            anchor=args.anchor, output_format=fmt, fps=args.fps, source_paths=poses.paths,
+            extra={"unmatched_weight": weight, "target_unmatched": partial["target_unmatched"]}))
+        write_seconds = time.perf_counter() - t0
     if args.json:
-        print_json({"outputs": [str(p) for p in outputs], "manifest": str(args.output / "manifest.json"),
+        print_json({"outputs": [str(p) for p in outputs], "manifest": str(args.output / export.MANIFEST),
                     "frames": len(poses), "factor_seconds": solver.factor_seconds,
                     "per_pose_seconds": per_pose, "write_seconds": write_seconds,
                     "solver": solver.backend, "pairs": len(solver.pairs), "unmatched": partial})

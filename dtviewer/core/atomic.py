@@ -1,31 +1,95 @@
-"""Atomic file writes: write to a temporary file in the same folder, then rename.
+"""Atomic outputs: single files, whole output folders, exclusive locks, storable values.
 
-A reader never sees a half-written file under the final name: either the old
-content, or the complete new one.
+- :func:`atomic_write` writes one file: a temporary file in the same folder,
+  then a rename.  A reader never sees a half-written file under the final
+  name: either the old content, or the complete new one.  A failure (disk
+  full, permission denied) is an :class:`OutputError` naming the final file and
+  the fix, never the hidden temporary name; the temporary file is removed
+  (also on Ctrl-C and SIGTERM, which the command line turns into an
+  exception).
+- :class:`StagedOutput` writes a set of files into a folder as one unit: the
+  files go to a hidden staging folder inside it and are moved into place only
+  when all of them are written; the previous manifest is removed before the
+  first file moves and the new one is moved in last.  So a folder with a
+  manifest is always one complete, consistent export, whatever happens: a
+  kill, a failure, a ``--force`` rerun.  Leftovers of killed runs (staging
+  folders, ``.part`` files of the planned names) are removed by the next run.
+- :class:`OutputLock` is an exclusive lock on an output (a folder or a file),
+  held from the existence check to the last rename: a second writer is refused
+  at once with a message saying who holds it.
+- :func:`check_storable` refuses NaN, inf and values that overflow float32
+  before anything is written.
 """
 
 from __future__ import annotations
 
 import contextlib
+import json
 import os
+import shutil
 import tempfile
+import time
 from pathlib import Path
-from typing import IO, Iterator
+from typing import IO, Iterable, Iterator
+
+from .errors import DtviewerError, os_error_message
+
+try:  # POSIX; without it (Windows) outputs are not locked
+    import fcntl
+except ImportError:  # pragma: no cover
+    fcntl = None
+
+#: the largest finite float32 (OBJ, PLY, GLB store float32 coordinates)
+FLOAT32_MAX = 3.4028234663852886e38
+#: prefix of the staging folder inside an output folder
+STAGING_PREFIX = ".dtviewer-staging-"
+#: the lock file of an output folder (inside it); a file output's is ``.<name>.lock`` beside it
+FOLDER_LOCK = ".dtviewer.lock"
+
+
+class OutputError(DtviewerError):
+    """An output cannot be written; the message names the file and the fix."""
+
+    def __init__(self, message: str, errno: int | None = None) -> None:
+        super().__init__(message)
+        self.errno = errno
+
+
+class OutputBusy(OutputError):
+    """Another dtviewer process is writing the same output."""
+
+
+def _as_output_error(exc: OSError, path) -> OutputError:
+    return OutputError(os_error_message(exc, path), exc.errno)
+
+
+# ---------------------------------------------------------------------------
+# one file
 
 
 @contextlib.contextmanager
 def atomic_write(path: str | os.PathLike, mode: str = "w", **kwargs) -> Iterator[IO]:
     """Open a temporary file beside ``path``; on success rename it to ``path``.
 
-    If the body raises, the temporary file is removed and ``path`` is untouched.
-    ``mode`` is ``"w"`` (text, utf-8 by default) or ``"wb"``.
+    If the body raises (or the process is interrupted), the temporary file is
+    removed and ``path`` is untouched.  ``mode`` is ``"w"`` (text, utf-8 by
+    default) or ``"wb"``.  Errors writing, syncing or renaming are
+    :class:`OutputError` naming ``path``.
     """
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     if "b" not in mode:
         kwargs.setdefault("encoding", "utf-8")
         kwargs.setdefault("newline", "\n")
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".part", dir=path.parent)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise _as_output_error(exc, exc.filename or path.parent) from None
+    if path.is_dir():
+        raise OutputError(f"{path}: is a folder; give a file name.")
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".part", dir=path.parent)
+    except OSError as exc:
+        raise _as_output_error(exc, path) from None
     try:
         os.chmod(tmp, 0o666 & ~_UMASK)  # mkstemp makes 0600; give the file the usual mode
         with os.fdopen(fd, mode, **kwargs) as fh:
@@ -33,9 +97,12 @@ def atomic_write(path: str | os.PathLike, mode: str = "w", **kwargs) -> Iterator
             fh.flush()
             os.fsync(fh.fileno())
         os.replace(tmp, path)
-    except BaseException:
-        with contextlib.suppress(FileNotFoundError):
+    except BaseException as exc:
+        with contextlib.suppress(OSError):
             os.unlink(tmp)
+        # an OSError of the write itself (no file named, or the temporary one): name the output
+        if isinstance(exc, OSError) and getattr(exc, "filename", None) in (None, tmp):
+            raise _as_output_error(exc, path) from None
         raise
 
 
@@ -56,14 +123,36 @@ def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:
 
 
 def atomic_save_npz(path: str | os.PathLike, **arrays) -> None:
-    """``np.savez_compressed`` to ``path`` atomically (no object arrays)."""
+    """``np.savez_compressed`` to ``path`` atomically (no object arrays, no NaN or inf)."""
     import numpy as np
 
     for key, value in arrays.items():
-        if np.asarray(value).dtype == object:
-            raise ValueError(f"refusing to store object array {key!r} in {path}")
+        a = np.asarray(value)
+        if a.dtype == object:
+            raise OutputError(f"{path}: refusing to store object array {key!r}")
+        check_storable(a, f"{path}: array {key!r}")
     with atomic_write(path, "wb") as fh:
         np.savez_compressed(fh, **arrays)
+
+
+def check_storable(values, where: str, *, float32: bool = False) -> None:
+    """Raise :class:`OutputError` if ``values`` hold NaN or inf, or (``float32``) magnitudes beyond
+    float32's range (3.4e38), which would be written as inf.  Integer arrays always pass."""
+    import numpy as np
+
+    X = np.asarray(values)
+    if X.dtype.kind not in "fc" or X.size == 0:
+        return
+    finite = np.isfinite(X)
+    if not finite.all():
+        raise OutputError(f"{where}: {int(X.size - finite.sum())} values are NaN or inf; nothing was "
+                          "written. The inputs are degenerate or far too large.")
+    if float32:
+        big = float(np.abs(X).max())
+        if big > FLOAT32_MAX:
+            raise OutputError(f"{where}: values up to {big:.3g} do not fit in float32 (largest "
+                              f"{FLOAT32_MAX:.3g}); nothing was written. Check the scale of the inputs, "
+                              "or write a float64 format (npz).")
 
 
 def json_default(o):
@@ -81,3 +170,291 @@ def json_default(o):
     if isinstance(o, np.ndarray):
         return o.tolist()
     raise TypeError(f"not JSON serializable: {type(o).__name__}")
+
+
+# ---------------------------------------------------------------------------
+# locks
+
+
+def _lock_path(target: Path, folder: bool) -> Path:
+    return target / FOLDER_LOCK if folder else target.parent / f".{target.name}.lock"
+
+
+class OutputLock:
+    """An exclusive lock on an output: a folder (``folder=True``) or one file.
+
+    ``acquire()`` (or ``with``) takes it without waiting: if another process
+    holds it, :class:`OutputBusy` says which (pid, start time, command).  The
+    lock is a ``flock`` on a small file (``<folder>/.dtviewer.lock``, or
+    ``.<name>.lock`` beside a file), removed on release; one left by a killed
+    process is not held (the kernel drops the lock) and is simply taken over.
+    Creating it is also the first check that the output's folder is writable.
+    """
+
+    def __init__(self, target: str | os.PathLike, folder: bool) -> None:
+        self.target = Path(target)
+        self.path = _lock_path(self.target, folder)
+        self._fd: int | None = None
+
+    def acquire(self) -> "OutputLock":
+        while True:
+            try:
+                fd = os.open(self.path, os.O_RDWR | os.O_CREAT | getattr(os, "O_CLOEXEC", 0), 0o644)
+            except OSError as exc:
+                raise OutputError(f"{self.target}: cannot write there ("
+                                  f"{os_error_message(exc, None)}).", exc.errno) from None
+            if fcntl is None:  # pragma: no cover
+                break
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                holder = ""
+                with contextlib.suppress(OSError):
+                    holder = os.read(fd, 4096).decode("utf-8", "replace").strip()
+                os.close(fd)
+                raise OutputBusy(f"{self.target}: another dtviewer is writing this output "
+                                 f"({' '.join(holder.split()) or 'unknown process'}); wait for it to "
+                                 "finish, or choose another output.") from None
+            # the file may have been removed by the previous holder between open and flock
+            try:
+                same = os.path.samestat(os.fstat(fd), os.stat(self.path))
+            except FileNotFoundError:
+                same = False
+            if same:
+                break
+            os.close(fd)
+        import sys
+
+        info = f"pid {os.getpid()}, since {time.strftime('%H:%M:%S')}: {' '.join(sys.argv)[:300]}\n"
+        with contextlib.suppress(OSError):
+            os.ftruncate(fd, 0)
+            os.pwrite(fd, info.encode("utf-8", "replace"), 0)
+        self._fd = fd
+        return self
+
+    def release(self) -> None:
+        if self._fd is None:
+            return
+        with contextlib.suppress(OSError):
+            os.unlink(self.path)   # while still holding it: a waiting opener re-checks the inode
+        with contextlib.suppress(OSError):
+            os.close(self._fd)
+        self._fd = None
+
+    def __enter__(self) -> "OutputLock":
+        return self.acquire()
+
+    def __exit__(self, *exc) -> None:
+        self.release()
+
+
+def _stale_parts(folder: Path, names: Iterable[str]) -> list[Path]:
+    """Temporary files of :func:`atomic_write` for ``names`` in ``folder`` (left by a killed run)."""
+    out = []
+    for name in names:
+        out += [p for p in folder.glob(f".{glob_escape(name)}.*.part") if p.is_file()]
+    return out
+
+
+def glob_escape(text: str) -> str:
+    """``text`` with glob metacharacters escaped."""
+    import glob
+
+    return glob.escape(text)
+
+
+@contextlib.contextmanager
+def claim_output_file(path: str | os.PathLike, *, force: bool = False) -> Iterator[Path]:
+    """Lock ``path`` (one output file) for writing it atomically inside the ``with``.
+
+    Refuses at once (before any long work) when ``path`` exists and ``force`` is
+    False, when it is a folder, when its folder cannot be written, or when
+    another dtviewer is writing it; removes ``.part`` files a killed writer of
+    ``path`` left.  Parent folders are created.
+    """
+    path = Path(path)
+    if path.is_dir():
+        raise OutputError(f"{path}: is a folder; give a file name.")
+    if path.exists() and not force:
+        raise OutputError(f"{path}: already exists; pass --force to overwrite, or choose another name.")
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise _as_output_error(exc, exc.filename or path.parent) from None
+    with OutputLock(path, folder=False):
+        if path.exists() and not force:   # created meanwhile by a writer that has finished
+            raise OutputError(f"{path}: already exists; pass --force to overwrite, or choose another name.")
+        for stale in _stale_parts(path.parent, [path.name]):
+            with contextlib.suppress(OSError):
+                stale.unlink()
+        yield path
+
+
+# ---------------------------------------------------------------------------
+# a folder of outputs, written as one unit
+
+
+def is_plain_name(name: str) -> bool:
+    """True for a file name that stays in its folder: one component, not hidden, not ``..``."""
+    return bool(name) and name == os.path.basename(name) and not name.startswith(".") and \
+        "/" not in name and "\\" not in name and "\0" not in name
+
+
+def _fsync_dir(folder: Path) -> None:
+    try:
+        fd = os.open(folder, os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass
+    finally:
+        os.close(fd)
+
+
+class StagedOutput:
+    """Write a set of files into ``folder`` as one unit, with ``manifest`` last.
+
+    ::
+
+        with StagedOutput(outdir, planned_names, force=args.force) as out:
+            write_obj(out.path("walk-1.obj"), ...)        # into the staging folder
+            ...
+            out.commit({"format": ..., "frames": ...})    # files move in, the manifest last
+
+    On entry (before any long work): the folder is created if needed and
+    locked (:class:`OutputLock`), leftovers of killed runs are removed, and the
+    planned names and the manifest must not exist unless ``force``.  Files are
+    written under :meth:`path` in a staging folder inside ``folder`` (same file
+    system, so moving them in is a rename).  :meth:`commit` removes the previous
+    manifest, moves every staged file into place and moves the new manifest in
+    last (with the list of its ``files``); other files in the folder are left
+    alone.  Leaving the ``with``
+    without a commit removes the staging folder: the folder keeps what it had,
+    the previous export included.  A folder with a manifest is therefore always
+    one complete export.
+    """
+
+    def __init__(self, folder: str | os.PathLike, names: Iterable[str] = (), *, force: bool = False,
+                 manifest: str | None = "manifest.json", error: type[OutputError] = OutputError) -> None:
+        self.error = error   # raised for refused outputs (existing files, bad names)
+        self.folder = Path(folder)
+        self.names = list(names)
+        self.force = force
+        self.manifest = manifest
+        self.staging: Path | None = None
+        self.committed = False
+        self._lock = OutputLock(self.folder, folder=True)
+        self._created = False
+
+    # -- entering: lock, clean, check ------------------------------------------
+    def __enter__(self) -> "StagedOutput":
+        folder = self.folder
+        if folder.exists() and not folder.is_dir():
+            raise self.error(f"{folder}: is a file, not a folder; choose an output folder.")
+        for name in self.names:
+            if not is_plain_name(name):
+                raise self.error(f"{folder}: refusing output name {name!r} (not a plain file name).")
+        self._created = not folder.exists()
+        try:
+            folder.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise _as_output_error(exc, exc.filename or folder) from None
+        try:
+            self._lock.acquire()
+            self._clean_leftovers()
+            self._check_existing()
+            try:
+                self.staging = Path(tempfile.mkdtemp(prefix=STAGING_PREFIX, dir=folder))
+            except OSError as exc:
+                raise _as_output_error(exc, folder) from None
+        except BaseException:
+            self._leave()
+            raise
+        return self
+
+    def _clean_leftovers(self) -> None:
+        for p in self.folder.glob(glob_escape(STAGING_PREFIX) + "*"):
+            if p.is_dir() and not p.is_symlink():
+                shutil.rmtree(p, ignore_errors=True)
+        names = self.names + ([self.manifest] if self.manifest else [])
+        for stale in _stale_parts(self.folder, names):
+            with contextlib.suppress(OSError):
+                stale.unlink()
+
+    def _check_existing(self) -> None:
+        names = self.names + ([self.manifest] if self.manifest else [])
+        for name in names:
+            p = self.folder / name
+            if p.is_dir():
+                raise self.error(f"{p}: is a folder, in the way of an output file; move it away.")
+        existing = [self.folder / n for n in names if (self.folder / n).exists()]
+        if existing and not self.force:
+            raise self.error(f"{existing[0]}: already exists ({len(existing)} of the {len(names)} outputs "
+                              "do); pass --force to overwrite, or choose another output folder.")
+
+    # -- writing -------------------------------------------------------------
+    def path(self, name: str) -> Path:
+        """Where to write output ``name`` (a plain file name) until the commit."""
+        if self.staging is None or self.committed:
+            raise RuntimeError("StagedOutput.path() outside the with block")
+        if not is_plain_name(name):
+            raise OutputError(f"{self.folder}: refusing output name {name!r} (not a plain file name).")
+        return self.staging / name
+
+    def final(self, name: str) -> Path:
+        """Where output ``name`` will be after the commit."""
+        return self.folder / name
+
+    def staged(self) -> list[str]:
+        """Names of the complete files written so far (``.part`` files excluded)."""
+        if self.staging is None:
+            return []
+        return sorted(p.name for p in self.staging.iterdir() if p.is_file() and is_plain_name(p.name)
+                      and not p.name.endswith(".part") and p.name != self.manifest)
+
+    # -- committing ----------------------------------------------------------
+    def commit(self, manifest: dict | None = None) -> list[Path]:
+        """Move the staged files into the folder, then write ``manifest`` (a JSON object, given a
+        ``files`` list of every file of the export) last. Returns the final paths of the files."""
+        if self.staging is None or self.committed:
+            raise RuntimeError("StagedOutput.commit() outside the with block, or twice")
+        files = self.staged()
+        if manifest is not None and self.manifest:
+            manifest = {**manifest, "files": files}
+            with atomic_write(self.staging / self.manifest) as fh:
+                json.dump(manifest, fh, indent=1, default=json_default)
+                fh.write("\n")
+        old = self.folder / self.manifest if self.manifest else None
+        try:
+            if old is not None and (old.exists() or old.is_symlink()):
+                old.unlink()           # from here on the folder is incomplete until the new manifest
+                _fsync_dir(self.folder)
+            for name in files:
+                os.replace(self.staging / name, self.folder / name)
+            _fsync_dir(self.folder)
+            if manifest is not None and self.manifest:
+                os.replace(self.staging / self.manifest, self.folder / self.manifest)
+                _fsync_dir(self.folder)
+        except OSError as exc:
+            name = Path(exc.filename2 or exc.filename or self.folder).name if exc.filename else None
+            raise _as_output_error(exc, self.folder / name if name else self.folder) from None
+        self.committed = True
+        return [self.folder / n for n in files]
+
+    # -- leaving -------------------------------------------------------------
+    def _leave(self) -> None:
+        if self.staging is not None:
+            shutil.rmtree(self.staging, ignore_errors=True)
+            self.staging = None
+        self._lock.release()
+        if self._created:
+            with contextlib.suppress(OSError):
+                self.folder.rmdir()      # only if empty: nothing was written
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        if isinstance(exc, DtviewerError) and self.staging is not None and str(self.staging) in str(exc):
+            # name the output the user asked for, never the hidden staging folder
+            exc.args = (str(exc).replace(str(self.staging), str(self.folder)),) + exc.args[1:]
+        self._leave()

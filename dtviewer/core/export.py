@@ -26,6 +26,9 @@ are the target's blendshapes and the animation drives the solved weights.
 
 Every file is written atomically, and nothing is overwritten unless
 ``force=True``: existing outputs are detected before anything is written.
+An export is staged and moved into place as one unit
+(:class:`~dtviewer.core.atomic.StagedOutput`), with its manifest last; no
+frame is written with NaN, inf or a float32 overflow (:func:`check_frames`).
 """
 
 from __future__ import annotations
@@ -38,10 +41,11 @@ from typing import Sequence
 
 import numpy as np
 
-from .atomic import atomic_save_npz, atomic_write_bytes
+from .atomic import (FLOAT32_MAX, OutputError, StagedOutput, atomic_save_npz, atomic_write_bytes, check_storable,
+                     json_default)
 from .meshio import VertexNormals, obj_face_text, vertex_normals, write_obj, write_ply
+from .names import UnsafeNameError, safe_name, unique_names
 from .progress import Progress, Work, run
-from .errors import DtviewerError
 
 FORMATS = ("obj", "ply", "npz", "glb", "usd", "usda")
 #: the file each single-file format writes
@@ -55,28 +59,65 @@ _UNSIGNED_INT = 5125
 _FLOAT = 5126
 
 
-class ExportError(DtviewerError):
+class ExportError(OutputError):
     """Export refused (existing files without force, bad arguments)."""
 
 
-def output_paths(outdir: str | os.PathLike, names: Sequence[str], fmt: str) -> list[Path]:
-    """The files :func:`export_sequence` writes for ``names`` in ``fmt``."""
-    outdir = Path(outdir)
+def output_names(names: Sequence[str], fmt: str) -> list[str]:
+    """The file names :func:`export_sequence` writes for frames ``names`` in ``fmt``.
+
+    obj/ply: one file per frame named after it, made a safe file name
+    (:func:`dtviewer.core.names.safe_name`: a frame name from a file never
+    steers the output elsewhere) and unique (``-2``, ``-3`` ... added to repeats,
+    never taking another frame's name); npz/glb/usd: one ``sequence.<suffix>``.
+    """
     if fmt not in FORMATS:
         raise ExportError(f"unknown export format {fmt!r}; choose one of {', '.join(FORMATS)}")
     if fmt in ("obj", "ply"):
-        stems = list(names)
-        if len(set(stems)) != len(stems):
-            seen: dict[str, int] = {}
-            stems = []
-            for s in names:
-                seen[s] = seen.get(s, 0) + 1
-                stems.append(s if seen[s] == 1 else f"{s}-{seen[s]}")
-        return [outdir / f"{s}.{fmt}" for s in stems]
-    return [outdir / _SEQUENCE_FILE[fmt]]
+        for i, name in enumerate(names):
+            try:
+                safe_name(name, fallback=None)
+            except UnsafeNameError as exc:
+                raise ExportError(f"frame {i + 1}: {exc} (frame names become the output file names)") \
+                    from None
+        return [f"{s}.{fmt}" for s in unique_names(names, fallback=None)]
+    return [_SEQUENCE_FILE[fmt]]
 
 
-def export_sequence(outdir: str | os.PathLike, vertices: np.ndarray, faces: np.ndarray,
+def output_paths(outdir: str | os.PathLike, names: Sequence[str], fmt: str) -> list[Path]:
+    """The files :func:`export_sequence` writes for ``names`` in ``fmt`` (see :func:`output_names`)."""
+    outdir = Path(outdir)
+    return [outdir / n for n in output_names(names, fmt)]
+
+
+def check_frames(vertices: np.ndarray, names: Sequence[str], fmt: str,
+                 reference: np.ndarray | None = None) -> None:
+    """The one value check before an export writes anything: every frame must be finite and, for
+    the float32 formats (obj, ply, usd, glb: also its morph deltas against ``reference``), within
+    float32's range.  :class:`ExportError` names the first bad frame; nothing has been written."""
+    V = np.asarray(vertices)
+    float32 = fmt in ("obj", "ply", "glb", "usd", "usda")
+    bad_frames = ~np.isfinite(V).all(axis=(1, 2))
+    if bad_frames.any():
+        i = int(np.flatnonzero(bad_frames)[0])
+        raise ExportError(f"pose {names[i]!r} (frame {i + 1} of {len(V)}): the result has NaN or inf "
+                          f"coordinates ({int(bad_frames.sum())} such frames); nothing was written. The "
+                          "pose or the meshes are degenerate or far too large.")
+    if not float32 or V.size == 0:
+        return
+    big = np.abs(V).max(axis=(1, 2))
+    if reference is not None and fmt == "glb":
+        base32 = np.asarray(reference, np.float64).astype(np.float32).astype(np.float64)
+        big = np.maximum(big, np.abs(V - base32[None]).max(axis=(1, 2)))
+    over = big > FLOAT32_MAX
+    if over.any():
+        i = int(np.flatnonzero(over)[0])
+        raise ExportError(f"pose {names[i]!r} (frame {i + 1} of {len(V)}): coordinates up to {big[i]:.3g} "
+                          f"do not fit in float32 (largest {FLOAT32_MAX:.3g}), which {fmt} stores; nothing "
+                          "was written. Check the scale of the pose, or export --format npz (float64).")
+
+
+def export_sequence(outdir: str | os.PathLike | StagedOutput, vertices: np.ndarray, faces: np.ndarray,
                     names: Sequence[str], fmt: str = "obj", *, force: bool = False,
                     normals: bool = False, fps: float = 24.0, reference: np.ndarray | None = None,
                     interpolation: str = "LINEAR", blendshapes=None,
@@ -84,9 +125,16 @@ def export_sequence(outdir: str | os.PathLike, vertices: np.ndarray, faces: np.n
     """Write ``vertices (frames, n, 3)`` with ``faces (m, 3)`` as ``fmt`` into ``outdir``.
 
     A generator: yields :class:`Progress` records (one per file for obj/ply,
-    one per morph target for glb) and returns the list of paths.  Raises
-    :class:`ExportError` before writing anything if an output exists and
-    ``force`` is False.
+    one per morph target for glb) and returns the list of final paths.
+
+    ``outdir`` is a folder, or a :class:`~dtviewer.core.atomic.StagedOutput`
+    the caller commits with its manifest (the files land in its staging
+    folder).  Given a folder, the export is staged and committed here, and the
+    folder's previous ``manifest.json`` is removed: write the new one with
+    :func:`write_manifest`.  Everything is validated before the first write
+    (:func:`check_frames`: no NaN, no float32 overflow); existing outputs (and a
+    manifest) raise :class:`ExportError` unless ``force``; the folder is locked
+    against a second writer.
 
     ``fps``, ``reference`` and ``interpolation`` are used by ``glb`` only:
     ``reference (n, 3)`` is the base mesh (pass the target reference; default
@@ -104,49 +152,81 @@ def export_sequence(outdir: str | os.PathLike, vertices: np.ndarray, faces: np.n
         raise ExportError(f"vertices must be (frames, n, 3), got {V.shape}")
     if len(names) != len(V):
         raise ExportError(f"{len(names)} names for {len(V)} frames")
-    paths = output_paths(outdir, names, fmt)
-    existing = [p for p in paths if p.exists()]
-    if existing and not force:
-        raise ExportError(f"{existing[0]}: already exists ({len(existing)} of {len(paths)} outputs do); "
-                          "pass --force to overwrite, or choose another folder.")
+    files = output_names(names, fmt)
     F = np.asarray(faces, np.int64)
-    if fmt == "glb":
-        # validate everything before creating the folder
+    base = None
+    if fmt == "glb":   # validate everything (check_frames included) before creating the folder
         base = V[0] if reference is None else np.asarray(reference, np.float64)
-        gen = _sequence_glb_iter(paths[0], base, F, V, list(names), fps, normals, interpolation)
-        Path(outdir).mkdir(parents=True, exist_ok=True)
-        yield from gen
-        return paths
-    if fmt in ("usd", "usda"):
+        folder = outdir.folder if isinstance(outdir, StagedOutput) else Path(outdir)
+        _sequence_glb_iter(folder / files[0], base, F, V, list(names), fps, normals, interpolation).close()
+    elif fmt in ("usd", "usda"):
         from .usd import usd_sequence_iter
 
+        check_frames(V, names, fmt)
         # validates (and checks usd-core is installed) before creating the folder
-        gen = usd_sequence_iter(paths[0], F, V, list(names), fps, reference=reference, normals=normals,
-                                blendshapes=blendshapes, meters_per_unit=meters_per_unit, name=name)
-        Path(outdir).mkdir(parents=True, exist_ok=True)
-        yield from gen
-        return paths
-    Path(outdir).mkdir(parents=True, exist_ok=True)
-    if fmt in ("obj", "ply"):
+        usd_sequence_iter(Path("sequence") / files[0], F, V, list(names), fps, reference=reference,
+                          normals=normals, blendshapes=blendshapes, meters_per_unit=meters_per_unit,
+                          name=name).close()
+    else:
+        check_frames(V, names, fmt)
+    args = (files, V, F, names, fmt, normals, fps, base, interpolation, reference, blendshapes,
+            meters_per_unit, name)
+    if isinstance(outdir, StagedOutput):
+        yield from _write_sequence(outdir, *args)
+        return [outdir.final(f) for f in files]
+    with StagedOutput(outdir, files, force=force, manifest=MANIFEST, error=ExportError) as out:
+        yield from _write_sequence(out, *args)
+        return out.commit(None)
+
+
+def _write_sequence(out: StagedOutput, files: list[str], V, F, names, fmt, normals, fps, base,
+                    interpolation, reference, blendshapes, meters_per_unit, name) -> Work[None]:
+    if fmt == "glb":
+        yield from _sequence_glb_iter(out.path(files[0]), base, F, V, list(names), fps, normals, interpolation)
+    elif fmt in ("usd", "usda"):
+        from .usd import usd_sequence_iter
+
+        yield from usd_sequence_iter(out.path(files[0]), F, V, list(names), fps, reference=reference,
+                                     normals=normals, blendshapes=blendshapes, meters_per_unit=meters_per_unit,
+                                     name=name or Path(files[0]).stem)
+    elif fmt in ("obj", "ply"):
         frame_normals = VertexNormals(F, V.shape[1]) if normals else None   # one topology, every frame
         faces_text = obj_face_text(F, normals) if fmt == "obj" else None   # the same for every frame
-        for i, (p, X) in enumerate(zip(paths, V)):
+        for i, (fname, X) in enumerate(zip(files, V)):
             # OBJ: round to float32 first, so the 9 significant digits write_obj
             # prints read back as exactly these float32 values (a float64 printed
             # with %.9g may land one float32 ulp away); PLY stores float32 anyway.
             if fmt == "obj":
-                write_obj(p, X.astype(np.float32), F, frame_normals(X) if normals else None,
+                write_obj(out.path(fname), X.astype(np.float32), F, frame_normals(X) if normals else None,
                           faces_text=faces_text)
             else:
-                write_ply(p, X, F, frame_normals(X) if normals else None)
-            yield Progress("export", i + 1, len(paths), p.name)
+                write_ply(out.path(fname), X, F, frame_normals(X) if normals else None)
+            yield Progress("export", i + 1, len(files), fname)
     else:
-        atomic_save_npz(paths[0], vertices=V, faces=F, names=np.asarray(list(names), dtype=str))
-        yield Progress("export", 1, 1, paths[0].name)
-    return paths
+        atomic_save_npz(out.path(files[0]), vertices=V, faces=F, names=np.asarray(list(names), dtype=str))
+        yield Progress("export", 1, 1, files[0])
 
 
 MANIFEST = "manifest.json"
+
+
+def manifest_data(outputs: Sequence[os.PathLike | str], names: Sequence[str], *,
+                  source, target, correspondence=None, anchor: str = "centroid",
+                  output_format: str = "obj", fps: float = 24.0,
+                  source_paths: Sequence | None = None, indices: Sequence[int] | None = None,
+                  extra: dict | None = None) -> dict:
+    """The manifest of an exported sequence (see :func:`write_manifest`) as a JSON-able dict."""
+    outputs = [Path(p) for p in outputs]
+    srcs = list(source_paths) if source_paths is not None else [None] * len(names)
+    idx = list(indices) if indices is not None else list(range(len(names)))
+    frames = [{"index": int(i), "source_pose": str(src) if src else name, "name": name,
+               "output": str(outputs[min(k, len(outputs) - 1)].name)}
+              for k, (i, name, src) in enumerate(zip(idx, names, srcs))]
+    manifest = {"format": "dtviewer-transfer", "version": 1, "source": str(source),
+                "target": str(target), "correspondence": str(correspondence) if correspondence else None,
+                "anchor": anchor, "output_format": output_format, "fps": fps, "frames": frames}
+    manifest.update(extra or {})
+    return manifest
 
 
 def write_manifest(outdir: str | os.PathLike, outputs: Sequence[os.PathLike], names: Sequence[str], *,
@@ -162,24 +242,22 @@ def write_manifest(outdir: str | os.PathLike, outputs: Sequence[os.PathLike], na
     names, ``source_paths`` the source pose files (None entries fall back to
     the name), ``indices`` each frame's source pose index (default 0..),
     ``extra`` more top-level keys.  Returns the manifest's path.
+
+    A :class:`~dtviewer.core.atomic.StagedOutput` writes the manifest itself
+    (:meth:`~dtviewer.core.atomic.StagedOutput.commit` with :func:`manifest_data`).
     """
     import json
 
     from .atomic import atomic_write
 
-    outputs = [Path(p) for p in outputs]
-    srcs = list(source_paths) if source_paths is not None else [None] * len(names)
-    idx = list(indices) if indices is not None else list(range(len(names)))
-    frames = [{"index": int(i), "source_pose": str(src) if src else name, "name": name,
-               "output": str(outputs[min(k, len(outputs) - 1)].name)}
-              for k, (i, name, src) in enumerate(zip(idx, names, srcs))]
-    manifest = {"format": "dtviewer-transfer", "version": 1, "source": str(source),
-                "target": str(target), "correspondence": str(correspondence) if correspondence else None,
-                "anchor": anchor, "output_format": output_format, "fps": fps, "frames": frames}
-    manifest.update(extra or {})
+    manifest = manifest_data(outputs, names, source=source, target=target, correspondence=correspondence,
+                             anchor=anchor, output_format=output_format, fps=fps, source_paths=source_paths,
+                             indices=indices, extra=extra)
+    manifest.setdefault("files", sorted({Path(p).name for p in outputs} | {
+        e for e in (extra or {}).get("extras", []) if isinstance(e, str)}))
     path = Path(outdir) / MANIFEST
     with atomic_write(path) as fh:
-        json.dump(manifest, fh, indent=1)
+        json.dump(manifest, fh, indent=1, default=json_default)
         fh.write("\n")
     return path
 
@@ -241,8 +319,8 @@ def write_glb_blendshapes(path: str | os.PathLike, neutral: np.ndarray, faces: n
         raise ExportError(f"{where}: {len(target_names)} target names for {B.shape[0]} blendshapes")
     if len(names) != W.shape[0]:
         raise ExportError(f"{where}: {len(names)} frame names for {W.shape[0]} frames")
-    if not (np.isfinite(B).all() and np.isfinite(W).all()):
-        raise ExportError(f"{where}: basis or weights hold NaN or inf")
+    check_storable(B, f"{where}: the blendshapes", float32=True)
+    check_storable(W, f"{where}: the weights", float32=True)
     targets = (B[k] for k in range(B.shape[0]))
     normal_targets = None
     if normals:
@@ -262,8 +340,7 @@ def _check_base(where: str, V0: np.ndarray, F: np.ndarray) -> None:
         raise ExportError(f"{where}: faces must be (m, 3) triangles, got {F.shape}")
     if F.min() < 0 or F.max() >= len(V0):
         raise ExportError(f"{where}: face indices must be in 0..{len(V0) - 1}, got {F.min()}..{F.max()}")
-    if not np.isfinite(V0).all():
-        raise ExportError(f"{where}: the base mesh has NaN or inf coordinates")
+    check_storable(V0, f"{where}: the base mesh", float32=True)
 
 
 def _sequence_glb_iter(path: Path, base: np.ndarray, F: np.ndarray, V: np.ndarray,
@@ -275,8 +352,7 @@ def _sequence_glb_iter(path: Path, base: np.ndarray, F: np.ndarray, V: np.ndarra
         raise ExportError(f"{where}: frames must be (frames, n, 3) with the reference's n vertices; "
                           f"got frames {V.shape} and reference {base.shape}")
     _check_base(where, base, F)
-    if not np.isfinite(V).all():
-        raise ExportError(f"{where}: frames hold NaN or inf")
+    check_frames(V, names if len(names) == len(V) else [str(i + 1) for i in range(len(V))], "glb", base)
     if len(names) != len(V):
         raise ExportError(f"{where}: {len(names)} names for {len(V)} frames")
     # deltas against the float32 base actually stored, so base + delta is the

@@ -495,7 +495,7 @@ def write_mesh(path: str | os.PathLike, vertices: np.ndarray, faces: np.ndarray,
     elif suffix == ".ply":
         write_ply(path, vertices, faces, normals)
     else:
-        raise ValueError(f"{path}: can write .obj or .ply, not {suffix!r}.")
+        raise MeshError(f"{path}: can write .obj or .ply, not {suffix!r}.")
 
 
 class VertexNormals:

@@ -4,9 +4,10 @@ A name read from a job file, a pose file or a rig (a character, a clip, a
 blendshape) may hold anything: ``../..``, a slash, a drive letter, control
 characters, a Windows device name, thousands of characters.  Nothing taken
 from a file may steer where outputs go, so such a name is never joined to a
-path as it is: :func:`safe_name` maps it to one harmless path component, and
-:func:`unique_names` makes a list of them distinct also on case-insensitive
-filesystems.  :func:`usd_identifier` does the same for USD prim names.
+path as it is: every place that turns one into a file name calls
+:func:`safe_name` (one harmless path component) or :func:`unique_names` (the
+names of one folder, distinct also on case-insensitive filesystems).
+:func:`usd_identifier` does the same for USD prim names.
 """
 
 from __future__ import annotations
@@ -16,6 +17,8 @@ import re
 import unicodedata
 from typing import Iterable
 
+from .errors import DtviewerError
+
 #: longest safe name, in characters (a path component is limited to 255 bytes on most filesystems)
 MAX_LENGTH = 80
 
@@ -23,20 +26,28 @@ _UNSAFE = re.compile(r"[^\w.\-+=@,]+", re.UNICODE)   # keep letters, digits, _ .
 _WINDOWS_DEVICES = {"con", "prn", "aux", "nul", *(f"com{i}" for i in range(10)), *(f"lpt{i}" for i in range(10))}
 
 
-def safe_name(name: object, fallback: str = "unnamed") -> str:
+class UnsafeNameError(DtviewerError):
+    """A name from a file with nothing usable as a file name (empty, only dots or separators)."""
+
+
+def safe_name(name: object, fallback: str | None = "unnamed") -> str:
     """One path component for ``name``: the same name when it is already harmless.
 
     Unicode is NFC-normalized; every run of characters other than letters,
     digits and ``_ . - + = @ ,`` (separators, spaces, controls, ``:`` ...)
     becomes ``_``; leading dots and dashes are dropped (no ``..``, no hidden
     file, no option-like name); Windows device names (``con``, ``nul.txt``)
-    get a ``_`` prefix; an empty result is ``fallback``.  A name longer than
-    :data:`MAX_LENGTH` is cut and ends with 8 hex digits of its hash, so two
-    long names that differ only at the end stay different.
+    get a ``_`` prefix; an empty result is ``fallback`` (with ``fallback=None``,
+    :class:`UnsafeNameError`).  A name longer than :data:`MAX_LENGTH` is cut and
+    ends with 8 hex digits of its hash, so two long names that differ only at
+    the end stay different.
     """
     text = unicodedata.normalize("NFC", str(name))
     text = _UNSAFE.sub("_", text).lstrip(".-").rstrip(".")
     if not text.strip("_"):
+        if fallback is None:
+            raise UnsafeNameError(f"the name {str(name)[:60]!r} cannot be made a file name (nothing but dots, "
+                                  "separators or spaces); rename it.")
         text = fallback
     if text.split(".")[0].lower() in _WINDOWS_DEVICES:
         text = "_" + text
@@ -46,20 +57,24 @@ def safe_name(name: object, fallback: str = "unnamed") -> str:
     return text
 
 
-def unique_names(names: Iterable[object], fallback: str = "unnamed") -> list[str]:
+def unique_names(names: Iterable[object], fallback: str | None = "unnamed") -> list[str]:
     """:func:`safe_name` of each name, with ``-2``, ``-3`` ... added where two would clash.
 
     Clashes are found case-insensitively (``Walk`` and ``walk`` are one file
     on macOS and Windows), so the result is safe as file names in one folder.
+    Deterministic, and a name unique as given is never changed: a numbered
+    name skips every name another entry has (``p, p, p-2`` gives
+    ``p, p-3, p-2``, not ``p, p-2, p-2-2``).
     """
+    base = [safe_name(name, fallback) for name in names]
+    reserved = {b.casefold() for b in base}
     out: list[str] = []
     taken: set[str] = set()
-    for name in names:
-        base = safe_name(name, fallback)
-        candidate, k = base, 1
-        while candidate.casefold() in taken:
+    for b in base:
+        candidate, k = b, 1
+        while candidate.casefold() in taken or (k > 1 and candidate.casefold() in reserved):
             k += 1
-            candidate = f"{base}-{k}"
+            candidate = f"{b}-{k}"
         taken.add(candidate.casefold())
         out.append(candidate)
     return out

@@ -10,7 +10,8 @@ A rig-mode export folder holds
   blendshapes, animation = the weights;
 - optionally ``fit-error.csv``: header ``frame,mean_pct,max_pct``, the rig fit error per frame
   (:func:`dtviewer.core.subspace.rig_fit_error`);
-- ``manifest.json``, written last (a folder without it is an incomplete export).
+- ``manifest.json``, written last (a folder without it is an incomplete export); the whole export
+  is staged and moved in as one unit (:class:`dtviewer.core.atomic.StagedOutput`).
 
 :func:`export_rig_sequence` writes all of it; ``dtviewer transfer --target-basis`` and the
 viewer's export in rig mode both call it, so they write the same bytes for the same result.
@@ -27,7 +28,7 @@ from typing import Sequence
 import numpy as np
 
 from . import export
-from .atomic import atomic_write
+from .atomic import StagedOutput, atomic_write, check_storable
 from .progress import Progress, Work
 from .subspace import TargetBasis, weights_csv
 
@@ -50,18 +51,24 @@ def rig_glb_path(outdir: str | os.PathLike, fmt: str) -> Path:
     return Path(outdir) / ("sequence.glb" if fmt == "glb" else "animation.glb")
 
 
+def rig_output_names(frame_names: Sequence[str], fmt: str, *, fit_error: bool = False) -> list[str]:
+    """The files :func:`export_rig_sequence` writes besides the manifest (meshes, weights, rig GLB,
+    fit error)."""
+    meshes = [] if fmt == "glb" else export.output_names(frame_names, fmt)
+    extra = [WEIGHTS_FILE, rig_glb_path("", fmt).name]
+    if fit_error:
+        extra.append(FIT_ERROR_FILE)
+    return meshes + extra
+
+
 def rig_output_paths(outdir: str | os.PathLike, frame_names: Sequence[str], fmt: str, *,
                      fit_error: bool = False) -> list[Path]:
     """Every file :func:`export_rig_sequence` writes (meshes, weights, rig GLB, fit error, manifest)."""
     out = Path(outdir)
-    meshes = [] if fmt == "glb" else export.output_paths(out, frame_names, fmt)
-    extra = [out / WEIGHTS_FILE, rig_glb_path(out, fmt)]
-    if fit_error:
-        extra.append(out / FIT_ERROR_FILE)
-    return meshes + extra + [out / export.MANIFEST]
+    return [out / n for n in rig_output_names(frame_names, fmt, fit_error=fit_error)] + [out / export.MANIFEST]
 
 
-def export_rig_sequence(outdir: str | os.PathLike, target_faces: np.ndarray, rig: TargetBasis,
+def export_rig_sequence(outdir: str | os.PathLike | StagedOutput, target_faces: np.ndarray, rig: TargetBasis,
                         weights: np.ndarray, vertices: np.ndarray, frame_names: Sequence[str],
                         fmt: str = "obj", *, force: bool = False, normals: bool = False, fps: float = 24.0,
                         meters_per_unit: float = 1.0, name: str | None = None,
@@ -73,6 +80,9 @@ def export_rig_sequence(outdir: str | os.PathLike, target_faces: np.ndarray, rig
 
     Parameters
     ----------
+    outdir : a folder, or a :class:`~dtviewer.core.atomic.StagedOutput` holding other files of the
+        same export (a built rig, a correspondence); either way the export is staged and committed
+        here with the manifest, so the folder holds the previous export or this one, never a mix
     target_faces : (m, 3) the target's faces
     rig : the driven rig (its neutral is the target reference)
     weights : (frames, K) solved weights; vertices : (frames, n, 3) the rig evaluated at them
@@ -83,9 +93,9 @@ def export_rig_sequence(outdir: str | os.PathLike, target_faces: np.ndarray, rig
 
     Yields :class:`Progress` (``phase "export"``) and returns the files written, meshes first and
     the manifest last.  Raises :class:`dtviewer.core.export.ExportError` before writing anything
-    when an output exists and ``force`` is False, or when the weights or vertices are not finite.
+    when an output exists and ``force`` is False (a folder given), or when the weights or vertices
+    are not finite (or overflow float32).
     """
-    out = Path(outdir)
     W = np.asarray(weights, np.float64)
     V = np.asarray(vertices, np.float64)
     names = [str(s) for s in frame_names]
@@ -101,17 +111,24 @@ def export_rig_sequence(outdir: str | os.PathLike, target_faces: np.ndarray, rig
             bad = int(np.flatnonzero(~np.isfinite(arr.reshape(len(arr), -1)).all(axis=1))[0])
             raise export.ExportError(f"frame {names[bad]!r}: the solved {what} are not finite; nothing "
                                      "was written (check that frame's source pose).")
+    export.check_frames(V, names, "glb" if fmt == "glb" else fmt)
+    check_storable(W, "the solved weights", float32=True)
     fit = None
     if fit_error is not None:
         fit = tuple(np.asarray(a, np.float64) for a in fit_error)
         if any(a.shape != (len(names),) for a in fit):
             raise export.ExportError(f"fit error must be two ({len(names)},) arrays")
-    planned = rig_output_paths(out, names, fmt, fit_error=fit is not None)
-    existing = [p for p in planned if p.exists()]
-    if existing and not force:
-        raise export.ExportError(f"{existing[0]}: already exists; pass --force to overwrite, or choose "
-                                 "another folder.")
-    (out / export.MANIFEST).unlink(missing_ok=True)   # incomplete from here until the new manifest
+    files = rig_output_names(names, fmt, fit_error=fit is not None)
+    args = (target_faces, rig, W, V, names, fmt, normals, fps, meters_per_unit, name, fit, source, target,
+            correspondence, anchor, source_paths, indices, manifest_extra)
+    if isinstance(outdir, StagedOutput):
+        return (yield from _write(outdir, *args))
+    with StagedOutput(outdir, files, force=force, manifest=export.MANIFEST, error=export.ExportError) as out:
+        return (yield from _write(out, *args))
+
+
+def _write(out: StagedOutput, target_faces, rig, W, V, names, fmt, normals, fps, meters_per_unit, name, fit,
+           source, target, correspondence, anchor, source_paths, indices, manifest_extra) -> Work[list[Path]]:
     outputs: list[Path] = []
     if fmt != "glb":
         blendshapes = None
@@ -119,26 +136,24 @@ def export_rig_sequence(outdir: str | os.PathLike, target_faces: np.ndarray, rig
             from .usd import BlendShapes
 
             blendshapes = BlendShapes(rig.neutral, rig.basis, rig.names, W)
-        outputs = yield from export.export_sequence(out, V, target_faces, names, fmt, force=True,
-                                                    normals=normals, fps=fps, reference=rig.neutral,
-                                                    blendshapes=blendshapes, meters_per_unit=meters_per_unit,
-                                                    name=name)
-    out.mkdir(parents=True, exist_ok=True)
-    glb = rig_glb_path(out, fmt)
-    export.write_glb_blendshapes(glb, rig.neutral, target_faces, rig.basis, W, names, rig.names, fps,
+        outputs = yield from export.export_sequence(out, V, target_faces, names, fmt, normals=normals, fps=fps,
+                                                    reference=rig.neutral, blendshapes=blendshapes,
+                                                    meters_per_unit=meters_per_unit, name=name)
+    glb = rig_glb_path("", fmt).name
+    export.write_glb_blendshapes(out.path(glb), rig.neutral, target_faces, rig.basis, W, names, rig.names, fps,
                                  normals=normals)
-    yield Progress("export", 1, 1, glb.name)
-    with atomic_write(out / WEIGHTS_FILE) as fh:
+    yield Progress("export", 1, 1, glb)
+    with atomic_write(out.path(WEIGHTS_FILE)) as fh:
         fh.write(weights_csv(names, rig.names, W))
-    written = [out / WEIGHTS_FILE]
+    written = [out.final(WEIGHTS_FILE)]
     if fit is not None:
-        with atomic_write(out / FIT_ERROR_FILE) as fh:
+        with atomic_write(out.path(FIT_ERROR_FILE)) as fh:
             fh.write(fit_error_csv(names, *fit))
-        written.append(out / FIT_ERROR_FILE)
+        written.append(out.final(FIT_ERROR_FILE))
     extra = {"mode": "subspace", "blendshapes": list(rig.names), "weights": WEIGHTS_FILE,
-             "fit_error": FIT_ERROR_FILE if fit is not None else None, "glb": glb.name}
+             "fit_error": FIT_ERROR_FILE if fit is not None else None, "glb": glb}
     extra.update(manifest_extra or {})
-    manifest = export.write_manifest(out, outputs or [glb], names, source=source, target=target,
-                                     correspondence=correspondence, anchor=anchor, output_format=fmt, fps=fps,
-                                     source_paths=source_paths, indices=indices, extra=extra)
-    return outputs + [glb] + written + [manifest]
+    out.commit(export.manifest_data(outputs or [out.final(glb)], names, source=source, target=target,
+                                    correspondence=correspondence, anchor=anchor, output_format=fmt, fps=fps,
+                                    source_paths=source_paths, indices=indices, extra=extra))
+    return outputs + [out.final(glb)] + written + [out.final(export.MANIFEST)]

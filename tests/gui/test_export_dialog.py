@@ -106,7 +106,7 @@ def test_existing_files_need_confirmation(window, demo, tmp_path, dialogs):
         d.close()
 
 
-def test_cancel_after_the_first_file_leaves_no_manifest(window, demo, tmp_path):
+def test_cancel_after_the_first_file_leaves_the_folder_as_it_was(window, demo, tmp_path):
     open_solved_demo(window, demo)
     out = tmp_path / "cancel"
     d = dialog_for(window, out, first=1, last=len(demo[0].poses), extras=True)
@@ -120,11 +120,9 @@ def test_cancel_after_the_first_file_leaves_no_manifest(window, demo, tmp_path):
 
         job.worker.progress.connect(cancel_after_first_file, QtCore.Qt.ConnectionType.DirectConnection)
         d.wait()
-        assert d.outcome == "cancelled" and "incomplete" in d.status.text()
-        names = {p.name for p in out.iterdir()}
-        hidden = [p for p in out.rglob("*") if p.name.startswith(".") or ".part" in p.name]
-        assert names == {f"{demo[0].poses.names[0]}.obj"} and hidden == []
-        assert not (out / "manifest.json").exists()
+        assert d.outcome == "cancelled" and "nothing was written" in d.status.text()
+        # the export was staged: the folder it created is gone, no staging or .part file is left
+        assert not out.exists()
     finally:
         d.close()
 
