@@ -122,17 +122,41 @@ def migrate(data: dict, path) -> dict:
     return data
 
 
+#: vertex indices are below this (far beyond any mesh, well within int64)
+_MAX_INDEX = 2 ** 53
+
+
+def _is_index(v) -> bool:
+    """An integer (or integral number) usable as a vertex index or an id."""
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and v == v and \
+        0 <= v < _MAX_INDEX and v == int(v)
+
+
+def _check_types(data: dict, path) -> None:
+    """The JSON types of the top-level entries (a ProjectError naming the entry, never a crash)."""
+    for key in ("source", "target", "correspondence", "marker_file"):
+        if data.get(key) is not None and not isinstance(data[key], str):
+            raise ProjectError(f"{path}: '{key}' must be a path (a string) or null.")
+    poses = data.get("poses")
+    if poses is not None and not isinstance(poses, str) and not (
+            isinstance(poses, list) and all(isinstance(p, str) for p in poses)):
+        raise ProjectError(f"{path}: 'poses' must be a list of paths (strings).")
+    if data.get("view") is not None and not isinstance(data["view"], dict):
+        raise ProjectError(f"{path}: 'view' must be an object of view settings.")
+
+
 def read_project(path) -> Project:
     """Parse a project file of any known version (paths made absolute)."""
+    from dtviewer.core.reading import read_json
+
     path = Path(path)
-    try:
-        data = json.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise ProjectError(f"{path}: no such project file.") from None
-    except (OSError, ValueError) as exc:
-        raise ProjectError(f"{path}: not a readable project file ({exc}).") from None
+    if not path.exists():
+        raise ProjectError(f"{path}: no such project file.")
+    # byte cap, nesting depth, NaN/Infinity: a ProjectError, never a crash
+    data = read_json(path, ProjectError, "project")
     original = data.get("version", 0) if isinstance(data, dict) else 0
     data = migrate(data, path)
+    _check_types(data, path)
     base = path.absolute().parent
     markers = []
     items = data.get("markers") or []
@@ -140,10 +164,13 @@ def read_project(path) -> Project:
         raise ProjectError(f"{path}: 'markers' must be a list.")
     for i, item in enumerate(items):
         try:
-            markers.append(Marker(int(item.get("id", i)), int(item["source"]), int(item["target"]),
-                                  str(item.get("name", "") or "")))
-        except (KeyError, TypeError, ValueError, AttributeError):
-            raise ProjectError(f"{path}: marker {i} needs integer 'source' and 'target'.") from None
+            values = [item.get("id", i), item["source"], item["target"]]
+            if not all(_is_index(v) for v in values):
+                raise ValueError
+            markers.append(Marker(*(int(v) for v in values), str(item.get("name", "") or "")))
+        except (KeyError, TypeError, ValueError, AttributeError, OverflowError):
+            raise ProjectError(f"{path}: marker {i} needs integer 'source' and 'target' vertex indices "
+                               "(0-based, non-negative).") from None
     if data.get("marker_file"):
         from dtviewer.core.markers import load_markers
 
@@ -158,7 +185,7 @@ def read_project(path) -> Project:
         raise ProjectError(f"{path}: 'pins' must be a list.")
     for i, item in enumerate(pins):
         if not isinstance(item, dict) or not isinstance(item.get("vertex"), int) or \
-                item.get("mode", "reference") not in ("reference", "follow"):
+                not _is_index(item["vertex"]) or item.get("mode", "reference") not in ("reference", "follow"):
             raise ProjectError(f"{path}: pin {i} needs an integer 'vertex' and a mode 'reference' or "
                                "'follow'.")
     source_pose = data.get("source_pose")

@@ -38,9 +38,13 @@ def save_screenshot(window, path) -> Path:
     image = grab_image(window)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.name}.part.png")
-    if not image.save(str(tmp), "PNG"):
-        raise OSError(f"{path}: could not write the PNG")
-    os.replace(tmp, path)
+    try:
+        if not image.save(str(tmp), "PNG"):
+            raise OSError(f"{path}: could not write the PNG")
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)   # never leave the temporary file behind
+        raise
     return path
 
 

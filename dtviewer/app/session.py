@@ -149,12 +149,10 @@ def file_kind(paths) -> str:
     if suffix in (".cons", ".json"):
         return "markers"
     if suffix == ".npz":
-        try:
-            with np.load(first, allow_pickle=False) as z:
-                is_corr = "pairs" in z.files and "deformed" in z.files
-        except (OSError, ValueError) as exc:
-            raise SessionError(f"{first}: not a readable .npz file ({exc}).") from None
-        return "correspondence" if is_corr else "poses"
+        from dtviewer.core.reading import npz_keys
+
+        keys = npz_keys(first, SessionError)    # an empty or damaged archive is a one-line error
+        return "correspondence" if "pairs" in keys and "deformed" in keys else "poses"
     if first.is_dir() or len(paths) > 1:
         return "poses"
     if suffix in MESH_SUFFIXES:

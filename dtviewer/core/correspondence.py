@@ -81,6 +81,9 @@ REPORT_REGIONS = 12
 FILE_FORMAT = "dtviewer-correspondence"
 FILE_VERSION = 1
 
+#: the largest weight accepted (weights act relative to each other; far larger ones overflow)
+MAX_WEIGHT = 1e100
+
 #: Tikhonov weight keeping marker-less source components from drifting
 _GAUGE_WEIGHT = 1e-8
 
@@ -132,15 +135,26 @@ class CorrespondenceParams:
     backend: str = "auto"
 
     def __post_init__(self) -> None:
-        self.w_closest = tuple(float(w) for w in np.atleast_1d(np.asarray(self.w_closest, np.float64)))
-        self.w_smooth = float(self.w_smooth)
-        self.w_identity = float(self.w_identity)
-        self.map_threshold = float(self.map_threshold)
-        self.iterations = int(self.iterations)
-        self.candidates = int(self.candidates)
-        self.frame_size = float(self.frame_size)
+        try:
+            self.w_closest = tuple(float(w) for w in np.atleast_1d(np.asarray(self.w_closest, np.float64)))
+            self.w_smooth = float(self.w_smooth)
+            self.w_identity = float(self.w_identity)
+            self.map_threshold = float(self.map_threshold)
+            self.iterations = int(self.iterations)
+            self.candidates = int(self.candidates)
+            self.frame_size = float(self.frame_size)
+        except (TypeError, ValueError, OverflowError):
+            raise CorrespondenceError(f"correspondence parameters must be numbers: {asdict(self)}") from None
+        if not isinstance(self.backend, str):
+            raise CorrespondenceError(f"backend must be a name, got {self.backend!r}")
 
     def validate(self) -> "CorrespondenceParams":
+        for label, values in (("w_smooth", [self.w_smooth]), ("w_identity", [self.w_identity]),
+                              ("w_closest", list(self.w_closest))):
+            if any(np.isfinite(w) and w > MAX_WEIGHT for w in values):
+                raise CorrespondenceError(
+                    f"{label} {max(values):g}: weights above {MAX_WEIGHT:g} overflow the solve; the weights "
+                    "act relative to each other, so lower this one (or raise the others) instead.")
         if not (np.isfinite(self.w_smooth) and self.w_smooth >= 0):
             raise CorrespondenceError(f"w_smooth must be >= 0, got {self.w_smooth}")
         if not (np.isfinite(self.w_identity) and self.w_identity > 0):
@@ -214,7 +228,8 @@ class Correspondence:
     report: dict = field(default_factory=dict)
 
     def save(self, path: str | os.PathLike) -> None:
-        """Write an ``.npz`` atomically (plain arrays and strings; loadable without pickle)."""
+        """Write an ``.npz`` atomically (plain arrays and strings; loadable without pickle; refuses
+        NaN or inf in ``deformed``)."""
         atomic_save_npz(
             path,
             format=np.array(FILE_FORMAT), version=np.array(FILE_VERSION),
@@ -232,27 +247,41 @@ def load_correspondence(path: str | os.PathLike, source, target, markers: Marker
     Raises :class:`CorrespondenceError` naming the file when it is not a
     correspondence file or was made for other meshes (or other ``markers``).
     """
+    from .reading import index_array, load_npz, parse_json, real_array, string_scalar
+
     path = Path(path)
     src, tgt = as_mesh(source, "source"), as_mesh(target, "target")
-    try:
-        with np.load(path, allow_pickle=False) as z:
-            data = {k: z[k] for k in z.files}
-    except FileNotFoundError:
+    where = str(path)
+    if not path.exists():
         raise CorrespondenceError(f"{path}: no such correspondence file; make one with "
-                                  "`dtviewer correspond`.") from None
-    except (OSError, ValueError) as exc:
-        raise CorrespondenceError(f"{path}: not a readable .npz correspondence file ({exc}).") from None
+                                  "`dtviewer correspond`.")
+    data = load_npz(path, CorrespondenceError, "correspondence file", "make it again with `dtviewer correspond`")
     need = ("format", "pairs", "deformed", "params", "source_hash", "target_hash", "markers_hash")
-    if any(k not in data for k in need) or str(data["format"]) != FILE_FORMAT:
+    fmt = data.get("format")
+    if any(k not in data for k in need) or fmt is None or fmt.dtype.kind not in "US" or \
+            string_scalar(fmt, where, CorrespondenceError, "format") != FILE_FORMAT:
         raise CorrespondenceError(f"{path}: not a dtviewer correspondence file (make one with "
                                   "`dtviewer correspond`).")
-    corr = Correspondence(
-        pairs=np.asarray(data["pairs"], np.int64).reshape(-1, 2),
-        deformed=np.asarray(data["deformed"], np.float64),
-        params=json.loads(str(data["params"])),
-        source_hash=str(data["source_hash"]), target_hash=str(data["target_hash"]),
-        markers_hash=str(data["markers_hash"]),
-        report=json.loads(str(data["report"])) if "report" in data else {})
+    text = {k: string_scalar(data[k], where, CorrespondenceError, k)
+            for k in ("params", "source_hash", "target_hash", "markers_hash") + (("report",) if "report" in data
+                                                                                 else ())}
+    params = parse_json(text["params"], f"{path}: 'params'", CorrespondenceError, "correspondence")
+    report = parse_json(text["report"], f"{path}: 'report'", CorrespondenceError, "correspondence") \
+        if "report" in text else {}
+    if not isinstance(params, dict) or not isinstance(report, dict):
+        raise CorrespondenceError(f"{path}: 'params' and 'report' must be JSON objects; the file is damaged: "
+                                  "make it again with `dtviewer correspond`.")
+    pairs = index_array(data["pairs"], where, CorrespondenceError, "pairs")
+    if pairs.ndim != 2 or pairs.shape[1] != 2:
+        raise CorrespondenceError(f"{path}: 'pairs' has shape {pairs.shape}; a triangle map is (k, 2) "
+                                  "(source triangle, target triangle): make it again with `dtviewer correspond`.")
+    deformed = real_array(data["deformed"], where, CorrespondenceError, "deformed")
+    if not np.isfinite(deformed).all():
+        raise CorrespondenceError(f"{path}: 'deformed' holds NaN or inf; make it again with "
+                                  "`dtviewer correspond`.")
+    corr = Correspondence(pairs=pairs, deformed=deformed, params=params,
+                          source_hash=text["source_hash"], target_hash=text["target_hash"],
+                          markers_hash=text["markers_hash"], report=report)
     for side, mesh, stored in (("source", src, corr.source_hash), ("target", tgt, corr.target_hash)):
         if mesh_hash(mesh.vertices, mesh.faces) != stored:
             label = f" ({mesh.path})" if mesh.path else ""

@@ -24,8 +24,11 @@ import numpy as np
 
 from .atomic import atomic_write
 from .errors import DtviewerError
+from . import reading
 
 JSON_FORMAT = "dtviewer-markers"
+#: vertex indices are below this (far beyond any mesh, well within int64)
+MAX_INDEX = 2 ** 53
 
 
 class MarkerError(DtviewerError):
@@ -46,7 +49,19 @@ class Markers:
     names: list[str] = field(default_factory=list)
 
     def __post_init__(self) -> None:
-        self.pairs = np.asarray(self.pairs, dtype=np.int64).reshape(-1, 2)
+        try:
+            pairs = np.asarray(self.pairs)
+            if pairs.dtype.kind == "f" and pairs.size and not (np.isfinite(pairs).all()
+                                                               and (pairs == np.round(pairs)).all()):
+                raise TypeError
+            if pairs.dtype.kind not in "iuf" and pairs.size:
+                raise TypeError
+            if pairs.size and np.abs(pairs.astype(np.float64)).max() > MAX_INDEX:
+                raise OverflowError
+            self.pairs = pairs.astype(np.int64).reshape(-1, 2)
+        except (TypeError, ValueError, OverflowError):
+            raise MarkerError(f"marker pairs must be (k, 2) integer vertex indices below {MAX_INDEX:.0e}, "
+                              f"got {np.asarray(self.pairs, dtype=object).shape}") from None
         if not self.names:
             self.names = [""] * len(self.pairs)
         if len(self.names) != len(self.pairs):
@@ -92,10 +107,7 @@ class Markers:
 def read_cons(path: str | os.PathLike) -> Markers:
     """Read a ``.cons`` file (count line, then ``source, target`` 0-based pairs)."""
     path = Path(path)
-    try:
-        lines = [ln.strip() for ln in path.read_text(encoding="utf-8").splitlines()]
-    except (OSError, UnicodeDecodeError) as exc:
-        raise MarkerError(f"{path}: cannot be read ({exc}).") from None
+    lines = [ln.strip() for ln in reading.read_text(path, MarkerError, ".cons marker").splitlines()]
     lines = [ln for ln in lines if ln and not ln.startswith("#")]
     if not lines:
         raise MarkerError(f"{path}: is empty; a .cons file starts with the number of pairs.")
@@ -109,9 +121,14 @@ def read_cons(path: str | os.PathLike) -> Markers:
         try:
             if len(parts) != 2:
                 raise ValueError
-            pairs.append((int(parts[0]), int(parts[1])))
+            pair = (int(parts[0]), int(parts[1]))
         except ValueError:
-            raise MarkerError(f"{path}: line {lineno} {ln!r} is not 'source, target' (two integers).") from None
+            raise MarkerError(f"{path}: line {lineno} {ln[:80]!r} is not 'source, target' (two integers).") \
+                from None
+        if not all(0 <= v < MAX_INDEX for v in pair):
+            raise MarkerError(f"{path}: line {lineno} {ln[:80]!r}: vertex indices are 0-based and "
+                              "non-negative; this one cannot be a vertex of any mesh.")
+        pairs.append(pair)
     if len(pairs) != count:
         raise MarkerError(f"{path}: the first line says {count} pairs but {len(pairs)} follow; "
                           "fix the count.")
@@ -128,10 +145,7 @@ def write_cons(path: str | os.PathLike, markers: Markers) -> None:
 def read_json(path: str | os.PathLike) -> Markers:
     """Read dtviewer's JSON marker format."""
     path = Path(path)
-    try:
-        data = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, ValueError) as exc:
-        raise MarkerError(f"{path}: not valid JSON ({exc}).") from None
+    data = reading.read_json(path, MarkerError, "marker")
     items = data.get("markers") if isinstance(data, dict) else data
     if not isinstance(items, list):
         raise MarkerError(f"{path}: expected an object with a 'markers' list.")
@@ -139,13 +153,18 @@ def read_json(path: str | os.PathLike) -> Markers:
     for i, item in enumerate(items):
         try:
             s, t = item["source"], item["target"]
-            if isinstance(s, bool) or isinstance(t, bool) or int(s) != s or int(t) != t:
+            if not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in (s, t)) or \
+                    int(s) != s or int(t) != t:
                 raise TypeError
-            pairs.append((int(s), int(t)))
-        except (KeyError, TypeError, ValueError):
+        except (KeyError, TypeError, ValueError, OverflowError):
             raise MarkerError(f"{path}: marker {i} needs integer 'source' and 'target' vertex "
                               "indices.") from None
-        names.append(str(item.get("name", "") or ""))
+        if not all(0 <= v < MAX_INDEX for v in (s, t)):
+            raise MarkerError(f"{path}: marker {i} uses vertex {s if not 0 <= s < MAX_INDEX else t}: vertex "
+                              "indices are 0-based and non-negative; this one cannot be a vertex of any mesh.")
+        pairs.append((int(s), int(t)))
+        name = item.get("name", "")
+        names.append(name if isinstance(name, str) else ("" if name is None else json.dumps(name)))
     return Markers(np.array(pairs, np.int64).reshape(-1, 2), names)
 
 

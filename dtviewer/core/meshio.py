@@ -21,7 +21,7 @@ from pathlib import Path
 from typing import Iterable, Sequence
 
 import numpy as np
-from .errors import DtviewerError
+from .errors import DtviewerError, DtviewerWarning
 
 MESH_SUFFIXES = (".obj", ".ply", ".off", ".stl", ".glb", ".gltf")
 
@@ -30,7 +30,7 @@ class MeshError(DtviewerError):
     """Bad mesh input. The message names the file and the fix."""
 
 
-class MeshWarning(UserWarning):
+class MeshWarning(DtviewerWarning):
     """Input was usable but was changed or is suspicious (triangulated, degenerate...)."""
 
 
@@ -100,6 +100,30 @@ def _label(path) -> str:
 # validation
 
 
+#: the largest coordinate accepted: float32's range, which the outputs store (beyond it the
+#: products in the solvers overflow too)
+MAX_COORDINATE = 3.4028234663852886e38
+
+
+def check_coordinates(vertices: np.ndarray, where: str, what: str = "vertices") -> None:
+    """Raise :class:`MeshError` unless every coordinate of ``vertices (..., 3)`` is finite and within
+    float32's range (the outputs are float32; larger values overflow in the solve)."""
+    V = np.asarray(vertices)
+    if V.size == 0:
+        return
+    flat = V.reshape(-1, 3)
+    bad = ~np.isfinite(flat).all(axis=1)
+    if bad.any():
+        idx = np.flatnonzero(bad)
+        raise MeshError(f"{where}: {idx.size} {what} have non-finite coordinates (NaN or inf), "
+                        f"first at vertex {idx[0] % max(V.shape[-2], 1) if V.ndim > 1 else idx[0]}; fix or "
+                        "remove them in the file.")
+    big = float(np.abs(flat).max())
+    if big > MAX_COORDINATE:
+        raise MeshError(f"{where}: coordinates up to {big:.3g} are beyond float32's range "
+                        f"({MAX_COORDINATE:.3g}), which dtviewer computes and writes; scale the coordinates down.")
+
+
 def validate_mesh(
     vertices: np.ndarray,
     faces: np.ndarray,
@@ -135,11 +159,9 @@ def validate_mesh(
                         "triangulate the mesh first.")
     if not np.issubdtype(F.dtype, np.integer):
         raise MeshError(f"{where}: face indices must be integers, got {F.dtype}.")
-    bad = ~np.isfinite(V).all(axis=1)
-    if bad.any():
-        idx = np.flatnonzero(bad)
-        raise MeshError(f"{where}: {idx.size} vertices have non-finite coordinates (NaN or inf), "
-                        f"first at vertex {idx[0]}; fix or remove them in the file.")
+    if V.dtype.kind not in "fiu":
+        raise MeshError(f"{where}: vertex coordinates must be real numbers, got {V.dtype}.")
+    check_coordinates(V, where)
     n = V.shape[0]
     if F.min() < 0 or F.max() >= n:
         row = int(np.flatnonzero((F < 0).any(1) | (F >= n).any(1))[0])
@@ -177,38 +199,92 @@ def validate_mesh(
 # loading
 
 
+_OBJ_ZERO_INDEX = re.compile(rb"(?m)^[ \t]*f[ \t](?:[^\n]*?[ \t])?-?0+(?=[/ \t\r\n]|$)")
+
+
+def scan_obj(data: bytes, path) -> tuple[int, int]:
+    """``(v lines, f lines)`` of an OBJ file's bytes; raises :class:`MeshError` for a face using
+    vertex index 0 (OBJ indices start at 1: the file was written 0-based and would be misread).
+
+    Independent of the parser, so it stays when the OBJ parser is replaced.
+    """
+    nv = data.count(b"\nv ") + data.count(b"\nv\t") + (data[:2] in (b"v ", b"v\t"))
+    nf = data.count(b"\nf ") + data.count(b"\nf\t") + (data[:2] in (b"f ", b"f\t"))
+    m = _OBJ_ZERO_INDEX.search(data)
+    if m is not None:
+        line = data.count(b"\n", 0, m.start()) + 1
+        text = data[m.start():m.end() + 20].split(b"\n")[0].decode("utf-8", "replace").strip()
+        raise MeshError(f"{path}: line {line} ({text!r}) uses vertex index 0, but OBJ indices start at 1: "
+                        "the file looks 0-based. Write it with 1-based indices (add 1 to every face index).")
+    return nv, nf
+
+
+def _ply_header(fh, size: int, path) -> tuple[int | None, int | None]:
+    """(vertices, faces) declared by a PLY header; :class:`MeshError` when the file is too small
+    for them (truncated, or a header that would make the reader allocate far too much)."""
+    sizes = {"char": 1, "uchar": 1, "int8": 1, "uint8": 1, "short": 2, "ushort": 2, "int16": 2,
+             "uint16": 2, "int": 4, "uint": 4, "int32": 4, "uint32": 4, "float": 4, "float32": 4,
+             "double": 8, "float64": 8}
+    elements: list[list] = []      # [name, count, min bytes per record]
+    binary = False
+    for _ in range(10000):
+        line = fh.readline(4096)
+        if not line:
+            break
+        words = line.split()
+        if words[:1] == [b"end_header"]:
+            break
+        if words[:1] == [b"format"] and len(words) > 1:
+            binary = words[1].startswith(b"binary")
+        elif words[:1] == [b"element"] and len(words) >= 3:
+            try:
+                elements.append([words[1], int(words[2]), 0])
+            except ValueError:
+                return None, None
+        elif words[:1] == [b"property"] and elements and len(words) >= 3:
+            if words[1] == b"list" and len(words) >= 5:
+                rec = sizes.get(words[2].decode("ascii", "replace"), 1) if binary else 2
+            else:
+                rec = sizes.get(words[1].decode("ascii", "replace"), 1) if binary else 2
+            elements[-1][2] += rec
+    header = fh.tell()
+    counts = {e[0]: e[1] for e in elements}
+    if any(e[1] < 0 for e in elements):
+        raise MeshError(f"{path}: the PLY header declares a negative element count; the file is damaged.")
+    need = sum(e[1] * max(e[2], 1) for e in elements) - (0 if binary else 1)
+    if need > size - header:
+        raise MeshError(f"{path}: the PLY header declares {counts.get(b'vertex', 0)} vertices and "
+                        f"{counts.get(b'face', 0)} faces, at least {need} bytes of data, but the file has "
+                        f"{size - header}; it is truncated or its header is wrong.")
+    return counts.get(b"vertex"), counts.get(b"face")
+
+
 def _declared_counts(path: Path) -> tuple[int | None, int | None]:
     """(vertex records, face records) as the file states them: OBJ ``v``/``f`` lines, or the
-    OFF/PLY header.  ``None`` where the format does not say (STL, glTF) or the file is odd."""
+    OFF/PLY header.  ``None`` where the format does not say (STL, glTF) or the file is odd.
+    Raises :class:`MeshError` for a 0-based OBJ and for a header declaring more than the file holds."""
     suffix = path.suffix.lower()
     try:
+        size = path.stat().st_size
         with open(path, "rb") as fh:
             if suffix == ".obj":
-                nv = nf = 0
-                for line in fh:
-                    if line.startswith(b"v "):
-                        nv += 1
-                    elif line.startswith(b"f "):
-                        nf += 1
-                return nv, nf
+                return scan_obj(fh.read(), path)
             if suffix == ".ply":
-                nv = nf = None
-                for _ in range(10000):
-                    words = fh.readline().split()
-                    if words[:1] == [b"end_header"] or not words and fh.tell() > 1 << 20:
-                        break
-                    if words[:2] == [b"element", b"vertex"]:
-                        nv = int(words[2])
-                    elif words[:2] == [b"element", b"face"]:
-                        nf = int(words[2])
-                return nv, nf
+                return _ply_header(fh, size, path)
             if suffix == ".off":
                 for _ in range(1000):
-                    words = fh.readline().split(b"#")[0].split()
+                    words = fh.readline(4096).split(b"#")[0].split()
                     if words and words[0].upper().endswith(b"OFF"):
                         words = words[1:]
                     if len(words) >= 2:
-                        return int(words[0]), int(words[1])
+                        nv, nf = int(words[0]), int(words[1])
+                        if nv < 0 or nf < 0 or 5 * nv + 7 * nf > size:
+                            raise MeshError(f"{path}: the OFF header declares {nv} vertices and {nf} faces, "
+                                            f"more than the file's {size} bytes can hold; it is truncated or "
+                                            "its header is wrong.")
+                        return nv, nf
+    except MeshError:
+        raise
     except (OSError, ValueError, IndexError):
         pass
     return None, None
@@ -239,12 +315,16 @@ def load_mesh(path: str | os.PathLike, *, validate: bool = True) -> Mesh:
     if suffix not in MESH_SUFFIXES:
         raise MeshError(f"{path}: unknown mesh format {suffix or '(no suffix)'!r}; "
                         f"use one of {', '.join(MESH_SUFFIXES)}.")
+    if not path.is_file():
+        raise MeshError(f"{path}: is not a regular file (a device or a pipe?); give a mesh file.")
     if suffix == ".obj":
         fast = _read_obj_fast(path)
         if fast is not None:
             V, F, _ = fast
             notes = validate_mesh(V, F, path) if validate else []
             return Mesh(V, F, name=path.stem, path=path, notes=notes)
+    # the files the fast reader leaves to trimesh: OBJ indices and PLY/OFF headers are checked first
+    declared_v, declared_f = _declared_counts(path)
     import trimesh
 
     try:
@@ -272,7 +352,6 @@ def load_mesh(path: str | os.PathLike, *, validate: bool = True) -> Mesh:
                         "(point clouds and lines cannot be deformed).")
     V = np.asarray(V, dtype=np.float64).reshape(-1, 3)
     F = np.asarray(F, dtype=np.int64).reshape(-1, 3) if np.size(F) else np.zeros((0, 3), np.int64)
-    declared_v, declared_f = _declared_counts(path)
     expected = declared_v if suffix == ".obj" else None
     if expected is not None and expected != len(V):
         raise MeshError(f"{path}: has {expected} 'v' lines but {len(V)} vertices were read; the file "
@@ -346,33 +425,46 @@ def load_npz_poses(path: str | os.PathLike, n_vertices: int | None = None) -> Po
     """Poses from an ``.npz`` holding a ``(frames, n, 3)`` array.
 
     The array is taken from key ``vertices`` (or ``poses``, or the only array
-    in the file).  An optional ``names`` array of strings names the frames.
-    Loaded with ``allow_pickle=False``.
+    in the file) and must hold real numbers, at least one frame, finite and
+    within float32's range.  An optional ``names`` array of strings, one per
+    frame, names the frames (each must be usable as a file name once made safe:
+    :func:`dtviewer.core.names.safe_name`).  Loaded without pickle, checked
+    before loading (:func:`dtviewer.core.reading.load_npz`).
     """
+    from .names import UnsafeNameError, safe_name
+    from .reading import load_npz, real_array, string_list
+
     path = Path(path)
-    try:
-        with np.load(path, allow_pickle=False) as data:
-            keys = list(data.keys())
-            key = next((k for k in ("vertices", "poses") if k in keys), keys[0] if len(keys) == 1 else None)
-            if key is None:
-                raise MeshError(f"{path}: holds arrays {keys}; name the pose array 'vertices' "
-                                "(frames, n, 3).")
-            V = np.asarray(data[key], dtype=np.float64)
-            names = [str(s) for s in data["names"]] if "names" in keys else None
-    except MeshError:
-        raise
-    except (OSError, ValueError) as exc:
-        raise MeshError(f"{path}: not a readable .npz without pickle ({exc}); save plain arrays "
-                        "with numpy.savez.") from None
+    data = load_npz(path, MeshError, "poses file", "save the poses with numpy.savez(path, vertices=...)")
+    keys = list(data)
+    key = next((k for k in ("vertices", "poses") if k in keys),
+               next(iter(k for k in keys if k != "names"), None) if len([k for k in keys if k != "names"]) == 1
+               else None)
+    if key is None:
+        raise MeshError(f"{path}: holds arrays {keys}; name the pose array 'vertices' (frames, n, 3).")
+    V = real_array(data[key], str(path), MeshError, key)
     if V.ndim != 3 or V.shape[2] != 3:
         raise MeshError(f"{path}: pose array {key!r} has shape {V.shape}; expected (frames, n, 3).")
-    if not np.isfinite(V).all():
-        frame = int(np.flatnonzero(~np.isfinite(V).all(axis=(1, 2)))[0])
-        raise MeshError(f"{path}: frame {frame} has non-finite coordinates (NaN or inf).")
+    if len(V) == 0:
+        raise MeshError(f"{path}: pose array {key!r} holds no frames (shape {V.shape}); save at least one.")
     if n_vertices is not None and V.shape[1] != n_vertices:
         raise MeshError(f"{path}: poses have {V.shape[1]} vertices but the reference has "
                         f"{n_vertices}; poses must share the reference's vertices and order.")
-    if names is None or len(names) != len(V):
+    bad = ~np.isfinite(V).all(axis=(1, 2))
+    if bad.any():
+        raise MeshError(f"{path}: frame {int(np.flatnonzero(bad)[0])} has non-finite coordinates (NaN or inf).")
+    check_coordinates(V, str(path), "pose vertices")
+    if "names" in data:
+        names = string_list(data["names"], str(path), MeshError, "names")
+        if len(names) != len(V):
+            raise MeshError(f"{path}: 'names' has {len(names)} entries for {len(V)} frames; give one name "
+                            "per frame, or leave 'names' out.")
+        for i, name in enumerate(names):
+            try:
+                safe_name(name)
+            except UnsafeNameError as exc:
+                raise MeshError(f"{path}: frame {i}: {exc} Frame names become output file names.") from None
+    else:
         names = [f"{path.stem}-{i:04d}" for i in range(len(V))]
     return PoseSequence(V, names, [path] * len(V))
 
@@ -404,7 +496,7 @@ def load_poses(specs: Sequence[str | os.PathLike] | str | os.PathLike, reference
             names += seq.names
             where += seq.paths
             continue
-        fast = _read_obj_fast(p, known_faces) if p.suffix.lower() == ".obj" else None
+        fast = _read_obj_fast(p, known_faces) if p.suffix.lower() == ".obj" and p.is_file() else None
         if fast is not None:
             mesh = Mesh(fast[0], fast[1], name=p.stem, path=p)
         else:
@@ -421,13 +513,15 @@ def load_poses(specs: Sequence[str | os.PathLike] | str | os.PathLike, reference
                 what = f"face {row} is {mesh.faces[row].tolist()} vs {reference.faces[row].tolist()}"
             raise MeshError(f"{p}: its faces differ from the reference's ({what}); export poses "
                             "with the reference's topology and vertex order.")
-        if not np.isfinite(mesh.vertices).all():
-            raise MeshError(f"{p}: has non-finite coordinates (NaN or inf).")
+        check_coordinates(mesh.vertices, str(p))
         if fast is not None:
             known_faces = (fast[2], reference.faces)
         frames.append(mesh.vertices)
         names.append(p.stem)
         where.append(p)
+    if not frames:
+        raise MeshError(f"{', '.join(map(str, specs))}: no poses found; pass mesh files, a folder, a glob or "
+                        "an .npz with at least one frame.")
     return PoseSequence(np.stack(frames), names, where)
 
 
@@ -447,8 +541,11 @@ def write_obj(path: str | os.PathLike, vertices: np.ndarray, faces: np.ndarray,
     first for exactness).  ``faces_text``: the face lines already formatted by
     :func:`obj_face_text` for these faces (a sequence of frames shares them).
     """
-    from .atomic import atomic_write
+    from .atomic import atomic_write, check_storable
 
+    check_storable(vertices, f"{path}: the vertices", float32=True)
+    if normals is not None:
+        check_storable(normals, f"{path}: the normals", float32=True)
     parts = []
     if header:
         parts += [f"# {line}\n".encode() for line in header.splitlines()]
@@ -464,8 +561,11 @@ def write_obj(path: str | os.PathLike, vertices: np.ndarray, faces: np.ndarray,
 def write_ply(path: str | os.PathLike, vertices: np.ndarray, faces: np.ndarray,
               normals: np.ndarray | None = None) -> None:
     """Write a binary little-endian PLY atomically (float32 vertices, int32 faces)."""
-    from .atomic import atomic_write
+    from .atomic import atomic_write, check_storable
 
+    check_storable(vertices, f"{path}: the vertices", float32=True)
+    if normals is not None:
+        check_storable(normals, f"{path}: the normals", float32=True)
     V = np.asarray(vertices, np.float32)
     F = np.asarray(faces, np.int32)
     props = ["property float x", "property float y", "property float z"]

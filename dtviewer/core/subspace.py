@@ -64,7 +64,7 @@ import numpy as np
 import scipy.linalg as sla
 import scipy.sparse as sp
 
-from .atomic import atomic_save_npz
+from .atomic import FLOAT32_MAX, atomic_save_npz
 from .gradients import degenerate_faces, frames, inverse_frames
 from .meshio import MESH_SUFFIXES, Mesh, as_mesh, bbox_diagonal, load_poses, natural_sorted
 from .progress import Progress, Work, run
@@ -159,35 +159,25 @@ def _numeric(a: np.ndarray, key: str, where: Path) -> np.ndarray:
 
 
 def _read_rig_npz(p: Path) -> tuple[np.ndarray, np.ndarray, list[str]]:
-    """``(neutral, basis, names)`` as stored in the rig file ``p`` (no checks against a mesh)."""
-    import zipfile
+    """``(neutral, basis, names)`` as stored in the rig file ``p`` (no checks against a mesh); the
+    archive is checked before loading (:func:`dtviewer.core.reading.load_npz`)."""
+    from .reading import load_npz
 
-    try:
-        data = np.load(p, allow_pickle=False)
-        if not isinstance(data, np.lib.npyio.NpzFile):
-            raise SubspaceError(f"{p}: holds a single array, not named arrays; {_RIG_NPZ_HELP} "
-                                "(numpy.savez(path, neutral=..., basis=..., names=...)).")
-        with data:
-            keys = list(data.keys())
-            missing = [k for k in ("neutral", "basis") if k not in keys]
-            if missing:
-                raise SubspaceError(f"{p}: holds arrays {keys} but not {missing}; {_RIG_NPZ_HELP}.")
-            neutral = _numeric(data["neutral"], "neutral", p)
-            basis = _numeric(data["basis"], "basis", p)
-            names: list[str] = []
-            if "names" in keys:
-                raw = data["names"]
-                if raw.ndim != 1 or raw.dtype.kind not in "US":
-                    raise SubspaceError(f"{p}: names is a {raw.ndim}-d array of {raw.dtype}; it must be a "
-                                        "1-d array of strings, one per blendshape (or leave it out).")
-                names = [s.decode("utf-8", "replace") if isinstance(s, bytes) else str(s) for s in raw.tolist()]
-    except SubspaceError:
-        raise
-    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:
-        if isinstance(exc, PermissionError):
-            raise SubspaceError(f"{p}: permission denied; make the file readable.") from None
-        raise SubspaceError(f"{p}: not a readable .npz without pickle ({exc}); save plain arrays with "
-                            "numpy.savez(path, neutral=..., basis=..., names=...).") from None
+    data = load_npz(p, SubspaceError, "rig file", "save plain arrays with numpy.savez(path, neutral=..., "
+                    "basis=..., names=...)")
+    keys = list(data)
+    missing = [k for k in ("neutral", "basis") if k not in keys]
+    if missing:
+        raise SubspaceError(f"{p}: holds arrays {keys} but not {missing}; {_RIG_NPZ_HELP}.")
+    neutral = _numeric(data["neutral"], "neutral", p)
+    basis = _numeric(data["basis"], "basis", p)
+    names: list[str] = []
+    if "names" in keys:
+        raw = data["names"]
+        if raw.ndim != 1 or raw.dtype.kind not in "US":
+            raise SubspaceError(f"{p}: names is a {raw.ndim}-d array of {raw.dtype}; it must be a "
+                                "1-d array of strings, one per blendshape (or leave it out).")
+        names = [s.decode("utf-8", "replace") if isinstance(s, bytes) else str(s) for s in raw.tolist()]
     return neutral, basis, names
 
 
@@ -252,6 +242,9 @@ def load_target_basis(path_or_dir: str | os.PathLike, target: Mesh, role: str = 
             k = int(np.flatnonzero(bad)[0])
             label = repr(names[k]) if names else f"{k}"
             raise SubspaceError(f"{p}: blendshape {label} holds NaN or inf; fix or remove that blendshape.")
+        if max(np.abs(neutral).max(initial=0.0), np.abs(basis).max(initial=0.0)) > FLOAT32_MAX:
+            raise SubspaceError(f"{p}: neutral or basis holds values beyond float32's range "
+                                f"({FLOAT32_MAX:.3g}); scale the rig down.")
         _check_neutral(neutral, target, str(p), role)
         rig = TargetBasis(neutral, basis, names, p)
     else:
