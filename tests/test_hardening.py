@@ -117,7 +117,7 @@ def test_frame_names_from_a_poses_file_never_leave_the_output_folder(scene, caps
         np.testing.assert_allclose(got, expected(scene, poses[k]), atol=1e-5)
 
 
-@pytest.mark.parametrize("bad", ["", "..", "/", " . "])
+@pytest.mark.parametrize("bad", ["", "..", "/", "./"])
 def test_a_frame_name_that_cannot_be_a_file_name_is_refused(scene, capsys, bad):
     V = load_mesh(scene / "src.obj").vertices
     np.savez(scene / "bad.npz", vertices=np.stack([V, V]), names=np.array(["fine", bad]))
@@ -387,10 +387,11 @@ def test_an_internal_error_is_exit_70_one_line_and_a_log_with_the_traceback(scen
     code, err = cli(capsys, *transfer_args(scene))
     assert code == 70
     line = one_line_error(err, "internal error", "ZeroDivisionError", "please report it")
-    logs = list((scene / "state" / "errors").glob("internal-error-*.log"))
-    assert len(logs) == 1 and str(logs[0]) in line
-    text = logs[0].read_text()
-    assert "Traceback" in text and "ZeroDivisionError" in text and "def bug" not in err
+    log = scene / "state" / "errors.log"
+    assert str(log) in line
+    text = log.read_text()
+    assert "Traceback" in text and "ZeroDivisionError" in text and "return 1 / 0" in text
+    assert "return 1 / 0" not in err
     assert not (scene / "out").exists()
 
 
@@ -418,9 +419,12 @@ def test_error_report_is_shared_by_the_cli_and_the_viewer(tmp_path, monkeypatch)
         {}["missing"]
     except KeyError as exc:
         bug = report(exc, context="export")
-    assert bug.internal and bug.exit_code == 70 and bug.log_path.parent == tmp_path / "errors"
+    assert bug.internal and bug.exit_code == 70 and bug.log_path == tmp_path / "errors.log"
     assert "KeyError" in bug.details and "while: export" in bug.details and str(bug.log_path) in bug.message
-    assert bug.log_path.read_text() == bug.details
+    assert bug.details.rstrip() in bug.log_path.read_text()
+    monkeypatch.setenv("DTVIEWER_LOG", str(tmp_path / "other.log"))
+    again = report(RuntimeError("x"))
+    assert again.log_path == tmp_path / "other.log" and "RuntimeError: x" in again.message
 
 
 # ---------------------------------------------------------------------------

@@ -92,18 +92,20 @@ def test_refuses_existing_outputs_and_bad_results_before_writing(scene, tmp_path
         run(export_rig_sequence(fresh, target.faces, rig, W[:, :-1], V, names, "obj"))
 
 
-def test_a_failure_midway_leaves_no_manifest(scene, tmp_path, monkeypatch):
-    """The manifest comes last, and an old one is removed first: a folder without it is incomplete."""
+def test_a_failure_midway_leaves_the_previous_export_whole(scene, tmp_path, monkeypatch):
+    """The export is staged and moved in with its manifest last: a failure midway leaves the folder
+    as it was (the previous export, manifest included), never a mix."""
     root, _ = scene
     _, target, rig, W, V, names, _ = _solve(root)
     out = tmp_path / "o"
     run(export_rig_sequence(out, target.faces, rig, W, V, names, "ply"))
     assert (out / "manifest.json").exists()
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
 
     def boom(*a, **k):
         raise OSError(28, "No space left on device")
 
     monkeypatch.setattr(export, "write_glb_blendshapes", boom)
     with pytest.raises(OSError):
-        run(export_rig_sequence(out, target.faces, rig, W, V, names, "ply", force=True))
-    assert not (out / "manifest.json").exists()
+        run(export_rig_sequence(out, target.faces, rig, W * 0.5, V, names, "ply", force=True))
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before

@@ -11,9 +11,9 @@ dialog and its workers all use it:
 - a :class:`DtviewerError`, or an ``OSError`` naming a file (permission denied,
   disk full, ...: the environment, not a bug), is *user-facing*: one line
   (:func:`user_message`), exit code 2;
-- anything else is an *internal error*: the traceback is written to a log file
-  in the state folder (:func:`log_internal_error`), the user sees one line
-  naming that file, exit code 70.  A numpy bug is never reported as bad
+- anything else is an *internal error*: the traceback is appended to the
+  error log (``errors.log`` in the state folder, :func:`log_internal_error`),
+  the user sees one line naming that file, exit code 70.  A numpy bug is never reported as bad
   input, and bad input never shows a traceback.
 
 Warnings the user should see are :class:`DtviewerWarning` (``MeshWarning``
@@ -38,8 +38,8 @@ EXIT_INTERNAL = 70       # EX_SOFTWARE (sysexits.h)
 EXIT_INTERRUPTED = 130   # 128 + SIGINT
 EXIT_TERMINATED = 143    # 128 + SIGTERM
 
-#: internal-error logs kept in the state folder (the oldest are removed)
-MAX_ERROR_LOGS = 20
+#: the internal-error log is rotated (to errors.log.1) beyond this size
+MAX_LOG_BYTES = 4 << 20
 
 
 class DtviewerError(ValueError):
@@ -140,23 +140,28 @@ def _details(exc: BaseException, context: str | None) -> str:
     return "\n".join(line.rstrip("\n") for line in lines) + "\n"
 
 
-def _write_log(text: str) -> Path:
-    folder = state_dir() / "errors"
-    folder.mkdir(parents=True, exist_ok=True)
-    stamp = time.strftime("%Y%m%d-%H%M%S")
-    path = folder / f"internal-error-{stamp}-{os.getpid()}.log"
-    k = 1
-    while path.exists():
-        k += 1
-        path = folder / f"internal-error-{stamp}-{os.getpid()}-{k}.log"
-    with open(path, "x", encoding="utf-8") as fh:
-        fh.write(text)
-    logs = sorted(folder.glob("internal-error-*.log"), key=lambda p: p.stat().st_mtime)
-    for old in logs[:-MAX_ERROR_LOGS]:
-        try:
-            old.unlink()
-        except OSError:
-            pass
+def log_path() -> Path:
+    """The internal-error log: ``$DTVIEWER_LOG``, else ``errors.log`` in :func:`state_dir` (the
+    command line and the viewer append to the same file)."""
+    env = os.environ.get("DTVIEWER_LOG")
+    return Path(env) if env else state_dir() / "errors.log"
+
+
+def append_log(details: str, context: str = "dtviewer") -> Path:
+    """Append one internal error's ``details`` (its traceback) to :func:`log_path`; returns the path.
+
+    The log is kept below :data:`MAX_LOG_BYTES` by moving the older entries to ``errors.log.1``.
+    Raises ``OSError`` when the log cannot be written (:func:`log_internal_error` does not)."""
+    path = log_path()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    try:
+        if path.stat().st_size > MAX_LOG_BYTES:
+            os.replace(path, path.with_name(path.name + ".1"))
+    except FileNotFoundError:
+        pass
+    with open(path, "a", encoding="utf-8") as fh:
+        fh.write(f"--- {time.strftime('%Y-%m-%d %H:%M:%S')} {context}: internal error\n")
+        fh.write(details.rstrip() + "\n")
     return path
 
 
@@ -181,8 +186,8 @@ class ErrorReport:
 
 
 def log_internal_error(exc: BaseException, context: str | None = None) -> ErrorReport:
-    """Write ``exc``'s traceback to a new log file in :func:`state_dir` ``/errors`` and return the
-    report whose one-line ``message`` names the file (never raises).
+    """Append ``exc``'s traceback to the error log (:func:`log_path`) and return the report whose
+    one-line ``message`` names the log (never raises).
 
     ``context`` says what was being done ("export", "solve", ...); it goes into the log.
     """
@@ -190,7 +195,7 @@ def log_internal_error(exc: BaseException, context: str | None = None) -> ErrorR
     what = "ran out of memory" if isinstance(exc, MemoryError) else \
         f"{type(exc).__name__}: {_one_line(str(exc))[:200]}".rstrip(": ")
     try:
-        path = _write_log(details)
+        path = append_log(details, f"dtviewer {context}" if context else "dtviewer")
         where = f"the details are in {path}; please report it with that file"
     except Exception as log_exc:  # noqa: BLE001 - reporting must never fail
         path = None

@@ -461,7 +461,7 @@ def load_npz_poses(path: str | os.PathLike, n_vertices: int | None = None) -> Po
                             "per frame, or leave 'names' out.")
         for i, name in enumerate(names):
             try:
-                safe_name(name)
+                safe_name(name, fallback=None)
             except UnsafeNameError as exc:
                 raise MeshError(f"{path}: frame {i}: {exc} Frame names become output file names.") from None
     else:
