@@ -378,12 +378,12 @@ def test_a_marker_path_to_an_endless_file_stops_at_the_cap(scene, capsys):
 
 
 def test_an_internal_error_is_exit_70_one_line_and_a_log_with_the_traceback(scene, capsys, monkeypatch):
-    import dtviewer.core.transfer as transfer
+    import dtviewer.core.meshio as meshio
 
     def bug(*a, **k):
         return 1 / 0
 
-    monkeypatch.setattr(transfer.Transfer, "__init__", bug)
+    monkeypatch.setattr(meshio, "load_poses", bug)
     code, err = cli(capsys, *transfer_args(scene))
     assert code == 70
     line = one_line_error(err, "internal error", "ZeroDivisionError", "please report it")
@@ -396,12 +396,12 @@ def test_an_internal_error_is_exit_70_one_line_and_a_log_with_the_traceback(scen
 
 
 def test_a_numpy_value_error_is_an_internal_error_not_bad_input(scene, capsys, monkeypatch):
-    import dtviewer.core.transfer as transfer
+    import dtviewer.core.meshio as meshio
 
-    def bug(self, *a, **k):
+    def bug(*a, **k):
         np.zeros(3) + np.zeros(4)
 
-    monkeypatch.setattr(transfer.Transfer, "__init__", bug)
+    monkeypatch.setattr(meshio, "load_poses", bug)
     code, err = cli(capsys, *transfer_args(scene))
     assert code == 70
     one_line_error(err, "internal error (ValueError: operands could not be broadcast")
