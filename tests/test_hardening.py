@@ -625,3 +625,13 @@ def test_complex_poses_are_refused_not_truncated(scene, capsys):
     code, err = cli(capsys, *transfer_args(scene, poses=[scene / "c.npz"]))
     assert code == 2
     one_line_error(err, "c.npz", "complex")
+
+
+def test_export_returns_the_frames_files_in_frame_order(tmp_path):
+    from dtviewer.core.export import export_sequence
+    from dtviewer.core.progress import run
+
+    V, F = cylinder(6, 3)
+    names = [f"bend-{k}" for k in range(1, 12)]            # bend-10 sorts before bend-2 as text
+    paths = run(export_sequence(tmp_path / "out", np.stack([V] * len(names)), F, names, "obj"))
+    assert [p.name for p in paths] == [f"{n}.obj" for n in names]

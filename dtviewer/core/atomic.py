@@ -417,7 +417,8 @@ class StagedOutput:
     # -- committing ----------------------------------------------------------
     def commit(self, manifest: dict | None = None) -> list[Path]:
         """Move the staged files into the folder, then write ``manifest`` (a JSON object, given a
-        ``files`` list of every file of the export) last. Returns the final paths of the files."""
+        ``files`` list of every file of the export) last. Returns the final paths of the files, the
+        planned ones in the planned order first."""
         if self.staging is None or self.committed:
             raise RuntimeError("StagedOutput.commit() outside the with block, or twice")
         files = self.staged()
@@ -441,7 +442,8 @@ class StagedOutput:
             name = Path(exc.filename2 or exc.filename or self.folder).name if exc.filename else None
             raise _as_output_error(exc, self.folder / name if name else self.folder) from None
         self.committed = True
-        return [self.folder / n for n in files]
+        order = {n: i for i, n in enumerate(self.names)}   # the planned order first, then the others
+        return [self.folder / n for n in sorted(files, key=lambda n: (order.get(n, len(order)), n))]
 
     # -- leaving -------------------------------------------------------------
     def _leave(self) -> None:

@@ -176,7 +176,8 @@ def export_sequence(outdir: str | os.PathLike | StagedOutput, vertices: np.ndarr
         return [outdir.final(f) for f in files]
     with StagedOutput(outdir, files, force=force, manifest=MANIFEST, error=ExportError) as out:
         yield from _write_sequence(out, *args)
-        return out.commit(None)
+        out.commit(None)
+        return [out.final(f) for f in files]
 
 
 def _write_sequence(out: StagedOutput, files: list[str], V, F, names, fmt, normals, fps, base,
