@@ -182,8 +182,8 @@ def test_cancellation_stops_within_one_iteration(tube, tube_markers, monkeypatch
 
     monkeypatch.setattr(corr_mod._System, "factor", counting)
     gen = correspond_iter(tube, _bent(tube), tube_markers)
-    phases = [next(gen).phase for _ in range(4)]
-    assert phases == ["align", "markers", "markers", "closest"]
+    phases = [next(gen).phase for _ in range(5)]
+    assert phases == ["align", "markers", "markers", "markers", "closest"]
     assert len(calls) == 2                                     # markers solve + one closest iteration
     gen.close()
     assert len(calls) == 2
@@ -196,8 +196,9 @@ def test_progress_records(tube, tube_markers):
     items = []
     c = correspond(tube, _bent(tube), tube_markers, params, callback=items.append)
     # the markers phase reports its set-up (the first factorization follows), the map phase its start
-    assert [p.phase for p in items] == ["align", "markers", "markers"] + ["closest"] * 4 + ["map", "map"]
-    assert [p.done for p in items] == list(range(1, 10)) and {p.total for p in items} == {9}
+    # align and the markers phase report their set-up, the map phase its steps (repeating a count)
+    assert [p.phase for p in items] == ["align"] + ["markers"] * 3 + ["closest"] * 4 + ["map"] * 3
+    assert [p.done for p in items] == [1, 2] + list(range(2, 9)) + [8, 9] and {p.total for p in items} == {9}
     closest = [p.data for p in items if p.phase == "closest"]
     assert [(d["step"], d["iteration"]) for d in closest] == [(1, 1), (1, 2), (2, 1), (2, 2)]
     assert all(np.isfinite(d["energy"]) and d["vertices"].shape == tube.vertices.shape for d in closest)

@@ -651,10 +651,13 @@ def correspond_iter(source, target, markers: Markers, params: CorrespondencePara
 
     # 2. system, markers-only phase
     system = _System(Vs, src.faces, ms, params)
-    surface = SurfaceQuery(Vt, tgt.faces)
     X = np.zeros((system.N, 3))
     X[: system.n] = Vs
     X[ms] = Vt[mt]
+    yield Progress("markers", 2, total, f"closest-point search structure of the target ({tgt.n_faces:,} triangles)",
+                   {"step": 0, "iteration": 0, "energy": float("nan"),
+                    "vertices": from_work.apply(X[: system.n])})
+    surface = SurfaceQuery(Vt, tgt.faces)
     yield Progress("markers", 2, total, f"factorizing {len(system.free):,} unknowns",
                    {"step": 0, "iteration": 0, "energy": float("nan"),
                     "vertices": from_work.apply(X[: system.n])})
@@ -700,6 +703,8 @@ def correspond_iter(source, target, markers: Markers, params: CorrespondencePara
     deformed = from_work.apply(Y)
     deformed[ms] = tgt.vertices[mt]          # exact in the target's frame (no round-off)
     seconds = time.perf_counter() - t_start
+    yield Progress("map", total - 1, total, f"{len(pairs):,} triangle pairs; quality report",
+                   {"step": len(params.w_closest), "iteration": params.iterations, "energy": energy})
     report = quality_report(src, tgt, markers, deformed, pairs)
     report["seconds"] = seconds
     report.update(solve_stats)
