@@ -79,7 +79,7 @@ def estimate_correspondence_bytes(n_source: int, m_source: int, n_target: int, m
     """Peak bytes of :func:`~dtviewer.core.correspondence.correspond_iter` for a source of
     ``n_source`` vertices / ``m_source`` triangles and a target of ``n_target`` / ``m_target``."""
     unknowns = n_source + m_source
-    return int(250e6 + 2600.0 * unknowns * _fill(unknowns) + 900.0 * m_target)
+    return int(250e6 + 4500.0 * unknowns * _fill(unknowns) + 900.0 * m_target)
 
 
 def check_memory(need: int, what: str) -> None:
