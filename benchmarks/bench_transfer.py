@@ -14,7 +14,8 @@ then per pose the gradients, ``A^T C`` and one back-substitution.
 48-frame horse sequence (the ten horse poses repeated, one OBJ file per frame) onto the camel from
 a saved correspondence, writing 48 OBJ files, each run in a fresh process.  ``--base DIR`` is a
 checkout of another version of dtviewer (e.g. ``git worktree add /tmp/base <commit>``) run the same
-way in the same session, alternating with this one; the outputs of both must be the same bytes.
+way in the same session, alternating with this one, and the outputs are compared (the same to
+float32 rounding when the solver backends differ).
 """
 
 from __future__ import annotations
@@ -110,9 +111,15 @@ def end_to_end(args) -> None:
             print(f"  {name:10s} median {statistics.median(ts):.3f} s   runs {['%.2f' % t for t in ts]}")
         if args.base:
             a, b = statistics.median(times["dtviewer"]), statistics.median(times["base"])
-            same = all((work / "out-dtviewer" / f.name).read_bytes() == f.read_bytes()
-                       for f in sorted((work / "out-base").glob("*.obj")))
-            print(f"  ratio base / dtviewer: {b / a:.2f}x; outputs identical: {same}")
+            from dtviewer.core.meshio import bbox_diagonal, load_mesh
+
+            files = sorted((work / "out-base").glob("*.obj"))
+            same = sum((work / "out-dtviewer" / f.name).read_bytes() == f.read_bytes() for f in files)
+            diff = max(np.abs(load_mesh(work / "out-dtviewer" / f.name).vertices - load_mesh(f).vertices).max()
+                       for f in files)
+            diag = bbox_diagonal(load_mesh(camel).vertices)
+            print(f"  ratio base / dtviewer: {b / a:.2f}x; {same}/{len(files)} output files the same bytes, "
+                  f"max coordinate difference {diff / diag:.1e} of the camel's diagonal (float32 output)")
     finally:
         shutil.rmtree(work, ignore_errors=True)
 
