@@ -13,6 +13,14 @@ staged, locked folder (:class:`dtviewer.core.atomic.StagedOutput`) that is
 moved into place with ``manifest.json`` (the CLI's format) last: a cancelled
 or failed export leaves the folder as it was.
 Existing outputs are only overwritten after a confirmation.
+
+In rig mode (a rig loaded, "Rig mode" ticked) the export writes what ``dtviewer transfer
+--target-basis`` writes, through the same function
+(:func:`dtviewer.core.rig_export.export_rig_sequence`): the rig's meshes, ``weights.csv``, the rig
+GLB (morph targets = blendshapes, animation = weights), ``fit-error.csv`` when the timeline has
+the fit error of every exported frame, and the manifest; the weights are solved as the command line
+solves them (:meth:`~dtviewer.core.subspace.SubspaceTransfer.sequence`), so ``weights.csv`` is
+byte-identical to the command line's for the same inputs.
 """
 
 from __future__ import annotations
@@ -69,6 +77,37 @@ def export_iter(outdir: Path, session_args: dict, cached: dict, indices: list[in
     return list(outputs) + [outdir / e for e in extras] + [outdir / export.MANIFEST]
 
 
+def export_rig_iter(outdir: Path, target, source, pairs, rig, settings, poses, indices: list[int],
+                    names: list[str], fmt: str, *, force: bool, normals: bool, fps: float, fit=None,
+                    markers=None, correspondence=None, manifest: dict):
+    """Generator: solve the rig's weights of the frames (as the CLI does), write the rig-mode folder
+    (:func:`dtviewer.core.rig_export.export_rig_sequence`), then the extras."""
+    from dtviewer.core.rig_export import export_rig_sequence
+    from dtviewer.core.subspace import SubspaceTransfer
+
+    yield Progress("rig", 0, len(indices), "precomputing the rig's solve")
+    solver = SubspaceTransfer(target, rig, pairs, source=source, objective=settings.objective,
+                              bounds=settings.bounds, tikhonov=settings.tikhonov)
+    weights, vertices = yield from solver.sequence(poses[indices])
+    extras = []
+    if markers is not None:
+        from dtviewer.core.markers import save_markers
+
+        Path(outdir).mkdir(parents=True, exist_ok=True)
+        for name in ("markers.json", "markers.cons"):
+            save_markers(outdir / name, markers)
+            extras.append(name)
+    if correspondence is not None:
+        Path(outdir).mkdir(parents=True, exist_ok=True)
+        correspondence.save(outdir / "correspondence.npz")
+        extras.append("correspondence.npz")
+    extra = {**manifest.pop("extra", {}), "extras": extras}
+    written = yield from export_rig_sequence(outdir, target.faces, rig, weights, vertices, names, fmt, force=force,
+                                             normals=normals, fps=fps, name=target.name, fit_error=fit,
+                                             indices=indices, manifest_extra=extra, **manifest)
+    return list(written[:-1]) + [outdir / e for e in extras] + [written[-1]]
+
+
 class ExportDialog(QtWidgets.QDialog):
     """Format, range, folder, progress, Export / Cancel."""
 
@@ -106,6 +145,10 @@ class ExportDialog(QtWidgets.QDialog):
         self.normals = QtWidgets.QCheckBox("Write vertex normals")
         self.extras = QtWidgets.QCheckBox("Also export the markers (.json, .cons) and the correspondence (.npz)")
         self.extras.setChecked(True)
+        self.rig_mode = QtWidgets.QCheckBox("Rig mode: the rig's meshes, weights.csv and the rig GLB "
+                                            "(as dtviewer transfer --target-basis)")
+        self.rig_mode.setVisible(state.rig is not None)
+        self.rig_mode.setChecked(state.rig is not None and state.view.rig_display != "free")
         self.bar = QtWidgets.QProgressBar()
         self.bar.setRange(0, 1)
         self.bar.setValue(0)
@@ -136,6 +179,7 @@ class ExportDialog(QtWidgets.QDialog):
         layout.addLayout(form)
         layout.addWidget(self.normals)
         layout.addWidget(self.extras)
+        layout.addWidget(self.rig_mode)
         layout.addWidget(self.bar)
         layout.addWidget(self.status)
         layout.addLayout(buttons)
@@ -180,7 +224,12 @@ class ExportDialog(QtWidgets.QDialog):
 
     def existing(self) -> list[Path]:
         outdir, _, names, fmt = self.plan()
-        planned = export.output_paths(outdir, names, fmt) + [outdir / export.MANIFEST]
+        if self.rig_export:
+            from dtviewer.core.rig_export import rig_output_paths
+
+            planned = rig_output_paths(outdir, names, fmt, fit_error=True)
+        else:
+            planned = export.output_paths(outdir, names, fmt) + [outdir / export.MANIFEST]
         if self.extras.isChecked():
             planned += [outdir / n for n in ("markers.json", "markers.cons", "correspondence.npz")]
         return [p for p in planned if p.exists()]
@@ -217,6 +266,9 @@ class ExportDialog(QtWidgets.QDialog):
                         extra={"pins": [p.to_dict() for p in pins], "frame_range": [indices[0], indices[-1]]})
         markers = st.to_markers() if extras and st.markers else None
         normals, fps = self.normals.isChecked(), self.fps.value()
+        if self.rig_export:
+            return self._start_rig(outdir, indices, names, fmt, force, manifest, markers,
+                                   corr if extras else None, normals, fps)
         self.outcome = ""
         self.outputs = None
         self.bar.setRange(0, 0)
@@ -226,6 +278,37 @@ class ExportDialog(QtWidgets.QDialog):
         self.exporter.start(lambda: export_iter(outdir, session_args, cached, indices, names, fmt, force=force,
                                                 normals=normals, fps=fps, markers=markers,
                                                 correspondence=corr if extras else None, manifest=manifest))
+        return True
+
+    @property
+    def rig_export(self) -> bool:
+        """Whether this export writes the rig-mode outputs."""
+        return self.state.rig is not None and self.rig_mode.isChecked()
+
+    def _start_rig(self, outdir, indices, names, fmt, force, manifest, markers, corr, normals, fps) -> bool:
+        st = self.state
+        rig, settings = st.rig, st.rig_settings
+        kept = st.result("rig")            # the timeline's rig session: its fit error, when complete
+        fit = None
+        if kept is not None and np.isfinite(kept.value.fit[indices]).all():
+            fit = (kept.value.fit[indices, 0].copy(), kept.value.fit[indices, 1].copy())
+        origin = dict(st.rig_origin or {})
+        manifest["extra"].update({"rig": origin.get("path") or origin.get("built_from"),
+                                  "rig_built": "built_from" in origin, "objective": settings.objective,
+                                  "bounded": settings.bounded, "tikhonov": settings.tikhonov})
+        manifest.pop("source_paths", None)
+        manifest["source_paths"] = [st.poses.paths[i] if st.poses.paths else None for i in indices]
+        self.outcome = ""
+        self.outputs = None
+        self.bar.setRange(0, 0)
+        self.export_button.setEnabled(False)
+        self.cancel_button.setText("Cancel")
+        self.status.setText(f"exporting {len(indices)} frames of the rig ({rig.K} blendshapes) as {fmt} "
+                            f"to {outdir}...")
+        source, target, pairs, V = st.source, st.target, st.correspondence.pairs, st.poses.vertices
+        self.exporter.start(lambda: export_rig_iter(outdir, target, source, pairs, rig, settings, V, indices,
+                                                    names, fmt, force=force, normals=normals, fps=fps, fit=fit,
+                                                    markers=markers, correspondence=corr, manifest=manifest))
         return True
 
     def cancel_or_close(self) -> None:

@@ -26,6 +26,7 @@ from .errors import ErrorReporter
 from .markers_panel import MarkersPanel
 from .neutral_panel import NeutralPanel
 from .pins import PinsPanel
+from .rig_panel import RigPanel, is_rig_npz
 from .scene import Scene
 from .state import AppState, StateError
 from .timeline import PlaybackController, TimelinePanel
@@ -37,7 +38,7 @@ DEFAULT_SIZE = (1400, 820)
 # docks: (title, area, tab group) -- docks of one group share a tab bar, so the window's minimum
 # size stays that of one dock per side
 DOCKS = (("Markers", "left", 0), ("Pins", "left", 0), ("Correspondence", "right", 1),
-         ("Neutral pose", "right", 1), ("Timeline", "bottom", 2))
+         ("Neutral pose", "right", 1), ("Timeline", "bottom", 2), ("Rig", "bottom", 3))
 AREAS = {"left": Qt.DockWidgetArea.LeftDockWidgetArea, "right": Qt.DockWidgetArea.RightDockWidgetArea,
          "bottom": Qt.DockWidgetArea.BottomDockWidgetArea}
 
@@ -68,6 +69,7 @@ class MainWindow(QtWidgets.QMainWindow):
         self.reporter.status = lambda msg: self.statusBar().showMessage(msg, 8000)
         self.ask_on_close = True
         self.user_session = False       # meshes the user asked for are loaded (recovery asks first)
+        self._demo_rig = None           # the face demo's source rig, built once the correspondence is solved
         self.setWindowTitle("dtviewer")
         self.setAcceptDrops(True)
         self.setDockOptions(QtWidgets.QMainWindow.DockOption.AnimatedDocks
@@ -93,8 +95,9 @@ class MainWindow(QtWidgets.QMainWindow):
         self.corr_panel = CorrespondencePanel(st)
         self.neutral_panel = NeutralPanel(st)
         self.timeline = TimelinePanel(st, self.playback)
+        self.rig_panel = RigPanel(st, self.playback, self.right)
         panels = {"Markers": self.markers_panel, "Pins": self.pins_panel, "Correspondence": self.corr_panel,
-                  "Neutral pose": self.neutral_panel, "Timeline": self.timeline}
+                  "Neutral pose": self.neutral_panel, "Timeline": self.timeline, "Rig": self.rig_panel}
 
         # actions, menus, toolbar (from the table)
         self.act = actions.build(self, self, st, self.guard)
@@ -106,7 +109,11 @@ class MainWindow(QtWidgets.QMainWindow):
 
         self.docks: dict[str, QtWidgets.QDockWidget] = {}
         for title, area, _ in DOCKS:
-            self.add_dock(panels[title] if title == "Timeline" else _scrolled(panels[title]), title, AREAS[area])
+            self.add_dock(panels[title] if title in ("Timeline", "Rig") else _scrolled(panels[title]), title,
+                          AREAS[area])
+        # the Rig dock under the timeline (its curves want the width), shown once a rig is loaded
+        self.splitDockWidget(self.docks["Timeline"], self.docks["Rig"], Qt.Orientation.Vertical)
+        self.docks["Rig"].setVisible(False)
         self.hover_label = QtWidgets.QLabel("")
         self.statusBar().addPermanentWidget(self.hover_label)
         self._wire(panels)
@@ -129,8 +136,11 @@ class MainWindow(QtWidgets.QMainWindow):
             view.hovered.connect(lambda v, s=side: self.on_hover(s, v))
         for panel in panels.values():
             panel.failed.connect(self.report)
-        for panel in (self.corr_panel, self.neutral_panel):
+        for panel in (self.corr_panel, self.neutral_panel, self.rig_panel):
             panel.status.connect(self.show_status)
+        ev.rig.connect(self.timeline.inputs_changed)
+        ev.rig.connect(self._rig_loaded)
+        ev.correspondence.connect(self._maybe_build_demo_rig)
         self.markers_panel.deleteRequested.connect(lambda: self.guard("Delete", self.delete_selected))
         self.markers_panel.mirrorRequested.connect(lambda: self.guard("Mirror", self.mirror_selected))
         self.markers_panel.repickRequested.connect(lambda side: self.guard("Re-pick", self.repick, side))
@@ -258,6 +268,35 @@ class MainWindow(QtWidgets.QMainWindow):
     def save_markers(self, path) -> None:
         self._run(session.save_markers, path)
 
+    def _rig_loaded(self) -> None:
+        if self.state.rig is not None:
+            self.show_rig_dock()
+
+    def show_rig_dock(self) -> None:
+        """Show the Rig dock with room for its curves."""
+        dock = self.docks["Rig"]
+        if not dock.isVisible():
+            dock.setVisible(True)
+            self.resizeDocks([self.docks["Timeline"], dock], [70, max(280, self.height() * 2 // 5)],
+                             Qt.Orientation.Vertical)
+
+    def load_rig(self, path) -> None:
+        """The target's blendshape rig (.npz or folder): rig mode on the timeline."""
+        self.rig_panel.load_rig(path)
+
+    def build_rig(self, source_rig_path) -> bool:
+        """Build the target's rig from a source rig (worker job, progress and Cancel in the Rig dock)."""
+        self.show_rig_dock()
+        return self.rig_panel.build_rig(source_rig_path)
+
+    def load_rig_dialog(self) -> None:
+        self.show_rig_dock()
+        self.rig_panel.load_dialog()
+
+    def build_rig_dialog(self) -> None:
+        self.show_rig_dock()
+        self.rig_panel.build_dialog()
+
     def load_correspondence(self, path) -> None:
         self._run(session.load_correspondence, path)
 
@@ -281,6 +320,24 @@ class MainWindow(QtWidgets.QMainWindow):
             return
         self._run(session.open_demo, name)
         self.user_session = False
+        # a demo with a source rig (the face) opens in rig mode: once the correspondence is solved,
+        # the target's rig is built from the source's blendshapes (Figure 7) and driven
+        src = self.state.source.path if self.state.source is not None else None
+        rig = Path(src).with_name("source-rig.npz") if src is not None else None
+        self._demo_rig = rig if rig is not None and rig.exists() else None
+        if self._demo_rig is not None:
+            self.show_rig_dock()
+            self.rig_panel.info.setText("rig mode: press Solve (Ctrl+R); the target's rig is then built from "
+                                        f"the source's blendshapes ({self._demo_rig.name})")
+            self._maybe_build_demo_rig()
+
+    def _maybe_build_demo_rig(self) -> None:
+        st = self.state
+        if getattr(self, "_demo_rig", None) is None or st.correspondence is None or st.rig is not None \
+                or self.rig_panel.building:
+            return
+        path, self._demo_rig = self._demo_rig, None
+        self.guard("Build rig", self.build_rig, path)
 
     def load_any(self, paths, side: str | None = None) -> None:
         """Load dropped files by kind: project, markers, correspondence, poses or meshes."""
@@ -294,6 +351,8 @@ class MainWindow(QtWidgets.QMainWindow):
             self.load_markers(paths[0])
         elif kind == "correspondence":
             self.load_correspondence(paths[0])
+        elif kind == "rig":
+            self.load_rig(paths[0])
         elif kind == "poses":
             self.load_poses([str(p) for p in paths])
         else:
@@ -520,6 +579,7 @@ class MainWindow(QtWidgets.QMainWindow):
         self.scene.apply_colors()
 
     def render_all(self) -> None:
+        self.rig_panel.flush()           # rig mode: the rig built and every frame's weights solved
         self.playback.flush()            # the shown pose's transfer, when it is being solved
         QtWidgets.QApplication.processEvents()
         self.scene.refresh_markers_now()
@@ -648,6 +708,7 @@ class MainWindow(QtWidgets.QMainWindow):
         self.timeline.pause()
         self.playback.shutdown()
         self.neutral_panel.shutdown()
+        self.rig_panel.shutdown()
         Job.shutdown_all()               # superseded checks, exports, distance maps still running
         self.autosave.clear()
         for view in self.views.values():

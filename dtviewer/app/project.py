@@ -11,7 +11,9 @@ Current layout (version 4)::
      "markers": [{"id": 0, "source": 750, "target": 3386, "name": "nose"}, ...],
      "correspondence": "horse-camel.corr.npz",          # or null
      "view": {"link_cameras": false, "color_mode": "plain", ...},
-     "pins": [{"vertex": 1203, "mode": "reference"}, ...]}   # timeline pins (target vertices)
+     "pins": [{"vertex": 1203, "mode": "reference"}, ...],   # timeline pins (target vertices)
+     "rig": {"path": "face.rig.npz", "built_from": null,      # rig mode (optional): the target's
+             "settings": {"objective": "edge", "bounded": false, "tikhonov": 0.0}}}   # rig and solve
 
 Older layouts keep loading (:func:`migrate`):
 
@@ -59,6 +61,7 @@ class Project:
     view: dict = field(default_factory=dict)
     pins: list = field(default_factory=list)      # [{"vertex": int, "mode": str}, ...]
     source_pose: int | None = None                # the source reference is this pose of the poses
+    rig: dict | None = None                       # {"path", "built_from", "settings"} (paths absolute)
     version: int = VERSION
 
 
@@ -193,11 +196,17 @@ def read_project(path) -> Project:
                                     or source_pose < 0 or not poses or not data.get("source")):
         raise ProjectError(f"{path}: 'source_pose' must be null or the index (from 0) of one of the "
                            "source poses, with 'source' and 'poses' given.")
+    rig = data.get("rig")
+    if rig is not None:
+        if not isinstance(rig, dict) or not isinstance(rig.get("settings", {}), dict):
+            raise ProjectError(f"{path}: 'rig' must be an object with 'path', 'built_from' and 'settings'.")
+        rig = {"path": _abs(rig.get("path"), base), "built_from": _abs(rig.get("built_from"), base),
+               "settings": rig.get("settings") or {}}
     return Project(source=_abs(data.get("source"), base), target=_abs(data.get("target"), base),
                    poses=[str(_abs(p, base)) for p in poses], markers=markers,
                    correspondence=_abs(data.get("correspondence"), base),
                    view=data.get("view") or {}, pins=[dict(p) for p in pins], source_pose=source_pose,
-                   version=int(original))
+                   rig=rig, version=int(original))
 
 
 def write_project(path, project: Project) -> None:
@@ -214,6 +223,10 @@ def write_project(path, project: Project) -> None:
             "view": dict(project.view),
             "pins": [{"vertex": int(p["vertex"]), "mode": str(p.get("mode", "reference"))}
                      for p in project.pins]}
+    if project.rig is not None:
+        data["rig"] = {"path": _rel(project.rig.get("path"), base),
+                       "built_from": _rel(project.rig.get("built_from"), base),
+                       "settings": dict(project.rig.get("settings") or {})}
     with atomic_write(path) as fh:
         json.dump(data, fh, indent=1)
         fh.write("\n")
@@ -223,6 +236,12 @@ def correspondence_path_for(project_path) -> Path:
     """Where an unsaved correspondence is written beside the project."""
     p = Path(project_path)
     return p.with_name(p.stem + ".corr.npz")
+
+
+def rig_path_for(project_path) -> Path:
+    """Where a rig built in the viewer (no file of its own) is written beside the project."""
+    p = Path(project_path)
+    return p.with_name(p.stem + ".rig.npz")
 
 
 def save_state(path, state: AppState, pins=None) -> list[str]:
@@ -252,6 +271,16 @@ def save_state(path, state: AppState, pins=None) -> list[str]:
             corr_path = correspondence_path_for(path)
             res.value.save(corr_path)
             res.path = corr_path
+    rig = None
+    if state.rig is not None:
+        rig_origin = dict(state.rig_origin or {})
+        rig_file = rig_origin.get("path")
+        if rig_file is None:                       # built in the viewer: saved beside the project
+            rig_file = rig_path_for(path)
+            state.rig.save(rig_file)
+            state.rig_origin = {**rig_origin, "path": str(rig_file)}
+        rig = {"path": rig_file, "built_from": rig_origin.get("built_from"),
+               "settings": state.rig_settings.to_dict()}
     source_path = state.source.path if state.source is not None else None
     pins = state.pins if pins is None else pins
     project = Project(source=origin[1] if origin is not None else source_path,
@@ -260,7 +289,7 @@ def save_state(path, state: AppState, pins=None) -> list[str]:
                       poses=list(state.pose_specs), markers=list(state.markers),
                       correspondence=corr_path,
                       view=state.view.to_dict(),
-                      pins=[p.to_dict() if hasattr(p, "to_dict") else dict(p) for p in pins])
+                      pins=[p.to_dict() if hasattr(p, "to_dict") else dict(p) for p in pins], rig=rig)
     write_project(path, project)
     state.project_path = path
     state.mark_clean()
@@ -332,6 +361,8 @@ def restore_state(project: Project, state: AppState, path=None) -> list[str]:
         if state.status("correspondence") == "stale":
             notes.append("the saved correspondence was made with other markers: it is out of date; "
                          "press Solve (Ctrl+R) to recompute it")
+    if project.rig is not None:
+        notes += _restore_rig(project.rig, state, where)
     state.project_path = Path(path) if path is not None else None
     state.mark_clean()
     state.emit("meshes", "markers", "pending", "selection", "pins", "pose", "dirty")
@@ -339,3 +370,26 @@ def restore_state(project: Project, state: AppState, path=None) -> list[str]:
     for name in ViewSettings().to_dict():
         state.events.view.emit(name)
     return notes
+
+
+def _restore_rig(data: dict, state: AppState, where) -> list[str]:
+    """Rig mode from the project's ``rig`` entry: the rig file (checked against the target, the
+    CLI's messages) and the solve's settings. A rig that cannot be loaded is skipped with a note."""
+    from dtviewer.core.subspace import load_target_basis
+
+    from .rig_session import RigSettings
+
+    state.rig_settings = RigSettings.from_dict(data.get("settings"), str(where))
+    if not data.get("path"):
+        return []
+    if state.target is None:
+        return ["the rig needs the target; skipped"]
+    try:
+        state.rig = load_target_basis(data["path"], state.target)
+    except (ValueError, OSError) as exc:
+        return [f"rig not loaded: {exc}"]
+    state.rig_origin = {"path": str(data["path"])}
+    if data.get("built_from"):
+        state.rig_origin["built_from"] = str(data["built_from"])
+    state.events.rig.emit()
+    return []

@@ -104,7 +104,7 @@ class RigSession:
         self._target_normals = VertexNormals(free.target.faces, free.target.n_vertices)
         self._source_normals = getattr(free, "_source_normals", None) or \
             VertexNormals(free.source.faces, free.source.n_vertices)
-        self.need_free = False          # the display needs the free frame too ("free" or "both")
+        self.display = "rig"            # what compute() returns: "rig", "free" or "both" (the rig's)
         self.solves = 0
         self._lock = threading.Lock()
 
@@ -130,24 +130,45 @@ class RigSession:
         return self.free.pins
 
     @property
+    def need_free(self) -> bool:
+        """The display needs the free frame too ("free", or "both": the ghost)."""
+        return self.display != "rig"
+
+    @need_free.setter
+    def need_free(self, on: bool) -> None:
+        self.display = "both" if on else "rig"
+
+    @property
     def names(self) -> list[str]:
         return list(self.rig.names)
 
     def cached(self, index: int) -> np.ndarray | None:
-        """The rig frame ``index`` if solved (and, when :attr:`need_free`, the free frame too)."""
+        """The frame to draw for ``index`` if solved: the rig's (with, when :attr:`need_free`, the
+        free frame solved too), or in "free" display the free transfer's."""
         X = self.cache.get(int(index))
         if X is None or (self.need_free and self.free.cached(index) is None):
             return None
-        return X
+        return self.free.cached(index) if self.display == "free" else X
 
     def frame_normals(self, index: int):
-        """(target, source pose) vertex normals of the rig frame ``index`` when computed, else None."""
+        """(target, source pose) vertex normals of the frame drawn for ``index``, else None."""
+        if self.display == "free":
+            return self.free.frame_normals(index)
         return self.normals.get(int(index))
 
     def compute(self, index: int) -> np.ndarray:
-        """The rig's frame ``index`` ``(n_t, 3)``: solved once (weights kept), then cached; with
-        :attr:`need_free` the free frame is solved too (and then the fit error)."""
+        """The frame to draw for ``index`` ``(n_t, 3)``: the rig's, solved once (weights kept), then
+        cached; with :attr:`need_free` the free frame is solved too (and then the fit error), and in
+        "free" display it is the one returned."""
         index = self.free._check(index)
+        X = self._rig_frame(index)
+        if self.need_free:
+            Y = self.compute_free(index)
+            if self.display == "free":
+                return Y
+        return X
+
+    def _rig_frame(self, index: int) -> np.ndarray:
         X = self.cache.get(index)
         if X is None:
             with self._lock:
@@ -167,8 +188,6 @@ class RigSession:
                         self.normals[index] = pair
                     self.cache[index] = X
                     self.solves += 1
-        if self.need_free:
-            self.compute_free(index)
         return X
 
     def compute_free(self, index: int) -> np.ndarray:
@@ -182,7 +201,7 @@ class RigSession:
     def frame(self, index: int) -> dict:
         """Everything about frame ``index`` (solving what is missing): weights, rig and free
         vertices, fit error."""
-        X = self.compute(index)
+        X = self._rig_frame(self.free._check(index))
         Y = self.compute_free(index)
         return {"weights": self.weights[index].copy(), "vertices": X, "free": Y,
                 "mean_pct": float(self.fit[index, 0]), "max_pct": float(self.fit[index, 1])}
@@ -200,7 +219,7 @@ class RigSession:
         for i in order:
             if self.complete(i):
                 continue
-            self.compute(i)
+            self._rig_frame(i)
             self.compute_free(i)
             done += 1
             n_complete = int(np.isfinite(self.fit[:, 0]).sum())

@@ -140,7 +140,7 @@ def open_demo(state: AppState, name: str = "creature") -> tuple[str, list[str]]:
 
 def file_kind(paths) -> str:
     """What ``paths`` (dropped or opened together) are: ``project``, ``markers``,
-    ``correspondence``, ``poses`` or ``mesh``. Unknown kinds raise :class:`SessionError`."""
+    ``correspondence``, ``rig`` (an .npz with ``neutral`` and ``basis``), ``poses`` or ``mesh``. Unknown kinds raise :class:`SessionError`."""
     paths = [Path(p) for p in paths]
     first = paths[0]
     suffix = first.suffix.lower()
@@ -152,7 +152,9 @@ def file_kind(paths) -> str:
         from dtviewer.core.reading import npz_keys
 
         keys = npz_keys(first, SessionError)    # an empty or damaged archive is a one-line error
-        return "correspondence" if "pairs" in keys and "deformed" in keys else "poses"
+        if "pairs" in keys and "deformed" in keys:
+            return "correspondence"
+        return "rig" if "basis" in keys and "neutral" in keys else "poses"
     if first.is_dir() or len(paths) > 1:
         return "poses"
     if suffix in MESH_SUFFIXES:

@@ -29,7 +29,15 @@ Events (psygnal signals; callbacks may take the arguments or none):
 ``results(kind)``     a derived result was stored or its status changed
 ``view(name)``        a view setting changed (``name`` is the ViewSettings field)
 ``pose``              the shown pose (``view.pose_index``) changed
+``rig``               the target's rig or its solve settings changed (rig mode)
 ``dirty``             the unsaved-changes flag may have changed
+
+**Rig mode** (Face2Face): ``state.rig`` is the target's blendshape rig (a
+:class:`dtviewer.core.subspace.TargetBasis`, with ``rig_origin`` saying where it came from),
+``state.rig_settings`` the subspace solve's options (:class:`dtviewer.app.rig_session.RigSettings`)
+and ``view.rig_display`` what the target view shows (``rig``, ``free`` or ``both``).  The rig
+session (a derived result of kind ``"rig"``) is fingerprinted by the transfer's inputs, the rig and
+the settings: changing the objective, the bounds or the Tikhonov weight makes it out of date.
 """
 
 from __future__ import annotations
@@ -48,7 +56,8 @@ from dtviewer.core.meshio import Mesh, PoseSequence
 
 SIDES = ("source", "target")
 PIN_MODES = ("reference", "follow")
-RESULT_KINDS = ("correspondence", "check", "distances", "transfer")
+RESULT_KINDS = ("correspondence", "check", "distances", "transfer", "rig")
+RIG_DISPLAYS = ("rig", "free", "both")
 KEEP_RESULTS = 4          # results kept per kind (newest first): undo can make an older one current
 
 
@@ -68,6 +77,7 @@ class StateEvents(SignalGroup):
     results = Signal(str)
     view = Signal(str)
     pose = Signal()
+    rig = Signal()
     dirty = Signal()
 
 
@@ -459,6 +469,7 @@ class ViewSettings:
     mirror_axis: str = "auto"     # auto | x | y | z
     center_on_selection: bool = True   # selecting a marker centres both cameras on it
     ghost_target: bool = False    # the target reference drawn translucent under a transferred pose
+    rig_display: str = "rig"      # rig mode: the rig's result, the free transfer, or both (ghost)
     pose_index: int = -1          # -1: the source reference
     cameras: dict = field(default_factory=dict)   # {"source": {"position": [..], ...}, "target": ...}
 
@@ -476,7 +487,7 @@ class ViewSettings:
 
 COLOR_MODES = ("plain", "field", "heatmap", "unmatched")
 MIRROR_AXES = ("auto", "x", "y", "z")
-_CHOICES = {"color_mode": COLOR_MODES, "mirror_axis": MIRROR_AXES}
+_CHOICES = {"color_mode": COLOR_MODES, "mirror_axis": MIRROR_AXES, "rig_display": RIG_DISPLAYS}
 
 
 def pose_reference(source: Mesh, poses: PoseSequence, k: int) -> Mesh:
@@ -556,6 +567,11 @@ class AppState:
         self._corr_fp: tuple = (None, None)           # (cache key, fingerprint)
         self._trees: dict[str, object] = {}
         self._planes: dict[tuple[str, str], tuple[np.ndarray, float]] = {}
+        from .rig_session import RigSettings
+
+        self.rig = None                    # TargetBasis of the target (rig mode), or None
+        self.rig_origin: dict | None = None   # {"path": file or folder} or {"built_from": source rig}
+        self.rig_settings = RigSettings()
 
     # -- events -------------------------------------------------------------
     def emit(self, *events: str) -> None:
@@ -625,6 +641,8 @@ class AppState:
                     corr_key, token(self.poses))
         if kind == "transfer":
             return (token(self.source), token(self.target), token(self.poses), corr_key, tuple(self.pins))
+        if kind == "rig":
+            return self.fingerprint("transfer") + (token(self.rig), self.rig_settings)
         raise StateError(f"unknown result kind {kind!r}")
 
     def _markers_fingerprint(self) -> str:
@@ -719,6 +737,35 @@ class AppState:
         self._other_dirty = True
         self.emit("dirty")
 
+    # -- the rig (rig mode) ---------------------------------------------------
+    def set_rig(self, rig, origin: dict | None = None) -> None:
+        """Drive ``rig`` (a TargetBasis whose neutral is the target reference) in rig mode; None
+        leaves rig mode. ``origin`` ({"path": ...} or {"built_from": ...}) is saved with the project."""
+        if rig is not None:
+            if self.target is None:
+                raise StateError("load the target before its rig")
+            if rig.neutral.shape != self.target.vertices.shape:
+                raise StateError(f"the rig has {len(rig.neutral)} vertices but the target has "
+                                 f"{self.target.n_vertices}; load the rig of this target")
+        self.rig = rig
+        self.rig_origin = dict(origin) if (rig is not None and origin) else None
+        self._other_dirty = True
+        self.events.rig.emit()
+        self.emit("dirty")
+
+    def set_rig_settings(self, **changes) -> None:
+        """Change the subspace solve's options (objective, bounded, tikhonov): the rig results made
+        with the old ones go out of date."""
+        from dataclasses import replace
+
+        new = replace(self.rig_settings, **changes)
+        if new != self.rig_settings:
+            self.rig_settings = new
+            self._other_dirty = True
+            self.events.rig.emit()
+            self.events.results.emit("rig")
+            self.emit("dirty")
+
     # -- meshes -------------------------------------------------------------
     def mesh(self, side: str) -> Mesh | None:
         return self.source if side == "source" else self.target
@@ -776,6 +823,13 @@ class AppState:
                 new.markers = [m for m in new.markers if m not in bad]
                 notes.append(f"{len(bad)} markers were dropped: their {side} vertex is beyond the new "
                              f"mesh's {mesh.n_vertices} vertices")
+        if side == "target" and self.rig is not None and mesh is not self.target:
+            if mesh is None or self.rig.neutral.shape != mesh.vertices.shape or \
+                    not np.allclose(self.rig.neutral, mesh.vertices, rtol=0,
+                                    atol=1e-5 * max(float(np.ptp(mesh.vertices, axis=0).max()), 1e-300)):
+                notes.append("the rig was unloaded: it belongs to the previous target")
+                self.rig, self.rig_origin = None, None
+                self.events.rig.emit()
         if self.pending and self.pending[0] == side:
             self.pending = None
         had_corr = self.status("correspondence") == "current"
@@ -1084,6 +1138,7 @@ class AppState:
     def clear(self) -> None:
         """Back to an empty state (File > New); subscribers stay."""
         self._init()
+        self.events.rig.emit()
         self.emit("meshes", "markers", "pending", "selection", "pins", "pose", "dirty")
         self._announce_correspondence(force=True)
         for kind in RESULT_KINDS[1:]:

@@ -78,7 +78,9 @@ class PlaybackController(QtCore.QObject):
         """Inputs may have changed: serve the session of the current inputs (a kept one when an
         undo brought them back, else a new one built on the worker)."""
         st = self.state
-        fp = st.fingerprint("transfer") if self.ready_inputs() else None
+        rig = st.rig if self.ready_inputs() else None
+        kind = "rig" if rig is not None else "transfer"
+        fp = (kind, st.fingerprint(kind)) if self.ready_inputs() else None
         if fp is not None and fp == self._fp:
             return
         self._stop()
@@ -89,15 +91,26 @@ class PlaybackController(QtCore.QObject):
             self.cacheProgress.emit(0, 0)
             return
         kept = st.result("transfer")
+        kept_rig = st.result("rig") if rig is not None else None
         source, target, poses, corr, pins = st.source, st.target, st.poses, st.correspondence, tuple(st.pins)
         smooth = st.view.smooth_shading
+        settings, display = st.rig_settings, st.view.rig_display
         V = poses.vertices
 
-        def build():
+        def build_free():
             if kept is not None:
                 return kept.value
             session = TransferSession(source, target, corr.pairs, V, pins=pins, deformed=corr.deformed)
             session.want_normals = smooth           # computed with each frame for smooth shading
+            return session
+
+        def build():
+            if rig is None:
+                return build_free()
+            from .rig_session import RigSession
+
+            session = kept_rig.value if kept_rig is not None else RigSession(build_free(), rig, settings)
+            session.display = display
             return session
 
         if kept is None:
@@ -189,8 +202,12 @@ class PlaybackController(QtCore.QObject):
 
     def _ready(self, session) -> None:
         self.session = session
-        if self.state.result("transfer") is None or self.state.result("transfer").value is not session:
-            self.state.store("transfer", session, self._fp)
+        kind, fp = self._fp
+        free = getattr(session, "free", session)       # a rig session wraps the free transfer's
+        if self.state.result("transfer") is None or self.state.result("transfer").value is not free:
+            self.state.store("transfer", free, fp[:5] if kind == "rig" else fp)
+        if kind == "rig" and (self.state.result("rig") is None or self.state.result("rig").value is not session):
+            self.state.store("rig", session, fp)
         self.message.emit(
             f"transfer factorized in {session.build_seconds:.2f} s"
             + (f" with {len(session.pins)} pinned vertices" if session.pins else "")

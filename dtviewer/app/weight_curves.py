@@ -34,6 +34,10 @@ from PySide6 import QtCore, QtGui, QtWidgets
 os.environ.setdefault("PYQTGRAPH_QT_LIB", "PySide6")
 import pyqtgraph as pg  # noqa: E402
 
+# pyqtgraph's exit clean-up deletes every graphics item it can find at interpreter exit, after Qt has
+# destroyed the windows that held them: with PySide6 that can crash the exit
+pg.setConfigOption("exitCleanup", False)
+
 __all__ = ["WeightCurves", "curve_color"]
 
 
@@ -239,6 +243,44 @@ class _WeightModel(QtCore.QAbstractTableModel):
         return None
 
 
+class _Plot:
+    """A view box with a left and a bottom axis in row ``row`` of a graphics layout.
+
+    Not pyqtgraph's PlotItem: its context menu and option widgets are parentless Qt objects that
+    PySide6 6.12 destroys in the wrong order at interpreter exit (a crash on exit), and nothing of
+    them is used here."""
+
+    def __init__(self, layout: pg.GraphicsLayout, row: int, vb: pg.ViewBox, ylabel: str, fg) -> None:
+        self.vb = vb
+        self.left = pg.AxisItem("left")
+        self.bottom = pg.AxisItem("bottom")
+        for ax in (self.left, self.bottom):
+            ax.linkToView(vb)
+            ax.setPen(fg)
+            ax.setTextPen(fg)
+        self.left.setLabel(ylabel)
+        self.left.enableAutoSIPrefix(False)      # "% of diagonal", not "(x0.001)"
+        self.left.setWidth(64)
+        layout.addItem(self.left, row=row, col=0)
+        layout.addItem(vb, row=row, col=1)
+        layout.addItem(self.bottom, row=row + 1, col=1)
+        vb.setMenuEnabled(False)
+        vb.setMouseEnabled(x=True, y=False)
+        vb.disableAutoRange()     # ranges are set from the data (see WeightCurves._apply_y_range)
+
+    def addItem(self, item, ignoreBounds: bool = False) -> None:  # noqa: N802, N803 (pyqtgraph naming)
+        self.vb.addItem(item, ignoreBounds=ignoreBounds)
+
+    def removeItem(self, item) -> None:  # noqa: N802
+        self.vb.removeItem(item)
+
+    def setXRange(self, *a, **k) -> None:  # noqa: N802
+        self.vb.setXRange(*a, **k)
+
+    def setYRange(self, *a, **k) -> None:  # noqa: N802
+        self.vb.setYRange(*a, **k)
+
+
 class _SeekViewBox(pg.ViewBox):
     """A view box whose left click on the background asks for the frame under the mouse."""
 
@@ -326,27 +368,16 @@ class WeightCurves(QtWidgets.QWidget):
         # -- right: the two plots ---------------------------------------
         self.graphics = pg.GraphicsLayoutWidget()
         self.graphics.setBackground(bg)
-        self.weights_plot = self.graphics.addPlot(row=0, col=0, viewBox=_SeekViewBox(self._seek))
-        self.fit_plot = self.graphics.addPlot(row=1, col=0, viewBox=_SeekViewBox(self._seek))
+        self.weights_plot = _Plot(self.graphics.ci, 0, _SeekViewBox(self._seek), "weight", fg)
+        self.fit_title = self.graphics.ci.addLabel("rig fit error (distance from the free transfer): "
+                                                   "mean, max dashed", row=2, col=1, size="8pt", color=fg)
+        self.fit_plot = _Plot(self.graphics.ci, 3, _SeekViewBox(self._seek), "% of diagonal", fg)
         self.graphics.ci.layout.setRowStretchFactor(0, 3)
-        self.graphics.ci.layout.setRowStretchFactor(1, 1)
-        for plot, ylabel in ((self.weights_plot, "weight"), (self.fit_plot, "% of diagonal")):
-            # no grid: pyqtgraph draws it with the axes, whose picture then repaints on every cursor move
-            plot.setMenuEnabled(False)
-            plot.hideButtons()
-            plot.setMouseEnabled(x=True, y=False)
-            plot.setLabel("left", ylabel)
-            for name in ("left", "bottom"):
-                ax = plot.getAxis(name)
-                ax.setPen(fg)
-                ax.setTextPen(fg)
-        self.fit_plot.setXLink(self.weights_plot)
-        self.fit_plot.setLabel("bottom", "frame")
-        self.fit_plot.getAxis("left").setWidth(self.weights_plot.getAxis("left").width())
-        for plot in (self.weights_plot, self.fit_plot):
-            plot.disableAutoRange()   # ranges are set from the data (see _apply_y_range)
-
+        self.graphics.ci.layout.setRowStretchFactor(3, 1)
+        self.fit_plot.vb.setXLink(self.weights_plot.vb)
+        self.fit_plot.bottom.setLabel("pose (from 0)")
         dash = QtCore.Qt.PenStyle.DashLine
+
         self.curve_set = _CurveSet(self._on_curve_clicked)
         self.weights_plot.addItem(self.curve_set, ignoreBounds=True)
         self.bound_lines = [pg.InfiniteLine(pos=v, angle=0, movable=False,
@@ -371,13 +402,12 @@ class WeightCurves(QtWidgets.QWidget):
         self.fit_plot.addItem(self.fit_cursor, ignoreBounds=True)
 
         fit_colour = QtGui.QColor(200, 40, 40)
-        self.fit_mean_curve = self.fit_plot.plot([], [], pen=pg.mkPen(fit_colour, width=2), connect="finite")
+        self.fit_mean_curve = pg.PlotCurveItem(pen=pg.mkPen(fit_colour, width=2), connect="finite")
         light = QtGui.QColor(fit_colour)
         light.setAlpha(160)
-        self.fit_max_curve = self.fit_plot.plot([], [], pen=pg.mkPen(light, width=1.5, style=dash),
-                                                connect="finite")
-        self.fit_plot.setTitle("rig fit error: mean (solid) and max (dashed) distance from the free transfer",
-                               size="8pt", color=fg)
+        self.fit_max_curve = pg.PlotCurveItem(pen=pg.mkPen(light, width=1, style=dash), connect="finite")
+        for c in (self.fit_mean_curve, self.fit_max_curve):
+            self.fit_plot.addItem(c)
 
         split = QtWidgets.QSplitter(QtCore.Qt.Orientation.Horizontal)
         split.addWidget(left)
@@ -493,6 +523,14 @@ class WeightCurves(QtWidgets.QWidget):
         self._weights[:] = np.nan
         self._fit[:] = np.nan
         self._redraw()
+
+    def shutdown(self) -> None:
+        """Stop the timers and empty the plots' scene (before the window is destroyed: pyqtgraph
+        items torn down with their scene during the window's destruction can crash PySide6)."""
+        self._timer.stop()
+        self._values_timer.stop()
+        self.graphics.clear()
+        self.graphics.scene().clear()
 
     def flush(self) -> None:
         """Redraw now what :meth:`set_frame_values` queued, and the current frame's numbers."""
@@ -644,10 +682,11 @@ class WeightCurves(QtWidgets.QWidget):
             self.frame_label.setText(f"{len(self._names)} blendshapes, {solved}/{self.n_frames} frames solved")
             return
         name = f": {self._frame_names[f]}" if self._frame_names else ""
+        # numbered from 1 as the timeline numbers them (the axis counts poses from 0)
         mean, worst = self._fit[f]
         fit = (f"fit error mean {mean:.3g} %, max {worst:.3g} %" if np.isfinite(mean)
                else "fit error not computed")
-        self.frame_label.setText(f"frame {f}{name}\n{fit}")
+        self.frame_label.setText(f"frame {f + 1}/{self.n_frames}{name}\n{fit}")
 
     def _seek(self, x: float) -> None:
         if self.n_frames:

@@ -96,7 +96,7 @@ def test_cursor_follows_a_connected_signal_and_is_drawn_there(qtbot, curves):
         W = _weights()
         want = [f"{v:.3f}" for v in W[frame]]
         qtbot.waitUntil(lambda: [curves.cell_text(k, 1) for k in range(len(NAMES))] == want, timeout=1000)
-        assert f"frame {frame}: f{frame:02d}" in curves.frame_label.text()
+        assert f"frame {frame + 1}/{FRAMES}: f{frame:02d}" in curves.frame_label.text()
         assert f"{_fit()[0][frame]:.3g} %" in curves.frame_label.text()
     tl.frame_changed.emit(-1)      # the reference: no cursor
     qtbot.wait(30)
@@ -113,7 +113,7 @@ def test_fast_cursor_moves_update_the_numbers_at_a_bounded_rate_and_end_on_the_l
         assert curves.cursor.value() == frame
     assert len(shown) <= 2
     qtbot.waitUntil(lambda: curves.cell_text(0, 1) == f"{W[FRAMES - 1, 0]:.3f}", timeout=1000)
-    assert f"frame {FRAMES - 1}:" in curves.frame_label.text()
+    assert f"frame {FRAMES}/{FRAMES}:" in curves.frame_label.text()
 
 
 def test_click_on_a_curve_highlights_it_and_a_second_click_clears(qtbot, curves):

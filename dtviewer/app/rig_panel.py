@@ -1,0 +1,379 @@
+"""The Rig dock: rig mode of the viewer (Face2Face) -- the target's blendshape rig on the timeline.
+
+Controls on top: the rig loaded (name, blendshapes, where it came from), *Load rig...* (an ``.npz``
+or a folder of blendshape meshes, as ``dtviewer transfer --target-basis`` reads them), *Build from
+source rig...* (each source blendshape transferred with the full deformation transfer, the paper's
+Figure 7, on a worker with progress and Cancel), *Unload*; what the target view shows (the rig's
+result, the free transfer, or both: the free transfer as a translucent ghost over the rig's); and
+the solve's options (objective edge/full, bounded, Tikhonov), which are stored in the model (and
+the project) and make the rig results out of date when changed.
+
+Below, the :class:`~dtviewer.app.weight_curves.WeightCurves`: every blendshape's weight over the
+frames and the rig fit error, filled as the timeline's worker solves the frames, with the cursor
+following the shown pose (scrubbing and playback); clicking the plot shows that frame.
+
+The frames themselves are solved by the timeline's :class:`~dtviewer.app.timeline.PlaybackController`
+(a :class:`~dtviewer.app.rig_session.RigSession` on its worker, with the same caching and
+stale-request dropping as the free transfer).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+from PySide6 import QtCore, QtWidgets
+from PySide6.QtCore import Signal
+
+from dtviewer.core.errors import DtviewerError
+
+from .weight_curves import WeightCurves
+from .worker import LatestJob
+
+GHOST_COLOR = (0.95, 0.55, 0.2)
+GHOST_OPACITY = 0.35
+DISPLAY_LABELS = {"rig": "rig", "free": "free vertices", "both": "both (free as ghost)"}
+
+
+def is_rig_npz(path) -> bool:
+    """True for an ``.npz`` holding a rig (``neutral`` and ``basis`` arrays)."""
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            return "basis" in z.files and "neutral" in z.files
+    except (OSError, ValueError, EOFError, AttributeError):
+        return False
+    except Exception:  # noqa: BLE001 - a damaged zip: not a rig (the poses reader reports it)
+        return False
+
+
+class RigPanel(QtWidgets.QWidget):
+    """The Rig dock (see the module docstring)."""
+
+    failed = Signal(str, object)       # (title, exception)
+    status = Signal(str)
+
+    def __init__(self, state, playback, target_view, parent=None) -> None:
+        super().__init__(parent)
+        self.state = state
+        self.playback = playback
+        self.view = target_view
+        self.builder = LatestJob("rig", self)
+        self.builder.progress.connect(self._build_progress)
+        self.builder.finished.connect(self._built)
+        self.builder.failed.connect(lambda f: (self._build_ended("building the rig failed"),
+                                               self.failed.emit("Build rig", f)))
+        self.builder.cancelled.connect(lambda: self._build_ended("building the rig was cancelled"))
+        self._build_origin: dict | None = None
+        self._building = False
+        self._ghost_poly = None
+        self._session = None
+
+        self.info = QtWidgets.QLabel("no rig: load one, or build it from a source rig")
+        self.info.setWordWrap(True)
+        self.load_button = QtWidgets.QPushButton("Load rig...")
+        self.load_button.setToolTip("an .npz (neutral, basis, names) or a folder of blendshape meshes")
+        self.load_button.clicked.connect(lambda: self._guard("Load rig", self.load_dialog))
+        self.folder_button = QtWidgets.QPushButton("Load rig folder...")
+        self.folder_button.clicked.connect(lambda: self._guard("Load rig", self.load_folder_dialog))
+        self.build_button = QtWidgets.QPushButton("Build from source rig...")
+        self.build_button.setToolTip("transfer each source blendshape onto the target (full deformation transfer)")
+        self.build_button.clicked.connect(lambda: self._guard("Build rig", self.build_dialog))
+        self.unload_button = QtWidgets.QPushButton("Unload")
+        self.unload_button.clicked.connect(lambda: self._guard("Rig", self.state.set_rig, None))
+        self.cancel_button = QtWidgets.QPushButton("Cancel")
+        self.cancel_button.clicked.connect(self.builder.cancel)
+        self.cancel_button.setVisible(False)
+        self.bar = QtWidgets.QProgressBar()
+        self.bar.setVisible(False)
+        self.bar.setFormat("rig %v/%m")
+
+        self.display = QtWidgets.QComboBox()
+        for key, label in DISPLAY_LABELS.items():
+            self.display.addItem(label, key)
+        self.display.setToolTip("the target view shows the rig's result v(d), the free transfer, or both")
+        self.display.currentIndexChanged.connect(
+            lambda i: self._guard("Rig", self.state.set_view, rig_display=self.display.itemData(i)))
+        self.objective = QtWidgets.QComboBox()
+        self.objective.addItems(["edge", "full"])
+        self.objective.setToolTip("edge: Face2Face's edge form; full: the full transfer's objective in the rig")
+        self.objective.currentTextChanged.connect(
+            lambda t: self._guard("Rig", self.state.set_rig_settings, objective=t))
+        self.bounded = QtWidgets.QCheckBox("bounded [0, 1]")
+        self.bounded.toggled.connect(lambda on: self._guard("Rig", self.state.set_rig_settings, bounded=on))
+        self.tikhonov = QtWidgets.QDoubleSpinBox()
+        self.tikhonov.setDecimals(6)
+        self.tikhonov.setRange(0.0, 10.0)
+        self.tikhonov.setSingleStep(1e-4)
+        self.tikhonov.setToolTip("Tikhonov: + lambda * mean(diag(A^T A)) * |w|^2")
+        self.tikhonov.editingFinished.connect(
+            lambda: self._guard("Rig", self.state.set_rig_settings, tikhonov=self.tikhonov.value()))
+
+        row = QtWidgets.QHBoxLayout()
+        for w in (self.load_button, self.folder_button, self.build_button, self.unload_button, self.bar,
+                  self.cancel_button):
+            row.addWidget(w)
+        row.addStretch(1)
+        row2 = QtWidgets.QHBoxLayout()
+        row2.addWidget(QtWidgets.QLabel("show"))
+        row2.addWidget(self.display)
+        row2.addSpacing(12)
+        row2.addWidget(QtWidgets.QLabel("objective"))
+        row2.addWidget(self.objective)
+        row2.addWidget(self.bounded)
+        row2.addWidget(QtWidgets.QLabel("Tikhonov"))
+        row2.addWidget(self.tikhonov)
+        row2.addStretch(1)
+        self.curves = WeightCurves()
+        self.curves.frame_requested.connect(lambda i: self._guard("Rig", self.state.set_pose_index, i))
+        self.curves.highlighted.connect(self._highlighted)
+        layout = QtWidgets.QVBoxLayout(self)
+        layout.setContentsMargins(4, 2, 4, 2)
+        layout.addWidget(self.info)
+        layout.addLayout(row)
+        layout.addLayout(row2)
+        layout.addWidget(self.curves, 1)
+
+        self._sync_timer = QtCore.QTimer(self)
+        self._sync_timer.setSingleShot(True)
+        self._sync_timer.setInterval(WeightCurves.REDRAW_MS)
+        self._sync_timer.timeout.connect(self.sync_curves)
+
+        ev = state.events
+        ev.rig.connect(self._rig_changed)
+        ev.pose.connect(lambda: self.curves.set_frame(self.state.view.pose_index))
+        ev.view.connect(self._view_changed)
+        ev.meshes.connect(self._update_enabled)
+        ev.correspondence.connect(self._update_enabled)
+        playback.sessionReady.connect(self._session_ready)
+        playback.frameDrawn.connect(self._frame_drawn)
+        playback.cacheProgress.connect(lambda *_: self._sync_timer.isActive() or self._sync_timer.start())
+        self._rig_changed()
+
+    def _guard(self, title, fn, *args, **kwargs):
+        try:
+            return fn(*args, **kwargs)
+        except Exception as exc:  # noqa: BLE001 - reported by the window
+            self.failed.emit(title, exc)
+        return None
+
+    # -- loading ------------------------------------------------------------
+    def load_rig(self, path) -> None:
+        """Load the target's rig from an ``.npz`` or a folder (the CLI's reader and messages)."""
+        from dtviewer.core.subspace import load_target_basis
+
+        st = self.state
+        if st.target is None:
+            raise DtviewerError(f"{path}: load the target before its rig.")
+        rig = load_target_basis(path, st.target)
+        st.set_rig(rig, {"path": str(Path(path))})
+        self.status.emit(f"rig {Path(path).name}: {rig.K} blendshapes")
+
+    def load_dialog(self) -> None:
+        path, _ = QtWidgets.QFileDialog.getOpenFileName(self, "Load target rig", "", "Rig (*.npz);;All files (*)")
+        if path:
+            self.load_rig(path)
+
+    def load_folder_dialog(self) -> None:
+        path = QtWidgets.QFileDialog.getExistingDirectory(self, "Folder of target blendshapes")
+        if path:
+            self.load_rig(path)
+
+    def build_dialog(self) -> None:
+        path, _ = QtWidgets.QFileDialog.getOpenFileName(self, "Source rig to transfer", "",
+                                                        "Rig (*.npz);;All files (*)")
+        if path:
+            self.build_rig(path)
+
+    def build_rig(self, source_rig_path) -> bool:
+        """Build the target's rig by transferring each blendshape of the source rig (a worker job
+        with progress and Cancel); the result becomes the rig. False when nothing was started."""
+        from dtviewer.core.subspace import build_target_rig_iter, load_target_basis
+
+        st = self.state
+        if st.source is None or st.target is None:
+            raise DtviewerError("load the source and the target before building a rig")
+        corr = st.correspondence
+        if corr is None and (st.source.faces.shape != st.target.faces.shape
+                             or not np.array_equal(st.source.faces, st.target.faces)):
+            raise DtviewerError("solve (or load) the correspondence first: the source blendshapes are "
+                                "transferred through it")
+        srig = load_target_basis(source_rig_path, st.source, role="source")
+        source, target, pairs = st.source, st.target, None if corr is None else corr.pairs
+        self._build_origin = {"built_from": str(Path(source_rig_path))}
+        self.bar.setRange(0, srig.K)
+        self.bar.setValue(0)
+        self.bar.setVisible(True)
+        self.cancel_button.setVisible(True)
+        self.build_button.setEnabled(False)
+        self._building = True
+        self.info.setText(f"building the target rig from {Path(source_rig_path).name} ({srig.K} blendshapes)...")
+        self.builder.start(lambda: build_target_rig_iter(source, srig, target, pairs))
+        return True
+
+    def _build_progress(self, p) -> None:
+        self.bar.setRange(0, max(p.total, 1))
+        self.bar.setValue(p.done)
+
+    def _built(self, rig) -> None:
+        origin, self._build_origin = self._build_origin, None
+        self._build_ended(f"target rig built: {rig.K} blendshapes")
+        self._guard("Build rig", self.state.set_rig, rig, origin)
+
+    def _build_ended(self, message: str) -> None:
+        self._building = False
+        self.bar.setVisible(False)
+        self.cancel_button.setVisible(False)
+        self.build_button.setEnabled(True)
+        self.status.emit(message)
+        self._rig_changed()
+
+    def flush(self, timeout_ms: int = 60000) -> bool:
+        """Spin the event loop until the rig is built and every frame's weights and fit error are
+        in the curves (screenshots, scripts); True when done."""
+        import time
+
+        deadline = time.monotonic() + timeout_ms / 1000
+
+        def pending() -> bool:
+            if self.builder.busy or (self.state.correspondence is not None and
+                                     getattr(self.window(), "_demo_rig", None) is not None):
+                return True
+            if self.state.rig is None or not self.playback.active:
+                return False
+            s = self.rig_session()
+            return s is None or not np.isfinite(s.fit).all()
+
+        while pending() and time.monotonic() < deadline:
+            QtWidgets.QApplication.processEvents(QtCore.QEventLoop.ProcessEventsFlag.AllEvents, 20)
+        if self.rig_session() is not None:
+            self.sync_curves()
+            self.curves.flush()
+        return not pending()
+
+    @property
+    def building(self) -> bool:
+        return self._building or self.builder.busy
+
+    def shutdown(self) -> None:
+        self._sync_timer.stop()
+        self.builder.shutdown(10000)
+        self.curves.shutdown()
+
+    # -- model -> widgets ---------------------------------------------------------
+    def _update_enabled(self) -> None:
+        st = self.state
+        self.load_button.setEnabled(st.target is not None)
+        self.folder_button.setEnabled(st.target is not None)
+        self.build_button.setEnabled(st.source is not None and st.target is not None and not self._building)
+
+    def _rig_changed(self) -> None:
+        st = self.state
+        rig, s = st.rig, st.rig_settings
+        for w, value in ((self.objective, s.objective), (self.bounded, s.bounded), (self.tikhonov, s.tikhonov)):
+            w.blockSignals(True)
+            if w is self.objective:
+                w.setCurrentText(value)
+            elif w is self.bounded:
+                w.setChecked(value)
+            else:
+                w.setValue(value)
+            w.blockSignals(False)
+        self._view_changed("rig_display")
+        self.unload_button.setEnabled(rig is not None)
+        self._update_enabled()
+        if not self._building:
+            if rig is None:
+                self.info.setText("no rig: load one, or build it from a source rig")
+            else:
+                origin = st.rig_origin or {}
+                where = (f"built from {Path(origin['built_from']).name}" if "built_from" in origin else
+                         Path(origin["path"]).name if "path" in origin else "in memory")
+                self.info.setText(f"rig: {rig.K} blendshapes ({where}); {s.objective} objective"
+                                  f"{', bounded' if s.bounded else ''}"
+                                  f"{f', Tikhonov {s.tikhonov:g}' if s.tikhonov else ''}")
+        self.curves.set_bounds(s.bounds)
+        if rig is None:
+            self.curves.clear()
+            self._set_ghost(None)
+        elif st.poses is not None:
+            self.curves.set_rig(rig.names, len(st.poses), st.poses.names)
+            self.curves.set_frame(st.view.pose_index)
+
+    def _view_changed(self, name: str) -> None:
+        if name != "rig_display":
+            return
+        mode = self.state.view.rig_display
+        i = self.display.findData(mode)
+        if self.display.currentIndex() != i:
+            self.display.blockSignals(True)
+            self.display.setCurrentIndex(i)
+            self.display.blockSignals(False)
+        s = self.playback.session
+        if hasattr(s, "display") and s.display != mode:
+            s.display = mode                     # what the session hands out; redraw the pose shown
+            self.playback.shown = None
+            if self.state.view.pose_index >= 0:
+                self.playback.show(self.state.view.pose_index)
+        if mode != "both":
+            self._set_ghost(None)
+
+    # -- frames -------------------------------------------------------------------
+    def rig_session(self):
+        """The timeline's rig session, or None (no rig, or not built yet)."""
+        s = self.playback.session
+        return s if hasattr(s, "rig") and s.rig is self.state.rig else None
+
+    def _session_ready(self) -> None:
+        s = self.rig_session()
+        if s is None:
+            return
+        s.display = self.state.view.rig_display
+        st = self.state
+        self.curves.set_rig(s.names, s.n_frames, st.poses.names if st.poses is not None else None)
+        self.curves.set_frame(st.view.pose_index)
+        self.sync_curves()
+
+    def sync_curves(self) -> None:
+        """All frames solved so far into the curves (one redraw)."""
+        s = self.rig_session()
+        if s is None or self.curves.n_frames != s.n_frames or len(self.curves.names) != s.rig.K:
+            return
+        self.curves.set_weights(s.weights)
+        self.curves.set_fit_error(s.fit[:, 0], s.fit[:, 1])
+        self.curves.set_frame(self.state.view.pose_index)
+
+    def _frame_drawn(self, index: int) -> None:
+        s = self.rig_session()
+        if s is None:
+            return
+        self.curves.set_frame_values(index, s.weights[index], float(s.fit[index, 0]), float(s.fit[index, 1]))
+        if s.display == "both":
+            self._set_ghost(s.free.cached(index))
+
+    def _set_ghost(self, Y) -> None:
+        """The free transfer drawn translucent over the rig's result (None: no ghost)."""
+        import pyvista as pv
+
+        from .views import faces_to_vtk
+
+        plotter = self.view.plotter
+        if Y is None:
+            if "rig-ghost" in plotter.actors:
+                plotter.remove_actor("rig-ghost", render=False)
+                self.view.render()
+            self._ghost_poly = None
+            return
+        if self._ghost_poly is not None and "rig-ghost" in plotter.actors and \
+                self._ghost_poly.n_points == len(Y):
+            self._ghost_poly.points = np.asarray(Y, np.float32)
+            self._ghost_poly.Modified()
+        else:
+            self._ghost_poly = pv.PolyData(np.asarray(Y, np.float32), faces_to_vtk(self.state.target.faces))
+            plotter.add_mesh(self._ghost_poly, name="rig-ghost", color=GHOST_COLOR, opacity=GHOST_OPACITY,
+                             pickable=False, reset_camera=False, render=False, smooth_shading=False)
+        self.view.render()
+
+    def _highlighted(self, k: int) -> None:
+        s = self.state.rig
+        if s is not None and 0 <= k < s.K:
+            self.status.emit(f"blendshape {s.names[k]}")

@@ -1,0 +1,244 @@
+"""Rig mode in the viewer (Face2Face): load or build a rig, scrub, weight curves, settings in the
+model and the project, display modes, export = the command line's files."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from PySide6 import QtCore, QtWidgets
+from PySide6.QtTest import QTest
+
+from dtviewer.core.subspace import SubspaceTransfer, build_target_rig, load_target_basis
+
+pytestmark = pytest.mark.gui
+
+LEFT = QtCore.Qt.MouseButton.LeftButton
+
+
+@pytest.fixture(scope="module")
+def face(tmp_path_factory):
+    """The face demo, its correspondence (saved), the source rig and the target rig built from it."""
+    from pathlib import Path
+
+    from dtviewer.core.correspondence import correspond
+    from dtviewer.demos import load_demo
+
+    scene = load_demo("face")
+    corr = correspond(scene.source, scene.target, scene.markers)
+    root = tmp_path_factory.mktemp("rig-mode")
+    corr.save(root / "corr.npz")
+    src_rig = Path(scene.source.path).with_name("source-rig.npz")
+    srig = load_target_basis(src_rig, scene.source, role="source")
+    rig = build_target_rig(scene.source, srig, scene.target, corr.pairs)
+    rig.save(root / "rig.npz")
+    return dict(scene=scene, corr=corr, root=root, rig=rig, rig_path=root / "rig.npz", source_rig=src_rig)
+
+
+def _open(window, face):
+    scene = face["scene"]
+    st = window.state
+    st.clear()
+    st.set_mesh("source", scene.source)
+    st.set_mesh("target", scene.target)
+    st.set_poses(scene.poses, [])
+    st.set_markers(scene.markers)
+    st.set_correspondence(face["corr"], face["root"] / "corr.npz")
+    QtWidgets.QApplication.processEvents()
+
+
+def _rig_session(qtbot, window, settings=None):
+    def ready():
+        s = window.rig_panel.rig_session()
+        return s is not None and (settings is None or s.settings == settings)
+
+    qtbot.waitUntil(ready, timeout=30000)
+    return window.rig_panel.rig_session()
+
+
+def _shown(qtbot, window, k):
+    qtbot.waitUntil(lambda: window.playback.shown == k, timeout=20000)
+
+
+def test_load_scrub_curves_and_cursor_follow(window, qtbot, face, dialogs):
+    _open(window, face)
+    window.load_any([face["rig_path"]])          # as a drop: an .npz with neutral and basis is a rig
+    st = window.state
+    assert st.rig is not None and st.rig.K == face["rig"].K and window.docks["Rig"].isVisible()
+    s = _rig_session(qtbot, window)
+    scene = face["scene"]
+    T = SubspaceTransfer(scene.target, face["rig"], face["corr"].pairs, source=scene.source)
+    curves = window.rig_panel.curves
+    for k in (3, 17, 0, len(scene.poses) - 1):
+        window.timeline.slider.setValue(k)
+        _shown(qtbot, window, k)
+        d = T.weights(scene.poses.vertices[k])
+        np.testing.assert_allclose(np.asarray(window.right.poly.points), face["rig"].evaluate(d), rtol=0,
+                                   atol=1e-9)
+        assert curves.current_frame == k and curves.cursor.value() == k
+        np.testing.assert_array_equal(curves.weights()[k], s.weights[k])
+    # the background pass fills every frame's weights and fit error into the curves
+    qtbot.waitUntil(lambda: np.isfinite(s.fit).all(), timeout=60000)
+    qtbot.waitUntil(lambda: np.isfinite(curves.fit_error()).all(), timeout=5000)
+    np.testing.assert_array_equal(curves.weights(), s.weights)
+    np.testing.assert_allclose(s.weights, np.stack([T.weights(P) for P in scene.poses.vertices]), atol=1e-12)
+    # playback moves the cursor with the frames
+    window.timeline.play()
+    qtbot.waitUntil(lambda: window.playback.shown not in (None, 0) and curves.current_frame == window.playback.shown,
+                    timeout=10000)
+    window.timeline.pause()
+    # clicking the plot's background shows that frame
+    pos = curves.data_to_widget(curves.fit_plot, 9, curves.fit_plot.vb.viewRange()[1][1] * 0.97)
+    QTest.mouseClick(curves.graphics.viewport(), LEFT, QtCore.Qt.KeyboardModifier.NoModifier, pos)
+    qtbot.waitUntil(lambda: st.view.pose_index == 9, timeout=5000)
+    assert window.errors == []
+
+
+def test_bounded_toggles_the_plot_range_and_makes_the_results_out_of_date(window, qtbot, face):
+    _open(window, face)
+    window.load_rig(face["rig_path"])
+    st = window.state
+    panel = window.rig_panel
+    old = _rig_session(qtbot, window)
+    assert panel.curves.bounds is None and not panel.curves.bound_lines[0].isVisible()
+    QTest.mouseClick(panel.bounded, LEFT, pos=QtCore.QPoint(8, panel.bounded.height() // 2))
+    assert st.rig_settings.bounded is True
+    assert panel.curves.bounds == (0.0, 1.0) and panel.curves.bound_lines[1].isVisible()
+    ymin, ymax = panel.curves.weights_plot.vb.viewRange()[1]
+    assert -0.1 < ymin < 0 and 1 < ymax < 1.1
+    assert st.status("rig") == "stale"             # made with the unbounded solve: out of date
+    s = _rig_session(qtbot, window, st.rig_settings)
+    assert s is not old and s.solver.bounds is not None
+    qtbot.waitUntil(lambda: np.isfinite(s.weights).all(), timeout=60000)
+    assert s.weights.min() >= 0 and s.weights.max() <= 1
+    # the objective and Tikhonov go through the model as well; back to unbounded: the old one is current
+    panel.objective.setCurrentText("full")
+    assert st.rig_settings.objective == "full"
+    panel.objective.setCurrentText("edge")
+    QTest.mouseClick(panel.bounded, LEFT, pos=QtCore.QPoint(8, panel.bounded.height() // 2))
+    assert st.status("rig") == "current" and st.result("rig").value is old
+
+
+def test_display_modes_rig_free_and_both_with_a_ghost(window, qtbot, face):
+    _open(window, face)
+    window.load_rig(face["rig_path"])
+    s = _rig_session(qtbot, window)
+    st = window.state
+    k = 11
+    window.timeline.slider.setValue(k)
+    _shown(qtbot, window, k)
+    rig_points = np.asarray(window.right.poly.points).copy()
+    st.set_view(rig_display="free")
+    qtbot.waitUntil(lambda: s.free.cached(k) is not None and
+                    np.allclose(np.asarray(window.right.poly.points), s.free.cached(k)), timeout=20000)
+    assert "rig-ghost" not in window.right.plotter.actors
+    st.set_view(rig_display="both")
+    qtbot.waitUntil(lambda: "rig-ghost" in window.right.plotter.actors, timeout=20000)
+    np.testing.assert_allclose(np.asarray(window.right.poly.points), rig_points, atol=0)
+    np.testing.assert_allclose(window.rig_panel._ghost_poly.points, s.free.cached(k), atol=1e-5)
+    assert window.rig_panel.display.currentData() == "both"
+    st.set_view(rig_display="rig")
+    assert "rig-ghost" not in window.right.plotter.actors
+
+
+def test_bad_rigs_get_the_command_lines_messages(window, qtbot, face, tmp_path, dialogs):
+    _open(window, face)
+    bad = tmp_path / "other.npz"
+    np.savez(bad, neutral=np.zeros((3, 3)), basis=np.zeros((1, 3, 3)))
+    window.guard("Load rig", window.load_rig, bad)
+    assert window.errors and str(bad) in window.errors[-1][1] and "vertices" in window.errors[-1][1]
+    assert dialogs.warnings and str(bad) in dialogs.warnings[-1][1]     # shown in a dialog
+    window.guard("Load rig", window.load_rig, face["source_rig"])      # the source's rig: wrong neutral
+    assert "source-rig.npz" in window.errors[-1][1] and "another mesh" in window.errors[-1][1]
+    assert window.state.rig is None
+
+
+def test_build_from_the_source_rig_with_progress_and_cancel(window, qtbot, face, dialogs):
+    _open(window, face)
+    panel = window.rig_panel
+    seen = []
+    panel.builder.progress.connect(lambda p: seen.append(p.done))
+    window.build_rig(face["source_rig"])
+    qtbot.waitUntil(lambda: window.state.rig is not None, timeout=60000)
+    np.testing.assert_allclose(window.state.rig.basis, face["rig"].basis, atol=1e-9)
+    assert window.state.rig_origin == {"built_from": str(face["source_rig"])}
+    assert seen[-1] == face["rig"].K and not panel.bar.isVisible()
+    # cancelled: the rig stays what it was
+    window.state.set_rig(None)
+    window.build_rig(face["source_rig"])
+    assert panel.cancel_button.isVisible()
+    QTest.mouseClick(panel.cancel_button, LEFT)
+    qtbot.waitUntil(lambda: not panel.building, timeout=30000)
+    assert window.state.rig is None
+
+
+def test_project_keeps_the_rig_and_its_settings(window, qtbot, face, tmp_path, dialogs):
+    from dtviewer.app import session
+
+    _open(window, face)
+    window.build_rig(face["source_rig"])
+    qtbot.waitUntil(lambda: window.state.rig is not None, timeout=60000)
+    window.state.set_rig_settings(objective="full", bounded=True, tikhonov=1e-5)
+    scene = face["scene"]
+    proj = tmp_path / "face.dtvproj"
+    window.state.source.path, window.state.target.path   # the demo meshes have files
+    session.save_project(window.state, proj)
+    data = json.loads(proj.read_text())
+    assert data["rig"]["path"] == "face.rig.npz" and data["rig"]["settings"] == {
+        "objective": "full", "bounded": True, "tikhonov": 1e-5}
+    window.state.set_rig(None)
+    session.open_project(window.state, proj)
+    st = window.state
+    assert st.rig is not None and st.rig.K == face["rig"].K
+    assert st.rig_settings.to_dict() == {"objective": "full", "bounded": True, "tikhonov": 1e-5}
+    np.testing.assert_allclose(st.rig.basis, face["rig"].basis, atol=0)
+    from pathlib import Path
+
+    assert Path(st.rig_origin["built_from"]).resolve() == Path(face["source_rig"]).resolve()
+    assert Path(st.rig_origin["path"]).resolve() == (tmp_path / "face.rig.npz").resolve()
+
+
+def test_export_in_rig_mode_writes_what_the_command_line_writes(window, qtbot, face, tmp_path, dialogs):
+    from dtviewer.cli import main
+
+    _open(window, face)
+    window.load_rig(face["rig_path"])
+    window.state.set_rig_settings(bounded=True)
+    _rig_session(qtbot, window, window.state.rig_settings)
+    scene = face["scene"]
+    dialog = window.export_dialog()
+    assert dialog.rig_mode.isVisible() and dialog.rig_mode.isChecked()
+    out = tmp_path / "gui"
+    dialog.folder.setText(str(out))
+    dialog.format.setCurrentText("obj")
+    dialog.extras.setChecked(False)
+    assert dialog.start()
+    dialog.wait()
+    assert dialog.outcome == "done", dialog.status.text()
+    cli = tmp_path / "cli"
+    assert main(["transfer", "--source", str(scene.source.path), "--target", str(scene.target.path),
+                 "--poses", str(scene.source.path.with_name("poses.npz")),
+                 "--correspondence", str(face["root"] / "corr.npz"), "--target-basis", str(face["rig_path"]),
+                 "--bounded", "-o", str(cli), "-q"]) == 0
+    assert (out / "weights.csv").read_bytes() == (cli / "weights.csv").read_bytes()
+    assert (out / "animation.glb").read_bytes() == (cli / "animation.glb").read_bytes()
+    for name in scene.poses.names[:3]:
+        assert (out / f"{name}.obj").read_bytes() == (cli / f"{name}.obj").read_bytes()
+    m = json.loads((out / "manifest.json").read_text())
+    assert m["mode"] == "subspace" and m["bounded"] is True and m["weights"] == "weights.csv"
+    dialog.close()
+
+
+def test_the_face_demo_opens_in_rig_mode(window, qtbot, face, dialogs):
+    """dtviewer --demo face: once solved, the target's rig is built from the source's blendshapes and
+    the curves fill."""
+    window.open_demo("face")
+    assert window.docks["Rig"].isVisible() and window.state.rig is None
+    window.state.set_correspondence(face["corr"])
+    qtbot.waitUntil(lambda: window.state.rig is not None, timeout=60000)
+    np.testing.assert_allclose(window.state.rig.basis, face["rig"].basis, atol=1e-9)
+    s = _rig_session(qtbot, window)
+    qtbot.waitUntil(lambda: np.isfinite(s.fit).all(), timeout=60000)
+    qtbot.waitUntil(lambda: np.isfinite(window.rig_panel.curves.weights()).all(), timeout=5000)
+    assert window.rig_panel.curves.names == window.state.rig.names
