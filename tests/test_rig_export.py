@@ -56,9 +56,13 @@ def test_the_cli_writes_what_the_core_export_writes(scene, tmp_path, fmt):
     assert sorted(p.name for p in written) == sorted(p.name for p in rig_output_paths(core, names, fmt,
                                                                                        fit_error=True))
     for p in written:
-        if p.name == "manifest.json":
+        if p.name in ("manifest.json", "fit-error.csv"):
             continue
         assert (cli / p.name).read_bytes() == p.read_bytes(), p.name
+    # the fit error is round-off here (the rig expresses every frame): the free transfers of the CLI
+    # (batched) and of _solve (one pose at a time) agree to round-off, not bit for bit
+    cli_fit = np.loadtxt(cli / "fit-error.csv", delimiter=",", skiprows=1, usecols=(1, 2))
+    np.testing.assert_allclose(cli_fit, np.stack(fit, axis=1), rtol=0, atol=1e-9)
     assert sorted(q.name for q in cli.iterdir()) == sorted(p.name for p in written)
     assert (core / "weights.csv").read_text() == weights_csv(names, rig.names, W)
     assert (core / "fit-error.csv").read_text() == fit_error_csv(names, *fit)

@@ -80,31 +80,32 @@ def export_iter(outdir: Path, session_args: dict, cached: dict, indices: list[in
 def export_rig_iter(outdir: Path, target, source, pairs, rig, settings, poses, indices: list[int],
                     names: list[str], fmt: str, *, force: bool, normals: bool, fps: float, fit=None,
                     markers=None, correspondence=None, manifest: dict):
-    """Generator: solve the rig's weights of the frames (as the CLI does), write the rig-mode folder
-    (:func:`dtviewer.core.rig_export.export_rig_sequence`), then the extras."""
-    from dtviewer.core.rig_export import export_rig_sequence
+    """Generator: solve the rig's weights of the frames (as the CLI does), then stage the extras and
+    the rig-mode folder (:func:`dtviewer.core.rig_export.export_rig_sequence`) and commit them with
+    the manifest."""
+    from dtviewer.core.atomic import StagedOutput
+    from dtviewer.core.rig_export import export_rig_sequence, rig_output_names
     from dtviewer.core.subspace import SubspaceTransfer
 
     yield Progress("rig", 0, len(indices), "precomputing the rig's solve")
     solver = SubspaceTransfer(target, rig, pairs, source=source, objective=settings.objective,
                               bounds=settings.bounds, tikhonov=settings.tikhonov)
     weights, vertices = yield from solver.sequence(poses[indices])
-    extras = []
-    if markers is not None:
-        from dtviewer.core.markers import save_markers
+    extras = (["markers.json", "markers.cons"] if markers is not None else []) + \
+        (["correspondence.npz"] if correspondence is not None else [])
+    planned = rig_output_names(names, fmt, fit_error=fit is not None) + extras
+    with StagedOutput(outdir, planned, force=force, manifest=export.MANIFEST, error=export.ExportError) as out:
+        if markers is not None:
+            from dtviewer.core.markers import save_markers
 
-        Path(outdir).mkdir(parents=True, exist_ok=True)
-        for name in ("markers.json", "markers.cons"):
-            save_markers(outdir / name, markers)
-            extras.append(name)
-    if correspondence is not None:
-        Path(outdir).mkdir(parents=True, exist_ok=True)
-        correspondence.save(outdir / "correspondence.npz")
-        extras.append("correspondence.npz")
-    extra = {**manifest.pop("extra", {}), "extras": extras}
-    written = yield from export_rig_sequence(outdir, target.faces, rig, weights, vertices, names, fmt, force=force,
-                                             normals=normals, fps=fps, name=target.name, fit_error=fit,
-                                             indices=indices, manifest_extra=extra, **manifest)
+            for name in ("markers.json", "markers.cons"):
+                save_markers(out.path(name), markers)
+        if correspondence is not None:
+            correspondence.save(out.path("correspondence.npz"))
+        extra = {**manifest.pop("extra", {}), "extras": extras}
+        written = yield from export_rig_sequence(out, target.faces, rig, weights, vertices, names, fmt,
+                                                 normals=normals, fps=fps, name=target.name, fit_error=fit,
+                                                 indices=indices, manifest_extra=extra, **manifest)
     return list(written[:-1]) + [outdir / e for e in extras] + [written[-1]]
 
 
@@ -225,9 +226,10 @@ class ExportDialog(QtWidgets.QDialog):
     def existing(self) -> list[Path]:
         outdir, _, names, fmt = self.plan()
         if self.rig_export:
-            from dtviewer.core.rig_export import rig_output_paths
+            from dtviewer.core.rig_export import rig_output_names
 
-            planned = rig_output_paths(outdir, names, fmt, fit_error=True)
+            planned = [outdir / n for n in rig_output_names(names, fmt, fit_error=True)] + \
+                [outdir / export.MANIFEST]
         else:
             planned = export.output_paths(outdir, names, fmt) + [outdir / export.MANIFEST]
         if self.extras.isChecked():
