@@ -108,7 +108,7 @@ def test_transfer_with_markers_computes_and_saves_the_map(files, capsys):
                  "--poses", str(files / "poses.npz"), "-o", str(files / "out2"),
                  "--correspondence", str(out / "correspondence.npz"), "-q"])
     assert code == 0
-    for name in ("frame-0000", "frame-0001"):
+    for name in ("frame-0001", "frame-0002"):
         a = load_mesh(next(out.glob(f"*{name[-4:]}*.obj"))).vertices
         b = load_mesh(next((files / "out2").glob(f"*{name[-4:]}*.obj"))).vertices
         np.testing.assert_allclose(a, b, atol=1e-7)

@@ -144,7 +144,7 @@ def test_markers_are_named_valid_and_anatomically_matched(scene):
 def test_pose_sequence_articulates(scene):
     P, V = scene.poses.vertices, scene.source.vertices
     assert P.shape == (len(P), scene.source.n_vertices, 3) and len(P) >= 24
-    assert scene.poses.names[0] == "walk-00" and len(set(scene.poses.names)) == len(P)
+    assert scene.poses.names[0] == "walk-01" and len(set(scene.poses.names)) == len(P)
     diag = bbox_diagonal(V)
     disp = np.linalg.norm(P - V[None], axis=2).max(axis=0)              # (n,) over the sequence
     assert disp.max() > 0.10 * diag

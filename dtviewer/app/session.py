@@ -56,11 +56,12 @@ def load_poses(state: AppState, specs) -> tuple[str, list[str]]:
     if state.source is None:
         raise SessionError("Load the source reference before its poses (File > Load source).")
     specs = [str(s) for s in ([specs] if isinstance(specs, (str, os.PathLike)) else specs)]
-    with warnings.catch_warnings(record=True):
+    with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         poses = read(specs, state.source)
     state.set_poses(poses, specs)
-    return f"{len(poses)} source poses loaded", []
+    # e.g. the source reference matched by a glob and left out of the frames
+    return f"{len(poses)} source poses loaded", [str(w.message) for w in caught]
 
 
 def load_markers(state: AppState, path) -> tuple[str, list[str]]:

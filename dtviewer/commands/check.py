@@ -75,6 +75,8 @@ def run(args) -> int:
 
 def format_report(result, args, poses=None) -> str:
     """The human-readable report."""
+    from dtviewer.core.meshio import frame_label
+
     verdict = "COMPARABLE" if result.comparable else "NOT COMPARABLE"
     mode = "markers + correspondence" if result.details.get("dense") else "markers only"
     lines = [
@@ -90,7 +92,7 @@ def format_report(result, args, poses=None) -> str:
                          f"{len(r['source_vertices'])} source / {len(r['target_vertices'])} target vertices")
     if result.best_source_pose is not None:
         b = result.best_source_pose
-        lines.append(f"  closest source pose to the target's pose: #{b['index']} {b['name']} "
+        lines.append(f"  closest source pose to the target's pose: {frame_label(b['index'], b['name'])} "
                      f"(score {b['score']:.1f} deg{'' if b['comparable'] else ', still not comparable'})")
         if not result.comparable and b["comparable"]:
             lines.append("  -> use that pose as the source reference instead.")

@@ -220,7 +220,9 @@ def manifest_data(outputs: Sequence[os.PathLike | str], names: Sequence[str], *,
     outputs = [Path(p) for p in outputs]
     srcs = list(source_paths) if source_paths is not None else [None] * len(names)
     idx = list(indices) if indices is not None else list(range(len(names)))
-    frames = [{"index": int(i), "source_pose": str(src) if src else name, "name": name,
+    # "frame" is the number the viewer and the command line show (1 for the first pose), "index" the
+    # source pose's position in the sequence (0-based)
+    frames = [{"frame": int(i) + 1, "index": int(i), "source_pose": str(src) if src else name, "name": name,
                "output": str(outputs[min(k, len(outputs) - 1)].name)}
               for k, (i, name, src) in enumerate(zip(idx, names, srcs))]
     manifest = {"format": "dtviewer-transfer", "version": 1, "source": str(source),

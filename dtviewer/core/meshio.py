@@ -80,8 +80,12 @@ class PoseSequence:
     Attributes
     ----------
     vertices : (frames, n, 3) float64
-    names : list[str], one per frame (the file stem, or ``frame-0007`` for npz input)
+    names : list[str], one per frame (the file stem, or ``<npz stem>-0001`` for frame 1 of an npz)
     paths : list[Path | None], the file each frame came from
+
+    Frames are numbered from 1 wherever a person reads them (viewer, command line, manifest's
+    ``frame``); index ``i`` of the arrays is frame ``i + 1`` (:func:`frame_label`).  The source
+    reference is never a frame number: it is "the reference".
     """
 
     vertices: np.ndarray
@@ -90,6 +94,17 @@ class PoseSequence:
 
     def __len__(self) -> int:
         return int(self.vertices.shape[0])
+
+    def label(self, index: int) -> str:
+        """``"frame 3 of 10 (horse-03)"`` for array index 2."""
+        return frame_label(index, self.names[index], len(self))
+
+
+def frame_label(index: int, name: str | None = None, total: int | None = None) -> str:
+    """How a frame is named to a person: array ``index`` 0 is ``"frame 1"``; with ``total``
+    ``"frame 1 of 10"``; with ``name`` ``"frame 1 (horse-01)"``."""
+    text = f"frame {int(index) + 1}" + (f" of {int(total)}" if total is not None else "")
+    return text + (f" ({name})" if name else "")
 
 
 def _label(path) -> str:
@@ -421,6 +436,44 @@ def expand_pose_paths(specs: Sequence[str | os.PathLike]) -> list[Path]:
     return out
 
 
+def _same_file(a, b) -> bool:
+    try:
+        return a is not None and b is not None and os.path.samefile(a, b)
+    except OSError:
+        return False
+
+
+def _without_reference(specs: Sequence[str | os.PathLike], reference: Mesh) -> list[Path]:
+    """The pose files of ``specs`` (:func:`expand_pose_paths`), never silently the reference itself.
+
+    The source reference's own file matched by a folder or a glob (``horse-*.obj`` next to
+    ``horse-reference.obj``) is not a pose: it is left out, with a warning, so that frame 1 is the
+    first real pose.  Named explicitly it is kept (the user asked for it), with a warning that
+    this frame is the reference.  Raises :class:`MeshError` when nothing but the reference is left.
+    """
+    out: list[Path] = []
+    dropped: list[str] = []
+    for spec in specs:
+        found = expand_pose_paths([spec])
+        expanded = Path(spec).is_dir() or any(ch in str(spec) for ch in "*?[")
+        for p in found:
+            if not _same_file(p, reference.path):
+                out.append(p)
+            elif expanded:
+                dropped.append(str(spec))
+                warnings.warn(f"{p.name}: the source reference, matched by {spec}; it is not a pose, so it "
+                              "was left out of the frames (name the file on its own to keep it)",
+                              MeshWarning, stacklevel=3)
+            else:
+                out.append(p)
+                warnings.warn(f"{p}: this pose is the source reference itself; it is kept as a frame "
+                              "without any deformation", MeshWarning, stacklevel=3)
+    if dropped and not out:
+        raise MeshError(f"{', '.join(dropped)}: matches only the source reference {_label(reference.path)}; "
+                        "pass the pose files.")
+    return out
+
+
 def load_npz_poses(path: str | os.PathLike, n_vertices: int | None = None) -> PoseSequence:
     """Poses from an ``.npz`` holding a ``(frames, n, 3)`` array.
 
@@ -465,7 +518,7 @@ def load_npz_poses(path: str | os.PathLike, n_vertices: int | None = None) -> Po
             except UnsafeNameError as exc:
                 raise MeshError(f"{path}: frame {i}: {exc} Frame names become output file names.") from None
     else:
-        names = [f"{path.stem}-{i:04d}" for i in range(len(V))]
+        names = [f"{path.stem}-{i + 1:04d}" for i in range(len(V))]   # frame 1 is -0001
     return PoseSequence(V, names, [path] * len(V))
 
 
@@ -482,7 +535,7 @@ def load_poses(specs: Sequence[str | os.PathLike] | str | os.PathLike, reference
     """
     if isinstance(specs, (str, os.PathLike)):
         specs = [specs]
-    paths = expand_pose_paths(specs)
+    paths = _without_reference(specs, reference)
     if not paths:
         raise MeshError("no pose files given; pass files, a folder, a glob or an .npz.")
     frames: list[np.ndarray] = []

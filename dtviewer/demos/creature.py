@@ -589,7 +589,7 @@ def generate(frames: int = FRAMES) -> CreatureData:
     Vs, Vt = _round(Vs), _round(Vt)
     poses = walk_cycle(src_animal, Vs, Fs, frames)
     pairs = np.stack([landmark_vertices(src_animal, Vs), landmark_vertices(tgt_animal, Vt)], axis=1)
-    return CreatureData(Vs, Fs, Vt, Ft, poses, [f"walk-{i:02d}" for i in range(frames)],
+    return CreatureData(Vs, Fs, Vt, Ft, poses, [f"walk-{i + 1:02d}" for i in range(frames)],
                         pairs, [m[0] for m in LANDMARKS])
 
 

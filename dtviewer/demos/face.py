@@ -348,7 +348,7 @@ def generate(frames: int = FRAMES, source: FaceParams = SOURCE, target: FacePara
     poses = Vs[None] + np.einsum("fk,knc->fnc", W, basis)
     si, names = landmark_vertices(source, Vs)
     ti, _ = landmark_vertices(target, Vt)
-    return FaceData(Vs, Fs, Vt, Ft, basis, W, poses, [f"expr-{i:02d}" for i in range(frames)],
+    return FaceData(Vs, Fs, Vt, Ft, basis, W, poses, [f"expr-{i + 1:02d}" for i in range(frames)],
                     np.stack([si, ti], axis=1), names)
 
 

@@ -1,0 +1,90 @@
+"""Frame numbering is the same everywhere (frame 1 is the first pose) and the source reference is
+never silently a frame."""
+
+from __future__ import annotations
+
+import json
+import warnings
+
+import numpy as np
+import pytest
+
+from dtviewer.core.meshio import MeshError, frame_label, load_mesh, load_npz_poses, load_poses, write_obj
+from meshes import bend_twist, cylinder
+
+
+@pytest.fixture
+def folder(tmp_path):
+    V, F = cylinder()
+    write_obj(tmp_path / "walk-reference.obj", V, F)
+    for i in (1, 2, 3):
+        write_obj(tmp_path / f"walk-{i:02d}.obj", bend_twist(V, 0.2 * i, 0.1 * i), F)
+    return tmp_path
+
+
+def test_a_glob_that_matches_the_reference_leaves_it_out_with_a_warning(folder):
+    ref = load_mesh(folder / "walk-reference.obj")
+    with pytest.warns(UserWarning, match="walk-reference.obj: the source reference, matched by") as caught:
+        poses = load_poses([str(folder / "walk-*.obj")], ref)
+    assert poses.names == ["walk-01", "walk-02", "walk-03"]
+    assert len([w for w in caught if "source reference" in str(w.message)]) == 1
+    # a folder holding the reference: the same
+    with pytest.warns(UserWarning, match="not a pose"):
+        assert load_poses([str(folder)], ref).names == ["walk-01", "walk-02", "walk-03"]
+
+
+def test_the_reference_named_on_its_own_is_kept_and_said(folder):
+    ref = load_mesh(folder / "walk-reference.obj")
+    with pytest.warns(UserWarning, match="is the source reference itself"):
+        poses = load_poses([str(folder / "walk-reference.obj"), str(folder / "walk-01.obj")], ref)
+    assert poses.names == ["walk-reference", "walk-01"]
+    np.testing.assert_array_equal(poses.vertices[0], ref.vertices)
+
+
+def test_other_poses_load_without_a_warning(folder):
+    ref = load_mesh(folder / "walk-reference.obj")
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert load_poses([str(folder / "walk-0*.obj")], ref).names == ["walk-01", "walk-02", "walk-03"]
+
+
+def test_a_glob_of_only_the_reference_is_an_error(folder):
+    ref = load_mesh(folder / "walk-reference.obj")
+    with pytest.warns(UserWarning), pytest.raises(MeshError, match="matches only the source reference"):
+        load_poses([str(folder / "walk-ref*.obj")], ref)
+
+
+def test_unnamed_npz_frames_are_numbered_from_1(tmp_path):
+    V, F = cylinder()
+    np.savez(tmp_path / "clip.npz", vertices=np.stack([V, V + 1, V + 2]))
+    poses = load_npz_poses(tmp_path / "clip.npz", len(V))
+    assert poses.names == ["clip-0001", "clip-0002", "clip-0003"]
+    assert poses.label(0) == "frame 1 of 3 (clip-0001)"
+    assert frame_label(9) == "frame 10" and frame_label(0, "a", 2) == "frame 1 of 2 (a)"
+
+
+def test_manifest_frames_carry_the_frame_number(folder, tmp_path, capsys):
+    from dtviewer.cli import main
+
+    out = tmp_path / "out"
+    code = main(["transfer", "--source", str(folder / "walk-reference.obj"), "--target",
+                 str(folder / "walk-reference.obj"), "--poses", str(folder / "walk-*.obj"), "-o", str(out), "-q"])
+    assert code == 0
+    err = capsys.readouterr().err
+    assert "dtviewer: warning: walk-reference.obj: the source reference, matched by" in err
+    frames = json.loads((out / "manifest.json").read_text())["frames"]
+    assert [(f["frame"], f["index"], f["name"], f["output"]) for f in frames] == [
+        (1, 0, "walk-01", "walk-01.obj"), (2, 1, "walk-02", "walk-02.obj"), (3, 2, "walk-03", "walk-03.obj")]
+
+
+def test_check_names_the_best_pose_by_its_frame_number(folder):
+    from types import SimpleNamespace
+
+    from dtviewer.commands.check import format_report
+
+    best = {"index": 1, "name": "walk-02", "score": 3.0, "comparable": True}
+    result = SimpleNamespace(comparable=False, score=40.0, threshold=35.0, regions=[], best_source_pose=best,
+                             details={"dense": False, "markers": 6})
+    args = SimpleNamespace(source=folder / "walk-reference.obj", target=folder / "walk-01.obj")
+    text = format_report(result, args)
+    assert "frame 2 (walk-02)" in text and "#1" not in text
