@@ -175,6 +175,18 @@ def rhs_from_gradients(S: np.ndarray, pairs: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(S[pairs[:, 0]].transpose(0, 2, 1)).reshape(-1, 3)
 
 
+def _centroids(V: np.ndarray, F: np.ndarray) -> np.ndarray:
+    """Triangle centroids ``(k, 3)`` of faces ``F (k, 3)`` of vertices ``V (n, 3)``."""
+    return (V[F[:, 0]] + V[F[:, 1]] + V[F[:, 2]]) / 3.0
+
+
+def _median(D: np.ndarray) -> np.ndarray:
+    """Per-coordinate median ``(3,)`` of ``D (k, 3)`` (the ``k // 2``-th smallest value, by partition)."""
+    T = np.ascontiguousarray(D.T)
+    h = len(D) // 2
+    return np.partition(T, h, axis=1)[:, h]
+
+
 def identity_rhs(count: int) -> np.ndarray:
     """Right-hand side ``(3 count, 3)`` of ``count`` triangles whose gradient should be the identity."""
     return np.tile(np.eye(3), (count, 1))
@@ -317,7 +329,7 @@ class Transfer:
                 self._scale = (bbox_diagonal(self.target.vertices[tgt_used])
                                / max(bbox_diagonal(self.source.vertices[src_used]), 1e-300))
                 self._src_pair_faces = self.source.faces[pairs[self._placement_sample(), 0]]
-                self._src_centroid = self.source.vertices[self._src_pair_faces].mean(axis=1)
+                self._src_centroid = _centroids(self.source.vertices, self._src_pair_faces)
             else:
                 self._scale = bbox_diagonal(self.target.vertices) / max(bbox_diagonal(self.source.vertices), 1e-300)
                 self._src_centroid = self.source.vertices.mean(axis=0)
@@ -353,7 +365,9 @@ class Transfer:
         out = []
         for c in np.unique(comp):
             f = t_faces[comp == c]
-            out.append((int(c), f, self.target.vertices[f].mean(axis=1)))
+            out.append((int(c), f, _centroids(self.target.vertices, f)))
+        # components without pairs that the anchor moves: placed by their centroid
+        self._centroid_comps = np.setdiff1d(np.flatnonzero(self._layout.translate), comp)
         return out
 
     def _build_pose_operators(self) -> None:
@@ -441,7 +455,7 @@ class Transfer:
             return np.zeros(3)
         P = np.asarray(source_pose)
         if self._partial:
-            return self._scale * np.median(P[self._src_pair_faces].mean(axis=1) - self._src_centroid, axis=0)
+            return self._scale * _median(_centroids(P, self._src_pair_faces) - self._src_centroid)
         return self._scale * (P.mean(axis=0) - self._src_centroid)
 
     def solve(self, S: np.ndarray, *, displacement: np.ndarray | None = None,
@@ -487,9 +501,14 @@ class Transfer:
 
         # base: the shift that brings each component's reference point (its centroid; for a partly
         # matched target, the median of its pairs' centroids) back to where it was in the reference
-        base = centroids(ref) - centroids(X)
-        for c, faces, c_ref in self._pair_groups or ():
-            base[c] = -np.median(X[faces].mean(axis=1) - c_ref, axis=0)
+        if self._pair_groups is None:
+            base = centroids(ref) - centroids(X)
+        else:
+            base = np.zeros((n_comp, 3))
+            if len(self._centroid_comps):
+                base[self._centroid_comps] = (centroids(ref) - centroids(X))[self._centroid_comps]
+            for c, faces, c_ref in self._pair_groups:
+                base[c] = -_median(_centroids(X, faces) - c_ref)
         mode, k = self.anchor
         d = np.zeros(3)
         if mode == "centroid" and displacement is not None:
