@@ -69,6 +69,7 @@ class Autosave:
                 "markers": [{"id": m.id, "source": m.source, "target": m.target, "name": m.name}
                             for m in state.markers],
                 "pins": [p.to_dict() for p in state.pins],
+                "transfer": state.transfer_settings.to_dict(),
                 "view": {k: v for k, v in state.view.to_dict().items() if k != "cameras"}}
         try:
             with atomic_write(self.path) as fh:

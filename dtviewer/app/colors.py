@@ -107,14 +107,50 @@ def distance_iter(deformed: np.ndarray, target_vertices: np.ndarray, target_face
     return surface_distance(deformed, target_vertices, target_faces)
 
 
-def coloring(mode: str, source, target, corr, distances=None) -> tuple[dict, dict, str]:
+def partial_map_report(source, target, corr) -> dict:
+    """The partial-map fields of ``corr``'s report (:func:`dtviewer.core.correspondence.partial_map_report`),
+    computed from its pairs when the report lacks them (a file from before they were reported)."""
+    report = getattr(corr, "report", None) or {}
+    if "target_unmatched_regions" in report and "source_unmatched_regions" in report:
+        return report
+    from dtviewer.core.correspondence import partial_map_report as compute
+
+    return compute(source, target, corr.pairs)
+
+
+def unmatched_text(report: dict, side: str, regions: int = 3) -> str:
+    """``"71.3 % of the triangles (71.5 % of the area) in 1 region: -z 71.5 %"`` for ``side``."""
+    share = report.get(f"{side}_unmatched")
+    if share is None:
+        return "-"
+    regs = report.get(f"{side}_unmatched_regions") or []
+    if not regs:
+        return "none"
+    count = report.get(f"{side}_unmatched_region_count", len(regs))
+    names = ", ".join(f"{r['name']} {r['area_share']:.1%}" for r in regs[:regions])
+    more = f", {count - regions} more" if count > regions else ""
+    return (f"{share:.1%} of the triangles ({report.get(f'{side}_unmatched_area', 0.0):.1%} of the area) in "
+            f"{count} region{'s' if count > 1 else ''}: {names}{more}")
+
+
+def unmatched_line(report: dict, unmatched_weight: float | None) -> str:
+    """The status line of the unmatched-triangles colouring: each mesh's unmatched part, and how
+    the transfer treats the target's (the identity term with its weight, or no equation)."""
+    line = f"unmatched (magenta): source {unmatched_text(report, 'source')}; target {unmatched_text(report, 'target')}"
+    if report.get("target_unmatched_regions") and unmatched_weight is not None:
+        line += (f" -- they keep their shape (unmatched weight {unmatched_weight:g})" if unmatched_weight > 0
+                 else " -- they get no equation (unmatched weight 0)")
+    return line
+
+
+def coloring(mode: str, source, target, corr, distances=None, unmatched_weight=None) -> tuple[dict, dict, str]:
     """The colouring policy: ``(source view, target view, status line)``.
 
     Each view's part is the keyword arguments of ``MeshView.set_colors``: ``{"mode": "plain"}``,
     ``{"mode": ..., "point_rgb": (n, 3)}`` or ``{"mode": ..., "cell_rgb": (m, 3)}``. ``corr`` is the
     *current* correspondence (None when missing or out of date: the views are plain, except the
     source's own colour field); ``distances (n_s,)`` the fit distances (heatmap; None while they
-    are computed).
+    are computed); ``unmatched_weight`` the transfer's, named in the unmatched colouring's line.
     """
     plain = {"mode": "plain"}
     if source is None:
@@ -130,7 +166,8 @@ def coloring(mode: str, source, target, corr, distances=None) -> tuple[dict, dic
         return plain, plain, ""
     if mode == "unmatched":
         return ({"mode": "unmatched", "cell_rgb": unmatched_colors(corr.pairs, source.n_faces, 0)},
-                {"mode": "unmatched", "cell_rgb": unmatched_colors(corr.pairs, target.n_faces, 1)}, "")
+                {"mode": "unmatched", "cell_rgb": unmatched_colors(corr.pairs, target.n_faces, 1)},
+                unmatched_line(partial_map_report(source, target, corr), unmatched_weight))
     if mode == "heatmap":
         if distances is None:
             return plain, plain, "computing fit distances..."

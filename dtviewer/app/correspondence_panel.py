@@ -19,6 +19,7 @@ import time
 
 from PySide6 import QtCore, QtWidgets
 
+from .colors import partial_map_report, unmatched_text
 from .state import COLOR_MODES as MODES
 from .worker import LatestJob
 
@@ -116,6 +117,15 @@ class CorrespondencePanel(QtWidgets.QWidget):
             lab = QtWidgets.QLabel("-")
             self.report_labels[key] = lab
             rform.addRow(label, lab)
+        # the partial map: each mesh's unmatched share and regions (the "Unmatched triangles" colouring)
+        self.unmatched_labels: dict[str, QtWidgets.QLabel] = {}
+        for side in ("source", "target"):
+            lab = QtWidgets.QLabel("-")
+            lab.setWordWrap(True)
+            lab.setToolTip(f"{side} triangles the map does not reach, in edge-connected regions named by "
+                           "their place in the mesh's bounding box")
+            self.unmatched_labels[side] = lab
+            rform.addRow(f"{side.capitalize()} unmatched", lab)
 
         row = QtWidgets.QHBoxLayout()
         row.addWidget(self.solve_button)
@@ -282,6 +292,14 @@ class CorrespondencePanel(QtWidgets.QWidget):
                 text = str(value)
             self.report_labels[key].setText(text)
             self.report_labels[key].setStyleSheet(GREY if status == "stale" else "")
+        partial = {}
+        if res is not None and st.source is not None and st.target is not None and status == "current":
+            partial = partial_map_report(st.source, st.target, res.value)
+        elif report:
+            partial = report
+        for side, lab in self.unmatched_labels.items():
+            lab.setText(unmatched_text(partial, side) if partial else "-")
+            lab.setStyleSheet(GREY if status == "stale" else "")
         self.report.setTitle("Quality (out of date)" if status == "stale" else "Quality")
         self.solve_button.setText("Solve again" if status == "stale" else "Solve")
         if self.running:

@@ -33,6 +33,7 @@ from PySide6 import QtCore, QtWidgets
 from dtviewer.core import export
 from dtviewer.core.errors import DtviewerError
 from dtviewer.core.progress import Progress
+from dtviewer.core.transfer import unmatched_triangles
 
 from .worker import LatestJob
 
@@ -257,15 +258,19 @@ class ExportDialog(QtWidgets.QDialog):
         st = self.state
         corr = st.correspondence
         pins = tuple(st.pins)
+        weight = st.transfer_settings.unmatched_weight
         session_args = dict(source=st.source, target=st.target, pairs=corr.pairs, poses=st.poses.vertices,
-                            pins=pins, deformed=corr.deformed)
+                            pins=pins, deformed=corr.deformed, unmatched_weight=weight)
         kept = st.result("transfer")        # the timeline's session for exactly these inputs
         cached = dict(kept.value.cache) if kept is not None else {}
         extras = self.extras.isChecked()
         manifest = dict(source=st.source.path or st.source.name, target=st.target.path or st.target.name,
                         correspondence=st.correspondence_path, anchor="centroid",
                         source_paths=[st.poses.paths[i] if st.poses.paths else None for i in indices],
-                        extra={"pins": [p.to_dict() for p in pins], "frame_range": [indices[0], indices[-1]]})
+                        extra={"pins": [p.to_dict() for p in pins], "frame_range": [indices[0], indices[-1]],
+                               "unmatched_weight": weight,
+                               "target_unmatched": len(unmatched_triangles(st.target.vertices, st.target.faces,
+                                                                           corr.pairs)) / st.target.n_faces})
         markers = st.to_markers() if extras and st.markers else None
         normals, fps = self.normals.isChecked(), self.fps.value()
         if self.rig_export:

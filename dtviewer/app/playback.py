@@ -82,8 +82,8 @@ class TransferSession:
 
     def __init__(self, source: Mesh, target: Mesh, pairs, poses: np.ndarray, *,
                  pins: Sequence[Pin] = (), deformed: np.ndarray | None = None,
-                 backend: str = "cholespy") -> None:
-        from dtviewer.core.transfer import Transfer
+                 unmatched_weight: float | None = None, backend: str = "cholespy") -> None:
+        from dtviewer.core.transfer import UNMATCHED_WEIGHT, Transfer
 
         self.source, self.target = source, target
         self.poses = np.asarray(poses, np.float64)
@@ -99,8 +99,10 @@ class TransferSession:
         self.deformed = deformed
         self.backend = backend
         t0 = time.perf_counter()
+        self.unmatched_weight = UNMATCHED_WEIGHT if unmatched_weight is None else float(unmatched_weight)
         self.transfer = Transfer(target, self.pairs, source=source, backend=backend,
-                                 constraints=[p.vertex for p in self.pins] or None)
+                                 constraints=[p.vertex for p in self.pins] or None,
+                                 unmatched_weight=self.unmatched_weight)
         self.build_seconds = time.perf_counter() - t0
         self.scale = bbox_diagonal(target.vertices) / max(bbox_diagonal(source.vertices), 1e-300)
         v = np.array([p.vertex for p in self.pins], np.int64)

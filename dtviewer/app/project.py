@@ -1,8 +1,8 @@
 """The project file: paths, markers, correspondence and view settings (JSON).
 
-Current layout (version 4)::
+Current layout (version 5)::
 
-    {"format": "dtviewer-project", "version": 4,
+    {"format": "dtviewer-project", "version": 5,
      "source": "horse.obj", "target": "camel.obj",       # relative to the project's folder
      "poses": ["poses/"],                                 # files, folders, globs or an .npz
      "source_pose": null,        # or k: the source reference is pose k (0-based) of the poses
@@ -12,6 +12,7 @@ Current layout (version 4)::
      "correspondence": "horse-camel.corr.npz",          # or null
      "view": {"link_cameras": false, "color_mode": "plain", ...},
      "pins": [{"vertex": 1203, "mode": "reference"}, ...],   # timeline pins (target vertices)
+     "transfer": {"unmatched_weight": 0.1},   # the transfer settings (TransferSettings)
      "rig": {"path": "face.rig.npz", "built_from": null,      # rig mode (optional): the target's
              "settings": {"objective": "edge", "bounded": false, "tikhonov": 0.0}}}   # rig and solve
 
@@ -22,7 +23,9 @@ Older layouts keep loading (:func:`migrate`):
 - version 1: ``markers`` as ``[[source, target], ...]`` with ``marker_names``,
   no ``view``;
 - version 2: no ``pins``;
-- version 3: no ``source_pose``.
+- version 3: no ``source_pose``;
+- version 4: no ``transfer`` (they get the defaults of version 5's first release: an
+  ``unmatched_weight`` of 0.1).
 
 Writes are atomic (:func:`dtviewer.core.atomic.atomic_write`).  Nothing here
 imports Qt.
@@ -37,11 +40,11 @@ from pathlib import Path
 
 from dtviewer.core.atomic import atomic_write
 
-from .state import AppState, Marker, ViewSettings, pose_reference
+from .state import AppState, Marker, StateError, TransferSettings, ViewSettings, pose_reference
 from dtviewer.core.errors import DtviewerError
 
 FORMAT = "dtviewer-project"
-VERSION = 4
+VERSION = 5
 SUFFIX = ".dtvproj"
 
 
@@ -62,6 +65,7 @@ class Project:
     pins: list = field(default_factory=list)      # [{"vertex": int, "mode": str}, ...]
     source_pose: int | None = None                # the source reference is this pose of the poses
     rig: dict | None = None                       # {"path", "built_from", "settings"} (paths absolute)
+    transfer: dict = field(default_factory=dict)  # TransferSettings.to_dict()
     version: int = VERSION
 
 
@@ -121,6 +125,8 @@ def migrate(data: dict, path) -> dict:
         data = {**data, "pins": [], "version": 3}
     if data.get("version") == 3:
         data = {**data, "source_pose": None, "version": 4}
+    if data.get("version") == 4:
+        data = {**data, "transfer": {"unmatched_weight": 0.1}, "version": 5}
     data["format"] = FORMAT
     return data
 
@@ -202,11 +208,15 @@ def read_project(path) -> Project:
             raise ProjectError(f"{path}: 'rig' must be an object with 'path', 'built_from' and 'settings'.")
         rig = {"path": _abs(rig.get("path"), base), "built_from": _abs(rig.get("built_from"), base),
                "settings": rig.get("settings") or {}}
+    try:
+        transfer = TransferSettings.from_dict(data.get("transfer"), str(path)).to_dict()
+    except StateError as exc:
+        raise ProjectError(str(exc)) from None
     return Project(source=_abs(data.get("source"), base), target=_abs(data.get("target"), base),
                    poses=[str(_abs(p, base)) for p in poses], markers=markers,
                    correspondence=_abs(data.get("correspondence"), base),
                    view=data.get("view") or {}, pins=[dict(p) for p in pins], source_pose=source_pose,
-                   rig=rig, version=int(original))
+                   rig=rig, transfer=transfer, version=int(original))
 
 
 def write_project(path, project: Project) -> None:
@@ -222,7 +232,8 @@ def write_project(path, project: Project) -> None:
             "correspondence": _rel(project.correspondence, base),
             "view": dict(project.view),
             "pins": [{"vertex": int(p["vertex"]), "mode": str(p.get("mode", "reference"))}
-                     for p in project.pins]}
+                     for p in project.pins],
+            "transfer": TransferSettings.from_dict(project.transfer or None).to_dict()}
     if project.rig is not None:
         data["rig"] = {"path": _rel(project.rig.get("path"), base),
                        "built_from": _rel(project.rig.get("built_from"), base),
@@ -289,7 +300,8 @@ def save_state(path, state: AppState, pins=None) -> list[str]:
                       poses=list(state.pose_specs), markers=list(state.markers),
                       correspondence=corr_path,
                       view=state.view.to_dict(),
-                      pins=[p.to_dict() if hasattr(p, "to_dict") else dict(p) for p in pins], rig=rig)
+                      pins=[p.to_dict() if hasattr(p, "to_dict") else dict(p) for p in pins], rig=rig,
+                      transfer=state.transfer_settings.to_dict())
     write_project(path, project)
     state.project_path = path
     state.mark_clean()
@@ -352,6 +364,7 @@ def restore_state(project: Project, state: AppState, path=None) -> list[str]:
     state.markers = [Marker(m.id, m.source, m.target, m.name) for m in project.markers]
     state._next_id = max([m.id for m in state.markers] + [-1]) + 1
     state.pins.pins = pins
+    state.transfer_settings = TransferSettings.from_dict(project.transfer or None, str(where))
     state.view = ViewSettings.from_dict(project.view)
     if state.poses is None or not -1 <= state.view.pose_index < len(state.poses):
         state.view.pose_index = -1
@@ -365,7 +378,7 @@ def restore_state(project: Project, state: AppState, path=None) -> list[str]:
         notes += _restore_rig(project.rig, state, where)
     state.project_path = Path(path) if path is not None else None
     state.mark_clean()
-    state.emit("meshes", "markers", "pending", "selection", "pins", "pose", "dirty")
+    state.emit("meshes", "markers", "pending", "selection", "pins", "transfer", "pose", "dirty")
     state._announce_correspondence(force=True)
     for name in ViewSettings().to_dict():
         state.events.view.emit(name)

@@ -33,6 +33,7 @@ from dtviewer.core.errors import DtviewerError
 from dtviewer.core.meshio import VertexNormals
 from dtviewer.core.progress import Progress, Work
 from dtviewer.core.subspace import OBJECTIVES, SubspaceTransfer, TargetBasis, rig_fit_error
+from dtviewer.core.transfer import UNMATCHED_WEIGHT
 
 DISPLAY_MODES = ("rig", "free", "both")
 
@@ -93,7 +94,8 @@ class RigSession:
         self.settings = settings
         self.solver = SubspaceTransfer(free.target, rig, free.pairs, source=free.source,
                                        objective=settings.objective, bounds=settings.bounds,
-                                       tikhonov=settings.tikhonov)
+                                       tikhonov=settings.tikhonov,
+                                       unmatched_weight=getattr(free, "unmatched_weight", UNMATCHED_WEIGHT))
         self.build_seconds = getattr(free, "build_seconds", 0.0) + time.perf_counter() - t0
         n, K = free.n_frames, rig.K
         self.weights = np.full((n, K), np.nan)

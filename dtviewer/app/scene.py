@@ -65,6 +65,7 @@ class Scene(QtCore.QObject):
         ev.selection.connect(self._selection_changed)
         ev.correspondence.connect(self.correspondence_changed)
         ev.pins.connect(self.pins_changed)
+        ev.transfer.connect(self.transfer_settings_changed)
         ev.pose.connect(lambda: self.show_pose(state.view.pose_index))
         ev.view.connect(self.view_changed)
 
@@ -103,6 +104,15 @@ class Scene(QtCore.QObject):
         if self.state.source is not None and self._shown["target"] is self.state.target:
             self.show_pose(self.state.view.pose_index)
         self.update_pins()
+
+    def transfer_settings_changed(self) -> None:
+        """New transfer settings: one new factorization (on the worker), then the shown pose again;
+        the unmatched-triangles colouring's line names the weight."""
+        self.playback.reset()
+        if self.state.source is not None and self._shown["target"] is self.state.target:
+            self.show_pose(self.state.view.pose_index)
+        if self.state.view.color_mode == "unmatched":
+            self.apply_colors()
 
     def view_changed(self, name: str) -> None:
         v = self.state.view
@@ -239,7 +249,8 @@ class Scene(QtCore.QObject):
                 distances = res.value
             else:
                 self.request_distances()
-        left, right, message = colors.coloring(mode, st.source, st.target, st.correspondence, distances)
+        left, right, message = colors.coloring(mode, st.source, st.target, st.correspondence, distances,
+                                               st.transfer_settings.unmatched_weight)
         for view, spec in ((self.left, left), (self.right, right)):
             if view.poly is not None:
                 view.set_colors(spec["mode"], point_rgb=spec.get("point_rgb"), cell_rgb=spec.get("cell_rgb"))

@@ -26,8 +26,8 @@ import numpy as np
 from dtviewer.core.errors import DtviewerError
 from dtviewer.core.meshio import MESH_SUFFIXES
 
-from .state import SIDES, AppState, Marker, Pin, Session, StateError, ViewSettings, mesh_fingerprint, \
-    pose_reference
+from .state import SIDES, AppState, Marker, Pin, Session, StateError, TransferSettings, ViewSettings, \
+    mesh_fingerprint, pose_reference
 
 
 class SessionError(DtviewerError):
@@ -269,6 +269,9 @@ def apply_recovery(state: AppState, plan: RecoveryPlan) -> tuple[str, list[str]]
         view = ViewSettings.from_dict(rec.get("view"))
         keep = {k: v for k, v in view.to_dict().items() if k not in ("pose_index", "cameras")}
         state.set_view(**keep)
+        if rec.get("transfer") is not None:
+            state.transfer_settings = TransferSettings.from_dict(rec.get("transfer"), "autosave")
+            state.emit("transfer")
         if rec.get("project"):
             state.project_path = Path(rec["project"])
     state._other_dirty = True

@@ -4,10 +4,12 @@ Nothing here imports Qt or VTK, so every edit an artist can make in the window i
 milliseconds.  Widgets observe the model through :attr:`AppState.events` (a psygnal
 :class:`StateEvents` group) and change it only through its methods.
 
-**Inputs** are the meshes (source and target reference), the source poses, the markers and the
-pins; the view settings (:class:`ViewSettings`) are saved with them but change no result.  Every
-input edit is a :class:`Command` on the :class:`UndoStack` (markers and pins one by one; loading a
-mesh, poses or a recovered session as one :class:`SessionEdit`).
+**Inputs** are the meshes (source and target reference), the source poses, the markers, the
+pins and the transfer settings (:class:`TransferSettings`: how target triangles the map does not
+reach are treated); the view settings (:class:`ViewSettings`) are saved with them but change no
+result.  Every input edit is a :class:`Command` on the :class:`UndoStack` (markers, pins and
+transfer settings one by one; loading a mesh, poses or a recovered session as one
+:class:`SessionEdit`).
 
 **Derived results** (the correspondence, the neutral-pose check, the fit distances, the transfer's
 factorization) are stored with the *fingerprint* of the inputs they were made from
@@ -25,6 +27,7 @@ Events (psygnal signals; callbacks may take the arguments or none):
 ``pending``           the half-picked marker (one end clicked) changed
 ``selection``         the selected marker changed
 ``pins``              the pinned target vertices changed
+``transfer``          the transfer settings changed
 ``correspondence``    the current correspondence, or its status, may have changed
 ``results(kind)``     a derived result was stored or its status changed
 ``view(name)``        a view setting changed (``name`` is the ViewSettings field)
@@ -53,6 +56,7 @@ from psygnal import Signal, SignalGroup
 from dtviewer.core.errors import DtviewerError
 from dtviewer.core.markers import Markers
 from dtviewer.core.meshio import Mesh, PoseSequence
+from dtviewer.core.transfer import UNMATCHED_WEIGHT, check_unmatched_weight
 
 SIDES = ("source", "target")
 PIN_MODES = ("reference", "follow")
@@ -73,6 +77,7 @@ class StateEvents(SignalGroup):
     pending = Signal()
     selection = Signal()
     pins = Signal()
+    transfer = Signal()
     correspondence = Signal()
     results = Signal(str)
     view = Signal(str)
@@ -201,6 +206,41 @@ class PinList:
 
     def clear(self) -> None:
         self.replace([], "clear pins")
+
+
+# ---------------------------------------------------------------------------
+# transfer settings
+
+
+@dataclass(frozen=True)
+class TransferSettings:
+    """How the timeline and the export solve the transfer (as ``dtviewer transfer``'s options).
+
+    ``unmatched_weight``: the identity term's weight on target triangles the correspondence does
+    not reach (``--unmatched-weight``; 0: no equation for them)."""
+
+    unmatched_weight: float = UNMATCHED_WEIGHT
+
+    def __post_init__(self) -> None:
+        try:
+            object.__setattr__(self, "unmatched_weight", check_unmatched_weight(self.unmatched_weight))
+        except DtviewerError as exc:
+            raise StateError(str(exc)) from None
+
+    def to_dict(self) -> dict:
+        return {"unmatched_weight": self.unmatched_weight}
+
+    @classmethod
+    def from_dict(cls, data, where: str = "project") -> "TransferSettings":
+        if data is None:
+            return cls()
+        if not isinstance(data, dict):
+            raise StateError(f"{where}: the transfer settings must be an object such as "
+                             f"{{\"unmatched_weight\": 0.1}}, got {data!r}")
+        try:
+            return cls(**{k: v for k, v in data.items() if k in cls.__dataclass_fields__})
+        except StateError as exc:
+            raise StateError(f"{where}: {exc}") from None
 
 
 # ---------------------------------------------------------------------------
@@ -371,6 +411,18 @@ class Session:
     source_origin: tuple | None = None
     markers: list = field(default_factory=list)
     pins: list = field(default_factory=list)
+
+
+class SetTransferSettings(Command):
+    def __init__(self, old: TransferSettings, new: TransferSettings) -> None:
+        self.old, self.new = old, new
+        self.text = "transfer settings"
+
+    def do(self, state):
+        state.transfer_settings = self.new
+
+    def undo(self, state):
+        state.transfer_settings = self.old
 
 
 class SessionEdit(Command):
@@ -550,6 +602,7 @@ class AppState:
         self.pose_specs: list[str] = []
         self.markers: list[Marker] = []
         self.pins = PinList(self._commit_pins)
+        self.transfer_settings = TransferSettings()
         self.pending: tuple[str, int] | None = None
         self.repick: tuple[int, str] | None = None     # (marker id, side) being moved
         self.selected: int | None = None
@@ -640,7 +693,8 @@ class AppState:
             return (token(self.source), token(self.target), tuple((m.source, m.target) for m in self.markers),
                     corr_key, token(self.poses))
         if kind == "transfer":
-            return (token(self.source), token(self.target), token(self.poses), corr_key, tuple(self.pins))
+            return (token(self.source), token(self.target), token(self.poses), corr_key, tuple(self.pins),
+                    self.transfer_settings)
         if kind == "rig":
             return self.fingerprint("transfer") + (token(self.rig), self.rig_settings)
         raise StateError(f"unknown result kind {kind!r}")
@@ -902,6 +956,19 @@ class AppState:
         self.undo_stack.push(ReplacePins(old, new, text), self)
         self.emit("pins", "dirty")
 
+    # -- transfer settings ------------------------------------------------------
+    def set_transfer_settings(self, **changes) -> None:
+        """Change transfer settings (:class:`TransferSettings` fields; undoable). The transfer made
+        with the old ones goes out of date; emits ``transfer``."""
+        unknown = [k for k in changes if k not in TransferSettings.__dataclass_fields__]
+        if unknown:
+            raise StateError(f"unknown transfer setting {unknown[0]!r}")
+        new = TransferSettings(**{**self.transfer_settings.to_dict(), **changes})
+        if new == self.transfer_settings:
+            return
+        self.undo_stack.push(SetTransferSettings(self.transfer_settings, new), self)
+        self.emit("transfer", "dirty")
+
     # -- markers ------------------------------------------------------------
     def marker(self, marker_id: int) -> Marker:
         for m in self.markers:
@@ -1122,6 +1189,8 @@ class AppState:
             self.emit("meshes", "markers", "pending", "selection", "pins", "dirty")
         elif isinstance(cmd, ReplacePins):
             self.emit("pins", "dirty")
+        elif isinstance(cmd, SetTransferSettings):
+            self.emit("transfer", "dirty")
         else:
             self.emit("markers", "selection", "dirty")
 
@@ -1139,7 +1208,7 @@ class AppState:
         """Back to an empty state (File > New); subscribers stay."""
         self._init()
         self.events.rig.emit()
-        self.emit("meshes", "markers", "pending", "selection", "pins", "pose", "dirty")
+        self.emit("meshes", "markers", "pending", "selection", "pins", "transfer", "pose", "dirty")
         self._announce_correspondence(force=True)
         for kind in RESULT_KINDS[1:]:
             self.events.results.emit(kind)

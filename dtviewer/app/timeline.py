@@ -95,12 +95,14 @@ class PlaybackController(QtCore.QObject):
         source, target, poses, corr, pins = st.source, st.target, st.poses, st.correspondence, tuple(st.pins)
         smooth = st.view.smooth_shading
         settings, display = st.rig_settings, st.view.rig_display
+        weight = st.transfer_settings.unmatched_weight
         V = poses.vertices
 
         def build_free():
             if kept is not None:
                 return kept.value
-            session = TransferSession(source, target, corr.pairs, V, pins=pins, deformed=corr.deformed)
+            session = TransferSession(source, target, corr.pairs, V, pins=pins, deformed=corr.deformed,
+                                      unmatched_weight=weight)
             session.want_normals = smooth           # computed with each frame for smooth shading
             return session
 
@@ -254,6 +256,18 @@ class TimelinePanel(QtWidgets.QWidget):
         self.fps.setSuffix(" fps")
         self.ghost_box = QtWidgets.QCheckBox("Ghost target")
         self.ghost_box.setToolTip("draw the target reference translucent under the transferred pose")
+        # the transfer settings: the identity term's weight on target triangles the map does not reach
+        self.unmatched = QtWidgets.QDoubleSpinBox()
+        self.unmatched.setRange(0.0, 1000.0)
+        self.unmatched.setDecimals(3)
+        self.unmatched.setSingleStep(0.05)
+        self.unmatched.setKeyboardTracking(False)     # one change (one factorization) per edit
+        self.unmatched.setPrefix("unmatched w ")
+        self.unmatched.setToolTip(
+            "transfer setting: target triangles the correspondence does not reach keep their shape with "
+            "this weight (the identity term, as dtviewer transfer --unmatched-weight); 0: they get no "
+            "equation. Saved in the project and the export's manifest.")
+        self.unmatched.setValue(state.transfer_settings.unmatched_weight)
         self.cache_bar = QtWidgets.QProgressBar()
         self.cache_bar.setRange(0, 1)
         self.cache_bar.setValue(0)
@@ -276,6 +290,7 @@ class TimelinePanel(QtWidgets.QWidget):
         row2.addWidget(self.loop_box)
         row2.addWidget(self.fps)
         row2.addWidget(self.ghost_box)
+        row2.addWidget(self.unmatched)
         row2.addWidget(self.cache_bar)
         row2.addWidget(self.solve_button)
         row2.addWidget(self.info, 1)
@@ -294,11 +309,14 @@ class TimelinePanel(QtWidgets.QWidget):
         self.slider.sliderReleased.connect(self._interaction_changed)
         self.ghost_box.setChecked(state.view.ghost_target)
         self.ghost_box.toggled.connect(lambda on: self._guard("Ghost", state.set_view, ghost_target=on))
+        self.unmatched.valueChanged.connect(
+            lambda v: self._guard("Transfer settings", state.set_transfer_settings, unmatched_weight=v))
         self.playback.cacheProgress.connect(self._cache_progress)
         self.playback.sessionReady.connect(self._session_ready)
         ev = state.events
         ev.meshes.connect(self.meshes_changed)
         ev.view.connect(self._view_changed)
+        ev.transfer.connect(self._transfer_settings_changed)
         ev.pose.connect(lambda: self.sync(state.view.pose_index))
         self.set_enabled(False)
 
@@ -315,6 +333,14 @@ class TimelinePanel(QtWidgets.QWidget):
         b.setToolTip(tip)
         b.clicked.connect(lambda *_: self._guard("Timeline", slot))
         return b
+
+    def _transfer_settings_changed(self) -> None:
+        """Show the model's transfer settings (an undo, a project, a recovered session)."""
+        w = self.state.transfer_settings.unmatched_weight
+        if self.unmatched.value() != w:
+            self.unmatched.blockSignals(True)
+            self.unmatched.setValue(w)
+            self.unmatched.blockSignals(False)
 
     def _view_changed(self, name: str) -> None:
         if name == "ghost_target" and self.ghost_box.isChecked() != self.state.view.ghost_target:

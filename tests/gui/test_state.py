@@ -205,7 +205,7 @@ def test_project_round_trip(tmp_path, files):
     save_state(path, st)
     assert not st.dirty
     data = json.loads(path.read_text())
-    assert data["version"] == 4 and data["source"] == "../meshes/src.obj" and data["source_pose"] is None
+    assert data["version"] == 5 and data["source"] == "../meshes/src.obj" and data["source_pose"] is None
     back = AppState()
     notes = restore_state(read_project(path), back, path)
     assert notes == []
