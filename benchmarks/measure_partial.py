@@ -21,8 +21,8 @@ several weights (the default), a smoothness term (an unmatched triangle's
 gradient equals its edge neighbours', several weights; it couples fourth
 vertices of neighbours, so it is solved here on the full vertices + fourth
 vertices system) and pins (every vertex no matched triangle uses held at its
-reference position; pins that instead follow the anchor's displacement move
-the back of the head with the mask's centroid, which measures worse).  All
+reference position), and the identity term plus a soft hold of those vertices at their reference ("rest",
+decay lengths 5-20 % of the diagonal).  All
 but ``w_u = 0`` place the matched part by the same rule (the matched parts'
 median, see dtviewer.core.transfer).
 

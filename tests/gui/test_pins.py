@@ -121,7 +121,7 @@ def test_pins_are_saved_in_the_project_and_old_projects_load(window, qtbot, demo
     proj = tmp_path / "demo.dtvproj"
     window.save_project(proj)
     data = json.loads(proj.read_text())
-    assert data["version"] == 4
+    assert data["version"] == 5
     assert data["pins"] == [{"vertex": NOSE, "mode": "reference"}, {"vertex": 17, "mode": "follow"}]
     window.pins.clear()
     window.open_project(proj)
