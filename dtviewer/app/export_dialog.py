@@ -80,7 +80,7 @@ def export_iter(outdir: Path, session_args: dict, cached: dict, indices: list[in
 
 def export_rig_iter(outdir: Path, target, source, pairs, rig, settings, poses, indices: list[int],
                     names: list[str], fmt: str, *, force: bool, normals: bool, fps: float, fit=None,
-                    markers=None, correspondence=None, manifest: dict):
+                    markers=None, correspondence=None, manifest: dict, unmatched_weight: float | None = None):
     """Generator: solve the rig's weights of the frames (as the CLI does), then stage the extras and
     the rig-mode folder (:func:`dtviewer.core.rig_export.export_rig_sequence`) and commit them with
     the manifest."""
@@ -89,8 +89,9 @@ def export_rig_iter(outdir: Path, target, source, pairs, rig, settings, poses, i
     from dtviewer.core.subspace import SubspaceTransfer
 
     yield Progress("rig", 0, len(indices), "precomputing the rig's solve")
+    kwargs = {} if unmatched_weight is None else {"unmatched_weight": unmatched_weight}
     solver = SubspaceTransfer(target, rig, pairs, source=source, objective=settings.objective,
-                              bounds=settings.bounds, tikhonov=settings.tikhonov)
+                              bounds=settings.bounds, tikhonov=settings.tikhonov, **kwargs)
     weights, vertices = yield from solver.sequence(poses[indices])
     extras = (["markers.json", "markers.cons"] if markers is not None else []) + \
         (["correspondence.npz"] if correspondence is not None else [])
@@ -315,7 +316,8 @@ class ExportDialog(QtWidgets.QDialog):
         source, target, pairs, V = st.source, st.target, st.correspondence.pairs, st.poses.vertices
         self.exporter.start(lambda: export_rig_iter(outdir, target, source, pairs, rig, settings, V, indices,
                                                     names, fmt, force=force, normals=normals, fps=fps, fit=fit,
-                                                    markers=markers, correspondence=corr, manifest=manifest))
+                                                    markers=markers, correspondence=corr, manifest=manifest,
+                                                    unmatched_weight=st.transfer_settings.unmatched_weight))
         return True
 
     def cancel_or_close(self) -> None:

@@ -207,7 +207,8 @@ class RigPanel(QtWidgets.QWidget):
         self.build_button.setEnabled(False)
         self._building = True
         self.info.setText(f"building the target rig from {Path(source_rig_path).name} ({srig.K} blendshapes)...")
-        self.builder.start(lambda: build_target_rig_iter(source, srig, target, pairs))
+        weight = st.transfer_settings.unmatched_weight     # the transfer settings' treatment of unmatched parts
+        self.builder.start(lambda: build_target_rig_iter(source, srig, target, pairs, unmatched_weight=weight))
         return True
 
     def _build_progress(self, p) -> None:

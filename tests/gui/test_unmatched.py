@@ -81,6 +81,13 @@ def test_the_timeline_field_sets_the_weight_the_transfer_uses(window, qtbot, fac
     scene, corr = face
     window.open_demo("face")
     window.state.set_correspondence(corr)
+    # the face demo goes to rig mode once solved: let the rig build, then leave rig mode, so the
+    # target view shows the full transfer
+    qtbot.waitUntil(lambda: window.state.rig is not None, timeout=120000)
+    window.set_pose(3)
+    qtbot.waitUntil(lambda: getattr(window.playback.session, "solver", None) is not None, timeout=60000)
+    assert window.playback.session.solver.unmatched_weight == UNMATCHED_WEIGHT      # the rig's solve too
+    window.state.set_rig(None)
     QtWidgets.QApplication.processEvents()
     field = window.timeline.unmatched
     assert field.value() == UNMATCHED_WEIGHT
