@@ -88,3 +88,28 @@ def test_check_names_the_best_pose_by_its_frame_number(folder):
     args = SimpleNamespace(source=folder / "walk-reference.obj", target=folder / "walk-01.obj")
     text = format_report(result, args)
     assert "frame 2 (walk-02)" in text and "#1" not in text
+
+
+def test_check_regions_are_named_after_their_named_markers():
+    from dtviewer.core.check import check_neutral
+    from dtviewer.core.markers import Markers
+    from dtviewer.core.meshio import Mesh
+    from dtviewer.core.regions import named_after_markers
+
+    assert named_after_markers(["left knee", "", "left hoof", "left knee"], "+x") == "left knee, left hoof"
+    assert named_after_markers(["", ""], "+x -y") == "+x -y"
+    assert named_after_markers(list("abcde"), "m") == "a, b, c and 2 more"
+    V, F = cylinder(n_around=16, n_along=24)
+    bent = bend_twist(V, bend=2.2, twist=0.0)
+    ring = 16
+    rows = [0, 5 * ring, 10 * ring, 15 * ring, 20 * ring, 24 * ring + 8, 3 * ring + 4, 12 * ring + 12,
+            18 * ring + 2, 22 * ring + 6]
+    names = [f"m{i}" for i in range(len(rows))]
+    pairs = np.array([[r, r] for r in rows])
+    res = check_neutral(Mesh(V, F), Mesh(bent, F), Markers(pairs, names))
+    assert res.regions, "the bent tube must differ"
+    for r in res.regions:
+        assert r["name"] == named_after_markers(r["marker_names"], r["place"])
+        assert r["name"].startswith(r["marker_names"][0]) and "+" not in r["name"]
+    unnamed = check_neutral(Mesh(V, F), Mesh(bent, F), Markers(pairs))
+    assert [r["name"] for r in unnamed.regions] == [r["place"] for r in unnamed.regions]

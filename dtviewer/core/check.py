@@ -39,7 +39,8 @@ Method (see the README section "dtviewer check")
 7. **Regions.**  Points above the threshold are grouped into geodesically
    connected clusters.  Each region lists its markers, its vertices on each
    mesh (the geodesic Voronoi cells of its points), its largest angle, and a
-   name from its position in the source's bounding box (e.g. "+z -y": the +z end, low y).
+   name: the names of its markers when they are named ("left front hoof, left knee"), else its
+   position in the source's bounding box (e.g. "+z -y": the +z end, low y; always in ``place``).
 
 Everything is invariant to translation, rotation and uniform scale of either
 mesh (the geodesics scale with the mesh, the local fits are rotation
@@ -58,7 +59,7 @@ from scipy.sparse.csgraph import dijkstra
 from .align import Similarity, fit_similarity
 from .markers import Markers
 from .meshio import Mesh, PoseSequence
-from .regions import box_name
+from .regions import box_name, named_after_markers
 from .errors import DtviewerError
 
 #: documented default threshold on the score (degrees), see the README
@@ -470,7 +471,9 @@ class NeutralCheck:
                                                   axis=1))
             center_src = self.source_points(self.source.vertices)[members].mean(axis=0)
             out.append({
-                "name": self._name(center_src),
+                "name": named_after_markers([self.markers.names[int(r)] for r in sorted(marker_rows)],
+                                            self._name(center_src)),
+                "place": self._name(center_src),
                 "markers": sorted(int(r) for r in marker_rows),
                 "marker_names": [self.markers.names[int(r)] for r in sorted(marker_rows)],
                 "source_vertices": src_v.tolist(),

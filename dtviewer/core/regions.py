@@ -28,6 +28,16 @@ def box_name(point: np.ndarray, lo: np.ndarray, hi: np.ndarray, labels=("x", "y"
     return " ".join(words) if words else "middle"
 
 
+def named_after_markers(names, fallback: str, limit: int = 3) -> str:
+    """A region's name from the names of the markers it contains (``"left front hoof, left knee"``),
+    the first ``limit`` of them and how many more; ``fallback`` (its box name) when none is named."""
+    named = list(dict.fromkeys(str(n).strip() for n in names if n and str(n).strip()))
+    if not named:
+        return fallback
+    more = len(named) - limit
+    return ", ".join(named[:limit]) + (f" and {more} more" if more > 0 else "")
+
+
 def unmatched_faces(vertices: np.ndarray, faces: np.ndarray, matched: np.ndarray) -> np.ndarray:
     """Non-degenerate triangles ``(u,)`` of the mesh ``(vertices, faces (m, 3))`` not among the
     indices ``matched``: the part of a mesh a triangle map does not reach."""
