@@ -157,15 +157,33 @@ def main(argv: list[str] | None = None) -> int:
                 args = parser.parse_args(argv)
                 return int(args.func(args) or 0)
         except KeyboardInterrupt as exc:
-            code = getattr(exc, "exit_code", 130)
-            print("dtviewer: terminated" if code == 143 else "dtviewer: interrupted", file=sys.stderr)
-            return code
+            return _interrupted(exc)
         except SystemExit:
             raise
         except BaseException as exc:  # noqa: BLE001 - the one error path
+            interrupt = _interrupt_behind(exc)
+            if interrupt is not None:    # e.g. Ctrl-C inside numpy's import becomes an ImportError
+                return _interrupted(interrupt)
             from dtviewer.commands._common import report_error
 
             return report_error(exc, context=argv[0])
+
+
+def _interrupted(exc: KeyboardInterrupt) -> int:
+    code = getattr(exc, "exit_code", 130)
+    print("dtviewer: terminated" if code == 143 else "dtviewer: interrupted", file=sys.stderr)
+    return code
+
+
+def _interrupt_behind(exc: BaseException) -> KeyboardInterrupt | None:
+    """The Ctrl-C / SIGTERM an exception was raised while handling, if any (its cause or context)."""
+    seen = set()
+    while exc is not None and id(exc) not in seen:
+        seen.add(id(exc))
+        if isinstance(exc, KeyboardInterrupt):
+            return exc
+        exc = exc.__cause__ or exc.__context__
+    return None
 
 
 if __name__ == "__main__":  # pragma: no cover
