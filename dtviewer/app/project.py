@@ -95,7 +95,7 @@ def migrate(data: dict, path) -> dict:
         raise ProjectError(f"{path}: format {fmt!r} is not a dtviewer project; open it with the "
                            "matching File menu entry.")
     version = data.get("version", 0)
-    if not isinstance(version, int) or version < 0:
+    if not isinstance(version, int) or isinstance(version, bool) or version < 0:
         raise ProjectError(f"{path}: bad version {version!r}.")
     if version > VERSION:
         raise ProjectError(f"{path}: project version {version} is newer than this dtviewer "
@@ -103,6 +103,8 @@ def migrate(data: dict, path) -> dict:
     data = dict(data)
     if version == 0:
         poses = data.get("pose_files") or []
+        if not isinstance(poses, (str, list)):
+            raise ProjectError(f"{path}: 'pose_files' must be a path or a list of paths.")
         data = {"source": data.get("source_mesh"), "target": data.get("target_mesh"),
                 "poses": [poses] if isinstance(poses, str) else list(poses),
                 "marker_file": data.get("marker_file"), "correspondence": data.get("correspondence"),
@@ -110,12 +112,16 @@ def migrate(data: dict, path) -> dict:
     if data.get("version") == 1:
         pairs = data.get("markers") or []
         names = data.get("marker_names") or [""] * len(pairs)
+        if not isinstance(pairs, list) or not isinstance(names, list):
+            raise ProjectError(f"{path}: 'markers' and 'marker_names' must be lists.")
         if len(names) != len(pairs):
             raise ProjectError(f"{path}: {len(names)} marker names for {len(pairs)} markers.")
         try:
+            if not all(isinstance(p, list) and len(p) == 2 and all(_is_index(v) for v in p) for p in pairs):
+                raise ValueError
             markers = [{"id": i, "source": int(s), "target": int(t), "name": str(n)}
                        for i, ((s, t), n) in enumerate(zip(pairs, names))]
-        except (TypeError, ValueError):
+        except (TypeError, ValueError, OverflowError):
             raise ProjectError(f"{path}: markers must be [source, target] integer pairs.") from None
         data = {"source": data.get("source"), "target": data.get("target"),
                 "poses": data.get("poses") or [], "markers": markers,

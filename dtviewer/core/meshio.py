@@ -352,21 +352,13 @@ def load_mesh(path: str | os.PathLike, *, validate: bool = True) -> Mesh:
     except Exception as exc:  # trimesh raises many types for bad files
         raise MeshError(f"{path}: could not be read as {suffix[1:].upper()} ({exc}); "
                         "check that the file is a valid mesh.") from None
-    if isinstance(loaded, trimesh.Scene):
-        geoms = [g for g in loaded.dump() if isinstance(g, trimesh.Trimesh)] if loaded.geometry else []
-        if not geoms:
-            raise MeshError(f"{path}: the file holds no triangle mesh (no vertices or no faces); "
-                            "check that it is a non-empty triangle mesh.")
-        offsets = np.cumsum([0] + [len(g.vertices) for g in geoms])
-        V = np.concatenate([g.vertices for g in geoms])
-        F = np.concatenate([g.faces + o for g, o in zip(geoms, offsets)])
-    elif isinstance(loaded, trimesh.Trimesh):
-        V, F = np.asarray(loaded.vertices), np.asarray(loaded.faces)
-    else:
-        raise MeshError(f"{path}: holds a {type(loaded).__name__}, not a triangle mesh "
-                        "(point clouds and lines cannot be deformed).")
-    V = np.asarray(V, dtype=np.float64).reshape(-1, 3)
-    F = np.asarray(F, dtype=np.int64).reshape(-1, 3) if np.size(F) else np.zeros((0, 3), np.int64)
+    try:
+        V, F = _trimesh_arrays(loaded, path)
+    except MeshError:
+        raise
+    except Exception as exc:  # what trimesh parsed is inconsistent (e.g. a vertex with 2 coordinates)
+        raise MeshError(f"{path}: could not be read as {suffix[1:].upper()} ({' '.join(str(exc).split())}); "
+                        "check that every vertex has three coordinates and the file is a valid mesh.") from None
     expected = declared_v if suffix == ".obj" else None
     if expected is not None and expected != len(V):
         raise MeshError(f"{path}: has {expected} 'v' lines but {len(V)} vertices were read; the file "
@@ -380,6 +372,36 @@ def load_mesh(path: str | os.PathLike, *, validate: bool = True) -> Mesh:
     if validate:
         notes += validate_mesh(V, F, path)
     return Mesh(V, F, name=path.stem, path=path, notes=notes)
+
+
+def _trimesh_arrays(loaded, path) -> tuple[np.ndarray, np.ndarray]:
+    """``(vertices (n, 3) float64, faces (m, 3) int64)`` of what trimesh loaded (a scene's geometries
+    concatenated in file order)."""
+    import trimesh
+
+    if isinstance(loaded, trimesh.Scene):
+        geoms = [g for g in loaded.dump() if isinstance(g, trimesh.Trimesh)] if loaded.geometry else []
+        if not geoms:
+            raise MeshError(f"{path}: the file holds no triangle mesh (no vertices or no faces); "
+                            "check that it is a non-empty triangle mesh.")
+        offsets = np.cumsum([0] + [len(g.vertices) for g in geoms])
+        V = np.concatenate([g.vertices for g in geoms])
+        F = np.concatenate([g.faces + o for g, o in zip(geoms, offsets)])
+    elif isinstance(loaded, trimesh.Trimesh):
+        V, F = np.asarray(loaded.vertices), np.asarray(loaded.faces)
+    else:
+        raise MeshError(f"{path}: holds a {type(loaded).__name__}, not a triangle mesh "
+                        "(point clouds and lines cannot be deformed).")
+    V = np.asarray(V, dtype=np.float64)
+    F = np.asarray(F)
+    if V.ndim != 2 or V.shape[1] != 3:
+        raise MeshError(f"{path}: the vertices read have shape {V.shape}, not (n, 3); check that every "
+                        "vertex has three coordinates.")
+    if F.size and (F.ndim != 2 or F.shape[1] != 3 or F.dtype.kind not in "iu"):
+        raise MeshError(f"{path}: the faces read have shape {F.shape} ({F.dtype}), not (m, 3) integer "
+                        "indices; check the face records.")
+    F = F.astype(np.int64) if F.size else np.zeros((0, 3), np.int64)
+    return V, F
 
 
 def _read_obj_fast(path: Path, known_faces: tuple[bytes, np.ndarray] | None = None):
