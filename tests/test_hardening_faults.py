@@ -1,0 +1,219 @@
+"""Faults: ``transfer`` killed (SIGKILL) or terminated (SIGTERM) at random points, Ctrl-C during
+start-up, two writers into one output.
+
+After every fault the output folder keeps the promise: a folder with a manifest is one complete,
+consistent export (every file it lists is there and holds that run's result), and after SIGTERM or
+Ctrl-C no temporary file, staging folder or lock is left; a rerun cleans what SIGKILL left.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from dtviewer.core.meshio import load_mesh, write_obj
+from meshes import bend_twist, cylinder
+
+pytestmark = pytest.mark.skipif(sys.platform == "win32", reason="POSIX signals")
+
+DTVIEWER = [sys.executable, "-m", "dtviewer"]
+ANCHORS = ("centroid", "none")
+
+
+def env(tmp: Path) -> dict:
+    return {**{k: v for k, v in os.environ.items() if k != "PYTHONWARNINGS"},
+            "DTVIEWER_STATE_DIR": str(tmp / "state")}
+
+
+@pytest.fixture(scope="module")
+def big(tmp_path_factory):
+    """A cylinder of 3,600 vertices, 40 poses in an .npz, and each anchor's complete export."""
+    d = tmp_path_factory.mktemp("faults")
+    V, F = cylinder(36, 99)
+    write_obj(d / "src.obj", V, F)
+    write_obj(d / "tgt.obj", V * [1.0, 1.4, 0.7], F)
+    poses = np.stack([bend_twist(V, 0.05 * k, 0.02 * k) for k in range(1, 41)])
+    np.savez(d / "poses.npz", vertices=poses)
+    expected, seconds = {}, {}
+    for anchor in ANCHORS:
+        t0 = time.perf_counter()
+        out = subprocess.run(transfer_cmd(d, d / f"ref-{anchor}", anchor), capture_output=True, text=True,
+                             env=env(d), timeout=300)
+        seconds[anchor] = time.perf_counter() - t0
+        assert out.returncode == 0, out.stderr
+        expected[anchor] = {p.name: p.read_bytes() for p in (d / f"ref-{anchor}").glob("*.obj")}
+    return d, expected, seconds
+
+
+def transfer_cmd(d: Path, out: Path, anchor: str, *extra) -> list[str]:
+    return [*DTVIEWER, "transfer", "--source", str(d / "src.obj"), "--target", str(d / "tgt.obj"),
+            "--poses", str(d / "poses.npz"), "-o", str(out), "--anchor", anchor, "--normals", "-q", *extra]
+
+
+def hidden(folder: Path) -> list[str]:
+    return sorted(str(p.relative_to(folder)) for p in folder.rglob("*")
+                  if p.name.startswith(".") or p.name.endswith(".part"))
+
+
+def assert_promise(folder: Path, expected: dict) -> str | None:
+    """Check the folder's promise; return the manifest's anchor (None: no manifest)."""
+    man_path = folder / "manifest.json"
+    if not man_path.exists():
+        return None
+    man = json.loads(man_path.read_text())            # complete JSON, never a half-written one
+    anchor = man["anchor"]
+    want = expected[anchor]
+    listed = [f["output"] for f in man["frames"]]
+    assert sorted(listed) == sorted(want) == sorted(man.get("files", listed))
+    for name in listed:        # every file of the manifest's run, complete, none of the other run
+        assert (folder / name).read_bytes() == want[name], name
+    return anchor
+
+
+@pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGTERM], ids=["kill-9", "sigterm"])
+@pytest.mark.parametrize("seed", [1, 2, 3])
+def test_a_killed_force_rerun_never_breaks_the_folder_promise(big, tmp_path, sig, seed):
+    d, expected, seconds = big
+    rng = np.random.default_rng(seed + 100 * int(sig))
+    out = tmp_path / "out"
+    shutil.copytree(d / "ref-centroid", out)       # the previous, complete export
+    proc = subprocess.Popen(transfer_cmd(d, out, "none", "--force"), stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, env=env(tmp_path))
+    time.sleep(float(rng.uniform(0.2, 1.1)) * seconds["none"])
+    proc.send_signal(sig)
+    _, err = proc.communicate(timeout=120)
+    assert "Traceback" not in err, err
+    anchor = assert_promise(out, expected)
+    if sig == signal.SIGTERM:
+        assert proc.returncode in (0, 143), (proc.returncode, err)
+        assert hidden(out) == [], hidden(out)            # no .part, no staging folder, no lock
+        if proc.returncode == 143:
+            assert err.strip().splitlines()[-1] == "dtviewer: terminated"
+    if proc.returncode == 0:
+        assert anchor == "none"
+    if sig == signal.SIGTERM:
+        return
+    # after kill -9, a rerun finishes the job and leaves nothing behind
+    again = subprocess.run(transfer_cmd(d, out, "none", "--force"), capture_output=True, text=True,
+                           env=env(tmp_path), timeout=300)
+    assert again.returncode == 0, again.stderr
+    assert assert_promise(out, expected) == "none" and hidden(out) == []
+
+
+@pytest.mark.skipif(not Path("/proc/self/maps").exists(), reason="needs /proc to see the imports")
+@pytest.mark.parametrize("seed", [1, 2, 3])
+def test_ctrl_c_during_start_up_exits_130_without_a_traceback(big, tmp_path, seed):
+    d, _, _ = big
+    rng = np.random.default_rng(seed)
+    exe = Path(sys.executable).with_name("dtviewer")
+    cmd = [str(exe)] if exe.exists() else DTVIEWER
+    proc = subprocess.Popen([*cmd, *transfer_cmd(d, tmp_path / "out", "none")[len(DTVIEWER):]],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env(tmp_path))
+    # wait until the heavy imports (numpy) are under way: past the interpreter's own start-up
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < 30:
+        try:
+            if "numpy" in Path(f"/proc/{proc.pid}/maps").read_text():
+                break
+        except OSError:
+            break
+        time.sleep(0.002)
+    time.sleep(float(rng.uniform(0.0, 0.4)))
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert "Traceback" not in err and "KeyboardInterrupt" not in err, err
+    if proc.returncode != 0:
+        assert proc.returncode == 130 and err.strip().splitlines()[-1] == "dtviewer: interrupted", err
+    assert not (tmp_path / "out").exists() or hidden(tmp_path / "out") == []
+
+
+def test_a_second_writer_is_refused_while_the_first_holds_the_output(big, tmp_path):
+    from dtviewer.core.atomic import OutputLock
+
+    d, expected, _ = big
+    out = tmp_path / "out"
+    shutil.copytree(d / "ref-centroid", out)
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+    with OutputLock(out, folder=True):          # another dtviewer is writing this folder
+        second = subprocess.run(transfer_cmd(d, out, "none", "--force"), capture_output=True, text=True,
+                                env=env(tmp_path), timeout=300)
+        assert second.returncode == 2
+        line = second.stderr.strip().splitlines()[-1]
+        assert line.startswith(f"dtviewer: error: {out}: another dtviewer is writing this output (pid "), line
+        assert f"pid {os.getpid()}" in line
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before
+    done = subprocess.run(transfer_cmd(d, out, "none", "--force"), capture_output=True, text=True,
+                          env=env(tmp_path), timeout=300)
+    assert done.returncode == 0 and assert_promise(out, expected) == "none"
+
+
+def _wait_for_line(proc, needle: str, timeout: float = 120) -> list[str]:
+    """Read ``proc``'s stderr until a line holds ``needle`` (the rest is read on a thread)."""
+    seen: list[str] = []
+    found = threading.Event()
+
+    def pump():
+        for line in proc.stderr:
+            seen.append(line)
+            if needle in line:
+                found.set()
+        found.set()
+
+    threading.Thread(target=pump, daemon=True).start()
+    assert found.wait(timeout), seen
+    return seen
+
+
+def test_two_concurrent_transfers_into_one_folder(big, tmp_path):
+    d, expected, _ = big
+    out = tmp_path / "out"
+    first = subprocess.Popen(transfer_cmd(d, out, "centroid")[:-1], stdout=subprocess.PIPE,
+                             stderr=subprocess.PIPE, text=True, env=env(tmp_path))
+    _wait_for_line(first, "transfer [")                  # it holds the folder now
+    second = subprocess.run(transfer_cmd(d, out, "none", "--force"), capture_output=True, text=True,
+                            env=env(tmp_path), timeout=300)
+    first.wait(timeout=300)
+    assert first.returncode == 0
+    if second.returncode == 2:                           # refused while the first was writing
+        assert "another dtviewer is writing this output" in second.stderr
+        assert assert_promise(out, expected) == "centroid"
+    else:                                                # the first had finished: --force replaced it
+        assert second.returncode == 0 and assert_promise(out, expected) == "none"
+    assert hidden(out) == []
+
+
+def test_two_concurrent_correspond_runs_into_one_file(tmp_path):
+    from dtviewer.core.markers import Markers, save_markers
+
+    V, F = cylinder(24, 40)
+    write_obj(tmp_path / "src.obj", V, F)
+    write_obj(tmp_path / "tgt.obj", bend_twist(V * [1.0, 1.2, 0.9], 0.4, 0.0), F)
+    idx = np.array([0, 11, 200, 480, 700, len(V) - 1])
+    save_markers(tmp_path / "m.cons", Markers(np.stack([idx, idx], 1)))
+    base = [*DTVIEWER, "correspond", "--source", str(tmp_path / "src.obj"), "--target", str(tmp_path / "tgt.obj"),
+            "--markers", str(tmp_path / "m.cons"), "-o", str(tmp_path / "c.npz")]
+    slow = ["--w-closest", ",".join(["1"] * 40)]         # a long solve: 40 closest-point steps
+    first = subprocess.Popen(base + slow, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                             env=env(tmp_path))
+    _wait_for_line(first, "correspond [")
+    second = subprocess.run(base + ["--force", "-q"], capture_output=True, text=True, env=env(tmp_path),
+                            timeout=300)
+    first.wait(timeout=300)
+    assert first.returncode == 0
+    assert second.returncode == 2, second.stderr
+    assert "another dtviewer is writing this output" in second.stderr
+    from dtviewer.core.correspondence import load_correspondence
+
+    corr = load_correspondence(tmp_path / "c.npz", load_mesh(tmp_path / "src.obj"), load_mesh(tmp_path / "tgt.obj"))
+    assert corr.params["w_closest"] == [1.0] * 40        # the first run's result, not lost
+    assert hidden(tmp_path) == []
