@@ -60,7 +60,7 @@ def export_iter(outdir: Path, session_args: dict, cached: dict, indices: list[in
                     session = TransferSession(**session_args)
                 X = session.compute(i)
             frames.append(X)
-            yield Progress("transfer", k + 1, len(indices), f"frame {k + 1}/{len(indices)}")
+            yield Progress("transfer", k + 1, len(indices), f"solving frame {i + 1} ({k + 1} of {len(indices)})")
         target = session_args["target"]
         outputs = yield from export.export_sequence(out, np.stack(frames), target.faces, names, fmt,
                                                     normals=normals, fps=fps, reference=target.vertices)
@@ -111,6 +111,21 @@ def export_rig_iter(outdir: Path, target, source, pairs, rig, settings, poses, i
     return list(written[:-1]) + [outdir / e for e in extras] + [written[-1]]
 
 
+def export_words(p) -> str:
+    """An export progress item in words (``"writing camel-03.obj (3 of 10)"``)."""
+    if p.phase == "transfer":
+        return p.message
+    if p.phase == "export":
+        return f"writing {p.message}" + (f" ({p.done} of {p.total})" if p.total > 1 else "")
+    if p.phase == "extras":
+        return f"writing the {p.message}"
+    if p.phase == "rig":
+        return p.message
+    if p.phase == "pose":
+        return f"solving the rig's weights: frame {p.done} of {p.total}"
+    return f"{p.message} ({p.done} of {p.total})" if p.total else p.message
+
+
 class ExportDialog(QtWidgets.QDialog):
     """Format, range, folder, progress, Export / Cancel."""
 
@@ -139,7 +154,9 @@ class ExportDialog(QtWidgets.QDialog):
         for s in (self.first, self.last):
             s.setRange(1, max(n, 1))
         self.last.setValue(max(n, 1))
-        self.folder = QtWidgets.QLineEdit(str(Path.cwd() / "export"))
+        from .files import export_folder
+
+        self.folder = QtWidgets.QLineEdit(str(export_folder(state)))
         browse = QtWidgets.QPushButton("Browse...")
         browse.clicked.connect(self._browse)
         self.fps = QtWidgets.QDoubleSpinBox()
@@ -331,7 +348,7 @@ class ExportDialog(QtWidgets.QDialog):
         if p.total:
             self.bar.setRange(0, p.total)
             self.bar.setValue(p.done)
-        self.status.setText(f"{p.phase} {p.done}/{p.total}: {p.message}")
+        self.status.setText(export_words(p))
 
     def _finished(self, outputs) -> None:
         self.outcome = "done"

@@ -2,7 +2,10 @@
 
 :data:`KINDS` says, per kind, the dialog (open one file, open several, a folder, save), its title,
 its filter and the suffix added to a saved name without one; :func:`ask` shows it and returns the
-chosen path(s), or None when cancelled.  The window maps each kind to a loader of
+chosen path(s), or None when cancelled.  A dialog starts in the project's folder
+(:func:`start_folder`), and a save proposes a name made from the meshes (:func:`default_name`:
+``pony-camel.dtvproj``); an export goes to ``<target>-transfer`` beside the project
+(:func:`export_folder`).  The window maps each kind to a loader of
 :mod:`dtviewer.app.session`.
 """
 
@@ -45,8 +48,56 @@ KINDS = {
 }
 
 
-def ask(parent, kind: str, folder: str):
-    """Show the dialog of ``kind`` starting in ``folder``: a path, a list (open_many) or None."""
+def start_folder(state, kind: str, recent=()) -> Path:
+    """Where the dialog of ``kind`` starts: the project's folder; else, to open a file, the folder of
+    the loaded source or target; else the folder of the most recent file; else the working folder.
+    (A save never starts in the folder of the meshes: that is often a shared, read-only data folder.)"""
+    if getattr(state, "project_path", None):
+        return Path(state.project_path).resolve().parent
+    if KINDS[kind].mode != "save":
+        for mesh in (state.source, state.target):
+            if mesh is not None and mesh.path is not None and Path(mesh.path).parent.is_dir():
+                return Path(mesh.path).resolve().parent
+    for item in recent:
+        if Path(item).parent.is_dir():
+            return Path(item).parent
+    return Path.cwd()
+
+
+def stem(state) -> str:
+    """A name made from the meshes for the files of a session: ``pony-camel`` (source-target),
+    ``camel`` with one mesh, ``dtviewer`` with none (made safe as a file name)."""
+    from dtviewer.core.names import safe_name
+
+    names = [m.name.split("@")[0] for m in (state.source, state.target) if m is not None and m.name]
+    return safe_name("-".join(dict.fromkeys(names)) or "dtviewer")
+
+
+_DEFAULT_NAMES = {"save_project": "{stem}.dtvproj", "save_markers": "{stem}-markers.json",
+                  "save_correspondence": "{stem}-correspondence.npz", "screenshot": "{stem}.png"}
+
+
+def default_name(state, kind: str) -> str:
+    """The name a save dialog of ``kind`` proposes (the project's own name when saving it again)."""
+    if kind == "save_project" and getattr(state, "project_path", None):
+        return Path(state.project_path).name
+    pattern = _DEFAULT_NAMES.get(kind)
+    return pattern.format(stem=stem(state)) if pattern else ""
+
+
+def export_folder(state) -> Path:
+    """Where an export goes by default: ``<target>-transfer`` in the project's folder (else the
+    working folder)."""
+    base = Path(state.project_path).resolve().parent if getattr(state, "project_path", None) else Path.cwd()
+    from dtviewer.core.names import safe_name
+
+    name = state.target.name.split("@")[0] if state.target is not None else "dtviewer"
+    return base / f"{safe_name(name)}-transfer"
+
+
+def ask(parent, kind: str, folder: str, name: str = ""):
+    """Show the dialog of ``kind`` starting in ``folder`` (a save proposing ``name``): a path, a list
+    (open_many) or None."""
     k = KINDS[kind]
     D = QtWidgets.QFileDialog
     if k.mode == "open":
@@ -58,7 +109,7 @@ def ask(parent, kind: str, folder: str):
         path = D.getExistingDirectory(parent, k.title, folder)
         return [path] if path else None
     else:
-        path, _ = D.getSaveFileName(parent, k.title, folder, k.filter)
+        path, _ = D.getSaveFileName(parent, k.title, str(Path(folder) / name) if name else folder, k.filter)
         if path and k.suffix and not Path(path).suffix:
             path += k.suffix
     return path or None

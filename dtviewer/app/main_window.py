@@ -371,13 +371,15 @@ class MainWindow(QtWidgets.QMainWindow):
             self.load_any([p])
 
     # ---------------------------------------------------------------- dialogs
-    def _dir(self) -> str:
-        items = self.recent.list()
-        return str(Path(items[0]).parent) if items else str(Path.cwd())
+    def _dir(self, kind: str = "") -> str:
+        """Where a file dialog of ``kind`` starts: the project's folder; else, to open a file, the
+        folder of the meshes loaded; else the last folder used; else the working folder."""
+        return str(files.start_folder(self.state, kind, self.recent.list()))
 
     def open_dialog(self, kind: str):
-        """Ask for a file of ``kind`` (see :data:`dtviewer.app.files.KINDS`) and open or save it."""
-        chosen = files.ask(self, kind, self._dir())
+        """Ask for a file of ``kind`` (see :data:`dtviewer.app.files.KINDS`) and open or save it; a
+        save dialog proposes a name made from the meshes (``pony-camel.dtvproj``)."""
+        chosen = files.ask(self, kind, self._dir(kind), files.default_name(self.state, kind))
         if not chosen:
             return False
         handler = {"source": self.load_source, "target": self.load_target, "poses": self.load_poses,
@@ -539,7 +541,7 @@ class MainWindow(QtWidgets.QMainWindow):
             how = " (transferred onto the target)" if st.correspondence is not None else \
                 " (out of date: solve again to transfer it)" if st.status("correspondence") == "stale" else \
                 " (solve the correspondence to transfer it)"
-            self.statusBar().showMessage(f"pose {index + 1}/{len(st.poses)}: {st.poses.names[index]}{how}", 5000)
+            self.statusBar().showMessage(f"{st.poses.label(index)}{how}", 5000)
 
     def _results_changed(self, kind: str = "correspondence") -> None:
         if kind != "correspondence":
@@ -617,7 +619,8 @@ class MainWindow(QtWidgets.QMainWindow):
     def _fit_to_screen(self, width: int, height: int) -> None:
         """Resize to ``width x height`` but never beyond the available screen (the frame included)."""
         screen = self.screen() or QtGui.QGuiApplication.primaryScreen()
-        if screen is not None:
+        # (Qt's offscreen platform, a screenshot without a display, has a small made-up screen)
+        if screen is not None and QtGui.QGuiApplication.platformName() != "offscreen":
             avail = screen.availableGeometry()
             frame_w, frame_h = 2, 30       # window-manager decorations before the first show
             width = min(width, avail.width() - frame_w)

@@ -271,7 +271,8 @@ class TimelinePanel(QtWidgets.QWidget):
         self.cache_bar = QtWidgets.QProgressBar()
         self.cache_bar.setRange(0, 1)
         self.cache_bar.setValue(0)
-        self.cache_bar.setFormat("cache %v/%m")
+        self.cache_bar.setFormat("cached %v/%m")
+        self.cache_bar.setToolTip("frames transferred and cached in the background")
         self.cache_bar.setMaximumWidth(150)
         self.solve_button = QtWidgets.QPushButton("Solve again")
         self.solve_button.setToolTip("the correspondence is out of date: solve it again (Ctrl+R)")
@@ -408,7 +409,7 @@ class TimelinePanel(QtWidgets.QWidget):
             self.slider.setValue(index)
             self.slider.blockSignals(False)
         if index >= 0:
-            self.frame_label.setText(f"frame {index + 1}/{n}: {st.poses.names[index]}")
+            self.frame_label.setText(f"frame {index + 1} of {n}: {st.poses.names[index]}")
         else:
             self.frame_label.setText(f"reference ({n} poses)")
         self.frame_label.setToolTip(self.frame_label.text())

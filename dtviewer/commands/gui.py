@@ -108,6 +108,43 @@ def solve_and_wait(window) -> None:
         raise DtviewerError(window.errors[-1][1] if len(window.errors) > errors else "the solve did not finish")
 
 
+def display_problem() -> str | None:
+    """Why no window can open here (None when one can): on Linux, Qt's xcb plugin aborts the
+    process when there is no X server, with a message about a missing xcb-cursor library. Checked
+    before Qt starts: no ``$DISPLAY`` (nor ``$WAYLAND_DISPLAY``), or one that cannot be connected to.
+    ``$QT_QPA_PLATFORM`` set (offscreen, wayland, ...) is left to Qt."""
+    import os
+    import sys
+
+    if not sys.platform.startswith("linux") or os.environ.get("QT_QPA_PLATFORM"):
+        return None
+    if os.environ.get("WAYLAND_DISPLAY"):
+        return None
+    display = os.environ.get("DISPLAY")
+    if not display:
+        return "DISPLAY is not set"
+    import ctypes
+    import ctypes.util
+
+    name = ctypes.util.find_library("xcb")
+    if name is None:
+        return None                     # let Qt say what is missing
+    try:
+        xcb = ctypes.CDLL(name)
+        xcb.xcb_connect.restype = ctypes.c_void_p
+        xcb.xcb_connect.argtypes = [ctypes.c_char_p, ctypes.c_void_p]
+        xcb.xcb_connection_has_error.argtypes = [ctypes.c_void_p]
+        xcb.xcb_disconnect.argtypes = [ctypes.c_void_p]
+        conn = xcb.xcb_connect(display.encode(), None)
+        try:
+            failed = xcb.xcb_connection_has_error(conn) != 0
+        finally:
+            xcb.xcb_disconnect(conn)
+    except (OSError, AttributeError):
+        return None
+    return f"cannot connect to the X server DISPLAY={display}" if failed else None
+
+
 def run(args) -> int:
     import os
     import sys
@@ -119,6 +156,12 @@ def run(args) -> int:
     size = _size(args.size)
     if args.screenshot is not None and (args.screenshot.is_dir() or args.screenshot.suffix.lower() != ".png"):
         raise InputError(f"--screenshot {args.screenshot}: give the name of a .png file to write.")
+    problem = display_problem()
+    if problem is not None:
+        if args.screenshot is None:
+            raise InputError(f"no display ({problem}): run under xvfb-run (xvfb-run -a dtviewer ...), or use "
+                             "--screenshot OUT.png / the command line (dtviewer --help)")
+        os.environ["QT_QPA_PLATFORM"] = "offscreen"      # a screenshot needs no screen
     os.environ.setdefault("QT_API", "pyside6")
     from PySide6 import QtWidgets
 

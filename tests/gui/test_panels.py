@@ -85,7 +85,7 @@ def test_timeline_and_playback_on_a_stub_view(qtbot, state):
     qtbot.waitUntil(lambda: pb.shown == 2, timeout=20000)
     T = Transfer(state.target, corr.pairs, source=state.source)
     np.testing.assert_allclose(view.points[-1], T.pose(P[2]), atol=1e-9)
-    assert panel.frame_label.text() == "frame 3/3: c"
+    assert panel.frame_label.text() == "frame 3 of 3: c"
     state.add_marker(10, 10)                  # the correspondence is out of date: nothing served
     panel.inputs_changed()
     assert not pb.active and panel.solve_button.isVisibleTo(panel)

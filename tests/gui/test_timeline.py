@@ -36,7 +36,7 @@ def test_slider_frame_k_is_the_cores_transferred_pose(window, qtbot, demo, refer
         np.testing.assert_allclose(np.asarray(window.right.poly.points), reference_frames[k], rtol=0,
                                    atol=1e-9)
         np.testing.assert_array_equal(np.asarray(window.left.poly.points), demo[0].poses.vertices[k])
-        assert window.timeline.frame_label.text() == f"frame {k + 1}/{len(reference_frames)}: " \
+        assert window.timeline.frame_label.text() == f"frame {k + 1} of {len(reference_frames)}: " \
                                                      f"{demo[0].poses.names[k]}"
     # the background pass caches every frame, then a cached frame shows synchronously
     qtbot.waitUntil(lambda: pb.session is not None and len(pb.session.cache) == len(reference_frames),
