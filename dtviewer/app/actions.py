@@ -20,7 +20,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from .state import COLOR_MODES, MIRROR_AXES
+from .state import COLOR_MODES, LABEL_MODES, LABELS_ALL_UP_TO, MIRROR_AXES
 
 
 @dataclass(frozen=True)
@@ -50,6 +50,9 @@ def _sep(menu: str) -> Action:
 def _submenu(menu: str, name: str) -> Action:
     return Action(id=f"@{name}", label="", menu=menu)
 
+
+_LABEL_LABELS = {"auto": f"&Automatic (all up to {LABELS_ALL_UP_TO} markers, then selected and hovered)",
+                 "all": "A&ll markers", "selected": "&Selected and hovered marker", "none": "&None"}
 
 _COLOR_LABELS = {"plain": "Plain", "field": "Colour field (source -> matched target)",
                  "heatmap": "Fit distance heatmap", "unmatched": "Unmatched triangles"}
@@ -83,19 +86,34 @@ ACTIONS: tuple[Action, ...] = (
     Action("redo", "&Redo", "Ctrl+Shift+Z", "Edit", "redo", keys="undo", doc="redo"),
     _sep("Edit"),
     Action("delete", "&Delete marker", "Del", "Edit", "delete_selected", keys="delete", doc="delete marker"),
-    Action("cancel_pick", "Cancel pick", "Esc", "Edit", "cancel_pick", keys="delete",
-           doc="cancel a pending pick"),
+    Action("cancel_pick", "Cancel", "Esc", "Edit", "cancel_pick", keys="delete",
+           doc="cancel a drag or a pending pick (else deselect)"),
+    Action("rename", "Re&name marker", "F2", "Edit", "rename_selected", keys="rename",
+           doc="rename the selected marker (or double-click it)"),
     Action("link", "&Link cameras", "Ctrl+L", "View", field="link_cameras", toolbar=True, keys="camera",
            doc="link cameras"),
     Action("reset", "&Reset cameras", "Ctrl+0", "View", "reset_cameras", keys="camera", doc="reset cameras"),
     Action("center", "&Centre on selected marker", "F", "View", "center_selected", keys="camera",
            doc="centre on the selected marker"),
     Action("center_on_selection", "Centre cameras on the selected &marker", "", "View",
-           field="center_on_selection", tip="selecting a marker in the table centres both cameras on it"),
+           field="center_on_selection",
+           tip="selecting a row of the marker table centres both cameras on it (a click in a view never "
+               "moves the camera)"),
+    Action("view_front", "&Front view", "1", "View/Camera", "view_preset", ("front",), keys="presets",
+           doc="front"),
+    Action("view_side", "&Side view", "3", "View/Camera", "view_preset", ("side",), keys="presets", doc="side"),
+    Action("view_top", "&Top view", "7", "View/Camera", "view_preset", ("top",), keys="presets",
+           doc="top view"),
+    Action("frame_all", "Frame &all", "A", "View/Camera", "frame_all", keys="presets",
+           doc="frame all (as posed now)"),
+    Action("frame_selected", "Frame s&elected", "Shift+F", "View/Camera", "frame_selected", keys="presets",
+           doc="frame the selected marker"),
     _sep("View"),
     Action("show_markers", "Show &markers", "M", "View", field="show_markers", keys="show", doc="markers"),
-    Action("show_labels", "Show marker &labels", "Shift+M", "View", field="show_labels", keys="show",
-           doc="labels"),
+    Action("cycle_labels", "Next label mode", "Shift+M", "View/Labels", "cycle_labels", keys="show",
+           doc="label mode"),
+    *(Action(f"labels_{mode}", _LABEL_LABELS[mode], "", "View/Labels", field="label_mode", value=mode)
+      for mode in LABEL_MODES),
     Action("show_deformed", "Show &deformed source over target", "D", "View", field="show_deformed",
            keys="show", doc="deformed source overlay"),
     Action("smooth", "&Smooth shading", "", "View", field="smooth_shading"),
@@ -152,15 +170,15 @@ MENUS = ("File", "Edit", "View", "Markers", "Correspondence", "Help")
 BY_ID = {a.id: a for a in ACTIONS if a.label}
 
 # The key table's rows, in the README's order; each row joins the shortcuts and docs of its actions.
-KEY_ROWS = ("project", "load", "undo", "delete", "mirror", "repick", "marker files", "solve", "colour",
-            "show", "camera", "pose", "timeline", "export", "help", "quit")
+KEY_ROWS = ("project", "load", "undo", "delete", "rename", "mirror", "repick", "marker files", "solve",
+            "colour", "show", "camera", "presets", "pose", "timeline", "export", "help", "quit")
 
 
 def _row_of(a: Action) -> str:
     return a.keys or a.id
 
 
-_COMMA_ROWS = ("delete", "show", "camera", "timeline")
+_COMMA_ROWS = ("delete", "show", "camera", "presets", "timeline")
 
 
 def key_rows() -> list[tuple[str, str]]:
@@ -197,17 +215,51 @@ def unlisted_shortcuts() -> list[str]:
     return [a.id for a in ACTIONS if a.label and a.shortcut and _row_of(a) not in KEY_ROWS]
 
 
-GUIDE_INTRO = """Markers: click a vertex on the source, then its partner on the target (or the other way round).
-A click picks; a drag rotates. Select a row in the marker table to highlight the pair; double-click
-a vertex cell (or use Markers > Re-pick) to move that end. Markers > Mirror adds the mirrored partner.
-Correspondence: Solve needs at least 3 markers; the deformed source is drawn over the target while it
-converges. When the markers or meshes change, the result is out of date until you solve again.
-Pins: Shift+click the target (or tick Pin mode) to hold a vertex while the poses play."""
+#: The F1 guide: one paragraph per topic, each a single line (the dialog wraps them).
+GUIDE = (
+    ("Markers", "Hover a mesh: a white ring shows the vertex a click would pick (the visible vertex "
+                "nearest the cursor). Click a vertex on one mesh, then its partner on the other; a drag "
+                "rotates the view, the wheel zooms. Click a marker to select it: both ends and its row "
+                "in the table light up, and the camera stays where it is. Drag a marker to move that end "
+                "to another vertex; Delete removes the selected marker, Esc cancels a drag or a half-made "
+                "pair. Double-click a marker (in a view or in the table) or press F2 to name it. Markers > "
+                "Mirror adds the mirrored partner of the selected markers, skipping (and saying so) any "
+                "that would land on a vertex already used. View > Labels shows every marker's number, "
+                "only the selected and hovered one's name, or none; above "
+                f"{LABELS_ALL_UP_TO} markers it switches to selected and hovered by itself."),
+    ("Cameras", "Selecting a row of the marker table (or pressing F) centres the cameras on that marker; "
+                "1, 3 and 7 look from the front, the side and the top, A frames the meshes as they are "
+                "posed now, Shift+F comes close to the selected marker."),
+    ("Correspondence", "Solve (Ctrl+R) needs at least 3 markers. It ends with a verdict in words and the "
+                       "regions that fit worst, each with a button that centres the cameras on it: add "
+                       "markers there and solve again. The heatmap colours both meshes by their distance "
+                       "to each other, on an absolute scale (the bar in each view). When the markers or "
+                       "meshes change, the result is out of date until you solve again."),
+    ("Timeline", "The Timeline dock plays the source poses and their transfer onto the target: Space "
+                 "plays and pauses, Left and Right step, Home and End jump to the first and the last "
+                 "frame. Frames are numbered from 1; the slider's first stop is the source reference. "
+                 "Frames are solved when asked for and cached in the background."),
+    ("Export", "File > Export (Ctrl+E) writes the transferred frames (OBJ, PLY, NPZ, GLB, USD) with a "
+               "manifest, into a folder named after the target next to the project; nothing is "
+               "overwritten without asking, and Cancel leaves the folder as it was."),
+    ("Pins", "Shift+click the target (or tick Pin mode) to hold a vertex while the poses play."),
+)
 
 
 def guide_text() -> str:
-    """The F1 quick guide: a few lines on the workflow, then every key from the table."""
-    return GUIDE_INTRO + "\n\nKeys:\n" + "\n".join(f"  {k}:  {w}" for k, w in key_rows())
+    """The F1 quick guide: a paragraph per topic (no line breaks inside one), then every key."""
+    return "\n\n".join(f"{title}: {text}" for title, text in GUIDE) + "\n\nKeys:\n" + \
+        "\n".join(f"  {k}:  {w}" for k, w in key_rows())
+
+
+def guide_html() -> str:
+    """The guide as HTML for the F1 dialog."""
+    from html import escape
+
+    parts = [f"<p><b>{escape(title)}.</b> {escape(text)}</p>" for title, text in GUIDE]
+    rows = "".join(f"<tr><td style='padding-right:12px'><b>{escape(k)}</b></td><td>{escape(w)}</td></tr>"
+                   for k, w in key_rows())
+    return "".join(parts) + f"<p><b>Keys</b></p><table>{rows}</table>"
 
 
 # ---------------------------------------------------------------------------

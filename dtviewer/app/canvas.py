@@ -18,10 +18,13 @@ Both canvases give a MeshView the same things:
 - ``widget``: the ``QWidget`` that gets mouse events and has the view's geometry;
 - ``plotter``: the pyvista plotter API (``add_mesh``, ``renderer``, ``render_window``, ...);
 - ``draw()``: render now and present the frame (repainted on the next event-loop pass);
-- ``set_labels(points, texts)`` / ``move_labels(points)`` / ``show_labels(on)``: text anchored
-  at 3-D points (the marker numbers). Text is the costliest thing VTK draws under software
-  OpenGL: 107 labels add about 20 ms to a frame. The image canvas paints them with Qt
-  instead, over the frame, at about 1 ms;
+- ``overlay``: the view's 2-D layer (:class:`dtviewer.app.overlay.Overlay`: labels without
+  overlaps, hover and drag marks, the colour bar), painted with Qt over each frame with that
+  frame's camera. Text is the costliest thing VTK draws under software OpenGL (107 labels added
+  about 20 ms to a frame); Qt paints them in about 1 ms. ``refresh_overlay()`` repaints the
+  overlay alone, without rendering the 3-D scene again (a hover, a label appearing);
+- ``set_labels(points, texts, rank, emphasis)`` / ``move_labels(points)`` / ``show_labels(on)`` /
+  ``labels()``: the overlay's labels;
 - ``presented``: a signal emitted when a new frame has been painted on screen (benchmarks).
 """
 
@@ -42,8 +45,9 @@ from vtkmodules.vtkRenderingUI import vtkGenericRenderWindowInteractor
 
 from dtviewer.core.errors import DtviewerError
 
+from .overlay import Overlay
+
 KINDS = ("image", "gl")
-LABEL_PIXELS = 12         # label font size (pixels)
 
 
 def default_kind() -> str:
@@ -73,6 +77,48 @@ def _release(plotter, iren) -> None:
         plotter.close()
 
 
+def camera_projection(renderer, w: int, h: int) -> tuple[np.ndarray, tuple]:
+    """``(matrix (4, 4), viewport)`` of ``renderer`` in a ``w x h`` render window: world -> clip
+    coordinates with its active camera, and its viewport (x0, y0, width, height) in device pixels."""
+    x0, y0, x1, y1 = renderer.GetViewport()
+    vw, vh = (x1 - x0) * w, (y1 - y0) * h
+    m = renderer.GetActiveCamera().GetCompositeProjectionTransformMatrix(vw / max(vh, 1.0), -1, 1)
+    return np.array([[m.GetElement(i, j) for j in range(4)] for i in range(4)]), (x0 * w, y0 * h, vw, vh)
+
+
+class _Labels:
+    """The label calls of a canvas, forwarded to its :class:`~dtviewer.app.overlay.Overlay`."""
+
+    overlay: Overlay
+
+    def set_labels(self, points, texts=None, rank=None, emphasis=None) -> None:
+        """Text ``texts[i]`` at world point ``points[i]`` (``(k, 3)``), placed without overlaps
+        (``rank``: order, ``emphasis``: boxed); None removes them. Shown from the next paint on."""
+        self.overlay.set_labels(points, texts, rank, emphasis)
+
+    def move_labels(self, points: np.ndarray) -> None:
+        """New anchor points for the current labels (same count), e.g. when a pose moves them."""
+        self.overlay.move_labels(points)
+
+    def show_labels(self, on: bool) -> None:
+        self.overlay.labels_on = bool(on)
+
+    def labels(self) -> list[str]:
+        """The label texts set (drawn when shown and not hidden or crowded out)."""
+        return list(self.overlay.label_texts)
+
+    def label_positions(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """Widget pixels ``(k, 2)`` of the labels' points in the last frame and which were drawn
+        ``(k,)`` in the last paint."""
+        ov = self.overlay
+        if not ov.ready or ov.label_points is None:
+            return None
+        xy, _ = ov.project(ov.label_points)
+        drawn = np.zeros(len(xy), bool)
+        drawn[[i for i, _ in ov.drawn]] = True
+        return xy, drawn
+
+
 def make_canvas(kind: str | None, parent: QtWidgets.QWidget, *, multi_samples: int = 0):
     """A canvas of ``kind`` (``image`` or ``gl``; None: ``$DTVIEWER_CANVAS`` or ``image``)."""
     kind = default_kind() if kind is None else kind
@@ -83,7 +129,7 @@ def make_canvas(kind: str | None, parent: QtWidgets.QWidget, *, multi_samples: i
     raise DtviewerError(f"canvas {kind!r}: use one of {', '.join(KINDS)}")
 
 
-class ImageCanvas(QtWidgets.QWidget):
+class ImageCanvas(_Labels, QtWidgets.QWidget):
     """An off-screen pyvista plotter presented as an image, with VTK's trackball camera.
 
     Mouse and wheel events are forwarded to a ``vtkGenericRenderWindowInteractor``, so the camera
@@ -116,11 +162,7 @@ class ImageCanvas(QtWidgets.QWidget):
         self._button = None
         self._wheel = 0
         self._closed = False
-        self._label_points: np.ndarray | None = None      # (k, 3) world
-        self._label_texts: list[str] = []
-        self._labels_on = True
-        self._label_xy: np.ndarray | None = None          # (k, 2) widget pixels in the last frame
-        self._label_ok: np.ndarray | None = None          # (k,) in front of the camera
+        self.overlay = Overlay(self)
         self.rw.AddObserver("EndEvent", self._frame_done)
         _LIVE.add(self)
         self.destroyed.connect(functools.partial(_release, self.plotter, self.iren))
@@ -145,12 +187,17 @@ class ImageCanvas(QtWidgets.QWidget):
     def _frame_done(self, *_) -> None:
         """A render finished. The pixels are read back when painted, not now: OpenGL may still be
         rasterizing (Mesa's llvmpipe does it on its own threads), and meanwhile the other view
-        renders. The labels are placed with this frame's camera."""
+        renders. The overlay is placed with this frame's camera."""
         w, h = self.rw.GetSize()
         if w < 1 or h < 1:
             return
         self._fresh = (w, h)
-        self._project_labels(w, h)
+        matrix, viewport = camera_projection(self.plotter.renderer, w, h)
+        self.overlay.set_projection(matrix, viewport, self.devicePixelRatioF(), self.height())
+        self.update()
+
+    def refresh_overlay(self) -> None:
+        """Repaint the overlay over the last frame (no new render)."""
         self.update()
 
     def _read_back(self) -> None:
@@ -170,75 +217,6 @@ class ImageCanvas(QtWidgets.QWidget):
         self._read_back()
         return None if self._buffer is None else self._buffer[:, :, :3].copy()
 
-    # -- labels -----------------------------------------------------------------
-    def set_labels(self, points: np.ndarray | None, texts: list[str] | None = None) -> None:
-        """Text ``texts[i]`` at world point ``points[i]`` (``(k, 3)``), drawn in front of the
-        surface; None removes them. Shown from the next frame on."""
-        if points is None or not len(points):
-            self._label_points, self._label_texts = None, []
-            self._label_xy = self._label_ok = None
-        else:
-            self._label_points = np.array(points, np.float64).reshape(-1, 3)
-            self._label_texts = list(texts or [])
-            if len(self._label_texts) != len(self._label_points):
-                raise ValueError(f"{len(self._label_texts)} label texts for {len(self._label_points)} points")
-
-    def move_labels(self, points: np.ndarray) -> None:
-        """New anchor points for the current labels (same count), e.g. when a pose moves them."""
-        if self._label_points is not None:
-            self._label_points[:] = np.asarray(points, np.float64).reshape(-1, 3)
-
-    def show_labels(self, on: bool) -> None:
-        self._labels_on = bool(on)
-
-    def labels(self) -> list[str]:
-        """The label texts set (drawn when shown)."""
-        return list(self._label_texts)
-
-    def label_positions(self) -> tuple[np.ndarray, np.ndarray] | None:
-        """Widget pixels ``(k, 2)`` of the labels in the last frame and which are drawn ``(k,)``."""
-        if self._label_xy is None:
-            return None
-        return self._label_xy.copy(), self._label_ok.copy()
-
-    def _project_labels(self, w: int, h: int) -> None:
-        """World -> widget pixels with the camera of the frame just rendered."""
-        if self._label_points is None:
-            self._label_xy = self._label_ok = None
-            return
-        ren = self.plotter.renderer
-        x0, y0, x1, y1 = ren.GetViewport()
-        vw, vh = (x1 - x0) * w, (y1 - y0) * h
-        m = ren.GetActiveCamera().GetCompositeProjectionTransformMatrix(vw / max(vh, 1.0), -1, 1)
-        M = np.array([[m.GetElement(i, j) for j in range(4)] for i in range(4)])
-        P = np.c_[self._label_points, np.ones(len(self._label_points))] @ M.T
-        ok = P[:, 3] > 1e-12
-        ndc = P[:, :3] / np.where(ok, P[:, 3], 1.0)[:, None]
-        ok &= np.all(np.abs(ndc) <= 1.0, axis=1)
-        dpr = self.devicePixelRatioF()
-        dx = x0 * w + (ndc[:, 0] + 1) / 2 * vw
-        dy = y0 * h + (ndc[:, 1] + 1) / 2 * vh
-        # the inverse of MeshView.to_display: widget y = height - 1 - display y (VTK's y points up)
-        self._label_xy = np.c_[dx / dpr, self.height() - 1 - dy / dpr]
-        self._label_ok = ok
-
-    def _paint_labels(self, painter: QtGui.QPainter) -> None:
-        if not self._labels_on or self._label_xy is None:
-            return
-        font = QtGui.QFont(self.font())
-        font.setPixelSize(LABEL_PIXELS)
-        font.setBold(True)
-        painter.setFont(font)
-        shadow, white = QtGui.QColor(0, 0, 0, 200), QtGui.QColor(255, 255, 255)
-        for (x, y), ok, text in zip(self._label_xy, self._label_ok, self._label_texts):
-            if not ok:
-                continue
-            at = QtCore.QPointF(x + 3.0, y - 3.0)          # beside the glyph, like VTK's labels
-            painter.setPen(shadow)
-            painter.drawText(at + QtCore.QPointF(1.0, 1.0), text)
-            painter.setPen(white)
-            painter.drawText(at, text)
-
     def paintEvent(self, event) -> None:  # noqa: N802 - Qt API
         self._read_back()
         painter = QtGui.QPainter(self)
@@ -247,7 +225,7 @@ class ImageCanvas(QtWidgets.QWidget):
                 painter.fillRect(self.rect(), QtGui.QColor.fromRgbF(*self.plotter.background_color.float_rgb))
             else:
                 painter.drawImage(QtCore.QRectF(self.rect()), self._image)
-                self._paint_labels(painter)
+                self.overlay.paint(painter)
         finally:
             painter.end()
         self.presented.emit()
@@ -335,8 +313,34 @@ class ImageCanvas(QtWidgets.QWidget):
         self.iren.LeaveEvent()
 
 
-class GLCanvas:
-    """pyvistaqt's ``QtInteractor`` (a ``QOpenGLWidget``) behind the canvas interface."""
+class _OverlayWidget(QtWidgets.QWidget):
+    """A transparent child of the GL widget that paints its overlay (mouse events pass through)."""
+
+    def __init__(self, parent, overlay_owner) -> None:
+        super().__init__(parent)
+        self.owner = overlay_owner
+        self.setAttribute(Qt.WidgetAttribute.WA_TransparentForMouseEvents)
+        self.setAttribute(Qt.WidgetAttribute.WA_NoSystemBackground)
+        self.setAttribute(Qt.WidgetAttribute.WA_TranslucentBackground)
+        self.setGeometry(parent.rect())
+        parent.installEventFilter(self)
+
+    def eventFilter(self, obj, event) -> bool:  # noqa: N802 - Qt API
+        if event.type() == QtCore.QEvent.Type.Resize:
+            self.setGeometry(obj.rect())
+        return False
+
+    def paintEvent(self, event) -> None:  # noqa: N802 - Qt API
+        painter = QtGui.QPainter(self)
+        try:
+            self.owner.overlay.paint(painter)
+        finally:
+            painter.end()
+
+
+class GLCanvas(_Labels):
+    """pyvistaqt's ``QtInteractor`` (a ``QOpenGLWidget``) behind the canvas interface; the overlay is
+    a transparent child widget over it."""
 
     kind = "gl"
 
@@ -347,6 +351,20 @@ class GLCanvas:
         self.widget = self.plotter
         self.presented = self.plotter.frameSwapped      # after Qt composed and swapped the window
         self._closed = False
+        self.overlay = Overlay(self.widget)
+        self._overlay_widget = _OverlayWidget(self.widget, self)
+        self.plotter.render_window.AddObserver("EndEvent", self._frame_done)
+
+    def _frame_done(self, *_) -> None:
+        w, h = self.plotter.render_window.GetSize()
+        if w < 1 or h < 1:
+            return
+        matrix, viewport = camera_projection(self.plotter.renderer, w, h)
+        self.overlay.set_projection(matrix, viewport, self.widget.devicePixelRatioF(), self.widget.height())
+        self._overlay_widget.update()
+
+    def refresh_overlay(self) -> None:
+        self._overlay_widget.update()
 
     def draw(self) -> None:
         if not self._closed:
@@ -354,42 +372,6 @@ class GLCanvas:
 
     def frame(self) -> None:
         return None                      # read back through the render window instead
-
-    # -- labels: VTK point labels ------------------------------------------------
-    _label_poly = None
-    _label_actor = None
-    _labels_on = True
-
-    def set_labels(self, points: np.ndarray | None, texts: list[str] | None = None) -> None:
-        for name in [k for k in self.plotter.actors if k == "labels" or k.startswith("labels-")]:
-            self.plotter.remove_actor(name, render=False)       # pyvista names them labels-labels
-        self._label_poly = self._label_actor = None
-        if points is None or not len(points):
-            return
-        self._label_poly = pv.PolyData(np.array(points, np.float64).reshape(-1, 3))
-        self._label_poly.point_data["labels"] = np.array(list(texts or []))
-        self._label_actor = self.plotter.add_point_labels(
-            self._label_poly, "labels", name="labels", font_size=11, point_size=1, shape=None,
-            always_visible=True, show_points=False, bold=True, reset_camera=False, pickable=False,
-            text_color="white", render=False)
-        self._label_actor.SetVisibility(self._labels_on)
-
-    def move_labels(self, points: np.ndarray) -> None:
-        if self._label_poly is not None:
-            self._label_poly.points[:] = np.asarray(points, np.float64).reshape(-1, 3)
-            self._label_poly.GetPoints().Modified()
-            self._label_poly.Modified()
-
-    def show_labels(self, on: bool) -> None:
-        self._labels_on = bool(on)
-        if self._label_actor is not None:
-            self._label_actor.SetVisibility(self._labels_on)
-
-    def labels(self) -> list[str]:
-        return [] if self._label_poly is None else [str(t) for t in self._label_poly.point_data["labels"]]
-
-    def label_positions(self) -> None:
-        return None
 
     def close_canvas(self) -> bool:
         """Close the widget's render window (idempotent); True when this call closed it."""

@@ -13,6 +13,8 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 UNMATCHED = np.array([1.0, 0.0, 1.0])   # magenta
@@ -87,24 +89,47 @@ def surface_distance(points: np.ndarray, vertices: np.ndarray, faces: np.ndarray
     return np.asarray(res.distances, np.float64)
 
 
+HEAT_STOPS = ((0.0, (0.15, 0.25, 0.85)), (0.5, (0.95, 0.9, 0.25)), (1.0, (0.85, 0.1, 0.1)))
+#: the heatmap's absolute scale: red at this distance (% of the target's diagonal) and beyond
+HEAT_MAX_PCT = 1.0
+
+
 def heat_colors(values: np.ndarray, vmax: float | None = None) -> np.ndarray:
-    """Map ``values (k,) >= 0`` to a blue-yellow-red ramp ``(k, 3)`` (vmax: 95th percentile)."""
+    """Map ``values (k,) >= 0`` to the blue-yellow-red ramp :data:`HEAT_STOPS` ``(k, 3)``, red from
+    ``vmax`` on (default: the 95th percentile)."""
     v = np.asarray(values, np.float64)
     top = float(vmax) if vmax else float(np.percentile(v, 95)) if v.size else 1.0
     t = np.clip(v / max(top, 1e-12), 0, 1)[:, None]
-    stops = np.array([[0.15, 0.25, 0.85], [0.95, 0.9, 0.25], [0.85, 0.1, 0.1]])
+    stops = np.array([rgb for _, rgb in HEAT_STOPS])
     lo = np.where(t < 0.5, stops[0], stops[1])
     hi = np.where(t < 0.5, stops[1], stops[2])
     u = np.where(t < 0.5, t * 2, (t - 0.5) * 2)
     return lo + (hi - lo) * u
 
 
-def distance_iter(deformed: np.ndarray, target_vertices: np.ndarray, target_faces: np.ndarray):
-    """Generator: per-vertex distance of the deformed source to the target (for the heatmap)."""
-    from dtviewer.core.progress import Progress
+@dataclass(frozen=True)
+class ColorBar:
+    """An on-screen colour scale: ``title``, values from 0 to ``vmax`` along ``stops`` ((position
+    0..1, rgb) each), ``ticks`` ((value, text) each)."""
 
-    yield Progress("distance", 0, 1, "fit distance")
-    return surface_distance(deformed, target_vertices, target_faces)
+    title: str
+    vmax: float
+    ticks: tuple
+    stops: tuple = HEAT_STOPS
+
+
+def _units(x: float) -> str:
+    return f"{x:.2g}" if x < 1e4 else f"{x:.3g}"
+
+
+def heat_bar(diagonal: float) -> ColorBar:
+    """The heatmap's colour bar: the distance to the other mesh from 0 to :data:`HEAT_MAX_PCT` % of
+    the target's ``diagonal`` (its size, in the title in the meshes' units; red beyond), ticks in %
+    of it, the last also in units."""
+    vmax = HEAT_MAX_PCT / 100.0 * diagonal
+    ticks = tuple((f * vmax, f"{f * HEAT_MAX_PCT:g} %" if f < 1 else f">= {HEAT_MAX_PCT:g} % ({_units(vmax)})")
+                  for f in (0.0, 0.25, 0.5, 1.0))
+    return ColorBar(f"fit distance, % of the size ({_units(diagonal)})", vmax, ticks)
 
 
 def partial_map_report(source, target, corr) -> dict:
@@ -149,8 +174,10 @@ def coloring(mode: str, source, target, corr, distances=None, unmatched_weight=N
     Each view's part is the keyword arguments of ``MeshView.set_colors``: ``{"mode": "plain"}``,
     ``{"mode": ..., "point_rgb": (n, 3)}`` or ``{"mode": ..., "cell_rgb": (m, 3)}``. ``corr`` is the
     *current* correspondence (None when missing or out of date: the views are plain, except the
-    source's own colour field); ``distances (n_s,)`` the fit distances (heatmap; None while they
-    are computed); ``unmatched_weight`` the transfer's, named in the unmatched colouring's line.
+    source's own colour field); ``distances`` the fit (a :class:`dtviewer.core.quality.FitDetails`;
+    heatmap, on both meshes at the absolute scale of :func:`heat_bar`, whose colour bar the views'
+    parts carry as ``"colorbar"``; None while it is measured); ``unmatched_weight`` the transfer's,
+    named in the unmatched colouring's line.
     """
     plain = {"mode": "plain"}
     if source is None:
@@ -170,11 +197,11 @@ def coloring(mode: str, source, target, corr, distances=None, unmatched_weight=N
                 unmatched_line(partial_map_report(source, target, corr), unmatched_weight))
     if mode == "heatmap":
         if distances is None:
-            return plain, plain, "computing fit distances..."
-        d = np.asarray(distances)
-        diag = float(np.linalg.norm(np.ptp(target.vertices, axis=0))) or 1.0
-        rgb = heat_colors(d, vmax=max(float(np.percentile(d, 95)), 1e-3 * diag))
-        return ({"mode": "heatmap", "point_rgb": rgb}, plain,
-                f"fit distance: mean {d.mean() / diag * 100:.3f} %, max {d.max() / diag * 100:.3f} % "
-                "of the target diagonal (blue 0, red >= 95th percentile)")
+            return plain, plain, "measuring the fit for the heatmap..."
+        bar = heat_bar(distances.diagonal)
+        left = {"mode": "heatmap", "point_rgb": heat_colors(distances.source_distance, bar.vmax), "colorbar": bar}
+        right = {"mode": "heatmap", "point_rgb": heat_colors(distances.target_distance, bar.vmax), "colorbar": bar}
+        d = distances.source_distance_pct
+        return (left, right, f"fit distance: mean {d.mean():.3f} %, largest {d.max():.3f} % of the target's "
+                             "diagonal (left: the fitted source to the target; right: the target to it)")
     return plain, plain, ""

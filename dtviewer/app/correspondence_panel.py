@@ -40,6 +40,31 @@ REPORT_ROWS = (("pairs", "Triangle pairs", "{:d}"),
 
 STALE_STYLE = "color: #d9822b; font-weight: bold;"
 GREY = "color: #888;"
+VERDICT_STYLE = {"good": "font-weight: bold; color: #2e9e4f;", "check": "font-weight: bold; color: #d9822b;",
+                 "poor": "font-weight: bold; color: #d63a3a;"}
+
+
+def progress_words(p, steps: int = 0) -> str:
+    """A progress item of the correspondence solve in words: ``"fitting the source to the target:
+    step 2 of 7"``."""
+    message = p.message or ""
+    if p.phase == "align":
+        return "aligning the target to the source with the markers"
+    if p.phase == "markers":
+        if "search structure" in message:
+            return "preparing: indexing the target's surface"
+        if "factorizing" in message:
+            return "preparing: setting up the fit"
+        return "fitting the source to the markers"
+    if p.phase == "closest":
+        step = p.data.get("step")
+        n = steps or (p.total - 5 if p.total else 0)
+        if step is not None and n:
+            return f"fitting the source to the target: step {step} of {n}"
+        return "fitting the source to the target"
+    if p.phase == "map":
+        return "pairing the triangles and measuring the fit" if p.done < p.total else "done"
+    return message or p.phase
 
 
 class CorrespondencePanel(QtWidgets.QWidget):
@@ -47,6 +72,8 @@ class CorrespondencePanel(QtWidgets.QWidget):
 
     solved = QtCore.Signal(object)        # the Correspondence, after a finished solve
     preview = QtCore.Signal(object)       # (n_s, 3) deformed source while solving; None when over
+    centerRequested = QtCore.Signal(object)   # a worst region (dict): centre the cameras on it
+    regionSelected = QtCore.Signal(object)    # {"source": ids, "target": ids} to highlight; {} clears
     status = QtCore.Signal(str)           # a status-bar line
     failed = QtCore.Signal(str, object)   # (title, Failure or exception)
 
@@ -60,6 +87,7 @@ class CorrespondencePanel(QtWidgets.QWidget):
         self.solver.cancelled.connect(self._cancelled)
         self.solver.busyChanged.connect(self._busy_changed)
         self._inputs = None
+        self._steps = 0
         self.progress_items = 0
         self._preview_vertices = None
         self._last_preview = 0.0
@@ -127,6 +155,20 @@ class CorrespondencePanel(QtWidgets.QWidget):
             self.unmatched_labels[side] = lab
             rform.addRow(f"{side.capitalize()} unmatched", lab)
 
+        # the verdict in words, and the regions that fit worst (each with a button to look at it)
+        self.verdict = QtWidgets.QLabel("")
+        self.verdict.setWordWrap(True)
+        self.verdict.setVisible(False)
+        self.regions_box = QtWidgets.QGroupBox("Worst regions")
+        rbox = QtWidgets.QVBoxLayout(self.regions_box)
+        rbox.setContentsMargins(4, 4, 4, 4)
+        self.regions = QtWidgets.QListWidget()
+        self.regions.setToolTip("select a region to highlight it on both meshes; Centre moves the cameras there")
+        self.regions.currentRowChanged.connect(self._region_selected)
+        rbox.addWidget(self.regions)
+        self.regions_box.setVisible(False)
+        self.region_items: list[dict] = []
+
         row = QtWidgets.QHBoxLayout()
         row.addWidget(self.solve_button)
         row.addWidget(self.cancel_button)
@@ -135,6 +177,8 @@ class CorrespondencePanel(QtWidgets.QWidget):
         layout.addLayout(row)
         layout.addWidget(self.bar)
         layout.addWidget(self.phase)
+        layout.addWidget(self.verdict)
+        layout.addWidget(self.regions_box)
         layout.addWidget(show)
         layout.addWidget(self.report)
         layout.addWidget(params)
@@ -142,6 +186,7 @@ class CorrespondencePanel(QtWidgets.QWidget):
         self.solve_button.clicked.connect(lambda: self._guard("Solve", self.solve))
         self.cancel_button.clicked.connect(self.cancel)
         state.events.correspondence.connect(self.refresh)
+        state.events.results.connect(lambda kind: kind == "distances" and self.refresh())
         state.events.view.connect(self._view_changed)
         self.refresh()
 
@@ -212,9 +257,10 @@ class CorrespondencePanel(QtWidgets.QWidget):
 
         source, target, markers = st.source, st.target, st.to_markers()
         self._inputs = st.fingerprint("correspondence")
+        self._steps = len(params.w_closest)
         self.progress_items = 0
         self.bar.setRange(0, 0)
-        self.phase.setText("starting...")
+        self.phase.setText("starting: reading the markers")
         self.phase.setStyleSheet("")
         self.status.emit("solving the correspondence...")
         self.solver.start(lambda: correspond_iter(source, target, markers, params))
@@ -238,9 +284,7 @@ class CorrespondencePanel(QtWidgets.QWidget):
         if p.total:
             self.bar.setRange(0, p.total)
             self.bar.setValue(p.done)
-        step = p.data.get("step")
-        self.phase.setText(f"{p.phase}" + (f" step {step}" if step is not None else "")
-                           + f" ({p.done}/{p.total}): {p.message}")
+        self.phase.setText(progress_words(p, self._steps))
         V = p.data.get("vertices")
         if V is not None:
             self._preview_vertices = V
@@ -301,6 +345,7 @@ class CorrespondencePanel(QtWidgets.QWidget):
             lab.setText(unmatched_text(partial, side) if partial else "-")
             lab.setStyleSheet(GREY if status == "stale" else "")
         self.report.setTitle("Quality (out of date)" if status == "stale" else "Quality")
+        self._show_verdict(status, res)
         self.solve_button.setText("Solve again" if status == "stale" else "Solve")
         if self.running:
             return
@@ -313,6 +358,92 @@ class CorrespondencePanel(QtWidgets.QWidget):
         else:
             self.phase.setText("not solved")
             self.phase.setStyleSheet("")
+
+    # -- the verdict and the worst regions -------------------------------------------
+    def _show_verdict(self, status: str, res) -> None:
+        from dtviewer.core.meshio import is_closed_outward
+        from dtviewer.core.quality import verdict
+
+        st = self.state
+        report = res.value.report if res is not None and getattr(res.value, "report", None) else {}
+        if status == "none" or not report or st.source is None:
+            self.verdict.setVisible(False)
+            self._set_regions([], "")
+            return
+        fit = st.result("distances") if status == "current" else None
+        regions = fit.value.regions if fit is not None else None
+        whole = st.target is not None and is_closed_outward(st.source.vertices, st.source.faces) and \
+            is_closed_outward(st.target.vertices, st.target.faces)
+        level, text = verdict(report, st.source.n_faces, regions, whole_target=whole)
+        self.verdict_level = level
+        if status == "stale":
+            self.verdict.setText(f"out of date: {text}")
+            self.verdict.setStyleSheet(GREY)
+        else:
+            self.verdict.setText(text[0].upper() + text[1:])
+            self.verdict.setStyleSheet(VERDICT_STYLE[level])
+        self.verdict.setVisible(True)
+        if status != "current":
+            self._set_regions([], "")
+        elif regions is None:
+            self._set_regions([], "measuring the fit...")
+        else:
+            self._set_regions(regions, "no region fits badly" if not regions else "")
+
+    def _set_regions(self, regions: list, note: str) -> None:
+        key = (id(regions) if regions else None, note)
+        if key == getattr(self, "_regions_key", None):
+            return                      # the same list: keep the selection (and its highlight)
+        self._regions_key = key
+        self.region_items = list(regions)
+        self.regions.blockSignals(True)
+        self.regions.clear()
+        self.regions.blockSignals(False)
+        self.regionSelected.emit({})
+        for reg in regions:
+            item = QtWidgets.QListWidgetItem()
+            what = []
+            if reg["flipped"]:
+                what.append(f"{reg['flipped']} flipped")
+            if reg["far"]:
+                what.append(f"{reg['far']} off by up to {reg['worst_pct']:.2g} %")
+            text = f"{reg['name']}: {', '.join(what)}"
+            row = QtWidgets.QWidget()
+            h = QtWidgets.QHBoxLayout(row)
+            h.setContentsMargins(2, 0, 2, 0)
+            label = QtWidgets.QLabel(text)
+            label.setToolTip(text)
+            label.setSizePolicy(QtWidgets.QSizePolicy.Policy.Ignored, QtWidgets.QSizePolicy.Policy.Preferred)
+            button = QtWidgets.QToolButton()
+            button.setText("Centre")
+            button.setToolTip(f"centre the cameras on {reg['name']}")
+            button.clicked.connect(lambda *_, r=reg: self.centerRequested.emit(r))
+            h.addWidget(label, 1)
+            h.addWidget(button)
+            item.setSizeHint(QtCore.QSize(60, max(row.sizeHint().height(), 24)))
+            item.setToolTip(text)
+            self.regions.addItem(item)
+            self.regions.setItemWidget(item, row)
+        if note:
+            self.regions.addItem(note)
+        rows = max(1, self.regions.count())
+        self.regions.setFixedHeight(min(150, rows * 26 + 6))
+        self.regions_box.setVisible(bool(regions) or bool(note))
+
+    def _region_selected(self, row: int) -> None:
+        if 0 <= row < len(self.region_items):
+            reg = self.region_items[row]
+            self.regionSelected.emit({"source": reg["source_vertices"], "target": reg["target_vertices"]})
+        else:
+            self.regionSelected.emit({})
+
+    def region_buttons(self) -> list[QtWidgets.QToolButton]:
+        """The Centre button of each listed region (tests)."""
+        out = []
+        for i in range(len(self.region_items)):
+            w = self.regions.itemWidget(self.regions.item(i))
+            out.append(w.findChild(QtWidgets.QToolButton))
+        return out
 
     def shutdown(self) -> None:
         """Cancel and join a running solve (window closing)."""

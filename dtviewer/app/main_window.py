@@ -133,7 +133,10 @@ class MainWindow(QtWidgets.QMainWindow):
         st, ev, scene = self.state, self.state.events, self.scene
         for side, view in self.views.items():
             view.vertex_clicked.connect(lambda v, s=side: self.on_vertex_clicked(s, v))
+            view.vertex_double_clicked.connect(lambda v, s=side: self.guard("Rename", self.rename_at, s, v))
             view.hovered.connect(lambda v, s=side: self.on_hover(s, v))
+            view.drag_moved.connect(lambda v, to, s=side: self.on_drag(s, v, to))
+            view.drag_finished.connect(lambda v, to, s=side: self.on_drop(s, v, to))
         for panel in panels.values():
             panel.failed.connect(self.report)
         for panel in (self.corr_panel, self.neutral_panel, self.rig_panel):
@@ -146,7 +149,13 @@ class MainWindow(QtWidgets.QMainWindow):
         self.markers_panel.repickRequested.connect(lambda side: self.guard("Re-pick", self.repick, side))
         self.corr_panel.preview.connect(scene.draw_preview)
         self.neutral_panel.regionSelected.connect(scene.highlight)
-        self.neutral_panel.informed.connect(lambda t, m: QtWidgets.QMessageBox.information(self, t, m))
+        # "Use pose k as source reference" says what it did in the status bar: no box to click away
+        self.neutral_panel.informed.connect(lambda t, m: self.show_status(m))
+        self.markers_panel.centerRequested.connect(lambda: self.guard("Centre", self.scene.center_selected))
+        self.markers_panel.renameRequested.connect(lambda: self.guard("Rename", self.rename_selected))
+        self.corr_panel.centerRequested.connect(self.center_on_region)
+        self.corr_panel.regionSelected.connect(scene.highlight)
+        ev.markers.connect(self._fit_markers_dock)
         self.timeline.busyChanged.connect(scene.suppress_labels)
         self.timeline.solveRequested.connect(lambda: self.guard("Solve", self.solve))
         self.playback.failed.connect(lambda f: self.report("Transfer", f))
@@ -409,8 +418,26 @@ class MainWindow(QtWidgets.QMainWindow):
             self.recent_menu.addAction(p, lambda p=p: self.guard("Open", self.open_recent, p))
         self.recent_menu.setEnabled(bool(items))
 
-    def show_guide(self) -> None:
-        QtWidgets.QMessageBox.information(self, "Quick guide", actions.guide_text())
+    def show_guide(self) -> QtWidgets.QDialog:
+        """The quick guide (F1): the workflow in paragraphs that wrap, and every key (non-modal)."""
+        dialog = getattr(self, "_guide", None)
+        if dialog is None:
+            dialog = QtWidgets.QDialog(self)
+            dialog.setWindowTitle("Quick guide")
+            text = QtWidgets.QTextBrowser(dialog)
+            text.setHtml(actions.guide_html())
+            text.setOpenExternalLinks(False)
+            close = QtWidgets.QPushButton("Close")
+            close.clicked.connect(dialog.close)
+            layout = QtWidgets.QVBoxLayout(dialog)
+            layout.addWidget(text)
+            layout.addWidget(close, 0, Qt.AlignmentFlag.AlignRight)
+            avail = (self.screen() or QtGui.QGuiApplication.primaryScreen()).availableGeometry()
+            dialog.resize(min(720, avail.width() - 40), min(640, avail.height() - 60))
+            self._guide = dialog
+        dialog.show()
+        dialog.raise_()
+        return dialog
 
     def show_about(self) -> None:
         from dtviewer import __version__
@@ -447,7 +474,66 @@ class MainWindow(QtWidgets.QMainWindow):
         self.statusBar().showMessage(f"redo {text}" if text else "nothing to redo", 4000)
 
     def cancel_pick(self) -> None:
-        self.state.cancel_pick()
+        """Esc: abandon a marker drag, else a pending pick or re-pick, else the selection."""
+        if any(view.cancel_drag() for view in self.views.values()):
+            self.statusBar().showMessage("drag cancelled: the marker stays where it was", 4000)
+            return
+        if self.state.pending is not None or self.state.repick is not None:
+            self.state.cancel_pick()
+            self.statusBar().showMessage("pick cancelled", 4000)
+        elif self.state.selected is not None:
+            self.state.select(None)
+
+    def rename_selected(self) -> None:
+        """F2: edit the selected marker's name in the table."""
+        if self.state.selected is None:
+            raise StateError("select a marker to rename (click it in a view or in the table)")
+        self.docks["Markers"].show()
+        self.docks["Markers"].raise_()
+        self.markers_panel.edit_name(self.state.selected)
+
+    def rename_at(self, side: str, vertex: int) -> None:
+        """A double click on a marker in a view: select it and edit its name."""
+        owner = self.state.owner(side, vertex)
+        if owner is not None:
+            self.state.select(owner.id)
+            self.rename_selected()
+
+    def cycle_labels(self) -> None:
+        """Shift+M: the next label mode (automatic, all, selected and hovered, none)."""
+        from .state import LABEL_MODES
+
+        modes = list(LABEL_MODES)
+        mode = modes[(modes.index(self.state.view.label_mode) + 1) % len(modes)]
+        self.state.set_view(label_mode=mode)
+        self.statusBar().showMessage("labels: " + actions.BY_ID[f"labels_{mode}"].label.replace("&", ""), 4000)
+
+    def view_preset(self, name: str) -> None:
+        self.scene.view_preset(name)
+
+    def frame_all(self) -> None:
+        self.scene.frame_all()
+
+    def frame_selected(self) -> None:
+        self.scene.frame_selected()
+
+    def center_on_region(self, region: dict) -> None:
+        """Centre both cameras on a region of the fit (the correspondence panel's buttons)."""
+        self.left.center_on_point(region["source_center"])
+        if not self.state.view.link_cameras:
+            self.right.center_on_point(region["target_center"])
+        self.show_status(f"centred on {region['name']}")
+
+    def _fit_markers_dock(self) -> None:
+        """Widen the markers dock (within the window) so that the names fit their column."""
+        dock = self.docks.get("Markers")
+        if dock is None or not dock.isVisible() or dock.isFloating():
+            return
+        want = self.markers_panel.wanted_width()
+        have = dock.width()
+        room = max(0, self.width() // 3)
+        if want > have and have < room:
+            self.resizeDocks([dock], [min(want, room)], Qt.Orientation.Horizontal)
 
     def delete_selected(self) -> None:
         ids = self.markers_panel.selected_ids() or ([self.state.selected] if self.state.selected is not None
@@ -460,6 +546,7 @@ class MainWindow(QtWidgets.QMainWindow):
         added, notes = self.state.mirror_markers(self.markers_panel.selected_ids() or None)
         self.show_status(f"mirrored: {len(added)} marker(s) added",
                          notes[:3] + ([f"... {len(notes) - 3} more"] if len(notes) > 3 else []))
+        self.markers_panel.warn(notes)          # a skipped mirror is said where the user looks
 
     def repick(self, side: str) -> None:
         if self.state.selected is None:
@@ -497,7 +584,8 @@ class MainWindow(QtWidgets.QMainWindow):
         self.state.set_view(color_mode=mode)
 
     def set_show_labels(self, on: bool) -> None:
-        self.state.set_view(show_labels=on)
+        """Labels on (the automatic mode) or off (scripts, benchmarks)."""
+        self.state.set_view(label_mode="auto" if on else "none")
 
     def set_show_markers(self, on: bool) -> None:
         self.state.set_view(show_markers=on)
@@ -511,13 +599,43 @@ class MainWindow(QtWidgets.QMainWindow):
             self.statusBar().showMessage(msg, 8000)
 
     def on_hover(self, side: str, vertex: int) -> None:
+        self.scene.hover(side, vertex)
         if vertex < 0:
             self.hover_label.setText("")
             return
         owner = self.state.owner(side, vertex)
-        extra = f"  marker {owner.id}{' ' + owner.name if owner.name else ''}" if owner else ""
+        extra = f"  marker {owner.id}{' ' + owner.name if owner.name else ''} (click selects, drag moves)" \
+            if owner else ""
         mesh = self.state.mesh(side)
         self.hover_label.setText(f"{side} {mesh.name if mesh else ''}: vertex {vertex}{extra}")
+
+    def on_drag(self, side: str, vertex: int, to: int) -> None:
+        """A marker end is being dragged: show where it would land."""
+        owner = self.state.owner(side, vertex)
+        if owner is None:
+            return
+        if self.state.selected != owner.id:
+            self.state.select(owner.id)
+        self.scene.drag(side, vertex, to)
+        taken = self.state.owner(side, to) if to >= 0 else None
+        if to < 0:
+            text = f"moving marker {owner.id}'s {side} end: over no vertex (release to leave it)"
+        elif taken is not None and taken.id != owner.id:
+            text = f"{side} vertex {to} already carries marker {taken.id}: it cannot go there"
+        else:
+            text = f"moving marker {owner.id}'s {side} end to vertex {to} (release to drop, Esc cancels)"
+        self.statusBar().showMessage(text, 8000)
+
+    def on_drop(self, side: str, vertex: int, to: int) -> None:
+        """The drag ended: move the end (one undo step), or leave it when dropped on nothing."""
+        self.scene.drag(side, -1, -1)
+        owner = self.state.owner(side, vertex)
+        if owner is None or to < 0 or to == vertex:
+            return
+        self.guard("Move marker", self.state.move_marker, owner.id, side, to)   # refused: a status line
+        if self.state.marker(owner.id).vertex(side) == to:
+            self.statusBar().showMessage(f"moved marker {owner.id}'s {side} end to vertex {to} "
+                                         "(Ctrl+Z undoes)", 8000)
 
     # ------------------------------------------------------------ model -> window
     def _meshes_changed(self) -> None:

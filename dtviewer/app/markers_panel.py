@@ -3,7 +3,12 @@
 A thin view of :class:`dtviewer.app.state.AppState`: every edit goes through
 the state (and so through undo/redo); the table is rebuilt on its events.  The buttons emit
 signals (``deleteRequested``, ``mirrorRequested``, ``repickRequested(side)``) the window wires to
-its actions; "Centre camera on selection" is the model's ``center_on_selection`` setting.
+its actions.  Selecting a row (the user's choice, not a pick in a view) emits ``centerRequested``
+when the model's ``center_on_selection`` is on: only then do the cameras move.  A name is edited
+by a double click on it, F2 (the window's action, :meth:`MarkersPanel.edit_name`) or a second click
+on a selected row; the name column takes the room the names need (the window widens the dock to
+:meth:`MarkersPanel.wanted_width`), and a cut name shows whole in its tooltip.  :meth:`warn` shows
+the notes of an edit that skipped something (a mirror landing on a marker) in the panel.
 
 An edit that keeps the rows (a rename, a moved end) updates the cells in place: resetting the table
 while its editor commits would destroy the editor under Qt, which then complains that
@@ -44,8 +49,11 @@ class MarkerModel(QtCore.QAbstractTableModel):
         m = self.state.markers[index.row()]
         if role in (Qt.ItemDataRole.DisplayRole, Qt.ItemDataRole.EditRole):
             return (m.id, m.name, m.source, m.target)[index.column()]
-        if role == Qt.ItemDataRole.ToolTipRole and index.column() in (2, 3):
-            return "double-click to re-pick this end on its mesh"
+        if role == Qt.ItemDataRole.ToolTipRole:
+            if index.column() in (2, 3):
+                return "double-click to re-pick this end on its mesh (or drag the marker in the view)"
+            if index.column() == 1:
+                return (m.name + "\n" if m.name else "") + "double-click or F2 to rename"
         return None
 
     def flags(self, index):
@@ -79,6 +87,8 @@ class MarkersPanel(QtWidgets.QWidget):
     deleteRequested = QtCore.Signal()
     mirrorRequested = QtCore.Signal()
     repickRequested = QtCore.Signal(str)
+    centerRequested = QtCore.Signal()       # the user selected a row: centre the cameras on it
+    renameRequested = QtCore.Signal()
     failed = QtCore.Signal(str, object)
 
     def __init__(self, state: AppState, parent=None) -> None:
@@ -94,12 +104,19 @@ class MarkersPanel(QtWidgets.QWidget):
         self.table.setWordWrap(False)
         self.table.setMinimumWidth(240)
         self.table.setMinimumHeight(80)
-        self.table.horizontalHeader().setStretchLastSection(True)
-        self.table.horizontalHeader().setSectionResizeMode(1, QtWidgets.QHeaderView.ResizeMode.Stretch)
-        self.table.setEditTriggers(QtWidgets.QAbstractItemView.EditTrigger.EditKeyPressed
+        header = self.table.horizontalHeader()
+        header.setStretchLastSection(False)
+        for col in (0, 2, 3):
+            header.setSectionResizeMode(col, QtWidgets.QHeaderView.ResizeMode.ResizeToContents)
+        header.setSectionResizeMode(1, QtWidgets.QHeaderView.ResizeMode.Stretch)
+        self.table.setTextElideMode(Qt.TextElideMode.ElideMiddle)
+        self.table.setEditTriggers(QtWidgets.QAbstractItemView.EditTrigger.DoubleClicked
+                                   | QtWidgets.QAbstractItemView.EditTrigger.EditKeyPressed
                                    | QtWidgets.QAbstractItemView.EditTrigger.SelectedClicked)
         self.table.doubleClicked.connect(self._double_clicked)
-        self.center = QtWidgets.QCheckBox("Centre camera on selection")
+        self.center = QtWidgets.QCheckBox("Centre cameras on the row selected")
+        self.center.setToolTip("selecting a row centres both cameras on that marker; a click in a view "
+                               "never moves the camera")
         self.center.setChecked(state.view.center_on_selection)
         self.center.toggled.connect(lambda on: state.set_view(center_on_selection=on))
         self.delete_button = QtWidgets.QPushButton("Delete")
@@ -110,6 +127,10 @@ class MarkersPanel(QtWidgets.QWidget):
                                       "(all markers when none is selected)")
         self.info = QtWidgets.QLabel()
         self.info.setWordWrap(True)
+        self.warning = QtWidgets.QLabel()
+        self.warning.setWordWrap(True)
+        self.warning.setStyleSheet("color: #d9822b;")
+        self.warning.setVisible(False)
         buttons = QtWidgets.QGridLayout()
         buttons.addWidget(self.delete_button, 0, 0)
         buttons.addWidget(self.mirror_button, 0, 1)
@@ -120,6 +141,7 @@ class MarkersPanel(QtWidgets.QWidget):
         layout.addWidget(self.table, 1)
         layout.addLayout(buttons)
         layout.addWidget(self.center)
+        layout.addWidget(self.warning)
         layout.addWidget(self.info)
         self._syncing = False
         self.table.selectionModel().selectionChanged.connect(self._selection_changed)
@@ -145,11 +167,35 @@ class MarkersPanel(QtWidgets.QWidget):
         self._syncing = True
         try:
             self.model.reset()
-            self.table.resizeColumnToContents(0)
         finally:
             self._syncing = False
+        self.warning.setVisible(False)
         self._sync_selection()
         self._update_info()
+
+    def wanted_width(self) -> int:
+        """The panel width at which every name fits its column (capped at 480 pixels)."""
+        fm = self.table.fontMetrics()
+        longest = max((fm.horizontalAdvance(m.name) for m in self.state.markers), default=0)
+        header = self.table.horizontalHeader()
+        others = sum(header.sectionSize(c) for c in (0, 2, 3))
+        scroll = self.table.verticalScrollBar().sizeHint().width()
+        return min(480, longest + 24 + others + scroll + 16)
+
+    def edit_name(self, marker_id: int) -> None:
+        """Open the name editor of marker ``marker_id`` (F2)."""
+        row = self.state.row_of(marker_id)
+        index = self.model.index(row, 1)
+        self.table.setFocus()
+        self.table.scrollTo(index)
+        self.table.setCurrentIndex(index)
+        self.table.edit(index)
+
+    def warn(self, notes) -> None:
+        """Show ``notes`` (what an edit skipped and why) in the panel until the next edit; none hides it."""
+        notes = list(notes)
+        self.warning.setText("\n".join(notes[:4] + ([f"... and {len(notes) - 4} more"] if len(notes) > 4 else [])))
+        self.warning.setVisible(bool(notes))
 
     def _sync_selection(self) -> None:
         self._syncing = True
@@ -180,7 +226,8 @@ class MarkersPanel(QtWidgets.QWidget):
             other = "target" if st.pending[0] == "source" else "source"
             text = f"Pending: {st.pending[0]} vertex {st.pending[1]}; click its partner on the {other}."
         else:
-            text = f"{len(st.markers)} markers. Click a vertex on one mesh, then its partner on the other."
+            text = (f"{len(st.markers)} markers. Click a vertex on one mesh, then its partner on the other; "
+                    "click a marker to select it, drag it to move it.")
         self.info.setText(text)
 
     # -- widget -> state ------------------------------------------------------
@@ -194,6 +241,8 @@ class MarkersPanel(QtWidgets.QWidget):
         ids = self.selected_ids()
         self.delete_button.setEnabled(bool(ids))
         self.state.select(ids[-1] if ids else None)
+        if ids and self.state.view.center_on_selection:
+            self.centerRequested.emit()
 
     def _double_clicked(self, index) -> None:
         if index.column() in (2, 3):

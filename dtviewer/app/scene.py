@@ -1,12 +1,24 @@
 """What the two views show, drawn from the document model.
 
 :class:`Scene` observes the model's events and draws: the meshes, the marker glyphs (coalesced to
-one redraw per event-loop pass), the shown pose and its transfer (through the timeline's
-:class:`~dtviewer.app.timeline.PlaybackController`), the deformed-source overlay, the colouring
-(:func:`dtviewer.app.colors.coloring` with the *current* correspondence and distances; the
-distances are computed as a :class:`~dtviewer.app.worker.LatestJob`), the pins, the ghost target,
-the check's highlighted region, the linked cameras.  A result that is out of date is never drawn:
-the views fall back to plain colours and the source reference's transfer is not shown.
+one redraw per event-loop pass) and their labels (the view's label mode), the shown pose and its
+transfer (through the timeline's :class:`~dtviewer.app.timeline.PlaybackController`), the
+deformed-source overlay, the colouring (:func:`dtviewer.app.colors.coloring` with the *current*
+correspondence and its fit, with the heatmap's colour bar on both views), the pins, the ghost
+target, the highlighted regions (the check's, the fit's), the linked cameras and the view presets.
+A result that is out of date is never drawn: the views fall back to plain colours and the source
+reference's transfer is not shown.
+
+The fit of a current correspondence (:func:`dtviewer.core.quality.fit_details_iter`: distances on
+both meshes, flipped triangles, the worst regions) is measured once per correspondence as a
+:class:`~dtviewer.app.worker.LatestJob` and stored as the model's ``distances`` result: the heatmap
+and the correspondence panel's worst regions read it.
+
+**Hover and drag feedback** (:meth:`Scene.hover`, :meth:`Scene.drag`): the vertex a click would pick
+gets a ring; over a marker, both of its ends get one (the click selects it) and its label shows in
+the "selected and hovered" label mode; a dragged marker end shows where it would land (or, red, that
+the vertex there is taken).  All of it is the views' 2-D overlay: no 3-D frame is rendered for it.
+The camera moves only when asked (the table, F, the presets), never after a pick.
 """
 
 from __future__ import annotations
@@ -16,6 +28,7 @@ import pyvista as pv
 from PySide6 import QtCore
 
 from . import colors
+from .state import StateError
 from .views import CameraLink, faces_to_vtk
 from .worker import LatestJob
 
@@ -43,6 +56,9 @@ class Scene(QtCore.QObject):
         self._pins_poly: pv.PolyData | None = None
         self._ghost_for = None
         self.highlighted: dict[str, np.ndarray] = {}
+        self.hovered: tuple[str, int] | None = None      # (side, vertex) under the cursor
+        self.hovered_marker: int | None = None
+        self.dragged: tuple[str, int, int] | None = None  # (side, marker id, vertex it would land on)
         self.distances = LatestJob("distances", self)
         self.distances.finished.connect(self._distances_done)
         self.distances.failed.connect(lambda f: self.failed.emit("Heatmap", f))
@@ -92,6 +108,7 @@ class Scene(QtCore.QObject):
         self.playback.reset()
         self.apply_colors()
         self.update_overlay()
+        self.request_distances()        # the fit: the heatmap and the worst regions
         st = self.state
         shown = self._shown["source"] is st.source and self._shown["target"] is st.target
         if shown and st.source is not None and st.view.pose_index >= 0:
@@ -118,7 +135,7 @@ class Scene(QtCore.QObject):
         v = self.state.view
         if name == "link_cameras":
             self.link.set(v.link_cameras)
-        elif name in ("show_markers", "show_labels"):
+        elif name in ("show_markers", "label_mode"):
             self.refresh_markers()
         elif name == "smooth_shading":
             for view in self.views.values():
@@ -136,9 +153,8 @@ class Scene(QtCore.QObject):
             self.update_ghost()
 
     def _selection_changed(self) -> None:
+        # never a camera move here: a pick selects too (the table asks for centring itself)
         self.refresh_markers()
-        if self.state.selected is not None and self.state.view.center_on_selection:
-            self.center_selected()
 
     # -- markers ----------------------------------------------------------------
     def refresh_markers(self) -> None:
@@ -161,7 +177,119 @@ class Scene(QtCore.QObject):
                 items.append((m.vertex(side), m.id, kind))
             if st.pending is not None and st.pending[0] == side:
                 items.append((st.pending[1], -1, "pending"))
-            view.set_markers(items, labels=st.view.show_labels, visible=st.view.show_markers)
+            view.set_markers(items, labels=False, visible=st.view.show_markers)
+        self.update_labels()
+        self._update_marks()
+
+    def label_mode(self) -> str:
+        """The label mode in effect: ``all``, ``selected`` (selected and hovered) or ``none``."""
+        st = self.state
+        return st.view.labels_for(len(st.markers)) if st.view.show_markers else "none"
+
+    def update_labels(self) -> None:
+        """The labels of the label mode: every marker's number (the selected and hovered ones with
+        their names, boxed, placed first), or only the selected and hovered ones, or none."""
+        st = self.state
+        mode = self.label_mode()
+        for side, view in self.views.items():
+            if st.mesh(side) is None:
+                continue
+            items = []
+            if mode != "none":
+                for m in st.markers:
+                    rank = 0 if m.id == st.selected else 1 if m.id == self.hovered_marker else 2
+                    if rank == 2 and mode == "selected":
+                        continue
+                    text = f"{m.id} {m.name}".strip() if rank < 2 else str(m.id)
+                    items.append((m.vertex(side), text, rank, rank < 2))
+                if st.pending is not None and st.pending[0] == side:
+                    items.append((st.pending[1], "?", 0, True))
+            view.set_marker_labels(items)
+
+    # -- hover and drag ---------------------------------------------------------------
+    def hover(self, side: str, vertex: int) -> None:
+        """The cursor is over ``vertex`` of ``side`` (-1: over nothing): ring the vertex a click
+        would pick, and both ends of a marker there."""
+        st = self.state
+        self.hovered = (side, vertex) if vertex >= 0 else None
+        owner = st.owner(side, vertex) if vertex >= 0 and st.mesh(side) is not None else None
+        marker = owner.id if owner is not None else None
+        if marker != self.hovered_marker:
+            self.hovered_marker = marker
+            self.update_labels()             # the hovered marker's label (named, boxed)
+        self._update_marks()
+
+    def drag(self, side: str, vertex: int, to: int) -> None:
+        """The end of the marker on ``vertex`` of ``side`` is being dragged onto ``to`` (-1: over
+        nothing); ``vertex`` -1 ends the drag's feedback."""
+        st = self.state
+        owner = st.owner(side, vertex) if vertex >= 0 else None
+        self.dragged = (side, owner.id, to) if owner is not None else None
+        self._update_marks()
+
+    def _update_marks(self) -> None:
+        st = self.state
+        marks = {side: [] for side in self.views}
+        if self.dragged is not None:
+            side, mid, to = self.dragged
+            if to >= 0:
+                other = st.owner(side, to)
+                marks[side].append((to, "refused" if other is not None and other.id != mid else "drag"))
+            try:
+                m = st.marker(mid)
+                other_side = "target" if side == "source" else "source"
+                marks[other_side].append((m.vertex(other_side), "partner"))
+            except Exception:  # noqa: BLE001 - the marker went away (undo): no feedback
+                pass
+        elif self.hovered is not None:
+            side, v = self.hovered
+            if self.hovered_marker is not None:
+                m = st.marker(self.hovered_marker)
+                marks[side].append((v, "hover-marker"))
+                other_side = "target" if side == "source" else "source"
+                if st.mesh(other_side) is not None:
+                    marks[other_side].append((m.vertex(other_side), "partner"))
+            else:
+                marks[side].append((v, "hover"))
+        for side, view in self.views.items():
+            view.set_marks(marks[side])
+
+    # -- cameras: presets ---------------------------------------------------------------
+    def view_preset(self, name: str) -> None:
+        """Both views from the ``front``, the ``side`` or the ``top``, each framing its mesh as shown."""
+        for view in self.views.values():
+            view.view_preset(name)
+            if self.state.view.link_cameras:
+                break                      # one camera: the source view's framing
+        if self.state.view.link_cameras:
+            self.frame_all()
+
+    def frame_all(self) -> None:
+        """Frame the meshes as they are shown now (the current pose and its transfer)."""
+        if self.state.view.link_cameras:
+            pts = [np.asarray(v.poly.points) for v in self.views.values() if v.poly is not None]
+            if pts:
+                self.left.frame_points(np.concatenate(pts))
+                self.right.render()
+            return
+        for view in self.views.values():
+            view.frame_all()
+
+    def frame_selected(self) -> None:
+        """Come close to the selected marker: each view centres on its end and frames its
+        neighbourhood (a tenth of the mesh's size)."""
+        st = self.state
+        if st.selected is None:
+            raise StateError("select a marker first (click it, or pick a row of the marker table)")
+        m = st.marker(st.selected)
+        for side, view in self.views.items():
+            if view.poly is None:
+                continue
+            P = np.asarray(view.poly.points)
+            size = 0.1 * float(np.linalg.norm(np.ptp(P, axis=0)))
+            view.frame_points(P[m.vertex(side)][None], least=size)
+            if st.view.link_cameras:
+                break
 
     def suppress_labels(self, on: bool) -> None:
         for view in self.views.values():
@@ -239,38 +367,45 @@ class Scene(QtCore.QObject):
             self.right.set_overlay(corr.deformed, st.source.faces, visible=st.view.show_deformed)
 
     def apply_colors(self) -> None:
-        """Colour both meshes by the colour mode (:func:`dtviewer.app.colors.coloring`)."""
+        """Colour both meshes by the colour mode (:func:`dtviewer.app.colors.coloring`); the
+        heatmap's colour bar on the views it colours, none otherwise."""
         st = self.state
         mode = st.view.color_mode
-        distances = None
+        fit = None
         if mode == "heatmap" and st.correspondence is not None and st.target is not None:
             res = st.result("distances")
             if res is not None:
-                distances = res.value
+                fit = res.value
             else:
                 self.request_distances()
-        left, right, message = colors.coloring(mode, st.source, st.target, st.correspondence, distances,
+        left, right, message = colors.coloring(mode, st.source, st.target, st.correspondence, fit,
                                                st.transfer_settings.unmatched_weight)
         for view, spec in ((self.left, left), (self.right, right)):
             if view.poly is not None:
                 view.set_colors(spec["mode"], point_rgb=spec.get("point_rgb"), cell_rgb=spec.get("cell_rgb"))
+            view.set_colorbar(spec.get("colorbar"))
         if message:
             self.status.emit(message)
         self.refresh_markers()
 
     def request_distances(self) -> None:
-        """Compute the heatmap's fit distances for the current correspondence (once)."""
+        """Measure the fit of the current correspondence (once per correspondence, on a worker)."""
         st = self.state
+        corr, src, tgt = st.correspondence, st.source, st.target
+        if corr is None or src is None or tgt is None or st.result("distances") is not None:
+            return
         fp = st.fingerprint("distances")
         if fp == self._distance_fp and self.distances.busy:
             return
-        corr, tgt = st.correspondence, st.target
+        from dtviewer.core.quality import fit_details_iter
+
+        markers = st.to_markers()
         self._distance_fp = fp
-        self.distances.start(lambda: colors.distance_iter(corr.deformed, tgt.vertices, tgt.faces))
+        self.distances.start(lambda: fit_details_iter(src, tgt, corr.deformed, corr.pairs, markers))
 
     def _distances_done(self, d) -> None:
         self.state.store("distances", d, self._distance_fp)
-        if self.state.result("distances") is not None:
+        if self.state.result("distances") is not None and self.state.view.color_mode == "heatmap":
             self.apply_colors()
 
     # -- pins, ghost, highlighted region ------------------------------------------

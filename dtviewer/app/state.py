@@ -513,13 +513,13 @@ class ViewSettings:
 
     link_cameras: bool = False
     show_markers: bool = True
-    show_labels: bool = True
+    label_mode: str = "auto"      # auto | all | selected | none (auto: all up to LABELS_ALL_UP_TO markers)
     color_mode: str = "plain"     # plain | field | heatmap | unmatched
-    show_deformed: bool = True    # the deformed source over the target
+    show_deformed: bool = False   # the deformed source over the target (it hides the target)
     cull_back_faces: bool = True  # skip back faces of closed meshes (same picture, faster)
     smooth_shading: bool = True   # interpolated vertex normals (False: faceted)
     mirror_axis: str = "auto"     # auto | x | y | z
-    center_on_selection: bool = True   # selecting a marker centres both cameras on it
+    center_on_selection: bool = True   # selecting a marker in the table centres the cameras on it
     ghost_target: bool = False    # the target reference drawn translucent under a transferred pose
     rig_display: str = "rig"      # rig mode: the rig's result, the free transfer, or both (ghost)
     pose_index: int = -1          # -1: the source reference
@@ -531,15 +531,29 @@ class ViewSettings:
     @classmethod
     def from_dict(cls, data: dict | None) -> "ViewSettings":
         out = cls()
-        for key, value in (data or {}).items():
-            if hasattr(out, key) and isinstance(value, type(getattr(out, key))):
+        data = dict(data or {})
+        if data.get("show_labels") is False and "label_mode" not in data:
+            data["label_mode"] = "none"        # a project from before the label modes
+        for key, value in data.items():
+            if hasattr(out, key) and isinstance(value, type(getattr(out, key))) and \
+                    (key not in _CHOICES or value in _CHOICES[key]):
                 setattr(out, key, value)
         return out
+
+    def labels_for(self, n_markers: int) -> str:
+        """The label mode in effect with ``n_markers`` markers: ``all``, ``selected`` (the selected
+        and the hovered marker) or ``none``."""
+        if self.label_mode == "auto":
+            return "all" if n_markers <= LABELS_ALL_UP_TO else "selected"
+        return self.label_mode
 
 
 COLOR_MODES = ("plain", "field", "heatmap", "unmatched")
 MIRROR_AXES = ("auto", "x", "y", "z")
-_CHOICES = {"color_mode": COLOR_MODES, "mirror_axis": MIRROR_AXES, "rig_display": RIG_DISPLAYS}
+LABEL_MODES = ("auto", "all", "selected", "none")
+LABELS_ALL_UP_TO = 40      # "auto" labels every marker up to this many, then the selected and hovered
+_CHOICES = {"color_mode": COLOR_MODES, "mirror_axis": MIRROR_AXES, "rig_display": RIG_DISPLAYS,
+            "label_mode": LABEL_MODES}
 
 
 def pose_reference(source: Mesh, poses: PoseSequence, k: int) -> Mesh:
@@ -1091,8 +1105,10 @@ class AppState:
 
         First click: the vertex is pending. A click on the other side commits the
         pair (an undoable add). A second click on the same side replaces the pending
-        vertex. While re-picking, the click moves that marker's end.
-        Raises :class:`StateError` for a vertex that already carries a marker.
+        vertex. While re-picking, the click moves that marker's end. A click on a vertex that
+        carries a marker selects that marker (a half-made pick on the same side is dropped);
+        with a pick pending on the other side it raises :class:`StateError` (the pending pick
+        stays).
         """
         if self.repick is not None:
             marker_id, rside = self.repick
@@ -1102,6 +1118,19 @@ class AppState:
             self.emit("pending")
             self.move_marker(marker_id, side, vertex)
             return f"moved marker {marker_id}'s {side} end to vertex {vertex}"
+        owner = self.owner(side, vertex) if self.mesh(side) is not None else None
+        if owner is not None:
+            if self.pending is not None and self.pending[0] != side:
+                raise StateError(f"{side} vertex {vertex} already carries marker {owner.id}"
+                                 f"{' ' + repr(owner.name) if owner.name else ''}: pick another vertex for "
+                                 f"the partner of {self.pending[0]} vertex {self.pending[1]} (Esc cancels)")
+            if self.pending is not None:
+                self.pending = None
+                self.emit("pending")
+            self.select(owner.id)
+            return (f"marker {owner.id}{' ' + repr(owner.name) if owner.name else ''} selected "
+                    f"(source {owner.source} <-> target {owner.target}); drag an end to move it, Delete "
+                    "removes it, F2 renames it")
         vertex = self._check_vertex(side, vertex)
         if self.pending is None or self.pending[0] == side:
             self.pending = (side, vertex)
@@ -1140,7 +1169,8 @@ class AppState:
         """Add the mirrored partner of each marker (all when ``ids`` is None), as one undoable edit.
 
         A marker lying on the plane (its partner is itself) or whose partner
-        vertex already carries a marker is skipped, with a note.
+        vertex already carries a marker is skipped, with a note naming that marker
+        (the window shows the notes as a warning).
         Returns (added markers, notes).
         """
         chosen = [self.marker(i) for i in ids] if ids is not None else list(self.markers)
@@ -1148,13 +1178,19 @@ class AppState:
         notes: list[str] = []
         used = {side: {m.vertex(side) for m in self.markers} for side in SIDES}
         next_id = self._next_id
+        def label(m: Marker) -> str:
+            return f"marker {m.id}" + (f" {m.name!r}" if m.name else "")
+
         for m in chosen:
             s, t = self.mirror_partner(m)
             if s == m.source or t == m.target:
-                notes.append(f"marker {m.id} lies on the mirror plane")
+                notes.append(f"{label(m)} lies on the mirror plane: skipped")
                 continue
             if s in used["source"] or t in used["target"]:
-                notes.append(f"marker {m.id} already has a partner (vertex in use)")
+                side, v = ("source", s) if s in used["source"] else ("target", t)
+                other = self.owner(side, v) or next((a for a in added if a.vertex(side) == v), None)
+                notes.append(f"{label(m)}: its mirror lands on {side} vertex {v}, which already carries "
+                             + (label(other) if other is not None else "a marker") + ": skipped")
                 continue
             new = Marker(next_id, s, t, mirror_name(m.name))
             next_id += 1

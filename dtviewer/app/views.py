@@ -1,12 +1,22 @@
-"""A mesh view with vertex picking, hover, marker glyphs and labels.
+"""A mesh view with vertex picking, hover, marker glyphs, labels and drags.
 
 One :class:`MeshView` per mesh (source left, target right). It draws through a canvas
 (:mod:`dtviewer.app.canvas`: the off-screen image by default, or pyvistaqt's GL widget) and
-uses the canvas's pyvista plotter for actors, camera and picking.  Picking
-structures (a cell locator for the picker) are built once per mesh and
-rebuilt only when the displayed points change (a pose).  A left click that
-travels less than :data:`CLICK_SLOP` pixels between press and release is a
-pick; anything longer is left to VTK as a rotation.
+uses the canvas's pyvista plotter for actors, camera and picking; labels, marks and the colour
+bar are the canvas's 2-D overlay (:mod:`dtviewer.app.overlay`), repainted without a new render.
+
+**What a click picks** (:meth:`MeshView.pick_at`; the hover shows exactly that vertex): a marker
+whose glyph is under the cursor (within :data:`MARKER_HIT` pixels, visible), else the *visible*
+vertex nearest the cursor on screen within :data:`SNAP_PIXELS`, else the corner nearest the cursor
+of the triangle under it.  Visible means that nothing of the mesh lies between the camera and the
+vertex (a ray cast against the view's cell locator), so a click near an ear tip picks the ear tip,
+not the forelock behind it nor a vertex on the far side.  The cell locator is built once per mesh
+and rebuilt only when the displayed points change (a pose).
+
+A left click that travels less than :data:`CLICK_SLOP` pixels between press and release is a
+pick; anything longer is left to VTK as a rotation, except a press on a marker's glyph: dragging
+it moves that end of the marker (``drag_moved`` while moving, ``drag_finished`` on release; Esc,
+through :meth:`cancel_drag`, abandons it), and the camera stays still.
 """
 
 from __future__ import annotations
@@ -16,15 +26,18 @@ import pyvista as pv
 from PySide6 import QtCore, QtGui, QtWidgets
 from PySide6.QtCore import Qt, Signal
 from vtkmodules.util.numpy_support import vtk_to_numpy
+from vtkmodules.vtkCommonCore import reference
 from vtkmodules.vtkCommonDataModel import vtkStaticCellLocator
 from vtkmodules.vtkRenderingCore import vtkCellPicker, vtkWindowToImageFilter
 
 from ..core.meshio import VertexNormals, is_closed_outward
 from . import colors
-from .canvas import make_canvas
+from .canvas import camera_projection, make_canvas
+from .overlay import project
 
 CLICK_SLOP = 4          # pixels of mouse travel that still count as a click
-HOVER_MS = 40           # hover picking at most this often
+SNAP_PIXELS = 14        # a click picks the visible vertex nearest the cursor within this many pixels
+MARKER_HIT = 9          # ... or the marker whose glyph is this close (selected glyphs are 16 px wide)
 
 COMMITTED = (0.15, 0.45, 1.0)
 PENDING = (1.0, 0.55, 0.0)
@@ -46,13 +59,19 @@ class MeshView(QtWidgets.QWidget):
 
     Signals
     -------
-    vertex_clicked(int): a click (not a drag) snapped to the nearest vertex of the picked triangle
+    vertex_clicked(int): a click (not a drag) on the vertex :meth:`pick_at` gives
         (``click_modifiers`` holds the click's keyboard modifiers)
-    hovered(int): vertex under the cursor, -1 for none (throttled)
+    vertex_double_clicked(int): a double click on a marker's glyph (its vertex)
+    hovered(int): the vertex a click would pick now, -1 for none
+    drag_moved(int, int): a marker end being dragged: (its vertex, the vertex it would land on or -1)
+    drag_finished(int, int): the drag ended: (its vertex, where it lands; -1: abandoned)
     """
 
     vertex_clicked = Signal(int)
+    vertex_double_clicked = Signal(int)
     hovered = Signal(int)
+    drag_moved = Signal(int, int)
+    drag_finished = Signal(int, int)
 
     def __init__(self, side: str, parent=None, canvas: str | None = None) -> None:
         super().__init__(parent)
@@ -90,11 +109,14 @@ class MeshView(QtWidgets.QWidget):
         self._picker.PickFromListOn()
         self._press = None
         self.click_modifiers = Qt.KeyboardModifier.NoModifier
-        self._hover_pos = None
-        self._hover_timer = QtCore.QTimer(self)
-        self._hover_timer.setSingleShot(True)
-        self._hover_timer.timeout.connect(self._do_hover)
         self._last_hover = -2
+        self._drag: dict | None = None      # {"vertex", "start", "moved", "to"} while dragging a marker
+        self._marker_vertices = np.zeros(0, np.int64)   # vertices that carry a glyph (pickable first)
+        self._label_vertices = np.zeros(0, np.int64)    # the labels' vertices (they follow a pose)
+        self._marks: list[tuple[int, str]] = []          # (vertex, kind) of the overlay's marks
+        self._screen: tuple | None = None                # (key, (n, 2) pixels, (n,) ok) of the points
+        self._points_version = 0
+        self.canvas.overlay.visible_fn = self.visible_points
         self._render_timer = QtCore.QTimer(self)
         self._render_timer.setSingleShot(True)
         self._render_timer.timeout.connect(self.render_now)
@@ -122,6 +144,13 @@ class MeshView(QtWidgets.QWidget):
         self.overlay = None
         self._locator = None
         self._marker_key = self._marker_state = None
+        self._marker_vertices = self._label_vertices = np.zeros(0, np.int64)
+        self._marks = []
+        self._drag = None
+        self._last_hover = -2
+        self._points_version += 1
+        self.canvas.overlay.set_marks([])
+        self.canvas.overlay.set_colorbar(None)
         if mesh is None:
             self.poly = None
             self._points = None
@@ -150,9 +179,10 @@ class MeshView(QtWidgets.QWidget):
         self.poly.Modified()
         self._points = self.poly.points
         self._locator = None
+        self._points_version += 1
         if self._smooth and self.actor is not None:
             self._update_normals(normals)
-        if self._marker_state is not None:
+        if self._marker_state is not None or len(self._label_vertices) or self._marks:
             self._move_markers()
         if render:
             self.render()
@@ -276,9 +306,11 @@ class MeshView(QtWidgets.QWidget):
     def set_markers(self, items: list[tuple[int, int, str]], labels: bool = True,
                     visible: bool = True) -> None:
         """Draw markers: ``items`` of (vertex, number, kind) with kind committed|pending|selected.
+        ``labels``: number every glyph (the window sets its own labels with
+        :meth:`set_marker_labels` instead).
 
-        The glyphs and labels are built here, when the markers change; when only the displayed
-        points move (a pose), :meth:`set_points` moves them in place instead."""
+        The glyphs are built here, when the markers change; when only the displayed points move
+        (a pose), :meth:`set_points` moves them in place instead."""
         key = (tuple(items), labels, visible)
         if self._marker_state is not None and key == self._marker_key:
             return                    # nothing changed on this side: no redraw
@@ -287,9 +319,10 @@ class MeshView(QtWidgets.QWidget):
         for name in [k for k in self.plotter.actors if k.split("-")[0] in ("markers", "selected")]:
             self.plotter.remove_actor(name, render=False)
         self._glyph_sets = []
-        if self._has_labels:
-            self.canvas.set_labels(None)
-            self._has_labels = False
+        self._marker_vertices = np.array([v for v, _, _ in items] if visible else [], np.int64)
+        if labels or not items or not visible:
+            self.set_marker_labels([(v, str(num) if num >= 0 else "?", 0, False) for v, num, _ in items]
+                                   if labels and visible else [])
         if self.poly is None or not items or not visible:
             self.render()
             return
@@ -310,29 +343,61 @@ class MeshView(QtWidgets.QWidget):
                                   reset_camera=False, show_scalar_bar=False, render=False,
                                   style="points", point_size=pixels * ratio, render_points_as_spheres=True)
             self._glyph_sets.append((glyphs, ids[mask]))
-        if labels:
-            self.canvas.set_labels(pts, [str(num) if num >= 0 else "?" for _, num, _ in items])
-            self._has_labels = True
-            self.canvas.show_labels(not self._labels_suppressed)
         self.render()
 
+    def set_marker_labels(self, items: list[tuple[int, str, int, bool]]) -> None:
+        """The labels: ``(vertex, text, rank, emphasis)`` each (rank: placement order, lower first;
+        emphasis: boxed, and drawn even when the vertex is hidden). Repaints the overlay only."""
+        if self.poly is None or not items:
+            self._label_vertices = np.zeros(0, np.int64)
+            self.canvas.set_labels(None)
+        else:
+            self._label_vertices = np.array([v for v, _, _, _ in items], np.int64)
+            self.canvas.set_labels(np.asarray(self._points)[self._label_vertices], [t for _, t, _, _ in items],
+                                   [r for _, _, r, _ in items], [e for _, _, _, e in items])
+            self.canvas.show_labels(not self._labels_suppressed)
+        self.canvas.refresh_overlay()
+
+    def set_marks(self, marks: list[tuple[int, str]]) -> None:
+        """Rings and discs at vertices: ``(vertex, kind)`` (:data:`dtviewer.app.overlay.MARK_KINDS`);
+        repaints the overlay only."""
+        marks = [(int(v), k) for v, k in marks if self._points is not None and 0 <= int(v) < len(self._points)]
+        if marks == self._marks:
+            return
+        self._marks = marks
+        P = np.asarray(self._points) if self._points is not None else np.zeros((0, 3))
+        self.canvas.overlay.set_marks([(P[v], k) for v, k in marks])
+        self.canvas.refresh_overlay()
+
+    def marks(self) -> list[tuple[int, str]]:
+        return list(self._marks)
+
+    def set_colorbar(self, bar) -> None:
+        """Show the colour bar ``bar`` (:class:`dtviewer.app.colors.ColorBar`) or none."""
+        if bar is not self.canvas.overlay.colorbar:
+            self.canvas.overlay.set_colorbar(bar)
+            self.canvas.refresh_overlay()
+
+    def colorbar(self):
+        return self.canvas.overlay.colorbar
+
     def _move_markers(self) -> None:
-        """Follow the displayed points: move the glyphs and labels in place (no rebuild)."""
+        """Follow the displayed points: move the glyphs, labels and marks in place (no rebuild)."""
         P = np.asarray(self._points, np.float64)
         for glyphs, ids in self._glyph_sets:
             glyphs.points[:] = P[ids]
             glyphs.GetPoints().Modified()
             glyphs.Modified()
-        if self._has_labels and self._marker_state is not None:
-            self.canvas.move_labels(P[[v for v, _, _ in self._marker_state[0]]])
+        if len(self._label_vertices):
+            self.canvas.move_labels(P[self._label_vertices])
+        if self._marks:
+            self.canvas.overlay.set_marks([(P[v], k) for v, k in self._marks])
 
     def suppress_labels(self, on: bool) -> None:
-        """Hide the marker numbers for a while (playback, slider drags): text is the costliest part
-        of a frame under software OpenGL. The glyphs stay."""
+        """Hide the marker labels for a while (playback, slider drags). The glyphs stay."""
         self._labels_suppressed = bool(on)
         self.canvas.show_labels(not on)
-        if self._has_labels:
-            self.render()
+        self.canvas.refresh_overlay()
 
     # -- camera ---------------------------------------------------------------
     def reset_camera(self) -> None:
@@ -341,6 +406,40 @@ class MeshView(QtWidgets.QWidget):
             return
         self.plotter.view_vector(VIEW_DIRECTION, viewup=(0.0, 1.0, 0.0), render=False)
         self.plotter.reset_camera(bounds=self.poly.bounds, render=False)
+        self.plotter.renderer.GetActiveCamera().Zoom(1.3)   # reset frames the bounding sphere: loose
+        self.plotter.renderer.ResetCameraClippingRange()
+        self.render()
+
+    #: view presets: (direction from the focal point to the camera, view up)
+    PRESETS = {"front": ((0.0, 0.0, 1.0), (0.0, 1.0, 0.0)), "side": ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0)),
+               "top": ((0.0, 1.0, 0.0), (0.0, 0.0, -1.0))}
+
+    def view_preset(self, name: str) -> None:
+        """Look from the ``front`` (+z), the ``side`` (+x) or the ``top`` (+y), framing the mesh as
+        it is shown now."""
+        if self.poly is None:
+            return
+        direction, up = self.PRESETS[name]
+        self.plotter.view_vector(direction, viewup=up, render=False)
+        self.frame_all()
+
+    def frame_all(self) -> None:
+        """Frame the mesh as it is shown now (the current pose, not the reference), keeping the
+        camera's direction."""
+        if self.poly is None:
+            return
+        self.frame_points(np.asarray(self._points))
+
+    def frame_points(self, points: np.ndarray, least: float = 0.0) -> None:
+        """Centre on ``points (k, 3)`` and come as close as fits them in the view (their bounding
+        sphere, at least ``least`` across), keeping the camera's direction."""
+        P = np.asarray(points, np.float64).reshape(-1, 3)
+        if not len(P):
+            return
+        lo, hi = P.min(axis=0), P.max(axis=0)
+        pad = np.maximum(0.0, least - (hi - lo)) / 2
+        lo, hi = lo - pad, hi + pad
+        self.plotter.reset_camera(bounds=[lo[0], hi[0], lo[1], hi[1], lo[2], hi[2]], render=False)
         self.plotter.renderer.GetActiveCamera().Zoom(1.3)   # reset frames the bounding sphere: loose
         self.plotter.renderer.ResetCameraClippingRange()
         self.render()
@@ -379,8 +478,14 @@ class MeshView(QtWidgets.QWidget):
         """Move the camera focal point onto ``vertex`` (keeping its direction and distance)."""
         if self._points is None:
             return
+        self.center_on_point(self._points[vertex])
+
+    def center_on_point(self, point) -> None:
+        """Move the camera focal point onto world ``point (3,)`` (keeping direction and distance)."""
+        if self._points is None:
+            return
         cam = self.plotter.renderer.GetActiveCamera()
-        p = np.asarray(self._points[vertex], float)
+        p = np.asarray(point, float)
         fp = np.asarray(cam.GetFocalPoint())
         pos = np.asarray(cam.GetPosition())
         cam.SetFocalPoint(*p)
@@ -425,7 +530,8 @@ class MeshView(QtWidgets.QWidget):
         return QtCore.QPoint(int(round(dx / ratio)), int(round(self.widget.height() - 1 - dy / ratio)))
 
     def pick_vertex(self, x: float, y: float) -> int:
-        """The vertex nearest to the surface point under widget pixel (x, y); -1 for none."""
+        """The corner nearest (on screen) to widget pixel (x, y) of the triangle under it; -1 for none
+        (the fallback of :meth:`pick_at`)."""
         if self.poly is None or self.actor is None:
             return -1
         self._ensure_locator()
@@ -436,45 +542,170 @@ class MeshView(QtWidgets.QWidget):
         if cell < 0 or cell >= self.mesh.n_faces:
             return -1
         corners = self.mesh.faces[cell]
-        pos = np.asarray(self._picker.GetPickPosition())
-        d = np.linalg.norm(np.asarray(self._points)[corners] - pos, axis=1)
-        return int(corners[int(np.argmin(d))])
+        xy, ok = self.screen_points()
+        d = np.linalg.norm(xy[corners] - (x, y), axis=1)
+        return int(corners[int(np.argmin(np.where(ok[corners], d, np.inf)))]) if ok[corners].any() else int(corners[0])
+
+    def screen_points(self) -> tuple[np.ndarray, np.ndarray]:
+        """Widget pixels ``(n, 2)`` of the displayed vertices with the current camera, and which are
+        in front of it and inside the view ``(n,)`` (cached per camera, points and size)."""
+        cam = self.plotter.renderer.GetActiveCamera()
+        w, h = self.plotter.render_window.GetSize()
+        key = (cam.GetMTime(), self._points_version, w, h, self.widget.height())
+        if self._screen is None or self._screen[0] != key:
+            matrix, viewport = camera_projection(self.plotter.renderer, w, h)
+            xy, ok = project(np.asarray(self._points), matrix, viewport, self.widget.devicePixelRatioF(),
+                             self.widget.height())
+            self._screen = (key, xy, ok)
+        return self._screen[1], self._screen[2]
+
+    def _eye(self, points: np.ndarray) -> np.ndarray:
+        """Where the ray to each of ``points (k, 3)`` starts: the camera (or, in parallel projection,
+        far back along the view direction)."""
+        cam = self.plotter.renderer.GetActiveCamera()
+        if cam.GetParallelProjection():
+            far = 2.0 * (float(np.linalg.norm(np.ptp(np.asarray(self._points), axis=0))) + cam.GetDistance())
+            return points - np.asarray(cam.GetDirectionOfProjection()) * far
+        return np.broadcast_to(np.asarray(cam.GetPosition(), np.float64), points.shape)
+
+    def visible_points(self, points: np.ndarray) -> np.ndarray:
+        """``(k,)``: whether nothing of the mesh lies between the camera and each of ``points (k, 3)``
+        (points on the surface, such as vertices; a ray cast against the cell locator)."""
+        P = np.asarray(points, np.float64).reshape(-1, 3)
+        out = np.ones(len(P), bool)
+        if self.poly is None or not len(P):
+            return out
+        self._ensure_locator()
+        eyes = self._eye(P)
+        t, x, pc, sub, cell = reference(0.0), [0.0, 0.0, 0.0], [0.0, 0.0, 0.0], reference(0), reference(0)
+        ends = eyes + (P - eyes) * (1.0 - 1e-4)
+        for i in range(len(P)):
+            if self._locator.IntersectWithLine(eyes[i].tolist(), ends[i].tolist(), 0.0, t, x, pc, sub, cell):
+                out[i] = False
+        return out
+
+    def _nearest_visible(self, candidates: np.ndarray, x: float, y: float, radius: float) -> int:
+        """The visible vertex of ``candidates`` nearest to widget pixel (x, y) within ``radius``; -1."""
+        if not len(candidates):
+            return -1
+        xy, ok = self.screen_points()
+        d = np.linalg.norm(xy[candidates] - (x, y), axis=1)
+        near = np.flatnonzero(ok[candidates] & (d <= radius))
+        if not near.size:
+            return -1
+        P = np.asarray(self._points)
+        for j in near[np.argsort(d[near], kind="stable")]:
+            v = int(candidates[j])
+            if self.visible_points(P[v][None])[0]:
+                return v
+        return -1
+
+    def marker_at(self, x: float, y: float) -> int:
+        """The vertex of the visible marker glyph under widget pixel (x, y), -1 for none."""
+        if self.poly is None or not len(self._marker_vertices):
+            return -1
+        return self._nearest_visible(self._marker_vertices, x, y, MARKER_HIT)
+
+    def pick_at(self, x: float, y: float, markers: bool = True) -> int:
+        """The vertex a click at widget pixel (x, y) picks (see the module docstring); -1 for none.
+        ``markers=False`` ignores the marker glyphs (where a dragged marker end lands)."""
+        if self.poly is None or self.actor is None:
+            return -1
+        if markers:
+            v = self.marker_at(x, y)
+            if v >= 0:
+                return v
+        xy, ok = self.screen_points()
+        box = ok & (np.abs(xy[:, 0] - x) <= SNAP_PIXELS) & (np.abs(xy[:, 1] - y) <= SNAP_PIXELS)
+        v = self._nearest_visible(np.flatnonzero(box), x, y, SNAP_PIXELS)
+        return v if v >= 0 else self.pick_vertex(x, y)
+
+    # -- mouse ------------------------------------------------------------------
+    @property
+    def dragging(self) -> bool:
+        """A marker end is being dragged (moved past the click slop)."""
+        return self._drag is not None and self._drag["moved"]
+
+    def cancel_drag(self) -> bool:
+        """Abandon a marker drag (Esc); True when there was one."""
+        if self._drag is None:
+            return False
+        drag, self._drag = self._drag, None
+        if drag["moved"]:
+            self.drag_finished.emit(drag["vertex"], -1)
+        return True
 
     def eventFilter(self, obj, event) -> bool:  # noqa: N802 - Qt API
         et = event.type()
-        if et == QtCore.QEvent.Type.MouseButtonPress and event.button() == Qt.MouseButton.LeftButton:
-            self._press = event.position()
-        elif et == QtCore.QEvent.Type.MouseButtonRelease and event.button() == Qt.MouseButton.LeftButton:
+        E = QtCore.QEvent.Type
+        left = Qt.MouseButton.LeftButton
+        if et == E.MouseButtonPress and event.button() == left:
+            pos = event.position()
+            self._press = pos
+            if event.modifiers() == Qt.KeyboardModifier.NoModifier:
+                v = self.marker_at(pos.x(), pos.y())
+                if v >= 0:                 # a press on a marker: a click selects it, a drag moves it
+                    self._drag = {"vertex": v, "start": pos, "moved": False, "to": v}
+                    return True            # the camera stays still
+        elif et == E.MouseButtonDblClick and event.button() == left:
+            pos = event.position()
+            v = self.marker_at(pos.x(), pos.y())
+            if v >= 0:
+                self._drag = None
+                self._press = None
+                self.vertex_double_clicked.emit(v)
+                return True
+        elif et == E.MouseMove and self._drag is not None:
+            if event.buttons() & left:
+                pos = event.position()
+                drag = self._drag
+                if not drag["moved"] and (pos - drag["start"]).manhattanLength() > CLICK_SLOP:
+                    drag["moved"] = True
+                if drag["moved"]:
+                    to = self.pick_at(pos.x(), pos.y(), markers=False)
+                    if to != drag["to"] or to < 0:
+                        drag["to"] = to
+                        self.drag_moved.emit(drag["vertex"], to)
+            return True
+        elif et == E.MouseButtonRelease and event.button() == left:
             start, self._press = self._press, None
             pos = event.position()
+            if self._drag is not None:
+                drag, self._drag = self._drag, None
+                if not drag["moved"]:
+                    self.click_modifiers = event.modifiers()
+                    self.vertex_clicked.emit(drag["vertex"])
+                else:
+                    to = self.pick_at(pos.x(), pos.y(), markers=False)
+                    self.drag_finished.emit(drag["vertex"], to)
+                return True
             if start is not None and (pos - start).manhattanLength() <= CLICK_SLOP:
-                vertex = self.pick_vertex(pos.x(), pos.y())
+                vertex = self.pick_at(pos.x(), pos.y())
                 if vertex >= 0:
                     self.click_modifiers = event.modifiers()
                     self.vertex_clicked.emit(vertex)
-        elif et == QtCore.QEvent.Type.MouseMove and not event.buttons():
-            self._hover_pos = event.position()
-            if not self._hover_timer.isActive():
-                self._hover_timer.start(HOVER_MS)
-        elif et == QtCore.QEvent.Type.Leave:
-            self._hover_pos = None
+        elif et == E.MouseMove and not event.buttons():
+            pos = event.position()
+            # at once, not on a timer: the ring must follow the cursor within a frame
+            self._emit_hover(self.pick_at(pos.x(), pos.y()))
+        elif et == E.Leave:
             self._emit_hover(-1)
-        elif et in (QtCore.QEvent.Type.KeyPress, QtCore.QEvent.Type.KeyRelease):
+        elif et in (E.KeyPress, E.KeyRelease):
             # VTK's own keys ('q' exit, 'w' wireframe, '3' stereo, ...) would fight the window's
             # shortcuts and can break software GL: keys are the window's business.
             event.ignore()
             return True
         return False
 
-    def _do_hover(self) -> None:
-        if self._hover_pos is None:
-            return
-        self._emit_hover(self.pick_vertex(self._hover_pos.x(), self._hover_pos.y()))
-
     def _emit_hover(self, vertex: int) -> None:
         if vertex != self._last_hover:
             self._last_hover = vertex
             self.hovered.emit(vertex)
+
+    @property
+    def hover_vertex(self) -> int:
+        """The vertex the cursor is over (what a click would pick), -1 for none."""
+        return max(self._last_hover, -1)
 
     # -- images ---------------------------------------------------------------
     def image(self) -> np.ndarray:
@@ -492,7 +723,6 @@ class MeshView(QtWidgets.QWidget):
         return np.ascontiguousarray(arr[::-1, :, :3])
 
     def close_view(self) -> None:
-        self._hover_timer.stop()
         self._render_timer.stop()
         self.canvas.close_canvas()
 

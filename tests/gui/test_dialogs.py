@@ -121,3 +121,12 @@ def test_a_screenshot_needs_no_display(tmp_path):
 
     image = QtGui.QImage(str(out))
     assert (image.width(), image.height()) == (900, 600)
+def test_correspondence_progress_is_said_in_words():
+    from dtviewer.app.correspondence_panel import progress_words
+
+    step = Progress("closest", 7, 12, "closest step 2 (4/10): w_C 10 (2/7): 86.2% valid", {"step": 2})
+    assert progress_words(step, 7) == "fitting the source to the target: step 2 of 7"
+    assert progress_words(Progress("align", 0, 1, "rigid")) == "aligning the target to the source with the markers"
+    assert progress_words(Progress("markers", 1, 3, "factorizing")) == "preparing: setting up the fit"
+
+

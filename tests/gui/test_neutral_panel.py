@@ -82,9 +82,10 @@ def test_posed_target_reference_warns_and_best_pose_fixes_it(window, qtbot, dial
     panel.best_button.click()
     np.testing.assert_array_equal(st.source.vertices, horse_poses.vertices[k - 1])
     assert st.source.n_vertices == horse.n_vertices and st.poses is not None and len(st.markers) == 107
-    assert "source reference is now pose 3" in dialogs.warnings[-1][1]
+    said = window.statusBar().currentMessage()          # said in the status bar, no box to click away
+    assert dialogs.warnings == [] and "source reference is now pose 3" in said
     assert st.source_origin == (k - 1, horse.path)
-    assert "poses came from no file, so a project cannot store" in dialogs.warnings[-1][1]   # poses: no specs
+    assert "poses came from no file, so a project cannot store" in said   # poses: no specs
     wait_checked(qtbot, panel, runs)
     assert panel.result.comparable and panel.result.score < 1e-3
     assert panel.verdict.text() == "Comparable reference poses"
@@ -116,6 +117,6 @@ def test_best_pose_clears_the_correspondence_and_says_so(window, qtbot, dialogs,
     assert panel.best_button.isEnabled()
     panel.use_best_pose()
     assert st.correspondence is None
-    assert "correspondence is out of date" in dialogs.warnings[-1][1]
+    assert "correspondence is out of date" in window.statusBar().currentMessage() and not dialogs.warnings
     wait_checked(qtbot, panel)
     st.clear()

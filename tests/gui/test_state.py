@@ -61,11 +61,24 @@ def test_pick_source_then_target_commits_exactly_that_pair(state):
 
 def test_vertex_used_twice_is_refused(state):
     state.add_marker(1, 2)
+    state.add_marker(3, 4)
     with pytest.raises(StateError, match="already carries marker 0"):
-        state.pick("source", 1)
+        state.add_marker(1, 5)
+    state.pick("target", 7)                       # a pick pending on the target: its partner
+    with pytest.raises(StateError, match="already carries marker 0"):
+        state.pick("source", 1)                   # cannot be a vertex in use
+    assert state.pending == ("target", 7)         # the pending pick stays
+    state.cancel_pick()
+    state.select(None)
+    assert "marker 0 selected" in state.pick("source", 1)   # else a click on a marker selects it
+    assert state.selected == 0 and state.pending is None
+    state.pick("source", 9)                       # a half-made pick on the same side
+    state.pick("source", 3)                       # is dropped when a marker there is clicked
+    assert state.selected == 1 and state.pending is None
+    assert table(state) == [(0, 1, 2, ""), (1, 3, 4, "")]
     with pytest.raises(StateError, match="out of range"):
         state.add_marker(10_000, 3)
-    assert table(state) == [(0, 1, 2, "")]
+    assert table(state) == [(0, 1, 2, ""), (1, 3, 4, "")]
 
 
 def test_undo_redo_restores_every_edit(state):
@@ -128,7 +141,9 @@ def test_mirror_creates_expected_partner_on_both_meshes(state):
     assert [(m.source, m.target, m.name) for m in added] == [(gidx(6, 3, 6), gidx(9, 2, 4), "right_eye")]
     assert any("plane" in n for n in notes)
     again, notes = state.mirror_markers()                           # partners exist now
-    assert again == [] and sum("partner" in n for n in notes) == 2
+    assert again == [] and sum("already carries" in n for n in notes) == 2
+    assert f"marker 0 'left_eye': its mirror lands on source vertex {gidx(6, 3, 6)}, which already carries " \
+        "marker 2 'right_eye': skipped" in notes
     state.undo()
     assert len(state.markers) == 2
 

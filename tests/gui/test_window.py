@@ -290,10 +290,21 @@ def test_inspection_colours(window, solved, qtbot):
     assert np.array_equal(magenta, ~colors.matched_mask(corr.pairs, tgt.n_faces, 1))
     window.set_color_mode("heatmap")
     qtbot.waitUntil(lambda: window.state.result("distances") is not None, timeout=20000)
-    d = window.state.result("distances").value
+    fit = window.state.result("distances").value
+    d = fit.source_distance
     assert d.shape == (src.n_vertices,) and np.isfinite(d).all()
-    assert window.left.color_mode == "heatmap"
+    np.testing.assert_allclose(d, colors.surface_distance(corr.deformed, tgt.vertices, tgt.faces), atol=1e-9)
+    np.testing.assert_allclose(fit.target_distance,
+                               colors.surface_distance(tgt.vertices, corr.deformed, src.faces), atol=1e-9)
+    # both meshes coloured on the absolute scale (red from 1 % of the target's diagonal), a bar on each
+    bar = colors.heat_bar(fit.diagonal)
+    assert bar.vmax == pytest.approx(0.01 * np.linalg.norm(np.ptp(tgt.vertices, axis=0)))
+    for view, dist in ((window.left, d), (window.right, fit.target_distance)):
+        assert view.color_mode == "heatmap" and view.colorbar() == bar
+        want = (np.clip(colors.heat_colors(dist, bar.vmax), 0, 1) * 255).astype(np.uint8)
+        assert np.array_equal(np.asarray(view.poly.point_data["rgb"]), want)
     window.set_color_mode("plain")
+    assert window.left.colorbar() is None and window.right.colorbar() is None   # gone with the colouring
 
 
 def test_project_restores_markers_and_correspondence(window, solved, tmp_path, dialogs):

@@ -1,0 +1,222 @@
+"""Judging a correspondence: the fit per vertex and triangle, the worst regions, a verdict in words.
+
+:func:`fit_details` measures, for a correspondence's deformed source (the source fitted onto the
+target, in the target's frame):
+
+- ``source_distance (n_s,)``: each deformed source vertex's distance to the target surface;
+- ``target_distance (n_t,)``: each target vertex's distance to the deformed source surface (so the
+  heatmap colours both meshes, in the target's units);
+- ``flipped (m_s,)``: deformed source triangles whose normal points away (more than 90 degrees) from
+  the target surface's normal at the point closest to their centroid -- the quality report's
+  ``flipped`` count, per triangle;
+- ``regions``: the worst regions, edge-connected sets of source triangles that are flipped or lie
+  farther than :data:`FAR_PCT` % of the target's diagonal from it, largest first, named after the
+  markers nearest to them when those are named (``"near left ear, forelock"``), else by their place
+  in the source's bounding box.
+
+:func:`verdict` turns the quality report (and the regions) into a level (``good``, ``check``,
+``poor``) and one sentence, e.g. ``"good: 100 % covered, fit within 0.1 % of the size"`` or
+``"check: 12 % of the triangles are flipped -- add markers near the regions listed"``.  The
+thresholds are :data:`LIMITS`; a partial map (a face mask onto a head) is said, not failed.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .closest import SurfaceQuery
+from .gradients import degenerate_faces, face_normals
+from .meshio import bbox_diagonal
+from .progress import Progress
+from .regions import regions as connected_regions
+
+#: a deformed source vertex farther than this (% of the target's diagonal) from the target is "far"
+FAR_PCT = 1.0
+#: the regions listed (the largest)
+MAX_REGIONS = 6
+#: (good up to, check up to) per figure; beyond the second it is "poor"
+#: (calibrated on the paper's horse -> camel: 2.7 % flipped with its 107 markers, 4.9 % and 9 % of
+#: the camel unreached with 5 of them; the creature demo: 1.7 % flipped)
+LIMITS = {
+    "flipped_share": (0.03, 0.10),        # share of the source's triangles
+    "p95_distance_pct": (0.5, 2.0),       # 95th percentile distance, % of the target's diagonal
+    "source_uncovered": (0.02, 0.10),     # share of the source's triangles no pair names
+    "target_uncovered": (0.02, 0.10),     # share of the target's triangles, judged when both are closed
+}
+#: regions smaller than this (triangles) are not listed
+MIN_REGION = 3
+
+
+@dataclass
+class FitDetails:
+    """Per-vertex and per-triangle fit of a correspondence (see the module docstring)."""
+
+    source_distance: np.ndarray
+    target_distance: np.ndarray
+    flipped: np.ndarray
+    diagonal: float
+    regions: list = field(default_factory=list)
+
+    @property
+    def source_distance_pct(self) -> np.ndarray:
+        return self.source_distance / (self.diagonal or 1.0) * 100.0
+
+    @property
+    def target_distance_pct(self) -> np.ndarray:
+        return self.target_distance / (self.diagonal or 1.0) * 100.0
+
+
+def fit_details_iter(source, target, deformed: np.ndarray, pairs: np.ndarray, markers=None):
+    """Generator yielding :class:`~dtviewer.core.progress.Progress` and returning the
+    :class:`FitDetails` of the correspondence (``deformed (n_s, 3)`` in the target's frame,
+    ``pairs (k, 2)``; ``markers``: a :class:`~dtviewer.core.markers.Markers`, to name the regions)."""
+    X = np.asarray(deformed, np.float64)
+    diag = bbox_diagonal(target.vertices) or 1.0
+    yield Progress("fit", 0, 3, "measuring how far the fitted source lies from the target")
+    on_target = SurfaceQuery(target.vertices, target.faces)
+    src_d = np.asarray(on_target.query(X, k=16, max_candidates=64).distances, np.float64)
+    good = ~degenerate_faces(X, source.faces)
+    flipped = np.zeros(len(source.faces), bool)
+    if good.any():
+        centroids = X[source.faces[good]].mean(axis=1)
+        hit = on_target.query(centroids, k=8, max_candidates=8)
+        dots = np.einsum("ij,ij->i", face_normals(X, source.faces)[good], on_target.normals[hit.faces])
+        flipped[np.flatnonzero(good)] = dots < 0
+    yield Progress("fit", 1, 3, "measuring how far the target lies from the fitted source")
+    tgt_d = np.asarray(SurfaceQuery(X, source.faces[good] if good.any() else source.faces)
+                       .query(target.vertices, k=16, max_candidates=64).distances, np.float64)
+    yield Progress("fit", 2, 3, "finding the regions that fit worst")
+    details = FitDetails(src_d, tgt_d, flipped, float(diag))
+    details.regions = problem_regions(source, target, X, pairs, details, markers)
+    yield Progress("fit", 3, 3, f"{len(details.regions)} region(s) to look at")
+    return details
+
+
+def fit_details(source, target, deformed, pairs, markers=None) -> FitDetails:
+    """:func:`fit_details_iter` run to its end."""
+    gen = fit_details_iter(source, target, deformed, pairs, markers)
+    while True:
+        try:
+            next(gen)
+        except StopIteration as stop:
+            return stop.value
+
+
+def _nearest_marker_names(point: np.ndarray, markers, source_vertices: np.ndarray, reach: float,
+                          count: int = 2) -> list[str]:
+    if markers is None or not len(markers):
+        return []
+    names = list(markers.names)
+    if not any(names):
+        return []
+    P = source_vertices[np.asarray(markers.pairs)[:, 0]]
+    d = np.linalg.norm(P - point, axis=1)
+    out = []
+    for i in np.argsort(d):
+        if d[i] > reach or len(out) == count:
+            break
+        if names[i] and names[i] not in out:
+            out.append(names[i])
+    return out
+
+
+def problem_regions(source, target, deformed: np.ndarray, pairs: np.ndarray, details: FitDetails,
+                    markers=None, limit: int = MAX_REGIONS) -> list[dict]:
+    """The worst regions of the fit, largest first (see the module docstring). Each a dict:
+    ``name``, ``triangles`` (count), ``flipped`` (count), ``far`` (count), ``worst_pct`` (largest
+    distance, % of the target's diagonal), ``share`` (of the source's triangles),
+    ``source_center``, ``target_center`` ((3,) each: in the source, and on the target where the
+    region was fitted), ``source_vertices`` and ``target_vertices`` (the region's vertices, and the
+    target vertices of the triangles paired with it)."""
+    F = np.asarray(source.faces, np.int64)
+    far_v = details.source_distance_pct > FAR_PCT
+    far_f = far_v[F].any(axis=1)
+    bad = np.flatnonzero(details.flipped | far_f)
+    if not bad.size:
+        return []
+    found = connected_regions(source.vertices, F, bad)
+    P = np.asarray(pairs, np.int64).reshape(-1, 2)
+    order = np.argsort(P[:, 0], kind="stable")
+    Ps = P[order]
+    reach = 0.15 * (bbox_diagonal(source.vertices) or 1.0)
+    out = []
+    for reg in [r for r in found if len(r.faces) >= MIN_REGION][:limit]:
+        faces = reg.faces
+        verts = np.unique(F[faces])
+        lo, hi = np.searchsorted(Ps[:, 0], faces), np.searchsorted(Ps[:, 0], faces, side="right")
+        tgt_faces = np.unique(np.concatenate([Ps[a:b, 1] for a, b in zip(lo, hi)] or [np.zeros(0, np.int64)]))
+        tgt_verts = np.unique(np.asarray(target.faces, np.int64)[tgt_faces]) if tgt_faces.size else np.zeros(0, np.int64)
+        near = _nearest_marker_names(reg.center, markers, source.vertices, reach)
+        out.append({
+            "name": ("near " + ", ".join(near)) if near else reg.name,
+            "place": reg.name,
+            "triangles": int(len(faces)),
+            "flipped": int(details.flipped[faces].sum()),
+            "far": int(far_f[faces].sum()),
+            "worst_pct": float(details.source_distance_pct[verts].max()),
+            "share": float(reg.share),
+            "source_center": [float(c) for c in reg.center],
+            "target_center": [float(c) for c in np.asarray(deformed)[verts].mean(axis=0)],
+            "source_vertices": verts.tolist(),
+            "target_vertices": tgt_verts.tolist(),
+        })
+    return out
+
+
+def _level(value: float, key: str) -> int:
+    good, check = LIMITS[key]
+    return 0 if value <= good else 1 if value <= check else 2
+
+
+def _pct(x: float) -> str:
+    """A share in words: ``"12 %"``, ``"0.4 %"``, ``"100 %"`` (never "100 %" for less than all)."""
+    v = 100.0 * x
+    if 99.5 <= v < 100.0:
+        return f"{v:.1f} %"
+    return f"{v:.0f} %" if v >= 10 or v == 0 else f"{v:.1f} %" if v >= 0.1 else f"{v:.2f} %"
+
+
+def _size(pct: float) -> str:
+    return f"{pct:.2g} %"
+
+
+def verdict(report: dict, n_source_faces: int, regions: list | None = None,
+            whole_target: bool = False) -> tuple[str, str]:
+    """``(level, sentence)`` for a correspondence's quality ``report``: level ``good``, ``check`` or
+    ``poor`` (see :data:`LIMITS`), the sentence saying what to do. ``whole_target``: the source
+    and the target are both closed surfaces, so the source should reach all of the target (a face
+    mask onto a head does not, by design: then the unreached part is said, not judged)."""
+    flipped = float(report.get("flipped", 0)) / max(int(n_source_faces), 1)
+    p95 = float(report.get("p95_distance_pct", 0.0))
+    src_cov = float(report.get("source_coverage", 1.0))
+    tgt_cov = float(report.get("target_coverage", 1.0))
+    levels = {"flipped_share": _level(flipped, "flipped_share"),
+              "p95_distance_pct": _level(p95, "p95_distance_pct"),
+              "source_uncovered": _level(1.0 - src_cov, "source_uncovered"),
+              "target_uncovered": _level(1.0 - tgt_cov, "target_uncovered") if whole_target else 0}
+    worst = max(levels.values())
+    note = ""
+    if not whole_target and tgt_cov < 0.98:
+        note = (f"; {_pct(1.0 - tgt_cov)} of the target is not reached by the source (right for a face mask "
+                "onto a head: those parts keep their shape)")
+    if worst == 0:
+        return "good", (f"good: {_pct(min(src_cov, tgt_cov) if whole_target else src_cov)} covered, fit "
+                        f"within {_size(p95)} of the size" + note)
+    level = "check" if worst == 1 else "poor"
+    problems = []
+    if levels["flipped_share"]:
+        problems.append(f"{_pct(flipped)} of the triangles are flipped")
+    if levels["p95_distance_pct"]:
+        problems.append(f"the fit is off by up to {_size(p95)} of the size (95th percentile)")
+    if levels["source_uncovered"]:
+        problems.append(f"{_pct(1.0 - src_cov)} of the source is not matched")
+    if levels["target_uncovered"]:
+        problems.append(f"{_pct(1.0 - tgt_cov)} of the target is not reached")
+    where = ""
+    if regions:
+        names = list(dict.fromkeys(r["name"].removeprefix("near ") for r in regions[:2]))
+        where = " near " + ", ".join(names)
+    advice = f"add markers{where or ' near the regions listed'}, then solve again"
+    return level, f"{level}: " + "; ".join(problems) + f" -- {advice}" + note
