@@ -16,25 +16,17 @@ with ``enabled=False``).
 from __future__ import annotations
 
 import json
-import os
 import time
 from pathlib import Path
 
 from dtviewer.core.atomic import atomic_write
+from dtviewer.core.errors import state_dir
 
 from .state import AppState, Marker, mesh_fingerprint
 
 AUTOSAVE_FORMAT = "dtviewer-autosave"
 AUTOSAVE_VERSION = 2
 MAX_RECENT = 10
-
-
-def state_dir() -> Path:
-    env = os.environ.get("DTVIEWER_STATE_DIR")
-    if env:
-        return Path(env)
-    xdg = os.environ.get("XDG_STATE_HOME")
-    return (Path(xdg) if xdg else Path.home() / ".local" / "state") / "dtviewer"
 
 
 def _path(p) -> str | None:

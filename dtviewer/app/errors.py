@@ -12,45 +12,22 @@ window's :class:`ErrorReporter`, so the event loop never sees an exception.
 
 from __future__ import annotations
 
-import os
 import sys
-import time
 from pathlib import Path
 
 from PySide6 import QtGui, QtWidgets
 
-from dtviewer.core.errors import DtviewerError, user_message
+from dtviewer.core.errors import DtviewerError, is_user_error, log_internal_error, log_path, user_message  # noqa: F401
 
 from .worker import Failure
 
 
-def is_user_error(exc: BaseException) -> bool:
-    """Bad input (its message is for the user), not a bug."""
-    return isinstance(exc, (DtviewerError, OSError))
-
-
-def log_path() -> Path:
-    """Where internal errors are logged: ``$DTVIEWER_LOG`` or ``errors.log`` in the state folder."""
-    env = os.environ.get("DTVIEWER_LOG")
-    if env:
-        return Path(env)
-    from .autosave import state_dir
-
-    return state_dir() / "errors.log"
-
-
 def write_log(failure: Failure, where: str = "viewer") -> Path | None:
-    """Append the internal error's traceback to :func:`log_path`; returns the path (None when it
-    cannot be written: logging must never raise)."""
-    path = log_path()
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        with open(path, "a", encoding="utf-8") as fh:
-            fh.write(f"--- {time.strftime('%Y-%m-%d %H:%M:%S')} dtviewer {where}: internal error\n")
-            fh.write(failure.details.rstrip() + "\n")
-    except OSError:
-        return None
-    return path
+    """Append the internal error to the error log the command line writes too
+    (:func:`dtviewer.core.errors.log_internal_error`: version, platform, what was being done, the
+    traceback; :func:`~dtviewer.core.errors.log_path`); returns the path, None when it cannot be
+    written (logging never raises)."""
+    return log_internal_error(failure.exc, where).log_path
 
 
 class InternalErrorDialog(QtWidgets.QDialog):
@@ -124,7 +101,7 @@ class ErrorReporter:
                 return
             QtWidgets.QMessageBox.warning(self.parent, title, message)
             return
-        log = write_log(failure)
+        log = write_log(failure, f"viewer: {title}")
         message = f"internal error: {type(failure.exc).__name__}: {failure.exc}"
         self.shown.append(("Internal error", message))
         if not self.interactive:

@@ -6,17 +6,17 @@ markers (``markers.json`` and ``markers.cons``) and the correspondence
 (``correspondence.npz``).  Only a *current* correspondence is exported: an out-of-date one (the
 markers or meshes changed since it was solved) is refused with a message to solve again.  The work
 runs as a :class:`~dtviewer.app.worker.LatestJob` (the viewer's one worker policy):
-frames not cached by the timeline are solved with an independent
-:class:`~dtviewer.app.playback.TransferSession` (same inputs and pins), then
-:func:`dtviewer.core.export.export_sequence` writes each file into a
+the frames are solved and written by the command line's export,
+:func:`dtviewer.core.transfer_export.export_transfer_iter` (same solver, same inputs and pins), into a
 staged, locked folder (:class:`dtviewer.core.atomic.StagedOutput`) that is
-moved into place with ``manifest.json`` (the CLI's format) last: a cancelled
-or failed export leaves the folder as it was.
+moved into place with ``manifest.json`` last: a cancelled or failed export leaves the folder as it
+was, and the files are byte for byte what ``dtviewer transfer`` writes for the same inputs.
 Existing outputs are only overwritten after a confirmation.
 
 In rig mode (a rig loaded, "Rig mode" ticked) the export writes what ``dtviewer transfer
 --target-basis`` writes, through the same function
-(:func:`dtviewer.core.rig_export.export_rig_sequence`): the rig's meshes, ``weights.csv``, the rig
+(:func:`dtviewer.core.rig_export.solve_rig_export_iter`, then
+:func:`~dtviewer.core.rig_export.export_rig_sequence`): the rig's meshes, ``weights.csv``, the rig
 GLB (morph targets = blendshapes, animation = weights), ``fit-error.csv`` when the timeline has
 the fit error of every exported frame, and the manifest; the weights are solved as the command line
 solves them (:meth:`~dtviewer.core.subspace.SubspaceTransfer.sequence`), so ``weights.csv`` is
@@ -32,83 +32,11 @@ from PySide6 import QtCore, QtWidgets
 
 from dtviewer.core import export
 from dtviewer.core.errors import DtviewerError
-from dtviewer.core.progress import Progress
-from dtviewer.core.transfer import unmatched_triangles
+from dtviewer.core.transfer import Transfer, unmatched_triangles
+from dtviewer.core.transfer_export import export_transfer_iter, unmatched_share
 
+from .playback import PinPositions
 from .worker import LatestJob
-
-
-def export_iter(outdir: Path, session_args: dict, cached: dict, indices: list[int], names: list[str], fmt: str,
-                *, force: bool, normals: bool, fps: float, markers=None, correspondence=None,
-                manifest: dict):
-    """Generator: lock and stage the folder, solve the frames (reusing ``cached``), write them and the
-    extras, then commit with the manifest (:class:`dtviewer.core.atomic.StagedOutput`)."""
-    from dtviewer.core.atomic import StagedOutput
-
-    from .playback import TransferSession
-
-    extras = (["markers.json", "markers.cons"] if markers is not None else []) + \
-        (["correspondence.npz"] if correspondence is not None else [])
-    planned = export.output_names(names, fmt) + extras
-    with StagedOutput(outdir, planned, force=force, manifest=export.MANIFEST, error=export.ExportError) as out:
-        frames = []
-        session = None
-        for k, i in enumerate(indices):
-            X = cached.get(i)
-            if X is None:
-                if session is None:
-                    session = TransferSession(**session_args)
-                X = session.compute(i)
-            frames.append(X)
-            yield Progress("transfer", k + 1, len(indices), f"solving frame {i + 1} ({k + 1} of {len(indices)})")
-        target = session_args["target"]
-        outputs = yield from export.export_sequence(out, np.stack(frames), target.faces, names, fmt,
-                                                    normals=normals, fps=fps, reference=target.vertices)
-        if markers is not None:
-            from dtviewer.core.markers import save_markers
-
-            for name in ("markers.json", "markers.cons"):
-                save_markers(out.path(name), markers)
-            yield Progress("extras", 1, 2, "markers")
-        if correspondence is not None:
-            correspondence.save(out.path("correspondence.npz"))
-            yield Progress("extras", 2, 2, "correspondence")
-        out.commit(export.manifest_data(outputs, names, indices=indices, output_format=fmt, fps=fps,
-                                        extra={**manifest.pop("extra", {}), "extras": extras}, **manifest))
-    return list(outputs) + [outdir / e for e in extras] + [outdir / export.MANIFEST]
-
-
-def export_rig_iter(outdir: Path, target, source, pairs, rig, settings, poses, indices: list[int],
-                    names: list[str], fmt: str, *, force: bool, normals: bool, fps: float, fit=None,
-                    markers=None, correspondence=None, manifest: dict, unmatched_weight: float | None = None):
-    """Generator: solve the rig's weights of the frames (as the CLI does), then stage the extras and
-    the rig-mode folder (:func:`dtviewer.core.rig_export.export_rig_sequence`) and commit them with
-    the manifest."""
-    from dtviewer.core.atomic import StagedOutput
-    from dtviewer.core.rig_export import export_rig_sequence, rig_output_names
-    from dtviewer.core.subspace import SubspaceTransfer
-
-    yield Progress("rig", 0, len(indices), "precomputing the rig's solve")
-    kwargs = {} if unmatched_weight is None else {"unmatched_weight": unmatched_weight}
-    solver = SubspaceTransfer(target, rig, pairs, source=source, objective=settings.objective,
-                              bounds=settings.bounds, tikhonov=settings.tikhonov, **kwargs)
-    weights, vertices = yield from solver.sequence(poses[indices])
-    extras = (["markers.json", "markers.cons"] if markers is not None else []) + \
-        (["correspondence.npz"] if correspondence is not None else [])
-    planned = rig_output_names(names, fmt, fit_error=fit is not None) + extras
-    with StagedOutput(outdir, planned, force=force, manifest=export.MANIFEST, error=export.ExportError) as out:
-        if markers is not None:
-            from dtviewer.core.markers import save_markers
-
-            for name in ("markers.json", "markers.cons"):
-                save_markers(out.path(name), markers)
-        if correspondence is not None:
-            correspondence.save(out.path("correspondence.npz"))
-        extra = {**manifest.pop("extra", {}), "extras": extras}
-        written = yield from export_rig_sequence(out, target.faces, rig, weights, vertices, names, fmt,
-                                                 normals=normals, fps=fps, name=target.name, fit_error=fit,
-                                                 indices=indices, manifest_extra=extra, **manifest)
-    return list(written[:-1]) + [outdir / e for e in extras] + [written[-1]]
 
 
 def export_words(p) -> str:
@@ -121,6 +49,8 @@ def export_words(p) -> str:
         return f"writing the {p.message}"
     if p.phase == "rig":
         return p.message
+    if p.phase == "factorize":
+        return f"factorizing the transfer: {p.message}"
     if p.phase == "pose":
         return f"solving the rig's weights: frame {p.done} of {p.total}"
     return f"{p.message} ({p.done} of {p.total})" if p.total else p.message
@@ -135,7 +65,7 @@ class ExportDialog(QtWidgets.QDialog):
     def __init__(self, state, playback=None, fps: float = 24.0, parent=None) -> None:
         super().__init__(parent)
         self.state = state
-        self.playback = playback        # the timeline's controller: its cached frames are reused
+        self.playback = playback        # the timeline's controller
         self.setWindowTitle("Export transferred sequence")
         self.exporter = LatestJob("export", self)
         self.exporter.progress.connect(self._progress)
@@ -275,42 +205,52 @@ class ExportDialog(QtWidgets.QDialog):
             force = True
         st = self.state
         corr = st.correspondence
-        pins = tuple(st.pins)
-        weight = st.transfer_settings.unmatched_weight
-        session_args = dict(source=st.source, target=st.target, pairs=corr.pairs, poses=st.poses.vertices,
-                            pins=pins, deformed=corr.deformed, unmatched_weight=weight)
-        kept = st.result("transfer")        # the timeline's session for exactly these inputs
-        cached = dict(kept.value.cache) if kept is not None else {}
         extras = self.extras.isChecked()
-        manifest = dict(source=st.source.path or st.source.name, target=st.target.path or st.target.name,
-                        correspondence=st.correspondence_path, anchor="centroid",
-                        source_paths=[st.poses.paths[i] if st.poses.paths else None for i in indices],
-                        extra={"pins": [p.to_dict() for p in pins], "frame_range": [indices[0], indices[-1]],
-                               "unmatched_weight": weight,
-                               "target_unmatched": len(unmatched_triangles(st.target.vertices, st.target.faces,
-                                                                           corr.pairs)) / st.target.n_faces})
         markers = st.to_markers() if extras and st.markers else None
         normals, fps = self.normals.isChecked(), self.fps.value()
         if self.rig_export:
-            return self._start_rig(outdir, indices, names, fmt, force, manifest, markers,
-                                   corr if extras else None, normals, fps)
+            return self._start_rig(outdir, indices, names, fmt, force, markers, corr if extras else None,
+                                   normals, fps)
+        pins = tuple(st.pins)
+        weight = st.transfer_settings.unmatched_weight
+        source, target, poses = st.source, st.target, st.poses.vertices[indices]
+        # solved as `dtviewer transfer` solves them (its default solver, frames in batches), so the
+        # files are the command line's bytes for the same inputs
+        prepare = Transfer.prepare(target, corr.pairs, source=source, anchor="centroid",
+                                   constraints=[p.vertex for p in pins] or None, unmatched_weight=weight)
+        call = dict(transfer=prepare, fmt=fmt, indices=indices, force=force, normals=normals, fps=fps,
+                    constraint_positions=PinPositions(pins, source, target, corr.deformed) if pins else None,
+                    source_paths=[st.poses.paths[i] if st.poses.paths else None for i in indices],
+                    markers=markers, correspondence=corr if extras else None,
+                    source=source.path or source.name, target_path=target.path or target.name,
+                    correspondence_path=st.correspondence_path, anchor="centroid",
+                    pins=[p.to_dict() for p in pins])
+        self._starting(f"exporting {len(indices)} frames as {fmt} to {outdir}...")
+        self.exporter.start(lambda: self._files(export_transfer_iter(outdir, target, poses, names, **call)))
+        return True
+
+    @staticmethod
+    def _files(work):
+        """The export's list of files written (what the dialog reports)."""
+        done = yield from work
+        return done.files
+
+    def _starting(self, text: str) -> None:
         self.outcome = ""
         self.outputs = None
         self.bar.setRange(0, 0)
         self.export_button.setEnabled(False)
         self.cancel_button.setText("Cancel")
-        self.status.setText(f"exporting {len(indices)} frames as {fmt} to {outdir}...")
-        self.exporter.start(lambda: export_iter(outdir, session_args, cached, indices, names, fmt, force=force,
-                                                normals=normals, fps=fps, markers=markers,
-                                                correspondence=corr if extras else None, manifest=manifest))
-        return True
+        self.status.setText(text)
 
     @property
     def rig_export(self) -> bool:
         """Whether this export writes the rig-mode outputs."""
         return self.state.rig is not None and self.rig_mode.isChecked()
 
-    def _start_rig(self, outdir, indices, names, fmt, force, manifest, markers, corr, normals, fps) -> bool:
+    def _start_rig(self, outdir, indices, names, fmt, force, markers, corr, normals, fps) -> bool:
+        from dtviewer.core.rig_export import solve_rig_export_iter
+
         st = self.state
         rig, settings = st.rig, st.rig_settings
         kept = st.result("rig")            # the timeline's rig session: its fit error, when complete
@@ -318,23 +258,22 @@ class ExportDialog(QtWidgets.QDialog):
         if kept is not None and np.isfinite(kept.value.fit[indices]).all():
             fit = (kept.value.fit[indices, 0].copy(), kept.value.fit[indices, 1].copy())
         origin = dict(st.rig_origin or {})
-        manifest["extra"].update({"rig": origin.get("path") or origin.get("built_from"),
-                                  "rig_built": "built_from" in origin, "objective": settings.objective,
-                                  "bounded": settings.bounded, "tikhonov": settings.tikhonov})
-        manifest.pop("source_paths", None)
-        manifest["source_paths"] = [st.poses.paths[i] if st.poses.paths else None for i in indices]
-        self.outcome = ""
-        self.outputs = None
-        self.bar.setRange(0, 0)
-        self.export_button.setEnabled(False)
-        self.cancel_button.setText("Cancel")
-        self.status.setText(f"exporting {len(indices)} frames of the rig ({rig.K} blendshapes) as {fmt} "
-                            f"to {outdir}...")
-        source, target, pairs, V = st.source, st.target, st.correspondence.pairs, st.poses.vertices
-        self.exporter.start(lambda: export_rig_iter(outdir, target, source, pairs, rig, settings, V, indices,
-                                                    names, fmt, force=force, normals=normals, fps=fps, fit=fit,
-                                                    markers=markers, correspondence=corr, manifest=manifest,
-                                                    unmatched_weight=st.transfer_settings.unmatched_weight))
+        weight = st.transfer_settings.unmatched_weight
+        pairs = st.correspondence.pairs
+        extra = {"pins": [p.to_dict() for p in st.pins], "frame_range": [indices[0], indices[-1]],
+                 "unmatched_weight": weight,
+                 "target_unmatched": unmatched_share(st.target, unmatched_triangles(st.target.vertices,
+                                                                                    st.target.faces, pairs)),
+                 "rig": origin.get("path") or origin.get("built_from"), "rig_built": "built_from" in origin,
+                 "objective": settings.objective, "bounded": settings.bounded, "tikhonov": settings.tikhonov}
+        manifest = dict(source=st.source.path or st.source.name, target=st.target.path or st.target.name,
+                        correspondence=st.correspondence_path, anchor="centroid",
+                        source_paths=[st.poses.paths[i] if st.poses.paths else None for i in indices], extra=extra)
+        self._starting(f"exporting {len(indices)} frames of the rig ({rig.K} blendshapes) as {fmt} to {outdir}...")
+        source, target, V = st.source, st.target, st.poses.vertices
+        self.exporter.start(lambda: solve_rig_export_iter(
+            outdir, target, source, pairs, rig, settings, V, indices, names, fmt, force=force, normals=normals,
+            fps=fps, fit=fit, markers=markers, correspondence=corr, manifest=manifest, unmatched_weight=weight))
         return True
 
     def cancel_or_close(self) -> None:

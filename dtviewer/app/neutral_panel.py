@@ -1,6 +1,6 @@
 """Neutral-pose panel: are the two references in a comparable pose?
 
-Runs :func:`dtviewer.core.check.check_neutral` (markers, the current correspondence when there is
+Runs :func:`dtviewer.core.check.check_neutral_iter` (markers, the current correspondence when there is
 one, and the source poses to find the best-matching one) as a
 :class:`~dtviewer.app.worker.LatestJob` whenever the meshes, markers or correspondence change,
 debounced by :data:`DEBOUNCE_MS`.  The result is a derived result of the document model, stored
@@ -18,21 +18,14 @@ from __future__ import annotations
 import numpy as np
 from PySide6 import QtCore, QtWidgets
 
+from dtviewer.core.check import check_neutral_iter
+
 from .worker import LatestJob
 
 DEBOUNCE_MS = 300
 OK_STYLE = "font-weight: bold; color: #2e9e4f;"
 WARN_STYLE = "font-weight: bold; color: #d9822b;"
 IDLE_STYLE = "font-weight: bold; color: #888;"
-
-
-def check_iter(source, target, markers, correspondence, poses):
-    """Generator running the check: one Progress, then the CheckResult."""
-    from dtviewer.core.check import check_neutral
-    from dtviewer.core.progress import Progress
-
-    yield Progress("check", 0, 1, "checking the reference poses")
-    return check_neutral(source, target, markers, correspondence, poses=poses)
 
 
 class NeutralPanel(QtWidgets.QWidget):
@@ -126,7 +119,7 @@ class NeutralPanel(QtWidgets.QWidget):
         self.runs += 1
         self.verdict.setText("checking...")
         self.verdict.setStyleSheet(IDLE_STYLE)
-        self.checker.start(lambda: check_iter(source, target, markers, corr, poses))
+        self.checker.start(lambda: check_neutral_iter(source, target, markers, corr, poses=poses))
 
     def _finished(self, result) -> None:
         self.state.store("check", result, self._fp)

@@ -62,6 +62,34 @@ def follow_sources(vertices: Sequence[int], target_reference: np.ndarray,
     return cKDTree(np.asarray(matched, np.float64)).query(np.asarray(target_reference)[idx])[1].astype(np.int64)
 
 
+class PinPositions:
+    """``pose (n_s, 3) -> (c, 3)``: the positions of ``pins`` (target vertices) for a source pose
+    (see the module docstring; None without pins). ``deformed (n_s, 3)``: the correspondence's
+    deformed source, which "follow" pins match against (default the source reference)."""
+
+    def __init__(self, pins: Sequence[Pin], source: Mesh, target: Mesh, deformed: np.ndarray | None = None) -> None:
+        self.source, self.target = source, target
+        self.scale = bbox_diagonal(target.vertices) / max(bbox_diagonal(source.vertices), 1e-300)
+        self.vertices = np.array([p.vertex for p in pins], np.int64)
+        self.follow = np.array([p.mode == "follow" for p in pins], bool)
+        self.follow_source = np.zeros(len(self.vertices), np.int64)
+        if self.follow.any():
+            matched = deformed if deformed is not None else source.vertices
+            self.follow_source[self.follow] = follow_sources(self.vertices[self.follow], target.vertices, matched)
+
+    def followed_source_vertices(self) -> np.ndarray:
+        return self.follow_source.copy()
+
+    def __call__(self, pose: np.ndarray) -> np.ndarray | None:
+        if not len(self.vertices):
+            return None
+        X = self.target.vertices[self.vertices].copy()
+        if self.follow.any():
+            s = self.follow_source[self.follow]
+            X[self.follow] += self.scale * (np.asarray(pose)[s] - self.source.vertices[s])
+        return X
+
+
 # ---------------------------------------------------------------------------
 # the session
 
@@ -104,15 +132,7 @@ class TransferSession:
                                  constraints=[p.vertex for p in self.pins] or None,
                                  unmatched_weight=self.unmatched_weight)
         self.build_seconds = time.perf_counter() - t0
-        self.scale = bbox_diagonal(target.vertices) / max(bbox_diagonal(source.vertices), 1e-300)
-        v = np.array([p.vertex for p in self.pins], np.int64)
-        follow = np.array([p.mode == "follow" for p in self.pins], bool)
-        self._pin_vertices = v
-        self._follow = follow
-        self._follow_src = np.zeros(len(v), np.int64)
-        if follow.any():
-            matched = deformed if deformed is not None else source.vertices
-            self._follow_src[follow] = follow_sources(v[follow], target.vertices, matched)
+        self.pin_positions = PinPositions(self.pins, source, target, deformed)
         self.cache: dict[int, np.ndarray] = {}
         # smooth shading's vertex normals of each solved frame, (target (n_t, 3), source pose
         # (n_s, 3)) float32, computed on the worker with the frame: playback only uploads them
@@ -135,17 +155,11 @@ class TransferSession:
 
     def followed_source_vertices(self) -> np.ndarray:
         """``(c,)`` source vertex followed by each pin (meaningful for "follow" pins)."""
-        return self._follow_src.copy()
+        return self.pin_positions.followed_source_vertices()
 
     def constraint_positions(self, pose: np.ndarray) -> np.ndarray | None:
         """Positions ``(c, 3)`` of the pinned vertices for source ``pose (n_s, 3)``; None without pins."""
-        if not len(self._pin_vertices):
-            return None
-        X = self.target.vertices[self._pin_vertices].copy()
-        if self._follow.any():
-            s = self._follow_src[self._follow]
-            X[self._follow] += self.scale * (np.asarray(pose)[s] - self.source.vertices[s])
-        return X
+        return self.pin_positions(pose)
 
     # -- frames -------------------------------------------------------------
     def _check(self, index: int) -> int:

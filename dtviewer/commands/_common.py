@@ -84,6 +84,30 @@ def drive(work: Work, label: str, enabled: bool = True, on_item=None):
         bar.close()
 
 
+def drive_phases(work: Work, labels: dict[str, str] | None = None, enabled: bool = True, on_item=None):
+    """Run a progress generator with one bar per phase (labelled ``labels.get(phase, phase)``);
+    return its result."""
+    labels = labels or {}
+    bar, phase = None, None
+    try:
+        while True:
+            try:
+                item = next(work)
+            except StopIteration as stop:
+                return stop.value
+            if item.phase != phase:
+                if bar is not None:
+                    bar.close()
+                phase = item.phase
+                bar = ProgressBar(labels.get(phase, phase), enabled)
+            bar.update(item)
+            if on_item is not None:
+                on_item(item)
+    finally:
+        if bar is not None:
+            bar.close()
+
+
 def print_json(obj: Any) -> None:
     """One JSON object on stdout."""
     json.dump(obj, sys.stdout, indent=None, default=json_default)

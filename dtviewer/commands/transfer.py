@@ -4,11 +4,10 @@ from __future__ import annotations
 
 import argparse
 import sys
-import time
 from pathlib import Path
 
 from . import _subspace
-from ._common import InputError, drive, print_json
+from ._common import InputError, drive, drive_phases, print_json
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -98,24 +97,23 @@ def say_partial(args, target, unmatched, weight: float) -> dict:
     return info
 
 
-def load_mapping(args, source, target, out=None):
-    """The triangle map for ``args``: from --correspondence, else computed from --markers (and saved
-    as ``correspondence.npz`` in the staged output ``out``), else None (identity)."""
+def load_mapping(args, source, target):
+    """The triangle map for ``args`` and the correspondence computed for it: from --correspondence
+    ``(pairs, None)``, else computed from --markers ``(pairs, correspondence)`` (to be saved as
+    ``correspondence.npz`` with the outputs), else ``(None, None)`` (identity)."""
     markers_path = getattr(args, "markers", None)
     if args.correspondence is None and markers_path is None:
-        return None
+        return None, None
     from dtviewer.core.correspondence import load_correspondence
     from dtviewer.core.markers import load_markers
 
     markers = load_markers(markers_path) if markers_path is not None else None
     if args.correspondence is not None:
-        return load_correspondence(args.correspondence, source, target, markers).pairs
+        return load_correspondence(args.correspondence, source, target, markers).pairs, None
     from .correspond import compute
 
     corr = compute(source, target, markers, markers_path, None, quiet=args.quiet)
-    corr.save(out.path(CORRESPONDENCE))
-    args.correspondence = out.final(CORRESPONDENCE)
-    return corr.pairs
+    return corr.pairs, corr
 
 
 #: the triangle map computed by ``--markers``, saved with the outputs
@@ -140,6 +138,7 @@ def run(args) -> int:
     from dtviewer.core.atomic import StagedOutput
     from dtviewer.core.meshio import load_mesh, load_poses
     from dtviewer.core.transfer import Transfer, TransferError, parse_anchor
+    from dtviewer.core.transfer_export import export_transfer_iter
 
     fmt = args.format.lower()
     if fmt not in export.FORMATS:
@@ -165,8 +164,12 @@ def run(args) -> int:
     # lock the folder, refuse existing outputs (before any long work), stage every file
     with StagedOutput(args.output, planned_outputs(args, poses, fmt), force=args.force,
                       manifest=export.MANIFEST) as out:
-        mapping = load_mapping(args, source, target, out)
+        mapping, computed = load_mapping(args, source, target)
+        if computed is not None:
+            args.correspondence = out.final(CORRESPONDENCE)
         if subspace:   # drive a blendshape rig instead of solving free vertices
+            if computed is not None:
+                computed.save(out.path(CORRESPONDENCE))
             return _subspace.run_subspace(args, source, target, poses, mapping, fmt, out)
         try:
             solver = drive(Transfer.prepare(target, mapping, source=source, anchor=args.anchor,
@@ -175,19 +178,13 @@ def run(args) -> int:
         except TransferError as exc:
             raise InputError(f"{args.source} -> {args.target}: {exc}") from None
         partial = say_partial(args, target, solver.unmatched, weight)
-        per_pose: list[float] = []
-        result = drive(solver.sequence(poses.vertices), "transfer", enabled=not args.quiet,
-                       on_item=lambda p: per_pose.append(p.data["seconds"]))
-        t0 = time.perf_counter()
-        outputs = drive(export.export_sequence(out, result, target.faces, poses.names, fmt,
-                                               normals=args.normals, fps=args.fps, reference=target.vertices,
-                                               meters_per_unit=args.meters_per_unit, name=target.name),
-                        "write", enabled=not args.quiet)
-        out.commit(export.manifest_data(
-            outputs, poses.names, source=args.source, target=args.target, correspondence=args.correspondence,
-            anchor=args.anchor, output_format=fmt, fps=args.fps, source_paths=poses.paths,
-            extra={"unmatched_weight": weight, "target_unmatched": partial["target_unmatched"]}))
-        write_seconds = time.perf_counter() - t0
+        done = drive_phases(export_transfer_iter(
+            out, target, poses.vertices, poses.names, transfer=solver, fmt=fmt, source_paths=poses.paths,
+            normals=args.normals, fps=args.fps, meters_per_unit=args.meters_per_unit, correspondence=computed,
+            source=args.source, target_path=args.target, correspondence_path=args.correspondence,
+            anchor=args.anchor), {"export": "write", "extras": "write"},
+            enabled=not args.quiet)
+        outputs, per_pose, write_seconds = done.outputs, done.per_pose_seconds, done.write_seconds
     if args.json:
         print_json({"outputs": [str(p) for p in outputs], "manifest": str(args.output / export.MANIFEST),
                     "frames": len(poses), "factor_seconds": solver.factor_seconds,

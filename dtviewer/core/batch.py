@@ -533,12 +533,14 @@ def run_pair(task: PairTask, force: bool = False) -> dict:
 
 
 def _transfer_pair(task: PairTask, out: Path, hashes: dict, poses_hashes: list, key: str) -> dict:
-    from . import export
-    from .atomic import atomic_write
+    """Solve and write one pair through the export path of ``dtviewer transfer`` (free vertices:
+    :func:`~dtviewer.core.transfer_export.export_transfer_iter`; a rig:
+    :func:`~dtviewer.core.rig_export.export_rig_sequence`): staged, the manifest last."""
     from .meshio import load_poses
     from .progress import run
-    from .subspace import weights_csv
-    from .usd import BlendShapes, require_pxr
+    from .rig_export import export_rig_sequence
+    from .transfer_export import export_transfer_iter
+    from .usd import require_pxr
 
     o = task.options
     fmt = o["format"]
@@ -547,51 +549,37 @@ def _transfer_pair(task: PairTask, out: Path, hashes: dict, poses_hashes: list, 
     t_solve = time.perf_counter()
     source, target, solver, rig, factorized = _solver(task, hashes)
     poses = load_poses(task.poses, source)
+    old = read_manifest(out)
+    _remove_partial_files(out)
+    corr = None
+    if task.correspondence is not None:
+        corr = os.path.relpath(task.correspondence, out) if task.computed_from else task.correspondence
+    extra = {"batch": {"job": task.job, "character": task.character, "clip": task.clip, "key": key,
+                       "inputs": {role: {"path": _input_path(task, role), "sha256": h} for role, h in hashes.items()},
+                       "poses": [{"path": p, "sha256": h} for p, h in poses_hashes], "options": task.options}}
     if rig is None:
-        result = run(solver.sequence(poses.vertices))
-        weights = None
+        done = run(export_transfer_iter(
+            out, target, poses.vertices, poses.names, transfer=solver, fmt=fmt, source_paths=poses.paths,
+            normals=o["normals"], fps=o["fps"], meters_per_unit=o["meters_per_unit"], force=True,
+            source=task.source, target_path=task.target, correspondence_path=corr, anchor=o["anchor"],
+            manifest_extra=extra))
+        files, write_seconds = done.files, done.write_seconds
     else:
         weights, result = run(solver.sequence(poses.vertices))
-    solve_seconds = time.perf_counter() - t_solve
-    old = read_manifest(out)
-    # the folder is incomplete from here on: a kill leaves no manifest, so a rerun redoes the pair
-    (out / MANIFEST).unlink(missing_ok=True)
-    _remove_partial_files(out)
-    blendshapes = BlendShapes(rig.neutral, rig.basis, rig.names, weights) if rig is not None and fmt in ("usd", "usda") \
-        else None
-    outputs = []
-    if rig is None or fmt != "glb":
-        outputs = run(export.export_sequence(out, result, target.faces, poses.names, fmt, force=True,
-                                             normals=o["normals"], fps=o["fps"], reference=target.vertices,
-                                             blendshapes=blendshapes, meters_per_unit=o["meters_per_unit"],
-                                             name=target.name))
-    extra: dict = {}
-    written = {p.name for p in outputs}
-    if rig is not None:
-        glb = out / ("sequence.glb" if fmt == "glb" else "animation.glb")
-        export.write_glb_blendshapes(glb, rig.neutral, target.faces, rig.basis, weights, list(poses.names),
-                                     rig.names, o["fps"], normals=o["normals"])
-        with atomic_write(out / "weights.csv") as fh:
-            fh.write(weights_csv(poses.names, rig.names, weights))
-        if not outputs:
-            outputs = [glb]
-        written |= {glb.name, "weights.csv"}
-        extra.update({"mode": "subspace", "rig": task.target_basis, "blendshapes": rig.names,
-                      "objective": o["objective"], "bounded": o["bounded"], "tikhonov": o["tikhonov"],
-                      "weights": "weights.csv", "glb": glb.name})
+        t_write = time.perf_counter()
+        files = run(export_rig_sequence(
+            out, target.faces, rig, weights, result, poses.names, fmt, force=True, normals=o["normals"],
+            fps=o["fps"], meters_per_unit=o["meters_per_unit"], name=target.name, source=task.source,
+            target=task.target, correspondence=corr, anchor=o["anchor"], source_paths=poses.paths,
+            manifest_extra={"rig": task.target_basis, "objective": o["objective"], "bounded": o["bounded"],
+                            "tikhonov": o["tikhonov"], **extra}))
+        write_seconds = time.perf_counter() - t_write
+    solve_seconds = time.perf_counter() - t_solve - write_seconds
+    written = {p.name for p in files}
     if old is not None:        # outputs of an earlier run of this pair that this run does not write
         for stale in _listed_outputs(out, old):
             if stale.name not in written and stale.name != MANIFEST:
                 stale.unlink(missing_ok=True)
-    corr = None
-    if task.correspondence is not None:
-        corr = os.path.relpath(task.correspondence, out) if task.computed_from else task.correspondence
-    extra["batch"] = {"job": task.job, "character": task.character, "clip": task.clip, "key": key,
-                      "inputs": {role: {"path": _input_path(task, role), "sha256": h} for role, h in hashes.items()},
-                      "poses": [{"path": p, "sha256": h} for p, h in poses_hashes], "options": task.options}
-    export.write_manifest(out, outputs, poses.names, source=task.source, target=task.target, correspondence=corr,
-                          anchor=o["anchor"], output_format=fmt, fps=o["fps"], source_paths=poses.paths,
-                          extra=extra)
     return {"frames": len(poses), "factorized": factorized, "solve_seconds": solve_seconds}
 
 

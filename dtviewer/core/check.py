@@ -59,6 +59,7 @@ from scipy.sparse.csgraph import dijkstra
 from .align import Similarity, fit_similarity
 from .markers import Markers
 from .meshio import Mesh, PoseSequence
+from .progress import Progress, Work
 from .regions import box_name, named_after_markers
 from .errors import DtviewerError
 
@@ -549,3 +550,14 @@ def check_neutral(source: Mesh, target: Mesh, markers: Markers, correspondence=N
     CheckResult
     """
     return NeutralCheck(source, target, markers, correspondence, **params).result(poses)
+
+
+def check_neutral_iter(source: Mesh, target: Mesh, markers: Markers, correspondence=None,
+                       poses: PoseSequence | None = None, **params) -> Work[CheckResult]:
+    """:func:`check_neutral` as long work (the viewer runs it on a worker): yields
+    ``Progress("check", done, 2, message)`` between its steps (the references' comparison, then the
+    source poses) and returns the :class:`CheckResult`.  Cancel with ``.close()``."""
+    yield Progress("check", 0, 2, "checking the reference poses")
+    check = NeutralCheck(source, target, markers, correspondence, **params)
+    yield Progress("check", 1, 2, "comparing the source poses" if poses is not None else "verdict")
+    return check.result(poses)

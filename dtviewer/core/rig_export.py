@@ -157,3 +157,43 @@ def _write(out: StagedOutput, target_faces, rig, W, V, names, fmt, normals, fps,
                                     correspondence=correspondence, anchor=anchor, output_format=fmt, fps=fps,
                                     source_paths=source_paths, indices=indices, extra=extra))
     return outputs + [out.final(glb)] + written + [out.final(export.MANIFEST)]
+
+
+def solve_rig_export_iter(outdir: str | os.PathLike, target, source, pairs, rig: TargetBasis, settings,
+                          poses: np.ndarray, indices: Sequence[int], frame_names: Sequence[str], fmt: str, *,
+                          force: bool = False, normals: bool = False, fps: float = 24.0,
+                          fit: tuple[np.ndarray, np.ndarray] | None = None, markers=None, correspondence=None,
+                          manifest: dict | None = None, unmatched_weight: float | None = None) -> Work[list[Path]]:
+    """Solve the rig's weights of ``poses[indices]`` (as ``dtviewer transfer --target-basis`` does:
+    :meth:`~dtviewer.core.subspace.SubspaceTransfer.sequence`), then stage the extras (``markers``
+    as ``markers.json`` and ``markers.cons``, ``correspondence`` as ``correspondence.npz``) and the
+    rig-mode folder (:func:`export_rig_sequence`) and commit them with the manifest; a generator.
+
+    ``settings`` has ``objective``, ``bounds`` and ``tikhonov``; ``manifest`` holds the keyword
+    arguments of :func:`export_rig_sequence`'s manifest (``source``, ``target``, ``correspondence``,
+    ``anchor``, ``source_paths``, ``extra``).  Returns every file written, the manifest last."""
+    from .subspace import SubspaceTransfer
+    from .transfer_export import CORRESPONDENCE_FILE, MARKER_FILES, extra_names
+
+    manifest = dict(manifest or {})
+    indices = [int(i) for i in indices]
+    yield Progress("rig", 0, len(indices), "precomputing the rig's solve")
+    kwargs = {} if unmatched_weight is None else {"unmatched_weight": unmatched_weight}
+    solver = SubspaceTransfer(target, rig, pairs, source=source, objective=settings.objective,
+                              bounds=settings.bounds, tikhonov=settings.tikhonov, **kwargs)
+    weights, vertices = yield from solver.sequence(np.asarray(poses)[indices])
+    extras = extra_names(markers is not None, correspondence is not None)
+    planned = rig_output_names(frame_names, fmt, fit_error=fit is not None) + extras
+    with StagedOutput(outdir, planned, force=force, manifest=export.MANIFEST, error=export.ExportError) as out:
+        if markers is not None:
+            from .markers import save_markers
+
+            for name in MARKER_FILES:
+                save_markers(out.path(name), markers)
+        if correspondence is not None:
+            correspondence.save(out.path(CORRESPONDENCE_FILE))
+        extra = {**manifest.pop("extra", {}), "extras": extras}
+        written = yield from export_rig_sequence(out, target.faces, rig, weights, vertices, frame_names, fmt,
+                                                 normals=normals, fps=fps, name=target.name, fit_error=fit,
+                                                 indices=indices, manifest_extra=extra, **manifest)
+    return list(written[:-1]) + [out.final(e) for e in extras] + [written[-1]]

@@ -348,10 +348,14 @@ def test_an_internal_error_shows_a_dialog_with_details_to_copy_and_a_log(window,
     assert dialog is not None and dialog.isVisible()
     assert window.errors[shown:] == [("Internal error", "internal error: KeyError: 'missing'")]
     assert "KeyError" in log.read_text() and "return {}[\"missing\"]" in log.read_text()
+    # the command line's log entry (one log helper, dtviewer.core.errors): version, what was done
+    from dtviewer import __version__
+
+    assert f"dtviewer {__version__} internal error" in log.read_text() and "while: viewer: Solve" in log.read_text()
     dialog.copy_button.click()
     assert "Traceback" in qapp.clipboard().text() and "KeyError" in qapp.clipboard().text()
     dialog.close()
     # a user-facing error is its one line, no traceback, no log entry
     window.guard("Open", lambda: (_ for _ in ()).throw(DtviewerError("horse.obj: no faces; export triangles")))
     assert window.errors[-1] == ("Open", "horse.obj: no faces; export triangles")
-    assert log.read_text().count("internal error") == 1
+    assert log.read_text().count("\n--- ") + log.read_text().startswith("--- ") == 1   # one entry

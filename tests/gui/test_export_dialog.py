@@ -136,3 +136,52 @@ def test_export_needs_a_correspondence(window, tmp_path, dialogs):
         assert "Solve (or load) the correspondence" in dialogs.warnings[-1][1]
     finally:
         d.close()
+
+
+@pytest.mark.parametrize("fmt", ["obj", "glb", "npz"])
+def test_the_export_writes_the_bytes_the_command_line_writes(window, demo, tmp_path, fmt):
+    """One export path: the dialog and `dtviewer transfer` write the same files, byte for byte,
+    manifest included, for the same inputs (files on disk, a saved correspondence)."""
+    import subprocess
+    import sys
+
+    from dtviewer.core.markers import save_markers
+    from dtviewer.core.meshio import write_obj
+
+    scene, corr = demo
+    inputs = tmp_path / "inputs"
+    write_obj(inputs / "source.obj", scene.source.vertices, scene.source.faces)
+    write_obj(inputs / "target.obj", scene.target.vertices, scene.target.faces)
+    for name, V in zip(scene.poses.names, scene.poses.vertices):
+        write_obj(inputs / "poses" / f"{name}.obj", V, scene.source.faces)
+    corr.save(inputs / "map.npz")
+    save_markers(inputs / "markers.json", scene.markers)
+    window.state.clear()
+    window.load_source(inputs / "source.obj")
+    window.load_target(inputs / "target.obj")
+    window.load_poses([str(inputs / "poses")])
+    window.load_markers(inputs / "markers.json")
+    window.load_correspondence(inputs / "map.npz")
+    QtWidgets.QApplication.processEvents()
+    assert window.state.correspondence is not None
+    n = len(window.state.poses)
+    d = dialog_for(window, tmp_path / "gui", fmt=fmt, first=1, last=n, extras=False)
+    try:
+        d.export_button.click()
+        d.wait()
+        assert d.outcome == "done", d.status.text()
+    finally:
+        d.close()
+    cli = subprocess.run([sys.executable, "-m", "dtviewer", "transfer", "--source", inputs / "source.obj",
+                          "--target", inputs / "target.obj", "--poses", inputs / "poses", "--correspondence",
+                          inputs / "map.npz", "--format", fmt, "-o", tmp_path / "cli", "-q"],
+                         capture_output=True, text=True)
+    assert cli.returncode == 0, cli.stderr
+    gui_files = sorted(p.name for p in (tmp_path / "gui").iterdir())
+    assert gui_files == sorted(p.name for p in (tmp_path / "cli").iterdir())
+    assert "manifest.json" in gui_files and len(gui_files) == (n + 1 if fmt == "obj" else 2)
+    for name in gui_files:
+        a, b = (tmp_path / "gui" / name).read_bytes(), (tmp_path / "cli" / name).read_bytes()
+        if name == "manifest.json":
+            assert json.loads(a) == json.loads(b)
+        assert a == b, name
