@@ -10,6 +10,13 @@ then per pose the gradients, ``A^T C`` and one back-substitution.
 
     python benchmarks/bench_transfer.py [--runs 5]
 
+``--sequence`` times horse -> camel (the paper's correspondence, 107 markers) in a sequence: the ten
+horse poses repeated to 64, solved one ``pose()`` at a time (the per-pose baseline: CHOLMOD's
+solve, three columns) and by ``sequence()`` (batches of 32, one multi-column back-substitution
+reading the factor once per batch; float64, and the float32-factor path), alternating in every
+run; medians, ratios, poses per second, and the differences from the per-pose results in units of
+the camel's bounding-box diagonal.
+
 ``--end-to-end [--base DIR]`` times the whole ``dtviewer transfer`` command as a user runs it: a
 48-frame horse sequence (the ten horse poses repeated, one OBJ file per frame) onto the camel from
 a saved correspondence, writing 48 OBJ files, each run in a fresh process.  ``--base DIR`` is a
@@ -124,21 +131,69 @@ def end_to_end(args) -> None:
         shutil.rmtree(work, ignore_errors=True)
 
 
+def sequence_bench(args) -> None:
+    from dtviewer.core.correspondence import correspond
+    from dtviewer.core.linalg import multi_solve_available
+    from dtviewer.core.markers import load_markers
+    from dtviewer.core.meshio import bbox_diagonal
+    from dtviewer.core.progress import run as run_work
+
+    horse, camel = load_mesh(shared_file("horse-reference.obj")), load_mesh(shared_file("camel-reference.obj"))
+    markers = load_markers(shared_file("horse-camel.cons"))
+    sources = sorted(shared_file("horse-reference.obj").parent.glob("horse-[0-9]*.obj"))
+    ten = np.stack([load_mesh(p).vertices for p in sources])
+    poses = np.concatenate([ten] * 7)[:64]
+    c = correspond(horse, camel, markers)
+    T = Transfer(camel, c.pairs, source=horse, backend=args.backend or "auto")
+    print(f"horse -> camel ({camel.n_faces} triangles, {len(T._layout.free)} unknowns, {len(c.pairs)} pairs), "
+          f"{len(poses)} poses, backend {T.backend}, multi-column solve "
+          f"{'yes' if multi_solve_available() and T.multi_solver() is not None else 'NO'}; {machine()}")
+    one = np.stack([T.pose(P) for P in poses])                   # warm-up (and the reference results)
+    s64 = run_work(T.sequence(poses))
+    s32 = run_work(T.sequence(poses, precision="float32"))
+    times = {"pose() one at a time": [], "sequence() float64": [], "sequence() float32 factor": []}
+    for _ in range(args.runs):
+        t0 = time.perf_counter()
+        for P in poses:
+            T.pose(P)
+        times["pose() one at a time"].append((time.perf_counter() - t0) / len(poses))
+        t0 = time.perf_counter()
+        run_work(T.sequence(poses))
+        times["sequence() float64"].append((time.perf_counter() - t0) / len(poses))
+        t0 = time.perf_counter()
+        run_work(T.sequence(poses, precision="float32"))
+        times["sequence() float32 factor"].append((time.perf_counter() - t0) / len(poses))
+    base = statistics.median(times["pose() one at a time"])
+    for name, ts in times.items():
+        med = statistics.median(ts)
+        print(f"  {name:28s} {1000 * med:7.2f} ms per pose  {1 / med:6.0f} poses/s  ratio {base / med:5.2f}x"
+              f"   runs {['%.2f' % (1000 * t) for t in ts]}")
+    diag = bbox_diagonal(camel.vertices)
+    print(f"  max difference from pose(): float64 {np.abs(s64 - one).max() / diag:.1e}, float32 factor "
+          f"{np.abs(s32 - one).max() / diag:.1e} of the camel's diagonal; medians of {args.runs} runs, "
+          f"each method in every run")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--runs", type=int, default=5)
-    ap.add_argument("--backend", default="cholespy")
+    ap.add_argument("--backend", help="solver backend (default: cholespy for the camel identity table, "
+                    "auto for --sequence)")
+    ap.add_argument("--sequence", action="store_true", help="horse -> camel: sequence() against pose()")
     ap.add_argument("--end-to-end", action="store_true", help="time the whole 48-frame CLI command")
     ap.add_argument("--base", help="--end-to-end: another dtviewer checkout to compare with")
     args = ap.parse_args()
     if args.end_to_end:
         end_to_end(args)
         return
+    if args.sequence:
+        sequence_bench(args)
+        return
     camel = load_mesh(shared_file("camel-reference.obj"))
     poses = camel_poses(camel.vertices)
     print(f"camel: {camel.n_vertices} vertices, {camel.n_faces} triangles; {len(poses)} poses; {machine()}")
 
-    f_dt, _, T = timed(lambda: Transfer(camel, None, source=camel, backend=args.backend), args.runs)
+    f_dt, _, T = timed(lambda: Transfer(camel, None, source=camel, backend=args.backend or "cholespy"), args.runs)
     per_pose = []
     for _ in range(args.runs):
         for P in poses:

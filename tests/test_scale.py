@@ -9,13 +9,14 @@ import scipy.sparse as sp
 
 from dtviewer.core import correspondence as corr_mod
 from dtviewer.core.correspondence import CorrespondenceParams, correspond, correspond_iter
-from dtviewer.core.linalg import Factor, cholmod_available
+from dtviewer.core import linalg as linalg_mod
+from dtviewer.core.linalg import Factor, cholmod_available, multi_solve_available
 from dtviewer.core.markers import Markers
 from dtviewer.core.memory import (MemoryBudgetError, available_bytes, estimate_correspondence_bytes,
                                   estimate_transfer_bytes)
 from dtviewer.core.meshio import Mesh, bbox_diagonal
 from dtviewer.core.progress import run
-from dtviewer.core.transfer import Transfer
+from dtviewer.core.transfer import Transfer, TransferError
 from meshes import bend_twist, cylinder, subdivide
 
 needs_cholmod = pytest.mark.skipif(not cholmod_available(),
@@ -211,3 +212,85 @@ def test_transfer_auto_backend_is_cholmod_and_equals_cholespy():
     other = Transfer((V, F), None, source=(V, F), backend="cholespy")
     assert np.abs(auto.pose(P) - other.pose(P)).max() <= 1e-9 * bbox_diagonal(V)
     np.testing.assert_allclose(auto.pose(P), P, atol=1e-9)           # self-transfer is exact
+
+
+needs_multi = pytest.mark.skipif(not multi_solve_available(),
+                                 reason="numba and scikit-sparse (the [fast] extra) are not installed")
+
+
+@needs_multi
+@pytest.mark.parametrize("dtype,tol", [(np.float64, 1e-10), (np.float32, 1e-5)])
+def test_multi_column_solve_equals_a_dense_solve(rng, dtype, tol):
+    V, F = subdivide(*cylinder(12, 8), 2)
+    T = Transfer((V, F), None, source=(V, F))
+    K = sp.csc_matrix(T._K_ff)
+    f = Factor(K, "cholmod")
+    M = f.multi_solver(dtype)
+    assert M is not None and M.dtype == dtype
+    B = rng.normal(size=(K.shape[0], 7))
+    ref = np.linalg.solve(K.toarray(), B)
+    assert np.abs(M.solve(B) - ref).max() <= tol * np.abs(ref).max()
+    assert np.abs(M.solve(B[:, 2]) - ref[:, 2]).max() <= tol * np.abs(ref).max()
+    p = f.permutation()
+    assert np.abs(M.solve_permuted(B[p].copy()) - ref[p]).max() <= tol * np.abs(ref).max()
+    # a refactorization drops the solver made from the old factor
+    f.refactor(sp.tril(K + sp.eye(K.shape[0]), format="csc"))
+    assert f.multi_solver(dtype) is not M
+
+
+def _feet_case(rng, count=37):
+    V, F = cylinder(16, 12)
+    Vs, Fs = subdivide(V, F, 2)
+    target = (bend_twist(Vs, 0.2, 0.1) * [1.2, 1.0, 0.8] + [5.0, -3.0, 40.0], Fs)   # far from the origin
+    pairs = np.stack([np.repeat(np.arange(len(F)), 4), np.arange(4 * len(F))], 1)   # coarse -> fine
+    poses = np.stack([bend_twist(V, a, 0.7 * a) + rng.normal(scale=1e-3, size=V.shape)
+                      for a in np.linspace(0.1, 1, count)])
+    return (V, F), target, pairs, poses
+
+
+@needs_multi
+@pytest.mark.parametrize("anchor", ["centroid", "none", "vertex:7"])
+def test_multi_column_batches_equal_pose_and_float32_keeps_1e6_of_the_diagonal(rng, anchor):
+    source, target, pairs, poses = _feet_case(rng)
+    feet = [0, 5, 9]
+    T = Transfer(target, pairs, source=source, constraints=feet, anchor=anchor)
+    assert T.backend == "cholmod" and T.multi_solver() is not None
+    cps = [target[0][feet] + 0.01 * i for i in range(len(poses))]
+    diag = bbox_diagonal(target[0])
+    one = np.stack([T.pose(P, cp) for P, cp in zip(poses, cps)])       # one pose: CHOLMOD's solve
+    assert len(poses) >= T.MULTI_MIN
+    assert np.abs(T.poses(poses, cps) - one).max() <= 1e-9 * diag
+    assert np.abs(run(T.sequence(poses, cps)) - one).max() <= 1e-9 * diag
+    single = run(T.sequence(poses, cps, precision="float32"))
+    err = np.abs(single - one).max()
+    assert 0 < err <= 1e-6 * diag                                        # rounded, but within 1e-6
+    assert np.abs(T.poses(poses[:5], cps[:5], precision="float32") - one[:5]).max() <= 1e-6 * diag
+    with pytest.raises(TransferError):
+        T.poses(poses, precision="half")
+
+
+def test_batches_without_the_multi_column_solve_equal_pose(rng, monkeypatch):
+    """Without numba (or with cholespy) the batched path uses the factor's own solve: same result."""
+    source, target, pairs, poses = _feet_case(rng, 9)
+    monkeypatch.setattr(linalg_mod, "multi_solve_available", lambda: False)
+    for backend in ("auto", "cholespy"):
+        T = Transfer(target, pairs, source=source, backend=backend)
+        assert T.multi_solver() is None and T.multi_solver("float32") is None
+        one = np.stack([T.pose(P) for P in poses])
+        diag = bbox_diagonal(target[0])
+        assert np.abs(T.poses(poses) - one).max() <= 1e-12 * diag
+        assert np.abs(T.poses(poses, precision="float32") - one).max() <= 1e-12 * diag
+
+
+@pytest.mark.shared
+@needs_multi
+def test_horse_camel_multi_column_sequence(horse, camel, horse_poses, horse_camel_markers):
+    c = correspond(horse, camel, horse_camel_markers)
+    T = Transfer(camel, c.pairs, source=horse)
+    P = np.concatenate([horse_poses.vertices] * 4)                     # 40 poses: batches of 32 and 8
+    one = np.stack([T.pose(p) for p in horse_poses.vertices])
+    diag = bbox_diagonal(camel.vertices)
+    seq = run(T.sequence(P)).reshape(4, len(one), *one.shape[1:])
+    assert np.abs(seq - one[None]).max() <= 1e-9 * diag
+    single = run(T.sequence(P, precision="float32")).reshape(4, len(one), *one.shape[1:])
+    assert np.abs(single - one[None]).max() <= 1e-6 * diag

@@ -14,12 +14,22 @@ Backends:
 - ``"splu-default"``: SciPy SuperLU with default options (the baseline the
   benchmarks compare against).
 - ``"auto"`` (default): ``"cholmod"`` when scikit-sparse is installed, else ``"cholespy"``.
+
+Many right-hand sides: :meth:`Factor.multi_solver` (``"cholmod"`` factors, with numba from the
+``[fast]`` extra) gives a :class:`MultiSolve`, a forward and a backward substitution that read each
+stored entry of the factor once for all ``k`` columns (CHOLMOD's simplicial solve reads the factor
+once per four columns, cholespy once per column), the factor stored in float64 or float32.
 """
 
 from __future__ import annotations
 
 import numpy as np
 import scipy.sparse as sp
+
+try:        # SciPy's sparse x dense kernel (Y += A X), to skip the temporary of A @ X
+    from scipy.sparse._sparsetools import csr_matvecs as _csr_matvecs
+except ImportError:  # pragma: no cover - a SciPy without it: the public product
+    _csr_matvecs = None
 
 BACKENDS = ("auto", "cholmod", "cholespy", "splu", "splu-default")
 
@@ -31,6 +41,26 @@ def cholmod_available() -> bool:
     except ImportError:
         return False
     return True
+
+
+def spmm_add(A: sp.csr_matrix, X: np.ndarray, Y: np.ndarray) -> None:
+    """``Y += A @ X`` in place for ``A (r, c)`` CSR, ``X (c, k)`` and ``Y (r, k)`` C-order float64
+    (SciPy's compiled kernel without the temporary result of ``A @ X``)."""
+    if (_csr_matvecs is not None and A.dtype == X.dtype == Y.dtype == np.float64
+            and X.flags.c_contiguous and Y.flags.c_contiguous and A.indices.dtype == A.indptr.dtype):
+        k = X.shape[1]
+        _csr_matvecs(A.shape[0], A.shape[1], k, A.indptr, A.indices, A.data, X.ravel(), Y.ravel())
+    else:
+        Y += A @ X
+
+
+def multi_solve_available() -> bool:
+    """True when :class:`MultiSolve`'s compiled kernels can be used (numba and scikit-sparse)."""
+    try:
+        import numba  # noqa: F401
+    except ImportError:
+        return False
+    return cholmod_available()
 
 
 def resolve_backend(backend: str) -> str:
@@ -57,6 +87,7 @@ class Factor:
         self._lower = lower
         self._supernodal = supernodal
         self._cholmod = None
+        self._multi: dict = {}
         self.refactor(K)
 
     def _full(self, K: sp.spmatrix) -> sp.csc_matrix:
@@ -75,6 +106,7 @@ class Factor:
             if self._cholmod is None:
                 self._cholmod = analyze(L, mode="supernodal" if self._supernodal else "simplicial")
             self._cholmod.cholesky_inplace(L)
+            self._multi.clear()
             return self
         K = self._full(K)
         if self.backend == "cholespy":
@@ -103,3 +135,74 @@ class Factor:
             self._chol.solve(b, x)
             return x
         return self._lu.solve(B)
+
+    def permutation(self) -> np.ndarray | None:
+        """The fill-reducing permutation ``p (n,)`` of the factor (``K[p][:, p]`` is factorized), for
+        ``"cholmod"``; None for the other backends."""
+        return np.asarray(self._cholmod.P(), np.int64) if self.backend == "cholmod" else None
+
+    def multi_solver(self, dtype=np.float64) -> "MultiSolve | None":
+        """A :class:`MultiSolve` of this factorization in ``dtype`` (float64 or float32), built on
+        first use and kept; None when the backend is not ``"cholmod"`` or numba is missing."""
+        dtype = np.dtype(dtype)
+        if dtype not in self._multi:
+            ok = self.backend == "cholmod" and not self._supernodal and multi_solve_available()
+            self._multi[dtype] = MultiSolve(self._cholmod.L(), self._cholmod.P(), dtype) if ok else None
+        return self._multi[dtype]
+
+
+class MultiSolve:
+    """``A^-1 B`` for many columns ``B (n, k)`` at once from a Cholesky factor ``A[p][:, p] = L L^T``.
+
+    ``L (n, n)`` lower triangular (sparse), ``perm (n,)`` the fill-reducing permutation ``p``.  The
+    strictly lower part is stored twice, scaled by the inverse diagonal: as CSR rows for the forward
+    substitution and transposed for the backward one; the right-hand sides are permuted into a
+    C-order ``(n, k)`` block, so each stored entry is read once and applied to ``k`` contiguous
+    values (numba kernels, :mod:`dtviewer.core._kernels`).  ``dtype``: how the factor is stored;
+    the right-hand sides and the sums are float64 either way.  float32 halves the factor's memory
+    traffic and rounds its entries to single precision (a relative error of about ``1e-7`` times
+    the system's conditioning); float64 equals CHOLMOD's solve to rounding.  Memory: about
+    ``2 nnz(L) (4 + itemsize)`` bytes.
+    """
+
+    def __init__(self, L: sp.spmatrix, perm: np.ndarray, dtype=np.float64) -> None:
+        from . import _kernels
+
+        self._kernels = _kernels
+        self.dtype = np.dtype(dtype)
+        L = sp.csr_matrix(L)
+        L.sum_duplicates()
+        d = L.diagonal()
+        self.n = L.shape[0]
+        self.perm = np.asarray(perm, np.int64)
+        self.dinv = 1.0 / d
+        S = sp.tril(L, -1, format="csr")
+        scale = sp.diags(-self.dinv)
+        self._fwd = self._arrays((scale @ S).tocsr())
+        self._bwd = self._arrays((scale @ S.T.tocsr()).tocsr())
+
+    def _arrays(self, M: sp.csr_matrix):
+        M.sort_indices()
+        index = np.int32 if M.nnz < 2**31 else np.int64
+        return (M.indptr.astype(index), M.indices.astype(index), M.data.astype(self.dtype))
+
+    @property
+    def nbytes(self) -> int:
+        return sum(a.nbytes for part in (self._fwd, self._bwd) for a in part)
+
+    def solve(self, B: np.ndarray) -> np.ndarray:
+        """``A^-1 B`` for ``B (n, k)`` (or ``(n,)``)."""
+        B = np.asarray(B, np.float64)
+        vector = B.ndim == 1
+        Z = self.solve_permuted(B.reshape(self.n, -1)[self.perm])
+        X = np.empty_like(Z)
+        X[self.perm] = Z
+        return X[:, 0] if vector else X
+
+    def solve_permuted(self, B: np.ndarray) -> np.ndarray:
+        """``(A^-1 B')[perm]`` for ``B = B'[perm] (n, k)``: right-hand sides and solution both in the
+        factor's order (no permutation copies); in place when ``B`` is a C-order float64 array."""
+        Z = np.ascontiguousarray(B, dtype=np.float64)
+        self._kernels.forward(*self._fwd, self.dinv, Z)
+        self._kernels.backward(*self._bwd, self.dinv, Z)
+        return Z

@@ -73,7 +73,7 @@ import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 
 from .gradients import degenerate_faces, frame_operator_coefficients, frames, inverse_frames
-from .linalg import Factor
+from .linalg import Factor, spmm_add
 from .meshio import as_mesh, bbox_diagonal
 from .memory import check_memory, estimate_transfer_bytes
 from .progress import Progress, Work, run
@@ -301,6 +301,12 @@ class Transfer:
         K = ((K + K.T) * 0.5).tocsr()
         self._layout = self._make_layout(K, self.constraints)
         free, fixed = self._layout.free, self._layout.fixed
+        labels = self._layout.labels
+        n_comp = len(self._layout.translate)
+        counts = np.bincount(labels, minlength=n_comp).astype(np.float64)
+        # per-component averaging (the batched placement's centroids) and the reference's centroids
+        self._comp_mean = sp.csr_matrix((1.0 / counts[labels], (labels, np.arange(n))), shape=(n_comp, n))
+        self._ref_centroids = np.asarray(self._comp_mean @ self.target.vertices)
         k3 = 3 * len(pairs)
         self._R_free = R[free][:, :k3] if self._partial else R[free]
         # constant part of the reduced right-hand side: the identity rows' (None without them)
@@ -335,6 +341,7 @@ class Transfer:
                 self._src_centroid = self.source.vertices.mean(axis=0)
             yield Progress("factorize", 4, steps, "pose operators")
             self._build_pose_operators()
+        self._order_operators()
         self.factor_seconds = time.perf_counter() - t0
         yield Progress("factorize", steps, steps, f"factorized in {self.factor_seconds:.1f} s")
 
@@ -529,80 +536,212 @@ class Transfer:
         P = self._check_pose(source_pose)
         return self.poses(P[None], None if constraint_positions is None else [constraint_positions])[0]
 
-    def _scaled_normals(self, Ps: np.ndarray) -> np.ndarray:
-        """``E (b, m_u, 3)``: ``(v2-v1)x(v3-v1)/sqrt(|.|)`` of the used source triangles of each of
-        the poses ``Ps (b, n_s, 3)`` (coordinate by coordinate: contiguous gathers)."""
+    def _scaled_normals(self, W: np.ndarray, kernels=None, out: np.ndarray | None = None) -> np.ndarray:
+        """``E (m_u, b, 3)``: ``(v2-v1)x(v3-v1)/sqrt(|.|)`` of the used source triangles of the poses
+        ``W (n_s, b, 3)`` (C order: one gather of whole rows per corner; with ``kernels``,
+        :mod:`dtviewer.core._kernels`, one compiled pass)."""
         f0, f1, f2 = self._src_corners
-        x, y, z = (np.ascontiguousarray(Ps[:, :, j]) for j in range(3))
-        ax, ay, az = x[:, f0], y[:, f0], z[:, f0]
-        bx, by, bz = x[:, f1] - ax, y[:, f1] - ay, z[:, f1] - az
-        cx, cy, cz = x[:, f2] - ax, y[:, f2] - ay, z[:, f2] - az
-        E = np.empty(ax.shape + (3,))
+        m, b = len(f0), W.shape[1]
+        if kernels is not None:
+            E = np.empty((m, b, 3)) if out is None else out
+            kernels.scaled_normals(W, f0, f1, f2, E)
+            return E
+        E, B, C = W[f0], W[f1], W[f2]
+        B -= E
+        C -= E
+        bx, by, bz = (B[..., j] for j in range(3))
+        cx, cy, cz = (C[..., j] for j in range(3))
         E[..., 0] = by * cz - bz * cy
         E[..., 1] = bz * cx - bx * cz
         E[..., 2] = bx * cy - by * cx
-        length = np.sqrt(np.sqrt(np.einsum("bij,bij->bi", E, E)))[..., None]
-        return np.divide(E, length, out=np.zeros_like(E), where=length > 0)
+        length = np.sqrt(np.sqrt(np.einsum("mbi,mbi->mb", E, E)))
+        np.divide(1.0, length, out=length, where=length > 0)     # 0 stays 0: a degenerate triangle
+        E *= length[..., None]
+        return E
 
-    def poses(self, source_poses: np.ndarray, constraint_positions: Sequence[np.ndarray] | None = None
-              ) -> np.ndarray:
+    #: batches of at least this many poses use the multi-column solve (when available)
+    MULTI_MIN = 4
+
+    def multi_solver(self, dtype=np.float64):
+        """The factor's :class:`~dtviewer.core.linalg.MultiSolve` in ``dtype`` (built on first use),
+        or None when this machine has none (no ``[fast]`` extra, or a backend other than
+        CHOLMOD's)."""
+        return self._factor.multi_solver(dtype)
+
+    def poses(self, source_poses: np.ndarray, constraint_positions: Sequence[np.ndarray] | None = None,
+              *, precision: str = "float64") -> np.ndarray:
         """Transfer several source poses ``(b, n_s, 3)`` at once; returns ``(b, n, 3)``.
 
-        One sparse product and one back-substitution for all ``b`` poses' right-hand sides
-        (``3 b`` columns), so the operators and the factor are read once per batch; the same
-        result as :meth:`pose` on each (to rounding).  ``constraint_positions``: ``b`` arrays
-        ``(c, 3)``, or None for the reference positions.
+        One sparse product per operator and one back-substitution for all ``b`` poses' right-hand
+        sides (``3 b`` columns), so the operators and the factor are read once per batch, and the
+        placement is done for the whole batch.  ``constraint_positions``: ``b`` arrays ``(c, 3)``,
+        or None for the reference positions.
+
+        From :attr:`MULTI_MIN` poses, with the ``[fast]`` extra, the back-substitution reads each
+        entry of the factor once for all ``3 b`` columns (:meth:`multi_solver`); the result equals
+        :meth:`pose`'s to rounding.  ``precision="float32"`` stores that factor in single precision
+        (half its memory traffic; sums in float64, solved for the displacement from the reference:
+        within 2e-7 of the target's bounding-box diagonal on horse -> camel, tested to ``1e-6``);
+        without the multi-column solve it is the float64 path.
         """
-        Ps = np.asarray(source_poses, np.float64)
+        if precision not in ("float64", "float32"):
+            raise TransferError(f"precision must be 'float64' or 'float32', got {precision!r}")
         if self.source is None:
             raise TransferError("Transfer was built without source=; pass the source reference to use pose()")
+        Ps = np.asarray(source_poses, np.float64)
         if Ps.ndim != 3 or Ps.shape[1:] != self.source.vertices.shape:
             raise TransferError(f"source poses have shape {Ps.shape}, expected (b, "
                                 f"{self.source.n_vertices}, 3) like the source reference")
         b = len(Ps)
+        ws = self._workspace(b, precision)
+        W = ws["W"]                                                         # (n_s, b, 3)
+        W.transpose(1, 0, 2)[...] = Ps
+        out = np.empty((b, self.target.n_vertices, 3))
+        self._poses(ws, constraint_positions, precision, out)
+        self._release(ws)
+        return out
+
+    def _workspace(self, b: int, precision: str) -> dict:
+        """Buffers of a batch of ``b`` poses, kept between batches (fresh memory costs a page fault
+        per 4 KiB, as much as the arithmetic here); taken from the object while in use, so two
+        threads never share one."""
+        pool = self.__dict__.setdefault("_ws_pool", {})
+        ws = pool.pop((b, precision), None)
+        if ws is None:
+            nf, nc, n_s = len(self._layout.free), len(self._layout.fixed), self.source.n_vertices
+            ws = {"key": (b, precision), "W": np.empty((n_s, b, 3)),
+                  "E": np.empty((len(self._src_corners[0]), b, 3)), "R": np.empty((nf, b, 3)),
+                  "x_c": np.empty((nc, b, 3)) if nc else None}
+        return ws
+
+    def _release(self, ws: dict) -> None:
+        """Give a batch's buffers back (at most two sizes are kept)."""
+        pool = self.__dict__.setdefault("_ws_pool", {})
+        while len(pool) >= 2:
+            pool.pop(next(iter(pool)))
+        pool[ws["key"]] = ws
+
+    def _poses(self, ws: dict, constraint_positions, precision: str, out: np.ndarray) -> None:
+        """:meth:`poses` of the poses in ``ws["W"] (n_s, b, 3)`` (each vertex's row holds the ``b``
+        poses' coordinates: the column layout of the right-hand sides), into ``out (b, n, 3)``."""
+        W, R = ws["W"], ws["R"]
+        b = W.shape[1]
         lay = self._layout
         ref = self.target.vertices
-        nf = len(lay.free)
-        E = self._scaled_normals(Ps)
-        wide = lambda A: np.ascontiguousarray(A.transpose(1, 0, 2)).reshape(A.shape[1], 3 * b)  # noqa: E731
-        R = self._L_pos @ wide(Ps) + self._L_nrm @ wide(E)                 # (nf, 3 b)
-        if self._rhs_constant is not None:
-            R += np.tile(self._rhs_constant, (1, b))
-        x_c = np.repeat(ref[lay.fixed][None], b, axis=0)                    # (b, nc, 3)
-        if lay.n_user and constraint_positions is not None:
-            for i, cp in enumerate(constraint_positions):
-                if cp is None:
-                    continue
-                pos = np.asarray(cp, np.float64)
-                if pos.shape != (lay.n_user, 3):
-                    raise TransferError(f"constraint positions must be ({lay.n_user}, 3), got {pos.shape}")
-                x_c[i, : lay.n_user] = pos
-        if len(lay.fixed):
-            R -= self._K_fc @ wide(x_c)
-        X = np.repeat(ref[None], b, axis=0)
-        X[:, lay.fixed] = x_c
-        X[:, lay.free] = self._factor.solve(R).reshape(nf, b, 3).transpose(1, 0, 2)
-        return np.stack([self._place(X[i], self.displacement(Ps[i])) for i in range(b)])
+        nf, nc = len(lay.free), len(lay.fixed)
+        multi = self.multi_solver(precision) if b >= self.MULTI_MIN else None
+        E = self._scaled_normals(W, multi._kernels if multi is not None else None, ws["E"])  # (m_u, b, 3)
+        # the right-hand sides, rows in the factor's order (see _order_operators); with the float32
+        # factor for the displacement from the reference (x = ref + d), whose error is relative to
+        # the motion rather than to the coordinates (a mesh far from the origin keeps its accuracy)
+        single = multi is not None and precision == "float32"
+        R[...] = (self._ops_constant_delta if single else self._ops_constant)[:, None, :]
+        R2 = R.reshape(nf, 3 * b)
+        spmm_add(self._L_pos, W.reshape(len(W), 3 * b), R2)
+        spmm_add(self._L_nrm, E.reshape(len(E), 3 * b), R2)
+        if nc:
+            x_c = ws["x_c"]
+            x_c[...] = ref[lay.fixed][:, None, :]
+            if lay.n_user and constraint_positions is not None:
+                for i, cp in enumerate(constraint_positions):
+                    if cp is None:
+                        continue
+                    pos = np.asarray(cp, np.float64)
+                    if pos.shape != (lay.n_user, 3):
+                        raise TransferError(f"constraint positions must be ({lay.n_user}, 3), got {pos.shape}")
+                    x_c[: lay.n_user, i] = pos
+            spmm_add(self._ops_K_fc, x_c.reshape(nc, 3 * b), R2)            # minus K_fc x_c
+            out[:, lay.fixed] = x_c.transpose(1, 0, 2)
+        if multi is not None:
+            Z = multi.solve_permuted(R2).reshape(nf, b, 3).transpose(1, 0, 2)
+            if single:
+                out[:, self._ops_rows] = Z + ref[self._ops_rows][None]
+            else:
+                out[:, self._ops_rows] = Z
+        else:
+            if self._ops_order is not None:
+                R2 = np.empty_like(R2)
+                R2[self._ops_order] = R.reshape(nf, 3 * b)
+            out[:, lay.free] = self._factor.solve(R2).reshape(nf, b, 3).transpose(1, 0, 2)
+        self._place_batch(out, W)
+
+    def _order_operators(self) -> None:
+        """Rows of the pose operators in the factor's fill-reducing order (CHOLMOD's), so the
+        multi-column solve reads the right-hand sides as they are made; ``_ops_rows`` the target
+        vertex of each row.  The constant part (identity rows) and ``-K_fc`` are kept in that order
+        too."""
+        lay = self._layout
+        order = self._factor.permutation()
+        self._ops_order = order
+        const = self._rhs_constant if self._rhs_constant is not None else np.zeros((len(lay.free), 3))
+        neg_K_fc = (-self._K_fc).tocsr()
+        if order is None:
+            self._ops_rows = lay.free
+            self._ops_constant, self._ops_K_fc = const, neg_K_fc
+            self._ops_constant_delta = None            # no multi-column solve without CHOLMOD
+            return
+        self._ops_rows = lay.free[order]
+        self._ops_constant = np.ascontiguousarray(const[order])
+        self._ops_constant_delta = self._ops_constant - (self._K_ff @ self.target.vertices[lay.free])[order]
+        self._ops_K_fc = neg_K_fc[order].tocsr()
+        if self.source is not None:
+            self._L_pos = self._L_pos[order].tocsr()
+            self._L_nrm = self._L_nrm[order].tocsr()
+
+    def _place_batch(self, X: np.ndarray, W: np.ndarray) -> None:
+        """:meth:`_place` of every pose of a batch, in place: ``X (b, n, 3)`` the solved target
+        vertices, ``W (n_s, b, 3)`` the source poses (for the displacement)."""
+        b = X.shape[0]
+        if self._pair_groups is not None:              # partly matched target: medians, pose by pose
+            for i in range(b):
+                X[i] = self._place(X[i], self.displacement(np.ascontiguousarray(W[:, i])))
+            return
+        lay = self._layout
+        ref = self.target.vertices
+        labels = lay.labels
+        n_comp = len(lay.translate)
+        if n_comp == 1:
+            base = self._ref_centroids[None] - X.mean(axis=1)[:, None]              # (b, 1, 3)
+        else:
+            base = self._ref_centroids[None] - np.stack([self._comp_mean @ x for x in X])   # (b, n_comp, 3)
+        mode, k = self.anchor
+        d = np.zeros((b, 3))
+        if mode == "centroid" and self.source is not None:
+            d = self._scale * (W.mean(axis=0) - self._src_centroid[None, :])
+        elif mode == "vertex" and lay.translate[labels[k]]:
+            d = ref[k][None, :] - X[:, k] - base[:, labels[k]]
+        shift = base + d[:, None]
+        shift[:, ~lay.translate] = 0.0
+        if n_comp == 1:
+            X += shift
+        else:
+            X += shift[:, labels]
 
     #: poses solved together by :meth:`sequence`
-    BATCH = 16
+    BATCH = 32
 
     def sequence(self, source_poses: Iterable[np.ndarray],
-                 constraint_positions: Sequence[np.ndarray] | None = None) -> Work[np.ndarray]:
+                 constraint_positions: Sequence[np.ndarray] | None = None, *,
+                 precision: str = "float64") -> Work[np.ndarray]:
         """Generator over poses: yields ``Progress("pose", i + 1, total, data={"index", "vertices",
         "seconds"})`` per pose and returns the ``(frames, n, 3)`` result.  Cancel with ``.close()``.
 
-        Poses are solved :attr:`BATCH` at a time (:meth:`poses`); ``seconds`` is the batch's time
-        per pose."""
+        Poses are solved :attr:`BATCH` at a time (:meth:`poses`, ``precision`` as there);
+        ``seconds`` is the batch's time per pose."""
+        if precision not in ("float64", "float32"):
+            raise TransferError(f"precision must be 'float64' or 'float32', got {precision!r}")
         poses = list(source_poses) if not isinstance(source_poses, np.ndarray) else source_poses
         total = len(poses)
         out = np.empty((total, self.target.n_vertices, 3))
         for start in range(0, total, self.BATCH):
             t0 = time.perf_counter()
             stop = min(start + self.BATCH, total)
-            batch = np.stack([self._check_pose(P) for P in poses[start:stop]])
+            ws = self._workspace(stop - start, precision)
+            for i, P in enumerate(poses[start:stop]):
+                ws["W"][:, i] = self._check_pose(P)
             cps = None if constraint_positions is None else list(constraint_positions[start:stop])
-            out[start:stop] = self.poses(batch, cps)
+            self._poses(ws, cps, precision, out[start:stop])
+            self._release(ws)
             seconds = (time.perf_counter() - t0) / (stop - start)
             for i in range(start, stop):
                 yield Progress("pose", i + 1, total, f"pose {i + 1}/{total}",

@@ -1,0 +1,75 @@
+"""Compiled kernels of the batched transfer (numba, the ``[fast]`` extra): the multi-column
+triangular solves of :class:`dtviewer.core.linalg.MultiSolve` and the source poses' scaled normals.
+
+Imported only when a multi-column solve is built: numba's import and the load of the compiled
+kernels from its cache take a few tenths of a second, the first compilation on a machine a few
+seconds (cached on disk after that).
+
+Both kernels work in place on ``Z (n, k)``, C order, ``k`` right-hand sides per row, so that every
+stored entry of the factor is read once and used for all ``k`` columns (contiguous in memory).
+The factor is given as CSR arrays ``(indptr, indices, data)`` of ``-D^-1 L_strict`` (forward) or
+``-D^-1 L_strict^T`` (backward), the rows already scaled by the inverse diagonal ``dinv`` of ``L``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+
+#: fused multiply-adds only: no reassociation, no approximate division or square root, so the
+#: float64 results equal the uncompiled arithmetic's to rounding
+_FLAGS = {"contract"}
+
+
+@numba.njit(cache=True, fastmath=_FLAGS, nogil=True, boundscheck=False)
+def forward(indptr, indices, data, dinv, Z):  # pragma: no cover - compiled
+    """``Z[i] = dinv[i] Z[i] + sum_j data[ij] Z[j]`` for rows ``i`` in increasing order (a
+    lower-triangular solve of the pre-scaled system)."""
+    n, k = Z.shape
+    for i in range(n):
+        s = dinv[i]
+        for c in range(k):
+            Z[i, c] *= s
+        for jj in range(indptr[i], indptr[i + 1]):
+            j = indices[jj]
+            a = data[jj]
+            for c in range(k):
+                Z[i, c] += a * Z[j, c]
+
+
+@numba.njit(cache=True, fastmath=_FLAGS, nogil=True, boundscheck=False)
+def backward(indptr, indices, data, dinv, Z):  # pragma: no cover - compiled
+    """The same for rows in decreasing order (an upper-triangular solve)."""
+    n, k = Z.shape
+    for i in range(n - 1, -1, -1):
+        s = dinv[i]
+        for c in range(k):
+            Z[i, c] *= s
+        for jj in range(indptr[i], indptr[i + 1]):
+            j = indices[jj]
+            a = data[jj]
+            for c in range(k):
+                Z[i, c] += a * Z[j, c]
+
+
+@numba.njit(cache=True, fastmath=_FLAGS, nogil=True, boundscheck=False)
+def scaled_normals(W, f0, f1, f2, E):  # pragma: no cover - compiled
+    """``E[t, c] = n / sqrt(|n|)`` with ``n = (v1 - v0) x (v2 - v0)`` of triangle ``(f0[t], f1[t],
+    f2[t])`` of pose ``c``; ``W (n_s, b, 3)`` the poses, ``E (m, b, 3)``; a degenerate triangle gets
+    0."""
+    b = W.shape[1]
+    for t in range(f0.shape[0]):
+        i0, i1, i2 = f0[t], f1[t], f2[t]
+        for c in range(b):
+            ax, ay, az = W[i0, c, 0], W[i0, c, 1], W[i0, c, 2]
+            bx, by, bz = W[i1, c, 0] - ax, W[i1, c, 1] - ay, W[i1, c, 2] - az
+            cx, cy, cz = W[i2, c, 0] - ax, W[i2, c, 1] - ay, W[i2, c, 2] - az
+            nx = by * cz - bz * cy
+            ny = bz * cx - bx * cz
+            nz = bx * cy - by * cx
+            length = math.sqrt(math.sqrt(nx * nx + ny * ny + nz * nz))
+            s = 1.0 / length if length > 0 else 0.0
+            E[t, c, 0] = nx * s
+            E[t, c, 1] = ny * s
+            E[t, c, 2] = nz * s
