@@ -93,6 +93,10 @@ class Scene(QtCore.QObject):
             if self._shown[side] is not mesh:
                 self._shown[side] = mesh
                 view.set_mesh(mesh)
+                if self.hovered is not None and self.hovered[0] == side:
+                    self.hovered = None          # that vertex was on the mesh replaced
+                if self.dragged is not None and self.dragged[0] == side:
+                    self.dragged = None
         if st.view.link_cameras:
             self.link.set(True)
         self.playback.reset()
@@ -178,8 +182,23 @@ class Scene(QtCore.QObject):
             if st.pending is not None and st.pending[0] == side:
                 items.append((st.pending[1], -1, "pending"))
             view.set_markers(items, labels=False, visible=st.view.show_markers)
+        self._sync_hover()
         self.update_labels()
         self._update_marks()
+
+    def _sync_hover(self) -> None:
+        """The hovered marker after an edit: the marker on the hovered vertex now (it may have
+        been deleted, undone or moved away while the cursor stayed)."""
+        st = self.state
+        owner = None
+        if self.hovered is not None:
+            side, v = self.hovered
+            mesh = st.mesh(side)
+            if mesh is None or not 0 <= v < mesh.n_vertices:
+                self.hovered = None
+            else:
+                owner = st.owner(side, v)
+        self.hovered_marker = owner.id if owner is not None else None
 
     def label_mode(self) -> str:
         """The label mode in effect: ``all``, ``selected`` (selected and hovered) or ``none``."""
