@@ -40,6 +40,9 @@ pg.setConfigOption("exitCleanup", False)
 
 __all__ = ["WeightCurves", "curve_color"]
 
+#: the frame axis counts frames from 1, as the timeline, the CLI and the export names do
+FIRST = 1
+
 
 def curve_color(k: int, K: int) -> QtGui.QColor:
     """The colour of blendshape ``k`` of ``K``: hues spread evenly, alternating lightness so that
@@ -92,10 +95,10 @@ class _CurveSet(pg.GraphicsObject):
     def set_data(self, Y: np.ndarray) -> None:
         self.prepareGeometryChange()
         self.Y = np.array(Y, np.float64)
-        self.x = np.arange(self.Y.shape[1], dtype=np.float64)
+        self.x = np.arange(self.Y.shape[1], dtype=np.float64) + FIRST
         finite = self.Y[np.isfinite(self.Y)]
         lo, hi = (float(finite.min()), float(finite.max())) if finite.size else (0.0, 1.0)
-        self._rect = QtCore.QRectF(0.0, lo, max(len(self.x) - 1, 0), hi - lo)
+        self._rect = QtCore.QRectF(float(FIRST), lo, max(len(self.x) - 1, 0), hi - lo)
         if len(self.visible) != len(self.Y):
             self.visible = np.ones(len(self.Y), bool)
         self.update()
@@ -375,7 +378,7 @@ class WeightCurves(QtWidgets.QWidget):
         self.graphics.ci.layout.setRowStretchFactor(0, 3)
         self.graphics.ci.layout.setRowStretchFactor(3, 1)
         self.fit_plot.vb.setXLink(self.weights_plot.vb)
-        self.fit_plot.bottom.setLabel("pose (from 0)")
+        self.fit_plot.bottom.setLabel("frame")
         dash = QtCore.Qt.PenStyle.DashLine
 
         self.curve_set = _CurveSet(self._on_curve_clicked)
@@ -477,9 +480,11 @@ class WeightCurves(QtWidgets.QWidget):
         self.model.reset(self._names, self._colors)
         self._apply_filter(self.filter.text())
         self._apply_pens()
-        last = max(n_frames - 1, 1)
-        self.weights_plot.vb.setLimits(xMin=-0.05 * last, xMax=1.05 * last)   # zoom in x, never lose the frames
-        self.weights_plot.setXRange(0, last, padding=0.02)
+        span = max(n_frames - 1, 1)
+        first, last = FIRST, FIRST + span
+        # zoom in x, never lose the frames
+        self.weights_plot.vb.setLimits(xMin=first - 0.05 * span, xMax=last + 0.05 * span)
+        self.weights_plot.setXRange(first, last, padding=0.02)
         self._apply_bounds()
         self._redraw()
         self.set_frame(self._frame if 0 <= self._frame < n_frames else -1)
@@ -552,7 +557,7 @@ class WeightCurves(QtWidgets.QWidget):
             line.setVisible(on)
             if on:
                 line.blockSignals(True)
-                line.setValue(self._frame)
+                line.setValue(self._frame + FIRST)
                 line.blockSignals(False)
         # the numbers at once, unless they changed less than VALUES_MS ago: then when that is over
         if self._values_timer.isActive():
@@ -655,7 +660,7 @@ class WeightCurves(QtWidgets.QWidget):
 
     def _redraw(self) -> None:
         # copies: pyqtgraph keeps the arrays it is given, and the frame-by-frame updates write into ours
-        x = np.arange(self.n_frames, dtype=np.float64)
+        x = np.arange(self.n_frames, dtype=np.float64) + FIRST
         self.curve_set.set_data(self._weights.T)
         self.fit_mean_curve.setData(x, np.array(self._fit[:, 0]), connect="finite")
         self.fit_max_curve.setData(x, np.array(self._fit[:, 1]), connect="finite")
@@ -682,20 +687,19 @@ class WeightCurves(QtWidgets.QWidget):
             self.frame_label.setText(f"{len(self._names)} blendshapes, {solved}/{self.n_frames} frames solved")
             return
         name = f": {self._frame_names[f]}" if self._frame_names else ""
-        # numbered from 1 as the timeline numbers them (the axis counts poses from 0)
         mean, worst = self._fit[f]
         fit = (f"fit error mean {mean:.3g} %, max {worst:.3g} %" if np.isfinite(mean)
                else "fit error not computed")
-        self.frame_label.setText(f"frame {f + 1}/{self.n_frames}{name}\n{fit}")
+        self.frame_label.setText(f"frame {f + 1} of {self.n_frames}{name}\n{fit}")
 
     def _seek(self, x: float) -> None:
         if self.n_frames:
-            self.frame_requested.emit(int(np.clip(round(x), 0, self.n_frames - 1)))
+            self.frame_requested.emit(int(np.clip(round(x) - FIRST, 0, self.n_frames - 1)))
 
     def _on_cursor_dragged(self, line: pg.InfiniteLine) -> None:
         if not self.n_frames:
             return
-        frame = int(np.clip(round(line.value()), 0, self.n_frames - 1))
+        frame = int(np.clip(round(line.value()) - FIRST, 0, self.n_frames - 1))
         if frame != self._frame:
             self.frame_requested.emit(frame)
 

@@ -76,7 +76,7 @@ def test_load_scrub_curves_and_cursor_follow(window, qtbot, face, dialogs):
         d = T.weights(scene.poses.vertices[k])
         np.testing.assert_allclose(np.asarray(window.right.poly.points), face["rig"].evaluate(d), rtol=0,
                                    atol=1e-9)
-        assert curves.current_frame == k and curves.cursor.value() == k
+        assert curves.current_frame == k and curves.cursor.value() == k + 1      # the axis counts from 1
         np.testing.assert_array_equal(curves.weights()[k], s.weights[k])
     # the background pass fills every frame's weights and fit error into the curves
     qtbot.waitUntil(lambda: np.isfinite(s.fit).all(), timeout=60000)
@@ -89,7 +89,7 @@ def test_load_scrub_curves_and_cursor_follow(window, qtbot, face, dialogs):
                     timeout=10000)
     window.timeline.pause()
     # clicking the plot's background shows that frame
-    pos = curves.data_to_widget(curves.fit_plot, 9, curves.fit_plot.vb.viewRange()[1][1] * 0.97)
+    pos = curves.data_to_widget(curves.fit_plot, 9 + 1, curves.fit_plot.vb.viewRange()[1][1] * 0.97)
     QTest.mouseClick(curves.graphics.viewport(), LEFT, QtCore.Qt.KeyboardModifier.NoModifier, pos)
     qtbot.waitUntil(lambda: st.view.pose_index == 9, timeout=5000)
     assert window.errors == []

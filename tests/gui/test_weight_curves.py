@@ -68,7 +68,7 @@ def test_curves_hold_every_blendshape_over_the_frames(curves):
     assert curves.names == NAMES and curves.n_frames == FRAMES
     for k in range(len(NAMES)):
         x, y = curves.curve_data(k)
-        np.testing.assert_array_equal(x, np.arange(FRAMES))
+        np.testing.assert_array_equal(x, np.arange(FRAMES) + 1)        # frames counted from 1
         np.testing.assert_array_equal(y, W[:, k])
     x, y = curves.fit_mean_curve.getData()
     np.testing.assert_array_equal(y, _fit()[0])
@@ -87,16 +87,17 @@ def test_cursor_follows_a_connected_signal_and_is_drawn_there(qtbot, curves):
         tl.frame_changed.emit(frame)
         qtbot.wait(30)
         assert curves.current_frame == frame
-        assert curves.cursor.isVisible() and curves.cursor.value() == frame
-        assert curves.fit_cursor.value() == frame
-        want = curves.data_to_widget(curves.weights_plot, frame, 0.5).x()
+        # the frame axis counts from 1, as the timeline does: frame k (0-based) sits at k + 1
+        assert curves.cursor.isVisible() and curves.cursor.value() == frame + 1
+        assert curves.fit_cursor.value() == frame + 1
+        want = curves.data_to_widget(curves.weights_plot, frame + 1, 0.5).x()
         cols = _red_columns(curves)
         assert cols and min(abs(c - want) for c in cols) <= 2, (frame, want, cols)
         # the table shows that frame's weights, the label its name and fit error (within VALUES_MS)
         W = _weights()
         want = [f"{v:.3f}" for v in W[frame]]
         qtbot.waitUntil(lambda: [curves.cell_text(k, 1) for k in range(len(NAMES))] == want, timeout=1000)
-        assert f"frame {frame + 1}/{FRAMES}: f{frame:02d}" in curves.frame_label.text()
+        assert f"frame {frame + 1} of {FRAMES}: f{frame:02d}" in curves.frame_label.text()
         assert f"{_fit()[0][frame]:.3g} %" in curves.frame_label.text()
     tl.frame_changed.emit(-1)      # the reference: no cursor
     qtbot.wait(30)
@@ -110,24 +111,24 @@ def test_fast_cursor_moves_update_the_numbers_at_a_bounded_rate_and_end_on_the_l
     curves.model.dataChanged.connect(lambda *a: shown.append(curves.cell_text(0, 1)))
     for frame in range(FRAMES):        # much faster than VALUES_MS: the cursor follows every frame
         curves.set_frame(frame)
-        assert curves.cursor.value() == frame
+        assert curves.cursor.value() == frame + 1
     assert len(shown) <= 2
     qtbot.waitUntil(lambda: curves.cell_text(0, 1) == f"{W[FRAMES - 1, 0]:.3f}", timeout=1000)
-    assert f"frame {FRAMES}/{FRAMES}:" in curves.frame_label.text()
+    assert f"frame {FRAMES} of {FRAMES}:" in curves.frame_label.text()
 
 
 def test_click_on_a_curve_highlights_it_and_a_second_click_clears(qtbot, curves):
     W = _weights()
     for k, frame in ((3, 6), (0, 12), (4, 18)):
         with qtbot.waitSignal(curves.highlighted, timeout=1000) as sig:
-            _click_plot(qtbot, curves, curves.weights_plot, frame, W[frame, k])
+            _click_plot(qtbot, curves, curves.weights_plot, frame + 1, W[frame, k])
         assert sig.args == [k] and curves.highlighted_index == k
         assert curves.curve_pen(k).widthF() == curves.HIGHLIGHT_WIDTH
         others = [j for j in range(len(NAMES)) if j != k]
         assert all(curves.curve_pen(j).color().alpha() == curves.FADE_ALPHA for j in others)
         assert curves.table.selectionModel().selectedRows()[0].row() == k
     with qtbot.waitSignal(curves.highlighted, timeout=1000) as sig:
-        _click_plot(qtbot, curves, curves.weights_plot, 18, W[18, 4])
+        _click_plot(qtbot, curves, curves.weights_plot, 18 + 1, W[18, 4])
     assert sig.args == [-1]
     assert all(curves.curve_pen(j).color().alpha() == 255 for j in range(len(NAMES)))
 
@@ -146,20 +147,20 @@ def test_click_on_a_name_highlights_its_curve(qtbot, curves):
 def test_click_on_the_background_or_dragging_the_cursor_asks_for_a_frame(qtbot, curves):
     # below every curve (they start at 0.12), in the weights plot and in the fit plot
     with qtbot.waitSignal(curves.frame_requested, timeout=1000) as sig:
-        _click_plot(qtbot, curves, curves.weights_plot, 9.2, 0.03)
+        _click_plot(qtbot, curves, curves.weights_plot, 10.2, 0.03)      # the axis's frame 10
     assert sig.args == [9]
     assert curves.highlighted_index == -1
     mean, worst = _fit()
     with qtbot.waitSignal(curves.frame_requested, timeout=1000) as sig:
-        _click_plot(qtbot, curves, curves.fit_plot, 13.8, worst.max() * 1.05)
+        _click_plot(qtbot, curves, curves.fit_plot, 14.8, worst.max() * 1.05)
     assert sig.args == [14]
     # drag the cursor from frame 4 to frame 11; the frames asked for are followed
     curves.frame_requested.connect(curves.set_frame)
     curves.set_frame(4)
     qtbot.wait(30)
     vp = curves.graphics.viewport()
-    start = curves.data_to_widget(curves.weights_plot, 4, 0.06)
-    end = curves.data_to_widget(curves.weights_plot, 11, 0.06)
+    start = curves.data_to_widget(curves.weights_plot, 4 + 1, 0.06)
+    end = curves.data_to_widget(curves.weights_plot, 11 + 1, 0.06)
     asked = []
     curves.frame_requested.connect(asked.append)
     QTest.mousePress(vp, LEFT, QtCore.Qt.KeyboardModifier.NoModifier, start)
@@ -169,7 +170,7 @@ def test_click_on_the_background_or_dragging_the_cursor_asks_for_a_frame(qtbot, 
     QTest.mouseRelease(vp, LEFT, QtCore.Qt.KeyboardModifier.NoModifier, end)
     qtbot.wait(30)
     assert asked and asked[-1] == 11 and asked == sorted(asked)
-    assert curves.current_frame == 11 and curves.cursor.value() == 11
+    assert curves.current_frame == 11 and curves.cursor.value() == 12
 
 
 def test_bounds_are_drawn_when_bounded_and_the_axis_follows_the_data_when_not(qtbot, curves):
@@ -230,3 +231,12 @@ def test_many_blendshapes_get_distinct_colours(qtbot):
     K = 76
     cols = {curve_color(k, K).name() for k in range(K)}
     assert len(cols) == K
+
+
+def test_the_frame_axis_counts_from_1_like_the_timeline(qtbot, curves):
+    lo, hi = curves.weights_plot.vb.viewRange()[0]
+    assert 0.5 < lo <= 1.0 and FRAMES <= hi < FRAMES + 0.5          # frames 1..FRAMES, a little padding
+    assert curves.fit_plot.vb.viewRange()[0] == [lo, hi]
+    ticks = [v for level in curves.fit_plot.bottom.tickValues(lo, hi, 400) for v in level[1]]
+    assert ticks and min(ticks) >= 1
+    assert curves.fit_plot.bottom.labelText == "frame"
