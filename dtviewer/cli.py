@@ -160,6 +160,12 @@ def main(argv: list[str] | None = None) -> int:
             return _interrupted(exc)
         except SystemExit:
             raise
+        except BrokenPipeError:       # the reader of our output went away (`dtviewer ... | head`)
+            try:
+                os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())   # no error at exit
+            except (OSError, ValueError, AttributeError):
+                pass
+            return 141                # 128 + SIGPIPE, as a program killed by it
         except BaseException as exc:  # noqa: BLE001 - the one error path
             interrupt = _interrupt_behind(exc)
             if interrupt is not None:    # e.g. Ctrl-C inside numpy's import becomes an ImportError

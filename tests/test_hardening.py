@@ -635,3 +635,19 @@ def test_export_returns_the_frames_files_in_frame_order(tmp_path):
     names = [f"bend-{k}" for k in range(1, 12)]            # bend-10 sorts before bend-2 as text
     paths = run(export_sequence(tmp_path / "out", np.stack([V] * len(names)), F, names, "obj"))
     assert [p.name for p in paths] == [f"{n}.obj" for n in names]
+
+
+def test_a_closed_output_pipe_is_a_quiet_exit_not_an_error(scene, capsys, monkeypatch):
+    class ClosedPipe:                    # stdout of `dtviewer ... | head` once head has exited
+        def write(self, text):
+            raise BrokenPipeError(errno.EPIPE, "Broken pipe")
+
+        def flush(self):
+            pass
+
+    monkeypatch.setattr(sys, "stdout", ClosedPipe())
+    code = main([str(a) for a in transfer_args(scene, "--json")])
+    err = capsys.readouterr().err
+    assert code == 141 and err == "", err
+    assert not (scene / "state" / "errors.log").exists()
+    assert (scene / "out" / "manifest.json").exists()     # the work itself was done
