@@ -19,11 +19,21 @@ import sys
 
 
 def _exit_quietly(signum, frame):  # pragma: no cover - timing dependent
-    """Until :func:`main` runs, an interrupt has nothing to clean up: exit without a traceback."""
+    """Before :func:`main` runs and after it returned, an interrupt has nothing to clean up: exit
+    with 130 / 143 and one line, never a traceback or a death by the signal."""
     try:
-        os.write(2, b"dtviewer: interrupted\n")
+        os.write(2, b"dtviewer: terminated\n" if signum == signal.SIGTERM else b"dtviewer: interrupted\n")
     finally:
         os._exit(128 + signum)
+
+
+def _headless_command(argv: list[str]) -> bool:
+    """True when ``argv`` (without the program) runs a headless command, not the viewer."""
+    return bool(argv) and argv[0] in COMMANDS and argv[0] != "gui"
+
+
+#: subcommand modules, in --help order; each defines register(subparsers)
+COMMANDS = ("gui", "transfer", "correspond", "check", "batch")
 
 
 def _started_as_dtviewer() -> bool:
@@ -34,17 +44,18 @@ def _started_as_dtviewer() -> bool:
         name == "__main__.py" and os.path.basename(os.path.dirname(a0)) == "dtviewer")
 
 
-# installed as soon as this module loads, so Ctrl-C while the rest of the imports run is quiet too
-if _started_as_dtviewer() and signal.getsignal(signal.SIGINT) is signal.default_int_handler:
-    signal.signal(signal.SIGINT, _exit_quietly)
+# installed as soon as this module loads, so Ctrl-C (and, for the headless commands, SIGTERM)
+# while the rest of the imports run is quiet too; main() puts them back in place when it returns
+if _started_as_dtviewer():
+    if signal.getsignal(signal.SIGINT) is signal.default_int_handler:
+        signal.signal(signal.SIGINT, _exit_quietly)
+    if _headless_command(sys.argv[1:]) and signal.getsignal(signal.SIGTERM) == signal.SIG_DFL:
+        signal.signal(signal.SIGTERM, _exit_quietly)
 
 import argparse  # noqa: E402
 import importlib  # noqa: E402
 
 from dtviewer import __version__  # noqa: E402
-
-#: subcommand modules, in --help order; each defines register(subparsers)
-COMMANDS = ("gui", "transfer", "correspond", "check", "batch")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -99,8 +110,10 @@ class _Signals:
         return self
 
     def __exit__(self, *exc) -> None:
+        # the program's quiet handlers stay until the interpreter is gone: a signal that arrives
+        # while it shuts down (the work is finished) is still one line and 130 / 143
         for s, h in self.saved.items():
-            signal.signal(s, h if h is not _exit_quietly else signal.default_int_handler)
+            signal.signal(s, h)
 
 
 class _Warnings:

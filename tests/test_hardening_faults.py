@@ -137,6 +137,33 @@ def test_ctrl_c_during_start_up_exits_130_without_a_traceback(big, tmp_path, see
     assert not (tmp_path / "out").exists() or hidden(tmp_path / "out") == []
 
 
+@pytest.mark.parametrize("command,quiet", [("transfer", True), ("correspond", True), ("gui", False)])
+def test_sigterm_before_main_and_after_it_returned_is_one_line_and_143(tmp_path, command, quiet):
+    """The windows around main(): the interpreter loading our modules, and shutting down after the
+    work is done. A SIGTERM there exits 143 with 'dtviewer: terminated' (headless commands), not a
+    death by the signal (seen in CI: a SIGTERM that arrived as the run finished gave -15)."""
+    script = f"""
+import os, signal, sys, time
+sys.argv = [os.path.join(sys.prefix, "bin", "dtviewer"), "{command}"]
+import dtviewer.cli as cli
+before = signal.getsignal(signal.SIGTERM)
+with cli._Signals(term="{command}" != "gui"):
+    pass
+after = signal.getsignal(signal.SIGTERM)
+print(before is cli._exit_quietly, after is cli._exit_quietly, flush=True)
+os.kill(os.getpid(), signal.SIGTERM)
+time.sleep(10)
+"""
+    out = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=60,
+                         env=env(tmp_path))
+    if quiet:
+        assert out.stdout.split() == ["True", "True"], out
+        assert out.returncode == 143 and out.stderr.strip() == "dtviewer: terminated", out
+    else:        # the viewer keeps the default SIGTERM (Qt's own handling)
+        assert out.stdout.split() == ["False", "False"], out
+        assert out.returncode == -signal.SIGTERM, out
+
+
 def test_a_second_writer_is_refused_while_the_first_holds_the_output(big, tmp_path):
     from dtviewer.core.atomic import OutputLock
 
