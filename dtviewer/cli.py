@@ -91,13 +91,13 @@ class _Signals:
     def handler(self, signum, frame):
         import time
 
-        from dtviewer.core.errors import Interrupted
+        from dtviewer.core.errors import interrupt
 
         now = time.monotonic()
         if self.first is not None and now - self.first < 5.0:
             return        # already stopping: let the clean-up finish
         self.first = now
-        raise Interrupted(signum)
+        interrupt(signum)   # raises Interrupted, or holds it until a lock/rename step has finished
 
     def __enter__(self) -> "_Signals":
         import threading

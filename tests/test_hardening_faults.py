@@ -244,3 +244,110 @@ def test_two_concurrent_correspond_runs_into_one_file(tmp_path):
     corr = load_correspondence(tmp_path / "c.npz", load_mesh(tmp_path / "src.obj"), load_mesh(tmp_path / "tgt.obj"))
     assert corr.params["w_closest"] == [1.0] * 40        # the first run's result, not lost
     assert hidden(tmp_path) == []
+
+
+# -- an interrupt inside a lock / staging / commit step is held until the step is done ---------
+
+def _signal_inside(monkeypatch, module, name, *, after_calls: int = 1):
+    """Make ``module.name`` send this process a SIGTERM right after its ``after_calls``-th call."""
+    real = getattr(module, name)
+    calls = {"n": 0}
+
+    def wrapped(*a, **k):
+        out = real(*a, **k)
+        calls["n"] += 1
+        if calls["n"] == after_calls:
+            os.kill(os.getpid(), signal.SIGTERM)
+        return out
+
+    monkeypatch.setattr(module, name, wrapped)
+    return calls
+
+
+def _stage_two_files(folder: Path, force: bool = False):
+    from dtviewer.core.atomic import StagedOutput
+
+    with StagedOutput(folder, ["a.txt", "b.txt"], force=force) as out:
+        for n in ("a.txt", "b.txt"):
+            out.path(n).write_text(f"new {n}")
+        out.commit({"run": "new"})
+
+
+@pytest.fixture
+def term_handler():
+    from dtviewer.cli import _Signals
+
+    if threading.current_thread() is not threading.main_thread():
+        pytest.skip("signals reach the main thread only")
+    with _Signals(term=True) as s:
+        yield s
+
+
+def test_sigterm_while_taking_the_lock_leaves_no_lock_file(tmp_path, monkeypatch, term_handler):
+    from dtviewer.core import atomic
+    from dtviewer.core.errors import Interrupted
+
+    _signal_inside(monkeypatch, atomic.fcntl, "flock")
+    with pytest.raises(Interrupted) as info:
+        _stage_two_files(tmp_path / "out")
+    assert info.value.exit_code == 143
+    assert not (tmp_path / "out").exists() or hidden(tmp_path / "out") == []
+
+
+def test_sigterm_while_making_the_staging_folder_leaves_none(tmp_path, monkeypatch, term_handler):
+    from dtviewer.core import atomic
+    from dtviewer.core.errors import Interrupted
+
+    _signal_inside(monkeypatch, atomic.tempfile, "mkdtemp")
+    (tmp_path / "out").mkdir()
+    with pytest.raises(Interrupted):
+        _stage_two_files(tmp_path / "out")
+    assert sorted(p.name for p in (tmp_path / "out").iterdir()) == []
+
+
+@pytest.mark.parametrize("after", [1, 2, 3, 4])
+def test_sigterm_during_the_commit_s_renames_finishes_them_first(tmp_path, monkeypatch, term_handler, after):
+    """Interrupted after any rename of the commit (the manifest into staging, a file moved in): the commit completes (new manifest over the new
+    files), then the interrupt is raised; nothing hidden is left."""
+    from dtviewer.core import atomic
+    from dtviewer.core.errors import Interrupted
+
+    out = tmp_path / "out"
+    out.mkdir()
+    for n in ("a.txt", "b.txt"):
+        (out / n).write_text(f"old {n}")
+    (out / "manifest.json").write_text(json.dumps({"run": "old", "files": ["a.txt", "b.txt"]}))
+    _signal_inside(monkeypatch, atomic.os, "replace", after_calls=after)
+    with pytest.raises(Interrupted):
+        _stage_two_files(out, force=True)
+    man = json.loads((out / "manifest.json").read_text())
+    assert man["run"] == "new" and man["files"] == ["a.txt", "b.txt"]
+    assert [(out / n).read_text() for n in man["files"]] == ["new a.txt", "new b.txt"]
+    assert hidden(out) == []
+
+
+def test_sigterm_creating_an_atomic_file_s_temporary_leaves_none(tmp_path, monkeypatch, term_handler):
+    from dtviewer.core import atomic
+    from dtviewer.core.errors import Interrupted
+
+    _signal_inside(monkeypatch, atomic.tempfile, "mkstemp")
+    with pytest.raises(Interrupted):
+        with atomic.atomic_write(tmp_path / "x.txt") as fh:
+            fh.write("never")
+    assert sorted(p.name for p in tmp_path.iterdir()) == []
+
+
+def test_interrupts_held_by_nested_blocks_are_raised_once_at_the_outermost_end():
+    from dtviewer.core.errors import Interrupted, interrupt, uninterruptible
+
+    done = []
+    with pytest.raises(Interrupted) as info:
+        with uninterruptible():
+            with uninterruptible():
+                interrupt(15)
+                done.append("inner")
+            interrupt(2)          # a second one while held: the first is kept
+            done.append("outer")
+    assert done == ["inner", "outer"] and info.value.signum == 15
+    with pytest.raises(Interrupted):
+        interrupt(2)              # not held: raised at once

@@ -32,7 +32,7 @@ import time
 from pathlib import Path
 from typing import IO, Iterable, Iterator
 
-from .errors import DtviewerError, os_error_message
+from .errors import DtviewerError, os_error_message, uninterruptible
 
 try:  # POSIX; without it (Windows) outputs are not locked
     import fcntl
@@ -86,11 +86,13 @@ def atomic_write(path: str | os.PathLike, mode: str = "w", **kwargs) -> Iterator
         raise _as_output_error(exc, exc.filename or path.parent) from None
     if path.is_dir():
         raise OutputError(f"{path}: is a folder; give a file name.")
+    tmp = None
     try:
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".part", dir=path.parent)
-    except OSError as exc:
-        raise _as_output_error(exc, path) from None
-    try:
+        with uninterruptible():   # the temporary file exists only once its name is known
+            try:
+                fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".part", dir=path.parent)
+            except OSError as exc:
+                raise _as_output_error(exc, path) from None
         os.chmod(tmp, 0o666 & ~_UMASK)  # mkstemp makes 0600; give the file the usual mode
         with os.fdopen(fd, mode, **kwargs) as fh:
             yield fh
@@ -98,6 +100,8 @@ def atomic_write(path: str | os.PathLike, mode: str = "w", **kwargs) -> Iterator
             os.fsync(fh.fileno())
         os.replace(tmp, path)
     except BaseException as exc:
+        if tmp is None:
+            raise
         with contextlib.suppress(OSError):
             os.unlink(tmp)
         # an OSError of the write itself (no file named, or the temporary one): name the output
@@ -197,6 +201,10 @@ class OutputLock:
         self._fd: int | None = None
 
     def acquire(self) -> "OutputLock":
+        with uninterruptible():   # a lock file made is a lock file recorded (and so released)
+            return self._acquire()
+
+    def _acquire(self) -> "OutputLock":
         while True:
             try:
                 fd = os.open(self.path, os.O_RDWR | os.O_CREAT | getattr(os, "O_CLOEXEC", 0), 0o644)
@@ -235,11 +243,12 @@ class OutputLock:
     def release(self) -> None:
         if self._fd is None:
             return
-        with contextlib.suppress(OSError):
-            os.unlink(self.path)   # while still holding it: a waiting opener re-checks the inode
-        with contextlib.suppress(OSError):
-            os.close(self._fd)
-        self._fd = None
+        with uninterruptible():
+            with contextlib.suppress(OSError):
+                os.unlink(self.path)   # while still holding it: a waiting opener re-checks the inode
+            with contextlib.suppress(OSError):
+                os.close(self._fd)
+            self._fd = None
 
     def __enter__(self) -> "OutputLock":
         return self.acquire()
@@ -365,10 +374,11 @@ class StagedOutput:
             self._lock.acquire()
             self._clean_leftovers()
             self._check_existing()
-            try:
-                self.staging = Path(tempfile.mkdtemp(prefix=STAGING_PREFIX, dir=folder))
-            except OSError as exc:
-                raise _as_output_error(exc, folder) from None
+            with uninterruptible():   # a staging folder made is a staging folder remembered
+                try:
+                    self.staging = Path(tempfile.mkdtemp(prefix=STAGING_PREFIX, dir=folder))
+                except OSError as exc:
+                    raise _as_output_error(exc, folder) from None
         except BaseException:
             self._leave()
             raise
@@ -421,6 +431,15 @@ class StagedOutput:
         planned ones in the planned order first."""
         if self.staging is None or self.committed:
             raise RuntimeError("StagedOutput.commit() outside the with block, or twice")
+        # the commit runs to its end (an interrupt is raised after it): the folder gets the new
+        # manifest over the complete set of files, not half of them
+        with uninterruptible():
+            files = self._commit(manifest)
+        self.committed = True
+        order = {n: i for i, n in enumerate(self.names)}   # the planned order first, then the others
+        return [self.folder / n for n in sorted(files, key=lambda n: (order.get(n, len(order)), n))]
+
+    def _commit(self, manifest: dict | None) -> list[str]:
         files = self.staged()
         if manifest is not None and self.manifest:
             manifest = {**manifest, "files": files}
@@ -441,12 +460,14 @@ class StagedOutput:
         except OSError as exc:
             name = Path(exc.filename2 or exc.filename or self.folder).name if exc.filename else None
             raise _as_output_error(exc, self.folder / name if name else self.folder) from None
-        self.committed = True
-        order = {n: i for i, n in enumerate(self.names)}   # the planned order first, then the others
-        return [self.folder / n for n in sorted(files, key=lambda n: (order.get(n, len(order)), n))]
+        return files
 
     # -- leaving -------------------------------------------------------------
     def _leave(self) -> None:
+        with uninterruptible():
+            self._clean_up()
+
+    def _clean_up(self) -> None:
         if self.staging is not None:
             shutil.rmtree(self.staging, ignore_errors=True)
             self.staging = None

@@ -24,9 +24,11 @@ Qt-free and numpy-free: imported by the command line before anything heavy.
 
 from __future__ import annotations
 
+import contextlib
 import errno
 import os
 import sys
+import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -60,6 +62,38 @@ class Interrupted(KeyboardInterrupt):
     @property
     def exit_code(self) -> int:
         return 128 + self.signum
+
+
+#: interrupts held back by :func:`uninterruptible` (main thread only): nesting depth, signal
+_held = {"depth": 0, "signum": None}
+
+
+@contextlib.contextmanager
+def uninterruptible():
+    """Hold Ctrl-C / SIGTERM back while the body runs (e.g. a lock taken but not yet recorded, a
+    staging folder made but not yet remembered, the renames of a commit), so a clean-up never
+    misses what the body made; a signal that arrived meanwhile is raised as :class:`Interrupted`
+    when the outermost block ends. Only the main thread is held (signal handlers run there)."""
+    main = threading.current_thread() is threading.main_thread()
+    if main:
+        _held["depth"] += 1
+    try:
+        yield
+    finally:
+        if main:
+            _held["depth"] -= 1
+            if _held["depth"] == 0 and _held["signum"] is not None:
+                signum, _held["signum"] = _held["signum"], None
+                raise Interrupted(signum)
+
+
+def interrupt(signum: int) -> None:
+    """What a signal handler calls: raise :class:`Interrupted` now, or when the current
+    :func:`uninterruptible` block ends."""
+    if _held["depth"] > 0 and threading.current_thread() is threading.main_thread():
+        _held["signum"] = _held["signum"] or signum
+        return
+    raise Interrupted(signum)
 
 
 def _one_line(text: str) -> str:
