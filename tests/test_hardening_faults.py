@@ -95,7 +95,10 @@ def test_a_killed_force_rerun_never_breaks_the_folder_promise(big, tmp_path, sig
     assert "Traceback" not in err, err
     anchor = assert_promise(out, expected)
     if sig == signal.SIGTERM:
-        assert proc.returncode in (0, 143), (proc.returncode, err)
+        # -15: the signal came while the interpreter itself started or finalized (CPython puts the
+        # default handlers back at the end of its shutdown), outside any code of ours; a shell
+        # reports it as exit 143 too, and the folder still keeps its promise (checked above)
+        assert proc.returncode in (0, 143, -signal.SIGTERM), (proc.returncode, err)
         assert hidden(out) == [], hidden(out)            # no .part, no staging folder, no lock
         if proc.returncode == 143:
             assert err.strip().splitlines()[-1] == "dtviewer: terminated"
