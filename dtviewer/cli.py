@@ -86,7 +86,8 @@ class _Signals:
     def __init__(self, term: bool = True) -> None:
         self.term = term
         self.saved: dict[int, object] = {}
-        self.first: float | None = None
+        self.first: float | None = None     # when the first signal came (None: none came)
+        self.signum: int | None = None
 
     def handler(self, signum, frame):
         import time
@@ -96,7 +97,7 @@ class _Signals:
         now = time.monotonic()
         if self.first is not None and now - self.first < 5.0:
             return        # already stopping: let the clean-up finish
-        self.first = now
+        self.first, self.signum = now, signum
         interrupt(signum)   # raises Interrupted, or holds it until a lock/rename step has finished
 
     def __enter__(self) -> "_Signals":
@@ -163,7 +164,7 @@ def main(argv: list[str] | None = None) -> int:
     if not argv or (argv[0].startswith("-") and argv[0] not in ("-h", "--help", "--version")):
         argv = ["gui", *argv]
     # the viewer keeps Qt's own SIGTERM handling; the headless commands clean up on SIGTERM
-    with _Signals(term=argv[0] != "gui"):
+    with _Signals(term=argv[0] != "gui") as signals:
         try:
             with _Warnings():
                 parser = build_parser()
@@ -183,6 +184,12 @@ def main(argv: list[str] | None = None) -> int:
             interrupt = _interrupt_behind(exc)
             if interrupt is not None:    # e.g. Ctrl-C inside numpy's import becomes an ImportError
                 return _interrupted(interrupt)
+            if signals.signum is not None:
+                # a signal came and C code turned it into another error, without a trace of it
+                # (seen: Ctrl-C in numpy's import gave "PyCapsule_Import could not import module")
+                from dtviewer.core.errors import Interrupted
+
+                return _interrupted(Interrupted(signals.signum))
             from dtviewer.commands._common import report_error
 
             return report_error(exc, context=argv[0])

@@ -354,3 +354,31 @@ def test_interrupts_held_by_nested_blocks_are_raised_once_at_the_outermost_end()
     assert done == ["inner", "outer"] and info.value.signum == 15
     with pytest.raises(Interrupted):
         interrupt(2)              # not held: raised at once
+
+
+def test_an_interrupt_that_c_code_turned_into_another_error_is_still_the_interrupt(monkeypatch, capsys):
+    """Ctrl-C inside numpy's C import surfaced as 'ImportError: PyCapsule_Import could not import
+    module "datetime"' with no KeyboardInterrupt in its chain (seen under load): exit 130, not 70."""
+    import argparse
+
+    from dtviewer import cli
+
+    if threading.current_thread() is not threading.main_thread():
+        pytest.skip("signals reach the main thread only")
+
+    def func(args):
+        try:
+            os.kill(os.getpid(), signal.SIGINT)
+            time.sleep(1.0)
+        except KeyboardInterrupt:
+            pass              # swallowed, as the C import did
+        raise ImportError('PyCapsule_Import could not import module "datetime"')
+
+    class Parser:
+        def parse_args(self, argv):
+            return argparse.Namespace(func=func)
+
+    monkeypatch.setattr(cli, "build_parser", lambda: Parser())
+    assert cli.main(["transfer"]) == 130
+    err = capsys.readouterr().err
+    assert err.strip() == "dtviewer: interrupted", err
