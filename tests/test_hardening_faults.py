@@ -236,9 +236,14 @@ def test_two_concurrent_correspond_runs_into_one_file(tmp_path):
     first = subprocess.Popen(base + slow, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                              env=env(tmp_path))
     _wait_for_line(first, "correspond [")
-    second = subprocess.run(base + ["--force", "-q"], capture_output=True, text=True, env=env(tmp_path),
-                            timeout=300)
-    first.wait(timeout=300)
+    # paused while the second runs: under load the second's start-up outlasted the first's solve
+    first.send_signal(signal.SIGSTOP)
+    try:
+        second = subprocess.run(base + ["--force", "-q"], capture_output=True, text=True,
+                                env=env(tmp_path), timeout=300)
+    finally:
+        first.send_signal(signal.SIGCONT)
+    first.communicate(timeout=300)
     assert first.returncode == 0
     assert second.returncode == 2, second.stderr
     assert "another dtviewer is writing this output" in second.stderr
