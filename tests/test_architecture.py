@@ -21,9 +21,16 @@ def gui_modules_loaded_by(code: str) -> str:
     return out.stdout.strip()
 
 
+#: core modules that import an optional extra at module level, and that extra's package
+NEEDS_EXTRA = {"dtviewer.core._kernels": "numba"}
+
+
 def test_core_imports_no_gui_modules():
+    import importlib.util
+
     modules = [f"dtviewer.core.{m.name}" for m in pkgutil.iter_modules(dtviewer.core.__path__)]
     assert "dtviewer.core.transfer" in modules
+    modules = [m for m in modules if importlib.util.find_spec(NEEDS_EXTRA.get(m, "numpy")) is not None]
     assert gui_modules_loaded_by("".join(f"import {m}\n" for m in modules)) == ""
 
 
