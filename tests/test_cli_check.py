@@ -65,7 +65,7 @@ def test_posed_target_exit_1_with_best_pose(capsys, horse_camel_dir, self_cons):
     assert best["file"].endswith("horse-04.obj") and best["score"] < 1e-4
     code, out, _ = run(capsys, *args)
     assert code == 1
-    assert "NOT COMPARABLE" in out and "closest source pose to the target's pose: frame 4 (horse-04)" in out
+    assert "NOT COMPARABLE" in out and "source pose frame 4 (horse-04) matches the target clearly better" in out
     assert "use that pose as the source reference instead" in out
     assert "region(s) in a different pose" in out
 

@@ -6,6 +6,7 @@ Exit code 0 when comparable, 1 when not, 2 on bad input.
 from __future__ import annotations
 
 import argparse
+import math
 from pathlib import Path
 
 from ._common import InputError, print_json
@@ -15,24 +16,36 @@ NOT_COMPARABLE = 1
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    from dtviewer.core.check import DEFAULT_THRESHOLD_DEG
+    from dtviewer.core.check import PRESET_NAMES, PRESETS
 
+    face, body = PRESETS["face"], PRESETS["body"]
     p = sub.add_parser(
         "check", help="check that the two reference meshes are in a comparable (neutral) pose",
         description="Compare the pose of the source and target reference meshes before a transfer: "
-                    "after a similarity alignment from the markers, local orientations around the "
-                    "markers are compared; a bent limb, an open jaw or a turned head is reported "
-                    "with its markers and vertices. Exit 0 when comparable, 1 when not, 2 on bad input.")
+                    "after a similarity alignment from the markers, the local rotation and stretch "
+                    "around the markers are compared; a bent limb, an open jaw or a turned head is "
+                    "reported with its markers and vertices. With --poses, a source pose that matches "
+                    "the target clearly better than the source reference is named and the verdict is "
+                    "'not comparable'. Exit 0 when comparable, 1 when not, 2 on bad input.")
     p.add_argument("--source", required=True, type=Path, help="source reference mesh")
     p.add_argument("--target", required=True, type=Path, help="target reference mesh")
     p.add_argument("--markers", required=True, type=Path, help="marker pairs (.cons or .json)")
     p.add_argument("--correspondence", type=Path,
                    help="triangle map from `dtviewer correspond` (.npz), for a denser analysis")
     p.add_argument("--poses", nargs="+",
-                   help="source poses (files, a folder, a glob or an .npz): report the one closest "
-                        "to the target's pose")
-    p.add_argument("--threshold", type=float, default=DEFAULT_THRESHOLD_DEG,
-                   help=f"largest local rotation (degrees) still comparable (default {DEFAULT_THRESHOLD_DEG:g})")
+                   help="source poses (files, a folder, a glob or an .npz): name the one closest to the "
+                        "target's pose, flag the reference when one matches clearly better, and (with "
+                        "--preset auto) tell faces from bodies")
+    p.add_argument("--preset", choices=PRESET_NAMES, default="auto",
+                   help=f"thresholds for faces ({face.threshold_deg:g} deg rotation, "
+                        f"{face.stretch_threshold_pct:g} %% stretch) or bodies ({body.threshold_deg:g} deg "
+                        "rotation, stretch not judged); auto (default) chooses from the source poses, "
+                        "else from the meshes (an open surface is a face mask)")
+    p.add_argument("--threshold", type=float, default=None,
+                   help="largest local rotation (degrees) still comparable (default: the preset's)")
+    p.add_argument("--stretch-threshold", type=float, default=None, metavar="PCT",
+                   help="largest local stretch (per cent) still comparable (default: the preset's; "
+                        "inf: do not judge the stretch)")
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     p.set_defaults(func=run)
 
@@ -44,8 +57,11 @@ def run(args) -> int:
     from dtviewer.core.markers import load_markers
     from dtviewer.core.meshio import load_mesh, load_poses
 
-    if not (0 < args.threshold < 180):
+    if args.threshold is not None and not (0 < args.threshold < 180):
         raise InputError(f"--threshold {args.threshold:g}: choose an angle in degrees between 0 and 180.")
+    if args.stretch_threshold is not None and not args.stretch_threshold > 0:
+        raise InputError(f"--stretch-threshold {args.stretch_threshold:g}: choose a positive percentage "
+                         "(inf: do not judge the stretch).")
     source = load_mesh(args.source)
     target = load_mesh(args.target)
     markers = load_markers(args.markers, source.n_vertices, target.n_vertices)
@@ -56,7 +72,8 @@ def run(args) -> int:
         correspondence = load_correspondence(args.correspondence, source, target, markers)
     poses = load_poses(args.poses, source) if args.poses else None
     try:
-        result = check_neutral(source, target, markers, correspondence, poses, threshold_deg=args.threshold)
+        result = check_neutral(source, target, markers, correspondence, poses, preset=args.preset,
+                               threshold_deg=args.threshold, stretch_threshold_pct=args.stretch_threshold)
     except (CheckError, AlignmentError, MarkerError) as exc:
         # the files are validated by now: what is left is about the markers
         raise InputError(f"{args.markers}: {str(exc).removeprefix('markers: ')}") from None
@@ -73,30 +90,45 @@ def run(args) -> int:
     return 0 if result.comparable else NOT_COMPARABLE
 
 
+def _times(ratio: float) -> str:
+    return f"{ratio:.1f} times" if ratio < 100 else "over 100 times"
+
+
 def format_report(result, args, poses=None) -> str:
     """The human-readable report."""
     from dtviewer.core.meshio import frame_label
 
     verdict = "COMPARABLE" if result.comparable else "NOT COMPARABLE"
     mode = "markers + correspondence" if result.details.get("dense") else "markers only"
+    stretch = (f"threshold {result.stretch_threshold:g} %" if result.stretch_threshold is not None
+               and math.isfinite(result.stretch_threshold) else "not judged")
     lines = [
         f"{args.source.name} vs {args.target.name}: {verdict}",
-        f"  score {result.score:.1f} deg (threshold {result.threshold:g} deg; the largest local "
-        f"rotation left after aligning the meshes; {mode}, {result.details.get('markers')} markers)",
+        f"  {result.preset} preset: {result.preset_reason}",
+        f"  rotation {result.score:.1f} deg (threshold {result.threshold:g} deg), stretch "
+        f"{result.stretch_score:.0f} % ({stretch}): the largest local rotation and stretch left after "
+        f"aligning the meshes; {mode}, {result.details.get('markers')} markers",
     ]
     if result.regions:
         lines.append(f"  {len(result.regions)} region(s) in a different pose (worst first):")
         for i, r in enumerate(result.regions, 1):
             ids = ", ".join(str(m) for m in r["markers"][:12]) + (" ..." if len(r["markers"]) > 12 else "")
-            lines.append(f"    {i}. {r['name']}: rotated {r['angle_deg']:.0f} deg; markers {ids}; "
-                         f"{len(r['source_vertices'])} source / {len(r['target_vertices'])} target vertices")
-    if result.best_source_pose is not None:
-        b = result.best_source_pose
-        lines.append(f"  closest source pose to the target's pose: {frame_label(b['index'], b['name'])} "
-                     f"(score {b['score']:.1f} deg{'' if b['comparable'] else ', still not comparable'})")
-        if not result.comparable and b["comparable"]:
+            lines.append(f"    {i}. {r['name']}: rotated {r['angle_deg']:.0f} deg, stretched {r['stretch_pct']:.0f} %; "
+                         f"markers {ids}; {len(r['source_vertices'])} source / {len(r['target_vertices'])} "
+                         "target vertices")
+    b = result.best_source_pose
+    if b is not None:
+        if b["clearly_better"]:
+            lines.append(f"  source pose {frame_label(b['index'], b['name'])} matches the target clearly better than the "
+                         f"source reference (severity {b['severity']:.2f} against {result.severity:.2f}; "
+                         f"{_times(b['improvement_ratio'])} lower where the reference differs most)")
             lines.append("  -> use that pose as the source reference instead.")
-    if not result.comparable and result.best_source_pose is None:
+        else:
+            lines.append(f"  closest source pose to the target's pose: "
+                         f"{frame_label(b['index'], b['name'])} "
+                         f"(severity {b['severity']:.2f} against {result.severity:.2f} for the reference"
+                         f"{'' if b['comparable'] else ', still not comparable'})")
+    if not result.comparable and b is None:
         lines.append("  Pose the meshes alike (or pass --poses to find a source pose that matches) "
                      "before transferring: the difference would be copied into every result.")
     return "\n".join(lines)

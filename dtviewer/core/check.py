@@ -20,27 +20,58 @@ Method (see the README section "dtviewer check")
    between two legs, or across a mouth, on either mesh.
 3. **Global similarity alignment** (Umeyama) of the source control points
    onto the target's: this removes translation, rotation and uniform scale.
-4. **Local rotations.**  For each control point, the rotation that best maps
-   its aligned source neighbourhood onto the target neighbourhood (Kabsch on
-   the centred neighbour offsets, Gaussian weights with sigma = the distance
-   to the ``sigma``-th nearest marker; scale and proportion changes do not
-   produce a rotation, which is what makes a horse and a camel comparable).
-   Its angle is the local orientation disagreement left after the global
-   alignment: a bent limb, an open jaw, a turned head show up as a cluster of
-   large angles.
+4. **Local deformation.**  For each control point, the aligned source
+   neighbourhood is mapped onto the target's (Gaussian weights with sigma =
+   the distance to the ``sigma``-th nearest marker):
+
+   - its *rotation* is the Kabsch fit of the centred offsets (scale and
+     proportion changes do not produce a rotation, which is what makes a
+     horse and a camel comparable): a bent limb, an open jaw, a turned head
+     show up as a cluster of large angles;
+   - its *stretch* comes from the full local affine fit in the
+     neighbourhood's tangent plane, ``M = U S V^T`` (ridge-regularized
+     towards the local similarity, so directions the neighbourhood does not
+     span, such as across a limb sampled along one line, report no stretch):
+     the largest principal log-stretch ``max |log s_i|``, reported in per
+     cent (``100 (e^x - 1)``).  An open mouth or raised brows stretch the
+     skin more than they turn it.
 5. **Robust re-alignment.**  The global alignment is refitted on the points
-   that agree (angle below ``inlier_fraction * threshold``) and steps 4-5
-   repeat, so a moved
-   part does not drag the alignment of the rest.
-6. **Score.**  Each angle is smoothed by the median over the point and its
+   that agree (both measures below ``inlier_fraction`` of their thresholds)
+   and steps 4-5 repeat, so a moved part does not drag the alignment of the
+   rest.
+6. **Score.**  Each measure is smoothed by the median over the point and its
    ``smooth`` nearest neighbours (one stray marker cannot fail the check; a
-   moved part, covered by several points, does).  The score is the largest
-   smoothed angle in degrees; comparable when ``score <= threshold``.
-7. **Regions.**  Points above the threshold are grouped into geodesically
+   moved part, covered by several points, does).  The scores are the largest
+   smoothed values; a point's *severity* is the larger of its two values
+   over their thresholds, and the references are comparable when no
+   severity exceeds 1 -- and, with source poses, when no pose matches the
+   target clearly better than the reference (step 8).
+7. **Regions.**  Points with severity above 1 are grouped into geodesically
    connected clusters.  Each region lists its markers, its vertices on each
-   mesh (the geodesic Voronoi cells of its points), its largest angle, and a
-   name: the names of its markers when they are named ("left front hoof, left knee"), else its
-   position in the source's bounding box (e.g. "+z -y": the +z end, low y; always in ``place``).
+   mesh (the geodesic Voronoi cells of its points), its largest angle and
+   stretch, and a name: the names of its markers when they are named ("left
+   front hoof, left knee"), else its position in the source's bounding box
+   (e.g. "+z -y": the +z end, low y; always in ``place``).
+8. **Poses.**  Each source pose is scored like the reference; the best is
+   the one with the lowest severity.  It *matches clearly better* when, on
+   the reference's worst points (severity at least :data:`WORST_FRACTION` of
+   its largest), its mean severity is at most the reference's divided by
+   ``better_ratio`` and lower by at least ``better_margin``; the verdict is
+   then "not comparable" and names that pose.
+
+Presets
+-------
+Thresholds and neighbourhood sizes come from a *preset* (:data:`PRESETS`,
+calibrated by ``benchmarks/calibrate_check.py``, see the README): ``body``
+judges the rotation only (different characters' proportions stretch every
+neighbourhood, by up to 3.7 times from horse to camel), ``face`` judges
+rotation and stretch with smaller neighbourhoods.  ``preset="auto"`` (the
+default) chooses from the data: with source poses, from how far the source's
+own poses move from their reference (an expression sequence turns
+neighbourhoods by a few degrees and stretches them; a body sequence bends
+limbs by tens of degrees); without poses, an open surface (a face mask) means
+``face``, closed surfaces ``body``.  Any explicit parameter overrides the
+preset's value.
 
 Everything is invariant to translation, rotation and uniform scale of either
 mesh (the geodesics scale with the mesh, the local fits are rotation
@@ -49,7 +80,8 @@ invariant).
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field
+import math
+from dataclasses import asdict, dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -57,16 +89,59 @@ import scipy.sparse as sp
 from scipy.sparse.csgraph import dijkstra
 
 from .align import Similarity, fit_similarity
-from .markers import Markers
-from .meshio import Mesh, PoseSequence
 from .progress import Progress, Work
 from .regions import box_name, named_after_markers
 from .errors import DtviewerError
+from .markers import Markers
+from .meshio import Mesh, PoseSequence, bbox_diagonal
 
-#: documented default threshold on the score (degrees), see the README
+#: rotation threshold of the body preset (degrees), see the README
 DEFAULT_THRESHOLD_DEG = 35.0
 #: cap on the neighbourhood size with dense control points
 MAX_NEIGHBOURS = 80
+
+
+@dataclass(frozen=True)
+class Preset:
+    """Thresholds and neighbourhood sizes for one kind of data.
+
+    threshold_deg : largest smoothed local rotation still comparable (degrees)
+    stretch_threshold_pct : largest smoothed local stretch still comparable (per cent);
+        None: the stretch is reported but not judged
+    neighbours : control points in each local neighbourhood (besides the point itself)
+    smooth : neighbours whose values are median-smoothed with the point's own
+    """
+
+    name: str
+    threshold_deg: float
+    stretch_threshold_pct: float | None
+    neighbours: int
+    smooth: int
+    description: str = ""
+
+
+#: the calibrated presets (calibration: benchmarks/calibrate_check.py; figures in the README)
+PRESETS: dict[str, Preset] = {
+    "body": Preset("body", DEFAULT_THRESHOLD_DEG, None, 14, 3,
+                   "bodies: local rotations (bent limbs, turned heads) above 35 degrees"),
+    "face": Preset("face", 12.0, 40.0, 8, 2,
+                   "faces: local rotations above 12 degrees or stretch above 40 %"),
+}
+PRESET_NAMES = ("auto", *PRESETS)
+#: auto: source poses whose 90th-percentile stretch (per cent) against their own reference is at
+#: least this many times their 90th-percentile rotation (degrees) form an expression sequence
+#: (:func:`pose_spread`; calibrated in the README: the face demo's animation 2.4, the creature's walk
+#: 0.6, the horse poses 0.8)
+EXPRESSION_RATIO = 1.4
+#: the pose verdict compares a pose with the reference on the reference's worst points: those
+#: with a severity of at least this fraction of its largest
+WORST_FRACTION = 0.75
+#: of the poses that match clearly better, those improving the reference's worst points by at
+#: least this fraction of the largest improvement are as good; their medoid is offered
+NEAR_BEST = 0.8
+#: auto without poses: a mesh whose boundary is at least this long (in bounding-box diagonals)
+#: is an open surface such as a face mask
+MASK_BOUNDARY = 1.0
 
 
 class CheckError(DtviewerError):
@@ -77,22 +152,40 @@ class CheckError(DtviewerError):
 class CheckParams:
     """Parameters of the check (all have documented defaults).
 
-    threshold_deg : comparable when the score is at most this (degrees)
-    neighbours : control points in each local neighbourhood (besides the point itself)
-    smooth : neighbours whose angles are median-smoothed with the point's own
+    preset : "auto" (chosen from the data, see the module docstring), "face" or "body"
+    threshold_deg : comparable when the smoothed local rotation is at most this (degrees);
+        None: the preset's
+    stretch_threshold_pct : comparable when the smoothed local stretch is at most this (per
+        cent); None: the preset's; ``math.inf``: not judged
+    neighbours : control points in each local neighbourhood (besides the point itself); None: the preset's
+    smooth : neighbours whose values are median-smoothed with the point's own; None: the preset's
     iterations : robust re-alignment rounds
     dense_points : control points sampled from a correspondence (0 = markers only)
     region_neighbours : neighbours that link two offending points into one region
+    sigma : the Gaussian weights' sigma is the distance to the sigma-th nearest marker (0: uniform)
+    inlier_fraction : points below this fraction of the thresholds refit the global alignment
+    better_ratio, better_margin : a source pose matches the target clearly better than the
+        reference when, on the reference's worst points (:func:`improvement`), its mean severity
+        is at most the reference's / better_ratio and lower by at least better_margin (severity:
+        the larger of rotation / threshold and stretch / threshold), and its largest severity is
+        not above the reference's
+    ridge : regularization of the local affine fit towards the local similarity (fraction of the
+        neighbourhood's mean squared extent)
     """
 
-    threshold_deg: float = DEFAULT_THRESHOLD_DEG
-    neighbours: int = 14
-    smooth: int = 3
+    preset: str = "auto"
+    threshold_deg: float | None = None
+    stretch_threshold_pct: float | None = None
+    neighbours: int | None = None
+    smooth: int | None = None
     iterations: int = 3
     dense_points: int = 300
     region_neighbours: int = 4
     sigma: int = 5
     inlier_fraction: float = 0.5
+    better_ratio: float = 1.6
+    better_margin: float = 0.25
+    ridge: float = 0.1
 
     @classmethod
     def from_kwargs(cls, **params) -> "CheckParams":
@@ -101,29 +194,86 @@ class CheckParams:
         if unknown:
             raise TypeError(f"unknown check parameter(s) {unknown}; known: {sorted(known)}")
         out = cls(**params)
-        if not (0 < out.threshold_deg < 180):
+        if out.preset not in PRESET_NAMES:
+            raise CheckError(f"preset {out.preset!r}: choose one of {', '.join(PRESET_NAMES)}.")
+        if out.threshold_deg is not None and not (0 < out.threshold_deg < 180):
             raise CheckError(f"threshold {out.threshold_deg} degrees: choose a value in (0, 180).")
-        if out.neighbours < 3:
-            raise CheckError(f"neighbours={out.neighbours}: a local rotation needs at least 3.")
+        if out.stretch_threshold_pct is not None and not out.stretch_threshold_pct > 0:
+            raise CheckError(f"stretch threshold {out.stretch_threshold_pct} %: choose a positive value "
+                             "(inf: do not judge the stretch).")
+        if out.neighbours is not None and out.neighbours < 3:
+            raise CheckError(f"neighbours={out.neighbours}: a local fit needs at least 3.")
+        if out.smooth is not None and out.smooth < 0:
+            raise CheckError(f"smooth={out.smooth}: choose 0 (no smoothing) or more.")
+        if not out.better_ratio >= 1.0 or not out.better_margin >= 0.0:
+            raise CheckError(f"better_ratio={out.better_ratio}, better_margin={out.better_margin}: the ratio "
+                             "must be at least 1 and the margin at least 0.")
         return out
+
+    def resolve(self, preset: str, reason: str = "") -> "Settings":
+        """The concrete settings for ``preset`` ("face" or "body"), explicit parameters first."""
+        p = PRESETS[preset]
+        stretch = p.stretch_threshold_pct if self.stretch_threshold_pct is None else self.stretch_threshold_pct
+        if stretch is not None and math.isinf(stretch):
+            stretch = None
+        return Settings(
+            preset=preset, reason=reason,
+            threshold_deg=float(p.threshold_deg if self.threshold_deg is None else self.threshold_deg),
+            stretch_threshold_pct=None if stretch is None else float(stretch),
+            neighbours=int(p.neighbours if self.neighbours is None else self.neighbours),
+            smooth=int(p.smooth if self.smooth is None else self.smooth),
+            iterations=self.iterations, region_neighbours=self.region_neighbours,
+            inlier_fraction=self.inlier_fraction, better_ratio=self.better_ratio,
+            better_margin=self.better_margin, ridge=self.ridge)
+
+
+@dataclass(frozen=True)
+class Settings:
+    """The settings one analysis runs with: a preset resolved against the explicit parameters."""
+
+    preset: str
+    reason: str
+    threshold_deg: float
+    stretch_threshold_pct: float | None
+    neighbours: int
+    smooth: int
+    iterations: int
+    region_neighbours: int
+    inlier_fraction: float
+    better_ratio: float
+    better_margin: float
+    ridge: float
+
+    @property
+    def stretch_threshold_log(self) -> float | None:
+        s = self.stretch_threshold_pct
+        return None if s is None else math.log1p(s / 100.0)
 
 
 @dataclass
 class CheckResult:
     """Verdict of :func:`check_neutral`.
 
-    comparable : ``score <= threshold``
+    comparable : no point above a threshold, and no source pose matching the target clearly
+        better than the reference
+    reasons : why not comparable (empty when comparable): "rotation" and/or "stretch" (the
+        reference against the target), "pose" (a source pose matches the target clearly better)
     score : largest smoothed local rotation angle (degrees; 0 for identical poses)
-    threshold : the threshold used (degrees)
+    threshold : the rotation threshold used (degrees)
+    stretch_score : largest smoothed local stretch (per cent; 0 for identical poses)
+    stretch_threshold : the stretch threshold used (per cent), None when the stretch is not judged
+    severity : the largest point severity (max of rotation / threshold and stretch / threshold;
+        comparable up to 1)
+    preset, preset_reason : the preset used and why it was chosen
     regions : offending regions, worst first; each a dict with ``name``,
         ``markers`` (marker row ids), ``source_vertices``, ``target_vertices``,
-        ``angle_deg`` (the region's largest smoothed angle) and ``center``
-        (centroid in the target's frame)
-    best_source_pose : with poses, ``{"index", "name", "score"}`` of the source
-        pose closest to the target's pose; else None
-    marker_angles : (k,) smoothed angle per marker row (degrees)
-    pose_scores : with poses, the score of every pose
-    details : alignment and sizes (JSON-able)
+        ``angle_deg`` (the region's largest smoothed angle), ``stretch_pct``,
+        ``severity`` and ``center`` (centroid in the target's frame)
+    best_source_pose : with poses, ``{"index", "name", "score", "stretch_pct", "severity",
+        "comparable", "clearly_better"}`` of the source pose closest to the target's pose; else None
+    marker_angles, marker_stretch : (k,) smoothed rotation (degrees) and stretch (per cent) per marker row
+    pose_scores, pose_stretch, pose_severity : with poses, each pose's scores
+    details : alignment, sizes, the source poses' own spread (JSON-able)
     """
 
     comparable: bool
@@ -134,10 +284,39 @@ class CheckResult:
     marker_angles: list[float] = field(default_factory=list)
     pose_scores: list[float] | None = None
     details: dict[str, Any] = field(default_factory=dict)
+    reasons: list[str] = field(default_factory=list)
+    stretch_score: float = 0.0
+    stretch_threshold: float | None = None
+    severity: float = 0.0
+    preset: str = "body"
+    preset_reason: str = ""
+    marker_stretch: list[float] = field(default_factory=list)
+    pose_stretch: list[float] | None = None
+    pose_severity: list[float] | None = None
 
     def to_dict(self) -> dict:
         """A JSON-able dict (lists and plain numbers only)."""
         return _plain(asdict(self))
+
+    def summary(self) -> str:
+        """One sentence: the verdict and its reason."""
+        return verdict_text(self)
+
+
+def verdict_text(r: CheckResult) -> str:
+    """One sentence saying whether ``r``'s references are comparable, and why not."""
+    if r.comparable:
+        return "comparable reference poses"
+    if r.reasons == ["pose"]:
+        b = r.best_source_pose
+        return (f"not comparable: source pose #{b['index']} {b['name']} matches the target clearly better "
+                f"than the source reference (severity {b['severity']:.2f} against {r.severity:.2f})")
+    parts = []
+    if "rotation" in r.reasons:
+        parts.append(f"local rotation {r.score:.1f} deg > {r.threshold:g} deg")
+    if "stretch" in r.reasons:
+        parts.append(f"local stretch {r.stretch_score:.0f} % > {r.stretch_threshold:g} %")
+    return "not comparable: " + ", ".join(parts)
 
 
 def _plain(obj):
@@ -149,10 +328,11 @@ def _plain(obj):
         return _plain(obj.tolist())
     if isinstance(obj, (np.integer,)):
         return int(obj)
-    if isinstance(obj, (np.floating, float)):
-        return float(obj)
     if isinstance(obj, np.bool_):
         return bool(obj)
+    if isinstance(obj, (np.floating, float)):
+        v = float(obj)
+        return v if math.isfinite(v) else None
     return obj
 
 
@@ -253,6 +433,171 @@ def farthest_point_sample(points: np.ndarray, k: int, start: int = 0) -> np.ndar
     return idx
 
 
+def singular_values_3x2(M: np.ndarray) -> np.ndarray:
+    """Singular values ``(..., 2)`` (descending) of ``M (..., 3, 2)``, in closed form (the
+    eigenvalues of the 2x2 ``M^T M``; batched SVD is much slower)."""
+    c0, c1 = M[..., 0], M[..., 1]
+    a, b, d = (c0 * c0).sum(-1), (c0 * c1).sum(-1), (c1 * c1).sum(-1)
+    m = 0.5 * (a + d)
+    r = np.sqrt(0.25 * (a - d) ** 2 + b * b)
+    return np.sqrt(np.maximum(np.stack([m + r, m - r], axis=-1), 0.0))
+
+
+def polar_rotation_3x2(M: np.ndarray) -> np.ndarray:
+    """The orthonormal factor ``R (..., 3, 2)`` of the polar decomposition ``M = R S`` of
+    ``M (..., 3, 2)`` (rank 2), in closed form: ``R = M (M^T M)^(-1/2)``."""
+    c0, c1 = M[..., 0], M[..., 1]
+    s00, s01, s11 = (c0 * c0).sum(-1), (c0 * c1).sum(-1), (c1 * c1).sum(-1)
+    sq = np.sqrt(np.maximum(s00 * s11 - s01 * s01, 1e-300))
+    t = np.sqrt(np.maximum(s00 + s11 + 2.0 * sq, 1e-300))
+    a, b, d = (s00 + sq) / t, s01 / t, (s11 + sq) / t                       # sqrt(M^T M)
+    rdet = np.maximum(a * d - b * b, 1e-300)
+    # M @ inverse of [[a, b], [b, d]]
+    r0 = (c0 * d[..., None] - c1 * b[..., None]) / rdet[..., None]
+    r1 = (c1 * a[..., None] - c0 * b[..., None]) / rdet[..., None]
+    return np.stack([r0, r1], axis=-1)
+
+
+def local_stretch(A: np.ndarray, B: np.ndarray, w: np.ndarray, R: np.ndarray, ridge: float = 0.1) -> np.ndarray:
+    """Largest principal log-stretch ``(k,)`` of the local affine maps of ``A (k, p, 3)`` onto ``B (k, p, 3)``.
+
+    For each neighbourhood, the offsets from the weighted means are fitted by a
+    linear map ``M (3, 2)`` from ``A``'s tangent plane (its two principal
+    directions) to 3-D, by weighted least squares regularized towards the local
+    similarity ``s R`` (``R (k, 3, 3)`` the neighbourhood's rotation, ``s`` the
+    ratio of the neighbourhoods' extents) with the weight ``ridge`` times the
+    neighbourhood's mean squared extent: a direction the neighbourhood does
+    not span (points along a line) falls back to the similarity instead of an
+    undefined stretch.  The result is ``max_i |log s_i|`` over the singular
+    values ``s_i`` of ``M``: 0 for a similarity, ``log 1.5`` for a neighbourhood
+    stretched by half in some direction (or shrunk to 2/3).  ``w (k, p)`` are
+    the point weights.
+    """
+    w = w / w.sum(axis=1, keepdims=True)
+    X = A - np.einsum("kp,kpi->ki", w, A)[:, None]
+    Y = B - np.einsum("kp,kpi->ki", w, B)[:, None]
+    C = np.einsum("kp,kpi,kpj->kij", w, X, X)
+    _, vec = np.linalg.eigh(C)                         # ascending: the last two span the tangent plane
+    T = vec[:, :, [2, 1]]                              # (k, 3, 2)
+    x = np.einsum("kpi,kij->kpj", X, T)                # (k, p, 2)
+    Sxx = np.einsum("kp,kpi,kpj->kij", w, x, x)
+    Syx = np.einsum("kp,kpi,kpj->kij", w, Y, x)
+    ex = np.einsum("kp,kpi,kpi->k", w, X, X)
+    ey = np.einsum("kp,kpi,kpi->k", w, Y, Y)
+    s = np.sqrt(ey / np.maximum(ex, 1e-300))
+    lam = ridge * np.maximum(ex, 1e-300) / 2.0
+    M0 = s[:, None, None] * (R @ T)                    # the similarity, in the same coordinates
+    M = (Syx + lam[:, None, None] * M0) @ np.linalg.inv(Sxx + lam[:, None, None] * np.eye(2))
+    sv = singular_values_3x2(M)
+    return np.abs(np.log(np.maximum(sv, 1e-12))).max(axis=1)
+
+
+def stretch_pct(log_stretch):
+    """Per cent stretch ``100 (e^x - 1)`` of a log-stretch ``x``."""
+    return 100.0 * np.expm1(log_stretch)
+
+
+def boundary_length(vertices: np.ndarray, faces: np.ndarray) -> float:
+    """Total length of the boundary edges (edges of exactly one triangle) of the mesh ``(V, F)``."""
+    F = np.asarray(faces, np.int64)
+    if not len(F):
+        return 0.0
+    E = np.sort(np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]]), axis=1)
+    n = np.int64(max(len(vertices), 1))
+    key, counts = np.unique(E[:, 0] * n + E[:, 1], return_counts=True)
+    edge = key[counts == 1]
+    V = np.asarray(vertices, np.float64)
+    return float(np.linalg.norm(V[edge // n] - V[edge % n], axis=1).sum())
+
+
+def is_open_surface(mesh: Mesh) -> bool:
+    """True for a surface with a long open boundary, such as a face mask (not a closed body, and
+    not a head that is only open at the neck or at the mouth): boundary length at least
+    :data:`MASK_BOUNDARY` bounding-box diagonals."""
+    diag = bbox_diagonal(mesh.vertices)
+    return diag > 0 and boundary_length(mesh.vertices, mesh.faces) >= MASK_BOUNDARY * diag
+
+
+class TriangleDeformation:
+    """Per-triangle rotation and stretch of poses of ``reference`` (same topology: exact).
+
+    Each pose is aligned onto the reference by a similarity (translation, rotation and scale
+    drop out); each triangle's deformation gradient is split into its rotation (degrees) and
+    its stretch in the triangle's plane (``max |log s_i|`` of the two tangential singular
+    values).  At most ``max_triangles`` triangles (a fixed random subset, with their areas as
+    weights) are used, so big meshes stay fast.
+    """
+
+    def __init__(self, reference: Mesh, max_triangles: int = 10000) -> None:
+        from .gradients import frames, inverse_frames
+
+        self._frames = frames
+        V0 = np.asarray(reference.vertices, np.float64)
+        F = reference.faces
+        e1 = V0[F[:, 1]] - V0[F[:, 0]]
+        e2 = V0[F[:, 2]] - V0[F[:, 0]]
+        n = np.cross(e1, e2)
+        area = 0.5 * np.linalg.norm(n, axis=1)
+        keep = np.flatnonzero(area > 1e-12 * max(float(area.max(initial=0.0)), 1e-300))
+        if len(keep) > max_triangles:
+            keep = np.sort(np.random.default_rng(0).choice(keep, max_triangles, replace=False))
+        self.faces, e1, n, self.area = F[keep], e1[keep], n[keep], area[keep]
+        self.u1 = e1 / np.linalg.norm(e1, axis=1, keepdims=True)
+        self.normal = n / np.linalg.norm(n, axis=1, keepdims=True)
+        self.u2 = np.cross(self.normal, self.u1)
+        tangent = np.stack([self.u1, self.u2], axis=2)                        # (m, 3, 2)
+        self.to_plane = inverse_frames(frames(V0, self.faces)) @ tangent    # frame -> in-plane map
+        self.used = np.unique(self.faces)
+        self.reference = V0
+
+    def __call__(self, pose: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Rotation (degrees) and log-stretch ``(m,)`` of each kept triangle in ``pose (n, 3)``."""
+        P = np.asarray(pose, np.float64)
+        if not len(self.faces):
+            return np.zeros(0), np.zeros(0)
+        sim = fit_similarity(P[self.used], self.reference[self.used])
+        J = self._frames(sim.apply(P), self.faces) @ self.to_plane       # in-plane map (m, 3, 2)
+        R = polar_rotation_3x2(J)
+        r3 = np.cross(R[:, :, 0], R[:, :, 1])
+        # rotation taking (u1, u2, normal) to (R u1, R u2, r3): cos = (trace - 1) / 2
+        trace = (np.einsum("mi,mi->m", R[:, :, 0], self.u1) + np.einsum("mi,mi->m", R[:, :, 1], self.u2)
+                 + np.einsum("mi,mi->m", r3, self.normal))
+        rot = np.degrees(np.arccos(np.clip((trace - 1.0) / 2.0, -1.0, 1.0)))
+        stretch = np.abs(np.log(np.maximum(singular_values_3x2(J), 1e-12))).max(axis=1)
+        return rot, stretch
+
+    def change(self, pose: np.ndarray) -> float:
+        """Area-weighted mean deformation of ``pose`` (rotation in radians plus log-stretch)."""
+        if not len(self.faces):
+            return 0.0
+        rot, stretch = self(pose)
+        return float(np.average(np.radians(rot) + stretch, weights=self.area))
+
+
+def pose_spread(reference: Mesh, poses: np.ndarray, max_triangles: int = 10000, max_frames: int = 48
+                ) -> tuple[float, float]:
+    """How far poses ``(frames, n, 3)`` of ``reference`` move from it, per triangle
+    (:class:`TriangleDeformation`): the area-weighted 90th percentiles over all triangles and
+    poses, ``(rotation_deg, stretch_pct)``.  At most ``max_frames`` poses (evenly spaced) are used.
+    """
+    if not len(poses):
+        return 0.0, 0.0
+    tri = TriangleDeformation(reference, max_triangles)
+    if not len(tri.faces):
+        return 0.0, 0.0
+    pick = np.unique(np.linspace(0, len(poses) - 1, min(len(poses), max_frames)).round().astype(int))
+    rot, stretch = zip(*(tri(P) for P in np.asarray(poses, np.float64)[pick]))
+    w = np.tile(tri.area, len(pick))
+
+    def p90(x):
+        x = np.concatenate(x)
+        o = np.argsort(x, kind="stable")
+        c = np.cumsum(w[o])
+        return float(x[o][min(np.searchsorted(c, 0.9 * c[-1]), len(x) - 1)])
+
+    return p90(rot), float(stretch_pct(p90(stretch)))
+
+
 # ---------------------------------------------------------------------------
 # the check
 
@@ -266,6 +611,14 @@ def _pairs_of(correspondence) -> np.ndarray | None:
         raise CheckError(f"the correspondence must be a (k, 2) integer triangle map, got an array of "
                          f"shape {pairs.shape} and type {pairs.dtype}; make one with `dtviewer correspond`.")
     return pairs.astype(np.int64)
+
+
+def _pose_array(poses, n_vertices: int) -> np.ndarray:
+    V = poses.vertices if isinstance(poses, PoseSequence) else np.asarray(poses, np.float64)
+    if V.ndim != 3 or V.shape[1:] != (n_vertices, 3):
+        raise CheckError(f"source poses have shape {V.shape}; expected (frames, {n_vertices}, 3), "
+                         "poses of the source reference.")
+    return V
 
 
 class NeutralCheck:
@@ -325,17 +678,19 @@ class NeutralCheck:
             setattr(self, name, getattr(self, name)[keep])
         self.k = len(self.src_vertex)
         self.target_points = target.vertices[self.tgt_corners].mean(axis=1)
+        self.reference_points = self.source_points(source.vertices)
         # geodesics on both meshes
         gs = edge_graph(source.vertices, source.faces)
         gt = edge_graph(target.vertices, target.faces)
         us, inv_s = np.unique(self.src_vertex, return_inverse=True)
         ut, inv_t = np.unique(self.tgt_vertex, return_inverse=True)
-        sim = fit_similarity(self.source_points(source.vertices), self.target_points)
+        sim = fit_similarity(self.reference_points, self.target_points)
         # with dense points, neighbourhoods hold proportionally more points, so that they
         # cover the same surface as with the markers alone (the analysis scale is set by
-        # the markers; dense points add support, not resolution)
+        # the markers; dense points add support, not resolution).  They are built for the
+        # largest size a preset may ask for; smaller ones use their first columns.
         self.density = self.k / self.n_markers
-        K = min(int(round(self.params.neighbours * self.density)), MAX_NEIGHBOURS, self.k - 1)
+        K = self._columns(max(self._candidate_neighbours()))
         D = self._neighbour_distances(gs, us, inv_s, gt, ut, inv_t, sim.scale, K)
         # unreachable pairs (separate components) rank after all reachable ones, by straight distance
         if not np.isfinite(D).all():
@@ -372,6 +727,14 @@ class NeutralCheck:
         # the source's bounding box, for region names
         self._axes = _box_axes(source.vertices)
 
+    def _candidate_neighbours(self) -> list[int]:
+        names = list(PRESETS) if self.params.preset == "auto" else [self.params.preset]
+        return [self.params.resolve(n).neighbours for n in names]
+
+    def _columns(self, neighbours: int) -> int:
+        """Neighbours per control point for a preset's ``neighbours`` (grown with the density)."""
+        return max(1, min(int(round(neighbours * self.density)), MAX_NEIGHBOURS, self.k - 1))
+
     def _neighbour_distances(self, gs, us, inv_s, gt, ut, inv_t, scale, K) -> np.ndarray:
         """``max(scale * d_source, d_target)`` between control points ``(k, k)``, exact up to
         each point's K-th neighbour (the Dijkstra runs stop at a radius that holds them;
@@ -394,27 +757,54 @@ class NeutralCheck:
             D[:, short] = D[short].T
         return D
 
+    # -- settings -------------------------------------------------------------
+
+    def settings(self, poses=None) -> Settings:
+        """The settings the verdict uses: the explicit preset, or the one the data points to.
+
+        ``poses (frames, n_s, 3)``: source poses.  With ``preset="auto"``, poses that move
+        decide (:func:`pose_spread`, the source against itself): an expression sequence
+        stretches the surface (per cent) at least :data:`EXPRESSION_RATIO` times as much as it
+        turns it (degrees), a body sequence turns it more; without moving poses an open surface
+        (:func:`is_open_surface`) means a face, closed surfaces a body.
+        """
+        p = self.params
+        if p.preset != "auto":
+            return p.resolve(p.preset, f"preset {p.preset!r} chosen by the user")
+        if poses is not None:
+            V = _pose_array(poses, self.source.n_vertices)
+            rot, stretch = pose_spread(self.source, V) if len(V) else (0.0, 0.0)
+            if rot > 0.5 or stretch > 0.5:
+                said = (f"the source poses stretch the surface by {stretch:.1f} % and turn it by {rot:.1f} deg "
+                        f"(90th percentiles against their reference)")
+                if stretch >= EXPRESSION_RATIO * rot:
+                    return p.resolve("face", f"{said}: an expression sequence")
+                return p.resolve("body", f"{said}: a body sequence")
+        for side, mesh in (("source", self.source), ("target", self.target)):
+            if is_open_surface(mesh):
+                return p.resolve("face", f"the {side} is an open surface (a face mask)")
+        return p.resolve("body", "closed surfaces and no moving source poses: bodies (use the face preset "
+                                 "for faces)")
+
+    def _body(self) -> Settings:
+        return self.params.resolve("body")
+
     # -- per pose -----------------------------------------------------------
 
     def source_points(self, vertices: np.ndarray) -> np.ndarray:
         """Control points ``(k, 3)`` on a source pose ``vertices (n_s, 3)``."""
         return np.asarray(vertices, np.float64)[self.src_corners].mean(axis=1)
 
-    def analyse(self, source_vertices: np.ndarray | None = None) -> dict:
-        """Local rotation analysis of a source pose against the target reference.
-
-        Returns a dict with ``angles (k,)`` (raw), ``smoothed (k,)``, ``score``,
-        ``alignment`` (:class:`Similarity`, source -> target) and ``inliers (k,) bool``.
-        """
-        p = self.params
-        V = self.source.vertices if source_vertices is None else source_vertices
-        P = self.source_points(V)
-        Q = self.target_points
-        nb = self.neighbourhoods
+    def _local(self, P: np.ndarray, Q: np.ndarray, st: Settings) -> dict:
+        """Local rotation and stretch of the control points ``P (k, 3)`` against ``Q (k, 3)``."""
+        K = self._columns(st.neighbours)
+        nb = self.neighbourhoods[:, :K + 1]
+        w = self.weights[:, :K + 1]
+        t_log = st.stretch_threshold_log
         inliers = np.ones(self.k, bool)
         sim = Similarity.identity()
-        angles = np.zeros(self.k)
-        for _ in range(max(1, p.iterations)):
+        angles = stretch = np.zeros(self.k)
+        for _ in range(max(1, st.iterations)):
             try:
                 sim = fit_similarity(P[inliers], Q[inliers])
             except ValueError:
@@ -423,30 +813,59 @@ class NeutralCheck:
                                      "undefined; add markers off the line.") from None
                 break
             A = sim.apply(P)
-            R = kabsch_batch(A[nb], Q[nb], self.weights)
+            R = kabsch_batch(A[nb], Q[nb], w)
             angles = rotation_angle_deg(R)
-            new = angles <= p.inlier_fraction * p.threshold_deg
+            stretch = local_stretch(A[nb], Q[nb], w, R, st.ridge)
+            new = angles <= st.inlier_fraction * st.threshold_deg
+            if t_log is not None:
+                new &= stretch <= st.inlier_fraction * t_log
             if new.sum() < 3 or np.array_equal(new, inliers):
                 break
             inliers = new
-        s = min(int(round(p.smooth * self.density)) + 1, nb.shape[1])
-        smoothed = np.median(angles[nb[:, :s]], axis=1) if s > 1 else angles
-        return {"angles": angles, "smoothed": smoothed, "score": float(smoothed.max()),
-                "alignment": sim, "inliers": inliers}
+        s = min(int(round(st.smooth * self.density)) + 1, nb.shape[1])
+        sm_angles = np.median(angles[nb[:, :s]], axis=1) if s > 1 else angles
+        sm_stretch = np.median(stretch[nb[:, :s]], axis=1) if s > 1 else stretch
+        severity = sm_angles / st.threshold_deg
+        if t_log is not None:
+            severity = np.maximum(severity, sm_stretch / t_log)
+        return {"angles": angles, "stretch": stretch, "smoothed": sm_angles, "smoothed_stretch": sm_stretch,
+                "stretch_pct": stretch_pct(sm_stretch), "severity": severity,
+                "score": float(sm_angles.max()), "stretch_score": float(stretch_pct(sm_stretch.max())),
+                "severity_score": float(severity.max()), "alignment": sim, "inliers": inliers}
 
-    def score(self, source_vertices: np.ndarray | None = None) -> float:
-        """The score (degrees) of one source pose ``(n_s, 3)`` against the target reference."""
-        return self.analyse(source_vertices)["score"]
+    def analyse(self, source_vertices: np.ndarray | None = None, settings: Settings | None = None) -> dict:
+        """Local rotation and stretch of a source pose against the target reference.
+
+        ``settings``: from :meth:`settings` (default: the settings without poses).  Returns a
+        dict with ``angles (k,)`` (raw, degrees), ``stretch (k,)`` (raw log-stretch),
+        ``smoothed (k,)`` (degrees), ``stretch_pct (k,)`` (smoothed, per cent),
+        ``severity (k,)``, ``score``, ``stretch_score``, ``severity_score``, ``alignment``
+        (:class:`Similarity`, source -> target) and ``inliers (k,) bool``.
+        """
+        st = self.settings() if settings is None else settings
+        V = self.source.vertices if source_vertices is None else source_vertices
+        return self._local(self.source_points(V), self.target_points, st)
+
+    def score(self, source_vertices: np.ndarray | None = None, settings: Settings | None = None) -> float:
+        """The rotation score (degrees) of one source pose ``(n_s, 3)`` against the target reference."""
+        return self.analyse(source_vertices, settings)["score"]
 
     # -- verdict ------------------------------------------------------------
 
-    def regions(self, smoothed: np.ndarray) -> list[dict]:
-        """Offending regions for smoothed angles ``(k,)``, worst first."""
-        p = self.params
-        bad = np.flatnonzero(smoothed > p.threshold_deg)
+    def regions(self, analysis: dict, settings: Settings | None = None, offending: np.ndarray | None = None
+                ) -> list[dict]:
+        """Offending regions of an :meth:`analyse` result, worst first.
+
+        ``offending (k,) bool``: the points to group (default: severity above 1).
+        """
+        st = self.settings() if settings is None else settings
+        smoothed = analysis["smoothed"]
+        severity = analysis["severity"]
+        bad = np.flatnonzero(severity > 1.0 if offending is None else offending)
         if not bad.size:
             return []
-        m = min(int(round(p.region_neighbours * self.density)), self.neighbourhoods.shape[1] - 1)
+        K = self._columns(st.neighbours)
+        m = min(int(round(st.region_neighbours * self.density)), K)
         rows, cols = [], []
         badset = np.zeros(self.k, bool)
         badset[bad] = True
@@ -470,7 +889,7 @@ class NeutralCheck:
             if not marker_rows.size:  # dense points only: name the markers nearest to them
                 marker_rows = np.unique(np.argmin(self.distances[np.ix_(members, np.arange(self.n_markers))],
                                                   axis=1))
-            center_src = self.source_points(self.source.vertices)[members].mean(axis=0)
+            center_src = self.reference_points[members].mean(axis=0)
             out.append({
                 "name": named_after_markers([self.markers.names[int(r)] for r in sorted(marker_rows)],
                                             self._name(center_src)),
@@ -480,50 +899,142 @@ class NeutralCheck:
                 "source_vertices": src_v.tolist(),
                 "target_vertices": tgt_v.tolist(),
                 "angle_deg": float(smoothed[members].max()),
+                "stretch_pct": float(analysis["stretch_pct"][members].max()),
+                "severity": float(severity[members].max()),
                 "points": int(len(members)),
                 "center": self.target_points[members].mean(axis=0).tolist(),
             })
-        out.sort(key=lambda r: -r["angle_deg"])
+        out.sort(key=lambda r: -r["severity"])
         return out
 
     def _name(self, point: np.ndarray) -> str:
         center, axes, half, labels = self._axes
         return box_name((point - center) @ axes.T, -half, half, labels)
 
+    def _best_pose(self, a: dict, runs: list[dict], V: np.ndarray, st: Settings):
+        """The pose to offer instead of the reference: ``(index, ratio, margin, worst, clearly)``.
+
+        Poses that match the target clearly better (:func:`improvement` on the reference's worst
+        points at least ``better_ratio`` and ``better_margin``, and no larger severity) are the
+        candidates; those that add no mismatch where the reference matched (off its worst points,
+        severity up by at most ``better_margin``) are preferred.  Of those improving nearly as
+        much as the best one (:data:`NEAR_BEST` of its margin), the :func:`medoid` is offered (the
+        one closest to all the others; with fewer than three, the one improving most).  Expressions
+        and body poses are a rest pose plus changes, so the rest pose sits among them: for an
+        open-jawed reference, the closed-mouth candidates are the neutral face, smiling faces,
+        blinking faces..., and their medoid is the neutral face.  Without candidates: the pose with the lowest
+        severity.
+        """
+        sev_ref = a["severity_score"]
+        imp = [improvement(a, r) for r in runs]
+        cands = [j for j, (ratio, margin, _) in enumerate(imp)
+                 if runs[j]["severity_score"] <= sev_ref and ratio >= st.better_ratio
+                 and margin >= st.better_margin]
+        if not cands:
+            i = int(np.argmin([r["severity_score"] for r in runs]))
+            return (i, *imp[i], False)
+        # poses that add no mismatch where the reference matched (off its worst points)
+        off = ~imp[cands[0]][2]
+        clean = [j for j in cands
+                 if not off.any() or (runs[j]["severity"][off] - a["severity"][off]).max() <= st.better_margin]
+        cands = clean or cands
+        top = max(imp[j][1] for j in cands)
+        near = [j for j in cands if imp[j][1] >= NEAR_BEST * top]
+        if len(near) < 3:
+            i = max(near, key=lambda j: imp[j][1])
+        else:
+            i = near[medoid(V[near], self.source.vertices)]
+        return (i, *imp[i], True)
+
     def result(self, poses: PoseSequence | np.ndarray | None = None, names: list[str] | None = None) -> CheckResult:
-        """The full verdict; with ``poses`` (frames, n_s, 3), also the best-matching source pose."""
-        p = self.params
-        a = self.analyse()
-        regions = self.regions(a["smoothed"])
-        best = None
-        pose_scores = None
+        """The full verdict; with ``poses`` (frames, n_s, 3), also the best-matching source pose,
+        and "not comparable" when one matches the target clearly better than the reference."""
+        V = None
         if poses is not None:
-            V = poses.vertices if isinstance(poses, PoseSequence) else np.asarray(poses, np.float64)
+            V = _pose_array(poses, self.source.n_vertices)
             if names is None:
                 names = poses.names if isinstance(poses, PoseSequence) else [f"pose-{i}" for i in range(len(V))]
-            if V.ndim != 3 or V.shape[1:] != (self.source.n_vertices, 3):
-                raise CheckError(f"source poses have shape {V.shape}; expected (frames, "
-                                 f"{self.source.n_vertices}, 3), poses of the source reference.")
-            pose_scores = [self.score(v) for v in V]
-            if pose_scores:
-                i = int(np.argmin(pose_scores))
-                best = {"index": i, "name": str(names[i]), "score": float(pose_scores[i]),
-                        "comparable": bool(pose_scores[i] <= p.threshold_deg)}
+        st = self.settings(V)
+        a = self.analyse(None, st)
+        regions = self.regions(a, st)
+        reasons = []
+        if a["score"] > st.threshold_deg and (a["smoothed"] / st.threshold_deg > 1.0).any():
+            reasons.append("rotation")
+        t_log = st.stretch_threshold_log
+        if t_log is not None and (a["smoothed_stretch"] > t_log).any():
+            reasons.append("stretch")
+        best = None
+        pose_scores = pose_stretch = pose_severity = None
+        if V is not None and len(V):
+            runs = [self.analyse(v, st) for v in V]
+            pose_scores = [r["score"] for r in runs]
+            pose_stretch = [r["stretch_score"] for r in runs]
+            pose_severity = [r["severity_score"] for r in runs]
+            i, ratio, margin, worst, clearly = self._best_pose(a, runs, V, st)
+            sev_ref, sev = a["severity_score"], pose_severity[i]
+            best = {"index": i, "name": str(names[i]), "score": float(pose_scores[i]),
+                    "stretch_pct": float(pose_stretch[i]), "severity": float(sev),
+                    "comparable": bool(sev <= 1.0), "clearly_better": clearly,
+                    "improvement_ratio": float(ratio), "improvement_margin": float(margin)}
+            if clearly:
+                reasons.append("pose")
+                if not regions:   # show where the reference differs: its worst points, which the pose fixes
+                    regions = self.regions(a, st, worst & (a["severity"] > runs[i]["severity"]))
         sim = a["alignment"]
+        details = {"control_points": int(self.k), "markers": int(self.n_markers),
+                   "dense": bool(self.k > self.n_markers),
+                   "alignment_scale": float(sim.scale),
+                   "inliers": int(a["inliers"].sum()),
+                   "settings": asdict(st)}
         return CheckResult(
-            comparable=bool(a["score"] <= p.threshold_deg),
+            comparable=not reasons,
             score=a["score"],
-            threshold=float(p.threshold_deg),
+            threshold=st.threshold_deg,
             regions=regions,
             best_source_pose=best,
             marker_angles=a["smoothed"][: self.n_markers].tolist(),
             pose_scores=pose_scores,
-            details={"control_points": int(self.k), "markers": int(self.n_markers),
-                     "dense": bool(self.k > self.n_markers),
-                     "alignment_scale": float(sim.scale),
-                     "inliers": int(a["inliers"].sum()),
-                     "params": asdict(p)},
+            details=details,
+            reasons=reasons,
+            stretch_score=a["stretch_score"],
+            stretch_threshold=st.stretch_threshold_pct,
+            severity=a["severity_score"],
+            preset=st.preset,
+            preset_reason=st.reason,
+            marker_stretch=a["stretch_pct"][: self.n_markers].tolist(),
+            pose_stretch=pose_stretch,
+            pose_severity=pose_severity,
         )
+
+
+def medoid(poses: np.ndarray, reference: np.ndarray, max_vertices: int = 5000) -> int:
+    """Index of the medoid of ``poses (c, n, 3)``: the pose with the smallest sum of distances to
+    the others (root-mean-square vertex distance after aligning each onto ``reference (n, 3)`` by
+    a similarity; at most ``max_vertices`` vertices, evenly spread over the vertex order)."""
+    if len(poses) <= 2:
+        return 0
+    n = poses.shape[1]
+    idx = np.unique(np.linspace(0, n - 1, min(n, max_vertices)).round().astype(int))
+    X = np.stack([fit_similarity(P[idx], reference[idx]).apply(P[idx]).ravel() for P in poses])
+    sq = (X * X).sum(axis=1)
+    D = np.sqrt(np.maximum(sq[:, None] + sq[None, :] - 2.0 * X @ X.T, 0.0))
+    return int(np.argmin(D.sum(axis=1)))
+
+
+def improvement(reference: dict, pose: dict) -> tuple[float, float, np.ndarray]:
+    """How much better a pose matches the target than the reference, where the reference is worst.
+
+    ``reference``, ``pose``: :meth:`NeutralCheck.analyse` results.  The reference's worst
+    points are those with a severity of at least :data:`WORST_FRACTION` of its largest; over
+    them, returns the ratio and the difference of the mean severities (reference / pose,
+    reference - pose) and the mask ``(k,) bool`` of those points.  Comparing there, and not
+    the two largest severities, keeps the difference both meshes share (two characters'
+    proportions, wherever they are largest) from hiding what the pose changes.
+    """
+    sev_r, sev_p = reference["severity"], pose["severity"]
+    worst = sev_r >= WORST_FRACTION * sev_r.max()
+    r, q = float(sev_r[worst].mean()), float(sev_p[worst].mean())
+    return r / max(q, 1e-12), r - q, worst
 
 
 def _box_axes(points: np.ndarray):
@@ -541,9 +1052,11 @@ def check_neutral(source: Mesh, target: Mesh, markers: Markers, correspondence=N
     source, target : Mesh
     markers : Markers (k >= 4 pairs, not collinear)
     correspondence : optional Correspondence or (m, 2) triangle map (denser analysis)
-    poses : optional PoseSequence of the source (frames, n_s, 3): reports the pose
-        that best matches the target reference's pose
-    **params : :class:`CheckParams` fields (``threshold_deg``, ``neighbours``, ...)
+    poses : optional PoseSequence of the source (frames, n_s, 3): reports the pose that best
+        matches the target reference's pose, and the verdict is "not comparable" when it
+        matches clearly better than the source reference; with ``preset="auto"`` their spread
+        also chooses the preset
+    **params : :class:`CheckParams` fields (``preset``, ``threshold_deg``, ``stretch_threshold_pct``, ...)
 
     Returns
     -------

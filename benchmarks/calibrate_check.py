@@ -1,0 +1,267 @@
+"""Calibration of `dtviewer check`'s presets: the data behind the thresholds in dtviewer.core.check.
+
+Prints the figures the README's "Calibration" paragraphs quote:
+
+faces   a population of synthetic faces made by the face demo's generator
+        (dtviewer.demos.face): the demo's source and target faces and random
+        identities whose proportions (width, depth, eyes, brows, nose, mouth,
+        chin...) each lie anywhere from half a step before the source to half a
+        step past the target (the demo's two faces differ by one step), with
+        random grid sizes and triangulations.  Ordered pairs (source identity,
+        target identity), the markers at the demo's landmarks, optionally moved
+        to a random vertex within 1 % or 2 % of the face's bounding-box diagonal
+        (misplaced markers).  For each pair: the neutral source against the
+        neutral target (false alarms), and each of the demo's blendshapes at half
+        and full weight as the source reference (detections), without poses and
+        with the demo's 32-frame animation of that identity as source poses.
+bodies  the paper's horse and camel (107 markers; the ten posed horses), and the
+        creature demo's pony and camel with its 27 preset markers and with the
+        denser landmarks of tests/bodylike.py, the pony bent at its joints by
+        the demo's skinning.
+auto    what the automatic choice between the presets sees: the 90th
+        percentiles of per-triangle stretch and rotation of several pose
+        sequences against their reference, and the boundary length of meshes.
+
+    python benchmarks/calibrate_check.py [--section faces|bodies|auto|all] [--pairs 16] [--seed 7]
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from dataclasses import fields, replace
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from _util import SHARED, machine  # noqa: E402  (also puts tests/ on the path)
+from dtviewer.core.check import (EXPRESSION_RATIO, MASK_BOUNDARY, PRESETS, NeutralCheck,  # noqa: E402
+                                 boundary_length, check_neutral, pose_spread)
+from dtviewer.core.markers import Markers  # noqa: E402
+from dtviewer.core.meshio import Mesh, PoseSequence, bbox_diagonal  # noqa: E402
+from dtviewer.demos import face as face_demo  # noqa: E402
+
+
+# ---------------------------------------------------------------------------
+# the face population
+
+
+def random_identity(rng: np.random.Generator) -> face_demo.FaceParams:
+    """Face proportions between (and around) the demo's source and target faces."""
+    kw = {}
+    for f in fields(face_demo.FaceParams):
+        if f.name in ("grid", "alternate", "offset"):
+            continue
+        a, b = getattr(face_demo.SOURCE, f.name), getattr(face_demo.TARGET, f.name)
+        kw[f.name] = a + rng.uniform(-0.5, 1.5) * (b - a)
+    return replace(face_demo.SOURCE, grid=int(rng.integers(30, 50)), alternate=bool(rng.integers(2)), **kw)
+
+
+def build_face(p: face_demo.FaceParams) -> dict:
+    V, F, u, v = face_demo.face(p)
+    landmarks, _ = face_demo.landmark_vertices(p, V)
+    basis = np.stack([face_demo.blendshape(p, u, v, name) - V for name in face_demo.SHAPES])
+    poses = V[None] + np.einsum("fk,knc->fnc", face_demo.animation(), basis)
+    return {"mesh": Mesh(V, F), "landmarks": landmarks, "basis": basis, "poses": poses}
+
+
+def jitter(V: np.ndarray, idx: np.ndarray, radius: float, rng: np.random.Generator) -> np.ndarray:
+    """Each vertex of ``idx`` moved to a random other vertex within ``radius`` bounding-box diagonals."""
+    if radius <= 0:
+        return idx
+    diag = bbox_diagonal(V)
+    out: list[int] = []
+    for i in idx:
+        near = np.flatnonzero(np.linalg.norm(V - V[i], axis=1) <= radius * diag)
+        near = [int(c) for c in near if c not in out and c not in idx[idx != i]]
+        out.append(int(rng.choice(near)) if near else int(i))
+    return np.asarray(out, np.int64)
+
+
+def pct(x) -> str:
+    return f"{100 * float(np.mean(x)):.0f} %"
+
+
+def faces(args) -> None:
+    rng = np.random.default_rng(args.seed)
+    ids = [face_demo.SOURCE, face_demo.TARGET] + [random_identity(rng) for _ in range(args.identities)]
+    built = [build_face(p) for p in ids]
+    pairs = [(0, 1)] + [tuple(int(x) for x in rng.choice(len(ids), 2, replace=False)) for _ in range(args.pairs - 1)]
+    preset = PRESETS["face"]
+    neutral_frames = np.flatnonzero(np.abs(face_demo.animation()).max(axis=1) < 0.01)
+    print(f"faces: {len(ids)} identities (the demo's two + {args.identities} random), {len(pairs)} ordered pairs; "
+          f"face preset: rotation {preset.threshold_deg:g} deg, stretch {preset.stretch_threshold_pct:g} %, "
+          f"{preset.neighbours} neighbours, smoothing {preset.smooth}")
+    neutral = {r: [] for r in args.noise}
+    chosen = []
+    detect = {}
+    t0 = time.perf_counter()
+    for (i, j) in pairs:
+        S, T = built[i], built[j]
+        seq = PoseSequence(S["poses"], [f"expr-{k:02d}" for k in range(len(S["poses"]))], [None] * len(S["poses"]))
+        for radius in args.noise:
+            m = Markers(np.stack([jitter(S["mesh"].vertices, S["landmarks"], radius, rng),
+                                  jitter(T["mesh"].vertices, T["landmarks"], radius, rng)], axis=1))
+            check = NeutralCheck(S["mesh"], T["mesh"], m)
+            chosen += [check.settings().preset, check.settings(seq.vertices).preset]
+            r0 = check.result()
+            rp = check.result(seq)
+            neutral[radius].append((r0.score, r0.stretch_score, r0.severity, not r0.comparable, not rp.comparable,
+                                    rp.best_source_pose["improvement_ratio"]))
+            if radius not in (0.0, max(args.noise)):
+                continue
+            for k, shape in enumerate(face_demo.SHAPES):
+                for w in (0.5, 1.0):
+                    ref = Mesh(S["mesh"].vertices + w * S["basis"][k], S["mesh"].faces)
+                    c = NeutralCheck(ref, T["mesh"], m)
+                    a, b = c.result(), c.result(seq)
+                    named = b.best_source_pose["index"] in neutral_frames
+                    detect.setdefault((radius, shape, w), []).append(
+                        (not a.comparable, not b.comparable, named and not b.comparable))
+    print(f"  ({time.perf_counter() - t0:.0f} s; automatic preset: {chosen.count('face')} of {len(chosen)} "
+          f"choices were 'face')")
+    print("  neutral source against neutral target (false alarms):")
+    print("    marker noise | rotation max / 95th pct | stretch max / 95th pct | severity max | flagged | "
+          "flagged with poses | worst pose improvement ratio")
+    for radius, rows in neutral.items():
+        R = np.asarray(rows, float)
+        print(f"    {100 * radius:4.0f} % diag   | {R[:, 0].max():5.1f} / {np.percentile(R[:, 0], 95):5.1f} deg      "
+              f"| {R[:, 1].max():5.1f} / {np.percentile(R[:, 1], 95):5.1f} %        | {R[:, 2].max():.2f}         "
+              f"| {pct(R[:, 3]):>7s} | {pct(R[:, 4]):>18s} | {R[:, 5].max():.2f}")
+    print("  expressive source reference against neutral target: flagged without poses / with poses / "
+          "with poses and a neutral frame named")
+    for radius in (0.0, max(args.noise)):
+        print(f"    marker noise {100 * radius:.0f} % diag:")
+        for shape in face_demo.SHAPES:
+            cells = []
+            for w in (0.5, 1.0):
+                D = np.asarray(detect[(radius, shape, w)], float)
+                cells.append(f"x{w:g}: {pct(D[:, 0]):>5s} / {pct(D[:, 1]):>5s} / {pct(D[:, 2]):>5s}")
+            print(f"      {shape:11s} " + "   ".join(cells))
+
+
+# ---------------------------------------------------------------------------
+# bodies
+
+
+def bodies(args) -> None:
+    from dtviewer.core.markers import load_markers
+    from dtviewer.core.meshio import load_mesh, load_poses
+
+    import bodylike
+
+    if (SHARED / "horse-reference.obj").exists():
+        horse = load_mesh(SHARED / "horse-reference.obj")
+        camel = load_mesh(SHARED / "camel-reference.obj")
+        markers = load_markers(SHARED / "horse-camel.cons", horse.n_vertices, camel.n_vertices)
+        poses = load_poses(sorted(SHARED.glob("horse-[0-9]*.obj")), horse)
+        check = NeutralCheck(horse, camel, markers)
+        r = check.result(poses)
+        print(f"horse vs camel, 107 markers: {r.preset} preset ({r.preset_reason}); rotation {r.score:.1f} deg, "
+              f"stretch {r.stretch_score:.0f} %; with the ten poses: {'comparable' if r.comparable else 'NOT comparable'}, "
+              f"closest pose {r.best_source_pose['name']} (severity {r.best_source_pose['severity']:.2f} against "
+              f"{r.severity:.2f}, improvement ratio {r.best_source_pose['improvement_ratio']:.2f})")
+        scores = [check.score(v, check.settings(poses)) for v in poses.vertices]
+        print(f"  posed horses as source reference against the camel: rotation {min(scores):.1f}-{max(scores):.1f} deg")
+        idx = markers.source
+        own = Markers(np.stack([idx, idx], axis=1))
+        flags, best = [], []
+        for k in range(len(poses)):
+            rr = check_neutral(horse, Mesh(poses.vertices[k], horse.faces), own, poses=poses)
+            flags.append((rr.score, not rr.comparable))
+            best.append(rr.best_source_pose["index"] == k)
+        s = np.asarray(flags)
+        print(f"  posed horse as target, horse reference (the paper's 107 horse vertices as markers): rotation "
+              f"{s[:, 0].min():.1f}-{s[:, 0].max():.1f} deg, flagged {pct(s[:, 1])}, own pose named {pct(best)}")
+    else:
+        print(f"horse vs camel: {SHARED} not found, skipped")
+    sc = bodylike.scene()
+    dense = bodylike.markers()
+    with_rest = PoseSequence(np.concatenate([sc.poses.vertices, sc.source.vertices[None]]),
+                             sc.poses.names + ["neutral"], [None] * (len(sc.poses) + 1))
+    for label, m in (("27 preset markers", sc.markers), (f"{len(dense)} landmarks", dense)):
+        c = NeutralCheck(sc.source, sc.target, m)
+        r, rp = c.result(), c.result(sc.poses)
+        print(f"pony vs camel, {label}: rotation {r.score:.1f} deg ({r.preset}); with the walk: "
+              f"{'comparable' if rp.comparable else 'NOT comparable'} ({rp.preset}, improvement ratio "
+              f"{rp.best_source_pose['improvement_ratio']:.2f})")
+        for name in bodylike.BENDS:
+            cells = []
+            for w in (0.5, 1.0):
+                cb = NeutralCheck(bodylike.bent_pony(name, w), sc.target, m)
+                a, b = cb.result(), cb.result(with_rest)
+                cells.append(f"x{w:g}: {a.score:5.1f} deg {'flagged' if not a.comparable else 'passes '}, with poses "
+                             f"{'flagged' if not b.comparable else 'passes '} ({b.best_source_pose['name']})")
+            print(f"  {name:17s} " + " | ".join(cells))
+
+
+# ---------------------------------------------------------------------------
+# the automatic choice
+
+
+def auto(args) -> None:
+    from dtviewer.core.meshio import load_mesh, load_poses
+    from dtviewer.demos import load_demo
+
+    import bodylike
+
+    print(f"automatic preset: face when the poses' stretch (%) is at least {EXPRESSION_RATIO:g} x their rotation "
+          f"(deg); without poses, face when a mesh's boundary is at least {MASK_BOUNDARY:g} x its bounding-box "
+          "diagonal")
+    rows = []
+    fc = load_demo("face")
+    rows.append(("face demo animation", fc.source, fc.poses.vertices))
+    rng = np.random.default_rng(args.seed)
+    for k in range(3):
+        f = build_face(random_identity(rng))
+        rows.append((f"face identity {k + 1} animation", f["mesh"], f["poses"]))
+    cr = load_demo("creature")
+    rows.append(("pony walk", cr.source, cr.poses.vertices))
+    rows.append(("pony walk at 25 % amplitude", cr.source,
+                 cr.source.vertices[None] + 0.25 * (cr.poses.vertices - cr.source.vertices[None])))
+    rows.append(("pony bends (tests/bodylike.py)", cr.source,
+                 np.stack([bodylike.bent_pony(n, w).vertices for n in bodylike.BENDS for w in (0.5, 1.0)])))
+    if (SHARED / "horse-reference.obj").exists():
+        horse = load_mesh(SHARED / "horse-reference.obj")
+        rows.append(("the ten horse poses", horse, load_poses(sorted(SHARED.glob("horse-[0-9]*.obj")), horse).vertices))
+    for label, mesh, poses in rows:
+        rot, stretch = pose_spread(mesh, poses)
+        print(f"  {label:32s} rotation {rot:5.1f} deg, stretch {stretch:5.1f} %: ratio {stretch / max(rot, 1e-9):.2f}")
+    meshes = [("face demo source", fc.source), ("face demo target", fc.target), ("pony", cr.source),
+              ("creature camel", cr.target)]
+    if (SHARED / "horse-reference.obj").exists():
+        meshes += [("horse", load_mesh(SHARED / "horse-reference.obj")),
+                   ("camel", load_mesh(SHARED / "camel-reference.obj"))]
+    import facelike
+
+    V, F = facelike.head()
+    meshes.append(("closed head with a mouth slit (tests/facelike.py)", Mesh(V, F)))
+    for label, mesh in meshes:
+        print(f"  {label:50s} boundary {boundary_length(mesh.vertices, mesh.faces) / bbox_diagonal(mesh.vertices):.2f} "
+              "diagonals")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--section", choices=("faces", "bodies", "auto", "all"), default="all")
+    ap.add_argument("--identities", type=int, default=8, help="random face identities besides the demo's two")
+    ap.add_argument("--pairs", type=int, default=16, help="ordered face pairs (the demo's pair first)")
+    ap.add_argument("--noise", type=float, nargs="+", default=[0.0, 0.01, 0.02],
+                    help="marker displacement radii (bounding-box diagonals)")
+    ap.add_argument("--seed", type=int, default=7)
+    args = ap.parse_args()
+    print(f"machine: {machine()}")
+    if args.section in ("auto", "all"):
+        auto(args)
+    if args.section in ("bodies", "all"):
+        bodies(args)
+    if args.section in ("faces", "all"):
+        faces(args)
+
+
+if __name__ == "__main__":
+    main()

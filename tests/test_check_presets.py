@@ -1,0 +1,297 @@
+"""Neutral-pose check on faces and bodies: the stretch measure, the face and body presets and
+their automatic choice, and the verdict that uses the source poses.
+
+The face cases are expressive variants of the built-in face demo made from its own rig
+(tests/facevariants.py); the body cases are the creature demo's pony bent at its joints by the
+demo's skinning, with denser landmarks (tests/bodylike.py).  Calibration figures:
+benchmarks/calibrate_check.py and the README.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from dtviewer.core.check import (PRESETS, CheckError, NeutralCheck, TriangleDeformation, check_neutral,
+                                 is_open_surface, local_stretch, medoid, polar_rotation_3x2, pose_spread,
+                                 singular_values_3x2)
+from dtviewer.core.meshio import Mesh, PoseSequence
+
+import bodylike
+import facevariants as fv
+from meshes import rotation
+
+
+def neutral_frames() -> set[int]:
+    """Frames of the face demo's animation with no blendshape weight above 1 %."""
+    from dtviewer.demos import face
+
+    with np.load(fv.scene().source_path.parent / face.FILES["rig"]) as z:
+        W = z["weights"]
+    return set(np.flatnonzero(np.abs(W).max(axis=1) < 0.01).tolist())
+
+
+def with_rest(poses: PoseSequence, rest: np.ndarray) -> PoseSequence:
+    """``poses`` and the rest pose appended as ``"neutral"``."""
+    return PoseSequence(np.concatenate([poses.vertices, rest[None]]), poses.names + ["neutral"],
+                        [None] * (len(poses) + 1))
+
+
+def moved(mesh: Mesh, scale: float, axis, angle: float, shift) -> Mesh:
+    return Mesh(scale * mesh.vertices @ rotation(axis, angle).T + np.asarray(shift), mesh.faces, name=mesh.name)
+
+
+# ---------------------------------------------------------------------------
+# the measures
+
+
+def test_local_stretch_of_known_affine_maps(rng):
+    """A planar neighbourhood mapped by rotation x diag(s1, s2) has log-stretch max |log s_i|; a
+    rotation has none; a neighbourhood along a line reports no stretch across it."""
+    k, p = 6, 12
+    A = np.zeros((k, p, 3))
+    A[:, :, :2] = rng.normal(size=(k, p, 2))                   # planar neighbourhoods (z = 0)
+    w = rng.uniform(0.5, 1.0, size=(k, p))
+    R = np.stack([rotation(rng.normal(size=3), rng.uniform(0, 3)) for _ in range(k)])
+    for s1, s2 in ((1.0, 1.0), (1.5, 1.0), (1.0, 0.6), (2.0, 0.5)):
+        S = np.diag([s1, s2, 1.0])
+        B = np.einsum("kij,kpj->kpi", R @ S, A) + rng.normal(size=(k, 1, 3))
+        got = local_stretch(A, B, w, R, ridge=0.0)
+        np.testing.assert_allclose(got, max(abs(np.log(s1)), abs(np.log(s2))), atol=1e-9)
+        # the ridge only pulls towards the similarity: never more stretch than the plain fit
+        assert np.all(local_stretch(A, B, w, R, ridge=0.1) <= got + 1e-12)
+    line = np.zeros((k, p, 3))
+    line[:, :, 0] = rng.normal(size=(k, p))
+    line[:, :, 1] = 1e-9 * rng.normal(size=(k, p))             # (numerically) collinear
+    B = np.einsum("kij,kpj->kpi", R, line)
+    assert np.all(local_stretch(line, B, w, R) < 1e-6)
+
+
+def test_closed_forms_match_the_svd(rng):
+    M = rng.normal(size=(50, 3, 2))
+    np.testing.assert_allclose(singular_values_3x2(M), np.linalg.svd(M, compute_uv=False), rtol=1e-10)
+    U, _, Vt = np.linalg.svd(M, full_matrices=False)
+    np.testing.assert_allclose(polar_rotation_3x2(M), U @ Vt, atol=1e-9)
+
+
+def test_triangle_deformation_and_spread(horse):
+    """Exact per-triangle rotation and stretch: a moved, rotated and scaled copy has none; a
+    stretched copy has the stretch everywhere, and a bent one the rotation where it bends."""
+    tri = TriangleDeformation(horse)
+    rot, st = tri(moved(horse, 2.5, [1, 2, 3], 1.1, [4, -1, 2]).vertices)
+    assert rot.max() < 1e-5 and st.max() < 1e-9
+    V = horse.vertices.copy()
+    c = V.mean(0)
+    V = c + (V - c) * [1.3, 1.0, 1.0]                          # stretch x by 30 %
+    _, st = tri(V)
+    assert np.median(st) > 0.01 and st.max() <= np.log(1.3) + 1e-9
+    rot, stretch = pose_spread(horse, np.stack([horse.vertices, V]))
+    assert rot < 20 and 0 < stretch <= 30.0 + 1e-6
+
+
+def test_medoid_is_the_centre_of_a_star(rng):
+    """Poses that each move another vertex of a rest pose: the rest pose is their medoid."""
+    rest = rng.normal(size=(8, 3))
+    deltas = np.zeros((4, 8, 3))
+    for i in range(4):
+        deltas[i, i, i % 3] = 0.3
+    poses = np.stack([rest + d for d in deltas] + [rest, rest + 2 * deltas[0]])
+    assert medoid(poses, rest) == 4
+    assert medoid(poses[:2], rest) == 0                          # fewer than three: the first
+
+
+def test_open_surface_tells_masks_from_bodies(horse, camel):
+    sc = fv.scene()
+    assert is_open_surface(sc.source) and is_open_surface(sc.target)
+    assert not is_open_surface(horse) and not is_open_surface(camel)
+    body = bodylike.scene()
+    assert not is_open_surface(body.source) and not is_open_surface(body.target)
+
+
+# ---------------------------------------------------------------------------
+# presets and their automatic choice
+
+
+def test_auto_preset_from_the_poses_and_from_the_meshes(horse, camel, horse_camel_markers, horse_poses):
+    sc = fv.scene()
+    check = NeutralCheck(sc.source, sc.target, sc.markers)
+    assert check.settings().preset == "face" and "open surface" in check.settings().reason
+    st = check.settings(sc.poses.vertices)
+    assert st.preset == "face" and "expression sequence" in st.reason
+    assert st.threshold_deg == PRESETS["face"].threshold_deg
+    assert st.stretch_threshold_pct == PRESETS["face"].stretch_threshold_pct
+    body = bodylike.scene()
+    check = NeutralCheck(body.source, body.target, body.markers)
+    assert check.settings().preset == "body" and "closed surfaces" in check.settings().reason
+    assert check.settings(body.poses.vertices).preset == "body"
+    check = NeutralCheck(horse, camel, horse_camel_markers)
+    st = check.settings(horse_poses)
+    assert st.preset == "body" and "body sequence" in st.reason and st.stretch_threshold_pct is None
+
+
+def test_preset_and_explicit_parameters_override():
+    body = bodylike.scene()
+    auto = check_neutral(body.source, body.target, body.markers)
+    assert auto.preset == "body" and auto.comparable and auto.stretch_threshold is None
+    face = check_neutral(body.source, body.target, body.markers, preset="face")
+    assert face.preset == "face" and face.preset_reason == "preset 'face' chosen by the user"
+    assert face.threshold == PRESETS["face"].threshold_deg
+    # a pony and a camel differ by far more stretch than two faces: judged as faces, they differ
+    assert not face.comparable and "stretch" in face.reasons and face.stretch_score > face.stretch_threshold
+    loose = check_neutral(body.source, body.target, body.markers, preset="face", stretch_threshold_pct=np.inf,
+                          threshold_deg=60.0)
+    assert loose.comparable and loose.stretch_threshold is None and loose.threshold == 60.0
+    with pytest.raises(CheckError, match="preset"):
+        check_neutral(body.source, body.target, body.markers, preset="hand")
+    with pytest.raises(CheckError, match="stretch threshold"):
+        check_neutral(body.source, body.target, body.markers, stretch_threshold_pct=0)
+
+
+# ---------------------------------------------------------------------------
+# faces: the demo's expressions as the source reference
+
+
+def test_face_demo_neutral_pair_passes_with_and_without_poses():
+    sc = fv.scene()
+    for poses in (None, sc.poses):
+        r = check_neutral(sc.source, sc.target, sc.markers, poses=poses)
+        assert r.comparable and r.reasons == [] and r.regions == [] and r.preset == "face"
+        assert r.severity < 0.6                                   # measured 0.41
+    assert not r.best_source_pose["clearly_better"]
+
+
+@pytest.mark.parametrize("weight", [0.5, 1.0])
+def test_open_jaw_reference_is_flagged_and_the_neutral_pose_named(weight):
+    sc = fv.scene()
+    ref = fv.expressive("open jaw", weight)
+    r = check_neutral(ref, sc.target, sc.markers, poses=sc.poses)
+    assert not r.comparable and "pose" in r.reasons
+    b = r.best_source_pose
+    assert b["clearly_better"] and b["index"] in neutral_frames(), b
+    assert b["improvement_ratio"] >= 2.0 and b["improvement_margin"] >= 0.4   # measured 2.5 / 0.43 at x0.5
+    # the region is the jaw: below the mouth, on both meshes
+    assert r.regions
+    jaw = fv.rig().basis[fv.rig().names.index("jaw_open")]
+    moving = np.linalg.norm(jaw, axis=1) > 0.2 * np.linalg.norm(jaw, axis=1).max()
+    got = np.asarray(r.regions[0]["source_vertices"])
+    assert moving[got].mean() > 0.5, moving[got].mean()
+    if weight == 1.0:
+        # fully open: flagged by the stretch alone, without poses
+        r0 = check_neutral(ref, sc.target, sc.markers)
+        assert not r0.comparable and r0.reasons == ["stretch"] and r0.preset == "face"
+        assert r0.stretch_score > 1.3 * r0.stretch_threshold             # measured 65 % against 40 %
+
+
+@pytest.mark.xfail(strict=True, reason="a smile and raised brows of the demo's amplitude are not seen: the "
+                   "demo's target face has a wider mouth and higher brows than its source, in the direction "
+                   "of these expressions, so the neutral source and the expressive one match the target "
+                   "equally well (README, 'What the check cannot see')")
+@pytest.mark.parametrize("expression", ["smile", "raised brows"])
+def test_smile_and_brows_reference_flagged(expression):
+    sc = fv.scene()
+    r = check_neutral(fv.expressive(expression, 1.0), sc.target, sc.markers, poses=sc.poses)
+    assert not r.comparable
+
+
+def test_expressive_target_and_both_expressive():
+    """An open jaw on the target is flagged like one on the source; the same expression on both
+    is comparable (and that transfer is right, see the README)."""
+    from dtviewer.core.correspondence import correspond
+    from dtviewer.core.subspace import build_target_rig
+
+    sc = fv.scene()
+    corr = correspond(sc.source, sc.target, sc.markers)
+    rig = build_target_rig(sc.source, fv.rig(), sc.target, corr.pairs)
+    open_target = Mesh(sc.target.vertices + rig.basis[rig.names.index("jaw_open")], sc.target.faces)
+    r = check_neutral(sc.source, open_target, sc.markers)
+    assert not r.comparable and "stretch" in r.reasons
+    # with the animation as source poses, the jaw-open frames match the target: the check offers one
+    rp = check_neutral(sc.source, open_target, sc.markers, poses=sc.poses)
+    assert not rp.comparable and rp.best_source_pose["clearly_better"]
+    from dtviewer.demos import face
+
+    with np.load(sc.source_path.parent / face.FILES["rig"]) as z:
+        W = z["weights"]
+    assert W[rp.best_source_pose["index"], list(face.SHAPES).index("jaw_open")] > 0.3
+    both = check_neutral(fv.expressive("open jaw", 1.0), open_target, sc.markers, poses=sc.poses)
+    assert both.comparable, both.summary()
+
+
+def test_face_check_invariant_to_moving_rotating_scaling_either_mesh():
+    sc = fv.scene()
+    ref = fv.expressive("open jaw", 0.5)
+    base = check_neutral(ref, sc.target, sc.markers, poses=sc.poses)
+    moved_t = moved(sc.target, 3.7, [1.0, -2.0, 0.5], 2.1, [10.0, -4.0, 2.0])
+    moved_s = moved(ref, 0.2, [0, 1, 1], -0.9, [-5.0, 0, 1])
+    poses_s = PoseSequence(0.2 * sc.poses.vertices @ rotation([0, 1, 1], -0.9).T + [-5.0, 0, 1],
+                           sc.poses.names, sc.poses.paths)
+    for s, t, p in ((ref, moved_t, sc.poses), (moved_s, sc.target, poses_s), (moved_s, moved_t, poses_s)):
+        r = check_neutral(s, t, sc.markers, poses=p)
+        assert r.comparable == base.comparable and r.reasons == base.reasons and r.preset == base.preset
+        assert abs(r.score - base.score) < 1e-6 and abs(r.stretch_score - base.stretch_score) < 1e-6
+        assert r.best_source_pose["index"] == base.best_source_pose["index"]
+        np.testing.assert_allclose(r.pose_severity, base.pose_severity, atol=1e-8)
+        np.testing.assert_allclose(r.marker_stretch, base.marker_stretch, atol=1e-6)
+
+
+# ---------------------------------------------------------------------------
+# bodies: the pony bent at its joints
+
+
+@pytest.fixture(scope="module")
+def body():
+    sc = bodylike.scene()
+    return sc, bodylike.markers(), with_rest(sc.poses, sc.source.vertices)
+
+
+def test_neutral_pony_and_camel_pass(body):
+    sc, markers, poses = body
+    for p in (None, sc.poses, poses):
+        r = check_neutral(sc.source, sc.target, markers, poses=p)
+        assert r.comparable and r.preset == "body" and r.score < 0.6 * r.threshold   # measured 16.9 deg
+
+
+@pytest.mark.parametrize("name", list(bodylike.BENDS))
+@pytest.mark.parametrize("weight", [0.5, 1.0])
+def test_bent_pony_reference_is_flagged_and_the_neutral_pose_named(body, name, weight):
+    sc, markers, poses = body
+    ref = bodylike.bent_pony(name, weight)
+    r = check_neutral(ref, sc.target, markers, poses=poses)
+    assert not r.comparable and "pose" in r.reasons and r.preset == "body"
+    assert r.best_source_pose["name"] == "neutral" and r.best_source_pose["clearly_better"]
+    assert r.regions
+    if weight == 1.0:                                            # bent fully: flagged without poses
+        r0 = check_neutral(ref, sc.target, markers)
+        assert not r0.comparable and r0.reasons == ["rotation"], (r0.score, r0.threshold)
+
+
+def test_body_check_invariant_to_moving_rotating_scaling_either_mesh(body):
+    sc, markers, poses = body
+    ref = bodylike.bent_pony("front knee", 0.5)
+    base = check_neutral(ref, sc.target, markers, poses=poses)
+    t = moved(sc.target, 0.3, [0.2, 1.0, -0.3], 1.7, [1.0, 2.0, 3.0])
+    r = check_neutral(ref, t, markers, poses=poses)
+    assert r.reasons == base.reasons and r.best_source_pose["name"] == base.best_source_pose["name"]
+    assert abs(r.score - base.score) < 1e-6 and abs(r.severity - base.severity) < 1e-8
+
+
+# ---------------------------------------------------------------------------
+# the paper's horse and camel with the pose verdict
+
+
+def test_horse_camel_stays_comparable_with_the_ten_poses(horse, camel, horse_camel_markers, horse_poses):
+    r = check_neutral(horse, camel, horse_camel_markers, poses=horse_poses)
+    assert r.comparable and r.preset == "body" and r.reasons == []
+    b = r.best_source_pose
+    assert not b["clearly_better"] and b["severity"] > r.severity         # every pose is farther
+    assert b["improvement_ratio"] < 1.0
+
+
+@pytest.mark.parametrize("k", [2, 7])
+def test_posed_horse_reference_against_the_camel_is_flagged_and_the_rest_named(horse, camel, horse_camel_markers,
+                                                                             horse_poses, k):
+    posed = Mesh(horse_poses.vertices[k - 1], horse.faces)
+    poses = with_rest(horse_poses, horse.vertices)
+    r = check_neutral(posed, camel, horse_camel_markers, poses=poses)
+    assert not r.comparable and "rotation" in r.reasons and "pose" in r.reasons
+    assert r.best_source_pose["name"] == "neutral"
