@@ -115,3 +115,56 @@ def test_bad_input_exit_2(capsys, tmp_path, horse_camel_dir):
     code, _, err = run(capsys, "--source", d / "horse-reference.obj", "--target", d / "camel-reference.obj",
                        "--markers", d / "horse-camel.cons", "--poses", d / "camel-reference.obj")
     assert code == 2 and "camel-reference.obj" in err
+
+
+def test_face_demo_open_jaw_reference_with_poses(capsys, tmp_path):
+    """The face demo's source with its jaw half open as the reference: the verdict with the demo's
+    animation as poses is 'not comparable' and names a neutral frame; the neutral pair passes."""
+    import facevariants as fv
+    from dtviewer.demos import face
+
+    sc = fv.scene()
+    write_obj(tmp_path / "open.obj", fv.vertices("open jaw", 0.5), sc.source.faces)
+    common = ["--target", sc.target_path, "--markers", sc.markers_path, "--poses", sc.poses_path]
+    code, out, _ = run(capsys, "--source", sc.source_path, *common, "--json")
+    assert code == 0
+    obj = json.loads(out)
+    assert obj["comparable"] is True and obj["preset"] == "face" and obj["reasons"] == []
+    assert obj["stretch_threshold"] == 40.0 and obj["best_source_pose"]["clearly_better"] is False
+    code, out, _ = run(capsys, "--source", tmp_path / "open.obj", *common, "--json")
+    assert code == 1
+    obj = json.loads(out)
+    assert obj["comparable"] is False and obj["reasons"] == ["pose"]
+    best = obj["best_source_pose"]
+    with np.load(sc.source_path.parent / face.FILES["rig"]) as z:
+        assert np.abs(z["weights"][best["index"]]).max() < 0.01        # a neutral frame
+    assert best["clearly_better"] is True and best["file"].endswith("poses.npz")   # the poses are one .npz
+    assert obj["regions"] and obj["regions"][0]["source_vertices"]
+    code, out, _ = run(capsys, "--source", tmp_path / "open.obj", *common)
+    assert code == 1 and "face preset: the source poses stretch the surface" in out
+    assert f"source pose #{best['index']} {best['name']} matches the target clearly better" in out
+    assert "use that pose as the source reference instead" in out
+
+
+def test_preset_and_stretch_threshold_options(capsys, horse_camel_dir):
+    d = horse_camel_dir
+    base = ["--source", d / "horse-reference.obj", "--target", d / "camel-reference.obj",
+            "--markers", d / "horse-camel.cons", "--json"]
+    code, out, _ = run(capsys, *base)
+    obj = json.loads(out)
+    assert code == 0 and obj["preset"] == "body" and obj["stretch_threshold"] is None
+    # judged as faces, the horse and the camel differ (their proportions stretch every neighbourhood)
+    code, out, _ = run(capsys, *base, "--preset", "face")
+    obj = json.loads(out)
+    assert code == 1 and obj["preset"] == "face" and "rotation" in obj["reasons"] and "stretch" in obj["reasons"]
+    code, out, _ = run(capsys, *base, "--preset", "body", "--stretch-threshold", "100")
+    obj = json.loads(out)
+    assert code == 1 and obj["reasons"] == ["stretch"] and obj["stretch_threshold"] == 100.0
+    code, out, _ = run(capsys, *base, "--preset", "face", "--threshold", "40", "--stretch-threshold", "inf")
+    obj = json.loads(out)
+    assert code == 0 and obj["threshold"] == 40.0 and obj["stretch_threshold"] is None
+    code, _, err = run(capsys, *base, "--stretch-threshold", "-5")
+    assert code == 2 and "--stretch-threshold" in err
+    with pytest.raises(SystemExit) as exc:
+        run(capsys, *base, "--preset", "hands")
+    assert exc.value.code == 2 and "invalid choice: 'hands'" in capsys.readouterr().err
