@@ -83,7 +83,9 @@ def jitter(V: np.ndarray, idx: np.ndarray, radius: float, rng: np.random.Generat
 
 
 def pct(x) -> str:
-    return f"{100 * float(np.mean(x)):.0f} %"
+    x = np.asarray(x, float)
+    x = x[~np.isnan(x)]
+    return f"{100 * float(np.mean(x)):.0f} %" if x.size else "-"
 
 
 def faces(args) -> None:
@@ -93,6 +95,9 @@ def faces(args) -> None:
     pairs = [(0, 1)] + [tuple(int(x) for x in rng.choice(len(ids), 2, replace=False)) for _ in range(args.pairs - 1)]
     preset = PRESETS["face"]
     neutral_frames = np.flatnonzero(np.abs(face_demo.animation()).max(axis=1) < 0.01)
+    from dtviewer.core.check import CheckParams
+
+    preset_ratio, preset_margin = CheckParams().better_ratio, CheckParams().better_margin
     print(f"faces: {len(ids)} identities (the demo's two + {args.identities} random), {len(pairs)} ordered pairs; "
           f"face preset: rotation {preset.threshold_deg:g} deg, stretch {preset.stretch_threshold_pct:g} %, "
           f"{preset.neighbours} neighbours, smoothing {preset.smooth}")
@@ -110,30 +115,34 @@ def faces(args) -> None:
             chosen += [check.settings().preset, check.settings(seq.vertices).preset]
             r0 = check.result()
             rp = check.result(seq)
+            b = rp.best_source_pose
             neutral[radius].append((r0.score, r0.stretch_score, r0.severity, not r0.comparable, not rp.comparable,
-                                    rp.best_source_pose["improvement_ratio"]))
+                                    b["improvement_ratio"], b["improvement_margin"],
+                                    min(b["improvement_ratio"] / preset_ratio, b["improvement_margin"] / preset_margin)))
             if radius not in (0.0, max(args.noise)):
                 continue
             for k, shape in enumerate(face_demo.SHAPES):
                 for w in (0.5, 1.0):
                     ref = Mesh(S["mesh"].vertices + w * S["basis"][k], S["mesh"].faces)
-                    c = NeutralCheck(ref, T["mesh"], m)
+                    c = NeutralCheck(ref, T["mesh"], m, preset="face")   # the automatic choice: above
                     a, b = c.result(), c.result(seq)
                     named = b.best_source_pose["index"] in neutral_frames
                     detect.setdefault((radius, shape, w), []).append(
-                        (not a.comparable, not b.comparable, named and not b.comparable))
+                        (not a.comparable, not b.comparable, named if not b.comparable else np.nan))
     print(f"  ({time.perf_counter() - t0:.0f} s; automatic preset: {chosen.count('face')} of {len(chosen)} "
           f"choices were 'face')")
     print("  neutral source against neutral target (false alarms):")
-    print("    marker noise | rotation max / 95th pct | stretch max / 95th pct | severity max | flagged | "
-          "flagged with poses | worst pose improvement ratio")
+    print(f"    marker noise | rotation max / 95th pct | stretch max / 95th pct | severity max | flagged | "
+          f"flagged with poses | closest pose improvement: largest ratio (rule {preset_ratio:g}), margin (rule "
+          f"{preset_margin:g}), both against the rule")
     for radius, rows in neutral.items():
         R = np.asarray(rows, float)
         print(f"    {100 * radius:4.0f} % diag   | {R[:, 0].max():5.1f} / {np.percentile(R[:, 0], 95):5.1f} deg      "
               f"| {R[:, 1].max():5.1f} / {np.percentile(R[:, 1], 95):5.1f} %        | {R[:, 2].max():.2f}         "
-              f"| {pct(R[:, 3]):>7s} | {pct(R[:, 4]):>18s} | {R[:, 5].max():.2f}")
+              f"| {pct(R[:, 3]):>7s} | {pct(R[:, 4]):>18s} | {R[:, 5].max():.2f}, {R[:, 6].max():.2f}, "
+              f"{R[:, 7].max():.2f}")
     print("  expressive source reference against neutral target: flagged without poses / with poses / "
-          "with poses and a neutral frame named")
+          "flagged with poses naming a neutral frame (of those flagged with poses)")
     for radius in (0.0, max(args.noise)):
         print(f"    marker noise {100 * radius:.0f} % diag:")
         for shape in face_demo.SHAPES:
