@@ -10,7 +10,8 @@ faces   a population of synthetic faces made by the face demo's generator
         random grid sizes and triangulations.  Ordered pairs (source identity,
         target identity), the markers at the demo's landmarks, optionally moved
         to a random vertex within 1 % or 2 % of the face's bounding-box diagonal
-        (misplaced markers).  For each pair: the neutral source against the
+        (misplaced markers); the target is the target identity's whole head (as
+        in the demo: the mask covers its face) and its mask.  For each pair: the neutral source against the
         neutral target (false alarms), and each of the demo's blendshapes at half
         and full weight as the source reference (detections), without poses and
         with the demo's 32-frame animation of that identity as source poses.
@@ -22,7 +23,7 @@ auto    what the automatic choice between the presets sees: the 90th
         percentiles of per-triangle stretch and rotation of several pose
         sequences against their reference, and the boundary length of meshes.
 
-    python benchmarks/calibrate_check.py [--section faces|bodies|auto|all] [--pairs 16] [--seed 7]
+    python benchmarks/calibrate_check.py [--section faces|bodies|auto|all] [--pairs 16] [--targets head mask]
 """
 
 from __future__ import annotations
@@ -61,12 +62,19 @@ def random_identity(rng: np.random.Generator) -> face_demo.FaceParams:
     return replace(face_demo.SOURCE, grid=int(rng.integers(30, 50)), alternate=bool(rng.integers(2)), **kw)
 
 
-def build_face(p: face_demo.FaceParams) -> dict:
+def build_face(p: face_demo.FaceParams, head: bool = False) -> dict:
+    """Face ``p`` as a rigged mask (``mesh``, ``landmarks``, ``basis``, ``poses``: the demo's
+    animation) and, with ``head``, its whole head (``head``, ``head_landmarks``), as the demo makes them."""
     V, F, u, v = face_demo.face(p)
     landmarks, _ = face_demo.landmark_vertices(p, V)
     basis = np.stack([face_demo.blendshape(p, u, v, name) - V for name in face_demo.SHAPES])
     poses = V[None] + np.einsum("fk,knc->fnc", face_demo.animation(), basis)
-    return {"mesh": Mesh(V, F), "landmarks": landmarks, "basis": basis, "poses": poses}
+    out = {"mesh": Mesh(V, F), "landmarks": landmarks, "basis": basis, "poses": poses}
+    if head:
+        Vh, Fh = face_demo.head(p)
+        out["head"] = Mesh(Vh, Fh)
+        out["head_landmarks"] = face_demo.landmark_vertices(p, Vh)[0]
+    return out
 
 
 def jitter(V: np.ndarray, idx: np.ndarray, radius: float, rng: np.random.Generator) -> np.ndarray:
@@ -91,27 +99,30 @@ def pct(x) -> str:
 def faces(args) -> None:
     rng = np.random.default_rng(args.seed)
     ids = [face_demo.SOURCE, face_demo.TARGET] + [random_identity(rng) for _ in range(args.identities)]
-    built = [build_face(p) for p in ids]
+    built = [build_face(p, head="head" in args.targets) for p in ids]
     pairs = [(0, 1)] + [tuple(int(x) for x in rng.choice(len(ids), 2, replace=False)) for _ in range(args.pairs - 1)]
     preset = PRESETS["face"]
     neutral_frames = np.flatnonzero(np.abs(face_demo.animation()).max(axis=1) < 0.01)
     from dtviewer.core.check import CheckParams
 
     preset_ratio, preset_margin = CheckParams().better_ratio, CheckParams().better_margin
-    print(f"faces: {len(ids)} identities (the demo's two + {args.identities} random), {len(pairs)} ordered pairs; "
+    print(f"faces: {len(ids)} identities (the demo's two + {args.identities} random), {len(pairs)} ordered pairs, "
+          f"each onto the target identity's {' and '.join(args.targets)}; "
           f"face preset: rotation {preset.threshold_deg:g} deg, stretch {preset.stretch_threshold_pct:g} %, "
           f"{preset.neighbours} neighbours, smoothing {preset.smooth}")
     neutral = {r: [] for r in args.noise}
     chosen = []
     detect = {}
     t0 = time.perf_counter()
-    for (i, j) in pairs:
-        S, T = built[i], built[j]
+    for (i, j), kind in ((pair, kind) for pair in pairs for kind in args.targets):
+        S = built[i]
+        target = built[j]["head" if kind == "head" else "mesh"]
+        target_landmarks = built[j]["head_landmarks" if kind == "head" else "landmarks"]
         seq = PoseSequence(S["poses"], [f"expr-{k:02d}" for k in range(len(S["poses"]))], [None] * len(S["poses"]))
         for radius in args.noise:
             m = Markers(np.stack([jitter(S["mesh"].vertices, S["landmarks"], radius, rng),
-                                  jitter(T["mesh"].vertices, T["landmarks"], radius, rng)], axis=1))
-            check = NeutralCheck(S["mesh"], T["mesh"], m)
+                                  jitter(target.vertices, target_landmarks, radius, rng)], axis=1))
+            check = NeutralCheck(S["mesh"], target, m)
             chosen += [check.settings().preset, check.settings(seq.vertices).preset]
             r0 = check.result()
             rp = check.result(seq)
@@ -124,7 +135,7 @@ def faces(args) -> None:
             for k, shape in enumerate(face_demo.SHAPES):
                 for w in (0.5, 1.0):
                     ref = Mesh(S["mesh"].vertices + w * S["basis"][k], S["mesh"].faces)
-                    c = NeutralCheck(ref, T["mesh"], m, preset="face")   # the automatic choice: above
+                    c = NeutralCheck(ref, target, m, preset="face")   # the automatic choice: above
                     a, b = c.result(), c.result(seq)
                     named = b.best_source_pose["index"] in neutral_frames
                     detect.setdefault((radius, shape, w), []).append(
@@ -261,6 +272,9 @@ def main() -> None:
     ap.add_argument("--pairs", type=int, default=16, help="ordered face pairs (the demo's pair first)")
     ap.add_argument("--noise", type=float, nargs="+", default=[0.0, 0.01, 0.02],
                     help="marker displacement radii (bounding-box diagonals)")
+    ap.add_argument("--targets", nargs="+", choices=("head", "mask"), default=["head", "mask"],
+                    help="target of each face pair: the target identity's whole head (as in the demo) and/or "
+                         "its mask")
     ap.add_argument("--seed", type=int, default=7)
     args = ap.parse_args()
     print(f"machine: {machine()}")

@@ -102,7 +102,8 @@ def test_medoid_is_the_centre_of_a_star(rng):
 
 def test_open_surface_tells_masks_from_bodies(horse, camel):
     sc = fv.scene()
-    assert is_open_surface(sc.source) and is_open_surface(sc.target)
+    assert is_open_surface(sc.source)                # the face mask; the target head is open only at the neck
+    assert not is_open_surface(sc.target)
     assert not is_open_surface(horse) and not is_open_surface(camel)
     body = bodylike.scene()
     assert not is_open_surface(body.source) and not is_open_surface(body.target)
@@ -194,22 +195,22 @@ def test_smile_and_brows_reference_flagged(expression):
 
 
 def test_expressive_target_and_both_expressive():
-    """An open jaw on the target is flagged like one on the source; the same expression on both
-    is comparable (and that transfer is right, see the README)."""
+    """The target with the demo's open jaw (transferred onto it by deformation transfer, the
+    paper's Figure 7): with the animation as source poses, a jaw-open frame matches it clearly
+    better than the neutral source and is offered; the same expression on both is comparable (and
+    that transfer is right, see the README)."""
     from dtviewer.core.correspondence import correspond
     from dtviewer.core.subspace import build_target_rig
+    from dtviewer.demos import face
 
     sc = fv.scene()
     corr = correspond(sc.source, sc.target, sc.markers)
     rig = build_target_rig(sc.source, fv.rig(), sc.target, corr.pairs)
     open_target = Mesh(sc.target.vertices + rig.basis[rig.names.index("jaw_open")], sc.target.faces)
     r = check_neutral(sc.source, open_target, sc.markers)
-    assert not r.comparable and "stretch" in r.reasons
-    # with the animation as source poses, the jaw-open frames match the target: the check offers one
+    assert r.stretch_score > check_neutral(sc.source, sc.target, sc.markers).stretch_score + 5
     rp = check_neutral(sc.source, open_target, sc.markers, poses=sc.poses)
-    assert not rp.comparable and rp.best_source_pose["clearly_better"]
-    from dtviewer.demos import face
-
+    assert not rp.comparable and "pose" in rp.reasons and rp.best_source_pose["clearly_better"]
     with np.load(sc.source_path.parent / face.FILES["rig"]) as z:
         W = z["weights"]
     assert W[rp.best_source_pose["index"], list(face.SHAPES).index("jaw_open")] > 0.3
