@@ -6,11 +6,14 @@ one, and the source poses to find the best-matching one) as a
 debounced by :data:`DEBOUNCE_MS`.  The result is a derived result of the document model, stored
 with its fingerprint: while the inputs have changed since, the verdict is greyed "out of date"
 until the new check arrives (a superseded check's result is dropped by the worker policy).
-Shows the verdict, the score against the threshold and the offending regions; selecting a region
-emits ``regionSelected({"source": ids, "target": ids})`` (the window highlights them).  When a
-source pose matches the target's pose better than the source reference does, "Use pose k as source
-reference" replaces the source reference by that pose (same topology; the markers stay, the
-correspondence goes out of date -- solve again).
+Shows the verdict (the same as ``dtviewer check``'s: the local rotation and stretch against the
+preset's thresholds, and whether a source pose matches the target clearly better than the
+reference), the preset and why it was chosen, and the offending regions; selecting a region emits
+``regionSelected({"source": ids, "target": ids})`` (the window highlights them).  The preset box
+chooses the thresholds (auto: from the data, or face, or body).  When a source pose matches the
+target clearly better than the source reference, "Use pose k as source reference" replaces the
+source reference by that pose (same topology; the markers stay, the correspondence goes out of
+date -- solve again).
 """
 
 from __future__ import annotations
@@ -26,6 +29,28 @@ DEBOUNCE_MS = 300
 OK_STYLE = "font-weight: bold; color: #2e9e4f;"
 WARN_STYLE = "font-weight: bold; color: #d9822b;"
 IDLE_STYLE = "font-weight: bold; color: #888;"
+
+
+def score_text(result) -> str:
+    """The panel's line of figures: the preset, rotation and stretch against their thresholds."""
+    stretch = (f"threshold {result.stretch_threshold:g} %" if result.stretch_threshold is not None
+               else "not judged")
+    return (f"{result.preset} preset: rotation {result.score:.1f} deg (threshold {result.threshold:g} deg), "
+            f"stretch {result.stretch_score:.0f} % ({stretch})")
+
+
+def verdict_text(result) -> str:
+    """The panel's verdict line for a CheckResult."""
+    if result.comparable:
+        return "Comparable reference poses"
+    best = result.best_source_pose
+    pose = (f"source pose {best['index'] + 1} ({best['name']}) matches the target clearly better than the "
+            "source reference" if best is not None and best["clearly_better"] else "")
+    n = len(result.regions)
+    if result.reasons == ["pose"]:
+        return f"Warning: {pose}; transferred poses will carry the difference"
+    return (f"Warning: the reference poses differ ({n} region{'s' if n != 1 else ''})"
+            + (f", and {pose}" if pose else "") + "; transferred poses will carry the difference")
 
 
 class NeutralPanel(QtWidgets.QWidget):
@@ -56,6 +81,16 @@ class NeutralPanel(QtWidgets.QWidget):
         self.verdict.setWordWrap(True)
         self.score = QtWidgets.QLabel("")
         self.score.setWordWrap(True)
+        self.reason = QtWidgets.QLabel("")
+        self.reason.setWordWrap(True)
+        self.reason.setStyleSheet("color: #888;")
+        self.preset = QtWidgets.QComboBox()
+        from dtviewer.core.check import PRESET_NAMES
+
+        self.preset.addItems(list(PRESET_NAMES))
+        self.preset.setToolTip("thresholds for faces or bodies; auto chooses from the source poses (an expression "
+                               "sequence stretches the surface more than it turns it), else from the meshes (an "
+                               "open surface is a face mask)")
         self.regions = QtWidgets.QListWidget()
         self.regions.setToolTip("select a region to highlight its vertices on both meshes")
         self.best_button = QtWidgets.QPushButton("Use best source pose as reference")
@@ -68,8 +103,13 @@ class NeutralPanel(QtWidgets.QWidget):
         self.recheck = QtWidgets.QPushButton("Check again")
         layout = QtWidgets.QVBoxLayout(self)
         layout.setContentsMargins(4, 4, 4, 4)
+        row = QtWidgets.QHBoxLayout()
+        row.addWidget(QtWidgets.QLabel("Preset:"))
+        row.addWidget(self.preset, 1)
+        layout.addLayout(row)
         layout.addWidget(self.verdict)
         layout.addWidget(self.score)
+        layout.addWidget(self.reason)
         layout.addWidget(QtWidgets.QLabel("Offending regions:"))
         layout.addWidget(self.regions, 1)
         layout.addWidget(self.best_button)
@@ -77,6 +117,7 @@ class NeutralPanel(QtWidgets.QWidget):
         self.regions.currentRowChanged.connect(lambda r: self._guard("Region", self.highlight, r))
         self.best_button.clicked.connect(lambda: self._guard("Source reference", self.use_best_pose))
         self.recheck.clicked.connect(self.run)
+        self.preset.currentTextChanged.connect(lambda _: self.schedule())
         for ev in (state.events.meshes, state.events.markers, state.events.correspondence):
             ev.connect(self.schedule)
 
@@ -90,7 +131,7 @@ class NeutralPanel(QtWidgets.QWidget):
     # -- running ------------------------------------------------------------
     def schedule(self) -> None:
         """Inputs changed: show the result as out of date, check again after :data:`DEBOUNCE_MS`."""
-        if self.result is not None and self._fp != self.state.fingerprint("check"):
+        if self.result is not None and self._fp != self._fingerprint():
             self.verdict.setStyleSheet(IDLE_STYLE)
             self.score.setText("out of date: checking again...")
         self._timer.start(DEBOUNCE_MS)
@@ -104,25 +145,30 @@ class NeutralPanel(QtWidgets.QWidget):
         st = self.state
         if st.source is None or st.target is None or len(st.markers) < 4:
             self.checker.drop()
-            self._fp = st.fingerprint("check")
+            self._fp = self._fingerprint()
             self._show(None, "place at least 4 markers (feet, head, tail...) to check the reference poses"
                        if st.source is not None and st.target is not None else "load a source and a target")
             return
         kept = st.result("check")
-        if kept is not None:                  # an undo brought back inputs already checked
-            self.checker.drop()
-            self._fp = kept.fingerprint
+        preset = self.preset.currentText()
+        if kept is not None and kept.value.details.get("requested_preset") == preset:
+            self.checker.drop()               # an undo brought back inputs already checked
+            self._fp = self._fingerprint()
             self._show(kept.value)
             return
         source, target, markers, corr, poses = st.source, st.target, st.to_markers(), st.correspondence, st.poses
-        self._fp = st.fingerprint("check")
+        self._fp = self._fingerprint()
         self.runs += 1
         self.verdict.setText("checking...")
         self.verdict.setStyleSheet(IDLE_STYLE)
-        self.checker.start(lambda: check_neutral_iter(source, target, markers, corr, poses=poses))
+        self.checker.start(lambda: check_neutral_iter(source, target, markers, corr, poses=poses, preset=preset))
+
+    def _fingerprint(self) -> tuple:
+        """The model's fingerprint of the check's inputs, and the preset asked for."""
+        return (self.state.fingerprint("check"), self.preset.currentText())
 
     def _finished(self, result) -> None:
-        self.state.store("check", result, self._fp)
+        self.state.store("check", result, self._fp[0])
         self._show(result)
 
     def _failed(self, failure) -> None:
@@ -150,25 +196,22 @@ class NeutralPanel(QtWidgets.QWidget):
             self.verdict.setText(message)
             self.verdict.setStyleSheet(IDLE_STYLE)
             self.score.setText("")
+            self.reason.setText("")
             self.checked.emit(None)
             return
-        if result.comparable:
-            self.verdict.setText("Comparable reference poses")
-            self.verdict.setStyleSheet(OK_STYLE)
-        else:
-            self.verdict.setText(f"Warning: the reference poses differ ({len(result.regions)} "
-                                 f"region{'s' if len(result.regions) != 1 else ''}); transferred poses "
-                                 "will carry the difference")
-            self.verdict.setStyleSheet(WARN_STYLE)
-        self.score.setText(f"score {result.score:.1f} deg (threshold {result.threshold:.1f} deg)")
+        self.verdict.setText(verdict_text(result))
+        self.verdict.setStyleSheet(OK_STYLE if result.comparable else WARN_STYLE)
+        self.score.setText(score_text(result))
+        self.reason.setText(f"({result.preset_reason})")
         for reg in result.regions:
-            self.regions.addItem(f"{reg['name']}: {reg['angle_deg']:.0f} deg, {len(reg['markers'])} markers, "
+            self.regions.addItem(f"{reg['name']}: {reg['angle_deg']:.0f} deg, {reg['stretch_pct']:.0f} %, "
+                                 f"{len(reg['markers'])} markers, "
                                  f"{len(reg['source_vertices'])}/{len(reg['target_vertices'])} vertices")
         best = result.best_source_pose
-        if best is not None and best["score"] < result.score and not result.comparable:
-            self.best_button.setText(f"Use pose {best['index'] + 1} ({best['name']}, score "
-                                     f"{best['score']:.1f}) as source reference")
-            self.best_button.setToolTip(self.best_button.text())
+        if best is not None and best["clearly_better"]:
+            self.best_button.setText(f"Use pose {best['index'] + 1} ({best['name']}) as source reference")
+            self.best_button.setToolTip(f"{self.best_button.text()}: severity {best['severity']:.2f} against "
+                                        f"{result.severity:.2f} for the reference")
             self.best_button.setEnabled(True)
         self.checked.emit(result)
 

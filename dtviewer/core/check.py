@@ -985,6 +985,7 @@ class NeutralCheck:
                    "dense": bool(self.k > self.n_markers),
                    "alignment_scale": float(sim.scale),
                    "inliers": int(a["inliers"].sum()),
+                   "requested_preset": self.params.preset,
                    "settings": asdict(st)}
         return CheckResult(
             comparable=not reasons,

@@ -1,5 +1,7 @@
 """Neutral-pose panel: no warning for the demo's neutral pair, a warning with regions for a posed
-target reference, region highlight on both meshes, "use pose k as source reference", reruns."""
+target reference, region highlight on both meshes, "use pose k as source reference", reruns; the
+face demo's open-jawed reference flagged through the poses (the verdict of `dtviewer check`), the
+neutral frame offered and taken by a click, and the preset box."""
 
 from __future__ import annotations
 
@@ -34,7 +36,9 @@ def test_demo_neutral_pair_has_no_warning(window, qtbot, dialogs):
     assert r is not None and r.comparable and r.regions == []
     assert r.score == pytest.approx(expect.score, abs=1e-9)
     assert panel.verdict.text() == "Comparable reference poses" and "Warning" not in panel.verdict.text()
-    assert panel.score.text() == f"score {expect.score:.1f} deg (threshold {expect.threshold:.1f} deg)"
+    assert panel.score.text() == (f"body preset: rotation {expect.score:.1f} deg (threshold 35 deg), stretch "
+                                  f"{expect.stretch_score:.0f} % (not judged)")
+    assert panel.reason.text() == f"({expect.preset_reason})" and "body sequence" in panel.reason.text()
     assert panel.regions.count() == 0 and not panel.best_button.isEnabled()
     # editing the markers reruns the check
     runs = panel.runs
@@ -119,4 +123,75 @@ def test_best_pose_clears_the_correspondence_and_says_so(window, qtbot, dialogs,
     assert st.correspondence is None
     assert "correspondence is out of date" in window.statusBar().currentMessage() and not dialogs.warnings
     wait_checked(qtbot, panel)
+    st.clear()
+
+
+def choose_preset(qtbot, panel, name: str) -> None:
+    """Pick ``name`` in the preset box as a user does: a click opens the list, the arrow keys move to
+    the item, Return picks it."""
+    from PySide6.QtCore import Qt
+
+    box = panel.preset
+    qtbot.mouseClick(box, Qt.MouseButton.LeftButton)
+    view = box.view()
+    qtbot.waitUntil(lambda: view.isVisible(), timeout=5000)
+    step = box.findText(name) - box.currentIndex()
+    for _ in range(abs(step)):
+        qtbot.keyClick(view, Qt.Key.Key_Down if step > 0 else Qt.Key.Key_Up)
+    qtbot.keyClick(view, Qt.Key.Key_Return)
+    qtbot.waitUntil(lambda: box.currentText() == name and not view.isVisible(), timeout=5000)
+
+
+def test_face_open_jaw_reference_is_flagged_and_the_neutral_frame_taken(window, qtbot, dialogs):
+    """The face demo with its source's jaw half open: the panel shows the check's verdict (a source
+    pose matches the target clearly better), offers a neutral frame and takes it on a click; the
+    body preset, picked in the box, does not see the jaw."""
+    import facevariants as fv
+    from PySide6.QtCore import Qt
+
+    from dtviewer.core.check import check_neutral
+    from dtviewer.demos import face
+
+    panel = window.neutral_panel
+    st = window.state
+    runs = panel.runs
+    window.open_demo("face")
+    wait_checked(qtbot, panel, runs)
+    assert panel.result.comparable and panel.result.preset == "face"
+    runs = panel.runs
+    st.set_mesh("source", fv.expressive("open jaw", 0.5))
+    wait_checked(qtbot, panel, runs)
+    r = panel.result
+    sc = fv.scene()
+    expect = check_neutral(st.source, sc.target, sc.markers, poses=sc.poses)
+    assert not r.comparable and r.reasons == expect.reasons == ["pose"]
+    best = r.best_source_pose
+    assert best["index"] == expect.best_source_pose["index"] and best["clearly_better"]
+    with np.load(sc.source_path.parent / face.FILES["rig"]) as z:
+        assert np.abs(z["weights"][best["index"]]).max() < 0.01          # a neutral frame
+    assert panel.verdict.text() == (f"Warning: source pose {best['index'] + 1} ({best['name']}) matches the target "
+                                    "clearly better than the source reference; transferred poses will carry the "
+                                    "difference")
+    assert panel.score.text().startswith("face preset: rotation ") and "(threshold 40 %)" in panel.score.text()
+    assert "expression sequence" in panel.reason.text()
+    assert panel.regions.count() == len(r.regions) > 0
+    assert panel.best_button.isEnabled()
+    assert panel.best_button.text() == f"Use pose {best['index'] + 1} ({best['name']}) as source reference"
+    # the body preset does not judge the stretch: the half-open jaw passes
+    runs = panel.runs
+    choose_preset(qtbot, panel, "body")
+    wait_checked(qtbot, panel, runs)
+    assert panel.result.preset == "body" and panel.result.comparable
+    assert panel.verdict.text() == "Comparable reference poses" and not panel.best_button.isEnabled()
+    runs = panel.runs
+    choose_preset(qtbot, panel, "auto")
+    wait_checked(qtbot, panel, runs)
+    assert not panel.result.comparable and panel.best_button.isEnabled()
+    # one click takes the neutral frame as the source reference; the check then passes
+    runs = panel.runs
+    qtbot.mouseClick(panel.best_button, Qt.MouseButton.LeftButton)
+    np.testing.assert_array_equal(st.source.vertices, sc.poses.vertices[best["index"]])
+    assert f"source reference is now pose {best['index'] + 1}" in dialogs.warnings[-1][1]
+    wait_checked(qtbot, panel, runs)
+    assert panel.result.comparable and panel.verdict.text() == "Comparable reference poses"
     st.clear()
