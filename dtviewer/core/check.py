@@ -726,6 +726,7 @@ class NeutralCheck:
         self.target_owner = np.where(rt >= 0, first_t[np.maximum(rt, 0)], -1)
         # the source's bounding box, for region names
         self._axes = _box_axes(source.vertices)
+        self._mesh_settings: Settings | None = None
 
     def _candidate_neighbours(self) -> list[int]:
         names = list(PRESETS) if self.params.preset == "auto" else [self.params.preset]
@@ -780,11 +781,14 @@ class NeutralCheck:
                 if stretch >= EXPRESSION_RATIO * rot:
                     return p.resolve("face", f"{said}: an expression sequence")
                 return p.resolve("body", f"{said}: a body sequence")
-        for side, mesh in (("source", self.source), ("target", self.target)):
-            if is_open_surface(mesh):
-                return p.resolve("face", f"the {side} is an open surface (a face mask)")
-        return p.resolve("body", "closed surfaces and no moving source poses: bodies (use the face preset "
-                                 "for faces)")
+        if self._mesh_settings is None:           # depends on the meshes only: computed once
+            self._mesh_settings = p.resolve("body", "closed surfaces and no moving source poses: bodies (use "
+                                                    "the face preset for faces)")
+            for side, mesh in (("source", self.source), ("target", self.target)):
+                if is_open_surface(mesh):
+                    self._mesh_settings = p.resolve("face", f"the {side} is an open surface (a face mask)")
+                    break
+        return self._mesh_settings
 
     def _body(self) -> Settings:
         return self.params.resolve("body")
