@@ -9,8 +9,8 @@ faces   a population of synthetic faces made by the face demo's generator
         step past the target (the demo's two faces differ by one step), with
         random grid sizes and triangulations.  Ordered pairs (source identity,
         target identity), the markers at the demo's landmarks, optionally moved
-        to a random vertex within 1 % or 2 % of the face's bounding-box diagonal
-        (misplaced markers); the target is the target identity's whole head (as
+        to a random vertex within 1 % or 2 % of the source face mask's
+        bounding-box diagonal (misplaced markers); the target is the target identity's whole head (as
         in the demo: the mask covers its face) and its mask.  For each pair: the neutral source against the
         neutral target (false alarms), and each of the demo's blendshapes at half
         and full weight as the source reference (detections), without poses and
@@ -77,11 +77,10 @@ def build_face(p: face_demo.FaceParams, head: bool = False) -> dict:
     return out
 
 
-def jitter(V: np.ndarray, idx: np.ndarray, radius: float, rng: np.random.Generator) -> np.ndarray:
-    """Each vertex of ``idx`` moved to a random other vertex within ``radius`` bounding-box diagonals."""
+def jitter(V: np.ndarray, idx: np.ndarray, radius: float, rng: np.random.Generator, diag: float) -> np.ndarray:
+    """Each vertex of ``idx`` moved to a random other vertex within ``radius * diag``."""
     if radius <= 0:
         return idx
-    diag = bbox_diagonal(V)
     out: list[int] = []
     for i in idx:
         near = np.flatnonzero(np.linalg.norm(V - V[i], axis=1) <= radius * diag)
@@ -120,8 +119,9 @@ def faces(args) -> None:
         target_landmarks = built[j]["head_landmarks" if kind == "head" else "landmarks"]
         seq = PoseSequence(S["poses"], [f"expr-{k:02d}" for k in range(len(S["poses"]))], [None] * len(S["poses"]))
         for radius in args.noise:
-            m = Markers(np.stack([jitter(S["mesh"].vertices, S["landmarks"], radius, rng),
-                                  jitter(target.vertices, target_landmarks, radius, rng)], axis=1))
+            face_size = bbox_diagonal(S["mesh"].vertices)     # misplacement relative to the face, not the head
+            m = Markers(np.stack([jitter(S["mesh"].vertices, S["landmarks"], radius, rng, face_size),
+                                  jitter(target.vertices, target_landmarks, radius, rng, face_size)], axis=1))
             check = NeutralCheck(S["mesh"], target, m)
             chosen += [check.settings().preset, check.settings(seq.vertices).preset]
             r0 = check.result()
@@ -133,6 +133,8 @@ def faces(args) -> None:
             if radius not in (0.0, max(args.noise)):
                 continue
             for k, shape in enumerate(face_demo.SHAPES):
+                if shape not in args.shapes:
+                    continue
                 for w in (0.5, 1.0):
                     ref = Mesh(S["mesh"].vertices + w * S["basis"][k], S["mesh"].faces)
                     c = NeutralCheck(ref, target, m, preset="face")   # the automatic choice: above
@@ -156,7 +158,7 @@ def faces(args) -> None:
           "flagged with poses naming a neutral frame (of those flagged with poses)")
     for radius in (0.0, max(args.noise)):
         print(f"    marker noise {100 * radius:.0f} % diag:")
-        for shape in face_demo.SHAPES:
+        for shape in args.shapes:
             cells = []
             for w in (0.5, 1.0):
                 D = np.asarray(detect[(radius, shape, w)], float)
@@ -275,6 +277,9 @@ def main() -> None:
     ap.add_argument("--targets", nargs="+", choices=("head", "mask"), default=["head", "mask"],
                     help="target of each face pair: the target identity's whole head (as in the demo) and/or "
                          "its mask")
+    ap.add_argument("--shapes", nargs="+", choices=face_demo.SHAPES,
+                    default=["jaw_open", "jaw_left", "pucker", "smile_L", "brow_up", "frown"],
+                    help="the demo's blendshapes tried as the expression of the source reference")
     ap.add_argument("--seed", type=int, default=7)
     args = ap.parse_args()
     print(f"machine: {machine()}")

@@ -195,10 +195,12 @@ def test_smile_and_brows_reference_flagged(expression):
 
 
 def test_expressive_target_and_both_expressive():
-    """The target with the demo's open jaw (transferred onto it by deformation transfer, the
-    paper's Figure 7): with the animation as source poses, a jaw-open frame matches it clearly
-    better than the neutral source and is offered; the same expression on both is comparable (and
-    that transfer is right, see the README)."""
+    """The target with the demo's jaw opened (transferred onto it by deformation transfer, the
+    paper's Figure 7, at 1.5 times the full weight: transferred, the full jaw spreads over the head
+    and stretches the markers' neighbourhoods by only 23 %): flagged by the stretch, and with the
+    animation as source poses a jaw-open frame matches it clearly better than the neutral source and
+    is offered; the same expression on both is comparable (and that transfer is right, see the
+    README)."""
     from dtviewer.core.correspondence import correspond
     from dtviewer.core.subspace import build_target_rig
     from dtviewer.demos import face
@@ -206,15 +208,17 @@ def test_expressive_target_and_both_expressive():
     sc = fv.scene()
     corr = correspond(sc.source, sc.target, sc.markers)
     rig = build_target_rig(sc.source, fv.rig(), sc.target, corr.pairs)
-    open_target = Mesh(sc.target.vertices + rig.basis[rig.names.index("jaw_open")], sc.target.faces)
+    jaw = rig.basis[rig.names.index("jaw_open")]
+    open_target = Mesh(sc.target.vertices + 1.5 * jaw, sc.target.faces)
     r = check_neutral(sc.source, open_target, sc.markers)
-    assert r.stretch_score > check_neutral(sc.source, sc.target, sc.markers).stretch_score + 5
+    assert not r.comparable and r.reasons == ["stretch"]
     rp = check_neutral(sc.source, open_target, sc.markers, poses=sc.poses)
     assert not rp.comparable and "pose" in rp.reasons and rp.best_source_pose["clearly_better"]
     with np.load(sc.source_path.parent / face.FILES["rig"]) as z:
         W = z["weights"]
     assert W[rp.best_source_pose["index"], list(face.SHAPES).index("jaw_open")] > 0.3
-    both = check_neutral(fv.expressive("open jaw", 1.0), open_target, sc.markers, poses=sc.poses)
+    both = check_neutral(fv.expressive("open jaw", 1.0), Mesh(sc.target.vertices + jaw, sc.target.faces),
+                         sc.markers, poses=sc.poses)
     assert both.comparable, both.summary()
 
 

@@ -52,26 +52,29 @@ Method (see the README section "dtviewer check")
    stretch, and a name: the names of its markers when they are named ("left
    front hoof, left knee"), else its position in the source's bounding box
    (e.g. "+z -y": the +z end, low y; always in ``place``).
-8. **Poses.**  Each source pose is scored like the reference; the best is
-   the one with the lowest severity.  It *matches clearly better* when, on
-   the reference's worst points (severity at least :data:`WORST_FRACTION` of
-   its largest), its mean severity is at most the reference's divided by
-   ``better_ratio`` and lower by at least ``better_margin``; the verdict is
-   then "not comparable" and names that pose.
+8. **Poses.**  Each source pose is scored like the reference.  A pose
+   *matches clearly better* when, on the reference's worst points (severity
+   at least :data:`WORST_FRACTION` of its largest, and on average at least
+   :data:`POSE_MIN_SEVERITY`), its mean severity is at most the reference's
+   divided by ``better_ratio`` and lower by at least ``better_margin``, and
+   its largest severity is not above the reference's; the verdict is then
+   "not comparable" and names that pose (of several, their medoid:
+   :meth:`NeutralCheck._best_pose`).  Without such a pose, the pose with the
+   lowest severity is reported.
 
 Presets
 -------
 Thresholds and neighbourhood sizes come from a *preset* (:data:`PRESETS`,
 calibrated by ``benchmarks/calibrate_check.py``, see the README): ``body``
 judges the rotation only (different characters' proportions stretch every
-neighbourhood, by up to 3.7 times from horse to camel), ``face`` judges
-rotation and stretch with smaller neighbourhoods.  ``preset="auto"`` (the
-default) chooses from the data: with source poses, from how far the source's
-own poses move from their reference (an expression sequence turns
-neighbourhoods by a few degrees and stretches them; a body sequence bends
-limbs by tens of degrees); without poses, an open surface (a face mask) means
-``face``, closed surfaces ``body``.  Any explicit parameter overrides the
-preset's value.
+neighbourhood, by up to 2.7 times from the paper's horse to its camel),
+``face`` judges rotation and stretch with smaller neighbourhoods.
+``preset="auto"`` (the default) chooses from the data: with source poses that
+move, from how they move against their own reference (:func:`pose_spread`: an
+expression sequence stretches the surface more than it turns it, a body
+sequence bends limbs); without poses, an open surface (a face mask,
+:func:`is_open_surface`) means ``face``, closed surfaces ``body``.  Any
+explicit parameter overrides the preset's value.
 
 Everything is invariant to translation, rotation and uniform scale of either
 mesh (the geodesics scale with the mesh, the local fits are rotation
@@ -81,7 +84,7 @@ invariant).
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import asdict, dataclass, field
 from typing import Any
 
 import numpy as np
@@ -136,6 +139,9 @@ EXPRESSION_RATIO = 1.4
 #: the pose verdict compares a pose with the reference on the reference's worst points: those
 #: with a severity of at least this fraction of its largest
 WORST_FRACTION = 0.75
+#: a pose can match clearly better only when the reference's worst points have at least this mean
+#: severity (the neutral pairs of the calibration reach 0.66, the intended detections start at 0.76)
+POSE_MIN_SEVERITY = 0.6
 #: of the poses that match clearly better, those improving the reference's worst points by at
 #: least this fraction of the largest improvement are as good; their medoid is offered
 NEAR_BEST = 0.8
@@ -920,7 +926,9 @@ class NeutralCheck:
 
         Poses that match the target clearly better (:func:`improvement` on the reference's worst
         points at least ``better_ratio`` and ``better_margin``, and no larger severity) are the
-        candidates; those that add no mismatch where the reference matched (off its worst points,
+        candidates, when the reference's worst points are at least :data:`POSE_MIN_SEVERITY` on
+        their way to a threshold (below, the two characters differ too little for a pose to be
+        the better reference: a long chin of the target can look like a slightly open jaw); those that add no mismatch where the reference matched (off its worst points,
         severity up by at most ``better_margin``) are preferred.  Of those improving nearly as
         much as the best one (:data:`NEAR_BEST` of its margin), the :func:`medoid` is offered (the
         one closest to all the others; with fewer than three, the one improving most).  Expressions
@@ -931,9 +939,10 @@ class NeutralCheck:
         """
         sev_ref = a["severity_score"]
         imp = [improvement(a, r) for r in runs]
+        worst_ref = float(a["severity"][imp[0][2]].mean()) if imp else 0.0
         cands = [j for j, (ratio, margin, _) in enumerate(imp)
                  if runs[j]["severity_score"] <= sev_ref and ratio >= st.better_ratio
-                 and margin >= st.better_margin]
+                 and margin >= st.better_margin] if worst_ref >= POSE_MIN_SEVERITY else []
         if not cands:
             i = int(np.argmin([r["severity_score"] for r in runs]))
             return (i, *imp[i], False)
