@@ -142,7 +142,7 @@ def test_face_demo_open_jaw_reference_with_poses(capsys, tmp_path):
     assert obj["regions"] and obj["regions"][0]["source_vertices"]
     code, out, _ = run(capsys, "--source", tmp_path / "open.obj", *common)
     assert code == 1 and "face preset: the source poses stretch the surface" in out
-    assert f"source pose #{best['index']} {best['name']} matches the target clearly better" in out
+    assert f"source pose frame {best['index'] + 1} ({best['name']}) matches the target clearly better" in out
     assert "use that pose as the source reference instead" in out
 
 
