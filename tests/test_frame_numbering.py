@@ -81,13 +81,18 @@ def test_check_names_the_best_pose_by_its_frame_number(folder):
     from types import SimpleNamespace
 
     from dtviewer.commands.check import format_report
+    from dtviewer.core.check import CheckResult
 
-    best = {"index": 1, "name": "walk-02", "score": 3.0, "comparable": True}
-    result = SimpleNamespace(comparable=False, score=40.0, threshold=35.0, regions=[], best_source_pose=best,
-                             details={"dense": False, "markers": 6})
     args = SimpleNamespace(source=folder / "walk-reference.obj", target=folder / "walk-01.obj")
-    text = format_report(result, args)
-    assert "frame 2 (walk-02)" in text and "#1" not in text
+    for clearly in (True, False):
+        best = {"index": 1, "name": "walk-02", "score": 3.0, "stretch_pct": 2.0, "severity": 0.1,
+                "comparable": True, "clearly_better": clearly, "improvement_ratio": 8.0, "improvement_margin": 0.9}
+        result = CheckResult(comparable=False, score=40.0, threshold=35.0, regions=[], best_source_pose=best,
+                             details={"dense": False, "markers": 6}, reasons=["rotation"], severity=1.14,
+                             preset="body", preset_reason="bodies")
+        text = format_report(result, args)
+        assert "frame 2 (walk-02)" in text and "#1" not in text, text
+        assert ("matches the target clearly better" in text) == clearly
 
 
 def test_check_regions_are_named_after_their_named_markers():
