@@ -191,7 +191,8 @@ def test_face_open_jaw_reference_is_flagged_and_the_neutral_frame_taken(window, 
     runs = panel.runs
     qtbot.mouseClick(panel.best_button, Qt.MouseButton.LeftButton)
     np.testing.assert_array_equal(st.source.vertices, sc.poses.vertices[best["index"]])
-    assert f"source reference is now pose {best['index'] + 1}" in dialogs.warnings[-1][1]
+    said = window.statusBar().currentMessage()          # said in the status bar, no box to click away
+    assert dialogs.warnings == [] and f"source reference is now pose {best['index'] + 1}" in said
     wait_checked(qtbot, panel, runs)
     assert panel.result.comparable and panel.verdict.text() == "Comparable reference poses"
     st.clear()
