@@ -294,3 +294,17 @@ def test_horse_camel_multi_column_sequence(horse, camel, horse_poses, horse_came
     assert np.abs(seq - one[None]).max() <= 1e-9 * diag
     single = run(T.sequence(P, precision="float32")).reshape(4, len(one), *one.shape[1:])
     assert np.abs(single - one[None]).max() <= 1e-6 * diag
+
+
+def test_correspondence_report_reuses_the_loop_structure_with_the_same_figures():
+    """The correspondence's report measures with the closest-point structure of its loop (in its
+    work frame) instead of building a second one: the same figures as quality_report builds."""
+    from dtviewer.core.correspondence import quality_report
+
+    src, tgt, markers = _tube_case()
+    c = correspond(src, tgt, markers)
+    again = quality_report(src, tgt, markers, c.deformed, c.pairs)
+    for key in ("mean_distance_pct", "p95_distance_pct", "max_distance_pct"):
+        assert abs(c.report[key] - again[key]) <= 1e-9 * max(again[key], 1e-12), key
+    for key in ("flipped", "pairs", "source_coverage", "target_coverage", "distance_certified"):
+        assert c.report[key] == again[key], key

@@ -398,7 +398,8 @@ def partial_map_report(source, target, pairs: np.ndarray, found: dict | None = N
     return out
 
 
-def quality_report(source, target, markers: Markers, deformed: np.ndarray, pairs: np.ndarray) -> dict:
+def quality_report(source, target, markers: Markers, deformed: np.ndarray, pairs: np.ndarray,
+                   surface: dict | None = None) -> dict:
     """Quality figures of a correspondence (``deformed (n_s, 3)`` in the target's frame).
 
     Keys: ``source_coverage``, ``target_coverage`` (fraction 0..1 of each mesh's
@@ -410,34 +411,54 @@ def quality_report(source, target, markers: Markers, deformed: np.ndarray, pairs
     whose normal points away, more than 90 degrees, from the target surface
     normal at the point closest to their centroid); ``pairs`` (size of M); and
     the partial-map fields of :func:`partial_map_report` (unmatched share and
-    regions of each mesh).
+    regions of each mesh).  ``surface``: the result of :func:`surface_report`
+    when already computed (the correspondence does it with its own closest-point
+    structure).
     """
     src, tgt = as_mesh(source, "source"), as_mesh(target, "target")
     X = np.asarray(deformed, np.float64)
     P = np.asarray(pairs, np.int64).reshape(-1, 2)
     diag = bbox_diagonal(tgt.vertices) or 1.0
-    query = SurfaceQuery(tgt.vertices, tgt.faces)
-    used = np.unique(src.faces)
-    res = query.query(X[used], k=16, max_candidates=64)
-    d = res.distances / diag * 100.0
-    good = ~degenerate_faces(X, src.faces)
-    cen = X[src.faces[good]].mean(axis=1)
-    rc = query.query(cen, k=8, max_candidates=8)
-    flipped = int((np.einsum("ij,ij->i", face_normals(X, src.faces)[good], query.normals[rc.faces]) < 0).sum())
+    if surface is None:
+        surface = surface_report(SurfaceQuery(tgt.vertices, tgt.faces), X, src.faces, X, diag)
     mk = markers.pairs if isinstance(markers, Markers) else np.asarray(markers).reshape(-1, 2)
     resid = np.linalg.norm(X[mk[:, 0]] - tgt.vertices[mk[:, 1]], axis=1) if len(mk) else np.zeros(1)
     return {
         "pairs": int(len(P)),
         "source_coverage": float(len(np.unique(P[:, 0])) / max(src.n_faces, 1)),
         "target_coverage": float(len(np.unique(P[:, 1])) / max(tgt.n_faces, 1)),
+        **surface,
+        "marker_residual_max": float(resid.max()),
+        "marker_residual_max_pct": float(resid.max() / diag * 100.0),
+        **partial_map_report(src, tgt, P),
+    }
+
+
+def surface_report(query: SurfaceQuery, points: np.ndarray, faces: np.ndarray, deformed: np.ndarray,
+                   diag: float, scale: float = 1.0) -> dict:
+    """The distance and flip fields of :func:`quality_report`: ``mean_distance_pct``,
+    ``p95_distance_pct``, ``max_distance_pct``, ``distance_certified``, ``flipped``.
+
+    ``query``: the target surface in some frame; ``points (n_s, 3)``: the deformed source in that
+    frame, ``faces (m_s, 3)`` its triangles; ``deformed (n_s, 3)``: the same in the target's frame
+    (which triangles are degenerate); ``diag``: the target's bounding-box diagonal in its own frame;
+    ``scale``: the frame's size relative to the target's (a similarity of that scale maps the
+    target into it).
+    """
+    X = np.asarray(points, np.float64)
+    used = np.unique(faces)
+    res = query.query(X[used], k=16, max_candidates=64)
+    d = res.distances / scale / diag * 100.0
+    good = ~degenerate_faces(deformed, faces)
+    cen = X[faces[good]].mean(axis=1)
+    rc = query.query(cen, k=8, max_candidates=8)
+    flipped = int((np.einsum("ij,ij->i", face_normals(X, faces)[good], query.normals[rc.faces]) < 0).sum())
+    return {
         "mean_distance_pct": float(d.mean()),
         "p95_distance_pct": float(np.percentile(d, 95)),
         "max_distance_pct": float(d.max()),
         "distance_certified": float(res.certified.mean()),
-        "marker_residual_max": float(resid.max()),
-        "marker_residual_max_pct": float(resid.max() / diag * 100.0),
         "flipped": flipped,
-        **partial_map_report(src, tgt, P),
     }
 
 
@@ -696,16 +717,21 @@ def correspond_iter(source, target, markers: Markers, params: CorrespondencePara
     solve_stats = {"factorizations": system.factorizations, "factor_seconds": system.factor_seconds,
                    "unknowns": int(len(system.free))}
     Y = Y.copy()
-    del system, surface, X                       # the factor and the closest-point tree: free them first
-    yield Progress("map", total - 1, total, "pairing triangles, quality report",
-                   {"step": len(params.w_closest), "iteration": params.iterations, "energy": energy})
-    pairs = triangle_map(Y, src.faces, Vt, tgt.faces, threshold)
+    del system, X                                # the factor: free it first
     deformed = from_work.apply(Y)
     deformed[ms] = tgt.vertices[mt]          # exact in the target's frame (no round-off)
+    yield Progress("map", total - 1, total, "quality report, pairing triangles",
+                   {"step": len(params.w_closest), "iteration": params.iterations, "energy": energy})
+    # the report's distances with the loop's closest-point structure (in the work frame), then
+    # free it before the map builds its trees
+    surface_fields = surface_report(surface, Y, src.faces, deformed, bbox_diagonal(tgt.vertices) or 1.0,
+                                    to_work.scale)
+    del surface
+    pairs = triangle_map(Y, src.faces, Vt, tgt.faces, threshold)
     seconds = time.perf_counter() - t_start
     yield Progress("map", total - 1, total, f"{len(pairs):,} triangle pairs; quality report",
                    {"step": len(params.w_closest), "iteration": params.iterations, "energy": energy})
-    report = quality_report(src, tgt, markers, deformed, pairs)
+    report = quality_report(src, tgt, markers, deformed, pairs, surface=surface_fields)
     report["seconds"] = seconds
     report.update(solve_stats)
     info = params.to_dict()
