@@ -110,7 +110,7 @@ class TransferSession:
 
     def __init__(self, source: Mesh, target: Mesh, pairs, poses: np.ndarray, *,
                  pins: Sequence[Pin] = (), deformed: np.ndarray | None = None,
-                 unmatched_weight: float | None = None, backend: str = "cholespy") -> None:
+                 unmatched_weight: float | None = None, backend: str = "auto") -> None:
         from dtviewer.core.transfer import UNMATCHED_WEIGHT, Transfer
 
         self.source, self.target = source, target
