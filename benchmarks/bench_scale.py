@@ -64,6 +64,7 @@ def child(case: str, s: int) -> dict:
     camel = load_mesh(shared_file("camel-reference.obj"))
     markers = load_markers(shared_file("horse-camel.cons"), horse.n_vertices, camel.n_vertices)
     phases: dict[str, dict] = {}
+    t_start = time.perf_counter()
 
     def measure(name, fn):
         _reset_peak()
@@ -82,6 +83,9 @@ def child(case: str, s: int) -> dict:
             assert isinstance(item, Progress)
             now = time.perf_counter()
             longest, last = max(longest, now - last), now
+            # how far a run got, should it be stopped: one line per progress report on stderr
+            print(f"[{now - t_start:8.1f} s, peak {_peak_gib():.2f} GiB] {item.phase} {item.done}/{item.total} "
+                  f"{item.message}", file=sys.stderr, flush=True)
 
     def mesh(base, k):
         return base if k == 1 else Mesh(*subdivide(base.vertices, base.faces, k))

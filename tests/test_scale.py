@@ -259,6 +259,7 @@ def test_multi_column_batches_equal_pose_and_float32_keeps_1e6_of_the_diagonal(r
     diag = bbox_diagonal(target[0])
     one = np.stack([T.pose(P, cp) for P, cp in zip(poses, cps)])       # one pose: CHOLMOD's solve
     assert len(poses) >= T.MULTI_MIN
+    T.MULTI_SEQUENCE_WORK = 0                                           # sequences of any length use it
     assert np.abs(T.poses(poses, cps) - one).max() <= 1e-9 * diag
     assert np.abs(run(T.sequence(poses, cps)) - one).max() <= 1e-9 * diag
     single = run(T.sequence(poses, cps, precision="float32"))
@@ -267,6 +268,23 @@ def test_multi_column_batches_equal_pose_and_float32_keeps_1e6_of_the_diagonal(r
     assert np.abs(T.poses(poses[:5], cps[:5], precision="float32") - one[:5]).max() <= 1e-6 * diag
     with pytest.raises(TransferError):
         T.poses(poses, precision="half")
+
+
+@needs_multi
+def test_a_short_sequence_does_not_load_the_kernels(rng, monkeypatch):
+    """Loading numba's kernels costs a few tenths of a second: a sequence too short to repay it uses
+    CHOLMOD's solve (the same results), unless the kernels are already loaded."""
+    import sys
+
+    source, target, pairs, poses = _feet_case(rng, 9)
+    T = Transfer(target, pairs, source=source)
+    one = np.stack([T.pose(P) for P in poses])
+    monkeypatch.delitem(sys.modules, "dtviewer.core._kernels", raising=False)
+    assert not T._multi_pays(len(poses)) and T._multi_pays(10 ** 9)
+    calls = []
+    monkeypatch.setattr(T, "multi_solver", lambda *a: calls.append(a))
+    seq = run(T.sequence(poses, precision="float32"))
+    assert calls == [] and np.abs(seq - one).max() <= 1e-12 * bbox_diagonal(target[0])
 
 
 def test_batches_without_the_multi_column_solve_equal_pose(rng, monkeypatch):
@@ -287,6 +305,7 @@ def test_batches_without_the_multi_column_solve_equal_pose(rng, monkeypatch):
 def test_horse_camel_multi_column_sequence(horse, camel, horse_poses, horse_camel_markers):
     c = correspond(horse, camel, horse_camel_markers)
     T = Transfer(camel, c.pairs, source=horse)
+    T.MULTI_SEQUENCE_WORK = 0
     P = np.concatenate([horse_poses.vertices] * 4)                     # 40 poses: batches of 32 and 8
     one = np.stack([T.pose(p) for p in horse_poses.vertices])
     diag = bbox_diagonal(camel.vertices)
@@ -308,3 +327,37 @@ def test_correspondence_report_reuses_the_loop_structure_with_the_same_figures()
         assert abs(c.report[key] - again[key]) <= 1e-9 * max(again[key], 1e-12), key
     for key in ("flipped", "pairs", "source_coverage", "target_coverage", "distance_certified"):
         assert c.report[key] == again[key], key
+
+
+def test_the_timeline_session_solves_with_the_best_backend():
+    """The viewer's timeline factorizes like the CLI: CHOLMOD when the [fast] extra is there (it
+    asked for cholespy explicitly before)."""
+    from dtviewer.app.playback import TransferSession
+    from dtviewer.core.linalg import resolve_backend
+
+    V, F = cylinder(12, 8)
+    poses = np.stack([bend_twist(V, a, 0.5 * a) for a in (0.2, 0.6)])
+    s = TransferSession(Mesh(V, F), Mesh(V, F), None, poses)
+    assert s.transfer.backend == resolve_backend("auto")
+    np.testing.assert_allclose(s.transfer.pose(poses[1]), poses[1], atol=1e-9)     # self-transfer
+
+
+def test_the_factorization_step_says_how_long_it_may_take_and_a_cancel_after_it_stops(monkeypatch):
+    from dtviewer.core import transfer as transfer_mod
+    from dtviewer.core.linalg import estimate_factor_seconds
+
+    assert estimate_factor_seconds(1_400_000) > 100 > estimate_factor_seconds(550_000) > 10
+    assert estimate_factor_seconds(20_000) < 0.2
+    V, F = cylinder(16, 12)
+    monkeypatch.setattr(transfer_mod, "estimate_factor_seconds", lambda n, backend="auto": 30.0)
+    gen = Transfer.prepare((V, F), None, source=(V, F))
+    items = [next(gen), next(gen)]
+    assert "factorizing" in items[1].message and "estimated 30 s" in items[1].message
+    assert "cannot be interrupted" in items[1].message and items[1].data["estimated_seconds"] == 30.0
+    after = next(gen)                                # the factorization ran: its time is reported
+    assert "factorized" in after.message and " s; " in after.message
+    gen.close()                                      # a cancel here drops the work
+    with pytest.raises(StopIteration):
+        next(gen)
+    T = Transfer((V, F), None, source=(V, F))
+    assert 0 < T.factorization_seconds <= T.factor_seconds

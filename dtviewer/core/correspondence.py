@@ -720,13 +720,15 @@ def correspond_iter(source, target, markers: Markers, params: CorrespondencePara
     del system, X                                # the factor: free it first
     deformed = from_work.apply(Y)
     deformed[ms] = tgt.vertices[mt]          # exact in the target's frame (no round-off)
-    yield Progress("map", total - 1, total, "quality report, pairing triangles",
+    yield Progress("map", total - 1, total, "quality report: distances to the target",
                    {"step": len(params.w_closest), "iteration": params.iterations, "energy": energy})
     # the report's distances with the loop's closest-point structure (in the work frame), then
     # free it before the map builds its trees
     surface_fields = surface_report(surface, Y, src.faces, deformed, bbox_diagonal(tgt.vertices) or 1.0,
                                     to_work.scale)
     del surface
+    yield Progress("map", total - 1, total, "pairing triangles",
+                   {"step": len(params.w_closest), "iteration": params.iterations, "energy": energy})
     pairs = triangle_map(Y, src.faces, Vt, tgt.faces, threshold)
     seconds = time.perf_counter() - t_start
     yield Progress("map", total - 1, total, f"{len(pairs):,} triangle pairs; quality report",

@@ -63,6 +63,16 @@ def multi_solve_available() -> bool:
     return cholmod_available()
 
 
+def estimate_factor_seconds(unknowns: int, backend: str = "auto") -> float:
+    """Rough wall time of one factorization of a transfer's system of ``unknowns`` unknowns (a
+    surface mesh's vertices), for progress messages: a power law fitted to CHOLMOD's simplicial
+    factorization on this project's 2-core development machine (0.09 s at 22 k unknowns, 34 s at
+    550 k, about 280 s at 1.4 M); cholespy and SuperLU take about twice as long.  Only a guide: it
+    scales with the machine and its load."""
+    t = 0.09 * (max(unknowns, 1) / 22_000.0) ** 1.85
+    return t if resolve_backend(backend) == "cholmod" else 2.0 * t
+
+
 def resolve_backend(backend: str) -> str:
     """The backend ``backend`` stands for on this machine (``"auto"`` and a missing CHOLMOD resolved)."""
     if backend not in BACKENDS:

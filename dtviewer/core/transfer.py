@@ -73,7 +73,7 @@ import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 
 from .gradients import degenerate_faces, frame_operator_coefficients, frames, inverse_frames
-from .linalg import Factor, spmm_add
+from .linalg import Factor, estimate_factor_seconds, spmm_add
 from .meshio import as_mesh, bbox_diagonal
 from .memory import check_memory, estimate_transfer_bytes
 from .progress import Progress, Work, run
@@ -223,6 +223,7 @@ class Transfer:
     Attributes
     ----------
     factor_seconds : time spent assembling and factorizing
+    factorization_seconds : of which the sparse Cholesky factorization itself
     pairs : (k, 2) the pairs used (degenerate triangles dropped)
     unmatched : (u,) the non-degenerate target triangles no pair names
     unmatched_weight : the ``w_u`` used
@@ -319,13 +320,22 @@ class Transfer:
         self._K_ff = Kc[:, free].tocsc()
         self._K_fc = Kc[:, fixed].tocsr()
         del Kc, K, R, B, AvT, Av, A4
-        yield Progress("factorize", 2, steps, f"factorizing {len(free):,} unknowns")
+        # one call into the sparse Cholesky library: it holds the interpreter lock until it returns,
+        # so no progress can be reported and no cancel can act inside it; say how long it may take
+        estimate = estimate_factor_seconds(len(free), backend)
+        note = (f" (estimated {estimate:.0f} s; it cannot be interrupted, a cancel takes effect when it ends)"
+                if estimate >= 2 else "")
+        yield Progress("factorize", 2, steps, f"factorizing {len(free):,} unknowns{note}",
+                       {"estimated_seconds": estimate})
+        t_factor = time.perf_counter()
         self._factor = Factor(self._K_ff, backend)
         self.backend = self._factor.backend
+        self.factorization_seconds = time.perf_counter() - t_factor
 
         self._src_inv = None
         self._src_used = np.unique(pairs[:, 0])
-        yield Progress("factorize", 3, steps, "source operators")
+        yield Progress("factorize", 3, steps, f"factorized {len(free):,} unknowns in "
+                       f"{self.factorization_seconds:.1f} s; source operators")
         if self.source is not None:
             self._src_inv = inverse_frames(frames(self.source.vertices, self.source.faces))
             if self._partial:
@@ -561,6 +571,17 @@ class Transfer:
 
     #: batches of at least this many poses use the multi-column solve (when available)
     MULTI_MIN = 4
+    #: a :meth:`sequence` loads the multi-column solve's compiled kernels (numba: a few tenths of a
+    #: second) only when poses x unknowns reach this, where the faster substitutions repay it
+    #: (horse -> camel: from about 230 poses; a 550 k-unknown target: from 10)
+    MULTI_SEQUENCE_WORK = 5_000_000
+
+    def _multi_pays(self, poses: int) -> bool:
+        """Whether a sequence of ``poses`` should use the multi-column solve: always once its kernels
+        are loaded in this process, else when the work repays loading them."""
+        import sys
+
+        return "dtviewer.core._kernels" in sys.modules or poses * len(self._layout.free) >= self.MULTI_SEQUENCE_WORK
 
     def multi_solver(self, dtype=np.float64):
         """The factor's :class:`~dtviewer.core.linalg.MultiSolve` in ``dtype`` (built on first use),
@@ -621,7 +642,8 @@ class Transfer:
             pool.pop(next(iter(pool)))
         pool[ws["key"]] = ws
 
-    def _poses(self, ws: dict, constraint_positions, precision: str, out: np.ndarray) -> None:
+    def _poses(self, ws: dict, constraint_positions, precision: str, out: np.ndarray,
+               allow_multi: bool = True) -> None:
         """:meth:`poses` of the poses in ``ws["W"] (n_s, b, 3)`` (each vertex's row holds the ``b``
         poses' coordinates: the column layout of the right-hand sides), into ``out (b, n, 3)``."""
         W, R = ws["W"], ws["R"]
@@ -629,7 +651,7 @@ class Transfer:
         lay = self._layout
         ref = self.target.vertices
         nf, nc = len(lay.free), len(lay.fixed)
-        multi = self.multi_solver(precision) if b >= self.MULTI_MIN else None
+        multi = self.multi_solver(precision) if allow_multi and b >= self.MULTI_MIN else None
         E = self._scaled_normals(W, multi._kernels if multi is not None else None, ws["E"])  # (m_u, b, 3)
         # the right-hand sides, rows in the factor's order (see _order_operators); with the float32
         # factor for the displacement from the reference (x = ref + d), whose error is relative to
@@ -726,13 +748,15 @@ class Transfer:
         """Generator over poses: yields ``Progress("pose", i + 1, total, data={"index", "vertices",
         "seconds"})`` per pose and returns the ``(frames, n, 3)`` result.  Cancel with ``.close()``.
 
-        Poses are solved :attr:`BATCH` at a time (:meth:`poses`, ``precision`` as there);
+        Poses are solved :attr:`BATCH` at a time (:meth:`poses`, ``precision`` as there; the
+        multi-column solve when :attr:`MULTI_SEQUENCE_WORK` says it repays loading its kernels);
         ``seconds`` is the batch's time per pose."""
         if precision not in ("float64", "float32"):
             raise TransferError(f"precision must be 'float64' or 'float32', got {precision!r}")
         poses = list(source_poses) if not isinstance(source_poses, np.ndarray) else source_poses
         total = len(poses)
         out = np.empty((total, self.target.n_vertices, 3))
+        multi = self._multi_pays(total) if self.source is not None else False
         for start in range(0, total, self.BATCH):
             t0 = time.perf_counter()
             stop = min(start + self.BATCH, total)
@@ -740,7 +764,7 @@ class Transfer:
             for i, P in enumerate(poses[start:stop]):
                 ws["W"][:, i] = self._check_pose(P)
             cps = None if constraint_positions is None else list(constraint_positions[start:stop])
-            self._poses(ws, cps, precision, out[start:stop])
+            self._poses(ws, cps, precision, out[start:stop], multi)
             self._release(ws)
             seconds = (time.perf_counter() - t0) / (stop - start)
             for i in range(start, stop):
