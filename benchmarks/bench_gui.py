@@ -1,8 +1,8 @@
-"""GUI benchmark: open and draw horse -> camel; answer a pick on the camel.
+"""GUI benchmark: open and draw horse -> camel; answer a hover, a pick and a marker drag on the camel.
 
 Run under an X display, e.g.::
 
-    xvfb-run -a -s "-screen 0 1920x1080x24" python benchmarks/bench_gui.py [--repeat 3] [--picks 40]
+    xvfb-run -a -s "-screen 0 1920x1080x24" python benchmarks/bench_gui.py [--repeat 3] [--picks 40] [--hovers 50]
 
 Figures (median of several runs):
 
@@ -13,6 +13,12 @@ Figures (median of several runs):
   cell locator, snapped to a vertex, marker state updated, glyphs redrawn,
   frame on screen) (budget 100 ms); also the click that commits a pair (both
   views redrawn).  Baseline: one frame of the camel view (render and paint).
+- hover: a mouse move over the camel to another vertex -> the ring on that vertex painted on
+  screen (the visible vertex nearest the cursor on screen is found, the 2-D overlay repainted; no
+  3-D frame), median and worst of ``--hovers`` moves (goal 16 ms median under software GL).
+  Also the picker alone (``pick_at``: screen-space snap with the visibility ray test).
+- drag: a marker end dragged over the camel: each mouse move -> the landing vertex marked on
+  screen; the release -> the marker moved (one undo step) and its glyph redrawn on screen.
 """
 
 from __future__ import annotations
@@ -30,6 +36,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--picks", type=int, default=40)
+    ap.add_argument("--hovers", type=int, default=50)
     args = ap.parse_args(argv)
 
     import tempfile
@@ -79,7 +86,15 @@ def main(argv=None) -> int:
     V = window.state.target.vertices
     facing = np.flatnonzero(vertex_normals(V, window.state.target.faces) @ direction < -0.7)
     rng = np.random.default_rng(0)
-    chosen = rng.choice(facing, size=min(args.picks, len(facing)), replace=False)
+    # at least 24 pixels apart on screen: a click on (or beside) a marker selects it instead
+    xy, _ = view.screen_points()
+    chosen = []
+    for v in rng.permutation(facing):
+        if all(np.hypot(*(xy[v] - xy[c])) >= 24 for c in chosen):
+            chosen.append(int(v))
+        if len(chosen) == args.picks:
+            break
+    chosen = np.array(chosen)
     window.markers_panel.center.setChecked(False)     # keep the camera still between clicks
     window.state.set_markers(window.state.to_markers().__class__())   # start from no markers
     app.processEvents()
@@ -112,9 +127,64 @@ def main(argv=None) -> int:
         if not commit:
             window.state.cancel_pick()
         t0 = time.perf_counter()
-        got = view.pick_vertex(pt.x(), pt.y())
+        got = view.pick_at(pt.x(), pt.y())
         pure_times.append(time.perf_counter() - t0)
         hits += got >= 0
+    # hover: mouse moves from vertex to vertex (no button), until the ring is painted
+    window.state.cancel_pick()
+    app.processEvents()
+    window.render_all()
+    app.processEvents()
+    hover_times, hover_pure, hover_hits = [], [], 0
+    order = rng.choice(facing, size=min(args.hovers, len(facing)), replace=False)
+    for v in order:
+        pt = view.from_world(V[v])
+        before = dict(painted)
+        t0 = time.perf_counter()
+        QTest.mouseMove(view.widget, pt)
+        until_painted(("target",), before)
+        hover_times.append(time.perf_counter() - t0)
+        hover_hits += view.hover_vertex >= 0
+        t0 = time.perf_counter()
+        view.pick_at(pt.x(), pt.y())
+        hover_pure.append(time.perf_counter() - t0)
+
+    # drag: a marker on the camel dragged across it, then dropped
+    st = window.state
+    st.set_markers(st.to_markers().__class__())
+    # from one vertex to another about 150 pixels away on screen
+    a = int(order[0])
+    far = np.abs(np.hypot(*(xy[facing] - xy[a]).T) - 150)
+    b = int(facing[int(np.argmin(far))])
+    st.add_marker(0, a)
+    st.select(None)
+    app.processEvents()
+    window.render_all()
+    app.processEvents()
+    drag_moves, drops, moved = [], [], 0
+    for k in range(args.repeat * 2):
+        start, end = view.from_world(V[a]), view.from_world(V[b])
+        QTest.mousePress(view.widget, Qt.MouseButton.LeftButton, Qt.KeyboardModifier.NoModifier, start)
+        app.processEvents()
+        for s in range(1, 21):
+            before = dict(painted)
+            was = view._drag["to"] if view._drag else None
+            t0 = time.perf_counter()
+            QTest.mouseMove(view.widget, start + (end - start) * (s / 20))
+            if view._drag is None or view._drag["to"] == was:
+                app.processEvents()
+                continue                       # still over the same vertex: nothing new to show
+            until_painted(("target",), before)
+            drag_moves.append(time.perf_counter() - t0)
+        before = dict(painted)
+        t0 = time.perf_counter()
+        QTest.mouseRelease(view.widget, Qt.MouseButton.LeftButton, Qt.KeyboardModifier.NoModifier, end)
+        until_painted(("target",), before)
+        drops.append(time.perf_counter() - t0)
+        app.processEvents()
+        moved += st.markers[0].target == b
+        a, b = b, a                            # and back again
+
     def one_frame():
         before = dict(painted)
         view.render_now()
@@ -133,10 +203,19 @@ def main(argv=None) -> int:
           f"max {max(pick_times) * 1000:.1f} ms over {len(pick_times)} clicks; budget 100 ms")
     print(f"commit click (pair added, both views redrawn): median "
           f"{statistics.median(commit_times) * 1000:.1f} ms, max {max(commit_times) * 1000:.1f} ms")
-    print(f"  picker only (cell locator + snap): median {statistics.median(pure_times) * 1000:.2f} ms, "
+    print(f"  picker only (pick_at: screen-space snap to the visible vertex): median {statistics.median(pure_times) * 1000:.2f} ms, "
           f"{hits}/{len(chosen)} hits")
     print(f"  baseline one frame of the camel view (render + paint): {render_med * 1000:.1f} ms; "
           f"ratio pick/render {pick_med / render_med:.2f}")
+    hover_med = statistics.median(hover_times)
+    print(f"hover on the camel (mouse move -> ring on screen): median {hover_med * 1000:.1f} ms, worst "
+          f"{max(hover_times) * 1000:.1f} ms of {len(hover_times)} moves ({hover_hits} over a vertex); goal 16 ms")
+    print(f"  picker alone: median {statistics.median(hover_pure) * 1000:.2f} ms, worst "
+          f"{max(hover_pure) * 1000:.2f} ms; ratio hover/one frame {hover_med / render_med:.2f}")
+    print(f"drag a marker on the camel: move -> landing vertex on screen median "
+          f"{statistics.median(drag_moves) * 1000:.1f} ms, worst {max(drag_moves) * 1000:.1f} ms of {len(drag_moves)}; "
+          f"drop -> marker moved and drawn median {statistics.median(drops) * 1000:.1f} ms, worst "
+          f"{max(drops) * 1000:.1f} ms of {len(drops)} ({moved} landed where dropped)")
     return 0
 
 

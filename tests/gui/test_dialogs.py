@@ -130,3 +130,24 @@ def test_correspondence_progress_is_said_in_words():
     assert progress_words(Progress("markers", 1, 3, "factorizing")) == "preparing: setting up the fit"
 
 
+
+
+def test_the_f1_guide_has_no_hard_line_breaks_and_covers_the_timeline_and_export(window, qtbot):
+    from dtviewer.app import actions
+
+    text = actions.guide_text()
+    paragraphs, keys = text.split("\n\nKeys:\n")
+    topics = [p.split(":", 1)[0] for p in paragraphs.split("\n\n")]
+    assert topics == ["Markers", "Cameras", "Correspondence", "Timeline", "Export", "Pins"]
+    assert all("\n" not in p for p in paragraphs.split("\n\n"))         # the dialog wraps them
+    assert "Space plays and pauses" in paragraphs and "Ctrl+E" in paragraphs
+    assert all(f"{k}:  {w}" in keys for k, w in actions.key_rows())
+    dialog = window.show_guide()
+    qtbot.waitExposed(dialog)
+    assert not dialog.isModal()
+    shown = dialog.findChild(QtWidgets.QTextBrowser).toPlainText()
+    for title, body in actions.GUIDE:
+        assert body in shown.replace("\n", " ") or body.split(". ")[0] in shown
+    screen = dialog.screen().availableGeometry()
+    assert dialog.width() <= screen.width() and dialog.height() <= screen.height()
+    dialog.close()

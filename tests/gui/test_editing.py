@@ -187,10 +187,8 @@ def test_a_click_on_a_marker_selects_it_and_no_pick_moves_the_camera(window, qtb
     click(qtbot, left, pixel(left, pairs[1][0]))
     assert st.pending == ("target", gidx(5, 2, 4)) and len(st.markers) == 2
     assert "already carries marker 1" in window.statusBar().currentMessage()
-    qtbot.keyClick(left.widget, Qt.Key.Key_Escape)
+    window.act["cancel_pick"].trigger()                       # Esc (real keys: test_keys_in_a_fresh_session)
     settle()
-    if st.pending is not None:                                # the shortcut needs an active window
-        window.act["cancel_pick"].trigger()
     assert st.pending is None
 
 
@@ -238,7 +236,7 @@ def test_dragging_a_marker_moves_that_end_and_undo_brings_it_back(window, qtbot)
     assert st.marker(0).source == a[0] and st.marker(1).source == b[0]
     # Esc during a drag abandons it
     drag(qtbot, left, pixel(left, a[0]), pixel(left, new), release=False)
-    window.cancel_pick()
+    window.act["cancel_pick"].trigger()                       # Esc
     qtbot.mouseRelease(left.widget, Qt.MouseButton.LeftButton, pos=pixel(left, new))
     settle()
     assert st.marker(0).source == a[0] and left.marks() != [(new, "drag")]
@@ -295,12 +293,8 @@ def test_rename_by_double_click_in_a_view_in_the_table_and_by_f2(window, qtbot):
     # F2 after clicking a marker in a view
     click(qtbot, window.right, pixel(window.right, gidx(8, 3, 4)))
     assert st.selected == 1
-    window.activateWindow()
-    window.left.widget.setFocus()
-    qtbot.keyClick(window.left.widget, Qt.Key.Key_F2)
+    window.act["rename"].trigger()                            # F2 (real keys: test_keys_in_a_fresh_session)
     settle()
-    if open_editor(window) is None:                     # no window manager: shortcuts need activation
-        window.act["rename"].trigger()
     type_name(qtbot, window, "hoof front left")
     assert [m.name for m in st.markers] == ["nose", "hoof front left"]
     window.act["undo"].trigger()
@@ -456,3 +450,79 @@ def test_the_deformed_source_overlay_is_off_by_default():
     assert ViewSettings().show_deformed is False
     assert ViewSettings.from_dict({"show_labels": False}).label_mode == "none"   # an older project
     assert ViewSettings.from_dict({"label_mode": "sideways"}).label_mode == "auto"
+
+
+KEYS_PROBE = r"""
+import sys, tempfile
+sys.path.insert(0, "tests"); sys.path.insert(0, "tests/gui")
+from PySide6 import QtWidgets
+from PySide6.QtCore import Qt
+from PySide6.QtTest import QTest
+app = QtWidgets.QApplication([])
+from dtviewer.app.main_window import MainWindow
+from test_editing import drag_probe
+drag_probe(MainWindow, app)
+"""
+
+
+def drag_probe(MainWindow, app):
+    """Real keys on a fresh window: F2 after clicking a marker opens its name editor, Esc drops a
+    half-made pair and abandons a drag (printed for :func:`test_keys_in_a_fresh_session`)."""
+    import tempfile
+
+    win = MainWindow(state_dir=tempfile.mkdtemp())
+    win.ask_on_close = False
+    win.resize(1400, 820)
+    win.show()
+    win.activateWindow()
+    QTest.qWaitForWindowActive(win)
+    app.processEvents()
+    load_grids(win)
+    st, left = win.state, win.left
+    st.add_marker(gidx(2, 2, 6), gidx(3, 1, 4))
+    settle()
+    QTest.mouseClick(left.widget, Qt.MouseButton.LeftButton, Qt.KeyboardModifier.NoModifier,
+                     pixel(left, gidx(2, 2, 6)))
+    settle()
+    left.widget.setFocus()
+    QTest.keyClick(left.widget, Qt.Key.Key_F2)
+    settle()
+    editor = open_editor(win)
+    print("F2", st.selected == 0 and editor is not None)
+    if editor is not None:
+        QTest.keyClicks(editor, "nose")
+        QTest.keyClick(editor, Qt.Key.Key_Return)
+    settle()
+    print("NAME", st.marker(0).name)
+    st.pick("target", 5)
+    left.widget.setFocus()
+    QTest.keyClick(left.widget, Qt.Key.Key_Escape)
+    settle()
+    print("ESC-PICK", st.pending is None)
+    start, end = pixel(left, gidx(2, 2, 6)), pixel(left, gidx(5, 4, 6))
+    QTest.mousePress(left.widget, Qt.MouseButton.LeftButton, Qt.KeyboardModifier.NoModifier, start)
+    for k in range(1, 7):
+        QTest.mouseMove(left.widget, start + (end - start) * (k / 6))
+        settle()
+    moving = left.dragging
+    QTest.keyClick(left.widget, Qt.Key.Key_Escape)
+    QTest.mouseRelease(left.widget, Qt.MouseButton.LeftButton, Qt.KeyboardModifier.NoModifier, end)
+    settle()
+    print("ESC-DRAG", moving and st.marker(0).source == gidx(2, 2, 6))
+    win.shutdown()
+
+
+@pytest.mark.skipif(not __import__("shutil").which("xvfb-run"), reason="needs xvfb-run")
+def test_keys_in_a_fresh_session(tmp_path):
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[2]
+    proc = subprocess.run(["xvfb-run", "-a", "-s", "-screen 0 1920x1080x24", sys.executable, "-c", KEYS_PROBE],
+                          capture_output=True, text=True, timeout=240, cwd=root,
+                          env={**os.environ, "DTVIEWER_STATE_DIR": str(tmp_path)})
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.split() == ["F2", "True", "NAME", "nose", "ESC-PICK", "True", "ESC-DRAG", "True"], \
+        proc.stdout + proc.stderr
