@@ -63,7 +63,9 @@ def progress_words(p, steps: int = 0) -> str:
             return f"fitting the source to the target: step {step} of {n}"
         return "fitting the source to the target"
     if p.phase == "map":
-        return "pairing the triangles and measuring the fit" if p.done < p.total else "done"
+        if p.done >= p.total:
+            return "done"
+        return "pairing the triangles" if "pairing" in message else "measuring the fit"
     return message or p.phase
 
 

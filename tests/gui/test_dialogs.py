@@ -128,6 +128,9 @@ def test_correspondence_progress_is_said_in_words():
     assert progress_words(step, 7) == "fitting the source to the target: step 2 of 7"
     assert progress_words(Progress("align", 0, 1, "rigid")) == "aligning the target to the source with the markers"
     assert progress_words(Progress("markers", 1, 3, "factorizing")) == "preparing: setting up the fit"
+    assert progress_words(Progress("map", 11, 12, "pairing triangles")) == "pairing the triangles"
+    assert progress_words(Progress("map", 11, 12, "quality report: distances to the target")) == "measuring the fit"
+    assert progress_words(Progress("map", 12, 12, "8821 triangle pairs")) == "done"
 
 
 
