@@ -526,3 +526,53 @@ def test_keys_in_a_fresh_session(tmp_path):
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout.split() == ["F2", "True", "NAME", "nose", "ESC-PICK", "True", "ESC-DRAG", "True"], \
         proc.stdout + proc.stderr
+
+
+# -- the verdict after a solve ------------------------------------------------------------------------
+def test_the_verdict_in_words_and_the_worst_regions_with_their_centre_buttons(window, qtbot, demo):
+    from dtviewer.app.correspondence_panel import VERDICT_STYLE
+    from dtviewer.core.correspondence import correspond
+    from dtviewer.core.markers import Markers
+
+    scene, corr = demo
+    window.open_demo("creature")
+    st, panel = window.state, window.corr_panel
+    st.set_correspondence(corr)
+    qtbot.waitUntil(lambda: st.result("distances") is not None and bool(panel.region_items), timeout=30000)
+    settle()
+    assert panel.verdict.isVisibleTo(panel) and panel.verdict.text().startswith("Good: ")
+    assert panel.verdict_level == "good"
+    # each region is listed in words, and its Centre button moves both cameras there
+    fit = st.result("distances").value
+    assert panel.region_items == fit.regions and len(panel.region_buttons()) == len(fit.regions)
+    reg = panel.region_items[0]
+    panel.region_buttons()[0].click()
+    settle()
+    for view, c in ((window.left, reg["source_center"]), (window.right, reg["target_center"])):
+        np.testing.assert_allclose(view.plotter.renderer.GetActiveCamera().GetFocalPoint(), c, atol=1e-9)
+    assert reg["name"] in window.statusBar().currentMessage()
+    # selecting a region highlights it on both meshes
+    panel.regions.setCurrentRow(0)
+    settle()
+    assert set(np.asarray(window.scene.highlighted["source"]).tolist()) == set(reg["source_vertices"])
+    # five markers placed back to front (nose on the tail, front hooves on the hind ones): many
+    # triangles flipped, the panel says so and what to do
+    sel, perm = [0, 13, 15, 21, 7], [13, 0, 21, 15, 7]
+    P = scene.markers.pairs
+    few = Markers(np.c_[P[sel, 0], P[perm, 1]], names=[scene.markers.names[i] for i in sel])
+    st.set_markers(few)
+    bad = correspond(scene.source, scene.target, few)
+    st.set_correspondence(bad)
+    qtbot.waitUntil(lambda: st.result("distances") is not None, timeout=30000)
+    settle()
+    share = bad.report["flipped"] / scene.source.n_faces
+    assert share > 0.10, share
+    text = panel.verdict.text()
+    assert panel.verdict_level == "poor" and text.startswith(f"Poor: {share * 100:.0f} % of the triangles are flipped")
+    assert "add markers near" in text and text.endswith("then solve again")
+    assert panel.verdict.styleSheet() == VERDICT_STYLE["poor"]
+    # an edit makes it out of date: said, greyed
+    st.add_marker(100, 100)
+    settle()
+    assert panel.verdict.text().startswith("out of date: ")
+    st.clear()
