@@ -361,3 +361,20 @@ def test_the_factorization_step_says_how_long_it_may_take_and_a_cancel_after_it_
         next(gen)
     T = Transfer((V, F), None, source=(V, F))
     assert 0 < T.factorization_seconds <= T.factor_seconds
+
+
+def test_the_batch_shrinks_to_its_memory_budget_with_the_same_results(rng):
+    source, target, pairs, poses = _feet_case(rng, 11)
+    T = Transfer(target, pairs, source=source)
+    one = np.stack([T.pose(P) for P in poses])
+    assert T.batch_size() == T.BATCH
+    per_pose = 24 * (len(T._layout.free) + len(target[0]) + len(source[0]) + len(source[1]))
+    T.BATCH_BYTES = 3 * per_pose + 1
+    assert T.batch_size() == 3
+    sizes, solve = [], T._poses
+    T._poses = lambda ws, *a: (sizes.append(ws["W"].shape[1]), solve(ws, *a))[1]
+    out = run(T.sequence(poses))
+    assert np.abs(out - one).max() <= 1e-9 * bbox_diagonal(target[0])
+    assert sizes == [3, 3, 3, 2]
+    T.BATCH_BYTES = 1
+    assert T.batch_size() == 1

@@ -739,8 +739,19 @@ class Transfer:
         else:
             X += shift[:, labels]
 
-    #: poses solved together by :meth:`sequence`
+    #: poses solved together by :meth:`sequence` (fewer on big meshes, see :meth:`batch_size`)
     BATCH = 32
+    #: bytes the buffers of one batch may take
+    BATCH_BYTES = 256 << 20
+
+    def batch_size(self) -> int:
+        """Poses per batch of :meth:`sequence`: :attr:`BATCH`, or fewer so that one batch's buffers
+        (right-hand sides, source poses and normals, solved vertices: about ``24 (2 n + n_s + m_s)``
+        bytes per pose) stay within :attr:`BATCH_BYTES` (a 1.4 M-unknown target: 2 poses)."""
+        n_s = self.source.n_vertices if self.source is not None else 0
+        per_pose = 24 * (len(self._layout.free) + self.target.n_vertices + n_s + len(self._src_corners[0])
+                         if self.source is not None else 1)
+        return max(1, min(self.BATCH, int(self.BATCH_BYTES // max(per_pose, 1))))
 
     def sequence(self, source_poses: Iterable[np.ndarray],
                  constraint_positions: Sequence[np.ndarray] | None = None, *,
@@ -748,7 +759,7 @@ class Transfer:
         """Generator over poses: yields ``Progress("pose", i + 1, total, data={"index", "vertices",
         "seconds"})`` per pose and returns the ``(frames, n, 3)`` result.  Cancel with ``.close()``.
 
-        Poses are solved :attr:`BATCH` at a time (:meth:`poses`, ``precision`` as there; the
+        Poses are solved :meth:`batch_size` at a time (:meth:`poses`, ``precision`` as there; the
         multi-column solve when :attr:`MULTI_SEQUENCE_WORK` says it repays loading its kernels);
         ``seconds`` is the batch's time per pose."""
         if precision not in ("float64", "float32"):
@@ -757,9 +768,10 @@ class Transfer:
         total = len(poses)
         out = np.empty((total, self.target.n_vertices, 3))
         multi = self._multi_pays(total) if self.source is not None else False
-        for start in range(0, total, self.BATCH):
+        batch = self.batch_size()
+        for start in range(0, total, batch):
             t0 = time.perf_counter()
-            stop = min(start + self.BATCH, total)
+            stop = min(start + batch, total)
             ws = self._workspace(stop - start, precision)
             for i, P in enumerate(poses[start:stop]):
                 ws["W"][:, i] = self._check_pose(P)
