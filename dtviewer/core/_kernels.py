@@ -73,3 +73,17 @@ def scaled_normals(W, f0, f1, f2, E):  # pragma: no cover - compiled
             E[t, c, 0] = nx * s
             E[t, c, 1] = ny * s
             E[t, c, 2] = nz * s
+
+
+@numba.njit(cache=True, fastmath=_FLAGS, nogil=True, boundscheck=False)
+def scatter_shift(Z, rows, shift, out):  # pragma: no cover - compiled
+    """``out[c, rows[r]] = Z[r, 3c:3c+3] + shift[c]``: the solved rows ``Z (r, 3 b)`` (pose-major
+    columns) into the poses' vertex arrays ``out (b, n, 3)``, each pose translated by its
+    ``shift (b, 3)``."""
+    b = out.shape[0]
+    for r in range(Z.shape[0]):
+        v = rows[r]
+        for c in range(b):
+            out[c, v, 0] = Z[r, 3 * c] + shift[c, 0]
+            out[c, v, 1] = Z[r, 3 * c + 1] + shift[c, 1]
+            out[c, v, 2] = Z[r, 3 * c + 2] + shift[c, 2]

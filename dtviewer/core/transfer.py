@@ -675,17 +675,38 @@ class Transfer:
             spmm_add(self._ops_K_fc, x_c.reshape(nc, 3 * b), R2)            # minus K_fc x_c
             out[:, lay.fixed] = x_c.transpose(1, 0, 2)
         if multi is not None:
-            Z = multi.solve_permuted(R2).reshape(nf, b, 3).transpose(1, 0, 2)
+            Z = multi.solve_permuted(R2)
             if single:
-                out[:, self._ops_rows] = Z + ref[self._ops_rows][None]
-            else:
-                out[:, self._ops_rows] = Z
+                Z.reshape(nf, b, 3)[...] += self._ops_ref[:, None, :]
+            if self._fast_placement():
+                # one connected target, centroid or no anchor: the placement's shift from the sums
+                # of the solved rows, applied while scattering them into the poses' arrays
+                mean = Z.sum(axis=0).reshape(b, 3)
+                if nc:
+                    mean += ws["x_c"].sum(axis=0)
+                mean /= len(ref)
+                shift = self._ref_centroids[0][None] - mean
+                if self.anchor[0] == "centroid":
+                    shift += self._scale * (W.mean(axis=0) - self._src_centroid[None, :])
+                if not lay.translate[0]:
+                    shift[...] = 0.0
+                multi._kernels.scatter_shift(Z, self._ops_rows, shift, out)
+                if nc:
+                    out[:, lay.fixed] += shift[:, None, :]
+                return
+            out[:, self._ops_rows] = Z.reshape(nf, b, 3).transpose(1, 0, 2)
         else:
             if self._ops_order is not None:
                 R2 = np.empty_like(R2)
                 R2[self._ops_order] = R.reshape(nf, 3 * b)
             out[:, lay.free] = self._factor.solve(R2).reshape(nf, b, 3).transpose(1, 0, 2)
         self._place_batch(out, W)
+
+    def _fast_placement(self) -> bool:
+        """The placement of a batch reduces to one translation per pose (a single connected
+        component, fully matched, anchor centroid or none)."""
+        return (len(self._layout.translate) == 1 and self._pair_groups is None
+                and self.anchor[0] in ("centroid", "none"))
 
     def _order_operators(self) -> None:
         """Rows of the pose operators in the factor's fill-reducing order (CHOLMOD's), so the
@@ -703,6 +724,7 @@ class Transfer:
             self._ops_constant_delta = None            # no multi-column solve without CHOLMOD
             return
         self._ops_rows = lay.free[order]
+        self._ops_ref = self.target.vertices[self._ops_rows]                  # (nf, 3), see _poses
         self._ops_constant = np.ascontiguousarray(const[order])
         self._ops_constant_delta = self._ops_constant - (self._K_ff @ self.target.vertices[lay.free])[order]
         self._ops_K_fc = neg_K_fc[order].tocsr()
