@@ -145,6 +145,7 @@ def sequence_bench(args) -> None:
     poses = np.concatenate([ten] * 7)[:64]
     c = correspond(horse, camel, markers)
     T = Transfer(camel, c.pairs, source=horse, backend=args.backend or "auto")
+    T.MULTI_SEQUENCE_WORK = 0           # the multi-column solve even for this short sequence (kernels loaded)
     print(f"horse -> camel ({camel.n_faces} triangles, {len(T._layout.free)} unknowns, {len(c.pairs)} pairs), "
           f"{len(poses)} poses, backend {T.backend}, multi-column solve "
           f"{'yes' if multi_solve_available() and T.multi_solver() is not None else 'NO'}; {machine()}")
