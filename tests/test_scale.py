@@ -378,3 +378,19 @@ def test_the_batch_shrinks_to_its_memory_budget_with_the_same_results(rng):
     assert sizes == [3, 3, 3, 2]
     T.BATCH_BYTES = 1
     assert T.batch_size() == 1
+
+
+def test_closest_point_queries_in_chunks_give_the_same_answers(rng):
+    """Big queries are answered a chunk at a time (bounded temporaries: a 1 M-triangle source's
+    report queried 550 k points at once, several GiB): the same answers as all at once."""
+    from dtviewer.core.closest import SurfaceQuery
+
+    V, F = subdivide(*cylinder(16, 12), 2)
+    q = SurfaceQuery(V, F)
+    P = V[rng.integers(0, len(V), 700)] + rng.normal(scale=0.05, size=(700, 3))
+    N = rng.normal(size=(700, 3))
+    whole = q.query(P, N, k=4, max_candidates=32)
+    q.CHUNK = 64
+    parts = q.query(P, N, k=4, max_candidates=32)
+    for f in ("points", "distances", "faces", "valid", "certified"):
+        np.testing.assert_array_equal(getattr(parts, f), getattr(whole, f))

@@ -168,6 +168,9 @@ class SurfaceQuery:
         rows = np.arange(len(P))
         return cp[rows, j], d[rows, j], idx[rows, j]
 
+    #: points queried at a time: the candidate tests hold about ``k x 1.5`` kB per point
+    CHUNK = 65536
+
     def query(self, points: np.ndarray, normals: np.ndarray | None = None, *, k: int = 8,
               max_candidates: int = 64) -> ClosestResult:
         """Closest surface points to ``points (q, 3)``.
@@ -175,16 +178,25 @@ class SurfaceQuery:
         ``normals (q, 3)``: when given, only triangles whose normal has a positive
         dot product with the point's normal count (within 90 degrees).
         ``k``: candidate samples per point at first; doubled for uncertified
-        points up to ``max_candidates``.
+        points up to ``max_candidates``.  Points are answered :attr:`CHUNK` at a time
+        (each independently: the same answers, bounded temporaries).
         """
         P = np.asarray(points, np.float64).reshape(-1, 3)
+        Nrm = None if normals is None else np.asarray(normals, np.float64).reshape(-1, 3)
+        if len(P) > self.CHUNK:
+            parts = [self._query(P[i:i + self.CHUNK], None if Nrm is None else Nrm[i:i + self.CHUNK],
+                                 k, max_candidates) for i in range(0, len(P), self.CHUNK)]
+            return ClosestResult(*(np.concatenate([getattr(r, f) for r in parts])
+                                   for f in ("points", "distances", "faces", "valid", "certified")))
+        return self._query(P, Nrm, k, max_candidates)
+
+    def _query(self, P: np.ndarray, Nrm: np.ndarray | None, k: int, max_candidates: int) -> ClosestResult:
         q = len(P)
         n_s = len(self.samples)
         out_p = np.zeros((q, 3))
         out_d = np.full(q, np.inf)
         out_f = np.full(q, -1, np.int64)
         cert = np.zeros(q, bool)
-        Nrm = None if normals is None else np.asarray(normals, np.float64).reshape(-1, 3)
         todo = np.arange(q)
         kk = min(max(int(k), 1), n_s)
         while todo.size:
