@@ -19,7 +19,7 @@ import json
 import time
 from pathlib import Path
 
-from dtviewer.core.atomic import atomic_write
+from dtviewer.core.atomic import OutputError, atomic_write_json
 from dtviewer.core.errors import state_dir
 
 from .state import AppState, Marker, mesh_fingerprint
@@ -64,9 +64,8 @@ class Autosave:
                 "transfer": state.transfer_settings.to_dict(),
                 "view": {k: v for k, v in state.view.to_dict().items() if k != "cameras"}}
         try:
-            with atomic_write(self.path) as fh:
-                json.dump(data, fh)
-        except OSError:
+            atomic_write_json(self.path, data)
+        except (OSError, OutputError):
             return None  # autosave must never get in the way
         return self.path
 
@@ -118,8 +117,7 @@ class RecentFiles:
         items = [p] + [x for x in self.list() if x != p]
         items = items[:MAX_RECENT]
         try:
-            with atomic_write(self.path) as fh:
-                json.dump(items, fh, indent=0)
-        except OSError:
+            atomic_write_json(self.path, items, indent=0)
+        except (OSError, OutputError):
             pass
         return items

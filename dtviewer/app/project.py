@@ -27,18 +27,17 @@ Older layouts keep loading (:func:`migrate`):
 - version 4: no ``transfer`` (they get the defaults of version 5's first release: an
   ``unmatched_weight`` of 0.1).
 
-Writes are atomic (:func:`dtviewer.core.atomic.atomic_write`).  Nothing here
+Writes are atomic and strict JSON (:func:`dtviewer.core.atomic.atomic_write_json`).  Nothing here
 imports Qt.
 """
 
 from __future__ import annotations
 
-import json
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from dtviewer.core.atomic import atomic_write
+from dtviewer.core.atomic import atomic_write_json
 
 from .state import AppState, Marker, StateError, TransferSettings, ViewSettings, pose_reference
 from dtviewer.core.errors import DtviewerError
@@ -244,9 +243,7 @@ def write_project(path, project: Project) -> None:
         data["rig"] = {"path": _rel(project.rig.get("path"), base),
                        "built_from": _rel(project.rig.get("built_from"), base),
                        "settings": dict(project.rig.get("settings") or {})}
-    with atomic_write(path) as fh:
-        json.dump(data, fh, indent=1)
-        fh.write("\n")
+    atomic_write_json(path, data, indent=1)
 
 
 def correspondence_path_for(project_path) -> Path:

@@ -2,12 +2,11 @@
 
 from __future__ import annotations
 
-import json
 import sys
 import time
 from typing import Any
 
-from dtviewer.core.atomic import json_default
+from dtviewer.core.atomic import json_text
 from dtviewer.core.progress import Progress, Work
 from dtviewer.core.errors import DtviewerError, report
 
@@ -110,6 +109,5 @@ def drive_phases(work: Work, labels: dict[str, str] | None = None, enabled: bool
 
 def print_json(obj: Any) -> None:
     """One JSON object on stdout."""
-    json.dump(obj, sys.stdout, indent=None, default=json_default)
-    sys.stdout.write("\n")
+    sys.stdout.write(json_text(obj, "the JSON report on standard output") + "\n")
     sys.stdout.flush()

@@ -18,7 +18,10 @@
   held from the existence check to the last rename: a second writer is refused
   at once with a message saying who holds it.
 - :func:`check_storable` refuses NaN, inf and values that overflow float32
-  before anything is written.
+  before anything is written; :func:`json_text` (and :func:`atomic_write_json`)
+  is the one way data becomes JSON for a file or the standard output, and
+  refuses NaN and inf the same way (JSON cannot hold them: every reader,
+  dtviewer's included, rejects the file).
 """
 
 from __future__ import annotations
@@ -157,6 +160,50 @@ def check_storable(values, where: str, *, float32: bool = False) -> None:
             raise OutputError(f"{where}: values up to {big:.3g} do not fit in float32 (largest "
                               f"{FLOAT32_MAX:.3g}); nothing was written. Check the scale of the inputs, "
                               "or write a float64 format (npz).")
+
+
+def json_text(obj, where: str, **kwargs) -> str:
+    """``obj`` as strict JSON text (``json.dumps`` with :func:`json_default`; ``kwargs`` such as
+    ``indent`` or ``sort_keys`` pass through).  NaN and inf are refused with an
+    :class:`OutputError` naming ``where`` and the entry that holds one, before anything is written."""
+    try:
+        return json.dumps(obj, allow_nan=False, default=json_default, **kwargs)
+    except ValueError:
+        entry = _non_finite_entry(obj)
+        if entry is None:
+            raise
+        raise OutputError(f"{where}: {entry} is NaN or inf, which JSON cannot hold; nothing was written. "
+                          "The inputs are degenerate or far too large.") from None
+
+
+def _non_finite_entry(obj, at: str = "the value"):
+    """Where in ``obj`` (dicts, lists, numbers, numpy values) the first NaN or inf is, or None."""
+    import numpy as np
+
+    if isinstance(obj, dict):
+        for k, v in obj.items():
+            found = _non_finite_entry(v, f"{k!r}" if at == "the value" else f"{at}[{k!r}]")
+            if found:
+                return found
+    elif isinstance(obj, (list, tuple)):
+        for i, v in enumerate(obj):
+            found = _non_finite_entry(v, f"{at}[{i}]")
+            if found:
+                return found
+    elif isinstance(obj, np.ndarray):
+        if obj.dtype.kind in "fc" and not np.isfinite(obj).all():
+            return at
+    elif isinstance(obj, (float, np.floating)) and not np.isfinite(obj):
+        return at
+    return None
+
+
+def atomic_write_json(path: str | os.PathLike, obj, **kwargs) -> None:
+    """Write ``obj`` as strict JSON (:func:`json_text`, then a newline) to ``path`` atomically."""
+    text = json_text(obj, str(path), **kwargs)
+    with atomic_write(path) as fh:
+        fh.write(text)
+        fh.write("\n")
 
 
 def json_default(o):
@@ -443,9 +490,9 @@ class StagedOutput:
         files = self.staged()
         if manifest is not None and self.manifest:
             manifest = {**manifest, "files": files}
+            text = json_text(manifest, str(self.folder / self.manifest), indent=1)
             with atomic_write(self.staging / self.manifest) as fh:
-                json.dump(manifest, fh, indent=1, default=json_default)
-                fh.write("\n")
+                fh.write(text + "\n")
         old = self.folder / self.manifest if self.manifest else None
         try:
             if old is not None and (old.exists() or old.is_symlink()):

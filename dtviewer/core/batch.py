@@ -736,12 +736,10 @@ class BatchReport:
         return d
 
     def save(self, path: str | os.PathLike) -> Path:
-        from .atomic import atomic_write, json_default
+        from .atomic import atomic_write_json
 
         path = Path(path)
-        with atomic_write(path) as fh:
-            json.dump(self.to_dict(), fh, indent=1, default=json_default)
-            fh.write("\n")
+        atomic_write_json(path, self.to_dict(), indent=1)
         return path
 
 

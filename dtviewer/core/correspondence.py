@@ -52,7 +52,6 @@ definite; it only fixes their otherwise free translation.
 from __future__ import annotations
 
 import hashlib
-import json
 import os
 import time
 from dataclasses import asdict, dataclass, field, fields
@@ -64,7 +63,7 @@ import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 
 from .align import Similarity, fit_similarity
-from .atomic import atomic_save_npz, json_default
+from .atomic import atomic_save_npz, json_text
 from .closest import SurfaceQuery
 from .gradients import degenerate_faces, face_normals, frame_operator_coefficients, frames, inverse_frames
 from .linalg import Factor, cholmod_available
@@ -234,8 +233,8 @@ class Correspondence:
             path,
             format=np.array(FILE_FORMAT), version=np.array(FILE_VERSION),
             pairs=np.asarray(self.pairs, np.int64), deformed=np.asarray(self.deformed, np.float64),
-            params=np.array(json.dumps(self.params, sort_keys=True)),
-            report=np.array(json.dumps(self.report, sort_keys=True, default=json_default)),
+            params=np.array(json_text(self.params, f"{path}: 'params'", sort_keys=True)),
+            report=np.array(json_text(self.report, f"{path}: 'report'", sort_keys=True)),
             source_hash=np.array(self.source_hash), target_hash=np.array(self.target_hash),
             markers_hash=np.array(self.markers_hash))
 

@@ -41,8 +41,7 @@ from typing import Sequence
 
 import numpy as np
 
-from .atomic import (FLOAT32_MAX, OutputError, StagedOutput, atomic_save_npz, atomic_write_bytes, check_storable,
-                     json_default)
+from .atomic import FLOAT32_MAX, OutputError, StagedOutput, atomic_save_npz, atomic_write_bytes, check_storable
 from .meshio import VertexNormals, obj_face_text, vertex_normals, write_obj, write_ply
 from .names import UnsafeNameError, safe_name, unique_names
 from .progress import Progress, Work, run
@@ -249,9 +248,7 @@ def write_manifest(outdir: str | os.PathLike, outputs: Sequence[os.PathLike], na
     A :class:`~dtviewer.core.atomic.StagedOutput` writes the manifest itself
     (:meth:`~dtviewer.core.atomic.StagedOutput.commit` with :func:`manifest_data`).
     """
-    import json
-
-    from .atomic import atomic_write
+    from .atomic import atomic_write_json
 
     manifest = manifest_data(outputs, names, source=source, target=target, correspondence=correspondence,
                              anchor=anchor, output_format=output_format, fps=fps, source_paths=source_paths,
@@ -259,9 +256,7 @@ def write_manifest(outdir: str | os.PathLike, outputs: Sequence[os.PathLike], na
     manifest.setdefault("files", sorted({Path(p).name for p in outputs} | {
         e for e in (extra or {}).get("extras", []) if isinstance(e, str)}))
     path = Path(outdir) / MANIFEST
-    with atomic_write(path) as fh:
-        json.dump(manifest, fh, indent=1, default=json_default)
-        fh.write("\n")
+    atomic_write_json(path, manifest, indent=1)
     return path
 
 

@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .atomic import atomic_write
+from .atomic import atomic_write, atomic_write_json
 from .errors import DtviewerError
 from . import reading
 
@@ -176,9 +176,7 @@ def write_json(path: str | os.PathLike, markers: Markers) -> None:
         if name:
             item["name"] = name
         items.append(item)
-    with atomic_write(path) as fh:
-        json.dump({"format": JSON_FORMAT, "version": 1, "markers": items}, fh, indent=1)
-        fh.write("\n")
+    atomic_write_json(path, {"format": JSON_FORMAT, "version": 1, "markers": items}, indent=1)
 
 
 def load_markers(path: str | os.PathLike, n_source: int | None = None,

@@ -19,8 +19,11 @@ from typing import Iterable
 
 from .errors import DtviewerError
 
-#: longest safe name, in characters (a path component is limited to 255 bytes on most filesystems)
+#: longest safe name, in characters
 MAX_LENGTH = 80
+#: longest safe name, in UTF-8 bytes: a path component holds 255 bytes on most filesystems, and an
+#: output adds a suffix, a ``-N`` counter and the temporary name's ``.<name>.<8 random>.part``
+MAX_BYTES = 160
 
 _UNSAFE = re.compile(r"[^\w.\-+=@,]+", re.UNICODE)   # keep letters, digits, _ . - + = @ ,
 _WINDOWS_DEVICES = {"con", "prn", "aux", "nul", *(f"com{i}" for i in range(10)), *(f"lpt{i}" for i in range(10))}
@@ -38,9 +41,10 @@ def safe_name(name: object, fallback: str | None = "unnamed") -> str:
     becomes ``_``; leading dots and dashes are dropped (no ``..``, no hidden
     file, no option-like name); Windows device names (``con``, ``nul.txt``)
     get a ``_`` prefix; an empty result is ``fallback`` (with ``fallback=None``,
-    :class:`UnsafeNameError`).  A name longer than :data:`MAX_LENGTH` is cut and
-    ends with 8 hex digits of its hash, so two long names that differ only at
-    the end stay different.
+    :class:`UnsafeNameError`).  A name longer than :data:`MAX_LENGTH` characters
+    or :data:`MAX_BYTES` bytes in UTF-8 (80 letters of some scripts take 320) is
+    cut and ends with 8 hex digits of its hash, so two long names that differ
+    only at the end stay different.
     """
     text = unicodedata.normalize("NFC", str(name))
     text = _UNSAFE.sub("_", text).lstrip(".-").rstrip(".")
@@ -51,10 +55,17 @@ def safe_name(name: object, fallback: str | None = "unnamed") -> str:
         text = fallback
     if text.split(".")[0].lower() in _WINDOWS_DEVICES:
         text = "_" + text
-    if len(text) > MAX_LENGTH:
+    if len(text) > MAX_LENGTH or _nbytes(text) > MAX_BYTES:
         digest = hashlib.sha256(str(name).encode("utf-8", "surrogatepass")).hexdigest()[:8]
-        text = text[:MAX_LENGTH - 9].rstrip(".") + "-" + digest
+        head = text[:MAX_LENGTH - 9]
+        while _nbytes(head) > MAX_BYTES - 9:
+            head = head[:-1]
+        text = head.rstrip(".") + "-" + digest
     return text
+
+
+def _nbytes(text: str) -> int:
+    return len(text.encode("utf-8", "surrogatepass"))
 
 
 def unique_names(names: Iterable[object], fallback: str | None = "unnamed") -> list[str]:
