@@ -2,10 +2,12 @@
 
 The solve runs :func:`dtviewer.core.correspondence.correspond_iter` as a
 :class:`~dtviewer.app.worker.LatestJob` and stores the result in the document model with its
-fingerprint (the hashes of both meshes and the markers).  The panel shows the model's
+fingerprint (the hashes of both meshes and the markers, and the solve settings).  The parameter
+widgets edit the model's solve settings (``state.correspondence_params``, undoable), so changing
+one makes the correspondence made with the old ones out of date.  The panel shows the model's
 correspondence status: the report of a current correspondence; the report greyed with "out of
-date -- Solve again" when the markers or meshes changed since (the Solve button then reads "Solve
-again": one click recomputes); "not solved" otherwise.  Progress items carry the current deformed
+date -- Solve again" when the markers, the meshes or the solve settings changed since (the Solve
+button then reads "Solve again": one click recomputes); "not solved" otherwise.  Progress items carry the current deformed
 source: ``preview(vertices)`` asks the window to draw it over the target at most every
 :data:`PREVIEW_MS` milliseconds (``preview(None)``: the solve is over).
 
@@ -188,6 +190,11 @@ class CorrespondencePanel(QtWidgets.QWidget):
         self.solve_button.clicked.connect(lambda: self._guard("Solve", self.solve))
         self.cancel_button.clicked.connect(self.cancel)
         state.events.correspondence.connect(self.refresh)
+        state.events.solve_settings.connect(self._show_params)
+        for spin in (self.w_smooth, self.w_identity, self.map_threshold):
+            spin.valueChanged.connect(self._params_edited)
+        self.schedule.editingFinished.connect(self._params_edited)
+        self._show_params()
         state.events.results.connect(lambda kind: kind == "distances" and self.refresh())
         state.events.view.connect(self._view_changed)
         self.refresh()
@@ -229,9 +236,36 @@ class CorrespondencePanel(QtWidgets.QWidget):
         except ValueError:
             raise DtviewerError(f"w closest steps {self.schedule.text()!r}: give comma-separated numbers, "
                                 "e.g. 1, 10, 100, 1000, 5000") from None
-        return CorrespondenceParams(w_smooth=self.w_smooth.value(), w_identity=self.w_identity.value(),
-                                    w_closest=steps or (1.0,),
-                                    map_threshold=self.map_threshold.value()).validate()
+        # the model's settings with the four the panel shows (a loaded correspondence's other
+        # settings, e.g. its iterations per step, are kept)
+        return CorrespondenceParams(**{**self.state.correspondence_params.to_dict(),
+                                       "w_smooth": self.w_smooth.value(), "w_identity": self.w_identity.value(),
+                                       "w_closest": steps or (1.0,),
+                                       "map_threshold": self.map_threshold.value()}).validate()
+
+    def _params_edited(self) -> None:
+        """A parameter widget changed: the model's solve settings follow (the correspondence made
+        with the old ones goes out of date; undoable)."""
+        self._guard("Solve settings", lambda: self.state.set_correspondence_params(self.params()))
+
+    def _show_params(self) -> None:
+        """The model's solve settings in the widgets (undo, a loaded correspondence, a project)."""
+        p = self.state.correspondence_params
+        for w, v in ((self.w_smooth, p.w_smooth), (self.w_identity, p.w_identity),
+                     (self.map_threshold, p.map_threshold)):
+            if abs(w.value() - v) > 0.5 * 10 ** -w.decimals():
+                w.blockSignals(True)
+                w.setValue(v)
+                w.blockSignals(False)
+        text = ", ".join(f"{w:g}" for w in p.w_closest)
+        if self.schedule.text() != text:
+            try:
+                same = tuple(float(x) for x in self.schedule.text().replace(";", ",").split(",") if x.strip()) \
+                    == tuple(p.w_closest)
+            except ValueError:
+                same = False
+            if not same:
+                self.schedule.setText(text)
 
     # -- solve --------------------------------------------------------------
     @property
@@ -254,7 +288,8 @@ class CorrespondencePanel(QtWidgets.QWidget):
         if len(st.markers) < 3:
             raise DtviewerError(f"The correspondence needs at least 3 markers; there are {len(st.markers)}. "
                                 "Click vertex pairs on both meshes.")
-        params = self.params()
+        st.set_correspondence_params(self.params())     # what the widgets show, typed or not
+        params = st.correspondence_params
         from dtviewer.core.correspondence import correspond_iter
 
         source, target, markers = st.source, st.target, st.to_markers()

@@ -164,10 +164,11 @@ class MainWindow(QtWidgets.QMainWindow):
         scene.failed.connect(self.report)
         for signal in (ev.meshes, ev.correspondence, ev.pins, ev.transfer):
             signal.connect(self.timeline.inputs_changed)
-        for signal in (ev.meshes, ev.markers, ev.pins, ev.transfer):
+        for signal in (ev.meshes, ev.markers, ev.pins, ev.transfer, ev.solve_settings):
             signal.connect(self._edited)
         ev.markers.connect(self._update_undo_texts)
         ev.transfer.connect(self._update_undo_texts)
+        ev.solve_settings.connect(self._update_undo_texts)
         ev.meshes.connect(self._meshes_changed)
         ev.pose.connect(self._pose_changed)
         ev.results.connect(self._results_changed)

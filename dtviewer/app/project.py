@@ -372,8 +372,13 @@ def restore_state(project: Project, state: AppState, path=None) -> list[str]:
     if state.poses is None or not -1 <= state.view.pose_index < len(state.poses):
         state.view.pose_index = -1
     if corr is not None:
-        state.store("correspondence", corr,
-                    (corr.source_hash, corr.target_hash, corr.markers_hash), project.correspondence)
+        from dtviewer.core.correspondence import CorrespondenceParams
+
+        try:     # the panel shows the solve settings the correspondence was made with
+            state.correspondence_params = CorrespondenceParams.from_dict(corr.params).validate()
+        except (TypeError, ValueError):
+            notes.append("the correspondence's solve settings are not valid; the defaults are shown")
+        state.store("correspondence", corr, AppState.correspondence_fingerprint(corr), project.correspondence)
         if state.status("correspondence") == "stale":
             notes.append("the saved correspondence was made with other markers: it is out of date; "
                          "press Solve (Ctrl+R) to recompute it")
@@ -381,7 +386,7 @@ def restore_state(project: Project, state: AppState, path=None) -> list[str]:
         notes += _restore_rig(project.rig, state, where)
     state.project_path = Path(path) if path is not None else None
     state.mark_clean()
-    state.emit("meshes", "markers", "pending", "selection", "pins", "transfer", "pose", "dirty")
+    state.emit("meshes", "markers", "pending", "selection", "pins", "transfer", "solve_settings", "pose", "dirty")
     state._announce_correspondence(force=True)
     for name in ViewSettings().to_dict():
         state.events.view.emit(name)

@@ -85,13 +85,37 @@ def save_markers(state: AppState, path) -> tuple[str, list[str]]:
 
 
 def load_correspondence(state: AppState, path) -> tuple[str, list[str]]:
+    """Load a correspondence made for the loaded meshes (another mesh's is refused).
+
+    Its solve settings become the panel's.  Made with other markers than the loaded ones, it is
+    loaded *out of date* (shown greyed, used by neither the timeline nor the export) with a note
+    saying so: loading the markers it was made with makes it current, Solve recomputes it from the
+    current ones.  With no markers loaded it is used as it is (it is also current once the markers
+    it was made with are loaded; editing markers makes it out of date)."""
+    from dtviewer.core.correspondence import CorrespondenceParams
     from dtviewer.core.correspondence import load_correspondence as read
 
     if state.source is None or state.target is None:
         raise SessionError(f"{path}: load the source and the target before their correspondence.")
-    corr = read(path, state.source, state.target, state.to_markers() if state.markers else None)
-    state.set_correspondence(corr, Path(path))
-    return f"correspondence loaded: {len(corr.pairs)} triangle pairs", []
+    corr = read(path, state.source, state.target, None)
+    notes = []
+    try:
+        state.set_correspondence_params(CorrespondenceParams.from_dict(corr.params), undoable=False)
+    except (TypeError, ValueError):
+        notes.append(f"{Path(path).name}: its solve settings are not valid; the panel keeps its own")
+    aliases = [state.fingerprint("correspondence")] if not state.markers else []
+    state.set_correspondence(corr, Path(path), aliases=aliases)
+    name = Path(path).name
+    if state.status("correspondence") == "stale":
+        n = len(state.markers)
+        notes.append(f"{name} was made with other markers than the {n} loaded, so it is out of date: it is "
+                     "shown greyed and neither the timeline nor the export uses it. Load the markers it was made "
+                     "with, or press Solve again (Ctrl+R) to recompute it from the current markers.")
+        return f"correspondence loaded out of date: {len(corr.pairs)} triangle pairs", notes
+    if aliases:
+        notes.append("no markers are loaded: it is used as it is; load the markers it was made with to edit them "
+                     "(other markers make it out of date)")
+    return f"correspondence loaded: {len(corr.pairs)} triangle pairs", notes
 
 
 def save_correspondence(state: AppState, path) -> tuple[str, list[str]]:

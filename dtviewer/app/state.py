@@ -28,6 +28,7 @@ Events (psygnal signals; callbacks may take the arguments or none):
 ``selection``         the selected marker changed
 ``pins``              the pinned target vertices changed
 ``transfer``          the transfer settings changed
+``solve_settings``    the correspondence's solve settings (``state.correspondence_params``) changed
 ``correspondence``    the current correspondence, or its status, may have changed
 ``results(kind)``     a derived result was stored or its status changed
 ``view(name)``        a view setting changed (``name`` is the ViewSettings field)
@@ -78,6 +79,7 @@ class StateEvents(SignalGroup):
     selection = Signal()
     pins = Signal()
     transfer = Signal()
+    solve_settings = Signal()
     correspondence = Signal()
     results = Signal(str)
     view = Signal(str)
@@ -425,6 +427,30 @@ class SetTransferSettings(Command):
         state.transfer_settings = self.old
 
 
+class SetSolveSettings(Command):
+    def __init__(self, old, new) -> None:
+        self.old, self.new = old, new
+        self.text = "solve settings"
+
+    def do(self, state):
+        state.correspondence_params = self.new
+
+    def undo(self, state):
+        state.correspondence_params = self.old
+
+
+def solve_settings_key(params) -> str:
+    """A correspondence's solve settings (a :class:`~dtviewer.core.correspondence.CorrespondenceParams`
+    or its dict, as the correspondence file stores it) as the text its fingerprint holds."""
+    import json
+
+    from dtviewer.core.correspondence import CorrespondenceParams
+
+    if isinstance(params, dict):
+        params = CorrespondenceParams.from_dict(params)
+    return json.dumps(params.to_dict(), sort_keys=True)
+
+
 class SessionEdit(Command):
     """A change of meshes or poses (with the markers and pins it drops): one undo step."""
 
@@ -600,6 +626,7 @@ class Result:
     value: object
     fingerprint: tuple
     path: object = None          # the file it was read from or saved to (correspondence)
+    aliases: tuple = ()          # other fingerprints it is current for (see AppState.store)
 
 
 class AppState:
@@ -617,6 +644,9 @@ class AppState:
         self.markers: list[Marker] = []
         self.pins = PinList(self._commit_pins)
         self.transfer_settings = TransferSettings()
+        from dtviewer.core.correspondence import CorrespondenceParams
+
+        self.correspondence_params = CorrespondenceParams()   # the solve settings (never mutated: replaced)
         self.pending: tuple[str, int] | None = None
         self.repick: tuple[int, str] | None = None     # (marker id, side) being moved
         self.selected: int | None = None
@@ -645,11 +675,11 @@ class AppState:
         """Emit the named events (in order). Input events also re-announce the correspondence when
         its status changed."""
         inputs = False
-        if "meshes" in events or "markers" in events:
+        if "meshes" in events or "markers" in events or "solve_settings" in events:
             self._revision += 1             # the correspondence fingerprint is computed anew
         for name in events:
             getattr(self.events, name).emit()
-            inputs |= name in ("meshes", "markers", "pins")
+            inputs |= name in ("meshes", "markers", "pins", "solve_settings")
         if inputs:
             self._announce_correspondence()
 
@@ -694,10 +724,11 @@ class AppState:
         """The fingerprint of the current inputs of a result ``kind`` (see the module docstring)."""
         if kind == "correspondence":
             # computed once per edit (the timeline asks for it on every frame)
-            key = (self._revision, id(self.source), id(self.target), id(self.markers), len(self.markers))
+            key = (self._revision, id(self.source), id(self.target), id(self.markers), len(self.markers),
+                   id(self.correspondence_params))
             if self._corr_fp[0] != key:
                 self._corr_fp = (key, (mesh_fingerprint(self.source), mesh_fingerprint(self.target),
-                                       self._markers_fingerprint()))
+                                       self._markers_fingerprint(), solve_settings_key(self.correspondence_params)))
             return self._corr_fp[1]
         corr = self.result("correspondence")
         corr_key = token(corr.value) if corr is not None else 0
@@ -719,11 +750,13 @@ class AppState:
         pairs = np.array([[m.source, m.target] for m in self.markers], np.int64).reshape(-1, 2)
         return markers_hash(pairs)
 
-    def store(self, kind: str, value, fingerprint: tuple | None = None, path=None) -> Result:
+    def store(self, kind: str, value, fingerprint: tuple | None = None, path=None, aliases=()) -> Result:
         """Keep a derived result made from the inputs with ``fingerprint`` (default: the current
-        ones). The newest result of a kind comes first; older ones are kept for undo."""
+        ones). The newest result of a kind comes first; older ones are kept for undo. ``aliases``:
+        other fingerprints it is current for (a correspondence loaded without markers is current
+        for the markers it was made with and for no markers)."""
         fp = self.fingerprint(kind) if fingerprint is None else tuple(fingerprint)
-        res = Result(kind, value, fp, path)
+        res = Result(kind, value, fp, path, tuple(tuple(a) for a in aliases))
         kept = [r for r in self._results[kind] if r.value is not value]
         self._results[kind] = [res] + kept[:KEEP_RESULTS - 1]
         if kind == "correspondence":
@@ -745,7 +778,7 @@ class AppState:
         """The result made from the current inputs, or None (never an out-of-date one)."""
         fp = self.fingerprint(kind)
         for res in self._results[kind]:
-            if res.fingerprint == fp:
+            if res.fingerprint == fp or fp in res.aliases:
                 return res
         return None
 
@@ -768,8 +801,8 @@ class AppState:
         if kind != "correspondence":
             return "its inputs changed"
         now = self.fingerprint(kind)
-        what = [name for name, a, b in zip(("the source", "the target", "the markers"), res.fingerprint, now)
-                if a != b]
+        what = [name for name, a, b in zip(("the source", "the target", "the markers", "the solve settings"),
+                                            res.fingerprint, now) if a != b]
         return (" and ".join([", ".join(what[:-1]), what[-1]]) if len(what) > 1 else what[0]) + " changed"
 
     # the correspondence: the current one only
@@ -794,14 +827,24 @@ class AppState:
         if res is not None:
             res.path = path
 
-    def set_correspondence(self, corr, path=None) -> None:
-        """Store a correspondence. Its fingerprint is the hashes it carries (a loaded or solved
-        one); an object without them is taken as made for the current inputs. None drops them all."""
+    @staticmethod
+    def correspondence_fingerprint(corr) -> tuple | None:
+        """The fingerprint of the inputs ``corr`` was made from: the hashes it carries and its solve
+        settings (None for an object without them)."""
+        hashes = tuple(getattr(corr, k, None) for k in ("source_hash", "target_hash", "markers_hash"))
+        params = getattr(corr, "params", None)
+        if not all(hashes) or not isinstance(params, dict):
+            return None
+        return hashes + (solve_settings_key(params),)
+
+    def set_correspondence(self, corr, path=None, aliases=()) -> None:
+        """Store a correspondence. Its fingerprint is the hashes and solve settings it carries (a
+        loaded or solved one); an object without them is taken as made for the current inputs.
+        None drops them all."""
         if corr is None:
             self.drop("correspondence")
         else:
-            hashes = tuple(getattr(corr, k, None) for k in ("source_hash", "target_hash", "markers_hash"))
-            self.store("correspondence", corr, hashes if all(hashes) else None, path)
+            self.store("correspondence", corr, self.correspondence_fingerprint(corr), path, aliases)
         self._other_dirty = True
         self.emit("dirty")
 
@@ -971,6 +1014,28 @@ class AppState:
         self.emit("pins", "dirty")
 
     # -- transfer settings ------------------------------------------------------
+    def set_correspondence_params(self, params, undoable: bool = True) -> None:
+        """Change the correspondence's solve settings (a validated
+        :class:`~dtviewer.core.correspondence.CorrespondenceParams`; undoable). The correspondence
+        made with other settings goes out of date (the panel says so; Solve recomputes); emits
+        ``solve_settings``. ``undoable=False``: taken over from a loaded correspondence."""
+        from dtviewer.core.correspondence import CorrespondenceParams
+
+        if isinstance(params, dict):
+            params = CorrespondenceParams.from_dict(params)
+        try:
+            params = CorrespondenceParams(**params.to_dict()).validate()   # a copy: never shared
+        except DtviewerError as exc:
+            raise StateError(str(exc)) from None
+        if solve_settings_key(params) == solve_settings_key(self.correspondence_params):
+            return
+        if undoable:
+            self.undo_stack.push(SetSolveSettings(self.correspondence_params, params), self)
+        else:
+            self.correspondence_params = params
+            self._other_dirty = True
+        self.emit("solve_settings", "dirty")
+
     def set_transfer_settings(self, **changes) -> None:
         """Change transfer settings (:class:`TransferSettings` fields; undoable). The transfer made
         with the old ones goes out of date; emits ``transfer``."""
@@ -1227,6 +1292,8 @@ class AppState:
             self.emit("pins", "dirty")
         elif isinstance(cmd, SetTransferSettings):
             self.emit("transfer", "dirty")
+        elif isinstance(cmd, SetSolveSettings):
+            self.emit("solve_settings", "dirty")
         else:
             self.emit("markers", "selection", "dirty")
 
@@ -1244,7 +1311,7 @@ class AppState:
         """Back to an empty state (File > New); subscribers stay."""
         self._init()
         self.events.rig.emit()
-        self.emit("meshes", "markers", "pending", "selection", "pins", "transfer", "pose", "dirty")
+        self.emit("meshes", "markers", "pending", "selection", "pins", "transfer", "solve_settings", "pose", "dirty")
         self._announce_correspondence(force=True)
         for kind in RESULT_KINDS[1:]:
             self.events.results.emit(kind)

@@ -359,3 +359,85 @@ def test_an_internal_error_shows_a_dialog_with_details_to_copy_and_a_log(window,
     window.guard("Open", lambda: (_ for _ in ()).throw(DtviewerError("horse.obj: no faces; export triangles")))
     assert window.errors[-1] == ("Open", "horse.obj: no faces; export triangles")
     assert log.read_text().count("\n--- ") + log.read_text().startswith("--- ") == 1   # one entry
+
+
+def type_into(qtbot, widget, text):
+    """Select the field's text, type ``text`` and press Enter (as a user edits a parameter)."""
+    line = widget.lineEdit() if isinstance(widget, QtWidgets.QAbstractSpinBox) else widget
+    line.setFocus()
+    line.selectAll()
+    qtbot.keyClicks(line, text)
+    qtbot.keyClick(line, Qt.Key.Key_Return)
+    QtWidgets.QApplication.processEvents()
+
+
+def test_changing_a_solve_setting_puts_the_correspondence_out_of_date_and_one_click_recomputes(window, qtbot,
+                                                                                               demo, dialogs):
+    solved_demo(window, demo, qtbot)
+    panel, st = window.corr_panel, window.state
+    window.docks["Correspondence"].raise_()
+    assert st.correspondence is demo[1] and window.act["export"].isEnabled()
+    type_into(qtbot, panel.w_smooth, "2")
+    # shown as out of date, never used
+    assert st.status("correspondence") == "stale" and st.correspondence is None
+    assert "out of date (the solve settings changed)" in panel.phase.text()
+    assert panel.solve_button.text() == "Solve again" and panel.report.title() == "Quality (out of date)"
+    assert not window.act["export"].isEnabled() and not window.playback.active
+    with pytest.raises(ValueError, match="out of date"):
+        window.export_dialog().plan()
+    type_into(qtbot, panel.schedule, "1, 10")            # a short solve
+    assert st.correspondence_params.w_smooth == 2.0 and st.correspondence_params.w_closest == (1.0, 10.0)
+    # one click recomputes with the new settings
+    qtbot.mouseClick(panel.solve_button, Qt.MouseButton.LeftButton)
+    qtbot.waitUntil(lambda: not panel.running and st.correspondence is not None, timeout=120000)
+    corr = st.correspondence
+    assert corr is not demo[1] and corr.params["w_smooth"] == 2.0 and corr.params["w_closest"] == [1.0, 10.0]
+    assert "out of date" not in panel.phase.text() and window.act["export"].isEnabled()
+    # undo the two edits: the first correspondence is current again, the widgets show its settings
+    window.act["undo"].trigger()
+    window.act["undo"].trigger()
+    QtWidgets.QApplication.processEvents()
+    assert st.correspondence is demo[1]
+    assert panel.w_smooth.value() == 1.0 and panel.schedule.text() == "1, 10, 100, 1000, 5000, 5000, 5000"
+
+
+def test_loading_a_correspondence_made_with_other_markers_loads_it_out_of_date(window, qtbot, demo, tmp_path,
+                                                                              dialogs, monkeypatch):
+    from dtviewer.app import files
+
+    scene, corr = demo
+    saved = tmp_path / "creature.corr.npz"
+    corr.save(saved)
+    window.open_demo("creature")
+    st = window.state
+    st.set_markers(Markers(scene.markers.pairs[:5], scene.markers.names[:5]))
+    monkeypatch.setattr(files, "ask", lambda *a, **k: str(saved))
+    shown = len(window.errors)
+    window.act["load_corr"].trigger()                  # File > Load correspondence...
+    QtWidgets.QApplication.processEvents()
+    # not refused: loaded, out of date, and said so at once
+    assert window.errors[shown:] == []
+    res = st.latest("correspondence")
+    assert res is not None and np.array_equal(res.value.pairs, corr.pairs)
+    assert st.status("correspondence") == "stale" and st.correspondence is None
+    title, text = dialogs.warnings[-1]
+    assert title == "Out of date" and "made with other markers than the 5 loaded" in text
+    assert "Load the markers it was made with" in text and "Solve again" in text
+    assert "out of date (the markers changed)" in window.corr_panel.phase.text()
+    assert not window.act["export"].isEnabled() and not window.playback.active
+    # the markers it was made with make it current
+    all_markers = tmp_path / "all.json"
+    save_markers(all_markers, scene.markers)
+    window.load_markers(all_markers)
+    QtWidgets.QApplication.processEvents()
+    assert st.correspondence is res.value and window.act["export"].isEnabled()
+    # with no markers loaded it is used as it is, and the markers it was made with keep it current
+    st.set_markers(Markers())
+    window.act["load_corr"].trigger()
+    QtWidgets.QApplication.processEvents()
+    assert st.correspondence is not None and np.array_equal(st.correspondence.pairs, corr.pairs)
+    loaded = st.correspondence
+    window.load_markers(all_markers)
+    assert st.correspondence is loaded
+    st.delete_markers([st.markers[-1].id])                    # an edit: out of date
+    assert st.status("correspondence") == "stale"
