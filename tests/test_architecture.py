@@ -79,7 +79,10 @@ def test_every_error_class_is_the_one_user_facing_error():
     assert len(found) >= len(names)
 
 
-PANELS = ("markers_panel", "correspondence_panel", "neutral_panel", "pins", "timeline", "export_dialog")
+PANELS = ("markers_panel", "correspondence_panel", "neutral_panel", "pins", "timeline", "export_dialog",
+          "rig_panel", "weight_curves", "scene")
+#: the window's own parts (mixed into it): they may use the window, never import its module
+WINDOW_PARTS = ("handlers", "layout")
 
 
 def test_panels_never_import_or_call_the_window():
@@ -95,8 +98,26 @@ def test_panels_never_import_or_call_the_window():
         assert not any("main_window" in m for m in imported), name
         attrs = {n.attr for n in ast.walk(tree) if isinstance(n, ast.Attribute)}
         assert "window" not in attrs, f"{name} reaches for a window"
-    loaded = gui_modules_loaded_by("".join(f"import dtviewer.app.{m}\n" for m in PANELS))
+    for name in WINDOW_PARTS:
+        tree = ast.parse((app / f"{name}.py").read_text())
+        imported = {n.module or "" for n in ast.walk(tree) if isinstance(n, ast.ImportFrom)}
+        assert not any("main_window" in m for m in imported), name
+    loaded = gui_modules_loaded_by("".join(f"import dtviewer.app.{m}\n" for m in PANELS + WINDOW_PARTS))
     assert "dtviewer.app.main_window" not in loaded.split(",")
+
+
+def test_the_main_window_is_a_thin_assembly():
+    """main_window.py assembles and wires the parts; handlers, layout, session, files, screenshots,
+    camera linking and the colouring policy live in their own modules."""
+    from pathlib import Path
+
+    app = Path(dtviewer.__file__).parent / "app"
+    lines = (app / "main_window.py").read_text().count("\n")
+    assert lines < 400, f"main_window.py has {lines} lines"
+    from dtviewer.app import colors, files, layout, screenshot, session, views
+
+    assert callable(colors.coloring) and callable(files.ask) and callable(screenshot.save_screenshot)
+    assert hasattr(views, "CameraLink") and callable(session.load_reference) and layout.DOCKS
 
 
 def test_the_document_model_session_and_actions_table_need_no_qt():

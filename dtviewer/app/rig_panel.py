@@ -57,6 +57,9 @@ class RigPanel(QtWidgets.QWidget):
         self.state = state
         self.playback = playback
         self.view = target_view
+        # a source rig to build the target's rig from once the correspondence is solved (the face
+        # demo opens in rig mode this way), or None
+        self.demo_rig = None
         self.builder = LatestJob("rig", self)
         self.builder.progress.connect(self._build_progress)
         self.builder.finished.connect(self._built)
@@ -237,7 +240,7 @@ class RigPanel(QtWidgets.QWidget):
 
         def pending() -> bool:
             if self.builder.busy or (self.state.correspondence is not None and
-                                     getattr(self.window(), "_demo_rig", None) is not None):
+                                     self.demo_rig is not None):
                 return True
             if self.state.rig is None or not self.playback.active:
                 return False
