@@ -416,3 +416,20 @@ def test_rig_character_writes_what_transfer_target_basis_writes(tmp_path):
             assert (pair / name).read_bytes() == (ref / name).read_bytes(), name
     manifest = json.loads((pair / "manifest.json").read_text())
     assert manifest["mode"] == "subspace" and manifest["bounded"] is True and manifest["blendshapes"] == ["tip up", "grow"]
+
+
+def test_a_writer_killed_after_its_commit_leaves_nothing_after_the_rerun(library, local_run, tmp_path):
+    """A pair's folder that was committed (its manifest complete) by a worker killed before it
+    released the folder: the rerun skips the pair and removes the lock and staging it left."""
+    import shutil
+
+    out = tmp_path / "out"
+    shutil.copytree(local_run, out)
+    folder = out / "stretched" / "bend"
+    (folder / ".dtviewer.lock").write_text("pid 999999, since 00:00:00: dask worker\n")
+    staging = folder / ".dtviewer-staging-dead"
+    staging.mkdir()
+    (staging / "bend-01.obj").write_text("half written\n")
+    assert _batch(library["job"], out, "--workers", "1") == 0
+    assert set(_status(out).values()) == {"skipped"}
+    assert tree(out) == tree(local_run)

@@ -523,6 +523,7 @@ def run_pair(task: PairTask, force: bool = False) -> dict:
         hashes, poses_hashes = pair_inputs(task)
         key = pair_key(hashes, poses_hashes, task.options)
         if not force and is_complete(out, key):
+            _tidy(out)
             manifest = read_manifest(out) or {}
             return {**record, "status": "skipped", "frames": len(manifest.get("frames", [])),
                     "seconds": time.perf_counter() - t0}
@@ -581,6 +582,18 @@ def _transfer_pair(task: PairTask, out: Path, hashes: dict, poses_hashes: list, 
             if stale.name not in written and stale.name != MANIFEST:
                 stale.unlink(missing_ok=True)
     return {"frames": len(poses), "factorized": factorized, "solve_seconds": solve_seconds}
+
+
+def _tidy(folder: Path) -> None:
+    """Remove what a writer killed after committing a finished pair left in its folder (its lock,
+    staging folder, ``.part`` files), unless a live writer holds the folder."""
+    from .atomic import OutputBusy, StagedOutput
+
+    try:
+        with StagedOutput(folder, [], force=True, manifest=None):
+            pass
+    except OutputBusy:
+        pass
 
 
 def _remove_partial_files(folder: Path, name: str = "*") -> None:
