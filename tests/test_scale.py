@@ -273,13 +273,16 @@ def test_multi_column_batches_equal_pose_and_float32_keeps_1e6_of_the_diagonal(r
 @needs_multi
 def test_a_short_sequence_does_not_load_the_kernels(rng, monkeypatch):
     """Loading numba's kernels costs a few tenths of a second: a sequence too short to repay it uses
-    CHOLMOD's solve (the same results), unless the kernels are already loaded."""
+    CHOLMOD's solve (the same results), even when the kernels are already loaded (the path depends
+    on the inputs only, so the same sequence gives the same bits in any process)."""
     import sys
 
     source, target, pairs, poses = _feet_case(rng, 9)
     T = Transfer(target, pairs, source=source)
     one = np.stack([T.pose(P) for P in poses])
-    monkeypatch.delitem(sys.modules, "dtviewer.core._kernels", raising=False)
+    import dtviewer.core._kernels  # noqa: F401 - loaded, as by an earlier long sequence
+
+    assert "dtviewer.core._kernels" in sys.modules
     assert not T._multi_pays(len(poses)) and T._multi_pays(10 ** 9)
     calls = []
     monkeypatch.setattr(T, "multi_solver", lambda *a: calls.append(a))

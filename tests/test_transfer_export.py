@@ -29,7 +29,7 @@ def test_the_export_solves_the_transfer_writes_it_and_records_it(scene, tmp_path
     from dtviewer.core.meshio import load_mesh
 
     source, target, poses, names = scene
-    expect = Transfer(target, None, source=source).poses(poses)
+    expect = run(Transfer(target, None, source=source).sequence(poses))      # as `dtviewer transfer` solves
     items = []
     done = run(export_transfer_iter(tmp_path / "out", target, poses, names, indices=[3, 4, 5, 6],
                                     transfer=Transfer.prepare(target, None, source=source), source="src.obj",

@@ -577,11 +577,11 @@ class Transfer:
     MULTI_SEQUENCE_WORK = 5_000_000
 
     def _multi_pays(self, poses: int) -> bool:
-        """Whether a sequence of ``poses`` should use the multi-column solve: always once its kernels
-        are loaded in this process, else when the work repays loading them."""
-        import sys
-
-        return "dtviewer.core._kernels" in sys.modules or poses * len(self._layout.free) >= self.MULTI_SEQUENCE_WORK
+        """Whether a sequence of ``poses`` should use the multi-column solve: when the work repays
+        loading its kernels.  It depends on the inputs only, never on what this process ran
+        before, so the same sequence gives the same bits in the command line, the viewer's export
+        and a batch worker."""
+        return poses * len(self._layout.free) >= self.MULTI_SEQUENCE_WORK
 
     def multi_solver(self, dtype=np.float64):
         """The factor's :class:`~dtviewer.core.linalg.MultiSolve` in ``dtype`` (built on first use),
