@@ -125,3 +125,17 @@ def subdivide(V: np.ndarray, F: np.ndarray, s: int) -> tuple[np.ndarray, np.ndar
     Fs = np.concatenate([up, dn], axis=1).reshape(-1, 3)
     Vs = np.concatenate([V, edge_pts.reshape(-1, 3), inner_pts.reshape(-1, 3)])
     return Vs, Fs
+
+
+def sym_grid(nx, ny, scale=1.0):
+    """A grid bent into a symmetric bowl (x mirrored about 1.0), as a Mesh named ``grid{nx}x{ny}``."""
+    from dtviewer.core.meshio import Mesh
+
+    V, F = grid(nx, ny)
+    V[:, 2] = 0.2 * (V[:, 0] - 1.0) ** 2 + 0.5 * V[:, 1] ** 2
+    return Mesh(V * scale, F, name=f"grid{nx}x{ny}")
+
+
+def gidx(i, j, ny):
+    """Index of grid vertex (i, j) of a grid with ``ny`` rows of cells."""
+    return i * (ny + 1) + j

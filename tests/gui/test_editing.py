@@ -13,19 +13,11 @@ from PySide6.QtCore import Qt
 from PySide6.QtTest import QTest
 
 from dtviewer.core.meshio import Mesh
-from meshes import grid
+from meshes import gidx, grid, sym_grid
 
 pytestmark = pytest.mark.gui
 
 
-def sym_grid(nx, ny, scale=1.0):
-    V, F = grid(nx, ny)
-    V[:, 2] = 0.2 * (V[:, 0] - 1.0) ** 2 + 0.5 * V[:, 1] ** 2
-    return Mesh(V * scale, F, name=f"grid{nx}x{ny}")
-
-
-def gidx(i, j, ny):
-    return i * (ny + 1) + j
 
 
 def settle():

@@ -10,7 +10,7 @@ from PySide6 import QtCore, QtGui, QtWidgets
 from PySide6.QtCore import Qt
 
 from dtviewer.core.meshio import Mesh, write_obj
-from meshes import cylinder, grid
+from meshes import cylinder, gidx, grid, sym_grid
 
 pytestmark = pytest.mark.gui
 
@@ -21,14 +21,6 @@ def project_vertex(view, point):
     return view.from_world(np.asarray(point, float))
 
 
-def sym_grid(nx, ny, scale=1.0):
-    V, F = grid(nx, ny)
-    V[:, 2] = 0.2 * (V[:, 0] - 1.0) ** 2 + 0.5 * V[:, 1] ** 2
-    return Mesh(V * scale, F, name=f"grid{nx}x{ny}")
-
-
-def gidx(i, j, ny):
-    return i * (ny + 1) + j
 
 
 def load_grids(window):
