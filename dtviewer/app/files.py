@@ -113,3 +113,76 @@ def ask(parent, kind: str, folder: str, name: str = ""):
         if path and k.suffix and not Path(path).suffix:
             path += k.suffix
     return path or None
+
+
+# ---------------------------------------------------------------------------
+# what a dropped folder is: the target's rig or source poses
+
+
+def folder_kind(state, folder) -> tuple[str, str]:
+    """Whether a folder of meshes is the target's rig (as ``dtviewer transfer --target-basis`` and
+    *Load rig* read it: one mesh per blendshape, an optional ``neutral`` mesh, the target's
+    vertices) or source poses (the source's vertices). Returns ``(kind, why)``: ``kind`` is
+    ``"rig"``, ``"poses"`` or ``"ask"`` (its meshes fit both the source and the target); a folder
+    that fits neither, or a rig dropped before its target, raises :class:`SessionError` in one line."""
+    from dtviewer.core.meshio import load_mesh, natural_sorted
+
+    from .session import SessionError
+
+    p = Path(folder)
+    meshes = natural_sorted(q for q in p.iterdir() if q.is_file() and q.suffix.lower() in MESH_SUFFIXES)
+    neutral = [q for q in meshes if q.stem.lower() == "neutral"]
+    shapes = [q for q in meshes if q.stem.lower() != "neutral"]
+    if not shapes:
+        return "poses", "no meshes besides a neutral"     # .npz poses, or nothing: the poses reader says so
+    n = load_mesh(shapes[0], validate=False).n_vertices
+    src, tgt = state.source, state.target
+    fits_source = src is not None and src.n_vertices == n
+    fits_target = tgt is not None and tgt.n_vertices == n
+    if neutral:
+        if tgt is None:
+            raise SessionError(f"{p}: a rig ({neutral[0].name} and {len(shapes)} blendshapes); load the "
+                               "target before its rig.")
+        if fits_target:
+            return "rig", f"{neutral[0].name} and {len(shapes)} blendshapes of the target's {n} vertices"
+        raise SessionError(f"{p}: a rig ({neutral[0].name}) of a {n}-vertex mesh but the target has "
+                           f"{tgt.n_vertices}" + ("; it is the source's rig: use Rig > Build from source rig"
+                                                  if fits_source else "; load the rig of this target") + ".")
+    if fits_target and fits_source:
+        return "ask", f"its meshes have {n} vertices, as the source and the target do"
+    if fits_target:
+        return "rig", f"{len(shapes)} blendshapes of the target's {n} vertices"
+    if fits_source or src is None:
+        return "poses", f"meshes of the source's {n} vertices"     # no source yet: the poses loader says so
+    raise SessionError(f"{p}: its meshes have {n} vertices; the source has {src.n_vertices}"
+                       + (f" and the target {tgt.n_vertices}" if tgt is not None else "")
+                       + ": they are neither the source's poses nor the target's rig.")
+
+
+def ask_rig_or_poses(parent, folder, why: str) -> str | None:
+    """Ask whether ``folder`` is the target's rig or the source poses: ``"rig"``, ``"poses"`` or None."""
+    box = QtWidgets.QMessageBox(parent)
+    box.setWindowTitle("Rig or poses?")
+    box.setIcon(QtWidgets.QMessageBox.Icon.Question)
+    box.setText(f"{Path(folder).name}: {why}. Load it as the target's blendshape rig or as source poses?")
+    rig = box.addButton("Target rig", QtWidgets.QMessageBox.ButtonRole.AcceptRole)
+    poses = box.addButton("Source poses", QtWidgets.QMessageBox.ButtonRole.AcceptRole)
+    box.addButton(QtWidgets.QMessageBox.StandardButton.Cancel)
+    box.setDefaultButton(rig)
+    box.exec()
+    clicked = box.clickedButton()
+    return "rig" if clicked is rig else "poses" if clicked is poses else None
+
+
+def drop_kind(parent, state, paths) -> str | None:
+    """What dropped ``paths`` are (:func:`dtviewer.app.session.file_kind`), a single folder told
+    apart as the target's rig or source poses (:func:`folder_kind`, asking when both fit); None when
+    the user cancelled."""
+    from .session import file_kind
+
+    kind = file_kind(paths)
+    if kind == "poses" and len(paths) == 1 and Path(paths[0]).is_dir():
+        kind, why = folder_kind(state, paths[0])
+        if kind == "ask":
+            kind = ask_rig_or_poses(parent, paths[0], why)
+    return kind

@@ -114,11 +114,13 @@ class Handlers:
         self.guard("Build rig", self.build_rig, path)
 
     def load_any(self, paths, side: str | None = None) -> None:
-        """Load dropped files by kind: project, markers, correspondence, poses or meshes."""
+        """Load dropped files by kind: project, markers, correspondence, rig, poses or meshes."""
         paths = [Path(p) for p in paths]
         if not paths:
             return
-        kind = session.file_kind(paths)
+        kind = files.drop_kind(self, self.state, paths)     # a folder: the target's rig or source poses
+        if kind is None:
+            return
         if kind == "project":
             self.open_project(paths[0])
         elif kind == "markers":

@@ -42,6 +42,8 @@ Events (psygnal signals; callbacks may take the arguments or none):
 and ``view.rig_display`` what the target view shows (``rig``, ``free`` or ``both``).  The rig
 session (a derived result of kind ``"rig"``) is fingerprinted by the transfer's inputs, the rig and
 the settings: changing the objective, the bounds or the Tikhonov weight makes it out of date.
+Loading, building or unloading the rig is one undo step (:class:`SetRig`); a new target that
+unloads the rig does so in the same step as its load, so an undo brings both back.
 """
 
 from __future__ import annotations
@@ -413,6 +415,22 @@ class Session:
     source_origin: tuple | None = None
     markers: list = field(default_factory=list)
     pins: list = field(default_factory=list)
+    rig: object = None               # the target's rig (TargetBasis) or None
+    rig_origin: dict | None = None
+
+
+class SetRig(Command):
+    """Load, build or unload the target's rig: one undo step (the rig results stay kept, so an undo
+    that brings the rig back makes them current again)."""
+
+    def __init__(self, old: tuple, new: tuple, text: str) -> None:
+        self.old, self.new, self.text = old, new, text
+
+    def do(self, state):
+        state.rig, state.rig_origin = self.new
+
+    def undo(self, state):
+        state.rig, state.rig_origin = self.old
 
 
 class SetTransferSettings(Command):
@@ -858,9 +876,11 @@ class AppState:
             if rig.neutral.shape != self.target.vertices.shape:
                 raise StateError(f"the rig has {len(rig.neutral)} vertices but the target has "
                                  f"{self.target.n_vertices}; load the rig of this target")
-        self.rig = rig
-        self.rig_origin = dict(origin) if (rig is not None and origin) else None
-        self._other_dirty = True
+        new = (rig, dict(origin) if (rig is not None and origin) else None)
+        if rig is self.rig and new[1] == self.rig_origin:
+            return
+        text = "unload rig" if rig is None else ("build rig" if new[1] and "built_from" in new[1] else "load rig")
+        self.undo_stack.push(SetRig((self.rig, self.rig_origin), new, text), self)
         self.events.rig.emit()
         self.emit("dirty")
 
@@ -884,7 +904,8 @@ class AppState:
     def session(self) -> Session:
         """The current inputs as one value."""
         return Session(self.source, self.target, self.poses, list(self.pose_specs), self.source_origin,
-                       [Marker(m.id, m.source, m.target, m.name) for m in self.markers], list(self.pins))
+                       [Marker(m.id, m.source, m.target, m.name) for m in self.markers], list(self.pins),
+                       self.rig, dict(self.rig_origin) if self.rig_origin else None)
 
     def _put_session(self, s: Session) -> None:
         for side in SIDES:
@@ -897,6 +918,10 @@ class AppState:
         self.markers = [Marker(m.id, m.source, m.target, m.name) for m in s.markers]
         self._next_id = max([m.id + 1 for m in self.markers] + [self._next_id])
         self.pins.pins = list(s.pins)
+        rig_changed = self.rig is not s.rig
+        self.rig, self.rig_origin = s.rig, (dict(s.rig_origin) if s.rig_origin else None)
+        if rig_changed:
+            self.events.rig.emit()
         if self.poses is None or not -1 <= self.view.pose_index < len(self.poses):
             self.view.pose_index = -1
         if self.pending and self.mesh(self.pending[0]) is None:
@@ -938,9 +963,8 @@ class AppState:
             if mesh is None or self.rig.neutral.shape != mesh.vertices.shape or \
                     not np.allclose(self.rig.neutral, mesh.vertices, rtol=0,
                                     atol=1e-5 * max(float(np.ptp(mesh.vertices, axis=0).max()), 1e-300)):
-                notes.append("the rig was unloaded: it belongs to the previous target")
-                self.rig, self.rig_origin = None, None
-                self.events.rig.emit()
+                notes.append("the rig was unloaded: it belongs to the previous target (Ctrl+Z brings both back)")
+                new.rig, new.rig_origin = None, None
         if self.pending and self.pending[0] == side:
             self.pending = None
         had_corr = self.status("correspondence") == "current"
@@ -1294,6 +1318,9 @@ class AppState:
             self.emit("transfer", "dirty")
         elif isinstance(cmd, SetSolveSettings):
             self.emit("solve_settings", "dirty")
+        elif isinstance(cmd, SetRig):
+            self.events.rig.emit()
+            self.emit("dirty")
         else:
             self.emit("markers", "selection", "dirty")
 

@@ -4,6 +4,7 @@ model and the project, display modes, export = the command line's files."""
 from __future__ import annotations
 
 import json
+import warnings
 
 import numpy as np
 import pytest
@@ -242,3 +243,199 @@ def test_the_face_demo_opens_in_rig_mode(window, qtbot, face, dialogs):
     qtbot.waitUntil(lambda: np.isfinite(s.fit).all(), timeout=60000)
     qtbot.waitUntil(lambda: np.isfinite(window.rig_panel.curves.weights()).all(), timeout=5000)
     assert window.rig_panel.curves.names == window.state.rig.names
+
+
+# -- dropping a folder: the target's rig or the source poses ------------------------------------
+
+
+def _drop(window, paths, view):
+    """A real drop event of ``paths`` (local file URLs) over the centre of ``view``."""
+    from PySide6 import QtGui
+
+    mime = QtCore.QMimeData()
+    mime.setUrls([QtCore.QUrl.fromLocalFile(str(p)) for p in paths])
+    pos = QtCore.QPointF(view.mapTo(window, view.rect().center()))
+    args = (QtCore.Qt.DropAction.CopyAction, mime, QtCore.Qt.MouseButton.NoButton,
+            QtCore.Qt.KeyboardModifier.NoModifier)
+    # Qt delivers a drop only to the widget that accepted the drag's enter (the drag manager's target)
+    with warnings.catch_warnings():          # PySide6 marks the QPoint constructor deprecated, the only one
+        warnings.simplefilter("ignore", DeprecationWarning)
+        enter = QtGui.QDragEnterEvent(pos.toPoint(), *args)
+    QtWidgets.QApplication.sendEvent(window, enter)
+    assert enter.isAccepted()
+    QtWidgets.QApplication.sendEvent(window, QtGui.QDropEvent(pos, *args))
+    QtWidgets.QApplication.processEvents()
+
+
+def _write_rig_folder(folder, rig, faces, k=6, neutral=False):
+    from dtviewer.core.meshio import write_obj
+
+    folder.mkdir()
+    for j in range(k):
+        write_obj(folder / f"{rig.names[j]}.obj", rig.neutral + rig.basis[j], faces)
+    if neutral:
+        write_obj(folder / "neutral.obj", rig.neutral, faces)
+    return folder
+
+
+def _click_when_asked(qtbot, label):
+    """Click the button ``label`` of the modal question as soon as it is shown; returns its text."""
+    seen = {}
+
+    def click():
+        box = QtWidgets.QApplication.activeModalWidget()
+        if not isinstance(box, QtWidgets.QMessageBox):
+            QtCore.QTimer.singleShot(20, click)
+            return
+        seen["text"] = box.text()
+        next(b for b in box.buttons() if b.text().replace("&", "") == label).click()
+
+    QtCore.QTimer.singleShot(0, click)
+    return seen
+
+
+@pytest.mark.parametrize("neutral", [False, True])
+def test_dropping_a_rig_folder_loads_the_target_rig_not_poses(window, qtbot, face, tmp_path, dialogs, neutral):
+    _open(window, face)
+    window.reporter.shown.clear()
+    st, scene, rig = window.state, face["scene"], face["rig"]
+    folder = _write_rig_folder(tmp_path / "blendshapes", rig, scene.target.faces, neutral=neutral)
+    expected = load_target_basis(folder, scene.target)        # what --target-basis FOLDER reads
+    _drop(window, [folder], window.right)
+    assert window.errors == [] and dialogs.warnings == []
+    assert st.rig is not None and st.rig.names == expected.names and set(st.rig.names) == set(rig.names[:6])
+    np.testing.assert_array_equal(st.rig.basis, expected.basis)
+    assert st.rig_origin == {"path": str(folder)}
+    assert st.poses is scene.poses                             # the source poses are untouched
+    assert window.docks["Rig"].isVisible()
+
+
+def test_dropping_a_pose_folder_still_loads_poses(window, qtbot, face, tmp_path, dialogs):
+    from dtviewer.core.meshio import write_obj
+
+    _open(window, face)
+    window.reporter.shown.clear()
+    st, scene = window.state, face["scene"]
+    folder = tmp_path / "poses"
+    folder.mkdir()
+    for k in (2, 5, 7):
+        write_obj(folder / f"pose{k:02d}.obj", scene.poses.vertices[k], scene.source.faces)
+    _drop(window, [folder], window.right)                      # even over the target view
+    assert window.errors == [] and st.rig is None
+    assert len(st.poses) == 3
+    np.testing.assert_allclose(st.poses.vertices, scene.poses.vertices[[2, 5, 7]], atol=1e-5)
+
+
+def test_dropping_a_folder_that_fits_source_and_target_asks(window, qtbot, face, tmp_path, dialogs):
+    _open(window, face)
+    window.reporter.shown.clear()
+    st, scene, rig = window.state, face["scene"], face["rig"]
+    st.set_mesh("source", scene.target)           # same topology on both sides: the folder could be either
+    QtWidgets.QApplication.processEvents()
+    folder = _write_rig_folder(tmp_path / "shapes", rig, scene.target.faces, k=3)
+    # Cancel: nothing is loaded
+    seen = _click_when_asked(qtbot, "Cancel")
+    _drop(window, [folder], window.left)
+    assert "rig" in seen["text"] and "poses" in seen["text"] and st.rig is None and st.poses is None
+    # the artist says: the target's rig
+    seen = _click_when_asked(qtbot, "Target rig")
+    _drop(window, [folder], window.left)
+    assert st.rig is not None and set(st.rig.names) == set(rig.names[:3]) and st.poses is None
+    # or: source poses
+    st.set_rig(None)
+    seen = _click_when_asked(qtbot, "Source poses")
+    _drop(window, [folder], window.left)
+    assert st.rig is None and st.poses is not None and len(st.poses) == 3
+    assert window.errors == []
+
+
+def test_dropping_a_folder_that_fits_neither_says_so_in_one_line(window, qtbot, face, tmp_path, dialogs):
+    from dtviewer.core.meshio import write_obj
+
+    _open(window, face)
+    window.reporter.shown.clear()
+    st, scene = window.state, face["scene"]
+    folder = tmp_path / "other"
+    folder.mkdir()
+    write_obj(folder / "a.obj", np.eye(3), np.array([[0, 1, 2]]))
+    _drop(window, [folder], window.right)
+    assert st.rig is None and st.poses is scene.poses
+    assert len(window.errors) == 1 and "\n" not in window.errors[0][1]
+    assert "3 vertices" in window.errors[0][1] and "neither" in window.errors[0][1]
+    # a rig folder of a mesh with another vertex count than the target: named as such
+    window.reporter.shown.clear()
+    write_obj(folder / "neutral.obj", np.eye(3), np.array([[0, 1, 2]]))
+    _drop(window, [folder], window.right)
+    assert st.rig is None and len(window.errors) == 1 and "rig" in window.errors[0][1]
+    window.reporter.shown.clear()
+
+
+# -- undo / redo of the rig --------------------------------------------------------------------
+
+
+def _undo(window, qtbot):
+    QTest.keyClick(window, QtCore.Qt.Key.Key_Z, QtCore.Qt.KeyboardModifier.ControlModifier)
+    QtWidgets.QApplication.processEvents()
+
+
+def _redo(window, qtbot):
+    QTest.keyClick(window, QtCore.Qt.Key.Key_Z, QtCore.Qt.KeyboardModifier.ControlModifier
+                   | QtCore.Qt.KeyboardModifier.ShiftModifier)
+    QtWidgets.QApplication.processEvents()
+
+
+def test_undo_and_redo_of_loading_and_unloading_the_rig(window, qtbot, face, dialogs):
+    _open(window, face)
+    window.reporter.shown.clear()
+    st, scene = window.state, face["scene"]
+    window.activateWindow()
+    window.setFocus()
+    markers = list(st.markers)
+    window.load_rig(face["rig_path"])
+    assert st.rig is not None and "load rig" in window.act["undo"].text()
+    s = _rig_session(qtbot, window)
+    k = 5
+    window.timeline.slider.setValue(k)
+    _shown(qtbot, window, k)
+    rig_points = np.asarray(window.right.poly.points).copy()
+    qtbot.waitUntil(lambda: s.free.cached(k) is not None, timeout=60000)
+    # Edit > Undo: no rig, free-vertex mode, the markers untouched
+    _undo(window, qtbot)
+    assert st.rig is None and st.rig_origin is None and st.markers == markers
+    assert window.rig_panel.rig_session() is None and "no rig" in window.rig_panel.info.text()
+    free = s.free.cached(k)
+    assert free is not None and not np.allclose(free, rig_points, atol=1e-6)
+    qtbot.waitUntil(lambda: np.allclose(np.asarray(window.right.poly.points), free, atol=1e-6), timeout=20000)
+    # redo: the rig is back and its results are current again (the same session, nothing solved anew)
+    _redo(window, qtbot)
+    assert st.rig is not None and st.rig_origin == {"path": str(face["rig_path"])}
+    assert st.status("rig") == "current" and st.result("rig").value is s
+    qtbot.waitUntil(lambda: np.allclose(np.asarray(window.right.poly.points), rig_points, atol=1e-9),
+                    timeout=20000)
+    # unloading is undoable too
+    QTest.mouseClick(window.rig_panel.unload_button, LEFT)
+    assert st.rig is None
+    _undo(window, qtbot)
+    assert st.rig is not None and st.result("rig").value is s
+    # a new target unloads the rig in the same undo step as its load
+    other = scene.source
+    st.set_mesh("target", other)
+    assert st.rig is None and st.target is other
+    _undo(window, qtbot)
+    assert st.target is scene.target and st.rig is not None and st.result("rig").value is s
+    assert window.errors == []
+
+
+def test_undo_of_building_the_rig(window, qtbot, face, dialogs):
+    _open(window, face)
+    window.reporter.shown.clear()
+    st = window.state
+    window.build_rig(face["source_rig"])
+    qtbot.waitUntil(lambda: st.rig is not None, timeout=120000)
+    built = st.rig
+    assert "build rig" in window.act["undo"].text() and st.rig_origin == {"built_from": str(face["source_rig"])}
+    _undo(window, qtbot)
+    assert st.rig is None
+    _redo(window, qtbot)
+    assert st.rig is built
+    assert window.errors == []

@@ -394,3 +394,31 @@ def test_project_source_pose_out_of_range_names_the_file(tmp_path, files):
                                "source_pose": 0}))
     with pytest.raises(ProjectError, match=r"bad\.dtvproj: 'source_pose' must be null or the index"):
         read_project(bad)
+
+
+def test_loading_unloading_and_a_new_target_undo_the_rig_with_its_results(state):
+    from dtviewer.core.subspace import TargetBasis
+
+    st = state
+    tgt = st.target
+    rig = TargetBasis(tgt.vertices.copy(), np.ones((2,) + tgt.vertices.shape), ["a", "b"], None)
+    st.set_rig(rig, {"path": "rig.npz"})
+    assert st.undo_stack.undo_text == "load rig" and st.dirty
+    res = st.store("rig", "session")                   # a derived result made with the rig
+    assert st.undo() == "load rig"
+    assert st.rig is None and st.rig_origin is None and st.status("rig") == "stale" and not st.dirty
+    assert st.redo() == "load rig"
+    assert st.rig is rig and st.rig_origin == {"path": "rig.npz"} and st.result("rig") is res
+    st.set_rig(None)
+    assert st.undo_stack.undo_text == "unload rig" and st.rig is None
+    st.undo()
+    assert st.rig is rig and st.result("rig") is res
+    # a new target unloads the rig in the same undo step as its load
+    (other, _) = sym_grid(5, 5)
+    notes = st.set_mesh("target", other)
+    assert st.rig is None and any("rig was unloaded" in n for n in notes)
+    assert st.undo() == "load target"
+    assert st.target is tgt and st.rig is rig and st.rig_origin == {"path": "rig.npz"}
+    # building names the step
+    st.set_rig(rig, {"built_from": "source-rig.npz"})
+    assert st.undo_stack.undo_text == "build rig" and st.rig_origin == {"built_from": "source-rig.npz"}
