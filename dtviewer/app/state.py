@@ -960,9 +960,7 @@ class AppState:
                 notes.append(f"{len(bad)} markers were dropped: their {side} vertex is beyond the new "
                              f"mesh's {mesh.n_vertices} vertices")
         if side == "target" and self.rig is not None and mesh is not self.target:
-            if mesh is None or self.rig.neutral.shape != mesh.vertices.shape or \
-                    not np.allclose(self.rig.neutral, mesh.vertices, rtol=0,
-                                    atol=1e-5 * max(float(np.ptp(mesh.vertices, axis=0).max()), 1e-300)):
+            if not self._rig_fits(mesh):
                 notes.append("the rig was unloaded: it belongs to the previous target (Ctrl+Z brings both back)")
                 new.rig, new.rig_origin = None, None
         if self.pending and self.pending[0] == side:
@@ -1010,7 +1008,17 @@ class AppState:
                 new.poses.vertices.shape[1] != new.source.n_vertices:
             raise StateError("the poses do not match the source")
         self.pending = self.repick = None
+        if new.rig is None and self.rig is not None and self._rig_fits(new.target):
+            new.rig, new.rig_origin = self.rig, self.rig_origin     # the rig of this very target stays
         self._edit_session(new, text)
+
+    def _rig_fits(self, mesh) -> bool:
+        """True when the loaded rig's neutral is ``mesh`` (the same vertices, to 1e-5 of its size)."""
+        if mesh is self.target:
+            return True
+        return mesh is not None and self.rig.neutral.shape == mesh.vertices.shape and \
+            np.allclose(self.rig.neutral, mesh.vertices, rtol=0,
+                        atol=1e-5 * max(float(np.ptp(mesh.vertices, axis=0).max()), 1e-300))
 
     def kdtree(self, side: str):
         """A cKDTree over the side's reference vertices, built once per mesh."""
