@@ -189,6 +189,7 @@ JSON_ALLOWED = {
     ("core/batch.py", "_solver"): "a cache key, hashed",
     ("core/batch.py", "pair_key"): "a cache key, hashed",
     ("core/markers.py", "read_json"): "reading: a non-string marker name shown as text",
+    ("app/state.py", "solve_settings_key"): "a fingerprint key, compared, never written",
 }
 _WRITE_METHODS = {"write_text", "write_bytes", "tofile"}
 _NUMPY_SAVES = {"save", "savez", "savez_compressed", "savetxt"}
