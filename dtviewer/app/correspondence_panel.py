@@ -21,6 +21,7 @@ import time
 
 from PySide6 import QtCore, QtWidgets
 
+from .errors import ReportsFailures
 from .colors import partial_map_report, unmatched_text
 from .state import COLOR_MODES as MODES
 from .worker import LatestJob
@@ -71,7 +72,7 @@ def progress_words(p, steps: int = 0) -> str:
     return message or p.phase
 
 
-class CorrespondencePanel(QtWidgets.QWidget):
+class CorrespondencePanel(ReportsFailures, QtWidgets.QWidget):
     """Solve / Cancel, progress, parameters, colour modes and the quality report."""
 
     solved = QtCore.Signal(object)        # the Correspondence, after a finished solve
@@ -198,13 +199,6 @@ class CorrespondencePanel(QtWidgets.QWidget):
         state.events.results.connect(lambda kind: kind == "distances" and self.refresh())
         state.events.view.connect(self._view_changed)
         self.refresh()
-
-    def _guard(self, title, fn, *args, **kwargs):
-        try:
-            return fn(*args, **kwargs)
-        except Exception as exc:  # noqa: BLE001 - reported by the window
-            self.failed.emit(title, exc)
-        return None
 
     @staticmethod
     def _spin(value, lo, hi, decimals=3) -> QtWidgets.QDoubleSpinBox:

@@ -22,6 +22,19 @@ from dtviewer.core.errors import DtviewerError, is_user_error, log_internal_erro
 from .worker import Failure
 
 
+class ReportsFailures:
+    """Mixin of the panels: ``_guard(title, fn, ...)`` runs an action and reports any error it
+    raises through the panel's ``failed(title, exc)`` signal (the window shows it), never raising
+    into Qt's event loop."""
+
+    def _guard(self, title, fn, *args, **kwargs):
+        try:
+            return fn(*args, **kwargs)
+        except Exception as exc:  # noqa: BLE001 - reported by the window
+            self.failed.emit(title, exc)
+        return None
+
+
 def write_log(failure: Failure, where: str = "viewer") -> Path | None:
     """Append the internal error to the error log the command line writes too
     (:func:`dtviewer.core.errors.log_internal_error`: version, platform, what was being done, the

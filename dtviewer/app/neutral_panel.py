@@ -23,6 +23,7 @@ from PySide6 import QtCore, QtWidgets
 
 from dtviewer.core.check import check_neutral_iter
 
+from .errors import ReportsFailures
 from .worker import LatestJob
 
 DEBOUNCE_MS = 300
@@ -53,7 +54,7 @@ def verdict_text(result) -> str:
             + (f", and {pose}" if pose else "") + "; transferred poses will carry the difference")
 
 
-class NeutralPanel(QtWidgets.QWidget):
+class NeutralPanel(ReportsFailures, QtWidgets.QWidget):
     """Verdict, score, regions and the best-source-pose action."""
 
     checked = QtCore.Signal(object)            # the CheckResult shown (or None)
@@ -120,13 +121,6 @@ class NeutralPanel(QtWidgets.QWidget):
         self.preset.currentTextChanged.connect(lambda _: self.schedule())
         for ev in (state.events.meshes, state.events.markers, state.events.correspondence):
             ev.connect(self.schedule)
-
-    def _guard(self, title, fn, *args, **kwargs):
-        try:
-            return fn(*args, **kwargs)
-        except Exception as exc:  # noqa: BLE001 - reported by the window
-            self.failed.emit(title, exc)
-        return None
 
     # -- running ------------------------------------------------------------
     def schedule(self) -> None:

@@ -20,10 +20,11 @@ from __future__ import annotations
 from PySide6 import QtCore, QtWidgets
 from PySide6.QtCore import Qt
 
+from .errors import ReportsFailures
 from .state import PIN_MODES
 
 
-class PinsPanel(QtWidgets.QWidget):
+class PinsPanel(ReportsFailures, QtWidgets.QWidget):
     """List of pins, the mode for new pins, pin-mode picking, remove / clear."""
 
     failed = QtCore.Signal(str, object)
@@ -68,13 +69,6 @@ class PinsPanel(QtWidgets.QWidget):
         self.mode_button.clicked.connect(lambda: self._guard("Pins", self.toggle_selected_mode))
         state.events.pins.connect(self.refresh)
         self.refresh()
-
-    def _guard(self, title, fn, *args, **kwargs):
-        try:
-            return fn(*args, **kwargs)
-        except Exception as exc:  # noqa: BLE001 - reported by the window
-            self.failed.emit(title, exc)
-        return None
 
     # -- edits --------------------------------------------------------------
     def wants_click(self, modifiers=Qt.KeyboardModifier.NoModifier) -> bool:

@@ -27,6 +27,7 @@ from PySide6.QtCore import Signal
 
 from dtviewer.core.errors import DtviewerError
 
+from .errors import ReportsFailures
 from .weight_curves import WeightCurves
 from .worker import LatestJob
 
@@ -46,7 +47,7 @@ def is_rig_npz(path) -> bool:
         return False
 
 
-class RigPanel(QtWidgets.QWidget):
+class RigPanel(ReportsFailures, QtWidgets.QWidget):
     """The Rig dock (see the module docstring)."""
 
     failed = Signal(str, object)       # (title, exception)
@@ -151,13 +152,6 @@ class RigPanel(QtWidgets.QWidget):
         playback.frameDrawn.connect(self._frame_drawn)
         playback.cacheProgress.connect(lambda *_: self._sync_timer.isActive() or self._sync_timer.start())
         self._rig_changed()
-
-    def _guard(self, title, fn, *args, **kwargs):
-        try:
-            return fn(*args, **kwargs)
-        except Exception as exc:  # noqa: BLE001 - reported by the window
-            self.failed.emit(title, exc)
-        return None
 
     # -- loading ------------------------------------------------------------
     def load_rig(self, path) -> None:

@@ -27,6 +27,7 @@ import numpy as np
 from PySide6 import QtCore, QtWidgets
 from PySide6.QtCore import Qt, Signal
 
+from .errors import ReportsFailures
 from .playback import SolverLoop, TransferSession
 from .worker import LatestJob
 
@@ -220,7 +221,7 @@ class PlaybackController(QtCore.QObject):
         self.failed.emit(failure)
 
 
-class TimelinePanel(QtWidgets.QWidget):
+class TimelinePanel(ReportsFailures, QtWidgets.QWidget):
     """The timeline dock (see the module docstring)."""
 
     busyChanged = Signal(bool)          # playing or dragging: the window hides the marker numbers
@@ -320,13 +321,6 @@ class TimelinePanel(QtWidgets.QWidget):
         ev.transfer.connect(self._transfer_settings_changed)
         ev.pose.connect(lambda: self.sync(state.view.pose_index))
         self.set_enabled(False)
-
-    def _guard(self, title, fn, *args, **kwargs):
-        try:
-            return fn(*args, **kwargs)
-        except Exception as exc:  # noqa: BLE001 - reported by the window
-            self.failed.emit(title, exc)
-        return None
 
     def _button(self, text, tip, slot) -> QtWidgets.QToolButton:
         b = QtWidgets.QToolButton()
