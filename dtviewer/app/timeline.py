@@ -270,10 +270,8 @@ class TimelinePanel(ReportsFailures, QtWidgets.QWidget):
             "equation. Saved in the project and the export's manifest.")
         self.unmatched.setValue(state.transfer_settings.unmatched_weight)
         self.cache_bar = QtWidgets.QProgressBar()
-        self.cache_bar.setRange(0, 1)
-        self.cache_bar.setValue(0)
-        self.cache_bar.setFormat("cached %v/%m")
         self.cache_bar.setToolTip("frames transferred and cached in the background")
+        self._reset_cache_bar()
         self.cache_bar.setMaximumWidth(150)
         self.solve_button = QtWidgets.QPushButton("Solve again")
         self.solve_button.setToolTip("the correspondence is out of date: solve it again (Ctrl+R)")
@@ -361,6 +359,7 @@ class TimelinePanel(ReportsFailures, QtWidgets.QWidget):
         self.slider.setRange(-1, n - 1)
         self.slider.blockSignals(False)
         self.set_enabled(n > 0)
+        self._reset_cache_bar()
         self.sync(self.state.view.pose_index)
 
     def inputs_changed(self) -> None:
@@ -369,9 +368,8 @@ class TimelinePanel(ReportsFailures, QtWidgets.QWidget):
         self.playback.reset()
         stale = st.poses is not None and st.status("correspondence") == "stale"
         self.solve_button.setVisible(stale)
+        self._reset_cache_bar()
         if stale:
-            self.cache_bar.setRange(0, 1)
-            self.cache_bar.setValue(0)
             self.info.setText(f"correspondence out of date ({st.stale_reason()}): the poses are not "
                               "transferred until you solve again")
         elif self.playback.active:
@@ -386,9 +384,18 @@ class TimelinePanel(ReportsFailures, QtWidgets.QWidget):
         s = self.playback.session
         self.info.setText(f"factorized in {s.build_seconds:.2f} s" if s is not None else "")
 
+    def _reset_cache_bar(self) -> None:
+        """Nothing cached: "cached 0/N" for the N poses, or "no frames" without poses (a bar of 0/1
+        said nothing true)."""
+        n = self.n_frames
+        self.cache_bar.setRange(0, max(n, 1))
+        self.cache_bar.setValue(0)
+        self.cache_bar.setFormat("cached %v/%m" if n else "no frames")
+
     def _cache_progress(self, done: int, total: int) -> None:
         self.cache_bar.setRange(0, max(total, 1))
         self.cache_bar.setValue(done)
+        self.cache_bar.setFormat("cached %v/%m")
 
     def sync(self, index: int) -> None:
         """Show pose ``index`` (-1 the reference) on the slider and label, without side effects."""

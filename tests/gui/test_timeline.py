@@ -267,3 +267,18 @@ def test_cache_bar_counts_frames_solved_on_request(window, qtbot, demo, referenc
         assert window.timeline.cache_bar.maximum() == n
     finally:
         pb.precompute = True
+
+
+def test_cache_bar_says_what_is_cached_before_and_after_a_solve(window, qtbot, demo, reference_frames):
+    """Before a solve the bar counts the poses it will cache (it said "cached 0/1"), then fills up;
+    without poses it says there are no frames."""
+    n = len(reference_frames)
+    window.open_demo("creature")
+    bar = window.timeline.cache_bar
+    assert (bar.text(), bar.maximum()) == (f"cached 0/{n}", n)
+    window.state.set_correspondence(demo[1])
+    qtbot.waitUntil(lambda: bar.value() == n, timeout=30000)
+    assert bar.text() == f"cached {n}/{n}"
+    window.state.set_poses(None)
+    QtWidgets.QApplication.processEvents()
+    assert bar.text() == "no frames" and bar.value() == 0
