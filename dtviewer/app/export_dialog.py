@@ -10,7 +10,9 @@ the frames are solved and written by the command line's export,
 :func:`dtviewer.core.transfer_export.export_transfer_iter` (same solver, same inputs and pins), into a
 staged, locked folder (:class:`dtviewer.core.atomic.StagedOutput`) that is
 moved into place with ``manifest.json`` last: a cancelled or failed export leaves the folder as it
-was, and the files are byte for byte what ``dtviewer transfer`` writes for the same inputs.
+was, and the files are byte for byte what ``dtviewer transfer`` writes for the same inputs.  When
+the timeline's factorization of the current inputs is ready, the export solves with it
+(:meth:`ExportDialog.current_transfer`) instead of factorizing again.
 Existing outputs are only overwritten after a confirmation.
 
 In rig mode (a rig loaded, "Rig mode" ticked) the export writes what ``dtviewer transfer
@@ -66,6 +68,7 @@ class ExportDialog(QtWidgets.QDialog):
         super().__init__(parent)
         self.state = state
         self.playback = playback        # the timeline's controller
+        self.reused_factorization = False   # the last export used the timeline's factorization
         self.setWindowTitle("Export transferred sequence")
         self.exporter = LatestJob("export", self)
         self.exporter.progress.connect(self._progress)
@@ -215,10 +218,14 @@ class ExportDialog(QtWidgets.QDialog):
         weight = st.transfer_settings.unmatched_weight
         source, target, poses = st.source, st.target, st.poses.vertices[indices]
         # solved as `dtviewer transfer` solves them (its default solver, frames in batches), so the
-        # files are the command line's bytes for the same inputs
-        prepare = Transfer.prepare(target, corr.pairs, source=source, anchor="centroid",
-                                   constraints=[p.vertex for p in pins] or None, unmatched_weight=weight)
-        call = dict(transfer=prepare, fmt=fmt, indices=indices, force=force, normals=normals, fps=fps,
+        # files are the command line's bytes for the same inputs; the timeline's factorization of
+        # these inputs is reused when it is ready (the same Transfer the command line would build)
+        transfer = self.current_transfer()
+        if transfer is None:
+            transfer = Transfer.prepare(target, corr.pairs, source=source, anchor="centroid",
+                                        constraints=[p.vertex for p in pins] or None, unmatched_weight=weight)
+        self.reused_factorization = isinstance(transfer, Transfer)
+        call = dict(transfer=transfer, fmt=fmt, indices=indices, force=force, normals=normals, fps=fps,
                     constraint_positions=PinPositions(pins, source, target, corr.deformed) if pins else None,
                     source_paths=[st.poses.paths[i] if st.poses.paths else None for i in indices],
                     markers=markers, correspondence=corr if extras else None,
@@ -228,6 +235,21 @@ class ExportDialog(QtWidgets.QDialog):
         self._starting(f"exporting {len(indices)} frames as {fmt} to {outdir}...")
         self.exporter.start(lambda: self._files(export_transfer_iter(outdir, target, poses, names, **call)))
         return True
+
+    def current_transfer(self) -> Transfer | None:
+        """The timeline's factorized :class:`Transfer` when it was made from the current inputs
+        (meshes, poses, correspondence, pins, unmatched weight: the model's fingerprint of
+        ``"transfer"``), else None.  It is the Transfer the command line builds for them (same map,
+        source, centroid anchor, pins, weight and default backend), so the files stay its bytes;
+        its solves may run beside the timeline's (their buffers are per call)."""
+        from .playback import TransferSession
+
+        res = self.state.result("transfer")
+        session = res.value if res is not None else None
+        if not isinstance(session, TransferSession) or session.backend != "auto":
+            return None
+        T = session.transfer
+        return T if T.anchor == ("centroid", None) else None
 
     @staticmethod
     def _files(work):

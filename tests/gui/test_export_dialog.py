@@ -138,12 +138,17 @@ def test_export_needs_a_correspondence(window, tmp_path, dialogs):
         d.close()
 
 
-@pytest.mark.parametrize("fmt", ["obj", "glb", "npz"])
-def test_the_export_writes_the_bytes_the_command_line_writes(window, demo, tmp_path, fmt):
+@pytest.mark.parametrize("fmt, reuse", [("obj", True), ("glb", True), ("npz", True), ("obj", False)])
+def test_the_export_writes_the_bytes_the_command_line_writes(window, qtbot, demo, tmp_path, fmt, reuse,
+                                                             monkeypatch):
     """One export path: the dialog and `dtviewer transfer` write the same files, byte for byte,
-    manifest included, for the same inputs (files on disk, a saved correspondence)."""
+    manifest included, for the same inputs (files on disk, a saved correspondence), whether the
+    dialog reuses the timeline's factorization (no second one: Transfer.prepare is never called)
+    or, with no timeline session of these inputs, factorizes as the command line does."""
     import subprocess
     import sys
+
+    from dtviewer.app import export_dialog
 
     from dtviewer.core.markers import save_markers
     from dtviewer.core.meshio import write_obj
@@ -165,11 +170,20 @@ def test_the_export_writes_the_bytes_the_command_line_writes(window, demo, tmp_p
     QtWidgets.QApplication.processEvents()
     assert window.state.correspondence is not None
     n = len(window.state.poses)
+    prepared = []
+    real_prepare = export_dialog.Transfer.prepare
+    monkeypatch.setattr(export_dialog.Transfer, "prepare",
+                        lambda *a, **k: prepared.append(1) or real_prepare(*a, **k))
+    if reuse:                                   # the timeline's session of these inputs is ready
+        qtbot.waitUntil(lambda: window.state.result("transfer") is not None, timeout=30000)
+    else:
+        monkeypatch.setattr(export_dialog.ExportDialog, "current_transfer", lambda self: None)
     d = dialog_for(window, tmp_path / "gui", fmt=fmt, first=1, last=n, extras=False)
     try:
         d.export_button.click()
         d.wait()
         assert d.outcome == "done", d.status.text()
+        assert d.reused_factorization is reuse and len(prepared) == (0 if reuse else 1)
     finally:
         d.close()
     cli = subprocess.run([sys.executable, "-m", "dtviewer", "transfer", "--source", inputs / "source.obj",
