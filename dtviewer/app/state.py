@@ -445,6 +445,20 @@ class SetTransferSettings(Command):
         state.transfer_settings = self.old
 
 
+class SetRigSettings(Command):
+    """Change the subspace solve's options (objective, bounded, tikhonov)."""
+
+    def __init__(self, old, new) -> None:
+        self.old, self.new = old, new
+        self.text = "rig settings"
+
+    def do(self, state):
+        state.rig_settings = self.new
+
+    def undo(self, state):
+        state.rig_settings = self.old
+
+
 class SetSolveSettings(Command):
     def __init__(self, old, new) -> None:
         self.old, self.new = old, new
@@ -891,11 +905,13 @@ class AppState:
 
         new = replace(self.rig_settings, **changes)
         if new != self.rig_settings:
-            self.rig_settings = new
-            self._other_dirty = True
-            self.events.rig.emit()
-            self.events.results.emit("rig")
-            self.emit("dirty")
+            self.undo_stack.push(SetRigSettings(self.rig_settings, new), self)
+            self._announce_rig_settings()
+
+    def _announce_rig_settings(self) -> None:
+        self.events.rig.emit()
+        self.events.results.emit("rig")
+        self.emit("dirty")
 
     # -- meshes -------------------------------------------------------------
     def mesh(self, side: str) -> Mesh | None:
@@ -1329,6 +1345,8 @@ class AppState:
         elif isinstance(cmd, SetRig):
             self.events.rig.emit()
             self.emit("dirty")
+        elif isinstance(cmd, SetRigSettings):
+            self._announce_rig_settings()
         else:
             self.emit("markers", "selection", "dirty")
 

@@ -121,6 +121,27 @@ def test_bounded_toggles_the_plot_range_and_makes_the_results_out_of_date(window
     assert st.status("rig") == "current" and st.result("rig").value is old
 
 
+def test_rig_settings_are_undo_steps(window, qtbot, face):
+    """Each change of the subspace solve's options is one undo step: undo brings the setting, the
+    panel's widget and the rig result made with it back (they were changed for good before)."""
+    _open(window, face)
+    window.load_rig(face["rig_path"])
+    st, panel = window.state, window.rig_panel
+    old = _rig_session(qtbot, window)
+    QTest.mouseClick(panel.bounded, LEFT, pos=QtCore.QPoint(8, panel.bounded.height() // 2))
+    assert st.rig_settings.bounded is True and st.undo_stack.undo_text == "rig settings"
+    panel.objective.setCurrentText("full")
+    assert st.rig_settings.objective == "full" and st.status("rig") == "stale"
+    window.activateWindow()                         # Ctrl+Z goes to the active window
+    qtbot.waitUntil(window.isActiveWindow, timeout=5000)
+    _undo(window, qtbot)
+    assert st.rig_settings.objective == "edge" and panel.objective.currentText() == "edge"
+    assert st.undo() == "rig settings"
+    assert st.rig_settings.bounded is False and not panel.bounded.isChecked()
+    assert st.status("rig") == "current" and st.result("rig").value is old
+    assert st.redo() == "rig settings" and panel.bounded.isChecked() and st.rig_settings.bounded is True
+
+
 def test_display_modes_rig_free_and_both_with_a_ghost(window, qtbot, face):
     _open(window, face)
     window.load_rig(face["rig_path"])
