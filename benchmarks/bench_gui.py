@@ -3,6 +3,13 @@
 Run under an X display, e.g.::
 
     xvfb-run -a -s "-screen 0 1920x1080x24" python benchmarks/bench_gui.py [--repeat 3] [--picks 40] [--hovers 50]
+        [--mesh horse,camel --subdivide 8,5] [--rotations 30]
+
+``--mesh SOURCE,TARGET`` (``horse``/``camel`` from the shared data, or OBJ paths) with
+``--subdivide S,T`` (tests/meshes.py ``subdivide``: every triangle cut into s^2, the original
+vertices keep their indices, so the 107 markers stay valid) opens a big pair instead: ``8,5``
+gives the horse 1.08 M and the camel 1.1 M triangles.  The subdivided meshes are written as OBJ
+files to a temporary folder first (not timed), so "open" reads them as a user would.
 
 Figures (median of several runs):
 
@@ -19,6 +26,10 @@ Figures (median of several runs):
   Also the picker alone (``pick_at``: screen-space snap with the visibility ray test).
 - drag: a marker end dragged over the camel: each mouse move -> the landing vertex marked on
   screen; the release -> the marker moved (one undo step) and its glyph redrawn on screen.
+- rotate: a left drag on the target view, ``--rotations`` mouse moves, each -> the rotated frame
+  on screen (the camera interaction's frames; for a mesh above the interaction proxy's threshold
+  these draw the proxy); then the frame after the drag's release once the view is idle (the full
+  mesh again).  Baseline: one frame of the target view with the full mesh.
 """
 
 from __future__ import annotations
@@ -37,6 +48,10 @@ def main(argv=None) -> int:
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--picks", type=int, default=40)
     ap.add_argument("--hovers", type=int, default=50)
+    ap.add_argument("--rotations", type=int, default=30)
+    ap.add_argument("--mesh", default=None, help="SOURCE,TARGET: horse, camel or OBJ paths (default: the "
+                                                "horse and camel references)")
+    ap.add_argument("--subdivide", default="1,1", help="S,T: subdivide source and target (s^2 x triangles)")
     args = ap.parse_args(argv)
 
     import tempfile
@@ -48,8 +63,9 @@ def main(argv=None) -> int:
     from dtviewer.app.main_window import MainWindow
     from dtviewer.core.meshio import load_mesh
 
-    horse, camel, cons = (shared_file(n) for n in ("horse-reference.obj", "camel-reference.obj",
-                                                  "horse-camel.cons"))
+    cons = shared_file("horse-camel.cons")
+    workdir = tempfile.mkdtemp(prefix="dtviewer-bench-")
+    horse, camel = mesh_files(args.mesh, args.subdivide, workdir)
     app = QtWidgets.QApplication.instance() or QtWidgets.QApplication(sys.argv[:1])
     state_dir = tempfile.mkdtemp(prefix="dtviewer-bench-")
 
@@ -73,8 +89,9 @@ def main(argv=None) -> int:
         app.processEvents()
         window.render_all()
         open_times.append(time.perf_counter() - t0)
-    assert window.state.source.n_vertices == 8431 and window.state.target.n_vertices == 21887
     open_med = statistics.median(open_times)
+    src_mesh, tgt_mesh = window.state.source, window.state.target
+    open_idle = idle_after_open(window, app)
 
     # picks: pixels of camel vertices facing the camera, spread over the mesh
     view = window.right
@@ -190,15 +207,27 @@ def main(argv=None) -> int:
         view.render_now()
         until_painted(("target",), before)
 
+    wait_idle(window, app)
     render_med, _, _ = timed(one_frame, 10)
+    rotate, rotate_idle = rotate_frames(window, view, app, painted, until_painted, args.rotations)
+    full_points = view.poly.n_points
     screen = screen_report(window)
     pick_med = statistics.median(pick_times)
     window.shutdown()
 
     print(f"machine: {machine()}; {screen}")
-    print(f"open horse+camel+markers, drawn: median {open_med:.2f} s over {args.repeat} "
-          f"(runs {', '.join(f'{t:.2f}' for t in open_times)}); budget 3 s")
+    print(f"source {src_mesh.name}: {src_mesh.n_vertices} vertices, {src_mesh.n_faces} triangles; "
+          f"target {tgt_mesh.name}: {tgt_mesh.n_vertices} vertices, {tgt_mesh.n_faces} triangles")
+    print(f"open source+target+markers, drawn: median {open_med:.2f} s over {args.repeat} "
+          f"(runs {', '.join(f'{t:.2f}' for t in open_times)}); budget 3 s (5 s at 1 M triangles)")
     print(f"  baseline load_mesh x2: {base:.2f} s; ratio open/baseline {open_med / base:.2f}")
+    print(f"  then until the views are idle (interaction proxies built, if any): {open_idle:.2f} s")
+    rot_med = statistics.median(rotate)
+    print(f"rotate the target view (left drag, move -> frame on screen): median {rot_med * 1000:.1f} ms, "
+          f"p90 {np.percentile(rotate, 90) * 1000:.1f} ms, worst {max(rotate) * 1000:.1f} ms of {len(rotate)} moves; "
+          f"goal 100 ms; {rotate_idle[1]} of {full_points} points drawn while rotating")
+    print(f"  release -> full mesh back on screen when idle: {rotate_idle[0] * 1000:.0f} ms "
+          f"(the idle delay included); ratio rotate frame / full frame {rot_med / render_med:.2f}")
     print(f"pick on the camel (click -> pending marker drawn): median {pick_med * 1000:.1f} ms, "
           f"max {max(pick_times) * 1000:.1f} ms over {len(pick_times)} clicks; budget 100 ms")
     print(f"commit click (pair added, both views redrawn): median "
@@ -217,6 +246,116 @@ def main(argv=None) -> int:
           f"drop -> marker moved and drawn median {statistics.median(drops) * 1000:.1f} ms, worst "
           f"{max(drops) * 1000:.1f} ms of {len(drops)} ({moved} landed where dropped)")
     return 0
+
+
+def mesh_files(spec: str | None, levels: str, workdir: str):
+    """(source path, target path): the shared horse and camel references, or ``spec``'s meshes
+    subdivided by ``levels`` ("S,T") and written as OBJ files to ``workdir``."""
+    from pathlib import Path
+
+    names = (spec or "horse,camel").split(",")
+    s = [int(x) for x in levels.split(",")]
+    if len(names) != 2 or len(s) != 2:
+        raise SystemExit("--mesh SOURCE,TARGET and --subdivide S,T")
+    out = []
+    for name, k in zip(names, s):
+        path = shared_file(f"{name}-reference.obj") if name in ("horse", "camel") else Path(name)
+        if k == 1:
+            out.append(path)
+            continue
+        from meshes import subdivide
+
+        from dtviewer.core.meshio import load_mesh, write_obj
+
+        m = load_mesh(path)
+        V, F = subdivide(m.vertices, m.faces, k)
+        dest = Path(workdir) / f"{path.stem.replace('-reference', '')}-x{k}.obj"
+        write_obj(dest, V, F)
+        out.append(dest)
+    return out
+
+
+def big_meshes(spec: str | None, levels: str):
+    """(source Mesh, target Mesh) as :func:`mesh_files` describes, in memory."""
+    from pathlib import Path
+
+    from dtviewer.core.meshio import Mesh, load_mesh
+
+    names = (spec or "horse,camel").split(",")
+    s = [int(x) for x in levels.split(",")]
+    out = []
+    for name, k in zip(names, s):
+        path = shared_file(f"{name}-reference.obj") if name in ("horse", "camel") else Path(name)
+        m = load_mesh(path)
+        if k > 1:
+            from meshes import subdivide
+
+            m = Mesh(*subdivide(m.vertices, m.faces, k), name=f"{m.name}-x{k}")
+        out.append(m)
+    return out
+
+
+def _views_idle(window) -> bool:
+    return all(getattr(v, "idle", True) for v in window.views.values())
+
+
+def wait_idle(window, app, timeout: float = 120.0) -> float:
+    """Spin the event loop until both views are idle (no proxy being built, none shown); seconds."""
+    from PySide6 import QtCore
+
+    t0 = time.perf_counter()
+    end = time.monotonic() + timeout
+    while not _views_idle(window) and time.monotonic() < end:
+        app.processEvents(QtCore.QEventLoop.ProcessEventsFlag.AllEvents, 20)
+        time.sleep(0.005)
+    return time.perf_counter() - t0
+
+
+def idle_after_open(window, app) -> float:
+    return wait_idle(window, app)
+
+
+def rotate_frames(window, view, app, painted, until_painted, moves: int):
+    """A left drag across ``view``: seconds per mouse move until its frame is on screen, and
+    (seconds from the release until the full mesh is back on screen, points drawn while rotating)."""
+    from PySide6 import QtCore, QtGui, QtWidgets
+    from PySide6.QtCore import Qt
+
+    w = view.widget
+    c = QtCore.QPointF(w.width() / 2, w.height() / 2)
+
+    def send(kind, pos, button, buttons):
+        ev = QtGui.QMouseEvent(kind, pos, w.mapToGlobal(pos), button, buttons, Qt.KeyboardModifier.NoModifier)
+        QtWidgets.QApplication.sendEvent(w, ev)
+
+    E = QtCore.QEvent.Type
+    left = Qt.MouseButton.LeftButton
+    send(E.MouseButtonPress, c, left, left)
+    app.processEvents()
+    times, drawn = [], 0
+    for k in range(1, moves + 1):
+        pos = c + QtCore.QPointF(6.0 * k if k <= moves // 2 else 6.0 * (moves - k), 2.0 * (k % 3))
+        before = dict(painted)
+        t0 = time.perf_counter()
+        send(E.MouseMove, pos, Qt.MouseButton.NoButton, left)
+        until_painted(("target",), before)
+        times.append(time.perf_counter() - t0)
+        drawn = max(drawn, shown_points(view))
+    before = dict(painted)
+    t0 = time.perf_counter()
+    send(E.MouseButtonRelease, c, left, Qt.MouseButton.NoButton)
+    wait_idle(window, app, timeout=30)
+    if getattr(view, "proxy_shown", False) is False and painted["target"] == before["target"]:
+        until_painted(("target",), before)
+    idle = time.perf_counter() - t0
+    return times, (idle, drawn)
+
+
+def shown_points(view) -> int:
+    """Points of the mesh actor drawn now (the proxy's when it is shown)."""
+    actor = getattr(view, "shown_actor", None)
+    actor = actor() if callable(actor) else view.actor
+    return int(actor.GetMapper().GetInput().GetNumberOfPoints())
 
 
 if __name__ == "__main__":

@@ -3,6 +3,14 @@
 Run under an X display::
 
     xvfb-run -a -s "-screen 0 1920x1080x24" python benchmarks/bench_timeline.py [--frames 90] [--scrubs 40] [--seconds 3] [--canvas image|gl|both]
+        [--mesh camel --subdivide 5]
+
+``--mesh NAME`` (``horse``/``camel`` from the shared data, or an OBJ path) with ``--subdivide S``
+(tests/meshes.py ``subdivide``; ``camel`` by 5: 1.1 M triangles) measures a big mesh instead: it
+is both the source and the target, with the identity correspondence (every triangle onto
+itself; no markers), and the poses are ``--frames`` (default 12 then) smooth bends of it.  What is
+measured is the viewer drawing 1 M-triangle frames on both views; the transfer's own cost at that
+size is ``benchmarks/bench_scale.py``'s.
 
 Set-up (not timed): a window with the horse and camel references, the 107
 markers, the correspondence computed once (``correspond``), and a source
@@ -46,7 +54,12 @@ def main(argv=None) -> int:
     ap.add_argument("--canvas", choices=("image", "gl", "both"), default="both",
                     help="how the views draw (dtviewer.app.canvas): off-screen image, GL widget, or both "
                          "one after the other in this run (default, with their ratio)")
+    ap.add_argument("--mesh", default=None, help="a big mesh instead of horse -> camel (see above)")
+    ap.add_argument("--subdivide", type=int, default=1)
     args = ap.parse_args(argv)
+    big = args.mesh is not None
+    if big and "--frames" not in " ".join(argv or __import__("sys").argv):
+        args.frames = 12
 
     import glob
     import tempfile
@@ -59,19 +72,35 @@ def main(argv=None) -> int:
     from dtviewer.core.meshio import Mesh, PoseSequence, load_mesh, load_poses
 
     app = QtWidgets.QApplication.instance() or QtWidgets.QApplication([])
-    horse = load_mesh(shared_file("horse-reference.obj"))
-    camel = load_mesh(shared_file("camel-reference.obj"))
-    markers = load_markers(shared_file("horse-camel.cons"), horse.n_vertices, camel.n_vertices)
-    base = load_poses(sorted(glob.glob(str(shared_file("horse-reference.obj").parent / "horse-[0-9]*.obj"))),
-                      horse).vertices
-    t = np.linspace(0, len(base) - 1, args.frames)
-    i0 = np.minimum(np.floor(t).astype(int), len(base) - 2)
-    w = (t - i0)[:, None, None]
-    V = (1 - w) * base[i0] + w * base[i0 + 1]
-    poses = PoseSequence(V, [f"blend-{k:03d}" for k in range(args.frames)], [None] * args.frames)
-    t0 = time.perf_counter()
-    corr = correspond(horse, camel, markers)
-    corr_s = time.perf_counter() - t0
+    if big:
+        from types import SimpleNamespace
+
+        from bench_gui import big_meshes
+
+        horse, _ = big_meshes(f"{args.mesh},{args.mesh}", f"{args.subdivide},1")
+        camel = horse
+        markers = None
+        V = bends(horse.vertices, args.frames)
+        poses = PoseSequence(V, [f"bend-{k:03d}" for k in range(args.frames)], [None] * args.frames)
+        t0 = time.perf_counter()
+        # an object without hashes is taken as made for the current inputs (AppState.set_correspondence)
+        corr = SimpleNamespace(pairs=np.repeat(np.arange(horse.n_faces)[:, None], 2, axis=1),
+                               deformed=horse.vertices.copy(), report={}, params={})
+        corr_s = time.perf_counter() - t0
+    else:
+        horse = load_mesh(shared_file("horse-reference.obj"))
+        camel = load_mesh(shared_file("camel-reference.obj"))
+        markers = load_markers(shared_file("horse-camel.cons"), horse.n_vertices, camel.n_vertices)
+        base = load_poses(sorted(glob.glob(str(shared_file("horse-reference.obj").parent / "horse-[0-9]*.obj"))),
+                          horse).vertices
+        t = np.linspace(0, len(base) - 1, args.frames)
+        i0 = np.minimum(np.floor(t).astype(int), len(base) - 2)
+        w = (t - i0)[:, None, None]
+        V = (1 - w) * base[i0] + w * base[i0 + 1]
+        poses = PoseSequence(V, [f"blend-{k:03d}" for k in range(args.frames)], [None] * args.frames)
+        t0 = time.perf_counter()
+        corr = correspond(horse, camel, markers)
+        corr_s = time.perf_counter() - t0
 
     def measure(canvas: str) -> dict:
         """One window drawing through ``canvas``: the scrub and playback figures and the baselines."""
@@ -86,7 +115,8 @@ def main(argv=None) -> int:
         st.set_mesh("source", horse)
         st.set_mesh("target", camel)
         st.set_poses(poses, [])
-        st.set_markers(markers)
+        if markers is not None:
+            st.set_markers(markers)
         win.set_show_labels(args.markers == "labels")
         win.set_show_markers(args.markers != "off")
         app.processEvents()
@@ -124,24 +154,25 @@ def main(argv=None) -> int:
                 n = len(renders)
                 t0 = time.perf_counter()
                 win.timeline.slider.setValue(int(k))
-                spin_until(lambda: any(s == k for _, s in renders[n:]))
+                spin_until(lambda: any(s == k for _, s in renders[n:]), timeout=600 if big else 30)
                 out.append(next(t for t, s in renders[n:] if s == k) - t0)
             return out
 
         rng = np.random.default_rng(0)
         pb.precompute = False
         st.set_correspondence(corr)
-        spin_until(lambda: pb.session is not None)
+        spin_until(lambda: pb.session is not None, timeout=1200 if big else 30)
         # the neutral-pose check reruns after the correspondence changes (a Python-heavy worker that
         # competes for the GIL): measure once it is done, as a user scrubbing a moment later would
-        spin_until(lambda: not win.neutral_panel.busy, timeout=60)
+        spin_until(lambda: not win.neutral_panel.busy, timeout=600 if big else 60)
+        spin_until(lambda: all(getattr(v, "idle", True) for v in win.views.values()), timeout=600)
         jumps = rng.permutation(args.frames)[: args.scrubs]
         uncached = scrub(jumps)
         assert pb.session.solves >= len(jumps)
         # cache everything, then scrub and play
         pb.precompute = True
         pb.loop.precompute(True)
-        spin_until(lambda: len(pb.session.cache) == args.frames, timeout=120)
+        spin_until(lambda: len(pb.session.cache) == args.frames, timeout=1200 if big else 120)
         cached = scrub(rng.permutation(args.frames)[: args.scrubs])
 
         def play(fps: float) -> float:
@@ -174,14 +205,14 @@ def main(argv=None) -> int:
             app.processEvents()
 
         frames = [pb.session.cache[k] for k in range(args.frames)]
-        count = min(30, args.frames)
+        count = min(4 if big else 30, args.frames)
         t0 = time.perf_counter()
         for k in range(count):
             rebuild(frames[k], poses.vertices[k])
         rebuild_fps = count / (time.perf_counter() - t0)
         T = pb.session.transfer
         sync = []
-        for k in jumps[:10]:
+        for k in jumps[:3 if big else 10]:
             t0 = time.perf_counter()
             rebuild(T.pose(poses.vertices[k]), poses.vertices[k])
             sync.append(time.perf_counter() - t0)
@@ -200,7 +231,8 @@ def main(argv=None) -> int:
         return f"median {1000 * statistics.median(xs):6.1f} ms, p90 {1000 * np.percentile(xs, 90):6.1f} ms"
 
     print(f"machine: {machine()}")
-    print(f"markers: {args.markers}; horse ({horse.n_vertices} v) -> camel ({camel.n_vertices} v), {args.frames} frames; "
+    print(f"markers: {args.markers}; {horse.name} ({horse.n_vertices} v, {horse.n_faces} triangles) -> "
+          f"{camel.name} ({camel.n_vertices} v, {camel.n_faces} triangles), {args.frames} frames; "
           f"correspondence {corr_s:.2f} s (once)")
     for canvas, r in results.items():
         print(f"-- canvas {canvas} (transfer factorized in {r['build_s']:.2f} s on the worker); {r['screen']}")
@@ -217,6 +249,22 @@ def main(argv=None) -> int:
         print(f"image canvas vs GL widget: playback {a['fps_max'] / b['fps_max']:.2f}x the frame rate, "
               f"uncached scrub {statistics.median(b['uncached']) / statistics.median(a['uncached']):.2f}x faster")
     return 0
+
+
+def bends(V: np.ndarray, frames: int) -> np.ndarray:
+    """``frames`` smooth poses of ``V (n, 3)``: a bend about the z axis growing along x, swinging."""
+    V = np.asarray(V, np.float64)
+    lo, hi = V.min(axis=0), V.max(axis=0)
+    u = (V[:, 0] - lo[0]) / max(hi[0] - lo[0], 1e-12)              # 0 .. 1 along x
+    c = (lo + hi) / 2
+    out = np.empty((frames,) + V.shape)
+    for k in range(frames):
+        a = 0.5 * np.sin(2 * np.pi * k / max(frames, 1)) * (u - 0.5)    # radians, per vertex
+        x, y = V[:, 0] - c[0], V[:, 1] - c[1]
+        out[k, :, 0] = c[0] + np.cos(a) * x - np.sin(a) * y
+        out[k, :, 1] = c[1] + np.sin(a) * x + np.cos(a) * y
+        out[k, :, 2] = V[:, 2]
+    return out
 
 
 if __name__ == "__main__":
