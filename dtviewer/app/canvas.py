@@ -25,7 +25,9 @@ Both canvases give a MeshView the same things:
   overlay alone, without rendering the 3-D scene again (a hover, a label appearing);
 - ``set_labels(points, texts, rank, emphasis)`` / ``move_labels(points)`` / ``show_labels(on)`` /
   ``labels()``: the overlay's labels;
-- ``presented``: a signal emitted when a new frame has been painted on screen (benchmarks).
+- ``presented``: a signal emitted when a new frame has been painted on screen (benchmarks);
+- ``interactor_style()``: the VTK interactor style moving the camera (its ``Start/EndInteractionEvent``
+  tell a view when the camera is being dragged: big meshes draw their proxy meanwhile).
 """
 
 from __future__ import annotations
@@ -175,6 +177,9 @@ class ImageCanvas(_Labels, QtWidgets.QWidget):
     @property
     def widget(self) -> QtWidgets.QWidget:
         return self
+
+    def interactor_style(self):
+        return self.iren.GetInteractorStyle()
 
     def draw(self) -> None:
         """Render now; the frame is read back and the widget repainted."""
@@ -365,6 +370,10 @@ class GLCanvas(_Labels):
 
     def refresh_overlay(self) -> None:
         self._overlay_widget.update()
+
+    def interactor_style(self):
+        iren = getattr(self.plotter, "iren", None)
+        return iren.interactor.GetInteractorStyle() if iren is not None else None
 
     def draw(self) -> None:
         if not self._closed:

@@ -17,6 +17,13 @@ A left click that travels less than :data:`CLICK_SLOP` pixels between press and 
 pick; anything longer is left to VTK as a rotation, except a press on a marker's glyph: dragging
 it moves that end of the marker (``drag_moved`` while moving, ``drag_finished`` on release; Esc,
 through :meth:`cancel_drag`, abandons it), and the camera stays still.
+
+**Big meshes** (:mod:`dtviewer.app.proxy`): a mesh of more than ``proxy.PROXY_ABOVE`` triangles
+gets an interaction proxy, built on a worker after the mesh is shown.  While the camera moves
+(a drag or the wheel, on this view or on the view linked to it) or the shown pose changes (the
+timeline), the view draws the proxy -- the pose's vertices mapped onto it -- and the full mesh
+again once idle for ``proxy.IDLE_MS``.  Picking, hover, the glyphs and the labels always use
+the full mesh's points.
 """
 
 from __future__ import annotations
@@ -31,9 +38,10 @@ from vtkmodules.vtkCommonDataModel import vtkStaticCellLocator
 from vtkmodules.vtkRenderingCore import vtkCellPicker, vtkWindowToImageFilter
 
 from ..core.meshio import VertexNormals, is_closed_outward
-from . import colors
+from . import colors, proxy as proxies
 from .canvas import camera_projection, make_canvas
 from .overlay import project
+from .worker import LatestJob
 
 CLICK_SLOP = 4          # pixels of mouse travel that still count as a click
 SNAP_PIXELS = 14        # a click picks the visible vertex nearest the cursor within this many pixels
@@ -121,6 +129,7 @@ class MeshView(QtWidgets.QWidget):
         self._render_timer.setSingleShot(True)
         self._render_timer.timeout.connect(self.render_now)
         self.color_mode = "plain"
+        self._colors = (None, None)        # (point_rgb, cell_rgb) of the shown colouring
         self._marker_state = None
         self._marker_key = None
         self._glyph_sets: list = []
@@ -132,6 +141,28 @@ class MeshView(QtWidgets.QWidget):
         self._closed_for = (None, False)   # (faces array, is_closed_outward) of the shown mesh
         self.widget.installEventFilter(self)
         self.widget.setMouseTracking(True)
+        # the interaction proxy of a big mesh (see the module docstring)
+        self.proxy_above: int | None = None      # None: proxy.PROXY_ABOVE
+        self.proxy: proxies.Proxy | None = None
+        self._proxy_poly: pv.PolyData | None = None
+        self._proxy_actor = None
+        self._proxy_normals = None
+        self.proxy_shown = False
+        self._full_normals_stale = False
+        self._interacting = False
+        self.partner: "MeshView | None" = None   # the view whose camera is linked to this one
+        self._proxy_job = LatestJob("proxy", self)
+        self._proxy_job.finished.connect(self._proxy_ready)
+        self._proxy_job.failed.connect(lambda f: None)   # no proxy: the full mesh is drawn throughout
+        self._proxy_for = None
+        self._idle_timer = QtCore.QTimer(self)
+        self._idle_timer.setSingleShot(True)
+        self._idle_timer.timeout.connect(self.show_full)
+        style = self.canvas.interactor_style()
+        if style is not None:
+            style.AddObserver("StartInteractionEvent", lambda *_: self._set_interacting(True))
+            style.AddObserver("EndInteractionEvent", lambda *_: self._set_interacting(False))
+        self.plotter.render_window.AddObserver("StartEvent", self._before_render)
 
     # -- mesh -----------------------------------------------------------------
     def set_mesh(self, mesh, reset_camera: bool = True) -> None:
@@ -143,6 +174,7 @@ class MeshView(QtWidgets.QWidget):
         self.actor = self.overlay_actor = None
         self.overlay = None
         self._locator = None
+        self._drop_proxy()
         self._marker_key = self._marker_state = None
         self._marker_vertices = self._label_vertices = np.zeros(0, np.int64)
         self._marks = []
@@ -165,6 +197,10 @@ class MeshView(QtWidgets.QWidget):
         if reset_camera:
             self.reset_camera()
         self.render()
+        if proxies.wants_proxy(mesh.n_faces, self.proxy_above):
+            V, F = mesh.vertices, mesh.faces
+            self._proxy_for = mesh
+            self._proxy_job.start(lambda: proxies.build_proxy_iter(V, F))
 
     def set_points(self, vertices: np.ndarray, render: bool = True,
                    normals: np.ndarray | None = None) -> None:
@@ -180,8 +216,16 @@ class MeshView(QtWidgets.QWidget):
         self._points = self.poly.points
         self._locator = None
         self._points_version += 1
+        if self._proxy_actor is not None:
+            # a new pose of a big mesh: its proxy now, the full mesh when idle
+            self._show_proxy()
+            self._idle_timer.start(proxies.IDLE_MS)
+            self._update_proxy_points()
         if self._smooth and self.actor is not None:
-            self._update_normals(normals)
+            if self.proxy_shown and (normals is None or np.shape(normals) != (self.mesh.n_vertices, 3)):
+                self._full_normals_stale = True      # computed when the full mesh is shown again
+            else:
+                self._update_normals(normals)
         if self._marker_state is not None or len(self._label_vertices) or self._marks:
             self._move_markers()
         if render:
@@ -209,6 +253,8 @@ class MeshView(QtWidgets.QWidget):
             self.actor = self.plotter.add_mesh(self.poly, color=color, scalars=None, **kwargs)
         self._picker.InitializePickList()
         self._picker.AddPickList(self.actor)
+        self._colors = (point_rgb, cell_rgb)
+        self._make_proxy_actor()
         self._apply_culling()
         self._apply_shading()
         self.render()
@@ -236,6 +282,10 @@ class MeshView(QtWidgets.QWidget):
             if "Normals" in self.poly.point_data:
                 self.poly.point_data.remove("Normals")
             prop.SetInterpolationToFlat()
+        self._full_normals_stale = False
+        if self._proxy_actor is not None:
+            self._update_proxy_points()
+            self._proxy_actor.GetProperty().SetInterpolation(prop.GetInterpolation())
 
     def _update_normals(self, N: np.ndarray | None = None) -> None:
         if N is None or np.shape(N) != (self.mesh.n_vertices, 3):
@@ -275,6 +325,121 @@ class MeshView(QtWidgets.QWidget):
     def _apply_culling(self) -> None:
         if self.actor is not None:
             self.actor.GetProperty().SetBackfaceCulling(self._cull and self.closed_surface())
+        if self._proxy_actor is not None:
+            self._proxy_actor.GetProperty().SetBackfaceCulling(self._cull and self.closed_surface())
+
+    # -- the interaction proxy (big meshes) -------------------------------------
+    @property
+    def idle(self) -> bool:
+        """No proxy being built and the full mesh shown (what a still view draws)."""
+        return not self.proxy_shown and not self._proxy_job.busy
+
+    def shown_actor(self):
+        """The mesh actor drawn now: the proxy's while interacting, else the full mesh's."""
+        return self._proxy_actor if self.proxy_shown else self.actor
+
+    def _drop_proxy(self) -> None:
+        self._proxy_job.drop()
+        self._idle_timer.stop()
+        self.proxy = self._proxy_poly = self._proxy_actor = self._proxy_normals = None
+        self._proxy_for = None
+        self.proxy_shown = False
+        self._full_normals_stale = False
+
+    def _proxy_ready(self, proxy) -> None:
+        if self.mesh is None or self._proxy_for is not self.mesh or proxy is None or not proxy.n_faces:
+            return
+        self.proxy = proxy
+        self._proxy_poly = pv.PolyData(proxy.points(self._points).astype(np.float64),
+                                       faces_to_vtk(proxy.faces))
+        self._proxy_normals = VertexNormals(proxy.faces, proxy.n_vertices)
+        self._make_proxy_actor()
+        self._apply_culling()
+        if self._interacting:
+            self._show_proxy()
+
+    def _make_proxy_actor(self) -> None:
+        """(Re)make the proxy's actor with the full mesh's colouring; hidden unless interacting."""
+        if self._proxy_poly is None or self.actor is None:
+            return
+        px, poly = self.proxy, self._proxy_poly
+        point_rgb, cell_rgb = self._colors
+        kwargs = dict(name="mesh-proxy", reset_camera=False, render=False, smooth_shading=False,
+                      show_scalar_bar=False, pickable=False, specular=0.15, ambient=0.15)
+        if point_rgb is not None:
+            poly.point_data["rgb"] = (np.clip(px.point_colors(point_rgb), 0, 1) * 255).astype(np.uint8)
+            actor = self.plotter.add_mesh(poly, scalars="rgb", rgb=True, preference="point", **kwargs)
+        elif cell_rgb is not None:
+            rgb = px.colors_from_cells(self.mesh.faces, np.clip(cell_rgb, 0, 1))
+            poly.point_data["rgb"] = (rgb * 255).astype(np.uint8)
+            actor = self.plotter.add_mesh(poly, scalars="rgb", rgb=True, preference="point", **kwargs)
+        else:
+            color = colors.PLAIN_SOURCE if self.side == "source" else colors.PLAIN_TARGET
+            if "rgb" in poly.point_data:
+                poly.point_data.remove("rgb")
+            actor = self.plotter.add_mesh(poly, color=color, scalars=None, **kwargs)
+        self._proxy_actor = actor
+        actor.GetProperty().SetInterpolation(self.actor.GetProperty().GetInterpolation())
+        actor.GetProperty().SetBackfaceCulling(self.actor.GetProperty().GetBackfaceCulling())
+        self._update_proxy_points()
+        actor.SetVisibility(self.proxy_shown)
+        self.actor.SetVisibility(not self.proxy_shown)
+
+    def _update_proxy_points(self) -> None:
+        poly = self._proxy_poly
+        if poly is None:
+            return
+        P = self.proxy.points(self._points)
+        poly.points[:] = P
+        poly.GetPoints().Modified()
+        poly.Modified()
+        if self._smooth:
+            N = self._proxy_normals(np.asarray(P, np.float64))
+            pd = poly.point_data
+            if "Normals" in pd and pd["Normals"].shape == N.shape:
+                pd["Normals"][:] = N
+                poly.GetPointData().GetNormals().Modified()
+            else:
+                pd["Normals"] = N
+                pd.active_normals_name = "Normals"
+
+    def _show_proxy(self) -> None:
+        if self._proxy_actor is None or self.proxy_shown:
+            return
+        self.proxy_shown = True
+        self._proxy_actor.SetVisibility(True)
+        self.actor.SetVisibility(False)
+
+    def show_full(self) -> None:
+        """Draw the full mesh again (the view is idle); renders when the proxy was shown."""
+        self._idle_timer.stop()
+        if not self.proxy_shown:
+            return
+        if self._interacting:
+            return                          # still dragging: the release brings the full mesh
+        if self._full_normals_stale and self._smooth:
+            self._update_normals()
+        self._full_normals_stale = False
+        self.proxy_shown = False
+        if self._proxy_actor is not None:
+            self._proxy_actor.SetVisibility(False)
+        if self.actor is not None:
+            self.actor.SetVisibility(True)
+        self.render()
+
+    def _set_interacting(self, on: bool, from_partner: bool = False) -> None:
+        """The camera is being dragged (``on``) or was released: the proxy while it moves."""
+        self._interacting = bool(on)
+        if not on and self.proxy_shown:
+            self._idle_timer.start(proxies.IDLE_MS)
+        if self.partner is not None and not from_partner:
+            self.partner._set_interacting(on, from_partner=True)
+
+    def _before_render(self, *_) -> None:
+        """A frame is about to be drawn: while the camera is dragged, draw the proxy."""
+        if self._interacting and self._proxy_actor is not None:
+            self._show_proxy()
+            self._idle_timer.start(proxies.IDLE_MS)
 
     # -- overlay (the deformed source drawn over the target) ----------------
     def set_overlay(self, vertices: np.ndarray | None, faces: np.ndarray | None = None,
@@ -536,7 +701,15 @@ class MeshView(QtWidgets.QWidget):
             return -1
         self._ensure_locator()
         dx, dy = self.to_display(x, y)
-        if not self._picker.Pick(dx, dy, 0, self.plotter.renderer):
+        hidden = not self.actor.GetVisibility()
+        if hidden:                  # the proxy is shown: the picker skips hidden actors
+            self.actor.SetVisibility(True)
+        try:
+            hit = self._picker.Pick(dx, dy, 0, self.plotter.renderer)
+        finally:
+            if hidden:
+                self.actor.SetVisibility(False)
+        if not hit:
             return -1
         cell = self._picker.GetCellId()
         if cell < 0 or cell >= self.mesh.n_faces:
@@ -724,6 +897,8 @@ class MeshView(QtWidgets.QWidget):
 
     def close_view(self) -> None:
         self._render_timer.stop()
+        self._idle_timer.stop()
+        self._proxy_job.shutdown()
         self.canvas.close_canvas()
 
 
@@ -748,6 +923,8 @@ class CameraLink:
         if self._observer is not None:
             shared.RemoveObserver(self._observer)
             self._observer = None
+        self.left.partner = self.right if on else None
+        self.right.partner = self.left if on else None
         if on:
             right.SetActiveCamera(shared)
 

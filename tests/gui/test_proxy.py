@@ -1,0 +1,215 @@
+"""The interaction proxy of big meshes (dtviewer.app.proxy) in a real view under Xvfb.
+
+The camel (43,814 triangles) stands in for a million-triangle mesh: the tests lower the view's
+threshold to 20,000 triangles and the proxy's size to about 4,000, so the suite stays fast.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from PySide6 import QtCore, QtWidgets
+from PySide6.QtCore import Qt
+
+from dtviewer.core.meshio import VertexNormals
+
+pytestmark = pytest.mark.gui
+
+
+@pytest.fixture
+def small_proxy(monkeypatch):
+    from dtviewer.app import proxy
+
+    monkeypatch.setattr(proxy, "PROXY_TRIANGLES", 4000)
+    monkeypatch.setattr(proxy, "IDLE_MS", 120)
+    return proxy
+
+
+def make_view(qapp, mesh, above):
+    from dtviewer.app.views import MeshView
+
+    host = QtWidgets.QWidget()
+    layout = QtWidgets.QVBoxLayout(host)
+    v = MeshView("target", canvas="image")
+    v.proxy_above = above
+    layout.addWidget(v)
+    host.resize(560, 640)
+    host.show()
+    qapp.processEvents()
+    v.set_mesh(mesh)
+    v.render_now()
+    qapp.processEvents()
+    return host, v
+
+
+@pytest.fixture
+def big_view(qapp, qtbot, camel, small_proxy):
+    host, v = make_view(qapp, camel, above=20_000)
+    qtbot.waitUntil(lambda: v.proxy is not None, timeout=20000)
+    qapp.processEvents()
+    yield v
+    v.close_view()
+    host.close()
+    host.deleteLater()
+    qapp.processEvents()
+
+
+def drawn_points(actor) -> int:
+    return int(actor.GetMapper().GetInput().GetNumberOfPoints())
+
+
+def test_the_proxy_is_a_coarse_copy_made_of_full_mesh_vertices(big_view, camel):
+    px = big_view.proxy
+    assert 2000 < px.n_faces <= 1.3 * 4000 < camel.n_faces
+    assert len(np.unique(px.vertex_map)) == px.n_vertices            # distinct full vertices
+    assert px.vertex_map.min() >= 0 and px.vertex_map.max() < camel.n_vertices
+    assert px.faces.min() >= 0 and px.faces.max() < px.n_vertices
+    # its points are exactly those full-mesh vertices (clustering kept input points)
+    P = np.asarray(big_view._proxy_poly.points, np.float64)
+    assert np.abs(P - camel.vertices[px.vertex_map]).max() <= 1e-9 * np.linalg.norm(np.ptp(camel.vertices, axis=0))
+    # the proxy keeps the orientation: its area-weighted normals mostly agree with the full mesh's
+    Np = VertexNormals(px.faces, px.n_vertices)(P)
+    Nf = VertexNormals(camel.faces, camel.n_vertices)(camel.vertices)[px.vertex_map]
+    assert np.median(np.sum(Np * Nf, axis=1)) > 0.9
+
+
+def test_rotating_draws_the_proxy_and_the_full_mesh_comes_back_when_idle(big_view, qtbot, camel):
+    view = big_view
+    assert view.idle and view.shown_actor() is view.actor
+    assert drawn_points(view.actor) == camel.n_vertices and view.actor.GetVisibility()
+    cam = view.plotter.renderer.GetActiveCamera()
+    before = np.array(cam.GetPosition())
+    start = QtCore.QPoint(view.widget.width() // 2, view.widget.height() // 2)
+    qtbot.mousePress(view.widget, Qt.MouseButton.LeftButton, pos=start)
+    seen = []
+    for k in range(1, 6):
+        qtbot.mouseMove(view.widget, start + QtCore.QPoint(15 * k, 4 * k))
+        QtWidgets.QApplication.processEvents()
+        actor = view.shown_actor()
+        seen.append((view.proxy_shown, drawn_points(actor), bool(actor.GetVisibility()),
+                     bool(view.actor.GetVisibility())))
+    assert np.linalg.norm(np.array(cam.GetPosition()) - before) > 0          # it rotated
+    assert seen == [(True, view.proxy.n_vertices, True, False)] * 5
+    # still held down: the proxy stays even after the idle delay
+    qtbot.wait(300)
+    assert view.proxy_shown
+    qtbot.mouseRelease(view.widget, Qt.MouseButton.LeftButton, pos=start + QtCore.QPoint(75, 20))
+    qtbot.waitUntil(lambda: view.idle, timeout=5000)
+    assert view.shown_actor() is view.actor and view.actor.GetVisibility()
+    assert not view._proxy_actor.GetVisibility()
+    assert drawn_points(view.actor) == camel.n_vertices
+
+
+def test_the_wheel_draws_the_proxy_until_idle(big_view, qtbot):
+    view = big_view
+    from PySide6 import QtGui
+
+    pos = QtCore.QPointF(view.widget.width() / 2, view.widget.height() / 2)
+    ev = QtGui.QWheelEvent(pos, view.widget.mapToGlobal(pos), QtCore.QPoint(), QtCore.QPoint(0, 120),
+                           Qt.MouseButton.NoButton, Qt.KeyboardModifier.NoModifier, Qt.ScrollPhase.NoScrollPhase,
+                           False)
+    QtWidgets.QApplication.sendEvent(view.widget, ev)
+    assert view.proxy_shown
+    qtbot.waitUntil(lambda: view.idle, timeout=5000)
+    assert view.actor.GetVisibility() and not view._proxy_actor.GetVisibility()
+
+
+def test_a_new_pose_shows_the_proxy_of_that_pose_then_the_full_pose(big_view, qtbot, camel):
+    view = big_view
+    view.set_smooth_shading(True)
+    rng = np.random.default_rng(3)
+    P = camel.vertices + 0.002 * rng.standard_normal(camel.vertices.shape)
+    view.set_points(P)
+    assert view.proxy_shown and not view.actor.GetVisibility()
+    px = view.proxy
+    assert np.array_equal(np.asarray(view._proxy_poly.points, np.float64), P[px.vertex_map])
+    assert np.array_equal(np.asarray(view.poly.points), P)            # the full mesh holds the pose
+    Np = VertexNormals(px.faces, px.n_vertices)(P[px.vertex_map])
+    assert np.abs(np.asarray(view._proxy_poly.point_data["Normals"]) - Np).max() <= 1e-6
+    qtbot.waitUntil(lambda: view.idle, timeout=5000)
+    N = VertexNormals(camel.faces, camel.n_vertices)(P)
+    assert np.abs(np.asarray(view.poly.point_data["Normals"]) - N).max() <= 1e-6   # computed when idle
+    assert view.actor.GetVisibility() and drawn_points(view.actor) == camel.n_vertices
+
+
+def test_the_proxy_takes_the_full_meshs_colours(big_view, camel):
+    view = big_view
+    rgb = np.random.default_rng(1).random((camel.n_vertices, 3))
+    view.set_colors("field", point_rgb=rgb)
+    got = np.asarray(view._proxy_poly.point_data["rgb"])
+    assert np.array_equal(got, (rgb[view.proxy.vertex_map] * 255).astype(np.uint8))
+    cells = np.zeros((camel.n_faces, 3))
+    cells[:, 0] = 1.0                                                  # every face red
+    view.set_colors("unmatched", cell_rgb=cells)
+    got = np.asarray(view._proxy_poly.point_data["rgb"])
+    assert np.array_equal(got, np.tile([255, 0, 0], (view.proxy.n_vertices, 1)).astype(np.uint8))
+
+
+def visible_isolated_vertex(view, exclude):
+    """A full-mesh vertex, not in ``exclude``, visible and facing the camera, with no other
+    projected vertex within 4 pixels (a click on its pixel picks exactly it)."""
+    xy, ok = view.screen_points()
+    P = np.asarray(view.poly.points)
+    cam = view.plotter.renderer.GetActiveCamera()
+    d = np.asarray(cam.GetDirectionOfProjection())
+    N = VertexNormals(view.mesh.faces, view.mesh.n_vertices)(P)
+    w, h = view.widget.width(), view.widget.height()
+    inside = ok & (xy[:, 0] > 20) & (xy[:, 0] < w - 20) & (xy[:, 1] > 20) & (xy[:, 1] < h - 20)
+    cand = np.flatnonzero(inside & (N @ d < -0.8))
+    cand = cand[~np.isin(cand, exclude)]
+    for v in np.random.default_rng(0).permutation(cand)[:400]:
+        near = np.flatnonzero(ok & (np.abs(xy[:, 0] - xy[v, 0]) < 5) & (np.abs(xy[:, 1] - xy[v, 1]) < 5))
+        others = near[near != v]
+        if (not len(others) or np.hypot(*(xy[others] - xy[v]).T).min() > 4) and view.visible_points(P[v][None])[0]:
+            return int(v)
+    raise AssertionError("no isolated visible vertex")
+
+
+def test_a_click_picks_the_full_mesh_vertex_even_while_the_proxy_is_shown(big_view, qtbot):
+    view = big_view
+    view.render_now()
+    v = visible_isolated_vertex(view, view.proxy.vertex_map)       # a vertex the proxy does not have
+    hits = []
+    view.vertex_clicked.connect(hits.append)
+    qtbot.mouseClick(view.widget, Qt.MouseButton.LeftButton, pos=view.from_world(view.poly.points[v]))
+    assert hits == [v]
+    # the same while the proxy is drawn (a pose just shown)
+    view.set_points(np.asarray(view.poly.points).copy())
+    view.render_now()
+    assert view.proxy_shown
+    qtbot.mouseClick(view.widget, Qt.MouseButton.LeftButton, pos=view.from_world(view.poly.points[v]))
+    assert hits == [v, v]
+    assert view.pick_vertex(*view.from_world(view.poly.points[v]).toTuple()) >= 0   # the picker sees the full mesh
+    qtbot.mouseMove(view.widget, view.from_world(view.poly.points[v]))
+    assert view.hover_vertex == v
+
+
+def test_small_meshes_never_use_a_proxy(qapp, qtbot, camel):
+    host, view = make_view(qapp, camel, above=None)        # the default threshold
+    try:
+        assert view.proxy is None and not view._proxy_job.busy
+        start = QtCore.QPoint(view.widget.width() // 2, view.widget.height() // 2)
+        qtbot.mousePress(view.widget, Qt.MouseButton.LeftButton, pos=start)
+        for k in range(1, 4):
+            qtbot.mouseMove(view.widget, start + QtCore.QPoint(15 * k, 4 * k))
+            QtWidgets.QApplication.processEvents()
+            assert not view.proxy_shown and view.shown_actor() is view.actor
+            assert drawn_points(view.actor) == camel.n_vertices and view.actor.GetVisibility()
+        qtbot.mouseRelease(view.widget, Qt.MouseButton.LeftButton, pos=start + QtCore.QPoint(45, 12))
+        view.set_points(camel.vertices + 0.01)
+        assert not view.proxy_shown and view._proxy_actor is None
+        assert [a for a in view.plotter.actors if "proxy" in a] == []
+    finally:
+        view.close_view()
+        host.close()
+        host.deleteLater()
+        qapp.processEvents()
+
+
+def test_the_window_shows_horse_and_camel_without_proxies(window, horse, camel):
+    st = window.state
+    st.set_mesh("source", horse)
+    st.set_mesh("target", camel)
+    QtWidgets.QApplication.processEvents()
+    for view in window.views.values():
+        assert view.proxy is None and view.idle and view.shown_actor() is view.actor
