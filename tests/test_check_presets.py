@@ -159,6 +159,14 @@ def test_face_demo_neutral_pair_passes_with_and_without_poses():
         assert r.comparable and r.reasons == [] and r.regions == [] and r.preset == "face"
         assert r.severity < 0.6                                   # measured 0.41
     assert not r.best_source_pose["clearly_better"]
+    # the neutral face is the rest pose of its animation
+    rest = r.rest_pose
+    assert rest["at_rest"] and rest["regions"] == [] and rest["severity"] < 0.5          # measured 0.22
+    assert rest["closest_pose"]["index"] in neutral_frames() and rest["frames"] == len(sc.poses)
+    # with a neutral frame as the reference too
+    k = max(neutral_frames())
+    rk = check_neutral(Mesh(sc.poses.vertices[k], sc.source.faces), sc.target, sc.markers, poses=sc.poses)
+    assert rk.comparable and rk.rest_pose["severity"] == pytest.approx(rest["severity"], abs=0.05)
 
 
 @pytest.mark.parametrize("weight", [0.5, 1.0])
@@ -183,15 +191,69 @@ def test_open_jaw_reference_is_flagged_and_the_neutral_pose_named(weight):
         assert r0.stretch_score > 1.3 * r0.stretch_threshold             # measured 65 % against 40 %
 
 
-@pytest.mark.xfail(strict=True, reason="a smile and raised brows of the demo's amplitude are not seen: the "
-                   "demo's target face has a wider mouth and higher brows than its source, in the direction "
-                   "of these expressions, so the neutral source and the expressive one match the target "
-                   "equally well (README, 'What the check cannot see')")
+def expression_moves(expression: str) -> np.ndarray:
+    """``(n,) bool``: the source vertices ``expression`` moves by at least a fifth of its largest move."""
+    r = fv.rig()
+    d = sum(w * r.basis[r.names.index(shape)] for shape, w in fv.EXPRESSIONS[expression].items())
+    n = np.linalg.norm(d, axis=1)
+    return n > 0.2 * n.max()
+
+
+@pytest.mark.parametrize("weight", [0.5, 1.0])
 @pytest.mark.parametrize("expression", ["smile", "raised brows"])
-def test_smile_and_brows_reference_flagged(expression):
+def test_smile_and_brows_reference_flagged(expression, weight):
+    """A smile and raised brows match the demo's target as well as the neutral face does (its mouth
+    is wider, its brows higher): the target cannot tell.  The source's own animation can: against
+    the rest state of the poses, the reference is not at rest where the expression moves it, and a
+    neutral frame is at rest and offered."""
     sc = fv.scene()
-    r = check_neutral(fv.expressive(expression, 1.0), sc.target, sc.markers, poses=sc.poses)
-    assert not r.comparable
+    r = check_neutral(fv.expressive(expression, weight), sc.target, sc.markers, poses=sc.poses)
+    assert not r.comparable and r.reasons == ["rest"] and r.preset == "face"
+    rest = r.rest_pose
+    assert not rest["at_rest"] and rest["severity"] > 1.5                 # measured 2.01 (brows x0.5) and up
+    assert rest["threshold_deg"] == PRESETS["face"].rest_threshold_deg
+    assert rest["stretch_threshold_pct"] == PRESETS["face"].rest_stretch_threshold_pct
+    c = rest["closest_pose"]
+    assert c["at_rest"] and c["index"] in neutral_frames(), c
+    moving = expression_moves(expression)
+    got = np.concatenate([np.asarray(g["source_vertices"]) for g in rest["regions"]])
+    assert np.isin(np.flatnonzero(moving), got).mean() > 0.6              # measured 0.64-0.98
+    assert moving[rest["regions"][0]["source_vertices"]].mean() > 0.4     # measured 0.46-0.78
+    names = rest["regions"][0]["marker_names"]
+    if expression == "smile":
+        assert set(names[:2]) & {"mouth_corner_L", "mouth_corner_R"}
+    else:
+        assert {"brow_L", "brow_R"} & set(names)
+    assert rest["regions"][0]["name"] in r.summary()
+    # without poses nothing tells: comparable, and no rest-pose test
+    r0 = check_neutral(fv.expressive(expression, weight), sc.target, sc.markers)
+    assert r0.comparable and r0.rest_pose is None
+
+
+@pytest.mark.parametrize("weight", [0.5, 1.0])
+def test_open_jaw_reference_is_not_at_rest_either(weight):
+    sc = fv.scene()
+    r = check_neutral(fv.expressive("open jaw", weight), sc.target, sc.markers, poses=sc.poses)
+    assert "rest" in r.reasons and "pose" in r.reasons
+    rest = r.rest_pose
+    assert rest["severity"] > 5.0 and rest["closest_pose"]["index"] in neutral_frames()   # measured 11.0 at x0.5
+    got = np.concatenate([np.asarray(g["source_vertices"]) for g in rest["regions"]])
+    assert np.isin(np.flatnonzero(expression_moves("open jaw")), got).mean() > 0.6
+
+
+def test_rest_shape_leaves_what_moves_in_many_frames():
+    """The demo's jaw opens in 44 % of its frames, so the plain median of the poses has the mouth
+    slightly open (the neutral face 5 % off it); the median over the frames at rest there does not."""
+    from dtviewer.core.check import RestPose
+
+    sc = fv.scene()
+    rp = RestPose(sc.source)
+    X = rp.aligned(sc.poses.vertices)
+    thr = (PRESETS["face"].rest_threshold_deg, PRESETS["face"].rest_stretch_threshold_pct)
+    ref = rp.reference[rp.idx]
+    plain = rp.severity(*rp.measure(ref, rp.rest_shape(X, *thr, iterations=0)), *thr).max()
+    refined = rp.severity(*rp.measure(ref, rp.rest_shape(X, *thr)), *thr).max()
+    assert plain > 0.6 and refined < 0.5 * plain                         # measured 1.02 and 0.22
 
 
 def test_expressive_target_and_both_expressive():
@@ -200,7 +262,7 @@ def test_expressive_target_and_both_expressive():
     and stretches the markers' neighbourhoods by only 23 %): flagged by the stretch, and with the
     animation as source poses a jaw-open frame matches it clearly better than the neutral source and
     is offered; the same expression on both is comparable (and that transfer is right, see the
-    README)."""
+    README), with the animation as poses flagged by the rest-pose test alone."""
     from dtviewer.core.correspondence import correspond
     from dtviewer.core.subspace import build_target_rig
     from dtviewer.demos import face
@@ -217,9 +279,14 @@ def test_expressive_target_and_both_expressive():
     with np.load(sc.source_path.parent / face.FILES["rig"]) as z:
         W = z["weights"]
     assert W[rp.best_source_pose["index"], list(face.SHAPES).index("jaw_open")] > 0.3
-    both = check_neutral(fv.expressive("open jaw", 1.0), Mesh(sc.target.vertices + jaw, sc.target.faces),
-                         sc.markers, poses=sc.poses)
+    both_target = Mesh(sc.target.vertices + jaw, sc.target.faces)
+    both = check_neutral(fv.expressive("open jaw", 1.0), both_target, sc.markers)
     assert both.comparable, both.summary()
+    # with the animation (made on the neutral face) as poses, no pose matches the open target better,
+    # but the reference is not the rest pose of its poses: the rest-pose test does not look at the
+    # target, so it cannot see that the target shares the open jaw (the README says so)
+    bp = check_neutral(fv.expressive("open jaw", 1.0), both_target, sc.markers, poses=sc.poses)
+    assert bp.reasons == ["rest"] and not bp.best_source_pose["clearly_better"], bp.summary()
 
 
 def test_face_check_invariant_to_moving_rotating_scaling_either_mesh():
@@ -237,6 +304,29 @@ def test_face_check_invariant_to_moving_rotating_scaling_either_mesh():
         assert r.best_source_pose["index"] == base.best_source_pose["index"]
         np.testing.assert_allclose(r.pose_severity, base.pose_severity, atol=1e-8)
         np.testing.assert_allclose(r.marker_stretch, base.marker_stretch, atol=1e-6)
+        rest, rest0 = r.rest_pose, base.rest_pose
+        assert abs(rest["severity"] - rest0["severity"]) < 1e-6
+        assert rest["closest_pose"]["index"] == rest0["closest_pose"]["index"]
+        np.testing.assert_allclose(rest["pose_severity"], rest0["pose_severity"], atol=1e-6)
+        assert [g["source_vertices"] for g in rest["regions"]] == [g["source_vertices"] for g in rest0["regions"]]
+
+
+def test_rest_pose_invariant_to_moving_the_poses_alone():
+    """Each pose is aligned onto the reference: poses moved, turned and scaled one by one (as a
+    capture in another frame) give the same rest-pose verdict on a smiling reference."""
+    sc = fv.scene()
+    ref = fv.expressive("smile", 0.5)
+    base = check_neutral(ref, sc.target, sc.markers, poses=sc.poses)
+    rng = np.random.default_rng(3)
+    V = np.stack([rng.uniform(0.5, 2.0) * P @ rotation(rng.normal(size=3), rng.uniform(0, 3)).T + rng.normal(size=3)
+                  for P in sc.poses.vertices])
+    r = check_neutral(ref, sc.target, sc.markers, poses=PoseSequence(V, sc.poses.names, sc.poses.paths))
+    assert r.reasons == base.reasons == ["rest"]
+    assert abs(r.rest_pose["severity"] - base.rest_pose["severity"]) < 1e-6
+    np.testing.assert_allclose(r.rest_pose["pose_severity"], base.rest_pose["pose_severity"], atol=1e-6)
+    # the offered pose: a neutral frame either way (the three neutral frames differ by less than
+    # 1 % of a blendshape, so which is the medoid of the frames at rest may follow the rounding)
+    assert {r.rest_pose["closest_pose"]["index"], base.rest_pose["closest_pose"]["index"]} <= neutral_frames()
 
 
 # ---------------------------------------------------------------------------
@@ -290,6 +380,24 @@ def test_horse_camel_stays_comparable_with_the_ten_poses(horse, camel, horse_cam
     b = r.best_source_pose
     assert not b["clearly_better"] and b["severity"] > r.severity         # every pose is farther
     assert b["improvement_ratio"] < 1.0
+    assert r.rest_pose is None                                            # bodies: no rest-pose test
+
+
+def test_a_gallop_is_no_expression_sequence(horse, camel, horse_camel_markers, horse_poses):
+    """Why the body preset does not judge the rest pose: the ten horse poses gallop, the legs move
+    in every frame, so the horse at rest is far from the sequence's rest state (the face thresholds
+    asked for explicitly flag the neutral horse)."""
+    r = check_neutral(horse, camel, horse_camel_markers, poses=horse_poses,
+                      rest_threshold_deg=PRESETS["face"].rest_threshold_deg,
+                      rest_stretch_threshold_pct=PRESETS["face"].rest_stretch_threshold_pct)
+    assert r.preset == "body" and r.reasons == ["rest"]
+    assert r.rest_pose["severity"] > 5.0 and not r.rest_pose["closest_pose"]["at_rest"]   # measured 12.9
+    sc = fv.scene()
+    smiling = check_neutral(fv.expressive("smile", 1.0), sc.target, sc.markers, poses=sc.poses,
+                            rest_threshold_deg=np.inf, rest_stretch_threshold_pct=np.inf)
+    assert smiling.comparable and smiling.rest_pose is None              # the rest test off: not seen
+    with pytest.raises(CheckError, match="rest_threshold_deg"):
+        check_neutral(horse, camel, horse_camel_markers, rest_threshold_deg=0.0)
 
 
 @pytest.mark.parametrize("k", [2, 7])
@@ -300,3 +408,4 @@ def test_posed_horse_reference_against_the_camel_is_flagged_and_the_rest_named(h
     r = check_neutral(posed, camel, horse_camel_markers, poses=poses)
     assert not r.comparable and "rotation" in r.reasons and "pose" in r.reasons
     assert r.best_source_pose["name"] == "neutral"
+    assert "rest" not in r.reasons and r.rest_pose is None

@@ -134,7 +134,7 @@ def test_face_demo_open_jaw_reference_with_poses(capsys, tmp_path):
     code, out, _ = run(capsys, "--source", tmp_path / "open.obj", *common, "--json")
     assert code == 1
     obj = json.loads(out)
-    assert obj["comparable"] is False and obj["reasons"] == ["pose"]
+    assert obj["comparable"] is False and obj["reasons"] == ["pose", "rest"]
     best = obj["best_source_pose"]
     with np.load(sc.source_path.parent / face.FILES["rig"]) as z:
         assert np.abs(z["weights"][best["index"]]).max() < 0.01        # a neutral frame
@@ -168,3 +168,40 @@ def test_preset_and_stretch_threshold_options(capsys, horse_camel_dir):
     with pytest.raises(SystemExit) as exc:
         run(capsys, *base, "--preset", "hands")
     assert exc.value.code == 2 and "invalid choice: 'hands'" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("expression", ["smile", "raised brows"])
+def test_face_demo_smiling_reference_is_not_the_rest_pose(capsys, tmp_path, expression):
+    """A smiling (or brow-raising) source reference at half weight: with the demo's animation as
+    poses, `dtviewer check` says it is not the rest pose of its poses, names the region and offers
+    a neutral frame; the rest-pose test switched off (inf), the target alone cannot tell."""
+    import facevariants as fv
+    from dtviewer.core.check import PRESETS
+    from dtviewer.demos import face
+
+    sc = fv.scene()
+    write_obj(tmp_path / "ref.obj", fv.vertices(expression, 0.5), sc.source.faces)
+    common = ["--source", tmp_path / "ref.obj", "--target", sc.target_path, "--markers", sc.markers_path,
+              "--poses", sc.poses_path]
+    code, out, _ = run(capsys, *common, "--json")
+    obj = json.loads(out)
+    assert code == 1 and obj["comparable"] is False and obj["reasons"] == ["rest"]
+    rest = obj["rest_pose"]
+    assert rest["at_rest"] is False and rest["severity"] > 1.5 and rest["regions"]
+    assert rest["threshold_deg"] == PRESETS["face"].rest_threshold_deg
+    c = rest["closest_pose"]
+    with np.load(sc.source_path.parent / face.FILES["rig"]) as z:
+        assert np.abs(z["weights"][c["index"]]).max() < 0.01              # a neutral frame
+    assert c["at_rest"] is True and c["file"].endswith("poses.npz")
+    code, out, _ = run(capsys, *common)
+    assert code == 1 and f"NOT the rest pose of its {len(sc.poses)} poses" in out
+    assert f"1. {rest['regions'][0]['name']}: rotated" in out
+    assert f"-> source pose frame {c['index'] + 1} ({c['name']}) is at rest" in out
+    code, out, _ = run(capsys, *common, "--json", "--rest-threshold", "inf", "--rest-stretch-threshold", "inf")
+    obj = json.loads(out)
+    assert code == 0 and obj["comparable"] is True and obj["rest_pose"] is None
+    code, _, err = run(capsys, *common, "--rest-threshold", "0")
+    assert code == 2 and "--rest-threshold" in err
+    # the neutral reference with the same poses: at rest, said in the report
+    code, out, _ = run(capsys, "--source", sc.source_path, *common[2:])
+    assert code == 0 and f"the source reference is the rest pose of its {len(sc.poses)} poses" in out

@@ -13,7 +13,10 @@ reference), the preset and why it was chosen, and the offending regions; selecti
 chooses the thresholds (auto: from the data, or face, or body).  When a source pose matches the
 target clearly better than the source reference, "Use pose k as source reference" replaces the
 source reference by that pose (same topology; the markers stay, the correspondence goes out of
-date -- solve again).
+date -- solve again).  With the face preset and source poses, the check also says whether the
+source reference is the rest pose of its own poses (a smile or raised brows the target cannot
+show): then the regions not at rest follow the others in the list, and the button offers the pose
+at rest.
 """
 
 from __future__ import annotations
@@ -47,11 +50,46 @@ def verdict_text(result) -> str:
     best = result.best_source_pose
     pose = (f"source pose {best['index'] + 1} ({best['name']}) matches the target clearly better than the "
             "source reference" if best is not None and best["clearly_better"] else "")
+    rest = rest_text(result) if "rest" in result.reasons else ""
     n = len(result.regions)
     if result.reasons == ["pose"]:
         return f"Warning: {pose}; transferred poses will carry the difference"
+    if result.reasons == ["rest"]:
+        return f"Warning: {rest}; transferred poses will carry the difference"
+    if set(result.reasons) == {"pose", "rest"}:
+        return f"Warning: {pose}, and {rest}; transferred poses will carry the difference"
     return (f"Warning: the reference poses differ ({n} region{'s' if n != 1 else ''})"
-            + (f", and {pose}" if pose else "") + "; transferred poses will carry the difference")
+            + (f", and {pose}" if pose else "") + (f", and {rest}" if rest else "")
+            + "; transferred poses will carry the difference")
+
+
+def rest_text(result) -> str:
+    """What the rest-pose test found, in the panel's words."""
+    r = result.rest_pose
+    where = r["regions"][0]["name"] if r["regions"] else "some region"
+    text = f"the source reference is not the rest pose of its poses (at {where})"
+    c = r["closest_pose"]
+    if c["at_rest"]:
+        text += f"; source pose {c['index'] + 1} ({c['name']}) is at rest"
+    return text
+
+
+def offered_pose(result) -> dict | None:
+    """The source pose the panel offers as the reference: the one matching the target clearly
+    better, else (the reference not at rest) the pose at rest; None when there is none."""
+    if result is None:
+        return None
+    best = result.best_source_pose
+    if best is not None and best["clearly_better"]:
+        return {"index": best["index"], "name": best["name"],
+                "why": f"severity {best['severity']:.2f} against {result.severity:.2f} for the reference"}
+    rest = result.rest_pose
+    if rest is not None and "rest" in result.reasons and rest["closest_pose"]["at_rest"]:
+        c = rest["closest_pose"]
+        return {"index": c["index"], "name": c["name"],
+                "why": f"at rest: severity {c['severity']:.2f} from the poses' rest state against "
+                       f"{rest['severity']:.2f} for the reference"}
+    return None
 
 
 class NeutralPanel(ReportsFailures, QtWidgets.QWidget):
@@ -201,17 +239,26 @@ class NeutralPanel(ReportsFailures, QtWidgets.QWidget):
             self.regions.addItem(f"{reg['name']}: {reg['angle_deg']:.0f} deg, {reg['stretch_pct']:.0f} %, "
                                  f"{len(reg['markers'])} markers, "
                                  f"{len(reg['source_vertices'])}/{len(reg['target_vertices'])} vertices")
-        best = result.best_source_pose
-        if best is not None and best["clearly_better"]:
-            self.best_button.setText(f"Use pose {best['index'] + 1} ({best['name']}) as source reference")
-            self.best_button.setToolTip(f"{self.best_button.text()}: severity {best['severity']:.2f} against "
-                                        f"{result.severity:.2f} for the reference")
+        for reg in self._rest_regions():
+            self.regions.addItem(f"not at rest: {reg['name']}: {reg['angle_deg']:.1f} deg, {reg['stretch_pct']:.0f} % "
+                                 f"from the poses' rest state, {len(reg['source_vertices'])} source vertices")
+        offer = offered_pose(result)
+        if offer is not None:
+            self.best_button.setText(f"Use pose {offer['index'] + 1} ({offer['name']}) as source reference")
+            self.best_button.setToolTip(f"{self.best_button.text()}: {offer['why']}")
             self.best_button.setEnabled(True)
         self.checked.emit(result)
 
+    def _rest_regions(self) -> list[dict]:
+        """The regions where the source reference is not at rest (listed after the check's regions)."""
+        r = self.result
+        if r is None or r.rest_pose is None or "rest" not in r.reasons:
+            return []
+        return r.rest_pose["regions"]
+
     def highlight(self, row: int) -> None:
         """Highlight region ``row``'s vertices on both meshes (-1 clears)."""
-        regions = self.result.regions if self.result is not None else []
+        regions = (self.result.regions + self._rest_regions()) if self.result is not None else []
         self.highlighted = {}
         if 0 <= row < len(regions):
             self.highlighted = {side: np.asarray(regions[row][f"{side}_vertices"], np.int64)
@@ -224,7 +271,7 @@ class NeutralPanel(ReportsFailures, QtWidgets.QWidget):
         from dtviewer.core.errors import DtviewerError
 
         st = self.state
-        best = self.result.best_source_pose if self.result is not None else None
+        best = offered_pose(self.result)
         if best is None or st.poses is None or st.source is None:
             raise DtviewerError("no better-matching source pose: load the source poses first")
         k = int(best["index"])

@@ -26,7 +26,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                     "around the markers are compared; a bent limb, an open jaw or a turned head is "
                     "reported with its markers and vertices. With --poses, a source pose that matches "
                     "the target clearly better than the source reference is named and the verdict is "
-                    "'not comparable'. Exit 0 when comparable, 1 when not, 2 on bad input.")
+                    "'not comparable'; with the face preset, so is a source reference that is not the "
+                    "rest pose of its own poses (a smile, raised brows), and a pose at rest is named. "
+                    "Exit 0 when comparable, 1 when not, 2 on bad input.")
     p.add_argument("--source", required=True, type=Path, help="source reference mesh")
     p.add_argument("--target", required=True, type=Path, help="target reference mesh")
     p.add_argument("--markers", required=True, type=Path, help="marker pairs (.cons or .json)")
@@ -34,8 +36,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="triangle map from `dtviewer correspond` (.npz), for a denser analysis")
     p.add_argument("--poses", nargs="+",
                    help="source poses (files, a folder, a glob or an .npz): name the one closest to the "
-                        "target's pose, flag the reference when one matches clearly better, and (with "
-                        "--preset auto) tell faces from bodies")
+                        "target's pose, flag the reference when one matches clearly better or (face preset) "
+                        "when it is not the rest pose of these poses, and (with --preset auto) tell faces "
+                        "from bodies")
     p.add_argument("--preset", choices=PRESET_NAMES, default="auto",
                    help=f"thresholds for faces ({face.threshold_deg:g} deg rotation, "
                         f"{face.stretch_threshold_pct:g} %% stretch) or bodies ({body.threshold_deg:g} deg "
@@ -46,6 +49,14 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--stretch-threshold", type=float, default=None, metavar="PCT",
                    help="largest local stretch (per cent) still comparable (default: the preset's; "
                         "inf: do not judge the stretch)")
+    p.add_argument("--rest-threshold", type=float, default=None, metavar="DEG",
+                   help=f"with --poses: largest local rotation (degrees) of the source reference from the "
+                        f"rest state of its poses (default: the preset's, {face.rest_threshold_deg:g} for faces, "
+                        "not judged for bodies; inf: not judged)")
+    p.add_argument("--rest-stretch-threshold", type=float, default=None, metavar="PCT",
+                   help=f"with --poses: largest local stretch (per cent) of the source reference from the "
+                        f"rest state of its poses (default: the preset's, {face.rest_stretch_threshold_pct:g} %% "
+                        "for faces, not judged for bodies; inf: not judged)")
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     p.set_defaults(func=run)
 
@@ -62,6 +73,10 @@ def run(args) -> int:
     if args.stretch_threshold is not None and not args.stretch_threshold > 0:
         raise InputError(f"--stretch-threshold {args.stretch_threshold:g}: choose a positive percentage "
                          "(inf: do not judge the stretch).")
+    for flag, value in (("--rest-threshold", args.rest_threshold),
+                        ("--rest-stretch-threshold", args.rest_stretch_threshold)):
+        if value is not None and not value > 0:
+            raise InputError(f"{flag} {value:g}: choose a positive value (inf: the rest pose is not judged).")
     source = load_mesh(args.source)
     target = load_mesh(args.target)
     markers = load_markers(args.markers, source.n_vertices, target.n_vertices)
@@ -73,7 +88,9 @@ def run(args) -> int:
     poses = load_poses(args.poses, source) if args.poses else None
     try:
         result = check_neutral(source, target, markers, correspondence, poses, preset=args.preset,
-                               threshold_deg=args.threshold, stretch_threshold_pct=args.stretch_threshold)
+                               threshold_deg=args.threshold, stretch_threshold_pct=args.stretch_threshold,
+                               rest_threshold_deg=args.rest_threshold,
+                               rest_stretch_threshold_pct=args.rest_stretch_threshold)
     except (CheckError, AlignmentError, MarkerError) as exc:
         # the files are validated by now: what is left is about the markers
         raise InputError(f"{args.markers}: {str(exc).removeprefix('markers: ')}") from None
@@ -84,6 +101,9 @@ def run(args) -> int:
         if out["best_source_pose"] is not None and poses is not None:
             path = poses.paths[out["best_source_pose"]["index"]]
             out["best_source_pose"]["file"] = str(path) if path is not None else None
+        if out.get("rest_pose") is not None and poses is not None:
+            path = poses.paths[out["rest_pose"]["closest_pose"]["index"]]
+            out["rest_pose"]["closest_pose"]["file"] = str(path) if path is not None else None
         print_json(out)
     else:
         print(format_report(result, args, poses))
@@ -128,6 +148,27 @@ def format_report(result, args, poses=None) -> str:
                          f"{frame_label(b['index'], b['name'])} "
                          f"(severity {b['severity']:.2f} against {result.severity:.2f} for the reference"
                          f"{'' if b['comparable'] else ', still not comparable'})")
+    rest = result.rest_pose
+    if rest is not None:
+        c = rest["closest_pose"]
+        limits = f"thresholds {rest['threshold_deg']:g} deg, {rest['stretch_threshold_pct']:g} %"
+        if rest["at_rest"]:
+            lines.append(f"  the source reference is the rest pose of its {rest['frames']} poses (rotation "
+                         f"{rest['score']:.1f} deg, stretch {rest['stretch_pct']:.1f} % from their rest state; {limits})")
+        else:
+            lines.append(f"  the source reference is NOT the rest pose of its {rest['frames']} poses: rotation "
+                         f"{rest['score']:.1f} deg, stretch {rest['stretch_pct']:.1f} % from their rest state "
+                         f"({limits}) in {len(rest['regions'])} region(s):")
+            for i, r in enumerate(rest["regions"], 1):
+                lines.append(f"    {i}. {r['name']}: rotated {r['angle_deg']:.1f} deg, stretched {r['stretch_pct']:.1f} %; "
+                             f"{len(r['source_vertices'])} source vertices")
+            if c["at_rest"]:
+                lines.append(f"  -> source pose {frame_label(c['index'], c['name'])} is at rest: use it as the source "
+                             "reference (unless the target is in the same expression there: the rest-pose test "
+                             "does not look at the target)")
+            else:
+                lines.append(f"  no source pose is at rest everywhere (closest: {frame_label(c['index'], c['name'])}, "
+                             f"rest severity {c['severity']:.2f}); give a neutral source reference")
     if not result.comparable and b is None:
         lines.append("  Pose the meshes alike (or pass --poses to find a source pose that matches) "
                      "before transferring: the difference would be copied into every result.")

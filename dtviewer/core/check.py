@@ -100,6 +100,18 @@ from .meshio import Mesh, PoseSequence, bbox_diagonal
 
 #: rotation threshold of the body preset (degrees), see the README
 DEFAULT_THRESHOLD_DEG = 35.0
+#: the rest-pose test of the face preset (:class:`RestPose`): the source reference against the
+#: median shape of its own poses, largest smoothed local rotation (degrees) and stretch (per cent)
+#: still at rest (calibrated in the README: the face demo's neutral face against its animation
+#: 2.1 deg / 5.1 %, its smile and raised brows at half weight 9.4-11 %)
+REST_THRESHOLD_DEG = 5.0
+REST_STRETCH_THRESHOLD_PCT = 5.0
+#: sample points, neighbours and smoothing of the rest-pose test (on the source alone)
+REST_POINTS = 400
+REST_NEIGHBOURS = 16
+REST_SMOOTH = 2
+#: refinements of the rest state: the median over the frames at rest (:meth:`RestPose.rest_shape`)
+REST_ITERATIONS = 2
 #: cap on the neighbourhood size with dense control points
 MAX_NEIGHBOURS = 80
 
@@ -121,6 +133,8 @@ class Preset:
     neighbours: int
     smooth: int
     description: str = ""
+    rest_threshold_deg: float | None = None
+    rest_stretch_threshold_pct: float | None = None
 
 
 #: the calibrated presets (calibration: benchmarks/calibrate_check.py; figures in the README)
@@ -128,7 +142,8 @@ PRESETS: dict[str, Preset] = {
     "body": Preset("body", DEFAULT_THRESHOLD_DEG, None, 14, 3,
                    "bodies: local rotations (bent limbs, turned heads) above 35 degrees"),
     "face": Preset("face", 12.0, 40.0, 8, 2,
-                   "faces: local rotations above 12 degrees or stretch above 40 %"),
+                   "faces: local rotations above 12 degrees or stretch above 40 %",
+                   REST_THRESHOLD_DEG, REST_STRETCH_THRESHOLD_PCT),
 }
 PRESET_NAMES = ("auto", *PRESETS)
 #: auto: source poses whose 90th-percentile stretch (per cent) against their own reference is at
@@ -177,6 +192,10 @@ class CheckParams:
         not above the reference's
     ridge : regularization of the local affine fit towards the local similarity (fraction of the
         neighbourhood's mean squared extent)
+    rest_threshold_deg, rest_stretch_threshold_pct : with source poses, the source reference is
+        the rest pose of its poses when its smoothed local rotation (degrees) and stretch (per
+        cent) against their median shape are at most these (:class:`RestPose`); None: the
+        preset's (the body preset does not judge it); ``math.inf``: not judged
     """
 
     preset: str = "auto"
@@ -192,6 +211,8 @@ class CheckParams:
     better_ratio: float = 1.6
     better_margin: float = 0.25
     ridge: float = 0.1
+    rest_threshold_deg: float | None = None
+    rest_stretch_threshold_pct: float | None = None
 
     @classmethod
     def from_kwargs(cls, **params) -> "CheckParams":
@@ -211,6 +232,10 @@ class CheckParams:
             raise CheckError(f"neighbours={out.neighbours}: a local fit needs at least 3.")
         if out.smooth is not None and out.smooth < 0:
             raise CheckError(f"smooth={out.smooth}: choose 0 (no smoothing) or more.")
+        for name in ("rest_threshold_deg", "rest_stretch_threshold_pct"):
+            v = getattr(out, name)
+            if v is not None and not v > 0:
+                raise CheckError(f"{name}={v}: choose a positive value (inf: do not judge the rest pose).")
         if not out.better_ratio >= 1.0 or not out.better_margin >= 0.0:
             raise CheckError(f"better_ratio={out.better_ratio}, better_margin={out.better_margin}: the ratio "
                              "must be at least 1 and the margin at least 0.")
@@ -222,6 +247,13 @@ class CheckParams:
         stretch = p.stretch_threshold_pct if self.stretch_threshold_pct is None else self.stretch_threshold_pct
         if stretch is not None and math.isinf(stretch):
             stretch = None
+
+        def rest(mine, preset_value):
+            v = preset_value if mine is None else mine
+            return None if v is None or math.isinf(v) else float(v)
+
+        rest_deg = rest(self.rest_threshold_deg, p.rest_threshold_deg)
+        rest_pct = rest(self.rest_stretch_threshold_pct, p.rest_stretch_threshold_pct)
         return Settings(
             preset=preset, reason=reason,
             threshold_deg=float(p.threshold_deg if self.threshold_deg is None else self.threshold_deg),
@@ -230,7 +262,8 @@ class CheckParams:
             smooth=int(p.smooth if self.smooth is None else self.smooth),
             iterations=self.iterations, region_neighbours=self.region_neighbours,
             inlier_fraction=self.inlier_fraction, better_ratio=self.better_ratio,
-            better_margin=self.better_margin, ridge=self.ridge)
+            better_margin=self.better_margin, ridge=self.ridge,
+            rest_threshold_deg=rest_deg, rest_stretch_threshold_pct=rest_pct)
 
 
 @dataclass(frozen=True)
@@ -249,11 +282,18 @@ class Settings:
     better_ratio: float
     better_margin: float
     ridge: float
+    rest_threshold_deg: float | None = None
+    rest_stretch_threshold_pct: float | None = None
 
     @property
     def stretch_threshold_log(self) -> float | None:
         s = self.stretch_threshold_pct
         return None if s is None else math.log1p(s / 100.0)
+
+    @property
+    def judges_rest(self) -> bool:
+        """Whether the rest-pose test runs (with source poses)."""
+        return self.rest_threshold_deg is not None or self.rest_stretch_threshold_pct is not None
 
 
 @dataclass
@@ -263,7 +303,9 @@ class CheckResult:
     comparable : no point above a threshold, and no source pose matching the target clearly
         better than the reference
     reasons : why not comparable (empty when comparable): "rotation" and/or "stretch" (the
-        reference against the target), "pose" (a source pose matches the target clearly better)
+        reference against the target), "pose" (a source pose matches the target clearly better),
+        "rest" (the reference is not the rest pose of its own poses, and the target does not share
+        the difference)
     score : largest smoothed local rotation angle (degrees; 0 for identical poses)
     threshold : the rotation threshold used (degrees)
     stretch_score : largest smoothed local stretch (per cent; 0 for identical poses)
@@ -280,6 +322,11 @@ class CheckResult:
     marker_angles, marker_stretch : (k,) smoothed rotation (degrees) and stretch (per cent) per marker row
     pose_scores, pose_stretch, pose_severity : with poses, each pose's scores
     details : alignment, sizes, the source poses' own spread (JSON-able)
+    rest_pose : with poses and a preset that judges it (face), whether the source reference is
+        the rest pose of its own poses (:meth:`NeutralCheck.rest_pose`): ``{"at_rest",
+        "severity", "score", "stretch_pct", "threshold_deg", "stretch_threshold_pct", "regions"
+        (as above, ``severity`` against the rest thresholds), "closest_pose"
+        {"index", "name", "severity", "at_rest"}, ...}``; else None
     """
 
     comparable: bool
@@ -299,6 +346,7 @@ class CheckResult:
     marker_stretch: list[float] = field(default_factory=list)
     pose_stretch: list[float] | None = None
     pose_severity: list[float] | None = None
+    rest_pose: dict | None = None
 
     def to_dict(self) -> dict:
         """A JSON-able dict (lists and plain numbers only)."""
@@ -322,7 +370,27 @@ def verdict_text(r: CheckResult) -> str:
         parts.append(f"local rotation {r.score:.1f} deg > {r.threshold:g} deg")
     if "stretch" in r.reasons:
         parts.append(f"local stretch {r.stretch_score:.0f} % > {r.stretch_threshold:g} %")
+    if "pose" in r.reasons:
+        b = r.best_source_pose
+        parts.append(f"source pose #{b['index']} {b['name']} matches the target clearly better")
+    if "rest" in r.reasons:
+        parts.append(rest_text(r.rest_pose))
     return "not comparable: " + ", ".join(parts)
+
+
+def rest_text(rest: dict) -> str:
+    """What the rest-pose test found: where the reference is not at rest, and the pose closest to rest."""
+    where = rest["regions"][0]["name"] if rest["regions"] else "somewhere"
+    more = len(rest["regions"]) - 1
+    c = rest["closest_pose"]
+    out = (f"the source reference is not the rest pose of its poses at {where}"
+           + (f" (and {more} more region{'s' if more > 1 else ''})" if more > 0 else "")
+           + f" (rest severity {rest['severity']:.2f})")
+    if c["at_rest"]:
+        out += f"; source pose #{c['index']} {c['name']} is at rest"
+    else:
+        out += f"; no source pose is at rest (closest: #{c['index']} {c['name']}, {c['severity']:.2f})"
+    return out
 
 
 def _plain(obj):
@@ -435,6 +503,24 @@ def farthest_point_sample(points: np.ndarray, k: int, start: int = 0) -> np.ndar
     d = np.linalg.norm(P - P[start], axis=1)
     for i in range(1, k):
         idx[i] = int(np.argmax(d))
+        d = np.minimum(d, np.linalg.norm(P - P[idx[i]], axis=1))
+    return idx
+
+
+def farthest_point_sample_stable(points: np.ndarray, k: int, start: int = 0, tol: float = 1e-9) -> np.ndarray:
+    """:func:`farthest_point_sample` with ties broken by the lowest index: each step takes the
+    first point within ``tol`` (relative) of the largest distance, so a moved, turned or scaled
+    copy of a regular grid (whose distances tie exactly, up to rounding) gives the same sample."""
+    P = np.asarray(points, np.float64)
+    k = min(int(k), len(P))
+    if k <= 0:
+        return np.zeros(0, np.int64)
+    idx = np.empty(k, np.int64)
+    idx[0] = start
+    d = np.linalg.norm(P - P[start], axis=1)
+    for i in range(1, k):
+        top = d.max()
+        idx[i] = int(np.flatnonzero(d >= top * (1.0 - tol))[0])
         d = np.minimum(d, np.linalg.norm(P - P[idx[i]], axis=1))
     return idx
 
@@ -604,6 +690,143 @@ def pose_spread(reference: Mesh, poses: np.ndarray, max_triangles: int = 10000, 
     return p90(rot), float(stretch_pct(p90(stretch)))
 
 
+class RestPose:
+    """Is a mesh the rest pose of its own poses?  (Same topology: no target involved.)
+
+    An expression sequence is a rest state plus changes, each moving a few regions of the
+    face; so, region by region, most frames are at rest, and the *median shape* of the poses
+    (each aligned onto the mesh by a similarity, then the per-vertex median over the frames) is
+    the rest state wherever a region moves in fewer than half of the frames, or moves in
+    different directions.  A reference that smiles differs from that median at the mouth
+    corners: every frame that does not smile has its mouth corners back, in the same direction.
+
+    The comparison uses the check's own local measures (the rotation of the Kabsch fit and the
+    stretch of the regularized affine fit, median-smoothed), on a farthest-point sample of
+    ``points`` vertices of the mesh, each with its ``neighbours`` geodesically nearest sample
+    points (Gaussian weights, sigma the distance to the fifth): the scale follows the surface,
+    not the markers, since no other character is compared.
+
+    Everything is invariant to translation, rotation and uniform scale of the mesh and of each
+    pose.
+    """
+
+    def __init__(self, mesh: Mesh, points: int = REST_POINTS, neighbours: int = REST_NEIGHBOURS,
+                 smooth: int = REST_SMOOTH, ridge: float = 0.1, max_align: int = 5000) -> None:
+        V = np.asarray(mesh.vertices, np.float64)
+        n = len(V)
+        pool = np.arange(n)
+        if n > 20 * points:                  # sample from a fixed random subset: fast on big meshes
+            pool = np.sort(np.random.default_rng(0).choice(n, 20 * points, replace=False))
+        self.idx = pool[farthest_point_sample_stable(V[pool], points)]
+        m = len(self.idx)
+        K = max(1, min(neighbours, m - 1))
+        graph = edge_graph(V, mesh.faces)
+        area = 0.5 * np.linalg.norm(np.cross(V[mesh.faces[:, 1]] - V[mesh.faces[:, 0]],
+                                             V[mesh.faces[:, 2]] - V[mesh.faces[:, 0]]), axis=1).sum()
+        limit = 4.0 * np.sqrt((K + 1) * area / (np.pi * max(m, 1)))
+        D = geodesic_matrix(graph, self.idx, limit)
+        short = np.flatnonzero(np.isfinite(D).sum(axis=1) < K + 1)
+        if short.size:
+            D[short] = dijkstra_rows(graph, self.idx[short], self.idx)
+        if not np.isfinite(D).all():         # separate components rank last, by straight distance
+            E = np.linalg.norm(V[self.idx][:, None] - V[self.idx][None], axis=2)
+            big = np.nanmax(np.where(np.isfinite(D), D, np.nan)) + 1.0
+            D = np.where(np.isfinite(D), D, big + E)
+        # ties (a regular grid has many) go to the lower index whatever the rounding: moved,
+        # turned or scaled copies get the same neighbourhoods
+        unit = float(np.median(D[np.isfinite(D) & (D > 0)])) if (np.isfinite(D) & (D > 0)).any() else 1.0
+        order = np.argsort(np.round(D / unit, 9), axis=1, kind="stable")
+        order = np.concatenate([np.arange(m)[:, None], np.array([r[r != i][:K] for i, r in enumerate(order)])],
+                               axis=1)
+        self.neighbourhoods = order
+        dn = D[np.arange(m)[:, None], order]
+        sigma = np.maximum(dn[:, min(5, K)], 1e-300)[:, None]
+        self.weights = np.exp(-(dn / sigma) ** 2)
+        self.smooth = min(int(smooth) + 1, K + 1)
+        self.ridge = ridge
+        self.cell = geodesic_voronoi(graph, self.idx)       # vertex -> sample point row (-1: unreachable)
+        # the mesh in its own principal axes: the per-coordinate median is taken there, so that it
+        # does not depend on how the mesh lies in space (it is not rotation invariant; it is
+        # invariant to flipping or swapping axes, so the axes' signs do not matter)
+        c = V.mean(axis=0)
+        _, E = np.linalg.eigh((V - c).T @ (V - c))
+        if np.linalg.det(E) < 0:                             # a rotation, not a reflection
+            E[:, 2] = -E[:, 2]
+        self.reference = (V - c) @ E
+        self.align_idx = np.unique(np.linspace(0, n - 1, min(n, max_align)).round().astype(np.int64))
+
+    def aligned(self, poses: np.ndarray) -> np.ndarray:
+        """The sample points ``(frames, points, 3)`` of ``poses (frames, n, 3)``, each pose aligned
+        onto the mesh (in its principal axes, :attr:`reference`) by a similarity (fitted on up to
+        ``max_align`` evenly spread vertices)."""
+        a = self.align_idx
+        return np.stack([fit_similarity(P[a], self.reference[a]).apply(P[self.idx])
+                         for P in np.asarray(poses, np.float64)])
+
+    def rest_shape(self, X: np.ndarray, threshold_deg: float | None, stretch_threshold_pct: float | None,
+                   iterations: int = REST_ITERATIONS) -> np.ndarray:
+        """The rest state ``(points, 3)`` of the aligned sample points ``X (frames, points, 3)``.
+
+        First the median over the frames; then, ``iterations`` times, each point's median over
+        only the frames at rest there against the current estimate (severity at most 1 under the
+        thresholds; at least three frames, else the point keeps its estimate).  The plain median
+        leans towards what moves a region in many frames (the demo's jaw opens in 44 % of its
+        frames, so the median mouth is slightly open); the frames at rest do not.
+        """
+        M = np.median(X, axis=0)
+        for _ in range(iterations):
+            calm = np.stack([self.severity(*self.measure(x, M), threshold_deg, stretch_threshold_pct) <= 1.0
+                             for x in X])
+            enough = calm.sum(axis=0) >= 3
+            if not enough.any():
+                break
+            Y = np.where(calm[:, enough, None], X[:, enough], np.nan)   # every column has frames
+            M = M.copy()
+            M[enough] = np.nanmedian(Y, axis=0)
+        return M
+
+    def measure(self, A: np.ndarray, B: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Smoothed local rotation (degrees) and log-stretch ``(points,)`` of the sample points
+        ``A (points, 3)`` mapped onto ``B (points, 3)``."""
+        nb, w = self.neighbourhoods, self.weights
+        R = kabsch_batch(A[nb], B[nb], w)
+        angles = rotation_angle_deg(R)
+        stretch = local_stretch(A[nb], B[nb], w, R, self.ridge)
+        s = self.smooth
+        if s > 1:
+            angles = np.median(angles[nb[:, :s]], axis=1)
+            stretch = np.median(stretch[nb[:, :s]], axis=1)
+        return angles, stretch
+
+    def severity(self, angles: np.ndarray, stretch: np.ndarray, threshold_deg: float | None,
+                 stretch_threshold_pct: float | None) -> np.ndarray:
+        """Per point, the larger of rotation / threshold and stretch / threshold (0 where not judged)."""
+        sev = np.zeros(len(angles))
+        if threshold_deg is not None:
+            sev = np.maximum(sev, angles / threshold_deg)
+        if stretch_threshold_pct is not None:
+            sev = np.maximum(sev, stretch / math.log1p(stretch_threshold_pct / 100.0))
+        return sev
+
+    def regions(self, offending: np.ndarray, links: int = 4) -> list[np.ndarray]:
+        """Geodesically connected groups ``[(r,) sample point rows]`` of the ``offending (points,)
+        bool`` points (linked through their ``links`` nearest neighbours), largest first."""
+        from scipy.sparse.csgraph import connected_components
+
+        bad = np.flatnonzero(offending)
+        if not bad.size:
+            return []
+        m = len(self.idx)
+        nb = self.neighbourhoods[bad, 1:links + 1]
+        keep = offending[nb]
+        rows = np.repeat(bad, nb.shape[1])[keep.ravel()]
+        A = sp.coo_matrix((np.ones(len(rows)), (rows, nb.ravel()[keep.ravel()])), shape=(m, m))
+        _, label = connected_components(A, directed=False)
+        groups = [bad[label[bad] == lab] for lab in np.unique(label[bad])]
+        groups.sort(key=lambda g: (-len(g), int(g[0])))
+        return groups
+
+
 # ---------------------------------------------------------------------------
 # the check
 
@@ -733,6 +956,7 @@ class NeutralCheck:
         # the source's bounding box, for region names
         self._axes = _box_axes(source.vertices)
         self._mesh_settings: Settings | None = None
+        self._rest: RestPose | None = None
 
     def _candidate_neighbours(self) -> list[int]:
         names = list(PRESETS) if self.params.preset == "auto" else [self.params.preset]
@@ -959,6 +1183,73 @@ class NeutralCheck:
             i = near[medoid(V[near], self.source.vertices)]
         return (i, *imp[i], True)
 
+    def rest_pose(self, V: np.ndarray, names: list[str], st: Settings) -> dict:
+        """Is the source reference the rest pose of its poses ``V (frames, n_s, 3)``?
+
+        The reference is compared with the median shape of the poses (:class:`RestPose`);
+        points whose severity (rotation over ``rest_threshold_deg``, stretch over
+        ``rest_stretch_threshold_pct``) exceeds 1 form the regions not at rest, named after the
+        markers whose cells they lie in.  Each pose is compared with the median shape the same
+        way; of the poses at rest (largest severity at most 1), their :func:`medoid` is offered
+        (the poses at rest are the rest state plus small changes, so the rest state sits among
+        them); without three of them, the pose with the lowest severity.  The target plays no
+        part: a target in the same expression as the reference cannot be told from a neutral
+        one when the expression is smaller than the two faces' differences (README).
+        """
+        if self._rest is None:
+            self._rest = RestPose(self.source, ridge=st.ridge)
+        rp = self._rest
+        thr = (st.rest_threshold_deg, st.rest_stretch_threshold_pct)
+        X = rp.aligned(V)
+        M = rp.rest_shape(X, *thr)
+        ang, stretch = rp.measure(rp.reference[rp.idx], M)
+        sev = rp.severity(ang, stretch, *thr)
+        pose_sev = [float(rp.severity(*rp.measure(x, M), *thr).max()) for x in X]
+        # the pose to offer: of the poses at rest, the one among the others (their medoid: the
+        # poses at rest are the rest state plus small changes); without three, the closest
+        calm = [j for j, v in enumerate(pose_sev) if v <= 1.0]
+        i = calm[medoid(V[calm], self.source.vertices)] if len(calm) >= 3 else int(np.argmin(pose_sev))
+        # control point -> its nearest marker row (markers are their own)
+        if self.k > self.n_markers:
+            to_marker = np.argmin(self.distances[:, : self.n_markers], axis=1)
+            to_marker[: self.n_markers] = np.arange(self.n_markers)
+        else:
+            to_marker = np.arange(self.k)
+        regions = []
+        for group in rp.regions(sev > 1.0):
+            cells = np.flatnonzero(np.isin(rp.cell, group))
+            owners = self.source_owner[rp.idx[group]]
+            ok = owners >= 0
+            rows = np.unique(owners[ok])
+            # the markers whose cells hold the region's points, the most deformed first
+            by_marker: dict[int, float] = {}
+            for mrow, v in zip(to_marker[owners[ok]], sev[group][ok]):
+                by_marker[int(mrow)] = max(by_marker.get(int(mrow), 0.0), float(v))
+            marker_rows = sorted(by_marker, key=lambda r: (-by_marker[r], r))
+            center_src = self.source.vertices[rp.idx[group]].mean(axis=0)
+            regions.append({
+                "name": named_after_markers([self.markers.names[int(r)] for r in marker_rows], self._name(center_src)),
+                "place": self._name(center_src),
+                "markers": [int(r) for r in marker_rows],
+                "marker_names": [self.markers.names[int(r)] for r in marker_rows],
+                "source_vertices": cells.tolist(),
+                "target_vertices": np.flatnonzero(np.isin(self.target_owner, rows)).tolist() if rows.size else [],
+                "angle_deg": float(ang[group].max()),
+                "stretch_pct": float(stretch_pct(stretch[group].max())),
+                "severity": float(sev[group].max()),
+                "points": int(len(group)),
+                "center": (self.target_points[rows].mean(axis=0).tolist() if rows.size else []),
+            })
+        regions.sort(key=lambda r: -r["severity"])
+        severity = float(sev.max(initial=0.0))
+        return {"at_rest": bool(severity <= 1.0), "severity": severity,
+                "score": float(ang.max(initial=0.0)), "stretch_pct": float(stretch_pct(stretch.max(initial=0.0))),
+                "threshold_deg": st.rest_threshold_deg, "stretch_threshold_pct": st.rest_stretch_threshold_pct,
+                "regions": regions,
+                "closest_pose": {"index": i, "name": str(names[i]), "severity": pose_sev[i],
+                                 "at_rest": bool(pose_sev[i] <= 1.0)},
+                "pose_severity": pose_sev, "points": int(len(rp.idx)), "frames": int(len(V))}
+
     def result(self, poses: PoseSequence | np.ndarray | None = None, names: list[str] | None = None) -> CheckResult:
         """The full verdict; with ``poses`` (frames, n_s, 3), also the best-matching source pose,
         and "not comparable" when one matches the target clearly better than the reference."""
@@ -993,6 +1284,11 @@ class NeutralCheck:
                 reasons.append("pose")
                 if not regions:   # show where the reference differs: its worst points, which the pose fixes
                     regions = self.regions(a, st, worst & (a["severity"] > runs[i]["severity"]))
+        rest = None
+        if V is not None and len(V) and st.judges_rest:
+            rest = self.rest_pose(V, names, st)
+            if not rest["at_rest"]:
+                reasons.append("rest")
         sim = a["alignment"]
         details = {"control_points": int(self.k), "markers": int(self.n_markers),
                    "dense": bool(self.k > self.n_markers),
@@ -1018,6 +1314,7 @@ class NeutralCheck:
             marker_stretch=a["stretch_pct"][: self.n_markers].tolist(),
             pose_stretch=pose_stretch,
             pose_severity=pose_severity,
+            rest_pose=rest,
         )
 
 

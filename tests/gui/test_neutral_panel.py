@@ -164,17 +164,21 @@ def test_face_open_jaw_reference_is_flagged_and_the_neutral_frame_taken(window, 
     r = panel.result
     sc = fv.scene()
     expect = check_neutral(st.source, sc.target, sc.markers, poses=sc.poses)
-    assert not r.comparable and r.reasons == expect.reasons == ["pose"]
+    assert not r.comparable and r.reasons == expect.reasons == ["pose", "rest"]
     best = r.best_source_pose
     assert best["index"] == expect.best_source_pose["index"] and best["clearly_better"]
     with np.load(sc.source_path.parent / face.FILES["rig"]) as z:
         assert np.abs(z["weights"][best["index"]]).max() < 0.01          # a neutral frame
+    rest = r.rest_pose
+    c = rest["closest_pose"]
     assert panel.verdict.text() == (f"Warning: source pose {best['index'] + 1} ({best['name']}) matches the target "
-                                    "clearly better than the source reference; transferred poses will carry the "
+                                    f"clearly better than the source reference, and the source reference is not "
+                                    f"the rest pose of its poses (at {rest['regions'][0]['name']}); source pose "
+                                    f"{c['index'] + 1} ({c['name']}) is at rest; transferred poses will carry the "
                                     "difference")
     assert panel.score.text().startswith("face preset: rotation ") and "(threshold 40 %)" in panel.score.text()
     assert "expression sequence" in panel.reason.text()
-    assert panel.regions.count() == len(r.regions) > 0
+    assert panel.regions.count() == len(r.regions) + len(rest["regions"]) and r.regions
     assert panel.best_button.isEnabled()
     assert panel.best_button.text() == f"Use pose {best['index'] + 1} ({best['name']}) as source reference"
     # the body preset does not judge the stretch: the half-open jaw passes
@@ -195,4 +199,64 @@ def test_face_open_jaw_reference_is_flagged_and_the_neutral_frame_taken(window, 
     assert dialogs.warnings == [] and f"source reference is now pose {best['index'] + 1}" in said
     wait_checked(qtbot, panel, runs)
     assert panel.result.comparable and panel.verdict.text() == "Comparable reference poses"
+    st.clear()
+
+
+@pytest.mark.parametrize("expression", ["smile", "raised brows"])
+def test_face_smiling_reference_is_not_at_rest_and_the_neutral_frame_taken(window, qtbot, dialogs, expression):
+    """The face demo with a smiling (or brow-raising) source at half weight: the target cannot tell
+    (no region, no better pose), the source's own animation can.  The panel says the reference is
+    not the rest pose of its poses and where, lists that region (selecting it highlights its
+    vertices), offers a neutral frame and takes it on a click; the check then passes."""
+    import facevariants as fv
+    from PySide6.QtCore import Qt
+
+    from dtviewer.core.check import check_neutral
+    from dtviewer.demos import face
+
+    panel = window.neutral_panel
+    st = window.state
+    runs = panel.runs
+    window.open_demo("face")
+    wait_checked(qtbot, panel, runs)
+    assert panel.result.comparable and panel.result.rest_pose["at_rest"]
+    assert not panel.best_button.isEnabled()
+    runs = panel.runs
+    st.set_mesh("source", fv.expressive(expression, 0.5))
+    wait_checked(qtbot, panel, runs)
+    r = panel.result
+    sc = fv.scene()
+    expect = check_neutral(st.source, sc.target, sc.markers, poses=sc.poses)
+    assert not r.comparable and r.reasons == expect.reasons == ["rest"] and r.regions == []
+    rest = r.rest_pose
+    assert rest["severity"] == pytest.approx(expect.rest_pose["severity"], abs=1e-9)
+    c = rest["closest_pose"]
+    assert c["index"] == expect.rest_pose["closest_pose"]["index"] and c["at_rest"]
+    with np.load(sc.source_path.parent / face.FILES["rig"]) as z:
+        assert np.abs(z["weights"][c["index"]]).max() < 0.01             # a neutral frame
+    region = rest["regions"][0]
+    assert panel.verdict.text() == (f"Warning: the source reference is not the rest pose of its poses (at "
+                                    f"{region['name']}); source pose {c['index'] + 1} ({c['name']}) is at rest; "
+                                    "transferred poses will carry the difference")
+    assert panel.regions.count() == len(rest["regions"])
+    assert panel.regions.item(0).text().startswith(f"not at rest: {region['name']}: ")
+    # a click on the region highlights its vertices on the source
+    got = []
+    panel.regionSelected.connect(got.append)
+    rect = panel.regions.visualItemRect(panel.regions.item(0))
+    qtbot.mouseClick(panel.regions.viewport(), Qt.MouseButton.LeftButton, pos=rect.center())
+    qtbot.waitUntil(lambda: len(got) > 0, timeout=5000)
+    np.testing.assert_array_equal(got[-1]["source"], region["source_vertices"])
+    np.testing.assert_array_equal(panel.highlighted["source"], region["source_vertices"])
+    # the button offers the neutral frame; a click takes it and the check passes
+    assert panel.best_button.isEnabled()
+    assert panel.best_button.text() == f"Use pose {c['index'] + 1} ({c['name']}) as source reference"
+    assert "at rest" in panel.best_button.toolTip()
+    runs = panel.runs
+    qtbot.mouseClick(panel.best_button, Qt.MouseButton.LeftButton)
+    np.testing.assert_array_equal(st.source.vertices, sc.poses.vertices[c["index"]])
+    assert dialogs.warnings == [] and f"source reference is now pose {c['index'] + 1}" in window.statusBar().currentMessage()
+    wait_checked(qtbot, panel, runs)
+    assert panel.result.comparable and panel.verdict.text() == "Comparable reference poses"
+    assert panel.result.rest_pose["at_rest"]
     st.clear()
