@@ -138,6 +138,7 @@ class MeshView(QtWidgets.QWidget):
         self._cull = True                  # the window's "hide back faces of closed meshes"
         self._smooth = False               # the window's "smooth shading": per-vertex normals
         self._normals: tuple | None = None  # (faces array, VertexNormals) of the shown topology
+        self._normals_at = -1              # the points version the "Normals" array was made for
         self._closed_for = (None, False)   # (faces array, is_closed_outward) of the shown mesh
         self.widget.installEventFilter(self)
         self.widget.setMouseTracking(True)
@@ -209,8 +210,12 @@ class MeshView(QtWidgets.QWidget):
         already known (smooth shading computes them otherwise)."""
         if self.poly is None:
             return
-        self.poly.points[:] = np.asarray(vertices, np.float32 if self.poly.points.dtype == np.float32
-                                         else np.float64)
+        new = np.asarray(vertices, np.float32 if self.poly.points.dtype == np.float32 else np.float64)
+        if normals is None and new.shape == self.poly.points.shape and np.array_equal(new, self.poly.points):
+            if render:                   # the same points (the reference shown again): nothing to
+                self.render()            # recompute (normals, locator), nor a proxy to show
+            return
+        self.poly.points[:] = new
         self.poly.GetPoints().Modified()
         self.poly.Modified()
         self._points = self.poly.points
@@ -289,6 +294,8 @@ class MeshView(QtWidgets.QWidget):
 
     def _update_normals(self, N: np.ndarray | None = None) -> None:
         if N is None or np.shape(N) != (self.mesh.n_vertices, 3):
+            if self._normals_at == self._points_version and "Normals" in self.poly.point_data:
+                return                   # computed for these points already (a new colouring)
             F = self.mesh.faces
             if self._normals is None or self._normals[0] is not F:
                 self._normals = (F, VertexNormals(F, self.mesh.n_vertices))
@@ -300,6 +307,7 @@ class MeshView(QtWidgets.QWidget):
         else:
             pd["Normals"] = N
             pd.active_normals_name = "Normals"
+        self._normals_at = self._points_version
 
     # -- back faces -----------------------------------------------------------
     def closed_surface(self) -> bool:

@@ -173,8 +173,8 @@ def test_a_click_picks_the_full_mesh_vertex_even_while_the_proxy_is_shown(big_vi
     view.vertex_clicked.connect(hits.append)
     qtbot.mouseClick(view.widget, Qt.MouseButton.LeftButton, pos=view.from_world(view.poly.points[v]))
     assert hits == [v]
-    # the same while the proxy is drawn (a pose just shown)
-    view.set_points(np.asarray(view.poly.points).copy())
+    # the same while the proxy is drawn (a pose just shown: the mesh moved a little)
+    view.set_points(np.asarray(view.poly.points) + 1e-5)
     view.render_now()
     assert view.proxy_shown
     qtbot.mouseClick(view.widget, Qt.MouseButton.LeftButton, pos=view.from_world(view.poly.points[v]))
@@ -213,3 +213,35 @@ def test_the_window_shows_horse_and_camel_without_proxies(window, horse, camel):
     QtWidgets.QApplication.processEvents()
     for view in window.views.values():
         assert view.proxy is None and view.idle and view.shown_actor() is view.actor
+
+
+def test_normals_are_computed_once_per_pose_not_per_colouring(qapp, camel):
+    """A new colouring, or the same points set again, computes no new vertex normals (each costs
+    about 0.2 s at a million triangles)."""
+    host, view = make_view(qapp, camel, above=None)
+    try:
+        view.set_smooth_shading(True)
+        F, normals = view._normals
+        calls = []
+
+        class Counting:
+            def __call__(self, P):
+                calls.append(1)
+                return normals(P)
+
+        view._normals = (F, Counting())
+        before = np.asarray(view.poly.point_data["Normals"]).copy()
+        view.set_colors("field", point_rgb=np.full((camel.n_vertices, 3), 0.5))
+        view.set_colors("plain")
+        view.set_points(camel.vertices.copy())
+        assert calls == []
+        assert np.array_equal(np.asarray(view.poly.point_data["Normals"]), before)
+        P = camel.vertices * 1.01
+        view.set_points(P)
+        assert calls == [1]
+        assert np.abs(np.asarray(view.poly.point_data["Normals"]) - normals(P)).max() <= 1e-9
+    finally:
+        view.close_view()
+        host.close()
+        host.deleteLater()
+        qapp.processEvents()
