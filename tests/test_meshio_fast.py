@@ -29,6 +29,12 @@ def test_g9_formatting_is_printf_byte_for_byte(rng):
     assert got == want
     # and every text reads back as exactly the float32 value
     assert np.array_equal(np.array(got, dtype=np.float64).astype(np.float32), values)
+    # the OBJ writer's faster layout of the same text: mixed magnitudes (some in scientific
+    # notation), values below 10 (the units digit alone), larger ones (several integer digits)
+    for V in (values, rng.uniform(-1, 1, 3000), rng.uniform(-9.99, 9.99, 3000) * 1e-3,
+              rng.uniform(-1e8, 1e8, 3000), rng.normal(size=3000) * 100):
+        V = np.asarray(V, np.float32)[: len(V) // 3 * 3].reshape(-1, 3)
+        assert obj_vertex_text(V) == (("v %.9g %.9g %.9g\n" * len(V)) % tuple(V.astype(float).ravel().tolist())).encode()
 
 
 def test_obj_text_equals_percent_formatting(rng):

@@ -781,10 +781,9 @@ def _obj_lines(arr: np.ndarray, kind: int, starts: np.ndarray, ends: np.ndarray,
         return b"", 0
     s, e = starts[sel], ends[sel]
     if count == 1 or (s[1:] == e[:-1] + 1).all():          # one block of consecutive lines
-        text = bytearray(arr[s[0]:e[-1]].tobytes())
-        for i in (s - s[0]):
-            text[i] = 32
-        return bytes(text), count
+        text = arr[s[0]:e[-1]].copy()
+        text[s - s[0]] = 32
+        return text.tobytes(), count
     mark = np.zeros(len(arr) + 1, np.int64)
     np.add.at(mark, s, 1)
     np.add.at(mark, e, -1)
@@ -853,9 +852,10 @@ _TABLES: dict = {}
 
 
 def _tables():
-    """Digit tables and the ``%.9g`` layouts (built once)."""
+    """Digit tables and the ``%.9g`` layouts (built once, published in one step: frames are
+    formatted on several threads)."""
     if not _TABLES:
-        _TABLES["d5"], _TABLES["d4"], _TABLES["d2"] = _digit_table(5), _digit_table(4), _digit_table(2)
+        t = {"d5": _digit_table(5), "d4": _digit_table(4), "d2": _digit_table(2)}
         # source columns of one value: digits 0-8, '.', 'e', exponent sign, two exponent digits, '0', NUL
         DOT, E, ES, E1, E2, ZERO, NUL = 9, 10, 11, 12, 13, 14, 15
         layouts = np.full((14, 9, 15), NUL, np.int64)
@@ -870,11 +870,13 @@ def _tables():
                     else:
                         cols = [ZERO, DOT] + [ZERO] * (-e - 1) + list(range(last + 1))
                 layouts[case, last, :len(cols)] = cols
-        _TABLES["g9"] = layouts
+        t["g9"] = layouts
         int_layouts = np.full((10, 9), 9, np.int64)          # by digit count: the last k of 9 digits
         for k in range(1, 10):
             int_layouts[k, :k] = np.arange(9 - k, 9)
-        _TABLES["int"] = int_layouts
+        t["int"] = int_layouts
+        t["d4w"] = np.ascontiguousarray(t["d4"]).view(np.uint32).ravel()   # four digits as one word
+        _TABLES.update(t)
     return _TABLES
 
 
@@ -902,7 +904,13 @@ def format_g9(values: np.ndarray) -> np.ndarray:
     even); 9 significant digits read back as exactly the float32 value.
     """
     v = np.asarray(values, np.float64).ravel()
-    N = len(v)
+    M, e, zero = _g9_decimal(v)
+    return _g9_layout(v, M, e, zero)
+
+
+def _g9_decimal(v: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The nine significant digits ``M`` (``10**8 <= M < 10**9``, 0 for zero) and the decimal
+    exponent ``e`` of each of ``v (N,)`` (``|v|`` rounds to ``M * 10**(e - 8)``), and where ``v`` is 0."""
     a = np.abs(v)
     zero = a == 0
     safe = np.where(zero, 1.0, a)
@@ -920,6 +928,12 @@ def format_g9(values: np.ndarray) -> np.ndarray:
     M = np.where(over, M // 10, M)
     e = np.where(zero, 0, e + over)
     M = np.where(zero, 0, M)
+    return M, e, zero
+
+
+def _g9_layout(v: np.ndarray, M: np.ndarray, e: np.ndarray, zero: np.ndarray) -> np.ndarray:
+    """:func:`format_g9`'s ``(N, 16)`` text of the values ``v`` with digits ``M`` and exponents ``e``."""
+    N = len(v)
     D = _nine_digits(M)
     last = np.where(zero, 0, 8 - np.argmax(D[:, ::-1] != 48, axis=1))
     t = _tables()
@@ -933,6 +947,69 @@ def format_g9(values: np.ndarray) -> np.ndarray:
     out = np.zeros((N, 16), np.uint8)
     out[:, 0] = np.where(np.signbit(v), 45, 0)
     _by_layout(out, src, case * 9 + last, t["g9"].reshape(-1, 15), 1)
+    return out
+
+
+#: powers of ten as int64, 10**0 .. 10**12
+_P10 = 10 ** np.arange(13, dtype=np.int64)
+
+
+def _twelve_digits(M: np.ndarray, t: dict) -> np.ndarray:
+    """``(N, 12)`` ASCII digits of integers ``0 <= M < 10**12``, zero-padded (three gathers of four
+    digits each, as 32-bit words)."""
+    d4 = t["d4w"]
+    words = np.empty((len(M), 3), np.uint32)
+    high = M // 100_000_000
+    low = (M - high * 100_000_000).astype(np.int32)            # < 10**8: 32-bit arithmetic
+    mid = low // 10_000
+    np.take(d4, high, out=words[:, 0])
+    np.take(d4, mid, out=words[:, 1])
+    np.take(d4, low - mid * 10_000, out=words[:, 2])
+    return words.view(np.uint8)
+
+
+def _g9_fields(values: np.ndarray) -> np.ndarray:
+    """The ``"%.9g"`` text of each of ``values`` (as :func:`format_g9` takes them) as an ``(N, w)``
+    uint8 array whose non-zero bytes, in order, are the text (the zeros may be anywhere): the
+    same bytes as :func:`format_g9`'s rows, built faster for the usual case.
+
+    A value printed positionally (decimal exponent -4 .. 8, the coordinates of most meshes) is
+    laid out in fixed columns, without a per-value gather: the sign, the integer part's digits
+    (leading zeros blank, the units digit always shown), the point and the fraction's digits
+    (trailing zeros blank; no point when none is left); the few others get :func:`format_g9`'s
+    text in the first 16 columns.
+    """
+    v = np.asarray(values, np.float64).ravel()
+    N = len(v)
+    M, e, zero = _g9_decimal(v)
+    positional = (e >= -4) & (e < 9)
+    sci = None if positional.all() else np.flatnonzero(~positional)
+    ep = np.where(positional, e, 0)
+    n_int = max(int(ep.max(initial=0)) + 1, 1)                 # integer digits needed (e + 1)
+    n_frac = min(12, 8 - int(ep.min(initial=8)))                # fraction digits 9 digits can reach
+    width = max(1 + n_int + 1 + n_frac, 16 if sci is not None else 0)
+    out = np.zeros((N, width), np.uint8)
+    out[:, 0] = np.where(np.signbit(v), 45, 0)
+    t = _tables()
+    # integer part I and fraction digits F (12 of them: weights 10**-1 .. 10**-12) of M * 10**(e - 8)
+    I = np.where(ep >= 0, M // _P10[np.clip(8 - ep, 0, 8)], 0)
+    F = (M - I * _P10[np.clip(8 - ep, 0, 12)]) * _P10[4 + ep]
+    if n_int == 1:                                              # |v| < 10: the units digit alone
+        out[:, 1] = 48 + I
+    else:
+        ID = _twelve_digits(I, t)[:, 12 - n_int:]
+        shown = np.arange(9 - n_int, 9)[None, :] >= (8 - np.maximum(ep, 0))[:, None]
+        out[:, 1:1 + n_int] = ID * shown
+    if n_frac:
+        FD = _twelve_digits(F, t)[:, :n_frac]
+        # a digit is kept up to the last non-zero one; the point when any is left
+        n_kept = n_frac - np.argmax(FD[:, ::-1] != 48, axis=1)
+        n_kept[F == 0] = 0
+        out[:, 1 + n_int] = np.where(n_kept > 0, 46, 0)
+        out[:, 2 + n_int:2 + n_int + n_frac] = FD * (np.arange(n_frac)[None, :] < n_kept[:, None])
+    if sci is not None:
+        out[sci] = 0
+        out[sci, :16] = _g9_layout(v[sci], M[sci], e[sci], zero[sci])
     return out
 
 
@@ -969,7 +1046,7 @@ def obj_vertex_text(vertices: np.ndarray, prefix: bytes = b"v ") -> bytes:
         # never the case for exports (checked finite float32); keep %-formatting's text
         line = prefix.decode() + "%.9g %.9g %.9g\n"
         return ((line * len(V)) % tuple(np.asarray(V, np.float64).ravel().tolist())).encode()
-    G = format_g9(V.ravel()).reshape(len(V), 3, -1)
+    G = _g9_fields(V.ravel()).reshape(len(V), 3, -1)
     return _join_fields(prefix, [G[:, 0], G[:, 1], G[:, 2]])
 
 
