@@ -58,7 +58,9 @@ import importlib  # noqa: E402
 from dtviewer import __version__  # noqa: E402
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(only: str | None = None) -> argparse.ArgumentParser:
+    """The command line's parser; ``only``: register that command alone (what :func:`main` runs,
+    so the other commands' modules, and the core modules their options name, are not imported)."""
     parser = argparse.ArgumentParser(
         prog="dtviewer",
         description="Deformation transfer for triangle meshes (Sumner & Popovic 2004). "
@@ -68,7 +70,7 @@ def build_parser() -> argparse.ArgumentParser:
                "130 / 143 interrupted (Ctrl-C / SIGTERM).")
     parser.add_argument("--version", action="version", version=f"dtviewer {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
-    for name in COMMANDS:
+    for name in (only,) if only in COMMANDS else COMMANDS:
         try:
             module = importlib.import_module(f"dtviewer.commands.{name}")
         except ModuleNotFoundError as exc:
@@ -167,7 +169,7 @@ def main(argv: list[str] | None = None) -> int:
     with _Signals(term=argv[0] != "gui") as signals:
         try:
             with _Warnings():
-                parser = build_parser()
+                parser = build_parser(argv[0]) if argv[0] in COMMANDS else build_parser()
                 args = parser.parse_args(argv)
                 return int(args.func(args) or 0)
         except KeyboardInterrupt as exc:

@@ -365,3 +365,76 @@ def test_cli_transfer_writes_glb_with_fps(tmp_path, seq):
     manifest = json.loads((out / "manifest.json").read_text())
     assert manifest["output_format"] == "glb"
     assert main(args + ["--format", "glb", "--fps", "0", "--force"]) == 2
+
+
+# -- frames written on worker threads while the next ones are solved ---------------------------
+
+def _solved_scene():
+    from dtviewer.core.meshio import Mesh
+    from dtviewer.core.transfer import Transfer
+
+    V, F = cylinder(12, 9)
+    source, target = Mesh(V, F, name="src"), Mesh(V * [1.0, 1.3, 0.8], F, name="tgt")
+    poses = np.stack([bend_twist(V, 0.1 * k, 0.05 * k) for k in range(1, 8)])
+    T = Transfer(target, None, source=source)
+    T.BATCH = 3                             # several batches: frames are written while others are solved
+    return source, target, poses, T
+
+
+@pytest.mark.parametrize("fmt, normals", [("obj", False), ("obj", True), ("ply", True)])
+def test_the_transfer_export_writes_the_bytes_export_sequence_writes(tmp_path, fmt, normals):
+    from dtviewer.core.transfer_export import export_transfer_iter
+
+    _, target, poses, T = _solved_scene()
+    names = [f"run-{k}" for k in range(1, len(poses) + 1)]
+    frames = run(T.sequence(poses))
+    run(export_sequence(tmp_path / "one", frames, target.faces, names, fmt, normals=normals))
+    items = []
+    done = run(export_transfer_iter(tmp_path / "two", target, poses, names, transfer=T, fmt=fmt, normals=normals),
+               items.append)
+    assert [p.name for p in done.outputs] == [f"{n}.{fmt}" for n in names]
+    for n in names:
+        assert (tmp_path / "two" / f"{n}.{fmt}").read_bytes() == (tmp_path / "one" / f"{n}.{fmt}").read_bytes(), n
+    # the progress is unchanged: every pose solved, then every file in frame order
+    assert [(p.phase, p.done) for p in items] == [("transfer", k) for k in range(1, 8)] + \
+        [("export", k) for k in range(1, 8)]
+    assert [p.message for p in items if p.phase == "export"] == [f"{n}.{fmt}" for n in names]
+
+
+@pytest.mark.parametrize("bad", [np.nan, 1e39])
+def test_a_bad_frame_stops_the_writer_with_check_frames_error_and_nothing_in_place(tmp_path, seq, bad):
+    from dtviewer.core.atomic import StagedOutput
+    from dtviewer.core.export import FrameWriter, check_frames
+
+    _, F, V, names = seq
+    V = V.copy()
+    V[2, 5, 1] = bad
+    with pytest.raises(ExportError) as want:
+        check_frames(V, names, "obj")
+    written = []
+    with pytest.raises(ExportError) as got:
+        with StagedOutput(tmp_path / "out", [f"{n}.obj" for n in names]) as out:
+            writer = FrameWriter(out, names, F, "obj", V.shape[1])
+            writer._frame.write = lambda path, X: written.append(path.name)    # noqa: SLF001
+            try:
+                for i, X in enumerate(V):
+                    writer.submit(i, X)
+                run(writer.finish(V))
+            finally:
+                writer.close()
+    assert str(got.value) == str(want.value)
+    assert set(written) <= {f"{n}.obj" for n in names[:2]}   # nothing from the bad frame on
+    assert not (tmp_path / "out").exists()
+
+
+def test_closing_the_transfer_export_while_frames_are_written_leaves_nothing(tmp_path):
+    from dtviewer.core.transfer_export import export_transfer_iter
+
+    _, target, poses, T = _solved_scene()
+    work = export_transfer_iter(tmp_path / "out", target, poses, [f"f{k}" for k in range(len(poses))],
+                                transfer=T, normals=True)
+    for p in work:
+        if p.phase == "transfer" and p.done == 4:     # the first batch's files are being written
+            work.close()
+            break
+    assert not (tmp_path / "out").exists()

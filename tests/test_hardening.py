@@ -194,7 +194,8 @@ def test_a_failed_force_rerun_leaves_the_previous_export_complete(scene, capsys,
     monkeypatch.setattr(atomic.os, "fsync", disk_full_on_the_second_file)
     code, err = cli(capsys, *transfer_args(scene, "--force", "--anchor", "none"))
     monkeypatch.undo()
-    assert code == 2 and len(calls) == 2
+    # the failing file's sync, and at most that of the file a second writer thread had under way
+    assert code == 2 and len(calls) in (2, 3)
     one_line_error(err, "no space left", "free some space")
     # the previous export is whole: its manifest, and every file it lists as it was
     assert tree(scene / "out") == first

@@ -383,7 +383,7 @@ def test_an_interrupt_that_c_code_turned_into_another_error_is_still_the_interru
         def parse_args(self, argv):
             return argparse.Namespace(func=func)
 
-    monkeypatch.setattr(cli, "build_parser", lambda: Parser())
+    monkeypatch.setattr(cli, "build_parser", lambda *only: Parser())
     assert cli.main(["transfer"]) == 130
     err = capsys.readouterr().err
     assert err.strip() == "dtviewer: interrupted", err

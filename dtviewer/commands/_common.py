@@ -80,6 +80,7 @@ def drive(work: Work, label: str, enabled: bool = True, on_item=None):
             if on_item is not None:
                 on_item(item)
     finally:
+        _close(work)
         bar.close()
 
 
@@ -103,8 +104,17 @@ def drive_phases(work: Work, labels: dict[str, str] | None = None, enabled: bool
             if on_item is not None:
                 on_item(item)
     finally:
+        _close(work)
         if bar is not None:
             bar.close()
+
+
+def _close(work: Work) -> None:
+    """Finish ``work`` now when an error or an interrupt left it suspended (its clean-up, e.g. an
+    export's writer threads, runs before the caller's own: the staged output is left after it)."""
+    close = getattr(work, "close", None)
+    if close is not None:
+        close()
 
 
 def print_json(obj: Any) -> None:

@@ -190,21 +190,117 @@ def _write_sequence(out: StagedOutput, files: list[str], V, F, names, fmt, norma
                                      normals=normals, blendshapes=blendshapes, meters_per_unit=meters_per_unit,
                                      name=name or Path(files[0]).stem)
     elif fmt in ("obj", "ply"):
-        frame_normals = VertexNormals(F, V.shape[1]) if normals else None   # one topology, every frame
-        faces_text = obj_face_text(F, normals) if fmt == "obj" else None   # the same for every frame
+        frame = _FrameFiles(F, V.shape[1], fmt, normals)
         for i, (fname, X) in enumerate(zip(files, V)):
-            # OBJ: round to float32 first, so the 9 significant digits write_obj
-            # prints read back as exactly these float32 values (a float64 printed
-            # with %.9g may land one float32 ulp away); PLY stores float32 anyway.
-            if fmt == "obj":
-                write_obj(out.path(fname), X.astype(np.float32), F, frame_normals(X) if normals else None,
-                          faces_text=faces_text)
-            else:
-                write_ply(out.path(fname), X, F, frame_normals(X) if normals else None)
+            frame.write(out.path(fname), X)
             yield Progress("export", i + 1, len(files), fname)
     else:
         atomic_save_npz(out.path(files[0]), vertices=V, faces=F, names=np.asarray(list(names), dtype=str))
         yield Progress("export", 1, 1, files[0])
+
+
+class _FrameFiles:
+    """Writes one obj/ply file per frame of one topology (the face lines and the normals' incidence
+    built once for all frames); safe to call from several threads at once."""
+
+    def __init__(self, faces: np.ndarray, n_vertices: int, fmt: str, normals: bool) -> None:
+        self.F, self.fmt = faces, fmt
+        self.normals = VertexNormals(faces, n_vertices) if normals else None   # one topology, every frame
+        self.faces_text = obj_face_text(faces, normals) if fmt == "obj" else None   # the same for every frame
+
+    def write(self, path: Path, X: np.ndarray) -> None:
+        N = self.normals(X) if self.normals is not None else None
+        # OBJ: round to float32 first, so the 9 significant digits write_obj
+        # prints read back as exactly these float32 values (a float64 printed
+        # with %.9g may land one float32 ulp away); PLY stores float32 anyway.
+        if self.fmt == "obj":
+            write_obj(path, X.astype(np.float32), self.F, N, faces_text=self.faces_text)
+        else:
+            write_ply(path, X, self.F, N)
+
+
+class FrameWriter:
+    """Writes the obj/ply frames of an export into a :class:`~dtviewer.core.atomic.StagedOutput`
+    on worker threads while the caller computes the next ones (formatting a frame's text is numpy
+    work that runs beside the other threads; syncing a file to disk waits on the disk alone).
+
+    ::
+
+        writer = FrameWriter(out, names, faces, "obj", n_vertices)
+        try:
+            for i, X in solved_frames:          # (n, 3) each, final once handed over
+                writer.submit(i, X)
+            paths = yield from writer.finish(V)  # every frame (n_frames, n, 3)
+        finally:
+            writer.close()
+
+    The files are byte for byte those of :func:`export_sequence`.  A frame is written only once it
+    passes :func:`check_frames`' test (finite, within float32's range); after a frame that does not,
+    nothing more is written, and :meth:`finish` raises :func:`check_frames`' error over all the
+    frames, the same as :func:`export_sequence`'s, before waiting for any file.  :meth:`finish`
+    yields ``Progress("export", ...)`` per file in frame order (writing any frame not submitted) and
+    re-raises the first failed write in frame order; :meth:`close` (always call it, also on
+    errors and cancellation) drops the frames not started and waits for those being written, so
+    that nothing writes into the staging folder once it is left.
+    """
+
+    WORKERS = 2
+
+    def __init__(self, out: StagedOutput, names: Sequence[str], faces: np.ndarray, fmt: str,
+                 n_vertices: int, *, normals: bool = False, workers: int | None = None) -> None:
+        from concurrent.futures import ThreadPoolExecutor
+
+        from .meshio import _tables
+
+        if fmt not in ("obj", "ply"):
+            raise ExportError(f"FrameWriter writes obj or ply frames, not {fmt!r}")
+        self.out, self.names, self.fmt = out, list(names), fmt
+        self.files = output_names(self.names, fmt)
+        self._frame = _FrameFiles(np.asarray(faces, np.int64), int(n_vertices), fmt, normals)
+        _tables()                          # the formatting tables, built before the threads share them
+        self._pool = ThreadPoolExecutor(max(1, min(workers or self.WORKERS, os.cpu_count() or 1)),
+                                        thread_name_prefix="dtviewer-export")
+        self._futures: dict = {}
+        self._stopped = False
+
+    def submit(self, i: int, X: np.ndarray) -> None:
+        """Queue frame ``i`` (``(n, 3)``; not modified afterwards) for writing."""
+        if self._stopped:
+            return
+        X = np.asarray(X, np.float64)
+        if not np.isfinite(X).all() or (X.size and float(np.abs(X).max()) > FLOAT32_MAX):
+            self._stopped = True           # finish() reports it, as check_frames does
+            return
+        self._futures[i] = self._pool.submit(self._write, i, X)
+
+    def _write(self, i: int, X: np.ndarray) -> None:
+        if self._stopped:
+            return
+        try:
+            self._frame.write(self.out.path(self.files[i]), X)
+        except BaseException:
+            self._stopped = True           # a failed write (a full disk...) starts no other
+            raise
+
+    def finish(self, vertices: np.ndarray) -> Work[list[Path]]:
+        """Check every frame, wait for (or write) each file in order; return the final paths."""
+        V = np.asarray(vertices, np.float64)
+        if len(V) != len(self.files):
+            raise ExportError(f"{len(self.files)} names for {len(V)} frames")
+        check_frames(V, self.names, self.fmt)
+        for i, fname in enumerate(self.files):
+            future = self._futures.pop(i, None)
+            if future is None:
+                self._frame.write(self.out.path(fname), V[i])
+            else:
+                future.result()
+            yield Progress("export", i + 1, len(self.files), fname)
+        return [self.out.final(f) for f in self.files]
+
+    def close(self) -> None:
+        """Drop the frames not started and wait for the ones being written."""
+        self._stopped = True
+        self._pool.shutdown(wait=True, cancel_futures=True)
 
 
 MANIFEST = "manifest.json"

@@ -131,21 +131,34 @@ def _export(out: StagedOutput, target, P, names, transfer, fmt, idx, source_path
         transfer = yield from transfer
     cps = None if constraint_positions is None else [constraint_positions(p) for p in P]
     per_pose: list[float] = []
-    solving = transfer.sequence(P, cps)        # progress per pose, cancellable between batches
-    while True:
-        try:
-            item = next(solving)
-        except StopIteration as stop:
-            frames = stop.value
-            break
-        per_pose.append(item.data["seconds"])
-        k = item.done - 1
-        yield Progress("transfer", item.done, item.total, f"solving frame {idx[k] + 1} ({item.done} of {item.total})",
-                       {"index": k, "seconds": item.data["seconds"]})
-    t0 = time.perf_counter()
-    outputs = yield from export.export_sequence(out, frames, target.faces, names, fmt, normals=normals, fps=fps,
-                                                reference=target.vertices, meters_per_unit=meters_per_unit,
-                                                name=target.name)
+    # obj/ply: each solved frame is written on worker threads while the next batch is solved
+    writer = export.FrameWriter(out, names, target.faces, fmt, target.n_vertices, normals=normals) \
+        if fmt in ("obj", "ply") else None
+    try:
+        solving = transfer.sequence(P, cps)        # progress per pose, cancellable between batches
+        while True:
+            try:
+                item = next(solving)
+            except StopIteration as stop:
+                frames = stop.value
+                break
+            per_pose.append(item.data["seconds"])
+            k = item.done - 1
+            if writer is not None:
+                writer.submit(k, item.data["vertices"])
+            yield Progress("transfer", item.done, item.total,
+                           f"solving frame {idx[k] + 1} ({item.done} of {item.total})",
+                           {"index": k, "seconds": item.data["seconds"]})
+        t0 = time.perf_counter()
+        if writer is not None:
+            outputs = yield from writer.finish(frames)
+        else:
+            outputs = yield from export.export_sequence(out, frames, target.faces, names, fmt, normals=normals,
+                                                        fps=fps, reference=target.vertices,
+                                                        meters_per_unit=meters_per_unit, name=target.name)
+    finally:
+        if writer is not None:
+            writer.close()         # nothing writes into the staging folder once this export is left
     if markers is not None:
         from .markers import save_markers
 
