@@ -197,10 +197,11 @@ def test_progress_records(tube, tube_markers):
     c = correspond(tube, _bent(tube), tube_markers, params, callback=items.append)
     # the markers phase reports its set-up (the first factorization follows), the map phase its start
     # align and the markers phase report their set-up, the map phase its steps (repeating a count)
-    assert [p.phase for p in items] == ["align"] + ["markers"] * 3 + ["closest"] * 4 + ["map"] * 4
-    assert [p.done for p in items] == [1, 2] + list(range(2, 9)) + [8, 8, 9] and {p.total for p in items} == {9}
-    assert [p.message for p in items if p.phase == "map"][:2] == ["quality report: distances to the target",
-                                                                  "pairing triangles"]
+    assert [p.phase for p in items] == ["align"] + ["markers"] * 3 + ["closest"] * 4 + ["map"] * 5
+    assert [p.done for p in items] == [1, 2] + list(range(2, 9)) + [8, 8, 8, 9] and {p.total for p in items} == {9}
+    assert [p.message for p in items if p.phase == "map"][:3] == ["quality report: distances to the target",
+                                                                  "pairing triangles: source to target",
+                                                                  "pairing triangles: target to source"]
     closest = [p.data for p in items if p.phase == "closest"]
     assert [(d["step"], d["iteration"]) for d in closest] == [(1, 1), (1, 2), (2, 1), (2, 2)]
     assert all(np.isfinite(d["energy"]) and d["vertices"].shape == tube.vertices.shape for d in closest)

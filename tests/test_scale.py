@@ -397,3 +397,83 @@ def test_closest_point_queries_in_chunks_give_the_same_answers(rng):
     parts = q.query(P, N, k=4, max_candidates=32)
     for f in ("points", "distances", "faces", "valid", "certified"):
         np.testing.assert_array_equal(getattr(parts, f), getattr(whole, f))
+
+
+def _growing_search(c_from, n_from, c_to, n_to, threshold, k=8):
+    """The pairing's search before it sorted normals into cones: ever more neighbours (x4) until a
+    compatible one or the threshold (the reference the cones must reproduce)."""
+    from scipy.spatial import cKDTree
+
+    tree = cKDTree(c_to)
+    best = np.full(len(c_from), -1, np.int64)
+    todo = np.arange(len(c_from))
+    kk = min(k, len(c_to))
+    while todo.size:
+        d, idx = tree.query(c_from[todo], k=kk, distance_upper_bound=threshold)
+        d, idx = d.reshape(len(todo), -1), idx.reshape(len(todo), -1)
+        found = np.isfinite(d)
+        safe = np.where(found, idx, 0)
+        ok = found & (np.einsum("qki,qi->qk", n_to[safe], n_from[todo]) > 0)
+        has = ok.any(axis=1)
+        best[todo[has]] = safe[has, ok.argmax(axis=1)[has]]
+        more = ~has & found[:, -1]
+        if kk >= len(c_to) or not more.any():
+            break
+        todo, kk = todo[more], min(kk * 4, len(c_to))
+    return best
+
+
+def _folded_sheets(rng, n, up):
+    """Points on two nearly touching sheets facing away from each other (a thin part), a share
+    ``up`` on the upper one, with noisy normals and a few zero ones."""
+    xy = rng.uniform(-1, 1, (n, 2))
+    side = (rng.uniform(size=n) < up).astype(int)
+    c = np.column_stack([xy, np.where(side == 1, 0.002, -0.002) + rng.normal(scale=1e-4, size=n)])
+    nrm = np.column_stack([rng.normal(scale=0.4, size=(n, 2)), np.where(side == 1, 1.0, -1.0)])
+    nrm /= np.linalg.norm(nrm, axis=1, keepdims=True)
+    nrm[rng.choice(n, 5, replace=False)] = 0.0
+    return c, nrm
+
+
+def test_closest_compatible_is_the_exact_closest_facing_the_same_way(rng, monkeypatch):
+    """The pairing's search (cones of normals for the points whose nearest neighbours all face away)
+    gives the exact answer: a brute-force search over every pair, on two sheets where most points
+    need it, in small blocks as well."""
+    c_to, n_to = _folded_sheets(rng, 3000, 0.05)        # the nearest neighbours of the upper sheet's
+    c_from, n_from = _folded_sheets(rng, 1500, 0.8)      # points mostly face away
+    seen = []
+    real = corr_mod._closest_by_normal
+    monkeypatch.setattr(corr_mod, "_closest_by_normal", lambda c, *a: seen.append(len(c)) or real(c, *a))
+    D = np.linalg.norm(c_from[:, None] - c_to[None], axis=2)
+    for threshold in (0.05, 0.3, 5.0):
+        ok = (D <= threshold) & (n_from @ n_to.T > 0)
+        expect = np.where(ok.any(axis=1), np.where(ok, D, np.inf).argmin(axis=1), -1)
+        for block in (1 << 21, 100):
+            monkeypatch.setattr(corr_mod, "_MAP_BLOCK", block)
+            got = corr_mod.closest_compatible(c_from, n_from, c_to, n_to, threshold)
+            np.testing.assert_array_equal(got, expect)
+            np.testing.assert_array_equal(got, _growing_search(c_from, n_from, c_to, n_to, threshold))
+    assert min(seen) > 100 and max(seen) > 500   # many points took the cones' path
+    assert (expect == -1).sum() >= 5            # the zero normals (and, at 0.05, isolated points)
+
+
+@pytest.mark.shared
+def test_horse_camel_pairing_equals_the_growing_search(horse, camel, horse_camel_markers):
+    """The triangle map of the paper's pair (and of the tube test case) is the one the growing
+    search gave."""
+    from dtviewer.core.correspondence import triangle_map
+    from dtviewer.core.gradients import face_normals
+
+    cases = [(correspond(horse, camel, horse_camel_markers).deformed, horse.faces, camel)]
+    src, tgt, markers = _tube_case()
+    cases.append((correspond(src, tgt, markers).deformed, src.faces, tgt))
+    for deformed, faces, target in cases:
+        threshold = 0.05 * bbox_diagonal(target.vertices)
+        cs, ct = deformed[faces].mean(axis=1), target.vertices[target.faces].mean(axis=1)
+        ns, nt = face_normals(deformed, faces), face_normals(target.vertices, target.faces)
+        s2t = _growing_search(cs, ns, ct, nt, threshold)
+        t2s = _growing_search(ct, nt, cs, ns, threshold)
+        si, ti = np.flatnonzero(s2t >= 0), np.flatnonzero(t2s >= 0)
+        expect = np.unique(np.concatenate([np.stack([si, s2t[si]], 1), np.stack([t2s[ti], ti], 1)]), axis=0)
+        np.testing.assert_array_equal(triangle_map(deformed, faces, target.vertices, target.faces, threshold),
+                                      expect)

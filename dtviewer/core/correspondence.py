@@ -327,43 +327,171 @@ def triangle_map(source_vertices: np.ndarray, source_faces: np.ndarray, target_v
 
     Compatible: centroid distance ``<= threshold`` (absolute) and normals within
     90 degrees.  ``source_vertices`` is the deformed source, in the same frame
-    as the target.
+    as the target.  See :func:`closest_compatible` for how each direction is searched.
     """
+    gen = _triangle_map_steps(source_vertices, source_faces, target_vertices, target_faces, threshold, k)
+    while True:
+        try:
+            next(gen)
+        except StopIteration as stop:
+            return stop.value
+
+
+def _triangle_map_steps(source_vertices, source_faces, target_vertices, target_faces, threshold, k=8):
+    """:func:`triangle_map` as a generator: yields (``None``) between the two directions."""
     cs = np.asarray(source_vertices, np.float64)[source_faces].mean(axis=1)
     ct = np.asarray(target_vertices, np.float64)[target_faces].mean(axis=1)
     ns = face_normals(source_vertices, source_faces)
     nt = face_normals(target_vertices, target_faces)
-
-    def closest(c_from, n_from, c_to, n_to):
-        from scipy.spatial import cKDTree   # imported when needed: scipy.spatial is slow to import
-
-        tree = cKDTree(c_to)
-        best = np.full(len(c_from), -1, np.int64)
-        todo = np.arange(len(c_from))
-        kk = min(k, len(c_to))
-        while todo.size:
-            d, idx = tree.query(c_from[todo], k=kk, distance_upper_bound=threshold, workers=-1)
-            d, idx = d.reshape(len(todo), -1), idx.reshape(len(todo), -1)
-            found = np.isfinite(d)
-            safe = np.where(found, idx, 0)
-            ok = found & (np.einsum("qki,qi->qk", n_to[safe], n_from[todo]) > 0)
-            has = ok.any(axis=1)
-            first = ok.argmax(axis=1)
-            best[todo[has]] = safe[has, first[has]]
-            # retry with more candidates where all k were within the threshold but incompatible
-            more = ~has & found[:, -1]
-            if kk >= len(c_to) or not more.any():
-                break
-            todo = todo[more]
-            kk = min(kk * 4, len(c_to))
-        return best
-
-    s2t = closest(cs, ns, ct, nt)
-    t2s = closest(ct, nt, cs, ns)
+    s2t = closest_compatible(cs, ns, ct, nt, threshold, k)
+    yield
+    t2s = closest_compatible(ct, nt, cs, ns, threshold, k)
     si = np.flatnonzero(s2t >= 0)
     ti = np.flatnonzero(t2s >= 0)
     P = np.concatenate([np.stack([si, s2t[si]], 1), np.stack([t2s[ti], ti], 1)]).astype(np.int64)
     return np.unique(P, axis=0) if len(P) else P.reshape(0, 2)
+
+
+#: candidate entries (points x neighbours) examined at a time by :func:`closest_compatible`
+_MAP_BLOCK = 1 << 21
+
+#: normal directions the hard points' search sorts the triangles into (:func:`_closest_by_normal`)
+_NORMAL_BINS = 64
+
+
+def closest_compatible(c_from: np.ndarray, n_from: np.ndarray, c_to: np.ndarray, n_to: np.ndarray,
+                       threshold: float, k: int = 8) -> np.ndarray:
+    """For each point ``c_from (q, 3)`` with unit normal ``n_from (q, 3)``: the index of the closest
+    point of ``c_to (m, 3)`` within ``threshold`` whose unit normal ``n_to`` has a positive dot
+    product with it, -1 when there is none.
+
+    The ``k`` nearest points within the threshold are tested first (a k-d tree); that settles nearly
+    every point.  The rest (all ``k`` within the threshold but facing away: thin parts, folds) are
+    searched exactly among the points facing their way (:func:`_closest_by_normal`) instead of with
+    ever more neighbours, which at a million triangles meant tens of thousands of candidates per
+    point and gigabytes.  Points are taken :data:`_MAP_BLOCK` candidate entries at a time.
+    """
+    from scipy.spatial import cKDTree   # imported when needed: scipy.spatial is slow to import
+
+    m = len(c_to)
+    best = np.full(len(c_from), -1, np.int64)
+    if m == 0 or len(c_from) == 0:
+        return best
+    tree = cKDTree(c_to)
+    kk = min(k, m)
+    hard = []
+    step = max(1, _MAP_BLOCK // kk)
+    for lo in range(0, len(c_from), step):
+        rows = np.arange(lo, min(lo + step, len(c_from)))
+        idx, found, ok = _candidates(tree, c_from[rows], n_from[rows], n_to, kk, threshold)
+        has = ok.any(axis=1)
+        first = ok.argmax(axis=1)
+        best[rows[has]] = idx[has, first[has]]
+        if kk < m:
+            hard.append(rows[~has & found[:, -1]])
+    hard = np.concatenate(hard) if hard else np.zeros(0, np.int64)
+    if hard.size:
+        best[hard] = _closest_by_normal(c_from[hard], n_from[hard], c_to, n_to, threshold, k)
+    return best
+
+
+def _candidates(tree, c, n, n_to, kk, threshold):
+    """The ``kk`` nearest points of ``tree`` within ``threshold`` of each ``c (q, 3)``: indices
+    ``(q, kk)`` (0 where none), found, and compatible (found and facing the same way as ``n``)."""
+    d, idx = tree.query(c, k=kk, distance_upper_bound=threshold, workers=-1)
+    d, idx = d.reshape(len(c), -1), idx.reshape(len(c), -1)
+    found = np.isfinite(d)
+    idx = np.where(found, idx, 0)
+    ok = found & (np.einsum("qki,qi->qk", n_to[idx], n) > 0)
+    return idx, found, ok
+
+
+def _closest_by_normal(c: np.ndarray, n: np.ndarray, c_to: np.ndarray, n_to: np.ndarray,
+                       threshold: float, k: int) -> np.ndarray:
+    """Exact closest compatible point (see :func:`closest_compatible`) of each ``c (h, 3)``.
+
+    The points ``c_to`` are sorted by normal into :data:`_NORMAL_BINS` cones around directions
+    spread over the sphere, each with its own k-d tree and its half-angle (the largest angle of a
+    member's normal from the direction).  For a query whose normal is within 90 degrees of every
+    member of a cone (its angle to the direction plus the half-angle below 90 degrees, with a
+    margin), the cone's nearest point is compatible: those cones are searched first, one neighbour
+    each.  A cone entirely beyond 90 degrees is skipped.  Only the cones the 90-degree boundary
+    crosses are searched with growing neighbour counts and the dot-product test, and only closer
+    than the best found so far.  The answer is the closest over the cones (equal distances: the
+    lower index).  Points with a zero normal (degenerate triangles) are never compatible.
+    """
+    from scipy.spatial import cKDTree
+
+    h = len(c)
+    best = np.full(h, -1, np.int64)
+    best_d = np.full(h, np.inf)
+    unit_to = np.flatnonzero(np.einsum("ij,ij->i", n_to, n_to) > 0.5)
+    queries = np.flatnonzero(np.einsum("ij,ij->i", n, n) > 0.5)
+    if unit_to.size == 0 or queries.size == 0:
+        return best
+    b = _NORMAL_BINS
+    i = np.arange(b) + 0.5                              # Fibonacci sphere: evenly spread directions
+    z = 1.0 - 2.0 * i / b
+    r = np.sqrt(1.0 - z * z)
+    phi = np.pi * (3.0 - np.sqrt(5.0)) * i
+    D = np.stack([r * np.cos(phi), r * np.sin(phi), z], 1)
+    cos_to = n_to[unit_to] @ D.T                        # (u, b)
+    bin_of = cos_to.argmax(axis=1)
+    half = np.zeros(b)
+    np.maximum.at(half, bin_of, np.arccos(np.clip(cos_to[np.arange(len(unit_to)), bin_of], -1.0, 1.0)))
+    del cos_to
+    margin = 1e-6
+    order = np.argsort(bin_of, kind="stable")
+    starts = np.searchsorted(bin_of[order], np.arange(b + 1))
+    alpha = np.arccos(np.clip(n[queries] @ D.T, -1.0, 1.0))   # (h', b) query angle to each direction
+    bins = []
+    for j in range(b):
+        members = unit_to[order[starts[j]:starts[j + 1]]]
+        near = alpha[:, j] - half[j] <= np.pi / 2 + margin       # some member may face the query's way
+        if members.size == 0 or not near.any():
+            continue
+        every = alpha[:, j] + half[j] < np.pi / 2 - margin         # every member faces its way
+        bins.append((members, cKDTree(c_to[members]), queries[near & every], queries[near & ~every]))
+    for members, tree, q, _ in bins:                   # cones facing the query's way: the nearest
+        if q.size:
+            d, idx = tree.query(c[q], k=1, distance_upper_bound=threshold, workers=-1)
+            d, idx = np.asarray(d).reshape(-1, 1), np.asarray(idx).reshape(-1, 1)
+            found = np.isfinite(d)
+            _keep_closer(best, best_d, q, d, np.where(found, idx, 0), found, members)
+    for members, tree, _, todo in bins:                # cones the boundary crosses: test normals
+        kk = min(k, members.size)
+        while todo.size:
+            todo = todo[np.argsort(best_d[todo], kind="stable")]
+            more = []
+            step = max(1, _MAP_BLOCK // kk)
+            for lo in range(0, todo.size, step):
+                rows = todo[lo:lo + step]
+                bound = min(threshold, float(best_d[rows].max()))
+                d, idx = tree.query(c[rows], k=kk, distance_upper_bound=bound, workers=-1)
+                d, idx = d.reshape(len(rows), -1), idx.reshape(len(rows), -1)
+                found = d <= np.minimum(best_d[rows], threshold)[:, None]    # could still win
+                idx = np.where(found, idx, 0)
+                ok = found & (np.einsum("qki,qi->qk", n_to[members[idx]], n[rows]) > 0)
+                more.append(rows[~ok.any(axis=1) & found[:, -1]])
+                _keep_closer(best, best_d, rows, d, idx, ok, members)
+            if kk >= members.size:
+                break
+            todo = np.concatenate(more)
+            kk = min(kk * 4, members.size)
+    return best
+
+
+def _keep_closer(best, best_d, rows, d, idx, ok, members):
+    """Update ``best``/``best_d`` at ``rows`` with each row's first compatible candidate (columns
+    sorted by distance) where it is closer, or as close with a lower index."""
+    has = ok.any(axis=1)
+    first = ok.argmax(axis=1)
+    r = rows[has]
+    dist = d[has, first[has]]
+    cand = members[idx[has, first[has]]]
+    better = (dist < best_d[r]) | ((dist == best_d[r]) & (cand < best[r]))
+    best[r[better]] = cand[better]
+    best_d[r[better]] = dist[better]
 
 
 def unmatched_regions(source, target, pairs: np.ndarray) -> dict[str, list[Region]]:
@@ -726,9 +854,16 @@ def correspond_iter(source, target, markers: Markers, params: CorrespondencePara
     surface_fields = surface_report(surface, Y, src.faces, deformed, bbox_diagonal(tgt.vertices) or 1.0,
                                     to_work.scale)
     del surface
-    yield Progress("map", total - 1, total, "pairing triangles",
+    yield Progress("map", total - 1, total, "pairing triangles: source to target",
                    {"step": len(params.w_closest), "iteration": params.iterations, "energy": energy})
-    pairs = triangle_map(Y, src.faces, Vt, tgt.faces, threshold)
+    steps = _triangle_map_steps(Y, src.faces, Vt, tgt.faces, threshold)
+    next(steps)
+    yield Progress("map", total - 1, total, "pairing triangles: target to source",
+                   {"step": len(params.w_closest), "iteration": params.iterations, "energy": energy})
+    try:
+        next(steps)
+    except StopIteration as stop:
+        pairs = stop.value
     seconds = time.perf_counter() - t_start
     yield Progress("map", total - 1, total, f"{len(pairs):,} triangle pairs; quality report",
                    {"step": len(params.w_closest), "iteration": params.iterations, "energy": energy})
