@@ -142,3 +142,53 @@ def test_fast_reader_on_interleaved_lines_and_mixed_face_forms(tmp_path):
     mixed = lines[:-1] + ["f %d/%d/%d %d/%d/%d %d/%d/%d" % tuple(np.repeat(F[-1] + 1, 3))]
     assert parse_obj_fast(("\n".join(mixed)).encode()) is None
     assert parse_obj_fast(b"v 0 0 0\nv 1 0 0\nv 1 1 0\nfo 1 2 3\n") is None
+
+
+@pytest.mark.parametrize("fmt", ["%15.9f", "%12.6f", "%+10.3f", "%8.1f", "%20.12f", "%9.4f"])
+@pytest.mark.parametrize("crlf", [False, True])
+def test_fixed_width_vertex_columns_read_as_float_reads_them(rng, fmt, crlf):
+    """The column reader of %15.9f-style vertex lines gives float()'s values bit for bit."""
+    from dtviewer.core.meshio import _fixed_width_floats
+
+    for scale in (1e-3, 1.0, 10.0, 1e3):
+        X = rng.normal(size=(200, 3)) * scale
+        X[0] = [-0.0, 0.0, 1.0]
+        lines = [" " + " ".join(fmt % v for v in row) + ("\r" if crlf else "") for row in X]
+        text = "\n".join(lines).encode()
+        got = _fixed_width_floats(text, len(X))
+        want = np.array(list(map(float, text.split())))
+        columns = len({len(line) for line in lines}) == 1 and len({line.find(".") for line in lines}) == 1
+        digits = max(sum(ch.isdigit() for ch in tok) for tok in text.decode().split())
+        if columns and digits <= 15:
+            assert got is not None
+        else:
+            assert got is None                 # not columns, or more than 15 digits: left to float()
+            continue
+        assert np.array_equal(got.view(np.int64), want.view(np.int64))
+
+
+@pytest.mark.parametrize("rows", [
+    [" 1.5 -2.5  3.5", " 1.5 --2.5 3.5"], [" 1.5 - 2.5 3.5", " 1.5 -22.5 3.5"], [" 1.5 2.5 3.5", " 1.5 2.5 3e5"],
+    [" 1.5 2-5 3.5", " 1.5 2.5 3.5"], [" 1.5 2.5 3.5", " 1.5 2.53.5 "], ["  .5  .5  .5", "  5.  5.  5."],
+    [" 1.5 2.5 3.5", " 1.5 2.5 3.5 4.5"], [" 1.5 2.5 3.5", " 1.5 2.5 3.x"], [" 1.5\r2.5 3.5", " 1.5 2.5 3.5"]])
+def test_the_column_reader_leaves_what_is_not_plain_columns_to_float(rows):
+    from dtviewer.core.meshio import _fixed_width_floats
+
+    assert _fixed_width_floats("\n".join(rows).encode(), len(rows)) is None
+
+
+def test_integer_fields_read_as_int_reads_them(rng):
+    from dtviewer.core.meshio import _parse_numbers
+
+    values = rng.integers(0, 10 ** 9, 5000)
+    seps = rng.choice([" ", "  ", "\t", "\n", "\r\n"], 5000)
+    text = "".join(f"{v}{s}" for v, s in zip(values, seps)).encode()
+    got = _parse_numbers(text, np.int64)
+    assert got.dtype == np.int64 and got.tolist() == [int(t) for t in text.split()]
+    assert _parse_numbers(b"1 2.5 3", np.int64) is None and _parse_numbers(b"1 x 3", np.int64) is None
+
+
+def test_a_face_index_too_large_for_int64_is_refused_by_the_fast_reader():
+    text = b"v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 99999999999999999999999\n"
+    assert parse_obj_fast(text) is None
+    assert parse_obj_fast(text.replace(b"99999999999999999999999", b"3"))[1].tolist() == [[0, 1, 2]]

@@ -757,12 +757,73 @@ def is_closed_outward(vertices: np.ndarray, faces: np.ndarray, max_open_fraction
 # ---------------------------------------------------------------------------
 # fast OBJ text: vectorized parsing and formatting of the common case
 
+#: the bytes of a text of unsigned integers: digits and blanks
+_UINT_TEXT = np.zeros(256, bool)
+_UINT_TEXT[list(b"0123456789 \t\r\n")] = True
+
+
 def _parse_numbers(text: bytes, dtype) -> np.ndarray | None:
+    if dtype != np.float64 and _UINT_TEXT[np.frombuffer(text, np.uint8)].all():
+        # digits and blanks only: numpy's own integer reader (several times faster than int() per
+        # number; nothing it could stop at, and a number too large saturates, which the callers'
+        # range checks refuse)
+        return np.fromstring(text, dtype=np.int64, sep=" ")
     convert = float if dtype == np.float64 else int
     try:
         return np.array(list(map(convert, text.split())), dtype)
     except (ValueError, OverflowError):
         return None
+
+
+def _fixed_width_floats(text: bytes, lines: int, per_line: int = 3) -> np.ndarray | None:
+    """The numbers of ``lines`` lines of ``per_line`` plain decimals each (``[-+]digits.digits``,
+    blank-separated, the keyword blanked) when the lines are fixed-width columns: every line the same
+    length, every number's point and last digit in the same column on every line (the layout of
+    ``%15.9f``-style writers); None otherwise (the caller then converts each number).
+
+    Each number is its digits as one integer (at most 15 digits: below 2**53, summed exactly in
+    float64) divided by the exact power of ten of its fraction: one correctly rounded division, so
+    the value is exactly what ``float()`` gives for the text.  The columns are read all lines at once."""
+    width, rest = divmod(len(text) + 1, lines)
+    if rest or width < 2 * per_line + 1:
+        return None
+    A = np.frombuffer(text + b"\n", np.uint8).reshape(lines, width)
+    if not (A[:, -1] == 10).all():
+        return None
+    dots = np.flatnonzero(A[0] == 46)
+    if len(dots) != per_line or not (A[:, dots] == 46).all():
+        return None
+    value = A - np.uint8(48)                      # digits 0..9; anything else wraps above 9
+    digit = value <= 9
+    blank = (A == 32) | (A == 9)
+    rows = np.arange(lines)
+    out = np.empty((lines, per_line))
+    left = 0                                      # the first column of this number's region
+    for k, d in enumerate(dots):
+        end = d + 1                               # one past the fraction's last digit (row 0's)
+        while end < width and digit[0, end]:
+            end += 1
+        if not digit[:, d + 1:end].all() or digit[:, end].any() or not blank[:, left].all():
+            return None                           # the fraction's digits differ, or no blank before
+        # the integer part, right-aligned: blanks, an optional sign, digits up to the point
+        lead = d - 1 - np.argmin(digit[:, left:d][:, ::-1], axis=1)     # the last non-digit before it
+        at = A[rows, lead]
+        if not (blank[:, left:d] | (np.arange(left, d)[None, :] >= lead[:, None])).all() or \
+                not ((at == 32) | (at == 9) | (at == 43) | (at == 45)).all():
+            return None
+        first = int(lead.min()) + 1
+        cols = [*range(first, d), *range(d + 1, end)]
+        if not 0 < len(cols) <= 15:
+            return None
+        D = np.where(digit[:, cols], value[:, cols], 0).astype(np.float64)
+        M = D @ (10.0 ** np.arange(len(cols) - 1, -1, -1))             # exact: integers below 2**53
+        np.divide(M, 10.0 ** (end - d - 1), out=out[:, k])
+        np.negative(out[:, k], out=out[:, k], where=at == 45)
+        left = end
+    tail = A[:, left:-1]
+    if not ((tail == 32) | (tail == 9) | (tail == 13)).all() or (tail[:, :-1] == 13).any():
+        return None                                  # only blanks (and a CR last) after the numbers
+    return out.ravel()
 
 
 #: first bytes of the OBJ lines the fast reader knows (anything else goes to trimesh): vertex data
@@ -812,8 +873,10 @@ def parse_obj_fast(data: bytes, known_faces: tuple[bytes, np.ndarray] | None = N
     ends = np.concatenate([nl, [len(arr)]])
     keep = starts < len(arr)
     starts, ends = starts[keep], ends[keep]
-    pad = np.concatenate([arr, [10, 10]])
-    first, second = pad[starts], pad[starts + 1]
+    first = arr[starts]
+    second = np.full(len(starts), 10, np.uint8)               # a line's second byte (a newline past the end)
+    inside = starts + 1 < len(arr)
+    second[inside] = arr[starts[inside] + 1]
     if not _OBJ_FIRST[first].all():
         return None
     blank = (second == 32) | (second == 9)
@@ -823,7 +886,9 @@ def parse_obj_fast(data: bytes, known_faces: tuple[bytes, np.ndarray] | None = N
     ftext, nf = _obj_lines(arr, ord("f"), starts, ends, first, second)
     if not nv or not nf:
         return None
-    V = _parse_numbers(vtext, np.float64)
+    V = _fixed_width_floats(vtext, nv)
+    if V is None:
+        V = _parse_numbers(vtext, np.float64)
     if V is None or V.size != 3 * nv:
         return None
     if known_faces is not None and ftext == known_faces[0]:
