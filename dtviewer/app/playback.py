@@ -40,7 +40,7 @@ from typing import Callable, Iterable, Sequence
 
 import numpy as np
 
-from dtviewer.core.meshio import Mesh, VertexNormals, bbox_diagonal
+from dtviewer.core.meshio import Mesh, VertexNormals, bbox_diagonal, surface_points
 from dtviewer.core.progress import Progress, Work
 
 from .state import PIN_MODES, Pin, PinList  # noqa: F401 - the pins live in the document model
@@ -69,7 +69,7 @@ class PinPositions:
 
     def __init__(self, pins: Sequence[Pin], source: Mesh, target: Mesh, deformed: np.ndarray | None = None) -> None:
         self.source, self.target = source, target
-        self.scale = bbox_diagonal(target.vertices) / max(bbox_diagonal(source.vertices), 1e-300)
+        self.scale = bbox_diagonal(surface_points(target)) / max(bbox_diagonal(surface_points(source)), 1e-300)
         self.vertices = np.array([p.vertex for p in pins], np.int64)
         self.follow = np.array([p.mode == "follow" for p in pins], bool)
         self.follow_source = np.zeros(len(self.vertices), np.int64)

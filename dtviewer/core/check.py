@@ -96,7 +96,7 @@ from .progress import Progress, Work
 from .regions import box_name, named_after_markers
 from .errors import DtviewerError
 from .markers import Markers
-from .meshio import Mesh, PoseSequence, bbox_diagonal
+from .meshio import Mesh, PoseSequence, bbox_diagonal, surface_points
 
 #: rotation threshold of the body preset (degrees), see the README
 DEFAULT_THRESHOLD_DEG = 35.0
@@ -606,7 +606,7 @@ def is_open_surface(mesh: Mesh) -> bool:
     """True for a surface with a long open boundary, such as a face mask (not a closed body, and
     not a head that is only open at the neck or at the mouth): boundary length at least
     :data:`MASK_BOUNDARY` bounding-box diagonals."""
-    diag = bbox_diagonal(mesh.vertices)
+    diag = bbox_diagonal(surface_points(mesh))
     return diag > 0 and boundary_length(mesh.vertices, mesh.faces) >= MASK_BOUNDARY * diag
 
 

@@ -69,7 +69,7 @@ from .gradients import degenerate_faces, face_normals, frame_operator_coefficien
 from .linalg import Factor, cholmod_available
 from .markers import Markers, MarkerError
 from .memory import check_memory, estimate_correspondence_bytes
-from .meshio import Mesh, as_mesh, bbox_diagonal, vertex_normals
+from .meshio import Mesh, as_mesh, bbox_diagonal, surface_points, vertex_normals
 from .progress import Progress, run
 from .regions import Region, regions, unmatched_faces
 from .errors import DtviewerError
@@ -545,7 +545,7 @@ def quality_report(source, target, markers: Markers, deformed: np.ndarray, pairs
     src, tgt = as_mesh(source, "source"), as_mesh(target, "target")
     X = np.asarray(deformed, np.float64)
     P = np.asarray(pairs, np.int64).reshape(-1, 2)
-    diag = bbox_diagonal(tgt.vertices) or 1.0
+    diag = bbox_diagonal(surface_points(tgt)) or 1.0
     if surface is None:
         surface = surface_report(SurfaceQuery(tgt.vertices, tgt.faces), X, src.faces, X, diag)
     mk = markers.pairs if isinstance(markers, Markers) else np.asarray(markers).reshape(-1, 2)
@@ -786,8 +786,10 @@ def correspond_iter(source, target, markers: Markers, params: CorrespondencePara
         sim = fit_similarity(tgt.vertices[mt], src.vertices[ms])
     except ValueError as exc:
         raise MarkerError(f"markers: {exc}") from None
-    s_center = src.vertices.mean(axis=0)
-    s_diag = (source_size(src.vertices) or 1.0) / params.frame_size
+    s_surface = surface_points(src)              # a vertex no face uses is not measured
+    s_center = s_surface.mean(axis=0)
+    s_diag = (source_size(s_surface) or 1.0) / params.frame_size
+    t_diag = bbox_diagonal(surface_points(tgt))
     normalize = Similarity(1.0 / s_diag, np.eye(3), -s_center / s_diag)
     to_work = Similarity(sim.scale / s_diag, sim.rotation, (sim.translation - s_center) / s_diag)
     from_work = to_work.inverse()
@@ -840,7 +842,7 @@ def correspond_iter(source, target, markers: Markers, params: CorrespondencePara
 
     # 4. triangle map (scale-free: in the work frame, threshold relative to the target diagonal)
     Y = X[: system.n]
-    threshold = params.map_threshold * bbox_diagonal(tgt.vertices) * to_work.scale
+    threshold = params.map_threshold * t_diag * to_work.scale
     solve_stats = {"factorizations": system.factorizations, "factor_seconds": system.factor_seconds,
                    "unknowns": int(len(system.free))}
     Y = Y.copy()
@@ -851,7 +853,7 @@ def correspond_iter(source, target, markers: Markers, params: CorrespondencePara
                    {"step": len(params.w_closest), "iteration": params.iterations, "energy": energy})
     # the report's distances with the loop's closest-point structure (in the work frame), then
     # free it before the map builds its trees
-    surface_fields = surface_report(surface, Y, src.faces, deformed, bbox_diagonal(tgt.vertices) or 1.0,
+    surface_fields = surface_report(surface, Y, src.faces, deformed, t_diag or 1.0,
                                     to_work.scale)
     del surface
     yield Progress("map", total - 1, total, "pairing triangles: source to target",

@@ -719,6 +719,15 @@ def vertex_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     return VertexNormals(faces, len(V))(V)
 
 
+def surface_points(mesh: Mesh) -> np.ndarray:
+    """The vertices ``(k, 3)`` the faces of ``mesh`` use, in index order: what its size, centre and
+    bounding box are measured on (a vertex no face uses, left over in many exported files, is not
+    part of the surface).  ``mesh.vertices`` itself when every vertex is used."""
+    used = np.zeros(mesh.n_vertices, bool)
+    used[mesh.faces.ravel()] = True
+    return mesh.vertices if used.all() else mesh.vertices[used]
+
+
 def bbox_diagonal(vertices: np.ndarray) -> float:
     """Length of the axis-aligned bounding-box diagonal of ``vertices (n, 3)``."""
     V = np.asarray(vertices)

@@ -28,7 +28,7 @@ import numpy as np
 
 from .closest import SurfaceQuery
 from .gradients import degenerate_faces, face_normals
-from .meshio import bbox_diagonal
+from .meshio import bbox_diagonal, surface_points
 from .progress import Progress
 from .regions import regions as connected_regions
 
@@ -73,7 +73,7 @@ def fit_details_iter(source, target, deformed: np.ndarray, pairs: np.ndarray, ma
     :class:`FitDetails` of the correspondence (``deformed (n_s, 3)`` in the target's frame,
     ``pairs (k, 2)``; ``markers``: a :class:`~dtviewer.core.markers.Markers`, to name the regions)."""
     X = np.asarray(deformed, np.float64)
-    diag = bbox_diagonal(target.vertices) or 1.0
+    diag = bbox_diagonal(surface_points(target)) or 1.0
     yield Progress("fit", 0, 3, "measuring how far the fitted source lies from the target")
     on_target = SurfaceQuery(target.vertices, target.faces)
     src_d = np.asarray(on_target.query(X, k=16, max_candidates=64).distances, np.float64)
@@ -140,7 +140,7 @@ def problem_regions(source, target, deformed: np.ndarray, pairs: np.ndarray, det
     P = np.asarray(pairs, np.int64).reshape(-1, 2)
     order = np.argsort(P[:, 0], kind="stable")
     Ps = P[order]
-    reach = 0.15 * (bbox_diagonal(source.vertices) or 1.0)
+    reach = 0.15 * (bbox_diagonal(surface_points(source)) or 1.0)
     out = []
     for reg in [r for r in found if len(r.faces) >= MIN_REGION][:limit]:
         faces = reg.faces

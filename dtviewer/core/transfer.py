@@ -74,7 +74,7 @@ from scipy.sparse.csgraph import connected_components
 
 from .gradients import degenerate_faces, frame_operator_coefficients, frames, inverse_frames
 from .linalg import Factor, estimate_factor_seconds, spmm_add
-from .meshio import as_mesh, bbox_diagonal
+from .meshio import as_mesh, bbox_diagonal, surface_points
 from .memory import check_memory, estimate_transfer_bytes
 from .progress import Progress, Work, run
 from .regions import unmatched_faces
@@ -347,8 +347,13 @@ class Transfer:
                 self._src_pair_faces = self.source.faces[pairs[self._placement_sample(), 0]]
                 self._src_centroid = _centroids(self.source.vertices, self._src_pair_faces)
             else:
-                self._scale = bbox_diagonal(self.target.vertices) / max(bbox_diagonal(self.source.vertices), 1e-300)
-                self._src_centroid = self.source.vertices.mean(axis=0)
+                # measured on the surface: a source vertex no face uses moves nothing
+                self._scale = (bbox_diagonal(surface_points(self.target))
+                               / max(bbox_diagonal(surface_points(self.source)), 1e-300))
+                used = np.zeros(self.source.n_vertices, bool)
+                used[self.source.faces.ravel()] = True
+                self._src_on_surface = None if used.all() else np.flatnonzero(used)
+                self._src_centroid = self._src_mean(self.source.vertices)
             yield Progress("factorize", 4, steps, "pose operators")
             self._build_pose_operators()
         self._order_operators()
@@ -473,7 +478,13 @@ class Transfer:
         P = np.asarray(source_pose)
         if self._partial:
             return self._scale * _median(_centroids(P, self._src_pair_faces) - self._src_centroid)
-        return self._scale * (P.mean(axis=0) - self._src_centroid)
+        return self._scale * (self._src_mean(P) - self._src_centroid)
+
+    _src_on_surface = None      # source vertices the faces use, None when all are
+
+    def _src_mean(self, P: np.ndarray) -> np.ndarray:
+        """Mean over the source vertices the faces use of ``P (n_s, ...)``: ``(...)``."""
+        return P.mean(axis=0) if self._src_on_surface is None else P[self._src_on_surface].mean(axis=0)
 
     def solve(self, S: np.ndarray, *, displacement: np.ndarray | None = None,
               constraint_positions: np.ndarray | None = None) -> np.ndarray:
@@ -687,7 +698,7 @@ class Transfer:
                 mean /= len(ref)
                 shift = self._ref_centroids[0][None] - mean
                 if self.anchor[0] == "centroid":
-                    shift += self._scale * (W.mean(axis=0) - self._src_centroid[None, :])
+                    shift += self._scale * (self._src_mean(W) - self._src_centroid[None, :])
                 if not lay.translate[0]:
                     shift[...] = 0.0
                 multi._kernels.scatter_shift(Z, self._ops_rows, shift, out)
@@ -751,7 +762,7 @@ class Transfer:
         mode, k = self.anchor
         d = np.zeros((b, 3))
         if mode == "centroid" and self.source is not None:
-            d = self._scale * (W.mean(axis=0) - self._src_centroid[None, :])
+            d = self._scale * (self._src_mean(W) - self._src_centroid[None, :])
         elif mode == "vertex" and lay.translate[labels[k]]:
             d = ref[k][None, :] - X[:, k] - base[:, labels[k]]
         shift = base + d[:, None]
