@@ -58,6 +58,38 @@ import importlib  # noqa: E402
 from dtviewer import __version__  # noqa: E402
 
 
+#: numpy submodules no headless command uses, which SciPy's array-API layer imports all the same (it
+#: copies numpy's whole namespace when scipy.sparse loads): about 0.1 s of a command's start-up
+_DEFERRED_NUMPY = ("numpy.f2py", "numpy.testing", "numpy.polynomial")
+
+
+def defer_unused_numpy_modules() -> list[str]:
+    """Make :data:`_DEFERRED_NUMPY` lazy modules (:class:`importlib.util.LazyLoader`): in place
+    under their names, loaded at their first attribute access, so whatever does use them gets
+    them whole.  Returns the names made lazy (none already imported)."""
+    import importlib.util
+
+    import numpy
+
+    done = []
+    for name in _DEFERRED_NUMPY:
+        if name in sys.modules:
+            continue
+        try:
+            spec = importlib.util.find_spec(name)
+        except (ImportError, ValueError):
+            continue
+        if spec is None or spec.loader is None:
+            continue
+        spec.loader = importlib.util.LazyLoader(spec.loader)
+        module = importlib.util.module_from_spec(spec)
+        sys.modules[name] = module
+        spec.loader.exec_module(module)
+        setattr(numpy, name.rpartition(".")[2], module)   # what the import system sets on the parent
+        done.append(name)
+    return done
+
+
 def build_parser(only: str | None = None) -> argparse.ArgumentParser:
     """The command line's parser; ``only``: register that command alone (what :func:`main` runs,
     so the other commands' modules, and the core modules their options name, are not imported)."""
@@ -169,6 +201,8 @@ def main(argv: list[str] | None = None) -> int:
     with _Signals(term=argv[0] != "gui") as signals:
         try:
             with _Warnings():
+                if _headless_command(argv):
+                    defer_unused_numpy_modules()
                 parser = build_parser(argv[0]) if argv[0] in COMMANDS else build_parser()
                 args = parser.parse_args(argv)
                 return int(args.func(args) or 0)

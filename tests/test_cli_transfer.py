@@ -113,3 +113,26 @@ def test_progress_bar_writes_quarter_lines_into_a_log(capsys):
     lines = capsys.readouterr().err.splitlines()       # stderr is not a tty under pytest
     assert [ln.split()[2] for ln in lines] == ["1/100", "25/100", "50/100", "75/100", "100/100"]
     assert all(ln.startswith("transfer [") and "\r" not in ln for ln in lines)
+
+
+def test_a_headless_command_leaves_the_numpy_modules_it_does_not_use_unloaded_until_used():
+    """scipy.sparse imports numpy's whole namespace (f2py, testing...); the command line makes
+    those lazy: not run by the import, whole at their first use."""
+    code = """if True:
+        import sys
+        from dtviewer import cli
+        deferred = cli.defer_unused_numpy_modules()
+        import scipy.sparse
+        from scipy.sparse.csgraph import connected_components
+        import sksparse.cholmod
+        import numpy as np
+        ran = [n for n in deferred if type(sys.modules[n]).__name__ != "_LazyModule"]   # type(): no load
+        print(sorted(deferred), ran)
+        np.testing.assert_allclose([1.0], [1.0])
+        print(np.ma.masked_array([1, 2], mask=[0, 1]).sum(), type(sys.modules["numpy.testing"]).__name__)
+    """
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    first, second = out.stdout.splitlines()
+    assert first == "['numpy.f2py', 'numpy.polynomial', 'numpy.testing'] []"
+    assert second == "1 module"

@@ -35,6 +35,7 @@ from __future__ import annotations
 
 import math
 import os
+import threading
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Sequence
@@ -248,8 +249,6 @@ class FrameWriter:
 
     def __init__(self, out: StagedOutput, names: Sequence[str], faces: np.ndarray, fmt: str,
                  n_vertices: int, *, normals: bool = False, workers: int | None = None) -> None:
-        from concurrent.futures import ThreadPoolExecutor
-
         from .meshio import _tables
 
         if fmt not in ("obj", "ply"):
@@ -258,8 +257,7 @@ class FrameWriter:
         self.files = output_names(self.names, fmt)
         self._frame = _FrameFiles(np.asarray(faces, np.int64), int(n_vertices), fmt, normals)
         _tables()                          # the formatting tables, built before the threads share them
-        self._pool = ThreadPoolExecutor(max(1, min(workers or self.WORKERS, os.cpu_count() or 1)),
-                                        thread_name_prefix="dtviewer-export")
+        self._pool = _Threads(max(1, min(workers or self.WORKERS, os.cpu_count() or 1)), "dtviewer-export")
         self._futures: dict = {}
         self._stopped = False
 
@@ -299,8 +297,64 @@ class FrameWriter:
 
     def close(self) -> None:
         """Drop the frames not started and wait for the ones being written."""
-        self._stopped = True
-        self._pool.shutdown(wait=True, cancel_futures=True)
+        self._stopped = True               # the queued frames are skipped
+        self._pool.shutdown()
+
+
+class _Job:
+    """One call run on a :class:`_Threads` worker; :meth:`result` waits for it and re-raises."""
+
+    __slots__ = ("call", "args", "done", "error")
+
+    def __init__(self, call, args) -> None:
+        self.call, self.args, self.error = call, args, None
+        self.done = threading.Event()
+
+    def run(self) -> None:
+        try:
+            self.call(*self.args)
+        except BaseException as exc:   # noqa: BLE001 - handed to result()
+            self.error = exc
+        finally:
+            self.done.set()
+
+    def result(self) -> None:
+        self.done.wait()
+        if self.error is not None:
+            raise self.error
+
+
+class _Threads:
+    """A few worker threads taking calls in order (what the writer needs of a thread pool, without
+    importing concurrent.futures and logging at every command's start)."""
+
+    def __init__(self, workers: int, name: str) -> None:
+        import queue
+
+        self._queue = queue.SimpleQueue()
+        self._threads = [threading.Thread(target=self._work, name=f"{name}_{i}", daemon=True) for i in range(workers)]
+        for t in self._threads:
+            t.start()
+
+    def _work(self) -> None:
+        while True:
+            job = self._queue.get()
+            if job is None:
+                return
+            job.run()
+
+    def submit(self, call, *args) -> _Job:
+        job = _Job(call, args)
+        self._queue.put(job)
+        return job
+
+    def shutdown(self) -> None:
+        """Wait for the queued calls (callers make them return at once to drop them) and the threads."""
+        for _ in self._threads:
+            self._queue.put(None)
+        for t in self._threads:
+            t.join()
+        self._threads = []
 
 
 MANIFEST = "manifest.json"
