@@ -419,6 +419,7 @@ class Handlers:
         QtWidgets.QApplication.processEvents()
         self.scene.refresh_markers_now()
         for view in self.views.values():
+            view.show_full()             # a big mesh's full mesh, not its interaction proxy
             view.canvas.draw()
 
     def save_screenshot(self, path) -> Path:

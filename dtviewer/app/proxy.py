@@ -29,7 +29,7 @@ from dtviewer.core.progress import Progress
 #: meshes with more triangles than this get an interaction proxy (``$DTVIEWER_PROXY_ABOVE``)
 PROXY_ABOVE = int(os.environ.get("DTVIEWER_PROXY_ABOVE", "300000"))
 #: about this many triangles in the proxy
-PROXY_TRIANGLES = 80_000
+PROXY_TRIANGLES = 50_000
 #: the full mesh comes back after this long without a camera move or a new pose
 IDLE_MS = 250
 

@@ -286,7 +286,7 @@ class Scene(QtCore.QObject):
     def frame_all(self) -> None:
         """Frame the meshes as they are shown now (the current pose and its transfer)."""
         if self.state.view.link_cameras:
-            pts = [np.asarray(v.poly.points) for v in self.views.values() if v.poly is not None]
+            pts = [np.asarray(v.points) for v in self.views.values() if v.poly is not None]
             if pts:
                 self.left.frame_points(np.concatenate(pts))
                 self.right.render()
@@ -304,7 +304,7 @@ class Scene(QtCore.QObject):
         for side, view in self.views.items():
             if view.poly is None:
                 continue
-            P = np.asarray(view.poly.points)
+            P = np.asarray(view.points)
             size = 0.1 * float(np.linalg.norm(np.ptp(P, axis=0)))
             view.frame_points(P[m.vertex(side)][None], least=size)
             if st.view.link_cameras:
@@ -438,7 +438,7 @@ class Scene(QtCore.QObject):
             self._pins_poly = None
             return
         idx = np.asarray(pins.vertices(), np.int64)
-        pts = np.asarray(view.poly.points)[idx]
+        pts = np.asarray(view.points)[idx]
         if self._pins_poly is not None and "pins" in view.plotter.actors and self._pins_poly.n_points == len(idx):
             self._pins_poly.points[:] = pts
             self._pins_poly.GetPoints().Modified()
@@ -479,7 +479,7 @@ class Scene(QtCore.QObject):
                 view.plotter.remove_actor("check-region", render=False)
             idx = regions.get(side)
             if idx is not None and len(idx) and view.poly is not None:
-                cloud = pv.PolyData(np.asarray(view.poly.points)[np.asarray(idx, np.int64)].copy())
+                cloud = pv.PolyData(np.asarray(view.points)[np.asarray(idx, np.int64)].copy())
                 view.plotter.add_mesh(cloud, name="check-region", color=REGION_COLOR, point_size=6,
                                       render_points_as_spheres=True, pickable=False,
                                       reset_camera=False, render=False)

@@ -149,7 +149,7 @@ class MeshView(QtWidgets.QWidget):
         self._proxy_actor = None
         self._proxy_normals = None
         self.proxy_shown = False
-        self._full_normals_stale = False
+        self._pending = None                     # (points, normals) the hidden full mesh has yet to take
         self._interacting = False
         self.partner: "MeshView | None" = None   # the view whose camera is linked to this one
         self._proxy_job = LatestJob("proxy", self)
@@ -211,26 +211,34 @@ class MeshView(QtWidgets.QWidget):
         if self.poly is None:
             return
         new = np.asarray(vertices, np.float32 if self.poly.points.dtype == np.float32 else np.float64)
-        if normals is None and new.shape == self.poly.points.shape and np.array_equal(new, self.poly.points):
+        if normals is None and new.shape == self.poly.points.shape and np.array_equal(new, self._points):
             if render:                   # the same points (the reference shown again): nothing to
                 self.render()            # recompute (normals, locator), nor a proxy to show
             return
+        if self._proxy_actor is not None and new.shape == self.poly.points.shape:
+            # a new pose of a big mesh: its proxy now; the full mesh takes the points (and its
+            # normals) when it is shown again or picked on
+            self._pending = (new, normals)
+            self._points = new
+            self._locator = None
+            self._points_version += 1
+            self._show_proxy()
+            self._idle_timer.start(proxies.IDLE_MS)
+            self._update_proxy_points()
+            if self._marker_state is not None or len(self._label_vertices) or self._marks:
+                self._move_markers()
+            if render:
+                self.render()
+            return
+        self._flush_pending()
         self.poly.points[:] = new
         self.poly.GetPoints().Modified()
         self.poly.Modified()
         self._points = self.poly.points
         self._locator = None
         self._points_version += 1
-        if self._proxy_actor is not None:
-            # a new pose of a big mesh: its proxy now, the full mesh when idle
-            self._show_proxy()
-            self._idle_timer.start(proxies.IDLE_MS)
-            self._update_proxy_points()
         if self._smooth and self.actor is not None:
-            if self.proxy_shown and (normals is None or np.shape(normals) != (self.mesh.n_vertices, 3)):
-                self._full_normals_stale = True      # computed when the full mesh is shown again
-            else:
-                self._update_normals(normals)
+            self._update_normals(normals)
         if self._marker_state is not None or len(self._label_vertices) or self._marks:
             self._move_markers()
         if render:
@@ -287,10 +295,27 @@ class MeshView(QtWidgets.QWidget):
             if "Normals" in self.poly.point_data:
                 self.poly.point_data.remove("Normals")
             prop.SetInterpolationToFlat()
-        self._full_normals_stale = False
         if self._proxy_actor is not None:
             self._update_proxy_points()
             self._proxy_actor.GetProperty().SetInterpolation(prop.GetInterpolation())
+
+    def _flush_pending(self) -> None:
+        """Give the full mesh the points (and normals) of the last pose shown on the proxy."""
+        if self._pending is None:
+            return
+        new, normals = self._pending
+        self._pending = None
+        self.poly.points[:] = new
+        self.poly.GetPoints().Modified()
+        self.poly.Modified()
+        self._points = self.poly.points
+        if self._smooth and self.actor is not None:
+            self._update_normals(normals)
+
+    @property
+    def points(self) -> np.ndarray | None:
+        """The shown vertex coordinates ``(n, 3)`` of the full mesh (the current pose)."""
+        return self._points
 
     def _update_normals(self, N: np.ndarray | None = None) -> None:
         if N is None or np.shape(N) != (self.mesh.n_vertices, 3):
@@ -352,7 +377,7 @@ class MeshView(QtWidgets.QWidget):
         self.proxy = self._proxy_poly = self._proxy_actor = self._proxy_normals = None
         self._proxy_for = None
         self.proxy_shown = False
-        self._full_normals_stale = False
+        self._pending = None
 
     def _proxy_ready(self, proxy) -> None:
         if self.mesh is None or self._proxy_for is not self.mesh or proxy is None or not proxy.n_faces:
@@ -425,9 +450,7 @@ class MeshView(QtWidgets.QWidget):
             return
         if self._interacting:
             return                          # still dragging: the release brings the full mesh
-        if self._full_normals_stale and self._smooth:
-            self._update_normals()
-        self._full_normals_stale = False
+        self._flush_pending()
         self.proxy_shown = False
         if self._proxy_actor is not None:
             self._proxy_actor.SetVisibility(False)
@@ -680,6 +703,7 @@ class MeshView(QtWidgets.QWidget):
 
     # -- picking --------------------------------------------------------------
     def _ensure_locator(self) -> None:
+        self._flush_pending()                 # the pick is on the full mesh as shown
         if self._locator is None and self.poly is not None:
             loc = vtkStaticCellLocator()
             loc.SetDataSet(self.poly)

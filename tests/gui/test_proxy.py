@@ -123,12 +123,13 @@ def test_a_new_pose_shows_the_proxy_of_that_pose_then_the_full_pose(big_view, qt
     assert view.proxy_shown and not view.actor.GetVisibility()
     px = view.proxy
     assert np.array_equal(np.asarray(view._proxy_poly.points, np.float64), P[px.vertex_map])
-    assert np.array_equal(np.asarray(view.poly.points), P)            # the full mesh holds the pose
+    assert np.array_equal(view.points, P)            # picking and the glyphs use the pose's full points
     Np = VertexNormals(px.faces, px.n_vertices)(P[px.vertex_map])
     assert np.abs(np.asarray(view._proxy_poly.point_data["Normals"]) - Np).max() <= 1e-6
     qtbot.waitUntil(lambda: view.idle, timeout=5000)
     N = VertexNormals(camel.faces, camel.n_vertices)(P)
-    assert np.abs(np.asarray(view.poly.point_data["Normals"]) - N).max() <= 1e-6   # computed when idle
+    assert np.array_equal(np.asarray(view.poly.points), P)          # the full mesh took the pose when idle
+    assert np.abs(np.asarray(view.poly.point_data["Normals"]) - N).max() <= 1e-6
     assert view.actor.GetVisibility() and drawn_points(view.actor) == camel.n_vertices
 
 
@@ -143,6 +144,12 @@ def test_the_proxy_takes_the_full_meshs_colours(big_view, camel):
     view.set_colors("unmatched", cell_rgb=cells)
     got = np.asarray(view._proxy_poly.point_data["rgb"])
     assert np.array_equal(got, np.tile([255, 0, 0], (view.proxy.n_vertices, 1)).astype(np.uint8))
+
+
+def big_view_proxy_module():
+    from dtviewer.app import proxy
+
+    return proxy
 
 
 def visible_isolated_vertex(view, exclude):
@@ -165,8 +172,9 @@ def visible_isolated_vertex(view, exclude):
     raise AssertionError("no isolated visible vertex")
 
 
-def test_a_click_picks_the_full_mesh_vertex_even_while_the_proxy_is_shown(big_view, qtbot):
+def test_a_click_picks_the_full_mesh_vertex_even_while_the_proxy_is_shown(big_view, qtbot, monkeypatch):
     view = big_view
+    monkeypatch.setattr(big_view_proxy_module(), "IDLE_MS", 60_000)   # the proxy stays for the clicks
     view.render_now()
     v = visible_isolated_vertex(view, view.proxy.vertex_map)       # a vertex the proxy does not have
     hits = []
@@ -177,10 +185,10 @@ def test_a_click_picks_the_full_mesh_vertex_even_while_the_proxy_is_shown(big_vi
     view.set_points(np.asarray(view.poly.points) + 1e-5)
     view.render_now()
     assert view.proxy_shown
-    qtbot.mouseClick(view.widget, Qt.MouseButton.LeftButton, pos=view.from_world(view.poly.points[v]))
-    assert hits == [v, v]
-    assert view.pick_vertex(*view.from_world(view.poly.points[v]).toTuple()) >= 0   # the picker sees the full mesh
-    qtbot.mouseMove(view.widget, view.from_world(view.poly.points[v]))
+    qtbot.mouseClick(view.widget, Qt.MouseButton.LeftButton, pos=view.from_world(view.points[v]))
+    assert hits == [v, v] and view.proxy_shown
+    assert view.pick_vertex(*view.from_world(view.points[v]).toTuple()) >= 0   # the picker sees the full mesh
+    qtbot.mouseMove(view.widget, view.from_world(view.points[v]))
     assert view.hover_vertex == v
 
 
