@@ -197,9 +197,10 @@ def test_progress_records(tube, tube_markers):
     c = correspond(tube, _bent(tube), tube_markers, params, callback=items.append)
     # the markers phase reports its set-up (the first factorization follows), the map phase its start
     # align and the markers phase report their set-up, the map phase its steps (repeating a count)
-    assert [p.phase for p in items] == ["align"] + ["markers"] * 3 + ["closest"] * 4 + ["map"] * 5
-    assert [p.done for p in items] == [1, 2] + list(range(2, 9)) + [8, 8, 8, 9] and {p.total for p in items} == {9}
-    assert [p.message for p in items if p.phase == "map"][:3] == ["quality report: distances to the target",
+    assert [p.phase for p in items] == ["align"] + ["markers"] * 3 + ["closest"] * 4 + ["map"] * 6
+    assert [p.done for p in items] == [1, 2] + list(range(2, 9)) + [8, 8, 8, 8, 9] and {p.total for p in items} == {9}
+    assert [p.message for p in items if p.phase == "map"][:4] == ["quality report: distances to the target",
+                                                                  "quality report: flipped triangles",
                                                                   "pairing triangles: source to target",
                                                                   "pairing triangles: target to source"]
     closest = [p.data for p in items if p.phase == "closest"]

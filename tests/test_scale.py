@@ -349,8 +349,9 @@ def test_the_factorization_step_says_how_long_it_may_take_and_a_cancel_after_it_
     from dtviewer.core import transfer as transfer_mod
     from dtviewer.core.linalg import estimate_factor_seconds
 
-    assert estimate_factor_seconds(1_400_000) > 100 > estimate_factor_seconds(550_000) > 10
-    assert estimate_factor_seconds(20_000) < 0.2
+    # the quiet development machine: 2.8 s at 539 k unknowns, growing faster than the size
+    assert estimate_factor_seconds(539_000) == pytest.approx(2.8)
+    assert estimate_factor_seconds(1_400_000) > 2.6 * 2.8 and estimate_factor_seconds(22_000) < 0.1
     V, F = cylinder(16, 12)
     monkeypatch.setattr(transfer_mod, "estimate_factor_seconds", lambda n, backend="auto": 30.0)
     gen = Transfer.prepare((V, F), None, source=(V, F))
@@ -477,3 +478,39 @@ def test_horse_camel_pairing_equals_the_growing_search(horse, camel, horse_camel
         expect = np.unique(np.concatenate([np.stack([si, s2t[si]], 1), np.stack([t2s[ti], ti], 1)]), axis=0)
         np.testing.assert_array_equal(triangle_map(deformed, faces, target.vertices, target.faces, threshold),
                                       expect)
+
+
+@needs_cholmod
+def test_long_factorizations_are_announced_and_a_cancel_at_the_announcement_skips_them(monkeypatch):
+    """Before each factorization estimated to take a second or more the correspondence reports (with
+    the estimate) and a cancel there stops before the factorization; the results do not change."""
+    src, tgt, markers = _tube_case()
+    params = CorrespondenceParams(backend="cholmod", w_closest=(1.0, 100.0, 100.0))
+    quiet = correspond(src, tgt, markers, params)                  # small: nothing announced
+    calls = []
+    real = corr_mod._System.factor
+    monkeypatch.setattr(corr_mod._System, "factor", lambda self, w: calls.append(1) or real(self, w))
+    monkeypatch.setattr(corr_mod, "estimate_supernodal_seconds", lambda n, first=True: 30.0 if first else 12.0)
+    items = []
+    loud = correspond(src, tgt, markers, params, callback=items.append)
+    np.testing.assert_array_equal(loud.deformed, quiet.deformed)
+    np.testing.assert_array_equal(loud.pairs, quiet.pairs)
+    first = [p for p in items if p.message.startswith("factorizing")]
+    assert len(first) == 1 and "estimated 30 s" in first[0].message and "cannot be interrupted" in first[0].message
+    announced = [i for i, p in enumerate(items) if "refactorizing (estimated 12 s)" in p.message]
+    assert len(announced) == 3 and all(items[i].data["estimated_seconds"] == 12.0 for i in announced)
+    # each announcement is followed by its step's result
+    assert [items[i + 1].data["step"] for i in announced] == [1, 2, 3]
+    assert all(items[i + 1].phase == "closest" and np.isfinite(items[i + 1].data["energy"]) for i in announced)
+    calls.clear()
+    gen = correspond_iter(src, tgt, markers, params)
+    seen = 0
+    for p in gen:
+        seen += "refactorizing" in p.message
+        if seen == 2:
+            break
+    assert len(calls) == 2                     # the markers-only factorization and step 1's
+    gen.close()
+    assert len(calls) == 2
+    with pytest.raises(StopIteration):
+        next(gen)

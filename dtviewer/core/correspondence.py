@@ -66,7 +66,7 @@ from .align import Similarity, fit_similarity
 from .atomic import atomic_save_npz, json_text
 from .closest import SurfaceQuery
 from .gradients import degenerate_faces, face_normals, frame_operator_coefficients, frames, inverse_frames
-from .linalg import Factor, cholmod_available
+from .linalg import Factor, cholmod_available, estimate_supernodal_seconds
 from .markers import Markers, MarkerError
 from .memory import check_memory, estimate_correspondence_bytes
 from .meshio import Mesh, as_mesh, bbox_diagonal, surface_points, vertex_normals
@@ -572,10 +572,22 @@ def surface_report(query: SurfaceQuery, points: np.ndarray, faces: np.ndarray, d
     ``scale``: the frame's size relative to the target's (a similarity of that scale maps the
     target into it).
     """
+    gen = _surface_report_steps(query, points, faces, deformed, diag, scale)
+    while True:
+        try:
+            next(gen)
+        except StopIteration as stop:
+            return stop.value
+
+
+def _surface_report_steps(query, points, faces, deformed, diag, scale=1.0):
+    """:func:`surface_report` as a generator: yields (``None``) between the distances of the
+    vertices and the flip test of the triangles."""
     X = np.asarray(points, np.float64)
     used = np.unique(faces)
     res = query.query(X[used], k=16, max_candidates=64)
     d = res.distances / scale / diag * 100.0
+    yield
     good = ~degenerate_faces(deformed, faces)
     cen = X[faces[good]].mean(axis=1)
     rc = query.query(cen, k=8, max_candidates=8)
@@ -727,6 +739,14 @@ class _System:
         self.factorizations += 1
         return fac
 
+    def estimate_seconds(self, first: bool) -> float:
+        """Rough wall time of the next :meth:`factor` (for progress messages): the supernodal
+        estimate when CHOLMOD factorizes, 0 for the small systems QDLDL takes."""
+        if self.backend not in ("auto", "cholmod") or not cholmod_available() or (
+                self.backend == "auto" and len(self.free) < _CHOLMOD_MIN_UNKNOWNS):
+            return 0.0
+        return estimate_supernodal_seconds(len(self.free), first=first and self._factor is None)
+
     def solve(self, X: np.ndarray, w_c: np.ndarray, targets: np.ndarray) -> np.ndarray:
         """New unknowns: ``X (N, 3)`` holds the fixed values; ``w_c`` per free vertex and their
         ``targets (n_free_vertices, 3)`` (closest points; ignored where ``w_c == 0``)."""
@@ -808,8 +828,13 @@ def correspond_iter(source, target, markers: Markers, params: CorrespondencePara
                    {"step": 0, "iteration": 0, "energy": float("nan"),
                     "vertices": from_work.apply(X[: system.n])})
     surface = SurfaceQuery(Vt, tgt.faces)
-    yield Progress("markers", 2, total, f"factorizing {len(system.free):,} unknowns",
-                   {"step": 0, "iteration": 0, "energy": float("nan"),
+    # each factorization is one call into CHOLMOD (it holds the interpreter lock until it returns:
+    # no progress, no cancel inside), so say how long it may take before a long one
+    estimate = system.estimate_seconds(first=True)
+    note = (f" (estimated {estimate:.0f} s; it cannot be interrupted, a cancel takes effect when it ends)"
+            if estimate >= 2 else "")
+    yield Progress("markers", 2, total, f"factorizing {len(system.free):,} unknowns{note}",
+                   {"step": 0, "iteration": 0, "energy": float("nan"), "estimated_seconds": estimate,
                     "vertices": from_work.apply(X[: system.n])})
     n_fv = len(system.free_vertices)
     X = system.solve(X, np.zeros(n_fv), np.zeros((n_fv, 3)))
@@ -828,6 +853,13 @@ def correspond_iter(source, target, markers: Markers, params: CorrespondencePara
             normals = vertex_normals(Y, src.faces)[fv]
             res = surface.query(Y[fv], normals, k=params.candidates, max_candidates=params.candidates)
             w = np.where(res.valid, w_c, 0.0)
+            estimate = system.estimate_seconds(first=False)
+            if estimate >= 1:        # a long refactorization follows: report (and let a cancel act) first
+                yield Progress("closest", done, total,
+                               f"w_C {w_c:g} ({step}/{len(params.w_closest)}): closest points found, "
+                               f"{res.valid.mean() * 100:.1f}% valid; refactorizing (estimated {estimate:.0f} s)",
+                               {"step": step, "iteration": it, "energy": float("nan"), "w_closest": w_c,
+                                "valid_fraction": float(res.valid.mean()), "estimated_seconds": estimate})
             X = system.solve(X, w, res.points)
             e_s, e_i = system.energies(X)
             e_c = float(np.sum(res.valid * np.sum((X[fv] - res.points) ** 2, axis=1)))
@@ -853,8 +885,15 @@ def correspond_iter(source, target, markers: Markers, params: CorrespondencePara
                    {"step": len(params.w_closest), "iteration": params.iterations, "energy": energy})
     # the report's distances with the loop's closest-point structure (in the work frame), then
     # free it before the map builds its trees
-    surface_fields = surface_report(surface, Y, src.faces, deformed, t_diag or 1.0,
-                                    to_work.scale)
+    steps = _surface_report_steps(surface, Y, src.faces, deformed, t_diag or 1.0,
+                                  to_work.scale)
+    next(steps)
+    yield Progress("map", total - 1, total, "quality report: flipped triangles",
+                   {"step": len(params.w_closest), "iteration": params.iterations, "energy": energy})
+    try:
+        next(steps)
+    except StopIteration as stop:
+        surface_fields = stop.value
     del surface
     yield Progress("map", total - 1, total, "pairing triangles: source to target",
                    {"step": len(params.w_closest), "iteration": params.iterations, "energy": energy})

@@ -65,12 +65,22 @@ def multi_solve_available() -> bool:
 
 def estimate_factor_seconds(unknowns: int, backend: str = "auto") -> float:
     """Rough wall time of one factorization of a transfer's system of ``unknowns`` unknowns (a
-    surface mesh's vertices), for progress messages: a power law fitted to CHOLMOD's simplicial
-    factorization on this project's 2-core development machine (0.09 s at 22 k unknowns, 34 s at
-    550 k, about 280 s at 1.4 M); cholespy and SuperLU take about twice as long.  Only a guide: it
-    scales with the machine and its load."""
-    t = 0.09 * (max(unknowns, 1) / 22_000.0) ** 1.85
+    surface mesh's vertices), for progress messages: a power law through CHOLMOD's simplicial
+    factorization on this project's 2-core development machine when quiet (2.8 s at 539 k
+    unknowns); cholespy and SuperLU take about twice as long.  Only a guide: it scales with the
+    machine and its load (a heavily loaded machine took ten times longer)."""
+    t = 2.8 * (max(unknowns, 1) / 539_000.0) ** 1.5
     return t if resolve_backend(backend) == "cholmod" else 2.0 * t
+
+
+def estimate_supernodal_seconds(unknowns: int, first: bool = True) -> float:
+    """Rough wall time of the correspondence's supernodal CHOLMOD factorization of ``unknowns``
+    unknowns (source vertices and fourth vertices), for progress messages: a power law through
+    the quiet 2-core development machine's 21 s at 1.64 M unknowns (the first call, with the
+    fill-reducing analysis) and 1.2 s at 263 k; a numeric refactorization (``first=False``) takes
+    about 45 % of it.  Only a guide, as :func:`estimate_factor_seconds`."""
+    t = 21.0 * (max(unknowns, 1) / 1_640_000.0) ** 1.56
+    return t if first else 0.45 * t
 
 
 def resolve_backend(backend: str) -> str:
