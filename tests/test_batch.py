@@ -433,3 +433,47 @@ def test_a_writer_killed_after_its_commit_leaves_nothing_after_the_rerun(library
     assert _batch(library["job"], out, "--workers", "1") == 0
     assert set(_status(out).values()) == {"skipped"}
     assert tree(out) == tree(local_run)
+
+
+def test_a_rig_pair_honours_unmatched_weight_as_transfer_does(tmp_path):
+    """A rig character whose map leaves part of the target unmatched: the batch pair with
+    ``unmatched_weight`` is the single command's ``--unmatched-weight`` output, byte for byte."""
+    from dtviewer.core.correspondence import Correspondence, markers_hash, mesh_hash
+    from dtviewer.core.meshio import load_mesh
+    from dtviewer.core.subspace import TargetBasis
+
+    lib = batchdata.write_library(tmp_path / "lib", frames=(3, 2, 2))
+    source, target = load_mesh(lib["source"]), load_mesh(lib["targets"]["stretched"])
+    V = target.vertices
+    # the identity map without the triangles of the target's far end (about a fifth of them)
+    centroid_x = V[target.faces].mean(axis=1)[:, 0]
+    kept = np.flatnonzero(centroid_x < np.quantile(centroid_x, 0.8))
+    Correspondence(pairs=np.stack([kept, kept], axis=1), deformed=source.vertices, params={},
+                   source_hash=mesh_hash(source.vertices, source.faces), target_hash=mesh_hash(V, target.faces),
+                   markers_hash=markers_hash(np.zeros((0, 2), np.int64))).save(lib["data"] / "partial.npz")
+    basis = np.stack([np.where(V[:, :1] > 1.5, [0.0, 0.3, 0.0], 0.0), 0.1 * (V - V.mean(axis=0))])
+    TargetBasis(V, basis, ["tip up", "grow"]).save(lib["data"] / "rig.npz")
+    job = lib["job"]
+    job.write_text(job.read_text().replace('target = "data/stretched.obj"\n',
+                                           'target = "data/stretched.obj"\ntarget_basis = "data/rig.npz"\n'
+                                           'correspondence = "data/partial.npz"\n')
+                   .replace("normals = true\n", "normals = true\nunmatched_weight = 3.0\n"))
+    out = tmp_path / "out"
+    assert _batch(job, out, "--workers", "1") == 0
+    pair = out / "stretched" / "bend"
+    outputs = {}
+    for weight in ("3", "0.1"):
+        ref = outputs[weight] = tmp_path / f"ref-{weight}"
+        assert main(["transfer", "--source", str(lib["source"]), "--target", str(lib["targets"]["stretched"]),
+                     "--poses", str(lib["data"] / "bend"), "-o", str(ref), "-q", "--normals",
+                     "--correspondence", str(lib["data"] / "partial.npz"), "--unmatched-weight", weight,
+                     "--target-basis", str(lib["data"] / "rig.npz")]) == 0
+    names = sorted(p.name for p in outputs["3"].iterdir() if p.name != "manifest.json")
+    assert names == sorted(p.name for p in pair.iterdir() if p.name != "manifest.json")
+    assert (outputs["3"] / "weights.csv").read_bytes() != (outputs["0.1"] / "weights.csv").read_bytes()
+    for name in names:
+        assert (pair / name).read_bytes() == (outputs["3"] / name).read_bytes(), name
+    manifest = json.loads((pair / "manifest.json").read_text())
+    single = json.loads((outputs["3"] / "manifest.json").read_text())
+    assert manifest["unmatched_weight"] == single["unmatched_weight"] == 3.0
+    assert manifest["target_unmatched"] == single["target_unmatched"] > 0.1

@@ -443,7 +443,8 @@ def _solver(task: PairTask, hashes: dict) -> tuple[Any, Any, Any, Any, bool]:
             rig = load_target_basis(task.target_basis, target)
             try:
                 solver = SubspaceTransfer(target, rig, mapping, source=source, objective=o["objective"],
-                                          bounds=(0.0, 1.0) if o["bounded"] else None, tikhonov=o["tikhonov"])
+                                          bounds=(0.0, 1.0) if o["bounded"] else None, tikhonov=o["tikhonov"],
+                                          unmatched_weight=o["unmatched_weight"])
             except ValueError as exc:
                 raise BatchError(f"{task.source} -> {task.target}: {exc}") from None
         else:
@@ -566,6 +567,8 @@ def _transfer_pair(task: PairTask, out: Path, hashes: dict, poses_hashes: list, 
             manifest_extra=extra))
         files, write_seconds = done.files, done.write_seconds
     else:
+        from .transfer_export import unmatched_share
+
         weights, result = run(solver.sequence(poses.vertices))
         t_write = time.perf_counter()
         files = run(export_rig_sequence(
@@ -573,7 +576,8 @@ def _transfer_pair(task: PairTask, out: Path, hashes: dict, poses_hashes: list, 
             fps=o["fps"], meters_per_unit=o["meters_per_unit"], name=target.name, source=task.source,
             target=task.target, correspondence=corr, anchor=o["anchor"], source_paths=poses.paths,
             manifest_extra={"rig": task.target_basis, "objective": o["objective"], "bounded": o["bounded"],
-                            "tikhonov": o["tikhonov"], **extra}))
+                            "tikhonov": o["tikhonov"], "unmatched_weight": o["unmatched_weight"],
+                            "target_unmatched": unmatched_share(target, solver.unmatched), **extra}))
         write_seconds = time.perf_counter() - t_write
     solve_seconds = time.perf_counter() - t_solve - write_seconds
     written = {p.name for p in files}
