@@ -13,6 +13,9 @@ Current layout (version 5)::
      "view": {"link_cameras": false, "color_mode": "plain", ...},
      "pins": [{"vertex": 1203, "mode": "reference"}, ...],   # timeline pins (target vertices)
      "transfer": {"unmatched_weight": 0.1},   # the transfer settings (TransferSettings)
+     "solve": {"w_smooth": 1.0, "w_identity": 0.001, ...},   # the correspondence's solve settings
+                                 # (CorrespondenceParams; optional: files without it, written
+                                 # before it was stored, open with the correspondence's or the defaults)
      "rig": {"path": "face.rig.npz", "built_from": null,      # rig mode (optional): the target's
              "settings": {"objective": "edge", "bounded": false, "tikhonov": 0.0}}}   # rig and solve
 
@@ -65,6 +68,7 @@ class Project:
     source_pose: int | None = None                # the source reference is this pose of the poses
     rig: dict | None = None                       # {"path", "built_from", "settings"} (paths absolute)
     transfer: dict = field(default_factory=dict)  # TransferSettings.to_dict()
+    solve: dict | None = None                     # CorrespondenceParams.to_dict(); None: not stored
     version: int = VERSION
 
 
@@ -217,11 +221,21 @@ def read_project(path) -> Project:
         transfer = TransferSettings.from_dict(data.get("transfer"), str(path)).to_dict()
     except StateError as exc:
         raise ProjectError(str(exc)) from None
+    solve = data.get("solve")
+    if solve is not None:
+        from dtviewer.core.correspondence import CorrespondenceParams
+
+        if not isinstance(solve, dict):
+            raise ProjectError(f"{path}: 'solve' must be an object of the correspondence's solve settings.")
+        try:
+            solve = CorrespondenceParams.from_dict(solve).validate().to_dict()
+        except (DtviewerError, TypeError) as exc:
+            raise ProjectError(f"{path}: 'solve': {exc}") from None
     return Project(source=_abs(data.get("source"), base), target=_abs(data.get("target"), base),
                    poses=[str(_abs(p, base)) for p in poses], markers=markers,
                    correspondence=_abs(data.get("correspondence"), base),
                    view=data.get("view") or {}, pins=[dict(p) for p in pins], source_pose=source_pose,
-                   rig=rig, transfer=transfer, version=int(original))
+                   rig=rig, transfer=transfer, solve=solve, version=int(original))
 
 
 def write_project(path, project: Project) -> None:
@@ -239,6 +253,8 @@ def write_project(path, project: Project) -> None:
             "pins": [{"vertex": int(p["vertex"]), "mode": str(p.get("mode", "reference"))}
                      for p in project.pins],
             "transfer": TransferSettings.from_dict(project.transfer or None).to_dict()}
+    if project.solve is not None:
+        data["solve"] = dict(project.solve)
     if project.rig is not None:
         data["rig"] = {"path": _rel(project.rig.get("path"), base),
                        "built_from": _rel(project.rig.get("built_from"), base),
@@ -304,7 +320,8 @@ def save_state(path, state: AppState, pins=None) -> list[str]:
                       correspondence=corr_path,
                       view=state.view.to_dict(),
                       pins=[p.to_dict() if hasattr(p, "to_dict") else dict(p) for p in pins], rig=rig,
-                      transfer=state.transfer_settings.to_dict())
+                      transfer=state.transfer_settings.to_dict(),
+                      solve=state.correspondence_params.to_dict())
     write_project(path, project)
     state.project_path = path
     state.mark_clean()
@@ -371,16 +388,26 @@ def restore_state(project: Project, state: AppState, path=None) -> list[str]:
     state.view = ViewSettings.from_dict(project.view)
     if state.poses is None or not -1 <= state.view.pose_index < len(state.poses):
         state.view.pose_index = -1
-    if corr is not None:
-        from dtviewer.core.correspondence import CorrespondenceParams
+    from dtviewer.core.correspondence import CorrespondenceParams
 
-        try:     # the panel shows the solve settings the correspondence was made with
-            state.correspondence_params = CorrespondenceParams.from_dict(corr.params).validate()
-        except (TypeError, ValueError):
-            notes.append("the correspondence's solve settings are not valid; the defaults are shown")
+    if project.solve is not None:      # the settings as they were saved (read_project validated them)
+        state.correspondence_params = CorrespondenceParams.from_dict(project.solve).validate()
+    if corr is not None:
+        if project.solve is None:
+            try:     # a project without them: the solve settings the correspondence was made with
+                state.correspondence_params = CorrespondenceParams.from_dict(corr.params).validate()
+            except (TypeError, ValueError):
+                notes.append("the correspondence's solve settings are not valid; the defaults are shown")
         state.store("correspondence", corr, AppState.correspondence_fingerprint(corr), project.correspondence)
         if state.status("correspondence") == "stale":
-            notes.append("the saved correspondence was made with other markers: it is out of date; "
+            from .state import solve_settings_key
+
+            try:
+                same = solve_settings_key(corr.params) == solve_settings_key(state.correspondence_params)
+            except (TypeError, ValueError):
+                same = False
+            what = "other markers" if same else "other solve settings"
+            notes.append(f"the saved correspondence was made with {what}: it is out of date; "
                          "press Solve (Ctrl+R) to recompute it")
     if project.rig is not None:
         notes += _restore_rig(project.rig, state, where)

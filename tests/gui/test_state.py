@@ -232,6 +232,34 @@ def test_project_round_trip(tmp_path, files):
     assert not list(path.parent.glob(".*.part"))
 
 
+def test_project_keeps_the_solve_settings_set_before_any_solve(tmp_path, files):
+    from dtviewer.core.correspondence import CorrespondenceParams
+    from dtviewer.core.meshio import load_mesh
+
+    sp, tp = files
+    st = AppState()
+    st.set_mesh("source", load_mesh(sp))
+    st.set_mesh("target", load_mesh(tp))
+    chosen = CorrespondenceParams(w_smooth=2.5, w_identity=0.01, w_closest=(1.0, 50.0, 800.0), map_threshold=0.2)
+    st.set_correspondence_params(chosen)
+    path = tmp_path / "p.dtvproj"
+    save_state(path, st)
+    back = AppState()
+    assert restore_state(read_project(path), back, path) == []
+    assert back.correspondence_params.to_dict() == chosen.to_dict() != CorrespondenceParams().to_dict()
+    # a project written before the settings were stored opens with the defaults, as it did
+    data = json.loads(path.read_text())
+    del data["solve"]
+    path.write_text(json.dumps(data))
+    old = AppState()
+    restore_state(read_project(path), old, path)
+    assert old.correspondence_params.to_dict() == CorrespondenceParams().to_dict()
+    data["solve"] = {**chosen.to_dict(), "w_identity": 0.0}
+    path.write_text(json.dumps(data))
+    with pytest.raises(ProjectError, match="p.dtvproj: 'solve': w_identity must be > 0"):
+        read_project(path)
+
+
 def test_project_v0_and_v1_still_load(tmp_path, files):
     sp, tp = files
     (tmp_path / "m.cons").write_text("2\n1, 2\n3, 4\n")
