@@ -153,6 +153,15 @@ def test_memory_estimates_grow_with_the_mesh():
     assert c16 > 16 * c1
 
 
+def test_the_correspondence_estimate_bounds_the_measured_peaks_within_a_factor_two():
+    """An upper bound of every peak bench_scale.py measured (so the check never refuses a solve that
+    fits) that is not so loose it refuses solves that would fit in half the memory."""
+    from dtviewer.core.memory import CORRESPONDENCE_PEAKS
+
+    for n_s, m_s, n_t, m_t, peak in CORRESPONDENCE_PEAKS:
+        assert peak < estimate_correspondence_bytes(n_s, m_s, n_t, m_t) < 2 * peak
+
+
 def test_cli_refuses_a_transfer_that_does_not_fit(tmp_path, monkeypatch, capsys):
     from dtviewer.cli import main
     from dtviewer.core.meshio import write_obj
@@ -514,3 +523,55 @@ def test_long_factorizations_are_announced_and_a_cancel_at_the_announcement_skip
     assert len(calls) == 2
     with pytest.raises(StopIteration):
         next(gen)
+
+
+needs_numba = pytest.mark.skipif(not __import__("dtviewer.core.closest", fromlist=["x"]).compiled_available(),
+                                 reason="numba (the [fast] extra) is not installed")
+
+
+def _compiled_equals_vectorized(q, P, rng, monkeypatch):
+    from dtviewer.core import closest as closest_mod
+    from dtviewer.core.closest import closest_point_on_triangles
+
+    N = rng.normal(size=P.shape)
+    for normals, k, cap in ((None, 16, 64), (N, 8, 8), (N, 4, 32)):
+        monkeypatch.setattr(closest_mod, "COMPILED_MIN_PAIRS", 1 << 62)
+        ref = q.query(P, normals, k=k, max_candidates=cap)
+        monkeypatch.setattr(closest_mod, "COMPILED_MIN_PAIRS", 0)
+        got = q.query(P, normals, k=k, max_candidates=cap)
+        np.testing.assert_array_equal(got.valid, ref.valid)
+        np.testing.assert_array_equal(got.certified, ref.certified)
+        np.testing.assert_allclose(got.points, ref.points, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(got.distances, ref.distances, rtol=0, atol=1e-15)
+        # a different triangle only where two are as close to rounding (numpy sums the squares in
+        # its own order): its distance is the reference's
+        other = np.flatnonzero(got.faces != ref.faces)
+        assert len(other) <= 0.02 * len(P)
+        for faces in (got.faces[other], ref.faces[other]):
+            T = q.corners[faces]
+            d = np.linalg.norm(closest_point_on_triangles(P[other], T[:, 0], T[:, 1], T[:, 2]) - P[other], axis=1)
+            np.testing.assert_allclose(d, ref.distances[other], rtol=0, atol=1e-15)
+
+
+@needs_numba
+def test_the_compiled_candidate_test_gives_the_vectorized_answers(rng, monkeypatch):
+    """Big closest-point queries test their candidates compiled: the same validity and
+    certification, points and distances to rounding, the same triangles but where two are equally
+    close, with and without normals, on a mesh with degenerate and duplicate triangles."""
+    from dtviewer.core.closest import SurfaceQuery
+
+    V, F = subdivide(*cylinder(16, 12), 2)
+    V = V.copy()
+    F = np.concatenate([F, [[0, 0, 1], [2, 3, 3]], F[:5, ::-1]])     # zero-area and duplicate triangles
+    V[F[7, 1]] = 0.5 * (V[F[7, 0]] + V[F[7, 2]])                    # a collinear one
+    P = V[rng.integers(0, len(V), 900)] + rng.normal(scale=0.08, size=(900, 3))
+    _compiled_equals_vectorized(SurfaceQuery(V, F), P, rng, monkeypatch)
+
+
+@needs_numba
+@pytest.mark.shared
+def test_the_compiled_candidate_test_on_the_camel(camel, rng, monkeypatch):
+    from dtviewer.core.closest import SurfaceQuery
+
+    P = camel.vertices[::3] + rng.normal(scale=0.01, size=camel.vertices[::3].shape)
+    _compiled_equals_vectorized(SurfaceQuery(camel.vertices, camel.faces), P, rng, monkeypatch)

@@ -127,6 +127,20 @@ def _subdivision_samples(corners: np.ndarray, radius: np.ndarray, r_ref: float):
     return np.concatenate(pts), np.concatenate(fid), r_s
 
 
+#: (point, candidate) pairs from which a candidate test runs compiled (numba): below it the
+#: vectorized test is fast enough and a process need not load numba
+COMPILED_MIN_PAIRS = 1 << 20
+
+
+def compiled_available() -> bool:
+    """True when numba can be imported (the ``[fast]`` extra): big queries test candidates compiled."""
+    try:
+        import numba  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
 class SurfaceQuery:
     """Closest-point queries against one triangle surface ``V (n, 3)``, ``F (m, 3)``.
 
@@ -156,7 +170,16 @@ class SurfaceQuery:
         return len(self.F)
 
     def _test(self, P: np.ndarray, idx: np.ndarray, normals: np.ndarray | None):
-        """Best candidate per row of ``idx (q, k)`` (face indices): (points, dist, face)."""
+        """Best candidate per row of ``idx (q, k)`` (face indices): (points, dist, face).  From
+        :data:`COMPILED_MIN_PAIRS` (point, candidate) pairs on, with numba installed, the compiled
+        test (:mod:`dtviewer.core._closest_kernels`: the same arithmetic, no temporaries)."""
+        if idx.size >= COMPILED_MIN_PAIRS and compiled_available():
+            from ._closest_kernels import best_candidates
+
+            use = normals is not None
+            return best_candidates(np.ascontiguousarray(P, np.float64),
+                                   np.ascontiguousarray(normals if use else P, np.float64), use,
+                                   np.ascontiguousarray(idx, np.int64), self.corners, self.normals)
         tri = self.corners[idx]                               # (q, k, 3, 3)
         cp = closest_point_on_triangles(P[:, None, :], tri[:, :, 0], tri[:, :, 1], tri[:, :, 2])
         diff = cp - P[:, None, :]

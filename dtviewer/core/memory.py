@@ -79,7 +79,16 @@ def estimate_correspondence_bytes(n_source: int, m_source: int, n_target: int, m
     """Peak bytes of :func:`~dtviewer.core.correspondence.correspond_iter` for a source of
     ``n_source`` vertices / ``m_source`` triangles and a target of ``n_target`` / ``m_target``."""
     unknowns = n_source + m_source
-    return int(250e6 + 4500.0 * unknowns * _fill(unknowns) + 900.0 * m_target)
+    return int(250e6 + 2600.0 * unknowns * _fill(unknowns) + 700.0 * m_target)
+
+
+#: peak resident memory of the correspondence measured by ``benchmarks/bench_scale.py`` (bytes),
+#: ``(n_source, m_source, n_target, m_target, peak)``: the camel subdivided 2 and 4 times onto
+#: the horse, the horse onto the camel subdivided 5 times, the camel x 5 onto the horse x 8
+CORRESPONDENCE_PEAKS = ((87_585, 175_256, 8_431, 16_843, int(0.78 * GiB)),
+                        (350_423, 701_024, 8_431, 16_843, int(2.27 * GiB)),
+                        (8_431, 16_843, 547_563, 1_095_350, int(0.72 * GiB)),
+                        (547_563, 1_095_350, 539_052, 1_077_952, int(3.48 * GiB)))
 
 
 def check_memory(need: int, what: str) -> None:
