@@ -22,8 +22,13 @@ bodies  the paper's horse and camel (107 markers; the ten posed horses), and the
 auto    what the automatic choice between the presets sees: the 90th
         percentiles of per-triangle stretch and rotation of several pose
         sequences against their reference, and the boundary length of meshes.
+rest    the rest-pose test (face preset, with source poses): each identity's
+        neutral face and its expressions (the demo's blendshapes at half and
+        full weight) against the rest state of that identity's animation, also
+        without the animation's neutral frames and with every other frame; the
+        horse and the pony against their body sequences.
 
-    python benchmarks/calibrate_check.py [--section faces|bodies|auto|all] [--pairs 16] [--targets head mask]
+    python benchmarks/calibrate_check.py [--section faces|bodies|auto|rest|all] [--pairs 16] [--targets head mask]
 """
 
 from __future__ import annotations
@@ -167,6 +172,82 @@ def faces(args) -> None:
 
 
 # ---------------------------------------------------------------------------
+# the rest-pose test
+
+
+#: expressions of the rest-pose calibration: name -> the demo's blendshapes at full weight
+REST_EXPRESSIONS = {"jaw_open": {"jaw_open": 1.0}, "smile (both)": {"smile_L": 1.0, "smile_R": 1.0},
+                    "smile_L": {"smile_L": 1.0}, "brow_up": {"brow_up": 1.0}, "frown": {"frown": 1.0},
+                    "pucker": {"pucker": 1.0}, "jaw_left": {"jaw_left": 1.0}, "blink (both)": {"blink_L": 1.0, "blink_R": 1.0},
+                    "cheek_puff": {"cheek_puff": 1.0}}
+
+
+def rest(args) -> None:
+    """The source reference against the rest state of its own poses (no target): the neutral face
+    of each identity against its animation (false alarms), each expression at half and full weight
+    (detections); the same with the animation's neutral frames left out, and with every other frame
+    only; body sequences against their rest pose (why the body preset does not judge it)."""
+    from dtviewer.core.check import RestPose, stretch_pct
+
+    preset = PRESETS["face"]
+    thr = (preset.rest_threshold_deg, preset.rest_stretch_threshold_pct)
+    rng = np.random.default_rng(args.seed)
+    ids = [face_demo.SOURCE, face_demo.TARGET] + [random_identity(rng) for _ in range(args.identities)]
+    W = face_demo.animation()
+    neutral_frames = np.flatnonzero(np.abs(W).max(axis=1) < 0.01)
+    frames = {"all 32 frames": np.arange(len(W)),
+              f"without the {len(neutral_frames)} neutral frames": np.setdiff1d(np.arange(len(W)), neutral_frames),
+              "every other frame (16)": np.arange(0, len(W), 2)}
+    print(f"rest pose: face preset thresholds {thr[0]:g} deg, {thr[1]:g} %; {len(ids)} identities (the demo's "
+          f"two + {args.identities} random), each with the demo's animation made on it")
+    t0 = time.perf_counter()
+    rows: dict = {}
+    for p in ids:
+        S = build_face(p)
+        V0 = S["mesh"].vertices
+        refs = [("neutral", 0.0, V0)]
+        for name, shapes in REST_EXPRESSIONS.items():
+            delta = sum(w * S["basis"][face_demo.SHAPES.index(k)] for k, w in shapes.items())
+            refs += [(name, w, V0 + w * delta) for w in (0.5, 1.0)]
+        for label, sel in frames.items():
+            poses = S["poses"][sel]
+            for name, w, V in refs:
+                rp = RestPose(Mesh(V, S["mesh"].faces), poses)
+                j = rp.judge(poses, *thr)
+                i = int(j["closest"])
+                rows.setdefault((label, name, w), []).append(
+                    (j["severity"].max(), j["angles"].max(), float(stretch_pct(j["stretch"].max())),
+                     j["severity"].max() > 1.0, j["pose_severity"][i] <= 1.0, sel[i] in neutral_frames))
+    print(f"  ({time.perf_counter() - t0:.0f} s)")
+    for label in frames:
+        print(f"  poses: {label}")
+        print("    reference          | weight | rest severity min / median / max | rotation max | stretch max "
+              "| flagged | offered pose at rest / a neutral frame")
+        for name in ["neutral", *REST_EXPRESSIONS]:
+            for w in ((0.0,) if name == "neutral" else (0.5, 1.0)):
+                R = np.asarray(rows[(label, name, w)], float)
+                print(f"    {name:18s} | {'-' if name == 'neutral' else f'x{w:g}':>6s} | {R[:, 0].min():5.2f} / "
+                      f"{np.median(R[:, 0]):5.2f} / {R[:, 0].max():5.2f}        | {R[:, 1].max():5.1f} deg   | "
+                      f"{R[:, 2].max():6.1f} %  | {pct(R[:, 3]):>7s} | {pct(R[:, 4]):>5s} / {pct(R[:, 5]):>5s}")
+    # body sequences: the rest pose of a gallop or a walk is no pose of the sequence
+    from dtviewer.core.meshio import load_mesh, load_poses
+    from dtviewer.demos import load_demo
+
+    seqs = []
+    if (SHARED / "horse-reference.obj").exists():
+        horse = load_mesh(SHARED / "horse-reference.obj")
+        seqs.append(("horse reference, the ten horse poses", horse,
+                     load_poses(sorted(SHARED.glob("horse-[0-9]*.obj")), horse).vertices))
+    cr = load_demo("creature")
+    seqs.append(("pony reference, the pony's walk", cr.source, cr.poses.vertices))
+    for label, mesh, poses in seqs:
+        j = RestPose(mesh, poses).judge(poses, *thr)
+        print(f"  body: {label}: rest severity {j['severity'].max():.2f} (rotation {j['angles'].max():.1f} deg, "
+              f"stretch {float(stretch_pct(j['stretch'].max())):.1f} %), the closest pose "
+              f"{j['pose_severity'][int(j['closest'])]:.2f}: the face thresholds would flag every body sequence")
+
+
+# ---------------------------------------------------------------------------
 # bodies
 
 
@@ -269,7 +350,7 @@ def auto(args) -> None:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--section", choices=("faces", "bodies", "auto", "all"), default="all")
+    ap.add_argument("--section", choices=("faces", "bodies", "auto", "rest", "all"), default="all")
     ap.add_argument("--identities", type=int, default=8, help="random face identities besides the demo's two")
     ap.add_argument("--pairs", type=int, default=16, help="ordered face pairs (the demo's pair first)")
     ap.add_argument("--noise", type=float, nargs="+", default=[0.0, 0.01, 0.02],
@@ -287,6 +368,8 @@ def main() -> None:
         auto(args)
     if args.section in ("bodies", "all"):
         bodies(args)
+    if args.section in ("rest", "all"):
+        rest(args)
     if args.section in ("faces", "all"):
         faces(args)
 

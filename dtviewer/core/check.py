@@ -101,9 +101,10 @@ from .meshio import Mesh, PoseSequence, bbox_diagonal, surface_points
 #: rotation threshold of the body preset (degrees), see the README
 DEFAULT_THRESHOLD_DEG = 35.0
 #: the rest-pose test of the face preset (:class:`RestPose`): the source reference against the
-#: median shape of its own poses, largest smoothed local rotation (degrees) and stretch (per cent)
-#: still at rest (calibrated in the README: the face demo's neutral face against its animation
-#: 2.1 deg / 5.1 %, its smile and raised brows at half weight 9.4-11 %)
+#: rest state of its own poses, largest smoothed local rotation (degrees) and stretch (per cent)
+#: still at rest (calibrated by benchmarks/calibrate_check.py --section rest, see the README: ten
+#: identities' neutral faces against their animation reach severity 0.47, their smiles, raised
+#: brows and frowns at half weight 1.5 and more)
 REST_THRESHOLD_DEG = 5.0
 REST_STRETCH_THRESHOLD_PCT = 5.0
 #: sample points, neighbours and smoothing of the rest-pose test (on the source alone)
@@ -702,18 +703,34 @@ class RestPose:
 
     The comparison uses the check's own local measures (the rotation of the Kabsch fit and the
     stretch of the regularized affine fit, median-smoothed), on a farthest-point sample of
-    ``points`` vertices of the mesh, each with its ``neighbours`` geodesically nearest sample
-    points (Gaussian weights, sigma the distance to the fifth): the scale follows the surface,
-    not the markers, since no other character is compared.
+    ``points`` vertices, each with its ``neighbours`` geodesically nearest sample points
+    (Gaussian weights, sigma the distance to the fifth), sampled and measured on the median
+    shape of ``poses`` when given (else on the mesh): the scale follows the surface, not the
+    markers, since no other character is compared.
 
     Everything is invariant to translation, rotation and uniform scale of the mesh and of each
     pose.
     """
 
-    def __init__(self, mesh: Mesh, points: int = REST_POINTS, neighbours: int = REST_NEIGHBOURS,
-                 smooth: int = REST_SMOOTH, ridge: float = 0.1, max_align: int = 5000) -> None:
-        V = np.asarray(mesh.vertices, np.float64)
-        n = len(V)
+    def __init__(self, mesh: Mesh, poses: np.ndarray | None = None, points: int = REST_POINTS,
+                 neighbours: int = REST_NEIGHBOURS, smooth: int = REST_SMOOTH, ridge: float = 0.1,
+                 max_align: int = 5000) -> None:
+        V0 = np.asarray(mesh.vertices, np.float64)
+        n = len(V0)
+        # the mesh in its own principal axes: the per-coordinate median is taken there, so that it
+        # does not depend on how the mesh lies in space (it is not rotation invariant; it is
+        # invariant to flipping or swapping axes, so the axes' signs do not matter)
+        c = V0.mean(axis=0)
+        _, E = np.linalg.eigh((V0 - c).T @ (V0 - c))
+        if np.linalg.det(E) < 0:                             # a rotation, not a reflection
+            E[:, 2] = -E[:, 2]
+        self.reference = (V0 - c) @ E
+        self.align_idx = np.unique(np.linspace(0, n - 1, min(n, max_align)).round().astype(np.int64))
+        # the sample and its neighbourhoods live on the poses' median shape when there are poses:
+        # the same for every reference of those poses (an open jaw's stretched chin would
+        # otherwise hold more sample points than the closed one's)
+        V = self.reference if poses is None or not len(poses) else self.median_shape(poses)
+        self.geometry = V
         pool = np.arange(n)
         if n > 20 * points:                  # sample from a fixed random subset: fast on big meshes
             pool = np.sort(np.random.default_rng(0).choice(n, 20 * points, replace=False))
@@ -729,9 +746,9 @@ class RestPose:
         if short.size:
             D[short] = dijkstra_rows(graph, self.idx[short], self.idx)
         if not np.isfinite(D).all():         # separate components rank last, by straight distance
-            E = np.linalg.norm(V[self.idx][:, None] - V[self.idx][None], axis=2)
+            Eu = np.linalg.norm(V[self.idx][:, None] - V[self.idx][None], axis=2)
             big = np.nanmax(np.where(np.isfinite(D), D, np.nan)) + 1.0
-            D = np.where(np.isfinite(D), D, big + E)
+            D = np.where(np.isfinite(D), D, big + Eu)
         # ties (a regular grid has many) go to the lower index whatever the rounding: moved,
         # turned or scaled copies get the same neighbourhoods
         unit = float(np.median(D[np.isfinite(D) & (D > 0)])) if (np.isfinite(D) & (D > 0)).any() else 1.0
@@ -745,15 +762,19 @@ class RestPose:
         self.smooth = min(int(smooth) + 1, K + 1)
         self.ridge = ridge
         self.cell = geodesic_voronoi(graph, self.idx)       # vertex -> sample point row (-1: unreachable)
-        # the mesh in its own principal axes: the per-coordinate median is taken there, so that it
-        # does not depend on how the mesh lies in space (it is not rotation invariant; it is
-        # invariant to flipping or swapping axes, so the axes' signs do not matter)
-        c = V.mean(axis=0)
-        _, E = np.linalg.eigh((V - c).T @ (V - c))
-        if np.linalg.det(E) < 0:                             # a rotation, not a reflection
-            E[:, 2] = -E[:, 2]
-        self.reference = (V - c) @ E
-        self.align_idx = np.unique(np.linspace(0, n - 1, min(n, max_align)).round().astype(np.int64))
+
+    def median_shape(self, poses: np.ndarray, budget: int = 1 << 24) -> np.ndarray:
+        """The per-vertex median ``(n, 3)`` of ``poses (frames, n, 3)``, each aligned onto
+        :attr:`reference` by a similarity (in blocks of vertices of at most ``budget`` numbers)."""
+        P = np.asarray(poses, np.float64)
+        a = self.align_idx
+        sims = [fit_similarity(p[a], self.reference[a]) for p in P]
+        n = P.shape[1]
+        out = np.empty((n, 3))
+        step = max(1, budget // (3 * len(P)))
+        for lo in range(0, n, step):
+            out[lo:lo + step] = np.median(np.stack([s.apply(p[lo:lo + step]) for s, p in zip(sims, P)]), axis=0)
+        return out
 
     def aligned(self, poses: np.ndarray) -> np.ndarray:
         """The sample points ``(frames, points, 3)`` of ``poses (frames, n, 3)``, each pose aligned
@@ -807,6 +828,24 @@ class RestPose:
         if stretch_threshold_pct is not None:
             sev = np.maximum(sev, stretch / math.log1p(stretch_threshold_pct / 100.0))
         return sev
+
+    def judge(self, poses: np.ndarray, threshold_deg: float | None, stretch_threshold_pct: float | None) -> dict:
+        """The mesh against the rest state of ``poses (frames, n, 3)``: per sample point
+        ``angles`` (degrees), ``stretch`` (log) and ``severity``; ``pose_severity`` (each pose's
+        largest severity against the rest state) and ``closest``, the pose to offer: of the poses
+        at rest (largest severity at most 1) their :func:`medoid` (the poses at rest are the rest
+        state plus small changes, so it sits among them); with fewer than three, the pose with
+        the lowest severity."""
+        thr = (threshold_deg, stretch_threshold_pct)
+        V = np.asarray(poses, np.float64)
+        X = self.aligned(V)
+        M = self.rest_shape(X, *thr)
+        ang, stretch = self.measure(self.reference[self.idx], M)
+        pose_sev = [float(self.severity(*self.measure(x, M), *thr).max()) for x in X]
+        calm = [j for j, v in enumerate(pose_sev) if v <= 1.0]
+        i = calm[medoid(V[calm], self.reference)] if len(calm) >= 3 else int(np.argmin(pose_sev))
+        return {"angles": ang, "stretch": stretch, "severity": self.severity(ang, stretch, *thr),
+                "pose_severity": pose_sev, "closest": i}
 
     def regions(self, offending: np.ndarray, links: int = 4) -> list[np.ndarray]:
         """Geodesically connected groups ``[(r,) sample point rows]`` of the ``offending (points,)
@@ -956,7 +995,6 @@ class NeutralCheck:
         # the source's bounding box, for region names
         self._axes = _box_axes(source.vertices)
         self._mesh_settings: Settings | None = None
-        self._rest: RestPose | None = None
 
     def _candidate_neighbours(self) -> list[int]:
         names = list(PRESETS) if self.params.preset == "auto" else [self.params.preset]
@@ -1196,19 +1234,9 @@ class NeutralCheck:
         part: a target in the same expression as the reference cannot be told from a neutral
         one when the expression is smaller than the two faces' differences (README).
         """
-        if self._rest is None:
-            self._rest = RestPose(self.source, ridge=st.ridge)
-        rp = self._rest
-        thr = (st.rest_threshold_deg, st.rest_stretch_threshold_pct)
-        X = rp.aligned(V)
-        M = rp.rest_shape(X, *thr)
-        ang, stretch = rp.measure(rp.reference[rp.idx], M)
-        sev = rp.severity(ang, stretch, *thr)
-        pose_sev = [float(rp.severity(*rp.measure(x, M), *thr).max()) for x in X]
-        # the pose to offer: of the poses at rest, the one among the others (their medoid: the
-        # poses at rest are the rest state plus small changes); without three, the closest
-        calm = [j for j, v in enumerate(pose_sev) if v <= 1.0]
-        i = calm[medoid(V[calm], self.source.vertices)] if len(calm) >= 3 else int(np.argmin(pose_sev))
+        rp = RestPose(self.source, V, ridge=st.ridge)
+        j = rp.judge(V, st.rest_threshold_deg, st.rest_stretch_threshold_pct)
+        ang, stretch, sev, pose_sev, i = j["angles"], j["stretch"], j["severity"], j["pose_severity"], j["closest"]
         # control point -> its nearest marker row (markers are their own)
         if self.k > self.n_markers:
             to_marker = np.argmin(self.distances[:, : self.n_markers], axis=1)
