@@ -45,8 +45,8 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from _util import SHARED, machine  # noqa: E402  (also puts tests/ on the path)
-from dtviewer.core.check import (EXPRESSION_RATIO, MASK_BOUNDARY, PRESETS, NeutralCheck,  # noqa: E402
-                                 boundary_length, check_neutral, pose_spread)
+from dtviewer.core.check import (EXPRESSION_RATIO, MASK_BOUNDARY, PRESETS, REST_ITERATIONS,  # noqa: E402
+                                 NeutralCheck, boundary_length, check_neutral, pose_spread)
 from dtviewer.core.markers import Markers  # noqa: E402
 from dtviewer.core.meshio import Mesh, PoseSequence, bbox_diagonal  # noqa: E402
 from dtviewer.demos import face as face_demo  # noqa: E402
@@ -198,8 +198,9 @@ def rest(args) -> None:
     frames = {"all 32 frames": np.arange(len(W)),
               f"without the {len(neutral_frames)} neutral frames": np.setdiff1d(np.arange(len(W)), neutral_frames),
               "every other frame (16)": np.arange(0, len(W), 2)}
-    print(f"rest pose: face preset thresholds {thr[0]:g} deg, {thr[1]:g} %; {len(ids)} identities (the demo's "
-          f"two + {args.identities} random), each with the demo's animation made on it")
+    print(f"rest pose: face preset thresholds {thr[0]:g} deg, {thr[1]:g} %, {args.rest_iterations} refinement(s) of "
+          f"the rest state; {len(ids)} identities (the demo's two + {args.identities} random), each with the demo's "
+          "animation made on it")
     t0 = time.perf_counter()
     rows: dict = {}
     for p in ids:
@@ -213,7 +214,7 @@ def rest(args) -> None:
             poses = S["poses"][sel]
             for name, w, V in refs:
                 rp = RestPose(Mesh(V, S["mesh"].faces), poses)
-                j = rp.judge(poses, *thr)
+                j = rp.judge(poses, *thr, iterations=args.rest_iterations)
                 i = int(j["closest"])
                 rows.setdefault((label, name, w), []).append(
                     (j["severity"].max(), j["angles"].max(), float(stretch_pct(j["stretch"].max())),
@@ -241,7 +242,7 @@ def rest(args) -> None:
     cr = load_demo("creature")
     seqs.append(("pony reference, the pony's walk", cr.source, cr.poses.vertices))
     for label, mesh, poses in seqs:
-        j = RestPose(mesh, poses).judge(poses, *thr)
+        j = RestPose(mesh, poses).judge(poses, *thr, iterations=args.rest_iterations)
         print(f"  body: {label}: rest severity {j['severity'].max():.2f} (rotation {j['angles'].max():.1f} deg, "
               f"stretch {float(stretch_pct(j['stretch'].max())):.1f} %), the closest pose "
               f"{j['pose_severity'][int(j['closest'])]:.2f}: the face thresholds would flag every body sequence")
@@ -361,6 +362,8 @@ def main() -> None:
     ap.add_argument("--shapes", nargs="+", choices=face_demo.SHAPES,
                     default=["jaw_open", "jaw_left", "pucker", "smile_L", "brow_up", "frown"],
                     help="the demo's blendshapes tried as the expression of the source reference")
+    ap.add_argument("--rest-iterations", type=int, default=REST_ITERATIONS,
+                    help="refinements of the rest state in the rest-pose section (the check uses the default)")
     ap.add_argument("--seed", type=int, default=7)
     args = ap.parse_args()
     print(f"machine: {machine()}")

@@ -48,12 +48,17 @@ def transfer_all(source: Mesh, target: Mesh, markers, poses: np.ndarray) -> np.n
 
 
 def verdict(r) -> str:
+    rest = ""
+    if r.rest_pose is not None:
+        rest = f"; rest severity {r.rest_pose['severity']:.2f}"
     if r.comparable:
-        return "comparable"
+        return "comparable" + rest
     extra = ""
     if r.best_source_pose is not None and r.best_source_pose["clearly_better"]:
         extra = f", names {r.best_source_pose['name']}"
-    return f"NOT comparable ({'+'.join(r.reasons)}{extra})"
+    if "rest" in r.reasons and r.rest_pose["closest_pose"]["at_rest"]:
+        extra += f", at rest: {r.rest_pose['closest_pose']['name']}"
+    return f"NOT comparable ({'+'.join(r.reasons)}{extra}{rest})"
 
 
 def main() -> None:

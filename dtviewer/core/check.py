@@ -829,7 +829,8 @@ class RestPose:
             sev = np.maximum(sev, stretch / math.log1p(stretch_threshold_pct / 100.0))
         return sev
 
-    def judge(self, poses: np.ndarray, threshold_deg: float | None, stretch_threshold_pct: float | None) -> dict:
+    def judge(self, poses: np.ndarray, threshold_deg: float | None, stretch_threshold_pct: float | None,
+              iterations: int = REST_ITERATIONS) -> dict:
         """The mesh against the rest state of ``poses (frames, n, 3)``: per sample point
         ``angles`` (degrees), ``stretch`` (log) and ``severity``; ``pose_severity`` (each pose's
         largest severity against the rest state) and ``closest``, the pose to offer: of the poses
@@ -839,7 +840,7 @@ class RestPose:
         thr = (threshold_deg, stretch_threshold_pct)
         V = np.asarray(poses, np.float64)
         X = self.aligned(V)
-        M = self.rest_shape(X, *thr)
+        M = self.rest_shape(X, *thr, iterations=iterations)
         ang, stretch = self.measure(self.reference[self.idx], M)
         pose_sev = [float(self.severity(*self.measure(x, M), *thr).max()) for x in X]
         calm = [j for j, v in enumerate(pose_sev) if v <= 1.0]
