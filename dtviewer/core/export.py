@@ -285,7 +285,8 @@ class FrameWriter:
         V = np.asarray(vertices, np.float64)
         if len(V) != len(self.files):
             raise ExportError(f"{len(self.files)} names for {len(V)} frames")
-        check_frames(V, self.names, self.fmt)
+        if self._stopped or len(self._futures) != len(V):     # else every frame passed submit's test
+            check_frames(V, self.names, self.fmt)
         for i, fname in enumerate(self.files):
             future = self._futures.pop(i, None)
             if future is None:

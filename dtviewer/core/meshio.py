@@ -580,7 +580,8 @@ def load_poses(specs: Sequence[str | os.PathLike] | str | os.PathLike, reference
             raise MeshError(f"{p}: has {mesh.n_vertices} vertices but the reference "
                             f"{_label(reference.path)} has {reference.n_vertices}; a pose must be "
                             "the reference mesh moved, with the same vertices in the same order.")
-        if mesh.faces.shape != reference.faces.shape or not np.array_equal(mesh.faces, reference.faces):
+        if mesh.faces is not reference.faces and (mesh.faces.shape != reference.faces.shape
+                                                  or not np.array_equal(mesh.faces, reference.faces)):
             if mesh.faces.shape != reference.faces.shape:
                 what = f"{mesh.n_faces} faces vs {reference.n_faces}"
             else:
@@ -950,6 +951,9 @@ def _tables():
             int_layouts[k, :k] = np.arange(9 - k, 9)
         t["int"] = int_layouts
         t["d4w"] = np.ascontiguousarray(t["d4"]).view(np.uint32).ravel()   # four digits as one word
+        # 10.0 ** k for k = 0 .. 308, by the same power function as an array of exponents gets
+        # (the scaling looks them up instead of raising 10 to a power per value)
+        t["p10"] = 10.0 ** np.arange(309, dtype=np.int64)
         _TABLES.update(t)
     return _TABLES
 
@@ -989,9 +993,10 @@ def _g9_decimal(v: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     zero = a == 0
     safe = np.where(zero, 1.0, a)
     e = np.floor(np.log10(safe)).astype(np.int64)
+    p10 = _tables()["p10"]
     for _ in range(3):
         k = 8 - e
-        scaled = np.where(k >= 0, safe * 10.0 ** np.clip(k, 0, 308), safe / 10.0 ** np.clip(-k, 0, 308))
+        scaled = np.where(k >= 0, safe * p10[np.clip(k, 0, 308)], safe / p10[np.clip(-k, 0, 308)])
         M = np.rint(scaled).astype(np.int64)
         high, low = M >= 1_000_000_000, M < 100_000_000
         if not (high.any() or low.any()):
@@ -1066,8 +1071,12 @@ def _g9_fields(values: np.ndarray) -> np.ndarray:
     out[:, 0] = np.where(np.signbit(v), 45, 0)
     t = _tables()
     # integer part I and fraction digits F (12 of them: weights 10**-1 .. 10**-12) of M * 10**(e - 8)
-    I = np.where(ep >= 0, M // _P10[np.clip(8 - ep, 0, 8)], 0)
-    F = (M - I * _P10[np.clip(8 - ep, 0, 12)]) * _P10[4 + ep]
+    if n_int == 1 and int(ep.max(initial=-1)) < 0:           # |v| < 1 throughout: no integer digit
+        I = np.zeros(N, np.int64)
+        F = M * _P10[4 + ep]
+    else:
+        I = np.where(ep >= 0, M // _P10[np.clip(8 - ep, 0, 8)], 0)
+        F = (M - I * _P10[np.clip(8 - ep, 0, 12)]) * _P10[4 + ep]
     if n_int == 1:                                              # |v| < 10: the units digit alone
         out[:, 1] = 48 + I
     else:
