@@ -341,13 +341,20 @@ def rotate_frames(window, view, app, painted, until_painted, moves: int):
         until_painted(("target",), before)
         times.append(time.perf_counter() - t0)
         drawn = max(drawn, shown_points(view))
-    before = dict(painted)
+    full = []           # frames painted with the full mesh after the release
+
+    def on_paint():
+        if shown_points(view) == view.poly.n_points:
+            full.append(time.perf_counter())
+
+    view.presented.connect(on_paint)
     t0 = time.perf_counter()
     send(E.MouseButtonRelease, c, left, Qt.MouseButton.NoButton)
-    wait_idle(window, app, timeout=30)
-    if getattr(view, "proxy_shown", False) is False and painted["target"] == before["target"]:
-        until_painted(("target",), before)
-    idle = time.perf_counter() - t0
+    end = time.monotonic() + 30
+    while not full and time.monotonic() < end:
+        app.processEvents(QtCore.QEventLoop.ProcessEventsFlag.AllEvents, 20)
+    view.presented.disconnect(on_paint)
+    idle = (full[0] if full else time.perf_counter()) - t0
     return times, (idle, drawn)
 
 
