@@ -25,12 +25,12 @@ def small_proxy(monkeypatch):
     return proxy
 
 
-def make_view(qapp, mesh, above):
+def make_view(qapp, mesh, above, canvas="image"):
     from dtviewer.app.views import MeshView
 
     host = QtWidgets.QWidget()
     layout = QtWidgets.QVBoxLayout(host)
-    v = MeshView("target", canvas="image")
+    v = MeshView("target", canvas=canvas)
     v.proxy_above = above
     layout.addWidget(v)
     host.resize(560, 640)
@@ -44,8 +44,18 @@ def make_view(qapp, mesh, above):
 
 @pytest.fixture
 def big_view(qapp, qtbot, camel, small_proxy):
-    host, v = make_view(qapp, camel, above=20_000)
-    qtbot.waitUntil(lambda: v.proxy is not None, timeout=20000)
+    yield from shown_big_view(qapp, qtbot, camel, "image")
+
+
+@pytest.fixture(params=["image", "gl"])
+def big_view_both(request, qapp, qtbot, camel, small_proxy):
+    """The same on both canvases (the GL widget's interactor style drives the proxy too)."""
+    yield from shown_big_view(qapp, qtbot, camel, request.param)
+
+
+def shown_big_view(qapp, qtbot, camel, canvas):
+    host, v = make_view(qapp, camel, above=20_000, canvas=canvas)
+    qtbot.waitUntil(lambda: v.proxy is not None and v.idle, timeout=20000)
     qapp.processEvents()
     yield v
     v.close_view()
@@ -73,8 +83,8 @@ def test_the_proxy_is_a_coarse_copy_made_of_full_mesh_vertices(big_view, camel):
     assert np.median(np.sum(Np * Nf, axis=1)) > 0.9
 
 
-def test_rotating_draws_the_proxy_and_the_full_mesh_comes_back_when_idle(big_view, qtbot, camel):
-    view = big_view
+def test_rotating_draws_the_proxy_and_the_full_mesh_comes_back_when_idle(big_view_both, qtbot, camel):
+    view = big_view_both
     assert view.idle and view.shown_actor() is view.actor
     assert drawn_points(view.actor) == camel.n_vertices and view.actor.GetVisibility()
     cam = view.plotter.renderer.GetActiveCamera()
