@@ -182,6 +182,12 @@ REST_EXPRESSIONS = {"jaw_open": {"jaw_open": 1.0}, "smile (both)": {"smile_L": 1
                     "cheek_puff": {"cheek_puff": 1.0}}
 
 
+def _time(fn) -> float:
+    t = time.perf_counter()
+    fn()
+    return time.perf_counter() - t
+
+
 def rest(args) -> None:
     """The source reference against the rest state of its own poses (no target): the neutral face
     of each identity against its animation (false alarms), each expression at half and full weight
@@ -241,6 +247,24 @@ def rest(args) -> None:
                      load_poses(sorted(SHARED.glob("horse-[0-9]*.obj")), horse).vertices))
     cr = load_demo("creature")
     seqs.append(("pony reference, the pony's walk", cr.source, cr.poses.vertices))
+    # what the test costs: the face demo's check with its animation, with and without the rest-pose
+    # test (medians of 5 runs, the same run), and the test alone on finer grids of the demo's face
+    from dtviewer.demos import load_demo as _load
+
+    fd = _load("face")
+    off = dict(rest_threshold_deg=np.inf, rest_stretch_threshold_pct=np.inf)
+    t_off = np.median([_time(lambda: check_neutral(fd.source, fd.target, fd.markers, poses=fd.poses, **off))
+                       for _ in range(5)])
+    t_on = np.median([_time(lambda: check_neutral(fd.source, fd.target, fd.markers, poses=fd.poses))
+                      for _ in range(5)])
+    print(f"  time: the face demo's check with its {len(fd.poses)} poses {t_on:.2f} s with the rest-pose test, "
+          f"{t_off:.2f} s without (ratio {t_on / t_off:.2f}; medians of 5 runs)")
+    for cells in (200, 400):
+        p, _ = face_demo.high_resolution(cells)
+        S = build_face(p)
+        t = _time(lambda: RestPose(S["mesh"], S["poses"]).judge(S["poses"], *thr))
+        print(f"  time: the rest-pose test alone on the face at {S['mesh'].n_vertices} vertices, "
+              f"{len(S['poses'])} poses: {t:.2f} s (one run)")
     for label, mesh, poses in seqs:
         j = RestPose(mesh, poses).judge(poses, *thr, iterations=args.rest_iterations)
         print(f"  body: {label}: rest severity {j['severity'].max():.2f} (rotation {j['angles'].max():.1f} deg, "
