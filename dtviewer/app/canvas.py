@@ -162,6 +162,7 @@ class ImageCanvas(_Labels, QtWidgets.QWidget):
         self._fresh: tuple[int, int] | None = None         # (w, h) of a frame not read back yet
         self._image: QtGui.QImage | None = None
         self._button = None
+        self._pressed_at = None        # (position, modifiers, repeat) of a press not given to VTK yet
         self._wheel = 0
         self._closed = False
         self.overlay = Overlay(self)
@@ -283,20 +284,32 @@ class ImageCanvas(_Labels, QtWidgets.QWidget):
         if event.button() not in self._PRESS:
             return
         repeat = 1 if event.type() == QtCore.QEvent.Type.MouseButtonDblClick else 0
-        self._event_info(event.position(), event.modifiers(), repeat)
         self._button = event.button()
-        getattr(self.iren, self._PRESS[self._button])()
+        # VTK gets the press with the first move: a click that never moves is no camera
+        # interaction (VTK would render a frame for its end, a full frame of a big mesh)
+        self._pressed_at = (QtCore.QPointF(event.position()), event.modifiers(), repeat)
 
     mouseDoubleClickEvent = mousePressEvent
+
+    def _forward_press(self) -> None:
+        if self._pressed_at is not None and self._button is not None:
+            pos, modifiers, repeat = self._pressed_at
+            self._pressed_at = None
+            self._event_info(pos, modifiers, repeat)
+            getattr(self.iren, self._PRESS[self._button])()
 
     def mouseReleaseEvent(self, event) -> None:  # noqa: N802 - Qt API
         if self._button is None:
             return
-        self._event_info(event.position(), event.modifiers())
         button, self._button = self._button, None
+        if self._pressed_at is not None:
+            self._pressed_at = None          # a click: VTK never saw its press
+            return
+        self._event_info(event.position(), event.modifiers())
         getattr(self.iren, self._RELEASE[button])()
 
     def mouseMoveEvent(self, event) -> None:  # noqa: N802 - Qt API
+        self._forward_press()
         self._event_info(event.position(), event.modifiers())
         self.iren.MouseMoveEvent()
 

@@ -108,6 +108,23 @@ def test_click_picks_the_vertex_under_the_cursor(view, qtbot):
     assert hits == list(interior)
 
 
+def test_a_click_that_changes_nothing_renders_no_frame(image_view, qtbot):
+    """The click reaches the view (a pick) but not VTK's camera, whose end would render a frame
+    (a full frame of a million-triangle mesh); a drag still rotates (the next test)."""
+    view = image_view
+    settle(view)
+    frames = []
+    view.plotter.render_window.AddObserver("EndEvent", lambda *_: frames.append(1))
+    pos0, _ = camera(view)
+    hits = []
+    view.vertex_clicked.connect(hits.append)
+    pt = view.from_world(view.mesh.vertices[37])
+    qtbot.mouseClick(view.widget, Qt.MouseButton.LeftButton, pos=pt)
+    QtWidgets.QApplication.processEvents()
+    assert hits == [37] and frames == []
+    assert np.array_equal(camera(view)[0], pos0)
+
+
 def camera(view):
     cam = view.plotter.renderer.GetActiveCamera()
     return np.array(cam.GetPosition()), np.array(cam.GetFocalPoint())
