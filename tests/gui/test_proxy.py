@@ -263,3 +263,53 @@ def test_normals_are_computed_once_per_pose_not_per_colouring(qapp, camel):
         host.close()
         host.deleteLater()
         qapp.processEvents()
+
+
+def test_linked_cameras_draw_both_proxies_while_one_view_is_dragged(qapp, qtbot, horse, camel, small_proxy):
+    from dtviewer.app.views import CameraLink, MeshView
+
+    host = QtWidgets.QWidget()
+    layout = QtWidgets.QHBoxLayout(host)
+    left, right = MeshView("source", canvas="image"), MeshView("target", canvas="image")
+    for v in (left, right):
+        v.proxy_above = 10_000               # the horse's 16,843 triangles and the camel's get one
+        layout.addWidget(v)
+    host.resize(900, 600)
+    host.show()
+    qapp.processEvents()
+    try:
+        left.set_mesh(horse)
+        right.set_mesh(camel)
+        qtbot.waitUntil(lambda: left.proxy is not None and right.proxy is not None and left.idle and right.idle,
+                        timeout=20000)
+        link = CameraLink(left, right)
+        link.set(True)
+        qapp.processEvents()
+        assert left.partner is right and right.partner is left
+        start = QtCore.QPoint(left.widget.width() // 2, left.widget.height() // 2)
+        qtbot.mousePress(left.widget, Qt.MouseButton.LeftButton, pos=start)
+        for k in range(1, 5):
+            qtbot.mouseMove(left.widget, start + QtCore.QPoint(15 * k, 3 * k))
+            QtWidgets.QApplication.processEvents()
+        right.render_now()                    # the linked view's frame of the moved camera
+        assert left.proxy_shown and right.proxy_shown
+        assert drawn_points(right.shown_actor()) == right.proxy.n_vertices
+        qtbot.mouseRelease(left.widget, Qt.MouseButton.LeftButton, pos=start + QtCore.QPoint(60, 12))
+        qtbot.waitUntil(lambda: left.idle and right.idle, timeout=5000)
+        assert left.actor.GetVisibility() and right.actor.GetVisibility()
+        # unlinked: dragging the left view leaves the right one on its full mesh
+        link.set(False)
+        assert left.partner is None and right.partner is None
+        qtbot.mousePress(left.widget, Qt.MouseButton.LeftButton, pos=start)
+        for k in range(1, 4):
+            qtbot.mouseMove(left.widget, start + QtCore.QPoint(15 * k, 3 * k))
+            QtWidgets.QApplication.processEvents()
+        right.render_now()
+        assert left.proxy_shown and not right.proxy_shown
+        qtbot.mouseRelease(left.widget, Qt.MouseButton.LeftButton, pos=start + QtCore.QPoint(45, 9))
+    finally:
+        for v in (left, right):
+            v.close_view()
+        host.close()
+        host.deleteLater()
+        qapp.processEvents()
