@@ -449,8 +449,8 @@ def test_closest_compatible_is_the_exact_closest_facing_the_same_way(rng, monkey
     """The pairing's search (cones of normals for the points whose nearest neighbours all face away)
     gives the exact answer: a brute-force search over every pair, on two sheets where most points
     need it, in small blocks as well."""
-    c_to, n_to = _folded_sheets(rng, 3000, 0.05)        # the nearest neighbours of the upper sheet's
-    c_from, n_from = _folded_sheets(rng, 1500, 0.8)      # points mostly face away
+    c_to, n_to = _folded_sheets(rng, 4000, 0.005)       # the upper sheet's points: their 128 nearest
+    c_from, n_from = _folded_sheets(rng, 1500, 0.8)      # neighbours mostly face away
     seen = []
     real = corr_mod._closest_by_normal
     monkeypatch.setattr(corr_mod, "_closest_by_normal", lambda c, *a: seen.append(len(c)) or real(c, *a))
@@ -463,7 +463,7 @@ def test_closest_compatible_is_the_exact_closest_facing_the_same_way(rng, monkey
             got = corr_mod.closest_compatible(c_from, n_from, c_to, n_to, threshold)
             np.testing.assert_array_equal(got, expect)
             np.testing.assert_array_equal(got, _growing_search(c_from, n_from, c_to, n_to, threshold))
-    assert min(seen) > 100 and max(seen) > 500   # many points took the cones' path
+    assert max(seen) > 500, seen                 # many points took the cones' path
     assert (expect == -1).sum() >= 5            # the zero normals (and, at 0.05, isolated points)
 
 

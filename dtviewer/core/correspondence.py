@@ -366,10 +366,11 @@ def closest_compatible(c_from: np.ndarray, n_from: np.ndarray, c_to: np.ndarray,
     product with it, -1 when there is none.
 
     The ``k`` nearest points within the threshold are tested first (a k-d tree); that settles nearly
-    every point.  The rest (all ``k`` within the threshold but facing away: thin parts, folds) are
-    searched exactly among the points facing their way (:func:`_closest_by_normal`) instead of with
-    ever more neighbours, which at a million triangles meant tens of thousands of candidates per
-    point and gigabytes.  Points are taken :data:`_MAP_BLOCK` candidate entries at a time.
+    every point; the rest (all candidates within the threshold but facing away: thin parts, folds)
+    are tested with 4 and 16 times as many.  What remains is searched exactly among the points
+    facing its way (:func:`_closest_by_normal`) instead of with ever more neighbours, which at a
+    million triangles meant tens of thousands of candidates per point and gigabytes.  Points are
+    taken :data:`_MAP_BLOCK` candidate entries at a time.
     """
     from scipy.spatial import cKDTree   # imported when needed: scipy.spatial is slow to import
 
@@ -379,26 +380,35 @@ def closest_compatible(c_from: np.ndarray, n_from: np.ndarray, c_to: np.ndarray,
         return best
     tree = cKDTree(c_to)
     kk = min(k, m)
-    hard = []
-    step = max(1, _MAP_BLOCK // kk)
-    for lo in range(0, len(c_from), step):
-        rows = np.arange(lo, min(lo + step, len(c_from)))
-        idx, found, ok = _candidates(tree, c_from[rows], n_from[rows], n_to, kk, threshold)
-        has = ok.any(axis=1)
-        first = ok.argmax(axis=1)
-        best[rows[has]] = idx[has, first[has]]
-        if kk < m:
+    todo = np.arange(len(c_from))
+    for _ in range(3):                       # k, 4 k, 16 k neighbours
+        hard = []
+        step = max(1, _MAP_BLOCK // kk)
+        for lo in range(0, len(todo), step):
+            rows = todo[lo:lo + step]
+            idx, found, ok = _candidates(tree, c_from[rows], n_from[rows], n_to, kk, threshold)
+            has = ok.any(axis=1)
+            first = ok.argmax(axis=1)
+            best[rows[has]] = idx[has, first[has]]
             hard.append(rows[~has & found[:, -1]])
-    hard = np.concatenate(hard) if hard else np.zeros(0, np.int64)
-    if hard.size:
-        best[hard] = _closest_by_normal(c_from[hard], n_from[hard], c_to, n_to, threshold, k)
+        todo = np.concatenate(hard)
+        if kk >= m or todo.size == 0:
+            return best
+        kk = min(kk * 4, m)
+    best[todo] = _closest_by_normal(c_from[todo], n_from[todo], c_to, n_to, threshold, k)
     return best
+
+
+def _workers(entries: int) -> int:
+    """k-d tree threads for a query of ``entries`` (points x neighbours): all cores for big ones,
+    one for small ones (starting the threads costs more than they save)."""
+    return -1 if entries >= 1 << 16 else 1
 
 
 def _candidates(tree, c, n, n_to, kk, threshold):
     """The ``kk`` nearest points of ``tree`` within ``threshold`` of each ``c (q, 3)``: indices
     ``(q, kk)`` (0 where none), found, and compatible (found and facing the same way as ``n``)."""
-    d, idx = tree.query(c, k=kk, distance_upper_bound=threshold, workers=-1)
+    d, idx = tree.query(c, k=kk, distance_upper_bound=threshold, workers=_workers(len(c) * kk))
     d, idx = d.reshape(len(c), -1), idx.reshape(len(c), -1)
     found = np.isfinite(d)
     idx = np.where(found, idx, 0)
@@ -454,7 +464,7 @@ def _closest_by_normal(c: np.ndarray, n: np.ndarray, c_to: np.ndarray, n_to: np.
         bins.append((members, cKDTree(c_to[members]), queries[near & every], queries[near & ~every]))
     for members, tree, q, _ in bins:                   # cones facing the query's way: the nearest
         if q.size:
-            d, idx = tree.query(c[q], k=1, distance_upper_bound=threshold, workers=-1)
+            d, idx = tree.query(c[q], k=1, distance_upper_bound=threshold, workers=_workers(len(q)))
             d, idx = np.asarray(d).reshape(-1, 1), np.asarray(idx).reshape(-1, 1)
             found = np.isfinite(d)
             _keep_closer(best, best_d, q, d, np.where(found, idx, 0), found, members)
@@ -467,7 +477,7 @@ def _closest_by_normal(c: np.ndarray, n: np.ndarray, c_to: np.ndarray, n_to: np.
             for lo in range(0, todo.size, step):
                 rows = todo[lo:lo + step]
                 bound = min(threshold, float(best_d[rows].max()))
-                d, idx = tree.query(c[rows], k=kk, distance_upper_bound=bound, workers=-1)
+                d, idx = tree.query(c[rows], k=kk, distance_upper_bound=bound, workers=_workers(len(rows) * kk))
                 d, idx = d.reshape(len(rows), -1), idx.reshape(len(rows), -1)
                 found = d <= np.minimum(best_d[rows], threshold)[:, None]    # could still win
                 idx = np.where(found, idx, 0)
