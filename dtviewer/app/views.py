@@ -218,6 +218,7 @@ class MeshView(QtWidgets.QWidget):
         if self._proxy_actor is not None and new.shape == self.poly.points.shape:
             # a new pose of a big mesh: its proxy now; the full mesh takes the points (and its
             # normals) when it is shown again or picked on
+            new = new.copy()                   # kept: the caller's array may change later
             self._pending = (new, normals)
             self._points = new
             self._locator = None
