@@ -41,11 +41,14 @@ class Proxy:
     faces : (k, 3) int64 triangles over the proxy's vertices
     vertex_map : (p,) int64 the full-mesh vertex of each proxy vertex
     n_full : vertex count of the full mesh
+    closed : whether the full mesh is closed and faces outward
+        (:func:`dtviewer.core.meshio.is_closed_outward`; None: not tested)
     """
 
     faces: np.ndarray
     vertex_map: np.ndarray
     n_full: int
+    closed: bool | None = None
 
     @property
     def n_vertices(self) -> int:
@@ -82,10 +85,12 @@ def wants_proxy(n_faces: int, above: int | None = None) -> bool:
     return n_faces > (PROXY_ABOVE if above is None else above)
 
 
-def build_proxy_iter(vertices: np.ndarray, faces: np.ndarray, target: int | None = None):
+def build_proxy_iter(vertices: np.ndarray, faces: np.ndarray, target: int | None = None,
+                     closed_test: bool = False):
     """Generator: yields :class:`~dtviewer.core.progress.Progress`, returns a :class:`Proxy` of
     about ``target`` triangles (:data:`PROXY_TRIANGLES`) of the mesh ``vertices (n, 3)``, ``faces
-    (m, 3)``.  Runs on a worker (no rendering)."""
+    (m, 3)``; ``closed_test``: also whether the mesh is closed and faces outward (the view's
+    back-face culling needs it).  Runs on a worker (no rendering)."""
     import pyvista as pv
     from scipy.spatial import cKDTree
     from vtkmodules.vtkFiltersCore import vtkQuadricClustering
@@ -122,4 +127,10 @@ def build_proxy_iter(vertices: np.ndarray, faces: np.ndarray, target: int | None
     P = np.asarray(out.points, np.float64)
     faces_out = np.asarray(out.faces, np.int64).reshape(-1, 4)[:, 1:] if out.n_cells else np.zeros((0, 3), np.int64)
     _, vertex_map = cKDTree(V).query(P)
-    return Proxy(np.ascontiguousarray(faces_out), np.asarray(vertex_map, np.int64), len(V))
+    closed = None
+    if closed_test:
+        from dtviewer.core.meshio import is_closed_outward
+
+        yield Progress("proxy", 3, 3, "closed surface?")
+        closed = bool(is_closed_outward(V, F))
+    return Proxy(np.ascontiguousarray(faces_out), np.asarray(vertex_map, np.int64), len(V), closed)

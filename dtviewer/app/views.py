@@ -194,14 +194,19 @@ class MeshView(QtWidgets.QWidget):
                            f"{mesh.n_faces} triangles)")
         self.poly = pv.PolyData(mesh.vertices.copy(), faces_to_vtk(mesh.faces))
         self._points = self.poly.points
+        big = proxies.wants_proxy(mesh.n_faces, self.proxy_above)
+        if big and self._closed_for[0] is not mesh.faces:
+            # the closed-surface test (0.3 s at a million triangles) runs with the proxy's build;
+            # the back faces are drawn until it is known
+            self._closed_for = (mesh.faces, False)
         self.set_colors("plain")
         if reset_camera:
             self.reset_camera()
         self.render()
-        if proxies.wants_proxy(mesh.n_faces, self.proxy_above):
+        if big:
             V, F = mesh.vertices, mesh.faces
             self._proxy_for = mesh
-            self._proxy_job.start(lambda: proxies.build_proxy_iter(V, F))
+            self._proxy_job.start(lambda: proxies.build_proxy_iter(V, F, closed_test=True))
 
     def set_points(self, vertices: np.ndarray, render: bool = True,
                    normals: np.ndarray | None = None) -> None:
@@ -381,7 +386,13 @@ class MeshView(QtWidgets.QWidget):
         self._pending = None
 
     def _proxy_ready(self, proxy) -> None:
-        if self.mesh is None or self._proxy_for is not self.mesh or proxy is None or not proxy.n_faces:
+        if self.mesh is None or self._proxy_for is not self.mesh or proxy is None:
+            return
+        if proxy.closed is not None and self._closed_for[0] is self.mesh.faces:
+            self._closed_for = (self.mesh.faces, proxy.closed)
+            self._apply_culling()
+            self.render()
+        if not proxy.n_faces:
             return
         self.proxy = proxy
         self._proxy_poly = pv.PolyData(proxy.points(self._points).astype(np.float64),

@@ -313,3 +313,36 @@ def test_linked_cameras_draw_both_proxies_while_one_view_is_dragged(qapp, qtbot,
         host.close()
         host.deleteLater()
         qapp.processEvents()
+
+
+def test_a_big_meshs_closed_surface_test_runs_with_its_proxy(qapp, qtbot, camel, small_proxy):
+    """The back faces are drawn until the worker has found the mesh closed, then culled (the
+    window's default), as for a small closed mesh."""
+    from dtviewer.app.views import MeshView
+    from dtviewer.core.meshio import is_closed_outward
+
+    assert is_closed_outward(camel.vertices, camel.faces)
+    host = QtWidgets.QWidget()
+    layout = QtWidgets.QVBoxLayout(host)
+    v = MeshView("target", canvas="image")
+    v.proxy_above = 20_000
+    layout.addWidget(v)
+    host.resize(400, 400)
+    host.show()
+    qapp.processEvents()
+    try:
+        v.set_back_face_culling(True)
+        v.set_mesh(camel)
+        assert not v.culling()                      # not known yet: nothing is skipped
+        qtbot.waitUntil(lambda: v.proxy is not None and v.idle, timeout=20000)
+        assert v.proxy.closed is True and v.closed_surface()
+        assert v.culling() and v._proxy_actor.GetProperty().GetBackfaceCulling()
+        v.set_mesh(None)
+        v.proxy_above = None                        # the default threshold: tested on the GUI thread
+        v.set_mesh(camel)
+        assert v.culling()
+    finally:
+        v.close_view()
+        host.close()
+        host.deleteLater()
+        qapp.processEvents()
