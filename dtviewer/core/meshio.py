@@ -217,6 +217,24 @@ def validate_mesh(
 _OBJ_ZERO_INDEX = re.compile(rb"(?m)^[ \t]*f[ \t](?:[^\n]*?[ \t])?-?0+(?=[/ \t\r\n]|$)")
 
 
+_OBJ_COMMENT = re.compile(rb"#[^\r\n]*")
+_OBJ_INDENT = re.compile(rb"(?m)^[ \t]+")
+
+
+def clean_obj(data: bytes) -> bytes:
+    """An OBJ file's bytes without what the readers below do not expect but the format allows: a
+    UTF-8 byte order mark (a text editor's), comments at the end of a line (``v 1 2 3 # tip``) and
+    blanks at the start of a line.  Whole-line comments and blank lines become empty lines, which
+    every reader skips.  Unchanged (the same object) when there is none of these."""
+    if data.startswith(b"\xef\xbb\xbf"):
+        data = data[3:]
+    if b"#" in data:
+        data = _OBJ_COMMENT.sub(b"", data)
+    if data[:1] in (b" ", b"\t") or b"\n " in data or b"\n\t" in data:
+        data = _OBJ_INDENT.sub(b"", data)
+    return data
+
+
 def scan_obj(data: bytes, path) -> tuple[int, int]:
     """``(v lines, f lines)`` of an OBJ file's bytes; raises :class:`MeshError` for a face using
     vertex index 0 (OBJ indices start at 1: the file was written 0-based and would be misread).
@@ -283,7 +301,7 @@ def _declared_counts(path: Path) -> tuple[int | None, int | None]:
         size = path.stat().st_size
         with open(path, "rb") as fh:
             if suffix == ".obj":
-                return scan_obj(fh.read(), path)
+                return scan_obj(clean_obj(fh.read()), path)
             if suffix == ".ply":
                 return _ply_header(fh, size, path)
             if suffix == ".off":
@@ -332,20 +350,31 @@ def load_mesh(path: str | os.PathLike, *, validate: bool = True) -> Mesh:
                         f"use one of {', '.join(MESH_SUFFIXES)}.")
     if not path.is_file():
         raise MeshError(f"{path}: is not a regular file (a device or a pipe?); give a mesh file.")
+    obj_text = None
     if suffix == ".obj":
-        fast = _read_obj_fast(path)
+        try:
+            obj_text = clean_obj(path.read_bytes())
+        except OSError:
+            obj_text = None            # trimesh reports the read error
+        fast = parse_obj_fast(obj_text) if obj_text is not None else None
         if fast is not None:
             V, F, _ = fast
             notes = validate_mesh(V, F, path) if validate else []
             return Mesh(V, F, name=path.stem, path=path, notes=notes)
     # the files the fast reader leaves to trimesh: OBJ indices and PLY/OFF headers are checked first
-    declared_v, declared_f = _declared_counts(path)
+    declared_v, declared_f = scan_obj(obj_text, path) if obj_text is not None else _declared_counts(path)
     import trimesh
 
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            loaded = trimesh.load(str(path), process=False, maintain_order=True)
+            if obj_text is not None:      # the cleaned text (materials and textures are not needed)
+                import io
+
+                loaded = trimesh.load(io.BytesIO(obj_text), file_type="obj", process=False,
+                                      maintain_order=True)
+            else:
+                loaded = trimesh.load(str(path), process=False, maintain_order=True)
     except IndexError as exc:
         raise MeshError(f"{path}: a face uses a vertex index beyond the vertex list ({exc}); the file "
                         "is truncated or its indices are off.") from None
@@ -408,7 +437,7 @@ def _read_obj_fast(path: Path, known_faces: tuple[bytes, np.ndarray] | None = No
     """:func:`parse_obj_fast` of a file; None when it cannot be read that way (trimesh reads it,
     and reports read errors)."""
     try:
-        data = path.read_bytes()
+        data = clean_obj(path.read_bytes())
     except OSError:
         return None
     return parse_obj_fast(data, known_faces)

@@ -1,0 +1,60 @@
+"""OBJ text that editors and exporters write and the format allows: a UTF-8 byte order mark,
+CRLF line ends, comments at the end of a line, indented lines."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from dtviewer.core.meshio import load_mesh, load_poses
+from meshes import cylinder, grid
+
+
+def obj_text(V, F, *, corners="{}"):
+    lines = [f"v {x!r} {y!r} {z!r}" for x, y, z in np.asarray(V).tolist()]
+    lines += ["f " + " ".join(corners.format(i + 1) for i in f) for f in F]
+    return "\n".join(lines) + "\n"
+
+
+VARIANTS = {
+    "bom": lambda t: "\ufeff" + t,
+    "bom-crlf": lambda t: ("\ufeff" + t).replace("\n", "\r\n"),
+    "bom-comment-first": lambda t: "\ufeff# exported\n" + t,
+    "end-of-line comments": lambda t: t.replace("\n", " # note\n"),
+    "end-of-line comments crlf": lambda t: t.replace("\n", "  #note\r\n"),
+    "indented": lambda t: "  " + t.replace("\n", "\n\t "),
+    "indented with uv corners": lambda t: "vt 0 0\n" + t.replace("\nf ", "\n  f "),
+}
+
+
+@pytest.mark.parametrize("kind", list(VARIANTS))
+@pytest.mark.parametrize("shape", ["tri", "quad"])
+def test_obj_text_variants_read_exactly(tmp_path, kind, shape):
+    V, F = cylinder()
+    corners = "{}/1" if "uv" in kind else "{}"
+    if shape == "quad":                       # the same surface as quads: the trimesh path
+        Vq, _ = grid(3, 2)
+        Q = np.array([[0, 1, 5, 4], [1, 2, 6, 5], [2, 3, 7, 6], [4, 5, 9, 8], [5, 6, 10, 9], [6, 7, 11, 10]])
+        plain = tmp_path / "plain.obj"
+        plain.write_text(obj_text(Vq, Q, corners=corners), newline="")
+        ref = load_mesh(plain)
+        V, F, text = Vq, ref.faces, obj_text(Vq, Q, corners=corners)
+    else:
+        text = obj_text(V, F, corners=corners)
+    p = tmp_path / "variant.obj"
+    p.write_bytes(VARIANTS[kind](text).encode("utf-8"))
+    m = load_mesh(p)
+    assert m.vertices.shape == np.asarray(V).shape
+    np.testing.assert_array_equal(m.vertices, V)
+    np.testing.assert_array_equal(m.faces, F)
+
+
+def test_obj_pose_with_bom_and_comments_matches_reference(tmp_path):
+    V, F = cylinder()
+    ref = tmp_path / "ref.obj"
+    ref.write_text(obj_text(V, F))
+    moved = V + np.array([0.25, -1.0, 3.0])
+    pose = tmp_path / "pose.obj"
+    pose.write_bytes(("\ufeff" + obj_text(moved, F).replace("\n", " # frame 1\r\n")).encode())
+    seq = load_poses([pose], load_mesh(ref))
+    np.testing.assert_array_equal(seq.vertices[0], moved)
