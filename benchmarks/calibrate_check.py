@@ -45,7 +45,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from _util import SHARED, machine  # noqa: E402  (also puts tests/ on the path)
-from dtviewer.core.check import (EXPRESSION_RATIO, MASK_BOUNDARY, PRESETS, REST_ITERATIONS,  # noqa: E402
+from dtviewer.core.check import (EXPRESSION_RATIO, MASK_BOUNDARY, PRESETS, REST_ITERATIONS, REST_SUPPORT,  # noqa: E402
                                  NeutralCheck, boundary_length, check_neutral, pose_spread)
 from dtviewer.core.markers import Markers  # noqa: E402
 from dtviewer.core.meshio import Mesh, PoseSequence, bbox_diagonal  # noqa: E402
@@ -222,20 +222,24 @@ def rest(args) -> None:
                 rp = RestPose(Mesh(V, S["mesh"].faces), poses)
                 j = rp.judge(poses, *thr, iterations=args.rest_iterations)
                 i = int(j["closest"])
+                judged = np.where(j["supported"], j["severity"], 0.0)      # what the check judges
                 rows.setdefault((label, name, w), []).append(
-                    (j["severity"].max(), j["angles"].max(), float(stretch_pct(j["stretch"].max())),
-                     j["severity"].max() > 1.0, j["pose_severity"][i] <= 1.0, sel[i] in neutral_frames))
+                    (judged.max(), j["angles"].max(), float(stretch_pct(j["stretch"].max())),
+                     judged.max() > 1.0, j["pose_severity"][i] <= 1.0, sel[i] in neutral_frames,
+                     j["severity"].max(), bool(((j["severity"] > 1.0) & ~j["supported"]).any())))
     print(f"  ({time.perf_counter() - t0:.0f} s)")
     for label in frames:
         print(f"  poses: {label}")
         print("    reference          | weight | rest severity min / median / max | rotation max | stretch max "
-              "| flagged | offered pose at rest / a neutral frame")
+              "| flagged | offered pose at rest / a neutral frame | without the support rule: largest severity, "
+              "flagged | some place not judged")
         for name in ["neutral", *REST_EXPRESSIONS]:
             for w in ((0.0,) if name == "neutral" else (0.5, 1.0)):
                 R = np.asarray(rows[(label, name, w)], float)
                 print(f"    {name:18s} | {'-' if name == 'neutral' else f'x{w:g}':>6s} | {R[:, 0].min():5.2f} / "
                       f"{np.median(R[:, 0]):5.2f} / {R[:, 0].max():5.2f}        | {R[:, 1].max():5.1f} deg   | "
-                      f"{R[:, 2].max():6.1f} %  | {pct(R[:, 3]):>7s} | {pct(R[:, 4]):>5s} / {pct(R[:, 5]):>5s}")
+                      f"{R[:, 2].max():6.1f} %  | {pct(R[:, 3]):>7s} | {pct(R[:, 4]):>5s} / {pct(R[:, 5]):>5s}"
+                      f"         | {R[:, 6].max():5.2f}, {pct(R[:, 6] > 1.0):>5s}                  | {pct(R[:, 7]):>5s}")
     # body sequences: the rest pose of a gallop or a walk is no pose of the sequence
     from dtviewer.core.meshio import load_mesh, load_poses
     from dtviewer.demos import load_demo
@@ -267,9 +271,12 @@ def rest(args) -> None:
               f"{len(S['poses'])} poses: {t:.2f} s (one run)")
     for label, mesh, poses in seqs:
         j = RestPose(mesh, poses).judge(poses, *thr, iterations=args.rest_iterations)
+        bad = j["severity"] > 1.0
         print(f"  body: {label}: rest severity {j['severity'].max():.2f} (rotation {j['angles'].max():.1f} deg, "
               f"stretch {float(stretch_pct(j['stretch'].max())):.1f} %), the closest pose "
-              f"{j['pose_severity'][int(j['closest'])]:.2f}: the face thresholds would flag every body sequence")
+              f"{j['pose_severity'][int(j['closest'])]:.2f}; of the {int(bad.sum())} sample points above 1, "
+              f"{int((bad & j['supported']).sum())} have a rest state in the frames (at least "
+              f"{max(3, int(np.ceil(REST_SUPPORT * len(poses))))} frames at rest there)")
 
 
 # ---------------------------------------------------------------------------

@@ -241,6 +241,26 @@ def test_open_jaw_reference_is_not_at_rest_either(weight):
     assert np.isin(np.flatnonzero(expression_moves("open jaw")), got).mean() > 0.6
 
 
+def test_poses_without_rest_frames_leave_the_lips_unjudged():
+    """The demo's animation without its three neutral frames moves the lips in every frame (one frame
+    has every weight below 0.2): no frame shows their rest state, so the neutral face is not
+    flagged there (the place is listed as not judged); a smile and raised brows still are."""
+    from dtviewer.demos import face
+
+    sc = fv.scene()
+    W = face.animation()
+    keep = np.flatnonzero(np.abs(W).max(axis=1) >= 0.01)
+    assert len(keep) == len(W) - 3
+    poses = PoseSequence(sc.poses.vertices[keep], [sc.poses.names[int(i)] for i in keep], [None] * len(keep))
+    r = check_neutral(sc.source, sc.target, sc.markers, poses=poses)
+    assert r.comparable and r.rest_pose["at_rest"] and r.rest_pose["regions"] == []
+    assert any("lip" in name for name in r.rest_pose["unjudged"]), r.rest_pose["unjudged"]
+    assert r.rest_pose["support_frames"] == 5                          # 15 % of 29 frames
+    for expression in ("smile", "raised brows"):
+        e = check_neutral(fv.expressive(expression, 0.5), sc.target, sc.markers, poses=poses)
+        assert e.reasons == ["rest"] and e.rest_pose["severity"] > 1.5   # measured 2.26, 1.91
+
+
 def test_rest_shape_leaves_what_moves_in_many_frames():
     """The demo's jaw opens in 44 % of its frames, so the plain median of the poses has the mouth
     slightly open (the neutral face 1.17 of the way to the thresholds off it); the median over the frames at rest there does not."""
@@ -385,13 +405,20 @@ def test_horse_camel_stays_comparable_with_the_ten_poses(horse, camel, horse_cam
 
 def test_a_gallop_is_no_expression_sequence(horse, camel, horse_camel_markers, horse_poses):
     """Why the body preset does not judge the rest pose: the ten horse poses gallop, the legs move
-    in every frame, so the horse at rest is far from the sequence's rest state (the face thresholds
-    asked for explicitly flag the neutral horse)."""
+    in every frame, so the sequence's rest state is no pose of it (the horse at rest is 12.9 from
+    it, at the face's thresholds).  Asked for explicitly, the test sees that no frame is at rest
+    where they differ and does not judge there."""
+    from dtviewer.core.check import RestPose
+
+    thr = (PRESETS["face"].rest_threshold_deg, PRESETS["face"].rest_stretch_threshold_pct)
+    j = RestPose(horse, horse_poses.vertices).judge(horse_poses.vertices, *thr)
+    assert j["severity"].max() > 5.0 and not j["supported"][j["severity"] > 1.0].any()
     r = check_neutral(horse, camel, horse_camel_markers, poses=horse_poses,
-                      rest_threshold_deg=PRESETS["face"].rest_threshold_deg,
-                      rest_stretch_threshold_pct=PRESETS["face"].rest_stretch_threshold_pct)
-    assert r.preset == "body" and r.reasons == ["rest"]
-    assert r.rest_pose["severity"] > 5.0 and not r.rest_pose["closest_pose"]["at_rest"]   # measured 12.9
+                      rest_threshold_deg=thr[0], rest_stretch_threshold_pct=thr[1])
+    assert r.preset == "body" and r.comparable and r.reasons == []
+    rest = r.rest_pose
+    assert rest["at_rest"] and rest["regions"] == [] and rest["unjudged"] and rest["severity"] <= 1.0
+    assert not rest["closest_pose"]["at_rest"]
     sc = fv.scene()
     smiling = check_neutral(fv.expressive("smile", 1.0), sc.target, sc.markers, poses=sc.poses,
                             rest_threshold_deg=np.inf, rest_stretch_threshold_pct=np.inf)

@@ -234,7 +234,11 @@ class NeutralPanel(ReportsFailures, QtWidgets.QWidget):
         self.verdict.setText(verdict_text(result))
         self.verdict.setStyleSheet(OK_STYLE if result.comparable else WARN_STYLE)
         self.score.setText(score_text(result))
-        self.reason.setText(f"({result.preset_reason})")
+        note = ""
+        if result.rest_pose is not None and result.rest_pose["unjudged"]:
+            note = (f"; rest pose not judged at {'; '.join(result.rest_pose['unjudged'])}: no source pose is at "
+                    "rest there")
+        self.reason.setText(f"({result.preset_reason}{note})")
         for reg in result.regions:
             self.regions.addItem(f"{reg['name']}: {reg['angle_deg']:.0f} deg, {reg['stretch_pct']:.0f} %, "
                                  f"{len(reg['markers'])} markers, "

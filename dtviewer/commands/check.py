@@ -169,6 +169,9 @@ def format_report(result, args, poses=None) -> str:
             else:
                 lines.append(f"  no source pose is at rest everywhere (closest: {frame_label(c['index'], c['name'])}, "
                              f"rest severity {c['severity']:.2f}); give a neutral source reference")
+        if rest["unjudged"]:
+            lines.append(f"  no pose shows a rest state at {'; '.join(rest['unjudged'])} (fewer than "
+                         f"{rest['support_frames']} frames at rest there): the rest pose is not judged there")
     if not result.comparable and b is None:
         lines.append("  Pose the meshes alike (or pass --poses to find a source pose that matches) "
                      "before transferring: the difference would be copied into every result.")

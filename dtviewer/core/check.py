@@ -113,6 +113,12 @@ REST_NEIGHBOURS = 16
 REST_SMOOTH = 2
 #: refinements of the rest state: the median over the frames at rest (:meth:`RestPose.rest_shape`)
 REST_ITERATIONS = 2
+#: a place is judged only where its rest state is seen: at least this fraction of the frames (and
+#: at least 3) at rest there; elsewhere the sequence shows no rest state and the test cannot tell
+#: (README: with the face demo's animation, a smile, a frown or raised brows had 9 of 32 frames
+#: or more at rest where flagged; without its neutral frames, neutral references were flagged for
+#: 70 % of ten identities without this rule and 50 % with it)
+REST_SUPPORT = 0.15
 #: cap on the neighbourhood size with dense control points
 MAX_NEIGHBOURS = 80
 
@@ -832,21 +838,25 @@ class RestPose:
     def judge(self, poses: np.ndarray, threshold_deg: float | None, stretch_threshold_pct: float | None,
               iterations: int = REST_ITERATIONS) -> dict:
         """The mesh against the rest state of ``poses (frames, n, 3)``: per sample point
-        ``angles`` (degrees), ``stretch`` (log) and ``severity``; ``pose_severity`` (each pose's
-        largest severity against the rest state) and ``closest``, the pose to offer: of the poses
-        at rest (largest severity at most 1) their :func:`medoid` (the poses at rest are the rest
-        state plus small changes, so it sits among them); with fewer than three, the pose with
-        the lowest severity."""
+        ``angles`` (degrees), ``stretch`` (log) and ``severity``, ``support`` (the frames at rest
+        there) and ``supported`` (at least :data:`REST_SUPPORT` of the frames, and 3: the rest
+        state is seen there); ``pose_severity`` (each pose's largest severity against the rest
+        state) and ``closest``, the pose to offer: of the poses at rest (largest severity at most
+        1) their :func:`medoid` (the poses at rest are the rest state plus small changes, so it
+        sits among them); with fewer than three, the pose with the lowest severity."""
         thr = (threshold_deg, stretch_threshold_pct)
         V = np.asarray(poses, np.float64)
         X = self.aligned(V)
         M = self.rest_shape(X, *thr, iterations=iterations)
         ang, stretch = self.measure(self.reference[self.idx], M)
-        pose_sev = [float(self.severity(*self.measure(x, M), *thr).max()) for x in X]
+        per_pose = np.stack([self.severity(*self.measure(x, M), *thr) for x in X])     # (frames, points)
+        pose_sev = [float(v) for v in per_pose.max(axis=1)]
         calm = [j for j, v in enumerate(pose_sev) if v <= 1.0]
         i = calm[medoid(V[calm], self.reference)] if len(calm) >= 3 else int(np.argmin(pose_sev))
+        support = (per_pose <= 1.0).sum(axis=0)
         return {"angles": ang, "stretch": stretch, "severity": self.severity(ang, stretch, *thr),
-                "pose_severity": pose_sev, "closest": i}
+                "pose_severity": pose_sev, "closest": i, "support": support,
+                "supported": support >= max(3, math.ceil(REST_SUPPORT * len(X)))}
 
     def regions(self, offending: np.ndarray, links: int = 4) -> list[np.ndarray]:
         """Geodesically connected groups ``[(r,) sample point rows]`` of the ``offending (points,)
@@ -1228,7 +1238,9 @@ class NeutralCheck:
         The reference is compared with the median shape of the poses (:class:`RestPose`);
         points whose severity (rotation over ``rest_threshold_deg``, stretch over
         ``rest_stretch_threshold_pct``) exceeds 1 form the regions not at rest, named after the
-        markers whose cells they lie in.  Each pose is compared with the median shape the same
+        markers whose cells they lie in.  Points whose rest state no frame shows (fewer than
+        :data:`REST_SUPPORT` of the frames at rest there) are not judged: their regions' names
+        are listed as ``unjudged``.  Each pose is compared with the median shape the same
         way; of the poses at rest (largest severity at most 1), their :func:`medoid` is offered
         (the poses at rest are the rest state plus small changes, so the rest state sits among
         them); without three of them, the pose with the lowest severity.  The target plays no
@@ -1238,6 +1250,9 @@ class NeutralCheck:
         rp = RestPose(self.source, V, ridge=st.ridge)
         j = rp.judge(V, st.rest_threshold_deg, st.rest_stretch_threshold_pct)
         ang, stretch, sev, pose_sev, i = j["angles"], j["stretch"], j["severity"], j["pose_severity"], j["closest"]
+        # where no frame shows the rest state, the test cannot tell: reported, not judged
+        unseen = (sev > 1.0) & ~j["supported"]
+        sev = np.where(j["supported"], sev, 0.0)
         # control point -> its nearest marker row (markers are their own)
         if self.k > self.n_markers:
             to_marker = np.argmin(self.distances[:, : self.n_markers], axis=1)
@@ -1270,11 +1285,19 @@ class NeutralCheck:
                 "center": (self.target_points[rows].mean(axis=0).tolist() if rows.size else []),
             })
         regions.sort(key=lambda r: -r["severity"])
+        unjudged = []
+        for group in rp.regions(unseen):
+            owners = self.source_owner[rp.idx[group]]
+            rows = np.unique(owners[owners >= 0])
+            near = [self.markers.names[int(r)] for r in np.unique(to_marker[rows])] if rows.size else []
+            unjudged.append(named_after_markers(near, self._name(self.source.vertices[rp.idx[group]].mean(axis=0))))
         severity = float(sev.max(initial=0.0))
         return {"at_rest": bool(severity <= 1.0), "severity": severity,
-                "score": float(ang.max(initial=0.0)), "stretch_pct": float(stretch_pct(stretch.max(initial=0.0))),
+                "score": float(ang[j["supported"]].max(initial=0.0)),
+                "stretch_pct": float(stretch_pct(stretch[j["supported"]].max(initial=0.0))),
                 "threshold_deg": st.rest_threshold_deg, "stretch_threshold_pct": st.rest_stretch_threshold_pct,
-                "regions": regions,
+                "regions": regions, "unjudged": unjudged,
+                "support_frames": int(max(3, math.ceil(REST_SUPPORT * len(V)))),
                 "closest_pose": {"index": i, "name": str(names[i]), "severity": pose_sev[i],
                                  "at_rest": bool(pose_sev[i] <= 1.0)},
                 "pose_severity": pose_sev, "points": int(len(rp.idx)), "frames": int(len(V))}
