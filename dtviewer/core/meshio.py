@@ -326,8 +326,8 @@ def _declared_counts(path: Path) -> tuple[int | None, int | None]:
 def load_mesh(path: str | os.PathLike, *, validate: bool = True) -> Mesh:
     """Load a triangle mesh, keeping the file's vertex order.
 
-    Supported: OBJ, PLY, OFF, STL, GLB/glTF (a scene's geometries are
-    concatenated in file order).  Polygons with more than three corners are
+    Supported: OBJ, PLY, OFF, STL, GLB/glTF (a scene's meshes are joined in
+    the file's node order, placed by their node transforms, with a warning).  Polygons with more than three corners are
     triangulated, with a :class:`MeshWarning`.
 
     Returns
@@ -360,6 +360,20 @@ def load_mesh(path: str | os.PathLike, *, validate: bool = True) -> Mesh:
         if fast is not None:
             V, F, _ = fast
             notes = validate_mesh(V, F, path) if validate else []
+            return Mesh(V, F, name=path.stem, path=path, notes=notes)
+    if suffix in (".glb", ".gltf"):
+        read = _read_gltf(path)
+        if read is not None:
+            V, F, parts = read
+            notes = []
+            if len(parts) > 1:
+                shown = ", ".join(parts[:8]) + (f" and {len(parts) - 8} more" if len(parts) > 8 else "")
+                msg = (f"{len(parts)} meshes were joined into one, in the file's node order, each placed "
+                       f"by its node's transform: {shown}")
+                notes.append(msg)
+                warnings.warn(f"{path}: {msg}", MeshWarning, stacklevel=2)
+            if validate:
+                notes += validate_mesh(V, F, path)
             return Mesh(V, F, name=path.stem, path=path, notes=notes)
     # the files the fast reader leaves to trimesh: OBJ indices and PLY/OFF headers are checked first
     declared_v, declared_f = scan_obj(obj_text, path) if obj_text is not None else _declared_counts(path)
@@ -401,6 +415,131 @@ def load_mesh(path: str | os.PathLike, *, validate: bool = True) -> Mesh:
     if validate:
         notes += validate_mesh(V, F, path)
     return Mesh(V, F, name=path.stem, path=path, notes=notes)
+
+
+_GLTF_TYPES = {5120: "i1", 5121: "u1", 5122: "<i2", 5123: "<u2", 5125: "<u4", 5126: "<f4"}
+_GLTF_NORMALIZED = {5120: 127.0, 5121: 255.0, 5122: 32767.0, 5123: 65535.0}
+
+
+def _gltf_matrix(node: dict) -> np.ndarray:
+    """A glTF node's local transform (``matrix``, or translation @ rotation @ scale)."""
+    if "matrix" in node:
+        return np.asarray(node["matrix"], np.float64).reshape(4, 4).T
+    M = np.eye(4)
+    x, y, z, w = node.get("rotation", (0.0, 0.0, 0.0, 1.0))
+    M[:3, :3] = [[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+                 [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+                 [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]]
+    M[:3, :3] *= np.asarray(node.get("scale", (1.0, 1.0, 1.0)), np.float64)[None, :]
+    M[:3, 3] = node.get("translation", (0.0, 0.0, 0.0))
+    return M
+
+
+def _read_gltf(path: Path) -> tuple[np.ndarray, np.ndarray, list[str]] | None:
+    """Vertices, triangles and the names of the meshes joined, of a glTF/GLB file's default scene:
+    every mesh a node of the scene uses, in the file's node order (depth first, children in their
+    listed order), placed by its node's world transform; positions stored as normalized integers
+    (KHR_mesh_quantization) are scaled back to [-1, 1] or [0, 1] as the format says.  ``None``
+    for what this reader leaves to trimesh (compressed or sparse data, non-triangle primitives)."""
+    import base64
+    import json
+    import struct
+
+    data = path.read_bytes()
+    chunks: list[bytes] = []
+    try:
+        if data[:4] == b"glTF":
+            at = 12
+            while at + 8 <= len(data):
+                n, kind = struct.unpack_from("<II", data, at)
+                chunks.append((kind, data[at + 8:at + 8 + n]))
+                at += 8 + n
+            doc = json.loads(next(c for k, c in chunks if k == 0x4E4F534A))
+            glb_bin = next((c for k, c in chunks if k == 0x004E4942), None)
+        else:
+            doc = json.loads(data.decode("utf-8-sig"))
+            glb_bin = None
+    except (ValueError, StopIteration, struct.error):
+        return None
+    if set(doc.get("extensionsRequired", [])) - {"KHR_mesh_quantization"}:
+        return None
+    buffers: list[bytes | None] = []
+    for i, b in enumerate(doc.get("buffers", [])):
+        uri = b.get("uri")
+        if uri is None:
+            buffers.append(glb_bin)
+        elif uri.startswith("data:"):
+            buffers.append(base64.b64decode(uri.split(",", 1)[1]))
+        else:
+            from urllib.parse import unquote
+
+            try:
+                buffers.append((path.parent / unquote(uri)).read_bytes())
+            except OSError:
+                raise MeshError(f"{path}: its buffer {uri!r} cannot be read; keep the .bin file next to "
+                                "the .gltf, or export a .glb.") from None
+    views, accessors = doc.get("bufferViews", []), doc.get("accessors", [])
+
+    def accessor(index: int, comps: int) -> np.ndarray:
+        acc = accessors[index]
+        if "sparse" in acc or "bufferView" not in acc:
+            raise LookupError
+        view = views[acc["bufferView"]]
+        buf = buffers[view.get("buffer", 0)]
+        dt = np.dtype(_GLTF_TYPES[acc["componentType"]])
+        count = int(acc["count"])
+        stride = view.get("byteStride") or dt.itemsize * comps
+        start = view.get("byteOffset", 0) + acc.get("byteOffset", 0)
+        if buf is None or count < 0 or start + stride * max(count - 1, 0) + dt.itemsize * comps > len(buf):
+            raise MeshError(f"{path}: accessor {index} reaches past the end of its buffer; the file is "
+                            "truncated or damaged.")
+        out = np.ndarray((count, comps), dt, buffer=buf, offset=start, strides=(stride, dt.itemsize))
+        out = out.astype(np.float64) if dt.kind == "f" or acc.get("normalized") else out.astype(np.int64)
+        if acc.get("normalized") and dt.kind in "iu":
+            out = np.maximum(out / _GLTF_NORMALIZED[acc["componentType"]], -1.0)
+        return out
+
+    nodes, meshes = doc.get("nodes", []), doc.get("meshes", [])
+    scenes = doc.get("scenes", [])
+    roots = scenes[doc.get("scene", 0)].get("nodes", []) if scenes else range(len(nodes))
+    parts_v, parts_f, names = [], [], []
+    offset = 0
+    stack = [(r, np.eye(4)) for r in reversed(list(roots))]
+    seen = set()
+    try:
+        while stack:
+            i, parent = stack.pop()
+            if i in seen:
+                continue
+            seen.add(i)
+            node = nodes[i]
+            M = parent @ _gltf_matrix(node)
+            if "mesh" in node:
+                mesh = meshes[node["mesh"]]
+                for k, prim in enumerate(mesh.get("primitives", [])):
+                    if prim.get("mode", 4) != 4 or "extensions" in prim or "POSITION" not in prim.get("attributes", {}):
+                        return None
+                    P = accessor(prim["attributes"]["POSITION"], 3)
+                    if "indices" in prim:
+                        T = accessor(prim["indices"], 1).reshape(-1)
+                    else:
+                        T = np.arange(len(P))
+                    if T.size % 3 or (T.size and (T.min() < 0 or T.max() >= len(P))):
+                        raise MeshError(f"{path}: mesh {mesh.get('name', node['mesh'])!r} has indices that "
+                                        "are not triangles of its vertices; the file is damaged.")
+                    parts_v.append(P @ M[:3, :3].T + M[:3, 3])
+                    parts_f.append(T.reshape(-1, 3) + offset)
+                    offset += len(P)
+                    label = node.get("name") or mesh.get("name") or f"node {i}"
+                    names.append(label if len(mesh["primitives"]) == 1 else f"{label} (primitive {k})")
+            stack.extend((c, M) for c in reversed(node.get("children", [])))
+    except (LookupError, TypeError, ValueError) as exc:
+        if isinstance(exc, MeshError):
+            raise
+        return None
+    if not parts_v:
+        return None
+    return np.concatenate(parts_v), np.concatenate(parts_f).astype(np.int64), names
 
 
 def _trimesh_arrays(loaded, path) -> tuple[np.ndarray, np.ndarray]:

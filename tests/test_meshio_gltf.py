@@ -1,0 +1,137 @@
+"""glTF/GLB scenes read as one mesh: several meshes joined in the file's node order with their node
+transforms (and the user told), quantized positions scaled back, a per-frame export as poses."""
+
+from __future__ import annotations
+
+import json
+import struct
+import warnings
+
+import numpy as np
+import pytest
+
+from dtviewer.core.meshio import MeshWarning, load_mesh, load_poses
+from meshes import cylinder, grid, rotation
+from test_export import issues, validate
+
+
+def _pad(b: bytes, fill: bytes = b"\0") -> bytes:
+    return b + fill * ((-len(b)) % 4)
+
+
+def make_glb(path, parts, nodes, roots, *, positions="float", extensions=()):
+    """A GLB of ``parts`` [(V, F)] (mesh i = part i) placed by ``nodes`` (glTF node dicts)."""
+    binary, views, accessors, meshes = b"", [], [], []
+    for V, F in parts:
+        V = np.asarray(V)
+        idx = np.asarray(F, "<u4").tobytes()
+        views.append({"buffer": 0, "byteOffset": len(binary), "byteLength": len(idx),
+                      "target": 34963})
+        accessors.append({"bufferView": len(views) - 1, "componentType": 5125, "count": int(np.size(F)),
+                          "type": "SCALAR"})
+        binary = _pad(binary + idx)
+        if positions == "float":
+            raw, ctype, norm = V.astype("<f4"), 5126, False
+        else:                                           # normalized integers, 4 components per row
+            ctype, scale, dt = {"i16": (5122, 32767, "<i2"), "u16": (5123, 65535, "<u2"),
+                                "i8": (5120, 127, "i1")}[positions]
+            raw = np.zeros((len(V), 4), dt)
+            raw[:, :3] = np.round(V * scale)
+            norm = True
+        q = raw[:, :3]
+        views.append({"buffer": 0, "byteOffset": len(binary), "byteLength": raw.nbytes,
+                      "byteStride": raw.strides[0], "target": 34962})
+        acc = {"bufferView": len(views) - 1, "componentType": ctype, "count": len(V), "type": "VEC3",
+               "min": q.min(0).tolist(), "max": q.max(0).tolist()}
+        if norm:
+            acc["normalized"] = True
+            acc["min"], acc["max"] = [int(x) for x in q.min(0)], [int(x) for x in q.max(0)]
+        else:
+            acc["min"], acc["max"] = [float(x) for x in q.min(0)], [float(x) for x in q.max(0)]
+        accessors.append(acc)
+        binary = _pad(binary + raw.tobytes())
+        meshes.append({"primitives": [{"attributes": {"POSITION": len(accessors) - 1},
+                                       "indices": len(accessors) - 2, "mode": 4}]})
+    doc = {"asset": {"version": "2.0"}, "scene": 0, "scenes": [{"nodes": roots}], "nodes": nodes,
+           "meshes": meshes, "buffers": [{"byteLength": len(binary)}], "bufferViews": views,
+           "accessors": accessors}
+    if extensions:
+        doc["extensionsUsed"] = doc["extensionsRequired"] = list(extensions)
+    js = _pad(json.dumps(doc).encode(), b" ")
+    body = struct.pack("<I4s", len(js), b"JSON") + js + struct.pack("<I4s", len(binary), b"BIN\0") + binary
+    path.write_bytes(struct.pack("<4sII", b"glTF", 2, 12 + len(body)) + body)
+    return path
+
+
+def trs(t=(0, 0, 0), axis=(0, 0, 1), angle=0.0, s=(1, 1, 1)):
+    """(glTF node fields, 4x4 matrix) of translation @ rotation @ scale."""
+    axis = np.asarray(axis, float) / np.linalg.norm(axis)
+    quat = [*(np.sin(angle / 2) * axis), np.cos(angle / 2)]
+    M = np.eye(4)
+    M[:3, :3] = rotation(axis, angle) @ np.diag(s)
+    M[:3, 3] = t
+    return {"translation": list(map(float, t)), "rotation": list(map(float, quat)),
+            "scale": list(map(float, s))}, M
+
+
+def apply(M, V):
+    return np.asarray(V, float).astype(np.float32).astype(float) @ M[:3, :3].T + M[:3, 3]
+
+
+def test_scene_meshes_joined_in_node_order_with_transforms(tmp_path):
+    (Va, Fa), (Vb, Fb), (Vc, Fc) = cylinder(8, 4), grid(3, 2), cylinder(6, 3, radius=0.1)
+    na, Ma = trs(t=(5.0, 0, 0), axis=(0, 0, 1), angle=0.5)
+    nb, Mb = trs(t=(0, 2.0, -1), axis=(1, 1, 0), angle=1.1, s=(2, 2, 2))
+    nc, Mc = trs(t=(0.5, 0, 0), axis=(0, 1, 0), angle=-0.7, s=(1, 0.5, 1))
+    nodes = [{"name": "body", "mesh": 0, **na, "children": [2]},      # node 2 is a child of node 0
+             {"name": "hat", "mesh": 1, **nb},
+             {"name": "tail", "mesh": 2, **nc}]
+    p = make_glb(tmp_path / "scene.glb", [(Va, Fa), (Vb, Fb), (Vc, Fc)], nodes, [0, 1])
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        m = load_mesh(p)
+    # depth first in the file's order: body, its child tail, then hat
+    want = np.concatenate([apply(Ma, Va), apply(Ma @ Mc, Vc), apply(Mb, Vb)])
+    np.testing.assert_allclose(m.vertices, want, rtol=0, atol=1e-9)
+    na_, nc_ = len(Va), len(Vc)
+    np.testing.assert_array_equal(m.faces, np.concatenate([Fa, Fc + na_, Fb + na_ + nc_]))
+    joined = [str(w.message) for w in caught if issubclass(w.category, MeshWarning) and "joined" in str(w.message)]
+    assert len(joined) == 1 and "3 meshes" in joined[0] and "body, tail, hat" in joined[0]
+    assert any("joined" in n for n in m.notes)
+
+
+def test_single_mesh_scene_is_not_reported_as_joined(tmp_path):
+    V, F = cylinder(8, 4)
+    node, M = trs(t=(1e3, 0, 0))
+    p = make_glb(tmp_path / "one.glb", [(V, F)], [{"mesh": 0, **node}], [0])
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        m = load_mesh(p)
+    np.testing.assert_allclose(m.vertices, apply(M, V), rtol=0, atol=1e-9)
+    assert not [w for w in caught if "joined" in str(w.message)]
+
+
+@pytest.mark.parametrize("kind,scale", [("i16", 32767), ("u16", 65535), ("i8", 127)])
+def test_quantized_positions_are_scaled_back(tmp_path, kind, scale):
+    V, F = cylinder(8, 4, radius=0.3, length=0.9)
+    V = V - V.min(0) if kind == "u16" else V          # unsigned: [0, 1]
+    node, M = trs(t=(0.25, -2.0, 1.0), s=(4.0, 4.0, 4.0))   # the node scale undoes the quantization
+    p = make_glb(tmp_path / f"{kind}.glb", [(V, F)], [{"mesh": 0, **node}], [0], positions=kind,
+                 extensions=["KHR_mesh_quantization"])
+    report = validate([p])[p]
+    assert report["issues"]["numErrors"] == 0, issues(report)
+    q = np.round(V * scale) / scale
+    np.testing.assert_allclose(load_mesh(p).vertices, q @ M[:3, :3].T + M[:3, 3], rtol=0, atol=1e-12)
+
+
+def test_per_frame_scene_export_is_a_pose_sequence(tmp_path):
+    """Each frame exported as its own multi-mesh GLB keeps the reference's vertex order."""
+    (Va, Fa), (Vb, Fb) = cylinder(8, 4), grid(3, 2)
+    nodes = lambda t: [{"name": "a", "mesh": 0, **trs(t=(t, 0, 0))[0]}, {"name": "b", "mesh": 1}]
+    ref = load_mesh(make_glb(tmp_path / "ref.glb", [(Va, Fa), (Vb, Fb)], nodes(0.0), [0, 1]))
+    shift = np.array([0.0, 0.0, 0.5])
+    make_glb(tmp_path / "f1.glb", [(Va + shift, Fa), (Vb, Fb)], nodes(1.0), [0, 1])
+    seq = load_poses([tmp_path / "f1.glb"], ref)
+    want = ref.vertices.copy()
+    want[:len(Va)] = (Va + shift).astype(np.float32) + [1.0, 0, 0]
+    np.testing.assert_allclose(seq.vertices[0], want, rtol=0, atol=1e-9)
