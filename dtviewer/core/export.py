@@ -115,6 +115,36 @@ def check_frames(vertices: np.ndarray, names: Sequence[str], fmt: str,
         raise ExportError(f"pose {names[i]!r} (frame {i + 1} of {len(V)}): coordinates up to {big[i]:.3g} "
                           f"do not fit in float32 (largest {FLOAT32_MAX:.3g}), which {fmt} stores; nothing "
                           "was written. Check the scale of the pose, or export --format npz (float64).")
+    warn_precision(V, names, fmt)
+
+
+#: float32 rounding, relative to a frame's bounding-box diagonal, above which an export warns
+PRECISION_WARNING = 1e-5
+
+
+def warn_precision(vertices: np.ndarray, names: Sequence[str], fmt: str) -> None:
+    """A :class:`~dtviewer.core.errors.DtviewerWarning` when storing the frames as float32 (obj, ply,
+    glb, usd) rounds them by more than :data:`PRECISION_WARNING` of their size: a mesh far from
+    the origin for its size (float32 keeps about 7 significant digits of each coordinate)."""
+    import warnings
+
+    from .errors import DtviewerWarning
+
+    V = np.asarray(vertices)
+    if fmt not in ("obj", "ply", "glb", "usd", "usda") or V.size == 0:
+        return
+    lo, hi = V.min(axis=1), V.max(axis=1)                          # (frames, 3)
+    big = np.maximum(np.abs(lo), np.abs(hi)).max(axis=1)
+    diag = np.linalg.norm(hi - lo, axis=1)
+    rounding = np.spacing(big.astype(np.float32)).astype(np.float64) / 2
+    with np.errstate(divide="ignore", invalid="ignore"):
+        share = np.where(diag > 0, rounding / diag, 0.0)
+    i = int(np.argmax(share))
+    if share[i] > PRECISION_WARNING:
+        warnings.warn(f"{fmt} output, pose {names[i]!r}: coordinates reach {big[i]:.6g} on a mesh "
+                      f"{diag[i]:.3g} across, and {fmt} stores float32, which rounds them by up to "
+                      f"{rounding[i]:.2g} ({100 * share[i]:.2g} % of the mesh's size). Export --format npz "
+                      "(float64), or move the meshes near the origin.", DtviewerWarning, stacklevel=3)
 
 
 def export_sequence(outdir: str | os.PathLike | StagedOutput, vertices: np.ndarray, faces: np.ndarray,
@@ -287,6 +317,8 @@ class FrameWriter:
             raise ExportError(f"{len(self.files)} names for {len(V)} frames")
         if self._stopped or len(self._futures) != len(V):     # else every frame passed submit's test
             check_frames(V, self.names, self.fmt)
+        else:
+            warn_precision(V, self.names, self.fmt)
         for i, fname in enumerate(self.files):
             future = self._futures.pop(i, None)
             if future is None:

@@ -1,0 +1,68 @@
+"""float32 outputs (obj, ply, glb, usd) of a mesh far from the origin for its size lose precision:
+the export says so, and npz (float64) keeps it."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import warnings
+
+import numpy as np
+import pytest
+
+from dtviewer.core import export
+from dtviewer.core.errors import DtviewerWarning
+from meshes import bend_twist, cylinder
+
+
+def write_obj64(path, V, F):
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text("".join(f"v {x!r} {y!r} {z!r}\n" for x, y, z in np.asarray(V).tolist())
+                    + "".join(f"f {a + 1} {b + 1} {c + 1}\n" for a, b, c in np.asarray(F).tolist()))
+
+
+def scene(tmp_path, offset):
+    V, F = cylinder(12, 8)
+    write_obj64(tmp_path / "src.obj", V + offset, F)
+    write_obj64(tmp_path / "tgt.obj", V * [1.0, 1.5, 1.5] + offset, F)
+    for i, a in enumerate((0.2, 0.5), start=1):
+        write_obj64(tmp_path / "poses" / f"walk-{i}.obj", bend_twist(V, a, a / 2) + offset, F)
+    return tmp_path
+
+
+def run(tmp_path, fmt):
+    return subprocess.run([sys.executable, "-m", "dtviewer", "transfer", "--source", tmp_path / "src.obj",
+                           "--target", tmp_path / "tgt.obj", "--poses", tmp_path / "poses", "-o",
+                           tmp_path / f"out-{fmt}", "--format", fmt, "-q"], capture_output=True, text=True,
+                          env={**os.environ, "PYTHONWARNINGS": "default"})
+
+
+@pytest.mark.parametrize("fmt", ["obj", "glb"])
+def test_far_from_the_origin_float32_output_warns(tmp_path, fmt):
+    r = run(scene(tmp_path, np.array([1e6, 0.0, 0.0])), fmt)
+    assert r.returncode == 0, r.stderr
+    lines = [ln for ln in r.stderr.splitlines() if "stores float32" in ln]
+    assert len(lines) == 1 and "--format npz" in lines[0] and f"{fmt} output" in lines[0]
+
+
+def test_near_the_origin_and_npz_do_not_warn(tmp_path):
+    near = run(scene(tmp_path, np.zeros(3)), "obj")
+    assert near.returncode == 0 and "float32" not in near.stderr
+    far = scene(tmp_path / "far", np.array([1e6, 0.0, 0.0]))
+    r = run(far, "npz")
+    assert r.returncode == 0 and "float32" not in r.stderr
+
+
+def test_warn_precision_threshold():
+    V, _ = cylinder(12, 8)
+    diag = float(np.linalg.norm(V.max(0) - V.min(0)))
+    # float32 rounds 2**k by 2**(k - 24) (half a spacing): pick the offsets either side of the threshold
+    k_over = int(np.ceil(np.log2(export.PRECISION_WARNING * diag))) + 24
+    for k, expected in ((k_over, 1), (k_over - 2, 0)):
+        X = (V + [2.0 ** k, 0, 0])[None]
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            export.warn_precision(X, ["f"], "ply")
+            export.warn_precision(X, ["f"], "npz")
+        assert len([w for w in caught if issubclass(w.category, DtviewerWarning)]) == expected, k
