@@ -205,3 +205,24 @@ def test_face_demo_smiling_reference_is_not_the_rest_pose(capsys, tmp_path, expr
     # the neutral reference with the same poses: at rest, said in the report
     code, out, _ = run(capsys, "--source", sc.source_path, *common[2:])
     assert code == 0 and f"the source reference is the rest pose of its {len(sc.poses)} poses" in out
+
+
+def test_poses_without_rest_frames_say_where_the_rest_pose_is_not_judged(capsys, tmp_path):
+    """The demo's animation without its three neutral frames (the lips move in every frame): the
+    neutral reference passes and the report says where no pose shows a rest state."""
+    import facevariants as fv
+    from dtviewer.demos import face
+
+    sc = fv.scene()
+    keep = np.flatnonzero(np.abs(face.animation()).max(axis=1) >= 0.01)
+    np.savez(tmp_path / "busy.npz", vertices=sc.poses.vertices[keep])
+    common = ["--source", sc.source_path, "--target", sc.target_path, "--markers", sc.markers_path,
+              "--poses", tmp_path / "busy.npz"]
+    code, out, _ = run(capsys, *common, "--json")
+    obj = json.loads(out)
+    assert code == 0 and obj["comparable"] is True and obj["rest_pose"]["at_rest"] is True
+    unjudged = obj["rest_pose"]["unjudged"]
+    assert unjudged and obj["rest_pose"]["support_frames"] == 5
+    code, out, _ = run(capsys, *common)
+    assert code == 0 and (f"no pose shows a rest state at {'; '.join(unjudged)} (fewer than 5 frames at rest "
+                          "there): the rest pose is not judged there") in out
