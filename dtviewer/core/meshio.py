@@ -407,6 +407,11 @@ def load_mesh(path: str | os.PathLike, *, validate: bool = True) -> Mesh:
         raise MeshError(f"{path}: has {expected} 'v' lines but {len(V)} vertices were read; the file "
                         "mixes per-corner attributes in a way that changes vertex order.")
     notes: list[str] = []
+    if suffix == ".stl" and len(V):
+        V, F, msg = _merge_stl_corners(V, F)
+        if msg:
+            notes.append(msg)
+            warnings.warn(f"{path}: {msg}", MeshWarning, stacklevel=2)
     if declared_f is not None and len(F) > declared_f:
         msg = (f"faces with more than three corners were triangulated ({declared_f} faces in the "
                f"file became {len(F)} triangles)")
@@ -540,6 +545,24 @@ def _read_gltf(path: Path) -> tuple[np.ndarray, np.ndarray, list[str]] | None:
     if not parts_v:
         return None
     return np.concatenate(parts_v), np.concatenate(parts_f).astype(np.int64), names
+
+
+def _merge_stl_corners(V: np.ndarray, F: np.ndarray) -> tuple[np.ndarray, np.ndarray, str | None]:
+    """An STL's triangles with their corners shared: STL stores each triangle's three corners on
+    their own (no vertex list, no connectivity), so corners at exactly the same position are made one
+    vertex, numbered in the order they first appear.  Without this a surface is a heap of loose
+    triangles, which no smoothness term connects."""
+    key = np.ascontiguousarray(V + 0.0)                     # -0.0 and 0.0 are one position
+    _, first, inverse = np.unique(key, axis=0, return_index=True, return_inverse=True)
+    if len(first) == len(V):
+        return V, F, None
+    order = np.argsort(first, kind="stable")
+    rank = np.empty(len(first), np.int64)
+    rank[order] = np.arange(len(first))
+    new = rank[inverse.reshape(-1)]
+    return (V[first[order]], new[F], f"STL stores each triangle's corners separately: its {len(V)} corners were "
+            f"joined into {len(first)} vertices where their positions are equal (numbered in the order they "
+            "first appear), so that the triangles form one surface")
 
 
 def _trimesh_arrays(loaded, path) -> tuple[np.ndarray, np.ndarray]:
@@ -744,10 +767,13 @@ def load_poses(specs: Sequence[str | os.PathLike] | str | os.PathLike, reference
             mesh = Mesh(fast[0], fast[1], name=p.stem, path=p)
         else:
             mesh = load_mesh(p, validate=False)
+        stl = (" STL keeps no vertex list (each triangle stores its own corners), so the vertex order of "
+               "an STL pose cannot match a reference in another format: export the poses as OBJ, PLY or "
+               "glTF, as the reference." if p.suffix.lower() == ".stl" else "")
         if mesh.n_vertices != reference.n_vertices:
             raise MeshError(f"{p}: has {mesh.n_vertices} vertices but the reference "
                             f"{_label(reference.path)} has {reference.n_vertices}; a pose must be "
-                            "the reference mesh moved, with the same vertices in the same order.")
+                            "the reference mesh moved, with the same vertices in the same order." + stl)
         if mesh.faces is not reference.faces and (mesh.faces.shape != reference.faces.shape
                                                   or not np.array_equal(mesh.faces, reference.faces)):
             if mesh.faces.shape != reference.faces.shape:
@@ -756,7 +782,7 @@ def load_poses(specs: Sequence[str | os.PathLike] | str | os.PathLike, reference
                 row = int(np.flatnonzero((mesh.faces != reference.faces).any(1))[0])
                 what = f"face {row} is {mesh.faces[row].tolist()} vs {reference.faces[row].tolist()}"
             raise MeshError(f"{p}: its faces differ from the reference's ({what}); export poses "
-                            "with the reference's topology and vertex order.")
+                            "with the reference's topology and vertex order." + stl)
         check_coordinates(mesh.vertices, str(p))
         if fast is not None:
             known_faces = (fast[2], reference.faces)

@@ -1,0 +1,56 @@
+"""STL has no vertex list: each triangle stores its own corners. Read, corners at one position are
+one vertex (so the surface is connected); an STL pose of a reference in another format is refused
+with a message saying what to do."""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+import pytest
+import trimesh
+
+from dtviewer.core.meshio import MeshError, MeshWarning, load_mesh, load_poses, write_obj
+from meshes import bend_twist, cylinder
+
+
+def write_stl(path, V, F, ascii=False):
+    m = trimesh.Trimesh(V, F, process=False)
+    data = trimesh.exchange.stl.export_stl_ascii(m) if ascii else trimesh.exchange.stl.export_stl(m)
+    path.write_bytes(data.encode() if isinstance(data, str) else data)
+    return path
+
+
+@pytest.mark.parametrize("ascii", [False, True])
+def test_stl_corners_are_shared_vertices(tmp_path, ascii):
+    V, F = cylinder(12, 8)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        m = load_mesh(write_stl(tmp_path / "c.stl", V, F, ascii))
+    assert m.n_vertices == len(V) and m.n_faces == len(F)
+    # every triangle keeps its corners (float32, as STL stores them), now indexed
+    # (binary: float32 exactly; ascii: as many digits as trimesh prints)
+    np.testing.assert_allclose(m.vertices[m.faces], V.astype(np.float32).astype(float)[F], rtol=0,
+                               atol=1e-6 if ascii else 0)
+    # numbered in first-appearance order: the first triangle's corners are 0, 1, 2
+    np.testing.assert_array_equal(m.faces[0], [0, 1, 2])
+    # connected as the original: the same number of distinct edges
+    edges = lambda F: len(np.unique(np.sort(F[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1), axis=0))
+    assert edges(m.faces) == edges(F)
+    assert any(issubclass(w.category, MeshWarning) and "joined into" in str(w.message) for w in caught)
+
+
+def test_stl_poses_of_an_stl_reference_keep_its_order(tmp_path):
+    V, F = cylinder(12, 8)
+    ref = load_mesh(write_stl(tmp_path / "ref.stl", V, F))
+    P = bend_twist(V, 0.7, 0.3)
+    seq = load_poses([write_stl(tmp_path / "p.stl", P, F)], ref)
+    np.testing.assert_array_equal(seq.vertices[0][ref.faces], P.astype(np.float32).astype(float)[F])
+
+
+def test_stl_pose_of_an_obj_reference_says_what_to_do(tmp_path):
+    V, F = cylinder(12, 8)
+    write_obj(tmp_path / "ref.obj", V, F)
+    ref = load_mesh(tmp_path / "ref.obj")
+    with pytest.raises(MeshError, match="STL keeps no vertex list.*export the poses as OBJ"):
+        load_poses([write_stl(tmp_path / "p.stl", bend_twist(V, 0.5, 0.2), F)], ref)
