@@ -494,6 +494,16 @@ class StagedOutput:
             with atomic_write(self.staging / self.manifest) as fh:
                 fh.write(text + "\n")
         old = self.folder / self.manifest if self.manifest else None
+        previous = self._previous_files(old, files) if old is not None else []
+        if previous:
+            import warnings
+
+            from .errors import DtviewerWarning
+
+            shown = ", ".join(previous[:6]) + (f" and {len(previous) - 6} more" if len(previous) > 6 else "")
+            warnings.warn(f"{self.folder}: {len(previous)} file(s) of the export this one replaces are not "
+                          f"part of the new one and were left in the folder ({shown}); the new manifest does "
+                          "not list them: delete them if they are not wanted.", DtviewerWarning, stacklevel=4)
         try:
             if old is not None and (old.exists() or old.is_symlink()):
                 old.unlink()           # from here on the folder is incomplete until the new manifest
@@ -508,6 +518,20 @@ class StagedOutput:
             name = Path(exc.filename2 or exc.filename or self.folder).name if exc.filename else None
             raise _as_output_error(exc, self.folder / name if name else self.folder) from None
         return files
+
+    def _previous_files(self, old: Path, files: list[str]) -> list[str]:
+        """The files the folder's current manifest lists (the export being replaced: ``force``)
+        that the new export does not write.  They are left in place (one may be an input of this
+        run: a correspondence from the earlier export) but would pass for part of the new export (a
+        pose of an earlier, longer run among the new frames), so the commit warns about them."""
+        try:
+            listed = json.loads(old.read_text(encoding="utf-8")).get("files", [])
+        except (OSError, ValueError, AttributeError):
+            return []
+        keep = set(files) | {self.manifest}
+        return [n for n in listed if isinstance(n, str) and is_plain_name(n) and n not in keep
+                and not n.startswith(STAGING_PREFIX) and (self.folder / n).is_file()
+                and not (self.folder / n).is_symlink()]
 
     # -- leaving -------------------------------------------------------------
     def _leave(self) -> None:
