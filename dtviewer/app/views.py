@@ -390,8 +390,7 @@ class MeshView(QtWidgets.QWidget):
             return
         if proxy.closed is not None and self._closed_for[0] is self.mesh.faces:
             self._closed_for = (self.mesh.faces, proxy.closed)
-            self._apply_culling()
-            self.render()
+            self._apply_culling()       # no new frame for it: seen from outside, the picture is the same
         if not proxy.n_faces:
             return
         self.proxy = proxy
@@ -702,9 +701,10 @@ class MeshView(QtWidgets.QWidget):
         self.render()
 
     def render(self) -> None:
-        """Schedule one render on the event loop (many edits coalesce into a single frame)."""
-        if not self._render_timer.isActive():
-            self._render_timer.start(0)
+        """Schedule one render on the event loop (many edits coalesce into a single frame). Each
+        call moves it behind the work already queued (such as the scene's coalesced marker
+        redraw), so that work lands in the same frame instead of costing another."""
+        self._render_timer.start(0)
 
     def render_now(self) -> None:
         """Render at once (when the view is on screen)."""
