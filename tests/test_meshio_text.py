@@ -58,3 +58,22 @@ def test_obj_pose_with_bom_and_comments_matches_reference(tmp_path):
     pose.write_bytes(("\ufeff" + obj_text(moved, F).replace("\n", " # frame 1\r\n")).encode())
     seq = load_poses([pose], load_mesh(ref))
     np.testing.assert_array_equal(seq.vertices[0], moved)
+
+
+@pytest.mark.parametrize("uv", [False, True])
+def test_objects_and_materials_keep_vertex_and_face_order(tmp_path, uv):
+    """Two objects, each with its vertices, quads and two materials (what Blender writes): one mesh,
+    vertices and triangles in file order."""
+    rng = np.random.default_rng(3)
+    V = rng.normal(size=(12, 3))
+    c = "/1" if uv else ""
+    v = lambda rows: "".join(f"v {x!r} {y!r} {z!r}\n" for x, y, z in rows.tolist())
+    text = ("mtllib scene.mtl\n" + ("vt 0 0\n" if uv else "") + "o Zed\n" + v(V[:6]) + "usemtl red\n"
+            f"f 1{c} 2{c} 3{c} 4{c}\nusemtl blue\nf 4{c} 5{c} 6{c}\no Alpha\n" + v(V[6:]) +
+            f"usemtl blue\nf 7{c} 8{c} 9{c} 10{c}\nf 10{c} 11{c} 12{c}\ng other\nusemtl red\nf 1{c} 7{c} 12{c}\n")
+    p = tmp_path / "scene.obj"
+    p.write_text(text)
+    m = load_mesh(p)
+    np.testing.assert_array_equal(m.vertices, V)
+    np.testing.assert_array_equal(m.faces, [[0, 1, 2], [2, 3, 0], [3, 4, 5], [6, 7, 8], [8, 9, 6], [9, 10, 11],
+                                            [0, 6, 11]])

@@ -219,6 +219,7 @@ _OBJ_ZERO_INDEX = re.compile(rb"(?m)^[ \t]*f[ \t](?:[^\n]*?[ \t])?-?0+(?=[/ \t\r
 
 _OBJ_COMMENT = re.compile(rb"#[^\r\n]*")
 _OBJ_INDENT = re.compile(rb"(?m)^[ \t]+")
+_OBJ_MATERIAL = re.compile(rb"(?m)^(?:usemtl|mtllib)(?=[ \t\r\n])[^\r\n]*")
 
 
 def clean_obj(data: bytes) -> bytes:
@@ -385,8 +386,10 @@ def load_mesh(path: str | os.PathLike, *, validate: bool = True) -> Mesh:
             if obj_text is not None:      # the cleaned text (materials and textures are not needed)
                 import io
 
-                loaded = trimesh.load(io.BytesIO(obj_text), file_type="obj", process=False,
-                                      maintain_order=True)
+                # without its materials: trimesh splits the faces by material into meshes that
+                # each repeat every vertex, and regroups the faces
+                loaded = trimesh.load(io.BytesIO(_OBJ_MATERIAL.sub(b"", obj_text)), file_type="obj",
+                                      process=False, maintain_order=True)
             else:
                 loaded = trimesh.load(str(path), process=False, maintain_order=True)
     except IndexError as exc:
