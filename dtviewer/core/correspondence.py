@@ -367,10 +367,11 @@ def closest_compatible(c_from: np.ndarray, n_from: np.ndarray, c_to: np.ndarray,
 
     The ``k`` nearest points within the threshold are tested first (a k-d tree); that settles nearly
     every point; the rest (all candidates within the threshold but facing away: thin parts, folds)
-    are tested with 4 and 16 times as many.  What remains is searched exactly among the points
-    facing its way (:func:`_closest_by_normal`) instead of with ever more neighbours, which at a
-    million triangles meant tens of thousands of candidates per point and gigabytes.  Points are
-    taken :data:`_MAP_BLOCK` candidate entries at a time.
+    are tested with 4 and 16 times as many, and more while the points left times the candidates fit
+    in one block of :data:`_MAP_BLOCK` entries.  What remains then is searched exactly among the
+    points facing its way (:func:`_closest_by_normal`) instead of with ever more neighbours, which
+    at a million triangles meant tens of thousands of candidates for tens of thousands of points
+    and gigabytes.  Points are taken :data:`_MAP_BLOCK` candidate entries at a time.
     """
     from scipy.spatial import cKDTree   # imported when needed: scipy.spatial is slow to import
 
@@ -381,7 +382,8 @@ def closest_compatible(c_from: np.ndarray, n_from: np.ndarray, c_to: np.ndarray,
     tree = cKDTree(c_to)
     kk = min(k, m)
     todo = np.arange(len(c_from))
-    for _ in range(3):                       # k, 4 k, 16 k neighbours
+    rounds = 0
+    while True:
         hard = []
         step = max(1, _MAP_BLOCK // kk)
         for lo in range(0, len(todo), step):
@@ -392,9 +394,13 @@ def closest_compatible(c_from: np.ndarray, n_from: np.ndarray, c_to: np.ndarray,
             best[rows[has]] = idx[has, first[has]]
             hard.append(rows[~has & found[:, -1]])
         todo = np.concatenate(hard)
+        rounds += 1
         if kk >= m or todo.size == 0:
             return best
         kk = min(kk * 4, m)
+        # after k, 4 k and 16 k neighbours, more only while the rest fits in one block
+        if rounds >= 3 and todo.size * kk > _MAP_BLOCK:
+            break
     best[todo] = _closest_by_normal(c_from[todo], n_from[todo], c_to, n_to, threshold, k)
     return best
 
