@@ -146,6 +146,16 @@ def read_json(path: str | os.PathLike) -> Markers:
     """Read dtviewer's JSON marker format."""
     path = Path(path)
     data = reading.read_json(path, MarkerError, "marker")
+    if isinstance(data, dict):
+        fmt, version = data.get("format"), data.get("version")
+        if fmt is not None and fmt != JSON_FORMAT:
+            raise MarkerError(f"{path}: its \"format\" is {fmt!r}, not {JSON_FORMAT!r}: it is not a dtviewer "
+                              "marker file; pass the marker file (or remove the field).")
+        if version is not None and not (isinstance(version, int) and not isinstance(version, bool)
+                                        and version <= 1):
+            raise MarkerError(f"{path}: marker format version {version!r}; this dtviewer reads version 1 "
+                              "(the file was written by a newer one): update dtviewer, or save the markers "
+                              "as version 1.")
     items = data.get("markers") if isinstance(data, dict) else data
     if not isinstance(items, list):
         raise MarkerError(f"{path}: expected an object with a 'markers' list.")
