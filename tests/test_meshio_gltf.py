@@ -135,3 +135,23 @@ def test_per_frame_scene_export_is_a_pose_sequence(tmp_path):
     want = ref.vertices.copy()
     want[:len(Va)] = (Va + shift).astype(np.float32) + [1.0, 0, 0]
     np.testing.assert_allclose(seq.vertices[0], want, rtol=0, atol=1e-9)
+
+
+def test_poses_do_not_repeat_the_references_join_warning(tmp_path):
+    (Va, Fa), (Vb, Fb) = cylinder(8, 4), grid(3, 2)
+    nodes = [{"name": "a", "mesh": 0}, {"name": "b", "mesh": 1}]
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        ref = load_mesh(make_glb(tmp_path / "ref.glb", [(Va, Fa), (Vb, Fb)], nodes, [0, 1]))
+        paths = [make_glb(tmp_path / f"f{i}.glb", [(Va + i, Fa), (Vb, Fb)], nodes, [0, 1]) for i in range(3)]
+        seq = load_poses(paths, ref)
+    joined = [str(w.message) for w in caught if "joined" in str(w.message)]
+    assert len(joined) == 1 and joined[0].startswith(str(tmp_path / "ref.glb"))
+    assert seq.vertices.shape == (3, len(Va) + len(Vb), 3)
+    # a pose joined differently from its reference is still reported
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        odd = make_glb(tmp_path / "odd.glb", [(Va, Fa), (Vb, Fb)], [{"name": "x", "mesh": 0}, {"name": "b", "mesh": 1}],
+                       [0, 1])
+        load_poses([odd], ref)
+    assert [w for w in caught if "joined" in str(w.message) and "odd.glb" in str(w.message)]

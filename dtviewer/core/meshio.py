@@ -769,7 +769,15 @@ def load_poses(specs: Sequence[str | os.PathLike] | str | os.PathLike, reference
         if fast is not None:
             mesh = Mesh(fast[0], fast[1], name=p.stem, path=p)
         else:
-            mesh = load_mesh(p, validate=False)
+            with warnings.catch_warnings(record=True) as caught:
+                warnings.simplefilter("always")
+                mesh = load_mesh(p, validate=False)
+            told = set(reference.notes)        # what the reference's loading already said, once
+            for w in caught:
+                text = str(w.message)
+                if not (issubclass(w.category, MeshWarning) and text.startswith(f"{p}: ")
+                        and text[len(f"{p}: "):] in told):
+                    warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
         stl = (" STL keeps no vertex list (each triangle stores its own corners), so the vertex order of "
                "an STL pose cannot match a reference in another format: export the poses as OBJ, PLY or "
                "glTF, as the reference." if p.suffix.lower() == ".stl" else "")
