@@ -42,6 +42,33 @@ def _release_x_resources():
     pv.close_all()
 
 
+@pytest.fixture(autouse=True)
+def _no_held_modifiers(request):
+    """Each test starts with no modifier key held.  A synthesized key click with modifiers (Ctrl+Z,
+    Ctrl+Shift+Z) leaves them in Qt's record of the keyboard, as no release of the modifier keys
+    themselves follows; a later test's selectRow() then extends a selection that does not exist
+    and selects nothing (the panels test failed after the rig-mode tests)."""
+    if "qapp" not in request.fixturenames and "qtbot" not in request.fixturenames \
+            and "window" not in request.fixturenames:
+        yield
+        return
+    from PySide6 import QtCore, QtWidgets
+    from PySide6.QtTest import QTest
+
+    app = QtWidgets.QApplication.instance()
+    if app is not None and app.keyboardModifiers() != QtCore.Qt.KeyboardModifier.NoModifier:
+        probe = QtWidgets.QWidget()
+        probe.show()
+        for key in (QtCore.Qt.Key.Key_Shift, QtCore.Qt.Key.Key_Control, QtCore.Qt.Key.Key_Alt,
+                    QtCore.Qt.Key.Key_Meta):
+            QTest.keyRelease(probe, key, QtCore.Qt.KeyboardModifier.NoModifier)
+        probe.close()
+        probe.deleteLater()
+        app.processEvents()
+        assert app.keyboardModifiers() == QtCore.Qt.KeyboardModifier.NoModifier
+    yield
+
+
 @pytest.fixture
 def dialogs(monkeypatch):
     """Record QMessageBox calls instead of blocking; ``dialogs.answer`` is what question() returns."""
