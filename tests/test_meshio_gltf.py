@@ -155,3 +155,24 @@ def test_poses_do_not_repeat_the_references_join_warning(tmp_path):
                        [0, 1])
         load_poses([odd], ref)
     assert [w for w in caught if "joined" in str(w.message) and "odd.glb" in str(w.message)]
+
+
+def test_what_is_not_read_is_said(tmp_path):
+    """Morph targets (an exported animation), skins and node animations are not read: the user is told
+    that the base shape / bind pose / static placement is what was read."""
+    from dtviewer.core import export
+    from dtviewer.core.progress import run
+
+    V, F = cylinder(8, 4)
+    frames = np.stack([V, V + [0.0, 0.1, 0.0]])
+    run(export.export_sequence(tmp_path / "anim", frames, F, ["a", "b"], "glb"))
+    with pytest.warns(MeshWarning, match=r"2 morph target\(s\).*export one file per\s+frame"):
+        m = load_mesh(tmp_path / "anim" / "sequence.glb")
+    np.testing.assert_allclose(m.vertices, V.astype(np.float32), rtol=0, atol=0)
+    p = make_glb(tmp_path / "skinned.glb", [(V, F)], [{"name": "body", "mesh": 0, "skin": 0}], [0])
+    with pytest.warns(MeshWarning, match="body is skinned: the mesh is read in its bind pose"):
+        load_mesh(p)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        load_mesh(make_glb(tmp_path / "plain.glb", [(V, F)], [{"name": "body", "mesh": 0}], [0]))
+    assert not [w for w in caught if issubclass(w.category, MeshWarning)]

@@ -365,8 +365,11 @@ def load_mesh(path: str | os.PathLike, *, validate: bool = True) -> Mesh:
     if suffix in (".glb", ".gltf"):
         read = _read_gltf(path)
         if read is not None:
-            V, F, parts = read
+            V, F, parts, unread = read
             notes = []
+            for msg in unread:
+                notes.append(msg)
+                warnings.warn(f"{path}: {msg}", MeshWarning, stacklevel=2)
             if len(parts) > 1:
                 shown = ", ".join(parts[:8]) + (f" and {len(parts) - 8} more" if len(parts) > 8 else "")
                 msg = (f"{len(parts)} meshes were joined into one, in the file's node order, each placed "
@@ -443,11 +446,12 @@ def _gltf_matrix(node: dict) -> np.ndarray:
     return M
 
 
-def _read_gltf(path: Path) -> tuple[np.ndarray, np.ndarray, list[str]] | None:
+def _read_gltf(path: Path) -> tuple[np.ndarray, np.ndarray, list[str], list[str]] | None:
     """Vertices, triangles and the names of the meshes joined, of a glTF/GLB file's default scene:
     every mesh a node of the scene uses, in the file's node order (depth first, children in their
     listed order), placed by its node's world transform; positions stored as normalized integers
-    (KHR_mesh_quantization) are scaled back to [-1, 1] or [0, 1] as the format says.  ``None``
+    (KHR_mesh_quantization) are scaled back to [-1, 1] or [0, 1] as the format says.  The last item
+    lists what the file holds that is not read (morph targets, skins, animations).  ``None``
     for what this reader leaves to trimesh (compressed or sparse data, non-triangle primitives)."""
     import base64
     import json
@@ -511,6 +515,7 @@ def _read_gltf(path: Path) -> tuple[np.ndarray, np.ndarray, list[str]] | None:
     scenes = doc.get("scenes", [])
     roots = scenes[doc.get("scene", 0)].get("nodes", []) if scenes else range(len(nodes))
     parts_v, parts_f, names = [], [], []
+    morphs, skinned = 0, []
     offset = 0
     stack = [(r, np.eye(4)) for r in reversed(list(roots))]
     seen = set()
@@ -540,6 +545,9 @@ def _read_gltf(path: Path) -> tuple[np.ndarray, np.ndarray, list[str]] | None:
                     offset += len(P)
                     label = node.get("name") or mesh.get("name") or f"node {i}"
                     names.append(label if len(mesh["primitives"]) == 1 else f"{label} (primitive {k})")
+                    morphs += len(prim.get("targets", []))
+                    if "skin" in node and label not in skinned:
+                        skinned.append(label)
             stack.extend((c, M) for c in reversed(node.get("children", [])))
     except (LookupError, TypeError, ValueError) as exc:
         if isinstance(exc, MeshError):
@@ -547,7 +555,19 @@ def _read_gltf(path: Path) -> tuple[np.ndarray, np.ndarray, list[str]] | None:
         return None
     if not parts_v:
         return None
-    return np.concatenate(parts_v), np.concatenate(parts_f).astype(np.int64), names
+    unread = []
+    if morphs:
+        unread.append(f"its meshes have {morphs} morph target(s) (shape keys), which are not read: the base "
+                      "shape is. To use the shapes or an animation's frames as poses, export one file per "
+                      "frame or an .npz")
+    if skinned:
+        unread.append(f"{', '.join(skinned[:4])} {'is' if len(skinned) == 1 else 'are'} skinned: the mesh is "
+                      "read in its bind pose, not posed by its skeleton. Export with the armature applied "
+                      "(one file per pose)")
+    if doc.get("animations") and not morphs and not skinned:
+        unread.append("its animation is not played: the meshes are read at their nodes' static transforms. "
+                      "Export one file per frame")
+    return np.concatenate(parts_v), np.concatenate(parts_f).astype(np.int64), names, unread
 
 
 def _merge_stl_corners(V: np.ndarray, F: np.ndarray) -> tuple[np.ndarray, np.ndarray, str | None]:
