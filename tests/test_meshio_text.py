@@ -77,3 +77,14 @@ def test_objects_and_materials_keep_vertex_and_face_order(tmp_path, uv):
     np.testing.assert_array_equal(m.vertices, V)
     np.testing.assert_array_equal(m.faces, [[0, 1, 2], [2, 3, 0], [3, 4, 5], [6, 7, 8], [8, 9, 6], [9, 10, 11],
                                             [0, 6, 11]])
+
+
+def test_off_comments_after_records(tmp_path):
+    V, F = cylinder()
+    text = (f"OFF\n{len(V)} {len(F)} 0\n" + "".join(f"{x!r} {y!r} {z!r} # c\n" for x, y, z in V.tolist())
+            + "".join(f"3 {a} {b} {c}\n" for a, b, c in F.tolist()))
+    p = tmp_path / "c.off"
+    p.write_text(text)
+    m = load_mesh(p)
+    np.testing.assert_array_equal(m.vertices, V)
+    np.testing.assert_array_equal(m.faces, F)

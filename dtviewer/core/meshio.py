@@ -393,6 +393,12 @@ def load_mesh(path: str | os.PathLike, *, validate: bool = True) -> Mesh:
                 # each repeat every vertex, and regroups the faces
                 loaded = trimesh.load(io.BytesIO(_OBJ_MATERIAL.sub(b"", obj_text)), file_type="obj",
                                       process=False, maintain_order=True)
+            elif suffix == ".off" and b"#" in (off_text := path.read_bytes()):
+                import io
+
+                # OFF comments run from '#' to the end of the line, also after a record
+                loaded = trimesh.load(io.BytesIO(_OBJ_COMMENT.sub(b"", off_text)), file_type="off",
+                                      process=False, maintain_order=True)
             else:
                 loaded = trimesh.load(str(path), process=False, maintain_order=True)
     except IndexError as exc:
