@@ -136,7 +136,9 @@ class ImageCanvas(_Labels, QtWidgets.QWidget):
 
     Mouse and wheel events are forwarded to a ``vtkGenericRenderWindowInteractor``, so the camera
     behaves as in any VTK window (left drag rotates, middle or Shift+left pans, right drag or wheel
-    zooms). Keys are not forwarded: they belong to the application's shortcuts.
+    zooms). Keys are not forwarded: they belong to the application's shortcuts. A press reaches
+    VTK with the first move after it (at the press's position), so a click that never moves starts
+    no camera interaction and renders no frame.
     """
 
     kind = "image"
