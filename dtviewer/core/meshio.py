@@ -205,9 +205,44 @@ def validate_mesh(
         if not allow_unreferenced:
             raise MeshError(f"{where}: {msg}. Remove them from the file.")
         notes.append(msg)
+    seam = coincident_vertices(V, np.flatnonzero(used))
+    if seam is not None:
+        k, (i, j) = seam
+        notes.append(f"{k} vertices lie exactly on another vertex without sharing its triangles (first "
+                     f"vertex {j} on vertex {i}): the surface is cut there (split at UV or normal seams, or "
+                     "between materials, as glTF and some exporters write meshes), and the transfer does not "
+                     "hold the two sides of a cut together, so the results can open cracks along it. Export "
+                     "the mesh with such vertices merged")
     for note in notes:
         warnings.warn(f"{where}: {note}", MeshWarning, stacklevel=3)
     return notes
+
+
+def coincident_vertices(vertices: np.ndarray, among: np.ndarray | None = None
+                        ) -> tuple[int, tuple[int, int]] | None:
+    """``(count, (i, j))``: how many of the vertices ``among`` (default all) sit exactly on another
+    of them (each duplicate counted once; ``j`` the first such, on ``i``), or ``None`` when none
+    does.  A hash of the coordinates' bits is sorted; equal hashes are then compared exactly."""
+    V = np.asarray(vertices, np.float64)
+    idx = np.arange(len(V)) if among is None else np.asarray(among, np.int64)
+    if len(idx) < 2:
+        return None
+    X = np.ascontiguousarray(V[idx] + 0.0)                  # -0.0 and 0.0 are one position
+    h = X.view(np.uint64).reshape(-1, 3)
+    with np.errstate(over="ignore"):
+        key = ((h[:, 0] * np.uint64(0x9E3779B97F4A7C15)) ^ (h[:, 1] * np.uint64(0xC2B2AE3D27D4EB4F))
+               ^ (h[:, 2] * np.uint64(0x165667B19E3779F9)))
+    if not (np.diff(np.sort(key)) == 0).any():
+        return None
+    order = np.lexsort((idx, key))                           # equal keys in vertex order
+    a, b = order[:-1], order[1:]
+    same = (key[a] == key[b]) & (X[a] == X[b]).all(axis=1)
+    if not same.any():
+        return None
+    later = np.maximum(idx[a[same]], idx[b[same]])
+    first = int(np.argmin(later))
+    i, j = sorted((int(idx[a[same]][first]), int(idx[b[same]][first])))
+    return int(same.sum()), (i, j)
 
 
 # ---------------------------------------------------------------------------
