@@ -88,3 +88,19 @@ def test_off_comments_after_records(tmp_path):
     m = load_mesh(p)
     np.testing.assert_array_equal(m.vertices, V)
     np.testing.assert_array_equal(m.faces, F)
+
+
+@pytest.mark.parametrize("corner", ["{}", "{}/{}", "{}//{}", "{}/{}/{}"])
+def test_relative_indices_count_back_from_the_face_line(tmp_path, corner):
+    """-1 is the last vertex defined before the face (OBJ), also when objects alternate vertices and faces."""
+    rng = np.random.default_rng(5)
+    V = rng.normal(size=(8, 3))
+    v = lambda rows: "".join(f"v {x!r} {y!r} {z!r}\nvt 0 0\nvn 0 0 1\n" for x, y, z in rows.tolist())
+    f = lambda *ks: "f " + " ".join(corner.format(*([k] * corner.count("{}"))) for k in ks) + "\n"
+    text = ("o A\n" + v(V[:4]) + f(-4, -3, -2) + f(-2, -1, -4) + "o B\n" + v(V[4:]) + f(-4, -3, -2)
+            + f(-2, -1, -4) + f(1, 5, 8))
+    p = tmp_path / "rel.obj"
+    p.write_text(text)
+    m = load_mesh(p)
+    np.testing.assert_array_equal(m.vertices, V)
+    np.testing.assert_array_equal(m.faces, [[0, 1, 2], [2, 3, 0], [4, 5, 6], [6, 7, 4], [0, 4, 7]])

@@ -268,7 +268,38 @@ def clean_obj(data: bytes) -> bytes:
         data = _OBJ_COMMENT.sub(b"", data)
     if data[:1] in (b" ", b"\t") or b"\n " in data or b"\n\t" in data:
         data = _OBJ_INDENT.sub(b"", data)
+    if _OBJ_RELATIVE.search(data):
+        data = _absolute_obj_indices(data)
     return data
+
+
+_OBJ_RELATIVE = re.compile(rb"(?m)^f[ \t][^\n]*?(?<![^ \t])-\d")
+
+
+def _absolute_obj_indices(data: bytes) -> bytes:
+    """The OBJ text with relative (negative) face indices made absolute: ``-1`` is the last vertex
+    *before the face line*, not the last of the file (which is how trimesh reads them, wrong as soon
+    as vertices and faces alternate, as in a file of several objects).  The face corners keep only
+    their vertex index (dtviewer reads no texture coordinates or normals)."""
+    out = []
+    nv = 0
+    for line in data.split(b"\n"):
+        if line[:2] in (b"v ", b"v\t"):
+            nv += 1
+        elif line[:2] in (b"f ", b"f\t"):
+            corners = []
+            for word in line[2:].split():
+                v = word.split(b"/", 1)[0]
+                try:
+                    k = int(v)
+                except ValueError:
+                    corners = None
+                    break
+                corners.append(str(nv + 1 + k if k < 0 else k).encode())
+            if corners is not None:
+                line = b"f " + b" ".join(corners) + (b"\r" if line.endswith(b"\r") else b"")
+        out.append(line)
+    return b"\n".join(out)
 
 
 def scan_obj(data: bytes, path) -> tuple[int, int]:
