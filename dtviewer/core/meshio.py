@@ -519,6 +519,17 @@ def _gltf_matrix(node: dict) -> np.ndarray:
 
 
 def _read_gltf(path: Path) -> tuple[np.ndarray, np.ndarray, list[str], list[str]] | None:
+    """:func:`_read_gltf_document`, or None (trimesh reads it, or says what is wrong) for a document
+    whose JSON is not shaped as glTF says (a number where an object belongs, a missing key...)."""
+    try:
+        return _read_gltf_document(path)
+    except MeshError:
+        raise
+    except (LookupError, TypeError, ValueError, AttributeError):
+        return None
+
+
+def _read_gltf_document(path: Path) -> tuple[np.ndarray, np.ndarray, list[str], list[str]] | None:
     """Vertices, triangles and the names of the meshes joined, of a glTF/GLB file's default scene:
     every mesh a node of the scene uses, in the file's node order (depth first, children in their
     listed order), placed by its node's world transform; positions stored as normalized integers
