@@ -176,3 +176,22 @@ def test_what_is_not_read_is_said(tmp_path):
         warnings.simplefilter("always")
         load_mesh(make_glb(tmp_path / "plain.glb", [(V, F)], [{"name": "body", "mesh": 0}], [0]))
     assert not [w for w in caught if issubclass(w.category, MeshWarning)]
+
+
+@pytest.mark.parametrize("ext", ["KHR_draco_mesh_compression", "EXT_meshopt_compression"])
+def test_compressed_meshes_are_refused_not_read_as_zeros(tmp_path, ext):
+    from dtviewer.core.meshio import MeshError
+
+    V, F = cylinder(8, 4)
+    p = make_glb(tmp_path / "c.glb", [(V, F)], [{"mesh": 0}], [0], extensions=[ext])
+    data = p.read_bytes()
+    n = struct.unpack("<I", data[12:16])[0]
+    doc = json.loads(data[20:20 + n])
+    for acc in doc["accessors"]:                    # as a compressed file has it: no data of its own
+        acc.pop("bufferView")
+    doc["meshes"][0]["primitives"][0]["extensions"] = {ext: {"bufferView": 0, "attributes": {"POSITION": 0}}}
+    js = _pad(json.dumps(doc).encode(), b" ")
+    body = struct.pack("<I4s", len(js), b"JSON") + js + data[20 + n:]
+    p.write_bytes(struct.pack("<4sII", b"glTF", 2, 12 + len(body)) + body)
+    with pytest.raises(MeshError, match=f"compressed \\({ext}\\).*export the glTF without mesh compression"):
+        load_mesh(p)

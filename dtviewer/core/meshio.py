@@ -556,6 +556,11 @@ def _read_gltf_document(path: Path) -> tuple[np.ndarray, np.ndarray, list[str], 
             glb_bin = None
     except (ValueError, StopIteration, struct.error):
         return None
+    compressed = sorted(set(doc.get("extensionsRequired", []) + doc.get("extensionsUsed", []))
+                        & {"KHR_draco_mesh_compression", "EXT_meshopt_compression", "KHR_meshopt_compression"})
+    if compressed:                    # trimesh reads such meshes as zeros (with a log line)
+        raise MeshError(f"{path}: its meshes are compressed ({', '.join(compressed)}), which dtviewer does "
+                        "not decode; export the glTF without mesh compression.")
     if set(doc.get("extensionsRequired", [])) - {"KHR_mesh_quantization"}:
         return None
     buffers: list[bytes | None] = []
