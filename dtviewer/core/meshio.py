@@ -420,10 +420,9 @@ def load_mesh(path: str | os.PathLike, *, validate: bool = True) -> Mesh:
     obj_text = None
     if suffix == ".obj":
         try:
-            obj_text = clean_obj(path.read_bytes())
+            fast, obj_text = _parse_obj_text(path.read_bytes())
         except OSError:
-            obj_text = None            # trimesh reports the read error
-        fast = parse_obj_fast(obj_text) if obj_text is not None else None
+            fast, obj_text = None, None    # trimesh reports the read error
         if fast is not None:
             V, F, _ = fast
             notes = validate_mesh(V, F, path) if validate else []
@@ -710,10 +709,23 @@ def _read_obj_fast(path: Path, known_faces: tuple[bytes, np.ndarray] | None = No
     """:func:`parse_obj_fast` of a file; None when it cannot be read that way (trimesh reads it,
     and reports read errors)."""
     try:
-        data = clean_obj(path.read_bytes())
+        data = path.read_bytes()
     except OSError:
         return None
-    return parse_obj_fast(data, known_faces)
+    return _parse_obj_text(data, known_faces)[0]
+
+
+def _parse_obj_text(data: bytes, known_faces: tuple[bytes, np.ndarray] | None = None):
+    """``(parse_obj_fast's result or None, the text the slow reader should read)``.  The plain
+    case is parsed as it is (the fast parser refuses everything :func:`clean_obj` changes, so the
+    cleaning is paid only by the files that need it)."""
+    if data.startswith(b"\xef\xbb\xbf"):
+        data = data[3:]
+    fast = parse_obj_fast(data, known_faces)
+    if fast is not None:
+        return fast, data
+    cleaned = clean_obj(data)
+    return (parse_obj_fast(cleaned, known_faces) if cleaned is not data else None), cleaned
 
 
 def as_mesh(obj, name: str = "mesh") -> Mesh:
