@@ -133,10 +133,17 @@ def warn_precision(vertices: np.ndarray, names: Sequence[str], fmt: str) -> None
     V = np.asarray(vertices)
     if fmt not in ("obj", "ply", "glb", "usd", "usda") or V.size == 0:
         return
-    lo, hi = V.min(axis=1), V.max(axis=1)                          # (frames, 3)
-    big = np.maximum(np.abs(lo), np.abs(hi)).max(axis=1)
-    diag = np.linalg.norm(hi - lo, axis=1)
+    big = np.maximum(V.max(axis=(1, 2)), -V.min(axis=(1, 2)))      # (frames,), contiguous reductions
     rounding = np.spacing(big.astype(np.float32)).astype(np.float64) / 2
+    # a lower bound of each frame's diagonal, the distance between two vertices far apart in the
+    # first frame: when even it keeps the rounding under the limit, no frame needs its bounding box
+    # (whose per-axis reductions cost more than the rest of this check)
+    a, b = int(np.argmin(V[0, :, 0])), int(np.argmax(V[0, :, 0]))
+    apart = np.linalg.norm(V[:, a] - V[:, b], axis=1)
+    if (rounding <= PRECISION_WARNING * apart).all():
+        return
+    lo, hi = V.min(axis=1), V.max(axis=1)                          # (frames, 3)
+    diag = np.linalg.norm(hi - lo, axis=1)
     with np.errstate(divide="ignore", invalid="ignore"):
         share = np.where(diag > 0, rounding / diag, 0.0)
     i = int(np.argmax(share))
