@@ -48,9 +48,34 @@ def test_stl_poses_of_an_stl_reference_keep_its_order(tmp_path):
     np.testing.assert_array_equal(seq.vertices[0][ref.faces], P.astype(np.float32).astype(float)[F])
 
 
-def test_stl_pose_of_an_obj_reference_says_what_to_do(tmp_path):
+def test_an_stl_pose_of_an_obj_reference_takes_its_vertices_through_the_reference_faces(tmp_path):
+    """STL keeps each triangle's corners in the triangles' order, so a pose exported as STL from the
+    reference mesh is that pose, whatever format the reference is in (it was refused)."""
     V, F = cylinder(12, 8)
     write_obj(tmp_path / "ref.obj", V, F)
     ref = load_mesh(tmp_path / "ref.obj")
-    with pytest.raises(MeshError, match="STL keeps no vertex list.*export the poses as OBJ"):
-        load_poses([write_stl(tmp_path / "p.stl", bend_twist(V, 0.5, 0.2), F)], ref)
+    P = bend_twist(V, 0.5, 0.2)
+    seq = load_poses([write_stl(tmp_path / "p.stl", P, F)], ref)
+    np.testing.assert_array_equal(seq.vertices[0], P.astype(np.float32).astype(float))
+
+
+def test_an_stl_pose_whose_vertices_touch_keeps_the_reference_vertices(tmp_path):
+    """Two vertices at one position in a pose (lips closed) stay two vertices: joining the pose's
+    corners by position gave one vertex fewer than the reference and the pose was refused."""
+    V, F = cylinder(12, 8)
+    ref = load_mesh(write_stl(tmp_path / "ref.stl", V, F))
+    P = V.copy()
+    P[5] = P[40]                                   # vertex 5 moved onto vertex 40
+    seq = load_poses([write_stl(tmp_path / "touch.stl", P, F)], ref)
+    assert seq.vertices.shape == (1, len(V), 3)
+    np.testing.assert_array_equal(seq.vertices[0][ref.faces], P.astype(np.float32).astype(float)[F])
+
+
+def test_an_stl_pose_with_its_triangles_in_another_order_is_refused(tmp_path):
+    V, F = cylinder(12, 8)
+    ref = load_mesh(write_stl(tmp_path / "ref.stl", V, F))
+    shuffled = F[np.random.default_rng(0).permutation(len(F))]
+    with pytest.raises(MeshError, match="not the reference's in its order"):
+        load_poses([write_stl(tmp_path / "p.stl", bend_twist(V, 0.5, 0.2), shuffled)], ref)
+    with pytest.raises(MeshError, match="triangles but the reference"):
+        load_poses([write_stl(tmp_path / "q.stl", V, F[:-1])], ref)

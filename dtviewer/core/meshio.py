@@ -390,7 +390,7 @@ def _declared_counts(path: Path) -> tuple[int | None, int | None]:
     return None, None
 
 
-def load_mesh(path: str | os.PathLike, *, validate: bool = True) -> Mesh:
+def load_mesh(path: str | os.PathLike, *, validate: bool = True, join_stl_corners: bool = True) -> Mesh:
     """Load a triangle mesh, keeping the file's vertex order.
 
     Supported: OBJ, PLY, OFF, STL, GLB/glTF (a scene's meshes are joined in
@@ -484,7 +484,7 @@ def load_mesh(path: str | os.PathLike, *, validate: bool = True) -> Mesh:
         raise MeshError(f"{path}: has {expected} 'v' lines but {len(V)} vertices were read; the file "
                         "mixes per-corner attributes in a way that changes vertex order.")
     notes: list[str] = []
-    if suffix == ".stl" and len(V):
+    if suffix == ".stl" and len(V) and join_stl_corners:
         V, F, msg = _merge_stl_corners(V, F)
         if msg:
             notes.append(msg)
@@ -655,6 +655,35 @@ def _read_gltf_document(path: Path) -> tuple[np.ndarray, np.ndarray, list[str], 
         unread.append("its animation is not played: the meshes are read at their nodes' static transforms. "
                       "Export one file per frame")
     return np.concatenate(parts_v), np.concatenate(parts_f).astype(np.int64), names, unread
+
+
+def _stl_pose(path: Path, reference: Mesh) -> Mesh:
+    """A pose stored as STL, its vertices taken through the reference's faces: STL keeps each
+    triangle's corners on their own, in the order of the triangles, so vertex ``v`` of the pose is
+    the corner where ``v`` first appears in the reference's faces (whatever format the reference
+    is in).  Joining corners by position instead would join two vertices that touch in this pose
+    (lips closed, a hand on a hip) and change the vertex count.  Every corner of a vertex must be at
+    the same position, else the triangles are not the reference's, in its order."""
+    raw = load_mesh(path, validate=False, join_stl_corners=False)
+    Fr = reference.faces
+    if raw.n_faces != len(Fr):
+        raise MeshError(f"{path}: has {raw.n_faces} triangles but the reference {_label(reference.path)} has "
+                        f"{len(Fr)}; a pose must be the reference mesh moved, with the same triangles in the "
+                        "same order.")
+    corners = raw.vertices[raw.faces].reshape(-1, 3)          # (3 m, 3) in the triangles' order
+    flat = Fr.ravel()
+    first = np.full(reference.n_vertices, -1, np.int64)
+    first[flat[::-1]] = np.arange(len(flat) - 1, -1, -1)     # each vertex's first corner
+    unused = first < 0
+    V = np.where(unused[:, None], reference.vertices, corners[np.maximum(first, 0)])
+    apart = np.flatnonzero((corners != V[flat]).any(axis=1))
+    if len(apart):
+        k = int(apart[0])
+        raise MeshError(f"{path}: triangle {k // 3} puts vertex {int(flat[k])} of the reference at "
+                        f"{corners[k].tolist()}, another triangle at {V[flat[k]].tolist()}; the triangles "
+                        "are not the reference's in its order. Export the poses from the reference mesh "
+                        "without reordering its triangles (or as OBJ, PLY or glTF).")
+    return Mesh(V, Fr, name=path.stem, path=path)
 
 
 def _merge_stl_corners(V: np.ndarray, F: np.ndarray) -> tuple[np.ndarray, np.ndarray, str | None]:
@@ -888,6 +917,8 @@ def load_poses(specs: Sequence[str | os.PathLike] | str | os.PathLike, reference
         fast = _read_obj_fast(p, known_faces) if p.suffix.lower() == ".obj" and p.is_file() else None
         if fast is not None:
             mesh = Mesh(fast[0], fast[1], name=p.stem, path=p)
+        elif p.suffix.lower() == ".stl":
+            mesh = _stl_pose(p, reference)
         else:
             with warnings.catch_warnings(record=True) as caught:
                 warnings.simplefilter("always")
@@ -898,13 +929,10 @@ def load_poses(specs: Sequence[str | os.PathLike] | str | os.PathLike, reference
                 if not (issubclass(w.category, MeshWarning) and text.startswith(f"{p}: ")
                         and text[len(f"{p}: "):] in told):
                     warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
-        stl = (" STL keeps no vertex list (each triangle stores its own corners), so the vertex order of "
-               "an STL pose cannot match a reference in another format: export the poses as OBJ, PLY or "
-               "glTF, as the reference." if p.suffix.lower() == ".stl" else "")
         if mesh.n_vertices != reference.n_vertices:
             raise MeshError(f"{p}: has {mesh.n_vertices} vertices but the reference "
                             f"{_label(reference.path)} has {reference.n_vertices}; a pose must be "
-                            "the reference mesh moved, with the same vertices in the same order." + stl)
+                            "the reference mesh moved, with the same vertices in the same order.")
         if mesh.faces is not reference.faces and (mesh.faces.shape != reference.faces.shape
                                                   or not np.array_equal(mesh.faces, reference.faces)):
             if mesh.faces.shape != reference.faces.shape:
@@ -913,7 +941,7 @@ def load_poses(specs: Sequence[str | os.PathLike] | str | os.PathLike, reference
                 row = int(np.flatnonzero((mesh.faces != reference.faces).any(1))[0])
                 what = f"face {row} is {mesh.faces[row].tolist()} vs {reference.faces[row].tolist()}"
             raise MeshError(f"{p}: its faces differ from the reference's ({what}); export poses "
-                            "with the reference's topology and vertex order." + stl)
+                            "with the reference's topology and vertex order.")
         check_coordinates(mesh.vertices, str(p))
         if fast is not None:
             known_faces = (fast[2], reference.faces)
