@@ -68,6 +68,112 @@ class Failure:
         return cls(exc, "".join(traceback.format_exception(type(exc), exc, exc.__traceback__)))
 
 
+@dataclass
+class InProcess:
+    """Work for a child process: ``function(*args, **kwargs)``, a core generator (a module-level
+    function and picklable arguments), run where it cannot hold this process's interpreter.  A
+    factory returning one (instead of a generator) makes its :class:`Job` run the generator in a
+    child: the GUI stays responsive while a long C call (CHOLMOD's factorization, which keeps the
+    interpreter locked for tens of seconds at a million triangles) runs, and a cancel ends the
+    child at once instead of after that call.  Each item and the result come back pickled, so the
+    results are the ones the same generator gives on a thread."""
+
+    function: Callable
+    args: tuple = ()
+    kwargs: dict | None = None
+
+
+#: triangles (source + target) from which the solves the viewer can move to a child process do so
+#: (below, a child's start -- importing numpy, SciPy and the core, about a second -- costs more
+#: than the interpreter lock it frees)
+PROCESS_ABOVE = 200_000
+
+
+def in_process_above(triangles: int, threshold: int | None = None) -> bool:
+    """Whether work on meshes of ``triangles`` (source + target) goes to a child process:
+    ``$DTVIEWER_PROCESS_ABOVE`` (or ``threshold``, default :data:`PROCESS_ABOVE`)."""
+    import os
+
+    if threshold is None:
+        env = os.environ.get("DTVIEWER_PROCESS_ABOVE")
+        threshold = int(env) if env else PROCESS_ABOVE
+    return triangles > threshold
+
+
+def _child_main(conn, spec: InProcess) -> None:
+    """A child process: run ``spec``'s generator, send ``("item", x)`` per item, then ``("done",
+    result)`` or ``("error", exception or None, traceback text, summary)``."""
+    try:
+        gen = spec.function(*spec.args, **(spec.kwargs or {}))
+        while True:
+            try:
+                item = next(gen)
+            except StopIteration as stop:
+                conn.send(("done", stop.value))
+                return
+            conn.send(("item", item))
+    except BaseException as exc:  # noqa: BLE001 - handed to the parent
+        import pickle
+
+        tb = "".join(traceback.format_exception(type(exc), exc, exc.__traceback__))
+        try:
+            pickle.dumps(exc)
+            sent = exc
+        except Exception:  # noqa: BLE001 - an exception that cannot travel: its text does
+            sent = None
+        conn.send(("error", sent, tb, f"{type(exc).__name__}: {exc}"))
+    finally:
+        conn.close()
+
+
+class ChildFailed(RuntimeError):
+    """An exception of a child process that could not be sent back as itself."""
+
+
+def _run_in_child(spec: InProcess, cancel: threading.Event, emit_item) -> tuple[str, object]:
+    """Run ``spec`` in a child process (spawned: the parent has threads and Qt); ``emit_item`` per
+    item.  Returns ``("done", result)``, ``("cancelled", None)`` or raises the child's exception
+    (with the child's traceback as its note)."""
+    import multiprocessing as mp
+
+    ctx = mp.get_context("spawn")
+    parent, child = ctx.Pipe(duplex=False)
+    proc = ctx.Process(target=_child_main, args=(child, spec), daemon=True, name="dtviewer-work")
+    proc.start()
+    child.close()
+    try:
+        while True:
+            if cancel.is_set():
+                proc.terminate()
+                return "cancelled", None
+            if not parent.poll(0.05):
+                if not proc.is_alive() and not parent.poll():
+                    raise ChildFailed(f"the worker process ended unexpectedly (exit code {proc.exitcode}); "
+                                      "it may have run out of memory")
+                continue
+            try:
+                msg = parent.recv()
+            except EOFError:
+                raise ChildFailed(f"the worker process ended unexpectedly (exit code {proc.exitcode}); it "
+                                  "may have run out of memory") from None
+            if msg[0] == "item":
+                emit_item(msg[1])
+            elif msg[0] == "done":
+                return "done", msg[1]
+            else:
+                _, exc, tb, summary = msg
+                if exc is None:
+                    exc = ChildFailed(summary)
+                exc.add_note(f"in the worker process:\n{tb}")
+                raise exc
+    finally:
+        parent.close()
+        proc.join(5)
+        if proc.is_alive():
+            proc.kill()
+            proc.join(5)
+
+
 class GeneratorWorker(QtCore.QObject):
     progress = Signal(object)
     finished = Signal(object)
@@ -95,6 +201,13 @@ class GeneratorWorker(QtCore.QObject):
                 self.cancelled.emit()
                 return
             gen = self._factory()
+            if isinstance(gen, InProcess):
+                kind, value = _run_in_child(gen, self._cancel, self.progress.emit)
+                if kind == "cancelled":
+                    self.cancelled.emit()
+                else:
+                    self.finished.emit(value)
+                return
             while True:
                 if self._cancel.is_set():
                     gen.close()
