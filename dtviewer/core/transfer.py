@@ -27,7 +27,10 @@ translated according to ``anchor``:
 
 - ``"centroid"`` (default): the target's centroid follows the source's
   centroid displacement, scaled by the ratio of the references' bounding-box
-  diagonals;
+  diagonals; a target of several parts moves each part the map reaches with
+  the mean displacement of the source vertices its pairs use (the median of
+  their triangles' centroids on a partly matched target), so parts moving
+  against each other (eyes, a prop) keep their relative motion;
 - ``"none"``: the centroid stays at the target reference's;
 - ``"vertex:K"`` (or an int ``K``): target vertex ``K`` stays at its reference
   position.
@@ -354,6 +357,7 @@ class Transfer:
                 used[self.source.faces.ravel()] = True
                 self._src_on_surface = None if used.all() else np.flatnonzero(used)
                 self._src_centroid = self._src_mean(self.source.vertices)
+            self._comp_follow = self._make_component_follow()
             yield Progress("factorize", 4, steps, "pose operators")
             self._build_pose_operators()
         self._order_operators()
@@ -377,6 +381,52 @@ class Transfer:
         if k <= PLACEMENT_PAIRS:
             return np.arange(k)
         return np.unique(np.linspace(0, k - 1, PLACEMENT_PAIRS).round().astype(np.int64))
+
+    _comp_follow = None
+
+    def _make_component_follow(self) -> list[tuple[int, np.ndarray, np.ndarray]] | None:
+        """For a target of several parts (connected components: eyes, teeth, props), per part the
+        anchor moves that the map reaches: ``(component, source faces of its sampled pairs (p, 3),
+        their reference centroids (p, 3))``, so that each part follows the source region it maps to
+        (before, every part followed the whole source's centroid, and parts moving against each
+        other came out moving together).  None for a target of one part (the rule above is its)."""
+        lay = self._layout
+        if len(lay.translate) < 2 or self.source is None:
+            return None
+        parts = np.zeros(len(lay.translate), bool)          # components with faces (not a stray vertex)
+        parts[lay.labels[self.target.faces[:, 0]]] = True
+        if parts.sum() < 2:
+            return None
+        # the median rule looks at evenly spaced pairs; the centroid rule at every pair's vertices
+        P = self.pairs[self._placement_sample()] if self._partial else self.pairs
+        comp = lay.labels[self.target.faces[P[:, 1], 0]]
+        out = []
+        for c in np.unique(comp):
+            if lay.translate[c]:
+                f = self.source.faces[P[comp == c, 0]]
+                if self._partial:                          # the median rule, over triangle centroids
+                    out.append((int(c), f, _centroids(self.source.vertices, f)))
+                else:                                      # the centroid rule, over the vertices
+                    v = np.unique(f)
+                    out.append((int(c), v, self.source.vertices[v].mean(axis=0)))
+        return out or None
+
+    def _follow(self, d: np.ndarray, W: np.ndarray) -> np.ndarray:
+        """Per-part displacements ``(..., n_comp, 3)`` from the global ``d (..., 3)`` and the source
+        poses ``W (n_s, 3)`` or ``(n_s, b, 3)``: each part the anchor moves and the map reaches
+        follows its pairs' source triangles (their vertices' mean displacement; for a partly matched
+        target the median of their centroids'), scaled like ``d``; the others keep ``d``."""
+        n_comp = len(self._layout.translate)
+        D = np.repeat(np.asarray(d, np.float64)[..., None, :], n_comp, axis=-2).copy()
+        for c, f, ref in self._comp_follow:
+            if self._partial:
+                cent = (W[f[:, 0]] + W[f[:, 1]] + W[f[:, 2]]) / 3.0        # (p, [b,] 3)
+                delta = cent - (ref[:, None, :] if W.ndim == 3 else ref)
+                move = np.partition(delta, len(delta) // 2, axis=0)[len(delta) // 2]
+            else:
+                move = W[f].mean(axis=0) - ref                           # f: the part's source vertices
+            D[..., c, :] = self._scale * move
+        return D
 
     def _make_pair_groups(self) -> list[tuple[int, np.ndarray, np.ndarray]]:
         """Per component holding sampled pairs: ``(component, target faces (p, 3), their reference
@@ -477,8 +527,16 @@ class Transfer:
             return np.zeros(3)
         P = np.asarray(source_pose)
         if self._partial:
-            return self._scale * _median(_centroids(P, self._src_pair_faces) - self._src_centroid)
-        return self._scale * (self._src_mean(P) - self._src_centroid)
+            d = self._scale * _median(_centroids(P, self._src_pair_faces) - self._src_centroid)
+        else:
+            d = self._scale * (self._src_mean(P) - self._src_centroid)
+        return d
+
+    def part_displacements(self, source_pose: np.ndarray) -> np.ndarray:
+        """:meth:`displacement`, per part for a target of several parts ``(n_comp, 3)`` (see
+        :meth:`_make_component_follow`), else ``(3,)``."""
+        d = self.displacement(source_pose)
+        return d if self._comp_follow is None or self.source is None else self._follow(d, np.asarray(source_pose))
 
     _src_on_surface = None      # source vertices the faces use, None when all are
 
@@ -491,7 +549,7 @@ class Transfer:
         """Deformed target ``(n, 3)`` whose gradients best match ``S (m_s, 3, 3)`` over the map.
 
         ``displacement (3,)``: centroid displacement for the centroid anchor
-        (default zero).  ``constraint_positions (c, 3)``: positions of the
+        (default zero), or ``(n_comp, 3)`` one per part (:meth:`part_displacements`).  ``constraint_positions (c, 3)``: positions of the
         constrained vertices (default: their reference positions).
         """
         C = rhs_from_gradients(np.asarray(S, np.float64), self.pairs)
@@ -551,7 +609,7 @@ class Transfer:
     def pose(self, source_pose: np.ndarray, constraint_positions: np.ndarray | None = None) -> np.ndarray:
         """Transfer one source pose ``(n_s, 3)``; returns the deformed target ``(n, 3)``.
 
-        Same result as ``solve(gradients(P), displacement=displacement(P))``
+        Same result as ``solve(gradients(P), displacement=part_displacements(P))``
         (to rounding), computed through the precomputed pose operators.
         """
         P = self._check_pose(source_pose)
@@ -749,7 +807,7 @@ class Transfer:
         b = X.shape[0]
         if self._pair_groups is not None:              # partly matched target: medians, pose by pose
             for i in range(b):
-                X[i] = self._place(X[i], self.displacement(np.ascontiguousarray(W[:, i])))
+                X[i] = self._place(X[i], self.part_displacements(np.ascontiguousarray(W[:, i])))
             return
         lay = self._layout
         ref = self.target.vertices
@@ -763,9 +821,12 @@ class Transfer:
         d = np.zeros((b, 3))
         if mode == "centroid" and self.source is not None:
             d = self._scale * (self._src_mean(W) - self._src_centroid[None, :])
+            d = d[:, None] if self._comp_follow is None else self._follow(d, W)     # (b, 1 | n_comp, 3)
         elif mode == "vertex" and lay.translate[labels[k]]:
-            d = ref[k][None, :] - X[:, k] - base[:, labels[k]]
-        shift = base + d[:, None]
+            d = (ref[k][None, :] - X[:, k] - base[:, labels[k]])[:, None]
+        else:
+            d = d[:, None]
+        shift = base + d
         shift[:, ~lay.translate] = 0.0
         if n_comp == 1:
             X += shift

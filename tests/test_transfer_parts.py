@@ -1,0 +1,63 @@
+"""A target of several parts (connected components: eyes, teeth, a prop) moves each part with the
+source region it maps to.  Before, every part followed the whole source's centroid: two parts
+moving against each other came out moving together (relative motion 2 came out as 0.18)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from dtviewer.core.meshio import Mesh, bbox_diagonal
+from dtviewer.core.transfer import Transfer
+from meshes import bend_twist, cylinder
+
+
+def two_parts():
+    V, F = cylinder(12, 8)
+    W = V + [3.0, 0.0, 0.0]
+    return Mesh(np.vstack([V, W]), np.vstack([F, F + len(V)])), len(V)
+
+
+def pose(mesh, n, lift=2.0):
+    """The first part bent, the second lifted by ``lift`` (parts moving against each other)."""
+    P = mesh.vertices.copy()
+    P[:n] = bend_twist(P[:n], 0.4, 0.2)
+    P[n:] += [0.0, lift, 0.0]
+    return P
+
+
+@pytest.mark.parametrize("many", [False, True])
+def test_each_part_of_a_self_transfer_lands_where_the_pose_puts_it(many):
+    mesh, n = two_parts()
+    T = Transfer(mesh, None, source=mesh)
+    P = pose(mesh, n)
+    X = T.poses(np.stack([P] * 20))[0] if many else T.pose(P)      # batched and single placement
+    # gradients fix each part up to a translation; each part's follows its own source region
+    assert np.abs(X - P).max() <= 1e-9 * bbox_diagonal(mesh.vertices)
+
+
+def test_a_part_follows_the_source_region_it_maps_to_on_a_partial_map():
+    """Partly matched: the second part's pairs cover half of it, the rest keeps its shape; it still
+    follows its own pairs' source triangles (the median rule), not the first part's."""
+    mesh, n = two_parts()
+    m = len(mesh.faces) // 2
+    keep = np.r_[np.arange(m), m + np.arange(m // 2)]            # half of the second part unmatched
+    pairs = np.stack([keep, keep], axis=1)
+    T = Transfer(mesh, pairs, source=mesh, unmatched_weight=0.1)
+    P = mesh.vertices.copy()
+    P[n:] += [0.0, 2.0, 0.0]                                     # the second part lifted, unbent
+    X = T.pose(P)
+    assert np.abs(X - P).max() <= 1e-9 * bbox_diagonal(mesh.vertices)
+
+
+def test_one_part_targets_keep_the_centroid_rule_bit_for_bit():
+    """A target of one part has no per-part rule: the same numbers as the global one."""
+    V, F = cylinder(12, 8)
+    mesh = Mesh(V, F)
+    T = Transfer(mesh, None, source=mesh)
+    assert T._comp_follow is None
+    P = bend_twist(V, 0.4, 0.2) + [0.3, -0.2, 0.1]
+    X = T.pose(P)
+    d = T.displacement(P)
+    assert d.shape == (3,)
+    np.testing.assert_allclose(X.mean(axis=0) - V.mean(axis=0), d, rtol=0, atol=1e-12)
