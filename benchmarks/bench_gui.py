@@ -152,10 +152,15 @@ def main(argv=None) -> int:
     app.processEvents()
     window.render_all()
     app.processEvents()
-    hover_times, hover_pure, hover_hits = [], [], 0
+    hover_times, hover_pure, hover_hits, hover_same = [], [], 0, 0
     order = rng.choice(facing, size=min(args.hovers, len(facing)), replace=False)
     for v in order:
         pt = view.from_world(V[v])
+        if view.pick_at(pt.x(), pt.y()) == view.hover_vertex:
+            # the ring is already on the vertex this move snaps to: no new frame to wait for (this
+            # was timed as the 10 s deadline, and read as a stall)
+            hover_same += 1
+            continue
         before = dict(painted)
         t0 = time.perf_counter()
         QTest.mouseMove(view.widget, pt)
@@ -238,7 +243,8 @@ def main(argv=None) -> int:
           f"ratio pick/render {pick_med / render_med:.2f}")
     hover_med = statistics.median(hover_times)
     print(f"hover on the camel (mouse move -> ring on screen): median {hover_med * 1000:.1f} ms, worst "
-          f"{max(hover_times) * 1000:.1f} ms of {len(hover_times)} moves ({hover_hits} over a vertex); goal 16 ms")
+          f"{max(hover_times) * 1000:.1f} ms of {len(hover_times)} moves ({hover_hits} over a vertex; "
+          f"{hover_same} left out: they snap to the vertex already ringed); goal 16 ms")
     print(f"  picker alone: median {statistics.median(hover_pure) * 1000:.2f} ms, worst "
           f"{max(hover_pure) * 1000:.2f} ms; ratio hover/one frame {hover_med / render_med:.2f}")
     print(f"drag a marker on the camel: move -> landing vertex on screen median "
