@@ -500,18 +500,9 @@ def rotation_angle_deg(R: np.ndarray) -> np.ndarray:
 
 
 def farthest_point_sample(points: np.ndarray, k: int, start: int = 0) -> np.ndarray:
-    """Indices ``(min(k, len(points)),)`` of a farthest-point sample of ``points (n, 3)``."""
-    P = np.asarray(points, np.float64)
-    k = min(int(k), len(P))
-    if k <= 0:
-        return np.zeros(0, np.int64)
-    idx = np.empty(k, np.int64)
-    idx[0] = start
-    d = np.linalg.norm(P - P[start], axis=1)
-    for i in range(1, k):
-        idx[i] = int(np.argmax(d))
-        d = np.minimum(d, np.linalg.norm(P - P[idx[i]], axis=1))
-    return idx
+    """Indices ``(min(k, len(points)),)`` of a farthest-point sample of ``points (n, 3)`` (each step
+    the first point at the largest distance)."""
+    return farthest_point_sample_stable(points, k, start, tol=0.0)
 
 
 def farthest_point_sample_stable(points: np.ndarray, k: int, start: int = 0, tol: float = 1e-9) -> np.ndarray:
@@ -526,8 +517,10 @@ def farthest_point_sample_stable(points: np.ndarray, k: int, start: int = 0, tol
     idx[0] = start
     d = np.linalg.norm(P - P[start], axis=1)
     for i in range(1, k):
-        top = d.max()
-        idx[i] = int(np.flatnonzero(d >= top * (1.0 - tol))[0])
+        if tol:
+            idx[i] = int(np.flatnonzero(d >= d.max() * (1.0 - tol))[0])
+        else:
+            idx[i] = int(np.argmax(d))                 # the first at the largest distance
         d = np.minimum(d, np.linalg.norm(P - P[idx[i]], axis=1))
     return idx
 

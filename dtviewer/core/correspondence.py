@@ -329,12 +329,7 @@ def triangle_map(source_vertices: np.ndarray, source_faces: np.ndarray, target_v
     90 degrees.  ``source_vertices`` is the deformed source, in the same frame
     as the target.  See :func:`closest_compatible` for how each direction is searched.
     """
-    gen = _triangle_map_steps(source_vertices, source_faces, target_vertices, target_faces, threshold, k)
-    while True:
-        try:
-            next(gen)
-        except StopIteration as stop:
-            return stop.value
+    return run(_triangle_map_steps(source_vertices, source_faces, target_vertices, target_faces, threshold, k))
 
 
 def _triangle_map_steps(source_vertices, source_faces, target_vertices, target_faces, threshold, k=8):
@@ -588,12 +583,7 @@ def surface_report(query: SurfaceQuery, points: np.ndarray, faces: np.ndarray, d
     ``scale``: the frame's size relative to the target's (a similarity of that scale maps the
     target into it).
     """
-    gen = _surface_report_steps(query, points, faces, deformed, diag, scale)
-    while True:
-        try:
-            next(gen)
-        except StopIteration as stop:
-            return stop.value
+    return run(_surface_report_steps(query, points, faces, deformed, diag, scale))
 
 
 def _surface_report_steps(query, points, faces, deformed, diag, scale=1.0):
