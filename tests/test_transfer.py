@@ -196,7 +196,7 @@ def test_centroid_anchor_scales_with_the_size_ratio():
 @pytest.mark.filterwarnings("ignore::dtviewer.core.meshio.MeshWarning")
 def test_degenerate_triangles_give_no_nan():
     V, F = grid(4, 4)
-    V = np.vstack([V, V[6]])                      # a duplicate of vertex 6 ...
+    V = np.vstack([V, (V[6] + V[7]) / 2])         # the midpoint of edge 6-7 ...
     F = np.vstack([F, [[6, len(V) - 1, 7]]])      # ... makes a zero-area triangle
     T = Transfer((V, F), None, source=(V, F))
     assert T.dropped_pairs == 1

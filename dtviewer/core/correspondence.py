@@ -47,6 +47,11 @@ Algorithm
 Connected components of the source without any marker get a vanishing
 Tikhonov weight (``1e-8``) toward their current position so the system stays
 definite; it only fixes their otherwise free translation.
+
+A source cut at seams is solved on its welded mesh (:mod:`dtviewer.core.weld`):
+coincident vertices are one unknown, so the smoothness term crosses the seam and
+the source deforms as one surface; the deformed positions are copied back to
+every copy, and markers name their welded vertex.
 """
 
 from __future__ import annotations
@@ -73,6 +78,7 @@ from .meshio import Mesh, as_mesh, bbox_diagonal, surface_points, vertex_normals
 from .progress import Progress, run
 from .regions import Region, regions, unmatched_faces
 from .errors import DtviewerError
+from .weld import weld
 
 #: unmatched regions listed in a report (the largest; the rest are counted)
 REPORT_REGIONS = 12
@@ -628,6 +634,20 @@ def _check_inputs(source: Mesh, target: Mesh, markers: Markers) -> None:
                           "(not collinear): add markers.")
 
 
+def _check_welded_markers(ms_file: np.ndarray, ms: np.ndarray, mt: np.ndarray) -> None:
+    """Markers on copies of one welded source vertex (``ms_file`` file indices, ``ms`` welded) must
+    name one target vertex: the solve holds that vertex at one place."""
+    order = np.lexsort((np.arange(len(ms)), ms))
+    a, b = order[:-1], order[1:]
+    bad = np.flatnonzero((ms[a] == ms[b]) & (mt[a] != mt[b]))
+    if bad.size:
+        i, j = a[bad[0]], b[bad[0]]
+        raise MarkerError(
+            f"markers: source vertices {int(ms_file[i])} and {int(ms_file[j])} sit at one position (a mesh "
+            f"cut at a seam: they are one vertex in the solve) but are marked to different target vertices "
+            f"{int(mt[i])} and {int(mt[j])}; keep one of the two markers")
+
+
 class _System:
     """The fixed part of the normal equations, in the work frame.
 
@@ -800,6 +820,21 @@ def correspond_iter(source, target, markers: Markers, params: CorrespondencePara
     if not isinstance(markers, Markers):
         markers = Markers(np.asarray(markers))
     _check_inputs(src, tgt, markers)
+    file_src = src
+    # a source cut at seams deforms as one surface: coincident vertices are one unknown (the
+    # smoothness term crosses the seam), every reported position is copied back to each copy
+    src_weld = weld(src.vertices)
+    ms, mt = markers.source, markers.target
+    if src_weld is None:
+        def expand(Y):
+            return Y
+    else:
+        src = Mesh(src.vertices[src_weld.keep], src_weld.faces(src.faces), name=src.name, path=src.path)
+        ms_file, ms = ms, src_weld.inverse[ms]
+        _check_welded_markers(ms_file, ms, mt)
+
+        def expand(Y):
+            return src_weld.expand(Y)
     n_steps = len(params.w_closest) * params.iterations
     total = 5 + n_steps
     t_start = time.perf_counter()
@@ -807,7 +842,6 @@ def correspond_iter(source, target, markers: Markers, params: CorrespondencePara
                  f"the correspondence of a {src.n_faces:,}-triangle source and a {tgt.n_faces:,}-triangle target")
 
     # 1. alignment: target onto source, then the work frame (source diagonal 1)
-    ms, mt = markers.source, markers.target
     try:
         sim = fit_similarity(tgt.vertices[mt], src.vertices[ms])
     except ValueError as exc:
@@ -823,7 +857,7 @@ def correspond_iter(source, target, markers: Markers, params: CorrespondencePara
     Vt = to_work.apply(tgt.vertices)
     yield Progress("align", 1, total, f"aligned target to source (scale {sim.scale:.4g})",
                    {"step": 0, "iteration": 0, "energy": float("nan"),
-                    "vertices": from_work.apply(Vs)})
+                    "vertices": expand(from_work.apply(Vs))})
 
     # 2. system, markers-only phase
     system = _System(Vs, src.faces, ms, params)
@@ -832,7 +866,7 @@ def correspond_iter(source, target, markers: Markers, params: CorrespondencePara
     X[ms] = Vt[mt]
     yield Progress("markers", 2, total, f"closest-point search structure of the target ({tgt.n_faces:,} triangles)",
                    {"step": 0, "iteration": 0, "energy": float("nan"),
-                    "vertices": from_work.apply(X[: system.n])})
+                    "vertices": expand(from_work.apply(X[: system.n]))})
     surface = SurfaceQuery(Vt, tgt.faces)
     # each factorization is one call into CHOLMOD (it holds the interpreter lock until it returns:
     # no progress, no cancel inside), so say how long it may take before a long one
@@ -841,14 +875,14 @@ def correspond_iter(source, target, markers: Markers, params: CorrespondencePara
             if estimate >= 2 else "")
     yield Progress("markers", 2, total, f"factorizing {len(system.free):,} unknowns{note}",
                    {"step": 0, "iteration": 0, "energy": float("nan"), "estimated_seconds": estimate,
-                    "vertices": from_work.apply(X[: system.n])})
+                    "vertices": expand(from_work.apply(X[: system.n]))})
     n_fv = len(system.free_vertices)
     X = system.solve(X, np.zeros(n_fv), np.zeros((n_fv, 3)))
     e_s, e_i = system.energies(X)
     energy = params.w_smooth * e_s + params.w_identity * e_i
     yield Progress("markers", 3, total, f"markers only: energy {energy:.4g}",
                    {"step": 0, "iteration": 0, "energy": energy,
-                    "vertices": from_work.apply(X[: system.n])})
+                    "vertices": expand(from_work.apply(X[: system.n]))})
 
     # 3. closest-point phase
     done = 3
@@ -876,7 +910,7 @@ def correspond_iter(source, target, markers: Markers, params: CorrespondencePara
                            f"{res.valid.mean() * 100:.1f}% valid",
                            {"step": step, "iteration": it, "energy": energy, "w_closest": w_c,
                             "valid_fraction": float(res.valid.mean()),
-                            "vertices": from_work.apply(X[: system.n])})
+                            "vertices": expand(from_work.apply(X[: system.n]))})
 
     # 4. triangle map (scale-free: in the work frame, threshold relative to the target diagonal)
     Y = X[: system.n]
@@ -887,11 +921,12 @@ def correspond_iter(source, target, markers: Markers, params: CorrespondencePara
     del system, X                                # the factor: free it first
     deformed = from_work.apply(Y)
     deformed[ms] = tgt.vertices[mt]          # exact in the target's frame (no round-off)
+    deformed_solve, deformed = deformed, expand(deformed)
     yield Progress("map", total - 1, total, "quality report: distances to the target",
                    {"step": len(params.w_closest), "iteration": params.iterations, "energy": energy})
     # the report's distances with the loop's closest-point structure (in the work frame), then
     # free it before the map builds its trees
-    steps = _surface_report_steps(surface, Y, src.faces, deformed, t_diag or 1.0,
+    steps = _surface_report_steps(surface, Y, src.faces, deformed_solve, t_diag or 1.0,
                                   to_work.scale)
     next(steps)
     yield Progress("map", total - 1, total, "quality report: flipped triangles",
@@ -914,14 +949,14 @@ def correspond_iter(source, target, markers: Markers, params: CorrespondencePara
     seconds = time.perf_counter() - t_start
     yield Progress("map", total - 1, total, f"{len(pairs):,} triangle pairs; quality report",
                    {"step": len(params.w_closest), "iteration": params.iterations, "energy": energy})
-    report = quality_report(src, tgt, markers, deformed, pairs, surface=surface_fields)
+    report = quality_report(file_src, tgt, markers, deformed, pairs, surface=surface_fields)
     report["seconds"] = seconds
     report.update(solve_stats)
     info = params.to_dict()
     info["alignment"] = {"scale": float(sim.scale), "rotation": sim.rotation.tolist(),
                          "translation": sim.translation.tolist()}
     corr = Correspondence(pairs=pairs, deformed=deformed, params=info,
-                          source_hash=mesh_hash(src.vertices, src.faces),
+                          source_hash=mesh_hash(file_src.vertices, file_src.faces),
                           target_hash=mesh_hash(tgt.vertices, tgt.faces),
                           markers_hash=markers_hash(markers), report=report)
     yield Progress("map", total, total, f"{len(pairs)} triangle pairs",

@@ -210,9 +210,9 @@ def validate_mesh(
         k, (i, j) = seam
         notes.append(f"{k} vertices lie exactly on another vertex without sharing its triangles (first "
                      f"vertex {j} on vertex {i}): the surface is cut there (split at UV or normal seams, or "
-                     "between materials, as glTF and some exporters write meshes), and the transfer does not "
-                     "hold the two sides of a cut together, so the results can open cracks along it. Export "
-                     "the mesh with such vertices merged")
+                     "between materials, as glTF and some exporters write meshes); the transfer and the "
+                     "correspondence join such vertices for the solve (one unknown per position, the result "
+                     "copied to every copy), so the file's vertex order is kept and the cut stays closed")
     for note in notes:
         warnings.warn(f"{where}: {note}", MeshWarning, stacklevel=3)
     return notes

@@ -63,6 +63,13 @@ correspondence adds along the map's border does not bias it.  A component
 without pairs (an unmatched eyeball) has its centroid follow that
 displacement.  When every target triangle is matched the rule above applies
 unchanged.
+
+Seams.  A target cut at seams (vertices at exactly the same position, each
+side's triangles using its own copy) is solved on its welded mesh
+(:mod:`dtviewer.core.weld`): one unknown per position, faces re-indexed for
+the system, every output the welded result copied back to each copy (the
+file's vertex order and count are kept).  Pins on copies of one position are
+one pin; the centroids count each position once (on the source too).
 """
 
 from __future__ import annotations
@@ -77,11 +84,12 @@ from scipy.sparse.csgraph import connected_components
 
 from .gradients import degenerate_faces, frame_operator_coefficients, frames, inverse_frames
 from .linalg import Factor, estimate_factor_seconds, spmm_add
-from .meshio import as_mesh, bbox_diagonal, surface_points
+from .meshio import Mesh, as_mesh, bbox_diagonal, surface_points
 from .memory import check_memory, estimate_transfer_bytes
 from .progress import Progress, Work, run
 from .regions import unmatched_faces
 from .errors import DtviewerError
+from .weld import weld
 
 
 #: default weight ``w_u`` of the identity term on target triangles the map does not reach
@@ -265,6 +273,12 @@ class Transfer:
                     "apply; compute a correspondence first (dtviewer correspond, or --markers).")
             mapping = identity_mapping(m)
         pairs = _check_mapping(mapping, self.source.n_faces if self.source else None, m)
+        # the solve's mesh: vertices at exactly one position (a mesh cut at seams) are one unknown;
+        # every result is copied back to each file vertex (see dtviewer.core.weld)
+        self._weld = weld(self.target.vertices)
+        self._mesh = self.target if self._weld is None else Mesh(
+            self.target.vertices[self._weld.keep], self._weld.faces(self.target.faces),
+            name=self.target.name, path=self.target.path)
         keep = ~degenerate_faces(self.target.vertices, self.target.faces)[pairs[:, 1]]
         if self.source is not None:
             keep &= ~degenerate_faces(self.source.vertices, self.source.faces)[pairs[:, 0]]
@@ -284,6 +298,21 @@ class Transfer:
         self.constraints = np.asarray([] if constraints is None else constraints, np.int64).ravel()
         if len(cons) != len(self.constraints):
             raise TransferError("a constrained target vertex is listed twice")
+        self._cons_first = None
+        cons_w = self.constraints
+        if self._weld is not None:
+            # pins on copies of one welded vertex are one pin (their positions must agree, per pose)
+            w_of = self._weld.inverse[self.constraints]
+            cons_w, first = np.unique(w_of, return_index=True)
+            first = np.sort(first)
+            cons_w = w_of[first]
+            self._cons_first = first if len(first) != len(w_of) else None
+            self._cons_welded_of = w_of
+        if self.anchor[0] == "vertex" and self._weld is not None:
+            self._anchor_w = int(self._weld.inverse[self.anchor[1]])
+        else:
+            self._anchor_w = self.anchor[1]
+        n, m = self._mesh.n_vertices, m
         self.unmatched_weight = check_unmatched_weight(unmatched_weight)
         self.unmatched = unmatched_triangles(self.target.vertices, self.target.faces, pairs)
         # the identity rows of unmatched triangles, and the placement that compares matched parts only
@@ -303,14 +332,14 @@ class Transfer:
         R = (AvT - B @ Dinv @ A4.T).tocsr()           # Av^T P, (n, 3k [+ 3u])
         K = (R @ Av).tocsr()                           # Av^T P Av, (n, n)
         K = ((K + K.T) * 0.5).tocsr()
-        self._layout = self._make_layout(K, self.constraints)
+        self._layout = self._make_layout(K, cons_w)
         free, fixed = self._layout.free, self._layout.fixed
         labels = self._layout.labels
         n_comp = len(self._layout.translate)
         counts = np.bincount(labels, minlength=n_comp).astype(np.float64)
         # per-component averaging (the batched placement's centroids) and the reference's centroids
         self._comp_mean = sp.csr_matrix((1.0 / counts[labels], (labels, np.arange(n))), shape=(n_comp, n))
-        self._ref_centroids = np.asarray(self._comp_mean @ self.target.vertices)
+        self._ref_centroids = np.asarray(self._comp_mean @ self._mesh.vertices)
         k3 = 3 * len(pairs)
         self._R_free = R[free][:, :k3] if self._partial else R[free]
         # constant part of the reduced right-hand side: the identity rows' (None without them)
@@ -341,20 +370,26 @@ class Transfer:
                        f"{self.factorization_seconds:.1f} s; source operators")
         if self.source is not None:
             self._src_inv = inverse_frames(frames(self.source.vertices, self.source.faces))
+            self._src_weld = src_weld = weld(self.source.vertices)
             if self._partial:
                 # matched parts only: the source triangles of the pairs and the matched target triangles
                 src_used = np.unique(self.source.faces[pairs[:, 0]])
-                tgt_used = np.unique(self.target.faces[pairs[:, 1]])
-                self._scale = (bbox_diagonal(self.target.vertices[tgt_used])
+                tgt_used = np.unique(self._mesh.faces[pairs[:, 1]])
+                self._scale = (bbox_diagonal(self._mesh.vertices[tgt_used])
                                / max(bbox_diagonal(self.source.vertices[src_used]), 1e-300))
                 self._src_pair_faces = self.source.faces[pairs[self._placement_sample(), 0]]
                 self._src_centroid = _centroids(self.source.vertices, self._src_pair_faces)
             else:
                 # measured on the surface: a source vertex no face uses moves nothing
-                self._scale = (bbox_diagonal(surface_points(self.target))
+                self._scale = (bbox_diagonal(surface_points(self._mesh))
                                / max(bbox_diagonal(surface_points(self.source)), 1e-300))
                 used = np.zeros(self.source.n_vertices, bool)
                 used[self.source.faces.ravel()] = True
+                if src_weld is not None:
+                    # a source cut at seams: each position counts once in its centroid, as the target's
+                    first = np.zeros(self.source.n_vertices, bool)
+                    first[src_weld.keep] = True
+                    used &= first
                 self._src_on_surface = None if used.all() else np.flatnonzero(used)
                 self._src_centroid = self._src_mean(self.source.vertices)
             self._comp_follow = self._make_component_follow()
@@ -367,7 +402,7 @@ class Transfer:
     def _rows(self) -> tuple[sp.csr_matrix, sp.csr_matrix]:
         """``Av``, ``A4`` of the whole least-squares problem: the pairs' rows, then (if any) the
         identity rows of the unmatched triangles scaled by ``sqrt(w_u)``."""
-        V, F = self.target.vertices, self.target.faces
+        V, F = self._mesh.vertices, self._mesh.faces
         Av, A4 = assemble(V, F, self.pairs)
         if not self._partial:
             return Av, A4
@@ -394,12 +429,12 @@ class Transfer:
         if len(lay.translate) < 2 or self.source is None:
             return None
         parts = np.zeros(len(lay.translate), bool)          # components with faces (not a stray vertex)
-        parts[lay.labels[self.target.faces[:, 0]]] = True
+        parts[lay.labels[self._mesh.faces[:, 0]]] = True
         if parts.sum() < 2:
             return None
         # the median rule looks at evenly spaced pairs; the centroid rule at every pair's vertices
         P = self.pairs[self._placement_sample()] if self._partial else self.pairs
-        comp = lay.labels[self.target.faces[P[:, 1], 0]]
+        comp = lay.labels[self._mesh.faces[P[:, 1], 0]]
         out = []
         for c in np.unique(comp):
             if lay.translate[c]:
@@ -408,6 +443,8 @@ class Transfer:
                     out.append((int(c), f, _centroids(self.source.vertices, f)))
                 else:                                      # the centroid rule, over the vertices
                     v = np.unique(f)
+                    if self._src_weld is not None:               # each position once
+                        v = self._src_weld.keep[np.unique(self._src_weld.inverse[v])]
                     out.append((int(c), v, self.source.vertices[v].mean(axis=0)))
         return out or None
 
@@ -432,12 +469,12 @@ class Transfer:
         """Per component holding sampled pairs: ``(component, target faces (p, 3), their reference
         centroids (p, 3))``, for the median placement."""
         labels = self._layout.labels
-        t_faces = self.target.faces[self.pairs[self._placement_sample(), 1]]
+        t_faces = self._mesh.faces[self.pairs[self._placement_sample(), 1]]
         comp = labels[t_faces[:, 0]]
         out = []
         for c in np.unique(comp):
             f = t_faces[comp == c]
-            out.append((int(c), f, _centroids(self.target.vertices, f)))
+            out.append((int(c), f, _centroids(self._mesh.vertices, f)))
         # components without pairs that the anchor moves: placed by their centroid
         self._centroid_comps = np.setdiff1d(np.flatnonzero(self._layout.translate), comp)
         return out
@@ -562,22 +599,46 @@ class Transfer:
         if self._rhs_constant is not None:
             r_free = r_free + self._rhs_constant
         lay = self._layout
-        ref = self.target.vertices
+        ref = self._mesh.vertices
         x_c = ref[lay.fixed].copy()
         if lay.n_user:
             if constraint_positions is not None:
-                pos = np.asarray(constraint_positions, np.float64)
-                if pos.shape != (lay.n_user, 3):
-                    raise TransferError(f"constraint positions must be ({lay.n_user}, 3), got {pos.shape}")
-                x_c[: lay.n_user] = pos
+                x_c[: lay.n_user] = self._constraint_positions(constraint_positions)
         X = ref.copy()
         X[lay.fixed] = x_c
         X[lay.free] = self._factor.solve(r_free - self._K_fc @ x_c)
-        return self._place(X, displacement)
+        X = self._place(X, displacement)
+        return X if self._weld is None else self._weld.expand(X)
+
+    _cons_first = None      # with pins on copies of one welded vertex: the first pin of each
+
+    def _constraint_positions(self, positions) -> np.ndarray:
+        """Positions ``(c, 3)`` of the constrained vertices (one per listed vertex) as the solve's
+        ``(c_w, 3)``: pins on copies of one welded vertex must agree, and count once."""
+        c = len(self.constraints)
+        pos = np.asarray(positions, np.float64)
+        if pos.shape != (c, 3):
+            raise TransferError(f"constraint positions must be ({c}, 3), got {pos.shape}")
+        first = self._cons_first
+        if first is None:
+            return pos
+        w_of = self._cons_welded_of
+        owner = np.empty(self._mesh.n_vertices, np.int64)
+        owner[w_of[first]] = first
+        lead = owner[w_of]                                   # the first pin on each pin's welded vertex
+        bad = np.flatnonzero((pos != pos[lead]).any(axis=1))
+        if bad.size:
+            i, j = int(self.constraints[lead[bad[0]]]), int(self.constraints[bad[0]])
+            raise TransferError(
+                f"constrained target vertices {i} and {j} sit at one position (a mesh cut at a seam: "
+                f"they are one vertex in the solve) but are pinned to different positions "
+                f"{pos[lead[bad[0]]].tolist()} and {pos[bad[0]].tolist()}; pin only one of them, or give "
+                "both the same position")
+        return pos[first]
 
     def _place(self, X: np.ndarray, displacement: np.ndarray | None) -> np.ndarray:
         lay = self._layout
-        ref = self.target.vertices
+        ref = self._mesh.vertices
         labels = lay.labels
         n_comp = len(lay.translate)
         counts = np.bincount(labels, minlength=n_comp).astype(np.float64)[:, None]
@@ -595,7 +656,7 @@ class Transfer:
                 base[self._centroid_comps] = (centroids(ref) - centroids(X))[self._centroid_comps]
             for c, faces, c_ref in self._pair_groups:
                 base[c] = -_median(_centroids(X, faces) - c_ref)
-        mode, k = self.anchor
+        mode, k = self.anchor[0], self._anchor_w
         d = np.zeros(3)
         if mode == "centroid" and displacement is not None:
             d = np.asarray(displacement, np.float64)
@@ -686,10 +747,10 @@ class Transfer:
         ws = self._workspace(b, precision)
         W = ws["W"]                                                         # (n_s, b, 3)
         W.transpose(1, 0, 2)[...] = Ps
-        out = np.empty((b, self.target.n_vertices, 3))
+        out = np.empty((b, self._mesh.n_vertices, 3))
         self._poses(ws, constraint_positions, precision, out)
         self._release(ws)
-        return out
+        return out if self._weld is None else self._weld.expand(out, axis=1)
 
     def _workspace(self, b: int, precision: str) -> dict:
         """Buffers of a batch of ``b`` poses, kept between batches (fresh memory costs a page fault
@@ -718,7 +779,7 @@ class Transfer:
         W, R = ws["W"], ws["R"]
         b = W.shape[1]
         lay = self._layout
-        ref = self.target.vertices
+        ref = self._mesh.vertices
         nf, nc = len(lay.free), len(lay.fixed)
         multi = self.multi_solver(precision) if allow_multi and b >= self.MULTI_MIN else None
         E = self._scaled_normals(W, multi._kernels if multi is not None else None, ws["E"])  # (m_u, b, 3)
@@ -737,10 +798,7 @@ class Transfer:
                 for i, cp in enumerate(constraint_positions):
                     if cp is None:
                         continue
-                    pos = np.asarray(cp, np.float64)
-                    if pos.shape != (lay.n_user, 3):
-                        raise TransferError(f"constraint positions must be ({lay.n_user}, 3), got {pos.shape}")
-                    x_c[: lay.n_user, i] = pos
+                    x_c[: lay.n_user, i] = self._constraint_positions(cp)
             spmm_add(self._ops_K_fc, x_c.reshape(nc, 3 * b), R2)            # minus K_fc x_c
             out[:, lay.fixed] = x_c.transpose(1, 0, 2)
         if multi is not None:
@@ -793,9 +851,9 @@ class Transfer:
             self._ops_constant_delta = None            # no multi-column solve without CHOLMOD
             return
         self._ops_rows = lay.free[order]
-        self._ops_ref = self.target.vertices[self._ops_rows]                  # (nf, 3), see _poses
+        self._ops_ref = self._mesh.vertices[self._ops_rows]                  # (nf, 3), see _poses
         self._ops_constant = np.ascontiguousarray(const[order])
-        self._ops_constant_delta = self._ops_constant - (self._K_ff @ self.target.vertices[lay.free])[order]
+        self._ops_constant_delta = self._ops_constant - (self._K_ff @ self._mesh.vertices[lay.free])[order]
         self._ops_K_fc = neg_K_fc[order].tocsr()
         if self.source is not None:
             self._L_pos = self._L_pos[order].tocsr()
@@ -810,14 +868,14 @@ class Transfer:
                 X[i] = self._place(X[i], self.part_displacements(np.ascontiguousarray(W[:, i])))
             return
         lay = self._layout
-        ref = self.target.vertices
+        ref = self._mesh.vertices
         labels = lay.labels
         n_comp = len(lay.translate)
         if n_comp == 1:
             base = self._ref_centroids[None] - X.mean(axis=1)[:, None]              # (b, 1, 3)
         else:
             base = self._ref_centroids[None] - np.stack([self._comp_mean @ x for x in X])   # (b, n_comp, 3)
-        mode, k = self.anchor
+        mode, k = self.anchor[0], self._anchor_w
         d = np.zeros((b, 3))
         if mode == "centroid" and self.source is not None:
             d = self._scale * (self._src_mean(W) - self._src_centroid[None, :])
@@ -870,7 +928,14 @@ class Transfer:
             for i, P in enumerate(poses[start:stop]):
                 ws["W"][:, i] = self._check_pose(P)
             cps = None if constraint_positions is None else list(constraint_positions[start:stop])
-            self._poses(ws, cps, precision, out[start:stop], multi)
+            if self._weld is None:
+                self._poses(ws, cps, precision, out[start:stop], multi)
+            else:                                   # solved on the welded mesh, copied to each copy
+                done = ws.get("X")
+                if done is None:
+                    done = ws["X"] = np.empty((stop - start, self._mesh.n_vertices, 3))
+                self._poses(ws, cps, precision, done, multi)
+                self._weld.expand(done, axis=1, out=out[start:stop])
             self._release(ws)
             seconds = (time.perf_counter() - t0) / (stop - start)
             for i in range(start, stop):
