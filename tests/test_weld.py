@@ -176,3 +176,34 @@ def test_a_copy_used_only_by_a_degenerate_triangle_moves_with_its_vertex():
     X = T.pose(P)
     assert np.array_equal(X[-1], X[6])            # before: held where the centroid took it
     assert np.abs(X - P).max() <= 1e-9 * bbox_diagonal(V)
+
+
+@pytest.mark.parametrize("partial", [False, True])
+@pytest.mark.parametrize("two_parts", [False, True])
+def test_a_seamed_target_gives_the_uncut_targets_result(partial, two_parts):
+    """Onto the cut cylinder from the uncut one (a partial map, a second part, the vertex anchor):
+    the same vertices as onto the uncut cylinder, copied to the copies."""
+    V, F, copies, col0 = seamed_cylinder()
+    n = len(V) - len(copies)
+    Vp, Fp = cylinder(N_AROUND, N_ALONG)
+    if two_parts:                                  # a second, uncut part (a prop) after the cylinder
+        Vq, Fq = cylinder(6, 3, radius=0.1, length=0.5)
+        Vq = Vq + [0.5, 0.8, 0.0]
+        Vp, Fp = np.concatenate([Vp, Vq]), np.concatenate([Fp, Fq + len(Vp)])
+        # the cut cylinder's file: its vertices, the prop's, then the copies
+        V = np.concatenate([V[:n], Vq, V[n:]])
+        F = np.where(F >= n, F + len(Vq), F)
+        F = np.concatenate([F, Fq + n])
+        copies = copies + len(Vq)
+        n = len(Vp)
+    pairs = np.stack([np.arange(len(Fp))] * 2, 1)
+    if partial:
+        pairs = pairs[Vp[Fp].mean(axis=1)[:, 0] < 1.2]   # the map reaches part of the target only
+    Ps = poses_of(Vp)
+    diag = bbox_diagonal(Vp)
+    for anchor in ("centroid", "vertex:5"):
+        plain = Transfer((Vp, Fp), pairs, source=(Vp, Fp), anchor=anchor).poses(Ps)
+        seamed = Transfer((V, F), pairs, source=(Vp, Fp), anchor=anchor).poses(Ps)
+        assert seamed.shape == (len(Ps), len(V), 3)
+        assert np.abs(seamed[:, :n] - plain).max() <= 1e-9 * diag
+        assert np.array_equal(seamed[:, copies], seamed[:, col0])

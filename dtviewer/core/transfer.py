@@ -952,7 +952,9 @@ class Transfer:
         the same vertices held gives the same vertex solution as
         :meth:`solve` (used by tests and the benchmark baseline).  The rows
         are the pairs', then the unmatched triangles' identity rows when
-        ``unmatched_weight > 0``.
+        ``unmatched_weight > 0``.  Columns and fixed indices are the solve's
+        vertices: those of the welded target for a target cut at seams
+        (see :mod:`dtviewer.core.weld`), else the target's own.
         """
         Av, A4 = self._rows()
         return sp.hstack([Av, A4]).tocsr(), self._layout.fixed
