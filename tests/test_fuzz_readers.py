@@ -14,6 +14,7 @@ import io
 import json
 import os
 import re
+import struct
 import tempfile
 import warnings
 from pathlib import Path
@@ -126,10 +127,24 @@ def _seeds() -> dict[str, list[bytes]]:
                  "property float z\nelement face %d\nproperty list uchar int vertex_indices\nend_header\n"
                  % (len(V), len(F)) + "".join(f"{x:.6g} {y:.6g} {z:.6g}\n" for x, y, z in V)
                  + "".join(f"3 {a} {b} {c}\n" for a, b, c in F))
-    out["ply"] = [(WORK / "seed.ply").read_bytes(), ascii_ply.encode()]
+    # polygons (a quad, a pentagon: a triangle with its last corner repeated) mixed with triangles,
+    # which the PLY and OFF readers triangulate themselves
+    polygons = [[a, b, c, c] for a, b, c in F[:6]] + [[a, b, c, c, c] for a, b, c in F[6:9]] + F[9:].tolist()
+    ply_head = ("ply\nformat %s 1.0\nelement vertex %d\nproperty float x\nproperty float y\n"
+                "property float z\nelement face %d\nproperty list uchar int vertex_indices\nend_header\n")
+    poly_plies = [(ply_head % ("ascii", len(V), len(polygons))
+                   + "".join(f"{x:.6g} {y:.6g} {z:.6g}\n" for x, y, z in V)
+                   + "".join(f"{len(q)} " + " ".join(map(str, q)) + "\n" for q in polygons)).encode()]
+    for fmt, e in (("binary_little_endian", "<"), ("binary_big_endian", ">")):
+        poly_plies.append((ply_head % (fmt, len(V), len(polygons))).encode()
+                          + b"".join(struct.pack(e + "3f", *v) for v in V.tolist())
+                          + b"".join(struct.pack(f"{e}B{len(q)}i", len(q), *q) for q in polygons))
+    out["ply"] = [(WORK / "seed.ply").read_bytes(), ascii_ply.encode(), *poly_plies]
     off = f"OFF\n{len(V)} {len(F)} 0\n" + "".join(f"{x:.6g} {y:.6g} {z:.6g}\n" for x, y, z in V) + \
         "".join(f"3 {a} {b} {c}\n" for a, b, c in F)
-    out["off"] = [off.encode()]
+    poly_off = f"OFF\n{len(V)} {len(polygons)} 0\n" + "".join(f"{x:.6g} {y:.6g} {z:.6g}\n" for x, y, z in V) + \
+        "".join(f"{len(q)} " + " ".join(map(str, q)) + "\n" for q in polygons)
+    out["off"] = [off.encode(), poly_off.encode()]
     tm = trimesh.Trimesh(V, F, process=False)
     out["stl"] = [trimesh.exchange.stl.export_stl(tm), trimesh.exchange.stl.export_stl_ascii(tm).encode()]
     from dtviewer.core.export import write_glb_sequence

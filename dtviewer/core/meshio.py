@@ -395,7 +395,8 @@ def load_mesh(path: str | os.PathLike, *, validate: bool = True, join_stl_corner
 
     Supported: OBJ, PLY, OFF, STL, GLB/glTF (a scene's meshes are joined in
     the file's node order, placed by their node transforms, with a warning).  Polygons with more than three corners are
-    triangulated, with a :class:`MeshWarning`.
+    triangulated, with a :class:`MeshWarning`, the same way in every format: polygon by polygon in
+    file order, each a fan from its first corner (:func:`_fan_triangles`).
 
     Returns
     -------
@@ -467,18 +468,31 @@ def load_mesh(path: str | os.PathLike, *, validate: bool = True, join_stl_corner
             else:
                 loaded = trimesh.load(str(path), process=False, maintain_order=True)
     except IndexError as exc:
-        raise MeshError(f"{path}: a face uses a vertex index beyond the vertex list ({exc}); the file "
-                        "is truncated or its indices are off.") from None
+        loaded = _polygons_in_file_order(path, suffix)   # trimesh cannot read every polygon file
+        if loaded is None:
+            raise MeshError(f"{path}: a face uses a vertex index beyond the vertex list ({exc}); the file "
+                            "is truncated or its indices are off.") from None
     except Exception as exc:  # trimesh raises many types for bad files
-        raise MeshError(f"{path}: could not be read as {suffix[1:].upper()} ({exc}); "
-                        "check that the file is a valid mesh.") from None
-    try:
-        V, F = _trimesh_arrays(loaded, path)
-    except MeshError:
-        raise
-    except Exception as exc:  # what trimesh parsed is inconsistent (e.g. a vertex with 2 coordinates)
-        raise MeshError(f"{path}: could not be read as {suffix[1:].upper()} ({' '.join(str(exc).split())}); "
-                        "check that every vertex has three coordinates and the file is a valid mesh.") from None
+        loaded = _polygons_in_file_order(path, suffix)
+        if loaded is None:
+            raise MeshError(f"{path}: could not be read as {suffix[1:].upper()} ({exc}); "
+                            "check that the file is a valid mesh.") from None
+    if isinstance(loaded, tuple):
+        V, F = loaded
+    else:
+        try:
+            V, F = _trimesh_arrays(loaded, path)
+        except MeshError:
+            raise
+        except Exception as exc:  # what trimesh parsed is inconsistent (e.g. a vertex with 2 coordinates)
+            raise MeshError(f"{path}: could not be read as {suffix[1:].upper()} ({' '.join(str(exc).split())}); "
+                            "check that every vertex has three coordinates and the file is a valid mesh.") from None
+        if declared_f is not None and len(F) > declared_f:
+            # polygons: trimesh groups the triangles by polygon size (or all quads' first halves
+            # first); every reader gives them polygon by polygon in file order instead
+            own = _polygons_in_file_order(path, suffix, obj_text, len(V), strict=True)
+            if own is not None and own[0].shape == V.shape and _same_rows(own[1], F):
+                V, F = (own[0] if suffix != ".obj" else V), own[1]
     expected = declared_v if suffix == ".obj" else None
     if expected is not None and expected != len(V):
         raise MeshError(f"{path}: has {expected} 'v' lines but {len(V)} vertices were read; the file "
@@ -732,6 +746,253 @@ def _trimesh_arrays(loaded, path) -> tuple[np.ndarray, np.ndarray]:
                         "indices; check the face records.")
     F = F.astype(np.int64) if F.size else np.zeros((0, 3), np.int64)
     return V, F
+
+
+def _same_rows(A: np.ndarray, B: np.ndarray) -> bool:
+    """Whether two ``(m, 3)`` arrays hold the same rows, in any order."""
+    if A.shape != B.shape:
+        return False
+    return bool(np.array_equal(A[np.lexsort(A.T[::-1])], B[np.lexsort(B.T[::-1])]))
+
+
+def _polygons_in_file_order(path: Path, suffix: str, obj_text: bytes | None = None,
+                            n_vertices: int | None = None, *, strict: bool = False):
+    """``(vertices, triangles)`` of an OBJ, PLY or OFF file with polygons, triangulated by
+    :func:`_fan_triangles` polygon by polygon in file order; None for a file of triangles only, or
+    one these readers do not take (the trimesh reading, or its error, stands).  OBJ gives no
+    vertices (zeros; trimesh's are kept) and needs ``obj_text`` and ``n_vertices``.  A PLY or OFF
+    file whose data does not add up to its header is a :class:`MeshError` when ``strict``, else
+    None."""
+    try:
+        return _polygons_read(path, suffix, obj_text, n_vertices)
+    except _Damaged as exc:
+        if not strict:
+            return None
+        raise MeshError(f"{path}: the {suffix[1:].upper()} data does not match its header: {exc}; the file "
+                        "is truncated or damaged.") from None
+
+
+def _polygons_read(path: Path, suffix: str, obj_text: bytes | None, n_vertices: int | None):
+    if suffix == ".obj":
+        if obj_text is None or n_vertices is None:
+            return None
+        polygons = _obj_polygons(obj_text, n_vertices)
+        V = np.zeros((n_vertices, 3))
+    elif suffix == ".ply":
+        read = _read_ply_polygons(path)
+        polygons = None if read is None else read[1:]
+        V = None if read is None else read[0]
+    elif suffix == ".off":
+        read = _read_off_polygons(path)
+        polygons = None if read is None else read[1:]
+        V = None if read is None else read[0]
+    else:
+        return None
+    if polygons is None or not (polygons[0] != 3).any():
+        return None
+    return V, _fan_triangles(*polygons)
+
+
+def _fan_triangles(counts: np.ndarray, corners: np.ndarray) -> np.ndarray:
+    """Triangles ``(m, 3) int64`` of polygons given by their corner counts and their corners one
+    polygon after another: polygon by polygon in that order, each a fan from its first corner,
+    ``(a, b, c, d, e)`` giving ``(a, b, c), (a, c, d), (a, d, e)``; a quad ``(a, b, c, d)`` gives
+    ``(a, b, c), (c, d, a)`` (the same second triangle as ``(a, c, d)``, with the corners the OBJ
+    reader has always given it)."""
+    counts = np.asarray(counts, np.int64)
+    corners = np.asarray(corners, np.int64)
+    starts = np.cumsum(counts) - counts
+    n_tri = counts - 2
+    poly = np.repeat(np.arange(len(counts)), n_tri)
+    j = np.arange(int(n_tri.sum())) - np.repeat(np.cumsum(n_tri) - n_tri, n_tri)
+    s = starts[poly]
+    F = np.stack([corners[s], corners[s + j + 1], corners[s + j + 2]], axis=1)
+    second_of_quad = (counts[poly] == 4) & (j == 1)
+    F[second_of_quad] = F[second_of_quad][:, [1, 2, 0]]
+    return F
+
+
+def _checked_polygons(counts: list, corners: list, n_vertices: int):
+    """``(counts, corners)`` as arrays, or None when a polygon has fewer than three corners or a
+    corner is not a vertex (the caller then leaves the file to the reader that reports it)."""
+    try:
+        counts_a = np.asarray(counts, np.int64)
+        corners_a = np.asarray(corners, np.int64)
+    except OverflowError:                 # an index beyond int64 is beyond the vertices
+        return None
+    if not len(counts_a) or counts_a.min() < 3 or corners_a.min() < 0 or corners_a.max() >= n_vertices:
+        return None
+    return counts_a, corners_a
+
+
+def _obj_polygons(text: bytes, n_vertices: int):
+    """``(corner counts, 0-based corners)`` of the face lines of a cleaned OBJ text (absolute
+    indices), or None."""
+    counts, corners = [], []
+    for line in text.split(b"\n"):
+        if line[:2] in (b"f ", b"f\t"):
+            try:
+                idx = [int(w.split(b"/", 1)[0]) - 1 for w in line[2:].split()]
+            except ValueError:
+                return None
+            counts.append(len(idx))
+            corners.extend(idx)
+    return _checked_polygons(counts, corners, n_vertices)
+
+
+class _Damaged(MeshError):
+    """A PLY or OFF file's data does not add up to what its header declares."""
+
+
+_PLY_TYPES = {b"char": "i1", b"int8": "i1", b"uchar": "u1", b"uint8": "u1", b"short": "i2", b"int16": "i2",
+              b"ushort": "u2", b"uint16": "u2", b"int": "i4", b"int32": "i4", b"uint": "u4", b"uint32": "u4",
+              b"float": "f4", b"float32": "f4", b"double": "f8", b"float64": "f8"}
+
+
+def _read_ply_polygons(path: Path):
+    """``(vertices (n, 3) float64, corner counts, corners)`` of a PLY file's ``vertex`` element and
+    its ``face`` element's ``vertex_indices`` lists, in file order; None when the file is not that
+    plain case or does not add up (the caller then leaves it to trimesh, which reports it)."""
+    try:
+        data = path.read_bytes()
+        end = data.find(b"end_header")
+        if not data.startswith(b"ply") or end < 0:
+            return None
+        body_start = data.index(b"\n", end) + 1
+        fmt, elements = None, []
+        for line in data[:end].split(b"\n")[1:]:
+            w = line.split()
+            if not w or w[0] in (b"comment", b"obj_info"):
+                continue
+            if w[0] == b"format":
+                fmt = w[1]
+            elif w[0] == b"element":
+                elements.append((w[1], int(w[2]), []))
+            elif w[0] == b"property":
+                if w[1] == b"list":
+                    elements[-1][2].append((w[4], _PLY_TYPES[w[2]], _PLY_TYPES[w[3]]))
+                else:
+                    elements[-1][2].append((w[2], None, _PLY_TYPES[w[1]]))
+            else:
+                return None
+        names = [e[0] for e in elements]
+        if b"vertex" not in names or b"face" not in names:
+            return None
+        order = {b"binary_little_endian": "<", b"binary_big_endian": ">"}.get(fmt)
+        if order is None and fmt != b"ascii":
+            return None
+        if any(p[1] is not None for p in elements[names.index(b"vertex")][2]):
+            return None
+    except (ValueError, KeyError, IndexError, OSError):
+        return None
+    try:
+        body = data[body_start:]
+        tokens = body.split() if order is None else None
+        pos = 0
+        V = counts = corners = None
+        for name, count, props in elements:
+            if count < 0:
+                return None
+            if all(p[1] is None for p in props):           # fixed-size records
+                if order is None:
+                    k = len(props)
+                    rows = np.array([float(t) for t in tokens[pos:pos + count * k]], np.float64)
+                    pos += count * k
+                    if rows.size != count * k:
+                        raise _Damaged(f"the {name.decode('ascii', 'replace')} records end early")
+                    rows = rows.reshape(count, k)
+                    columns = {p[0]: rows[:, i].astype(p[2]) for i, p in enumerate(props)}
+                else:
+                    dtype = np.dtype([(p[0].decode("ascii", "replace") + f"_{i}", order + p[2])
+                                      for i, p in enumerate(props)])
+                    if pos + count * dtype.itemsize > len(body):
+                        raise _Damaged(f"the {name.decode('ascii', 'replace')} records end early")
+                    rows = np.frombuffer(body, dtype, count, pos)
+                    pos += count * dtype.itemsize
+                    columns = {p[0]: rows[dtype.names[i]] for i, p in enumerate(props)}
+                if name == b"vertex":
+                    if not all(c in columns for c in (b"x", b"y", b"z")):
+                        return None
+                    V = np.stack([columns[c].astype(np.float64) for c in (b"x", b"y", b"z")], axis=1)
+                continue
+            lists: dict[bytes, list] = {}
+            sizes: dict[bytes, list] = {}
+            for _ in range(count):                          # records with lists: one at a time
+                for pname, ctype, itype in props:
+                    if order is None:
+                        if ctype is None:
+                            pos += 1
+                            continue
+                        n = int(tokens[pos])
+                        values = [int(t) for t in tokens[pos + 1:pos + 1 + n]]
+                        pos += 1 + n
+                        if len(values) != n:
+                            raise _Damaged("the face records end early")
+                    else:
+                        if ctype is None:
+                            pos += np.dtype(itype).itemsize
+                            continue
+                        n = int(np.frombuffer(body, order + ctype, 1, pos)[0])
+                        pos += np.dtype(ctype).itemsize
+                        values = np.frombuffer(body, order + itype, n, pos).tolist()
+                        pos += n * np.dtype(itype).itemsize
+                    lists.setdefault(pname, []).extend(values)
+                    sizes.setdefault(pname, []).append(n)
+            if name == b"face":
+                key = next((k for k in (b"vertex_indices", b"vertex_index") if k in sizes), None)
+                if key is None and count:
+                    return None
+                counts, corners = sizes.get(key, []), lists.get(key, [])
+        if V is None or counts is None:
+            return None
+        end = len(tokens) if order is None else len(body)
+        if pos != end:
+            raise _Damaged(f"{'values' if order is None else 'bytes'} {pos} are what the header declares, "
+                           f"but the data has {end}")
+    except _Damaged:
+        raise
+    except (ValueError, IndexError, OverflowError) as exc:
+        raise _Damaged(f"the data does not match the header ({' '.join(str(exc).split())})") from None
+    checked = _checked_polygons(counts, corners, len(V))
+    return None if checked is None else (V, *checked)
+
+
+def _read_off_polygons(path: Path):
+    """``(vertices (n, 3) float64, corner counts, corners)`` of an OFF file, faces in file order;
+    None when the file is not the plain case or does not add up (the caller then leaves it to
+    trimesh, which reports it)."""
+    try:
+        lines = [line.split() for line in _OBJ_COMMENT.sub(b"", path.read_bytes()).splitlines()]
+        lines = [w for w in lines if w]
+        if not lines or lines[0][0].upper() not in (b"OFF", b"COFF"):
+            return None
+        if len(lines[0]) > 1:
+            lines[0] = lines[0][1:]
+        else:
+            lines.pop(0)
+        nv, nf = int(lines[0][0]), int(lines[0][1])
+        if nv < 0 or nf < 0:
+            return None
+    except (ValueError, IndexError, OSError):
+        return None
+    try:
+        if len(lines) < 1 + nv + nf:
+            raise _Damaged(f"it has {len(lines) - 1} vertex and face lines, fewer than the header's {nv + nf}")
+        V = np.array([[float(t) for t in w[:3]] for w in lines[1:1 + nv]], np.float64).reshape(nv, 3)
+        counts, corners = [], []
+        for w in lines[1 + nv:1 + nv + nf]:
+            n = int(w[0])
+            if len(w) < 1 + n:
+                raise _Damaged(f"a face line {b' '.join(w).decode('ascii', 'replace')[:60]!r} has fewer than "
+                               f"its {n} corners")
+            counts.append(n)
+            corners.extend(int(t) for t in w[1:1 + n])
+    except _Damaged:
+        raise
+    except (ValueError, IndexError, OverflowError) as exc:
+        raise _Damaged(f"a record is not numbers ({' '.join(str(exc).split())})") from None
+    checked = _checked_polygons(counts, corners, nv)
+    return None if checked is None else (V, *checked)
 
 
 def _read_obj_fast(path: Path, known_faces: tuple[bytes, np.ndarray] | None = None):
