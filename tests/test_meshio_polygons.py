@@ -151,3 +151,28 @@ def test_damaged_polygon_files_are_mesh_errors_naming_the_file(tmp_path, kind):
     WRITERS[kind](stem, V, bad)
     with pytest.raises(MeshError, match=str(path).replace("\\", "\\\\")):
         load_mesh(path)
+
+
+@pytest.mark.parametrize("fmt", ["ascii", "binary_little_endian", "binary_big_endian"])
+def test_ply_polygons_with_other_properties(tmp_path, fmt):
+    """Vertex and face records carrying more than positions and corners (a normal, a colour, a
+    second list) still give the polygons in file order and the positions."""
+    head = (f"ply\nformat {fmt} 1.0\ncomment exported with extras\nelement vertex {len(V)}\n"
+            "property double x\nproperty double y\nproperty double z\nproperty float nx\n"
+            f"element face {len(POLYGONS)}\nproperty uchar red\nproperty list uchar uint vertex_indices\n"
+            "property list ushort float texcoord\nproperty short flag\nend_header\n").encode()
+    if fmt == "ascii":
+        body = "".join(f"{x!r} {y!r} {z!r} 0.5\n" for x, y, z in V.tolist())
+        body += "".join(f"7 {len(p)} " + " ".join(map(str, p)) + " 2 0.25 0.75 -3\n" for p in POLYGONS)
+        body = body.encode()
+    else:
+        e = "<" if fmt == "binary_little_endian" else ">"
+        body = b"".join(struct.pack(e + "3df", *v, 0.5) for v in V.tolist())
+        body += b"".join(struct.pack(f"{e}BB{len(p)}I", 7, len(p), *p) + struct.pack(e + "H2fh", 2, 0.25, 0.75, -3)
+                         for p in POLYGONS)
+    path = tmp_path / "extras.ply"
+    path.write_bytes(head + body)
+    with pytest.warns(MeshWarning, match="triangulated"):
+        m = load_mesh(path)
+    np.testing.assert_array_equal(m.faces, expected_triangles(POLYGONS))
+    np.testing.assert_array_equal(m.vertices, V)

@@ -15,6 +15,7 @@ from __future__ import annotations
 import glob
 import os
 import re
+import struct
 import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -849,6 +850,10 @@ _PLY_TYPES = {b"char": "i1", b"int8": "i1", b"uchar": "u1", b"uint8": "u1", b"sh
               b"float": "f4", b"float32": "f4", b"double": "f8", b"float64": "f8"}
 
 
+_STRUCT = {"i1": "b", "u1": "B", "i2": "h", "u2": "H", "i4": "i", "u4": "I", "f4": "f", "f8": "d"}
+_STRUCT_SIZE = {k: struct.calcsize(v) for k, v in _STRUCT.items()}
+
+
 def _read_ply_polygons(path: Path):
     """``(vertices (n, 3) float64, corner counts, corners)`` of a PLY file's ``vertex`` element and
     its ``face`` element's ``vertex_indices`` lists, in file order; None when the file is not that
@@ -883,6 +888,9 @@ def _read_ply_polygons(path: Path):
             return None
         if any(p[1] is not None for p in elements[names.index(b"vertex")][2]):
             return None
+        if any(p[0] in (b"vertex_indices", b"vertex_index") and p[2][0] == "f"
+               for p in elements[names.index(b"face")][2]):
+            return None                                     # float indices: trimesh's reading stands
     except (ValueError, KeyError, IndexError, OSError):
         return None
     try:
@@ -924,18 +932,20 @@ def _read_ply_polygons(path: Path):
                             pos += 1
                             continue
                         n = int(tokens[pos])
-                        values = [int(t) for t in tokens[pos + 1:pos + 1 + n]]
+                        values = tokens[pos + 1:pos + 1 + n]
                         pos += 1 + n
                         if len(values) != n:
                             raise _Damaged("the face records end early")
+                        if itype[0] != "f":
+                            values = [int(t) for t in values]
                     else:
                         if ctype is None:
-                            pos += np.dtype(itype).itemsize
+                            pos += _STRUCT_SIZE[itype]
                             continue
-                        n = int(np.frombuffer(body, order + ctype, 1, pos)[0])
-                        pos += np.dtype(ctype).itemsize
-                        values = np.frombuffer(body, order + itype, n, pos).tolist()
-                        pos += n * np.dtype(itype).itemsize
+                        n = struct.unpack_from(order + _STRUCT[ctype], body, pos)[0]
+                        pos += _STRUCT_SIZE[ctype]
+                        values = struct.unpack_from(f"{order}{n}{_STRUCT[itype]}", body, pos)
+                        pos += n * _STRUCT_SIZE[itype]
                     lists.setdefault(pname, []).extend(values)
                     sizes.setdefault(pname, []).append(n)
             if name == b"face":
@@ -951,7 +961,7 @@ def _read_ply_polygons(path: Path):
                            f"but the data has {end}")
     except _Damaged:
         raise
-    except (ValueError, IndexError, OverflowError) as exc:
+    except (ValueError, IndexError, OverflowError, struct.error) as exc:
         raise _Damaged(f"the data does not match the header ({' '.join(str(exc).split())})") from None
     checked = _checked_polygons(counts, corners, len(V))
     return None if checked is None else (V, *checked)
