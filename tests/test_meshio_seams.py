@@ -1,5 +1,6 @@
 """A mesh cut at seams (vertices duplicated at UV or normal seams or between materials, as glTF
-exporters write meshes) is not held together by the transfer: loading it says so."""
+exporters write meshes): loading it says so, and that the copies are joined for the solve (the
+solve itself: tests/test_weld.py)."""
 
 from __future__ import annotations
 
