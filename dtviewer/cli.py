@@ -124,19 +124,21 @@ class _Signals:
         self.signum: int | None = None
 
     def handler(self, signum, frame):
+        # no import here: a signal can arrive while a module is half imported (typing, say), and
+        # importing in the handler then fails on it ("partially initialized module"): exit 70
+        now = self._monotonic()
+        if self.first is not None and now - self.first < 5.0:
+            return        # already stopping: let the clean-up finish
+        self.first, self.signum = now, signum
+        self._interrupt(signum)   # raises Interrupted, or holds it until a lock/rename step has finished
+
+    def __enter__(self) -> "_Signals":
+        import threading
         import time
 
         from dtviewer.core.errors import interrupt
 
-        now = time.monotonic()
-        if self.first is not None and now - self.first < 5.0:
-            return        # already stopping: let the clean-up finish
-        self.first, self.signum = now, signum
-        interrupt(signum)   # raises Interrupted, or holds it until a lock/rename step has finished
-
-    def __enter__(self) -> "_Signals":
-        import threading
-
+        self._monotonic, self._interrupt = time.monotonic, interrupt   # what the handler calls
         if threading.current_thread() is not threading.main_thread():
             return self
         sigs = [signal.SIGINT] + ([signal.SIGTERM] if self.term else [])
