@@ -55,6 +55,20 @@ def test_a_lifted_and_flipped_patch_is_found_named_after_its_marker_and_measured
     assert set(reg["source_vertices"]) >= set(np.flatnonzero(corner))
 
 
+def test_a_region_near_an_unnamed_marker_is_named_by_its_number():
+    """Markers from a .cons file have no names: the region is near "marker 1" (its row), where it
+    was only its place in the bounding box ("-x -y")."""
+    m = _sheet()
+    X = m.vertices.copy()
+    corner = (X[:, 0] < 0.5) & (X[:, 1] < 0.4)
+    X[corner, 2] = 0.2
+    far = int(len(X) - 1)
+    fit = fit_details(m, m, X, _identity_pairs(m),
+                      Markers(np.array([[far, 1], [int(np.flatnonzero(corner)[0]), 0]]), names=["", ""]))
+    assert [r["name"] for r in fit.regions] == ["near marker 1"]
+    assert fit.regions[0]["place"] != fit.regions[0]["name"]
+
+
 def test_many_flipped_triangles_are_a_warning_in_words():
     n = 10_000
     report = {"flipped": 1_769, "p95_distance_pct": 0.3, "source_coverage": 1.0, "target_coverage": 1.0}

@@ -418,7 +418,9 @@ class Scene(QtCore.QObject):
             return
         from dtviewer.core.quality import fit_details_iter
 
+        # regions near an unnamed marker are named by its id, as the markers table shows it
         markers = st.to_markers()
+        markers.names = [m.name or f"marker {m.id}" for m in st.markers]
         self._distance_fp = fp
         self.distances.start(lambda: fit_details_iter(src, tgt, corr.deformed, corr.pairs, markers))
 

@@ -108,9 +108,9 @@ def _nearest_marker_names(point: np.ndarray, markers, source_vertices: np.ndarra
                           count: int = 2) -> list[str]:
     if markers is None or not len(markers):
         return []
-    names = list(markers.names)
-    if not any(names):
-        return []
+    # a marker without a name is called by its number (its row, 0-based, as a .cons file lists
+    # them and the viewer numbers them): a region is near "marker 12" rather than only "+y +z #2"
+    names = [n if n and str(n).strip() else f"marker {i}" for i, n in enumerate(markers.names)]
     P = source_vertices[np.asarray(markers.pairs)[:, 0]]
     d = np.linalg.norm(P - point, axis=1)
     out = []

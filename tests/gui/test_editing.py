@@ -563,6 +563,18 @@ def test_the_verdict_in_words_and_the_worst_regions_with_their_centre_buttons(wi
     assert panel.verdict_level == "poor" and text.startswith(f"Poor: {share * 100:.0f} % of the triangles are flipped")
     assert "add markers near" in text and text.endswith("then solve again")
     assert panel.verdict.styleSheet() == VERDICT_STYLE["poor"]
+    # the same markers unnamed, the first one deleted (ids no longer rows): regions near a marker
+    # are named by the id the table shows
+    st.set_markers(Markers(few.pairs, names=[""] * len(few)))
+    st.delete_markers([st.markers[0].id])
+    ids = [m.id for m in st.markers]
+    unnamed = correspond(scene.source, scene.target, st.to_markers())
+    st.set_correspondence(unnamed)
+    qtbot.waitUntil(lambda: st.result("distances") is not None, timeout=30000)
+    settle()
+    near = [r["name"] for r in st.result("distances").value.regions if r["name"].startswith("near ")]
+    assert near and all(w.startswith("marker ") and int(w.split()[1]) in ids
+                        for r in near for w in r[len("near "):].split(", ")), near
     # an edit makes it out of date: said, greyed
     st.add_marker(100, 100)
     settle()
