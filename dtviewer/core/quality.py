@@ -122,6 +122,14 @@ def _nearest_marker_names(point: np.ndarray, markers, source_vertices: np.ndarra
     return out
 
 
+def _near_name(near: list[str]) -> str:
+    """``"near left hoof, left knee"``; markers called by number: ``"near markers 99, 80"``."""
+    numbers = [n[len("marker "):] for n in near if n.startswith("marker ") and n[len("marker "):].isdigit()]
+    if len(numbers) == len(near) > 1:
+        return "near markers " + ", ".join(numbers)
+    return "near " + ", ".join(near)
+
+
 def problem_regions(source, target, deformed: np.ndarray, pairs: np.ndarray, details: FitDetails,
                     markers=None, limit: int = MAX_REGIONS) -> list[dict]:
     """The worst regions of the fit, largest first (see the module docstring). Each a dict:
@@ -150,7 +158,7 @@ def problem_regions(source, target, deformed: np.ndarray, pairs: np.ndarray, det
         tgt_verts = np.unique(np.asarray(target.faces, np.int64)[tgt_faces]) if tgt_faces.size else np.zeros(0, np.int64)
         near = _nearest_marker_names(reg.center, markers, source.vertices, reach)
         out.append({
-            "name": ("near " + ", ".join(near)) if near else reg.name,
+            "name": _near_name(near) if near else reg.name,
             "place": reg.name,
             "triangles": int(len(faces)),
             "flipped": int(details.flipped[faces].sum()),

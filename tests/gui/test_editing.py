@@ -573,8 +573,9 @@ def test_the_verdict_in_words_and_the_worst_regions_with_their_centre_buttons(wi
     qtbot.waitUntil(lambda: st.result("distances") is not None, timeout=30000)
     settle()
     near = [r["name"] for r in st.result("distances").value.regions if r["name"].startswith("near ")]
-    assert near and all(w.startswith("marker ") and int(w.split()[1]) in ids
-                        for r in near for w in r[len("near "):].split(", ")), near
+    numbers = [int(w) for r in near for w in r.split(" ", 2)[2].split(", ")]
+    assert near and all(r.startswith(("near marker ", "near markers ")) for r in near), near
+    assert set(numbers) <= set(ids), (near, ids)
     # an edit makes it out of date: said, greyed
     st.add_marker(100, 100)
     settle()
