@@ -433,42 +433,33 @@ class SetRig(Command):
         state.rig, state.rig_origin = self.old
 
 
-class SetTransferSettings(Command):
-    def __init__(self, old: TransferSettings, new: TransferSettings) -> None:
-        self.old, self.new = old, new
-        self.text = "transfer settings"
+class SetSettings(Command):
+    """Replace one settings object of the state (the attribute ``attribute``) by another."""
 
-    def do(self, state):
-        state.transfer_settings = self.new
-
-    def undo(self, state):
-        state.transfer_settings = self.old
-
-
-class SetRigSettings(Command):
-    """Change the subspace solve's options (objective, bounded, tikhonov)."""
+    attribute = ""
 
     def __init__(self, old, new) -> None:
         self.old, self.new = old, new
-        self.text = "rig settings"
 
     def do(self, state):
-        state.rig_settings = self.new
+        setattr(state, self.attribute, self.new)
 
     def undo(self, state):
-        state.rig_settings = self.old
+        setattr(state, self.attribute, self.old)
 
 
-class SetSolveSettings(Command):
-    def __init__(self, old, new) -> None:
-        self.old, self.new = old, new
-        self.text = "solve settings"
+class SetTransferSettings(SetSettings):
+    attribute, text = "transfer_settings", "transfer settings"
 
-    def do(self, state):
-        state.correspondence_params = self.new
 
-    def undo(self, state):
-        state.correspondence_params = self.old
+class SetRigSettings(SetSettings):
+    """The subspace solve's options (objective, bounded, tikhonov)."""
+
+    attribute, text = "rig_settings", "rig settings"
+
+
+class SetSolveSettings(SetSettings):
+    attribute, text = "correspondence_params", "solve settings"
 
 
 def solve_settings_key(params) -> str:
