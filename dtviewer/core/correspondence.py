@@ -922,30 +922,23 @@ def correspond_iter(source, target, markers: Markers, params: CorrespondencePara
     deformed = from_work.apply(Y)
     deformed[ms] = tgt.vertices[mt]          # exact in the target's frame (no round-off)
     deformed_solve, deformed = deformed, expand(deformed)
-    yield Progress("map", total - 1, total, "quality report: distances to the target",
-                   {"step": len(params.w_closest), "iteration": params.iterations, "energy": energy})
+    def halves(steps, first: str, second: str):
+        """Run a two-part generator, reporting ``first`` before its first part, ``second`` before
+        its second; returns its result."""
+        data = {"step": len(params.w_closest), "iteration": params.iterations, "energy": energy}
+        yield Progress("map", total - 1, total, first, data)
+        next(steps)
+        yield Progress("map", total - 1, total, second, dict(data))
+        return run(steps)
+
     # the report's distances with the loop's closest-point structure (in the work frame), then
     # free it before the map builds its trees
-    steps = _surface_report_steps(surface, Y, src.faces, deformed_solve, t_diag or 1.0,
-                                  to_work.scale)
-    next(steps)
-    yield Progress("map", total - 1, total, "quality report: flipped triangles",
-                   {"step": len(params.w_closest), "iteration": params.iterations, "energy": energy})
-    try:
-        next(steps)
-    except StopIteration as stop:
-        surface_fields = stop.value
+    surface_fields = yield from halves(
+        _surface_report_steps(surface, Y, src.faces, deformed_solve, t_diag or 1.0, to_work.scale),
+        "quality report: distances to the target", "quality report: flipped triangles")
     del surface
-    yield Progress("map", total - 1, total, "pairing triangles: source to target",
-                   {"step": len(params.w_closest), "iteration": params.iterations, "energy": energy})
-    steps = _triangle_map_steps(Y, src.faces, Vt, tgt.faces, threshold)
-    next(steps)
-    yield Progress("map", total - 1, total, "pairing triangles: target to source",
-                   {"step": len(params.w_closest), "iteration": params.iterations, "energy": energy})
-    try:
-        next(steps)
-    except StopIteration as stop:
-        pairs = stop.value
+    pairs = yield from halves(_triangle_map_steps(Y, src.faces, Vt, tgt.faces, threshold),
+                              "pairing triangles: source to target", "pairing triangles: target to source")
     seconds = time.perf_counter() - t_start
     yield Progress("map", total - 1, total, f"{len(pairs):,} triangle pairs; quality report",
                    {"step": len(params.w_closest), "iteration": params.iterations, "energy": energy})
