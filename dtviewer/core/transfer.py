@@ -303,16 +303,17 @@ class Transfer:
         if self._weld is not None:
             # pins on copies of one welded vertex are one pin (their positions must agree, per pose)
             w_of = self._weld.inverse[self.constraints]
-            cons_w, first = np.unique(w_of, return_index=True)
-            first = np.sort(first)
+            first = np.sort(np.unique(w_of, return_index=True)[1])
             cons_w = w_of[first]
-            self._cons_first = first if len(first) != len(w_of) else None
-            self._cons_welded_of = w_of
+            if len(first) != len(w_of):
+                owner = np.empty(self._mesh.n_vertices, np.int64)
+                owner[w_of[first]] = first
+                self._cons_first, self._cons_lead = first, owner[w_of]   # each pin's first pin
         if self.anchor[0] == "vertex" and self._weld is not None:
             self._anchor_w = int(self._weld.inverse[self.anchor[1]])
         else:
             self._anchor_w = self.anchor[1]
-        n, m = self._mesh.n_vertices, m
+        n = self._mesh.n_vertices
         self.unmatched_weight = check_unmatched_weight(unmatched_weight)
         self.unmatched = unmatched_triangles(self.target.vertices, self.target.faces, pairs)
         # the identity rows of unmatched triangles, and the placement that compares matched parts only
@@ -573,7 +574,7 @@ class Transfer:
         """:meth:`displacement`, per part for a target of several parts ``(n_comp, 3)`` (see
         :meth:`_make_component_follow`), else ``(3,)``."""
         d = self.displacement(source_pose)
-        return d if self._comp_follow is None or self.source is None else self._follow(d, np.asarray(source_pose))
+        return d if self._comp_follow is None else self._follow(d, np.asarray(source_pose))
 
     _src_on_surface = None      # source vertices the faces use, None when all are
 
@@ -622,10 +623,7 @@ class Transfer:
         first = self._cons_first
         if first is None:
             return pos
-        w_of = self._cons_welded_of
-        owner = np.empty(self._mesh.n_vertices, np.int64)
-        owner[w_of[first]] = first
-        lead = owner[w_of]                                   # the first pin on each pin's welded vertex
+        lead = self._cons_lead                               # the first pin on each pin's welded vertex
         bad = np.flatnonzero((pos != pos[lead]).any(axis=1))
         if bad.size:
             i, j = int(self.constraints[lead[bad[0]]]), int(self.constraints[bad[0]])
