@@ -205,7 +205,7 @@ def main(argv: list[str] | None = None) -> int:
             with _Warnings():
                 if _headless_command(argv):
                     defer_unused_numpy_modules()
-                parser = build_parser(argv[0]) if argv[0] in COMMANDS else build_parser()
+                parser = build_parser(argv[0])
                 args = parser.parse_args(argv)
                 return int(args.func(args) or 0)
         except KeyboardInterrupt as exc:

@@ -552,7 +552,6 @@ def _read_gltf_document(path: Path) -> tuple[np.ndarray, np.ndarray, list[str], 
     for what this reader leaves to trimesh (compressed or sparse data, non-triangle primitives)."""
     import base64
     import json
-    import struct
 
     data = path.read_bytes()
     chunks: list[bytes] = []
@@ -621,40 +620,35 @@ def _read_gltf_document(path: Path) -> tuple[np.ndarray, np.ndarray, list[str], 
     offset = 0
     stack = [(r, np.eye(4)) for r in reversed(list(roots))]
     seen = set()
-    try:
-        while stack:
-            i, parent = stack.pop()
-            if i in seen:
-                continue
-            seen.add(i)
-            node = nodes[i]
-            M = parent @ _gltf_matrix(node)
-            if "mesh" in node:
-                mesh = meshes[node["mesh"]]
-                for k, prim in enumerate(mesh.get("primitives", [])):
-                    if prim.get("mode", 4) != 4 or "extensions" in prim or "POSITION" not in prim.get("attributes", {}):
-                        return None
-                    P = accessor(prim["attributes"]["POSITION"], 3)
-                    if "indices" in prim:
-                        T = accessor(prim["indices"], 1).reshape(-1)
-                    else:
-                        T = np.arange(len(P))
-                    if T.size % 3 or (T.size and (T.min() < 0 or T.max() >= len(P))):
-                        raise MeshError(f"{path}: mesh {mesh.get('name', node['mesh'])!r} has indices that "
-                                        "are not triangles of its vertices; the file is damaged.")
-                    parts_v.append(P @ M[:3, :3].T + M[:3, 3])
-                    parts_f.append(T.reshape(-1, 3) + offset)
-                    offset += len(P)
-                    label = node.get("name") or mesh.get("name") or f"node {i}"
-                    names.append(label if len(mesh["primitives"]) == 1 else f"{label} (primitive {k})")
-                    morphs += len(prim.get("targets", []))
-                    if "skin" in node and label not in skinned:
-                        skinned.append(label)
-            stack.extend((c, M) for c in reversed(node.get("children", [])))
-    except (LookupError, TypeError, ValueError) as exc:
-        if isinstance(exc, MeshError):
-            raise
-        return None
+    while stack:
+        i, parent = stack.pop()
+        if i in seen:
+            continue
+        seen.add(i)
+        node = nodes[i]
+        M = parent @ _gltf_matrix(node)
+        if "mesh" in node:
+            mesh = meshes[node["mesh"]]
+            for k, prim in enumerate(mesh.get("primitives", [])):
+                if prim.get("mode", 4) != 4 or "extensions" in prim or "POSITION" not in prim.get("attributes", {}):
+                    return None
+                P = accessor(prim["attributes"]["POSITION"], 3)
+                if "indices" in prim:
+                    T = accessor(prim["indices"], 1).reshape(-1)
+                else:
+                    T = np.arange(len(P))
+                if T.size % 3 or (T.size and (T.min() < 0 or T.max() >= len(P))):
+                    raise MeshError(f"{path}: mesh {mesh.get('name', node['mesh'])!r} has indices that "
+                                    "are not triangles of its vertices; the file is damaged.")
+                parts_v.append(P @ M[:3, :3].T + M[:3, 3])
+                parts_f.append(T.reshape(-1, 3) + offset)
+                offset += len(P)
+                label = node.get("name") or mesh.get("name") or f"node {i}"
+                names.append(label if len(mesh["primitives"]) == 1 else f"{label} (primitive {k})")
+                morphs += len(prim.get("targets", []))
+                if "skin" in node and label not in skinned:
+                    skinned.append(label)
+        stack.extend((c, M) for c in reversed(node.get("children", [])))
     if not parts_v:
         return None
     unread = []
@@ -1178,6 +1172,7 @@ def load_poses(specs: Sequence[str | os.PathLike] | str | os.PathLike, reference
     names: list[str] = []
     where: list[Path | None] = []
     known_faces = None       # (face text, faces) of an OBJ pose already checked against the reference
+    told = set(reference.notes)  # what the reference's loading already said: not repeated per pose
     for p in paths:
         if p.suffix.lower() == ".npz":
             seq = load_npz_poses(p, reference.n_vertices)
@@ -1194,7 +1189,6 @@ def load_poses(specs: Sequence[str | os.PathLike] | str | os.PathLike, reference
             with warnings.catch_warnings(record=True) as caught:
                 warnings.simplefilter("always")
                 mesh = load_mesh(p, validate=False)
-            told = set(reference.notes)        # what the reference's loading already said, once
             for w in caught:
                 text = str(w.message)
                 if not (issubclass(w.category, MeshWarning) and text.startswith(f"{p}: ")
