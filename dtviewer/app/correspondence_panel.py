@@ -24,7 +24,7 @@ from PySide6 import QtCore, QtWidgets
 from .errors import ReportsFailures
 from .colors import partial_map_report, unmatched_text
 from .state import COLOR_MODES as MODES
-from .worker import InProcess, LatestJob, in_process_above
+from .worker import LatestJob, sized_work
 
 PREVIEW_MS = 100
 
@@ -294,10 +294,9 @@ class CorrespondencePanel(ReportsFailures, QtWidgets.QWidget):
         self.phase.setText("starting: reading the markers")
         self.phase.setStyleSheet("")
         self.status.emit("solving the correspondence...")
-        if in_process_above(source.n_faces + target.n_faces):   # a big pair: the GUI stays live
-            self.solver.start(lambda: InProcess(correspond_iter, (source, target, markers, params)))
-        else:
-            self.solver.start(lambda: correspond_iter(source, target, markers, params))
+        # a big pair solves in a child process: the GUI stays live during CHOLMOD's calls
+        self.solver.start(lambda: sized_work(source.n_faces + target.n_faces, correspond_iter,
+                                             source, target, markers, params))
         return True
 
     def cancel(self) -> None:

@@ -27,7 +27,7 @@ from PySide6 import QtCore, QtWidgets
 from dtviewer.core.check import check_neutral_iter
 
 from .errors import ReportsFailures
-from .worker import InProcess, LatestJob, in_process_above
+from .worker import LatestJob, sized_work
 
 DEBOUNCE_MS = 300
 OK_STYLE = "font-weight: bold; color: #2e9e4f;"
@@ -193,12 +193,9 @@ class NeutralPanel(ReportsFailures, QtWidgets.QWidget):
         self.runs += 1
         self.verdict.setText("checking...")
         self.verdict.setStyleSheet(IDLE_STYLE)
-        if in_process_above(source.n_faces + target.n_faces):   # a big pair: hover and picks stay live
-            self.checker.start(lambda: InProcess(check_neutral_iter, (source, target, markers, corr),
-                                                 {"poses": poses, "preset": preset}))
-        else:
-            self.checker.start(lambda: check_neutral_iter(source, target, markers, corr, poses=poses,
-                                                          preset=preset))
+        # a big pair is checked in a child process: hover and picks stay live
+        self.checker.start(lambda: sized_work(source.n_faces + target.n_faces, check_neutral_iter, source,
+                                              target, markers, corr, poses=poses, preset=preset))
 
     def _fingerprint(self) -> tuple:
         """The model's fingerprint of the check's inputs, and the preset asked for."""

@@ -89,15 +89,22 @@ class InProcess:
 PROCESS_ABOVE = 200_000
 
 
-def in_process_above(triangles: int, threshold: int | None = None) -> bool:
-    """Whether work on meshes of ``triangles`` (source + target) goes to a child process:
-    ``$DTVIEWER_PROCESS_ABOVE`` (or ``threshold``, default :data:`PROCESS_ABOVE`)."""
+def in_process_above(triangles: int) -> bool:
+    """Whether work on meshes of ``triangles`` (source + target) goes to a child process: above
+    ``$DTVIEWER_PROCESS_ABOVE``, default :data:`PROCESS_ABOVE`."""
     import os
 
-    if threshold is None:
-        env = os.environ.get("DTVIEWER_PROCESS_ABOVE")
-        threshold = int(env) if env else PROCESS_ABOVE
-    return triangles > threshold
+    env = os.environ.get("DTVIEWER_PROCESS_ABOVE")
+    return triangles > (int(env) if env else PROCESS_ABOVE)
+
+
+def sized_work(triangles: int, function: Callable, *args, **kwargs):
+    """``function(*args, **kwargs)``'s generator, as :class:`InProcess` work when the meshes
+    (``triangles``, source + target) are big enough for a child process (:func:`in_process_above`):
+    what a :class:`LatestJob` factory returns."""
+    if in_process_above(triangles):
+        return InProcess(function, args, kwargs)
+    return function(*args, **kwargs)
 
 
 def _child_main(conn, spec: InProcess) -> None:
@@ -130,6 +137,11 @@ class ChildFailed(RuntimeError):
     """An exception of a child process that could not be sent back as itself."""
 
 
+def _ended(proc) -> str:
+    return (f"the worker process ended unexpectedly (exit code {proc.exitcode}); it may have run out of "
+            "memory")
+
+
 def _run_in_child(spec: InProcess, cancel: threading.Event, emit_item) -> tuple[str, object]:
     """Run ``spec`` in a child process (spawned: the parent has threads and Qt); ``emit_item`` per
     item.  Returns ``("done", result)``, ``("cancelled", None)`` or raises the child's exception
@@ -148,14 +160,12 @@ def _run_in_child(spec: InProcess, cancel: threading.Event, emit_item) -> tuple[
                 return "cancelled", None
             if not parent.poll(0.05):
                 if not proc.is_alive() and not parent.poll():
-                    raise ChildFailed(f"the worker process ended unexpectedly (exit code {proc.exitcode}); "
-                                      "it may have run out of memory")
+                    raise ChildFailed(_ended(proc))
                 continue
             try:
                 msg = parent.recv()
             except EOFError:
-                raise ChildFailed(f"the worker process ended unexpectedly (exit code {proc.exitcode}); it "
-                                  "may have run out of memory") from None
+                raise ChildFailed(_ended(proc)) from None
             if msg[0] == "item":
                 emit_item(msg[1])
             elif msg[0] == "done":
