@@ -156,12 +156,6 @@ def test_the_proxy_takes_the_full_meshs_colours(big_view, camel):
     assert np.array_equal(got, np.tile([255, 0, 0], (view.proxy.n_vertices, 1)).astype(np.uint8))
 
 
-def big_view_proxy_module():
-    from dtviewer.app import proxy
-
-    return proxy
-
-
 def visible_isolated_vertex(view, exclude):
     """A full-mesh vertex, not in ``exclude``, visible and facing the camera, with no other
     projected vertex within 4 pixels (a click on its pixel picks exactly it)."""
@@ -182,9 +176,10 @@ def visible_isolated_vertex(view, exclude):
     raise AssertionError("no isolated visible vertex")
 
 
-def test_a_click_picks_the_full_mesh_vertex_even_while_the_proxy_is_shown(big_view, qtbot, monkeypatch):
+def test_a_click_picks_the_full_mesh_vertex_even_while_the_proxy_is_shown(big_view, small_proxy, qtbot,
+                                                                          monkeypatch):
     view = big_view
-    monkeypatch.setattr(big_view_proxy_module(), "IDLE_MS", 60_000)   # the proxy stays for the clicks
+    monkeypatch.setattr(small_proxy, "IDLE_MS", 60_000)              # the proxy stays for the clicks
     view.render_now()
     v = visible_isolated_vertex(view, view.proxy.vertex_map)       # a vertex the proxy does not have
     hits = []
