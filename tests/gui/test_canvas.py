@@ -12,6 +12,7 @@ from PySide6 import QtCore, QtGui, QtWidgets
 from PySide6.QtCore import Qt
 
 from dtviewer.core.meshio import Mesh
+from hosts import hosted
 from meshes import grid
 
 pytestmark = pytest.mark.gui
@@ -27,22 +28,13 @@ def shown_view(qapp, kind):
     """A MeshView of canvas ``kind`` in a shown top-level window, showing a bumpy grid."""
     from dtviewer.app.views import MeshView
 
-    host = QtWidgets.QWidget()
-    layout = QtWidgets.QVBoxLayout(host)
     v = MeshView("target", canvas=kind)
-    layout.addWidget(v)
-    host.resize(520, 440)
-    host.show()
-    qapp.processEvents()
-    v.set_mesh(bumpy_grid())
-    v.plotter.view_xy()
-    v.render_now()
-    qapp.processEvents()
-    yield v
-    v.close_view()
-    host.close()
-    host.deleteLater()
-    qapp.processEvents()
+    with hosted(qapp, [v], (520, 440)):
+        v.set_mesh(bumpy_grid())
+        v.plotter.view_xy()
+        v.render_now()
+        qapp.processEvents()
+        yield v
 
 
 @pytest.fixture(params=["image", "gl"])

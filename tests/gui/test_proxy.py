@@ -6,12 +6,15 @@ threshold to 20,000 triangles and the proxy's size to about 4,000, so the suite 
 
 from __future__ import annotations
 
+from contextlib import contextmanager
+
 import numpy as np
 import pytest
 from PySide6 import QtCore, QtWidgets
 from PySide6.QtCore import Qt
 
 from dtviewer.core.meshio import VertexNormals
+from hosts import hosted
 
 pytestmark = pytest.mark.gui
 
@@ -25,21 +28,18 @@ def small_proxy(monkeypatch):
     return proxy
 
 
-def make_view(qapp, mesh, above, canvas="image"):
+@contextmanager
+def shown(qapp, mesh, above, canvas="image"):
+    """A target view of ``mesh`` with a proxy above ``above`` triangles, shown, closed afterwards."""
     from dtviewer.app.views import MeshView
 
-    host = QtWidgets.QWidget()
-    layout = QtWidgets.QVBoxLayout(host)
     v = MeshView("target", canvas=canvas)
     v.proxy_above = above
-    layout.addWidget(v)
-    host.resize(560, 640)
-    host.show()
-    qapp.processEvents()
-    v.set_mesh(mesh)
-    v.render_now()
-    qapp.processEvents()
-    return host, v
+    with hosted(qapp, [v], (560, 640)):
+        v.set_mesh(mesh)
+        v.render_now()
+        qapp.processEvents()
+        yield v
 
 
 @pytest.fixture
@@ -54,14 +54,10 @@ def big_view_both(request, qapp, qtbot, camel, small_proxy):
 
 
 def shown_big_view(qapp, qtbot, camel, canvas):
-    host, v = make_view(qapp, camel, above=20_000, canvas=canvas)
-    qtbot.waitUntil(lambda: v.proxy is not None and v.idle, timeout=20000)
-    qapp.processEvents()
-    yield v
-    v.close_view()
-    host.close()
-    host.deleteLater()
-    qapp.processEvents()
+    with shown(qapp, camel, above=20_000, canvas=canvas) as v:
+        qtbot.waitUntil(lambda: v.proxy is not None and v.idle, timeout=20000)
+        qapp.processEvents()
+        yield v
 
 
 def drawn_points(actor) -> int:
@@ -198,8 +194,7 @@ def test_a_click_picks_the_full_mesh_vertex_even_while_the_proxy_is_shown(big_vi
 
 
 def test_small_meshes_never_use_a_proxy(qapp, qtbot, camel):
-    host, view = make_view(qapp, camel, above=None)        # the default threshold
-    try:
+    with shown(qapp, camel, above=None) as view:          # the default threshold
         assert view.proxy is None and not view._proxy_job.busy
         start = QtCore.QPoint(view.widget.width() // 2, view.widget.height() // 2)
         qtbot.mousePress(view.widget, Qt.MouseButton.LeftButton, pos=start)
@@ -212,11 +207,6 @@ def test_small_meshes_never_use_a_proxy(qapp, qtbot, camel):
         view.set_points(camel.vertices + 0.01)
         assert not view.proxy_shown and view._proxy_actor is None
         assert [a for a in view.plotter.actors if "proxy" in a] == []
-    finally:
-        view.close_view()
-        host.close()
-        host.deleteLater()
-        qapp.processEvents()
 
 
 def test_the_window_shows_horse_and_camel_without_proxies(window, horse, camel):
@@ -231,8 +221,7 @@ def test_the_window_shows_horse_and_camel_without_proxies(window, horse, camel):
 def test_normals_are_computed_once_per_pose_not_per_colouring(qapp, camel):
     """A new colouring, or the same points set again, computes no new vertex normals (each costs
     about 0.2 s at a million triangles)."""
-    host, view = make_view(qapp, camel, above=None)
-    try:
+    with shown(qapp, camel, above=None) as view:
         view.set_smooth_shading(True)
         F, normals = view._normals
         calls = []
@@ -253,26 +242,15 @@ def test_normals_are_computed_once_per_pose_not_per_colouring(qapp, camel):
         view.set_points(P)
         assert calls == [1]
         assert np.abs(np.asarray(view.poly.point_data["Normals"]) - normals(P)).max() <= 1e-9
-    finally:
-        view.close_view()
-        host.close()
-        host.deleteLater()
-        qapp.processEvents()
 
 
 def test_linked_cameras_draw_both_proxies_while_one_view_is_dragged(qapp, qtbot, horse, camel, small_proxy):
     from dtviewer.app.views import CameraLink, MeshView
 
-    host = QtWidgets.QWidget()
-    layout = QtWidgets.QHBoxLayout(host)
     left, right = MeshView("source", canvas="image"), MeshView("target", canvas="image")
     for v in (left, right):
         v.proxy_above = 10_000               # the horse's 16,843 triangles and the camel's get one
-        layout.addWidget(v)
-    host.resize(900, 600)
-    host.show()
-    qapp.processEvents()
-    try:
+    with hosted(qapp, [left, right], (900, 600), horizontal=True):
         left.set_mesh(horse)
         right.set_mesh(camel)
         qtbot.waitUntil(lambda: left.proxy is not None and right.proxy is not None and left.idle and right.idle,
@@ -302,12 +280,6 @@ def test_linked_cameras_draw_both_proxies_while_one_view_is_dragged(qapp, qtbot,
         right.render_now()
         assert left.proxy_shown and not right.proxy_shown
         qtbot.mouseRelease(left.widget, Qt.MouseButton.LeftButton, pos=start + QtCore.QPoint(45, 9))
-    finally:
-        for v in (left, right):
-            v.close_view()
-        host.close()
-        host.deleteLater()
-        qapp.processEvents()
 
 
 def test_a_big_meshs_closed_surface_test_runs_with_its_proxy(qapp, qtbot, camel, small_proxy):
@@ -317,15 +289,9 @@ def test_a_big_meshs_closed_surface_test_runs_with_its_proxy(qapp, qtbot, camel,
     from dtviewer.core.meshio import is_closed_outward
 
     assert is_closed_outward(camel.vertices, camel.faces)
-    host = QtWidgets.QWidget()
-    layout = QtWidgets.QVBoxLayout(host)
     v = MeshView("target", canvas="image")
     v.proxy_above = 20_000
-    layout.addWidget(v)
-    host.resize(400, 400)
-    host.show()
-    qapp.processEvents()
-    try:
+    with hosted(qapp, [v], (400, 400)):
         v.set_back_face_culling(True)
         v.set_mesh(camel)
         assert not v.culling()                      # not known yet: nothing is skipped
@@ -336,8 +302,3 @@ def test_a_big_meshs_closed_surface_test_runs_with_its_proxy(qapp, qtbot, camel,
         v.proxy_above = None                        # the default threshold: tested on the GUI thread
         v.set_mesh(camel)
         assert v.culling()
-    finally:
-        v.close_view()
-        host.close()
-        host.deleteLater()
-        qapp.processEvents()

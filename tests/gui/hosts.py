@@ -1,0 +1,28 @@
+"""Mesh views in a shown top-level window for the view-level GUI tests, closed afterwards."""
+
+from __future__ import annotations
+
+from contextlib import contextmanager
+
+from PySide6 import QtWidgets
+
+
+@contextmanager
+def hosted(qapp, views, size, horizontal=False):
+    """Put ``views`` side by side (or one above the other) in a shown window of ``size`` (w, h);
+    on leaving, close every view and the window."""
+    host = QtWidgets.QWidget()
+    layout = (QtWidgets.QHBoxLayout if horizontal else QtWidgets.QVBoxLayout)(host)
+    for v in views:
+        layout.addWidget(v)
+    host.resize(*size)
+    host.show()
+    qapp.processEvents()
+    try:
+        yield host
+    finally:
+        for v in views:
+            v.close_view()
+        host.close()
+        host.deleteLater()
+        qapp.processEvents()
