@@ -134,11 +134,9 @@ COMPILED_MIN_PAIRS = 1 << 20
 
 def compiled_available() -> bool:
     """True when numba can be imported (the ``[fast]`` extra): big queries test candidates compiled."""
-    try:
-        import numba  # noqa: F401
-    except ImportError:
-        return False
-    return True
+    from .linalg import numba_available
+
+    return numba_available()
 
 
 class SurfaceQuery:

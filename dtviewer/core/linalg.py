@@ -54,13 +54,18 @@ def spmm_add(A: sp.csr_matrix, X: np.ndarray, Y: np.ndarray) -> None:
         Y += A @ X
 
 
-def multi_solve_available() -> bool:
-    """True when :class:`MultiSolve`'s compiled kernels can be used (numba and scikit-sparse)."""
+def numba_available() -> bool:
+    """True when numba can be imported (the ``[fast]`` extra)."""
     try:
         import numba  # noqa: F401
     except ImportError:
         return False
-    return cholmod_available()
+    return True
+
+
+def multi_solve_available() -> bool:
+    """True when :class:`MultiSolve`'s compiled kernels can be used (numba and scikit-sparse)."""
+    return numba_available() and cholmod_available()
 
 
 def estimate_factor_seconds(unknowns: int, backend: str = "auto") -> float:
