@@ -66,3 +66,45 @@ def test_warn_precision_threshold():
             export.warn_precision(X, ["f"], "ply")
             export.warn_precision(X, ["f"], "npz")
         assert len([w for w in caught if issubclass(w.category, DtviewerWarning)]) == expected, k
+
+
+@pytest.mark.parametrize("via", ["check_frames", "FrameWriter"])
+def test_the_range_checks_hand_their_largest_coordinates_to_the_precision_warning(tmp_path, monkeypatch, via):
+    """check_frames and FrameWriter.submit compute each frame's largest |coordinate| for the float32
+    range check; the precision warning takes those (no second pass over the frames) and says the same
+    as when it computes them itself."""
+    from dtviewer.core.atomic import StagedOutput
+
+    V, F = cylinder(12, 8)
+    frames = np.stack([V + [2.0 ** k, -3.0, 0.0] for k in (1, 30, 12)])
+    names = ["a", "b", "c"]
+    with warnings.catch_warnings(record=True) as alone:
+        warnings.simplefilter("always")
+        export.warn_precision(frames, names, "obj")
+    assert len(alone) == 1 and "pose 'b'" in str(alone[0].message)
+    handed, real = [], export.warn_precision
+
+    def spy(V, names, fmt, largest=None):
+        handed.append(largest)
+        return real(V, names, fmt, largest)
+
+    monkeypatch.setattr(export, "warn_precision", spy)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        if via == "check_frames":
+            export.check_frames(frames, names, "obj")
+        else:
+            with StagedOutput(tmp_path / "out", [f"{n}.obj" for n in names]) as out:
+                writer = export.FrameWriter(out, names, F, "obj", len(V))
+                writer._frame.write = lambda path, X: None    # noqa: SLF001
+                try:
+                    for i, X in enumerate(frames):
+                        writer.submit(i, X)
+                    for _ in writer.finish(frames):
+                        pass
+                finally:
+                    writer.close()
+    assert len(handed) == 1 and handed[0] is not None
+    assert np.array_equal(handed[0], np.abs(frames).max(axis=(1, 2)))
+    assert [str(w.message) for w in caught if issubclass(w.category, DtviewerWarning)] == \
+        [str(w.message) for w in alone]

@@ -105,7 +105,8 @@ def check_frames(vertices: np.ndarray, names: Sequence[str], fmt: str,
                           "pose or the meshes are degenerate or far too large.")
     if not float32 or V.size == 0:
         return
-    big = np.abs(V).max(axis=(1, 2))
+    largest = np.abs(V).max(axis=(1, 2))
+    big = largest
     if reference is not None and fmt == "glb":
         base32 = np.asarray(reference, np.float64).astype(np.float32).astype(np.float64)
         big = np.maximum(big, np.abs(V - base32[None]).max(axis=(1, 2)))
@@ -115,17 +116,20 @@ def check_frames(vertices: np.ndarray, names: Sequence[str], fmt: str,
         raise ExportError(f"pose {names[i]!r} (frame {i + 1} of {len(V)}): coordinates up to {big[i]:.3g} "
                           f"do not fit in float32 (largest {FLOAT32_MAX:.3g}), which {fmt} stores; nothing "
                           "was written. Check the scale of the pose, or export --format npz (float64).")
-    warn_precision(V, names, fmt)
+    warn_precision(V, names, fmt, largest)
 
 
 #: float32 rounding, relative to a frame's bounding-box diagonal, above which an export warns
 PRECISION_WARNING = 1e-5
 
 
-def warn_precision(vertices: np.ndarray, names: Sequence[str], fmt: str) -> None:
+def warn_precision(vertices: np.ndarray, names: Sequence[str], fmt: str,
+                   largest: np.ndarray | None = None) -> None:
     """A :class:`~dtviewer.core.errors.DtviewerWarning` when storing the frames as float32 (obj, ply,
     glb, usd) rounds them by more than :data:`PRECISION_WARNING` of their size: a mesh far from
-    the origin for its size (float32 keeps about 7 significant digits of each coordinate)."""
+    the origin for its size (float32 keeps about 7 significant digits of each coordinate).
+    ``largest (frames,)``, each frame's largest absolute coordinate, when the caller has it
+    (:func:`check_frames` and :meth:`FrameWriter.submit` compute it for their range check)."""
     import warnings
 
     from .errors import DtviewerWarning
@@ -133,7 +137,10 @@ def warn_precision(vertices: np.ndarray, names: Sequence[str], fmt: str) -> None
     V = np.asarray(vertices)
     if fmt not in ("obj", "ply", "glb", "usd", "usda") or V.size == 0:
         return
-    big = np.maximum(V.max(axis=(1, 2)), -V.min(axis=(1, 2)))      # (frames,), contiguous reductions
+    if largest is None:
+        big = np.maximum(V.max(axis=(1, 2)), -V.min(axis=(1, 2)))  # (frames,), contiguous reductions
+    else:
+        big = np.asarray(largest, np.float64)
     rounding = np.spacing(big.astype(np.float32)).astype(np.float64) / 2
     # a lower bound of each frame's diagonal, the distance between two vertices far apart in the
     # first frame: when even it keeps the rounding under the limit, no frame needs its bounding box
@@ -296,6 +303,7 @@ class FrameWriter:
         _tables()                          # the formatting tables, built before the threads share them
         self._pool = _Threads(max(1, min(workers or self.WORKERS, os.cpu_count() or 1)), "dtviewer-export")
         self._futures: dict = {}
+        self._largest: dict[int, float] = {}       # each submitted frame's largest |coordinate|
         self._stopped = False
 
     def submit(self, i: int, X: np.ndarray) -> None:
@@ -303,9 +311,11 @@ class FrameWriter:
         if self._stopped:
             return
         X = np.asarray(X, np.float64)
-        if not np.isfinite(X).all() or (X.size and float(np.abs(X).max()) > FLOAT32_MAX):
+        big = float(np.abs(X).max()) if X.size else 0.0
+        if not np.isfinite(big) or big > FLOAT32_MAX:      # NaN and inf make the largest non-finite
             self._stopped = True           # finish() reports it, as check_frames does
             return
+        self._largest[i] = big
         self._futures[i] = self._pool.submit(self._write, i, X)
 
     def _write(self, i: int, X: np.ndarray) -> None:
@@ -325,7 +335,7 @@ class FrameWriter:
         if self._stopped or len(self._futures) != len(V):     # else every frame passed submit's test
             check_frames(V, self.names, self.fmt)
         else:
-            warn_precision(V, self.names, self.fmt)
+            warn_precision(V, self.names, self.fmt, np.array([self._largest[i] for i in range(len(V))]))
         for i, fname in enumerate(self.files):
             future = self._futures.pop(i, None)
             if future is None:
