@@ -89,6 +89,29 @@ def test_polygons_in_ply_and_off_are_triangulated_with_a_warning(tmp_path, suffi
     assert m.faces.shape == (3, 3) and m.n_vertices == 5
 
 
+@pytest.mark.parametrize("suffix", [".ply", ".stl"])
+def test_reader_notes_are_warned_once_each_at_the_caller(tmp_path, suffix):
+    """What a reader changed (polygons triangulated, STL corners joined) is each a note and one
+    MeshWarning naming the file, raised where load_mesh was called (here), before validation's."""
+    import trimesh
+
+    p = tmp_path / f"notes{suffix}"
+    if suffix == ".ply":
+        p.write_text("ply\nformat ascii 1.0\nelement vertex 5\nproperty float x\nproperty float y\n"
+                     "property float z\nelement face 2\nproperty list uchar int vertex_indices\nend_header\n"
+                     "0 0 0\n1 0 0\n1 1 0\n0 1 0\n2 0 0\n4 0 1 2 3\n3 1 4 2\n")
+    else:
+        V, F = grid(3, 3)
+        trimesh.Trimesh(V, F, process=False).export(p)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        m = load_mesh(p)
+    mine = [w for w in caught if issubclass(w.category, MeshWarning)]
+    assert [str(w.message) for w in mine] == [f"{p}: {n}" for n in m.notes] and len(m.notes) >= 1
+    assert ("triangulated" if suffix == ".ply" else "were joined") in m.notes[0]
+    assert all(w.filename == __file__ for w in mine)
+
+
 def test_missing_and_unknown_files(tmp_path):
     with pytest.raises(MeshError, match="no such file"):
         load_mesh(tmp_path / "nope.obj")

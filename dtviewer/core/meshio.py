@@ -433,16 +433,12 @@ def load_mesh(path: str | os.PathLike, *, validate: bool = True, join_stl_corner
         read = _read_gltf(path)
         if read is not None:
             V, F, parts, unread = read
-            notes = []
-            for msg in unread:
-                notes.append(msg)
-                warnings.warn(f"{path}: {msg}", MeshWarning, stacklevel=2)
+            notes = list(unread)
             if len(parts) > 1:
                 shown = ", ".join(parts[:8]) + (f" and {len(parts) - 8} more" if len(parts) > 8 else "")
-                msg = (f"{len(parts)} meshes were joined into one, in the file's node order, each placed "
-                       f"by its node's transform: {shown}")
-                notes.append(msg)
-                warnings.warn(f"{path}: {msg}", MeshWarning, stacklevel=2)
+                notes.append(f"{len(parts)} meshes were joined into one, in the file's node order, each "
+                             f"placed by its node's transform: {shown}")
+            _warn_notes(path, notes)
             if validate:
                 notes += validate_mesh(V, F, path)
             return Mesh(V, F, name=path.stem, path=path, notes=notes)
@@ -503,15 +499,20 @@ def load_mesh(path: str | os.PathLike, *, validate: bool = True, join_stl_corner
         V, F, msg = _merge_stl_corners(V, F)
         if msg:
             notes.append(msg)
-            warnings.warn(f"{path}: {msg}", MeshWarning, stacklevel=2)
     if declared_f is not None and len(F) > declared_f:
-        msg = (f"faces with more than three corners were triangulated ({declared_f} faces in the "
-               f"file became {len(F)} triangles)")
-        notes.append(msg)
-        warnings.warn(f"{path}: {msg}", MeshWarning, stacklevel=2)
+        notes.append(f"faces with more than three corners were triangulated ({declared_f} faces in the "
+                     f"file became {len(F)} triangles)")
+    _warn_notes(path, notes)
     if validate:
         notes += validate_mesh(V, F, path)
     return Mesh(V, F, name=path.stem, path=path, notes=notes)
+
+
+def _warn_notes(path: Path, notes: list[str]) -> None:
+    """Each of a reader's ``notes`` (what it changed in the file's mesh) as a :class:`MeshWarning`
+    naming the file, raised at :func:`load_mesh`'s caller."""
+    for msg in notes:
+        warnings.warn(f"{path}: {msg}", MeshWarning, stacklevel=3)
 
 
 _GLTF_TYPES = {5120: "i1", 5121: "u1", 5122: "<i2", 5123: "<u2", 5125: "<u4", 5126: "<f4"}
