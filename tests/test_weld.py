@@ -207,3 +207,30 @@ def test_a_seamed_target_gives_the_uncut_targets_result(partial, two_parts):
         assert seamed.shape == (len(Ps), len(V), 3)
         assert np.abs(seamed[:, :n] - plain).max() <= 1e-9 * diag
         assert np.array_equal(seamed[:, copies], seamed[:, col0])
+
+
+
+@pytest.mark.parametrize("two_parts", [False, True])
+def test_a_seamed_source_whose_first_copy_of_a_position_no_face_uses_counts_that_position(two_parts):
+    """The source's centroid counts each position its faces use once, also when the first copy of
+    a position (in file order) is a vertex no face uses and a later copy is the one the faces use.
+    Before, that position was dropped from the source's centroid (the first copy stood for it, and
+    no face uses it), so the self-transfer came out shifted.  The unused vertex is put far off in
+    the pose: a vertex no face uses moves nothing."""
+    V, F, copies, col0 = seamed_cylinder()
+    Vp, Fp = cylinder(N_AROUND, N_ALONG)
+    if two_parts:                                    # a second part (a prop) after the copies
+        Vq, Fq = cylinder(6, 3, radius=0.1, length=0.5)
+        Vq = Vq + [0.5, 0.8, 0.0]
+        V, F = np.concatenate([V, Vq]), np.concatenate([F, Fq + len(V)])
+        Vp, Fp = np.concatenate([Vp, Vq]), np.concatenate([Fp, Fq + len(Vp)])
+    q = N_ALONG * N_AROUND + 5                       # on the far end: the bend moves it a lot
+    V, F = np.concatenate([V[q][None], V]), F + 1    # vertex 0: a first copy of vertex q + 1, unused
+    w = weld(V)
+    assert w.keep[w.inverse[q + 1]] == 0 and not (F == 0).any() and (F == q + 1).any()
+    pairs = np.stack([np.arange(len(F))] * 2, 1)     # the seamed file's triangles are the cylinder's
+    P = bend_twist(V, 0.9, 1.2)
+    P[0] += 5.0
+    want = bend_twist(Vp, 0.9, 1.2)                  # the same bend: x from 0 to 2 in both
+    T = Transfer((Vp, Fp), pairs, source=(V, F))
+    assert np.abs(T.pose(P) - want).max() <= 1e-9 * bbox_diagonal(Vp)

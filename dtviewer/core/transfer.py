@@ -372,6 +372,11 @@ class Transfer:
         if self.source is not None:
             self._src_inv = inverse_frames(frames(self.source.vertices, self.source.faces))
             self._src_weld = src_weld = weld(self.source.vertices)
+            # the welded source (one vertex per position, read on a copy its faces use): what the
+            # centroids and sizes are measured on, as the target's welded mesh is
+            self._src_rep = None if src_weld is None else src_weld.on_faces(self.source.faces)
+            src_mesh = self.source if src_weld is None else Mesh(
+                self.source.vertices[self._src_rep], src_weld.faces(self.source.faces))
             if self._partial:
                 # matched parts only: the source triangles of the pairs and the matched target triangles
                 src_used = np.unique(self.source.faces[pairs[:, 0]])
@@ -383,15 +388,12 @@ class Transfer:
             else:
                 # measured on the surface: a source vertex no face uses moves nothing
                 self._scale = (bbox_diagonal(surface_points(self._mesh))
-                               / max(bbox_diagonal(surface_points(self.source)), 1e-300))
-                used = np.zeros(self.source.n_vertices, bool)
-                used[self.source.faces.ravel()] = True
-                if src_weld is not None:
-                    # a source cut at seams: each position counts once in its centroid, as the target's
-                    first = np.zeros(self.source.n_vertices, bool)
-                    first[src_weld.keep] = True
-                    used &= first
-                self._src_on_surface = None if used.all() else np.flatnonzero(used)
+                               / max(bbox_diagonal(surface_points(src_mesh)), 1e-300))
+                used = np.zeros(src_mesh.n_vertices, bool)
+                used[src_mesh.faces.ravel()] = True
+                # each position the faces use, once (the source vertex standing for it)
+                on_surface = np.flatnonzero(used) if src_weld is None else self._src_rep[used]
+                self._src_on_surface = None if len(on_surface) == self.source.n_vertices else on_surface
                 self._src_centroid = self._src_mean(self.source.vertices)
             self._comp_follow = self._make_component_follow()
             yield Progress("factorize", 4, steps, "pose operators")
@@ -445,7 +447,7 @@ class Transfer:
                 else:                                      # the centroid rule, over the vertices
                     v = np.unique(f)
                     if self._src_weld is not None:               # each position once
-                        v = self._src_weld.keep[np.unique(self._src_weld.inverse[v])]
+                        v = self._src_rep[np.unique(self._src_weld.inverse[v])]
                     out.append((int(c), v, self.source.vertices[v].mean(axis=0)))
         return out or None
 

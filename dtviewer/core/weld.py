@@ -38,6 +38,16 @@ class Weld:
         """``faces`` re-indexed to the welded vertices."""
         return self.inverse[np.asarray(faces, np.int64)]
 
+    def on_faces(self, faces: np.ndarray) -> np.ndarray:
+        """``(nw,)`` the file vertex standing for each welded vertex on the surface of ``faces``:
+        its first copy a face uses (:attr:`keep`'s where no face uses any), so that a pose is read
+        where its triangles are (a vertex no face uses moves nothing, wherever a pose puts it)."""
+        used = np.unique(np.asarray(faces, np.int64))
+        welded, first = np.unique(self.inverse[used], return_index=True)
+        out = self.keep.copy()
+        out[welded] = used[first]
+        return out
+
     def expand(self, X: np.ndarray, axis: int = 0, out: np.ndarray | None = None) -> np.ndarray:
         """Welded values ``X`` copied back to every file vertex (one gather along ``axis``)."""
         return np.take(X, self.inverse, axis=axis, out=out)
