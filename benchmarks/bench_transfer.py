@@ -75,7 +75,7 @@ class Baseline:
         X = np.zeros((self.A.shape[1], 3))
         X[self.fixed] = self.x_fixed
         X[self.keep] = self.lu.solve(rhs)
-        return T._place(X[: T.target.n_vertices], T.displacement(P))
+        return T._place(X[: T.target.n_vertices] - T._origin, T.displacement(P))   # from the solve's frame
 
 
 def end_to_end(args) -> None:

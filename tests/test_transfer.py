@@ -120,7 +120,7 @@ def _full_solution(T: Transfer, S, displacement):
     X = np.zeros((A.shape[1], 3))
     X[fixed] = x_fixed
     X[unknown] = spla.splu(Kuu).solve(b)
-    return T._place(X[:n], displacement)
+    return T._place(X[:n] - T._origin, displacement)         # _place takes the solve's frame
 
 
 def test_exact_elimination_equals_the_full_system():

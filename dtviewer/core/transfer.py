@@ -64,6 +64,11 @@ without pairs (an unmatched eyeball) has its centroid follow that
 displacement.  When every target triangle is matched the rule above applies
 unchanged.
 
+Frame.  The solve measures the target from the centre of its bounding box and each source pose
+from the source reference's (:func:`_frame_origin`), and adds the target's back to every output:
+a mesh far from the origin for its size keeps the accuracy it has at the origin (pinned vertices
+are written at exactly the positions given).
+
 Seams.  A target cut at seams (vertices at exactly the same position, each
 side's triangles using its own copy) is solved on its welded mesh
 (:mod:`dtviewer.core.weld`): one unknown per position, faces re-indexed for
@@ -198,6 +203,16 @@ def _median(D: np.ndarray) -> np.ndarray:
     return np.partition(T, h, axis=1)[:, h]
 
 
+def _frame_origin(V: np.ndarray) -> np.ndarray:
+    """The centre ``(3,)`` of the bounding box of ``V (n, 3)``: the origin the solve measures a mesh
+    from.  The pose operators and the stiffness matrix map a translation to zero only up to
+    rounding, so coordinates far from the origin (a scan in survey coordinates: a mesh 1e-3 wide at
+    1e5) lose to cancellation what they do not lose from the centre (there, 1e-6 of the diagonal
+    before); the differences from a point within the mesh's box are exact for such coordinates, and
+    the origin is added back once, to the result."""
+    return (V.min(axis=0) + V.max(axis=0)) * 0.5
+
+
 def identity_rhs(count: int) -> np.ndarray:
     """Right-hand side ``(3 count, 3)`` of ``count`` triangles whose gradient should be the identity."""
     return np.tile(np.eye(3), (count, 1))
@@ -276,9 +291,11 @@ class Transfer:
         # the solve's mesh: vertices at exactly one position (a mesh cut at seams) are one unknown;
         # every result is copied back to each file vertex (see dtviewer.core.weld)
         self._weld = weld(self.target.vertices)
-        self._mesh = self.target if self._weld is None else Mesh(
-            self.target.vertices[self._weld.keep], self._weld.faces(self.target.faces),
-            name=self.target.name, path=self.target.path)
+        V_t = self.target.vertices if self._weld is None else self.target.vertices[self._weld.keep]
+        F_t = self.target.faces if self._weld is None else self._weld.faces(self.target.faces)
+        # ... measured from the centre of its bounding box (see _frame_origin), added back to every output
+        self._origin = _frame_origin(V_t)
+        self._mesh = Mesh(V_t - self._origin, F_t, name=self.target.name, path=self.target.path)
         keep = ~degenerate_faces(self.target.vertices, self.target.faces)[pairs[:, 1]]
         if self.source is not None:
             keep &= ~degenerate_faces(self.source.vertices, self.source.faces)[pairs[:, 0]]
@@ -334,6 +351,7 @@ class Transfer:
         K = (R @ Av).tocsr()                           # Av^T P Av, (n, n)
         K = ((K + K.T) * 0.5).tocsr()
         self._layout = self._make_layout(K, cons_w)
+        self._pins_ref = V_t[self._layout.fixed[: self._layout.n_user]]    # the pins' reference positions
         free, fixed = self._layout.free, self._layout.fixed
         labels = self._layout.labels
         n_comp = len(self._layout.translate)
@@ -372,6 +390,9 @@ class Transfer:
         if self.source is not None:
             self._src_inv = inverse_frames(frames(self.source.vertices, self.source.faces))
             self._src_weld = src_weld = weld(self.source.vertices)
+            # the source's positions from its own box centre: poses are read in that frame too
+            self._src_origin = _frame_origin(self.source.vertices)
+            src_V = self.source.vertices - self._src_origin
             # the welded source (one vertex per position, read on a copy its faces use): what the
             # centroids and sizes are measured on, as the target's welded mesh is
             self._src_rep = None if src_weld is None else src_weld.on_faces(self.source.faces)
@@ -382,9 +403,9 @@ class Transfer:
                 src_used = np.unique(self.source.faces[pairs[:, 0]])
                 tgt_used = np.unique(self._mesh.faces[pairs[:, 1]])
                 self._scale = (bbox_diagonal(self._mesh.vertices[tgt_used])
-                               / max(bbox_diagonal(self.source.vertices[src_used]), 1e-300))
+                               / max(bbox_diagonal(src_V[src_used]), 1e-300))
                 self._src_pair_faces = self.source.faces[pairs[self._placement_sample(), 0]]
-                self._src_centroid = _centroids(self.source.vertices, self._src_pair_faces)
+                self._src_centroid = _centroids(src_V, self._src_pair_faces)
             else:
                 # measured on the surface: a source vertex no face uses moves nothing
                 self._scale = (bbox_diagonal(surface_points(self._mesh))
@@ -394,8 +415,8 @@ class Transfer:
                 # each position the faces use, once (the source vertex standing for it)
                 on_surface = np.flatnonzero(used) if src_weld is None else self._src_rep[used]
                 self._src_on_surface = None if len(on_surface) == self.source.n_vertices else on_surface
-                self._src_centroid = self._src_mean(self.source.vertices)
-            self._comp_follow = self._make_component_follow()
+                self._src_centroid = self._src_mean(src_V)
+            self._comp_follow = self._make_component_follow(src_V)
             yield Progress("factorize", 4, steps, "pose operators")
             self._build_pose_operators()
         self._order_operators()
@@ -422,12 +443,13 @@ class Transfer:
 
     _comp_follow = None
 
-    def _make_component_follow(self) -> list[tuple[int, np.ndarray, np.ndarray]] | None:
+    def _make_component_follow(self, src_V: np.ndarray) -> list[tuple[int, np.ndarray, np.ndarray]] | None:
         """For a target of several parts (connected components: eyes, teeth, props), per part the
         anchor moves that the map reaches: ``(component, source faces of its sampled pairs (p, 3),
         their reference centroids (p, 3))``, so that each part follows the source region it maps to
         (before, every part followed the whole source's centroid, and parts moving against each
-        other came out moving together).  None for a target of one part (the rule above is its)."""
+        other came out moving together).  None for a target of one part (the rule above is its).
+        ``src_V``: the source reference's vertices in the frame of the poses (see _frame_origin)."""
         lay = self._layout
         if len(lay.translate) < 2 or self.source is None:
             return None
@@ -443,12 +465,12 @@ class Transfer:
             if lay.translate[c]:
                 f = self.source.faces[P[comp == c, 0]]
                 if self._partial:                          # the median rule, over triangle centroids
-                    out.append((int(c), f, _centroids(self.source.vertices, f)))
+                    out.append((int(c), f, _centroids(src_V, f)))
                 else:                                      # the centroid rule, over the vertices
                     v = np.unique(f)
                     if self._src_weld is not None:               # each position once
                         v = self._src_rep[np.unique(self._src_weld.inverse[v])]
-                    out.append((int(c), v, self.source.vertices[v].mean(axis=0)))
+                    out.append((int(c), v, src_V[v].mean(axis=0)))
         return out or None
 
     def _follow(self, d: np.ndarray, W: np.ndarray) -> np.ndarray:
@@ -565,7 +587,10 @@ class Transfer:
         (of a partly matched target: the matched part's, see the module's docstring)."""
         if self.source is None:
             return np.zeros(3)
-        P = np.asarray(source_pose)
+        return self._displacement(np.asarray(source_pose, np.float64) - self._src_origin)
+
+    def _displacement(self, P: np.ndarray) -> np.ndarray:
+        """:meth:`displacement` of a pose ``P (n_s, 3)`` measured from the source's origin."""
         if self._partial:
             d = self._scale * _median(_centroids(P, self._src_pair_faces) - self._src_centroid)
         else:
@@ -575,8 +600,14 @@ class Transfer:
     def part_displacements(self, source_pose: np.ndarray) -> np.ndarray:
         """:meth:`displacement`, per part for a target of several parts ``(n_comp, 3)`` (see
         :meth:`_make_component_follow`), else ``(3,)``."""
-        d = self.displacement(source_pose)
-        return d if self._comp_follow is None else self._follow(d, np.asarray(source_pose))
+        if self.source is None:
+            return np.zeros(3)
+        return self._part_displacements(np.asarray(source_pose, np.float64) - self._src_origin)
+
+    def _part_displacements(self, P: np.ndarray) -> np.ndarray:
+        """:meth:`part_displacements` of a pose ``P (n_s, 3)`` measured from the source's origin."""
+        d = self._displacement(P)
+        return d if self._comp_follow is None else self._follow(d, P)
 
     _src_on_surface = None      # source vertices the faces use, None when all are
 
@@ -604,13 +635,15 @@ class Transfer:
         lay = self._layout
         ref = self._mesh.vertices
         x_c = ref[lay.fixed].copy()
-        if lay.n_user:
-            if constraint_positions is not None:
-                x_c[: lay.n_user] = self._constraint_positions(constraint_positions)
+        pins = self._pins_ref
+        if lay.n_user and constraint_positions is not None:
+            pins = self._constraint_positions(constraint_positions)
+            x_c[: lay.n_user] = pins - self._origin
         X = ref.copy()
         X[lay.fixed] = x_c
         X[lay.free] = self._factor.solve(r_free - self._K_fc @ x_c)
         X = self._place(X, displacement)
+        X[lay.fixed[: lay.n_user]] = pins             # pins land exactly where asked (not via the frame)
         return X if self._weld is None else self._weld.expand(X)
 
     _cons_first = None      # with pins on copies of one welded vertex: the first pin of each
@@ -637,6 +670,8 @@ class Transfer:
         return pos[first]
 
     def _place(self, X: np.ndarray, displacement: np.ndarray | None) -> np.ndarray:
+        """The solved vertices ``X (n, 3)`` (in the solve's frame, see :func:`_frame_origin`) placed
+        by the anchor rule, in the target's coordinates."""
         lay = self._layout
         ref = self._mesh.vertices
         labels = lay.labels
@@ -664,7 +699,7 @@ class Transfer:
             # the displacement every component's reference point gets so that vertex k lands home
             d = ref[k] - X[k] - base[labels[k]]
         shift = base + d
-        move = np.where(lay.translate[:, None], shift, 0.0)
+        move = np.where(lay.translate[:, None], shift, 0.0) + self._origin      # back from the solve's frame
         return X + move[labels]
 
     def pose(self, source_pose: np.ndarray, constraint_positions: np.ndarray | None = None) -> np.ndarray:
@@ -746,7 +781,7 @@ class Transfer:
         b = len(Ps)
         ws = self._workspace(b, precision)
         W = ws["W"]                                                         # (n_s, b, 3)
-        W.transpose(1, 0, 2)[...] = Ps
+        np.subtract(Ps, self._src_origin, out=W.transpose(1, 0, 2))         # the source's frame
         out = np.empty((b, self._mesh.n_vertices, 3))
         self._poses(ws, constraint_positions, precision, out)
         self._release(ws)
@@ -762,7 +797,8 @@ class Transfer:
             nf, nc, n_s = len(self._layout.free), len(self._layout.fixed), self.source.n_vertices
             ws = {"key": (b, precision), "W": np.empty((n_s, b, 3)),
                   "E": np.empty((len(self._src_corners[0]), b, 3)), "R": np.empty((nf, b, 3)),
-                  "x_c": np.empty((nc, b, 3)) if nc else None}
+                  "x_c": np.empty((nc, b, 3)) if nc else None,
+                  "pins": np.empty((self._layout.n_user, b, 3))}
         return ws
 
     def _release(self, ws: dict) -> None:
@@ -775,7 +811,8 @@ class Transfer:
     def _poses(self, ws: dict, constraint_positions, precision: str, out: np.ndarray,
                allow_multi: bool = True) -> None:
         """:meth:`poses` of the poses in ``ws["W"] (n_s, b, 3)`` (each vertex's row holds the ``b``
-        poses' coordinates: the column layout of the right-hand sides), into ``out (b, n, 3)``."""
+        poses' coordinates, measured from the source's origin: the column layout of the right-hand
+        sides), into ``out (b, n, 3)``."""
         W, R = ws["W"], ws["R"]
         b = W.shape[1]
         lay = self._layout
@@ -794,11 +831,13 @@ class Transfer:
         if nc:
             x_c = ws["x_c"]
             x_c[...] = ref[lay.fixed][:, None, :]
-            if lay.n_user and constraint_positions is not None:
-                for i, cp in enumerate(constraint_positions):
-                    if cp is None:
-                        continue
-                    x_c[: lay.n_user, i] = self._constraint_positions(cp)
+            if lay.n_user:
+                pins = ws["pins"]                       # the pins' positions as given (target frame)
+                pins[...] = self._pins_ref[:, None, :]
+                for i, cp in enumerate(() if constraint_positions is None else constraint_positions):
+                    if cp is not None:
+                        pins[:, i] = self._constraint_positions(cp)
+                np.subtract(pins, self._origin, out=x_c[: lay.n_user])
             spmm_add(self._ops_K_fc, x_c.reshape(nc, 3 * b), R2)            # minus K_fc x_c
             out[:, lay.fixed] = x_c.transpose(1, 0, 2)
         if multi is not None:
@@ -817,17 +856,21 @@ class Transfer:
                     shift += self._scale * (self._src_mean(W) - self._src_centroid[None, :])
                 if not lay.translate[0]:
                     shift[...] = 0.0
+                shift += self._origin                   # back from the solve's frame
                 multi._kernels.scatter_shift(Z, self._ops_rows, shift, out)
                 if nc:
                     out[:, lay.fixed] += shift[:, None, :]
-                return
-            out[:, self._ops_rows] = Z.reshape(nf, b, 3).transpose(1, 0, 2)
+            else:
+                out[:, self._ops_rows] = Z.reshape(nf, b, 3).transpose(1, 0, 2)
+                self._place_batch(out, W)
         else:
             if self._ops_order is not None:
                 R2 = np.empty_like(R2)
                 R2[self._ops_order] = R.reshape(nf, 3 * b)
             out[:, lay.free] = self._factor.solve(R2).reshape(nf, b, 3).transpose(1, 0, 2)
-        self._place_batch(out, W)
+            self._place_batch(out, W)
+        if lay.n_user:                                  # pins land exactly where asked
+            out[:, lay.fixed[: lay.n_user]] = ws["pins"].transpose(1, 0, 2)
 
     def _fast_placement(self) -> bool:
         """The placement of a batch reduces to one translation per pose (a single connected
@@ -861,11 +904,12 @@ class Transfer:
 
     def _place_batch(self, X: np.ndarray, W: np.ndarray) -> None:
         """:meth:`_place` of every pose of a batch, in place: ``X (b, n, 3)`` the solved target
-        vertices, ``W (n_s, b, 3)`` the source poses (for the displacement)."""
+        vertices in the solve's frame, ``W (n_s, b, 3)`` the source poses from the source's origin (for
+        the displacement)."""
         b = X.shape[0]
         if self._pair_groups is not None:              # partly matched target: medians, pose by pose
             for i in range(b):
-                X[i] = self._place(X[i], self.part_displacements(np.ascontiguousarray(W[:, i])))
+                X[i] = self._place(X[i], self._part_displacements(np.ascontiguousarray(W[:, i])))
             return
         lay = self._layout
         ref = self._mesh.vertices
@@ -886,6 +930,7 @@ class Transfer:
             d = d[:, None]
         shift = base + d
         shift[:, ~lay.translate] = 0.0
+        shift += self._origin                           # back from the solve's frame
         if n_comp == 1:
             X += shift
         else:
@@ -926,7 +971,7 @@ class Transfer:
             stop = min(start + batch, total)
             ws = self._workspace(stop - start, precision)
             for i, P in enumerate(poses[start:stop]):
-                ws["W"][:, i] = self._check_pose(P)
+                np.subtract(self._check_pose(P), self._src_origin, out=ws["W"][:, i])
             cps = None if constraint_positions is None else list(constraint_positions[start:stop])
             if self._weld is None:
                 self._poses(ws, cps, precision, out[start:stop], multi)
