@@ -92,6 +92,111 @@ def test_edge_adjacent_pairs_on_closed_tube(tube):
     assert shared == [2] * 50
 
 
+def _pairs_by_definition(F: np.ndarray) -> np.ndarray:
+    """Adjacent pairs by the definition: per edge, the faces using it in index order, chained."""
+    by_edge: dict = {}
+    for f, tri in enumerate(F.tolist()):
+        for a, b in ((tri[0], tri[1]), (tri[1], tri[2]), (tri[2], tri[0])):
+            by_edge.setdefault((min(a, b), max(a, b)), []).append(f)
+    out = {(min(x, y), max(x, y)) for fs in by_edge.values() for x, y in zip(fs[:-1], fs[1:]) if x != y}
+    return np.array(sorted(out), np.int64).reshape(-1, 2)
+
+
+@pytest.mark.parametrize("offset", [0, 2 ** 31])
+def test_edge_adjacent_pairs_match_the_definition(rng, tube, offset):
+    """Random faces over few vertices (non-manifold edges, repeated and degenerate faces) give the
+    pairs of the definition, also with vertex numbers so large that the one-integer sort of (edge,
+    face) would overflow (the stable sort then)."""
+    F = np.concatenate([rng.integers(0, 9, size=(60, 3)), [[1, 1, 2], [2, 1, 1]]]) + offset
+    np.testing.assert_array_equal(edge_adjacent_pairs(F), _pairs_by_definition(F))
+    np.testing.assert_array_equal(edge_adjacent_pairs(tube.faces), _pairs_by_definition(tube.faces))
+    assert edge_adjacent_pairs(np.zeros((0, 3), np.int64)).shape == (0, 2)
+
+
+def _system_case():
+    """A tube with markers, a marker-less grid beside it (its own gauge), a vertex no face uses and a
+    degenerate triangle."""
+    from meshes import grid
+
+    V, F = cylinder(n_around=12, n_along=10, radius=0.3, length=2.0)
+    Vg, Fg = grid(5, 4)
+    n_tube = len(V)
+    V = np.concatenate([bend_twist(V, 0.3, 0.2), Vg + [2.0, 0.0, 0.0], [[5.0, 5.0, 5.0]]])
+    F = np.concatenate([F, Fg + n_tube, [[0, 0, 1]]])
+    return V, F, np.array([0, 17, 40, 77]), n_tube
+
+
+def _system_by_products(V, F, fixed, params, gauge):
+    """The normal equations by the sparse products ``w_S (D A)^T (D A) + w_I A^T A``: ``(K, b_I, A,
+    DA, CI)`` over all unknowns (the straightforward formulation the assembly must equal)."""
+    import scipy.sparse as sp
+
+    from dtviewer.core.gradients import degenerate_faces, frame_operator_coefficients, frames, inverse_frames
+
+    n = len(V)
+    Fa = F[~degenerate_faces(V, F)]
+    ma = len(Fa)
+    N = n + ma
+    G = frame_operator_coefficients(inverse_frames(frames(V, Fa)))
+    cols = np.concatenate([Fa, (n + np.arange(ma))[:, None]], axis=1)
+    rows = 3 * np.arange(ma)[:, None] + np.arange(3)[None, :]
+    r = np.broadcast_to(rows[:, None, :], (ma, 4, 3))
+    c = np.broadcast_to(cols[:, :, None], (ma, 4, 3))
+    A = sp.csr_matrix((G.ravel(), (r.ravel(), c.ravel())), shape=(3 * ma, N))
+    adj = _pairs_by_definition(Fa)
+    p = len(adj)
+    dr = np.repeat(np.arange(3 * p), 2)
+    dc = np.stack([3 * adj[:, 0:1] + np.arange(3), 3 * adj[:, 1:2] + np.arange(3)], axis=2).ravel()
+    DA = sp.csr_matrix((np.tile([1.0, -1.0], 3 * p), (dr, dc)), shape=(3 * p, 3 * ma)) @ A
+    CI = np.zeros((3 * ma, 3))
+    CI[rows.ravel(), np.tile(np.arange(3), ma)] = 1.0
+    K = params.w_smooth * (DA.T @ DA) + params.w_identity * (A.T @ A) + sp.diags(gauge)
+    return K.tocsr(), params.w_identity * (A.T @ CI), A, DA, CI
+
+
+@pytest.mark.parametrize("backend", ["qdldl", "cholmod"])
+def test_system_assembly_equals_the_sparse_products(backend):
+    """The normal matrix assembled from per-triangle and per-pair blocks (its free block as one
+    triangle, the free x fixed block, the identity right-hand side, the energies) equals the sparse
+    products of the paper's formulation to 1e-12 (relative), in the upper (QDLDL) and the lower
+    (CHOLMOD) form; the gauge pulls only the marker-less grid."""
+    from dtviewer.core.linalg import cholmod_available
+
+    if backend == "cholmod" and not cholmod_available():
+        pytest.skip("scikit-sparse not installed")
+    V, F, fixed, n_tube = _system_case()
+    params = CorrespondenceParams(w_smooth=1.3, w_identity=0.01, backend=backend)
+    monkey = pytest.MonkeyPatch()
+    monkey.setattr(corr_mod, "_CHOLMOD_MIN_UNKNOWNS", 0)
+    monkey.setattr(corr_mod, "_BLOCK_CHUNK", 37)                 # several chunks
+    try:
+        S = corr_mod._System(V, F, fixed, params)
+    finally:
+        monkey.undo()
+    assert S.lower == (backend == "cholmod")
+    grid_vertices = np.arange(n_tube, len(V) - 1)
+    expect_gauge = np.zeros(S.N)
+    expect_gauge[grid_vertices] = corr_mod._GAUGE_WEIGHT
+    np.testing.assert_array_equal(S.gauge, expect_gauge)
+    np.testing.assert_array_equal(S.fixed, [0, 17, 40, 77, len(V) - 1])
+    K, b_identity, A, DA, CI = _system_by_products(V, F, fixed, params, S.gauge)
+    M = S.matrix.toarray()
+    full = M + M.T - np.diag(np.diag(M))
+    assert (np.tril(M, -1) == 0).all() if not S.lower else (np.triu(M, 1) == 0).all()
+    ref = K[S.free][:, S.free].toarray()
+    scale = np.abs(ref).max()
+    assert np.abs(full - ref).max() <= 1e-12 * scale
+    assert np.abs(S.K_fc.toarray() - K[S.free][:, S.fixed].toarray()).max() <= 1e-12 * scale
+    np.testing.assert_allclose(S.b_identity, b_identity, rtol=0, atol=1e-12 * np.abs(b_identity).max())
+    # the slots the closest-point weights go to are the free vertices' diagonal entries
+    col_of = np.repeat(np.arange(len(S.free)), np.diff(S.matrix.indptr))
+    np.testing.assert_array_equal(S.matrix.indices[S.diag_pos], np.flatnonzero(S.free_vertex))
+    np.testing.assert_array_equal(col_of[S.diag_pos], np.flatnonzero(S.free_vertex))
+    X = np.random.default_rng(3).normal(size=(S.N, 3))
+    e_s, e_i = S.energies(X)
+    np.testing.assert_allclose([e_s, e_i], [np.sum((DA @ X) ** 2), np.sum((A @ X - CI) ** 2)], rtol=1e-12)
+
+
 # -- the solve ---------------------------------------------------------------------
 
 

@@ -310,21 +310,30 @@ def load_correspondence(path: str | os.PathLike, source, target, markers: Marker
 
 
 def edge_adjacent_pairs(faces: np.ndarray) -> np.ndarray:
-    """Pairs ``(p, 2)`` of face indices sharing an edge (``i < j``); on a non-manifold edge the
-    faces around it are chained in index order."""
+    """Pairs ``(p, 2)`` of face indices sharing an edge (``i < j``), sorted; on a non-manifold edge
+    the faces around it are chained in index order."""
     F = np.asarray(faces, np.int64)
     m = len(F)
-    e = np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]])
-    e.sort(axis=1)
-    fid = np.tile(np.arange(m), 3)
-    key = e[:, 0] * (int(F.max()) + 1 if m else 1) + e[:, 1]
-    order = np.lexsort((fid, key))
-    key, fid = key[order], fid[order]
+    if m == 0:
+        return np.zeros((0, 2), np.int64)
+    e = F[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2)          # face-major: edge k of face f at 3 f + k
+    nv = int(F.max()) + 1
+    key = np.minimum(e[:, 0], e[:, 1]) * nv + np.maximum(e[:, 0], e[:, 1])
+    fid = np.repeat(np.arange(m), 3)
+    if nv * nv * m < 2 ** 62:                           # (edge, face) in one integer: a plain sort
+        both = key * m + fid
+        both.sort()
+        key, fid = np.divmod(both, m)
+    else:
+        order = np.argsort(key, kind="stable")           # equal edges stay in face order
+        key, fid = key[order], fid[order]
     same = key[1:] == key[:-1]
     a, b = fid[:-1][same], fid[1:][same]
-    P = np.stack([np.minimum(a, b), np.maximum(a, b)], 1)
-    P = P[P[:, 0] != P[:, 1]]
-    return np.unique(P, axis=0) if len(P) else P.reshape(0, 2)
+    keep = a != b
+    pair = np.minimum(a, b)[keep] * m + np.maximum(a, b)[keep]
+    pair.sort()
+    pair = pair[np.concatenate([[True], pair[1:] != pair[:-1]])] if len(pair) else pair
+    return np.stack(np.divmod(pair, m), 1)
 
 
 def triangle_map(source_vertices: np.ndarray, source_faces: np.ndarray, target_vertices: np.ndarray,
@@ -648,6 +657,82 @@ def _check_welded_markers(ms_file: np.ndarray, ms: np.ndarray, mt: np.ndarray) -
             f"{int(mt[i])} and {int(mt[j])}; keep one of the two markers")
 
 
+#: triangles or adjacent pairs whose local blocks :func:`_assemble` makes at a time (bounds its temporaries)
+_BLOCK_CHUNK = 1 << 18
+
+
+def _assemble(G: np.ndarray, cols: np.ndarray, adj: np.ndarray, code: np.ndarray, n_free: int, n_fixed: int,
+              diagonal: np.ndarray, w_smooth: float, w_identity: float, lower: bool):
+    """The normal matrix ``K = w_S (D A)^T (D A) + w_I A^T A + diag`` from its local blocks, with the
+    fixed unknowns eliminated: ``(K_ff, K_fc)``, ``K_ff`` the free block's upper triangle as CSC
+    (with ``lower``: its lower triangle, the form CHOLMOD reads), ``K_fc`` the (free rows, fixed
+    columns) block as CSR; one COO -> compressed conversion each.
+
+    ``G (m, 4, 3)``: each triangle's frame coefficients (``T_t = X_t G_t`` for its four unknowns
+    ``cols (m, 4)``); ``adj (p, 2)``: its edge-adjacent pairs; ``code (N,)``: an unknown's free
+    index, or ``-1 - j`` for the ``j``-th fixed unknown; ``diagonal (n_free,)``: added to the free
+    diagonal.  ``A^T A`` puts ``B_t = G_t G_t^T`` on each triangle's unknowns; ``(D A)^T (D A)``
+    puts, per adjacent pair ``(i, j)``, ``B_i`` and ``B_j`` on theirs and ``-G_i G_j^T`` on the (i's
+    unknowns, j's unknowns) block and its transpose.  So a triangle's block weighs ``w_S deg_t +
+    w_I`` (``deg_t``: its adjacent pairs) and a pair's ``-w_S``.  Only the upper triangle of each
+    symmetric contribution is made.  Entries summing to exactly zero are dropped, as the sparse
+    products did.
+    """
+    m, p = len(G), len(adj)
+    ia, ib = np.triu_indices(4)
+    size = len(ia) * m + 16 * p + n_free
+    itype = np.int32 if max(n_free, n_fixed, size) < 2 ** 31 - 1 else np.int64
+    rows, columns, values = np.empty(size, itype), np.empty(size, itype), np.empty(size, np.float64)
+    fc_parts: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
+    at = 0
+
+    def put(a, b, v):
+        nonlocal at
+        a, b, v = a.ravel(), b.ravel(), v.ravel()
+        free = (a >= 0) & (b >= 0)
+        af, bf = a[free], b[free]
+        k = len(af)
+        lo, hi = np.minimum(af, bf), np.maximum(af, bf)
+        rows[at:at + k], columns[at:at + k] = (hi, lo) if lower else (lo, hi)
+        values[at:at + k] = v[free]
+        at += k
+        for x, y in ((a, b), (b, a)):                  # one end free, the other fixed
+            s = (x >= 0) & (y < 0)
+            if s.any():
+                fc_parts.append((x[s], -1 - y[s], v[s]))
+
+    weight = w_smooth * np.bincount(adj.ravel(), minlength=m) + w_identity
+    for lo in range(0, m, _BLOCK_CHUNK):
+        g = G[lo:lo + _BLOCK_CHUNK]
+        B = np.matmul(g, g.transpose(0, 2, 1))
+        B *= weight[lo:lo + _BLOCK_CHUNK, None, None]
+        c = code[cols[lo:lo + _BLOCK_CHUNK]]
+        put(c[:, ia], c[:, ib], B[:, ia, ib])
+    for lo in range(0, p, _BLOCK_CHUNK):
+        i, j = adj[lo:lo + _BLOCK_CHUNK, 0], adj[lo:lo + _BLOCK_CHUNK, 1]
+        C = np.matmul(G[i], G[j].transpose(0, 2, 1))
+        C *= -w_smooth
+        a = np.broadcast_to(code[cols[i]][:, :, None], C.shape)
+        b = np.broadcast_to(code[cols[j]][:, None, :], C.shape)
+        C[a == b] *= 2.0                                # a shared unknown: the block and its transpose
+        put(a, b, C)
+    d = np.flatnonzero(diagonal)
+    put(d, d, diagonal[d])
+    K = sp.csc_matrix((values[:at], (rows[:at], columns[:at])), shape=(n_free, n_free))
+    del rows, columns, values
+    K.sum_duplicates()
+    K.eliminate_zeros()
+    if fc_parts:
+        fr, fc, fv = (np.concatenate(x) for x in zip(*fc_parts))
+    else:
+        fr = fc = np.zeros(0, np.int64)
+        fv = np.zeros(0)
+    K_fc = sp.csr_matrix((fv, (fr, fc)), shape=(n_free, n_fixed))
+    K_fc.sum_duplicates()
+    K_fc.eliminate_zeros()
+    return K, K_fc
+
+
 class _System:
     """The fixed part of the normal equations, in the work frame.
 
@@ -664,20 +749,8 @@ class _System:
         N = n + ma
         G = frame_operator_coefficients(inverse_frames(frames(V, Fa)))      # (ma, 4, 3)
         cols = np.concatenate([Fa, (n + np.arange(ma))[:, None]], axis=1)   # (ma, 4)
-        rows = 3 * np.arange(ma)[:, None] + np.arange(3)[None, :]           # (ma, 3): T column c
-        r = np.broadcast_to(rows[:, None, :], (ma, 4, 3))
-        c = np.broadcast_to(cols[:, :, None], (ma, 4, 3))
-        A = sp.csr_matrix((G.ravel(), (r.ravel(), c.ravel())), shape=(3 * ma, N))
         adj = edge_adjacent_pairs(Fa)
-        p = len(adj)
-        dr = np.repeat(np.arange(3 * p), 2)
-        dc = np.stack([3 * adj[:, 0:1] + np.arange(3), 3 * adj[:, 1:2] + np.arange(3)], axis=2).ravel()
-        Dsel = sp.csr_matrix((np.tile([1.0, -1.0], 3 * p), (dr, dc)), shape=(3 * p, 3 * ma))
-        DA = (Dsel @ A).tocsr()
-        CI = np.zeros((3 * ma, 3))
-        CI[rows.ravel(), np.tile(np.arange(3), ma)] = 1.0                  # T = I
-        self.A, self.DA, self.CI = A, DA, CI
-        K = params.w_smooth * (DA.T @ DA) + params.w_identity * (A.T @ A)
+        self.G, self.cols, self.adj = G, cols, adj
         # vertices in no active triangle have no equation: fix them
         in_face = np.zeros(n, bool)
         in_face[Fa.ravel()] = True
@@ -685,37 +758,54 @@ class _System:
         is_fixed = np.zeros(N, bool)
         is_fixed[fixed] = True
         # components without a fixed vertex: vanishing pull to fix their translation
-        adjV = sp.csr_matrix((np.ones(3 * ma), (np.repeat(Fa[:, 0], 3), Fa.ravel())), shape=(n, n))
+        adjV = sp.csr_matrix((np.ones(2 * ma), (np.repeat(Fa[:, 0], 2), Fa[:, 1:].ravel())), shape=(n, n))
         _, labels = connected_components(adjV, directed=False)
         anchored = np.zeros(labels.max() + 1, bool)
         anchored[labels[fixed]] = True
         gauge = np.zeros(N)
         gauge[:n] = np.where(anchored[labels] | ~in_face, 0.0, _GAUGE_WEIGHT)
         self.gauge = gauge
-        K = (K + sp.diags(gauge)).tocsr()
-        self.b_identity = params.w_identity * (A.T @ CI)                   # (N, 3)
+        # w_I A^T C_I, C_I the identity gradients: each triangle's coefficients summed per unknown
+        flat = cols.ravel()
+        b_identity = np.empty((N, 3))
+        for d in range(3):
+            b_identity[:, d] = np.bincount(flat, weights=G[:, :, d].ravel(), minlength=N)
+        self.b_identity = params.w_identity * b_identity                     # (N, 3)
         free = np.flatnonzero(~is_fixed)
+        nf = len(free)
         self.n, self.ma, self.N = n, ma, N
         self.free, self.fixed = free, fixed
-        Kf = K[free]
-        K_ff = sp.triu(Kf[:, free]).tocsc()
-        K_ff.sum_duplicates()
-        K_ff.sort_indices()
-        self.K_fc = Kf[:, fixed].tocsr()
-        self.upper = K_ff                                                   # pattern + base values
-        nf = len(free)
-        diag_slot = np.full(nf, -1, np.int64)
-        col_of = np.repeat(np.arange(nf), np.diff(K_ff.indptr))
-        on_diag = np.flatnonzero(K_ff.indices == col_of)
-        diag_slot[K_ff.indices[on_diag]] = on_diag
-        self.free_vertex = free < n                                          # (nf,)
-        self.diag_pos = diag_slot[self.free_vertex]                          # data slot of each free vertex
-        self.free_vertices = free[self.free_vertex]
         self.backend = params.backend
+        code = np.empty(N, np.int64)
+        code[free] = np.arange(nf)
+        code[fixed] = -1 - np.arange(len(fixed))
+        self.lower = self._reads_lower()
+        self.matrix, self.K_fc = _assemble(G, cols, adj, code, nf, len(fixed), gauge[free],
+                                           params.w_smooth, params.w_identity, self.lower)
+        self.free_vertex = free < n                                          # (nf,)
+        # data slot of each free vertex's diagonal entry: first of its column in the lower
+        # triangle, last in the upper (canonical CSC: sorted rows)
+        ptr = self.matrix.indptr
+        slot = ptr[:-1] if self.lower else ptr[1:] - 1
+        self.diag_pos = np.asarray(slot[self.free_vertex], np.int64)
+        self.free_vertices = free[self.free_vertex]
         self._ldl = None
         self._factor = None
         self.factor_seconds = 0.0
         self.factorizations = 0
+
+    def _reads_lower(self) -> bool:
+        """True when :meth:`factor` will use CHOLMOD, which reads the lower triangle."""
+        return self.backend in ("auto", "cholmod") and cholmod_available() and not (
+            self.backend == "auto" and len(self.free) < _CHOLMOD_MIN_UNKNOWNS)
+
+    def _with_diagonal(self, w_c: np.ndarray) -> sp.csc_matrix:
+        """The stored triangle of ``K_ff`` with ``w_c`` added on the free vertices' diagonal (new
+        values, the stored pattern arrays shared)."""
+        M = self.matrix
+        data = M.data.copy()
+        data[self.diag_pos] += w_c
+        return sp.csc_matrix((data, M.indices, M.indptr), shape=M.shape, copy=False)
 
     def factor(self, w_c: np.ndarray):
         """Factor ``K_ff + diag(w_c)`` with ``w_c (n_free_vertices,)`` added on the vertex diagonal.
@@ -728,16 +818,15 @@ class _System:
         :class:`dtviewer.core.linalg.Factor` with a full factorization each time.
         """
         t0 = time.perf_counter()
-        U = self.upper.copy()
-        U.data[self.diag_pos] += w_c
+        M = self._with_diagonal(w_c)
         backend = self.backend
         if backend == "auto" and len(self.free) < _CHOLMOD_MIN_UNKNOWNS:
             backend = "qdldl"
         if backend in ("auto", "cholmod"):
             if cholmod_available():
-                # CHOLMOD reads the lower triangle: the transpose of the upper one, same pattern
-                # every time, so the analysis of the first call is reused
-                lower = U.T.tocsc()
+                # CHOLMOD reads the lower triangle, the same pattern every time, so the analysis of
+                # the first call is reused
+                lower = M if self.lower else M.T.tocsc()
                 if self._factor is None:
                     self._factor = Factor(lower, "cholmod", lower=True, supernodal=True)
                 else:
@@ -754,13 +843,14 @@ class _System:
             except ImportError:
                 raise CorrespondenceError("backend 'qdldl' requested but the qdldl package is not "
                                           "installed (pip install qdldl), use 'auto'") from None
+            U = M.T.tocsc() if self.lower else M
             if self._ldl is None:
                 self._ldl = qdldl.Solver(U, upper=True)
             else:
                 self._ldl.update(U, upper=True)
             fac = _Columns(self._ldl)
         elif backend not in ("auto", "cholmod"):
-            fac = Factor(U + sp.triu(U, 1).T, backend)
+            fac = Factor(M, backend, lower=True) if self.lower else Factor(M + sp.triu(M, 1).T, backend)
         self.factor_seconds += time.perf_counter() - t0
         self.factorizations += 1
         return fac
@@ -783,9 +873,20 @@ class _System:
         out[self.free] = fac.solve(b)
         return out
 
+    def gradients(self, X: np.ndarray) -> np.ndarray:
+        """Deformation gradients ``T (ma, 3, 3)`` of unknowns ``X (N, 3)``: ``T_t = X_t G_t``."""
+        return np.matmul(X[self.cols].transpose(0, 2, 1), self.G)
+
     def energies(self, X: np.ndarray) -> tuple[float, float]:
-        """``(E_S, E_I)`` of unknowns ``X (N, 3)``."""
-        return float(np.sum((self.DA @ X) ** 2)), float(np.sum((self.A @ X - self.CI) ** 2))
+        """``(E_S, E_I)`` of unknowns ``X (N, 3)``: ``sum ||T_i - T_j||^2`` over adjacent pairs and
+        ``sum ||T_t - I||^2``."""
+        T = self.gradients(X)
+        e_s = 0.0
+        for lo in range(0, len(self.adj), _BLOCK_CHUNK):
+            P = self.adj[lo:lo + _BLOCK_CHUNK]
+            e_s += float(np.sum((T[P[:, 0]] - T[P[:, 1]]) ** 2))
+        T -= np.eye(3)
+        return e_s, float(np.sum(T * T))
 
 
 class _Columns:
