@@ -61,3 +61,33 @@ def test_one_part_targets_keep_the_centroid_rule_bit_for_bit():
     d = T.displacement(P)
     assert d.shape == (3,)
     np.testing.assert_allclose(X.mean(axis=0) - V.mean(axis=0), d, rtol=0, atol=1e-12)
+
+
+def test_a_partly_matched_targets_part_displacements_are_the_medians_of_its_pairs():
+    """Each part's displacement is the median (the k // 2-th smallest value, per coordinate) of its
+    pairs' source triangle centroid displacements, the global one that of all pairs: exactly, to the
+    bit, computed here from the definition (the source measured from its box centre, as the solve
+    measures it) for every pose of a batch."""
+    mesh, n = two_parts()
+    m = len(mesh.faces) // 2
+    keep = np.r_[np.arange(0, m, 2), m + np.arange(m // 2)]      # both parts partly matched
+    pairs = np.stack([keep, keep], axis=1)
+    T = Transfer(mesh, pairs, source=mesh, unmatched_weight=0.1)
+    assert len(T.pairs) == len(pairs) and len(T.unmatched) > 0
+    V, F = mesh.vertices, mesh.faces
+    origin = (V.min(axis=0) + V.max(axis=0)) * 0.5
+
+    def centroids(X):
+        X = X - origin
+        return (X[F[keep, 0]] + X[F[keep, 1]] + X[F[keep, 2]]) / 3.0
+
+    def kth(D):
+        return np.sort(D, axis=0)[len(D) // 2]
+
+    part = (keep >= m).astype(int)                               # the target part of each pair
+    for lift in (0.0, 2.0, -0.7):
+        P = pose(mesh, n, lift)
+        delta = centroids(P) - centroids(V)
+        assert T._scale == 1.0                                   # the same mesh: no scaling
+        np.testing.assert_array_equal(T.displacement(P), kth(delta))
+        np.testing.assert_array_equal(T.part_displacements(P), np.stack([kth(delta[part == c]) for c in (0, 1)]))

@@ -443,10 +443,12 @@ class Transfer:
 
     _comp_follow = None
 
-    def _make_component_follow(self, src_V: np.ndarray) -> list[tuple[int, np.ndarray, np.ndarray]] | None:
+    def _make_component_follow(self, src_V: np.ndarray) -> list[tuple[int, np.ndarray, np.ndarray | None]] | None:
         """For a target of several parts (connected components: eyes, teeth, props), per part the
-        anchor moves that the map reaches: ``(component, source faces of its sampled pairs (p, 3),
-        their reference centroids (p, 3))``, so that each part follows the source region it maps to
+        anchor moves that the map reaches: ``(component, its source vertices (p,), their reference
+        mean (3,))`` (for a partly matched target ``(component, its rows of the sampled pairs (p,),
+        None)``: the rows of :meth:`_pair_deltas` whose median moves it), so that each part follows
+        the source region it maps to
         (before, every part followed the whole source's centroid, and parts moving against each
         other came out moving together).  None for a target of one part (the rule above is its).
         ``src_V``: the source reference's vertices in the frame of the poses (see _frame_origin)."""
@@ -463,30 +465,29 @@ class Transfer:
         out = []
         for c in np.unique(comp):
             if lay.translate[c]:
-                f = self.source.faces[P[comp == c, 0]]
                 if self._partial:                          # the median rule, over triangle centroids
-                    out.append((int(c), f, _centroids(src_V, f)))
+                    out.append((int(c), np.flatnonzero(comp == c), None))
                 else:                                      # the centroid rule, over the vertices
-                    v = np.unique(f)
+                    v = np.unique(self.source.faces[P[comp == c, 0]])
                     if self._src_weld is not None:               # each position once
                         v = self._src_rep[np.unique(self._src_weld.inverse[v])]
                     out.append((int(c), v, src_V[v].mean(axis=0)))
         return out or None
 
-    def _follow(self, d: np.ndarray, W: np.ndarray) -> np.ndarray:
+    def _follow(self, d: np.ndarray, W: np.ndarray, deltas: np.ndarray | None = None) -> np.ndarray:
         """Per-part displacements ``(..., n_comp, 3)`` from the global ``d (..., 3)`` and the source
         poses ``W (n_s, 3)`` or ``(n_s, b, 3)``: each part the anchor moves and the map reaches
         follows its pairs' source triangles (their vertices' mean displacement; for a partly matched
-        target the median of their centroids'), scaled like ``d``; the others keep ``d``."""
+        target the median of their centroids', from the pose's ``deltas`` (:meth:`_pair_deltas`),
+        which ``d`` was the median of), scaled like ``d``; the others keep ``d``."""
         n_comp = len(self._layout.translate)
         D = np.repeat(np.asarray(d, np.float64)[..., None, :], n_comp, axis=-2).copy()
-        for c, f, ref in self._comp_follow:
-            if self._partial:
-                cent = (W[f[:, 0]] + W[f[:, 1]] + W[f[:, 2]]) / 3.0        # (p, [b,] 3)
-                delta = cent - (ref[:, None, :] if W.ndim == 3 else ref)
+        for c, sel, ref in self._comp_follow:
+            if self._partial:                            # sel: the part's rows of the sampled pairs
+                delta = deltas[sel]
                 move = np.partition(delta, len(delta) // 2, axis=0)[len(delta) // 2]
-            else:
-                move = W[f].mean(axis=0) - ref                           # f: the part's source vertices
+            else:                                        # sel: the part's source vertices
+                move = W[sel].mean(axis=0) - ref
             D[..., c, :] = self._scale * move
         return D
 
@@ -589,13 +590,18 @@ class Transfer:
             return np.zeros(3)
         return self._displacement(np.asarray(source_pose, np.float64) - self._src_origin)
 
-    def _displacement(self, P: np.ndarray) -> np.ndarray:
-        """:meth:`displacement` of a pose ``P (n_s, 3)`` measured from the source's origin."""
+    def _displacement(self, P: np.ndarray, deltas: np.ndarray | None = None) -> np.ndarray:
+        """:meth:`displacement` of a pose ``P (n_s, 3)`` measured from the source's origin (for a
+        partly matched target, of its :meth:`_pair_deltas` when given)."""
         if self._partial:
-            d = self._scale * _median(_centroids(P, self._src_pair_faces) - self._src_centroid)
-        else:
-            d = self._scale * (self._src_mean(P) - self._src_centroid)
-        return d
+            return self._scale * _median(self._pair_deltas(P) if deltas is None else deltas)
+        return self._scale * (self._src_mean(P) - self._src_centroid)
+
+    def _pair_deltas(self, P: np.ndarray) -> np.ndarray:
+        """Displacements ``(p, 3)`` of the sampled pairs' source triangle centroids in the pose ``P
+        (n_s, 3)`` (a partly matched target: the global median and each part's are taken of them,
+        so they are computed once per pose)."""
+        return _centroids(P, self._src_pair_faces) - self._src_centroid
 
     def part_displacements(self, source_pose: np.ndarray) -> np.ndarray:
         """:meth:`displacement`, per part for a target of several parts ``(n_comp, 3)`` (see
@@ -606,8 +612,9 @@ class Transfer:
 
     def _part_displacements(self, P: np.ndarray) -> np.ndarray:
         """:meth:`part_displacements` of a pose ``P (n_s, 3)`` measured from the source's origin."""
-        d = self._displacement(P)
-        return d if self._comp_follow is None else self._follow(d, P)
+        deltas = self._pair_deltas(P) if self._partial else None
+        d = self._displacement(P, deltas)
+        return d if self._comp_follow is None else self._follow(d, P, deltas)
 
     _src_on_surface = None      # source vertices the faces use, None when all are
 
