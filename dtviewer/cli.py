@@ -205,6 +205,10 @@ def main(argv: list[str] | None = None) -> int:
             with _Warnings():
                 if _headless_command(argv):
                     defer_unused_numpy_modules()
+                    if _started_as_dtviewer():   # Ctrl-C acts during long C calls too
+                        from dtviewer.commands import _calls
+
+                        _calls.enable()
                 parser = build_parser(argv[0])
                 args = parser.parse_args(argv)
                 return int(args.func(args) or 0)

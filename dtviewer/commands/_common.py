@@ -10,6 +10,8 @@ from dtviewer.core.atomic import json_text
 from dtviewer.core.progress import Progress, Work
 from dtviewer.core.errors import DtviewerError, report
 
+from . import _calls
+
 
 class InputError(DtviewerError):
     """Bad command-line input: exit code 2 with this message."""
@@ -71,9 +73,10 @@ def drive(work: Work, label: str, enabled: bool = True, on_item=None):
     """Run a progress generator with a bar; return its result."""
     bar = ProgressBar(label, enabled)
     try:
+        item = None
         while True:
             try:
-                item = next(work)
+                item = _next(work, item)
             except StopIteration as stop:
                 return stop.value
             bar.update(item)
@@ -88,11 +91,11 @@ def drive_phases(work: Work, labels: dict[str, str] | None = None, enabled: bool
     """Run a progress generator with one bar per phase (labelled ``labels.get(phase, phase)``);
     return its result."""
     labels = labels or {}
-    bar, phase = None, None
+    bar, phase, item = None, None, None
     try:
         while True:
             try:
-                item = next(work)
+                item = _next(work, item)
             except StopIteration as stop:
                 return stop.value
             if item.phase != phase:
@@ -107,6 +110,13 @@ def drive_phases(work: Work, labels: dict[str, str] | None = None, enabled: bool
         _close(work)
         if bar is not None:
             bar.close()
+
+
+def _next(work: Work, last: Progress | None) -> Progress:
+    """The work's next item; when ``last`` announced a long C call, Ctrl-C takes effect during it
+    (:mod:`dtviewer.commands._calls`)."""
+    with _calls.step(_calls.announced(last)):
+        return next(work)
 
 
 def _close(work: Work) -> None:

@@ -58,9 +58,10 @@ def _free_transfer(args, source, target, mapping):
     """The full (free-vertex) transfer with the command's anchor and solver."""
     from dtviewer.core.transfer import Transfer, TransferError
 
-    try:
-        return Transfer(target, mapping, source=source, anchor=args.anchor, unmatched_weight=args.unmatched_weight,
-                        backend=args.solver)
+    try:   # driven: a signal during its factorization takes effect at once (commands._calls)
+        return drive(Transfer.prepare(target, mapping, source=source, anchor=args.anchor,
+                                      unmatched_weight=args.unmatched_weight, backend=args.solver),
+                     "factorize", enabled=False)
     except TransferError as exc:
         raise InputError(f"{args.source} -> {args.target}: {exc}") from None
 
