@@ -442,54 +442,28 @@ def load_mesh(path: str | os.PathLike, *, validate: bool = True, join_stl_corner
             if validate:
                 notes += validate_mesh(V, F, path)
             return Mesh(V, F, name=path.stem, path=path, notes=notes)
-    # the files the fast reader leaves to trimesh: OBJ indices and PLY/OFF headers are checked first
+    # the files the fast readers leave: OBJ indices and PLY/OFF headers are checked first
     declared_v, declared_f = scan_obj(obj_text, path) if obj_text is not None else _declared_counts(path)
-    import trimesh
-
-    try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            if obj_text is not None:      # the cleaned text (materials and textures are not needed)
-                import io
-
-                # without its materials: trimesh splits the faces by material into meshes that
-                # each repeat every vertex, and regroups the faces
-                loaded = trimesh.load(io.BytesIO(_OBJ_MATERIAL.sub(b"", obj_text)), file_type="obj",
-                                      process=False, maintain_order=True)
-            elif suffix == ".off" and b"#" in (off_text := path.read_bytes()):
-                import io
-
-                # OFF comments run from '#' to the end of the line, also after a record
-                loaded = trimesh.load(io.BytesIO(_OBJ_COMMENT.sub(b"", off_text)), file_type="off",
-                                      process=False, maintain_order=True)
-            else:
-                loaded = trimesh.load(str(path), process=False, maintain_order=True)
-    except IndexError as exc:
-        loaded = _polygons_in_file_order(path, suffix)   # trimesh cannot read every polygon file
-        if loaded is None:
-            raise MeshError(f"{path}: a face uses a vertex index beyond the vertex list ({exc}); the file "
-                            "is truncated or its indices are off.") from None
-    except Exception as exc:  # trimesh raises many types for bad files
-        loaded = _polygons_in_file_order(path, suffix)
-        if loaded is None:
-            raise MeshError(f"{path}: could not be read as {suffix[1:].upper()} ({exc}); "
-                            "check that the file is a valid mesh.") from None
-    if isinstance(loaded, tuple):
-        V, F = loaded
-    else:
+    own = damaged = None
+    if suffix in (".ply", ".off"):        # read once, in file order (trimesh reads what these leave)
         try:
-            V, F = _trimesh_arrays(loaded, path)
-        except MeshError:
-            raise
-        except Exception as exc:  # what trimesh parsed is inconsistent (e.g. a vertex with 2 coordinates)
-            raise MeshError(f"{path}: could not be read as {suffix[1:].upper()} ({' '.join(str(exc).split())}); "
-                            "check that every vertex has three coordinates and the file is a valid mesh.") from None
+            own = (_read_ply_polygons if suffix == ".ply" else _read_off_polygons)(path)
+        except _Damaged as exc:
+            damaged = exc
+    if own is not None:
+        V, counts, corners = own
+        F = _fan_triangles(counts, corners) if (counts != 3).any() else corners.reshape(-1, 3)
+    else:
+        V, F = _trimesh_read(path, suffix, obj_text)
         if declared_f is not None and len(F) > declared_f:
-            # polygons: trimesh groups the triangles by polygon size (or all quads' first halves
+            if damaged is not None:
+                raise MeshError(f"{path}: the {suffix[1:].upper()} data does not match its header: {damaged}; "
+                                "the file is truncated or damaged.")
+            # OBJ polygons: trimesh groups the triangles by polygon size (or all quads' first halves
             # first); every reader gives them polygon by polygon in file order instead
-            own = _polygons_in_file_order(path, suffix, obj_text, len(V), strict=True)
-            if own is not None and own[0].shape == V.shape and _same_rows(own[1], F):
-                V, F = (own[0] if suffix != ".obj" else V), own[1]
+            own_F = _obj_in_file_order(obj_text, len(V)) if obj_text is not None else None
+            if own_F is not None and _same_rows(own_F, F):
+                F = own_F
     expected = declared_v if suffix == ".obj" else None
     if expected is not None and expected != len(V):
         raise MeshError(f"{path}: has {expected} 'v' lines but {len(V)} vertices were read; the file "
@@ -714,6 +688,44 @@ def _merge_stl_corners(V: np.ndarray, F: np.ndarray) -> tuple[np.ndarray, np.nda
             "first appear), so that the triangles form one surface")
 
 
+def _trimesh_read(path: Path, suffix: str, obj_text: bytes | None) -> tuple[np.ndarray, np.ndarray]:
+    """``(vertices, faces)`` as trimesh reads the file (``obj_text``: an OBJ's cleaned text);
+    :class:`MeshError` naming the file when it cannot."""
+    import trimesh
+
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            if obj_text is not None:      # the cleaned text (materials and textures are not needed)
+                import io
+
+                # without its materials: trimesh splits the faces by material into meshes that
+                # each repeat every vertex, and regroups the faces
+                loaded = trimesh.load(io.BytesIO(_OBJ_MATERIAL.sub(b"", obj_text)), file_type="obj",
+                                      process=False, maintain_order=True)
+            elif suffix == ".off" and b"#" in (off_text := path.read_bytes()):
+                import io
+
+                # OFF comments run from '#' to the end of the line, also after a record
+                loaded = trimesh.load(io.BytesIO(_OBJ_COMMENT.sub(b"", off_text)), file_type="off",
+                                      process=False, maintain_order=True)
+            else:
+                loaded = trimesh.load(str(path), process=False, maintain_order=True)
+    except IndexError as exc:
+        raise MeshError(f"{path}: a face uses a vertex index beyond the vertex list ({exc}); the file "
+                        "is truncated or its indices are off.") from None
+    except Exception as exc:  # trimesh raises many types for bad files
+        raise MeshError(f"{path}: could not be read as {suffix[1:].upper()} ({exc}); "
+                        "check that the file is a valid mesh.") from None
+    try:
+        return _trimesh_arrays(loaded, path)
+    except MeshError:
+        raise
+    except Exception as exc:  # what trimesh parsed is inconsistent (e.g. a vertex with 2 coordinates)
+        raise MeshError(f"{path}: could not be read as {suffix[1:].upper()} ({' '.join(str(exc).split())}); "
+                        "check that every vertex has three coordinates and the file is a valid mesh.") from None
+
+
 def _trimesh_arrays(loaded, path) -> tuple[np.ndarray, np.ndarray]:
     """``(vertices (n, 3) float64, faces (m, 3) int64)`` of what trimesh loaded (a scene's geometries
     concatenated in file order)."""
@@ -751,42 +763,14 @@ def _same_rows(A: np.ndarray, B: np.ndarray) -> bool:
     return bool(np.array_equal(A[np.lexsort(A.T[::-1])], B[np.lexsort(B.T[::-1])]))
 
 
-def _polygons_in_file_order(path: Path, suffix: str, obj_text: bytes | None = None,
-                            n_vertices: int | None = None, *, strict: bool = False):
-    """``(vertices, triangles)`` of an OBJ, PLY or OFF file with polygons, triangulated by
-    :func:`_fan_triangles` polygon by polygon in file order; None for a file of triangles only, or
-    one these readers do not take (the trimesh reading, or its error, stands).  OBJ gives no
-    vertices (zeros; trimesh's are kept) and needs ``obj_text`` and ``n_vertices``.  A PLY or OFF
-    file whose data does not add up to its header is a :class:`MeshError` when ``strict``, else
-    None."""
-    try:
-        return _polygons_read(path, suffix, obj_text, n_vertices)
-    except _Damaged as exc:
-        if not strict:
-            return None
-        raise MeshError(f"{path}: the {suffix[1:].upper()} data does not match its header: {exc}; the file "
-                        "is truncated or damaged.") from None
-
-
-def _polygons_read(path: Path, suffix: str, obj_text: bytes | None, n_vertices: int | None):
-    if suffix == ".obj":
-        if obj_text is None or n_vertices is None:
-            return None
-        polygons = _obj_polygons(obj_text, n_vertices)
-        V = np.zeros((n_vertices, 3))
-    elif suffix == ".ply":
-        read = _read_ply_polygons(path)
-        polygons = None if read is None else read[1:]
-        V = None if read is None else read[0]
-    elif suffix == ".off":
-        read = _read_off_polygons(path)
-        polygons = None if read is None else read[1:]
-        V = None if read is None else read[0]
-    else:
-        return None
+def _obj_in_file_order(text: bytes, n_vertices: int) -> np.ndarray | None:
+    """The triangles of a cleaned OBJ text (absolute indices) with polygons, by :func:`_fan_triangles`
+    polygon by polygon in file order; None for triangles only, or face lines this reader does not take
+    (trimesh's reading stands)."""
+    polygons = _obj_polygons(text, n_vertices)
     if polygons is None or not (polygons[0] != 3).any():
         return None
-    return V, _fan_triangles(*polygons)
+    return _fan_triangles(*polygons)
 
 
 def _fan_triangles(counts: np.ndarray, corners: np.ndarray) -> np.ndarray:
@@ -846,13 +830,16 @@ _PLY_TYPES = {b"char": "i1", b"int8": "i1", b"uchar": "u1", b"uint8": "u1", b"sh
 
 
 _STRUCT = {"i1": "b", "u1": "B", "i2": "h", "u2": "H", "i4": "i", "u4": "I", "f4": "f", "f8": "d"}
-_STRUCT_SIZE = {k: struct.calcsize(v) for k, v in _STRUCT.items()}
+
+#: the list properties of a PLY ``face`` element that hold its corners
+_PLY_CORNERS = (b"vertex_indices", b"vertex_index")
 
 
 def _read_ply_polygons(path: Path):
     """``(vertices (n, 3) float64, corner counts, corners)`` of a PLY file's ``vertex`` element and
     its ``face`` element's ``vertex_indices`` lists, in file order; None when the file is not that
-    plain case or does not add up (the caller then leaves it to trimesh, which reports it)."""
+    plain case (the caller then leaves it to trimesh, which reports it); :class:`_Damaged` when its
+    data does not add up to its header.  Whole elements are read at once (:func:`_ply_lists`)."""
     try:
         data = path.read_bytes()
         end = data.find(b"end_header")
@@ -883,77 +870,57 @@ def _read_ply_polygons(path: Path):
             return None
         if any(p[1] is not None for p in elements[names.index(b"vertex")][2]):
             return None
-        if any(p[0] in (b"vertex_indices", b"vertex_index") and p[2][0] == "f"
+        if any(p[0] in _PLY_CORNERS and ((p[1] or "")[:1] == "f" or p[2][0] == "f")
                for p in elements[names.index(b"face")][2]):
             return None                                     # float indices: trimesh's reading stands
     except (ValueError, KeyError, IndexError, OSError):
         return None
     try:
         body = data[body_start:]
-        tokens = body.split() if order is None else None
+        # the units the records are counted in: the body's bytes, or the ascii body's numbers
+        units = np.frombuffer(body, np.uint8) if order is not None else np.fromstring(body, np.float64, sep=" ")
         pos = 0
         V = counts = corners = None
         for name, count, props in elements:
             if count < 0:
                 return None
+            label = name.decode("ascii", "replace")
             if all(p[1] is None for p in props):           # fixed-size records
                 if order is None:
                     k = len(props)
-                    rows = np.array([float(t) for t in tokens[pos:pos + count * k]], np.float64)
-                    pos += count * k
+                    rows = units[pos:pos + count * k]
                     if rows.size != count * k:
-                        raise _Damaged(f"the {name.decode('ascii', 'replace')} records end early")
+                        raise _Damaged(f"the {label} records end early")
                     rows = rows.reshape(count, k)
-                    columns = {p[0]: rows[:, i].astype(p[2]) for i, p in enumerate(props)}
+                    column = {p[0]: (rows[:, i], p[2]) for i, p in enumerate(props)}
                 else:
                     dtype = np.dtype([(p[0].decode("ascii", "replace") + f"_{i}", order + p[2])
                                       for i, p in enumerate(props)])
                     if pos + count * dtype.itemsize > len(body):
-                        raise _Damaged(f"the {name.decode('ascii', 'replace')} records end early")
+                        raise _Damaged(f"the {label} records end early")
                     rows = np.frombuffer(body, dtype, count, pos)
-                    pos += count * dtype.itemsize
-                    columns = {p[0]: rows[dtype.names[i]] for i, p in enumerate(props)}
+                    column = {p[0]: (rows[dtype.names[i]], None) for i, p in enumerate(props)}
+                pos += count * (len(props) if order is None else dtype.itemsize)
                 if name == b"vertex":
-                    if not all(c in columns for c in (b"x", b"y", b"z")):
+                    if not all(c in column for c in (b"x", b"y", b"z")):
                         return None
-                    V = np.stack([columns[c].astype(np.float64) for c in (b"x", b"y", b"z")], axis=1)
+                    # ascii numbers are stored as their declared type would hold them (float32...)
+                    V = np.empty((count, 3))
+                    for j, (c, t) in enumerate(column[k] for k in (b"x", b"y", b"z")):
+                        V[:, j] = c if t is None else c.astype(t)
                 continue
-            lists: dict[bytes, list] = {}
-            sizes: dict[bytes, list] = {}
-            for _ in range(count):                          # records with lists: one at a time
-                for pname, ctype, itype in props:
-                    if order is None:
-                        if ctype is None:
-                            pos += 1
-                            continue
-                        n = int(tokens[pos])
-                        values = tokens[pos + 1:pos + 1 + n]
-                        pos += 1 + n
-                        if len(values) != n:
-                            raise _Damaged("the face records end early")
-                        if itype[0] != "f":
-                            values = [int(t) for t in values]
-                    else:
-                        if ctype is None:
-                            pos += _STRUCT_SIZE[itype]
-                            continue
-                        n = struct.unpack_from(order + _STRUCT[ctype], body, pos)[0]
-                        pos += _STRUCT_SIZE[ctype]
-                        values = struct.unpack_from(f"{order}{n}{_STRUCT[itype]}", body, pos)
-                        pos += n * _STRUCT_SIZE[itype]
-                    lists.setdefault(pname, []).extend(values)
-                    sizes.setdefault(pname, []).append(n)
+            lists, pos = _ply_lists(units, body, pos, count, props, order, label,
+                                    want=_PLY_CORNERS if name == b"face" else ())
             if name == b"face":
-                key = next((k for k in (b"vertex_indices", b"vertex_index") if k in sizes), None)
-                if key is None and count:
+                key = next((k for k in _PLY_CORNERS if k in lists), None)
+                if key is None:
                     return None
-                counts, corners = sizes.get(key, []), lists.get(key, [])
+                counts, corners = lists[key]
         if V is None or counts is None:
             return None
-        end = len(tokens) if order is None else len(body)
-        if pos != end:
+        if pos != len(units):
             raise _Damaged(f"{'values' if order is None else 'bytes'} {pos} are what the header declares, "
-                           f"but the data has {end}")
+                           f"but the data has {len(units)}")
     except _Damaged:
         raise
     except (ValueError, IndexError, OverflowError, struct.error) as exc:
@@ -962,41 +929,207 @@ def _read_ply_polygons(path: Path):
     return None if checked is None else (V, *checked)
 
 
+def _ply_lists(units: np.ndarray, body: bytes, pos: int, count: int, props: list, order: str | None,
+               label: str, want: Sequence[bytes] = ()) -> tuple[dict, int]:
+    """``({name: (counts int64, values int64)} for the list properties named in ``want``, end)`` of
+    the ``count`` records of a PLY element with list properties, starting at ``pos`` of ``units``
+    (the body's bytes as uint8, ``order`` its byte order; or, ``order`` None, the ascii body's
+    numbers).  When every record's lists have the first record's lengths (all triangles, all
+    quads) the element is one structured array; else the records' starts are found by one pass
+    over the list counts alone, and the values are taken from ``units`` all at once."""
+    binary = order is not None
+
+    def size(t: str) -> int:
+        return np.dtype(t).itemsize if binary else 1
+
+    def read(at: np.ndarray, t: str) -> np.ndarray:
+        """The values of type ``t`` at the unit offsets ``at``."""
+        if not binary:
+            return units[at]
+        dt = np.dtype(order + t)
+        return units[at[:, None] + np.arange(dt.itemsize)].view(dt).reshape(-1)
+
+    def whole(v: np.ndarray, what: str) -> np.ndarray:
+        """``v`` as a flat int64 array; ascii numbers must be whole (beyond int64 they are clipped,
+        still out of range)."""
+        if binary:
+            out = np.empty(v.shape, np.int64)
+            out[...] = v                      # one pass, whatever the strides and byte order
+            return out.reshape(-1)
+        if not (np.isfinite(v).all() and (v == np.trunc(v)).all()):
+            raise _Damaged(f"a {label} record's {what} is not a whole number")
+        return np.clip(v, -2.0 ** 62, 2.0 ** 62).astype(np.int64)
+
+    # a record: fixed properties, then for each list its length and its values; gaps[l] are the
+    # units from the end of list l - 1 (or the record's start) to list l's length
+    lists, gaps, fixed = [], [], 0
+    for name, ctype, itype in props:
+        if ctype is None:
+            fixed += size(itype)
+        else:
+            lists.append((name, ctype, itype))
+            gaps.append(fixed)
+            fixed = 0
+    tail = fixed
+    out: dict = {}
+    if count == 0:
+        return {n: (np.zeros(0, np.int64), np.zeros(0, np.int64)) for n, _, _ in lists if n in want}, pos
+    # the first record's list lengths
+    p, first = pos, []
+    for g, (_, ctype, itype) in zip(gaps, lists):
+        p += g
+        n = int(whole(read(np.array([p]), ctype), "list length")[0])
+        if n < 0:
+            raise _Damaged(f"a {label} record has a list of {n} values")
+        first.append(n)
+        p += size(ctype) + n * size(itype)
+    rec = p + tail - pos
+    if pos + count * rec <= len(units):
+        # every record like the first? (then the records are a plain array of them)
+        if binary:
+            fields, k = [], 0
+            for i, (name, ctype, itype) in enumerate(props):
+                if ctype is None:
+                    fields.append((f"f{i}", order + itype))
+                else:
+                    fields += [(f"n{i}", order + ctype), (f"v{i}", order + itype, (first[k],))]
+                    k += 1
+            rows = np.frombuffer(body, np.dtype(fields), count, pos)
+            lengths = [rows[f"n{i}"] for i, p_ in enumerate(props) if p_[1] is not None]
+            values = [rows[f"v{i}"] for i, p_ in enumerate(props) if p_[1] is not None]
+        else:
+            rows = units[pos:pos + count * rec].reshape(count, rec)
+            lengths, values, at = [], [], 0
+            for g, n, (_, ctype, itype) in zip(gaps, first, lists):
+                at += g
+                lengths.append(rows[:, at])
+                values.append(rows[:, at + 1:at + 1 + n])
+                at += 1 + n
+        if all((c == n).all() for c, n in zip(lengths, first)):
+            for (name, _, _), n, v in zip(lists, first, values):
+                if name in want:
+                    out[name] = (np.full(count, n, np.int64), whole(v if binary else v.reshape(-1), "index"))
+            return out, pos + count * rec
+    # records of different lengths: each record's start from the previous one's list lengths
+    sizes = [(size(ctype), size(itype)) for _, ctype, itype in lists]
+    if binary:
+        getters = [(lambda q: body[q]) if ctype == "u1" else
+                   (lambda q, u=struct.Struct(order + _STRUCT[ctype]).unpack_from: u(body, q)[0])
+                   for _, ctype, _ in lists]
+    else:
+        flat = units[pos:].tolist()
+        getters = [lambda q: int(flat[q - pos])] * len(lists)
+    starts = [[0] * count for _ in lists]
+    if len(lists) == 1:                                    # the usual face element, in one addition a record
+        (g,), ((cs, isz),), (get,), (at,) = gaps, sizes, getters, starts
+        step = cs + tail + g
+        p = pos + g
+        if binary and lists[0][1] == "u1":
+            for k in range(count):
+                at[k] = p
+                p += step + isz * body[p]
+        else:
+            for k in range(count):
+                at[k] = p
+                p += step + isz * get(p)
+        end = p - g
+    else:
+        p = pos
+        for k in range(count):
+            for at, g, (cs, isz), get in zip(starts, gaps, sizes, getters):
+                p += g
+                at[k] = p
+                p += cs + isz * get(p)
+            p += tail
+        end = p
+    if end > len(units):
+        raise _Damaged(f"the {label} records end early")
+    for at, (name, ctype, itype), (cs, isz) in zip(starts, lists, sizes):
+        at = np.asarray(at, np.int64)
+        n = whole(read(at, ctype), "list length")
+        if (n < 0).any():
+            raise _Damaged(f"a {label} record has a list of {int(n.min())} values")
+        if name not in want:
+            continue
+        # the values' units: a running sum of +1 at each list's first value and -1 after its last
+        begin = at + cs - pos
+        mark = np.zeros(end - pos + 1, np.int8)
+        mark[begin] += 1
+        mark[begin + n * isz] -= 1
+        inside = np.cumsum(mark[:-1], dtype=np.int8).view(bool)
+        v = units[pos:end][inside]
+        out[name] = (n, whole(v.view(order + itype) if binary else v, "index"))
+    return out, end
+
+
+#: the bytes ``bytes.split`` separates words at, and those ``bytes.splitlines`` ends lines at
+_BLANK = np.zeros(256, bool)
+_BLANK[list(b" \t\n\r\x0b\x0c")] = True
+_LINE_END = np.zeros(256, bool)
+_LINE_END[list(b"\n\r")] = True
+
+
 def _read_off_polygons(path: Path):
     """``(vertices (n, 3) float64, corner counts, corners)`` of an OFF file, faces in file order;
-    None when the file is not the plain case or does not add up (the caller then leaves it to
-    trimesh, which reports it)."""
+    None when the file is not the plain case (the caller then leaves it to trimesh, which reports
+    it); :class:`_Damaged` when its data does not add up to its header.  The file's numbers are read
+    at once, and every record (non-blank line) is found by where its words start."""
     try:
-        lines = [line.split() for line in _OBJ_COMMENT.sub(b"", path.read_bytes()).splitlines()]
-        lines = [w for w in lines if w]
-        if not lines or lines[0][0].upper() not in (b"OFF", b"COFF"):
+        data = path.read_bytes()
+        if b"#" in data:
+            data = _OBJ_COMMENT.sub(b"", data)
+        a = np.frombuffer(data, np.uint8)
+        blank = _BLANK[a]
+        starts = np.flatnonzero(~blank & np.concatenate(([True], blank[:-1])))     # each word's first byte
+        if not len(starts):
             return None
-        if len(lines[0]) > 1:
-            lines[0] = lines[0][1:]
-        else:
-            lines.pop(0)
-        nv, nf = int(lines[0][0]), int(lines[0][1])
-        if nv < 0 or nf < 0:
+        first_end = int(starts[0]) + int(np.argmax(np.append(blank[starts[0]:], True)))
+        if data[starts[0]:first_end].upper() not in (b"OFF", b"COFF"):
             return None
-    except (ValueError, IndexError, OSError):
-        return None
-    try:
-        if len(lines) < 1 + nv + nf:
-            raise _Damaged(f"it has {len(lines) - 1} vertex and face lines, fewer than the header's {nv + nf}")
-        V = np.array([[float(t) for t in w[:3]] for w in lines[1:1 + nv]], np.float64).reshape(nv, 3)
-        counts, corners = [], []
-        for w in lines[1 + nv:1 + nv + nf]:
-            n = int(w[0])
-            if len(w) < 1 + n:
-                raise _Damaged(f"a face line {b' '.join(w).decode('ascii', 'replace')[:60]!r} has fewer than "
-                               f"its {n} corners")
-            counts.append(n)
-            corners.extend(int(t) for t in w[1:1 + n])
+        # the record (line) of each word, and each record's words
+        line = np.searchsorted(np.flatnonzero(_LINE_END[a]), starts)
+        new_record = np.concatenate(([True], line[1:] != line[:-1]))
+        words = np.diff(np.append(np.flatnonzero(new_record), len(starts)))
+        try:
+            numbers = np.fromstring(data[first_end:], np.float64, sep=" ")  # every word after 'OFF'
+        except ValueError:
+            numbers = None
+        if numbers is None or len(numbers) != len(starts) - 1:
+            head = data[first_end:first_end + 4096].split()
+            if len(head) >= 2 and min(int(head[0]), int(head[1])) >= 0:       # (else the header is not OFF's)
+                raise _Damaged("a record is not numbers")
+            return None
+        counts_record = 0 if words[0] > 1 else 1                  # the counts follow OFF, or on the next line
+        at = np.cumsum(words) - words - 1                          # each record's first number
+        nv, nf = numbers[at[counts_record] + (counts_record == 0):][:2]
+        if not (nv == int(nv) >= 0 and nf == int(nf) >= 0):
+            return None
+        nv, nf = int(nv), int(nf)
     except _Damaged:
         raise
-    except (ValueError, IndexError, OverflowError) as exc:
-        raise _Damaged(f"a record is not numbers ({' '.join(str(exc).split())})") from None
-    checked = _checked_polygons(counts, corners, nv)
+    except (ValueError, IndexError, OverflowError, OSError):
+        return None
+    first = counts_record + 1
+    if len(words) < first + nv + nf:
+        raise _Damaged(f"it has {len(words) - first} vertex and face lines, fewer than the header's {nv + nf}")
+    vw, fw = words[first:first + nv], words[first + nv:first + nv + nf]
+    va, fa = at[first:first + nv], at[first + nv:first + nv + nf]
+    if (vw < 3).any():
+        k = int(np.flatnonzero(vw < 3)[0])
+        raise _Damaged(f"vertex line {k + 1} has {int(vw[k])} numbers, fewer than three")
+    V = numbers[va[:, None] + np.arange(3)].reshape(nv, 3)
+    n = numbers[fa]
+    if not (np.isfinite(n).all() and (n == np.trunc(n)).all() and (n >= 0).all()):
+        raise _Damaged("a face line does not start with its number of corners")
+    short = fw < 1 + n
+    n = n.astype(np.int64) if not short.any() else n
+    if short.any():
+        k = int(np.flatnonzero(short)[0])
+        raise _Damaged(f"face line {k + 1} has {int(fw[k]) - 1} corners, fewer than its {int(n[k])}")
+    corners = numbers[np.repeat(fa + 1, n) + np.arange(int(n.sum())) - np.repeat(np.cumsum(n) - n, n)]
+    if not (np.isfinite(corners).all() and (corners == np.trunc(corners)).all()):
+        raise _Damaged("a face's corner is not a whole number")
+    checked = _checked_polygons(n, np.clip(corners, -2.0 ** 62, 2.0 ** 62).astype(np.int64), nv)
     return None if checked is None else (V, *checked)
 
 
