@@ -197,6 +197,26 @@ def test_system_assembly_equals_the_sparse_products(backend):
     np.testing.assert_allclose([e_s, e_i], [np.sum((DA @ X) ** 2), np.sum((A @ X - CI) ** 2)], rtol=1e-12)
 
 
+def test_triangle_map_is_the_sorted_union_of_both_directions(rng, tube):
+    """The map is the union of the two directions' closest compatible partners, sorted and unique
+    (np.unique over rows, the straightforward formulation)."""
+    from dtviewer.core.correspondence import closest_compatible, triangle_map
+
+    target = _bent(tube)
+    V = tube.vertices + rng.normal(scale=0.02, size=tube.vertices.shape)
+    cs, ct = V[tube.faces].mean(axis=1), target.vertices[target.faces].mean(axis=1)
+    ns, nt = face_normals(V, tube.faces), face_normals(target.vertices, target.faces)
+    for threshold in (0.05, 0.3, 5.0):
+        s2t = closest_compatible(cs, ns, ct, nt, threshold)
+        t2s = closest_compatible(ct, nt, cs, ns, threshold)
+        si, ti = np.flatnonzero(s2t >= 0), np.flatnonzero(t2s >= 0)
+        ref = np.unique(np.concatenate([np.stack([si, s2t[si]], 1), np.stack([t2s[ti], ti], 1)]), axis=0)
+        got = triangle_map(V, tube.faces, target.vertices, target.faces, threshold)
+        assert got.dtype == np.int64 and len(ref) > 0
+        np.testing.assert_array_equal(got, ref)
+    assert triangle_map(V, tube.faces, target.vertices + 100.0, target.faces, 0.1).shape == (0, 2)
+
+
 # -- the solve ---------------------------------------------------------------------
 
 

@@ -167,11 +167,12 @@ class SurfaceQuery:
     def n_faces(self) -> int:
         return len(self.F)
 
-    def _test(self, P: np.ndarray, idx: np.ndarray, normals: np.ndarray | None):
+    def _test(self, P: np.ndarray, idx: np.ndarray, normals: np.ndarray | None, big: bool = False):
         """Best candidate per row of ``idx (q, k)`` (face indices): (points, dist, face).  From
-        :data:`COMPILED_MIN_PAIRS` (point, candidate) pairs on, with numba installed, the compiled
-        test (:mod:`dtviewer.core._closest_kernels`: the same arithmetic, no temporaries)."""
-        if idx.size >= COMPILED_MIN_PAIRS and compiled_available():
+        :data:`COMPILED_MIN_PAIRS` (point, candidate) pairs on (in this call, or with ``big`` in the
+        whole query it is a chunk of), with numba installed, the compiled test
+        (:mod:`dtviewer.core._closest_kernels`: the same arithmetic, no temporaries)."""
+        if (big or idx.size >= COMPILED_MIN_PAIRS) and compiled_available():
             from ._closest_kernels import best_candidates
 
             use = normals is not None
@@ -204,14 +205,17 @@ class SurfaceQuery:
         """
         P = np.asarray(points, np.float64).reshape(-1, 3)
         Nrm = None if normals is None else np.asarray(normals, np.float64).reshape(-1, 3)
+        # a query of many points is big even when each chunk is not: its chunks test compiled
+        big = len(P) * max(int(k), 1) >= COMPILED_MIN_PAIRS
         if len(P) > self.CHUNK:
             parts = [self._query(P[i:i + self.CHUNK], None if Nrm is None else Nrm[i:i + self.CHUNK],
-                                 k, max_candidates) for i in range(0, len(P), self.CHUNK)]
+                                 k, max_candidates, big) for i in range(0, len(P), self.CHUNK)]
             return ClosestResult(*(np.concatenate([getattr(r, f) for r in parts])
                                    for f in ("points", "distances", "faces", "valid", "certified")))
-        return self._query(P, Nrm, k, max_candidates)
+        return self._query(P, Nrm, k, max_candidates, big)
 
-    def _query(self, P: np.ndarray, Nrm: np.ndarray | None, k: int, max_candidates: int) -> ClosestResult:
+    def _query(self, P: np.ndarray, Nrm: np.ndarray | None, k: int, max_candidates: int,
+               big: bool = False) -> ClosestResult:
         q = len(P)
         n_s = len(self.samples)
         out_p = np.zeros((q, 3))
@@ -224,7 +228,7 @@ class SurfaceQuery:
             dk, idx = self.tree.query(P[todo], k=kk, workers=-1)
             if kk == 1:
                 dk, idx = dk[:, None], idx[:, None]
-            p_, d_, f_ = self._test(P[todo], self.sample_face[idx], None if Nrm is None else Nrm[todo])
+            p_, d_, f_ = self._test(P[todo], self.sample_face[idx], None if Nrm is None else Nrm[todo], big)
             better = d_ < out_d[todo]
             sel = todo[better]
             out_p[sel], out_d[sel], out_f[sel] = p_[better], d_[better], f_[better]

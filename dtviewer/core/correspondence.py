@@ -358,8 +358,13 @@ def _triangle_map_steps(source_vertices, source_faces, target_vertices, target_f
     t2s = closest_compatible(ct, nt, cs, ns, threshold, k)
     si = np.flatnonzero(s2t >= 0)
     ti = np.flatnonzero(t2s >= 0)
-    P = np.concatenate([np.stack([si, s2t[si]], 1), np.stack([t2s[ti], ti], 1)]).astype(np.int64)
-    return np.unique(P, axis=0) if len(P) else P.reshape(0, 2)
+    # sorted unique (source, target): one integer per pair, sorted (a row-wise unique sorts rows)
+    m_t = max(len(ct), 1)
+    key = np.concatenate([si * m_t + s2t[si], t2s[ti] * m_t + ti]).astype(np.int64)
+    key.sort()
+    if len(key):
+        key = key[np.concatenate([[True], key[1:] != key[:-1]])]
+    return np.stack(np.divmod(key, m_t), 1)
 
 
 #: candidate entries (points x neighbours) examined at a time by :func:`closest_compatible`
