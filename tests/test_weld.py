@@ -234,3 +234,68 @@ def test_a_seamed_source_whose_first_copy_of_a_position_no_face_uses_counts_that
     want = bend_twist(Vp, 0.9, 1.2)                  # the same bend: x from 0 to 2 in both
     T = Transfer((Vp, Fp), pairs, source=(V, F))
     assert np.abs(T.pose(P) - want).max() <= 1e-9 * bbox_diagonal(Vp)
+
+
+def hard_edged_box(k: int = 4):
+    """A box from -k/2 to k/2 whose six sides each have their own vertices (as exporters write a box
+    with hard normals): unit squares, so every coordinate is a small integer."""
+    r = np.arange(k + 1, dtype=float) - k / 2
+    U, W = np.meshgrid(r, r, indexing="ij")
+    idx = np.arange((k + 1) ** 2).reshape(k + 1, k + 1)
+    a, b, c, d = idx[:-1, :-1].ravel(), idx[1:, :-1].ravel(), idx[1:, 1:].ravel(), idx[:-1, 1:].ravel()
+    quad = np.concatenate([np.stack([a, b, c], 1), np.stack([a, c, d], 1)])
+    Vs, Fs = [], []
+    for axis in range(3):
+        for side in (-k / 2, k / 2):
+            P = np.empty((U.size, 3))
+            P[:, axis] = side
+            P[:, (axis + 1) % 3], P[:, (axis + 2) % 3] = U.ravel(), W.ravel()
+            Fs.append((quad if side > 0 else quad[:, ::-1]) + sum(len(v) for v in Vs))
+            Vs.append(P)
+    return np.concatenate(Vs), np.concatenate(Fs)
+
+
+def test_the_seam_report_groups_positions_as_the_weld_on_round_coordinates():
+    """On a box with integer coordinates cut along its edges, the seam report counts every copy and
+    names the first, as a plain dictionary of positions does.  Before, the report compared only
+    neighbours in the order of a hash that round coordinates collide in, so copies with other
+    positions between them were missed: this box (150 vertices, 52 copies) was reported as not cut
+    at all."""
+    from dtviewer.core.meshio import coincident_vertices
+    V, F = hard_edged_box()
+    first_at, count, first = {}, 0, None
+    for i, p in enumerate(map(tuple, V)):
+        if p in first_at:
+            count += 1
+            first = first or (first_at[p], i)
+        else:
+            first_at[p] = i
+    assert count == 52 and len(first_at) == 98 and len(V) == 150
+    assert coincident_vertices(V, np.unique(F)) == (count, first)
+    w = weld(V)
+    assert w.n_welded == len(first_at) and all(w.keep[w.inverse[i]] == first_at[tuple(V[i])] for i in range(len(V)))
+
+
+def test_positions_sharing_a_hash_are_still_told_apart():
+    """Two different positions made to share weld's hash (the only thing the fast path compares):
+    they stay two positions, each with its own copies, in file order."""
+    C = [0x9E3779B97F4A7C15, 0xC2B2AE3D27D4EB4F, 0x165667B19E3779F9]
+    M = (1 << 64) - 1
+
+    def bits(x):
+        return int(np.array(x, np.float64).view(np.uint64))
+
+    def mixed(b):                                  # weld's folding of the high half into the low
+        return b ^ (b >> 32)
+
+    p = [1.0, 2.0, 3.0]
+    target = (mixed(bits(p[1])) * C[1] ^ mixed(bits(p[2])) * C[2]) & M
+    for y in np.linspace(2.5, 9.0, 200):          # the same x; z solved for from y
+        g2 = ((target ^ (mixed(bits(y)) * C[1] & M)) * pow(C[2], -1, 1 << 64)) & M
+        z = float(np.array(g2 ^ (g2 >> 32), np.uint64).view(np.float64))     # unfold
+        if np.isfinite(z) and z != p[2]:
+            break
+    q = [p[0], float(y), z]
+    assert (mixed(bits(q[1])) * C[1] ^ mixed(bits(q[2])) * C[2]) & M == target     # one hash
+    w = weld(np.array([p, q, p, q, [0.0, 0.0, 0.0]]))
+    assert np.array_equal(w.keep, [0, 1, 4]) and np.array_equal(w.inverse, [0, 1, 0, 1, 2])

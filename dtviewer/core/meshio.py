@@ -23,6 +23,7 @@ from typing import Iterable, Sequence
 
 import numpy as np
 from .errors import DtviewerError, DtviewerWarning
+from .weld import weld
 
 MESH_SUFFIXES = (".obj", ".ply", ".off", ".stl", ".glb", ".gltf")
 
@@ -223,27 +224,16 @@ def coincident_vertices(vertices: np.ndarray, among: np.ndarray | None = None
                         ) -> tuple[int, tuple[int, int]] | None:
     """``(count, (i, j))``: how many of the vertices ``among`` (default all) sit exactly on another
     of them (each duplicate counted once; ``j`` the first such, on ``i``), or ``None`` when none
-    does.  A hash of the coordinates' bits is sorted; equal hashes are then compared exactly."""
+    does.  Positions are grouped as the solves weld them (:func:`dtviewer.core.weld.weld`)."""
     V = np.asarray(vertices, np.float64)
     idx = np.arange(len(V)) if among is None else np.asarray(among, np.int64)
-    if len(idx) < 2:
+    if among is not None and (idx[1:] < idx[:-1]).any():
+        idx = np.sort(idx)                                  # copies counted in vertex order
+    w = weld(V if among is None else V[idx])
+    if w is None:
         return None
-    X = np.ascontiguousarray(V[idx] + 0.0)                  # -0.0 and 0.0 are one position
-    h = X.view(np.uint64).reshape(-1, 3)
-    with np.errstate(over="ignore"):
-        key = ((h[:, 0] * np.uint64(0x9E3779B97F4A7C15)) ^ (h[:, 1] * np.uint64(0xC2B2AE3D27D4EB4F))
-               ^ (h[:, 2] * np.uint64(0x165667B19E3779F9)))
-    if not (np.diff(np.sort(key)) == 0).any():
-        return None
-    order = np.lexsort((idx, key))                           # equal keys in vertex order
-    a, b = order[:-1], order[1:]
-    same = (key[a] == key[b]) & (X[a] == X[b]).all(axis=1)
-    if not same.any():
-        return None
-    later = np.maximum(idx[a[same]], idx[b[same]])
-    first = int(np.argmin(later))
-    i, j = sorted((int(idx[a[same]][first]), int(idx[b[same]][first])))
-    return int(same.sum()), (i, j)
+    j = int(np.argmax(w.keep[w.inverse] != np.arange(len(idx))))   # the first copy after its position's first
+    return len(idx) - w.n_welded, (int(idx[w.keep[w.inverse[j]]]), int(idx[j]))
 
 
 # ---------------------------------------------------------------------------
@@ -675,16 +665,11 @@ def _merge_stl_corners(V: np.ndarray, F: np.ndarray) -> tuple[np.ndarray, np.nda
     their own (no vertex list, no connectivity), so corners at exactly the same position are made one
     vertex, numbered in the order they first appear.  Without this a surface is a heap of loose
     triangles, which no smoothness term connects."""
-    key = np.ascontiguousarray(V + 0.0)                     # -0.0 and 0.0 are one position
-    _, first, inverse = np.unique(key, axis=0, return_index=True, return_inverse=True)
-    if len(first) == len(V):
+    w = weld(V)                                             # grouped by position as the solves weld
+    if w is None:
         return V, F, None
-    order = np.argsort(first, kind="stable")
-    rank = np.empty(len(first), np.int64)
-    rank[order] = np.arange(len(first))
-    new = rank[inverse.reshape(-1)]
-    return (V[first[order]], new[F], f"STL stores each triangle's corners separately: its {len(V)} corners were "
-            f"joined into {len(first)} vertices where their positions are equal (numbered in the order they "
+    return (V[w.keep], w.faces(F), f"STL stores each triangle's corners separately: its {len(V)} corners were "
+            f"joined into {w.n_welded} vertices where their positions are equal (numbered in the order they "
             "first appear), so that the triangles form one surface")
 
 

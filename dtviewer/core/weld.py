@@ -55,23 +55,39 @@ class Weld:
 
 def weld(vertices: np.ndarray) -> Weld | None:
     """The :class:`Weld` of ``vertices (n, 3)``, or ``None`` when no two vertices share a position
-    (the mesh is its own welded mesh)."""
+    (the mesh is its own welded mesh).
+
+    One position: bitwise equal coordinates once ``-0.0`` is made ``0.0`` (so equal values); a vertex
+    with a NaN coordinate shares its position with no other, as NaN equals nothing.  This is the one
+    grouping of vertices by position: the seam report (:func:`dtviewer.core.meshio.coincident_vertices`)
+    and the joining of an STL's corners use it too."""
     V = np.asarray(vertices, np.float64)
     n = len(V)
     if n < 2:
         return None
     X = np.ascontiguousarray(V + 0.0)                    # -0.0 and 0.0 are one position
     h = X.view(np.uint64).reshape(n, 3)
+    # a hash of the bits, only to tell quickly that all positions differ; the high half is folded
+    # into the low one first, as a product carries bits upward only and round coordinates (small
+    # integers: a box, a voxel or CAD mesh) differ in their high bits only
+    g = (h >> np.uint64(32)) ^ h
     with np.errstate(over="ignore"):
-        key = ((h[:, 0] * np.uint64(0x9E3779B97F4A7C15)) ^ (h[:, 1] * np.uint64(0xC2B2AE3D27D4EB4F))
-               ^ (h[:, 2] * np.uint64(0x165667B19E3779F9)))
+        key = ((g[:, 0] * np.uint64(0x9E3779B97F4A7C15)) ^ (g[:, 1] * np.uint64(0xC2B2AE3D27D4EB4F))
+               ^ (g[:, 2] * np.uint64(0x165667B19E3779F9)))
     if not (np.diff(np.sort(key)) == 0).any():           # different hashes: different positions
         return None
-    # exact grouping: sort by the coordinates' bits, ties in file order
-    order = np.lexsort((np.arange(n), h[:, 2], h[:, 1], h[:, 0]))
+    # exact grouping: equal hashes together, in file order; where one hash is shared by different
+    # positions (rare), by the coordinates' bits themselves
+    order = np.argsort(key, kind="stable")
     hs = h[order]
     start = np.ones(n, bool)
     start[1:] = (hs[1:] != hs[:-1]).any(axis=1)
+    ks = key[order]
+    if (start[1:] & (ks[1:] == ks[:-1])).any():
+        order = np.lexsort((np.arange(n), h[:, 2], h[:, 1], h[:, 0]))
+        hs = h[order]
+        start[1:] = (hs[1:] != hs[:-1]).any(axis=1)
+    start |= np.isnan(X[order]).any(axis=1)               # NaN is no position another vertex shares
     if start.all():
         return None
     group = np.cumsum(start) - 1                          # group of each sorted position
