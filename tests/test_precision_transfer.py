@@ -20,6 +20,7 @@ import numpy as np
 import pytest
 
 from dtviewer.core.meshio import bbox_diagonal
+from dtviewer.core.progress import run
 from dtviewer.core.transfer import Transfer
 from meshes import bend_twist, cylinder
 
@@ -68,12 +69,7 @@ def outputs(T, poses, pins):
     it), sequence() in float64 and solve() from the gradients."""
     out = [T.pose(poses[0], None if pins is None else pins[0]), T.poses(poses, pins)]
     T.MULTI_SEQUENCE_WORK = 0
-    work = T.sequence(list(poses), pins)
-    try:
-        while True:
-            next(work)
-    except StopIteration as stop:
-        out.append(stop.value)
+    out.append(run(T.sequence(list(poses), pins)))
     out.append(T.solve(T.gradients(poses[1]), displacement=T.part_displacements(poses[1]),
                        constraint_positions=None if pins is None else pins[1]))
     return out
