@@ -13,21 +13,10 @@ import pytest
 
 from dtviewer.core import meshio
 from dtviewer.core.meshio import MeshError, MeshWarning, load_mesh
+from test_meshio_polygons import expected_triangles as fan
 
 STRUCT = {"uchar": "B", "char": "b", "ushort": "H", "short": "h", "int": "i", "uint": "I", "float": "f",
           "double": "d"}
-
-
-def fan(polygons):
-    """The promised triangulation, written out: a fan from the first corner, a quad's second
-    triangle (c, d, a)."""
-    out = []
-    for p in polygons:
-        if len(p) == 4:
-            out += [[p[0], p[1], p[2]], [p[2], p[3], p[0]]]
-        else:
-            out += [[p[0], p[i], p[i + 1]] for i in range(1, len(p) - 1)]
-    return np.array(out, np.int64).reshape(-1, 3)
 
 
 def random_mesh(rng, n_vertices, n_polygons, sizes=(3, 4, 5, 6, 8)):
