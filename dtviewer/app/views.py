@@ -62,6 +62,17 @@ def faces_to_vtk(F: np.ndarray) -> np.ndarray:
     return np.hstack([np.full((len(F), 1), 3, np.int64), F]).ravel()
 
 
+def _set_normals(poly: pv.PolyData, N: np.ndarray) -> None:
+    """``poly``'s active point normals become ``N (n, 3)`` (in place when it has an array of that shape)."""
+    pd = poly.point_data
+    if "Normals" in pd and pd["Normals"].shape == N.shape:
+        pd["Normals"][:] = N
+        poly.GetPointData().GetNormals().Modified()
+    else:
+        pd["Normals"] = N
+        pd.active_normals_name = "Normals"
+
+
 class MeshView(QtWidgets.QWidget):
     """A titled 3-D view of one mesh.
 
@@ -149,7 +160,8 @@ class MeshView(QtWidgets.QWidget):
         self._proxy_actor = None
         self._proxy_normals = None
         self.proxy_shown = False
-        self._pending = None                     # (points, normals) the hidden full mesh has yet to take
+        self._pending = None                     # the points the hidden full mesh has yet to take
+        self._pending_normals = None             # (normals or None,): its normals are due too
         self._interacting = False
         self.partner: "MeshView | None" = None   # the view whose camera is linked to this one
         self._proxy_job = LatestJob("proxy", self)
@@ -220,31 +232,20 @@ class MeshView(QtWidgets.QWidget):
             if render:                   # the same points (the reference shown again): nothing to
                 self.render()            # recompute (normals, locator), nor a proxy to show
             return
+        self._locator = None
+        self._points_version += 1
         if self._proxy_actor is not None and new.shape == self.poly.points.shape:
-            # a new pose of a big mesh: its proxy now; the full mesh takes the points (and its
-            # normals) when it is shown again or picked on
-            new = new.copy()                   # kept: the caller's array may change later
-            self._pending = (new, normals)
-            self._points = new
-            self._locator = None
-            self._points_version += 1
+            # a new pose of a big mesh: its proxy now; the full mesh takes the points when it is
+            # picked on, and its normals when it is shown again
+            self._points = new = new.copy()    # kept: the caller's array may change later
+            self._pending, self._pending_normals = new, (normals,)
             self._show_proxy()
             self._idle_timer.start(proxies.IDLE_MS)
             self._update_proxy_points()
-            if self._marker_state is not None or len(self._label_vertices) or self._marks:
-                self._move_markers()
-            if render:
-                self.render()
-            return
-        self._flush_pending()
-        self.poly.points[:] = new
-        self.poly.GetPoints().Modified()
-        self.poly.Modified()
-        self._points = self.poly.points
-        self._locator = None
-        self._points_version += 1
-        if self._smooth and self.actor is not None:
-            self._update_normals(normals)
+        else:
+            self._pending = self._pending_normals = None
+            self._take_points(new)
+            self._take_normals(normals)
         if self._marker_state is not None or len(self._label_vertices) or self._marks:
             self._move_markers()
         if render:
@@ -273,9 +274,9 @@ class MeshView(QtWidgets.QWidget):
         self._picker.InitializePickList()
         self._picker.AddPickList(self.actor)
         self._colors = (point_rgb, cell_rgb)
-        self._make_proxy_actor()
-        self._apply_culling()
-        self._apply_shading()
+        self._apply_culling(proxy=False)
+        self._apply_shading(proxy=False)
+        self._make_proxy_actor()         # takes the full actor's culling and shading
         self.render()
 
     # -- shading --------------------------------------------------------------
@@ -290,33 +291,44 @@ class MeshView(QtWidgets.QWidget):
         """Whether the mesh is drawn with interpolated vertex normals now."""
         return self.actor is not None and self.actor.GetProperty().GetInterpolation() != 0
 
-    def _apply_shading(self) -> None:
+    def _apply_shading(self, proxy: bool = True) -> None:
+        """The shading of the full mesh's actor, and (``proxy``) of the proxy's."""
         if self.poly is None or self.actor is None:
             return
         prop = self.actor.GetProperty()
         if self._smooth:
-            self._update_normals()
+            if self._pending_normals is None:    # else they come with the full mesh's next frame
+                self._update_normals()
             prop.SetInterpolationToGouraud()
         else:
             if "Normals" in self.poly.point_data:
                 self.poly.point_data.remove("Normals")
             prop.SetInterpolationToFlat()
-        if self._proxy_actor is not None:
-            self._update_proxy_points()
+        if proxy and self._proxy_actor is not None:
+            self._update_proxy_normals()
             self._proxy_actor.GetProperty().SetInterpolation(prop.GetInterpolation())
 
-    def _flush_pending(self) -> None:
-        """Give the full mesh the points (and normals) of the last pose shown on the proxy."""
-        if self._pending is None:
-            return
-        new, normals = self._pending
-        self._pending = None
+    def _take_points(self, new: np.ndarray) -> None:
+        """The full mesh's points become ``new``."""
         self.poly.points[:] = new
         self.poly.GetPoints().Modified()
         self.poly.Modified()
         self._points = self.poly.points
+
+    def _take_normals(self, normals: np.ndarray | None) -> None:
+        """The full mesh's normals for its points (``normals``, or computed) when shading smoothly."""
         if self._smooth and self.actor is not None:
             self._update_normals(normals)
+
+    def _flush_pending(self, normals: bool = True) -> None:
+        """Give the full mesh the points of the last pose shown on the proxy, and (``normals``) its
+        normals: a pick needs the points only, drawing the full mesh both."""
+        if self._pending is not None:
+            new, self._pending = self._pending, None
+            self._take_points(new)
+        if normals and self._pending_normals is not None:
+            (given,), self._pending_normals = self._pending_normals, None
+            self._take_normals(given)
 
     @property
     def points(self) -> np.ndarray | None:
@@ -331,13 +343,7 @@ class MeshView(QtWidgets.QWidget):
             if self._normals is None or self._normals[0] is not F:
                 self._normals = (F, VertexNormals(F, self.mesh.n_vertices))
             N = self._normals[1](np.asarray(self._points))
-        pd = self.poly.point_data
-        if "Normals" in pd and pd["Normals"].shape == N.shape:
-            pd["Normals"][:] = N
-            self.poly.GetPointData().GetNormals().Modified()
-        else:
-            pd["Normals"] = N
-            pd.active_normals_name = "Normals"
+        _set_normals(self.poly, N)
         self._normals_at = self._points_version
 
     # -- back faces -----------------------------------------------------------
@@ -361,11 +367,12 @@ class MeshView(QtWidgets.QWidget):
         self._apply_culling()
         self.render()
 
-    def _apply_culling(self) -> None:
-        if self.actor is not None:
-            self.actor.GetProperty().SetBackfaceCulling(self._cull and self.closed_surface())
-        if self._proxy_actor is not None:
-            self._proxy_actor.GetProperty().SetBackfaceCulling(self._cull and self.closed_surface())
+    def _apply_culling(self, proxy: bool = True) -> None:
+        """The back-face culling of the full mesh's actor, and (``proxy``) of the proxy's."""
+        on = self._cull and self.closed_surface()
+        for actor in (self.actor, self._proxy_actor if proxy else None):
+            if actor is not None:
+                actor.GetProperty().SetBackfaceCulling(on)
 
     # -- the interaction proxy (big meshes) -------------------------------------
     @property
@@ -383,7 +390,7 @@ class MeshView(QtWidgets.QWidget):
         self.proxy = self._proxy_poly = self._proxy_actor = self._proxy_normals = None
         self._proxy_for = None
         self.proxy_shown = False
-        self._pending = None
+        self._pending = self._pending_normals = None
 
     def _proxy_ready(self, proxy) -> None:
         if self.mesh is None or self._proxy_for is not self.mesh or proxy is None:
@@ -397,8 +404,8 @@ class MeshView(QtWidgets.QWidget):
         self._proxy_poly = pv.PolyData(proxy.points(self._points).astype(np.float64),
                                        faces_to_vtk(proxy.faces))
         self._proxy_normals = VertexNormals(proxy.faces, proxy.n_vertices)
-        self._make_proxy_actor()
-        self._apply_culling()
+        self._update_proxy_normals()
+        self._make_proxy_actor()        # takes the full actor's culling and shading
         if self._interacting:
             self._show_proxy()
 
@@ -425,27 +432,24 @@ class MeshView(QtWidgets.QWidget):
         self._proxy_actor = actor
         actor.GetProperty().SetInterpolation(self.actor.GetProperty().GetInterpolation())
         actor.GetProperty().SetBackfaceCulling(self.actor.GetProperty().GetBackfaceCulling())
-        self._update_proxy_points()
         actor.SetVisibility(self.proxy_shown)
         self.actor.SetVisibility(not self.proxy_shown)
 
     def _update_proxy_points(self) -> None:
+        """The proxy's points for the shown ones, and its normals."""
         poly = self._proxy_poly
         if poly is None:
             return
-        P = self.proxy.points(self._points)
-        poly.points[:] = P
+        poly.points[:] = self.proxy.points(self._points)
         poly.GetPoints().Modified()
         poly.Modified()
-        if self._smooth:
-            N = self._proxy_normals(np.asarray(P, np.float64))
-            pd = poly.point_data
-            if "Normals" in pd and pd["Normals"].shape == N.shape:
-                pd["Normals"][:] = N
-                poly.GetPointData().GetNormals().Modified()
-            else:
-                pd["Normals"] = N
-                pd.active_normals_name = "Normals"
+        self._update_proxy_normals()
+
+    def _update_proxy_normals(self) -> None:
+        """The proxy's normals for its points, when shading smoothly."""
+        poly = self._proxy_poly
+        if poly is not None and self._smooth:
+            _set_normals(poly, self._proxy_normals(np.asarray(poly.points, np.float64)))
 
     def _show_proxy(self) -> None:
         if self._proxy_actor is None or self.proxy_shown:
@@ -715,7 +719,7 @@ class MeshView(QtWidgets.QWidget):
 
     # -- picking --------------------------------------------------------------
     def _ensure_locator(self) -> None:
-        self._flush_pending()                 # the pick is on the full mesh as shown
+        self._flush_pending(normals=False)    # the pick is on the full mesh's points (not its normals)
         if self._locator is None and self.poly is not None:
             loc = vtkStaticCellLocator()
             loc.SetDataSet(self.poly)

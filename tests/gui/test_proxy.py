@@ -302,3 +302,81 @@ def test_a_big_meshs_closed_surface_test_runs_with_its_proxy(qapp, qtbot, camel,
         v.proxy_above = None                        # the default threshold: tested on the GUI thread
         v.set_mesh(camel)
         assert v.culling()
+
+
+@contextmanager
+def counted(monkeypatch, small_proxy):
+    """Record, on the GUI thread, the vertex count of every normals computation and every proxy
+    points computation (``(normals, points)`` lists)."""
+    import threading
+
+    normals, points = [], []
+    real_normals, real_points = VertexNormals.__call__, small_proxy.Proxy.points
+
+    def counting_normals(self, V):
+        if threading.current_thread() is threading.main_thread():
+            normals.append(self.n_vertices)
+        return real_normals(self, V)
+
+    def counting_points(self, full):
+        if threading.current_thread() is threading.main_thread():
+            points.append(self.n_vertices)
+        return real_points(self, full)
+
+    monkeypatch.setattr(VertexNormals, "__call__", counting_normals)
+    monkeypatch.setattr(small_proxy.Proxy, "points", counting_points)
+    yield normals, points
+
+
+def test_a_pose_and_a_colouring_compute_the_proxy_s_normals_once_and_a_pick_not_the_full_ones(
+        big_view, camel, small_proxy, monkeypatch):
+    """While the proxy is shown, a pose computes the proxy's points and normals once; a new
+    colouring computes none; a pick (or a label's visibility test) gives the full mesh the pose's
+    points but not its normals, which come when the full mesh is drawn again."""
+    view = big_view
+    monkeypatch.setattr(small_proxy, "IDLE_MS", 60_000)              # the proxy stays shown
+    view.set_smooth_shading(True)
+    full, coarse = camel.n_vertices, view.proxy.n_vertices
+    P = bend(camel.vertices)
+    with counted(monkeypatch, small_proxy) as (normals, points):
+        view.set_points(P)
+        assert view.proxy_shown and (normals, points) == ([coarse], [coarse])
+        view.set_colors("field", point_rgb=np.full((full, 3), 0.25))
+        view.set_colors("plain")
+        assert (normals, points) == ([coarse], [coarse])
+        assert view.visible_points(P[:2]).shape == (2,)                 # the label visibility test
+        assert view.pick_vertex(*view.from_world(P[0]).toTuple()) >= -1
+        assert np.array_equal(np.asarray(view.poly.points), P) and normals == [coarse]
+        view.show_full()
+        assert not view.proxy_shown and (normals, points) == ([coarse, full], [coarse])
+    diag = np.linalg.norm(np.ptp(P, axis=0))
+    want_full = VertexNormals(camel.faces, full)(P)
+    want_coarse = VertexNormals(view.proxy.faces, coarse)(P[view.proxy.vertex_map])
+    assert np.abs(np.asarray(view.poly.point_data["Normals"]) - want_full).max() <= 1e-9 * diag
+    assert np.abs(np.asarray(view._proxy_poly.point_data["Normals"]) - want_coarse).max() <= 1e-9 * diag
+    assert view.actor.GetProperty().GetInterpolation() == view._proxy_actor.GetProperty().GetInterpolation() != 0
+
+
+def bend(V: np.ndarray) -> np.ndarray:
+    """A pose of ``V``: bent about its y axis (its normals differ from the reference's)."""
+    x = V[:, 0] - V[:, 0].mean()
+    out = V.copy()
+    out[:, 2] += 0.3 * x * x / max(np.ptp(V[:, 0]), 1e-12)
+    return out
+
+
+def test_the_proxy_s_arrival_computes_its_points_and_normals_once(qapp, qtbot, camel, small_proxy, monkeypatch):
+    from dtviewer.app.views import MeshView
+
+    v = MeshView("target", canvas="image")
+    v.proxy_above = 20_000
+    with hosted(qapp, [v], (400, 400)), counted(monkeypatch, small_proxy) as (normals, points):
+        v.set_smooth_shading(True)
+        v.set_back_face_culling(True)
+        v.set_mesh(camel)
+        assert (normals, points) == ([camel.n_vertices], [])          # the full mesh's, once
+        qtbot.waitUntil(lambda: v.proxy is not None and v.idle, timeout=20000)
+        n = v.proxy.n_vertices
+        assert (normals, points) == ([camel.n_vertices, n], [n])
+        assert v.culling() and v._proxy_actor.GetProperty().GetBackfaceCulling()
+        assert v._proxy_actor.GetProperty().GetInterpolation() == v.actor.GetProperty().GetInterpolation() != 0
