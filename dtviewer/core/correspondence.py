@@ -466,11 +466,17 @@ def _closest_by_normal(c: np.ndarray, n: np.ndarray, c_to: np.ndarray, n_to: np.
     r = np.sqrt(1.0 - z * z)
     phi = np.pi * (3.0 - np.sqrt(5.0)) * i
     D = np.stack([r * np.cos(phi), r * np.sin(phi), z], 1)
-    cos_to = n_to[unit_to] @ D.T                        # (u, b)
-    bin_of = cos_to.argmax(axis=1)
-    half = np.zeros(b)
-    np.maximum.at(half, bin_of, np.arccos(np.clip(cos_to[np.arange(len(unit_to)), bin_of], -1.0, 1.0)))
+    bin_of = np.empty(len(unit_to), np.int64)            # the closest direction of each point's normal
+    cos_of = np.empty(len(unit_to))
+    step = max(1, _MAP_BLOCK // b)
+    for lo in range(0, len(unit_to), step):             # (points, directions) a block at a time
+        cos_to = n_to[unit_to[lo:lo + step]] @ D.T
+        j = cos_to.argmax(axis=1)
+        bin_of[lo:lo + step] = j
+        cos_of[lo:lo + step] = cos_to[np.arange(len(j)), j]
     del cos_to
+    half = np.zeros(b)
+    np.maximum.at(half, bin_of, np.arccos(np.clip(cos_of, -1.0, 1.0)))
     margin = 1e-6
     order = np.argsort(bin_of, kind="stable")
     starts = np.searchsorted(bin_of[order], np.arange(b + 1))
