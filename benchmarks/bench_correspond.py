@@ -9,6 +9,12 @@ deformed horse against the camel, ours vs trimesh.proximity; and the full
 chain (correspondence + transfer of the 10 horse poses).
 
     python benchmarks/bench_correspond.py [--runs 5] [--data ../shared/data/horse-camel] [--out DIR]
+    python benchmarks/bench_correspond.py --system 5 [--runs 3]
+
+``--system S``: only the build of the correspondence's normal equations for the camel subdivided by
+``S`` (S = 5: 1.1 M triangles), the local-block assembly against the sparse products
+``w_S (D A)^T (D A) + w_I A^T A`` it replaced (the baseline, in the same run; both with today's
+edge_adjacent_pairs), and the largest difference of the two matrices.
 
 Reference figures quoted in the issue (same machine): the public C
 implementation 6.8 s (closest vertex, five steps, 96.2 % of the camel's
@@ -44,7 +50,11 @@ def main(argv=None) -> int:
     ap.add_argument("--data", type=Path, default=ROOT.parent / "shared" / "data" / "horse-camel")
     ap.add_argument("--runs", type=int, default=5)
     ap.add_argument("--out", type=Path, default=None, help="write the 10 transferred camels here (.obj)")
+    ap.add_argument("--system", type=int, default=0, metavar="S",
+                    help="only time the system build on the camel subdivided by S")
     args = ap.parse_args(argv)
+    if args.system:
+        return bench_system(args.data, args.system, args.runs)
 
     horse = load_mesh(args.data / "horse-reference.obj")
     camel = load_mesh(args.data / "camel-reference.obj")
@@ -109,6 +119,83 @@ def main(argv=None) -> int:
         for name, V in zip(poses.names, camels):
             write_obj(args.out / f"camel-from-{name}.obj", V, camel.faces)
         print(f"wrote {len(camels)} camels to {args.out}")
+    return 0
+
+
+def _system_by_products(V, F, fixed, params):
+    """The normal equations as the sparse products built them before the local-block assembly:
+    ``(K_ff upper CSC, K_fc)`` (the baseline of :func:`bench_system`)."""
+    import scipy.sparse as sp
+    from scipy.sparse.csgraph import connected_components
+
+    from dtviewer.core.correspondence import _GAUGE_WEIGHT, edge_adjacent_pairs
+    from dtviewer.core.gradients import degenerate_faces, frame_operator_coefficients, frames, inverse_frames
+
+    n = len(V)
+    Fa = F[~degenerate_faces(V, F)]
+    ma = len(Fa)
+    N = n + ma
+    G = frame_operator_coefficients(inverse_frames(frames(V, Fa)))
+    cols = np.concatenate([Fa, (n + np.arange(ma))[:, None]], axis=1)
+    rows = 3 * np.arange(ma)[:, None] + np.arange(3)[None, :]
+    r = np.broadcast_to(rows[:, None, :], (ma, 4, 3))
+    c = np.broadcast_to(cols[:, :, None], (ma, 4, 3))
+    A = sp.csr_matrix((G.ravel(), (r.ravel(), c.ravel())), shape=(3 * ma, N))
+    adj = edge_adjacent_pairs(Fa)
+    p = len(adj)
+    dr = np.repeat(np.arange(3 * p), 2)
+    dc = np.stack([3 * adj[:, 0:1] + np.arange(3), 3 * adj[:, 1:2] + np.arange(3)], axis=2).ravel()
+    DA = (sp.csr_matrix((np.tile([1.0, -1.0], 3 * p), (dr, dc)), shape=(3 * p, 3 * ma)) @ A).tocsr()
+    K = params.w_smooth * (DA.T @ DA) + params.w_identity * (A.T @ A)
+    in_face = np.zeros(n, bool)
+    in_face[Fa.ravel()] = True
+    fixed = np.unique(np.concatenate([np.asarray(fixed, np.int64), np.flatnonzero(~in_face)]))
+    is_fixed = np.zeros(N, bool)
+    is_fixed[fixed] = True
+    adjV = sp.csr_matrix((np.ones(3 * ma), (np.repeat(Fa[:, 0], 3), Fa.ravel())), shape=(n, n))
+    _, labels = connected_components(adjV, directed=False)
+    anchored = np.zeros(labels.max() + 1, bool)
+    anchored[labels[fixed]] = True
+    gauge = np.zeros(N)
+    gauge[:n] = np.where(anchored[labels] | ~in_face, 0.0, _GAUGE_WEIGHT)
+    K = (K + sp.diags(gauge)).tocsr()
+    free = np.flatnonzero(~is_fixed)
+    Kf = K[free]
+    K_ff = sp.triu(Kf[:, free]).tocsc()
+    K_ff.sum_duplicates()
+    K_ff.sort_indices()
+    return K_ff, Kf[:, fixed].tocsr()
+
+
+def bench_system(data: Path, s: int, runs: int) -> int:
+    from dtviewer.core.correspondence import _System
+    from meshes import subdivide
+
+    camel = load_mesh(data / "camel-reference.obj")
+    V, F = subdivide(camel.vertices, camel.faces, s)
+    V = (V - V.mean(axis=0)) / np.ptp(V, axis=0).max() * 2.0
+    fixed = np.linspace(0, camel.n_vertices - 1, 107).astype(np.int64)
+    params = CorrespondenceParams(backend="qdldl")          # the upper triangle, as the baseline
+    print(f"camel x{s}: {len(V):,} vertices, {len(F):,} triangles, {runs} runs each (alternating)")
+    new_t, old_t = [], []
+    _System(V, F, fixed, params)                             # warm-up (imports, allocator)
+    for _ in range(runs):
+        for fn, times in ((lambda: _System(V, F, fixed, params), new_t),
+                          (lambda: _system_by_products(V, F, fixed, params), old_t)):
+            med, _, out = timed(fn, 1)
+            times.append(med)
+            if times is new_t:
+                S = out
+            else:
+                K_ff, K_fc = out
+            del out
+    U = S.matrix
+    diff = abs(U - K_ff).max() / abs(K_ff).max()
+    new_med, old_med = float(np.median(new_t)), float(np.median(old_t))
+    print(f"local blocks:    median {new_med:.2f} s   runs {['%.2f' % t for t in new_t]}")
+    print(f"sparse products: median {old_med:.2f} s   runs {['%.2f' % t for t in old_t]}")
+    print(f"ratio products / blocks: {old_med / new_med:.2f}x; largest difference {diff:.1e} of the largest entry "
+          f"(K_fc {abs(S.K_fc - K_fc).max() / abs(K_ff).max():.1e}), {U.nnz:,} vs {K_ff.nnz:,} stored entries")
     return 0
 
 
