@@ -24,14 +24,15 @@ from meshes import bend_twist, cylinder
 
 pytestmark = pytest.mark.skipif(not sys.platform.startswith("linux"), reason="fork and the parent-death signal")
 
-#: runs the program (argv[0] "dtviewer": its own signal handling) with ``PATCH`` (module, class,
-#: method) holding the interpreter lock; touches MARK when the held call starts
+#: runs the program (argv[0] "dtviewer": its own signal handling) with ``PATCH`` ("module:attribute",
+#: a dotted attribute) holding the interpreter lock, or with "sleep:module:attribute" sleeping in
+#: Python (where a signal acts at once); touches MARK when that call starts
 SCRIPT = r"""
 import ctypes, importlib, sys, time
 from pathlib import Path
 
 mark = Path(sys.argv[1])
-module, cls, name = sys.argv[2].split(":")
+*how, module, path = sys.argv[2].split(":")
 sys.argv = ["dtviewer", *sys.argv[3:]]
 
 
@@ -48,14 +49,27 @@ def held(*args, **kwargs):
     raise SystemExit("the held call ended")
 
 
-setattr(getattr(importlib.import_module(module), cls), name, held)
+def slept(*args, **kwargs):
+    mark.touch()
+    try:
+        time.sleep(120)
+    except KeyboardInterrupt:                 # the signal reached the work (not just ended it)
+        mark.with_name("stopped").touch()
+        raise
+
+
+owner = importlib.import_module(module)
+*parents, name = path.split(".")
+for parent in parents:
+    owner = getattr(owner, parent)
+setattr(owner, name, slept if how == ["sleep"] else held)
 from dtviewer import cli
 
 raise SystemExit(cli.main())
 """
 
-TRANSFER_FACTOR = "dtviewer.core.linalg:Factor:refactor"
-CORRESPOND_FACTOR = "dtviewer.core.correspondence:_System:factor"
+TRANSFER_FACTOR = "dtviewer.core.linalg:Factor.refactor"
+CORRESPOND_FACTOR = "dtviewer.core.correspondence:_System.factor"
 
 
 @pytest.fixture
@@ -80,20 +94,27 @@ def _command(d: Path, kind: str) -> list[str]:
     return ["correspond", *meshes, "--markers", str(d / "m.cons"), "-o", str(d / "out" / "corr.npz"), "-q"]
 
 
-def _run_and_signal(d: Path, patch: str, command: list[str], sig: int) -> tuple[int, str]:
-    """Start the program, send ``sig`` once the held call runs; its exit code and standard error
-    (the test fails if the program has not ended 20 s later: the held call lasts two minutes)."""
+def _start(d: Path, patch: str, command: list[str]) -> subprocess.Popen:
+    """The program, once the patched call has started."""
     mark = d / "held"
     proc = subprocess.Popen([sys.executable, "-c", SCRIPT, str(mark), patch, *command], cwd=d,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             env={**os.environ, "DTVIEWER_STATE_DIR": str(d / "state")})
+    t0 = time.monotonic()
+    while not mark.exists():
+        if proc.poll() is not None or time.monotonic() - t0 > 120:
+            proc.kill()
+            pytest.fail(f"the patched call never started: {proc.communicate()}")
+        time.sleep(0.02)
+    return proc
+
+
+def _run_and_signal(d: Path, patch: str, command: list[str], sig: int) -> tuple[int, str]:
+    """Start the program, send ``sig`` once the patched call runs; its exit code and standard error
+    (the test fails if the program has not ended 20 s later: the held call lasts two minutes)."""
+    proc = _start(d, patch, command)
     try:
         try:
-            t0 = time.monotonic()
-            while not mark.exists():
-                assert proc.poll() is None, proc.communicate()
-                assert time.monotonic() - t0 < 120, "the factorization never started"
-                time.sleep(0.02)
             proc.send_signal(sig)
             _, err = proc.communicate(timeout=20)
         except subprocess.TimeoutExpired:
@@ -109,10 +130,70 @@ def _run_and_signal(d: Path, patch: str, command: list[str], sig: int) -> tuple[
                                              (signal.SIGTERM, 143, "dtviewer: terminated")],
                          ids=["ctrl-c", "sigterm"])
 @pytest.mark.parametrize("kind, patch", [("transfer", TRANSFER_FACTOR), ("correspond", CORRESPOND_FACTOR),
-                                         ("transfer --markers", CORRESPOND_FACTOR)],
-                         ids=["transfer", "correspond", "transfer-markers"])
+                                         ("transfer --markers", CORRESPOND_FACTOR),
+                                         # the transfer's factorization, after the correspondence's calls
+                                         ("transfer --markers", TRANSFER_FACTOR)],
+                         ids=["transfer", "correspond", "transfer-markers", "transfer-markers-then-factor"])
 def test_a_signal_during_the_factorization_exits_at_once_and_leaves_nothing(scene, kind, patch, sig, code,
                                                                             line):
     returncode, err = _run_and_signal(scene, patch, _command(scene, kind), sig)
     assert (returncode, err.splitlines()) == (code, [line])
     assert sorted(p.name for p in (scene / "out").rglob("*")) == []      # no lock, staging folder, .part
+
+
+@pytest.mark.parametrize("sig, code, line", [(signal.SIGINT, 130, "dtviewer: interrupted"),
+                                             (signal.SIGTERM, 143, "dtviewer: terminated")],
+                         ids=["ctrl-c", "sigterm"])
+def test_a_signal_after_the_factorization_stops_the_work_where_it_is(scene, sig, code, line):
+    """After the first long call the work goes on in a child process; a signal outside such a call
+    reaches it, and it stops and cleans up as always (here while the export's first step sleeps)."""
+    returncode, err = _run_and_signal(scene, "sleep:dtviewer.commands.transfer:say_partial",
+                                      _command(scene, "transfer"), sig)
+    assert (returncode, err.splitlines()) == (code, [line])
+    assert (scene / "stopped").exists()
+    assert sorted(p.name for p in (scene / "out").rglob("*")) == []
+
+
+def _children(pid: int) -> list[int]:
+    found = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if int(fields[1]) == pid:
+            found.append(int(stat.parent.name))
+    return found
+
+
+def _alive(pid: int) -> bool:
+    """Whether process ``pid`` runs (a zombie waiting for its new parent to reap it does not)."""
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] not in ("Z", "X")
+    except (OSError, IndexError):
+        return False
+
+
+def test_a_killed_program_leaves_no_work_process_behind(scene):
+    """kill -9 of the program during the held call: its work process dies with it (it would
+    otherwise hold the output's lock for two minutes), and a rerun can write the output."""
+    proc = _start(scene, TRANSFER_FACTOR, _command(scene, "transfer"))
+    try:
+        children = _children(proc.pid)
+        assert len(children) == 1
+        proc.kill()
+        proc.communicate(timeout=20)
+        t0 = time.monotonic()
+        while _alive(children[0]) and time.monotonic() - t0 < 20:
+            time.sleep(0.02)
+        assert not _alive(children[0])
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
+    again = subprocess.run([sys.executable, "-m", "dtviewer", *_command(scene, "transfer")], cwd=scene,
+                           capture_output=True, text=True, timeout=120,
+                           env={**os.environ, "DTVIEWER_STATE_DIR": str(scene / "state")})
+    assert again.returncode == 0, again.stderr
+    assert sorted(p.name for p in (scene / "out" / "poses").iterdir()) == ["manifest.json", "poses-0001.obj",
+                                                                          "poses-0002.obj"]
