@@ -58,10 +58,14 @@ def progress_words(p, steps: int = 0) -> str:
             return "preparing: indexing the target's surface"
         if "factorizing" in message:
             return "preparing: setting up the fit"
+        if message.startswith("decimating"):
+            return "preparing: a decimated copy of the big source"
+        if message.startswith("carried"):
+            return "carrying the decimated fit to the full source"
         return "fitting the source to the markers"
     if p.phase == "closest":
         step = p.data.get("step")
-        n = steps or (p.total - 5 if p.total else 0)
+        n = p.data.get("steps") or steps or (p.total - 5 if p.total else 0)
         if step is not None and n:
             return f"fitting the source to the target: step {step} of {n}"
         return "fitting the source to the target"

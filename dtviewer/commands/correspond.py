@@ -63,11 +63,22 @@ def add_params_arguments(p: argparse.ArgumentParser) -> None:
     g.add_argument("--map-threshold", type=float, default=d.map_threshold,
                    help="centroid distance for compatible triangles, fraction of the target's bbox "
                         f"diagonal (default {d.map_threshold:g})")
+    g.add_argument("--coarse-above", type=int, default=d.coarse_above, metavar="TRIANGLES",
+                   help="sources of more triangles run the closest-point schedule on a decimated copy and "
+                        f"only the last step on the full mesh (faster, slightly different map; 0: never; "
+                        f"default {d.coarse_above:,})")
+    g.add_argument("--coarse-triangles", type=int, default=d.coarse_triangles, metavar="TRIANGLES",
+                   help=f"triangles of the decimated copy (default {d.coarse_triangles:,})")
+    g.add_argument("--fine-iterations", type=int, default=d.fine_iterations, metavar="N",
+                   help="last solves of the schedule repeated on the full mesh after the decimated copy "
+                        f"(default {d.fine_iterations}; 0: the carried fit as it is)")
 
 
 #: parameter name -> its option, for messages
 _OPTIONS = {"w_smooth": "--w-smooth", "w_identity": "--w-identity", "w_closest": "--w-closest",
-            "iterations": "--iterations", "map_threshold": "--map-threshold"}
+            "iterations": "--iterations", "map_threshold": "--map-threshold",
+            "coarse_above": "--coarse-above", "coarse_triangles": "--coarse-triangles",
+            "fine_iterations": "--fine-iterations"}
 
 
 def params_from_args(args):
@@ -79,7 +90,9 @@ def params_from_args(args):
     try:
         return CorrespondenceParams(w_smooth=args.w_smooth, w_identity=args.w_identity,
                                     w_closest=args.w_closest, iterations=args.iterations,
-                                    map_threshold=args.map_threshold).validate()
+                                    map_threshold=args.map_threshold, coarse_above=args.coarse_above,
+                                    coarse_triangles=args.coarse_triangles,
+                                    fine_iterations=args.fine_iterations).validate()
     except CorrespondenceError as exc:
         msg = re.sub(r"\b(" + "|".join(_OPTIONS) + r")\b", lambda m: _OPTIONS[m.group(1)], str(exc))
         raise InputError(msg) from None

@@ -70,6 +70,7 @@ from scipy.sparse.csgraph import connected_components
 from .align import Similarity, fit_similarity
 from .atomic import atomic_save_npz, json_text
 from .closest import SurfaceQuery
+from .coarse import carry, decimate, decimation_available, nearest_vertices
 from .gradients import degenerate_faces, face_normals, frame_operator_coefficients, frames, inverse_frames
 from .linalg import Factor, cholmod_available, estimate_supernodal_seconds
 from .markers import Markers, MarkerError
@@ -95,6 +96,18 @@ _GAUGE_WEIGHT = 1e-8
 #: from this many unknowns on, backend "auto" factorizes with CHOLMOD (supernodal, BLAS) instead of
 #: QDLDL (simplicial): QDLDL is faster at the paper's horse (25 k unknowns), CHOLMOD about 3x faster at 100 k
 _CHOLMOD_MIN_UNKNOWNS = 60_000
+
+
+#: the smallest decimated source accepted (CorrespondenceParams.coarse_triangles)
+MIN_COARSE_TRIANGLES = 1_000
+
+
+def coarse_plan(n_faces: int, params: "CorrespondenceParams") -> bool:
+    """True when a source of ``n_faces`` triangles takes the decimated schedule: more than
+    ``params.coarse_above`` (> 0) and more than ``params.coarse_triangles``, with the
+    decimation package installed (else the full schedule runs)."""
+    return (0 < params.coarse_above < n_faces and n_faces > params.coarse_triangles
+            and decimation_available())
 
 
 class CorrespondenceError(DtviewerError):
@@ -124,6 +137,13 @@ class CorrespondenceParams:
         size; the defaults were tuned with it (the paper's horse has a diagonal
         of 1.4 in its own units).  Larger values fit the target more tightly.
     candidates : candidate triangles tested per closest-point query
+    coarse_above : sources of more triangles than this (after welding seams) run the markers-only
+        phase and the closest-point schedule on a decimated copy of the source and only the last
+        step on the full mesh (0: never).  The result differs from the full schedule's by a
+        small, measured amount (README "Big meshes"); below the threshold nothing changes
+    coarse_triangles : triangles of that decimated copy
+    fine_iterations : the schedule's last solves (of ``w_closest`` with its ``iterations``) that
+        are solved again on the full mesh after the decimated schedule
     backend : ``"auto"`` (QDLDL for small systems; from 60 k unknowns CHOLMOD supernodal through
         scikit-sparse when installed; both analyze the pattern once and refactor numerically), ``"cholmod"``, ``"qdldl"``, or a
         :mod:`dtviewer.core.linalg` backend (``"cholespy"``, ``"splu"``: a full factorization
@@ -137,6 +157,9 @@ class CorrespondenceParams:
     map_threshold: float = 0.05
     candidates: int = 8
     frame_size: float = 2.0
+    coarse_above: int = 400_000
+    coarse_triangles: int = 100_000
+    fine_iterations: int = 1
     backend: str = "auto"
 
     def __post_init__(self) -> None:
@@ -148,6 +171,9 @@ class CorrespondenceParams:
             self.iterations = int(self.iterations)
             self.candidates = int(self.candidates)
             self.frame_size = float(self.frame_size)
+            self.coarse_above = int(self.coarse_above)
+            self.coarse_triangles = int(self.coarse_triangles)
+            self.fine_iterations = int(self.fine_iterations)
         except (TypeError, ValueError, OverflowError):
             raise CorrespondenceError(f"correspondence parameters must be numbers: {asdict(self)}") from None
         if not isinstance(self.backend, str):
@@ -175,6 +201,13 @@ class CorrespondenceParams:
             raise CorrespondenceError(f"frame_size must be > 0, got {self.frame_size}")
         if self.candidates < 1:
             raise CorrespondenceError(f"candidates must be >= 1, got {self.candidates}")
+        if self.coarse_above < 0:
+            raise CorrespondenceError(f"coarse_above must be >= 0 (0: never decimate), got {self.coarse_above}")
+        if self.coarse_triangles < MIN_COARSE_TRIANGLES:
+            raise CorrespondenceError(f"coarse_triangles must be >= {MIN_COARSE_TRIANGLES:,}, "
+                                      f"got {self.coarse_triangles}")
+        if self.fine_iterations < 0:
+            raise CorrespondenceError(f"fine_iterations must be >= 0, got {self.fine_iterations}")
         return self
 
     def to_dict(self) -> dict:
@@ -911,15 +944,105 @@ class _Columns:
         return np.stack([self._solver.solve(np.ascontiguousarray(B[:, j])) for j in range(B.shape[1])], 1)
 
 
+def _solve_schedule(V, F, ms, Vt, tgt, mt, params, done, total, steps, show, *, start=None,
+                    schedule=None, surface=None, first_step=1, prefix=""):
+    """Deform the source ``(V (n, 3), F (m, 3))`` (work frame) onto the target ``Vt`` (work frame,
+    faces ``tgt.faces``) with markers ``ms -> mt``: a generator of progress returning
+    ``(X (N, 3) unknowns, done, surface, energy, solve statistics)``.
+
+    ``start=None``: the markers-only solve, then ``params.w_closest`` (each ``params.iterations``
+    times).  Else ``start (n, 3)`` is the current deformed source and ``schedule`` the weights
+    solved from it.  ``show(Y (n, 3))``: the progress reports' ``"vertices"`` (None: left out).
+    ``surface``: the target's :class:`SurfaceQuery`, when one exists.
+    """
+    def data(**kw):
+        out = {"steps": steps, "iteration": 0, "energy": float("nan"), **kw}
+        if "vertices" in out:
+            out["vertices"] = show(out["vertices"])
+            if out["vertices"] is None:
+                del out["vertices"]
+        return out
+
+    system = _System(V, F, ms, params)
+    X = np.zeros((system.n + system.ma, 3))
+    X[: system.n] = V if start is None else start
+    X[ms] = Vt[mt]
+    if surface is None:
+        done += 1
+        yield Progress("markers", done, total, f"{prefix}closest-point search structure of the target "
+                       f"({tgt.n_faces:,} triangles)", data(step=0, vertices=X[: system.n]))
+        surface = SurfaceQuery(Vt, tgt.faces)
+    # each factorization is one call into CHOLMOD (it holds the interpreter lock until it returns:
+    # no progress, no cancel inside), so say how long it may take before a long one
+    def note(first: bool) -> tuple[float, str]:
+        estimate = system.estimate_seconds(first=first)
+        if first:
+            text = (f"factorizing {len(system.free):,} unknowns (estimated {estimate:.0f} s; it cannot be "
+                    "interrupted, a cancel takes effect when it ends)" if estimate >= 2 else
+                    f"factorizing {len(system.free):,} unknowns")
+        else:
+            text = f"refactorizing (estimated {estimate:.0f} s)"
+        return estimate, text
+
+    energy = float("nan")
+    if start is None:
+        estimate, text = note(first=True)
+        yield Progress("markers", done, total, prefix + text,
+                       data(step=0, estimated_seconds=estimate, vertices=X[: system.n]))
+        n_fv = len(system.free_vertices)
+        X = system.solve(X, np.zeros(n_fv), np.zeros((n_fv, 3)))
+        e_s, e_i = system.energies(X)
+        energy = params.w_smooth * e_s + params.w_identity * e_i
+        done += 1
+        yield Progress("markers", done, total, f"{prefix}markers only: energy {energy:.4g}",
+                       data(step=0, energy=energy, vertices=X[: system.n]))
+        schedule = [w for w in params.w_closest for _ in range(params.iterations)]
+        labels = [(step, it, f"w_C {w:g} ({step}/{len(params.w_closest)})")
+                  for step, w in enumerate(params.w_closest, start=1) for it in range(1, params.iterations + 1)]
+    else:
+        labels = [(first_step + k, k + 1, f"w_C {w:g} (full mesh {k + 1}/{len(schedule)})")
+                  for k, w in enumerate(schedule)]
+
+    fv = system.free_vertices
+    for w_c, (step, it, label) in zip(schedule, labels):
+        Y = X[: system.n]
+        normals = vertex_normals(Y, F)[fv]
+        res = surface.query(Y[fv], normals, k=params.candidates, max_candidates=params.candidates)
+        w = np.where(res.valid, w_c, 0.0)
+        estimate, text = note(first=system.factorizations == 0)
+        if estimate >= 1:        # a long factorization follows: report (and let a cancel act) first
+            yield Progress("closest", done, total,
+                           f"{prefix}{label}: closest points found, {res.valid.mean() * 100:.1f}% valid; {text}",
+                           data(step=step, iteration=it, w_closest=w_c, valid_fraction=float(res.valid.mean()),
+                                estimated_seconds=estimate))
+        X = system.solve(X, w, res.points)
+        e_s, e_i = system.energies(X)
+        e_c = float(np.sum(res.valid * np.sum((X[fv] - res.points) ** 2, axis=1)))
+        energy = params.w_smooth * e_s + params.w_identity * e_i + w_c * e_c
+        done += 1
+        yield Progress("closest", done, total, f"{prefix}{label}: {res.valid.mean() * 100:.1f}% valid",
+                       data(step=step, iteration=it, energy=energy, w_closest=w_c,
+                            valid_fraction=float(res.valid.mean()), vertices=X[: system.n]))
+    stats = {"factorizations": system.factorizations, "factor_seconds": system.factor_seconds,
+             "unknowns": int(len(system.free))}
+    return X, done, surface, energy, stats
+
+
 def correspond_iter(source, target, markers: Markers, params: CorrespondenceParams | None = None
                     ) -> Generator[Progress, None, Correspondence]:
     """Compute the triangle map, yielding progress; the :class:`Correspondence` is the return value.
 
     Yields ``Progress(phase, done, total, message, data)`` with phase ``"align"``,
     ``"markers"``, ``"closest"`` (one per iteration) or ``"map"`` and ``data =
-    {"step", "iteration", "energy", "vertices" (n_s, 3) current deformed source in the
+    {"step", "steps", "iteration", "energy", "vertices" (n_s, 3) current deformed source in the
     target's frame}``.  Cancel by no longer iterating (``.close()``): no work
     happens between yields.
+
+    A source of more than ``params.coarse_above`` triangles (after welding) runs the markers-only
+    phase and the closest-point schedule on a decimated copy of about ``params.coarse_triangles``
+    triangles (:mod:`dtviewer.core.coarse`), carries that deformation to the full source and
+    runs ``params.fine_iterations`` solves of the last step on the full mesh; the report's
+    ``"coarse"`` entry says so.
 
     Parameters
     ----------
@@ -947,8 +1070,11 @@ def correspond_iter(source, target, markers: Markers, params: CorrespondencePara
 
         def expand(Y):
             return src_weld.expand(Y)
+    coarse = coarse_plan(src.n_faces, params)
     n_steps = len(params.w_closest) * params.iterations
-    total = 5 + n_steps
+    fine = params.fine_iterations if coarse else 0
+    steps = len(params.w_closest) + fine          # the progress reports' "step" counts w_C steps
+    total = 5 + n_steps + fine + (2 if coarse else 0)
     t_start = time.perf_counter()
     check_memory(estimate_correspondence_bytes(src.n_vertices, src.n_faces, tgt.n_vertices, tgt.n_faces),
                  f"the correspondence of a {src.n_faces:,}-triangle source and a {tgt.n_faces:,}-triangle target")
@@ -967,70 +1093,59 @@ def correspond_iter(source, target, markers: Markers, params: CorrespondencePara
     from_work = to_work.inverse()
     Vs = normalize.apply(src.vertices)
     Vt = to_work.apply(tgt.vertices)
-    yield Progress("align", 1, total, f"aligned target to source (scale {sim.scale:.4g})",
-                   {"step": 0, "iteration": 0, "energy": float("nan"),
+    hint = ("; a source this big fits faster on a decimated copy: pip install 'dtviewer[fast]'"
+            if not coarse and 0 < params.coarse_above < src.n_faces and params.coarse_triangles < src.n_faces
+            else "")
+    yield Progress("align", 1, total, f"aligned target to source (scale {sim.scale:.4g}){hint}",
+                   {"step": 0, "steps": steps, "iteration": 0, "energy": float("nan"),
                     "vertices": expand(from_work.apply(Vs))})
+    done = 1
 
-    # 2. system, markers-only phase
-    system = _System(Vs, src.faces, ms, params)
-    X = np.zeros((system.N, 3))
-    X[: system.n] = Vs
-    X[ms] = Vt[mt]
-    yield Progress("markers", 2, total, f"closest-point search structure of the target ({tgt.n_faces:,} triangles)",
-                   {"step": 0, "iteration": 0, "energy": float("nan"),
-                    "vertices": expand(from_work.apply(X[: system.n]))})
-    surface = SurfaceQuery(Vt, tgt.faces)
-    # each factorization is one call into CHOLMOD (it holds the interpreter lock until it returns:
-    # no progress, no cancel inside), so say how long it may take before a long one
-    estimate = system.estimate_seconds(first=True)
-    note = (f" (estimated {estimate:.0f} s; it cannot be interrupted, a cancel takes effect when it ends)"
-            if estimate >= 2 else "")
-    yield Progress("markers", 2, total, f"factorizing {len(system.free):,} unknowns{note}",
-                   {"step": 0, "iteration": 0, "energy": float("nan"), "estimated_seconds": estimate,
-                    "vertices": expand(from_work.apply(X[: system.n]))})
-    n_fv = len(system.free_vertices)
-    X = system.solve(X, np.zeros(n_fv), np.zeros((n_fv, 3)))
-    e_s, e_i = system.energies(X)
-    energy = params.w_smooth * e_s + params.w_identity * e_i
-    yield Progress("markers", 3, total, f"markers only: energy {energy:.4g}",
-                   {"step": 0, "iteration": 0, "energy": energy,
-                    "vertices": expand(from_work.apply(X[: system.n]))})
-
-    # 3. closest-point phase
-    done = 3
-    fv = system.free_vertices
-    for step, w_c in enumerate(params.w_closest, start=1):
-        for it in range(1, params.iterations + 1):
-            Y = X[: system.n]
-            normals = vertex_normals(Y, src.faces)[fv]
-            res = surface.query(Y[fv], normals, k=params.candidates, max_candidates=params.candidates)
-            w = np.where(res.valid, w_c, 0.0)
-            estimate = system.estimate_seconds(first=False)
-            if estimate >= 1:        # a long refactorization follows: report (and let a cancel act) first
-                yield Progress("closest", done, total,
-                               f"w_C {w_c:g} ({step}/{len(params.w_closest)}): closest points found, "
-                               f"{res.valid.mean() * 100:.1f}% valid; refactorizing (estimated {estimate:.0f} s)",
-                               {"step": step, "iteration": it, "energy": float("nan"), "w_closest": w_c,
-                                "valid_fraction": float(res.valid.mean()), "estimated_seconds": estimate})
-            X = system.solve(X, w, res.points)
-            e_s, e_i = system.energies(X)
-            e_c = float(np.sum(res.valid * np.sum((X[fv] - res.points) ** 2, axis=1)))
-            energy = params.w_smooth * e_s + params.w_identity * e_i + w_c * e_c
-            done += 1
-            yield Progress("closest", done, total,
-                           f"w_C {w_c:g} ({step}/{len(params.w_closest)}): "
-                           f"{res.valid.mean() * 100:.1f}% valid",
-                           {"step": step, "iteration": it, "energy": energy, "w_closest": w_c,
-                            "valid_fraction": float(res.valid.mean()),
-                            "vertices": expand(from_work.apply(X[: system.n]))})
+    if coarse:
+        # 2'. the schedule on a decimated source; the full source follows the decimated one
+        yield Progress("markers", done, total, f"decimating the {src.n_faces:,}-triangle source to about "
+                       f"{params.coarse_triangles:,} triangles for the closest-point schedule",
+                       {"step": 0, "steps": steps, "iteration": 0, "energy": float("nan")})
+        Vc, Fc = decimate(Vs, src.faces, params.coarse_triangles)
+        # each marker takes the nearest decimated vertex; two markers there: the first one
+        mc_all = nearest_vertices(Vs[ms], Vc)
+        _, first = np.unique(mc_all, return_index=True)
+        first = np.sort(first)
+        mc, mtc = mc_all[first], mt[first]
+        done += 1
+        solve_coarse = yield from _solve_schedule(
+            Vc, Fc, mc, Vt, tgt, mtc, params, done, total, steps, lambda Y: None, prefix="decimated source: ")
+        Xc, done, surface, energy, coarse_stats = solve_coarse
+        Yc = Xc[: len(Vc)]
+        X0 = carry(Vs, Vc, Fc, Yc, vertex_normals(Vs, src.faces))
+        X0[ms] = Vt[mt]
+        done += 1
+        yield Progress("markers", done, total, f"carried the decimated fit ({len(Fc):,} triangles) "
+                       f"to the full source",
+                       {"step": len(params.w_closest), "steps": steps, "iteration": params.iterations,
+                        "energy": energy,
+                        "vertices": expand(from_work.apply(X0))})
+        if params.fine_iterations:
+            schedule = [w for w in params.w_closest for _ in range(params.iterations)][-params.fine_iterations:]
+            Xf, done, surface, energy, solve_stats = yield from _solve_schedule(
+                Vs, src.faces, ms, Vt, tgt, mt, params, done, total, steps,
+                lambda Y: expand(from_work.apply(Y)), start=X0, schedule=schedule, surface=surface,
+                first_step=len(params.w_closest) + 1, prefix="full source: ")
+            Y = Xf[: src.n_vertices]
+            del Xf
+        else:
+            solve_stats, Y = {"factorizations": 0, "factor_seconds": 0.0, "unknowns": 0}, X0
+        solve_stats["coarse"] = {"triangles": int(len(Fc)), "vertices": int(len(Vc)), "markers": int(len(mc)),
+                                 "fine_iterations": params.fine_iterations, **coarse_stats}
+    else:
+        X, done, surface, energy, solve_stats = yield from _solve_schedule(
+            Vs, src.faces, ms, Vt, tgt, mt, params, done, total, steps, lambda Y: expand(from_work.apply(Y)))
+        Y = X[: src.n_vertices]
+        del X
 
     # 4. triangle map (scale-free: in the work frame, threshold relative to the target diagonal)
-    Y = X[: system.n]
     threshold = params.map_threshold * t_diag * to_work.scale
-    solve_stats = {"factorizations": system.factorizations, "factor_seconds": system.factor_seconds,
-                   "unknowns": int(len(system.free))}
     Y = Y.copy()
-    del system, X                                # the factor: free it first
     deformed = from_work.apply(Y)
     deformed[ms] = tgt.vertices[mt]          # exact in the target's frame (no round-off)
     deformed_solve, deformed = deformed, expand(deformed)
