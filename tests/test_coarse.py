@@ -122,7 +122,7 @@ def test_sources_below_the_threshold_are_solved_as_before(horse_camel_small):
     b = correspond(src, tgt, markers, CorrespondenceParams(coarse_above=0))
     np.testing.assert_array_equal(a.deformed, b.deformed)
     np.testing.assert_array_equal(a.pairs, b.pairs)
-    assert "coarse" not in a.report
+    assert "coarse" not in a.report and a.report["schedule"] == "7 steps on the full mesh"
 
 
 @pytest.fixture(scope="module")
@@ -181,6 +181,7 @@ def test_progress_of_the_decimated_schedule_and_a_cancel_in_it(monkeypatch):
     assert all(p.data.get("steps") == len(params.w_closest) + 1 for p in items if p.phase == "closest")
     assert [p.done for p in items] == sorted(p.done for p in items) and items[-1].done == items[-1].total
     np.testing.assert_array_equal(items[-1].data["vertices"], c.deformed)
+    assert c.report["schedule"] == f"7 steps on {c.report['coarse']['triangles']:,} triangles + 1 on the full mesh"
     # a cancel during the decimated schedule: no full-mesh system is built
     built = []
     real = corr_mod._System.__init__

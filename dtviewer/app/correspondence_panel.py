@@ -39,7 +39,8 @@ REPORT_ROWS = (("pairs", "Triangle pairs", "{:d}"),
                ("max_distance_pct", "Max distance", "{:.3f} % of diag"),
                ("marker_residual_max", "Max marker residual", "{:.3g}"),
                ("flipped", "Flipped triangles", "{:d}"),
-               ("seconds", "Solve time", "{:.1f} s"))
+               ("seconds", "Solve time", "{:.1f} s"),
+               ("schedule", "Schedule", "{}"))
 
 STALE_STYLE = "color: #d9822b; font-weight: bold;"
 GREY = "color: #888;"

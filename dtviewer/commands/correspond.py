@@ -18,6 +18,7 @@ _REPORT_LINES = (
     ("max_distance_pct", "max distance", "{:.3f} %"),
     ("marker_residual_max", "max marker residual", "{:.3g}"),
     ("flipped", "flipped triangles", "{:d}"),
+    ("schedule", "schedule", "{}"),
 )
 
 

@@ -1137,9 +1137,12 @@ def correspond_iter(source, target, markers: Markers, params: CorrespondencePara
             solve_stats, Y = {"factorizations": 0, "factor_seconds": 0.0, "unknowns": 0}, X0
         solve_stats["coarse"] = {"triangles": int(len(Fc)), "vertices": int(len(Vc)), "markers": int(len(mc)),
                                  "fine_iterations": params.fine_iterations, **coarse_stats}
+        solve_stats["schedule"] = (f"{n_steps} steps on {len(Fc):,} triangles + {params.fine_iterations} "
+                                   "on the full mesh")
     else:
         X, done, surface, energy, solve_stats = yield from _solve_schedule(
             Vs, src.faces, ms, Vt, tgt, mt, params, done, total, steps, lambda Y: expand(from_work.apply(Y)))
+        solve_stats["schedule"] = f"{n_steps} steps on the full mesh"
         Y = X[: src.n_vertices]
         del X
 
