@@ -1028,6 +1028,46 @@ def _solve_schedule(V, F, ms, Vt, tgt, mt, params, done, total, steps, show, *, 
     return X, done, surface, energy, stats
 
 
+def _decimated_fit(Vs, F, ms, Vt, tgt, mt, params, done, total, steps, show):
+    """The schedule on a decimated copy of the source ``(Vs (n, 3), F)`` (work frame), carried to the
+    full source, then ``params.fine_iterations`` last solves on it: a generator of progress
+    returning ``(Y (n, 3) the deformed source, done, surface, energy, solve statistics)``.
+    Arguments as :func:`_solve_schedule`'s."""
+    n_steps = len(params.w_closest) * params.iterations
+    yield Progress("markers", done, total, f"decimating the {len(F):,}-triangle source to about "
+                   f"{params.coarse_triangles:,} triangles for the closest-point schedule",
+                   {"step": 0, "steps": steps, "iteration": 0, "energy": float("nan")})
+    Vc, Fc = decimate(Vs, F, params.coarse_triangles)
+    # each marker takes the nearest decimated vertex; two markers there: the first one
+    mc_all = nearest_vertices(Vs[ms], Vc)
+    _, first = np.unique(mc_all, return_index=True)
+    first = np.sort(first)
+    mc, mtc = mc_all[first], mt[first]
+    done += 1
+    Xc, done, surface, energy, coarse_stats = yield from _solve_schedule(
+        Vc, Fc, mc, Vt, tgt, mtc, params, done, total, steps, lambda Y: None, prefix="decimated source: ")
+    Y = carry(Vs, Vc, Fc, Xc[: len(Vc)], vertex_normals(Vs, F))
+    Y[ms] = Vt[mt]
+    del Xc
+    done += 1
+    yield Progress("markers", done, total, f"carried the decimated fit ({len(Fc):,} triangles) to the full source",
+                   {"step": len(params.w_closest), "steps": steps, "iteration": params.iterations,
+                    "energy": energy, "vertices": show(Y)})
+    if params.fine_iterations:
+        schedule = [w for w in params.w_closest for _ in range(params.iterations)][-params.fine_iterations:]
+        X, done, surface, energy, stats = yield from _solve_schedule(
+            Vs, F, ms, Vt, tgt, mt, params, done, total, steps, show, start=Y, schedule=schedule,
+            surface=surface, first_step=len(params.w_closest) + 1, prefix="full source: ")
+        Y = X[: len(Vs)].copy()
+        del X
+    else:
+        stats = {"factorizations": 0, "factor_seconds": 0.0, "unknowns": 0}
+    stats["coarse"] = {"triangles": int(len(Fc)), "vertices": int(len(Vc)), "markers": int(len(mc)),
+                       "fine_iterations": params.fine_iterations, **coarse_stats}
+    stats["schedule"] = f"{n_steps} steps on {len(Fc):,} triangles + {params.fine_iterations} on the full mesh"
+    return Y, done, surface, energy, stats
+
+
 def correspond_iter(source, target, markers: Markers, params: CorrespondenceParams | None = None
                     ) -> Generator[Progress, None, Correspondence]:
     """Compute the triangle map, yielding progress; the :class:`Correspondence` is the return value.
@@ -1102,43 +1142,8 @@ def correspond_iter(source, target, markers: Markers, params: CorrespondencePara
     done = 1
 
     if coarse:
-        # 2'. the schedule on a decimated source; the full source follows the decimated one
-        yield Progress("markers", done, total, f"decimating the {src.n_faces:,}-triangle source to about "
-                       f"{params.coarse_triangles:,} triangles for the closest-point schedule",
-                       {"step": 0, "steps": steps, "iteration": 0, "energy": float("nan")})
-        Vc, Fc = decimate(Vs, src.faces, params.coarse_triangles)
-        # each marker takes the nearest decimated vertex; two markers there: the first one
-        mc_all = nearest_vertices(Vs[ms], Vc)
-        _, first = np.unique(mc_all, return_index=True)
-        first = np.sort(first)
-        mc, mtc = mc_all[first], mt[first]
-        done += 1
-        solve_coarse = yield from _solve_schedule(
-            Vc, Fc, mc, Vt, tgt, mtc, params, done, total, steps, lambda Y: None, prefix="decimated source: ")
-        Xc, done, surface, energy, coarse_stats = solve_coarse
-        Yc = Xc[: len(Vc)]
-        X0 = carry(Vs, Vc, Fc, Yc, vertex_normals(Vs, src.faces))
-        X0[ms] = Vt[mt]
-        done += 1
-        yield Progress("markers", done, total, f"carried the decimated fit ({len(Fc):,} triangles) "
-                       f"to the full source",
-                       {"step": len(params.w_closest), "steps": steps, "iteration": params.iterations,
-                        "energy": energy,
-                        "vertices": expand(from_work.apply(X0))})
-        if params.fine_iterations:
-            schedule = [w for w in params.w_closest for _ in range(params.iterations)][-params.fine_iterations:]
-            Xf, done, surface, energy, solve_stats = yield from _solve_schedule(
-                Vs, src.faces, ms, Vt, tgt, mt, params, done, total, steps,
-                lambda Y: expand(from_work.apply(Y)), start=X0, schedule=schedule, surface=surface,
-                first_step=len(params.w_closest) + 1, prefix="full source: ")
-            Y = Xf[: src.n_vertices]
-            del Xf
-        else:
-            solve_stats, Y = {"factorizations": 0, "factor_seconds": 0.0, "unknowns": 0}, X0
-        solve_stats["coarse"] = {"triangles": int(len(Fc)), "vertices": int(len(Vc)), "markers": int(len(mc)),
-                                 "fine_iterations": params.fine_iterations, **coarse_stats}
-        solve_stats["schedule"] = (f"{n_steps} steps on {len(Fc):,} triangles + {params.fine_iterations} "
-                                   "on the full mesh")
+        Y, done, surface, energy, solve_stats = yield from _decimated_fit(
+            Vs, src.faces, ms, Vt, tgt, mt, params, done, total, steps, lambda Y: expand(from_work.apply(Y)))
     else:
         X, done, surface, energy, solve_stats = yield from _solve_schedule(
             Vs, src.faces, ms, Vt, tgt, mt, params, done, total, steps, lambda Y: expand(from_work.apply(Y)))
