@@ -1,13 +1,15 @@
 """Ctrl-C and SIGTERM take effect at once during the long C calls the core announces (CHOLMOD's
 factorization keeps the interpreter lock: no Python signal handler runs until it returns).
 
-The program runs in a real subprocess, with the factorization replaced by a C call that keeps the
-interpreter lock and that a signal does not end (a second lock of a mutex through ``ctypes.PyDLL``,
-which does not release the lock; it gives up after two minutes).  Before the command line handled
+The program runs in a real subprocess (``python -m dtviewer``), with the factorization replaced (by a
+``sitecustomize`` module) by a C call that keeps the interpreter lock and that a signal does not end
+(a second lock of a mutex through ``ctypes.PyDLL``, which does not release the lock; it gives up
+after two minutes).  Before the command line handled
 this, the signal waited for the end of that call."""
 
 from __future__ import annotations
 
+import contextlib
 import os
 import signal
 import subprocess
@@ -24,48 +26,45 @@ from meshes import bend_twist, cylinder
 
 pytestmark = pytest.mark.skipif(not sys.platform.startswith("linux"), reason="fork and the parent-death signal")
 
-#: runs the program (argv[0] "dtviewer": its own signal handling) with ``PATCH`` ("module:attribute",
-#: a dotted attribute) holding the interpreter lock, or with "sleep:module:attribute" sleeping in
-#: Python (where a signal acts at once); touches MARK when that call starts
-SCRIPT = r"""
-import ctypes, importlib, sys, time
-from pathlib import Path
+#: ``sitecustomize.py`` for every Python process of a run (the program, and batch's fork server and
+#: workers): ``$HOLD`` = "MARK|module:attribute" makes that (dotted) attribute a call that holds the
+#: interpreter lock, "MARK|sleep:module:attribute" one that sleeps in Python (where a signal acts at
+#: once); the call touches MARK when it starts
+SITE = r"""
+import os
 
-mark = Path(sys.argv[1])
-*how, module, path = sys.argv[2].split(":")
-sys.argv = ["dtviewer", *sys.argv[3:]]
+if os.environ.get("HOLD"):
+    import ctypes, importlib, time
+    from pathlib import Path
 
+    where, _, target = os.environ["HOLD"].partition("|")
+    mark = Path(where)
+    *how, module, path = target.split(":")
 
-class Timespec(ctypes.Structure):
-    _fields_ = [("sec", ctypes.c_long), ("nsec", ctypes.c_long)]
+    class Timespec(ctypes.Structure):
+        _fields_ = [("sec", ctypes.c_long), ("nsec", ctypes.c_long)]
 
+    def held(*args, **kwargs):
+        libc = ctypes.PyDLL(None)                  # PyDLL: the call keeps the interpreter lock
+        mutex = ctypes.create_string_buffer(64)    # PTHREAD_MUTEX_INITIALIZER on glibc: zeros
+        libc.pthread_mutex_lock(mutex)
+        mark.touch()
+        libc.pthread_mutex_timedlock(mutex, ctypes.byref(Timespec(int(time.time()) + 120, 0)))
+        raise SystemExit("the held call ended")
 
-def held(*args, **kwargs):
-    libc = ctypes.PyDLL(None)                  # PyDLL: the call keeps the interpreter lock
-    mutex = ctypes.create_string_buffer(64)    # PTHREAD_MUTEX_INITIALIZER on glibc: zeros
-    libc.pthread_mutex_lock(mutex)
-    mark.touch()
-    libc.pthread_mutex_timedlock(mutex, ctypes.byref(Timespec(int(time.time()) + 120, 0)))
-    raise SystemExit("the held call ended")
+    def slept(*args, **kwargs):
+        mark.touch()
+        try:
+            time.sleep(120)
+        except KeyboardInterrupt:                  # the signal reached the work (not just ended it)
+            mark.with_name("stopped").touch()
+            raise
 
-
-def slept(*args, **kwargs):
-    mark.touch()
-    try:
-        time.sleep(120)
-    except KeyboardInterrupt:                 # the signal reached the work (not just ended it)
-        mark.with_name("stopped").touch()
-        raise
-
-
-owner = importlib.import_module(module)
-*parents, name = path.split(".")
-for parent in parents:
-    owner = getattr(owner, parent)
-setattr(owner, name, slept if how == ["sleep"] else held)
-from dtviewer import cli
-
-raise SystemExit(cli.main())
+    owner = importlib.import_module(module)
+    *parents, name = path.split(".")
+    for parent in parents:
+        owner = getattr(owner, parent)
+    setattr(owner, name, slept if how == ["sleep"] else held)
 """
 
 TRANSFER_FACTOR = "dtviewer.core.linalg:Factor.refactor"
@@ -81,6 +80,8 @@ def scene(tmp_path):
     idx = np.array([0, 5, 40, 77, len(V) - 1])
     save_markers(tmp_path / "m.cons", Markers(np.stack([idx, idx], 1)))
     (tmp_path / "out").mkdir()
+    (tmp_path / "site").mkdir()
+    (tmp_path / "site" / "sitecustomize.py").write_text(SITE)
     return tmp_path
 
 
@@ -97,14 +98,16 @@ def _command(d: Path, kind: str) -> list[str]:
 def _start(d: Path, patch: str, command: list[str]) -> subprocess.Popen:
     """The program, once the patched call has started."""
     mark = d / "held"
-    proc = subprocess.Popen([sys.executable, "-c", SCRIPT, str(mark), patch, *command], cwd=d,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            env={**os.environ, "DTVIEWER_STATE_DIR": str(d / "state")})
+    path = os.pathsep.join([str(d / "site"), *filter(None, [os.environ.get("PYTHONPATH")])])
+    # its own process group: what is left of it (batch's fork server and workers) is ended at the end
+    proc = subprocess.Popen([sys.executable, "-m", "dtviewer", *command], cwd=d, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, start_new_session=True,
+                            env={**os.environ, "DTVIEWER_STATE_DIR": str(d / "state"), "PYTHONPATH": path,
+                                 "HOLD": f"{mark}|{patch}"})
     t0 = time.monotonic()
     while not mark.exists():
         if proc.poll() is not None or time.monotonic() - t0 > 120:
-            proc.kill()
-            pytest.fail(f"the patched call never started: {proc.communicate()}")
+            pytest.fail(f"the patched call never started: {_end(proc)}")
         time.sleep(0.02)
     return proc
 
@@ -121,9 +124,14 @@ def _run_and_signal(d: Path, patch: str, command: list[str], sig: int) -> tuple[
             pytest.fail(f"signal {sig} did not end the program during the held call")
         return proc.returncode, err
     finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.communicate()
+        _end(proc)
+
+
+def _end(proc: subprocess.Popen) -> tuple:
+    """Kill what is left of the program's process group; its (remaining) output."""
+    with contextlib.suppress(ProcessLookupError):
+        os.killpg(proc.pid, signal.SIGKILL)
+    return proc.communicate(timeout=60)
 
 
 @pytest.mark.parametrize("sig, code, line", [(signal.SIGINT, 130, "dtviewer: interrupted"),
@@ -188,12 +196,33 @@ def test_a_killed_program_leaves_no_work_process_behind(scene):
             time.sleep(0.02)
         assert not _alive(children[0])
     finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.communicate()
+        _end(proc)
     again = subprocess.run([sys.executable, "-m", "dtviewer", *_command(scene, "transfer")], cwd=scene,
                            capture_output=True, text=True, timeout=120,
                            env={**os.environ, "DTVIEWER_STATE_DIR": str(scene / "state")})
     assert again.returncode == 0, again.stderr
     assert sorted(p.name for p in (scene / "out" / "poses").iterdir()) == ["manifest.json", "poses-0001.obj",
                                                                           "poses-0002.obj"]
+
+
+def test_ctrl_c_during_a_batch_worker_s_factorization_ends_the_batch_at_once(scene):
+    """The worker running the pair is inside the held call; Ctrl-C on the batch ends the worker
+    too, instead of waiting for its pair, and what the worker had made is removed."""
+    (scene / "job.toml").write_text(f"""version = 1
+[sources]
+tube = "{scene / 'src.obj'}"
+[[characters]]
+name = "tall"
+target = "{scene / 'tgt.obj'}"
+[[clips]]
+name = "bend"
+source = "tube"
+poses = "{scene / 'poses.npz'}"
+""")
+    out = scene / "out" / "batch"
+    returncode, err = _run_and_signal(scene, TRANSFER_FACTOR, ["batch", str(scene / "job.toml"), "-o", str(out),
+                                                               "--workers", "1", "-q"], signal.SIGINT)
+    assert returncode == 130, err
+    assert err.splitlines() == [f"dtviewer: interrupted; finished pairs are kept, rerun to resume "
+                                f"({out / 'batch-report.json'})"]
+    assert [p.name for p in out.rglob("*") if not p.is_dir()] == ["batch-report.json"]

@@ -653,6 +653,14 @@ class LocalExecutor:
         return fut.result()
 
     def close(self, cancel: bool = False) -> None:
+        """Shut the pool down: after its tasks, or (``cancel``) now, running tasks included: their
+        workers are ended (SIGTERM), so a worker inside a long C call (CHOLMOD's factorization keeps
+        the interpreter lock) does not keep the batch waiting for that call and its pair."""
+        workers = list((getattr(self.pool, "_processes", None) or {}).values()) if cancel else []
+        for proc in workers:
+            proc.terminate()
+        for proc in workers:
+            proc.join(30)
         self.pool.shutdown(wait=not cancel, cancel_futures=cancel)
         for k, v in self._saved.items():
             if v is None:
@@ -825,6 +833,12 @@ def batch_iter(job: Job, outdir: str | os.PathLike, executor, *, force: bool = F
         raise
     finally:
         executor.close(cancel=bool(pending))
+        for task in pending.values() if isinstance(executor, LocalExecutor) else ():
+            # what the ended workers left: staging folders, locks, .part files
+            if isinstance(task, PairTask):
+                _tidy(Path(task.outdir))
+            else:
+                _remove_partial_files(Path(task.output).parent, Path(task.output).name)
         report.seconds = time.perf_counter() - t0
         order = {(t.character, t.clip): i for i, t in enumerate(pair_tasks)}
         report.pairs.sort(key=lambda r: order.get((r["character"], r.get("clip")), 0))
