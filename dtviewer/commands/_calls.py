@@ -114,6 +114,7 @@ def _fork() -> None:
     for stream in (sys.stdout, sys.stderr):   # nothing buffered is written twice
         with contextlib.suppress(Exception):
             stream.flush()
+    _trim()
     # from here on a signal is a byte in r_sig, read by the supervising loop (which kills the child:
     # it is inside the announced step from its first instruction)
     saved = {s: signal.signal(s, _ignore) for s in _SIGNALS}
@@ -151,6 +152,16 @@ def _fork() -> None:
         signal.signal(-code, signal.SIG_DFL)
         os.kill(os.getpid(), -code)
     os._exit(code if code >= 0 else 128 - code)
+
+
+def _trim() -> None:
+    """Give the memory malloc keeps free back to the system (glibc): the child would otherwise write
+    its new arrays into those pages, each a copy of the parent's (about 0.3 GiB more at a million
+    triangles)."""
+    import ctypes
+
+    with contextlib.suppress(AttributeError, OSError):
+        ctypes.CDLL(None).malloc_trim(0)
 
 
 def _supervise(pid: int, r_msg: int, w_ack: int, r_sig: int) -> int:
