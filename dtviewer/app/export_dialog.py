@@ -58,6 +58,23 @@ def export_words(p) -> str:
     return f"{p.message} ({p.done} of {p.total})" if p.total else p.message
 
 
+def _solves_as_in_process(transfer: Transfer, frames: int) -> bool:
+    """Whether ``transfer`` solves a sequence of ``frames`` poses with the arithmetic of the
+    factorization the command line makes: always, unless its factor was made in a child process
+    (:class:`dtviewer.core.factor_process.ShippedFactor`, the timeline's on big meshes), whose
+    single-pose solve is its own substitution (equal to CHOLMOD's to rounding, not in every bit);
+    its multi-column solve is the command line's exactly, so it serves a sequence whose every batch
+    takes that path."""
+    from dtviewer.core.factor_process import ShippedFactor
+
+    if not isinstance(transfer._factor, ShippedFactor):
+        return True
+    if not transfer._multi_pays(frames):
+        return False
+    batch = transfer.batch_size()
+    return min(batch, frames) >= transfer.MULTI_MIN and (frames % batch or batch) >= transfer.MULTI_MIN
+
+
 class ExportDialog(QtWidgets.QDialog):
     """Format, range, folder, progress, Export / Cancel."""
 
@@ -221,6 +238,8 @@ class ExportDialog(QtWidgets.QDialog):
         # files are the command line's bytes for the same inputs; the timeline's factorization of
         # these inputs is reused when it is ready (the same Transfer the command line would build)
         transfer = self.current_transfer()
+        if transfer is not None and not _solves_as_in_process(transfer, len(indices)):
+            transfer = None
         if transfer is None:
             transfer = Transfer.prepare(target, corr.pairs, source=source, anchor="centroid",
                                         constraints=[p.vertex for p in pins] or None, unmatched_weight=weight)

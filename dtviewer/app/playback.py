@@ -35,6 +35,7 @@ from __future__ import annotations
 import threading
 import time
 import traceback
+import types
 from dataclasses import dataclass
 from typing import Callable, Iterable, Sequence
 
@@ -105,12 +106,33 @@ class TransferSession:
     pins : Pin objects (target vertices held, see the module docstring)
     deformed : (n_s, 3) the correspondence's deformed source (for "follow" pins)
 
-    Building factorizes once (:attr:`factor`); every frame reuses it.
+    factorize : how the factorization is made (``Transfer.prepare``'s ``factorize``: None in this
+        process, :func:`dtviewer.core.factor_process.factorize_in_child` in a child process)
+
+    Building factorizes once (:attr:`factor`); every frame reuses it.  :meth:`prepare` builds it as
+    long work (the transfer's progress items; a cancel between them, or at once while a child
+    factorizes).
     """
 
     def __init__(self, source: Mesh, target: Mesh, pairs, poses: np.ndarray, *,
                  pins: Sequence[Pin] = (), deformed: np.ndarray | None = None,
-                 unmatched_weight: float | None = None, backend: str = "auto") -> None:
+                 unmatched_weight: float | None = None, backend: str = "auto", factorize=None) -> None:
+        from dtviewer.core.progress import run
+
+        run(self._prepare(source, target, pairs, poses, pins=pins, deformed=deformed,
+                          unmatched_weight=unmatched_weight, backend=backend, factorize=factorize))
+
+    @classmethod
+    def prepare(cls, source: Mesh, target: Mesh, pairs, poses: np.ndarray, **kwargs) -> Work["TransferSession"]:
+        """The session as long work: yields the transfer's ``Progress("factorize", ...)`` items and
+        returns the session.  Cancel with ``.close()``.  Same arguments as the constructor."""
+        self = cls.__new__(cls)
+        yield from self._prepare(source, target, pairs, poses, **kwargs)
+        return self
+
+    def _prepare(self, source: Mesh, target: Mesh, pairs, poses: np.ndarray, *,
+                 pins: Sequence[Pin] = (), deformed: np.ndarray | None = None,
+                 unmatched_weight: float | None = None, backend: str = "auto", factorize=None) -> Work[None]:
         from dtviewer.core.transfer import UNMATCHED_WEIGHT, Transfer
 
         self.source, self.target = source, target
@@ -128,9 +150,10 @@ class TransferSession:
         self.backend = backend
         t0 = time.perf_counter()
         self.unmatched_weight = UNMATCHED_WEIGHT if unmatched_weight is None else float(unmatched_weight)
-        self.transfer = Transfer(target, self.pairs, source=source, backend=backend,
-                                 constraints=[p.vertex for p in self.pins] or None,
-                                 unmatched_weight=self.unmatched_weight)
+        self.transfer = yield from Transfer.prepare(target, self.pairs, source=source, backend=backend,
+                                                    constraints=[p.vertex for p in self.pins] or None,
+                                                    unmatched_weight=self.unmatched_weight,
+                                                    factorize=factorize)
         self.build_seconds = time.perf_counter() - t0
         self.pin_positions = PinPositions(self.pins, source, target, deformed)
         self.cache: dict[int, np.ndarray] = {}
@@ -221,11 +244,14 @@ class TransferSession:
 class SolverLoop:
     """Serve a :class:`TransferSession`: frames on request (newest only), the cache when idle.
 
-    The loop is the generator :meth:`serve`: ``build()`` runs first (the factorization), then it
+    The loop is the generator :meth:`serve`: ``build()`` runs first (the factorization; a
+    ``build`` that returns a generator -- :meth:`TransferSession.prepare` -- is run item by item,
+    each relayed as ``("build", Progress)``, so a cancel acts between them), then it
     solves requested frames (a request replaces any not yet started; a result is delivered only if
     no newer request was made meanwhile) and, when idle, advances the precompute pass one frame at
     a time, so scrubbing always has priority over the cache fill.  It yields
 
+    - ``("build", Progress)`` while a generator ``build`` runs,
     - ``("ready", session)`` after the build,
     - ``("frame", request_id, index, vertices)`` for a request that is still the newest,
     - ``("cache", Progress)`` per precomputed frame and ``("cached", solved)`` at the end,
@@ -325,6 +351,21 @@ class SolverLoop:
     def serve(self):
         """The loop, as a generator (see the class docstring)."""
         session = self._build()
+        if isinstance(session, types.GeneratorType):
+            work = session
+            try:
+                while True:
+                    with self._cond:
+                        if self._closed:
+                            return
+                    try:
+                        item = next(work)
+                    except StopIteration as stop:
+                        session = stop.value
+                        break
+                    yield ("build", item)
+            finally:
+                work.close()         # closed here (a cancel): a child factorizing ends now
         with self._cond:
             if self._closed:
                 return

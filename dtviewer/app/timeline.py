@@ -29,7 +29,7 @@ from PySide6.QtCore import Qt, Signal
 
 from .errors import ReportsFailures
 from .playback import SolverLoop, TransferSession
-from .worker import LatestJob
+from .worker import LatestJob, in_process_above
 
 
 class PlaybackController(QtCore.QObject):
@@ -65,6 +65,7 @@ class PlaybackController(QtCore.QObject):
         self.drawn: list[int] = []         # every pose index drawn, in order (tests, benchmark)
         self.precompute = True
         self._fp = None
+        self._build_message = ""
 
     @property
     def generation(self) -> int:
@@ -99,20 +100,28 @@ class PlaybackController(QtCore.QObject):
         weight = st.transfer_settings.unmatched_weight
         V = poses.vertices
 
+        # big meshes: the factorization in a child process (CHOLMOD keeps the interpreter locked
+        # for seconds, which would freeze the window), the factor shipped back as arrays
+        factorize = None
+        if in_process_above(source.n_faces + target.n_faces):
+            from dtviewer.core.factor_process import factorize_in_child as factorize
+
         def build_free():
             if kept is not None:
                 return kept.value
-            session = TransferSession(source, target, corr.pairs, V, pins=pins, deformed=corr.deformed,
-                                      unmatched_weight=weight)
+            session = yield from TransferSession.prepare(source, target, corr.pairs, V, pins=pins,
+                                                         deformed=corr.deformed, unmatched_weight=weight,
+                                                         factorize=factorize)
             session.want_normals = smooth           # computed with each frame for smooth shading
             return session
 
         def build():
             if rig is None:
-                return build_free()
+                return (yield from build_free())
             from .rig_session import RigSession
 
-            session = kept_rig.value if kept_rig is not None else RigSession(build_free(), rig, settings)
+            session = (kept_rig.value if kept_rig is not None
+                       else RigSession((yield from build_free()), rig, settings))
             session.display = display
             return session
 
@@ -196,6 +205,11 @@ class PlaybackController(QtCore.QObject):
             # frames solved on request emit no progress: report the full cache at the end
             if self.session is not None:
                 self.cacheProgress.emit(len(self.session.cache), self.session.n_frames)
+        elif kind == "build":
+            p = item[1]
+            if p.message and p.message != self._build_message:
+                self._build_message = p.message
+                self.message.emit(p.message)
         elif kind == "ready":
             self._ready(item[1])
         elif kind == "error":

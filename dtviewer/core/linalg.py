@@ -206,6 +206,33 @@ class MultiSolve:
         self._fwd = self._arrays((scale @ S).tocsr())
         self._bwd = self._arrays((scale @ S.T.tocsr()).tocsr())
 
+    #: names of :meth:`parts`, in order
+    PARTS = ("fwd_indptr", "fwd_indices", "fwd_data", "bwd_indptr", "bwd_indices", "bwd_data", "dinv", "perm")
+
+    def parts(self) -> dict[str, np.ndarray]:
+        """The arrays this solve is made of (plain numpy arrays, :attr:`PARTS`): the scaled strictly
+        lower part of the factor as CSR rows and transposed, the inverse diagonal, the permutation.
+        :meth:`from_parts` makes the same solve of them (in another process)."""
+        return dict(zip(self.PARTS, (*self._fwd, *self._bwd, self.dinv, self.perm)))
+
+    @classmethod
+    def from_parts(cls, parts: dict[str, np.ndarray], dtype=np.float64) -> "MultiSolve":
+        """The :class:`MultiSolve` whose :meth:`parts` are ``parts``, its factor stored in ``dtype``
+        (parts of a float64 solve give the float32 one that the factor itself would: the same
+        entries rounded once)."""
+        from . import _kernels
+
+        self = cls.__new__(cls)
+        self._kernels = _kernels
+        self.dtype = np.dtype(dtype)
+        p = {k: np.asarray(parts[k]) for k in cls.PARTS}
+        self.perm = p["perm"].astype(np.int64, copy=False)
+        self.dinv = p["dinv"].astype(np.float64, copy=False)
+        self.n = len(self.dinv)
+        self._fwd = (p["fwd_indptr"], p["fwd_indices"], p["fwd_data"].astype(self.dtype, copy=False))
+        self._bwd = (p["bwd_indptr"], p["bwd_indices"], p["bwd_data"].astype(self.dtype, copy=False))
+        return self
+
     def _arrays(self, M: sp.csr_matrix):
         M.sort_indices()
         index = np.int32 if M.nnz < 2**31 else np.int64

@@ -257,23 +257,27 @@ class Transfer:
 
     def __init__(self, target, mapping=None, *, source=None, anchor="centroid",
                  constraints: Sequence[int] | np.ndarray | None = None,
-                 unmatched_weight: float = UNMATCHED_WEIGHT, backend: str = "auto") -> None:
+                 unmatched_weight: float = UNMATCHED_WEIGHT, backend: str = "auto", factorize=None) -> None:
         run(self._prepare(target, mapping, source=source, anchor=anchor, constraints=constraints,
-                          unmatched_weight=unmatched_weight, backend=backend))
+                          unmatched_weight=unmatched_weight, backend=backend, factorize=factorize))
 
     @classmethod
     def prepare(cls, target, mapping=None, **kwargs) -> Work["Transfer"]:
         """:class:`Transfer` as long work: yields ``Progress("factorize", done, total, message)``
         between its steps (checking the inputs and the memory it needs, assembling, factorizing,
         the pose operators) and returns the ready object.  Cancel with ``.close()``.  Same
-        arguments as the constructor."""
+        arguments as the constructor; ``factorize(K, backend, step)``, a generator returning the factor
+        of the free vertices' matrix, replaces the in-process :class:`Factor` (the viewer's
+        :func:`dtviewer.core.factor_process.factorize_in_child`: the factorization in a child
+        process, its items relayed)."""
         self = cls.__new__(cls)
         yield from self._prepare(target, mapping, **kwargs)
         return self
 
     def _prepare(self, target, mapping=None, *, source=None, anchor="centroid",
                  constraints: Sequence[int] | np.ndarray | None = None,
-                 unmatched_weight: float = UNMATCHED_WEIGHT, backend: str = "auto") -> Work[None]:
+                 unmatched_weight: float = UNMATCHED_WEIGHT, backend: str = "auto",
+                 factorize=None) -> Work[None]:
         t0 = time.perf_counter()
         steps = 5
         self.target = as_mesh(target, "target")
@@ -375,11 +379,15 @@ class Transfer:
         # so no progress can be reported and no cancel can act inside it; say how long it may take
         estimate = estimate_factor_seconds(len(free), backend)
         note = (f" (estimated {estimate:.0f} s; it cannot be interrupted, a cancel takes effect when it ends)"
-                if estimate >= 2 else "")
-        yield Progress("factorize", 2, steps, f"factorizing {len(free):,} unknowns{note}",
-                       {"estimated_seconds": estimate})
+                if estimate >= 2 and factorize is None else "")
+        step = Progress("factorize", 2, steps, f"factorizing {len(free):,} unknowns{note}",
+                        {"estimated_seconds": estimate})
+        yield step
         t_factor = time.perf_counter()
-        self._factor = Factor(self._K_ff, backend)
+        if factorize is None:
+            self._factor = Factor(self._K_ff, backend)
+        else:                       # its items: ``step`` again, with data of its own
+            self._factor = yield from factorize(self._K_ff, backend, step)
         self.backend = self._factor.backend
         self.factorization_seconds = time.perf_counter() - t_factor
 

@@ -14,3 +14,17 @@ def locked_call(n: int):
     re.match(r"(a+)+$", "a" * n + "b")           # about 2**n steps, the interpreter locked
     yield Progress("slow", 1, 1, "done")
     return n
+
+
+def locked_factor_child(folder: str, backend: str, conn) -> None:
+    """:data:`dtviewer.core.factor_process.CHILD` for the cancel tests: says where it works (the
+    file ``$DTVIEWER_TEST_FACTOR_STARTED`` holding its folder), then keeps its interpreter locked
+    for minutes (as CHOLMOD's factorization does) before factorizing."""
+    import os
+    from pathlib import Path
+
+    from dtviewer.core.factor_process import _child_main
+
+    Path(os.environ["DTVIEWER_TEST_FACTOR_STARTED"]).write_text(folder)
+    re.match(r"(a+)+$", "a" * 40 + "b")
+    _child_main(folder, backend, conn)

@@ -1,0 +1,143 @@
+"""Timeline freeze benchmark: the event loop's longest stall while the transfer session builds.
+
+Run under an X display::
+
+    xvfb-run -a -s "-screen 0 1920x1080x24" python benchmarks/bench_build_freeze.py \
+        [--mesh camel --subdivide 5] [--runs 3] [--modes thread,process]
+
+The timeline builds its :class:`~dtviewer.app.playback.TransferSession` (assembly and the CHOLMOD
+factorization) on a worker thread; CHOLMOD keeps the interpreter locked for the whole
+factorization, so the window cannot repaint or take input meanwhile.  Above
+``$DTVIEWER_PROCESS_ABOVE`` triangles the factorization runs in a child process instead
+(:mod:`dtviewer.core.factor_process`).  This script opens the viewer with ``--mesh`` subdivided by
+``--subdivide`` as source and target (the identity correspondence, 2 bend poses; ``camel`` by 5:
+1.1 M triangles), and for each mode builds the session anew (a changed transfer setting) while a
+``QTimer`` at 10 ms stamps every pass of the event loop:
+
+- ``thread``: ``DTVIEWER_PROCESS_ABOVE`` above the mesh (the factorization on the worker thread,
+  the baseline);
+- ``process``: ``DTVIEWER_PROCESS_ABOVE=0`` (the factorization in a child process).
+
+Figures per mode, median over ``--runs`` alternating runs: the longest gap between two timer
+ticks from the request to the session being ready (what the user sees as a frozen window), the
+sum of gaps over 100 ms, and the build's wall time; the ratio of the longest stalls.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import time
+
+import numpy as np
+from _util import machine
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--mesh", default="camel")
+    ap.add_argument("--subdivide", type=int, default=5)
+    ap.add_argument("--runs", type=int, default=3)
+    ap.add_argument("--modes", default="thread,process")
+    args = ap.parse_args(argv)
+    modes = args.modes.split(",")
+
+    import tempfile
+    from types import SimpleNamespace
+
+    from PySide6 import QtCore, QtWidgets
+
+    from bench_gui import big_meshes
+    from bench_timeline import bends
+    from dtviewer.app.main_window import MainWindow
+    from dtviewer.core.factor_process import ShippedFactor
+    from dtviewer.core.meshio import PoseSequence
+
+    app = QtWidgets.QApplication.instance() or QtWidgets.QApplication([])
+    mesh, _ = big_meshes(f"{args.mesh},{args.mesh}", f"{args.subdivide},1")
+    frames = 2
+    poses = PoseSequence(bends(mesh.vertices, frames), [f"bend-{k}" for k in range(frames)], [None] * frames)
+    corr = SimpleNamespace(pairs=np.repeat(np.arange(mesh.n_faces)[:, None], 2, axis=1),
+                           deformed=mesh.vertices.copy(), report={}, params={})
+
+    win = MainWindow(state_dir=tempfile.mkdtemp())
+    win.ask_on_close = False
+    win.interactive = False
+    win.resize(1400, 820)
+    win.show()
+    app.processEvents()
+    st, pb = win.state, win.playback
+    pb.precompute = False
+    st.set_mesh("source", mesh)
+    st.set_mesh("target", mesh)
+    st.set_poses(poses, [])
+
+    waker = QtCore.QTimer()
+    waker.start(5)
+
+    def spin_until(cond, timeout=1800.0):
+        end = time.monotonic() + timeout
+        while not cond() and time.monotonic() < end:
+            app.processEvents(QtCore.QEventLoop.ProcessEventsFlag.WaitForMoreEvents)
+        if not cond():
+            raise SystemExit("timed out")
+
+    def idle():
+        return not win.neutral_panel.busy and all(getattr(v, "idle", True) for v in win.views.values())
+
+    os.environ["DTVIEWER_PROCESS_ABOVE"] = str(10 * mesh.n_faces)
+    st.set_correspondence(corr)                       # the first build (not measured)
+    spin_until(lambda: pb.session is not None)
+    spin_until(idle)
+
+    ticks: list[float] = []
+    probe = QtCore.QTimer()
+    probe.setTimerType(QtCore.Qt.TimerType.PreciseTimer)
+    probe.timeout.connect(lambda: ticks.append(time.perf_counter()))
+    probe.start(10)
+    results: dict[str, list[dict]] = {m: [] for m in modes}
+    weight = st.transfer_settings.unmatched_weight
+    for run in range(args.runs):
+        for mode in modes:
+            os.environ["DTVIEWER_PROCESS_ABOVE"] = "0" if mode == "process" else str(10 * mesh.n_faces)
+            weight += 0.001                           # new inputs: a new session (the identity map
+            spin_until(lambda: True)                  # matches every triangle, so the same system)
+            ticks.clear()
+            t0 = time.perf_counter()
+            st.set_transfer_settings(unmatched_weight=weight)
+            spin_until(lambda: pb.session is not None and pb.session.unmatched_weight == weight)
+            t1 = time.perf_counter()
+            stamps = [t0] + [t for t in ticks if t0 <= t <= t1] + [t1]
+            gaps = np.diff(stamps)
+            child = pb.session.factor if isinstance(pb.session.factor, ShippedFactor) else None
+            results[mode].append(dict(stall=float(gaps.max()), long=float(gaps[gaps > 0.1].sum()),
+                                      wall=t1 - t0, child=child is not None))
+            print(f"run {run + 1} {mode:8s}: longest stall {1000 * gaps.max():7.1f} ms, gaps > 100 ms "
+                  f"sum {gaps[gaps > 0.1].sum():6.2f} s, build {t1 - t0:6.2f} s, factorization "
+                  f"{pb.session.transfer.factorization_seconds:5.2f} s"
+                  + (f" (in a child: {child.child_seconds:.2f} s factorizing, {child.ship_seconds:.2f} s "
+                     "with the start and the arrays)" if child is not None else " (on the worker thread)"),
+                  flush=True)
+            spin_until(idle)
+    probe.stop()
+    win.shutdown()
+    win.close()
+
+    print(f"machine: {machine()}; load {os.getloadavg()[0]:.2f} {os.getloadavg()[1]:.2f} {os.getloadavg()[2]:.2f}")
+    print(f"{mesh.name}: {mesh.n_vertices} vertices, {mesh.n_faces} triangles (source and target, identity map)")
+    med = {}
+    for mode, rs in results.items():
+        med[mode] = {k: statistics.median(r[k] for r in rs) for k in ("stall", "long", "wall")}
+        m = med[mode]
+        print(f"{mode:8s}: longest stall median {1000 * m['stall']:7.1f} ms "
+              f"({', '.join(str(round(1000 * r['stall'])) for r in rs)}), gaps > 100 ms {m['long']:.2f} s, "
+              f"build {m['wall']:.2f} s  ({len(rs)} runs)")
+    if "thread" in med and "process" in med:
+        print(f"longest stall thread/process: {med['thread']['stall'] / med['process']['stall']:.1f}x; "
+              f"build process/thread: {med['process']['wall'] / med['thread']['wall']:.2f}x")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,260 @@
+"""A transfer's factorization in a child process, shipped back as plain arrays.
+
+CHOLMOD (scikit-sparse) keeps the Python interpreter locked for its whole factorization call --
+seconds at a million triangles -- so a program that factorizes on a thread (the viewer's
+timeline) cannot run its other threads meanwhile.  :func:`factorize_in_child` runs that call in a
+child process instead: the parent writes the matrix's CSC arrays into a private temporary folder,
+the child factorizes it exactly as :class:`~dtviewer.core.linalg.Factor` does in process and writes
+back the factor in the form the solves use (:meth:`~dtviewer.core.linalg.MultiSolve.parts`: the
+factor's entries as CSR rows and transposed, its inverse diagonal and its fill-reducing
+permutation), and the parent reads them (``np.load(..., allow_pickle=False)``: nothing is pickled,
+neither way) into a :class:`ShippedFactor`.  Building that from the arrays is a few copies, so the
+parent's interpreter is free the whole time.
+
+It is long work (a generator): it yields a :class:`~dtviewer.core.progress.Progress` about every
+:data:`POLL_SECONDS` while the child works, and closing it (a cancel) kills the child at once and
+removes the folder.  Where the child's solve cannot be rebuilt (no numba or no scikit-sparse, a
+backend other than CHOLMOD's) it factorizes in process, as before.
+
+Usage: ``Transfer.prepare(target, pairs, source=source, factorize=factorize_in_child)``.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import tempfile
+import time
+import traceback
+from pathlib import Path
+
+import numpy as np
+import scipy.sparse as sp
+
+from .linalg import Factor, MultiSolve, multi_solve_available, resolve_backend
+from .progress import Progress, Work
+
+#: seconds between two progress items while the child works (how soon a cancel acts)
+POLL_SECONDS = 0.05
+#: seconds a spawned child is given to end after it has answered
+_JOIN_SECONDS = 5.0
+
+
+class FactorProcessError(RuntimeError):
+    """The child process failed (its exception's text and traceback) or ended without answering."""
+
+
+class ShippedFactor:
+    """A CHOLMOD factorization made in another process: ``solve``, ``permutation`` and
+    ``multi_solver`` as :class:`~dtviewer.core.linalg.Factor`'s, all from the factor's
+    :class:`~dtviewer.core.linalg.MultiSolve` (its float64 solve equals CHOLMOD's to rounding; its
+    multi-column solves are the in-process factor's exactly).  ``child_seconds``: the child's
+    factorization time; ``ship_seconds``: the whole round trip (start, factorization, arrays)."""
+
+    backend = "cholmod"
+
+    def __init__(self, parts: dict[str, np.ndarray], child_seconds: float = float("nan"),
+                 ship_seconds: float = float("nan")) -> None:
+        self._parts = parts
+        self._multi = {np.dtype(np.float64): MultiSolve.from_parts(parts, np.float64)}
+        self.n = self._multi[np.dtype(np.float64)].n
+        self.child_seconds = child_seconds
+        self.ship_seconds = ship_seconds
+
+    def solve(self, B: np.ndarray) -> np.ndarray:
+        return self._multi[np.dtype(np.float64)].solve(np.asarray(B, np.float64))
+
+    def permutation(self) -> np.ndarray:
+        return self._multi[np.dtype(np.float64)].perm
+
+    def multi_solver(self, dtype=np.float64) -> MultiSolve:
+        dtype = np.dtype(dtype)
+        if dtype not in self._multi:
+            self._multi[dtype] = MultiSolve.from_parts(self._parts, dtype)
+        return self._multi[dtype]
+
+
+def child_possible(backend: str = "auto") -> bool:
+    """Whether :func:`factorize_in_child` can factorize in a child on this machine (CHOLMOD's
+    simplicial factor and numba for the solves made of its arrays)."""
+    return resolve_backend(backend) == "cholmod" and multi_solve_available()
+
+
+def _save(folder: Path, name: str, a: np.ndarray) -> None:
+    from .atomic import atomic_write
+
+    with atomic_write(folder / f"{name}.npy", "wb") as fh:
+        np.lib.format.write_array(fh, np.ascontiguousarray(a), allow_pickle=False)
+
+
+def _load(folder: Path, name: str) -> np.ndarray:
+    return np.load(folder / f"{name}.npy", allow_pickle=False)
+
+
+def multi_parts(L: sp.spmatrix, perm: np.ndarray) -> dict[str, np.ndarray]:
+    """``MultiSolve(L, perm).parts()``, the same arrays in every bit, made in a few linear passes
+    over the lower-triangular factor ``L (n, n)`` (CHOLMOD's, CSC): about five times faster than
+    :class:`MultiSolve`'s own construction (two sparse products with a diagonal matrix), which
+    would take longer than the factorization itself at a million triangles.  As there, each entry
+    is ``-L_ij / L_jj``-scaled as the product ``(-1 / L_kk) * L_ij`` (``k`` the row for the forward
+    substitution, the column for the backward one), and a product equal to zero is not stored."""
+    L = sp.csc_matrix(L)
+    L.sum_duplicates()                                 # canonical: sorted rows, no duplicates
+    n = L.shape[0]
+    rows, data = L.indices, L.data
+    cols = np.repeat(np.arange(n, dtype=rows.dtype), np.diff(L.indptr))
+    on_diag = rows == cols
+    d = np.zeros(n)
+    d[cols[on_diag]] = data[on_diag]
+    dinv = 1.0 / d
+    strict = rows > cols
+    r, c, v = rows[strict], cols[strict], data[strict]
+    del rows, cols, data, on_diag, strict
+
+    def csr(row_of, col_of, values, transpose: bool):
+        keep = values != 0
+        if not keep.all():
+            row_of, col_of, values = row_of[keep], col_of[keep], values[keep]
+        # the entries come sorted by column, then row: as CSC rows of S (CSR of S^T) directly,
+        # and as CSR of S through one compiled transposition (which leaves the rows sorted)
+        index = np.int32 if len(values) < 2**31 else np.int64
+        ptr = np.zeros(n + 1, index)
+        np.cumsum(np.bincount(col_of, minlength=n), out=ptr[1:])
+        M = sp.csc_matrix((values, row_of, ptr), shape=(n, n))
+        if transpose:
+            M = M.tocsr()
+            M.sort_indices()
+            ptr, idx, val = M.indptr, M.indices, M.data
+        else:
+            idx, val = row_of, values
+        return (ptr.astype(index, copy=False), idx.astype(index, copy=False),
+                np.asarray(val, np.float64))
+
+    fwd = csr(r, c, (-dinv)[r] * v, transpose=True)      # rows scaled by -1/L_ii: S as CSR
+    bwd = csr(r, c, (-dinv)[c] * v, transpose=False)     # by -1/L_jj: S^T as CSR
+    return dict(zip(MultiSolve.PARTS, (*fwd, *bwd, dinv, np.asarray(perm, np.int64))))
+
+
+def _child_main(folder: str, backend: str, conn) -> None:
+    """The child: factorize the matrix in ``folder`` (``K_*.npy``, CSC) as :class:`Factor` does,
+    write its solve's :meth:`MultiSolve.parts`, answer ``("done", seconds)`` or ``("error", text,
+    traceback)`` (strings only)."""
+    try:
+        parent = os.getppid()
+        d = Path(folder)
+        n = int(_load(d, "K_shape")[0])
+        K = sp.csc_matrix((_load(d, "K_data"), _load(d, "K_indices"), _load(d, "K_indptr")), shape=(n, n))
+        for name in ("K_data", "K_indices", "K_indptr", "K_shape"):
+            (d / f"{name}.npy").unlink()
+        t0 = time.perf_counter()
+        factor = Factor(K, backend)
+        seconds = time.perf_counter() - t0
+        del K
+        parts = multi_parts(factor._cholmod.L(), factor.permutation())
+        del factor
+        if os.getppid() != parent:              # the parent is gone (killed): leave nothing behind
+            shutil.rmtree(d, ignore_errors=True)
+            return
+        for name, a in parts.items():
+            _save(d, name, a)
+        conn.send(("done", seconds))
+    except BaseException as exc:  # noqa: BLE001 - handed to the parent as text
+        conn.send(("error", f"{type(exc).__name__}: {exc}",
+                   "".join(traceback.format_exception(type(exc), exc, exc.__traceback__))))
+    finally:
+        conn.close()
+
+
+#: the child's entry point (a module-level function: spawned children import it by name)
+CHILD = _child_main
+
+
+_PREFIX = "dtviewer-factor-"
+
+
+def _temp_root() -> str:
+    """Where the private folder goes: the memory file system when there is one (no disk traffic)."""
+    shm = "/dev/shm"
+    return shm if os.path.isdir(shm) and os.access(shm, os.W_OK) else tempfile.gettempdir()
+
+
+def _remove_stale(root: str) -> None:
+    """Remove the folders of processes that no longer run (a viewer killed while its child
+    factorized: the folder lives in memory until removed)."""
+    for path in Path(root).glob(f"{_PREFIX}*-*"):
+        try:
+            pid = int(path.name[len(_PREFIX):].split("-", 1)[0])
+            os.kill(pid, 0)
+        except ValueError:
+            continue
+        except ProcessLookupError:
+            shutil.rmtree(path, ignore_errors=True)
+        except OSError:
+            continue
+
+
+def factorize_in_child(K: sp.spmatrix, backend: str = "auto", step: Progress | None = None) -> Work:
+    """Factorize the SPD matrix ``K (n, n)`` in a child process; returns a :class:`ShippedFactor`
+    (a :class:`Factor` made in process when :func:`child_possible` says no).  Yields ``step`` (the
+    caller's progress item; default ``Progress("factorize")``) with ``"elapsed"`` (seconds) and
+    ``"pid"`` (the child's) added to its data while the child works; ``.close()`` kills the child
+    at once."""
+    step = Progress("factorize") if step is None else step
+    if not child_possible(backend):
+        return Factor(K, backend)
+    import multiprocessing as mp
+
+    t0 = time.perf_counter()
+    K = sp.csc_matrix(K)
+    root = _temp_root()
+    _remove_stale(root)
+    folder = Path(tempfile.mkdtemp(prefix=f"{_PREFIX}{os.getpid()}-", dir=root))   # mode 0700
+    proc = parent = None
+    answered = False
+    try:
+        for name, a in (("K_data", K.data), ("K_indices", K.indices), ("K_indptr", K.indptr),
+                        ("K_shape", np.array(K.shape, np.int64))):
+            _save(folder, name, a)
+        del K
+        ctx = mp.get_context("spawn")              # the parent has threads (and Qt): never fork
+        parent, child = ctx.Pipe(duplex=False)
+        started = ctx.Process(target=CHILD, args=(str(folder), backend, child), daemon=True,
+                              name="dtviewer-factor")
+        started.start()
+        proc = started
+        child.close()
+        while True:
+            if parent.poll(POLL_SECONDS):
+                try:
+                    msg = parent.recv()
+                except EOFError:
+                    msg = None
+                break
+            if not proc.is_alive() and not parent.poll():
+                msg = None
+                break
+            yield Progress(step.phase, step.done, step.total, step.message,
+                           {**(step.data or {}), "elapsed": time.perf_counter() - t0, "pid": proc.pid})
+        answered = msg is not None
+        if msg is None:
+            raise FactorProcessError(f"the factorization's process ended unexpectedly (exit code "
+                                     f"{proc.exitcode}); it may have run out of memory")
+        if msg[0] == "error":
+            exc = FactorProcessError(f"the factorization's process failed: {msg[1]}")
+            exc.add_note(f"in the factorization's process:\n{msg[2]}")
+            raise exc
+        parts = {name: _load(folder, name) for name in MultiSolve.PARTS}
+        return ShippedFactor(parts, child_seconds=float(msg[1]), ship_seconds=time.perf_counter() - t0)
+    finally:
+        # on a cancel (GeneratorExit at a yield) too: the child ends now, the folder goes
+        try:
+            if proc is not None:
+                if answered:
+                    proc.join(_JOIN_SECONDS)
+                if proc.is_alive():
+                    proc.kill()
+                proc.join(_JOIN_SECONDS)
+        finally:
+            if parent is not None:
+                parent.close()
+            shutil.rmtree(folder, ignore_errors=True)

@@ -1,0 +1,109 @@
+"""The transfer's factorization in a child process (dtviewer.core.factor_process): the factor the
+child ships back as plain arrays gives the in-process transfer's results (the multi-column solves
+in every bit, the single-pose solve to rounding), the child's own construction of the solve's
+arrays is MultiSolve's in every bit, errors come back as text, and without the compiled solve the
+factorization stays in process."""
+
+from __future__ import annotations
+
+import multiprocessing
+
+import numpy as np
+import pytest
+
+from dtviewer.core import factor_process
+from dtviewer.core.factor_process import FactorProcessError, ShippedFactor, factorize_in_child, multi_parts
+from dtviewer.core.linalg import Factor, MultiSolve, multi_solve_available
+from dtviewer.core.meshio import bbox_diagonal
+from dtviewer.core.progress import run
+from dtviewer.core.transfer import Transfer
+from meshes import bend_twist, cylinder
+
+fast = pytest.mark.skipif(not multi_solve_available(), reason="needs the [fast] extra (numba, scikit-sparse)")
+
+
+@pytest.fixture(scope="module")
+def tube():
+    V, F = cylinder(24, 30)
+    poses = np.stack([bend_twist(V, bend=b, twist=t) for b, t in ((0.3, 0.2), (0.6, -0.4), (0.9, 0.8),
+                                                                  (-0.5, 0.1), (0.2, -0.9))])
+    return V, F, poses
+
+
+@fast
+def test_the_childs_factor_gives_the_in_process_transfer(tube):
+    V, F, poses = tube
+    pins = [0, 17, 301]
+    inproc = Transfer((V, F), None, source=(V, F), constraints=pins)
+    child = Transfer((V, F), None, source=(V, F), constraints=pins, factorize=factorize_in_child)
+    assert isinstance(child._factor, ShippedFactor) and isinstance(inproc._factor, Factor)
+    assert child.backend == inproc.backend == "cholmod"
+    np.testing.assert_array_equal(child._factor.permutation(), inproc._factor.permutation())
+    diag = bbox_diagonal(V)
+    cps = [V[pins] + 0.01 * k for k in range(len(poses))]
+    # one pose (the timeline's frame): the shipped factor's substitution against CHOLMOD's solve
+    worst = max(np.abs(child.pose(P, c) - inproc.pose(P, c)).max() for P, c in zip(poses, cps)) / diag
+    assert worst <= 1e-12, worst
+    S = inproc.gradients(poses[2])
+    np.testing.assert_allclose(child.solve(S), inproc.solve(S), rtol=0, atol=1e-12 * diag)
+    # a batch: the multi-column solve of the same factor, in every bit (float64 and float32)
+    np.testing.assert_array_equal(child.poses(poses, cps), inproc.poses(poses, cps))
+    np.testing.assert_array_equal(child.poses(poses, precision="float32"), inproc.poses(poses, precision="float32"))
+    # a sequence taking the multi-column path
+    child.MULTI_SEQUENCE_WORK = inproc.MULTI_SEQUENCE_WORK = 1
+    np.testing.assert_array_equal(run(child.sequence(poses)), run(inproc.sequence(poses)))
+    assert not [p for p in multiprocessing.active_children() if p.name == "dtviewer-factor"]
+
+
+@fast
+def test_the_childs_arrays_are_multisolves_in_every_bit(tube):
+    V, F, _ = tube
+    f = Transfer((V, F), None, source=(V, F))._factor
+    L, P = f._cholmod.L(), f._cholmod.P()
+    want, got = MultiSolve(L, P).parts(), multi_parts(L, P)
+    assert list(got) == list(MultiSolve.PARTS)
+    for k in MultiSolve.PARTS:
+        assert got[k].dtype == want[k].dtype and np.array_equal(got[k], want[k]), k
+    B = np.random.default_rng(1).normal(size=(L.shape[0], 6))
+    np.testing.assert_array_equal(MultiSolve.from_parts(got).solve(B), MultiSolve(L, P).solve(B))
+    np.testing.assert_array_equal(MultiSolve.from_parts(got, np.float32).solve(B),
+                                  MultiSolve(L, P, np.float32).solve(B))
+
+
+@fast
+def test_the_childs_error_comes_back_with_its_traceback():
+    import scipy.sparse as sp
+
+    with pytest.raises(FactorProcessError, match="factorization's process failed") as info:
+        run(factorize_in_child(-sp.identity(5, format="csc")))         # not positive definite
+    assert any("in the factorization's process" in note for note in info.value.__notes__)
+
+
+@fast
+def test_closing_the_work_ends_the_child(monkeypatch):
+    """A cancel (the generator closed at one of its items) kills the child and removes its folder."""
+    import scipy.sparse as sp
+
+    monkeypatch.setattr(factor_process, "CHILD", _never_answers)
+    work = factorize_in_child(sp.identity(5, format="csc") * 2.0)
+    item = next(work)
+    pid = item.data["pid"]
+    assert [p.pid for p in multiprocessing.active_children() if p.name == "dtviewer-factor"] == [pid]
+    work.close()
+    assert not [p for p in multiprocessing.active_children() if p.name == "dtviewer-factor"]
+    assert not list(__import__("pathlib").Path(factor_process._temp_root()).glob(
+        f"{factor_process._PREFIX}{__import__('os').getpid()}-*"))
+
+
+def _never_answers(folder, backend, conn):          # a module-level child: spawned by name
+    import time
+
+    time.sleep(600)
+
+
+def test_without_the_compiled_solve_the_factorization_stays_in_process(tube, monkeypatch):
+    V, F, poses = tube
+    monkeypatch.setattr(factor_process, "multi_solve_available", lambda: False)
+    T = Transfer((V, F), None, source=(V, F), factorize=factorize_in_child)
+    assert type(T._factor) is Factor
+    np.testing.assert_array_equal(T.pose(poses[1]), Transfer((V, F), None, source=(V, F)).pose(poses[1]))
