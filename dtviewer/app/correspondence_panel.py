@@ -39,8 +39,7 @@ REPORT_ROWS = (("pairs", "Triangle pairs", "{:d}"),
                ("max_distance_pct", "Max distance", "{:.3f} % of diag"),
                ("marker_residual_max", "Max marker residual", "{:.3g}"),
                ("flipped", "Flipped triangles", "{:d}"),
-               ("seconds", "Solve time", "{:.1f} s"),
-               ("schedule", "Schedule", "{}"))
+               ("seconds", "Solve time", "{:.1f} s"))
 
 STALE_STYLE = "color: #d9822b; font-weight: bold;"
 GREY = "color: #888;"
@@ -130,6 +129,13 @@ class CorrespondencePanel(ReportsFailures, QtWidgets.QWidget):
         form.addRow("w identity", self.w_identity)
         form.addRow("w closest steps", self.schedule)
         form.addRow("map threshold", self.map_threshold)
+        self.decimate_big = QtWidgets.QCheckBox("Big sources: fit a decimated copy first")
+        self.decimate_big.setToolTip(
+            f"Sources of more than {defaults.coarse_above:,} triangles run the closest-point steps on a "
+            f"copy decimated to {defaults.coarse_triangles:,} triangles and only the last one on the full "
+            "mesh: about twice as fast, a slightly different map. Off: every step on the full mesh.")
+        self.decimate_big.setChecked(defaults.coarse_above > 0)
+        form.addRow(self.decimate_big)
 
         show = QtWidgets.QGroupBox("Inspect")
         vbox = QtWidgets.QVBoxLayout(show)
@@ -200,6 +206,7 @@ class CorrespondencePanel(ReportsFailures, QtWidgets.QWidget):
         for spin in (self.w_smooth, self.w_identity, self.map_threshold):
             spin.valueChanged.connect(self._params_edited)
         self.schedule.editingFinished.connect(self._params_edited)
+        self.decimate_big.toggled.connect(self._params_edited)
         self._show_params()
         state.events.results.connect(lambda kind: kind == "distances" and self.refresh())
         state.events.view.connect(self._view_changed)
@@ -235,12 +242,16 @@ class CorrespondencePanel(ReportsFailures, QtWidgets.QWidget):
         except ValueError:
             raise DtviewerError(f"w closest steps {self.schedule.text()!r}: give comma-separated numbers, "
                                 "e.g. 1, 10, 100, 1000, 5000") from None
-        # the model's settings with the four the panel shows (a loaded correspondence's other
-        # settings, e.g. its iterations per step, are kept)
-        return CorrespondenceParams(**{**self.state.correspondence_params.to_dict(),
+        # the model's settings with the five the panel shows (a loaded correspondence's other
+        # settings, e.g. its iterations per step or its decimation threshold, are kept)
+        current = self.state.correspondence_params.to_dict()
+        on = self.decimate_big.isChecked()
+        coarse_above = (current["coarse_above"] or CorrespondenceParams().coarse_above) if on else 0
+        return CorrespondenceParams(**{**current,
                                        "w_smooth": self.w_smooth.value(), "w_identity": self.w_identity.value(),
                                        "w_closest": steps or (1.0,),
-                                       "map_threshold": self.map_threshold.value()}).validate()
+                                       "map_threshold": self.map_threshold.value(),
+                                       "coarse_above": coarse_above}).validate()
 
     def _params_edited(self) -> None:
         """A parameter widget changed: the model's solve settings follow (the correspondence made
@@ -256,6 +267,10 @@ class CorrespondencePanel(ReportsFailures, QtWidgets.QWidget):
                 w.blockSignals(True)
                 w.setValue(v)
                 w.blockSignals(False)
+        if self.decimate_big.isChecked() != (p.coarse_above > 0):
+            self.decimate_big.blockSignals(True)
+            self.decimate_big.setChecked(p.coarse_above > 0)
+            self.decimate_big.blockSignals(False)
         text = ", ".join(f"{w:g}" for w in p.w_closest)
         if self.schedule.text() != text:
             try:
@@ -374,6 +389,11 @@ class CorrespondencePanel(ReportsFailures, QtWidgets.QWidget):
                 text = str(value)
             self.report_labels[key].setText(text)
             self.report_labels[key].setStyleSheet(GREY if status == "stale" else "")
+        # which schedule made the map: its time says "decimated" when not the full one's
+        seconds = self.report_labels["seconds"]
+        seconds.setToolTip(report.get("schedule", ""))
+        if "coarse" in report and report.get("seconds") is not None:
+            seconds.setText(f"{report['seconds']:.1f} s, decimated copy")
         partial = {}
         if res is not None and st.source is not None and st.target is not None and status == "current":
             partial = partial_map_report(st.source, st.target, res.value)

@@ -65,6 +65,41 @@ def test_correspondence_panel_follows_the_model_alone(qtbot, state):
     assert errors and "at least 3 markers" in errors[-1]
 
 
+def test_the_decimated_schedule_switch_is_an_undoable_solve_setting(qtbot, state):
+    """The panel's "Big sources" box (a real click) turns the decimated schedule off and on; the
+    correspondence made with the other setting goes out of date; undo brings it back."""
+    from PySide6.QtCore import QPoint, Qt
+
+    from dtviewer.app.correspondence_panel import CorrespondencePanel
+
+    panel = CorrespondencePanel(state)
+    qtbot.addWidget(panel)
+    panel.show()
+    qtbot.waitExposed(panel)
+    box = panel.decimate_big
+    assert box.isChecked() and state.correspondence_params.coarse_above == 400_000
+    assert "400,000 triangles" in box.toolTip()
+    state.set_correspondence(FakeCorr(state.source.n_faces, state.source.vertices))
+    qtbot.mouseClick(box, Qt.MouseButton.LeftButton, pos=QPoint(8, box.height() // 2))
+    assert not box.isChecked() and state.correspondence_params.coarse_above == 0
+    assert panel.phase.text().startswith("out of date")
+    state.undo()
+    assert box.isChecked() and state.correspondence_params.coarse_above == 400_000
+    assert panel.phase.text() == f"{state.source.n_faces} triangle pairs"
+    # a loaded correspondence's own threshold is kept when the box is on
+    from dtviewer.core.correspondence import CorrespondenceParams
+
+    # a map made on the decimated copy says so next to its time
+    corr = FakeCorr(state.source.n_faces, state.source.vertices)
+    corr.report.update(seconds=3.25, coarse={"triangles": 100}, schedule="7 steps on 100 triangles + 1 on the full mesh")
+    state.set_correspondence(corr)
+    assert panel.report_labels["seconds"].text() == "3.2 s, decimated copy"
+    assert panel.report_labels["seconds"].toolTip() == "7 steps on 100 triangles + 1 on the full mesh"
+    state.set_correspondence_params(CorrespondenceParams(coarse_above=50_000))
+    panel.w_smooth.setValue(2.0)
+    assert state.correspondence_params.coarse_above == 50_000 and state.correspondence_params.w_smooth == 2.0
+
+
 def test_timeline_and_playback_on_a_stub_view(qtbot, state):
     from dtviewer.app.timeline import PlaybackController, TimelinePanel
     from dtviewer.core.meshio import PoseSequence

@@ -262,7 +262,8 @@ def test_solve_emits_progress_and_finishes_with_a_map(window, solved):
     ov = window.right.overlay
     assert ov is not None and np.allclose(ov.points, corr.deformed, atol=1e-5)
     assert window.corr_panel.report_labels["pairs"].text() == str(len(corr.pairs))
-    assert window.corr_panel.report_labels["schedule"].text() == "3 steps on the full mesh"
+    assert window.corr_panel.report_labels["seconds"].toolTip() == "3 steps on the full mesh"
+    assert window.corr_panel.report_labels["seconds"].text().endswith(" s")
     assert window.corr_panel.bar.value() == window.corr_panel.bar.maximum()
 
 
