@@ -112,6 +112,19 @@ def test_thin_parts_are_carried_by_their_own_side():
     assert down[0, 2] < -0.4
 
 
+def test_a_marker_takes_the_nearest_decimated_vertex_facing_its_way():
+    """A point on the upper sheet (normal +z) but nearer the lower sheet's vertex takes the upper
+    sheet's vertex when normals are given, the lower one's without."""
+    from dtviewer.core.coarse import nearest_vertices
+
+    V, F = _grid(4)
+    Vc = np.concatenate([V + [0, 0, 0.01], V - [0, 0, 0.01]])
+    Nc = np.concatenate([np.tile([0.0, 0, 1], (len(V), 1)), np.tile([0.0, 0, -1], (len(V), 1))])
+    P = np.array([[1.0, 1.0, -0.002]])
+    assert nearest_vertices(P, Vc)[0] == len(V) + 5
+    assert nearest_vertices(P, Vc, np.array([[0.0, 0, 1]]), Nc)[0] == 5
+
+
 # -- the correspondence --------------------------------------------------------------------------
 
 

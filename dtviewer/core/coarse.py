@@ -135,11 +135,27 @@ def _clean_faces(F: np.ndarray) -> np.ndarray:
     return F[np.sort(first)]
 
 
-def nearest_vertices(points: np.ndarray, vertices: np.ndarray) -> np.ndarray:
-    """Index ``(q,)`` of the nearest of ``vertices (n, 3)`` to each of ``points (q, 3)``."""
+def nearest_vertices(points: np.ndarray, vertices: np.ndarray, point_normals: np.ndarray | None = None,
+                     vertex_normals: np.ndarray | None = None, k: int = 16) -> np.ndarray:
+    """Index ``(q,)`` of the nearest of ``vertices (n, 3)`` to each of ``points (q, 3)``.
+
+    With ``point_normals (q, 3)`` and ``vertex_normals (n, 3)``: the nearest of the ``k`` nearest
+    whose normal is within 90 degrees of the point's (a point on one side of a thin part does not
+    take a vertex of the other side), else the nearest.
+    """
     from scipy.spatial import cKDTree
 
-    return cKDTree(np.asarray(vertices, np.float64)).query(np.asarray(points, np.float64))[1].astype(np.int64)
+    P = np.asarray(points, np.float64)
+    V = np.asarray(vertices, np.float64)
+    tree = cKDTree(V)
+    if point_normals is None or vertex_normals is None:
+        return tree.query(P)[1].astype(np.int64)
+    k = min(k, len(V))
+    _, idx = tree.query(P, k=k)
+    idx = idx.reshape(len(P), k)
+    ok = np.einsum("qkj,qj->qk", np.asarray(vertex_normals, np.float64)[idx], np.asarray(point_normals)) > 0
+    first = np.where(ok.any(axis=1), ok.argmax(axis=1), 0)
+    return idx[np.arange(len(P)), first].astype(np.int64)
 
 
 #: candidate triangles per carried point (the closest of them carries it; it need not be the

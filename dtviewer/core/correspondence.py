@@ -1038,15 +1038,16 @@ def _decimated_fit(Vs, F, ms, Vt, tgt, mt, params, done, total, steps, show):
                    f"{params.coarse_triangles:,} triangles for the closest-point schedule",
                    {"step": 0, "steps": steps, "iteration": 0, "energy": float("nan")})
     Vc, Fc = decimate(Vs, F, params.coarse_triangles)
-    # each marker takes the nearest decimated vertex; two markers there: the first one
-    mc_all = nearest_vertices(Vs[ms], Vc)
+    # each marker takes the nearest decimated vertex facing its way; two markers there: the first one
+    normals = vertex_normals(Vs, F)
+    mc_all = nearest_vertices(Vs[ms], Vc, normals[ms], vertex_normals(Vc, Fc))
     _, first = np.unique(mc_all, return_index=True)
     first = np.sort(first)
     mc, mtc = mc_all[first], mt[first]
     done += 1
     Xc, done, surface, energy, coarse_stats = yield from _solve_schedule(
         Vc, Fc, mc, Vt, tgt, mtc, params, done, total, steps, lambda Y: None, prefix="decimated source: ")
-    Y = carry(Vs, Vc, Fc, Xc[: len(Vc)], vertex_normals(Vs, F))
+    Y = carry(Vs, Vc, Fc, Xc[: len(Vc)], normals)
     Y[ms] = Vt[mt]
     del Xc
     done += 1
