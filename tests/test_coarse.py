@@ -48,6 +48,16 @@ def test_decimate_returns_a_clean_mesh_of_about_the_size_asked():
     assert gap.max() < 0.01 * bbox_diagonal(V)
 
 
+@needs_decimation
+def test_degenerate_triangles_do_not_stall_the_decimation():
+    V, F = subdivide(*cylinder(30, 40), 2)
+    F = F.copy()
+    F[::7, 2] = F[::7, 1]                          # one triangle in seven has no area
+    Vc, Fc = decimate(V, F, 1000)
+    assert 800 <= len(Fc) <= 1000
+    assert (triangle_quality(Vc, Fc) >= SLIVER_QUALITY).all()
+
+
 def test_decimate_keeps_a_mesh_already_small_enough():
     V, F = cylinder(10, 10)
     Vc, Fc = decimate(V, F, len(F))

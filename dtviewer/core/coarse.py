@@ -20,7 +20,7 @@ import threading
 import numpy as np
 
 from .closest import SurfaceQuery
-from .gradients import deformation_gradients
+from .gradients import degenerate_faces, deformation_gradients
 
 #: fast-simplification keeps its mesh in module state: one decimation at a time
 _LOCK = threading.Lock()
@@ -52,7 +52,8 @@ def decimate(vertices: np.ndarray, faces: np.ndarray, n_triangles: int) -> tuple
     except ImportError:
         raise ImportError("decimating a big source needs the fast-simplification package: "
                           "pip install 'dtviewer[fast]'") from None
-    Vc, Fc = V, F
+    # degenerate triangles (no area, no surface) stall the decimator: it cannot collapse around them
+    Vc, Fc = V, F[~degenerate_faces(V, F)]
     # the decimator stops when its error threshold schedule runs out, which happens early on very
     # regular flat meshes (a subdivided surface): a new pass starts the schedule again
     for _ in range(DECIMATION_PASSES):
