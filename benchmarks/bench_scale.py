@@ -11,6 +11,10 @@ unchanged, the original vertices keeping their indices so the 107 markers stay v
 - ``both``: camel subdivided by 5 -> horse subdivided by 8 (1.1 M and 1.08 M triangles), ignores
   the size list.
 
+Sources above ``CorrespondenceParams.coarse_above`` (400 k triangles) take the decimated schedule;
+``--coarse-above 0`` measures the full schedule instead (the value goes to the correspondence of
+every case; a ``--base`` checkout older than the option ignores it).
+
 Each (case, size) runs in its own process, so peak memory is per size; within a process the peak
 resident set size is reset before each phase (Linux ``/proc/self/clear_refs``), so each phase's
 peak is its own.  ``--base DIR`` runs the same measurements with another dtviewer checkout
@@ -49,7 +53,7 @@ def _reset_peak() -> None:
         pass
 
 
-def child(case: str, s: int) -> dict:
+def child(case: str, s: int, coarse_above: int | None = None) -> dict:
     sys.path.insert(0, str(HERE))
     from _util import shared_file
     from meshes import subdivide
@@ -105,8 +109,14 @@ def child(case: str, s: int) -> dict:
         else:                                  # both: ~1 M triangles on each side
             src, tgt = mesh(camel, 5), mesh(horse, 8)
             mk = Markers(markers.pairs[:, ::-1].copy())
-        corr, gap_c = measure("correspond", lambda: drain(correspond_iter(src, tgt, mk)))
+        from dtviewer.core.correspondence import CorrespondenceParams
+
+        names = {f for f in CorrespondenceParams.__dataclass_fields__}
+        params = CorrespondenceParams(**({"coarse_above": coarse_above}
+                                         if coarse_above is not None and "coarse_above" in names else {}))
+        corr, gap_c = measure("correspond", lambda: drain(correspond_iter(src, tgt, mk, params)))
         phases["correspond"]["factor_seconds"] = corr.report["factor_seconds"]
+        phases["correspond"]["schedule"] = corr.report.get("schedule", "full")
         phases["correspond"]["longest_silence"] = gap_c
         T, gap = measure("factorize", lambda: drain(Transfer.prepare(tgt, corr.pairs, source=src)))
     phases["factorize"]["longest_silence"] = gap
@@ -124,9 +134,11 @@ def child(case: str, s: int) -> dict:
             "backend": T.backend, "phases": phases}
 
 
-def run_child(case: str, s: int, root: Path) -> dict:
+def run_child(case: str, s: int, root: Path, coarse_above: int | None = None) -> dict:
     env = dict(os.environ, PYTHONPATH=str(root))
     cmd = [sys.executable, str(Path(__file__).resolve()), "--child", case, str(s)]
+    if coarse_above is not None:
+        cmd += ["--coarse-above", str(coarse_above)]
     t0 = time.perf_counter()
     proc = subprocess.run(cmd, cwd=root, env=env, capture_output=True, text=True)
     if proc.returncode != 0:
@@ -154,10 +166,11 @@ def main() -> None:
     ap.add_argument("--cases", default="identity,target,source")
     ap.add_argument("--base", help="another dtviewer checkout to measure the same way")
     ap.add_argument("--json", type=Path, help="append every result as a JSON line to this file")
+    ap.add_argument("--coarse-above", type=int, help="CorrespondenceParams.coarse_above (0: the full schedule)")
     ap.add_argument("--child", nargs=2, help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.child:
-        print(json.dumps(child(args.child[0], int(args.child[1]))))
+        print(json.dumps(child(args.child[0], int(args.child[1]), args.coarse_above)))
         return
     sizes = [int(x) for x in args.sizes.split(",")]
     cases = args.cases.split(",")
@@ -168,7 +181,7 @@ def main() -> None:
     for case in cases:
         for s in ([5] if case == "both" else sizes):
             for name, root in roots.items():
-                r = run_child(case, s, root)
+                r = run_child(case, s, root, args.coarse_above)
                 r["version"] = name
                 if args.json:
                     with open(args.json, "a") as fh:
