@@ -21,6 +21,18 @@ factorization, so the window cannot repaint or take input meanwhile.  Above
 Figures per mode, median over ``--runs`` alternating runs: the longest gap between two timer
 ticks from the request to the session being ready (what the user sees as a frozen window), the
 sum of gaps over 100 ms, and the build's wall time; the ratio of the longest stalls.
+
+Measured (2 cores shared with three other users, load average 6.3-6.7 during the run; camel by 5,
+547,563 vertices, 1,095,350 triangles; ``--runs 5``), before -> after:
+
+    thread  : longest stall median 3098 ms (3496, 2474, 2524, 3098, 3559), gaps > 100 ms 4.57 s, build 12.79 s
+    process : longest stall median  261 ms (316, 244, 261, 294, 223), gaps > 100 ms 0.64 s, build 14.35 s
+    longest stall thread/process: 11.9x; build process/thread: 1.12x
+
+The stalls left are the transfer's own NumPy/SciPy steps on the worker thread (assembly, the pose
+operators: 0.1-0.4 s each at this size), which hold the interpreter as before; the child's round
+trip (its start, the matrix out, the factor's 635 MB of arrays back through ``/dev/shm``) costs
+the build its 1.12x.
 """
 
 from __future__ import annotations
