@@ -226,3 +226,17 @@ poses = "{scene / 'poses.npz'}"
     assert err.splitlines() == [f"dtviewer: interrupted; finished pairs are kept, rerun to resume "
                                 f"({out / 'batch-report.json'})"]
     assert [p.name for p in out.rglob("*") if not p.is_dir()] == ["batch-report.json"]
+
+
+def test_a_work_process_killed_by_a_signal_ends_the_program_by_that_signal(scene):
+    """The work process killed (the kernel's out-of-memory killer sends SIGKILL): the program ends
+    as if it had been killed itself, as it did when it was one process."""
+    proc = _start(scene, TRANSFER_FACTOR, _command(scene, "transfer"))
+    try:
+        children = _children(proc.pid)
+        assert len(children) == 1
+        os.kill(children[0], signal.SIGKILL)
+        _, err = proc.communicate(timeout=20)
+        assert (proc.returncode, err) == (-signal.SIGKILL, "")
+    finally:
+        _end(proc)

@@ -149,7 +149,8 @@ def _fork() -> None:
             signal.signal(s, handler)
         raise
     if code < 0:   # the child died of signal -code: so does this process (exit code 128 + N)
-        signal.signal(-code, signal.SIG_DFL)
+        with contextlib.suppress(OSError, ValueError):   # SIGKILL's disposition cannot be set
+            signal.signal(-code, signal.SIG_DFL)
         os.kill(os.getpid(), -code)
     os._exit(code if code >= 0 else 128 - code)
 
