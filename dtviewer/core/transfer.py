@@ -244,6 +244,10 @@ class Transfer:
     unmatched_weight : weight ``w_u >= 0`` of ``||T_t - I||^2`` for every target
         triangle the map does not name (default :data:`UNMATCHED_WEIGHT`;
         0: no equation for them)
+    keep_cuts : solve the target (and measure the source) unwelded: vertices at one position stay
+        separate unknowns, so a cut modelled with coincident vertices (closed lips, an eyelid slit)
+        can open in the poses; a seam then opens too (default False: coincident vertices are joined,
+        see :mod:`dtviewer.core.weld` and :func:`dtviewer.core.weld.opening_cut`)
     backend : sparse solver, see :mod:`dtviewer.core.linalg`
 
     Attributes
@@ -253,13 +257,16 @@ class Transfer:
     pairs : (k, 2) the pairs used (degenerate triangles dropped)
     unmatched : (u,) the non-degenerate target triangles no pair names
     unmatched_weight : the ``w_u`` used
+    keep_cuts : whether coincident vertices were kept apart
     """
 
     def __init__(self, target, mapping=None, *, source=None, anchor="centroid",
                  constraints: Sequence[int] | np.ndarray | None = None,
-                 unmatched_weight: float = UNMATCHED_WEIGHT, backend: str = "auto", factorize=None) -> None:
+                 unmatched_weight: float = UNMATCHED_WEIGHT, keep_cuts: bool = False, backend: str = "auto",
+                 factorize=None) -> None:
         run(self._prepare(target, mapping, source=source, anchor=anchor, constraints=constraints,
-                          unmatched_weight=unmatched_weight, backend=backend, factorize=factorize))
+                          unmatched_weight=unmatched_weight, keep_cuts=keep_cuts, backend=backend,
+                          factorize=factorize))
 
     @classmethod
     def prepare(cls, target, mapping=None, **kwargs) -> Work["Transfer"]:
@@ -276,8 +283,8 @@ class Transfer:
 
     def _prepare(self, target, mapping=None, *, source=None, anchor="centroid",
                  constraints: Sequence[int] | np.ndarray | None = None,
-                 unmatched_weight: float = UNMATCHED_WEIGHT, backend: str = "auto",
-                 factorize=None) -> Work[None]:
+                 unmatched_weight: float = UNMATCHED_WEIGHT, keep_cuts: bool = False,
+                 backend: str = "auto", factorize=None) -> Work[None]:
         t0 = time.perf_counter()
         steps = 5
         self.target = as_mesh(target, "target")
@@ -293,8 +300,9 @@ class Transfer:
             mapping = identity_mapping(m)
         pairs = _check_mapping(mapping, self.source.n_faces if self.source else None, m)
         # the solve's mesh: vertices at exactly one position (a mesh cut at seams) are one unknown;
-        # every result is copied back to each file vertex (see dtviewer.core.weld)
-        self._weld = weld(self.target.vertices)
+        # every result is copied back to each file vertex (see dtviewer.core.weld); keep_cuts: unwelded
+        self.keep_cuts = bool(keep_cuts)
+        self._weld = None if self.keep_cuts else weld(self.target.vertices)
         V_t = self.target.vertices if self._weld is None else self.target.vertices[self._weld.keep]
         F_t = self.target.faces if self._weld is None else self._weld.faces(self.target.faces)
         # ... measured from the centre of its bounding box (see _frame_origin), added back to every output
@@ -397,7 +405,7 @@ class Transfer:
                        f"{self.factorization_seconds:.1f} s; source operators")
         if self.source is not None:
             self._src_inv = inverse_frames(frames(self.source.vertices, self.source.faces))
-            self._src_weld = src_weld = weld(self.source.vertices)
+            self._src_weld = src_weld = None if self.keep_cuts else weld(self.source.vertices)
             # the source's positions from its own box centre: poses are read in that frame too
             self._src_origin = _frame_origin(self.source.vertices)
             src_V = self.source.vertices - self._src_origin

@@ -98,3 +98,67 @@ def weld(vertices: np.ndarray) -> Weld | None:
     inverse = np.empty(n, np.int64)
     inverse[order] = rank[group]
     return Weld(np.sort(first), inverse)
+
+
+#: how far apart (a fraction of the reference's bounding-box diagonal) copies of one position must
+#: move in a pose to count as a cut that opens
+OPENING_TOLERANCE = 1e-9
+
+
+@dataclass(frozen=True)
+class OpeningCut:
+    """Coincident vertices of a reference that move apart in a pose (see :func:`opening_cut`).
+
+    Attributes
+    ----------
+    pose : index of the first pose in which they do
+    vertices : (c,) the file vertices of the first such position (in file order)
+    distance : how far apart the farthest copy moves from the first one in that pose
+    """
+
+    pose: int
+    vertices: np.ndarray
+    distance: float
+
+    def message(self, pose_name: str | None = None, fix: str = "pass --keep-cuts") -> str:
+        """The warning for a transfer that joins the target's coincident vertices: which source
+        vertices open in which pose, what the solve does, and ``fix``."""
+        shown = ", ".join(str(int(v)) for v in self.vertices[:4]) + (", ..." if len(self.vertices) > 4 else "")
+        name = "" if pose_name is None or pose_name == str(self.pose + 1) else f" ({pose_name})"
+        return (f"source vertices {shown} share one position in the reference but move apart in pose "
+                f"{self.pose + 1}{name} by {self.distance:.3g} (a cut that opens, such as lips); the target's "
+                f"cuts are joined for the solve; {fix} if they must open too")
+
+
+def opening_cut(vertices: np.ndarray, poses: np.ndarray, tolerance: float = OPENING_TOLERANCE,
+                chunk: int = 64) -> OpeningCut | None:
+    """The first cut of a reference that opens in ``poses``, or ``None``.
+
+    ``vertices (n, 3)`` the reference, ``poses (frames, n, 3)`` (or one ``(n, 3)`` pose): vertices that
+    share one position in the reference (grouped as :func:`weld` groups them) and are farther apart than
+    ``tolerance`` times the reference's bounding-box diagonal in some pose.  A seam's copies move
+    together; a slit written with coincident vertices (closed lips) opens.  Frames are compared
+    ``chunk`` at a time, on the copies only."""
+    V = np.asarray(vertices, np.float64)
+    w = weld(V)
+    if w is None:
+        return None
+    P = np.asarray(poses)
+    if P.ndim == 2:
+        P = P[None]
+    copies = np.flatnonzero(w.keep[w.inverse] != np.arange(len(V)))   # every copy but each first one
+    lead = w.keep[w.inverse[copies]]
+    finite = np.isfinite(V).all(axis=1)
+    lo, hi = V[finite].min(axis=0), V[finite].max(axis=0)
+    limit = tolerance * float(np.linalg.norm(hi - lo))
+    for start in range(0, len(P), chunk):
+        block = np.asarray(P[start:start + chunk], np.float64)
+        d = np.linalg.norm(block[:, copies] - block[:, lead], axis=2)         # (b, copies)
+        over = d > limit
+        if over.any():
+            f = int(np.flatnonzero(over.any(axis=1))[0])
+            j = copies[np.flatnonzero(over[f])[0]]                           # first opening copy
+            group = np.flatnonzero(w.inverse == w.inverse[j])
+            far = float(d[f][w.inverse[copies] == w.inverse[j]].max())
+            return OpeningCut(start + f, group, far)
+    return None
