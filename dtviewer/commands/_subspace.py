@@ -60,7 +60,8 @@ def _free_transfer(args, source, target, mapping):
 
     try:   # driven: a signal during its factorization takes effect at once (commands._calls)
         return drive(Transfer.prepare(target, mapping, source=source, anchor=args.anchor,
-                                      unmatched_weight=args.unmatched_weight, backend=args.solver),
+                                      unmatched_weight=args.unmatched_weight,
+                                      keep_cuts=getattr(args, "keep_cuts", False), backend=args.solver),
                      "factorize", enabled=False)
     except TransferError as exc:
         raise InputError(f"{args.source} -> {args.target}: {exc}") from None

@@ -24,6 +24,10 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="a dask.distributed scheduler, e.g. tcp://HOST:8786 (default $DASK_SCHEDULER_ADDRESS; "
                         "without either, or with 'local', the local pool); needs the [cluster] extra")
     p.add_argument("--force", action="store_true", help="redo every pair, even finished ones")
+    p.add_argument("--keep-cuts", action="store_true",
+                   help="as keep_cuts = true in the job's options: the targets' coincident vertices stay apart "
+                        "in the solve, so slits (closed lips, eyelids) can open (a character or clip setting "
+                        "keep_cuts itself keeps its value)")
     p.add_argument("--json", action="store_true", help="print one JSON summary object on stdout")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar and no per-pair lines (failures "
                                                               "are still printed)")
@@ -51,6 +55,8 @@ def run(args) -> int:
                          "(--scheduler or DASK_SCHEDULER_ADDRESS), whose workers run the tasks; pass "
                          "--scheduler local to use the local pool")
     job = load_job(args.job)
+    if args.keep_cuts:
+        job.options = {**job.options, "keep_cuts": True}
     if args.output.exists() and not args.output.is_dir():
         raise InputError(f"{args.output}: exists and is not a folder; choose an output folder.")
     corr_tasks, pair_tasks = plan(job, args.output)   # checks the job before any worker starts
@@ -79,6 +85,8 @@ def run(args) -> int:
                         else f"correspondence {r['character']} <- {r['source']}")
                 tail = f": {r['error']}" if failed else (f", {r['frames']} frames" if r["kind"] == "pair" else "")
                 _line(bar, f"batch: {what}: {r['status']}{tail} ({r['seconds']:.2f} s)")
+            if r.get("warning"):          # whatever --quiet says: the result may not be what is wanted
+                _line(bar, f"batch: {r['character']}/{r['clip']}: warning: {r['warning']}")
             bar.update(item)
     except KeyboardInterrupt:
         work.close()

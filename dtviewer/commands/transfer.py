@@ -36,6 +36,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--unmatched-weight", type=float, default=None, metavar="W",
                    help="target triangles the correspondence does not reach keep their shape with weight W "
                         f"(||T - I||^2; default {_default_unmatched_weight():g}); 0: they get no equation")
+    p.add_argument("--keep-cuts", action="store_true",
+                   help="keep the target's coincident vertices apart in the solve, so a cut modelled as a slit "
+                        "(closed lips, eyelids) can open; by default they are joined, so UV seams stay closed")
     p.add_argument("--normals", action="store_true", help="write vertex normals (obj, ply, glb)")
     p.add_argument("--force", action="store_true", help="overwrite existing outputs")
     p.add_argument("--solver", default="auto",
@@ -95,6 +98,22 @@ def say_partial(args, target, unmatched, weight: float) -> dict:
     if line and not args.quiet:
         print(line, file=sys.stderr)
     return info
+
+
+def say_opening_cut(args, solver, poses) -> str | None:
+    """Warn (one ``dtviewer: warning:`` line on stderr, whatever --quiet says) when a source cut opens
+    in a pose while the target's coincident vertices are joined for the solve; returns the warning
+    (None: nothing to say)."""
+    import warnings
+
+    from dtviewer.core.weld import OpeningCutWarning
+
+    cut = solver.opening_cut(poses.vertices)
+    if cut is None:
+        return None
+    line = f"{args.source}: {cut.message(poses.names[cut.pose])}"
+    warnings.warn(line, OpeningCutWarning, stacklevel=2)
+    return line
 
 
 def load_mapping(args, source, target):
@@ -173,11 +192,13 @@ def run(args) -> int:
             return _subspace.run_subspace(args, source, target, poses, mapping, fmt, out)
         try:
             solver = drive(Transfer.prepare(target, mapping, source=source, anchor=args.anchor,
-                                            unmatched_weight=weight, backend=args.solver),
+                                            unmatched_weight=weight, keep_cuts=args.keep_cuts,
+                                            backend=args.solver),
                            "factorize", enabled=not args.quiet)
         except TransferError as exc:
             raise InputError(f"{args.source} -> {args.target}: {exc}") from None
         partial = say_partial(args, target, solver.unmatched, weight)
+        opening = say_opening_cut(args, solver, poses)
         done = drive_phases(export_transfer_iter(
             out, target, poses.vertices, poses.names, transfer=solver, fmt=fmt, source_paths=poses.paths,
             normals=args.normals, fps=args.fps, meters_per_unit=args.meters_per_unit, correspondence=computed,
@@ -189,7 +210,8 @@ def run(args) -> int:
         print_json({"outputs": [str(p) for p in outputs], "manifest": str(args.output / export.MANIFEST),
                     "frames": len(poses), "factor_seconds": solver.factor_seconds,
                     "per_pose_seconds": per_pose, "write_seconds": write_seconds,
-                    "solver": solver.backend, "pairs": len(solver.pairs), "unmatched": partial})
+                    "solver": solver.backend, "pairs": len(solver.pairs), "unmatched": partial,
+                    "keep_cuts": solver.keep_cuts, "opening_cut": opening})
     elif args.quiet is False:
         print(f"wrote {len(outputs)} file(s) to {args.output} (factor {solver.factor_seconds:.2f} s, "
               f"{1000 * sum(per_pose) / max(len(per_pose), 1):.1f} ms per pose)")

@@ -59,7 +59,7 @@ CACHE_SIZE = 3
 OPTIONS: dict[str, Any] = {
     "format": "obj", "fps": 24.0, "anchor": "centroid", "normals": False, "solver": "auto",
     "meters_per_unit": 1.0, "bounded": False, "tikhonov": 0.0, "objective": "edge",
-    "unmatched_weight": UNMATCHED_WEIGHT,
+    "unmatched_weight": UNMATCHED_WEIGHT, "keep_cuts": False,
 }
 _CHARACTER_KEYS = {"name", "target", "markers", "correspondence", "target_basis"}
 _CLIP_KEYS = {"name", "source", "poses", "characters"}
@@ -145,7 +145,7 @@ def _check_options(path: Path, where: str, table: dict) -> dict:
                 raise BatchError(_where(path, f"{where}: {key} = {value!r} must be a "
                                               f"{'positive number' if key in ('fps', 'meters_per_unit') else 'number >= 0'}"))
             value = float(value)
-        elif key in ("normals", "bounded"):
+        elif key in ("normals", "bounded", "keep_cuts"):
             if not isinstance(value, bool):
                 raise BatchError(_where(path, f"{where}: {key} must be true or false, got {value!r}"))
         elif key == "anchor":
@@ -426,7 +426,8 @@ def _solver(task: PairTask, hashes: dict) -> tuple[Any, Any, Any, Any, bool]:
     o = task.options
     key = json.dumps([hashes.get("target"), hashes.get("source"), hashes.get("correspondence"),
                       hashes.get("markers"), hashes.get("target_basis"), o["anchor"], o["solver"],
-                      o["bounded"], o["tikhonov"], o["objective"], o["unmatched_weight"]])
+                      o["bounded"], o["tikhonov"], o["objective"], o["unmatched_weight"],
+                      o["keep_cuts"]])
     with _SOLVERS_LOCK:
         lock = _KEY_LOCKS.setdefault(key, threading.Lock())
     with lock:        # two threads of one worker never factorize the same character twice
@@ -450,7 +451,7 @@ def _solver(task: PairTask, hashes: dict) -> tuple[Any, Any, Any, Any, bool]:
         else:
             try:
                 solver = Transfer(target, mapping, source=source, anchor=o["anchor"], backend=o["solver"],
-                                  unmatched_weight=o["unmatched_weight"])
+                                  unmatched_weight=o["unmatched_weight"], keep_cuts=o["keep_cuts"])
             except ValueError as exc:
                 raise BatchError(f"{task.source} -> {task.target}: {exc}") from None
         entry = (source, target, solver, rig)
@@ -478,6 +479,8 @@ def pair_inputs(task: PairTask) -> tuple[dict, list]:
 
 def pair_key(hashes: dict, poses: list, options: dict) -> str:
     """What makes a pair's outputs: input hashes and options (a change re-runs the pair)."""
+    if options.get("keep_cuts") is False:     # the outputs of pairs run before the option are still these
+        options = {k: v for k, v in options.items() if k != "keep_cuts"}
     blob = json.dumps({"version": JOB_FORMAT_VERSION, "inputs": hashes, "poses": [h for _, h in poses],
                        "options": options}, sort_keys=True)
     return hashlib.sha256(blob.encode()).hexdigest()
@@ -551,6 +554,11 @@ def _transfer_pair(task: PairTask, out: Path, hashes: dict, poses_hashes: list, 
     t_solve = time.perf_counter()
     source, target, solver, rig, factorized = _solver(task, hashes)
     poses = load_poses(task.poses, source)
+    warning = None
+    cut = solver.opening_cut(poses.vertices) if rig is None else None
+    if cut is not None:
+        warning = (f"{task.source}: " + cut.message(poses.names[cut.pose], "set keep_cuts = true in the job's "
+                                                     "options (or pass --keep-cuts)"))
     old = read_manifest(out)
     _remove_partial_files(out)
     corr = None
@@ -585,7 +593,8 @@ def _transfer_pair(task: PairTask, out: Path, hashes: dict, poses_hashes: list, 
         for stale in _listed_outputs(out, old):
             if stale.name not in written and stale.name != MANIFEST:
                 stale.unlink(missing_ok=True)
-    return {"frames": len(poses), "factorized": factorized, "solve_seconds": solve_seconds}
+    return {"frames": len(poses), "factorized": factorized, "solve_seconds": solve_seconds,
+            **({"warning": warning} if warning else {})}
 
 
 def _tidy(folder: Path) -> None:

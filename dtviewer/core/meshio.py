@@ -214,7 +214,8 @@ def validate_mesh(
                      f"vertex {j} on vertex {i}): the surface is cut there (split at UV or normal seams, or "
                      "between materials, as glTF and some exporters write meshes); the transfer and the "
                      "correspondence join such vertices for the solve (one unknown per position, the result "
-                     "copied to every copy), so the file's vertex order is kept and the cut stays closed")
+                     "copied to every copy), so the file's vertex order is kept and the cut stays closed (a cut that "
+                     "must open, such as lips modelled as a slit: --keep-cuts, Transfer(keep_cuts=True))")
     for note in notes:
         warnings.warn(f"{where}: {note}", MeshWarning, stacklevel=3)
     return notes

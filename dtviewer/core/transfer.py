@@ -94,7 +94,7 @@ from .memory import check_memory, estimate_transfer_bytes
 from .progress import Progress, Work, run
 from .regions import unmatched_faces
 from .errors import DtviewerError
-from .weld import weld
+from .weld import OpeningCut, opening_cut, weld
 
 
 #: default weight ``w_u`` of the identity term on target triangles the map does not reach
@@ -438,6 +438,20 @@ class Transfer:
         self._order_operators()
         self.factor_seconds = time.perf_counter() - t0
         yield Progress("factorize", steps, steps, f"factorized in {self.factor_seconds:.1f} s")
+
+    @property
+    def joined_vertices(self) -> int:
+        """How many target vertices the solve joins to another one at their position (0 with
+        ``keep_cuts`` or a target without coincident vertices)."""
+        return 0 if self._weld is None else self.target.n_vertices - self._weld.n_welded
+
+    def opening_cut(self, source_poses: np.ndarray) -> OpeningCut | None:
+        """The first source cut that opens in ``source_poses (frames, n_s, 3)`` while the solve joins
+        the target's coincident vertices (see :func:`dtviewer.core.weld.opening_cut`): the target's
+        matching cut, if any, then stays shut.  None when nothing is joined or no cut opens."""
+        if self.source is None or not self.joined_vertices:
+            return None
+        return opening_cut(self.source.vertices, source_poses)
 
     def _rows(self) -> tuple[sp.csr_matrix, sp.csr_matrix]:
         """``Av``, ``A4`` of the whole least-squares problem: the pairs' rows, then (if any) the

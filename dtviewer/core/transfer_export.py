@@ -170,7 +170,8 @@ def _export(out: StagedOutput, target, P, names, transfer, fmt, idx, source_path
         yield Progress("extras", 2, 2, "correspondence")
     share = unmatched_share(target, transfer.unmatched)
     extra = {"pins": [dict(p) for p in pins], "frame_range": [idx[0], idx[-1]],
-             "unmatched_weight": transfer.unmatched_weight, "target_unmatched": share, "extras": extras}
+             "unmatched_weight": transfer.unmatched_weight, "keep_cuts": getattr(transfer, "keep_cuts", False),
+             "target_unmatched": share, "extras": extras}
     extra.update(manifest_extra or {})
     out.commit(export.manifest_data(outputs, names, source=source, target=target_path,
                                     correspondence=correspondence_path, anchor=anchor, output_format=fmt, fps=fps,

@@ -15,6 +15,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .errors import DtviewerWarning
+
 
 @dataclass(frozen=True)
 class Weld:
@@ -98,6 +100,10 @@ def weld(vertices: np.ndarray) -> Weld | None:
     inverse = np.empty(n, np.int64)
     inverse[order] = rank[group]
     return Weld(np.sort(first), inverse)
+
+
+class OpeningCutWarning(DtviewerWarning):
+    """A source cut opens in a pose while the target's coincident vertices are joined for the solve."""
 
 
 #: how far apart (a fraction of the reference's bounding-box diagonal) copies of one position must
