@@ -311,3 +311,30 @@ def test_cli_options_set_the_decimated_schedule(tmp_path, capsys):
     assert out["coarse"]["fine_iterations"] == 2 and out["coarse"]["triangles"] <= 1200
     saved = load_correspondence(tmp_path / "c.npz", tmp_path / "src.obj", tmp_path / "tgt.obj")
     assert saved.params["coarse_above"] == 1000 and saved.params["fine_iterations"] == 2
+
+
+@needs_decimation
+def test_the_full_mesh_system_factorized_once_is_ordered_by_amd(monkeypatch):
+    """The last step on the full mesh is one factorization: CHOLMOD's AMD ordering alone (its
+    default analysis tries METIS on big systems, several times longer); the decimated schedule's
+    eight keep the default."""
+    pytest.importorskip("sksparse")
+    orderings = []
+    real = corr_mod.Factor
+
+    def recording(*a, **k):
+        orderings.append(k.get("ordering"))
+        return real(*a, **k)
+
+    monkeypatch.setattr(corr_mod, "Factor", recording)
+    V, F = cylinder(30, 40)
+    src = Mesh(*subdivide(V, F, 2))
+    tgt = Mesh(V * [1.1, 0.9, 1.2], F)
+    ids = np.linspace(0, len(V) - 3, 12).astype(int)
+    params = CorrespondenceParams(coarse_above=1_000, coarse_triangles=1_200, backend="cholmod")
+    fast = correspond(src, tgt, Markers(np.stack([ids, ids], 1)), params)
+    assert orderings == ["default", "amd"]
+    exact = correspond(src, tgt, Markers(np.stack([ids, ids], 1)),
+                       CorrespondenceParams(coarse_above=0, backend="cholmod"))
+    assert orderings == ["default", "amd", "default"]
+    assert np.isfinite(fast.deformed).all() and np.isfinite(exact.deformed).all()

@@ -366,7 +366,7 @@ def test_the_factorization_step_says_how_long_it_may_take_and_a_cancel_after_it_
     gen = Transfer.prepare((V, F), None, source=(V, F))
     items = [next(gen), next(gen)]
     assert "factorizing" in items[1].message and "estimated 30 s" in items[1].message
-    assert "cannot be interrupted" in items[1].message and items[1].data["estimated_seconds"] == 30.0
+    assert "no progress until it ends" in items[1].message and items[1].data["estimated_seconds"] == 30.0
     after = next(gen)                                # the factorization ran: its time is reported
     assert "factorized" in after.message and " s; " in after.message
     gen.close()                                      # a cancel here drops the work
@@ -505,7 +505,7 @@ def test_long_factorizations_are_announced_and_a_cancel_at_the_announcement_skip
     np.testing.assert_array_equal(loud.deformed, quiet.deformed)
     np.testing.assert_array_equal(loud.pairs, quiet.pairs)
     first = [p for p in items if p.message.startswith("factorizing")]
-    assert len(first) == 1 and "estimated 30 s" in first[0].message and "cannot be interrupted" in first[0].message
+    assert len(first) == 1 and "estimated 30 s" in first[0].message and "no progress until it ends" in first[0].message
     announced = [i for i, p in enumerate(items) if "refactorizing (estimated 12 s)" in p.message]
     assert len(announced) == 3 and all(items[i].data["estimated_seconds"] == 12.0 for i in announced)
     # each announcement is followed by its step's result

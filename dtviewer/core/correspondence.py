@@ -76,7 +76,7 @@ from .linalg import Factor, cholmod_available, estimate_supernodal_seconds
 from .markers import Markers, MarkerError
 from .memory import check_memory, estimate_correspondence_bytes
 from .meshio import Mesh, as_mesh, bbox_diagonal, surface_points, vertex_normals
-from .progress import Progress, run
+from .progress import LONG_CALL, Progress, run
 from .regions import Region, regions, unmatched_faces
 from .errors import DtviewerError
 from .weld import weld
@@ -97,6 +97,12 @@ _GAUGE_WEIGHT = 1e-8
 #: QDLDL (simplicial): QDLDL is faster at the paper's horse (25 k unknowns), CHOLMOD about 3x faster at 100 k
 _CHOLMOD_MIN_UNKNOWNS = 60_000
 
+
+#: a system factorized this many times or fewer is ordered by AMD alone: at 1.6 M unknowns
+#: CHOLMOD's default analysis (which tries METIS there) takes 4-6x AMD's, for a factor whose
+#: numeric factorization is about 30 % faster; that pays off over the full schedule's eight
+#: factorizations, not over one
+FEW_FACTORIZATIONS = 2
 
 #: the smallest decimated source accepted (CorrespondenceParams.coarse_triangles)
 MIN_COARSE_TRIANGLES = 1_000
@@ -820,6 +826,9 @@ class _System:
         self.n, self.ma, self.N = n, ma, N
         self.free, self.fixed = free, fixed
         self.backend = params.backend
+        #: CHOLMOD's ordering (Factor's ``ordering``); :func:`_solve_schedule` picks AMD for a
+        #: system factorized once or twice, where METIS's long analysis does not pay off
+        self.ordering = "default"
         code = np.empty(N, np.int64)
         code[free] = np.arange(nf)
         code[fixed] = -1 - np.arange(len(fixed))
@@ -872,7 +881,7 @@ class _System:
                 # the first call is reused
                 lower = M if self.lower else M.T.tocsc()
                 if self._factor is None:
-                    self._factor = Factor(lower, "cholmod", lower=True, supernodal=True)
+                    self._factor = Factor(lower, "cholmod", lower=True, supernodal=True, ordering=self.ordering)
                 else:
                     self._factor.refactor(lower)
                 fac = self._factor
@@ -964,6 +973,8 @@ def _solve_schedule(V, F, ms, Vt, tgt, mt, params, done, total, steps, show, *, 
         return out
 
     system = _System(V, F, ms, params)
+    if start is not None and len(schedule) <= FEW_FACTORIZATIONS:
+        system.ordering = "amd"
     X = np.zeros((system.n + system.ma, 3))
     X[: system.n] = V if start is None else start
     X[ms] = Vt[mt]
@@ -977,8 +988,8 @@ def _solve_schedule(V, F, ms, Vt, tgt, mt, params, done, total, steps, show, *, 
     def note(first: bool) -> tuple[float, str]:
         estimate = system.estimate_seconds(first=first)
         if first:
-            text = (f"factorizing {len(system.free):,} unknowns (estimated {estimate:.0f} s; it cannot be "
-                    "interrupted, a cancel takes effect when it ends)" if estimate >= 2 else
+            text = (f"factorizing {len(system.free):,} unknowns (estimated {estimate:.0f} s; {LONG_CALL})"
+                    if estimate >= 2 else
                     f"factorizing {len(system.free):,} unknowns")
         else:
             text = f"refactorizing (estimated {estimate:.0f} s)"

@@ -102,15 +102,18 @@ class Factor:
 
     ``lower=True`` says ``K`` holds only its lower triangle (CSC) -- enough for ``"cholmod"``,
     completed to the full matrix for the other backends.  ``supernodal``: CHOLMOD's supernodal
-    factorization (for ``"cholmod"``; many refactorizations, few solves).
+    factorization (for ``"cholmod"``; many refactorizations, few solves).  ``ordering``: CHOLMOD's
+    fill-reducing ordering (``"default"``: AMD, and METIS too where AMD's fill is high, keeping
+    the better; ``"amd"``: AMD only, a much shorter analysis for a somewhat bigger factor).
     """
 
     def __init__(self, K: sp.spmatrix, backend: str = "auto", *, lower: bool = False,
-                 supernodal: bool = False) -> None:
+                 supernodal: bool = False, ordering: str = "default") -> None:
         self.backend = resolve_backend(backend)
         self.n = K.shape[0]
         self._lower = lower
         self._supernodal = supernodal
+        self._ordering = ordering
         self._cholmod = None
         self._multi: dict = {}
         self.refactor(K)
@@ -129,7 +132,8 @@ class Factor:
 
             L = sp.csc_matrix(K) if self._lower else sp.tril(K, format="csc")
             if self._cholmod is None:
-                self._cholmod = analyze(L, mode="supernodal" if self._supernodal else "simplicial")
+                self._cholmod = analyze(L, mode="supernodal" if self._supernodal else "simplicial",
+                                        ordering_method=self._ordering)
             self._cholmod.cholesky_inplace(L)
             self._multi.clear()
             return self

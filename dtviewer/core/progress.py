@@ -14,6 +14,11 @@ from typing import Any, Callable, Generator, TypeVar
 
 R = TypeVar("R")
 
+#: what the progress line announcing a long factorization says about it: one call into CHOLMOD
+#: that reports nothing until it returns (a generator's cancel acts then; the command line's
+#: Ctrl-C and the viewer's Cancel act at once, see dtviewer.commands._calls and app.worker)
+LONG_CALL = "no progress until it ends"
+
 
 @dataclass
 class Progress:

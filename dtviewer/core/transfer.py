@@ -91,7 +91,7 @@ from .gradients import degenerate_faces, frame_operator_coefficients, frames, in
 from .linalg import Factor, estimate_factor_seconds, spmm_add
 from .meshio import Mesh, as_mesh, bbox_diagonal, surface_points
 from .memory import check_memory, estimate_transfer_bytes
-from .progress import Progress, Work, run
+from .progress import LONG_CALL, Progress, Work, run
 from .regions import unmatched_faces
 from .errors import DtviewerError
 from .weld import OpeningCut, opening_cut, weld
@@ -386,7 +386,7 @@ class Transfer:
         # one call into the sparse Cholesky library: it holds the interpreter lock until it returns,
         # so no progress can be reported and no cancel can act inside it; say how long it may take
         estimate = estimate_factor_seconds(len(free), backend)
-        note = (f" (estimated {estimate:.0f} s; it cannot be interrupted, a cancel takes effect when it ends)"
+        note = (f" (estimated {estimate:.0f} s; {LONG_CALL})"
                 if estimate >= 2 and factorize is None else "")
         step = Progress("factorize", 2, steps, f"factorizing {len(free):,} unknowns{note}",
                         {"estimated_seconds": estimate})
