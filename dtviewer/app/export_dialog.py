@@ -242,7 +242,8 @@ class ExportDialog(QtWidgets.QDialog):
             transfer = None
         if transfer is None:
             transfer = Transfer.prepare(target, corr.pairs, source=source, anchor="centroid",
-                                        constraints=[p.vertex for p in pins] or None, unmatched_weight=weight)
+                                        constraints=[p.vertex for p in pins] or None, unmatched_weight=weight,
+                                        keep_cuts=st.transfer_settings.keep_cuts)
         self.reused_factorization = isinstance(transfer, Transfer)
         call = dict(transfer=transfer, fmt=fmt, indices=indices, force=force, normals=normals, fps=fps,
                     constraint_positions=PinPositions(pins, source, target, corr.deformed) if pins else None,

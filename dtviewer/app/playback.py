@@ -116,11 +116,13 @@ class TransferSession:
 
     def __init__(self, source: Mesh, target: Mesh, pairs, poses: np.ndarray, *,
                  pins: Sequence[Pin] = (), deformed: np.ndarray | None = None,
-                 unmatched_weight: float | None = None, backend: str = "auto", factorize=None) -> None:
+                 unmatched_weight: float | None = None, keep_cuts: bool = False, backend: str = "auto",
+                 factorize=None) -> None:
         from dtviewer.core.progress import run
 
         run(self._prepare(source, target, pairs, poses, pins=pins, deformed=deformed,
-                          unmatched_weight=unmatched_weight, backend=backend, factorize=factorize))
+                          unmatched_weight=unmatched_weight, keep_cuts=keep_cuts, backend=backend,
+                          factorize=factorize))
 
     @classmethod
     def prepare(cls, source: Mesh, target: Mesh, pairs, poses: np.ndarray, **kwargs) -> Work["TransferSession"]:
@@ -132,7 +134,8 @@ class TransferSession:
 
     def _prepare(self, source: Mesh, target: Mesh, pairs, poses: np.ndarray, *,
                  pins: Sequence[Pin] = (), deformed: np.ndarray | None = None,
-                 unmatched_weight: float | None = None, backend: str = "auto", factorize=None) -> Work[None]:
+                 unmatched_weight: float | None = None, keep_cuts: bool = False, backend: str = "auto",
+                 factorize=None) -> Work[None]:
         from dtviewer.core.transfer import UNMATCHED_WEIGHT, Transfer
 
         self.source, self.target = source, target
@@ -153,7 +156,9 @@ class TransferSession:
         self.transfer = yield from Transfer.prepare(target, self.pairs, source=source, backend=backend,
                                                     constraints=[p.vertex for p in self.pins] or None,
                                                     unmatched_weight=self.unmatched_weight,
-                                                    factorize=factorize)
+                                                    keep_cuts=keep_cuts, factorize=factorize)
+        # a source cut that opens in a pose while the target's are joined (the timeline says so)
+        self.opening_cut = self.transfer.opening_cut(self.poses)
         self.build_seconds = time.perf_counter() - t0
         self.pin_positions = PinPositions(self.pins, source, target, deformed)
         self.cache: dict[int, np.ndarray] = {}

@@ -221,18 +221,23 @@ class TransferSettings:
     """How the timeline and the export solve the transfer (as ``dtviewer transfer``'s options).
 
     ``unmatched_weight``: the identity term's weight on target triangles the correspondence does
-    not reach (``--unmatched-weight``; 0: no equation for them)."""
+    not reach (``--unmatched-weight``; 0: no equation for them).  ``keep_cuts``: the target's
+    coincident vertices stay apart in the solve, so a slit such as closed lips can open
+    (``--keep-cuts``; saved only when on, so a project without it reads and writes as before)."""
 
     unmatched_weight: float = UNMATCHED_WEIGHT
+    keep_cuts: bool = False
 
     def __post_init__(self) -> None:
         try:
             object.__setattr__(self, "unmatched_weight", check_unmatched_weight(self.unmatched_weight))
         except DtviewerError as exc:
             raise StateError(str(exc)) from None
+        if not isinstance(self.keep_cuts, bool):
+            raise StateError(f"keep_cuts must be true or false, got {self.keep_cuts!r}")
 
     def to_dict(self) -> dict:
-        return {"unmatched_weight": self.unmatched_weight}
+        return {"unmatched_weight": self.unmatched_weight, **({"keep_cuts": True} if self.keep_cuts else {})}
 
     @classmethod
     def from_dict(cls, data, where: str = "project") -> "TransferSettings":

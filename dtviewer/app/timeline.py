@@ -97,7 +97,7 @@ class PlaybackController(QtCore.QObject):
         source, target, poses, corr, pins = st.source, st.target, st.poses, st.correspondence, tuple(st.pins)
         smooth = st.view.smooth_shading
         settings, display = st.rig_settings, st.view.rig_display
-        weight = st.transfer_settings.unmatched_weight
+        weight, keep_cuts = st.transfer_settings.unmatched_weight, st.transfer_settings.keep_cuts
         V = poses.vertices
 
         # big meshes: the factorization in a child process (CHOLMOD keeps the interpreter locked
@@ -111,6 +111,7 @@ class PlaybackController(QtCore.QObject):
                 return kept.value
             session = yield from TransferSession.prepare(source, target, corr.pairs, V, pins=pins,
                                                          deformed=corr.deformed, unmatched_weight=weight,
+                                                         keep_cuts=keep_cuts,
                                                          factorize=factorize)
             session.want_normals = smooth           # computed with each frame for smooth shading
             return session
@@ -283,6 +284,12 @@ class TimelinePanel(ReportsFailures, QtWidgets.QWidget):
             "this weight (the identity term, as dtviewer transfer --unmatched-weight); 0: they get no "
             "equation. Saved in the project and the export's manifest.")
         self.unmatched.setValue(state.transfer_settings.unmatched_weight)
+        self.cuts_box = QtWidgets.QCheckBox("Keep cuts open")
+        self.cuts_box.setToolTip(
+            "transfer setting: the target's coincident vertices stay apart in the solve, so a slit such as "
+            "closed lips can open (as dtviewer transfer --keep-cuts); off: they are joined, so UV seams stay "
+            "closed. Saved in the project and the export's manifest.")
+        self.cuts_box.setChecked(state.transfer_settings.keep_cuts)
         self.cache_bar = QtWidgets.QProgressBar()
         self.cache_bar.setToolTip("frames transferred and cached in the background")
         self._reset_cache_bar()
@@ -305,6 +312,7 @@ class TimelinePanel(ReportsFailures, QtWidgets.QWidget):
         row2.addWidget(self.fps)
         row2.addWidget(self.ghost_box)
         row2.addWidget(self.unmatched)
+        row2.addWidget(self.cuts_box)
         row2.addWidget(self.cache_bar)
         row2.addWidget(self.solve_button)
         row2.addWidget(self.info, 1)
@@ -325,6 +333,8 @@ class TimelinePanel(ReportsFailures, QtWidgets.QWidget):
         self.ghost_box.toggled.connect(lambda on: self._guard("Ghost", state.set_view, ghost_target=on))
         self.unmatched.valueChanged.connect(
             lambda v: self._guard("Transfer settings", state.set_transfer_settings, unmatched_weight=v))
+        self.cuts_box.toggled.connect(
+            lambda on: self._guard("Transfer settings", state.set_transfer_settings, keep_cuts=on))
         self.playback.cacheProgress.connect(self._cache_progress)
         self.playback.sessionReady.connect(self._session_ready)
         ev = state.events
@@ -348,6 +358,10 @@ class TimelinePanel(ReportsFailures, QtWidgets.QWidget):
             self.unmatched.blockSignals(True)
             self.unmatched.setValue(w)
             self.unmatched.blockSignals(False)
+        if self.cuts_box.isChecked() != self.state.transfer_settings.keep_cuts:
+            self.cuts_box.blockSignals(True)
+            self.cuts_box.setChecked(self.state.transfer_settings.keep_cuts)
+            self.cuts_box.blockSignals(False)
 
     def _view_changed(self, name: str) -> None:
         if name == "ghost_target" and self.ghost_box.isChecked() != self.state.view.ghost_target:
@@ -388,7 +402,10 @@ class TimelinePanel(ReportsFailures, QtWidgets.QWidget):
                               "transferred until you solve again")
         elif self.playback.active:
             s = self.playback.session
-            self.info.setText("factorizing the transfer..." if s is None else f"factorized in {s.build_seconds:.2f} s")
+            if s is None:
+                self.info.setText("factorizing the transfer...")
+            else:
+                self._session_ready()
         elif st.poses is not None and st.correspondence is None:
             self.info.setText("solve the correspondence to transfer the poses")
         else:
@@ -396,7 +413,13 @@ class TimelinePanel(ReportsFailures, QtWidgets.QWidget):
 
     def _session_ready(self) -> None:
         s = self.playback.session
-        self.info.setText(f"factorized in {s.build_seconds:.2f} s" if s is not None else "")
+        text = f"factorized in {s.build_seconds:.2f} s" if s is not None else ""
+        cut = getattr(s, "opening_cut", None)
+        names = self.state.poses.names if self.state.poses is not None else []
+        warning = "" if cut is None else cut.message(names[cut.pose] if cut.pose < len(names) else None,
+                                                     "tick 'Keep cuts open'")
+        self.info.setText(f"{text}; warning: {warning}" if warning else text)
+        self.info.setToolTip(warning)
 
     def _reset_cache_bar(self) -> None:
         """Nothing cached: "cached 0/N" for the N poses, or "no frames" without poses (a bar of 0/1
