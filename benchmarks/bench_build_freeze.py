@@ -22,17 +22,29 @@ Figures per mode, median over ``--runs`` alternating runs: the longest gap betwe
 ticks from the request to the session being ready (what the user sees as a frozen window), the
 sum of gaps over 100 ms, and the build's wall time; the ratio of the longest stalls.
 
-Measured (2 cores shared with three other users, load average 6.3-6.7 during the run; camel by 5,
-547,563 vertices, 1,095,350 triangles; ``--runs 5``), before -> after:
+Measured (2 cores shared with three other users; camel by 5, 547,563 vertices, 1,095,350
+triangles), the factor's child started when the matrix was ready (``factorize_in_child``; load
+average 6.3-6.7, ``--runs 5``):
 
     thread  : longest stall median 3098 ms (3496, 2474, 2524, 3098, 3559), gaps > 100 ms 4.57 s, build 12.79 s
     process : longest stall median  261 ms (316, 244, 261, 294, 223), gaps > 100 ms 0.64 s, build 14.35 s
     longest stall thread/process: 11.9x; build process/thread: 1.12x
 
-The stalls left are the transfer's own NumPy/SciPy steps on the worker thread (assembly, the pose
-operators: 0.1-0.4 s each at this size), which hold the interpreter as before; the child's round
-trip (its start, the matrix out, the factor's 635 MB of arrays back through ``/dev/shm``) costs
-the build its 1.12x.
+and with the child started before the assembly, so that its imports overlap it (the viewer's
+``ChildFactorization``; load average 7.3-8.5, ``--runs 5``):
+
+    thread  : longest stall median 2666 ms (2695, 3411, 2538, 2610, 2666), gaps > 100 ms 4.38 s, build 12.16 s
+    process : longest stall median  399 ms (399, 349, 310, 428, 399), gaps > 100 ms 1.28 s, build 16.17 s
+    frame 2 (pose()) through the child's factor vs the thread's: max difference 2.90e-15 of the diagonal
+    longest stall thread/process: 6.7x; build process/thread: 1.33x
+
+One run of the three side by side (``--runs 3``, load average 4.5-7.0): the late child 266 ms
+(735, 223, 265) and a 15.05 s build, the early child 403 ms (633, 403, 293) and a 10.71 s build, the
+thread 2180 ms and a 10.10 s build: the early start shortens the build; the stalls of both are of
+the same size and vary with the load.  The stalls left are the transfer's own NumPy/SciPy steps on
+the worker thread (assembly, the pose operators: 0.1-0.4 s each at this size), which hold the
+interpreter as before; the child's round trip (its start, the matrix out, the factor's 635 MB of
+arrays back through ``/dev/shm``) is what the build pays.
 """
 
 from __future__ import annotations
@@ -110,6 +122,7 @@ def main(argv=None) -> int:
     probe.start(10)
     results: dict[str, list[dict]] = {m: [] for m in modes}
     weight = st.transfer_settings.unmatched_weight
+    frame: dict[str, np.ndarray] = {}
     for run in range(args.runs):
         for mode in modes:
             os.environ["DTVIEWER_PROCESS_ABOVE"] = "0" if mode == "process" else str(10 * mesh.n_faces)
@@ -125,6 +138,8 @@ def main(argv=None) -> int:
             child = pb.session.factor if isinstance(pb.session.factor, ShippedFactor) else None
             results[mode].append(dict(stall=float(gaps.max()), long=float(gaps[gaps > 0.1].sum()),
                                       wall=t1 - t0, child=child is not None))
+            if run == 0:                              # the same frame from each mode's factor
+                frame[mode] = pb.session.transfer.pose(poses.vertices[1])
             print(f"run {run + 1} {mode:8s}: longest stall {1000 * gaps.max():7.1f} ms, gaps > 100 ms "
                   f"sum {gaps[gaps > 0.1].sum():6.2f} s, build {t1 - t0:6.2f} s, factorization "
                   f"{pb.session.transfer.factorization_seconds:5.2f} s"
@@ -145,6 +160,12 @@ def main(argv=None) -> int:
         print(f"{mode:8s}: longest stall median {1000 * m['stall']:7.1f} ms "
               f"({', '.join(str(round(1000 * r['stall'])) for r in rs)}), gaps > 100 ms {m['long']:.2f} s, "
               f"build {m['wall']:.2f} s  ({len(rs)} runs)")
+    if "thread" in frame and "process" in frame:
+        from dtviewer.core.meshio import bbox_diagonal
+
+        diff = np.abs(frame["thread"] - frame["process"]).max() / bbox_diagonal(mesh.vertices)
+        print(f"frame 2 (pose()) through the child's factor vs the thread's: max difference {diff:.2e} "
+              "of the bounding-box diagonal")
     if "thread" in med and "process" in med:
         print(f"longest stall thread/process: {med['thread']['stall'] / med['process']['stall']:.1f}x; "
               f"build process/thread: {med['process']['wall'] / med['thread']['wall']:.2f}x")

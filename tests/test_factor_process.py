@@ -107,3 +107,26 @@ def test_without_the_compiled_solve_the_factorization_stays_in_process(tube, mon
     T = Transfer((V, F), None, source=(V, F), factorize=factorize_in_child)
     assert type(T._factor) is Factor
     np.testing.assert_array_equal(T.pose(poses[1]), Transfer((V, F), None, source=(V, F)).pose(poses[1]))
+
+
+@fast
+def test_a_child_started_ahead_and_never_used_is_ended():
+    """The viewer starts the child before the assembly; a build cancelled before its factorization
+    closes it: no child is left."""
+    from dtviewer.core.factor_process import ChildFactorization
+
+    c = ChildFactorization()
+    assert [p.pid for p in multiprocessing.active_children() if p.name == "dtviewer-factor"] == [c.proc.pid]
+    c.close()
+    assert not [p for p in multiprocessing.active_children() if p.name == "dtviewer-factor"]
+
+
+@fast
+def test_a_child_started_ahead_gives_the_same_factor(tube):
+    from dtviewer.core.factor_process import ChildFactorization
+
+    V, F, poses = tube
+    c = ChildFactorization()
+    T = Transfer((V, F), None, source=(V, F), factorize=c)
+    assert isinstance(T._factor, ShippedFactor) and c.proc is None
+    np.testing.assert_array_equal(T.poses(poses), Transfer((V, F), None, source=(V, F)).poses(poses))

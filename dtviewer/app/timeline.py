@@ -102,17 +102,23 @@ class PlaybackController(QtCore.QObject):
 
         # big meshes: the factorization in a child process (CHOLMOD keeps the interpreter locked
         # for seconds, which would freeze the window), the factor shipped back as arrays
-        factorize = None
-        if in_process_above(source.n_faces + target.n_faces):
-            from dtviewer.core.factor_process import factorize_in_child as factorize
+        in_child = in_process_above(source.n_faces + target.n_faces)
 
         def build_free():
             if kept is not None:
                 return kept.value
-            session = yield from TransferSession.prepare(source, target, corr.pairs, V, pins=pins,
-                                                         deformed=corr.deformed, unmatched_weight=weight,
-                                                         keep_cuts=keep_cuts,
-                                                         factorize=factorize)
+            child = None
+            if in_child:             # started now: its imports overlap the assembly
+                from dtviewer.core.factor_process import ChildFactorization
+
+                child = ChildFactorization()
+            try:
+                session = yield from TransferSession.prepare(source, target, corr.pairs, V, pins=pins,
+                                                             deformed=corr.deformed, unmatched_weight=weight,
+                                                             keep_cuts=keep_cuts, factorize=child)
+            finally:
+                if child is not None:
+                    child.close()
             session.want_normals = smooth           # computed with each frame for smooth shading
             return session
 

@@ -16,7 +16,9 @@ It is long work (a generator): it yields a :class:`~dtviewer.core.progress.Progr
 removes the folder.  Where the child's solve cannot be rebuilt (no numba or no scikit-sparse, a
 backend other than CHOLMOD's) it factorizes in process, as before.
 
-Usage: ``Transfer.prepare(target, pairs, source=source, factorize=factorize_in_child)``.
+Usage: ``Transfer.prepare(target, pairs, source=source, factorize=ChildFactorization())``, the
+child started at once so that its imports overlap the assembly (:class:`ChildFactorization`), or
+``factorize=factorize_in_child`` (the child started when the matrix is ready).
 """
 
 from __future__ import annotations
@@ -193,68 +195,123 @@ def _remove_stale(root: str) -> None:
             continue
 
 
-def factorize_in_child(K: sp.spmatrix, backend: str = "auto", step: Progress | None = None) -> Work:
-    """Factorize the SPD matrix ``K (n, n)`` in a child process; returns a :class:`ShippedFactor`
-    (a :class:`Factor` made in process when :func:`child_possible` says no).  Yields ``step`` (the
-    caller's progress item; default ``Progress("factorize")``) with ``"elapsed"`` (seconds) and
-    ``"pid"`` (the child's) added to its data while the child works; ``.close()`` kills the child
-    at once."""
-    step = Progress("factorize") if step is None else step
-    if not child_possible(backend):
-        return Factor(K, backend)
-    import multiprocessing as mp
-
-    t0 = time.perf_counter()
-    K = sp.csc_matrix(K)
-    root = _temp_root()
-    _remove_stale(root)
-    folder = Path(tempfile.mkdtemp(prefix=f"{_PREFIX}{os.getpid()}-", dir=root))   # mode 0700
-    proc = parent = None
-    answered = False
+def _waiting_child(conn, target) -> None:
+    """A child started ahead of its work (:class:`ChildFactorization`): import what the
+    factorization needs while the parent assembles, then wait for ``(folder, backend)`` (strings)
+    and run ``target(folder, backend, conn)``."""
     try:
-        for name, a in (("K_data", K.data), ("K_indices", K.indices), ("K_indptr", K.indptr),
-                        ("K_shape", np.array(K.shape, np.int64))):
-            _save(folder, name, a)
-        del K
+        import sksparse.cholmod  # noqa: F401 - imported now, beside the parent's assembly
+    except ImportError:
+        pass
+    try:
+        msg = conn.recv()
+    except EOFError:                       # the parent is gone or cancelled: nothing to do
+        conn.close()
+        return
+    target(msg[0], msg[1], conn)
+
+
+class ChildFactorization:
+    """A child process for one factorization, started at construction (so that its start --
+    importing NumPy, SciPy and CHOLMOD, about a second -- overlaps the assembly of the matrix),
+    and the factorize hook that uses it: ``Transfer.prepare(..., factorize=ChildFactorization())``.
+    Call :meth:`close` when done (it kills the child if it still runs and removes its folder);
+    without :func:`child_possible` no child is started and the call factorizes in process."""
+
+    def __init__(self, backend: str = "auto") -> None:
+        self.proc = self._conn = None
+        self.folder: Path | None = None
+        self.answered = False
+        if not child_possible(backend):
+            return
+        import multiprocessing as mp
+
         ctx = mp.get_context("spawn")              # the parent has threads (and Qt): never fork
-        parent, child = ctx.Pipe(duplex=False)
-        started = ctx.Process(target=CHILD, args=(str(folder), backend, child), daemon=True,
-                              name="dtviewer-factor")
-        started.start()
-        proc = started
-        child.close()
-        while True:
-            if parent.poll(POLL_SECONDS):
-                try:
-                    msg = parent.recv()
-                except EOFError:
+        parent, child = ctx.Pipe(duplex=True)
+        proc = ctx.Process(target=_waiting_child, args=(child, CHILD), daemon=True, name="dtviewer-factor")
+        try:
+            proc.start()
+        finally:
+            child.close()
+        self.proc, self._conn = proc, parent
+
+    def __call__(self, K: sp.spmatrix, backend: str = "auto", step: Progress | None = None) -> Work:
+        """Factorize the SPD matrix ``K (n, n)`` in the child; returns a :class:`ShippedFactor` (a
+        :class:`Factor` made in process without a child).  Yields ``step`` (the caller's progress
+        item; default ``Progress("factorize")``) with ``"elapsed"`` (seconds) and ``"pid"`` (the
+        child's) added to its data while the child works; ``.close()`` of the generator (a
+        cancel) kills the child at once."""
+        step = Progress("factorize") if step is None else step
+        if self.proc is None or not child_possible(backend):
+            self.close()
+            return Factor(K, backend)
+        if self.folder is not None:
+            raise RuntimeError("a ChildFactorization factorizes once")
+        t0 = time.perf_counter()
+        try:
+            K = sp.csc_matrix(K)
+            root = _temp_root()
+            _remove_stale(root)
+            self.folder = Path(tempfile.mkdtemp(prefix=f"{_PREFIX}{os.getpid()}-", dir=root))   # mode 0700
+            for name, a in (("K_data", K.data), ("K_indices", K.indices), ("K_indptr", K.indptr),
+                            ("K_shape", np.array(K.shape, np.int64))):
+                _save(self.folder, name, a)
+            del K
+            conn, proc = self._conn, self.proc
+            try:
+                conn.send((str(self.folder), backend))
+            except OSError:
+                pass                           # the child is gone: reported below
+            while True:
+                if conn.poll(POLL_SECONDS):
+                    try:
+                        msg = conn.recv()
+                    except EOFError:
+                        msg = None
+                    break
+                if not proc.is_alive() and not conn.poll():
                     msg = None
-                break
-            if not proc.is_alive() and not parent.poll():
-                msg = None
-                break
-            yield Progress(step.phase, step.done, step.total, step.message,
-                           {**(step.data or {}), "elapsed": time.perf_counter() - t0, "pid": proc.pid})
-        answered = msg is not None
-        if msg is None:
-            raise FactorProcessError(f"the factorization's process ended unexpectedly (exit code "
-                                     f"{proc.exitcode}); it may have run out of memory")
-        if msg[0] == "error":
-            exc = FactorProcessError(f"the factorization's process failed: {msg[1]}")
-            exc.add_note(f"in the factorization's process:\n{msg[2]}")
-            raise exc
-        parts = {name: _load(folder, name) for name in MultiSolve.PARTS}
-        return ShippedFactor(parts, child_seconds=float(msg[1]), ship_seconds=time.perf_counter() - t0)
-    finally:
-        # on a cancel (GeneratorExit at a yield) too: the child ends now, the folder goes
+                    break
+                yield Progress(step.phase, step.done, step.total, step.message,
+                               {**(step.data or {}), "elapsed": time.perf_counter() - t0, "pid": proc.pid})
+            self.answered = msg is not None
+            if msg is None:
+                raise FactorProcessError(f"the factorization's process ended unexpectedly (exit code "
+                                         f"{proc.exitcode}); it may have run out of memory")
+            if msg[0] == "error":
+                exc = FactorProcessError(f"the factorization's process failed: {msg[1]}")
+                exc.add_note(f"in the factorization's process:\n{msg[2]}")
+                raise exc
+            parts = {name: _load(self.folder, name) for name in MultiSolve.PARTS}
+            return ShippedFactor(parts, child_seconds=float(msg[1]), ship_seconds=time.perf_counter() - t0)
+        finally:
+            self.close()               # on a cancel (GeneratorExit at a yield) too: the child ends now
+
+    def close(self) -> None:
+        """End the child (at once unless it has answered) and remove its folder."""
+        proc, conn, folder = self.proc, self._conn, self.folder
+        self.proc = self._conn = None
         try:
             if proc is not None:
-                if answered:
+                if self.answered:
                     proc.join(_JOIN_SECONDS)
                 if proc.is_alive():
                     proc.kill()
                 proc.join(_JOIN_SECONDS)
         finally:
-            if parent is not None:
-                parent.close()
-            shutil.rmtree(folder, ignore_errors=True)
+            if conn is not None:
+                conn.close()
+            if folder is not None:
+                shutil.rmtree(folder, ignore_errors=True)
+
+    def __del__(self) -> None:      # a build dropped before its factorization: no child left behind
+        try:
+            self.close()
+        except Exception:  # noqa: BLE001 - at interpreter exit
+            pass
+
+
+def factorize_in_child(K: sp.spmatrix, backend: str = "auto", step: Progress | None = None) -> Work:
+    """:class:`ChildFactorization`'s factorization with a child started now (no overlap with the
+    assembly): a ``factorize`` hook for :meth:`Transfer.prepare`."""
+    return (yield from ChildFactorization(backend)(K, backend, step))
