@@ -120,3 +120,20 @@ def test_keep_cuts_left_off_keeps_the_key_of_pairs_run_before_the_option():
     before = {k: v for k, v in OPTIONS.items() if k != "keep_cuts"}
     assert pair_key(hashes, poses, {**before, "keep_cuts": False}) == pair_key(hashes, poses, before)
     assert pair_key(hashes, poses, {**before, "keep_cuts": True}) != pair_key(hashes, poses, before)
+
+
+def test_check_with_poses_warns_as_transfer_does(lips, capsys):
+    root, P, originals, copies = lips
+    (root / "m.json").write_text(json.dumps({"format": "dtviewer-markers", "version": 1,
+                                             "markers": [{"source": int(v), "target": int(v)}
+                                                         for v in (0, 9, 90, 99, 44)]}))
+    args = ["check", "--source", str(root / "face.obj"), "--target", str(root / "face.obj"),
+            "--markers", str(root / "m.json")]
+    main(args + ["--poses", str(root / "talk.npz")])
+    err = capsys.readouterr().err
+    assert err.count("move apart") == 1
+    assert (f"dtviewer: warning: {root / 'face.obj'}: source vertices {originals[0]}, {copies[0]} share one "
+            "position in the reference but move apart in pose 2 (open)") in err
+    assert "pass --keep-cuts to dtviewer transfer if they must open too" in err
+    main(args)                                       # without poses: nothing to say
+    assert "move apart" not in capsys.readouterr().err

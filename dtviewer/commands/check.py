@@ -86,6 +86,8 @@ def run(args) -> int:
 
         correspondence = load_correspondence(args.correspondence, source, target, markers)
     poses = load_poses(args.poses, source) if args.poses else None
+    if poses is not None:
+        _say_opening_cut(args, source, target, poses)
     try:
         result = check_neutral(source, target, markers, correspondence, poses, preset=args.preset,
                                threshold_deg=args.threshold, stretch_threshold_pct=args.stretch_threshold,
@@ -112,6 +114,19 @@ def run(args) -> int:
 
 def _times(ratio: float) -> str:
     return f"{ratio:.1f} times" if ratio < 100 else "over 100 times"
+
+
+def _say_opening_cut(args, source, target, poses) -> None:
+    """Warn when a source cut opens in a pose while the transfer would join the target's coincident
+    vertices (as ``dtviewer transfer`` warns)."""
+    import warnings
+
+    from dtviewer.core.weld import OpeningCutWarning, opening_cut, weld
+
+    cut = opening_cut(source.vertices, poses.vertices) if weld(target.vertices) is not None else None
+    if cut is not None:
+        warnings.warn(f"{args.source}: {cut.message(poses.names[cut.pose], 'pass --keep-cuts to dtviewer transfer')}",
+                      OpeningCutWarning, stacklevel=2)
 
 
 def format_report(result, args, poses=None) -> str:
