@@ -124,3 +124,31 @@ def _zombie(pid: int) -> bool:
         return Path(f"/proc/{pid}/stat").read_text().split(")")[1].split()[0] == "Z"
     except OSError:
         return True
+
+
+def test_the_export_reuses_a_shipped_factor_only_where_it_solves_as_the_command_line():
+    """A factor made in the child solves one pose with its own substitution (CHOLMOD's solve to
+    rounding, not in every bit) and a batch of at least MULTI_MIN poses with the in-process
+    multi-column solve exactly: the export dialog reuses it only for a sequence whose every batch
+    takes that path, so its files stay the command line's bytes."""
+    from dtviewer.app.export_dialog import _solves_as_in_process
+    from dtviewer.core.factor_process import factorize_in_child
+    from dtviewer.core.progress import run
+    from dtviewer.core.transfer import Transfer
+    from meshes import bend_twist, cylinder
+
+    V, F = cylinder(16, 12)
+    poses = np.stack([bend_twist(V, bend=0.1 * k, twist=-0.05 * k) for k in range(9)])
+    inproc = Transfer((V, F), None, source=(V, F))
+    shipped = Transfer((V, F), None, source=(V, F), factorize=factorize_in_child)
+    assert _solves_as_in_process(inproc, 1) and _solves_as_in_process(inproc, 9)
+    assert not _solves_as_in_process(shipped, 9)             # too little work: single-column solves
+    for T in (inproc, shipped):
+        T.MULTI_SEQUENCE_WORK = 1
+        T.BATCH = 4
+    assert _solves_as_in_process(shipped, 8)                 # batches of 4 and 4
+    assert not _solves_as_in_process(shipped, 9)             # 4, 4 and a last batch of 1
+    assert not _solves_as_in_process(shipped, 3)
+    np.testing.assert_array_equal(run(shipped.sequence(poses[:8])), run(inproc.sequence(poses[:8])))
+    last = run(shipped.sequence(poses))[8] - run(inproc.sequence(poses))[8]
+    assert np.abs(last).max() < 1e-12 * np.ptp(V, axis=0).max()
