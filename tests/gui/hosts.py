@@ -1,4 +1,5 @@
-"""Mesh views in a shown top-level window for the view-level GUI tests, closed afterwards."""
+"""Helpers of the GUI tests: mesh views in a shown top-level window (closed afterwards); the demo
+opened with its correspondence solved."""
 
 from __future__ import annotations
 
@@ -26,3 +27,13 @@ def hosted(qapp, views, size, horizontal=False):
         host.close()
         host.deleteLater()
         qapp.processEvents()
+
+
+def open_solved_demo(window, demo, precompute=True):
+    """Open the creature demo in ``window`` with the ``demo`` fixture's correspondence, the
+    timeline precomputing every frame unless ``precompute`` is False."""
+    scene, corr = demo
+    window.open_demo("creature")
+    window.playback.precompute = precompute
+    window.state.set_correspondence(corr)
+    QtWidgets.QApplication.processEvents()

@@ -10,15 +10,9 @@ import pytest
 from PySide6 import QtWidgets
 from PySide6.QtCore import Qt
 
+from hosts import open_solved_demo
+
 pytestmark = pytest.mark.gui
-
-
-def open_solved_demo(window, demo, precompute=True):
-    scene, corr = demo
-    window.open_demo("creature")
-    window.playback.precompute = precompute
-    window.state.set_correspondence(corr)
-    QtWidgets.QApplication.processEvents()
 
 
 def wait_shown(qtbot, window, index, timeout=20000):

@@ -12,15 +12,9 @@ import numpy as np
 import pytest
 from PySide6 import QtWidgets
 
+from hosts import open_solved_demo
+
 pytestmark = pytest.mark.gui
-
-
-def open_solved_demo(window, demo, precompute=True):
-    scene, corr = demo
-    window.open_demo("creature")
-    window.playback.precompute = precompute
-    window.state.set_correspondence(corr)
-    QtWidgets.QApplication.processEvents()
 
 
 def test_the_session_is_built_through_the_child_and_shows_the_in_process_pose(window, qtbot, demo, monkeypatch):
