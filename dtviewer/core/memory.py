@@ -83,12 +83,17 @@ def estimate_correspondence_bytes(n_source: int, m_source: int, n_target: int, m
 
 
 #: peak resident memory of the correspondence measured by ``benchmarks/bench_scale.py`` (bytes),
-#: ``(n_source, m_source, n_target, m_target, peak)``: the camel subdivided 2 and 4 times onto
-#: the horse, the horse onto the camel subdivided 5 times, the camel x 5 onto the horse x 8
+#: ``(n_source, m_source, n_target, m_target, peak)``: the camel subdivided 2, 4 and 8 times onto
+#: the horse (4 and 8: the decimated schedule, its one full-mesh factorization ordered by AMD),
+#: the horse onto the camel subdivided 5 times, the camel x 5 onto the horse x 8 (the full
+#: schedule on a39b2be, then the decimated one)
 CORRESPONDENCE_PEAKS = ((87_585, 175_256, 8_431, 16_843, int(0.78 * GiB)),
                         (350_423, 701_024, 8_431, 16_843, int(2.27 * GiB)),
+                        (350_423, 701_024, 8_431, 16_843, int(2.09 * GiB)),
+                        (1_401_867, 2_804_096, 8_431, 16_843, int(8.91 * GiB)),
                         (8_431, 16_843, 547_563, 1_095_350, int(0.72 * GiB)),
-                        (547_563, 1_095_350, 539_052, 1_077_952, int(3.48 * GiB)))
+                        (547_563, 1_095_350, 539_052, 1_077_952, int(3.48 * GiB)),
+                        (547_563, 1_095_350, 539_052, 1_077_952, int(3.52 * GiB)))
 
 
 def check_memory(need: int, what: str) -> None:
