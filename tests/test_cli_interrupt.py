@@ -214,6 +214,9 @@ tube = "{scene / 'src.obj'}"
 [[characters]]
 name = "tall"
 target = "{scene / 'tgt.obj'}"
+[[characters]]
+name = "short"
+target = "{scene / 'tgt.obj'}"
 [[clips]]
 name = "bend"
 source = "tube"
@@ -225,7 +228,8 @@ poses = "{scene / 'poses.npz'}"
     assert returncode == 130, err
     assert err.splitlines() == [f"dtviewer: interrupted; finished pairs are kept, rerun to resume "
                                 f"({out / 'batch-report.json'})"]
-    assert [p.name for p in out.rglob("*") if not p.is_dir()] == ["batch-report.json"]
+    # nothing but the report: no folder of the pair that ran, none made for the pair still queued
+    assert sorted(str(p.relative_to(out)) for p in out.rglob("*")) == ["batch-report.json"]
 
 
 def test_a_work_process_killed_by_a_signal_ends_the_program_by_that_signal(scene):

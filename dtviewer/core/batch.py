@@ -789,6 +789,9 @@ def batch_iter(job: Job, outdir: str | os.PathLike, executor, *, force: bool = F
     t0 = time.perf_counter()
     outdir = Path(outdir).resolve()
     corr_tasks, pair_tasks = plan(job, outdir)
+    # the pairs' folders (and their characters') that exist before the run: an interrupted run
+    # removes the ones it made and left empty, not these
+    existed = {p for t in pair_tasks for p in (Path(t.outdir), Path(t.outdir).parent) if p.is_dir()}
     report = BatchReport(job=str(job.path), outdir=str(outdir), scheduler=getattr(executor, "address", "local"),
                          workers=executor.workers)
     waiting: dict[str, list[PairTask]] = {}
@@ -845,7 +848,12 @@ def batch_iter(job: Job, outdir: str | os.PathLike, executor, *, force: bool = F
         for task in pending.values() if isinstance(executor, LocalExecutor) else ():
             # what the ended workers left: staging folders, locks, .part files
             if isinstance(task, PairTask):
-                _tidy(Path(task.outdir))
+                folder = Path(task.outdir)
+                if folder.is_dir():                 # a pair still queued made no folder: make none
+                    _tidy(folder)
+                for made in (folder, folder.parent):
+                    if made not in existed and made.is_dir() and not any(made.iterdir()):
+                        made.rmdir()
             else:
                 _remove_partial_files(Path(task.output).parent, Path(task.output).name)
         report.seconds = time.perf_counter() - t0
