@@ -229,7 +229,8 @@ class PlaybackController(QtCore.QObject):
         kind, fp = self._fp
         free = getattr(session, "free", session)       # a rig session wraps the free transfer's
         if self.state.result("transfer") is None or self.state.result("transfer").value is not free:
-            self.state.store("transfer", free, fp[:5] if kind == "rig" else fp)
+            # the rig's fingerprint is the transfer's plus the rig and its settings (state.fingerprint)
+            self.state.store("transfer", free, fp[:-2] if kind == "rig" else fp)
         if kind == "rig" and (self.state.result("rig") is None or self.state.result("rig").value is not session):
             self.state.store("rig", session, fp)
         self.message.emit(
@@ -400,6 +401,7 @@ class TimelinePanel(ReportsFailures, QtWidgets.QWidget):
         """The correspondence, meshes, poses or pins changed: serve the current transfer (or none)."""
         st = self.state
         self.playback.reset()
+        self.info.setToolTip("")                   # a warning of the session before is no longer true
         stale = st.poses is not None and st.status("correspondence") == "stale"
         self.solve_button.setVisible(stale)
         self._reset_cache_bar()
@@ -420,7 +422,7 @@ class TimelinePanel(ReportsFailures, QtWidgets.QWidget):
     def _session_ready(self) -> None:
         s = self.playback.session
         text = f"factorized in {s.build_seconds:.2f} s" if s is not None else ""
-        cut = getattr(s, "opening_cut", None)
+        cut = getattr(getattr(s, "free", s), "opening_cut", None)   # a rig session wraps the free transfer's
         names = self.state.poses.names if self.state.poses is not None else []
         warning = "" if cut is None else cut.message(names[cut.pose] if cut.pose < len(names) else None,
                                                      "tick 'Keep cuts open'")

@@ -48,6 +48,13 @@ def test_the_keep_cuts_box_opens_the_slit_and_is_undoable(window, qtbot, tmp_pat
     assert f"source vertices {originals[0]}, {copies[0]} share one position" in info.toolTip()
     assert "in pose 2 (open)" in info.toolTip() and "tick 'Keep cuts open' if they must open too" in info.toolTip()
     assert "warning:" in info.text()
+    # the warning goes with the session: without a correspondence neither the line nor its tooltip says it
+    corr = st.correspondence
+    st.set_correspondence(None)
+    assert info.toolTip() == "" and "warning" not in info.text()
+    st.set_correspondence(corr)
+    _wait_frame(qtbot, window, 1, False)
+    assert "warning:" in info.text() and "in pose 2 (open)" in info.toolTip()
     # a real click on the box: the transfer refactorizes without joining, and the slit opens as in the pose
     qtbot.mouseClick(box, Qt.MouseButton.LeftButton, pos=box.rect().center())
     assert box.isChecked() and st.transfer_settings.keep_cuts and st.dirty

@@ -147,6 +147,9 @@ def test_display_modes_rig_free_and_both_with_a_ghost(window, qtbot, face):
     window.load_rig(face["rig_path"])
     s = _rig_session(qtbot, window)
     st = window.state
+    # the free transfer inside the rig session is the model's current transfer (stored under the
+    # transfer's own fingerprint, so leaving rig mode or an undo finds it)
+    assert st.result("transfer") is not None and st.result("transfer").value is s.free
     k = 11
     window.timeline.slider.setValue(k)
     _shown(qtbot, window, k)
