@@ -135,6 +135,7 @@ class CorrespondencePanel(ReportsFailures, QtWidgets.QWidget):
             f"copy decimated to {defaults.coarse_triangles:,} triangles and only the last one on the full "
             "mesh: about twice as fast, a slightly different map. Off: every step on the full mesh.")
         self.decimate_big.setChecked(defaults.coarse_above > 0)
+        self._coarse_above = defaults.coarse_above      # the threshold the box turns back on
         form.addRow(self.decimate_big)
 
         show = QtWidgets.QGroupBox("Inspect")
@@ -246,7 +247,7 @@ class CorrespondencePanel(ReportsFailures, QtWidgets.QWidget):
         # settings, e.g. its iterations per step or its decimation threshold, are kept)
         current = self.state.correspondence_params.to_dict()
         on = self.decimate_big.isChecked()
-        coarse_above = (current["coarse_above"] or CorrespondenceParams().coarse_above) if on else 0
+        coarse_above = (current["coarse_above"] or self._coarse_above) if on else 0
         return CorrespondenceParams(**{**current,
                                        "w_smooth": self.w_smooth.value(), "w_identity": self.w_identity.value(),
                                        "w_closest": steps or (1.0,),
@@ -267,6 +268,8 @@ class CorrespondencePanel(ReportsFailures, QtWidgets.QWidget):
                 w.blockSignals(True)
                 w.setValue(v)
                 w.blockSignals(False)
+        if p.coarse_above > 0:
+            self._coarse_above = p.coarse_above
         if self.decimate_big.isChecked() != (p.coarse_above > 0):
             self.decimate_big.blockSignals(True)
             self.decimate_big.setChecked(p.coarse_above > 0)

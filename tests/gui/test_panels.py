@@ -86,7 +86,6 @@ def test_the_decimated_schedule_switch_is_an_undoable_solve_setting(qtbot, state
     state.undo()
     assert box.isChecked() and state.correspondence_params.coarse_above == 400_000
     assert panel.phase.text() == f"{state.source.n_faces} triangle pairs"
-    # a loaded correspondence's own threshold is kept when the box is on
     from dtviewer.core.correspondence import CorrespondenceParams
 
     # a map made on the decimated copy says so next to its time
@@ -95,9 +94,13 @@ def test_the_decimated_schedule_switch_is_an_undoable_solve_setting(qtbot, state
     state.set_correspondence(corr)
     assert panel.report_labels["seconds"].text() == "3.2 s, decimated copy"
     assert panel.report_labels["seconds"].toolTip() == "7 steps on 100 triangles + 1 on the full mesh"
+    # a loaded correspondence's own threshold is kept when the box is on, and after off and on again
     state.set_correspondence_params(CorrespondenceParams(coarse_above=50_000))
     panel.w_smooth.setValue(2.0)
     assert state.correspondence_params.coarse_above == 50_000 and state.correspondence_params.w_smooth == 2.0
+    for _ in range(2):
+        qtbot.mouseClick(box, Qt.MouseButton.LeftButton, pos=QPoint(8, box.height() // 2))
+    assert box.isChecked() and state.correspondence_params.coarse_above == 50_000
 
 
 def test_timeline_and_playback_on_a_stub_view(qtbot, state):
