@@ -139,7 +139,7 @@ def test_a_marker_takes_the_nearest_decimated_vertex_facing_its_way():
 
 
 @needs_decimation
-def test_sources_below_the_threshold_are_solved_as_before(horse_camel_small):
+def test_sources_below_the_default_threshold_take_the_full_schedule(horse_camel_small):
     src, tgt, markers = horse_camel_small
     a = correspond(src, tgt, markers)                                            # 16.8 k < 400 k
     b = correspond(src, tgt, markers, CorrespondenceParams(coarse_above=0))
@@ -224,7 +224,6 @@ def test_markers_sharing_a_decimated_vertex_and_seams():
     V, F = cylinder(30, 40)
     src = Mesh(*subdivide(V, F, 2))
     Vs, Fs = src.vertices, src.faces
-    # cut the source at a seam: duplicate the vertices of one column of faces
     ids = np.linspace(0, len(V) - 3, 12).astype(int)
     nb = int(np.argsort(np.linalg.norm(Vs - Vs[ids[3]], axis=1))[1])
     pairs = np.concatenate([np.stack([ids, ids], 1), [[nb, ids[3] + 1]]])
@@ -233,10 +232,18 @@ def test_markers_sharing_a_decimated_vertex_and_seams():
     c = correspond(src, tgt, Markers(pairs), params)
     np.testing.assert_array_equal(c.deformed[pairs[:, 0]], tgt.vertices[pairs[:, 1]])
     assert c.report["coarse"]["markers"] == len(pairs) - 1
-    seam = Mesh(np.concatenate([Vs, Vs[:5]]), np.where(Fs == 0, len(Vs), Fs))   # vertex 0's copy
+    # cut the source at vertex 40 (not a marker): every other face around it takes a copy at its position
+    v = 40
+    assert v not in pairs[:, 0]
+    Fs2 = Fs.copy()
+    around = np.flatnonzero((Fs == v).any(axis=1))[::2]
+    Fs2[around] = np.where(Fs2[around] == v, len(Vs), Fs2[around])
+    seam = Mesh(np.concatenate([Vs, Vs[v:v + 1]]), Fs2)
     c2 = correspond(seam, tgt, Markers(pairs), params)
-    np.testing.assert_array_equal(c2.deformed[len(Vs)], c2.deformed[0])       # the copies move together
-    assert np.isfinite(c2.deformed).all()
+    np.testing.assert_array_equal(c2.deformed[len(Vs)], c2.deformed[v])       # the copies move together
+    np.testing.assert_array_equal(c2.deformed[pairs[:, 0]], tgt.vertices[pairs[:, 1]])
+    # welded, the cut source is the uncut one: the same fit
+    assert np.abs(c2.deformed[: len(Vs)] - c.deformed).max() <= 1e-9 * bbox_diagonal(tgt.vertices)
 
 
 def test_without_the_decimation_package_the_full_schedule_runs_and_says_how_to_speed_it_up(monkeypatch):
@@ -338,3 +345,46 @@ def test_the_full_mesh_system_factorized_once_is_ordered_by_amd(monkeypatch):
                        CorrespondenceParams(coarse_above=0, backend="cholmod"))
     assert orderings == ["default", "amd", "default"]
     assert np.isfinite(fast.deformed).all() and np.isfinite(exact.deformed).all()
+
+
+@needs_decimation
+def test_the_decimated_fit_holds_each_marker_vertex_where_the_marker_would_put_it():
+    """The target is an affine copy of the source (same vertices, same ids): the right answer is
+    the affine map of every vertex. A decimated vertex standing for a marker is held at the
+    target marker moved by its offset from the marker (held on the target marker itself, the
+    decimated fit slid by that offset: a median error of 3 edges and 139 flipped triangles)."""
+    V, F = subdivide(*cylinder(30, 40), 3)
+    A = np.array([[1.1, 0.1, 0.0], [0.0, 0.9, 0.05], [0.0, 0.0, 1.2]])
+    src, tgt = Mesh(V, F), Mesh(V @ A.T + [0.3, -0.2, 0.1], F)
+    ids = np.linspace(0, len(V) - 3, 12).astype(int)
+    c = correspond(src, tgt, Markers(np.stack([ids, ids], 1)),
+                   CorrespondenceParams(coarse_above=1_000, coarse_triangles=1_200))
+    edge = np.median(np.linalg.norm(V[F[:, 1]] - V[F[:, 0]], axis=1))
+    err = np.linalg.norm(c.deformed - tgt.vertices, axis=1) / edge
+    assert np.median(err) < 0.5 and c.report["flipped"] <= 5
+
+
+@needs_decimation
+def test_fine_iterations_beyond_the_schedule_and_zero():
+    V, F = cylinder(30, 40)
+    src = Mesh(*subdivide(V, F, 2))
+    tgt = Mesh(V * [1.1, 0.9, 1.2], F)
+    ids = np.linspace(0, len(V) - 3, 12).astype(int)
+    markers = Markers(np.stack([ids, ids], 1))
+    items = []
+    many = correspond(src, tgt, markers, CorrespondenceParams(coarse_above=1_000, coarse_triangles=1_200,
+                                                             fine_iterations=20), callback=items.append)
+    # as many full-mesh solves as the schedule has (7), said so, and the progress counts them
+    assert many.report["coarse"]["fine_iterations"] == 7 and many.report["factorizations"] == 7
+    assert many.report["schedule"].endswith("+ 7 on the full mesh")
+    closest = [p for p in items if p.phase == "closest"]
+    assert max(p.data["step"] for p in closest) == closest[-1].data["steps"] == 14
+    first_map = next(p for p in items if p.phase == "map")
+    assert first_map.done == closest[-1].done + 1 and items[-1].done == items[-1].total
+    # none: the carried fit as it is, with the decimated solve's figures and the markers exact
+    none = correspond(src, tgt, markers, CorrespondenceParams(coarse_above=1_000, coarse_triangles=1_200,
+                                                             fine_iterations=0))
+    assert none.report["schedule"].endswith("+ 0 on the full mesh")
+    assert none.report["factorizations"] == 8 and none.report["unknowns"] == none.report["coarse"]["unknowns"]
+    np.testing.assert_array_equal(none.deformed[ids], tgt.vertices[ids])
+    assert np.isfinite(none.deformed).all()

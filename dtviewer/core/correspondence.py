@@ -98,7 +98,8 @@ _GAUGE_WEIGHT = 1e-8
 _CHOLMOD_MIN_UNKNOWNS = 60_000
 
 
-#: a system factorized this many times or fewer is ordered by AMD alone: at 1.6 M unknowns
+#: the full-mesh solves after the decimated schedule, when they are this many or fewer, are
+#: ordered by AMD alone (a full schedule keeps the default): at 1.6 M unknowns
 #: CHOLMOD's default analysis (which tries METIS there) takes 4-6x AMD's, for a factor whose
 #: numeric factorization is about 30 % faster; that pays off over the full schedule's eight
 #: factorizations, not over one
@@ -108,12 +109,11 @@ FEW_FACTORIZATIONS = 2
 MIN_COARSE_TRIANGLES = 1_000
 
 
-def coarse_plan(n_faces: int, params: "CorrespondenceParams") -> bool:
-    """True when a source of ``n_faces`` triangles takes the decimated schedule: more than
-    ``params.coarse_above`` (> 0) and more than ``params.coarse_triangles``, with the
-    decimation package installed (else the full schedule runs)."""
-    return (0 < params.coarse_above < n_faces and n_faces > params.coarse_triangles
-            and decimation_available())
+def _big_source(n_faces: int, params: "CorrespondenceParams") -> bool:
+    """True when a source of ``n_faces`` triangles is for the decimated schedule: more than
+    ``params.coarse_above`` (> 0) and more than ``params.coarse_triangles`` (it takes it when the
+    decimation package is installed, else the full schedule runs)."""
+    return 0 < params.coarse_above < n_faces and n_faces > params.coarse_triangles
 
 
 class CorrespondenceError(DtviewerError):
@@ -145,7 +145,7 @@ class CorrespondenceParams:
     candidates : candidate triangles tested per closest-point query
     coarse_above : sources of more triangles than this (after welding seams) run the markers-only
         phase and the closest-point schedule on a decimated copy of the source and only the last
-        step on the full mesh (0: never).  The result differs from the full schedule's by a
+        ``fine_iterations`` solves on the full mesh (0: never).  The result differs from the full schedule's by a
         small, measured amount (README "Big meshes"); below the threshold nothing changes
     coarse_triangles : triangles of that decimated copy
     fine_iterations : the schedule's last solves (of ``w_closest`` with its ``iterations``) that
@@ -826,8 +826,8 @@ class _System:
         self.n, self.ma, self.N = n, ma, N
         self.free, self.fixed = free, fixed
         self.backend = params.backend
-        #: CHOLMOD's ordering (Factor's ``ordering``); :func:`_solve_schedule` picks AMD for a
-        #: system factorized once or twice, where METIS's long analysis does not pay off
+        #: CHOLMOD's ordering (Factor's ``ordering``); :func:`_solve_schedule` picks AMD for the few
+        #: full-mesh solves after the decimated schedule, where METIS's long analysis does not pay off
         self.ordering = "default"
         code = np.empty(N, np.int64)
         code[free] = np.arange(nf)
@@ -896,14 +896,13 @@ class _System:
             except ImportError:
                 raise CorrespondenceError("backend 'qdldl' requested but the qdldl package is not "
                                           "installed (pip install qdldl), use 'auto'") from None
-            U = M.T.tocsc() if self.lower else M
-            if self._ldl is None:
-                self._ldl = qdldl.Solver(U, upper=True)
+            if self._ldl is None:                 # the upper triangle (self.lower is CHOLMOD's only)
+                self._ldl = qdldl.Solver(M, upper=True)
             else:
-                self._ldl.update(U, upper=True)
+                self._ldl.update(M, upper=True)
             fac = _Columns(self._ldl)
         elif backend not in ("auto", "cholmod"):
-            fac = Factor(M, backend, lower=True) if self.lower else Factor(M + sp.triu(M, 1).T, backend)
+            fac = Factor(M + sp.triu(M, 1).T, backend)
         self.factor_seconds += time.perf_counter() - t0
         self.factorizations += 1
         return fac
@@ -911,8 +910,7 @@ class _System:
     def estimate_seconds(self, first: bool) -> float:
         """Rough wall time of the next :meth:`factor` (for progress messages): the supernodal
         estimate when CHOLMOD factorizes, 0 for the small systems QDLDL takes."""
-        if self.backend not in ("auto", "cholmod") or not cholmod_available() or (
-                self.backend == "auto" and len(self.free) < _CHOLMOD_MIN_UNKNOWNS):
+        if not self.lower:                        # not CHOLMOD's
             return 0.0
         return estimate_supernodal_seconds(len(self.free), first=first and self._factor is None)
 
@@ -953,8 +951,13 @@ class _Columns:
         return np.stack([self._solver.solve(np.ascontiguousarray(B[:, j])) for j in range(B.shape[1])], 1)
 
 
+def _schedule(params) -> list[float]:
+    """The closest-point weights solved one after the other: each ``w_closest`` ``iterations`` times."""
+    return [w for w in params.w_closest for _ in range(params.iterations)]
+
+
 def _solve_schedule(V, F, ms, Vt, tgt, mt, params, done, total, steps, show, *, start=None,
-                    schedule=None, surface=None, first_step=1, prefix=""):
+                    schedule=None, surface=None, first_step=1, prefix="", marker_positions=None):
     """Deform the source ``(V (n, 3), F (m, 3))`` (work frame) onto the target ``Vt`` (work frame,
     faces ``tgt.faces``) with markers ``ms -> mt``: a generator of progress returning
     ``(X (N, 3) unknowns, done, surface, energy, solve statistics)``.
@@ -962,7 +965,8 @@ def _solve_schedule(V, F, ms, Vt, tgt, mt, params, done, total, steps, show, *, 
     ``start=None``: the markers-only solve, then ``params.w_closest`` (each ``params.iterations``
     times).  Else ``start (n, 3)`` is the current deformed source and ``schedule`` the weights
     solved from it.  ``show(Y (n, 3))``: the progress reports' ``"vertices"`` (None: left out).
-    ``surface``: the target's :class:`SurfaceQuery`, when one exists.
+    ``surface``: the target's :class:`SurfaceQuery`, when one exists.  ``marker_positions
+    (len(ms), 3)``: where the markers are held (default ``Vt[mt]``).
     """
     def data(**kw):
         out = {"steps": steps, "iteration": 0, "energy": float("nan"), **kw}
@@ -977,7 +981,7 @@ def _solve_schedule(V, F, ms, Vt, tgt, mt, params, done, total, steps, show, *, 
         system.ordering = "amd"
     X = np.zeros((system.n + system.ma, 3))
     X[: system.n] = V if start is None else start
-    X[ms] = Vt[mt]
+    X[ms] = Vt[mt] if marker_positions is None else marker_positions
     if surface is None:
         done += 1
         yield Progress("markers", done, total, f"{prefix}closest-point search structure of the target "
@@ -1007,7 +1011,7 @@ def _solve_schedule(V, F, ms, Vt, tgt, mt, params, done, total, steps, show, *, 
         done += 1
         yield Progress("markers", done, total, f"{prefix}markers only: energy {energy:.4g}",
                        data(step=0, energy=energy, vertices=X[: system.n]))
-        schedule = [w for w in params.w_closest for _ in range(params.iterations)]
+        schedule = _schedule(params)
         labels = [(step, it, f"w_C {w:g} ({step}/{len(params.w_closest)})")
                   for step, w in enumerate(params.w_closest, start=1) for it in range(1, params.iterations + 1)]
     else:
@@ -1044,7 +1048,8 @@ def _decimated_fit(Vs, F, ms, Vt, tgt, mt, params, done, total, steps, show):
     full source, then ``params.fine_iterations`` last solves on it: a generator of progress
     returning ``(Y (n, 3) the deformed source, done, surface, energy, solve statistics)``.
     Arguments as :func:`_solve_schedule`'s."""
-    n_steps = len(params.w_closest) * params.iterations
+    full = _schedule(params)
+    fine = min(params.fine_iterations, len(full))
     yield Progress("markers", done, total, f"decimating the {len(F):,}-triangle source to about "
                    f"{params.coarse_triangles:,} triangles for the closest-point schedule",
                    {"step": 0, "steps": steps, "iteration": 0, "energy": float("nan")})
@@ -1054,10 +1059,15 @@ def _decimated_fit(Vs, F, ms, Vt, tgt, mt, params, done, total, steps, show):
     mc_all = nearest_vertices(Vs[ms], Vc, normals[ms], vertex_normals(Vc, Fc))
     _, first = np.unique(mc_all, return_index=True)
     first = np.sort(first)
-    mc, mtc = mc_all[first], mt[first]
+    mc = mc_all[first]
+    # the decimated vertex is held where the marker's target would put it: the target marker moved
+    # by the vertex's offset from the marker (holding the vertex on the target marker itself slid
+    # the whole decimated fit by that offset, up to a dozen of the full mesh's edges)
+    held = Vt[mt[first]] + (Vc[mc] - Vs[ms[first]])
     done += 1
     Xc, done, surface, energy, coarse_stats = yield from _solve_schedule(
-        Vc, Fc, mc, Vt, tgt, mtc, params, done, total, steps, lambda Y: None, prefix="decimated source: ")
+        Vc, Fc, mc, Vt, tgt, mt[first], params, done, total, steps, lambda Y: None, prefix="decimated source: ",
+        marker_positions=held)
     Y = carry(Vs, Vc, Fc, Xc[: len(Vc)], normals)
     Y[ms] = Vt[mt]
     del Xc
@@ -1065,18 +1075,18 @@ def _decimated_fit(Vs, F, ms, Vt, tgt, mt, params, done, total, steps, show):
     yield Progress("markers", done, total, f"carried the decimated fit ({len(Fc):,} triangles) to the full source",
                    {"step": len(params.w_closest), "steps": steps, "iteration": params.iterations,
                     "energy": energy, "vertices": show(Y)})
-    if params.fine_iterations:
-        schedule = [w for w in params.w_closest for _ in range(params.iterations)][-params.fine_iterations:]
+    if fine:
+        schedule = full[-fine:]
         X, done, surface, energy, stats = yield from _solve_schedule(
             Vs, F, ms, Vt, tgt, mt, params, done, total, steps, show, start=Y, schedule=schedule,
             surface=surface, first_step=len(params.w_closest) + 1, prefix="full source: ")
         Y = X[: len(Vs)].copy()
         del X
-    else:
-        stats = {"factorizations": 0, "factor_seconds": 0.0, "unknowns": 0}
+    else:                                         # the carried fit as it is: the decimated solve's figures
+        stats = dict(coarse_stats)
     stats["coarse"] = {"triangles": int(len(Fc)), "vertices": int(len(Vc)), "markers": int(len(mc)),
-                       "fine_iterations": params.fine_iterations, **coarse_stats}
-    stats["schedule"] = f"{n_steps} steps on {len(Fc):,} triangles + {params.fine_iterations} on the full mesh"
+                       "fine_iterations": fine, **coarse_stats}
+    stats["schedule"] = f"{len(full)} steps on {len(Fc):,} triangles + {fine} on the full mesh"
     return Y, done, surface, energy, stats
 
 
@@ -1122,9 +1132,10 @@ def correspond_iter(source, target, markers: Markers, params: CorrespondencePara
 
         def expand(Y):
             return src_weld.expand(Y)
-    coarse = coarse_plan(src.n_faces, params)
-    n_steps = len(params.w_closest) * params.iterations
-    fine = params.fine_iterations if coarse else 0
+    big = _big_source(src.n_faces, params)
+    coarse = big and decimation_available()
+    n_steps = len(_schedule(params))
+    fine = min(params.fine_iterations, n_steps) if coarse else 0
     steps = len(params.w_closest) + fine          # the progress reports' "step" counts w_C steps
     total = 5 + n_steps + fine + (2 if coarse else 0)
     t_start = time.perf_counter()
@@ -1145,9 +1156,7 @@ def correspond_iter(source, target, markers: Markers, params: CorrespondencePara
     from_work = to_work.inverse()
     Vs = normalize.apply(src.vertices)
     Vt = to_work.apply(tgt.vertices)
-    hint = ("; a source this big fits faster on a decimated copy: pip install 'dtviewer[fast]'"
-            if not coarse and 0 < params.coarse_above < src.n_faces and params.coarse_triangles < src.n_faces
-            else "")
+    hint = "; a source this big fits faster on a decimated copy: pip install 'dtviewer[fast]'" if big and not coarse else ""
     yield Progress("align", 1, total, f"aligned target to source (scale {sim.scale:.4g}){hint}",
                    {"step": 0, "steps": steps, "iteration": 0, "energy": float("nan"),
                     "vertices": expand(from_work.apply(Vs))})
