@@ -168,3 +168,19 @@ def test_damaged_mixed_binary_polygons_are_mesh_errors_naming_the_file(tmp_path,
     path.write_bytes(bytes(data))
     with pytest.raises(MeshError, match=str(path).replace("\\", "\\\\")):
         load_mesh(path)
+
+
+def test_a_word_that_is_no_number_in_an_ascii_ply_is_named_as_damage(tmp_path):
+    """trimesh fails on it too; the message is the file-order reader's (what is wrong with the
+    data), not trimesh's generic one."""
+    import pytest
+
+    from dtviewer.core.meshio import MeshError, load_mesh
+
+    path = tmp_path / "bad.ply"
+    path.write_text("ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\n"
+                    "property float z\nelement face 1\nproperty list uchar int vertex_indices\nend_header\n"
+                    "0 0 0\n1 zz 0\n0 1 0\n3 0 1 2\n")
+    with pytest.raises(MeshError, match=r"bad\.ply: the PLY data does not match its header: its values cannot "
+                                        r"be read as the header declares them .*; the file is truncated or damaged"):
+        load_mesh(path)

@@ -445,11 +445,19 @@ def load_mesh(path: str | os.PathLike, *, validate: bool = True, join_stl_corner
         V, counts, corners = own
         F = _fan_triangles(counts, corners) if (counts != 3).any() else corners.reshape(-1, 3)
     else:
-        V, F = _trimesh_read(path, suffix, obj_text)
+        def damaged_error():
+            return MeshError(f"{path}: the {suffix[1:].upper()} data does not match its header: {damaged}; "
+                             "the file is truncated or damaged.")
+
+        try:
+            V, F = _trimesh_read(path, suffix, obj_text)
+        except MeshError:
+            if damaged is not None:           # what the file-order reader found says more
+                raise damaged_error() from None
+            raise
         if declared_f is not None and len(F) > declared_f:
             if damaged is not None:
-                raise MeshError(f"{path}: the {suffix[1:].upper()} data does not match its header: {damaged}; "
-                                "the file is truncated or damaged.")
+                raise damaged_error()
             # OBJ polygons: trimesh groups the triangles by polygon size (or all quads' first halves
             # first); every reader gives them polygon by polygon in file order instead
             own_F = _obj_in_file_order(obj_text, len(V)) if obj_text is not None else None
@@ -910,7 +918,7 @@ def _read_ply_polygons(path: Path):
     except _Damaged:
         raise
     except (ValueError, IndexError, OverflowError, struct.error) as exc:
-        raise _Damaged(f"the data does not match the header ({' '.join(str(exc).split())})") from None
+        raise _Damaged(f"its values cannot be read as the header declares them ({' '.join(str(exc).split())})") from None
     checked = _checked_polygons(counts, corners, len(V))
     return None if checked is None else (V, *checked)
 
