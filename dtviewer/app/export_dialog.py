@@ -236,7 +236,9 @@ class ExportDialog(QtWidgets.QDialog):
         source, target, poses = st.source, st.target, st.poses.vertices[indices]
         # solved as `dtviewer transfer` solves them (its default solver, frames in batches), so the
         # files are the command line's bytes for the same inputs; the timeline's factorization of
-        # these inputs is reused when it is ready (the same Transfer the command line would build)
+        # these inputs is reused when it is ready and gives those bytes (a child-made factor only
+        # for frames all solved by the multi-column solve; else this thread factorizes again, which
+        # holds the interpreter lock during CHOLMOD's call)
         transfer = self.current_transfer()
         if transfer is not None and not _solves_as_in_process(transfer, len(indices)):
             transfer = None
@@ -258,10 +260,12 @@ class ExportDialog(QtWidgets.QDialog):
 
     def current_transfer(self) -> Transfer | None:
         """The timeline's factorized :class:`Transfer` when it was made from the current inputs
-        (meshes, poses, correspondence, pins, unmatched weight: the model's fingerprint of
+        (meshes, poses, correspondence, pins, the transfer settings: the model's fingerprint of
         ``"transfer"``), else None.  It is the Transfer the command line builds for them (same map,
-        source, centroid anchor, pins, weight and default backend), so the files stay its bytes;
-        its solves may run beside the timeline's (their buffers are per call)."""
+        source, centroid anchor, pins, settings and default backend); a factor made in a child
+        process gives the command line's bytes only where every batch takes the multi-column solve
+        (the caller checks, :func:`_solves_as_in_process`); its solves may run beside the
+        timeline's (their buffers are per call)."""
         from .playback import TransferSession
 
         res = self.state.result("transfer")

@@ -114,15 +114,11 @@ class TransferSession:
     factorizes).
     """
 
-    def __init__(self, source: Mesh, target: Mesh, pairs, poses: np.ndarray, *,
-                 pins: Sequence[Pin] = (), deformed: np.ndarray | None = None,
-                 unmatched_weight: float | None = None, keep_cuts: bool = False, backend: str = "auto",
-                 factorize=None) -> None:
+    def __init__(self, source: Mesh, target: Mesh, pairs, poses: np.ndarray, **kwargs) -> None:
+        """Keyword arguments as :meth:`_prepare`'s."""
         from dtviewer.core.progress import run
 
-        run(self._prepare(source, target, pairs, poses, pins=pins, deformed=deformed,
-                          unmatched_weight=unmatched_weight, keep_cuts=keep_cuts, backend=backend,
-                          factorize=factorize))
+        run(self._prepare(source, target, pairs, poses, **kwargs))
 
     @classmethod
     def prepare(cls, source: Mesh, target: Mesh, pairs, poses: np.ndarray, **kwargs) -> Work["TransferSession"]:

@@ -3,9 +3,11 @@
 :class:`PlaybackController` serves the target view's frames: once a *current* correspondence and
 source poses exist it runs a :class:`dtviewer.app.playback.SolverLoop` as a
 :class:`~dtviewer.app.worker.LatestJob` (the viewer's one worker policy): the
-:class:`~dtviewer.app.playback.TransferSession` (the factorization) is built on the worker, then
-every frame is precomputed in the background.  The session is a derived result of the document
-model, stored with its fingerprint (meshes, poses, correspondence, pins): when the inputs change
+:class:`~dtviewer.app.playback.TransferSession` (the factorization) is built on the worker (its
+factorization in a child process above ``$DTVIEWER_PROCESS_ABOVE`` triangles, the factor shipped
+back as arrays), then every frame is precomputed in the background.  The session is a derived
+result of the document model, stored with its fingerprint (meshes, poses, correspondence, pins,
+the transfer settings): when the inputs change
 it goes out of date and is never shown, and when an undo brings them back it is current again
 (no new factorization).  Showing a frame draws a cached frame at once; an uncached one is
 requested from the worker, and only the newest request is drawn.  Drawing moves the target view's

@@ -344,9 +344,15 @@ def test_a_pose_and_a_colouring_compute_the_proxy_s_normals_once_and_a_pick_not_
         view.set_colors("field", point_rgb=np.full((full, 3), 0.25))
         view.set_colors("plain")
         assert (normals, points) == ([coarse], [coarse])
+        # a pick first: it finds a vertex under the cursor on the full mesh's new points ...
+        x, y = view.from_world(P[0]).toTuple()
+        v = view.pick_vertex(x, y)
+        assert v >= 0
+        px, py = view.from_world(P[v]).toTuple()
+        assert abs(px - x) <= 12 and abs(py - y) <= 12
+        assert np.array_equal(np.asarray(view.poly.points), P) and normals == [coarse]   # ... without its normals
         assert view.visible_points(P[:2]).shape == (2,)                 # the label visibility test
-        assert view.pick_vertex(*view.from_world(P[0]).toTuple()) >= -1
-        assert np.array_equal(np.asarray(view.poly.points), P) and normals == [coarse]
+        assert normals == [coarse]
         view.show_full()
         assert not view.proxy_shown and (normals, points) == ([coarse, full], [coarse])
     diag = np.linalg.norm(np.ptp(P, axis=0))
