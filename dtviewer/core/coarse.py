@@ -39,8 +39,8 @@ def decimate(vertices: np.ndarray, faces: np.ndarray, n_triangles: int) -> tuple
     """Quadric-error decimation of ``(V (n, 3), F (m, 3))`` to about ``n_triangles`` triangles.
 
     Returns ``(Vc (nc, 3) float64, Fc (mc, 3) int64)``: every vertex of ``Vc`` is used by a face
-    of ``Fc`` and no face repeats a vertex.  The mesh is returned unchanged (copied) when it
-    has no more than ``n_triangles`` triangles.  Raises ``ImportError`` naming the extra when
+    of ``Fc`` and no face repeats a vertex, except that a mesh of no more than ``n_triangles``
+    triangles is returned unchanged (copied).  Raises ``ImportError`` naming the extra when
     ``fast-simplification`` is missing.
     """
     V = np.ascontiguousarray(vertices, np.float64)

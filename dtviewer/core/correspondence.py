@@ -1097,8 +1097,9 @@ def correspond_iter(source, target, markers: Markers, params: CorrespondencePara
     Yields ``Progress(phase, done, total, message, data)`` with phase ``"align"``,
     ``"markers"``, ``"closest"`` (one per iteration) or ``"map"`` and ``data =
     {"step", "steps", "iteration", "energy", "vertices" (n_s, 3) current deformed source in the
-    target's frame}``.  Cancel by no longer iterating (``.close()``): no work
-    happens between yields.
+    target's frame}`` ("vertices" where there is a new one: not in the map phase's reports nor in
+    the decimated schedule's, whose mesh is not the source's).  Cancel by no longer iterating
+    (``.close()``): no work happens between yields.
 
     A source of more than ``params.coarse_above`` triangles (after welding) runs the markers-only
     phase and the closest-point schedule on a decimated copy of about ``params.coarse_triangles``
@@ -1181,7 +1182,7 @@ def correspond_iter(source, target, markers: Markers, params: CorrespondencePara
     def halves(steps, first: str, second: str):
         """Run a two-part generator, reporting ``first`` before its first part, ``second`` before
         its second; returns its result."""
-        data = {"step": len(params.w_closest), "iteration": params.iterations, "energy": energy}
+        data = {"step": len(params.w_closest), "steps": steps, "iteration": params.iterations, "energy": energy}
         yield Progress("map", total - 1, total, first, data)
         next(steps)
         yield Progress("map", total - 1, total, second, dict(data))
@@ -1197,7 +1198,7 @@ def correspond_iter(source, target, markers: Markers, params: CorrespondencePara
                               "pairing triangles: source to target", "pairing triangles: target to source")
     seconds = time.perf_counter() - t_start
     yield Progress("map", total - 1, total, f"{len(pairs):,} triangle pairs; quality report",
-                   {"step": len(params.w_closest), "iteration": params.iterations, "energy": energy})
+                   {"step": len(params.w_closest), "steps": steps, "iteration": params.iterations, "energy": energy})
     report = quality_report(file_src, tgt, markers, deformed, pairs, surface=surface_fields)
     report["seconds"] = seconds
     report.update(solve_stats)
@@ -1209,7 +1210,7 @@ def correspond_iter(source, target, markers: Markers, params: CorrespondencePara
                           target_hash=mesh_hash(tgt.vertices, tgt.faces),
                           markers_hash=markers_hash(markers), report=report)
     yield Progress("map", total, total, f"{len(pairs)} triangle pairs",
-                   {"step": len(params.w_closest), "iteration": params.iterations, "energy": energy,
+                   {"step": len(params.w_closest), "steps": steps, "iteration": params.iterations, "energy": energy,
                     "vertices": deformed})
     return corr
 
