@@ -201,7 +201,7 @@ def test_progress_of_the_decimated_schedule_and_a_cancel_in_it(monkeypatch):
     assert len(carried) == 1 and carried[0].data["vertices"].shape == src.vertices.shape
     last = [p for p in items if p.message.startswith("full source: w_C 5000 (full mesh 1/1)")]
     assert len(last) == 1 and last[0].data["step"] == len(params.w_closest) + 1
-    assert all(p.data.get("steps") == len(params.w_closest) + 1 for p in items if p.phase == "closest")
+    assert all(p.data.get("steps") == len(params.w_closest) + 1 for p in items)     # every report, the map's too
     assert [p.done for p in items] == sorted(p.done for p in items) and items[-1].done == items[-1].total
     np.testing.assert_array_equal(items[-1].data["vertices"], c.deformed)
     assert c.report["schedule"] == f"7 steps on {c.report['coarse']['triangles']:,} triangles + 1 on the full mesh"

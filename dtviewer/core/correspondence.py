@@ -1179,14 +1179,14 @@ def correspond_iter(source, target, markers: Markers, params: CorrespondencePara
     deformed = from_work.apply(Y)
     deformed[ms] = tgt.vertices[mt]          # exact in the target's frame (no round-off)
     deformed_solve, deformed = deformed, expand(deformed)
-    def halves(steps, first: str, second: str):
+    def halves(work, first: str, second: str):
         """Run a two-part generator, reporting ``first`` before its first part, ``second`` before
         its second; returns its result."""
         data = {"step": len(params.w_closest), "steps": steps, "iteration": params.iterations, "energy": energy}
         yield Progress("map", total - 1, total, first, data)
-        next(steps)
+        next(work)
         yield Progress("map", total - 1, total, second, dict(data))
-        return run(steps)
+        return run(work)
 
     # the report's distances with the loop's closest-point structure (in the work frame), then
     # free it before the map builds its trees
