@@ -137,3 +137,16 @@ def test_check_with_poses_warns_as_transfer_does(lips, capsys):
     assert "pass --keep-cuts to dtviewer transfer if they must open too" in err
     main(args)                                       # without poses: nothing to say
     assert "move apart" not in capsys.readouterr().err
+
+
+def test_batch_workers_say_their_warnings_as_the_batch_s_lines(lips, capfd):
+    """A worker's warnings (here the target's seam note) come as `batch: <pair>: warning:` lines
+    and in the report, not as raw Python warnings on the worker's stderr."""
+    root, P, originals, copies = lips
+    assert main(["batch", str(_job(root)), "-o", str(root / "bw"), "-q", "--workers", "1"]) == 0
+    err = capfd.readouterr().err
+    seam = [line for line in err.splitlines() if "lie exactly on another vertex" in line]
+    assert seam and all(line.startswith(f"batch: lips/talk: warning: {root / 'face.obj'}: ") for line in seam)
+    assert "MeshWarning" not in err and "warnings.warn" not in err
+    record = json.loads((root / "bw" / "batch-report.json").read_text())["pairs"][0]
+    assert any("lie exactly on another vertex" in w for w in record["warnings"])

@@ -80,13 +80,15 @@ def run(args) -> int:
                 break
             r = item.data
             failed = r["status"] == "failed"
+            what = (f"{r['character']}/{r['clip']}" if r["kind"] == "pair"
+                    else f"correspondence {r['character']} <- {r['source']}")
             if failed or not args.quiet:
-                what = (f"{r['character']}/{r['clip']}" if r["kind"] == "pair"
-                        else f"correspondence {r['character']} <- {r['source']}")
                 tail = f": {r['error']}" if failed else (f", {r['frames']} frames" if r["kind"] == "pair" else "")
                 _line(bar, f"batch: {what}: {r['status']}{tail} ({r['seconds']:.2f} s)")
+            for text in r.get("warnings", []):   # the task's own warnings, as the commands word them
+                _line(bar, f"batch: {what}: warning: {text}")
             if r.get("warning"):          # whatever --quiet says: the result may not be what is wanted
-                _line(bar, f"batch: {r['character']}/{r['clip']}: warning: {r['warning']}")
+                _line(bar, f"batch: {what}: warning: {r['warning']}")
             bar.update(item)
     except KeyboardInterrupt:
         work.close()

@@ -378,6 +378,33 @@ def _failure(exc: BaseException) -> dict:
             "traceback": "".join(traceback.format_exception(exc))}
 
 
+def _with_warnings(task_fn):
+    """A task whose warnings (a mesh's notes, the float32 precision warning...) go into its record
+    as ``"warnings"`` (one text each, in the order first seen), for the command to print as its
+    own lines, instead of onto the worker's stderr as raw Python warnings.  Only where the task
+    runs on its process's main thread (the local pool, in-process runs): a thread of a Dask worker
+    shares the warnings state with the other tasks, so its warnings stay the worker's."""
+    import functools
+
+    @functools.wraps(task_fn)
+    def run(*args, **kwargs):
+        import threading
+        import warnings
+
+        if threading.current_thread() is not threading.main_thread():
+            return task_fn(*args, **kwargs)
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            warnings.filterwarnings("ignore", category=DeprecationWarning)
+            warnings.filterwarnings("ignore", category=PendingDeprecationWarning)
+            record = task_fn(*args, **kwargs)
+        texts = list(dict.fromkeys(str(w.message) for w in caught))
+        return {**record, "warnings": texts} if texts else record
+
+    return run
+
+
+@_with_warnings
 def run_correspondence(task: CorrespondenceTask, force: bool = False) -> dict:
     """Compute (or reuse, when the saved file matches the meshes and markers) one correspondence."""
     from .correspondence import correspond, load_correspondence
@@ -512,6 +539,7 @@ def is_complete(outdir: Path, key: str) -> bool:
     return all(p.is_file() for p in _listed_outputs(outdir, manifest))
 
 
+@_with_warnings
 def run_pair(task: PairTask, force: bool = False) -> dict:
     """Run one pair (or skip it when its outputs are complete for the same inputs); never raises.
 
