@@ -97,3 +97,43 @@ def test_opening_cut_names_the_first_pose_and_vertices_that_open():
     msg = found.message("walk-3")
     assert msg.startswith(f"source vertices {originals[0]}, {copies[0]} share one position")
     assert "in pose 3 (walk-3)" in msg and "pass --keep-cuts if they must open too" in msg
+
+
+def test_keep_cuts_with_pins_on_both_lips_and_batched_poses():
+    """With keep_cuts each lip of a slit vertex is its own pin: both land exactly where they are
+    held, apart, in one pose and in a batch (which equals the poses one at a time); joined, two
+    pins on one position held apart are refused."""
+    from dtviewer.core.transfer import TransferError
+
+    V, F, originals, copies = slit_grid()
+    P = opened(V, copies)
+    pins = [int(originals[1]), int(copies[1])]
+    kept = Transfer((V, F), None, source=(V, F), keep_cuts=True, constraints=pins)
+    held = P[pins] + [[0.0, 0.0, -0.05], [0.0, 0.0, 0.05]]                  # the lips apart
+    one = kept.pose(P, held)
+    np.testing.assert_array_equal(one[pins], held)
+    assert np.abs(one - P).max() <= 0.05 * bbox_diagonal(P)
+    frames = np.stack([V, P, opened(V, copies) * 1.01])
+    positions = [frames[k][pins] for k in range(3)]
+    batch = kept.poses(frames, positions)
+    for k in range(3):
+        np.testing.assert_allclose(batch[k], kept.pose(frames[k], positions[k]), atol=1e-12 * bbox_diagonal(P))
+        np.testing.assert_array_equal(batch[k][pins], positions[k])
+    joined = Transfer((V, F), None, source=(V, F), constraints=pins)
+    with pytest.raises(TransferError):
+        joined.pose(P, held)
+
+
+def test_keep_cuts_on_a_target_of_two_parts_opens_each_part_s_slit():
+    """Two slit grids side by side (two parts): keep_cuts opens both slits, each part where its pose
+    puts it (an identity transfer gives the two-part pose back)."""
+    V, F, originals, copies = slit_grid()
+    V2 = np.concatenate([V, V + [20.0, 0.0, 0.0]])
+    F2 = np.concatenate([F, F + len(V)])
+    P = opened(V, copies)
+    P2 = np.concatenate([P, opened(V + [20.0, 0.0, 0.0], copies) + [0.0, 0.0, 1.5]])
+    kept = Transfer((V2, F2), None, source=(V2, F2), keep_cuts=True)
+    out = kept.pose(P2)
+    assert np.abs(out - P2).max() <= 1e-9 * bbox_diagonal(P2)
+    for shift in (0, len(V)):
+        assert np.abs(out[copies + shift] - out[originals + shift]).max() > 0.5
