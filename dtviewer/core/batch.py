@@ -628,13 +628,9 @@ def _transfer_pair(task: PairTask, out: Path, hashes: dict, poses_hashes: list, 
 def _tidy(folder: Path) -> None:
     """Remove what a writer killed after committing a finished pair left in its folder (its lock,
     staging folder, ``.part`` files), unless a live writer holds the folder."""
-    from .atomic import OutputBusy, StagedOutput
+    from .atomic import tidy_output
 
-    try:
-        with StagedOutput(folder, [], force=True, manifest=None):
-            pass
-    except OutputBusy:
-        pass
+    tidy_output(folder)
 
 
 def _remove_partial_files(folder: Path, name: str = "*") -> None:
