@@ -35,11 +35,10 @@ from PySide6 import QtCore, QtWidgets
 from dtviewer.core import export
 from dtviewer.core.errors import DtviewerError
 from dtviewer.core.transfer import Transfer, unmatched_triangles
-from dtviewer.core.atomic import tidy_output
-from dtviewer.core.transfer_export import export_prepared_iter, export_transfer_iter, unmatched_share
+from dtviewer.core.transfer_export import export_transfer_iter, unmatched_share
 
 from .playback import PinPositions
-from .worker import LatestJob, sized_work
+from .worker import LatestJob
 
 
 def export_words(p) -> str:
@@ -238,12 +237,17 @@ class ExportDialog(QtWidgets.QDialog):
         # solved as `dtviewer transfer` solves them (its default solver, frames in batches), so the
         # files are the command line's bytes for the same inputs; the timeline's factorization of
         # these inputs is reused when it is ready and gives those bytes (a child-made factor only
-        # for frames all solved by the multi-column solve); else the export factorizes on its own
+        # for frames all solved by the multi-column solve; else this thread factorizes again, which
+        # holds the interpreter lock during CHOLMOD's call)
         transfer = self.current_transfer()
         if transfer is not None and not _solves_as_in_process(transfer, len(indices)):
             transfer = None
-        self.reused_factorization = transfer is not None
-        call = dict(fmt=fmt, indices=indices, force=force, normals=normals, fps=fps,
+        if transfer is None:
+            transfer = Transfer.prepare(target, corr.pairs, source=source, anchor="centroid",
+                                        constraints=[p.vertex for p in pins] or None, unmatched_weight=weight,
+                                        keep_cuts=st.transfer_settings.keep_cuts)
+        self.reused_factorization = isinstance(transfer, Transfer)
+        call = dict(transfer=transfer, fmt=fmt, indices=indices, force=force, normals=normals, fps=fps,
                     constraint_positions=PinPositions(pins, source, target, corr.deformed) if pins else None,
                     source_paths=[st.poses.paths[i] if st.poses.paths else None for i in indices],
                     markers=markers, correspondence=corr if extras else None,
@@ -251,18 +255,7 @@ class ExportDialog(QtWidgets.QDialog):
                     correspondence_path=st.correspondence_path, anchor="centroid",
                     pins=[p.to_dict() for p in pins])
         self._starting(f"exporting {len(indices)} frames as {fmt} to {outdir}...")
-        if transfer is not None:
-            self.exporter.start(lambda: self._files(export_transfer_iter(outdir, target, poses, names,
-                                                                         transfer=transfer, **call)))
-        else:
-            # its own factorization, as the command line's; on big meshes the whole export runs in a
-            # child process (CHOLMOD keeps the interpreter locked: on this thread the window froze)
-            prepare = ((target, corr.pairs), dict(source=source, anchor="centroid",
-                                                  constraints=[p.vertex for p in pins] or None,
-                                                  unmatched_weight=weight, keep_cuts=st.transfer_settings.keep_cuts))
-            self._outdir, self._outdir_existed = outdir, Path(outdir).exists()
-            self.exporter.start(lambda: sized_work(source.n_faces + target.n_faces, export_prepared_iter, outdir,
-                                                   target, poses, names, prepare=prepare, **call))
+        self.exporter.start(lambda: self._files(export_transfer_iter(outdir, target, poses, names, **call)))
         return True
 
     def current_transfer(self) -> Transfer | None:
@@ -289,7 +282,6 @@ class ExportDialog(QtWidgets.QDialog):
         return done.files
 
     def _starting(self, text: str) -> None:
-        self._outdir = None               # set by an export that may run in a child process
         self.outcome = ""
         self.outputs = None
         self.bar.setRange(0, 0)
@@ -357,13 +349,6 @@ class ExportDialog(QtWidgets.QDialog):
         self.failed.emit("Export", failure)
 
     def _cancelled(self) -> None:
-        # a child process is ended at once, wherever it was: what it left (staging folder, lock,
-        # .part files) goes, so the folder is as it was
-        if self._outdir is not None:
-            tidy_output(self._outdir)
-            folder = Path(self._outdir)
-            if not self._outdir_existed and folder.is_dir() and not any(folder.iterdir()):
-                folder.rmdir()                # made by the killed export: gone, as a cancel on a thread leaves it
         self.outcome = "cancelled"
         self.bar.setRange(0, 1)
         self.bar.setValue(0)

@@ -552,13 +552,3 @@ class StagedOutput:
             # name the output the user asked for, never the hidden staging folder
             exc.args = (str(exc).replace(str(self.staging), str(self.folder)),) + exc.args[1:]
         self._leave()
-
-
-def tidy_output(folder: str | os.PathLike) -> None:
-    """Remove what a writer killed in ``folder`` left (its lock, staging folder, ``.part`` files),
-    unless a live writer holds the folder; the outputs of a finished export stay."""
-    try:
-        with StagedOutput(folder, [], force=True, manifest=None):
-            pass
-    except OutputBusy:
-        pass

@@ -628,9 +628,13 @@ def _transfer_pair(task: PairTask, out: Path, hashes: dict, poses_hashes: list, 
 def _tidy(folder: Path) -> None:
     """Remove what a writer killed after committing a finished pair left in its folder (its lock,
     staging folder, ``.part`` files), unless a live writer holds the folder."""
-    from .atomic import tidy_output
+    from .atomic import OutputBusy, StagedOutput
 
-    tidy_output(folder)
+    try:
+        with StagedOutput(folder, [], force=True, manifest=None):
+            pass
+    except OutputBusy:
+        pass
 
 
 def _remove_partial_files(folder: Path, name: str = "*") -> None:

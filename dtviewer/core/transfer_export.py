@@ -67,19 +67,6 @@ class TransferExport:
     target_unmatched: float = 0.0
 
 
-def export_prepared_iter(out: str | os.PathLike, target, poses: np.ndarray, frame_names: Sequence[str], *,
-                         prepare: tuple, **kwargs) -> Work[list[Path]]:
-    """:func:`export_transfer_iter` with its Transfer factorized inside, ``Transfer.prepare(*args,
-    **kw)`` for ``prepare = (args, kw)``: one generator of data arguments only, which a child
-    process can run (the viewer's export of big meshes).  Returns the files written."""
-    from .transfer import Transfer
-
-    args, kw = prepare
-    done = yield from export_transfer_iter(out, target, poses, frame_names, transfer=Transfer.prepare(*args, **kw),
-                                           **kwargs)
-    return done.files
-
-
 def export_transfer_iter(out: str | os.PathLike | StagedOutput, target, poses: np.ndarray,
                          frame_names: Sequence[str], *, transfer, fmt: str = "obj",
                          indices: Sequence[int] | None = None, source_paths: Sequence | None = None,

@@ -127,32 +127,6 @@ def test_cancel_after_the_first_file_leaves_the_folder_as_it_was(window, demo, t
         d.close()
 
 
-def test_cancel_of_an_export_in_a_child_leaves_the_folder_as_it_was(window, demo, tmp_path, monkeypatch):
-    """Big meshes export in a child process, which a cancel ends at once wherever it is: what it
-    left (staging folder, lock, .part files, the folder it made) is removed."""
-    from dtviewer.app import export_dialog
-
-    monkeypatch.setenv("DTVIEWER_PROCESS_ABOVE", "0")
-    monkeypatch.setattr(export_dialog.ExportDialog, "current_transfer", lambda self: None)
-    open_solved_demo(window, demo)
-    out = tmp_path / "cancel"
-    d = dialog_for(window, out, first=1, last=len(demo[0].poses), extras=True)
-    try:
-        assert d.start()
-        job = d.job
-
-        def cancel_after_first_file(p):
-            if p.phase == "export" and p.done == 1:
-                job.cancel()
-
-        job.worker.progress.connect(cancel_after_first_file, QtCore.Qt.ConnectionType.DirectConnection)
-        d.wait()
-        assert d.outcome == "cancelled" and "nothing was written" in d.status.text()
-        assert not out.exists()
-    finally:
-        d.close()
-
-
 def test_export_needs_a_correspondence(window, tmp_path, dialogs):
     window.open_demo("creature")
     d = dialog_for(window, tmp_path / "none")
@@ -164,8 +138,7 @@ def test_export_needs_a_correspondence(window, tmp_path, dialogs):
         d.close()
 
 
-@pytest.mark.parametrize("fmt, reuse", [("obj", True), ("glb", True), ("npz", True), ("obj", False),
-                                        ("obj", "child")])
+@pytest.mark.parametrize("fmt, reuse", [("obj", True), ("glb", True), ("npz", True), ("obj", False)])
 def test_the_export_writes_the_bytes_the_command_line_writes(window, qtbot, demo, tmp_path, fmt, reuse,
                                                              monkeypatch):
     """One export path: the dialog and `dtviewer transfer` write the same files, byte for byte,
@@ -201,12 +174,7 @@ def test_the_export_writes_the_bytes_the_command_line_writes(window, qtbot, demo
     real_prepare = export_dialog.Transfer.prepare
     monkeypatch.setattr(export_dialog.Transfer, "prepare",
                         lambda *a, **k: prepared.append(1) or real_prepare(*a, **k))
-    works = []
-    real_sized = export_dialog.sized_work
-    monkeypatch.setattr(export_dialog, "sized_work", lambda *a, **k: works.append(real_sized(*a, **k)) or works[-1])
-    if reuse == "child":                        # a big mesh: the export with its factorization in a child
-        monkeypatch.setenv("DTVIEWER_PROCESS_ABOVE", "0")
-    if reuse is True:                           # the timeline's session of these inputs is ready
+    if reuse:                                   # the timeline's session of these inputs is ready
         qtbot.waitUntil(lambda: window.state.result("transfer") is not None, timeout=30000)
     else:
         monkeypatch.setattr(export_dialog.ExportDialog, "current_transfer", lambda self: None)
@@ -215,11 +183,7 @@ def test_the_export_writes_the_bytes_the_command_line_writes(window, qtbot, demo
         d.export_button.click()
         d.wait()
         assert d.outcome == "done", d.status.text()
-        assert d.reused_factorization is (reuse is True)
-        assert len(prepared) == (1 if reuse is False else 0)          # a child's factorization is its own
-        from dtviewer.app.worker import InProcess
-
-        assert [type(w) is InProcess for w in works] == ([] if reuse is True else [reuse == "child"])
+        assert d.reused_factorization is reuse and len(prepared) == (0 if reuse else 1)
     finally:
         d.close()
     cli = subprocess.run([sys.executable, "-m", "dtviewer", "transfer", "--source", inputs / "source.obj",
