@@ -418,8 +418,7 @@ def load_mesh(path: str | os.PathLike, *, validate: bool = True, join_stl_corner
             fast, obj_text = None, None    # trimesh reports the read error
         if fast is not None:
             V, F, _ = fast
-            notes = validate_mesh(V, F, path) if validate else []
-            return Mesh(V, F, name=path.stem, path=path, notes=notes)
+            return _read_mesh(path, V, F, [], validate)
     if suffix in (".glb", ".gltf"):
         read = _read_gltf(path)
         if read is not None:
@@ -429,10 +428,7 @@ def load_mesh(path: str | os.PathLike, *, validate: bool = True, join_stl_corner
                 shown = ", ".join(parts[:8]) + (f" and {len(parts) - 8} more" if len(parts) > 8 else "")
                 notes.append(f"{len(parts)} meshes were joined into one, in the file's node order, each "
                              f"placed by its node's transform: {shown}")
-            _warn_notes(path, notes)
-            if validate:
-                notes += validate_mesh(V, F, path)
-            return Mesh(V, F, name=path.stem, path=path, notes=notes)
+            return _read_mesh(path, V, F, notes, validate)
     # the files the fast readers leave: OBJ indices and PLY/OFF headers are checked first
     declared_v, declared_f = scan_obj(obj_text, path) if obj_text is not None else _declared_counts(path)
     own = damaged = None
@@ -475,17 +471,18 @@ def load_mesh(path: str | os.PathLike, *, validate: bool = True, join_stl_corner
     if declared_f is not None and len(F) > declared_f:
         notes.append(f"faces with more than three corners were triangulated ({declared_f} faces in the "
                      f"file became {len(F)} triangles)")
-    _warn_notes(path, notes)
-    if validate:
-        notes += validate_mesh(V, F, path)
-    return Mesh(V, F, name=path.stem, path=path, notes=notes)
+    return _read_mesh(path, V, F, notes, validate)
 
 
-def _warn_notes(path: Path, notes: list[str]) -> None:
-    """Each of a reader's ``notes`` (what it changed in the file's mesh) as a :class:`MeshWarning`
-    naming the file, raised at :func:`load_mesh`'s caller."""
+def _read_mesh(path: Path, V: np.ndarray, F: np.ndarray, notes: list[str], validate: bool) -> Mesh:
+    """The :class:`Mesh` a reader read: each of its ``notes`` (what it changed in the file's mesh)
+    warned as a :class:`MeshWarning` naming the file, raised at :func:`load_mesh`'s caller, then
+    the validation's notes added."""
     for msg in notes:
         warnings.warn(f"{path}: {msg}", MeshWarning, stacklevel=3)
+    if validate:
+        notes = notes + validate_mesh(V, F, path)
+    return Mesh(V, F, name=path.stem, path=path, notes=notes)
 
 
 _GLTF_TYPES = {5120: "i1", 5121: "u1", 5122: "<i2", 5123: "<u2", 5125: "<u4", 5126: "<f4"}
