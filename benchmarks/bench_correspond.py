@@ -123,30 +123,20 @@ def main(argv=None) -> int:
 
 
 def _system_by_products(V, F, fixed, params):
-    """The normal equations as the sparse products built them before the local-block assembly:
+    """The normal equations as the sparse products built them before the local-block assembly
+    (tests/formulations.py), with the gauge and the free/fixed slicing of the code then:
     ``(K_ff upper CSC, K_fc)`` (the baseline of :func:`bench_system`)."""
     import scipy.sparse as sp
     from scipy.sparse.csgraph import connected_components
 
     from dtviewer.core.correspondence import _GAUGE_WEIGHT, edge_adjacent_pairs
-    from dtviewer.core.gradients import degenerate_faces, frame_operator_coefficients, frames, inverse_frames
+    from dtviewer.core.gradients import degenerate_faces
+    from formulations import system_by_products
 
     n = len(V)
     Fa = F[~degenerate_faces(V, F)]
     ma = len(Fa)
     N = n + ma
-    G = frame_operator_coefficients(inverse_frames(frames(V, Fa)))
-    cols = np.concatenate([Fa, (n + np.arange(ma))[:, None]], axis=1)
-    rows = 3 * np.arange(ma)[:, None] + np.arange(3)[None, :]
-    r = np.broadcast_to(rows[:, None, :], (ma, 4, 3))
-    c = np.broadcast_to(cols[:, :, None], (ma, 4, 3))
-    A = sp.csr_matrix((G.ravel(), (r.ravel(), c.ravel())), shape=(3 * ma, N))
-    adj = edge_adjacent_pairs(Fa)
-    p = len(adj)
-    dr = np.repeat(np.arange(3 * p), 2)
-    dc = np.stack([3 * adj[:, 0:1] + np.arange(3), 3 * adj[:, 1:2] + np.arange(3)], axis=2).ravel()
-    DA = (sp.csr_matrix((np.tile([1.0, -1.0], 3 * p), (dr, dc)), shape=(3 * p, 3 * ma)) @ A).tocsr()
-    K = params.w_smooth * (DA.T @ DA) + params.w_identity * (A.T @ A)
     in_face = np.zeros(n, bool)
     in_face[Fa.ravel()] = True
     fixed = np.unique(np.concatenate([np.asarray(fixed, np.int64), np.flatnonzero(~in_face)]))
@@ -158,7 +148,7 @@ def _system_by_products(V, F, fixed, params):
     anchored[labels[fixed]] = True
     gauge = np.zeros(N)
     gauge[:n] = np.where(anchored[labels] | ~in_face, 0.0, _GAUGE_WEIGHT)
-    K = (K + sp.diags(gauge)).tocsr()
+    K = system_by_products(V, F, params, gauge, edge_adjacent_pairs)[0]
     free = np.flatnonzero(~is_fixed)
     Kf = K[free]
     K_ff = sp.triu(Kf[:, free]).tocsc()

@@ -15,6 +15,7 @@ from dtviewer.core.correspondence import (CorrespondenceError, CorrespondencePar
 from dtviewer.core.gradients import face_normals
 from dtviewer.core.markers import MarkerError, Markers
 from dtviewer.core.meshio import Mesh, bbox_diagonal
+from formulations import system_by_products
 from meshes import bend_twist, cylinder, rotation
 
 # -- fixtures ------------------------------------------------------------------
@@ -126,34 +127,6 @@ def _system_case():
     return V, F, np.array([0, 17, 40, 77]), n_tube
 
 
-def _system_by_products(V, F, fixed, params, gauge):
-    """The normal equations by the sparse products ``w_S (D A)^T (D A) + w_I A^T A``: ``(K, b_I, A,
-    DA, CI)`` over all unknowns (the straightforward formulation the assembly must equal)."""
-    import scipy.sparse as sp
-
-    from dtviewer.core.gradients import degenerate_faces, frame_operator_coefficients, frames, inverse_frames
-
-    n = len(V)
-    Fa = F[~degenerate_faces(V, F)]
-    ma = len(Fa)
-    N = n + ma
-    G = frame_operator_coefficients(inverse_frames(frames(V, Fa)))
-    cols = np.concatenate([Fa, (n + np.arange(ma))[:, None]], axis=1)
-    rows = 3 * np.arange(ma)[:, None] + np.arange(3)[None, :]
-    r = np.broadcast_to(rows[:, None, :], (ma, 4, 3))
-    c = np.broadcast_to(cols[:, :, None], (ma, 4, 3))
-    A = sp.csr_matrix((G.ravel(), (r.ravel(), c.ravel())), shape=(3 * ma, N))
-    adj = _pairs_by_definition(Fa)
-    p = len(adj)
-    dr = np.repeat(np.arange(3 * p), 2)
-    dc = np.stack([3 * adj[:, 0:1] + np.arange(3), 3 * adj[:, 1:2] + np.arange(3)], axis=2).ravel()
-    DA = sp.csr_matrix((np.tile([1.0, -1.0], 3 * p), (dr, dc)), shape=(3 * p, 3 * ma)) @ A
-    CI = np.zeros((3 * ma, 3))
-    CI[rows.ravel(), np.tile(np.arange(3), ma)] = 1.0
-    K = params.w_smooth * (DA.T @ DA) + params.w_identity * (A.T @ A) + sp.diags(gauge)
-    return K.tocsr(), params.w_identity * (A.T @ CI), A, DA, CI
-
-
 @pytest.mark.parametrize("backend", ["qdldl", "cholmod"])
 def test_system_assembly_equals_the_sparse_products(backend):
     """The normal matrix assembled from per-triangle and per-pair blocks (its free block as one
@@ -179,7 +152,7 @@ def test_system_assembly_equals_the_sparse_products(backend):
     expect_gauge[grid_vertices] = corr_mod._GAUGE_WEIGHT
     np.testing.assert_array_equal(S.gauge, expect_gauge)
     np.testing.assert_array_equal(S.fixed, [0, 17, 40, 77, len(V) - 1])
-    K, b_identity, A, DA, CI = _system_by_products(V, F, fixed, params, S.gauge)
+    K, b_identity, A, DA, CI = system_by_products(V, F, params, S.gauge, _pairs_by_definition)
     M = S.matrix.toarray()
     full = M + M.T - np.diag(np.diag(M))
     assert (np.tril(M, -1) == 0).all() if not S.lower else (np.triu(M, 1) == 0).all()
