@@ -97,13 +97,13 @@ def collapse_slivers(vertices: np.ndarray, faces: np.ndarray, min_quality: float
     """
     V = np.array(vertices, np.float64)
     F = np.array(faces, np.int64)
-    for _ in range(rounds + 1):
+    for round_ in range(rounds + 1):           # it always ends at a break, its faces cleaned
         F = _clean_faces(F)
         q = triangle_quality(V, F)
         bad = np.flatnonzero(q < min_quality)
         if bad.size == 0:
             break
-        if _ == rounds:
+        if round_ == rounds:
             F = np.delete(F, bad, axis=0)
             break
         bad = bad[np.argsort(q[bad], kind="stable")]
@@ -122,7 +122,6 @@ def collapse_slivers(vertices: np.ndarray, faces: np.ndarray, min_quality: float
             rep[v] = u
             V[u] = 0.5 * (V[u] + V[v])
         F = rep[F]
-    F = _clean_faces(F)
     used = np.zeros(len(V), bool)
     used[F.ravel()] = True
     new = np.cumsum(used) - 1
