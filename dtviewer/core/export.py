@@ -44,7 +44,7 @@ import numpy as np
 
 from .atomic import FLOAT32_MAX, OutputError, StagedOutput, atomic_save_npz, atomic_write_bytes, check_storable
 from .meshio import VertexNormals, obj_face_text, vertex_normals, write_obj, write_ply
-from .names import UnsafeNameError, safe_name, unique_names
+from .names import UnsafeNameError, safe_name, text_name, unique_names
 from .progress import Progress, Work, run
 
 FORMATS = ("obj", "ply", "npz", "glb", "usd", "usda")
@@ -196,6 +196,7 @@ def export_sequence(outdir: str | os.PathLike | StagedOutput, vertices: np.ndarr
         raise ExportError(f"vertices must be (frames, n, 3), got {V.shape}")
     if len(names) != len(V):
         raise ExportError(f"{len(names)} names for {len(V)} frames")
+    names = [text_name(s) for s in names]     # names are data in npz, glb and usd: valid text
     files = output_names(names, fmt)
     F = np.asarray(faces, np.int64)
     base = None
@@ -417,15 +418,18 @@ def manifest_data(outputs: Sequence[os.PathLike | str], names: Sequence[str], *,
                   extra: dict | None = None) -> dict:
     """The manifest of an exported sequence (see :func:`write_manifest`) as a JSON-able dict."""
     outputs = [Path(p) for p in outputs]
+    names = [text_name(s) for s in names]
     srcs = list(source_paths) if source_paths is not None else [None] * len(names)
     idx = list(indices) if indices is not None else list(range(len(names)))
     # "frame" is the number the viewer and the command line show (1 for the first pose), "index" the
     # source pose's position in the sequence (0-based)
-    frames = [{"frame": int(i) + 1, "index": int(i), "source_pose": str(src) if src else name, "name": name,
+    # paths are recorded as text: a path that is not valid UTF-8 keeps U+FFFD for its undecodable
+    # bytes, as strict JSON readers refuse the lone surrogates Python holds them as
+    frames = [{"frame": int(i) + 1, "index": int(i), "source_pose": text_name(src) if src else name, "name": name,
                "output": str(outputs[min(k, len(outputs) - 1)].name)}
               for k, (i, name, src) in enumerate(zip(idx, names, srcs))]
-    manifest = {"format": "dtviewer-transfer", "version": 1, "source": str(source),
-                "target": str(target), "correspondence": str(correspondence) if correspondence else None,
+    manifest = {"format": "dtviewer-transfer", "version": 1, "source": text_name(source),
+                "target": text_name(target), "correspondence": text_name(correspondence) if correspondence else None,
                 "anchor": anchor, "output_format": output_format, "fps": fps, "frames": frames}
     manifest.update(extra or {})
     return manifest
@@ -591,8 +595,8 @@ def _glb_iter(path: Path, base: np.ndarray, F: np.ndarray, targets, n_targets: i
         raise ExportError(f"{where}: sparse must be True, False or 'auto', got {sparse!r}")
     if n_targets == 0:
         raise ExportError(f"{where}: nothing to write (no frames / blendshapes)")
-    return _glb_build(path, base, F, targets, n_targets, target_names, weights, frame_names, fps,
-                      interp, sparse, normals, normal_targets)
+    return _glb_build(path, base, F, targets, n_targets, [text_name(s) for s in target_names], weights,
+                      [text_name(s) for s in frame_names], fps, interp, sparse, normals, normal_targets)
 
 
 def _glb_build(path, base, F, targets, n_targets, target_names, weights, frame_names, fps,

@@ -23,6 +23,7 @@ from typing import Iterable, Sequence
 
 import numpy as np
 from .errors import DtviewerError, DtviewerWarning
+from .names import text_name
 from .weld import weld
 
 MESH_SUFFIXES = (".obj", ".ply", ".off", ".stl", ".glb", ".gltf")
@@ -482,7 +483,7 @@ def _read_mesh(path: Path, V: np.ndarray, F: np.ndarray, notes: list[str], valid
         warnings.warn(f"{path}: {msg}", MeshWarning, stacklevel=3)
     if validate:
         notes = notes + validate_mesh(V, F, path)
-    return Mesh(V, F, name=path.stem, path=path, notes=notes)
+    return Mesh(V, F, name=text_name(path.stem), path=path, notes=notes)
 
 
 _GLTF_TYPES = {5120: "i1", 5121: "u1", 5122: "<i2", 5123: "<u2", 5125: "<u4", 5126: "<f4"}
@@ -663,7 +664,7 @@ def _stl_pose(path: Path, reference: Mesh) -> Mesh:
                         f"{corners[k].tolist()}, another triangle at {V[flat[k]].tolist()}; the triangles "
                         "are not the reference's in its order. Export the poses from the reference mesh "
                         "without reordering its triangles (or as OBJ, PLY or glTF).")
-    return Mesh(V, Fr, name=path.stem, path=path)
+    return Mesh(V, Fr, name=text_name(path.stem), path=path)
 
 
 def _merge_stl_corners(V: np.ndarray, F: np.ndarray) -> tuple[np.ndarray, np.ndarray, str | None]:
@@ -1263,7 +1264,7 @@ def load_npz_poses(path: str | os.PathLike, n_vertices: int | None = None) -> Po
         raise MeshError(f"{path}: frame {int(np.flatnonzero(bad)[0])} has non-finite coordinates (NaN or inf).")
     check_coordinates(V, str(path), "pose vertices")
     if "names" in data:
-        names = string_list(data["names"], str(path), MeshError, "names")
+        names = [text_name(n) for n in string_list(data["names"], str(path), MeshError, "names")]
         if len(names) != len(V):
             raise MeshError(f"{path}: 'names' has {len(names)} entries for {len(V)} frames; give one name "
                             "per frame, or leave 'names' out.")
@@ -1273,7 +1274,7 @@ def load_npz_poses(path: str | os.PathLike, n_vertices: int | None = None) -> Po
             except UnsafeNameError as exc:
                 raise MeshError(f"{path}: frame {i}: {exc} Frame names become output file names.") from None
     else:
-        names = [f"{path.stem}-{i + 1:04d}" for i in range(len(V))]   # frame 1 is -0001
+        names = [text_name(f"{path.stem}-{i + 1:04d}") for i in range(len(V))]   # frame 1 is -0001
     return PoseSequence(V, names, [path] * len(V))
 
 
@@ -1307,7 +1308,7 @@ def load_poses(specs: Sequence[str | os.PathLike] | str | os.PathLike, reference
             continue
         fast = _read_obj_fast(p, known_faces) if p.suffix.lower() == ".obj" and p.is_file() else None
         if fast is not None:
-            mesh = Mesh(fast[0], fast[1], name=p.stem, path=p)
+            mesh = Mesh(fast[0], fast[1], name=text_name(p.stem), path=p)
         elif p.suffix.lower() == ".stl":
             mesh = _stl_pose(p, reference)
         else:
@@ -1336,7 +1337,7 @@ def load_poses(specs: Sequence[str | os.PathLike] | str | os.PathLike, reference
         if fast is not None:
             known_faces = (fast[2], reference.faces)
         frames.append(mesh.vertices)
-        names.append(p.stem)
+        names.append(text_name(p.stem))   # a name, not a path: valid text for every output
         where.append(p)
     if not frames:
         raise MeshError(f"{', '.join(map(str, specs))}: no poses found; pass mesh files, a folder, a glob or "

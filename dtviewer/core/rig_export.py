@@ -29,6 +29,7 @@ import numpy as np
 
 from . import export
 from .atomic import StagedOutput, atomic_write, check_storable
+from .names import text_name
 from .progress import Progress, Work
 from .subspace import TargetBasis, weights_csv
 
@@ -98,7 +99,8 @@ def export_rig_sequence(outdir: str | os.PathLike | StagedOutput, target_faces: 
     """
     W = np.asarray(weights, np.float64)
     V = np.asarray(vertices, np.float64)
-    names = [str(s) for s in frame_names]
+    names = [text_name(s) for s in frame_names]     # CSV rows, GLB and USD names: valid text
+    rig = _with_text_names(rig)
     if fmt not in export.FORMATS:
         raise export.ExportError(f"unknown export format {fmt!r}; choose one of {', '.join(export.FORMATS)}")
     if W.ndim != 2 or W.shape != (len(names), rig.K):
@@ -125,6 +127,17 @@ def export_rig_sequence(outdir: str | os.PathLike | StagedOutput, target_faces: 
         return (yield from _write(outdir, *args))
     with StagedOutput(outdir, files, force=force, manifest=export.MANIFEST, error=export.ExportError) as out:
         return (yield from _write(out, *args))
+
+
+def _with_text_names(rig: TargetBasis) -> TargetBasis:
+    """``rig`` with its blendshape names as valid text (the stems of a rig folder's files may hold
+    undecodable bytes, which ``weights.csv``'s header and the GLB's ``targetNames`` cannot store)."""
+    names = [text_name(s) for s in rig.names]
+    if names == [str(s) for s in rig.names]:
+        return rig
+    import dataclasses
+
+    return dataclasses.replace(rig, names=names)
 
 
 def _write(out: StagedOutput, target_faces, rig, W, V, names, fmt, normals, fps, meters_per_unit, name, fit,

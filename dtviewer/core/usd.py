@@ -50,7 +50,7 @@ import numpy as np
 from .atomic import atomic_write_bytes
 from .errors import DtviewerError
 from .meshio import VertexNormals
-from .names import unique_identifiers, usd_identifier
+from .names import text_name, unique_identifiers, usd_identifier
 from .progress import Progress, Work
 
 #: file suffixes written as USD, and which are text
@@ -146,7 +146,7 @@ def usd_sequence_iter(path: str | os.PathLike, faces: np.ndarray, vertices: np.n
     if blendshapes is not None:
         _check_blendshapes(where, blendshapes, n, len(V))
     require_pxr()
-    return _build(path, F, V, base, [str(s) for s in names], fps, normals, blendshapes, meters_per_unit,
+    return _build(path, F, V, base, [text_name(s) for s in names], fps, normals, blendshapes, meters_per_unit,
                   usd_identifier(name if name is not None else path.stem, "sequence"))
 
 
