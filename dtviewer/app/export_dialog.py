@@ -69,10 +69,7 @@ def _solves_as_in_process(transfer: Transfer, frames: int) -> bool:
 
     if not isinstance(transfer._factor, ShippedFactor):
         return True
-    if not transfer._multi_pays(frames):
-        return False
-    batch = transfer.batch_size()
-    return min(batch, frames) >= transfer.MULTI_MIN and (frames % batch or batch) >= transfer.MULTI_MIN
+    return all(multi for _, _, multi in transfer.sequence_batches(frames))
 
 
 class ExportDialog(QtWidgets.QDialog):

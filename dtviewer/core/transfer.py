@@ -987,6 +987,16 @@ class Transfer:
                          if self.source is not None else 1)
         return max(1, min(self.BATCH, int(self.BATCH_BYTES // max(per_pose, 1))))
 
+    def sequence_batches(self, total: int) -> list[tuple[int, int, bool]]:
+        """How :meth:`sequence` solves ``total`` poses: its batches ``(start, stop, multi)``, poses
+        ``start:stop`` together, with the multi-column solve when ``multi`` (the sequence's work
+        repays its kernels, :meth:`_multi_pays`, and the batch has at least :attr:`MULTI_MIN`
+        poses; a machine without it solves such a batch with the factor's own solve)."""
+        multi = self._multi_pays(total) if self.source is not None else False
+        batch = self.batch_size()
+        return [(start, min(start + batch, total), multi and min(start + batch, total) - start >= self.MULTI_MIN)
+                for start in range(0, total, batch)]
+
     def sequence(self, source_poses: Iterable[np.ndarray],
                  constraint_positions: Sequence[np.ndarray] | None = None, *,
                  precision: str = "float64") -> Work[np.ndarray]:
@@ -1001,11 +1011,8 @@ class Transfer:
         poses = list(source_poses) if not isinstance(source_poses, np.ndarray) else source_poses
         total = len(poses)
         out = np.empty((total, self.target.n_vertices, 3))
-        multi = self._multi_pays(total) if self.source is not None else False
-        batch = self.batch_size()
-        for start in range(0, total, batch):
+        for start, stop, multi in self.sequence_batches(total):
             t0 = time.perf_counter()
-            stop = min(start + batch, total)
             ws = self._workspace(stop - start, precision)
             for i, P in enumerate(poses[start:stop]):
                 np.subtract(self._check_pose(P), self._src_origin, out=ws["W"][:, i])
