@@ -1,0 +1,260 @@
+"""A small deformation transfer on a coarse copy of the target: the viewer's scrubbing preview.
+
+A million-triangle target costs a few tenths of a second per pose (one back-substitution of its
+million unknowns), too slow to follow a slider.  A coarse copy of the target whose vertices are a
+subset of the full target's (the viewer's interaction proxy: ``faces (k, 3)`` over ``vertex_map
+(p,)`` full vertices) gets a transfer of its own, built once from the full one
+(:class:`ProxyTransfer`), whose poses cost a few milliseconds.  Its result is an approximation of
+the full transfer at the proxy's vertices, drawn while the full frame is being solved; it is never
+a result (nothing is exported, cached or picked from it).
+
+Triangle map.  Each proxy triangle takes the pairs of one full target triangle: of the
+:data:`CANDIDATES` full triangles whose centroids are nearest the proxy triangle's centroid (in the
+references), the nearest whose normal is within 60 degrees of the proxy triangle's (the nearest of
+all when none is).  So it is driven by the source triangles that drive the full target there; a
+proxy triangle over an unmatched region is unmatched too and keeps its shape with the same
+``unmatched_weight`` (the identity term, see :mod:`dtviewer.core.transfer`).  On a proxy equal to
+the full mesh every triangle takes its own pairs: the proxy transfer is the full one.
+
+Placement.  The full transfer moves each part's vertex centroid by the centroid anchor's
+displacement (:meth:`~dtviewer.core.transfer.Transfer.part_displacements`).  The proxy is solved
+with no anchor of its own and then translated, per part, so that its *weighted* vertex centroid
+moves by the full part's displacement, each proxy vertex weighted by how many of the full target's
+vertices are nearest to it (it stands for them), the weights nudged so that the weighted reference
+centroid is exactly those full vertices' mean: the proxy's centroid is then the full centroid's
+estimate (exact for an affine pose), and the proxy frame does not jump when the full frame
+replaces it.  A part with a pin
+is not translated (as in the full transfer).  On a partly matched target (some triangles
+unmatched, ``unmatched_weight > 0``) a part with pairs is placed as the full transfer places it:
+the median over its (sampled) pairs of the matched triangles' centroid displacements follows the
+displacement.
+
+Pins.  A pinned full vertex that is a proxy vertex pins that proxy vertex at its position; one
+that is not pins the nearest proxy vertex (in the reference), moved by the pin's displacement from
+its reference position.  Two pins on one proxy vertex: the first counts.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from .meshio import Mesh
+from .progress import Progress, Work, run
+from .transfer import PLACEMENT_PAIRS, Transfer, TransferError
+
+#: full triangles looked at per proxy triangle (nearest centroids first)
+CANDIDATES = 8
+#: a candidate's unit normal must have at least this dot product with the proxy triangle's
+NORMAL_DOT = 0.5
+
+
+def _unit_normals(V: np.ndarray, F: np.ndarray) -> np.ndarray:
+    N = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
+    length = np.linalg.norm(N, axis=1)
+    return N / np.where(length > 0, length, 1.0)[:, None]
+
+
+def nearest_full_triangles(full_vertices: np.ndarray, full_faces: np.ndarray, proxy_vertices: np.ndarray,
+                           proxy_faces: np.ndarray, candidates: int = CANDIDATES) -> np.ndarray:
+    """For each proxy triangle ``(k,)`` the full triangle standing for it (see the module docstring)."""
+    from scipy.spatial import cKDTree
+
+    V, F = np.asarray(full_vertices, np.float64), np.asarray(full_faces, np.int64)
+    Vp, Fp = np.asarray(proxy_vertices, np.float64), np.asarray(proxy_faces, np.int64)
+    c_full = (V[F[:, 0]] + V[F[:, 1]] + V[F[:, 2]]) / 3.0
+    c_proxy = (Vp[Fp[:, 0]] + Vp[Fp[:, 1]] + Vp[Fp[:, 2]]) / 3.0
+    k = int(min(max(candidates, 1), len(F)))
+    _, idx = cKDTree(c_full).query(c_proxy, k=k)
+    idx = np.asarray(idx, np.int64).reshape(len(Fp), k)
+    n_full = _unit_normals(V, F)
+    n_proxy = _unit_normals(Vp, Fp)
+    dots = np.einsum("kcj,kj->kc", n_full[idx], n_proxy)
+    ok = dots >= NORMAL_DOT
+    first = np.where(ok.any(axis=1), ok.argmax(axis=1), 0)
+    return idx[np.arange(len(Fp)), first]
+
+
+class ProxyTransfer:
+    """The transfer onto a proxy of the full transfer ``full``'s target (see the module docstring).
+
+    Parameters
+    ----------
+    full : the full target's :class:`~dtviewer.core.transfer.Transfer` (built with ``source=``;
+        anchor ``"centroid"`` or ``"none"``); its pairs, unmatched weight, cuts setting, pins and
+        backend are the proxy's
+    proxy_faces : (k, 3) triangles over the proxy's vertices
+    vertex_map : (p,) the full target vertex of each proxy vertex (distinct)
+
+    Attributes
+    ----------
+    transfer : the proxy's own :class:`~dtviewer.core.transfer.Transfer`
+    vertices : (p, 3) the proxy's reference positions (the full target's at ``vertex_map``)
+    pairs : (k', 2) its (source triangle, proxy triangle) pairs
+    build_seconds : time to build it
+    """
+
+    def __init__(self, full: Transfer, proxy_faces: np.ndarray, vertex_map: np.ndarray) -> None:
+        run(self._prepare(full, proxy_faces, vertex_map))
+
+    @classmethod
+    def prepare(cls, full: Transfer, proxy_faces: np.ndarray, vertex_map: np.ndarray) -> Work["ProxyTransfer"]:
+        """The same as long work: yields ``Progress("proxy-transfer", ...)`` items (the proxy's
+        factorization's too) and returns the object.  Cancel with ``.close()``."""
+        self = cls.__new__(cls)
+        yield from self._prepare(full, proxy_faces, vertex_map)
+        return self
+
+    def _prepare(self, full: Transfer, proxy_faces, vertex_map) -> Work[None]:
+        from scipy.spatial import cKDTree
+
+        t0 = time.perf_counter()
+        if full.source is None:
+            raise TransferError("the proxy transfer needs a full transfer built with source=")
+        mode = full.anchor[0]
+        if mode not in ("centroid", "none"):
+            raise TransferError(f"the proxy transfer follows the centroid anchor or none, not {mode!r}")
+        target = full.target
+        vmap = np.asarray(vertex_map, np.int64).ravel()
+        Fp = np.asarray(proxy_faces, np.int64).reshape(-1, 3)
+        if vmap.size == 0 or len(Fp) == 0:
+            raise TransferError("the proxy has no triangles")
+        if vmap.min() < 0 or vmap.max() >= target.n_vertices or len(np.unique(vmap)) != len(vmap):
+            raise TransferError("the proxy's vertex map must name distinct vertices of the target")
+        if Fp.min() < 0 or Fp.max() >= len(vmap):
+            raise TransferError("the proxy's faces name vertices it does not have")
+        self.full = full
+        self.vertex_map = vmap
+        self.faces = Fp
+        self.vertices = Vp = target.vertices[vmap]
+        steps = 3
+        yield Progress("proxy-transfer", 0, steps, "proxy transfer: triangle map")
+        tri = nearest_full_triangles(target.vertices, target.faces, Vp, Fp)
+        # every pair of the full triangle standing for each proxy triangle, renamed to the proxy's
+        P = full.pairs
+        order = np.argsort(P[:, 1], kind="stable")
+        sorted_t = P[order, 1]
+        lo = np.searchsorted(sorted_t, tri, side="left")
+        hi = np.searchsorted(sorted_t, tri, side="right")
+        count = hi - lo
+        proxy_tri = np.repeat(np.arange(len(Fp)), count)
+        starts = np.repeat(lo - np.concatenate([[0], np.cumsum(count)[:-1]]), count)
+        rows = order[starts + np.arange(len(proxy_tri))]
+        self.pairs = np.stack([P[rows, 0], proxy_tri], axis=1).astype(np.int64)
+        self.full_triangles = tri
+        if len(self.pairs) == 0:
+            raise TransferError("no proxy triangle lies over a matched triangle of the target")
+        # pins: on the proxy vertex itself, else on the nearest proxy vertex (first pin wins)
+        tree = cKDTree(Vp)
+        pins = np.asarray(full.constraints, np.int64)
+        where = np.full(target.n_vertices, -1, np.int64)
+        where[vmap] = np.arange(len(vmap))
+        q = where[pins] if len(pins) else pins
+        if len(pins) and (q < 0).any():
+            q = q.copy()
+            q[q < 0] = tree.query(target.vertices[pins[q < 0]])[1]
+        _, first = np.unique(q, return_index=True) if len(q) else (q, q)
+        self._pin_rows = np.sort(first).astype(np.int64)             # the full pins that count
+        self._pin_vertices = q[self._pin_rows]
+        self._pin_offsets = Vp[self._pin_vertices] - target.vertices[pins[self._pin_rows]]
+        yield Progress("proxy-transfer", 1, steps, f"proxy transfer: {len(Fp):,} triangles, "
+                       f"{len(self.pairs):,} pairs")
+        self.transfer = yield from Transfer.prepare(
+            Mesh(Vp, Fp, name="proxy"), self.pairs, source=full.source, anchor="none",
+            constraints=self._pin_vertices if len(self._pin_vertices) else None,
+            unmatched_weight=full.unmatched_weight, keep_cuts=full.keep_cuts, backend=full.backend)
+        yield Progress("proxy-transfer", 2, steps, "proxy transfer: placement")
+        # placement: each proxy part's weighted centroid follows its full part's displacement
+        T = self.transfer
+        lab = T._layout.labels if T._weld is None else T._layout.labels[T._weld.inverse]
+        self._labels = lab                                          # (p,) proxy part of each vertex
+        n_comp = len(T._layout.translate)
+        full_pos = full._mesh.vertices + full._origin               # what the full centroids average
+        used = np.zeros(len(Vp), bool)                              # each full vertex stands with the
+        used[Fp.ravel()] = True                                     # nearest proxy vertex a face uses
+        on_faces = np.flatnonzero(used)
+        near = on_faces[cKDTree(Vp[on_faces]).query(full_pos)[1]]
+        w = np.bincount(near, minlength=len(Vp)).astype(np.float64)
+        sums = np.bincount(lab, weights=w, minlength=n_comp)
+        w = np.where(sums[lab] > 0, w, 1.0)                         # a part no full vertex is near: plain mean
+        sums = np.bincount(lab, weights=w, minlength=n_comp)
+        w = w / sums[lab]
+        # ... nudged (least change) so that each part's weighted reference centroid is exactly the
+        # mean of the full vertices nearest to it: then an affine pose moves the estimate exactly
+        # as it moves the full centroid
+        lab_full = lab[near]
+        count = np.bincount(lab_full, minlength=n_comp)
+        for c in np.flatnonzero(count):
+            members = np.flatnonzero(lab == c)
+            if len(members) < 4:
+                continue
+            goal = full_pos[lab_full == c].mean(axis=0)
+            A = np.vstack([np.ones(len(members)), Vp[members].T])          # (4, p_c)
+            r = np.concatenate([[0.0], goal - w[members] @ Vp[members]])
+            w[members] += A.T @ np.linalg.lstsq(A @ A.T, r, rcond=None)[0]
+        self._weights = w
+        self._ref_centroids = self._centroids(Vp)
+        self._translate = T._layout.translate
+        # the full part each proxy part follows: the one most of its vertices belong to
+        f_lab = full._layout.labels if full._weld is None else full._layout.labels[full._weld.inverse]
+        f_of = f_lab[vmap]
+        self._full_part = np.zeros(n_comp, np.int64)
+        for c in range(n_comp):
+            members = f_of[lab == c]
+            if len(members):
+                self._full_part[c] = np.bincount(members).argmax()
+        # a partly matched target: parts with pairs placed by the median of their matched
+        # triangles' centroid displacements, as the full transfer places its parts
+        self._median_parts = []
+        if full._partial:
+            Tp = T.pairs
+            k = len(Tp)
+            sample = (np.arange(k) if k <= PLACEMENT_PAIRS
+                      else np.unique(np.linspace(0, k - 1, PLACEMENT_PAIRS).round().astype(np.int64)))
+            faces = Fp[Tp[sample, 1]]
+            comp = lab[faces[:, 0]]
+            for c in np.unique(comp):
+                f = faces[comp == c]
+                self._median_parts.append((int(c), f, (Vp[f[:, 0]] + Vp[f[:, 1]] + Vp[f[:, 2]]) / 3.0))
+        self.build_seconds = time.perf_counter() - t0
+        yield Progress("proxy-transfer", steps, steps, f"proxy transfer built in {self.build_seconds:.2f} s")
+
+    @property
+    def n_vertices(self) -> int:
+        return len(self.vertex_map)
+
+    def _centroids(self, X: np.ndarray) -> np.ndarray:
+        n_comp = len(self.transfer._layout.translate)
+        return np.stack([np.bincount(self._labels, self._weights * X[:, j], minlength=n_comp)
+                         for j in range(3)], axis=1)
+
+    def pose(self, source_pose: np.ndarray, constraint_positions: np.ndarray | None = None) -> np.ndarray:
+        """The proxy's vertices ``(p, 3)`` for ``source_pose (n_s, 3)``; ``constraint_positions (c, 3)``
+        the full transfer's pins' positions (as for the full :meth:`Transfer.pose`)."""
+        P = np.asarray(source_pose, np.float64)
+        cp = None
+        if len(self._pin_rows):
+            if constraint_positions is None:
+                pos = self.full.target.vertices[self.full.constraints]
+            else:
+                pos = np.asarray(constraint_positions, np.float64)
+                if pos.shape != (len(self.full.constraints), 3):
+                    raise TransferError(f"constraint positions must be ({len(self.full.constraints)}, 3), "
+                                        f"got {pos.shape}")
+            cp = pos[self._pin_rows] + self._pin_offsets
+        X = self.transfer.pose(P, cp)
+        if self.full.anchor[0] == "centroid":
+            d = np.asarray(self.full.part_displacements(P), np.float64)
+            d = d[self._full_part] if d.ndim == 2 else np.broadcast_to(d, (len(self._full_part), 3))
+        else:
+            d = np.zeros((len(self._full_part), 3))
+        shift = d + self._ref_centroids - self._centroids(X)
+        for c, f, c_ref in self._median_parts:
+            moved = (X[f[:, 0]] + X[f[:, 1]] + X[f[:, 2]]) / 3.0 - c_ref
+            shift[c] = d[c] - np.partition(moved.T, len(f) // 2, axis=1)[:, len(f) // 2]
+        shift[~self._translate] = 0.0
+        X += shift[self._labels]
+        if cp is not None:          # pins land exactly where asked
+            X[self._pin_vertices] = cp
+        return X
