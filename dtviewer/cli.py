@@ -182,11 +182,11 @@ class _Warnings:
     def __enter__(self) -> "_Warnings":
         import warnings
 
+        from dtviewer.core.errors import warning_filters
+
         self._catch = warnings.catch_warnings()
         self._catch.__enter__()
-        warnings.simplefilter("always")
-        warnings.filterwarnings("ignore", category=DeprecationWarning)
-        warnings.filterwarnings("ignore", category=PendingDeprecationWarning)
+        warning_filters()            # the batch's tasks report theirs under the same filters
         warnings.showwarning = self.show
         return self
 

@@ -378,12 +378,68 @@ def _failure(exc: BaseException) -> dict:
             "traceback": "".join(traceback.format_exception(exc))}
 
 
+#: the warnings of the tasks running in this process's threads (a Dask worker's), see _thread_warnings
+_CAUGHT = threading.local()
+_CAUGHT_LOCK = threading.Lock()
+_capturing = 0                     # tasks in this process's threads collecting their warnings now
+_saved_warnings: tuple | None = None      # (filters, showwarning) before the first of them
+_shown_before = None               # where the warnings of other threads go meanwhile
+
+
+def _route_warning(message, category, filename, lineno, file=None, line=None):
+    """``warnings.showwarning`` while tasks collect theirs: a collecting thread's warning goes into
+    its task's list, any other thread's where it went before."""
+    import warnings
+
+    caught = getattr(_CAUGHT, "texts", None)
+    if caught is not None:
+        caught.append(str(message))
+        return
+    show = _shown_before if _shown_before is not None and _shown_before is not _route_warning \
+        else warnings._showwarning_orig
+    show(message, category, filename, lineno, file, line)
+
+
+def _thread_warnings(task_fn, args, kwargs) -> tuple[dict, list[str]]:
+    """Run ``task_fn`` in a thread that shares the warnings state with others (a Dask worker's):
+    the process's filters are :func:`~dtviewer.core.errors.warning_filters` and its
+    ``showwarning`` :func:`_route_warning` while any task collects (restored when the last one
+    ends), and each task gets the warnings raised in its own thread."""
+    import warnings
+
+    from .errors import warning_filters
+
+    global _capturing, _saved_warnings, _shown_before
+    with _CAUGHT_LOCK:
+        if _capturing == 0:
+            _saved_warnings = (list(warnings.filters), warnings.showwarning)
+            _shown_before = warnings.showwarning
+            warning_filters()
+        warnings.showwarning = _route_warning      # again: another thread's catch_warnings may have reset it
+        _capturing += 1
+    _CAUGHT.texts = texts = []
+    try:
+        return task_fn(*args, **kwargs), texts
+    finally:
+        _CAUGHT.texts = None
+        with _CAUGHT_LOCK:
+            _capturing -= 1
+            if _capturing == 0:
+                filters, show = _saved_warnings
+                warnings.filters[:] = filters
+                warnings._filters_mutated()
+                warnings.showwarning = show
+                _saved_warnings = None
+
+
 def _with_warnings(task_fn):
     """A task whose warnings (a mesh's notes, the float32 precision warning...) go into its record
     as ``"warnings"`` (one text each, in the order first seen), for the command to print as its
-    own lines, instead of onto the worker's stderr as raw Python warnings.  Only where the task
-    runs on its process's main thread (the local pool, in-process runs): a thread of a Dask worker
-    shares the warnings state with the other tasks, so its warnings stay the worker's."""
+    own lines, instead of onto the worker's stderr (or a Dask worker's log) as raw Python warnings.
+    On its process's main thread (the local pool, in-process runs) the task runs inside
+    ``warnings.catch_warnings``; in another thread (a Dask worker's, whose threads share the
+    warnings state) each task collects the warnings of its own thread (:func:`_thread_warnings`).
+    Both under the filters the commands use (:func:`~dtviewer.core.errors.warning_filters`)."""
     import functools
 
     @functools.wraps(task_fn)
@@ -391,14 +447,16 @@ def _with_warnings(task_fn):
         import threading
         import warnings
 
+        from .errors import warning_filters
+
         if threading.current_thread() is not threading.main_thread():
-            return task_fn(*args, **kwargs)
-        with warnings.catch_warnings(record=True) as caught:
-            warnings.simplefilter("always")
-            warnings.filterwarnings("ignore", category=DeprecationWarning)
-            warnings.filterwarnings("ignore", category=PendingDeprecationWarning)
-            record = task_fn(*args, **kwargs)
-        texts = list(dict.fromkeys(str(w.message) for w in caught))
+            record, found = _thread_warnings(task_fn, args, kwargs)
+        else:
+            with warnings.catch_warnings(record=True) as caught:
+                warning_filters()
+                record = task_fn(*args, **kwargs)
+            found = [str(w.message) for w in caught]
+        texts = list(dict.fromkeys(found))
         return {**record, "warnings": texts} if texts else record
 
     return run

@@ -52,6 +52,18 @@ class DtviewerWarning(UserWarning):
     """Input was usable but was changed or is suspicious; the message starts with the file."""
 
 
+def warning_filters() -> None:
+    """Set the warning filters under which the commands and the batch's tasks report warnings (call
+    it inside a ``warnings.catch_warnings()``, which restores the filters after): every warning
+    each time it is raised (whoever reports them says a repeated text once), deprecations left out
+    (they are for the developers of the libraries, not for the user)."""
+    import warnings
+
+    warnings.simplefilter("always")
+    warnings.filterwarnings("ignore", category=DeprecationWarning)
+    warnings.filterwarnings("ignore", category=PendingDeprecationWarning)
+
+
 class Interrupted(KeyboardInterrupt):
     """Ctrl-C (SIGINT) or SIGTERM: stop, clean up temporary files, exit 130 / 143."""
 

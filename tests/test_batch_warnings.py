@@ -1,0 +1,130 @@
+"""A batch task's warnings come back with its result wherever it runs: on the local pool (the
+process's main thread) and in a Dask worker's threads, which share the warnings state, each task
+gets the warnings of its own thread, and the command prints them as its ``batch: <pair>: warning:``
+lines and keeps them in the report."""
+
+from __future__ import annotations
+
+import json
+import threading
+import warnings
+
+import numpy as np
+import pytest
+
+from dtviewer.cli import main
+from dtviewer.core import batch
+from dtviewer.core.errors import DtviewerWarning
+from dtviewer.core.meshio import write_obj
+from meshes import bend_twist
+from test_transfer_cuts import opened, slit_grid
+
+
+def test_threads_of_one_process_each_get_their_own_warnings():
+    """Two tasks in two threads at once (a Dask worker's): each record has its own warnings only,
+    a repeated one once, again in a second run of the same code; another thread's warning meanwhile
+    goes where it went before; the filters and showwarning are restored after."""
+    both = threading.Barrier(2)
+
+    @batch._with_warnings
+    def task(name):
+        warnings.warn(f"{name}: first", DtviewerWarning)
+        both.wait(10)                                  # the two tasks collect at the same time
+        warnings.warn(f"{name}: first", DtviewerWarning)
+        warnings.warn(f"{name}: second", RuntimeWarning)
+        both.wait(10)
+        return {"name": name}
+
+    records = {}
+    shown = []
+    with warnings.catch_warnings():
+        warnings.simplefilter("default")
+        warnings.showwarning = lambda message, *a, **k: shown.append(str(message))
+        before = (list(warnings.filters), warnings.showwarning)
+        for _ in range(2):                             # the same lines again: said again
+            threads = [threading.Thread(target=lambda n=n: records.__setitem__(n, task(n))) for n in "ab"]
+            for t in threads:
+                t.start()
+            for t in threads:
+                t.join(30)
+            for n in "ab":
+                assert records[n] == {"name": n, "warnings": [f"{n}: first", f"{n}: second"]}
+        assert (list(warnings.filters), warnings.showwarning) == before
+        warnings.warn("the client's own", DtviewerWarning)
+    assert shown == ["the client's own"]
+
+
+def test_a_thread_s_warning_outside_the_tasks_goes_where_it_went_before():
+    inside, outside = threading.Event(), threading.Event()
+
+    @batch._with_warnings
+    def task():
+        inside.set()
+        outside.wait(10)
+        return {}
+
+    shown = []
+    with warnings.catch_warnings():
+        warnings.showwarning = lambda message, *a, **k: shown.append(str(message))
+        t = threading.Thread(target=lambda: shown.append(task()))
+        t.start()
+        inside.wait(10)
+        warnings.warn("not a task's", DtviewerWarning)     # main thread, while the task collects
+        outside.set()
+        t.join(30)
+    assert shown == ["not a task's", {}]
+
+
+@pytest.fixture
+def lips(tmp_path):
+    V, F, originals, copies = slit_grid()
+    write_obj(tmp_path / "face.obj", V, F)
+    for name, P in (("talk", np.stack([bend_twist(V, 0.4, 0.3), opened(V, copies)])),
+                    ("shout", np.stack([opened(V, copies), bend_twist(V, 0.2, 0.1)]))):
+        np.savez(tmp_path / f"{name}.npz", vertices=P, names=np.asarray(["a", "b"]))
+    (tmp_path / "job.toml").write_text("""version = 1
+[options]
+format = "npz"
+[sources]
+face = "face.obj"
+[[characters]]
+name = "lips"
+target = "face.obj"
+[[clips]]
+name = "talk"
+source = "face"
+poses = "talk.npz"
+[[clips]]
+name = "shout"
+source = "face"
+poses = "shout.npz"
+""")
+    return tmp_path
+
+
+def test_dask_worker_threads_report_their_warnings_as_local_workers_do(lips, capfd):
+    import distributed
+
+    root = lips
+    assert main(["batch", str(root / "job.toml"), "-o", str(root / "local"), "-q", "--workers", "1"]) == 0
+    local_err = capfd.readouterr().err
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=2, processes=False, dashboard_address=":0",
+                                  protocol="tcp", host="127.0.0.1") as cluster:
+        assert main(["batch", str(root / "job.toml"), "-o", str(root / "dask"), "-q",
+                     "--scheduler", cluster.scheduler_address]) == 0
+    err = capfd.readouterr().err
+    local = {r["clip"]: r for r in json.loads((root / "local" / "batch-report.json").read_text())["pairs"]}
+    dask = {r["clip"]: r for r in json.loads((root / "dask" / "batch-report.json").read_text())["pairs"]}
+    assert sum(r["factorized"] for r in dask.values()) == 1       # the other pair reused the solver
+    for runs, text in ((dask, err), (local, local_err)):
+        lines = text.splitlines()
+        for clip, pose in (("talk", 2), ("shout", 1)):
+            r = runs[clip]
+            # the target's seam note comes with its loading: the pair that factorized
+            seam = [w for w in r.get("warnings", []) if "lie exactly on another vertex" in w]
+            assert len(seam) == int(r["factorized"]) and r.get("warnings", []) == seam
+            assert f"share one position in the reference but move apart in pose {pose} " in r["warning"]
+            for w in seam + [r["warning"]]:
+                assert f"batch: lips/{clip}: warning: {w}" in lines
+        assert "dtviewer: warning:" not in text and "MeshWarning" not in text
+    assert {c: r["warning"] for c, r in dask.items()} == {c: r["warning"] for c, r in local.items()}
