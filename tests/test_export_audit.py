@@ -122,3 +122,79 @@ def test_a_rig_blendshape_file_name_that_is_not_utf8_gives_valid_text_in_every_o
     doc = strict_json(glb_json_bytes(out / "animation.glb"))
     assert doc["meshes"][0]["extras"]["targetNames"] == shapes
     assert doc["animations"][0]["extras"]["frameNames"] == frames
+
+
+# ---------------------------------------------------------------------------
+# glTF: key times, the 4 GiB limit of a GLB
+
+
+@pytest.fixture
+def tube_frames(rng):
+    V, F = cylinder(8, 6)
+    frames = np.stack([bend_twist(V, 0.1 * k, 0.05 * k) for k in range(1, 6)])
+    frames += rng.normal(scale=1e-3, size=frames.shape)    # every vertex moves: dense targets
+    return V, F, frames, [f"f{k}" for k in range(1, 6)]
+
+
+@pytest.mark.parametrize("fps", [1e300, 1e-40])
+def test_an_fps_whose_float32_key_times_are_not_increasing_is_refused_before_writing(tmp_path, tube_frames, fps):
+    """fps 1e300 gave times all 0.0 (the validator's ANIMATION_SAMPLER_INPUT_ACCESSOR_NON_INCREASING),
+    1e-40 times of inf (a ValueError from the JSON writer: an internal error)."""
+    from dtviewer.core.export import ExportError, write_glb_sequence
+
+    V, F, frames, names = tube_frames
+    with pytest.raises(ExportError, match="strictly increasing"):
+        write_glb_sequence(tmp_path / "s.glb", V, F, frames, names, fps)
+    assert list(tmp_path.iterdir()) == []
+    root = tmp_path / "cli"
+    write_obj(root / "ref.obj", V, F)
+    np.savez(root / "poses.npz", vertices=frames)
+    assert main(["transfer", "--source", str(root / "ref.obj"), "--target", str(root / "ref.obj"), "--poses",
+                 str(root / "poses.npz"), "-o", str(root / "out"), "--format", "glb", "--fps", repr(fps),
+                 "-q"]) == 2
+    assert not (root / "out").exists()
+
+
+@pytest.mark.parametrize("normals", [False, True])
+def test_glb_bytes_is_the_binary_chunk_written(tmp_path, tube_frames, normals):
+    from dtviewer.core.export import glb_bytes, write_glb_sequence
+
+    V, F, frames, names = tube_frames
+    data = write_glb_sequence(tmp_path / "s.glb", V, F, frames, names, normals=normals).read_bytes()
+    (n_json,) = struct.unpack("<I", data[12:16])
+    n_bin, kind = struct.unpack("<I4s", data[20 + n_json:28 + n_json])
+    assert kind == b"BIN\0" and len(data) == 28 + n_json + n_bin
+    assert n_bin == glb_bytes(len(V), len(F), len(frames), len(frames), len(frames), normals)
+
+
+def test_a_glb_over_4_gib_is_refused_before_writing(tmp_path, tube_frames, monkeypatch):
+    """The GLB header holds the file's length in 32 bits: past 4 GiB pygltflib's struct.pack failed
+    (an internal error after the whole solve)."""
+    from dtviewer.core import export
+
+    V, F, frames, names = tube_frames
+    monkeypatch.setattr(export, "GLB_MAX_BYTES", 4000)      # this small file is past it
+    with pytest.raises(export.ExportError, match="at most 4 GiB"):
+        export.write_glb_sequence(tmp_path / "s.glb", V, F, frames, names)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_a_transfer_export_whose_glb_cannot_hold_the_frames_is_refused_before_solving(tmp_path):
+    from dtviewer.core.export import ExportError
+    from dtviewer.core.meshio import Mesh
+    from dtviewer.core.transfer_export import export_transfer_iter
+    from meshes import grid
+
+    V, F = grid(250, 240)                    # 60,491 vertices: 726 kB per frame
+    target = Mesh(V, F, name="big")
+    frames = 6000                            # 4.1 GiB of morph targets, 137 MiB of weights
+    poses = np.broadcast_to(V, (frames,) + V.shape)    # never solved: no memory taken
+
+    class Unused:
+        def __getattr__(self, name):
+            raise AssertionError("the transfer ran")
+
+    with pytest.raises(ExportError, match=r"6000 frames of a 60491-vertex mesh take 4\.2 GiB"):
+        next(export_transfer_iter(tmp_path / "out", target, poses, [f"f{k}" for k in range(frames)],
+                                  transfer=Unused(), fmt="glb"))
+    assert not (tmp_path / "out").exists()

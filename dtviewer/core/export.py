@@ -35,6 +35,7 @@ from __future__ import annotations
 
 import math
 import os
+import struct
 import threading
 from dataclasses import dataclass
 from pathlib import Path
@@ -42,7 +43,7 @@ from typing import Sequence
 
 import numpy as np
 
-from .atomic import FLOAT32_MAX, OutputError, StagedOutput, atomic_save_npz, atomic_write_bytes, check_storable
+from .atomic import FLOAT32_MAX, OutputError, StagedOutput, atomic_save_npz, atomic_write, check_storable
 from .meshio import VertexNormals, obj_face_text, vertex_normals, write_obj, write_ply
 from .names import UnsafeNameError, safe_name, text_name, unique_names
 from .progress import Progress, Work, run
@@ -566,7 +567,7 @@ def _sequence_glb_iter(path: Path, base: np.ndarray, F: np.ndarray, V: np.ndarra
         N0 = _unit_normals(base, F)
         frame_normals = VertexNormals(F, len(base))
         normal_targets = (frame_normals(X) - N0 for X in V)
-    return _glb_iter(path, base, F, targets, len(V), [str(s) for s in names], np.eye(len(V)),
+    return _glb_iter(path, base, F, targets, len(V), [str(s) for s in names], np.eye(len(V), dtype=np.float32),
                      [str(s) for s in names], fps, interpolation, sparse, normals, normal_targets)
 
 
@@ -595,11 +596,58 @@ def _glb_iter(path: Path, base: np.ndarray, F: np.ndarray, targets, n_targets: i
         raise ExportError(f"{where}: sparse must be True, False or 'auto', got {sparse!r}")
     if n_targets == 0:
         raise ExportError(f"{where}: nothing to write (no frames / blendshapes)")
+    times = _key_times(where, weights.shape[0], fps)
+    smallest = glb_bytes(len(base), len(F), 0, weights.shape[0], n_targets, normals)
+    if smallest > GLB_MAX_BYTES:
+        raise ExportError(f"{where}: {weights.shape[0]} frames of {n_targets} morph targets take "
+                          f"{smallest / 2**30:.1f} GiB before any morph target's data, and a GLB holds at "
+                          f"most 4 GiB; nothing was written. {GLB_ADVICE}")
     return _glb_build(path, base, F, targets, n_targets, [text_name(s) for s in target_names], weights,
-                      [text_name(s) for s in frame_names], fps, interp, sparse, normals, normal_targets)
+                      [text_name(s) for s in frame_names], fps, times, interp, sparse, normals, normal_targets)
 
 
-def _glb_build(path, base, F, targets, n_targets, target_names, weights, frame_names, fps,
+#: the largest GLB: its header stores the file's length as an unsigned 32-bit integer
+GLB_MAX_BYTES = 2**32 - 1
+GLB_ADVICE = "Export the frames in several runs, or --format usd or obj (no size limit)."
+
+
+def glb_bytes(n_vertices: int, n_faces: int, dense_targets: int, frames: int, n_targets: int,
+              normals: bool) -> int:
+    """The binary payload of a GLB dtviewer writes (without its JSON, a few KiB) with
+    ``dense_targets`` morph targets stored dense (the others take no bytes when they move no
+    vertex): the base positions (and normals), the indices, the targets, the animation's times and
+    its ``frames x n_targets`` weights (one-hot frames: the weights grow with frames squared)."""
+    def pad(k: int) -> int:
+        return k + (-k % 4)
+
+    per_vertex = 12 * (2 if normals else 1)
+    index = 2 if n_vertices < 65535 else 4
+    return (per_vertex * n_vertices + pad(index * 3 * n_faces) + dense_targets * per_vertex * n_vertices
+            + 4 * frames + 4 * frames * n_targets)
+
+
+def check_glb_size(where: str, n_vertices: int, n_faces: int, frames: int, normals: bool) -> None:
+    """Refuse, before any work, a sequence GLB of ``frames`` frames (each a dense morph target) that
+    does not fit in a GLB's 4 GiB."""
+    size = glb_bytes(n_vertices, n_faces, frames, frames, frames, normals)
+    if size > GLB_MAX_BYTES:
+        raise ExportError(f"{where}: {frames} frames of a {n_vertices}-vertex mesh"
+                          f"{' with normals' if normals else ''} take {size / 2**30:.1f} GiB as a GLB, "
+                          f"which holds at most 4 GiB; nothing was written. {GLB_ADVICE}")
+
+
+def _key_times(where: str, frames: int, fps: float) -> np.ndarray:
+    """The animation's key times ``i / fps`` as float32, strictly increasing as glTF requires."""
+    with np.errstate(over="ignore"):
+        times = (np.arange(frames, dtype=np.float64) / fps).astype("<f4")
+    if not (np.isfinite(times).all() and (np.diff(times) > 0).all()):
+        raise ExportError(f"{where}: fps {fps:g} gives key times (frame / fps, stored as float32 in glTF) "
+                          "that are not finite and strictly increasing; nothing was written. Give a usual "
+                          "fps (24, 30, 60).")
+    return times
+
+
+def _glb_build(path, base, F, targets, n_targets, target_names, weights, frame_names, fps, times,
                interp, sparse, normals, normal_targets) -> Work[Path]:
     import pygltflib as g
 
@@ -620,9 +668,7 @@ def _glb_build(path, base, F, targets, n_targets, target_names, weights, frame_n
         morphs.append(t)
         yield Progress("export", k + 1, n_targets + 1, f"morph target {target_names[k]}")
     # delete_empty_keys in pygltflib drops None attributes (NORMAL, TEXCOORD_0, ...)
-    frames = weights.shape[0]
-    times = np.arange(frames, dtype=np.float64) / fps
-    t_acc = b.add(times.astype("<f4"), "SCALAR", _FLOAT, min_max=True)
+    t_acc = b.add(times, "SCALAR", _FLOAT, min_max=True)
     w_acc = b.add(np.ascontiguousarray(weights, "<f4").ravel(), "SCALAR", _FLOAT)
     gltf = g.GLTF2(
         asset=g.Asset(version="2.0", generator="dtviewer"),
@@ -642,8 +688,21 @@ def _glb_build(path, base, F, targets, n_targets, target_names, weights, frame_n
         bufferViews=b.views,
         buffers=[g.Buffer(byteLength=b.size)],
     )
-    gltf.set_binary_blob(b.bytes())
-    atomic_write_bytes(path, b"".join(gltf.save_to_bytes()))
+    # the GLB container (glTF 2.0, section 4.4), written part by part: the JSON chunk padded with
+    # spaces so the BIN chunk starts 4-byte aligned, the BIN chunk (its views already padded)
+    doc = gltf.gltf_to_json(separators=(",", ":"), indent=None).encode("utf-8")
+    doc += b" " * (-len(doc) % 4)
+    total = 12 + 8 + len(doc) + 8 + b.size
+    if total > GLB_MAX_BYTES:
+        raise ExportError(f"{path}: the GLB would take {total / 2**30:.1f} GiB, and a GLB holds at most 4 GiB; "
+                          f"nothing was written. {GLB_ADVICE}")
+    with atomic_write(path, "wb") as fh:
+        fh.write(struct.pack("<4sII", b"glTF", 2, total))
+        fh.write(struct.pack("<I4s", len(doc), b"JSON"))
+        fh.write(doc)
+        fh.write(struct.pack("<I4s", b.size, b"BIN\0"))
+        for part in b.parts:
+            fh.write(part)
     yield Progress("export", n_targets + 1, n_targets + 1, path.name)
     return path
 

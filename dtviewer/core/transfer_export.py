@@ -109,6 +109,9 @@ def export_transfer_iter(out: str | os.PathLike | StagedOutput, target, poses: n
     idx = list(range(len(names))) if indices is None else [int(i) for i in indices]
     extras = extra_names(markers is not None, correspondence is not None)
     planned = export.output_names(names, fmt) + extras
+    if fmt == "glb":   # before solving: a GLB holds at most 4 GiB
+        folder = out.folder if isinstance(out, StagedOutput) else Path(out)
+        export.check_glb_size(str(folder / planned[0]), target.n_vertices, target.n_faces, len(names), normals)
     if isinstance(out, StagedOutput):
         missing = [n for n in planned if n not in out.names]
         if missing:
