@@ -9,6 +9,11 @@ targets are the rig's blendshapes and whose animation keys the solved weights
 transfer is solved too and ``fit-error.csv`` says, per frame, how far the
 rig's result is from it (mean and max, % of the target's bounding-box
 diagonal): where the rig cannot express what the source does.
+
+``--keep-cuts`` builds the ``--source-basis`` rig (and solves the ``--fit-error`` free transfer)
+with the target's coincident vertices apart, so blendshapes can open a slit such as closed lips;
+the subspace solve itself joins nothing (a rig opens a slit if its blendshapes do).  A source cut
+that opens while the rig cannot open the target's is warned about, as the free transfer does.
 """
 
 from __future__ import annotations
@@ -67,6 +72,34 @@ def _free_transfer(args, source, target, mapping):
         raise InputError(f"{args.source} -> {args.target}: {exc}") from None
 
 
+def say_rig_opening_cut(args, solver, free, poses) -> str | None:
+    """Warn (one ``dtviewer: warning:`` line on stderr, whatever --quiet says) when a source cut
+    opens in a pose while no blendshape of the rig opens the target's (a rig built without
+    --keep-cuts is such a rig), or, with --fit-error, while the free transfer it is measured against
+    joins them; returns the warning (None: nothing to say)."""
+    import warnings
+
+    from dtviewer.core.subspace import RIG_JOINED
+    from dtviewer.core.weld import OpeningCutWarning
+
+    keep_cuts = bool(getattr(args, "keep_cuts", False))
+    cut = solver.opening_cut(poses.vertices)
+    if cut is not None:
+        fix = ("drive a rig whose blendshapes open them" if args.source_basis is None else
+               "give the source rig blendshapes that open them" if keep_cuts else
+               "pass --keep-cuts (the rig is then built with them apart)")
+        text = cut.message(poses.names[cut.pose], fix, joined=RIG_JOINED)
+    elif free is not None and (cut := free.opening_cut(poses.vertices)) is not None:
+        text = cut.message(poses.names[cut.pose], "pass --keep-cuts",
+                           joined="the free transfer that --fit-error measures the rig against joins the "
+                                  "target's cuts")
+    else:
+        return None
+    line = f"{args.source}: {text}"
+    warnings.warn(line, OpeningCutWarning, stacklevel=2)
+    return line
+
+
 #: the rig built by --source-basis, saved with the outputs
 RIG = "target-rig.npz"
 
@@ -117,9 +150,10 @@ def run_subspace(args, source, target, poses, mapping, fmt: str, out) -> int:
     weights, result = drive(solver.sequence(poses.vertices), "subspace", enabled=not args.quiet,
                             on_item=lambda p: per_pose.append(p.data["seconds"]))
     fit = None
+    if args.fit_error and free is None:
+        free = _free_transfer(args, source, target, mapping)
+    opening = say_rig_opening_cut(args, solver, free if args.fit_error else None, poses)
     if args.fit_error:
-        if free is None:
-            free = _free_transfer(args, source, target, mapping)
         free_result = drive(free.sequence(poses.vertices), "free transfer", enabled=not args.quiet)
         fit = rig_fit_error(result, free_result, target.vertices)
     t0 = time.perf_counter()
@@ -130,7 +164,8 @@ def run_subspace(args, source, target, poses, mapping, fmt: str, out) -> int:
         source_paths=poses.paths,
         manifest_extra={"rig": rig_from, "rig_built": args.source_basis is not None,
                         "objective": args.objective, "bounded": bool(args.bounded), "tikhonov": args.tikhonov,
-                        "unmatched_weight": args.unmatched_weight, "target_unmatched": partial["target_unmatched"]}),
+                        "unmatched_weight": args.unmatched_weight, "keep_cuts": bool(getattr(args, "keep_cuts", False)),
+                        "target_unmatched": partial["target_unmatched"]}),
         "write", enabled=not args.quiet)
     write_seconds = time.perf_counter() - t0
     out = out.folder
@@ -142,7 +177,8 @@ def run_subspace(args, source, target, poses, mapping, fmt: str, out) -> int:
                     "blendshapes": rig.K, "objective": args.objective, "bounded": bool(args.bounded),
                     "rig_seconds": rig_seconds, "precompute_seconds": solver.precompute_seconds,
                     "per_pose_seconds": per_pose, "write_seconds": write_seconds, "pairs": len(solver.pairs),
-                    "unmatched": partial, "fit_error": None if fit is None else {
+                    "unmatched": partial, "keep_cuts": bool(getattr(args, "keep_cuts", False)),
+                    "opening_cut": opening, "fit_error": None if fit is None else {
                         "csv": str(out / "fit-error.csv"), "mean_pct": fit[0].tolist(),
                         "max_pct": fit[1].tolist()}})
     elif not args.quiet:

@@ -641,10 +641,15 @@ def _transfer_pair(task: PairTask, out: Path, hashes: dict, poses_hashes: list, 
     source, target, solver, rig, factorized = _solver(task, hashes)
     poses = load_poses(task.poses, source)
     warning = None
-    cut = solver.opening_cut(poses.vertices) if rig is None else None
-    if cut is not None:
+    cut = solver.opening_cut(poses.vertices)
+    if cut is not None and rig is None:
         warning = (f"{task.source}: " + cut.message(poses.names[cut.pose], "set keep_cuts = true in the job's "
                                                      "options (or pass --keep-cuts)"))
+    elif cut is not None:              # no blendshape opens the target's cuts (see subspace.rig_opening_cut)
+        from .subspace import RIG_JOINED
+
+        warning = (f"{task.source}: " + cut.message(poses.names[cut.pose], "drive a rig whose blendshapes open "
+                                                     "them", joined=RIG_JOINED))
     old = read_manifest(out)
     _remove_partial_files(out)
     corr = None
@@ -671,7 +676,7 @@ def _transfer_pair(task: PairTask, out: Path, hashes: dict, poses_hashes: list, 
             target=task.target, correspondence=corr, anchor=o["anchor"], source_paths=poses.paths,
             manifest_extra={"rig": task.target_basis, "objective": o["objective"], "bounded": o["bounded"],
                             "tikhonov": o["tikhonov"], "unmatched_weight": o["unmatched_weight"],
-                            "target_unmatched": unmatched_share(target, solver.unmatched), **extra}))
+                            "keep_cuts": o["keep_cuts"], "target_unmatched": unmatched_share(target, solver.unmatched), **extra}))
         write_seconds = time.perf_counter() - t_write
     solve_seconds = time.perf_counter() - t_solve - write_seconds
     written = {p.name for p in files}

@@ -70,6 +70,7 @@ from .meshio import MESH_SUFFIXES, Mesh, as_mesh, bbox_diagonal, load_poses, nat
 from .progress import Progress, Work, run
 from .transfer import UNMATCHED_WEIGHT, Transfer, assemble, check_unmatched_weight, identity_mapping, unmatched_triangles
 from .errors import DtviewerError
+from .weld import OPENING_TOLERANCE, OpeningCut, opening_cut, weld
 
 OBJECTIVES = ("edge", "full")
 
@@ -277,7 +278,10 @@ def build_target_rig_iter(source, source_rig: TargetBasis, target, mapping=None,
     ``source`` is the source neutral (Mesh or (V, F)), ``source_rig`` its rig
     (``source_rig.neutral`` must be the source's vertices), ``mapping`` the
     triangle map (None: shared topology), ``transfer_kwargs`` go to
-    :class:`~dtviewer.core.transfer.Transfer` (anchor, backend); or pass an
+    :class:`~dtviewer.core.transfer.Transfer` (anchor, backend, unmatched_weight, keep_cuts: by
+    default the target's coincident vertices are joined, so every blendshape keeps a slit such as
+    closed lips shut, and the rig cannot open it; ``keep_cuts=True`` builds blendshapes that open it
+    as the source's do); or pass an
     already factorized ``transfer`` (built for this source and target) to
     reuse it.  Yields ``Progress("rig", 0, K, "factorized")`` once the
     transfer is ready, then ``Progress("rig", k + 1, K, name, {"index": k})``
@@ -373,6 +377,44 @@ def rig_fit_error(rig_vertices: np.ndarray, free_vertices: np.ndarray, reference
     if single:
         return float(mean[0]), float(worst[0])
     return mean, worst
+
+
+# ---------------------------------------------------------------------------
+# cuts: a slit (closed lips) opens in the rig's result only if a blendshape opens it
+
+#: what the rig-path warning says keeps the target's cuts shut (see :func:`rig_opening_cut`)
+RIG_JOINED = "no blendshape of the target's rig moves its coincident vertices apart, so its cuts stay shut"
+
+
+def rig_opens_cuts(rig: TargetBasis, tolerance: float = OPENING_TOLERANCE, chunk: int = 16) -> bool | None:
+    """Whether some blendshape of ``rig`` moves vertices that share one position in its neutral
+    apart (by more than ``tolerance`` times the neutral's bounding-box diagonal, as
+    :func:`~dtviewer.core.weld.opening_cut` measures): ``None`` when the neutral has no coincident
+    vertices.  The rig's result ``v(d)`` moves them as its blendshapes do, so a rig for which this
+    is False keeps every cut of the target shut, whatever the weights (a rig built by the welded
+    full transfer is such a rig: each copy gets its position's result)."""
+    if weld(rig.neutral) is None:
+        return None
+    for a in range(0, rig.K, chunk):
+        if opening_cut(rig.neutral, rig.neutral[None] + rig.basis[a:a + chunk], tolerance) is not None:
+            return True
+    return False
+
+
+def rig_opening_cut(source_vertices: np.ndarray, source_poses: np.ndarray, rig: TargetBasis,
+                    opens: bool | None = ...) -> OpeningCut | None:
+    """The first cut of the source reference ``source_vertices`` that opens in ``source_poses``
+    (:func:`~dtviewer.core.weld.opening_cut`) while the target's rig cannot open any of the
+    target's cuts (:func:`rig_opens_cuts` is False: the target has coincident vertices and no
+    blendshape moves them apart), else ``None``: the subspace transfer's counterpart of
+    :meth:`~dtviewer.core.transfer.Transfer.opening_cut`.  Its warning:
+    ``cut.message(pose_name, fix, joined=RIG_JOINED)``.  ``opens``: :func:`rig_opens_cuts` of the
+    rig when already known."""
+    if opens is ...:
+        opens = rig_opens_cuts(rig)
+    if opens is not False:
+        return None
+    return opening_cut(source_vertices, source_poses)
 
 
 # ---------------------------------------------------------------------------
@@ -819,6 +861,18 @@ class SubspaceTransfer:
                 yield Progress("pose", i + 1, total, f"pose {i + 1}/{total}",
                                {"index": i, "weights": W[i], "vertices": out[i], "seconds": per})
         return W, out
+
+    # -- cuts --------------------------------------------------------------
+
+    _opens = ...      # rig_opens_cuts(self.rig), computed on first use
+
+    def opening_cut(self, source_poses: np.ndarray) -> OpeningCut | None:
+        """The first source cut that opens in ``source_poses`` while no blendshape of the rig can
+        open the target's (see :func:`rig_opening_cut`), or ``None``.  The subspace solve joins no
+        vertices: a rig whose blendshapes open a slit opens it as the weights say."""
+        if self._opens is ...:
+            self._opens = rig_opens_cuts(self.rig)
+        return rig_opening_cut(self.source.vertices, source_poses, self.rig, self._opens)
 
     # -- reference / testing ---------------------------------------------
 

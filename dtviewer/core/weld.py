@@ -126,14 +126,15 @@ class OpeningCut:
     vertices: np.ndarray
     distance: float
 
-    def message(self, pose_name: str | None = None, fix: str = "pass --keep-cuts") -> str:
+    def message(self, pose_name: str | None = None, fix: str = "pass --keep-cuts",
+                joined: str = "the target's cuts are joined for the solve") -> str:
         """The warning for a transfer that joins the target's coincident vertices: which source
-        vertices open in which pose, what the solve does, and ``fix``."""
+        vertices open in which pose, what keeps the target's together (``joined``), and ``fix``."""
         shown = ", ".join(str(int(v)) for v in self.vertices[:4]) + (", ..." if len(self.vertices) > 4 else "")
         name = "" if pose_name is None or pose_name == str(self.pose + 1) else f" ({pose_name})"
         return (f"source vertices {shown} share one position in the reference but move apart in pose "
-                f"{self.pose + 1}{name} by {self.distance:.3g} (a cut that opens, such as lips); the target's "
-                f"cuts are joined for the solve; {fix} if they must open too")
+                f"{self.pose + 1}{name} by {self.distance:.3g} (a cut that opens, such as lips); {joined}; "
+                f"{fix} if they must open too")
 
 
 def opening_cut(vertices: np.ndarray, poses: np.ndarray, tolerance: float = OPENING_TOLERANCE,
