@@ -160,8 +160,15 @@ class ProxyTransfer:
         self._pin_offsets = Vp[self._pin_vertices] - target.vertices[pins[self._pin_rows]]
         yield Progress("proxy-transfer", 1, steps, f"proxy transfer: {len(Fp):,} triangles, "
                        f"{len(self.pairs):,} pairs")
+        # the source triangles the proxy's pairs use, on their own: a pose is read at their vertices
+        # only (the same gradients; a pose of a million-vertex source is not copied whole)
+        src = full.source
+        s_tri, s_pairs = np.unique(self.pairs[:, 0], return_inverse=True)
+        self._src_vertices, s_faces = np.unique(src.faces[s_tri], return_inverse=True)
+        sub_source = Mesh(src.vertices[self._src_vertices], s_faces.reshape(-1, 3), name="proxy source")
         self.transfer = yield from Transfer.prepare(
-            Mesh(Vp, Fp, name="proxy"), self.pairs, source=full.source, anchor="none",
+            Mesh(Vp, Fp, name="proxy"), np.stack([s_pairs.ravel(), self.pairs[:, 1]], axis=1),
+            source=sub_source, anchor="none",
             constraints=self._pin_vertices if len(self._pin_vertices) else None,
             unmatched_weight=full.unmatched_weight, keep_cuts=full.keep_cuts, backend=full.backend)
         yield Progress("proxy-transfer", 2, steps, "proxy transfer: placement")
@@ -225,9 +232,36 @@ class ProxyTransfer:
         return len(self.vertex_map)
 
     def _centroids(self, X: np.ndarray) -> np.ndarray:
-        n_comp = len(self.transfer._layout.translate)
-        return np.stack([np.bincount(self._labels, self._weights * X[:, j], minlength=n_comp)
-                         for j in range(3)], axis=1)
+        """The parts' weighted centroids ``(n_parts, 3)`` of the proxy's points ``X (p, 3)``."""
+        if getattr(self, "_averaging", None) is None:
+            import scipy.sparse as sp
+
+            n_comp = len(self.transfer._layout.translate)
+            self._averaging = sp.csr_matrix((self._weights, (self._labels, np.arange(len(self._labels)))),
+                                            shape=(n_comp, len(self._labels)))
+        return np.asarray(self._averaging @ X)
+
+    def displacements(self, source_pose: np.ndarray) -> np.ndarray:
+        """The full transfer's anchor displacement ``(n_parts, 3)`` each proxy part follows for
+        ``source_pose (n_s, 3)`` (zero without the centroid anchor)."""
+        full = self.full
+        n = len(self._full_part)
+        if full.anchor[0] != "centroid":
+            return np.zeros((n, 3))
+        P = np.asarray(source_pose, np.float64)
+        if full._partial or full._comp_follow is not None:
+            d = np.asarray(full.part_displacements(P), np.float64)
+            return d[self._full_part] if d.ndim == 2 else np.repeat(d[None], n, axis=0)
+        # one translation: the source surface's mean displacement, scaled (Transfer._displacement's,
+        # without copying the pose into the solve's frame first)
+        if getattr(self, "_src_weights", None) is None:
+            on = full._src_on_surface                       # None: every source vertex counts
+            w = np.zeros(len(P))
+            w[slice(None) if on is None else on] = 1.0 / (len(P) if on is None else len(on))
+            self._src_weights = w
+        mean = self._src_weights @ P - full._src_origin     # one BLAS product (numpy's mean over rows,
+        #                                                     and a gather, cost 20x more at 1 M)
+        return np.repeat((full._scale * (mean - full._src_centroid))[None], n, axis=0)
 
     def pose(self, source_pose: np.ndarray, constraint_positions: np.ndarray | None = None) -> np.ndarray:
         """The proxy's vertices ``(p, 3)`` for ``source_pose (n_s, 3)``; ``constraint_positions (c, 3)``
@@ -243,12 +277,11 @@ class ProxyTransfer:
                     raise TransferError(f"constraint positions must be ({len(self.full.constraints)}, 3), "
                                         f"got {pos.shape}")
             cp = pos[self._pin_rows] + self._pin_offsets
-        X = self.transfer.pose(P, cp)
-        if self.full.anchor[0] == "centroid":
-            d = np.asarray(self.full.part_displacements(P), np.float64)
-            d = d[self._full_part] if d.ndim == 2 else np.broadcast_to(d, (len(self._full_part), 3))
-        else:
-            d = np.zeros((len(self._full_part), 3))
+        if P.shape != self.full.source.vertices.shape:
+            raise TransferError(f"source pose has shape {P.shape}, the source reference "
+                                f"{self.full.source.vertices.shape}")
+        X = self.transfer.pose(P[self._src_vertices], cp)
+        d = self.displacements(P)
         shift = d + self._ref_centroids - self._centroids(X)
         for c, f, c_ref in self._median_parts:
             moved = (X[f[:, 0]] + X[f[:, 1]] + X[f[:, 2]]) / 3.0 - c_ref
