@@ -198,3 +198,258 @@ def test_a_transfer_export_whose_glb_cannot_hold_the_frames_is_refused_before_so
         next(export_transfer_iter(tmp_path / "out", target, poses, [f"f{k}" for k in range(frames)],
                                   transfer=Unused(), fmt="glb"))
     assert not (tmp_path / "out").exists()
+
+
+# ---------------------------------------------------------------------------
+# every format read back by another program's reader: vertex count and order, faces and winding,
+# each frame's values to the format's precision, normals
+
+
+@pytest.fixture(scope="module")
+def quad_scene(tmp_path_factory):
+    """A source and a target of one topology written as OBJ quads (triangulated on read) with a
+    vertex no face uses (the last), 4 poses, and the transfer written in every format with normals."""
+    from meshes import grid
+
+    root = tmp_path_factory.mktemp("formats")
+    V, F = grid(8, 5)
+    nq = len(F) // 2
+    quads = np.concatenate([F[:nq], F[nq:, 2:3]], axis=1)       # (a b c), (a c d) -> a b c d
+
+    def write_quads(path, X):
+        lines = ["v %.17g %.17g %.17g" % tuple(v) for v in X]
+        lines += ["f " + " ".join(str(i + 1) for i in q) for q in quads]
+        path.write_text("\n".join(lines) + "\n")
+
+    stray = np.array([[3.0, -2.0, 0.5]])
+    Vs = np.vstack([V, stray])
+    Vt = np.vstack([V * [1.3, 0.7, 1.0] + [0.2, 0.1, -0.3], stray])
+    write_quads(root / "source.obj", Vs)
+    write_quads(root / "target.obj", Vt)
+    bend = [np.vstack([V + np.outer(0.3 * k * np.sin(2 * V[:, 0]), [0.2, 0.3, 1.0]), stray]) for k in range(1, 5)]
+    np.savez(root / "poses.npz", vertices=np.stack(bend), names=np.asarray([f"bend {k}" for k in range(1, 5)]))
+    out = {}
+    for fmt in ("npz", "obj", "ply", "glb", "usda"):
+        out[fmt] = root / fmt
+        assert main(["transfer", "--source", str(root / "source.obj"), "--target", str(root / "target.obj"),
+                     "--poses", str(root / "poses.npz"), "-o", str(out[fmt]), "--format", fmt,
+                     "--normals", "--fps", "30", "-q"]) == 0
+    with np.load(out["npz"] / "sequence.npz", allow_pickle=False) as z:
+        frames = z["vertices"]
+    triangles = np.concatenate([quads[:, [0, 1, 2]], quads[:, [2, 3, 0]]], axis=1).reshape(-1, 3)
+    return dict(root=root, out=out, frames=frames, target=Vt, faces=triangles, names=[f"bend {k}" for k in range(1, 5)])
+
+
+def _area_normals(X, F):
+    """Area-weighted unit vertex normals of the winding (right-handed: counter-clockwise is front),
+    from trimesh's face normals and areas (zero rows for vertices no face uses)."""
+    import trimesh
+
+    m = trimesh.Trimesh(X, F, process=False)
+    N = np.zeros_like(np.asarray(X, np.float64))
+    for k in range(3):
+        np.add.at(N, F[:, k], m.face_normals * m.area_faces[:, None])
+    length = np.linalg.norm(N, axis=1, keepdims=True)
+    return np.divide(N, length, out=np.zeros_like(N), where=length > 0)
+
+
+def test_the_written_faces_are_the_targets_quads_as_fan_triangles_in_file_order(quad_scene):
+    from dtviewer.core.meshio import load_mesh
+
+    target = load_mesh(quad_scene["root"] / "target.obj")
+    np.testing.assert_array_equal(target.faces, quad_scene["faces"])
+    assert target.n_vertices == len(quad_scene["target"])
+
+
+def test_obj_and_ply_read_by_trimesh_hold_the_frames_as_float32_in_the_targets_order(quad_scene):
+    import trimesh
+
+    frames, F = quad_scene["frames"], quad_scene["faces"]
+    manifest = json.loads((quad_scene["out"]["obj"] / "manifest.json").read_text())
+    assert [f["name"] for f in manifest["frames"]] == quad_scene["names"]
+    for fmt in ("obj", "ply"):
+        outputs = [quad_scene["out"][fmt] / f["output"] for f in
+                   json.loads((quad_scene["out"][fmt] / "manifest.json").read_text())["frames"]]
+        assert [p.name for p in outputs] == [f"bend_{k}.{fmt}" for k in range(1, 5)]
+        for X, path in zip(frames, outputs):
+            m = trimesh.load(path, process=False, maintain_order=True, force="mesh")
+            np.testing.assert_array_equal(m.faces, F)                          # order and winding
+            # trimesh's OBJ reader leaves out a vertex no face uses (its PLY reader keeps it): the
+            # file holds it, in its place (the text read here)
+            kept = len(X) if fmt == "ply" else len(X) - 1
+            np.testing.assert_array_equal(np.asarray(m.vertices).astype(np.float32), X[:kept].astype(np.float32))
+            if fmt == "obj":
+                rows = [line.split()[1:] for line in path.read_text().splitlines() if line.startswith("v ")]
+                np.testing.assert_array_equal(np.array(rows, np.float64).astype(np.float32), X.astype(np.float32))
+
+
+def _obj_normals(path):
+    return np.array([line.split()[1:] for line in path.read_text().splitlines() if line.startswith("vn ")], float)
+
+
+def _ply_columns(path):
+    """A binary little-endian PLY's vertex properties by name (a reader of its own, from the header)."""
+    data = path.read_bytes()
+    end = data.index(b"end_header\n") + len(b"end_header\n")
+    header = data[:end].decode("ascii").splitlines()
+    assert header[1] == "format binary_little_endian 1.0"
+    n = int(next(h for h in header if h.startswith("element vertex")).split()[2])
+    props = [h.split()[2] for h in header[header.index(f"element vertex {n}") + 1:] if h.startswith("property float")]
+    block = np.frombuffer(data, "<f4", n * len(props), end).reshape(n, len(props))
+    return {p: block[:, k] for k, p in enumerate(props)}
+
+
+def test_obj_and_ply_normals_are_unit_and_follow_the_winding(quad_scene):
+    frames, F = quad_scene["frames"], quad_scene["faces"]
+    used = np.zeros(len(frames[0]), bool)
+    used[F.ravel()] = True
+    for k, X in enumerate(frames):
+        want = _area_normals(X.astype(np.float32).astype(np.float64), F)
+        obj = _obj_normals(quad_scene["out"]["obj"] / f"bend_{k + 1}.obj")
+        cols = _ply_columns(quad_scene["out"]["ply"] / f"bend_{k + 1}.ply")
+        ply = np.stack([cols["nx"], cols["ny"], cols["nz"]], axis=1).astype(np.float64)
+        np.testing.assert_array_equal(np.stack([cols["x"], cols["y"], cols["z"]], 1), X.astype(np.float32))
+        for N, tol in ((obj, 1e-6), (ply, 1e-6)):      # OBJ prints 6 digits; PLY stores float32
+            assert N.shape == X.shape
+            np.testing.assert_allclose(N[used], want[used], rtol=0, atol=tol)
+            np.testing.assert_allclose(np.linalg.norm(N[used], axis=1), 1.0, rtol=0, atol=tol)
+            assert (N[~used] == 0).all()               # a vertex no face uses has no normal
+
+
+def test_glb_read_by_pygltflib_holds_the_target_and_one_morph_target_per_frame(quad_scene):
+    import pygltflib
+
+    frames, F, Vt = quad_scene["frames"], quad_scene["faces"], quad_scene["target"]
+    path = quad_scene["out"]["glb"] / "sequence.glb"
+    g = pygltflib.GLTF2.load_binary(str(path))
+    blob = g.binary_blob()
+
+    def accessor(i, dtype, width):
+        a = g.accessors[i]
+        assert a.sparse is None and a.byteOffset in (0, None)
+        v = g.bufferViews[a.bufferView]
+        assert v.byteOffset % 4 == 0 and v.byteStride is None and v.byteLength == a.count * width * np.dtype(dtype).itemsize
+        return np.frombuffer(blob, dtype, a.count * width, v.byteOffset).reshape(a.count, width)
+
+    prim = g.meshes[0].primitives[0]
+    assert prim.mode == pygltflib.TRIANGLES and g.scenes[g.scene].nodes == [0] and g.nodes[0].mesh == 0
+    base = accessor(prim.attributes.POSITION, "<f4", 3)
+    np.testing.assert_array_equal(base, Vt.astype(np.float32))                 # count and order
+    np.testing.assert_array_equal(accessor(prim.indices, "<u2", 1).reshape(-1, 3), F)
+    N0 = accessor(prim.attributes.NORMAL, "<f4", 3).astype(np.float64)
+    np.testing.assert_allclose(np.linalg.norm(N0, axis=1), 1.0, rtol=0, atol=1e-6)   # unit, as glTF requires
+    used = np.zeros(len(Vt), bool)
+    used[F.ravel()] = True
+    np.testing.assert_allclose(N0[used], _area_normals(base.astype(np.float64), F)[used], rtol=0, atol=1e-6)
+    assert len(prim.targets) == len(frames) == len(g.meshes[0].weights)
+    b64 = base.astype(np.float64)
+    for X, t in zip(frames, prim.targets):
+        acc = g.accessors[t["POSITION"]]
+        D = accessor(t["POSITION"], "<f4", 3)
+        assert acc.min == D.min(0).tolist() and acc.max == D.max(0).tolist()  # required, exact
+        # base + delta is the frame up to the float32 rounding of the delta alone
+        assert (np.abs(b64 + D - X) <= 2.0 ** -24 * np.abs(X - b64) + 1e-300).all()
+        N = N0 + accessor(t["NORMAL"], "<f4", 3)
+        np.testing.assert_allclose(N[used], _area_normals(X, F)[used], rtol=0, atol=1e-6)
+    (anim,) = g.animations
+    (ch,) = anim.channels
+    smp = anim.samplers[ch.sampler]
+    assert (ch.target.node, ch.target.path, smp.interpolation) == (0, "weights", "LINEAR")
+    times = accessor(smp.input, "<f4", 1).ravel()
+    np.testing.assert_array_equal(times, (np.arange(len(frames)) / 30.0).astype(np.float32))
+    assert (np.diff(times) > 0).all()
+    assert g.accessors[smp.input].min == [0.0] and g.accessors[smp.input].max == [float(times[-1])]
+    weights = accessor(smp.output, "<f4", 1).reshape(len(frames), len(frames))
+    np.testing.assert_array_equal(weights, np.eye(len(frames)))                # frame i at t = i / fps
+
+
+def test_usd_read_by_pxr_holds_every_frame_as_float32_time_samples(quad_scene):
+    from pxr import Usd, UsdGeom
+
+    frames, F = quad_scene["frames"], quad_scene["faces"]
+    stage = Usd.Stage.Open(str(quad_scene["out"]["usda"] / "sequence.usda"))
+    assert UsdGeom.GetStageUpAxis(stage) == "Y" and UsdGeom.GetStageMetersPerUnit(stage) == 1.0
+    assert stage.GetTimeCodesPerSecond() == 30 == stage.GetFramesPerSecond()
+    assert (stage.GetStartTimeCode(), stage.GetEndTimeCode()) == (0, len(frames) - 1)
+    mesh = UsdGeom.Mesh(stage.GetDefaultPrim().GetChild("Mesh"))
+    assert mesh.GetOrientationAttr().Get() == UsdGeom.Tokens.rightHanded     # counter-clockwise is front
+    assert list(mesh.GetFaceVertexCountsAttr().Get()) == [3] * len(F)
+    np.testing.assert_array_equal(np.asarray(mesh.GetFaceVertexIndicesAttr().Get()).reshape(-1, 3), F)
+    points = mesh.GetPointsAttr()
+    assert points.GetTimeSamples() == list(range(len(frames)))
+    np.testing.assert_array_equal(np.asarray(points.Get()), quad_scene["target"].astype(np.float32))
+    used = np.zeros(len(frames[0]), bool)
+    used[F.ravel()] = True
+    bound = UsdGeom.BBoxCache(Usd.TimeCode(0), [UsdGeom.Tokens.default_])
+    for i, X in enumerate(frames):
+        P = np.asarray(points.Get(i))
+        np.testing.assert_array_equal(P, X.astype(np.float32))
+        lo, hi = np.asarray(mesh.GetExtentAttr().Get(i))
+        # the boundable rule: the authored extent is what UsdGeom computes from the points
+        np.testing.assert_array_equal(np.stack([lo, hi]), np.asarray(UsdGeom.Boundable.ComputeExtentFromPlugins(
+            mesh, Usd.TimeCode(i))))
+        bound.SetTime(Usd.TimeCode(i))
+        box = bound.ComputeWorldBound(stage.GetDefaultPrim()).ComputeAlignedRange()
+        np.testing.assert_array_equal([box.GetMin(), box.GetMax()], [P.min(0), P.max(0)])
+        N = np.asarray(mesh.GetNormalsAttr().Get(i), np.float64)
+        np.testing.assert_allclose(N[used], _area_normals(P.astype(np.float64), F)[used], rtol=0, atol=1e-6)
+
+
+# ---------------------------------------------------------------------------
+# frame counts: none, one, many
+
+
+@pytest.mark.parametrize("fmt", ["obj", "ply", "npz", "glb", "usd", "usda"])
+def test_no_frames_is_refused_in_every_format_and_nothing_is_written(tmp_path, fmt):
+    """Before, obj/ply made an empty folder and npz a sequence.npz of 0 frames, which the pose
+    reader refuses ("holds no frames"): a file dtviewer wrote that it cannot read back."""
+    from dtviewer.core.export import ExportError, export_sequence
+    from dtviewer.core.progress import run
+
+    V, F = cylinder(8, 6)
+    with pytest.raises(ExportError, match="no frames"):
+        run(export_sequence(tmp_path / "out", np.zeros((0, len(V), 3)), F, [], fmt, reference=V))
+    assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize("fmt", ["obj", "npz", "glb", "usda"])
+def test_one_frame_is_a_complete_export(tmp_path, fmt):
+    from dtviewer.core.export import export_sequence, read_glb
+    from dtviewer.core.meshio import load_mesh, load_npz_poses
+    from dtviewer.core.progress import run
+
+    V, F = cylinder(8, 6)
+    X = bend_twist(V, 0.4, 0.3)
+    (path,) = run(export_sequence(tmp_path, X[None], F, ["only"], fmt, reference=V, fps=25))
+    if fmt == "obj":
+        np.testing.assert_array_equal(load_mesh(path).vertices.astype(np.float32), X.astype(np.float32))
+    elif fmt == "npz":
+        np.testing.assert_array_equal(load_npz_poses(path).vertices[0], X)
+    elif fmt == "glb":
+        g = read_glb(path)
+        assert g.times.tolist() == [0.0] and g.weights.tolist() == [[1.0]]
+        assert (np.abs(g.frames()[0] - X) <= 2.0 ** -24 * np.abs(X - V.astype(np.float32)) + 1e-300).all()
+    else:
+        from pxr import Usd, UsdGeom
+
+        stage = Usd.Stage.Open(str(path))
+        assert (stage.GetStartTimeCode(), stage.GetEndTimeCode()) == (0, 0)
+        points = UsdGeom.Mesh(stage.GetDefaultPrim().GetChild("Mesh")).GetPointsAttr()
+        assert points.GetTimeSamples() == [0]
+        np.testing.assert_array_equal(np.asarray(points.Get(0)), X.astype(np.float32))
+
+
+def test_a_vertex_no_face_uses_moves_only_with_the_poses_placement(quad_scene, tmp_path):
+    """What the reader's warning says: the unused vertex keeps its reference position, moved only
+    by the placement (with --anchor centroid, the surface's mean displacement; with none, not at all)."""
+    frames, Vt = quad_scene["frames"], quad_scene["target"]
+    diag = np.linalg.norm(np.ptp(Vt[:-1], axis=0))
+    moved = frames[:, -1] - Vt[-1]
+    np.testing.assert_allclose(moved, (frames[:, :-1] - Vt[:-1]).mean(axis=1), rtol=0, atol=1e-9 * diag)
+    assert np.abs(moved).max() > 0.05 * diag                   # it does move with the mesh
+    root = quad_scene["root"]
+    assert main(["transfer", "--source", str(root / "source.obj"), "--target", str(root / "target.obj"),
+                 "--poses", str(root / "poses.npz"), "-o", str(tmp_path), "--format", "npz", "--anchor", "none",
+                 "-q"]) == 0
+    with np.load(tmp_path / "sequence.npz", allow_pickle=False) as z:
+        assert (z["vertices"][:, -1] == Vt[-1]).all()

@@ -197,6 +197,8 @@ def export_sequence(outdir: str | os.PathLike | StagedOutput, vertices: np.ndarr
         raise ExportError(f"vertices must be (frames, n, 3), got {V.shape}")
     if len(names) != len(V):
         raise ExportError(f"{len(names)} names for {len(V)} frames")
+    if len(V) == 0:     # an empty export would be a folder, or a sequence.npz, that no reader takes
+        raise ExportError("no frames to export; nothing was written. Give at least one pose.")
     names = [text_name(s) for s in names]     # names are data in npz, glb and usd: valid text
     files = output_names(names, fmt)
     F = np.asarray(faces, np.int64)

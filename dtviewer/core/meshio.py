@@ -204,7 +204,7 @@ def validate_mesh(
     if not used.all():
         k = int((~used).sum())
         msg = (f"{k} vertices are not used by any face (first vertex {int(np.flatnonzero(~used)[0])}); "
-               "they keep their reference position")
+               "they keep their reference position, moved only by each pose's placement (--anchor)")
         if not allow_unreferenced:
             raise MeshError(f"{where}: {msg}. Remove them from the file.")
         notes.append(msg)
