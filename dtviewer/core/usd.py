@@ -40,6 +40,7 @@ from __future__ import annotations
 
 import math
 import os
+import shutil
 import tempfile
 from dataclasses import dataclass
 from pathlib import Path
@@ -47,7 +48,7 @@ from typing import Sequence
 
 import numpy as np
 
-from .atomic import atomic_write_bytes
+from .atomic import atomic_write
 from .errors import DtviewerError
 from .meshio import VertexNormals
 from .names import text_name, unique_identifiers, usd_identifier
@@ -249,9 +250,11 @@ def _build(path: Path, F, V, base, names, fps, normals, bs, meters_per_unit, roo
         suffix = path.suffix.lower()
         staging = Path(tmp) / ("layer" + (".usda" if suffix == ".usda" else ".usdc"))
         if not layer.Export(str(staging)):
-            raise UsdError(f"{path}: USD could not write the layer")
-        data = staging.read_bytes()
-    atomic_write_bytes(path, data)
+            raise UsdError(f"{path}: USD could not write the layer (into the temporary folder {tmp}: is "
+                           "its disk full?)")
+        # copied in pieces: a big layer is not held a second time in memory as bytes
+        with open(staging, "rb") as src, atomic_write(path, "wb") as fh:
+            shutil.copyfileobj(src, fh, 1 << 24)
     yield Progress("export", frames + 1, frames + 1, path.name)
     return path
 
