@@ -211,7 +211,7 @@ def quad_scene(tmp_path_factory):
     vertex no face uses (the last), 4 poses, and the transfer written in every format with normals."""
     from meshes import grid
 
-    root = tmp_path_factory.mktemp("formats")
+    root = tmp_path_factory.mktemp("formäts 日本")           # a path that is not ASCII, with a space
     V, F = grid(8, 5)
     nq = len(F) // 2
     quads = np.concatenate([F[:nq], F[nq:, 2:3]], axis=1)       # (a b c), (a c d) -> a b c d
@@ -453,3 +453,48 @@ def test_a_vertex_no_face_uses_moves_only_with_the_poses_placement(quad_scene, t
                  "-q"]) == 0
     with np.load(tmp_path / "sequence.npz", allow_pickle=False) as z:
         assert (z["vertices"][:, -1] == Vt[-1]).all()
+
+
+# ---------------------------------------------------------------------------
+# units: glTF's is the metre
+
+
+def test_meters_per_unit_scales_the_glb_node_in_plain_and_rig_mode(tmp_path):
+    """--meters-per-unit was written into USD only: a centimetre target exported as GLB showed 100
+    times too big in Blender and engines (glTF's unit is the metre), silently."""
+    from test_export import issues, validate
+
+    V, F = cylinder(8, 6)
+    write_obj(tmp_path / "ref.obj", V, F)
+    np.savez(tmp_path / "poses.npz", vertices=np.stack([bend_twist(V, 0.2 * k, 0.1 * k) for k in range(1, 4)]))
+    rig = tmp_path / "rig"
+    rig.mkdir()
+    write_obj(rig / "bend.obj", bend_twist(V, 0.5, 0.0), F)
+    write_obj(rig / "twist.obj", bend_twist(V, 0.0, 0.5), F)
+    base = ["transfer", "--source", str(tmp_path / "ref.obj"), "--target", str(tmp_path / "ref.obj"),
+            "--poses", str(tmp_path / "poses.npz"), "-q"]
+    runs = {"plain": ([], "sequence.glb"), "plain-cm": (["--meters-per-unit", "0.01"], "sequence.glb"),
+            "rig-cm": (["--meters-per-unit", "0.01", "--target-basis", str(rig)], "animation.glb")}
+    paths = []
+    for name, (extra, glb) in runs.items():
+        fmt = ["--format", "obj"] if name.startswith("rig") else ["--format", "glb"]
+        assert main(base + fmt + extra + ["-o", str(tmp_path / name)]) == 0
+        paths.append(tmp_path / name / glb)
+    nodes = [json.loads(glb_json_bytes(p))["nodes"] for p in paths]
+    assert "scale" not in nodes[0][0]                           # metres: no scale (the bytes as before)
+    assert nodes[1][0]["scale"] == [0.01] * 3 and nodes[2][0]["scale"] == [0.01] * 3
+    for p, r in validate(paths).items():
+        assert r["issues"]["numErrors"] == 0 and r["issues"]["numWarnings"] == 0, issues(r)
+    # the vertices are unchanged: the node carries the unit
+    from dtviewer.core.export import read_glb
+    np.testing.assert_array_equal(read_glb(paths[1]).base, read_glb(paths[0]).base)
+
+
+@pytest.mark.parametrize("mpu", [0.0, -1.0, float("nan"), float("inf")])
+def test_a_bad_meters_per_unit_is_refused_before_the_glb_is_written(tmp_path, mpu):
+    from dtviewer.core.export import ExportError, write_glb_sequence
+
+    V, F = cylinder(8, 6)
+    with pytest.raises(ExportError, match="meters per unit"):
+        write_glb_sequence(tmp_path / "s.glb", V, F, V[None], ["a"], meters_per_unit=mpu)
+    assert list(tmp_path.iterdir()) == []

@@ -30,7 +30,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--fps", type=float, default=24.0,
                    help="glb, usd: animation frames per second, one key per pose (default 24)")
     p.add_argument("--meters-per-unit", type=float, default=1.0,
-                   help="usd: the stage's metersPerUnit, the length of one unit of the meshes (default 1)")
+                   help="usd, glb: the length of one unit of the meshes in metres (default 1): USD's "
+                        "metersPerUnit, the GLB node's scale")
     p.add_argument("--anchor", default="centroid",
                    help="placement: centroid (default; follows the source's centroid), none, vertex:K")
     p.add_argument("--unmatched-weight", type=float, default=None, metavar="W",

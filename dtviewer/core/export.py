@@ -181,10 +181,11 @@ def export_sequence(outdir: str | os.PathLike | StagedOutput, vertices: np.ndarr
     manifest) raise :class:`ExportError` unless ``force``; the folder is locked
     against a second writer.
 
-    ``fps``, ``reference`` and ``interpolation`` are used by ``glb`` only:
+    ``fps``, ``reference``, ``interpolation`` and ``meters_per_unit`` are used by ``glb``:
     ``reference (n, 3)`` is the base mesh (pass the target reference; default
     frame 0), the morph targets are ``frame - reference``, the animation has
-    one key per frame at ``fps``.
+    one key per frame at ``fps``; the node is scaled by ``meters_per_unit`` (glTF's unit is the
+    metre) when it is not 1.
 
     ``usd``/``usda`` use ``fps``, ``reference`` (the default points),
     ``meters_per_unit``, ``name`` (the root prim's, made a valid identifier;
@@ -206,7 +207,8 @@ def export_sequence(outdir: str | os.PathLike | StagedOutput, vertices: np.ndarr
     if fmt == "glb":   # validate everything (check_frames included) before creating the folder
         base = V[0] if reference is None else np.asarray(reference, np.float64)
         folder = outdir.folder if isinstance(outdir, StagedOutput) else Path(outdir)
-        _sequence_glb_iter(folder / files[0], base, F, V, list(names), fps, normals, interpolation).close()
+        _sequence_glb_iter(folder / files[0], base, F, V, list(names), fps, normals, interpolation,
+                           meters_per_unit=meters_per_unit).close()
     elif fmt in ("usd", "usda"):
         from .usd import usd_sequence_iter
 
@@ -231,7 +233,8 @@ def export_sequence(outdir: str | os.PathLike | StagedOutput, vertices: np.ndarr
 def _write_sequence(out: StagedOutput, files: list[str], V, F, names, fmt, normals, fps, base,
                     interpolation, reference, blendshapes, meters_per_unit, name) -> Work[None]:
     if fmt == "glb":
-        yield from _sequence_glb_iter(out.path(files[0]), base, F, V, list(names), fps, normals, interpolation)
+        yield from _sequence_glb_iter(out.path(files[0]), base, F, V, list(names), fps, normals, interpolation,
+                                      meters_per_unit=meters_per_unit)
     elif fmt in ("usd", "usda"):
         from .usd import usd_sequence_iter
 
@@ -474,18 +477,19 @@ def write_manifest(outdir: str | os.PathLike, outputs: Sequence[os.PathLike], na
 def write_glb_sequence(path: str | os.PathLike, reference: np.ndarray, faces: np.ndarray,
                        vertices: np.ndarray, names: Sequence[str], fps: float = 24.0, *,
                        normals: bool = False, interpolation: str = "LINEAR",
-                       sparse: bool | str = "auto") -> Path:
+                       sparse: bool | str = "auto", meters_per_unit: float = 1.0) -> Path:
     """Write a transferred sequence as one GLB, atomically (overwrites ``path``).
 
     ``reference (n, 3)`` is the base mesh, ``faces (m, 3)``, ``vertices
     (frames, n, 3)`` the frames; one morph target per frame holds
     ``frame - float32(reference)`` (float32), named by ``names (frames,)`` in
-    ``mesh.extras.targetNames``; the animation plays the frames at ``fps``.
+    ``mesh.extras.targetNames``; the animation plays the frames at ``fps``; ``meters_per_unit``
+    (the length of one unit of the meshes) other than 1 scales the node, as glTF's unit is the metre.
     """
     F = np.asarray(faces, np.int64)
     gen = _sequence_glb_iter(Path(path), np.asarray(reference, np.float64), F,
                              np.asarray(vertices, np.float64), list(names), fps, normals,
-                             interpolation, sparse)
+                             interpolation, sparse, meters_per_unit=meters_per_unit)
     run(gen)
     return Path(path)
 
@@ -494,7 +498,7 @@ def write_glb_blendshapes(path: str | os.PathLike, neutral: np.ndarray, faces: n
                           basis: np.ndarray, weights: np.ndarray, names: Sequence[str],
                           target_names: Sequence[str], fps: float = 24.0, *,
                           normals: bool = False, interpolation: str = "LINEAR",
-                          sparse: bool | str = "auto") -> Path:
+                          sparse: bool | str = "auto", meters_per_unit: float = 1.0) -> Path:
     """Write a blendshape rig and its animation as one GLB, atomically (overwrites ``path``).
 
     Parameters
@@ -509,6 +513,8 @@ def write_glb_blendshapes(path: str | os.PathLike, neutral: np.ndarray, faces: n
     interpolation : "LINEAR" (weights interpolate between keys) or "STEP"
     sparse : "auto" stores a target as a sparse accessor when that is smaller
         (blendshapes that move few vertices), True always, False never
+    meters_per_unit : the length of one unit of the meshes; other than 1 it scales the node
+        (glTF's unit is the metre)
     """
     V0 = np.asarray(neutral, np.float64)
     F = np.asarray(faces, np.int64)
@@ -533,7 +539,8 @@ def write_glb_blendshapes(path: str | os.PathLike, neutral: np.ndarray, faces: n
         shape_normals = VertexNormals(F, len(V0))
         normal_targets = (shape_normals(V0 + B[k]) - N0 for k in range(B.shape[0]))
     gen = _glb_iter(Path(path), V0, F, targets, B.shape[0], [str(s) for s in target_names],
-                    W, [str(s) for s in names], fps, interpolation, sparse, normals, normal_targets)
+                    W, [str(s) for s in names], fps, interpolation, sparse, normals, normal_targets,
+                    meters_per_unit)
     run(gen)
     return Path(path)
 
@@ -550,7 +557,7 @@ def _check_base(where: str, V0: np.ndarray, F: np.ndarray) -> None:
 
 def _sequence_glb_iter(path: Path, base: np.ndarray, F: np.ndarray, V: np.ndarray,
                        names: list[str], fps: float, normals: bool, interpolation: str,
-                       sparse: bool | str = "auto") -> Work[Path]:
+                       sparse: bool | str = "auto", *, meters_per_unit: float = 1.0) -> Work[Path]:
     """Validate, then return the generator writing the sequence GLB."""
     where = str(path)
     if V.ndim != 3 or V.shape[1:] != base.shape:
@@ -570,7 +577,8 @@ def _sequence_glb_iter(path: Path, base: np.ndarray, F: np.ndarray, V: np.ndarra
         frame_normals = VertexNormals(F, len(base))
         normal_targets = (frame_normals(X) - N0 for X in V)
     return _glb_iter(path, base, F, targets, len(V), [str(s) for s in names], np.eye(len(V), dtype=np.float32),
-                     [str(s) for s in names], fps, interpolation, sparse, normals, normal_targets)
+                     [str(s) for s in names], fps, interpolation, sparse, normals, normal_targets,
+                     meters_per_unit)
 
 
 def _unit_normals(V: np.ndarray, F: np.ndarray) -> np.ndarray:
@@ -582,7 +590,8 @@ def _unit_normals(V: np.ndarray, F: np.ndarray) -> np.ndarray:
 
 def _glb_iter(path: Path, base: np.ndarray, F: np.ndarray, targets, n_targets: int,
               target_names: list[str], weights: np.ndarray, frame_names: list[str], fps: float,
-              interpolation: str, sparse: bool | str, normals: bool, normal_targets) -> Work[Path]:
+              interpolation: str, sparse: bool | str, normals: bool, normal_targets,
+              meters_per_unit: float = 1.0) -> Work[Path]:
     """Check the animation arguments, then (lazily) build and write the GLB."""
     where = str(path)
     interp = str(interpolation).upper()
@@ -596,6 +605,12 @@ def _glb_iter(path: Path, base: np.ndarray, F: np.ndarray, targets, n_targets: i
         raise ExportError(f"{where}: fps must be a positive number, got {fps}")
     if sparse not in (True, False, "auto"):
         raise ExportError(f"{where}: sparse must be True, False or 'auto', got {sparse!r}")
+    try:
+        scale = float(meters_per_unit)
+    except (TypeError, ValueError):
+        raise ExportError(f"{where}: meters per unit must be a number, got {meters_per_unit!r}") from None
+    if not (math.isfinite(scale) and 0 < scale <= FLOAT32_MAX):
+        raise ExportError(f"{where}: meters per unit must be a positive number, got {scale}")
     if n_targets == 0:
         raise ExportError(f"{where}: nothing to write (no frames / blendshapes)")
     times = _key_times(where, weights.shape[0], fps)
@@ -605,7 +620,8 @@ def _glb_iter(path: Path, base: np.ndarray, F: np.ndarray, targets, n_targets: i
                           f"{smallest / 2**30:.1f} GiB before any morph target's data, and a GLB holds at "
                           f"most 4 GiB; nothing was written. {GLB_ADVICE}")
     return _glb_build(path, base, F, targets, n_targets, [text_name(s) for s in target_names], weights,
-                      [text_name(s) for s in frame_names], fps, times, interp, sparse, normals, normal_targets)
+                      [text_name(s) for s in frame_names], fps, times, interp, sparse, normals, normal_targets,
+                      scale)
 
 
 #: the largest GLB: its header stores the file's length as an unsigned 32-bit integer
@@ -650,7 +666,7 @@ def _key_times(where: str, frames: int, fps: float) -> np.ndarray:
 
 
 def _glb_build(path, base, F, targets, n_targets, target_names, weights, frame_names, fps, times,
-               interp, sparse, normals, normal_targets) -> Work[Path]:
+               interp, sparse, normals, normal_targets, scale) -> Work[Path]:
     import pygltflib as g
 
     b = _Blob()
@@ -676,7 +692,8 @@ def _glb_build(path, base, F, targets, n_targets, target_names, weights, frame_n
         asset=g.Asset(version="2.0", generator="dtviewer"),
         scene=0,
         scenes=[g.Scene(nodes=[0], name="dtviewer")],
-        nodes=[g.Node(mesh=0, name=path.stem)],
+        # glTF's unit is the metre: meshes in another unit are scaled by the node (as it is, float64)
+        nodes=[g.Node(mesh=0, name=path.stem, scale=[scale] * 3 if scale != 1.0 else None)],
         meshes=[g.Mesh(name=path.stem, weights=[0.0] * n_targets,
                        extras={"targetNames": list(target_names)},
                        primitives=[g.Primitive(attributes=attrs, indices=indices, mode=g.TRIANGLES,
