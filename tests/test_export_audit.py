@@ -498,3 +498,20 @@ def test_a_bad_meters_per_unit_is_refused_before_the_glb_is_written(tmp_path, mp
     with pytest.raises(ExportError, match="meters per unit"):
         write_glb_sequence(tmp_path / "s.glb", V, F, V[None], ["a"], meters_per_unit=mpu)
     assert list(tmp_path.iterdir()) == []
+
+
+def test_usd_refuses_values_beyond_float32_before_writing(tmp_path):
+    """write_usd_sequence checked only NaN and inf: 1e39 was stored as inf in the points (and a rig's
+    offsets as inf in the blend shapes), a stage every reader rejects or draws empty."""
+    from dtviewer.core.usd import BlendShapes, UsdError, write_usd_sequence
+
+    V, F = cylinder(8, 6)
+    far = V[None].copy()
+    far[0, 3, 1] = 1e39
+    with pytest.raises(UsdError, match="float32"):
+        write_usd_sequence(tmp_path / "a.usda", F, far, ["a"])
+    B = np.zeros((1,) + V.shape)
+    B[0, 2, 0] = -1e39
+    with pytest.raises(UsdError, match="float32"):
+        write_usd_sequence(tmp_path / "b.usda", F, V[None], ["a"], blendshapes=BlendShapes(V, B, ["s"], np.ones((1, 1))))
+    assert list(tmp_path.iterdir()) == []

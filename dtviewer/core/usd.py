@@ -48,7 +48,7 @@ from typing import Sequence
 
 import numpy as np
 
-from .atomic import atomic_write
+from .atomic import FLOAT32_MAX, atomic_write
 from .errors import DtviewerError
 from .meshio import VertexNormals
 from .names import text_name, unique_identifiers, usd_identifier
@@ -133,6 +133,9 @@ def usd_sequence_iter(path: str | os.PathLike, faces: np.ndarray, vertices: np.n
         raise UsdError(f"{where}: the reference has shape {base.shape}, the frames {V.shape[1:]}")
     if not (np.isfinite(V).all() and np.isfinite(base).all()):
         raise UsdError(f"{where}: frames hold NaN or inf; nothing was written")
+    if max(np.abs(V).max(), np.abs(base).max()) > FLOAT32_MAX:   # USD's points are float32
+        raise UsdError(f"{where}: coordinates beyond float32's range ({FLOAT32_MAX:.3g}), which USD's points "
+                       "store; nothing was written. Check the scale, or export npz (float64).")
     if len(names) != len(V):
         raise UsdError(f"{where}: {len(names)} names for {len(V)} frames")
     try:
@@ -164,6 +167,9 @@ def _check_blendshapes(where: str, bs: BlendShapes, n: int, frames: int) -> None
         raise UsdError(f"{where}: {len(bs.names)} blendshape names for {len(B)} blendshapes")
     if not (np.isfinite(B).all() and np.isfinite(W).all() and np.isfinite(bs.neutral).all()):
         raise UsdError(f"{where}: the rig or its weights hold NaN or inf; nothing was written")
+    if max(np.abs(B).max(), np.abs(W).max()) > FLOAT32_MAX:     # offsets and weights are float32
+        raise UsdError(f"{where}: the rig's offsets or weights go beyond float32's range ({FLOAT32_MAX:.3g}), "
+                       "which USD stores; nothing was written")
 
 
 def _vec3f(X: np.ndarray):
