@@ -366,7 +366,11 @@ def test_glb_read_by_pygltflib_holds_the_target_and_one_morph_target_per_frame(q
 def test_usd_read_by_pxr_holds_every_frame_as_float32_time_samples(quad_scene):
     from pxr import Usd, UsdGeom
 
+    from pxr import Tf
+
     frames, F = quad_scene["frames"], quad_scene["faces"]
+    mark = Tf.Error.Mark()
+    mark.SetMark()
     stage = Usd.Stage.Open(str(quad_scene["out"]["usda"] / "sequence.usda"))
     assert UsdGeom.GetStageUpAxis(stage) == "Y" and UsdGeom.GetStageMetersPerUnit(stage) == 1.0
     assert stage.GetTimeCodesPerSecond() == 30 == stage.GetFramesPerSecond()
@@ -393,6 +397,7 @@ def test_usd_read_by_pxr_holds_every_frame_as_float32_time_samples(quad_scene):
         np.testing.assert_array_equal([box.GetMin(), box.GetMax()], [P.min(0), P.max(0)])
         N = np.asarray(mesh.GetNormalsAttr().Get(i), np.float64)
         np.testing.assert_allclose(N[used], _area_normals(P.astype(np.float64), F)[used], rtol=0, atol=1e-6)
+    assert mark.IsClean(), [e.commentary for e in mark.GetErrors()]    # USD posted no error reading it
 
 
 # ---------------------------------------------------------------------------
@@ -515,3 +520,52 @@ def test_usd_refuses_values_beyond_float32_before_writing(tmp_path):
     with pytest.raises(UsdError, match="float32"):
         write_usd_sequence(tmp_path / "b.usda", F, V[None], ["a"], blendshapes=BlendShapes(V, B, ["s"], np.ones((1, 1))))
     assert list(tmp_path.iterdir()) == []
+
+
+def test_the_glb_container_follows_the_spec_by_hand(quad_scene):
+    """The GLB rules an engine's loader relies on, checked without the validator: header length,
+    chunk types and 4-byte padding (JSON with spaces), the buffer's byteLength, every view and
+    accessor inside its buffer and aligned to its component size, min/max on every POSITION."""
+    data = (quad_scene["out"]["glb"] / "sequence.glb").read_bytes()
+    magic, version, length = struct.unpack("<4sII", data[:12])
+    assert (magic, version, length) == (b"glTF", 2, len(data))
+    n_json, kind = struct.unpack("<I4s", data[12:20])
+    assert kind == b"JSON" and n_json % 4 == 0
+    text = data[20:20 + n_json]
+    assert text.rstrip(b" ").endswith(b"}") and set(text[len(text.rstrip(b" ")):]) <= {0x20}
+    doc = strict_json(text)
+    n_bin, kind = struct.unpack("<I4s", data[20 + n_json:28 + n_json])
+    assert kind == b"BIN\0" and n_bin % 4 == 0 and 28 + n_json + n_bin == len(data)
+    (buffer,) = doc["buffers"]
+    assert "uri" not in buffer and n_bin - 3 <= buffer["byteLength"] <= n_bin
+    size = {5123: 2, 5125: 4, 5126: 4}
+    width = {"SCALAR": 1, "VEC3": 3}
+    for v in doc["bufferViews"]:
+        assert v["buffer"] == 0 and v["byteOffset"] % 4 == 0 and v["byteOffset"] + v["byteLength"] <= buffer["byteLength"]
+    for a in doc["accessors"]:
+        if "bufferView" in a:
+            v = doc["bufferViews"][a["bufferView"]]
+            offset = a.get("byteOffset", 0)
+            assert (v["byteOffset"] + offset) % size[a["componentType"]] == 0
+            assert offset + a["count"] * width[a["type"]] * size[a["componentType"]] <= v["byteLength"]
+    prim = doc["meshes"][0]["primitives"][0]
+    for i in [prim["attributes"]["POSITION"]] + [t["POSITION"] for t in prim["targets"]]:
+        assert len(doc["accessors"][i]["min"]) == 3 == len(doc["accessors"][i]["max"])
+    assert doc["accessors"][prim["indices"]]["count"] == 3 * len(quad_scene["faces"])
+    assert doc["asset"]["version"] == "2.0" and doc["scene"] == 0
+
+
+@pytest.mark.parametrize("scale, warns", [(1e-42, True), (1e-30, False), (1.0, False)])
+def test_tiny_coordinates_warn_where_float32_rounds_them(scale, warns):
+    """float32 keeps 7 digits down to 1.2e-38 and fewer below (subnormals): the warning follows the
+    actual spacing, so a mesh 1e-42 across (rounded by several % of its size) warns, 1e-30 does not."""
+    import warnings
+
+    from dtviewer.core.errors import DtviewerWarning
+    from dtviewer.core.export import warn_precision
+
+    V, _ = cylinder(8, 6)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        warn_precision(V[None] * scale, ["tiny"], "obj")
+    assert [w.category for w in caught] == ([DtviewerWarning] if warns else [])
