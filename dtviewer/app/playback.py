@@ -185,6 +185,33 @@ class TransferSession:
         """Positions ``(c, 3)`` of the pinned vertices for source ``pose (n_s, 3)``; None without pins."""
         return self.pin_positions(pose)
 
+    # -- the proxy-level preview (big targets) ---------------------------------
+    proxy_transfer = None        # a ProxyTransfer onto the view's interaction proxy, when built
+    proxy_key = None             # the proxy (faces, vertex map arrays) it was built for
+
+    def proxy_transfer_iter(self, faces: np.ndarray, vertex_map: np.ndarray) -> Work:
+        """Build the transfer onto the interaction proxy ``faces (k, 3)`` over ``vertex_map (p,)``
+        (:class:`dtviewer.core.proxy_transfer.ProxyTransfer`, long work on a worker) and return it;
+        the caller attaches it with :meth:`set_proxy_transfer`.  It is built from this session's
+        transfer (its pairs, pins, settings), so a session of other inputs builds its own."""
+        from dtviewer.core.proxy_transfer import ProxyTransfer
+
+        return (yield from ProxyTransfer.prepare(self.transfer, faces, vertex_map))
+
+    def set_proxy_transfer(self, key, proxy_transfer) -> None:
+        self.proxy_key, self.proxy_transfer = key, proxy_transfer
+
+    def has_proxy_transfer(self, key) -> bool:
+        return self.proxy_transfer is not None and self.proxy_key is key
+
+    def proxy_frame(self, index: int) -> np.ndarray:
+        """The proxy-level approximation ``(p, 3)`` of frame ``index`` at the proxy's vertices (a few
+        milliseconds; never cached, exported or picked from: it is drawn while the full frame is
+        solved)."""
+        index = self._check(index)
+        P = self.poses[index]
+        return self.proxy_transfer.pose(P, self.constraint_positions(P))
+
     # -- frames -------------------------------------------------------------
     def _check(self, index: int) -> int:
         index = int(index)

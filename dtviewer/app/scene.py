@@ -341,7 +341,8 @@ class Scene(QtCore.QObject):
                 self.right.set_points(st.target.vertices)
                 self._target_points_changed()
             else:
-                waiting = not self.playback.show(index) and self.playback.active
+                waiting = (not self.playback.show(index) and self.playback.active
+                           and self.playback.preview != index)      # a preview is drawn: both now
         pair = self.playback.normals(index) if index >= 0 and st.correspondence is not None else None
         self.left.set_points(st.source.vertices if index < 0 else st.poses.vertices[index],
                              render=not waiting, normals=None if pair is None else pair[1])

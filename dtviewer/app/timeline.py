@@ -11,7 +11,11 @@ the transfer settings): when the inputs change
 it goes out of date and is never shown, and when an undo brings them back it is current again
 (no new factorization).  Showing a frame draws a cached frame at once; an uncached one is
 requested from the worker, and only the newest request is drawn.  Drawing moves the target view's
-points in place (``MeshView.set_points``: no actor is rebuilt).
+points in place (``MeshView.set_points``: no actor is rebuilt).  A big target (one with an
+interaction proxy) previews an uncached frame at once: a small transfer onto the proxy
+(:mod:`dtviewer.core.proxy_transfer`, built on a worker once per session and proxy) gives its
+approximation in milliseconds, drawn on the proxy (``MeshView.set_preview``) until the full frame
+replaces it; the frame label says "(preview)".  While the slider is held the background pass waits.
 
 :class:`TimelinePanel` is the dock: slider over the poses (its first stop is the source
 reference), play/pause, loop, frames per second, step buttons, the frame's name, the cache
@@ -40,7 +44,9 @@ class PlaybackController(QtCore.QObject):
     Signals
     -------
     sessionReady(): the transfer is factorized (``session`` is set)
-    frameDrawn(int): pose index just put into the target view
+    frameDrawn(int): pose index just put into the target view (its full frame)
+    previewDrawn(int): pose index whose proxy-level approximation was just drawn (a big target: see
+        :meth:`show`)
     cacheProgress(int, int): frames cached, total
     failed(object): a Failure (the session could not be built or a frame could not be solved)
     message(str): a status-bar line
@@ -48,6 +54,7 @@ class PlaybackController(QtCore.QObject):
 
     sessionReady = Signal()
     frameDrawn = Signal(int)
+    previewDrawn = Signal(int)
     cacheProgress = Signal(int, int)
     failed = Signal(object)
     message = Signal(str)
@@ -66,8 +73,20 @@ class PlaybackController(QtCore.QObject):
         self.shown: int | None = None      # pose index the target view shows
         self.drawn: list[int] = []         # every pose index drawn, in order (tests, benchmark)
         self.precompute = True
+        self.previews = True               # draw the proxy-level approximation of uncached frames
+        self.preview: int | None = None    # pose index whose approximation the target view shows
+        self.previewed: list[int] = []     # every pose index previewed, in order (tests, benchmark)
+        self.scrubbing = False             # the slider is held: the background pass waits
         self._fp = None
         self._build_message = ""
+        # the transfer onto the target view's interaction proxy (big targets), built on a worker
+        # once the session and the proxy exist; it hangs on the session, so inputs that make a new
+        # session (their fingerprint) make a new one
+        self.proxy_job = LatestJob("proxy-transfer", self)
+        self.proxy_job.finished.connect(self._proxy_transfer_built)
+        self.proxy_job.failed.connect(lambda f: None)    # no preview: the full frames only
+        self._proxy_for = None                           # (session, proxy) being built for
+        view.proxy_ready.connect(self._want_proxy_transfer)
 
     @property
     def generation(self) -> int:
@@ -91,6 +110,7 @@ class PlaybackController(QtCore.QObject):
         self._fp = fp
         self.session = None
         self.shown = None
+        self._end_preview()
         if fp is None:
             self.cacheProgress.emit(0, 0)
             return
@@ -137,7 +157,7 @@ class PlaybackController(QtCore.QObject):
         if kept is None:
             self.builds += 1
         loop = SolverLoop(build)
-        loop.precompute(self.precompute)
+        loop.precompute(self.precompute and not self.scrubbing)
         self.loop = loop
         self.worker.start(loop.serve, on_cancel=loop.close)
         self.cacheProgress.emit(len(kept.value.cache) if kept is not None else 0, len(V))
@@ -148,10 +168,48 @@ class PlaybackController(QtCore.QObject):
         if self.loop is not None:
             self.worker.drop()           # the thread ends after its current step; never block the GUI
             self.loop = None
+        self.proxy_job.drop()
+        self._proxy_for = None
 
     def shutdown(self) -> None:
         self.loop = None
+        self.proxy_job.shutdown(10000)
         self.worker.shutdown(10000)
+
+    def set_scrubbing(self, on: bool) -> None:
+        """The slider is held (``on``): the background pass waits, so a requested frame's solve is
+        never queued behind a precomputed one; it goes on at the release."""
+        self.scrubbing = bool(on)
+        if self.loop is not None:
+            self.loop.precompute(self.precompute and not self.scrubbing)
+
+    # -- the proxy-level preview ----------------------------------------------------
+    def _want_proxy_transfer(self) -> None:
+        """Build the session's transfer onto the view's proxy when both exist (once per pair)."""
+        s, px = self.session, self.view.proxy
+        if (s is None or px is None or not hasattr(s, "proxy_transfer_iter") or px.n_full != s.target.n_vertices
+                or s.has_proxy_transfer(px) or self._proxy_for == (s, px)):
+            return
+        self._proxy_for = (s, px)
+        self.proxy_job.start(lambda: s.proxy_transfer_iter(px.faces, px.vertex_map))
+
+    def _proxy_transfer_built(self, result) -> None:
+        if self._proxy_for is None:
+            return
+        s, px = self._proxy_for
+        self._proxy_for = None
+        s.set_proxy_transfer(px, result)
+
+    def preview_ready(self) -> bool:
+        """Whether uncached frames are previewed now (a proxy transfer for the view's proxy)."""
+        s = self.session
+        return (self.previews and s is not None and self.view.proxy is not None
+                and getattr(s, "has_proxy_transfer", lambda p: False)(self.view.proxy))
+
+    def _end_preview(self) -> None:
+        if self.preview is not None:
+            self.preview = None
+            self.view.end_preview()
 
     @property
     def active(self) -> bool:
@@ -160,7 +218,11 @@ class PlaybackController(QtCore.QObject):
     # -- frames -------------------------------------------------------------
     def show(self, index: int) -> bool:
         """Put transferred pose ``index`` into the target view: now when cached (True), else when
-        solved (False; only the newest request is drawn)."""
+        solved (False; only the newest request is drawn).  A big target previews an uncached frame
+        at once: the proxy-level transfer's approximation on the interaction proxy
+        (:meth:`TransferSession.proxy_frame`, a few milliseconds on this thread, while the worker
+        solves the full frame), replaced by the full frame when it comes (``preview`` says which
+        pose is previewed; the approximation is never cached, exported or picked from)."""
         self.wanted = int(index)
         if self.loop is None:
             return False
@@ -169,6 +231,14 @@ class PlaybackController(QtCore.QObject):
             self.loop.supersede()
             self._draw(index, X)
             return True
+        if self.preview_ready():
+            # drawn before the request: the worker's solve does not compete with it for the interpreter
+            if self.view.set_preview(self.session.proxy_frame(index)):
+                self.preview = int(index)
+                self.previewed.append(int(index))
+                if len(self.previewed) > 10000:
+                    del self.previewed[:5000]
+                self.previewDrawn.emit(int(index))
         self.loop.request(index)
         return False
 
@@ -176,6 +246,7 @@ class PlaybackController(QtCore.QObject):
         """The target shows something else now (the reference): drop outstanding requests."""
         self.wanted = None
         self.shown = None
+        self.preview = None                # the caller puts other points into the view
         if self.loop is not None:
             self.loop.supersede()
 
@@ -193,7 +264,8 @@ class PlaybackController(QtCore.QObject):
 
     def _draw(self, index: int, X: np.ndarray) -> None:
         pair = self.normals(index)
-        self.view.set_points(X, normals=None if pair is None else pair[0])
+        self.view.set_points(X, normals=None if pair is None else pair[0])   # ends a preview
+        self.preview = None
         self.shown = index
         self.drawn.append(index)
         if len(self.drawn) > 10000:
@@ -228,6 +300,7 @@ class PlaybackController(QtCore.QObject):
 
     def _ready(self, session) -> None:
         self.session = session
+        self._want_proxy_transfer()
         kind, fp = self._fp
         free = getattr(session, "free", session)       # a rig session wraps the free transfer's
         if self.state.result("transfer") is None or self.state.result("transfer").value is not free:
@@ -243,6 +316,13 @@ class PlaybackController(QtCore.QObject):
 
     def _failed(self, failure) -> None:
         self.failed.emit(failure)
+
+
+#: the frame label's ending while the target view shows a frame's proxy-level approximation
+PREVIEW_SUFFIX = " (preview)"
+PREVIEW_TIP = ("preview: a coarse approximation of this frame, transferred onto the target's interaction "
+               "proxy while its full transfer is solved; the full frame replaces it as soon as it is "
+               "solved, and only the full frame is exported, cached or picked on")
 
 
 class TimelinePanel(ReportsFailures, QtWidgets.QWidget):
@@ -346,6 +426,8 @@ class TimelinePanel(ReportsFailures, QtWidgets.QWidget):
             lambda on: self._guard("Transfer settings", state.set_transfer_settings, keep_cuts=on))
         self.playback.cacheProgress.connect(self._cache_progress)
         self.playback.sessionReady.connect(self._session_ready)
+        self.playback.previewDrawn.connect(lambda i: self.sync(self.current()))
+        self.playback.frameDrawn.connect(lambda i: self.sync(self.current()))
         ev = state.events
         ev.meshes.connect(self.meshes_changed)
         ev.view.connect(self._view_changed)
@@ -461,6 +543,9 @@ class TimelinePanel(ReportsFailures, QtWidgets.QWidget):
         else:
             self.frame_label.setText(f"reference ({n} poses)")
         self.frame_label.setToolTip(self.frame_label.text())
+        if index >= 0 and self.playback.preview == index:
+            self.frame_label.setText(self.frame_label.text() + PREVIEW_SUFFIX)
+            self.frame_label.setToolTip(PREVIEW_TIP)
 
     # -- navigation ---------------------------------------------------------
     def current(self) -> int:
@@ -514,7 +599,9 @@ class TimelinePanel(ReportsFailures, QtWidgets.QWidget):
 
     def _interaction_changed(self) -> None:
         """While playing or dragging the slider the marker numbers are hidden (glyphs stay): text
-        rendering costs more than the meshes under software OpenGL."""
+        rendering costs more than the meshes under software OpenGL.  While the slider is held the
+        background pass waits (the dragged-to frames are solved first)."""
+        self.playback.set_scrubbing(self.slider.isSliderDown())
         self.busyChanged.emit(self.playing or self.slider.isSliderDown())
 
     def _fps_changed(self, value: int) -> None:

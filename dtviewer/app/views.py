@@ -23,7 +23,9 @@ gets an interaction proxy, built on a worker after the mesh is shown.  While the
 (a drag or the wheel, on this view or on the view linked to it) or the shown pose changes (the
 timeline), the view draws the proxy -- the pose's vertices mapped onto it -- and the full mesh
 again once idle for ``proxy.IDLE_MS``.  Picking, hover, the glyphs and the labels always use
-the full mesh's points.
+the full mesh's points.  :meth:`MeshView.set_preview` draws the proxy at points of its own (the
+timeline's proxy-level approximation of a frame not solved yet): the full mesh keeps its points,
+is not shown again when idle, and a click picks nothing, until the full frame's points come.
 """
 
 from __future__ import annotations
@@ -82,6 +84,7 @@ class MeshView(QtWidgets.QWidget):
         (``click_modifiers`` holds the click's keyboard modifiers)
     vertex_double_clicked(int): a double click on a marker's glyph (its vertex)
     hovered(int): the vertex a click would pick now, -1 for none
+    proxy_ready(): the interaction proxy of a big mesh was built (:attr:`proxy`)
     drag_moved(int, int): a marker end being dragged: (its vertex, the vertex it would land on or -1)
     drag_finished(int, int): the drag ended: (its vertex, where it lands; -1: abandoned)
     """
@@ -91,6 +94,7 @@ class MeshView(QtWidgets.QWidget):
     hovered = Signal(int)
     drag_moved = Signal(int, int)
     drag_finished = Signal(int, int)
+    proxy_ready = Signal()
 
     def __init__(self, side: str, parent=None, canvas: str | None = None) -> None:
         super().__init__(parent)
@@ -160,6 +164,7 @@ class MeshView(QtWidgets.QWidget):
         self._proxy_actor = None
         self._proxy_normals = None
         self.proxy_shown = False
+        self.previewing = False                  # the proxy shows an approximation (set_preview)
         self._pending = None                     # the points the hidden full mesh has yet to take
         self._pending_normals = None             # (normals or None,): its normals are due too
         self._interacting = False
@@ -228,10 +233,12 @@ class MeshView(QtWidgets.QWidget):
         if self.poly is None:
             return
         new = np.asarray(vertices, np.float32 if self.poly.points.dtype == np.float32 else np.float64)
-        if normals is None and new.shape == self.poly.points.shape and np.array_equal(new, self._points):
+        if (normals is None and not self.previewing and new.shape == self.poly.points.shape
+                and np.array_equal(new, self._points)):
             if render:                   # the same points (the reference shown again): nothing to
                 self.render()            # recompute (normals, locator), nor a proxy to show
             return
+        self.previewing = False               # the full mesh's points again (a frame, the reference)
         self._locator = None
         self._points_version += 1
         if self._proxy_actor is not None and new.shape == self.poly.points.shape:
@@ -390,6 +397,7 @@ class MeshView(QtWidgets.QWidget):
         self.proxy = self._proxy_poly = self._proxy_actor = self._proxy_normals = None
         self._proxy_for = None
         self.proxy_shown = False
+        self.previewing = False
         self._pending = self._pending_normals = None
 
     def _proxy_ready(self, proxy) -> None:
@@ -408,6 +416,7 @@ class MeshView(QtWidgets.QWidget):
         self._make_proxy_actor()        # takes the full actor's culling and shading
         if self._interacting:
             self._show_proxy()
+        self.proxy_ready.emit()
 
     def _make_proxy_actor(self) -> None:
         """(Re)make the proxy's actor with the full mesh's colouring; hidden unless interacting."""
@@ -451,6 +460,36 @@ class MeshView(QtWidgets.QWidget):
         if poly is not None and self._smooth:
             _set_normals(poly, self._proxy_normals(np.asarray(poly.points, np.float64)))
 
+    def set_preview(self, proxy_points: np.ndarray, render: bool = True) -> bool:
+        """Draw the proxy at ``proxy_points (p, 3)`` -- an approximation of a pose that is not solved
+        yet (the timeline's proxy-level transfer) -- until the full mesh's points come
+        (:meth:`set_points`) or :meth:`end_preview`.  The full mesh keeps its points (picking,
+        glyphs, exports see the last full frame) and is not shown again when idle meanwhile; a
+        click picks nothing while the preview is drawn.  False (nothing drawn) without a proxy."""
+        poly = self._proxy_poly
+        if poly is None or np.shape(proxy_points) != (self.proxy.n_vertices, 3):
+            return False
+        poly.points[:] = proxy_points
+        poly.GetPoints().Modified()
+        poly.Modified()
+        self._update_proxy_normals()
+        self.previewing = True
+        self._idle_timer.stop()
+        self._show_proxy()
+        if render:
+            self.render()
+        return True
+
+    def end_preview(self) -> None:
+        """The preview's pose will not be solved (the inputs changed): the full mesh's own points
+        again, drawn when idle."""
+        if not self.previewing:
+            return
+        self.previewing = False
+        if self._proxy_poly is not None and self._points is not None:
+            self._update_proxy_points()
+        self._idle_timer.start(proxies.IDLE_MS)
+
     def _show_proxy(self) -> None:
         if self._proxy_actor is None or self.proxy_shown:
             return
@@ -463,8 +502,8 @@ class MeshView(QtWidgets.QWidget):
         self._idle_timer.stop()
         if not self.proxy_shown:
             return
-        if self._interacting:
-            return                          # still dragging: the release brings the full mesh
+        if self._interacting or self.previewing:
+            return                          # still dragging, or a preview: its full frame comes
         self._flush_pending()
         self.proxy_shown = False
         if self._proxy_actor is not None:
@@ -476,7 +515,7 @@ class MeshView(QtWidgets.QWidget):
     def _set_interacting(self, on: bool, from_partner: bool = False) -> None:
         """The camera is being dragged (``on``) or was released: the proxy while it moves."""
         self._interacting = bool(on)
-        if not on and self.proxy_shown:
+        if not on and self.proxy_shown and not self.previewing:
             self._idle_timer.start(proxies.IDLE_MS)
         if self.partner is not None and not from_partner:
             self.partner._set_interacting(on, from_partner=True)
@@ -485,7 +524,8 @@ class MeshView(QtWidgets.QWidget):
         """A frame is about to be drawn: while the camera is dragged, draw the proxy."""
         if self._interacting and self._proxy_actor is not None:
             self._show_proxy()
-            self._idle_timer.start(proxies.IDLE_MS)
+            if not self.previewing:
+                self._idle_timer.start(proxies.IDLE_MS)
 
     # -- overlay (the deformed source drawn over the target) ----------------
     def set_overlay(self, vertices: np.ndarray | None, faces: np.ndarray | None = None,
@@ -830,8 +870,8 @@ class MeshView(QtWidgets.QWidget):
     def pick_at(self, x: float, y: float, markers: bool = True) -> int:
         """The vertex a click at widget pixel (x, y) picks (see the module docstring); -1 for none.
         ``markers=False`` ignores the marker glyphs (where a dragged marker end lands)."""
-        if self.poly is None or self.actor is None:
-            return -1
+        if self.poly is None or self.actor is None or self.previewing:
+            return -1                       # nothing is picked on a preview (an approximation)
         if markers:
             v = self.marker_at(x, y)
             if v >= 0:

@@ -1,0 +1,195 @@
+"""Scrubbing a big target: an uncached frame is previewed at once on the interaction proxy (the
+proxy-level transfer, dtviewer.core.proxy_transfer) and the full frame replaces it when solved;
+export, the cache and picking only ever see full frames; new inputs build a new proxy transfer.
+
+The creature demo's camel (8,196 triangles) stands in for a million-triangle target: the view's
+proxy threshold is lowered to 4,000 triangles and the proxy's size to about 1,500."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from PySide6 import QtCore, QtWidgets
+from PySide6.QtCore import Qt
+
+pytestmark = pytest.mark.gui
+
+
+@pytest.fixture
+def big(window, qtbot, demo, monkeypatch):
+    """The demo, solved, in a window whose target view treats the camel as big (a proxy), nothing
+    precomputed (every frame must be solved on request)."""
+    from dtviewer.app import proxy
+
+    monkeypatch.setattr(proxy, "PROXY_TRIANGLES", 1500)
+    monkeypatch.setattr(proxy, "IDLE_MS", 120)
+    window.right.proxy_above = 4000
+    window.open_demo("creature")
+    pb = window.playback
+    pb.precompute = False
+    window.state.set_correspondence(demo[1])
+    qtbot.waitUntil(lambda: pb.session is not None and window.right.proxy is not None, timeout=30000)
+    qtbot.waitUntil(pb.preview_ready, timeout=30000)
+    qtbot.waitUntil(lambda: window.right.idle, timeout=10000)
+    assert pb.session.cache == {}
+    yield window
+    window.right.proxy_above = None
+    pb.precompute = True
+    window.pins.clear()
+    window.open_demo("creature")          # the next user of the window gets a view without a proxy
+
+
+def slider_point(slider, value) -> QtCore.QPoint:
+    """The widget pixel of ``slider``'s handle centre at ``value``."""
+    opt = QtWidgets.QStyleOptionSlider()
+    slider.initStyleOption(opt)
+    style = slider.style()
+    handle = style.subControlRect(QtWidgets.QStyle.ComplexControl.CC_Slider, opt,
+                                  QtWidgets.QStyle.SubControl.SC_SliderHandle, slider)
+    groove = style.subControlRect(QtWidgets.QStyle.ComplexControl.CC_Slider, opt,
+                                  QtWidgets.QStyle.SubControl.SC_SliderGroove, slider)
+    span = groove.width() - handle.width()
+    x = groove.x() + handle.width() // 2 + QtWidgets.QStyle.sliderPositionFromValue(
+        slider.minimum(), slider.maximum(), value, span)
+    return QtCore.QPoint(x, handle.center().y())
+
+
+def drag_to(qtbot, slider, values):
+    """Press the handle, move it through ``values`` (an event-loop pass after each), keep it held."""
+    qtbot.mousePress(slider, Qt.MouseButton.LeftButton, pos=slider_point(slider, slider.value()))
+    for v in values:
+        qtbot.mouseMove(slider, slider_point(slider, v))
+        QtWidgets.QApplication.processEvents()
+    return slider_point(slider, values[-1])
+
+
+def proxy_points(view) -> np.ndarray:
+    return np.asarray(view._proxy_poly.points, np.float64).copy()
+
+
+def check_preview(window, demo, reference_frames, before):
+    """Pose 9 is previewed on the proxy (its full frame not solved yet)."""
+    from dtviewer.core.proxy_transfer import ProxyTransfer
+    from dtviewer.core.transfer import Transfer
+
+    scene, corr = demo
+    pb, view, slider = window.playback, window.right, window.timeline.slider
+    assert slider.isSliderDown() and slider.value() == 9
+    assert pb.previewed[-1] == 9 and pb.preview == 9 and view.previewing and view.proxy_shown
+    assert not view.actor.GetVisibility() and view._proxy_actor.GetVisibility()
+    # what is drawn is the core's proxy transfer of pose 9, built independently of the viewer ...
+    core = ProxyTransfer(Transfer(scene.target, corr.pairs, source=scene.source), view.proxy.faces,
+                         view.proxy.vertex_map)
+    P = proxy_points(view)
+    diag = float(np.linalg.norm(np.ptp(scene.target.vertices, axis=0)))
+    np.testing.assert_allclose(P, core.pose(scene.poses.vertices[9]), rtol=0, atol=1e-9 * diag)
+    # ... an approximation of the full frame (within 3 % of the diagonal), not the reference
+    err = np.linalg.norm(P - reference_frames[9][view.proxy.vertex_map], axis=1)
+    assert err.max() <= 0.03 * diag < np.linalg.norm(P - scene.target.vertices[view.proxy.vertex_map], axis=1).max()
+    # the full mesh was not given the approximation (it keeps the reference), and the label says preview
+    assert np.array_equal(np.asarray(view.points), before)
+    assert window.timeline.frame_label.text().endswith("(preview)")
+    assert "approximation" in window.timeline.frame_label.toolTip()
+
+
+def test_scrubbing_draws_the_proxy_frame_first_and_the_full_frame_replaces_it(big, qtbot, demo, reference_frames):
+    window = big
+    pb, view, slider = window.playback, window.right, window.timeline.slider
+    before = np.asarray(view.points).copy()                  # the reference (pose -1)
+    # the worker held back while the drag is looked at (the demo's frames solve in milliseconds)
+    gate = pb.session._lock
+    gate.acquire()
+    try:
+        end = drag_to(qtbot, slider, [3, 6, 9])
+        check_preview(window, demo, reference_frames, before)
+    finally:
+        gate.release()
+    qtbot.mouseRelease(slider, Qt.MouseButton.LeftButton, pos=end)
+    qtbot.waitUntil(lambda: pb.shown == 9, timeout=20000)
+    assert pb.preview is None and not view.previewing
+    np.testing.assert_allclose(np.asarray(view.points), reference_frames[9], rtol=0, atol=1e-9)
+    qtbot.waitUntil(lambda: view.idle, timeout=5000)
+    assert view.actor.GetVisibility() and not view._proxy_actor.GetVisibility()
+    np.testing.assert_allclose(np.asarray(view.poly.points), reference_frames[9], rtol=0, atol=1e-9)
+    assert not window.timeline.frame_label.text().endswith("(preview)")
+    # the drawn proxy now shows the full frame's own vertices, not the approximation
+    assert np.array_equal(proxy_points(view), np.asarray(view.points)[view.proxy.vertex_map])
+
+
+def test_the_background_pass_waits_while_the_slider_is_held(big, qtbot):
+    window = big
+    pb, slider = window.playback, window.timeline.slider
+    pb.precompute = True
+    pb.loop.precompute(True)
+    end = drag_to(qtbot, slider, [2])
+    assert pb.scrubbing and pb.loop._precompute is False
+    qtbot.mouseRelease(slider, Qt.MouseButton.LeftButton, pos=end)
+    assert not pb.scrubbing and pb.loop._precompute is True
+    qtbot.waitUntil(lambda: len(pb.session.cache) == window.timeline.n_frames, timeout=60000)
+
+
+def test_a_preview_is_never_cached_picked_or_exported(big, qtbot, demo, reference_frames, tmp_path):
+    window = big
+    pb, view = window.playback, window.right
+    # a preview, and the worker held back so that its full frame cannot come yet
+    gate = pb.session._lock
+    gate.acquire()
+    try:
+        window.timeline.slider.setValue(12)
+        assert pb.preview == 12 and view.previewing
+        # idle for longer than the idle delay (120 ms here): the preview stays, the full mesh (still
+        # the reference's points) is not put back on screen as if it were frame 12
+        qtbot.wait(400)
+        assert view.previewing and view.proxy_shown and not view.actor.GetVisibility()
+        # ... nor after a rotation of the view (its release starts no idle delay for a preview)
+        start = QtCore.QPoint(view.widget.width() // 2, view.widget.height() // 2)
+        qtbot.mousePress(view.widget, Qt.MouseButton.LeftButton, pos=start)
+        for k in range(1, 4):
+            qtbot.mouseMove(view.widget, start + QtCore.QPoint(12 * k, 3 * k))
+            QtWidgets.QApplication.processEvents()
+        qtbot.mouseRelease(view.widget, Qt.MouseButton.LeftButton, pos=start + QtCore.QPoint(36, 9))
+        qtbot.wait(400)
+        assert view.previewing and view.proxy_shown and not view.actor.GetVisibility()
+        assert 12 not in pb.session.cache
+        # a click on the target picks nothing while the approximation is drawn
+        view.render_now()
+        hits = []
+        view.vertex_clicked.connect(hits.append)
+        centre = QtCore.QPoint(view.widget.width() // 2, view.widget.height() // 2)
+        assert view.pick_at(centre.x(), centre.y()) == -1
+        qtbot.mouseClick(view.widget, Qt.MouseButton.LeftButton, pos=centre)
+        assert hits == []
+    finally:
+        gate.release()
+    # a screenshot (what the export and the scripts draw through) waits for the full frame
+    window.save_screenshot(tmp_path / "shot.png")
+    assert pb.shown == 12 and pb.preview is None and not view.previewing and not view.proxy_shown
+    np.testing.assert_allclose(np.asarray(view.poly.points), reference_frames[12], rtol=0, atol=1e-9)
+    np.testing.assert_allclose(pb.session.cache[12], reference_frames[12], rtol=0, atol=1e-9)
+    # picking works again, on the full frame
+    v = int(np.argmax(view.visible_points(np.asarray(view.points))))
+    assert view.pick_at(*view.from_world(view.points[v]).toTuple()) >= 0
+
+
+def test_new_pins_build_a_new_proxy_transfer_that_holds_them(big, qtbot, demo):
+    from dtviewer.app.state import Pin
+
+    window, (scene, corr) = big, demo
+    pb, view = window.playback, window.right
+    old = pb.session.proxy_transfer
+    pin = int(view.proxy.vertex_map[7])                      # a vertex the proxy has
+    window.pins.replace([Pin(pin, "reference")])
+    qtbot.waitUntil(lambda: pb.session is not None and pb.preview_ready(), timeout=30000)
+    new = pb.session.proxy_transfer
+    assert new is not old and new.full is pb.session.transfer
+    assert new.full.constraints.tolist() == [pin]
+    window.timeline.slider.setValue(20)
+    assert pb.preview == 20
+    # the preview holds the pin where it was pinned
+    np.testing.assert_array_equal(proxy_points(view)[7], scene.target.vertices[pin])
+    qtbot.waitUntil(lambda: pb.shown == 20, timeout=20000)
+    np.testing.assert_array_equal(np.asarray(view.points)[pin], scene.target.vertices[pin])
+    # an undo brings the unpinned session back with its own proxy transfer (no rebuild)
+    window.state.undo()
+    qtbot.waitUntil(lambda: pb.session is not None and pb.preview_ready(), timeout=30000)
+    assert pb.session.proxy_transfer is old
