@@ -569,3 +569,49 @@ def test_tiny_coordinates_warn_where_float32_rounds_them(scale, warns):
         warnings.simplefilter("always")
         warn_precision(V[None] * scale, ["tiny"], "obj")
     assert [w.category for w in caught] == ([DtviewerWarning] if warns else [])
+
+
+# ---------------------------------------------------------------------------
+# rig mode: the weights are one set of numbers in the CSV, the rig GLB and the USD file
+
+
+def test_rig_weights_agree_in_the_csv_the_glb_and_usd_and_drive_the_written_meshes(tmp_path):
+    from pxr import Usd, UsdSkel
+
+    from dtviewer.core.export import read_glb
+
+    V, F = cylinder(8, 6)
+    write_obj(tmp_path / "ref.obj", V, F)
+    P = np.stack([bend_twist(V, 0.15 * k, 0.1 * (4 - k)) for k in range(1, 5)])
+    np.savez(tmp_path / "poses.npz", vertices=P)
+    rig = tmp_path / "rig"
+    rig.mkdir()
+    for name, (b, t) in {"bend": (0.6, 0.0), "twist": (0.0, 0.4), "both": (0.3, 0.3)}.items():
+        write_obj(rig / f"{name}.obj", bend_twist(V, b, t), F)
+    out = tmp_path / "out"
+    assert main(["transfer", "--source", str(tmp_path / "ref.obj"), "--target", str(tmp_path / "ref.obj"),
+                 "--poses", str(tmp_path / "poses.npz"), "--target-basis", str(rig), "--format", "usda",
+                 "--fps", "12", "-o", str(out), "-q"]) == 0
+    rows = (out / "weights.csv").read_text(encoding="utf-8").splitlines()
+    header = rows[0].split(",")
+    csv_w = np.array([[float(x) for x in r.split(",")[1:]] for r in rows[1:]])
+    assert header[0] == "frame" and len(csv_w) == len(P)
+    g = read_glb(out / "animation.glb")
+    assert g.target_names == header[1:]
+    np.testing.assert_array_equal(g.times, (np.arange(len(P)) / 12.0).astype(np.float32))
+    ulp = np.spacing(np.abs(csv_w).astype(np.float32)).astype(np.float64)
+    assert (np.abs(g.weights - csv_w) <= ulp).all()             # float32 of the same weights
+    stage = Usd.Stage.Open(str(out / "sequence.usda"))
+    root = stage.GetDefaultPrim()
+    root.GetVariantSets().GetVariantSet("deformation").SetVariantSelection("blendshapes")
+    anim = UsdSkel.Animation(stage.GetPrimAtPath(root.GetPath().AppendPath("Skel/Anim")))
+    assert list(anim.GetBlendShapesAttr().Get()) == header[1:]
+    for i in range(len(P)):
+        np.testing.assert_array_equal(np.asarray(anim.GetBlendShapeWeightsAttr().Get(i)), g.weights[i])
+    # the meshes written are the rig at those weights: neutral + sum_k w_k B_k (float32 of it)
+    root.GetVariantSets().GetVariantSet("deformation").SetVariantSelection("points")
+    points = stage.GetPrimAtPath(root.GetPath().AppendChild("Mesh")).GetAttribute("points")
+    for i in range(len(P)):
+        rig_pose = g.base.astype(np.float64) + np.einsum("k,knc->nc", csv_w[i], g.targets.astype(np.float64))
+        X = np.asarray(points.Get(i), np.float64)
+        np.testing.assert_allclose(X, rig_pose, rtol=0, atol=4 * np.spacing(np.float32(np.abs(rig_pose).max())))
