@@ -351,6 +351,8 @@ def test_glb_read_by_pygltflib_holds_the_target_and_one_morph_target_per_frame(q
         assert (np.abs(b64 + D - X) <= 2.0 ** -24 * np.abs(X - b64) + 1e-300).all()
         N = N0 + accessor(t["NORMAL"], "<f4", 3)
         np.testing.assert_allclose(N[used], _area_normals(X, F)[used], rtol=0, atol=1e-6)
+        # unit at every vertex of every frame, also the one no face uses (it was 0 0 0 at weight 1)
+        np.testing.assert_allclose(np.linalg.norm(N, axis=1), 1.0, rtol=0, atol=1e-6)
     (anim,) = g.animations
     (ch,) = anim.channels
     smp = anim.samplers[ch.sampler]

@@ -537,7 +537,7 @@ def write_glb_blendshapes(path: str | os.PathLike, neutral: np.ndarray, faces: n
     if normals:
         N0 = _unit_normals(V0, F)
         shape_normals = VertexNormals(F, len(V0))
-        normal_targets = (shape_normals(V0 + B[k]) - N0 for k in range(B.shape[0]))
+        normal_targets = (_normal_delta(shape_normals(V0 + B[k]), N0) for k in range(B.shape[0]))
     gen = _glb_iter(Path(path), V0, F, targets, B.shape[0], [str(s) for s in target_names],
                     W, [str(s) for s in names], fps, interpolation, sparse, normals, normal_targets,
                     meters_per_unit)
@@ -575,10 +575,19 @@ def _sequence_glb_iter(path: Path, base: np.ndarray, F: np.ndarray, V: np.ndarra
     if normals:
         N0 = _unit_normals(base, F)
         frame_normals = VertexNormals(F, len(base))
-        normal_targets = (frame_normals(X) - N0 for X in V)
+        normal_targets = (_normal_delta(frame_normals(X), N0) for X in V)
     return _glb_iter(path, base, F, targets, len(V), [str(s) for s in names], np.eye(len(V), dtype=np.float32),
                      [str(s) for s in names], fps, interpolation, sparse, normals, normal_targets,
                      meters_per_unit)
+
+
+def _normal_delta(N: np.ndarray, N0: np.ndarray) -> np.ndarray:
+    """The morph target's normal delta from the base's unit normals ``N0`` to a frame's normals
+    ``N``: zero where the frame has no normal (a vertex no face uses, or whose faces all collapse),
+    so base + delta stays a unit normal at every vertex of every frame."""
+    D = N - N0
+    D[~N.any(axis=1)] = 0.0
+    return D
 
 
 def _unit_normals(V: np.ndarray, F: np.ndarray) -> np.ndarray:
