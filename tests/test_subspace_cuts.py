@@ -21,10 +21,12 @@ pytestmark = pytest.mark.filterwarnings("ignore::dtviewer.core.meshio.MeshWarnin
 WEIGHTS = np.array([[0.6, 0.3, 0.2], [0.0, 0.5, 0.0], [1.0, 0.0, 0.7]])
 
 
-def slit_rig():
-    """The slit grid and a source rig of three shapes, the first opening the slit; poses made of
-    them (``WEIGHTS``: the first and third open the slit, the second does not)."""
-    V, F, originals, copies = slit_grid()
+def slit_rig(V=None):
+    """The slit grid (its vertices ``V`` if given, e.g. as read back from a file) and a source rig
+    of three shapes, the first opening the slit; poses made of them (``WEIGHTS``: the first and
+    third open the slit, the second does not)."""
+    V0, F, originals, copies = slit_grid()
+    V = V0 if V is None else V
     shapes = np.stack([opened(V, copies), bend_twist(V, 0.9, 0.0), bend_twist(V, 0.0, 0.8)])
     rig = TargetBasis(V, shapes - V, ["open", "bend", "twist"])
     return V, F, originals, copies, rig, rig.evaluate(WEIGHTS)

@@ -18,6 +18,7 @@ Current layout (version 5)::
                                  # before it was stored, open with the correspondence's or the defaults)
      "rig": {"path": "face.rig.npz", "built_from": null,      # rig mode (optional): the target's
              "settings": {"objective": "edge", "bounded": false, "tikhonov": 0.0}}}   # rig and solve
+                                 # settings; "keep_cuts": true when built with the target's cuts apart
 
 Older layouts keep loading (:func:`migrate`):
 
@@ -215,8 +216,10 @@ def read_project(path) -> Project:
     if rig is not None:
         if not isinstance(rig, dict) or not isinstance(rig.get("settings", {}), dict):
             raise ProjectError(f"{path}: 'rig' must be an object with 'path', 'built_from' and 'settings'.")
+        if not isinstance(rig.get("keep_cuts", False), bool):
+            raise ProjectError(f"{path}: the rig's 'keep_cuts' must be true or false, got {rig['keep_cuts']!r}.")
         rig = {"path": _abs(rig.get("path"), base), "built_from": _abs(rig.get("built_from"), base),
-               "settings": rig.get("settings") or {}}
+               "settings": rig.get("settings") or {}, **({"keep_cuts": True} if rig.get("keep_cuts") else {})}
     try:
         transfer = TransferSettings.from_dict(data.get("transfer"), str(path)).to_dict()
     except StateError as exc:
@@ -258,7 +261,8 @@ def write_project(path, project: Project) -> None:
     if project.rig is not None:
         data["rig"] = {"path": _rel(project.rig.get("path"), base),
                        "built_from": _rel(project.rig.get("built_from"), base),
-                       "settings": dict(project.rig.get("settings") or {})}
+                       "settings": dict(project.rig.get("settings") or {}),
+                       **({"keep_cuts": True} if project.rig.get("keep_cuts") else {})}   # how it was built
     atomic_write_json(path, data, indent=1)
 
 
@@ -310,7 +314,8 @@ def save_state(path, state: AppState, pins=None) -> list[str]:
             state.rig.save(rig_file)
             state.rig_origin = {**rig_origin, "path": str(rig_file)}
         rig = {"path": rig_file, "built_from": rig_origin.get("built_from"),
-               "settings": state.rig_settings.to_dict()}
+               "settings": state.rig_settings.to_dict(),
+               **({"keep_cuts": True} if rig_origin.get("built_from") and rig_origin.get("keep_cuts") else {})}
     source_path = state.source.path if state.source is not None else None
     pins = state.pins if pins is None else pins
     project = Project(source=origin[1] if origin is not None else source_path,
@@ -439,5 +444,7 @@ def _restore_rig(data: dict, state: AppState, where) -> list[str]:
     state.rig_origin = {"path": str(data["path"])}
     if data.get("built_from"):
         state.rig_origin["built_from"] = str(data["built_from"])
+        if data.get("keep_cuts"):                 # built with the target's cuts apart
+            state.rig_origin["keep_cuts"] = True
     state.events.rig.emit()
     return []

@@ -144,6 +144,7 @@ class RigPanel(ReportsFailures, QtWidgets.QWidget):
 
         ev = state.events
         ev.rig.connect(self._rig_changed)
+        ev.transfer.connect(self._rig_changed)      # a built rig may no longer be what a build gives
         ev.pose.connect(lambda: self.curves.set_frame(self.state.view.pose_index))
         ev.view.connect(self._view_changed)
         ev.meshes.connect(self._update_enabled)
@@ -196,7 +197,11 @@ class RigPanel(ReportsFailures, QtWidgets.QWidget):
                                 "transferred through it")
         srig = load_target_basis(source_rig_path, st.source, role="source")
         source, target, pairs = st.source, st.target, None if corr is None else corr.pairs
-        self._build_origin = {"built_from": str(Path(source_rig_path))}
+        # the transfer settings' treatment of unmatched parts and of cuts: with 'Keep cuts open' the
+        # target's coincident vertices stay apart, so shapes that open the source's lips open the
+        # target's (by default each built shape keeps such a slit shut); the origin says which
+        keep_cuts = st.transfer_settings.keep_cuts
+        self._build_origin = {"built_from": str(Path(source_rig_path)), **({"keep_cuts": True} if keep_cuts else {})}
         self.bar.setRange(0, srig.K)
         self.bar.setValue(0)
         self.bar.setVisible(True)
@@ -204,8 +209,9 @@ class RigPanel(ReportsFailures, QtWidgets.QWidget):
         self.build_button.setEnabled(False)
         self._building = True
         self.info.setText(f"building the target rig from {Path(source_rig_path).name} ({srig.K} blendshapes)...")
-        weight = st.transfer_settings.unmatched_weight     # the transfer settings' treatment of unmatched parts
-        self.builder.start(lambda: build_target_rig_iter(source, srig, target, pairs, unmatched_weight=weight))
+        weight = st.transfer_settings.unmatched_weight
+        self.builder.start(lambda: build_target_rig_iter(source, srig, target, pairs, unmatched_weight=weight,
+                                                         keep_cuts=keep_cuts))
         return True
 
     def _build_progress(self, p) -> None:
@@ -288,7 +294,7 @@ class RigPanel(ReportsFailures, QtWidgets.QWidget):
                          Path(origin["path"]).name if "path" in origin else "in memory")
                 self.info.setText(f"rig: {rig.K} blendshapes ({where}); {s.objective} objective"
                                   f"{', bounded' if s.bounded else ''}"
-                                  f"{f', Tikhonov {s.tikhonov:g}' if s.tikhonov else ''}")
+                                  f"{f', Tikhonov {s.tikhonov:g}' if s.tikhonov else ''}{self._cuts_note()}")
         self.curves.set_bounds(s.bounds)
         if rig is None:
             self.curves.clear()
@@ -296,6 +302,23 @@ class RigPanel(ReportsFailures, QtWidgets.QWidget):
         elif st.poses is not None:
             self.curves.set_rig(rig.names, len(st.poses), st.poses.names)
             self.curves.set_frame(st.view.pose_index)
+
+    def _cuts_note(self) -> str:
+        """For a rig built here whose build joined the target's coincident vertices while 'Keep cuts
+        open' is ticked now (or kept them apart while it is not): what building it again would change."""
+        st = self.state
+        origin = st.rig_origin or {}
+        if "built_from" not in origin or bool(origin.get("keep_cuts")) == st.transfer_settings.keep_cuts \
+                or st.target is None:
+            return ""
+        from dtviewer.core.weld import weld
+
+        if weld(st.target.vertices) is None:          # no coincident vertices: the build is the same
+            return ""
+        if st.transfer_settings.keep_cuts:
+            return ("; built with the target's cuts joined, so its shapes keep a slit such as closed lips shut: "
+                    "build it again to open them ('Keep cuts open' is ticked now)")
+        return "; built with the target's cuts kept open ('Keep cuts open' is off now: build it again to join them)"
 
     def _view_changed(self, name: str) -> None:
         if name != "rig_display":

@@ -13,6 +13,11 @@ keeps per frame
 - the free transfer's frame (the ghost in "both" mode, and the reference of the fit error),
 - the rig fit error (mean and max %, :func:`dtviewer.core.subspace.rig_fit_error`).
 
+:attr:`RigSession.opening_cut` is rig mode's counterpart of the free transfer's opening-cut
+warning: a source cut (closed lips) that opens in a pose while no blendshape of the rig opens the
+target's cuts (a rig built with the cuts joined, the default), or, when the rig opens them, while
+the free transfer (ghost, fit error) joins them.
+
 It has the interface the timeline's :class:`~dtviewer.app.playback.SolverLoop` serves
 (``compute``, ``cached``, ``precompute_iter``, ``frame_normals``, ``cache``, ``n_frames``,
 ``build_seconds``): a requested frame solves only what the display needs (the rig alone in rig
@@ -32,8 +37,9 @@ import numpy as np
 from dtviewer.core.errors import DtviewerError
 from dtviewer.core.meshio import VertexNormals
 from dtviewer.core.progress import Progress, Work
-from dtviewer.core.subspace import OBJECTIVES, SubspaceTransfer, TargetBasis, rig_fit_error
+from dtviewer.core.subspace import OBJECTIVES, RIG_JOINED, SubspaceTransfer, TargetBasis, rig_fit_error
 from dtviewer.core.transfer import UNMATCHED_WEIGHT
+from dtviewer.core.weld import OpeningCut
 
 DISPLAY_MODES = ("rig", "free", "both")
 
@@ -76,6 +82,35 @@ class RigSettings:
             raise DtviewerError(f"{where}: rig settings {data!r}: {exc}") from None
 
 
+#: the fix the rig-mode warning names when no blendshape of the rig opens the target's cuts
+RIG_FIX = "build the rig with 'Keep cuts open' ticked, or load one whose blendshapes open them,"
+#: what it says when the rig opens them but the free transfer (the ghost, the fit error) joins them
+FREE_JOINED = "the free transfer (the ghost and the rig fit error) joins the target's cuts"
+
+
+@dataclass(frozen=True)
+class RigOpeningCut:
+    """A source cut that opens (:class:`~dtviewer.core.weld.OpeningCut`) and what rig mode says
+    of it: ``joined`` (what keeps the target's cuts shut) and ``fix``."""
+
+    cut: OpeningCut
+    joined: str
+    fix: str
+
+    @property
+    def pose(self) -> int:
+        return self.cut.pose
+
+    @property
+    def vertices(self) -> np.ndarray:
+        return self.cut.vertices
+
+    def message(self, pose_name: str | None = None, fix: str | None = None) -> str:
+        """The warning; its fix is rig mode's own (a ``fix`` given for the free transfer, such as
+        the timeline's, does not apply to the rig)."""
+        return self.cut.message(pose_name, self.fix, joined=self.joined)
+
+
 class RigSession:
     """Rig-mode frames of ``free``'s pose sequence (see the module docstring).
 
@@ -109,6 +144,18 @@ class RigSession:
         self.display = "rig"            # what compute() returns: "rig", "free" or "both" (the rig's)
         self.solves = 0
         self._lock = threading.Lock()
+        self.opening_cut = self._opening_cut()
+
+    def _opening_cut(self) -> RigOpeningCut | None:
+        """A source cut that opens in the poses while no blendshape of the rig opens the target's
+        (:meth:`~dtviewer.core.subspace.SubspaceTransfer.opening_cut`: the rig's frames keep it
+        shut), else while the free transfer joins them (the ghost and the fit error), else None."""
+        poses = self.free.poses
+        cut = self.solver.opening_cut(poses) if len(poses) else None
+        if cut is not None:
+            return RigOpeningCut(cut, RIG_JOINED, RIG_FIX)
+        cut = getattr(self.free, "opening_cut", None)
+        return None if cut is None else RigOpeningCut(cut, FREE_JOINED, "tick 'Keep cuts open'")
 
     # -- the TransferSession interface ----------------------------------------
     @property

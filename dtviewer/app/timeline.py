@@ -506,7 +506,7 @@ class TimelinePanel(ReportsFailures, QtWidgets.QWidget):
     def _session_ready(self) -> None:
         s = self.playback.session
         text = f"factorized in {s.build_seconds:.2f} s" if s is not None else ""
-        cut = getattr(getattr(s, "free", s), "opening_cut", None)   # a rig session wraps the free transfer's
+        cut = getattr(s, "opening_cut", None)     # a rig session's says what the rig does (RigSession.opening_cut)
         names = self.state.poses.names if self.state.poses is not None else []
         warning = "" if cut is None else cut.message(names[cut.pose] if cut.pose < len(names) else None,
                                                      "tick 'Keep cuts open'")

@@ -393,10 +393,17 @@ def rig_opens_cuts(rig: TargetBasis, tolerance: float = OPENING_TOLERANCE, chunk
     vertices.  The rig's result ``v(d)`` moves them as its blendshapes do, so a rig for which this
     is False keeps every cut of the target shut, whatever the weights (a rig built by the welded
     full transfer is such a rig: each copy gets its position's result)."""
-    if weld(rig.neutral) is None:
+    N = rig.neutral
+    w = weld(N)
+    if w is None:
         return None
-    for a in range(0, rig.K, chunk):
-        if opening_cut(rig.neutral, rig.neutral[None] + rig.basis[a:a + chunk], tolerance) is not None:
+    copies = np.flatnonzero(w.keep[w.inverse] != np.arange(len(N)))    # every copy but each first one
+    lead = w.keep[w.inverse[copies]]
+    finite = np.isfinite(N).all(axis=1)
+    limit = tolerance * float(np.linalg.norm(N[finite].max(axis=0) - N[finite].min(axis=0)))
+    for a in range(0, rig.K, chunk):            # the copies share a position: their deltas' difference
+        B = rig.basis[a:a + chunk]
+        if (np.linalg.norm(B[:, copies] - B[:, lead], axis=2) > limit).any():
             return True
     return False
 
