@@ -617,3 +617,24 @@ def test_rig_weights_agree_in_the_csv_the_glb_and_usd_and_drive_the_written_mesh
         rig_pose = g.base.astype(np.float64) + np.einsum("k,knc->nc", csv_w[i], g.targets.astype(np.float64))
         X = np.asarray(points.Get(i), np.float64)
         np.testing.assert_allclose(X, rig_pose, rtol=0, atol=4 * np.spacing(np.float32(np.abs(rig_pose).max())))
+
+
+def test_usd_is_staged_beside_its_output_not_in_the_system_temporary_folder(tmp_path, monkeypatch):
+    """The layer was exported into the system's temporary folder first: a small or full /tmp (often
+    a RAM disk) failed a big export after the whole solve, and a killed run left the layer there,
+    where no later run removes it. Now it is staged in the output's folder (an export's staging
+    folder), so even a system temporary folder that cannot be written does not matter."""
+    import tempfile
+
+    from dtviewer.core.usd import write_usd_sequence
+
+    V, F = cylinder(8, 6)
+    blocked = tmp_path / "not-a-folder"
+    blocked.write_text("")
+    monkeypatch.setattr(tempfile, "tempdir", str(blocked))
+    out = tmp_path / "out"
+    path = write_usd_sequence(out / "s.usdc", F, np.stack([V, bend_twist(V, 0.3, 0.2)]), ["a", "b"])
+    assert sorted(p.name for p in out.iterdir()) == ["s.usdc"]        # nothing else left beside it
+    from pxr import Usd
+
+    assert Usd.Stage.Open(str(path)).GetEndTimeCode() == 1

@@ -251,13 +251,21 @@ def _build(path: Path, F, V, base, names, fps, normals, bs, meters_per_unit, roo
             yield from author_geometry(base, V)
         vset.SetVariantSelection("points")   # the default: what every consumer plays
 
-    with tempfile.TemporaryDirectory(prefix="dtviewer-usd-") as tmp:
+    # beside the output (an export's staging folder, which the next run removes if this one is
+    # killed), on its disk: not in the system's temporary folder, often a small RAM disk
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        folder = tempfile.TemporaryDirectory(prefix=f".{path.name}.", suffix=".usd-part", dir=path.parent)
+    except OSError as exc:
+        raise UsdError(f"{path}: cannot write into its folder ({exc.strerror or exc}); choose a folder you "
+                       "can write") from None
+    with folder as tmp:
         # USD picks the file format from the suffix: .usda text, .usdc / .usd crate
         suffix = path.suffix.lower()
         staging = Path(tmp) / ("layer" + (".usda" if suffix == ".usda" else ".usdc"))
         if not layer.Export(str(staging)):
             raise UsdError(f"{path}: USD could not write the layer (into the temporary folder {tmp}: is "
-                           "its disk full?)")
+                           "the disk full?)")
         # copied in pieces: a big layer is not held a second time in memory as bytes
         with open(staging, "rb") as src, atomic_write(path, "wb") as fh:
             shutil.copyfileobj(src, fh, 1 << 24)
