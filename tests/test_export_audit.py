@@ -555,6 +555,10 @@ def test_the_glb_container_follows_the_spec_by_hand(quad_scene):
         assert len(doc["accessors"][i]["min"]) == 3 == len(doc["accessors"][i]["max"])
     assert doc["accessors"][prim["indices"]]["count"] == 3 * len(quad_scene["faces"])
     assert doc["asset"]["version"] == "2.0" and doc["scene"] == 0
+    from test_export import issues, validate          # and the Khronos validator agrees (CI has it)
+
+    (report,) = validate([quad_scene["out"]["glb"] / "sequence.glb"]).values()
+    assert report["issues"]["numErrors"] == 0 and report["issues"]["numWarnings"] == 0, issues(report)
 
 
 @pytest.mark.parametrize("scale, warns", [(1e-42, True), (1e-30, False), (1.0, False)])
@@ -638,3 +642,29 @@ def test_usd_is_staged_beside_its_output_not_in_the_system_temporary_folder(tmp_
     from pxr import Usd
 
     assert Usd.Stage.Open(str(path)).GetEndTimeCode() == 1
+
+
+@pytest.mark.parametrize("fmt, frames", [("usd", 10_000), ("glb", 2_000)])
+def test_many_frames_keep_one_sample_or_key_per_frame_in_order(tmp_path, fmt, frames):
+    from dtviewer.core.export import export_sequence, read_glb
+    from dtviewer.core.progress import run
+
+    V, F = cylinder(6, 4)
+    rng = np.random.default_rng(5)
+    X = V[None] + rng.normal(scale=1e-2, size=(frames,) + V.shape)
+    (path,) = run(export_sequence(tmp_path, X, F, [f"p{i:05d}" for i in range(frames)], fmt, reference=V, fps=24))
+    if fmt == "usd":
+        from pxr import Usd, UsdGeom
+
+        stage = Usd.Stage.Open(str(path))
+        points = UsdGeom.Mesh(stage.GetDefaultPrim().GetChild("Mesh")).GetPointsAttr()
+        assert points.GetTimeSamples() == list(range(frames)) and stage.GetEndTimeCode() == frames - 1
+        for i in (0, 1, frames // 2, frames - 1):
+            np.testing.assert_array_equal(np.asarray(points.Get(i)), X[i].astype(np.float32))
+    else:
+        g = read_glb(path)
+        assert len(g.targets) == frames and (np.diff(g.times) > 0).all()
+        np.testing.assert_array_equal(g.times, (np.arange(frames) / 24.0).astype(np.float32))
+        np.testing.assert_array_equal(g.weights, np.eye(frames, dtype=np.float32))
+        for i in (0, frames - 1):
+            assert (np.abs(g.frames()[i] - X[i]) <= 2.0 ** -24 * np.abs(X[i] - V.astype(np.float32)) + 1e-300).all()
