@@ -668,3 +668,41 @@ def test_many_frames_keep_one_sample_or_key_per_frame_in_order(tmp_path, fmt, fr
         np.testing.assert_array_equal(g.weights, np.eye(frames, dtype=np.float32))
         for i in (0, frames - 1):
             assert (np.abs(g.frames()[i] - X[i]) <= 2.0 ** -24 * np.abs(X[i] - V.astype(np.float32)) + 1e-300).all()
+
+
+def test_usd_blendshape_normal_offsets_cover_the_vertices_that_turn_without_moving(tmp_path):
+    """A blend shape stored sparse listed only the vertices it moves, and its normalOffsets only
+    theirs: the ring of vertices around a local shape (a smile), whose normals turn though they do
+    not move, kept the neutral's normals in the blendshapes variant (a shading seam)."""
+    from pxr import Usd, UsdSkel
+
+    from dtviewer.core.meshio import VertexNormals
+    from dtviewer.core.usd import BlendShapes, write_usd_sequence
+
+    V, F = cylinder(12, 10)
+    B = np.zeros((2,) + V.shape)
+    local = np.flatnonzero((np.abs(V[:, 0] - 1.0) < 0.25) & (V[:, 1] > 0.1))       # a patch of the tube
+    assert 0 < len(local) < len(V) // 4
+    B[0, local] = 0.2 * V[local] * [0.0, 1.0, 1.0]                                  # pushed outwards
+    B[1] = bend_twist(V, 0.3, 0.2) - V                                               # every vertex
+    W = np.eye(2)
+    frames = V[None] + np.einsum("fk,knc->fnc", W, B)
+    path = write_usd_sequence(tmp_path / "rig.usda", F, frames, ["smile", "bend"], reference=V, normals=True,
+                              blendshapes=BlendShapes(V, B, ["smile", "bend"], W))
+    stage = Usd.Stage.Open(str(path))
+    root = stage.GetDefaultPrim()
+    root.GetVariantSets().GetVariantSet("deformation").SetVariantSelection("blendshapes")
+    mesh = root.GetChild("Mesh")
+    n0 = np.asarray(mesh.GetAttribute("normals").Get(), np.float64)
+    normals = VertexNormals(F, len(V))
+    for k, name in enumerate(["smile", "bend"]):
+        shape = UsdSkel.BlendShape(mesh.GetChild(name))
+        offsets = np.asarray(shape.GetNormalOffsetsAttr().Get(), np.float64)
+        idx = shape.GetPointIndicesAttr().Get()
+        idx = np.arange(len(V)) if idx is None else np.asarray(idx)
+        assert len(idx) == len(offsets) == len(shape.GetOffsetsAttr().Get())
+        got = n0.copy()
+        got[idx] += offsets                                       # UsdSkel's rule, weight 1
+        want = normals(V + B[k])
+        np.testing.assert_allclose(got, want, rtol=0, atol=1e-6)
+    assert UsdSkel.BlendShape(mesh.GetChild("smile")).GetPointIndicesAttr().HasAuthoredValue()   # still sparse

@@ -299,16 +299,20 @@ def _author_blendshapes(stage, root, mesh, bs: BlendShapes, frames: int, normals
     for k, token in enumerate(tokens):
         shape = UsdSkel.BlendShape.Define(stage, mesh.GetPath().AppendChild(token))
         D = np.asarray(B[k], np.float32)
-        moved = np.flatnonzero(D.any(axis=1))
-        if len(moved) * 16 < len(D) * 12:   # sparse: 12 bytes of offset + 4 of index per moved vertex
+        changed = D.any(axis=1)
+        if normals:
+            N = np.asarray(frame_normals(neutral + B[k]) - n0, np.float32)
+            # a vertex next to the moved ones turns without moving: its normal offset counts too
+            changed |= N.any(axis=1)
+        moved = np.flatnonzero(changed)
+        sparse = len(moved) * (16 + (12 if normals else 0)) < len(D) * (12 + (12 if normals else 0))
+        if sparse:   # 12 bytes of offset (and of normal offset) + 4 of index per listed vertex
             shape.CreateOffsetsAttr(_vec3f(D[moved]))
             shape.CreatePointIndicesAttr(Vt.IntArray.FromNumpy(moved.astype(np.int32)))
         else:
             shape.CreateOffsetsAttr(_vec3f(D))
         if normals:
-            N = frame_normals(neutral + B[k]) - n0
-            shape.CreateNormalOffsetsAttr(_vec3f(N[moved] if shape.GetPointIndicesAttr().HasAuthoredValue()
-                                                 else N))
+            shape.CreateNormalOffsetsAttr(_vec3f(N[moved] if sparse else N))
         targets.append(shape.GetPath())
     binding.CreateBlendShapeTargetsRel().SetTargets(targets)
     # the posed extent per frame, so bounds are right while the blendshapes play
