@@ -328,7 +328,8 @@ def test_glb_read_by_pygltflib_holds_the_target_and_one_morph_target_per_frame(q
         a = g.accessors[i]
         assert a.sparse is None and a.byteOffset in (0, None)
         v = g.bufferViews[a.bufferView]
-        assert v.byteOffset % 4 == 0 and v.byteStride is None and v.byteLength == a.count * width * np.dtype(dtype).itemsize
+        assert v.byteOffset % 4 == 0 and v.byteStride is None
+        assert v.byteLength == a.count * width * np.dtype(dtype).itemsize
         return np.frombuffer(blob, dtype, a.count * width, v.byteOffset).reshape(a.count, width)
 
     prim = g.meshes[0].primitives[0]
@@ -520,7 +521,8 @@ def test_usd_refuses_values_beyond_float32_before_writing(tmp_path):
     B = np.zeros((1,) + V.shape)
     B[0, 2, 0] = -1e39
     with pytest.raises(UsdError, match="float32"):
-        write_usd_sequence(tmp_path / "b.usda", F, V[None], ["a"], blendshapes=BlendShapes(V, B, ["s"], np.ones((1, 1))))
+        write_usd_sequence(tmp_path / "b.usda", F, V[None], ["a"],
+                           blendshapes=BlendShapes(V, B, ["s"], np.ones((1, 1))))
     assert list(tmp_path.iterdir()) == []
 
 
@@ -543,7 +545,8 @@ def test_the_glb_container_follows_the_spec_by_hand(quad_scene):
     size = {5123: 2, 5125: 4, 5126: 4}
     width = {"SCALAR": 1, "VEC3": 3}
     for v in doc["bufferViews"]:
-        assert v["buffer"] == 0 and v["byteOffset"] % 4 == 0 and v["byteOffset"] + v["byteLength"] <= buffer["byteLength"]
+        assert v["buffer"] == 0 and v["byteOffset"] % 4 == 0
+        assert v["byteOffset"] + v["byteLength"] <= buffer["byteLength"]
     for a in doc["accessors"]:
         if "bufferView" in a:
             v = doc["bufferViews"][a["bufferView"]]

@@ -40,7 +40,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--keep-cuts", action="store_true",
                    help="keep the target's coincident vertices apart in the solve, so a cut modelled as a slit "
                         "(closed lips, eyelids) can open; by default they are joined, so UV seams stay closed")
-    p.add_argument("--normals", action="store_true", help="write vertex normals (obj, ply, glb)")
+    p.add_argument("--normals", action="store_true", help="write vertex normals (obj, ply, glb, usd; npz holds none)")
     p.add_argument("--force", action="store_true", help="overwrite existing outputs")
     p.add_argument("--solver", default="auto",
                    help="sparse solver: auto (default: cholmod with the [fast] extra, else cholespy), "
