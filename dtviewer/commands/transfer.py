@@ -39,7 +39,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                         f"(||T - I||^2; default {_default_unmatched_weight():g}); 0: they get no equation")
     p.add_argument("--keep-cuts", action="store_true",
                    help="keep the target's coincident vertices apart in the solve, so a cut modelled as a slit "
-                        "(closed lips, eyelids) can open; by default they are joined, so UV seams stay closed")
+                        "(closed lips, eyelids) can open; by default they are joined, so UV seams stay closed "
+                        "(with --source-basis the rig is built so; a --target-basis rig opens what its "
+                        "blendshapes open)")
     p.add_argument("--normals", action="store_true", help="write vertex normals (obj, ply, glb, usd; npz holds none)")
     p.add_argument("--force", action="store_true", help="overwrite existing outputs")
     p.add_argument("--solver", default="auto",
