@@ -709,3 +709,21 @@ def test_usd_blendshape_normal_offsets_cover_the_vertices_that_turn_without_movi
         want = normals(V + B[k])
         np.testing.assert_allclose(got, want, rtol=0, atol=1e-6)
     assert UsdSkel.BlendShape(mesh.GetChild("smile")).GetPointIndicesAttr().HasAuthoredValue()   # still sparse
+
+
+def test_a_fit_error_with_nan_is_refused_before_the_rig_export_writes(tmp_path):
+    """The rig export checked the weights and meshes but not the fit error: a NaN was written into
+    fit-error.csv as the text 'nan' (with a complete manifest), which a spreadsheet takes as text."""
+    from dtviewer.core.atomic import OutputError
+    from dtviewer.core.progress import run
+    from dtviewer.core.rig_export import export_rig_sequence
+    from dtviewer.core.subspace import TargetBasis
+
+    V, F = cylinder(8, 6)
+    rig = TargetBasis(V, np.stack([bend_twist(V, 0.3, 0.0) - V]), ["bend"])
+    W = np.array([[0.5], [1.0]])
+    frames = V[None] + W[:, :, None, None].sum(1) * rig.basis[0][None]
+    with pytest.raises(OutputError, match="fit-error.csv: the fit error.*NaN"):
+        run(export_rig_sequence(tmp_path / "out", F, rig, W, frames, ["a", "b"], "obj",
+                                fit_error=(np.array([0.1, np.nan]), np.array([0.2, 0.3]))))
+    assert not (tmp_path / "out").exists()

@@ -120,6 +120,7 @@ def export_rig_sequence(outdir: str | os.PathLike | StagedOutput, target_faces: 
         fit = tuple(np.asarray(a, np.float64) for a in fit_error)
         if any(a.shape != (len(names),) for a in fit):
             raise export.ExportError(f"fit error must be two ({len(names)},) arrays")
+        check_storable(np.stack(fit), f"{FIT_ERROR_FILE}: the fit error")    # no 'nan' rows in the CSV
     files = rig_output_names(names, fmt, fit_error=fit is not None)
     args = (target_faces, rig, W, V, names, fmt, normals, fps, meters_per_unit, name, fit, source, target,
             correspondence, anchor, source_paths, indices, manifest_extra)
