@@ -311,14 +311,25 @@ class RigPanel(ReportsFailures, QtWidgets.QWidget):
         if "built_from" not in origin or bool(origin.get("keep_cuts")) == st.transfer_settings.keep_cuts \
                 or st.target is None:
             return ""
-        from dtviewer.core.weld import weld
-
-        if weld(st.target.vertices) is None:          # no coincident vertices: the build is the same
+        if not self._has_cuts(st.target):        # no coincident vertices: the build is the same
             return ""
         if st.transfer_settings.keep_cuts:
             return ("; built with the target's cuts joined, so its shapes keep a slit such as closed lips shut: "
                     "build it again to open them ('Keep cuts open' is ticked now)")
         return "; built with the target's cuts kept open ('Keep cuts open' is off now: build it again to join them)"
+
+    def _has_cuts(self, target) -> bool:
+        """Whether ``target`` has coincident vertices (its weld), found once per target mesh."""
+        import weakref
+
+        from dtviewer.core.weld import weld
+
+        known = self._cuts_of
+        if known is None or known[0]() is not target:
+            known = self._cuts_of = (weakref.ref(target), weld(target.vertices) is not None)
+        return known[1]
+
+    _cuts_of = None          # (weak reference to a target, whether it has coincident vertices)
 
     def _view_changed(self, name: str) -> None:
         if name != "rig_display":

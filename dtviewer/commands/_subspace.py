@@ -146,13 +146,13 @@ def run_subspace(args, source, target, poses, mapping, fmt: str, out) -> int:
     from .transfer import say_partial
 
     partial = say_partial(args, target, solver.unmatched, args.unmatched_weight)
+    if args.fit_error and free is None:
+        free = _free_transfer(args, source, target, mapping)
+    opening = say_rig_opening_cut(args, solver, free if args.fit_error else None, poses)   # before the solves
     per_pose: list[float] = []
     weights, result = drive(solver.sequence(poses.vertices), "subspace", enabled=not args.quiet,
                             on_item=lambda p: per_pose.append(p.data["seconds"]))
     fit = None
-    if args.fit_error and free is None:
-        free = _free_transfer(args, source, target, mapping)
-    opening = say_rig_opening_cut(args, solver, free if args.fit_error else None, poses)
     if args.fit_error:
         free_result = drive(free.sequence(poses.vertices), "free transfer", enabled=not args.quiet)
         fit = rig_fit_error(result, free_result, target.vertices)
