@@ -727,3 +727,28 @@ def test_a_fit_error_with_nan_is_refused_before_the_rig_export_writes(tmp_path):
         run(export_rig_sequence(tmp_path / "out", F, rig, W, frames, ["a", "b"], "obj",
                                 fit_error=(np.array([0.1, np.nan]), np.array([0.2, 0.3]))))
     assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize("fmt", ["usda", "usd", "glb"])
+def test_a_frame_name_holding_nul_is_kept_whole_in_every_output(tmp_path, fmt):
+    """An .npz's names may hold NUL ('a\\0b'); USD's C strings end at it and stored 'a', so two
+    frames 'a\\0b' and 'a\\0c' both came out as 'a'. NUL becomes U+FFFD, as in the manifest."""
+    from pxr import Usd
+
+    V, F = cylinder(8, 6)
+    write_obj(tmp_path / "ref.obj", V, F)
+    names = ["a\x00b", "a\x00c", "new\nline", 'q"uote\\', "emoji \U0001F600"]
+    np.savez(tmp_path / "poses.npz", vertices=np.stack([bend_twist(V, 0.1 * k, 0.0) for k in range(1, 6)]),
+             names=np.asarray(names))
+    out = tmp_path / "out"
+    assert main(["transfer", "--source", str(tmp_path / "ref.obj"), "--target", str(tmp_path / "ref.obj"),
+                 "--poses", str(tmp_path / "poses.npz"), "-o", str(out), "--format", fmt, "-q"]) == 0
+    want = [n.replace("\x00", REPLACEMENT) for n in names]
+    assert [f["name"] for f in strict_json((out / "manifest.json").read_bytes())["frames"]] == want
+    if fmt == "glb":
+        assert strict_json(glb_json_bytes(out / "sequence.glb"))["meshes"][0]["extras"]["targetNames"] == want
+    else:
+        path = out / ("sequence.usda" if fmt == "usda" else "sequence.usdc")
+        stage = Usd.Stage.Open(str(path))
+        mesh = stage.GetDefaultPrim().GetChild("Mesh")
+        assert list(mesh.GetAttribute("dtviewer:frameNames").Get()) == want

@@ -91,18 +91,19 @@ def unique_names(names: Iterable[object], fallback: str | None = "unnamed") -> l
     return out
 
 
-_SURROGATES = re.compile("[\ud800-\udfff]")
+_NOT_TEXT = re.compile("[\x00\ud800-\udfff]")
 
 
 def text_name(name: object) -> str:
     """``name`` as valid Unicode text, for the outputs that store names as data (the manifest,
-    glTF's ``targetNames``, USD's ``frameNames``, CSV rows): every lone surrogate becomes U+FFFD.
+    glTF's ``targetNames``, USD's ``frameNames``, CSV rows): every lone surrogate, and NUL (which
+    USD's C strings end at: ``a\\0b`` was stored as ``a``), becomes U+FFFD.
 
     A file name that is not valid UTF-8 (``pose-\\xff.obj`` on Linux) reaches Python with its
     undecodable bytes kept as surrogates U+DC80..U+DCFF, which no UTF-8 file can hold (USD and CSV
     writers fail on them) and which strict JSON readers refuse as ``\\udcff`` escapes.
     """
-    return _SURROGATES.sub("\ufffd", str(name))
+    return _NOT_TEXT.sub("\ufffd", str(name))
 
 
 def usd_identifier(name: object, fallback: str = "unnamed") -> str:
