@@ -44,3 +44,211 @@ def test_sequence_batches_are_the_batches_sequence_solves(tube, batch, work, fra
     expect_multi = [work <= frames * len(T._layout.free) and min(batch, frames - s) >= T.MULTI_MIN
                     for s in range(0, frames, batch)]
     assert [multi for _, _, multi in plan] == expect_multi
+
+
+# ---------------------------------------------------------------------------
+# the export in a child process
+
+
+@pytest.fixture
+def scene():
+    from dtviewer.core.meshio import Mesh
+
+    V, F = cylinder(10, 8)
+    source = Mesh(V, F, name="src")
+    target = Mesh(V * [1.0, 1.4, 1.4], F, name="tgt")
+    poses = np.stack([bend_twist(V, a, a / 2) for a in (0.2, 0.4, 0.6, 0.8)])
+    return source, target, poses, [f"walk-{i}" for i in range(1, 5)]
+
+
+def _child_export(scene, out, **kwargs):
+    from dtviewer.core.export_process import export_in_child
+
+    source, target, poses, names = scene
+    return export_in_child(out, target, poses, names, prepare=((target, None), dict(source=source)), **kwargs)
+
+
+def _snapshot(folder):
+    """Every file under ``folder`` (hidden ones included) with its bytes."""
+    return {str(p.relative_to(folder)): p.read_bytes() for p in sorted(folder.rglob("*")) if p.is_file()}
+
+
+def _until_held(work, hold):
+    """Drive ``work`` until the child waits at its hold; the items seen, the child's pid."""
+    import time
+
+    items, t0 = [], time.monotonic()
+    for item in work:
+        items.append(item)
+        if (hold / "held").exists():
+            return items, int((hold / "held").read_text().split()[0])
+        assert time.monotonic() - t0 < 300, "the child never reached its hold"
+    raise AssertionError("the export ended before the child's hold")
+
+
+def test_the_child_writes_the_bytes_of_the_export_in_process(scene, tmp_path):
+    """Same inputs, same files byte for byte (manifest included), pins and extras too; the child's
+    progress is the export's, with the process's own items around it."""
+    from dtviewer.core.correspondence import correspond
+    from dtviewer.core.export_process import PHASE, FramePositions
+    from dtviewer.core.markers import Markers
+    from dtviewer.core.progress import run
+    from dtviewer.core.transfer import Transfer
+    from dtviewer.core.transfer_export import export_transfer_iter
+
+    source, target, poses, names = scene
+    pins = [0, 7]
+    follow = lambda P: P[pins] * 1.01                      # noqa: E731 - per-frame pin positions
+    markers = Markers(np.array([[0, 0], [5, 5], [9, 9]]))
+    corr = correspond(source, target, markers)
+    common = dict(fmt="obj", indices=[3, 4, 5, 6], markers=markers, correspondence=corr, source="src.obj",
+                  target_path="tgt.obj", pins=[{"vertex": v, "mode": "follow"} for v in pins])
+    here_items = []
+    here = run(export_transfer_iter(tmp_path / "here", target, poses, names, constraint_positions=follow,
+                                    transfer=Transfer.prepare(target, None, source=source, constraints=pins),
+                                    **common), here_items.append)
+    from dtviewer.core.export_process import export_in_child
+
+    items = []
+    files = run(export_in_child(tmp_path / "child", target, poses, names,
+                                prepare=((target, None), dict(source=source, constraints=pins)),
+                                constraint_positions=FramePositions([follow(P) for P in poses]), **common),
+                items.append)
+    assert [p.name for p in files] == [p.name for p in here.files]
+    assert all(p.parent == tmp_path / "child" for p in files)
+    assert _snapshot(tmp_path / "child") == _snapshot(tmp_path / "here")
+    ours = [(p.phase, p.done, p.total) for p in items if p.phase != PHASE]
+    # the export's items in order, each once or again while the child works on its next step
+    assert [k for i, k in enumerate(ours) if i == 0 or ours[i - 1] != k] == \
+        [(p.phase, p.done, p.total) for p in here_items]
+    assert items[-1].phase == PHASE and items[-1].message == "moving the files into place"
+
+
+@pytest.mark.parametrize("existed", [False, True])
+def test_a_cancel_just_before_the_commit_leaves_the_folder_as_it_was(scene, tmp_path, monkeypatch, existed):
+    """The child has staged every file and waits to move them in: closing the generator then kills
+    it, and the folder is as it was -- gone with its missing parents when the export made it, the
+    earlier export untouched when it was there (overwritten with force)."""
+    import multiprocessing
+
+    from dtviewer.core.progress import run
+
+    out = tmp_path / "a" / "b" / "out"
+    if existed:
+        run(_child_export(scene, out))
+        before = _snapshot(out)
+    hold = tmp_path / "hold"
+    hold.mkdir()
+    monkeypatch.setenv("DTVIEWER_TEST_EXPORT_HOLD", f"commit@{hold}")
+    work = _child_export(scene, out, force=existed)
+    items, pid = _until_held(work, hold)
+    staging = [p for p in out.iterdir() if p.name.startswith(".dtviewer-staging-")]
+    assert len(staging) == 1 and sorted(p.name for p in staging[0].iterdir()) == \
+        sorted(f"{n}.obj" for n in scene[3])                  # every file staged, none in place
+    work.close()
+    assert not any(p.name == "dtviewer-export" for p in multiprocessing.active_children())
+    assert not _alive(pid)
+    if existed:
+        assert _snapshot(out) == before
+    else:
+        assert not (tmp_path / "a").exists()
+
+
+def test_a_killed_child_leaves_nothing_and_says_nothing_was_written(scene, tmp_path, monkeypatch):
+    import os
+    import signal
+
+    from dtviewer.core.export_process import ExportProcessError
+
+    out = tmp_path / "made" / "out"
+    hold = tmp_path / "hold"
+    hold.mkdir()
+    monkeypatch.setenv("DTVIEWER_TEST_EXPORT_HOLD", f"export:2@{hold}")
+    work = _child_export(scene, out)
+    _, pid = _until_held(work, hold)
+    assert (out / ".dtviewer.lock").exists()
+    os.kill(pid, signal.SIGKILL)
+    with pytest.raises(ExportProcessError, match=r"killed by SIGKILL.*nothing was written"):
+        for _ in work:
+            pass
+    assert not (tmp_path / "made").exists()
+
+
+def test_a_child_killed_after_moving_the_files_in_gives_the_complete_export(scene, tmp_path, monkeypatch):
+    """Killed after the commit, before its last words: the export is in place and is returned."""
+    import os
+    import signal
+
+    from dtviewer.core.progress import run
+
+    out = tmp_path / "out"
+    expect = run(_child_export(scene, tmp_path / "expect"))
+    hold = tmp_path / "hold"
+    hold.mkdir()
+    monkeypatch.setenv("DTVIEWER_TEST_EXPORT_HOLD", f"committed@{hold}")
+    work = _child_export(scene, out)
+    import threading
+
+    got = {}
+    runner = threading.Thread(target=lambda: got.setdefault("files", run(work)))
+    runner.start()
+    import time
+
+    t0 = time.monotonic()
+    while not (hold / "held").exists():
+        assert time.monotonic() - t0 < 300
+        time.sleep(0.02)
+    os.kill(int((hold / "held").read_text().split()[0]), signal.SIGKILL)
+    runner.join(60)
+    assert [p.name for p in got["files"]] == [p.name for p in expect]
+    assert sorted(p.name for p in out.iterdir()) == sorted(p.name for p in expect)   # no lock, no staging
+    assert _snapshot(out) == _snapshot(tmp_path / "expect")
+
+
+def test_the_childs_refusal_is_the_users_one_line_and_touches_nothing(scene, tmp_path):
+    from dtviewer.core.export import ExportError
+    from dtviewer.core.progress import run
+
+    out = tmp_path / "out"
+    run(_child_export(scene, out))
+    before = _snapshot(out)
+    with pytest.raises(ExportError, match="already exists") as caught:
+        run(_child_export(scene, out))
+    assert any("in the export's process" in n for n in caught.value.__notes__)
+    assert _snapshot(out) == before
+
+
+def test_died_in_commit_says_how_many_files_are_in_place(tmp_path):
+    from dtviewer.core.export_process import ExportProcessError, _died_in_commit
+
+    class Dead:
+        exitcode = -9
+
+    out = tmp_path / "out"
+    staging = out / ".dtviewer-staging-x"
+    staging.mkdir(parents=True)
+    names = ["a.obj", "b.obj", "c.obj"]
+    for n in names[:1]:
+        (out / n).write_text(n)
+    for n in names[1:] + ["manifest.json"]:
+        (staging / n).write_text(n)
+    (out / "manifest.json").write_text("the earlier export's")
+    commit = {"staging": str(staging), "names": names, "manifest": "manifest.json"}
+    with pytest.raises(ExportProcessError, match=r"killed by SIGKILL\): 1 of its 3 files are in place, without "
+                                                 r"manifest.json"):
+        _died_in_commit(Dead(), out, commit)
+    for n in names[1:]:
+        (staging / n).rename(out / n)
+    with pytest.raises(ExportProcessError, match="3 of its 3 files are in place"):   # the new manifest not moved
+        _died_in_commit(Dead(), out, commit)
+    (staging / "manifest.json").rename(out / "manifest.json")
+    assert _died_in_commit(Dead(), out, commit) == [out / n for n in names] + [out / "manifest.json"]
+
+
+def _alive(pid: int) -> bool:
+    from pathlib import Path
+
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().split(")")[1].split()[0] != "Z"
+    except OSError:
+        return False

@@ -12,7 +12,14 @@ staged, locked folder (:class:`dtviewer.core.atomic.StagedOutput`) that is
 moved into place with ``manifest.json`` last: a cancelled or failed export leaves the folder as it
 was, and the files are byte for byte what ``dtviewer transfer`` writes for the same inputs.  When
 the timeline's factorization of the current inputs is ready, the export solves with it
-(:meth:`ExportDialog.current_transfer`) instead of factorizing again.
+(:meth:`ExportDialog.current_transfer`) instead of factorizing again.  Otherwise it factorizes on
+its own; on big meshes (:func:`dtviewer.app.worker.in_process_above`) the whole export --
+factorization, solves and files -- runs in a child process
+(:func:`dtviewer.core.export_process.export_in_child`), so CHOLMOD's call does not freeze the
+window; the child waits for the dialog's answer after each item and before it moves the files in,
+so a cancel before that moment leaves the folder as it was ("nothing was written" is true) and a
+cancel after it ends in the complete export, said as such; a child that dies is cleaned up after
+and reported (the internal-error dialog and the log).
 Existing outputs are only overwritten after a confirmation.
 
 In rig mode (a rig loaded, "Rig mode" ticked) the export writes what ``dtviewer transfer
@@ -34,11 +41,12 @@ from PySide6 import QtCore, QtWidgets
 
 from dtviewer.core import export
 from dtviewer.core.errors import DtviewerError
+from dtviewer.core.export_process import FramePositions, export_in_child
 from dtviewer.core.transfer import Transfer, unmatched_triangles
 from dtviewer.core.transfer_export import export_transfer_iter, unmatched_share
 
 from .playback import PinPositions
-from .worker import LatestJob
+from .worker import LatestJob, in_process_above
 
 
 def export_words(p) -> str:
@@ -83,6 +91,8 @@ class ExportDialog(QtWidgets.QDialog):
         self.state = state
         self.playback = playback        # the timeline's controller
         self.reused_factorization = False   # the last export used the timeline's factorization
+        self.in_child = False               # the last export ran in a child process (big meshes)
+        self._cancel_asked = False          # Cancel was pressed during the running export
         self.setWindowTitle("Export transferred sequence")
         self.exporter = LatestJob("export", self)
         self.exporter.progress.connect(self._progress)
@@ -234,25 +244,34 @@ class ExportDialog(QtWidgets.QDialog):
         # solved as `dtviewer transfer` solves them (its default solver, frames in batches), so the
         # files are the command line's bytes for the same inputs; the timeline's factorization of
         # these inputs is reused when it is ready and gives those bytes (a child-made factor only
-        # for frames all solved by the multi-column solve; else this thread factorizes again, which
-        # holds the interpreter lock during CHOLMOD's call)
+        # for frames all solved by the multi-column solve); else the export factorizes on its own
         transfer = self.current_transfer()
         if transfer is not None and not _solves_as_in_process(transfer, len(indices)):
             transfer = None
-        if transfer is None:
-            transfer = Transfer.prepare(target, corr.pairs, source=source, anchor="centroid",
-                                        constraints=[p.vertex for p in pins] or None, unmatched_weight=weight,
-                                        keep_cuts=st.transfer_settings.keep_cuts)
-        self.reused_factorization = isinstance(transfer, Transfer)
-        call = dict(transfer=transfer, fmt=fmt, indices=indices, force=force, normals=normals, fps=fps,
-                    constraint_positions=PinPositions(pins, source, target, corr.deformed) if pins else None,
+        self.reused_factorization = transfer is not None
+        positions = PinPositions(pins, source, target, corr.deformed) if pins else None
+        call = dict(fmt=fmt, indices=indices, force=force, normals=normals, fps=fps, constraint_positions=positions,
                     source_paths=[st.poses.paths[i] if st.poses.paths else None for i in indices],
                     markers=markers, correspondence=corr if extras else None,
                     source=source.path or source.name, target_path=target.path or target.name,
                     correspondence_path=st.correspondence_path, anchor="centroid",
                     pins=[p.to_dict() for p in pins])
+        prepare = ((target, corr.pairs), dict(source=source, anchor="centroid",
+                                              constraints=[p.vertex for p in pins] or None, unmatched_weight=weight,
+                                              keep_cuts=st.transfer_settings.keep_cuts))
+        self.in_child = transfer is None and in_process_above(source.n_faces + target.n_faces)
         self._starting(f"exporting {len(indices)} frames as {fmt} to {outdir}...")
-        self.exporter.start(lambda: self._files(export_transfer_iter(outdir, target, poses, names, **call)))
+        if self.in_child:
+            # big meshes: the whole export in a child process, in step with this dialog (CHOLMOD's
+            # call would keep this process's interpreter locked: the window froze)
+            if positions is not None:
+                call["constraint_positions"] = FramePositions([positions(P) for P in poses])
+            self.exporter.start(lambda: export_in_child(outdir, target, poses, names, prepare=prepare, **call))
+            return True
+        if transfer is None:
+            transfer = Transfer.prepare(*prepare[0], **prepare[1])
+        self.exporter.start(lambda: self._files(export_transfer_iter(outdir, target, poses, names,
+                                                                     transfer=transfer, **call)))
         return True
 
     def current_transfer(self) -> Transfer | None:
@@ -279,6 +298,7 @@ class ExportDialog(QtWidgets.QDialog):
         return done.files
 
     def _starting(self, text: str) -> None:
+        self._cancel_asked = False
         self.outcome = ""
         self.outputs = None
         self.bar.setRange(0, 0)
@@ -321,6 +341,7 @@ class ExportDialog(QtWidgets.QDialog):
 
     def cancel_or_close(self) -> None:
         if self.exporter.busy:
+            self._cancel_asked = True
             self.status.setText("cancelling...")
             self.exporter.cancel()
         else:
@@ -337,7 +358,8 @@ class ExportDialog(QtWidgets.QDialog):
         self.outputs = [Path(p) for p in outputs]
         self.bar.setRange(0, 1)
         self.bar.setValue(1)
-        self.status.setText(f"done: {len(self.outputs)} files written to {self.outputs[-1].parent}")
+        late = " (the cancel came too late to stop it: the export is complete)" if self._cancel_asked else ""
+        self.status.setText(f"done: {len(self.outputs)} files written to {self.outputs[-1].parent}{late}")
         self.status_message.emit(self.status.text())
 
     def _failed(self, failure) -> None:

@@ -28,3 +28,23 @@ def locked_factor_child(folder: str, backend: str, conn) -> None:
     Path(os.environ["DTVIEWER_TEST_FACTOR_STARTED"]).write_text(folder)
     re.match(r"(a+)+$", "a" * 40 + "b")
     _child_main(folder, backend, conn)
+
+
+def locked_factorize(K, backend="auto", step=None):
+    """A ``factorize`` hook for ``Transfer.prepare`` (a generator, as the hook is): keeps the
+    interpreter locked for about 1.5 s on an idle machine (as a big CHOLMOD factorization does),
+    then factorizes as the default does.  Writes the start and end of the locked call
+    (``time.monotonic()``, one clock for every process) to ``$DTVIEWER_TEST_LOCKED_STAMPS``."""
+    import os
+    import time
+    from pathlib import Path
+
+    from dtviewer.core.atomic import atomic_write_bytes
+    from dtviewer.core.linalg import Factor
+
+    t0 = time.monotonic()
+    re.match(r"(a+)+$", "a" * 26 + "b")
+    t1 = time.monotonic()
+    atomic_write_bytes(Path(os.environ["DTVIEWER_TEST_LOCKED_STAMPS"]), f"{t0!r} {t1!r}\n".encode())
+    return Factor(K, backend)
+    yield  # noqa: unreachable - makes this a generator

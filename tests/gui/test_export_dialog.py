@@ -4,6 +4,7 @@ confirmation before overwriting; Cancel leaves nothing that looks complete."""
 from __future__ import annotations
 
 import json
+import os
 
 import numpy as np
 import pytest
@@ -138,7 +139,8 @@ def test_export_needs_a_correspondence(window, tmp_path, dialogs):
         d.close()
 
 
-@pytest.mark.parametrize("fmt, reuse", [("obj", True), ("glb", True), ("npz", True), ("obj", False)])
+@pytest.mark.parametrize("fmt, reuse", [("obj", True), ("glb", True), ("npz", True), ("obj", False),
+                                        ("obj", "child"), ("glb", "child")])
 def test_the_export_writes_the_bytes_the_command_line_writes(window, qtbot, demo, tmp_path, fmt, reuse,
                                                              monkeypatch):
     """One export path: the dialog and `dtviewer transfer` write the same files, byte for byte,
@@ -174,16 +176,19 @@ def test_the_export_writes_the_bytes_the_command_line_writes(window, qtbot, demo
     real_prepare = export_dialog.Transfer.prepare
     monkeypatch.setattr(export_dialog.Transfer, "prepare",
                         lambda *a, **k: prepared.append(1) or real_prepare(*a, **k))
-    if reuse:                                   # the timeline's session of these inputs is ready
+    if reuse is True:                           # the timeline's session of these inputs is ready
         qtbot.waitUntil(lambda: window.state.result("transfer") is not None, timeout=30000)
     else:
         monkeypatch.setattr(export_dialog.ExportDialog, "current_transfer", lambda self: None)
+    if reuse == "child":                        # big meshes: the whole export in a child process
+        monkeypatch.setenv("DTVIEWER_PROCESS_ABOVE", "0")
     d = dialog_for(window, tmp_path / "gui", fmt=fmt, first=1, last=n, extras=False)
     try:
         d.export_button.click()
-        d.wait()
+        d.wait(120000)
         assert d.outcome == "done", d.status.text()
-        assert d.reused_factorization is reuse and len(prepared) == (0 if reuse else 1)
+        assert d.reused_factorization is (reuse is True) and d.in_child is (reuse == "child")
+        assert len(prepared) == (1 if reuse is False else 0)      # a child's factorization is its own
     finally:
         d.close()
     cli = subprocess.run([sys.executable, "-m", "dtviewer", "transfer", "--source", inputs / "source.obj",
@@ -199,3 +204,174 @@ def test_the_export_writes_the_bytes_the_command_line_writes(window, qtbot, demo
         if name == "manifest.json":
             assert json.loads(a) == json.loads(b)
         assert a == b, name
+
+
+# ---------------------------------------------------------------------------
+# big meshes: the export in a child process, in step with the dialog
+
+
+def child_export(window, demo, monkeypatch, hold=None, step=None):
+    """The demo solved, the dialog exporting in a child (every mesh "big"), the timeline's factor
+    not reused; with ``hold``, the child waits at ``step`` (see dtviewer.core.export_process)."""
+    from dtviewer.app import export_dialog
+
+    monkeypatch.setenv("DTVIEWER_PROCESS_ABOVE", "0")
+    monkeypatch.setattr(export_dialog.ExportDialog, "current_transfer", lambda self: None)
+    if hold is not None:
+        hold.mkdir()
+        monkeypatch.setenv("DTVIEWER_TEST_EXPORT_HOLD", f"{step}@{hold}")
+    open_solved_demo(window, demo)
+
+
+def held_pid(qtbot, hold) -> int:
+    qtbot.waitUntil(lambda: (hold / "held").exists(), timeout=300000)
+    return int((hold / "held").read_text().split()[0])
+
+
+def export_children():
+    import multiprocessing
+
+    return [p for p in multiprocessing.active_children() if p.name == "dtviewer-export"]
+
+
+def staged_files(out):
+    (staging,) = [p for p in out.iterdir() if p.name.startswith(".dtviewer-staging-")]
+    return sorted(p.name for p in staging.iterdir())
+
+
+def test_cancel_while_the_child_waits_to_commit_writes_nothing_and_says_so(window, qtbot, demo, tmp_path,
+                                                                            monkeypatch):
+    """The child has staged every file and asks to move them in: Cancel (a click) now ends it, the
+    folder it made is gone and the dialog says that nothing was written."""
+    hold = tmp_path / "hold"
+    child_export(window, demo, monkeypatch, hold, "commit")
+    out = tmp_path / "made" / "cancel"
+    d = dialog_for(window, out, first=1, last=len(demo[0].poses), extras=True)
+    try:
+        d.export_button.click()
+        pid = held_pid(qtbot, hold)
+        assert d.in_child and pid != os.getpid()
+        names = demo[0].poses.names
+        assert staged_files(out) == sorted([f"{n}.obj" for n in names] + ["markers.json", "markers.cons",
+                                                                          "correspondence.npz"])
+        d.cancel_button.click()
+        d.wait(60000)
+        assert d.outcome == "cancelled", d.status.text()
+        assert d.status.text() == "cancelled: nothing was written (the folder is as it was)"
+        assert not (tmp_path / "made").exists() and not export_children()
+    finally:
+        d.close()
+
+
+def test_cancel_after_the_child_committed_says_the_export_is_complete(window, qtbot, demo, tmp_path, monkeypatch):
+    """The child has moved the files in (the manifest last) and has not said so yet: Cancel (a
+    click) comes too late, and the dialog says what was written: the complete export."""
+    hold = tmp_path / "hold"
+    child_export(window, demo, monkeypatch, hold, "committed")
+    out = tmp_path / "late"
+    d = dialog_for(window, out, first=2, last=6, extras=False)
+    try:
+        d.export_button.click()
+        held_pid(qtbot, hold)
+        expect = {f"{n}.obj" for n in demo[0].poses.names[1:6]} | {"manifest.json"}
+        assert set(json.loads((out / "manifest.json").read_text())["files"]) == expect - {"manifest.json"}
+        d.cancel_button.click()
+        assert d.status.text() == "cancelling..."
+        (hold / "release").write_text("")
+        d.wait(60000)
+        assert d.outcome == "done", d.status.text()
+        assert d.status.text() == (f"done: 6 files written to {out} (the cancel came too late to stop it: the "
+                                   "export is complete)")
+        assert {p.name for p in d.outputs} == expect
+        assert {p.name for p in out.iterdir()} == expect          # no lock, no staging folder left
+        assert not export_children()
+    finally:
+        d.close()
+
+
+def test_a_killed_export_process_leaves_nothing_and_is_reported(window, qtbot, demo, tmp_path, monkeypatch,
+                                                                dialogs):
+    """The child dies (killed, as the out-of-memory killer would) after writing files into its
+    staging folder: the folder it made is gone, the dialog says nothing was written, and the
+    window reports an internal error with a log entry (no traceback on the screen)."""
+    import signal
+
+    log = tmp_path / "errors.log"
+    monkeypatch.setenv("DTVIEWER_LOG", str(log))
+    hold = tmp_path / "hold"
+    child_export(window, demo, monkeypatch, hold, "export:2")
+    out = tmp_path / "made" / "killed"
+    d = dialog_for(window, out, first=1, last=len(demo[0].poses), extras=True)
+    shown = len(window.errors)
+    try:
+        d.export_button.click()
+        pid = held_pid(qtbot, hold)
+        assert (out / ".dtviewer.lock").exists() and staged_files(out)
+        os.kill(pid, signal.SIGKILL)
+        d.wait(60000)
+        assert d.outcome == "failed"
+        said = (f"the export's process ended unexpectedly (killed by SIGKILL; it may have run out of memory): "
+                f"nothing was written ({out} is as it was)")
+        assert d.status.text() == f"failed: ExportProcessError: {said}"
+        assert window.errors[shown:] == [("Internal error", f"internal error: ExportProcessError: {said}")]
+        assert "ExportProcessError" in log.read_text() and "while: viewer: Export" in log.read_text()
+        assert not (tmp_path / "made").exists() and not export_children()
+    finally:
+        if window.reporter.last_dialog is not None:
+            window.reporter.last_dialog.close()
+        d.close()
+
+
+@pytest.mark.parametrize("mode", ["thread", "child"])
+def test_the_window_keeps_responding_while_the_child_factorizes(window, qtbot, demo, tmp_path, monkeypatch, mode):
+    """The factorization keeps its interpreter locked for a while (as CHOLMOD's does: a
+    regular-expression call that never releases it, the child's start and end written to a file).
+    A 20 ms timer stamps the event loop: in a child, it keeps ticking through that call (its longest
+    gap is under half of the call); on the dialog's thread, the baseline, it does not tick inside it
+    (a tick at either edge, while the call starts or ends, at most)."""
+    import time
+
+    from dtviewer.app import export_dialog
+    from slow_work import locked_factorize
+
+    stamps = tmp_path / "stamps"
+    monkeypatch.setenv("DTVIEWER_TEST_LOCKED_STAMPS", str(stamps))
+    monkeypatch.setattr(export_dialog.ExportDialog, "current_transfer", lambda self: None)
+    if mode == "child":
+        monkeypatch.setenv("DTVIEWER_PROCESS_ABOVE", "0")
+        real = export_dialog.export_in_child
+
+        def with_locked_factorization(*args, prepare, **kwargs):
+            return real(*args, prepare=(prepare[0], {**prepare[1], "factorize": locked_factorize}), **kwargs)
+
+        monkeypatch.setattr(export_dialog, "export_in_child", with_locked_factorization)
+    else:
+        monkeypatch.setenv("DTVIEWER_PROCESS_ABOVE", str(10**9))
+        real_prepare = export_dialog.Transfer.prepare
+        monkeypatch.setattr(export_dialog.Transfer, "prepare",
+                            lambda *a, **k: real_prepare(*a, **k, factorize=locked_factorize))
+    open_solved_demo(window, demo)
+    ticks = []
+    timer = QtCore.QTimer()
+    timer.setInterval(20)
+    timer.timeout.connect(lambda: ticks.append(time.monotonic()))
+    d = dialog_for(window, tmp_path / "out", first=1, last=4, extras=False)
+    try:
+        timer.start()
+        qtbot.waitUntil(lambda: len(ticks) >= 3, timeout=10000)
+        d.export_button.click()
+        d.wait(300000)
+        timer.stop()
+        assert d.outcome == "done", d.status.text()
+        assert d.in_child is (mode == "child")
+    finally:
+        timer.stop()
+        d.close()
+    t0, t1 = map(float, stamps.read_text().split())
+    assert ticks[0] < t0 and ticks[-1] > t1
+    inside = [t0] + [t for t in ticks if t0 < t < t1] + [t1]
+    longest = max(b - a for a, b in zip(inside, inside[1:]))
+    if mode == "child":
+        assert longest < 0.5 * (t1 - t0), (longest, t1 - t0, len(inside) - 2)
+    else:                                     # frozen: at most a tick at an edge of the call
+        assert longest > 0.8 * (t1 - t0), (longest, t1 - t0, len(inside) - 2)

@@ -1,0 +1,338 @@
+"""An export (factorization, solves and files) in a child process, in step with its caller.
+
+CHOLMOD's factorization is one call that keeps the interpreter locked for seconds at a million
+triangles: the viewer's export dialog, which runs the export on a worker thread, froze its window
+during it, and a cancel could not act inside it.  :func:`export_in_child` runs the whole export,
+:meth:`Transfer.prepare <dtviewer.core.transfer.Transfer.prepare>` and
+:func:`~dtviewer.core.transfer_export.export_transfer_iter` (so the same files, byte for byte, as
+the command line), in a spawned child process; the caller's generator relays the child's progress.
+
+The child never runs ahead of what the caller knows.  It sends each progress item and waits for
+the caller's answer before it goes on; it says when it is about to move the files into place (the
+commit: :meth:`StagedOutput.commit <dtviewer.core.atomic.StagedOutput.commit>`) and waits for
+the go-ahead, and says when the commit is done.  So the caller always knows which of three states
+the output folder is in:
+
+- **staging** (before the go-ahead of the commit): nothing is in place.  Closing the generator (a
+  cancel) kills the child at once, wherever it is (inside CHOLMOD too), then removes what it left:
+  its lock and staging folder, and the folders it made for the output (the output folder as it
+  was).  A child that dies (killed, out of memory) is cleaned up the same way and raises
+  :class:`ExportProcessError` saying that nothing was written.
+- **commit** (go-ahead given): the files are being moved in.  The generator yields nothing more,
+  so a cancel cannot come between the decision and its outcome: the export ends written, and
+  returns its files.  A child that dies during the commit raises :class:`ExportProcessError` with
+  what is in place (a complete export, when the manifest, moved last, is; else how many files).
+- **written** (the child said the commit is done): the export is complete; the files are returned
+  even if the child dies before its last message.
+
+While the child works between two messages (its start, the factorization, a batch of solves), the
+generator yields the last item again about every :data:`POLL_SECONDS`, so a cancel acts within
+that time.
+
+``$DTVIEWER_TEST_EXPORT_HOLD`` (tests only), ``STEP@FOLDER``: the child stops before sending the
+message of ``STEP`` (``commit``, ``committed``, or ``PHASE:DONE`` of a progress item, e.g.
+``export:1``), writes ``FOLDER/held`` (``PID STEP``) and waits until ``FOLDER/release`` exists.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+import traceback
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+
+from .atomic import OutputBusy, StagedOutput
+from .progress import Progress, Work
+
+#: seconds between two items while the child works (how soon a cancel acts)
+POLL_SECONDS = 0.05
+#: seconds a child is given to end after its last message
+_JOIN_SECONDS = 10.0
+#: see the module docstring
+HOLD_ENV = "DTVIEWER_TEST_EXPORT_HOLD"
+#: the progress phase of the items about the child itself (its start, the commit)
+PHASE = "process"
+
+
+class ExportProcessError(RuntimeError):
+    """The export's process ended before it finished; the message says what was written."""
+
+
+class FramePositions:
+    """The pins' positions of each frame, computed beforehand (``positions``: one ``(c, 3)``
+    array per frame, in order): ``constraint_positions`` for
+    :func:`~dtviewer.core.transfer_export.export_transfer_iter`, which asks once per frame, in
+    order.  Plain arrays, so it travels to a child process where the viewer's callable would not."""
+
+    def __init__(self, positions: Sequence[np.ndarray | None]) -> None:
+        self.positions = list(positions)
+        self._next = 0
+
+    def __call__(self, pose: np.ndarray) -> np.ndarray | None:
+        if self._next >= len(self.positions):
+            raise RuntimeError(f"FramePositions: asked for a frame beyond its {len(self.positions)}")
+        self._next += 1
+        return self.positions[self._next - 1]
+
+
+# ---------------------------------------------------------------------------
+# the child
+
+
+class _Stopped(BaseException):
+    """The caller said stop, or is gone: the child leaves without committing."""
+
+
+def _hold(step: str) -> None:
+    """Wait at ``step`` when ``$DTVIEWER_TEST_EXPORT_HOLD`` names it (see the module docstring)."""
+    spec = os.environ.get(HOLD_ENV, "")
+    if "@" not in spec:
+        return
+    wanted, folder = spec.split("@", 1)
+    if wanted != step:
+        return
+    from .atomic import atomic_write_bytes
+
+    atomic_write_bytes(Path(folder) / "held", f"{os.getpid()} {step}\n".encode())
+    while not (Path(folder) / "release").exists():
+        time.sleep(0.01)
+
+
+class _Told:
+    """The child's side of the conversation: a message, then the caller's answer."""
+
+    def __init__(self, conn) -> None:
+        self.conn = conn
+
+    def __call__(self, step: str, kind: str, value) -> None:
+        _hold(step)
+        self.conn.send((kind, value))
+        try:
+            answer = self.conn.recv()
+        except (EOFError, OSError):
+            answer = None
+        if answer != "go":
+            raise _Stopped()
+
+
+class _StepOutput(StagedOutput):
+    """A :class:`StagedOutput` whose commit is told: before it (the caller's go-ahead awaited) and
+    after it."""
+
+    def __init__(self, *args, told: _Told, **kwargs) -> None:
+        super().__init__(*args, **kwargs)
+        self._told = told
+
+    def commit(self, manifest: dict | None = None) -> list[Path]:
+        order = {n: i for i, n in enumerate(self.names)}         # the order commit() returns them in
+        names = sorted(self.staged(), key=lambda n: (order.get(n, len(order)), n))
+        self._told("commit", "commit", {"staging": str(self.staging), "names": names, "manifest": self.manifest})
+        files = super().commit(manifest)
+        self._told("committed", "committed", [str(p) for p in files] + [str(self.final(self.manifest))])
+        return files
+
+
+def _child_main(conn, out: str, target, poses, frame_names, prepare, kwargs) -> None:
+    """The child: the export of :func:`export_in_child`, each item told (see the module docstring);
+    ends with ``("done", files)``, ``("error", exception or None, traceback, summary)`` or, told to
+    stop, nothing."""
+    from . import export
+    from .transfer import Transfer
+    from .transfer_export import export_transfer_iter, planned_names
+
+    told = _Told(conn)
+    try:
+        kwargs = dict(kwargs)
+        force = kwargs.pop("force", False)
+        planned = planned_names(frame_names, kwargs.get("fmt", "obj"), markers=kwargs.get("markers") is not None,
+                                correspondence=kwargs.get("correspondence") is not None)
+        args, kw = prepare
+        with _StepOutput(out, planned, force=force, manifest=export.MANIFEST, error=export.ExportError,
+                         told=told) as staged:
+            work = export_transfer_iter(staged, target, poses, frame_names, transfer=Transfer.prepare(*args, **kw),
+                                        **kwargs)
+            while True:
+                try:
+                    item = next(work)
+                except StopIteration as stop:
+                    done = stop.value
+                    break
+                told(f"{item.phase}:{item.done}", "item", item)
+        conn.send(("done", [str(p) for p in done.files]))
+    except _Stopped:
+        pass
+    except BaseException as exc:  # noqa: BLE001 - handed to the caller
+        import pickle
+
+        tb = "".join(traceback.format_exception(type(exc), exc, exc.__traceback__))
+        try:
+            pickle.dumps(exc)
+            sent = exc
+        except Exception:  # noqa: BLE001 - an exception that cannot travel: its text does
+            sent = None
+        try:
+            conn.send(("error", sent, tb, f"{type(exc).__name__}: {exc}"))
+        except OSError:
+            pass
+    finally:
+        conn.close()
+
+
+#: the child's entry point (a module-level function: a spawned child imports it by name)
+CHILD = _child_main
+
+
+# ---------------------------------------------------------------------------
+# the caller
+
+
+def _missing_folders(folder: Path) -> list[Path]:
+    """``folder`` and its parents that do not exist, innermost first (what the export makes)."""
+    missing = []
+    p = folder.absolute()
+    while not p.exists() and p != p.parent:
+        missing.append(p)
+        p = p.parent
+    return missing
+
+
+def _tidy(folder: Path, made: list[Path]) -> None:
+    """Remove what a killed export left in ``folder`` (its lock, staging folder), then the folders
+    of ``made`` it left empty."""
+    if folder.is_dir():
+        try:
+            with StagedOutput(folder, [], force=True, manifest=None):
+                pass
+        except OutputBusy:          # another writer holds it (not this export: it has ended)
+            return
+    for d in made:
+        try:
+            d.rmdir()
+        except FileNotFoundError:
+            continue
+        except OSError:             # not empty (written, or someone else's files)
+            break
+
+
+def _exit_words(proc) -> str:
+    code = proc.exitcode
+    if code is None:
+        return "still running"
+    if code < 0:
+        import signal
+
+        try:
+            return f"killed by {signal.Signals(-code).name}"
+        except ValueError:
+            return f"killed by signal {-code}"
+    return f"exit code {code}"
+
+
+def export_in_child(out: str | os.PathLike, target, poses: np.ndarray, frame_names: Sequence[str], *,
+                    prepare: tuple, **kwargs) -> Work[list[Path]]:
+    """:func:`~dtviewer.core.transfer_export.export_transfer_iter` into ``out`` with
+    ``transfer=Transfer.prepare(*args, **kw)`` for ``prepare = (args, kw)``, run in a child process
+    in step with this generator (see the module docstring); ``kwargs`` as there, picklable
+    (``constraint_positions``: a :class:`FramePositions`).  Yields the export's items (and
+    ``Progress("process", ...)`` about the child) and returns the files written, the manifest
+    last.  Closing it before the commit kills the child and leaves ``out`` as it was; raises
+    :class:`ExportProcessError` when the child dies, the export's own errors as they are."""
+    import multiprocessing as mp
+
+    folder = Path(out)
+    made = _missing_folders(folder)
+    ctx = mp.get_context("spawn")              # the caller has threads (and Qt): never fork
+    conn, child_end = ctx.Pipe(duplex=True)
+    proc = ctx.Process(target=CHILD, args=(child_end, str(folder), target, poses, list(frame_names), prepare,
+                                           kwargs), daemon=True, name="dtviewer-export")
+    state = "staging"
+    ended = False                              # the child said its last word ("done" or "error")
+    commit = written = None
+    t0 = time.perf_counter()
+    try:
+        try:
+            proc.start()
+        finally:
+            child_end.close()
+        last = Progress(PHASE, 0, 0, "starting the export's process")
+        while True:
+            msg = None
+            while msg is None:
+                if conn.poll(POLL_SECONDS):
+                    try:
+                        msg = conn.recv()
+                    except (EOFError, OSError):
+                        msg = ("gone",)
+                elif not proc.is_alive() and not conn.poll():
+                    msg = ("gone",)
+                elif state == "staging":       # nothing in place: a cancel may act here
+                    yield Progress(last.phase, last.done, last.total, last.message,
+                                   {**(last.data or {}), "pid": proc.pid, "elapsed": time.perf_counter() - t0})
+            kind = msg[0]
+            if kind == "item":
+                last = msg[1]
+                yield last
+                _answer(conn)
+            elif kind == "commit":
+                commit = msg[1]
+                # the last moment a cancel leaves nothing written: after the go-ahead nothing is
+                # yielded, so the caller's decision and the outcome cannot cross
+                yield Progress(PHASE, 0, 0, "moving the files into place", {"pid": proc.pid})
+                state = "commit"
+                _answer(conn)
+            elif kind == "committed":
+                state, written = "written", [Path(p) for p in msg[1]]
+                _answer(conn)
+            elif kind == "done":
+                ended = True
+                return [Path(p) for p in msg[1]]
+            elif kind == "error":
+                ended = True
+                _, exc, tb, summary = msg
+                if exc is None:
+                    exc = ExportProcessError(summary)
+                exc.add_note(f"in the export's process:\n{tb}")
+                raise exc
+            else:                              # the child is gone without its last word
+                proc.join(_JOIN_SECONDS)
+                if state == "written":
+                    return written
+                if state == "commit":
+                    return _died_in_commit(proc, folder, commit)
+                raise ExportProcessError(f"the export's process ended unexpectedly ({_exit_words(proc)}; it may "
+                                         f"have run out of memory): nothing was written ({folder} is as it was)")
+    finally:
+        conn.close()
+        if proc.pid is not None:               # started
+            if ended or state != "staging":
+                proc.join(_JOIN_SECONDS)
+            if proc.is_alive():
+                proc.kill()                    # before the commit (a cancel): nothing is in place
+            proc.join(_JOIN_SECONDS)
+            if not ended:
+                _tidy(folder, made if state == "staging" else [])
+
+
+def _answer(conn) -> None:
+    try:
+        conn.send("go")
+    except OSError:            # the child is gone: its end of the pipe is read next
+        pass
+
+
+def _died_in_commit(proc, folder: Path, commit: dict) -> list[Path]:
+    """What a child that died while moving the files in left: the files when the manifest (moved
+    last) is in place, else :class:`ExportProcessError` saying how many are."""
+    staging = Path(commit["staging"])
+    names, manifest = commit["names"], commit["manifest"]
+    moved = [n for n in names if not (staging / n).exists()]
+    # the new manifest is written into the staging folder first and moved in after every file: in
+    # place with every file moved and none in the staging folder, it is the new one
+    if len(moved) == len(names) and (folder / manifest).is_file() and not (staging / manifest).exists():
+        return [folder / n for n in names] + [folder / manifest]
+    raise ExportProcessError(f"the export's process ended while moving the files into {folder} "
+                             f"({_exit_words(proc)}): {len(moved)} of its {len(names)} files are in place, "
+                             f"without {manifest}, so the folder does not hold a complete export; export again")
