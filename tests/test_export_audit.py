@@ -752,3 +752,22 @@ def test_a_frame_name_holding_nul_is_kept_whole_in_every_output(tmp_path, fmt):
         stage = Usd.Stage.Open(str(path))
         mesh = stage.GetDefaultPrim().GetChild("Mesh")
         assert list(mesh.GetAttribute("dtviewer:frameNames").Get()) == want
+
+
+def test_read_glb_refuses_an_interleaved_buffer_view_instead_of_misreading_it(tmp_path):
+    """read_glb read every accessor as tightly packed: a GLB from another tool with interleaved
+    attributes (byteStride) gave wrong vertices without a word."""
+    from dtviewer.core.export import ExportError, read_glb, write_glb_sequence
+
+    V, F = cylinder(8, 6)
+    path = write_glb_sequence(tmp_path / "s.glb", V, F, V[None], ["a"])
+    data = bytearray(path.read_bytes())
+    (n,) = struct.unpack("<I", data[12:16])
+    doc = json.loads(data[20:20 + n])
+    doc["bufferViews"][doc["accessors"][0]["bufferView"]]["byteStride"] = 24
+    text = json.dumps(doc, separators=(",", ":")).encode()
+    text += b" " * (-len(text) % 4)
+    body = bytes(data[:12]) + struct.pack("<I", len(text)) + b"JSON" + text + bytes(data[20 + n:])
+    path.write_bytes(body[:8] + struct.pack("<I", len(body)) + body[12:])
+    with pytest.raises(ExportError, match="interleaved"):
+        read_glb(path)

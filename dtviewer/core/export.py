@@ -855,6 +855,9 @@ def read_glb(path: str | os.PathLike) -> GlbMorphs:
 
         def read(view: int, offset: int, count: int, dt: str, w: int) -> np.ndarray:
             v = gltf.bufferViews[view]
+            if v.byteStride not in (None, np.dtype(dt).itemsize * w):
+                raise ExportError(f"{path}: buffer view {view} is interleaved (byteStride {v.byteStride}), "
+                                  "which read_glb does not read (dtviewer's GLB files are not)")
             start = (v.byteOffset or 0) + (offset or 0)
             return np.frombuffer(blob, dt, count * w, start).reshape(count, w)
 
