@@ -212,3 +212,60 @@ poses = "talk.npz"
         assert f"batch: lips/talk: warning: {record['warning']}" in err.splitlines()
         assert _rig_transfer(root, "t", "--target-basis", str(root / rig)) == 0
         assert f"dtviewer: warning: {record['warning']}" in capsys.readouterr().err   # the same words
+
+
+def two_slits():
+    """The 10 x 10 grid with two slits, the lips along row 5 and an eyelid along row 2 (columns 3
+    to 5 copied, the quads above each slit using the copies).  Returns ``V, F, lips, eyelid``, each
+    slit as ``(originals, copies)``."""
+    from test_transfer_cuts import N
+
+    x, y = np.meshgrid(np.arange(N, dtype=float), np.arange(N, dtype=float), indexing="ij")
+    V = np.stack([x.ravel(), y.ravel(), 0.1 * np.sin(x.ravel())], 1)
+    idx = np.arange(N * N).reshape(N, N)
+    a, b, c, d = idx[:-1, :-1], idx[1:, :-1], idx[1:, 1:], idx[:-1, 1:]
+    F = np.stack([np.stack([a, b, c], -1), np.stack([a, c, d], -1)], 2).reshape(-1, 3)
+    qi, qj = np.meshgrid(np.arange(N - 1), np.arange(N - 1), indexing="ij")
+    slits, n = [], N * N
+    for row in (5, 2):
+        above = np.repeat(((qj == row) & (qi >= 2) & (qi <= 5)).ravel(), 2)
+        originals = idx[3:6, row]
+        copies = n + np.arange(len(originals))
+        new_of = np.arange(n + len(copies))
+        new_of[originals] = copies
+        F[above] = new_of[F[above]]
+        V = np.concatenate([V, V[originals]])
+        n += len(copies)
+        slits.append((originals, copies))
+    return V, F, slits[0], slits[1]
+
+
+def test_a_rig_that_opens_the_eyelid_but_not_the_lips_is_warned_of_when_the_lips_open():
+    from dtviewer.core.subspace import _opening_cuts
+    from dtviewer.core.weld import opening_cut
+
+    V, F, (lips, lips_up), (eye, eye_up) = two_slits()
+    bend = bend_twist(V, 0.9, 0.0) - V
+    open_lips, open_eye = np.zeros_like(V), np.zeros_like(V)
+    open_lips[lips_up, 2] = 0.8
+    open_eye[eye_up, 2] = 0.3
+    source_rig = TargetBasis(V, np.stack([open_lips, open_eye, bend]), ["lips", "eye", "bend"])
+    P = source_rig.evaluate(np.array([[1.0, 0.0, 0.2], [0.0, 1.0, 0.5], [0.0, 0.0, 1.0]]))
+    # every opening cut, in the order opening_cut finds the first: the lips' in pose 1, the eyelid's in pose 2
+    cuts = list(_opening_cuts(V, P))
+    assert [(c.pose, sorted(c.vertices)) for c in cuts] == \
+        [(0, [o, u]) for o, u in zip(lips, lips_up)] + [(1, [o, u]) for o, u in zip(eye, eye_up)]
+    first = opening_cut(V, P)
+    assert (first.pose, list(first.vertices), first.distance) == (cuts[0].pose, list(cuts[0].vertices),
+                                                                 cuts[0].distance)
+    assert np.abs(np.array([c.distance for c in cuts]) - np.r_[[0.8] * 3, [0.3] * 3]).max() <= 1e-12
+    eye_only = TargetBasis(V, np.stack([open_eye, bend]), ["eye", "bend"])
+    both = TargetBasis(V, np.stack([open_lips, open_eye, bend]), ["lips", "eye", "bend"])
+    assert rig_opens_cuts(eye_only) is True
+    T = SubspaceTransfer((V, F), eye_only, None, source=(V, F))
+    cut = T.opening_cut(P)
+    assert cut.pose == 0 and sorted(cut.vertices) == [lips[0], lips_up[0]] and abs(cut.distance - 0.8) <= 1e-12
+    assert T.opening_cut(P[1:]) is None                                # only the eyelid opens: the rig does
+    assert SubspaceTransfer((V, F), both, None, source=(V, F)).opening_cut(P) is None
+    # without the map the rig path cannot tell which of the target's cuts a source cut meets
+    assert rig_opening_cut(V, P, eye_only) is None

@@ -14,9 +14,9 @@ keeps per frame
 - the rig fit error (mean and max %, :func:`dtviewer.core.subspace.rig_fit_error`).
 
 :attr:`RigSession.opening_cut` is rig mode's counterpart of the free transfer's opening-cut
-warning: a source cut (closed lips) that opens in a pose while no blendshape of the rig opens the
-target's cuts (a rig built with the cuts joined, the default), or, when the rig opens them, while
-the free transfer (ghost, fit error) joins them.
+warning: a source cut (closed lips) that opens in a pose while the rig cannot open the target's
+(no blendshape opens it: a rig built with the cuts joined, the default, opens none), or, when the
+rig opens them, while the free transfer (ghost, fit error) joins them.
 
 It has the interface the timeline's :class:`~dtviewer.app.playback.SolverLoop` serves
 (``compute``, ``cached``, ``precompute_iter``, ``frame_normals``, ``cache``, ``n_frames``,
@@ -82,7 +82,7 @@ class RigSettings:
             raise DtviewerError(f"{where}: rig settings {data!r}: {exc}") from None
 
 
-#: the fix the rig-mode warning names when no blendshape of the rig opens the target's cuts
+#: the fix the rig-mode warning names when the rig cannot open the target's cut
 RIG_FIX = "build the rig with 'Keep cuts open' ticked, or load one whose blendshapes open them,"
 #: what it says when the rig opens them but the free transfer (the ghost, the fit error) joins them
 FREE_JOINED = "the free transfer (the ghost and the rig fit error) joins the target's cuts"
@@ -147,7 +147,7 @@ class RigSession:
         self.opening_cut = self._opening_cut()
 
     def _opening_cut(self) -> RigOpeningCut | None:
-        """A source cut that opens in the poses while no blendshape of the rig opens the target's
+        """A source cut that opens in the poses while the rig cannot open the target's
         (:meth:`~dtviewer.core.subspace.SubspaceTransfer.opening_cut`: the rig's frames keep it
         shut), else while the free transfer joins them (the ghost and the fit error), else None."""
         poses = self.free.poses

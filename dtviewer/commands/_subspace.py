@@ -74,9 +74,9 @@ def _free_transfer(args, source, target, mapping):
 
 def say_rig_opening_cut(args, solver, free, poses) -> str | None:
     """Warn (one ``dtviewer: warning:`` line on stderr, whatever --quiet says) when a source cut
-    opens in a pose while no blendshape of the rig opens the target's (a rig built without
-    --keep-cuts is such a rig), or, with --fit-error, while the free transfer it is measured against
-    joins them; returns the warning (None: nothing to say)."""
+    opens in a pose while the rig cannot open the target's (a rig built without --keep-cuts opens
+    none), or, with --fit-error, while the free transfer it is measured against joins them; returns
+    the warning (None: nothing to say)."""
     import warnings
 
     from dtviewer.core.subspace import RIG_JOINED

@@ -645,7 +645,7 @@ def _transfer_pair(task: PairTask, out: Path, hashes: dict, poses_hashes: list, 
     if cut is not None and rig is None:
         warning = (f"{task.source}: " + cut.message(poses.names[cut.pose], "set keep_cuts = true in the job's "
                                                      "options (or pass --keep-cuts)"))
-    elif cut is not None:              # no blendshape opens the target's cuts (see subspace.rig_opening_cut)
+    elif cut is not None:              # the rig cannot open the target's cut (see subspace.rig_opening_cut)
         from .subspace import RIG_JOINED
 
         warning = (f"{task.source}: " + cut.message(poses.names[cut.pose], "drive a rig whose blendshapes open "

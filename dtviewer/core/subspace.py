@@ -383,45 +383,118 @@ def rig_fit_error(rig_vertices: np.ndarray, free_vertices: np.ndarray, reference
 # cuts: a slit (closed lips) opens in the rig's result only if a blendshape opens it
 
 #: what the rig-path warning says keeps the target's cuts shut (see :func:`rig_opening_cut`)
-RIG_JOINED = "no blendshape of the target's rig moves its coincident vertices apart, so its cuts stay shut"
+RIG_JOINED = "the target's rig has no blendshape that opens the target's cut there, so it stays shut"
 
 
-def rig_opens_cuts(rig: TargetBasis, tolerance: float = OPENING_TOLERANCE, chunk: int = 16) -> bool | None:
+def _cuts_of(vertices: np.ndarray, tolerance: float):
+    """``(weld, copies, lead, limit)`` of ``vertices``: every copy but each position's first, the
+    first copy of each, and ``tolerance`` times the bounding-box diagonal; None without coincident
+    vertices (as :func:`~dtviewer.core.weld.opening_cut` groups and measures them)."""
+    w = weld(vertices)
+    if w is None:
+        return None
+    copies = np.flatnonzero(w.keep[w.inverse] != np.arange(len(vertices)))
+    finite = np.isfinite(vertices).all(axis=1)
+    span = vertices[finite].max(axis=0) - vertices[finite].min(axis=0)
+    return w, copies, w.keep[w.inverse[copies]], tolerance * float(np.linalg.norm(span))
+
+
+def _rig_opened_groups(rig: TargetBasis, tolerance: float = OPENING_TOLERANCE, chunk: int = 16):
+    """``(weld of the neutral, has copies (nw,), opened (nw,))``: the welded positions that are
+    coincident vertices, and those some blendshape moves apart; None without coincident vertices."""
+    cuts = _cuts_of(rig.neutral, tolerance)
+    if cuts is None:
+        return None
+    w, copies, lead, limit = cuts
+    has_copies = np.zeros(w.n_welded, bool)
+    has_copies[w.inverse[copies]] = True
+    opened = np.zeros(w.n_welded, bool)
+    for a in range(0, rig.K, chunk):            # the copies share a position: their deltas' difference
+        B = rig.basis[a:a + chunk]
+        over = (np.linalg.norm(B[:, copies] - B[:, lead], axis=2) > limit).any(axis=0)
+        opened[w.inverse[copies[over]]] = True
+    return w, has_copies, opened
+
+
+def rig_opens_cuts(rig: TargetBasis, tolerance: float = OPENING_TOLERANCE) -> bool | None:
     """Whether some blendshape of ``rig`` moves vertices that share one position in its neutral
     apart (by more than ``tolerance`` times the neutral's bounding-box diagonal, as
     :func:`~dtviewer.core.weld.opening_cut` measures): ``None`` when the neutral has no coincident
     vertices.  The rig's result ``v(d)`` moves them as its blendshapes do, so a rig for which this
     is False keeps every cut of the target shut, whatever the weights (a rig built by the welded
     full transfer is such a rig: each copy gets its position's result)."""
-    N = rig.neutral
-    w = weld(N)
-    if w is None:
-        return None
-    copies = np.flatnonzero(w.keep[w.inverse] != np.arange(len(N)))    # every copy but each first one
-    lead = w.keep[w.inverse[copies]]
-    finite = np.isfinite(N).all(axis=1)
-    limit = tolerance * float(np.linalg.norm(N[finite].max(axis=0) - N[finite].min(axis=0)))
-    for a in range(0, rig.K, chunk):            # the copies share a position: their deltas' difference
-        B = rig.basis[a:a + chunk]
-        if (np.linalg.norm(B[:, copies] - B[:, lead], axis=2) > limit).any():
-            return True
-    return False
+    groups = _rig_opened_groups(rig, tolerance)
+    return None if groups is None else bool(groups[2].any())
+
+
+def _opening_cuts(vertices: np.ndarray, poses: np.ndarray, tolerance: float = OPENING_TOLERANCE,
+                  chunk: int = 64):
+    """Every cut of a reference that opens in ``poses`` (each position whose copies move apart, as
+    :func:`~dtviewer.core.weld.opening_cut` finds the first), in the order that finds them: by the
+    first pose it opens in, then by its first copy that opens there."""
+    V = np.asarray(vertices, np.float64)
+    cuts = _cuts_of(V, tolerance)
+    if cuts is None:
+        return
+    w, copies, lead, limit = cuts
+    P = np.asarray(poses)
+    P = P[None] if P.ndim == 2 else P
+    first = np.full(len(copies), len(P))             # the first pose each copy is apart in
+    for start in range(0, len(P), chunk):
+        block = np.asarray(P[start:start + chunk], np.float64)
+        over = np.linalg.norm(block[:, copies] - block[:, lead], axis=2) > limit
+        hit = over.any(axis=0) & (first == len(P))
+        first[hit] = start + over[:, hit].argmax(axis=0)
+    group_of = w.inverse[copies]
+    pose = np.full(w.n_welded, len(P))
+    np.minimum.at(pose, group_of, first)                  # the first pose each position opens in
+    at = (first < len(P)) & (first == pose[group_of])     # its copies apart in that pose
+    groups, k = np.unique(group_of[at], return_index=True)            # and the first of them (file order)
+    for i in np.lexsort((copies[at][k], first[at][k])):
+        f, members = int(first[at][k[i]]), np.flatnonzero(w.inverse == groups[i])
+        here = np.asarray(P[f], np.float64)
+        far = float(np.linalg.norm(here[members] - here[members[0]], axis=1).max())
+        yield OpeningCut(f, members, far)
 
 
 def rig_opening_cut(source_vertices: np.ndarray, source_poses: np.ndarray, rig: TargetBasis,
-                    opens: bool | None = ...) -> OpeningCut | None:
-    """The first cut of the source reference ``source_vertices`` that opens in ``source_poses``
-    (:func:`~dtviewer.core.weld.opening_cut`) while the target's rig cannot open any of the
-    target's cuts (:func:`rig_opens_cuts` is False: the target has coincident vertices and no
-    blendshape moves them apart), else ``None``: the subspace transfer's counterpart of
+                    pairs: np.ndarray | None = None, source_faces: np.ndarray | None = None,
+                    target_faces: np.ndarray | None = None) -> OpeningCut | None:
+    """A cut of the source reference ``source_vertices`` that opens in ``source_poses`` (see
+    :func:`~dtviewer.core.weld.opening_cut`) while the target's rig cannot open the target's, else
+    ``None``: the subspace transfer's counterpart of
     :meth:`~dtviewer.core.transfer.Transfer.opening_cut`.  Its warning:
-    ``cut.message(pose_name, fix, joined=RIG_JOINED)``.  ``opens``: :func:`rig_opens_cuts` of the
-    rig when already known."""
-    if opens is ...:
-        opens = rig_opens_cuts(rig)
-    if opens is not False:
+    ``cut.message(pose_name, fix, joined=RIG_JOINED)``.
+
+    When no blendshape opens any cut of the target (:func:`rig_opens_cuts` is False), the first
+    source cut that opens.  When some do, and the triangle map ``pairs`` (source triangle, target
+    triangle) with both meshes' faces is given, the first source cut that opens whose triangles are
+    mapped onto target triangles touching coincident target vertices of which the rig opens none
+    (a rig that opens the eyelids but not the lips, and a source that opens its lips).  ``None``
+    when the target has no coincident vertices."""
+    groups = _rig_opened_groups(rig)
+    if groups is None:
         return None
-    return opening_cut(source_vertices, source_poses)
+    w, has_copies, opened = groups
+    if not opened.any():
+        return opening_cut(source_vertices, source_poses)
+    if pairs is None or source_faces is None or target_faces is None:
+        return None
+    SF = np.asarray(source_faces, np.int64)
+    incidence = sp.csr_matrix((np.ones(SF.size, bool), (SF.ravel(), np.repeat(np.arange(len(SF)), 3))),
+                              shape=(len(source_vertices), len(SF)))
+    M = np.asarray(pairs, np.int64)
+    M = M[np.argsort(M[:, 0], kind="stable")]
+    TF = np.asarray(target_faces, np.int64)
+    for cut in _opening_cuts(source_vertices, source_poses):
+        faces = np.unique(incidence[cut.vertices].indices)                  # source triangles at the cut
+        lo, hi = np.searchsorted(M[:, 0], faces), np.searchsorted(M[:, 0], faces, side="right")
+        mapped = M[np.concatenate([np.arange(a, b) for a, b in zip(lo, hi)] or [np.zeros(0, np.int64)]), 1]
+        near = w.inverse[np.unique(TF[mapped])]
+        near = near[has_copies[near]]                                       # coincident target vertices there
+        if len(near) and not opened[near].any():
+            return cut
+    return None
 
 
 # ---------------------------------------------------------------------------
@@ -871,15 +944,13 @@ class SubspaceTransfer:
 
     # -- cuts --------------------------------------------------------------
 
-    _opens = ...      # rig_opens_cuts(self.rig), computed on first use
-
     def opening_cut(self, source_poses: np.ndarray) -> OpeningCut | None:
-        """The first source cut that opens in ``source_poses`` while no blendshape of the rig can
-        open the target's (see :func:`rig_opening_cut`), or ``None``.  The subspace solve joins no
-        vertices: a rig whose blendshapes open a slit opens it as the weights say."""
-        if self._opens is ...:
-            self._opens = rig_opens_cuts(self.rig)
-        return rig_opening_cut(self.source.vertices, source_poses, self.rig, self._opens)
+        """A source cut that opens in ``source_poses`` while the rig cannot open the target's (no
+        blendshape opens any, or none of those the map puts it onto; see :func:`rig_opening_cut`),
+        or ``None``.  The subspace solve joins no vertices: a rig whose blendshapes open a slit
+        opens it as the weights say."""
+        return rig_opening_cut(self.source.vertices, source_poses, self.rig, self.pairs, self.source.faces,
+                               self.target.faces)
 
     # -- reference / testing ---------------------------------------------
 
