@@ -771,3 +771,52 @@ def test_read_glb_refuses_an_interleaved_buffer_view_instead_of_misreading_it(tm
     path.write_bytes(body[:8] + struct.pack("<I", len(body)) + body[12:])
     with pytest.raises(ExportError, match="interleaved"):
         read_glb(path)
+
+
+# ---------------------------------------------------------------------------
+# a USD export stopped at random points keeps the folder's promise and leaves nothing behind
+
+
+@pytest.mark.skipif(not hasattr(__import__("signal"), "SIGKILL"), reason="POSIX signals")
+@pytest.mark.parametrize("seed", [1, 2, 3])
+def test_a_usd_export_stopped_at_random_points_leaves_the_previous_export_or_the_new_one(tmp_path, seed):
+    import shutil
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    from pxr import Usd, UsdGeom
+
+    V, F = cylinder(40, 60)
+    write_obj(tmp_path / "src.obj", V, F)
+    np.savez(tmp_path / "poses.npz", vertices=np.stack([bend_twist(V, 0.02 * k, 0.01 * k) for k in range(1, 61)]))
+    system_tmp = tmp_path / "system-tmp"
+    system_tmp.mkdir()
+    env = {**os.environ, "TMPDIR": str(system_tmp), "DTVIEWER_STATE_DIR": str(tmp_path / "state")}
+    cmd = [sys.executable, "-m", "dtviewer", "transfer", "--source", str(tmp_path / "src.obj"), "--target",
+           str(tmp_path / "src.obj"), "--poses", str(tmp_path / "poses.npz"), "--format", "usd", "--normals",
+           "-q", "-o"]
+    t0 = time.perf_counter()
+    assert subprocess.run(cmd + [str(tmp_path / "ref")], env=env, capture_output=True).returncode == 0
+    seconds = time.perf_counter() - t0
+    out = tmp_path / "out"
+    rng = np.random.default_rng(seed)
+    for sig in (signal.SIGTERM, signal.SIGKILL):
+        shutil.rmtree(out, ignore_errors=True)
+        proc = subprocess.Popen(cmd + [str(out)], env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+        time.sleep(float(rng.uniform(0.3, 1.0)) * seconds)
+        proc.send_signal(sig)
+        proc.communicate(timeout=120)
+        if (out / "manifest.json").exists():          # the export is complete: every frame there
+            stage = Usd.Stage.Open(str(out / "sequence.usdc"))
+            points = UsdGeom.Mesh(stage.GetDefaultPrim().GetChild("Mesh")).GetPointsAttr()
+            assert points.GetTimeSamples() == list(range(60))
+        else:
+            assert not (out / "sequence.usdc").exists()
+        assert list(system_tmp.iterdir()) == []        # nothing in the system's temporary folder
+        if sig == signal.SIGTERM and out.exists():
+            assert [p.name for p in out.iterdir() if p.name.startswith(".")] == []
+    again = subprocess.run(cmd + [str(out), "--force"], env=env, capture_output=True, text=True)
+    assert again.returncode == 0, again.stderr       # a rerun after kill -9 finishes and cleans up
+    assert sorted(p.name for p in out.iterdir()) == ["manifest.json", "sequence.usdc"]
