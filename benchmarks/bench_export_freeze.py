@@ -1,0 +1,162 @@
+"""Export freeze benchmark: the event loop's longest stall while the export dialog exports.
+
+Run under an X display::
+
+    xvfb-run -a -s "-screen 0 1920x1080x24" python benchmarks/bench_export_freeze.py \
+        [--mesh camel --subdivide 4] [--frames 4] [--runs 3] [--modes thread,process]
+
+The export dialog factorizes on its own when it cannot reuse the timeline's factor (here: never,
+as when the frame count leaves a short last batch).  On its worker thread, CHOLMOD's call keeps
+the interpreter locked, so the window cannot repaint or take input; above
+``$DTVIEWER_PROCESS_ABOVE`` triangles the whole export runs in a child process in step with the
+dialog (:mod:`dtviewer.core.export_process`).  This script opens the viewer with ``--mesh``
+subdivided by ``--subdivide`` as source and target (the identity correspondence, ``--frames``
+bend poses), lets the timeline build its session (not measured), then for each mode exports every
+frame as OBJ into a fresh folder while a ``QTimer`` at 10 ms stamps every pass of the event loop:
+
+- ``thread``: ``DTVIEWER_PROCESS_ABOVE`` above the mesh (the export on the dialog's worker
+  thread, the baseline);
+- ``process``: ``DTVIEWER_PROCESS_ABOVE=0`` (the export in a child process).
+
+Figures per mode, median over ``--runs`` alternating runs: the longest gap between two timer
+ticks from the click on Export to the dialog's end (what the user sees as a frozen window), the
+sum of gaps over 100 ms, and the export's wall time; the ratio of the longest stalls; and whether
+the two modes wrote the same bytes.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+from _util import machine
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--mesh", default="camel")
+    ap.add_argument("--subdivide", type=int, default=4)
+    ap.add_argument("--frames", type=int, default=4)
+    ap.add_argument("--runs", type=int, default=3)
+    ap.add_argument("--modes", default="thread,process")
+    args = ap.parse_args(argv)
+    modes = args.modes.split(",")
+
+    from types import SimpleNamespace
+
+    from PySide6 import QtCore, QtWidgets
+
+    from bench_gui import big_meshes
+    from bench_timeline import bends
+    from dtviewer.app import export_dialog
+    from dtviewer.app.main_window import MainWindow
+    from dtviewer.core.meshio import PoseSequence
+
+    app = QtWidgets.QApplication.instance() or QtWidgets.QApplication([])
+    mesh, _ = big_meshes(f"{args.mesh},{args.mesh}", f"{args.subdivide},1")
+    n = args.frames
+    poses = PoseSequence(bends(mesh.vertices, n), [f"bend-{k}" for k in range(n)], [None] * n)
+    corr = SimpleNamespace(pairs=np.repeat(np.arange(mesh.n_faces)[:, None], 2, axis=1),
+                           deformed=mesh.vertices.copy(), report={}, params={})
+    # the dialog factorizes on its own (the timeline's factor is not reused)
+    export_dialog.ExportDialog.current_transfer = lambda self: None
+
+    win = MainWindow(state_dir=tempfile.mkdtemp())
+    win.ask_on_close = False
+    win.interactive = False
+    win.resize(1400, 820)
+    win.show()
+    app.processEvents()
+    st, pb = win.state, win.playback
+    pb.precompute = False
+    st.set_mesh("source", mesh)
+    st.set_mesh("target", mesh)
+    st.set_poses(poses, [])
+
+    waker = QtCore.QTimer()
+    waker.start(5)
+
+    def spin_until(cond, timeout=3600.0):
+        end = time.monotonic() + timeout
+        while not cond() and time.monotonic() < end:
+            app.processEvents(QtCore.QEventLoop.ProcessEventsFlag.WaitForMoreEvents)
+        if not cond():
+            raise SystemExit("timed out")
+
+    def idle():
+        return not win.neutral_panel.busy and all(getattr(v, "idle", True) for v in win.views.values())
+
+    os.environ["DTVIEWER_PROCESS_ABOVE"] = str(10 * mesh.n_faces)
+    st.set_correspondence(corr)                       # the timeline's build (not measured)
+    spin_until(lambda: pb.session is not None)
+    spin_until(idle)
+
+    ticks: list[float] = []
+    probe = QtCore.QTimer()
+    probe.setTimerType(QtCore.Qt.TimerType.PreciseTimer)
+    probe.timeout.connect(lambda: ticks.append(time.perf_counter()))
+    probe.start(10)
+    results: dict[str, list[dict]] = {m: [] for m in modes}
+    root = Path(tempfile.mkdtemp(prefix="bench-export-"))
+    written: dict[str, dict[str, bytes]] = {}
+    for run in range(args.runs):
+        for mode in modes:
+            os.environ["DTVIEWER_PROCESS_ABOVE"] = "0" if mode == "process" else str(10 * mesh.n_faces)
+            out = root / f"{mode}-{run}"
+            d = win.export_dialog()
+            d.format.setCurrentText("obj")
+            d.first.setValue(1)
+            d.last.setValue(n)
+            d.folder.setText(str(out))
+            d.extras.setChecked(False)
+            spin_until(lambda: True)
+            ticks.clear()
+            t0 = time.perf_counter()
+            d.export_button.click()
+            spin_until(lambda: not d.exporter.busy)
+            t1 = time.perf_counter()
+            if d.outcome != "done":
+                raise SystemExit(f"{mode}: {d.status.text()}")
+            stamps = [t0] + [t for t in ticks if t0 <= t <= t1] + [t1]
+            gaps = np.diff(stamps)
+            results[mode].append(dict(stall=float(gaps.max()), long=float(gaps[gaps > 0.1].sum()), wall=t1 - t0))
+            print(f"run {run + 1} {mode:8s}: longest stall {1000 * gaps.max():7.1f} ms, gaps > 100 ms "
+                  f"sum {gaps[gaps > 0.1].sum():6.2f} s, export {t1 - t0:6.2f} s"
+                  f" ({'in a child' if d.in_child else 'on the worker thread'})", flush=True)
+            if run == 0:
+                written[mode] = {p.name: p.read_bytes() for p in sorted(out.iterdir())}
+            d.close()
+            spin_until(idle)
+    probe.stop()
+    win.shutdown()
+    win.close()
+
+    print(f"machine: {machine()}; load {os.getloadavg()[0]:.2f} {os.getloadavg()[1]:.2f} {os.getloadavg()[2]:.2f}")
+    print(f"{mesh.name}: {mesh.n_vertices} vertices, {mesh.n_faces} triangles (source and target, identity map), "
+          f"{n} frames")
+    med = {}
+    for mode, rs in results.items():
+        med[mode] = {k: statistics.median(r[k] for r in rs) for k in ("stall", "long", "wall")}
+        m = med[mode]
+        print(f"{mode:8s}: longest stall median {1000 * m['stall']:7.1f} ms "
+              f"({', '.join(str(round(1000 * r['stall'])) for r in rs)}), gaps > 100 ms {m['long']:.2f} s, "
+              f"export {m['wall']:.2f} s  ({len(rs)} runs)")
+    if "thread" in written and "process" in written:
+        print(f"files of the two modes byte for byte equal: {written['thread'] == written['process']} "
+              f"({len(written['thread'])} files)")
+    if "thread" in med and "process" in med:
+        print(f"longest stall thread/process: {med['thread']['stall'] / med['process']['stall']:.1f}x; "
+              f"export process/thread: {med['process']['wall'] / med['thread']['wall']:.2f}x")
+    import shutil
+
+    shutil.rmtree(root, ignore_errors=True)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
