@@ -22,6 +22,19 @@ Figures per mode, median over ``--runs`` alternating runs: the longest gap betwe
 ticks from the click on Export to the dialog's end (what the user sees as a frozen window), the
 sum of gaps over 100 ms, and the export's wall time; the ratio of the longest stalls; and whether
 the two modes wrote the same bytes.
+
+Measured (2 cores shared with three other users, ``--runs 3 --frames 4``)::
+
+    camel by 5 (547,563 vertices, 1,095,350 triangles), load average 4.4-5.6:
+    thread  : longest stall median  1911.1 ms (2527, 1911, 1884), gaps > 100 ms 3.05 s, export 10.02 s
+    process : longest stall median    58.0 ms (135, 53, 58), gaps > 100 ms 0.00 s, export 13.54 s
+    files of the two modes byte for byte equal: True (5 files)
+    longest stall thread/process: 33.0x; export process/thread: 1.35x
+
+    camel by 4 (350,423 vertices, 701,024 triangles), load average 4.1-5.6:
+    thread  : longest stall median   755.9 ms (946, 756, 696), gaps > 100 ms 1.28 s, export 5.06 s
+    process : longest stall median    39.7 ms (40, 40, 29), gaps > 100 ms 0.00 s, export 6.84 s
+    longest stall thread/process: 19.0x; export process/thread: 1.35x
 """
 
 from __future__ import annotations
