@@ -820,3 +820,24 @@ def test_a_usd_export_stopped_at_random_points_leaves_the_previous_export_or_the
     again = subprocess.run(cmd + [str(out), "--force"], env=env, capture_output=True, text=True)
     assert again.returncode == 0, again.stderr       # a rerun after kill -9 finishes and cleans up
     assert sorted(p.name for p in out.iterdir()) == ["manifest.json", "sequence.usdc"]
+
+
+def test_every_manifest_lists_exactly_the_files_of_its_folder_and_the_frames_in_order(quad_scene):
+    """What a pipeline reads the manifest for: the frames 1..N in the poses' order, each with its
+    file, and ``files`` naming every file of the export (the folder holds nothing else)."""
+    single = {"npz": "sequence.npz", "glb": "sequence.glb", "usda": "sequence.usda"}
+    for fmt, folder in quad_scene["out"].items():
+        manifest = strict_json((folder / "manifest.json").read_bytes())
+        assert manifest["format"] == "dtviewer-transfer" and manifest["output_format"] == fmt
+        assert manifest["fps"] == 30.0 and manifest["frame_range"] == [0, len(quad_scene["frames"]) - 1]
+        frames = manifest["frames"]
+        assert [f["frame"] for f in frames] == list(range(1, len(frames) + 1))
+        assert [f["index"] for f in frames] == list(range(len(frames)))
+        assert [f["name"] for f in frames] == quad_scene["names"]
+        outputs = [f["output"] for f in frames]
+        if fmt in single:
+            assert outputs == [single[fmt]] * len(frames)
+        else:
+            assert outputs == [f"bend_{k}.{fmt}" for k in range(1, 5)]
+        assert sorted(manifest["files"]) == sorted(set(outputs))
+        assert sorted(p.name for p in folder.iterdir()) == sorted(set(outputs) | {"manifest.json"})
