@@ -68,14 +68,26 @@ def multi_solve_available() -> bool:
     return numba_available() and cholmod_available()
 
 
+#: from this many unknowns on, a :class:`Factor` with ``"cholmod"`` is supernodal unless told
+#: otherwise: CHOLMOD's supernodal factorization works in dense blocks on the system's BLAS, which
+#: pays once the factor is big (a transfer's system of 1.4 M unknowns: 3.5 s against 7.1 s, and
+#: a back-substitution of 6 columns 0.37 s against 0.45 s; of 3 columns 0.29 s against 0.22 s)
+SUPERNODAL_FROM = 250_000
+
+
 def estimate_factor_seconds(unknowns: int, backend: str = "auto") -> float:
     """Rough wall time of one factorization of a transfer's system of ``unknowns`` unknowns (a
-    surface mesh's vertices), for progress messages: a power law through CHOLMOD's simplicial
-    factorization on this project's 2-core development machine when quiet (2.8 s at 539 k
-    unknowns); cholespy and SuperLU take about twice as long.  Only a guide: it scales with the
-    machine and its load (a heavily loaded machine took ten times longer)."""
-    t = 2.8 * (max(unknowns, 1) / 539_000.0) ** 1.5
-    return t if resolve_backend(backend) == "cholmod" else 2.0 * t
+    surface mesh's vertices), for progress messages: power laws through CHOLMOD's factorization on
+    this project's 2-core development machine when quiet (simplicial: 2.8 s at 539 k unknowns;
+    from :data:`SUPERNODAL_FROM` on, supernodal: 3.5 s at 1.4 M); cholespy and SuperLU take about
+    twice the simplicial time.  Only a guide: it scales with the machine and its load (a heavily
+    loaded machine took ten times longer)."""
+    n = max(unknowns, 1)
+    if resolve_backend(backend) != "cholmod":
+        return 2.0 * 2.8 * (n / 539_000.0) ** 1.5
+    if n >= SUPERNODAL_FROM:
+        return 3.5 * (n / 1_400_000.0) ** 1.15
+    return 2.8 * (n / 539_000.0) ** 1.5
 
 
 def estimate_supernodal_seconds(unknowns: int, first: bool = True) -> float:
@@ -102,17 +114,18 @@ class Factor:
 
     ``lower=True`` says ``K`` holds only its lower triangle (CSC) -- enough for ``"cholmod"``,
     completed to the full matrix for the other backends.  ``supernodal``: CHOLMOD's supernodal
-    factorization (for ``"cholmod"``; many refactorizations, few solves).  ``ordering``: CHOLMOD's
+    factorization (for ``"cholmod"``); None (default): from :data:`SUPERNODAL_FROM` unknowns on.
+    ``ordering``: CHOLMOD's
     fill-reducing ordering (``"default"``: AMD, and METIS too where AMD's fill is high, keeping
     the better; ``"amd"``: AMD only, a much shorter analysis for a somewhat bigger factor).
     """
 
     def __init__(self, K: sp.spmatrix, backend: str = "auto", *, lower: bool = False,
-                 supernodal: bool = False, ordering: str = "default") -> None:
+                 supernodal: bool | None = None, ordering: str = "default") -> None:
         self.backend = resolve_backend(backend)
         self.n = K.shape[0]
         self._lower = lower
-        self._supernodal = supernodal
+        self._supernodal = self.n >= SUPERNODAL_FROM if supernodal is None else bool(supernodal)
         self._ordering = ordering
         self._cholmod = None
         self._multi: dict = {}
@@ -175,7 +188,7 @@ class Factor:
         first use and kept; None when the backend is not ``"cholmod"`` or numba is missing."""
         dtype = np.dtype(dtype)
         if dtype not in self._multi:
-            ok = self.backend == "cholmod" and not self._supernodal and multi_solve_available()
+            ok = self.backend == "cholmod" and multi_solve_available()
             self._multi[dtype] = MultiSolve(self._cholmod.L(), self._cholmod.P(), dtype) if ok else None
         return self._multi[dtype]
 
@@ -201,6 +214,7 @@ class MultiSolve:
         self.dtype = np.dtype(dtype)
         L = sp.csr_matrix(L)
         L.sum_duplicates()
+        L.eliminate_zeros()         # a supernodal factor's padding: zeros its blocks hold
         d = L.diagonal()
         self.n = L.shape[0]
         self.perm = np.asarray(perm, np.int64)

@@ -186,6 +186,42 @@ def assemble(target_vertices: np.ndarray, target_faces: np.ndarray, pairs: np.nd
     return Av, A4
 
 
+def projected_blocks(target_vertices: np.ndarray, target_faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The transfer's per-triangle blocks with the fourth vertex eliminated, for triangles ``F (t, 3)``
+    of ``V (n, 3)``: ``H (t, 3, 3)`` and ``KB (t, 3, 3)``.
+
+    With ``G`` the triangle's :func:`~dtviewer.core.gradients.frame_operator_coefficients` (rows
+    ``G3`` for its corners, ``g`` for its fourth vertex), the fourth vertex, which no other triangle
+    shares, is eliminated from the least-squares rows of every pair on the triangle:
+    ``H[i, c] = G3[i, c] - (G3[i] . g / g . g) g[c]`` is the row of corner ``i`` of ``R = Av^T P``
+    (``P`` the projector that eliminates the fourth vertices, see :func:`assemble`) in the column of
+    gradient column ``c``, and ``KB = H G3^T = G3 G3^T - (G3 g)(G3 g)^T / g . g`` (symmetric) is the
+    triangle's block of ``K = Av^T P Av`` per unit weight of its rows: a triangle with ``w`` pairs
+    adds ``w KB``.  The same matrices as the sparse products of :meth:`Transfer.full_system`'s
+    blocks, without forming them."""
+    G = frame_operator_coefficients(inverse_frames(frames(target_vertices, target_faces)))
+    G3, g = G[:, :3, :], G[:, 3, :]
+    a = np.einsum("tic,tc->ti", G3, g)
+    a_over = a / np.einsum("tc,tc->t", g, g)[:, None]
+    H = G3 - a_over[:, :, None] * g[:, None, :]
+    KB = np.einsum("tic,tjc->tij", G3, G3) - a_over[:, :, None] * a[:, None, :]
+    return H, 0.5 * (KB + KB.transpose(0, 2, 1))
+
+
+def _scatter_blocks(B: np.ndarray, rows: np.ndarray, cols: np.ndarray, shape) -> sp.csr_matrix:
+    """The sum of blocks ``B (t, r, c)`` placed at rows ``rows (t, r)`` and columns ``cols (t, c)``
+    (CSR, ``shape``); a block row whose index is negative is left out."""
+    t, r, c = B.shape
+    R = np.repeat(np.asarray(rows)[:, :, None], c, axis=2).ravel()
+    C = np.repeat(np.asarray(cols)[:, None, :], r, axis=1).ravel()
+    on = R >= 0
+    if not on.all():
+        R, C, vals = R[on], C[on], B.ravel()[on]
+    else:
+        vals = B.ravel()
+    return sp.csr_matrix((vals, (R, C)), shape=shape)
+
+
 def rhs_from_gradients(S: np.ndarray, pairs: np.ndarray) -> np.ndarray:
     """Right-hand side ``C (3k, 3)`` for source gradients ``S (m_s, 3, 3)``."""
     return np.ascontiguousarray(S[pairs[:, 0]].transpose(0, 2, 1)).reshape(-1, 3)
@@ -353,14 +389,17 @@ class Transfer:
                                              self.source.n_faces if self.source else 0),
                      f"the transfer onto the target ({n:,} vertices, {m:,} triangles)")
         yield Progress("factorize", 1, steps, f"assembling {len(pairs):,} triangle pairs")
-        Av, A4 = self._rows()
-        d = np.asarray(A4.multiply(A4).sum(axis=0)).ravel()
-        used4 = d > 0
-        Dinv = sp.diags(np.divide(1.0, d, out=np.zeros_like(d), where=used4))
-        AvT = Av.T.tocsr()
-        B = (AvT @ A4).tocsr()
-        R = (AvT - B @ Dinv @ A4.T).tocsr()           # Av^T P, (n, 3k [+ 3u])
-        K = (R @ Av).tocsr()                           # Av^T P Av, (n, n)
+        # the fourth vertices eliminated triangle by triangle (see projected_blocks): K and the
+        # right-hand side's operators are sums of 3 x 3 blocks, scattered once
+        V_s, F_s = self._mesh.vertices, self._mesh.faces
+        weight = np.bincount(pairs[:, 1], minlength=m).astype(np.float64)
+        if self._partial:
+            weight[self.unmatched] = self.unmatched_weight
+        rowed = np.flatnonzero(weight > 0)
+        H, KB = projected_blocks(V_s, F_s[rowed])
+        KB *= weight[rowed][:, None, None]
+        K = _scatter_blocks(KB, F_s[rowed], F_s[rowed], (n, n))
+        del KB
         K = ((K + K.T) * 0.5).tocsr()
         self._layout = self._make_layout(K, cons_w)
         self._pins_ref = V_t[self._layout.fixed[: self._layout.n_user]]    # the pins' reference positions
@@ -371,18 +410,26 @@ class Transfer:
         # per-component averaging (the batched placement's centroids) and the reference's centroids
         self._comp_mean = sp.csr_matrix((1.0 / counts[labels], (labels, np.arange(n))), shape=(n_comp, n))
         self._ref_centroids = np.asarray(self._comp_mean @ self._mesh.vertices)
-        k3 = 3 * len(pairs)
-        self._R_free = R[free][:, :k3] if self._partial else R[free]
+        self._free_row = np.full(n, -1, np.int64)
+        self._free_row[free] = np.arange(len(free))
+        # each target triangle's block (rows of H for the triangles the pairs use)
+        block_of = np.full(m, -1, np.int64)
+        block_of[rowed] = np.arange(len(rowed))
+        self._pair_H = H[block_of[pairs[:, 1]]]                  # (k, 3, 3), freed after the pose operators
         # constant part of the reduced right-hand side: the identity rows' (None without them)
         self._rhs_constant = None
         if self._partial:
-            w = np.sqrt(self.unmatched_weight)
-            self._rhs_constant = np.asarray(R[free][:, k3:] @ (w * identity_rhs(len(self.unmatched))))
-        self._pair_groups = self._make_pair_groups() if self._partial else None
+            Hu = self.unmatched_weight * H[block_of[self.unmatched]]       # (u, corner, coordinate)
+            rows = self._free_row[F_s[self.unmatched]].ravel()
+            on = rows >= 0
+            self._rhs_constant = np.stack([np.bincount(rows[on], Hu[:, :, c].ravel()[on], minlength=len(free))
+                                           for c in range(3)], axis=1)
+        del H, block_of
         Kc = K[free]
         self._K_ff = Kc[:, free].tocsc()
         self._K_fc = Kc[:, fixed].tocsr()
-        del Kc, K, R, B, AvT, Av, A4
+        del Kc, K
+        self._pair_groups = self._make_pair_groups() if self._partial else None
         # one call into the sparse Cholesky library: it holds the interpreter lock until it returns,
         # so no progress can be reported and no cancel can act inside it; say how long it may take
         estimate = estimate_factor_seconds(len(free), backend)
@@ -400,7 +447,8 @@ class Transfer:
         self.factorization_seconds = time.perf_counter() - t_factor
 
         self._src_inv = None
-        self._src_used = np.unique(pairs[:, 0])
+        # the source triangles the pairs use, sorted (a count, not np.unique's hash: 0.01 s, not 2 s, at 2.8 M)
+        self._src_used = np.flatnonzero(np.bincount(pairs[:, 0], minlength=self.source.n_faces if self.source else 0))
         yield Progress("factorize", 3, steps, f"factorized {len(free):,} unknowns in "
                        f"{self.factorization_seconds:.1f} s; source operators")
         if self.source is not None:
@@ -435,6 +483,7 @@ class Transfer:
             self._comp_follow = self._make_component_follow(src_V)
             yield Progress("factorize", 4, steps, "pose operators")
             self._build_pose_operators()
+        self.__dict__.pop("_pair_H", None)
         self._order_operators()
         self.factor_seconds = time.perf_counter() - t0
         yield Progress("factorize", steps, steps, f"factorized in {self.factor_seconds:.1f} s")
@@ -535,8 +584,26 @@ class Transfer:
         self._centroid_comps = np.setdiff1d(np.flatnonzero(self._layout.translate), comp)
         return out
 
+    #: pairs per chunk of the pose operators' assembly (its temporaries: about 500 bytes a pair)
+    _OPS_CHUNK = 1 << 20
+    _R_free_built = None
+
+    @property
+    def _R_free(self) -> sp.csr_matrix:
+        """``R = Av^T P`` of the pairs' rows restricted to the free vertices ``(nf, 3k)``: the
+        reduced right-hand side of source gradients ``C (3k, 3)`` is ``R C`` (:meth:`solve`; the pose
+        operators fold it in).  Built on first use from :func:`projected_blocks`."""
+        if self._R_free_built is None:
+            faces = self._mesh.faces[self.pairs[:, 1]]
+            H, _ = projected_blocks(self._mesh.vertices, faces)
+            k = len(self.pairs)
+            cols = 3 * np.arange(k)[:, None] + np.arange(3)[None, :]
+            self._R_free_built = _scatter_blocks(H, self._free_row[faces], cols, (len(self._layout.free), 3 * k))
+        return self._R_free_built
+
     def _build_pose_operators(self) -> None:
-        """Fold the source gradients into the right-hand side.
+        """Fold the source gradients into the right-hand side (rows in the factor's order, see
+        :meth:`_order_operators`).
 
         ``C`` is linear in the source pose's vertices ``P`` and its scaled
         normals ``E = (v2-v1)x(v3-v1)/sqrt(|.|)``: ``C = Ml P + Mn E``.  So
@@ -546,21 +613,34 @@ class Transfer:
         """
         src = self.source
         pairs = self.pairs
-        k = len(pairs)
         s = pairs[:, 0]
-        Vi = self._src_inv[s]                                   # (k, 3, 3)
-        rows = 3 * np.arange(k)[:, None] + np.arange(3)[None, :]  # (k, 3)
-        coef = np.stack([-(Vi[:, 0] + Vi[:, 1]), Vi[:, 0], Vi[:, 1]], axis=1)  # (k, corner, c)
-        cols = np.repeat(src.faces[s][:, :, None], 3, axis=2)
-        Ml = sp.csr_matrix((coef.ravel(), (np.repeat(rows[:, None, :], 3, axis=1).ravel(), cols.ravel())),
-                           shape=(3 * k, src.n_vertices))
         used = self._src_used
         col_of = np.full(src.n_faces, -1, np.int64)
         col_of[used] = np.arange(len(used))
-        Mn = sp.csr_matrix((Vi[:, 2].ravel(), (rows.ravel(), np.repeat(col_of[s], 3))), shape=(3 * k, len(used)))
-        Rf = self._R_free
-        self._L_pos = (Rf @ Ml).tocsr()
-        self._L_nrm = (Rf @ Mn).tocsr()
+        nf = len(self._layout.free)
+        # rows in the factor's fill-reducing order (see _order_operators), -1 for fixed vertices
+        row_of = self._free_row
+        order = self._factor.permutation()
+        if order is not None:
+            at = np.empty(nf, np.int64)
+            at[order] = np.arange(nf)
+            row_of = np.where(row_of >= 0, at[np.maximum(row_of, 0)], -1)
+        rows = row_of[self._mesh.faces[pairs[:, 1]]]                      # (k, 3) target corners' rows
+        H = self._pair_H
+        # C = Ml P + Mn E per pair: the gradient's column c is sum_j coef[j, c] P_j + Vi[2, c] E
+        L_pos = L_nrm = None
+        for a in range(0, len(pairs), self._OPS_CHUNK):                  # bounded temporaries
+            b = slice(a, a + self._OPS_CHUNK)
+            Vi = self._src_inv[s[b]]                                            # (p, 3, 3)
+            coef = np.stack([-(Vi[:, 0] + Vi[:, 1]), Vi[:, 0], Vi[:, 1]], axis=1)  # (p, corner j, c)
+            pos = _scatter_blocks(np.einsum("pic,pjc->pij", H[b], coef), rows[b], src.faces[s[b]],
+                                  (nf, src.n_vertices))
+            nrm = _scatter_blocks(np.einsum("pic,pc->pi", H[b], Vi[:, 2])[:, :, None], rows[b],
+                                  col_of[s[b]][:, None], (nf, len(used)))
+            L_pos = pos if L_pos is None else L_pos + pos
+            L_nrm = nrm if L_nrm is None else L_nrm + nrm
+        self._L_pos, self._L_nrm = L_pos.tocsr(), L_nrm.tocsr()
+        del self._pair_H
         self._src_used_faces = src.faces[used]
         self._src_corners = [np.ascontiguousarray(self._src_used_faces[:, k]) for k in range(3)]
 
@@ -934,10 +1014,7 @@ class Transfer:
         self._ops_ref = self._mesh.vertices[self._ops_rows]                  # (nf, 3), see _poses
         self._ops_constant = np.ascontiguousarray(const[order])
         self._ops_constant_delta = self._ops_constant - (self._K_ff @ self._mesh.vertices[lay.free])[order]
-        self._ops_K_fc = neg_K_fc[order].tocsr()
-        if self.source is not None:
-            self._L_pos = self._L_pos[order].tocsr()
-            self._L_nrm = self._L_nrm[order].tocsr()
+        self._ops_K_fc = neg_K_fc[order].tocsr()       # (the pose operators are built in this order)
 
     def _place_batch(self, X: np.ndarray, W: np.ndarray) -> None:
         """:meth:`_place` of every pose of a batch, in place: ``X (b, n, 3)`` the solved target

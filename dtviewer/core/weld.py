@@ -44,11 +44,10 @@ class Weld:
         """``(nw,)`` the file vertex standing for each welded vertex on the surface of ``faces``:
         its first copy a face uses (:attr:`keep`'s where no face uses any), so that a pose is read
         where its triangles are (a vertex no face uses moves nothing, wherever a pose puts it)."""
-        used = np.unique(np.asarray(faces, np.int64))
-        welded, first = np.unique(self.inverse[used], return_index=True)
-        out = self.keep.copy()
-        out[welded] = used[first]
-        return out
+        used = np.flatnonzero(np.bincount(np.asarray(faces, np.int64).ravel(), minlength=len(self.inverse)))
+        first = np.full(self.n_welded, len(self.inverse), np.int64)
+        np.minimum.at(first, self.inverse[used], used)          # each welded vertex's first used copy
+        return np.where(first < len(self.inverse), first, self.keep)
 
     def expand(self, X: np.ndarray, axis: int = 0, out: np.ndarray | None = None) -> np.ndarray:
         """Welded values ``X`` copied back to every file vertex (one gather along ``axis``)."""

@@ -1,0 +1,94 @@
+"""The transfer's local-block assembly equals the sparse products of its least-squares blocks, and
+the supernodal factorization big systems take gives the simplicial one's results."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import scipy.sparse as sp
+
+from formulations import transfer_operators_by_products
+from meshes import cylinder, subdivide
+from dtviewer.core import linalg
+from dtviewer.core.meshio import bbox_diagonal
+from dtviewer.core.transfer import Transfer
+
+needs_multi = pytest.mark.skipif(not linalg.multi_solve_available(), reason="needs the [fast] extra")
+
+
+def _assert_same_operator(a, b, what, scale=None):
+    a, b = sp.csr_matrix(a), sp.csr_matrix(b)
+    assert a.shape == b.shape, what
+    scale = max(abs(b).max() if scale is None else scale, 1e-300)
+    assert abs(a - b).max() <= 1e-12 * scale, what
+
+
+def _check(T):
+    ref = transfer_operators_by_products(T)
+    _assert_same_operator(T._K_ff, ref["K_ff"], "K_ff")
+    _assert_same_operator(T._K_fc, ref["K_fc"], "K_fc")
+    _assert_same_operator(T._R_free, ref["R_free"], "R_free")
+    order = T._factor.permutation()                  # the pose operators' rows are in the factor's order
+    order = slice(None) if order is None else order
+    _assert_same_operator(T._L_pos, ref["L_pos"][order], "L_pos", ref["scale"]["L_pos"])
+    _assert_same_operator(T._L_nrm, ref["L_nrm"][order], "L_nrm", ref["scale"]["L_nrm"])
+    if ref["rhs_constant"] is None:
+        assert T._rhs_constant is None
+    else:
+        scale = np.abs(ref["rhs_constant"]).max()
+        assert np.abs(T._rhs_constant - ref["rhs_constant"]).max() <= 1e-12 * scale
+
+
+def test_the_blocks_equal_the_products_on_horse_to_camel_with_a_many_to_many_partial_map(horse, camel, rng):
+    # a map that pairs some camel triangles with several horse triangles and leaves others unmatched
+    # (identity rows), with pins: every part of the assembly
+    t = rng.choice(camel.n_faces, 30_000, replace=True)
+    pairs = np.stack([rng.integers(0, horse.n_faces, len(t)), t], 1)
+    T = Transfer(camel, pairs, source=horse, constraints=[5, 900, 20_000])
+    assert T._partial and len(T.unmatched) > 1000 and len(np.unique(T.pairs[:, 1])) < len(T.pairs)
+    _check(T)
+
+
+def test_the_blocks_equal_the_products_on_a_welded_cylinder_with_the_identity_map():
+    V, F = subdivide(*cylinder(16, 10), 2)
+    V2 = np.vstack([V, V[:5]])                                   # copies of five vertices: a seam
+    F2 = F.copy()
+    F2[:3] = np.where(F2[:3] < 5, F2[:3] + len(V), F2[:3])
+    T = Transfer((V2, F2), None, source=(V2, F2))
+    assert T.joined_vertices == 5 and not T._partial
+    _check(T)
+
+
+def test_a_supernodal_factor_gives_the_simplicial_ones_poses(camel, rng, monkeypatch):
+    P = camel.vertices + 0.01 * bbox_diagonal(camel.vertices) * rng.standard_normal((6, *camel.vertices.shape))
+    simplicial = Transfer(camel, None, source=camel)
+    assert not simplicial._factor._supernodal               # 22 k unknowns: under SUPERNODAL_FROM
+    monkeypatch.setattr(linalg, "SUPERNODAL_FROM", 1000)
+    supernodal = Transfer(camel, None, source=camel)
+    assert supernodal._factor._supernodal
+    diag = bbox_diagonal(camel.vertices)
+    for p in P[:2]:
+        assert np.abs(supernodal.pose(p) - simplicial.pose(p)).max() <= 1e-12 * diag
+    assert np.abs(supernodal.poses(P) - simplicial.poses(P)).max() <= 1e-12 * diag
+
+
+@needs_multi
+def test_the_multi_column_solve_of_a_supernodal_factor_drops_its_padding_and_equals_cholmods(camel, rng,
+                                                                                             monkeypatch):
+    monkeypatch.setattr(linalg, "SUPERNODAL_FROM", 1000)
+    T = Transfer(camel, None, source=camel)
+    f = T._factor
+    B = rng.standard_normal((f.n, 12))
+    X = f.solve(B)
+    multi = f.multi_solver()
+    assert multi is not None
+    assert not (multi._fwd[2] == 0).any() and not (multi._bwd[2] == 0).any()     # no stored zeros
+    assert np.abs(multi.solve(B) - X).max() <= 1e-12 * np.abs(X).max()
+
+
+def test_the_factorization_estimate_follows_the_supernodal_law_above_its_threshold():
+    below, at = linalg.SUPERNODAL_FROM - 1, linalg.SUPERNODAL_FROM
+    assert linalg.estimate_factor_seconds(539_000) == pytest.approx(3.5 * (539_000 / 1.4e6) ** 1.15)
+    assert linalg.estimate_factor_seconds(1_400_000) == pytest.approx(3.5)
+    assert linalg.estimate_factor_seconds(below) == pytest.approx(2.8 * (below / 539_000) ** 1.5)
+    assert linalg.estimate_factor_seconds(at) < linalg.estimate_factor_seconds(below) * 2
