@@ -88,7 +88,7 @@ def test_the_multi_column_solve_of_a_supernodal_factor_drops_its_padding_and_equ
 
 def test_the_factorization_estimate_follows_the_supernodal_law_above_its_threshold():
     below, at = linalg.SUPERNODAL_FROM - 1, linalg.SUPERNODAL_FROM
-    assert linalg.estimate_factor_seconds(539_000) == pytest.approx(3.5 * (539_000 / 1.4e6) ** 1.15)
-    assert linalg.estimate_factor_seconds(1_400_000) == pytest.approx(3.5)
+    assert linalg.estimate_factor_seconds(539_000) == pytest.approx(2.8)          # simplicial
+    assert linalg.estimate_factor_seconds(1_400_000) == pytest.approx(3.5)        # supernodal
     assert linalg.estimate_factor_seconds(below) == pytest.approx(2.8 * (below / 539_000) ** 1.5)
-    assert linalg.estimate_factor_seconds(at) < linalg.estimate_factor_seconds(below) * 2
+    assert linalg.estimate_factor_seconds(at) == pytest.approx(3.5 * (at / 1.4e6) ** 1.15)

@@ -70,9 +70,10 @@ def multi_solve_available() -> bool:
 
 #: from this many unknowns on, a :class:`Factor` with ``"cholmod"`` is supernodal unless told
 #: otherwise: CHOLMOD's supernodal factorization works in dense blocks on the system's BLAS, which
-#: pays once the factor is big (a transfer's system of 1.4 M unknowns: 3.5 s against 7.1 s, and
-#: a back-substitution of 6 columns 0.37 s against 0.45 s; of 3 columns 0.29 s against 0.22 s)
-SUPERNODAL_FROM = 250_000
+#: pays once the factor is big.  A transfer's system, quiet machine: 1.4 M unknowns 3.5 s against
+#: 7.1 s, 350 k 0.75 s against 0.83 s.  Its back-substitution of 3 columns (one pose) takes 1.3-1.5x
+#: the simplicial one's, of 6 (two poses) 0.8x, so below this size the simplicial factor stays.
+SUPERNODAL_FROM = 700_000
 
 
 def estimate_factor_seconds(unknowns: int, backend: str = "auto") -> float:

@@ -584,8 +584,6 @@ class Transfer:
         self._centroid_comps = np.setdiff1d(np.flatnonzero(self._layout.translate), comp)
         return out
 
-    #: pairs per chunk of the pose operators' assembly (its temporaries: about 500 bytes a pair)
-    _OPS_CHUNK = 1 << 20
     _R_free_built = None
 
     @property
@@ -594,12 +592,23 @@ class Transfer:
         reduced right-hand side of source gradients ``C (3k, 3)`` is ``R C`` (:meth:`solve`; the pose
         operators fold it in).  Built on first use from :func:`projected_blocks`."""
         if self._R_free_built is None:
-            faces = self._mesh.faces[self.pairs[:, 1]]
-            H, _ = projected_blocks(self._mesh.vertices, faces)
-            k = len(self.pairs)
-            cols = 3 * np.arange(k)[:, None] + np.arange(3)[None, :]
-            self._R_free_built = _scatter_blocks(H, self._free_row[faces], cols, (len(self._layout.free), 3 * k))
+            H, _ = projected_blocks(self._mesh.vertices, self._mesh.faces[self.pairs[:, 1]])
+            self._R_free_built = self._pair_rows(H, self._free_row)
         return self._R_free_built
+
+    def _pair_rows(self, H: np.ndarray, row_of: np.ndarray) -> sp.csr_matrix:
+        """``R (nf, 3k)`` of the pairs' blocks ``H (k, 3, 3)`` (:func:`projected_blocks` of each pair's
+        target triangle), the row of target vertex ``v`` being ``row_of[v]`` (-1: a fixed vertex, left
+        out).  Made as its transpose, whose row ``3p + c`` holds pair ``p``'s three corners: no sort."""
+        k = len(H)
+        idx = row_of[self._mesh.faces[self.pairs[:, 1]]]                  # (k, corner)
+        cols = np.broadcast_to(idx[:, None, :], (k, 3, 3)).reshape(3 * k, 3)
+        vals = H.transpose(0, 2, 1).reshape(3 * k, 3)                     # row 3p + c: H[p, :, c]
+        on = cols >= 0
+        indptr = np.zeros(3 * k + 1, np.int64)
+        np.cumsum(on.sum(axis=1), out=indptr[1:])
+        RT = sp.csr_matrix((vals[on], cols[on], indptr), shape=(3 * k, len(self._layout.free)))
+        return RT.T.tocsr()
 
     def _build_pose_operators(self) -> None:
         """Fold the source gradients into the right-hand side (rows in the factor's order, see
@@ -613,34 +622,32 @@ class Transfer:
         """
         src = self.source
         pairs = self.pairs
+        k = len(pairs)
         s = pairs[:, 0]
-        used = self._src_used
-        col_of = np.full(src.n_faces, -1, np.int64)
-        col_of[used] = np.arange(len(used))
         nf = len(self._layout.free)
-        # rows in the factor's fill-reducing order (see _order_operators), -1 for fixed vertices
+        # R's rows in the factor's fill-reducing order (see _order_operators), -1 for fixed vertices
         row_of = self._free_row
         order = self._factor.permutation()
         if order is not None:
             at = np.empty(nf, np.int64)
             at[order] = np.arange(nf)
             row_of = np.where(row_of >= 0, at[np.maximum(row_of, 0)], -1)
-        rows = row_of[self._mesh.faces[pairs[:, 1]]]                      # (k, 3) target corners' rows
-        H = self._pair_H
-        # C = Ml P + Mn E per pair: the gradient's column c is sum_j coef[j, c] P_j + Vi[2, c] E
-        L_pos = L_nrm = None
-        for a in range(0, len(pairs), self._OPS_CHUNK):                  # bounded temporaries
-            b = slice(a, a + self._OPS_CHUNK)
-            Vi = self._src_inv[s[b]]                                            # (p, 3, 3)
-            coef = np.stack([-(Vi[:, 0] + Vi[:, 1]), Vi[:, 0], Vi[:, 1]], axis=1)  # (p, corner j, c)
-            pos = _scatter_blocks(np.einsum("pic,pjc->pij", H[b], coef), rows[b], src.faces[s[b]],
-                                  (nf, src.n_vertices))
-            nrm = _scatter_blocks(np.einsum("pic,pc->pi", H[b], Vi[:, 2])[:, :, None], rows[b],
-                                  col_of[s[b]][:, None], (nf, len(used)))
-            L_pos = pos if L_pos is None else L_pos + pos
-            L_nrm = nrm if L_nrm is None else L_nrm + nrm
-        self._L_pos, self._L_nrm = L_pos.tocsr(), L_nrm.tocsr()
+        R = self._pair_rows(self._pair_H, row_of)
         del self._pair_H
+        Vi = self._src_inv[s]                                   # (k, 3, 3)
+        rows = 3 * np.arange(k)[:, None] + np.arange(3)[None, :]  # (k, 3)
+        coef = np.stack([-(Vi[:, 0] + Vi[:, 1]), Vi[:, 0], Vi[:, 1]], axis=1)  # (k, corner, c)
+        cols = np.repeat(src.faces[s][:, :, None], 3, axis=2)
+        Ml = sp.csr_matrix((coef.ravel(), (np.repeat(rows[:, None, :], 3, axis=1).ravel(), cols.ravel())),
+                           shape=(3 * k, src.n_vertices))
+        del coef, cols
+        self._L_pos = (R @ Ml).tocsr()
+        del Ml
+        used = self._src_used
+        col_of = np.full(src.n_faces, -1, np.int64)
+        col_of[used] = np.arange(len(used))
+        Mn = sp.csr_matrix((Vi[:, 2].ravel(), (rows.ravel(), np.repeat(col_of[s], 3))), shape=(3 * k, len(used)))
+        self._L_nrm = (R @ Mn).tocsr()
         self._src_used_faces = src.faces[used]
         self._src_corners = [np.ascontiguousarray(self._src_used_faces[:, k]) for k in range(3)]
 
