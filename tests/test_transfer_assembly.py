@@ -92,3 +92,21 @@ def test_the_factorization_estimate_follows_the_supernodal_law_above_its_thresho
     assert linalg.estimate_factor_seconds(1_400_000) == pytest.approx(3.5)        # supernodal
     assert linalg.estimate_factor_seconds(below) == pytest.approx(2.8 * (below / 539_000) ** 1.5)
     assert linalg.estimate_factor_seconds(at) == pytest.approx(3.5 * (at / 1.4e6) ** 1.15)
+
+
+def test_blocked_per_triangle_steps_give_the_whole_arrays_values(camel, monkeypatch):
+    from dtviewer.core import gradients
+    from dtviewer.core.transfer import projected_blocks
+
+    V, F = camel.vertices, camel.faces.copy()
+    F[7] = [F[7, 0], F[7, 0], F[7, 1]]                     # a degenerate triangle (pseudo-inverse)
+    F[8] = F[9]
+    whole = (gradients.inverse_frames(gradients.frames(V, F)), gradients.degenerate_faces(V, F),
+             projected_blocks(V, F))
+    monkeypatch.setattr(gradients, "BLOCK", 1000)          # 44 blocks, the last one short
+    assert len(list(gradients.blocks(len(F)))) == -(-len(F) // 1000)
+    np.testing.assert_array_equal(gradients.reference_inverses(V, F), whole[0])
+    np.testing.assert_array_equal(gradients.degenerate_faces(V, F), whole[1])
+    assert whole[1][7] and not whole[1][8]
+    for a, b in zip(projected_blocks(V, F), whole[2]):
+        np.testing.assert_array_equal(a, b)

@@ -87,7 +87,8 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 
-from .gradients import degenerate_faces, frame_operator_coefficients, frames, inverse_frames
+from .gradients import (blocks, degenerate_faces, frame_operator_coefficients, frames, inverse_frames,
+                        reference_inverses)
 from .linalg import Factor, estimate_factor_seconds, spmm_add
 from .meshio import Mesh, as_mesh, bbox_diagonal, surface_points
 from .memory import check_memory, estimate_transfer_bytes
@@ -199,13 +200,17 @@ def projected_blocks(target_vertices: np.ndarray, target_faces: np.ndarray) -> t
     triangle's block of ``K = Av^T P Av`` per unit weight of its rows: a triangle with ``w`` pairs
     adds ``w KB``.  The same matrices as the sparse products of :meth:`Transfer.full_system`'s
     blocks, without forming them."""
-    G = frame_operator_coefficients(inverse_frames(frames(target_vertices, target_faces)))
-    G3, g = G[:, :3, :], G[:, 3, :]
-    a = np.einsum("tic,tc->ti", G3, g)
-    a_over = a / np.einsum("tc,tc->t", g, g)[:, None]
-    H = G3 - a_over[:, :, None] * g[:, None, :]
-    KB = np.einsum("tic,tjc->tij", G3, G3) - a_over[:, :, None] * a[:, None, :]
-    return H, 0.5 * (KB + KB.transpose(0, 2, 1))
+    F = np.asarray(target_faces)
+    H, KB = np.empty((len(F), 3, 3)), np.empty((len(F), 3, 3))
+    for b in blocks(len(F)):                                  # temporaries in the cache
+        G = frame_operator_coefficients(inverse_frames(frames(target_vertices, F[b])))
+        G3, g = G[:, :3, :], G[:, 3, :]
+        a = np.einsum("tic,tc->ti", G3, g)
+        a_over = a / np.einsum("tc,tc->t", g, g)[:, None]
+        H[b] = G3 - a_over[:, :, None] * g[:, None, :]
+        kb = np.einsum("tic,tjc->tij", G3, G3) - a_over[:, :, None] * a[:, None, :]
+        KB[b] = 0.5 * (kb + kb.transpose(0, 2, 1))
+    return H, KB
 
 
 def _scatter_blocks(B: np.ndarray, rows: np.ndarray, cols: np.ndarray, shape) -> sp.csr_matrix:
@@ -452,7 +457,7 @@ class Transfer:
         yield Progress("factorize", 3, steps, f"factorized {len(free):,} unknowns in "
                        f"{self.factorization_seconds:.1f} s; source operators")
         if self.source is not None:
-            self._src_inv = inverse_frames(frames(self.source.vertices, self.source.faces))
+            self._src_inv = reference_inverses(self.source.vertices, self.source.faces)
             self._src_weld = src_weld = None if self.keep_cuts else weld(self.source.vertices)
             # the source's positions from its own box centre: poses are read in that frame too
             self._src_origin = _frame_origin(self.source.vertices)
@@ -600,15 +605,13 @@ class Transfer:
         """``R (nf, 3k)`` of the pairs' blocks ``H (k, 3, 3)`` (:func:`projected_blocks` of each pair's
         target triangle), the row of target vertex ``v`` being ``row_of[v]`` (-1: a fixed vertex, left
         out).  Made as its transpose, whose row ``3p + c`` holds pair ``p``'s three corners: no sort."""
-        k = len(H)
+        k, nf = len(H), len(self._layout.free)
         idx = row_of[self._mesh.faces[self.pairs[:, 1]]]                  # (k, corner)
-        cols = np.broadcast_to(idx[:, None, :], (k, 3, 3)).reshape(3 * k, 3)
-        vals = H.transpose(0, 2, 1).reshape(3 * k, 3)                     # row 3p + c: H[p, :, c]
-        on = cols >= 0
-        indptr = np.zeros(3 * k + 1, np.int64)
-        np.cumsum(on.sum(axis=1), out=indptr[1:])
-        RT = sp.csr_matrix((vals[on], cols[on], indptr), shape=(3 * k, len(self._layout.free)))
-        return RT.T.tocsr()
+        idx[idx < 0] = nf                                                 # fixed: a row dropped at the end
+        cols = np.broadcast_to(idx[:, None, :], (k, 3, 3)).ravel()
+        vals = H.transpose(0, 2, 1).ravel()                               # row 3p + c: H[p, :, c]
+        RT = sp.csr_matrix((vals, cols, np.arange(0, 9 * k + 1, 3)), shape=(3 * k, nf + 1))
+        return RT.T.tocsr()[:nf]
 
     def _build_pose_operators(self) -> None:
         """Fold the source gradients into the right-hand side (rows in the factor's order, see
@@ -635,18 +638,19 @@ class Transfer:
         R = self._pair_rows(self._pair_H, row_of)
         del self._pair_H
         Vi = self._src_inv[s]                                   # (k, 3, 3)
-        rows = 3 * np.arange(k)[:, None] + np.arange(3)[None, :]  # (k, 3)
-        coef = np.stack([-(Vi[:, 0] + Vi[:, 1]), Vi[:, 0], Vi[:, 1]], axis=1)  # (k, corner, c)
-        cols = np.repeat(src.faces[s][:, :, None], 3, axis=2)
-        Ml = sp.csr_matrix((coef.ravel(), (np.repeat(rows[:, None, :], 3, axis=1).ravel(), cols.ravel())),
-                           shape=(3 * k, src.n_vertices))
-        del coef, cols
+        # row 3p + c of Ml: pair p's three source corners j, coefficients coef[p, j, c]
+        coef = np.stack([-(Vi[:, 0] + Vi[:, 1]), Vi[:, 0], Vi[:, 1]], axis=2)  # (k, c, corner)
+        corners = np.broadcast_to(src.faces[s][:, None, :], (k, 3, 3)).ravel()
+        Ml = sp.csr_matrix((coef.ravel(), corners, np.arange(0, 9 * k + 1, 3)), shape=(3 * k, src.n_vertices))
+        del coef, corners
         self._L_pos = (R @ Ml).tocsr()
         del Ml
         used = self._src_used
         col_of = np.full(src.n_faces, -1, np.int64)
         col_of[used] = np.arange(len(used))
-        Mn = sp.csr_matrix((Vi[:, 2].ravel(), (rows.ravel(), np.repeat(col_of[s], 3))), shape=(3 * k, len(used)))
+        # row 3p + c of Mn: the scaled normal of pair p's source triangle, coefficient Vi[p, 2, c]
+        Mn = sp.csr_matrix((Vi[:, 2].ravel(), np.repeat(col_of[s], 3), np.arange(3 * k + 1)),
+                           shape=(3 * k, len(used)))
         self._L_nrm = (R @ Mn).tocsr()
         self._src_used_faces = src.faces[used]
         self._src_corners = [np.ascontiguousarray(self._src_used_faces[:, k]) for k in range(3)]
