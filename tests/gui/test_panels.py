@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from PySide6 import QtCore
 
 from dtviewer.app.state import AppState
 from meshes import grid
@@ -12,11 +13,16 @@ from dtviewer.core.meshio import Mesh
 pytestmark = pytest.mark.gui
 
 
-class StubView:
-    """What the playback controller needs of a view: somewhere to put the points."""
+class StubView(QtCore.QObject):
+    """What the playback controller needs of a view: somewhere to put the points, and the
+    interaction proxy's signal and slot (a small mesh: no proxy, so no preview)."""
+
+    proxy_ready = QtCore.Signal()
 
     def __init__(self):
+        super().__init__()
         self.points = []
+        self.proxy = None
 
     def set_points(self, X, normals=None):
         self.points.append(np.asarray(X))
