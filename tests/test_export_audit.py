@@ -841,3 +841,35 @@ def test_every_manifest_lists_exactly_the_files_of_its_folder_and_the_frames_in_
             assert outputs == [f"bend_{k}.{fmt}" for k in range(1, 5)]
         assert sorted(manifest["files"]) == sorted(set(outputs))
         assert sorted(p.name for p in folder.iterdir()) == sorted(set(outputs) | {"manifest.json"})
+
+
+@pytest.mark.parametrize("fmt", ["obj", "glb", "usd"])
+def test_a_vertex_no_face_uses_does_not_hide_the_float32_rounding_of_the_mesh(tmp_path, fmt):
+    """The precision warning measured the frames' bounding box over every vertex: a mesh 2 units
+    across at x = 1e6 (rounded by 1 % of its size) with a stray vertex left at the origin was a
+    'mesh' 1e6 across, and the export said nothing."""
+    import warnings
+
+    from dtviewer.core.errors import DtviewerWarning
+    from dtviewer.core.export import export_sequence
+    from dtviewer.core.progress import run
+
+    V, F = cylinder(8, 6)
+    far = np.vstack([V + [1e6, 0.0, 0.0], [[0.0, 0.0, 0.0]]])
+    frames = np.stack([far, far + [0.5, 0.0, 0.0]])
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        run(export_sequence(tmp_path, frames, F, ["a", "b"], fmt, reference=far))
+    assert [w.category for w in caught if "stores float32" in str(w.message)] == [DtviewerWarning]
+
+
+def test_faces_that_do_not_index_the_vertices_are_refused_before_writing(tmp_path):
+    from dtviewer.core.export import ExportError, export_sequence
+    from dtviewer.core.progress import run
+
+    V, F = cylinder(8, 6)
+    bad = F.copy()
+    bad[3, 1] = len(V)
+    with pytest.raises(ExportError, match="indexing the"):
+        run(export_sequence(tmp_path / "out", V[None], bad, ["a"], "obj"))
+    assert not (tmp_path / "out").exists()

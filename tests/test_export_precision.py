@@ -84,9 +84,9 @@ def test_the_range_checks_hand_their_largest_coordinates_to_the_precision_warnin
     assert len(alone) == 1 and "pose 'b'" in str(alone[0].message)
     handed, real = [], export.warn_precision
 
-    def spy(V, names, fmt, largest=None):
+    def spy(V, names, fmt, largest=None, **kwargs):
         handed.append(largest)
-        return real(V, names, fmt, largest)
+        return real(V, names, fmt, largest, **kwargs)
 
     monkeypatch.setattr(export, "warn_precision", spy)
     with warnings.catch_warnings(record=True) as caught:

@@ -92,10 +92,11 @@ def output_paths(outdir: str | os.PathLike, names: Sequence[str], fmt: str) -> l
 
 
 def check_frames(vertices: np.ndarray, names: Sequence[str], fmt: str,
-                 reference: np.ndarray | None = None) -> None:
+                 reference: np.ndarray | None = None, faces: np.ndarray | None = None) -> None:
     """The one value check before an export writes anything: every frame must be finite and, for
     the float32 formats (obj, ply, usd, glb: also its morph deltas against ``reference``), within
-    float32's range.  :class:`ExportError` names the first bad frame; nothing has been written."""
+    float32's range.  :class:`ExportError` names the first bad frame; nothing has been written.
+    ``faces``: the precision warning measures the surface they use (see :func:`warn_precision`)."""
     V = np.asarray(vertices)
     float32 = fmt in ("obj", "ply", "glb", "usd", "usda")
     bad_frames = ~np.isfinite(V).all(axis=(1, 2))
@@ -117,7 +118,7 @@ def check_frames(vertices: np.ndarray, names: Sequence[str], fmt: str,
         raise ExportError(f"pose {names[i]!r} (frame {i + 1} of {len(V)}): coordinates up to {big[i]:.3g} "
                           f"do not fit in float32 (largest {FLOAT32_MAX:.3g}), which {fmt} stores; nothing "
                           "was written. Check the scale of the pose, or export --format npz (float64).")
-    warn_precision(V, names, fmt, largest)
+    warn_precision(V, names, fmt, largest, faces=faces)
 
 
 #: float32 rounding, relative to a frame's bounding-box diagonal, above which an export warns
@@ -125,12 +126,14 @@ PRECISION_WARNING = 1e-5
 
 
 def warn_precision(vertices: np.ndarray, names: Sequence[str], fmt: str,
-                   largest: np.ndarray | None = None) -> None:
+                   largest: np.ndarray | None = None, *, faces: np.ndarray | None = None) -> None:
     """A :class:`~dtviewer.core.errors.DtviewerWarning` when storing the frames as float32 (obj, ply,
     glb, usd) rounds them by more than :data:`PRECISION_WARNING` of their size: a mesh far from
     the origin for its size (float32 keeps about 7 significant digits of each coordinate).
     ``largest (frames,)``, each frame's largest absolute coordinate, when the caller has it
-    (:func:`check_frames` and :meth:`FrameWriter.submit` compute it for their range check)."""
+    (:func:`check_frames` and :meth:`FrameWriter.submit` compute it for their range check).
+    ``faces (m, 3)``: the frames are measured on the vertices they use, as every size in dtviewer
+    is (a vertex no face uses, far from the mesh, made the diagonal large and hid the rounding)."""
     import warnings
 
     from .errors import DtviewerWarning
@@ -138,6 +141,11 @@ def warn_precision(vertices: np.ndarray, names: Sequence[str], fmt: str,
     V = np.asarray(vertices)
     if fmt not in ("obj", "ply", "glb", "usd", "usda") or V.size == 0:
         return
+    if faces is not None:
+        used = np.zeros(V.shape[1], bool)
+        used[np.asarray(faces, np.int64).ravel()] = True
+        if used.any() and not used.all():
+            V, largest = V[:, used], None
     if largest is None:
         big = np.maximum(V.max(axis=(1, 2)), -V.min(axis=(1, 2)))  # (frames,), contiguous reductions
     else:
@@ -203,6 +211,9 @@ def export_sequence(outdir: str | os.PathLike | StagedOutput, vertices: np.ndarr
     names = [text_name(s) for s in names]     # names are data in npz, glb and usd: valid text
     files = output_names(names, fmt)
     F = np.asarray(faces, np.int64)
+    if F.ndim != 2 or F.shape[1] != 3 or (F.size and (F.min() < 0 or F.max() >= V.shape[1])):
+        raise ExportError(f"faces must be (m, 3) triangles indexing the {V.shape[1]} vertices, got {F.shape}"
+                          + (f" with indices {F.min()}..{F.max()}" if F.size else ""))
     base = None
     if fmt == "glb":   # validate everything (check_frames included) before creating the folder
         base = V[0] if reference is None else np.asarray(reference, np.float64)
@@ -212,13 +223,13 @@ def export_sequence(outdir: str | os.PathLike | StagedOutput, vertices: np.ndarr
     elif fmt in ("usd", "usda"):
         from .usd import usd_sequence_iter
 
-        check_frames(V, names, fmt)
+        check_frames(V, names, fmt, faces=F)
         # validates (and checks usd-core is installed) before creating the folder
         usd_sequence_iter(Path("sequence") / files[0], F, V, list(names), fps, reference=reference,
                           normals=normals, blendshapes=blendshapes, meters_per_unit=meters_per_unit,
                           name=name).close()
     else:
-        check_frames(V, names, fmt)
+        check_frames(V, names, fmt, faces=F)
     args = (files, V, F, names, fmt, normals, fps, base, interpolation, reference, blendshapes,
             meters_per_unit, name)
     if isinstance(outdir, StagedOutput):
@@ -234,7 +245,7 @@ def _write_sequence(out: StagedOutput, files: list[str], V, F, names, fmt, norma
                     interpolation, reference, blendshapes, meters_per_unit, name) -> Work[None]:
     if fmt == "glb":
         yield from _sequence_glb_iter(out.path(files[0]), base, F, V, list(names), fps, normals, interpolation,
-                                      meters_per_unit=meters_per_unit)
+                                      meters_per_unit=meters_per_unit, checked=True)
     elif fmt in ("usd", "usda"):
         from .usd import usd_sequence_iter
 
@@ -340,9 +351,10 @@ class FrameWriter:
         if len(V) != len(self.files):
             raise ExportError(f"{len(self.files)} names for {len(V)} frames")
         if self._stopped or len(self._futures) != len(V):     # else every frame passed submit's test
-            check_frames(V, self.names, self.fmt)
+            check_frames(V, self.names, self.fmt, faces=self._frame.F)
         else:
-            warn_precision(V, self.names, self.fmt, np.array([self._largest[i] for i in range(len(V))]))
+            warn_precision(V, self.names, self.fmt, np.array([self._largest[i] for i in range(len(V))]),
+                           faces=self._frame.F)
         for i, fname in enumerate(self.files):
             future = self._futures.pop(i, None)
             if future is None:
@@ -557,14 +569,18 @@ def _check_base(where: str, V0: np.ndarray, F: np.ndarray) -> None:
 
 def _sequence_glb_iter(path: Path, base: np.ndarray, F: np.ndarray, V: np.ndarray,
                        names: list[str], fps: float, normals: bool, interpolation: str,
-                       sparse: bool | str = "auto", *, meters_per_unit: float = 1.0) -> Work[Path]:
-    """Validate, then return the generator writing the sequence GLB."""
+                       sparse: bool | str = "auto", *, meters_per_unit: float = 1.0,
+                       checked: bool = False) -> Work[Path]:
+    """Validate, then return the generator writing the sequence GLB (``checked``: the frames already
+    passed :func:`check_frames`, whose precision warning is not given twice)."""
     where = str(path)
     if V.ndim != 3 or V.shape[1:] != base.shape:
         raise ExportError(f"{where}: frames must be (frames, n, 3) with the reference's n vertices; "
                           f"got frames {V.shape} and reference {base.shape}")
     _check_base(where, base, F)
-    check_frames(V, names if len(names) == len(V) else [str(i + 1) for i in range(len(V))], "glb", base)
+    if not checked:
+        check_frames(V, names if len(names) == len(V) else [str(i + 1) for i in range(len(V))], "glb", base,
+                     faces=F)
     if len(names) != len(V):
         raise ExportError(f"{where}: {len(names)} names for {len(V)} frames")
     # deltas against the float32 base actually stored, so base + delta is the

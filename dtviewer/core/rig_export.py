@@ -113,7 +113,7 @@ def export_rig_sequence(outdir: str | os.PathLike | StagedOutput, target_faces: 
             bad = int(np.flatnonzero(~np.isfinite(arr.reshape(len(arr), -1)).all(axis=1))[0])
             raise export.ExportError(f"frame {names[bad]!r}: the solved {what} are not finite; nothing "
                                      "was written (check that frame's source pose).")
-    export.check_frames(V, names, "glb" if fmt == "glb" else fmt)
+    export.check_frames(V, names, "glb" if fmt == "glb" else fmt, faces=target_faces)
     check_storable(W, "the solved weights", float32=True)
     fit = None
     if fit_error is not None:
