@@ -32,9 +32,11 @@ def locked_factor_child(folder: str, backend: str, conn) -> None:
 
 def locked_factorize(K, backend="auto", step=None):
     """A ``factorize`` hook for ``Transfer.prepare`` (a generator, as the hook is): keeps the
-    interpreter locked for about 1.5 s on an idle machine (as a big CHOLMOD factorization does),
-    then factorizes as the default does.  Writes the start and end of the locked call
-    (``time.monotonic()``, one clock for every process) to ``$DTVIEWER_TEST_LOCKED_STAMPS``."""
+    interpreter locked for about 1.5 s on an idle machine (as a big CHOLMOD factorization does;
+    ``$DTVIEWER_TEST_LOCKED_LENGTH``, default 26, each one more doubles it), then factorizes as the
+    default does.  Writes the start and end of the locked call (``time.monotonic()``, one clock for
+    every process) to ``$DTVIEWER_TEST_LOCKED_STAMPS``, and its pid to
+    ``$DTVIEWER_TEST_LOCKED_STARTED`` (when set) just before it."""
     import os
     import time
     from pathlib import Path
@@ -42,8 +44,10 @@ def locked_factorize(K, backend="auto", step=None):
     from dtviewer.core.atomic import atomic_write_bytes
     from dtviewer.core.linalg import Factor
 
+    if os.environ.get("DTVIEWER_TEST_LOCKED_STARTED"):
+        atomic_write_bytes(Path(os.environ["DTVIEWER_TEST_LOCKED_STARTED"]), f"{os.getpid()}\n".encode())
     t0 = time.monotonic()
-    re.match(r"(a+)+$", "a" * 26 + "b")
+    re.match(r"(a+)+$", "a" * int(os.environ.get("DTVIEWER_TEST_LOCKED_LENGTH", "26")) + "b")
     t1 = time.monotonic()
     atomic_write_bytes(Path(os.environ["DTVIEWER_TEST_LOCKED_STAMPS"]), f"{t0!r} {t1!r}\n".encode())
     return Factor(K, backend)

@@ -375,3 +375,35 @@ def test_the_window_keeps_responding_while_the_child_factorizes(window, qtbot, d
         assert longest < 0.5 * (t1 - t0), (longest, t1 - t0, len(inside) - 2)
     else:                                     # frozen: at most a tick at an edge of the call
         assert longest > 0.8 * (t1 - t0), (longest, t1 - t0, len(inside) - 2)
+
+
+def test_cancel_acts_inside_the_childs_locked_factorization(window, qtbot, demo, tmp_path, monkeypatch):
+    """The child's factorization keeps its interpreter locked for hours (a regular-expression call
+    that never releases it, as a huge CHOLMOD factorization would): a click on Cancel during it
+    ends the child at once -- the dialog says nothing was written, the folder it made is gone."""
+    from dtviewer.app import export_dialog
+    from slow_work import locked_factorize
+
+    started = tmp_path / "started"
+    monkeypatch.setenv("DTVIEWER_TEST_LOCKED_STARTED", str(started))
+    monkeypatch.setenv("DTVIEWER_TEST_LOCKED_LENGTH", "44")
+    monkeypatch.setenv("DTVIEWER_TEST_LOCKED_STAMPS", str(tmp_path / "stamps"))
+    child_export(window, demo, monkeypatch)
+    real = export_dialog.export_in_child
+    monkeypatch.setattr(export_dialog, "export_in_child", lambda *a, prepare, **k: real(
+        *a, prepare=(prepare[0], {**prepare[1], "factorize": locked_factorize}), **k))
+    out = tmp_path / "made" / "locked"
+    d = dialog_for(window, out, first=1, last=3, extras=False)
+    try:
+        d.export_button.click()
+        qtbot.waitUntil(lambda: started.exists(), timeout=300000)
+        pid = int(started.read_text())
+        assert (out / ".dtviewer.lock").exists() and os.path.exists(f"/proc/{pid}")
+        d.cancel_button.click()
+        d.wait(60000)
+        assert d.outcome == "cancelled", d.status.text()
+        assert d.status.text() == "cancelled: nothing was written (the folder is as it was)"
+        assert not (tmp_path / "made").exists() and not export_children()
+        assert not (tmp_path / "stamps").exists()            # the locked call never ended
+    finally:
+        d.close()
