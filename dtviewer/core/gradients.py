@@ -70,10 +70,14 @@ def blocks(m: int):
 
 
 def degenerate_faces(vertices: np.ndarray, faces: np.ndarray, rtol: float = DEGENERATE_RTOL) -> np.ndarray:
-    """Boolean mask ``(m,)`` of triangles whose area is negligible for the mesh size."""
+    """Boolean mask ``(m,)`` of triangles whose area is negligible for the mesh size (the extent of
+    the vertices the faces use: a vertex no face uses, far away, does not make every triangle small)."""
     V = np.asarray(vertices, np.float64)
     F = np.asarray(faces)
-    scale = float(np.ptp(V, axis=0).max()) if len(V) else 1.0
+    used = np.zeros(len(V), bool)
+    used[F.ravel()] = True
+    W = V if used.all() else V[used]
+    scale = float(np.ptp(W, axis=0).max()) if len(W) else 1.0
     limit = rtol * (scale or 1.0) ** 2
     out = np.empty(len(F), bool)
     for b in blocks(len(F)):
