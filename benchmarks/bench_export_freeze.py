@@ -138,7 +138,8 @@ def main(argv=None) -> int:
             stamps = [t0] + [t for t in ticks if t0 <= t <= t1] + [t1]
             gaps = np.diff(stamps)
             results[mode].append(dict(stall=float(gaps.max()), long=float(gaps[gaps > 0.1].sum()), wall=t1 - t0))
-            print(f"run {run + 1} {mode:8s}: longest stall {1000 * gaps.max():7.1f} ms, gaps > 100 ms "
+            at = stamps[int(np.argmax(gaps))] - t0
+            print(f"run {run + 1} {mode:8s}: longest stall {1000 * gaps.max():7.1f} ms (from {at:.2f} s), gaps > 100 ms "
                   f"sum {gaps[gaps > 0.1].sum():6.2f} s, export {t1 - t0:6.2f} s"
                   f" ({'in a child' if d.in_child else 'on the worker thread'})", flush=True)
             if run == 0:

@@ -122,6 +122,17 @@ def test_the_child_writes_the_bytes_of_the_export_in_process(scene, tmp_path):
     assert [k for i, k in enumerate(ours) if i == 0 or ours[i - 1] != k] == \
         [(p.phase, p.done, p.total) for p in here_items]
     assert items[-1].phase == PHASE and items[-1].message == "moving the files into place"
+    assert not _private_folders()
+
+
+def _private_folders():
+    """The folders of poses handed to a child by this process (removed when its export ends)."""
+    import os
+    from pathlib import Path
+
+    from dtviewer.core.factor_process import _temp_root
+
+    return list(Path(_temp_root()).glob(f"dtviewer-export-{os.getpid()}-*"))
 
 
 @pytest.mark.parametrize("existed", [False, True])
@@ -147,7 +158,7 @@ def test_a_cancel_just_before_the_commit_leaves_the_folder_as_it_was(scene, tmp_
         sorted(f"{n}.obj" for n in scene[3])                  # every file staged, none in place
     work.close()
     assert not any(p.name == "dtviewer-export" for p in multiprocessing.active_children())
-    assert not _alive(pid)
+    assert not _alive(pid) and not _private_folders()
     if existed:
         assert _snapshot(out) == before
     else:
@@ -171,7 +182,7 @@ def test_a_killed_child_leaves_nothing_and_says_nothing_was_written(scene, tmp_p
     with pytest.raises(ExportProcessError, match=r"killed by SIGKILL.*nothing was written"):
         for _ in work:
             pass
-    assert not (tmp_path / "made").exists()
+    assert not (tmp_path / "made").exists() and not _private_folders()
 
 
 def test_a_child_killed_after_moving_the_files_in_gives_the_complete_export(scene, tmp_path, monkeypatch):
@@ -202,7 +213,7 @@ def test_a_child_killed_after_moving_the_files_in_gives_the_complete_export(scen
     runner.join(60)
     assert [p.name for p in got["files"]] == [p.name for p in expect]
     assert sorted(p.name for p in out.iterdir()) == sorted(p.name for p in expect)   # no lock, no staging
-    assert _snapshot(out) == _snapshot(tmp_path / "expect")
+    assert _snapshot(out) == _snapshot(tmp_path / "expect") and not _private_folders()
 
 
 def test_the_childs_refusal_is_the_users_one_line_and_touches_nothing(scene, tmp_path):

@@ -240,7 +240,8 @@ class ExportDialog(QtWidgets.QDialog):
                                    normals, fps)
         pins = tuple(st.pins)
         weight = st.transfer_settings.unmatched_weight
-        source, target, poses = st.source, st.target, st.poses.vertices[indices]
+        # the frames are a range: a view of the poses, not a copy of them on this thread
+        source, target, poses = st.source, st.target, st.poses.vertices[indices[0]: indices[-1] + 1]
         # solved as `dtviewer transfer` solves them (its default solver, frames in batches), so the
         # files are the command line's bytes for the same inputs; the timeline's factorization of
         # these inputs is reused when it is ready and gives those bytes (a child-made factor only

@@ -55,6 +55,8 @@ _JOIN_SECONDS = 10.0
 HOLD_ENV = "DTVIEWER_TEST_EXPORT_HOLD"
 #: the progress phase of the items about the child itself (its start, the commit)
 PHASE = "process"
+#: the private folder of the poses handed to the child (followed by the caller's pid)
+_PREFIX = "dtviewer-export-"
 
 
 class ExportProcessError(RuntimeError):
@@ -135,16 +137,17 @@ class _StepOutput(StagedOutput):
         return files
 
 
-def _child_main(conn, out: str, target, poses, frame_names, prepare, kwargs) -> None:
-    """The child: the export of :func:`export_in_child`, each item told (see the module docstring);
-    ends with ``("done", files)``, ``("error", exception or None, traceback, summary)`` or, told to
-    stop, nothing."""
+def _child_main(conn, out: str, target, poses_path: str, frame_names, prepare, kwargs) -> None:
+    """The child: the export of :func:`export_in_child`, each item told (see the module docstring),
+    the poses read from ``poses_path`` (``.npy``, mapped); ends with ``("done", files)``,
+    ``("error", exception or None, traceback, summary)`` or, told to stop, nothing."""
     from . import export
     from .transfer import Transfer
     from .transfer_export import export_transfer_iter, planned_names
 
     told = _Told(conn)
     try:
+        poses = np.load(poses_path, mmap_mode="r", allow_pickle=False)
         kwargs = dict(kwargs)
         force = kwargs.pop("force", False)
         planned = planned_names(frame_names, kwargs.get("fmt", "obj"), markers=kwargs.get("markers") is not None,
@@ -241,18 +244,30 @@ def export_in_child(out: str | os.PathLike, target, poses: np.ndarray, frame_nam
     last.  Closing it before the commit kills the child and leaves ``out`` as it was; raises
     :class:`ExportProcessError` when the child dies, the export's own errors as they are."""
     import multiprocessing as mp
+    import shutil
+    import tempfile
+
+    from .factor_process import _remove_stale, _save, _temp_root
 
     folder = Path(out)
     made = _missing_folders(folder)
     ctx = mp.get_context("spawn")              # the caller has threads (and Qt): never fork
     conn, child_end = ctx.Pipe(duplex=True)
-    proc = ctx.Process(target=CHILD, args=(child_end, str(folder), target, poses, list(frame_names), prepare,
-                                           kwargs), daemon=True, name="dtviewer-export")
     state = "staging"
     ended = False                              # the child said its last word ("done" or "error")
     commit = written = None
+    proc = arrays = None
     t0 = time.perf_counter()
     try:
+        # the poses (the biggest input: 630 MB for 48 frames of 550 k vertices) go through a private
+        # file, in memory where there is one, that the child maps: pickled, they would hold this
+        # process's interpreter for their copy (0.6 s there) and take their size twice
+        root = _temp_root()
+        _remove_stale(root, _PREFIX)
+        arrays = Path(tempfile.mkdtemp(prefix=f"{_PREFIX}{os.getpid()}-", dir=root))     # mode 0700
+        _save(arrays, "poses", np.asarray(poses, np.float64))
+        proc = ctx.Process(target=CHILD, args=(child_end, str(folder), target, str(arrays / "poses.npy"),
+                                               list(frame_names), prepare, kwargs), daemon=True, name="dtviewer-export")
         try:
             proc.start()
         finally:
@@ -306,7 +321,7 @@ def export_in_child(out: str | os.PathLike, target, poses: np.ndarray, frame_nam
                                          f"have run out of memory): nothing was written ({folder} is as it was)")
     finally:
         conn.close()
-        if proc.pid is not None:               # started
+        if proc is not None and proc.pid is not None:      # started
             if ended or state != "staging":
                 proc.join(_JOIN_SECONDS)
             if proc.is_alive():
@@ -314,6 +329,8 @@ def export_in_child(out: str | os.PathLike, target, poses: np.ndarray, frame_nam
             proc.join(_JOIN_SECONDS)
             if not ended:
                 _tidy(folder, made if state == "staging" else [])
+        if arrays is not None:
+            shutil.rmtree(arrays, ignore_errors=True)
 
 
 def _answer(conn) -> None:

@@ -180,12 +180,12 @@ def _temp_root() -> str:
     return shm if os.path.isdir(shm) and os.access(shm, os.W_OK) else tempfile.gettempdir()
 
 
-def _remove_stale(root: str) -> None:
-    """Remove the folders of processes that no longer run (a viewer killed while its child
-    factorized: the folder lives in memory until removed)."""
-    for path in Path(root).glob(f"{_PREFIX}*-*"):
+def _remove_stale(root: str, prefix: str = _PREFIX) -> None:
+    """Remove the folders (``prefix`` + pid + ``-...``) of processes that no longer run (a viewer
+    killed while its child factorized: the folder lives in memory until removed)."""
+    for path in Path(root).glob(f"{prefix}*-*"):
         try:
-            pid = int(path.name[len(_PREFIX):].split("-", 1)[0])
+            pid = int(path.name[len(prefix):].split("-", 1)[0])
             os.kill(pid, 0)
         except ValueError:
             continue
