@@ -611,7 +611,9 @@ class Transfer:
         cols = np.broadcast_to(idx[:, None, :], (k, 3, 3)).ravel()
         vals = H.transpose(0, 2, 1).ravel()                               # row 3p + c: H[p, :, c]
         RT = sp.csr_matrix((vals, cols, np.arange(0, 9 * k + 1, 3)), shape=(3 * k, nf + 1))
-        return RT.T.tocsr()[:nf]
+        R = RT.T.tocsr()
+        end = R.indptr[nf]                                                # the last row is the dropped one
+        return sp.csr_matrix((R.data[:end], R.indices[:end], R.indptr[: nf + 1]), shape=(nf, 3 * k))
 
     def _build_pose_operators(self) -> None:
         """Fold the source gradients into the right-hand side (rows in the factor's order, see
