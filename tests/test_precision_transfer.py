@@ -104,3 +104,19 @@ def test_the_displacement_does_not_depend_on_where_the_source_is():
     # measured from the source's own box centre, the far pose's differences are exact; what is left
     # is rounding of numbers 1e-3 wide (before: means of numbers near 1e5, 8e-8 of the diagonal off)
     assert np.abs(d_far - d_near).max() <= 1e-12 * bbox_diagonal(Vt)
+
+
+@pytest.mark.filterwarnings("ignore::UserWarning")
+@pytest.mark.parametrize("far", [1e6, 1e9, 1e12])
+def test_a_stray_vertex_far_away_costs_the_surface_no_precision(far):
+    # the solve's frame is centred on the vertices the faces use: a vertex no face uses, far away,
+    # used to put it far from the surface (identity pose off by 4e-6 of the diagonal at 1e9, 5e-3 at 1e12)
+    V, F = cylinder(16, 10)
+    V2 = np.vstack([V, [[far, 0.0, 0.0]]])
+    diag = bbox_diagonal(V)
+    P = V2.copy()
+    P[:-1] = bend_twist(V, 0.4, 0.3)
+    with_stray = Transfer((V2, F), None, source=(V2, F))
+    without = Transfer((V, F), None, source=(V, F))
+    assert np.abs(with_stray.pose(V2)[:-1] - V).max() <= 1e-12 * diag
+    assert np.abs(with_stray.pose(P)[:-1] - without.pose(P[:-1])).max() <= 1e-12 * diag
