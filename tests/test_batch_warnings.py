@@ -6,6 +6,7 @@ lines and keeps them in the report."""
 from __future__ import annotations
 
 import json
+import re
 import threading
 import warnings
 
@@ -73,6 +74,136 @@ def test_a_thread_s_warning_outside_the_tasks_goes_where_it_went_before():
         outside.set()
         t.join(30)
     assert shown == ["not a task's", {}]
+
+
+def _quad_ply(path):
+    """A PLY of two quads: reading it says its faces were triangulated; its vertices and triangles."""
+    V = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0], [2, 0, 0], [2, 1, 0]], float)
+    path.write_text("ply\nformat ascii 1.0\nelement vertex 6\nproperty float x\nproperty float y\n"
+                    "property float z\nelement face 2\nproperty list uchar int vertex_indices\nend_header\n"
+                    + "".join(" ".join(map(str, v)) + "\n" for v in V) + "4 0 1 2 3\n4 1 4 5 2\n")
+    return V, np.array([[0, 1, 2], [2, 3, 0], [1, 4, 5], [5, 2, 1]])
+
+
+def _two_tasks(first, second):
+    """Run the tasks ``first`` and ``second`` in two threads at once (``second`` collecting already
+    when ``first`` runs its body, as tasks overlap on a worker); their records."""
+    records = {}
+    threads = [threading.Thread(target=lambda n=n, f=f: records.__setitem__(n, f()))
+               for n, f in (("first", first), ("second", second))]
+    for t in threads[::-1]:
+        t.start()
+    for t in threads:
+        t.join(30)
+    return records["first"], records["second"]
+
+
+def test_a_pose_s_warnings_block_in_one_task_keeps_to_its_thread(tmp_path, monkeypatch):
+    """load_poses reads a PLY pose inside a warnings block that records the reader's notes: in a
+    Dask worker's thread the block holds that thread's warnings only; another task's warning raised
+    meanwhile stays that task's, and the pose's note is its own task's."""
+    from dtviewer.core import meshio
+
+    V, F = _quad_ply(tmp_path / "pose1.ply")
+    reference = meshio.Mesh(V, F)
+    started, inside, warned = threading.Event(), threading.Event(), threading.Event()
+    real_load = meshio.load_mesh
+
+    def held_load(path, **kw):                 # the pose task is inside load_poses' block now
+        inside.set()
+        assert warned.wait(10)
+        return real_load(path, **kw)
+
+    monkeypatch.setattr(meshio, "load_mesh", held_load)
+
+    @batch._with_warnings
+    def poses():
+        assert started.wait(10)
+        seq = meshio.load_poses([tmp_path / "pose1.ply"], reference)
+        return {"frames": len(seq.vertices)}
+
+    @batch._with_warnings
+    def other():
+        started.set()
+        assert inside.wait(10)
+        warnings.warn("the other pair's own", DtviewerWarning)
+        warned.set()
+        return {"pair": "other"}
+
+    shown = []
+    with warnings.catch_warnings():
+        warnings.showwarning = lambda message, *a, **k: shown.append(str(message))
+        a, b = _two_tasks(poses, other)
+    note = (f"{tmp_path / 'pose1.ply'}: faces with more than three corners were triangulated "
+            "(2 faces in the file became 4 triangles)")
+    assert a == {"frames": 1, "warnings": [note]}
+    assert b == {"pair": "other", "warnings": ["the other pair's own"]}
+    assert shown == []
+
+
+def test_a_reader_s_ignoring_block_in_one_task_silences_no_other_thread(tmp_path, monkeypatch):
+    """meshio's trimesh reader ignores trimesh's own warnings: in a Dask worker's thread only that
+    thread's, another task's warning raised meanwhile is still its record's."""
+    import trimesh
+
+    from dtviewer.core import meshio
+
+    V, F = _quad_ply(tmp_path / "mesh.ply")
+    started, inside, warned = threading.Event(), threading.Event(), threading.Event()
+    real = trimesh.load
+
+    def held(*a, **k):                          # inside _trimesh_read's block now
+        inside.set()
+        assert warned.wait(10)
+        warnings.warn("trimesh's own, ignored", UserWarning)
+        return real(*a, **k)
+
+    monkeypatch.setattr(trimesh, "load", held)
+
+    @batch._with_warnings
+    def reader():
+        assert started.wait(10)
+        Vr, Fr = meshio._trimesh_read(tmp_path / "mesh.ply", ".ply", None)
+        return {"vertices": np.abs(Vr - V).max()}
+
+    @batch._with_warnings
+    def other():
+        started.set()
+        assert inside.wait(10)
+        warnings.warn("the other pair's own", DtviewerWarning)
+        warned.set()
+        return {"pair": "other"}
+
+    a, b = _two_tasks(reader, other)
+    assert a == {"vertices": 0.0}
+    assert b == {"pair": "other", "warnings": ["the other pair's own"]}
+
+
+def test_filters_added_by_another_thread_while_tasks_run_are_kept():
+    """When the last task ends the filters before it are put back, and a filter another thread
+    added meanwhile stays (in front, where it was added)."""
+    inside, added = threading.Event(), threading.Event()
+
+    @batch._with_warnings
+    def task():
+        inside.set()
+        assert added.wait(10)
+        return {}
+
+    with warnings.catch_warnings():
+        warnings.resetwarnings()
+        warnings.filterwarnings("ignore", category=DeprecationWarning)
+        warnings.filterwarnings("error", message="before")
+        before = list(warnings.filters)
+        t = threading.Thread(target=task)
+        t.start()
+        assert inside.wait(10)
+        warnings.filterwarnings("ignore", message="meanwhile")
+        mine = warnings.filters[0]
+        added.set()
+        t.join(30)
+        assert warnings.filters == [mine] + before
+        assert warnings.filters[0][:2] == ("ignore", re.compile("meanwhile", re.I))
 
 
 @pytest.fixture

@@ -378,58 +378,13 @@ def _failure(exc: BaseException) -> dict:
             "traceback": "".join(traceback.format_exception(exc))}
 
 
-#: the warnings of the tasks running in this process's threads (a Dask worker's), see _thread_warnings
-_CAUGHT = threading.local()
-_CAUGHT_LOCK = threading.Lock()
-_capturing = 0                     # tasks in this process's threads collecting their warnings now
-_saved_warnings: tuple | None = None      # (filters, showwarning) before the first of them
-_shown_before = None               # where the warnings of other threads go meanwhile
-
-
-def _route_warning(message, category, filename, lineno, file=None, line=None):
-    """``warnings.showwarning`` while tasks collect theirs: a collecting thread's warning goes into
-    its task's list, any other thread's where it went before."""
-    import warnings
-
-    caught = getattr(_CAUGHT, "texts", None)
-    if caught is not None:
-        caught.append(str(message))
-        return
-    show = _shown_before if _shown_before is not None and _shown_before is not _route_warning \
-        else warnings._showwarning_orig
-    show(message, category, filename, lineno, file, line)
-
-
 def _thread_warnings(task_fn, args, kwargs) -> tuple[dict, list[str]]:
     """Run ``task_fn`` in a thread that shares the warnings state with others (a Dask worker's):
-    the process's filters are :func:`~dtviewer.core.errors.warning_filters` and its
-    ``showwarning`` :func:`_route_warning` while any task collects (restored when the last one
-    ends), and each task gets the warnings raised in its own thread."""
-    import warnings
+    its result and the warnings raised in its own thread (:func:`~dtviewer.core.thread_warnings.capture`;
+    the readers' warnings blocks keep to the thread that opens them)."""
+    from .thread_warnings import capture
 
-    from .errors import warning_filters
-
-    global _capturing, _saved_warnings, _shown_before
-    with _CAUGHT_LOCK:
-        if _capturing == 0:
-            _saved_warnings = (list(warnings.filters), warnings.showwarning)
-            _shown_before = warnings.showwarning
-            warning_filters()
-        warnings.showwarning = _route_warning      # again: another thread's catch_warnings may have reset it
-        _capturing += 1
-    _CAUGHT.texts = texts = []
-    try:
-        return task_fn(*args, **kwargs), texts
-    finally:
-        _CAUGHT.texts = None
-        with _CAUGHT_LOCK:
-            _capturing -= 1
-            if _capturing == 0:
-                filters, show = _saved_warnings
-                warnings.filters[:] = filters
-                warnings._filters_mutated()
-                warnings.showwarning = show
-                _saved_warnings = None
+    return capture(task_fn, args, kwargs)
 
 
 def _with_warnings(task_fn):

@@ -24,6 +24,7 @@ from typing import Iterable, Sequence
 import numpy as np
 from .errors import DtviewerError, DtviewerWarning
 from .names import text_name
+from .thread_warnings import ignored_warnings, recorded_warnings
 from .weld import weld
 
 MESH_SUFFIXES = (".obj", ".ply", ".off", ".stl", ".glb", ".gltf")
@@ -686,8 +687,7 @@ def _trimesh_read(path: Path, suffix: str, obj_text: bytes | None) -> tuple[np.n
     import trimesh
 
     try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
+        with ignored_warnings():     # not catch_warnings: it would silence every thread (a Dask worker's)
             if obj_text is not None:      # the cleaned text (materials and textures are not needed)
                 import io
 
@@ -1312,8 +1312,7 @@ def load_poses(specs: Sequence[str | os.PathLike] | str | os.PathLike, reference
         elif p.suffix.lower() == ".stl":
             mesh = _stl_pose(p, reference)
         else:
-            with warnings.catch_warnings(record=True) as caught:
-                warnings.simplefilter("always")
+            with recorded_warnings() as caught:      # this thread's only, on a Dask worker too
                 mesh = load_mesh(p, validate=False)
             for w in caught:
                 text = str(w.message)
