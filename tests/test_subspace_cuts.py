@@ -269,3 +269,53 @@ def test_a_rig_that_opens_the_eyelid_but_not_the_lips_is_warned_of_when_the_lips
     assert SubspaceTransfer((V, F), both, None, source=(V, F)).opening_cut(P) is None
     # without the map the rig path cannot tell which of the target's cuts a source cut meets
     assert rig_opening_cut(V, P, eye_only) is None
+
+
+def _grid_cut_along(row: int):
+    """The slit grid's 10 x 10 grid with its cut along ``row`` (columns 2 to 6) instead of row 5:
+    ``V, F, originals, copies``."""
+    n = 10
+    x, y = np.meshgrid(np.arange(n, dtype=float), np.arange(n, dtype=float), indexing="ij")
+    V = np.stack([x.ravel(), y.ravel(), 0.1 * np.sin(x.ravel())], 1)
+    idx = np.arange(n * n).reshape(n, n)
+    a, b, c, d = idx[:-1, :-1], idx[1:, :-1], idx[1:, 1:], idx[:-1, 1:]
+    F = np.stack([np.stack([a, b, c], -1), np.stack([a, c, d], -1)], 2).reshape(-1, 3)
+    qi, qj = np.meshgrid(np.arange(n - 1), np.arange(n - 1), indexing="ij")
+    above = np.repeat(((qj == row) & (qi >= 2) & (qi <= 5)).ravel(), 2)
+    originals = idx[3:6, row]
+    copies = n * n + np.arange(len(originals))
+    new_of = np.arange(n * n + len(copies))
+    new_of[originals] = copies
+    F[above] = new_of[F[above]]
+    return np.concatenate([V, V[originals]]), F, originals, copies
+
+
+def test_a_rig_that_opens_no_cut_is_warned_of_only_where_the_map_puts_the_source_s_opening_cut():
+    """The source's lips (row 5) open; a target whose only cut is a UV seam elsewhere (row 1), its
+    mouth one surface, gets no warning from a rig that opens no cut (passing --keep-cuts would only
+    open the seam); a target with its cut where the map puts the lips is warned of."""
+    from dtviewer.core.weld import opening_cut
+
+    Vs, Fs, so, sc = _grid_cut_along(5)
+    shapes = np.stack([opened(Vs, sc), bend_twist(Vs, 0.9, 0.0), bend_twist(Vs, 0.0, 0.8)])
+    source_rig = TargetBasis(Vs, shapes - Vs, ["open", "bend", "twist"])
+    P = source_rig.evaluate(WEIGHTS)
+    same = np.stack([np.arange(len(Fs))] * 2, 1)             # triangle t onto triangle t (one layout)
+    first = opening_cut(Vs, P)
+    assert first.pose == 0 and set(first.vertices) == {so[0], sc[0]}
+
+    Vt, Ft, to, tc = _grid_cut_along(1)                      # a seam along row 1 only
+    rig = build_target_rig((Vs, Fs), source_rig, (Vt, Ft), same)
+    assert rig_opens_cuts(rig) is False
+    T = SubspaceTransfer((Vt, Ft), rig, same, source=(Vs, Fs))
+    assert T.opening_cut(P) is None
+    assert rig_opening_cut(Vs, P, rig, same, Fs, Ft) is None
+    # without the map the rig path cannot tell where the source cut lands: the first that opens
+    cut = rig_opening_cut(Vs, P, rig)
+    assert (cut.pose, list(cut.vertices), cut.distance) == (first.pose, list(first.vertices), first.distance)
+
+    Vl, Fl, lo, lc = _grid_cut_along(5)                      # the target's lips where the source's are
+    rig = build_target_rig((Vs, Fs), source_rig, (Vl, Fl), same)
+    assert rig_opens_cuts(rig) is False
+    cut = SubspaceTransfer((Vl, Fl), rig, same, source=(Vs, Fs)).opening_cut(P)
+    assert (cut.pose, list(cut.vertices), cut.distance) == (first.pose, list(first.vertices), first.distance)

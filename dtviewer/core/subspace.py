@@ -466,20 +466,20 @@ def rig_opening_cut(source_vertices: np.ndarray, source_poses: np.ndarray, rig: 
     :meth:`~dtviewer.core.transfer.Transfer.opening_cut`.  Its warning:
     ``cut.message(pose_name, fix, joined=RIG_JOINED)``.
 
-    When no blendshape opens any cut of the target (:func:`rig_opens_cuts` is False), the first
-    source cut that opens.  When some do, and the triangle map ``pairs`` (source triangle, target
-    triangle) with both meshes' faces is given, the first source cut that opens whose triangles are
-    mapped onto target triangles touching coincident target vertices of which the rig opens none
-    (a rig that opens the eyelids but not the lips, and a source that opens its lips).  ``None``
-    when the target has no coincident vertices."""
+    With the triangle map ``pairs`` (source triangle, target triangle) and both meshes' faces, the
+    first source cut that opens whose triangles are mapped onto target triangles touching coincident
+    target vertices of which the rig opens none (a rig that opens the eyelids but not the lips, and
+    a source that opens its lips; or a rig that opens no cut, whose target has a cut where the
+    source's lips map): a source cut mapped where the target has no cut (its mouth one surface, a
+    UV seam elsewhere) is not one.  Without the map, the first source cut that opens when no
+    blendshape opens any cut of the target (:func:`rig_opens_cuts` is False), else ``None``.
+    ``None`` when the target has no coincident vertices."""
     groups = _rig_opened_groups(rig)
     if groups is None:
         return None
     w, has_copies, opened = groups
-    if not opened.any():
-        return opening_cut(source_vertices, source_poses)
     if pairs is None or source_faces is None or target_faces is None:
-        return None
+        return opening_cut(source_vertices, source_poses) if not opened.any() else None
     SF = np.asarray(source_faces, np.int64)
     incidence = sp.csr_matrix((np.ones(SF.size, bool), (SF.ravel(), np.repeat(np.arange(len(SF)), 3))),
                               shape=(len(source_vertices), len(SF)))
