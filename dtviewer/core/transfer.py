@@ -213,18 +213,19 @@ def projected_blocks(target_vertices: np.ndarray, target_faces: np.ndarray) -> t
     return H, KB
 
 
+def _index_dtype(*sizes: int):
+    """int32 when every index and count fits (half the memory traffic of int64), else int64."""
+    return np.int32 if max(sizes) < 2**31 - 1 else np.int64
+
+
 def _scatter_blocks(B: np.ndarray, rows: np.ndarray, cols: np.ndarray, shape) -> sp.csr_matrix:
     """The sum of blocks ``B (t, r, c)`` placed at rows ``rows (t, r)`` and columns ``cols (t, c)``
-    (CSR, ``shape``); a block row whose index is negative is left out."""
+    (CSR, ``shape``)."""
     t, r, c = B.shape
-    R = np.repeat(np.asarray(rows)[:, :, None], c, axis=2).ravel()
-    C = np.repeat(np.asarray(cols)[:, None, :], r, axis=1).ravel()
-    on = R >= 0
-    if not on.all():
-        R, C, vals = R[on], C[on], B.ravel()[on]
-    else:
-        vals = B.ravel()
-    return sp.csr_matrix((vals, (R, C)), shape=shape)
+    index = _index_dtype(*shape, B.size)
+    R = np.repeat(np.asarray(rows, index)[:, :, None], c, axis=2).ravel()
+    C = np.repeat(np.asarray(cols, index)[:, None, :], r, axis=1).ravel()
+    return sp.csr_matrix((B.ravel(), (R, C)), shape=shape)
 
 
 def rhs_from_gradients(S: np.ndarray, pairs: np.ndarray) -> np.ndarray:
@@ -610,11 +611,12 @@ class Transfer:
         target triangle), the row of target vertex ``v`` being ``row_of[v]`` (-1: a fixed vertex, left
         out).  Made as its transpose, whose row ``3p + c`` holds pair ``p``'s three corners: no sort."""
         k, nf = len(H), len(self._layout.free)
-        idx = row_of[self._mesh.faces[self.pairs[:, 1]]]                  # (k, corner)
+        index = _index_dtype(9 * k + 1, nf + 1)
+        idx = row_of[self._mesh.faces[self.pairs[:, 1]]].astype(index)    # (k, corner)
         idx[idx < 0] = nf                                                 # fixed: a row dropped at the end
         cols = np.broadcast_to(idx[:, None, :], (k, 3, 3)).ravel()
         vals = H.transpose(0, 2, 1).ravel()                               # row 3p + c: H[p, :, c]
-        RT = sp.csr_matrix((vals, cols, np.arange(0, 9 * k + 1, 3)), shape=(3 * k, nf + 1))
+        RT = sp.csr_matrix((vals, cols, np.arange(0, 9 * k + 1, 3, dtype=index)), shape=(3 * k, nf + 1))
         R = RT.T.tocsr()
         end = R.indptr[nf]                                                # the last row is the dropped one
         return sp.csr_matrix((R.data[:end], R.indices[:end], R.indptr[: nf + 1]), shape=(nf, 3 * k))
