@@ -130,6 +130,12 @@ def child(case: str, s: int, coarse_above: int | None = None) -> dict:
         T.pose(P)
         times.append(time.perf_counter() - t0)
     phases["pose"] = {"seconds": sorted(times)[1], "peak_gib": _peak_gib()}
+    # per pose in a sequence (what `dtviewer transfer` runs): two of the transfer's batches
+    if hasattr(T, "batch_size"):
+        count = 2 * T.batch_size()
+        t0 = time.perf_counter()
+        drain(T.sequence(P[None] + np.zeros((count, 1, 1))))
+        phases["sequence_pose"] = {"seconds": (time.perf_counter() - t0) / count, "poses": count}
     return {"case": case, "s": s, "source_triangles": src.n_faces, "target_triangles": tgt.n_faces,
             "backend": T.backend, "phases": phases}
 
@@ -156,8 +162,10 @@ def row(r: dict) -> str:
         p = ph.get(name)
         return "—" if p is None else f"{p['seconds']:.2f} s, {p['peak_gib']:.2f} GiB"
 
+    seq = ph.get("sequence_pose")
+    seq = "—" if seq is None else f"{1000 * seq['seconds']:.0f} ms ({seq['poses']} poses)"
     return (f"| {r['case']} | {r['source_triangles']:,} → {r['target_triangles']:,} | {cell('correspond')} "
-            f"| {cell('factorize')} | {1000 * ph['pose']['seconds']:.0f} ms |")
+            f"| {cell('factorize')} | {1000 * ph['pose']['seconds']:.0f} ms | {seq} |")
 
 
 def main() -> None:
@@ -176,8 +184,8 @@ def main() -> None:
     cases = args.cases.split(",")
     roots = {"dtviewer": ROOT} | ({"base": Path(args.base).resolve()} if args.base else {})
     print("one process per (case, size), run one at a time; machine shared with other work")
-    print("| case | triangles (source → target) | correspond | factorize | per pose |")
-    print("| --- | --- | --- | --- | --- |")
+    print("| case | triangles (source → target) | correspond | factorize | per pose | per pose in a sequence |")
+    print("| --- | --- | --- | --- | --- | --- |")
     for case in cases:
         for s in ([5] if case == "both" else sizes):
             for name, root in roots.items():
