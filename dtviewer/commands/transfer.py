@@ -32,6 +32,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--meters-per-unit", type=float, default=1.0,
                    help="usd, glb: the length of one unit of the meshes in metres (default 1): USD's "
                         "metersPerUnit, the GLB node's scale")
+    p.add_argument("--up-axis", default="y", type=str.lower, choices=("y", "z"),
+                   help="usd, glb: the target's up axis (default y). z (Blender, many scans and CAD): the USD "
+                        "stage says upAxis Z, the GLB node turns -90 degrees about X (glTF is +Y up); the "
+                        "vertices are written as they are, and obj, ply and npz have no axis to state")
     p.add_argument("--anchor", default="centroid",
                    help="placement: centroid (default; follows the source's centroid), none, vertex:K")
     p.add_argument("--unmatched-weight", type=float, default=None, metavar="W",
@@ -204,7 +208,8 @@ def run(args) -> int:
         opening = say_opening_cut(args, solver, poses)
         done = drive_phases(export_transfer_iter(
             out, target, poses.vertices, poses.names, transfer=solver, fmt=fmt, source_paths=poses.paths,
-            normals=args.normals, fps=args.fps, meters_per_unit=args.meters_per_unit, correspondence=computed,
+            normals=args.normals, fps=args.fps, meters_per_unit=args.meters_per_unit, up_axis=args.up_axis,
+            correspondence=computed,
             source=args.source, target_path=args.target, correspondence_path=args.correspondence,
             anchor=args.anchor), {"export": "write", "extras": "write"},
             enabled=not args.quiet)

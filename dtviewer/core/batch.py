@@ -59,7 +59,7 @@ CACHE_SIZE = 3
 OPTIONS: dict[str, Any] = {
     "format": "obj", "fps": 24.0, "anchor": "centroid", "normals": False, "solver": "auto",
     "meters_per_unit": 1.0, "bounded": False, "tikhonov": 0.0, "objective": "edge",
-    "unmatched_weight": UNMATCHED_WEIGHT, "keep_cuts": False,
+    "unmatched_weight": UNMATCHED_WEIGHT, "keep_cuts": False, "up_axis": "y",
 }
 _CHARACTER_KEYS = {"name", "target", "markers", "correspondence", "target_basis"}
 _CLIP_KEYS = {"name", "source", "poses", "characters"}
@@ -158,6 +158,10 @@ def _check_options(path: Path, where: str, table: dict) -> dict:
 
             if value not in BACKENDS:
                 raise BatchError(_where(path, f"{where}: solver {value!r}; choose one of {', '.join(BACKENDS)}"))
+        elif key == "up_axis":
+            if not isinstance(value, str) or value.lower() not in ("y", "z"):
+                raise BatchError(_where(path, f"{where}: up_axis {value!r}; choose \"y\" or \"z\""))
+            value = value.lower()
         elif key == "objective":
             if value not in ("edge", "full"):
                 raise BatchError(_where(path, f"{where}: objective {value!r}; choose edge or full"))
@@ -616,7 +620,7 @@ def _transfer_pair(task: PairTask, out: Path, hashes: dict, poses_hashes: list, 
     if rig is None:
         done = run(export_transfer_iter(
             out, target, poses.vertices, poses.names, transfer=solver, fmt=fmt, source_paths=poses.paths,
-            normals=o["normals"], fps=o["fps"], meters_per_unit=o["meters_per_unit"], force=True,
+            normals=o["normals"], fps=o["fps"], meters_per_unit=o["meters_per_unit"], up_axis=o["up_axis"], force=True,
             source=task.source, target_path=task.target, correspondence_path=corr, anchor=o["anchor"],
             manifest_extra=extra))
         files, write_seconds = done.files, done.write_seconds
@@ -627,7 +631,8 @@ def _transfer_pair(task: PairTask, out: Path, hashes: dict, poses_hashes: list, 
         t_write = time.perf_counter()
         files = run(export_rig_sequence(
             out, target.faces, rig, weights, result, poses.names, fmt, force=True, normals=o["normals"],
-            fps=o["fps"], meters_per_unit=o["meters_per_unit"], name=target.name, source=task.source,
+            fps=o["fps"], meters_per_unit=o["meters_per_unit"], up_axis=o["up_axis"], name=target.name,
+            source=task.source,
             target=task.target, correspondence=corr, anchor=o["anchor"], source_paths=poses.paths,
             manifest_extra={"rig": task.target_basis, "objective": o["objective"], "bounded": o["bounded"],
                             "tikhonov": o["tikhonov"], "unmatched_weight": o["unmatched_weight"],

@@ -52,6 +52,10 @@ FORMATS = ("obj", "ply", "npz", "glb", "usd", "usda")
 #: the file each single-file format writes
 _SEQUENCE_FILE = {"npz": "sequence.npz", "glb": "sequence.glb", "usd": "sequence.usdc", "usda": "sequence.usda"}
 INTERPOLATIONS = ("LINEAR", "STEP")
+#: the target's up axis: ``y`` (glTF's and the default USD stage's) or ``z`` (Blender, many scans and CAD)
+UP_AXES = ("y", "z")
+#: the GLB node's rotation of a Z-up target: -90 degrees about X (x, y, z, w), which turns +Z to +Y
+Z_UP_ROTATION = (-math.sqrt(0.5), 0.0, 0.0, math.sqrt(0.5))
 
 _ARRAY_BUFFER = 34962
 _ELEMENT_ARRAY_BUFFER = 34963
@@ -62,6 +66,15 @@ _FLOAT = 5126
 
 class ExportError(OutputError):
     """Export refused (existing files without force, bad arguments)."""
+
+
+def check_up_axis(where: str, up_axis) -> str:
+    """``up_axis`` as ``"y"`` or ``"z"`` (either case), else :class:`ExportError` naming ``where``."""
+    axis = up_axis.lower() if isinstance(up_axis, str) else up_axis
+    if axis not in UP_AXES:
+        raise ExportError(f"{where}: up axis {up_axis!r}; choose y (the default) or z (a Z-up target: "
+                          "Blender, many scans and CAD)")
+    return axis
 
 
 def output_names(names: Sequence[str], fmt: str) -> list[str]:
@@ -174,7 +187,8 @@ def export_sequence(outdir: str | os.PathLike | StagedOutput, vertices: np.ndarr
                     names: Sequence[str], fmt: str = "obj", *, force: bool = False,
                     normals: bool = False, fps: float = 24.0, reference: np.ndarray | None = None,
                     interpolation: str = "LINEAR", blendshapes=None,
-                    meters_per_unit: float = 1.0, name: str | None = None) -> Work[list[Path]]:
+                    meters_per_unit: float = 1.0, name: str | None = None,
+                    up_axis: str = "y") -> Work[list[Path]]:
     """Write ``vertices (frames, n, 3)`` with ``faces (m, 3)`` as ``fmt`` into ``outdir``.
 
     A generator: yields :class:`Progress` records (one per file for obj/ply,
@@ -193,10 +207,11 @@ def export_sequence(outdir: str | os.PathLike | StagedOutput, vertices: np.ndarr
     ``reference (n, 3)`` is the base mesh (pass the target reference; default
     frame 0), the morph targets are ``frame - reference``, the animation has
     one key per frame at ``fps``; the node is scaled by ``meters_per_unit`` (glTF's unit is the
-    metre) when it is not 1.
+    metre) when it is not 1, and turned by :data:`Z_UP_ROTATION` when ``up_axis`` is ``"z"``
+    (glTF is +Y up; the vertices are written as they are).
 
     ``usd``/``usda`` use ``fps``, ``reference`` (the default points),
-    ``meters_per_unit``, ``name`` (the root prim's, made a valid identifier;
+    ``meters_per_unit``, ``up_axis`` (the stage's ``upAxis``), ``name`` (the root prim's, made a valid identifier;
     default the file stem) and ``blendshapes`` (a
     :class:`dtviewer.core.usd.BlendShapes`: the rig and its weights, written
     as a UsdSkel binding beside the points).
@@ -210,6 +225,7 @@ def export_sequence(outdir: str | os.PathLike | StagedOutput, vertices: np.ndarr
         raise ExportError("no frames to export; nothing was written. Give at least one pose.")
     names = [text_name(s) for s in names]     # names are data in npz, glb and usd: valid text
     files = output_names(names, fmt)
+    up_axis = check_up_axis(str(outdir.folder if isinstance(outdir, StagedOutput) else outdir), up_axis)
     F = np.asarray(faces, np.int64)
     if F.ndim != 2 or F.shape[1] != 3 or (F.size and (F.min() < 0 or F.max() >= V.shape[1])):
         raise ExportError(f"faces must be (m, 3) triangles indexing the {V.shape[1]} vertices, got {F.shape}"
@@ -219,7 +235,7 @@ def export_sequence(outdir: str | os.PathLike | StagedOutput, vertices: np.ndarr
         base = V[0] if reference is None else np.asarray(reference, np.float64)
         folder = outdir.folder if isinstance(outdir, StagedOutput) else Path(outdir)
         _sequence_glb_iter(folder / files[0], base, F, V, list(names), fps, normals, interpolation,
-                           meters_per_unit=meters_per_unit).close()
+                           meters_per_unit=meters_per_unit, up_axis=up_axis).close()
     elif fmt in ("usd", "usda"):
         from .usd import usd_sequence_iter
 
@@ -227,11 +243,11 @@ def export_sequence(outdir: str | os.PathLike | StagedOutput, vertices: np.ndarr
         # validates (and checks usd-core is installed) before creating the folder
         usd_sequence_iter(Path("sequence") / files[0], F, V, list(names), fps, reference=reference,
                           normals=normals, blendshapes=blendshapes, meters_per_unit=meters_per_unit,
-                          name=name).close()
+                          name=name, up_axis=up_axis).close()
     else:
         check_frames(V, names, fmt, faces=F)
     args = (files, V, F, names, fmt, normals, fps, base, interpolation, reference, blendshapes,
-            meters_per_unit, name)
+            meters_per_unit, name, up_axis)
     if isinstance(outdir, StagedOutput):
         yield from _write_sequence(outdir, *args)
         return [outdir.final(f) for f in files]
@@ -242,16 +258,16 @@ def export_sequence(outdir: str | os.PathLike | StagedOutput, vertices: np.ndarr
 
 
 def _write_sequence(out: StagedOutput, files: list[str], V, F, names, fmt, normals, fps, base,
-                    interpolation, reference, blendshapes, meters_per_unit, name) -> Work[None]:
+                    interpolation, reference, blendshapes, meters_per_unit, name, up_axis) -> Work[None]:
     if fmt == "glb":
         yield from _sequence_glb_iter(out.path(files[0]), base, F, V, list(names), fps, normals, interpolation,
-                                      meters_per_unit=meters_per_unit, checked=True)
+                                      meters_per_unit=meters_per_unit, up_axis=up_axis, checked=True)
     elif fmt in ("usd", "usda"):
         from .usd import usd_sequence_iter
 
         yield from usd_sequence_iter(out.path(files[0]), F, V, list(names), fps, reference=reference,
                                      normals=normals, blendshapes=blendshapes, meters_per_unit=meters_per_unit,
-                                     name=name or Path(files[0]).stem)
+                                     name=name or Path(files[0]).stem, up_axis=up_axis)
     elif fmt in ("obj", "ply"):
         frame = _FrameFiles(F, V.shape[1], fmt, normals)
         for i, (fname, X) in enumerate(zip(files, V)):
@@ -489,19 +505,20 @@ def write_manifest(outdir: str | os.PathLike, outputs: Sequence[os.PathLike], na
 def write_glb_sequence(path: str | os.PathLike, reference: np.ndarray, faces: np.ndarray,
                        vertices: np.ndarray, names: Sequence[str], fps: float = 24.0, *,
                        normals: bool = False, interpolation: str = "LINEAR",
-                       sparse: bool | str = "auto", meters_per_unit: float = 1.0) -> Path:
+                       sparse: bool | str = "auto", meters_per_unit: float = 1.0, up_axis: str = "y") -> Path:
     """Write a transferred sequence as one GLB, atomically (overwrites ``path``).
 
     ``reference (n, 3)`` is the base mesh, ``faces (m, 3)``, ``vertices
     (frames, n, 3)`` the frames; one morph target per frame holds
     ``frame - float32(reference)`` (float32), named by ``names (frames,)`` in
     ``mesh.extras.targetNames``; the animation plays the frames at ``fps``; ``meters_per_unit``
-    (the length of one unit of the meshes) other than 1 scales the node, as glTF's unit is the metre.
+    (the length of one unit of the meshes) other than 1 scales the node, as glTF's unit is the metre;
+    ``up_axis`` ``"z"`` (a Z-up target) turns the node by :data:`Z_UP_ROTATION`, as glTF is +Y up.
     """
     F = np.asarray(faces, np.int64)
     gen = _sequence_glb_iter(Path(path), np.asarray(reference, np.float64), F,
                              np.asarray(vertices, np.float64), list(names), fps, normals,
-                             interpolation, sparse, meters_per_unit=meters_per_unit)
+                             interpolation, sparse, meters_per_unit=meters_per_unit, up_axis=up_axis)
     run(gen)
     return Path(path)
 
@@ -510,7 +527,8 @@ def write_glb_blendshapes(path: str | os.PathLike, neutral: np.ndarray, faces: n
                           basis: np.ndarray, weights: np.ndarray, names: Sequence[str],
                           target_names: Sequence[str], fps: float = 24.0, *,
                           normals: bool = False, interpolation: str = "LINEAR",
-                          sparse: bool | str = "auto", meters_per_unit: float = 1.0) -> Path:
+                          sparse: bool | str = "auto", meters_per_unit: float = 1.0,
+                          up_axis: str = "y") -> Path:
     """Write a blendshape rig and its animation as one GLB, atomically (overwrites ``path``).
 
     Parameters
@@ -527,6 +545,7 @@ def write_glb_blendshapes(path: str | os.PathLike, neutral: np.ndarray, faces: n
         (blendshapes that move few vertices), True always, False never
     meters_per_unit : the length of one unit of the meshes; other than 1 it scales the node
         (glTF's unit is the metre)
+    up_axis : "y" or "z" (a Z-up target: the node is turned by :data:`Z_UP_ROTATION`, glTF is +Y up)
     """
     V0 = np.asarray(neutral, np.float64)
     F = np.asarray(faces, np.int64)
@@ -552,7 +571,7 @@ def write_glb_blendshapes(path: str | os.PathLike, neutral: np.ndarray, faces: n
         normal_targets = (_normal_delta(shape_normals(V0 + B[k]), N0) for k in range(B.shape[0]))
     gen = _glb_iter(Path(path), V0, F, targets, B.shape[0], [str(s) for s in target_names],
                     W, [str(s) for s in names], fps, interpolation, sparse, normals, normal_targets,
-                    meters_per_unit)
+                    meters_per_unit, up_axis)
     run(gen)
     return Path(path)
 
@@ -569,7 +588,7 @@ def _check_base(where: str, V0: np.ndarray, F: np.ndarray) -> None:
 
 def _sequence_glb_iter(path: Path, base: np.ndarray, F: np.ndarray, V: np.ndarray,
                        names: list[str], fps: float, normals: bool, interpolation: str,
-                       sparse: bool | str = "auto", *, meters_per_unit: float = 1.0,
+                       sparse: bool | str = "auto", *, meters_per_unit: float = 1.0, up_axis: str = "y",
                        checked: bool = False) -> Work[Path]:
     """Validate, then return the generator writing the sequence GLB (``checked``: the frames already
     passed :func:`check_frames`, whose precision warning is not given twice)."""
@@ -594,7 +613,7 @@ def _sequence_glb_iter(path: Path, base: np.ndarray, F: np.ndarray, V: np.ndarra
         normal_targets = (_normal_delta(frame_normals(X), N0) for X in V)
     return _glb_iter(path, base, F, targets, len(V), [str(s) for s in names], np.eye(len(V), dtype=np.float32),
                      [str(s) for s in names], fps, interpolation, sparse, normals, normal_targets,
-                     meters_per_unit)
+                     meters_per_unit, up_axis)
 
 
 def _normal_delta(N: np.ndarray, N0: np.ndarray) -> np.ndarray:
@@ -616,7 +635,7 @@ def _unit_normals(V: np.ndarray, F: np.ndarray) -> np.ndarray:
 def _glb_iter(path: Path, base: np.ndarray, F: np.ndarray, targets, n_targets: int,
               target_names: list[str], weights: np.ndarray, frame_names: list[str], fps: float,
               interpolation: str, sparse: bool | str, normals: bool, normal_targets,
-              meters_per_unit: float = 1.0) -> Work[Path]:
+              meters_per_unit: float = 1.0, up_axis: str = "y") -> Work[Path]:
     """Check the animation arguments, then (lazily) build and write the GLB."""
     where = str(path)
     interp = str(interpolation).upper()
@@ -636,6 +655,7 @@ def _glb_iter(path: Path, base: np.ndarray, F: np.ndarray, targets, n_targets: i
         raise ExportError(f"{where}: meters per unit must be a number, got {meters_per_unit!r}") from None
     if not (math.isfinite(scale) and 0 < scale <= FLOAT32_MAX):
         raise ExportError(f"{where}: meters per unit must be a positive number, got {scale}")
+    rotation = list(Z_UP_ROTATION) if check_up_axis(where, up_axis) == "z" else None
     if n_targets == 0:
         raise ExportError(f"{where}: nothing to write (no frames / blendshapes)")
     times = _key_times(where, weights.shape[0], fps)
@@ -646,7 +666,7 @@ def _glb_iter(path: Path, base: np.ndarray, F: np.ndarray, targets, n_targets: i
                           f"most 4 GiB; nothing was written. {GLB_ADVICE}")
     return _glb_build(path, base, F, targets, n_targets, [text_name(s) for s in target_names], weights,
                       [text_name(s) for s in frame_names], fps, times, interp, sparse, normals, normal_targets,
-                      scale)
+                      scale, rotation)
 
 
 #: the largest GLB: its header stores the file's length as an unsigned 32-bit integer
@@ -691,7 +711,7 @@ def _key_times(where: str, frames: int, fps: float) -> np.ndarray:
 
 
 def _glb_build(path, base, F, targets, n_targets, target_names, weights, frame_names, fps, times,
-               interp, sparse, normals, normal_targets, scale) -> Work[Path]:
+               interp, sparse, normals, normal_targets, scale, rotation=None) -> Work[Path]:
     import pygltflib as g
 
     b = _Blob()
@@ -717,8 +737,9 @@ def _glb_build(path, base, F, targets, n_targets, target_names, weights, frame_n
         asset=g.Asset(version="2.0", generator="dtviewer"),
         scene=0,
         scenes=[g.Scene(nodes=[0], name="dtviewer")],
-        # glTF's unit is the metre: meshes in another unit are scaled by the node (as it is, float64)
-        nodes=[g.Node(mesh=0, name=path.stem, scale=[scale] * 3 if scale != 1.0 else None)],
+        # glTF's unit is the metre: meshes in another unit are scaled by the node (as it is, float64);
+        # glTF is +Y up: a Z-up target's node turns +Z to +Y (the vertices are as they are)
+        nodes=[g.Node(mesh=0, name=path.stem, scale=[scale] * 3 if scale != 1.0 else None, rotation=rotation)],
         meshes=[g.Mesh(name=path.stem, weights=[0.0] * n_targets,
                        extras={"targetNames": list(target_names)},
                        primitives=[g.Primitive(attributes=attrs, indices=indices, mode=g.TRIANGLES,

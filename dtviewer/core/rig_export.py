@@ -72,7 +72,7 @@ def rig_output_paths(outdir: str | os.PathLike, frame_names: Sequence[str], fmt:
 def export_rig_sequence(outdir: str | os.PathLike | StagedOutput, target_faces: np.ndarray, rig: TargetBasis,
                         weights: np.ndarray, vertices: np.ndarray, frame_names: Sequence[str],
                         fmt: str = "obj", *, force: bool = False, normals: bool = False, fps: float = 24.0,
-                        meters_per_unit: float = 1.0, name: str | None = None,
+                        meters_per_unit: float = 1.0, name: str | None = None, up_axis: str = "y",
                         fit_error: tuple[np.ndarray, np.ndarray] | None = None,
                         source="", target="", correspondence=None, anchor: str = "centroid",
                         source_paths: Sequence | None = None, indices: Sequence[int] | None = None,
@@ -88,6 +88,8 @@ def export_rig_sequence(outdir: str | os.PathLike | StagedOutput, target_faces: 
     rig : the driven rig (its neutral is the target reference)
     weights : (frames, K) solved weights; vertices : (frames, n, 3) the rig evaluated at them
     frame_names : (frames,) names (file stems for obj/ply, CSV rows, GLB targets)
+    up_axis : the target's up axis, "y" or "z" (the GLBs turn their node, USD states it; the
+        manifest records it)
     fit_error : optional ``(mean_pct, max_pct)``, each (frames,): also write ``fit-error.csv``
     source, target, correspondence, anchor, source_paths, indices : what the manifest records
     manifest_extra : more manifest keys (the rig's origin, the solve's options, ...)
@@ -115,6 +117,7 @@ def export_rig_sequence(outdir: str | os.PathLike | StagedOutput, target_faces: 
                                      "was written (check that frame's source pose).")
     export.check_frames(V, names, "glb" if fmt == "glb" else fmt, faces=target_faces)
     check_storable(W, "the solved weights", float32=True)
+    up_axis = export.check_up_axis(str(outdir.folder if isinstance(outdir, StagedOutput) else outdir), up_axis)
     fit = None
     if fit_error is not None:
         fit = tuple(np.asarray(a, np.float64) for a in fit_error)
@@ -122,7 +125,7 @@ def export_rig_sequence(outdir: str | os.PathLike | StagedOutput, target_faces: 
             raise export.ExportError(f"fit error must be two ({len(names)},) arrays")
         check_storable(np.stack(fit), f"{FIT_ERROR_FILE}: the fit error")    # no 'nan' rows in the CSV
     files = rig_output_names(names, fmt, fit_error=fit is not None)
-    args = (target_faces, rig, W, V, names, fmt, normals, fps, meters_per_unit, name, fit, source, target,
+    args = (target_faces, rig, W, V, names, fmt, normals, fps, (meters_per_unit, up_axis), name, fit, source, target,
             correspondence, anchor, source_paths, indices, manifest_extra)
     if isinstance(outdir, StagedOutput):
         return (yield from _write(outdir, *args))
@@ -141,8 +144,9 @@ def _with_text_names(rig: TargetBasis) -> TargetBasis:
     return dataclasses.replace(rig, names=names)
 
 
-def _write(out: StagedOutput, target_faces, rig, W, V, names, fmt, normals, fps, meters_per_unit, name, fit,
+def _write(out: StagedOutput, target_faces, rig, W, V, names, fmt, normals, fps, units, name, fit,
            source, target, correspondence, anchor, source_paths, indices, manifest_extra) -> Work[list[Path]]:
+    meters_per_unit, up_axis = units
     outputs: list[Path] = []
     if fmt != "glb":
         blendshapes = None
@@ -152,10 +156,10 @@ def _write(out: StagedOutput, target_faces, rig, W, V, names, fmt, normals, fps,
             blendshapes = BlendShapes(rig.neutral, rig.basis, rig.names, W)
         outputs = yield from export.export_sequence(out, V, target_faces, names, fmt, normals=normals, fps=fps,
                                                     reference=rig.neutral, blendshapes=blendshapes,
-                                                    meters_per_unit=meters_per_unit, name=name)
+                                                    meters_per_unit=meters_per_unit, name=name, up_axis=up_axis)
     glb = rig_glb_path("", fmt).name
     export.write_glb_blendshapes(out.path(glb), rig.neutral, target_faces, rig.basis, W, names, rig.names, fps,
-                                 normals=normals, meters_per_unit=meters_per_unit)
+                                 normals=normals, meters_per_unit=meters_per_unit, up_axis=up_axis)
     yield Progress("export", 1, 1, glb)
     with atomic_write(out.path(WEIGHTS_FILE)) as fh:
         fh.write(weights_csv(names, rig.names, W))
@@ -165,7 +169,7 @@ def _write(out: StagedOutput, target_faces, rig, W, V, names, fmt, normals, fps,
             fh.write(fit_error_csv(names, *fit))
         written.append(out.final(FIT_ERROR_FILE))
     extra = {"mode": "subspace", "blendshapes": list(rig.names), "weights": WEIGHTS_FILE,
-             "fit_error": FIT_ERROR_FILE if fit is not None else None, "glb": glb}
+             "fit_error": FIT_ERROR_FILE if fit is not None else None, "glb": glb, "up_axis": up_axis}
     extra.update(manifest_extra or {})
     out.commit(export.manifest_data(outputs or [out.final(glb)], names, source=source, target=target,
                                     correspondence=correspondence, anchor=anchor, output_format=fmt, fps=fps,

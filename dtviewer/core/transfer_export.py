@@ -72,7 +72,7 @@ def export_transfer_iter(out: str | os.PathLike | StagedOutput, target, poses: n
                          indices: Sequence[int] | None = None, source_paths: Sequence | None = None,
                          constraint_positions: Callable[[np.ndarray], np.ndarray | None] | None = None,
                          normals: bool = False, fps: float = 24.0, meters_per_unit: float = 1.0,
-                         force: bool = False, markers=None, correspondence=None,
+                         up_axis: str = "y", force: bool = False, markers=None, correspondence=None,
                          source="", target_path="", correspondence_path=None, anchor: str = "centroid",
                          pins: Sequence[dict] = (), manifest_extra: dict | None = None) -> Work[TransferExport]:
     """Solve ``poses`` onto ``target`` and export them into ``out``; a generator (cancel: ``close()``).
@@ -86,6 +86,8 @@ def export_transfer_iter(out: str | os.PathLike | StagedOutput, target, poses: n
     poses : (frames, n_s, 3) the source poses to export; frame_names : (frames,) their names
     transfer : a :class:`~dtviewer.core.transfer.Transfer`, or the generator of
         ``Transfer.prepare(...)`` (run here: its progress is this export's)
+    up_axis : the target's up axis, "y" or "z" (glb turns its node, usd states it; the manifest
+        records it)
     indices : (frames,) each frame's source pose index (default 0..frames-1), for the manifest
     constraint_positions : optional ``pose (n_s, 3) -> (c, 3)``: the pinned vertices' positions for
         each frame (the transfer's ``constraints``)
@@ -107,6 +109,7 @@ def export_transfer_iter(out: str | os.PathLike | StagedOutput, target, poses: n
     if not names:
         raise export.ExportError("no frames to export")
     idx = list(range(len(names))) if indices is None else [int(i) for i in indices]
+    up_axis = export.check_up_axis(str(out.folder if isinstance(out, StagedOutput) else out), up_axis)
     extras = extra_names(markers is not None, correspondence is not None)
     planned = export.output_names(names, fmt) + extras
     if fmt == "glb":   # before solving: a GLB holds at most 4 GiB
@@ -117,19 +120,20 @@ def export_transfer_iter(out: str | os.PathLike | StagedOutput, target, poses: n
         if missing:
             raise ValueError(f"the staged output does not plan {missing}")
         return (yield from _export(out, target, P, names, transfer, fmt, idx, source_paths, constraint_positions,
-                                   normals, fps, meters_per_unit, markers, correspondence, extras, source,
+                                   normals, fps, (meters_per_unit, up_axis), markers, correspondence, extras, source,
                                    target_path, correspondence_path, anchor, pins, manifest_extra))
     with StagedOutput(out, planned, force=force, manifest=export.MANIFEST, error=export.ExportError) as staged:
         return (yield from _export(staged, target, P, names, transfer, fmt, idx, source_paths, constraint_positions,
-                                   normals, fps, meters_per_unit, markers, correspondence, extras, source,
+                                   normals, fps, (meters_per_unit, up_axis), markers, correspondence, extras, source,
                                    target_path, correspondence_path, anchor, pins, manifest_extra))
 
 
 def _export(out: StagedOutput, target, P, names, transfer, fmt, idx, source_paths, constraint_positions, normals,
-            fps, meters_per_unit, markers, correspondence, extras, source, target_path, correspondence_path,
+            fps, units, markers, correspondence, extras, source, target_path, correspondence_path,
             anchor, pins, manifest_extra) -> Work[TransferExport]:
     from .transfer import Transfer
 
+    meters_per_unit, up_axis = units
     if not isinstance(transfer, Transfer):
         transfer = yield from transfer
     cps = None if constraint_positions is None else [constraint_positions(p) for p in P]
@@ -158,7 +162,8 @@ def _export(out: StagedOutput, target, P, names, transfer, fmt, idx, source_path
         else:
             outputs = yield from export.export_sequence(out, frames, target.faces, names, fmt, normals=normals,
                                                         fps=fps, reference=target.vertices,
-                                                        meters_per_unit=meters_per_unit, name=target.name)
+                                                        meters_per_unit=meters_per_unit, name=target.name,
+                                                        up_axis=up_axis)
     finally:
         if writer is not None:
             writer.close()         # nothing writes into the staging folder once this export is left
@@ -174,7 +179,7 @@ def _export(out: StagedOutput, target, P, names, transfer, fmt, idx, source_path
     share = unmatched_share(target, transfer.unmatched)
     extra = {"pins": [dict(p) for p in pins], "frame_range": [idx[0], idx[-1]],
              "unmatched_weight": transfer.unmatched_weight, "keep_cuts": getattr(transfer, "keep_cuts", False),
-             "target_unmatched": share, "extras": extras}
+             "target_unmatched": share, "up_axis": up_axis, "extras": extras}
     extra.update(manifest_extra or {})
     out.commit(export.manifest_data(outputs, names, source=source, target=target_path,
                                     correspondence=correspondence_path, anchor=anchor, output_format=fmt, fps=fps,

@@ -1,7 +1,8 @@
 """Write a transferred sequence as USD (Pixar's ``usd-core``, the optional extra ``[usd]``).
 
 One layer per sequence, crate (binary) for ``.usdc`` and ``.usd``, text for
-``.usda``.  Its stage declares ``upAxis = "Y"``, ``metersPerUnit``,
+``.usda``.  Its stage declares ``upAxis`` (``"Y"``, or ``"Z"`` for a Z-up target: the points
+are written as they are, clients turn the stage by it), ``metersPerUnit``,
 ``timeCodesPerSecond = framesPerSecond = fps`` and start/end time codes
 ``0 .. frames - 1``: frame ``i`` of the sequence is time code ``i``.
 
@@ -96,23 +97,26 @@ class BlendShapes:
 def write_usd_sequence(path: str | os.PathLike, faces: np.ndarray, vertices: np.ndarray,
                        names: Sequence[str], fps: float = 24.0, *, reference: np.ndarray | None = None,
                        normals: bool = False, blendshapes: BlendShapes | None = None,
-                       meters_per_unit: float = 1.0, name: str | None = None) -> Path:
+                       meters_per_unit: float = 1.0, name: str | None = None, up_axis: str = "y") -> Path:
     """Write ``vertices (frames, n, 3)`` with ``faces (m, 3)`` as one USD layer (atomically; overwrites).
 
     ``reference (n, 3)`` is the default (un-animated) points, default frame 0;
     ``names (frames,)`` the frame names; ``name`` the root prim's name (default
-    the file stem), made a valid identifier.  See the module docstring.
+    the file stem), made a valid identifier; ``up_axis`` ``"y"`` or ``"z"`` the stage's ``upAxis``.
+    See the module docstring.
     """
     from .progress import run
 
     return run(usd_sequence_iter(path, faces, vertices, names, fps, reference=reference, normals=normals,
-                                 blendshapes=blendshapes, meters_per_unit=meters_per_unit, name=name))
+                                 blendshapes=blendshapes, meters_per_unit=meters_per_unit, name=name,
+                                 up_axis=up_axis))
 
 
 def usd_sequence_iter(path: str | os.PathLike, faces: np.ndarray, vertices: np.ndarray,
                       names: Sequence[str], fps: float = 24.0, *, reference: np.ndarray | None = None,
                       normals: bool = False, blendshapes: BlendShapes | None = None,
-                      meters_per_unit: float = 1.0, name: str | None = None) -> Work[Path]:
+                      meters_per_unit: float = 1.0, name: str | None = None,
+                      up_axis: str = "y") -> Work[Path]:
     """Validate (before anything is written), then return the generator writing the layer.
 
     Yields one :class:`Progress` per frame and one for the file; returns its path.
@@ -147,11 +151,14 @@ def usd_sequence_iter(path: str | os.PathLike, faces: np.ndarray, vertices: np.n
         raise UsdError(f"{where}: fps must be a positive number, got {fps}")
     if not (math.isfinite(meters_per_unit) and meters_per_unit > 0):
         raise UsdError(f"{where}: meters per unit must be a positive number, got {meters_per_unit}")
+    axis = up_axis.lower() if isinstance(up_axis, str) else up_axis
+    if axis not in ("y", "z"):
+        raise UsdError(f"{where}: up axis {up_axis!r}; choose y (the default) or z (a Z-up target)")
     if blendshapes is not None:
         _check_blendshapes(where, blendshapes, n, len(V))
     require_pxr()
     return _build(path, F, V, base, [text_name(s) for s in names], fps, normals, blendshapes, meters_per_unit,
-                  usd_identifier(name if name is not None else path.stem, "sequence"))
+                  usd_identifier(name if name is not None else path.stem, "sequence"), axis)
 
 
 def _check_blendshapes(where: str, bs: BlendShapes, n: int, frames: int) -> None:
@@ -185,13 +192,14 @@ def _extent(X: np.ndarray):
     return Vt.Vec3fArray.FromNumpy(np.stack([X32.min(axis=0), X32.max(axis=0)]))
 
 
-def _build(path: Path, F, V, base, names, fps, normals, bs, meters_per_unit, root_name) -> Work[Path]:
+def _build(path: Path, F, V, base, names, fps, normals, bs, meters_per_unit, root_name,
+           up_axis: str = "y") -> Work[Path]:
     from pxr import Sdf, Usd, UsdGeom, UsdSkel, Vt
 
     frames, n = V.shape[0], V.shape[1]
     layer = Sdf.Layer.CreateAnonymous(".usda")
     stage = Usd.Stage.Open(layer)
-    UsdGeom.SetStageUpAxis(stage, UsdGeom.Tokens.y)
+    UsdGeom.SetStageUpAxis(stage, UsdGeom.Tokens.z if up_axis == "z" else UsdGeom.Tokens.y)
     UsdGeom.SetStageMetersPerUnit(stage, meters_per_unit)
     stage.SetTimeCodesPerSecond(fps)
     stage.SetFramesPerSecond(fps)
