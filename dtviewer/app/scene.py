@@ -74,6 +74,10 @@ class Scene(QtCore.QObject):
             view.set_back_face_culling(state.view.cull_back_faces)
         playback.frameDrawn.connect(lambda i: self._target_points_changed())
         playback.frameDrawn.connect(lambda i: self._render_waiting_source())
+        # while the target previews a frame, the source view keeps its proxy too (full frames together)
+        playback.previewDrawn.connect(lambda i: left.hold_full(True))
+        playback.frameDrawn.connect(lambda i: left.hold_full(False))
+        playback.previewEnded.connect(lambda: left.hold_full(False))
         ev = state.events
         ev.meshes.connect(self.meshes_changed)
         ev.markers.connect(self.refresh_markers)

@@ -47,6 +47,8 @@ class PlaybackController(QtCore.QObject):
     frameDrawn(int): pose index just put into the target view (its full frame)
     previewDrawn(int): pose index whose proxy-level approximation was just drawn (a big target: see
         :meth:`show`)
+    previewEnded(): a preview was taken off without its full frame (the inputs changed, the
+        reference shown)
     cacheProgress(int, int): frames cached, total
     failed(object): a Failure (the session could not be built or a frame could not be solved)
     message(str): a status-bar line
@@ -55,6 +57,7 @@ class PlaybackController(QtCore.QObject):
     sessionReady = Signal()
     frameDrawn = Signal(int)
     previewDrawn = Signal(int)
+    previewEnded = Signal()
     cacheProgress = Signal(int, int)
     failed = Signal(object)
     message = Signal(str)
@@ -210,6 +213,7 @@ class PlaybackController(QtCore.QObject):
         if self.preview is not None:
             self.preview = None
             self.view.end_preview()
+            self.previewEnded.emit()
 
     @property
     def active(self) -> bool:
@@ -246,7 +250,9 @@ class PlaybackController(QtCore.QObject):
         """The target shows something else now (the reference): drop outstanding requests."""
         self.wanted = None
         self.shown = None
-        self.preview = None                # the caller puts other points into the view
+        if self.preview is not None:
+            self.preview = None            # the caller puts other points into the view
+            self.previewEnded.emit()
         if self.loop is not None:
             self.loop.supersede()
 

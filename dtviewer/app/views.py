@@ -165,6 +165,7 @@ class MeshView(QtWidgets.QWidget):
         self._proxy_normals = None
         self.proxy_shown = False
         self.previewing = False                  # the proxy shows an approximation (set_preview)
+        self._held = False                       # hold_full: the full mesh waits for a partner's frame
         self._pending = None                     # the points the hidden full mesh has yet to take
         self._pending_normals = None             # (normals or None,): its normals are due too
         self._interacting = False
@@ -490,6 +491,17 @@ class MeshView(QtWidgets.QWidget):
             self._update_proxy_points()
         self._idle_timer.start(proxies.IDLE_MS)
 
+    def hold_full(self, on: bool) -> None:
+        """While ``on`` the full mesh is not drawn again when idle (the proxy stays): the source view
+        waits so while the target view previews a frame, and both show full frames together (its
+        render would also slow the target's solve).  Released: the full mesh after the idle delay."""
+        on = bool(on)
+        if on == self._held:
+            return
+        self._held = on
+        if not on and self.proxy_shown and not self._interacting and not self.previewing:
+            self._idle_timer.start(proxies.IDLE_MS)
+
     def _show_proxy(self) -> None:
         if self._proxy_actor is None or self.proxy_shown:
             return
@@ -502,7 +514,7 @@ class MeshView(QtWidgets.QWidget):
         self._idle_timer.stop()
         if not self.proxy_shown:
             return
-        if self._interacting or self.previewing:
+        if self._interacting or self.previewing or self._held:
             return                          # still dragging, or a preview: its full frame comes
         self._flush_pending()
         self.proxy_shown = False

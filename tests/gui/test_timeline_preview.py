@@ -24,16 +24,18 @@ def big(window, qtbot, demo, monkeypatch):
     monkeypatch.setattr(proxy, "PROXY_TRIANGLES", 1500)
     monkeypatch.setattr(proxy, "IDLE_MS", 120)
     window.right.proxy_above = 4000
+    window.left.proxy_above = 2000            # the source (the horse, 4,544 triangles) too
     window.open_demo("creature")
     pb = window.playback
     pb.precompute = False
     window.state.set_correspondence(demo[1])
-    qtbot.waitUntil(lambda: pb.session is not None and window.right.proxy is not None, timeout=30000)
+    qtbot.waitUntil(lambda: pb.session is not None and window.right.proxy is not None
+                    and window.left.proxy is not None, timeout=30000)
     qtbot.waitUntil(pb.preview_ready, timeout=30000)
-    qtbot.waitUntil(lambda: window.right.idle, timeout=10000)
+    qtbot.waitUntil(lambda: window.right.idle and window.left.idle, timeout=10000)
     assert pb.session.cache == {}
     yield window
-    window.right.proxy_above = None
+    window.right.proxy_above = window.left.proxy_above = None
     pb.precompute = True
     window.pins.clear()
     window.open_demo("creature")          # the next user of the window gets a view without a proxy
@@ -141,6 +143,7 @@ def test_a_preview_is_never_cached_picked_or_exported(big, qtbot, demo, referenc
         # the reference's points) is not put back on screen as if it were frame 12
         qtbot.wait(400)
         assert view.previewing and view.proxy_shown and not view.actor.GetVisibility()
+        assert window.left.proxy_shown             # the source view waits with its proxy too
         # ... nor after a rotation of the view (its release starts no idle delay for a preview)
         start = QtCore.QPoint(view.widget.width() // 2, view.widget.height() // 2)
         qtbot.mousePress(view.widget, Qt.MouseButton.LeftButton, pos=start)
@@ -164,6 +167,7 @@ def test_a_preview_is_never_cached_picked_or_exported(big, qtbot, demo, referenc
     # a screenshot (what the export and the scripts draw through) waits for the full frame
     window.save_screenshot(tmp_path / "shot.png")
     assert pb.shown == 12 and pb.preview is None and not view.previewing and not view.proxy_shown
+    qtbot.waitUntil(lambda: window.left.idle, timeout=5000)      # the source's full mesh follows
     np.testing.assert_allclose(np.asarray(view.poly.points), reference_frames[12], rtol=0, atol=1e-9)
     np.testing.assert_allclose(pb.session.cache[12], reference_frames[12], rtol=0, atol=1e-9)
     # picking works again, on the full frame
