@@ -329,6 +329,7 @@ class ExportDialog(QtWidgets.QDialog):
                  "target_unmatched": unmatched_share(st.target, unmatched_triangles(st.target.vertices,
                                                                                     st.target.faces, pairs)),
                  "rig": origin.get("path") or origin.get("built_from"), "rig_built": "built_from" in origin,
+                 "keep_cuts": bool(origin.get("keep_cuts", False)),     # how the rig was built, as the CLI writes
                  "objective": settings.objective, "bounded": settings.bounded, "tikhonov": settings.tikhonov}
         manifest = dict(source=st.source.path or st.source.name, target=st.target.path or st.target.name,
                         correspondence=st.correspondence_path, anchor="centroid",

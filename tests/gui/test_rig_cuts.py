@@ -124,3 +124,29 @@ def test_a_rig_that_opens_the_lips_with_cuts_joined_warns_of_the_free_transfer(w
     tip = window.timeline.info.toolTip()
     assert "the free transfer (the ghost and the rig fit error) joins the target's cuts; tick 'Keep cuts open' " \
            "if they must open too" in tip and RIG_JOINED not in tip
+
+
+def test_the_rig_export_s_manifest_says_whether_the_rig_was_built_with_the_cuts_apart(
+        window, qtbot, lips, dialogs):
+    """As the command line's (``--source-basis --keep-cuts``): ``keep_cuts`` is how the exported
+    rig was built, true after a build with 'Keep cuts open' ticked, false after one without."""
+    root, originals, copies, P = lips
+    st = window.state
+    source_rig = str(root / "source-rig.npz")
+    for keep in (False, True):
+        st.set_transfer_settings(keep_cuts=keep)
+        _built(qtbot, window, source_rig, {"built_from": source_rig, **({"keep_cuts": True} if keep else {})})
+        window.set_pose(0)
+        _session(qtbot, window, keep)
+        dialog = window.export_dialog()
+        assert dialog.rig_mode.isChecked()
+        out = root / f"export-{keep}"
+        dialog.folder.setText(str(out))
+        dialog.format.setCurrentText("obj")
+        dialog.extras.setChecked(False)
+        assert dialog.start()
+        dialog.wait()
+        assert dialog.outcome == "done", dialog.status.text()
+        m = json.loads((out / "manifest.json").read_text())
+        assert m["mode"] == "subspace" and m["rig_built"] is True and m["keep_cuts"] is keep
+        dialog.close()

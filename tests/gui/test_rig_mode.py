@@ -252,6 +252,10 @@ def test_export_in_rig_mode_writes_what_the_command_line_writes(window, qtbot, f
         assert (out / f"{name}.obj").read_bytes() == (cli / f"{name}.obj").read_bytes()
     m = json.loads((out / "manifest.json").read_text())
     assert m["mode"] == "subspace" and m["bounded"] is True and m["weights"] == "weights.csv"
+    cli_m = json.loads((cli / "manifest.json").read_text())
+    assert m["keep_cuts"] is False and cli_m["keep_cuts"] is False       # a loaded rig: as the command line says
+    assert {k: m[k] for k in ("rig_built", "objective", "tikhonov", "unmatched_weight")} == \
+        {k: cli_m[k] for k in ("rig_built", "objective", "tikhonov", "unmatched_weight")}
     dialog.close()
 
 
