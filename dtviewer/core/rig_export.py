@@ -15,12 +15,16 @@ A rig-mode export folder holds
 
 :func:`export_rig_sequence` writes all of it; ``dtviewer transfer --target-basis`` and the
 viewer's export in rig mode both call it, so they write the same bytes for the same result.
+
+The CSVs' frame and blendshape names are written as spreadsheet text (:func:`csv_text`): a name
+that starts with ``=``, ``+``, ``-``, ``@``, a tab, CR or LF would open as a formula (CSV
+injection), so it gets a leading ``'`` as OWASP advises; :func:`read_rig_csv` gives the exact
+names back, and the manifest and the GLB hold them as they are.
 """
 
 from __future__ import annotations
 
 import csv
-import io
 import os
 from pathlib import Path
 from typing import Sequence
@@ -36,15 +40,56 @@ from .subspace import TargetBasis, weights_csv
 WEIGHTS_FILE = "weights.csv"
 FIT_ERROR_FILE = "fit-error.csv"
 
+#: first characters that make a spreadsheet take a cell for a formula (OWASP, CSV injection)
+FORMULA_STARTS = ("=", "+", "-", "@", "\t", "\r", "\n")
+
+
+def csv_text(name: str) -> str:
+    """``name`` as a CSV cell a spreadsheet opens as text: with a leading ``'`` when it starts with
+    one of :data:`FORMULA_STARTS` (as OWASP advises against CSV injection), or with ``'`` itself (so
+    that :func:`csv_name` recovers every name exactly); else as it is."""
+    name = str(name)
+    return "'" + name if name[:1] in FORMULA_STARTS or name[:1] == "'" else name
+
+
+def csv_name(cell: str) -> str:
+    """The name :func:`csv_text` wrote as ``cell``."""
+    return cell[1:] if cell[:1] == "'" and (cell[1:2] in FORMULA_STARTS or cell[1:2] == "'") else cell
+
+
+def read_rig_csv(path: str | os.PathLike) -> tuple[list[str], list[str], np.ndarray]:
+    """Read ``weights.csv`` or ``fit-error.csv`` back: ``(columns, frame_names, values (frames,
+    columns))``, the names exact (see :func:`csv_text`): the blendshape names of ``weights.csv``,
+    ``["mean_pct", "max_pct"]`` for ``fit-error.csv``."""
+    with open(path, newline="", encoding="utf-8") as fh:
+        rows = list(csv.reader(fh))
+    if not rows or not rows[0] or rows[0][0] != "frame":
+        raise export.ExportError(f"{path}: not a dtviewer weights.csv or fit-error.csv (its header does not "
+                                 "start with 'frame')")
+    columns = [csv_name(c) for c in rows[0][1:]]
+    values = np.array([[float(x) for x in r[1:]] for r in rows[1:]], np.float64).reshape(len(rows) - 1,
+                                                                                          len(columns))
+    return columns, [csv_name(r[0]) for r in rows[1:]], values
+
+
+def _cell(text: str) -> str:
+    """A CSV field (RFC 4180): quoted when it holds a comma, a quote, CR or LF (Python's csv writer
+    leaves a bare CR unquoted, which readers take for the end of the row)."""
+    return '"' + text.replace('"', '""') + '"' if any(c in text for c in ',"\r\n') else text
+
+
+def rig_csv(columns: Sequence[str], frame_names: Sequence[str], values) -> str:
+    """CSV text: header ``frame,<columns>``, one row per frame: its name and its ``values`` (``%.9g``),
+    the names as spreadsheet text (:func:`csv_text`). ``weights.csv`` and ``fit-error.csv``."""
+    lines = [",".join(_cell(csv_text(c)) for c in ["frame", *columns])]
+    for name, row in zip(frame_names, values):
+        lines.append(",".join([_cell(csv_text(name)), *(f"{x:.9g}" for x in row)]))
+    return "\n".join(lines) + "\n"
+
 
 def fit_error_csv(frame_names: Sequence[str], mean_pct, max_pct) -> str:
-    """CSV text: header ``frame,mean_pct,max_pct``, one row per frame (``%.9g``)."""
-    buf = io.StringIO()
-    w = csv.writer(buf, lineterminator="\n")
-    w.writerow(["frame", "mean_pct", "max_pct"])
-    for name, a, b in zip(frame_names, mean_pct, max_pct):
-        w.writerow([name, f"{a:.9g}", f"{b:.9g}"])
-    return buf.getvalue()
+    """CSV text: header ``frame,mean_pct,max_pct``, one row per frame (``%.9g``), see :func:`rig_csv`."""
+    return rig_csv(["mean_pct", "max_pct"], frame_names, zip(mean_pct, max_pct))
 
 
 def rig_glb_path(outdir: str | os.PathLike, fmt: str) -> Path:

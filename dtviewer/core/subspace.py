@@ -1012,13 +1012,8 @@ def subspace_transfer(source_reference, source_poses, target_reference, rig, map
 
 
 def weights_csv(frame_names, shape_names, weights) -> str:
-    """CSV text: header ``frame,<shape names>``, one row per frame (``%.9g``)."""
-    import csv
-    import io
+    """CSV text: header ``frame,<shape names>``, one row per frame (``%.9g``), the names as
+    spreadsheet text (:func:`dtviewer.core.rig_export.rig_csv`: no name opens as a formula)."""
+    from .rig_export import rig_csv
 
-    buf = io.StringIO()
-    w = csv.writer(buf, lineterminator="\n")
-    w.writerow(["frame", *shape_names])
-    for name, row in zip(frame_names, weights):
-        w.writerow([name, *(f"{x:.9g}" for x in row)])
-    return buf.getvalue()
+    return rig_csv(shape_names, frame_names, weights)
