@@ -926,9 +926,12 @@ class Transfer:
     def _workspace(self, b: int, precision: str) -> dict:
         """Buffers of a batch of ``b`` poses, kept between batches (fresh memory costs a page fault
         per 4 KiB, as much as the arithmetic here); taken from the object while in use, so two
-        threads never share one."""
-        pool = self.__dict__.setdefault("_ws_pool", {})
-        ws = pool.pop((b, precision), None)
+        threads never share one (the viewer's export solves with the timeline's Transfer while the
+        timeline solves frames: the pool is changed under a lock)."""
+        import threading
+
+        with self.__dict__.setdefault("_ws_lock", threading.Lock()):
+            ws = self.__dict__.setdefault("_ws_pool", {}).pop((b, precision), None)
         if ws is None:
             nf, nc, n_s = len(self._layout.free), len(self._layout.fixed), self.source.n_vertices
             ws = {"key": (b, precision), "W": np.empty((n_s, b, 3)),
@@ -938,11 +941,15 @@ class Transfer:
         return ws
 
     def _release(self, ws: dict) -> None:
-        """Give a batch's buffers back (at most two sizes are kept)."""
-        pool = self.__dict__.setdefault("_ws_pool", {})
-        while len(pool) >= 2:
-            pool.pop(next(iter(pool)))
-        pool[ws["key"]] = ws
+        """Give a batch's buffers back (at most two sizes are kept; under the pool's lock, so that
+        two threads giving theirs back at once never drop the same one)."""
+        import threading
+
+        with self.__dict__.setdefault("_ws_lock", threading.Lock()):
+            pool = self.__dict__.setdefault("_ws_pool", {})
+            while len(pool) >= 2:
+                pool.pop(next(iter(pool)))
+            pool[ws["key"]] = ws
 
     def _poses(self, ws: dict, constraint_positions, precision: str, out: np.ndarray,
                allow_multi: bool = True) -> None:
