@@ -35,6 +35,12 @@ Measured (2 cores shared with three other users, ``--runs 3 --frames 4``)::
     thread  : longest stall median   755.9 ms (946, 756, 696), gaps > 100 ms 1.28 s, export 5.06 s
     process : longest stall median    39.7 ms (40, 40, 29), gaps > 100 ms 0.00 s, export 6.84 s
     longest stall thread/process: 19.0x; export process/thread: 1.35x
+
+    camel by 5, ``--frames 24`` (the poses through /dev/shm), load average 6.7-7.3:
+    thread  : longest stall median  3969.8 ms (6040, 3513, 3970), gaps > 100 ms 4.56 s, export 37.52 s
+    process : longest stall median    41.2 ms (41, 107, 40), gaps > 100 ms 0.00 s, export 37.57 s
+    files of the two modes byte for byte equal: True (25 files)
+    longest stall thread/process: 96.4x; export process/thread: 1.00x
 """
 
 from __future__ import annotations
