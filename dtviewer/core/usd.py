@@ -34,13 +34,18 @@ Having both in one file without a variant would deform twice (blendshapes on
 top of points that are already posed).
 
 The layer is written to a temporary file and moved into place with
-:mod:`dtviewer.core.atomic`, so a reader never sees a partial file.
+:mod:`dtviewer.core.atomic`, so a reader never sees a partial file.  USD writes it first into a
+hidden staging folder beside the output (``.<file>.<pid>-<random>.usd-part`` holding the marker
+file :data:`PART_MARKER`); one left by a killed process is removed by the next write into that
+folder, or by :func:`tidy_usd_parts` (only folders with the marker of a process that no longer runs,
+holding nothing but what dtviewer puts there).
 """
 
 from __future__ import annotations
 
 import math
 import os
+import re
 import shutil
 import tempfile
 from dataclasses import dataclass
@@ -60,6 +65,74 @@ SUFFIXES = (".usdc", ".usda", ".usd")
 
 MISSING = ("USD output needs Pixar's usd-core, which is not installed: install dtviewer with the "
            "[usd] extra (pip install 'dtviewer[usd]'), or choose another format.")
+
+
+#: the file inside a USD staging folder naming its writer: "<pid> <start time>"
+PART_MARKER = "dtviewer-usd-part"
+#: a staging folder's name: ``.<output file name>.<pid>-<random>.usd-part``
+_PART_NAME = re.compile(r"^\..+\.(\d+)-[^.]+\.usd-part$")
+#: everything a staging folder holds
+_PART_FILES = {PART_MARKER, "layer.usda", "layer.usdc"}
+
+
+def _process_start(pid: int) -> str:
+    """The process's start time (clock ticks since boot, from /proc; "" where there is no /proc):
+    with the pid, it tells a process from a later one that got the same pid."""
+    try:
+        with open(f"/proc/{pid}/stat", "rb") as fh:
+            return fh.read().rsplit(b")", 1)[1].split()[19].decode()
+    except (OSError, IndexError):
+        return ""
+
+
+def _writer_runs(pid: int, start: str) -> bool:
+    """Whether process ``pid`` that started at ``start`` (see :func:`_process_start`) still runs."""
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except OSError:              # another user's process: it runs
+        return True
+    return not start or _process_start(pid) in ("", start)
+
+
+def tidy_usd_parts(folder: str | os.PathLike) -> list[Path]:
+    """Remove the USD staging folders in ``folder`` that a killed dtviewer left; returns them.
+
+    A folder is removed only when it is dtviewer's own staging: a real folder (not a link) named
+    ``.<file>.<pid>-<random>.usd-part``, holding the marker :data:`PART_MARKER` whose pid is the
+    name's, of a process that no longer runs (or whose pid now belongs to a later process), and
+    nothing but the marker and the layer file.  Anything else is left as it is."""
+    removed = []
+    try:
+        entries = list(Path(folder).iterdir())
+    except OSError:
+        return removed
+    for part in entries:
+        m = _PART_NAME.match(part.name)
+        if m is None or part.is_symlink() or not part.is_dir():
+            continue
+        marker = part / PART_MARKER
+        try:
+            if marker.is_symlink() or not marker.is_file():
+                continue
+            fields = marker.read_text(encoding="ascii").split()
+            names = {p.name for p in part.iterdir()}
+        except (OSError, UnicodeError):
+            continue
+        if len(fields) not in (1, 2) or fields[0] != m.group(1) or not names <= _PART_FILES:
+            continue
+        if _writer_runs(int(fields[0]), fields[1] if len(fields) == 2 else ""):
+            continue
+        try:
+            for name in names - {PART_MARKER}:
+                (part / name).unlink()
+            marker.unlink()
+            part.rmdir()
+        except OSError:
+            continue
+        removed.append(part)
+    return removed
 
 
 class UsdError(DtviewerError):
@@ -260,14 +333,10 @@ def _build(path: Path, F, V, base, names, fps, normals, bs, meters_per_unit, roo
         vset.SetVariantSelection("points")   # the default: what every consumer plays
 
     # beside the output (an export's staging folder, which the next run removes if this one is
-    # killed), on its disk: not in the system's temporary folder, often a small RAM disk
+    # killed), on its disk: not in the system's temporary folder, often a small RAM disk; named
+    # with this process's pid and marked, so that the next write removes it if this one is killed
+    tmp = _part_folder(path)
     try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        folder = tempfile.TemporaryDirectory(prefix=f".{path.name}.", suffix=".usd-part", dir=path.parent)
-    except OSError as exc:
-        raise UsdError(f"{path}: cannot write into its folder ({exc.strerror or exc}); choose a folder you "
-                       "can write") from None
-    with folder as tmp:
         # USD picks the file format from the suffix: .usda text, .usdc / .usd crate
         suffix = path.suffix.lower()
         staging = Path(tmp) / ("layer" + (".usda" if suffix == ".usda" else ".usdc"))
@@ -277,8 +346,30 @@ def _build(path: Path, F, V, base, names, fps, normals, bs, meters_per_unit, roo
         # copied in pieces: a big layer is not held a second time in memory as bytes
         with open(staging, "rb") as src, atomic_write(path, "wb") as fh:
             shutil.copyfileobj(src, fh, 1 << 24)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
     yield Progress("export", frames + 1, frames + 1, path.name)
     return path
+
+
+def _part_folder(path: Path) -> Path:
+    """A new staging folder for ``path``'s layer beside it, with its marker; the stale ones of killed
+    writers in that folder removed first (:func:`tidy_usd_parts`)."""
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tidy_usd_parts(path.parent)
+        pid = os.getpid()
+        tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.{pid}-", suffix=".usd-part", dir=path.parent))
+    except OSError as exc:
+        raise UsdError(f"{path}: cannot write into its folder ({exc.strerror or exc}); choose a folder you "
+                       "can write") from None
+    try:
+        with atomic_write(tmp / PART_MARKER) as fh:
+            fh.write(f"{pid} {_process_start(pid)}\n")
+    except BaseException:         # atomic_write's error names the file
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    return tmp
 
 
 def _author_blendshapes(stage, root, mesh, bs: BlendShapes, frames: int, normals: bool, frame_normals) -> None:
