@@ -51,7 +51,7 @@ def test_the_cli_writes_what_the_core_export_writes(scene, tmp_path, fmt):
                  "--fit-error", "--format", fmt, "-o", str(cli), "-q"]) == 0
     source, target, rig, W, V, names, fit = _solve(root)
     core = tmp_path / "core"
-    written = run(export_rig_sequence(core, target.faces, rig, W, V, names, fmt, fit_error=fit))
+    written = run(export_rig_sequence(core, target.faces, rig, W, V, names, fmt, fit_error=fit, name=target.name))
     assert written[-1].name == "manifest.json"
     assert sorted(p.name for p in written) == sorted(p.name for p in rig_output_paths(core, names, fmt,
                                                                                        fit_error=True))

@@ -68,6 +68,32 @@ class ExportError(OutputError):
     """Export refused (existing files without force, bad arguments)."""
 
 
+def node_name(name, fallback: str) -> str:
+    """The GLB node's name for a target named ``name`` (its file's stem): valid text
+    (:func:`~dtviewer.core.names.text_name`), NFC, each run of control or format characters (a
+    newline, a tab, a bidirectional override) made ``_``, no spaces at the ends, at most
+    :data:`~dtviewer.core.names.MAX_LENGTH` characters (a longer name is cut and ends with 8 hex
+    digits of its hash); ``fallback`` when nothing is left.  It is only a name in the JSON (the
+    object's name in Blender), never part of a path."""
+    import hashlib
+    import unicodedata
+
+    from .names import MAX_LENGTH
+
+    out: list[str] = []
+    for c in unicodedata.normalize("NFC", text_name(name)):
+        if unicodedata.category(c) in ("Cc", "Cf", "Cs", "Co", "Cn", "Zl", "Zp"):   # controls, formats
+            if out[-1:] != ["_"]:
+                out.append("_")
+        else:
+            out.append(c)
+    text = "".join(out).strip(" ")
+    if len(text) > MAX_LENGTH:
+        digest = hashlib.sha256(text_name(name).encode("utf-8")).hexdigest()[:8]
+        text = text[:MAX_LENGTH - 9].rstrip(" ") + "-" + digest
+    return text if text.strip("_ ") else fallback
+
+
 def check_up_axis(where: str, up_axis) -> str:
     """``up_axis`` as ``"y"`` or ``"z"`` (either case), else :class:`ExportError` naming ``where``."""
     axis = up_axis.lower() if isinstance(up_axis, str) else up_axis
@@ -208,7 +234,8 @@ def export_sequence(outdir: str | os.PathLike | StagedOutput, vertices: np.ndarr
     frame 0), the morph targets are ``frame - reference``, the animation has
     one key per frame at ``fps``; the node is scaled by ``meters_per_unit`` (glTF's unit is the
     metre) when it is not 1, and turned by :data:`Z_UP_ROTATION` when ``up_axis`` is ``"z"``
-    (glTF is +Y up; the vertices are written as they are).
+    (glTF is +Y up; the vertices are written as they are); the node is named after ``name`` (the
+    target's, see :func:`node_name`; default the file stem).
 
     ``usd``/``usda`` use ``fps``, ``reference`` (the default points),
     ``meters_per_unit``, ``up_axis`` (the stage's ``upAxis``), ``name`` (the root prim's, made a valid identifier;
@@ -235,7 +262,7 @@ def export_sequence(outdir: str | os.PathLike | StagedOutput, vertices: np.ndarr
         base = V[0] if reference is None else np.asarray(reference, np.float64)
         folder = outdir.folder if isinstance(outdir, StagedOutput) else Path(outdir)
         _sequence_glb_iter(folder / files[0], base, F, V, list(names), fps, normals, interpolation,
-                           meters_per_unit=meters_per_unit, up_axis=up_axis).close()
+                           meters_per_unit=meters_per_unit, up_axis=up_axis, name=name).close()
     elif fmt in ("usd", "usda"):
         from .usd import usd_sequence_iter
 
@@ -261,7 +288,7 @@ def _write_sequence(out: StagedOutput, files: list[str], V, F, names, fmt, norma
                     interpolation, reference, blendshapes, meters_per_unit, name, up_axis) -> Work[None]:
     if fmt == "glb":
         yield from _sequence_glb_iter(out.path(files[0]), base, F, V, list(names), fps, normals, interpolation,
-                                      meters_per_unit=meters_per_unit, up_axis=up_axis, checked=True)
+                                      meters_per_unit=meters_per_unit, up_axis=up_axis, name=name, checked=True)
     elif fmt in ("usd", "usda"):
         from .usd import usd_sequence_iter
 
@@ -505,7 +532,8 @@ def write_manifest(outdir: str | os.PathLike, outputs: Sequence[os.PathLike], na
 def write_glb_sequence(path: str | os.PathLike, reference: np.ndarray, faces: np.ndarray,
                        vertices: np.ndarray, names: Sequence[str], fps: float = 24.0, *,
                        normals: bool = False, interpolation: str = "LINEAR",
-                       sparse: bool | str = "auto", meters_per_unit: float = 1.0, up_axis: str = "y") -> Path:
+                       sparse: bool | str = "auto", meters_per_unit: float = 1.0, up_axis: str = "y",
+                       name: str | None = None) -> Path:
     """Write a transferred sequence as one GLB, atomically (overwrites ``path``).
 
     ``reference (n, 3)`` is the base mesh, ``faces (m, 3)``, ``vertices
@@ -513,12 +541,14 @@ def write_glb_sequence(path: str | os.PathLike, reference: np.ndarray, faces: np
     ``frame - float32(reference)`` (float32), named by ``names (frames,)`` in
     ``mesh.extras.targetNames``; the animation plays the frames at ``fps``; ``meters_per_unit``
     (the length of one unit of the meshes) other than 1 scales the node, as glTF's unit is the metre;
-    ``up_axis`` ``"z"`` (a Z-up target) turns the node by :data:`Z_UP_ROTATION`, as glTF is +Y up.
+    ``up_axis`` ``"z"`` (a Z-up target) turns the node by :data:`Z_UP_ROTATION`, as glTF is +Y up;
+    ``name`` (the target's) names the node (:func:`node_name`; default the file stem).
     """
     F = np.asarray(faces, np.int64)
     gen = _sequence_glb_iter(Path(path), np.asarray(reference, np.float64), F,
                              np.asarray(vertices, np.float64), list(names), fps, normals,
-                             interpolation, sparse, meters_per_unit=meters_per_unit, up_axis=up_axis)
+                             interpolation, sparse, meters_per_unit=meters_per_unit, up_axis=up_axis,
+                             name=name)
     run(gen)
     return Path(path)
 
@@ -528,7 +558,7 @@ def write_glb_blendshapes(path: str | os.PathLike, neutral: np.ndarray, faces: n
                           target_names: Sequence[str], fps: float = 24.0, *,
                           normals: bool = False, interpolation: str = "LINEAR",
                           sparse: bool | str = "auto", meters_per_unit: float = 1.0,
-                          up_axis: str = "y") -> Path:
+                          up_axis: str = "y", name: str | None = None) -> Path:
     """Write a blendshape rig and its animation as one GLB, atomically (overwrites ``path``).
 
     Parameters
@@ -546,6 +576,7 @@ def write_glb_blendshapes(path: str | os.PathLike, neutral: np.ndarray, faces: n
     meters_per_unit : the length of one unit of the meshes; other than 1 it scales the node
         (glTF's unit is the metre)
     up_axis : "y" or "z" (a Z-up target: the node is turned by :data:`Z_UP_ROTATION`, glTF is +Y up)
+    name : the target's name, the node's (:func:`node_name`; default the file stem)
     """
     V0 = np.asarray(neutral, np.float64)
     F = np.asarray(faces, np.int64)
@@ -571,7 +602,7 @@ def write_glb_blendshapes(path: str | os.PathLike, neutral: np.ndarray, faces: n
         normal_targets = (_normal_delta(shape_normals(V0 + B[k]), N0) for k in range(B.shape[0]))
     gen = _glb_iter(Path(path), V0, F, targets, B.shape[0], [str(s) for s in target_names],
                     W, [str(s) for s in names], fps, interpolation, sparse, normals, normal_targets,
-                    meters_per_unit, up_axis)
+                    meters_per_unit, up_axis, name)
     run(gen)
     return Path(path)
 
@@ -589,7 +620,7 @@ def _check_base(where: str, V0: np.ndarray, F: np.ndarray) -> None:
 def _sequence_glb_iter(path: Path, base: np.ndarray, F: np.ndarray, V: np.ndarray,
                        names: list[str], fps: float, normals: bool, interpolation: str,
                        sparse: bool | str = "auto", *, meters_per_unit: float = 1.0, up_axis: str = "y",
-                       checked: bool = False) -> Work[Path]:
+                       name: str | None = None, checked: bool = False) -> Work[Path]:
     """Validate, then return the generator writing the sequence GLB (``checked``: the frames already
     passed :func:`check_frames`, whose precision warning is not given twice)."""
     where = str(path)
@@ -613,7 +644,7 @@ def _sequence_glb_iter(path: Path, base: np.ndarray, F: np.ndarray, V: np.ndarra
         normal_targets = (_normal_delta(frame_normals(X), N0) for X in V)
     return _glb_iter(path, base, F, targets, len(V), [str(s) for s in names], np.eye(len(V), dtype=np.float32),
                      [str(s) for s in names], fps, interpolation, sparse, normals, normal_targets,
-                     meters_per_unit, up_axis)
+                     meters_per_unit, up_axis, name)
 
 
 def _normal_delta(N: np.ndarray, N0: np.ndarray) -> np.ndarray:
@@ -635,7 +666,7 @@ def _unit_normals(V: np.ndarray, F: np.ndarray) -> np.ndarray:
 def _glb_iter(path: Path, base: np.ndarray, F: np.ndarray, targets, n_targets: int,
               target_names: list[str], weights: np.ndarray, frame_names: list[str], fps: float,
               interpolation: str, sparse: bool | str, normals: bool, normal_targets,
-              meters_per_unit: float = 1.0, up_axis: str = "y") -> Work[Path]:
+              meters_per_unit: float = 1.0, up_axis: str = "y", name: str | None = None) -> Work[Path]:
     """Check the animation arguments, then (lazily) build and write the GLB."""
     where = str(path)
     interp = str(interpolation).upper()
@@ -666,7 +697,7 @@ def _glb_iter(path: Path, base: np.ndarray, F: np.ndarray, targets, n_targets: i
                           f"most 4 GiB; nothing was written. {GLB_ADVICE}")
     return _glb_build(path, base, F, targets, n_targets, [text_name(s) for s in target_names], weights,
                       [text_name(s) for s in frame_names], fps, times, interp, sparse, normals, normal_targets,
-                      scale, rotation)
+                      scale, rotation, path.stem if name is None else node_name(name, path.stem))
 
 
 #: the largest GLB: its header stores the file's length as an unsigned 32-bit integer
@@ -711,7 +742,7 @@ def _key_times(where: str, frames: int, fps: float) -> np.ndarray:
 
 
 def _glb_build(path, base, F, targets, n_targets, target_names, weights, frame_names, fps, times,
-               interp, sparse, normals, normal_targets, scale, rotation=None) -> Work[Path]:
+               interp, sparse, normals, normal_targets, scale, rotation=None, node=None) -> Work[Path]:
     import pygltflib as g
 
     b = _Blob()
@@ -739,7 +770,8 @@ def _glb_build(path, base, F, targets, n_targets, target_names, weights, frame_n
         scenes=[g.Scene(nodes=[0], name="dtviewer")],
         # glTF's unit is the metre: meshes in another unit are scaled by the node (as it is, float64);
         # glTF is +Y up: a Z-up target's node turns +Z to +Y (the vertices are as they are)
-        nodes=[g.Node(mesh=0, name=path.stem, scale=[scale] * 3 if scale != 1.0 else None, rotation=rotation)],
+        nodes=[g.Node(mesh=0, name=path.stem if node is None else node, scale=[scale] * 3 if scale != 1.0 else None,
+                      rotation=rotation)],
         meshes=[g.Mesh(name=path.stem, weights=[0.0] * n_targets,
                        extras={"targetNames": list(target_names)},
                        primitives=[g.Primitive(attributes=attrs, indices=indices, mode=g.TRIANGLES,

@@ -204,7 +204,7 @@ def _write(out: StagedOutput, target_faces, rig, W, V, names, fmt, normals, fps,
                                                     meters_per_unit=meters_per_unit, name=name, up_axis=up_axis)
     glb = rig_glb_path("", fmt).name
     export.write_glb_blendshapes(out.path(glb), rig.neutral, target_faces, rig.basis, W, names, rig.names, fps,
-                                 normals=normals, meters_per_unit=meters_per_unit, up_axis=up_axis)
+                                 normals=normals, meters_per_unit=meters_per_unit, up_axis=up_axis, name=name)
     yield Progress("export", 1, 1, glb)
     with atomic_write(out.path(WEIGHTS_FILE)) as fh:
         fh.write(weights_csv(names, rig.names, W))
