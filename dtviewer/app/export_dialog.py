@@ -102,7 +102,8 @@ class ExportDialog(QtWidgets.QDialog):
         self.exporter.busyChanged.connect(self._busy_changed)
         self.outputs: list[Path] | None = None
         self.outcome = ""             # "", "done", "cancelled", "failed"
-        n = len(self.state.poses) if self.state.poses is not None else 0
+        self._inputs_at_click = None  # the model's fingerprint of the running export's inputs
+        n = self._pose_count()
 
         self.format = QtWidgets.QComboBox()
         self.format.addItems(list(export.FORMATS))
@@ -129,8 +130,7 @@ class ExportDialog(QtWidgets.QDialog):
         self.bar = QtWidgets.QProgressBar()
         self.bar.setRange(0, 1)
         self.bar.setValue(0)
-        pins = len(state.pins)
-        self.status = QtWidgets.QLabel(f"{n} source poses; {'pins: ' + str(pins) if pins else 'no pins'}")
+        self.status = QtWidgets.QLabel(self._inputs_words())
         self.status.setWordWrap(True)
         self.export_button = QtWidgets.QPushButton("Export")
         self.export_button.setDefault(True)
@@ -162,6 +162,28 @@ class ExportDialog(QtWidgets.QDialog):
         layout.addLayout(buttons)
         self.export_button.clicked.connect(self._start_clicked)
         self.cancel_button.clicked.connect(self.cancel_or_close)
+        # the dialog is not modal: poses loaded (or pins edited) while it is open change its range
+        state.events.meshes.connect(self._inputs_changed)
+        state.events.pins.connect(self._inputs_changed)
+
+    def _pose_count(self) -> int:
+        return len(self.state.poses) if self.state.poses is not None else 0
+
+    def _inputs_words(self) -> str:
+        pins = len(self.state.pins)
+        return f"{self._pose_count()} source poses; {'pins: ' + str(pins) if pins else 'no pins'}"
+
+    def _inputs_changed(self) -> None:
+        """Follow the model's poses: the range's bounds are its frames (a range that ended at the
+        last frame still does); the line below says the counts while no export runs."""
+        n = max(self._pose_count(), 1)
+        whole = self.last.value() == self.last.maximum()
+        for s in (self.first, self.last):
+            s.setRange(1, n)            # clamps the values
+        if whole:
+            self.last.setValue(n)
+        if not self.exporter.busy:
+            self.status.setText(self._inputs_words())
 
     @property
     def job(self):
@@ -193,6 +215,9 @@ class ExportDialog(QtWidgets.QDialog):
         a, b = self.first.value(), self.last.value()
         if a > b:
             raise DtviewerError(f"Frames {a} to {b}: the first frame comes after the last.")
+        n = len(st.poses)
+        if a < 1 or b > n:
+            raise DtviewerError(f"Frames {a} to {b}: the source has {n} poses; choose frames from 1 to {n}.")
         text = self.folder.text().strip()
         if not text:
             raise DtviewerError("Choose an output folder.")
@@ -231,6 +256,8 @@ class ExportDialog(QtWidgets.QDialog):
                 return False
             force = True
         st = self.state
+        self._inputs_at_click = (self.rig_export, self.extras.isChecked())
+        self._inputs_at_click += (self._inputs_fingerprint(*self._inputs_at_click),)
         corr = st.correspondence
         extras = self.extras.isChecked()
         markers = st.to_markers() if extras and st.markers else None
@@ -341,6 +368,35 @@ class ExportDialog(QtWidgets.QDialog):
             fps=fps, fit=fit, markers=markers, correspondence=corr, manifest=manifest, unmatched_weight=weight))
         return True
 
+    def _inputs_fingerprint(self, rig: bool, extras: bool) -> tuple:
+        """The model's fingerprint of what an export writes: the transfer's inputs (the rig's in rig
+        mode), and the markers and correspondence when the extras are written."""
+        st = self.state
+        fp = (st.fingerprint("rig" if rig else "transfer"),)
+        return fp + ((st.fingerprint("correspondence"),) if extras else ())
+
+    def event(self, e) -> bool:
+        """Escape belongs to this dialog (its Cancel / Close, see :meth:`done`), not to the main
+        window's application-wide Esc shortcut, whichever of its widgets has the focus."""
+        if e.type() == QtCore.QEvent.Type.ShortcutOverride and e.key() == QtCore.Qt.Key.Key_Escape \
+                and not e.modifiers():
+            e.accept()
+            return True
+        return super().event(e)
+
+    def done(self, result: int) -> None:
+        """Escape (``reject``) or an accept while an export runs is a Cancel: the dialog stays, so
+        the user sees how the export ends (and can still cancel it)."""
+        if self.exporter.busy:
+            self.cancel_or_close()
+            return
+        self._unfollow()
+        super().done(result)
+
+    def _unfollow(self) -> None:
+        for signal in (self.state.events.meshes, self.state.events.pins):
+            signal.disconnect(self._inputs_changed, missing_ok=True)
+
     def cancel_or_close(self) -> None:
         if self.exporter.busy:
             self._cancel_asked = True
@@ -361,7 +417,12 @@ class ExportDialog(QtWidgets.QDialog):
         self.bar.setRange(0, 1)
         self.bar.setValue(1)
         late = " (the cancel came too late to stop it: the export is complete)" if self._cancel_asked else ""
-        self.status.setText(f"done: {len(self.outputs)} files written to {self.outputs[-1].parent}{late}")
+        changed = ""
+        clicked = self._inputs_at_click
+        if clicked is not None and self._inputs_fingerprint(*clicked[:2]) != clicked[2]:
+            changed = ("; they hold the inputs as they were at the click on Export, which have changed "
+                       "since: export again for the current ones")
+        self.status.setText(f"done: {len(self.outputs)} files written to {self.outputs[-1].parent}{late}{changed}")
         self.status_message.emit(self.status.text())
 
     def _failed(self, failure) -> None:
@@ -384,5 +445,6 @@ class ExportDialog(QtWidgets.QDialog):
         self.exporter.wait(timeout_ms)
 
     def closeEvent(self, event) -> None:  # noqa: N802
+        self._unfollow()
         self.exporter.shutdown()
         super().closeEvent(event)

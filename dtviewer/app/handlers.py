@@ -213,9 +213,16 @@ class Handlers:
                                     "(Sumner & Popovic, SIGGRAPH 2004).")
 
     def export_dialog(self):
-        """Open the export dialog (non-modal); returns it."""
+        """Open the export dialog (non-modal); returns it.  While an export runs its dialog is
+        shown again (its folder is locked until it ends, and only it can cancel it)."""
         from .export_dialog import ExportDialog
 
+        running = getattr(self, "_export_dialog", None)
+        if running is not None and running.exporter.busy:
+            running.show()
+            running.raise_()
+            running.activateWindow()
+            return running
         dialog = ExportDialog(self.state, self.playback, self.timeline.fps.value(), self)
         dialog.failed.connect(self.report)
         dialog.status_message.connect(self.show_status)

@@ -407,3 +407,97 @@ def test_cancel_acts_inside_the_childs_locked_factorization(window, qtbot, demo,
         assert not (tmp_path / "stamps").exists()            # the locked call never ended
     finally:
         d.close()
+
+
+def test_escape_during_an_export_cancels_it_and_the_dialog_stays(window, qtbot, demo, tmp_path, monkeypatch):
+    """Escape (a real key press) while the child waits to commit is a Cancel: the dialog stays
+    open and says so, Ctrl+E's handler shows this dialog again rather than a second one, the export
+    ends cancelled with nothing written; once it has ended, Escape closes the dialog."""
+    from PySide6.QtTest import QTest
+
+    hold = tmp_path / "hold"
+    child_export(window, demo, monkeypatch, hold, "commit")
+    out = tmp_path / "made" / "escape"
+    d = dialog_for(window, out, first=1, last=3, extras=False)
+    try:
+        d.export_button.click()
+        held_pid(qtbot, hold)
+        QTest.keyClick(d.focusWidget() or d, QtCore.Qt.Key.Key_Escape)       # where a key press goes
+        assert d.isVisible() and d.status.text() == "cancelling..."
+        assert window.export_dialog() is d
+        d.wait(60000)
+        assert d.outcome == "cancelled", d.status.text()
+        assert d.status.text() == "cancelled: nothing was written (the folder is as it was)"
+        assert d.isVisible()
+        assert not (tmp_path / "made").exists() and not export_children()
+        QTest.keyClick(d.focusWidget() or d, QtCore.Qt.Key.Key_Escape)
+        assert not d.isVisible()
+        assert window.export_dialog() is not d
+    finally:
+        d.close()
+        window._export_dialog.close()
+
+
+def test_the_range_follows_the_poses_loaded_while_the_dialog_is_open(window, demo, tmp_path, dialogs):
+    """The dialog is not modal: poses loaded while it is open set its range's bounds (a range that
+    ended at the last frame still does) and the export writes every new frame; a range beyond the
+    poses is refused with the user's one line, nothing written."""
+    from dtviewer.core.errors import DtviewerError
+    from dtviewer.core.meshio import PoseSequence
+
+    open_solved_demo(window, demo)
+    st = window.state
+    n = len(st.poses)
+    out = tmp_path / "more"
+    d = window.export_dialog()
+    d.folder.setText(str(out))
+    d.extras.setChecked(False)
+    try:
+        assert (d.first.value(), d.last.value(), d.last.maximum()) == (1, n, n)
+        names = [f"p{i:02d}" for i in range(2 * n)]
+        st.set_poses(PoseSequence(np.concatenate([st.poses.vertices, st.poses.vertices]), names, [None] * (2 * n)))
+        assert (d.first.maximum(), d.last.maximum(), d.first.value(), d.last.value()) == (2 * n, 2 * n, 1, 2 * n)
+        assert d.status.text() == f"{2 * n} source poses; no pins"
+        d.export_button.click()
+        d.wait()
+        assert d.outcome == "done", d.status.text()
+        assert sorted(p.name for p in out.iterdir()) == sorted([f"{m}.obj" for m in names] + ["manifest.json"])
+        d.first.setValue(4)
+        st.set_poses(PoseSequence(st.poses.vertices[:2].copy(), ["a", "b"], [None, None]))
+        assert (d.first.maximum(), d.last.maximum(), d.first.value(), d.last.value()) == (2, 2, 2, 2)
+        d.folder.setText(str(tmp_path / "fewer"))
+        d.last.setRange(1, 5)                   # a range the poses no longer have
+        d.last.setValue(5)
+        said = "Frames 2 to 5: the source has 2 poses; choose frames from 1 to 2."
+        with pytest.raises(DtviewerError) as err:
+            d.plan()
+        assert str(err.value) == said
+        shown = len(dialogs.warnings)
+        d.export_button.click()
+        assert d.job is None or not d.exporter.busy
+        assert len(dialogs.warnings) == shown + 1 and said in dialogs.warnings[-1][1]
+        assert not (tmp_path / "fewer").exists()
+    finally:
+        d.close()
+
+
+def test_inputs_changed_during_the_export_are_said_at_its_end(window, qtbot, demo, tmp_path, monkeypatch):
+    """A pin added while the child exports: the files hold the inputs at the click (no pin in the
+    manifest), and the dialog's last line says the inputs have changed since."""
+    hold = tmp_path / "hold"
+    child_export(window, demo, monkeypatch, hold, "export:1")
+    out = tmp_path / "changed"
+    d = dialog_for(window, out, first=1, last=3, extras=False)
+    try:
+        d.export_button.click()
+        held_pid(qtbot, hold)
+        window.state.pins.add(5)
+        (hold / "release").write_text("")
+        d.wait(120000)
+        assert d.outcome == "done", d.status.text()
+        assert d.status.text() == (f"done: 4 files written to {out}; they hold the inputs as they were at the click "
+                                   "on Export, which have changed since: export again for the current ones")
+        assert json.loads((out / "manifest.json").read_text())["pins"] == []
+    finally:
+        d.close()
+        window.state.pins.clear()
