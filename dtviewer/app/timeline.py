@@ -38,6 +38,11 @@ from .playback import SolverLoop, TransferSession
 from .worker import LatestJob, in_process_above
 
 
+#: while the slider is held, a previewed frame's full solve is requested once the slider has rested
+#: this long (or at the release): a drag's frames are not solved one after another behind it
+SCRUB_SETTLE_MS = 150
+
+
 class PlaybackController(QtCore.QObject):
     """Frames of the transfer for the target view, solved on one worker (a LatestJob).
 
@@ -80,6 +85,10 @@ class PlaybackController(QtCore.QObject):
         self.preview: int | None = None    # pose index whose approximation the target view shows
         self.previewed: list[int] = []     # every pose index previewed, in order (tests, benchmark)
         self.scrubbing = False             # the slider is held: the background pass waits
+        self._settle = QtCore.QTimer(self)   # held: the previewed frame's request waits for a rest
+        self._settle.setSingleShot(True)
+        self._settle.timeout.connect(self._request_wanted)
+        self._deferred = False
         self._fp = None
         self._build_message = ""
         # the transfer onto the target view's interaction proxy (big targets), built on a worker
@@ -185,6 +194,15 @@ class PlaybackController(QtCore.QObject):
         self.scrubbing = bool(on)
         if self.loop is not None:
             self.loop.precompute(self.precompute and not self.scrubbing)
+        if not self.scrubbing:
+            self._request_wanted()          # released: the frame it rests on, now
+
+    def _request_wanted(self) -> None:
+        """Request the deferred full frame of the previewed pose (the slider rested or was released)."""
+        self._settle.stop()
+        if self._deferred and self.loop is not None and self.wanted is not None and self.wanted >= 0:
+            self.loop.request(self.wanted)
+        self._deferred = False
 
     # -- the proxy-level preview ----------------------------------------------------
     def _want_proxy_transfer(self) -> None:
@@ -243,6 +261,15 @@ class PlaybackController(QtCore.QObject):
                 if len(self.previewed) > 10000:
                     del self.previewed[:5000]
                 self.previewDrawn.emit(int(index))
+                if self.scrubbing:
+                    # held: solved once the slider rests (or at the release), so the frame the
+                    # drag stops on is not queued behind the solve of one it passed
+                    self.loop.supersede()
+                    self._deferred = True
+                    self._settle.start(SCRUB_SETTLE_MS)
+                    return False
+        self._deferred = False
+        self._settle.stop()
         self.loop.request(index)
         return False
 
@@ -250,6 +277,8 @@ class PlaybackController(QtCore.QObject):
         """The target shows something else now (the reference): drop outstanding requests."""
         self.wanted = None
         self.shown = None
+        self._deferred = False
+        self._settle.stop()
         if self.preview is not None:
             self.preview = None            # the caller puts other points into the view
             self.previewEnded.emit()

@@ -94,7 +94,11 @@ def check_preview(window, demo, reference_frames, before):
     assert "approximation" in window.timeline.frame_label.toolTip()
 
 
-def test_scrubbing_draws_the_proxy_frame_first_and_the_full_frame_replaces_it(big, qtbot, demo, reference_frames):
+def test_scrubbing_draws_the_proxy_frame_first_and_the_full_frame_replaces_it(big, qtbot, demo, reference_frames,
+                                                                              monkeypatch):
+    from dtviewer.app import timeline
+
+    monkeypatch.setattr(timeline, "SCRUB_SETTLE_MS", 60_000)      # the slider never rests in this test
     window = big
     pb, view, slider = window.playback, window.right, window.timeline.slider
     before = np.asarray(view.points).copy()                  # the reference (pose -1)
@@ -104,10 +108,13 @@ def test_scrubbing_draws_the_proxy_frame_first_and_the_full_frame_replaces_it(bi
     try:
         end = drag_to(qtbot, slider, [3, 6, 9])
         check_preview(window, demo, reference_frames, before)
+        # held and moving: no full frame is asked for (it would queue the frame the drag stops on
+        # behind one it passed); the release asks for the one it rests on
+        assert pb.loop._pending is None and pb.session.solves == 0
     finally:
         gate.release()
     qtbot.mouseRelease(slider, Qt.MouseButton.LeftButton, pos=end)
-    qtbot.waitUntil(lambda: pb.shown == 9, timeout=20000)
+    qtbot.waitUntil(lambda: pb.shown == 9, timeout=20000)     # asked for by the release (nothing else would)
     assert pb.preview is None and not view.previewing
     np.testing.assert_allclose(np.asarray(view.points), reference_frames[9], rtol=0, atol=1e-9)
     qtbot.waitUntil(lambda: view.idle, timeout=5000)
