@@ -263,3 +263,59 @@ def _alive(pid: int) -> bool:
         return Path(f"/proc/{pid}/stat").read_text().split(")")[1].split()[0] != "Z"
     except OSError:
         return False
+
+
+def _small_shm(monkeypatch, tmp_path, free: int):
+    """The memory file system stood for by ``tmp_path/shm`` with ``free`` bytes free (statvfs's
+    answer), the system's temporary folder by ``tmp_path/tmp``."""
+    import os
+    import tempfile
+
+    from dtviewer.core import factor_process
+
+    shm, tmp = tmp_path / "shm", tmp_path / "tmp"
+    shm.mkdir()
+    tmp.mkdir()
+    monkeypatch.setattr(factor_process, "SHM", str(shm))
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp))
+    real = os.statvfs
+
+    def statvfs(path):
+        st = real(path)
+        if os.path.abspath(path) != str(shm):
+            return st
+        return os.statvfs_result((st.f_bsize, 1, st.f_blocks, free, free, st.f_files, st.f_ffree, st.f_favail,
+                                  st.f_flag, st.f_namemax))
+
+    monkeypatch.setattr(os, "statvfs", statvfs)
+    return shm, tmp
+
+
+@pytest.mark.parametrize("room", [True, False])
+def test_the_poses_go_through_the_temporary_folder_when_the_memory_one_has_no_room(scene, tmp_path, monkeypatch,
+                                                                                   room):
+    """/dev/shm without room for the poses and a margin (Docker's is 64 MB; here statvfs says it
+    has exactly their bytes free): the poses are handed over through the system's temporary folder
+    and the export writes the same bytes as with room, where they go through /dev/shm."""
+    from dtviewer.core import factor_process
+    from dtviewer.core.progress import run
+
+    poses = scene[2]
+    free = poses.nbytes + poses.nbytes // 4 + factor_process._SHM_SPARE + (0 if room else -1)
+    shm, tmp = _small_shm(monkeypatch, tmp_path, free)
+    hold = tmp_path / "hold"
+    hold.mkdir()
+    monkeypatch.setenv("DTVIEWER_TEST_EXPORT_HOLD", f"export:1@{hold}")
+    work = _child_export(scene, tmp_path / "out")
+    _until_held(work, hold)
+    used, unused = (shm, tmp) if room else (tmp, shm)
+    (folder,) = used.glob("dtviewer-export-*")
+    assert sorted(p.name for p in folder.iterdir()) == ["poses.npy"] and not list(unused.iterdir())
+    (hold / "release").write_text("")
+    files = run(work)
+    assert [p.name for p in files] == [f"{n}.obj" for n in scene[3]] + ["manifest.json"]
+    assert not list(shm.iterdir()) and not list(tmp.iterdir())
+    monkeypatch.delenv("DTVIEWER_TEST_EXPORT_HOLD")
+    monkeypatch.setattr(factor_process, "SHM", str(tmp_path / "none"))         # no memory file system
+    run(_child_export(scene, tmp_path / "plain"))
+    assert _snapshot(tmp_path / "out") == _snapshot(tmp_path / "plain")

@@ -130,3 +130,44 @@ def test_a_child_started_ahead_gives_the_same_factor(tube):
     T = Transfer((V, F), None, source=(V, F), factorize=c)
     assert isinstance(T._factor, ShippedFactor) and c.proc is None
     np.testing.assert_array_equal(T.poses(poses), Transfer((V, F), None, source=(V, F)).poses(poses))
+
+
+@fast
+@pytest.mark.parametrize("room", [True, False])
+def test_the_matrix_goes_through_the_temporary_folder_when_the_memory_one_has_no_room(tmp_path, monkeypatch,
+                                                                                      room):
+    """/dev/shm (statvfs's answer) without room for the matrix and the factor's estimated arrays:
+    the child's folder is in the system's temporary folder, and the factor is the same."""
+    import os
+    import tempfile
+
+    import scipy.sparse as sp
+
+    shm, tmp = tmp_path / "shm", tmp_path / "tmp"
+    shm.mkdir()
+    tmp.mkdir()
+    monkeypatch.setattr(factor_process, "SHM", str(shm))
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp))
+    n = 50
+    K = sp.diags([np.full(n - 1, -1.0), np.full(n, 4.0), np.full(n - 1, -1.0)], [-1, 0, 1], format="csc")
+    need = factor_process._factor_bytes(K)
+    need += need // 4 + factor_process._SHM_SPARE
+    real = os.statvfs
+
+    def statvfs(path):
+        st = real(path)
+        if os.path.abspath(path) != str(shm):
+            return st
+        free = need if room else need - 1
+        return os.statvfs_result((st.f_bsize, 1, st.f_blocks, free, free, st.f_files, st.f_ffree, st.f_favail,
+                                  st.f_flag, st.f_namemax))
+
+    monkeypatch.setattr(os, "statvfs", statvfs)
+    made, mkdtemp = [], tempfile.mkdtemp
+    monkeypatch.setattr(tempfile, "mkdtemp", lambda **kw: made.append(mkdtemp(**kw)) or made[-1])
+    factor = run(factorize_in_child(K))
+    assert [os.path.dirname(p) for p in made] == [str(shm if room else tmp)]
+    assert isinstance(factor, ShippedFactor)
+    B = np.arange(n, dtype=float)
+    assert np.abs(factor.solve(B) - Factor(K).solve(B)).max() <= 1e-9 * np.abs(B).max()
+    assert not list(shm.iterdir()) and not list(tmp.iterdir())

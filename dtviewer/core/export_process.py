@@ -262,10 +262,12 @@ def export_in_child(out: str | os.PathLike, target, poses: np.ndarray, frame_nam
         # the poses (the biggest input: 630 MB for 48 frames of 550 k vertices) go through a private
         # file, in memory where there is one, that the child maps: pickled, they would hold this
         # process's interpreter for their copy (0.6 s there) and take their size twice
-        root = _temp_root()
-        _remove_stale(root, _PREFIX)
+        poses = np.asarray(poses, np.float64)
+        root = _temp_root(poses.nbytes)          # the system's temporary folder when that has no room
+        for stale_root in {root, _temp_root(0), tempfile.gettempdir()}:
+            _remove_stale(stale_root, _PREFIX)
         arrays = Path(tempfile.mkdtemp(prefix=f"{_PREFIX}{os.getpid()}-", dir=root))     # mode 0700
-        _save(arrays, "poses", np.asarray(poses, np.float64))
+        _save(arrays, "poses", poses)
         proc = ctx.Process(target=CHILD, args=(child_end, str(folder), target, str(arrays / "poses.npy"),
                                                list(frame_names), prepare, kwargs), daemon=True, name="dtviewer-export")
         try:

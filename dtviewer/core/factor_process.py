@@ -174,10 +174,41 @@ CHILD = _child_main
 _PREFIX = "dtviewer-factor-"
 
 
-def _temp_root() -> str:
-    """Where the private folder goes: the memory file system when there is one (no disk traffic)."""
-    shm = "/dev/shm"
-    return shm if os.path.isdir(shm) and os.access(shm, os.W_OK) else tempfile.gettempdir()
+#: the memory file system, where the private folders go when it has room for them
+SHM = "/dev/shm"
+#: room kept free in :data:`SHM` beyond what a folder holds: a quarter of it, and this many bytes
+#: (other programs use it too; a full one makes their writes fail)
+_SHM_SPARE = 16 * 2**20
+
+
+def _free_bytes(root: str) -> int:
+    st = os.statvfs(root)
+    return st.f_bavail * st.f_frsize
+
+
+def _temp_root(nbytes: int = 0) -> str:
+    """Where a private folder of ``nbytes`` goes: the memory file system (no disk traffic) when
+    there is one with room for them (and a margin), else the system's temporary folder -- a small
+    ``/dev/shm`` (Docker gives 64 MB) would otherwise fail an export the output disk has room for."""
+    shm = SHM
+    if os.path.isdir(shm) and os.access(shm, os.W_OK):
+        try:
+            if _free_bytes(shm) >= nbytes + nbytes // 4 + _SHM_SPARE:
+                return shm
+        except OSError:
+            pass
+    return tempfile.gettempdir()
+
+
+#: the factor's arrays, estimated from the matrix's (fill-in of a Cholesky factor of these
+#: matrices, twice: the forward and the backward substitution's rows)
+_FACTOR_FILL = 8
+
+
+def _factor_bytes(K: sp.spmatrix) -> int:
+    """The bytes of the matrix's arrays and (an estimate) of the factor's the child writes back."""
+    entry = K.data.itemsize + K.indices.itemsize
+    return K.nnz * entry * (1 + 2 * _FACTOR_FILL) + K.indptr.nbytes * 3
 
 
 def _remove_stale(root: str, prefix: str = _PREFIX) -> None:
@@ -250,7 +281,7 @@ class ChildFactorization:
         t0 = time.perf_counter()
         try:
             K = sp.csc_matrix(K)
-            root = _temp_root()
+            root = _temp_root(_factor_bytes(K))
             _remove_stale(root)
             self.folder = Path(tempfile.mkdtemp(prefix=f"{_PREFIX}{os.getpid()}-", dir=root))   # mode 0700
             for name, a in (("K_data", K.data), ("K_indices", K.indices), ("K_indptr", K.indptr),
