@@ -3,7 +3,7 @@
 Run under an X display::
 
     xvfb-run -a -s "-screen 0 1920x1080x24" python benchmarks/bench_timeline.py [--frames 90] [--scrubs 40] [--seconds 3] [--canvas image|gl|both]
-        [--mesh camel --subdivide 5]
+        [--mesh camel --subdivide 5] [--runs 3]
 
 ``--mesh NAME`` (``horse``/``camel`` from the shared data, or an OBJ path) with ``--subdivide S``
 (tests/meshes.py ``subdivide``; ``camel`` by 5: 1.1 M triangles) measures a big mesh instead: it
@@ -22,6 +22,14 @@ Figures:
   cached (precompute off) -> the frame on screen in the target view (painted, and the
   event-loop pass that flushes it to the X server over)
   (median and 90th percentile over ``--scrubs`` jumps; goal 50 ms);
+- on a big target (``--mesh``; the target view has an interaction proxy), the same uncached
+  scrub split in two: slider moved -> *something* on screen (the proxy-level preview,
+  :mod:`dtviewer.core.proxy_transfer`) and -> the full frame on screen, for jumps (``setValue``)
+  and for a drag (the slider held, moved frame to frame, each step waiting for its first picture;
+  then released, waiting for the full frame), ``--runs`` times with the cache emptied before
+  each, alternating with the baseline in the same window: the same scrubs without the preview
+  (``PlaybackController.previews = False``: the code before it, every picture a full frame);
+  medians over all jumps, and each run's median;
 - scrub, cached: the same once every frame is cached;
 - playback at 30 fps and at 120 fps requested (the maximum), frames cached:
   distinct frames put on screen per second over ``--seconds`` (goal >= 30);
@@ -56,6 +64,8 @@ def main(argv=None) -> int:
                          "one after the other in this run (default, with their ratio)")
     ap.add_argument("--mesh", default=None, help="a big mesh instead of horse -> camel (see above)")
     ap.add_argument("--subdivide", type=int, default=1)
+    ap.add_argument("--runs", type=int, default=3,
+                    help="with --mesh: uncached-scrub runs per mode (preview on / off), alternating")
     args = ap.parse_args(argv)
     big = args.mesh is not None
     if big and "--frames" not in " ".join(argv or __import__("sys").argv):
@@ -127,9 +137,15 @@ def main(argv=None) -> int:
         # is over (the paint flushed to the X server; for the GL canvas, after the window's swap)
         renders: list[tuple[float, int | None]] = []
 
+        previews: list[tuple[float, int | None]] = []       # the same for the proxy-level previews
+        drawn: list[tuple[float, int]] = []                  # (time, index) a full frame went into the view
+        pb.frameDrawn.connect(lambda i: drawn.append((time.perf_counter(), i)))
+
         def presented():
-            shown = pb.shown
+            shown, preview = pb.shown, pb.preview
             QtCore.QTimer.singleShot(0, lambda: renders.append((time.perf_counter(), shown)))
+            if preview is not None and view.previewing:
+                QtCore.QTimer.singleShot(0, lambda: previews.append((time.perf_counter(), preview)))
 
         view.presented.connect(presented)
 
@@ -158,6 +174,83 @@ def main(argv=None) -> int:
                 out.append(next(t for t, s in renders[n:] if s == k) - t0)
             return out
 
+        def first_drawn(k, n_r, n_p):
+            """Time the first picture of frame ``k`` (full or preview) was on screen, after the
+            ``n_r``-th full and ``n_p``-th preview stamps; None if none yet."""
+            ts = [t for t, s in renders[n_r:] if s == k] + [t for t, s in previews[n_p:] if s == k]
+            return min(ts) if ts else None
+
+        def empty_cache():
+            spin_until(lambda: pb.shown == pb.wanted or pb.wanted is None, timeout=600)
+            pb.session.cache.clear()
+            pb.session.normals.clear()
+
+        def scrub_split(frames) -> dict:
+            """Uncached scrubs with the preview on and off (the baseline), alternating runs."""
+            out = {m: {"first": [], "full": [], "drag": [], "drag_full": [], "runs": []} for m in ("on", "off")}
+            for r in range(args.runs):
+                for mode in (("on", "off") if r % 2 == 0 else ("off", "on")):
+                    pb.previews = mode == "on"
+                    rec = out[mode]
+                    # jumps: slider set to an uncached frame
+                    empty_cache()
+                    firsts = []
+                    for k in frames:
+                        n_r, n_p = len(renders), len(previews)
+                        t0 = time.perf_counter()
+                        win.timeline.slider.setValue(int(k))
+                        spin_until(lambda: any(s == k for _, s in renders[n_r:]), timeout=600)
+                        full = next(t for t, s in renders[n_r:] if s == k) - t0
+                        firsts.append(first_drawn(k, n_r, n_p) - t0)
+                        rec["first"].append(firsts[-1])
+                        rec["full"].append(full)
+                    rec["runs"].append(statistics.median(firsts))
+                    # a drag: held, frame to frame, each step until its first picture; then released
+                    empty_cache()
+                    slider = win.timeline.slider
+                    slider.setSliderDown(True)
+                    # every frame once, ending on one other than the frame shown before (whose
+                    # stale ``shown`` would otherwise stamp its first present as its full frame)
+                    order = [int(k) for k in list(frames[1:]) + [frames[0]]]
+                    for k in order:
+                        n_r, n_p, n_d = len(renders), len(previews), len(drawn)
+                        t0 = time.perf_counter()
+                        slider.setValue(k)
+                        spin_until(lambda: first_drawn(k, n_r, n_p) is not None, timeout=600)
+                        rec["drag"].append(first_drawn(k, n_r, n_p) - t0)
+                    # the last step's full frame (from that step's move), after the release
+                    slider.setSliderDown(False)
+                    spin_until(lambda: any(i == order[-1] for _, i in drawn[n_d:]), timeout=600)
+                    t_draw = next(t for t, i in drawn[n_d:] if i == order[-1])
+                    spin_until(lambda: any(t > t_draw and s == order[-1] for t, s in renders[n_r:]), timeout=600)
+                    rec["drag_full"].append(next(t for t, s in renders[n_r:] if t > t_draw and s == order[-1]) - t0)
+            pb.previews = True
+            # the proxy frame's own cost, on the GUI thread
+            cost = []
+            for k in frames[:10]:
+                t0 = time.perf_counter()
+                pb.session.proxy_frame(int(k))
+                cost.append(time.perf_counter() - t0)
+            out["proxy_frame"] = cost
+            # the full pose's cost for the ratio (same thread, same load), and the preview's distance
+            # from the full frame at the proxy vertices its triangles use
+            full = []
+            for k in frames[:3]:
+                t0 = time.perf_counter()
+                pb.session.transfer.pose(poses.vertices[int(k)])
+                full.append(time.perf_counter() - t0)
+            out["full_pose"] = full
+            px = view.proxy
+            used = np.zeros(px.n_vertices, bool)
+            used[px.faces.ravel()] = True
+            diag = float(np.linalg.norm(np.ptp(camel.vertices, axis=0)))
+            dist = [np.linalg.norm(pb.session.proxy_frame(k) - X[px.vertex_map], axis=1)[used] / diag
+                    for k, X in pb.session.cache.items()]
+            out["distance"] = (float(np.mean([d.mean() for d in dist])), float(max(d.max() for d in dist)), len(dist))
+            out["proxy"] = (view.proxy.n_vertices, view.proxy.n_faces)
+            out["proxy_build_s"] = pb.session.proxy_transfer.build_seconds
+            return out
+
         rng = np.random.default_rng(0)
         pb.precompute = False
         st.set_correspondence(corr)
@@ -167,7 +260,11 @@ def main(argv=None) -> int:
         spin_until(lambda: not win.neutral_panel.busy, timeout=600 if big else 60)
         spin_until(lambda: all(getattr(v, "idle", True) for v in win.views.values()), timeout=600)
         jumps = rng.permutation(args.frames)[: args.scrubs]
-        uncached = scrub(jumps)
+        split = None
+        if big:
+            spin_until(pb.preview_ready, timeout=600)       # the proxy-level transfer is built
+            split = scrub_split(jumps)
+        uncached = scrub(jumps) if split is None else split["on"]["full"]
         assert pb.session.solves >= len(jumps)
         # cache everything, then scrub and play
         pb.precompute = True
@@ -217,7 +314,7 @@ def main(argv=None) -> int:
             rebuild(T.pose(poses.vertices[k]), poses.vertices[k])
             sync.append(time.perf_counter() - t0)
         result = dict(screen=screen, build_s=pb.session.build_seconds, uncached=uncached, cached=cached, sync=sync,
-                      fps30=fps30, fps_max=fps_max, rebuild_fps=rebuild_fps)
+                      fps30=fps30, fps_max=fps_max, rebuild_fps=rebuild_fps, split=split)
         win.shutdown()
         win.close()
         win.deleteLater()
@@ -237,6 +334,27 @@ def main(argv=None) -> int:
     for canvas, r in results.items():
         print(f"-- canvas {canvas} (transfer factorized in {r['build_s']:.2f} s on the worker); {r['screen']}")
         print(f"scrub, uncached     : {ms(r['uncached'])}   (goal 50 ms)")
+        sp = r["split"]
+        if sp is not None:
+            on, off = sp["on"], sp["off"]
+            print(f"  proxy {sp['proxy'][0]} vertices, {sp['proxy'][1]} triangles; its transfer built in "
+                  f"{sp['proxy_build_s']:.2f} s; a proxy frame costs {ms(sp['proxy_frame'])} on the GUI thread, "
+                  f"the full pose {ms(sp['full_pose'])} ({statistics.median(sp['full_pose']) / statistics.median(sp['proxy_frame']):.1f}x)")
+            print(f"  preview vs full frame at the proxy's vertices: mean {100 * sp['distance'][0]:.3f} %, "
+                  f"max {100 * sp['distance'][1]:.3f} % of the diagonal ({sp['distance'][2]} frames)")
+            print(f"  uncached jump -> first picture : {ms(on['first'])}  (preview; goal 100 ms)")
+            print(f"  uncached jump -> full frame    : {ms(on['full'])}")
+            print(f"  baseline (no preview), jump    : {ms(off['first'])}  (the full frame is the first picture)")
+            print(f"  drag step -> first picture     : {ms(on['drag'])}  (slider held)")
+            print(f"  baseline drag step             : {ms(off['drag'])}")
+            print(f"  drag, last step -> full frame  : {ms(on['drag_full'])}; baseline {ms(off['drag_full'])}")
+            print(f"  per-run medians, jump -> first picture: preview "
+                  f"{', '.join(f'{1000 * x:.1f}' for x in on['runs'])} ms; baseline "
+                  f"{', '.join(f'{1000 * x:.1f}' for x in off['runs'])} ms")
+            print(f"  ratio baseline/preview, first picture: jump "
+                  f"{statistics.median(off['first']) / statistics.median(on['first']):.2f}x, drag "
+                  f"{statistics.median(off['drag']) / statistics.median(on['drag']):.2f}x; full frame "
+                  f"{statistics.median(on['full']) / statistics.median(off['full']):.2f} of the baseline's time")
         print(f"scrub, cached       : {ms(r['cached'])}")
         print(f"baseline scrub      : {ms(r['sync'])}   (solve on the GUI thread + actor rebuild)")
         print(f"playback @30 fps    : {r['fps30']:5.1f} frames/s on screen (goal >= 30)")
