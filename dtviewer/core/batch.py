@@ -521,10 +521,16 @@ def pair_inputs(task: PairTask) -> tuple[dict, list]:
     return hashes, poses
 
 
+#: options added after jobs were first run, with the value every run before them had: an option
+#: at that value is left out of a pair's key, so the pairs finished before it keep their key (a
+#: rerun after an upgrade skips them instead of redoing them); any other value is in the key
+_LATER_OPTIONS = {"keep_cuts": False, "up_axis": "y"}
+
+
 def pair_key(hashes: dict, poses: list, options: dict) -> str:
     """What makes a pair's outputs: input hashes and options (a change re-runs the pair)."""
-    if options.get("keep_cuts") is False:     # the outputs of pairs run before the option are still these
-        options = {k: v for k, v in options.items() if k != "keep_cuts"}
+    options = {k: v for k, v in options.items()
+               if not (k in _LATER_OPTIONS and type(v) is type(_LATER_OPTIONS[k]) and v == _LATER_OPTIONS[k])}
     blob = json.dumps({"version": JOB_FORMAT_VERSION, "inputs": hashes, "poses": [h for _, h in poses],
                        "options": options}, sort_keys=True)
     return hashlib.sha256(blob.encode()).hexdigest()
