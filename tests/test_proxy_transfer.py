@@ -135,3 +135,21 @@ def test_bad_proxies_are_refused(camel, camel_full):
         ProxyTransfer(camel_full, camel.faces[:10], np.zeros(camel.n_vertices, np.int64))
     with pytest.raises(TransferError, match="faces name"):
         ProxyTransfer(camel_full, camel.faces, np.arange(10))
+
+
+def test_a_vertex_only_a_degenerate_proxy_triangle_uses_moves_with_its_neighbour():
+    """Quadric clustering leaves a few zero-area triangles; a vertex only they use has no equation.
+    It follows the nearest vertex of a real triangle, so its sliver does not open into a spike (left
+    at its reference position it ended 4 % of the diagonal off at 1.1 M triangles)."""
+    V, F = cylinder(16, 12)
+    a, b = F[40, 0], F[40, 1]
+    V = np.vstack([V, (V[a] + V[b]) / 2])                     # on the edge a-b: a triangle of no area
+    extra = len(V) - 1
+    Fp = np.vstack([F, [[a, b, extra]]])
+    full = Transfer((V, F), identity_mapping(len(F)), source=(V, F))
+    pt = ProxyTransfer(full, Fp, np.arange(len(V)))
+    P = bend_twist(V, 1.2, 1.0) + [0.5, 0.0, 0.0]
+    X, Xf = pt.pose(P), full.pose(P)
+    np.testing.assert_allclose(X[:extra], Xf[:extra], rtol=0, atol=1e-9 * diag(V))   # the rest: the full transfer
+    mid = (Xf[a] + Xf[b]) / 2                                   # where the edge's midpoint went
+    assert np.linalg.norm(X[extra] - mid) <= 0.02 * diag(V) < np.linalg.norm(Xf[extra] - mid)

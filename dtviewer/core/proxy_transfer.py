@@ -14,7 +14,8 @@ references), the nearest whose normal is within 60 degrees of the proxy triangle
 all when none is).  So it is driven by the source triangles that drive the full target there; a
 proxy triangle over an unmatched region is unmatched too and keeps its shape with the same
 ``unmatched_weight`` (the identity term, see :mod:`dtviewer.core.transfer`).  On a proxy equal to
-the full mesh every triangle takes its own pairs: the proxy transfer is the full one.
+the full mesh every triangle takes its own pairs: the proxy transfer is the full one (but for loose
+vertices, below).
 
 Placement.  The full transfer moves each part's vertex centroid by the centroid anchor's
 displacement (:meth:`~dtviewer.core.transfer.Transfer.part_displacements`).  The proxy is solved
@@ -28,6 +29,11 @@ is not translated (as in the full transfer).  On a partly matched target (some t
 unmatched, ``unmatched_weight > 0``) a part with pairs is placed as the full transfer places it:
 the median over its (sampled) pairs of the matched triangles' centroid displacements follows the
 displacement.
+
+Loose vertices.  A proxy vertex that only zero-area proxy triangles use (quadric clustering leaves
+a few) has no equation; it moves with the nearest vertex of a real triangle, so its sliver does not
+open into a spike.  (The full transfer keeps such a vertex at its reference position, moved by the
+anchor: on a proxy equal to the full mesh those vertices are the one difference.)
 
 Pins.  A pinned full vertex that is a proxy vertex pins that proxy vertex at its position; one
 that is not pins the nearest proxy vertex (in the reference), moved by the pin's displacement from
@@ -224,6 +230,21 @@ class ProxyTransfer:
             for c in np.unique(comp):
                 f = faces[comp == c]
                 self._median_parts.append((int(c), f, (Vp[f[:, 0]] + Vp[f[:, 1]] + Vp[f[:, 2]]) / 3.0))
+        # vertices only degenerate proxy triangles use (quadric clustering leaves a few slivers): no
+        # equation holds them, so they would stay at the reference and open their sliver into a
+        # spike; they follow the nearest vertex of a real triangle instead
+        from .gradients import degenerate_faces
+
+        real = np.zeros(n_comp, bool)
+        real[lab[Fp[~degenerate_faces(Vp, Fp), 0]]] = True
+        loose = used & ~real[lab]
+        self._loose = np.flatnonzero(loose)
+        self._loose_lead = np.zeros(0, np.int64)
+        if len(self._loose) and real[lab].any():
+            held = np.flatnonzero(real[lab])
+            self._loose_lead = held[cKDTree(Vp[held]).query(Vp[self._loose])[1]]
+        else:
+            self._loose = np.zeros(0, np.int64)
         self.build_seconds = time.perf_counter() - t0
         yield Progress("proxy-transfer", steps, steps, f"proxy transfer built in {self.build_seconds:.2f} s")
 
@@ -288,6 +309,8 @@ class ProxyTransfer:
             shift[c] = d[c] - np.partition(moved.T, len(f) // 2, axis=1)[:, len(f) // 2]
         shift[~self._translate] = 0.0
         X += shift[self._labels]
+        if len(self._loose):
+            X[self._loose] = self.vertices[self._loose] + (X[self._loose_lead] - self.vertices[self._loose_lead])
         if cp is not None:          # pins land exactly where asked
             X[self._pin_vertices] = cp
         return X
