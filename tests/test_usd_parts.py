@@ -23,7 +23,7 @@ from dtviewer.core.usd import PART_MARKER, _process_start, tidy_usd_parts, write
 from meshes import bend_twist, cylinder  # noqa: E402
 
 #: the child: write a sequence, and stop for good once the layer is in the staging folder (just
-#: before it is copied to the output), saying so in a file; the parent then kills it
+#: before it is renamed to the output), saying so in a file; the parent then kills it
 CHILD = textwrap.dedent("""
     import sys, time
     from pathlib import Path
@@ -32,16 +32,12 @@ CHILD = textwrap.dedent("""
     from meshes import bend_twist, cylinder
     import dtviewer.core.usd as usd
 
-    real = usd.atomic_write
-
-    def held(path, mode="w", **kw):
-        if Path(path).name == usd.PART_MARKER:       # the staging folder's marker: written
-            return real(path, mode, **kw)
-        Path(sys.argv[2]).write_text("in the copy")  # the output: never
+    def held(written, path):
+        Path(sys.argv[2]).write_text("before the rename")   # the output: never
         while True:
             time.sleep(60)
 
-    usd.atomic_write = held
+    usd.move_into_place = held
     V, F = cylinder(8, 6)
     frames = np.stack([bend_twist(V, 0.1 * k, 0.05 * k) for k in range(1, 4)])
     usd.write_usd_sequence(sys.argv[1], F, frames, ["a", "b", "c"])
@@ -57,7 +53,7 @@ def _killed_writer(out: Path, tmp_path: Path) -> Path:
         deadline = time.monotonic() + 120          # a bound on a stuck child, not a timing assert
         while not ready.exists():
             assert proc.poll() is None, proc.stderr.read().decode()
-            assert time.monotonic() < deadline, "the child did not reach the copy"
+            assert time.monotonic() < deadline, "the child did not reach the rename"
             time.sleep(0.02)
         parts = [p for p in out.parent.iterdir() if p.name.endswith(".usd-part")]
         assert len(parts) == 1, sorted(p.name for p in out.parent.iterdir())

@@ -113,6 +113,26 @@ def atomic_write(path: str | os.PathLike, mode: str = "w", **kwargs) -> Iterator
         raise
 
 
+def move_into_place(written: str | os.PathLike, path: str | os.PathLike) -> Path:
+    """Move ``written``, a complete file another writer made (USD's layer export) in a folder on
+    ``path``'s file system, to ``path`` by a rename: synced first, given the usual mode, the folder
+    synced after.  A reader sees the old file or the new one; no copy is made, so the disk needs
+    room for the file once.  Errors are :class:`OutputError` naming ``path``; on one, ``written``
+    is left for its writer to remove."""
+    written, path = Path(written), Path(path)
+    if path.is_dir():
+        raise OutputError(f"{path}: is a folder; give a file name.")
+    try:
+        with open(written, "rb") as fh:
+            os.fsync(fh.fileno())
+        os.chmod(written, 0o666 & ~_UMASK)
+        os.replace(written, path)
+    except OSError as exc:
+        raise _as_output_error(exc, path) from None
+    _fsync_dir(path.parent)
+    return path
+
+
 def _umask() -> int:
     mask = os.umask(0)
     os.umask(mask)

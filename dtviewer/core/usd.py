@@ -33,10 +33,10 @@ root chooses between
 Having both in one file without a variant would deform twice (blendshapes on
 top of points that are already posed).
 
-The layer is written to a temporary file and moved into place with
-:mod:`dtviewer.core.atomic`, so a reader never sees a partial file.  USD writes it first into a
-hidden staging folder beside the output (``.<file>.<pid>-<random>.usd-part`` holding the marker
-file :data:`PART_MARKER`); one left by a killed process is removed by the next write into that
+USD writes the layer into a hidden staging folder beside the output (on its disk), and it is renamed
+into place (:func:`dtviewer.core.atomic.move_into_place`), so a reader never sees a partial file and
+the disk needs room for the layer once.  The staging folder (``.<file>.<pid>-<random>.usd-part``,
+holding the marker file :data:`PART_MARKER`) is removed after the rename; one left by a killed process is removed by the next write into that
 folder, or by :func:`tidy_usd_parts` (only folders with the marker of a process that no longer runs,
 holding nothing but what dtviewer puts there).
 """
@@ -54,7 +54,7 @@ from typing import Sequence
 
 import numpy as np
 
-from .atomic import FLOAT32_MAX, atomic_write
+from .atomic import FLOAT32_MAX, atomic_write, move_into_place
 from .errors import DtviewerError
 from .meshio import VertexNormals
 from .names import text_name, unique_identifiers, usd_identifier
@@ -340,16 +340,31 @@ def _build(path: Path, F, V, base, names, fps, normals, bs, meters_per_unit, roo
         # USD picks the file format from the suffix: .usda text, .usdc / .usd crate
         suffix = path.suffix.lower()
         staging = Path(tmp) / ("layer" + (".usda" if suffix == ".usda" else ".usdc"))
-        if not layer.Export(str(staging)):
-            raise UsdError(f"{path}: USD could not write the layer (into the temporary folder {tmp}: is "
-                           "the disk full?)")
-        # copied in pieces: a big layer is not held a second time in memory as bytes
-        with open(staging, "rb") as src, atomic_write(path, "wb") as fh:
-            shutil.copyfileobj(src, fh, 1 << 24)
+        try:
+            written = layer.Export(str(staging))
+        except Exception as exc:    # pxr's Tf.ErrorException: the write failed (a full disk)
+            raise UsdError(f"{path}: USD could not write the layer ({_usd_reason(exc)}); free space on its "
+                           "disk, or write to another.") from None
+        if not written:
+            raise UsdError(f"{path}: USD could not write the layer (is the disk full?); free space on its "
+                           "disk, or write to another.")
+        # renamed, not copied: the staging folder is on the output's file system, so the disk needs
+        # room for the layer once (a copy took twice its size); the rename is the atomic step
+        move_into_place(staging, path)
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
     yield Progress("export", frames + 1, frames + 1, path.name)
     return path
+
+
+def _usd_reason(exc: BaseException) -> str:
+    """The reason in a pxr error's text (its first error, "... : 'Error occurred writing file: No
+    space left on device'"; those after it follow from it), without USD's internal file and line."""
+    lines = [line.strip() for line in str(exc).splitlines() if line.strip()]
+    text = lines[0] if lines else type(exc).__name__
+    if " : " in text:
+        text = text.rsplit(" : ", 1)[1]
+    return text.strip(" '\"")[:300]
 
 
 def _part_folder(path: Path) -> Path:
