@@ -113,3 +113,24 @@ def test_a_failure_midway_leaves_the_previous_export_whole(scene, tmp_path, monk
     with pytest.raises(OSError):
         run(export_rig_sequence(out, target.faces, rig, W * 0.5, V, names, "ply", force=True))
     assert {p.name: p.read_bytes() for p in out.iterdir()} == before
+
+
+@pytest.mark.parametrize("fmt", export.FORMATS)
+def test_no_frames_is_the_same_export_error_in_every_format(tmp_path, fmt):
+    """The rig GLB of 0 frames was an internal ValueError (a zero-size reduction for its bounds);
+    every format now refuses it as export_sequence does, and nothing is written."""
+    from meshes import cylinder
+
+    V, F = cylinder(8, 6)
+    B = np.zeros((2,) + V.shape)
+    B[0, :5, 2] = 0.1
+    B[1, 5:9, 0] = 0.1
+    rig = TargetBasis(V, B, ["a", "b"])
+    out = tmp_path / "o"
+    with pytest.raises(ExportError) as info:
+        run(export_rig_sequence(out, F, rig, np.zeros((0, 2)), np.zeros((0, len(V), 3)), [], fmt))
+    assert str(info.value) == "no frames to export; nothing was written. Give at least one pose."
+    with pytest.raises(ExportError) as plain:        # the message of a plain export
+        run(export.export_sequence(tmp_path / "p", np.zeros((0, len(V), 3)), F, [], fmt))
+    assert str(plain.value) == str(info.value)
+    assert sorted(p.name for p in tmp_path.iterdir()) == []

@@ -150,6 +150,8 @@ def export_rig_sequence(outdir: str | os.PathLike | StagedOutput, target_faces: 
     rig = _with_text_names(rig)
     if fmt not in export.FORMATS:
         raise export.ExportError(f"unknown export format {fmt!r}; choose one of {', '.join(export.FORMATS)}")
+    if not names:     # as export_sequence refuses it, for every format (the rig GLB's bounds need a frame)
+        raise export.ExportError("no frames to export; nothing was written. Give at least one pose.")
     if W.ndim != 2 or W.shape != (len(names), rig.K):
         raise export.ExportError(f"weights have shape {W.shape}; expected ({len(names)}, {rig.K})")
     if V.ndim != 3 or V.shape != (len(names),) + rig.neutral.shape:
