@@ -319,3 +319,130 @@ def test_the_poses_go_through_the_temporary_folder_when_the_memory_one_has_no_ro
     monkeypatch.setattr(factor_process, "SHM", str(tmp_path / "none"))         # no memory file system
     run(_child_export(scene, tmp_path / "plain"))
     assert _snapshot(tmp_path / "out") == _snapshot(tmp_path / "plain")
+
+
+_CALLER = """
+import sys
+import numpy as np
+from meshes import bend_twist, cylinder
+from slow_work import locked_factorize
+from dtviewer.core.export_process import export_in_child
+from dtviewer.core.meshio import Mesh
+
+V, F = cylinder(10, 8)
+source, target = Mesh(V, F, name="src"), Mesh(V * [1.0, 1.4, 1.4], F, name="tgt")
+poses = np.stack([bend_twist(V, a, a / 2) for a in (0.2, 0.4, 0.6, 0.8)])
+for item in export_in_child(sys.argv[1], target, poses, [f"walk-{i}" for i in range(1, 5)], fmt="obj",
+                            prepare=((target, None), dict(source=source, factorize=locked_factorize))):
+    pass
+"""
+
+
+def test_the_child_dies_with_its_caller_and_the_next_export_cleans_up(scene, tmp_path):
+    """A caller killed (SIGKILL) while its child is inside a factorization that keeps the child's
+    interpreter locked for hours: the kernel ends the child (it does not go on, orphaned, holding
+    the folder's lock); the next export into the folder takes over its lock, removes its staging
+    folder and the dead caller's private folder, and writes the export."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+    from pathlib import Path
+
+    from dtviewer.core.factor_process import _temp_root
+    from dtviewer.core.progress import run
+
+    tests = Path(__file__).parent
+    out, started, stamps = tmp_path / "out", tmp_path / "started", tmp_path / "stamps"
+    env = dict(os.environ, DTVIEWER_TEST_LOCKED_STARTED=str(started), DTVIEWER_TEST_LOCKED_LENGTH="44",
+               DTVIEWER_TEST_LOCKED_STAMPS=str(stamps),
+               PYTHONPATH=os.pathsep.join([str(tests.parent), str(tests), str(tests / "gui")]))
+    caller = subprocess.Popen([sys.executable, "-c", _CALLER, str(out)], env=env)
+    child = None
+    try:
+        t0 = time.monotonic()
+        while not started.exists():
+            assert caller.poll() is None, "the caller ended before its child's factorization"
+            assert time.monotonic() - t0 < 300, "the child never started its factorization"
+            time.sleep(0.05)
+        child = int(started.read_text())
+        assert _alive(child) and (out / ".dtviewer.lock").exists()
+        private = list(Path(_temp_root()).glob(f"dtviewer-export-{caller.pid}-*"))
+        assert len(private) == 1
+        os.kill(caller.pid, signal.SIGKILL)
+        caller.wait()
+        t0 = time.monotonic()
+        while _alive(child) and time.monotonic() - t0 < 60:
+            time.sleep(0.05)
+        assert not _alive(child), "the child outlived its caller"
+        assert not stamps.exists()                       # its locked call never ended
+        left = sorted(p.name for p in out.iterdir())
+        assert left[0] == ".dtviewer-staging-" + left[0].split("-", 2)[2] and left[1:] == [".dtviewer.lock"]
+        files = run(_child_export(scene, out))
+        assert sorted(p.name for p in out.iterdir()) == sorted(p.name for p in files) == \
+            sorted([f"{n}.obj" for n in scene[3]] + ["manifest.json"])
+        assert not private[0].exists()
+    finally:
+        if caller.poll() is None:
+            caller.kill()
+            caller.wait()
+        if child is not None and _alive(child):
+            os.kill(child, signal.SIGKILL)
+
+
+_WATCHED = """
+import os, sys, time
+import multiprocessing as mp
+
+
+def child(parent, started):
+    sys.platform = "darwin"                      # as where there is no parent-death signal
+    from dtviewer.core.export_process import _die_with
+
+    _die_with(parent)
+    open(started, "w").write(str(os.getpid()))
+    while True:
+        time.sleep(0.01)
+
+
+if __name__ == "__main__":
+    proc = mp.get_context("spawn").Process(target=child, args=(os.getpid(), sys.argv[1]), daemon=True)
+    proc.start()
+    proc.join()
+"""
+
+
+def test_where_there_is_no_parent_death_signal_a_thread_watches_the_caller(tmp_path):
+    """Not Linux: the child's thread sees its caller gone (``os.getppid()`` changes) and ends it."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+    from pathlib import Path
+
+    script, started = tmp_path / "caller.py", tmp_path / "started"
+    script.write_text(_WATCHED)
+    env = dict(os.environ, PYTHONPATH=str(Path(__file__).parent.parent))
+    caller = subprocess.Popen([sys.executable, str(script), str(started)], env=env)
+    child = None
+    try:
+        t0 = time.monotonic()
+        while not started.exists() or not started.read_text():
+            assert caller.poll() is None and time.monotonic() - t0 < 300
+            time.sleep(0.05)
+        child = int(started.read_text())
+        assert _alive(child)
+        os.kill(caller.pid, signal.SIGKILL)
+        caller.wait()
+        t0 = time.monotonic()
+        while _alive(child) and time.monotonic() - t0 < 60:
+            time.sleep(0.05)
+        assert not _alive(child), "the child outlived its caller"
+    finally:
+        if caller.poll() is None:
+            caller.kill()
+            caller.wait()
+        if child is not None and _alive(child):
+            os.kill(child, signal.SIGKILL)

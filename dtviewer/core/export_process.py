@@ -29,6 +29,18 @@ While the child works between two messages (its start, the factorization, a batc
 generator yields the last item again about every :data:`POLL_SECONDS`, so a cancel acts within
 that time.
 
+The child dies with its caller: a viewer killed (SIGKILL, a crash, the out-of-memory killer)
+does not leave it computing and holding the output folder's lock.  On Linux the kernel kills it
+(``PR_SET_PDEATHSIG``, as :mod:`dtviewer.commands._calls` does for its child), inside CHOLMOD's
+call too; elsewhere a thread of the child polls ``os.getppid()`` (it acts between two steps that
+release the interpreter).  What a killed child leaves -- the output folder's lock (``flock``: no
+longer held), its staging folder, and the private folder of the poses -- is removed by the next
+export into that folder (:class:`~dtviewer.core.atomic.StagedOutput` takes over a lock nobody
+holds and removes the leftovers of killed runs; the private folders of dead callers are removed
+at the next export's start).  The parent-death signal is tied to the thread that started the
+child: the thread that runs :func:`export_in_child`, which outlives the child (the generator ends
+it).
+
 ``$DTVIEWER_TEST_EXPORT_HOLD`` (tests only), ``STEP@FOLDER``: the child stops before sending the
 message of ``STEP`` (``commit``, ``committed``, or ``PHASE:DONE`` of a progress item, e.g.
 ``export:1``), writes ``FOLDER/held`` (``PID STEP``) and waits until ``FOLDER/release`` exists.
@@ -37,6 +49,9 @@ message of ``STEP`` (``commit``, ``committed``, or ``PHASE:DONE`` of a progress 
 from __future__ import annotations
 
 import os
+import signal
+import sys
+import threading
 import time
 import traceback
 from pathlib import Path
@@ -57,6 +72,10 @@ HOLD_ENV = "DTVIEWER_TEST_EXPORT_HOLD"
 PHASE = "process"
 #: the private folder of the poses handed to the child (followed by the caller's pid)
 _PREFIX = "dtviewer-export-"
+#: prctl's option: the signal this process gets when its parent ends (Linux)
+_PR_SET_PDEATHSIG = 1
+#: seconds between two looks at the parent, where the kernel cannot watch it (not Linux)
+_PARENT_POLL_SECONDS = 0.5
 
 
 class ExportProcessError(RuntimeError):
@@ -82,6 +101,31 @@ class FramePositions:
 
 # ---------------------------------------------------------------------------
 # the child
+
+
+def _die_with(parent: int) -> None:
+    """End this process when ``parent`` (the caller's pid) ends: the kernel's SIGKILL on Linux,
+    else a daemon thread that polls ``os.getppid()``."""
+    if sys.platform.startswith("linux"):
+        try:
+            import ctypes
+
+            ok = ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_PDEATHSIG, signal.SIGKILL) == 0
+        except (OSError, AttributeError):
+            ok = False
+        if ok:
+            if os.getppid() != parent:          # the caller died before the line above
+                os._exit(128 + signal.SIGKILL)
+            return
+
+    def watch() -> None:
+        while os.getppid() == parent:
+            time.sleep(_PARENT_POLL_SECONDS)
+        os._exit(128 + signal.SIGKILL)
+
+    if os.getppid() != parent:
+        os._exit(128 + signal.SIGKILL)
+    threading.Thread(target=watch, name="dtviewer-export-parent", daemon=True).start()
 
 
 class _Stopped(BaseException):
@@ -137,10 +181,12 @@ class _StepOutput(StagedOutput):
         return files
 
 
-def _child_main(conn, out: str, target, poses_path: str, frame_names, prepare, kwargs) -> None:
+def _child_main(conn, out: str, target, poses_path: str, frame_names, prepare, kwargs, parent: int) -> None:
     """The child: the export of :func:`export_in_child`, each item told (see the module docstring),
     the poses read from ``poses_path`` (``.npy``, mapped); ends with ``("done", files)``,
-    ``("error", exception or None, traceback, summary)`` or, told to stop, nothing."""
+    ``("error", exception or None, traceback, summary)`` or, told to stop, nothing; it dies with
+    ``parent`` (the caller's pid)."""
+    _die_with(parent)
     from . import export
     from .transfer import Transfer
     from .transfer_export import export_transfer_iter, planned_names
@@ -269,7 +315,8 @@ def export_in_child(out: str | os.PathLike, target, poses: np.ndarray, frame_nam
         arrays = Path(tempfile.mkdtemp(prefix=f"{_PREFIX}{os.getpid()}-", dir=root))     # mode 0700
         _save(arrays, "poses", poses)
         proc = ctx.Process(target=CHILD, args=(child_end, str(folder), target, str(arrays / "poses.npy"),
-                                               list(frame_names), prepare, kwargs), daemon=True, name="dtviewer-export")
+                                               list(frame_names), prepare, kwargs, os.getpid()),
+                           daemon=True, name="dtviewer-export")
         try:
             proc.start()
         finally:
