@@ -108,3 +108,44 @@ def test_the_range_checks_hand_their_largest_coordinates_to_the_precision_warnin
     assert np.array_equal(handed[0], np.abs(frames).max(axis=(1, 2)))
     assert [str(w.message) for w in caught if issubclass(w.category, DtviewerWarning)] == \
         [str(w.message) for w in alone]
+
+
+def _warning_texts(fn):
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        fn()
+    return [str(w.message) for w in caught if issubclass(w.category, DtviewerWarning)]
+
+
+@pytest.mark.parametrize("dtype", [np.float64, np.float32])
+def test_the_precision_check_with_a_stray_vertex_does_not_copy_the_frames(dtype, monkeypatch):
+    """With a vertex no face uses, the check measured the used vertices of a copy of every frame
+    (V[:, used]): the poses' size again at the export's peak. It now takes them a few frames at a
+    time; the warning is the one measured on the used vertices alone."""
+    import tracemalloc
+
+    monkeypatch.setattr(export, "_BOX_CHUNK", 1 << 21, raising=False)   # 2 MiB a time: many chunks, the last short
+    V, F = cylinder(60, 40)                        # 2 460 vertices
+    frames = 1200
+    shrink = np.linspace(1.0, 0.02, frames)        # the last frame the smallest: the one the warning names
+    P = np.empty((frames, len(V) + 1, 3), dtype)
+    P[:, :-1] = V[None] * shrink[:, None, None] + 3.0e3
+    P[:, -1] = 1.0e9                               # no face uses it
+    names = [f"f{i}" for i in range(frames)]
+    used = np.arange(len(V))
+    expected = _warning_texts(lambda: export.warn_precision(P[:, used], names, "obj"))
+    assert len(expected) == 1 and f"pose 'f{frames - 1}'" in expected[0]
+    tracemalloc.start()
+    try:
+        got = _warning_texts(lambda: export.warn_precision(P, names, "obj", faces=F))
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert got == expected
+    assert P.nbytes > 4 * export._BOX_CHUNK
+    assert peak < 3 * export._BOX_CHUNK < P.nbytes / 4, (peak, P.nbytes)   # before: more than P.nbytes
+    # near the origin no frame warns, with the stray vertex or without
+    Q = P.copy()
+    Q[:, :-1] -= 3.0e3
+    assert _warning_texts(lambda: export.warn_precision(Q, names, "obj", faces=F)) == [] == \
+        _warning_texts(lambda: export.warn_precision(Q[:, used], names, "obj"))

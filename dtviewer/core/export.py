@@ -180,24 +180,28 @@ def warn_precision(vertices: np.ndarray, names: Sequence[str], fmt: str,
     V = np.asarray(vertices)
     if fmt not in ("obj", "ply", "glb", "usd", "usda") or V.size == 0:
         return
+    box = None
     if faces is not None:
         used = np.zeros(V.shape[1], bool)
         used[np.asarray(faces, np.int64).ravel()] = True
         if used.any() and not used.all():
-            V, largest = V[:, used], None
+            box = _used_box(V, used)           # not V[:, used]: a copy of every frame
+            largest = np.maximum(box[1].max(axis=1), -box[0].min(axis=1))    # of the used vertices
     if largest is None:
         big = np.maximum(V.max(axis=(1, 2)), -V.min(axis=(1, 2)))  # (frames,), contiguous reductions
     else:
         big = np.asarray(largest, np.float64)
     rounding = np.spacing(big.astype(np.float32)).astype(np.float64) / 2
-    # a lower bound of each frame's diagonal, the distance between two vertices far apart in the
-    # first frame: when even it keeps the rounding under the limit, no frame needs its bounding box
-    # (whose per-axis reductions cost more than the rest of this check)
-    a, b = int(np.argmin(V[0, :, 0])), int(np.argmax(V[0, :, 0]))
-    apart = np.linalg.norm(V[:, a] - V[:, b], axis=1)
-    if (rounding <= PRECISION_WARNING * apart).all():
-        return
-    lo, hi = V.min(axis=1), V.max(axis=1)                          # (frames, 3)
+    if box is None:
+        # a lower bound of each frame's diagonal, the distance between two vertices far apart in the
+        # first frame: when even it keeps the rounding under the limit, no frame needs its bounding
+        # box (whose per-axis reductions cost more than the rest of this check)
+        a, b = int(np.argmin(V[0, :, 0])), int(np.argmax(V[0, :, 0]))
+        apart = np.linalg.norm(V[:, a] - V[:, b], axis=1)
+        if (rounding <= PRECISION_WARNING * apart).all():
+            return
+        box = V.min(axis=1), V.max(axis=1)                         # (frames, 3)
+    lo, hi = box
     diag = np.linalg.norm(hi - lo, axis=1)
     with np.errstate(divide="ignore", invalid="ignore"):
         share = np.where(diag > 0, rounding / diag, 0.0)
@@ -207,6 +211,25 @@ def warn_precision(vertices: np.ndarray, names: Sequence[str], fmt: str,
                       f"{diag[i]:.3g} across, and {fmt} stores float32, which rounds them by up to "
                       f"{rounding[i]:.2g} ({100 * share[i]:.2g} % of the mesh's size). Export --format npz "
                       "(float64), or move the meshes near the origin.", DtviewerWarning, stacklevel=3)
+
+
+#: bytes of frames :func:`_used_box` copies at a time
+_BOX_CHUNK = 1 << 24
+
+
+def _used_box(V: np.ndarray, used: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(lo, hi)``, each ``(frames, 3)``: every frame's bounding box over the vertices ``used``
+    marks (the same values as ``V[:, used].min(axis=1)`` and ``.max(axis=1)``), taken a few frames at
+    a time, so at most about :data:`_BOX_CHUNK` bytes are copied at once, not the whole sequence."""
+    rows = np.flatnonzero(used)
+    step = max(1, _BOX_CHUNK // max(1, len(rows) * 3 * V.itemsize))
+    lo = np.empty((len(V), 3), V.dtype)
+    hi = np.empty((len(V), 3), V.dtype)
+    for s in range(0, len(V), step):
+        X = V[s:s + step, rows]
+        lo[s:s + step] = X.min(axis=1)
+        hi[s:s + step] = X.max(axis=1)
+    return lo, hi
 
 
 def export_sequence(outdir: str | os.PathLike | StagedOutput, vertices: np.ndarray, faces: np.ndarray,
