@@ -350,6 +350,8 @@ class PlaybackController(QtCore.QObject):
         self.sessionReady.emit()
 
     def _failed(self, failure) -> None:
+        # the previewed frame will not come: the approximation does not stay on screen as a result
+        self._end_preview()
         self.failed.emit(failure)
 
 
@@ -463,6 +465,7 @@ class TimelinePanel(ReportsFailures, QtWidgets.QWidget):
         self.playback.sessionReady.connect(self._session_ready)
         self.playback.previewDrawn.connect(lambda i: self.sync(self.current()))
         self.playback.frameDrawn.connect(lambda i: self.sync(self.current()))
+        self.playback.previewEnded.connect(lambda: self.sync(self.current()))
         ev = state.events
         ev.meshes.connect(self.meshes_changed)
         ev.view.connect(self._view_changed)

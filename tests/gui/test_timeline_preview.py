@@ -204,3 +204,24 @@ def test_new_pins_build_a_new_proxy_transfer_that_holds_them(big, qtbot, demo):
     window.state.undo()
     qtbot.waitUntil(lambda: pb.session is not None and pb.preview_ready(), timeout=30000)
     assert pb.session.proxy_transfer is old
+
+
+def test_a_frame_that_cannot_be_solved_takes_its_preview_off(big, qtbot, dialogs, monkeypatch):
+    window = big
+    pb, view = window.playback, window.right
+    session = pb.session
+    solve = session.compute
+
+    def compute(index):
+        if index == 5:
+            raise ValueError("frame 5 cannot be solved (a test's failure)")
+        return solve(index)
+
+    monkeypatch.setattr(session, "compute", compute)
+    window.timeline.slider.setValue(5)
+    assert pb.preview == 5 and view.previewing
+    qtbot.waitUntil(lambda: pb.preview is None, timeout=20000)
+    assert any("frame 5 cannot be solved" in text for _, text in window.errors)     # reported
+    assert not view.previewing and not window.timeline.frame_label.text().endswith("(preview)")
+    qtbot.waitUntil(lambda: view.idle, timeout=5000)           # the full mesh (the last full frame) again
+    assert view.actor.GetVisibility() and 5 not in session.cache
