@@ -153,3 +153,18 @@ def test_a_vertex_only_a_degenerate_proxy_triangle_uses_moves_with_its_neighbour
     np.testing.assert_allclose(X[:extra], Xf[:extra], rtol=0, atol=1e-9 * diag(V))   # the rest: the full transfer
     mid = (Xf[a] + Xf[b]) / 2                                   # where the edge's midpoint went
     assert np.linalg.norm(X[extra] - mid) <= 0.02 * diag(V) < np.linalg.norm(Xf[extra] - mid)
+
+
+@pytest.mark.filterwarnings("ignore::UserWarning")
+@pytest.mark.parametrize("far", [5.0, 50.0])
+def test_a_target_vertex_no_face_uses_does_not_move_the_preview(far):
+    # the full transfer makes such a vertex a part of its own: it must not weigh on the proxy part's
+    # placement (it did: 4.9e-3 of the diagonal at x = 5, 6.0e-2 at x = 50, on a rigid pose)
+    from dtviewer.core.meshio import Mesh
+
+    V, F = cylinder(16, 12)
+    target = Mesh(np.vstack([V * [1.0, 1.3, 1.3], [far, 0.0, 0.0]]), F, name="t")
+    full = Transfer(target, identity_mapping(len(F)), source=Mesh(V, F, name="s"))
+    pt = ProxyTransfer(full, F, np.arange(len(V)))                 # the proxy is the whole surface
+    for P in (V @ rotation([0.0, 0.0, 1.0], 0.6).T + [0.3, -0.2, 0.1], bend_twist(V)):
+        assert np.abs(pt.pose(P) - full.pose(P)[: len(V)]).max() <= 1e-9 * diag(V)

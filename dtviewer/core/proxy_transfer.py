@@ -183,7 +183,10 @@ class ProxyTransfer:
         lab = T._layout.labels if T._weld is None else T._layout.labels[T._weld.inverse]
         self._labels = lab                                          # (p,) proxy part of each vertex
         n_comp = len(T._layout.translate)
-        full_pos = full._mesh.vertices + full._origin               # what the full centroids average
+        # what the full parts' centroids average: the vertices their faces use (a vertex no face
+        # uses is a part of its own in the full transfer, so it must not weigh on a proxy part)
+        full_used = np.flatnonzero(np.bincount(full._mesh.faces.ravel(), minlength=full._mesh.n_vertices))
+        full_pos = full._mesh.vertices[full_used] + full._origin
         used = np.zeros(len(Vp), bool)                              # each full vertex stands with the
         used[Fp.ravel()] = True                                     # nearest proxy vertex a face uses
         on_faces = np.flatnonzero(used)
