@@ -130,12 +130,16 @@ def child(case: str, s: int, coarse_above: int | None = None) -> dict:
         T.pose(P)
         times.append(time.perf_counter() - t0)
     phases["pose"] = {"seconds": sorted(times)[1], "peak_gib": _peak_gib()}
-    # per pose in a sequence (what `dtviewer transfer` runs): two of the transfer's batches
+    # per pose in a sequence (what `dtviewer transfer` runs): two of the transfer's batches, the
+    # second time (the first one's buffers are fresh memory, which a long sequence pays once)
     if hasattr(T, "batch_size"):
         count = 2 * T.batch_size()
-        t0 = time.perf_counter()
-        drain(T.sequence(P[None] + np.zeros((count, 1, 1))))
-        phases["sequence_pose"] = {"seconds": (time.perf_counter() - t0) / count, "poses": count}
+        Ps = P[None] + np.zeros((count, 1, 1))
+        for _ in range(2):
+            t0 = time.perf_counter()
+            drain(T.sequence(Ps))
+            seconds = (time.perf_counter() - t0) / count
+        phases["sequence_pose"] = {"seconds": seconds, "poses": count}
     return {"case": case, "s": s, "source_triangles": src.n_faces, "target_triangles": tgt.n_faces,
             "backend": T.backend, "phases": phases}
 
