@@ -110,3 +110,21 @@ def test_blocked_per_triangle_steps_give_the_whole_arrays_values(camel, monkeypa
     assert whole[1][7] and not whole[1][8]
     for a, b in zip(projected_blocks(V, F), whole[2]):
         np.testing.assert_array_equal(a, b)
+
+
+def test_a_supernodal_factor_solves_at_least_two_poses_a_batch(camel, rng, monkeypatch):
+    monkeypatch.setattr(linalg, "SUPERNODAL_FROM", 1000)
+    T = Transfer(camel, None, source=camel)
+    assert T._factor.supernodal
+    T.BATCH_BYTES = 1                                       # the memory budget alone would give 1
+    assert T.batch_size() == 2
+    assert [b[:2] for b in T.sequence_batches(5)] == [(0, 2), (2, 4), (4, 5)]
+    P = camel.vertices + 0.01 * bbox_diagonal(camel.vertices) * rng.standard_normal((3, *camel.vertices.shape))
+    from dtviewer.core.progress import run
+
+    one_by_one = np.stack([T.pose(p) for p in P])
+    assert np.abs(run(T.sequence(P)) - one_by_one).max() <= 1e-12 * bbox_diagonal(camel.vertices)
+    monkeypatch.setattr(linalg, "SUPERNODAL_FROM", 10**9)
+    S = Transfer(camel, None, source=camel)
+    S.BATCH_BYTES = 1
+    assert not S._factor.supernodal and S.batch_size() == 1

@@ -132,6 +132,11 @@ class Factor:
         self._multi: dict = {}
         self.refactor(K)
 
+    @property
+    def supernodal(self) -> bool:
+        """Whether this is CHOLMOD's supernodal factorization."""
+        return self.backend == "cholmod" and self._supernodal
+
     def _full(self, K: sp.spmatrix) -> sp.csc_matrix:
         K = sp.csc_matrix(K)
         if self._lower:

@@ -1084,11 +1084,14 @@ class Transfer:
     def batch_size(self) -> int:
         """Poses per batch of :meth:`sequence`: :attr:`BATCH`, or fewer so that one batch's buffers
         (right-hand sides, source poses and normals, solved vertices: about ``24 (2 n + n_s + m_s)``
-        bytes per pose) stay within :attr:`BATCH_BYTES` (a 1.4 M-unknown target: 2 poses)."""
+        bytes per pose) stay within :attr:`BATCH_BYTES` (a 1.4 M-unknown target: 2 poses).  With a
+        supernodal factor at least 2: its solve of 6 columns costs little more than of 3 (1.4 M
+        unknowns: 0.36 s against 0.29 s), so two poses together cost 0.18 s each instead of 0.29 s."""
         n_s = self.source.n_vertices if self.source is not None else 0
         per_pose = 24 * (len(self._layout.free) + self.target.n_vertices + n_s + len(self._src_corners[0])
                          if self.source is not None else 1)
-        return max(1, min(self.BATCH, int(self.BATCH_BYTES // max(per_pose, 1))))
+        floor = 2 if getattr(self._factor, "supernodal", False) else 1
+        return max(floor, min(self.BATCH, int(self.BATCH_BYTES // max(per_pose, 1))))
 
     def sequence_batches(self, total: int) -> list[tuple[int, int, bool]]:
         """How :meth:`sequence` solves ``total`` poses: its batches ``(start, stop, multi)``, poses
