@@ -51,10 +51,10 @@ from __future__ import annotations
 
 import argparse
 import os
-import statistics
 import time
 
 import numpy as np
+from _gui import StallProbe, open_viewer, spinner, stall_medians, viewer_idle
 from _util import machine
 
 
@@ -67,14 +67,12 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     modes = args.modes.split(",")
 
-    import tempfile
     from types import SimpleNamespace
 
-    from PySide6 import QtCore, QtWidgets
+    from PySide6 import QtWidgets
 
     from bench_gui import big_meshes
     from bench_timeline import bends
-    from dtviewer.app.main_window import MainWindow
     from dtviewer.core.factor_process import ShippedFactor
     from dtviewer.core.meshio import PoseSequence
 
@@ -85,41 +83,21 @@ def main(argv=None) -> int:
     corr = SimpleNamespace(pairs=np.repeat(np.arange(mesh.n_faces)[:, None], 2, axis=1),
                            deformed=mesh.vertices.copy(), report={}, params={})
 
-    win = MainWindow(state_dir=tempfile.mkdtemp())
-    win.ask_on_close = False
-    win.interactive = False
-    win.resize(1400, 820)
-    win.show()
-    app.processEvents()
+    win = open_viewer(app)
     st, pb = win.state, win.playback
     pb.precompute = False
     st.set_mesh("source", mesh)
     st.set_mesh("target", mesh)
     st.set_poses(poses, [])
 
-    waker = QtCore.QTimer()
-    waker.start(5)
-
-    def spin_until(cond, timeout=1800.0):
-        end = time.monotonic() + timeout
-        while not cond() and time.monotonic() < end:
-            app.processEvents(QtCore.QEventLoop.ProcessEventsFlag.WaitForMoreEvents)
-        if not cond():
-            raise SystemExit("timed out")
-
-    def idle():
-        return not win.neutral_panel.busy and all(getattr(v, "idle", True) for v in win.views.values())
+    spin_until = spinner(app, 5, 1800.0)
 
     os.environ["DTVIEWER_PROCESS_ABOVE"] = str(10 * mesh.n_faces)
     st.set_correspondence(corr)                       # the first build (not measured)
     spin_until(lambda: pb.session is not None)
-    spin_until(idle)
+    spin_until(lambda: viewer_idle(win))
 
-    ticks: list[float] = []
-    probe = QtCore.QTimer()
-    probe.setTimerType(QtCore.Qt.TimerType.PreciseTimer)
-    probe.timeout.connect(lambda: ticks.append(time.perf_counter()))
-    probe.start(10)
+    probe = StallProbe(10)
     results: dict[str, list[dict]] = {m: [] for m in modes}
     weight = st.transfer_settings.unmatched_weight
     frame: dict[str, np.ndarray] = {}
@@ -128,13 +106,12 @@ def main(argv=None) -> int:
             os.environ["DTVIEWER_PROCESS_ABOVE"] = "0" if mode == "process" else str(10 * mesh.n_faces)
             weight += 0.001                           # new inputs: a new session (the identity map
             spin_until(lambda: True)                  # matches every triangle, so the same system)
-            ticks.clear()
+            probe.ticks.clear()
             t0 = time.perf_counter()
             st.set_transfer_settings(unmatched_weight=weight)
             spin_until(lambda: pb.session is not None and pb.session.unmatched_weight == weight)
             t1 = time.perf_counter()
-            stamps = [t0] + [t for t in ticks if t0 <= t <= t1] + [t1]
-            gaps = np.diff(stamps)
+            stamps, gaps = probe.gaps(t0, t1)
             child = pb.session.factor if isinstance(pb.session.factor, ShippedFactor) else None
             results[mode].append(dict(stall=float(gaps.max()), long=float(gaps[gaps > 0.1].sum()),
                                       wall=t1 - t0, child=child is not None))
@@ -146,20 +123,14 @@ def main(argv=None) -> int:
                   + (f" (in a child: {child.child_seconds:.2f} s factorizing, {child.ship_seconds:.2f} s "
                      "with the start and the arrays)" if child is not None else " (on the worker thread)"),
                   flush=True)
-            spin_until(idle)
+            spin_until(lambda: viewer_idle(win))
     probe.stop()
     win.shutdown()
     win.close()
 
     print(f"machine: {machine()}; load {os.getloadavg()[0]:.2f} {os.getloadavg()[1]:.2f} {os.getloadavg()[2]:.2f}")
     print(f"{mesh.name}: {mesh.n_vertices} vertices, {mesh.n_faces} triangles (source and target, identity map)")
-    med = {}
-    for mode, rs in results.items():
-        med[mode] = {k: statistics.median(r[k] for r in rs) for k in ("stall", "long", "wall")}
-        m = med[mode]
-        print(f"{mode:8s}: longest stall median {1000 * m['stall']:7.1f} ms "
-              f"({', '.join(str(round(1000 * r['stall'])) for r in rs)}), gaps > 100 ms {m['long']:.2f} s, "
-              f"build {m['wall']:.2f} s  ({len(rs)} runs)")
+    med = stall_medians(results, "build")
     if "thread" in frame and "process" in frame:
         from dtviewer.core.meshio import bbox_diagonal
 

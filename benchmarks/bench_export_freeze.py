@@ -47,12 +47,12 @@ from __future__ import annotations
 
 import argparse
 import os
-import statistics
 import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
+from _gui import StallProbe, open_viewer, spinner, stall_medians, viewer_idle
 from _util import machine
 
 
@@ -68,12 +68,11 @@ def main(argv=None) -> int:
 
     from types import SimpleNamespace
 
-    from PySide6 import QtCore, QtWidgets
+    from PySide6 import QtWidgets
 
     from bench_gui import big_meshes
     from bench_timeline import bends
     from dtviewer.app import export_dialog
-    from dtviewer.app.main_window import MainWindow
     from dtviewer.core.meshio import PoseSequence
 
     app = QtWidgets.QApplication.instance() or QtWidgets.QApplication([])
@@ -85,41 +84,21 @@ def main(argv=None) -> int:
     # the dialog factorizes on its own (the timeline's factor is not reused)
     export_dialog.ExportDialog.current_transfer = lambda self: None
 
-    win = MainWindow(state_dir=tempfile.mkdtemp())
-    win.ask_on_close = False
-    win.interactive = False
-    win.resize(1400, 820)
-    win.show()
-    app.processEvents()
+    win = open_viewer(app)
     st, pb = win.state, win.playback
     pb.precompute = False
     st.set_mesh("source", mesh)
     st.set_mesh("target", mesh)
     st.set_poses(poses, [])
 
-    waker = QtCore.QTimer()
-    waker.start(5)
-
-    def spin_until(cond, timeout=3600.0):
-        end = time.monotonic() + timeout
-        while not cond() and time.monotonic() < end:
-            app.processEvents(QtCore.QEventLoop.ProcessEventsFlag.WaitForMoreEvents)
-        if not cond():
-            raise SystemExit("timed out")
-
-    def idle():
-        return not win.neutral_panel.busy and all(getattr(v, "idle", True) for v in win.views.values())
+    spin_until = spinner(app, 5, 3600.0)
 
     os.environ["DTVIEWER_PROCESS_ABOVE"] = str(10 * mesh.n_faces)
     st.set_correspondence(corr)                       # the timeline's build (not measured)
     spin_until(lambda: pb.session is not None)
-    spin_until(idle)
+    spin_until(lambda: viewer_idle(win))
 
-    ticks: list[float] = []
-    probe = QtCore.QTimer()
-    probe.setTimerType(QtCore.Qt.TimerType.PreciseTimer)
-    probe.timeout.connect(lambda: ticks.append(time.perf_counter()))
-    probe.start(10)
+    probe = StallProbe(10)
     results: dict[str, list[dict]] = {m: [] for m in modes}
     root = Path(tempfile.mkdtemp(prefix="bench-export-"))
     written: dict[str, dict[str, bytes]] = {}
@@ -134,15 +113,14 @@ def main(argv=None) -> int:
             d.folder.setText(str(out))
             d.extras.setChecked(False)
             spin_until(lambda: True)
-            ticks.clear()
+            probe.ticks.clear()
             t0 = time.perf_counter()
             d.export_button.click()
             spin_until(lambda: not d.exporter.busy)
             t1 = time.perf_counter()
             if d.outcome != "done":
                 raise SystemExit(f"{mode}: {d.status.text()}")
-            stamps = [t0] + [t for t in ticks if t0 <= t <= t1] + [t1]
-            gaps = np.diff(stamps)
+            stamps, gaps = probe.gaps(t0, t1)
             results[mode].append(dict(stall=float(gaps.max()), long=float(gaps[gaps > 0.1].sum()), wall=t1 - t0))
             at = stamps[int(np.argmax(gaps))] - t0
             print(f"run {run + 1} {mode:8s}: longest stall {1000 * gaps.max():7.1f} ms (from {at:.2f} s), gaps > 100 ms "
@@ -151,7 +129,7 @@ def main(argv=None) -> int:
             if run == 0:
                 written[mode] = {p.name: p.read_bytes() for p in sorted(out.iterdir())}
             d.close()
-            spin_until(idle)
+            spin_until(lambda: viewer_idle(win))
     probe.stop()
     win.shutdown()
     win.close()
@@ -159,13 +137,7 @@ def main(argv=None) -> int:
     print(f"machine: {machine()}; load {os.getloadavg()[0]:.2f} {os.getloadavg()[1]:.2f} {os.getloadavg()[2]:.2f}")
     print(f"{mesh.name}: {mesh.n_vertices} vertices, {mesh.n_faces} triangles (source and target, identity map), "
           f"{n} frames")
-    med = {}
-    for mode, rs in results.items():
-        med[mode] = {k: statistics.median(r[k] for r in rs) for k in ("stall", "long", "wall")}
-        m = med[mode]
-        print(f"{mode:8s}: longest stall median {1000 * m['stall']:7.1f} ms "
-              f"({', '.join(str(round(1000 * r['stall'])) for r in rs)}), gaps > 100 ms {m['long']:.2f} s, "
-              f"export {m['wall']:.2f} s  ({len(rs)} runs)")
+    med = stall_medians(results, "export")
     if "thread" in written and "process" in written:
         print(f"files of the two modes byte for byte equal: {written['thread'] == written['process']} "
               f"({len(written['thread'])} files)")

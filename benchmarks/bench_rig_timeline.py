@@ -28,6 +28,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _gui import open_viewer, spinner  # noqa: E402
 from _util import machine, screen_report  # noqa: E402
 
 
@@ -41,7 +42,6 @@ def main(argv=None) -> int:
     ap.add_argument("--rounds", type=int, default=2, help="free / rig alternations")
     args = ap.parse_args(argv)
 
-    import tempfile
     from dataclasses import replace
     from types import SimpleNamespace
 
@@ -51,7 +51,6 @@ def main(argv=None) -> int:
     sys.path.insert(0, str(Path(__file__).resolve().parent))
     import bench_subspace as bs          # its scene builders (parses no options when imported like this)
 
-    from dtviewer.app.main_window import MainWindow
     from dtviewer.core.meshio import Mesh, PoseSequence
     from dtviewer.core.subspace import build_target_rig
     from dtviewer.demos import face
@@ -71,12 +70,7 @@ def main(argv=None) -> int:
     poses = PoseSequence(srig.evaluate(W), [f"f{k:03d}" for k in range(args.frames)], [None] * args.frames)
     corr = SimpleNamespace(pairs=mapping, deformed=source.vertices, report={})
 
-    win = MainWindow(state_dir=tempfile.mkdtemp(), persistent=False)
-    win.ask_on_close = False
-    win.interactive = False
-    win.resize(1400, 900)
-    win.show()
-    app.processEvents()
+    win = open_viewer(app, 900, persistent=False)
     screen = screen_report(win)
     st = win.state
     st.set_mesh("source", source)
@@ -88,15 +82,7 @@ def main(argv=None) -> int:
     renders: list[tuple[float, int | None]] = []
     win.right.presented.connect(lambda: QtCore.QTimer.singleShot(0, lambda s=pb.shown: renders.append(
         (time.perf_counter(), s))))
-    waker = QtCore.QTimer()
-    waker.start(2)
-
-    def spin_until(cond, timeout=120.0):
-        end = time.monotonic() + timeout
-        while not cond() and time.monotonic() < end:
-            app.processEvents(QtCore.QEventLoop.ProcessEventsFlag.WaitForMoreEvents)
-        if not cond():
-            raise SystemExit("timed out")
+    spin_until = spinner(app, 2, 120.0)
 
     def scrub(frames) -> list[float]:
         out = []
