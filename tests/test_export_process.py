@@ -446,3 +446,28 @@ def test_where_there_is_no_parent_death_signal_a_thread_watches_the_caller(tmp_p
             caller.wait()
         if child is not None and _alive(child):
             os.kill(child, signal.SIGKILL)
+
+
+def test_a_childs_exception_travels_pickled_or_as_its_text():
+    """child_error_message, what both child entry points (the export's, the worker's) send: the
+    exception itself when it pickles, else None; its traceback and its one-line summary either way."""
+    import pickle
+
+    from dtviewer.core.errors import child_error_message
+
+    def raised(exc):
+        try:
+            raise exc
+        except BaseException as e:  # noqa: BLE001
+            return e
+
+    plain = raised(ValueError("bad frame 3"))
+    kind, sent, tb, summary = child_error_message(plain)
+    assert (kind, sent, summary) == ("error", plain, "ValueError: bad frame 3")
+    assert tb.startswith("Traceback") and tb.endswith("ValueError: bad frame 3\n")
+    assert isinstance(pickle.loads(pickle.dumps(sent)), ValueError)
+
+    stuck = raised(RuntimeError("held", lambda: None))            # a lambda does not pickle
+    kind, sent, tb, summary = child_error_message(stuck)
+    assert (kind, sent) == ("error", None)
+    assert summary == f"RuntimeError: {stuck}" and tb.endswith(f"RuntimeError: {stuck}\n")

@@ -39,6 +39,8 @@ from typing import Callable
 from PySide6 import QtCore
 from PySide6.QtCore import Signal, Slot
 
+from dtviewer.core.errors import child_error_message
+
 
 @dataclass
 class Failure:
@@ -120,15 +122,7 @@ def _child_main(conn, spec: InProcess) -> None:
                 return
             conn.send(("item", item))
     except BaseException as exc:  # noqa: BLE001 - handed to the parent
-        import pickle
-
-        tb = "".join(traceback.format_exception(type(exc), exc, exc.__traceback__))
-        try:
-            pickle.dumps(exc)
-            sent = exc
-        except Exception:  # noqa: BLE001 - an exception that cannot travel: its text does
-            sent = None
-        conn.send(("error", sent, tb, f"{type(exc).__name__}: {exc}"))
+        conn.send(child_error_message(exc))
     finally:
         conn.close()
 

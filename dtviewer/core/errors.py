@@ -259,3 +259,18 @@ def report(exc: BaseException, context: str | None = None) -> ErrorReport:
     if is_user_error(exc):
         return ErrorReport(False, user_message(exc), EXIT_USER)
     return log_internal_error(exc, context)
+
+
+def child_error_message(exc: BaseException) -> tuple:
+    """What a child process sends its parent for ``exc``: ``("error", exc or None, traceback text,
+    summary)``, the exception itself when it pickles (it can travel), else None and its text does."""
+    import pickle
+    import traceback
+
+    tb = "".join(traceback.format_exception(type(exc), exc, exc.__traceback__))
+    try:
+        pickle.dumps(exc)
+        sent = exc
+    except Exception:  # noqa: BLE001 - an exception that cannot travel: its text does
+        sent = None
+    return ("error", sent, tb, f"{type(exc).__name__}: {exc}")

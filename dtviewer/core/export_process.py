@@ -53,13 +53,13 @@ import signal
 import sys
 import threading
 import time
-import traceback
 from pathlib import Path
 from typing import Sequence
 
 import numpy as np
 
 from .atomic import OutputBusy, StagedOutput
+from .errors import child_error_message
 from .progress import Progress, Work
 
 #: seconds between two items while the child works (how soon a cancel acts)
@@ -214,16 +214,8 @@ def _child_main(conn, out: str, target, poses_path: str, frame_names, prepare, k
     except _Stopped:
         pass
     except BaseException as exc:  # noqa: BLE001 - handed to the caller
-        import pickle
-
-        tb = "".join(traceback.format_exception(type(exc), exc, exc.__traceback__))
         try:
-            pickle.dumps(exc)
-            sent = exc
-        except Exception:  # noqa: BLE001 - an exception that cannot travel: its text does
-            sent = None
-        try:
-            conn.send(("error", sent, tb, f"{type(exc).__name__}: {exc}"))
+            conn.send(child_error_message(exc))
         except OSError:
             pass
     finally:
