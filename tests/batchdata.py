@@ -103,3 +103,17 @@ markers = {{ tube = "data/tube-fat.json" }}
     return {"job": job, "data": data, "source": data / "tube.obj", "targets": {"stretched": data / "stretched.obj",
                                                                              "fat": data / "fat.obj"},
             "markers": data / "tube-fat.json"}
+
+
+def slit_job(root: Path, clips=("talk",), options: str = "", character: str = "") -> Path:
+    """``root/job.toml`` for the slit grid's tests (test_transfer_cuts.slit_grid): the source
+    ``face`` and the character ``lips`` both ``face.obj``, one clip per name in ``clips`` with the
+    poses ``<name>.npz``, the output NPZ; ``options`` and ``character``: more lines for the
+    ``[options]`` and the ``[[characters]]`` tables.  Returns the job's path."""
+    lines = ["version = 1", "[options]", 'format = "npz"', options, "[sources]", 'face = "face.obj"',
+             "[[characters]]", 'name = "lips"', 'target = "face.obj"', character]
+    for clip in clips:
+        lines += ["[[clips]]", f'name = "{clip}"', 'source = "face"', f'poses = "{clip}.npz"']
+    job = root / "job.toml"
+    job.write_text("\n".join(line for line in lines if line) + "\n")
+    return job

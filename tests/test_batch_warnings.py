@@ -17,6 +17,7 @@ from dtviewer.cli import main
 from dtviewer.core import batch
 from dtviewer.core.errors import DtviewerWarning
 from dtviewer.core.meshio import write_obj
+from batchdata import slit_job
 from meshes import bend_twist
 from test_transfer_cuts import opened, slit_grid
 
@@ -213,23 +214,7 @@ def lips(tmp_path):
     for name, P in (("talk", np.stack([bend_twist(V, 0.4, 0.3), opened(V, copies)])),
                     ("shout", np.stack([opened(V, copies), bend_twist(V, 0.2, 0.1)]))):
         np.savez(tmp_path / f"{name}.npz", vertices=P, names=np.asarray(["a", "b"]))
-    (tmp_path / "job.toml").write_text("""version = 1
-[options]
-format = "npz"
-[sources]
-face = "face.obj"
-[[characters]]
-name = "lips"
-target = "face.obj"
-[[clips]]
-name = "talk"
-source = "face"
-poses = "talk.npz"
-[[clips]]
-name = "shout"
-source = "face"
-poses = "shout.npz"
-""")
+    slit_job(tmp_path, clips=("talk", "shout"))
     return tmp_path
 
 

@@ -12,6 +12,7 @@ import pytest
 
 from dtviewer.cli import main
 from dtviewer.core.meshio import bbox_diagonal, write_obj
+from batchdata import slit_job
 from meshes import bend_twist
 from test_transfer_cuts import opened, slit_grid
 
@@ -64,28 +65,9 @@ def test_transfer_keep_cuts_opens_the_slit_as_the_pose_does(lips, capsys):
     assert json.loads((root / "out" / "manifest.json").read_text())["keep_cuts"] is True
 
 
-def _job(root, options=""):
-    job = root / "job.toml"
-    job.write_text(f"""version = 1
-[options]
-format = "npz"
-{options}
-[sources]
-face = "face.obj"
-[[characters]]
-name = "lips"
-target = "face.obj"
-[[clips]]
-name = "talk"
-source = "face"
-poses = "talk.npz"
-""")
-    return job
-
-
 def test_batch_warns_and_keep_cuts_opens_the_slit(lips, capsys):
     root, P, originals, copies = lips
-    assert main(["batch", str(_job(root)), "-o", str(root / "b0"), "-q", "--workers", "1"]) == 0
+    assert main(["batch", str(slit_job(root)), "-o", str(root / "b0"), "-q", "--workers", "1"]) == 0
     err = capsys.readouterr().err
     assert err.count("move apart") == 1
     assert (f"batch: lips/talk: warning: {root / 'face.obj'}: source vertices {originals[0]}, {copies[0]} share "
@@ -96,7 +78,7 @@ def test_batch_warns_and_keep_cuts_opens_the_slit(lips, capsys):
     shut = frames(root / "b0" / "lips" / "talk")
     assert np.array_equal(shut[1][copies], shut[1][originals])
     for how, out in ((["--keep-cuts"], "b1"), ([], "b2")):
-        job = _job(root, "" if how else "keep_cuts = true")
+        job = slit_job(root, options="" if how else "keep_cuts = true")
         assert main(["batch", str(job), "-o", str(root / out), "-q", "--workers", "1", *how]) == 0
         assert "move apart" not in capsys.readouterr().err
         R = frames(root / out / "lips" / "talk")
@@ -109,7 +91,7 @@ def test_batch_warns_and_keep_cuts_opens_the_slit(lips, capsys):
 
 def test_batch_keep_cuts_must_be_true_or_false(lips, capsys):
     root = lips[0]
-    assert main(["batch", str(_job(root, 'keep_cuts = "yes"')), "-o", str(root / "b"), "-q"]) == 2
+    assert main(["batch", str(slit_job(root, options='keep_cuts = "yes"')), "-o", str(root / "b"), "-q"]) == 2
     assert "keep_cuts must be true or false" in capsys.readouterr().err
 
 
@@ -143,7 +125,7 @@ def test_batch_workers_say_their_warnings_as_the_batch_s_lines(lips, capfd):
     """A worker's warnings (here the target's seam note) come as `batch: <pair>: warning:` lines
     and in the report, not as raw Python warnings on the worker's stderr."""
     root, P, originals, copies = lips
-    assert main(["batch", str(_job(root)), "-o", str(root / "bw"), "-q", "--workers", "1"]) == 0
+    assert main(["batch", str(slit_job(root)), "-o", str(root / "bw"), "-q", "--workers", "1"]) == 0
     err = capfd.readouterr().err
     seam = [line for line in err.splitlines() if "lie exactly on another vertex" in line]
     assert seam and all(line.startswith(f"batch: lips/talk: warning: {root / 'face.obj'}: ") for line in seam)

@@ -13,6 +13,7 @@ import pytest
 from dtviewer.core.meshio import bbox_diagonal
 from dtviewer.core.subspace import (RIG_JOINED, SubspaceTransfer, TargetBasis, build_target_rig, rig_opening_cut,
                                     rig_opens_cuts)
+from batchdata import slit_job
 from meshes import bend_twist
 from test_transfer_cuts import opened, slit_grid
 
@@ -184,20 +185,7 @@ def test_batch_rig_pair_warns_as_transfer_target_basis_does(lips, capsys):
 
     root, originals, copies, P = lips
     for rig, out in (("joined-rig.npz", "b0"), ("source-rig.npz", "b1")):
-        (root / "job.toml").write_text(f"""version = 1
-[options]
-format = "npz"
-[sources]
-face = "face.obj"
-[[characters]]
-name = "lips"
-target = "face.obj"
-target_basis = "{rig}"
-[[clips]]
-name = "talk"
-source = "face"
-poses = "talk.npz"
-""")
+        slit_job(root, character=f'target_basis = "{rig}"')
         assert main(["batch", str(root / "job.toml"), "-o", str(root / out), "-q", "--workers", "1"]) == 0
         err = capsys.readouterr().err
         record = json.loads((root / out / "batch-report.json").read_text())["pairs"][0]
