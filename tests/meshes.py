@@ -139,3 +139,15 @@ def sym_grid(nx, ny, scale=1.0):
 def gidx(i, j, ny):
     """Index of grid vertex (i, j) of a grid with ``ny`` rows of cells."""
     return i * (ny + 1) + j
+
+
+def export_scene():
+    """The export tests' scene: a 10 x 8 cylinder as source, the same 1.4 times wider as target,
+    four bend-twist poses named walk-1 to walk-4.  Returns ``source Mesh, target Mesh, poses, names``."""
+    from dtviewer.core.meshio import Mesh
+
+    V, F = cylinder(10, 8)
+    source = Mesh(V, F, name="src")
+    target = Mesh(V * [1.0, 1.4, 1.4], F, name="tgt")
+    poses = np.stack([bend_twist(V, a, a / 2) for a in (0.2, 0.4, 0.6, 0.8)])
+    return source, target, poses, [f"walk-{i}" for i in range(1, 5)]

@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from meshes import bend_twist, cylinder
+from meshes import bend_twist, cylinder, export_scene
 
 
 @pytest.fixture(scope="module")
@@ -52,13 +52,7 @@ def test_sequence_batches_are_the_batches_sequence_solves(tube, batch, work, fra
 
 @pytest.fixture
 def scene():
-    from dtviewer.core.meshio import Mesh
-
-    V, F = cylinder(10, 8)
-    source = Mesh(V, F, name="src")
-    target = Mesh(V * [1.0, 1.4, 1.4], F, name="tgt")
-    poses = np.stack([bend_twist(V, a, a / 2) for a in (0.2, 0.4, 0.6, 0.8)])
-    return source, target, poses, [f"walk-{i}" for i in range(1, 5)]
+    return export_scene()
 
 
 def _child_export(scene, out, **kwargs):
@@ -323,16 +317,12 @@ def test_the_poses_go_through_the_temporary_folder_when_the_memory_one_has_no_ro
 
 _CALLER = """
 import sys
-import numpy as np
-from meshes import bend_twist, cylinder
+from meshes import export_scene
 from slow_work import locked_factorize
 from dtviewer.core.export_process import export_in_child
-from dtviewer.core.meshio import Mesh
 
-V, F = cylinder(10, 8)
-source, target = Mesh(V, F, name="src"), Mesh(V * [1.0, 1.4, 1.4], F, name="tgt")
-poses = np.stack([bend_twist(V, a, a / 2) for a in (0.2, 0.4, 0.6, 0.8)])
-for item in export_in_child(sys.argv[1], target, poses, [f"walk-{i}" for i in range(1, 5)], fmt="obj",
+source, target, poses, names = export_scene()
+for item in export_in_child(sys.argv[1], target, poses, names, fmt="obj",
                             prepare=((target, None), dict(source=source, factorize=locked_factorize))):
     pass
 """

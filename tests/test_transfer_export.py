@@ -8,21 +8,16 @@ import json
 import numpy as np
 import pytest
 
-from dtviewer.core.meshio import Mesh
 from dtviewer.core.progress import Progress, run
 from dtviewer.core.transfer import Transfer
 from dtviewer.core.transfer_export import export_transfer_iter
 
-from meshes import bend_twist, cylinder
+from meshes import export_scene
 
 
 @pytest.fixture
 def scene():
-    V, F = cylinder(10, 8)
-    source = Mesh(V, F, name="src")
-    target = Mesh(V * [1.0, 1.4, 1.4], F, name="tgt")
-    poses = np.stack([bend_twist(V, a, a / 2) for a in (0.2, 0.4, 0.6, 0.8)])
-    return source, target, poses, [f"walk-{i}" for i in range(1, 5)]
+    return export_scene()
 
 
 def test_the_export_solves_the_transfer_writes_it_and_records_it(scene, tmp_path):
