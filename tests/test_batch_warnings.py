@@ -99,6 +99,21 @@ def _two_tasks(first, second):
     return records["first"], records["second"]
 
 
+def _other_pair(started, inside, warned):
+    """The other pair's task for :func:`_two_tasks`: it sets ``started``, waits for ``inside`` (the
+    first task within its warnings block), warns its own warning, then sets ``warned``."""
+
+    @batch._with_warnings
+    def other():
+        started.set()
+        assert inside.wait(10)
+        warnings.warn("the other pair's own", DtviewerWarning)
+        warned.set()
+        return {"pair": "other"}
+
+    return other
+
+
 def test_a_pose_s_warnings_block_in_one_task_keeps_to_its_thread(tmp_path, monkeypatch):
     """load_poses reads a PLY pose inside a warnings block that records the reader's notes: in a
     Dask worker's thread the block holds that thread's warnings only; another task's warning raised
@@ -123,18 +138,10 @@ def test_a_pose_s_warnings_block_in_one_task_keeps_to_its_thread(tmp_path, monke
         seq = meshio.load_poses([tmp_path / "pose1.ply"], reference)
         return {"frames": len(seq.vertices)}
 
-    @batch._with_warnings
-    def other():
-        started.set()
-        assert inside.wait(10)
-        warnings.warn("the other pair's own", DtviewerWarning)
-        warned.set()
-        return {"pair": "other"}
-
     shown = []
     with warnings.catch_warnings():
         warnings.showwarning = lambda message, *a, **k: shown.append(str(message))
-        a, b = _two_tasks(poses, other)
+        a, b = _two_tasks(poses, _other_pair(started, inside, warned))
     note = (f"{tmp_path / 'pose1.ply'}: faces with more than three corners were triangulated "
             "(2 faces in the file became 4 triangles)")
     assert a == {"frames": 1, "warnings": [note]}
@@ -167,15 +174,7 @@ def test_a_reader_s_ignoring_block_in_one_task_silences_no_other_thread(tmp_path
         Vr, Fr = meshio._trimesh_read(tmp_path / "mesh.ply", ".ply", None)
         return {"vertices": np.abs(Vr - V).max()}
 
-    @batch._with_warnings
-    def other():
-        started.set()
-        assert inside.wait(10)
-        warnings.warn("the other pair's own", DtviewerWarning)
-        warned.set()
-        return {"pair": "other"}
-
-    a, b = _two_tasks(reader, other)
+    a, b = _two_tasks(reader, _other_pair(started, inside, warned))
     assert a == {"vertices": 0.0}
     assert b == {"pair": "other", "warnings": ["the other pair's own"]}
 
