@@ -259,6 +259,32 @@ def _alive(pid: int) -> bool:
         return False
 
 
+def _kill_and_see_the_child_end(caller, child: int) -> None:
+    """SIGKILL the ``caller`` process and check that its ``child`` ends within a minute."""
+    import os
+    import signal
+    import time
+
+    os.kill(caller.pid, signal.SIGKILL)
+    caller.wait()
+    t0 = time.monotonic()
+    while _alive(child) and time.monotonic() - t0 < 60:
+        time.sleep(0.05)
+    assert not _alive(child), "the child outlived its caller"
+
+
+def _end_both(caller, child: int | None) -> None:
+    """Leave neither the ``caller`` process nor its ``child`` running."""
+    import os
+    import signal
+
+    if caller.poll() is None:
+        caller.kill()
+        caller.wait()
+    if child is not None and _alive(child):
+        os.kill(child, signal.SIGKILL)
+
+
 def _small_shm(monkeypatch, tmp_path, free: int):
     """The memory file system stood for by ``tmp_path/shm`` with ``free`` bytes free (statvfs's
     answer), the system's temporary folder by ``tmp_path/tmp``."""
@@ -334,7 +360,6 @@ def test_the_child_dies_with_its_caller_and_the_next_export_cleans_up(scene, tmp
     the folder's lock); the next export into the folder takes over its lock, removes its staging
     folder and the dead caller's private folder, and writes the export."""
     import os
-    import signal
     import subprocess
     import sys
     import time
@@ -360,12 +385,7 @@ def test_the_child_dies_with_its_caller_and_the_next_export_cleans_up(scene, tmp
         assert _alive(child) and (out / ".dtviewer.lock").exists()
         private = list(Path(_temp_root()).glob(f"dtviewer-export-{caller.pid}-*"))
         assert len(private) == 1
-        os.kill(caller.pid, signal.SIGKILL)
-        caller.wait()
-        t0 = time.monotonic()
-        while _alive(child) and time.monotonic() - t0 < 60:
-            time.sleep(0.05)
-        assert not _alive(child), "the child outlived its caller"
+        _kill_and_see_the_child_end(caller, child)
         assert not stamps.exists()                       # its locked call never ended
         left = sorted(p.name for p in out.iterdir())
         assert left[0] == ".dtviewer-staging-" + left[0].split("-", 2)[2] and left[1:] == [".dtviewer.lock"]
@@ -374,11 +394,7 @@ def test_the_child_dies_with_its_caller_and_the_next_export_cleans_up(scene, tmp
             sorted([f"{n}.obj" for n in scene[3]] + ["manifest.json"])
         assert not private[0].exists()
     finally:
-        if caller.poll() is None:
-            caller.kill()
-            caller.wait()
-        if child is not None and _alive(child):
-            os.kill(child, signal.SIGKILL)
+        _end_both(caller, child)
 
 
 _WATCHED = """
@@ -406,7 +422,6 @@ if __name__ == "__main__":
 def test_where_there_is_no_parent_death_signal_a_thread_watches_the_caller(tmp_path):
     """Not Linux: the child's thread sees its caller gone (``os.getppid()`` changes) and ends it."""
     import os
-    import signal
     import subprocess
     import sys
     import time
@@ -424,18 +439,9 @@ def test_where_there_is_no_parent_death_signal_a_thread_watches_the_caller(tmp_p
             time.sleep(0.05)
         child = int(started.read_text())
         assert _alive(child)
-        os.kill(caller.pid, signal.SIGKILL)
-        caller.wait()
-        t0 = time.monotonic()
-        while _alive(child) and time.monotonic() - t0 < 60:
-            time.sleep(0.05)
-        assert not _alive(child), "the child outlived its caller"
+        _kill_and_see_the_child_end(caller, child)
     finally:
-        if caller.poll() is None:
-            caller.kill()
-            caller.wait()
-        if child is not None and _alive(child):
-            os.kill(child, signal.SIGKILL)
+        _end_both(caller, child)
 
 
 def test_a_childs_exception_travels_pickled_or_as_its_text():
