@@ -15,7 +15,7 @@ from dtviewer.core.subspace import (RIG_JOINED, SubspaceTransfer, TargetBasis, b
                                     rig_opens_cuts)
 from batchdata import slit_job
 from meshes import bend_twist
-from test_transfer_cuts import opened, slit_grid
+from test_transfer_cuts import opened, slit_grid, slits_grid
 
 pytestmark = pytest.mark.filterwarnings("ignore::dtviewer.core.meshio.MeshWarning")
 
@@ -206,26 +206,8 @@ def two_slits():
     """The 10 x 10 grid with two slits, the lips along row 5 and an eyelid along row 2 (columns 3
     to 5 copied, the quads above each slit using the copies).  Returns ``V, F, lips, eyelid``, each
     slit as ``(originals, copies)``."""
-    from test_transfer_cuts import N
-
-    x, y = np.meshgrid(np.arange(N, dtype=float), np.arange(N, dtype=float), indexing="ij")
-    V = np.stack([x.ravel(), y.ravel(), 0.1 * np.sin(x.ravel())], 1)
-    idx = np.arange(N * N).reshape(N, N)
-    a, b, c, d = idx[:-1, :-1], idx[1:, :-1], idx[1:, 1:], idx[:-1, 1:]
-    F = np.stack([np.stack([a, b, c], -1), np.stack([a, c, d], -1)], 2).reshape(-1, 3)
-    qi, qj = np.meshgrid(np.arange(N - 1), np.arange(N - 1), indexing="ij")
-    slits, n = [], N * N
-    for row in (5, 2):
-        above = np.repeat(((qj == row) & (qi >= 2) & (qi <= 5)).ravel(), 2)
-        originals = idx[3:6, row]
-        copies = n + np.arange(len(originals))
-        new_of = np.arange(n + len(copies))
-        new_of[originals] = copies
-        F[above] = new_of[F[above]]
-        V = np.concatenate([V, V[originals]])
-        n += len(copies)
-        slits.append((originals, copies))
-    return V, F, slits[0], slits[1]
+    V, F, (lips, eyelid) = slits_grid((5, 2))
+    return V, F, lips, eyelid
 
 
 def test_a_rig_that_opens_the_eyelid_but_not_the_lips_is_warned_of_when_the_lips_open():
@@ -262,20 +244,8 @@ def test_a_rig_that_opens_the_eyelid_but_not_the_lips_is_warned_of_when_the_lips
 def _grid_cut_along(row: int):
     """The slit grid's 10 x 10 grid with its cut along ``row`` (columns 2 to 6) instead of row 5:
     ``V, F, originals, copies``."""
-    n = 10
-    x, y = np.meshgrid(np.arange(n, dtype=float), np.arange(n, dtype=float), indexing="ij")
-    V = np.stack([x.ravel(), y.ravel(), 0.1 * np.sin(x.ravel())], 1)
-    idx = np.arange(n * n).reshape(n, n)
-    a, b, c, d = idx[:-1, :-1], idx[1:, :-1], idx[1:, 1:], idx[:-1, 1:]
-    F = np.stack([np.stack([a, b, c], -1), np.stack([a, c, d], -1)], 2).reshape(-1, 3)
-    qi, qj = np.meshgrid(np.arange(n - 1), np.arange(n - 1), indexing="ij")
-    above = np.repeat(((qj == row) & (qi >= 2) & (qi <= 5)).ravel(), 2)
-    originals = idx[3:6, row]
-    copies = n * n + np.arange(len(originals))
-    new_of = np.arange(n * n + len(copies))
-    new_of[originals] = copies
-    F[above] = new_of[F[above]]
-    return np.concatenate([V, V[originals]]), F, originals, copies
+    V, F, [(originals, copies)] = slits_grid((row,))
+    return V, F, originals, copies
 
 
 def test_a_rig_that_opens_no_cut_is_warned_of_only_where_the_map_puts_the_source_s_opening_cut():

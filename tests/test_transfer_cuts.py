@@ -23,19 +23,32 @@ def slit_grid():
     """A 10 x 10 grid (z a gentle wave) with a slit along row 5 from column 2 to 6: the slit's three
     inner vertices are copied (appended at the end) and the quads above the slit use the copies, so
     the slit's ends are shared and its lips coincide.  Returns ``V, F, originals, copies``."""
+    V, F, [(originals, copies)] = slits_grid((5,))
+    return V, F, originals, copies
+
+
+def slits_grid(rows):
+    """The 10 x 10 grid of :func:`slit_grid` with a slit along each of ``rows`` (columns 2 to 6, in
+    that order: each slit's copies appended after the previous one's).  Returns ``V, F`` and a list
+    of ``(originals, copies)``, one per row."""
     x, y = np.meshgrid(np.arange(N, dtype=float), np.arange(N, dtype=float), indexing="ij")
     V = np.stack([x.ravel(), y.ravel(), 0.1 * np.sin(x.ravel())], 1)
     idx = np.arange(N * N).reshape(N, N)
     a, b, c, d = idx[:-1, :-1], idx[1:, :-1], idx[1:, 1:], idx[:-1, 1:]    # quad (i, j) corners
     F = np.stack([np.stack([a, b, c], -1), np.stack([a, c, d], -1)], 2).reshape(-1, 3)
     qi, qj = np.meshgrid(np.arange(N - 1), np.arange(N - 1), indexing="ij")
-    above = np.repeat(((qj == 5) & (qi >= 2) & (qi <= 5)).ravel(), 2)       # the quads above the slit
-    originals = idx[3:6, 5]
-    copies = N * N + np.arange(len(originals))
-    new_of = np.arange(N * N + len(copies))
-    new_of[originals] = copies
-    F[above] = new_of[F[above]]
-    return np.concatenate([V, V[originals]]), F, originals, copies
+    slits, n = [], N * N
+    for row in rows:
+        above = np.repeat(((qj == row) & (qi >= 2) & (qi <= 5)).ravel(), 2)     # the quads above the slit
+        originals = idx[3:6, row]
+        copies = n + np.arange(len(originals))
+        new_of = np.arange(n + len(copies))
+        new_of[originals] = copies
+        F[above] = new_of[F[above]]
+        V = np.concatenate([V, V[originals]])
+        n += len(copies)
+        slits.append((originals, copies))
+    return V, F, slits
 
 
 def opened(V, copies):
