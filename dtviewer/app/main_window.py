@@ -37,6 +37,12 @@ from .worker import Job
 
 AUTOSAVE_MS = 400
 
+#: the status line's ending for a shown pose whose transfer is drawn (its full frame) ...
+TRANSFERRED = " (transferred onto the target)"
+#: ... and for one whose full frame is being solved while its approximation is drawn (a big target)
+PREVIEWED = (" (preview: an approximation drawn on the target's interaction proxy while its transfer "
+             "is solved)")
+
 
 class MainWindow(Handlers, FitsTheScreen, QtWidgets.QMainWindow):
     """The viewer window. ``state_dir`` overrides where autosave/recent files live; ``canvas``
@@ -144,6 +150,8 @@ class MainWindow(Handlers, FitsTheScreen, QtWidgets.QMainWindow):
         self.timeline.solveRequested.connect(lambda: self.guard("Solve", self.solve))
         self.playback.failed.connect(lambda f: self.report("Transfer", f))
         self.playback.message.connect(self.show_status)
+        for signal in (self.playback.previewDrawn, self.playback.frameDrawn, self.playback.previewEnded):
+            signal.connect(lambda *_: self._pose_status_follows())
         scene.status.connect(self.show_status)
         scene.failed.connect(self.report)
         for signal in (ev.meshes, ev.correspondence, ev.pins, ev.transfer):
@@ -264,10 +272,31 @@ class MainWindow(Handlers, FitsTheScreen, QtWidgets.QMainWindow):
             self.pose_combo.setCurrentIndex(index + 1)
             self.pose_combo.blockSignals(False)
         if index >= 0 and not self.timeline.playing:   # the timeline's label says it while playing
-            how = " (transferred onto the target)" if st.correspondence is not None else \
+            if st.correspondence is not None and self.playback.preview == index:
+                # said until the full frame is drawn (_pose_status_follows)
+                self.statusBar().showMessage(f"{st.poses.label(index)}{PREVIEWED}")
+                return
+            how = TRANSFERRED if st.correspondence is not None else \
                 " (out of date: solve again to transfer it)" if st.status("correspondence") == "stale" else \
                 " (solve the correspondence to transfer it)"
             self.statusBar().showMessage(f"{st.poses.label(index)}{how}", 5000)
+
+    def _pose_status_follows(self) -> None:
+        """The target view drew the shown pose's preview or full frame, or took the preview off: the
+        status line about that pose (when it is still shown) says which it is now."""
+        st, pb = self.state, self.playback
+        index = st.view.pose_index
+        if st.poses is None or not 0 <= index < len(st.poses):
+            return
+        label = st.poses.label(index)
+        if self.statusBar().currentMessage() not in (label + PREVIEWED, label + TRANSFERRED):
+            return                       # another message (or none): nothing about this pose to correct
+        if pb.preview == index:
+            self.statusBar().showMessage(label + PREVIEWED)
+        elif pb.shown == index and st.correspondence is not None:
+            self.statusBar().showMessage(label + TRANSFERRED, 5000)
+        else:
+            self.statusBar().clearMessage()     # neither is drawn (the solve failed, the inputs changed)
 
     def _results_changed(self, kind: str = "correspondence") -> None:
         if kind != "correspondence":

@@ -225,3 +225,31 @@ def test_a_frame_that_cannot_be_solved_takes_its_preview_off(big, qtbot, dialogs
     assert not view.previewing and not window.timeline.frame_label.text().endswith("(preview)")
     qtbot.waitUntil(lambda: view.idle, timeout=5000)           # the full mesh (the last full frame) again
     assert view.actor.GetVisibility() and 5 not in session.cache
+
+
+def held_preview(window, qtbot):
+    """Click '>' (from the reference: pose 0) with the worker held back: pose 0 is previewed and its
+    full frame cannot come until the returned lock is released."""
+    pb = window.playback
+    gate = pb.session._lock
+    gate.acquire()
+    qtbot.mouseClick(window.timeline.next_button, Qt.MouseButton.LeftButton)
+    assert window.state.view.pose_index == 0 and pb.preview == 0 and window.right.previewing
+    return gate
+
+
+def test_the_status_bar_says_preview_until_the_full_frame_is_drawn(big, qtbot):
+    window = big
+    pb, bar = window.playback, window.statusBar()
+    label = window.state.poses.label(0)
+    gate = held_preview(window, qtbot)
+    try:
+        message = bar.currentMessage()
+        assert message.startswith(label + " (preview") and "approximation" in message
+        assert "transferred onto the target" not in message
+        qtbot.wait(400)                            # said for as long as the preview is drawn
+        assert bar.currentMessage() == message
+    finally:
+        gate.release()
+    qtbot.waitUntil(lambda: pb.shown == 0, timeout=20000)
+    assert pb.preview is None and bar.currentMessage() == label + " (transferred onto the target)"
