@@ -70,6 +70,7 @@ class Scene(QtCore.QObject):
         self._source_render_timer.setSingleShot(True)
         self._source_render_timer.timeout.connect(lambda: self.left.render())
         for view in self.views.values():
+            view.anchored |= {"pins", "check-region"}     # at the full mesh's points: hidden in a preview
             view.set_smooth_shading(state.view.smooth_shading)
             view.set_back_face_culling(state.view.cull_back_faces)
         playback.frameDrawn.connect(lambda i: self._target_points_changed())

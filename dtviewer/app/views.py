@@ -25,7 +25,10 @@ timeline), the view draws the proxy -- the pose's vertices mapped onto it -- and
 again once idle for ``proxy.IDLE_MS``.  Picking, hover, the glyphs and the labels always use
 the full mesh's points.  :meth:`MeshView.set_preview` draws the proxy at points of its own (the
 timeline's proxy-level approximation of a frame not solved yet): the full mesh keeps its points,
-is not shown again when idle, and a click picks nothing, until the full frame's points come.
+is not shown again when idle, and a click picks nothing, until the full frame's points come;
+meanwhile what is drawn at the full mesh's points (the marker glyphs, the actors named in
+:attr:`MeshView.anchored` -- the window's pins --, the labels and the marks) is hidden, since it
+would float off the approximated surface, and it comes back with the full frame.
 """
 
 from __future__ import annotations
@@ -165,6 +168,9 @@ class MeshView(QtWidgets.QWidget):
         self._proxy_normals = None
         self.proxy_shown = False
         self.previewing = False                  # the proxy shows an approximation (set_preview)
+        # actors drawn at the full mesh's points: hidden while a preview is drawn (the owner of an
+        # actor of its own at those points, such as the pins, adds its name)
+        self.anchored: set[str] = {"markers", "selected-markers"}
         self._held = False                       # hold_full: the full mesh waits for a partner's frame
         self._pending = None                     # the points the hidden full mesh has yet to take
         self._pending_normals = None             # (normals or None,): its normals are due too
@@ -239,7 +245,7 @@ class MeshView(QtWidgets.QWidget):
             if render:                   # the same points (the reference shown again): nothing to
                 self.render()            # recompute (normals, locator), nor a proxy to show
             return
-        self.previewing = False               # the full mesh's points again (a frame, the reference)
+        self._set_previewing(False)           # the full mesh's points again (a frame, the reference)
         self._locator = None
         self._points_version += 1
         if self._proxy_actor is not None and new.shape == self.poly.points.shape:
@@ -398,7 +404,7 @@ class MeshView(QtWidgets.QWidget):
         self.proxy = self._proxy_poly = self._proxy_actor = self._proxy_normals = None
         self._proxy_for = None
         self.proxy_shown = False
-        self.previewing = False
+        self._set_previewing(False)
         self._pending = self._pending_normals = None
 
     def _proxy_ready(self, proxy) -> None:
@@ -474,7 +480,7 @@ class MeshView(QtWidgets.QWidget):
         poly.GetPoints().Modified()
         poly.Modified()
         self._update_proxy_normals()
-        self.previewing = True
+        self._set_previewing(True)
         self._idle_timer.stop()
         self._show_proxy()
         if render:
@@ -486,10 +492,23 @@ class MeshView(QtWidgets.QWidget):
         again, drawn when idle."""
         if not self.previewing:
             return
-        self.previewing = False
+        self._set_previewing(False)
         if self._proxy_poly is not None and self._points is not None:
             self._update_proxy_points()
         self._idle_timer.start(proxies.IDLE_MS)
+
+    def _set_previewing(self, on: bool) -> None:
+        """A preview starts (``on``) or ends: the labels and marks, drawn at the full mesh's points,
+        are hidden while it is drawn and shown again after (the glyphs and the :attr:`anchored`
+        actors follow at the next render, :meth:`_before_render`)."""
+        on = bool(on)
+        if on == self.previewing:
+            return
+        self.previewing = on
+        self.canvas.show_labels(not (self._labels_suppressed or on))
+        P = np.asarray(self._points) if self._points is not None else np.zeros((0, 3))
+        self.canvas.overlay.set_marks([] if on else [(P[v], k) for v, k in self._marks if v < len(P)])
+        self.canvas.refresh_overlay()
 
     def hold_full(self, on: bool) -> None:
         """While ``on`` the full mesh is not drawn again when idle (the proxy stays): the source view
@@ -533,7 +552,13 @@ class MeshView(QtWidgets.QWidget):
             self.partner._set_interacting(on, from_partner=True)
 
     def _before_render(self, *_) -> None:
-        """A frame is about to be drawn: while the camera is dragged, draw the proxy."""
+        """A frame is about to be drawn: while the camera is dragged, draw the proxy; while a preview
+        is drawn, not the actors at the full mesh's points (:attr:`anchored`)."""
+        actors = self.plotter.actors
+        for name in self.anchored:
+            actor = actors.get(name)
+            if actor is not None and bool(actor.GetVisibility()) == self.previewing:
+                actor.SetVisibility(not self.previewing)
         if self._interacting and self._proxy_actor is not None:
             self._show_proxy()
             if not self.previewing:
@@ -618,7 +643,7 @@ class MeshView(QtWidgets.QWidget):
             self._label_vertices = np.array([v for v, _, _, _ in items], np.int64)
             self.canvas.set_labels(np.asarray(self._points)[self._label_vertices], [t for _, t, _, _ in items],
                                    [r for _, _, r, _ in items], [e for _, _, _, e in items])
-            self.canvas.show_labels(not self._labels_suppressed)
+            self.canvas.show_labels(not (self._labels_suppressed or self.previewing))
         self.canvas.refresh_overlay()
 
     def set_marks(self, marks: list[tuple[int, str]]) -> None:
@@ -629,7 +654,7 @@ class MeshView(QtWidgets.QWidget):
             return
         self._marks = marks
         P = np.asarray(self._points) if self._points is not None else np.zeros((0, 3))
-        self.canvas.overlay.set_marks([(P[v], k) for v, k in marks])
+        self.canvas.overlay.set_marks([] if self.previewing else [(P[v], k) for v, k in marks])
         self.canvas.refresh_overlay()
 
     def marks(self) -> list[tuple[int, str]]:
@@ -653,13 +678,13 @@ class MeshView(QtWidgets.QWidget):
             glyphs.Modified()
         if len(self._label_vertices):
             self.canvas.move_labels(P[self._label_vertices])
-        if self._marks:
+        if self._marks and not self.previewing:
             self.canvas.overlay.set_marks([(P[v], k) for v, k in self._marks])
 
     def suppress_labels(self, on: bool) -> None:
         """Hide the marker labels for a while (playback, slider drags). The glyphs stay."""
         self._labels_suppressed = bool(on)
-        self.canvas.show_labels(not on)
+        self.canvas.show_labels(not (on or self.previewing))
         self.canvas.refresh_overlay()
 
     # -- camera ---------------------------------------------------------------

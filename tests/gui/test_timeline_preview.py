@@ -253,3 +253,48 @@ def test_the_status_bar_says_preview_until_the_full_frame_is_drawn(big, qtbot):
         gate.release()
     qtbot.waitUntil(lambda: pb.shown == 0, timeout=20000)
     assert pb.preview is None and bar.currentMessage() == label + " (transferred onto the target)"
+
+
+def glyph_points(view) -> np.ndarray:
+    """The marker glyphs' points, in the order of their vertices (view._glyph_sets)."""
+    return np.concatenate([np.asarray(g.points, np.float64) for g, _ in view._glyph_sets])
+
+
+def test_glyphs_and_pins_are_hidden_during_a_preview_and_back_on_the_full_frame(big, qtbot, demo):
+    from dtviewer.app.state import Pin
+
+    window, (scene, corr) = big, demo
+    pb, view = window.playback, window.right
+    pin = int(np.setdiff1d(np.arange(scene.target.n_vertices), view.proxy.vertex_map)[0])  # not on the proxy
+    window.pins.replace([Pin(pin, "reference")])
+    qtbot.waitUntil(lambda: pb.session is not None and pb.preview_ready(), timeout=30000)
+    window.scene.refresh_markers_now()
+    view.render_now()
+    actors = view.plotter.actors
+    names = ["markers", "pins"] + [n for n in ("selected-markers",) if n in actors]
+    assert all(actors[n].GetVisibility() for n in names) and len(window.state.markers) > 0
+    assert view.canvas.overlay.labels_on
+    ids = np.concatenate([i for _, i in view._glyph_sets])
+    gate = held_preview(window, qtbot)
+    try:
+        view.render_now()
+        # the glyphs and the pin (at the reference's points) are not drawn over the approximation
+        assert not any(actors[n].GetVisibility() for n in names)
+        assert not view.canvas.overlay.labels_on and view.canvas.overlay.marks == []
+        np.testing.assert_array_equal(glyph_points(view), scene.target.vertices[ids])
+        qtbot.wait(400)
+        view.render_now()
+        assert not any(actors[n].GetVisibility() for n in names)
+    finally:
+        gate.release()
+    qtbot.waitUntil(lambda: pb.shown == 0, timeout=20000)
+    qtbot.waitUntil(lambda: view.idle, timeout=5000)
+    view.render_now()
+    # back with the full frame, at its points
+    assert all(actors[n].GetVisibility() for n in names) and view.canvas.overlay.labels_on
+    full = pb.session.cache[0]
+    assert np.array_equal(np.asarray(view.points), full)
+    assert np.abs(full[ids] - scene.target.vertices[ids]).max() > 1e-3     # the glyphs had to move
+    np.testing.assert_array_equal(glyph_points(view), full[ids])
+    np.testing.assert_array_equal(np.asarray(window.scene._pins_poly.points), full[[pin]])
+    np.testing.assert_array_equal(full[pin], scene.target.vertices[pin])    # pinned where it was
