@@ -283,7 +283,8 @@ class SolverLoop:
     - ``("ready", session)`` after the build,
     - ``("frame", request_id, index, vertices)`` for a request that is still the newest,
     - ``("cache", Progress)`` per precomputed frame and ``("cached", solved)`` at the end,
-    - ``("error", exception)`` for a frame that could not be solved (the loop goes on).
+    - ``("error", exception, request_id, index)`` for a requested frame that could not be solved,
+      ``("error", exception)`` for a precomputed one (the loop goes on).
 
     The viewer runs :meth:`serve` as a :class:`dtviewer.app.worker.LatestJob` (the one worker
     policy: a new session supersedes the old one, ``close`` is its cancel hook, the window joins
@@ -414,7 +415,11 @@ class SolverLoop:
                 try:
                     if job is not None:
                         rid, index = job
-                        X = session.compute(index)
+                        try:
+                            X = session.compute(index)
+                        except (ValueError, OSError, IndexError) as exc:
+                            yield ("error", exc, rid, index)     # the request that failed
+                            continue
                         if rid == self._latest:
                             yield ("frame", rid, index, X)
                         else:

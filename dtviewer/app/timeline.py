@@ -83,6 +83,7 @@ class PlaybackController(QtCore.QObject):
         self.precompute = True
         self.previews = True               # draw the proxy-level approximation of uncached frames
         self.preview: int | None = None    # pose index whose approximation the target view shows
+        self.unsolved: int | None = None   # the wanted pose index whose newest request failed to solve
         self.previewed: list[int] = []     # every pose index previewed, in order (tests, benchmark)
         self.scrubbing = False             # the slider is held: the background pass waits
         self._settle = QtCore.QTimer(self)   # held: the previewed frame's request waits for a rest
@@ -122,6 +123,7 @@ class PlaybackController(QtCore.QObject):
         self._fp = fp
         self.session = None
         self.shown = None
+        self.unsolved = None
         self._end_preview()
         if fp is None:
             self.cacheProgress.emit(0, 0)
@@ -246,6 +248,7 @@ class PlaybackController(QtCore.QObject):
         solves the full frame), replaced by the full frame when it comes (``preview`` says which
         pose is previewed; the approximation is never cached, exported or picked from)."""
         self.wanted = int(index)
+        self.unsolved = None
         if self.loop is None:
             return False
         X = self.session.cached(index) if self.session is not None else None
@@ -277,6 +280,7 @@ class PlaybackController(QtCore.QObject):
         """The target shows something else now (the reference): drop outstanding requests."""
         self.wanted = None
         self.shown = None
+        self.unsolved = None
         self._deferred = False
         self._settle.stop()
         if self.preview is not None:
@@ -286,10 +290,13 @@ class PlaybackController(QtCore.QObject):
             self.loop.supersede()
 
     def flush(self, timeout_ms: int = 20000) -> bool:
-        """Spin the event loop until the wanted frame is on the target view (screenshots, scripts)."""
+        """Spin the event loop until the wanted frame is on the target view (screenshots, scripts);
+        False at once when its solve has failed (reported through ``failed``) or after
+        ``timeout_ms``."""
         deadline = time.monotonic() + timeout_ms / 1000
         while (self.loop is not None and self.wanted is not None and self.wanted >= 0
-               and self.shown != self.wanted and time.monotonic() < deadline):
+               and self.shown != self.wanted and self.unsolved != self.wanted
+               and time.monotonic() < deadline):
             QtWidgets.QApplication.processEvents(QtCore.QEventLoop.ProcessEventsFlag.AllEvents, 20)
         return self.shown == self.wanted
 
@@ -331,6 +338,8 @@ class PlaybackController(QtCore.QObject):
         elif kind == "error":
             from .worker import Failure
 
+            if len(item) == 4 and self.loop is not None and self.loop.is_latest(item[2]) and item[3] == self.wanted:
+                self.unsolved = item[3]            # the wanted frame will not come (flush stops waiting)
             self._failed(Failure.of(item[1]))
 
     def _ready(self, session) -> None:

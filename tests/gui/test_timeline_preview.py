@@ -298,3 +298,38 @@ def test_glyphs_and_pins_are_hidden_during_a_preview_and_back_on_the_full_frame(
     np.testing.assert_array_equal(glyph_points(view), full[ids])
     np.testing.assert_array_equal(np.asarray(window.scene._pins_poly.points), full[[pin]])
     np.testing.assert_array_equal(full[pin], scene.target.vertices[pin])    # pinned where it was
+
+
+def test_a_screenshot_after_a_frame_that_cannot_be_solved_returns_at_once(big, qtbot, dialogs, monkeypatch,
+                                                                         tmp_path):
+    import time
+
+    window = big
+    pb, view = window.playback, window.right
+    session = pb.session
+    solve = session.compute
+
+    def compute(index):
+        if index == 0:
+            with session._lock:        # held back as a solve is (held_preview)
+                raise ValueError("frame 0 cannot be solved (a test's failure)")
+        return solve(index)
+
+    monkeypatch.setattr(session, "compute", compute)
+    gate = held_preview(window, qtbot)
+    gate.release()                     # the failure comes while the screenshot waits
+    start = time.monotonic()
+    window.save_screenshot(tmp_path / "shot.png")
+    took = time.monotonic() - start
+    assert took < 5.0, took            # not flush's 20 s timeout
+    assert (tmp_path / "shot.png").is_file()
+    assert any("frame 0 cannot be solved" in text for _, text in window.errors)     # reported
+    assert pb.unsolved == 0 and pb.shown != 0 and pb.preview is None and not view.previewing
+    assert pb.flush() is False         # asked again: the failed frame is not waited for either
+    # asking for the frame again asks the worker again (it fails again here, and is reported again)
+    n = len(window.errors)
+    window.timeline.slider.setValue(-1)
+    qtbot.mouseClick(window.timeline.next_button, Qt.MouseButton.LeftButton)
+    assert pb.unsolved is None
+    qtbot.waitUntil(lambda: len(window.errors) > n, timeout=20000)
+    assert pb.unsolved == 0
