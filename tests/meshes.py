@@ -151,3 +151,18 @@ def export_scene():
     target = Mesh(V * [1.0, 1.4, 1.4], F, name="tgt")
     poses = np.stack([bend_twist(V, a, a / 2) for a in (0.2, 0.4, 0.6, 0.8)])
     return source, target, poses, [f"walk-{i}" for i in range(1, 5)]
+
+
+def write_rig_scene(root, mesh: str, rig: str):
+    """A small transfer on disk: ``cylinder(8, 6)`` as ``root/mesh`` (OBJ), three bend-twist poses
+    as ``root/poses.npz``, and a rig of two blendshapes (``bend.obj``, ``twist.obj``) in the folder
+    ``root/rig``.  Returns ``V, F``."""
+    from dtviewer.core.meshio import write_obj
+
+    V, F = cylinder(8, 6)
+    write_obj(root / mesh, V, F)
+    np.savez(root / "poses.npz", vertices=np.stack([bend_twist(V, 0.2 * k, 0.1 * k) for k in range(1, 4)]))
+    (root / rig).mkdir()
+    write_obj(root / rig / "bend.obj", bend_twist(V, 0.5, 0.0), F)
+    write_obj(root / rig / "twist.obj", bend_twist(V, 0.0, 0.5), F)
+    return V, F

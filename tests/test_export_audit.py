@@ -16,7 +16,7 @@ import pytest
 from dtviewer.cli import main
 from dtviewer.core.meshio import write_obj
 
-from meshes import bend_twist, cylinder
+from meshes import bend_twist, cylinder, write_rig_scene
 
 REPLACEMENT = "\ufffd"
 
@@ -472,13 +472,8 @@ def test_meters_per_unit_scales_the_glb_node_in_plain_and_rig_mode(tmp_path):
     times too big in Blender and engines (glTF's unit is the metre), silently."""
     from test_export import issues, validate
 
-    V, F = cylinder(8, 6)
-    write_obj(tmp_path / "ref.obj", V, F)
-    np.savez(tmp_path / "poses.npz", vertices=np.stack([bend_twist(V, 0.2 * k, 0.1 * k) for k in range(1, 4)]))
+    write_rig_scene(tmp_path, "ref.obj", "rig")
     rig = tmp_path / "rig"
-    rig.mkdir()
-    write_obj(rig / "bend.obj", bend_twist(V, 0.5, 0.0), F)
-    write_obj(rig / "twist.obj", bend_twist(V, 0.0, 0.5), F)
     base = ["transfer", "--source", str(tmp_path / "ref.obj"), "--target", str(tmp_path / "ref.obj"),
             "--poses", str(tmp_path / "poses.npz"), "-q"]
     runs = {"plain": ([], "sequence.glb"), "plain-cm": (["--meters-per-unit", "0.01"], "sequence.glb"),

@@ -15,7 +15,7 @@ import pytest
 from dtviewer.cli import main
 from dtviewer.core.meshio import write_obj
 
-from meshes import bend_twist, cylinder
+from meshes import bend_twist, cylinder, write_rig_scene
 
 
 def glb_doc(path) -> dict:
@@ -26,13 +26,7 @@ def glb_doc(path) -> dict:
 
 @pytest.fixture
 def scene(tmp_path):
-    V, F = cylinder(8, 6)
-    write_obj(tmp_path / "src.obj", V, F)
-    np.savez(tmp_path / "poses.npz", vertices=np.stack([bend_twist(V, 0.2 * k, 0.1 * k) for k in range(1, 4)]))
-    rig = tmp_path / "shapes"
-    rig.mkdir()
-    write_obj(rig / "bend.obj", bend_twist(V, 0.5, 0.0), F)
-    write_obj(rig / "twist.obj", bend_twist(V, 0.0, 0.5), F)
+    V, F = write_rig_scene(tmp_path, "src.obj", "shapes")
     return tmp_path, V, F
 
 
