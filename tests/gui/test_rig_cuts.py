@@ -13,6 +13,7 @@ import pytest
 from PySide6.QtCore import Qt
 
 from dtviewer.core.subspace import RIG_JOINED
+from test_rig_mode import export_obj
 from test_subspace_cuts import WEIGHTS, slit_rig
 
 pytestmark = [pytest.mark.gui, pytest.mark.filterwarnings("ignore::dtviewer.core.meshio.MeshWarning")]
@@ -141,12 +142,7 @@ def test_the_rig_export_s_manifest_says_whether_the_rig_was_built_with_the_cuts_
         dialog = window.export_dialog()
         assert dialog.rig_mode.isChecked()
         out = root / f"export-{keep}"
-        dialog.folder.setText(str(out))
-        dialog.format.setCurrentText("obj")
-        dialog.extras.setChecked(False)
-        assert dialog.start()
-        dialog.wait()
-        assert dialog.outcome == "done", dialog.status.text()
+        export_obj(dialog, out)
         m = json.loads((out / "manifest.json").read_text())
         assert m["mode"] == "subspace" and m["rig_built"] is True and m["keep_cuts"] is keep
         dialog.close()

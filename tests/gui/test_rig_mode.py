@@ -224,6 +224,16 @@ def test_project_keeps_the_rig_and_its_settings(window, qtbot, face, tmp_path, d
     assert Path(st.rig_origin["path"]).resolve() == (tmp_path / "face.rig.npz").resolve()
 
 
+def export_obj(dialog, out) -> None:
+    """Export with ``dialog`` as OBJ without the extras into ``out``, to the end; it must succeed."""
+    dialog.folder.setText(str(out))
+    dialog.format.setCurrentText("obj")
+    dialog.extras.setChecked(False)
+    assert dialog.start()
+    dialog.wait()
+    assert dialog.outcome == "done", dialog.status.text()
+
+
 def test_export_in_rig_mode_writes_what_the_command_line_writes(window, qtbot, face, tmp_path, dialogs):
     from dtviewer.cli import main
 
@@ -235,12 +245,7 @@ def test_export_in_rig_mode_writes_what_the_command_line_writes(window, qtbot, f
     dialog = window.export_dialog()
     assert dialog.rig_mode.isVisible() and dialog.rig_mode.isChecked()
     out = tmp_path / "gui"
-    dialog.folder.setText(str(out))
-    dialog.format.setCurrentText("obj")
-    dialog.extras.setChecked(False)
-    assert dialog.start()
-    dialog.wait()
-    assert dialog.outcome == "done", dialog.status.text()
+    export_obj(dialog, out)
     cli = tmp_path / "cli"
     assert main(["transfer", "--source", str(scene.source.path), "--target", str(scene.target.path),
                  "--poses", str(scene.source.path.with_name("poses.npz")),
