@@ -7,6 +7,8 @@ proxy threshold is lowered to 4,000 triangles and the proxy's size to about 1,50
 
 from __future__ import annotations
 
+import contextlib
+
 import numpy as np
 import pytest
 from PySide6 import QtCore, QtWidgets
@@ -206,18 +208,25 @@ def test_new_pins_build_a_new_proxy_transfer_that_holds_them(big, qtbot, demo):
     assert pb.session.proxy_transfer is old
 
 
+def _cannot_solve(monkeypatch, session, frame: int, locked: bool = False) -> None:
+    """``session.compute`` raises a ValueError for ``frame`` (from inside the session's lock, held
+    back as a solve is (held_preview), when ``locked``); the other frames solve as before."""
+    solve = session.compute
+
+    def compute(index):
+        if index == frame:
+            with session._lock if locked else contextlib.nullcontext():
+                raise ValueError(f"frame {frame} cannot be solved (a test's failure)")
+        return solve(index)
+
+    monkeypatch.setattr(session, "compute", compute)
+
+
 def test_a_frame_that_cannot_be_solved_takes_its_preview_off(big, qtbot, dialogs, monkeypatch):
     window = big
     pb, view = window.playback, window.right
     session = pb.session
-    solve = session.compute
-
-    def compute(index):
-        if index == 5:
-            raise ValueError("frame 5 cannot be solved (a test's failure)")
-        return solve(index)
-
-    monkeypatch.setattr(session, "compute", compute)
+    _cannot_solve(monkeypatch, session, 5)
     window.timeline.slider.setValue(5)
     assert pb.preview == 5 and view.previewing
     qtbot.waitUntil(lambda: pb.preview is None, timeout=20000)
@@ -307,15 +316,7 @@ def test_a_screenshot_after_a_frame_that_cannot_be_solved_returns_at_once(big, q
     window = big
     pb, view = window.playback, window.right
     session = pb.session
-    solve = session.compute
-
-    def compute(index):
-        if index == 0:
-            with session._lock:        # held back as a solve is (held_preview)
-                raise ValueError("frame 0 cannot be solved (a test's failure)")
-        return solve(index)
-
-    monkeypatch.setattr(session, "compute", compute)
+    _cannot_solve(monkeypatch, session, 0, locked=True)
     gate = held_preview(window, qtbot)
     gate.release()                     # the failure comes while the screenshot waits
     start = time.monotonic()
