@@ -317,12 +317,16 @@ def test_a_screenshot_after_a_frame_that_cannot_be_solved_returns_at_once(big, q
     pb, view = window.playback, window.right
     session = pb.session
     _cannot_solve(monkeypatch, session, 0, locked=True)
+    # flush's timeout made two minutes: a screenshot that waited for it (not for the failure) would
+    # take that long, one that returns on the failure takes about a second (a hang guard with a
+    # margin of 4x against any load, not a speed measurement)
+    monkeypatch.setattr(type(pb).flush, "__defaults__", (120_000,))
     gate = held_preview(window, qtbot)
     gate.release()                     # the failure comes while the screenshot waits
     start = time.monotonic()
     window.save_screenshot(tmp_path / "shot.png")
     took = time.monotonic() - start
-    assert took < 5.0, took            # not flush's 20 s timeout
+    assert took < 30.0, took           # returned on the failure, not on the timeout
     assert (tmp_path / "shot.png").is_file()
     assert any("frame 0 cannot be solved" in text for _, text in window.errors)     # reported
     assert pb.unsolved == 0 and pb.shown != 0 and pb.preview is None and not view.previewing
