@@ -42,9 +42,48 @@ def spinner(app, wake_ms: int, timeout: float):
     return spin_until
 
 
+def bend_scene(mesh_name: str, subdivide: int, frames: int):
+    """``mesh_name`` (bench_gui.big_meshes) subdivided by ``subdivide`` as source and target, with
+    ``frames`` bend poses and the identity correspondence.  Returns ``mesh, poses, correspondence``."""
+    from types import SimpleNamespace
+
+    from bench_gui import big_meshes
+    from bench_timeline import bends
+    from dtviewer.core.meshio import PoseSequence
+
+    mesh, _ = big_meshes(f"{mesh_name},{mesh_name}", f"{subdivide},1")
+    poses = PoseSequence(bends(mesh.vertices, frames), [f"bend-{k}" for k in range(frames)], [None] * frames)
+    corr = SimpleNamespace(pairs=np.repeat(np.arange(mesh.n_faces)[:, None], 2, axis=1),
+                           deformed=mesh.vertices.copy(), report={}, params={})
+    return mesh, poses, corr
+
+
 def viewer_idle(win) -> bool:
     """No neutral-panel work pending and every view idle."""
     return not win.neutral_panel.busy and all(getattr(v, "idle", True) for v in win.views.values())
+
+
+def viewer_on_thread(app, mesh, poses, corr, timeout: float):
+    """:func:`open_viewer` with ``mesh`` as source and target and ``poses``, the timeline's
+    precompute off; its first session built on the worker thread (``$DTVIEWER_PROCESS_ABOVE``
+    above the mesh) and the viewer idle.  Returns the window and its ``spin_until``
+    (:func:`spinner`, waking every 5 ms, ``timeout`` seconds)."""
+    import os
+
+    win = open_viewer(app)
+    st, pb = win.state, win.playback
+    pb.precompute = False
+    st.set_mesh("source", mesh)
+    st.set_mesh("target", mesh)
+    st.set_poses(poses, [])
+
+    spin_until = spinner(app, 5, timeout)
+
+    os.environ["DTVIEWER_PROCESS_ABOVE"] = str(10 * mesh.n_faces)
+    st.set_correspondence(corr)                       # the first build (not measured)
+    spin_until(lambda: pb.session is not None)
+    spin_until(lambda: viewer_idle(win))
+    return win, spin_until
 
 
 class StallProbe:

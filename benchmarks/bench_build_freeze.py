@@ -54,7 +54,7 @@ import os
 import time
 
 import numpy as np
-from _gui import StallProbe, open_viewer, spinner, stall_medians, viewer_idle
+from _gui import StallProbe, bend_scene, stall_medians, viewer_idle, viewer_on_thread
 from _util import machine
 
 
@@ -67,35 +67,15 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     modes = args.modes.split(",")
 
-    from types import SimpleNamespace
-
     from PySide6 import QtWidgets
 
-    from bench_gui import big_meshes
-    from bench_timeline import bends
     from dtviewer.core.factor_process import ShippedFactor
-    from dtviewer.core.meshio import PoseSequence
 
     app = QtWidgets.QApplication.instance() or QtWidgets.QApplication([])
-    mesh, _ = big_meshes(f"{args.mesh},{args.mesh}", f"{args.subdivide},1")
-    frames = 2
-    poses = PoseSequence(bends(mesh.vertices, frames), [f"bend-{k}" for k in range(frames)], [None] * frames)
-    corr = SimpleNamespace(pairs=np.repeat(np.arange(mesh.n_faces)[:, None], 2, axis=1),
-                           deformed=mesh.vertices.copy(), report={}, params={})
+    mesh, poses, corr = bend_scene(args.mesh, args.subdivide, 2)
 
-    win = open_viewer(app)
+    win, spin_until = viewer_on_thread(app, mesh, poses, corr, 1800.0)
     st, pb = win.state, win.playback
-    pb.precompute = False
-    st.set_mesh("source", mesh)
-    st.set_mesh("target", mesh)
-    st.set_poses(poses, [])
-
-    spin_until = spinner(app, 5, 1800.0)
-
-    os.environ["DTVIEWER_PROCESS_ABOVE"] = str(10 * mesh.n_faces)
-    st.set_correspondence(corr)                       # the first build (not measured)
-    spin_until(lambda: pb.session is not None)
-    spin_until(lambda: viewer_idle(win))
 
     probe = StallProbe(10)
     results: dict[str, list[dict]] = {m: [] for m in modes}

@@ -52,7 +52,7 @@ import time
 from pathlib import Path
 
 import numpy as np
-from _gui import StallProbe, open_viewer, spinner, stall_medians, viewer_idle
+from _gui import StallProbe, bend_scene, stall_medians, viewer_idle, viewer_on_thread
 from _util import machine
 
 
@@ -66,37 +66,17 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     modes = args.modes.split(",")
 
-    from types import SimpleNamespace
-
     from PySide6 import QtWidgets
 
-    from bench_gui import big_meshes
-    from bench_timeline import bends
     from dtviewer.app import export_dialog
-    from dtviewer.core.meshio import PoseSequence
 
     app = QtWidgets.QApplication.instance() or QtWidgets.QApplication([])
-    mesh, _ = big_meshes(f"{args.mesh},{args.mesh}", f"{args.subdivide},1")
     n = args.frames
-    poses = PoseSequence(bends(mesh.vertices, n), [f"bend-{k}" for k in range(n)], [None] * n)
-    corr = SimpleNamespace(pairs=np.repeat(np.arange(mesh.n_faces)[:, None], 2, axis=1),
-                           deformed=mesh.vertices.copy(), report={}, params={})
+    mesh, poses, corr = bend_scene(args.mesh, args.subdivide, n)
     # the dialog factorizes on its own (the timeline's factor is not reused)
     export_dialog.ExportDialog.current_transfer = lambda self: None
 
-    win = open_viewer(app)
-    st, pb = win.state, win.playback
-    pb.precompute = False
-    st.set_mesh("source", mesh)
-    st.set_mesh("target", mesh)
-    st.set_poses(poses, [])
-
-    spin_until = spinner(app, 5, 3600.0)
-
-    os.environ["DTVIEWER_PROCESS_ABOVE"] = str(10 * mesh.n_faces)
-    st.set_correspondence(corr)                       # the timeline's build (not measured)
-    spin_until(lambda: pb.session is not None)
-    spin_until(lambda: viewer_idle(win))
+    win, spin_until = viewer_on_thread(app, mesh, poses, corr, 3600.0)
 
     probe = StallProbe(10)
     results: dict[str, list[dict]] = {m: [] for m in modes}
