@@ -63,6 +63,8 @@ def main(argv=None) -> int:
     ap.add_argument("--frames", type=int, default=4)
     ap.add_argument("--runs", type=int, default=3)
     ap.add_argument("--modes", default="thread,process")
+    ap.add_argument("--rig", type=int, default=0, metavar="K",
+                    help="export in rig mode: a target rig of K smooth bumps (0: the free export)")
     args = ap.parse_args(argv)
     modes = args.modes.split(",")
 
@@ -77,6 +79,11 @@ def main(argv=None) -> int:
     export_dialog.ExportDialog.current_transfer = lambda self: None
 
     win, spin_until = viewer_on_thread(app, mesh, poses, corr, 3600.0)
+    st = win.state
+    if args.rig:
+        st.set_rig(bumps(mesh.vertices, args.rig), {"path": "bench"})
+        spin_until(lambda: win.rig_panel.rig_session() is not None)    # the timeline's (not measured)
+        spin_until(lambda: viewer_idle(win))
 
     probe = StallProbe(10)
     results: dict[str, list[dict]] = {m: [] for m in modes}
@@ -92,6 +99,7 @@ def main(argv=None) -> int:
             d.last.setValue(n)
             d.folder.setText(str(out))
             d.extras.setChecked(False)
+            d.rig_mode.setChecked(bool(args.rig))
             spin_until(lambda: True)
             probe.ticks.clear()
             t0 = time.perf_counter()
@@ -116,7 +124,7 @@ def main(argv=None) -> int:
 
     print(f"machine: {machine()}; load {os.getloadavg()[0]:.2f} {os.getloadavg()[1]:.2f} {os.getloadavg()[2]:.2f}")
     print(f"{mesh.name}: {mesh.n_vertices} vertices, {mesh.n_faces} triangles (source and target, identity map), "
-          f"{n} frames")
+          f"{n} frames" + (f", rig mode (K = {args.rig})" if args.rig else ""))
     med = stall_medians(results, "export")
     if "thread" in written and "process" in written:
         print(f"files of the two modes byte for byte equal: {written['thread'] == written['process']} "
@@ -128,6 +136,20 @@ def main(argv=None) -> int:
 
     shutil.rmtree(root, ignore_errors=True)
     return 0
+
+
+def bumps(V: np.ndarray, K: int):
+    """A target rig of ``K`` smooth bumps on ``V (n, 3)`` (Gaussians of 15 % of the diagonal around
+    random vertices, each moving along its own direction by up to 5 % of the diagonal)."""
+    from dtviewer.core.subspace import TargetBasis
+
+    rng = np.random.default_rng(0)
+    diag = float(np.linalg.norm(V.max(axis=0) - V.min(axis=0)))
+    B = np.empty((K,) + V.shape)
+    for k in range(K):
+        w = np.exp(-((V - V[rng.integers(len(V))]) ** 2).sum(axis=1) / (0.15 * diag) ** 2)
+        B[k] = w[:, None] * (0.05 * diag * rng.normal(size=3))
+    return TargetBasis(V.copy(), B, [f"bump-{k:02d}" for k in range(K)])
 
 
 if __name__ == "__main__":

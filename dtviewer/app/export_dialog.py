@@ -29,7 +29,11 @@ In rig mode (a rig loaded, "Rig mode" ticked) the export writes what ``dtviewer 
 GLB (morph targets = blendshapes, animation = weights), ``fit-error.csv`` when the timeline has
 the fit error of every exported frame, and the manifest; the weights are solved as the command line
 solves them (:meth:`~dtviewer.core.subspace.SubspaceTransfer.sequence`), so ``weights.csv`` is
-byte-identical to the command line's for the same inputs.
+byte-identical to the command line's for the same inputs.  On big meshes (the same threshold) the
+rig export runs in a child process too, in the same steps
+(:func:`~dtviewer.core.export_process.export_in_child` with ``rig_job``): the subspace
+precompute's numpy passes over the rig hold the interpreter for seconds at a time on a million
+triangles, and it is one call a cancel could not enter.
 """
 
 from __future__ import annotations
@@ -363,6 +367,22 @@ class ExportDialog(QtWidgets.QDialog):
                         source_paths=[st.poses.paths[i] if st.poses.paths else None for i in indices], extra=extra)
         self._starting(f"exporting {len(indices)} frames of the rig ({rig.K} blendshapes) as {fmt} to {outdir}...")
         source, target, V = st.source, st.target, st.poses.vertices
+        self.reused_factorization = False
+        self.in_child = in_process_above(source.n_faces + target.n_faces)
+        if self.in_child:
+            # big meshes: the subspace precompute, the solves and the files in a child process, in
+            # step with this dialog, as the free export (numpy's passes over the rig kept this
+            # process's interpreter locked for seconds at a time: the window froze)
+            from types import SimpleNamespace
+
+            plain = SimpleNamespace(objective=settings.objective, bounds=settings.bounds,
+                                    tikhonov=settings.tikhonov)
+            job = dict(source=source, pairs=pairs, rig=rig, settings=plain, indices=indices)
+            poses = V[indices[0]: indices[-1] + 1]          # the range: a view, not a copy
+            self.exporter.start(lambda: export_in_child(
+                outdir, target, poses, names, rig_job=job, fmt=fmt, force=force, normals=normals, fps=fps, fit=fit,
+                markers=markers, correspondence=corr, manifest=manifest, unmatched_weight=weight))
+            return True
         self.exporter.start(lambda: solve_rig_export_iter(
             outdir, target, source, pairs, rig, settings, V, indices, names, fmt, force=force, normals=normals,
             fps=fps, fit=fit, markers=markers, correspondence=corr, manifest=manifest, unmatched_weight=weight))

@@ -181,7 +181,35 @@ class _StepOutput(StagedOutput):
         return files
 
 
-def _child_main(conn, out: str, target, poses_path: str, frame_names, prepare, kwargs, parent: int) -> None:
+def _rig_work(staged, target, poses, frame_names, rig_job: dict, kwargs: dict):
+    """The rig-mode export's work into ``staged`` (:func:`~dtviewer.core.rig_export.solve_rig_export_iter`),
+    the rig's basis mapped from the private folder."""
+    from .rig_export import solve_rig_export_iter
+    from .subspace import TargetBasis
+
+    job = dict(rig_job)
+    basis_path, neutral, names, path = job.pop("rig")
+    rig = TargetBasis(neutral, np.load(basis_path, mmap_mode="r", allow_pickle=False), names, path)
+    return solve_rig_export_iter(staged, target, job["source"], job["pairs"], rig, job["settings"], poses,
+                                 job["indices"], frame_names, poses_offset=job["indices"][0], **kwargs)
+
+
+def _planned(frame_names, rig_job: dict | None, kwargs: dict) -> list[str]:
+    """The files the child's export writes besides the manifest."""
+    from .transfer_export import planned_names
+
+    fmt, markers, corr = kwargs.get("fmt", "obj"), kwargs.get("markers") is not None, \
+        kwargs.get("correspondence") is not None
+    if rig_job is None:
+        return planned_names(frame_names, fmt, markers=markers, correspondence=corr)
+    from .rig_export import solve_rig_planned_names
+
+    return solve_rig_planned_names(frame_names, fmt, fit=kwargs.get("fit") is not None, markers=markers,
+                                   correspondence=corr)
+
+
+def _child_main(conn, out: str, target, poses_path: str, frame_names, prepare, kwargs, parent: int,
+                rig_job: dict | None = None) -> None:
     """The child: the export of :func:`export_in_child`, each item told (see the module docstring),
     the poses read from ``poses_path`` (``.npy``, mapped); ends with ``("done", files)``,
     ``("error", exception or None, traceback, summary)`` or, told to stop, nothing; it dies with
@@ -189,20 +217,22 @@ def _child_main(conn, out: str, target, poses_path: str, frame_names, prepare, k
     _die_with(parent)
     from . import export
     from .transfer import Transfer
-    from .transfer_export import export_transfer_iter, planned_names
+    from .transfer_export import export_transfer_iter
 
     told = _Told(conn)
     try:
         poses = np.load(poses_path, mmap_mode="r", allow_pickle=False)
         kwargs = dict(kwargs)
         force = kwargs.pop("force", False)
-        planned = planned_names(frame_names, kwargs.get("fmt", "obj"), markers=kwargs.get("markers") is not None,
-                                correspondence=kwargs.get("correspondence") is not None)
-        args, kw = prepare
+        planned = _planned(frame_names, rig_job, kwargs)
         with _StepOutput(out, planned, force=force, manifest=export.MANIFEST, error=export.ExportError,
                          told=told) as staged:
-            work = export_transfer_iter(staged, target, poses, frame_names, transfer=Transfer.prepare(*args, **kw),
-                                        **kwargs)
+            if rig_job is not None:
+                work = _rig_work(staged, target, poses, frame_names, rig_job, kwargs)
+            else:
+                args, kw = prepare
+                work = export_transfer_iter(staged, target, poses, frame_names,
+                                            transfer=Transfer.prepare(*args, **kw), **kwargs)
             while True:
                 try:
                     item = next(work)
@@ -210,7 +240,8 @@ def _child_main(conn, out: str, target, poses_path: str, frame_names, prepare, k
                     done = stop.value
                     break
                 told(f"{item.phase}:{item.done}", "item", item)
-        conn.send(("done", [str(p) for p in done.files]))
+        files = done if rig_job is not None else done.files      # the rig export returns its list
+        conn.send(("done", [str(p) for p in files]))
     except _Stopped:
         pass
     except BaseException as exc:  # noqa: BLE001 - handed to the caller
@@ -273,11 +304,19 @@ def _exit_words(proc) -> str:
 
 
 def export_in_child(out: str | os.PathLike, target, poses: np.ndarray, frame_names: Sequence[str], *,
-                    prepare: tuple, **kwargs) -> Work[list[Path]]:
+                    prepare: tuple | None = None, rig_job: dict | None = None, **kwargs) -> Work[list[Path]]:
     """:func:`~dtviewer.core.transfer_export.export_transfer_iter` into ``out`` with
     ``transfer=Transfer.prepare(*args, **kw)`` for ``prepare = (args, kw)``, run in a child process
     in step with this generator (see the module docstring); ``kwargs`` as there, picklable
-    (``constraint_positions``: a :class:`FramePositions`).  Yields the export's items (and
+    (``constraint_positions``: a :class:`FramePositions`).
+
+    With ``rig_job`` (``source``, ``pairs``, ``rig``: a
+    :class:`~dtviewer.core.subspace.TargetBasis`, ``settings``: picklable, with ``objective``,
+    ``bounds``, ``tikhonov``; ``indices``: the frames' indices in the sequence, a range, whose poses
+    are ``poses``) the child runs the rig-mode export instead,
+    :func:`~dtviewer.core.rig_export.solve_rig_export_iter` (the subspace precompute, the weights'
+    solves and the files; ``kwargs`` as there), in the same steps; the rig's basis goes through
+    the private folder as the poses do.  Yields the export's items (and
     ``Progress("process", ...)`` about the child) and returns the files written, the manifest
     last.  Closing it before the commit kills the child and leaves ``out`` as it was; raises
     :class:`ExportProcessError` when the child dies, the export's own errors as they are."""
@@ -301,13 +340,18 @@ def export_in_child(out: str | os.PathLike, target, poses: np.ndarray, frame_nam
         # file, in memory where there is one, that the child maps: pickled, they would hold this
         # process's interpreter for their copy (0.6 s there) and take their size twice
         poses = np.asarray(poses, np.float64)
-        root = _temp_root(poses.nbytes)          # the system's temporary folder when that has no room
+        size = poses.nbytes + (rig_job["rig"].basis.nbytes if rig_job is not None else 0)
+        root = _temp_root(size)                  # the system's temporary folder when that has no room
         for stale_root in {root, _temp_root(0), tempfile.gettempdir()}:
             _remove_stale(stale_root, _PREFIX)
         arrays = Path(tempfile.mkdtemp(prefix=f"{_PREFIX}{os.getpid()}-", dir=root))     # mode 0700
         _save(arrays, "poses", poses)
+        if rig_job is not None:           # the basis (K x the poses' size) mapped, not pickled
+            rig = rig_job["rig"]
+            _save(arrays, "basis", rig.basis)
+            rig_job = {**rig_job, "rig": (str(arrays / "basis.npy"), rig.neutral, list(rig.names), rig.path)}
         proc = ctx.Process(target=CHILD, args=(child_end, str(folder), target, str(arrays / "poses.npy"),
-                                               list(frame_names), prepare, kwargs, os.getpid()),
+                                               list(frame_names), prepare, kwargs, os.getpid(), rig_job),
                            daemon=True, name="dtviewer-export")
         try:
             proc.start()

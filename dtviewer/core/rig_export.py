@@ -224,11 +224,20 @@ def _write(out: StagedOutput, target_faces, rig, W, V, names, fmt, normals, fps,
     return outputs + [out.final(glb)] + written + [out.final(export.MANIFEST)]
 
 
-def solve_rig_export_iter(outdir: str | os.PathLike, target, source, pairs, rig: TargetBasis, settings,
-                          poses: np.ndarray, indices: Sequence[int], frame_names: Sequence[str], fmt: str, *,
-                          force: bool = False, normals: bool = False, fps: float = 24.0,
+def solve_rig_planned_names(frame_names: Sequence[str], fmt: str, *, fit: bool = False, markers: bool = False,
+                            correspondence: bool = False) -> list[str]:
+    """Every file :func:`solve_rig_export_iter` writes besides the manifest."""
+    from .transfer_export import extra_names
+
+    return rig_output_names(frame_names, fmt, fit_error=fit) + extra_names(markers, correspondence)
+
+
+def solve_rig_export_iter(outdir: str | os.PathLike | StagedOutput, target, source, pairs, rig: TargetBasis,
+                          settings, poses: np.ndarray, indices: Sequence[int], frame_names: Sequence[str],
+                          fmt: str, *, force: bool = False, normals: bool = False, fps: float = 24.0,
                           fit: tuple[np.ndarray, np.ndarray] | None = None, markers=None, correspondence=None,
-                          manifest: dict | None = None, unmatched_weight: float | None = None) -> Work[list[Path]]:
+                          manifest: dict | None = None, unmatched_weight: float | None = None,
+                          poses_offset: int = 0) -> Work[list[Path]]:
     """Solve the rig's weights of ``poses[indices]`` (as ``dtviewer transfer --target-basis`` does:
     :meth:`~dtviewer.core.subspace.SubspaceTransfer.sequence`), then stage the extras (``markers``
     as ``markers.json`` and ``markers.cons``, ``correspondence`` as ``correspondence.npz``) and the
@@ -236,9 +245,13 @@ def solve_rig_export_iter(outdir: str | os.PathLike, target, source, pairs, rig:
 
     ``settings`` has ``objective``, ``bounds`` and ``tikhonov``; ``manifest`` holds the keyword
     arguments of :func:`export_rig_sequence`'s manifest (``source``, ``target``, ``correspondence``,
-    ``anchor``, ``source_paths``, ``extra``).  Returns every file written, the manifest last."""
+    ``anchor``, ``source_paths``, ``extra``).  ``poses[i - poses_offset]`` is the sequence's pose
+    ``i`` (``poses`` may be the range of the exported frames only).  ``outdir`` may be a
+    :class:`~dtviewer.core.atomic.StagedOutput` planned with :func:`solve_rig_planned_names` (the
+    export's child process, :mod:`dtviewer.core.export_process`), which this commits.  Returns every
+    file written, the manifest last."""
     from .subspace import SubspaceTransfer
-    from .transfer_export import CORRESPONDENCE_FILE, MARKER_FILES, extra_names
+    from .transfer_export import extra_names
 
     manifest = dict(manifest or {})
     indices = [int(i) for i in indices]
@@ -246,19 +259,31 @@ def solve_rig_export_iter(outdir: str | os.PathLike, target, source, pairs, rig:
     kwargs = {} if unmatched_weight is None else {"unmatched_weight": unmatched_weight}
     solver = SubspaceTransfer(target, rig, pairs, source=source, objective=settings.objective,
                               bounds=settings.bounds, tikhonov=settings.tikhonov, **kwargs)
-    weights, vertices = yield from solver.sequence(np.asarray(poses)[indices])
+    weights, vertices = yield from solver.sequence(np.asarray(poses)[[i - poses_offset for i in indices]])
     extras = extra_names(markers is not None, correspondence is not None)
-    planned = rig_output_names(frame_names, fmt, fit_error=fit is not None) + extras
+    args = (target, rig, weights, vertices, indices, frame_names, fmt, normals, fps, fit, markers, correspondence,
+            manifest, extras)
+    if isinstance(outdir, StagedOutput):
+        return (yield from _solved_into(outdir, *args))
+    planned = solve_rig_planned_names(frame_names, fmt, fit=fit is not None, markers=markers is not None,
+                                      correspondence=correspondence is not None)
     with StagedOutput(outdir, planned, force=force, manifest=export.MANIFEST, error=export.ExportError) as out:
-        if markers is not None:
-            from .markers import save_markers
+        return (yield from _solved_into(out, *args))
 
-            for name in MARKER_FILES:
-                save_markers(out.path(name), markers)
-        if correspondence is not None:
-            correspondence.save(out.path(CORRESPONDENCE_FILE))
-        extra = {**manifest.pop("extra", {}), "extras": extras}
-        written = yield from export_rig_sequence(out, target.faces, rig, weights, vertices, frame_names, fmt,
-                                                 normals=normals, fps=fps, name=target.name, fit_error=fit,
-                                                 indices=indices, manifest_extra=extra, **manifest)
+
+def _solved_into(out: StagedOutput, target, rig, weights, vertices, indices, frame_names, fmt, normals, fps, fit,
+                 markers, correspondence, manifest, extras) -> Work[list[Path]]:
+    from .transfer_export import CORRESPONDENCE_FILE, MARKER_FILES
+
+    if markers is not None:
+        from .markers import save_markers
+
+        for name in MARKER_FILES:
+            save_markers(out.path(name), markers)
+    if correspondence is not None:
+        correspondence.save(out.path(CORRESPONDENCE_FILE))
+    extra = {**manifest.pop("extra", {}), "extras": extras}
+    written = yield from export_rig_sequence(out, target.faces, rig, weights, vertices, frame_names, fmt,
+                                             normals=normals, fps=fps, name=target.name, fit_error=fit,
+                                             indices=indices, manifest_extra=extra, **manifest)
     return list(written[:-1]) + [out.final(e) for e in extras] + [written[-1]]

@@ -230,13 +230,18 @@ def export_obj(dialog, out) -> None:
     dialog.format.setCurrentText("obj")
     dialog.extras.setChecked(False)
     assert dialog.start()
-    dialog.wait()
+    dialog.wait(300000)
     assert dialog.outcome == "done", dialog.status.text()
 
 
-def test_export_in_rig_mode_writes_what_the_command_line_writes(window, qtbot, face, tmp_path, dialogs):
+@pytest.mark.parametrize("child", [False, True], ids=["thread", "child"])
+def test_export_in_rig_mode_writes_what_the_command_line_writes(window, qtbot, face, tmp_path, dialogs, monkeypatch,
+                                                                child):
+    """On the dialog's thread, and in a child process (big meshes: here every mesh is big), the
+    rig-mode export writes the command line's bytes."""
     from dtviewer.cli import main
 
+    monkeypatch.setenv("DTVIEWER_PROCESS_ABOVE", "0" if child else str(10**9))
     _open(window, face)
     window.load_rig(face["rig_path"])
     window.state.set_rig_settings(bounded=True)
@@ -246,6 +251,7 @@ def test_export_in_rig_mode_writes_what_the_command_line_writes(window, qtbot, f
     assert dialog.rig_mode.isVisible() and dialog.rig_mode.isChecked()
     out = tmp_path / "gui"
     export_obj(dialog, out)
+    assert dialog.in_child is child
     cli = tmp_path / "cli"
     assert main(["transfer", "--source", str(scene.source.path), "--target", str(scene.target.path),
                  "--poses", str(scene.source.path.with_name("poses.npz")),
@@ -253,8 +259,11 @@ def test_export_in_rig_mode_writes_what_the_command_line_writes(window, qtbot, f
                  "--bounded", "-o", str(cli), "-q"]) == 0
     assert (out / "weights.csv").read_bytes() == (cli / "weights.csv").read_bytes()
     assert (out / "animation.glb").read_bytes() == (cli / "animation.glb").read_bytes()
-    for name in scene.poses.names[:3]:
+    for name in scene.poses.names:
         assert (out / f"{name}.obj").read_bytes() == (cli / f"{name}.obj").read_bytes()
+    assert {p.name for p in out.iterdir()} == {p.name for p in cli.iterdir()}
+    assert [p.name for p in dialog.outputs] == [f"{n}.obj" for n in scene.poses.names] + \
+        ["animation.glb", "weights.csv", "manifest.json"]
     m = json.loads((out / "manifest.json").read_text())
     assert m["mode"] == "subspace" and m["bounded"] is True and m["weights"] == "weights.csv"
     cli_m = json.loads((cli / "manifest.json").read_text())
@@ -262,6 +271,87 @@ def test_export_in_rig_mode_writes_what_the_command_line_writes(window, qtbot, f
     assert {k: m[k] for k in ("rig_built", "objective", "tikhonov", "unmatched_weight")} == \
         {k: cli_m[k] for k in ("rig_built", "objective", "tikhonov", "unmatched_weight")}
     dialog.close()
+
+
+def test_a_rig_export_of_a_range_in_a_child_writes_the_threads_bytes(window, qtbot, face, tmp_path, monkeypatch):
+    """Frames 3 to 7 in rig mode (with the markers, the correspondence and the timeline's fit
+    error): the child, handed only that range of poses, writes the files the dialog's thread
+    writes, byte for byte (the meshes are the poses 3 to 7, not the first five)."""
+    _open(window, face)
+    window.load_rig(face["rig_path"])
+    _rig_session(qtbot, window)
+    st = window.state
+    qtbot.waitUntil(lambda: st.result("rig") is not None and np.isfinite(st.result("rig").value.fit).all(),
+                    timeout=60000)
+    names = face["scene"].poses.names
+    written = {}
+    for child in (False, True):
+        monkeypatch.setenv("DTVIEWER_PROCESS_ABOVE", "0" if child else str(10**9))
+        d = window.export_dialog()
+        out = tmp_path / ("child" if child else "thread")
+        d.folder.setText(str(out))
+        d.format.setCurrentText("obj")
+        d.first.setValue(3)
+        d.last.setValue(7)
+        d.extras.setChecked(True)
+        try:
+            d.export_button.click()
+            d.wait(300000)
+            assert d.outcome == "done", d.status.text()
+            assert d.in_child is child
+            written[child] = {p.name: p.read_bytes() for p in out.iterdir()}
+            assert [p.name for p in d.outputs] == [f"{n}.obj" for n in names[2:7]] + [
+                "animation.glb", "weights.csv", "fit-error.csv", "markers.json", "markers.cons",
+                "correspondence.npz", "manifest.json"]
+        finally:
+            d.close()
+    assert sorted(written[True]) == sorted(written[False])
+    for name in written[True]:
+        assert written[True][name] == written[False][name], name
+    m = json.loads(written[True]["manifest.json"])
+    assert [f["index"] for f in m["frames"]] == [2, 3, 4, 5, 6] and m["frame_range"] == [2, 6]
+    assert [f["name"] for f in m["frames"]] == names[2:7]
+
+
+def test_rig_export_in_a_child_cancelled_before_its_commit_writes_nothing(window, qtbot, face, tmp_path,
+                                                                           monkeypatch):
+    """Big meshes in rig mode: the export runs in a child in step with the dialog.  The child has
+    staged every rig-mode file (meshes, weights, rig GLB, extras) and asks to move them in: Cancel
+    (a click) ends it, the folders it made are gone, and the dialog says nothing was written."""
+    import multiprocessing
+    import os
+
+    hold = tmp_path / "hold"
+    hold.mkdir()
+    monkeypatch.setenv("DTVIEWER_PROCESS_ABOVE", "0")
+    monkeypatch.setenv("DTVIEWER_TEST_EXPORT_HOLD", f"commit@{hold}")
+    _open(window, face)
+    window.load_rig(face["rig_path"])
+    _rig_session(qtbot, window)
+    names = face["scene"].poses.names
+    d = window.export_dialog()
+    out = tmp_path / "made" / "rig"
+    d.folder.setText(str(out))
+    d.format.setCurrentText("obj")
+    d.first.setValue(2)
+    d.last.setValue(len(names))
+    d.extras.setChecked(True)
+    try:
+        d.export_button.click()
+        qtbot.waitUntil(lambda: (hold / "held").exists(), timeout=120000)
+        assert d.in_child and int((hold / "held").read_text().split()[0]) != os.getpid()
+        (staging,) = [p for p in out.iterdir() if p.name.startswith(".dtviewer-staging-")]
+        assert sorted(p.name for p in staging.iterdir()) == sorted(
+            [f"{n}.obj" for n in names[1:]] + ["animation.glb", "weights.csv", "markers.json", "markers.cons",
+                                                "correspondence.npz"])
+        d.cancel_button.click()
+        d.wait(60000)
+        assert d.outcome == "cancelled", d.status.text()
+        assert d.status.text() == "cancelled: nothing was written (the folder is as it was)"
+        assert not (tmp_path / "made").exists()
+        assert not [p for p in multiprocessing.active_children() if p.name == "dtviewer-export"]
+    finally:
+        d.close()
 
 
 def test_the_face_demo_opens_in_rig_mode(window, qtbot, face, dialogs):
