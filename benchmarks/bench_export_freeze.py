@@ -41,6 +41,18 @@ Measured (2 cores shared with three other users, ``--runs 3 --frames 4``)::
     process : longest stall median    41.2 ms (41, 107, 40), gaps > 100 ms 0.00 s, export 37.57 s
     files of the two modes byte for byte equal: True (25 files)
     longest stall thread/process: 96.4x; export process/thread: 1.00x
+
+``--rig K``: the export in rig mode (``dtviewer transfer --target-basis``'s files) with a target rig
+of K smooth bumps (the timeline's rig session built first, not measured); camel by 5,
+``--frames 4 --runs 2``, load average 1.1-2.8 (the rig export does not freeze the thread: the
+subspace precompute mostly releases the interpreter)::
+
+    --rig 10: thread  : longest stall median    86.8 ms (90, 84), gaps > 100 ms 0.00 s, export 24.70 s
+              process : longest stall median    85.0 ms (81, 89), gaps > 100 ms 0.00 s, export 27.59 s
+              files of the two modes byte for byte equal: True (7 files)
+    --rig 20: thread  : longest stall median    94.7 ms (92, 97), gaps > 100 ms 0.00 s, export 90.12 s
+              process : longest stall median    80.1 ms (80, 80), gaps > 100 ms 0.00 s, export 95.67 s
+              files of the two modes byte for byte equal: True (7 files)
 """
 
 from __future__ import annotations

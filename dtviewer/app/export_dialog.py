@@ -32,8 +32,9 @@ solves them (:meth:`~dtviewer.core.subspace.SubspaceTransfer.sequence`), so ``we
 byte-identical to the command line's for the same inputs.  On big meshes (the same threshold) the
 rig export runs in a child process too, in the same steps
 (:func:`~dtviewer.core.export_process.export_in_child` with ``rig_job``): the subspace
-precompute's numpy passes over the rig hold the interpreter for seconds at a time on a million
-triangles, and it is one call a cancel could not enter.
+precompute is one call with no step between (tens of seconds on a million triangles) that a cancel
+on the thread would wait out; it does not freeze the window there (its numpy and BLAS passes
+mostly release the interpreter: benchmarks/bench_export_freeze.py ``--rig``).
 """
 
 from __future__ import annotations
