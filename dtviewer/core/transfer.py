@@ -245,17 +245,15 @@ def _median(D: np.ndarray) -> np.ndarray:
     return np.partition(T, h, axis=1)[:, h]
 
 
-def _frame_origin(V: np.ndarray, F: np.ndarray | None = None) -> np.ndarray:
+def _frame_origin(V: np.ndarray) -> np.ndarray:
     """The centre ``(3,)`` of the bounding box of ``V (n, 3)``: the origin the solve measures a mesh
     from.  The pose operators and the stiffness matrix map a translation to zero only up to
     rounding, so coordinates far from the origin (a scan in survey coordinates: a mesh 1e-3 wide at
     1e5) lose to cancellation what they do not lose from the centre (there, 1e-6 of the diagonal
     before); the differences from a point within the mesh's box are exact for such coordinates, and
-    the origin is added back once, to the result.  With faces ``F (m, 3)``: the box of the vertices
-    they use (a stray vertex far away would put the origin far from the surface: 4e-6 of the
-    diagonal lost to a vertex no face uses at 1e9)."""
-    if F is not None and len(F):
-        V = V[np.flatnonzero(np.bincount(np.asarray(F).ravel(), minlength=len(V)))]
+    the origin is added back once, to the result.  Given a mesh's :func:`surface_points`: a vertex
+    no face uses, far away, would put the origin far from the surface (4e-6 of the diagonal lost to
+    one at 1e9)."""
     return (V.min(axis=0) + V.max(axis=0)) * 0.5
 
 
@@ -352,7 +350,7 @@ class Transfer:
         V_t = self.target.vertices if self._weld is None else self.target.vertices[self._weld.keep]
         F_t = self.target.faces if self._weld is None else self._weld.faces(self.target.faces)
         # ... measured from the centre of its bounding box (see _frame_origin), added back to every output
-        self._origin = _frame_origin(V_t, F_t)
+        self._origin = _frame_origin(surface_points(Mesh(V_t, F_t)))
         self._mesh = Mesh(V_t - self._origin, F_t, name=self.target.name, path=self.target.path)
         keep = ~degenerate_faces(self.target.vertices, self.target.faces)[pairs[:, 1]]
         if self.source is not None:
@@ -465,7 +463,7 @@ class Transfer:
             self._src_inv = reference_inverses(self.source.vertices, self.source.faces)
             self._src_weld = src_weld = None if self.keep_cuts else weld(self.source.vertices)
             # the source's positions from its own box centre: poses are read in that frame too
-            self._src_origin = _frame_origin(self.source.vertices, self.source.faces)
+            self._src_origin = _frame_origin(surface_points(self.source))
             src_V = self.source.vertices - self._src_origin
             # the welded source (one vertex per position, read on a copy its faces use): what the
             # centroids and sizes are measured on, as the target's welded mesh is
