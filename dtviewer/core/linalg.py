@@ -84,11 +84,10 @@ def estimate_factor_seconds(unknowns: int, backend: str = "auto") -> float:
     twice the simplicial time.  Only a guide: it scales with the machine and its load (a heavily
     loaded machine took ten times longer)."""
     n = max(unknowns, 1)
+    simplicial = 2.8 * (n / 539_000.0) ** 1.5
     if resolve_backend(backend) != "cholmod":
-        return 2.0 * 2.8 * (n / 539_000.0) ** 1.5
-    if n >= SUPERNODAL_FROM:
-        return 3.5 * (n / 1_400_000.0) ** 1.15
-    return 2.8 * (n / 539_000.0) ** 1.5
+        return 2.0 * simplicial
+    return 3.5 * (n / 1_400_000.0) ** 1.15 if n >= SUPERNODAL_FROM else simplicial
 
 
 def estimate_supernodal_seconds(unknowns: int, first: bool = True) -> float:
