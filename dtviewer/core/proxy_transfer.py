@@ -46,20 +46,15 @@ import time
 
 import numpy as np
 
+from .gradients import degenerate_faces, face_normals
 from .meshio import Mesh
 from .progress import Progress, Work, run
-from .transfer import PLACEMENT_PAIRS, Transfer, TransferError
+from .transfer import PLACEMENT_PAIRS, Transfer, TransferError, _centroids, _median
 
 #: full triangles looked at per proxy triangle (nearest centroids first)
 CANDIDATES = 8
 #: a candidate's unit normal must have at least this dot product with the proxy triangle's
 NORMAL_DOT = 0.5
-
-
-def _unit_normals(V: np.ndarray, F: np.ndarray) -> np.ndarray:
-    N = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
-    length = np.linalg.norm(N, axis=1)
-    return N / np.where(length > 0, length, 1.0)[:, None]
 
 
 def nearest_full_triangles(full_vertices: np.ndarray, full_faces: np.ndarray, proxy_vertices: np.ndarray,
@@ -69,13 +64,13 @@ def nearest_full_triangles(full_vertices: np.ndarray, full_faces: np.ndarray, pr
 
     V, F = np.asarray(full_vertices, np.float64), np.asarray(full_faces, np.int64)
     Vp, Fp = np.asarray(proxy_vertices, np.float64), np.asarray(proxy_faces, np.int64)
-    c_full = (V[F[:, 0]] + V[F[:, 1]] + V[F[:, 2]]) / 3.0
-    c_proxy = (Vp[Fp[:, 0]] + Vp[Fp[:, 1]] + Vp[Fp[:, 2]]) / 3.0
+    c_full = _centroids(V, F)
+    c_proxy = _centroids(Vp, Fp)
     k = int(min(max(candidates, 1), len(F)))
     _, idx = cKDTree(c_full).query(c_proxy, k=k)
     idx = np.asarray(idx, np.int64).reshape(len(Fp), k)
-    n_full = _unit_normals(V, F)
-    n_proxy = _unit_normals(Vp, Fp)
+    n_full = face_normals(V, F)
+    n_proxy = face_normals(Vp, Fp)
     dots = np.einsum("kcj,kj->kc", n_full[idx], n_proxy)
     ok = dots >= NORMAL_DOT
     first = np.where(ok.any(axis=1), ok.argmax(axis=1), 0)
@@ -232,12 +227,10 @@ class ProxyTransfer:
             comp = lab[faces[:, 0]]
             for c in np.unique(comp):
                 f = faces[comp == c]
-                self._median_parts.append((int(c), f, (Vp[f[:, 0]] + Vp[f[:, 1]] + Vp[f[:, 2]]) / 3.0))
+                self._median_parts.append((int(c), f, _centroids(Vp, f)))
         # vertices only degenerate proxy triangles use (quadric clustering leaves a few slivers): no
         # equation holds them, so they would stay at the reference and open their sliver into a
         # spike; they follow the nearest vertex of a real triangle instead
-        from .gradients import degenerate_faces
-
         real = np.zeros(n_comp, bool)
         real[lab[Fp[~degenerate_faces(Vp, Fp), 0]]] = True
         loose = used & ~real[lab]
@@ -308,8 +301,7 @@ class ProxyTransfer:
         d = self.displacements(P)
         shift = d + self._ref_centroids - self._centroids(X)
         for c, f, c_ref in self._median_parts:
-            moved = (X[f[:, 0]] + X[f[:, 1]] + X[f[:, 2]]) / 3.0 - c_ref
-            shift[c] = d[c] - np.partition(moved.T, len(f) // 2, axis=1)[:, len(f) // 2]
+            shift[c] = d[c] - _median(_centroids(X, f) - c_ref)
         shift[~self._translate] = 0.0
         X += shift[self._labels]
         if len(self._loose):
