@@ -108,6 +108,7 @@ class ProxyTransfer:
         return self
 
     def _prepare(self, full: Transfer, proxy_faces, vertex_map) -> Work[None]:
+        import scipy.sparse as sp
         from scipy.spatial import cKDTree
 
         t0 = time.perf_counter()
@@ -204,8 +205,9 @@ class ProxyTransfer:
             A = np.vstack([np.ones(len(members)), Vp[members].T])          # (4, p_c)
             r = np.concatenate([[0.0], goal - w[members] @ Vp[members]])
             w[members] += A.T @ np.linalg.lstsq(A @ A.T, r, rcond=None)[0]
-        self._weights = w
-        self._ref_centroids = self._centroids(Vp)
+        # the parts' weighted centroids of points X (p, 3) are self._averaging @ X
+        self._averaging = sp.csr_matrix((w, (lab, np.arange(len(lab)))), shape=(n_comp, len(lab)))
+        self._ref_centroids = self._part_centroids(Vp)
         self._translate = T._layout.translate
         # the full part each proxy part follows: the one most of its vertices belong to
         f_lab = full._layout.labels if full._weld is None else full._layout.labels[full._weld.inverse]
@@ -248,14 +250,8 @@ class ProxyTransfer:
     def n_vertices(self) -> int:
         return len(self.vertex_map)
 
-    def _centroids(self, X: np.ndarray) -> np.ndarray:
+    def _part_centroids(self, X: np.ndarray) -> np.ndarray:
         """The parts' weighted centroids ``(n_parts, 3)`` of the proxy's points ``X (p, 3)``."""
-        if getattr(self, "_averaging", None) is None:
-            import scipy.sparse as sp
-
-            n_comp = len(self.transfer._layout.translate)
-            self._averaging = sp.csr_matrix((self._weights, (self._labels, np.arange(len(self._labels)))),
-                                            shape=(n_comp, len(self._labels)))
         return np.asarray(self._averaging @ X)
 
     def displacements(self, source_pose: np.ndarray) -> np.ndarray:
@@ -299,7 +295,7 @@ class ProxyTransfer:
                                 f"{self.full.source.vertices.shape}")
         X = self.transfer.pose(P[self._src_vertices], cp)
         d = self.displacements(P)
-        shift = d + self._ref_centroids - self._centroids(X)
+        shift = d + self._ref_centroids - self._part_centroids(X)
         for c, f, c_ref in self._median_parts:
             shift[c] = d[c] - _median(_centroids(X, f) - c_ref)
         shift[~self._translate] = 0.0
