@@ -382,22 +382,15 @@ def _failure(exc: BaseException) -> dict:
             "traceback": "".join(traceback.format_exception(exc))}
 
 
-def _thread_warnings(task_fn, args, kwargs) -> tuple[dict, list[str]]:
-    """Run ``task_fn`` in a thread that shares the warnings state with others (a Dask worker's):
-    its result and the warnings raised in its own thread (:func:`~dtviewer.core.thread_warnings.capture`;
-    the readers' warnings blocks keep to the thread that opens them)."""
-    from .thread_warnings import capture
-
-    return capture(task_fn, args, kwargs)
-
-
 def _with_warnings(task_fn):
     """A task whose warnings (a mesh's notes, the float32 precision warning...) go into its record
     as ``"warnings"`` (one text each, in the order first seen), for the command to print as its
     own lines, instead of onto the worker's stderr (or a Dask worker's log) as raw Python warnings.
     On its process's main thread (the local pool, in-process runs) the task runs inside
     ``warnings.catch_warnings``; in another thread (a Dask worker's, whose threads share the
-    warnings state) each task collects the warnings of its own thread (:func:`_thread_warnings`).
+    warnings state) each task collects the warnings of its own thread
+    (:func:`~dtviewer.core.thread_warnings.capture`; the readers' warnings blocks keep to the thread
+    that opens them).
     Both under the filters the commands use (:func:`~dtviewer.core.errors.warning_filters`)."""
     import functools
 
@@ -407,9 +400,10 @@ def _with_warnings(task_fn):
         import warnings
 
         from .errors import warning_filters
+        from .thread_warnings import capture
 
         if threading.current_thread() is not threading.main_thread():
-            record, found = _thread_warnings(task_fn, args, kwargs)
+            record, found = capture(task_fn, args, kwargs)
         else:
             with warnings.catch_warnings(record=True) as caught:
                 warning_filters()
