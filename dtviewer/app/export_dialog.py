@@ -261,13 +261,12 @@ class ExportDialog(QtWidgets.QDialog):
                 return False
             force = True
         st = self.state
-        self._inputs_at_click = (self.rig_export, self.extras.isChecked())
-        self._inputs_at_click += (self._inputs_fingerprint(*self._inputs_at_click),)
+        rig, extras = self.rig_export, self.extras.isChecked()
+        self._inputs_at_click = (rig, extras, self._inputs_fingerprint(rig, extras))
         corr = st.correspondence
-        extras = self.extras.isChecked()
         markers = st.to_markers() if extras and st.markers else None
         normals, fps = self.normals.isChecked(), self.fps.value()
-        if self.rig_export:
+        if rig:
             return self._start_rig(outdir, indices, names, fmt, force, markers, corr if extras else None,
                                    normals, fps)
         pins = tuple(st.pins)
