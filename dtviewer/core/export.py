@@ -275,7 +275,8 @@ def export_sequence(outdir: str | os.PathLike | StagedOutput, vertices: np.ndarr
         raise ExportError("no frames to export; nothing was written. Give at least one pose.")
     names = [text_name(s) for s in names]     # names are data in npz, glb and usd: valid text
     files = output_names(names, fmt)
-    up_axis = check_up_axis(str(outdir.folder if isinstance(outdir, StagedOutput) else outdir), up_axis)
+    folder = outdir.folder if isinstance(outdir, StagedOutput) else Path(outdir)
+    up_axis = check_up_axis(str(folder), up_axis)
     F = np.asarray(faces, np.int64)
     if F.ndim != 2 or F.shape[1] != 3 or (F.size and (F.min() < 0 or F.max() >= V.shape[1])):
         raise ExportError(f"faces must be (m, 3) triangles indexing the {V.shape[1]} vertices, got {F.shape}"
@@ -283,7 +284,6 @@ def export_sequence(outdir: str | os.PathLike | StagedOutput, vertices: np.ndarr
     base = None
     if fmt == "glb":   # validate everything (check_frames included) before creating the folder
         base = V[0] if reference is None else np.asarray(reference, np.float64)
-        folder = outdir.folder if isinstance(outdir, StagedOutput) else Path(outdir)
         _sequence_glb_iter(folder / files[0], base, F, V, list(names), fps, normals, interpolation,
                            meters_per_unit=meters_per_unit, up_axis=up_axis, name=name).close()
     elif fmt in ("usd", "usda"):

@@ -109,11 +109,11 @@ def export_transfer_iter(out: str | os.PathLike | StagedOutput, target, poses: n
     if not names:
         raise export.ExportError("no frames to export")
     idx = list(range(len(names))) if indices is None else [int(i) for i in indices]
-    up_axis = export.check_up_axis(str(out.folder if isinstance(out, StagedOutput) else out), up_axis)
+    folder = out.folder if isinstance(out, StagedOutput) else Path(out)
+    up_axis = export.check_up_axis(str(folder), up_axis)
     extras = extra_names(markers is not None, correspondence is not None)
     planned = export.output_names(names, fmt) + extras
     if fmt == "glb":   # before solving: a GLB holds at most 4 GiB
-        folder = out.folder if isinstance(out, StagedOutput) else Path(out)
         export.check_glb_size(str(folder / planned[0]), target.n_vertices, target.n_faces, len(names), normals)
     if isinstance(out, StagedOutput):
         missing = [n for n in planned if n not in out.names]
