@@ -77,10 +77,9 @@ def say_rig_opening_cut(args, solver, free, poses) -> str | None:
     opens in a pose while the rig cannot open the target's (a rig built without --keep-cuts opens
     none), or, with --fit-error, while the free transfer it is measured against joins them; returns
     the warning (None: nothing to say)."""
-    import warnings
-
     from dtviewer.core.subspace import RIG_JOINED
-    from dtviewer.core.weld import OpeningCutWarning
+
+    from .transfer import warn_opening_cut
 
     keep_cuts = bool(getattr(args, "keep_cuts", False))
     cut = solver.opening_cut(poses.vertices)
@@ -95,9 +94,7 @@ def say_rig_opening_cut(args, solver, free, poses) -> str | None:
                                   "target's cuts")
     else:
         return None
-    line = f"{args.source}: {text}"
-    warnings.warn(line, OpeningCutWarning, stacklevel=2)
-    return line
+    return warn_opening_cut(args, text)
 
 
 #: the rig built by --source-basis, saved with the outputs

@@ -111,15 +111,19 @@ def say_opening_cut(args, solver, poses) -> str | None:
     """Warn (one ``dtviewer: warning:`` line on stderr, whatever --quiet says) when a source cut opens
     in a pose while the target's coincident vertices are joined for the solve; returns the warning
     (None: nothing to say)."""
+    cut = solver.opening_cut(poses.vertices)
+    return None if cut is None else warn_opening_cut(args, cut.message(poses.names[cut.pose]))
+
+
+def warn_opening_cut(args, text: str) -> str:
+    """Warn ``text``, an opening cut's message, as an :class:`OpeningCutWarning` naming the source;
+    returns the warning's line."""
     import warnings
 
     from dtviewer.core.weld import OpeningCutWarning
 
-    cut = solver.opening_cut(poses.vertices)
-    if cut is None:
-        return None
-    line = f"{args.source}: {cut.message(poses.names[cut.pose])}"
-    warnings.warn(line, OpeningCutWarning, stacklevel=2)
+    line = f"{args.source}: {text}"
+    warnings.warn(line, OpeningCutWarning, stacklevel=3)
     return line
 
 
