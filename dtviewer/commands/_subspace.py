@@ -119,6 +119,7 @@ def run_subspace(args, source, target, poses, mapping, fmt: str, out) -> int:
     from dtviewer.core.subspace import (SubspaceError, SubspaceTransfer, build_target_rig_iter, load_target_basis,
                                         rig_fit_error)
 
+    keep_cuts = bool(getattr(args, "keep_cuts", False))
     rig_seconds = 0.0
     free = None   # the free transfer: builds the rig (--source-basis) and measures the fit (--fit-error)
     if args.source_basis is not None:
@@ -161,7 +162,7 @@ def run_subspace(args, source, target, poses, mapping, fmt: str, out) -> int:
         source_paths=poses.paths,
         manifest_extra={"rig": rig_from, "rig_built": args.source_basis is not None,
                         "objective": args.objective, "bounded": bool(args.bounded), "tikhonov": args.tikhonov,
-                        "unmatched_weight": args.unmatched_weight, "keep_cuts": bool(getattr(args, "keep_cuts", False)),
+                        "unmatched_weight": args.unmatched_weight, "keep_cuts": keep_cuts,
                         "target_unmatched": partial["target_unmatched"]}),
         "write", enabled=not args.quiet)
     write_seconds = time.perf_counter() - t0
@@ -174,7 +175,7 @@ def run_subspace(args, source, target, poses, mapping, fmt: str, out) -> int:
                     "blendshapes": rig.K, "objective": args.objective, "bounded": bool(args.bounded),
                     "rig_seconds": rig_seconds, "precompute_seconds": solver.precompute_seconds,
                     "per_pose_seconds": per_pose, "write_seconds": write_seconds, "pairs": len(solver.pairs),
-                    "unmatched": partial, "keep_cuts": bool(getattr(args, "keep_cuts", False)),
+                    "unmatched": partial, "keep_cuts": keep_cuts,
                     "opening_cut": opening, "fit_error": None if fit is None else {
                         "csv": str(out / "fit-error.csv"), "mean_pct": fit[0].tolist(),
                         "max_pct": fit[1].tolist()}})
