@@ -332,9 +332,8 @@ def _build(path: Path, F, V, base, names, fps, normals, bs, meters_per_unit, roo
             yield from author_geometry(base, V)
         vset.SetVariantSelection("points")   # the default: what every consumer plays
 
-    # beside the output (an export's staging folder, which the next run removes if this one is
-    # killed), on its disk: not in the system's temporary folder, often a small RAM disk; named
-    # with this process's pid and marked, so that the next write removes it if this one is killed
+    # beside the output, on its disk (not the system's temporary folder, often a small RAM disk);
+    # marked with this process's pid, see _part_folder
     tmp = _part_folder(path)
     try:
         # USD picks the file format from the suffix: .usda text, .usdc / .usd crate
