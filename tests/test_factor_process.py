@@ -1,7 +1,8 @@
 """The transfer's factorization in a child process (dtviewer.core.factor_process): the factor the
 child ships back as plain arrays gives the in-process transfer's results (the multi-column solves
 in every bit, the single-pose solve to rounding), the child's own construction of the solve's
-arrays is MultiSolve's in every bit, errors come back as text, and without the compiled solve the
+arrays is MultiSolve's in every bit, errors come back with their traceback (the user's errors and
+running out of memory as themselves, as in process), and without the compiled solve the
 factorization stays in process."""
 
 from __future__ import annotations
@@ -77,6 +78,48 @@ def test_the_childs_error_comes_back_with_its_traceback():
     with pytest.raises(FactorProcessError, match="factorization's process failed") as info:
         run(factorize_in_child(-sp.identity(5, format="csc")))         # not positive definite
     assert any("in the factorization's process" in note for note in info.value.__notes__)
+
+
+@fast
+@pytest.mark.parametrize("child, kind", [("_raises_user_error", "DtviewerError"), ("_runs_out_of_memory", "MemoryError")])
+def test_the_users_errors_and_memory_come_back_as_themselves(monkeypatch, tmp_path, child, kind):
+    """A user's error (the one class naming the fix) and a MemoryError raised in the child are
+    raised as themselves, so the command line and the viewer report them as they do in process
+    (exit 2 with the line; "ran out of memory"), not as this module's internal error."""
+    import scipy.sparse as sp
+
+    from dtviewer.core.errors import DtviewerError, report
+
+    monkeypatch.setenv("DTVIEWER_STATE_DIR", str(tmp_path))       # the internal error's log
+    monkeypatch.setattr(factor_process, "CHILD", globals()[child])
+    with pytest.raises((DtviewerError, MemoryError)) as info:
+        run(factorize_in_child(sp.identity(5, format="csc") * 2.0))
+    assert type(info.value).__name__ == kind
+    assert any("in the factorization's process" in note and child in note for note in info.value.__notes__)
+    report = report(info.value)
+    if kind == "DtviewerError":
+        assert not report.internal and report.message == "the target is made of pebbles; give it a surface"
+    else:
+        assert report.internal and "ran out of memory" in report.message
+        assert report.log_path.parent == tmp_path
+
+
+def _raises_user_error(folder, backend, conn):      # module-level children: spawned by name
+    from dtviewer.core.errors import DtviewerError, child_error_message
+
+    try:
+        raise DtviewerError("the target is made of pebbles; give it a surface")
+    except DtviewerError as exc:
+        conn.send(child_error_message(exc))
+
+
+def _runs_out_of_memory(folder, backend, conn):
+    from dtviewer.core.errors import child_error_message
+
+    try:
+        raise MemoryError()
+    except MemoryError as exc:
+        conn.send(child_error_message(exc))
 
 
 @fast

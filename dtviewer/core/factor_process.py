@@ -27,12 +27,12 @@ import os
 import shutil
 import tempfile
 import time
-import traceback
 from pathlib import Path
 
 import numpy as np
 import scipy.sparse as sp
 
+from .errors import child_error_message, is_user_error
 from .linalg import Factor, MultiSolve, multi_solve_available, resolve_backend
 from .progress import Progress, Work
 
@@ -139,8 +139,9 @@ def multi_parts(L: sp.spmatrix, perm: np.ndarray) -> dict[str, np.ndarray]:
 
 def _child_main(folder: str, backend: str, conn) -> None:
     """The child: factorize the matrix in ``folder`` (``K_*.npy``, CSC) as :class:`Factor` does,
-    write its solve's :meth:`MultiSolve.parts`, answer ``("done", seconds)`` or ``("error", text,
-    traceback)`` (strings only)."""
+    write its solve's :meth:`MultiSolve.parts`, answer ``("done", seconds)`` or
+    :func:`~dtviewer.core.errors.child_error_message`'s ``("error", exception or None, traceback,
+    summary)``."""
     try:
         parent = os.getppid()
         d = Path(folder)
@@ -160,9 +161,8 @@ def _child_main(folder: str, backend: str, conn) -> None:
         for name, a in parts.items():
             _save(d, name, a)
         conn.send(("done", seconds))
-    except BaseException as exc:  # noqa: BLE001 - handed to the parent as text
-        conn.send(("error", f"{type(exc).__name__}: {exc}",
-                   "".join(traceback.format_exception(type(exc), exc, exc.__traceback__))))
+    except BaseException as exc:  # noqa: BLE001 - handed to the parent
+        conn.send(child_error_message(exc))
     finally:
         conn.close()
 
@@ -310,8 +310,12 @@ class ChildFactorization:
                 raise FactorProcessError(f"the factorization's process ended unexpectedly (exit code "
                                          f"{proc.exitcode}); it may have run out of memory")
             if msg[0] == "error":
-                exc = FactorProcessError(f"the factorization's process failed: {msg[1]}")
-                exc.add_note(f"in the factorization's process:\n{msg[2]}")
+                _, exc, tb, summary = msg
+                # the user's errors and running out of memory read as they do in process; anything
+                # else is this module's internal error
+                if exc is None or not (is_user_error(exc) or isinstance(exc, MemoryError)):
+                    exc = FactorProcessError(f"the factorization's process failed: {summary}")
+                exc.add_note(f"in the factorization's process:\n{tb}")
                 raise exc
             parts = {name: _load(self.folder, name) for name in MultiSolve.PARTS}
             return ShippedFactor(parts, child_seconds=float(msg[1]), ship_seconds=time.perf_counter() - t0)
