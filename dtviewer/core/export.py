@@ -94,11 +94,12 @@ def node_name(name, fallback: str) -> str:
     return text if text.strip("_ ") else fallback
 
 
-def check_up_axis(where: str, up_axis) -> str:
-    """``up_axis`` as ``"y"`` or ``"z"`` (either case), else :class:`ExportError` naming ``where``."""
+def check_up_axis(where: str, up_axis, error: type[Exception] | None = None) -> str:
+    """``up_axis`` as ``"y"`` or ``"z"`` (either case), else ``error`` (default
+    :class:`ExportError`) naming ``where``."""
     axis = up_axis.lower() if isinstance(up_axis, str) else up_axis
     if axis not in UP_AXES:
-        raise ExportError(f"{where}: up axis {up_axis!r}; choose y (the default) or z (a Z-up target: "
+        raise (error or ExportError)(f"{where}: up axis {up_axis!r}; choose y (the default) or z (a Z-up target: "
                           "Blender, many scans and CAD)")
     return axis
 

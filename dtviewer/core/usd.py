@@ -56,6 +56,7 @@ import numpy as np
 
 from .atomic import FLOAT32_MAX, atomic_write, move_into_place
 from .errors import DtviewerError
+from .export import check_up_axis
 from .meshio import VertexNormals
 from .names import text_name, unique_identifiers, usd_identifier
 from .progress import Progress, Work
@@ -224,9 +225,7 @@ def usd_sequence_iter(path: str | os.PathLike, faces: np.ndarray, vertices: np.n
         raise UsdError(f"{where}: fps must be a positive number, got {fps}")
     if not (math.isfinite(meters_per_unit) and meters_per_unit > 0):
         raise UsdError(f"{where}: meters per unit must be a positive number, got {meters_per_unit}")
-    axis = up_axis.lower() if isinstance(up_axis, str) else up_axis
-    if axis not in ("y", "z"):
-        raise UsdError(f"{where}: up axis {up_axis!r}; choose y (the default) or z (a Z-up target)")
+    axis = check_up_axis(where, up_axis, UsdError)
     if blendshapes is not None:
         _check_blendshapes(where, blendshapes, n, len(V))
     require_pxr()
