@@ -70,7 +70,7 @@ from .meshio import MESH_SUFFIXES, Mesh, as_mesh, bbox_diagonal, load_poses, nat
 from .progress import Progress, Work, run
 from .transfer import UNMATCHED_WEIGHT, Transfer, assemble, check_unmatched_weight, identity_mapping, unmatched_triangles
 from .errors import DtviewerError
-from .weld import OPENING_TOLERANCE, OpeningCut, opening_cut, weld
+from .weld import OPENING_TOLERANCE, OpeningCut, coincident_copies, opening_cut
 
 OBJECTIVES = ("edge", "full")
 
@@ -386,23 +386,10 @@ def rig_fit_error(rig_vertices: np.ndarray, free_vertices: np.ndarray, reference
 RIG_JOINED = "the target's rig has no blendshape that opens the target's cut there, so it stays shut"
 
 
-def _cuts_of(vertices: np.ndarray, tolerance: float):
-    """``(weld, copies, lead, limit)`` of ``vertices``: every copy but each position's first, the
-    first copy of each, and ``tolerance`` times the bounding-box diagonal; None without coincident
-    vertices (as :func:`~dtviewer.core.weld.opening_cut` groups and measures them)."""
-    w = weld(vertices)
-    if w is None:
-        return None
-    copies = np.flatnonzero(w.keep[w.inverse] != np.arange(len(vertices)))
-    finite = np.isfinite(vertices).all(axis=1)
-    span = vertices[finite].max(axis=0) - vertices[finite].min(axis=0)
-    return w, copies, w.keep[w.inverse[copies]], tolerance * float(np.linalg.norm(span))
-
-
 def _rig_opened_groups(rig: TargetBasis, tolerance: float = OPENING_TOLERANCE, chunk: int = 16):
     """``(weld of the neutral, has copies (nw,), opened (nw,))``: the welded positions that are
     coincident vertices, and those some blendshape moves apart; None without coincident vertices."""
-    cuts = _cuts_of(rig.neutral, tolerance)
+    cuts = coincident_copies(rig.neutral, tolerance)
     if cuts is None:
         return None
     w, copies, lead, limit = cuts
@@ -433,7 +420,7 @@ def _opening_cuts(vertices: np.ndarray, poses: np.ndarray, tolerance: float = OP
     :func:`~dtviewer.core.weld.opening_cut` finds the first), in the order that finds them: by the
     first pose it opens in, then by its first copy that opens there."""
     V = np.asarray(vertices, np.float64)
-    cuts = _cuts_of(V, tolerance)
+    cuts = coincident_copies(V, tolerance)
     if cuts is None:
         return
     w, copies, lead, limit = cuts

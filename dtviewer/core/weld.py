@@ -136,6 +136,21 @@ class OpeningCut:
                 f"{fix} if they must open too")
 
 
+def coincident_copies(vertices: np.ndarray, tolerance: float = OPENING_TOLERANCE):
+    """``(weld, copies, lead, limit)`` of ``vertices (n, 3)``: its :func:`weld`, every copy of a
+    shared position but each position's first (``copies (c,)``), the first copy of each
+    (``lead (c,)``), and ``tolerance`` times the bounding-box diagonal of the finite vertices (how
+    far apart copies may move and still count as closed); None without coincident vertices."""
+    V = np.asarray(vertices, np.float64)
+    w = weld(V)
+    if w is None:
+        return None
+    copies = np.flatnonzero(w.keep[w.inverse] != np.arange(len(V)))   # every copy but each first one
+    finite = np.isfinite(V).all(axis=1)
+    lo, hi = V[finite].min(axis=0), V[finite].max(axis=0)
+    return w, copies, w.keep[w.inverse[copies]], tolerance * float(np.linalg.norm(hi - lo))
+
+
 def opening_cut(vertices: np.ndarray, poses: np.ndarray, tolerance: float = OPENING_TOLERANCE,
                 chunk: int = 64) -> OpeningCut | None:
     """The first cut of a reference that opens in ``poses``, or ``None``.
@@ -145,18 +160,13 @@ def opening_cut(vertices: np.ndarray, poses: np.ndarray, tolerance: float = OPEN
     ``tolerance`` times the reference's bounding-box diagonal in some pose.  A seam's copies move
     together; a slit written with coincident vertices (closed lips) opens.  Frames are compared
     ``chunk`` at a time, on the copies only."""
-    V = np.asarray(vertices, np.float64)
-    w = weld(V)
-    if w is None:
+    cuts = coincident_copies(vertices, tolerance)
+    if cuts is None:
         return None
+    w, copies, lead, limit = cuts
     P = np.asarray(poses)
     if P.ndim == 2:
         P = P[None]
-    copies = np.flatnonzero(w.keep[w.inverse] != np.arange(len(V)))   # every copy but each first one
-    lead = w.keep[w.inverse[copies]]
-    finite = np.isfinite(V).all(axis=1)
-    lo, hi = V[finite].min(axis=0), V[finite].max(axis=0)
-    limit = tolerance * float(np.linalg.norm(hi - lo))
     for start in range(0, len(P), chunk):
         block = np.asarray(P[start:start + chunk], np.float64)
         d = np.linalg.norm(block[:, copies] - block[:, lead], axis=2)         # (b, copies)
