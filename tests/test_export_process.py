@@ -119,6 +119,47 @@ def test_the_child_writes_the_bytes_of_the_export_in_process(scene, tmp_path):
     assert not _private_folders()
 
 
+def test_the_childs_warnings_are_raised_in_the_caller_as_in_process(scene, tmp_path):
+    """The export's warnings in the child (the float32 precision warning of a mesh far from the
+    origin, the files of a replaced export left in the folder) are raised again by the caller's
+    generator: the same texts and categories, in the same order, as the export in this process
+    raises, none on the child's stderr only."""
+    import warnings
+
+    from dtviewer.core.errors import DtviewerWarning
+    from dtviewer.core.export_process import export_in_child
+    from dtviewer.core.progress import run
+    from dtviewer.core.transfer import Transfer
+    from dtviewer.core.transfer_export import export_transfer_iter
+
+    source, target, poses, names = scene
+    far = np.array([1e6, 0.0, 0.0])
+    source, target = type(source)(source.vertices + far, source.faces, name="src"), \
+        type(target)(target.vertices + far, target.faces, name="tgt")
+    poses = poses + far
+    seen = {}
+    for where in ("here", "child"):
+        out = tmp_path / where
+        caught_all = []
+        for frames in (slice(0, 4), slice(1, 3)):          # the second replaces the first: 2 files left
+            kw = dict(fmt="obj", indices=list(range(4))[frames], force=True)
+            with warnings.catch_warnings(record=True) as caught:
+                warnings.simplefilter("always")
+                if where == "here":
+                    run(export_transfer_iter(out, target, poses[frames], names[frames],
+                                             transfer=Transfer.prepare(target, None, source=source), **kw))
+                else:
+                    run(export_in_child(out, target, poses[frames], names[frames],
+                                        prepare=((target, None), dict(source=source)), **kw))
+            caught_all += [(str(w.message).replace(str(out), "OUT"), w.category) for w in caught]
+        seen[where] = caught_all
+    texts = [t for t, *_ in seen["here"]]
+    assert sum("stores float32" in t for t in texts) == 2
+    assert sum("were left in the folder (walk-1.obj, walk-4.obj)" in t for t in texts) == 1
+    assert all(issubclass(c, DtviewerWarning) for _, c in seen["here"])
+    assert seen["child"] == seen["here"]
+
+
 def _private_folders():
     """The folders of poses handed to a child by this process (removed when its export ends)."""
     import os

@@ -20,7 +20,10 @@ window; the child waits for the dialog's answer after each item and before it mo
 so a cancel before that moment leaves the folder as it was ("nothing was written" is true) and a
 cancel after it ends in the complete export, said as such; a child that dies is cleaned up after
 and reported (the internal-error dialog and the log).
-Existing outputs are only overwritten after a confirmation.
+Existing outputs are only overwritten after a confirmation.  The export's warnings (the float32
+precision warning, the files of a replaced export left in the folder, ...) are kept, on the
+thread as from the child (:func:`noting_warnings`), and shown under the dialog's last line and in
+the window's status bar.
 
 In rig mode (a rig loaded, "Rig mode" ticked) the export writes what ``dtviewer transfer
 --target-basis`` writes, through the same function
@@ -85,10 +88,37 @@ def _solves_as_in_process(transfer: Transfer, frames: int) -> bool:
     return all(multi for _, _, multi in transfer.sequence_batches(frames))
 
 
+def noting_warnings(work):
+    """``work`` (an export's generator) whose warnings are kept: each step runs under
+    :func:`dtviewer.core.thread_warnings.capture` (the warnings of this worker thread only, every
+    one, under the commands' filters; the timeline's threads keep theirs), so a warning of the
+    export -- raised in this process or, for an export in a child process, raised again here by
+    :func:`~dtviewer.core.export_process.export_in_child` -- is not lost on stderr.  Yields
+    ``work``'s items and returns ``(its result, the warnings' texts, each once, in order)``."""
+    from dtviewer.core.thread_warnings import capture
+
+    def step():
+        try:
+            return False, next(work)
+        except StopIteration as stop:
+            return True, stop.value
+
+    texts: list[str] = []
+    try:
+        while True:
+            (ended, value), caught = capture(step)
+            texts += [t for t in caught if t not in texts]
+            if ended:
+                return value, texts
+            yield value
+    finally:
+        work.close()
+
+
 class ExportDialog(QtWidgets.QDialog):
     """Format, range, folder, progress, Export / Cancel."""
 
-    status_message = QtCore.Signal(str)
+    status_message = QtCore.Signal(str, object)     # the line, the export's warnings (a list)
     failed = QtCore.Signal(str, object)
 
     def __init__(self, state, playback=None, fps: float = 24.0, parent=None) -> None:
@@ -106,6 +136,7 @@ class ExportDialog(QtWidgets.QDialog):
         self.exporter.cancelled.connect(self._cancelled)
         self.exporter.busyChanged.connect(self._busy_changed)
         self.outputs: list[Path] | None = None
+        self.warnings: list[str] = []  # the warnings of the last export that ended written
         self.outcome = ""             # "", "done", "cancelled", "failed"
         self._inputs_at_click = None  # the model's fingerprint of the running export's inputs
         n = self._pose_count()
@@ -137,6 +168,11 @@ class ExportDialog(QtWidgets.QDialog):
         self.bar.setValue(0)
         self.status = QtWidgets.QLabel(self._inputs_words())
         self.status.setWordWrap(True)
+        self.warning = QtWidgets.QLabel()        # the export's warnings, when it had any
+        self.warning.setWordWrap(True)
+        self.warning.setStyleSheet("color: #b35900;")
+        self.warning.setTextInteractionFlags(QtCore.Qt.TextInteractionFlag.TextSelectableByMouse)
+        self.warning.setVisible(False)
         self.export_button = QtWidgets.QPushButton("Export")
         self.export_button.setDefault(True)
         self.cancel_button = QtWidgets.QPushButton("Close")
@@ -164,6 +200,7 @@ class ExportDialog(QtWidgets.QDialog):
         layout.addWidget(self.rig_mode)
         layout.addWidget(self.bar)
         layout.addWidget(self.status)
+        layout.addWidget(self.warning)
         layout.addLayout(buttons)
         self.export_button.clicked.connect(self._start_clicked)
         self.cancel_button.clicked.connect(self.cancel_or_close)
@@ -298,11 +335,11 @@ class ExportDialog(QtWidgets.QDialog):
             # call would keep this process's interpreter locked: the window froze)
             if positions is not None:
                 call["constraint_positions"] = FramePositions([positions(P) for P in poses])
-            self.exporter.start(lambda: export_in_child(outdir, target, poses, names, prepare=prepare, **call))
+            self._export(lambda: export_in_child(outdir, target, poses, names, prepare=prepare, **call))
             return True
         if transfer is None:
             transfer = Transfer.prepare(*prepare[0], **prepare[1])
-        self.exporter.start(lambda: self._files(export_transfer_iter(outdir, target, poses, names,
+        self._export(lambda: self._files(export_transfer_iter(outdir, target, poses, names,
                                                                      transfer=transfer, **call)))
         return True
 
@@ -323,6 +360,10 @@ class ExportDialog(QtWidgets.QDialog):
         T = session.transfer
         return T if T.anchor == ("centroid", None) else None
 
+    def _export(self, work) -> None:
+        """Run the export ``work()`` on the worker, its warnings kept (:func:`noting_warnings`)."""
+        self.exporter.start(lambda: noting_warnings(work()))
+
     @staticmethod
     def _files(work):
         """The export's list of files written (what the dialog reports)."""
@@ -333,6 +374,9 @@ class ExportDialog(QtWidgets.QDialog):
         self._cancel_asked = False
         self.outcome = ""
         self.outputs = None
+        self.warnings = []
+        self.warning.setVisible(False)
+        self.warning.clear()
         self.bar.setRange(0, 0)
         self.export_button.setEnabled(False)
         self.cancel_button.setText("Cancel")
@@ -379,11 +423,11 @@ class ExportDialog(QtWidgets.QDialog):
                                     tikhonov=settings.tikhonov)
             job = dict(source=source, pairs=pairs, rig=rig, settings=plain, indices=indices)
             poses = V[indices[0]: indices[-1] + 1]          # the range: a view, not a copy
-            self.exporter.start(lambda: export_in_child(
+            self._export(lambda: export_in_child(
                 outdir, target, poses, names, rig_job=job, fmt=fmt, force=force, normals=normals, fps=fps, fit=fit,
                 markers=markers, correspondence=corr, manifest=manifest, unmatched_weight=weight))
             return True
-        self.exporter.start(lambda: solve_rig_export_iter(
+        self._export(lambda: solve_rig_export_iter(
             outdir, target, source, pairs, rig, settings, V, indices, names, fmt, force=force, normals=normals,
             fps=fps, fit=fit, markers=markers, correspondence=corr, manifest=manifest, unmatched_weight=weight))
         return True
@@ -431,7 +475,8 @@ class ExportDialog(QtWidgets.QDialog):
             self.bar.setValue(p.done)
         self.status.setText(export_words(p))
 
-    def _finished(self, outputs) -> None:
+    def _finished(self, result) -> None:
+        outputs, self.warnings = result
         self.outcome = "done"
         self.outputs = [Path(p) for p in outputs]
         self.bar.setRange(0, 1)
@@ -442,8 +487,21 @@ class ExportDialog(QtWidgets.QDialog):
         if clicked is not None and self._inputs_fingerprint(*clicked[:2]) != clicked[2]:
             changed = ("; they hold the inputs as they were at the click on Export, which have changed "
                        "since: export again for the current ones")
-        self.status.setText(f"done: {len(self.outputs)} files written to {self.outputs[-1].parent}{late}{changed}")
-        self.status_message.emit(self.status.text())
+        said = f" ({len(self.warnings)} warning{'s' if len(self.warnings) > 1 else ''}: below)" \
+            if self.warnings else ""
+        self.status.setText(f"done: {len(self.outputs)} files written to {self.outputs[-1].parent}{late}{changed}"
+                            f"{said}")
+        self._show_warnings()
+        self.status_message.emit(self.status.text(), list(self.warnings))
+
+    def _show_warnings(self) -> None:
+        """The export's warnings under the line (each whole, the first 4 and how many more; all of
+        them in the tooltip)."""
+        notes = self.warnings
+        shown = [f"warning: {t}" for t in notes[:4]] + ([f"... and {len(notes) - 4} more"] if len(notes) > 4 else [])
+        self.warning.setText("\n".join(shown))
+        self.warning.setToolTip("\n".join(notes))
+        self.warning.setVisible(bool(notes))
 
     def _failed(self, failure) -> None:
         self.outcome = "failed"

@@ -25,6 +25,12 @@ the output folder is in:
 - **written** (the child said the commit is done): the export is complete; the files are returned
   even if the child dies before its last message.
 
+The export's warnings (the float32 precision warning, the files of a replaced export left in the
+folder, ...) are not lost on the child's stderr: the child records them and sends them before its
+next message, and the generator raises each again (``warnings.warn_explicit``: same text,
+category, file and line) on the thread that runs it, as an export in this process raises them
+there, so the caller collects them the same way for both (the export dialog does, and shows them).
+
 While the child works between two messages (its start, the factorization, a batch of solves), the
 generator yields the last item again about every :data:`POLL_SECONDS`, so a cancel acts within
 that time.
@@ -147,14 +153,37 @@ def _hold(step: str) -> None:
         time.sleep(0.01)
 
 
-class _Told:
-    """The child's side of the conversation: a message, then the caller's answer."""
+def _relay_warnings(conn, caught: list) -> None:
+    """Send the warnings ``caught`` since the last message (``("warnings", [(text, category,
+    filename, lineno), ...])``, no answer awaited) and forget them; a category the caller could
+    not unpickle travels as ``UserWarning``."""
+    import pickle
 
-    def __init__(self, conn) -> None:
+    if not caught:
+        return
+    told = []
+    for w in caught:
+        category = w.category
+        try:
+            pickle.loads(pickle.dumps(category))
+        except Exception:  # noqa: BLE001 - a class defined where the caller cannot import it
+            category = UserWarning
+        told.append((str(w.message), category, w.filename, w.lineno))
+    caught.clear()
+    conn.send(("warnings", told))
+
+
+class _Told:
+    """The child's side of the conversation: the warnings raised since the last message
+    (``caught``), the message, then the caller's answer."""
+
+    def __init__(self, conn, caught: list) -> None:
         self.conn = conn
+        self.caught = caught
 
     def __call__(self, step: str, kind: str, value) -> None:
         _hold(step)
+        _relay_warnings(self.conn, self.caught)
         self.conn.send((kind, value))
         try:
             answer = self.conn.recv()
@@ -213,13 +242,25 @@ def _child_main(conn, out: str, target, poses_path: str, frame_names, prepare, k
     """The child: the export of :func:`export_in_child`, each item told (see the module docstring),
     the poses read from ``poses_path`` (``.npy``, mapped); ends with ``("done", files)``,
     ``("error", exception or None, traceback, summary)`` or, told to stop, nothing; it dies with
-    ``parent`` (the caller's pid)."""
+    ``parent`` (the caller's pid).  The warnings the export raises are recorded (under the
+    commands' filters: every one, each time) and sent before the next message, so the caller
+    raises them in its own thread (:func:`export_in_child`)."""
+    import warnings
+
     _die_with(parent)
+    from .errors import warning_filters
+
+    with warnings.catch_warnings(record=True) as caught:
+        warning_filters()
+        _child_work(conn, _Told(conn, caught), out, target, poses_path, frame_names, prepare, kwargs, rig_job)
+
+
+def _child_work(conn, told: _Told, out, target, poses_path, frame_names, prepare, kwargs, rig_job) -> None:
+    """:func:`_child_main`'s export, its warnings recorded into ``told.caught``."""
     from . import export
     from .transfer import Transfer
     from .transfer_export import export_transfer_iter
 
-    told = _Told(conn)
     try:
         poses = np.load(poses_path, mmap_mode="r", allow_pickle=False)
         kwargs = dict(kwargs)
@@ -241,11 +282,13 @@ def _child_main(conn, out: str, target, poses_path: str, frame_names, prepare, k
                     break
                 told(f"{item.phase}:{item.done}", "item", item)
         files = done if rig_job is not None else done.files      # the rig export returns its list
+        _relay_warnings(conn, told.caught)
         conn.send(("done", [str(p) for p in files]))
     except _Stopped:
         pass
     except BaseException as exc:  # noqa: BLE001 - handed to the caller
         try:
+            _relay_warnings(conn, told.caught)
             conn.send(child_error_message(exc))
         except OSError:
             pass
@@ -317,10 +360,12 @@ def export_in_child(out: str | os.PathLike, target, poses: np.ndarray, frame_nam
     the private folder as the poses do.  Yields the export's items (and
     ``Progress("process", ...)`` about the child) and returns the files written, the manifest
     last.  Closing it before the commit kills the child and leaves ``out`` as it was; raises
-    :class:`ExportProcessError` when the child dies, the export's own errors as they are."""
+    :class:`ExportProcessError` when the child dies, the export's own errors as they are; the
+    export's warnings are raised again here, as they come (see the module docstring)."""
     import multiprocessing as mp
     import shutil
     import tempfile
+    import warnings
 
     from .factor_process import _remove_stale, _save, _temp_root
 
@@ -370,7 +415,10 @@ def export_in_child(out: str | os.PathLike, target, poses: np.ndarray, frame_nam
                     yield Progress(last.phase, last.done, last.total, last.message,
                                    {**(last.data or {}), "pid": proc.pid, "elapsed": time.perf_counter() - t0})
             kind = msg[0]
-            if kind == "item":
+            if kind == "warnings":             # raised here, as an export in this process raises them
+                for text, category, filename, lineno in msg[1]:
+                    warnings.warn_explicit(text, category, filename, lineno)
+            elif kind == "item":
                 last = msg[1]
                 yield last
                 _answer(conn)

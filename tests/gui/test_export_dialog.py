@@ -501,3 +501,55 @@ def test_inputs_changed_during_the_export_are_said_at_its_end(window, qtbot, dem
     finally:
         d.close()
         window.state.pins.clear()
+
+
+@pytest.mark.parametrize("mode", ["thread", "child"])
+def test_the_exports_warnings_are_shown_in_the_dialog_and_the_window(window, qtbot, demo, tmp_path, monkeypatch,
+                                                                     dialogs, mode):
+    """An export that replaces another one which had more frames warns that the old files are left
+    in the folder (StagedOutput's commit).  Whether the export runs on the dialog's thread or in a
+    child process, the dialog shows that warning under its last line and the window's status bar
+    says it: the warnings the core's export raises for the same two exports, word for word."""
+    import warnings
+
+    from dtviewer.core.progress import run
+    from dtviewer.core.transfer import Transfer
+    from dtviewer.core.transfer_export import export_transfer_iter
+
+    scene, corr = demo
+    from dtviewer.app import export_dialog
+
+    monkeypatch.setattr(export_dialog.ExportDialog, "current_transfer", lambda self: None)
+    if mode == "child":
+        monkeypatch.setenv("DTVIEWER_PROCESS_ABOVE", "0")
+    else:
+        monkeypatch.setenv("DTVIEWER_PROCESS_ABOVE", str(10**9))
+    open_solved_demo(window, demo)
+    # what the core's export says for the same two exports (frames 1-5, then 2-3 over them)
+    core_out = tmp_path / "core"
+    T = Transfer(scene.target, corr.pairs, source=scene.source, anchor="centroid")
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        for a, b in ((0, 5), (1, 3)):
+            run(export_transfer_iter(core_out, scene.target, scene.poses.vertices[a:b], scene.poses.names[a:b],
+                                     transfer=T, fmt="obj", indices=list(range(a, b)), force=True))
+    out = tmp_path / "gui"
+    expected = [str(w.message).replace(str(core_out), str(out)) for w in caught]
+    assert len(expected) == 1 and "were left in the folder" in expected[0]
+    d = dialog_for(window, out, first=1, last=5, extras=False)
+    try:
+        d.export_button.click()
+        d.wait(120000)
+        assert d.outcome == "done" and d.warnings == [] and not d.warning.isVisible()
+        d.first.setValue(2)
+        d.last.setValue(3)
+        d.export_button.click()                  # the overwrite is confirmed (dialogs.answer: Yes)
+        d.wait(120000)
+        assert d.outcome == "done", d.status.text()
+        assert d.in_child is (mode == "child")
+        assert d.warnings == expected
+        assert d.status.text() == f"done: 3 files written to {out} (1 warning: below)"
+        assert d.warning.isVisible() and d.warning.text() == f"warning: {expected[0]}"
+        assert window.statusBar().currentMessage() == f"{d.status.text()}  ({expected[0]})"
+    finally:
+        d.close()
