@@ -20,7 +20,13 @@ resident set size is reset before each phase (Linux ``/proc/self/clear_refs``), 
 peak is its own.  ``--base DIR`` runs the same measurements with another dtviewer checkout
 (e.g. ``git worktree add /tmp/base <commit>``) in the same session, for a ratio.
 
+The transfer factorization is also split into its sub-phases (from ``Transfer.prepare``'s progress
+reports: input checks, assembly, the sparse Cholesky factorization, the source's frames, the pose
+operators), printed with each sub-phase's growth between consecutive sizes next to n log n's;
+``--cholesky-split`` also times CHOLMOD's analysis (ordering) and numeric factorization apart.
+
     python benchmarks/bench_scale.py [--sizes 1,2,4,8] [--cases identity,target,source] [--base DIR]
+                                     [--cholesky-split]
 """
 
 from __future__ import annotations
@@ -53,7 +59,7 @@ def _reset_peak() -> None:
         pass
 
 
-def child(case: str, s: int, coarse_above: int | None = None) -> dict:
+def child(case: str, s: int, coarse_above: int | None = None, cholesky_split: bool = False) -> dict:
     sys.path.insert(0, str(HERE))
     from _util import shared_file
     from meshes import subdivide
@@ -77,15 +83,20 @@ def child(case: str, s: int, coarse_above: int | None = None) -> dict:
         phases[name] = {"seconds": time.perf_counter() - t0, "peak_gib": _peak_gib()}
         return out
 
+    stamps: list[tuple[float, int]] = []      # (time, step) of each progress report of the last drain
+
     def drain(gen):
         longest, last = 0.0, time.perf_counter()
+        stamps.clear()
         while True:
             try:
                 item = next(gen)
             except StopIteration as stop:
+                stamps.append((time.perf_counter(), -1))
                 return stop.value, longest
             assert isinstance(item, Progress)
             now = time.perf_counter()
+            stamps.append((now, item.done))
             longest, last = max(longest, now - last), now
             # how far a run got, should it be stopped: one line per progress report on stderr
             print(f"[{now - t_start:8.1f} s, peak {_peak_gib():.2f} GiB] {item.phase} {item.done}/{item.total} "
@@ -120,6 +131,7 @@ def child(case: str, s: int, coarse_above: int | None = None) -> dict:
         phases["correspond"]["longest_silence"] = gap_c
         T, gap = measure("factorize", lambda: drain(Transfer.prepare(tgt, corr.pairs, source=src)))
     phases["factorize"]["longest_silence"] = gap
+    phases["factorize"]["parts"] = factorize_parts(phases["factorize"]["seconds"], stamps, T)
     rng = np.random.default_rng(0)
     P = src.vertices + 0.01 * rng.standard_normal(src.vertices.shape) * np.ptp(src.vertices, axis=0)
     T.pose(P)
@@ -140,15 +152,56 @@ def child(case: str, s: int, coarse_above: int | None = None) -> dict:
             drain(T.sequence(Ps))
             seconds = (time.perf_counter() - t0) / count
         phases["sequence_pose"] = {"seconds": seconds, "poses": count}
+    if cholesky_split and T.backend == "cholmod":
+        phases["factorize"]["parts"].update(cholesky_parts(T))
     return {"case": case, "s": s, "source_triangles": src.n_faces, "target_triangles": tgt.n_faces,
             "backend": T.backend, "phases": phases}
 
 
-def run_child(case: str, s: int, root: Path, coarse_above: int | None = None) -> dict:
+#: the transfer factorization's sub-phases, between its progress reports (steps 1-5 of
+#: ``Transfer.prepare``): what ends each one
+PARTS = {1: "checks", 2: "assembly", 3: "cholesky", 4: "source", -1: "pose_operators"}
+
+
+def factorize_parts(total: float, stamps: list[tuple[float, int]], T) -> dict:
+    """Seconds of each sub-phase of ``Transfer.prepare`` from its progress reports: the input checks
+    (weld, degenerate triangles), the assembly (blocks, their scatter into K, the layout, K's
+    slices), the sparse Cholesky factorization (analysis and numeric), the source's frames and
+    weld, the pose operators."""
+    start = stamps[-1][0] - total
+    out, last = {}, start
+    for when, step in stamps:
+        if step in PARTS:
+            out[PARTS[step]] = when - last
+            last = when
+    out["factorization_seconds"] = getattr(T, "factorization_seconds", float("nan"))
+    return out
+
+
+def cholesky_parts(T) -> dict:
+    """CHOLMOD's analysis (the fill-reducing ordering) and numeric factorization of the transfer's
+    matrix timed apart (once more, after the other measurements), and the factor's entries."""
+    import scipy.sparse as sp
+    from sksparse.cholmod import analyze
+
+    f = T._factor
+    L = sp.tril(T._K_ff, format="csc")
+    mode = "supernodal" if getattr(f, "supernodal", False) else "simplicial"
+    t0 = time.perf_counter()
+    a = analyze(L, mode=mode)
+    t1 = time.perf_counter()
+    a.cholesky_inplace(L)
+    t2 = time.perf_counter()
+    return {"analysis": t1 - t0, "numeric": t2 - t1, "mode": mode}
+
+
+def run_child(case: str, s: int, root: Path, coarse_above: int | None = None, cholesky_split: bool = False) -> dict:
     env = dict(os.environ, PYTHONPATH=str(root))
     cmd = [sys.executable, str(Path(__file__).resolve()), "--child", case, str(s)]
     if coarse_above is not None:
         cmd += ["--coarse-above", str(coarse_above)]
+    if cholesky_split:
+        cmd += ["--cholesky-split"]
     t0 = time.perf_counter()
     proc = subprocess.run(cmd, cwd=root, env=env, capture_output=True, text=True)
     if proc.returncode != 0:
@@ -179,10 +232,12 @@ def main() -> None:
     ap.add_argument("--base", help="another dtviewer checkout to measure the same way")
     ap.add_argument("--json", type=Path, help="append every result as a JSON line to this file")
     ap.add_argument("--coarse-above", type=int, help="CorrespondenceParams.coarse_above (0: the full schedule)")
+    ap.add_argument("--cholesky-split", action="store_true",
+                    help="also time CHOLMOD's analysis and numeric factorization apart (one more factorization)")
     ap.add_argument("--child", nargs=2, help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.child:
-        print(json.dumps(child(args.child[0], int(args.child[1]), args.coarse_above)))
+        print(json.dumps(child(args.child[0], int(args.child[1]), args.coarse_above, args.cholesky_split)))
         return
     sizes = [int(x) for x in args.sizes.split(",")]
     cases = args.cases.split(",")
@@ -190,16 +245,79 @@ def main() -> None:
     print("one process per (case, size), run one at a time; machine shared with other work")
     print("| case | triangles (source → target) | correspond | factorize | per pose | per pose in a sequence |")
     print("| --- | --- | --- | --- | --- | --- |")
+    rows: list[dict] = []
     for case in cases:
         for s in ([5] if case == "both" else sizes):
             for name, root in roots.items():
-                r = run_child(case, s, root, args.coarse_above)
+                r = run_child(case, s, root, args.coarse_above, args.cholesky_split)
                 r["version"] = name
                 if args.json:
                     with open(args.json, "a") as fh:
                         fh.write(json.dumps(r) + "\n")
+                rows.append(r)
                 print(row(r).replace(f"| {case} |", f"| {case} ({name}) |" if args.base else f"| {case} |"),
                       flush=True)
+    print()
+    print(parts_table(rows, args.base is not None))
+    growth = growth_table(rows)
+    if growth:
+        print()
+        print(growth)
+
+
+def _parts(r: dict) -> dict:
+    ph = r.get("phases", {})
+    out = dict(ph.get("factorize", {}).get("parts", {}))
+    for k in ("analysis", "numeric"):
+        out.setdefault(k, float("nan"))
+    if "pose" in ph:
+        out["pose"] = ph["pose"]["seconds"]
+    if "sequence_pose" in ph:
+        out["sequence_pose"] = ph["sequence_pose"]["seconds"]
+    out["factorize"] = ph.get("factorize", {}).get("seconds", float("nan"))
+    return out
+
+
+#: the columns of the sub-phase and growth tables
+COLUMNS = ("factorize", "checks", "assembly", "cholesky", "analysis", "numeric", "source", "pose_operators",
+           "pose", "sequence_pose")
+
+
+def parts_table(rows: list[dict], with_version: bool) -> str:
+    """The transfer factorization's sub-phases (seconds) per (case, size, version)."""
+    lines = ["| case | target triangles | " + " | ".join(COLUMNS) + " |",
+             "| --- | --- |" + " --- |" * len(COLUMNS)]
+    for r in rows:
+        if "error" in r:
+            continue
+        p = _parts(r)
+        name = f"{r['case']} ({r['version']})" if with_version else r["case"]
+        lines.append(f"| {name} | {r['target_triangles']:,} | "
+                     + " | ".join(f"{p.get(c, float('nan')):.3f}" for c in COLUMNS) + " |")
+    return "\n".join(lines)
+
+
+def growth_table(rows: list[dict]) -> str:
+    """Per (case, version), each sub-phase's growth between consecutive sizes, next to n log n's."""
+    import math
+
+    lines = []
+    by = {}
+    for r in rows:
+        if "error" not in r:
+            by.setdefault((r["case"], r.get("version", "dtviewer")), []).append(r)
+    for (case, version), rs in by.items():
+        rs.sort(key=lambda r: r["target_triangles"])
+        for a, b in zip(rs, rs[1:]):
+            na, nb = a["target_triangles"], b["target_triangles"]
+            nlogn = nb * math.log(nb) / (na * math.log(na))
+            pa, pb = _parts(a), _parts(b)
+            cells = " | ".join(f"{pb[c] / pa[c]:.2f}x" if c in pa and c in pb and pa[c] > 0 else "—" for c in COLUMNS)
+            lines.append(f"| {case} ({version}) | {na:,} → {nb:,} (n log n {nlogn:.2f}x) | {cells} |")
+    if not lines:
+        return ""
+    return "\n".join(["| growth | sizes | " + " | ".join(COLUMNS) + " |", "| --- | --- |" + " --- |" * len(COLUMNS)]
+                     + lines)
 
 
 if __name__ == "__main__":

@@ -128,3 +128,105 @@ def test_a_supernodal_factor_solves_at_least_two_poses_a_batch(camel, rng, monke
     S = Transfer(camel, None, source=camel)
     S.BATCH_BYTES = 1
     assert not S._factor.supernodal and S.batch_size() == 1
+
+
+needs_numba = pytest.mark.skipif(not linalg.numba_available(), reason="needs the [fast] extra (numba)")
+
+
+@needs_numba
+def test_the_compiled_set_up_equals_numpys_and_the_products_on_horse_to_camel(horse, camel, rng, monkeypatch):
+    from dtviewer.core import transfer
+
+    t = rng.choice(camel.n_faces, 30_000, replace=True)
+    pairs = np.stack([rng.integers(0, horse.n_faces, len(t)), t], 1)
+    kw = dict(source=horse, constraints=[5, 900, 20_000])
+    monkeypatch.setattr(transfer, "COMPILED_FROM", 10**12)
+    plain = Transfer(camel, pairs, **kw)
+    monkeypatch.setattr(transfer, "COMPILED_FROM", 0)      # every step compiled
+    fast = Transfer(camel, pairs, **kw)
+    assert fast._compiled and not plain._compiled and fast._partial
+    _check(fast)                                           # the sparse products, to 1e-12
+    for name in ("_K_ff", "_K_fc", "_L_pos", "_L_nrm"):
+        _assert_same_operator(getattr(fast, name), getattr(plain, name), name,
+                              np.abs(getattr(plain, name)).max())
+    assert (fast._K_ff != fast._K_ff.T).nnz == 0           # exactly symmetric without (K + K^T) / 2
+    P = horse.vertices + 0.01 * bbox_diagonal(horse.vertices) * rng.standard_normal((3, *horse.vertices.shape))
+    diag = bbox_diagonal(camel.vertices)
+    assert np.abs(fast.poses(P) - plain.poses(P)).max() <= 1e-11 * diag
+
+
+@needs_numba
+def test_the_compiled_set_up_of_a_welded_self_transfer_gives_numpys_poses(rng, monkeypatch):
+    from dtviewer.core import transfer
+
+    V, F = subdivide(*cylinder(16, 10), 2)
+    V2 = np.vstack([V, V[:5]])                                   # copies of five vertices: a seam
+    F2 = F.copy()
+    F2[:3] = np.where(F2[:3] < 5, F2[:3] + len(V), F2[:3])
+    monkeypatch.setattr(transfer, "COMPILED_FROM", 10**12)
+    plain = Transfer((V2, F2), None, source=(V2, F2))
+    monkeypatch.setattr(transfer, "COMPILED_FROM", 0)
+    fast = Transfer((V2, F2), None, source=(V2, F2))
+    assert fast._compiled and fast.joined_vertices == 5
+    _check(fast)
+    P = V2 + 0.05 * rng.standard_normal((2, *V2.shape))
+    assert np.abs(fast.poses(P) - plain.poses(P)).max() <= 1e-11 * bbox_diagonal(V2)
+
+
+@needs_numba
+@pytest.mark.filterwarnings("ignore:invalid value encountered")
+def test_the_compiled_blocks_equal_numpys_with_degenerate_triangles(camel):
+    from dtviewer.core.transfer import projected_blocks
+
+    V, F = camel.vertices, camel.faces.copy()
+    F[7] = [F[7, 0], F[7, 0], F[7, 1]]                     # zero area: numpy's pseudo-inverse
+    F[11] = [F[11, 0], F[11, 1], F[11, 1]]
+    plain = projected_blocks(V, F, compiled=False)
+    fast = projected_blocks(V, F, compiled=True)
+    ok = np.ones(len(F), bool)
+    ok[[7, 11]] = False
+    for a, b in zip(fast, plain):
+        assert np.abs(a[ok] - b[ok]).max() <= 1e-12 * np.abs(b[ok]).max()
+        np.testing.assert_array_equal(a[~ok], b[~ok])     # numpy's own rows (pseudo-inverse; no fourth vertex)
+
+
+@needs_numba
+def test_the_compiled_scatter_sums_duplicates_drops_negative_rows_and_equals_scipys(rng):
+    from dtviewer.core.transfer import _scatter_blocks
+
+    t, r, c, shape = 5000, 3, 3, (400, 300)
+    B = rng.standard_normal((t, r, c))
+    rows = rng.integers(-1, shape[0], (t, r))              # -1: left out
+    cols = rng.integers(0, shape[1], (t, c))
+    rows[:50] = 7                                           # a long row: the merge sort's branch
+    fast = _scatter_blocks(B, rows, cols, shape, compiled=True)
+    plain = _scatter_blocks(B, rows, cols, shape)
+    dense = np.zeros(shape)
+    for p in range(t):
+        for i in range(r):
+            if rows[p, i] >= 0:
+                np.add.at(dense[rows[p, i]], cols[p], B[p, i])
+    for M in (fast, plain):
+        assert np.abs(M.toarray() - dense).max() <= 1e-12 * np.abs(dense).max()
+    assert fast.has_canonical_format and np.all(np.diff(fast.indices[fast.indptr[7]:fast.indptr[8]]) > 0)
+    assert fast.nnz == plain.nnz
+
+
+def test_the_lower_triangle_equals_scipys_tril(camel):
+    T = Transfer(camel, None, source=camel)
+    K = T._K_ff
+    mine, theirs = linalg.lower_triangle(K), sp.tril(K, format="csc")
+    assert mine.has_sorted_indices and (mine != theirs).nnz == 0
+    np.testing.assert_array_equal(mine.indptr, theirs.indptr)
+    np.testing.assert_array_equal(mine.indices, theirs.indices)
+    np.testing.assert_array_equal(mine.data, theirs.data)
+
+
+def test_the_blocked_scaled_normals_are_the_whole_arrays_bits(camel, rng, monkeypatch):
+    from dtviewer.core import gradients
+
+    T = Transfer(camel, None, source=camel)
+    W = camel.vertices[:, None, :] + 0.01 * rng.standard_normal((camel.n_vertices, 2, 3))
+    whole = T._scaled_normals(W)
+    monkeypatch.setattr(gradients, "BLOCK", 1000)
+    np.testing.assert_array_equal(T._scaled_normals(W), whole)

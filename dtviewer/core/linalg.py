@@ -54,6 +54,21 @@ def spmm_add(A: sp.csr_matrix, X: np.ndarray, Y: np.ndarray) -> None:
         Y += A @ X
 
 
+def lower_triangle(K: sp.spmatrix) -> sp.csc_matrix:
+    """``sp.tril(K, format="csc")``; for a CSC ``K`` in canonical form (sorted, no duplicates) by one
+    mask over its entries instead of a COO round trip (its sort of millions of entries)."""
+    if not (sp.isspmatrix_csc(K) and K.has_canonical_format):
+        return sp.tril(K, format="csc")
+    n = K.shape[1]
+    col = np.repeat(np.arange(n, dtype=K.indices.dtype), np.diff(K.indptr))
+    keep = K.indices >= col
+    kept = np.zeros(len(keep) + 1, K.indptr.dtype)
+    np.cumsum(keep, out=kept[1:])
+    L = sp.csc_matrix((K.data[keep], K.indices[keep], kept[K.indptr]), shape=K.shape)
+    L.has_sorted_indices = True
+    return L
+
+
 def numba_available() -> bool:
     """True when numba can be imported (the ``[fast]`` extra)."""
     try:
@@ -148,7 +163,7 @@ class Factor:
         if self.backend == "cholmod":
             from sksparse.cholmod import analyze
 
-            L = sp.csc_matrix(K) if self._lower else sp.tril(K, format="csc")
+            L = sp.csc_matrix(K) if self._lower else lower_triangle(K)
             if self._cholmod is None:
                 self._cholmod = analyze(L, mode="supernodal" if self._supernodal else "simplicial",
                                         ordering_method=self._ordering)

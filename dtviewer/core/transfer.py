@@ -187,7 +187,8 @@ def assemble(target_vertices: np.ndarray, target_faces: np.ndarray, pairs: np.nd
     return Av, A4
 
 
-def projected_blocks(target_vertices: np.ndarray, target_faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def projected_blocks(target_vertices: np.ndarray, target_faces: np.ndarray, compiled: bool | None = None
+                     ) -> tuple[np.ndarray, np.ndarray]:
     """The transfer's per-triangle blocks with the fourth vertex eliminated, for triangles ``F (t, 3)``
     of ``V (n, 3)``: ``H (t, 3, 3)`` and ``KB (t, 3, 3)``.
 
@@ -199,8 +200,22 @@ def projected_blocks(target_vertices: np.ndarray, target_faces: np.ndarray) -> t
     gradient column ``c``, and ``KB = H G3^T = G3 G3^T - (G3 g)(G3 g)^T / g . g`` (symmetric) is the
     triangle's block of ``K = Av^T P Av`` per unit weight of its rows: a triangle with ``w`` pairs
     adds ``w KB``.  The same matrices as the sparse products of :meth:`Transfer.full_system`'s
-    blocks, without forming them."""
+    blocks, without forming them.
+
+    ``compiled``: one pass of :mod:`dtviewer.core._assembly_kernels` (the same arithmetic to
+    rounding; a singular frame's triangle gets numpy's pseudo-inverse); None (default): from
+    :data:`COMPILED_FROM` triangles on, when numba is installed."""
     F = np.asarray(target_faces)
+    if _compiled(len(F)) if compiled is None else compiled:
+        from . import _assembly_kernels
+
+        V = np.ascontiguousarray(target_vertices, np.float64)
+        Fc = np.ascontiguousarray(F)
+        H, KB, bad = np.empty((len(F), 3, 3)), np.empty((len(F), 3, 3)), np.zeros(len(F), bool)
+        _assembly_kernels.projected_blocks(V, Fc, H, KB, bad)
+        if bad.any():
+            H[bad], KB[bad] = projected_blocks(V, Fc[bad], compiled=False)
+        return H, KB
     H, KB = np.empty((len(F), 3, 3)), np.empty((len(F), 3, 3))
     for b in blocks(len(F)):                                  # temporaries in the cache
         G = frame_operator_coefficients(inverse_frames(frames(target_vertices, F[b])))
@@ -218,14 +233,69 @@ def _index_dtype(*sizes: int):
     return np.int32 if max(sizes) < 2**31 - 1 else np.int64
 
 
-def _scatter_blocks(B: np.ndarray, rows: np.ndarray, cols: np.ndarray, shape) -> sp.csr_matrix:
+#: triangles (or pairs) from which the transfer's set-up computes its per-triangle blocks and
+#: scatters them compiled (:mod:`dtviewer.core._assembly_kernels`, numba): below it numpy's arrays
+#: fit the cache and a process need not load numba (its import and kernels cost a few tenths of a
+#: second, more than the whole set-up of horse -> camel)
+COMPILED_FROM = 200_000
+
+
+def _compiled(count: int) -> bool:
+    """Whether set-up steps over ``count`` triangles run compiled (:data:`COMPILED_FROM`)."""
+    from .linalg import numba_available
+
+    return count >= COMPILED_FROM and numba_available()
+
+
+def _scatter_blocks(B: np.ndarray, rows: np.ndarray, cols: np.ndarray, shape, compiled: bool = False
+                    ) -> sp.csr_matrix:
     """The sum of blocks ``B (t, r, c)`` placed at rows ``rows (t, r)`` and columns ``cols (t, c)``
-    (CSR, ``shape``)."""
+    (CSR, ``shape``; a negative row is left out).  ``compiled``: each row's entries placed by a
+    count and sorted within the row (:func:`dtviewer.core._assembly_kernels.csr_blocks`: no COO
+    sort of the whole; equal columns summed in the blocks' order, so a symmetric sum of symmetric
+    blocks is exactly symmetric); else SciPy's COO -> CSR conversion."""
     t, r, c = B.shape
     index = _index_dtype(*shape, B.size)
+    if compiled:
+        from . import _assembly_kernels
+
+        indptr, indices, data = _assembly_kernels.csr_blocks(
+            np.ascontiguousarray(rows, index), np.ascontiguousarray(cols, index),
+            np.ascontiguousarray(B, np.float64), shape[0])
+        M = sp.csr_matrix((data, indices, indptr.astype(index)), shape=shape)
+        M.has_sorted_indices = True
+        M.has_canonical_format = True
+        return M
     R = np.repeat(np.asarray(rows, index)[:, :, None], c, axis=2).ravel()
     C = np.repeat(np.asarray(cols, index)[:, None, :], r, axis=1).ravel()
-    return sp.csr_matrix((B.ravel(), (R, C)), shape=shape)
+    vals = B.ravel()
+    if R.size and R.min() < 0:
+        on = R >= 0
+        R, C, vals = R[on], C[on], vals[on]
+    return sp.csr_matrix((vals, (R, C)), shape=shape)
+
+
+def _split_free_fixed(K: sp.csr_matrix, free: np.ndarray, fixed: np.ndarray
+                      ) -> tuple[sp.csc_matrix, sp.csr_matrix]:
+    """``K[free][:, free]`` (CSC) and ``K[free][:, fixed]`` (CSR) of an exactly symmetric ``K`` (CSR,
+    sorted columns) in one compiled pass over its rows: the free block's CSR arrays are its CSC
+    ones (it is symmetric), so neither block is sorted or transposed."""
+    from . import _assembly_kernels
+
+    n = K.shape[0]
+    index = K.indices.dtype
+    col_free = np.full(n, -1, index)
+    col_free[free] = np.arange(len(free), dtype=index)
+    col_fixed = np.full(n, -1, index)
+    col_fixed[fixed] = np.arange(len(fixed), dtype=index)
+    pa, ia, da, pb, ib, db = _assembly_kernels.split_columns(
+        K.indptr, K.indices, K.data, np.asarray(free, index), col_free, col_fixed)
+    nf = len(free)
+    K_ff = sp.csc_matrix((da, ia, pa.astype(index)), shape=(nf, nf))
+    K_ff.has_sorted_indices = True
+    K_fc = sp.csr_matrix((db, ib, pb.astype(index)), shape=(nf, len(fixed)))
+    K_fc.sort_indices()             # (the fixed vertices are not in increasing order)
+    return K_ff, K_fc
 
 
 def rhs_from_gradients(S: np.ndarray, pairs: np.ndarray) -> np.ndarray:
@@ -404,11 +474,14 @@ class Transfer:
         if self._partial:
             weight[self.unmatched] = self.unmatched_weight
         rowed = np.flatnonzero(weight > 0)
-        H, KB = projected_blocks(V_s, F_s[rowed])
+        # big meshes compiled (COMPILED_FROM): the same blocks, scattered without a COO sort
+        self._compiled = compiled = _compiled(len(rowed))
+        H, KB = projected_blocks(V_s, F_s[rowed], compiled=compiled)
         KB *= weight[rowed][:, None, None]
-        K = _scatter_blocks(KB, F_s[rowed], F_s[rowed], (n, n))
+        K = _scatter_blocks(KB, F_s[rowed], F_s[rowed], (n, n), compiled=compiled)
         del KB
-        K = ((K + K.T) * 0.5).tocsr()
+        if not compiled:        # (the compiled scatter's K is exactly symmetric already)
+            K = ((K + K.T) * 0.5).tocsr()
         self._layout = self._make_layout(K, cons_w)
         self._pins_ref = V_t[self._layout.fixed[: self._layout.n_user]]    # the pins' reference positions
         free, fixed = self._layout.free, self._layout.fixed
@@ -433,10 +506,14 @@ class Transfer:
             self._rhs_constant = np.stack([np.bincount(rows[on], Hu[:, :, c].ravel()[on], minlength=len(free))
                                            for c in range(3)], axis=1)
         del H, block_of
-        Kc = K[free]
-        self._K_ff = Kc[:, free].tocsc()
-        self._K_fc = Kc[:, fixed].tocsr()
-        del Kc, K
+        if compiled:
+            self._K_ff, self._K_fc = _split_free_fixed(K, free, fixed)
+        else:
+            Kc = K[free]
+            self._K_ff = Kc[:, free].tocsc()
+            self._K_fc = Kc[:, fixed].tocsr()
+            del Kc
+        del K
         self._pair_groups = self._make_pair_groups() if self._partial else None
         # one call into the sparse Cholesky library: it holds the interpreter lock until it returns,
         # so no progress can be reported and no cancel can act inside it; say how long it may take
@@ -641,19 +718,33 @@ class Transfer:
             at = np.empty(nf, np.int64)
             at[order] = np.arange(nf)
             row_of = np.where(row_of >= 0, at[np.maximum(row_of, 0)], -1)
-        R = self._pair_rows(self._pair_H, row_of)
-        del self._pair_H
         Vi = self._src_inv[s]                                   # (k, 3, 3)
         # row 3p + c of Ml: pair p's three source corners j, coefficients coef[p, j, c]
         coef = np.stack([-(Vi[:, 0] + Vi[:, 1]), Vi[:, 0], Vi[:, 1]], axis=2)  # (k, c, corner)
+        used = self._src_used
+        col_of = np.full(src.n_faces, -1, np.int64)
+        col_of[used] = np.arange(len(used))
+        if _compiled(k):
+            # pair p adds H_p coef_p (target corners x source corners) to R Ml and H_p Vi[p, 2] to
+            # R Mn: both products are sums of per-pair blocks, scattered without forming R, Ml, Mn
+            rows = row_of[self._mesh.faces[pairs[:, 1]]]                     # (k, corner), -1: fixed
+            H = self._pair_H
+            del self._pair_H
+            self._L_pos = _scatter_blocks(np.matmul(H, coef), rows, src.faces[s], (nf, src.n_vertices),
+                                          compiled=True)
+            del coef
+            self._L_nrm = _scatter_blocks(np.matmul(H, Vi[:, 2, :, None]), rows, col_of[s][:, None],
+                                          (nf, len(used)), compiled=True)
+            self._src_used_faces = src.faces[used]
+            self._src_corners = [np.ascontiguousarray(self._src_used_faces[:, k]) for k in range(3)]
+            return
+        R = self._pair_rows(self._pair_H, row_of)
+        del self._pair_H
         corners = np.broadcast_to(src.faces[s][:, None, :], (k, 3, 3)).ravel()
         Ml = sp.csr_matrix((coef.ravel(), corners, np.arange(0, 9 * k + 1, 3)), shape=(3 * k, src.n_vertices))
         del coef, corners
         self._L_pos = (R @ Ml).tocsr()
         del Ml
-        used = self._src_used
-        col_of = np.full(src.n_faces, -1, np.int64)
-        col_of[used] = np.arange(len(used))
         # row 3p + c of Mn: the scaled normal of pair p's source triangle, coefficient Vi[p, 2, c]
         Mn = sp.csr_matrix((Vi[:, 2].ravel(), np.repeat(col_of[s], 3), np.arange(3 * k + 1)),
                            shape=(3 * k, len(used)))
@@ -855,18 +946,21 @@ class Transfer:
             E = np.empty((m, b, 3)) if out is None else out
             kernels.scaled_normals(W, f0, f1, f2, E)
             return E
-        E, B, C = W[f0], W[f1], W[f2]
-        B -= E
-        C -= E
-        bx, by, bz = (B[..., j] for j in range(3))
-        cx, cy, cz = (C[..., j] for j in range(3))
-        E[..., 0] = by * cz - bz * cy
-        E[..., 1] = bz * cx - bx * cz
-        E[..., 2] = bx * cy - by * cx
-        length = np.sqrt(np.sqrt(np.einsum("mbi,mbi->mb", E, E)))
-        np.divide(1.0, length, out=length, where=length > 0)     # 0 stays 0: a degenerate triangle
-        E *= length[..., None]
-        return E
+        out = np.empty((m, b, 3)) if out is None else out
+        for blk in blocks(m):               # BLOCK triangles at a time: the temporaries stay in the cache
+            E, B, C = W[f0[blk]], W[f1[blk]], W[f2[blk]]
+            B -= E
+            C -= E
+            bx, by, bz = (B[..., j] for j in range(3))
+            cx, cy, cz = (C[..., j] for j in range(3))
+            E[..., 0] = by * cz - bz * cy
+            E[..., 1] = bz * cx - bx * cz
+            E[..., 2] = bx * cy - by * cx
+            length = np.sqrt(np.sqrt(np.einsum("mbi,mbi->mb", E, E)))
+            np.divide(1.0, length, out=length, where=length > 0)     # 0 stays 0: a degenerate triangle
+            E *= length[..., None]
+            out[blk] = E
+        return out
 
     #: batches of at least this many poses use the multi-column solve (when available)
     MULTI_MIN = 4
