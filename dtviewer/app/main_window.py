@@ -42,6 +42,8 @@ TRANSFERRED = " (transferred onto the target)"
 #: ... and for one whose full frame is being solved while its approximation is drawn (a big target)
 PREVIEWED = (" (preview: an approximation drawn on the target's interaction proxy while its transfer "
              "is solved)")
+#: ... and for one whose transfer failed: what the target view shows instead
+UNSOLVED = " could not be transferred ({failure}): the target view shows {shows}, not this pose"
 
 
 class MainWindow(Handlers, FitsTheScreen, QtWidgets.QMainWindow):
@@ -150,7 +152,8 @@ class MainWindow(Handlers, FitsTheScreen, QtWidgets.QMainWindow):
         self.timeline.solveRequested.connect(lambda: self.guard("Solve", self.solve))
         self.playback.failed.connect(lambda f: self.report("Transfer", f))
         self.playback.message.connect(self.show_status)
-        for signal in (self.playback.previewDrawn, self.playback.frameDrawn, self.playback.previewEnded):
+        for signal in (self.playback.previewDrawn, self.playback.frameDrawn, self.playback.previewEnded,
+                       self.playback.frameFailed):
             signal.connect(lambda *_: self._pose_status_follows())
         scene.status.connect(self.show_status)
         scene.failed.connect(self.report)
@@ -271,6 +274,9 @@ class MainWindow(Handlers, FitsTheScreen, QtWidgets.QMainWindow):
             self.pose_combo.blockSignals(True)
             self.pose_combo.setCurrentIndex(index + 1)
             self.pose_combo.blockSignals(False)
+        if index >= 0 and st.correspondence is not None and self.playback.unsolved == index:
+            self._pose_status_follows()                 # it failed already (no session): said until changed
+            return
         if index >= 0 and not self.timeline.playing:   # the timeline's label says it while playing
             if st.correspondence is not None and self.playback.preview == index:
                 # said until the full frame is drawn (_pose_status_follows)
@@ -289,6 +295,9 @@ class MainWindow(Handlers, FitsTheScreen, QtWidgets.QMainWindow):
         if st.poses is None or not 0 <= index < len(st.poses):
             return
         label = st.poses.label(index)
+        if pb.unsolved == index and st.correspondence is not None:
+            self.statusBar().showMessage(label + UNSOLVED.format(failure=pb.failure, shows=pb.shows_text()))
+            return                       # said until the pose or the inputs change
         if self.statusBar().currentMessage() not in (label + PREVIEWED, label + TRANSFERRED):
             return                       # another message (or none): nothing about this pose to correct
         if pb.preview == index:

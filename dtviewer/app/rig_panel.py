@@ -343,7 +343,7 @@ class RigPanel(ReportsFailures, QtWidgets.QWidget):
         s = self.playback.session
         if hasattr(s, "display") and s.display != mode:
             s.display = mode                     # what the session hands out; redraw the pose shown
-            self.playback.shown = None
+            self.playback.invalidate_shown()
             if self.state.view.pose_index >= 0:
                 self.playback.show(self.state.view.pose_index)
         if mode != "both":

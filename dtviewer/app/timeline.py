@@ -54,6 +54,8 @@ class PlaybackController(QtCore.QObject):
         :meth:`show`)
     previewEnded(): a preview was taken off without its full frame (the inputs changed, the
         reference shown)
+    frameFailed(int): the wanted pose index's solve failed (``unsolved``, ``failure``): the target
+        view keeps what it showed (``showing``), reported before ``failed``
     cacheProgress(int, int): frames cached, total
     failed(object): a Failure (the session could not be built or a frame could not be solved)
     message(str): a status-bar line
@@ -63,6 +65,7 @@ class PlaybackController(QtCore.QObject):
     frameDrawn = Signal(int)
     previewDrawn = Signal(int)
     previewEnded = Signal()
+    frameFailed = Signal(int)
     cacheProgress = Signal(int, int)
     failed = Signal(object)
     message = Signal(str)
@@ -73,7 +76,7 @@ class PlaybackController(QtCore.QObject):
         self.view = view                   # the target MeshView the frames are drawn into
         self.worker = LatestJob("transfer", self)
         self.worker.progress.connect(self._item)
-        self.worker.failed.connect(self._failed)
+        self.worker.failed.connect(self._build_failed)
         self.loop: SolverLoop | None = None
         self.session: TransferSession | None = None
         self.builds = 0              # sessions built (factorizations)
@@ -84,6 +87,12 @@ class PlaybackController(QtCore.QObject):
         self.previews = True               # draw the proxy-level approximation of uncached frames
         self.preview: int | None = None    # pose index whose approximation the target view shows
         self.unsolved: int | None = None   # the wanted pose index whose newest request failed to solve
+        self.failure = ""                  # ... and the failure's one-line message
+        self.broken = ""                   # the session of the current inputs could not be built: why
+        # what the target view's full mesh shows: the full frame of pose ``showing`` (None: the target
+        # reference), solved from the inputs of fingerprint ``_showing_fp`` (see showing_old)
+        self.showing: int | None = None
+        self._showing_fp = None
         self.previewed: list[int] = []     # every pose index previewed, in order (tests, benchmark)
         self.scrubbing = False             # the slider is held: the background pass waits
         self._settle = QtCore.QTimer(self)   # held: the previewed frame's request waits for a rest
@@ -124,6 +133,7 @@ class PlaybackController(QtCore.QObject):
         self.session = None
         self.shown = None
         self.unsolved = None
+        self.failure = self.broken = ""
         self._end_preview()
         if fp is None:
             self.cacheProgress.emit(0, 0)
@@ -249,7 +259,10 @@ class PlaybackController(QtCore.QObject):
         pose is previewed; the approximation is never cached, exported or picked from)."""
         self.wanted = int(index)
         self.unsolved = None
+        self.failure = ""
         if self.loop is None:
+            if self.broken:                # no session for these inputs: this frame will not come either
+                self.unsolved, self.failure = self.wanted, self.broken
             return False
         X = self.session.cached(index) if self.session is not None else None
         if X is not None:
@@ -281,6 +294,8 @@ class PlaybackController(QtCore.QObject):
         self.wanted = None
         self.shown = None
         self.unsolved = None
+        self.failure = ""
+        self.showing = self._showing_fp = None      # the caller puts the target reference into the view
         self._deferred = False
         self._settle.stop()
         if self.preview is not None:
@@ -295,7 +310,7 @@ class PlaybackController(QtCore.QObject):
         ``timeout_ms``."""
         deadline = time.monotonic() + timeout_ms / 1000
         while (self.loop is not None and self.wanted is not None and self.wanted >= 0
-               and self.shown != self.wanted and self.unsolved != self.wanted
+               and self.shown != self.wanted and self.unsolved != self.wanted and not self.broken
                and time.monotonic() < deadline):
             QtWidgets.QApplication.processEvents(QtCore.QEventLoop.ProcessEventsFlag.AllEvents, 20)
         return self.shown == self.wanted
@@ -309,6 +324,7 @@ class PlaybackController(QtCore.QObject):
         self.view.set_points(X, normals=None if pair is None else pair[0])   # ends a preview
         self.preview = None
         self.shown = index
+        self.showing, self._showing_fp = index, self._fp
         self.drawn.append(index)
         if len(self.drawn) > 10000:
             del self.drawn[:5000]
@@ -338,9 +354,13 @@ class PlaybackController(QtCore.QObject):
         elif kind == "error":
             from .worker import Failure
 
+            failure = Failure.of(item[1])
             if len(item) == 4 and self.loop is not None and self.loop.is_latest(item[2]) and item[3] == self.wanted:
                 self.unsolved = item[3]            # the wanted frame will not come (flush stops waiting)
-            self._failed(Failure.of(item[1]))
+                self.failure = failure.message
+                self._end_preview()
+                self.frameFailed.emit(item[3])     # the label and status say so before the dialog
+            self._failed(failure)
 
     def _ready(self, session) -> None:
         self.session = session
@@ -363,9 +383,47 @@ class PlaybackController(QtCore.QObject):
         self._end_preview()
         self.failed.emit(failure)
 
+    def _build_failed(self, failure) -> None:
+        """The job ended with an error (the session could not be built): no frame of these inputs
+        will come, so nothing waits for one (``broken`` says why; new inputs try again)."""
+        self.broken = failure.message or "the transfer could not be built"
+        self.loop = None
+        if self.wanted is not None and self.wanted >= 0:
+            self.unsolved, self.failure = self.wanted, self.broken
+        self._end_preview()
+        if self.unsolved is not None:
+            self.frameFailed.emit(self.unsolved)
+        self.failed.emit(failure)
+
+    # -- what the target view shows ----------------------------------------------
+    @property
+    def showing_old(self) -> bool:
+        """The full frame in the target view was solved from inputs before the last change (a pin,
+        a setting, the poses) or for another rig display: out of date until its new frame is drawn."""
+        return self.showing is not None and self._showing_fp != self._fp
+
+    def invalidate_shown(self) -> None:
+        """What the sessions hand out changed without new inputs (the rig's display): the frame in
+        the view is no longer the one asked for; the caller asks for it again."""
+        self.shown = None
+        self._showing_fp = None
+
+    def shows_text(self, short: bool = False) -> str:
+        """What the target view shows, in words: for the status line, or ``short`` for the frame
+        label ("frame 2", "old frame 2", "reference")."""
+        if self.showing is None:
+            return "reference" if short else "the target reference"
+        if short:
+            return ("old " if self.showing_old else "") + f"frame {self.showing + 1}"
+        n = self.session.n_frames if self.session is not None else None
+        frame = f"frame {self.showing + 1}" + (f" of {n}" if n else "")
+        return frame + (" as solved before the last change" if self.showing_old else "")
+
 
 #: the frame label's ending while the target view shows a frame's proxy-level approximation
 PREVIEW_SUFFIX = " (preview)"
+#: the frame label's ending for a pose whose transfer failed, naming what the target view shows instead
+FAILED_SUFFIX = " (failed: {shows} shown)"
 PREVIEW_TIP = ("preview: a coarse approximation of this frame, transferred onto the target's interaction "
                "proxy while its full transfer is solved; the full frame replaces it as soon as it is "
                "solved, and only the full frame is exported, cached or picked on")
@@ -475,6 +533,7 @@ class TimelinePanel(ReportsFailures, QtWidgets.QWidget):
         self.playback.previewDrawn.connect(lambda i: self.sync(self.current()))
         self.playback.frameDrawn.connect(lambda i: self.sync(self.current()))
         self.playback.previewEnded.connect(lambda: self.sync(self.current()))
+        self.playback.frameFailed.connect(self._frame_failed)
         ev = state.events
         ev.meshes.connect(self.meshes_changed)
         ev.view.connect(self._view_changed)
@@ -590,9 +649,21 @@ class TimelinePanel(ReportsFailures, QtWidgets.QWidget):
         else:
             self.frame_label.setText(f"reference ({n} poses)")
         self.frame_label.setToolTip(self.frame_label.text())
-        if index >= 0 and self.playback.preview == index:
+        pb = self.playback
+        if index >= 0 and pb.preview == index:
             self.frame_label.setText(self.frame_label.text() + PREVIEW_SUFFIX)
             self.frame_label.setToolTip(PREVIEW_TIP)
+        elif index >= 0 and pb.unsolved == index and st.correspondence is not None:
+            self.frame_label.setText(self.frame_label.text() + FAILED_SUFFIX.format(shows=pb.shows_text(True)))
+            self.frame_label.setToolTip(f"this frame's transfer could not be solved ({pb.failure}); the target "
+                                        f"view shows {pb.shows_text()}, not this frame")
+
+    def _frame_failed(self, index: int) -> None:
+        """The shown pose's transfer failed: the label says so (and what is shown), and playback
+        stops there rather than waiting on it for ever."""
+        if index == self.current():
+            self.pause()
+        self.sync(self.current())
 
     # -- navigation ---------------------------------------------------------
     def current(self) -> int:
