@@ -3,7 +3,7 @@
 Run under an X display::
 
     xvfb-run -a -s "-screen 0 1920x1080x24" python benchmarks/bench_export_freeze.py \
-        [--mesh camel --subdivide 4] [--frames 4] [--runs 3] [--modes thread,process]
+        [--mesh camel --subdivide 4] [--frames 4] [--runs 3] [--modes thread,process] [--pins N] [--rig K]
 
 The export dialog factorizes on its own when it cannot reuse the timeline's factor (here: never,
 as when the frame count leaves a short last batch).  On its worker thread, CHOLMOD's call keeps
@@ -42,6 +42,18 @@ Measured (2 cores shared with three other users, ``--runs 3 --frames 4``)::
     files of the two modes byte for byte equal: True (25 files)
     longest stall thread/process: 96.4x; export process/thread: 1.00x
 
+``--pins N``: N pins spread over the target, every other one following the source (the timeline's
+session of them built first, not measured); ``click`` is the click's own work on the GUI thread.
+The pins' positions were computed there, before the export's job started (the "follow" pins'
+nearest-vertex search and the meshes' sizes; each frame's positions then take microseconds); they
+are now computed by the job on its worker thread.  Camel by 5, ``--frames 8 --runs 3 --modes process
+--pins 8``, this script run on the tree before (``PYTHONPATH`` at a ``git archive`` of it) and after,
+one after the other, load average 6.0-9.5::
+
+    before: click median 247.5 ms (532, 248, 220), longest stall median 252.3 ms (534, 252, 223)
+    after : click median   0.5 ms (0.5, 0.5, 0.4), longest stall median  38.5 ms (377, 39, 31)
+            (the 377 ms of the first run came 14 s into the export, not at the click)
+
 ``--rig K``: the export in rig mode (``dtviewer transfer --target-basis``'s files) with a target rig
 of K smooth bumps (the timeline's rig session built first, not measured); camel by 5,
 ``--frames 4 --runs 2``, load average 1.1-2.8 (the rig export does not freeze the thread: the
@@ -75,6 +87,8 @@ def main(argv=None) -> int:
     ap.add_argument("--frames", type=int, default=4)
     ap.add_argument("--runs", type=int, default=3)
     ap.add_argument("--modes", default="thread,process")
+    ap.add_argument("--pins", type=int, default=0, metavar="N",
+                    help="N pins spread over the target, every other one following the source")
     ap.add_argument("--rig", type=int, default=0, metavar="K",
                     help="export in rig mode: a target rig of K smooth bumps (0: the free export)")
     args = ap.parse_args(argv)
@@ -92,6 +106,11 @@ def main(argv=None) -> int:
 
     win, spin_until = viewer_on_thread(app, mesh, poses, corr, 3600.0)
     st = win.state
+    if args.pins:
+        for i, v in enumerate(np.linspace(0, mesh.n_vertices - 1, args.pins).astype(int)):
+            st.pins.add(int(v), "follow" if i % 2 else "reference")
+        spin_until(lambda: st.result("transfer") is not None)     # the timeline's new session (not measured)
+        spin_until(lambda: viewer_idle(win))
     if args.rig:
         st.set_rig(bumps(mesh.vertices, args.rig), {"path": "bench"})
         spin_until(lambda: win.rig_panel.rig_session() is not None)    # the timeline's (not measured)
@@ -116,14 +135,17 @@ def main(argv=None) -> int:
             probe.ticks.clear()
             t0 = time.perf_counter()
             d.export_button.click()
+            click = time.perf_counter() - t0             # the click's own work on the GUI thread
             spin_until(lambda: not d.exporter.busy)
             t1 = time.perf_counter()
             if d.outcome != "done":
                 raise SystemExit(f"{mode}: {d.status.text()}")
             stamps, gaps = probe.gaps(t0, t1)
-            results[mode].append(dict(stall=float(gaps.max()), long=float(gaps[gaps > 0.1].sum()), wall=t1 - t0))
+            results[mode].append(dict(stall=float(gaps.max()), long=float(gaps[gaps > 0.1].sum()), wall=t1 - t0,
+                                      click=click))
             at = stamps[int(np.argmax(gaps))] - t0
-            print(f"run {run + 1} {mode:8s}: longest stall {1000 * gaps.max():7.1f} ms (from {at:.2f} s), gaps > 100 ms "
+            print(f"run {run + 1} {mode:8s}: click {1000 * click:6.1f} ms, longest stall {1000 * gaps.max():7.1f} ms "
+                  f"(from {at:.2f} s), gaps > 100 ms "
                   f"sum {gaps[gaps > 0.1].sum():6.2f} s, export {t1 - t0:6.2f} s"
                   f" ({'in a child' if d.in_child else 'on the worker thread'})", flush=True)
             if run == 0:
@@ -136,8 +158,11 @@ def main(argv=None) -> int:
 
     print(f"machine: {machine()}; load {os.getloadavg()[0]:.2f} {os.getloadavg()[1]:.2f} {os.getloadavg()[2]:.2f}")
     print(f"{mesh.name}: {mesh.n_vertices} vertices, {mesh.n_faces} triangles (source and target, identity map), "
-          f"{n} frames" + (f", rig mode (K = {args.rig})" if args.rig else ""))
+          f"{n} frames" + (f", {args.pins} pins" if args.pins else "") + (f", rig mode (K = {args.rig})" if args.rig else ""))
     med = stall_medians(results, "export")
+    for mode, rs in results.items():
+        print(f"{mode:8s}: the click's own work (GUI thread) median "
+              f"{1000 * np.median([r['click'] for r in rs]):.1f} ms")
     if "thread" in written and "process" in written:
         print(f"files of the two modes byte for byte equal: {written['thread'] == written['process']} "
               f"({len(written['thread'])} files)")

@@ -318,8 +318,15 @@ class ExportDialog(QtWidgets.QDialog):
         if transfer is not None and not _solves_as_in_process(transfer, len(indices)):
             transfer = None
         self.reused_factorization = transfer is not None
-        positions = PinPositions(pins, source, target, corr.deformed) if pins else None
-        call = dict(fmt=fmt, indices=indices, force=force, normals=normals, fps=fps, constraint_positions=positions,
+        deformed = corr.deformed
+
+        def pin_positions():
+            # on the worker thread (the job's factory runs there), not at the click: the "follow"
+            # pins' nearest-vertex search and the meshes' sizes take a few tenths of a second on a
+            # million triangles
+            return PinPositions(pins, source, target, deformed) if pins else None
+
+        call = dict(fmt=fmt, indices=indices, force=force, normals=normals, fps=fps,
                     source_paths=[st.poses.paths[i] if st.poses.paths else None for i in indices],
                     markers=markers, correspondence=corr if extras else None,
                     source=source.path or source.name, target_path=target.path or target.name,
@@ -333,14 +340,18 @@ class ExportDialog(QtWidgets.QDialog):
         if self.in_child:
             # big meshes: the whole export in a child process, in step with this dialog (CHOLMOD's
             # call would keep this process's interpreter locked: the window froze)
-            if positions is not None:
-                call["constraint_positions"] = FramePositions([positions(P) for P in poses])
-            self._export(lambda: export_in_child(outdir, target, poses, names, prepare=prepare, **call))
+            def in_child():
+                positions = pin_positions()         # each frame's pins: plain arrays, for the child
+                frames = None if positions is None else FramePositions([positions(P) for P in poses])
+                return export_in_child(outdir, target, poses, names, prepare=prepare,
+                                       constraint_positions=frames, **call)
+
+            self._export(in_child)
             return True
         if transfer is None:
             transfer = Transfer.prepare(*prepare[0], **prepare[1])
-        self._export(lambda: self._files(export_transfer_iter(outdir, target, poses, names,
-                                                                     transfer=transfer, **call)))
+        self._export(lambda: self._files(export_transfer_iter(outdir, target, poses, names, transfer=transfer,
+                                                              constraint_positions=pin_positions(), **call)))
         return True
 
     def current_transfer(self) -> Transfer | None:
@@ -361,7 +372,9 @@ class ExportDialog(QtWidgets.QDialog):
         return T if T.anchor == ("centroid", None) else None
 
     def _export(self, work) -> None:
-        """Run the export ``work()`` on the worker, its warnings kept (:func:`noting_warnings`)."""
+        """Run the export ``work()`` on the worker (``work()`` itself too: what it computes before
+        the export's generator, such as the pins' positions, is not the GUI thread's), its warnings
+        kept (:func:`noting_warnings`)."""
         self.exporter.start(lambda: noting_warnings(work()))
 
     @staticmethod

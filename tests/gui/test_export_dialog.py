@@ -553,3 +553,56 @@ def test_the_exports_warnings_are_shown_in_the_dialog_and_the_window(window, qtb
         assert window.statusBar().currentMessage() == f"{d.status.text()}  ({expected[0]})"
     finally:
         d.close()
+
+
+@pytest.mark.parametrize("mode", ["thread", "child"])
+def test_the_pins_positions_are_computed_off_the_gui_thread(window, qtbot, demo, tmp_path, monkeypatch, mode):
+    """With pins (one following the source, one held at the reference), the pins' positions of
+    every frame -- the "follow" pin's nearest-vertex search and the meshes' sizes, a few tenths of
+    a second on a million triangles -- are computed on the export's worker thread, not at the
+    click on the GUI thread, whether the export runs there or in a child; the frames are the
+    core's export with the viewer's pins, byte for byte."""
+    import threading
+
+    from dtviewer.app import export_dialog, playback
+    from dtviewer.core.progress import run
+    from dtviewer.core.transfer import Transfer
+    from dtviewer.core.transfer_export import export_transfer_iter
+
+    scene, corr = demo
+    monkeypatch.setattr(export_dialog.ExportDialog, "current_transfer", lambda self: None)
+    monkeypatch.setenv("DTVIEWER_PROCESS_ABOVE", "0" if mode == "child" else str(10**9))
+    open_solved_demo(window, demo)
+    st = window.state
+    st.pins.add(5, "follow")
+    st.pins.add(40, "reference")
+    threads = []
+
+    class Recording(playback.PinPositions):         # the dialog's (the timeline keeps its own)
+        def __init__(self, *a, **k):
+            threads.append(threading.current_thread())
+            super().__init__(*a, **k)
+
+    monkeypatch.setattr(export_dialog, "PinPositions", Recording)
+    out = tmp_path / "gui"
+    d = dialog_for(window, out, first=2, last=6, extras=False)
+    try:
+        d.export_button.click()
+        d.wait(120000)
+        assert d.outcome == "done", d.status.text()
+        assert d.in_child is (mode == "child")
+        assert len(threads) == 1 and threads[0] is not threading.main_thread()
+        pins = tuple(st.pins)
+    finally:
+        d.close()
+        st.pins.clear()
+    positions = playback.PinPositions(pins, scene.source, scene.target, corr.deformed)
+    T = Transfer(scene.target, corr.pairs, source=scene.source, anchor="centroid", constraints=[5, 40])
+    core = tmp_path / "core"
+    run(export_transfer_iter(core, scene.target, scene.poses.vertices[1:6], scene.poses.names[1:6], transfer=T,
+                             fmt="obj", indices=list(range(1, 6)), constraint_positions=positions))
+    frames = [f"{n}.obj" for n in scene.poses.names[1:6]]
+    assert sorted(p.name for p in out.iterdir()) == sorted(frames + ["manifest.json"])
+    for name in frames:
+        assert (out / name).read_bytes() == (core / name).read_bytes(), name
+    assert json.loads((out / "manifest.json").read_text())["pins"] == [p.to_dict() for p in pins]
