@@ -37,7 +37,9 @@ class Action:
     tip: str = ""
     keys: str = ""                 # the key table row this action belongs to ("" for its own)
     doc: str = ""                  # what the key does, for the guide and the README key table
-    window_only: bool = False      # shortcut only when the window has focus (Space, arrows)
+    # shortcut only while the main window (or one of its floating docks) is the active window: Space
+    # and the arrows, and the keys a dialog has its own meaning for (Esc closes it, Del edits its text)
+    window_only: bool = False
 
 
 SEPARATOR = "-"
@@ -85,9 +87,10 @@ ACTIONS: tuple[Action, ...] = (
     Action("undo", "&Undo", "Ctrl+Z", "Edit", "undo", keys="undo", doc="undo"),
     Action("redo", "&Redo", "Ctrl+Shift+Z", "Edit", "redo", keys="undo", doc="redo"),
     _sep("Edit"),
-    Action("delete", "&Delete marker", "Del", "Edit", "delete_selected", keys="delete", doc="delete marker"),
+    Action("delete", "&Delete marker", "Del", "Edit", "delete_selected", keys="delete", doc="delete marker",
+           window_only=True),
     Action("cancel_pick", "Cancel", "Esc", "Edit", "cancel_pick", keys="delete",
-           doc="cancel a drag or a pending pick (else deselect)"),
+           doc="cancel a drag or a pending pick (else deselect)", window_only=True),
     Action("rename", "Re&name marker", "F2", "Edit", "rename_selected", keys="rename",
            doc="rename the selected marker (or double-click it)"),
     Action("link", "&Link cameras", "Ctrl+L", "View", field="link_cameras", toolbar=True, keys="camera",
