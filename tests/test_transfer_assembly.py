@@ -230,3 +230,53 @@ def test_the_blocked_scaled_normals_are_the_whole_arrays_bits(camel, rng, monkey
     whole = T._scaled_normals(W)
     monkeypatch.setattr(gradients, "BLOCK", 1000)
     np.testing.assert_array_equal(T._scaled_normals(W), whole)
+
+
+def test_a_supernodal_solve_runs_on_one_blas_thread_and_restores_the_count(camel, rng, monkeypatch):
+    monkeypatch.setattr(linalg, "SUPERNODAL_FROM", 1000)
+    T = Transfer(camel, None, source=camel)
+    lib = linalg._cholmod_openblas()
+    if not lib:
+        pytest.skip("CHOLMOD does not run on a system OpenBLAS here")
+    f = T._factor
+    inner, seen = f._cholmod, []
+
+    def spy(B):
+        seen.append(int(lib.openblas_get_num_threads()))
+        return inner(B)
+
+    before = int(lib.openblas_get_num_threads())
+    lib.openblas_set_num_threads(2)
+    try:
+        B = rng.standard_normal((f.n, 3))
+        expected = inner(B)
+        monkeypatch.setattr(f, "_cholmod", spy)
+        with linalg.one_blas_thread():                  # nested: the outer one restores
+            X = f.solve(B)
+            assert int(lib.openblas_get_num_threads()) == 1
+        assert seen == [1] and int(lib.openblas_get_num_threads()) == 2
+        assert np.abs(X - expected).max() <= 1e-12 * np.abs(expected).max()
+    finally:
+        lib.openblas_set_num_threads(before)
+
+
+def test_a_self_transfer_welds_and_tests_its_mesh_once_with_the_same_bits(camel, rng, monkeypatch):
+    from dtviewer.core import transfer
+
+    V = np.vstack([camel.vertices, camel.vertices[:3]])          # three copies: a seam to weld
+    F = camel.faces.copy()
+    F[:2] = np.where(F[:2] < 3, F[:2] + camel.n_vertices, F[:2])
+    calls = {"weld": 0, "degenerate_faces": 0}
+    for name in calls:
+        def counted(*a, _f=getattr(transfer, name), _n=name, **k):
+            calls[_n] += 1
+            return _f(*a, **k)
+        monkeypatch.setattr(transfer, name, counted)
+    once = Transfer((V, F), None, source=(V.copy(), F.copy()))    # equal arrays: the same mesh
+    assert calls == {"weld": 1, "degenerate_faces": 1} and once.joined_vertices == 3
+    monkeypatch.setattr(transfer, "_same_mesh", lambda a, b: False)
+    twice = Transfer((V, F), None, source=(V, F))
+    assert calls == {"weld": 3, "degenerate_faces": 3}
+    P = V + 0.01 * rng.standard_normal(V.shape)
+    np.testing.assert_array_equal(once.pose(P), twice.pose(P))
+    np.testing.assert_array_equal(once.unmatched, twice.unmatched)

@@ -23,6 +23,10 @@ once per four columns, cholespy once per column), the factor stored in float64 o
 
 from __future__ import annotations
 
+import contextlib
+import os
+import threading
+
 import numpy as np
 import scipy.sparse as sp
 
@@ -67,6 +71,56 @@ def lower_triangle(K: sp.spmatrix) -> sp.csc_matrix:
     L = sp.csc_matrix((K.data[keep], K.indices[keep], kept[K.indptr]), shape=K.shape)
     L.has_sorted_indices = True
     return L
+
+
+_blas_lock = threading.Lock()
+_blas_state = {"users": 0, "saved": None, "lib": None}
+
+
+def _cholmod_openblas():
+    """The system OpenBLAS that CHOLMOD was loaded with (a ctypes handle to the already loaded
+    library), or False when there is none (another BLAS, or not loaded)."""
+    if _blas_state["lib"] is None:
+        import ctypes
+
+        _blas_state["lib"] = False
+        for name in ("libopenblas.so.0", "libopenblas.so", "libopenblasp-r0.so"):
+            try:
+                lib = ctypes.CDLL(name, mode=getattr(os, "RTLD_NOLOAD", 0))
+                lib.openblas_get_num_threads.restype = ctypes.c_int
+                lib.openblas_set_num_threads.argtypes = [ctypes.c_int]
+            except (OSError, AttributeError):
+                continue
+            _blas_state["lib"] = lib
+            break
+    return _blas_state["lib"]
+
+
+@contextlib.contextmanager
+def one_blas_thread():
+    """CHOLMOD's BLAS (a system OpenBLAS) on one thread while inside: a supernodal factor's
+    back-substitution of a few columns is memory-bound, and the second thread's hand-offs and
+    spinning cost more than it brings (1.4 M unknowns, 3 columns: 0.33 s against 0.42 s on two
+    threads; 6 columns 0.46 against 0.61 s; 12 columns 0.76 against 0.99 s; the same values to
+    rounding).  The factorization keeps every thread.  Nested and concurrent uses share one
+    setting (the last one out restores it); a no-op without OpenBLAS."""
+    lib = _cholmod_openblas()
+    if not lib:
+        yield
+        return
+    with _blas_lock:
+        if _blas_state["users"] == 0:
+            _blas_state["saved"] = int(lib.openblas_get_num_threads())
+            if _blas_state["saved"] != 1:
+                lib.openblas_set_num_threads(1)
+        _blas_state["users"] += 1
+    try:
+        yield
+    finally:
+        with _blas_lock:
+            _blas_state["users"] -= 1
+            if _blas_state["users"] == 0 and _blas_state["saved"] not in (None, 1):
+                lib.openblas_set_num_threads(_blas_state["saved"])
 
 
 def numba_available() -> bool:
@@ -190,6 +244,9 @@ class Factor:
     def solve(self, B: np.ndarray) -> np.ndarray:
         B = np.asarray(B, dtype=np.float64)
         if self.backend == "cholmod":
+            if self.supernodal:             # dense blocks on the BLAS: solved on one BLAS thread
+                with one_blas_thread():
+                    return self._cholmod(B)
             return self._cholmod(B)
         if self.backend == "cholespy":
             b = np.ascontiguousarray(B)

@@ -315,6 +315,15 @@ def _median(D: np.ndarray) -> np.ndarray:
     return np.partition(T, h, axis=1)[:, h]
 
 
+def _same_mesh(a: Mesh, b: Mesh) -> bool:
+    """Whether meshes ``a`` and ``b`` have the same vertices and faces (a self-transfer: the same
+    object, or equal arrays)."""
+    if a is b:
+        return True
+    same = lambda x, y: x is y or (x.shape == y.shape and x.dtype == y.dtype and np.array_equal(x, y))
+    return same(a.vertices, b.vertices) and same(a.faces, b.faces)
+
+
 def _frame_origin(V: np.ndarray) -> np.ndarray:
     """The centre ``(3,)`` of the bounding box of ``V (n, 3)``: the origin the solve measures a mesh
     from.  The pose operators and the stiffness matrix map a translation to zero only up to
@@ -422,9 +431,12 @@ class Transfer:
         # ... measured from the centre of its bounding box (see _frame_origin), added back to every output
         self._origin = _frame_origin(surface_points(Mesh(V_t, F_t)))
         self._mesh = Mesh(V_t - self._origin, F_t, name=self.target.name, path=self.target.path)
-        keep = ~degenerate_faces(self.target.vertices, self.target.faces)[pairs[:, 1]]
+        # a self-transfer's source is its target: its degenerate triangles and weld are the target's
+        same = self.source is not None and _same_mesh(self.source, self.target)
+        degenerate_t = degenerate_faces(self.target.vertices, self.target.faces)
+        keep = ~degenerate_t[pairs[:, 1]]
         if self.source is not None:
-            keep &= ~degenerate_faces(self.source.vertices, self.source.faces)[pairs[:, 0]]
+            keep &= ~(degenerate_t if same else degenerate_faces(self.source.vertices, self.source.faces))[pairs[:, 0]]
         self.dropped_pairs = int((~keep).sum())
         pairs = pairs[keep]
         if len(pairs) == 0:
@@ -458,7 +470,10 @@ class Transfer:
             self._anchor_w = self.anchor[1]
         n = self._mesh.n_vertices
         self.unmatched_weight = check_unmatched_weight(unmatched_weight)
-        self.unmatched = unmatched_triangles(self.target.vertices, self.target.faces, pairs)
+        hit = np.zeros(m, bool)                 # unmatched_triangles, of the degenerate test above
+        hit[pairs[:, 1]] = True
+        self.unmatched = np.flatnonzero(~hit & ~degenerate_t)
+        del hit, degenerate_t
         # the identity rows of unmatched triangles, and the placement that compares matched parts only
         self._partial = self.unmatched_weight > 0 and len(self.unmatched) > 0
 
@@ -538,7 +553,8 @@ class Transfer:
                        f"{self.factorization_seconds:.1f} s; source operators")
         if self.source is not None:
             self._src_inv = reference_inverses(self.source.vertices, self.source.faces)
-            self._src_weld = src_weld = None if self.keep_cuts else weld(self.source.vertices)
+            self._src_weld = src_weld = (None if self.keep_cuts else self._weld if same
+                                         else weld(self.source.vertices))
             # the source's positions from its own box centre: poses are read in that frame too
             self._src_origin = _frame_origin(surface_points(self.source))
             src_V = self.source.vertices - self._src_origin
