@@ -280,3 +280,18 @@ def test_a_self_transfer_welds_and_tests_its_mesh_once_with_the_same_bits(camel,
     P = V + 0.01 * rng.standard_normal(V.shape)
     np.testing.assert_array_equal(once.pose(P), twice.pose(P))
     np.testing.assert_array_equal(once.unmatched, twice.unmatched)
+
+
+def test_a_supernodal_pose_solved_in_the_factors_order_gives_the_permuted_solves_bits(camel, rng, monkeypatch):
+    monkeypatch.setattr(linalg, "SUPERNODAL_FROM", 1000)
+    T = Transfer(camel, None, source=camel)
+    f = T._factor
+    assert f.supernodal
+    order = f.permutation()
+    B = rng.standard_normal((f.n, 3))
+    np.testing.assert_array_equal(f.solve_permuted(B[order]), f.solve(B)[order])
+    P = camel.vertices + 0.01 * bbox_diagonal(camel.vertices) * rng.standard_normal(camel.vertices.shape)
+    fast = T.pose(P)
+    monkeypatch.setattr(type(f), "solve_permuted", lambda self, B: None)    # the permuting path
+    np.testing.assert_array_equal(T.pose(P), fast)
+    assert linalg.Factor(T._K_ff, supernodal=False).solve_permuted(B) is None

@@ -255,6 +255,18 @@ class Factor:
             return x
         return self._lu.solve(B)
 
+    def solve_permuted(self, B: np.ndarray) -> np.ndarray | None:
+        """``(K^-1 B')[p]`` for ``B = B'[p]``, right-hand sides and solution both in the factor's
+        order ``p`` (:meth:`permutation`), for a supernodal CHOLMOD factor: its two triangular
+        solves without the permutations there and back (each a gather of every row, which misses
+        the cache on big systems; the same values as :meth:`solve`'s).  None for other factors."""
+        if not self.supernodal:
+            return None
+        B = np.asarray(B, dtype=np.float64)
+        with one_blas_thread():
+            Y = self._cholmod.solve_L(B, use_LDLt_decomposition=False)
+            return self._cholmod.solve_Lt(Y, use_LDLt_decomposition=False)
+
     def permutation(self) -> np.ndarray | None:
         """The fill-reducing permutation ``p (n,)`` of the factor (``K[p][:, p]`` is factorized), for
         ``"cholmod"``; None for the other backends."""

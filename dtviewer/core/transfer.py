@@ -1115,10 +1115,15 @@ class Transfer:
                 out[:, self._ops_rows] = Z.reshape(nf, b, 3).transpose(1, 0, 2)
                 self._place_batch(out, W)
         else:
-            if self._ops_order is not None:
-                R2 = np.empty_like(R2)
-                R2[self._ops_order] = R.reshape(nf, 3 * b)
-            out[:, lay.free] = self._factor.solve(R2).reshape(nf, b, 3).transpose(1, 0, 2)
+            permuted = getattr(self._factor, "solve_permuted", None)      # (a shipped factor has none)
+            Z = permuted(R2) if permuted is not None and self._ops_order is not None else None
+            if Z is not None:                   # solved in the factor's order (no permutations)
+                out[:, self._ops_rows] = Z.reshape(nf, b, 3).transpose(1, 0, 2)
+            else:
+                if self._ops_order is not None:
+                    R2 = np.empty_like(R2)
+                    R2[self._ops_order] = R.reshape(nf, 3 * b)
+                out[:, lay.free] = self._factor.solve(R2).reshape(nf, b, 3).transpose(1, 0, 2)
             self._place_batch(out, W)
         if lay.n_user:                                  # pins land exactly where asked
             out[:, lay.fixed[: lay.n_user]] = ws["pins"].transpose(1, 0, 2)
