@@ -163,6 +163,24 @@ def planned_outputs(args, poses, fmt: str) -> list[str]:
     return names
 
 
+def run_inputs(args, poses) -> list[tuple[str, object]]:
+    """``(role, path)`` of every file the run reads (what no output may replace)."""
+    specs = [p for p in args.poses if Path(p).is_file()]   # an .npz of poses
+    return [("source", args.source), ("target", args.target), ("markers", getattr(args, "markers", None)),
+            ("correspondence", args.correspondence), ("target rig", getattr(args, "target_basis", None)),
+            ("source rig", getattr(args, "source_basis", None)),
+            *(("poses", p) for p in [*poses.paths, *specs] if p is not None)]
+
+
+def refuse_overwriting_inputs(args, poses, names: list[str]) -> None:
+    """Refuse (before any work, with or without --force) an output that is one of the run's inputs."""
+    from dtviewer.core import export
+    from dtviewer.core.inputs import refuse_inputs
+
+    refuse_inputs([args.output / n for n in [*names, export.MANIFEST]], run_inputs(args, poses),
+                  fix="choose another output folder (-o): --force never writes over an input", error=InputError)
+
+
 def run(args) -> int:
     from dtviewer.core import export
     from dtviewer.core.atomic import StagedOutput
@@ -191,8 +209,10 @@ def run(args) -> int:
     source = load_mesh(args.source)
     target = load_mesh(args.target)
     poses = load_poses(args.poses, source)
+    planned = planned_outputs(args, poses, fmt)
+    refuse_overwriting_inputs(args, poses, planned)
     # lock the folder, refuse existing outputs (before any long work), stage every file
-    with StagedOutput(args.output, planned_outputs(args, poses, fmt), force=args.force,
+    with StagedOutput(args.output, planned, force=args.force,
                       manifest=export.MANIFEST) as out:
         mapping, computed = load_mapping(args, source, target)
         if computed is not None:
