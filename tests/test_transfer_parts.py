@@ -91,3 +91,53 @@ def test_a_partly_matched_targets_part_displacements_are_the_medians_of_its_pair
         assert T._scale == 1.0                                   # the same mesh: no scaling
         np.testing.assert_array_equal(T.displacement(P), kth(delta))
         np.testing.assert_array_equal(T.part_displacements(P), np.stack([kth(delta[part == c]) for c in (0, 1)]))
+
+
+def body_and_prop():
+    """A cylinder (the body, wholly matched by the map) and a small tetrahedron beside it (a prop
+    the map does not reach): ``(target, body alone, body vertex count, pairs)``."""
+    V, F = cylinder(12, 8)
+    tet = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]], float) * 0.1 + [1.5, 0.4, -0.2]
+    tf = np.array([[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]]) + len(V)
+    target = Mesh(np.vstack([V, tet]), np.vstack([F, tf]))
+    pairs = np.stack([np.arange(len(F))] * 2, axis=1)
+    return target, Mesh(V, F), len(V), pairs
+
+
+@pytest.mark.parametrize("anchor", ["none", "centroid", "vertex:5"])
+@pytest.mark.parametrize("many", [False, True])
+def test_an_unreached_prop_does_not_move_the_wholly_matched_body(anchor, many):
+    """A prop the map does not reach (4 unmatched triangles of another part) leaves the body placed
+    as without it: before, any unmatched triangle switched the whole target to the median rule, and
+    with ``--anchor none`` the body's centroid moved (3 % of the diagonal on camel + a prop)."""
+    target, body, n, pairs = body_and_prop()
+    P = bend_twist(body.vertices, 0.5, 0.3) + [0.3, -0.2, 0.1]
+    with_prop = Transfer(target, pairs, source=body, anchor=anchor, unmatched_weight=0.1)
+    alone = Transfer(body, pairs, source=body, anchor=anchor)
+    assert with_prop._partial and not with_prop._median_placement
+    X = with_prop.poses(np.stack([P] * 20))[0] if many else with_prop.pose(P)
+    want = alone.poses(np.stack([P] * 20))[0] if many else alone.pose(P)
+    diag = bbox_diagonal(target.vertices)
+    assert np.abs(X[:n] - want).max() <= 1e-9 * diag
+    prop, ref = X[n:], target.vertices[n:]
+    # the prop keeps its shape (its identity term) and, unanchored, its place
+    assert np.abs((prop - prop.mean(0)) - (ref - ref.mean(0))).max() <= 1e-9 * diag
+    if anchor == "none":
+        assert np.abs(prop.mean(0) - ref.mean(0)).max() <= 1e-9 * diag
+
+
+def test_a_partly_matched_part_keeps_the_median_rule_beside_a_wholly_matched_one():
+    """Two parts, the second half unmatched: the second is placed by the median of its pairs (the
+    partial rule), the first, wholly matched, by the centroid rule: each lands where the pose puts it."""
+    mesh, n = two_parts()
+    m = len(mesh.faces) // 2
+    keep = np.r_[np.arange(m), m + np.arange(m // 2)]
+    T = Transfer(mesh, np.stack([keep, keep], axis=1), source=mesh, unmatched_weight=0.1, anchor="none")
+    assert T._median_placement and list(T._partial_parts) == [False, True]
+    P = mesh.vertices.copy()
+    P[:n] = bend_twist(P[:n], 0.4, 0.2)
+    X = T.pose(P)
+    first = Transfer(Mesh(mesh.vertices[:n], mesh.faces[:m]), None, source=Mesh(mesh.vertices[:n], mesh.faces[:m]),
+                     anchor="none").pose(P[:n])
+    assert np.abs(X[:n] - first).max() <= 1e-9 * bbox_diagonal(mesh.vertices)
+    assert np.abs(X[n:] - mesh.vertices[n:]).max() <= 1e-9 * bbox_diagonal(mesh.vertices)

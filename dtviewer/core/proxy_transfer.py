@@ -217,10 +217,10 @@ class ProxyTransfer:
             members = f_of[lab == c]
             if len(members):
                 self._full_part[c] = np.bincount(members).argmax()
-        # a partly matched target: parts with pairs placed by the median of their matched
-        # triangles' centroid displacements, as the full transfer places its parts
+        # a partly matched target: the parts of partly matched full parts placed by the median of
+        # their matched triangles' centroid displacements, as the full transfer places its parts
         self._median_parts = []
-        if full._partial:
+        if full._median_placement:
             Tp = T.pairs
             k = len(Tp)
             sample = (np.arange(k) if k <= PLACEMENT_PAIRS
@@ -228,8 +228,9 @@ class ProxyTransfer:
             faces = Fp[Tp[sample, 1]]
             comp = lab[faces[:, 0]]
             for c in np.unique(comp):
-                f = faces[comp == c]
-                self._median_parts.append((int(c), f, _centroids(Vp, f)))
+                if full._partial_parts[self._full_part[c]]:
+                    f = faces[comp == c]
+                    self._median_parts.append((int(c), f, _centroids(Vp, f)))
         # vertices only degenerate proxy triangles use (quadric clustering leaves a few slivers): no
         # equation holds them, so they would stay at the reference and open their sliver into a
         # spike; they follow the nearest vertex of a real triangle instead
@@ -262,7 +263,7 @@ class ProxyTransfer:
         if full.anchor[0] != "centroid":
             return np.zeros((n, 3))
         P = np.asarray(source_pose, np.float64)
-        if full._partial or full._comp_follow is not None:
+        if full._median_placement or full._comp_follow is not None:
             d = np.asarray(full.part_displacements(P), np.float64)
             return d[self._full_part] if d.ndim == 2 else np.repeat(d[None], n, axis=0)
         # one translation: the source surface's mean displacement, scaled (Transfer._displacement's,

@@ -529,7 +529,16 @@ class Transfer:
             self._K_fc = Kc[:, fixed].tocsr()
             del Kc
         del K
-        self._pair_groups = self._make_pair_groups() if self._partial else None
+        # the parts that hold both pairs and unmatched triangles are placed by the median rule;
+        # a part wholly matched is placed as on a wholly matched target, whatever other parts
+        # (a prop the map does not reach) are unmatched
+        self._partial_parts = np.zeros(n_comp, bool)
+        if self._partial:
+            part_of = labels[self._mesh.faces[:, 0]]
+            self._partial_parts[part_of[self.unmatched]] = True
+            self._partial_parts &= np.bincount(part_of[pairs[:, 1]], minlength=n_comp) > 0
+        self._median_placement = bool(self._partial_parts.any())
+        self._pair_groups = self._make_pair_groups() if self._median_placement else None
         # one call into the sparse Cholesky library: it holds the interpreter lock until it returns,
         # so no progress can be reported and no cancel can act inside it; say how long it may take
         estimate = estimate_factor_seconds(len(free), backend)
@@ -569,12 +578,14 @@ class Transfer:
                 tgt_used = np.unique(self._mesh.faces[pairs[:, 1]])
                 self._scale = (bbox_diagonal(self._mesh.vertices[tgt_used])
                                / max(bbox_diagonal(src_V[src_used]), 1e-300))
-                self._src_pair_faces = self.source.faces[pairs[self._placement_sample(), 0]]
-                self._src_centroid = _centroids(src_V, self._src_pair_faces)
             else:
                 # measured on the surface: a source vertex no face uses moves nothing
                 self._scale = (bbox_diagonal(surface_points(self._mesh))
                                / max(bbox_diagonal(surface_points(src_mesh)), 1e-300))
+            if self._median_placement:
+                self._src_pair_faces = self.source.faces[pairs[self._placement_sample(), 0]]
+                self._src_centroid = _centroids(src_V, self._src_pair_faces)
+            else:
                 used = np.zeros(src_mesh.n_vertices, bool)
                 used[src_mesh.faces.ravel()] = True
                 # each position the faces use, once (the source vertex standing for it)
@@ -639,16 +650,21 @@ class Transfer:
         parts[lay.labels[self._mesh.faces[:, 0]]] = True
         if parts.sum() < 2:
             return None
-        # the median rule looks at evenly spaced pairs; the centroid rule at every pair's vertices
-        P = self.pairs[self._placement_sample()] if self._partial else self.pairs
-        comp = lay.labels[self._mesh.faces[P[:, 1], 0]]
+        # the median rule (a part partly matched) looks at evenly spaced pairs; the centroid rule
+        # (a part wholly matched) at every pair's vertices
+        comp = lay.labels[self._mesh.faces[self.pairs[:, 1], 0]]
+        sampled = None
+        if self._median_placement:
+            sampled = lay.labels[self._mesh.faces[self.pairs[self._placement_sample(), 1], 0]]
         out = []
         for c in np.unique(comp):
             if lay.translate[c]:
-                if self._partial:                          # the median rule, over triangle centroids
-                    out.append((int(c), np.flatnonzero(comp == c), None))
+                if self._partial_parts[c]:                 # the median rule, over triangle centroids
+                    rows = np.flatnonzero(sampled == c)
+                    if len(rows):                          # (else it keeps the global displacement)
+                        out.append((int(c), rows, None))
                 else:                                      # the centroid rule, over the vertices
-                    v = np.unique(self.source.faces[P[comp == c, 0]])
+                    v = np.unique(self.source.faces[self.pairs[comp == c, 0]])
                     if self._src_weld is not None:               # each position once
                         v = self._src_rep[np.unique(self._src_weld.inverse[v])]
                     out.append((int(c), v, src_V[v].mean(axis=0)))
@@ -663,7 +679,7 @@ class Transfer:
         n_comp = len(self._layout.translate)
         D = np.repeat(np.asarray(d, np.float64)[..., None, :], n_comp, axis=-2).copy()
         for c, sel, ref in self._comp_follow:
-            if self._partial:                            # sel: the part's rows of the sampled pairs
+            if ref is None:                              # sel: the part's rows of the sampled pairs
                 delta = deltas[sel]
                 move = np.partition(delta, len(delta) // 2, axis=0)[len(delta) // 2]
             else:                                        # sel: the part's source vertices
@@ -672,16 +688,18 @@ class Transfer:
         return D
 
     def _make_pair_groups(self) -> list[tuple[int, np.ndarray, np.ndarray]]:
-        """Per component holding sampled pairs: ``(component, target faces (p, 3), their reference
-        centroids (p, 3))``, for the median placement."""
+        """Per partly matched component holding sampled pairs: ``(component, target faces (p, 3),
+        their reference centroids (p, 3))``, for the median placement."""
         labels = self._layout.labels
         t_faces = self._mesh.faces[self.pairs[self._placement_sample(), 1]]
         comp = labels[t_faces[:, 0]]
+        keep = self._partial_parts[comp]
+        t_faces, comp = t_faces[keep], comp[keep]
         out = []
         for c in np.unique(comp):
             f = t_faces[comp == c]
             out.append((int(c), f, _centroids(self._mesh.vertices, f)))
-        # components without pairs that the anchor moves: placed by their centroid
+        # the other components the anchor moves (wholly matched, or without pairs): by their centroid
         self._centroid_comps = np.setdiff1d(np.flatnonzero(self._layout.translate), comp)
         return out
 
@@ -827,7 +845,7 @@ class Transfer:
     def _displacement(self, P: np.ndarray, deltas: np.ndarray | None = None) -> np.ndarray:
         """:meth:`displacement` of a pose ``P (n_s, 3)`` measured from the source's origin (for a
         partly matched target, of its :meth:`_pair_deltas` when given)."""
-        if self._partial:
+        if self._median_placement:
             return self._scale * _median(self._pair_deltas(P) if deltas is None else deltas)
         return self._scale * (self._src_mean(P) - self._src_centroid)
 
@@ -846,7 +864,7 @@ class Transfer:
 
     def _part_displacements(self, P: np.ndarray) -> np.ndarray:
         """:meth:`part_displacements` of a pose ``P (n_s, 3)`` measured from the source's origin."""
-        deltas = self._pair_deltas(P) if self._partial else None
+        deltas = self._pair_deltas(P) if self._median_placement else None
         d = self._displacement(P, deltas)
         return d if self._comp_follow is None else self._follow(d, P, deltas)
 
