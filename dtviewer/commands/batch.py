@@ -43,7 +43,7 @@ def _line(bar: ProgressBar, text: str) -> None:
 
 
 def run(args) -> int:
-    from dtviewer.core.batch import DaskExecutor, LocalExecutor, batch_iter, load_job, plan
+    from dtviewer.core.batch import DaskExecutor, LocalExecutor, batch_iter, check_output_folder, load_job, plan
 
     if args.workers is not None and args.workers < 1:
         raise InputError(f"--workers {args.workers}: must be at least 1")
@@ -60,6 +60,7 @@ def run(args) -> int:
     if args.output.exists() and not args.output.is_dir():
         raise InputError(f"{args.output}: exists and is not a folder; choose an output folder.")
     corr_tasks, pair_tasks = plan(job, args.output)   # checks the job before any worker starts
+    check_output_folder(args.output)                   # and that the folder takes files
     if any(t.options["format"] in ("usd", "usda") for t in pair_tasks):
         from dtviewer.core.usd import require_pxr
 

@@ -52,6 +52,9 @@ from .transfer import UNMATCHED_WEIGHT
 JOB_FORMAT_VERSION = 1
 REPORT = "batch-report.json"
 MANIFEST = "manifest.json"
+#: a character's folder of the maps computed from markers (OUTDIR/<character>/correspondences/):
+#: no clip of a character that computes maps may have this folder name
+CORRESPONDENCES = "correspondences"
 #: factorized solvers kept per worker process (a character's factorization is reused by its clips)
 CACHE_SIZE = 3
 
@@ -341,7 +344,7 @@ def plan(job: Job, outdir: str | os.PathLike) -> tuple[list[CorrespondenceTask],
         elif markers is not None:
             key = (ch.key, clip.source_name)
             if key not in corr:
-                out = outdir / ch.key / "correspondences" / f"{safe_name(clip.source_name, 'source')}.npz"
+                out = outdir / ch.key / CORRESPONDENCES / f"{safe_name(clip.source_name, 'source')}.npz"
                 corr[key] = CorrespondenceTask(ch.name, clip.source_name, str(clip.source), str(ch.target),
                                                str(markers), str(out))
             mapping, computed_from = corr[key].output, str(markers)
@@ -350,7 +353,82 @@ def plan(job: Job, outdir: str | os.PathLike) -> tuple[list[CorrespondenceTask],
             poses=list(clip.poses), outdir=str(outdir / ch.key / clip.key), options=options,
             correspondence=mapping, computed_from=computed_from,
             target_basis=str(ch.target_basis) if ch.target_basis is not None else None, job=str(job.path)))
+    _check_layout(job, outdir, list(corr.values()), pairs)
     return list(corr.values()), pairs
+
+
+def _check_layout(job: Job, outdir: Path, corr: list[CorrespondenceTask], pairs: list[PairTask]) -> None:
+    """Refuse, before any work, a job whose outputs would land on each other or on its inputs: a
+    character named like the batch's report, a clip named like the folder of its character's
+    computed maps, an input file inside a pair's folder (the pair writes it over and removes its
+    earlier outputs there) or one that a computed map or the report would replace."""
+    from .inputs import input_files, refuse_inputs
+
+    for ch in job.characters:
+        if ch.key.casefold() == REPORT.casefold():
+            raise BatchError(_where(job.path, f"character {ch.name!r}: OUTDIR/{REPORT} is the batch's report, "
+                                              "not a character's folder; give the character another name"))
+    computing = {t.character for t in corr}
+    for ch, clip in job.pairs():
+        if ch.name in computing and clip.key.casefold() == CORRESPONDENCES.casefold():
+            raise BatchError(_where(job.path, f"clip {clip.name!r}: OUTDIR/{ch.key}/{CORRESPONDENCES}/ holds the "
+                                              f"maps computed from the markers of character {ch.name!r}, not a "
+                                              "clip's outputs; "
+                                              "give the clip another name (name = \"...\")"))
+    inputs: list[tuple[str, Any]] = [("job file", job.path)]
+    for ch in job.characters:
+        inputs += [(f"target of character {ch.name!r}", ch.target), (f"rig of character {ch.name!r}", ch.target_basis)]
+        inputs += [(f"markers of character {ch.name!r}", p) for p in ch.markers.values()]
+        inputs += [(f"correspondence of character {ch.name!r}", p) for p in ch.correspondence.values()]
+    for clip in job.clips:
+        inputs.append((f"source of clip {clip.name!r}", clip.source))
+        inputs += [(f"poses of clip {clip.name!r}", p) for p in _pose_files(clip.poses)]
+    folders: dict[tuple[int, int], PairTask] = {}
+    for t in pairs:
+        try:
+            st = os.stat(t.outdir)
+        except OSError:
+            continue           # not there yet: it holds no input
+        folders.setdefault((st.st_dev, st.st_ino), t)
+    for role, f in input_files(inputs) if folders else ():
+        for parent in {f.parent, Path(os.path.realpath(f)).parent}:
+            try:
+                st = os.stat(parent)
+            except OSError:
+                continue
+            t = folders.get((st.st_dev, st.st_ino))
+            if t is not None:
+                raise BatchError(f"{f}: the {role} is inside {t.outdir}, the output folder of pair {t.label}, "
+                                 "which the batch writes over; move it out, or choose another output folder (-o).")
+    refuse_inputs([t.output for t in corr] + [outdir / REPORT], inputs, error=BatchError,
+                  fix="choose another output folder (-o)")
+
+
+def _pose_files(specs: list[str]) -> list:
+    """The files of a clip's pose specs (the specs themselves when they do not expand: the pair
+    reports that)."""
+    from .meshio import expand_pose_paths
+
+    try:
+        return list(expand_pose_paths(specs))
+    except Exception:  # noqa: BLE001 - the pair's own error, not the plan's
+        return list(specs)
+
+
+def check_output_folder(outdir: str | os.PathLike) -> Path:
+    """Make ``outdir`` (and its parents) and make sure files can be created in it, before any task
+    runs (a read-only disk is refused at once, not after a pair's work); returns it resolved."""
+    import tempfile
+
+    from .errors import os_error_message
+
+    outdir = Path(outdir)
+    try:
+        outdir.mkdir(parents=True, exist_ok=True)
+        os.rmdir(tempfile.mkdtemp(prefix=".dtviewer-probe-", dir=outdir))
+    except OSError as exc:
+        raise BatchError(os_error_message(exc, outdir)) from None
+    return outdir.resolve()
 
 
 def file_sha256(path: str | os.PathLike) -> str:
@@ -840,6 +918,7 @@ def batch_iter(job: Job, outdir: str | os.PathLike, executor, *, force: bool = F
     t0 = time.perf_counter()
     outdir = Path(outdir).resolve()
     corr_tasks, pair_tasks = plan(job, outdir)
+    check_output_folder(outdir)
     # the pairs' folders (and their characters') that exist before the run: an interrupted run
     # removes the ones it made and left empty, not these
     existed = {p for t in pair_tasks for p in (Path(t.outdir), Path(t.outdir).parent) if p.is_dir()}
