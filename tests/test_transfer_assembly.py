@@ -175,7 +175,7 @@ def test_the_compiled_set_up_of_a_welded_self_transfer_gives_numpys_poses(rng, m
 
 @needs_numba
 @pytest.mark.filterwarnings("ignore:invalid value encountered")
-def test_the_compiled_blocks_equal_numpys_with_degenerate_triangles(camel):
+def test_the_compiled_blocks_and_inverses_equal_numpys_with_degenerate_triangles(camel):
     from dtviewer.core.transfer import projected_blocks
 
     V, F = camel.vertices, camel.faces.copy()
@@ -185,7 +185,10 @@ def test_the_compiled_blocks_equal_numpys_with_degenerate_triangles(camel):
     fast = projected_blocks(V, F, compiled=True)
     ok = np.ones(len(F), bool)
     ok[[7, 11]] = False
-    for a, b in zip(fast, plain):
+    from dtviewer.core.gradients import reference_inverses
+
+    inverses = reference_inverses(V, F, compiled=True), reference_inverses(V, F)
+    for a, b in zip((*fast, inverses[0]), (*plain, inverses[1])):
         assert np.abs(a[ok] - b[ok]).max() <= 1e-12 * np.abs(b[ok]).max()
         np.testing.assert_array_equal(a[~ok], b[~ok])     # numpy's own rows (pseudo-inverse; no fourth vertex)
 

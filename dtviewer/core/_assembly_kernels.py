@@ -1,6 +1,7 @@
 """Compiled kernels of the transfer's set-up on big meshes (numba, the ``[fast]`` extra): the
-per-triangle blocks with the fourth vertex eliminated (:func:`dtviewer.core.transfer.projected_blocks`)
-and the sum of small dense blocks as a CSR matrix (:func:`dtviewer.core.transfer._scatter_blocks`).
+per-triangle blocks with the fourth vertex eliminated (:func:`dtviewer.core.transfer.projected_blocks`),
+the source's inverse frames, the pose operators' per-pair blocks, the sum of small dense blocks as a
+CSR matrix (:func:`dtviewer.core.transfer._scatter_blocks`) and the split of ``K``'s rows.
 
 Used from :data:`dtviewer.core.transfer.COMPILED_FROM` triangles on, where numpy's per-triangle
 temporaries and the COO -> CSR sort of tens of millions of entries no longer fit the cache (they
@@ -20,65 +21,109 @@ import numpy as np
 _FLAGS = {"contract"}
 
 
+@numba.njit(cache=True, fastmath=_FLAGS, nogil=True, boundscheck=False, inline="always")
+def _inverse_frame(V, i0, i1, i2, R):  # pragma: no cover - compiled
+    """The inverse ``R (3, 3)`` of triangle ``(i0, i1, i2)``'s frame (columns ``v2 - v1``,
+    ``v3 - v1``, ``n / sqrt(|n|)``) by :func:`dtviewer.core.gradients.inverse_frames`' closed form
+    (rows ``b x c``, ``c x a``, ``a x b`` over the determinant); False where that form's test calls
+    the frame singular (``R`` then undefined: the caller takes numpy's pseudo-inverse)."""
+    ax, ay, az = V[i0, 0], V[i0, 1], V[i0, 2]
+    e1x, e1y, e1z = V[i1, 0] - ax, V[i1, 1] - ay, V[i1, 2] - az
+    e2x, e2y, e2z = V[i2, 0] - ax, V[i2, 1] - ay, V[i2, 2] - az
+    nx = e1y * e2z - e1z * e2y
+    ny = e1z * e2x - e1x * e2z
+    nz = e1x * e2y - e1y * e2x
+    length = math.sqrt(math.sqrt(nx * nx + ny * ny + nz * nz))
+    if length > 0:
+        e3x, e3y, e3z = nx / length, ny / length, nz / length
+    else:
+        e3x, e3y, e3z = 0.0, 0.0, 0.0
+    r0x = e2y * e3z - e2z * e3y
+    r0y = e2z * e3x - e2x * e3z
+    r0z = e2x * e3y - e2y * e3x
+    r1x = e3y * e1z - e3z * e1y
+    r1y = e3z * e1x - e3x * e1z
+    r1z = e3x * e1y - e3y * e1x
+    det = e1x * r0x + e1y * r0y + e1z * r0z
+    sq = (e1x * e1x + e2x * e2x + e3x * e3x + e1y * e1y + e2y * e2y + e3y * e3y
+          + e1z * e1z + e2z * e2z + e3z * e3z)
+    if not abs(det) > 1e-12 * max(sq ** 1.5, 1e-300):
+        return False
+    R[0, 0], R[0, 1], R[0, 2] = r0x / det, r0y / det, r0z / det
+    R[1, 0], R[1, 1], R[1, 2] = r1x / det, r1y / det, r1z / det
+    R[2, 0], R[2, 1], R[2, 2] = nx / det, ny / det, nz / det
+    return True
+
+
+@numba.njit(cache=True, fastmath=_FLAGS, nogil=True, boundscheck=False)
+def reference_inverses(V, F, out, bad):  # pragma: no cover - compiled
+    """``out (t, 3, 3)``: the inverse frames of triangles ``F (t, 3)`` of ``V (n, 3)``
+    (:func:`dtviewer.core.gradients.reference_inverses`); ``bad[t]`` set where singular."""
+    R = np.empty((3, 3))
+    for t in range(F.shape[0]):
+        if not _inverse_frame(V, F[t, 0], F[t, 1], F[t, 2], R):
+            bad[t] = True
+            continue
+        for i in range(3):
+            for j in range(3):
+                out[t, i, j] = R[i, j]
+
+
 @numba.njit(cache=True, fastmath=_FLAGS, nogil=True, boundscheck=False)
 def projected_blocks(V, F, H, KB, bad):  # pragma: no cover - compiled
     """``H (t, 3, 3)``, ``KB (t, 3, 3)`` of triangles ``F (t, 3)`` of ``V (n, 3)`` as
     :func:`dtviewer.core.transfer.projected_blocks` computes them; ``bad[t]`` set where the frame is
     singular to the closed-form inverse's test (those rows are left for the pseudo-inverse)."""
+    R = np.empty((3, 3))
+    G = np.empty((3, 3))
+    a = np.empty(3)
+    ao = np.empty(3)
     for t in range(F.shape[0]):
-        i0, i1, i2 = F[t, 0], F[t, 1], F[t, 2]
-        ax, ay, az = V[i0, 0], V[i0, 1], V[i0, 2]
-        # frame columns: e1 = v2 - v1, e2 = v3 - v1, e3 = n / sqrt(|n|)
-        e1x, e1y, e1z = V[i1, 0] - ax, V[i1, 1] - ay, V[i1, 2] - az
-        e2x, e2y, e2z = V[i2, 0] - ax, V[i2, 1] - ay, V[i2, 2] - az
-        nx = e1y * e2z - e1z * e2y
-        ny = e1z * e2x - e1x * e2z
-        nz = e1x * e2y - e1y * e2x
-        length = math.sqrt(math.sqrt(nx * nx + ny * ny + nz * nz))
-        if length > 0:
-            e3x, e3y, e3z = nx / length, ny / length, nz / length
-        else:
-            e3x, e3y, e3z = 0.0, 0.0, 0.0
-        # rows of the inverse: e2 x e3, e3 x e1, e1 x e2, over det = e1 . (e2 x e3)
-        r0x = e2y * e3z - e2z * e3y
-        r0y = e2z * e3x - e2x * e3z
-        r0z = e2x * e3y - e2y * e3x
-        r1x = e3y * e1z - e3z * e1y
-        r1y = e3z * e1x - e3x * e1z
-        r1z = e3x * e1y - e3y * e1x
-        r2x, r2y, r2z = nx, ny, nz
-        det = e1x * r0x + e1y * r0y + e1z * r0z
-        sq = (e1x * e1x + e2x * e2x + e3x * e3x + e1y * e1y + e2y * e2y + e3y * e3y
-              + e1z * e1z + e2z * e2z + e3z * e3z)
-        scale = sq ** 1.5
-        if not abs(det) > 1e-12 * max(scale, 1e-300):
+        if not _inverse_frame(V, F[t, 0], F[t, 1], F[t, 2], R):
             bad[t] = True
             continue
-        r0x, r0y, r0z = r0x / det, r0y / det, r0z / det
-        r1x, r1y, r1z = r1x / det, r1y / det, r1z / det
-        r2x, r2y, r2z = r2x / det, r2y / det, r2z / det
-        # G3: the corners' coefficients (corner 0: minus the sum of the rows), g: the fourth vertex's
-        G = np.empty((3, 3))
-        G[0, 0], G[0, 1], G[0, 2] = -(r0x + r1x + r2x), -(r0y + r1y + r2y), -(r0z + r1z + r2z)
-        G[1, 0], G[1, 1], G[1, 2] = r0x, r0y, r0z
-        G[2, 0], G[2, 1], G[2, 2] = r1x, r1y, r1z
-        gg = r2x * r2x + r2y * r2y + r2z * r2z
-        a = np.empty(3)
-        ao = np.empty(3)
+        # G: the corners' coefficients (corner 0: minus the sum of the rows), g = R[2]: the fourth vertex's
+        for c in range(3):
+            G[0, c] = -(R[0, c] + R[1, c] + R[2, c])
+            G[1, c] = R[0, c]
+            G[2, c] = R[1, c]
+        gx, gy, gz = R[2, 0], R[2, 1], R[2, 2]
+        gg = gx * gx + gy * gy + gz * gz
         for i in range(3):
-            a[i] = G[i, 0] * r2x + G[i, 1] * r2y + G[i, 2] * r2z
+            a[i] = G[i, 0] * gx + G[i, 1] * gy + G[i, 2] * gz
             ao[i] = a[i] / gg
-            H[t, i, 0] = G[i, 0] - ao[i] * r2x
-            H[t, i, 1] = G[i, 1] - ao[i] * r2y
-            H[t, i, 2] = G[i, 2] - ao[i] * r2z
+            H[t, i, 0] = G[i, 0] - ao[i] * gx
+            H[t, i, 1] = G[i, 1] - ao[i] * gy
+            H[t, i, 2] = G[i, 2] - ao[i] * gz
         for i in range(3):
             for j in range(i, 3):
                 gij = G[i, 0] * G[j, 0] + G[i, 1] * G[j, 1] + G[i, 2] * G[j, 2]
-                kij = gij - ao[i] * a[j]
-                kji = gij - ao[j] * a[i]
-                v = 0.5 * (kij + kji)
+                v = 0.5 * ((gij - ao[i] * a[j]) + (gij - ao[j] * a[i]))
                 KB[t, i, j] = v
                 KB[t, j, i] = v
+
+
+@numba.njit(cache=True, fastmath=_FLAGS, nogil=True, boundscheck=False)
+def pair_blocks(H, Vi, Bpos, Bnrm):  # pragma: no cover - compiled
+    """Per pair ``p`` the blocks of the pose operators: ``Bpos[p] = H[p] C[p] (3, 3)`` with ``C[p][c]
+    = (-(Vi[p, 0, c] + Vi[p, 1, c]), Vi[p, 0, c], Vi[p, 1, c])`` the source corners' coefficients of
+    gradient column ``c``, and ``Bnrm[p, :, 0] = H[p] Vi[p, 2]`` (the scaled normal's)."""
+    for p in range(H.shape[0]):
+        for i in range(3):
+            s0 = 0.0
+            s1 = 0.0
+            s2 = 0.0
+            sn = 0.0
+            for c in range(3):
+                h = H[p, i, c]
+                s0 += h * (-(Vi[p, 0, c] + Vi[p, 1, c]))
+                s1 += h * Vi[p, 0, c]
+                s2 += h * Vi[p, 1, c]
+                sn += h * Vi[p, 2, c]
+            Bpos[p, i, 0] = s0
+            Bpos[p, i, 1] = s1
+            Bpos[p, i, 2] = s2
+            Bnrm[p, i, 0] = sn
 
 
 #: rows longer than this are sorted by a merge sort instead of insertion

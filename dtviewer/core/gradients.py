@@ -104,10 +104,21 @@ def inverse_frames(frames_: np.ndarray) -> np.ndarray:
     return out
 
 
-def reference_inverses(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+def reference_inverses(vertices: np.ndarray, faces: np.ndarray, compiled: bool = False) -> np.ndarray:
     """``inverse_frames(frames(vertices, faces))`` ``(m, 3, 3)``, computed :data:`BLOCK` triangles at
-    a time (the same values: each triangle's arithmetic is its own)."""
+    a time (the same values: each triangle's arithmetic is its own).  ``compiled``: in one pass of
+    :mod:`dtviewer.core._assembly_kernels` (numba; the same arithmetic to rounding, numpy's
+    pseudo-inverse for a singular frame), for big meshes."""
     F = np.asarray(faces)
+    if compiled:
+        from . import _assembly_kernels
+
+        out, bad = np.empty((len(F), 3, 3)), np.zeros(len(F), bool)
+        V = np.ascontiguousarray(vertices, np.float64)
+        _assembly_kernels.reference_inverses(V, np.ascontiguousarray(F), out, bad)
+        if bad.any():
+            out[bad] = inverse_frames(frames(V, F[bad]))
+        return out
     out = np.empty((len(F), 3, 3))
     for b in blocks(len(F)):
         out[b] = inverse_frames(frames(vertices, F[b]))

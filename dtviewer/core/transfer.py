@@ -561,7 +561,8 @@ class Transfer:
         yield Progress("factorize", 3, steps, f"factorized {len(free):,} unknowns in "
                        f"{self.factorization_seconds:.1f} s; source operators")
         if self.source is not None:
-            self._src_inv = reference_inverses(self.source.vertices, self.source.faces)
+            self._src_inv = reference_inverses(self.source.vertices, self.source.faces,
+                                               compiled=_compiled(self.source.n_faces))
             self._src_weld = src_weld = (None if self.keep_cuts else self._weld if same
                                          else weld(self.source.vertices))
             # the source's positions from its own box centre: poses are read in that frame too
@@ -753,8 +754,6 @@ class Transfer:
             at[order] = np.arange(nf)
             row_of = np.where(row_of >= 0, at[np.maximum(row_of, 0)], -1)
         Vi = self._src_inv[s]                                   # (k, 3, 3)
-        # row 3p + c of Ml: pair p's three source corners j, coefficients coef[p, j, c]
-        coef = np.stack([-(Vi[:, 0] + Vi[:, 1]), Vi[:, 0], Vi[:, 1]], axis=2)  # (k, c, corner)
         used = self._src_used
         col_of = np.full(src.n_faces, -1, np.int64)
         col_of[used] = np.arange(len(used))
@@ -762,18 +761,22 @@ class Transfer:
             # pair p adds H_p coef_p (target corners x source corners) to R Ml and H_p Vi[p, 2] to
             # R Mn: both products are sums of per-pair blocks, scattered without forming R, Ml, Mn
             rows = row_of[self._mesh.faces[pairs[:, 1]]]                     # (k, corner), -1: fixed
-            H = self._pair_H
-            del self._pair_H
-            self._L_pos = _scatter_blocks(np.matmul(H, coef), rows, src.faces[s], (nf, src.n_vertices),
-                                          compiled=True)
-            del coef
-            self._L_nrm = _scatter_blocks(np.matmul(H, Vi[:, 2, :, None]), rows, col_of[s][:, None],
-                                          (nf, len(used)), compiled=True)
+            from . import _assembly_kernels
+
+            Bpos, Bnrm = np.empty((k, 3, 3)), np.empty((k, 3, 1))
+            _assembly_kernels.pair_blocks(np.ascontiguousarray(self._pair_H), np.ascontiguousarray(Vi),
+                                          Bpos, Bnrm)
+            del self._pair_H, Vi
+            self._L_pos = _scatter_blocks(Bpos, rows, src.faces[s], (nf, src.n_vertices), compiled=True)
+            del Bpos
+            self._L_nrm = _scatter_blocks(Bnrm, rows, col_of[s][:, None], (nf, len(used)), compiled=True)
             self._src_used_faces = src.faces[used]
             self._src_corners = [np.ascontiguousarray(self._src_used_faces[:, k]) for k in range(3)]
             return
         R = self._pair_rows(self._pair_H, row_of)
         del self._pair_H
+        # row 3p + c of Ml: pair p's three source corners j, coefficients coef[p, j, c]
+        coef = np.stack([-(Vi[:, 0] + Vi[:, 1]), Vi[:, 0], Vi[:, 1]], axis=2)  # (k, c, corner)
         corners = np.broadcast_to(src.faces[s][:, None, :], (k, 3, 3)).ravel()
         Ml = sp.csr_matrix((coef.ravel(), corners, np.arange(0, 9 * k + 1, 3)), shape=(3 * k, src.n_vertices))
         del coef, corners
