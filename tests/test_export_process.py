@@ -160,6 +160,65 @@ def test_the_childs_warnings_are_raised_in_the_caller_as_in_process(scene, tmp_p
     assert seen["child"] == seen["here"]
 
 
+def test_the_inputs_arrays_reach_the_child_as_files_not_pickled(scene, tmp_path, monkeypatch):
+    """The child's start carries the inputs pickled without their arrays of FILE_ABOVE bytes or
+    more (the meshes, the correspondence: 70 MB at 1.1 M triangles; here every array), each left
+    as a placeholder -- one per array, however often it is referred to -- and written to the
+    private folder as .npy, mapped by the child; the files are the export in this process's, byte
+    for byte, and the private folder is gone after."""
+    import io
+    import multiprocessing.context as mpc
+    import pickle
+
+    from dtviewer.core import export_process
+    from dtviewer.core.correspondence import correspond
+    from dtviewer.core.markers import Markers
+    from dtviewer.core.progress import run
+    from dtviewer.core.transfer import Transfer
+    from dtviewer.core.transfer_export import export_transfer_iter
+
+    monkeypatch.setattr(export_process, "FILE_ABOVE", 0)
+    started = []
+    real_init = mpc.SpawnProcess.__init__
+
+    def recording(self, *a, **k):
+        if k.get("name") == "dtviewer-export":
+            started.append(k["args"])
+        real_init(self, *a, **k)
+
+    monkeypatch.setattr(mpc.SpawnProcess, "__init__", recording)
+    source, target, poses, names = scene
+    markers = Markers(np.array([[0, 0], [5, 5], [9, 9]]))
+    corr = correspond(source, target, markers)
+    pins = [0, 7]
+    common = dict(fmt="obj", indices=[0, 1, 2, 3], markers=markers, correspondence=corr, source="src.obj",
+                  target_path="tgt.obj", pins=[{"vertex": v, "mode": "reference"} for v in pins])
+    run(export_transfer_iter(tmp_path / "here", target, poses, names,
+                             transfer=Transfer.prepare(target, corr.pairs, source=source, constraints=pins), **common))
+    run(export_process.export_in_child(tmp_path / "child", target, poses, names,
+                                       prepare=((target, corr.pairs), dict(source=source, constraints=pins)),
+                                       **common))
+    assert _snapshot(tmp_path / "child") == _snapshot(tmp_path / "here")
+    assert not _private_folders()
+    (args,) = started
+    assert isinstance(args[2], bytes)
+
+    class Placeholders(pickle.Unpickler):
+        def persistent_load(self, pid):
+            return pid
+
+    got_target, prepare, kwargs, rig_job = Placeholders(io.BytesIO(args[2])).load()
+    got_source, got_corr = prepare[1]["source"], kwargs["correspondence"]
+    places = [got_target.vertices, got_target.faces, got_source.vertices, got_source.faces, prepare[0][1],
+              got_corr.pairs, got_corr.deformed, kwargs["markers"].pairs]
+    assert all(isinstance(p, tuple) and p[0] == "array" for p in places)
+    originals = [target.vertices, target.faces, source.vertices, source.faces, corr.pairs, corr.pairs,
+                 corr.deformed, markers.pairs]
+    # the same placeholder exactly where the same array was (the pairs twice; the faces, shared)
+    assert [[a is b for b in originals] for a in originals] == [[p == q for q in places] for p in places]
+    assert prepare[0][0] is got_target and rig_job is None
+
+
 def _private_folders():
     """The folders of poses handed to a child by this process (removed when its export ends)."""
     import os

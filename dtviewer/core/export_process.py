@@ -35,6 +35,14 @@ While the child works between two messages (its start, the factorization, a batc
 generator yields the last item again about every :data:`POLL_SECONDS`, so a cancel acts within
 that time.
 
+The inputs reach the child without their big arrays pickled: the poses (and a rig's basis) are
+written to a private folder, in memory where there is one, and so are the other inputs' arrays of
+:data:`FILE_ABOVE` bytes or more (the meshes' vertices and faces, the correspondence's pairs and
+deformed source: 110 MB at 1.1 M + 1.1 M triangles), each once, as ``.npy`` files the child maps
+(``np.load(..., allow_pickle=False)``); what is pickled into the child's start is the rest
+(:func:`_pack`), kilobytes.  The folder is removed when the export ends (done, failed, cancelled,
+or the child killed) and, left by a killed caller, at the next export's start.
+
 The child dies with its caller: a viewer killed (SIGKILL, a crash, the out-of-memory killer)
 does not leave it computing and holding the output folder's lock.  On Linux the kernel kills it
 (``PR_SET_PDEATHSIG``, as :mod:`dtviewer.commands._calls` does for its child), inside CHOLMOD's
@@ -55,6 +63,7 @@ message of ``STEP`` (``commit``, ``committed``, or ``PHASE:DONE`` of a progress 
 from __future__ import annotations
 
 import os
+import pickle
 import signal
 import sys
 import threading
@@ -82,6 +91,10 @@ _PREFIX = "dtviewer-export-"
 _PR_SET_PDEATHSIG = 1
 #: seconds between two looks at the parent, where the kernel cannot watch it (not Linux)
 _PARENT_POLL_SECONDS = 0.5
+#: bytes from which an array of the inputs (the meshes' vertices and faces, the correspondence's
+#: pairs and deformed source, ...) goes to the child as a ``.npy`` file of the private folder,
+#: mapped there, instead of pickled into the child's start (see :func:`_pack`)
+FILE_ABOVE = 1 << 16
 
 
 class ExportProcessError(RuntimeError):
@@ -103,6 +116,66 @@ class FramePositions:
             raise RuntimeError(f"FramePositions: asked for a frame beyond its {len(self.positions)}")
         self._next += 1
         return self.positions[self._next - 1]
+
+
+# ---------------------------------------------------------------------------
+# the inputs handed over
+
+
+class _Packer(pickle.Pickler):
+    """Pickles the inputs with each plain array of :data:`FILE_ABOVE` bytes or more left out, as
+    its place in :attr:`arrays` (each array once, however often it is referred to)."""
+
+    def __init__(self, fh) -> None:
+        super().__init__(fh, protocol=pickle.HIGHEST_PROTOCOL)
+        self.arrays: list[np.ndarray] = []
+        self._places: dict[int, int] = {}
+
+    def persistent_id(self, obj):
+        if type(obj) is not np.ndarray or obj.dtype.hasobject or obj.nbytes < FILE_ABOVE:
+            return None
+        place = self._places.get(id(obj))
+        if place is None:
+            place = self._places[id(obj)] = len(self.arrays)
+            self.arrays.append(obj)            # kept: the id stays this array's while pickling
+        return ("array", place)
+
+
+def _pack(inputs) -> tuple[bytes, list[np.ndarray]]:
+    """``inputs`` pickled without their big arrays, and those arrays (see :class:`_Packer`): the
+    child's start carries kilobytes, not the meshes and the correspondence (70 MB at 1.1 M
+    triangles), which the caller's interpreter copied into the pickle and the child out of it."""
+    import io
+
+    fh = io.BytesIO()
+    packer = _Packer(fh)
+    packer.dump(inputs)
+    return fh.getvalue(), packer.arrays
+
+
+def _array_path(folder: Path, place: int) -> Path:
+    return folder / f"input-{place}.npy"
+
+
+class _Unpacker(pickle.Unpickler):
+    """:func:`_pack`'s inputs again, each array left out mapped from its ``.npy`` file in
+    ``folder`` (copy on write: the export may change its inputs' arrays as in the caller)."""
+
+    def __init__(self, fh, folder: Path) -> None:
+        super().__init__(fh)
+        self.folder = folder
+
+    def persistent_load(self, pid):
+        kind, place = pid
+        if kind != "array":
+            raise pickle.UnpicklingError(f"unknown input {pid!r}")
+        return np.load(_array_path(self.folder, place), mmap_mode="c", allow_pickle=False)
+
+
+def _unpack(packed: bytes, folder: str):
+    import io
+
+    return _Unpacker(io.BytesIO(packed), Path(folder)).load()
 
 
 # ---------------------------------------------------------------------------
@@ -210,15 +283,15 @@ class _StepOutput(StagedOutput):
         return files
 
 
-def _rig_work(staged, target, poses, frame_names, rig_job: dict, kwargs: dict):
+def _rig_work(staged, target, poses, frame_names, rig_job: dict, kwargs: dict, folder: str):
     """The rig-mode export's work into ``staged`` (:func:`~dtviewer.core.rig_export.solve_rig_export_iter`),
-    the rig's basis mapped from the private folder."""
+    the rig's basis mapped from the private ``folder``."""
     from .rig_export import solve_rig_export_iter
     from .subspace import TargetBasis
 
     job = dict(rig_job)
-    basis_path, neutral, names, path = job.pop("rig")
-    rig = TargetBasis(neutral, np.load(basis_path, mmap_mode="r", allow_pickle=False), names, path)
+    basis_name, neutral, names, path = job.pop("rig")
+    rig = TargetBasis(neutral, np.load(Path(folder) / basis_name, mmap_mode="r", allow_pickle=False), names, path)
     return solve_rig_export_iter(staged, target, job["source"], job["pairs"], rig, job["settings"], poses,
                                  job["indices"], frame_names, poses_offset=job["indices"][0], **kwargs)
 
@@ -237,10 +310,11 @@ def _planned(frame_names, rig_job: dict | None, kwargs: dict) -> list[str]:
                                    correspondence=corr)
 
 
-def _child_main(conn, out: str, target, poses_path: str, frame_names, prepare, kwargs, parent: int,
-                rig_job: dict | None = None) -> None:
+def _child_main(conn, out: str, packed: bytes, folder: str, frame_names, parent: int) -> None:
     """The child: the export of :func:`export_in_child`, each item told (see the module docstring),
-    the poses read from ``poses_path`` (``.npy``, mapped); ends with ``("done", files)``,
+    its inputs ``(target, prepare, kwargs, rig_job)`` unpacked from ``packed`` (:func:`_pack`:
+    their big arrays mapped from the private ``folder``), the poses mapped from
+    ``folder/poses.npy``; ends with ``("done", files)``,
     ``("error", exception or None, traceback, summary)`` or, told to stop, nothing; it dies with
     ``parent`` (the caller's pid).  The warnings the export raises are recorded (under the
     commands' filters: every one, each time) and sent before the next message, so the caller
@@ -252,24 +326,25 @@ def _child_main(conn, out: str, target, poses_path: str, frame_names, prepare, k
 
     with warnings.catch_warnings(record=True) as caught:
         warning_filters()
-        _child_work(conn, _Told(conn, caught), out, target, poses_path, frame_names, prepare, kwargs, rig_job)
+        _child_work(conn, _Told(conn, caught), out, packed, folder, frame_names)
 
 
-def _child_work(conn, told: _Told, out, target, poses_path, frame_names, prepare, kwargs, rig_job) -> None:
+def _child_work(conn, told: _Told, out, packed: bytes, folder: str, frame_names) -> None:
     """:func:`_child_main`'s export, its warnings recorded into ``told.caught``."""
     from . import export
     from .transfer import Transfer
     from .transfer_export import export_transfer_iter
 
     try:
-        poses = np.load(poses_path, mmap_mode="r", allow_pickle=False)
+        target, prepare, kwargs, rig_job = _unpack(packed, folder)
+        poses = np.load(Path(folder) / "poses.npy", mmap_mode="r", allow_pickle=False)
         kwargs = dict(kwargs)
         force = kwargs.pop("force", False)
         planned = _planned(frame_names, rig_job, kwargs)
         with _StepOutput(out, planned, force=force, manifest=export.MANIFEST, error=export.ExportError,
                          told=told) as staged:
             if rig_job is not None:
-                work = _rig_work(staged, target, poses, frame_names, rig_job, kwargs)
+                work = _rig_work(staged, target, poses, frame_names, rig_job, kwargs, folder)
             else:
                 args, kw = prepare
                 work = export_transfer_iter(staged, target, poses, frame_names,
@@ -383,19 +458,24 @@ def export_in_child(out: str | os.PathLike, target, poses: np.ndarray, frame_nam
         # file, in memory where there is one, that the child maps: pickled, they would hold this
         # process's interpreter for their copy (0.6 s there) and take their size twice
         poses = np.asarray(poses, np.float64)
-        size = poses.nbytes + (rig_job["rig"].basis.nbytes if rig_job is not None else 0)
+        rig = rig_job["rig"] if rig_job is not None else None
+        if rig is not None:               # the basis (K x the poses' size) mapped, not pickled
+            rig_job = {**rig_job, "rig": ("basis.npy", rig.neutral, list(rig.names), rig.path)}
+        # the other inputs pickled without their big arrays, which go through the same folder
+        packed, inputs = _pack((target, prepare, kwargs, rig_job))
+        size = poses.nbytes + (rig.basis.nbytes if rig is not None else 0) + sum(a.nbytes for a in inputs)
         root = _temp_root(size)                  # the system's temporary folder when that has no room
         for stale_root in {root, _temp_root(0), tempfile.gettempdir()}:
             _remove_stale(stale_root, _PREFIX)
         arrays = Path(tempfile.mkdtemp(prefix=f"{_PREFIX}{os.getpid()}-", dir=root))     # mode 0700
         _save(arrays, "poses", poses)
-        if rig_job is not None:           # the basis (K x the poses' size) mapped, not pickled
-            rig = rig_job["rig"]
+        if rig is not None:
             _save(arrays, "basis", rig.basis)
-            rig_job = {**rig_job, "rig": (str(arrays / "basis.npy"), rig.neutral, list(rig.names), rig.path)}
-        proc = ctx.Process(target=CHILD, args=(child_end, str(folder), target, str(arrays / "poses.npy"),
-                                               list(frame_names), prepare, kwargs, os.getpid(), rig_job),
-                           daemon=True, name="dtviewer-export")
+        for place, a in enumerate(inputs):
+            _save(arrays, _array_path(arrays, place).stem, a)
+        del inputs
+        proc = ctx.Process(target=CHILD, args=(child_end, str(folder), packed, str(arrays), list(frame_names),
+                                               os.getpid()), daemon=True, name="dtviewer-export")
         try:
             proc.start()
         finally:
