@@ -360,9 +360,15 @@ class CorrespondencePanel(ReportsFailures, QtWidgets.QWidget):
         self.bar.setValue(1)
         # stored with the fingerprint of the inputs it was made from: if the markers or meshes
         # changed during the solve it is out of date at once (and says so), never shown as current
-        self.state.set_correspondence(corr)
-        if self.state.status("correspondence") == "current":
+        st = self.state
+        made = st.set_correspondence(corr)
+        if st.correspondence is corr:
             self.status.emit(f"correspondence solved: {len(corr.pairs)} triangle pairs")
+        else:
+            why = st.stale_reason(res=made)
+            self.status.emit(f"the finished solve is out of date ({why} while it ran): "
+                             + ("the correspondence in use stays current" if st.correspondence is not None
+                                else "press Solve again"))
         self.solved.emit(corr)
 
     def _failed(self, failure) -> None:
@@ -382,7 +388,7 @@ class CorrespondencePanel(ReportsFailures, QtWidgets.QWidget):
         """Show the model's correspondence: current, out of date (greyed) or none."""
         st = self.state
         status = st.status("correspondence")
-        res = st.latest("correspondence")
+        res = st.shown("correspondence")      # the current one (an undo can make an older one current)
         report = res.value.report if res is not None and getattr(res.value, "report", None) else {}
         for key, _, fmt in REPORT_ROWS:
             value = report.get(key)

@@ -290,7 +290,7 @@ def save_state(path, state: AppState, pins=None) -> list[str]:
         mesh = state.mesh(side)
         if mesh is not None and mesh.path is None and not (side == "source" and origin is not None):
             notes.append(f"the {side} mesh has no file; it is not stored in the project")
-    res = state.latest("correspondence")
+    res = state.shown("correspondence")      # the current one (an undo can make an older one current)
     if res is not None and state.status("correspondence") == "stale":
         if res.fingerprint[:2] != state.fingerprint("correspondence")[:2]:
             notes.append("the correspondence was made for other meshes; it is not stored in the project")
@@ -305,6 +305,9 @@ def save_state(path, state: AppState, pins=None) -> list[str]:
             corr_path = correspondence_path_for(path)
             res.value.save(corr_path)
             res.path = corr_path
+            for other in state.kept("correspondence"):   # another kept one saved there before (undo)
+                if other is not res and other.path is not None and Path(other.path) == Path(corr_path):
+                    other.path = None                     # no longer holds it: saved anew when current
     rig = None
     if state.rig is not None:
         rig_origin = dict(state.rig_origin or {})

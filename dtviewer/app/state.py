@@ -17,8 +17,12 @@ factorization) are stored with the *fingerprint* of the inputs they were made fr
 and of the marker pairs, the same the correspondence file carries.  A result whose fingerprint is
 not the current one is *out of date* (:meth:`AppState.status`): it is kept, so that an undo that
 brings its inputs back makes it current again, but it is never handed out as current:
-``state.correspondence`` is the current correspondence or None, ``state.latest("correspondence")``
-the newest one whatever its state (for the panel that says "out of date -- Solve again").
+``state.correspondence`` is the current correspondence or None, ``state.shown("correspondence")``
+the one to show and save: the current one, else the newest out-of-date one (for the panel that
+says "out of date -- Solve again").  The current one need not be the newest: an undo can make an
+older one current again, or a file loaded during a solve stays current when the solve, made for
+the inputs before the load, ends.  ``state.latest(kind)`` (the newest, whatever its state) is for
+tests only.
 
 Events (psygnal signals; callbacks may take the arguments or none):
 
@@ -29,7 +33,8 @@ Events (psygnal signals; callbacks may take the arguments or none):
 ``pins``              the pinned target vertices changed
 ``transfer``          the transfer settings changed
 ``solve_settings``    the correspondence's solve settings (``state.correspondence_params``) changed
-``correspondence``    the current correspondence, or its status, may have changed
+``correspondence``    the shown correspondence (:meth:`AppState.shown`: another one current after an
+                      undo, too), its status or why it is out of date changed
 ``results(kind)``     a derived result was stored or its status changed
 ``view(name)``        a view setting changed (``name`` is the ViewSettings field)
 ``pose``              the shown pose (``view.pose_index``) changed
@@ -687,7 +692,7 @@ class AppState:
         self._next_id = 0
         self._other_dirty = False
         self._results: dict[str, list[Result]] = {k: [] for k in RESULT_KINDS}
-        self._corr_seen: tuple | None = None          # (result id, status) last announced
+        self._corr_seen: tuple | None = None          # (shown result, status, reason) last announced
         self._revision = getattr(self, "_revision", 0) + 1    # bumped by every meshes/markers event
         self._corr_fp: tuple = (None, None)           # (cache key, fingerprint)
         self._trees: dict[str, object] = {}
@@ -712,9 +717,13 @@ class AppState:
             self._announce_correspondence()
 
     def _announce_correspondence(self, force: bool = False) -> None:
-        latest = self.latest("correspondence")
-        seen = (id(latest), self.status("correspondence"))
-        if force or seen != self._corr_seen:
+        """Emit ``correspondence`` when the shown correspondence (the current one, else the newest),
+        its status or the reason it is out of date changed since the last announcement."""
+        res = self.shown("correspondence")
+        status = self.status("correspondence")
+        seen = (res, status, self.stale_reason() if status == "stale" else "")
+        old = self._corr_seen
+        if force or old is None or old[0] is not res or old[1:] != seen[1:]:
             self._corr_seen = seen
             self.events.correspondence.emit()
             self.events.results.emit("correspondence")
@@ -811,9 +820,20 @@ class AppState:
         return None
 
     def latest(self, kind: str) -> Result | None:
-        """The newest result of ``kind``, current or not."""
+        """The newest result of ``kind``, current or not (it need not be the current one: use
+        :meth:`shown` to show or save a result)."""
         items = self._results[kind]
         return items[0] if items else None
+
+    def kept(self, kind: str) -> list[Result]:
+        """Every kept result of ``kind``, newest first."""
+        return list(self._results[kind])
+
+    def shown(self, kind: str) -> Result | None:
+        """The result of ``kind`` to show and save: the current one (which an undo can make an
+        older one), else the newest out-of-date one, None when there is none."""
+        res = self.result(kind)
+        return res if res is not None else self.latest(kind)
 
     def status(self, kind: str) -> str:
         """``"none"`` (never computed), ``"current"`` or ``"stale"`` (made from other inputs)."""
@@ -821,16 +841,20 @@ class AppState:
             return "none"
         return "current" if self.result(kind) is not None else "stale"
 
-    def stale_reason(self, kind: str = "correspondence") -> str:
-        """Which inputs changed since the newest result of ``kind`` was made ("" when current)."""
-        res = self.latest(kind)
-        if res is None or self.status(kind) != "stale":
+    def stale_reason(self, kind: str = "correspondence", res: Result | None = None) -> str:
+        """Which inputs changed since the shown result of ``kind`` (or ``res``) was made ("" when
+        it is current)."""
+        if res is None:
+            res = self.shown(kind)
+        if res is None or res is self.result(kind):
             return ""
         if kind != "correspondence":
             return "its inputs changed"
         now = self.fingerprint(kind)
         what = [name for name, a, b in zip(("the source", "the target", "the markers", "the solve settings"),
                                             res.fingerprint, now) if a != b]
+        if not what:
+            return "a newer correspondence was made for the same inputs"
         return (" and ".join([", ".join(what[:-1]), what[-1]]) if len(what) > 1 else what[0]) + " changed"
 
     # the correspondence: the current one only
@@ -865,16 +889,18 @@ class AppState:
             return None
         return hashes + (solve_settings_key(params),)
 
-    def set_correspondence(self, corr, path=None, aliases=()) -> None:
-        """Store a correspondence. Its fingerprint is the hashes and solve settings it carries (a
-        loaded or solved one); an object without them is taken as made for the current inputs.
-        None drops them all."""
+    def set_correspondence(self, corr, path=None, aliases=()) -> Result | None:
+        """Store a correspondence and return its :class:`Result`. Its fingerprint is the hashes and
+        solve settings it carries (a loaded or solved one); an object without them is taken as made
+        for the current inputs. None drops them all."""
+        res = None
         if corr is None:
             self.drop("correspondence")
         else:
-            self.store("correspondence", corr, self.correspondence_fingerprint(corr), path, aliases)
+            res = self.store("correspondence", corr, self.correspondence_fingerprint(corr), path, aliases)
         self._other_dirty = True
         self.emit("dirty")
+        return res
 
     # -- the rig (rig mode) ---------------------------------------------------
     def set_rig(self, rig, origin: dict | None = None) -> None:
