@@ -138,9 +138,9 @@ def test_fast_reader_on_interleaved_lines_and_mixed_face_forms(tmp_path):
     assert fast is not None
     np.testing.assert_array_equal(fast[0], V)
     np.testing.assert_array_equal(fast[1], F)
-    # the corner forms differ between lines: left to trimesh
+    # the corner forms differ between lines: each corner's vertex is its first number
     mixed = lines[:-1] + ["f %d/%d/%d %d/%d/%d %d/%d/%d" % tuple(np.repeat(F[-1] + 1, 3))]
-    assert parse_obj_fast(("\n".join(mixed)).encode()) is None
+    np.testing.assert_array_equal(parse_obj_fast(("\n".join(mixed)).encode())[1], F)
     assert parse_obj_fast(b"v 0 0 0\nv 1 0 0\nv 1 1 0\nfo 1 2 3\n") is None
 
 

@@ -1608,13 +1608,60 @@ def _obj_lines(arr: np.ndarray, kind: int, starts: np.ndarray, ends: np.ndarray,
     return out[keep].tobytes(), count
 
 
+def _words_per_line(text: bytes, words: int, lines: int) -> np.ndarray | None:
+    """Where each blank-separated word of ``lines`` newline-separated lines starts (positions in
+    ``text``) when every line holds exactly ``words`` words; None otherwise.  Blanks are the bytes
+    up to space (tabs, CR, LF)."""
+    arr = np.frombuffer(text, np.uint8)
+    solid = np.empty(len(arr) + 1, bool)
+    solid[0] = False                                   # the text starts after a blank
+    np.greater(arr, 32, out=solid[1:])
+    starts = np.flatnonzero(solid[1:] > solid[:-1])
+    if len(starts) != words * lines:
+        return None
+    if lines > 1:
+        nl = np.flatnonzero(arr == 10)[:lines - 1]     # the ends of the first lines - 1
+        if len(nl) != lines - 1 or not ((starts[words::words] > nl).all()
+                                        and (starts[words - 1::words][:lines - 1] < nl).all()):
+            return None                               # some line has more words, another fewer
+    return starts
+
+
+#: the bytes of a face text the fast reader takes: digits, blanks and the corners' slashes
+_FACE_TEXT = _UINT_TEXT.copy()
+_FACE_TEXT[ord("/")] = True
+
+
+def _corner_vertices(text: bytes, corner_starts: np.ndarray) -> np.ndarray | None:
+    """The vertex index of each face corner, the digits at each of ``corner_starts`` up to a blank
+    or a ``/`` (``v``, ``v/vt``, ``v//vn`` or ``v/vt/vn``, which may differ from corner to corner),
+    read all corners at once; None when the text holds anything but digits, blanks and slashes, or
+    a corner does not start with its vertex index (at most 18 digits)."""
+    arr = np.frombuffer(text, np.uint8)
+    if not _FACE_TEXT[arr].all():
+        return None
+    stops = np.append(np.flatnonzero((arr < 48) | (arr > 57)), len(arr))   # where digits stop
+    length = stops[np.searchsorted(stops, corner_starts)] - corner_starts
+    if length.min() < 1 or length.max() > 18:
+        return None
+    value = arr[corner_starts].astype(np.int64) - 48
+    for j in range(1, int(length.max())):               # the next digit of the numbers that have one
+        more = np.flatnonzero(length > j)
+        value[more] = value[more] * 10 + (arr[corner_starts[more] + j].astype(np.int64) - 48)
+    return value
+
+
 def parse_obj_fast(data: bytes, known_faces: tuple[bytes, np.ndarray] | None = None
                    ) -> tuple[np.ndarray, np.ndarray, bytes] | None:
     """Vertices ``(n, 3)``, triangles ``(m, 3)`` (0-based) and the raw text of the face lines of an
     OBJ file's bytes, parsed with vectorized numpy; ``None`` when the file is not the plain case
     (polygons, vertex colours or ``w``, relative, zero or out-of-range indices, free-form
     geometry, lines starting with blanks, comments at the end of a line...), which the caller then
-    reads with trimesh.  Vertices are in file order.
+    reads with trimesh.  Vertices are in file order.  Every line is checked, not only the totals:
+    each ``v`` line holds three numbers, each ``f`` line three corners, and each corner's vertex is
+    its first number whatever its form (``v``, ``v/vt``, ``v//vn``, ``v/vt/vn``, which may differ
+    from corner to corner, as in a file of several objects written with and without texture
+    coordinates).
 
     ``known_faces = (face text, faces)`` from an earlier file: when this file's face lines are the
     same bytes, its faces are those (a pose sequence shares its reference's), without parsing."""
@@ -1639,22 +1686,22 @@ def parse_obj_fast(data: bytes, known_faces: tuple[bytes, np.ndarray] | None = N
     ftext, nf = _obj_lines(arr, ord("f"), starts, ends, first, second)
     if not nv or not nf:
         return None
-    V = _fixed_width_floats(vtext, nv)
+    # every line is checked, not only the totals: a vertex line with two numbers next to one with
+    # four, or a quad next to a two-corner face, add up to the right counts but shift every number
+    # after them into the wrong vertex or corner
+    V = _fixed_width_floats(vtext, nv)        # checks each line's three numbers itself
     if V is None:
+        if _words_per_line(vtext, 3, nv) is None:
+            return None                       # colours, w, a short line...: the careful reader's
         V = _parse_numbers(vtext, np.float64)
     if V is None or V.size != 3 * nv:
         return None
     if known_faces is not None and ftext == known_faces[0]:
         return V.reshape(-1, 3), known_faces[1], ftext
-    if b"/" in ftext:
-        corner = ftext.split(None, 1)[0]                        # a/b, a//c or a/b/c
-        per, slashes = len([x for x in corner.split(b"/") if x]), corner.count(b"/")
-        F = _parse_numbers(ftext.replace(b"/", b" "), np.int64)
-        if F is None or F.size != 3 * per * nf or ftext.count(b"/") != 3 * nf * slashes:
-            return None
-        F = F[::per]
-    else:
-        F = _parse_numbers(ftext, np.int64)
+    corners = _words_per_line(ftext, 3, nf)
+    if corners is None:
+        return None                           # polygons, a face of fewer corners
+    F = _corner_vertices(ftext, corners)       # v, v/vt, v//vn or v/vt/vn, each corner its own
     if F is None or F.size != 3 * nf or F.min() < 1 or F.max() > nv:
         return None
     return V.reshape(-1, 3), F.reshape(-1, 3) - 1, ftext

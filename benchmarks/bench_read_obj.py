@@ -1,0 +1,97 @@
+"""OBJ reading of the paper's meshes: the fast reader with its line-by-line checks against the
+reader as of a baseline commit (taken from git, which checked only totals), in the same run.
+
+- ``parse``: :func:`parse_obj_fast` of a reference (vertices and faces parsed);
+- ``pose``: the same with the reference's faces known (a pose of a sequence: vertices parsed, the
+  face text compared);
+- ``load_mesh``: the whole load, validation off;
+- ``load_poses``: the ten horse poses against the horse reference.
+
+    .venv/bin/python benchmarks/bench_read_obj.py [--baseline 6765552] [--repeat 9]
+
+Prints the median of ``--repeat`` runs of each, old / new, and whether the results are the same
+bit for bit.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import importlib.util
+import subprocess
+import sys
+import tempfile
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+from _util import ROOT, machine, shared_file, timed
+
+
+def baseline_meshio(commit: str):
+    """The meshio module of ``commit``, imported from git under another name."""
+    try:
+        src = subprocess.run(["git", "-C", str(ROOT), "show", f"{commit}:dtviewer/core/meshio.py"],
+                             check=True, capture_output=True).stdout
+    except (OSError, subprocess.CalledProcessError) as exc:
+        raise SystemExit(f"the baseline needs the git history (commit {commit}): {exc}") from None
+    path = Path(tempfile.mkdtemp(prefix="dtviewer-bench-")) / "meshio_baseline_obj.py"
+    path.write_bytes(src)
+    spec = importlib.util.spec_from_file_location("dtviewer.core.meshio_baseline_obj", path)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module
+    spec.loader.exec_module(module)
+    return module
+
+
+def same(a, b) -> bool:
+    if isinstance(a, np.ndarray):
+        return isinstance(b, np.ndarray) and a.dtype == b.dtype and np.array_equal(a, b)
+    if isinstance(a, (tuple, list)):
+        return len(a) == len(b) and all(same(x, y) for x, y in zip(a, b))
+    if hasattr(a, "faces"):                          # a Mesh
+        return same(a.vertices, b.vertices) and same(a.faces, b.faces)
+    if hasattr(a, "vertices"):                       # a PoseSequence
+        return same(a.vertices, b.vertices) and a.names == b.names
+    return a == b
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--baseline", default="6765552")
+    ap.add_argument("--repeat", type=int, default=9)
+    args = ap.parse_args()
+    from dtviewer.core import meshio
+
+    old = baseline_meshio(args.baseline)
+    horse, camel = shared_file("horse-reference.obj"), shared_file("camel-reference.obj")
+    poses = [shared_file(f"horse-{k:02d}.obj") for k in range(1, 11)]
+    print(f"# bench_read_obj: {machine()}; median of {args.repeat} runs; baseline meshio at {args.baseline}")
+    print(f"{'what':28s} {'old ms':>8s} {'new ms':>8s} {'old/new':>8s}")
+    rows = []
+    for path in (horse, camel):
+        data = path.read_bytes()
+        known_old = old.parse_obj_fast(data)
+        known_new = meshio.parse_obj_fast(data)
+        rows += [(f"parse {path.name}", lambda m, d=data: m.parse_obj_fast(d)),
+                 (f"pose {path.name}", lambda m, d=data, k=(known_old, known_new):
+                  m.parse_obj_fast(d, ((k[0] if m is old else k[1])[2], (k[0] if m is old else k[1])[1]))),
+                 (f"load_mesh {path.name}", lambda m, p=path: m.load_mesh(p, validate=False))]
+    ref_old, ref_new = old.load_mesh(horse), meshio.load_mesh(horse)
+    rows.append(("load_poses 10 horse poses", lambda m: m.load_poses(poses, ref_old if m is old else ref_new)))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        for label, run in rows:
+            t_new, t_old = [], []
+            for _ in range(args.repeat):           # alternated, so that the machine's load hits both
+                t_new.append(timed(lambda: run(meshio), 1)[0])
+                t_old.append(timed(lambda: run(old), 1)[0])
+            got, want = run(meshio), run(old)
+            t_new, t_old = statistics.median(t_new), statistics.median(t_old)
+            print(f"{label:28s} {1e3 * t_old:8.2f} {1e3 * t_new:8.2f} {t_old / t_new:8.2f}"
+                  + ("" if same(got, want) else "  RESULTS DIFFER"))
+
+
+if __name__ == "__main__":
+    main()
