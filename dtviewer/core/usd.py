@@ -141,12 +141,20 @@ class UsdError(DtviewerError):
 
 
 def require_pxr():
-    """Import and return the ``pxr`` package, or raise :class:`UsdError` naming the ``[usd]`` extra."""
-    try:
-        import pxr
-        from pxr import Sdf, Usd, UsdGeom, UsdSkel, Vt  # noqa: F401  (the modules used here)
-    except ImportError:
-        raise UsdError(MISSING) from None
+    """Import and return the ``pxr`` package, or raise :class:`UsdError` naming the ``[usd]`` extra.
+
+    The import holds Ctrl-C / SIGTERM back until it ends (:func:`~dtviewer.core.errors.uninterruptible`),
+    then raises it: pxr's loader runs Python code from C++ (its plugins' registration) and turns
+    an exception raised there into a printed warning, so a signal taken inside it was lost (the run
+    went on to its end, exit 0, tracebacks on screen)."""
+    from .errors import uninterruptible
+
+    with uninterruptible():
+        try:
+            import pxr
+            from pxr import Sdf, Usd, UsdGeom, UsdSkel, Vt  # noqa: F401  (the modules used here)
+        except ImportError:
+            raise UsdError(MISSING) from None
     return pxr
 
 
