@@ -6,7 +6,10 @@
   full, permission denied) is an :class:`OutputError` naming the final file and
   the fix, never the hidden temporary name; the temporary file is removed
   (also on Ctrl-C and SIGTERM, which the command line turns into an
-  exception).
+  exception).  The temporary file's name records its writer
+  (``.<name>.<pid>-<start>-<random>.part``, :func:`part_writer`): one that a
+  killed process left (SIGKILL, the out-of-memory killer, a crash) is removed by
+  the next write of the same file, and a live writer's never is.
 - :class:`StagedOutput` writes a set of files into a folder as one unit: the
   files go to a hidden staging folder inside it and are moved into place only
   when all of them are written; the previous manifest is removed before the
@@ -29,6 +32,7 @@ from __future__ import annotations
 import contextlib
 import json
 import os
+import re
 import shutil
 import tempfile
 import time
@@ -69,6 +73,68 @@ def _as_output_error(exc: OSError, path) -> OutputError:
 # ---------------------------------------------------------------------------
 # one file
 
+#: :func:`atomic_write`'s temporary file: ``.<name>.<pid>-<start>-<random>.part`` (the writer's pid
+#: and start time, :func:`process_start`; ``<start>`` empty where there is no /proc)
+_PART_NAME = re.compile(r"^\.(?P<name>.+)\.(?P<pid>\d+)-(?P<start>\d*)-[^.]+\.part$")
+
+
+def process_start(pid: int) -> str:
+    """The process's start time (clock ticks since boot, from /proc; "" where there is no /proc):
+    with the pid, it tells a process from a later one that got the same pid."""
+    try:
+        with open(f"/proc/{pid}/stat", "rb") as fh:
+            return fh.read().rsplit(b")", 1)[1].split()[19].decode()
+    except (OSError, IndexError):
+        return ""
+
+
+def writer_runs(pid: int, start: str) -> bool:
+    """Whether process ``pid`` that started at ``start`` (see :func:`process_start`) still runs."""
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except OSError:              # another user's process: it runs
+        return True
+    return not start or process_start(pid) in ("", start)
+
+
+#: (pid, its start time) of this process, read once per process (a forked child reads its own)
+_me: tuple[int, str] = (-1, "")
+
+
+def _part_prefix(name: str) -> str:
+    global _me
+    pid = os.getpid()
+    if _me[0] != pid:
+        _me = (pid, process_start(pid))
+    return f".{name}.{pid}-{_me[1]}-"
+
+
+def part_writer(part: str | os.PathLike) -> tuple[str, int, str] | None:
+    """``(output name, pid, start)`` of an :func:`atomic_write` temporary file's name, None for
+    another name (one an older dtviewer made, without its writer)."""
+    m = _PART_NAME.match(Path(part).name)
+    return None if m is None else (m.group("name"), int(m.group("pid")), m.group("start"))
+
+
+def _dead_parts(folder: Path, names: Iterable[str], *, unrecorded: bool) -> list[Path]:
+    """The temporary files of :func:`atomic_write` for ``names`` in ``folder`` whose writer no longer
+    runs (files, not links); with ``unrecorded`` also those whose name does not record a writer (an
+    older dtviewer's: only a caller that holds the output's lock may take those)."""
+    out = []
+    for name in names:
+        for p in folder.glob(f".{glob_escape(name)}.*.part"):
+            if p.is_symlink() or not p.is_file():
+                continue
+            writer = part_writer(p)
+            if writer is None or writer[0] != name:
+                if unrecorded:
+                    out.append(p)
+            elif not writer_runs(writer[1], writer[2]):
+                out.append(p)
+    return out
+
 
 @contextlib.contextmanager
 def atomic_write(path: str | os.PathLike, mode: str = "w", **kwargs) -> Iterator[IO]:
@@ -89,11 +155,15 @@ def atomic_write(path: str | os.PathLike, mode: str = "w", **kwargs) -> Iterator
         raise _as_output_error(exc, exc.filename or path.parent) from None
     if path.is_dir():
         raise OutputError(f"{path}: is a folder; give a file name.")
+    if not path.parent.name.startswith(STAGING_PREFIX):     # a staging folder is its own writer's
+        for stale in _dead_parts(path.parent, [path.name], unrecorded=False):
+            with contextlib.suppress(OSError):
+                stale.unlink()              # a killed writer's; a live one's is never among them
     tmp = None
     try:
         with uninterruptible():   # the temporary file exists only once its name is known
             try:
-                fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".part", dir=path.parent)
+                fd, tmp = tempfile.mkstemp(prefix=_part_prefix(path.name), suffix=".part", dir=path.parent)
             except OSError as exc:
                 raise _as_output_error(exc, path) from None
         os.chmod(tmp, 0o666 & ~_UMASK)  # mkstemp makes 0600; give the file the usual mode
@@ -325,11 +395,9 @@ class OutputLock:
 
 
 def _stale_parts(folder: Path, names: Iterable[str]) -> list[Path]:
-    """Temporary files of :func:`atomic_write` for ``names`` in ``folder`` (left by a killed run)."""
-    out = []
-    for name in names:
-        out += [p for p in folder.glob(f".{glob_escape(name)}.*.part") if p.is_file()]
-    return out
+    """Temporary files of :func:`atomic_write` for ``names`` in ``folder`` left by killed runs
+    (for a caller holding the output's lock: an older dtviewer's too, see :func:`_dead_parts`)."""
+    return _dead_parts(folder, names, unrecorded=True)
 
 
 def glob_escape(text: str) -> str:

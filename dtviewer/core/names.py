@@ -22,7 +22,8 @@ from .errors import DtviewerError
 #: longest safe name, in characters
 MAX_LENGTH = 80
 #: longest safe name, in UTF-8 bytes: a path component holds 255 bytes on most filesystems, and an
-#: output adds a suffix, a ``-N`` counter and the temporary name's ``.<name>.<8 random>.part``
+#: output adds a suffix, a ``-N`` counter and the temporary name's
+#: ``.<name>.<pid>-<start>-<8 random>.part`` (about 40 bytes)
 MAX_BYTES = 160
 
 _UNSAFE = re.compile(r"[^\w.\-+=@,]+", re.UNICODE)   # keep letters, digits, _ . - + = @ ,

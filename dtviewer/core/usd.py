@@ -55,6 +55,7 @@ from typing import Sequence
 import numpy as np
 
 from .atomic import FLOAT32_MAX, atomic_write, move_into_place
+from .atomic import process_start as _process_start, writer_runs as _writer_runs   # the writers' record
 from .errors import DtviewerError
 from .export import check_up_axis
 from .meshio import VertexNormals
@@ -74,27 +75,6 @@ PART_MARKER = "dtviewer-usd-part"
 _PART_NAME = re.compile(r"^\..+\.(\d+)-[^.]+\.usd-part$")
 #: everything a staging folder holds
 _PART_FILES = {PART_MARKER, "layer.usda", "layer.usdc"}
-
-
-def _process_start(pid: int) -> str:
-    """The process's start time (clock ticks since boot, from /proc; "" where there is no /proc):
-    with the pid, it tells a process from a later one that got the same pid."""
-    try:
-        with open(f"/proc/{pid}/stat", "rb") as fh:
-            return fh.read().rsplit(b")", 1)[1].split()[19].decode()
-    except (OSError, IndexError):
-        return ""
-
-
-def _writer_runs(pid: int, start: str) -> bool:
-    """Whether process ``pid`` that started at ``start`` (see :func:`_process_start`) still runs."""
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except OSError:              # another user's process: it runs
-        return True
-    return not start or _process_start(pid) in ("", start)
 
 
 def tidy_usd_parts(folder: str | os.PathLike) -> list[Path]:
