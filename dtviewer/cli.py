@@ -37,7 +37,11 @@ COMMANDS = ("gui", "transfer", "correspond", "check", "batch")
 
 
 def _started_as_dtviewer() -> bool:
-    """True when this process is the ``dtviewer`` program (not a test or script importing us)."""
+    """True when this process is the ``dtviewer`` program (not a test or script importing us, nor a
+    batch worker: multiprocessing's child imports the program's main module with its arguments)."""
+    mp = sys.modules.get("multiprocessing.process")
+    if mp is not None and (getattr(mp.current_process(), "_inheriting", False) or mp.parent_process() is not None):
+        return False   # a worker's signals are its pool's business: it would print a second line
     a0 = os.path.normpath(sys.argv[0]) if sys.argv and sys.argv[0] else ""
     name = os.path.basename(a0)
     return name in ("dtviewer", "dtviewer.exe") or (

@@ -776,12 +776,18 @@ class LocalExecutor:
         if "forkserver" in multiprocessing.get_all_start_methods():
             context = multiprocessing.get_context("forkserver")
             context.set_forkserver_preload([__name__, *(f"{__package__}.{m}" for m in _WARM)])
+            _start_forkserver()
         else:
             context = multiprocessing.get_context("spawn")
         self.pool = cf.ProcessPoolExecutor(self.workers, mp_context=context, initializer=warm_up)
 
     def submit(self, fn, *args):
-        return self.pool.submit(fn, *args)
+        from .errors import uninterruptible
+
+        # the first submit starts the workers: Ctrl-C waits until they are all started (and known to
+        # the pool, which ends them), not one half made that dies with a traceback on the screen
+        with uninterruptible():
+            return self.pool.submit(fn, *args)
 
     def wait(self, pending: set) -> set:
         done, _ = cf.wait(pending, return_when=cf.FIRST_COMPLETED)
@@ -808,6 +814,24 @@ class LocalExecutor:
 
 
 _THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+
+
+def _start_forkserver() -> None:
+    """Start multiprocessing's fork server with SIGINT blocked, so it and the workers it forks never
+    take Ctrl-C (the batch's own process does, and ends them): the fork server ignores SIGINT only
+    once its preload has imported the solver, and Ctrl-C during that import printed its traceback
+    (the resource tracker is started so by multiprocessing itself).  A signal to this process meanwhile waits the few milliseconds of the start, it is not lost."""
+    import signal
+    from multiprocessing import forkserver, resource_tracker
+
+    if threading.current_thread() is not threading.main_thread() or not hasattr(signal, "pthread_sigmask"):
+        return
+    resource_tracker.ensure_running()   # first: its own start unblocks SIGINT when it is done
+    saved = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    try:
+        forkserver.ensure_running()
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, saved)
 
 
 _WARM = ("correspondence", "export", "meshio", "subspace", "transfer")
