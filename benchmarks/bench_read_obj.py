@@ -5,9 +5,11 @@ reader as of a baseline commit (taken from git, which checked only totals), in t
 - ``pose``: the same with the reference's faces known (a pose of a sequence: vertices parsed, the
   face text compared);
 - ``load_mesh``: the whole load, validation off;
-- ``load_poses``: the ten horse poses against the horse reference.
+- ``load_poses``: the ten horse poses against the horse reference;
+- ``load_mesh quads+vt``: a quad grid with texture coordinates, which the fast reader leaves to
+  the careful line reader (the baseline: trimesh, then the polygons again in file order).
 
-    .venv/bin/python benchmarks/bench_read_obj.py [--baseline 6765552] [--repeat 9]
+    .venv/bin/python benchmarks/bench_read_obj.py [--baseline 6765552] [--repeat 9] [--grid 300]
 
 Prints the median of ``--repeat`` runs of each, old / new, and whether the results are the same
 bit for bit.
@@ -61,6 +63,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--baseline", default="6765552")
     ap.add_argument("--repeat", type=int, default=9)
+    ap.add_argument("--grid", type=int, default=300, help="vertices on a side of the quad grid")
     args = ap.parse_args()
     from dtviewer.core import meshio
 
@@ -78,6 +81,16 @@ def main() -> None:
                  (f"pose {path.name}", lambda m, d=data, k=(known_old, known_new):
                   m.parse_obj_fast(d, ((k[0] if m is old else k[1])[2], (k[0] if m is old else k[1])[1]))),
                  (f"load_mesh {path.name}", lambda m, p=path: m.load_mesh(p, validate=False))]
+    # a quad grid with texture coordinates (what the fast reader leaves: the careful reader, which
+    # replaced trimesh plus a second reading in file order)
+    n = args.grid
+    ij = np.arange(n * n).reshape(n, n)
+    quads = np.stack([ij[:-1, :-1], ij[:-1, 1:], ij[1:, 1:], ij[1:, :-1]], -1).reshape(-1, 4) + 1
+    grid = np.c_[np.indices((n, n)).reshape(2, -1).T * 0.01, np.zeros(n * n)]
+    quad_path = Path(tempfile.mkdtemp(prefix="dtviewer-bench-")) / "quads.obj"
+    quad_path.write_text("".join(f"v {x!r} {y!r} {z!r}\n" for x, y, z in grid.tolist()) + "vt 0 0\n"
+                         + "".join("f %d/1 %d/1 %d/1 %d/1\n" % tuple(q) for q in quads.tolist()))
+    rows.append((f"load_mesh {len(quads)} quads+vt", lambda m: m.load_mesh(quad_path, validate=False)))
     ref_old, ref_new = old.load_mesh(horse), meshio.load_mesh(horse)
     rows.append(("load_poses 10 horse poses", lambda m: m.load_poses(poses, ref_old if m is old else ref_new)))
     with warnings.catch_warnings():

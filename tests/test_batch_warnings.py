@@ -171,7 +171,7 @@ def test_a_reader_s_ignoring_block_in_one_task_silences_no_other_thread(tmp_path
     @batch._with_warnings
     def reader():
         assert started.wait(10)
-        Vr, Fr = meshio._trimesh_read(tmp_path / "mesh.ply", ".ply", None)
+        Vr, Fr = meshio._trimesh_read(tmp_path / "mesh.ply", ".ply")
         return {"vertices": np.abs(Vr - V).max()}
 
     a, b = _two_tasks(reader, _other_pair(started, inside, warned))

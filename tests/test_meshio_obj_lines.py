@@ -6,10 +6,16 @@ written, or the file is refused."""
 
 from __future__ import annotations
 
+import re
+import warnings
+
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
-from dtviewer.core.meshio import parse_obj_fast
+from dtviewer.core.meshio import (MeshError, MeshWarning, _fan_triangles, _parse_obj_text, _read_obj_lines,
+                                  clean_obj, load_mesh, parse_obj_fast)
 
 #: three triangles of three objects, written v/vt, v and v/vt/vn
 MIXED_CORNERS = b"""o A
@@ -64,3 +70,116 @@ CUBE = [f"v {x} {y} {z}" for x in (0, 1) for y in (0, 1) for z in (0, 1)]
 ], ids=["mixed-quad", "quad-then-two-corners", "short-then-long-vertex", "corner-without-vertex"])
 def test_fast_reader_leaves_lines_that_differ(lines):
     assert parse_obj_fast(("\n".join(lines) + "\n").encode()) is None
+
+
+# ---------------------------------------------------------------------------
+# the careful reader (the lines the fast one leaves) and load_mesh
+
+
+def _write(tmp_path, lines, name="m.obj"):
+    path = tmp_path / name
+    path.write_bytes(("\n".join(lines) + "\n").encode())
+    return path
+
+
+def test_quad_of_mixed_corners_reads_as_its_two_triangles(tmp_path):
+    path = _write(tmp_path, CUBE + ["vt 0 0"] * 4 + ["vn 0 0 1"] * 4 + ["f 1/1/1 4//4 3/3 2/2", "f 5/1/1 6/2/2 7/3/3"])
+    with pytest.warns(MeshWarning, match="triangulated"):
+        m = load_mesh(path)
+    assert m.faces.tolist() == [[0, 3, 2], [2, 1, 0], [4, 5, 6]]
+    assert m.vertices.tolist() == [[float(c) for c in line.split()[1:]] for line in CUBE]
+
+
+@pytest.mark.parametrize("lines, line, what", [
+    (CUBE + ["f 1 4 3 2", "f 5 6", "f 5 6 7"], 10, "a face of 2 corners"),
+    (CUBE[:6] + ["v 1 1", "v 1 1 1 1", "f 1 2 3", "f 2 4 5"], 7, "a vertex with 2 numbers"),
+    (CUBE + ["f 1 2 3 4", "f 1 2 99"], 10, "uses vertex 99, but the file has 8 vertices"),
+    (CUBE + ["f 1 2 3 4", "f 1 2 x"], 10, "not a whole number"),
+], ids=["two-corner-face", "short-vertex", "index-beyond", "word-index"])
+def test_lines_that_would_be_misread_are_refused_naming_the_line(tmp_path, lines, line, what):
+    path = _write(tmp_path, lines)
+    with pytest.raises(MeshError, match=rf"{re.escape(str(path))}: line {line} \(.*\) .*{re.escape(what)}"):
+        load_mesh(path)
+
+
+def test_quads_with_uvs_keep_a_vertex_no_face_uses(tmp_path):
+    """The same mesh with and without texture coordinates reads the same: seven vertices, the
+    stray one kept (with its warning), the quads' triangles in file order."""
+    vertices = ["v 0 0 0", "v 1 0 0", "v 1 1 0", "v 0 1 0", "v 2 0 0", "v 2 1 0", "v 9 9 9"]
+    with_uv = _write(tmp_path, vertices + ["vt 0 0", "vt 1 0", "vt 1 1", "vt 0 1", "vn 0 0 1",
+                                           "f 1/1/1 2/2/1 3/3/1 4/4/1", "f 2/1/1 5/2/1 6/3/1 3/4/1"], "uv.obj")
+    plain = _write(tmp_path, vertices + ["f 1 2 3 4", "f 2 5 6 3"], "plain.obj")
+    for path in (with_uv, plain):
+        with pytest.warns(MeshWarning) as seen:
+            m = load_mesh(path)
+        assert m.vertices.tolist() == [[float(c) for c in v.split()[1:]] for v in vertices]
+        assert m.faces.tolist() == [[0, 1, 2], [2, 3, 0], [1, 4, 5], [5, 2, 1]]
+        assert any("not used by any face" in str(w.message) for w in seen)
+
+
+# ---------------------------------------------------------------------------
+# property: random valid OBJ files read as written, by the fast reader (or it leaves them) and
+# by the careful one
+
+_STYLES = ("v", "v/vt", "v//vn", "v/vt/vn")
+
+
+@st.composite
+def obj_files(draw):
+    """``(text, vertices, corner counts, 0-based corners)`` of a random valid OBJ file: objects of
+    vertices then faces (indices absolute or relative to the vertices before the line), corners
+    in any of the four forms, per face or per corner, comments, colours or w, CRLF, tabs; half of
+    them triangles of x y z vertices, the files the fast reader takes."""
+    crlf = draw(st.booleans())
+    plain = draw(st.booleans())                   # what the fast reader takes: triangles, x y z
+    triangles_only = plain or draw(st.booleans())
+    lines, V, counts, corners = [], [], [], []
+    if draw(st.booleans()):
+        lines.append("# exported")
+    for obj in range(draw(st.integers(1, 3))):
+        lines.append(f"o part{obj}")
+        for _ in range(draw(st.integers(3, 6))):
+            xyz = draw(st.lists(st.floats(-1e6, 1e6, allow_nan=False, width=32), min_size=3, max_size=3))
+            extra = "" if plain else draw(st.sampled_from(["", " 1.0", " 0.5 0.25 1", " 1 0.5 0.25 1"]))
+            V.append(xyz)
+            sep = draw(st.sampled_from([" ", "\t", "  "]))
+            lines.append("v" + sep + sep.join(repr(float(c)) for c in xyz) + extra
+                         + ("" if plain else draw(st.sampled_from(["", " # tip", "  "]))))
+        lines += ["vt 0.5 0.5", "vn 0 0 1"]
+        for _ in range(draw(st.integers(1, 4))):
+            n = 3 if triangles_only else draw(st.integers(3, 6))
+            face = draw(st.lists(st.integers(0, len(V) - 1), min_size=n, max_size=n))
+            per_corner = draw(st.booleans())
+            style = draw(st.sampled_from(_STYLES))
+            relative = not plain and draw(st.booleans())
+            words = []
+            for c in face:
+                s = draw(st.sampled_from(_STYLES)) if per_corner else style
+                k = c - len(V) if relative else c + 1
+                words.append(s.replace("vt", "-1" if relative else "1").replace("vn", "1").replace("v", str(k), 1))
+            lines.append("f " + " ".join(words))
+            counts.append(n)
+            corners += face
+    text = ("\r\n" if crlf else "\n").join(lines) + "\n"
+    return text.encode(), np.array(V, np.float64), np.array(counts), np.array(corners)
+
+
+@settings(max_examples=200, deadline=None, database=None)
+@given(obj_files())
+def test_random_valid_obj_files_read_as_written(tmp_path_factory, case):
+    data, V, counts, corners = case
+    want_F = _fan_triangles(counts, corners)
+    careful = _read_obj_lines(clean_obj(data), "m.obj")
+    np.testing.assert_array_equal(careful[0], V)
+    np.testing.assert_array_equal(_fan_triangles(*careful[1:]), want_F)
+    fast = _parse_obj_text(data)[0]
+    if fast is not None:                          # the fast reader reads it the same, or leaves it
+        np.testing.assert_array_equal(fast[0], V)
+        np.testing.assert_array_equal(fast[1], want_F)
+    path = tmp_path_factory.mktemp("obj") / "m.obj"
+    path.write_bytes(data)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", MeshWarning)
+        m = load_mesh(path, validate=False)
+    np.testing.assert_array_equal(m.vertices, V)
+    np.testing.assert_array_equal(m.faces, want_F)

@@ -248,7 +248,6 @@ _OBJ_ZERO_INDEX = re.compile(rb"(?m)^[ \t]*f[ \t](?:[^\n]*?[ \t])?-?0+(?=[/ \t\r
 
 _OBJ_COMMENT = re.compile(rb"#[^\r\n]*")
 _OBJ_INDENT = re.compile(rb"(?m)^[ \t]+")
-_OBJ_MATERIAL = re.compile(rb"(?m)^(?:usemtl|mtllib)(?=[ \t\r\n])[^\r\n]*")
 
 
 def clean_obj(data: bytes) -> bytes:
@@ -447,24 +446,18 @@ def load_mesh(path: str | os.PathLike, *, validate: bool = True, join_stl_corner
             return MeshError(f"{path}: the {suffix[1:].upper()} data does not match its header: {damaged}; "
                              "the file is truncated or damaged.")
 
-        try:
-            V, F = _trimesh_read(path, suffix, obj_text)
-        except MeshError:
-            if damaged is not None:           # what the file-order reader found says more
-                raise damaged_error() from None
-            raise
-        if declared_f is not None and len(F) > declared_f:
-            if damaged is not None:
+        if obj_text is not None:              # the OBJ lines the fast reader leaves: line by line
+            V, counts, corners = _read_obj_lines(obj_text, path)
+            F = _fan_triangles(counts, corners) if (counts != 3).any() else corners.reshape(-1, 3)
+        else:
+            try:
+                V, F = _trimesh_read(path, suffix)
+            except MeshError:
+                if damaged is not None:           # what the file-order reader found says more
+                    raise damaged_error() from None
+                raise
+            if damaged is not None and declared_f is not None and len(F) > declared_f:
                 raise damaged_error()
-            # OBJ polygons: trimesh groups the triangles by polygon size (or all quads' first halves
-            # first); every reader gives them polygon by polygon in file order instead
-            own_F = _obj_in_file_order(obj_text, len(V)) if obj_text is not None else None
-            if own_F is not None and _same_rows(own_F, F):
-                F = own_F
-    expected = declared_v if suffix == ".obj" else None
-    if expected is not None and expected != len(V):
-        raise MeshError(f"{path}: has {expected} 'v' lines but {len(V)} vertices were read; the file "
-                        "mixes per-corner attributes in a way that changes vertex order.")
     notes: list[str] = []
     if suffix == ".stl" and len(V) and join_stl_corners:
         V, F, msg = _merge_stl_corners(V, F)
@@ -681,21 +674,14 @@ def _merge_stl_corners(V: np.ndarray, F: np.ndarray) -> tuple[np.ndarray, np.nda
             "first appear), so that the triangles form one surface")
 
 
-def _trimesh_read(path: Path, suffix: str, obj_text: bytes | None) -> tuple[np.ndarray, np.ndarray]:
-    """``(vertices, faces)`` as trimesh reads the file (``obj_text``: an OBJ's cleaned text);
-    :class:`MeshError` naming the file when it cannot."""
+def _trimesh_read(path: Path, suffix: str) -> tuple[np.ndarray, np.ndarray]:
+    """``(vertices, faces)`` as trimesh reads the file; :class:`MeshError` naming the file when it
+    cannot."""
     import trimesh
 
     try:
         with ignored_warnings():     # not catch_warnings: it would silence every thread (a Dask worker's)
-            if obj_text is not None:      # the cleaned text (materials and textures are not needed)
-                import io
-
-                # without its materials: trimesh splits the faces by material into meshes that
-                # each repeat every vertex, and regroups the faces
-                loaded = trimesh.load(io.BytesIO(_OBJ_MATERIAL.sub(b"", obj_text)), file_type="obj",
-                                      process=False, maintain_order=True)
-            elif suffix == ".off" and b"#" in (off_text := path.read_bytes()):
+            if suffix == ".off" and b"#" in (off_text := path.read_bytes()):
                 import io
 
                 # OFF comments run from '#' to the end of the line, also after a record
@@ -748,23 +734,6 @@ def _trimesh_arrays(loaded, path) -> tuple[np.ndarray, np.ndarray]:
     return V, F
 
 
-def _same_rows(A: np.ndarray, B: np.ndarray) -> bool:
-    """Whether two ``(m, 3)`` arrays hold the same rows, in any order."""
-    if A.shape != B.shape:
-        return False
-    return bool(np.array_equal(A[np.lexsort(A.T[::-1])], B[np.lexsort(B.T[::-1])]))
-
-
-def _obj_in_file_order(text: bytes, n_vertices: int) -> np.ndarray | None:
-    """The triangles of a cleaned OBJ text (absolute indices) with polygons, by :func:`_fan_triangles`
-    polygon by polygon in file order; None for triangles only, or face lines this reader does not take
-    (trimesh's reading stands)."""
-    polygons = _obj_polygons(text, n_vertices)
-    if polygons is None or not (polygons[0] != 3).any():
-        return None
-    return _fan_triangles(*polygons)
-
-
 def _fan_triangles(counts: np.ndarray, corners: np.ndarray) -> np.ndarray:
     """Triangles ``(m, 3) int64`` of polygons given by their corner counts and their corners one
     polygon after another: polygon by polygon in that order, each a fan from its first corner,
@@ -797,19 +766,83 @@ def _checked_polygons(counts: list, corners: list, n_vertices: int):
     return counts_a, corners_a
 
 
-def _obj_polygons(text: bytes, n_vertices: int):
-    """``(corner counts, 0-based corners)`` of the face lines of a cleaned OBJ text (absolute
-    indices), or None."""
-    counts, corners = [], []
-    for line in text.split(b"\n"):
-        if line[:2] in (b"f ", b"f\t"):
+#: numbers a ``v`` line may hold: x y z, then w (a rational weight) or r g b colours, or both
+_OBJ_VERTEX_NUMBERS = (3, 4, 6, 7)
+
+
+def _read_obj_lines(text: bytes, path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(vertices (n, 3) float64, corner counts, 0-based corners)`` of a cleaned OBJ text (absolute
+    indices, see :func:`clean_obj`), read line by line: the reader of the files the fast one leaves
+    (polygons, colours, lines it does not take), and the reference it is tested against.
+
+    Each ``v`` line is one vertex: x y z, optionally followed by w or by r g b colours (which are
+    not read); each ``f`` (or the old ``fo``) line is one polygon of three or more corners, each
+    corner's vertex its first number (``v``, ``v/vt``, ``v//vn``, ``v/vt/vn``, in any mix); a
+    line ending with ``\\`` continues on the next; other lines (texture coordinates, normals,
+    groups, materials, lines, curves) do not change the mesh.  :class:`MeshError` naming the file and
+    the line for a line it cannot read exactly: a vertex of another count of numbers, a face of fewer
+    than three corners, a corner that is not a vertex."""
+    vertices: list[list[float]] = []
+    counts: list[int] = []
+    corners: list[int] = []
+    face_lines: list[int] = []
+    lines = text.split(b"\n")
+    i = 0
+
+    def refuse(no: int, line: bytes, what: str, fix: str):
+        shown = line.decode("utf-8", "replace").strip()
+        shown = shown if len(shown) <= 80 else shown[:77] + "..."
+        return MeshError(f"{path}: line {no} ({shown!r}) {what}; {fix}.")
+
+    while i < len(lines):
+        line, i = lines[i], i + 1
+        no = i
+        while line.rstrip().endswith(b"\\") and i < len(lines):      # continued on the next line
+            line, i = line.rstrip()[:-1] + b" " + lines[i], i + 1
+        words = line.split()
+        if not words:
+            continue
+        key = words[0]
+        if key == b"v":
             try:
-                idx = [int(w.split(b"/", 1)[0]) - 1 for w in line[2:].split()]
+                xyz = [float(w) for w in words[1:]]
             except ValueError:
-                return None
+                raise refuse(no, line, "is a vertex with a word that is not a number",
+                             "fix the line (a vertex is 'v x y z')") from None
+            if len(xyz) not in _OBJ_VERTEX_NUMBERS:
+                raise refuse(no, line, f"is a vertex with {len(xyz)} numbers, not x y z (optionally "
+                             "followed by w or by r g b colours)",
+                             "fix the line: read as it is, it would move coordinates into the wrong vertex")
+            vertices.append(xyz[:3])
+        elif key in (b"f", b"fo"):
+            try:
+                idx = [int(w.split(b"/", 1)[0]) for w in words[1:]]
+            except ValueError:
+                raise refuse(no, line, "is a face with a corner whose vertex index is not a whole number",
+                             "fix the line (a face is 'f v1 v2 v3 ...', each corner v, v/vt, v//vn or "
+                             "v/vt/vn)") from None
+            if len(idx) < 3:
+                raise refuse(no, line, f"is a face of {len(idx)} corner{'s' * (len(idx) != 1)}, fewer than "
+                             "three", "remove the line or give the face its corners")
             counts.append(len(idx))
             corners.extend(idx)
-    return _checked_polygons(counts, corners, n_vertices)
+            face_lines.append(no)
+    if not vertices or not counts:
+        raise MeshError(f"{path}: the file holds no triangle mesh (no vertices or no faces); "
+                        "check that it is a non-empty triangle mesh.")
+    V = np.array(vertices, np.float64)
+    try:
+        C = np.array(corners, np.int64)
+        wrong = np.flatnonzero((C < 1) | (C > len(V)))
+        bad = int(wrong[0]) if len(wrong) else None
+    except OverflowError:                   # an index beyond int64 is beyond the vertices
+        bad = next(k for k, c in enumerate(corners) if not 1 <= c <= len(V))
+    if bad is not None:
+        face = int(np.searchsorted(np.cumsum(counts), bad, side="right"))
+        no = face_lines[face]
+        raise refuse(no, lines[no - 1], f"uses vertex {corners[bad]}, but the file has {len(V)} vertices",
+                     "the file is truncated or its indices are off")
+    return V, np.array(counts, np.int64), C - 1
 
 
 class _Damaged(MeshError):
@@ -1640,15 +1673,19 @@ def _corner_vertices(text: bytes, corner_starts: np.ndarray) -> np.ndarray | Non
     arr = np.frombuffer(text, np.uint8)
     if not _FACE_TEXT[arr].all():
         return None
-    stops = np.append(np.flatnonzero((arr < 48) | (arr > 57)), len(arr))   # where digits stop
-    length = stops[np.searchsorted(stops, corner_starts)] - corner_starts
-    if length.min() < 1 or length.max() > 18:
-        return None
+    arr = np.frombuffer(text + b" ", np.uint8)           # a blank after the last digit
     value = arr[corner_starts].astype(np.int64) - 48
-    for j in range(1, int(length.max())):               # the next digit of the numbers that have one
-        more = np.flatnonzero(length > j)
-        value[more] = value[more] * 10 + (arr[corner_starts[more] + j].astype(np.int64) - 48)
-    return value
+    if value.min() < 0 or value.max() > 9:
+        return None                                      # a corner that starts with '/'
+    going = np.arange(len(corner_starts))                # the numbers that may have more digits
+    for j in range(1, 19):
+        d = arr[corner_starts[going] + j] - np.uint8(48)  # digits 0..9; anything else wraps above
+        more = d <= 9
+        going = going[more]
+        if not len(going):
+            return value
+        value[going] = value[going] * 10 + d[more]
+    return None                                          # more than 18 digits
 
 
 def parse_obj_fast(data: bytes, known_faces: tuple[bytes, np.ndarray] | None = None
@@ -1657,11 +1694,11 @@ def parse_obj_fast(data: bytes, known_faces: tuple[bytes, np.ndarray] | None = N
     OBJ file's bytes, parsed with vectorized numpy; ``None`` when the file is not the plain case
     (polygons, vertex colours or ``w``, relative, zero or out-of-range indices, free-form
     geometry, lines starting with blanks, comments at the end of a line...), which the caller then
-    reads with trimesh.  Vertices are in file order.  Every line is checked, not only the totals:
-    each ``v`` line holds three numbers, each ``f`` line three corners, and each corner's vertex is
-    its first number whatever its form (``v``, ``v/vt``, ``v//vn``, ``v/vt/vn``, which may differ
-    from corner to corner, as in a file of several objects written with and without texture
-    coordinates).
+    reads line by line (:func:`_read_obj_lines`).  Vertices are in file order.  Every line is
+    checked, not only the totals: each ``v`` line holds three numbers, each ``f`` line three
+    corners, and each corner's vertex is its first number whatever its form (``v``, ``v/vt``,
+    ``v//vn``, ``v/vt/vn``, which may differ from corner to corner, as in a file of several objects
+    written with and without texture coordinates).
 
     ``known_faces = (face text, faces)`` from an earlier file: when this file's face lines are the
     same bytes, its faces are those (a pose sequence shares its reference's), without parsing."""
