@@ -432,32 +432,20 @@ def load_mesh(path: str | os.PathLike, *, validate: bool = True, join_stl_corner
             return _read_mesh(path, V, F, notes, validate)
     # the files the fast readers leave: OBJ indices and PLY/OFF headers are checked first
     declared_v, declared_f = scan_obj(obj_text, path) if obj_text is not None else _declared_counts(path)
-    own = damaged = None
+    own = None
     if suffix in (".ply", ".off"):        # read once, in file order (trimesh reads what these leave)
         try:
             own = (_read_ply_polygons if suffix == ".ply" else _read_off_polygons)(path)
-        except _Damaged as exc:
-            damaged = exc
+        except _Damaged as exc:           # refused, even when trimesh would read something from it
+            raise MeshError(f"{path}: the {suffix[1:].upper()} data does not match its header: {exc}; "
+                            "the file is truncated or damaged.") from None
+    elif obj_text is not None:            # the OBJ lines the fast reader leaves: line by line
+        own = _read_obj_lines(obj_text, path)
     if own is not None:
         V, counts, corners = own
         F = _fan_triangles(counts, corners) if (counts != 3).any() else corners.reshape(-1, 3)
     else:
-        def damaged_error():
-            return MeshError(f"{path}: the {suffix[1:].upper()} data does not match its header: {damaged}; "
-                             "the file is truncated or damaged.")
-
-        if obj_text is not None:              # the OBJ lines the fast reader leaves: line by line
-            V, counts, corners = _read_obj_lines(obj_text, path)
-            F = _fan_triangles(counts, corners) if (counts != 3).any() else corners.reshape(-1, 3)
-        else:
-            try:
-                V, F = _trimesh_read(path, suffix)
-            except MeshError:
-                if damaged is not None:           # what the file-order reader found says more
-                    raise damaged_error() from None
-                raise
-            if damaged is not None and declared_f is not None and len(F) > declared_f:
-                raise damaged_error()
+        V, F = _trimesh_read(path, suffix)
     notes: list[str] = []
     if suffix == ".stl" and len(V) and join_stl_corners:
         V, F, msg = _merge_stl_corners(V, F)
