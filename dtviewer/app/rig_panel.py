@@ -68,6 +68,7 @@ class RigPanel(ReportsFailures, QtWidgets.QWidget):
                                                self.failed.emit("Build rig", f)))
         self.builder.cancelled.connect(lambda: self._build_ended("building the rig was cancelled"))
         self._build_origin: dict | None = None
+        self._build_inputs: tuple | None = None     # state.rig_build_inputs() when the build started
         self._building = False
         self._ghost_poly = None
         self._session = None
@@ -149,6 +150,8 @@ class RigPanel(ReportsFailures, QtWidgets.QWidget):
         ev.view.connect(self._view_changed)
         ev.meshes.connect(self._update_enabled)
         ev.correspondence.connect(self._update_enabled)
+        for e in (ev.meshes, ev.correspondence, ev.rig):
+            e.connect(self._drop_stale_build)
         playback.sessionReady.connect(self._session_ready)
         playback.frameDrawn.connect(self._frame_drawn)
         playback.cacheProgress.connect(lambda *_: self._sync_timer.isActive() or self._sync_timer.start())
@@ -202,6 +205,7 @@ class RigPanel(ReportsFailures, QtWidgets.QWidget):
         # target's (by default each built shape keeps such a slit shut); the origin says which
         keep_cuts = st.transfer_settings.keep_cuts
         self._build_origin = {"built_from": str(Path(source_rig_path)), **({"keep_cuts": True} if keep_cuts else {})}
+        self._build_inputs = st.rig_build_inputs()
         self.bar.setRange(0, srig.K)
         self.bar.setValue(0)
         self.bar.setVisible(True)
@@ -220,11 +224,27 @@ class RigPanel(ReportsFailures, QtWidgets.QWidget):
 
     def _built(self, rig) -> None:
         origin, self._build_origin = self._build_origin, None
+        inputs, self._build_inputs = self._build_inputs, None     # over: its own rig event stops nothing
         self._build_ended(f"target rig built: {rig.K} blendshapes")
-        self._guard("Build rig", self.state.set_rig, rig, origin)
+        self._guard("Build rig", self.state.set_rig, rig, origin, built_for=inputs)
+
+    def _drop_stale_build(self) -> None:
+        """The target, the source, the correspondence or the rig changed while a build runs: the
+        rig it would give belongs to the old inputs (or would override the later load or unload),
+        so the build is stopped and its result dropped."""
+        if not self.builder.busy or self._build_inputs is None:
+            return
+        why = self.state.rig_build_change(self._build_inputs)
+        if why:
+            self.builder.drop()
+            self._build_origin = None
+            message = f"building the rig was stopped: {why} during the build; build it again"
+            self._build_ended(message)
+            self.info.setText(message)          # stays in the dock (a load's message follows in the status bar)
 
     def _build_ended(self, message: str) -> None:
         self._building = False
+        self._build_inputs = None
         self.bar.setVisible(False)
         self.cancel_button.setVisible(False)
         self.build_button.setEnabled(True)

@@ -651,6 +651,18 @@ def mesh_fingerprint(mesh: Mesh | None) -> str | None:
     return fp
 
 
+def rig_fits(rig, mesh: Mesh | None) -> bool:
+    """True when ``rig``'s neutral is ``mesh``: the same vertices, to the rig loader's tolerance
+    (:data:`dtviewer.core.subspace.NEUTRAL_RTOL` of the bounding-box diagonal)."""
+    from dtviewer.core.meshio import bbox_diagonal
+    from dtviewer.core.subspace import NEUTRAL_RTOL
+
+    if mesh is None or rig.neutral.shape != mesh.vertices.shape:
+        return False
+    tol = NEUTRAL_RTOL * max(bbox_diagonal(mesh.vertices), 1e-300)
+    return float(np.abs(rig.neutral - mesh.vertices).max(initial=0.0)) <= tol
+
+
 @dataclass
 class Result:
     """A derived result and the fingerprint of the inputs it was made from."""
@@ -903,15 +915,39 @@ class AppState:
         return res
 
     # -- the rig (rig mode) ---------------------------------------------------
-    def set_rig(self, rig, origin: dict | None = None) -> None:
+    def rig_build_inputs(self) -> tuple:
+        """The fingerprint of what a rig build starts from: the source, the target, the current
+        correspondence and the loaded rig. A build that ends after one of them changed (another
+        target, a new correspondence, a rig loaded, unloaded or undone meanwhile) is refused by
+        :meth:`set_rig`."""
+        corr = self.result("correspondence")
+        return (token(self.source), token(self.target), token(corr.value) if corr is not None else 0,
+                token(self.rig))
+
+    def rig_build_change(self, built_for: tuple) -> str:
+        """What changed since a rig build started from ``built_for`` ("" when nothing did)."""
+        what = [name for name, a, b in zip(("the source", "the target", "the correspondence", "the loaded rig"),
+                                            built_for, self.rig_build_inputs()) if a != b]
+        return " and ".join(what) + " changed" if what else ""
+
+    def set_rig(self, rig, origin: dict | None = None, built_for: tuple | None = None) -> None:
         """Drive ``rig`` (a TargetBasis whose neutral is the target reference) in rig mode; None
-        leaves rig mode. ``origin`` ({"path": ...} or {"built_from": ...}) is saved with the project."""
+        leaves rig mode. ``origin`` ({"path": ...} or {"built_from": ...}) is saved with the project.
+        ``built_for``: the :meth:`rig_build_inputs` a build of ``rig`` started from; a rig built for
+        other inputs (the target changed during the build) is refused, and so is a rig whose
+        neutral is not the target reference."""
         if rig is not None:
             if self.target is None:
                 raise StateError("load the target before its rig")
+            if built_for is not None and tuple(built_for) != self.rig_build_inputs():
+                raise StateError(f"the rig was built for other inputs ({self.rig_build_change(built_for)} "
+                                 "while it was built); build it again")
             if rig.neutral.shape != self.target.vertices.shape:
                 raise StateError(f"the rig has {len(rig.neutral)} vertices but the target has "
                                  f"{self.target.n_vertices}; load the rig of this target")
+            if not rig_fits(rig, self.target):
+                raise StateError(f"the rig's neutral is not the target {self.target.name!r} (it belongs to "
+                                 "another mesh of the same topology); load or build the rig of this target")
         new = (rig, dict(origin) if (rig is not None and origin) else None)
         if rig is self.rig and new[1] == self.rig_origin:
             return
@@ -1051,12 +1087,10 @@ class AppState:
         self._edit_session(new, text)
 
     def _rig_fits(self, mesh) -> bool:
-        """True when the loaded rig's neutral is ``mesh`` (the same vertices, to 1e-5 of its size)."""
+        """True when the loaded rig's neutral is ``mesh`` (see :func:`rig_fits`)."""
         if mesh is self.target:
             return True
-        return mesh is not None and self.rig.neutral.shape == mesh.vertices.shape and \
-            np.allclose(self.rig.neutral, mesh.vertices, rtol=0,
-                        atol=1e-5 * max(float(np.ptp(mesh.vertices, axis=0).max()), 1e-300))
+        return rig_fits(self.rig, mesh)
 
     def kdtree(self, side: str):
         """A cKDTree over the side's reference vertices, built once per mesh."""

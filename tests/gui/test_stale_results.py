@@ -136,3 +136,143 @@ def test_a_correspondence_loaded_while_a_solve_runs_stays_current_and_shown(wind
         panel.solved.disconnect(solved.append)
         panel.schedule.setText("1, 10, 100, 1000, 5000, 5000, 5000")
         panel.schedule.editingFinished.emit()
+
+
+# -- a rig build that ends after its inputs changed -----------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def face(tmp_path_factory):
+    """The face demo, its correspondence, the source rig and a target rig file built from it."""
+    from pathlib import Path
+
+    from dtviewer.core.correspondence import correspond
+    from dtviewer.core.meshio import write_obj
+    from dtviewer.core.subspace import build_target_rig, load_target_basis
+    from dtviewer.demos import load_demo
+
+    scene = load_demo("face")
+    corr = correspond(scene.source, scene.target, scene.markers)
+    root = tmp_path_factory.mktemp("stale-rig")
+    src_rig = Path(scene.source.path).with_name("source-rig.npz")
+    srig = load_target_basis(src_rig, scene.source, role="source")
+    rig = build_target_rig(scene.source, srig, scene.target, corr.pairs)
+    rig.save(root / "rig.npz")
+    write_obj(root / "target-wide.obj", scene.target.vertices * [1.4, 1.0, 1.0], scene.target.faces)
+    return dict(scene=scene, corr=corr, rig=rig, rig_path=root / "rig.npz", source_rig=src_rig,
+                wide=root / "target-wide.obj")
+
+
+@pytest.fixture
+def gated_build(monkeypatch):
+    """The rig build waits at its start until ``gate.set()``: the test changes the inputs while it
+    certainly runs."""
+    import threading
+
+    from dtviewer.core import subspace
+
+    gate = threading.Event()
+    real = subspace.build_target_rig_iter
+
+    def gated(*args, **kwargs):
+        gate.wait(60)
+        return (yield from real(*args, **kwargs))
+
+    monkeypatch.setattr(subspace, "build_target_rig_iter", gated)
+    yield gate
+    gate.set()
+
+
+def open_face(window, face):
+    scene, st = face["scene"], window.state
+    st.clear()
+    st.set_mesh("source", scene.source)
+    st.set_mesh("target", scene.target)
+    st.set_poses(scene.poses, [])
+    st.set_markers(scene.markers)
+    st.set_correspondence(face["corr"])
+    window.show_rig_dock()
+    QtWidgets.QApplication.processEvents()
+
+
+def click_build(window, face, monkeypatch):
+    """Rig dock > Build from source rig..., the file dialog answering the face's source rig."""
+    monkeypatch.setattr(QtWidgets.QFileDialog, "getOpenFileName",
+                        staticmethod(lambda *a, **k: (str(face["source_rig"]), "")))
+    panel = window.rig_panel
+    QTest.mouseClick(panel.build_button, QtCore.Qt.MouseButton.LeftButton)
+    assert panel.building
+
+
+def test_a_rig_build_that_ends_after_the_target_changed_never_rigs_the_new_target(window, qtbot, face, dialogs,
+                                                                                  gated_build, monkeypatch):
+    from dtviewer.core.meshio import load_mesh
+
+    open_face(window, face)
+    st, panel = window.state, window.rig_panel
+    click_build(window, face, monkeypatch)
+    window.load_target(face["wide"])          # same topology, another shape
+    QtWidgets.QApplication.processEvents()
+    gated_build.set()
+    qtbot.waitUntil(lambda: not panel.building, timeout=60000)
+    QtWidgets.QApplication.processEvents()
+    # the old target's rig is not put on the new target; the status bar says why
+    wide = load_mesh(face["wide"])
+    np.testing.assert_array_equal(st.target.vertices, wide.vertices)
+    assert st.rig is None and st.undo_stack.undo_text == "load target"
+    assert panel.info.text() == ("building the rig was stopped: the target and the correspondence changed during "
+                                 "the build; build it again")
+    assert panel.build_button.isEnabled() and window.errors == []
+
+
+def test_a_rig_build_never_overrides_a_later_unload_or_load_of_the_rig(window, qtbot, face, dialogs, gated_build,
+                                                                        monkeypatch):
+    open_face(window, face)
+    st, panel = window.state, window.rig_panel
+    window.load_rig(face["rig_path"])
+    loaded = st.rig
+    assert loaded is not None and st.rig_origin == {"path": str(face["rig_path"])}
+    # build, then Unload while it runs: the rig stays unloaded
+    click_build(window, face, monkeypatch)
+    QTest.mouseClick(panel.unload_button, QtCore.Qt.MouseButton.LeftButton)
+    gated_build.set()
+    qtbot.waitUntil(lambda: not panel.building, timeout=60000)
+    QtWidgets.QApplication.processEvents()
+    assert st.rig is None and st.undo_stack.undo_text == "unload rig"
+    assert panel.info.text() == \
+        "building the rig was stopped: the loaded rig changed during the build; build it again"
+    # build, then load a rig file while it runs: the loaded file stays the rig
+    gated_build.clear()
+    click_build(window, face, monkeypatch)
+    window.load_rig(face["rig_path"])
+    gated_build.set()
+    qtbot.waitUntil(lambda: not panel.building, timeout=60000)
+    QtWidgets.QApplication.processEvents()
+    assert st.rig_origin == {"path": str(face["rig_path"])} and st.undo_stack.undo_text == "load rig"
+    np.testing.assert_array_equal(st.rig.basis, face["rig"].basis)
+    assert window.errors == []
+
+
+def test_the_model_refuses_a_rig_built_for_other_inputs_or_for_another_target(face):
+    from dtviewer.app.state import AppState, StateError
+    from dtviewer.core.meshio import load_mesh
+
+    scene, rig = face["scene"], face["rig"]
+    st = AppState()
+    st.set_mesh("source", scene.source)
+    st.set_mesh("target", scene.target)
+    st.set_markers(scene.markers)
+    st.set_correspondence(face["corr"])
+    started = st.rig_build_inputs()
+    st.set_mesh("target", load_mesh(face["wide"]))
+    with pytest.raises(StateError,
+                       match=r"built for other inputs \(the target and the correspondence changed while it was built"):
+        st.set_rig(rig, {"built_from": "source-rig.npz"}, built_for=started)
+    # without a fingerprint: a rig whose neutral is another mesh of the same topology is refused too
+    with pytest.raises(StateError, match="the rig's neutral is not the target"):
+        st.set_rig(rig, {"path": "rig.npz"})
+    assert st.rig is None
+    st.undo()                                  # the demo target again: the build's inputs are back
+    assert st.rig_build_inputs() == started
+    st.set_rig(rig, {"built_from": "source-rig.npz"}, built_for=started)
+    assert st.rig is rig
