@@ -497,6 +497,69 @@ def _read_gltf(path: Path) -> tuple[np.ndarray, np.ndarray, list[str], list[str]
         return None
 
 
+#: a URI's scheme (``data:``, ``file:``, ``http:``; also a Windows drive, ``C:``)
+_URI_SCHEME = re.compile(r"^[A-Za-z][A-Za-z0-9+.-]*:")
+
+
+def _gltf_buffer_file(path: Path, index: int, buffer: dict) -> tuple[Path, int | None] | None:
+    """``(file, byteLength)`` of a glTF buffer stored in a file of its own, checked before it is
+    opened; None for a buffer without a file (the GLB's own chunk, a ``data:`` URI).  The URI
+    must be a path relative to the .gltf's folder (it may go up, ``../shared/body.bin``: a file is
+    only read, and only as many bytes as the buffer declares): no scheme (``file:``, ``http:``) and
+    not absolute, naming a regular file (not a device or a pipe, which would never end) that holds
+    at least the buffer's ``byteLength``.  :class:`MeshError` naming the file and the buffer."""
+    uri = buffer.get("uri")
+    if uri is None or uri.startswith("data:"):
+        return None
+    from urllib.parse import unquote
+
+    name = unquote(uri)
+    where = f"{path}: its buffer {index} ({uri!r})"
+    if _URI_SCHEME.match(name) or Path(name).is_absolute() or name.startswith(("\\", "/")):
+        raise MeshError(f"{where} is not a path relative to the .gltf; keep the .bin file next to the "
+                        ".gltf (its uri the file's name), or export a .glb.")
+    length = buffer.get("byteLength")
+    if length is not None and (not isinstance(length, int) or isinstance(length, bool) or length < 0):
+        raise MeshError(f"{where} declares byteLength {length!r}, not a byte count; the file is damaged.")
+    file = path.parent / name
+    try:
+        info = file.stat()
+    except OSError:
+        raise MeshError(f"{where} cannot be read; keep the .bin file next to the .gltf, or export a "
+                        ".glb.") from None
+    import stat
+
+    if not stat.S_ISREG(info.st_mode):
+        raise MeshError(f"{where} is not a regular file (a device or a pipe?); give the .bin file the "
+                        "exporter wrote, or export a .glb.")
+    if length is not None and info.st_size < length:
+        raise MeshError(f"{where} holds {info.st_size} bytes, fewer than the buffer's byteLength {length}; "
+                        "the .bin file is truncated or belongs to another export.")
+    return file, length
+
+
+def _read_gltf_buffer(path: Path, uri: str, file: Path, length: int | None) -> bytes:
+    """The first ``length`` bytes (all when None) of a buffer's file checked by
+    :func:`_gltf_buffer_file`, opened without waiting (a pipe put in its place since is refused,
+    not waited on)."""
+    import stat
+
+    try:
+        fd = os.open(file, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0))
+        with os.fdopen(fd, "rb") as fh:
+            info = os.fstat(fh.fileno())
+            if not stat.S_ISREG(info.st_mode) or (length is not None and info.st_size < length):
+                raise OSError("changed since it was checked")
+            data = fh.read(info.st_size if length is None else length)
+    except OSError:
+        raise MeshError(f"{path}: its buffer {uri!r} cannot be read; keep the .bin file next to the "
+                        ".gltf, or export a .glb.") from None
+    if length is not None and len(data) != length:
+        raise MeshError(f"{path}: its buffer {uri!r} ended before its byteLength {length}; the .bin file "
+                        "is truncated.")
+    return data
+
+
 def _read_gltf_document(path: Path) -> tuple[np.ndarray, np.ndarray, list[str], list[str]] | None:
     """Vertices, triangles and the names of the meshes joined, of a glTF/GLB file's default scene:
     every mesh a node of the scene uses, in the file's node order (depth first, children in their
@@ -528,23 +591,20 @@ def _read_gltf_document(path: Path) -> tuple[np.ndarray, np.ndarray, list[str], 
     if compressed:                    # trimesh reads such meshes as zeros (with a log line)
         raise MeshError(f"{path}: its meshes are compressed ({', '.join(compressed)}), which dtviewer does "
                         "not decode; export the glTF without mesh compression.")
+    # the buffers' files are checked before anything (trimesh too, for what this reader leaves)
+    # would read them: a path to a device or a pipe would never end
+    files = [_gltf_buffer_file(path, i, b) for i, b in enumerate(doc.get("buffers", []))]
     if set(doc.get("extensionsRequired", [])) - {"KHR_mesh_quantization"}:
         return None
     buffers: list[bytes | None] = []
-    for i, b in enumerate(doc.get("buffers", [])):
+    for b, file in zip(doc.get("buffers", []), files):
         uri = b.get("uri")
         if uri is None:
             buffers.append(glb_bin)
-        elif uri.startswith("data:"):
+        elif file is None:
             buffers.append(base64.b64decode(uri.split(",", 1)[1]))
         else:
-            from urllib.parse import unquote
-
-            try:
-                buffers.append((path.parent / unquote(uri)).read_bytes())
-            except OSError:
-                raise MeshError(f"{path}: its buffer {uri!r} cannot be read; keep the .bin file next to "
-                                "the .gltf, or export a .glb.") from None
+            buffers.append(_read_gltf_buffer(path, uri, *file))
     views, accessors = doc.get("bufferViews", []), doc.get("accessors", [])
 
     def accessor(index: int, comps: int) -> np.ndarray:
