@@ -217,7 +217,7 @@ def main(argv: list[str] | None = None) -> int:
                 args = parser.parse_args(argv)
                 return int(args.func(args) or 0)
         except KeyboardInterrupt as exc:
-            return _interrupted(exc)
+            return _leave_interrupted(argv, _interrupted(exc))
         except SystemExit:
             raise
         except BrokenPipeError:       # the reader of our output went away (`dtviewer ... | head`)
@@ -229,13 +229,13 @@ def main(argv: list[str] | None = None) -> int:
         except BaseException as exc:  # noqa: BLE001 - the one error path
             interrupt = _interrupt_behind(exc)
             if interrupt is not None:    # e.g. Ctrl-C inside numpy's import becomes an ImportError
-                return _interrupted(interrupt)
+                return _leave_interrupted(argv, _interrupted(interrupt))
             if signals.signum is not None:
                 # a signal came and C code turned it into another error, without a trace of it
                 # (seen: Ctrl-C in numpy's import gave "PyCapsule_Import could not import module")
                 from dtviewer.core.errors import Interrupted
 
-                return _interrupted(Interrupted(signals.signum))
+                return _leave_interrupted(argv, _interrupted(Interrupted(signals.signum)))
             from dtviewer.commands._common import report_error
 
             return report_error(exc, context=argv[0])
@@ -245,6 +245,23 @@ def _interrupted(exc: KeyboardInterrupt) -> int:
     code = getattr(exc, "exit_code", 130)
     print("dtviewer: terminated" if code == 143 else "dtviewer: interrupted", file=sys.stderr)
     return code
+
+
+def _leave_interrupted(argv: list[str], code: int) -> int:
+    """After an interrupt of a headless command (its clean-up has run, its line is printed), the
+    program ends at once with ``code``: the interpreter's finalization, with native threads still
+    in flight (an export's writer threads, BLAS / CHOLMOD's pools in the work process forked by
+    :mod:`dtviewer.commands._calls`), crashed about 1 run in 10 of ``transfer --markers``
+    (segmentation fault, exit 139).  The batch keeps the normal exit (its pool and the
+    multiprocessing resource tracker finish at exit); a caller of :func:`main` gets ``code``."""
+    if not _started_as_dtviewer() or not _headless_command(argv) or argv[0] == "batch":
+        return code
+    import contextlib
+
+    for stream in (sys.stdout, sys.stderr):
+        with contextlib.suppress(Exception):
+            stream.flush()
+    os._exit(code)
 
 
 def _interrupt_behind(exc: BaseException) -> KeyboardInterrupt | None:
