@@ -75,7 +75,7 @@ def test_bad_inputs_exit_2_with_a_message_and_no_traceback(scene):
     cases = [
         (["--target", scene / "other.obj"], "do not share topology"),
         (["--target", scene / "missing.obj"], "missing.obj: no such file"),
-        (["--target", scene / "broken.obj"], "broken.obj: a face uses a vertex index beyond"),
+        (["--target", scene / "broken.obj"], "broken.obj: line 4 ('f 1 2 7') uses vertex 7, but the file has 3 vertices"),
         (["--target", scene / "tgt.obj", "--anchor", "middle"], "anchor"),
         (["--target", scene / "tgt.obj", "--format", "fbx"], "--format"),
     ]
