@@ -1251,7 +1251,8 @@ def natural_sorted(paths: Iterable[Path]) -> list[Path]:
 
 def expand_pose_paths(specs: Sequence[str | os.PathLike]) -> list[Path]:
     """Expand pose arguments: files (kept in the given order), folders and globs
-    (each expanded in natural order).
+    (each expanded in natural order).  A path that exists is that file or folder, even when it
+    holds ``*``, ``?`` or ``[`` (``walk [final].obj``); only a path that does not is a pattern.
 
     Raises MeshError when a folder or glob matches no mesh file.
     """
@@ -1263,10 +1264,12 @@ def expand_pose_paths(specs: Sequence[str | os.PathLike]) -> list[Path]:
             if not found:
                 raise MeshError(f"{p}: the folder holds no mesh files ({', '.join(MESH_SUFFIXES)}).")
             out += found
-        elif any(ch in str(spec) for ch in "*?["):
+        elif not os.path.lexists(p) and any(ch in str(spec) for ch in "*?["):
             found = natural_sorted(Path(q) for q in glob.glob(str(spec)))
             if not found:
-                raise MeshError(f"{spec}: the pattern matches no file.")
+                hint = ("; in a pattern [ ] match one character of those between them: write [[] for a "
+                        "'[' in a name" if "[" in str(spec) else "")
+                raise MeshError(f"{spec}: no such file, and as a pattern it matches no file{hint}.")
             out += found
         else:
             out.append(p)
