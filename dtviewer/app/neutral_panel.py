@@ -166,6 +166,7 @@ class NeutralPanel(ReportsFailures, QtWidgets.QWidget):
         if self.result is not None and self._fp != self._fingerprint():
             self.verdict.setStyleSheet(IDLE_STYLE)
             self.score.setText("out of date: checking again...")
+            self.best_button.setEnabled(False)      # its pose index is the old poses' (or the old source's)
         self._timer.start(DEBOUNCE_MS)
 
     @property
@@ -204,6 +205,8 @@ class NeutralPanel(ReportsFailures, QtWidgets.QWidget):
     def _finished(self, result) -> None:
         self.state.store("check", result, self._fp[0])
         self._show(result)
+        if self._fp != self._fingerprint():     # the inputs changed while it ran: checking again
+            self.schedule()
 
     def _failed(self, failure) -> None:
         if failure.user:
@@ -252,7 +255,7 @@ class NeutralPanel(ReportsFailures, QtWidgets.QWidget):
         if offer is not None:
             self.best_button.setText(f"Use pose {offer['index'] + 1} ({offer['name']}) as source reference")
             self.best_button.setToolTip(f"{self.best_button.text()}: {offer['why']}")
-            self.best_button.setEnabled(True)
+            self.best_button.setEnabled(self._fp == self._fingerprint())
         self.checked.emit(result)
 
     def _rest_regions(self) -> list[dict]:
@@ -280,7 +283,13 @@ class NeutralPanel(ReportsFailures, QtWidgets.QWidget):
         best = offered_pose(self.result)
         if best is None or st.poses is None or st.source is None:
             raise DtviewerError("no better-matching source pose: load the source poses first")
+        if self._fp != self._fingerprint():
+            # the offered index belongs to the inputs the shown check was made from
+            raise DtviewerError("the neutral-pose check is out of date (the meshes, markers, poses or "
+                                "correspondence changed): wait for the new check, then choose the pose it offers")
         k = int(best["index"])
+        if not (0 <= k < len(st.poses)) or st.poses.names[k] != best["name"]:
+            raise DtviewerError(f"source pose {k + 1} is no longer {best['name']!r}: wait for the new check")
         had_corr = st.correspondence is not None
         st.use_pose_as_source(k)
         msg = (f"The source reference is now pose {k + 1} ({best['name']}); the markers are kept."

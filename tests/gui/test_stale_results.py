@@ -276,3 +276,45 @@ def test_the_model_refuses_a_rig_built_for_other_inputs_or_for_another_target(fa
     assert st.rig_build_inputs() == started
     st.set_rig(rig, {"built_from": "source-rig.npz"}, built_for=started)
     assert st.rig is rig
+
+
+# -- the neutral-pose check's offered pose while the check runs again ------------------------------
+
+
+def test_the_offered_source_pose_is_never_taken_from_a_check_of_other_poses(window, qtbot, dialogs, horse,
+                                                                            horse_poses):
+    from dtviewer.core.check import farthest_point_sample
+    from dtviewer.core.errors import DtviewerError
+    from dtviewer.core.markers import Markers
+    from dtviewer.core.meshio import Mesh, PoseSequence
+
+    panel, st = window.neutral_panel, window.state
+    st.clear()
+    k = 3                                             # the target is horse pose 3 (same topology)
+    st.set_mesh("source", horse)
+    st.set_mesh("target", Mesh(horse_poses.vertices[k - 1], horse.faces, name="horse-posed"))
+    st.set_poses(horse_poses, [])
+    idx = farthest_point_sample(horse.vertices, 107)
+    st.set_markers(Markers(np.stack([idx, idx], axis=1)))
+    qtbot.waitUntil(lambda: not panel.busy and panel.result is not None, timeout=60000)
+    QtWidgets.QApplication.processEvents()
+    name = horse_poses.names[k - 1]
+    assert panel.best_button.isEnabled() and panel.best_button.text() == f"Use pose {k} ({name}) as source reference"
+    # the same poses in reverse order: pose 3 is another pose now; while the check runs again the
+    # button is disabled and the old index is never applied
+    n = len(horse_poses)
+    st.set_poses(PoseSequence(horse_poses.vertices[::-1].copy(), horse_poses.names[::-1],
+                              horse_poses.paths[::-1]), [])
+    QtWidgets.QApplication.processEvents()
+    assert not panel.best_button.isEnabled()
+    QTest.mouseClick(panel.best_button, QtCore.Qt.MouseButton.LeftButton)
+    assert st.source is horse and st.undo_stack.undo_text == "load poses"
+    with pytest.raises(DtviewerError, match="the neutral-pose check is out of date"):
+        panel.use_best_pose()
+    assert st.source is horse
+    # the new check offers the same pose under its new number, and a click takes it
+    qtbot.waitUntil(lambda: not panel.busy and panel.best_button.isEnabled(), timeout=60000)
+    assert panel.best_button.text() == f"Use pose {n - k + 1} ({name}) as source reference"
+    QTest.mouseClick(panel.best_button, QtCore.Qt.MouseButton.LeftButton)
+    np.testing.assert_array_equal(st.source.vertices, horse_poses.vertices[k - 1])
+    assert st.source_origin == (n - k, horse.path)
