@@ -281,6 +281,11 @@ class SolverLoop:
 
     - ``("build", Progress)`` while a generator ``build`` runs,
     - ``("ready", session)`` after the build,
+    - ``("preview", request_id, index, proxy_vertices)`` first, for a request made with
+      ``preview=True`` of a session with a ``preview_frame(index)`` (rig mode on a big target: the
+      frame at the interaction proxy's vertices, or None for nothing to preview); a request made
+      with ``preview_only=True`` stops there, and a request superseded meanwhile is not solved
+      further,
     - ``("frame", request_id, index, vertices)`` for a request that is still the newest,
     - ``("cache", Progress)`` per precomputed frame and ``("cached", solved)`` at the end,
     - ``("error", exception, request_id, index)`` for a requested frame that could not be solved,
@@ -303,7 +308,7 @@ class SolverLoop:
         self.on_error = on_error or (lambda msg: None)
         self.session: TransferSession | None = None
         self._cond = threading.Condition()
-        self._pending: tuple[int, int] | None = None
+        self._pending: tuple[int, int, bool, bool] | None = None   # (id, index, preview, preview only)
         self._latest = 0
         self._precompute = False
         self._gen = None
@@ -339,13 +344,15 @@ class SolverLoop:
     def latest(self) -> int:
         return self._latest
 
-    def request(self, index: int) -> int:
-        """Ask for frame ``index``; returns the request id (newer ids supersede older ones)."""
+    def request(self, index: int, preview: bool = False, preview_only: bool = False) -> int:
+        """Ask for frame ``index``; returns the request id (newer ids supersede older ones).
+        ``preview``: the session's preview of it first (see the class docstring); ``preview_only``:
+        that alone."""
         with self._cond:
             if self._pending is not None:
                 self.dropped += 1
             self._latest += 1
-            self._pending = (self._latest, int(index))
+            self._pending = (self._latest, int(index), bool(preview or preview_only), bool(preview_only))
             self._cond.notify()
             return self._latest
 
@@ -414,8 +421,15 @@ class SolverLoop:
                     gen = self._gen
                 try:
                     if job is not None:
-                        rid, index = job
+                        rid, index, preview, preview_only = job
                         try:
+                            P = session.preview_frame(index) if preview and hasattr(session, "preview_frame") \
+                                else None
+                            if P is not None:
+                                if rid == self._latest:
+                                    yield ("preview", rid, index, P)
+                                if preview_only or rid != self._latest:
+                                    continue          # only the preview was asked for, or a newer request came
                             X = session.compute(index)
                         except (ValueError, OSError, IndexError) as exc:
                             yield ("error", exc, rid, index)     # the request that failed

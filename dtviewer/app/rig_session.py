@@ -24,6 +24,12 @@ It has the interface the timeline's :class:`~dtviewer.app.playback.SolverLoop` s
 mode: one ``K``-row product and a ``K x K`` back-substitution; the free frame too when
 :attr:`RigSession.need_free`), and the background pass completes every frame's weights, free
 frame and fit error.
+
+On a big target (one with an interaction proxy) :meth:`RigSession.preview_frame` gives a frame's
+first picture: its weights solved exactly (and kept, so the full frame reuses them) applied to the
+proxy's rows of the rig only -- the rig's result at the proxy's vertices, without evaluating the
+whole rig or its normals.  The solver loop draws it on the proxy before the full frame; it is never
+cached, exported or picked from.
 """
 
 from __future__ import annotations
@@ -142,6 +148,8 @@ class RigSession:
         self._source_normals = getattr(free, "_source_normals", None) or \
             VertexNormals(free.source.faces, free.source.n_vertices)
         self.display = "rig"            # what compute() returns: "rig", "free" or "both" (the rig's)
+        # (proxy vertex map, the rig's neutral and basis at those vertices): the preview's rows
+        self._preview_rows = None
         self.solves = 0
         self._lock = threading.Lock()
         self.opening_cut = self._opening_cut()
@@ -217,16 +225,51 @@ class RigSession:
                 return Y
         return X
 
+    # -- the proxy-level preview (big targets) ---------------------------------
+    def set_preview_proxy(self, vertex_map) -> None:
+        """Preview frames at these target vertices (the target view's interaction proxy's
+        ``vertex_map (p,)``); None: no preview."""
+        if vertex_map is None:
+            self._preview_rows = None
+            return
+        vm = np.asarray(vertex_map, np.int64)
+        if self._preview_rows is not None and np.array_equal(self._preview_rows[0], vm):
+            return
+        self._preview_rows = (vm, self.rig.neutral[vm], self.rig.basis[:, vm].reshape(self.rig.K, -1))
+
+    def has_preview(self) -> bool:
+        """Whether :meth:`preview_frame` draws something (a proxy, and the rig displayed)."""
+        return self._preview_rows is not None and self.display != "free"
+
+    def preview_frame(self, index: int) -> np.ndarray | None:
+        """The rig's result ``(p, 3)`` of frame ``index`` at the proxy's vertices: its weights solved
+        (kept for the full frame) and applied to the proxy's rows of the rig.  None when there is
+        nothing to preview: no proxy, the free transfer displayed, or the frame already solved."""
+        rows = self._preview_rows
+        index = self.free._check(index)
+        if rows is None or self.display == "free" or self.cached(index) is not None:
+            return None
+        with self._lock:
+            d = self._weights(index)
+        _, neutral, basis = rows
+        return neutral + (d @ basis).reshape(neutral.shape)
+
+    def _weights(self, index: int) -> np.ndarray:
+        """Frame ``index``'s weights, solved once (the caller holds the lock)."""
+        d = self.weights[index]
+        if not np.isfinite(d).all():
+            d = self.weights[index] = self.solver.weights(self.poses[index])
+        return d
+
     def _rig_frame(self, index: int) -> np.ndarray:
         X = self.cache.get(index)
         if X is None:
             with self._lock:
                 X = self.cache.get(index)
                 if X is None:
-                    d = self.solver.weights(self.poses[index])
+                    d = self._weights(index)
                     X = self.rig.evaluate(d)
                     X.setflags(write=False)
-                    self.weights[index] = d
                     if self.want_normals and index not in self.normals:
                         src = self.free.frame_normals(index)
                         pair = (self._target_normals(X).astype(np.float32),

@@ -77,6 +77,7 @@ class Scene(QtCore.QObject):
         playback.frameDrawn.connect(lambda i: self._render_waiting_source())
         # while the target previews a frame, the source view keeps its proxy too (full frames together)
         playback.previewDrawn.connect(lambda i: left.hold_full(True))
+        playback.previewDrawn.connect(lambda i: self._render_waiting_source())   # rig mode's comes later
         playback.frameDrawn.connect(lambda i: left.hold_full(False))
         playback.previewEnded.connect(lambda: left.hold_full(False))
         ev = state.events

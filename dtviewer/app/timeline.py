@@ -15,7 +15,10 @@ points in place (``MeshView.set_points``: no actor is rebuilt).  A big target (o
 interaction proxy) previews an uncached frame at once: a small transfer onto the proxy
 (:mod:`dtviewer.core.proxy_transfer`, built on a worker once per session and proxy) gives its
 approximation in milliseconds, drawn on the proxy (``MeshView.set_preview``) until the full frame
-replaces it; the frame label says "(preview)".  While the slider is held the background pass waits.
+replaces it; the frame label says "(preview)".  In rig mode the preview comes from the worker: the
+frame's weights solved exactly and applied to the proxy's rows of the rig
+(:meth:`dtviewer.app.rig_session.RigSession.preview_frame`), drawn the same way before the full
+frame is evaluated.  While the slider is held the background pass waits.
 
 :class:`TimelinePanel` is the dock: slider over the poses (its first stop is the source
 reference), play/pause, loop, frames per second, step buttons, the frame's name, the cache
@@ -213,13 +216,17 @@ class PlaybackController(QtCore.QObject):
         """Request the deferred full frame of the previewed pose (the slider rested or was released)."""
         self._settle.stop()
         if self._deferred and self.loop is not None and self.wanted is not None and self.wanted >= 0:
-            self.loop.request(self.wanted)
+            self.loop.request(self.wanted, preview=self.worker_previews() and self.preview != self.wanted)
         self._deferred = False
 
     # -- the proxy-level preview ----------------------------------------------------
     def _want_proxy_transfer(self) -> None:
-        """Build the session's transfer onto the view's proxy when both exist (once per pair)."""
+        """Build the session's transfer onto the view's proxy when both exist (once per pair); a rig
+        session previews at the proxy's vertices, which it is given."""
         s, px = self.session, self.view.proxy
+        if s is not None and hasattr(s, "set_preview_proxy"):
+            s.set_preview_proxy(px.vertex_map if px is not None and px.n_full == s.target.n_vertices else None)
+            return
         if (s is None or px is None or not hasattr(s, "proxy_transfer_iter") or px.n_full != s.target.n_vertices
                 or s.has_proxy_transfer(px) or self._proxy_for == (s, px)):
             return
@@ -238,6 +245,22 @@ class PlaybackController(QtCore.QObject):
         s = self.session
         return (self.previews and s is not None and self.view.proxy is not None
                 and getattr(s, "has_proxy_transfer", lambda p: False)(self.view.proxy))
+
+    def worker_previews(self) -> bool:
+        """Whether the worker previews uncached frames now (rig mode with the view's proxy)."""
+        s = self.session
+        return self.previews and s is not None and getattr(s, "has_preview", lambda: False)()
+
+    def _previewed(self, index: int, points) -> bool:
+        """Draw ``points`` (at the proxy's vertices) as pose ``index``'s preview; False when not drawn."""
+        if not self.view.set_preview(points):
+            return False
+        self.preview = int(index)
+        self.previewed.append(int(index))
+        if len(self.previewed) > 10000:
+            del self.previewed[:5000]
+        self.previewDrawn.emit(int(index))
+        return True
 
     def _end_preview(self) -> None:
         if self.preview is not None:
@@ -271,12 +294,7 @@ class PlaybackController(QtCore.QObject):
             return True
         if self.preview_ready():
             # drawn before the request: the worker's solve does not compete with it for the interpreter
-            if self.view.set_preview(self.session.proxy_frame(index)):
-                self.preview = int(index)
-                self.previewed.append(int(index))
-                if len(self.previewed) > 10000:
-                    del self.previewed[:5000]
-                self.previewDrawn.emit(int(index))
+            if self._previewed(index, self.session.proxy_frame(index)):
                 if self.scrubbing:
                     # held: solved once the slider rests (or at the release), so the frame the
                     # drag stops on is not queued behind the solve of one it passed
@@ -284,9 +302,16 @@ class PlaybackController(QtCore.QObject):
                     self._deferred = True
                     self._settle.start(SCRUB_SETTLE_MS)
                     return False
+        worker_preview = self.worker_previews()
+        if worker_preview and self.scrubbing:
+            # rig mode, held: the worker's preview now, the full frame once the slider rests
+            self.loop.request(index, preview_only=True)
+            self._deferred = True
+            self._settle.start(SCRUB_SETTLE_MS)
+            return False
         self._deferred = False
         self._settle.stop()
-        self.loop.request(index)
+        self.loop.request(index, preview=worker_preview)
         return False
 
     def cancel_wanted(self) -> None:
@@ -337,6 +362,12 @@ class PlaybackController(QtCore.QObject):
             if self.loop is None or not self.loop.is_latest(rid) or index != self.wanted:
                 return                              # stale: a newer request exists
             self._draw(index, X)
+        elif kind == "preview":
+            _, rid, index, P = item
+            if (self.loop is None or not self.loop.is_latest(rid) or index != self.wanted or self.shown == index
+                    or not self.previews):
+                return
+            self._previewed(index, P)
         elif kind == "cache":
             p = item[1]
             self.cacheProgress.emit(p.done, p.total)
