@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import sys
 import time
+from pathlib import Path
 from typing import Any
 
 from dtviewer.core.atomic import json_text
@@ -15,6 +16,19 @@ from . import _calls
 
 class InputError(DtviewerError):
     """Bad command-line input: exit code 2 with this message."""
+
+
+def output_argument(text: str) -> Path | None:
+    """The ``type`` of ``-o/--output``: the path; None for the empty string, which ``Path`` makes
+    ``.`` (a run would write into the current folder): :func:`require_output` refuses it."""
+    return Path(text) if text else None
+
+
+def require_output(args, what: str = "an output folder") -> Path:
+    """``args.output``, or :class:`InputError` for an empty ``-o``."""
+    if args.output is None:
+        raise InputError(f"-o/--output is empty; give {what} (-o . for the current folder)")
+    return args.output
 
 
 def report_error(exc: BaseException, context: str | None = None) -> int:

@@ -7,7 +7,7 @@ import os
 import sys
 from pathlib import Path
 
-from ._common import InputError, ProgressBar, print_json
+from ._common import InputError, ProgressBar, output_argument, print_json, require_output
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -17,7 +17,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                     "character), each character factorized once per worker, outputs in "
                     "OUTDIR/<character>/<clip>/ with their manifests. A rerun skips finished pairs.")
     p.add_argument("job", type=Path, help="the job file (TOML): characters, clips, options")
-    p.add_argument("-o", "--output", required=True, type=Path, help="output folder")
+    p.add_argument("-o", "--output", required=True, type=output_argument, help="output folder")
     p.add_argument("--workers", type=int, default=None,
                    help="local process pool size (default: the machine's cores)")
     p.add_argument("--scheduler", default=None, metavar="ADDRESS",
@@ -45,6 +45,7 @@ def _line(bar: ProgressBar, text: str) -> None:
 def run(args) -> int:
     from dtviewer.core.batch import DaskExecutor, LocalExecutor, batch_iter, check_output_folder, load_job, plan
 
+    require_output(args)
     if args.workers is not None and args.workers < 1:
         raise InputError(f"--workers {args.workers}: must be at least 1")
     address = args.scheduler or os.environ.get("DASK_SCHEDULER_ADDRESS") or None

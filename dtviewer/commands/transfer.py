@@ -7,7 +7,7 @@ import sys
 from pathlib import Path
 
 from . import _subspace
-from ._common import InputError, drive, drive_phases, print_json
+from ._common import InputError, drive, drive_phases, output_argument, print_json, require_output
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -19,7 +19,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--target", required=True, type=Path, help="target reference mesh")
     p.add_argument("--poses", required=True, nargs="+",
                    help="source poses: files, a folder, a glob, or an .npz of (frames, n, 3)")
-    p.add_argument("-o", "--output", required=True, type=Path, help="output folder")
+    p.add_argument("-o", "--output", required=True, type=output_argument, help="output folder")
     p.add_argument("--correspondence", type=Path, help="triangle map from `dtviewer correspond` (.npz)")
     p.add_argument("--markers", type=Path,
                    help="marker pairs (.cons/.json): without --correspondence, compute the triangle map "
@@ -188,6 +188,7 @@ def run(args) -> int:
     from dtviewer.core.transfer import Transfer, TransferError, parse_anchor
     from dtviewer.core.transfer_export import export_transfer_iter
 
+    require_output(args)
     fmt = args.format.lower()
     if fmt not in export.FORMATS:
         raise InputError(f"--format {args.format!r}: choose one of {', '.join(export.FORMATS)}")
