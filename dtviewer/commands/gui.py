@@ -145,6 +145,28 @@ def display_problem() -> str | None:
     return f"cannot connect to the X server DISPLAY={display}" if failed else None
 
 
+def quiet_toolkits() -> None:
+    """A ``--screenshot`` run's stderr holds dtviewer's lines only: Qt's warnings and notes (the
+    offscreen platform's "This plugin does not support propagateSizeHints()") and VTK's warnings
+    (no X server for its render window) are dropped; their errors are still shown, one line each."""
+    import sys
+
+    from PySide6 import QtCore
+
+    shown = (QtCore.QtMsgType.QtCriticalMsg, QtCore.QtMsgType.QtFatalMsg)
+
+    def handler(mode, context, message):
+        if mode in shown:
+            sys.stderr.write(f"dtviewer: qt: {' '.join(str(message).split())}\n")
+
+    QtCore.qInstallMessageHandler(handler)
+    try:
+        from vtkmodules.vtkCommonCore import vtkLogger
+    except ImportError:
+        return
+    vtkLogger.SetStderrVerbosity(vtkLogger.VERBOSITY_ERROR)
+
+
 def run(args) -> int:
     import os
     import sys
@@ -165,6 +187,8 @@ def run(args) -> int:
     os.environ.setdefault("QT_API", "pyside6")
     from PySide6 import QtWidgets
 
+    if args.screenshot is not None:
+        quiet_toolkits()
     from dtviewer.app.main_window import MainWindow
 
     app = QtWidgets.QApplication.instance() or QtWidgets.QApplication(sys.argv[:1])
