@@ -42,8 +42,10 @@ TRANSFERRED = " (transferred onto the target)"
 #: ... and for one whose full frame is being solved while its approximation is drawn (a big target)
 PREVIEWED = (" (preview: an approximation drawn on the target's interaction proxy while its transfer "
              "is solved)")
-#: ... and for one whose transfer failed: what the target view shows instead
+#: ... for one whose transfer failed: what the target view shows instead
 UNSOLVED = " could not be transferred ({failure}): the target view shows {shows}, not this pose"
+#: ... and for one whose transfer is not drawn yet (being solved, or factorized after an edit)
+SOLVING = " (being transferred: the target view shows {shows} until it is drawn)"
 
 
 class MainWindow(Handlers, FitsTheScreen, QtWidgets.QMainWindow):
@@ -282,10 +284,16 @@ class MainWindow(Handlers, FitsTheScreen, QtWidgets.QMainWindow):
                 # said until the full frame is drawn (_pose_status_follows)
                 self.statusBar().showMessage(f"{st.poses.label(index)}{PREVIEWED}")
                 return
+            if st.correspondence is not None and self.playback.active and self.playback.shown != index:
+                self._solving = st.poses.label(index) + SOLVING.format(shows=self.playback.shows_text())
+                self.statusBar().showMessage(self._solving)
+                return                                  # until the frame is drawn (_pose_status_follows)
             how = TRANSFERRED if st.correspondence is not None else \
                 " (out of date: solve again to transfer it)" if st.status("correspondence") == "stale" else \
                 " (solve the correspondence to transfer it)"
             self.statusBar().showMessage(f"{st.poses.label(index)}{how}", 5000)
+
+    _solving = None                      # the status line said last of a pose being transferred
 
     def _pose_status_follows(self) -> None:
         """The target view drew the shown pose's preview or full frame, or took the preview off: the
@@ -298,7 +306,7 @@ class MainWindow(Handlers, FitsTheScreen, QtWidgets.QMainWindow):
         if pb.unsolved == index and st.correspondence is not None:
             self.statusBar().showMessage(label + UNSOLVED.format(failure=pb.failure, shows=pb.shows_text()))
             return                       # said until the pose or the inputs change
-        if self.statusBar().currentMessage() not in (label + PREVIEWED, label + TRANSFERRED):
+        if self.statusBar().currentMessage() not in (label + PREVIEWED, label + TRANSFERRED, self._solving):
             return                       # another message (or none): nothing about this pose to correct
         if pb.preview == index:
             self.statusBar().showMessage(label + PREVIEWED)

@@ -455,6 +455,9 @@ class PlaybackController(QtCore.QObject):
 PREVIEW_SUFFIX = " (preview)"
 #: the frame label's ending for a pose whose transfer failed, naming what the target view shows instead
 FAILED_SUFFIX = " (failed: {shows} shown)"
+#: ... and for one still being solved (or factorized, after an edit) after WAITING_MS
+WAITING_SUFFIX = " (solving: {shows} shown)"
+WAITING_MS = 300
 PREVIEW_TIP = ("preview: a coarse approximation of this frame, transferred onto the target's interaction "
                "proxy while its full transfer is solved; the full frame replaces it as soon as it is "
                "solved, and only the full frame is exported, cached or picked on")
@@ -546,6 +549,13 @@ class TimelinePanel(ReportsFailures, QtWidgets.QWidget):
         layout.addLayout(row)
         layout.addLayout(row2)
 
+        # a frame not drawn WAITING_MS after it was asked for is said to be solving (not at once: a
+        # frame solved in milliseconds does not make the label flicker)
+        self._waiting = QtCore.QTimer(self)
+        self._waiting.setSingleShot(True)
+        self._waiting.timeout.connect(self._still_waiting)
+        self._wait_index: int | None = None
+        self._waited: int | None = None
         self.timer = QtCore.QTimer(self)
         self.timer.setTimerType(Qt.TimerType.PreciseTimer)
         self.timer.timeout.connect(self._tick)
@@ -639,6 +649,7 @@ class TimelinePanel(ReportsFailures, QtWidgets.QWidget):
             self.info.setText("solve the correspondence to transfer the poses")
         else:
             self.info.setText("")
+        self.sync(self.current())                  # the label: the frame shown may be from before the change
 
     def _session_ready(self) -> None:
         s = self.playback.session
@@ -688,6 +699,25 @@ class TimelinePanel(ReportsFailures, QtWidgets.QWidget):
             self.frame_label.setText(self.frame_label.text() + FAILED_SUFFIX.format(shows=pb.shows_text(True)))
             self.frame_label.setToolTip(f"this frame's transfer could not be solved ({pb.failure}); the target "
                                         f"view shows {pb.shows_text()}, not this frame")
+        waiting = (index >= 0 and st.correspondence is not None and pb.active and pb.shown != index
+                   and pb.preview != index and pb.unsolved != index)
+        if not waiting:
+            self._waiting.stop()
+            self._wait_index = self._waited = None
+        elif self._waited == index:
+            self.frame_label.setText(self.frame_label.text() + WAITING_SUFFIX.format(shows=pb.shows_text(True)))
+            self.frame_label.setToolTip(
+                "this frame's transfer is being " + ("solved" if pb.session is not None else
+                                                     "factorized (the inputs changed)")
+                + f"; until it is drawn the target view shows {pb.shows_text()}, not this frame")
+        elif self._wait_index != index or not self._waiting.isActive():
+            self._wait_index, self._waited = index, None
+            self._waiting.start(WAITING_MS)
+
+    def _still_waiting(self) -> None:
+        if self._wait_index == self.current():
+            self._waited = self._wait_index
+            self.sync(self.current())
 
     def _frame_failed(self, index: int) -> None:
         """The shown pose's transfer failed: the label says so (and what is shown), and playback
