@@ -9,7 +9,12 @@ atomically shortly after an edit, only while there are unsaved changes: an untou
 demo just opened, a project just loaded) writes none.  It is removed on a clean save or close.
 When it is still there at start-up, :mod:`dtviewer.app.session` works out what can be recovered
 (the whole session, or only the markers and pins onto the very meshes they were made for) and the
-window asks.  ``--screenshot`` runs use neither file (:class:`Autosave` and :class:`RecentFiles`
+window asks.  An :class:`Autosave` deletes or overwrites only the file it wrote itself, or one
+whose work the user restored (:meth:`Autosave.adopt`): a previous session's autosave that was not
+restored (a file missing or changed, a failed restore, no offer) is *held* at this session's first
+autosave (renamed ``session-autosave-held-<time>.json``), never removed by this session's saves or
+clean exit, offered again at the next start, and removed only once restored or discarded by the
+user (:meth:`Autosave.discard`).  ``--screenshot`` runs use neither file (:class:`Autosave` and :class:`RecentFiles`
 with ``enabled=False``).
 """
 
@@ -40,6 +45,7 @@ class Autosave:
         self.enabled = enabled
         self.folder = Path(folder) if folder is not None else state_dir()
         self.path = self.folder / "session-autosave.json"
+        self._mine = False      # the file at self.path holds this session's work (written or adopted)
 
     def write(self, state: AppState) -> Path | None:
         """Save ``state``'s inputs; removes the file when there is nothing unsaved to recover."""
@@ -63,18 +69,62 @@ class Autosave:
                 "pins": [p.to_dict() for p in state.pins],
                 "transfer": state.transfer_settings.to_dict(),
                 "view": {k: v for k, v in state.view.to_dict().items() if k != "cameras"}}
+        if not self._mine:
+            self._hold_previous()
         try:
             atomic_write_json(self.path, data)
         except (OSError, OutputError):
             return None  # autosave must never get in the way
+        self._mine = True
         return self.path
 
+    def held(self) -> list[Path]:
+        """The held autosaves (see the module docstring), newest first."""
+        return sorted(self.folder.glob("session-autosave-held-*.json"), reverse=True)
+
     def read(self) -> dict | None:
-        """The saved record (``markers`` as :class:`Marker` list), or None if absent/unreadable."""
+        """The record to offer: the session's autosave, else the newest held one (``markers`` as
+        :class:`Marker` list, ``file`` the file it was read from), or None if absent/unreadable."""
         if not self.enabled:
             return None
+        for path in [self.path] + self.held():
+            data = self._read(path)
+            if data is not None:
+                data["file"] = str(path)
+                return data
+        return None
+
+    def _hold_previous(self) -> None:
+        """A previous session's autosave, not restored: out of this session's way, kept."""
+        if self.path.exists():
+            try:
+                self.path.replace(self.folder / f"session-autosave-held-{time.time_ns():020d}.json")
+            except OSError:
+                pass
+
+    def adopt(self, record: dict, state: AppState) -> None:
+        """``record``'s work was restored into ``state``: its file is this session's autosave now."""
+        if not self.enabled:
+            return
+        if Path(record.get("file") or "") == self.path:
+            self._mine = True
+        else:
+            self.write(state)          # the restored work is autosaved before its held file goes
+            self.discard(record)
+
+    def discard(self, record: dict) -> None:
+        """Remove ``record``'s file: the user chose not to restore it."""
+        path = Path(record.get("file") or "")
+        if not self.enabled or path.parent != self.folder:
+            return
         try:
-            data = json.loads(self.path.read_text(encoding="utf-8"))
+            path.unlink()
+        except OSError:
+            pass
+
+    def _read(self, path: Path) -> dict | None:
+        try:
+            data = json.loads(path.read_text(encoding="utf-8"))
             if data.get("format") != AUTOSAVE_FORMAT or data.get("version") != AUTOSAVE_VERSION:
                 return None
             data["markers"] = [Marker(int(m["id"]), int(m["source"]), int(m["target"]),
@@ -86,7 +136,9 @@ class Autosave:
         return data if data["markers"] or data["pins"] else None
 
     def clear(self) -> None:
-        if not self.enabled:
+        """Remove this session's autosave (saved, or a clean exit); a previous session's autosave
+        that was not restored stays."""
+        if not self.enabled or not self._mine:
             return
         try:
             self.path.unlink()

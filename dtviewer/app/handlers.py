@@ -444,16 +444,18 @@ class Handlers:
             return False
         B = QtWidgets.QMessageBox.StandardButton
         if plan.missing:
-            QtWidgets.QMessageBox.warning(self, "Recover unsaved work", plan.text + "\nThe autosave is kept.")
+            QtWidgets.QMessageBox.warning(self, "Recover unsaved work", plan.text + "\nThe autosave is kept: it "
+                                          "is offered again at the next start.")
             return False
         answer = QtWidgets.QMessageBox.question(self, "Recover unsaved work", plan.text, B.Yes | B.No)
         if answer != B.Yes:
-            self.autosave.clear()
+            self.autosave.discard(plan.record)
             return False
         ok = bool(self.guard("Recover", lambda: self._run(session.apply_recovery, plan) or True))
         if ok:
             self.user_session = True
-        return ok
+            self.autosave.adopt(plan.record, self.state)
+        return ok                     # not restored: the autosave is kept for the next start
 
     def maybe_save(self, why: str = "closing") -> bool:
         """Ask to save unsaved changes; False when the user cancels."""

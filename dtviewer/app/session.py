@@ -206,6 +206,8 @@ class RecoveryPlan:
     text: str
     replaces: list[str] = field(default_factory=list)
     missing: list[str] = field(default_factory=list)
+    changed: list[str] = field(default_factory=list)    # sides whose file changed (same vertex count)
+    loaded: tuple | None = None     # (source, target, poses, origin) read from the files for the plan
 
 
 def _describe(record: dict) -> str:
@@ -245,20 +247,60 @@ def recovery_plan(record: dict | None, state: AppState, user_session: bool) -> R
         missing.append("a mesh that came from no file")
     replaces = [f"the {s} {state.mesh(s).name}" for s in SIDES if user_session and state.mesh(s) is not None]
     text = f"{head}, on {_describe(record) or 'meshes from no file'}.\n\n"
+    loaded, changed, notes = None, [], []
+    if not missing:
+        # the files as they are now, compared with the content the markers were made on
+        try:
+            loaded = _recorded_inputs(record)
+        except (DtviewerError, OSError) as exc:
+            missing.append(f"its files cannot be read now ({exc})")
+    if loaded is not None:
+        for side, mesh in zip(SIDES, loaded[:2]):
+            want = record.get(f"{side}_hash")
+            if mesh is None or not want or mesh_fingerprint(mesh) == want:
+                continue
+            n_then = record.get(f"n_{side}")
+            name = Path(record[side]).name
+            if n_then is not None and int(n_then) == mesh.n_vertices and \
+                    all(m.vertex(side) < mesh.n_vertices for m in record["markers"]):
+                changed.append(side)
+                notes.append(f"the {side} file {name} changed since the session was autosaved (it still has "
+                             f"{mesh.n_vertices} vertices)")
+            else:
+                missing.append(f"the {side} file {name} changed since the session was autosaved "
+                               f"({mesh.n_vertices} vertices now, {n_then} then), so the markers' vertex "
+                               "numbers do not fit it")
     if missing:
         text += "It cannot be restored: " + "; ".join(f"{m} is missing" if m.startswith("/") else m
                                                       for m in missing) + "."
         return RecoveryPlan("session", record, text, replaces, missing)
+    if changed:
+        text += ("; ".join(notes).capitalize() + ". The markers and pins are vertex numbers: they can be restored onto "
+                 "the file as it is now, but check that they still sit where they should.\n\n")
     text += "Restore that session (meshes, poses, markers, pins, view settings)?"
     if replaces:
         text += " It replaces " + " and ".join(replaces) + " loaded now; Undo brings them back."
-    return RecoveryPlan("session", record, text, replaces)
+    return RecoveryPlan("session", record, text, replaces, changed=changed, loaded=loaded)
+
+
+def _recorded_inputs(rec: dict) -> tuple:
+    """The autosaved session's meshes and poses read from their files: (source, target, poses, origin)."""
+    from dtviewer.core.meshio import load_poses as read_poses
+
+    source = _load_mesh(rec["source"])[0] if rec.get("source") else None
+    target = _load_mesh(rec["target"])[0] if rec.get("target") else None
+    poses = read_poses(rec["poses"], source) if rec.get("poses") and source is not None else None
+    origin = None
+    k = rec.get("source_pose")
+    if k is not None and poses is not None and 0 <= int(k) < len(poses):
+        origin = (int(k), Path(rec["source"]))
+        source = pose_reference(source, poses, int(k))
+    return source, target, poses, origin
 
 
 def apply_recovery(state: AppState, plan: RecoveryPlan) -> tuple[str, list[str]]:
     """Restore what ``plan`` says, as one undo step; the restored session is unsaved (dirty)."""
     from dtviewer.core.markers import Markers
-    from dtviewer.core.meshio import load_poses as read_poses
 
     rec = plan.record
     if plan.missing:
@@ -266,19 +308,16 @@ def apply_recovery(state: AppState, plan: RecoveryPlan) -> tuple[str, list[str]]
     new = state.session()
     notes: list[str] = []
     if plan.scope == "session":
-        source = _load_mesh(rec["source"])[0] if rec.get("source") else None
-        target = _load_mesh(rec["target"])[0] if rec.get("target") else None
-        poses = read_poses(rec["poses"], source) if rec.get("poses") and source is not None else None
-        origin = None
-        k = rec.get("source_pose")
-        if k is not None and poses is not None and 0 <= int(k) < len(poses):
-            origin = (int(k), Path(rec["source"]))
-            source = pose_reference(source, poses, int(k))
+        source, target, poses, origin = plan.loaded if plan.loaded is not None else _recorded_inputs(rec)
         for side, mesh in (("source", source), ("target", target)):
             want = rec.get(f"{side}_hash")
             if mesh is not None and want and mesh_fingerprint(mesh) != want:
-                raise SessionError(f"{rec[side]}: the file changed since the session was autosaved; the "
-                                   f"markers were made for its earlier content, so nothing was restored.")
+                if side not in plan.changed:
+                    raise SessionError(f"{rec[side]}: the file changed since the session was autosaved; the "
+                                       f"markers were made for its earlier content, so nothing was restored.")
+                notes.append(f"{rec[side]} changed since the session was autosaved: the markers and pins "
+                             "were restored by vertex number onto it as it is now; check that they still sit "
+                             "where they should")
         new = Session(source, target, poses, list(rec.get("poses") or []) if poses is not None else [], origin)
     if new.source is not None and new.target is not None:
         pairs = np.array([[m.source, m.target] for m in rec["markers"]], np.int64).reshape(-1, 2)

@@ -1,0 +1,128 @@
+"""Crash recovery when a mesh file changed on disk since the autosave: the markers (vertex numbers)
+are offered onto the file as it is now when its vertex count is the same, saying it changed; an
+autosave that cannot be restored is kept through the next session (its own autosaves, its clean
+exit) until the user restores or discards it."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from PySide6 import QtWidgets
+
+pytestmark = pytest.mark.gui
+
+
+def write_meshes(folder, target_vertices=None):
+    from dtviewer.core.meshio import write_obj
+    from dtviewer.demos import load_demo
+
+    scene = load_demo("creature")
+    write_obj(folder / "src.obj", scene.source.vertices, scene.source.faces)
+    write_obj(folder / "tgt.obj", scene.target.vertices if target_vertices is None else target_vertices,
+              scene.target.faces)
+    return scene
+
+
+def crashed_session(folder, state_dir, qtbot):
+    """A window that loads the files, places markers and a pin, is autosaved, then "crashes" (its
+    autosave timer stopped, never shut down). Returns the window and the markers it made."""
+    from dtviewer.app.main_window import MainWindow
+
+    win = MainWindow(state_dir=state_dir)
+    win.ask_on_close = False
+    win.load_source(folder / "src.obj")
+    win.load_target(folder / "tgt.obj")
+    st = win.state
+    st.add_marker(10, 20, "a")
+    st.add_marker(30, 40)
+    st.add_marker(50, 60, "c")
+    st.pins.add(7)
+    qtbot.waitUntil(lambda: win.autosave.path.exists(), timeout=5000)
+    win._autosave_timer.stop()
+    return win, [(m.source, m.target, m.name) for m in st.markers]
+
+
+def new_window(state_dir):
+    from dtviewer.app.main_window import MainWindow
+
+    win = MainWindow(state_dir=state_dir)
+    win.ask_on_close = False
+    return win
+
+
+def close(qapp, *windows):
+    for w in windows:
+        w._autosave_timer.stop()
+        w.shutdown()
+        w.deleteLater()
+    qapp.processEvents()
+
+
+def test_a_changed_mesh_file_with_the_same_vertices_gets_its_markers_back_saying_so(qapp, qtbot, tmp_path,
+                                                                                   dialogs):
+    from dtviewer.core.meshio import load_mesh
+
+    scene = write_meshes(tmp_path)
+    state_dir = tmp_path / "state"
+    first, made = crashed_session(tmp_path, state_dir, qtbot)
+    moved = scene.target.vertices.copy()
+    moved[0] += 0.125                          # the target file is edited: one vertex moved
+    write_meshes(tmp_path, moved)
+    second = new_window(state_dir)
+    try:
+        dialogs.answer = QtWidgets.QMessageBox.StandardButton.Yes
+        assert second.offer_recovery(), (dialogs.warnings, second.errors)
+        asked = dialogs.questions[-1]
+        assert ("The target file tgt.obj changed since the session was autosaved (it still has "
+                f"{scene.target.n_vertices} vertices)") in asked
+        assert "check that they still sit where they should" in asked
+        st = second.state
+        assert [(m.source, m.target, m.name) for m in st.markers] == made and st.pins.vertices() == [7]
+        np.testing.assert_array_equal(st.target.vertices, load_mesh(tmp_path / "tgt.obj").vertices)
+        said = second.statusBar().currentMessage()
+        assert said.startswith("recovered the session: 3 markers and 1 pin") and \
+            "tgt.obj changed since the session was autosaved: the markers and pins were restored by vertex " \
+            "number onto it as it is now" in said
+        assert st.dirty and second.errors == []
+    finally:
+        close(qapp, first, second)
+
+
+def test_an_autosave_that_cannot_be_restored_is_kept_until_the_user_discards_it(qapp, qtbot, tmp_path, dialogs):
+    from dtviewer.core.meshio import write_obj
+
+    scene = write_meshes(tmp_path)
+    state_dir = tmp_path / "state"
+    first, made = crashed_session(tmp_path, state_dir, qtbot)
+    # the target file now holds another mesh (the source's): the markers' numbers mean nothing on it
+    assert scene.source.n_vertices != scene.target.n_vertices
+    write_obj(tmp_path / "tgt.obj", scene.source.vertices, scene.source.faces)
+    second = new_window(state_dir)
+    try:
+        assert not second.offer_recovery()
+        title, text = dialogs.warnings[-1]
+        assert title == "Recover unsaved work"
+        assert (f"the target file tgt.obj changed since the session was autosaved ({scene.source.n_vertices} vertices now, "
+                f"{scene.target.n_vertices} then)") in text and "offered again at the next start" in text
+        # this session works, is autosaved, saves and exits cleanly: the old work is still there
+        second.open_demo("creature")
+        second.state.rename_marker(second.state.markers[0].id, "renamed")
+        qtbot.waitUntil(lambda: "renamed" in [m.name for m in (second.autosave.read() or {}).get("markers", [])],
+                        timeout=5000)      # this session's own autosave
+        second.save_project(tmp_path / "new.dtvproj")
+        close(qapp, second)
+        assert not second.autosave.path.exists() and len(second.autosave.held()) == 1
+        third = new_window(state_dir)
+        n = len(dialogs.warnings)
+        assert not third.offer_recovery()
+        assert f"{len(made)} markers and 1 pin" in dialogs.warnings[n][1]
+        # the file comes back: the work is offered and, this time, discarded by the user
+        write_meshes(tmp_path)
+        dialogs.answer = QtWidgets.QMessageBox.StandardButton.No
+        fourth = new_window(state_dir)
+        assert not fourth.offer_recovery()
+        assert f"{len(made)} markers and 1 pin" in dialogs.questions[-1]
+        assert fourth.autosave.read() is None and sorted(p.name for p in state_dir.iterdir()) == ["recent.json"]
+        close(qapp, third, fourth)
+    finally:
+        close(qapp, first)
