@@ -69,3 +69,20 @@ def refuse_inputs(outputs: Iterable[str | os.PathLike], inputs: Iterable[tuple[s
             same = "" if os.path.abspath(out) == os.path.abspath(path) else f" ({path})"
             raise error(f"{out}: is an input of this run (the {role}{same}), which an output would replace; "
                         f"{fix}.")
+
+
+def export_inputs(source=None, target=None, correspondence=None, source_paths=None, inputs=()
+                  ) -> list[tuple[str, str | os.PathLike | None]]:
+    """``(role, path)`` of an export's inputs from what its manifest records (the source and target
+    references, the correspondence, each frame's source pose), and ``inputs`` (more pairs: a rig,
+    markers)."""
+    found = [("source", source), ("target", target), ("correspondence", correspondence)]
+    found += [("poses", p) for p in source_paths or ()]
+    return found + list(inputs)
+
+
+def refuse_export_inputs(folder: str | os.PathLike, names: Iterable[str], inputs, error: type[DtviewerError]) -> None:
+    """:func:`refuse_inputs` for an export of ``names`` (its manifest included) into ``folder``."""
+    folder = Path(folder)
+    refuse_inputs([folder / n for n in [*names, "manifest.json"]], inputs, fix="choose another output folder",
+                  error=error)

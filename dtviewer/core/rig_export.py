@@ -33,6 +33,7 @@ import numpy as np
 
 from . import export
 from .atomic import StagedOutput, atomic_write, check_storable
+from .inputs import export_inputs, refuse_export_inputs
 from .names import text_name
 from .progress import Progress, Work
 from .subspace import TargetBasis, weights_csv
@@ -121,7 +122,7 @@ def export_rig_sequence(outdir: str | os.PathLike | StagedOutput, target_faces: 
                         fit_error: tuple[np.ndarray, np.ndarray] | None = None,
                         source="", target="", correspondence=None, anchor: str = "centroid",
                         source_paths: Sequence | None = None, indices: Sequence[int] | None = None,
-                        manifest_extra: dict | None = None) -> Work[list[Path]]:
+                        manifest_extra: dict | None = None, inputs: Sequence[tuple] = ()) -> Work[list[Path]]:
     """Write a rig-mode result into ``outdir`` (see the module docstring); a generator.
 
     Parameters
@@ -136,7 +137,8 @@ def export_rig_sequence(outdir: str | os.PathLike | StagedOutput, target_faces: 
     up_axis : the target's up axis, "y" or "z" (the GLBs turn their node, USD states it; the
         manifest records it)
     fit_error : optional ``(mean_pct, max_pct)``, each (frames,): also write ``fit-error.csv``
-    source, target, correspondence, anchor, source_paths, indices : what the manifest records
+    source, target, correspondence, anchor, source_paths, indices : what the manifest records; no
+        output may be one of these files (nor of ``inputs``, more ``(role, path)`` pairs: the rig)
     manifest_extra : more manifest keys (the rig's origin, the solve's options, ...)
 
     Yields :class:`Progress` (``phase "export"``) and returns the files written, meshes first and
@@ -172,6 +174,8 @@ def export_rig_sequence(outdir: str | os.PathLike | StagedOutput, target_faces: 
             raise export.ExportError(f"fit error must be two ({len(names)},) arrays")
         check_storable(np.stack(fit), f"{FIT_ERROR_FILE}: the fit error")    # no 'nan' rows in the CSV
     files = rig_output_names(names, fmt, fit_error=fit is not None)
+    refuse_export_inputs(outdir.folder if isinstance(outdir, StagedOutput) else outdir, files,
+                         export_inputs(source, target, correspondence, source_paths, inputs), export.ExportError)
     args = (target_faces, rig, W, V, names, fmt, normals, fps, (meters_per_unit, up_axis), name, fit, source, target,
             correspondence, anchor, source_paths, indices, manifest_extra)
     if isinstance(outdir, StagedOutput):
@@ -255,6 +259,13 @@ def solve_rig_export_iter(outdir: str | os.PathLike | StagedOutput, target, sour
 
     manifest = dict(manifest or {})
     indices = [int(i) for i in indices]
+    planned = solve_rig_planned_names(frame_names, fmt, fit=fit is not None, markers=markers is not None,
+                                      correspondence=correspondence is not None)
+    refuse_export_inputs(outdir.folder if isinstance(outdir, StagedOutput) else outdir, planned,   # before the solve
+                         export_inputs(manifest.get("source"), manifest.get("target"),
+                                       manifest.get("correspondence") if correspondence is None else None,
+                                       manifest.get("source_paths"), [("rig", getattr(rig, "path", None))]),
+                         export.ExportError)
     yield Progress("rig", 0, len(indices), "precomputing the rig's solve")
     kwargs = {} if unmatched_weight is None else {"unmatched_weight": unmatched_weight}
     solver = SubspaceTransfer(target, rig, pairs, source=source, objective=settings.objective,
@@ -265,8 +276,6 @@ def solve_rig_export_iter(outdir: str | os.PathLike | StagedOutput, target, sour
             manifest, extras)
     if isinstance(outdir, StagedOutput):
         return (yield from _solved_into(outdir, *args))
-    planned = solve_rig_planned_names(frame_names, fmt, fit=fit is not None, markers=markers is not None,
-                                      correspondence=correspondence is not None)
     with StagedOutput(outdir, planned, force=force, manifest=export.MANIFEST, error=export.ExportError) as out:
         return (yield from _solved_into(out, *args))
 

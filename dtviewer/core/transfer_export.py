@@ -30,6 +30,7 @@ import numpy as np
 
 from . import export
 from .atomic import StagedOutput
+from .inputs import export_inputs, refuse_export_inputs
 from .progress import Progress, Work
 
 MARKER_FILES = ("markers.json", "markers.cons")
@@ -74,7 +75,8 @@ def export_transfer_iter(out: str | os.PathLike | StagedOutput, target, poses: n
                          normals: bool = False, fps: float = 24.0, meters_per_unit: float = 1.0,
                          up_axis: str = "y", force: bool = False, markers=None, correspondence=None,
                          source="", target_path="", correspondence_path=None, anchor: str = "centroid",
-                         pins: Sequence[dict] = (), manifest_extra: dict | None = None) -> Work[TransferExport]:
+                         pins: Sequence[dict] = (), manifest_extra: dict | None = None,
+                         inputs: Sequence[tuple] = ()) -> Work[TransferExport]:
     """Solve ``poses`` onto ``target`` and export them into ``out``; a generator (cancel: ``close()``).
 
     Parameters
@@ -95,7 +97,8 @@ def export_transfer_iter(out: str | os.PathLike | StagedOutput, target, poses: n
         ``markers.cons``; correspondence : a :class:`~dtviewer.core.correspondence.Correspondence`
         to write as ``correspondence.npz`` (None: not written)
     source, target_path, correspondence_path, anchor, source_paths, pins, manifest_extra : what
-        the manifest records
+        the manifest records; no output may be one of these files (nor of ``inputs``, more
+        ``(role, path)`` pairs): :class:`~dtviewer.core.export.ExportError`, ``force`` or not
 
     Yields :class:`Progress` (``factorize`` when ``transfer`` is a generator, ``transfer`` per frame,
     ``export`` per file, ``extras``) and returns a :class:`TransferExport`.  Raises
@@ -113,6 +116,9 @@ def export_transfer_iter(out: str | os.PathLike | StagedOutput, target, poses: n
     up_axis = export.check_up_axis(str(folder), up_axis)
     extras = extra_names(markers is not None, correspondence is not None)
     planned = export.output_names(names, fmt) + extras
+    # the correspondence written here replaces the file it was read from, if that is the one: the same map
+    refuse_export_inputs(folder, planned, export_inputs(source, target_path, correspondence_path if correspondence
+                                                        is None else None, source_paths, inputs), export.ExportError)
     if fmt == "glb":   # before solving: a GLB holds at most 4 GiB
         export.check_glb_size(str(folder / planned[0]), target.n_vertices, target.n_faces, len(names), normals)
     if isinstance(out, StagedOutput):
