@@ -183,3 +183,16 @@ def test_random_valid_obj_files_read_as_written(tmp_path_factory, case):
         m = load_mesh(path, validate=False)
     np.testing.assert_array_equal(m.vertices, V)
     np.testing.assert_array_equal(m.faces, want_F)
+
+
+@pytest.mark.parametrize("end", ["\r", "\n", "\r\n"], ids=["CR", "LF", "CRLF"])
+@pytest.mark.parametrize("faces", [["f 1 2 3", "f 2 4 3"], ["f 1 2 4 3"]], ids=["triangles", "quad"])
+def test_any_line_end_reads_the_same(tmp_path, end, faces):
+    """Old Mac files end their lines with CR alone."""
+    path = tmp_path / "m.obj"
+    path.write_bytes(end.join(["# old", "v 0 0 0", "v 1 0 0", "v 0 1 0", "v 1 1 0"] + faces).encode() + end.encode())
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", MeshWarning)
+        m = load_mesh(path)
+    assert m.vertices.tolist() == [[0, 0, 0], [1, 0, 0], [0, 1, 0], [1, 1, 0]]
+    assert m.faces.tolist() == ([[0, 1, 2], [1, 3, 2]] if len(faces) == 2 else [[0, 1, 3], [3, 2, 0]])

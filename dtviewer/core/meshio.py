@@ -1217,11 +1217,13 @@ def _read_obj_fast(path: Path, known_faces: tuple[bytes, np.ndarray] | None = No
 
 
 def _parse_obj_text(data: bytes, known_faces: tuple[bytes, np.ndarray] | None = None):
-    """``(parse_obj_fast's result or None, the text the slow reader should read)``.  The plain
-    case is parsed as it is (the fast parser refuses everything :func:`clean_obj` changes, so the
+    """``(parse_obj_fast's result or None, the text the slow reader should read)``.  Lines may
+    end with LF, CRLF or (old Mac files) CR alone.  The plain case is parsed as it is (the fast parser refuses everything :func:`clean_obj` changes, so the
     cleaning is paid only by the files that need it)."""
     if data.startswith(b"\xef\xbb\xbf"):
         data = data[3:]
+    if b"\r" in data and b"\n" not in data:       # old Mac line ends (CR alone)
+        data = data.replace(b"\r", b"\n")
     fast = parse_obj_fast(data, known_faces)
     if fast is not None:
         return fast, data
