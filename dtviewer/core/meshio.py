@@ -540,13 +540,12 @@ def _gltf_buffer_file(path: Path, index: int, buffer: dict) -> tuple[Path, int |
 
 def _read_gltf_buffer(path: Path, uri: str, file: Path, length: int | None) -> bytes:
     """The first ``length`` bytes (all when None) of a buffer's file checked by
-    :func:`_gltf_buffer_file`, opened without waiting (a pipe put in its place since is refused,
-    not waited on)."""
+    :func:`_gltf_buffer_file` (what was opened is checked again: still a regular file, still as
+    long)."""
     import stat
 
     try:
-        fd = os.open(file, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0))
-        with os.fdopen(fd, "rb") as fh:
+        with open(file, "rb") as fh:
             info = os.fstat(fh.fileno())
             if not stat.S_ISREG(info.st_mode) or (length is not None and info.st_size < length):
                 raise OSError("changed since it was checked")
