@@ -121,7 +121,7 @@ class CorrespondencePanel(ReportsFailures, QtWidgets.QWidget):
 
         defaults = CorrespondenceParams()  # the widgets start at the core's documented defaults
         self.w_smooth = self._spin(defaults.w_smooth, 0.0, 1e3)
-        self.w_identity = self._spin(defaults.w_identity, 1e-6, 1e3, decimals=4)
+        self.w_identity = self._spin(defaults.w_identity, 1e-6, 1e3, decimals=6)
         self.map_threshold = self._spin(defaults.map_threshold, 0.001, 1.0, decimals=3)
         self.schedule = QtWidgets.QLineEdit(", ".join(f"{w:g}" for w in defaults.w_closest))
         self.schedule.setToolTip("closest-point weights w_C, one solve step each")
@@ -248,11 +248,21 @@ class CorrespondencePanel(ReportsFailures, QtWidgets.QWidget):
         current = self.state.correspondence_params.to_dict()
         on = self.decimate_big.isChecked()
         coarse_above = (current["coarse_above"] or self._coarse_above) if on else 0
+        same = tuple(current["w_closest"]) == steps
         return CorrespondenceParams(**{**current,
-                                       "w_smooth": self.w_smooth.value(), "w_identity": self.w_identity.value(),
-                                       "w_closest": steps or (1.0,),
-                                       "map_threshold": self.map_threshold.value(),
+                                       "w_smooth": self._value(self.w_smooth, current["w_smooth"]),
+                                       "w_identity": self._value(self.w_identity, current["w_identity"]),
+                                       "w_closest": current["w_closest"] if same else (steps or (1.0,)),
+                                       "map_threshold": self._value(self.map_threshold, current["map_threshold"]),
                                        "coarse_above": coarse_above}).validate()
+
+    @staticmethod
+    def _value(spin, model: float) -> float:
+        """The spin box's value, or the model's exact one while the box shows it (rounded to the
+        box's decimals): a setting the box cannot show exactly, such as a loaded correspondence's
+        w identity 0.00005, is kept unless the user edits the box."""
+        shown = min(max(round(float(model), spin.decimals()), spin.minimum()), spin.maximum())
+        return float(model) if abs(spin.value() - shown) <= 0.25 * 10 ** -spin.decimals() else spin.value()
 
     def _params_edited(self) -> None:
         """A parameter widget changed: the model's solve settings follow (the correspondence made
@@ -268,6 +278,9 @@ class CorrespondencePanel(ReportsFailures, QtWidgets.QWidget):
                 w.blockSignals(True)
                 w.setValue(v)
                 w.blockSignals(False)
+            # a value the box rounds is kept exactly (see _value): the tooltip gives it
+            w.setToolTip("" if self._value(w, v) == w.value() else
+                         f"{v:.10g} (shown rounded; kept exactly unless you edit it)")
         if p.coarse_above > 0:
             self._coarse_above = p.coarse_above
         if self.decimate_big.isChecked() != (p.coarse_above > 0):

@@ -1,0 +1,51 @@
+"""The Correspondence panel keeps the model's exact solve settings: a setting its spin boxes
+round (a correspondence made with ``--w-identity 0.00005 --w-smooth 1.23456``) is what Solve
+again uses, with no extra undo step, until the user edits that box."""
+
+from __future__ import annotations
+
+import pytest
+from PySide6 import QtCore, QtWidgets
+from PySide6.QtTest import QTest
+
+pytestmark = pytest.mark.gui
+
+
+def test_solve_again_uses_the_exact_settings_the_boxes_round_until_one_is_edited(window, qtbot, dialogs):
+    from dtviewer.core.correspondence import CorrespondenceParams
+
+    window.open_demo("creature")
+    st, panel = window.state, window.corr_panel
+    exact = CorrespondenceParams(w_smooth=1.23456, w_identity=0.00005, w_closest=(1.0, 10.0),
+                                 map_threshold=0.0123456)
+    st.set_correspondence_params(exact, undoable=False)     # as a loaded correspondence's
+    QtWidgets.QApplication.processEvents()
+    assert panel.w_smooth.text() == "1.235" and panel.map_threshold.text() == "0.012"
+    assert panel.w_identity.text() == "0.000050"
+    assert panel.w_smooth.toolTip() == "1.23456 (shown rounded; kept exactly unless you edit it)"
+    solved = []
+    panel.solved.connect(solved.append)
+    try:
+        steps = len(st.undo_stack._done)
+        qtbot.mouseClick(panel.solve_button, QtCore.Qt.MouseButton.LeftButton)
+        qtbot.waitUntil(lambda: not panel.running and len(solved) == 1, timeout=120000)
+        p = st.correspondence_params
+        assert (p.w_smooth, p.w_identity, p.map_threshold, tuple(p.w_closest)) == (1.23456, 0.00005, 0.0123456,
+                                                                                  (1.0, 10.0))
+        assert len(st.undo_stack._done) == steps                  # no "solve settings" step
+        made = solved[0].params
+        assert (made["w_smooth"], made["w_identity"], made["map_threshold"]) == (1.23456, 0.00005, 0.0123456)
+        assert st.correspondence is solved[0]
+        # the user edits w smooth: that one takes the typed value, the others stay exact
+        box = panel.w_smooth
+        box.setFocus()
+        box.selectAll()
+        QTest.keyClicks(box, "2.5")
+        QTest.keyClick(box, QtCore.Qt.Key.Key_Tab)
+        QtWidgets.QApplication.processEvents()
+        p = st.correspondence_params
+        assert (p.w_smooth, p.w_identity, p.map_threshold) == (2.5, 0.00005, 0.0123456)
+        assert st.status("correspondence") == "stale" and box.toolTip() == ""
+    finally:
+        panel.solved.disconnect(solved.append)
+        st.set_correspondence_params(CorrespondenceParams(), undoable=False)
