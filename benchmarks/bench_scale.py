@@ -78,12 +78,14 @@ def child(case: str, s: int, coarse_above: int | None = None, cholesky_split: bo
 
     def measure(name, fn):
         _reset_peak()
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         out = fn()
-        phases[name] = {"seconds": time.perf_counter() - t0, "peak_gib": _peak_gib()}
+        phases[name] = {"seconds": time.perf_counter() - t0, "peak_gib": _peak_gib(),
+                        "cpu_seconds": time.process_time() - c0}
+        phases[name]["start"] = (t0, c0)
         return out
 
-    stamps: list[tuple[float, int]] = []      # (time, step) of each progress report of the last drain
+    stamps: list[tuple[float, float, int]] = []   # (time, CPU time, step) of each report of the last drain
 
     def drain(gen):
         longest, last = 0.0, time.perf_counter()
@@ -92,11 +94,11 @@ def child(case: str, s: int, coarse_above: int | None = None, cholesky_split: bo
             try:
                 item = next(gen)
             except StopIteration as stop:
-                stamps.append((time.perf_counter(), -1))
+                stamps.append((time.perf_counter(), time.process_time(), -1))
                 return stop.value, longest
             assert isinstance(item, Progress)
             now = time.perf_counter()
-            stamps.append((now, item.done))
+            stamps.append((now, time.process_time(), item.done))
             longest, last = max(longest, now - last), now
             # how far a run got, should it be stopped: one line per progress report on stderr
             print(f"[{now - t_start:8.1f} s, peak {_peak_gib():.2f} GiB] {item.phase} {item.done}/{item.total} "
@@ -131,27 +133,29 @@ def child(case: str, s: int, coarse_above: int | None = None, cholesky_split: bo
         phases["correspond"]["longest_silence"] = gap_c
         T, gap = measure("factorize", lambda: drain(Transfer.prepare(tgt, corr.pairs, source=src)))
     phases["factorize"]["longest_silence"] = gap
-    phases["factorize"]["parts"] = factorize_parts(phases["factorize"]["seconds"], stamps, T)
+    phases["factorize"]["parts"] = factorize_parts(phases["factorize"].pop("start"), stamps, T)
+    phases.get("correspond", {}).pop("start", None)
     rng = np.random.default_rng(0)
     P = src.vertices + 0.01 * rng.standard_normal(src.vertices.shape) * np.ptp(src.vertices, axis=0)
     T.pose(P)
-    times = []
+    times, cpu = [], []
     _reset_peak()
     for _ in range(3):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         T.pose(P)
         times.append(time.perf_counter() - t0)
-    phases["pose"] = {"seconds": sorted(times)[1], "peak_gib": _peak_gib()}
+        cpu.append(time.process_time() - c0)
+    phases["pose"] = {"seconds": sorted(times)[1], "peak_gib": _peak_gib(), "cpu_seconds": sorted(cpu)[1]}
     # per pose in a sequence (what `dtviewer transfer` runs): two of the transfer's batches, the
     # second time (the first one's buffers are fresh memory, which a long sequence pays once)
     if hasattr(T, "batch_size"):
         count = 2 * T.batch_size()
         Ps = P[None] + np.zeros((count, 1, 1))
         for _ in range(2):
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             drain(T.sequence(Ps))
-            seconds = (time.perf_counter() - t0) / count
-        phases["sequence_pose"] = {"seconds": seconds, "poses": count}
+            seconds, cpu_seconds = (time.perf_counter() - t0) / count, (time.process_time() - c0) / count
+        phases["sequence_pose"] = {"seconds": seconds, "poses": count, "cpu_seconds": cpu_seconds}
     if cholesky_split and T.backend == "cholmod":
         phases["factorize"]["parts"].update(cholesky_parts(T))
     return {"case": case, "s": s, "source_triangles": src.n_faces, "target_triangles": tgt.n_faces,
@@ -163,17 +167,18 @@ def child(case: str, s: int, coarse_above: int | None = None, cholesky_split: bo
 PARTS = {1: "checks", 2: "assembly", 3: "cholesky", 4: "source", -1: "pose_operators"}
 
 
-def factorize_parts(total: float, stamps: list[tuple[float, int]], T) -> dict:
-    """Seconds of each sub-phase of ``Transfer.prepare`` from its progress reports: the input checks
-    (weld, degenerate triangles), the assembly (blocks, their scatter into K, the layout, K's
-    slices), the sparse Cholesky factorization (analysis and numeric), the source's frames and
-    weld, the pose operators."""
-    start = stamps[-1][0] - total
+def factorize_parts(start: tuple[float, float], stamps: list[tuple[float, float, int]], T) -> dict:
+    """Seconds (wall, and CPU as ``cpu_<name>``) of each sub-phase of ``Transfer.prepare`` from its
+    progress reports, ``start`` the (wall, CPU) clocks when it began: the input checks (weld,
+    degenerate triangles), the assembly (blocks, their scatter into K, the layout, K's slices), the
+    sparse Cholesky factorization (analysis and numeric), the source's frames and weld, the pose
+    operators."""
     out, last = {}, start
-    for when, step in stamps:
+    for when, cpu, step in stamps:
         if step in PARTS:
-            out[PARTS[step]] = when - last
-            last = when
+            out[PARTS[step]] = when - last[0]
+            out["cpu_" + PARTS[step]] = cpu - last[1]
+            last = (when, cpu)
     out["factorization_seconds"] = getattr(T, "factorization_seconds", float("nan"))
     return out
 
@@ -187,12 +192,13 @@ def cholesky_parts(T) -> dict:
     f = T._factor
     L = sp.tril(T._K_ff, format="csc")
     mode = "supernodal" if getattr(f, "supernodal", False) else "simplicial"
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     a = analyze(L, mode=mode)
-    t1 = time.perf_counter()
+    t1, c1 = time.perf_counter(), time.process_time()
     a.cholesky_inplace(L)
-    t2 = time.perf_counter()
-    return {"analysis": t1 - t0, "numeric": t2 - t1, "mode": mode}
+    t2, c2 = time.perf_counter(), time.process_time()
+    return {"analysis": t1 - t0, "numeric": t2 - t1, "cpu_analysis": c1 - c0, "cpu_numeric": c2 - c1,
+            "mode": mode}
 
 
 def run_child(case: str, s: int, root: Path, coarse_above: int | None = None, cholesky_split: bool = False) -> dict:
@@ -265,16 +271,15 @@ def main() -> None:
         print(growth)
 
 
-def _parts(r: dict) -> dict:
+def _parts(r: dict, cpu: bool = False) -> dict:
+    """The sub-phases' wall seconds (``cpu``: CPU seconds, the process's threads summed) of a result."""
     ph = r.get("phases", {})
-    out = dict(ph.get("factorize", {}).get("parts", {}))
-    for k in ("analysis", "numeric"):
-        out.setdefault(k, float("nan"))
-    if "pose" in ph:
-        out["pose"] = ph["pose"]["seconds"]
-    if "sequence_pose" in ph:
-        out["sequence_pose"] = ph["sequence_pose"]["seconds"]
-    out["factorize"] = ph.get("factorize", {}).get("seconds", float("nan"))
+    parts = ph.get("factorize", {}).get("parts", {})
+    key = "cpu_seconds" if cpu else "seconds"
+    out = {c: parts.get(("cpu_" if cpu else "") + c, float("nan")) for c in COLUMNS}
+    out["factorize"] = ph.get("factorize", {}).get(key, float("nan"))
+    for name in ("pose", "sequence_pose"):
+        out[name] = ph.get(name, {}).get(key, float("nan"))
     return out
 
 
@@ -284,16 +289,17 @@ COLUMNS = ("factorize", "checks", "assembly", "cholesky", "analysis", "numeric",
 
 
 def parts_table(rows: list[dict], with_version: bool) -> str:
-    """The transfer factorization's sub-phases (seconds) per (case, size, version)."""
+    """The transfer factorization's sub-phases per (case, size, version): wall seconds / CPU seconds
+    (on a loaded machine the CPU time is the steadier measure of the work)."""
     lines = ["| case | target triangles | " + " | ".join(COLUMNS) + " |",
              "| --- | --- |" + " --- |" * len(COLUMNS)]
     for r in rows:
         if "error" in r:
             continue
-        p = _parts(r)
+        p, c = _parts(r), _parts(r, cpu=True)
         name = f"{r['case']} ({r['version']})" if with_version else r["case"]
         lines.append(f"| {name} | {r['target_triangles']:,} | "
-                     + " | ".join(f"{p.get(c, float('nan')):.3f}" for c in COLUMNS) + " |")
+                     + " | ".join(f"{p[k]:.3f} / {c[k]:.3f}" for k in COLUMNS) + " |")
     return "\n".join(lines)
 
 
@@ -311,12 +317,16 @@ def growth_table(rows: list[dict]) -> str:
         for a, b in zip(rs, rs[1:]):
             na, nb = a["target_triangles"], b["target_triangles"]
             nlogn = nb * math.log(nb) / (na * math.log(na))
-            pa, pb = _parts(a), _parts(b)
-            cells = " | ".join(f"{pb[c] / pa[c]:.2f}x" if c in pa and c in pb and pa[c] > 0 else "—" for c in COLUMNS)
+            pa, pb, ca, cb = _parts(a), _parts(b), _parts(a, True), _parts(b, True)
+
+            def ratio(x, y):
+                return f"{y / x:.2f}x" if x > 0 and y == y else "—"
+
+            cells = " | ".join(f"{ratio(pa[c], pb[c])} / {ratio(ca[c], cb[c])}" for c in COLUMNS)
             lines.append(f"| {case} ({version}) | {na:,} → {nb:,} (n log n {nlogn:.2f}x) | {cells} |")
     if not lines:
         return ""
-    return "\n".join(["| growth | sizes | " + " | ".join(COLUMNS) + " |", "| --- | --- |" + " --- |" * len(COLUMNS)]
+    return "\n".join(["| growth (wall / CPU) | sizes | " + " | ".join(COLUMNS) + " |", "| --- | --- |" + " --- |" * len(COLUMNS)]
                      + lines)
 
 
