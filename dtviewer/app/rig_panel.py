@@ -152,6 +152,8 @@ class RigPanel(ReportsFailures, QtWidgets.QWidget):
         ev.correspondence.connect(self._update_enabled)
         for e in (ev.meshes, ev.correspondence, ev.rig):
             e.connect(self._drop_stale_build)
+        for e in (ev.meshes, ev.correspondence, ev.pins):
+            e.connect(self._inputs_changed)
         playback.sessionReady.connect(self._session_ready)
         playback.frameDrawn.connect(self._frame_drawn)
         playback.cacheProgress.connect(lambda *_: self._sync_timer.isActive() or self._sync_timer.start())
@@ -322,6 +324,15 @@ class RigPanel(ReportsFailures, QtWidgets.QWidget):
         elif st.poses is not None:
             self.curves.set_rig(rig.names, len(st.poses), st.poses.names)
             self.curves.set_frame(st.view.pose_index)
+
+    def _inputs_changed(self) -> None:
+        """New poses, pins or correspondence: the rig's results are a new session's (being built, or
+        one an undo brought back, which fills them when ready); the curves show nothing of the old one."""
+        st = self.state
+        if st.rig is not None and st.poses is not None and self.rig_session() is None:
+            self.curves.set_rig(st.rig.names, len(st.poses), st.poses.names)
+            self.curves.set_frame(st.view.pose_index)
+            self._set_ghost(None)
 
     def _cuts_note(self) -> str:
         """For a rig built here whose build joined the target's coincident vertices while 'Keep cuts
