@@ -156,6 +156,8 @@ class RigPanel(ReportsFailures, QtWidgets.QWidget):
             e.connect(self._inputs_changed)
         playback.sessionReady.connect(self._session_ready)
         playback.frameDrawn.connect(self._frame_drawn)
+        # the ghost is the drawn frame's free transfer: not drawn over another frame's preview
+        playback.previewDrawn.connect(lambda i: self._set_ghost(None))
         playback.cacheProgress.connect(lambda *_: self._sync_timer.isActive() or self._sync_timer.start())
         self._rig_changed()
 

@@ -155,3 +155,22 @@ def test_no_rig_preview_with_previews_off_or_in_the_free_display(big_rig, qtbot)
     qtbot.waitUntil(lambda: pb.shown == 6, timeout=30000)
     assert len(pb.previewed) == n
     window.rig_panel.display.setCurrentIndex(window.rig_panel.display.findData("rig"))
+
+
+def test_the_ghost_is_not_drawn_over_a_preview(big_rig, qtbot, monkeypatch):
+    window, _ = big_rig
+    pb, view, panel = window.playback, window.right, window.rig_panel
+    panel.display.setCurrentIndex(panel.display.findData("both"))
+    window.timeline.slider.setValue(1)
+    qtbot.waitUntil(lambda: pb.shown == 1 and "rig-ghost" in view.plotter.actors, timeout=30000)
+    np.testing.assert_array_equal(np.asarray(panel._ghost_poly.points), pb.session.free.cached(1).astype(np.float32))
+    gate = hold_full_frames(monkeypatch, pb.session)
+    try:
+        qtbot.mouseClick(window.timeline.next_button, Qt.MouseButton.LeftButton)     # pose 2
+        qtbot.waitUntil(lambda: pb.preview == 2, timeout=20000)
+        assert "rig-ghost" not in view.plotter.actors          # frame 1's ghost is not drawn over frame 2
+    finally:
+        gate.set()
+    qtbot.waitUntil(lambda: pb.shown == 2 and "rig-ghost" in view.plotter.actors, timeout=30000)
+    np.testing.assert_array_equal(np.asarray(panel._ghost_poly.points), pb.session.free.cached(2).astype(np.float32))
+    panel.display.setCurrentIndex(panel.display.findData("rig"))
