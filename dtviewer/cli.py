@@ -51,7 +51,9 @@ def _started_as_dtviewer() -> bool:
 # installed as soon as this module loads, so Ctrl-C (and, for the headless commands, SIGTERM)
 # while the rest of the imports run is quiet too; main() puts them back in place when it returns
 if _started_as_dtviewer():
-    if signal.getsignal(signal.SIGINT) is signal.default_int_handler:
+    # SIG_IGN too: a program started in the background of a script (`dtviewer ... &`) inherits SIGINT
+    # ignored, and main() takes it all the same: ignored until then, a Ctrl-C was lost (exit 0)
+    if signal.getsignal(signal.SIGINT) in (signal.default_int_handler, signal.SIG_IGN):
         signal.signal(signal.SIGINT, _exit_quietly)
     if _headless_command(sys.argv[1:]) and signal.getsignal(signal.SIGTERM) == signal.SIG_DFL:
         signal.signal(signal.SIGTERM, _exit_quietly)
