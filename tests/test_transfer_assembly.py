@@ -298,3 +298,20 @@ def test_a_supernodal_pose_solved_in_the_factors_order_gives_the_permuted_solves
     monkeypatch.setattr(type(f), "solve_permuted", lambda self, B: None)    # the permuting path
     np.testing.assert_array_equal(T.pose(P), fast)
     assert linalg.Factor(T._K_ff, supernodal=False).solve_permuted(B) is None
+
+
+@needs_numba
+def test_a_compiled_transfers_poses_take_the_compiled_normals_and_give_numpys_poses(camel, rng, monkeypatch):
+    from dtviewer.core import _kernels, transfer
+
+    monkeypatch.setattr(transfer, "COMPILED_FROM", 0)
+    T = Transfer(camel, None, source=camel)
+    assert T._pose_kernels() is _kernels
+    P = camel.vertices + 0.01 * bbox_diagonal(camel.vertices) * rng.standard_normal((2, *camel.vertices.shape))
+    fast = T.poses(P)
+    W = np.ascontiguousarray((P - T._src_origin).transpose(1, 0, 2))
+    E = T._scaled_normals(W)
+    assert np.abs(T._scaled_normals(W, _kernels) - E).max() <= 1e-14 * np.abs(E).max()
+    monkeypatch.setattr(T, "_compiled", False)                  # numpy's normals
+    assert T._pose_kernels() is None
+    assert np.abs(T.poses(P) - fast).max() <= 1e-12 * bbox_diagonal(camel.vertices)

@@ -973,6 +973,17 @@ class Transfer:
         P = self._check_pose(source_pose)
         return self.poses(P[None], None if constraint_positions is None else [constraint_positions])[0]
 
+    _compiled = False       # whether the set-up ran compiled (see COMPILED_FROM)
+
+    def _pose_kernels(self):
+        """:mod:`dtviewer.core._kernels` for the poses' scaled normals when the set-up ran compiled
+        (a big mesh: numba is loaded and the pass over millions of triangles repays it), else None."""
+        if not self._compiled:
+            return None
+        from . import _kernels
+
+        return _kernels
+
     def _scaled_normals(self, W: np.ndarray, kernels=None, out: np.ndarray | None = None) -> np.ndarray:
         """``E (m_u, b, 3)``: ``(v2-v1)x(v3-v1)/sqrt(|.|)`` of the used source triangles of the poses
         ``W (n_s, b, 3)`` (C order: one gather of whole rows per corner; with ``kernels``,
@@ -1091,7 +1102,10 @@ class Transfer:
         ref = self._mesh.vertices
         nf, nc = len(lay.free), len(lay.fixed)
         multi = self.multi_solver(precision) if allow_multi and b >= self.MULTI_MIN else None
-        E = self._scaled_normals(W, multi._kernels if multi is not None else None, ws["E"])  # (m_u, b, 3)
+        # compiled normals with the multi-column solve, and on a mesh whose set-up ran compiled
+        # (COMPILED_FROM: numba is loaded already; the same arithmetic to rounding)
+        kernels = multi._kernels if multi is not None else self._pose_kernels()
+        E = self._scaled_normals(W, kernels, ws["E"])  # (m_u, b, 3)
         # the right-hand sides, rows in the factor's order (see _order_operators); with the float32
         # factor for the displacement from the reference (x = ref + d), whose error is relative to
         # the motion rather than to the coordinates (a mesh far from the origin keeps its accuracy)
