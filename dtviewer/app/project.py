@@ -383,7 +383,15 @@ def restore_state(project: Project, state: AppState, path=None) -> list[str]:
                 # markers not checked here: one made with other markers is restored out of date
                 corr = load_correspondence(project.correspondence, source, target, None)
             except (ValueError, OSError) as exc:
-                notes.append(f"correspondence not loaded: {exc}")
+                changed = [side for side in ("source", "target") if f"made for another {side} mesh" in str(exc)]
+                if changed:
+                    # said in a dialog (an "out of date" note): the project's map is gone until solved again
+                    mesh = source if changed[0] == "source" else target
+                    notes.append(f"the saved correspondence {Path(project.correspondence).name} is out of date and "
+                                 f"was not loaded: the {changed[0]} mesh {mesh.path or mesh.name} changed since it "
+                                 "was made; press Solve (Ctrl+R) to compute it again")
+                else:
+                    notes.append(f"correspondence not loaded: {exc}")
     state.clear()
     state.source, state.target = source, target
     state.source_origin = origin

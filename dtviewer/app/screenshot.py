@@ -33,15 +33,26 @@ def grab_image(window) -> QtGui.QImage:
 
 
 def save_screenshot(window, path) -> Path:
-    """Write the window as a PNG at ``path`` (atomically: a temporary file, then a rename)."""
+    """Write the window as a PNG at ``path`` (atomically: a temporary file, then a rename). A place
+    that cannot be written raises the one-line user error naming the file."""
+    from dtviewer.core.errors import DtviewerError
+
     path = Path(path)
     image = grab_image(window)
-    path.parent.mkdir(parents=True, exist_ok=True)
+    fix = "choose a folder you can write to"
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise DtviewerError(f"{path}: cannot create its folder ({exc.strerror or exc}); {fix}.") from None
     tmp = path.with_name(f".{path.name}.part.png")
     try:
         if not image.save(str(tmp), "PNG"):
-            raise OSError(f"{path}: could not write the PNG")
-        os.replace(tmp, path)
+            raise DtviewerError(f"{path}: the screenshot cannot be written there; {fix}.")
+        try:
+            os.replace(tmp, path)
+        except OSError as exc:
+            raise DtviewerError(f"{path}: the screenshot cannot be written there ({exc.strerror or exc}); "
+                                f"{fix}.") from None
     except BaseException:
         tmp.unlink(missing_ok=True)   # never leave the temporary file behind
         raise

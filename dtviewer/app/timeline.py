@@ -670,6 +670,9 @@ class TimelinePanel(ReportsFailures, QtWidgets.QWidget):
         self.cache_bar.setFormat("cached %v/%m" if n else "no frames")
 
     def _cache_progress(self, done: int, total: int) -> None:
+        if total == 0:                  # no transfer session (reset): nothing cached of the N poses
+            self._reset_cache_bar()
+            return
         self.cache_bar.setRange(0, max(total, 1))
         self.cache_bar.setValue(done)
         self.cache_bar.setFormat("cached %v/%m")
