@@ -301,7 +301,7 @@ def test_a_supernodal_pose_solved_in_the_factors_order_gives_the_permuted_solves
 
 
 @needs_numba
-def test_a_compiled_transfers_poses_take_the_compiled_normals_and_give_numpys_poses(camel, rng, monkeypatch):
+def test_a_big_sources_poses_take_the_compiled_normals_and_give_numpys_poses(camel, rng, monkeypatch):
     from dtviewer.core import _kernels, transfer
 
     monkeypatch.setattr(transfer, "COMPILED_FROM", 0)
@@ -312,6 +312,6 @@ def test_a_compiled_transfers_poses_take_the_compiled_normals_and_give_numpys_po
     W = np.ascontiguousarray((P - T._src_origin).transpose(1, 0, 2))
     E = T._scaled_normals(W)
     assert np.abs(T._scaled_normals(W, _kernels) - E).max() <= 1e-14 * np.abs(E).max()
-    monkeypatch.setattr(T, "_compiled", False)                  # numpy's normals
+    monkeypatch.setattr(T, "_compiled_normals", False)          # numpy's normals
     assert T._pose_kernels() is None
     assert np.abs(T.poses(P) - fast).max() <= 1e-12 * bbox_diagonal(camel.vertices)

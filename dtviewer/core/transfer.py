@@ -772,6 +772,7 @@ class Transfer:
             self._L_nrm = _scatter_blocks(Bnrm, rows, col_of[s][:, None], (nf, len(used)), compiled=True)
             self._src_used_faces = src.faces[used]
             self._src_corners = [np.ascontiguousarray(self._src_used_faces[:, k]) for k in range(3)]
+            self._compiled_normals = _compiled(len(used))
             return
         R = self._pair_rows(self._pair_H, row_of)
         del self._pair_H
@@ -788,6 +789,7 @@ class Transfer:
         self._L_nrm = (R @ Mn).tocsr()
         self._src_used_faces = src.faces[used]
         self._src_corners = [np.ascontiguousarray(self._src_used_faces[:, k]) for k in range(3)]
+        self._compiled_normals = _compiled(len(used))
 
     # -- set-up helpers -------------------------------------------------
 
@@ -973,12 +975,14 @@ class Transfer:
         P = self._check_pose(source_pose)
         return self.poses(P[None], None if constraint_positions is None else [constraint_positions])[0]
 
-    _compiled = False       # whether the set-up ran compiled (see COMPILED_FROM)
+    _compiled = False           # whether the set-up ran compiled (see COMPILED_FROM)
+    _compiled_normals = False   # whether the poses' scaled normals do (the source triangles the pairs use)
 
     def _pose_kernels(self):
-        """:mod:`dtviewer.core._kernels` for the poses' scaled normals when the set-up ran compiled
-        (a big mesh: numba is loaded and the pass over millions of triangles repays it), else None."""
-        if not self._compiled:
+        """:mod:`dtviewer.core._kernels` for the poses' scaled normals when the pairs use
+        :data:`COMPILED_FROM` source triangles or more (a big source: numba is loaded by the set-up
+        and the pass over millions of triangles repays it), else None."""
+        if not self._compiled_normals:
             return None
         from . import _kernels
 
@@ -1102,8 +1106,8 @@ class Transfer:
         ref = self._mesh.vertices
         nf, nc = len(lay.free), len(lay.fixed)
         multi = self.multi_solver(precision) if allow_multi and b >= self.MULTI_MIN else None
-        # compiled normals with the multi-column solve, and on a mesh whose set-up ran compiled
-        # (COMPILED_FROM: numba is loaded already; the same arithmetic to rounding)
+        # compiled normals with the multi-column solve, and for a big source (COMPILED_FROM: numba
+        # is loaded by the set-up already; the same arithmetic to rounding)
         kernels = multi._kernels if multi is not None else self._pose_kernels()
         E = self._scaled_normals(W, kernels, ws["E"])  # (m_u, b, 3)
         # the right-hand sides, rows in the factor's order (see _order_operators); with the float32
