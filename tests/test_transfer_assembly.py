@@ -315,3 +315,19 @@ def test_a_big_sources_poses_take_the_compiled_normals_and_give_numpys_poses(cam
     monkeypatch.setattr(T, "_compiled_normals", False)          # numpy's normals
     assert T._pose_kernels() is None
     assert np.abs(T.poses(P) - fast).max() <= 1e-12 * bbox_diagonal(camel.vertices)
+
+
+@needs_multi
+def test_the_float32_operators_are_made_on_first_use_with_the_eager_values(camel, rng):
+    T = Transfer(camel, None, source=camel)
+    assert "_ops_single" not in T.__dict__                  # not made by the set-up
+    P = camel.vertices + 0.01 * bbox_diagonal(camel.vertices) * rng.standard_normal((4, *camel.vertices.shape))
+    X = T.poses(P, precision="float32")
+    delta, ref = T._single_operators()
+    order, free = T._ops_order, T._layout.free
+    np.testing.assert_array_equal(ref, T._mesh.vertices[free[order]])
+    np.testing.assert_array_equal(delta, T._ops_constant - (T._K_ff @ T._mesh.vertices[free])[order])
+    np.testing.assert_array_equal(T.poses(P, precision="float32"), X)     # kept: the same solve again
+    fresh = Transfer(camel, None, source=camel)
+    fresh._ops_single = (delta.copy(), ref.copy())           # as the set-up used to make them
+    np.testing.assert_array_equal(fresh.poses(P, precision="float32"), X)

@@ -1114,7 +1114,7 @@ class Transfer:
         # factor for the displacement from the reference (x = ref + d), whose error is relative to
         # the motion rather than to the coordinates (a mesh far from the origin keeps its accuracy)
         single = multi is not None and precision == "float32"
-        R[...] = (self._ops_constant_delta if single else self._ops_constant)[:, None, :]
+        R[...] = (self._single_operators()[0] if single else self._ops_constant)[:, None, :]
         R2 = R.reshape(nf, 3 * b)
         spmm_add(self._L_pos, W.reshape(len(W), 3 * b), R2)
         spmm_add(self._L_nrm, E.reshape(len(E), 3 * b), R2)
@@ -1133,7 +1133,7 @@ class Transfer:
         if multi is not None:
             Z = multi.solve_permuted(R2)
             if single:
-                Z.reshape(nf, b, 3)[...] += self._ops_ref[:, None, :]
+                Z.reshape(nf, b, 3)[...] += self._single_operators()[1][:, None, :]
             if self._fast_placement():
                 # one connected target, centroid or no anchor: the placement's shift from the sums
                 # of the solved rows, applied while scattering them into the poses' arrays
@@ -1188,13 +1188,23 @@ class Transfer:
         if order is None:
             self._ops_rows = lay.free
             self._ops_constant, self._ops_K_fc = const, neg_K_fc
-            self._ops_constant_delta = None            # no multi-column solve without CHOLMOD
             return
         self._ops_rows = lay.free[order]
-        self._ops_ref = self._mesh.vertices[self._ops_rows]                  # (nf, 3), see _poses
         self._ops_constant = np.ascontiguousarray(const[order])
-        self._ops_constant_delta = self._ops_constant - (self._K_ff @ self._mesh.vertices[lay.free])[order]
         self._ops_K_fc = neg_K_fc[order].tocsr()       # (the pose operators are built in this order)
+
+    def _single_operators(self) -> tuple[np.ndarray, np.ndarray]:
+        """The float32 path's ``(constant part, reference rows) (nf, 3)`` in the factor's order (see
+        :meth:`_poses`: it solves for the displacement from the reference), made on its first use
+        (a product with ``K_ff`` and two gathers of every row: a few tenths of a second at millions
+        of triangles that the float64 path never needs) and kept."""
+        got = self.__dict__.get("_ops_single")
+        if got is None:
+            lay, order = self._layout, self._ops_order
+            ref = self._mesh.vertices[self._ops_rows]
+            delta = self._ops_constant - (self._K_ff @ self._mesh.vertices[lay.free])[order]
+            got = self._ops_single = (delta, ref)
+        return got
 
     def _place_batch(self, X: np.ndarray, W: np.ndarray) -> None:
         """:meth:`_place` of every pose of a batch, in place: ``X (b, n, 3)`` the solved target
