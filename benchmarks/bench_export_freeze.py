@@ -54,6 +54,13 @@ one after the other, load average 6.0-9.5::
     after : click median   0.5 ms (0.5, 0.5, 0.4), longest stall median  38.5 ms (377, 39, 31)
             (the 377 ms of the first run came 14 s into the export, not at the click)
 
+In rig mode the click computed the manifest's share of unmatched target triangles (a pass over the
+target); the job computes it on its worker thread now.  ``--rig 10 --frames 4 --runs 2 --modes
+process``, before and after one after the other, load average 11-17 (export times not comparable)::
+
+    before: click median 163.9 ms (200, 128), longest stall median 173.7 ms (219, 128)
+    after : click median  10.3 ms (19.6, 0.9), longest stall median  85.2 ms (102, 68)
+
 ``--rig K``: the export in rig mode (``dtviewer transfer --target-basis``'s files) with a target rig
 of K smooth bumps (the timeline's rig session built first, not measured); camel by 5,
 ``--frames 4 --runs 2``, load average 1.1-2.8 (the rig export does not freeze the thread: the

@@ -413,9 +413,7 @@ class ExportDialog(QtWidgets.QDialog):
         weight = st.transfer_settings.unmatched_weight
         pairs = st.correspondence.pairs
         extra = {"pins": [p.to_dict() for p in st.pins], "frame_range": [indices[0], indices[-1]],
-                 "unmatched_weight": weight,
-                 "target_unmatched": unmatched_share(st.target, unmatched_triangles(st.target.vertices,
-                                                                                    st.target.faces, pairs)),
+                 "unmatched_weight": weight, "target_unmatched": None,      # in its place: see with_unmatched
                  "rig": origin.get("path") or origin.get("built_from"), "rig_built": "built_from" in origin,
                  "keep_cuts": bool(origin.get("keep_cuts", False)),     # how the rig was built, as the CLI writes
                  "objective": settings.objective, "bounded": settings.bounded, "tikhonov": settings.tikhonov}
@@ -424,6 +422,14 @@ class ExportDialog(QtWidgets.QDialog):
                         source_paths=[st.poses.paths[i] if st.poses.paths else None for i in indices], extra=extra)
         self._starting(f"exporting {len(indices)} frames of the rig ({rig.K} blendshapes) as {fmt} to {outdir}...")
         source, target, V = st.source, st.target, st.poses.vertices
+
+        def with_unmatched() -> dict:
+            # on the worker thread (the job's factory runs there), not at the click: the target's
+            # triangles the map leaves unmatched, a pass over the mesh (a quarter of a second at
+            # 1.1 M triangles)
+            share = unmatched_share(target, unmatched_triangles(target.vertices, target.faces, pairs))
+            return {**manifest, "extra": {**extra, "target_unmatched": share}}
+
         self.reused_factorization = False
         self.in_child = in_process_above(source.n_faces + target.n_faces)
         if self.in_child:
@@ -438,11 +444,11 @@ class ExportDialog(QtWidgets.QDialog):
             poses = V[indices[0]: indices[-1] + 1]          # the range: a view, not a copy
             self._export(lambda: export_in_child(
                 outdir, target, poses, names, rig_job=job, fmt=fmt, force=force, normals=normals, fps=fps, fit=fit,
-                markers=markers, correspondence=corr, manifest=manifest, unmatched_weight=weight))
+                markers=markers, correspondence=corr, manifest=with_unmatched(), unmatched_weight=weight))
             return True
         self._export(lambda: solve_rig_export_iter(
             outdir, target, source, pairs, rig, settings, V, indices, names, fmt, force=force, normals=normals,
-            fps=fps, fit=fit, markers=markers, correspondence=corr, manifest=manifest, unmatched_weight=weight))
+            fps=fps, fit=fit, markers=markers, correspondence=corr, manifest=with_unmatched(), unmatched_weight=weight))
         return True
 
     def _inputs_fingerprint(self, rig: bool, extras: bool) -> tuple:

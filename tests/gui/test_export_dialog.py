@@ -606,3 +606,52 @@ def test_the_pins_positions_are_computed_off_the_gui_thread(window, qtbot, demo,
     for name in frames:
         assert (out / name).read_bytes() == (core / name).read_bytes(), name
     assert json.loads((out / "manifest.json").read_text())["pins"] == [p.to_dict() for p in pins]
+
+
+@pytest.mark.parametrize("mode", ["thread", "child"])
+def test_the_rig_exports_unmatched_share_is_computed_off_the_gui_thread(window, qtbot, demo, tmp_path, monkeypatch,
+                                                                        mode):
+    """In rig mode the manifest's share of target triangles the map leaves unmatched (a pass over the
+    target, a quarter of a second on a million triangles) is computed on the export's worker thread,
+    not at the click on the GUI thread, on the thread as in a child; the manifest holds the
+    value the core computes, in its place among the extras."""
+    import threading
+
+    from dtviewer.app import export_dialog
+    from dtviewer.core.subspace import TargetBasis
+    from dtviewer.core.transfer import unmatched_triangles
+    from dtviewer.core.transfer_export import unmatched_share
+
+    scene, corr = demo
+    monkeypatch.setenv("DTVIEWER_PROCESS_ABOVE", "0" if mode == "child" else str(10**9))
+    open_solved_demo(window, demo)
+    st = window.state
+    T = scene.target.vertices
+    rng = np.random.default_rng(3)
+    st.set_rig(TargetBasis(T.copy(), rng.normal(scale=0.01, size=(2,) + T.shape), ["a", "b"]), {"path": "rig"})
+    threads = []
+    real = export_dialog.unmatched_triangles
+
+    def recording(*a, **k):
+        threads.append(threading.current_thread())
+        return real(*a, **k)
+
+    monkeypatch.setattr(export_dialog, "unmatched_triangles", recording)
+    out = tmp_path / "rig"
+    d = dialog_for(window, out, first=1, last=3, extras=False)
+    try:
+        d.rig_mode.setChecked(True)
+        assert d.rig_export
+        d.export_button.click()
+        d.wait(120000)
+        assert d.outcome == "done", d.status.text()
+        assert d.in_child is (mode == "child")
+        assert len(threads) == 1 and threads[0] is not threading.main_thread()
+    finally:
+        d.close()
+        st.set_rig(None)
+    m = json.loads((out / "manifest.json").read_text())      # the extras are top-level keys
+    expected = unmatched_share(scene.target, unmatched_triangles(T, scene.target.faces, corr.pairs))
+    assert m["target_unmatched"] == json.loads(json.dumps(expected))
+    keys = list(m)
+    assert keys[keys.index("unmatched_weight") + 1] == "target_unmatched"
