@@ -575,6 +575,7 @@ class TimelinePanel(ReportsFailures, QtWidgets.QWidget):
         self.playback.frameDrawn.connect(lambda i: self.sync(self.current()))
         self.playback.previewEnded.connect(lambda: self.sync(self.current()))
         self.playback.frameFailed.connect(self._frame_failed)
+        self.playback.failed.connect(self._playback_failed)
         ev = state.events
         ev.meshes.connect(self.meshes_changed)
         ev.view.connect(self._view_changed)
@@ -721,6 +722,12 @@ class TimelinePanel(ReportsFailures, QtWidgets.QWidget):
         if self._wait_index == self.current():
             self._waited = self._wait_index
             self.sync(self.current())
+
+    def _playback_failed(self, failure) -> None:
+        """The transfer could not be built: the line that said "factorizing..." says so instead."""
+        if self.playback.broken:
+            self.info.setText(f"the transfer could not be built: {self.playback.broken}")
+            self.info.setToolTip(self.info.text())
 
     def _frame_failed(self, index: int) -> None:
         """The shown pose's transfer failed: the label says so (and what is shown), and playback

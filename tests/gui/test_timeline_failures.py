@@ -150,11 +150,13 @@ def test_a_transfer_that_cannot_be_built_is_said_and_not_waited_for(window, qtbo
 
     monkeypatch.setattr(TransferSession, "prepare", staticmethod(prepare))
     window.open_demo("creature")
-    window.timeline.slider.setValue(-1)
-    window.state.set_correspondence(corr)
     pb, tl = window.playback, window.timeline
+    tl.slider.setValue(-1)
+    window.state.set_correspondence(corr)
+    assert tl.info.text() == "factorizing the transfer..."
     qtbot.waitUntil(lambda: pb.broken != "", timeout=20000)
     assert any("cannot be built" in text for _, text in window.errors)
+    assert tl.info.text() == "the transfer could not be built: the transfer cannot be built (a test's failure)"
     click(qtbot, tl.next_button)
     assert window.state.view.pose_index == 0 and pb.unsolved == 0
     assert tl.frame_label.text() == f"frame 1 of {n}: {scene.poses.names[0]} (failed: reference shown)"
