@@ -6,8 +6,11 @@ reader as of a baseline commit (taken from git, which checked only totals), in t
   face text compared);
 - ``load_mesh``: the whole load, validation off;
 - ``load_poses``: the ten horse poses against the horse reference;
-- ``load_mesh quads+vt``: a quad grid with texture coordinates, which the fast reader leaves to
-  the careful line reader (the baseline: trimesh, then the polygons again in file order).
+- ``load_mesh quads+vt``: a quad grid with texture coordinates (read vectorized by the fast reader;
+  up to da1de1b by the careful line reader, and before d343113 by trimesh then the polygons again
+  in file order);
+- ``load_poses quad poses``: four poses of that grid against it (the first pose's faces parsed,
+  the others' face lines compared with it).
 
     .venv/bin/python benchmarks/bench_read_obj.py [--baseline 6765552] [--repeat 9] [--grid 300]
 
@@ -18,6 +21,7 @@ bit for bit.
 from __future__ import annotations
 
 import argparse
+import os
 import statistics
 import importlib.util
 import subprocess
@@ -70,7 +74,8 @@ def main() -> None:
     old = baseline_meshio(args.baseline)
     horse, camel = shared_file("horse-reference.obj"), shared_file("camel-reference.obj")
     poses = [shared_file(f"horse-{k:02d}.obj") for k in range(1, 11)]
-    print(f"# bench_read_obj: {machine()}; median of {args.repeat} runs; baseline meshio at {args.baseline}")
+    print(f"# bench_read_obj: {machine()}; median of {args.repeat} runs; baseline meshio at {args.baseline}; "
+          f"load average {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
     print(f"{'what':28s} {'old ms':>8s} {'new ms':>8s} {'old/new':>8s}")
     rows = []
     for path in (horse, camel):
@@ -91,6 +96,15 @@ def main() -> None:
     quad_path.write_text("".join(f"v {x!r} {y!r} {z!r}\n" for x, y, z in grid.tolist()) + "vt 0 0\n"
                          + "".join("f %d/1 %d/1 %d/1 %d/1\n" % tuple(q) for q in quads.tolist()))
     rows.append((f"load_mesh {len(quads)} quads+vt", lambda m: m.load_mesh(quad_path, validate=False)))
+    quad_poses = []
+    for k in range(4):
+        pose = quad_path.with_name(f"quads-pose{k}.obj")
+        moved = grid + [0, 0, 0.001 * (k + 1)]
+        pose.write_text("".join(f"v {x!r} {y!r} {z!r}\n" for x, y, z in moved.tolist()) + "vt 0 0\n"
+                        + "".join("f %d/1 %d/1 %d/1 %d/1\n" % tuple(q) for q in quads.tolist()))
+        quad_poses.append(pose)
+    quad_old, quad_new = old.load_mesh(quad_path), meshio.load_mesh(quad_path)
+    rows.append((f"load_poses 4 quad poses", lambda m: m.load_poses(quad_poses, quad_old if m is old else quad_new)))
     ref_old, ref_new = old.load_mesh(horse), meshio.load_mesh(horse)
     rows.append(("load_poses 10 horse poses", lambda m: m.load_poses(poses, ref_old if m is old else ref_new)))
     with warnings.catch_warnings():

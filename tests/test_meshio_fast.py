@@ -87,9 +87,17 @@ def test_fast_reader_equals_trimesh_on_variants(tmp_path, variant):
     np.testing.assert_array_equal(mesh.faces, F)
 
 
+@pytest.mark.parametrize("body, faces", [
+    ("v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nf 1 2 3 4\n", [[0, 1, 2], [2, 3, 0]]),      # a quad
+    ("v 0 0 0\nv 1 0 0\nv 1 1 0\nf -3 -2 -1\nv 0 1 0\nf 1/-1 -2 -1/2/-1 -4\n",        # relative indices
+     [[0, 1, 2], [0, 2, 3], [3, 0, 0]]),
+])
+def test_fast_reader_reads_polygons_and_relative_indices(body, faces):
+    assert parse_obj_fast(body.encode())[1].tolist() == faces
+
+
 @pytest.mark.parametrize("body", [
-    "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nf 1 2 3 4\n",            # a quad: trimesh triangulates
-    "v 0 0 0\nv 1 0 0\nv 1 1 0\nf -3 -2 -1\n",                     # relative indices
+    "v 0 0 0\nv 1 0 0\nv 1 1 0\nf -4 -2 -1\n",                     # before the first vertex
     "v 0 0 0 1 0 0\nv 1 0 0 1 0 0\nv 1 1 0 1 0 0\nf 1 2 3\n",     # vertex colours
     "v 0 0 0\nv 1 0 0\nv 1 1 0\nf 1 2 3 # end comment\n",
     "v 0 0 0\nv 1 0 0\nv 1 1 0\nf 1 2 3\nl 1 2\n",                # a polyline

@@ -58,16 +58,26 @@ def test_fast_reader_reads_corners_written_differently_within_a_face():
 CUBE = [f"v {x} {y} {z}" for x in (0, 1) for y in (0, 1) for z in (0, 1)]
 
 
+def test_fast_reader_reads_a_quad_of_mixed_corners_as_the_line_reader():
+    text = ("\n".join(CUBE + ["vt 0 0"] * 4 + ["vn 0 0 1"] * 4
+                      + ["f 1/1/1 4//4 3/3 2/2", "f 5/1/1 6/2/2 7/3/3"]) + "\n").encode()
+    assert parse_obj_fast(text)[1].tolist() == [[0, 3, 2], [2, 1, 0], [4, 5, 6]]
+    assert _fan_triangles(*_read_obj_lines(text, "m.obj")[1:]).tolist() == [[0, 3, 2], [2, 1, 0], [4, 5, 6]]
+
+
 @pytest.mark.parametrize("lines", [
-    # a quad written with mixed corners: its corner count differs, not its slash total's divisibility
-    CUBE + ["vt 0 0"] * 4 + ["vn 0 0 1"] * 4 + ["f 1/1/1 4//4 3/3 2/2", "f 5/1/1 6/2/2 7/3/3"],
     # a quad then a two-corner face: six corners, two "triangles"
     CUBE + ["f 1 4 3 2", "f 5 6"],
     # a vertex with two numbers then one with four: the totals are those of two vertices of three
     CUBE[:6] + ["v 1 1", "v 1 1 1 1", "f 1 2 3", "f 2 4 5"],
     # a corner that starts with its texture index
     CUBE + ["vt 0 0", "f /1/1 2/1 3/1", "f 1/1 2/1 3/1"],
-], ids=["mixed-quad", "quad-then-two-corners", "short-then-long-vertex", "corner-without-vertex"])
+    # a group line continued on the next: its 'f' is no face to the line reader
+    CUBE + ["g a \\", "f 1 2 3", "f 1 2 3 4"],
+    # a minus inside a corner's number
+    CUBE + ["f 1 2-1 3 4"],
+], ids=["quad-then-two-corners", "short-then-long-vertex", "corner-without-vertex", "continued-line",
+        "minus-inside"])
 def test_fast_reader_leaves_lines_that_differ(lines):
     assert parse_obj_fast(("\n".join(lines) + "\n").encode()) is None
 
@@ -129,10 +139,12 @@ def obj_files(draw):
     """``(text, vertices, corner counts, 0-based corners)`` of a random valid OBJ file: objects of
     vertices then faces (indices absolute or relative to the vertices before the line), corners
     in any of the four forms, per face or per corner, comments, colours or w, CRLF, tabs; half of
-    them triangles of x y z vertices, the files the fast reader takes."""
+    them of x y z vertices without end-of-line comments (triangles, quads, n-gons, mixed; absolute
+    or relative), the files the fast reader takes (the fourth item says whether it is one)."""
     crlf = draw(st.booleans())
-    plain = draw(st.booleans())                   # what the fast reader takes: triangles, x y z
-    triangles_only = plain or draw(st.booleans())
+    plain = draw(st.booleans())                   # what the fast reader takes: x y z, no comment after
+    triangles_only = draw(st.booleans())
+    quads_only = not triangles_only and draw(st.booleans())
     lines, V, counts, corners = [], [], [], []
     if draw(st.booleans()):
         lines.append("# exported")
@@ -147,11 +159,11 @@ def obj_files(draw):
                          + ("" if plain else draw(st.sampled_from(["", " # tip", "  "]))))
         lines += ["vt 0.5 0.5", "vn 0 0 1"]
         for _ in range(draw(st.integers(1, 4))):
-            n = 3 if triangles_only else draw(st.integers(3, 6))
+            n = 3 if triangles_only else 4 if quads_only else draw(st.integers(3, 6))
             face = draw(st.lists(st.integers(0, len(V) - 1), min_size=n, max_size=n))
             per_corner = draw(st.booleans())
             style = draw(st.sampled_from(_STYLES))
-            relative = not plain and draw(st.booleans())
+            relative = draw(st.booleans())
             words = []
             for c in face:
                 s = draw(st.sampled_from(_STYLES)) if per_corner else style
@@ -161,21 +173,29 @@ def obj_files(draw):
             counts.append(n)
             corners += face
     text = ("\r\n" if crlf else "\n").join(lines) + "\n"
-    return text.encode(), np.array(V, np.float64), np.array(counts), np.array(corners)
+    return text.encode(), np.array(V, np.float64), np.array(counts), np.array(corners), plain
 
 
 @settings(max_examples=200, deadline=None, database=None)
 @given(obj_files())
 def test_random_valid_obj_files_read_as_written(tmp_path_factory, case):
-    data, V, counts, corners = case
+    data, V, counts, corners, plain = case
     want_F = _fan_triangles(counts, corners)
     careful = _read_obj_lines(clean_obj(data), "m.obj")
     np.testing.assert_array_equal(careful[0], V)
-    np.testing.assert_array_equal(_fan_triangles(*careful[1:]), want_F)
+    careful_F = _fan_triangles(*careful[1:]) if (careful[1] != 3).any() else careful[2].reshape(-1, 3)
+    np.testing.assert_array_equal(careful_F, want_F)
     fast = _parse_obj_text(data)[0]
-    if fast is not None:                          # the fast reader reads it the same, or leaves it
-        np.testing.assert_array_equal(fast[0], V)
-        np.testing.assert_array_equal(fast[1], want_F)
+    assert fast is not None or not plain          # plain files (polygons too) are the fast reader's
+    if fast is not None:                          # the fast reader reads it as the line reader, bit for bit
+        assert fast[0].dtype == careful[0].dtype and fast[1].dtype == careful_F.dtype
+        assert np.array_equal(fast[0], careful[0]) and np.array_equal(fast[1], careful_F)
+        assert fast[0].tobytes() == careful[0].tobytes()
+        # a pose whose face lines are the same bytes has the same faces without parsing them
+        again = parse_obj_fast(data.replace(b"\nv ", b"\nv  "), (fast[2], fast[1]))
+        if again is not None:
+            assert again[1] is fast[1] or b"-" in fast[2]
+            np.testing.assert_array_equal(again[1], careful_F)
     path = tmp_path_factory.mktemp("obj") / "m.obj"
     path.write_bytes(data)
     with warnings.catch_warnings():
@@ -196,3 +216,28 @@ def test_any_line_end_reads_the_same(tmp_path, end, faces):
         m = load_mesh(path)
     assert m.vertices.tolist() == [[0, 0, 0], [1, 0, 0], [0, 1, 0], [1, 1, 0]]
     assert m.faces.tolist() == ([[0, 1, 2], [1, 3, 2]] if len(faces) == 2 else [[0, 1, 3], [3, 2, 0]])
+
+
+def test_quad_poses_are_read_vectorized_and_their_face_lines_compared(tmp_path, monkeypatch):
+    """A quad pose sequence: the reference and the first pose have their polygons parsed, the next
+    poses' face lines are the first's bytes, so their faces are the reference's without parsing."""
+    from dtviewer.core import meshio
+
+    faces = ["f 1/1 2/2 3/3 4/4", "f 2/1 5/2 6/3 3/4", "f 4/1 3/2 6/3 7/4 8/1"]
+    grid = [(0, 0), (1, 0), (1, 1), (0, 1), (2, 0), (2, 1), (1.5, 2), (0.5, 2)]
+    def write(name, z):
+        return _write(tmp_path, [f"v {x} {y} {z}" for x, y in grid] + ["vt 0 0"] * 4 + faces, name)
+
+    ref = write("ref.obj", 0)
+    poses = [write(f"pose{k}.obj", k + 1) for k in range(3)]
+    parsed = []
+    real = meshio._words_of_lines
+    monkeypatch.setattr(meshio, "_words_of_lines", lambda *a: parsed.append(1) or real(*a))
+    monkeypatch.setattr(meshio, "_read_obj_lines", None)          # no pose goes line by line
+    with pytest.warns(MeshWarning, match=r"triangulated \(3 faces in the file became 7 triangles\)"):
+        reference = load_mesh(ref)
+    assert reference.faces.tolist() == [[0, 1, 2], [2, 3, 0], [1, 4, 5], [5, 2, 1],
+                                        [3, 2, 5], [3, 5, 6], [3, 6, 7]]
+    seq = meshio.load_poses(poses, reference)
+    assert len(parsed) == 2                        # the reference and the first pose
+    assert seq.vertices.tolist() == [[[x, y, k + 1] for x, y in grid] for k in range(3)]

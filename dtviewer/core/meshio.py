@@ -250,18 +250,19 @@ _OBJ_COMMENT = re.compile(rb"#[^\r\n]*")
 _OBJ_INDENT = re.compile(rb"(?m)^[ \t]+")
 
 
-def clean_obj(data: bytes) -> bytes:
+def clean_obj(data: bytes, absolute: bool = True) -> bytes:
     """An OBJ file's bytes without what the readers below do not expect but the format allows: a
     UTF-8 byte order mark (a text editor's), comments at the end of a line (``v 1 2 3 # tip``) and
-    blanks at the start of a line.  Whole-line comments and blank lines become empty lines, which
-    every reader skips.  Unchanged (the same object) when there is none of these."""
+    blanks at the start of a line, and (``absolute``) with relative face indices made absolute.
+    Whole-line comments and blank lines become empty lines, which every reader skips.  Unchanged
+    (the same object) when there is none of these."""
     if data.startswith(b"\xef\xbb\xbf"):
         data = data[3:]
     if b"#" in data:
         data = _OBJ_COMMENT.sub(b"", data)
     if data[:1] in (b" ", b"\t") or b"\n " in data or b"\n\t" in data:
         data = _OBJ_INDENT.sub(b"", data)
-    if _OBJ_RELATIVE.search(data):
+    if absolute and _OBJ_RELATIVE.search(data):
         data = _absolute_obj_indices(data)
     return data
 
@@ -418,8 +419,10 @@ def load_mesh(path: str | os.PathLike, *, validate: bool = True, join_stl_corner
         except OSError:
             fast, obj_text = None, None    # trimesh reports the read error
         if fast is not None:
-            V, F, _ = fast
-            return _read_mesh(path, V, F, [], validate)
+            V, F, ftext = fast
+            polygons = ftext.count(b"\n") + (not ftext.endswith(b"\n"))
+            return _read_mesh(path, V, F, [_triangulated(polygons, len(F))] if len(F) > polygons else [],
+                              validate)
     if suffix in (".glb", ".gltf"):
         read = _read_gltf(path)
         if read is not None:
@@ -452,9 +455,13 @@ def load_mesh(path: str | os.PathLike, *, validate: bool = True, join_stl_corner
         if msg:
             notes.append(msg)
     if declared_f is not None and len(F) > declared_f:
-        notes.append(f"faces with more than three corners were triangulated ({declared_f} faces in the "
-                     f"file became {len(F)} triangles)")
+        notes.append(_triangulated(declared_f, len(F)))
     return _read_mesh(path, V, F, notes, validate)
+
+
+def _triangulated(faces: int, triangles: int) -> str:
+    return (f"faces with more than three corners were triangulated ({faces} faces in the file became "
+            f"{triangles} triangles)")
 
 
 def _read_mesh(path: Path, V: np.ndarray, F: np.ndarray, notes: list[str], validate: bool) -> Mesh:
@@ -1226,8 +1233,13 @@ def _parse_obj_text(data: bytes, known_faces: tuple[bytes, np.ndarray] | None = 
     fast = parse_obj_fast(data, known_faces)
     if fast is not None:
         return fast, data
-    cleaned = clean_obj(data)
-    return (parse_obj_fast(cleaned, known_faces) if cleaned is not data else None), cleaned
+    # the fast parser reads relative indices itself: the cleaned text keeps them for it (made
+    # absolute, an index before the first vertex would read as a relative one again)
+    cleaned = clean_obj(data, absolute=False)
+    fast = parse_obj_fast(cleaned, known_faces) if cleaned is not data else None
+    if fast is None and _OBJ_RELATIVE.search(cleaned):
+        cleaned = _absolute_obj_indices(cleaned)      # for the line reader
+    return fast, cleaned
 
 
 def as_mesh(obj, name: str = "mesh") -> Mesh:
@@ -1712,20 +1724,44 @@ def _words_per_line(text: bytes, words: int, lines: int) -> np.ndarray | None:
     return starts
 
 
-#: the bytes of a face text the fast reader takes: digits, blanks and the corners' slashes
+def _words_of_lines(text: bytes, lines: int) -> tuple[np.ndarray, np.ndarray]:
+    """``(where each blank-separated word of ``lines`` newline-separated lines starts, each line's
+    word count)``, vectorized: the general case of :func:`_words_per_line` (polygons of any sizes,
+    a face of fewer corners).  Blanks are the bytes up to space."""
+    arr = np.frombuffer(text, np.uint8)
+    solid = np.empty(len(arr) + 1, bool)
+    solid[0] = False
+    np.greater(arr, 32, out=solid[1:])
+    starts = np.flatnonzero(solid[1:] > solid[:-1])
+    line = np.searchsorted(np.flatnonzero(arr == 10), starts)     # the newlines before each word
+    return starts, np.bincount(line, minlength=lines)[:lines] if len(line) else np.zeros(lines, np.int64)
+
+
+#: the bytes of a face text the fast reader takes: digits, blanks, the corners' slashes and the
+#: minus of relative indices
 _FACE_TEXT = _UINT_TEXT.copy()
-_FACE_TEXT[ord("/")] = True
+_FACE_TEXT[[ord("/"), ord("-")]] = True
 
 
 def _corner_vertices(text: bytes, corner_starts: np.ndarray) -> np.ndarray | None:
     """The vertex index of each face corner, the digits at each of ``corner_starts`` up to a blank
     or a ``/`` (``v``, ``v/vt``, ``v//vn`` or ``v/vt/vn``, which may differ from corner to corner),
-    read all corners at once; None when the text holds anything but digits, blanks and slashes, or
-    a corner does not start with its vertex index (at most 18 digits)."""
+    negative for a relative index (``-1``), read all corners at once; None when the text holds
+    anything but digits, blanks and slashes and minus signs each starting a corner's number, or a
+    corner does not start with its vertex index (at most 18 digits)."""
     arr = np.frombuffer(text, np.uint8)
     if not _FACE_TEXT[arr].all():
         return None
     arr = np.frombuffer(text + b" ", np.uint8)           # a blank after the last digit
+    minus = np.flatnonzero(arr == 45) if b"-" in text else ()
+    if len(minus):
+        if minus[0] == 0:
+            return None
+        before, after = arr[minus - 1], arr[minus + 1] - np.uint8(48)
+        if not (((before <= 32) | (before == 47)) & (after <= 9)).all():
+            return None                                  # a minus inside a number, or alone
+        negative = arr[corner_starts] == 45
+        corner_starts = corner_starts + negative
     value = arr[corner_starts].astype(np.int64) - 48
     if value.min() < 0 or value.max() > 9:
         return None                                      # a corner that starts with '/'
@@ -1735,6 +1771,8 @@ def _corner_vertices(text: bytes, corner_starts: np.ndarray) -> np.ndarray | Non
         more = d <= 9
         going = going[more]
         if not len(going):
+            if len(minus):
+                np.negative(value, out=value, where=negative)
             return value
         value[going] = value[going] * 10 + d[more]
     return None                                          # more than 18 digits
@@ -1744,18 +1782,22 @@ def parse_obj_fast(data: bytes, known_faces: tuple[bytes, np.ndarray] | None = N
                    ) -> tuple[np.ndarray, np.ndarray, bytes] | None:
     """Vertices ``(n, 3)``, triangles ``(m, 3)`` (0-based) and the raw text of the face lines of an
     OBJ file's bytes, parsed with vectorized numpy; ``None`` when the file is not the plain case
-    (polygons, vertex colours or ``w``, relative, zero or out-of-range indices, free-form
-    geometry, lines starting with blanks, comments at the end of a line...), which the caller then
-    reads line by line (:func:`_read_obj_lines`).  Vertices are in file order.  Every line is
-    checked, not only the totals: each ``v`` line holds three numbers, each ``f`` line three
-    corners, and each corner's vertex is its first number whatever its form (``v``, ``v/vt``,
-    ``v//vn``, ``v/vt/vn``, which may differ from corner to corner, as in a file of several objects
-    written with and without texture coordinates).
+    (vertex colours or ``w``, zero or out-of-range indices, a face of fewer than three corners,
+    free-form geometry, lines starting with blanks or continued with ``\\``, comments at the end
+    of a line...), which the caller then reads line by line (:func:`_read_obj_lines`).  Vertices are
+    in file order.  Every line is checked, not only the totals: each ``v`` line holds three
+    numbers, each ``f`` line three or more corners, and each corner's vertex is its first number
+    whatever its form (``v``, ``v/vt``, ``v//vn``, ``v/vt/vn``, which may differ from corner to
+    corner, as in a file of several objects written with and without texture coordinates); a
+    relative index (``-1``) is the last vertex before the face line.  Polygons (quads, n-gons,
+    mixed) are fanned by :func:`_fan_triangles` from the per-line corner counts, exactly as the
+    line reader fans them.
 
     ``known_faces = (face text, faces)`` from an earlier file: when this file's face lines are the
-    same bytes, its faces are those (a pose sequence shares its reference's), without parsing."""
+    same bytes (and use no relative index, whose vertex depends on the lines before), its faces
+    are those (a pose sequence shares its reference's), without parsing."""
     arr = np.frombuffer(data, np.uint8)
-    if not len(arr):
+    if not len(arr) or b"\\" in data:                  # a line continued on the next: line by line
         return None
     nl = np.flatnonzero(arr == 10)
     starts = np.concatenate([[0], nl + 1])
@@ -1785,15 +1827,29 @@ def parse_obj_fast(data: bytes, known_faces: tuple[bytes, np.ndarray] | None = N
         V = _parse_numbers(vtext, np.float64)
     if V is None or V.size != 3 * nv:
         return None
-    if known_faces is not None and ftext == known_faces[0]:
+    relative = b"-" in ftext
+    if known_faces is not None and ftext == known_faces[0] and not relative:
         return V.reshape(-1, 3), known_faces[1], ftext
+    counts = None                             # all triangles
     corners = _words_per_line(ftext, 3, nf)
-    if corners is None:
-        return None                           # polygons, a face of fewer corners
-    F = _corner_vertices(ftext, corners)       # v, v/vt, v//vn or v/vt/vn, each corner its own
-    if F is None or F.size != 3 * nf or F.min() < 1 or F.max() > nv:
+    if corners is None:                       # polygons: each line's corner count
+        corners, counts = _words_of_lines(ftext, nf)
+        if counts.min() < 3:
+            return None                       # a face of fewer corners: refused by the line reader
+    C = _corner_vertices(ftext, corners)      # v, v/vt, v//vn or v/vt/vn, each corner its own
+    if C is None or C.size != len(corners):
         return None
-    return V.reshape(-1, 3), F.reshape(-1, 3) - 1, ftext
+    if relative and C.min() < 0:              # -1 is the last vertex before the face line
+        face = (first == ord("f")) & blank
+        before = np.searchsorted(starts[(first == ord("v")) & blank], starts[face])
+        before = np.repeat(before, 3 if counts is None else counts)
+        C = np.where(C < 0, before + 1 + C, C)
+    if C.min() < 1 or C.max() > nv:
+        return None
+    C = C - 1
+    if counts is None or not (counts != 3).any():
+        return V.reshape(-1, 3), C.reshape(-1, 3), ftext
+    return V.reshape(-1, 3), _fan_triangles(counts, C), ftext
 
 
 def _digit_table(width: int) -> np.ndarray:
