@@ -738,11 +738,21 @@ def _tidy(folder: Path) -> None:
         pass
 
 
-def _remove_partial_files(folder: Path, name: str = "*") -> None:
-    """Delete the temporary files (``.<name>.*.part``, see :mod:`.atomic`) a killed earlier run of this
-    task left in ``folder``: an atomic write that was never renamed into place."""
-    if folder.is_dir():
-        for p in folder.glob(f".{name}.*.part"):
+def _remove_partial_files(folder: Path, name: str | None = None) -> None:
+    """Delete the temporary files (``.<name>.*.part``, every name when ``name`` is None; see
+    :mod:`.atomic`) that a killed earlier run of this task left in ``folder``: an atomic write that was
+    never renamed into place.  Only those whose recorded writer no longer runs go: another batch on the
+    same folder, or a ``transfer`` into it, may be writing one now.  A name that records no writer (an
+    older dtviewer's) is left to the output's locked writer (:class:`~.atomic.StagedOutput`)."""
+    from .atomic import glob_escape, part_writer, writer_runs
+
+    if not folder.is_dir():
+        return
+    for p in folder.glob(f".{'*' if name is None else glob_escape(name)}.*.part"):
+        writer = part_writer(p)
+        if writer is None or (name is not None and writer[0] != name) or p.is_symlink() or not p.is_file():
+            continue
+        if not writer_runs(writer[1], writer[2]):
             p.unlink(missing_ok=True)
 
 
