@@ -203,9 +203,7 @@ def validate_mesh(
     used = np.zeros(n, bool)
     used[F.ravel()] = True
     if not used.all():
-        k = int((~used).sum())
-        msg = (f"{k} vertices are not used by any face (first vertex {int(np.flatnonzero(~used)[0])}); "
-               "they keep their reference position, moved only by each pose's placement (--anchor)")
+        msg = _unused_note(V, used)
         if not allow_unreferenced:
             raise MeshError(f"{where}: {msg}. Remove them from the file.")
         notes.append(msg)
@@ -221,6 +219,30 @@ def validate_mesh(
     for note in notes:
         warnings.warn(f"{where}: {note}", MeshWarning, stacklevel=3)
     return notes
+
+
+def _unused_note(V: np.ndarray, used: np.ndarray) -> str:
+    """What becomes of the vertices no face uses: they keep their reference position, but those
+    lying exactly on a used vertex are joined with it for the solve (:mod:`dtviewer.core.weld`,
+    bitwise equal coordinates) and move with the surface."""
+    unused = np.flatnonzero(~used)
+    w = weld(V)
+    on_used = np.zeros(len(unused), bool)
+    if w is not None:
+        on_used = np.bincount(w.inverse[used], minlength=w.n_welded)[w.inverse[unused]] > 0
+    alone, joined = unused[~on_used], unused[on_used]
+    parts = [f"{len(unused)} vertices are not used by any face"]
+    if len(alone):
+        parts.append(f"{len(alone)} (first vertex {int(alone[0])}) keep their reference position, "
+                     "moved only by each pose's placement (--anchor)")
+    if len(joined):
+        j = int(joined[0])
+        i = int(np.flatnonzero(used & (w.inverse == w.inverse[j]))[0])
+        parts.append(f"{len(joined)} {'more ' if len(alone) else ''}(first vertex {j}, on vertex {i}) are at "
+                     "the exact position of a used vertex and move with it, as the transfer joins vertices at "
+                     "one position (with --keep-cuts, Transfer(keep_cuts=True), they keep their reference "
+                     "position too)")
+    return parts[0] + ": " + "; ".join(parts[1:])
 
 
 def coincident_vertices(vertices: np.ndarray, among: np.ndarray | None = None
