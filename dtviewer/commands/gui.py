@@ -33,7 +33,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--screenshot", type=Path, metavar="OUT.png",
                    help="open, load, render, save a PNG of the whole window and exit")
     p.add_argument("--size", default="1400x820",
-                   help="window size WxH (default 1400x820; never more than the screen's available area)")
+                   help="window size WxH (default 1400x820; at least 200x150, never more than the screen's available area)")
     p.add_argument("--canvas", choices=("image", "gl"), default=None,
                    help="how the 3-D views draw: 'image' (default; VTK renders off screen and the frame is "
                         "painted as an image, fastest under software OpenGL) or 'gl' (pyvistaqt's "
@@ -41,15 +41,20 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
+#: the smallest window ``--size`` takes (width, height)
+MIN_SIZE = (200, 150)
+
+
 def _size(text: str) -> tuple[int, int]:
     from ._common import InputError
 
     try:
         w, h = (int(x) for x in text.lower().split("x"))
-        if w < 200 or h < 150:
+        if w < MIN_SIZE[0] or h < MIN_SIZE[1]:
             raise ValueError
     except ValueError:
-        raise InputError(f"--size {text!r}: give WIDTHxHEIGHT, e.g. 1400x820") from None
+        raise InputError(f"--size {text!r}: give WIDTHxHEIGHT of at least {MIN_SIZE[0]}x{MIN_SIZE[1]}, "
+                         "e.g. 1400x820") from None
     return w, h
 
 
