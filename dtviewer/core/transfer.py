@@ -235,9 +235,11 @@ def _index_dtype(*sizes: int):
 
 #: triangles (or pairs) from which the transfer's set-up computes its per-triangle blocks and
 #: scatters them compiled (:mod:`dtviewer.core._assembly_kernels`, numba): below it numpy's arrays
-#: fit the cache and a process need not load numba (its import and kernels cost a few tenths of a
-#: second, more than the whole set-up of horse -> camel)
-COMPILED_FROM = 200_000
+#: fit the cache and a process need not load numba, whose import and kernels cost about half a
+#: second of CPU.  Camel self-transfers: at 700 k triangles the compiled set-up took 2.8 s against
+#: numpy's 2.4 s (the loading is more than it saves there), at 1.1 M 6.0 s against 11.5 s (CPU:
+#: 3.5 s against 5.9 s), at 2.8 M 9.3 s against 13.2 s
+COMPILED_FROM = 1_000_000
 
 
 def _compiled(count: int) -> bool:
