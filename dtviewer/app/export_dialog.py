@@ -19,7 +19,9 @@ factorization, solves and files -- runs in a child process
 window; the child waits for the dialog's answer after each item and before it moves the files in,
 so a cancel before that moment leaves the folder as it was ("nothing was written" is true) and a
 cancel after it ends in the complete export, said as such; a child that dies is cleaned up after
-and reported (the internal-error dialog and the log).
+and reported (the internal-error dialog and the log).  Closing the dialog while an export runs is
+its Cancel button (Escape is too, the dialog then staying open): the outcome is said in the
+window's status bar.
 Existing outputs are only overwritten after a confirmation.  The export's warnings (the float32
 precision warning, the files of a replaced export left in the folder, ...) are kept, on the
 thread as from the child (:func:`noting_warnings`), and shown under the dialog's last line and in
@@ -205,8 +207,8 @@ class ExportDialog(QtWidgets.QDialog):
         self.export_button.clicked.connect(self._start_clicked)
         self.cancel_button.clicked.connect(self.cancel_or_close)
         # the dialog is not modal: poses loaded (or pins edited) while it is open change its range
-        state.events.meshes.connect(self._inputs_changed)
-        state.events.pins.connect(self._inputs_changed)
+        self._following = False
+        self._follow()
 
     def _pose_count(self) -> int:
         return len(self.state.poses) if self.state.poses is not None else 0
@@ -476,9 +478,18 @@ class ExportDialog(QtWidgets.QDialog):
         self._unfollow()
         super().done(result)
 
+    def _follow(self) -> None:
+        if not self._following:
+            self._following = True
+            self.state.events.meshes.connect(self._inputs_changed)
+            self.state.events.pins.connect(self._inputs_changed)
+            self._inputs_changed()
+
     def _unfollow(self) -> None:
-        for signal in (self.state.events.meshes, self.state.events.pins):
-            signal.disconnect(self._inputs_changed, missing_ok=True)
+        if self._following:
+            self._following = False
+            for signal in (self.state.events.meshes, self.state.events.pins):
+                signal.disconnect(self._inputs_changed, missing_ok=True)
 
     def cancel_or_close(self) -> None:
         if self.exporter.busy:
@@ -532,6 +543,7 @@ class ExportDialog(QtWidgets.QDialog):
         self.bar.setRange(0, 1)
         self.bar.setValue(0)
         self.status.setText("cancelled: nothing was written (the folder is as it was)")
+        self.status_message.emit(f"export {self.status.text()}", [])
 
     def _busy_changed(self, busy: bool) -> None:
         self.export_button.setEnabled(not busy)
@@ -541,7 +553,19 @@ class ExportDialog(QtWidgets.QDialog):
         """Spin the event loop until the export ends (tests, scripts)."""
         self.exporter.wait(timeout_ms)
 
+    def showEvent(self, event) -> None:  # noqa: N802
+        self._follow()
+        super().showEvent(event)
+
     def closeEvent(self, event) -> None:  # noqa: N802
+        """Closing the dialog (its title bar's close button) while an export runs is its Cancel
+        button: the export is asked to stop as a click on Cancel asks it, the dialog goes, and how the
+        export ends ("cancelled: nothing was written", or complete when the cancel came too late,
+        or failed) is said in the window's status bar (and in this dialog, which Ctrl+E shows again
+        until the export has ended)."""
         self._unfollow()
-        self.exporter.shutdown()
+        if self.exporter.busy:
+            self.cancel_or_close()
+            event.accept()              # hidden; the export's end still reaches this dialog
+            return
         super().closeEvent(event)

@@ -655,3 +655,67 @@ def test_the_rig_exports_unmatched_share_is_computed_off_the_gui_thread(window, 
     assert m["target_unmatched"] == json.loads(json.dumps(expected))
     keys = list(m)
     assert keys[keys.index("unmatched_weight") + 1] == "target_unmatched"
+
+
+@pytest.mark.parametrize("mode, step", [("thread", None), ("child", "commit"), ("child", "committed")])
+def test_closing_the_dialog_during_an_export_is_its_cancel_said_in_the_window(window, qtbot, demo, tmp_path,
+                                                                              monkeypatch, mode, step):
+    """Closing the dialog (what its title bar's close button does: ``close()``, a QCloseEvent) while
+    the export runs cancels it as the Cancel button does: the dialog goes, Ctrl+E shows it again
+    while the export ends, and the window's status bar says the end: nothing written for a cancel
+    before the files are moved in (on the thread and in a child), the complete export when the
+    child had moved them in already; the folder holds exactly that."""
+    import threading
+
+    from dtviewer.app import export_dialog
+
+    reached, release = threading.Event(), threading.Event()
+    hold = tmp_path / "hold"
+    if mode == "child":
+        child_export(window, demo, monkeypatch, hold, step)
+    else:
+        monkeypatch.setenv("DTVIEWER_PROCESS_ABOVE", str(10**9))
+        real = export_dialog.export_transfer_iter
+
+        def held(*a, **k):              # the worker waits after the export's first item
+            work = real(*a, **k)
+            yield next(work)
+            reached.set()
+            release.wait(60)
+            return (yield from work)
+
+        monkeypatch.setattr(export_dialog, "export_transfer_iter", held)
+        open_solved_demo(window, demo)
+    out = tmp_path / "made" / "closed"
+    d = dialog_for(window, out, first=1, last=4, extras=False)
+    try:
+        d.export_button.click()
+        if mode == "child":
+            held_pid(qtbot, hold)
+        else:
+            qtbot.waitUntil(reached.is_set, timeout=60000)
+        d.close()
+        assert not d.isVisible() and d.exporter.busy and d.status.text() == "cancelling..."
+        assert window.export_dialog() is d and d.isVisible()       # shown again while the export ends
+        d.close()
+        (hold / "release").write_text("") if mode == "child" else release.set()
+        d.wait(60000)
+        assert not d.isVisible()
+        if step == "committed":
+            expect = {f"{n}.obj" for n in demo[0].poses.names[:4]} | {"manifest.json"}
+            assert d.outcome == "done", d.status.text()
+            assert d.status.text() == (f"done: 5 files written to {out} (the cancel came too late to stop it: the "
+                                       "export is complete)")
+            assert window.statusBar().currentMessage() == d.status.text()
+            assert {p.name for p in out.iterdir()} == expect
+        else:
+            assert d.outcome == "cancelled", d.status.text()
+            assert window.statusBar().currentMessage() == \
+                "export cancelled: nothing was written (the folder is as it was)"
+            assert not out.exists()
+        assert not export_children()
+        assert window.export_dialog() is not d                  # ended: Ctrl+E opens a new one
+    finally:
+        release.set()
+        d.close()
+        window._export_dialog.close()
