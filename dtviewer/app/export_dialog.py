@@ -25,7 +25,7 @@ window's status bar.
 Existing outputs are only overwritten after a confirmation.  The export's warnings (the float32
 precision warning, the files of a replaced export left in the folder, ...) are kept, on the
 thread as from the child (:func:`noting_warnings`), and shown under the dialog's last line and in
-the window's status bar.
+the window's status bar, whether the export ends written, failed or cancelled.
 
 In rig mode (a rig loaded, "Rig mode" ticked) the export writes what ``dtviewer transfer
 --target-basis`` writes, through the same function
@@ -90,28 +90,34 @@ def _solves_as_in_process(transfer: Transfer, frames: int) -> bool:
     return all(multi for _, _, multi in transfer.sequence_batches(frames))
 
 
-def noting_warnings(work):
+def noting_warnings(work, kept: list | None = None):
     """``work`` (an export's generator) whose warnings are kept: each step runs under
     :func:`dtviewer.core.thread_warnings.capture` (the warnings of this worker thread only, every
     one, under the commands' filters; the timeline's threads keep theirs), so a warning of the
     export -- raised in this process or, for an export in a child process, raised again here by
     :func:`~dtviewer.core.export_process.export_in_child` -- is not lost on stderr.  Yields
-    ``work``'s items and returns ``(its result, the warnings' texts, each once, in order)``."""
+    ``work``'s items and returns ``(its result, the warnings' texts, each once, in order)``.  The
+    texts are also put in ``kept`` as they come, so an export that fails (the warnings of the step
+    that raised too) or is cancelled does not lose the ones it had."""
     from dtviewer.core.thread_warnings import capture
 
     def step():
         try:
-            return False, next(work)
+            return "item", next(work)
         except StopIteration as stop:
-            return True, stop.value
+            return "ended", stop.value
+        except BaseException as exc:  # noqa: BLE001 - raised again below, its warnings kept first
+            return "raised", exc
 
-    texts: list[str] = []
+    texts: list[str] = [] if kept is None else kept
     try:
         while True:
-            (ended, value), caught = capture(step)
-            texts += [t for t in caught if t not in texts]
-            if ended:
-                return value, texts
+            (kind, value), caught = capture(step)
+            texts.extend(t for t in dict.fromkeys(caught) if t not in texts)
+            if kind == "raised":
+                raise value
+            if kind == "ended":
+                return value, list(texts)
             yield value
     finally:
         work.close()
@@ -138,7 +144,8 @@ class ExportDialog(QtWidgets.QDialog):
         self.exporter.cancelled.connect(self._cancelled)
         self.exporter.busyChanged.connect(self._busy_changed)
         self.outputs: list[Path] | None = None
-        self.warnings: list[str] = []  # the warnings of the last export that ended written
+        self.warnings: list[str] = []  # the warnings of the last export (written, failed or cancelled)
+        self._kept: list[str] = []     # the running export's, as they come
         self.outcome = ""             # "", "done", "cancelled", "failed"
         self._inputs_at_click = None  # the model's fingerprint of the running export's inputs
         n = self._pose_count()
@@ -377,7 +384,8 @@ class ExportDialog(QtWidgets.QDialog):
         """Run the export ``work()`` on the worker (``work()`` itself too: what it computes before
         the export's generator, such as the pins' positions, is not the GUI thread's), its warnings
         kept (:func:`noting_warnings`)."""
-        self.exporter.start(lambda: noting_warnings(work()))
+        self._kept = kept = []           # this export's warnings as they come (kept if it fails or is cancelled)
+        self.exporter.start(lambda: noting_warnings(work(), kept))
 
     @staticmethod
     def _files(work):
@@ -517,12 +525,14 @@ class ExportDialog(QtWidgets.QDialog):
         if clicked is not None and self._inputs_fingerprint(*clicked[:2]) != clicked[2]:
             changed = ("; they hold the inputs as they were at the click on Export, which have changed "
                        "since: export again for the current ones")
-        said = f" ({len(self.warnings)} warning{'s' if len(self.warnings) > 1 else ''}: below)" \
-            if self.warnings else ""
         self.status.setText(f"done: {len(self.outputs)} files written to {self.outputs[-1].parent}{late}{changed}"
-                            f"{said}")
+                            f"{self._warnings_said()}")
         self._show_warnings()
         self.status_message.emit(self.status.text(), list(self.warnings))
+
+    def _warnings_said(self) -> str:
+        n = len(self.warnings)
+        return f" ({n} warning{'s' if n > 1 else ''}: below)" if n else ""
 
     def _show_warnings(self) -> None:
         """The export's warnings under the line (each whole, the first 4 and how many more; all of
@@ -535,15 +545,20 @@ class ExportDialog(QtWidgets.QDialog):
 
     def _failed(self, failure) -> None:
         self.outcome = "failed"
-        self.status.setText(f"failed: {failure.message}")
+        self.warnings = list(self._kept)       # what the export warned of before it failed
+        self.status.setText(f"failed: {failure.message}{self._warnings_said()}")
+        self._show_warnings()
+        self.status_message.emit(f"export {self.status.text()}", list(self.warnings))
         self.failed.emit("Export", failure)
 
     def _cancelled(self) -> None:
         self.outcome = "cancelled"
+        self.warnings = list(self._kept)       # what the export warned of before the cancel
         self.bar.setRange(0, 1)
         self.bar.setValue(0)
-        self.status.setText("cancelled: nothing was written (the folder is as it was)")
-        self.status_message.emit(f"export {self.status.text()}", [])
+        self.status.setText(f"cancelled: nothing was written (the folder is as it was){self._warnings_said()}")
+        self._show_warnings()
+        self.status_message.emit(f"export {self.status.text()}", list(self.warnings))
 
     def _busy_changed(self, busy: bool) -> None:
         self.export_button.setEnabled(not busy)

@@ -719,3 +719,62 @@ def test_closing_the_dialog_during_an_export_is_its_cancel_said_in_the_window(wi
         release.set()
         d.close()
         window._export_dialog.close()
+
+
+@pytest.mark.parametrize("end", ["cancelled", "failed"])
+def test_an_export_that_fails_or_is_cancelled_shows_the_warnings_it_had(window, qtbot, demo, tmp_path, monkeypatch,
+                                                                        dialogs, end):
+    """The export warns (a warning of its first step, raised on its worker thread), then is
+    cancelled (a click on Cancel) or fails (its next step raises, with a second warning): the
+    dialog's last line counts them, its warning line and the window's status bar show them word for
+    word, in order, as for an export that ends written; nothing is written."""
+    import threading
+    import warnings
+
+    from dtviewer.app import export_dialog
+    from dtviewer.core.errors import DtviewerError, DtviewerWarning
+
+    monkeypatch.setenv("DTVIEWER_PROCESS_ABOVE", str(10**9))
+    real = export_dialog.export_transfer_iter
+    reached, release = threading.Event(), threading.Event()
+    first, second = "frame 1 is far from the origin for its size", "frame 2 is also far from it"
+
+    def warning_then(*a, **k):
+        work = real(*a, **k)
+        item = next(work)
+        warnings.warn(first, DtviewerWarning)
+        yield item
+        reached.set()
+        release.wait(60)
+        if end == "failed":
+            warnings.warn(second, DtviewerWarning)
+            work.close()                # the export's staging removed, as a failing step's is
+            raise DtviewerError("frame 2 cannot be written: the disk is full")
+        return (yield from work)
+
+    monkeypatch.setattr(export_dialog, "export_transfer_iter", warning_then)
+    open_solved_demo(window, demo)
+    out = tmp_path / "warned"
+    d = dialog_for(window, out, first=1, last=4, extras=False)
+    try:
+        d.export_button.click()
+        qtbot.waitUntil(reached.is_set, timeout=60000)
+        if end == "cancelled":
+            d.cancel_button.click()
+        release.set()
+        d.wait(60000)
+        assert d.outcome == end, d.status.text()
+        expected = [first] if end == "cancelled" else [first, second]
+        assert d.warnings == expected
+        n = f"{len(expected)} warning{'s' if len(expected) > 1 else ''}: below"
+        line = ("cancelled: nothing was written (the folder is as it was)" if end == "cancelled" else
+                "failed: frame 2 cannot be written: the disk is full")
+        assert d.status.text() == f"{line} ({n})"
+        assert d.warning.isVisible() and d.warning.text() == "\n".join(f"warning: {t}" for t in expected)
+        assert window.statusBar().currentMessage() == f"export {d.status.text()}  ({'; '.join(expected)})"
+        if end == "failed":
+            assert len(dialogs.warnings) == 1 and "the disk is full" in dialogs.warnings[0][1]
+        assert not out.exists()
+    finally:
+        release.set()
+        d.close()
