@@ -24,6 +24,7 @@ def test_a_screenshot_with_a_bad_input_prints_the_error_line_only(tmp_path):
                           env={**env, "DTVIEWER_STATE_DIR": str(tmp_path / "state")})
     assert proc.returncode == 2, proc.stderr
     assert proc.stderr.splitlines() == [
-        f"dtviewer: error: {tmp_path / 'bad.obj'}: the file holds no triangle mesh (no vertices or no faces); "
-        "check that it is a non-empty triangle mesh."]
+        f"dtviewer: error: {tmp_path / 'bad.obj'}: the file holds no triangle mesh (no vertices and no faces: "
+        "no 'v' or 'f' lines); the file has 1 'garbage' line, keywords OBJ does not have; check that the file "
+        "is an OBJ mesh (faces are 'f' lines, vertices 'v' lines)."]
     assert not (tmp_path / "out.png").exists()

@@ -241,3 +241,22 @@ def test_quad_poses_are_read_vectorized_and_their_face_lines_compared(tmp_path, 
     seq = meshio.load_poses(poses, reference)
     assert len(parsed) == 2                        # the reference and the first pose
     assert seq.vertices.tolist() == [[[x, y, k + 1] for x, y in grid] for k in range(3)]
+
+
+@pytest.mark.parametrize("lines, said", [
+    (CUBE[:3] + ["F 1 2 3", "F 1 3 2"] * 60,
+     "no triangle mesh (no faces: no 'f' lines); the file has 120 'F' lines; OBJ keywords are lower case: write 'f' for 'F'."),
+    ([v.upper() for v in CUBE[:3]] + ["F 1 2 3", "vt 0 0"],
+     "(no vertices and no faces: no 'v' or 'f' lines); the file has 3 'V' lines, 1 'F' line; OBJ keywords are lower case: "
+     "write 'f' for 'F' and 'v' for 'V'."),
+    (CUBE[:3] + ["face 1 2 3", "tri 1 2 3", "tri 2 3 1", "g part", "usemtl skin"],
+     "(no faces: no 'f' lines); the file has 2 'tri' lines, 1 'face' line, keywords OBJ does not have; check that the "
+     "file is an OBJ mesh"),
+    (CUBE[:3] + ["vt 0 0", "g part"], "(no faces: no 'f' lines); check that it is a non-empty triangle mesh."),
+], ids=["upper-F", "upper-V-and-F", "unknown-keywords", "only-known"])
+def test_a_file_without_faces_names_the_unknown_keywords_it_has(tmp_path, lines, said):
+    path = _write(tmp_path, lines)
+    with pytest.raises(MeshError) as err:
+        load_mesh(path)
+    assert str(err.value).startswith(f"{path}: the file holds no triangle mesh")
+    assert said in str(err.value)

@@ -862,6 +862,7 @@ def _read_obj_lines(text: bytes, path) -> tuple[np.ndarray, np.ndarray, np.ndarr
     counts: list[int] = []
     corners: list[int] = []
     face_lines: list[int] = []
+    unknown: dict[bytes, int] = {}          # lines of keywords OBJ does not have, by keyword
     lines = text.split(b"\n")
     i = 0
 
@@ -903,9 +904,10 @@ def _read_obj_lines(text: bytes, path) -> tuple[np.ndarray, np.ndarray, np.ndarr
             counts.append(len(idx))
             corners.extend(idx)
             face_lines.append(no)
+        elif key not in _OBJ_KEYWORDS:
+            unknown[key] = unknown.get(key, 0) + 1
     if not vertices or not counts:
-        raise MeshError(f"{path}: the file holds no triangle mesh (no vertices or no faces); "
-                        "check that it is a non-empty triangle mesh.")
+        raise MeshError(_no_obj_mesh(path, len(vertices), len(counts), unknown))
     V = np.array(vertices, np.float64)
     try:
         C = np.array(corners, np.int64)
@@ -919,6 +921,31 @@ def _read_obj_lines(text: bytes, path) -> tuple[np.ndarray, np.ndarray, np.ndarr
         raise refuse(no, lines[no - 1], f"uses vertex {corners[bad]}, but the file has {len(V)} vertices",
                      "the file is truncated or its indices are off")
     return V, np.array(counts, np.int64), C - 1
+
+
+#: the keywords of OBJ's lines (geometry, free-form, grouping, display); a line of another keyword
+#: does not change the mesh, but is named when the file holds no mesh
+_OBJ_KEYWORDS = frozenset(b"v vt vn vp f fo l p g o s mg usemtl mtllib usemap maplib cstype deg bmat step "
+                          b"curv curv2 surf parm trim hole scrv sp end con bevel c_interp d_interp lod "
+                          b"shadow_obj trace_obj ctech stech call csh".split())
+
+
+def _no_obj_mesh(path, n_vertices: int, n_faces: int, unknown: dict[bytes, int]) -> str:
+    """The refusal of an OBJ text without vertices or faces, naming the lines of unknown keywords
+    that may hold them (``F`` for ``f``: OBJ's keywords are lower case)."""
+    missing = [(what, k) for what, k, n in (("vertices", "v", n_vertices), ("faces", "f", n_faces)) if not n]
+    msg = (f"{path}: the file holds no triangle mesh (no {' and no '.join(w for w, _ in missing)}: "
+           f"no {' or '.join(repr(k) for _, k in missing)} lines)")
+    if not unknown:
+        return msg + "; check that it is a non-empty triangle mesh."
+    seen = sorted(unknown.items(), key=lambda kv: -kv[1])
+    shown = ", ".join(f"{n} {k.decode('utf-8', 'replace')[:20]!r} line{'s' * (n != 1)}" for k, n in seen[:5])
+    msg += f"; the file has {shown}{f' and lines of {len(seen) - 5} more keywords' if len(seen) > 5 else ''}"
+    cased = sorted({k.decode("utf-8", "replace") for k in unknown if k.lower() in (b"v", b"f")})
+    if cased:
+        fix = " and ".join(f"'{k.lower()}' for '{k}'" for k in cased)
+        return msg + f"; OBJ keywords are lower case: write {fix}."
+    return msg + ", keywords OBJ does not have; check that the file is an OBJ mesh (faces are 'f' lines, vertices 'v' lines)."
 
 
 class _Damaged(MeshError):
