@@ -542,6 +542,11 @@ class ExportDialog(QtWidgets.QDialog):
         self.warning.setText("\n".join(shown))
         self.warning.setToolTip("\n".join(notes))
         self.warning.setVisible(bool(notes))
+        if notes and not self.isVisible():
+            # closed during the export: its warnings (files rounded by float32, old files left in
+            # the folder, ...) are about the files, and the status bar's line goes in seconds
+            self.show()
+            self.raise_()
 
     def _failed(self, failure) -> None:
         self.outcome = "failed"
@@ -577,7 +582,7 @@ class ExportDialog(QtWidgets.QDialog):
         button: the export is asked to stop as a click on Cancel asks it, the dialog goes, and how the
         export ends ("cancelled: nothing was written", or complete when the cancel came too late,
         or failed) is said in the window's status bar (and in this dialog, which Ctrl+E shows again
-        until the export has ended)."""
+        until the export has ended, and which comes back by itself when the export had warnings)."""
         self._unfollow()
         if self.exporter.busy:
             self.cancel_or_close()

@@ -778,3 +778,52 @@ def test_an_export_that_fails_or_is_cancelled_shows_the_warnings_it_had(window, 
     finally:
         release.set()
         d.close()
+
+
+@pytest.mark.parametrize("warned", [True, False])
+def test_a_dialog_closed_during_an_export_comes_back_for_its_warnings(window, qtbot, demo, tmp_path, monkeypatch,
+                                                                      warned):
+    """The dialog closed (``close()``, the title bar's button) while the export runs, the export
+    cancelled by the close: when the export had warned, the dialog is shown again at its end with
+    the warning under its last line (the status bar's line goes in seconds); without a warning it
+    stays closed."""
+    import threading
+    import warnings
+
+    from dtviewer.app import export_dialog
+    from dtviewer.core.errors import DtviewerWarning
+
+    monkeypatch.setenv("DTVIEWER_PROCESS_ABOVE", str(10**9))
+    real = export_dialog.export_transfer_iter
+    reached, release = threading.Event(), threading.Event()
+    said = "obj output, pose 'a': coordinates are rounded by float32"
+
+    def warning_then(*a, **k):
+        work = real(*a, **k)
+        item = next(work)
+        if warned:
+            warnings.warn(said, DtviewerWarning)
+        yield item
+        reached.set()
+        release.wait(60)
+        return (yield from work)
+
+    monkeypatch.setattr(export_dialog, "export_transfer_iter", warning_then)
+    open_solved_demo(window, demo)
+    d = dialog_for(window, tmp_path / "back", first=1, last=4, extras=False)
+    try:
+        d.export_button.click()
+        qtbot.waitUntil(reached.is_set, timeout=60000)
+        d.close()
+        assert not d.isVisible()
+        release.set()
+        d.wait(60000)
+        assert d.outcome == "cancelled", d.status.text()
+        assert d.isVisible() is warned
+        assert d.status.text() == "cancelled: nothing was written (the folder is as it was)" + \
+            (" (1 warning: below)" if warned else "")
+        assert d.warnings == ([said] if warned else [])
+        assert d.warning.isVisible() is warned and d.warning.text() == (f"warning: {said}" if warned else "")
+    finally:
+        release.set()
+        d.close()
