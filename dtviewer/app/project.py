@@ -304,10 +304,7 @@ def save_state(path, state: AppState, pins=None) -> list[str]:
         if corr_path is None:
             corr_path = correspondence_path_for(path)
             res.value.save(corr_path)
-            res.path = corr_path
-            for other in state.kept("correspondence"):   # another kept one saved there before (undo)
-                if other is not res and other.path is not None and Path(other.path) == Path(corr_path):
-                    other.path = None                     # no longer holds it: saved anew when current
+            state.holds_file(res, corr_path)     # another kept one saved there before (undo) forgets it
     rig = None
     if state.rig is not None:
         rig_origin = dict(state.rig_origin or {})

@@ -126,7 +126,7 @@ def save_correspondence(state: AppState, path) -> tuple[str, list[str]]:
                            "The correspondence is out of date (" + state.stale_reason() + "): press Solve "
                            "again before saving it.")
     res.value.save(path)
-    res.path = Path(path)
+    state.holds_file(res, path)
     return f"correspondence saved to {path}", []
 
 

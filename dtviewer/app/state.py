@@ -54,8 +54,10 @@ unloads the rig does so in the same step as its load, so an undo brings both bac
 from __future__ import annotations
 
 import itertools
+import os
 import re
 from dataclasses import dataclass, field, fields
+from pathlib import Path
 from typing import Callable, Iterable
 
 import numpy as np
@@ -805,9 +807,11 @@ class AppState:
         other fingerprints it is current for (a correspondence loaded without markers is current
         for the markers it was made with and for no markers)."""
         fp = self.fingerprint(kind) if fingerprint is None else tuple(fingerprint)
-        res = Result(kind, value, fp, path, tuple(tuple(a) for a in aliases))
+        res = Result(kind, value, fp, None, tuple(tuple(a) for a in aliases))
         kept = [r for r in self._results[kind] if r.value is not value]
         self._results[kind] = [res] + kept[:KEEP_RESULTS - 1]
+        if path is not None:
+            self.holds_file(res, path)
         if kind == "correspondence":
             self._announce_correspondence(force=True)
         else:
@@ -836,6 +840,16 @@ class AppState:
         :meth:`shown` to show or save a result)."""
         items = self._results[kind]
         return items[0] if items else None
+
+    def holds_file(self, res: Result, path) -> None:
+        """Note that the file at ``path`` now holds ``res`` (it was written or read there): every
+        other kept result of its kind that claimed that file forgets it, so none of them is taken
+        for the file's content later (e.g. an undone one saved in a project by its old path)."""
+        here = Path(os.path.abspath(path))
+        for other in self._results[res.kind]:
+            if other is not res and other.path is not None and Path(os.path.abspath(other.path)) == here:
+                other.path = None            # saved anew when it is saved again
+        res.path = Path(path)
 
     def kept(self, kind: str) -> list[Result]:
         """Every kept result of ``kind``, newest first."""

@@ -107,6 +107,49 @@ def test_an_undo_that_makes_the_older_correspondence_current_shows_colours_and_s
         panel.schedule.editingFinished.emit()
 
 
+def test_a_project_saved_after_an_undo_reopens_with_the_current_correspondence_not_a_file_overwritten_since(
+        window, qtbot, tmp_path, dialogs):
+    """Save correspondence writes c1 to x.corr.npz, then c2 (other markers) to the same file; an undo
+    makes c1 current: Save project must not point at x.corr.npz, which holds c2 now."""
+    from dtviewer.core.correspondence import load_correspondence
+    from dtviewer.app.project import read_project
+
+    window.open_demo("creature")
+    window.activateWindow()
+    QTest.qWaitForWindowActive(window)
+    st, panel = window.state, window.corr_panel
+    solved = []
+    panel.solved.connect(solved.append)
+    panel.schedule.setText("1, 10, 100")
+    panel.schedule.editingFinished.emit()
+    x = tmp_path / "x.corr.npz"
+    try:
+        c1 = click_solve(window, qtbot, solved)
+        window.save_correspondence(x)
+        st.move_marker(st.markers[0].id, "target", 2000)       # another map
+        c2 = click_solve(window, qtbot, solved)
+        assert len(c1.pairs) != len(c2.pairs)
+        window.save_correspondence(x)
+        QTest.keyClick(window, QtCore.Qt.Key.Key_Z, Ctrl)       # c1 is current again
+        QtWidgets.QApplication.processEvents()
+        assert st.correspondence is c1 and st.status("correspondence") == "current"
+        proj = tmp_path / "p.dtvproj"
+        window.save_project(proj)
+        referenced = read_project(proj).correspondence
+        saved = load_correspondence(referenced, st.source, st.target)
+        np.testing.assert_array_equal(saved.pairs, c1.pairs)
+        np.testing.assert_array_equal(load_correspondence(x, st.source, st.target).pairs, c2.pairs)
+        n_warnings = len(dialogs.warnings)
+        window.open_project(proj)
+        QtWidgets.QApplication.processEvents()
+        assert st.status("correspondence") == "current" and dialogs.warnings[n_warnings:] == []
+        np.testing.assert_array_equal(st.correspondence.pairs, c1.pairs)
+    finally:
+        panel.solved.disconnect(solved.append)
+        panel.schedule.setText("1, 10, 100, 1000, 5000, 5000, 5000")
+        panel.schedule.editingFinished.emit()
+
+
 def test_a_correspondence_loaded_while_a_solve_runs_stays_current_and_shown(window, qtbot, tmp_path, demo,
                                                                            dialogs):
     window.open_demo("creature")
