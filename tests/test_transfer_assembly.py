@@ -331,3 +331,47 @@ def test_the_float32_operators_are_made_on_first_use_with_the_eager_values(camel
     fresh = Transfer(camel, None, source=camel)
     fresh._ops_single = (delta.copy(), ref.copy())           # as the set-up used to make them
     np.testing.assert_array_equal(fresh.poses(P, precision="float32"), X)
+
+
+def test_a_factorization_keeps_every_blas_thread_while_another_thread_solves_on_one(camel, monkeypatch):
+    """The BLAS thread count is the library's, shared by the process: a supernodal solve holding one
+    thread on a worker thread used to make a factorization on another thread run on one thread too."""
+    import threading
+
+    import sksparse.cholmod as cholmod
+
+    lib = linalg._cholmod_openblas()                     # (CHOLMOD is loaded: imported above)
+    if not lib:
+        pytest.skip("CHOLMOD does not run on a system OpenBLAS here")
+    before = int(lib.openblas_get_num_threads())
+    lib.openblas_set_num_threads(2)
+    inside, leave = threading.Event(), threading.Event()
+
+    def solve_on_one_thread():
+        with linalg.one_blas_thread():
+            inside.set()
+            leave.wait(30)
+
+    seen = []
+    real_analyze = cholmod.analyze
+
+    def analyze(*a, **k):
+        seen.append(int(lib.openblas_get_num_threads()))
+        return real_analyze(*a, **k)
+
+    monkeypatch.setattr(cholmod, "analyze", analyze)
+    worker = threading.Thread(target=solve_on_one_thread)
+    try:
+        worker.start()
+        assert inside.wait(30)
+        assert int(lib.openblas_get_num_threads()) == 1
+        Transfer(camel, None, source=camel)              # factorizes while the solve holds one thread
+        assert seen == [2]                               # the factorization ran on both
+        assert int(lib.openblas_get_num_threads()) == 1  # and gave the solve its one thread back
+        leave.set()
+        worker.join(30)
+        assert int(lib.openblas_get_num_threads()) == 2  # the last one out restores the count
+    finally:
+        leave.set()
+        worker.join(30)
+        lib.openblas_set_num_threads(before)

@@ -76,6 +76,13 @@ def progress_words(p, steps: int = 0) -> str:
     return message or p.phase
 
 
+def steps_text(steps) -> str:
+    """The w closest steps as the line edit shows them: short (``1, 10, 100``) where that is the
+    exact value, else every digit a float needs to read back the same (``1.23456789``), so the
+    text parsed again is the model's steps, never a rounded copy of them."""
+    return ", ".join(f"{w:g}" if float(f"{w:g}") == float(w) else repr(float(w)) for w in steps)
+
+
 class CorrespondencePanel(ReportsFailures, QtWidgets.QWidget):
     """Solve / Cancel, progress, parameters, colour modes and the quality report."""
 
@@ -123,7 +130,7 @@ class CorrespondencePanel(ReportsFailures, QtWidgets.QWidget):
         self.w_smooth = self._spin(defaults.w_smooth, 0.0, 1e3)
         self.w_identity = self._spin(defaults.w_identity, 1e-6, 1e3, decimals=6)
         self.map_threshold = self._spin(defaults.map_threshold, 0.001, 1.0, decimals=3)
-        self.schedule = QtWidgets.QLineEdit(", ".join(f"{w:g}" for w in defaults.w_closest))
+        self.schedule = QtWidgets.QLineEdit(steps_text(defaults.w_closest))
         self.schedule.setToolTip("closest-point weights w_C, one solve step each")
         form.addRow("w smooth", self.w_smooth)
         form.addRow("w identity", self.w_identity)
@@ -287,7 +294,7 @@ class CorrespondencePanel(ReportsFailures, QtWidgets.QWidget):
             self.decimate_big.blockSignals(True)
             self.decimate_big.setChecked(p.coarse_above > 0)
             self.decimate_big.blockSignals(False)
-        text = ", ".join(f"{w:g}" for w in p.w_closest)
+        text = steps_text(p.w_closest)
         if self.schedule.text() != text:
             try:
                 same = tuple(float(x) for x in self.schedule.text().replace(";", ",").split(",") if x.strip()) \
