@@ -532,8 +532,8 @@ class Transfer:
             del Kc
         del K
         # the parts that hold both pairs and unmatched triangles are placed by the median rule;
-        # a part wholly matched is placed as on a wholly matched target, whatever other parts
-        # (a prop the map does not reach) are unmatched
+        # a part wholly matched takes the centroid rule of a wholly matched target (scaled by the
+        # matched regions' size ratio, as every part), whatever other parts (a prop) are unmatched
         self._partial_parts = np.zeros(n_comp, bool)
         if self._partial:
             part_of = labels[self._mesh.faces[:, 0]]
