@@ -32,16 +32,17 @@ from _util import ROOT, machine, timed
 BASELINE = "faa47df"
 
 
-def baseline_meshio():
-    """The meshio module of :data:`BASELINE`, imported from git under another name."""
+def baseline_meshio(commit: str = BASELINE, name: str = "meshio_baseline"):
+    """The meshio module of ``commit`` (default :data:`BASELINE`), imported from git as
+    ``dtviewer.core.<name>``."""
     try:
-        src = subprocess.run(["git", "-C", str(ROOT), "show", f"{BASELINE}:dtviewer/core/meshio.py"],
+        src = subprocess.run(["git", "-C", str(ROOT), "show", f"{commit}:dtviewer/core/meshio.py"],
                              check=True, capture_output=True).stdout
     except (OSError, subprocess.CalledProcessError) as exc:
-        raise SystemExit(f"the baseline needs the git history (commit {BASELINE}): {exc}") from None
-    path = Path(tempfile.mkdtemp(prefix="dtviewer-bench-")) / "meshio_baseline.py"
+        raise SystemExit(f"the baseline needs the git history (commit {commit}): {exc}") from None
+    path = Path(tempfile.mkdtemp(prefix="dtviewer-bench-")) / f"{name}.py"
     path.write_bytes(src)
-    spec = importlib.util.spec_from_file_location("dtviewer.core.meshio_baseline", path)
+    spec = importlib.util.spec_from_file_location(f"dtviewer.core.{name}", path)
     module = importlib.util.module_from_spec(spec)
     sys.modules[spec.name] = module
     spec.loader.exec_module(module)

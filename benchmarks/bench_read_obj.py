@@ -23,32 +23,14 @@ from __future__ import annotations
 import argparse
 import os
 import statistics
-import importlib.util
-import subprocess
-import sys
 import tempfile
 import warnings
 from pathlib import Path
 
 import numpy as np
 
-from _util import ROOT, machine, shared_file, timed
-
-
-def baseline_meshio(commit: str):
-    """The meshio module of ``commit``, imported from git under another name."""
-    try:
-        src = subprocess.run(["git", "-C", str(ROOT), "show", f"{commit}:dtviewer/core/meshio.py"],
-                             check=True, capture_output=True).stdout
-    except (OSError, subprocess.CalledProcessError) as exc:
-        raise SystemExit(f"the baseline needs the git history (commit {commit}): {exc}") from None
-    path = Path(tempfile.mkdtemp(prefix="dtviewer-bench-")) / "meshio_baseline_obj.py"
-    path.write_bytes(src)
-    spec = importlib.util.spec_from_file_location("dtviewer.core.meshio_baseline_obj", path)
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module
-    spec.loader.exec_module(module)
-    return module
+from _util import machine, shared_file, timed
+from bench_read import baseline_meshio
 
 
 def same(a, b) -> bool:
@@ -71,7 +53,7 @@ def main() -> None:
     args = ap.parse_args()
     from dtviewer.core import meshio
 
-    old = baseline_meshio(args.baseline)
+    old = baseline_meshio(args.baseline, "meshio_baseline_obj")
     horse, camel = shared_file("horse-reference.obj"), shared_file("camel-reference.obj")
     poses = [shared_file(f"horse-{k:02d}.obj") for k in range(1, 11)]
     print(f"# bench_read_obj: {machine()}; median of {args.repeat} runs; baseline meshio at {args.baseline}; "
