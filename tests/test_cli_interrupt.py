@@ -9,7 +9,6 @@ this, the signal waited for the end of that call."""
 
 from __future__ import annotations
 
-import contextlib
 import os
 import signal
 import subprocess
@@ -21,8 +20,7 @@ import numpy as np
 import pytest
 
 from dtviewer.core.markers import Markers, save_markers
-from dtviewer.core.meshio import write_obj
-from meshes import bend_twist, cylinder
+from held_program import end, site_env, wait_for_mark, write_site, write_tube_scene
 
 pytestmark = pytest.mark.skipif(not sys.platform.startswith("linux"), reason="fork and the parent-death signal")
 
@@ -73,15 +71,11 @@ CORRESPOND_FACTOR = "dtviewer.core.correspondence:_System.factor"
 
 @pytest.fixture
 def scene(tmp_path):
-    V, F = cylinder(n_around=12, n_along=10, radius=0.3, length=2.0)
-    write_obj(tmp_path / "src.obj", V, F)
-    write_obj(tmp_path / "tgt.obj", V * [1.0, 1.3, 0.8], F)
-    np.savez(tmp_path / "poses.npz", vertices=np.stack([bend_twist(V, 0.4, 0.2), bend_twist(V, 0.8, 0.1)]))
+    V = write_tube_scene(tmp_path)
     idx = np.array([0, 5, 40, 77, len(V) - 1])
     save_markers(tmp_path / "m.cons", Markers(np.stack([idx, idx], 1)))
     (tmp_path / "out").mkdir()
-    (tmp_path / "site").mkdir()
-    (tmp_path / "site" / "sitecustomize.py").write_text(SITE)
+    write_site(tmp_path, SITE)
     return tmp_path
 
 
@@ -98,17 +92,11 @@ def _command(d: Path, kind: str) -> list[str]:
 def _start(d: Path, patch: str, command: list[str]) -> subprocess.Popen:
     """The program, once the patched call has started."""
     mark = d / "held"
-    path = os.pathsep.join([str(d / "site"), *filter(None, [os.environ.get("PYTHONPATH")])])
     # its own process group: what is left of it (batch's fork server and workers) is ended at the end
     proc = subprocess.Popen([sys.executable, "-m", "dtviewer", *command], cwd=d, stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True, start_new_session=True,
-                            env={**os.environ, "DTVIEWER_STATE_DIR": str(d / "state"), "PYTHONPATH": path,
-                                 "HOLD": f"{mark}|{patch}"})
-    t0 = time.monotonic()
-    while not mark.exists():
-        if proc.poll() is not None or time.monotonic() - t0 > 120:
-            pytest.fail(f"the patched call never started: {_end(proc)}")
-        time.sleep(0.02)
+                            env=site_env(d, DTVIEWER_STATE_DIR=str(d / "state"), HOLD=f"{mark}|{patch}"))
+    wait_for_mark(proc, mark, "the patched call")
     return proc
 
 
@@ -124,14 +112,7 @@ def _run_and_signal(d: Path, patch: str, command: list[str], sig: int) -> tuple[
             pytest.fail(f"signal {sig} did not end the program during the held call")
         return proc.returncode, err
     finally:
-        _end(proc)
-
-
-def _end(proc: subprocess.Popen) -> tuple:
-    """Kill what is left of the program's process group; its (remaining) output."""
-    with contextlib.suppress(ProcessLookupError):
-        os.killpg(proc.pid, signal.SIGKILL)
-    return proc.communicate(timeout=60)
+        end(proc)
 
 
 @pytest.mark.parametrize("sig, code, line", [(signal.SIGINT, 130, "dtviewer: interrupted"),
@@ -196,7 +177,7 @@ def test_a_killed_program_leaves_no_work_process_behind(scene):
             time.sleep(0.02)
         assert not _alive(children[0])
     finally:
-        _end(proc)
+        end(proc)
     again = subprocess.run([sys.executable, "-m", "dtviewer", *_command(scene, "transfer")], cwd=scene,
                            capture_output=True, text=True, timeout=120,
                            env={**os.environ, "DTVIEWER_STATE_DIR": str(scene / "state")})
@@ -243,4 +224,4 @@ def test_a_work_process_killed_by_a_signal_ends_the_program_by_that_signal(scene
         _, err = proc.communicate(timeout=20)
         assert (proc.returncode, err) == (-signal.SIGKILL, "")
     finally:
-        _end(proc)
+        end(proc)

@@ -8,19 +8,15 @@ worker's pair."""
 
 from __future__ import annotations
 
-import contextlib
 import os
 import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
-import numpy as np
 import pytest
 
-from dtviewer.core.meshio import write_obj
-from meshes import bend_twist, cylinder
+from held_program import end, site_env, wait_for_mark, write_site, write_tube_scene
 
 pytestmark = pytest.mark.skipif(not sys.platform.startswith("linux"), reason="process groups, /proc")
 
@@ -51,10 +47,7 @@ if where:
 
 @pytest.fixture
 def scene(tmp_path):
-    V, F = cylinder(n_around=12, n_along=10, radius=0.3, length=2.0)
-    write_obj(tmp_path / "src.obj", V, F)
-    write_obj(tmp_path / "tgt.obj", V * [1.0, 1.3, 0.8], F)
-    np.savez(tmp_path / "poses.npz", vertices=np.stack([bend_twist(V, 0.4, 0.2), bend_twist(V, 0.8, 0.1)]))
+    write_tube_scene(tmp_path)
     (tmp_path / "job.toml").write_text(f"""version = 1
 [sources]
 tube = "{tmp_path / 'src.obj'}"
@@ -66,15 +59,13 @@ name = "bend"
 source = "tube"
 poses = "{tmp_path / 'poses.npz'}"
 """)
-    (tmp_path / "site").mkdir()
-    (tmp_path / "site" / "sitecustomize.py").write_text(SITE)
+    write_site(tmp_path, SITE)
     return tmp_path
 
 
 @pytest.mark.parametrize("where", ["forkserver", "pair"])
 def test_ctrl_c_on_the_batch_s_process_group_is_one_line(scene, where):
     mark, out = scene / "mark", scene / "out"
-    path = os.pathsep.join([str(scene / "site"), *filter(None, [os.environ.get("PYTHONPATH")])])
     # the installed program: a worker imports its main module (a file, not `-m dtviewer`'s)
     program = Path(sys.executable).parent / "dtviewer"
     if not program.exists():
@@ -82,14 +73,9 @@ def test_ctrl_c_on_the_batch_s_process_group_is_one_line(scene, where):
     proc = subprocess.Popen([str(program), "batch", str(scene / "job.toml"), "-o", str(out),
                              "--workers", "1", "-q"], cwd=scene, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             text=True, start_new_session=True,
-                            env={**os.environ, "DTVIEWER_STATE_DIR": str(scene / "state"), "PYTHONPATH": path,
-                                 "SLOW": where, "MARK": str(mark)})
+                            env=site_env(scene, DTVIEWER_STATE_DIR=str(scene / "state"), SLOW=where, MARK=str(mark)))
     try:
-        t0 = time.monotonic()
-        while not mark.exists():
-            if proc.poll() is not None or time.monotonic() - t0 > 120:
-                pytest.fail(f"the slow step never started: {proc.communicate()}")
-            time.sleep(0.02)
+        wait_for_mark(proc, mark, "the slow step")
         os.killpg(proc.pid, signal.SIGINT)
         try:
             _, err = proc.communicate(timeout=60)
@@ -98,6 +84,4 @@ def test_ctrl_c_on_the_batch_s_process_group_is_one_line(scene, where):
         assert (proc.returncode, err.splitlines()) == (130, [
             f"dtviewer: interrupted; finished pairs are kept, rerun to resume ({out / 'batch-report.json'})"])
     finally:
-        with contextlib.suppress(ProcessLookupError):
-            os.killpg(proc.pid, signal.SIGKILL)
-        proc.communicate(timeout=60)
+        end(proc)

@@ -6,14 +6,13 @@ program: it touches a file and sleeps."""
 
 from __future__ import annotations
 
-import contextlib
-import os
 import signal
 import subprocess
 import sys
-import time
 
 import pytest
+
+from held_program import end, site_env, wait_for_mark, write_site
 
 pytestmark = pytest.mark.skipif(not sys.platform.startswith("linux"), reason="/proc, preexec_fn")
 
@@ -37,24 +36,16 @@ if os.environ.get("MARK") and "argparse" not in sys.modules:
 
 
 def test_ctrl_c_early_in_a_program_started_with_sigint_ignored_stops_it(tmp_path):
-    (tmp_path / "site").mkdir()
-    (tmp_path / "site" / "sitecustomize.py").write_text(SITE)
+    write_site(tmp_path, SITE)
     mark = tmp_path / "mark"
-    path = os.pathsep.join([str(tmp_path / "site"), *filter(None, [os.environ.get("PYTHONPATH")])])
     proc = subprocess.Popen([sys.executable, "-m", "dtviewer", "--version"], cwd=tmp_path, stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True, start_new_session=True,
                             preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_IGN),
-                            env={**os.environ, "PYTHONPATH": path, "MARK": str(mark)})
+                            env=site_env(tmp_path, MARK=str(mark)))
     try:
-        t0 = time.monotonic()
-        while not mark.exists():
-            if proc.poll() is not None or time.monotonic() - t0 > 120:
-                pytest.fail(f"the held import never started: {proc.communicate()}")
-            time.sleep(0.02)
+        wait_for_mark(proc, mark, "the held import")
         proc.send_signal(signal.SIGINT)
         out, err = proc.communicate(timeout=60)
     finally:
-        with contextlib.suppress(ProcessLookupError):
-            os.killpg(proc.pid, signal.SIGKILL)
-        proc.communicate(timeout=60)
+        end(proc)
     assert (proc.returncode, out, err.splitlines()) == (130, "", ["dtviewer: interrupted"])
