@@ -28,6 +28,17 @@ def write_tube_scene(d: Path) -> np.ndarray:
     return V
 
 
+def write_tube_job(d: Path, characters: tuple[str, ...] = ("tall",)) -> None:
+    """``d/job.toml``: the clip "bend" (the poses of :func:`write_tube_scene`) on each of
+    ``characters`` (each the stretched tube)."""
+    src, tgt, poses = d / "src.obj", d / "tgt.obj", d / "poses.npz"
+    parts = ["version = 1", "[sources]", f'tube = "{src}"']
+    for name in characters:
+        parts += ["[[characters]]", f'name = "{name}"', f'target = "{tgt}"']
+    parts += ["[[clips]]", 'name = "bend"', 'source = "tube"', f'poses = "{poses}"']
+    (d / "job.toml").write_text("\n".join(parts) + "\n")
+
+
 def write_site(d: Path, text: str) -> None:
     """``text`` as ``d/site/sitecustomize.py`` (loaded by a program run with :func:`site_env`)."""
     (d / "site").mkdir()

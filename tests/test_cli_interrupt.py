@@ -20,7 +20,7 @@ import numpy as np
 import pytest
 
 from dtviewer.core.markers import Markers, save_markers
-from held_program import end, site_env, wait_for_mark, write_site, write_tube_scene
+from held_program import end, site_env, wait_for_mark, write_site, write_tube_job, write_tube_scene
 
 pytestmark = pytest.mark.skipif(not sys.platform.startswith("linux"), reason="fork and the parent-death signal")
 
@@ -189,20 +189,7 @@ def test_a_killed_program_leaves_no_work_process_behind(scene):
 def test_ctrl_c_during_a_batch_worker_s_factorization_ends_the_batch_at_once(scene):
     """The worker running the pair is inside the held call; Ctrl-C on the batch ends the worker
     too, instead of waiting for its pair, and what the worker had made is removed."""
-    (scene / "job.toml").write_text(f"""version = 1
-[sources]
-tube = "{scene / 'src.obj'}"
-[[characters]]
-name = "tall"
-target = "{scene / 'tgt.obj'}"
-[[characters]]
-name = "short"
-target = "{scene / 'tgt.obj'}"
-[[clips]]
-name = "bend"
-source = "tube"
-poses = "{scene / 'poses.npz'}"
-""")
+    write_tube_job(scene, ("tall", "short"))
     out = scene / "out" / "batch"
     returncode, err = _run_and_signal(scene, TRANSFER_FACTOR, ["batch", str(scene / "job.toml"), "-o", str(out),
                                                                "--workers", "1", "-q"], signal.SIGINT)

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import pytest
 
-from held_program import end, site_env, wait_for_mark, write_site, write_tube_scene
+from held_program import end, site_env, wait_for_mark, write_site, write_tube_job, write_tube_scene
 
 pytestmark = pytest.mark.skipif(not sys.platform.startswith("linux"), reason="process groups, /proc")
 
@@ -48,17 +48,7 @@ if where:
 @pytest.fixture
 def scene(tmp_path):
     write_tube_scene(tmp_path)
-    (tmp_path / "job.toml").write_text(f"""version = 1
-[sources]
-tube = "{tmp_path / 'src.obj'}"
-[[characters]]
-name = "tall"
-target = "{tmp_path / 'tgt.obj'}"
-[[clips]]
-name = "bend"
-source = "tube"
-poses = "{tmp_path / 'poses.npz'}"
-""")
+    write_tube_job(tmp_path)
     write_site(tmp_path, SITE)
     return tmp_path
 
