@@ -242,3 +242,22 @@ def test_sequence_generator_yields_progress_and_can_stop():
 
     out = run(T.sequence(poses))
     np.testing.assert_allclose(out, poses, atol=1e-9)
+
+
+def test_a_target_pinned_everywhere_is_refused_naming_the_fix():
+    """Every vertex pinned leaves no unknown: the set-up ended in an IndexError (an internal error)."""
+    from dtviewer.core.errors import is_user_error
+    from dtviewer.core.transfer import TransferError
+
+    V = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [1, 1, 0.2]], float)
+    F = np.array([[0, 1, 2], [1, 3, 2]])
+    with pytest.raises(TransferError) as info:
+        Transfer((2 * V, F), None, source=(V, F), constraints=[0, 1, 2, 3])
+    assert str(info.value) == ("target: all of its 4 vertices are pinned (4 pins), so the transfer has "
+                               "nothing left to solve; unpin some vertices")
+    assert is_user_error(info.value)
+    # one vertex left free is a transfer: the pins land where asked and the free vertex is solved
+    T = Transfer((2 * V, F), None, source=(V, F), constraints=[0, 1, 2])
+    X = T.pose(V, constraint_positions=2 * V[:3])
+    np.testing.assert_array_equal(X[:3], 2 * V[:3])
+    assert np.abs(X[3] - 2 * V[3]).max() <= 1e-9

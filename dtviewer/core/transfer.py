@@ -500,6 +500,9 @@ class Transfer:
         if not compiled:        # (the compiled scatter's K is exactly symmetric already)
             K = ((K + K.T) * 0.5).tocsr()
         self._layout = self._make_layout(K, cons_w)
+        if not len(self._layout.free):
+            raise TransferError(f"target: all of its {self.target.n_vertices:,} vertices are pinned ({len(self.constraints):,} pins), so the "
+                                "transfer has nothing left to solve; unpin some vertices")
         self._pins_ref = V_t[self._layout.fixed[: self._layout.n_user]]    # the pins' reference positions
         free, fixed = self._layout.free, self._layout.fixed
         labels = self._layout.labels
