@@ -49,3 +49,35 @@ def test_solve_again_uses_the_exact_settings_the_boxes_round_until_one_is_edited
     finally:
         panel.solved.disconnect(solved.append)
         st.set_correspondence_params(CorrespondenceParams(), undoable=False)
+
+
+def test_solve_again_and_another_setting_edit_keep_w_closest_steps_the_text_would_round(window, qtbot, dialogs):
+    """Steps made with ``--w-closest 1.23456789,1000`` are shown with every digit: Solve again and
+    an edit of w smooth keep them exact (a 6-digit text made them 1.23457)."""
+    from dtviewer.core.correspondence import CorrespondenceParams
+
+    window.open_demo("creature")
+    st, panel = window.state, window.corr_panel
+    steps = (1.23456789, 1000.0)
+    st.set_correspondence_params(CorrespondenceParams(w_closest=steps), undoable=False)
+    QtWidgets.QApplication.processEvents()
+    assert panel.schedule.text() == "1.23456789, 1000"
+    assert tuple(float(x) for x in panel.schedule.text().split(",")) == steps
+    solved = []
+    panel.solved.connect(solved.append)
+    try:
+        qtbot.mouseClick(panel.solve_button, QtCore.Qt.MouseButton.LeftButton)
+        qtbot.waitUntil(lambda: not panel.running and len(solved) == 1, timeout=120000)
+        assert tuple(st.correspondence_params.w_closest) == steps
+        assert tuple(solved[0].params["w_closest"]) == steps and st.correspondence is solved[0]
+        box = panel.w_smooth
+        box.setFocus()
+        box.selectAll()
+        QTest.keyClicks(box, "2.5")
+        QTest.keyClick(box, QtCore.Qt.Key.Key_Tab)
+        QtWidgets.QApplication.processEvents()
+        p = st.correspondence_params
+        assert p.w_smooth == 2.5 and tuple(p.w_closest) == steps
+    finally:
+        panel.solved.disconnect(solved.append)
+        st.set_correspondence_params(CorrespondenceParams(), undoable=False)
