@@ -457,6 +457,30 @@ def _fsync_dir(folder: Path) -> None:
         os.close(fd)
 
 
+def missing_folders(folder: str | os.PathLike) -> list[Path]:
+    """``folder`` and its parents that do not exist, innermost first: what writing into ``folder``
+    makes (absolute paths)."""
+    missing = []
+    p = Path(folder).absolute()
+    while not p.exists() and not p.is_symlink() and p != p.parent:
+        missing.append(p)
+        p = p.parent
+    return missing
+
+
+def remove_made_folders(made: Iterable[str | os.PathLike]) -> None:
+    """Remove the folders of ``made`` (:func:`missing_folders`: innermost first) that are empty,
+    up to the first that is not (an output was written in it, or another process put files in it
+    meanwhile) and is kept with the ones around it; one already gone is passed over."""
+    for d in made:
+        try:
+            os.rmdir(d)
+        except FileNotFoundError:
+            continue
+        except OSError:             # not empty (or not removable): it and its parents stay
+            break
+
+
 class StagedOutput:
     """Write a set of files into ``folder`` as one unit, with ``manifest`` last.
 
@@ -477,11 +501,16 @@ class StagedOutput:
     alone.  Leaving the ``with``
     without a commit removes the staging folder: the folder keeps what it had,
     the previous export included.  A folder with a manifest is therefore always
-    one complete export.
+    one complete export.  The folders entering made (the output folder and its
+    missing parents) are removed again when they are left empty (a cancel, a
+    failure): never one that existed before, nor one another process put files in.
+    ``made`` gives them instead, for a caller tidying up after a killed writer
+    that made them (:func:`missing_folders` before that writer started).
     """
 
     def __init__(self, folder: str | os.PathLike, names: Iterable[str] = (), *, force: bool = False,
-                 manifest: str | None = "manifest.json", error: type[OutputError] = OutputError) -> None:
+                 manifest: str | None = "manifest.json", error: type[OutputError] = OutputError,
+                 made: Iterable[str | os.PathLike] | None = None) -> None:
         self.error = error   # raised for refused outputs (existing files, bad names)
         self.folder = Path(folder)
         self.names = list(names)
@@ -490,7 +519,8 @@ class StagedOutput:
         self.staging: Path | None = None
         self.committed = False
         self._lock = OutputLock(self.folder, folder=True)
-        self._created = False
+        self._given_made = None if made is None else [Path(d) for d in made]
+        self._made: list[Path] = []      # the folders this output made, innermost first
 
     # -- entering: lock, clean, check ------------------------------------------
     def __enter__(self) -> "StagedOutput":
@@ -500,11 +530,19 @@ class StagedOutput:
         for name in self.names:
             if not is_plain_name(name):
                 raise self.error(f"{folder}: refusing output name {name!r} (not a plain file name).")
-        self._created = not folder.exists()
-        try:
-            folder.mkdir(parents=True, exist_ok=True)
-        except OSError as exc:
-            raise _as_output_error(exc, exc.filename or folder) from None
+        self._made = missing_folders(folder) if self._given_made is None else self._given_made
+        for attempt in range(3):
+            try:
+                folder.mkdir(parents=True, exist_ok=True)
+                break
+            except FileNotFoundError as exc:     # a parent just made was removed by another output
+                if attempt < 2:                  # that failed and left it empty: make it again
+                    continue
+                remove_made_folders(self._made)
+                raise _as_output_error(exc, exc.filename or folder) from None
+            except OSError as exc:
+                remove_made_folders(self._made)  # the parents made before the failing one
+                raise _as_output_error(exc, exc.filename or folder) from None
         try:
             self._lock.acquire()
             self._clean_leftovers()
@@ -631,9 +669,8 @@ class StagedOutput:
             shutil.rmtree(self.staging, ignore_errors=True)
             self.staging = None
         self._lock.release()
-        if self._created:
-            with contextlib.suppress(OSError):
-                self.folder.rmdir()      # only if empty: nothing was written
+        if not self.committed:
+            remove_made_folders(self._made)      # only those left empty: nothing was written
 
     def __exit__(self, exc_type, exc, tb) -> None:
         if isinstance(exc, DtviewerError) and self.staging is not None and str(self.staging) in str(exc):

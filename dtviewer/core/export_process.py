@@ -73,7 +73,7 @@ from typing import Sequence
 
 import numpy as np
 
-from .atomic import OutputBusy, StagedOutput
+from .atomic import OutputBusy, StagedOutput, missing_folders, remove_made_folders
 from .errors import child_error_message
 from .progress import Progress, Work
 
@@ -379,32 +379,18 @@ CHILD = _child_main
 # the caller
 
 
-def _missing_folders(folder: Path) -> list[Path]:
-    """``folder`` and its parents that do not exist, innermost first (what the export makes)."""
-    missing = []
-    p = folder.absolute()
-    while not p.exists() and p != p.parent:
-        missing.append(p)
-        p = p.parent
-    return missing
-
-
 def _tidy(folder: Path, made: list[Path]) -> None:
     """Remove what a killed export left in ``folder`` (its lock, staging folder), then the folders
-    of ``made`` it left empty."""
-    if folder.is_dir():
-        try:
-            with StagedOutput(folder, [], force=True, manifest=None):
-                pass
-        except OutputBusy:          # another writer holds it (not this export: it has ended)
-            return
-    for d in made:
-        try:
-            d.rmdir()
-        except FileNotFoundError:
-            continue
-        except OSError:             # not empty (written, or someone else's files)
-            break
+    of ``made`` (:func:`~dtviewer.core.atomic.missing_folders` before it started) it left empty:
+    :class:`~dtviewer.core.atomic.StagedOutput`'s own leaving, as for an export in this process."""
+    if not folder.is_dir():                  # the killed export had not made its folder
+        remove_made_folders(made)
+        return
+    try:
+        with StagedOutput(folder, [], force=True, manifest=None, made=made):
+            pass
+    except OutputBusy:          # another writer holds it (not this export: it has ended)
+        return
 
 
 def _exit_words(proc) -> str:
@@ -445,7 +431,7 @@ def export_in_child(out: str | os.PathLike, target, poses: np.ndarray, frame_nam
     from .factor_process import _remove_stale, _save, _temp_root
 
     folder = Path(out)
-    made = _missing_folders(folder)
+    made = missing_folders(folder)
     ctx = mp.get_context("spawn")              # the caller has threads (and Qt): never fork
     conn, child_end = ctx.Pipe(duplex=True)
     state = "staging"
