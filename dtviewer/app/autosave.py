@@ -94,13 +94,28 @@ class Autosave:
                 return data
         return None
 
-    def _hold_previous(self) -> None:
-        """A previous session's autosave, not restored: out of this session's way, kept."""
+    def _hold_previous(self) -> Path | None:
+        """A previous session's autosave, not restored: out of this session's way, kept. Returns
+        the held file, None when there was none (or it could not be moved)."""
         if self.path.exists():
+            held = self.folder / f"session-autosave-held-{time.time_ns():020d}.json"
             try:
-                self.path.replace(self.folder / f"session-autosave-held-{time.time_ns():020d}.json")
+                self.path.replace(held)
             except OSError:
-                pass
+                return None
+            return held
+        return None
+
+    def hold(self, record: dict) -> Path:
+        """Keep ``record``'s work for a later session (its files are missing now): a previous
+        session's autosave is held now (``record["file"]`` follows it). Returns the file it is in."""
+        path = Path(record.get("file") or "")
+        if self.enabled and path == self.path and not self._mine:
+            held = self._hold_previous()
+            if held is not None:
+                record["file"] = str(held)
+                return held
+        return path
 
     def adopt(self, record: dict, state: AppState) -> None:
         """``record``'s work was restored into ``state``: its file is this session's autosave now."""

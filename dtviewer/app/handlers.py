@@ -443,9 +443,15 @@ class Handlers:
         if plan is None:
             return False
         B = QtWidgets.QMessageBox.StandardButton
-        if plan.missing:
-            QtWidgets.QMessageBox.warning(self, "Recover unsaved work", plan.text + "\nThe autosave is kept: it "
-                                          "is offered again at the next start.")
+        if plan.missing:               # kept for later (the files may come back) or discarded
+            held = self.autosave.hold(plan.record)
+            answer = QtWidgets.QMessageBox.question(
+                self, "Recover unsaved work", plan.text + f"\n\nKeep the autosave for later? Yes keeps it in "
+                f"{held}: it is offered again at the next start (e.g. once the files are back). No discards it.",
+                B.Yes | B.No, B.Yes)
+            if answer == B.No:
+                self.autosave.discard(plan.record)
+                self.show_status(f"the autosave was discarded ({held.name})")
             return False
         answer = QtWidgets.QMessageBox.question(self, "Recover unsaved work", plan.text, B.Yes | B.No)
         if answer != B.Yes:

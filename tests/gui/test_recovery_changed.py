@@ -99,9 +99,8 @@ def test_an_autosave_that_cannot_be_restored_is_kept_until_the_user_discards_it(
     write_obj(tmp_path / "tgt.obj", scene.source.vertices, scene.source.faces)
     second = new_window(state_dir)
     try:
-        assert not second.offer_recovery()
-        title, text = dialogs.warnings[-1]
-        assert title == "Recover unsaved work"
+        assert not second.offer_recovery()             # Yes: kept for later
+        text = dialogs.questions[-1]
         assert (f"the target file tgt.obj changed since the session was autosaved ({scene.source.n_vertices} vertices now, "
                 f"{scene.target.n_vertices} then)") in text and "offered again at the next start" in text
         # this session works, is autosaved, saves and exits cleanly: the old work is still there
@@ -113,9 +112,9 @@ def test_an_autosave_that_cannot_be_restored_is_kept_until_the_user_discards_it(
         close(qapp, second)
         assert not second.autosave.path.exists() and len(second.autosave.held()) == 1
         third = new_window(state_dir)
-        n = len(dialogs.warnings)
+        n = len(dialogs.questions)
         assert not third.offer_recovery()
-        assert f"{len(made)} markers and 1 pin" in dialogs.warnings[n][1]
+        assert f"{len(made)} markers and 1 pin" in dialogs.questions[n]
         # the file comes back: the work is offered and, this time, discarded by the user
         write_meshes(tmp_path)
         dialogs.answer = QtWidgets.QMessageBox.StandardButton.No
@@ -124,5 +123,40 @@ def test_an_autosave_that_cannot_be_restored_is_kept_until_the_user_discards_it(
         assert f"{len(made)} markers and 1 pin" in dialogs.questions[-1]
         assert fourth.autosave.read() is None and sorted(p.name for p in state_dir.iterdir()) == ["recent.json"]
         close(qapp, third, fourth)
+    finally:
+        close(qapp, first)
+
+
+def test_an_autosave_whose_file_is_gone_says_where_it_is_kept_and_the_user_can_discard_it(qapp, qtbot, tmp_path,
+                                                                                         dialogs):
+    import json
+
+    write_meshes(tmp_path)
+    state_dir = tmp_path / "state"
+    first, made = crashed_session(tmp_path, state_dir, qtbot)
+    (tmp_path / "tgt.obj").unlink()                     # the target file is moved away
+    B = QtWidgets.QMessageBox.StandardButton
+    second = new_window(state_dir)
+    try:
+        dialogs.answer = B.Yes                          # keep it for later
+        assert not second.offer_recovery()
+        asked = dialogs.questions[-1]
+        assert f"{tmp_path / 'tgt.obj'} is missing" in asked
+        [held] = second.autosave.held()
+        assert f"Yes keeps it in {held}: it is offered again at the next start" in asked and "No discards it" in asked
+        assert [(m["source"], m["target"], m["name"]) for m in json.loads(held.read_text())["markers"]] == made
+        close(qapp, second)
+        third = new_window(state_dir)
+        n = len(dialogs.questions)
+        dialogs.answer = B.No                           # discard it
+        assert not third.offer_recovery()
+        assert f"Yes keeps it in {held}:" in dialogs.questions[n]
+        assert third.autosave.read() is None and not held.exists()
+        assert third.statusBar().currentMessage() == f"the autosave was discarded ({held.name})"
+        close(qapp, third)
+        fourth = new_window(state_dir)                  # nothing is offered any more
+        n = len(dialogs.questions), len(dialogs.warnings)
+        assert not fourth.offer_recovery() and (len(dialogs.questions), len(dialogs.warnings)) == n
+        close(qapp, fourth)
     finally:
         close(qapp, first)
