@@ -154,13 +154,16 @@ class MainWindow(Handlers, FitsTheScreen, QtWidgets.QMainWindow):
         self.timeline.solveRequested.connect(lambda: self.guard("Solve", self.solve))
         self.playback.failed.connect(lambda f: self.report("Transfer", f))
         self.playback.message.connect(self.show_status)
+        # the target view drew the shown pose's preview or full frame, took the preview off, failed
         for signal in (self.playback.previewDrawn, self.playback.frameDrawn, self.playback.previewEnded,
                        self.playback.frameFailed):
-            signal.connect(lambda *_: self._pose_status_follows())
+            signal.connect(lambda *_: self._say_pose())
         scene.status.connect(self.show_status)
         scene.failed.connect(self.report)
         for signal in (ev.meshes, ev.correspondence, ev.pins, ev.transfer):
             signal.connect(self.timeline.inputs_changed)
+        for signal in (ev.meshes, ev.correspondence, ev.markers, ev.pins, ev.transfer, ev.results):
+            signal.connect(lambda *_: self._say_pose())     # after the timeline's reset
         for signal in (ev.meshes, ev.markers, ev.pins, ev.transfer, ev.solve_settings):
             signal.connect(self._edited)
         ev.markers.connect(self._update_undo_texts)
@@ -276,44 +279,48 @@ class MainWindow(Handlers, FitsTheScreen, QtWidgets.QMainWindow):
             self.pose_combo.blockSignals(True)
             self.pose_combo.setCurrentIndex(index + 1)
             self.pose_combo.blockSignals(False)
-        if index >= 0 and st.correspondence is not None and self.playback.unsolved == index:
-            self._pose_status_follows()                 # it failed already (no session): said until changed
-            return
-        if index >= 0 and not self.timeline.playing:   # the timeline's label says it while playing
-            if st.correspondence is not None and self.playback.preview == index:
-                # said until the full frame is drawn (_pose_status_follows)
-                self.statusBar().showMessage(f"{st.poses.label(index)}{PREVIEWED}")
-                return
-            if st.correspondence is not None and self.playback.active and self.playback.shown != index:
-                self._solving = st.poses.label(index) + SOLVING.format(shows=self.playback.shows_text())
-                self.statusBar().showMessage(self._solving)
-                return                                  # until the frame is drawn (_pose_status_follows)
-            how = TRANSFERRED if st.correspondence is not None else \
-                " (out of date: solve again to transfer it)" if st.status("correspondence") == "stale" else \
-                " (solve the correspondence to transfer it)"
-            self.statusBar().showMessage(f"{st.poses.label(index)}{how}", 5000)
+        self._say_pose(changed=True)
 
-    _solving = None                      # the status line said last of a pose being transferred
+    _pose_said = None                     # what the status line said last about the shown pose
 
-    def _pose_status_follows(self) -> None:
-        """The target view drew the shown pose's preview or full frame, or took the preview off: the
-        status line about that pose (when it is still shown) says which it is now."""
+    def _pose_line(self) -> tuple[str, int] | None:
+        """The status line about the shown pose as the target view and the inputs are now, and its
+        timeout (0: until they change); None for the reference (nothing to say)."""
         st, pb = self.state, self.playback
         index = st.view.pose_index
         if st.poses is None or not 0 <= index < len(st.poses):
-            return
+            return None
         label = st.poses.label(index)
-        if pb.unsolved == index and st.correspondence is not None:
-            self.statusBar().showMessage(label + UNSOLVED.format(failure=pb.failure, shows=pb.shows_text()))
-            return                       # said until the pose or the inputs change
-        if self.statusBar().currentMessage() not in (label + PREVIEWED, label + TRANSFERRED, self._solving):
-            return                       # another message (or none): nothing about this pose to correct
+        if st.correspondence is None:
+            return label + (" (out of date: solve again to transfer it)" if st.status("correspondence") == "stale"
+                            else " (solve the correspondence to transfer it)"), 5000
+        if pb.unsolved == index:
+            return label + UNSOLVED.format(failure=pb.failure, shows=pb.shows_text()), 0
         if pb.preview == index:
-            self.statusBar().showMessage(label + PREVIEWED)
-        elif pb.shown == index and st.correspondence is not None:
-            self.statusBar().showMessage(label + TRANSFERRED, 5000)
-        else:
-            self.statusBar().clearMessage()     # neither is drawn (the solve failed, the inputs changed)
+            return label + PREVIEWED, 0
+        if pb.active and pb.shown != index:
+            return label + SOLVING.format(shows=self.playback.shows_text()), 0
+        return label + TRANSFERRED, 5000
+
+    def _say_pose(self, changed: bool = False) -> None:
+        """One rule for the status line about the shown pose: a line it said is replaced (or cleared)
+        as soon as the pose, the target view or the inputs make it untrue. A new pose is said (except
+        while playing: the timeline's label says it), a failed one always; another message is left."""
+        bar = self.statusBar()
+        said = bar.currentMessage()
+        ours = bool(said) and said == self._pose_said
+        line = self._pose_line()
+        failed = (line is not None and self.playback.unsolved == self.state.view.pose_index
+                  and self.state.correspondence is not None)
+        if changed and self.timeline.playing and not failed:
+            line = None                   # the timeline's label says the frames played
+        if line is not None and (failed or ours or changed):
+            if line[0] != said or changed:
+                bar.showMessage(*line)
+            self._pose_said = line[0]
+        elif ours:
+            bar.clearMessage()            # about a pose not shown any more, or one not true any more
+            self._pose_said = None
 
     def _results_changed(self, kind: str = "correspondence") -> None:
         if kind != "correspondence":
