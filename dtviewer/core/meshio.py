@@ -1754,15 +1754,21 @@ def _obj_lines(arr: np.ndarray, kind: int, starts: np.ndarray, ends: np.ndarray,
     return out[keep].tobytes(), count
 
 
-def _words_per_line(text: bytes, words: int, lines: int) -> np.ndarray | None:
-    """Where each blank-separated word of ``lines`` newline-separated lines starts (positions in
-    ``text``) when every line holds exactly ``words`` words; None otherwise.  Blanks are the bytes
-    up to space (tabs, CR, LF)."""
+def _word_starts(text: bytes) -> tuple[np.ndarray, np.ndarray]:
+    """``(the bytes of text, where each of its blank-separated words starts)``: what
+    :func:`_words_per_line` and :func:`_words_of_lines` read, computed once for both.  Blanks are
+    the bytes up to space (tabs, CR, LF)."""
     arr = np.frombuffer(text, np.uint8)
     solid = np.empty(len(arr) + 1, bool)
     solid[0] = False                                   # the text starts after a blank
     np.greater(arr, 32, out=solid[1:])
-    starts = np.flatnonzero(solid[1:] > solid[:-1])
+    return arr, np.flatnonzero(solid[1:] > solid[:-1])
+
+
+def _words_per_line(words_at: tuple[np.ndarray, np.ndarray], words: int, lines: int) -> np.ndarray | None:
+    """Where each word (:func:`_word_starts` of a text) of ``lines`` newline-separated lines starts
+    when every line holds exactly ``words`` words; None otherwise."""
+    arr, starts = words_at
     if len(starts) != words * lines:
         return None
     if lines > 1:
@@ -1773,15 +1779,11 @@ def _words_per_line(text: bytes, words: int, lines: int) -> np.ndarray | None:
     return starts
 
 
-def _words_of_lines(text: bytes, lines: int) -> tuple[np.ndarray, np.ndarray]:
-    """``(where each blank-separated word of ``lines`` newline-separated lines starts, each line's
-    word count)``, vectorized: the general case of :func:`_words_per_line` (polygons of any sizes,
-    a face of fewer corners).  Blanks are the bytes up to space."""
-    arr = np.frombuffer(text, np.uint8)
-    solid = np.empty(len(arr) + 1, bool)
-    solid[0] = False
-    np.greater(arr, 32, out=solid[1:])
-    starts = np.flatnonzero(solid[1:] > solid[:-1])
+def _words_of_lines(words_at: tuple[np.ndarray, np.ndarray], lines: int) -> tuple[np.ndarray, np.ndarray]:
+    """``(where each word (:func:`_word_starts` of a text) of ``lines`` newline-separated lines
+    starts, each line's word count)``, vectorized: the general case of :func:`_words_per_line`
+    (polygons of any sizes, a face of fewer corners)."""
+    arr, starts = words_at
     line = np.searchsorted(np.flatnonzero(arr == 10), starts)     # the newlines before each word
     return starts, np.bincount(line, minlength=lines)[:lines] if len(line) else np.zeros(lines, np.int64)
 
@@ -1871,7 +1873,7 @@ def parse_obj_fast(data: bytes, known_faces: tuple[bytes, np.ndarray] | None = N
     # after them into the wrong vertex or corner
     V = _fixed_width_floats(vtext, nv)        # checks each line's three numbers itself
     if V is None:
-        if _words_per_line(vtext, 3, nv) is None:
+        if _words_per_line(_word_starts(vtext), 3, nv) is None:
             return None                       # colours, w, a short line...: the careful reader's
         V = _parse_numbers(vtext, np.float64)
     if V is None or V.size != 3 * nv:
@@ -1880,9 +1882,10 @@ def parse_obj_fast(data: bytes, known_faces: tuple[bytes, np.ndarray] | None = N
     if known_faces is not None and ftext == known_faces[0] and not relative:
         return V.reshape(-1, 3), known_faces[1], ftext
     counts = None                             # all triangles
-    corners = _words_per_line(ftext, 3, nf)
+    words = _word_starts(ftext)               # found once, for triangles or polygons
+    corners = _words_per_line(words, 3, nf)
     if corners is None:                       # polygons: each line's corner count
-        corners, counts = _words_of_lines(ftext, nf)
+        corners, counts = _words_of_lines(words, nf)
         if counts.min() < 3:
             return None                       # a face of fewer corners: refused by the line reader
     C = _corner_vertices(ftext, corners)      # v, v/vt, v//vn or v/vt/vn, each corner its own
