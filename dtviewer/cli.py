@@ -219,7 +219,7 @@ def main(argv: list[str] | None = None) -> int:
                 args = parser.parse_args(argv)
                 return int(args.func(args) or 0)
         except KeyboardInterrupt as exc:
-            return _leave_interrupted(argv, _interrupted(exc))
+            return _interrupted(exc, argv)
         except SystemExit:
             raise
         except BrokenPipeError:       # the reader of our output went away (`dtviewer ... | head`)
@@ -231,22 +231,23 @@ def main(argv: list[str] | None = None) -> int:
         except BaseException as exc:  # noqa: BLE001 - the one error path
             interrupt = _interrupt_behind(exc)
             if interrupt is not None:    # e.g. Ctrl-C inside numpy's import becomes an ImportError
-                return _leave_interrupted(argv, _interrupted(interrupt))
+                return _interrupted(interrupt, argv)
             if signals.signum is not None:
                 # a signal came and C code turned it into another error, without a trace of it
                 # (seen: Ctrl-C in numpy's import gave "PyCapsule_Import could not import module")
                 from dtviewer.core.errors import Interrupted
 
-                return _leave_interrupted(argv, _interrupted(Interrupted(signals.signum)))
+                return _interrupted(Interrupted(signals.signum), argv)
             from dtviewer.commands._common import report_error
 
             return report_error(exc, context=argv[0])
 
 
-def _interrupted(exc: KeyboardInterrupt) -> int:
+def _interrupted(exc: KeyboardInterrupt, argv: list[str]) -> int:
+    """Print the interrupt's line; its exit code (:func:`_leave_interrupted`)."""
     code = getattr(exc, "exit_code", 130)
     print("dtviewer: terminated" if code == 143 else "dtviewer: interrupted", file=sys.stderr)
-    return code
+    return _leave_interrupted(argv, code)
 
 
 def _leave_interrupted(argv: list[str], code: int) -> int:
