@@ -7,20 +7,24 @@ The autosave holds the whole session's inputs -- the mesh and pose files, the SH
 of each mesh, the markers, the pins, the view settings and the project path -- and is rewritten
 atomically shortly after an edit, only while there are unsaved changes: an untouched session (a
 demo just opened, a project just loaded) writes none.  It is removed on a clean save or close.
-When it is still there at start-up, :mod:`dtviewer.app.session` works out what can be recovered
-(the whole session, or only the markers and pins onto the very meshes they were made for) and the
-window asks.  An :class:`Autosave` deletes or overwrites only the file it wrote itself, or one
-whose work the user restored (:meth:`Autosave.adopt`): a previous session's autosave that was not
-restored (a file missing or changed, a failed restore, no offer) is *held* at this session's first
-autosave (renamed ``session-autosave-held-<time>.json``), never removed by this session's saves or
-clean exit, offered again at the next start, and removed only once restored or discarded by the
-user (:meth:`Autosave.discard`).  ``--screenshot`` runs use neither file (:class:`Autosave` and :class:`RecentFiles`
+Each session writes its own file, ``session-autosave-<start time>-<pid>-<n>.json``, recording the
+process that writes it: a session's saves and clean exit delete only that file, never another
+window's.  At start-up the autosaves of sessions that did not close cleanly (their file is still
+there and their process is gone; older versions' ``session-autosave.json`` and
+``session-autosave-held-*.json`` too) are offered, the newest first: :mod:`dtviewer.app.session`
+works out what can be recovered (the whole session, or only the markers and pins onto the very
+meshes they were made for) and the window asks.  One that is not restored (a file missing or
+changed, a failed restore, no offer) stays, offered again at the next start, and is removed only
+once restored or discarded by the user (:meth:`Autosave.discard`); a running window's autosave is
+never offered to another.  ``--screenshot`` runs use neither file (:class:`Autosave` and :class:`RecentFiles`
 with ``enabled=False``).
 """
 
 from __future__ import annotations
 
+import itertools
 import json
+import os
 import time
 from pathlib import Path
 
@@ -38,14 +42,42 @@ def _path(p) -> str | None:
     return str(Path(p).absolute()) if p else None
 
 
+def _started(pid: int) -> str | None:
+    """When process ``pid`` started (Linux: its start tick), None when unknown; with the pid it
+    tells the writer of an autosave from a later process given the same pid."""
+    try:
+        with open(f"/proc/{pid}/stat", encoding="ascii") as f:
+            return f.read().rsplit(")", 1)[1].split()[19]
+    except (OSError, IndexError):
+        return None
+
+
+def _running(pid, started) -> bool:
+    """Whether another process ``pid`` (started at ``started``) is still running."""
+    if not isinstance(pid, int) or pid == os.getpid() or pid <= 0:
+        return False            # this process's own earlier window is not running any more for us
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except OSError:             # e.g. another user's process: it exists
+        pass
+    return started is None or _started(pid) in (None, started)
+
+
+_count = itertools.count()
+
+
 class Autosave:
     """The autosave file of the session (see the module docstring)."""
 
     def __init__(self, folder: Path | None = None, enabled: bool = True) -> None:
         self.enabled = enabled
         self.folder = Path(folder) if folder is not None else state_dir()
-        self.path = self.folder / "session-autosave.json"
-        self._mine = False      # the file at self.path holds this session's work (written or adopted)
+        self._pid = os.getpid()
+        self._started = _started(self._pid)
+        # this session's own file: no other session writes, overwrites or deletes it
+        self.path = self.folder / f"session-autosave-{time.time_ns():020d}-{self._pid}-{next(_count)}.json"
 
     def write(self, state: AppState) -> Path | None:
         """Save ``state``'s inputs; removes the file when there is nothing unsaved to recover."""
@@ -57,6 +89,7 @@ class Autosave:
         origin = state.source_origin
         source_file = origin[1] if origin is not None else (state.source.path if state.source is not None else None)
         data = {"format": AUTOSAVE_FORMAT, "version": AUTOSAVE_VERSION, "time": time.time(),
+                "pid": self._pid, "started": self._started,
                 "source": _path(source_file), "source_pose": origin[0] if origin is not None else None,
                 "target": _path(state.target.path) if state.target is not None else None,
                 "poses": [str(p) for p in state.pose_specs],
@@ -69,63 +102,55 @@ class Autosave:
                 "pins": [p.to_dict() for p in state.pins],
                 "transfer": state.transfer_settings.to_dict(),
                 "view": {k: v for k, v in state.view.to_dict().items() if k != "cameras"}}
-        if not self._mine:
-            self._hold_previous()
         try:
             atomic_write_json(self.path, data)
         except (OSError, OutputError):
             return None  # autosave must never get in the way
-        self._mine = True
         return self.path
 
+    def _others(self) -> list[tuple[float, Path, dict]]:
+        """The autosaves of sessions that did not close cleanly (not this one's, not a running
+        window's), newest first, as (time, file, record)."""
+        found = []
+        for path in self.folder.glob("session-autosave*.json"):
+            if path == self.path:
+                continue
+            data = self._read(path)
+            if data is not None and not _running(data.get("pid"), data.get("started")):
+                t = data.get("time")
+                found.append((float(t) if isinstance(t, (int, float)) else 0.0, path, data))
+        return sorted(found, key=lambda x: (x[0], x[1].name), reverse=True)
+
     def held(self) -> list[Path]:
-        """The held autosaves (see the module docstring), newest first."""
-        return sorted(self.folder.glob("session-autosave-held-*.json"), reverse=True)
+        """The autosaves on offer: other sessions' that did not close cleanly, newest first."""
+        return [path for _, path, _ in self._others()]
 
     def read(self) -> dict | None:
-        """The record to offer: the session's autosave, else the newest held one (``markers`` as
-        :class:`Marker` list, ``file`` the file it was read from), or None if absent/unreadable."""
+        """The record to offer: this session's autosave, else the newest of the sessions that did
+        not close cleanly (``markers`` as :class:`Marker` list, ``file`` the file it was read from),
+        or None."""
         if not self.enabled:
             return None
-        for path in [self.path] + self.held():
-            data = self._read(path)
-            if data is not None:
-                data["file"] = str(path)
-                return data
-        return None
-
-    def _hold_previous(self) -> Path | None:
-        """A previous session's autosave, not restored: out of this session's way, kept. Returns
-        the held file, None when there was none (or it could not be moved)."""
-        if self.path.exists():
-            held = self.folder / f"session-autosave-held-{time.time_ns():020d}.json"
-            try:
-                self.path.replace(held)
-            except OSError:
-                return None
-            return held
+        data = self._read(self.path)
+        if data is not None:
+            data["file"] = str(self.path)
+            return data
+        for _, path, data in self._others():
+            data["file"] = str(path)
+            return data
         return None
 
     def hold(self, record: dict) -> Path:
-        """Keep ``record``'s work for a later session (its files are missing now): a previous
-        session's autosave is held now (``record["file"]`` follows it). Returns the file it is in."""
-        path = Path(record.get("file") or "")
-        if self.enabled and path == self.path and not self._mine:
-            held = self._hold_previous()
-            if held is not None:
-                record["file"] = str(held)
-                return held
-        return path
+        """Keep ``record``'s work for a later session (its files are missing now): it stays in its
+        file, which no other session deletes. Returns that file."""
+        return Path(record.get("file") or "")
 
     def adopt(self, record: dict, state: AppState) -> None:
-        """``record``'s work was restored into ``state``: its file is this session's autosave now."""
-        if not self.enabled:
+        """``record``'s work was restored into ``state``: it is in this session's autosave now."""
+        if not self.enabled or Path(record.get("file") or "") == self.path:
             return
-        if Path(record.get("file") or "") == self.path:
-            self._mine = True
-        else:
-            self.write(state)          # the restored work is autosaved before its held file goes
-            self.discard(record)
+        self.write(state)          # the restored work is autosaved before its old file goes
+        self.discard(record)
 
     def discard(self, record: dict) -> None:
         """Remove ``record``'s file: the user chose not to restore it."""
@@ -151,9 +176,8 @@ class Autosave:
         return data if data["markers"] or data["pins"] else None
 
     def clear(self) -> None:
-        """Remove this session's autosave (saved, or a clean exit); a previous session's autosave
-        that was not restored stays."""
-        if not self.enabled or not self._mine:
+        """Remove this session's autosave (saved, or a clean exit); another session's stays."""
+        if not self.enabled:
             return
         try:
             self.path.unlink()

@@ -160,3 +160,57 @@ def test_an_autosave_whose_file_is_gone_says_where_it_is_kept_and_the_user_can_d
         close(qapp, fourth)
     finally:
         close(qapp, first)
+
+
+def test_two_windows_on_one_state_folder_keep_their_own_autosaves_and_a_crash_is_offered(qapp, qtbot, tmp_path,
+                                                                                        dialogs):
+    """A clean exit deletes only its own autosave; the window that did not close cleanly is the one
+    offered; the autosave of a session still running in another process is not offered."""
+    import json
+    import subprocess
+    import sys
+
+    write_meshes(tmp_path)
+    state_dir = tmp_path / "state"
+    one, made_one = crashed_session(tmp_path, state_dir, qtbot)
+    two = new_window(state_dir)
+    others = None
+    try:
+        two.load_source(tmp_path / "src.obj")
+        two.load_target(tmp_path / "tgt.obj")
+        for k in range(5):
+            two.state.add_marker(100 + k, 200 + k, f"two-{k}")
+        qtbot.waitUntil(lambda: two.autosave.path.exists(), timeout=5000)
+        two._autosave_timer.stop()
+        one.state.add_marker(70, 80, "later")           # one autosaves again: two's file is untouched
+        one.autosave.write(one.state)
+        names = lambda p: [m["name"] for m in json.loads(p.read_text())["markers"]]
+        assert names(one.autosave.path) == [n for _, _, n in made_one] + ["later"]
+        assert names(two.autosave.path) == [f"two-{k}" for k in range(5)]
+        close(qapp, one)                                 # one exits cleanly: only its own file goes
+        assert not one.autosave.path.exists()
+        assert names(two.autosave.path) == [f"two-{k}" for k in range(5)]
+        # two "crashes"; a session still running in another process has autosaved too
+        others = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])
+        running = json.loads(two.autosave.path.read_text())
+        running.update(pid=others.pid, started=None, time=running["time"] + 10,
+                       markers=[{"id": 1, "source": 1, "target": 1, "name": "running"}])
+        (state_dir / "session-autosave-running.json").write_text(json.dumps(running))
+        dialogs.answer = QtWidgets.QMessageBox.StandardButton.Yes
+        three = new_window(state_dir)
+        three.user_session = False
+        assert three.offer_recovery(), (dialogs.warnings, three.errors)
+        assert [m.name for m in three.state.markers] == [f"two-{k}" for k in range(5)]
+        assert not two.autosave.path.exists()            # restored: it is three's autosave now
+        assert (state_dir / "session-autosave-running.json").exists()
+        close(qapp, three)
+        others.kill()
+        others.wait()
+        four = new_window(state_dir)                      # the other process is gone: its work is offered
+        assert [m.name for m in four.autosave.read()["markers"]] == ["running"]
+        close(qapp, four)
+    finally:
+        if others is not None and others.poll() is None:
+            others.kill()
+            others.wait()
+        close(qapp, two)
