@@ -174,11 +174,10 @@ def run_inputs(args, poses) -> list[tuple[str, object]]:
 
 def refuse_overwriting_inputs(args, poses, names: list[str]) -> None:
     """Refuse (before any work, with or without --force) an output that is one of the run's inputs."""
-    from dtviewer.core import export
-    from dtviewer.core.inputs import refuse_inputs
+    from dtviewer.core.inputs import refuse_export_inputs
 
-    refuse_inputs([args.output / n for n in [*names, export.MANIFEST]], run_inputs(args, poses),
-                  fix="choose another output folder (-o): --force never writes over an input", error=InputError)
+    refuse_export_inputs(args.output, names, run_inputs(args, poses), InputError,
+                         fix="choose another output folder (-o): --force never writes over an input")
 
 
 def run(args) -> int:

@@ -81,8 +81,8 @@ def export_inputs(source=None, target=None, correspondence=None, source_paths=No
     return found + list(inputs)
 
 
-def refuse_export_inputs(folder: str | os.PathLike, names: Iterable[str], inputs, error: type[DtviewerError]) -> None:
+def refuse_export_inputs(folder: str | os.PathLike, names: Iterable[str], inputs, error: type[DtviewerError],
+                         fix: str = "choose another output folder") -> None:
     """:func:`refuse_inputs` for an export of ``names`` (its manifest included) into ``folder``."""
     folder = Path(folder)
-    refuse_inputs([folder / n for n in [*names, "manifest.json"]], inputs, fix="choose another output folder",
-                  error=error)
+    refuse_inputs([folder / n for n in [*names, "manifest.json"]], inputs, fix=fix, error=error)
