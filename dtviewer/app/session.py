@@ -250,8 +250,8 @@ def recovery_plan(record: dict | None, state: AppState, user_session: bool) -> R
     loaded, changed, notes = None, [], []
     if not missing:
         # the files as they are now, compared with the content the markers were made on
-        try:
-            loaded = _recorded_inputs(record)
+        try:        # the poses only when the source is one of them (read on Yes otherwise)
+            loaded = _recorded_inputs(record, poses=record.get("source_pose") is not None)
         except (DtviewerError, OSError) as exc:
             missing.append(f"its files cannot be read now ({exc})")
     if loaded is not None:
@@ -283,19 +283,24 @@ def recovery_plan(record: dict | None, state: AppState, user_session: bool) -> R
     return RecoveryPlan("session", record, text, replaces, changed=changed, loaded=loaded)
 
 
-def _recorded_inputs(rec: dict) -> tuple:
-    """The autosaved session's meshes and poses read from their files: (source, target, poses, origin)."""
-    from dtviewer.core.meshio import load_poses as read_poses
-
+def _recorded_inputs(rec: dict, poses: bool = True) -> tuple:
+    """The autosaved session's meshes and poses read from their files: (source, target, poses, origin).
+    ``poses`` False: the poses are left unread (None) unless the source is one of them."""
     source = _load_mesh(rec["source"])[0] if rec.get("source") else None
     target = _load_mesh(rec["target"])[0] if rec.get("target") else None
-    poses = read_poses(rec["poses"], source) if rec.get("poses") and source is not None else None
+    poses = _recorded_poses(rec, source) if poses or rec.get("source_pose") is not None else None
     origin = None
     k = rec.get("source_pose")
     if k is not None and poses is not None and 0 <= int(k) < len(poses):
         origin = (int(k), Path(rec["source"]))
         source = pose_reference(source, poses, int(k))
     return source, target, poses, origin
+
+
+def _recorded_poses(rec: dict, source):
+    from dtviewer.core.meshio import load_poses as read_poses
+
+    return read_poses(rec["poses"], source) if rec.get("poses") and source is not None else None
 
 
 def apply_recovery(state: AppState, plan: RecoveryPlan) -> tuple[str, list[str]]:
@@ -309,6 +314,8 @@ def apply_recovery(state: AppState, plan: RecoveryPlan) -> tuple[str, list[str]]
     notes: list[str] = []
     if plan.scope == "session":
         source, target, poses, origin = plan.loaded if plan.loaded is not None else _recorded_inputs(rec)
+        if poses is None and origin is None:          # not read for the plan: read now
+            poses = _recorded_poses(rec, source)
         for side, mesh in (("source", source), ("target", target)):
             want = rec.get(f"{side}_hash")
             if mesh is not None and want and mesh_fingerprint(mesh) != want:

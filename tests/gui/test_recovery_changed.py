@@ -214,3 +214,40 @@ def test_two_windows_on_one_state_folder_keep_their_own_autosaves_and_a_crash_is
             others.kill()
             others.wait()
         close(qapp, two)
+
+
+def test_recovery_reads_the_poses_only_once_the_user_restores_them(qapp, qtbot, tmp_path, dialogs, monkeypatch):
+    """The question is asked without reading the autosaved session's poses (a studio's 60 frames
+    of a big mesh): they are read on Yes, and restored exactly."""
+    import numpy as np
+
+    from dtviewer.core import meshio
+
+    scene = write_meshes(tmp_path)
+    np.savez(tmp_path / "poses.npz", vertices=scene.poses.vertices[:4])
+    state_dir = tmp_path / "state"
+    first = new_window(state_dir)
+    first.load_source(tmp_path / "src.obj")
+    first.load_target(tmp_path / "tgt.obj")
+    first.load_poses([tmp_path / "poses.npz"])
+    first.state.add_marker(10, 20, "a")
+    qtbot.waitUntil(lambda: first.autosave.path.exists(), timeout=5000)
+    first._autosave_timer.stop()
+    reads, asked = [], []
+    real = meshio.load_poses
+    monkeypatch.setattr(meshio, "load_poses", lambda *a, **k: reads.append(a[0]) or real(*a, **k))
+
+    def question(parent, title, text, *a, **k):
+        asked.append(len(reads))
+        return QtWidgets.QMessageBox.StandardButton.Yes
+
+    monkeypatch.setattr(QtWidgets.QMessageBox, "question", staticmethod(question))
+    second = new_window(state_dir)
+    try:
+        assert second.offer_recovery(), (dialogs.warnings, second.errors)
+        assert asked == [0] and reads == [[str(tmp_path / "poses.npz")]]
+        st = second.state
+        np.testing.assert_array_equal(st.poses.vertices, scene.poses.vertices[:4])
+        assert st.pose_specs == [str(tmp_path / "poses.npz")] and [m.name for m in st.markers] == ["a"]
+    finally:
+        close(qapp, first, second)
