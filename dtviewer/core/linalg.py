@@ -74,7 +74,10 @@ def lower_triangle(K: sp.spmatrix) -> sp.csc_matrix:
 
 
 _blas_lock = threading.Lock()
-_blas_state = {"users": 0, "saved": None, "lib": None}
+# "users": solves inside one_blas_thread; "full": factorizations inside all_blas_threads;
+# "original": the thread count when the first of the current uses came in (restored when the last
+# goes); "current": the count set now
+_blas_state = {"users": 0, "full": 0, "original": None, "current": None, "lib": None}
 
 
 def _cholmod_openblas():
@@ -96,31 +99,48 @@ def _cholmod_openblas():
     return _blas_state["lib"]
 
 
+def _blas_set(lib, change: str, by: int) -> None:
+    """Count a use in or out (``change`` "users" or "full", ``by`` +1 or -1) and set the thread
+    count it calls for: one thread while a solve wants it and no factorization runs, else the
+    original count (the setting is the library's, shared by every thread of the process)."""
+    with _blas_lock:
+        if not (_blas_state["users"] or _blas_state["full"]):      # the first use in: the count now
+            _blas_state["original"] = _blas_state["current"] = int(lib.openblas_get_num_threads())
+        _blas_state[change] += by
+        want = 1 if _blas_state["users"] and not _blas_state["full"] else _blas_state["original"]
+        if want != _blas_state["current"]:
+            lib.openblas_set_num_threads(want)
+            _blas_state["current"] = want
+
+
 @contextlib.contextmanager
+def _blas_use(change: str):
+    lib = _cholmod_openblas()
+    if not lib:
+        yield
+        return
+    _blas_set(lib, change, +1)
+    try:
+        yield
+    finally:
+        _blas_set(lib, change, -1)
+
+
 def one_blas_thread():
     """CHOLMOD's BLAS (a system OpenBLAS) on one thread while inside: a supernodal factor's
     back-substitution of a few columns is memory-bound, and the second thread's hand-offs and
     spinning cost more than it brings (1.4 M unknowns, 3 columns: 0.33 s against 0.42 s on two
     threads; 6 columns 0.46 against 0.61 s; 12 columns 0.76 against 0.99 s; the same values to
-    rounding).  The factorization keeps every thread.  Nested and concurrent uses share one
-    setting (the last one out restores it); a no-op without OpenBLAS."""
-    lib = _cholmod_openblas()
-    if not lib:
-        yield
-        return
-    with _blas_lock:
-        if _blas_state["users"] == 0:
-            _blas_state["saved"] = int(lib.openblas_get_num_threads())
-            if _blas_state["saved"] != 1:
-                lib.openblas_set_num_threads(1)
-        _blas_state["users"] += 1
-    try:
-        yield
-    finally:
-        with _blas_lock:
-            _blas_state["users"] -= 1
-            if _blas_state["users"] == 0 and _blas_state["saved"] not in (None, 1):
-                lib.openblas_set_num_threads(_blas_state["saved"])
+    rounding).  The setting is the library's, for every thread of the process, so a factorization
+    (:func:`all_blas_threads`) on another thread meanwhile puts every thread back for as long as it
+    runs.  Nested and concurrent uses share one setting; a no-op without OpenBLAS."""
+    return _blas_use("users")
+
+
+def all_blas_threads():
+    """CHOLMOD's BLAS on all its threads while inside (a factorization), whatever solves on other
+    threads hold :func:`one_blas_thread` meanwhile; a no-op without OpenBLAS."""
+    return _blas_use("full")
 
 
 def numba_available() -> bool:
@@ -218,10 +238,11 @@ class Factor:
             from sksparse.cholmod import analyze
 
             L = sp.csc_matrix(K) if self._lower else lower_triangle(K)
-            if self._cholmod is None:
-                self._cholmod = analyze(L, mode="supernodal" if self._supernodal else "simplicial",
-                                        ordering_method=self._ordering)
-            self._cholmod.cholesky_inplace(L)
+            with all_blas_threads():        # (a solve on another thread may hold one thread)
+                if self._cholmod is None:
+                    self._cholmod = analyze(L, mode="supernodal" if self._supernodal else "simplicial",
+                                            ordering_method=self._ordering)
+                self._cholmod.cholesky_inplace(L)
             self._multi.clear()
             return self
         K = self._full(K)
