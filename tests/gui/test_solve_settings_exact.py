@@ -11,6 +11,15 @@ from PySide6.QtTest import QTest
 pytestmark = pytest.mark.gui
 
 
+def retype(box, text):
+    """Replace the box's text by typing ``text`` and Tab out of it, as a user edits a setting."""
+    box.setFocus()
+    box.selectAll()
+    QTest.keyClicks(box, text)
+    QTest.keyClick(box, QtCore.Qt.Key.Key_Tab)
+    QtWidgets.QApplication.processEvents()
+
+
 def test_solve_again_uses_the_exact_settings_the_boxes_round_until_one_is_edited(window, qtbot, dialogs):
     from dtviewer.core.correspondence import CorrespondenceParams
 
@@ -38,11 +47,7 @@ def test_solve_again_uses_the_exact_settings_the_boxes_round_until_one_is_edited
         assert st.correspondence is solved[0]
         # the user edits w smooth: that one takes the typed value, the others stay exact
         box = panel.w_smooth
-        box.setFocus()
-        box.selectAll()
-        QTest.keyClicks(box, "2.5")
-        QTest.keyClick(box, QtCore.Qt.Key.Key_Tab)
-        QtWidgets.QApplication.processEvents()
+        retype(box, "2.5")
         p = st.correspondence_params
         assert (p.w_smooth, p.w_identity, p.map_threshold) == (2.5, 0.00005, 0.0123456)
         assert st.status("correspondence") == "stale" and box.toolTip() == ""
@@ -70,12 +75,7 @@ def test_solve_again_and_another_setting_edit_keep_w_closest_steps_the_text_woul
         qtbot.waitUntil(lambda: not panel.running and len(solved) == 1, timeout=120000)
         assert tuple(st.correspondence_params.w_closest) == steps
         assert tuple(solved[0].params["w_closest"]) == steps and st.correspondence is solved[0]
-        box = panel.w_smooth
-        box.setFocus()
-        box.selectAll()
-        QTest.keyClicks(box, "2.5")
-        QTest.keyClick(box, QtCore.Qt.Key.Key_Tab)
-        QtWidgets.QApplication.processEvents()
+        retype(panel.w_smooth, "2.5")
         p = st.correspondence_params
         assert p.w_smooth == 2.5 and tuple(p.w_closest) == steps
     finally:
