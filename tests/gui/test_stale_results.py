@@ -47,18 +47,25 @@ def click_solve(window, qtbot, solved):
     return solved[-1]
 
 
-def test_an_undo_that_makes_the_older_correspondence_current_shows_colours_and_saves_it(window, qtbot, tmp_path,
-                                                                                        dialogs):
-    from dtviewer.core.correspondence import load_correspondence
-
+def open_creature_to_solve(window):
+    """The creature demo in the active window (Ctrl+Z goes to it), a short schedule, and the list
+    the panel's ``solved`` signal appends to (the caller disconnects it)."""
     window.open_demo("creature")
-    window.activateWindow()                         # Ctrl+Z goes to the active window
+    window.activateWindow()
     QTest.qWaitForWindowActive(window)
-    st, panel = window.state, window.corr_panel
+    panel = window.corr_panel
     solved = []
     panel.solved.connect(solved.append)
     panel.schedule.setText("1, 10, 100")
     panel.schedule.editingFinished.emit()
+    return window.state, panel, solved
+
+
+def test_an_undo_that_makes_the_older_correspondence_current_shows_colours_and_saves_it(window, qtbot, tmp_path,
+                                                                                        dialogs):
+    from dtviewer.core.correspondence import load_correspondence
+
+    st, panel, solved = open_creature_to_solve(window)
     try:
         c1 = click_solve(window, qtbot, solved)
         assert st.correspondence is c1
@@ -114,14 +121,7 @@ def test_a_project_saved_after_an_undo_reopens_with_the_current_correspondence_n
     from dtviewer.core.correspondence import load_correspondence
     from dtviewer.app.project import read_project
 
-    window.open_demo("creature")
-    window.activateWindow()
-    QTest.qWaitForWindowActive(window)
-    st, panel = window.state, window.corr_panel
-    solved = []
-    panel.solved.connect(solved.append)
-    panel.schedule.setText("1, 10, 100")
-    panel.schedule.editingFinished.emit()
+    st, panel, solved = open_creature_to_solve(window)
     x = tmp_path / "x.corr.npz"
     try:
         c1 = click_solve(window, qtbot, solved)
