@@ -324,16 +324,20 @@ class RigPanel(ReportsFailures, QtWidgets.QWidget):
             self.curves.clear()
             self._set_ghost(None)
         elif st.poses is not None:
-            self.curves.set_rig(rig.names, len(st.poses), st.poses.names)
-            self.curves.set_frame(st.view.pose_index)
+            self._empty_curves()
+
+    def _empty_curves(self) -> None:
+        """The loaded rig's curves over the poses, with no frame's weights yet (rig and poses loaded)."""
+        st = self.state
+        self.curves.set_rig(st.rig.names, len(st.poses), st.poses.names)
+        self.curves.set_frame(st.view.pose_index)
 
     def _inputs_changed(self) -> None:
         """New poses, pins or correspondence: the rig's results are a new session's (being built, or
         one an undo brought back, which fills them when ready); the curves show nothing of the old one."""
         st = self.state
         if st.rig is not None and st.poses is not None and self.rig_session() is None:
-            self.curves.set_rig(st.rig.names, len(st.poses), st.poses.names)
-            self.curves.set_frame(st.view.pose_index)
+            self._empty_curves()
             self._set_ghost(None)
 
     def _cuts_note(self) -> str:
