@@ -298,8 +298,8 @@ class MainWindow(Handlers, FitsTheScreen, QtWidgets.QMainWindow):
             return label + UNSOLVED.format(failure=pb.failure, shows=pb.shows_text()), 0
         if pb.preview == index:
             return label + PREVIEWED, 0
-        if pb.active and pb.shown != index:
-            return label + SOLVING.format(shows=self.playback.shows_text()), 0
+        if pb.solving(index):
+            return label + SOLVING.format(shows=pb.shows_text()), 0
         return label + TRANSFERRED, 5000
 
     def _say_pose(self, changed: bool = False) -> None:

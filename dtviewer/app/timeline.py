@@ -272,6 +272,11 @@ class PlaybackController(QtCore.QObject):
     def active(self) -> bool:
         return self.loop is not None
 
+    def solving(self, index: int) -> bool:
+        """Pose ``index``'s full frame is on its way: a session exists and the target view shows
+        neither that frame, nor its preview, nor its failure."""
+        return self.active and self.shown != index and self.preview != index and self.unsolved != index
+
     # -- frames -------------------------------------------------------------
     def show(self, index: int) -> bool:
         """Put transferred pose ``index`` into the target view: now when cached (True), else when
@@ -703,8 +708,7 @@ class TimelinePanel(ReportsFailures, QtWidgets.QWidget):
             self.frame_label.setText(self.frame_label.text() + FAILED_SUFFIX.format(shows=pb.shows_text(True)))
             self.frame_label.setToolTip(f"this frame's transfer could not be solved ({pb.failure}); the target "
                                         f"view shows {pb.shows_text()}, not this frame")
-        waiting = (index >= 0 and st.correspondence is not None and pb.active and pb.shown != index
-                   and pb.preview != index and pb.unsolved != index)
+        waiting = index >= 0 and st.correspondence is not None and pb.solving(index)
         if not waiting:
             self._waiting.stop()
             self._wait_index = self._waited = None
