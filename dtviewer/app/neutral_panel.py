@@ -163,7 +163,7 @@ class NeutralPanel(ReportsFailures, QtWidgets.QWidget):
     # -- running ------------------------------------------------------------
     def schedule(self) -> None:
         """Inputs changed: show the result as out of date, check again after :data:`DEBOUNCE_MS`."""
-        if self.result is not None and self._fp != self._fingerprint():
+        if self.result is not None and self._out_of_date():
             self.verdict.setStyleSheet(IDLE_STYLE)
             self.score.setText("out of date: checking again...")
             self.best_button.setEnabled(False)      # its pose index is the old poses' (or the old source's)
@@ -202,10 +202,14 @@ class NeutralPanel(ReportsFailures, QtWidgets.QWidget):
         """The model's fingerprint of the check's inputs, and the preset asked for."""
         return (self.state.fingerprint("check"), self.preset.currentText())
 
+    def _out_of_date(self) -> bool:
+        """The inputs (or the preset) changed since the last check started: its offer is the old ones'."""
+        return self._fp != self._fingerprint()
+
     def _finished(self, result) -> None:
         self.state.store("check", result, self._fp[0])
         self._show(result)
-        if self._fp != self._fingerprint():     # the inputs changed while it ran: checking again
+        if self._out_of_date():     # the inputs changed while it ran: checking again
             self.schedule()
 
     def _failed(self, failure) -> None:
@@ -255,7 +259,7 @@ class NeutralPanel(ReportsFailures, QtWidgets.QWidget):
         if offer is not None:
             self.best_button.setText(f"Use pose {offer['index'] + 1} ({offer['name']}) as source reference")
             self.best_button.setToolTip(f"{self.best_button.text()}: {offer['why']}")
-            self.best_button.setEnabled(self._fp == self._fingerprint())
+            self.best_button.setEnabled(not self._out_of_date())
         self.checked.emit(result)
 
     def _rest_regions(self) -> list[dict]:
@@ -283,7 +287,7 @@ class NeutralPanel(ReportsFailures, QtWidgets.QWidget):
         best = offered_pose(self.result)
         if best is None or st.poses is None or st.source is None:
             raise DtviewerError("no better-matching source pose: load the source poses first")
-        if self._fp != self._fingerprint():
+        if self._out_of_date():
             # the offered index belongs to the inputs the shown check was made from
             raise DtviewerError("the neutral-pose check is out of date (the meshes, markers, poses or "
                                 "correspondence changed): wait for the new check, then choose the pose it offers")
