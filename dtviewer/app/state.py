@@ -851,10 +851,6 @@ class AppState:
                 other.path = None            # saved anew when it is saved again
         res.path = Path(path)
 
-    def kept(self, kind: str) -> list[Result]:
-        """Every kept result of ``kind``, newest first."""
-        return list(self._results[kind])
-
     def shown(self, kind: str) -> Result | None:
         """The result of ``kind`` to show and save: the current one (which an undo can make an
         older one), else the newest out-of-date one, None when there is none."""
