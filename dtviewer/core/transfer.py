@@ -775,23 +775,20 @@ class Transfer:
             self._L_pos = _scatter_blocks(Bpos, rows, src.faces[s], (nf, src.n_vertices), compiled=True)
             del Bpos
             self._L_nrm = _scatter_blocks(Bnrm, rows, col_of[s][:, None], (nf, len(used)), compiled=True)
-            self._src_used_faces = src.faces[used]
-            self._src_corners = [np.ascontiguousarray(self._src_used_faces[:, k]) for k in range(3)]
-            self._compiled_normals = _compiled(len(used))
-            return
-        R = self._pair_rows(self._pair_H, row_of)
-        del self._pair_H
-        # row 3p + c of Ml: pair p's three source corners j, coefficients coef[p, j, c]
-        coef = np.stack([-(Vi[:, 0] + Vi[:, 1]), Vi[:, 0], Vi[:, 1]], axis=2)  # (k, c, corner)
-        corners = np.broadcast_to(src.faces[s][:, None, :], (k, 3, 3)).ravel()
-        Ml = sp.csr_matrix((coef.ravel(), corners, np.arange(0, 9 * k + 1, 3)), shape=(3 * k, src.n_vertices))
-        del coef, corners
-        self._L_pos = (R @ Ml).tocsr()
-        del Ml
-        # row 3p + c of Mn: the scaled normal of pair p's source triangle, coefficient Vi[p, 2, c]
-        Mn = sp.csr_matrix((Vi[:, 2].ravel(), np.repeat(col_of[s], 3), np.arange(3 * k + 1)),
-                           shape=(3 * k, len(used)))
-        self._L_nrm = (R @ Mn).tocsr()
+        else:
+            R = self._pair_rows(self._pair_H, row_of)
+            del self._pair_H
+            # row 3p + c of Ml: pair p's three source corners j, coefficients coef[p, j, c]
+            coef = np.stack([-(Vi[:, 0] + Vi[:, 1]), Vi[:, 0], Vi[:, 1]], axis=2)  # (k, c, corner)
+            corners = np.broadcast_to(src.faces[s][:, None, :], (k, 3, 3)).ravel()
+            Ml = sp.csr_matrix((coef.ravel(), corners, np.arange(0, 9 * k + 1, 3)), shape=(3 * k, src.n_vertices))
+            del coef, corners
+            self._L_pos = (R @ Ml).tocsr()
+            del Ml
+            # row 3p + c of Mn: the scaled normal of pair p's source triangle, coefficient Vi[p, 2, c]
+            Mn = sp.csr_matrix((Vi[:, 2].ravel(), np.repeat(col_of[s], 3), np.arange(3 * k + 1)),
+                               shape=(3 * k, len(used)))
+            self._L_nrm = (R @ Mn).tocsr()
         self._src_used_faces = src.faces[used]
         self._src_corners = [np.ascontiguousarray(self._src_used_faces[:, k]) for k in range(3)]
         self._compiled_normals = _compiled(len(used))
