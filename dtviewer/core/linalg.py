@@ -265,10 +265,9 @@ class Factor:
     def solve(self, B: np.ndarray) -> np.ndarray:
         B = np.asarray(B, dtype=np.float64)
         if self.backend == "cholmod":
-            if self.supernodal:             # dense blocks on the BLAS: solved on one BLAS thread
-                with one_blas_thread():
-                    return self._cholmod(B)
-            return self._cholmod(B)
+            # a supernodal factor's dense blocks are on the BLAS: solved on one BLAS thread
+            with one_blas_thread() if self.supernodal else contextlib.nullcontext():
+                return self._cholmod(B)
         if self.backend == "cholespy":
             b = np.ascontiguousarray(B)
             x = np.empty_like(b)
