@@ -1,5 +1,6 @@
 """Qt set-up shared by the GUI benchmarks: the viewer's window, a spin of the event loop until a
-condition holds, the viewer's idle test, and a probe of the event loop's stalls."""
+condition holds, the bend scene and its arguments, the viewer's idle test, and a probe of the
+event loop's stalls."""
 
 from __future__ import annotations
 
@@ -40,6 +41,15 @@ def spinner(app, wake_ms: int, timeout: float):
 
     spin_until.waker = waker                          # the timer lives as long as the function
     return spin_until
+
+
+def scene_arguments(ap, subdivide: int, frames: int, runs: int) -> None:
+    """Add :func:`bend_scene`'s arguments (``--mesh``, ``--subdivide``, ``--frames``) and ``--runs``
+    to the parser ``ap``, with these defaults (the mesh: camel)."""
+    ap.add_argument("--mesh", default="camel")
+    ap.add_argument("--subdivide", type=int, default=subdivide)
+    ap.add_argument("--frames", type=int, default=frames)
+    ap.add_argument("--runs", type=int, default=runs)
 
 
 def bend_scene(mesh_name: str, subdivide: int, frames: int):

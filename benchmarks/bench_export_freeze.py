@@ -83,16 +83,13 @@ import time
 from pathlib import Path
 
 import numpy as np
-from _gui import StallProbe, bend_scene, stall_medians, viewer_idle, viewer_on_thread
+from _gui import StallProbe, bend_scene, scene_arguments, stall_medians, viewer_idle, viewer_on_thread
 from _util import machine
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--mesh", default="camel")
-    ap.add_argument("--subdivide", type=int, default=4)
-    ap.add_argument("--frames", type=int, default=4)
-    ap.add_argument("--runs", type=int, default=3)
+    scene_arguments(ap, subdivide=4, frames=4, runs=3)
     ap.add_argument("--modes", default="thread,process")
     ap.add_argument("--pins", type=int, default=0, metavar="N",
                     help="N pins spread over the target, every other one following the source")

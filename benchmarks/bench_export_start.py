@@ -39,17 +39,15 @@ import tempfile
 import time
 from pathlib import Path
 
+from _gui import bend_scene, scene_arguments
+
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--mesh", default="camel")
-    ap.add_argument("--subdivide", type=int, default=5)
-    ap.add_argument("--frames", type=int, default=4)
-    ap.add_argument("--runs", type=int, default=5)
+    scene_arguments(ap, subdivide=5, frames=4, runs=5)
     ap.add_argument("--modes", default="files,pickled")
     args = ap.parse_args(argv)
 
-    from _gui import bend_scene
     from _util import machine
 
     from dtviewer.core import export_process

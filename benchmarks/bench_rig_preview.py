@@ -30,18 +30,15 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _gui import bend_scene, spinner, viewer_idle, viewer_on_thread  # noqa: E402
+from _gui import bend_scene, scene_arguments, spinner, viewer_idle, viewer_on_thread  # noqa: E402
 from _util import machine  # noqa: E402
 from bench_export_freeze import bumps  # noqa: E402
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--mesh", default="camel")
-    ap.add_argument("--subdivide", type=int, default=5)
+    scene_arguments(ap, subdivide=5, frames=12, runs=3)
     ap.add_argument("--K", type=int, default=10)
-    ap.add_argument("--frames", type=int, default=12)
-    ap.add_argument("--runs", type=int, default=3)
     args = ap.parse_args(argv)
 
     from PySide6 import QtCore, QtWidgets
