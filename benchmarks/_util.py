@@ -36,6 +36,11 @@ def machine() -> str:
     return f"{platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}"
 
 
+def machine_load() -> str:
+    """``machine: ...; load a b c``: :func:`machine` and the 1, 5 and 15 minute load averages."""
+    return f"machine: {machine()}; load {' '.join(f'{x:.2f}' for x in os.getloadavg())}"
+
+
 SCREEN_HINT = 'xvfb-run -a -s "-screen 0 1920x1080x24"'
 
 

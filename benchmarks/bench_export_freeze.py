@@ -84,7 +84,7 @@ from pathlib import Path
 
 import numpy as np
 from _gui import StallProbe, bend_scene, scene_arguments, stall_medians, viewer_idle, viewer_on_thread
-from _util import machine
+from _util import machine_load
 
 
 def main(argv=None) -> int:
@@ -160,7 +160,7 @@ def main(argv=None) -> int:
     win.shutdown()
     win.close()
 
-    print(f"machine: {machine()}; load {os.getloadavg()[0]:.2f} {os.getloadavg()[1]:.2f} {os.getloadavg()[2]:.2f}")
+    print(machine_load())
     print(f"{mesh.name}: {mesh.n_vertices} vertices, {mesh.n_faces} triangles (source and target, identity map), "
           f"{n} frames" + (f", {args.pins} pins" if args.pins else "") + (f", rig mode (K = {args.rig})" if args.rig else ""))
     med = stall_medians(results, "export")

@@ -33,7 +33,6 @@ own start, importing NumPy, SciPy and the core, is most of it).
 from __future__ import annotations
 
 import argparse
-import os
 import statistics
 import tempfile
 import time
@@ -48,7 +47,7 @@ def main(argv=None) -> int:
     ap.add_argument("--modes", default="files,pickled")
     args = ap.parse_args(argv)
 
-    from _util import machine
+    from _util import machine_load
 
     from dtviewer.core import export_process
     from dtviewer.core.correspondence import Correspondence
@@ -81,7 +80,7 @@ def main(argv=None) -> int:
             results[mode].append((caller, first))
             print(f"run {run + 1} {mode:8s}: caller {1000 * caller:7.1f} ms, child's first item {1000 * first:7.1f} ms",
                   flush=True)
-    print(f"machine: {machine()}; load {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
+    print(machine_load())
     print(f"{mesh.name}: {mesh.n_vertices} vertices, {mesh.n_faces} triangles (source and target), "
           f"{args.frames} frames; the meshes and the correspondence: {sizes / 1e6:.1f} MB")
     med = {}

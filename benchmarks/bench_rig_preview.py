@@ -30,8 +30,8 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _gui import bend_scene, scene_arguments, spinner, viewer_idle, viewer_on_thread  # noqa: E402
-from _util import machine  # noqa: E402
+from _gui import bend_scene, scene_arguments, viewer_idle, viewer_on_thread  # noqa: E402
+from _util import machine_load  # noqa: E402
 from bench_export_freeze import bumps  # noqa: E402
 
 
@@ -113,7 +113,7 @@ def main(argv=None) -> int:
     def ms(xs):
         return f"median {1000 * statistics.median(xs):7.1f} ms, p90 {1000 * np.percentile(xs, 90):7.1f} ms"
 
-    print(f"machine: {machine()}; load {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
+    print(machine_load())
     print(f"{mesh.name}: {mesh.n_vertices} vertices, {mesh.n_faces} triangles (source and target, identity map); "
           f"K = {args.K}; {args.frames} frames; proxy {view.proxy.n_faces} triangles; "
           f"rig session (subspace precompute) {rig_build:.1f} s")
