@@ -656,13 +656,12 @@ def mesh_fingerprint(mesh: Mesh | None) -> str | None:
 def rig_fits(rig, mesh: Mesh | None) -> bool:
     """True when ``rig``'s neutral is ``mesh``: the same vertices, to the rig loader's tolerance
     (:data:`dtviewer.core.subspace.NEUTRAL_RTOL` of the bounding-box diagonal)."""
-    from dtviewer.core.meshio import bbox_diagonal
-    from dtviewer.core.subspace import NEUTRAL_RTOL
+    from dtviewer.core.subspace import neutral_deviation
 
     if mesh is None or rig.neutral.shape != mesh.vertices.shape:
         return False
-    tol = NEUTRAL_RTOL * max(bbox_diagonal(mesh.vertices), 1e-300)
-    return float(np.abs(rig.neutral - mesh.vertices).max(initial=0.0)) <= tol
+    dev, tol = neutral_deviation(rig.neutral, mesh)
+    return dev <= tol
 
 
 @dataclass

@@ -139,9 +139,15 @@ class TargetBasis:
         atomic_save_npz(path, neutral=self.neutral, basis=self.basis, names=np.asarray(self.names, dtype=str))
 
 
-def _check_neutral(neutral: np.ndarray, mesh: Mesh, where: str, role: str = "target") -> None:
+def neutral_deviation(neutral: np.ndarray, mesh: Mesh) -> tuple[float, float]:
+    """``(dev, tol)``: how far the rig's ``neutral (n, 3)`` is from ``mesh``'s vertices at most, and
+    how far it may be (:data:`NEUTRAL_RTOL` of the mesh's bounding-box diagonal); same shapes."""
     dev = float(np.abs(neutral - mesh.vertices).max()) if neutral.size else 0.0
-    tol = NEUTRAL_RTOL * max(bbox_diagonal(mesh.vertices), 1e-300)
+    return dev, NEUTRAL_RTOL * max(bbox_diagonal(mesh.vertices), 1e-300)
+
+
+def _check_neutral(neutral: np.ndarray, mesh: Mesh, where: str, role: str = "target") -> None:
+    dev, tol = neutral_deviation(neutral, mesh)
     if dev > tol:
         raise SubspaceError(
             f"{where}: the rig's neutral differs from the {role} reference "
