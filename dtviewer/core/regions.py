@@ -38,12 +38,16 @@ def named_after_markers(names, fallback: str, limit: int = 3) -> str:
     return ", ".join(named[:limit]) + (f" and {more} more" if more > 0 else "")
 
 
-def unmatched_faces(vertices: np.ndarray, faces: np.ndarray, matched: np.ndarray) -> np.ndarray:
+def unmatched_faces(vertices: np.ndarray, faces: np.ndarray, matched: np.ndarray,
+                    degenerate: np.ndarray | None = None) -> np.ndarray:
     """Non-degenerate triangles ``(u,)`` of the mesh ``(vertices, faces (m, 3))`` not among the
-    indices ``matched``: the part of a mesh a triangle map does not reach."""
+    indices ``matched``: the part of a mesh a triangle map does not reach.  ``degenerate (m,)``:
+    the mesh's :func:`degenerate_faces` when the caller has it already."""
     hit = np.zeros(len(faces), bool)
     hit[np.asarray(matched, np.int64)] = True
-    return np.flatnonzero(~hit & ~degenerate_faces(vertices, faces))
+    if degenerate is None:
+        degenerate = degenerate_faces(vertices, faces)
+    return np.flatnonzero(~hit & ~degenerate)
 
 
 def triangle_components(faces: np.ndarray, selected: np.ndarray) -> list[np.ndarray]:

@@ -472,10 +472,9 @@ class Transfer:
             self._anchor_w = self.anchor[1]
         n = self._mesh.n_vertices
         self.unmatched_weight = check_unmatched_weight(unmatched_weight)
-        hit = np.zeros(m, bool)                 # unmatched_triangles, of the degenerate test above
-        hit[pairs[:, 1]] = True
-        self.unmatched = np.flatnonzero(~hit & ~degenerate_t)
-        del hit, degenerate_t
+        # unmatched_triangles, with the degenerate test above
+        self.unmatched = unmatched_faces(self.target.vertices, self.target.faces, pairs[:, 1], degenerate=degenerate_t)
+        del degenerate_t
         # the identity rows of unmatched triangles, and the placement that compares matched parts only
         self._partial = self.unmatched_weight > 0 and len(self.unmatched) > 0
 
