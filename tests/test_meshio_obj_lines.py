@@ -260,3 +260,25 @@ def test_a_file_without_faces_names_the_unknown_keywords_it_has(tmp_path, lines,
         load_mesh(path)
     assert str(err.value).startswith(f"{path}: the file holds no triangle mesh")
     assert said in str(err.value)
+
+
+@pytest.mark.parametrize("lines, line, key", [
+    (CUBE + ["f 1 2 3", "F 1 3 4", "f 5 6 7"], 10, "F"),
+    (CUBE + ["f 1 2 3 4", "f 5 6 7 8", "Fo 1 2 5"], 11, "Fo"),
+    (CUBE[:3] + ["V 1 1 1"] + CUBE[3:] + ["f 1 2 3", "f 4 5 6"], 4, "V"),
+    (CUBE + ["vt 0 0", "f 1/1 2/1 3/1", "  F 2/1 \\", "3/1 4/1"], 11, "F"),
+], ids=["F-among-f", "Fo-among-f", "V-among-v", "continued-F"])
+def test_a_mesh_keyword_in_upper_case_among_lower_case_ones_is_refused_naming_the_line(tmp_path, lines, line, key):
+    # read as an unknown keyword, the face (or vertex) would be left out of the mesh without a word
+    path = _write(tmp_path, lines)
+    text = path.read_bytes()
+    assert parse_obj_fast(text) is None                      # both readers: the fast one leaves it
+    with pytest.raises(MeshError) as err:
+        _read_obj_lines(clean_obj(text), path)
+    with pytest.raises(MeshError) as loaded:
+        load_mesh(path)
+    assert str(loaded.value) == str(err.value)
+    said = str(err.value)
+    assert said.startswith(f"{path}: line {line} ('{key} ")
+    assert f"write '{key.lower()}' for '{key}'." in said
+    assert "left out of the mesh" in said

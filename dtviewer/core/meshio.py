@@ -857,12 +857,15 @@ def _read_obj_lines(text: bytes, path) -> tuple[np.ndarray, np.ndarray, np.ndarr
     line ending with ``\\`` continues on the next; other lines (texture coordinates, normals,
     groups, materials, lines, curves) do not change the mesh.  :class:`MeshError` naming the file and
     the line for a line it cannot read exactly: a vertex of another count of numbers, a face of fewer
-    than three corners, a corner that is not a vertex."""
+    than three corners, a corner that is not a vertex, a vertex or face line whose keyword is
+    written in another case (``F``, ``V``: OBJ's keywords are lower case, and read as an unknown
+    keyword, as other readers do, the face or vertex would silently be left out)."""
     vertices: list[list[float]] = []
     counts: list[int] = []
     corners: list[int] = []
     face_lines: list[int] = []
     unknown: dict[bytes, int] = {}          # lines of keywords OBJ does not have, by keyword
+    cased = None                            # the first line of a mesh keyword in other case ('F')
     lines = text.split(b"\n")
     i = 0
 
@@ -906,8 +909,17 @@ def _read_obj_lines(text: bytes, path) -> tuple[np.ndarray, np.ndarray, np.ndarr
             face_lines.append(no)
         elif key not in _OBJ_KEYWORDS:
             unknown[key] = unknown.get(key, 0) + 1
+            if key.lower() in _OBJ_MESH_KEYWORDS and cased is None:
+                cased = (no, line)
     if not vertices or not counts:
         raise MeshError(_no_obj_mesh(path, len(vertices), len(counts), unknown))
+    if cased is not None:                   # 'F' next to 'f' lines: the reader would leave it out
+        no, line = cased
+        key = line.split()[0].decode("utf-8", "replace")
+        what = "vertex" if key.lower() == "v" else "face"
+        raise refuse(no, line, f"is a {key!r} line, a keyword OBJ does not have (its keywords are lower "
+                     f"case, and the file's other {what}s are {key.lower()!r} lines): read as it is, "
+                     f"this {what} would be left out of the mesh", f"write {key.lower()!r} for {key!r}")
     V = np.array(vertices, np.float64)
     try:
         C = np.array(corners, np.int64)
@@ -922,6 +934,9 @@ def _read_obj_lines(text: bytes, path) -> tuple[np.ndarray, np.ndarray, np.ndarr
                      "the file is truncated or its indices are off")
     return V, np.array(counts, np.int64), C - 1
 
+
+#: the keywords of the lines that make the mesh; one written in other case (``F``, ``V``) is refused
+_OBJ_MESH_KEYWORDS = frozenset((b"v", b"f", b"fo"))
 
 #: the keywords of OBJ's lines (geometry, free-form, grouping, display); a line of another keyword
 #: does not change the mesh, but is named when the file holds no mesh
