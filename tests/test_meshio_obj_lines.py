@@ -282,3 +282,35 @@ def test_a_mesh_keyword_in_upper_case_among_lower_case_ones_is_refused_naming_th
     assert said.startswith(f"{path}: line {line} ('{key} ")
     assert f"write '{key.lower()}' for '{key}'." in said
     assert "left out of the mesh" in said
+
+
+@pytest.mark.parametrize("faces", [
+    ["f\\", "1 2 3 4"],
+    ["f 1 2 \\", "3 4", "f 5 6 7"],
+    ["f 1 2 3", "f 1 \\", "  2 \\", "3 4 5", "f\t5 6 7 8"],
+    ["fo 1 2 3 4", "f 5 6 \\", "7 8"],
+    ["f 2 3 4 \\", "", "f 5 6 7 8 1"],
+], ids=["keyword-alone", "quad-then-triangle", "over-three-lines", "fo-and-continued", "blank-continuation"])
+@pytest.mark.parametrize("end", ["\n", "\r\n"], ids=["lf", "crlf"])
+def test_triangulation_note_counts_the_faces_continued_over_lines(tmp_path, faces, end):
+    # the faces as statements (a line ending with '\' goes on with the next), counted independently
+    statements, current = [], ""
+    for line in faces:
+        current += line.rstrip().removesuffix("\\") + " " if line.rstrip().endswith("\\") else line
+        if not line.rstrip().endswith("\\"):
+            statements.append(current.split())
+            current = ""
+    polygons = [[int(c) - 1 for c in words[1:]] for words in statements]
+    triangles = sum(len(p) - 2 for p in polygons)
+    said = rf"\({len(polygons)} faces in the file became {triangles} triangles\)"
+    path = tmp_path / "m.obj"
+    path.write_bytes(end.join(CUBE + faces).encode() + end.encode())
+    with pytest.warns(MeshWarning, match=said):
+        m = load_mesh(path)
+    assert m.faces.tolist() == _fan_triangles([len(p) for p in polygons], sum(polygons, [])).tolist()
+    # the same faces one line each, which the fast reader reads, say the same
+    flat = tmp_path / "flat.obj"
+    flat.write_bytes(("\n".join(CUBE + [" ".join(["f"] + w[1:]) for w in statements]) + "\n").encode())
+    assert parse_obj_fast(flat.read_bytes()) is not None
+    with pytest.warns(MeshWarning, match=said):
+        assert load_mesh(flat).faces.tolist() == m.faces.tolist()

@@ -469,6 +469,7 @@ def load_mesh(path: str | os.PathLike, *, validate: bool = True, join_stl_corner
     if own is not None:
         V, counts, corners = own
         F = _fan_triangles(counts, corners) if (counts != 3).any() else corners.reshape(-1, 3)
+        declared_f = len(counts)          # the polygons read (an OBJ face may span lines: 'f \\')
     else:
         V, F = _trimesh_read(path, suffix)
     notes: list[str] = []
