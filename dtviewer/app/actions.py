@@ -37,9 +37,16 @@ class Action:
     tip: str = ""
     keys: str = ""                 # the key table row this action belongs to ("" for its own)
     doc: str = ""                  # what the key does, for the guide and the README key table
-    # shortcut only while the main window (or one of its floating docks) is the active window: Space
-    # and the arrows, and the keys a dialog has its own meaning for (Esc closes it, Del edits its text)
-    window_only: bool = False
+
+    @property
+    def window_only(self) -> bool:
+        """Whether the shortcut acts only while the main window (or one of its floating docks) is the
+        active window: every shortcut without Ctrl, Alt or Meta (a key alone, or Shift and a key).
+        Such a key means something else in a dialog (Esc closes it, Del and letters edit its text,
+        Space presses its button) or nothing there (A, F, 1 in the quick guide), and never reaches
+        the main window's views, markers or timeline from it (F1 too: the guide is opened from the
+        main window).  The others (Ctrl+S, Ctrl+Z, Ctrl+Q) act from any window of the viewer."""
+        return bool(self.shortcut) and not {"Ctrl", "Alt", "Meta"} & set(self.shortcut.split("+")[:-1])
 
 
 SEPARATOR = "-"
@@ -87,10 +94,9 @@ ACTIONS: tuple[Action, ...] = (
     Action("undo", "&Undo", "Ctrl+Z", "Edit", "undo", keys="undo", doc="undo"),
     Action("redo", "&Redo", "Ctrl+Shift+Z", "Edit", "redo", keys="undo", doc="redo"),
     _sep("Edit"),
-    Action("delete", "&Delete marker", "Del", "Edit", "delete_selected", keys="delete", doc="delete marker",
-           window_only=True),
+    Action("delete", "&Delete marker", "Del", "Edit", "delete_selected", keys="delete", doc="delete marker"),
     Action("cancel_pick", "Cancel", "Esc", "Edit", "cancel_pick", keys="delete",
-           doc="cancel a drag or a pending pick (else deselect)", window_only=True),
+           doc="cancel a drag or a pending pick (else deselect)"),
     Action("rename", "Re&name marker", "F2", "Edit", "rename_selected", keys="rename",
            doc="rename the selected marker (or double-click it)"),
     Action("link", "&Link cameras", "Ctrl+L", "View", field="link_cameras", toolbar=True, keys="camera",
@@ -131,15 +137,13 @@ ACTIONS: tuple[Action, ...] = (
     Action("prev_pose", "&Previous pose", "PgUp", "View", "step_pose", (-1,), keys="pose", doc="previous"),
     Action("next_pose", "&Next pose", "PgDown", "View", "step_pose", (1,), keys="pose", doc="next pose"),
     Action("play", "&Play / pause", "Space", "View/Timeline", "timeline_play", keys="timeline",
-           doc="play / pause", window_only=True),
+           doc="play / pause"),
     Action("frame_back", "Step &back", "Left", "View/Timeline", "timeline_step", (-1,), keys="timeline",
-           doc="step", window_only=True),
-    Action("frame_forward", "Step &forward", "Right", "View/Timeline", "timeline_step", (1,), keys="timeline",
-           window_only=True),
+           doc="step"),
+    Action("frame_forward", "Step &forward", "Right", "View/Timeline", "timeline_step", (1,), keys="timeline"),
     Action("first_frame", "&First pose", "Home", "View/Timeline", "timeline_go", (0,), keys="timeline",
-           doc="first / last pose (timeline)", window_only=True),
-    Action("last_frame", "&Last pose", "End", "View/Timeline", "timeline_go", (-1,), keys="timeline",
-           window_only=True),
+           doc="first / last pose (timeline)"),
+    Action("last_frame", "&Last pose", "End", "View/Timeline", "timeline_go", (-1,), keys="timeline"),
     Action("ghost", "&Ghost target reference", "", "View/Timeline", field="ghost_target",
            tip="draw the target reference translucent under the transferred pose"),
     _submenu("View", "panels"),
