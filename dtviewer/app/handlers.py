@@ -25,6 +25,23 @@ class Handlers:
     """Loading, saving, dialogs, editing, view and timeline commands, rendering, recovery."""
 
     # ---------------------------------------------------------------- loading
+    def _run(self, fn, *args, remember=None):
+        """A session function: its message and notes to the status bar; notes that need action
+        also in a dialog: an out-of-date result ("Out of date"), a file not loaded (a
+        :class:`~dtviewer.app.session.Notice`, under its title)."""
+        message, notes = fn(self.state, *args)
+        if remember is not None:
+            self.recent.add(remember)
+            self._update_recent_menu()
+        self.show_status(message, notes)
+        urgent: dict[str, list[str]] = {}
+        for note in notes:
+            title = note.title if isinstance(note, session.Notice) else "Out of date" if "out of date" in note else ""
+            if title:
+                urgent.setdefault(title, []).append(note)
+        for title, texts in urgent.items() if self.interactive else ():
+            QtWidgets.QMessageBox.information(self, title, "\n".join(texts))
+
     def load_source(self, path) -> None:
         self._run(session.load_reference, "source", path, remember=path)
         self.user_session = True

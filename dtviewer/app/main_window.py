@@ -249,18 +249,6 @@ class MainWindow(Handlers, FitsTheScreen, QtWidgets.QMainWindow):
 
     _status = show_status
 
-    def _run(self, fn, *args, remember=None):
-        """A session function: its message and notes to the status bar; notes that need action
-        (an out-of-date result) also in a dialog."""
-        message, notes = fn(self.state, *args)
-        if remember is not None:
-            self.recent.add(remember)
-            self._update_recent_menu()
-        self.show_status(message, notes)
-        urgent = [n for n in notes if "out of date" in n]
-        if urgent and self.interactive:
-            QtWidgets.QMessageBox.information(self, "Out of date", "\n".join(urgent))
-
     # ------------------------------------------------------------ model -> window
     def _meshes_changed(self) -> None:
         st = self.state

@@ -339,12 +339,15 @@ def restore_state(project: Project, state: AppState, path=None) -> list[str]:
 
     Meshes and poses that fail to load raise their error (naming the file), and so do markers or
     pins out of range; a correspondence made with other markers is restored out of date (the panel
-    offers to solve again), one made for other meshes is skipped; the notes say so.
+    offers to solve again), one made for other meshes is skipped; the notes say so.  A
+    correspondence or a rig file that is missing or cannot be read is left out, with a
+    :class:`~dtviewer.app.session.Notice` naming it and what to do (the window shows it in a dialog).
     """
     from dtviewer.core.markers import Markers
     from dtviewer.core.meshio import load_mesh, load_poses
     import numpy as np
 
+    from .session import Notice
     from .state import Pin
 
     where = path or "project"
@@ -387,8 +390,15 @@ def restore_state(project: Project, state: AppState, path=None) -> list[str]:
                     notes.append(f"the saved correspondence {Path(project.correspondence).name} is out of date and "
                                  f"was not loaded: the {changed[0]} mesh {mesh.path or mesh.name} changed since it "
                                  "was made; press Solve (Ctrl+R) to compute it again")
+                elif not Path(project.correspondence).exists():
+                    notes.append(Notice(f"the project's correspondence {project.correspondence} is missing, so the "
+                                        "project opened without it (the markers are loaded): put the file back "
+                                        "there and open the project again, or press Solve (Ctrl+R) to compute "
+                                        "it again"))
                 else:
-                    notes.append(f"correspondence not loaded: {exc}")
+                    notes.append(Notice(f"the project's correspondence {project.correspondence} could not be "
+                                        f"loaded, so the project opened without it: {exc}; press Solve (Ctrl+R) "
+                                        "to compute it again"))
     state.clear()
     state.source, state.target = source, target
     state.source_origin = origin
@@ -448,7 +458,14 @@ def _restore_rig(data: dict, state: AppState, where) -> list[str]:
     try:
         state.rig = load_target_basis(data["path"], state.target)
     except (ValueError, OSError) as exc:
-        return [f"rig not loaded: {exc}"]
+        from .session import Notice
+
+        again = ("load or build the rig again (File > Load target rig, File > Build target rig)")
+        if not Path(data["path"]).exists():
+            return [Notice(f"the project's rig {data['path']} is missing, so the project opened without rig "
+                           f"mode: put the file back there and open the project again, or {again}")]
+        return [Notice(f"the project's rig {data['path']} could not be loaded, so the project opened without rig "
+                       f"mode: {exc}; {again}")]
     state.rig_origin = {"path": str(data["path"])}
     if data.get("built_from"):
         state.rig_origin["built_from"] = str(data["built_from"])

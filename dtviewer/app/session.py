@@ -1,7 +1,8 @@
 """Loading a session and recovering one, as Qt-free functions that return notes.
 
 Every function takes the :class:`~dtviewer.app.state.AppState`, changes it through its methods
-(so each load is one undo step) and returns ``(message, notes)`` for the status bar; bad input
+(so each load is one undo step) and returns ``(message, notes)`` for the status bar (a note the
+user must act on, such as a project's file that was not loaded, is a :class:`Notice`); bad input
 raises the user-facing error (:class:`dtviewer.core.errors.DtviewerError`, naming the file).
 :func:`file_kind` tells what a dropped or opened file is.
 
@@ -32,6 +33,18 @@ from .state import SIDES, AppState, Marker, Pin, Session, StateError, TransferSe
 
 class SessionError(DtviewerError):
     """A file that cannot be loaded into the session; the message names it and the fix."""
+
+
+class Notice(str):
+    """A note the user must act on (a file of the project that was not loaded): the window shows it
+    in a dialog titled :attr:`title`, not only in the status bar."""
+
+    title = "Not loaded"
+
+    def __new__(cls, text: str, title: str = "Not loaded") -> "Notice":
+        note = super().__new__(cls, text)
+        note.title = title
+        return note
 
 
 def _load_mesh(path):
