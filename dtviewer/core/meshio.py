@@ -445,8 +445,9 @@ def load_mesh(path: str | os.PathLike, *, validate: bool = True, join_stl_corner
             polygons = ftext.count(b"\n") + (not ftext.endswith(b"\n"))
             return _read_mesh(path, V, F, [_triangulated(polygons, len(F))] if len(F) > polygons else [],
                               validate)
+    gltf = None
     if suffix in (".glb", ".gltf"):
-        read = _read_gltf(path)
+        read, gltf = _read_gltf(path)
         if read is not None:
             V, F, parts, unread = read
             notes = list(unread)
@@ -471,7 +472,7 @@ def load_mesh(path: str | os.PathLike, *, validate: bool = True, join_stl_corner
         F = _fan_triangles(counts, corners) if (counts != 3).any() else corners.reshape(-1, 3)
         declared_f = len(counts)          # the polygons read (an OBJ face may span lines: 'f \\')
     else:
-        V, F = _trimesh_read(path, suffix)
+        V, F = _trimesh_read(path, suffix, gltf)
     notes: list[str] = []
     if suffix == ".stl" and len(V) and join_stl_corners:
         V, F, msg = _merge_stl_corners(V, F)
@@ -516,15 +517,48 @@ def _gltf_matrix(node: dict) -> np.ndarray:
     return M
 
 
-def _read_gltf(path: Path) -> tuple[np.ndarray, np.ndarray, list[str], list[str]] | None:
-    """:func:`_read_gltf_document`, or None (trimesh reads it, or says what is wrong) for a document
-    whose JSON is not shaped as glTF says (a number where an object belongs, a missing key...)."""
+def _read_gltf(path: Path) -> tuple[tuple[np.ndarray, np.ndarray, list[str], list[str]] | None,
+                                     tuple[bytes, dict[str, bytes]]]:
+    """``(what :func:`_read_gltf_document` read, or None, what was read from disk)``: None (trimesh
+    reads it, or says what is wrong) for a document whose JSON is not shaped as glTF says (a number
+    where an object belongs, a missing key...) or that this reader leaves to trimesh.  What was read
+    is ``(the file's bytes, its buffers' files' bytes by uri)``, all trimesh is given: it opens no
+    file itself (a path checked here could be another file, or a pipe, by the time it opened it)."""
+    data = _read_regular(path, f"{path}: is not a regular file (a device or a pipe?); give a mesh file.")
+    files: dict[str, bytes] = {}
     try:
-        return _read_gltf_document(path)
+        return _read_gltf_document(path, data, files), (data, files)
     except MeshError:
         raise
     except (LookupError, TypeError, ValueError, AttributeError):
-        return None
+        return None, (data, files)
+
+
+def _read_regular(file: Path, refusal: str, length: int | None = None,
+                  short: str | None = None) -> bytes:
+    """The bytes of ``file`` (its first ``length`` when given), read from one descriptor opened
+    without waiting (``O_NONBLOCK``: opening a pipe would wait for a writer, forever) and checked by
+    that descriptor (``fstat``): the file read is the file checked, even when the path is made a
+    pipe or a device between a check by name and the open.  :class:`MeshError` ``refusal`` for
+    what is not a regular file (a device such as ``/dev/zero`` would fill the memory, a pipe would
+    never end), ``short`` (formatted with ``size``) for one holding fewer than ``length`` bytes;
+    OSError when it cannot be opened or read."""
+    import stat
+
+    fd = os.open(file, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_CLOEXEC", 0)
+                 | getattr(os, "O_BINARY", 0))
+    try:
+        info = os.fstat(fd)
+        if not stat.S_ISREG(info.st_mode):
+            raise MeshError(refusal)
+        if length is not None and info.st_size < length:
+            raise MeshError((short or refusal).format(size=info.st_size))
+        fh = os.fdopen(fd, "rb")
+    except BaseException:
+        os.close(fd)
+        raise
+    with fh:
+        return fh.read() if length is None else fh.read(length)
 
 
 #: a URI's scheme (``data:``, ``file:``, ``http:``; also a Windows drive, ``C:``)
@@ -536,8 +570,8 @@ def _gltf_buffer_file(path: Path, index: int, buffer: dict) -> tuple[Path, int |
     opened; None for a buffer without a file (the GLB's own chunk, a ``data:`` URI).  The URI
     must be a path relative to the .gltf's folder (it may go up, ``../shared/body.bin``: a file is
     only read, and only as many bytes as the buffer declares): no scheme (``file:``, ``http:``) and
-    not absolute, naming a regular file (not a device or a pipe, which would never end) that holds
-    at least the buffer's ``byteLength``.  :class:`MeshError` naming the file and the buffer."""
+    not absolute; :func:`_read_gltf_buffer` checks the file it opens.  :class:`MeshError` naming
+    the file and the buffer."""
     uri = buffer.get("uri")
     if uri is None or uri.startswith("data:"):
         return None
@@ -551,55 +585,41 @@ def _gltf_buffer_file(path: Path, index: int, buffer: dict) -> tuple[Path, int |
     length = buffer.get("byteLength")
     if length is not None and (not isinstance(length, int) or isinstance(length, bool) or length < 0):
         raise MeshError(f"{where} declares byteLength {length!r}, not a byte count; the file is damaged.")
-    file = path.parent / name
+    return path.parent / name, length
+
+
+def _read_gltf_buffer(path: Path, index: int, uri: str, file: Path, length: int | None) -> bytes:
+    """The first ``length`` bytes (all when None) of the file of buffer ``index`` (``uri``, checked
+    by :func:`_gltf_buffer_file`), opened once and checked by what was opened (:func:`_read_regular`):
+    a regular file (not a device or a pipe, which would never end) holding at least the buffer's
+    ``byteLength``.  :class:`MeshError` naming the file and the buffer."""
+    where = f"{path}: its buffer {index} ({uri!r})"
     try:
-        info = file.stat()
+        data = _read_regular(file, f"{where} is not a regular file (a device or a pipe?); give the .bin "
+                             "file the exporter wrote, or export a .glb.", length,
+                             f"{where} holds {{size}} bytes, fewer than the buffer's byteLength {length}; "
+                             "the .bin file is truncated or belongs to another export.")
     except OSError:
         raise MeshError(f"{where} cannot be read; keep the .bin file next to the .gltf, or export a "
                         ".glb.") from None
-    import stat
-
-    if not stat.S_ISREG(info.st_mode):
-        raise MeshError(f"{where} is not a regular file (a device or a pipe?); give the .bin file the "
-                        "exporter wrote, or export a .glb.")
-    if length is not None and info.st_size < length:
-        raise MeshError(f"{where} holds {info.st_size} bytes, fewer than the buffer's byteLength {length}; "
-                        "the .bin file is truncated or belongs to another export.")
-    return file, length
-
-
-def _read_gltf_buffer(path: Path, uri: str, file: Path, length: int | None) -> bytes:
-    """The first ``length`` bytes (all when None) of a buffer's file checked by
-    :func:`_gltf_buffer_file` (what was opened is checked again: still a regular file, still as
-    long)."""
-    import stat
-
-    try:
-        with open(file, "rb") as fh:
-            info = os.fstat(fh.fileno())
-            if not stat.S_ISREG(info.st_mode) or (length is not None and info.st_size < length):
-                raise OSError("changed since it was checked")
-            data = fh.read(info.st_size if length is None else length)
-    except OSError:
-        raise MeshError(f"{path}: its buffer {uri!r} cannot be read; keep the .bin file next to the "
-                        ".gltf, or export a .glb.") from None
     if length is not None and len(data) != length:
-        raise MeshError(f"{path}: its buffer {uri!r} ended before its byteLength {length}; the .bin file "
-                        "is truncated.")
+        raise MeshError(f"{where} ended before its byteLength {length}; the .bin file is truncated.")
     return data
 
 
-def _read_gltf_document(path: Path) -> tuple[np.ndarray, np.ndarray, list[str], list[str]] | None:
+def _read_gltf_document(path: Path, data: bytes, files: dict[str, bytes]
+                        ) -> tuple[np.ndarray, np.ndarray, list[str], list[str]] | None:
     """Vertices, triangles and the names of the meshes joined, of a glTF/GLB file's default scene:
     every mesh a node of the scene uses, in the file's node order (depth first, children in their
     listed order), placed by its node's world transform; positions stored as normalized integers
     (KHR_mesh_quantization) are scaled back to [-1, 1] or [0, 1] as the format says.  The last item
     lists what the file holds that is not read (morph targets, skins, animations).  ``None``
-    for what this reader leaves to trimesh (compressed or sparse data, non-triangle primitives)."""
+    for what this reader leaves to trimesh (compressed or sparse data, non-triangle primitives).
+    ``data`` is the file's bytes; ``files`` gets the bytes of the buffers' files, by uri, for
+    trimesh."""
     import base64
     import json
 
-    data = path.read_bytes()
     chunks: list[bytes] = []
     try:
         if data[:4] == b"glTF":
@@ -620,20 +640,23 @@ def _read_gltf_document(path: Path) -> tuple[np.ndarray, np.ndarray, list[str], 
     if compressed:                    # trimesh reads such meshes as zeros (with a log line)
         raise MeshError(f"{path}: its meshes are compressed ({', '.join(compressed)}), which dtviewer does "
                         "not decode; export the glTF without mesh compression.")
-    # the buffers' files are checked before anything (trimesh too, for what this reader leaves)
-    # would read them: a path to a device or a pipe would never end
-    files = [_gltf_buffer_file(path, i, b) for i, b in enumerate(doc.get("buffers", []))]
+    # the buffers' files are checked and read here, once, for trimesh too (for what this reader
+    # leaves): a path to a device or a pipe would never end
+    checked = [_gltf_buffer_file(path, i, b) for i, b in enumerate(doc.get("buffers", []))]
+    for i, (b, file) in enumerate(zip(doc.get("buffers", []), checked)):
+        if file is not None and b["uri"] not in files:
+            files[b["uri"]] = _read_gltf_buffer(path, i, b["uri"], *file)
     if set(doc.get("extensionsRequired", [])) - {"KHR_mesh_quantization"}:
         return None
     buffers: list[bytes | None] = []
-    for b, file in zip(doc.get("buffers", []), files):
+    for b, file in zip(doc.get("buffers", []), checked):
         uri = b.get("uri")
         if uri is None:
             buffers.append(glb_bin)
         elif file is None:
             buffers.append(base64.b64decode(uri.split(",", 1)[1]))
         else:
-            buffers.append(_read_gltf_buffer(path, uri, *file))
+            buffers.append(files[uri])
     views, accessors = doc.get("bufferViews", []), doc.get("accessors", [])
 
     def accessor(index: int, comps: int) -> np.ndarray:
@@ -751,14 +774,23 @@ def _merge_stl_corners(V: np.ndarray, F: np.ndarray) -> tuple[np.ndarray, np.nda
             "first appear), so that the triangles form one surface")
 
 
-def _trimesh_read(path: Path, suffix: str) -> tuple[np.ndarray, np.ndarray]:
+def _trimesh_read(path: Path, suffix: str, gltf: tuple[bytes, dict[str, bytes]] | None = None
+                  ) -> tuple[np.ndarray, np.ndarray]:
     """``(vertices, faces)`` as trimesh reads the file; :class:`MeshError` naming the file when it
-    cannot."""
+    cannot.  ``gltf``: a glTF's bytes and its buffers' files' bytes by uri (:func:`_read_gltf`),
+    which trimesh reads from memory, opening no file."""
     import trimesh
 
     try:
         with ignored_warnings():     # not catch_warnings: it would silence every thread (a Dask worker's)
-            if suffix == ".off" and b"#" in (off_text := path.read_bytes()):
+            if gltf is not None:
+                import io
+
+                from trimesh.resolvers import ZipResolver
+
+                loaded = trimesh.load(io.BytesIO(gltf[0]), file_type=suffix[1:], resolver=ZipResolver(gltf[1]),
+                                      process=False, maintain_order=True)
+            elif suffix == ".off" and b"#" in (off_text := path.read_bytes()):
                 import io
 
                 # OFF comments run from '#' to the end of the line, also after a record
