@@ -116,6 +116,7 @@ class Handlers:
         src = self.state.source.path if self.state.source is not None else None
         rig = Path(src).with_name("source-rig.npz") if src is not None else None
         self.rig_panel.demo_rig = rig if rig is not None and rig.exists() else None
+        self.rig_panel.demo_source = self.state.source
         if self.rig_panel.demo_rig is not None:
             self.show_rig_dock()
             self.rig_panel.info.setText("rig mode: press Solve (Ctrl+R); the target's rig is then built from "
@@ -123,12 +124,20 @@ class Handlers:
             self._maybe_build_demo_rig()
 
     def _maybe_build_demo_rig(self) -> None:
-        st = self.state
-        if self.rig_panel.demo_rig is None or st.correspondence is None or st.rig is not None \
-                or self.rig_panel.building:
+        """The face demo's rig mode: once the correspondence is current, build the target's rig from
+        the demo's source rig.  A build stopped as stale (the inputs changed while it ran) is started
+        again when the correspondence is current again; it ends once a rig is there (built or
+        loaded), the build is cancelled or fails, or the source is not the demo's any more."""
+        st, panel = self.state, self.rig_panel
+        if panel.demo_rig is None:
             return
-        path, self.rig_panel.demo_rig = self.rig_panel.demo_rig, None
-        self.guard("Build rig", self.build_rig, path)
+        if st.rig is not None or st.source is not panel.demo_source:
+            panel.demo_rig = None            # the user's rig, or a source the demo's rig does not fit
+            return
+        if st.correspondence is None or panel.building:
+            return
+        if not self.guard("Build rig", self.build_rig, panel.demo_rig):
+            panel.demo_rig = None
 
     def load_any(self, paths, side: str | None = None) -> None:
         """Load dropped files by kind: project, markers, correspondence, rig, poses or meshes."""

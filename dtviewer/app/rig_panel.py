@@ -61,12 +61,13 @@ class RigPanel(ReportsFailures, QtWidgets.QWidget):
         # a source rig to build the target's rig from once the correspondence is solved (the face
         # demo opens in rig mode this way), or None
         self.demo_rig = None
+        self.demo_source = None          # the demo's source mesh, the one its source rig fits
         self.builder = LatestJob("rig", self)
         self.builder.progress.connect(self._build_progress)
         self.builder.finished.connect(self._built)
-        self.builder.failed.connect(lambda f: (self._build_ended("building the rig failed"),
+        self.builder.failed.connect(lambda f: (self._end_demo(), self._build_ended("building the rig failed"),
                                                self.failed.emit("Build rig", f)))
-        self.builder.cancelled.connect(lambda: self._build_ended("building the rig was cancelled"))
+        self.builder.cancelled.connect(self._cancelled)
         self._build_origin: dict | None = None
         self._build_inputs: tuple | None = None     # state.rig_build_inputs() when the build started
         self._building = False
@@ -242,9 +243,24 @@ class RigPanel(ReportsFailures, QtWidgets.QWidget):
         if why:
             self.builder.drop()
             self._build_origin = None
-            message = f"building the rig was stopped: {why} during the build; build it again"
+            # the demo's automatic build starts again once the inputs settle (a rig loaded meanwhile
+            # has ended it: _rig_changed ran first)
+            message = f"building the rig was stopped: {why} during the build; " + (
+                f"it is built again from {self.demo_rig.name} once the correspondence is current (Solve "
+                "again, or undo the edit)" if self.demo_rig is not None else "build it again")
             self._build_ended(message)
             self.info.setText(message)          # stays in the dock (a load's message follows in the status bar)
+
+    def _end_demo(self) -> str:
+        """The demo's automatic build ends (cancelled, failed): returns how to build it by hand."""
+        path, self.demo_rig = self.demo_rig, None
+        return "" if path is None else f"; Build from source rig... with {path} builds it"
+
+    def _cancelled(self) -> None:
+        how = self._end_demo()
+        self._build_ended("building the rig was cancelled" + how)
+        if how:
+            self.info.setText("building the rig was cancelled" + how)
 
     def _build_ended(self, message: str) -> None:
         self._building = False
@@ -308,6 +324,8 @@ class RigPanel(ReportsFailures, QtWidgets.QWidget):
             w.blockSignals(False)
         self._view_changed("rig_display")
         self.unload_button.setEnabled(rig is not None)
+        if rig is not None:
+            self.demo_rig = None             # a rig is there (built or loaded): nothing to build any more
         self._update_enabled()
         if not self._building:
             if rig is None:
