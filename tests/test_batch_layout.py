@@ -120,3 +120,23 @@ def test_an_output_folder_that_takes_no_files_is_refused_before_any_work(tmp_pat
     err = capsys.readouterr().err.strip().splitlines()
     assert err == [f"dtviewer: error: {out}: the file system is read-only; choose another output folder"]
     assert list(out.iterdir()) == []          # no pair ran, no report
+
+
+def test_a_run_plans_and_checks_its_output_folder_once(tmp_path, monkeypatch):
+    from dtviewer.core import batch
+
+    batchdata.write_library(tmp_path)
+    job = _job(tmp_path, FAT, [("wave", "data/wave-*.obj")])
+    out = tmp_path / "out"
+    calls = {"plan": [], "check_output_folder": []}
+    for name in calls:
+        real = getattr(batch, name)
+        monkeypatch.setattr(batch, name, lambda *a, _real=real, _name=name: calls[_name].append(a) or _real(*a))
+    assert _batch(job, out) == 0
+    assert [len(c) for c in calls.values()] == [1, 1]
+    assert calls["plan"][0][1] == out and calls["check_output_folder"][0][0] == out
+    report = (out / "batch-report.json").read_text()
+    assert '"status": "done"' in report and '"status": "computed"' in report
+    assert _batch(job, out) == 0                              # the rerun: once more each, skipping the pair
+    assert [len(c) for c in calls.values()] == [2, 2]
+    assert '"status": "skipped"' in (out / "batch-report.json").read_text()

@@ -43,7 +43,7 @@ def _line(bar: ProgressBar, text: str) -> None:
 
 
 def run(args) -> int:
-    from dtviewer.core.batch import DaskExecutor, LocalExecutor, batch_iter, check_output_folder, load_job, plan
+    from dtviewer.core.batch import DaskExecutor, LocalExecutor, batch_iter, load_job, prepare
 
     require_output(args)
     if args.workers is not None and args.workers < 1:
@@ -60,8 +60,8 @@ def run(args) -> int:
         job.options = {**job.options, "keep_cuts": True}
     if args.output.exists() and not args.output.is_dir():
         raise InputError(f"{args.output}: exists and is not a folder; choose an output folder.")
-    corr_tasks, pair_tasks = plan(job, args.output)   # checks the job before any worker starts
-    check_output_folder(args.output)                   # and that the folder takes files
+    planned = prepare(job, args.output)   # checks the job and the folder once, before any worker starts
+    corr_tasks, pair_tasks = planned.correspondences, planned.pairs
     if any(t.options["format"] in ("usd", "usda") for t in pair_tasks):
         from dtviewer.core.usd import require_pxr
 
@@ -72,7 +72,7 @@ def run(args) -> int:
     bar = ProgressBar("batch", enabled=not args.quiet)
     if not args.quiet:
         _line(bar, f"batch: {len(pair_tasks)} pair(s), {len(corr_tasks)} correspondence(s) on {where}")
-    work = batch_iter(job, args.output, executor, force=args.force)
+    work = batch_iter(job, args.output, executor, force=args.force, planned=planned)
     try:
         while True:
             try:

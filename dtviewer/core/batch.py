@@ -431,6 +431,25 @@ def check_output_folder(outdir: str | os.PathLike) -> Path:
     return outdir.resolve()
 
 
+@dataclass
+class BatchPlan:
+    """A job's tasks writing into ``outdir`` (resolved), checked once: :func:`plan`'s refusals and
+    :func:`check_output_folder`'s, before any worker starts.  :func:`batch_iter` runs it as it is."""
+
+    job: Job
+    outdir: Path
+    correspondences: list[CorrespondenceTask]
+    pairs: list[PairTask]
+
+
+def prepare(job: Job, outdir: str | os.PathLike) -> BatchPlan:
+    """:func:`plan` ``job`` into ``outdir`` and make sure the folder takes files
+    (:func:`check_output_folder`), once: what :func:`batch_iter` runs (pass it as ``planned``)."""
+    corr, pairs = plan(job, outdir)                  # checks the job before any worker starts
+    outdir = check_output_folder(outdir)             # and that the folder takes files (named as given)
+    return BatchPlan(job, outdir, corr, pairs)
+
+
 def file_sha256(path: str | os.PathLike) -> str:
     """SHA-256 of a file's bytes (a folder: of its files' names and bytes, in name order)."""
     p = Path(path)
@@ -940,7 +959,8 @@ class BatchReport:
         return path
 
 
-def batch_iter(job: Job, outdir: str | os.PathLike, executor, *, force: bool = False) -> Work[BatchReport]:
+def batch_iter(job: Job, outdir: str | os.PathLike, executor, *, force: bool = False,
+               planned: BatchPlan | None = None) -> Work[BatchReport]:
     """Run ``job`` on ``executor``; yields ``Progress("batch", pairs finished, pairs, data=record)``.
 
     Correspondence tasks go first; a pair waits for its correspondence (and
@@ -948,11 +968,18 @@ def batch_iter(job: Job, outdir: str | os.PathLike, executor, *, force: bool = F
     character, so a worker mostly reuses the solver it has factorized.  Closing
     the generator cancels what has not started.  Returns the
     :class:`BatchReport` (also written to ``OUTDIR/batch-report.json``).
+
+    ``planned``: the :func:`prepare` of this job and folder, already checked (the command's, made
+    before it starts the workers); planned here when None.
     """
     t0 = time.perf_counter()
     outdir = Path(outdir).resolve()
-    corr_tasks, pair_tasks = plan(job, outdir)
-    check_output_folder(outdir)
+    if planned is None:
+        planned = prepare(job, outdir)
+    elif planned.job is not job or planned.outdir != outdir:
+        raise ValueError(f"the plan given is of {planned.job.path} into {planned.outdir}, not of "
+                         f"{job.path} into {outdir}")
+    corr_tasks, pair_tasks = planned.correspondences, planned.pairs
     # the pairs' folders (and their characters') that exist before the run: an interrupted run
     # removes the ones it made and left empty, not these
     existed = {p for t in pair_tasks for p in (Path(t.outdir), Path(t.outdir).parent) if p.is_dir()}
