@@ -75,6 +75,7 @@ def child(case: str, s: int, coarse_above: int | None = None, cholesky_split: bo
     markers = load_markers(shared_file("horse-camel.cons"), horse.n_vertices, camel.n_vertices)
     phases: dict[str, dict] = {}
     t_start = time.perf_counter()
+    load_start = os.getloadavg()[0]
 
     def measure(name, fn):
         _reset_peak()
@@ -146,20 +147,32 @@ def child(case: str, s: int, coarse_above: int | None = None, cholesky_split: bo
         times.append(time.perf_counter() - t0)
         cpu.append(time.process_time() - c0)
     phases["pose"] = {"seconds": sorted(times)[1], "peak_gib": _peak_gib(), "cpu_seconds": sorted(cpu)[1]}
-    # per pose in a sequence (what `dtviewer transfer` runs): two of the transfer's batches, the
-    # second time (the first one's buffers are fresh memory, which a long sequence pays once)
+    # per pose in a sequence (what `dtviewer transfer` runs): SEQUENCE_POSES poses at every size (the
+    # batches are the transfer's own: fewer poses a batch on big meshes, see Transfer.batch_size),
+    # the second run timed (the first one's buffers are fresh memory, and it builds the multi-column
+    # solve where the sequence takes it); then the same with the factor's own solve for every batch,
+    # so that both sizes of a growth are the same solve
     if hasattr(T, "batch_size"):
-        count = 2 * T.batch_size()
+        count = SEQUENCE_POSES
         Ps = P[None] + np.zeros((count, 1, 1))
-        for _ in range(2):
-            t0, c0 = time.perf_counter(), time.process_time()
-            drain(T.sequence(Ps))
-            seconds, cpu_seconds = (time.perf_counter() - t0) / count, (time.process_time() - c0) / count
-        phases["sequence_pose"] = {"seconds": seconds, "poses": count, "cpu_seconds": cpu_seconds}
+
+        def per_pose():
+            for _ in range(2):
+                t0, c0 = time.perf_counter(), time.process_time()
+                drain(T.sequence(Ps))
+            return (time.perf_counter() - t0) / count, (time.process_time() - c0) / count
+
+        batches = T.sequence_batches(count) if hasattr(T, "sequence_batches") else []
+        seconds, cpu_seconds = per_pose()
+        phases["sequence_pose"] = {"seconds": seconds, "poses": count, "cpu_seconds": cpu_seconds,
+                                   "batch": T.batch_size(), "multi": any(m for *_, m in batches)}
+        T.MULTI_MIN = 1 << 30                       # (an instance attribute: this object only)
+        seconds, cpu_seconds = per_pose()
+        phases["sequence_factor_pose"] = {"seconds": seconds, "poses": count, "cpu_seconds": cpu_seconds}
     if cholesky_split and T.backend == "cholmod":
         phases["factorize"]["parts"].update(cholesky_parts(T))
     return {"case": case, "s": s, "source_triangles": src.n_faces, "target_triangles": tgt.n_faces,
-            "backend": T.backend, "phases": phases}
+            "backend": T.backend, "phases": phases, "load": [load_start, os.getloadavg()[0]]}
 
 
 #: the transfer factorization's sub-phases, between its progress reports (steps 1-5 of
@@ -201,6 +214,10 @@ def cholesky_parts(T) -> dict:
             "mode": mode}
 
 
+#: poses in the measured sequence, the same at every size
+SEQUENCE_POSES = 30
+
+
 def run_child(case: str, s: int, root: Path, coarse_above: int | None = None, cholesky_split: bool = False) -> dict:
     env = dict(os.environ, PYTHONPATH=str(root))
     cmd = [sys.executable, str(Path(__file__).resolve()), "--child", case, str(s)]
@@ -226,9 +243,17 @@ def row(r: dict) -> str:
         return "—" if p is None else f"{p['seconds']:.2f} s, {p['peak_gib']:.2f} GiB"
 
     seq = ph.get("sequence_pose")
-    seq = "—" if seq is None else f"{1000 * seq['seconds']:.0f} ms ({seq['poses']} poses)"
+    if seq is not None:
+        how = f"batches of {seq['batch']}, {'multi-column' if seq['multi'] else 'factor'}'s solve" if "batch" in seq else ""
+        seq = f"{1000 * seq['seconds']:.0f} ms ({seq['poses']} poses{'; ' + how if how else ''})"
+        own = ph.get("sequence_factor_pose")
+        if own is not None:
+            seq += f"; factor's solve only {1000 * own['seconds']:.0f} ms"
+    else:
+        seq = "—"
+    load = "—" if "load" not in r else f"{r['load'][0]:.1f} → {r['load'][1]:.1f}"
     return (f"| {r['case']} | {r['source_triangles']:,} → {r['target_triangles']:,} | {cell('correspond')} "
-            f"| {cell('factorize')} | {1000 * ph['pose']['seconds']:.0f} ms | {seq} |")
+            f"| {cell('factorize')} | {1000 * ph['pose']['seconds']:.0f} ms | {seq} | {load} |")
 
 
 def main() -> None:
@@ -248,9 +273,13 @@ def main() -> None:
     sizes = [int(x) for x in args.sizes.split(",")]
     cases = args.cases.split(",")
     roots = {"dtviewer": ROOT} | ({"base": Path(args.base).resolve()} if args.base else {})
-    print("one process per (case, size), run one at a time; machine shared with other work")
-    print("| case | triangles (source → target) | correspond | factorize | per pose | per pose in a sequence |")
-    print("| --- | --- | --- | --- | --- | --- |")
+    sys.path.insert(0, str(HERE))
+    from _util import machine_load
+
+    print("one process per (case, size), run one at a time; machine shared with other work;", machine_load())
+    print("| case | triangles (source → target) | correspond | factorize | per pose | per pose in a sequence "
+          "| load average (1 min) at its start → end |")
+    print("| --- | --- | --- | --- | --- | --- | --- |")
     rows: list[dict] = []
     for case in cases:
         for s in ([5] if case == "both" else sizes):
@@ -263,6 +292,7 @@ def main() -> None:
                 rows.append(r)
                 print(row(r).replace(f"| {case} |", f"| {case} ({name}) |" if args.base else f"| {case} |"),
                       flush=True)
+    print(machine_load())
     print()
     print(parts_table(rows, args.base is not None))
     growth = growth_table(rows)
@@ -278,14 +308,14 @@ def _parts(r: dict, cpu: bool = False) -> dict:
     key = "cpu_seconds" if cpu else "seconds"
     out = {c: parts.get(("cpu_" if cpu else "") + c, float("nan")) for c in COLUMNS}
     out["factorize"] = ph.get("factorize", {}).get(key, float("nan"))
-    for name in ("pose", "sequence_pose"):
+    for name in ("pose", "sequence_pose", "sequence_factor_pose"):
         out[name] = ph.get(name, {}).get(key, float("nan"))
     return out
 
 
 #: the columns of the sub-phase and growth tables
 COLUMNS = ("factorize", "checks", "assembly", "cholesky", "analysis", "numeric", "source", "pose_operators",
-           "pose", "sequence_pose")
+           "pose", "sequence_pose", "sequence_factor_pose")
 
 
 def parts_table(rows: list[dict], with_version: bool) -> str:
