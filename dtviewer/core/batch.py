@@ -34,6 +34,7 @@ import hashlib
 import json
 import math
 import os
+import re
 import socket
 import threading
 import time
@@ -529,6 +530,7 @@ def run_correspondence(task: CorrespondenceTask, force: bool = False) -> dict:
         if out.exists() and not force:
             try:
                 load_correspondence(out, source, target, markers)
+                _remove_partial_files(out.parent, out.name)
                 return {**record, "status": "reused", "seconds": time.perf_counter() - t0}
             except DtviewerError:
                 pass   # made for other inputs: recompute
@@ -747,32 +749,87 @@ def _transfer_pair(task: PairTask, out: Path, hashes: dict, poses_hashes: list, 
 
 def _tidy(folder: Path) -> None:
     """Remove what a writer killed after committing a finished pair left in its folder (its lock,
-    staging folder, ``.part`` files), unless a live writer holds the folder."""
+    staging folder, ``.part`` files: :func:`_remove_partial_files`), unless a live writer holds the
+    folder."""
     from .atomic import OutputBusy, StagedOutput
 
     try:
         with StagedOutput(folder, [], force=True, manifest=None):
-            pass
+            _remove_partial_files(folder)
     except OutputBusy:
         pass
+
+
+#: the temporary file of an older dtviewer's atomic write, which records no writer:
+#: ``.<name>.<8 random characters>.part`` (``tempfile.mkstemp``'s)
+_UNRECORDED_PART = re.compile(r"^\.(?P<name>.+)\.[a-z0-9_]{8}\.part$")
+
+#: how long ago an older dtviewer's ``.part`` file must have been last written for the batch to take it
+#: for a killed write's leftover (a live write writes it, or renames it, within moments)
+UNRECORDED_PART_AGE = 24 * 3600.0
 
 
 def _remove_partial_files(folder: Path, name: str | None = None) -> None:
     """Delete the temporary files (``.<name>.*.part``, every name when ``name`` is None; see
     :mod:`.atomic`) that a killed earlier run of this task left in ``folder``: an atomic write that was
     never renamed into place.  Only those whose recorded writer no longer runs go: another batch on the
-    same folder, or a ``transfer`` into it, may be writing one now.  A name that records no writer (an
-    older dtviewer's) is left to the output's locked writer (:class:`~.atomic.StagedOutput`)."""
+    same folder, or a ``transfer`` into it, may be writing one now.  An older dtviewer's, whose name
+    records no writer (:data:`_UNRECORDED_PART`), goes when it was last written more than
+    :data:`UNRECORDED_PART_AGE` ago and no process this one can see has it open (a live write is
+    possible, if unlikely: an older dtviewer writing into the folder now; it writes its file, or
+    renames it, within moments); younger ones are left (the output's locked writer,
+    :class:`~.atomic.StagedOutput`, still removes those of the names it writes)."""
     from .atomic import glob_escape, part_writer, writer_runs
 
     if not folder.is_dir():
         return
+    unrecorded = []
     for p in folder.glob(f".{'*' if name is None else glob_escape(name)}.*.part"):
-        writer = part_writer(p)
-        if writer is None or (name is not None and writer[0] != name) or p.is_symlink() or not p.is_file():
+        if p.is_symlink() or not p.is_file():
             continue
-        if not writer_runs(writer[1], writer[2]):
+        writer = part_writer(p)
+        if writer is None:
+            old = _UNRECORDED_PART.match(p.name)
+            if old is not None and (name is None or old.group("name") == name):
+                unrecorded.append(p)
+        elif (name is None or writer[0] == name) and not writer_runs(writer[1], writer[2]):
             p.unlink(missing_ok=True)
+    now = time.time()
+    aged = []
+    for p in unrecorded:
+        try:
+            st = p.stat()
+        except OSError:
+            continue
+        if now - st.st_mtime > UNRECORDED_PART_AGE:
+            aged.append((p, (st.st_dev, st.st_ino)))
+    held = _open_files({key for _, key in aged}) if aged else set()
+    for p, key in aged:
+        if key not in held:
+            p.unlink(missing_ok=True)
+
+
+def _open_files(files: set[tuple[int, int]]) -> set[tuple[int, int]]:
+    """Which of ``files`` (``(st_dev, st_ino)``) a process this one can see has open (Linux's
+    ``/proc/<pid>/fd``; other users' processes are not seen, and without /proc none is)."""
+    held = set()
+    try:
+        pids = [d for d in os.listdir("/proc") if d.isdigit()]
+    except OSError:
+        return held
+    for pid in pids:
+        try:
+            fds = os.listdir(f"/proc/{pid}/fd")
+        except OSError:
+            continue
+        for fd in fds:
+            try:
+                st = os.stat(f"/proc/{pid}/fd/{fd}")
+            except OSError:
+                continue
+            if (st.st_dev, st.st_ino) in files:
+                held.add((st.st_dev, st.st_ino))
+    return held
 
 
 def _input_path(task: PairTask, role: str) -> str:
@@ -1053,6 +1110,7 @@ def batch_iter(job: Job, outdir: str | os.PathLike, executor, *, force: bool = F
         if report.interrupted or pending:
             report.interrupted = True
         outdir.mkdir(parents=True, exist_ok=True)
+        _remove_partial_files(outdir, REPORT)
         report.save(outdir / REPORT)
     return report
 
