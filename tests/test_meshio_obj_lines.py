@@ -314,3 +314,57 @@ def test_triangulation_note_counts_the_faces_continued_over_lines(tmp_path, face
     assert parse_obj_fast(flat.read_bytes()) is not None
     with pytest.warns(MeshWarning, match=said):
         assert load_mesh(flat).faces.tolist() == m.faces.tolist()
+
+
+def _statements(text: str) -> list[list[str]]:
+    """The words of each statement of an OBJ text, read independently of dtviewer's readers: a
+    line ending with '\\' goes on with the next, '#' starts a comment."""
+    out, current = [], ""
+    for line in text.replace("\r\n", "\n").replace("\r", "\n").split("\n"):
+        line = line.split("#", 1)[0]
+        if line.rstrip().endswith("\\"):
+            current += line.rstrip()[:-1] + " "
+            continue
+        out.append((current + line).split())
+        current = ""
+    return [w for w in out if w]
+
+
+def _independent(text: str) -> tuple[list, list]:
+    """Vertices and 0-based polygons of an OBJ text: a negative corner counts back from the last
+    vertex before its face."""
+    V, polygons = [], []
+    for words in _statements(text):
+        if words[0] == "v":
+            V.append([float(x) for x in words[1:4]])
+        elif words[0] in ("f", "fo"):
+            k = [int(w.split("/")[0]) for w in words[1:]]
+            polygons.append([len(V) + c if c < 0 else c - 1 for c in k])
+    return V, polygons
+
+
+@pytest.mark.parametrize("faces", [
+    ["f -5 -4 -3/1\\", "-2 -1"],                     # the corners after the '\' were dropped
+    ["f -5/1 -4//1 \\", "-3/1/1 -2 -1"],
+    ["fo -3 -2 -1", "fo -5 -4 -3 -2"],               # the old 'fo' faces
+    ["f 1 -4 \\", "  -3\\", "-1"],
+], ids=["slash-then-backslash", "backslash-word", "fo", "three-lines"])
+def test_relative_corners_of_continued_and_fo_faces_read_as_written(tmp_path, faces):
+    lines = CUBE[:5] + ["vt 0 0", "vn 0 0 1"] + faces + CUBE[5:] + ["f -3 -2 -1"]
+    text = "\n".join(lines) + "\n"
+    V, polygons = _independent(text)
+    path = _write(tmp_path, lines)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", MeshWarning)
+        m = load_mesh(path)
+    assert m.vertices.tolist() == V
+    assert m.faces.tolist() == _fan_triangles([len(p) for p in polygons], sum(polygons, [])).tolist()
+    assert len(polygons) == len(faces) + 1 - sum(f.rstrip().endswith("\\") for f in faces)
+
+
+def test_a_relative_corner_before_the_first_vertex_is_refused_naming_the_line(tmp_path):
+    path = _write(tmp_path, CUBE[:3] + ["vt 0 0", "f -3 -2 \\", "-4/1", "v 1 1 1"])
+    with pytest.raises(MeshError) as err:
+        load_mesh(path)
+    assert str(err.value) == (f"{path}: line 5 ('f -3 -2  -4/1') uses vertex -4, counted back from the face, but only 3 "
+                              "vertices come before it; the file is truncated or its indices are off.")

@@ -272,50 +272,19 @@ _OBJ_COMMENT = re.compile(rb"#[^\r\n]*")
 _OBJ_INDENT = re.compile(rb"(?m)^[ \t]+")
 
 
-def clean_obj(data: bytes, absolute: bool = True) -> bytes:
+def clean_obj(data: bytes) -> bytes:
     """An OBJ file's bytes without what the readers below do not expect but the format allows: a
     UTF-8 byte order mark (a text editor's), comments at the end of a line (``v 1 2 3 # tip``) and
-    blanks at the start of a line, and (``absolute``) with relative face indices made absolute.
-    Whole-line comments and blank lines become empty lines, which every reader skips.  Unchanged
-    (the same object) when there is none of these."""
+    blanks at the start of a line.  Whole-line comments and blank lines become empty lines, which
+    every reader skips.  Unchanged (the same object) when there is none of these.  Relative face
+    indices stay as they are: both readers resolve them (the last vertex *before the face line*)."""
     if data.startswith(b"\xef\xbb\xbf"):
         data = data[3:]
     if b"#" in data:
         data = _OBJ_COMMENT.sub(b"", data)
     if data[:1] in (b" ", b"\t") or b"\n " in data or b"\n\t" in data:
         data = _OBJ_INDENT.sub(b"", data)
-    if absolute and _OBJ_RELATIVE.search(data):
-        data = _absolute_obj_indices(data)
     return data
-
-
-_OBJ_RELATIVE = re.compile(rb"(?m)^f[ \t][^\n]*?(?<![^ \t])-\d")
-
-
-def _absolute_obj_indices(data: bytes) -> bytes:
-    """The OBJ text with relative (negative) face indices made absolute: ``-1`` is the last vertex
-    *before the face line*, not the last of the file (which is how trimesh reads them, wrong as soon
-    as vertices and faces alternate, as in a file of several objects).  The face corners keep only
-    their vertex index (dtviewer reads no texture coordinates or normals)."""
-    out = []
-    nv = 0
-    for line in data.split(b"\n"):
-        if line[:2] in (b"v ", b"v\t"):
-            nv += 1
-        elif line[:2] in (b"f ", b"f\t"):
-            corners = []
-            for word in line[2:].split():
-                v = word.split(b"/", 1)[0]
-                try:
-                    k = int(v)
-                except ValueError:
-                    corners = None
-                    break
-                corners.append(str(nv + 1 + k if k < 0 else k).encode())
-            if corners is not None:
-                line = b"f " + b" ".join(corners) + (b"\r" if line.endswith(b"\r") else b"")
-        out.append(line)
-    return b"\n".join(out)
 
 
 def scan_obj(data: bytes, path) -> tuple[int, int]:
@@ -880,14 +849,15 @@ _OBJ_VERTEX_NUMBERS = (3, 4, 6, 7)
 
 
 def _read_obj_lines(text: bytes, path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """``(vertices (n, 3) float64, corner counts, 0-based corners)`` of a cleaned OBJ text (absolute
-    indices, see :func:`clean_obj`), read line by line: the reader of the files the fast one leaves
+    """``(vertices (n, 3) float64, corner counts, 0-based corners)`` of a cleaned OBJ text (see
+    :func:`clean_obj`), read line by line: the reader of the files the fast one leaves
     (polygons, colours, lines it does not take), and the reference it is tested against.
 
     Each ``v`` line is one vertex: x y z, optionally followed by w or by r g b colours (which are
     not read); each ``f`` (or the old ``fo``) line is one polygon of three or more corners, each
-    corner's vertex its first number (``v``, ``v/vt``, ``v//vn``, ``v/vt/vn``, in any mix); a
-    line ending with ``\\`` continues on the next; other lines (texture coordinates, normals,
+    corner's vertex its first number (``v``, ``v/vt``, ``v//vn``, ``v/vt/vn``, in any mix; a
+    negative one is relative, ``-1`` the last vertex before the face); a line ending with ``\\``
+    continues on the next; other lines (texture coordinates, normals,
     groups, materials, lines, curves) do not change the mesh.  :class:`MeshError` naming the file and
     the line for a line it cannot read exactly: a vertex of another count of numbers, a face of fewer
     than three corners, a corner that is not a vertex, a vertex or face line whose keyword is
@@ -937,6 +907,13 @@ def _read_obj_lines(text: bytes, path) -> tuple[np.ndarray, np.ndarray, np.ndarr
             if len(idx) < 3:
                 raise refuse(no, line, f"is a face of {len(idx)} corner{'s' * (len(idx) != 1)}, fewer than "
                              "three", "remove the line or give the face its corners")
+            if min(idx) < 0:                # relative: -1 is the last vertex before the face line
+                k = min(idx)
+                if len(vertices) + 1 + k < 1:
+                    raise refuse(no, line, f"uses vertex {k}, counted back from the face, but only "
+                                 f"{len(vertices)} vertices come before it",
+                                 "the file is truncated or its indices are off")
+                idx = [len(vertices) + 1 + c if c < 0 else c for c in idx]
             counts.append(len(idx))
             corners.extend(idx)
             face_lines.append(no)
@@ -1330,12 +1307,8 @@ def _parse_obj_text(data: bytes, known_faces: tuple[bytes, np.ndarray] | None = 
     fast = parse_obj_fast(data, known_faces)
     if fast is not None:
         return fast, data
-    # the fast parser reads relative indices itself: the cleaned text keeps them for it (made
-    # absolute, an index before the first vertex would read as a relative one again)
-    cleaned = clean_obj(data, absolute=False)
+    cleaned = clean_obj(data)
     fast = parse_obj_fast(cleaned, known_faces) if cleaned is not data else None
-    if fast is None and _OBJ_RELATIVE.search(cleaned):
-        cleaned = _absolute_obj_indices(cleaned)      # for the line reader
     return fast, cleaned
 
 
