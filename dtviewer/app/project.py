@@ -266,16 +266,47 @@ def write_project(path, project: Project) -> None:
     atomic_write_json(path, data, indent=1)
 
 
+#: the suffixes of the derived files a project writes beside itself (``<name>.corr.npz``,
+#: ``<name>.rig.npz`` for ``<name>.dtvproj``)
+CORR_SUFFIX, RIG_SUFFIX = ".corr.npz", ".rig.npz"
+
+
 def correspondence_path_for(project_path) -> Path:
-    """Where an unsaved correspondence is written beside the project."""
+    """Where an unsaved correspondence is written beside the project: the project's own file."""
     p = Path(project_path)
-    return p.with_name(p.stem + ".corr.npz")
+    return p.with_name(p.stem + CORR_SUFFIX)
 
 
 def rig_path_for(project_path) -> Path:
-    """Where a rig built in the viewer (no file of its own) is written beside the project."""
+    """Where a rig built in the viewer (no file of its own) is written beside the project: the
+    project's own file."""
     p = Path(project_path)
-    return p.with_name(p.stem + ".rig.npz")
+    return p.with_name(p.stem + RIG_SUFFIX)
+
+
+def _same_file(a, b) -> bool:
+    a, b = Path(os.path.abspath(a)), Path(os.path.abspath(b))
+    if a == b:
+        return True
+    try:
+        return a.exists() and b.exists() and os.path.samefile(a, b)
+    except OSError:
+        return False
+
+
+def another_projects_file(file, own) -> bool:
+    """True when ``file`` is a derived file of another project than the one whose own file of that
+    kind is ``own`` (:func:`correspondence_path_for`, :func:`rig_path_for`: ``<name>.corr.npz`` or
+    ``<name>.rig.npz``).
+
+    The rule is the name: a ``<name>.corr.npz`` or ``<name>.rig.npz`` is the file the project
+    ``<name>.dtvproj`` beside it wrote for itself, and that project rewrites it whenever it is saved
+    (a new solve, a rebuilt rig).  A project saved under another name (Save As) therefore never
+    refers to it: it writes its own.  A file of any other name (one the user saved or loaded from
+    elsewhere) is nobody's derived file and stays referenced where it is."""
+    suffix = CORR_SUFFIX if Path(own).name.endswith(CORR_SUFFIX) else RIG_SUFFIX
+    name = Path(file).name
+    return name.endswith(suffix) and len(name) > len(suffix) and not _same_file(file, own)
 
 
 def save_state(path, state: AppState, pins=None) -> list[str]:
@@ -309,7 +340,9 @@ def save_state(path, state: AppState, pins=None) -> list[str]:
     if state.rig is not None:
         rig_origin = dict(state.rig_origin or {})
         rig_file = rig_origin.get("path")
-        if rig_file is None:                       # built in the viewer: saved beside the project
+        # built in the viewer, or another project's own <name>.rig.npz (a Save As): the rig shown is
+        # written beside this project as its own file (that project rewrites its file when it is saved)
+        if rig_file is None or another_projects_file(rig_file, rig_path_for(path)):
             rig_file = rig_path_for(path)
             state.rig.save(rig_file)
             state.rig_origin = {**rig_origin, "path": str(rig_file)}

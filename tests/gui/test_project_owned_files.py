@@ -1,0 +1,102 @@
+"""A project owns the derived files it refers to: the correspondence and the rig it writes beside
+itself (``<name>.corr.npz``, ``<name>.rig.npz``).  After Save As B, B refers to its own copies, so
+saving A again (a new solve, a rebuilt rig) never changes what B reopens with.  A file of another
+name, loaded from elsewhere, stays referenced where it is."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from PySide6 import QtWidgets
+
+pytestmark = pytest.mark.gui
+
+
+def save_as(window, path, monkeypatch):
+    """File > Save project as..., the file dialog answering ``path``."""
+    from dtviewer.app import files
+
+    monkeypatch.setattr(files, "ask", lambda *a, **k: str(path))
+    window.act["save_project_as"].trigger()
+    QtWidgets.QApplication.processEvents()
+
+
+def ctrl_s(window):
+    window.act["save_project"].trigger()
+    QtWidgets.QApplication.processEvents()
+
+
+def open_project(window, path, monkeypatch):
+    """File > Open project, the file dialog answering ``path``."""
+    from dtviewer.app import files
+
+    monkeypatch.setattr(files, "ask", lambda *a, **k: str(path))
+    window.act["open_project"].trigger()
+    QtWidgets.QApplication.processEvents()
+
+
+def load_meshes(window, demo, tmp_path):
+    from dtviewer.core.meshio import write_obj
+
+    scene, corr = demo
+    write_obj(tmp_path / "src.obj", scene.source.vertices, scene.source.faces)
+    write_obj(tmp_path / "tgt.obj", scene.target.vertices, scene.target.faces)
+    st = window.state
+    st.clear()
+    window.load_source(tmp_path / "src.obj")
+    window.load_target(tmp_path / "tgt.obj")
+    st.set_markers(scene.markers)
+    return st
+
+
+def bumps(target, amount):
+    """A rig of two bumps on ``target`` (its neutral is the target), scaled by ``amount``."""
+    from dtviewer.core.subspace import TargetBasis
+
+    basis = np.zeros((2,) + target.vertices.shape)
+    basis[0, :, 1] = amount
+    basis[1, :10, 0] = 2 * amount
+    return TargetBasis(target.vertices.copy(), basis, ["up", "ten"])
+
+
+def test_save_as_writes_its_own_rig_and_saving_the_first_project_leaves_it(window, demo, dialogs, tmp_path,
+                                                                            monkeypatch):
+    st = load_meshes(window, demo, tmp_path)
+    st.set_correspondence(demo[1])
+    first = bumps(st.target, 0.01)
+    st.set_rig(first, {"built_from": str(tmp_path / "source-rig.npz")})       # built in the viewer
+    save_as(window, tmp_path / "A.dtvproj", monkeypatch)
+    assert json.loads((tmp_path / "A.dtvproj").read_text())["rig"]["path"] == "A.rig.npz"
+    save_as(window, tmp_path / "B.dtvproj", monkeypatch)
+    assert json.loads((tmp_path / "B.dtvproj").read_text())["rig"]["path"] == "B.rig.npz"
+    assert st.rig_origin["path"] == str(tmp_path / "B.rig.npz")
+    # back in A: the rig built again (other weights), Ctrl+S rewrites A's own rig file
+    open_project(window, tmp_path / "A.dtvproj", monkeypatch)
+    assert st.project_path == tmp_path / "A.dtvproj" and st.rig is not None
+    second = bumps(st.target, 0.03)
+    st.set_rig(second, {"built_from": str(tmp_path / "source-rig.npz")})
+    ctrl_s(window)
+    assert window.errors == [] and not st.dirty
+    open_project(window, tmp_path / "A.dtvproj", monkeypatch)
+    np.testing.assert_array_equal(st.rig.basis, second.basis)
+    # B reopens with the rig it was saved with
+    open_project(window, tmp_path / "B.dtvproj", monkeypatch)
+    assert window.errors == [] and st.rig is not None
+    np.testing.assert_array_equal(st.rig.basis, first.basis)
+    np.testing.assert_array_equal(st.rig.neutral, first.neutral)
+    assert st.rig_origin == {"path": str(tmp_path / "B.rig.npz"), "built_from": str(tmp_path / "source-rig.npz")}
+
+
+def test_a_rig_file_of_the_users_own_stays_referenced_after_save_as(window, demo, dialogs, tmp_path, monkeypatch):
+    st = load_meshes(window, demo, tmp_path)
+    rig = bumps(st.target, 0.02)
+    rig.save(tmp_path / "bumps.npz")
+    window.load_rig(tmp_path / "bumps.npz")
+    assert st.rig_origin == {"path": str(tmp_path / "bumps.npz")}
+    save_as(window, tmp_path / "A.dtvproj", monkeypatch)
+    save_as(window, tmp_path / "B.dtvproj", monkeypatch)
+    for name in ("A", "B"):
+        assert json.loads((tmp_path / f"{name}.dtvproj").read_text())["rig"]["path"] == "bumps.npz"
+    assert not (tmp_path / "A.rig.npz").exists() and not (tmp_path / "B.rig.npz").exists()
