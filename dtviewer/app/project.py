@@ -332,7 +332,9 @@ def save_state(path, state: AppState, pins=None) -> list[str]:
     corr_path = None
     if res is not None:
         corr_path = res.path
-        if corr_path is None:
+        # never saved, or another project's own <name>.corr.npz (a Save As): written beside this
+        # project as its own file (that project rewrites its file when it is saved after a new solve)
+        if corr_path is None or another_projects_file(corr_path, correspondence_path_for(path)):
             corr_path = correspondence_path_for(path)
             res.value.save(corr_path)
             state.holds_file(res, corr_path)     # another kept one saved there before (undo) forgets it

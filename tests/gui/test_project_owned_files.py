@@ -100,3 +100,50 @@ def test_a_rig_file_of_the_users_own_stays_referenced_after_save_as(window, demo
     for name in ("A", "B"):
         assert json.loads((tmp_path / f"{name}.dtvproj").read_text())["rig"]["path"] == "bumps.npz"
     assert not (tmp_path / "A.rig.npz").exists() and not (tmp_path / "B.rig.npz").exists()
+
+
+def test_save_as_writes_its_own_correspondence_and_a_new_solve_in_the_first_leaves_it(window, demo, dialogs,
+                                                                                     tmp_path, monkeypatch):
+    from dataclasses import replace
+
+    st = load_meshes(window, demo, tmp_path)
+    corr = demo[1]
+    st.set_correspondence(corr)                                   # solved, never saved
+    save_as(window, tmp_path / "A.dtvproj", monkeypatch)
+    assert json.loads((tmp_path / "A.dtvproj").read_text())["correspondence"] == "A.corr.npz"
+    save_as(window, tmp_path / "B.dtvproj", monkeypatch)
+    assert json.loads((tmp_path / "B.dtvproj").read_text())["correspondence"] == "B.corr.npz"
+    assert st.result("correspondence").path == tmp_path / "B.corr.npz"
+    # back in A: a marker deleted and the map solved again (other pairs), Ctrl+S rewrites A.corr.npz
+    open_project(window, tmp_path / "A.dtvproj", monkeypatch)
+    assert st.project_path == tmp_path / "A.dtvproj" and st.status("correspondence") == "current"
+    st.delete_markers([st.markers[-1].id])
+    from dtviewer.core.correspondence import markers_hash
+
+    pairs = np.array([[m.source, m.target] for m in st.markers])
+    again = replace(corr, pairs=corr.pairs[::2].copy(), markers_hash=markers_hash(pairs))
+    st.set_correspondence(again)
+    assert st.status("correspondence") == "current"
+    ctrl_s(window)
+    assert window.errors == [] and not st.dirty
+    open_project(window, tmp_path / "A.dtvproj", monkeypatch)
+    np.testing.assert_array_equal(st.correspondence.pairs, again.pairs)
+    # B reopens with its markers and the map it was saved with, current
+    n = len(dialogs.warnings)
+    open_project(window, tmp_path / "B.dtvproj", monkeypatch)
+    assert window.errors == [] and dialogs.warnings[n:] == []
+    assert len(st.markers) == len(demo[0].markers) and st.status("correspondence") == "current"
+    np.testing.assert_array_equal(st.correspondence.pairs, corr.pairs)
+
+
+def test_a_correspondence_file_of_the_users_own_stays_referenced_after_save_as(window, demo, dialogs, tmp_path,
+                                                                              monkeypatch):
+    st = load_meshes(window, demo, tmp_path)
+    demo[1].save(tmp_path / "horse-camel.npz")
+    window.load_correspondence(tmp_path / "horse-camel.npz")
+    assert st.status("correspondence") == "current"
+    save_as(window, tmp_path / "A.dtvproj", monkeypatch)
+    save_as(window, tmp_path / "B.dtvproj", monkeypatch)
+    for name in ("A", "B"):
+        assert json.loads((tmp_path / f"{name}.dtvproj").read_text())["correspondence"] == "horse-camel.npz"
+    assert not (tmp_path / "A.corr.npz").exists() and not (tmp_path / "B.corr.npz").exists()
