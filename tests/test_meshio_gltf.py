@@ -195,3 +195,63 @@ def test_compressed_meshes_are_refused_not_read_as_zeros(tmp_path, ext):
     p.write_bytes(struct.pack("<4sII", b"glTF", 2, 12 + len(body)) + body)
     with pytest.raises(MeshError, match=f"compressed \\({ext}\\).*export the glTF without mesh compression"):
         load_mesh(p)
+
+
+def _sparse_gltf(path, V, F, substitutions, *, base=True, index_type=5125, indices=None):
+    """A .gltf of one mesh whose POSITION accessor holds ``V`` (``base``; else no buffer view:
+    zeros) with the sparse ``substitutions`` {vertex: position} on top (at ``indices`` if given)."""
+    import base64
+
+    at = np.asarray(sorted(substitutions) if indices is None else indices,
+                    {5121: "<u1", 5123: "<u2", 5125: "<u4"}[index_type])
+    values = np.asarray([substitutions[int(k)] for k in at], "<f4")
+    chunks = [np.asarray(F, "<u4").tobytes(), np.asarray(V, "<f4").tobytes() if base else b"",
+              at.tobytes(), values.tobytes()]
+    views, blob = [], b""
+    for c in chunks:
+        views.append({"buffer": 0, "byteOffset": len(blob), "byteLength": len(c)})
+        blob = _pad(blob + c)
+    seen = np.asarray(V if base else np.zeros_like(V), np.float64).copy()
+    inside = at.astype(int) < len(V)                 # (the damaged files' indices may reach past)
+    seen[at.astype(int)[inside]] = values[inside]
+    position = {"componentType": 5126, "count": len(V), "type": "VEC3", "min": seen.min(0).tolist(),
+                "max": seen.max(0).tolist(),
+                "sparse": {"count": len(at), "indices": {"bufferView": 2, "componentType": index_type},
+                           "values": {"bufferView": 3}}}
+    if base:
+        position["bufferView"] = 1
+    doc = {"asset": {"version": "2.0"}, "scene": 0, "scenes": [{"nodes": [0]}], "nodes": [{"mesh": 0}],
+           "meshes": [{"primitives": [{"attributes": {"POSITION": 1}, "indices": 0, "mode": 4}]}],
+           "buffers": [{"byteLength": len(blob),
+                        "uri": "data:application/octet-stream;base64," + base64.b64encode(blob).decode()}],
+           "bufferViews": views,
+           "accessors": [{"bufferView": 0, "componentType": 5125, "count": int(np.size(F)), "type": "SCALAR"},
+                         position]}
+    path.write_text(json.dumps(doc))
+    return path
+
+
+@pytest.mark.parametrize("base", [True, False], ids=["on-a-buffer-view", "on-zeros"])
+@pytest.mark.parametrize("index_type", [5121, 5123, 5125], ids=["u8", "u16", "u32"])
+def test_sparse_positions_are_applied(tmp_path, base, index_type):
+    # trimesh reads a sparse accessor's base values only: vertex 1 stayed where the base puts it
+    V, F = grid(3, 3)
+    V = np.asarray(V, np.float32)
+    moves = {1: [5.0, 5.0, 5.0], 4: [-1.5, 0.25, 2.0], len(V) - 1: [0.5, 0.5, -3.0]}
+    m = load_mesh(_sparse_gltf(tmp_path / "m.gltf", V, F, moves, base=base, index_type=index_type))
+    want = (V if base else np.zeros_like(V)).astype(np.float64)
+    for k, p in moves.items():
+        want[k] = np.float32(p)
+    assert np.array_equal(m.vertices, want)
+    assert m.faces.tolist() == np.asarray(F).tolist()
+
+
+def test_sparse_indices_out_of_order_or_range_are_refused(tmp_path):
+    from dtviewer.core.meshio import MeshError
+
+    V, F = grid(3, 3)
+    for indices in ([4, 1], [1, 1], [1, len(V)]):
+        path = _sparse_gltf(tmp_path / "m.gltf", V, F, {k: [1.0, 2.0, 3.0] for k in indices}, indices=indices)
+        with pytest.raises(MeshError, match=r"m\.gltf: accessor 1 has sparse indices that are not increasing "
+                                            r"indices of its values; the file is truncated or damaged\."):
+            load_mesh(path)

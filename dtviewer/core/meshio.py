@@ -583,7 +583,8 @@ def _read_gltf_document(path: Path, data: bytes, files: dict[str, bytes]
     listed order), placed by its node's world transform; positions stored as normalized integers
     (KHR_mesh_quantization) are scaled back to [-1, 1] or [0, 1] as the format says.  The last item
     lists what the file holds that is not read (morph targets, skins, animations).  ``None``
-    for what this reader leaves to trimesh (compressed or sparse data, non-triangle primitives).
+    for what this reader leaves to trimesh (non-triangle primitives, a required extension
+    other than quantization); sparse accessors are applied here (trimesh reads their base values only).
     ``data`` is the file's bytes; ``files`` gets the bytes of the buffers' files, by uri, for
     trimesh."""
     import base64
@@ -628,20 +629,47 @@ def _read_gltf_document(path: Path, data: bytes, files: dict[str, bytes]
             buffers.append(files[uri])
     views, accessors = doc.get("bufferViews", []), doc.get("accessors", [])
 
-    def accessor(index: int, comps: int) -> np.ndarray:
-        acc = accessors[index]
-        if "sparse" in acc or "bufferView" not in acc:
-            raise LookupError
-        view = views[acc["bufferView"]]
+    def damaged(index: int, what: str) -> MeshError:
+        return MeshError(f"{path}: accessor {index} {what}; the file is truncated or damaged.")
+
+    def stored(index: int, view_index: int, offset: int, dt: np.dtype, count: int, comps: int,
+               strided: bool = True) -> np.ndarray:
+        """``count`` rows of ``comps`` values of type ``dt`` of buffer view ``view_index`` from
+        ``offset`` in it (at the view's byteStride when ``strided``), within the view and its buffer."""
+        view = views[view_index]
         buf = buffers[view.get("buffer", 0)]
+        stride = (view.get("byteStride") if strided else None) or dt.itemsize * comps
+        start = view.get("byteOffset", 0) + offset
+        extent = stride * max(count - 1, 0) + dt.itemsize * comps
+        if buf is None or count < 0 or offset < 0 or start + extent > len(buf):
+            raise damaged(index, "reaches past the end of its buffer")
+        if offset + extent > view.get("byteLength", offset + extent):
+            raise damaged(index, "reaches past the end of its buffer view")
+        return np.ndarray((count, comps), dt, buffer=buf, offset=start, strides=(stride, dt.itemsize))
+
+    def accessor(index: int, comps: int) -> np.ndarray:
+        """The values of an accessor, its sparse substitutions applied (on its buffer view's values,
+        or on zeros without one, as glTF says), normalized integers scaled back."""
+        acc = accessors[index]
         dt = np.dtype(_GLTF_TYPES[acc["componentType"]])
         count = int(acc["count"])
-        stride = view.get("byteStride") or dt.itemsize * comps
-        start = view.get("byteOffset", 0) + acc.get("byteOffset", 0)
-        if buf is None or count < 0 or start + stride * max(count - 1, 0) + dt.itemsize * comps > len(buf):
-            raise MeshError(f"{path}: accessor {index} reaches past the end of its buffer; the file is "
-                            "truncated or damaged.")
-        out = np.ndarray((count, comps), dt, buffer=buf, offset=start, strides=(stride, dt.itemsize))
+        if "bufferView" in acc:
+            out = stored(index, acc["bufferView"], acc.get("byteOffset", 0), dt, count, comps)
+        elif "sparse" in acc:
+            out = np.zeros((max(count, 0), comps), dt)
+        else:
+            raise LookupError                 # no values at all: trimesh says what is wrong
+        if "sparse" in acc:
+            sparse = acc["sparse"]
+            n = int(sparse["count"])
+            ind, val = sparse["indices"], sparse["values"]
+            at = stored(index, ind["bufferView"], ind.get("byteOffset", 0),
+                        np.dtype(_GLTF_TYPES[ind["componentType"]]), n, 1, strided=False).reshape(-1)
+            if ind["componentType"] not in (5121, 5123, 5125) or (
+                    n and (at.min() < 0 or at.max() >= count or (np.diff(at.astype(np.int64)) <= 0).any())):
+                raise damaged(index, "has sparse indices that are not increasing indices of its values")
+            out = out.copy()
+            out[at] = stored(index, val["bufferView"], val.get("byteOffset", 0), dt, n, comps, strided=False)
         out = out.astype(np.float64) if dt.kind == "f" or acc.get("normalized") else out.astype(np.int64)
         if acc.get("normalized") and dt.kind in "iu":
             out = np.maximum(out / _GLTF_NORMALIZED[acc["componentType"]], -1.0)
