@@ -1081,7 +1081,11 @@ class AppState:
                                  f"{self.source.n_vertices}; load the poses of this source")
         new = self.session()
         new.poses, new.pose_specs = poses, [str(s) for s in specs]
-        new.source_origin = None       # a source taken from the previous poses no longer is "pose k"
+        # a source taken from the previous poses is "pose k" of the new ones only if it is one of them
+        new.source_origin = None
+        if self.source_origin is not None and poses is not None:
+            k = next((k for k, pose in enumerate(poses.vertices) if np.array_equal(pose, self.source.vertices)), None)
+            new.source_origin = (k, self.source_origin[1]) if k is not None else None
         self.view.pose_index = -1
         self._edit_session(new, "load poses")
 

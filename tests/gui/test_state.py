@@ -401,12 +401,18 @@ def test_a_pose_as_source_reference_survives_the_project(tmp_path, files):
     # a chain of picks keeps pointing at the file the poses belong to
     back.use_pose_as_source(2)
     assert back.source_origin[0] == 2 and back.source_origin[1].resolve() == sp.resolve()
-    # another source or other poses: the reference is no longer "pose k"
+    # the poses loaded again: the reference is still pose 2 of them
     back.set_poses(load_poses([str(pose_dir)], back.source), [str(pose_dir)])
-    assert back.source_origin is None
+    assert back.source_origin[0] == 2 and back.source_origin[1].resolve() == sp.resolve()
     assert save_state(tmp_path / "q.dtvproj", back) == [
-        "the source mesh has no file; it is not stored in the project",
         "the correspondence was made for other meshes; it is not stored in the project"]
+    assert json.loads((tmp_path / "q.dtvproj").read_text())["source_pose"] == 2
+    # other poses, without it: the reference is no longer "pose k", and the project cannot store it
+    back.set_poses(load_poses([str(pose_dir / "p0.obj")], back.source), [str(pose_dir / "p0.obj")])
+    assert back.source_origin is None
+    with pytest.raises(ProjectError, match=r"r\.dtvproj: not saved: the source reference .* has no file"):
+        save_state(tmp_path / "r.dtvproj", back)
+    assert not (tmp_path / "r.dtvproj").exists()
     with pytest.raises(StateError, match="pose 4 does not exist"):
         back.use_pose_as_source(3)
 
