@@ -255,3 +255,34 @@ def test_sparse_indices_out_of_order_or_range_are_refused(tmp_path):
         with pytest.raises(MeshError, match=r"m\.gltf: accessor 1 has sparse indices that are not increasing "
                                             r"indices of its values; the file is truncated or damaged\."):
             load_mesh(path)
+
+
+@pytest.mark.parametrize("scales, mirrored", [
+    ([(-1, 1, 1)], True),                   # a mirror: glTF's front faces are clockwise there
+    ([(1, 1, -2)], True),
+    ([(-1, 1, 1), (1, -1, 1)], False),      # a mirrored parent of a mirrored child: no mirror
+    ([(2, 3, 1)], False),
+], ids=["mirror-x", "mirror-z-scaled", "mirror-of-mirror", "plain-scale"])
+def test_a_mirroring_node_s_triangles_face_the_way_glTF_says(tmp_path, scales, mirrored):
+    V, F = grid(3, 2)
+    V = V + np.array([0.0, 0.0, 1.0]) * (V[:, :1] ** 2)        # not flat: normals differ per face
+    nodes = [{**trs(s=s)[0], **({"children": [k + 1]} if k + 1 < len(scales) else {"mesh": 0})}
+             for k, s in enumerate(scales)]
+    m = load_mesh(make_glb(tmp_path / "m.glb", [(V, F)], nodes, [0]))
+    M = np.eye(3)
+    for s in scales:
+        M = M @ np.diag(np.asarray(s, float))
+    world = np.asarray(V, np.float32).astype(np.float64) @ M.T
+    np.testing.assert_allclose(m.vertices, world, rtol=0, atol=1e-12)
+    want = np.asarray(F)[:, [0, 2, 1]] if mirrored else np.asarray(F)
+    assert m.faces.tolist() == want.tolist()
+
+    # the front of each read triangle (counter-clockwise) is the mesh's front carried by the node:
+    # the normal transforms by det(M) M^-T of the local winding's normal
+    def normals(P, T):
+        return np.cross(P[T[:, 1]] - P[T[:, 0]], P[T[:, 2]] - P[T[:, 0]])
+
+    local = normals(np.asarray(V, np.float32).astype(np.float64), np.asarray(F))
+    carried = local @ np.linalg.inv(M)                         # M^-T applied to each row
+    read = normals(m.vertices, m.faces)
+    assert (np.einsum("ij,ij->i", read, carried) > 0).all()

@@ -580,7 +580,8 @@ def _read_gltf_document(path: Path, data: bytes, files: dict[str, bytes]
                         ) -> tuple[np.ndarray, np.ndarray, list[str], list[str]] | None:
     """Vertices, triangles and the names of the meshes joined, of a glTF/GLB file's default scene:
     every mesh a node of the scene uses, in the file's node order (depth first, children in their
-    listed order), placed by its node's world transform; positions stored as normalized integers
+    listed order), placed by its node's world transform (whose negative determinant, a mirror, makes
+    the triangles' front clockwise, as glTF says: their corners are read reversed, ``a c b``); positions stored as normalized integers
     (KHR_mesh_quantization) are scaled back to [-1, 1] or [0, 1] as the format says.  The last item
     lists what the file holds that is not read (morph targets, skins, animations).  ``None``
     for what this reader leaves to trimesh (non-triangle primitives, a required extension
@@ -704,7 +705,10 @@ def _read_gltf_document(path: Path, data: bytes, files: dict[str, bytes]
                     raise MeshError(f"{path}: mesh {mesh.get('name', node['mesh'])!r} has indices that "
                                     "are not triangles of its vertices; the file is damaged.")
                 parts_v.append(P @ M[:3, :3].T + M[:3, 3])
-                parts_f.append(T.reshape(-1, 3) + offset)
+                T = T.reshape(-1, 3)
+                if np.linalg.det(M[:3, :3]) < 0:     # a mirroring node: its front faces are clockwise
+                    T = T[:, [0, 2, 1]]
+                parts_f.append(T + offset)
                 offset += len(P)
                 label = node.get("name") or mesh.get("name") or f"node {i}"
                 names.append(label if len(mesh["primitives"]) == 1 else f"{label} (primitive {k})")
