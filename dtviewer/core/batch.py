@@ -332,6 +332,7 @@ def plan(job: Job, outdir: str | os.PathLike) -> tuple[list[CorrespondenceTask],
     outdir = Path(outdir).resolve()
     corr: dict[tuple[str, str], CorrespondenceTask] = {}
     pairs: list[PairTask] = []
+    named: dict[tuple[str, str], Clip] = {}   # (character, source's file name key) -> first clip using it
     for ch, clip in job.pairs():
         options = {**OPTIONS, **job.options, **ch.options, **clip.options}
         if ch.target_basis is None and any(options[k] != OPTIONS[k] for k in ("bounded", "tikhonov", "objective")):
@@ -340,6 +341,8 @@ def plan(job: Job, outdir: str | os.PathLike) -> tuple[list[CorrespondenceTask],
         given = ch.correspondence.get(clip.source_name, ch.correspondence.get(None))
         markers = ch.markers.get(clip.source_name, ch.markers.get(None))
         mapping, computed_from = None, None
+        if given is not None or markers is not None:
+            _check_source_name(job, ch, clip, named)
         if given is not None:
             mapping = str(given)
         elif markers is not None:
@@ -356,6 +359,31 @@ def plan(job: Job, outdir: str | os.PathLike) -> tuple[list[CorrespondenceTask],
             target_basis=str(ch.target_basis) if ch.target_basis is not None else None, job=str(job.path)))
     _check_layout(job, outdir, list(corr.values()), pairs)
     return list(corr.values()), pairs
+
+
+def _check_source_name(job: Job, ch: Character, clip: Clip, named: dict) -> None:
+    """Refuse two different source meshes that one character's maps would know by one name: its
+    ``markers``/``correspondence`` tables are keyed by the source's name, and a map computed from
+    markers is saved as ``correspondences/<source>.npz``, so the second source's pairs would use the
+    first's map (and fail on every rerun).  Clips giving a mesh path are named by its file name, so
+    ``a/reference.obj`` and ``b/reference.obj`` meet here; the same file under one name is fine."""
+    key = (ch.key, safe_name(clip.source_name, "source").casefold())
+    first = named.setdefault(key, clip)
+    if first is clip or (first.source_name == clip.source_name and _same_file(first.source, clip.source)):
+        return
+    raise BatchError(_where(job.path, (
+        f"clips {first.name!r} and {clip.name!r} use two different source meshes named "
+        f"{first.source_name!r}" + (f" and {clip.source_name!r}" if clip.source_name != first.source_name else "")
+        + f" ({first.source}, {clip.source}), which character {ch.name!r}'s maps would not tell apart; "
+        "name them apart in [sources] (for example a_reference = \"a/reference.obj\") and give those "
+        "names as the clips' source (and in the character's markers or correspondence tables)")))
+
+
+def _same_file(a: Path, b: Path) -> bool:
+    try:
+        return os.path.samefile(a, b)
+    except OSError:
+        return Path(a).resolve() == Path(b).resolve()
 
 
 def _check_layout(job: Job, outdir: Path, corr: list[CorrespondenceTask], pairs: list[PairTask]) -> None:
