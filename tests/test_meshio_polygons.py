@@ -176,3 +176,24 @@ def test_ply_polygons_with_other_properties(tmp_path, fmt):
         m = load_mesh(path)
     np.testing.assert_array_equal(m.faces, expected_triangles(POLYGONS))
     np.testing.assert_array_equal(m.vertices, V)
+
+
+@pytest.mark.parametrize("keyword, extra, bom", [
+    ("OFF", "", True),                   # a text editor's byte order mark
+    ("NOFF", " 0 0 1", False),           # a normal after each vertex
+    ("CNOFF", " 0.5 0.5 0.5 1 0 0 1", False),
+    ("STOFF", " 0.25 0.75", False),      # texture coordinates
+    ("off", "", False),
+], ids=["bom", "NOFF", "CNOFF", "STOFF", "lower-case"])
+def test_off_variants_are_triangulated_in_file_order(tmp_path, keyword, extra, bom):
+    # trimesh (which read these) gives the triangles grouped by polygon size, not in file order
+    text = (f"{keyword}\n{len(V)} {len(POLYGONS)} 0\n"
+            + "".join(f"{x!r} {y!r} {z!r}{extra}\n" for x, y, z in V.tolist())
+            + "".join(f"{len(p)} " + " ".join(map(str, p)) + "\n" for p in POLYGONS))
+    path = tmp_path / "m.off"
+    path.write_bytes(b"\xef\xbb\xbf" * bom + text.encode())
+    with pytest.warns(MeshWarning, match=rf"\({len(POLYGONS)} faces in the file became "
+                                         rf"{len(expected_triangles(POLYGONS))} triangles\)"):
+        m = load_mesh(path)
+    assert np.array_equal(m.vertices, V)
+    assert np.array_equal(m.faces, expected_triangles(POLYGONS))

@@ -1254,6 +1254,12 @@ _LINE_END = np.zeros(256, bool)
 _LINE_END[list(b"\n\r")] = True
 
 
+#: the OFF keywords whose vertex lines start with x y z: OFF with texture coordinates, colours or
+#: normals after them (Geomview's ST, C, N prefixes; 4OFF's homogeneous and nOFF's n-dimensional
+#: vertices are trimesh's)
+_OFF_KEYWORD = re.compile(rb"^(?:ST)?C?N?OFF$", re.IGNORECASE)
+
+
 def _read_off_polygons(path: Path):
     """``(vertices (n, 3) float64, corner counts, corners)`` of an OFF file, faces in file order;
     None when the file is not the plain case (the caller then leaves it to trimesh, which reports
@@ -1261,6 +1267,8 @@ def _read_off_polygons(path: Path):
     at once, and every record (non-blank line) is found by where its words start."""
     try:
         data = path.read_bytes()
+        if data.startswith(b"\xef\xbb\xbf"):         # a text editor's byte order mark
+            data = data[3:]
         if b"#" in data:
             data = _OBJ_COMMENT.sub(b"", data)
         a = np.frombuffer(data, np.uint8)
@@ -1269,7 +1277,7 @@ def _read_off_polygons(path: Path):
         if not len(starts):
             return None
         first_end = int(starts[0]) + int(np.argmax(np.append(blank[starts[0]:], True)))
-        if data[starts[0]:first_end].upper() not in (b"OFF", b"COFF"):
+        if not _OFF_KEYWORD.match(data[starts[0]:first_end]):
             return None
         # the record (line) of each word, and each record's words
         line = np.searchsorted(np.flatnonzero(_LINE_END[a]), starts)
