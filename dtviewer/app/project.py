@@ -190,6 +190,12 @@ def read_project(path) -> Project:
         except (KeyError, TypeError, ValueError, AttributeError, OverflowError):
             raise ProjectError(f"{path}: marker {i} needs integer 'source' and 'target' vertex indices "
                                "(0-based, non-negative).") from None
+    first = {}
+    for i, m in enumerate(markers):      # an id names one marker (selection, Delete, rename act on it)
+        if m.id in first:
+            raise ProjectError(f"{path}: marker {i} has the id {m.id} of marker {first[m.id]}; give each "
+                               "marker its own 'id' (or remove every 'id': the markers are then numbered in order).")
+        first[m.id] = i
     if data.get("marker_file"):
         from dtviewer.core.markers import load_markers
 
