@@ -324,10 +324,11 @@ def save_state(path, state: AppState, pins=None) -> list[str]:
     notes = []
     origin = state.source_origin if (state.poses is not None and state.pose_specs) else None
     source = state.source
-    if source is not None and source.path is None and origin is None:
-        # the project would reopen without its source (and so without its poses): refused, nothing written
-        taken = " (a pose of source poses that are no longer loaded)" if "@" in (source.name or "") else ""
-        raise ProjectError(f"{path}: not saved: the source reference {source.name!r}{taken} has no file, so the "
+    if source is not None and source.path is None and origin is None and "@" in (source.name or ""):
+        # a source pose taken as the reference (state.pose_reference: "<source>@<pose>"), of poses no
+        # longer loaded: the project would reopen without its source and poses. Refused, nothing written
+        raise ProjectError(f"{path}: not saved: the source reference {source.name!r} (a pose of source poses "
+                           "that are no longer loaded) has no file, so the "
                            "project cannot store it; load the source from its file, or take a pose of the loaded "
                            "source poses as the source reference (Neutral pose dock), then save again.")
     for side in ("source", "target"):
