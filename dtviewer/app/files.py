@@ -1,8 +1,8 @@
 """One file-dialog helper over a table of file kinds.
 
 :data:`KINDS` says, per kind, the dialog (open one file, open several, a folder, save), its title,
-its filter and the suffix added to a saved name without one; :func:`ask` shows it and returns the
-chosen path(s), or None when cancelled.  A dialog starts in the project's folder
+its filter and the suffix a saved name gets when it does not end in it (:func:`saved_name`);
+:func:`ask` shows it and returns the chosen path(s), or None when cancelled.  A dialog starts in the project's folder
 (:func:`start_folder`), and a save proposes a name made from the meshes (:func:`default_name`:
 ``pony-camel.dtvproj``); an export goes to ``<target>-transfer`` beside the project
 (:func:`export_folder`).  The window maps each kind to a loader of
@@ -30,7 +30,19 @@ class FileKind:
     mode: str            # open | open_many | folder | save
     title: str
     filter: str = ""
-    suffix: str = ""     # added to a saved name that has none
+    suffix: str = ""     # added to a saved name that does not end in it (or in one of ``also``)
+    also: tuple = ()     # other suffixes a saved name may end in
+
+
+def saved_name(kind: str, path: str) -> str:
+    """The name a save of ``kind`` writes for the ``path`` chosen: ``path`` when it ends in the
+    kind's suffix (or another it accepts, any case), else ``path`` + the suffix: ``horse-camel.v2``
+    is saved as ``horse-camel.v2.dtvproj`` (a project named otherwise is not opened as one by
+    File > Recent or a drop), ``camel-reference.obj`` as ``camel-reference.obj.dtvproj``."""
+    k = KINDS[kind]
+    if not k.suffix or Path(path).suffix.lower() in (k.suffix,) + tuple(k.also):
+        return path
+    return path + k.suffix
 
 
 KINDS = {
@@ -39,7 +51,7 @@ KINDS = {
     "poses": FileKind("open_many", "Load source poses", POSES),
     "pose_folder": FileKind("folder", "Folder of source poses"),
     "markers": FileKind("open", "Load markers", MARKERS),
-    "save_markers": FileKind("save", "Save markers", MARKERS, ".json"),
+    "save_markers": FileKind("save", "Save markers", MARKERS, ".json", (".cons", ".txt")),
     "correspondence": FileKind("open", "Load correspondence", CORRESPONDENCE),
     "save_correspondence": FileKind("save", "Save correspondence", CORRESPONDENCE, ".npz"),
     "project": FileKind("open", "Open project", PROJECT),
@@ -110,9 +122,19 @@ def ask(parent, kind: str, folder: str, name: str = ""):
         return [path] if path else None
     else:
         path, _ = D.getSaveFileName(parent, k.title, str(Path(folder) / name) if name else folder, k.filter)
-        if path and k.suffix and not Path(path).suffix:
-            path += k.suffix
+        if path and saved_name(kind, path) != path:
+            path = saved_name(kind, path)
+            if Path(path).exists() and not replace_ok(parent, path):
+                return None          # the dialog asked about the name typed, not this one
     return path or None
+
+
+def replace_ok(parent, path) -> bool:
+    """Ask whether to replace the existing ``path`` (a save's name with its suffix added)."""
+    B = QtWidgets.QMessageBox.StandardButton
+    answer = QtWidgets.QMessageBox.question(parent, "Replace file?", f"{Path(path).name} already exists in "
+                                            f"{Path(path).parent}. Replace it?", B.Yes | B.No, B.No)
+    return answer == B.Yes
 
 
 # ---------------------------------------------------------------------------

@@ -315,6 +315,27 @@ def another_projects_file(file, own) -> bool:
     return name.endswith(suffix) and len(name) > len(suffix) and not _same_file(file, own)
 
 
+def _input_files(state: AppState, origin):
+    """(what, path) of every file a project of ``state`` refers to: the meshes, the pose files (a
+    glob's matches), the correspondence, the rig and the source rig it was built from."""
+    import glob
+
+    source = origin[1] if origin is not None else (state.source.path if state.source is not None else None)
+    target = state.target.path if state.target is not None else None
+    for what, file in (("source mesh", source), ("target mesh", target)):
+        if file is not None:
+            yield what, file
+    for spec in state.pose_specs if state.poses is not None else ():
+        for file in (glob.glob(spec) if glob.has_magic(spec) else [spec]):
+            yield "source pose", file
+    res = state.shown("correspondence")
+    if res is not None and res.path is not None:
+        yield "correspondence", res.path
+    for key, what in (("path", "rig"), ("built_from", "source rig")):
+        if state.rig is not None and (state.rig_origin or {}).get(key):
+            yield what, state.rig_origin[key]
+
+
 def save_state(path, state: AppState, pins=None) -> list[str]:
     """Save the state as a project at ``path``; an in-memory correspondence is saved beside it
     (``<name>.corr.npz``). An out-of-date correspondence made for these meshes is saved too (it
@@ -331,6 +352,10 @@ def save_state(path, state: AppState, pins=None) -> list[str]:
                            "that are no longer loaded) has no file, so the "
                            "project cannot store it; load the source from its file, or take a pose of the loaded "
                            "source poses as the source reference (Neutral pose dock), then save again.")
+    for what, file in _input_files(state, origin):
+        if _same_file(file, path):
+            raise ProjectError(f"{path}: not saved: it is the project's {what} file, which the project would "
+                               f"replace; choose another name (a project's ends in {SUFFIX}).")
     for side in ("source", "target"):
         mesh = state.mesh(side)
         if mesh is not None and mesh.path is None and not (side == "source" and origin is not None):
