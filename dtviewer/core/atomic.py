@@ -506,12 +506,20 @@ class StagedOutput:
     failure): never one that existed before, nor one another process put files in.
     ``made`` gives them instead, for a caller tidying up after a killed writer
     that made them (:func:`missing_folders` before that writer started).
+    ``replaced``: what becomes of the files of the export being replaced (its
+    manifest's ``files``) that the new one does not write: ``"keep"`` leaves them
+    and warns (one may be an input of this run), ``"remove"`` removes them after
+    the new files are in (for a caller whose inputs cannot be in the folder: the
+    batch).
     """
 
     def __init__(self, folder: str | os.PathLike, names: Iterable[str] = (), *, force: bool = False,
                  manifest: str | None = "manifest.json", error: type[OutputError] = OutputError,
-                 made: Iterable[str | os.PathLike] | None = None) -> None:
+                 made: Iterable[str | os.PathLike] | None = None, replaced: str = "keep") -> None:
+        if replaced not in ("keep", "remove"):
+            raise ValueError(f"replaced must be 'keep' or 'remove', not {replaced!r}")
         self.error = error   # raised for refused outputs (existing files, bad names)
+        self.replaced = replaced
         self.folder = Path(folder)
         self.names = list(names)
         self.force = force
@@ -621,7 +629,7 @@ class StagedOutput:
                 fh.write(text + "\n")
         old = self.folder / self.manifest if self.manifest else None
         previous = self._previous_files(old, files) if old is not None else []
-        if previous:
+        if previous and self.replaced == "keep":
             import warnings
 
             from .errors import DtviewerWarning
@@ -640,6 +648,9 @@ class StagedOutput:
             if manifest is not None and self.manifest:
                 os.replace(self.staging / self.manifest, self.folder / self.manifest)
                 _fsync_dir(self.folder)
+            if self.replaced == "remove":
+                for name in previous:
+                    (self.folder / name).unlink(missing_ok=True)
         except OSError as exc:
             name = Path(exc.filename2 or exc.filename or self.folder).name if exc.filename else None
             raise _as_output_error(exc, self.folder / name if name else self.folder) from None

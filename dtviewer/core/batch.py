@@ -736,7 +736,6 @@ def _transfer_pair(task: PairTask, out: Path, hashes: dict, poses_hashes: list, 
 
         warning = (f"{task.source}: " + cut.message(poses.names[cut.pose], "drive a rig whose blendshapes open "
                                                      "them", joined=RIG_JOINED))
-    old = read_manifest(out)
     _remove_partial_files(out)
     corr = None
     if task.correspondence is not None:
@@ -749,28 +748,24 @@ def _transfer_pair(task: PairTask, out: Path, hashes: dict, poses_hashes: list, 
             out, target, poses.vertices, poses.names, transfer=solver, fmt=fmt, source_paths=poses.paths,
             normals=o["normals"], fps=o["fps"], meters_per_unit=o["meters_per_unit"], up_axis=o["up_axis"], force=True,
             source=task.source, target_path=task.target, correspondence_path=corr, anchor=o["anchor"],
-            manifest_extra=extra))
-        files, write_seconds = done.files, done.write_seconds
+            manifest_extra=extra, replaced="remove"))
+        write_seconds = done.write_seconds
     else:
         from .transfer_export import unmatched_share
 
         weights, result = run(solver.sequence(poses.vertices))
         t_write = time.perf_counter()
-        files = run(export_rig_sequence(
+        run(export_rig_sequence(
             out, target.faces, rig, weights, result, poses.names, fmt, force=True, normals=o["normals"],
             fps=o["fps"], meters_per_unit=o["meters_per_unit"], up_axis=o["up_axis"], name=target.name,
             source=task.source,
             target=task.target, correspondence=corr, anchor=o["anchor"], source_paths=poses.paths,
             manifest_extra={"rig": task.target_basis, "objective": o["objective"], "bounded": o["bounded"],
                             "tikhonov": o["tikhonov"], "unmatched_weight": o["unmatched_weight"],
-                            "keep_cuts": o["keep_cuts"], "target_unmatched": unmatched_share(target, solver.unmatched), **extra}))
+                            "keep_cuts": o["keep_cuts"], "target_unmatched": unmatched_share(target, solver.unmatched), **extra},
+            replaced="remove"))
         write_seconds = time.perf_counter() - t_write
     solve_seconds = time.perf_counter() - t_solve - write_seconds
-    written = {p.name for p in files}
-    if old is not None:        # outputs of an earlier run of this pair that this run does not write
-        for stale in _listed_outputs(out, old):
-            if stale.name not in written and stale.name != MANIFEST:
-                stale.unlink(missing_ok=True)
     return {"frames": len(poses), "factorized": factorized, "solve_seconds": solve_seconds,
             **({"warning": warning} if warning else {})}
 

@@ -122,7 +122,8 @@ def export_rig_sequence(outdir: str | os.PathLike | StagedOutput, target_faces: 
                         fit_error: tuple[np.ndarray, np.ndarray] | None = None,
                         source="", target="", correspondence=None, anchor: str = "centroid",
                         source_paths: Sequence | None = None, indices: Sequence[int] | None = None,
-                        manifest_extra: dict | None = None, inputs: Sequence[tuple] = ()) -> Work[list[Path]]:
+                        manifest_extra: dict | None = None, inputs: Sequence[tuple] = (),
+                        replaced: str = "keep") -> Work[list[Path]]:
     """Write a rig-mode result into ``outdir`` (see the module docstring); a generator.
 
     Parameters
@@ -140,6 +141,8 @@ def export_rig_sequence(outdir: str | os.PathLike | StagedOutput, target_faces: 
     source, target, correspondence, anchor, source_paths, indices : what the manifest records; no
         output may be one of these files (nor of ``inputs``, more ``(role, path)`` pairs: the rig)
     manifest_extra : more manifest keys (the rig's origin, the solve's options, ...)
+    replaced : the replaced export's files this one does not write: ``"keep"`` (warned) or
+        ``"remove"`` (see :class:`~dtviewer.core.atomic.StagedOutput`; a folder given)
 
     Yields :class:`Progress` (``phase "export"``) and returns the files written, meshes first and
     the manifest last.  Raises :class:`dtviewer.core.export.ExportError` before writing anything
@@ -180,7 +183,8 @@ def export_rig_sequence(outdir: str | os.PathLike | StagedOutput, target_faces: 
             correspondence, anchor, source_paths, indices, manifest_extra)
     if isinstance(outdir, StagedOutput):
         return (yield from _write(outdir, *args))
-    with StagedOutput(outdir, files, force=force, manifest=export.MANIFEST, error=export.ExportError) as out:
+    with StagedOutput(outdir, files, force=force, manifest=export.MANIFEST, error=export.ExportError,
+                      replaced=replaced) as out:
         return (yield from _write(out, *args))
 
 

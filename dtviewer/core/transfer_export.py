@@ -76,7 +76,7 @@ def export_transfer_iter(out: str | os.PathLike | StagedOutput, target, poses: n
                          up_axis: str = "y", force: bool = False, markers=None, correspondence=None,
                          source="", target_path="", correspondence_path=None, anchor: str = "centroid",
                          pins: Sequence[dict] = (), manifest_extra: dict | None = None,
-                         inputs: Sequence[tuple] = ()) -> Work[TransferExport]:
+                         inputs: Sequence[tuple] = (), replaced: str = "keep") -> Work[TransferExport]:
     """Solve ``poses`` onto ``target`` and export them into ``out``; a generator (cancel: ``close()``).
 
     Parameters
@@ -99,6 +99,8 @@ def export_transfer_iter(out: str | os.PathLike | StagedOutput, target, poses: n
     source, target_path, correspondence_path, anchor, source_paths, pins, manifest_extra : what
         the manifest records; no output may be one of these files (nor of ``inputs``, more
         ``(role, path)`` pairs): :class:`~dtviewer.core.export.ExportError`, ``force`` or not
+    replaced : the replaced export's files this one does not write: ``"keep"`` (warned) or
+        ``"remove"`` (see :class:`~dtviewer.core.atomic.StagedOutput`; a folder given)
 
     Yields :class:`Progress` (``factorize`` when ``transfer`` is a generator, ``transfer`` per frame,
     ``export`` per file, ``extras``) and returns a :class:`TransferExport`.  Raises
@@ -128,7 +130,8 @@ def export_transfer_iter(out: str | os.PathLike | StagedOutput, target, poses: n
         return (yield from _export(out, target, P, names, transfer, fmt, idx, source_paths, constraint_positions,
                                    normals, fps, (meters_per_unit, up_axis), markers, correspondence, extras, source,
                                    target_path, correspondence_path, anchor, pins, manifest_extra))
-    with StagedOutput(out, planned, force=force, manifest=export.MANIFEST, error=export.ExportError) as staged:
+    with StagedOutput(out, planned, force=force, manifest=export.MANIFEST, error=export.ExportError,
+                      replaced=replaced) as staged:
         return (yield from _export(staged, target, P, names, transfer, fmt, idx, source_paths, constraint_positions,
                                    normals, fps, (meters_per_unit, up_axis), markers, correspondence, extras, source,
                                    target_path, correspondence_path, anchor, pins, manifest_extra))
