@@ -463,9 +463,53 @@ class Handlers:
         return path
 
     # ----------------------------------------------------------- recovery
-    def offer_recovery(self) -> bool:
-        """If an autosave exists, say exactly what can be restored and ask; True when restored."""
-        plan = session.recovery_plan(self.autosave.read(), self.state, self.user_session)
+    def offer_recovery(self, wait: bool = True) -> bool | None:
+        """If an autosave exists, say exactly what can be restored and ask; True when restored.
+
+        What can be restored is worked out on a worker (:func:`session.recovery_plan_iter` reads
+        and hashes the autosaved session's files and the loaded meshes: seconds on million-triangle
+        meshes, which froze the window at start-up); the question is asked on the GUI thread once it
+        is there, for the meshes loaded then (loaded meanwhile: worked out again).  ``wait``: spin
+        the event loop until it is answered and return whether it restored; False (the start-up)
+        returns None at once, the question following."""
+        from .worker import LatestJob
+
+        record = self.autosave.read()
+        if not record:
+            return False
+        job = getattr(self, "_recovery", None)
+        if job is None:
+            job = self._recovery = LatestJob("recovery", self)
+            job.finished.connect(self._recovery_planned)
+            job.failed.connect(lambda f: self.report("Recover", f))
+        self._recovery_for = (self.state.source, self.state.target, self.user_session)
+        self._recovered = None
+        source, target, user = self._recovery_for
+        job.start(lambda: session.recovery_plan_iter(record, source, target, user))
+        if not wait:
+            return None
+        while job.busy or getattr(self, "_asking", False):
+            job.wait()
+        return bool(self._recovered)
+
+    def cancel_recovery(self) -> None:
+        """The window closes: the plan being worked out is dropped (no question after it)."""
+        if getattr(self, "_recovery", None) is not None:
+            self._recovery.shutdown(10000)
+
+    def _recovery_planned(self, plan) -> None:
+        source, target, user = self._recovery_for
+        if self.state.source is not source or self.state.target is not target or self.user_session != user:
+            self.offer_recovery(wait=False)  # other meshes were loaded meanwhile: for them
+            return
+        self._asking = True
+        try:
+            self._recovered = self._ask_recovery(plan)
+        finally:
+            self._asking = False
+
+    def _ask_recovery(self, plan) -> bool:
+        """Say what ``plan`` can restore and ask (GUI thread); True when restored."""
         if plan is None:
             return False
         B = QtWidgets.QMessageBox.StandardButton

@@ -377,6 +377,7 @@ class MainWindow(Handlers, FitsTheScreen, QtWidgets.QMainWindow):
         self.playback.shutdown()
         self.neutral_panel.shutdown()
         self.rig_panel.shutdown()
+        self.cancel_recovery()
         Job.shutdown_all()               # superseded checks, exports, distance maps still running
         self.autosave.clear()
         for view in self.views.values():

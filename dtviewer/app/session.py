@@ -6,8 +6,9 @@ user must act on, such as a project's file that was not loaded, is a :class:`Not
 raises the user-facing error (:class:`dtviewer.core.errors.DtviewerError`, naming the file).
 :func:`file_kind` tells what a dropped or opened file is.
 
-Recovery: :func:`recovery_plan` compares an autosave record (:mod:`dtviewer.app.autosave`) with
-the session in the window and says exactly what can be restored -- the whole session (meshes,
+Recovery: :func:`recovery_plan_iter` (long work, run on a worker: it reads and hashes the meshes)
+compares an autosave record (:mod:`dtviewer.app.autosave`) with the meshes in the window and says
+exactly what can be restored -- the whole session (meshes,
 poses, markers, pins, view settings) when the window holds nothing of the user's, only the markers
 and pins when the loaded meshes are the very ones they were made for (same content hash), or the
 whole session *replacing* the loaded meshes, which the dialog then names.  :func:`apply_recovery`
@@ -26,6 +27,7 @@ import numpy as np
 
 from dtviewer.core.errors import DtviewerError
 from dtviewer.core.meshio import MESH_SUFFIXES
+from dtviewer.core.progress import Progress, Work
 
 from .state import SIDES, AppState, Marker, Pin, Session, StateError, TransferSettings, ViewSettings, \
     mesh_fingerprint, pose_reference
@@ -49,9 +51,9 @@ class Notice(str):
 
 def _load_mesh(path):
     from dtviewer.core.meshio import load_mesh
+    from dtviewer.core.thread_warnings import recorded_warnings
 
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
+    with recorded_warnings() as caught:     # catch_warnings, or this thread's own on a worker
         mesh = load_mesh(path)
     return mesh, [str(w.message) for w in caught]
 
@@ -240,34 +242,52 @@ def _counts(record: dict) -> str:
 
 
 def recovery_plan(record: dict | None, state: AppState, user_session: bool) -> RecoveryPlan | None:
-    """What ``record`` can restore. ``user_session``: the window holds meshes the user asked for
-    (command line, a project), not an empty window or the untouched demo. None: nothing to offer."""
+    """What ``record`` can restore into ``state`` (:func:`recovery_plan_iter` run to its end)."""
+    from dtviewer.core.progress import run
+
+    return run(recovery_plan_iter(record, state.source, state.target, user_session))
+
+
+def recovery_plan_iter(record: dict | None, source, target, user_session: bool) -> Work[RecoveryPlan | None]:
+    """What ``record`` can restore into a window holding the meshes ``source`` and ``target``
+    (None: none), as long work for a worker: it hashes the loaded meshes and reads and hashes the
+    autosaved session's files (seconds on million-triangle meshes), yielding ``Progress("recovery",
+    ...)`` between those steps, and returns the plan (None: nothing to offer).  ``user_session``: the
+    window holds meshes the user asked for (command line, a project), not an empty window or the
+    untouched demo.  Nothing here touches the model: the window asks once the plan is there."""
+    from dtviewer.core.thread_warnings import capture
+
     if not record:
         return None
+    yield Progress("recovery", 0, 3, "comparing the autosave with the meshes loaded now")
     when = time.strftime("%Y-%m-%d %H:%M", time.localtime(record.get("time", 0)))
     head = f"Unsaved work was autosaved at {when}: {_counts(record)}"
     hashes = [record.get("source_hash"), record.get("target_hash")]
-    loaded = [mesh_fingerprint(state.source), mesh_fingerprint(state.target)]
+    loaded = [mesh_fingerprint(source), mesh_fingerprint(target)]
     if user_session and all(loaded) and loaded == hashes:
         return RecoveryPlan("markers", record,
-                            f"{head}, made on the meshes loaded now ({state.source.name}, "
-                            f"{state.target.name}).\n\nRestore the {_counts(record)} onto them? (The "
+                            f"{head}, made on the meshes loaded now ({source.name}, "
+                            f"{target.name}).\n\nRestore the {_counts(record)} onto them? (The "
                             "meshes and poses stay as they are; Undo takes it back.)")
     missing = [record[s] for s in SIDES if record.get(s) and not Path(record[s]).exists()]
     missing += [p for p in record.get("poses", []) if not any(Path(x).exists() for x in [p])
                 and "*" not in p]
     if any(record.get(s) is None for s in SIDES):
         missing.append("a mesh that came from no file")
-    replaces = [f"the {s} {state.mesh(s).name}" for s in SIDES if user_session and state.mesh(s) is not None]
+    meshes = {"source": source, "target": target}
+    replaces = [f"the {s} {meshes[s].name}" for s in SIDES if user_session and meshes[s] is not None]
     text = f"{head}, on {_describe(record) or 'meshes from no file'}.\n\n"
     loaded, changed, notes = None, [], []
     if not missing:
-        # the files as they are now, compared with the content the markers were made on
+        yield Progress("recovery", 1, 3, "reading the autosaved session's files")
+        # the files as they are now, compared with the content the markers were made on; their
+        # warnings stay this thread's (capture), the reading is all that is wanted of them
         try:        # the poses only when the source is one of them (read on Yes otherwise)
-            loaded = _recorded_inputs(record, poses=record.get("source_pose") is not None)
+            loaded = capture(_recorded_inputs, (record,), {"poses": record.get("source_pose") is not None})[0]
         except (DtviewerError, OSError) as exc:
             missing.append(f"its files cannot be read now ({exc})")
     if loaded is not None:
+        yield Progress("recovery", 2, 3, "comparing the files with the autosaved content")
         for side, mesh in zip(SIDES, loaded[:2]):
             want = record.get(f"{side}_hash")
             if mesh is None or not want or mesh_fingerprint(mesh) == want:

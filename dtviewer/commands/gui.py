@@ -231,7 +231,7 @@ def run(args) -> int:
         window.show()
         app.processEvents()
         window.guard("Open", load_inputs, window, args)
-        window.offer_recovery()
+        window.offer_recovery(wait=False)    # worked out on a worker; asked once it is there
         return int(app.exec())
     finally:
         sys.excepthook = previous_hook
