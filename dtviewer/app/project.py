@@ -18,7 +18,9 @@ Current layout (version 5)::
                                  # before it was stored, open with the correspondence's or the defaults)
      "rig": {"path": "face.rig.npz", "built_from": null,      # rig mode (optional): the target's
              "settings": {"objective": "edge", "bounded": false, "tikhonov": 0.0}}}   # rig and solve
-                                 # settings; "keep_cuts": true when built with the target's cuts apart
+                                 # settings; a rig built here also has the transfer settings it was
+                                 # built with that are not the defaults ("keep_cuts": true,
+                                 # "unmatched_weight": 1.0; a setting left out was its default)
 
 Older layouts keep loading (:func:`migrate`):
 
@@ -222,10 +224,12 @@ def read_project(path) -> Project:
     if rig is not None:
         if not isinstance(rig, dict) or not isinstance(rig.get("settings", {}), dict):
             raise ProjectError(f"{path}: 'rig' must be an object with 'path', 'built_from' and 'settings'.")
-        if not isinstance(rig.get("keep_cuts", False), bool):
-            raise ProjectError(f"{path}: the rig's 'keep_cuts' must be true or false, got {rig['keep_cuts']!r}.")
+        try:                              # the transfer settings it was built with
+            built_with = TransferSettings.recorded_in(rig).non_defaults()
+        except StateError as exc:
+            raise ProjectError(f"{path}: {exc}") from None
         rig = {"path": _abs(rig.get("path"), base), "built_from": _abs(rig.get("built_from"), base),
-               "settings": rig.get("settings") or {}, **({"keep_cuts": True} if rig.get("keep_cuts") else {})}
+               "settings": rig.get("settings") or {}, **built_with}
     try:
         transfer = TransferSettings.from_dict(data.get("transfer"), str(path)).to_dict()
     except StateError as exc:
@@ -268,7 +272,7 @@ def write_project(path, project: Project) -> None:
         data["rig"] = {"path": _rel(project.rig.get("path"), base),
                        "built_from": _rel(project.rig.get("built_from"), base),
                        "settings": dict(project.rig.get("settings") or {}),
-                       **({"keep_cuts": True} if project.rig.get("keep_cuts") else {})}   # how it was built
+                       **TransferSettings.recorded_in(project.rig).non_defaults()}   # how it was built
     atomic_write_json(path, data, indent=1)
 
 
@@ -389,7 +393,7 @@ def save_state(path, state: AppState, pins=None) -> list[str]:
             state.rig_origin = {**rig_origin, "path": str(rig_file)}
         rig = {"path": rig_file, "built_from": rig_origin.get("built_from"),
                "settings": state.rig_settings.to_dict(),
-               **({"keep_cuts": True} if rig_origin.get("built_from") and rig_origin.get("keep_cuts") else {})}
+               **(TransferSettings.recorded_in(rig_origin).non_defaults() if rig_origin.get("built_from") else {})}
     source_path = state.source.path if state.source is not None else None
     pins = state.pins if pins is None else pins
     project = Project(source=origin[1] if origin is not None else source_path,
@@ -543,7 +547,7 @@ def _restore_rig(data: dict, state: AppState, where) -> list[str]:
     state.rig_origin = {"path": str(data["path"])}
     if data.get("built_from"):
         state.rig_origin["built_from"] = str(data["built_from"])
-        if data.get("keep_cuts"):                 # built with the target's cuts apart
-            state.rig_origin["keep_cuts"] = True
+        # the transfer settings it was built with (state.rig_build_stale compares them)
+        state.rig_origin.update(TransferSettings.recorded_in(data).non_defaults())
     state.events.rig.emit()
     return []

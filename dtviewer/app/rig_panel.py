@@ -19,6 +19,7 @@ stale-request dropping as the free transfer).
 
 from __future__ import annotations
 
+from dataclasses import fields
 from pathlib import Path
 
 import numpy as np
@@ -86,6 +87,11 @@ class RigPanel(ReportsFailures, QtWidgets.QWidget):
         self.build_button.clicked.connect(lambda: self._guard("Build rig", self.build_dialog))
         self.unload_button = QtWidgets.QPushButton("Unload")
         self.unload_button.clicked.connect(lambda: self._guard("Rig", self.state.set_rig, None))
+        self.again_button = QtWidgets.QPushButton("Build again")
+        self.again_button.setToolTip("build the rig again from its source rig with the current transfer settings")
+        self.again_button.clicked.connect(
+            lambda: self._guard("Build rig", self.build_rig, (self.state.rig_origin or {})["built_from"]))
+        self.again_button.setVisible(False)
         self.cancel_button = QtWidgets.QPushButton("Cancel")
         self.cancel_button.clicked.connect(self.builder.cancel)
         self.cancel_button.setVisible(False)
@@ -115,7 +121,7 @@ class RigPanel(ReportsFailures, QtWidgets.QWidget):
             lambda: self._guard("Rig", self.state.set_rig_settings, tikhonov=self.tikhonov.value()))
 
         row = QtWidgets.QHBoxLayout()
-        for w in (self.load_button, self.folder_button, self.build_button, self.unload_button, self.bar,
+        for w in (self.load_button, self.folder_button, self.build_button, self.again_button, self.unload_button, self.bar,
                   self.cancel_button):
             row.addWidget(w)
         row.addStretch(1)
@@ -151,7 +157,7 @@ class RigPanel(ReportsFailures, QtWidgets.QWidget):
         ev.view.connect(self._view_changed)
         ev.meshes.connect(self._update_enabled)
         ev.correspondence.connect(self._update_enabled)
-        for e in (ev.meshes, ev.correspondence, ev.rig):
+        for e in (ev.meshes, ev.correspondence, ev.rig, ev.transfer):
             e.connect(self._drop_stale_build)
         for e in (ev.meshes, ev.correspondence, ev.pins):
             e.connect(self._inputs_changed)
@@ -205,11 +211,13 @@ class RigPanel(ReportsFailures, QtWidgets.QWidget):
                                 "transferred through it")
         srig = load_target_basis(source_rig_path, st.source, role="source")
         source, target, pairs = st.source, st.target, None if corr is None else corr.pairs
-        # the transfer settings' treatment of unmatched parts and of cuts: with 'Keep cuts open' the
-        # target's coincident vertices stay apart, so shapes that open the source's lips open the
-        # target's (by default each built shape keeps such a slit shut); the origin says which
-        keep_cuts = st.transfer_settings.keep_cuts
-        self._build_origin = {"built_from": str(Path(source_rig_path)), **({"keep_cuts": True} if keep_cuts else {})}
+        # every transfer setting (the unmatched weight; 'Keep cuts open': the target's coincident
+        # vertices stay apart, so shapes that open the source's lips open the target's) goes to the
+        # build and into the rig's origin, and is part of the build's inputs: a change during the
+        # build stops it, one after makes the rig out of date (state.rig_build_stale)
+        settings = st.transfer_settings
+        kwargs = {f.name: getattr(settings, f.name) for f in fields(settings)}
+        self._build_origin = {"built_from": str(Path(source_rig_path)), **settings.non_defaults()}
         self._build_inputs = st.rig_build_inputs()
         self.bar.setRange(0, srig.K)
         self.bar.setValue(0)
@@ -218,9 +226,7 @@ class RigPanel(ReportsFailures, QtWidgets.QWidget):
         self.build_button.setEnabled(False)
         self._building = True
         self.info.setText(f"building the target rig from {Path(source_rig_path).name} ({srig.K} blendshapes)...")
-        weight = st.transfer_settings.unmatched_weight
-        self.builder.start(lambda: build_target_rig_iter(source, srig, target, pairs, unmatched_weight=weight,
-                                                         keep_cuts=keep_cuts))
+        self.builder.start(lambda: build_target_rig_iter(source, srig, target, pairs, **kwargs))
         return True
 
     def _build_progress(self, p) -> None:
@@ -243,6 +249,8 @@ class RigPanel(ReportsFailures, QtWidgets.QWidget):
         if why:
             self.builder.drop()
             self._build_origin = None
+            if self._restart_demo():         # the demo's build, started again at once for the new inputs
+                return
             # the demo's automatic build starts again once the inputs settle (a rig loaded meanwhile
             # has ended it: _rig_changed ran first)
             message = f"building the rig was stopped: {why} during the build; " + (
@@ -250,6 +258,17 @@ class RigPanel(ReportsFailures, QtWidgets.QWidget):
                 "again, or undo the edit)" if self.demo_rig is not None else "build it again")
             self._build_ended(message)
             self.info.setText(message)          # stays in the dock (a load's message follows in the status bar)
+
+    def _restart_demo(self) -> bool:
+        """The demo's automatic build, stopped by new inputs that are ready (a current correspondence,
+        e.g. after a new unmatched weight): started again with them; False when it is not."""
+        st = self.state
+        if self.demo_rig is None or st.correspondence is None or st.rig is not None \
+                or st.source is not self.demo_source:
+            return False
+        self._building = False
+        self._guard("Build rig", self.build_rig, self.demo_rig)
+        return self._building
 
     def _end_demo(self) -> str:
         """The demo's automatic build ends (cancelled, failed): returns how to build it by hand."""
@@ -324,6 +343,7 @@ class RigPanel(ReportsFailures, QtWidgets.QWidget):
             w.blockSignals(False)
         self._view_changed("rig_display")
         self.unload_button.setEnabled(rig is not None)
+        self.again_button.setVisible(bool(st.rig_build_stale()) and not self._building)
         if rig is not None:
             self.demo_rig = None             # a rig is there (built or loaded): nothing to build any more
         self._update_enabled()
@@ -336,7 +356,7 @@ class RigPanel(ReportsFailures, QtWidgets.QWidget):
                          Path(origin["path"]).name if "path" in origin else "in memory")
                 self.info.setText(f"rig: {rig.K} blendshapes ({where}); {s.objective} objective"
                                   f"{', bounded' if s.bounded else ''}"
-                                  f"{f', Tikhonov {s.tikhonov:g}' if s.tikhonov else ''}{self._cuts_note()}")
+                                  f"{f', Tikhonov {s.tikhonov:g}' if s.tikhonov else ''}{self._build_note()}")
         self.curves.set_bounds(s.bounds)
         if rig is None:
             self.curves.clear()
@@ -358,33 +378,11 @@ class RigPanel(ReportsFailures, QtWidgets.QWidget):
             self._empty_curves()
             self._set_ghost(None)
 
-    def _cuts_note(self) -> str:
-        """For a rig built here whose build joined the target's coincident vertices while 'Keep cuts
-        open' is ticked now (or kept them apart while it is not): what building it again would change."""
-        st = self.state
-        origin = st.rig_origin or {}
-        if "built_from" not in origin or bool(origin.get("keep_cuts")) == st.transfer_settings.keep_cuts \
-                or st.target is None:
-            return ""
-        if not self._has_cuts(st.target):        # no coincident vertices: the build is the same
-            return ""
-        if st.transfer_settings.keep_cuts:
-            return ("; built with the target's cuts joined, so its shapes keep a slit such as closed lips shut: "
-                    "build it again to open them ('Keep cuts open' is ticked now)")
-        return "; built with the target's cuts kept open ('Keep cuts open' is off now: build it again to join them)"
-
-    def _has_cuts(self, target) -> bool:
-        """Whether ``target`` has coincident vertices (its weld), found once per target mesh."""
-        import weakref
-
-        from dtviewer.core.weld import weld
-
-        known = self._cuts_of
-        if known is None or known[0]() is not target:
-            known = self._cuts_of = (weakref.ref(target), weld(target.vertices) is not None)
-        return known[1]
-
-    _cuts_of = None          # (weak reference to a target, whether it has coincident vertices)
+    def _build_note(self) -> str:
+        """For a rig built here with other transfer settings than the current ones: that it is out
+        of date, with what and how to make it current (one rule for every setting the build uses)."""
+        why = self.state.rig_build_stale()
+        return f"; out of date ({why}): Build again to apply them" if why else ""
 
     def _view_changed(self, name: str) -> None:
         if name != "rig_display":

@@ -246,6 +246,29 @@ class TransferSettings:
     def to_dict(self) -> dict:
         return {"unmatched_weight": self.unmatched_weight, **({"keep_cuts": True} if self.keep_cuts else {})}
 
+    def non_defaults(self) -> dict:
+        """The settings that differ from the defaults, by field name ({} for the defaults): how a rig
+        built with them records them in its origin (and the project), so a rig built with the
+        defaults reads as before."""
+        default = TransferSettings()
+        return {f.name: getattr(self, f.name) for f in fields(self) if getattr(self, f.name) != getattr(default, f.name)}
+
+    @classmethod
+    def recorded_in(cls, origin: dict, where: str = "the rig's build settings") -> "TransferSettings":
+        """The settings recorded in ``origin`` by :meth:`non_defaults` (a field left out: its default)."""
+        return cls.from_dict({k: origin[k] for k in cls.__dataclass_fields__ if k in origin}, where)
+
+    LABELS = {"unmatched_weight": "unmatched w", "keep_cuts": "keep cuts open"}   # as the timeline's boxes
+
+    def changes_since(self, old: "TransferSettings") -> str:
+        """The settings that differ from ``old``, each with its old value and the new one:
+        ``unmatched w 0.1 (now 1)``; "" when none does."""
+        def say(v):
+            return ("on" if v else "off") if isinstance(v, bool) else f"{v:g}"
+
+        return ", ".join(f"{self.LABELS.get(f.name, f.name)} {say(getattr(old, f.name))} (now {say(getattr(self, f.name))})"
+                         for f in fields(self) if getattr(old, f.name) != getattr(self, f.name))
+
     @classmethod
     def from_dict(cls, data, where: str = "project") -> "TransferSettings":
         if data is None:
@@ -926,18 +949,33 @@ class AppState:
     # -- the rig (rig mode) ---------------------------------------------------
     def rig_build_inputs(self) -> tuple:
         """The fingerprint of what a rig build starts from: the source, the target, the current
-        correspondence and the loaded rig. A build that ends after one of them changed (another
-        target, a new correspondence, a rig loaded, unloaded or undone meanwhile) is refused by
+        correspondence, the loaded rig and the transfer settings (every one of which the build
+        uses). A build that ends after one of them changed (another target, a new correspondence,
+        a rig loaded, unloaded or undone meanwhile, another unmatched weight) is refused by
         :meth:`set_rig`."""
         corr = self.result("correspondence")
         return (token(self.source), token(self.target), token(corr.value) if corr is not None else 0,
-                token(self.rig))
+                token(self.rig), self.transfer_settings)
 
     def rig_build_change(self, built_for: tuple) -> str:
         """What changed since a rig build started from ``built_for`` ("" when nothing did)."""
-        what = [name for name, a, b in zip(("the source", "the target", "the correspondence", "the loaded rig"),
+        what = [name for name, a, b in zip(("the source", "the target", "the correspondence", "the loaded rig",
+                                             "the transfer settings"),
                                             built_for, self.rig_build_inputs()) if a != b]
         return " and ".join(what) + " changed" if what else ""
+
+    def rig_built_with(self) -> TransferSettings | None:
+        """The transfer settings the loaded rig was built with (None: a rig loaded, not built here)."""
+        origin = self.rig_origin or {}
+        return TransferSettings.recorded_in(origin) if self.rig is not None and "built_from" in origin else None
+
+    def rig_build_stale(self) -> str:
+        """Why the loaded rig is out of date ("" when it is not): it was built here with other
+        transfer settings than the current ones, so building it again gives another rig."""
+        built = self.rig_built_with()
+        if built is None or built == self.transfer_settings:
+            return ""
+        return "built with " + self.transfer_settings.changes_since(built)
 
     def set_rig(self, rig, origin: dict | None = None, built_for: tuple | None = None) -> None:
         """Drive ``rig`` (a TargetBasis whose neutral is the target reference) in rig mode; None

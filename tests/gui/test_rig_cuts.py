@@ -81,7 +81,7 @@ def test_keep_cuts_builds_a_rig_that_opens_the_lips_and_a_stale_rig_session_is_n
     assert f"source vertices {originals[0]}, {copies[0]} share one position" in tip and "in pose 1 (say)" in tip
     assert f"{RIG_JOINED}; build the rig with 'Keep cuts open' ticked, or load one whose blendshapes open them, " \
            "if they must open too" in tip and "warning:" in info.text()
-    assert "build it again" not in panel.info.text()
+    assert "out of date" not in panel.info.text()
     # a real click on 'Keep cuts open': the rig session is out of date and a new one is built (its
     # free transfer keeps the cuts apart); the built rig still joins them, and both panels say so
     box = window.timeline.cuts_box
@@ -90,7 +90,7 @@ def test_keep_cuts_builds_a_rig_that_opens_the_lips_and_a_stale_rig_session_is_n
     kept_free = _session(qtbot, window, True)
     assert kept_free is not joined and st.result("rig").value is kept_free
     assert RIG_JOINED in info.toolTip()
-    assert "build it again to open them ('Keep cuts open' is ticked now)" in panel.info.text()
+    assert "out of date (built with keep cuts open off (now on)): Build again" in panel.info.text()
     # built again: the rig opens the slit, the weights reproduce the slit-opening pose
     _built(qtbot, window, source_rig, {"built_from": source_rig, "keep_cuts": True})
     opened = _session(qtbot, window, True)
@@ -98,7 +98,7 @@ def test_keep_cuts_builds_a_rig_that_opens_the_lips_and_a_stale_rig_session_is_n
     shown = np.asarray(window.right.poly.points, np.float64)
     assert np.abs(shown - P[0]).max() <= 1e-9 * bbox_diagonal(P[0])
     assert np.abs(opened.weights[0] - WEIGHTS[0]).max() <= 1e-9
-    assert info.toolTip() == "" and "warning" not in info.text() and "build it again" not in panel.info.text()
+    assert info.toolTip() == "" and "warning" not in info.text() and "out of date" not in panel.info.text()
     # the project keeps how the rig was built
     path = root / "p.dtvproj"
     save_state(path, st)
