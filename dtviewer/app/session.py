@@ -84,7 +84,7 @@ def load_markers(state: AppState, path) -> tuple[str, list[str]]:
 
     if state.source is None or state.target is None:
         raise SessionError(f"{path}: load the source and the target before their markers.")
-    markers = read(path, state.source.n_vertices, state.target.n_vertices)
+    markers = read(path, state.source, state.target)
     had = state.status("correspondence") == "current"
     state.set_markers(markers)
     notes = ["the correspondence is out of date (other markers): press Solve again"] \

@@ -129,6 +129,7 @@ class MeshView(QtWidgets.QWidget):
         self.overlay: pv.PolyData | None = None
         self.overlay_actor = None
         self._points = None              # displayed vertex coordinates (n, 3)
+        self._used_for = (None, None)    # (mesh, the vertices its faces use), see _on_surface
         self._locator = None
         self._picker = vtkCellPicker()
         self._picker.SetTolerance(0.0005)
@@ -915,8 +916,17 @@ class MeshView(QtWidgets.QWidget):
                 return v
         xy, ok = self.screen_points()
         box = ok & (np.abs(xy[:, 0] - x) <= SNAP_PIXELS) & (np.abs(xy[:, 1] - y) <= SNAP_PIXELS)
+        box &= self._on_surface()          # a vertex no face uses is not drawn, nor a marker's place
         v = self._nearest_visible(np.flatnonzero(box), x, y, SNAP_PIXELS)
         return v if v >= 0 else self.pick_vertex(x, y)
+
+    def _on_surface(self) -> np.ndarray:
+        """``(n,)``: the vertices a face uses (cached per mesh)."""
+        if self._used_for[0] is not self.mesh:
+            used = np.zeros(self.mesh.n_vertices, bool)
+            used[np.asarray(self.mesh.faces).ravel()] = True
+            self._used_for = (self.mesh, used)
+        return self._used_for[1]
 
     # -- mouse ------------------------------------------------------------------
     @property

@@ -79,7 +79,7 @@ def run(args) -> int:
             raise InputError(f"{flag} {value:g}: choose a positive value (inf: the rest pose is not judged).")
     source = load_mesh(args.source)
     target = load_mesh(args.target)
-    markers = load_markers(args.markers, source.n_vertices, target.n_vertices)
+    markers = load_markers(args.markers, source, target)
     correspondence = None
     if args.correspondence is not None:
         from dtviewer.core.correspondence import load_correspondence

@@ -122,7 +122,7 @@ def compute(source, target, markers, markers_path, params, quiet: bool = False):
     from dtviewer.core.markers import MarkerError
 
     try:
-        markers.validate(source.n_vertices, target.n_vertices, markers_path)
+        markers.validate(source, target, markers_path)
         return drive(correspond_iter(source, target, markers, params), "correspond", enabled=not quiet)
     except MarkerError as exc:
         msg = str(exc)

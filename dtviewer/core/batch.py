@@ -553,7 +553,7 @@ def run_correspondence(task: CorrespondenceTask, force: bool = False) -> dict:
               "output": task.output, "worker": _worker_name()}
     try:
         source, target = load_mesh(task.source), load_mesh(task.target)
-        markers = load_markers(task.markers, source.n_vertices, target.n_vertices)
+        markers = load_markers(task.markers, source, target)
         out = Path(task.output)
         if out.exists() and not force:
             try:

@@ -914,7 +914,7 @@ class NeutralCheck:
         self.target = target
         if not isinstance(markers, Markers):
             markers = Markers(np.asarray(markers))
-        markers.validate(source.n_vertices, target.n_vertices)
+        markers.validate(source, target)
         if len(markers) < 4:
             raise CheckError(f"the check needs at least 4 marker pairs spread over the body, got "
                              f"{len(markers)}; add markers (feet, head, tail, jaw...).")

@@ -687,7 +687,7 @@ def source_size(vertices: np.ndarray) -> float:
 def _check_inputs(source: Mesh, target: Mesh, markers: Markers) -> None:
     if not isinstance(markers, Markers):
         markers = Markers(np.asarray(markers))
-    markers.validate(source.n_vertices, target.n_vertices, "markers")
+    markers.validate(source, target, "markers")
     if len(markers) < 3:
         raise MarkerError(f"markers: {len(markers)} marker pair(s) given; the alignment needs at least 3 "
                           "(not collinear): add markers.")

@@ -25,6 +25,7 @@ import numpy as np
 from .atomic import atomic_write, atomic_write_json
 from .errors import DtviewerError
 from . import reading
+from .weld import weld
 
 JSON_FORMAT = "dtviewer-markers"
 #: vertex indices are below this (far beyond any mesh, well within int64)
@@ -84,10 +85,18 @@ class Markers:
     def copy(self) -> "Markers":
         return Markers(self.pairs.copy(), list(self.names))
 
-    def validate(self, n_source: int, n_target: int, where: str | os.PathLike | None = None) -> "Markers":
-        """Raise :class:`MarkerError` on out-of-range indices or a vertex used twice on one side."""
+    def validate(self, n_source, n_target, where: str | os.PathLike | None = None) -> "Markers":
+        """Raise :class:`MarkerError` on out-of-range indices, a vertex used twice on one side, or
+        (when ``n_source`` / ``n_target`` is the mesh, not only its vertex count) a marker on a
+        vertex no face uses.
+
+        ``n_source``, ``n_target``: each the vertex count, or the mesh (anything with
+        ``vertices`` and ``faces``).  A vertex no face uses is not on the surface: the fit would
+        hold the source there (a stray point bends the whole map), so it is refused, unless it lies
+        exactly on a used vertex (joined with it for the solves, :mod:`dtviewer.core.weld`)."""
         label = str(where) if where is not None else "markers"
-        for col, side, n in ((0, "source", n_source), (1, "target", n_target)):
+        for col, side, mesh in ((0, "source", n_source), (1, "target", n_target)):
+            n = int(mesh) if not hasattr(mesh, "faces") else int(len(mesh.vertices))
             idx = self.pairs[:, col]
             bad = np.flatnonzero((idx < 0) | (idx >= n))
             if bad.size:
@@ -101,7 +110,34 @@ class Markers:
                 rows = np.flatnonzero(idx == v).tolist()
                 raise MarkerError(f"{label}: {side} vertex {v} is used by markers {rows}; each vertex may "
                                   "carry one marker: delete the duplicates.")
+            if hasattr(mesh, "faces"):
+                stray = np.flatnonzero(unused_vertices(mesh.vertices, mesh.faces, idx))
+                if stray.size:
+                    k = int(stray[0])
+                    name = f" {self.names[k]!r}" if self.names[k] else ""
+                    more = f" (and {stray.size - 1} more marker(s))" if stray.size > 1 else ""
+                    raise MarkerError(f"{label}: marker {k}{name} is on {side} vertex {int(idx[k])}{more}, "
+                                      f"which no face of the {side} mesh uses: it is not on the surface, "
+                                      "so it cannot be matched (the fit would be pulled to it); move the "
+                                      "marker to a vertex of the surface, or delete it.")
         return self
+
+
+def unused_vertices(vertices: np.ndarray, faces: np.ndarray, idx: np.ndarray) -> np.ndarray:
+    """``(len(idx),)`` bool: which of the vertices ``idx`` no face uses and that do not lie exactly on
+    a vertex a face uses (such a copy is joined with it for the solves, :mod:`dtviewer.core.weld`)."""
+    idx = np.asarray(idx, np.int64).reshape(-1)
+    n = len(vertices)
+    used = np.zeros(n, bool)
+    F = np.asarray(faces).reshape(-1)
+    used[F[(F >= 0) & (F < n)]] = True
+    out = ~used[idx]
+    if out.any():
+        w = weld(np.asarray(vertices))
+        if w is not None:
+            on_used = np.bincount(w.inverse[used], minlength=w.n_welded) > 0
+            out &= ~on_used[w.inverse[idx]]
+    return out
 
 
 def read_cons(path: str | os.PathLike) -> Markers:
@@ -189,9 +225,9 @@ def write_json(path: str | os.PathLike, markers: Markers) -> None:
     atomic_write_json(path, {"format": JSON_FORMAT, "version": 1, "markers": items}, indent=1)
 
 
-def load_markers(path: str | os.PathLike, n_source: int | None = None,
-                 n_target: int | None = None) -> Markers:
-    """Read ``.cons`` or ``.json`` by suffix; validate against the vertex counts if given."""
+def load_markers(path: str | os.PathLike, n_source=None, n_target=None) -> Markers:
+    """Read ``.cons`` or ``.json`` by suffix; validate against the meshes (or their vertex counts)
+    if given (:meth:`Markers.validate`)."""
     path = Path(path)
     if not path.exists():
         raise MarkerError(f"{path}: no such marker file; check the path.")
