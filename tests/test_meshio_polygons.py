@@ -197,3 +197,33 @@ def test_off_variants_are_triangulated_in_file_order(tmp_path, keyword, extra, b
         m = load_mesh(path)
     assert np.array_equal(m.vertices, V)
     assert np.array_equal(m.faces, expected_triangles(POLYGONS))
+
+
+@pytest.mark.parametrize("fmt", ["ascii", "binary_little_endian", "binary_big_endian"])
+@pytest.mark.parametrize("lengths", ["same", "varying"])
+def test_ply_vertices_with_list_properties_give_polygons_in_file_order(tmp_path, fmt, lengths):
+    """A vertex record with lists (a list before x, one between y and z, one after: their lengths
+    the same in every record, or not) still gives the positions and the polygons in file order
+    (trimesh, which read these, grouped the triangles by polygon size)."""
+    head = (f"ply\nformat {fmt} 1.0\nelement vertex {len(V)}\nproperty list uchar float weights\n"
+            "property double x\nproperty float y\nproperty list ushort int bones\nproperty double z\n"
+            "property uchar tag\nproperty list int uchar flags\n"
+            f"element face {len(POLYGONS)}\nproperty list uchar int vertex_indices\nend_header\n").encode()
+    n = [(2, 1, 3)] * len(V) if lengths == "same" else [(k % 3, (k + 1) % 2, k % 4) for k in range(len(V))]
+    Y = V[:, 1].astype(np.float32)                     # float y, stored as float32
+    if fmt == "ascii":
+        body = "".join(f"{a} " + "0.5 " * a + f"{x!r} {float(y)!r} {b} " + "7 " * b + f"{z!r} 9 {c} " + "1 " * c + "\n"
+                       for (a, b, c), (x, _, z), y in zip(n, V.tolist(), Y))
+        body += "".join(f"{len(p)} " + " ".join(map(str, p)) + "\n" for p in POLYGONS)
+        body = body.encode()
+    else:
+        e = "<" if fmt == "binary_little_endian" else ">"
+        body = b"".join(struct.pack(f"{e}B{a}fdfH{b}idBi{c}B", a, *[0.5] * a, x, y, b, *[7] * b, z, 9, c, *[1] * c)
+                        for (a, b, c), (x, _, z), y in zip(n, V.tolist(), Y.tolist()))
+        body += b"".join(struct.pack(f"{e}B{len(p)}i", len(p), *p) for p in POLYGONS)
+    path = tmp_path / "lists.ply"
+    path.write_bytes(head + body)
+    with pytest.warns(MeshWarning, match="triangulated"):
+        m = load_mesh(path)
+    np.testing.assert_array_equal(m.faces, expected_triangles(POLYGONS))
+    np.testing.assert_array_equal(m.vertices, np.column_stack([V[:, 0], Y.astype(np.float64), V[:, 2]]))

@@ -1053,8 +1053,6 @@ def _read_ply_polygons(path: Path):
         order = {b"binary_little_endian": "<", b"binary_big_endian": ">"}.get(fmt)
         if order is None and fmt != b"ascii":
             return None
-        if any(p[1] is not None for p in elements[names.index(b"vertex")][2]):
-            return None
         if any(p[0] in _PLY_CORNERS and ((p[1] or "")[:1] == "f" or p[2][0] == "f")
                for p in elements[names.index(b"face")][2]):
             return None                                     # float indices: trimesh's reading stands
@@ -1062,6 +1060,7 @@ def _read_ply_polygons(path: Path):
         return None
     try:
         body = data[body_start:]
+        binary_body = order is not None
         # the units the records are counted in: the body's bytes, or the ascii body's numbers
         units = np.frombuffer(body, np.uint8) if order is not None else np.fromstring(body, np.float64, sep=" ")
         pos = 0
@@ -1094,8 +1093,15 @@ def _read_ply_polygons(path: Path):
                     for j, (c, t) in enumerate(column[k] for k in (b"x", b"y", b"z")):
                         V[:, j] = c if t is None else c.astype(t)
                 continue
-            lists, pos = _ply_lists(units, body, pos, count, props, order, label,
-                                    want=_PLY_CORNERS if name == b"face" else ())
+            wanted = _PLY_CORNERS if name == b"face" else (b"x", b"y", b"z") if name == b"vertex" else ()
+            lists, pos = _ply_lists(units, body, pos, count, props, order, label, want=wanted)
+            if name == b"vertex":             # a vertex with list properties (per-vertex lists)
+                if not all(c in lists and not isinstance(lists[c], tuple) for c in (b"x", b"y", b"z")):
+                    return None
+                types = {p[0]: p[2] for p in props if p[1] is None}
+                V = np.empty((count, 3))
+                for j, c in enumerate((b"x", b"y", b"z")):
+                    V[:, j] = lists[c] if binary_body else lists[c].astype(types[c])
             if name == b"face":
                 key = next((k for k in _PLY_CORNERS if k in lists), None)
                 if key is None:
@@ -1116,10 +1122,11 @@ def _read_ply_polygons(path: Path):
 
 def _ply_lists(units: np.ndarray, body: bytes, pos: int, count: int, props: list, order: str | None,
                label: str, want: Sequence[bytes] = ()) -> tuple[dict, int]:
-    """``({name: (counts int64, values int64)} for the list properties named in ``want``, end)`` of
-    the ``count`` records of a PLY element with list properties, starting at ``pos`` of ``units``
-    (the body's bytes as uint8, ``order`` its byte order; or, ``order`` None, the ascii body's
-    numbers).  When every record's lists have the first record's lengths (all triangles, all
+    """``({name: (counts int64, values int64)} for the list properties named in ``want``, and
+    {name: values} for its scalar properties named in ``want`` (of their declared type; ascii:
+    float64), end)`` of the ``count`` records of a PLY element with list properties, starting at
+    ``pos`` of ``units`` (the body's bytes as uint8, ``order`` its byte order; or, ``order`` None,
+    the ascii body's numbers).  When every record's lists have the first record's lengths (all triangles, all
     quads) the element is one structured array; else the records' starts are found by one pass
     over the list counts alone, and the values are taken from ``units`` all at once."""
     binary = order is not None
@@ -1146,10 +1153,14 @@ def _ply_lists(units: np.ndarray, body: bytes, pos: int, count: int, props: list
         return np.clip(v, -2.0 ** 62, 2.0 ** 62).astype(np.int64)
 
     # a record: fixed properties, then for each list its length and its values; gaps[l] are the
-    # units from the end of list l - 1 (or the record's start) to list l's length
+    # units from the end of list l - 1 (or the record's start) to list l's length; a scalar is at
+    # (the list it follows, -1 for the record's start; its units after that list's end)
     lists, gaps, fixed = [], [], 0
+    scalars: dict = {}
     for name, ctype, itype in props:
         if ctype is None:
+            if name in want and name not in scalars:
+                scalars[name] = (len(lists) - 1, fixed, itype)
             fixed += size(itype)
         else:
             lists.append((name, ctype, itype))
@@ -1158,7 +1169,9 @@ def _ply_lists(units: np.ndarray, body: bytes, pos: int, count: int, props: list
     tail = fixed
     out: dict = {}
     if count == 0:
-        return {n: (np.zeros(0, np.int64), np.zeros(0, np.int64)) for n, _, _ in lists if n in want}, pos
+        empty = {n: np.zeros(0, (order or "=") + t if binary else np.float64) for n, (_, _, t) in scalars.items()}
+        return {**{n: (np.zeros(0, np.int64), np.zeros(0, np.int64)) for n, _, _ in lists if n in want},
+                **empty}, pos
     # the first record's list lengths
     p, first = pos, []
     for g, (_, ctype, itype) in zip(gaps, lists):
@@ -1194,6 +1207,16 @@ def _ply_lists(units: np.ndarray, body: bytes, pos: int, count: int, props: list
             for (name, _, _), n, v in zip(lists, first, values):
                 if name in want:
                     out[name] = (np.full(count, n, np.int64), whole(v if binary else v.reshape(-1), "index"))
+            if scalars:                        # each scalar's units in the record: the same in all
+                ends = list(np.cumsum([g + 1 + n if not binary else g + size(c) + n * size(t)
+                                       for g, n, (_, c, t) in zip(gaps, first, lists)]))
+                for name, (after, offset, itype) in scalars.items():
+                    at = (0 if after < 0 else int(ends[after])) + offset
+                    if binary:
+                        k = [i for i, p_ in enumerate(props) if p_[0] == name][0]
+                        out[name] = rows[f"f{k}"]
+                    else:
+                        out[name] = rows[:, at]
             return out, pos + count * rec
     # records of different lengths: each record's start from the previous one's list lengths
     sizes = [(size(ctype), size(itype)) for _, ctype, itype in lists]
@@ -1229,6 +1252,14 @@ def _ply_lists(units: np.ndarray, body: bytes, pos: int, count: int, props: list
         end = p
     if end > len(units):
         raise _Damaged(f"the {label} records end early")
+    for name, (after, offset, itype) in scalars.items():
+        if after < 0:                                     # from the record's start
+            at = np.asarray(starts[0], np.int64) - gaps[0] + offset
+        else:                                             # from the end of the list before it
+            cs, isz = sizes[after]
+            first_at = np.asarray(starts[after], np.int64)
+            at = first_at + cs + isz * whole(read(first_at, lists[after][1]), "list length") + offset
+        out[name] = read(at, itype)
     for at, (name, ctype, itype), (cs, isz) in zip(starts, lists, sizes):
         at = np.asarray(at, np.int64)
         n = whole(read(at, ctype), "list length")
