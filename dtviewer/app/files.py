@@ -11,6 +11,7 @@ its filter and the suffix a saved name gets when it does not end in it (:func:`s
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -141,48 +142,102 @@ def replace_ok(parent, path) -> bool:
 # what a dropped folder is: the target's rig or source poses
 
 
-def folder_kind(state, folder) -> tuple[str, str]:
+def _names(paths, most: int = 3) -> str:
+    names = [q.name for q in paths]
+    return ", ".join(names[:most]) + (f" and {len(names) - most} more" if len(names) > most else "")
+
+
+def folder_kind(state, folder, side: str | None = None) -> tuple[str, str, list | None]:
     """Whether a folder of meshes is the target's rig (as ``dtviewer transfer --target-basis`` and
     *Load rig* read it: one mesh per blendshape, an optional ``neutral`` mesh, the target's
-    vertices) or source poses (the source's vertices). Returns ``(kind, why)``: ``kind`` is
-    ``"rig"``, ``"poses"`` or ``"ask"`` (its meshes fit both the source and the target); a folder
-    that fits neither, or a rig dropped before its target, raises :class:`SessionError` in one line."""
+    vertices) or source poses (the source's vertices), from the vertex counts of all its meshes.
+    The loaded source's and target's own files in it (a data folder such as the paper's:
+    ``horse-reference.obj``, ``horse-01.obj`` ... ``camel-reference.obj``) are neither poses nor
+    blendshapes and are left out.
+
+    Returns ``(kind, why, files)``: ``kind`` is ``"rig"``, ``"poses"`` or ``"ask"`` (its meshes fit
+    both the source and the target; ``side``, the view it was dropped on, is the question's
+    default); ``files`` the pose files to load instead of the folder when the references' own files
+    were left out (else None). A folder whose meshes are not all of one kind (some the source's,
+    some the target's or neither's), or a rig dropped before its target, raises
+    :class:`SessionError` in one line naming the meshes."""
     from dtviewer.core.meshio import load_mesh, natural_sorted
 
     from .session import SessionError
 
     p = Path(folder)
+    src, tgt = state.source, state.target
     meshes = natural_sorted(q for q in p.iterdir() if q.is_file() and q.suffix.lower() in MESH_SUFFIXES)
+    own = [q for q in meshes if any(m is not None and m.path is not None and _same(q, m.path) for m in (src, tgt))]
+    meshes = [q for q in meshes if q not in own]
     neutral = [q for q in meshes if q.stem.lower() == "neutral"]
     shapes = [q for q in meshes if q.stem.lower() != "neutral"]
+    left_out = f" ({_names(own)}, the loaded meshes' own files, left out)" if own else ""
     if not shapes:
-        return "poses", "no meshes besides a neutral"     # .npz poses, or nothing: the poses reader says so
-    n = load_mesh(shapes[0], validate=False).n_vertices
-    src, tgt = state.source, state.target
-    fits_source = src is not None and src.n_vertices == n
-    fits_target = tgt is not None and tgt.n_vertices == n
+        if own:
+            raise SessionError(f"{p}: it holds no meshes besides the loaded meshes' own files ({_names(own)}): "
+                               "neither source poses nor a rig.")
+        return "poses", "no meshes besides a neutral", None   # .npz poses, or nothing: the poses reader says so
+    counts = {q: load_mesh(q, validate=False).n_vertices for q in neutral + shapes}
+    fit_source = [q for q in shapes if src is not None and counts[q] == src.n_vertices]
+    fit_target = [q for q in shapes if tgt is not None and counts[q] == tgt.n_vertices]
+    where = f" (dropped on the {side} view)" if side else ""
     if neutral:
+        n = counts[neutral[0]]
         if tgt is None:
             raise SessionError(f"{p}: a rig ({neutral[0].name} and {len(shapes)} blendshapes); load the "
                                "target before its rig.")
-        if fits_target:
-            return "rig", f"{neutral[0].name} and {len(shapes)} blendshapes of the target's {n} vertices"
-        raise SessionError(f"{p}: a rig ({neutral[0].name}) of a {n}-vertex mesh but the target has "
-                           f"{tgt.n_vertices}" + ("; it is the source's rig: use Rig > Build from source rig"
-                                                  if fits_source else "; load the rig of this target") + ".")
-    if fits_target and fits_source:
-        return "ask", f"its meshes have {n} vertices, as the source and the target do"
-    if fits_target:
-        return "rig", f"{len(shapes)} blendshapes of the target's {n} vertices"
-    if fits_source or src is None:
-        return "poses", f"meshes of the source's {n} vertices"     # no source yet: the poses loader says so
-    raise SessionError(f"{p}: its meshes have {n} vertices; the source has {src.n_vertices}"
-                       + (f" and the target {tgt.n_vertices}" if tgt is not None else "")
-                       + ": they are neither the source's poses nor the target's rig.")
+        others = [q for q in shapes if q not in fit_target]
+        if n == tgt.n_vertices and not others:
+            return "rig", f"{neutral[0].name} and {len(shapes)} blendshapes of the target's {n} vertices", None
+        if n != tgt.n_vertices:
+            raise SessionError(f"{p}: a rig ({neutral[0].name}) of a {n}-vertex mesh but the target has "
+                               f"{tgt.n_vertices}" + ("; it is the source's rig: use Rig > Build from source rig"
+                                                      if src is not None and n == src.n_vertices
+                                                      else "; load the rig of this target") + ".")
+        raise SessionError(f"{p}: a rig ({neutral[0].name}) of the target's {n} vertices, but {_names(others)} "
+                           f"{'has' if len(others) == 1 else 'have'} {counts[others[0]]}; a rig's folder holds "
+                           "only the target's blendshapes.")
+    both = len(fit_source) == len(fit_target) == len(shapes)
+    if both:
+        return "ask", f"its meshes have {counts[shapes[0]]} vertices, as the source and the target do{where}", None
+    if len(fit_source) == len(shapes):
+        return "poses", f"{len(shapes)} meshes of the source's {src.n_vertices} vertices{left_out}", \
+            ([str(q) for q in shapes] if own else None)
+    if len(fit_target) == len(shapes):
+        return "rig", f"{len(shapes)} blendshapes of the target's {tgt.n_vertices} vertices", None
+    if src is None and not fit_target and len(set(counts[q] for q in shapes)) == 1:
+        return "poses", f"meshes of {counts[shapes[0]]} vertices", None   # no source yet: the poses loader says so
+    # not all of one kind: say which meshes fit what
+    parts = []
+    only_source = [q for q in fit_source if q not in fit_target]
+    only_target = [q for q in fit_target if q not in fit_source]
+    neither = [q for q in shapes if q not in fit_source and q not in fit_target]
+    if only_source:
+        parts.append(f"{len(only_source)} of the source's {src.n_vertices} vertices ({_names(only_source)})")
+    if only_target:
+        parts.append(f"{len(only_target)} of the target's {tgt.n_vertices} vertices ({_names(only_target)})")
+    if neither:
+        counted = sorted(set(counts[q] for q in neither))
+        parts.append(f"{len(neither)} of {' or '.join(map(str, counted))} vertices ({_names(neither)}), fitting "
+                     "neither the source" + (f" ({src.n_vertices})" if src is not None else " (none loaded)")
+                     + " nor the target" + (f" ({tgt.n_vertices})" if tgt is not None else " (none loaded)"))
+    raise SessionError(f"{p}{where}: its meshes are not all of one kind: " + "; ".join(parts)
+                       + f"{left_out}. A folder of source poses holds only the source's poses, a rig's only the "
+                       "target's blendshapes: drop the files themselves (select them), or put them in a folder "
+                       "of their own.")
 
 
-def ask_rig_or_poses(parent, folder, why: str) -> str | None:
-    """Ask whether ``folder`` is the target's rig or the source poses: ``"rig"``, ``"poses"`` or None."""
+def _same(a, b) -> bool:
+    try:
+        return os.path.samefile(a, b)
+    except OSError:
+        return False
+
+
+def ask_rig_or_poses(parent, folder, why: str, side: str | None = None) -> str | None:
+    """Ask whether ``folder`` is the target's rig or the source poses: ``"rig"``, ``"poses"`` or None.
+    The default answer is the kind of the view it was dropped on (``side``; the rig elsewhere)."""
     box = QtWidgets.QMessageBox(parent)
     box.setWindowTitle("Rig or poses?")
     box.setIcon(QtWidgets.QMessageBox.Icon.Question)
@@ -190,21 +245,24 @@ def ask_rig_or_poses(parent, folder, why: str) -> str | None:
     rig = box.addButton("Target rig", QtWidgets.QMessageBox.ButtonRole.AcceptRole)
     poses = box.addButton("Source poses", QtWidgets.QMessageBox.ButtonRole.AcceptRole)
     box.addButton(QtWidgets.QMessageBox.StandardButton.Cancel)
-    box.setDefaultButton(rig)
+    box.setDefaultButton(poses if side == "source" else rig)
     box.exec()
     clicked = box.clickedButton()
     return "rig" if clicked is rig else "poses" if clicked is poses else None
 
 
-def drop_kind(parent, state, paths) -> str | None:
+def drop_kind(parent, state, paths, side: str | None = None) -> tuple[str | None, list]:
     """What dropped ``paths`` are (:func:`dtviewer.app.session.file_kind`), a single folder told
-    apart as the target's rig or source poses (:func:`folder_kind`, asking when both fit); None when
-    the user cancelled."""
+    apart as the target's rig or source poses (:func:`folder_kind`, asking when both fit; ``side``:
+    the view it was dropped on). Returns ``(kind, paths)``: the paths to load (a folder's pose files
+    without the loaded meshes' own files); kind None when the user cancelled."""
     from .session import file_kind
 
     kind = file_kind(paths)
     if kind == "poses" and len(paths) == 1 and Path(paths[0]).is_dir():
-        kind, why = folder_kind(state, paths[0])
+        kind, why, files = folder_kind(state, paths[0], side)
         if kind == "ask":
-            kind = ask_rig_or_poses(parent, paths[0], why)
-    return kind
+            kind = ask_rig_or_poses(parent, paths[0], why, side)
+        elif files is not None:
+            paths = [Path(f) for f in files]
+    return kind, paths

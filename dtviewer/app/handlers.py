@@ -144,7 +144,7 @@ class Handlers:
         paths = [Path(p) for p in paths]
         if not paths:
             return
-        kind = files.drop_kind(self, self.state, paths)     # a folder: the target's rig or source poses
+        kind, paths = files.drop_kind(self, self.state, paths, side)   # a folder: the target's rig or source poses
         if kind is None:
             return
         if kind == "project":
