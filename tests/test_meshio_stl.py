@@ -79,3 +79,34 @@ def test_an_stl_pose_with_its_triangles_in_another_order_is_refused(tmp_path):
         load_poses([write_stl(tmp_path / "p.stl", bend_twist(V, 0.5, 0.2), shuffled)], ref)
     with pytest.raises(MeshError, match="triangles but the reference"):
         load_poses([write_stl(tmp_path / "q.stl", V, F[:-1])], ref)
+
+
+@pytest.mark.parametrize("name", ["facet normal vertex", "endloop outer", "na\u00efve \u2603 #1"],
+                         ids=["keywords", "more-keywords", "unicode"])
+def test_an_ascii_stl_whose_solid_name_holds_odd_words_reads_quietly(tmp_path, name):
+    """The solid's name may hold anything, STL keywords too: the triangles are read as written and
+    nothing is printed (trimesh logged a traceback to stderr for a name holding 'facet')."""
+    import subprocess
+    import sys
+
+    V, F = cylinder(6, 2)
+    V = np.asarray(V, np.float32).astype(np.float64)
+    lines = [f"solid {name}"]
+    for a, b, c in np.asarray(F).tolist():
+        lines += ["facet normal 0 0 0", "outer loop", *("vertex %r %r %r" % tuple(V[i].tolist())
+                                                      for i in (a, b, c)), "endloop", "endfacet"]
+    path = tmp_path / "odd.stl"
+    path.write_bytes(("\n".join(lines + [f"endsolid {name}"]) + "\n").encode())
+    done = subprocess.run([sys.executable, "-W", "ignore", "-c", "import sys; from dtviewer.core.meshio import "
+                           "load_mesh; m = load_mesh(sys.argv[1]); print(m.n_vertices, m.n_faces)", str(path)],
+                          capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0 and done.stderr == ""
+    assert done.stdout.split() == [str(len(V)), str(len(F))]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", MeshWarning)
+        m = load_mesh(path)
+    # corners joined by position, numbered in the order they first appear in the triangles
+    first = list(dict.fromkeys(np.asarray(F).ravel().tolist()))
+    np.testing.assert_array_equal(m.vertices, V[first])
+    renumber = {v: k for k, v in enumerate(first)}
+    assert m.faces.tolist() == [[renumber[v] for v in f] for f in np.asarray(F).tolist()]

@@ -779,9 +779,17 @@ def _trimesh_read(path: Path, suffix: str, gltf: tuple[bytes, dict[str, bytes]] 
                   ) -> tuple[np.ndarray, np.ndarray]:
     """``(vertices, faces)`` as trimesh reads the file; :class:`MeshError` naming the file when it
     cannot.  ``gltf``: a glTF's bytes and its buffers' files' bytes by uri (:func:`_read_gltf`),
-    which trimesh reads from memory, opening no file."""
+    which trimesh reads from memory, opening no file.  trimesh's log records (a traceback for what
+    it tried first, "failed to extract face_normals" of a valid STL) are not printed: a logger of
+    its own without a handler went to Python's last-resort handler, stderr; an application that
+    configures logging still gets them."""
+    import logging
+
     import trimesh
 
+    log = logging.getLogger("trimesh")
+    if not any(isinstance(h, logging.NullHandler) for h in log.handlers):
+        log.addHandler(logging.NullHandler())
     try:
         with ignored_warnings():     # not catch_warnings: it would silence every thread (a Dask worker's)
             if gltf is not None:
