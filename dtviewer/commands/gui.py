@@ -32,8 +32,10 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="show source pose K (1-based; 0 is the reference)")
     p.add_argument("--screenshot", type=Path, metavar="OUT.png",
                    help="open, load, render, save a PNG of the whole window and exit")
-    p.add_argument("--size", default="1400x820",
-                   help="window size WxH (default 1400x820; at least 200x150, never more than the screen's available area)")
+    p.add_argument("--size", default=None,
+                   help=f"window size WxH (default {DEFAULT_SIZE}; at least {MIN_SIZE[0]}x{MIN_SIZE[1]}, at most the "
+                        "screen's available area, the window frame included; a --screenshot without a "
+                        f"display at most {MAX_OFFSCREEN[0]}x{MAX_OFFSCREEN[1]})")
     p.add_argument("--canvas", choices=("image", "gl"), default=None,
                    help="how the 3-D views draw: 'image' (default; VTK renders off screen and the frame is "
                         "painted as an image, fastest under software OpenGL) or 'gl' (pyvistaqt's "
@@ -43,6 +45,14 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 #: the smallest window ``--size`` takes (width, height)
 MIN_SIZE = (200, 150)
+#: the largest ``--size`` of a screenshot drawn without a screen (Qt's offscreen platform, whose
+#: made-up screen bounds nothing): 8K UHD, about 2.1 GB of memory (4K: 0.8 GB); before, 16384x8192
+#: took 7.6 GB and 100000x100000 crashed
+MAX_OFFSCREEN = (7680, 4320)
+#: ``--size`` when none is given (fitted to a smaller screen, where an explicit size is refused)
+DEFAULT_SIZE = "1400x820"
+#: window-manager decorations around the window (as :meth:`MainWindow.fit_size` counts them)
+FRAME = (2, 30)
 
 
 def _size(text: str) -> tuple[int, int]:
@@ -56,6 +66,28 @@ def _size(text: str) -> tuple[int, int]:
         raise InputError(f"--size {text!r}: give WIDTHxHEIGHT of at least {MIN_SIZE[0]}x{MIN_SIZE[1]}, "
                          "e.g. 1400x820") from None
     return w, h
+
+
+def check_offscreen_size(text: str, size: tuple[int, int]) -> None:
+    """A screenshot without a screen is at most :data:`MAX_OFFSCREEN`."""
+    from ._common import InputError
+
+    if size[0] > MAX_OFFSCREEN[0] or size[1] > MAX_OFFSCREEN[1]:
+        raise InputError(f"--size {text!r}: a screenshot without a display is at most "
+                         f"{MAX_OFFSCREEN[0]}x{MAX_OFFSCREEN[1]}; give a smaller size, e.g. 3840x2160")
+
+
+def check_screen_size(text: str, size: tuple[int, int], available: tuple[int, int]) -> None:
+    """A window on a screen is at most the screen's ``available`` area (width, height), its frame
+    included."""
+    from ._common import InputError
+
+    most = (available[0] - FRAME[0], available[1] - FRAME[1])
+    if size[0] > most[0] or size[1] > most[1]:
+        raise InputError(f"--size {text!r}: the screen's available area is {available[0]}x{available[1]}, "
+                         f"so the window is at most {most[0]}x{most[1]} (its frame included); give at most "
+                         f"that, or, for a larger --screenshot, run without a display (unset DISPLAY; at "
+                         f"most {MAX_OFFSCREEN[0]}x{MAX_OFFSCREEN[1]})")
 
 
 def load_inputs(window, args) -> None:
@@ -180,7 +212,9 @@ def run(args) -> int:
 
     from ._common import InputError
 
-    size = _size(args.size)
+    explicit = args.size is not None
+    text = args.size if explicit else DEFAULT_SIZE
+    size = _size(text)
     if args.screenshot is not None and (args.screenshot.is_dir() or args.screenshot.suffix.lower() != ".png"):
         raise InputError(f"--screenshot {args.screenshot}: give the name of a .png file to write.")
     problem = display_problem()
@@ -189,6 +223,8 @@ def run(args) -> int:
             raise InputError(f"no display ({problem}): run under xvfb-run (xvfb-run -a dtviewer ...), or use "
                              "--screenshot OUT.png / the command line (dtviewer --help)")
         os.environ["QT_QPA_PLATFORM"] = "offscreen"      # a screenshot needs no screen
+    if os.environ.get("QT_QPA_PLATFORM", "").split(":")[0] == "offscreen":
+        check_offscreen_size(text, size)
     os.environ.setdefault("QT_API", "pyside6")
     from PySide6 import QtWidgets
 
@@ -198,6 +234,12 @@ def run(args) -> int:
 
     app = QtWidgets.QApplication.instance() or QtWidgets.QApplication(sys.argv[:1])
     app.setApplicationName("dtviewer")
+    screen = app.primaryScreen()
+    if explicit and screen is not None and app.platformName() != "offscreen":
+        avail = screen.availableGeometry()
+        check_screen_size(text, size, (avail.width(), avail.height()))
+    elif app.platformName() == "offscreen":
+        check_offscreen_size(text, size)
     # a screenshot run is a throwaway session: it never reads, writes or deletes the autosave or
     # the recent files of the user's own sessions
     window = MainWindow(canvas=args.canvas, persistent=not args.screenshot)
