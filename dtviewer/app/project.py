@@ -370,8 +370,8 @@ def save_state(path, state: AppState, pins=None) -> list[str]:
             notes.append("the correspondence was made for other meshes; it is not stored in the project")
             res = None
         else:
-            notes.append("the correspondence is out of date (the markers changed); it is saved as such: "
-                         "press Solve to recompute it")
+            notes.append(f"the correspondence is out of date ({state.stale_reason('correspondence', res)}); it is "
+                         "saved as such: press Solve to recompute it")
     corr_path = None
     if res is not None:
         corr_path = res.path
