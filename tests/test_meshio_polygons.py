@@ -227,3 +227,19 @@ def test_ply_vertices_with_list_properties_give_polygons_in_file_order(tmp_path,
         m = load_mesh(path)
     np.testing.assert_array_equal(m.faces, expected_triangles(POLYGONS))
     np.testing.assert_array_equal(m.vertices, np.column_stack([V[:, 0], Y.astype(np.float64), V[:, 2]]))
+
+
+@pytest.mark.parametrize("bom", [False, True], ids=["", "bom"])
+@pytest.mark.parametrize("kind", ["ply-ascii", "ply-le", "ply-be"])
+def test_a_ply_comment_naming_end_header_does_not_end_the_header(tmp_path, kind, bom):
+    # the header ended at the first 'end_header' anywhere, a comment's too: the file was refused;
+    # with a byte order mark (a text editor's) trimesh read it, its triangles grouped by polygon size
+    plain = load_as(tmp_path, kind, V, POLYGONS)
+    path = tmp_path / f"mesh_{kind.replace('-', '_')}.ply"
+    data = path.read_bytes()
+    path.write_bytes(b"\xef\xbb\xbf" * bom + data.replace(
+        b"\nelement vertex", b"\ncomment written before end_header, by hand\nelement vertex", 1))
+    with pytest.warns(MeshWarning, match="triangulated"):
+        m = load_mesh(path)
+    np.testing.assert_array_equal(m.vertices, plain.vertices)
+    np.testing.assert_array_equal(m.faces, expected_triangles(POLYGONS))

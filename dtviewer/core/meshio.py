@@ -1028,6 +1028,10 @@ _STRUCT = {"i1": "b", "u1": "B", "i2": "h", "u2": "H", "i4": "i", "u4": "I", "f4
 _PLY_CORNERS = (b"vertex_indices", b"vertex_index")
 
 
+#: the PLY header's last line (not the words in a comment before it)
+_PLY_END_HEADER = re.compile(rb"(?m)^end_header[ \t\r]*$")
+
+
 def _read_ply_polygons(path: Path):
     """``(vertices (n, 3) float64, corner counts, corners)`` of a PLY file's ``vertex`` element and
     its ``face`` element's ``vertex_indices`` lists, in file order; None when the file is not that
@@ -1035,9 +1039,12 @@ def _read_ply_polygons(path: Path):
     data does not add up to its header.  Whole elements are read at once (:func:`_ply_lists`)."""
     try:
         data = path.read_bytes()
-        end = data.find(b"end_header")
-        if not data.startswith(b"ply") or end < 0:
+        if data.startswith(b"\xef\xbb\xbf"):        # a text editor's byte order mark
+            data = data[3:]
+        header_end = _PLY_END_HEADER.search(data) if data.startswith(b"ply") else None
+        if header_end is None:
             return None
+        end = header_end.start()
         body_start = data.index(b"\n", end) + 1
         fmt, elements = None, []
         for line in data[:end].split(b"\n")[1:]:
