@@ -301,39 +301,6 @@ def test_a_supernodal_pose_solved_in_the_factors_order_gives_the_permuted_solves
 
 
 @needs_numba
-@pytest.mark.parametrize("compiled", [False, True])
-def test_batches_on_a_supernodal_factor_are_solved_in_its_order_and_give_the_permuting_solves_poses(
-        camel, rng, monkeypatch, compiled):
-    """A batch of poses on a supernodal factor is solved in the factor's order (no permutation of
-    every row there and back); its solved rows are scattered into the poses by the compiled kernel
-    where the set-up ran compiled (else as one pose's are)."""
-    from dtviewer.core import transfer
-
-    monkeypatch.setattr(linalg, "SUPERNODAL_FROM", 1000)
-    if compiled:
-        monkeypatch.setattr(transfer, "COMPILED_FROM", 0)
-    T = Transfer(camel, None, source=camel)
-    assert T._factor.supernodal and T._compiled == compiled
-    P = camel.vertices + 0.01 * bbox_diagonal(camel.vertices) * rng.standard_normal((3, *camel.vertices.shape))
-    F = type(T._factor)
-    solve = F.solve
-
-    def refuse(self, B):
-        raise AssertionError("a batch solved through the permutations")
-
-    monkeypatch.setattr(F, "solve", refuse)
-    fast = {b: T.poses(P[:b]) for b in (1, 2, 3)}          # (below MULTI_MIN: the factor's solve)
-    monkeypatch.setattr(F, "solve", solve)
-    monkeypatch.setattr(F, "solve_permuted", lambda self, B: None)    # the permuting path
-    for b, X in fast.items():
-        ref = T.poses(P[:b])
-        if compiled:        # the placement's shift from the solved rows' sums: the same to rounding
-            assert np.abs(X - ref).max() <= 1e-12 * bbox_diagonal(camel.vertices)
-        else:
-            np.testing.assert_array_equal(X, ref)
-
-
-@needs_numba
 def test_a_big_sources_poses_take_the_compiled_normals_and_give_numpys_poses(camel, rng, monkeypatch):
     from dtviewer.core import _kernels, transfer
 

@@ -1135,61 +1135,40 @@ class Transfer:
             Z = multi.solve_permuted(R2)
             if single:
                 Z.reshape(nf, b, 3)[...] += self._single_operators()[1][:, None, :]
-            self._place_permuted(Z, ws, W, out, multi._kernels)
+            if self._fast_placement():
+                # one connected target, centroid or no anchor: the placement's shift from the sums
+                # of the solved rows, applied while scattering them into the poses' arrays
+                mean = Z.sum(axis=0).reshape(b, 3)
+                if nc:
+                    mean += ws["x_c"].sum(axis=0)
+                mean /= len(ref)
+                shift = self._ref_centroids[0][None] - mean
+                if self.anchor[0] == "centroid":
+                    shift += self._scale * (self._src_mean(W) - self._src_centroid[None, :])
+                if not lay.translate[0]:
+                    shift[...] = 0.0
+                shift += self._origin                   # back from the solve's frame
+                multi._kernels.scatter_shift(Z, self._ops_rows, shift, out)
+                if nc:
+                    out[:, lay.fixed] += shift[:, None, :]
+            else:
+                out[:, self._ops_rows] = Z.reshape(nf, b, 3).transpose(1, 0, 2)
+                self._place_batch(out, W)
         else:
-            # a supernodal factor solves in its own order (the right-hand sides are made in it):
-            # no permutation of every row there and back (each a gather that misses the cache on
-            # big meshes), the solved rows scattered into the poses once (shipped factors: none)
-            permuted = getattr(self._factor, "solve_permuted", None)
+            # one pose: solved in the factor's order (3 columns: 0.31 against 0.37 s CPU at 1.4 M
+            # unknowns); batches keep the permuting solve, whose scatter into the poses is sequential
+            permuted = getattr(self._factor, "solve_permuted", None) if b == 1 else None   # (shipped: none)
             Z = permuted(R2) if permuted is not None and self._ops_order is not None else None
-            if Z is not None:
-                self._place_permuted(Z, ws, W, out, self._scatter_kernels())
+            if Z is not None:                   # solved in the factor's order (no permutations)
+                out[:, self._ops_rows] = Z.reshape(nf, b, 3).transpose(1, 0, 2)
             else:
                 if self._ops_order is not None:
                     R2 = np.empty_like(R2)
                     R2[self._ops_order] = R.reshape(nf, 3 * b)
                 out[:, lay.free] = self._factor.solve(R2).reshape(nf, b, 3).transpose(1, 0, 2)
-                self._place_batch(out, W)
+            self._place_batch(out, W)
         if lay.n_user:                                  # pins land exactly where asked
             out[:, lay.fixed[: lay.n_user]] = ws["pins"].transpose(1, 0, 2)
-
-    def _scatter_kernels(self):
-        """:mod:`dtviewer.core._kernels` when the set-up ran compiled (numba is loaded already:
-        :data:`COMPILED_FROM`), for the batches' compiled scatter of solved rows; else None."""
-        if not self._compiled:
-            return None
-        from . import _kernels
-
-        return _kernels
-
-    def _place_permuted(self, Z: np.ndarray, ws: dict, W: np.ndarray, out: np.ndarray, kernels) -> None:
-        """The solved free rows ``Z (nf, 3 b)`` in the factor's order (:meth:`_order_operators`)
-        into the poses ``out (b, n, 3)`` (its fixed rows set already), placed by the anchor rule.
-        With ``kernels`` and a placement that is one translation per pose (:meth:`_fast_placement`),
-        the translation is taken from the sums of the solved rows and applied while a compiled
-        kernel scatters them; otherwise a scatter and :meth:`_place_batch`."""
-        lay = self._layout
-        nf, nc, b = len(lay.free), len(lay.fixed), out.shape[0]
-        if kernels is None or not self._fast_placement():
-            out[:, self._ops_rows] = Z.reshape(nf, b, 3).transpose(1, 0, 2)
-            self._place_batch(out, W)
-            return
-        ref = self._mesh.vertices
-        # one connected target, centroid or no anchor: the placement's shift from the sums
-        # of the solved rows, applied while scattering them into the poses' arrays
-        mean = Z.sum(axis=0).reshape(b, 3)
-        if nc:
-            mean += ws["x_c"].sum(axis=0)
-        mean /= len(ref)
-        shift = self._ref_centroids[0][None] - mean
-        if self.anchor[0] == "centroid":
-            shift += self._scale * (self._src_mean(W) - self._src_centroid[None, :])
-        if not lay.translate[0]:
-            shift[...] = 0.0
-        shift += self._origin                   # back from the solve's frame
-        kernels.scatter_shift(Z, self._ops_rows, shift, out)
-        if nc:
-            out[:, lay.fixed] += shift[:, None, :]
 
     def _fast_placement(self) -> bool:
         """The placement of a batch reduces to one translation per pose (a single connected
