@@ -23,7 +23,9 @@ peak is its own.  ``--base DIR`` runs the same measurements with another dtviewe
 The transfer factorization is also split into its sub-phases (from ``Transfer.prepare``'s progress
 reports: input checks, assembly, the sparse Cholesky factorization, the source's frames, the pose
 operators), printed with each sub-phase's growth between consecutive sizes next to n log n's;
-``--cholesky-split`` also times CHOLMOD's analysis (ordering) and numeric factorization apart.
+``--cholesky-split`` also times CHOLMOD's analysis (ordering) and numeric factorization apart, and
+counts the factor's nonzero entries (``entries_M``, millions) and the numeric factorization's
+multiply-adds (``flops_G``, the sum of its columns' counts squared, billions): the work, whatever the load.
 
     python benchmarks/bench_scale.py [--sizes 1,2,4,8] [--cases identity,target,source] [--base DIR]
                                      [--cholesky-split]
@@ -210,8 +212,17 @@ def cholesky_parts(T) -> dict:
     t1, c1 = time.perf_counter(), time.process_time()
     a.cholesky_inplace(L)
     t2, c2 = time.perf_counter(), time.process_time()
+    # the work, apart from the machine's load: the factor's nonzero entries (a supernodal factor's
+    # padding left out) and the numeric factorization's multiply-adds, the sum over the factor's
+    # columns of their count squared
+    import numpy as np
+
+    F = a.L().tocsc()
+    del a
+    counts = np.add.reduceat((F.data != 0).astype(np.float64), F.indptr[:-1]) if F.nnz else np.zeros(0)
+    entries, flops = float(counts.sum()) / 1e6, float(np.dot(counts, counts)) / 1e9
     return {"analysis": t1 - t0, "numeric": t2 - t1, "cpu_analysis": c1 - c0, "cpu_numeric": c2 - c1,
-            "mode": mode}
+            "mode": mode, "entries_M": entries, "cpu_entries_M": entries, "flops_G": flops, "cpu_flops_G": flops}
 
 
 #: poses in the measured sequence, the same at every size
@@ -314,7 +325,8 @@ def _parts(r: dict, cpu: bool = False) -> dict:
 
 
 #: the columns of the sub-phase and growth tables
-COLUMNS = ("factorize", "checks", "assembly", "cholesky", "analysis", "numeric", "source", "pose_operators",
+COLUMNS = ("factorize", "checks", "assembly", "cholesky", "analysis", "numeric", "entries_M", "flops_G", "source",
+           "pose_operators",
            "pose", "sequence_pose", "sequence_factor_pose")
 
 
