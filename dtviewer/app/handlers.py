@@ -533,11 +533,31 @@ class Handlers:
             self.autosave.adopt(plan.record, self.state)
         return ok                     # not restored: the autosave is kept for the next start
 
+    def running_work(self) -> list[str]:
+        """The work that closing the window (or replacing the session) would stop, and lose."""
+        export = getattr(self, "_export_dialog", None)
+        return [what for what, busy in (("the correspondence solve", self.corr_panel.solver.busy),
+                                        ("the rig build", self.rig_panel.building),
+                                        ("the export", export is not None and export.exporter.busy)) if busy]
+
     def maybe_save(self, why: str = "closing") -> bool:
-        """Ask to save unsaved changes; False when the user cancels."""
-        if not self.ask_on_close or not self.state.dirty:
+        """Ask before ``why`` stops running work (a solve, a rig build, an export), then to save
+        unsaved changes; False when the user cancels."""
+        if not self.ask_on_close:
             return True
         B = QtWidgets.QMessageBox.StandardButton
+        running = self.running_work()
+        if running:
+            what = " and ".join(running)
+            it = "it" if len(running) == 1 else "them"
+            answer = QtWidgets.QMessageBox.question(
+                self, "Work in progress", f"{what[0].upper()}{what[1:]} {'is' if len(running) == 1 else 'are'} still "
+                f"running. {why.capitalize()} now stops {it}, and nothing of {it} is kept. {why.capitalize()} anyway?",
+                B.Yes | B.No, B.No)
+            if answer != B.Yes:
+                return False
+        if not self.state.dirty:
+            return True
         answer = QtWidgets.QMessageBox.question(self, "Unsaved changes",
                                                 f"The project has unsaved changes. Save them before {why}?",
                                                 B.Save | B.Discard | B.Cancel)
