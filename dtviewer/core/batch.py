@@ -590,7 +590,7 @@ def _solver(task: PairTask, hashes: dict) -> tuple[Any, Any, Any, Any, bool]:
 
     o = task.options
     key = json.dumps([hashes.get("target"), hashes.get("source"), hashes.get("correspondence"),
-                      hashes.get("markers"), hashes.get("target_basis"), o["anchor"], o["solver"],
+                      hashes.get("markers"), hashes.get("map"), hashes.get("target_basis"), o["anchor"], o["solver"],
                       o["bounded"], o["tikhonov"], o["objective"], o["unmatched_weight"],
                       o["keep_cuts"]])
     with _SOLVERS_LOCK:
@@ -625,6 +625,22 @@ def _solver(task: PairTask, hashes: dict) -> tuple[Any, Any, Any, Any, bool]:
             while len(_SOLVERS) > CACHE_SIZE:
                 _SOLVERS.popitem(last=False)
         return (*entry, True)
+
+
+def map_sha256(path: str | os.PathLike) -> str:
+    """SHA-256 of a correspondence file's triangle map (its ``pairs``, all a transfer reads of it):
+    the same for every save of the same map, which the file's bytes are not (a zip's timestamps)."""
+    import numpy as np
+
+    from .correspondence import CorrespondenceError
+    from .reading import index_array, load_npz
+
+    arrays = load_npz(path, CorrespondenceError, "correspondence file", "compute it again with dtviewer correspond")
+    if "pairs" not in arrays:
+        raise CorrespondenceError(f"{path}: holds no 'pairs'; it is not a correspondence file: compute it "
+                                  "again (delete it and rerun the batch).")
+    pairs = np.ascontiguousarray(index_array(arrays["pairs"], str(path), CorrespondenceError, "pairs"), np.int64)
+    return hashlib.sha256(f"{pairs.shape}".encode() + pairs.tobytes()).hexdigest()
 
 
 def pair_inputs(task: PairTask) -> tuple[dict, list]:
@@ -675,10 +691,16 @@ def _listed_outputs(outdir: Path, manifest: dict) -> list[Path]:
     return [outdir / n for n in sorted(names) if n and n == Path(n).name and n not in (".", "..")]
 
 
-def is_complete(outdir: Path, key: str) -> bool:
-    """Whether ``outdir`` holds a finished pair made with ``key`` (its manifest, and every output it lists)."""
+def is_complete(outdir: Path, key: str, map_hash: str | None = None) -> bool:
+    """Whether ``outdir`` holds a finished pair made with ``key`` (its manifest, and every output it
+    lists) and, for a map computed from markers, with the map whose :func:`map_sha256` is ``map_hash``
+    (a manifest from before the map was recorded is taken on its key: markers and meshes)."""
     manifest = read_manifest(outdir)
-    if manifest is None or (manifest.get("batch") or {}).get("key") != key:
+    entry = (manifest or {}).get("batch") or {}
+    if manifest is None or entry.get("key") != key:
+        return False
+    made_with = entry.get("map")
+    if map_hash is not None and isinstance(made_with, dict) and made_with.get("sha256") != map_hash:
         return False
     return all(p.is_file() for p in _listed_outputs(outdir, manifest))
 
@@ -698,18 +720,21 @@ def run_pair(task: PairTask, force: bool = False) -> dict:
         out = Path(task.outdir)
         hashes, poses_hashes = pair_inputs(task)
         key = pair_key(hashes, poses_hashes, task.options)
-        if not force and is_complete(out, key):
+        # a computed map is checked apart from the key (pairs finished before it was recorded keep theirs)
+        map_hash = map_sha256(task.correspondence) if task.computed_from is not None else None
+        if not force and is_complete(out, key, map_hash):
             _tidy(out)
             manifest = read_manifest(out) or {}
             return {**record, "status": "skipped", "frames": len(manifest.get("frames", [])),
                     "seconds": time.perf_counter() - t0}
-        record.update(_transfer_pair(task, out, hashes, poses_hashes, key))
+        record.update(_transfer_pair(task, out, hashes, poses_hashes, key, map_hash))
         return {**record, "status": "done", "seconds": time.perf_counter() - t0}
     except Exception as exc:  # noqa: BLE001  (a task reports, never raises)
         return {**record, **_failure(exc), "seconds": time.perf_counter() - t0}
 
 
-def _transfer_pair(task: PairTask, out: Path, hashes: dict, poses_hashes: list, key: str) -> dict:
+def _transfer_pair(task: PairTask, out: Path, hashes: dict, poses_hashes: list, key: str,
+                   map_hash: str | None) -> dict:
     """Solve and write one pair through the export path of ``dtviewer transfer`` (free vertices:
     :func:`~dtviewer.core.transfer_export.export_transfer_iter`; a rig:
     :func:`~dtviewer.core.rig_export.export_rig_sequence`): staged, the manifest last."""
@@ -724,7 +749,7 @@ def _transfer_pair(task: PairTask, out: Path, hashes: dict, poses_hashes: list, 
     if fmt in ("usd", "usda"):
         require_pxr()
     t_solve = time.perf_counter()
-    source, target, solver, rig, factorized = _solver(task, hashes)
+    source, target, solver, rig, factorized = _solver(task, {**hashes, "map": map_hash})
     poses = load_poses(task.poses, source)
     warning = None
     cut = solver.opening_cut(poses.vertices)
@@ -742,7 +767,8 @@ def _transfer_pair(task: PairTask, out: Path, hashes: dict, poses_hashes: list, 
         corr = os.path.relpath(task.correspondence, out) if task.computed_from else task.correspondence
     extra = {"batch": {"job": task.job, "character": task.character, "clip": task.clip, "key": key,
                        "inputs": {role: {"path": _input_path(task, role), "sha256": h} for role, h in hashes.items()},
-                       "poses": [{"path": p, "sha256": h} for p, h in poses_hashes], "options": task.options}}
+                       "poses": [{"path": p, "sha256": h} for p, h in poses_hashes], "options": task.options,
+                       **({"map": {"path": corr, "sha256": map_hash}} if map_hash is not None else {})}}
     if rig is None:
         done = run(export_transfer_iter(
             out, target, poses.vertices, poses.names, transfer=solver, fmt=fmt, source_paths=poses.paths,
