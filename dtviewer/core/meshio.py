@@ -1514,7 +1514,7 @@ def load_npz_poses(path: str | os.PathLike, n_vertices: int | None = None) -> Po
                         f"{n_vertices}; poses must share the reference's vertices and order.")
     bad = ~np.isfinite(V).all(axis=(1, 2))
     if bad.any():
-        raise MeshError(f"{path}: frame {int(np.flatnonzero(bad)[0])} has non-finite coordinates (NaN or inf).")
+        raise MeshError(f"{path}: {frame_label(int(np.flatnonzero(bad)[0]))} has non-finite coordinates (NaN or inf).")
     check_coordinates(V, str(path), "pose vertices")
     if "names" in data:
         names = [text_name(n) for n in string_list(data["names"], str(path), MeshError, "names")]
@@ -1525,7 +1525,7 @@ def load_npz_poses(path: str | os.PathLike, n_vertices: int | None = None) -> Po
             try:
                 safe_name(name, fallback=None)
             except UnsafeNameError as exc:
-                raise MeshError(f"{path}: frame {i}: {exc} Frame names become output file names.") from None
+                raise MeshError(f"{path}: {frame_label(i)}: {exc} Frame names become output file names.") from None
     else:
         names = [text_name(f"{path.stem}-{i + 1:04d}") for i in range(len(V))]   # frame 1 is -0001
     return PoseSequence(V, names, [path] * len(V))
