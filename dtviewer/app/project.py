@@ -40,6 +40,7 @@ imports Qt.
 from __future__ import annotations
 
 import os
+import weakref
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -340,6 +341,22 @@ def _input_files(state: AppState, origin):
             yield what, state.rig_origin[key]
 
 
+#: the rig each rig file was last written with, or read into, by a save or a reopen (weakly): an
+#: undo back to an earlier rig brings its origin's path back, a file a later rig was saved to since
+_RIG_FILES: dict[str, weakref.ref] = {}
+
+
+def _file_key(path) -> str:
+    return os.path.realpath(path)
+
+
+def _holds_rig(path, rig) -> bool:
+    """Whether the rig file ``path`` holds ``rig``: False only when a save or a reopen put another
+    rig there (a file written or read outside, such as a rig the user loaded, is taken as it is)."""
+    ref = _RIG_FILES.get(_file_key(path))
+    return ref is None or ref() is rig
+
+
 def save_state(path, state: AppState, pins=None) -> list[str]:
     """Save the state as a project at ``path``; an in-memory correspondence is saved beside it
     (``<name>.corr.npz``). An out-of-date correspondence made for these meshes is saved too (it
@@ -387,9 +404,12 @@ def save_state(path, state: AppState, pins=None) -> list[str]:
         rig_file = rig_origin.get("path")
         # built in the viewer, or another project's own <name>.rig.npz (a Save As): the rig shown is
         # written beside this project as its own file (that project rewrites its file when it is saved)
-        if rig_file is None or another_projects_file(rig_file, rig_path_for(path)):
+        # ... or this project's own file holding another rig now (an undo back to an earlier one)
+        if rig_file is None or another_projects_file(rig_file, rig_path_for(path)) or \
+                not _holds_rig(rig_file, state.rig):
             rig_file = rig_path_for(path)
             state.rig.save(rig_file)
+            _RIG_FILES[_file_key(rig_file)] = weakref.ref(state.rig)
             state.rig_origin = {**rig_origin, "path": str(rig_file)}
         rig = {"path": rig_file, "built_from": rig_origin.get("built_from"),
                "settings": state.rig_settings.to_dict(),
@@ -544,6 +564,7 @@ def _restore_rig(data: dict, state: AppState, where) -> list[str]:
                            f"mode: put the file back there and open the project again, or {again}")]
         return [Notice(f"the project's rig {data['path']} could not be loaded, so the project opened without rig "
                        f"mode: {exc}; {again}")]
+    _RIG_FILES[_file_key(data["path"])] = weakref.ref(state.rig)
     state.rig_origin = {"path": str(data["path"])}
     if data.get("built_from"):
         state.rig_origin["built_from"] = str(data["built_from"])
