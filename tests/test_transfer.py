@@ -204,9 +204,10 @@ def test_degenerate_triangles_give_no_nan():
     P[:, 2] = 0.1 * P[:, 0] ** 2
     X = T.pose(P)
     assert np.isfinite(X).all()
-    # the grid deforms exactly (up to its translation); the dropped vertex follows the centroid
+    # the grid deforms exactly (up to its translation); the vertex only the dropped triangle uses
+    # stays at the midpoint of its edge (dtviewer.core.slivers; tests/test_degenerate_only.py)
     np.testing.assert_allclose(X[:-1] - X[:-1].mean(0), P[:-1] - P[:-1].mean(0), atol=1e-9)
-    np.testing.assert_allclose(X[-1], V[-1] + (P.mean(0) - V.mean(0)), atol=1e-12)
+    np.testing.assert_allclose(X[-1], (X[6] + X[7]) / 2, atol=1e-12)
 
 
 @pytest.mark.filterwarnings("ignore::dtviewer.core.meshio.MeshWarning")

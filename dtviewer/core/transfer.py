@@ -94,6 +94,7 @@ from .meshio import Mesh, as_mesh, bbox_diagonal, surface_points
 from .memory import check_memory, estimate_transfer_bytes
 from .progress import LONG_CALL, Progress, Work, run
 from .regions import unmatched_faces
+from .slivers import degenerate_followers, follow
 from .errors import DtviewerError
 from .weld import OpeningCut, opening_cut, weld
 
@@ -474,6 +475,8 @@ class Transfer:
         self.unmatched_weight = check_unmatched_weight(unmatched_weight)
         # unmatched_triangles, with the degenerate test above
         self.unmatched = unmatched_faces(self.target.vertices, self.target.faces, pairs[:, 1], degenerate=degenerate_t)
+        # vertices only zero-area triangles use (no equation): placed along their degenerate triangle
+        self._followers = degenerate_followers(self._mesh.vertices, self._mesh.faces, cons_w, degenerate_t)
         del degenerate_t
         # the identity rows of unmatched triangles, and the placement that compares matched parts only
         self._partial = self.unmatched_weight > 0 and len(self.unmatched) > 0
@@ -909,6 +912,7 @@ class Transfer:
         X[lay.free] = self._factor.solve(r_free - self._K_fc @ x_c)
         X = self._place(X, displacement)
         X[lay.fixed[: lay.n_user]] = pins             # pins land exactly where asked (not via the frame)
+        follow(X, self._followers)
         return X if self._weld is None else self._weld.expand(X)
 
     _cons_first = None      # with pins on copies of one welded vertex: the first pin of each
@@ -1169,6 +1173,7 @@ class Transfer:
             self._place_batch(out, W)
         if lay.n_user:                                  # pins land exactly where asked
             out[:, lay.fixed[: lay.n_user]] = ws["pins"].transpose(1, 0, 2)
+        follow(out, self._followers)
 
     def _fast_placement(self) -> bool:
         """The placement of a batch reduces to one translation per pose (a single connected
