@@ -96,7 +96,7 @@ class CorrespondencePanel(ReportsFailures, QtWidgets.QWidget):
     def __init__(self, state, parent=None) -> None:
         super().__init__(parent)
         self.state = state
-        self.solver = LatestJob("solve", self)
+        self.solver = LatestJob("solve", self, session=state)   # lands in this session only
         self.solver.progress.connect(self._progress)
         self.solver.finished.connect(self._finished)
         self.solver.failed.connect(self._failed)

@@ -143,6 +143,9 @@ class ExportDialog(QtWidgets.QDialog):
         self.exporter.failed.connect(self._failed)
         self.exporter.cancelled.connect(self._cancelled)
         self.exporter.busyChanged.connect(self._busy_changed)
+        # another project opened: the export of the previous session is cancelled (as by its Cancel
+        # button, so its end is said truly: nothing written, or complete when it came too late)
+        state.events.new_session.connect(lambda: self.exporter.busy and self.cancel_or_close())
         self.outputs: list[Path] | None = None
         self.warnings: list[str] = []  # the warnings of the last export (written, failed or cancelled)
         self._kept: list[str] = []     # the running export's, as they come

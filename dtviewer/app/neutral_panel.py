@@ -106,7 +106,7 @@ class NeutralPanel(ReportsFailures, QtWidgets.QWidget):
         self.state = state
         self.result = None
         self.runs = 0                        # checks started
-        self.checker = LatestJob("check", self)
+        self.checker = LatestJob("check", self, session=state)
         self.checker.finished.connect(self._finished)
         self.checker.failed.connect(self._failed)
         self.highlighted: dict[str, np.ndarray] = {}

@@ -63,7 +63,7 @@ class RigPanel(ReportsFailures, QtWidgets.QWidget):
         # demo opens in rig mode this way), or None
         self.demo_rig = None
         self.demo_source = None          # the demo's source mesh, the one its source rig fits
-        self.builder = LatestJob("rig", self)
+        self.builder = LatestJob("rig", self, session=state)
         self.builder.progress.connect(self._build_progress)
         self.builder.finished.connect(self._built)
         self.builder.failed.connect(lambda f: (self._end_demo(), self._build_ended("building the rig failed"),

@@ -59,7 +59,7 @@ class Scene(QtCore.QObject):
         self.hovered: tuple[str, int] | None = None      # (side, vertex) under the cursor
         self.hovered_marker: int | None = None
         self.dragged: tuple[str, int, int] | None = None  # (side, marker id, vertex it would land on)
-        self.distances = LatestJob("distances", self)
+        self.distances = LatestJob("distances", self, session=state)
         self.distances.finished.connect(self._distances_done)
         self.distances.failed.connect(lambda f: self.failed.emit("Heatmap", f))
         self._distance_fp = None

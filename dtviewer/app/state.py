@@ -40,6 +40,9 @@ Events (psygnal signals; callbacks may take the arguments or none):
 ``pose``              the shown pose (``view.pose_index``) changed
 ``rig``               the target's rig or its solve settings changed (rig mode)
 ``dirty``             the unsaved-changes flag may have changed
+``new_session``       the model was cleared for another session (a project or the demo opened):
+                      ``session_id`` is new, and work started for the previous one must not land
+                      here (:class:`dtviewer.app.worker.LatestJob` cancels it); emitted first
 
 **Rig mode** (Face2Face): ``state.rig`` is the target's blendshape rig (a
 :class:`dtviewer.core.subspace.TargetBasis`, with ``rig_origin`` saying where it came from),
@@ -95,6 +98,7 @@ class StateEvents(SignalGroup):
     pose = Signal()
     rig = Signal()
     dirty = Signal()
+    new_session = Signal()
 
 
 @dataclass
@@ -730,6 +734,7 @@ class AppState:
         self._results: dict[str, list[Result]] = {k: [] for k in RESULT_KINDS}
         self._corr_seen: tuple | None = None          # (shown result, status, reason) last announced
         self._revision = getattr(self, "_revision", 0) + 1    # bumped by every meshes/markers event
+        self.session_id = getattr(self, "session_id", 0) + 1  # a new one for every clear (new session)
         self._corr_fp: tuple = (None, None)           # (cache key, fingerprint)
         self._trees: dict[str, object] = {}
         self._planes: dict[tuple[str, str], tuple[np.ndarray, float]] = {}
@@ -1468,8 +1473,11 @@ class AppState:
         self.emit("dirty")
 
     def clear(self) -> None:
-        """Back to an empty state (File > New); subscribers stay."""
+        """Back to an empty state (File > New, a project or the demo opened); subscribers stay. A new
+        session: ``new_session`` is emitted first, so the previous session's work is stopped before
+        anything reacts to the empty state."""
         self._init()
+        self.events.new_session.emit()
         self.events.rig.emit()
         self.emit("meshes", "markers", "pending", "selection", "pins", "transfer", "solve_settings", "pose", "dirty")
         self._announce_correspondence(force=True)

@@ -77,7 +77,7 @@ class PlaybackController(QtCore.QObject):
         super().__init__(parent)
         self.state = state
         self.view = view                   # the target MeshView the frames are drawn into
-        self.worker = LatestJob("transfer", self)
+        self.worker = LatestJob("transfer", self, session=state)
         self.worker.progress.connect(self._item)
         self.worker.failed.connect(self._build_failed)
         self.loop: SolverLoop | None = None
@@ -107,7 +107,7 @@ class PlaybackController(QtCore.QObject):
         # the transfer onto the target view's interaction proxy (big targets), built on a worker
         # once the session and the proxy exist; it hangs on the session, so inputs that make a new
         # session (their fingerprint) make a new one
-        self.proxy_job = LatestJob("proxy-transfer", self)
+        self.proxy_job = LatestJob("proxy-transfer", self, session=state)
         self.proxy_job.finished.connect(self._proxy_transfer_built)
         self.proxy_job.failed.connect(lambda f: None)    # no preview: the full frames only
         self._proxy_for = None                           # (session, proxy) being built for

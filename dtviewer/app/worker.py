@@ -12,6 +12,11 @@ transfer -- with one policy:
 - **generation counter**: ``start()`` supersedes the running job of that kind (it is cancelled, and
   whatever it still emits is dropped); only the newest job's signals reach the slots;
 - **cancel**: ``cancel()`` stops the newest job between two steps (its ``cancelled`` is delivered);
+- **one session**: a job whose result lands in the model (``LatestJob(..., session=state)``) belongs
+  to the session it was started in; when the model starts another one (another project or the demo
+  opened: ``state.events.new_session``), the job is cancelled and silenced at once (its
+  ``cancelled`` is delivered then, nothing after it), so nothing the previous session started
+  lands in the next;
 - **join at shutdown**: every job started is kept until its thread ends, and
   :meth:`Job.shutdown_all` (or :meth:`LatestJob.shutdown`) cancels and joins them when the window
   closes;
@@ -306,12 +311,17 @@ class LatestJob(QtCore.QObject):
     cancelled = Signal()
     busyChanged = Signal(bool)
 
-    def __init__(self, name: str, parent=None) -> None:
+    def __init__(self, name: str, parent=None, session=None) -> None:
         super().__init__(parent)
         self.name = name
         self.generation = 0
         self.job: Job | None = None
         self.started = 0                  # jobs started (tests, benchmarks)
+        # the model the results land in (an AppState: ``session_id``, ``events.new_session``), or None
+        self._session = session
+        self._started_in = None           # the session_id the newest job was started in
+        if session is not None:
+            session.events.new_session.connect(self._new_session)
 
     @property
     def busy(self) -> bool:
@@ -327,10 +337,11 @@ class LatestJob(QtCore.QObject):
         if old is not None:
             old.cancel()
         job = Job(factory, self, on_cancel)
-        job.progress.connect(lambda p, g=gen: g == self.generation and self.progress.emit(p))
-        job.finished.connect(lambda r, g=gen: g == self.generation and self.finished.emit(r))
-        job.failed.connect(lambda f, g=gen: g == self.generation and self.failed.emit(f))
-        job.cancelled.connect(lambda g=gen: g == self.generation and self.cancelled.emit())
+        sid = self._started_in = self._session.session_id if self._session is not None else None
+        job.progress.connect(lambda p, g=gen, s=sid: self._live(g, s) and self.progress.emit(p))
+        job.finished.connect(lambda r, g=gen, s=sid: self._live(g, s) and self.finished.emit(r))
+        job.failed.connect(lambda f, g=gen, s=sid: self._live(g, s) and self.failed.emit(f))
+        job.cancelled.connect(lambda g=gen, s=sid: self._live(g, s) and self.cancelled.emit())
         job.done.connect(lambda g=gen, j=job: self._done(g, j))
         self.job = job
         self.started += 1
@@ -338,6 +349,18 @@ class LatestJob(QtCore.QObject):
         if old is None:
             self.busyChanged.emit(True)
         return gen
+
+    def _live(self, gen: int, sid) -> bool:
+        """Whether a signal of the job of generation ``gen``, started in session ``sid``, is delivered:
+        it is the newest job's, of the model's current session."""
+        return gen == self.generation and (self._session is None or sid == self._session.session_id)
+
+    def _new_session(self) -> None:
+        """The model started another session: the job of the previous one is cancelled and silenced,
+        its ``cancelled`` delivered now (nothing of it lands in the new session)."""
+        if self.job is not None and self._started_in != self._session.session_id:
+            self.drop()
+            self.cancelled.emit()
 
     def cancel(self) -> None:
         """Stop the newest job between two steps (``cancelled`` follows)."""
