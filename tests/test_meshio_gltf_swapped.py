@@ -48,12 +48,15 @@ CHILD = textwrap.dedent("""
                 swap(out[0])
             return out
         meshio._gltf_buffer_file = patched
-    else:
-        read = meshio._read_gltf
-        def patched(path):
-            swap(path)
-            return read(path)
-        meshio._read_gltf = patched
+    else:                       # right after load_mesh's check of the path
+        import pathlib
+        checked = pathlib.Path.is_file
+        def is_file(self):
+            out = checked(self)
+            if out and str(self) == gltf:
+                swap(self)
+            return out
+        pathlib.Path.is_file = is_file
     with open("/proc/self/statm") as fh:
         size = int(fh.read().split()[0]) * os.sysconf("SC_PAGE_SIZE")
     resource.setrlimit(resource.RLIMIT_AS, (size + (1 << 30), resource.RLIM_INFINITY))

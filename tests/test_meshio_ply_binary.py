@@ -116,7 +116,7 @@ def test_polygon_files_are_parsed_once_and_never_by_trimesh(tmp_path, monkeypatc
     reader = "_read_off_polygons" if kind == "off" else "_read_ply_polygons"
     calls = []
     real = getattr(meshio, reader)
-    monkeypatch.setattr(meshio, reader, lambda p: calls.append(p) or real(p))
+    monkeypatch.setattr(meshio, reader, lambda p, *data: calls.append(p) or real(p, *data))
 
     loads = []
     real_load = trimesh.load

@@ -344,14 +344,16 @@ def _ply_header(fh, size: int, path) -> tuple[int | None, int | None]:
     return counts.get(b"vertex"), counts.get(b"face")
 
 
-def _declared_counts(path: Path) -> tuple[int | None, int | None]:
+def _declared_counts(path: Path, data: bytes | None = None) -> tuple[int | None, int | None]:
     """(vertex records, face records) as the file states them: OBJ ``v``/``f`` lines, or the
     OFF/PLY header.  ``None`` where the format does not say (STL, glTF) or the file is odd.
     Raises :class:`MeshError` for a 0-based OBJ and for a header declaring more than the file holds."""
+    import io
+
     suffix = path.suffix.lower()
     try:
-        size = path.stat().st_size
-        with open(path, "rb") as fh:
+        size = path.stat().st_size if data is None else len(data)
+        with (open(path, "rb") if data is None else io.BytesIO(data)) as fh:
             if suffix == ".obj":
                 return scan_obj(clean_obj(fh.read()), path)
             if suffix == ".ply":
@@ -401,14 +403,18 @@ def load_mesh(path: str | os.PathLike, *, validate: bool = True, join_stl_corner
     if suffix not in MESH_SUFFIXES:
         raise MeshError(f"{path}: unknown mesh format {suffix or '(no suffix)'!r}; "
                         f"use one of {', '.join(MESH_SUFFIXES)}.")
+    not_regular = f"{path}: is not a regular file (a device or a pipe?); give a mesh file."
     if not path.is_file():
-        raise MeshError(f"{path}: is not a regular file (a device or a pipe?); give a mesh file.")
+        raise MeshError(not_regular)
+    # read once, by the descriptor checked: a path made a pipe after the check above would block
+    try:
+        data = _read_regular(path, not_regular)
+    except OSError as exc:
+        raise MeshError(f"{path}: cannot be read ({exc.strerror or exc}); check the path and the file's "
+                        "permissions.") from None
     obj_text = None
     if suffix == ".obj":
-        try:
-            fast, obj_text = _parse_obj_text(path.read_bytes())
-        except OSError:
-            fast, obj_text = None, None    # trimesh reports the read error
+        fast, obj_text = _parse_obj_text(data)
         if fast is not None:
             V, F, ftext = fast
             polygons = ftext.count(b"\n") + (not ftext.endswith(b"\n"))
@@ -416,7 +422,7 @@ def load_mesh(path: str | os.PathLike, *, validate: bool = True, join_stl_corner
                               validate)
     gltf = None
     if suffix in (".glb", ".gltf"):
-        read, gltf = _read_gltf(path)
+        read, gltf = _read_gltf(path, data)
         if read is not None:
             V, F, parts, unread = read
             notes = list(unread)
@@ -426,11 +432,11 @@ def load_mesh(path: str | os.PathLike, *, validate: bool = True, join_stl_corner
                              f"placed by its node's transform: {shown}")
             return _read_mesh(path, V, F, notes, validate)
     # the files the fast readers leave: OBJ indices and PLY/OFF headers are checked first
-    declared_v, declared_f = scan_obj(obj_text, path) if obj_text is not None else _declared_counts(path)
+    declared_v, declared_f = scan_obj(obj_text, path) if obj_text is not None else _declared_counts(path, data)
     own = None
     if suffix in (".ply", ".off"):        # read once, in file order (trimesh reads what these leave)
         try:
-            own = (_read_ply_polygons if suffix == ".ply" else _read_off_polygons)(path)
+            own = (_read_ply_polygons if suffix == ".ply" else _read_off_polygons)(path, data)
         except _Damaged as exc:           # refused, even when trimesh would read something from it
             raise MeshError(f"{path}: the {suffix[1:].upper()} data does not match its header: {exc}; "
                             "the file is truncated or damaged.") from None
@@ -441,7 +447,7 @@ def load_mesh(path: str | os.PathLike, *, validate: bool = True, join_stl_corner
         F = _fan_triangles(counts, corners) if (counts != 3).any() else corners.reshape(-1, 3)
         declared_f = len(counts)          # the polygons read (an OBJ face may span lines: 'f \\')
     else:
-        V, F = _trimesh_read(path, suffix, gltf)
+        V, F = _trimesh_read(path, suffix, gltf, data)
     notes: list[str] = []
     if suffix == ".stl" and len(V) and join_stl_corners:
         V, F, msg = _merge_stl_corners(V, F)
@@ -486,14 +492,15 @@ def _gltf_matrix(node: dict) -> np.ndarray:
     return M
 
 
-def _read_gltf(path: Path) -> tuple[tuple[np.ndarray, np.ndarray, list[str], list[str]] | None,
+def _read_gltf(path: Path, data: bytes | None = None) -> tuple[tuple[np.ndarray, np.ndarray, list[str], list[str]] | None,
                                      tuple[bytes, dict[str, bytes]]]:
     """``(what :func:`_read_gltf_document` read, or None, what was read from disk)``: None (trimesh
     reads it, or says what is wrong) for a document whose JSON is not shaped as glTF says (a number
     where an object belongs, a missing key...) or that this reader leaves to trimesh.  What was read
     is ``(the file's bytes, its buffers' files' bytes by uri)``, all trimesh is given: it opens no
     file itself (a path checked here could be another file, or a pipe, by the time it opened it)."""
-    data = _read_regular(path, f"{path}: is not a regular file (a device or a pipe?); give a mesh file.")
+    if data is None:
+        data = _read_regular(path, f"{path}: is not a regular file (a device or a pipe?); give a mesh file.")
     files: dict[str, bytes] = {}
     try:
         return _read_gltf_document(path, data, files), (data, files)
@@ -775,11 +782,11 @@ def _merge_stl_corners(V: np.ndarray, F: np.ndarray) -> tuple[np.ndarray, np.nda
             "first appear), so that the triangles form one surface")
 
 
-def _trimesh_read(path: Path, suffix: str, gltf: tuple[bytes, dict[str, bytes]] | None = None
-                  ) -> tuple[np.ndarray, np.ndarray]:
+def _trimesh_read(path: Path, suffix: str, gltf: tuple[bytes, dict[str, bytes]] | None = None,
+                  data: bytes | None = None) -> tuple[np.ndarray, np.ndarray]:
     """``(vertices, faces)`` as trimesh reads the file; :class:`MeshError` naming the file when it
     cannot.  ``gltf``: a glTF's bytes and its buffers' files' bytes by uri (:func:`_read_gltf`),
-    which trimesh reads from memory, opening no file.  trimesh's log records (a traceback for what
+    which trimesh reads from memory, opening no file; ``data``: the file's bytes, likewise.  trimesh's log records (a traceback for what
     it tried first, "failed to extract face_normals" of a valid STL) are not printed: a logger of
     its own without a handler went to Python's last-resort handler, stderr; an application that
     configures logging still gets them."""
@@ -799,12 +806,16 @@ def _trimesh_read(path: Path, suffix: str, gltf: tuple[bytes, dict[str, bytes]] 
 
                 loaded = trimesh.load(io.BytesIO(gltf[0]), file_type=suffix[1:], resolver=ZipResolver(gltf[1]),
                                       process=False, maintain_order=True)
-            elif suffix == ".off" and b"#" in (off_text := path.read_bytes()):
+            elif suffix == ".off" and b"#" in (off_text := path.read_bytes() if data is None else data):
                 import io
 
                 # OFF comments run from '#' to the end of the line, also after a record
                 loaded = trimesh.load(io.BytesIO(_OBJ_COMMENT.sub(b"", off_text)), file_type="off",
                                       process=False, maintain_order=True)
+            elif data is not None:
+                import io
+
+                loaded = trimesh.load(io.BytesIO(data), file_type=suffix[1:], process=False, maintain_order=True)
             else:
                 loaded = trimesh.load(str(path), process=False, maintain_order=True)
     except IndexError as exc:
@@ -1032,13 +1043,13 @@ _PLY_CORNERS = (b"vertex_indices", b"vertex_index")
 _PLY_END_HEADER = re.compile(rb"(?m)^end_header[ \t\r]*$")
 
 
-def _read_ply_polygons(path: Path):
+def _read_ply_polygons(path: Path, data: bytes | None = None):
     """``(vertices (n, 3) float64, corner counts, corners)`` of a PLY file's ``vertex`` element and
     its ``face`` element's ``vertex_indices`` lists, in file order; None when the file is not that
     plain case (the caller then leaves it to trimesh, which reports it); :class:`_Damaged` when its
     data does not add up to its header.  Whole elements are read at once (:func:`_ply_lists`)."""
     try:
-        data = path.read_bytes()
+        data = path.read_bytes() if data is None else data
         if data.startswith(b"\xef\xbb\xbf"):        # a text editor's byte order mark
             data = data[3:]
         header_end = _PLY_END_HEADER.search(data) if data.startswith(b"ply") else None
@@ -1306,13 +1317,13 @@ _LINE_END[list(b"\n\r")] = True
 _OFF_KEYWORD = re.compile(rb"^(?:ST)?C?N?OFF$", re.IGNORECASE)
 
 
-def _read_off_polygons(path: Path):
+def _read_off_polygons(path: Path, data: bytes | None = None):
     """``(vertices (n, 3) float64, corner counts, corners)`` of an OFF file, faces in file order;
     None when the file is not the plain case (the caller then leaves it to trimesh, which reports
     it); :class:`_Damaged` when its data does not add up to its header.  The file's numbers are read
     at once, and every record (non-blank line) is found by where its words start."""
     try:
-        data = path.read_bytes()
+        data = path.read_bytes() if data is None else data
         if data.startswith(b"\xef\xbb\xbf"):         # a text editor's byte order mark
             data = data[3:]
         if b"#" in data:
@@ -1376,8 +1387,8 @@ def _read_obj_fast(path: Path, known_faces: tuple[bytes, np.ndarray] | None = No
     """:func:`parse_obj_fast` of a file; None when it cannot be read that way (trimesh reads it,
     and reports read errors)."""
     try:
-        data = path.read_bytes()
-    except OSError:
+        data = _read_regular(path, "not a regular file")      # (load_mesh then says what it is)
+    except (OSError, MeshError):
         return None
     return _parse_obj_text(data, known_faces)[0]
 
