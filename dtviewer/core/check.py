@@ -610,6 +610,44 @@ def is_open_surface(mesh: Mesh) -> bool:
     return diag > 0 and boundary_length(mesh.vertices, mesh.faces) >= MASK_BOUNDARY * diag
 
 
+#: a pose's vertex farther from the pose's median point than this many times the reference's
+#: farthest vertex (from its own median point, scaled by the pose's median size) is thrown out of
+#: the surface (a stray vertex at 1e6): it is left out of the similarity that aligns the pose
+POSE_OUTLIER = 4.0
+
+
+def plausible_points(P: np.ndarray, Q: np.ndarray) -> np.ndarray:
+    """``(k,)``: which pose points ``P (k, 3)`` lie where the pose's surface can be, given their
+    reference points ``Q (k, 3)``: within :data:`POSE_OUTLIER` times the reference's extent from
+    the pose's median point, the extent scaled by the ratio of the median distances (translation,
+    rotation and scale of the pose drop out; the medians do not move for a few vertices)."""
+    P = np.asarray(P, np.float64)
+    Q = np.asarray(Q, np.float64)
+    with np.errstate(over="ignore", invalid="ignore"):
+        dP = np.linalg.norm(P - np.median(P, axis=0), axis=1)
+    dQ = np.linalg.norm(Q - np.median(Q, axis=0), axis=1)
+    mq = float(np.median(dQ)) if len(dQ) else 0.0
+    if not len(P) or not mq > 0 or not np.isfinite(mq):
+        return np.ones(len(P), bool)
+    scale = float(np.median(dP)) / mq
+    return dP <= POSE_OUTLIER * scale * float(dQ.max())
+
+
+def fit_pose(P: np.ndarray, Q: np.ndarray) -> Similarity:
+    """The similarity aligning pose points ``P (k, 3)`` onto reference points ``Q (k, 3)``, fitted on
+    the :func:`plausible_points` (all of them in a pose without stray vertices: the plain fit). One
+    vertex of a pose at 1e6 ruined the plain fit of every other vertex: the check's statistics of
+    that pose (the 90th-percentile stretch 298245261 %), or, at 1e20, a fit undefined "because the
+    markers are collinear"."""
+    return _fit_kept(P, Q, plausible_points(P, Q))
+
+
+def _fit_kept(P: np.ndarray, Q: np.ndarray, keep: np.ndarray) -> Similarity:
+    if keep.all():
+        return fit_similarity(P, Q)
+    return fit_similarity(np.asarray(P, np.float64)[keep], np.asarray(Q, np.float64)[keep])
+
+
 class TriangleDeformation:
     """Per-triangle rotation and stretch of poses of ``reference`` (same topology: exact).
 
@@ -643,11 +681,13 @@ class TriangleDeformation:
         self.reference = V0
 
     def __call__(self, pose: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Rotation (degrees) and log-stretch ``(m,)`` of each kept triangle in ``pose (n, 3)``."""
+        """Rotation (degrees) and log-stretch ``(m,)`` of each kept triangle in ``pose (n, 3)``; NaN
+        for a triangle with a vertex the pose throws out of the surface (:func:`plausible_points`)."""
         P = np.asarray(pose, np.float64)
         if not len(self.faces):
             return np.zeros(0), np.zeros(0)
-        sim = fit_similarity(P[self.used], self.reference[self.used])
+        keep = plausible_points(P[self.used], self.reference[self.used])
+        sim = _fit_kept(P[self.used], self.reference[self.used], keep)
         J = self._frames(sim.apply(P), self.faces) @ self.to_plane       # in-plane map (m, 3, 2)
         R = polar_rotation_3x2(J)
         r3 = np.cross(R[:, :, 0], R[:, :, 1])
@@ -656,6 +696,11 @@ class TriangleDeformation:
                  + np.einsum("mi,mi->m", r3, self.normal))
         rot = np.degrees(np.arccos(np.clip((trace - 1.0) / 2.0, -1.0, 1.0)))
         stretch = np.abs(np.log(np.maximum(singular_values_3x2(J), 1e-12))).max(axis=1)
+        if not keep.all():
+            thrown = np.zeros(len(P), bool)
+            thrown[self.used[~keep]] = True
+            out = thrown[self.faces].any(axis=1)
+            rot[out] = stretch[out] = np.nan
         return rot, stretch
 
     def change(self, pose: np.ndarray) -> float:
@@ -663,7 +708,9 @@ class TriangleDeformation:
         if not len(self.faces):
             return 0.0
         rot, stretch = self(pose)
-        return float(np.average(np.radians(rot) + stretch, weights=self.area))
+        x = np.radians(rot) + stretch
+        ok = np.isfinite(x)
+        return float(np.average(x[ok], weights=self.area[ok])) if ok.any() else 0.0
 
 
 def pose_spread(reference: Mesh, poses: np.ndarray, max_triangles: int = 10000, max_frames: int = 48
@@ -683,8 +730,12 @@ def pose_spread(reference: Mesh, poses: np.ndarray, max_triangles: int = 10000, 
 
     def p90(x):
         x = np.concatenate(x)
+        ok = np.isfinite(x)           # (a triangle a pose throws out of the surface: not measured)
+        x, ww = (x, w) if ok.all() else (x[ok], w[ok])
+        if not len(x):
+            return 0.0
         o = np.argsort(x, kind="stable")
-        c = np.cumsum(w[o])
+        c = np.cumsum(ww[o])
         return float(x[o][min(np.searchsorted(c, 0.9 * c[-1]), len(x) - 1)])
 
     return p90(rot), float(stretch_pct(p90(stretch)))
@@ -767,7 +818,7 @@ class RestPose:
         :attr:`reference` by a similarity (in blocks of vertices of at most ``budget`` numbers)."""
         P = np.asarray(poses, np.float64)
         a = self.align_idx
-        sims = [fit_similarity(p[a], self.reference[a]) for p in P]
+        sims = [fit_pose(p[a], self.reference[a]) for p in P]
         n = P.shape[1]
         out = np.empty((n, 3))
         step = max(1, budget // (3 * len(P)))
@@ -780,7 +831,7 @@ class RestPose:
         onto the mesh (in its principal axes, :attr:`reference`) by a similarity (fitted on up to
         ``max_align`` evenly spread vertices)."""
         a = self.align_idx
-        return np.stack([fit_similarity(P[a], self.reference[a]).apply(P[self.idx])
+        return np.stack([fit_pose(P[a], self.reference[a]).apply(P[self.idx])
                          for P in np.asarray(poses, np.float64)])
 
     def rest_shape(self, X: np.ndarray, threshold_deg: float | None, stretch_threshold_pct: float | None,
@@ -1371,7 +1422,7 @@ def medoid(poses: np.ndarray, reference: np.ndarray, max_vertices: int = 5000) -
         return 0
     n = poses.shape[1]
     idx = np.unique(np.linspace(0, n - 1, min(n, max_vertices)).round().astype(int))
-    X = np.stack([fit_similarity(P[idx], reference[idx]).apply(P[idx]).ravel() for P in poses])
+    X = np.stack([fit_pose(P[idx], reference[idx]).apply(P[idx]).ravel() for P in poses])
     sq = (X * X).sum(axis=1)
     D = np.sqrt(np.maximum(sq[:, None] + sq[None, :] - 2.0 * X @ X.T, 0.0))
     return int(np.argmin(D.sum(axis=1)))
