@@ -129,7 +129,7 @@ def test_memory_check_stops_before_the_work(monkeypatch):
     src, tgt, markers = _tube_case()
     monkeypatch.setenv("DTVIEWER_MEMORY_LIMIT", "1M")
     assert available_bytes() == 1 << 20
-    with pytest.raises(MemoryBudgetError, match=r"needs about .* GiB of memory but 0.0 GiB is free"):
+    with pytest.raises(MemoryBudgetError, match=r"needs about .* GiB of memory but the limit DTVIEWER_MEMORY_LIMIT=1M allows 1 MiB"):
         Transfer((V, F), None, source=(V, F))
     gen = correspond_iter(src, tgt, markers)
     with pytest.raises(MemoryBudgetError, match="correspondence"):

@@ -40,17 +40,24 @@ def _parse_size(text: str) -> int:
     return int(value * scale)
 
 
+def _env_limit() -> tuple[str, int] | None:
+    """``($DTVIEWER_MEMORY_LIMIT as set, its bytes)`` when set (bytes 0: no limit), else None."""
+    env = os.environ.get("DTVIEWER_MEMORY_LIMIT")
+    if not env:
+        return None
+    try:
+        return env, _parse_size(env)
+    except ValueError:
+        raise MemoryBudgetError(f"$DTVIEWER_MEMORY_LIMIT={env!r} is not a size (e.g. 8G, 512M, "
+                                "or 0 for no limit)") from None
+
+
 def available_bytes() -> int | None:
     """Memory a new allocation can use without swapping: ``$DTVIEWER_MEMORY_LIMIT`` when set
     (``0``: no limit, None), else the kernel's ``MemAvailable``; None when unknown."""
-    env = os.environ.get("DTVIEWER_MEMORY_LIMIT")
-    if env:
-        try:
-            limit = _parse_size(env)
-        except ValueError:
-            raise MemoryBudgetError(f"$DTVIEWER_MEMORY_LIMIT={env!r} is not a size (e.g. 8G, 512M, "
-                                    "or 0 for no limit)") from None
-        return limit or None
+    env = _env_limit()
+    if env is not None:
+        return env[1] or None
     try:
         with open("/proc/meminfo") as fh:
             for line in fh:
@@ -101,7 +108,20 @@ def check_memory(need: int, what: str) -> None:
     free = available_bytes()
     if free is None or need <= free:
         return
+    env = _env_limit()
+    if env is not None:          # the user's limit, not the machine's free memory
+        raise MemoryBudgetError(
+            f"{what} needs about {_amount(need)} of memory but the limit DTVIEWER_MEMORY_LIMIT={env[0]} "
+            f"allows {_amount(free)}; raise it (e.g. DTVIEWER_MEMORY_LIMIT={math.ceil(need / (1 << 20))}M) "
+            "or unset it to compare against the memory the machine has free.")
     raise MemoryBudgetError(
         f"{what} needs about {need / GiB:.1f} GiB of memory but {free / GiB:.1f} GiB is free; "
         "close other programs, use a machine with more memory or a decimated mesh "
         "(set DTVIEWER_MEMORY_LIMIT to override the check).")
+
+
+def _amount(nbytes: float) -> str:
+    """``0.3 GiB``, or ``100 MiB`` below a tenth of a GiB (a small limit reads as set)."""
+    if nbytes >= 0.1 * GiB:
+        return f"{nbytes / GiB:.1f} GiB"
+    return f"{nbytes / (1 << 20):.0f} MiB" if nbytes >= (1 << 20) else f"{nbytes / 1024:.0f} KiB"
