@@ -100,3 +100,30 @@ def test_characters_without_maps_keep_sources_of_one_name(tmp_path):
     out = tmp_path / "out"
     assert _batch(job, out) == 0
     assert sorted(p.name for p in (out / "same").iterdir()) == ["clipA", "clipB"]
+
+
+def test_copies_of_one_reference_in_each_clip_s_folder_share_its_map(tmp_path):
+    # one folder per clip, each with its own copy of the reference: one mesh, one map, as before
+    _two_folders(tmp_path, stretch=1.0)
+    assert (tmp_path / "a" / "reference.obj").read_bytes() == (tmp_path / "b" / "reference.obj").read_bytes()
+    job = _job(tmp_path, FAT, ("a/reference.obj", "b/reference.obj"))
+    out = tmp_path / "out"
+    assert _batch(job, out) == 0
+    assert [p.name for p in (out / "fat" / "correspondences").glob("*.npz")] == ["reference.npz"]
+    assert sorted(p.name for p in (out / "fat").iterdir()) == ["clipA", "clipB", "correspondences"]
+    assert _batch(job, out) == 0
+
+
+def test_names_that_differ_only_in_case_are_told_so(tmp_path, capsys):
+    _two_folders(tmp_path)
+    job = _job(tmp_path, FAT, ("Horse", "horse"))
+    job.write_text(job.read_text().replace('reference = "a/reference.obj"',
+                                           'Horse = "a/reference.obj"\nhorse = "b/reference.obj"')
+                   .replace('poses = "a/pose.obj"\n[[clips]]', 'poses = "a/pose.obj"\n[[clips]]', 1))
+    assert _batch(job, tmp_path / "out") == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == [
+        f"dtviewer: error: {job}: clips 'clipA' and 'clipB' use the sources 'Horse' and 'horse' "
+        f"({tmp_path / 'a' / 'reference.obj'}, {tmp_path / 'b' / 'reference.obj'}), whose maps on character 'fat' "
+        "would be one file, correspondences/Horse.npz (and horse.npz, where case is ignored); give the sources "
+        "names that differ in more than case and in the characters a file name cannot hold"]

@@ -362,28 +362,40 @@ def plan(job: Job, outdir: str | os.PathLike) -> tuple[list[CorrespondenceTask],
 
 
 def _check_source_name(job: Job, ch: Character, clip: Clip, named: dict) -> None:
-    """Refuse two different source meshes that one character's maps would know by one name: its
+    """Refuse two source meshes that one character's maps would not tell apart: its
     ``markers``/``correspondence`` tables are keyed by the source's name, and a map computed from
     markers is saved as ``correspondences/<source>.npz``, so the second source's pairs would use the
     first's map (and fail on every rerun).  Clips giving a mesh path are named by its file name, so
-    ``a/reference.obj`` and ``b/reference.obj`` meet here; the same file under one name is fine."""
+    ``a/reference.obj`` and ``b/reference.obj`` meet here: fine when they are one mesh (the same
+    file, or copies of the same bytes), refused when they differ.  Two names whose maps would be one
+    file where case is ignored (``Horse``, ``horse``) are refused too, as character and clip names are."""
     key = (ch.key, safe_name(clip.source_name, "source").casefold())
     first = named.setdefault(key, clip)
-    if first is clip or (first.source_name == clip.source_name and _same_file(first.source, clip.source)):
+    if first is clip or (first.source_name == clip.source_name and _same_mesh_file(first.source, clip.source)):
         return
+    paths = f"({first.source}, {clip.source})"
+    if first.source_name == clip.source_name:
+        raise BatchError(_where(job.path, (
+            f"clips {first.name!r} and {clip.name!r} use two different source meshes named {clip.source_name!r} "
+            f"{paths}, which character {ch.name!r}'s maps would not tell apart; name them apart in [sources] "
+            "(for example a_reference = \"a/reference.obj\") and give those names as the clips' source (and in "
+            "the character's markers or correspondence tables)")))
+    files = sorted({f"{safe_name(c.source_name, 'source')}.npz" for c in (first, clip)})
     raise BatchError(_where(job.path, (
-        f"clips {first.name!r} and {clip.name!r} use two different source meshes named "
-        f"{first.source_name!r}" + (f" and {clip.source_name!r}" if clip.source_name != first.source_name else "")
-        + f" ({first.source}, {clip.source}), which character {ch.name!r}'s maps would not tell apart; "
-        "name them apart in [sources] (for example a_reference = \"a/reference.obj\") and give those "
-        "names as the clips' source (and in the character's markers or correspondence tables)")))
+        f"clips {first.name!r} and {clip.name!r} use the sources {first.source_name!r} and {clip.source_name!r} "
+        f"{paths}, whose maps on character {ch.name!r} would be one file, {CORRESPONDENCES}/{files[0]}"
+        + (f" (and {files[1]}, where case is ignored)" if len(files) > 1 else "")
+        + "; give the sources names that differ in more than case and in the characters a file name "
+        "cannot hold")))
 
 
-def _same_file(a: Path, b: Path) -> bool:
+def _same_mesh_file(a: Path, b: Path) -> bool:
+    """Whether ``a`` and ``b`` hold one mesh: the same file, or files of the same bytes (a file that
+    cannot be read counts as the same: its pairs fail on it, naming it, as a missing source's do)."""
     try:
-        return os.path.samefile(a, b)
+        return os.path.samefile(a, b) or file_sha256(a) == file_sha256(b)
     except OSError:
-        return Path(a).resolve() == Path(b).resolve()
+        return True
 
 
 def _check_layout(job: Job, outdir: Path, corr: list[CorrespondenceTask], pairs: list[PairTask]) -> None:
