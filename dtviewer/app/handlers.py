@@ -463,7 +463,7 @@ class Handlers:
         return path
 
     # ----------------------------------------------------------- recovery
-    def offer_recovery(self, wait: bool = True) -> bool | None:
+    def offer_recovery(self, wait: bool = True, record: dict | None = None) -> bool | None:
         """If an autosave exists, say exactly what can be restored and ask; True when restored.
 
         What can be restored is worked out on a worker (:func:`session.recovery_plan_iter` reads
@@ -471,10 +471,12 @@ class Handlers:
         meshes, which froze the window at start-up); the question is asked on the GUI thread once it
         is there, for the meshes loaded then (loaded meanwhile: worked out again).  ``wait``: spin
         the event loop until it is answered and return whether it restored; False (the start-up)
-        returns None at once, the question following."""
+        returns None at once, the question following.  ``record``: the autosave to offer (worked
+        out again for other meshes: the one first read, not this session's own autosave, which
+        the work done meanwhile has written)."""
         from .worker import LatestJob
 
-        record = self.autosave.read()
+        record = record or self.autosave.read()
         if not record:
             return False
         job = getattr(self, "_recovery", None)
@@ -483,6 +485,7 @@ class Handlers:
             job.finished.connect(self._recovery_planned)
             job.failed.connect(lambda f: self.report("Recover", f))
         self._recovery_for = (self.state.source, self.state.target, self.user_session)
+        self._recovery_record = record
         self._recovered = None
         source, target, user = self._recovery_for
         job.start(lambda: session.recovery_plan_iter(record, source, target, user))
@@ -500,7 +503,7 @@ class Handlers:
     def _recovery_planned(self, plan) -> None:
         source, target, user = self._recovery_for
         if self.state.source is not source or self.state.target is not target or self.user_session != user:
-            self.offer_recovery(wait=False)  # other meshes were loaded meanwhile: for them
+            self.offer_recovery(wait=False, record=self._recovery_record)  # other meshes loaded meanwhile: for them
             return
         self._asking = True
         try:
