@@ -361,7 +361,8 @@ def save_state(path, state: AppState, pins=None) -> list[str]:
     """Save the state as a project at ``path``; an in-memory correspondence is saved beside it
     (``<name>.corr.npz``). An out-of-date correspondence made for these meshes is saved too (it
     reopens out of date); one made for other meshes is left out. ``pins``: default the state's.
-    Marks the state clean. Returns notes."""
+    A mesh without a file (other than the source reference taken from the loaded poses) raises
+    :class:`ProjectError` and nothing is written. Marks the state clean. Returns notes."""
     path = Path(path)
     notes = []
     origin = state.source_origin if (state.poses is not None and state.pose_specs) else None
@@ -373,14 +374,18 @@ def save_state(path, state: AppState, pins=None) -> list[str]:
                            "that are no longer loaded) has no file, so the "
                            "project cannot store it; load the source from its file, or take a pose of the loaded "
                            "source poses as the source reference (Neutral pose dock), then save again.")
+    for side in ("source", "target"):
+        # a mesh the window shows that has no file (a script's, a test's): the project refers to
+        # meshes by file, so it would reopen without it. Refused, nothing written
+        mesh = state.mesh(side)
+        if mesh is not None and mesh.path is None and not (side == "source" and origin is not None):
+            raise ProjectError(f"{path}: not saved: the {side} mesh {mesh.name!r} has no file, so the project "
+                               f"cannot store it and would reopen without it; save the mesh to a file first and "
+                               f"load it from that file (File > Load {side}...), then save again.")
     for what, file in _input_files(state, origin):
         if _same_file(file, path):
             raise ProjectError(f"{path}: not saved: it is the project's {what} file, which the project would "
                                f"replace; choose another name (a project's ends in {SUFFIX}).")
-    for side in ("source", "target"):
-        mesh = state.mesh(side)
-        if mesh is not None and mesh.path is None and not (side == "source" and origin is not None):
-            notes.append(f"the {side} mesh has no file; it is not stored in the project")
     res = state.shown("correspondence")      # the current one (an undo can make an older one current)
     if res is not None and state.status("correspondence") == "stale":
         if res.fingerprint[:2] != state.fingerprint("correspondence")[:2]:

@@ -25,15 +25,20 @@ def test_the_keep_cuts_box_opens_the_slit_and_is_undoable(window, qtbot, tmp_pat
     from dtviewer.app.project import read_project, restore_state, save_state
     from dtviewer.app.state import AppState
     from dtviewer.core.correspondence import Correspondence, markers_hash, mesh_hash
-    from dtviewer.core.meshio import Mesh, PoseSequence, bbox_diagonal
+    from dtviewer.core.meshio import PoseSequence, bbox_diagonal, load_mesh, write_obj
     from dtviewer.core.transfer import identity_mapping
 
     V, F, originals, copies = slit_grid()
+    # the meshes as files (a project refers to its meshes by file: one without is not saved)
+    write_obj(tmp_path / "face.obj", V, F)
+    write_obj(tmp_path / "face-target.obj", V, F)
+    source, target = load_mesh(tmp_path / "face.obj"), load_mesh(tmp_path / "face-target.obj")
+    V, F = source.vertices, source.faces
     P = np.stack([V.copy(), opened(V, copies)])
     st = window.state
     st.clear()
-    st.set_mesh("source", Mesh(V, F, name="face"))
-    st.set_mesh("target", Mesh(V.copy(), F.copy(), name="face-target"))
+    st.set_mesh("source", source)
+    st.set_mesh("target", target)
     st.set_poses(PoseSequence(P, ["still", "open"], [None, None]))
     st.set_correspondence(Correspondence(
         pairs=identity_mapping(len(F)), deformed=V, params={}, source_hash=mesh_hash(V, F),
