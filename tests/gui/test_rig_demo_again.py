@@ -106,7 +106,9 @@ def test_a_cancelled_demo_build_says_how_to_build_it_and_is_not_started_again(wi
     try:
         window.open_demo("face")
         st.set_correspondence(face["corr"])
-        qtbot.waitUntil(lambda: panel.builder.busy and panel.cancel_button.isVisible(), timeout=10000)
+        # the build is under way (its generator made, held): a cancel before that ends the job
+        # before it calls the build at all
+        qtbot.waitUntil(lambda: calls == [1] and panel.cancel_button.isVisible(), timeout=10000)
         qtbot.mouseClick(panel.cancel_button, _Qt.MouseButton.LeftButton)
     finally:
         gate.set()
