@@ -123,7 +123,7 @@ def test_a_frame_name_that_cannot_be_a_file_name_is_refused(scene, capsys, bad):
     np.savez(scene / "bad.npz", vertices=np.stack([V, V]), names=np.array(["fine", bad]))
     code, err = cli(capsys, *transfer_args(scene, poses=[scene / "bad.npz"]))
     assert code == 2
-    one_line_error(err, "bad.npz", "frame 1", "file name")
+    one_line_error(err, "bad.npz", "frame 2", "file name")
     assert not (scene / "out").exists()
 
 
