@@ -456,7 +456,7 @@ def restore_state(project: Project, state: AppState, path=None) -> list[str]:
     where = path or "project"
     source = load_mesh(project.source) if project.source else None
     target = load_mesh(project.target) if project.target else None
-    poses = load_poses(project.poses, source) if (project.poses and source is not None) else None
+    poses = load_poses(project.poses, source, target) if (project.poses and source is not None) else None
     origin = None
     if project.source_pose is not None and source is not None:
         k = project.source_pose

@@ -73,7 +73,7 @@ def load_poses(state: AppState, specs) -> tuple[str, list[str]]:
     specs = [str(s) for s in ([specs] if isinstance(specs, (str, os.PathLike)) else specs)]
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        poses = read(specs, state.source)
+        poses = read(specs, state.source, state.target)   # a folder's target file is no pose
     state.set_poses(poses, specs)
     # e.g. the source reference matched by a glob and left out of the frames
     return f"{len(poses)} source poses loaded", [str(w.message) for w in caught]
@@ -321,7 +321,7 @@ def _recorded_inputs(rec: dict, poses: bool = True) -> tuple:
     ``poses`` False: the poses are left unread (None) unless the source is one of them."""
     source = _load_mesh(rec["source"])[0] if rec.get("source") else None
     target = _load_mesh(rec["target"])[0] if rec.get("target") else None
-    poses = _recorded_poses(rec, source) if poses or rec.get("source_pose") is not None else None
+    poses = _recorded_poses(rec, source, target) if poses or rec.get("source_pose") is not None else None
     origin = None
     k = rec.get("source_pose")
     if k is not None and poses is not None and 0 <= int(k) < len(poses):
@@ -330,10 +330,10 @@ def _recorded_inputs(rec: dict, poses: bool = True) -> tuple:
     return source, target, poses, origin
 
 
-def _recorded_poses(rec: dict, source):
+def _recorded_poses(rec: dict, source, target=None):
     from dtviewer.core.meshio import load_poses as read_poses
 
-    return read_poses(rec["poses"], source) if rec.get("poses") and source is not None else None
+    return read_poses(rec["poses"], source, target) if rec.get("poses") and source is not None else None
 
 
 def apply_recovery(state: AppState, plan: RecoveryPlan) -> tuple[str, list[str]]:
@@ -348,7 +348,7 @@ def apply_recovery(state: AppState, plan: RecoveryPlan) -> tuple[str, list[str]]
     if plan.scope == "session":
         source, target, poses, origin = plan.loaded if plan.loaded is not None else _recorded_inputs(rec)
         if poses is None and origin is None:          # not read for the plan: read now
-            poses = _recorded_poses(rec, source)
+            poses = _recorded_poses(rec, source, target)
         for side, mesh in (("source", source), ("target", target)):
             want = rec.get(f"{side}_hash")
             if mesh is not None and want and mesh_fingerprint(mesh) != want:

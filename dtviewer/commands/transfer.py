@@ -208,7 +208,7 @@ def run(args) -> int:
     subspace = _subspace.wanted(args)
     source = load_mesh(args.source)
     target = load_mesh(args.target)
-    poses = load_poses(args.poses, source)
+    poses = load_poses(args.poses, source, target)   # a folder's --target file is no pose
     planned = planned_outputs(args, poses, fmt)
     refuse_overwriting_inputs(args, poses, planned)
     # lock the folder, refuse existing outputs (before any long work), stage every file

@@ -1463,25 +1463,32 @@ def _same_file(a, b) -> bool:
         return False
 
 
-def _without_reference(specs: Sequence[str | os.PathLike], reference: Mesh) -> list[Path]:
+def _without_reference(specs: Sequence[str | os.PathLike], reference: Mesh,
+                       target: Mesh | None = None) -> list[Path]:
     """The pose files of ``specs`` (:func:`expand_pose_paths`), never silently the reference itself.
 
     The source reference's own file matched by a folder or a glob (``horse-*.obj`` next to
     ``horse-reference.obj``) is not a pose: it is left out, with a warning, so that frame 1 is the
-    first real pose.  Named explicitly it is kept (the user asked for it), with a warning that
-    this frame is the reference.  Raises :class:`MeshError` when nothing but the reference is left.
+    first real pose; so is the ``target``'s own file (the paper's folder holds
+    ``camel-reference.obj`` beside the horse's poses).  The source's, named explicitly, is kept (the
+    user asked for it), with a warning that this frame is the reference.  Raises
+    :class:`MeshError` when nothing but the references is left.
     """
     out: list[Path] = []
     dropped: list[str] = []
+    left: dict[str, Mesh] = {}          # the references left out
     for spec in specs:
         found = expand_pose_paths([spec])
         expanded = Path(spec).is_dir() or any(ch in str(spec) for ch in "*?[")
         for p in found:
-            if not _same_file(p, reference.path):
+            what = "source" if _same_file(p, reference.path) else \
+                "target" if expanded and target is not None and _same_file(p, target.path) else None
+            if what is None:
                 out.append(p)
             elif expanded:
                 dropped.append(str(spec))
-                warnings.warn(f"{p.name}: the source reference, matched by {spec}; it is not a pose, so it "
+                left[what] = reference if what == "source" else target
+                warnings.warn(f"{p.name}: the {what} reference, matched by {spec}; it is not a pose, so it "
                               "was left out of the frames (name the file on its own to keep it)",
                               MeshWarning, stacklevel=3)
             else:
@@ -1489,8 +1496,8 @@ def _without_reference(specs: Sequence[str | os.PathLike], reference: Mesh) -> l
                 warnings.warn(f"{p}: this pose is the source reference itself; it is kept as a frame "
                               "without any deformation", MeshWarning, stacklevel=3)
     if dropped and not out:
-        raise MeshError(f"{', '.join(dropped)}: matches only the source reference {_label(reference.path)}; "
-                        "pass the pose files.")
+        refs = " and the ".join(f"{what} reference {_label(m.path)}" for what, m in left.items())
+        raise MeshError(f"{', '.join(dict.fromkeys(dropped))}: matches only the {refs}; pass the pose files.")
     return out
 
 
@@ -1542,12 +1549,14 @@ def load_npz_poses(path: str | os.PathLike, n_vertices: int | None = None) -> Po
     return PoseSequence(V, names, [path] * len(V))
 
 
-def load_poses(specs: Sequence[str | os.PathLike] | str | os.PathLike, reference: Mesh) -> PoseSequence:
+def load_poses(specs: Sequence[str | os.PathLike] | str | os.PathLike, reference: Mesh,
+               target: Mesh | None = None) -> PoseSequence:
     """Load a pose sequence of ``reference``.
 
     ``specs`` is a list of files, folders or globs (see :func:`expand_pose_paths`)
     or a single ``.npz`` with a ``(frames, n, 3)`` array.  Every pose must have
-    the reference's vertex count and exactly its faces.
+    the reference's vertex count and exactly its faces.  The reference's own file and the
+    ``target``'s, matched by a folder or a glob, are left out with a warning.
 
     Returns
     -------
@@ -1555,7 +1564,7 @@ def load_poses(specs: Sequence[str | os.PathLike] | str | os.PathLike, reference
     """
     if isinstance(specs, (str, os.PathLike)):
         specs = [specs]
-    paths = _without_reference(specs, reference)
+    paths = _without_reference(specs, reference, target)
     if not paths:
         raise MeshError("no pose files given; pass files, a folder, a glob or an .npz.")
     frames: list[np.ndarray] = []
