@@ -19,6 +19,7 @@ stale-request dropping as the free transfer).
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import fields
 from pathlib import Path
 
@@ -176,9 +177,12 @@ class RigPanel(ReportsFailures, QtWidgets.QWidget):
         st = self.state
         if st.target is None:
             raise DtviewerError(f"{path}: load the target before its rig.")
-        rig = load_target_basis(path, st.target)
+        with warnings.catch_warnings(record=True) as caught:   # e.g. the target's own file left out
+            warnings.simplefilter("always")
+            rig = load_target_basis(path, st.target)
         st.set_rig(rig, {"path": str(Path(path))})
-        self.status.emit(f"rig {Path(path).name}: {rig.K} blendshapes")
+        notes = "; ".join(str(w.message) for w in caught)
+        self.status.emit(f"rig {Path(path).name}: {rig.K} blendshapes" + (f"  ({notes})" if notes else ""))
 
     def load_dialog(self) -> None:
         path, _ = QtWidgets.QFileDialog.getOpenFileName(self, "Load target rig", "", "Rig (*.npz);;All files (*)")

@@ -56,6 +56,7 @@ from __future__ import annotations
 
 import os
 import time
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Iterable
@@ -66,7 +67,7 @@ import scipy.sparse as sp
 
 from .atomic import FLOAT32_MAX, atomic_save_npz
 from .gradients import degenerate_faces, frames, inverse_frames
-from .meshio import MESH_SUFFIXES, Mesh, as_mesh, bbox_diagonal, load_poses, natural_sorted
+from .meshio import MESH_SUFFIXES, Mesh, MeshWarning, as_mesh, bbox_diagonal, load_poses, natural_sorted
 from .progress import Progress, Work, run
 from .transfer import UNMATCHED_WEIGHT, Transfer, assemble, check_unmatched_weight, identity_mapping, unmatched_triangles
 from .errors import DtviewerError
@@ -188,6 +189,13 @@ def _read_rig_npz(p: Path) -> tuple[np.ndarray, np.ndarray, list[str]]:
     return neutral, basis, names
 
 
+def _same_path(a, b) -> bool:
+    try:
+        return b is not None and os.path.samefile(a, b)
+    except OSError:
+        return False
+
+
 def load_target_basis(path_or_dir: str | os.PathLike, target: Mesh, role: str = "target") -> TargetBasis:
     """Load a rig for ``target``: an ``.npz`` or a folder of blendshape meshes.
 
@@ -196,7 +204,10 @@ def load_target_basis(path_or_dir: str | os.PathLike, target: Mesh, role: str = 
     (natural order) is a blendshape with the target's vertices and faces; its
     delta is ``shape - neutral``.  A file whose stem is ``neutral`` is the
     neutral (else the target reference is).  The neutral must equal the
-    target reference (to ``NEUTRAL_RTOL`` of its bounding-box diagonal).
+    target reference (to ``NEUTRAL_RTOL`` of its bounding-box diagonal).  The
+    target's own file in the folder, and a mesh equal to the neutral (a delta of
+    0 everywhere), are no blendshapes: left out with a warning (a folder of only
+    those is refused).
     ``role`` names the mesh in messages (``"source"`` for a source rig).
 
     Raises :class:`SubspaceError` (a :class:`~dtviewer.core.errors.DtviewerError`)
@@ -225,8 +236,26 @@ def load_target_basis(path_or_dir: str | os.PathLike, target: Mesh, role: str = 
         if neutral_files:
             neutral = load_poses([neutral_files[0]], target).vertices[0]
             _check_neutral(neutral, target, str(neutral_files[0]), role)
-        shapes = load_poses(shape_files, target)   # names the file whose topology differs
-        basis = shapes.vertices - neutral[None]
+        # the reference's own file in the folder, and a shape equal to the neutral, move nothing:
+        # no blendshapes (a zero one makes the solve singular); left out, with a warning
+        own = [q for q in shape_files if _same_path(q, target.path)]
+        shape_files = [q for q in shape_files if q not in own]
+        shapes = load_poses(shape_files, target) if shape_files else None   # names a file whose topology differs
+        basis = shapes.vertices - neutral[None] if shapes is not None else np.zeros((0, n, 3))
+        zero = [k for k in range(len(basis)) if not basis[k].any()]
+        left = own + [shape_files[k] for k in zero]
+        if left:
+            label = neutral_files[0].name if neutral_files else \
+                f"the {role} reference {target.path.name if target.path is not None else target.name}"
+            names, are = ", ".join(q.name for q in left), "is" if len(left) == 1 else "are"
+            if len(left) == len(own) + len(basis):
+                raise SubspaceError(f"{p}: holds no blendshapes: {names} {are} the neutral ({label}) itself; put "
+                                    f"the {role}'s blendshapes there (one mesh per shape).")
+            warnings.warn(f"{p}: {names} {are} the neutral ({label}) itself, not a blendshape (a shape that moves "
+                          f"nothing); {'it was' if len(left) == 1 else 'they were'} left out of the rig",
+                          MeshWarning, stacklevel=2)
+            keep = [k for k in range(len(basis)) if k not in zero]
+            basis, shape_files = basis[keep], [shape_files[k] for k in keep]
         rig = TargetBasis(neutral, basis, [q.stem for q in shape_files], p)
     elif p.suffix.lower() == ".npz":
         if not p.exists():
