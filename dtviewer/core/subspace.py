@@ -67,7 +67,7 @@ import scipy.sparse as sp
 
 from .atomic import FLOAT32_MAX, atomic_save_npz
 from .gradients import degenerate_faces, frames, inverse_frames
-from .meshio import MESH_SUFFIXES, Mesh, MeshWarning, as_mesh, bbox_diagonal, load_poses, natural_sorted
+from .meshio import MESH_SUFFIXES, Mesh, MeshWarning, _same_file, as_mesh, bbox_diagonal, load_poses, natural_sorted
 from .progress import Progress, Work, run
 from .transfer import UNMATCHED_WEIGHT, Transfer, assemble, check_unmatched_weight, identity_mapping, unmatched_triangles
 from .errors import DtviewerError
@@ -189,13 +189,6 @@ def _read_rig_npz(p: Path) -> tuple[np.ndarray, np.ndarray, list[str]]:
     return neutral, basis, names
 
 
-def _same_path(a, b) -> bool:
-    try:
-        return b is not None and os.path.samefile(a, b)
-    except OSError:
-        return False
-
-
 def load_target_basis(path_or_dir: str | os.PathLike, target: Mesh, role: str = "target") -> TargetBasis:
     """Load a rig for ``target``: an ``.npz`` or a folder of blendshape meshes.
 
@@ -238,7 +231,7 @@ def load_target_basis(path_or_dir: str | os.PathLike, target: Mesh, role: str = 
             _check_neutral(neutral, target, str(neutral_files[0]), role)
         # the reference's own file in the folder, and a shape equal to the neutral, move nothing:
         # no blendshapes (a zero one makes the solve singular); left out, with a warning
-        own = [q for q in shape_files if _same_path(q, target.path)]
+        own = [q for q in shape_files if _same_file(q, target.path)]
         shape_files = [q for q in shape_files if q not in own]
         shapes = load_poses(shape_files, target) if shape_files else None   # names a file whose topology differs
         basis = shapes.vertices - neutral[None] if shapes is not None else np.zeros((0, n, 3))
