@@ -344,18 +344,17 @@ def _ply_header(fh, size: int, path) -> tuple[int | None, int | None]:
     return counts.get(b"vertex"), counts.get(b"face")
 
 
-def _declared_counts(path: Path, data: bytes | None = None) -> tuple[int | None, int | None]:
-    """(vertex records, face records) as the file states them: OBJ ``v``/``f`` lines, or the
-    OFF/PLY header.  ``None`` where the format does not say (STL, glTF) or the file is odd.
-    Raises :class:`MeshError` for a 0-based OBJ and for a header declaring more than the file holds."""
+def _declared_counts(path: Path, data: bytes) -> tuple[int | None, int | None]:
+    """(vertex records, face records) as the file's bytes ``data`` state them: the OFF/PLY header
+    (an OBJ's lines are counted by :func:`scan_obj`).  ``None`` where the format does not say (STL,
+    glTF) or the file is odd.  Raises :class:`MeshError` for a header declaring more than the file
+    holds."""
     import io
 
     suffix = path.suffix.lower()
     try:
-        size = path.stat().st_size if data is None else len(data)
-        with (open(path, "rb") if data is None else io.BytesIO(data)) as fh:
-            if suffix == ".obj":
-                return scan_obj(clean_obj(fh.read()), path)
+        size = len(data)
+        with io.BytesIO(data) as fh:
             if suffix == ".ply":
                 return _ply_header(fh, size, path)
             if suffix == ".off":
@@ -372,7 +371,7 @@ def _declared_counts(path: Path, data: bytes | None = None) -> tuple[int | None,
                         return nv, nf
     except MeshError:
         raise
-    except (OSError, ValueError, IndexError):
+    except (ValueError, IndexError):
         pass
     return None, None
 
@@ -492,15 +491,14 @@ def _gltf_matrix(node: dict) -> np.ndarray:
     return M
 
 
-def _read_gltf(path: Path, data: bytes | None = None) -> tuple[tuple[np.ndarray, np.ndarray, list[str], list[str]] | None,
-                                     tuple[bytes, dict[str, bytes]]]:
-    """``(what :func:`_read_gltf_document` read, or None, what was read from disk)``: None (trimesh
-    reads it, or says what is wrong) for a document whose JSON is not shaped as glTF says (a number
-    where an object belongs, a missing key...) or that this reader leaves to trimesh.  What was read
-    is ``(the file's bytes, its buffers' files' bytes by uri)``, all trimesh is given: it opens no
-    file itself (a path checked here could be another file, or a pipe, by the time it opened it)."""
-    if data is None:
-        data = _read_regular(path, f"{path}: is not a regular file (a device or a pipe?); give a mesh file.")
+def _read_gltf(path: Path, data: bytes) -> tuple[tuple[np.ndarray, np.ndarray, list[str], list[str]] | None,
+                                                 tuple[bytes, dict[str, bytes]]]:
+    """``(what :func:`_read_gltf_document` read of the file's bytes ``data``, or None, what was read
+    from disk)``: None (trimesh reads it, or says what is wrong) for a document whose JSON is not
+    shaped as glTF says (a number where an object belongs, a missing key...) or that this reader
+    leaves to trimesh.  What was read is ``(the file's bytes, its buffers' files' bytes by uri)``,
+    all trimesh is given: it opens no file itself (a path checked here could be another file, or a
+    pipe, by the time it opened it)."""
     files: dict[str, bytes] = {}
     try:
         return _read_gltf_document(path, data, files), (data, files)
