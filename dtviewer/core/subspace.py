@@ -235,20 +235,19 @@ def load_target_basis(path_or_dir: str | os.PathLike, target: Mesh, role: str = 
         shape_files = [q for q in shape_files if q not in own]
         shapes = load_poses(shape_files, target) if shape_files else None   # names a file whose topology differs
         basis = shapes.vertices - neutral[None] if shapes is not None else np.zeros((0, n, 3))
-        zero = [k for k in range(len(basis)) if not basis[k].any()]
-        left = own + [shape_files[k] for k in zero]
+        moves = basis.any(axis=(1, 2))       # a shape equal to the neutral moves nothing
+        left = own + [q for q, m in zip(shape_files, moves) if not m]
         if left:
             label = neutral_files[0].name if neutral_files else \
                 f"the {role} reference {target.path.name if target.path is not None else target.name}"
             names, are = ", ".join(q.name for q in left), "is" if len(left) == 1 else "are"
-            if len(left) == len(own) + len(basis):
+            if not moves.any():
                 raise SubspaceError(f"{p}: holds no blendshapes: {names} {are} the neutral ({label}) itself; put "
                                     f"the {role}'s blendshapes there (one mesh per shape).")
             warnings.warn(f"{p}: {names} {are} the neutral ({label}) itself, not a blendshape (a shape that moves "
                           f"nothing); {'it was' if len(left) == 1 else 'they were'} left out of the rig",
                           MeshWarning, stacklevel=2)
-            keep = [k for k in range(len(basis)) if k not in zero]
-            basis, shape_files = basis[keep], [shape_files[k] for k in keep]
+            basis, shape_files = basis[moves], [q for q, m in zip(shape_files, moves) if m]
         rig = TargetBasis(neutral, basis, [q.stem for q in shape_files], p)
     elif p.suffix.lower() == ".npz":
         if not p.exists():
