@@ -1231,16 +1231,13 @@ def _ply_lists(units: np.ndarray, body: bytes, pos: int, count: int, props: list
             for (name, _, _), n, v in zip(lists, first, values):
                 if name in want:
                     out[name] = (np.full(count, n, np.int64), whole(v if binary else v.reshape(-1), "index"))
-            if scalars:                        # each scalar's units in the record: the same in all
-                ends = list(np.cumsum([g + 1 + n if not binary else g + size(c) + n * size(t)
-                                       for g, n, (_, c, t) in zip(gaps, first, lists)]))
-                for name, (after, offset, itype) in scalars.items():
-                    at = (0 if after < 0 else int(ends[after])) + offset
-                    if binary:
-                        k = [i for i, p_ in enumerate(props) if p_[0] == name][0]
-                        out[name] = rows[f"f{k}"]
-                    else:
-                        out[name] = rows[:, at]
+            if binary:                         # each scalar: its field of the records
+                field = {p_[0]: f"f{i}" for i, p_ in reversed(list(enumerate(props))) if p_[1] is None}
+                out.update({name: rows[field[name]] for name in scalars})
+            elif scalars:                      # each scalar's column: the same in every record
+                ends = np.cumsum([g + 1 + n for g, n in zip(gaps, first)])
+                for name, (after, offset, _) in scalars.items():
+                    out[name] = rows[:, (0 if after < 0 else int(ends[after])) + offset]
             return out, pos + count * rec
     # records of different lengths: each record's start from the previous one's list lengths
     sizes = [(size(ctype), size(itype)) for _, ctype, itype in lists]
