@@ -658,9 +658,10 @@ class StagedOutput:
 
     def _previous_files(self, old: Path, files: list[str]) -> list[str]:
         """The files the folder's current manifest lists (the export being replaced: ``force``)
-        that the new export does not write.  They are left in place (one may be an input of this
-        run: a correspondence from the earlier export) but would pass for part of the new export (a
-        pose of an earlier, longer run among the new frames), so the commit warns about them."""
+        that the new export does not write.  They would pass for part of the new export (a pose of
+        an earlier, longer run among the new frames): the commit warns about them and leaves them
+        (``replaced="keep"``: one may be an input of this run, a correspondence from the earlier
+        export), or removes them (``replaced="remove"``)."""
         try:
             listed = json.loads(old.read_text(encoding="utf-8")).get("files", [])
         except (OSError, ValueError, AttributeError):
