@@ -784,10 +784,12 @@ def _trimesh_read(path: Path, suffix: str, gltf: tuple[bytes, dict[str, bytes]] 
                   data: bytes | None = None) -> tuple[np.ndarray, np.ndarray]:
     """``(vertices, faces)`` as trimesh reads the file; :class:`MeshError` naming the file when it
     cannot.  ``gltf``: a glTF's bytes and its buffers' files' bytes by uri (:func:`_read_gltf`),
-    which trimesh reads from memory, opening no file; ``data``: the file's bytes, likewise.  trimesh's log records (a traceback for what
+    which trimesh reads from memory, opening no file; ``data``: the file's bytes, likewise (read
+    from ``path`` when None).  trimesh's log records (a traceback for what
     it tried first, "failed to extract face_normals" of a valid STL) are not printed: a logger of
     its own without a handler went to Python's last-resort handler, stderr; an application that
     configures logging still gets them."""
+    import io
     import logging
 
     import trimesh
@@ -798,24 +800,15 @@ def _trimesh_read(path: Path, suffix: str, gltf: tuple[bytes, dict[str, bytes]] 
     try:
         with ignored_warnings():     # not catch_warnings: it would silence every thread (a Dask worker's)
             if gltf is not None:
-                import io
-
                 from trimesh.resolvers import ZipResolver
 
-                loaded = trimesh.load(io.BytesIO(gltf[0]), file_type=suffix[1:], resolver=ZipResolver(gltf[1]),
-                                      process=False, maintain_order=True)
-            elif suffix == ".off" and b"#" in (off_text := path.read_bytes() if data is None else data):
-                import io
-
-                # OFF comments run from '#' to the end of the line, also after a record
-                loaded = trimesh.load(io.BytesIO(_OBJ_COMMENT.sub(b"", off_text)), file_type="off",
-                                      process=False, maintain_order=True)
-            elif data is not None:
-                import io
-
-                loaded = trimesh.load(io.BytesIO(data), file_type=suffix[1:], process=False, maintain_order=True)
+                data, resolver = gltf[0], ZipResolver(gltf[1])
             else:
-                loaded = trimesh.load(str(path), process=False, maintain_order=True)
+                data, resolver = path.read_bytes() if data is None else data, None
+                if suffix == ".off" and b"#" in data:   # OFF comments run from '#' to the end of the
+                    data = _OBJ_COMMENT.sub(b"", data)  # line, also after a record
+            loaded = trimesh.load(io.BytesIO(data), file_type=suffix[1:], resolver=resolver, process=False,
+                                  maintain_order=True)
     except IndexError as exc:
         raise MeshError(f"{path}: a face uses a vertex index beyond the vertex list ({exc}); the file "
                         "is truncated or its indices are off.") from None
