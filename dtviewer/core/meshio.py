@@ -1077,7 +1077,6 @@ def _read_ply_polygons(path: Path, data: bytes | None = None):
         return None
     try:
         body = data[body_start:]
-        binary_body = order is not None
         # the units the records are counted in: the body's bytes, or the ascii body's numbers
         units = np.frombuffer(body, np.uint8) if order is not None else np.fromstring(body, np.float64, sep=" ")
         pos = 0
@@ -1118,7 +1117,7 @@ def _read_ply_polygons(path: Path, data: bytes | None = None):
                 types = {p[0]: p[2] for p in props if p[1] is None}
                 V = np.empty((count, 3))
                 for j, c in enumerate((b"x", b"y", b"z")):
-                    V[:, j] = lists[c] if binary_body else lists[c].astype(types[c])
+                    V[:, j] = lists[c] if order is not None else lists[c].astype(types[c])
             if name == b"face":
                 key = next((k for k in _PLY_CORNERS if k in lists), None)
                 if key is None:
@@ -1186,7 +1185,7 @@ def _ply_lists(units: np.ndarray, body: bytes, pos: int, count: int, props: list
     tail = fixed
     out: dict = {}
     if count == 0:
-        empty = {n: np.zeros(0, (order or "=") + t if binary else np.float64) for n, (_, _, t) in scalars.items()}
+        empty = {n: np.zeros(0, order + t if binary else np.float64) for n, (_, _, t) in scalars.items()}
         return {**{n: (np.zeros(0, np.int64), np.zeros(0, np.int64)) for n, _, _ in lists if n in want},
                 **empty}, pos
     # the first record's list lengths
