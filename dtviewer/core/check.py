@@ -703,15 +703,6 @@ class TriangleDeformation:
             rot[out] = stretch[out] = np.nan
         return rot, stretch
 
-    def change(self, pose: np.ndarray) -> float:
-        """Area-weighted mean deformation of ``pose`` (rotation in radians plus log-stretch)."""
-        if not len(self.faces):
-            return 0.0
-        rot, stretch = self(pose)
-        x = np.radians(rot) + stretch
-        ok = np.isfinite(x)
-        return float(np.average(x[ok], weights=self.area[ok])) if ok.any() else 0.0
-
 
 def pose_spread(reference: Mesh, poses: np.ndarray, max_triangles: int = 10000, max_frames: int = 48
                 ) -> tuple[float, float]:
