@@ -75,3 +75,18 @@ def test_a_buffer_file_shorter_than_its_byte_length_is_refused(tmp_path):
     write_gltf(tmp_path / "m.gltf", "m.bin", byte_length="many")
     with pytest.raises(MeshError, match=r"declares byteLength 'many', not a byte count"):
         load_mesh(tmp_path / "m.gltf")
+
+
+@pytest.mark.parametrize("extensions", [(), ("EXT_unknown",)], ids=["read-here", "left-to-trimesh"])
+def test_two_buffers_of_one_file_each_get_their_own_byte_length(tmp_path, extensions):
+    """Buffer 0 is the file's indices only (its byteLength), buffer 1 the whole file, the positions
+    after the indices: each buffer is as long as it declares, not as long as the first buffer read
+    from that file (which refused the positions as past the end of their buffer)."""
+    blob = write_gltf(tmp_path / "m.gltf", "m.bin", extensions=extensions)
+    (tmp_path / "m.bin").write_bytes(blob)
+    doc = json.loads((tmp_path / "m.gltf").read_text())
+    doc["buffers"] = [{"uri": "m.bin", "byteLength": F.nbytes}, {"uri": "m.bin", "byteLength": len(blob)}]
+    doc["bufferViews"][1]["buffer"] = 1
+    (tmp_path / "m.gltf").write_text(json.dumps(doc))
+    m = load_mesh(tmp_path / "m.gltf")
+    assert np.array_equal(m.vertices, V.astype(np.float64)) and m.faces.tolist() == F.tolist()

@@ -617,11 +617,15 @@ def _read_gltf_document(path: Path, data: bytes, files: dict[str, bytes]
         raise MeshError(f"{path}: its meshes are compressed ({', '.join(compressed)}), which dtviewer does "
                         "not decode; export the glTF without mesh compression.")
     # the buffers' files are checked and read here, once, for trimesh too (for what this reader
-    # leaves): a path to a device or a pipe would never end
+    # leaves): a path to a device or a pipe would never end.  Each buffer gets its own byteLength
+    # of its file (buffers may share a file); trimesh gets the longest read of each file
     checked = [_gltf_buffer_file(path, i, b) for i, b in enumerate(doc.get("buffers", []))]
+    read: dict[tuple[str, int | None], bytes] = {}        # by (uri, byteLength)
     for i, (b, file) in enumerate(zip(doc.get("buffers", []), checked)):
-        if file is not None and b["uri"] not in files:
-            files[b["uri"]] = _read_gltf_buffer(path, i, b["uri"], *file)
+        if file is not None and (b["uri"], file[1]) not in read:
+            got = read[b["uri"], file[1]] = _read_gltf_buffer(path, i, b["uri"], *file)
+            if b["uri"] not in files or len(got) > len(files[b["uri"]]):
+                files[b["uri"]] = got
     if set(doc.get("extensionsRequired", [])) - {"KHR_mesh_quantization"}:
         return None
     buffers: list[bytes | None] = []
@@ -632,7 +636,7 @@ def _read_gltf_document(path: Path, data: bytes, files: dict[str, bytes]
         elif file is None:
             buffers.append(base64.b64decode(uri.split(",", 1)[1]))
         else:
-            buffers.append(files[uri])
+            buffers.append(read[uri, file[1]])
     views, accessors = doc.get("bufferViews", []), doc.get("accessors", [])
 
     def damaged(index: int, what: str) -> MeshError:
