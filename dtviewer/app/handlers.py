@@ -68,8 +68,9 @@ class Handlers:
         dock = self.docks["Rig"]
         if not dock.isVisible():
             dock.setVisible(True)
-            self.resizeDocks([self.docks["Timeline"], dock], [70, max(280, self.height() * 2 // 5)],
-                             Qt.Orientation.Vertical)
+            if not self.tab_when_too_tall(dock, self.docks["Timeline"]):     # a short (HiDPI) screen: a tab
+                self.resizeDocks([self.docks["Timeline"], dock], [70, max(280, self.height() * 2 // 5)],
+                                 Qt.Orientation.Vertical)
 
     def load_rig(self, path) -> None:
         """The target's blendshape rig (.npz or folder): rig mode on the timeline."""

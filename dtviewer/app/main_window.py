@@ -103,7 +103,7 @@ class MainWindow(Handlers, FitsTheScreen, QtWidgets.QMainWindow):
 
         self.docks: dict[str, QtWidgets.QDockWidget] = {}
         for title, area, _ in DOCKS:
-            self.add_dock(panels[title] if title in ("Timeline", "Rig") else scrolled(panels[title]), title,
+            self.add_dock(panels[title] if title == "Timeline" else scrolled(panels[title]), title,
                           AREAS[area])
         # the Rig dock under the timeline (its curves want the width), shown once a rig is loaded
         self.splitDockWidget(self.docks["Timeline"], self.docks["Rig"], Qt.Orientation.Vertical)

@@ -1,0 +1,107 @@
+"""The 3-D views keep a usable size on small and HiDPI screens.  A 1366x768 screen at 150 % is
+911x512 logical pixels, at 200 % 683x384: the side docks kept their widths (300 and 330) and the
+views shrank to 132x319 and 64x191.  Now each view keeps at least VIEW_MIN, and a window too
+narrow for both side columns puts the side docks in one column of tabs; a roomy window (1366x768
+and 1920x1080 at 100 %) keeps its two columns."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from PySide6 import QtWidgets
+
+pytestmark = pytest.mark.gui
+
+ROOT = Path(__file__).resolve().parents[2]
+
+PROBE = r"""
+import json, sys
+from PySide6 import QtWidgets
+from dtviewer.app.main_window import MainWindow
+app = QtWidgets.QApplication([])
+win = MainWindow(state_dir=sys.argv[1])
+win.ask_on_close = False
+win.show()
+app.processEvents()
+win.open_demo(sys.argv[3])
+for _ in range(5):
+    app.processEvents()
+avail = win.screen().availableGeometry()
+bars = [b for b in win.findChildren(QtWidgets.QTabBar) if b.isVisible()]
+out = {"fits": avail.contains(win.frameGeometry()), "avail": [avail.width(), avail.height()],
+       "views": [[v.widget.width(), v.widget.height()] for v in (win.left, win.right)],
+       "groups": sorted([b.tabText(i).replace("&", "") for i in range(b.count())] for b in bars),
+       "areas": {t: int(win.dockWidgetArea(d).value) for t, d in win.docks.items() if d.isVisible()}}
+win.grab().save(sys.argv[2])
+win.shutdown()
+print("RESULT " + json.dumps(out))
+"""
+
+def probe(tmp_path, screen, scale, demo):
+    """The window on an Xvfb screen ``screen`` at ``QT_SCALE_FACTOR=scale`` with ``demo`` open."""
+    shot = tmp_path / f"window-{screen}-{scale}-{demo}.png"
+    proc = subprocess.run(["xvfb-run", "-a", "-s", f"-screen 0 {screen}x24", sys.executable, "-c", PROBE,
+                           str(tmp_path), str(shot), demo], capture_output=True, text=True, timeout=240,
+                          env={**os.environ, "DTVIEWER_STATE_DIR": str(tmp_path), "QT_SCALE_FACTOR": scale}, cwd=ROOT)
+    assert proc.returncode == 0, proc.stderr
+    return json.loads(proc.stdout.split("RESULT ", 1)[1])
+
+
+SIDE_BY_SIDE = [["Correspondence", "Neutral pose"], ["Markers", "Pins"]]
+ONE_COLUMN = [["Markers", "Pins", "Correspondence", "Neutral pose"]]
+
+
+@pytest.mark.skipif(not __import__("shutil").which("xvfb-run"), reason="needs xvfb-run")
+@pytest.mark.parametrize("screen, scale, groups", [("1366x768", "1", SIDE_BY_SIDE), ("1366x768", "1.5", ONE_COLUMN),
+                                                   ("1366x768", "2", ONE_COLUMN), ("1920x1080", "1", SIDE_BY_SIDE)])
+def test_the_views_keep_a_usable_size_at_every_scale(tmp_path, screen, scale, groups):
+    from dtviewer.app.layout import VIEW_MIN, VIEW_ROOMY
+
+    out = probe(tmp_path, screen, scale, "creature")
+    w, h = (int(x) for x in screen.split("x"))
+    assert out["avail"] == [round(w / float(scale)), round(h / float(scale))], out      # logical pixels
+    assert out["fits"], out
+    assert out["groups"] == groups, out
+    for width, height in out["views"]:
+        assert width >= VIEW_MIN[0] and height >= VIEW_MIN[1], out
+    if groups == ONE_COLUMN:
+        assert set(out["areas"].values()) == {2, 8}, out         # right and bottom: no left column
+        if scale == "1.5":                  # the one column leaves the views roomy
+            assert min(v[0] for v in out["views"]) >= VIEW_ROOMY, out
+    else:                                   # as before: a 1366x768 screen's views are 359 wide
+        assert min(v[0] for v in out["views"]) >= 359, out
+
+
+@pytest.mark.skipif(not __import__("shutil").which("xvfb-run"), reason="needs xvfb-run")
+@pytest.mark.parametrize("scale, bottom", [("1", None), ("1.5", None), ("2", ["Timeline", "Rig"])])
+def test_rig_mode_keeps_the_views_and_the_window_within_the_screen(tmp_path, scale, bottom):
+    """The face demo opens in rig mode: its Rig dock goes under the timeline, or, when the window
+    could not hold both above the views' least height (200 % scaling), becomes a tab beside it."""
+    from dtviewer.app.layout import VIEW_MIN
+
+    out = probe(tmp_path, "1366x768", scale, "face")
+    assert out["fits"], out
+    for width, height in out["views"]:
+        assert width >= VIEW_MIN[0] and height >= VIEW_MIN[1], out
+    assert (["Timeline", "Rig"] in out["groups"]) == (bottom is not None), out
+
+
+def test_the_docks_give_way_when_the_window_is_made_narrow(window, qapp):
+    from dtviewer.app.layout import VIEW_MIN
+
+    size = window.size()
+    try:
+        window.resize(700, 420)
+        for _ in range(5):
+            qapp.processEvents()
+        assert window.width() <= 700 or window.width() == window.minimumSizeHint().width()
+        for view in (window.left, window.right):
+            assert view.widget.width() >= VIEW_MIN[0] and view.widget.height() >= VIEW_MIN[1], view.widget.size()
+    finally:
+        window.resize(size)
+        QtWidgets.QApplication.processEvents()
