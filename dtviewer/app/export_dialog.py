@@ -143,9 +143,6 @@ class ExportDialog(QtWidgets.QDialog):
         self.exporter.failed.connect(self._failed)
         self.exporter.cancelled.connect(self._cancelled)
         self.exporter.busyChanged.connect(self._busy_changed)
-        # another project opened: the export of the previous session is cancelled (as by its Cancel
-        # button, so its end is said truly: nothing written, or complete when it came too late)
-        state.events.new_session.connect(lambda: self.exporter.busy and self.cancel_or_close())
         self.outputs: list[Path] | None = None
         self.warnings: list[str] = []  # the warnings of the last export (written, failed or cancelled)
         self._kept: list[str] = []     # the running export's, as they come
@@ -571,6 +568,16 @@ class ExportDialog(QtWidgets.QDialog):
     def _busy_changed(self, busy: bool) -> None:
         self.export_button.setEnabled(not busy)
         self.cancel_button.setText("Cancel" if busy else "Close")
+        # while it runs, another project opened cancels the export of the previous session (as its
+        # Cancel button does, so its end is said truly: nothing written, or complete when too late)
+        if busy:
+            self.state.events.new_session.connect(self._new_session)
+        else:
+            self.state.events.new_session.disconnect(self._new_session, missing_ok=True)
+
+    def _new_session(self) -> None:
+        if self.exporter.busy:
+            self.cancel_or_close()
 
     def wait(self, timeout_ms: int = 60000) -> None:
         """Spin the event loop until the export ends (tests, scripts)."""
