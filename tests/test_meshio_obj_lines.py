@@ -284,6 +284,15 @@ def test_a_mesh_keyword_in_upper_case_among_lower_case_ones_is_refused_naming_th
     assert "left out of the mesh" in said
 
 
+def test_an_upper_case_vertex_line_names_the_other_vertices_in_plain_words(tmp_path):
+    path = _write(tmp_path, CUBE[:3] + ["V 1 1 1"] + CUBE[3:] + ["f 1 2 3"])
+    with pytest.raises(MeshError) as err:
+        load_mesh(path)
+    assert str(err.value) == (f"{path}: line 4 ('V 1 1 1') is a 'V' line, a keyword OBJ does not have (its "
+                              "keywords are lower case, and the file's other vertices are 'v' lines): read as it "
+                              "is, this vertex would be left out of the mesh; write 'v' for 'V'.")
+
+
 @pytest.mark.parametrize("faces", [
     ["f\\", "1 2 3 4"],
     ["f 1 2 \\", "3 4", "f 5 6 7"],

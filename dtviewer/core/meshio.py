@@ -972,9 +972,9 @@ def _read_obj_lines(text: bytes, path) -> tuple[np.ndarray, np.ndarray, np.ndarr
     if cased is not None:                   # 'F' next to 'f' lines: the reader would leave it out
         no, line = cased
         key = line.split()[0].decode("utf-8", "replace")
-        what = "vertex" if key.lower() == "v" else "face"
+        what, others = ("vertex", "vertices") if key.lower() == "v" else ("face", "faces")
         raise refuse(no, line, f"is a {key!r} line, a keyword OBJ does not have (its keywords are lower "
-                     f"case, and the file's other {what}s are {key.lower()!r} lines): read as it is, "
+                     f"case, and the file's other {others} are {key.lower()!r} lines): read as it is, "
                      f"this {what} would be left out of the mesh", f"write {key.lower()!r} for {key!r}")
     V = np.array(vertices, np.float64)
     try:
