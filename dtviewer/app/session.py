@@ -241,13 +241,6 @@ def _counts(record: dict) -> str:
     return f"{n} marker{'s' if n != 1 else ''}" + (f" and {p} pin{'s' if p != 1 else ''}" if p else "")
 
 
-def recovery_plan(record: dict | None, state: AppState, user_session: bool) -> RecoveryPlan | None:
-    """What ``record`` can restore into ``state`` (:func:`recovery_plan_iter` run to its end)."""
-    from dtviewer.core.progress import run
-
-    return run(recovery_plan_iter(record, state.source, state.target, user_session))
-
-
 def recovery_plan_iter(record: dict | None, source, target, user_session: bool) -> Work[RecoveryPlan | None]:
     """What ``record`` can restore into a window holding the meshes ``source`` and ``target``
     (None: none), as long work for a worker: it hashes the loaded meshes and reads and hashes the
