@@ -20,7 +20,7 @@ stale-request dropping as the free transfer).
 from __future__ import annotations
 
 import warnings
-from dataclasses import fields
+from dataclasses import asdict
 from pathlib import Path
 
 import numpy as np
@@ -220,7 +220,7 @@ class RigPanel(ReportsFailures, QtWidgets.QWidget):
         # build and into the rig's origin, and is part of the build's inputs: a change during the
         # build stops it, one after makes the rig out of date (state.rig_build_stale)
         settings = st.transfer_settings
-        kwargs = {f.name: getattr(settings, f.name) for f in fields(settings)}
+        kwargs = asdict(settings)
         self._build_origin = {"built_from": str(Path(source_rig_path)), **settings.non_defaults()}
         self._build_inputs = st.rig_build_inputs()
         self.bar.setRange(0, srig.K)
