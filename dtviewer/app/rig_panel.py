@@ -19,7 +19,6 @@ stale-request dropping as the free transfer).
 
 from __future__ import annotations
 
-import warnings
 from dataclasses import asdict
 from pathlib import Path
 
@@ -173,12 +172,12 @@ class RigPanel(ReportsFailures, QtWidgets.QWidget):
     def load_rig(self, path) -> None:
         """Load the target's rig from an ``.npz`` or a folder (the CLI's reader and messages)."""
         from dtviewer.core.subspace import load_target_basis
+        from dtviewer.core.thread_warnings import recorded_warnings
 
         st = self.state
         if st.target is None:
             raise DtviewerError(f"{path}: load the target before its rig.")
-        with warnings.catch_warnings(record=True) as caught:   # e.g. the target's own file left out
-            warnings.simplefilter("always")
+        with recorded_warnings() as caught:   # e.g. the target's own file left out
             rig = load_target_basis(path, st.target)
         st.set_rig(rig, {"path": str(Path(path))})
         notes = "; ".join(str(w.message) for w in caught)
