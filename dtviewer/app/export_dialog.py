@@ -34,7 +34,12 @@ In rig mode (a rig loaded, "Rig mode" ticked) the export writes what ``dtviewer 
 GLB (morph targets = blendshapes, animation = weights), ``fit-error.csv`` when the timeline has
 the fit error of every exported frame, and the manifest; the weights are solved as the command line
 solves them (:meth:`~dtviewer.core.subspace.SubspaceTransfer.sequence`), so ``weights.csv`` is
-byte-identical to the command line's for the same inputs.  On big meshes (the same threshold) the
+byte-identical to the command line's for the same inputs.  A rig built here with other transfer
+settings than the current ones (out of date, :meth:`~dtviewer.app.state.AppState.rig_build_stale`)
+is not exported silently: the click on Export asks, naming what is out of date, and offers Build
+again (the Rig dock's build with the current settings; nothing written), Export free vertices (rig
+mode unticked) or Cancel; so the manifest's settings (``unmatched_weight``, ``keep_cuts``) are those
+the rig was built with, as the command line's.  On big meshes (the same threshold) the
 rig export runs in a child process too, in the same steps
 (:func:`~dtviewer.core.export_process.export_in_child` with ``rig_job``): the subspace
 precompute is one call with no step between (tens of seconds on a million triangles) that a cancel
@@ -128,6 +133,7 @@ class ExportDialog(QtWidgets.QDialog):
 
     status_message = QtCore.Signal(str, object)     # the line, the export's warnings (a list)
     failed = QtCore.Signal(str, object)
+    build_rig_again = QtCore.Signal(str)            # the source rig to build the out-of-date rig again from
 
     def __init__(self, state, playback=None, fps: float = 24.0, parent=None) -> None:
         super().__init__(parent)
@@ -294,6 +300,8 @@ class ExportDialog(QtWidgets.QDialog):
         if self.exporter.busy:
             return False
         outdir, indices, names, fmt = self.plan()
+        if self.rig_export and not self._rig_current():
+            return False
         force = False
         existing = self.existing()
         if existing:
@@ -410,6 +418,39 @@ class ExportDialog(QtWidgets.QDialog):
         """Whether this export writes the rig-mode outputs."""
         return self.state.rig is not None and self.rig_mode.isChecked()
 
+    def _rig_current(self) -> bool:
+        """Before a rig-mode export: a rig out of date (:meth:`~dtviewer.app.state.AppState.rig_build_stale`:
+        built here with other transfer settings than the current ones) is not exported silently.  The
+        question names what is out of date and offers *Build again* (the rig built again from its source
+        rig with the current settings, in the Rig dock; nothing is written now), *Export free vertices*
+        (rig mode unticked: the free transfer, which uses the current settings) or *Cancel*.  True when
+        the export goes on (the rig is current, or rig mode was unticked)."""
+        why = self.state.rig_build_stale()
+        if not why:
+            return True
+        box = QtWidgets.QMessageBox(QtWidgets.QMessageBox.Icon.Warning, "Rig out of date",
+                                    f"The rig is out of date ({why}): its blendshapes are not what a build with the "
+                                    "current transfer settings gives, and its export would record the current "
+                                    "settings beside a rig built with others. Build it again with the current "
+                                    "settings, then export; or export the free vertices (rig mode off).",
+                                    QtWidgets.QMessageBox.StandardButton.Cancel, self)
+        again = box.addButton("Build again", QtWidgets.QMessageBox.ButtonRole.AcceptRole)
+        free = box.addButton("Export free vertices", QtWidgets.QMessageBox.ButtonRole.AcceptRole)
+        box.setDefaultButton(again)
+        box.exec()
+        clicked = box.clickedButton()
+        if clicked is free:
+            self.rig_mode.setChecked(False)
+            return True
+        if clicked is again:
+            self.status.setText(f"nothing written: the rig is being built again with the current transfer "
+                                f"settings ({why}); export once it is built")
+            self.build_rig_again.emit((self.state.rig_origin or {})["built_from"])
+        else:
+            self.status.setText(f"nothing written: the rig is out of date ({why}); build it again (Rig dock) "
+                                "or export the free vertices")
+        return False
+
     def _start_rig(self, outdir, indices, names, fmt, force, markers, corr, normals, fps) -> bool:
         from dtviewer.core.rig_export import solve_rig_export_iter
 
@@ -421,11 +462,18 @@ class ExportDialog(QtWidgets.QDialog):
             fit = (kept.value.fit[indices, 0].copy(), kept.value.fit[indices, 1].copy())
         origin = dict(st.rig_origin or {})
         weight = st.transfer_settings.unmatched_weight
+        # a rig built here is exported only with the settings it was built with (start asks first):
+        # the manifest's settings are the build's, as the command line's one weight builds and solves
+        built = st.rig_built_with()
+        if built is not None and built != st.transfer_settings:
+            raise DtviewerError(f"The rig is out of date ({st.rig_build_stale()}): build it again (Rig dock, "
+                                "Build again) or export the free vertices (untick rig mode).")
         pairs = st.correspondence.pairs
         extra = {"pins": [p.to_dict() for p in st.pins], "frame_range": [indices[0], indices[-1]],
-                 "unmatched_weight": weight, "target_unmatched": None,      # in its place: see with_unmatched
-                 "rig": origin.get("path") or origin.get("built_from"), "rig_built": "built_from" in origin,
-                 "keep_cuts": bool(origin.get("keep_cuts", False)),     # how the rig was built, as the CLI writes
+                 "unmatched_weight": weight if built is None else built.unmatched_weight,
+                 "target_unmatched": None,      # in its place: see with_unmatched
+                 "rig": origin.get("path") or origin.get("built_from"), "rig_built": built is not None,
+                 "keep_cuts": built is not None and built.keep_cuts,     # how the rig was built, as the CLI writes
                  "objective": settings.objective, "bounded": settings.bounded, "tikhonov": settings.tikhonov}
         manifest = dict(source=st.source.path or st.source.name, target=st.target.path or st.target.name,
                         correspondence=st.correspondence_path, anchor="centroid",

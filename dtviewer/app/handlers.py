@@ -85,6 +85,13 @@ class Handlers:
         self.show_rig_dock()
         self.rig_panel.load_dialog()
 
+    def _build_rig_again(self, source_rig_path) -> None:
+        """The export dialog's Build again (its rig out of date): the Rig dock's build, errors reported."""
+        try:
+            self.build_rig(source_rig_path)
+        except Exception as exc:  # noqa: BLE001 - reported by the window
+            self.report("Build rig", exc)
+
     def build_rig_dialog(self) -> None:
         self.show_rig_dock()
         self.rig_panel.build_dialog()
@@ -253,6 +260,7 @@ class Handlers:
         dialog = ExportDialog(self.state, self.playback, self.timeline.fps.value(), self)
         dialog.failed.connect(self.report)
         dialog.status_message.connect(self.show_status)
+        dialog.build_rig_again.connect(self._build_rig_again)
         dialog.setAttribute(Qt.WidgetAttribute.WA_DeleteOnClose, False)
         self._export_dialog = dialog
         dialog.show()
