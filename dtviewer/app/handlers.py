@@ -132,20 +132,9 @@ class Handlers:
             self._maybe_build_demo_rig()
 
     def _maybe_build_demo_rig(self) -> None:
-        """The face demo's rig mode: once the correspondence is current, build the target's rig from
-        the demo's source rig.  A build stopped as stale (the inputs changed while it ran) is started
-        again when the correspondence is current again; it ends once a rig is there (built or
-        loaded), the build is cancelled or fails, or the source is not the demo's any more."""
-        st, panel = self.state, self.rig_panel
-        if panel.demo_rig is None:
-            return
-        if st.rig is not None or st.source is not panel.demo_source:
-            panel.demo_rig = None            # the user's rig, or a source the demo's rig does not fit
-            return
-        if st.correspondence is None or panel.building:
-            return
-        if not self.guard("Build rig", self.build_rig, panel.demo_rig):
-            panel.demo_rig = None
+        """The face demo's rig build (:meth:`RigPanel.build_demo_rig`), in the Rig dock once started."""
+        if self.rig_panel.build_demo_rig():
+            self.show_rig_dock()
 
     def load_any(self, paths, side: str | None = None) -> None:
         """Load dropped files by kind: project, markers, correspondence, rig, poses or meshes."""

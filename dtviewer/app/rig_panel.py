@@ -252,7 +252,8 @@ class RigPanel(ReportsFailures, QtWidgets.QWidget):
         if why:
             self.builder.drop()
             self._build_origin = None
-            if self._restart_demo():         # the demo's build, started again at once for the new inputs
+            self._building = False
+            if self.build_demo_rig():        # the demo's build, started again at once for the new inputs
                 return
             # the demo's automatic build starts again once the inputs settle (a rig loaded meanwhile
             # has ended it: _rig_changed ran first)
@@ -262,15 +263,23 @@ class RigPanel(ReportsFailures, QtWidgets.QWidget):
             self._build_ended(message)
             self.info.setText(message)          # stays in the dock (a load's message follows in the status bar)
 
-    def _restart_demo(self) -> bool:
-        """The demo's automatic build, stopped by new inputs that are ready (a current correspondence,
-        e.g. after a new unmatched weight): started again with them; False when it is not."""
+    def build_demo_rig(self) -> bool:
+        """The face demo's rig mode: once the correspondence is current, build the target's rig from
+        the demo's source rig (:attr:`demo_rig`).  A build stopped as stale (the inputs changed while
+        it ran) is started again when the correspondence is current again, at once when it still is
+        (e.g. after a new unmatched weight); it ends once a rig is there (built or loaded), the
+        build is cancelled or fails, or the source is not the demo's any more.  True when a build
+        started."""
         st = self.state
-        if self.demo_rig is None or st.correspondence is None or st.rig is not None \
-                or st.source is not self.demo_source:
+        if self.demo_rig is None:
             return False
-        self._building = False
-        self._guard("Build rig", self.build_rig, self.demo_rig)
+        if st.rig is not None or st.source is not self.demo_source:
+            self.demo_rig = None             # the user's rig, or a source the demo's rig does not fit
+            return False
+        if st.correspondence is None or self.building:
+            return False
+        if not self._guard("Build rig", self.build_rig, self.demo_rig):
+            self.demo_rig = None
         return self._building
 
     def _end_demo(self) -> str:
