@@ -194,7 +194,12 @@ class Handlers:
     def save_project_action(self) -> bool:
         if self.state.project_path is None:
             return self.save_project_dialog()
-        self.save_project(self.state.project_path)
+        # a project opened under a name without .dtvproj (File > Recent and a drop refuse it) is saved
+        # under the name with it, as Save As names it, an existing file of that name replaced only if asked
+        path = files.saved_name("save_project", str(self.state.project_path))
+        if path != str(self.state.project_path) and Path(path).exists() and not files.replace_ok(self, path):
+            return False
+        self.save_project(Path(path))
         return True
 
     def save_project_dialog(self) -> bool:
