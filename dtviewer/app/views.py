@@ -129,7 +129,7 @@ class MeshView(QtWidgets.QWidget):
         self.overlay: pv.PolyData | None = None
         self.overlay_actor = None
         self._points = None              # displayed vertex coordinates (n, 3)
-        self._used_for = (None, None)    # (mesh, the vertices its faces use), see _on_surface
+        self._used = None                # the vertices the mesh's faces use (_on_surface), or None
         self._locator = None
         self._picker = vtkCellPicker()
         self._picker.SetTolerance(0.0005)
@@ -200,6 +200,7 @@ class MeshView(QtWidgets.QWidget):
         self.actor = self.overlay_actor = None
         self.overlay = None
         self._locator = None
+        self._used = None
         self._drop_proxy()
         self._marker_key = self._marker_state = None
         self._marker_vertices = self._label_vertices = np.zeros(0, np.int64)
@@ -921,12 +922,11 @@ class MeshView(QtWidgets.QWidget):
         return v if v >= 0 else self.pick_vertex(x, y)
 
     def _on_surface(self) -> np.ndarray:
-        """``(n,)``: the vertices a face uses (cached per mesh)."""
-        if self._used_for[0] is not self.mesh:
-            used = np.zeros(self.mesh.n_vertices, bool)
-            used[np.asarray(self.mesh.faces).ravel()] = True
-            self._used_for = (self.mesh, used)
-        return self._used_for[1]
+        """``(n,)``: the vertices a face uses (worked out once per mesh: set_mesh forgets it)."""
+        if self._used is None:
+            self._used = np.zeros(self.mesh.n_vertices, bool)
+            self._used[np.asarray(self.mesh.faces).ravel()] = True
+        return self._used
 
     # -- mouse ------------------------------------------------------------------
     @property
