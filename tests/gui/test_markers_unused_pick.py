@@ -7,19 +7,14 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from PySide6 import QtWidgets
 from PySide6.QtCore import Qt
 
 from dtviewer.core.markers import MarkerError, Markers, save_markers
 from dtviewer.core.meshio import Mesh
 from meshes import sym_grid
+from test_editing import load, settle
 
 pytestmark = pytest.mark.gui
-
-
-def settle():
-    for _ in range(3):
-        QtWidgets.QApplication.processEvents()
 
 
 def plane_with_stray():
@@ -35,19 +30,6 @@ def plane_with_stray():
     centre = int(np.flatnonzero(np.all(back == 0.0, axis=1))[0])
     V = np.vstack([back, [[0.03, 0.03, 0.5]]])
     return Mesh(V, F, name="plane"), centre, len(back)
-
-
-def load(window, source, target):
-    st = window.state
-    st.clear()
-    window.errors.clear()
-    st.set_mesh("source", source)
-    st.set_mesh("target", target)
-    st.undo_stack.clear()
-    st.mark_clean()
-    for view in window.views.values():
-        view.plotter.view_xy()
-    settle()
 
 
 def test_a_click_on_a_stray_vertex_picks_the_surface_vertex_nearest_it(window, qtbot):
