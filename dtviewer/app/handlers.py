@@ -494,7 +494,7 @@ class Handlers:
         job.start(lambda: session.recovery_plan_iter(record, source, target, user))
         if not wait:
             return None
-        while job.busy or getattr(self, "_asking", False):
+        while job.busy:                  # the question is asked inside (when the plan is delivered)
             job.wait()
         return bool(self._recovered)
 
@@ -508,11 +508,7 @@ class Handlers:
         if self.state.source is not source or self.state.target is not target or self.user_session != user:
             self.offer_recovery(wait=False, record=self._recovery_record)  # other meshes loaded meanwhile: for them
             return
-        self._asking = True
-        try:
-            self._recovered = self._ask_recovery(plan)
-        finally:
-            self._asking = False
+        self._recovered = self._ask_recovery(plan)
 
     def _ask_recovery(self, plan) -> bool:
         """Say what ``plan`` can restore and ask (GUI thread); True when restored."""
