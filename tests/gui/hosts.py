@@ -37,3 +37,39 @@ def open_solved_demo(window, demo, precompute=True):
     window.playback.precompute = precompute
     window.state.set_correspondence(corr)
     QtWidgets.QApplication.processEvents()
+
+
+def demo_from_files(window, demo, folder, correspondence: bool = True):
+    """The creature demo's meshes written to ``folder`` (``src.obj``, ``tgt.obj``) and loaded from
+    there, with its markers and, unless ``correspondence`` is False, its correspondence: a session
+    a project can store.  Returns the window's state."""
+    from dtviewer.core.meshio import write_obj
+
+    scene, corr = demo
+    write_obj(folder / "src.obj", scene.source.vertices, scene.source.faces)
+    write_obj(folder / "tgt.obj", scene.target.vertices, scene.target.faces)
+    st = window.state
+    st.clear()
+    window.load_source(folder / "src.obj")
+    window.load_target(folder / "tgt.obj")
+    st.set_markers(scene.markers)
+    if correspondence:
+        st.set_correspondence(corr)
+    return st
+
+
+def press(window, shortcut: str) -> None:
+    """A real key press of ``shortcut`` (e.g. Ctrl+S) on the main window, made the active window first."""
+    from PySide6 import QtGui
+    from PySide6.QtTest import QTest
+
+    window.activateWindow()
+    window.raise_()
+    for _ in range(200):
+        if QtWidgets.QApplication.activeWindow() is window:
+            break
+        QTest.qWait(10)
+    assert QtWidgets.QApplication.activeWindow() is window
+    combo = QtGui.QKeySequence(shortcut)[0]
+    QTest.keyClick(window, combo.key(), combo.keyboardModifiers())
+    QtWidgets.QApplication.processEvents()

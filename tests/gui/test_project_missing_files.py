@@ -9,6 +9,8 @@ import numpy as np
 import pytest
 from PySide6 import QtCore, QtWidgets
 
+from hosts import demo_from_files
+
 pytestmark = pytest.mark.gui
 
 
@@ -30,18 +32,9 @@ def answer_boxes(seen: list):
 def saved_project(window, demo, tmp_path, rig: bool):
     """The creature demo's meshes from files, its markers and correspondence (and a rig of two
     bumps on the camel), saved as a project: the correspondence and the rig beside it."""
-    from dtviewer.core.meshio import write_obj
     from dtviewer.core.subspace import TargetBasis
 
-    scene, corr = demo
-    write_obj(tmp_path / "src.obj", scene.source.vertices, scene.source.faces)
-    write_obj(tmp_path / "tgt.obj", scene.target.vertices, scene.target.faces)
-    st = window.state
-    st.clear()
-    window.load_source(tmp_path / "src.obj")
-    window.load_target(tmp_path / "tgt.obj")
-    st.set_markers(scene.markers)
-    st.set_correspondence(corr)
+    st = demo_from_files(window, demo, tmp_path)
     if rig:
         basis = np.zeros((2,) + st.target.vertices.shape)
         basis[0, :, 1] = 0.01

@@ -11,6 +11,8 @@ from PySide6 import QtCore, QtGui, QtWidgets
 from PySide6.QtCore import Qt
 from PySide6.QtTest import QTest
 
+from hosts import demo_from_files
+
 pytestmark = pytest.mark.gui
 
 
@@ -24,17 +26,7 @@ def bumps(target, k: int, scale: float):
 
 
 def test_saving_after_an_undo_to_an_earlier_built_rig_saves_that_rig(window, qtbot, demo, tmp_path, dialogs):
-    from dtviewer.core.meshio import write_obj
-
-    scene, corr = demo
-    write_obj(tmp_path / "src.obj", scene.source.vertices, scene.source.faces)
-    write_obj(tmp_path / "tgt.obj", scene.target.vertices, scene.target.faces)
-    st = window.state
-    st.clear()
-    window.load_source(tmp_path / "src.obj")
-    window.load_target(tmp_path / "tgt.obj")
-    st.set_markers(scene.markers)
-    st.set_correspondence(corr)
+    st = demo_from_files(window, demo, tmp_path)
     first, second = bumps(st.target, 2, 0.01), bumps(st.target, 3, 0.02)
     project = tmp_path / "p.dtvproj"
     st.set_rig(first, {"built_from": str(tmp_path / "a-source-rig.npz")})       # as a build ends

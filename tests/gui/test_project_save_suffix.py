@@ -9,24 +9,11 @@ import json
 import shutil
 
 import pytest
-from PySide6 import QtGui, QtWidgets
-from PySide6.QtTest import QTest
+from PySide6 import QtWidgets
+
+from hosts import press
 
 pytestmark = pytest.mark.gui
-
-
-def press(window, shortcut: str) -> None:
-    """A real key press of ``shortcut`` on the main window, made the active window first."""
-    window.activateWindow()
-    window.raise_()
-    for _ in range(200):
-        if QtWidgets.QApplication.activeWindow() is window:
-            break
-        QTest.qWait(10)
-    assert QtWidgets.QApplication.activeWindow() is window
-    combo = QtGui.QKeySequence(shortcut)[0]
-    QTest.keyClick(window, combo.key(), combo.keyboardModifiers())
-    QtWidgets.QApplication.processEvents()
 
 
 def opened_v2(window, demo, tmp_path):

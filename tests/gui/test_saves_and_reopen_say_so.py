@@ -8,6 +8,8 @@ from __future__ import annotations
 import pytest
 from PySide6 import QtCore, QtWidgets
 
+from hosts import demo_from_files
+
 pytestmark = pytest.mark.gui
 
 
@@ -34,15 +36,8 @@ def test_a_project_whose_mesh_changed_says_in_a_dialog_that_its_correspondence_w
         window, qtbot, dialogs, demo, tmp_path):
     from dtviewer.core.meshio import load_mesh, write_obj
 
-    scene, corr = demo
-    write_obj(tmp_path / "src.obj", scene.source.vertices, scene.source.faces)
-    write_obj(tmp_path / "tgt.obj", scene.target.vertices, scene.target.faces)
-    st = window.state
-    st.clear()
-    window.load_source(tmp_path / "src.obj")
-    window.load_target(tmp_path / "tgt.obj")
-    st.set_markers(scene.markers)
-    st.set_correspondence(corr)
+    scene = demo[0]
+    st = demo_from_files(window, demo, tmp_path)
     assert st.status("correspondence") == "current"
     window.save_project(tmp_path / "p.dtvproj")
     moved = load_mesh(tmp_path / "tgt.obj").vertices.copy()
