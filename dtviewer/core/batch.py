@@ -657,8 +657,6 @@ def map_sha256(path: str | os.PathLike) -> str:
 
 def pair_inputs(task: PairTask) -> tuple[dict, list]:
     """``(hashes by role, [(pose file, sha256)])`` of the files a pair reads."""
-    from .meshio import expand_pose_paths
-
     hashes = {"target": file_sha256(task.target), "source": file_sha256(task.source)}
     if task.computed_from is not None:
         hashes["markers"] = file_sha256(task.computed_from)       # the map follows from markers + meshes
@@ -666,8 +664,23 @@ def pair_inputs(task: PairTask) -> tuple[dict, list]:
         hashes["correspondence"] = file_sha256(task.correspondence)
     if task.target_basis is not None:
         hashes["target_basis"] = file_sha256(task.target_basis)
-    poses = [(str(p), file_sha256(p)) for p in expand_pose_paths(task.poses)]
+    poses = [(str(p), file_sha256(p)) for p in pose_files(task)]
     return hashes, poses
+
+
+def pose_files(task: PairTask) -> list[Path]:
+    """The pose files a pair transfers: its specs' files (:func:`~dtviewer.core.meshio.expand_pose_paths`)
+    without the source's and the character's target's own files that a folder or a glob matches,
+    which :func:`~dtviewer.core.meshio.load_poses` leaves out of the frames (with a warning), so
+    that the pair's key and its manifest list exactly the poses used."""
+    from .meshio import _same_file, expand_pose_paths
+
+    out: list[Path] = []
+    for spec in task.poses:
+        expanded = Path(spec).is_dir() or any(ch in str(spec) for ch in "*?[")
+        out += [p for p in expand_pose_paths([spec])
+                if not (expanded and (_same_file(p, task.source) or _same_file(p, task.target)))]
+    return out
 
 
 #: options added after jobs were first run, with the value every run before them had: an option
@@ -762,7 +775,7 @@ def _transfer_pair(task: PairTask, out: Path, hashes: dict, poses_hashes: list, 
         require_pxr()
     t_solve = time.perf_counter()
     source, target, solver, rig, factorized = _solver(task, {**hashes, "map": map_hash})
-    poses = load_poses(task.poses, source)
+    poses = load_poses(task.poses, source, target)   # a folder's target file is no pose, as in transfer
     warning = None
     cut = solver.opening_cut(poses.vertices)
     if cut is not None and rig is None:
