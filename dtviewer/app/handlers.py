@@ -472,8 +472,10 @@ class Handlers:
         What can be restored is worked out on a worker (:func:`session.recovery_plan_iter` reads
         and hashes the autosaved session's files and the loaded meshes: seconds on million-triangle
         meshes, which froze the window at start-up); the question is asked on the GUI thread once it
-        is there, for the meshes loaded then (loaded meanwhile: worked out again).  ``wait``: spin
-        the event loop until it is answered and return whether it restored; False (the start-up)
+        is there, for the meshes loaded then (loaded meanwhile: worked out again); on Yes the
+        autosaved poses are read on a worker as well (:func:`session.recovery_poses_iter`), the
+        session restored once they are there.  ``wait``: spin the event loop until it is answered
+        and restored (or not) and return whether it restored; False (the start-up)
         returns None at once, the question following.  ``record``: the autosave to offer (worked
         out again for other meshes: the one first read, not this session's own autosave, which
         the work done meanwhile has written)."""
@@ -494,14 +496,29 @@ class Handlers:
         job.start(lambda: session.recovery_plan_iter(record, source, target, user))
         if not wait:
             return None
-        while job.busy:                  # the question is asked inside (when the plan is delivered)
-            job.wait()
+        while job.busy or self._restoring_job().busy:   # asked inside (when the plan is delivered), then
+            job.wait()                                   # the poses read on Yes
+            self._restoring_job().wait()
         return bool(self._recovered)
+
+    def _restoring_job(self):
+        """The worker reading the autosaved poses once the user has answered Yes (made once)."""
+        from .worker import LatestJob
+
+        job = getattr(self, "_recovery_poses", None)
+        if job is None:
+            job = self._recovery_poses = LatestJob("recovery-poses", self, session=self.state)
+            job.progress.connect(lambda p: self.statusBar().showMessage(p.message + " ..."))  # until it is read
+            job.finished.connect(self._recovery_read)
+            job.failed.connect(self._recovery_unread)
+            job.cancelled.connect(self._recovery_stopped)
+        return job
 
     def cancel_recovery(self) -> None:
         """The window closes: the plan being worked out is dropped (no question after it)."""
-        if getattr(self, "_recovery", None) is not None:
-            self._recovery.shutdown(10000)
+        for job in (getattr(self, "_recovery", None), getattr(self, "_recovery_poses", None)):
+            if job is not None:
+                job.shutdown(10000)
 
     def _recovery_planned(self, plan) -> None:
         source, target, user = self._recovery_for
@@ -510,8 +527,9 @@ class Handlers:
             return
         self._recovered = self._ask_recovery(plan)
 
-    def _ask_recovery(self, plan) -> bool:
-        """Say what ``plan`` can restore and ask (GUI thread); True when restored."""
+    def _ask_recovery(self, plan) -> bool | None:
+        """Say what ``plan`` can restore and ask (GUI thread); True when restored, None when it is
+        being restored (the autosaved poses read on a worker: the window stays usable meanwhile)."""
         if plan is None:
             return False
         B = QtWidgets.QMessageBox.StandardButton
@@ -529,11 +547,52 @@ class Handlers:
         if answer != B.Yes:
             self.autosave.discard(plan.record)
             return False
-        ok = bool(self.guard("Recover", lambda: self._run(session.apply_recovery, plan) or True))
+        if plan.poses_unread:          # many frames of a big mesh: seconds, read on a worker
+            self._restoring = (plan, self.state.source, self.state.target, self.state.poses)
+            self._restoring_job().start(lambda: session.recovery_poses_iter(plan))
+            return None
+        return self._restore(plan)
+
+    def _restore(self, plan, poses_unread: str | None = None) -> bool:
+        ok = bool(self.guard("Recover", lambda: self._run(session.apply_recovery, plan, poses_unread) or True))
         if ok:
             self.user_session = True
             self.autosave.adopt(plan.record, self.state)
         return ok                     # not restored: the autosave is kept for the next start
+
+    def _inputs_kept(self) -> bool:
+        """The meshes and poses are the ones the user said Yes over (not replaced while the poses were read)."""
+        _, source, target, poses = self._restoring
+        st = self.state
+        return st.source is source and st.target is target and st.poses is poses
+
+    def _recovery_read(self, plan) -> None:
+        if not self._inputs_kept():
+            self._recovery_stopped("other meshes or poses were loaded while the autosaved poses were read")
+            return
+        self._recovered = self._restore(plan)
+
+    def _recovery_unread(self, failure) -> None:
+        """The autosaved poses cannot be read: the rest is restored (markers, pins, meshes, view) and
+        the failure reported, saying what was not restored."""
+        plan = self._restoring[0]
+        if not self._inputs_kept():
+            self._recovery_stopped("other meshes or poses were loaded while the autosaved poses were read")
+            return
+        self._recovered = self._restore(plan, poses_unread=failure.message)
+        if self._recovered and not failure.user:
+            self.report("Recover", failure)        # an internal error: its dialog (the status line says the rest)
+        elif self._recovered:
+            self.report("Recover", session.SessionError(
+                f"the autosaved poses ({', '.join(plan.record['poses'])}) could not be read: {failure.message}. "
+                "The session was restored without them (meshes, markers, pins, view settings); load the "
+                "poses again with File > Load source poses."))
+
+    def _recovery_stopped(self, why: str = "another session was opened") -> None:
+        """The restore was stopped before the poses were read: nothing restored, the autosave kept."""
+        self._recovered = False
+        self.show_status(f"the autosaved session was not restored ({why}); it is kept and offered "
+                         "again at the next start")
 
     def running_work(self) -> list[str]:
         """The work that closing the window (or replacing the session) would stop, and lose."""

@@ -11,8 +11,9 @@ compares an autosave record (:mod:`dtviewer.app.autosave`) with the meshes in th
 exactly what can be restored -- the whole session (meshes,
 poses, markers, pins, view settings) when the window holds nothing of the user's, only the markers
 and pins when the loaded meshes are the very ones they were made for (same content hash), or the
-whole session *replacing* the loaded meshes, which the dialog then names.  :func:`apply_recovery`
-does it as one undo step.
+whole session *replacing* the loaded meshes, which the dialog then names.  On Yes,
+:func:`recovery_poses_iter` (a worker too) reads the autosaved poses the plan left unread, and
+:func:`apply_recovery` does it as one undo step (poses that cannot be read: the rest, saying so).
 """
 
 from __future__ import annotations
@@ -20,7 +21,7 @@ from __future__ import annotations
 import os
 import time
 import warnings
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -224,6 +225,14 @@ class RecoveryPlan:
     changed: list[str] = field(default_factory=list)    # sides whose file changed (same vertex count)
     loaded: tuple | None = None     # (source, target, poses, origin) read from the files for the plan
 
+    @property
+    def poses_unread(self) -> bool:
+        """A session restore whose poses the plan left unread (:func:`recovery_poses_iter` reads them)."""
+        if self.scope != "session" or self.missing or self.loaded is None:
+            return False
+        source, _, poses, origin = self.loaded
+        return poses is None and origin is None and source is not None and bool(self.record.get("poses"))
+
 
 def _describe(record: dict) -> str:
     parts = []
@@ -329,8 +338,30 @@ def _recorded_poses(rec: dict, source, target=None):
     return read_poses(rec["poses"], source, target) if rec.get("poses") and source is not None else None
 
 
-def apply_recovery(state: AppState, plan: RecoveryPlan) -> tuple[str, list[str]]:
-    """Restore what ``plan`` says, as one undo step; the restored session is unsaved (dirty)."""
+def recovery_poses_iter(plan: RecoveryPlan) -> Work[RecoveryPlan]:
+    """The plan with the autosaved poses it left unread (:attr:`RecoveryPlan.poses_unread`) read from
+    their files, as long work for a worker (seconds for many frames of a big mesh): the user has
+    answered Yes, the window restores the returned plan on the GUI thread.  A file that cannot be
+    read now raises (the window restores the rest and says so)."""
+    from dtviewer.core.thread_warnings import capture
+
+    if not plan.poses_unread:
+        return plan
+    yield Progress("recovery", 0, 1, f"restoring the session: reading the autosaved poses ({_pose_names(plan.record)})")
+    source, target, _, origin = plan.loaded
+    poses = capture(_recorded_poses, (plan.record, source, target))[0]
+    return replace(plan, loaded=(source, target, poses, origin))
+
+
+def _pose_names(record: dict) -> str:
+    specs = record.get("poses") or []
+    return ", ".join(Path(p).name for p in specs[:2]) + (", ..." if len(specs) > 2 else "")
+
+
+def apply_recovery(state: AppState, plan: RecoveryPlan, poses_unread: str | None = None) -> tuple[str, list[str]]:
+    """Restore what ``plan`` says, as one undo step; the restored session is unsaved (dirty).
+    ``poses_unread``: why the autosaved poses could not be read; the rest is restored without them
+    (a note says so)."""
     from dtviewer.core.markers import Markers
 
     rec = plan.record
@@ -340,7 +371,10 @@ def apply_recovery(state: AppState, plan: RecoveryPlan) -> tuple[str, list[str]]
     notes: list[str] = []
     if plan.scope == "session":
         source, target, poses, origin = plan.loaded if plan.loaded is not None else _recorded_inputs(rec)
-        if poses is None and origin is None:          # not read for the plan: read now
+        if poses_unread is not None:
+            notes.append(f"the autosaved poses ({_pose_names(rec)}) could not be read ({poses_unread}): the "
+                         "session was restored without them; load them again with File > Load source poses")
+        elif plan.poses_unread:                       # not read for the plan (nor on a worker): read now
             poses = _recorded_poses(rec, source, target)
         for side, mesh in (("source", source), ("target", target)):
             want = rec.get(f"{side}_hash")
