@@ -74,6 +74,7 @@ class Project:
     transfer: dict = field(default_factory=dict)  # TransferSettings.to_dict()
     solve: dict | None = None                     # CorrespondenceParams.to_dict(); None: not stored
     version: int = VERSION
+    marker_file: Path | None = None               # the file the markers were read from (version 0)
 
 
 def _rel(path, base: Path) -> str | None:
@@ -249,7 +250,8 @@ def read_project(path) -> Project:
                    poses=[str(_abs(p, base)) for p in poses], markers=markers,
                    correspondence=_abs(data.get("correspondence"), base),
                    view=data.get("view") or {}, pins=[dict(p) for p in pins], source_pose=source_pose,
-                   rig=rig, transfer=transfer, solve=solve, version=int(original))
+                   rig=rig, transfer=transfer, solve=solve, version=int(original),
+                   marker_file=_abs(data.get("marker_file"), base) if data.get("marker_file") else None)
 
 
 def write_project(path, project: Project) -> None:
@@ -469,6 +471,7 @@ def restore_state(project: Project, state: AppState, path=None) -> list[str]:
         core = Markers(np.array([[m.source, m.target] for m in project.markers]).reshape(-1, 2),
                        [m.name for m in project.markers])
         core.validate(source.n_vertices, target.n_vertices, where)
+        _refuse_stray_markers(project, core.pairs, source, target, where)
     pins = [Pin.from_dict(p, str(where)) for p in project.pins]
     bad = [p for p in pins if target is None or p.vertex >= target.n_vertices]
     notes: list[str] = []
@@ -544,6 +547,30 @@ def restore_state(project: Project, state: AppState, path=None) -> list[str]:
     for name in ViewSettings().to_dict():
         state.events.view.emit(name)
     return notes
+
+
+def _refuse_stray_markers(project: Project, pairs, source, target, where) -> None:
+    """Raise :class:`ProjectError` for a marker on a vertex no face of its mesh uses (not on the
+    surface: Solve refuses it, :meth:`~dtviewer.core.markers.Markers.validate`), naming the project,
+    the marker (0-based, as the marker panel numbers them, with its name) and where to fix it."""
+    import numpy as np
+
+    from dtviewer.core.markers import unused_vertices
+
+    for col, side, mesh in ((0, "source", source), (1, "target", target)):
+        stray = np.flatnonzero(unused_vertices(mesh.vertices, mesh.faces, pairs[:, col]))
+        if not stray.size:
+            continue
+        k = int(stray[0])
+        m = project.markers[k]
+        name = f" {m.name!r}" if m.name else ""
+        more = f" (and {stray.size - 1} more marker(s))" if stray.size > 1 else ""
+        mesh_name = f" {Path(mesh.path).name}" if getattr(mesh, "path", None) else ""
+        held = f"its marker file {project.marker_file}" if project.marker_file else "the project's 'markers'"
+        raise ProjectError(f"{where}: marker {k}{name} is on {side} vertex {int(pairs[k, col])}{more}, which no "
+                           f"face of the {side} mesh{mesh_name} uses: it is not on the surface, so Solve could "
+                           f"not match it; delete the marker from {held} (or give it a vertex of the surface) "
+                           "and open the project again.")
 
 
 def _restore_rig(data: dict, state: AppState, where) -> list[str]:

@@ -245,9 +245,41 @@ def _describe(record: dict) -> str:
     return ", ".join(parts)
 
 
-def _counts(record: dict) -> str:
-    n, p = len(record["markers"]), len(record["pins"])
+def _counts(record: dict, left_out=()) -> str:
+    n, p = len(record["markers"]) - len(left_out), len(record["pins"])
     return f"{n} marker{'s' if n != 1 else ''}" + (f" and {p} pin{'s' if p != 1 else ''}" if p else "")
+
+
+def _strays(markers, source, target) -> list[tuple[int, str]]:
+    """``(row, text)`` of the autosaved ``markers`` on a vertex no face of its mesh uses (not on the
+    surface: Solve refuses them, :meth:`~dtviewer.core.markers.Markers.validate`), each said as the
+    marker panel numbers it (0-based, with its name).  A restore leaves them out and says so: the
+    rest of the work is kept, and those markers could never be used."""
+    from dtviewer.core.markers import unused_vertices
+
+    if source is None or target is None or not markers:
+        return []
+    out: dict[int, str] = {}
+    for side, mesh in (("source", source), ("target", target)):
+        idx = np.array([m.vertex(side) for m in markers], np.int64)
+        if (idx >= mesh.n_vertices).any():
+            continue                     # out of range: refused as before (validate), not left out here
+        for k in np.flatnonzero(unused_vertices(mesh.vertices, mesh.faces, idx)).tolist():
+            m = markers[k]
+            name = f" {m.name!r}" if m.name else ""
+            out.setdefault(k, f"marker {k}{name} (on {side} vertex {m.vertex(side)}, which no face of the "
+                              f"{side} mesh uses)")
+    return sorted(out.items())
+
+
+def _sentence(text: str) -> str:
+    return text[:1].upper() + text[1:]
+
+
+def _left_out_text(strays: list[str]) -> str:
+    return (f"{'; '.join(strays)} {'is' if len(strays) == 1 else 'are'} not on the surface, so Solve could not "
+            f"match {'it' if len(strays) == 1 else 'them'}: {'it is' if len(strays) == 1 else 'they are'} left "
+            "out, the other markers restored")
 
 
 def recovery_plan_iter(record: dict | None, source, target, user_session: bool) -> Work[RecoveryPlan | None]:
@@ -267,9 +299,11 @@ def recovery_plan_iter(record: dict | None, source, target, user_session: bool) 
     hashes = [record.get("source_hash"), record.get("target_hash")]
     loaded = [mesh_fingerprint(source), mesh_fingerprint(target)]
     if user_session and all(loaded) and loaded == hashes:
+        strays = [text for _, text in _strays(record["markers"], source, target)]
+        left = (_sentence(_left_out_text(strays)) + ".\n\n") if strays else ""
         return RecoveryPlan("markers", record,
                             f"{head}, made on the meshes loaded now ({source.name}, "
-                            f"{target.name}).\n\nRestore the {_counts(record)} onto them? (The "
+                            f"{target.name}).\n\n{left}Restore the {_counts(record, strays)} onto them? (The "
                             "meshes and poses stay as they are; Undo takes it back.)")
     missing = [record[s] for s in SIDES if record.get(s) and not Path(record[s]).exists()]
     missing += [p for p in record.get("poses", []) if not any(Path(x).exists() for x in [p])
@@ -312,6 +346,9 @@ def recovery_plan_iter(record: dict | None, source, target, user_session: bool) 
     if changed:
         text += ("; ".join(notes).capitalize() + ". The markers and pins are vertex numbers: they can be restored onto "
                  "the file as it is now, but check that they still sit where they should.\n\n")
+    strays = [text for _, text in _strays(record["markers"], *loaded[:2])]
+    if strays:
+        text += _sentence(_left_out_text(strays)) + ".\n\n"
     text += "Restore that session (meshes, poses, markers, pins, view settings)?"
     if replaces:
         text += " It replaces " + " and ".join(replaces) + " loaded now; Undo brings them back."
@@ -386,10 +423,16 @@ def apply_recovery(state: AppState, plan: RecoveryPlan, poses_unread: str | None
                              "were restored by vertex number onto it as it is now; check that they still sit "
                              "where they should")
         new = Session(source, target, poses, list(rec.get("poses") or []) if poses is not None else [], origin)
+    markers = list(rec["markers"])
+    strays = _strays(markers, new.source, new.target)
+    if strays:                # not on the surface: Solve refuses them; the rest of the work is kept
+        notes.append(_left_out_text([text for _, text in strays]))
+        left = {k for k, _ in strays}
+        markers = [m for k, m in enumerate(markers) if k not in left]
     if new.source is not None and new.target is not None:
-        pairs = np.array([[m.source, m.target] for m in rec["markers"]], np.int64).reshape(-1, 2)
+        pairs = np.array([[m.source, m.target] for m in markers], np.int64).reshape(-1, 2)
         Markers(pairs).validate(new.source.n_vertices, new.target.n_vertices, "autosave")
-    new.markers = [Marker(m.id, m.source, m.target, m.name) for m in rec["markers"]]
+    new.markers = [Marker(m.id, m.source, m.target, m.name) for m in markers]
     pins = [Pin.from_dict(p, "autosave") for p in rec["pins"]]
     new.pins = [p for p in pins if new.target is not None and p.vertex < new.target.n_vertices]
     if len(new.pins) != len(pins):
@@ -407,7 +450,7 @@ def apply_recovery(state: AppState, plan: RecoveryPlan, poses_unread: str | None
     state._other_dirty = True
     state.emit("dirty")
     what = "session" if plan.scope == "session" else "markers"
-    return f"recovered the {what}: {_counts(rec)}", notes
+    return f"recovered the {what}: {_counts(rec, strays)}", notes
 
 
 def user_facing(exc: BaseException) -> bool:
