@@ -35,7 +35,7 @@ GLB (morph targets = blendshapes, animation = weights), ``fit-error.csv`` when t
 the fit error of every exported frame, and the manifest; the weights are solved as the command line
 solves them (:meth:`~dtviewer.core.subspace.SubspaceTransfer.sequence`), so ``weights.csv`` is
 byte-identical to the command line's for the same inputs.  A rig built here with other transfer
-settings than the current ones (out of date, :meth:`~dtviewer.app.state.AppState.rig_build_stale`)
+settings or through another correspondence than the current ones (out of date, :meth:`~dtviewer.app.state.AppState.rig_build_stale`)
 is not exported silently: the click on Export asks, naming what is out of date, and offers Build
 again (the Rig dock's build with the current settings; nothing written), Export free vertices (rig
 mode unticked) or Cancel; so the manifest's settings (``unmatched_weight``, ``keep_cuts``) are those
@@ -420,7 +420,7 @@ class ExportDialog(QtWidgets.QDialog):
 
     def _rig_current(self) -> bool:
         """Before a rig-mode export: a rig out of date (:meth:`~dtviewer.app.state.AppState.rig_build_stale`:
-        built here with other transfer settings than the current ones) is not exported silently.  The
+        built here for other transfer settings or another correspondence than the current ones) is not exported silently.  The
         question names what is out of date and offers *Build again* (the rig built again from its source
         rig with the current settings, in the Rig dock; nothing is written now), *Export free vertices*
         (rig mode unticked: the free transfer, which uses the current settings) or *Cancel*.  True when
@@ -430,9 +430,9 @@ class ExportDialog(QtWidgets.QDialog):
             return True
         box = QtWidgets.QMessageBox(QtWidgets.QMessageBox.Icon.Warning, "Rig out of date",
                                     f"The rig is out of date ({why}): its blendshapes are not what a build with the "
-                                    "current transfer settings gives, and its export would record the current "
-                                    "settings beside a rig built with others. Build it again with the current "
-                                    "settings, then export; or export the free vertices (rig mode off).",
+                                    "current transfer settings and correspondence gives, and its export would "
+                                    "record them beside a rig built for others. Build it again with the current "
+                                    "ones, then export; or export the free vertices (rig mode off).",
                                     QtWidgets.QMessageBox.StandardButton.Cancel, self)
         again = box.addButton("Build again", QtWidgets.QMessageBox.ButtonRole.AcceptRole)
         free = box.addButton("Export free vertices", QtWidgets.QMessageBox.ButtonRole.AcceptRole)
@@ -444,7 +444,7 @@ class ExportDialog(QtWidgets.QDialog):
             return True
         if clicked is again:
             self.status.setText(f"nothing written: the rig is being built again with the current transfer "
-                                f"settings ({why}); export once it is built")
+                                f"settings and correspondence ({why}); export once it is built")
             self.build_rig_again.emit((self.state.rig_origin or {})["built_from"])
         else:
             self.status.setText(f"nothing written: the rig is out of date ({why}); build it again (Rig dock) "
@@ -465,7 +465,7 @@ class ExportDialog(QtWidgets.QDialog):
         # a rig built here is exported only with the settings it was built with (start asks first):
         # the manifest's settings are the build's, as the command line's one weight builds and solves
         built = st.rig_built_with()
-        if built is not None and built != st.transfer_settings:
+        if st.rig_build_stale():                   # other settings, or another correspondence
             raise DtviewerError(f"The rig is out of date ({st.rig_build_stale()}): build it again (Rig dock, "
                                 "Build again) or export the free vertices (untick rig mode).")
         pairs = st.correspondence.pairs

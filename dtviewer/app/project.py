@@ -20,7 +20,10 @@ Current layout (version 5)::
              "settings": {"objective": "edge", "bounded": false, "tikhonov": 0.0}}}   # rig and solve
                                  # settings; a rig built here also has the transfer settings it was
                                  # built with that are not the defaults ("keep_cuts": true,
-                                 # "unmatched_weight": 1.0; a setting left out was its default)
+                                 # "unmatched_weight": 1.0; a setting left out was its default) and
+                                 # the fingerprint of the correspondence it went through
+                                 # ("correspondence_fingerprint": [source hash, target hash, markers
+                                 # hash, solve settings], or null; older files have none)
 
 Older layouts keep loading (:func:`migrate`):
 
@@ -226,8 +229,8 @@ def read_project(path) -> Project:
     if rig is not None:
         if not isinstance(rig, dict) or not isinstance(rig.get("settings", {}), dict):
             raise ProjectError(f"{path}: 'rig' must be an object with 'path', 'built_from' and 'settings'.")
-        try:                              # the transfer settings it was built with
-            built_with = TransferSettings.recorded_in(rig).non_defaults()
+        try:                              # the transfer settings and correspondence it was built with
+            built_with = TransferSettings.build_record(rig)
         except StateError as exc:
             raise ProjectError(f"{path}: {exc}") from None
         rig = {"path": _abs(rig.get("path"), base), "built_from": _abs(rig.get("built_from"), base),
@@ -275,7 +278,7 @@ def write_project(path, project: Project) -> None:
         data["rig"] = {"path": _rel(project.rig.get("path"), base),
                        "built_from": _rel(project.rig.get("built_from"), base),
                        "settings": dict(project.rig.get("settings") or {}),
-                       **TransferSettings.recorded_in(project.rig).non_defaults()}   # how it was built
+                       **TransferSettings.build_record(project.rig)}   # how it was built
     atomic_write_json(path, data, indent=1)
 
 
@@ -420,7 +423,7 @@ def save_state(path, state: AppState, pins=None) -> list[str]:
             state.rig_origin = {**rig_origin, "path": str(rig_file)}
         rig = {"path": rig_file, "built_from": rig_origin.get("built_from"),
                "settings": state.rig_settings.to_dict(),
-               **(TransferSettings.recorded_in(rig_origin).non_defaults() if rig_origin.get("built_from") else {})}
+               **(TransferSettings.build_record(rig_origin) if rig_origin.get("built_from") else {})}
     source_path = state.source.path if state.source is not None else None
     pins = state.pins if pins is None else pins
     project = Project(source=origin[1] if origin is not None else source_path,
@@ -600,7 +603,7 @@ def _restore_rig(data: dict, state: AppState, where) -> list[str]:
     state.rig_origin = {"path": str(data["path"])}
     if data.get("built_from"):
         state.rig_origin["built_from"] = str(data["built_from"])
-        # the transfer settings it was built with (state.rig_build_stale compares them)
-        state.rig_origin.update(TransferSettings.recorded_in(data).non_defaults())
+        # the transfer settings and correspondence it was built with (state.rig_build_stale compares them)
+        state.rig_origin.update(TransferSettings.build_record(data))
     state.events.rig.emit()
     return []

@@ -157,6 +157,9 @@ class RigPanel(ReportsFailures, QtWidgets.QWidget):
         ev.view.connect(self._view_changed)
         ev.meshes.connect(self._update_enabled)
         ev.correspondence.connect(self._update_enabled)
+        # a built rig may have gone through another correspondence (with no rig, the dock's line stays:
+        # it may say why a build was stopped)
+        ev.correspondence.connect(lambda: self.state.rig is not None and self._show_rig())
         for e in (ev.meshes, ev.correspondence, ev.rig, ev.transfer):
             e.connect(self._drop_stale_build)
         for e in (ev.meshes, ev.correspondence, ev.pins):
@@ -220,7 +223,9 @@ class RigPanel(ReportsFailures, QtWidgets.QWidget):
         # build stops it, one after makes the rig out of date (state.rig_build_stale)
         settings = st.transfer_settings
         kwargs = asdict(settings)
-        self._build_origin = {"built_from": str(Path(source_rig_path)), **settings.non_defaults()}
+        # the origin records what the rig is built for: those settings and the correspondence it
+        # goes through (state.rig_build_record), which state.rig_build_stale compares with the current ones
+        self._build_origin = {"built_from": str(Path(source_rig_path)), **st.rig_build_record()}
         self._build_inputs = st.rig_build_inputs()
         self.bar.setRange(0, srig.K)
         self.bar.setValue(0)
@@ -355,10 +360,22 @@ class RigPanel(ReportsFailures, QtWidgets.QWidget):
             w.blockSignals(False)
         self._view_changed("rig_display")
         self.unload_button.setEnabled(rig is not None)
-        self.again_button.setVisible(bool(st.rig_build_stale()) and not self._building)
         if rig is not None:
             self.demo_rig = None             # a rig is there (built or loaded): nothing to build any more
         self._update_enabled()
+        self._show_rig()
+        self.curves.set_bounds(s.bounds)
+        if rig is None:
+            self.curves.clear()
+            self._set_ghost(None)
+        elif st.poses is not None:
+            self._empty_curves()
+
+    def _show_rig(self) -> None:
+        """The dock's line on the rig (what it is, whether it is out of date) and Build again."""
+        st = self.state
+        rig, s = st.rig, st.rig_settings
+        self.again_button.setVisible(bool(st.rig_build_stale()) and not self._building)
         if not self._building:
             if rig is None:
                 self.info.setText("no rig: load one, or build it from a source rig")
@@ -369,12 +386,6 @@ class RigPanel(ReportsFailures, QtWidgets.QWidget):
                 self.info.setText(f"rig: {rig.K} blendshapes ({where}); {s.objective} objective"
                                   f"{', bounded' if s.bounded else ''}"
                                   f"{f', Tikhonov {s.tikhonov:g}' if s.tikhonov else ''}{self._build_note()}")
-        self.curves.set_bounds(s.bounds)
-        if rig is None:
-            self.curves.clear()
-            self._set_ghost(None)
-        elif st.poses is not None:
-            self._empty_curves()
 
     def _empty_curves(self) -> None:
         """The loaded rig's curves over the poses, with no frame's weights yet (rig and poses loaded)."""
@@ -391,10 +402,10 @@ class RigPanel(ReportsFailures, QtWidgets.QWidget):
             self._set_ghost(None)
 
     def _build_note(self) -> str:
-        """For a rig built here with other transfer settings than the current ones: that it is out
-        of date, with what and how to make it current (one rule for every setting the build uses)."""
+        """For a rig built here for other inputs than the current ones (transfer settings, the
+        correspondence): that it is out of date, with what and how to make it current."""
         why = self.state.rig_build_stale()
-        return f"; out of date ({why}): Build again to apply them" if why else ""
+        return f"; out of date ({why}): Build again to bring it up to date" if why else ""
 
     def _view_changed(self, name: str) -> None:
         if name != "rig_display":

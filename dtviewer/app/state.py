@@ -262,6 +262,21 @@ class TransferSettings:
         """The settings recorded in ``origin`` by :meth:`non_defaults` (a field left out: its default)."""
         return cls.from_dict({k: origin[k] for k in cls.__dataclass_fields__ if k in origin}, where)
 
+    @classmethod
+    def build_record(cls, origin: dict, where: str = "the rig's build record") -> dict:
+        """What a rig built here was built for, as ``origin`` (its origin, or the project's rig entry)
+        records it (:meth:`AppState.rig_build_record`): the settings that are not the defaults, and
+        the fingerprint of the correspondence it went through (``"correspondence_fingerprint"``, a
+        list of texts or None; left out by older records, which are then compared by settings alone)."""
+        record = cls.recorded_in(origin, where).non_defaults()
+        if "correspondence_fingerprint" in origin:
+            fp = origin["correspondence_fingerprint"]
+            if fp is not None and (not isinstance(fp, list) or not all(isinstance(x, str) for x in fp)):
+                raise StateError(f"{where}: 'correspondence_fingerprint' must be null or a list of texts, "
+                                 f"got {fp!r}")
+            record["correspondence_fingerprint"] = None if fp is None else list(fp)
+        return record
+
     LABELS = {"unmatched_weight": "unmatched w", "keep_cuts": "keep cuts open"}   # as the timeline's boxes
 
     def changes_since(self, old: "TransferSettings") -> str:
@@ -974,13 +989,43 @@ class AppState:
         origin = self.rig_origin or {}
         return TransferSettings.recorded_in(origin) if self.rig is not None and "built_from" in origin else None
 
+    def rig_correspondence(self) -> list | None:
+        """The fingerprint of the correspondence a rig build goes through now (the current one's, as
+        :meth:`fingerprint` keeps it: the meshes', markers' hashes and the solve settings), as the
+        rig's origin and the project record it; None when there is no current correspondence."""
+        res = self.result("correspondence")
+        return list(res.fingerprint) if res is not None else None
+
+    def rig_build_record(self) -> dict:
+        """What a rig built now is built for, as its origin (and the project) records it: the
+        transfer settings that are not the defaults and the correspondence it goes through
+        (``"correspondence_fingerprint"``, :meth:`rig_correspondence`)."""
+        return {**self.transfer_settings.non_defaults(), "correspondence_fingerprint": self.rig_correspondence()}
+
     def rig_build_stale(self) -> str:
-        """Why the loaded rig is out of date ("" when it is not): it was built here with other
-        transfer settings than the current ones, so building it again gives another rig."""
+        """Why the loaded rig is out of date ("" when it is not): it was built here for other
+        inputs than the current ones (other transfer settings, another correspondence), so building
+        it again gives another rig.  A rig loaded from a file has no such record, and one whose
+        origin has no correspondence (an older project) is compared by its settings alone."""
         built = self.rig_built_with()
-        if built is None or built == self.transfer_settings:
+        if built is None:
             return ""
-        return "built with " + self.transfer_settings.changes_since(built)
+        why = []
+        if built != self.transfer_settings:
+            why.append("built with " + self.transfer_settings.changes_since(built))
+        origin = self.rig_origin
+        if "correspondence_fingerprint" in origin:
+            then, now = origin["correspondence_fingerprint"], self.rig_correspondence()
+            if then != now:
+                if then is None:
+                    why.append("built without a correspondence (there is one now)")
+                else:
+                    current = now if now is not None else list(self.fingerprint("correspondence"))
+                    what = [name for name, a, b in zip(("source", "target", "markers", "solve settings"),
+                                                        then, current) if a != b]
+                    why.append("built through another correspondence" + (
+                        f" (other {', other '.join(what)})" if what else ""))
+        return "; ".join(why)
 
     def set_rig(self, rig, origin: dict | None = None, built_for: tuple | None = None) -> None:
         """Drive ``rig`` (a TargetBasis whose neutral is the target reference) in rig mode; None

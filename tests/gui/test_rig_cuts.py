@@ -44,6 +44,8 @@ def lips(window, tmp_path):
 
 
 def _built(qtbot, window, path, origin):
+    # the origin also records the correspondence the build went through (the current one)
+    origin = {**origin, "correspondence_fingerprint": list(window.state.result("correspondence").fingerprint)}
     window.build_rig(path)
     qtbot.waitUntil(lambda: not window.rig_panel.building and window.state.rig_origin == origin, timeout=60000)
 
@@ -110,7 +112,8 @@ def test_keep_cuts_builds_a_rig_that_opens_the_lips_and_a_stale_rig_session_is_n
     # undo twice (the build, then the box): the first rig session is current again, not rebuilt
     window.act["undo"].trigger()
     window.act["undo"].trigger()
-    assert not st.transfer_settings.keep_cuts and st.rig_origin == {"built_from": source_rig}
+    assert not st.transfer_settings.keep_cuts and st.rig_origin == {"built_from": source_rig, "correspondence_fingerprint":
+                                                                 list(st.result("correspondence").fingerprint)}
     assert st.result("rig").value is joined
     qtbot.waitUntil(lambda: window.rig_panel.rig_session() is joined, timeout=30000)
 

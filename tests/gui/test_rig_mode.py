@@ -34,7 +34,10 @@ def face(tmp_path_factory):
     srig = load_target_basis(src_rig, scene.source, role="source")
     rig = build_target_rig(scene.source, srig, scene.target, corr.pairs)
     rig.save(root / "rig.npz")
-    return dict(scene=scene, corr=corr, root=root, rig=rig, rig_path=root / "rig.npz", source_rig=src_rig)
+    from dtviewer.app.state import AppState
+
+    return dict(scene=scene, corr=corr, root=root, rig=rig, rig_path=root / "rig.npz", source_rig=src_rig,
+                corr_fingerprint=AppState.correspondence_fingerprint(corr))
 
 
 def _open(window, face):
@@ -187,7 +190,8 @@ def test_build_from_the_source_rig_with_progress_and_cancel(window, qtbot, face,
     window.build_rig(face["source_rig"])
     qtbot.waitUntil(lambda: window.state.rig is not None, timeout=60000)
     np.testing.assert_allclose(window.state.rig.basis, face["rig"].basis, atol=1e-9)
-    assert window.state.rig_origin == {"built_from": str(face["source_rig"])}
+    assert window.state.rig_origin == {"built_from": str(face["source_rig"]),    # and the map it went through
+                                       "correspondence_fingerprint": list(face["corr_fingerprint"])}
     assert seen[-1] == face["rig"].K and not panel.bar.isVisible()
     # cancelled: the rig stays what it was
     window.state.set_rig(None)
@@ -556,7 +560,8 @@ def test_undo_of_building_the_rig(window, qtbot, face, dialogs):
     window.build_rig(face["source_rig"])
     qtbot.waitUntil(lambda: st.rig is not None, timeout=120000)
     built = st.rig
-    assert "build rig" in window.act["undo"].text() and st.rig_origin == {"built_from": str(face["source_rig"])}
+    assert "build rig" in window.act["undo"].text() and st.rig_origin == {"built_from": str(face["source_rig"]),
+                                                                "correspondence_fingerprint": list(face["corr_fingerprint"])}
     _undo(window, qtbot)
     assert st.rig is None
     _redo(window, qtbot)

@@ -59,7 +59,7 @@ def test_a_changed_unmatched_weight_makes_the_built_rig_out_of_date(window, qtbo
     _type_unmatched_weight(qtbot, window, "1")
     assert st.transfer_settings.unmatched_weight == 1.0 and st.rig is built
     assert st.rig_build_stale() == "built with unmatched w 0.1 (now 1)"
-    assert panel.info.text().endswith("; out of date (built with unmatched w 0.1 (now 1)): Build again to apply them")
+    assert panel.info.text().endswith("; out of date (built with unmatched w 0.1 (now 1)): Build again to bring it up to date")
     assert not panel.again_button.isHidden()
 
     # saved while out of date: the project says what the rig was built with, and reopens out of date
@@ -77,7 +77,9 @@ def test_a_changed_unmatched_weight_makes_the_built_rig_out_of_date(window, qtbo
     expected = _core_rig(face, 1.0)
     np.testing.assert_allclose(st.rig.basis, expected.basis, rtol=0, atol=1e-9 * diag)
     assert np.abs(st.rig.basis - built.basis).max() > 1e-3 * diag       # the weight matters on this face
-    assert st.rig_origin == {"built_from": source_rig, "unmatched_weight": 1.0} and st.rig_build_stale() == ""
+    assert st.rig_origin == {"built_from": source_rig, "unmatched_weight": 1.0,
+                             "correspondence_fingerprint": list(face["corr_fingerprint"])}
+    assert st.rig_build_stale() == ""
     assert "out of date" not in panel.info.text() and panel.again_button.isHidden()
 
     # the project keeps the build's weight: reopened, the rig is current, not "out of date"
