@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 from PySide6 import QtWidgets
 
-from hosts import press
+from hosts import demo_from_files, press
 
 pytestmark = pytest.mark.gui
 
@@ -39,13 +39,7 @@ def test_a_target_without_a_file_is_not_saved_silently(window, demo, dialogs, tm
     from dtviewer.core.meshio import Mesh, load_mesh, write_obj
 
     scene = demo[0]
-    write_obj(tmp_path / "src.obj", scene.source.vertices, scene.source.faces)
-    write_obj(tmp_path / "tgt.obj", scene.target.vertices, scene.target.faces)
-    st = window.state
-    st.clear()
-    window.load_source(tmp_path / "src.obj")
-    window.load_target(tmp_path / "tgt.obj")
-    st.set_markers(scene.markers)
+    st = demo_from_files(window, demo, tmp_path, correspondence=False)
     path = tmp_path / "p.dtvproj"
     save_as(window, path, monkeypatch)
     assert window.errors == [] and st.project_path == path and not st.dirty

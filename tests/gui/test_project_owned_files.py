@@ -11,6 +11,8 @@ import numpy as np
 import pytest
 from PySide6 import QtWidgets
 
+from hosts import demo_from_files
+
 pytestmark = pytest.mark.gui
 
 
@@ -37,20 +39,6 @@ def open_project(window, path, monkeypatch):
     QtWidgets.QApplication.processEvents()
 
 
-def load_meshes(window, demo, tmp_path):
-    from dtviewer.core.meshio import write_obj
-
-    scene, corr = demo
-    write_obj(tmp_path / "src.obj", scene.source.vertices, scene.source.faces)
-    write_obj(tmp_path / "tgt.obj", scene.target.vertices, scene.target.faces)
-    st = window.state
-    st.clear()
-    window.load_source(tmp_path / "src.obj")
-    window.load_target(tmp_path / "tgt.obj")
-    st.set_markers(scene.markers)
-    return st
-
-
 def bumps(target, amount):
     """A rig of two bumps on ``target`` (its neutral is the target), scaled by ``amount``."""
     from dtviewer.core.subspace import TargetBasis
@@ -63,7 +51,7 @@ def bumps(target, amount):
 
 def test_save_as_writes_its_own_rig_and_saving_the_first_project_leaves_it(window, demo, dialogs, tmp_path,
                                                                             monkeypatch):
-    st = load_meshes(window, demo, tmp_path)
+    st = demo_from_files(window, demo, tmp_path, correspondence=False)
     st.set_correspondence(demo[1])
     first = bumps(st.target, 0.01)
     st.set_rig(first, {"built_from": str(tmp_path / "source-rig.npz")})       # built in the viewer
@@ -90,7 +78,7 @@ def test_save_as_writes_its_own_rig_and_saving_the_first_project_leaves_it(windo
 
 
 def test_a_rig_file_of_the_users_own_stays_referenced_after_save_as(window, demo, dialogs, tmp_path, monkeypatch):
-    st = load_meshes(window, demo, tmp_path)
+    st = demo_from_files(window, demo, tmp_path, correspondence=False)
     rig = bumps(st.target, 0.02)
     rig.save(tmp_path / "bumps.npz")
     window.load_rig(tmp_path / "bumps.npz")
@@ -106,7 +94,7 @@ def test_save_as_writes_its_own_correspondence_and_a_new_solve_in_the_first_leav
                                                                                      tmp_path, monkeypatch):
     from dataclasses import replace
 
-    st = load_meshes(window, demo, tmp_path)
+    st = demo_from_files(window, demo, tmp_path, correspondence=False)
     corr = demo[1]
     st.set_correspondence(corr)                                   # solved, never saved
     save_as(window, tmp_path / "A.dtvproj", monkeypatch)
@@ -138,7 +126,7 @@ def test_save_as_writes_its_own_correspondence_and_a_new_solve_in_the_first_leav
 
 def test_a_correspondence_file_of_the_users_own_stays_referenced_after_save_as(window, demo, dialogs, tmp_path,
                                                                               monkeypatch):
-    st = load_meshes(window, demo, tmp_path)
+    st = demo_from_files(window, demo, tmp_path, correspondence=False)
     demo[1].save(tmp_path / "horse-camel.npz")
     window.load_correspondence(tmp_path / "horse-camel.npz")
     assert st.status("correspondence") == "current"
