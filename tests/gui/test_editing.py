@@ -100,9 +100,8 @@ def test_hover_rings_the_vertex_a_click_picks_on_both_views(window, qtbot):
     assert st.pending is None and [(m.source, m.target) for m in st.markers] == [(gidx(3, 2, 6), gidx(6, 3, 4))]
 
 
-def ear_scene():
-    """A coarse back plane (z=0, vertices 1 apart) with a small "ear" triangle in front of it
-    (z=0.5), covering back vertex (0, 0)."""
+def back_plane():
+    """A coarse back plane: ``(V (25, 3), F (32, 3))``, z=0, vertices 1 apart from -2 to 2."""
     xs = np.arange(-2.0, 2.5, 1.0)
     X, Y = np.meshgrid(xs, xs, indexing="ij")
     back = np.c_[X.ravel(), Y.ravel(), np.zeros(X.size)]
@@ -110,6 +109,13 @@ def ear_scene():
     idx = np.arange(n * n).reshape(n, n)
     a, b, c, d = idx[:-1, :-1].ravel(), idx[1:, :-1].ravel(), idx[1:, 1:].ravel(), idx[:-1, 1:].ravel()
     F = np.concatenate([np.stack([a, b, c], 1), np.stack([a, c, d], 1)])
+    return back, F
+
+
+def ear_scene():
+    """A coarse back plane (z=0, vertices 1 apart) with a small "ear" triangle in front of it
+    (z=0.5), covering back vertex (0, 0)."""
+    back, F = back_plane()
     ear = np.array([[-0.15, -0.15, 0.5], [0.15, -0.15, 0.5], [0.0, 0.25, 0.5]])
     V = np.vstack([back, ear])
     F = np.vstack([F, [[len(back), len(back) + 1, len(back) + 2]]])

@@ -12,7 +12,7 @@ from PySide6.QtCore import Qt
 from dtviewer.core.markers import MarkerError, Markers, save_markers
 from dtviewer.core.meshio import Mesh
 from meshes import sym_grid
-from test_editing import load, settle
+from test_editing import back_plane, load, settle
 
 pytestmark = pytest.mark.gui
 
@@ -20,13 +20,7 @@ pytestmark = pytest.mark.gui
 def plane_with_stray():
     """A back plane (z=0, vertices 1 apart) and one vertex no face uses just in front of its centre
     vertex (z=0.5, 0.03 to the side): on screen within the snap radius of the centre vertex."""
-    xs = np.arange(-2.0, 2.5, 1.0)
-    X, Y = np.meshgrid(xs, xs, indexing="ij")
-    back = np.c_[X.ravel(), Y.ravel(), np.zeros(X.size)]
-    n = len(xs)
-    idx = np.arange(n * n).reshape(n, n)
-    a, b, c, d = idx[:-1, :-1].ravel(), idx[1:, :-1].ravel(), idx[1:, 1:].ravel(), idx[:-1, 1:].ravel()
-    F = np.concatenate([np.stack([a, b, c], 1), np.stack([a, c, d], 1)])
+    back, F = back_plane()
     centre = int(np.flatnonzero(np.all(back == 0.0, axis=1))[0])
     V = np.vstack([back, [[0.03, 0.03, 0.5]]])
     return Mesh(V, F, name="plane"), centre, len(back)
