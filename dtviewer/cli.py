@@ -145,18 +145,39 @@ class _Signals:
         from dtviewer.core.errors import interrupt
 
         self._monotonic, self._interrupt = time.monotonic, interrupt   # what the handler calls
+        self._threading, self._sleep = threading, time.sleep
         if threading.current_thread() is not threading.main_thread():
             return self
         sigs = [signal.SIGINT] + ([signal.SIGTERM] if self.term else [])
         for s in sigs:
             self.saved[s] = signal.signal(s, self.handler)
+        self._unraisable, sys.unraisablehook = sys.unraisablehook, self.unraisable
         return self
+
+    def unraisable(self, info) -> None:
+        """An interrupt raised where Python ignores exceptions (a weakref callback such as
+        importlib's module-lock clean-up, a ``__del__``, a garbage-collector callback) would be
+        printed with a traceback and lost: deliver the signal again, a moment later, so it lands
+        in the program's own code. Other unraisable errors go to the previous hook."""
+        exc = info.exc_value
+        if not isinstance(exc, KeyboardInterrupt) or self.signum is None:
+            return self._unraisable(info)
+        signum, self.first = self.signum, None      # the next delivery counts as the first
+        main = self._threading.main_thread().ident
+
+        def again():
+            self._sleep(0.01)                       # out of the callback first
+            signal.pthread_kill(main, signum)
+
+        self._threading.Thread(target=again, name="dtviewer-interrupt", daemon=True).start()
 
     def __exit__(self, *exc) -> None:
         # the program's quiet handlers stay until the interpreter is gone: a signal that arrives
         # while it shuts down (the work is finished) is still one line and 130 / 143
         for s, h in self.saved.items():
             signal.signal(s, h)
+        if self.saved and sys.unraisablehook == self.unraisable:
+            sys.unraisablehook = self._unraisable
 
 
 class _Warnings:

@@ -140,6 +140,41 @@ def test_ctrl_c_during_start_up_exits_130_without_a_traceback(big, tmp_path, see
     assert not (tmp_path / "out").exists() or hidden(tmp_path / "out") == []
 
 
+@pytest.mark.parametrize("where", ["weakref callback", "__del__"])
+def test_a_signal_inside_a_callback_whose_errors_python_ignores_still_stops_the_program(tmp_path, where):
+    """Seen in CI: Ctrl-C during start-up landed in importlib's module-lock weakref callback;
+    Python prints an exception raised there as "Exception ignored in ..." with a traceback and
+    goes on, so the interrupt was lost and a traceback was on screen. It is delivered again."""
+    script = f"""
+import os, signal, sys, time, weakref
+sys.argv = [os.path.join(sys.prefix, "bin", "dtviewer"), "transfer"]
+import dtviewer.cli as cli
+
+class Thing:
+    def __del__(self):
+        if {where == "__del__"!r}:
+            os.kill(os.getpid(), signal.SIGINT)     # the handler raises here, inside __del__
+
+def callback(_):
+    os.kill(os.getpid(), signal.SIGINT)             # ... or here, inside a weakref callback
+
+with cli._Signals() as signals:
+    try:
+        thing = Thing()
+        ref = weakref.ref(thing, callback) if {where == "weakref callback"!r} else None
+        del thing
+        for _ in range(500):
+            time.sleep(0.01)
+        print("not interrupted", flush=True)
+    except KeyboardInterrupt as exc:
+        print("interrupted", exc.exit_code, flush=True)
+"""
+    out = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=60,
+                         env=env(tmp_path))
+    assert out.stdout.split() == ["interrupted", "130"], out
+    assert out.stderr == "", out
+
+
 @pytest.mark.parametrize("command,quiet", [("transfer", True), ("correspond", True), ("gui", False)])
 def test_sigterm_before_main_and_after_it_returned_is_one_line_and_143(tmp_path, command, quiet):
     """The windows around main(): the interpreter loading our modules, and shutting down after the
