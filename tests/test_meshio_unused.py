@@ -52,3 +52,22 @@ def test_the_refusal_of_unused_vertices_says_the_same():
     with pytest.raises(MeshError, match=r"m\.obj: 1 vertices are not used by any face: 1 \(first vertex 4, "
                                         r"on vertex 0\) are at the exact position of a used vertex .*Remove them from the file\."):
         validate_mesh(np.array(SQUARE + [[0, 0, 0]]), FACES, "m.obj", allow_unreferenced=False)
+
+
+def test_the_marker_check_and_the_note_share_one_rule():
+    """meshio.on_used_vertices is the one rule both the note and markers.unused_vertices apply: a
+    vertex no face uses is joined with a used one exactly when it lies on it (bitwise, -0.0 is 0.0)."""
+    from dtviewer.core.markers import unused_vertices
+    from dtviewer.core.meshio import on_used_vertices
+
+    V = np.array(SQUARE + [[1, 0, 0], [9, 9, 9], [1, 1, -0.0], [9, 9, 9]])
+    used = np.zeros(len(V), bool)
+    used[FACES.ravel()] = True
+    on, w = on_used_vertices(V, used, np.arange(len(V)))
+    assert on.tolist() == [True, True, True, True, True, False, True, False]
+    assert w is not None and w.n_welded == 5
+    # the marker check: unused and on no used vertex, in the order asked
+    assert unused_vertices(V, FACES, [7, 0, 4, 5, 6]).tolist() == [True, False, False, True, False]
+    # no two vertices at one position: no weld, none on another
+    on, w = on_used_vertices(np.array(SQUARE + [[9, 9, 9]]), np.array([True] * 4 + [False]), [4, 0])
+    assert w is None and on.tolist() == [False, False]

@@ -25,7 +25,7 @@ import numpy as np
 from .atomic import atomic_write, atomic_write_json
 from .errors import DtviewerError
 from . import reading
-from .weld import weld
+from .meshio import on_used_vertices
 
 JSON_FORMAT = "dtviewer-markers"
 #: vertex indices are below this (far beyond any mesh, well within int64)
@@ -133,10 +133,7 @@ def unused_vertices(vertices: np.ndarray, faces: np.ndarray, idx: np.ndarray) ->
     used[F[(F >= 0) & (F < n)]] = True
     out = ~used[idx]
     if out.any():
-        w = weld(np.asarray(vertices))
-        if w is not None:
-            on_used = np.bincount(w.inverse[used], minlength=w.n_welded) > 0
-            out &= ~on_used[w.inverse[idx]]
+        out &= ~on_used_vertices(vertices, used, idx)[0]
     return out
 
 

@@ -226,10 +226,7 @@ def _unused_note(V: np.ndarray, used: np.ndarray) -> str:
     lying exactly on a used vertex are joined with it for the solve (:mod:`dtviewer.core.weld`,
     bitwise equal coordinates) and move with the surface."""
     unused = np.flatnonzero(~used)
-    w = weld(V)
-    on_used = np.zeros(len(unused), bool)
-    if w is not None:
-        on_used = np.bincount(w.inverse[used], minlength=w.n_welded)[w.inverse[unused]] > 0
+    on_used, w = on_used_vertices(V, used, unused)
     alone, joined = unused[~on_used], unused[on_used]
     parts = [f"{len(unused)} vertices are not used by any face"]
     if len(alone):
@@ -243,6 +240,18 @@ def _unused_note(V: np.ndarray, used: np.ndarray) -> str:
                      "one position (with --keep-cuts, Transfer(keep_cuts=True), they keep their reference "
                      "position too)")
     return parts[0] + ": " + "; ".join(parts[1:])
+
+
+def on_used_vertices(vertices: np.ndarray, used: np.ndarray, idx: np.ndarray):
+    """``(on (len(idx),) bool, weld or None)``: which of the vertices ``idx`` lie exactly on a vertex
+    of ``used`` (a ``(n,)`` bool mask), their positions grouped as the solves weld them
+    (:func:`dtviewer.core.weld.weld`, bitwise equal coordinates), and that weld (None when no two
+    vertices share a position: then none is on another)."""
+    idx = np.asarray(idx, np.int64).reshape(-1)
+    w = weld(np.asarray(vertices))
+    if w is None:
+        return np.zeros(len(idx), bool), None
+    return np.bincount(w.inverse[used], minlength=w.n_welded)[w.inverse[idx]] > 0, w
 
 
 def coincident_vertices(vertices: np.ndarray, among: np.ndarray | None = None
