@@ -18,7 +18,11 @@ every case; a ``--base`` checkout older than the option ignores it).
 Each (case, size) runs in its own process, so peak memory is per size; within a process the peak
 resident set size is reset before each phase (Linux ``/proc/self/clear_refs``), so each phase's
 peak is its own.  ``--base DIR`` runs the same measurements with another dtviewer checkout
-(e.g. ``git worktree add /tmp/base <commit>``) in the same session, for a ratio.
+(e.g. ``git worktree add /tmp/base <commit>``) in the same session, for a ratio: the two trees
+alternate which one runs first (over every case, size and run: a first run's penalty, a cold page
+cache or the other work's load rising, does not land on one tree), ``--runs N`` repeats each
+(case, size) N times per tree, and every figure printed is the median of its runs, with a table
+of the base's medians over this tree's.
 
 The transfer factorization is also split into its sub-phases (from ``Transfer.prepare``'s progress
 reports: input checks, assembly, the sparse Cholesky factorization, the source's frames, the pose
@@ -28,7 +32,7 @@ counts the factor's nonzero entries (``entries_M``, millions) and the numeric fa
 multiply-adds (``flops_G``, the sum of its columns' counts squared, billions): the work, whatever the load.
 
     python benchmarks/bench_scale.py [--sizes 1,2,4,8] [--cases identity,target,source] [--base DIR]
-                                     [--cholesky-split]
+                                     [--runs N] [--cholesky-split]
 """
 
 from __future__ import annotations
@@ -276,6 +280,8 @@ def main() -> None:
     ap.add_argument("--coarse-above", type=int, help="CorrespondenceParams.coarse_above (0: the full schedule)")
     ap.add_argument("--cholesky-split", action="store_true",
                     help="also time CHOLMOD's analysis and numeric factorization apart (one more factorization)")
+    ap.add_argument("--runs", type=int, default=1,
+                    help="runs per (case, size) and tree; the trees alternate which runs first, medians reported")
     ap.add_argument("--child", nargs=2, help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.child:
@@ -292,24 +298,84 @@ def main() -> None:
           "| load average (1 min) at its start → end |")
     print("| --- | --- | --- | --- | --- | --- | --- |")
     rows: list[dict] = []
+    names = list(roots)
+    turn = 0            # which tree runs first: alternates over every (case, size, run)
     for case in cases:
         for s in ([5] if case == "both" else sizes):
-            for name, root in roots.items():
-                r = run_child(case, s, root, args.coarse_above, args.cholesky_split)
-                r["version"] = name
-                if args.json:
-                    with open(args.json, "a") as fh:
-                        fh.write(json.dumps(r) + "\n")
+            runs: dict[str, list[dict]] = {name: [] for name in names}
+            for _ in range(args.runs):
+                order = names if turn % 2 == 0 else names[::-1]
+                turn += 1
+                for name in order:
+                    r = run_child(case, s, roots[name], args.coarse_above, args.cholesky_split)
+                    r["version"] = name
+                    r["first"] = name == order[0]
+                    if args.json:
+                        with open(args.json, "a") as fh:
+                            fh.write(json.dumps(r) + "\n")
+                    runs[name].append(r)
+            for name in names:
+                r = median_result(runs[name])
                 rows.append(r)
-                print(row(r).replace(f"| {case} |", f"| {case} ({name}) |" if args.base else f"| {case} |"),
-                      flush=True)
+                label = f"{case} ({name}{'' if args.runs == 1 else f', median of {args.runs}'})" if args.base or args.runs > 1 else case
+                print(row(r).replace(f"| {case} |", f"| {label} |"), flush=True)
     print(machine_load())
+    if args.base:
+        print()
+        print(ratio_table(rows))
     print()
     print(parts_table(rows, args.base is not None))
     growth = growth_table(rows)
     if growth:
         print()
         print(growth)
+
+
+def median_result(results: list[dict]) -> dict:
+    """One result of several runs of one (case, size, tree): every number the median over the runs
+    (nested dictionaries too; other values the first run's), ``runs`` their count.  A run that
+    failed makes the result that failure."""
+    import statistics
+
+    failed = [r for r in results if "error" in r]
+    if failed:
+        return failed[0]
+
+    def merge(values: list):
+        first = values[0]
+        if isinstance(first, dict):
+            return {k: merge([v[k] for v in values if k in v]) for k in first}
+        if isinstance(first, (int, float)) and not isinstance(first, bool) and len(values) == len(results):
+            # counts (triangles, poses) stay integers
+            return statistics.median_low(values) if all(isinstance(v, int) for v in values) else statistics.median(values)
+        return first
+
+    out = merge(results)
+    out["runs"] = len(results)
+    return out
+
+
+def ratio_table(rows: list[dict]) -> str:
+    """Per (case, size): the base tree's median over this tree's, per measured phase (wall / CPU)."""
+    by = {}
+    for r in rows:
+        if "error" not in r:
+            by.setdefault((r["case"], r["s"]), {})[r["version"]] = r
+    cols = ("correspond", "factorize", "pose", "sequence_pose")
+    lines = ["| ratio base / dtviewer (wall / CPU) | target triangles | " + " | ".join(cols) + " |",
+             "| --- | --- |" + " --- |" * len(cols)]
+    for (case, s), v in by.items():
+        if "dtviewer" not in v or "base" not in v:
+            continue
+        a, b = v["dtviewer"]["phases"], v["base"]["phases"]
+
+        def ratio(name, key):
+            x, y = a.get(name, {}).get(key), b.get(name, {}).get(key)
+            return f"{y / x:.2f}x" if x and y else "—"
+
+        lines.append(f"| {case} | {v['dtviewer']['target_triangles']:,} | "
+                     + " | ".join(f"{ratio(c, 'seconds')} / {ratio(c, 'cpu_seconds')}" for c in cols) + " |")
+    return "\n".join(lines)
 
 
 def _parts(r: dict, cpu: bool = False) -> dict:
