@@ -27,6 +27,9 @@ VIEW_ROOMY = 300                # the views' width under which the side docks go
 DOCK_WIDTHS = (300, 330)        # the left and the right dock column on a roomy window
 DOCK_MIN = 240                  # the one column's width when the views leave that much
 MARGINS = 8                     # the central area's margins and separators beside the views
+#: the window manager's decorations around the window (width, height) before the first show, when
+#: Qt does not know them yet: the window fits the screen's available area with them
+FRAME = (2, 30)
 AREAS = {"left": Qt.DockWidgetArea.LeftDockWidgetArea, "right": Qt.DockWidgetArea.RightDockWidgetArea,
          "bottom": Qt.DockWidgetArea.BottomDockWidgetArea}
 
@@ -57,9 +60,8 @@ class FitsTheScreen:
         # (Qt's offscreen platform, a screenshot without a display, has a small made-up screen)
         if screen is not None and QtGui.QGuiApplication.platformName() != "offscreen":
             avail = screen.availableGeometry()
-            frame_w, frame_h = 2, 30       # window-manager decorations before the first show
-            width = min(width, avail.width() - frame_w)
-            height = min(height, avail.height() - frame_h)
+            width = min(width, avail.width() - FRAME[0])
+            height = min(height, avail.height() - FRAME[1])
         return width, height
 
     def fit_size(self, width: int, height: int) -> None:

@@ -51,8 +51,6 @@ MIN_SIZE = (200, 150)
 MAX_OFFSCREEN = (7680, 4320)
 #: ``--size`` when none is given (fitted to a smaller screen, where an explicit size is refused)
 DEFAULT_SIZE = "1400x820"
-#: window-manager decorations around the window (as :meth:`MainWindow.fit_size` counts them)
-FRAME = (2, 30)
 
 
 def _size(text: str) -> tuple[int, int]:
@@ -79,7 +77,9 @@ def check_offscreen_size(text: str, size: tuple[int, int]) -> None:
 
 def check_screen_size(text: str, size: tuple[int, int], available: tuple[int, int]) -> None:
     """A window on a screen is at most the screen's ``available`` area (width, height), its frame
-    included."""
+    included (:data:`dtviewer.app.layout.FRAME`, as the window counts it when it fits itself)."""
+    from dtviewer.app.layout import FRAME
+
     from ._common import InputError
 
     most = (available[0] - FRAME[0], available[1] - FRAME[1])

@@ -105,3 +105,20 @@ def test_the_docks_give_way_when_the_window_is_made_narrow(window, qapp):
     finally:
         window.resize(size)
         QtWidgets.QApplication.processEvents()
+
+
+def test_the_size_check_and_the_window_count_one_frame_allowance(window, monkeypatch):
+    """``--size`` is refused above what the window fits itself to: both take the window manager's
+    frame from layout.FRAME (the command had its own copy of it)."""
+    from dtviewer.app import layout
+    from dtviewer.commands import gui
+    from dtviewer.commands._common import InputError
+
+    monkeypatch.setattr(layout, "FRAME", (10, 50))
+    avail = window.screen().availableGeometry()
+    most = window._fitted(1 << 20, 1 << 20)
+    assert most == (avail.width() - 10, avail.height() - 50)
+    gui.check_screen_size("most", most, (avail.width(), avail.height()))
+    for size in ((most[0] + 1, most[1]), (most[0], most[1] + 1)):
+        with pytest.raises(InputError):
+            gui.check_screen_size("more", size, (avail.width(), avail.height()))
