@@ -695,6 +695,21 @@ def mesh_fingerprint(mesh: Mesh | None) -> str | None:
     return fp
 
 
+def has_coincident_vertices(mesh: Mesh | None) -> bool:
+    """Whether two vertices of ``mesh`` share one position (a mesh cut at seams, lips modelled as a
+    slit: :func:`dtviewer.core.weld.weld` joins them), computed once per mesh.  Only then does
+    'Keep cuts open' (``keep_cuts``) change a transfer."""
+    if mesh is None:
+        return False
+    copies = getattr(mesh, "_dt_copies", None)
+    if copies is None:
+        from dtviewer.core.weld import weld
+
+        copies = weld(mesh.vertices) is not None
+        object.__setattr__(mesh, "_dt_copies", copies)
+    return copies
+
+
 def rig_fits(rig, mesh: Mesh | None) -> bool:
     """True when ``rig``'s neutral is ``mesh``: the same vertices, to the rig loader's tolerance
     (:data:`dtviewer.core.subspace.NEUTRAL_RTOL` of the bounding-box diagonal)."""
@@ -1002,14 +1017,27 @@ class AppState:
         (``"correspondence_fingerprint"``, :meth:`rig_correspondence`)."""
         return {**self.transfer_settings.non_defaults(), "correspondence_fingerprint": self.rig_correspondence()}
 
+    def keep_cuts_matters(self) -> bool:
+        """Whether 'Keep cuts open' changes the transfer (and a rig built) now: the target or the
+        source has coincident vertices (:func:`has_coincident_vertices`; the transfer joins the
+        source's copies too when it measures the source), else both settings give the same result."""
+        return has_coincident_vertices(self.target) or has_coincident_vertices(self.source)
+
     def rig_build_stale(self) -> str:
         """Why the loaded rig is out of date ("" when it is not): it was built here for other
         inputs than the current ones (other transfer settings, another correspondence), so building
-        it again gives another rig.  A rig loaded from a file has no such record, and one whose
-        origin has no correspondence (an older project) is compared by its settings alone."""
+        it again gives another rig.  'Keep cuts open' counts only where it changes the rig
+        (:meth:`keep_cuts_matters`: coincident vertices on the target or the source).  A rig loaded
+        from a file has no such record, and one whose origin has no correspondence (an older
+        project) is compared by its settings alone."""
         built = self.rig_built_with()
         if built is None:
             return ""
+        if built.keep_cuts != self.transfer_settings.keep_cuts and not self.keep_cuts_matters():
+            # no coincident vertices to keep apart: building again gives the same rig
+            from dataclasses import replace
+
+            built = replace(built, keep_cuts=self.transfer_settings.keep_cuts)
         why = []
         if built != self.transfer_settings:
             why.append("built with " + self.transfer_settings.changes_since(built))
