@@ -593,8 +593,9 @@ _SOLVERS_LOCK = threading.Lock()
 _KEY_LOCKS: dict = {}
 
 
-def _solver(task: PairTask, hashes: dict) -> tuple[Any, Any, Any, Any, bool]:
-    """The factorized solver for the task's character and source (cached per process)."""
+def _solver(task: PairTask, hashes: dict, map_arrays: dict | None = None) -> tuple[Any, Any, Any, Any, bool]:
+    """The factorized solver for the task's character and source (cached per process);
+    ``map_arrays``: the correspondence file's arrays when the caller read them (:func:`_read_map`)."""
     from .correspondence import load_correspondence
     from .meshio import load_mesh
     from .subspace import SubspaceTransfer, load_target_basis
@@ -615,7 +616,7 @@ def _solver(task: PairTask, hashes: dict) -> tuple[Any, Any, Any, Any, bool]:
         source, target = load_mesh(task.source), load_mesh(task.target)
         mapping = None
         if task.correspondence is not None:
-            mapping = load_correspondence(task.correspondence, source, target).pairs
+            mapping = load_correspondence(task.correspondence, source, target, arrays=map_arrays).pairs
         rig = None
         if task.target_basis is not None:
             rig = load_target_basis(task.target_basis, target)
@@ -642,6 +643,12 @@ def _solver(task: PairTask, hashes: dict) -> tuple[Any, Any, Any, Any, bool]:
 def map_sha256(path: str | os.PathLike) -> str:
     """SHA-256 of a correspondence file's triangle map (its ``pairs``, all a transfer reads of it):
     the same for every save of the same map, which the file's bytes are not (a zip's timestamps)."""
+    return _read_map(path)[0]
+
+
+def _read_map(path: str | os.PathLike) -> tuple[str, dict]:
+    """``(map_sha256, the file's arrays)``: a map read once, for its hash and for the solver
+    (``load_correspondence(..., arrays=)``)."""
     import numpy as np
 
     from .correspondence import CorrespondenceError
@@ -652,7 +659,7 @@ def map_sha256(path: str | os.PathLike) -> str:
         raise CorrespondenceError(f"{path}: holds no 'pairs'; it is not a correspondence file: compute it "
                                   "again (delete it and rerun the batch).")
     pairs = np.ascontiguousarray(index_array(arrays["pairs"], str(path), CorrespondenceError, "pairs"), np.int64)
-    return hashlib.sha256(f"{pairs.shape}".encode() + pairs.tobytes()).hexdigest()
+    return hashlib.sha256(f"{pairs.shape}".encode() + pairs.tobytes()).hexdigest(), arrays
 
 
 def pair_inputs(task: PairTask) -> tuple[dict, list]:
@@ -668,19 +675,44 @@ def pair_inputs(task: PairTask) -> tuple[dict, list]:
     return hashes, poses
 
 
-def pose_files(task: PairTask) -> list[Path]:
-    """The pose files a pair transfers: its specs' files (:func:`~dtviewer.core.meshio.expand_pose_paths`)
-    without the source's and the character's target's own files that a folder or a glob matches,
-    which :func:`~dtviewer.core.meshio.load_poses` leaves out of the frames (with a warning), so
-    that the pair's key and its manifest list exactly the poses used."""
-    from .meshio import _same_file, expand_pose_paths
+def _keys_before(task: PairTask, hashes: dict, poses: list, options: dict) -> set[str]:
+    """The keys a version before this one gave the pair for the same outputs: until the character's
+    target was left out of a folder's poses, the key's poses held every file the specs matched, also
+    the source's own file, which was never a frame (load_poses left it out).  A pair finished then
+    whose folder or glob matched its source is the same pair (its frames the same bytes), so it keeps
+    being skipped; one whose folder matched the target made that file a frame, so it is redone."""
+    matched = _matched_poses(task)
+    if not any(role == "source" for _, role in matched) or any(role == "target" for _, role in matched):
+        return set()
+    hash_of = dict(poses)
+    old = [(str(p), hashes["source"] if role == "source" else hash_of[str(p)]) for p, role in matched]
+    return {pair_key(hashes, old, options)}
 
-    out: list[Path] = []
+
+def _matched_poses(task: PairTask) -> list[tuple[Path, str | None]]:
+    """``[(file, role)]`` of the files a pair's pose specs give
+    (:func:`~dtviewer.core.meshio.expand_pose_paths`), in order: ``role`` is ``"source"`` or
+    ``"target"`` for the source's or the character's target's own file matched by a folder or a
+    glob (:func:`~dtviewer.core.meshio.pose_spec_expands`), which
+    :func:`~dtviewer.core.meshio.load_poses` leaves out of the frames (with a warning), else None."""
+    from .meshio import _same_file, expand_pose_paths, pose_spec_expands
+
+    out: list[tuple[Path, str | None]] = []
     for spec in task.poses:
-        expanded = Path(spec).is_dir() or any(ch in str(spec) for ch in "*?[")
-        out += [p for p in expand_pose_paths([spec])
-                if not (expanded and (_same_file(p, task.source) or _same_file(p, task.target)))]
+        expanded = pose_spec_expands(spec)
+        for p in expand_pose_paths([spec]):
+            role = None
+            if expanded:
+                role = "source" if _same_file(p, task.source) else "target" if _same_file(p, task.target) else None
+            out.append((p, role))
     return out
+
+
+def pose_files(task: PairTask) -> list[Path]:
+    """The pose files a pair transfers: its specs' files without the source's and the character's
+    target's own files that a folder or a glob matches (:func:`_matched_poses`), so that the pair's
+    key and its manifest list exactly the poses used."""
+    return [p for p, role in _matched_poses(task) if role is None]
 
 
 #: options added after jobs were first run, with the value every run before them had: an option
@@ -716,13 +748,14 @@ def _listed_outputs(outdir: Path, manifest: dict) -> list[Path]:
     return [outdir / n for n in sorted(names) if n and n == Path(n).name and n not in (".", "..")]
 
 
-def is_complete(outdir: Path, key: str, map_hash: str | None = None) -> bool:
-    """Whether ``outdir`` holds a finished pair made with ``key`` (its manifest, and every output it
+def is_complete(outdir: Path, key: str | set[str], map_hash: str | None = None) -> bool:
+    """Whether ``outdir`` holds a finished pair made with ``key`` (or one of a set of keys: the
+    pair's, and those a version before gave it, :func:`_keys_before`; its manifest, and every output it
     lists) and, for a map computed from markers, with the map whose :func:`map_sha256` is ``map_hash``
     (a manifest from before the map was recorded is taken on its key: markers and meshes)."""
     manifest = read_manifest(outdir)
     entry = (manifest or {}).get("batch") or {}
-    if manifest is None or entry.get("key") != key:
+    if manifest is None or not any(entry.get("key") == k for k in ({key} if isinstance(key, str) else key)):
         return False
     made_with = entry.get("map")
     if map_hash is not None and isinstance(made_with, dict) and made_with.get("sha256") != map_hash:
@@ -746,20 +779,20 @@ def run_pair(task: PairTask, force: bool = False) -> dict:
         hashes, poses_hashes = pair_inputs(task)
         key = pair_key(hashes, poses_hashes, task.options)
         # a computed map is checked apart from the key (pairs finished before it was recorded keep theirs)
-        map_hash = map_sha256(task.correspondence) if task.computed_from is not None else None
-        if not force and is_complete(out, key, map_hash):
+        map_hash, map_arrays = _read_map(task.correspondence) if task.computed_from is not None else (None, None)
+        if not force and is_complete(out, {key} | _keys_before(task, hashes, poses_hashes, task.options), map_hash):
             _tidy(out)
             manifest = read_manifest(out) or {}
             return {**record, "status": "skipped", "frames": len(manifest.get("frames", [])),
                     "seconds": time.perf_counter() - t0}
-        record.update(_transfer_pair(task, out, hashes, poses_hashes, key, map_hash))
+        record.update(_transfer_pair(task, out, hashes, poses_hashes, key, map_hash, map_arrays))
         return {**record, "status": "done", "seconds": time.perf_counter() - t0}
     except Exception as exc:  # noqa: BLE001  (a task reports, never raises)
         return {**record, **_failure(exc), "seconds": time.perf_counter() - t0}
 
 
 def _transfer_pair(task: PairTask, out: Path, hashes: dict, poses_hashes: list, key: str,
-                   map_hash: str | None) -> dict:
+                   map_hash: str | None, map_arrays: dict | None = None) -> dict:
     """Solve and write one pair through the export path of ``dtviewer transfer`` (free vertices:
     :func:`~dtviewer.core.transfer_export.export_transfer_iter`; a rig:
     :func:`~dtviewer.core.rig_export.export_rig_sequence`): staged, the manifest last."""
@@ -774,7 +807,7 @@ def _transfer_pair(task: PairTask, out: Path, hashes: dict, poses_hashes: list, 
     if fmt in ("usd", "usda"):
         require_pxr()
     t_solve = time.perf_counter()
-    source, target, solver, rig, factorized = _solver(task, {**hashes, "map": map_hash})
+    source, target, solver, rig, factorized = _solver(task, {**hashes, "map": map_hash}, map_arrays)
     poses = load_poses(task.poses, source, target)   # a folder's target file is no pose, as in transfer
     warning = None
     cut = solver.opening_cut(poses.vertices)

@@ -284,10 +284,12 @@ class Correspondence:
             markers_hash=np.array(self.markers_hash))
 
 
-def load_correspondence(path: str | os.PathLike, source, target, markers: Markers | None = None
-                        ) -> Correspondence:
+def load_correspondence(path: str | os.PathLike, source, target, markers: Markers | None = None, *,
+                        arrays: dict | None = None) -> Correspondence:
     """Read a correspondence file made for ``source`` and ``target`` (Mesh or (V, F)).
 
+    ``arrays``: the file's arrays, when the caller has read them already
+    (:func:`~dtviewer.core.reading.load_npz` of ``path``), so that the file is read once.
     Raises :class:`CorrespondenceError` naming the file when it is not a
     correspondence file or was made for other meshes (or other ``markers``).
     """
@@ -296,10 +298,11 @@ def load_correspondence(path: str | os.PathLike, source, target, markers: Marker
     path = Path(path)
     src, tgt = as_mesh(source, "source"), as_mesh(target, "target")
     where = str(path)
-    if not path.exists():
+    if arrays is None and not path.exists():
         raise CorrespondenceError(f"{path}: no such correspondence file; make one with "
                                   "`dtviewer correspond`.")
-    data = load_npz(path, CorrespondenceError, "correspondence file", "make it again with `dtviewer correspond`")
+    data = arrays if arrays is not None else load_npz(path, CorrespondenceError, "correspondence file",
+                                                      "make it again with `dtviewer correspond`")
     need = ("format", "pairs", "deformed", "params", "source_hash", "target_hash", "markers_hash")
     fmt = data.get("format")
     if any(k not in data for k in need) or fmt is None or fmt.dtype.kind not in "US" or \

@@ -1429,6 +1429,15 @@ def natural_sorted(paths: Iterable[Path]) -> list[Path]:
     return sorted(paths, key=lambda p: _natural_key(p.name))
 
 
+def pose_spec_expands(spec: str | os.PathLike) -> bool:
+    """Whether a pose argument names many files (:func:`expand_pose_paths` lists them): a folder, or
+    a pattern (``*``, ``?``, ``[``) that is no existing path; a path that exists is that file, even
+    when its name holds those characters (``walk [final].obj``).  The one rule for which poses were
+    matched rather than named: a reference's own file is left out of those only."""
+    p = Path(spec)
+    return p.is_dir() or (not os.path.lexists(p) and any(ch in str(spec) for ch in "*?["))
+
+
 def expand_pose_paths(specs: Sequence[str | os.PathLike]) -> list[Path]:
     """Expand pose arguments: files (kept in the given order), folders and globs
     (each expanded in natural order).  A path that exists is that file or folder, even when it
@@ -1439,20 +1448,20 @@ def expand_pose_paths(specs: Sequence[str | os.PathLike]) -> list[Path]:
     out: list[Path] = []
     for spec in specs:
         p = Path(spec)
-        if p.is_dir():
+        if not pose_spec_expands(spec):
+            out.append(p)
+        elif p.is_dir():
             found = natural_sorted(q for q in p.iterdir() if q.suffix.lower() in MESH_SUFFIXES + (".npz",))
             if not found:
                 raise MeshError(f"{p}: the folder holds no mesh files ({', '.join(MESH_SUFFIXES)}).")
             out += found
-        elif not os.path.lexists(p) and any(ch in str(spec) for ch in "*?["):
+        else:
             found = natural_sorted(Path(q) for q in glob.glob(str(spec)))
             if not found:
                 hint = ("; in a pattern [ ] match one character of those between them: write [[] for a "
                         "'[' in a name" if "[" in str(spec) else "")
                 raise MeshError(f"{spec}: no such file, and as a pattern it matches no file{hint}.")
             out += found
-        else:
-            out.append(p)
     return out
 
 
@@ -1479,7 +1488,7 @@ def _without_reference(specs: Sequence[str | os.PathLike], reference: Mesh,
     left: dict[str, Mesh] = {}          # the references left out
     for spec in specs:
         found = expand_pose_paths([spec])
-        expanded = Path(spec).is_dir() or any(ch in str(spec) for ch in "*?[")
+        expanded = pose_spec_expands(spec)
         for p in found:
             what = "source" if _same_file(p, reference.path) else \
                 "target" if expanded and target is not None and _same_file(p, target.path) else None
