@@ -200,7 +200,8 @@ def load_target_basis(path_or_dir: str | os.PathLike, target: Mesh, role: str = 
     target reference (to ``NEUTRAL_RTOL`` of its bounding-box diagonal).  The
     target's own file in the folder, and a mesh equal to the neutral (a delta of
     0 everywhere), are no blendshapes: left out with a warning (a folder of only
-    those is refused).
+    those is refused); so is an ``.npz``'s all-zero delta (named with its index; the
+    others keep their names, the default ``shapeKK`` ones their file index).
     ``role`` names the mesh in messages (``"source"`` for a source rig).
 
     Raises :class:`SubspaceError` (a :class:`~dtviewer.core.errors.DtviewerError`)
@@ -274,6 +275,22 @@ def load_target_basis(path_or_dir: str | os.PathLike, target: Mesh, role: str = 
             raise SubspaceError(f"{p}: neutral or basis holds values beyond float32's range "
                                 f"({FLOAT32_MAX:.3g}); scale the rig down.")
         _check_neutral(neutral, target, str(p), role)
+        # an all-zero delta (a copy of the neutral) moves nothing: no blendshape (it would make the
+        # solve singular); left out with the folder rig's warning, the others keeping their names
+        names = names or [f"shape{k:02d}" for k in range(len(basis))]
+        moves = basis.any(axis=(1, 2))
+        if not moves.all():
+            left = [f"{names[k]!r} (index {k})" for k in np.flatnonzero(~moves)]
+            shown, are = ", ".join(left[:8]) + (f" and {len(left) - 8} more" if len(left) > 8 else ""), \
+                "is" if len(left) == 1 else "are"
+            if not moves.any():
+                raise SubspaceError(f"{p}: holds no blendshapes: every delta in basis is zero, each shape the "
+                                    f"neutral itself; save the {role}'s blendshapes' deltas (shape minus neutral).")
+            warnings.warn(f"{p}: blendshape{'s' * (len(left) != 1)} {shown} {are} the neutral itself (a delta of "
+                          f"zero everywhere), not a blendshape (a shape that moves nothing); "
+                          f"{'it was' if len(left) == 1 else 'they were'} left out of the rig, the others keep "
+                          "their names", MeshWarning, stacklevel=2)
+            basis, names = basis[moves], [s for s, m in zip(names, moves) if m]
         rig = TargetBasis(neutral, basis, names, p)
     else:
         what = "no such file or folder" if not p.exists() else "neither an .npz nor a folder"
