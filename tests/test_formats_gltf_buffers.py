@@ -28,8 +28,9 @@ def write_gltf(path, uri, *, byte_length=None, extensions=()):
            "accessors": [{"bufferView": 0, "componentType": 5125, "count": F.size, "type": "SCALAR"},
                          {"bufferView": 1, "componentType": 5126, "count": len(V), "type": "VEC3",
                           "min": V.min(0).tolist(), "max": V.max(0).tolist()}]}
-    if extensions:
-        doc["extensionsRequired"] = doc["extensionsUsed"] = list(extensions)
+    if extensions:          # an optional extension of the primitive: a document this reader leaves to trimesh
+        doc["extensionsUsed"] = list(extensions)
+        doc["meshes"][0]["primitives"][0]["extensions"] = {e: {} for e in extensions}
     path.write_text(json.dumps(doc))
     return blob
 

@@ -112,7 +112,8 @@ def test_a_buffer_file_made_a_pipe_or_a_device_after_its_check_is_refused_withou
         import json
 
         doc = json.loads(gltf.read_text())
-        doc["extensionsRequired"] = doc["extensionsUsed"] = list(extensions)
+        doc["extensionsUsed"] = list(extensions)      # optional, on the primitive
+        doc["meshes"][0]["primitives"][0]["extensions"] = {e: {} for e in extensions}
         gltf.write_text(json.dumps(doc))
     said = load_swapped(gltf, "buffer", into)
     assert said == (f"refused: {gltf}: its buffer 0 ('m.bin') is not a regular file (a device or a pipe?); "

@@ -486,6 +486,28 @@ _GLTF_TYPES = {5120: "i1", 5121: "u1", 5122: "<i2", 5123: "<u2", 5125: "<u4", 51
 _GLTF_NORMALIZED = {5120: 127.0, 5121: 255.0, 5122: 32767.0, 5123: 65535.0}
 
 
+#: glTF extensions the reader applies: quantized attributes (normalized or plain integers, the
+#: node's transform dequantizing them) and instances (each a copy of the node's mesh)
+_GLTF_APPLIED = frozenset({"KHR_mesh_quantization", "EXT_mesh_gpu_instancing"})
+
+#: glTF extensions that change no position, triangle or placement of the meshes read (materials,
+#: textures, lights, cameras, metadata): a file requiring them is read as it is
+_GLTF_HARMLESS = frozenset({
+    "KHR_texture_transform", "KHR_texture_basisu", "EXT_texture_webp", "EXT_texture_avif", "MSFT_texture_dds",
+    "KHR_lights_punctual", "EXT_lights_image_based", "KHR_materials_variants", "KHR_xmp_json_ld", "KHR_xmp",
+    "KHR_techniques_webgl", "EXT_mesh_features", "EXT_structural_metadata", "CESIUM_primitive_outline",
+    "KHR_animation_pointer"})
+
+
+def _gltf_extension_read(name: str) -> bool:
+    """Whether a glTF file requiring extension ``name`` is read as it shows: the reader applies it
+    (:data:`_GLTF_APPLIED`) or it changes nothing read (:data:`_GLTF_HARMLESS`; every material
+    extension, ``KHR_materials_*``).  Compressed meshes are refused before this is asked; any other
+    extension may move or hide what is read, so a file requiring it is refused (as glTF says a reader
+    must refuse one whose required extensions it does not support)."""
+    return name in _GLTF_APPLIED or name in _GLTF_HARMLESS or name.startswith(("KHR_materials_", "ADOBE_materials_"))
+
+
 def _gltf_matrix(node: dict) -> np.ndarray:
     """A glTF node's local transform (``matrix``, or translation @ rotation @ scale)."""
     if "matrix" in node:
@@ -635,8 +657,12 @@ def _read_gltf_document(path: Path, data: bytes, files: dict[str, bytes]
             got = read[b["uri"], file[1]] = _read_gltf_buffer(path, i, b["uri"], *file)
             if b["uri"] not in files or len(got) > len(files[b["uri"]]):
                 files[b["uri"]] = got
-    if set(doc.get("extensionsRequired", [])) - {"KHR_mesh_quantization"}:
-        return None
+    unknown = sorted(e for e in doc.get("extensionsRequired", []) if not _gltf_extension_read(e))
+    if unknown:                       # glTF: a reader must refuse what it does not support of these
+        s_ = "s" if len(unknown) > 1 else ""
+        raise MeshError(f"{path}: requires the glTF extension{s_} {', '.join(unknown)}, which dtviewer does not "
+                        f"read (it may change the meshes' shape or placement, so reading without it could be "
+                        f"silently wrong); export the glTF without {'them' if s_ else 'it'}.")
     buffers: list[bytes | None] = []
     for b, file in zip(doc.get("buffers", []), checked):
         uri = b.get("uri")
@@ -695,10 +721,39 @@ def _read_gltf_document(path: Path, data: bytes, files: dict[str, bytes]
         return out
 
     nodes, meshes = doc.get("nodes", []), doc.get("meshes", [])
+
+    def leave() -> None:
+        """None (trimesh reads the file), unless a node is instanced: trimesh would read one copy."""
+        inst = next((n for n in nodes if "EXT_mesh_gpu_instancing" in (n.get("extensions") or {})), None)
+        if inst is not None:
+            raise MeshError(f"{path}: node {inst.get('name') or nodes.index(inst)!r} is instanced "
+                            "(EXT_mesh_gpu_instancing) and the file has primitives dtviewer's glTF reader does not "
+                            "read (not triangles, or with extensions of their own), which would be read as one "
+                            "copy; export with the instances realized (applied) and as triangles.")
+        return None
+
+    def instances(i: int, node: dict) -> list[np.ndarray] | None:
+        """The local transforms (T @ R @ S) of an instanced node's copies, in its accessors' order,
+        or None for a node without EXT_mesh_gpu_instancing."""
+        ext = (node.get("extensions") or {}).get("EXT_mesh_gpu_instancing")
+        if ext is None:
+            return None
+        attrs = ext["attributes"]
+        counts = {int(accessors[a]["count"]) for a in attrs.values()}
+        if len(counts) != 1:
+            raise MeshError(f"{path}: node {node.get('name') or i!r} has instance attributes (EXT_mesh_gpu_"
+                            f"instancing) of different counts {sorted(counts)}; the file is damaged.")
+        n = counts.pop()
+        t = accessor(attrs["TRANSLATION"], 3) if "TRANSLATION" in attrs else np.zeros((n, 3))
+        q = accessor(attrs["ROTATION"], 4) if "ROTATION" in attrs else np.tile([0.0, 0.0, 0.0, 1.0], (n, 1))
+        sc = accessor(attrs["SCALE"], 3) if "SCALE" in attrs else np.ones((n, 3))
+        return [_gltf_matrix({"translation": t[j].tolist(), "rotation": q[j].tolist(), "scale": sc[j].tolist()})
+                for j in range(n)]
+
     scenes = doc.get("scenes", [])
     roots = scenes[doc.get("scene", 0)].get("nodes", []) if scenes else range(len(nodes))
     parts_v, parts_f, names = [], [], []
-    morphs, skinned = 0, []
+    morphs, skinned, instanced = 0, [], []
     offset = 0
     stack = [(r, np.eye(4)) for r in reversed(list(roots))]
     seen = set()
@@ -711,9 +766,11 @@ def _read_gltf_document(path: Path, data: bytes, files: dict[str, bytes]
         M = parent @ _gltf_matrix(node)
         if "mesh" in node:
             mesh = meshes[node["mesh"]]
+            prims = []
             for k, prim in enumerate(mesh.get("primitives", [])):
-                if prim.get("mode", 4) != 4 or "extensions" in prim or "POSITION" not in prim.get("attributes", {}):
-                    return None
+                if prim.get("mode", 4) != 4 or "POSITION" not in prim.get("attributes", {}) or \
+                        not all(_gltf_extension_read(e) for e in prim.get("extensions") or {}):
+                    return leave()
                 P = accessor(prim["attributes"]["POSITION"], 3)
                 if "indices" in prim:
                     T = accessor(prim["indices"], 1).reshape(-1)
@@ -722,21 +779,35 @@ def _read_gltf_document(path: Path, data: bytes, files: dict[str, bytes]
                 if T.size % 3 or (T.size and (T.min() < 0 or T.max() >= len(P))):
                     raise MeshError(f"{path}: mesh {mesh.get('name', node['mesh'])!r} has indices that "
                                     "are not triangles of its vertices; the file is damaged.")
-                parts_v.append(P @ M[:3, :3].T + M[:3, 3])
-                T = T.reshape(-1, 3)
-                if np.linalg.det(M[:3, :3]) < 0:     # a mirroring node: its front faces are clockwise
-                    T = T[:, [0, 2, 1]]
-                parts_f.append(T + offset)
-                offset += len(P)
-                label = node.get("name") or mesh.get("name") or f"node {i}"
-                names.append(label if len(mesh["primitives"]) == 1 else f"{label} (primitive {k})")
+                prims.append((P, T.reshape(-1, 3)))
                 morphs += len(prim.get("targets", []))
-                if "skin" in node and label not in skinned:
-                    skinned.append(label)
+            label = node.get("name") or mesh.get("name") or f"node {i}"
+            copies = instances(i, node)
+            if copies is not None:
+                instanced.append((label, len(copies)))
+            # an instanced node's copies one after another (instance 1's primitives, then 2's...),
+            # each placed by its instance's transform, then by the node's
+            for j, Mj in enumerate([M] if copies is None else [M @ C for C in copies]):
+                mirrored = np.linalg.det(Mj[:3, :3]) < 0      # a mirroring node: its front faces are clockwise
+                for k, (P, T) in enumerate(prims):
+                    parts_v.append(P @ Mj[:3, :3].T + Mj[:3, 3])
+                    parts_f.append((T[:, [0, 2, 1]] if mirrored else T) + offset)
+                    offset += len(P)
+                    name = label if len(prims) == 1 else f"{label} (primitive {k})"
+                    names.append(name if copies is None else f"{name} (instance {j + 1} of {len(copies)})")
+            if "skin" in node and label not in skinned:
+                skinned.append(label)
         stack.extend((c, M) for c in reversed(node.get("children", [])))
     if not parts_v:
-        return None
+        return leave()
     unread = []
+    if instanced:
+        shown = ", ".join(f"{label!r} ({n} instances)" for label, n in instanced[:4])
+        unread.append(f"{'its node' if len(instanced) == 1 else 'its nodes'} {shown}"
+                      f"{f' and {len(instanced) - 4} more' if len(instanced) > 4 else ''} "
+                      f"{'is' if len(instanced) == 1 else 'are'} instanced (EXT_mesh_gpu_instancing): each instance "
+                      "was read as a copy of the mesh placed by the instance's transform and then the node's, the "
+                      "copies one after another in the instances' order")
     if morphs:
         unread.append(f"its meshes have {morphs} morph target(s) (shape keys), which are not read: the base "
                       "shape is. To use the shapes or an animation's frames as poses, export one file per "
