@@ -23,7 +23,8 @@ Current layout (version 5)::
                                  # "unmatched_weight": 1.0; a setting left out was its default) and
                                  # the fingerprint of the correspondence it went through
                                  # ("correspondence_fingerprint": [source hash, target hash, markers
-                                 # hash, solve settings], or null; older files have none)
+                                 # hash, solve settings, triangle map hash], or null; older files
+                                 # have none, or the first four only: compared by those)
 
 Older layouts keep loading (:func:`migrate`):
 

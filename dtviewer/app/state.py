@@ -266,8 +266,9 @@ class TransferSettings:
     def build_record(cls, origin: dict, where: str = "the rig's build record") -> dict:
         """What a rig built here was built for, as ``origin`` (its origin, or the project's rig entry)
         records it (:meth:`AppState.rig_build_record`): the settings that are not the defaults, and
-        the fingerprint of the correspondence it went through (``"correspondence_fingerprint"``, a
-        list of texts or None; left out by older records, which are then compared by settings alone)."""
+        the correspondence it went through (``"correspondence_fingerprint"``, a list of texts or None:
+        :meth:`AppState.built_through`; left out by older records, which are then compared by settings
+        alone, or without its last entry, the map's hash, by the correspondence's inputs alone)."""
         record = cls.recorded_in(origin, where).non_defaults()
         if "correspondence_fingerprint" in origin:
             fp = origin["correspondence_fingerprint"]
@@ -695,6 +696,22 @@ def mesh_fingerprint(mesh: Mesh | None) -> str | None:
     return fp
 
 
+def map_fingerprint(corr) -> str:
+    """SHA-256 (hex) of a correspondence's triangle map (its ``pairs``), computed once per object:
+    two maps of the same inputs (the same fingerprint) with other pairs transfer differently."""
+    fp = getattr(corr, "_dt_map_hash", None)
+    if fp is None:
+        import hashlib
+
+        pairs = np.ascontiguousarray(np.asarray(corr.pairs).reshape(-1, 2), dtype="<i8")
+        h = hashlib.sha256(b"dtviewer-map\0")
+        h.update(np.asarray(pairs.shape, "<i8").tobytes())
+        h.update(pairs.tobytes())
+        fp = h.hexdigest()
+        object.__setattr__(corr, "_dt_map_hash", fp)
+    return fp
+
+
 def has_coincident_vertices(mesh: Mesh | None) -> bool:
     """Whether two vertices of ``mesh`` share one position (a mesh cut at seams, lips modelled as a
     slit: :func:`dtviewer.core.weld.weld` joins them), computed once per mesh.  Only then does
@@ -1005,11 +1022,20 @@ class AppState:
         return TransferSettings.recorded_in(origin) if self.rig is not None and "built_from" in origin else None
 
     def rig_correspondence(self) -> list | None:
-        """The fingerprint of the correspondence a rig build goes through now (the current one's, as
-        :meth:`fingerprint` keeps it: the meshes', markers' hashes and the solve settings), as the
-        rig's origin and the project record it; None when there is no current correspondence."""
+        """The record of the correspondence a rig build goes through now (the current one), as the
+        rig's origin and the project keep it (:meth:`built_through`); None when there is no current
+        correspondence."""
         res = self.result("correspondence")
-        return list(res.fingerprint) if res is not None else None
+        return self.built_through(res.value, res.fingerprint) if res is not None else None
+
+    @staticmethod
+    def built_through(corr, fingerprint=None) -> list:
+        """What a rig built through ``corr`` records of it: its fingerprint (``fingerprint``, default
+        :meth:`correspondence_fingerprint`: the meshes', markers' hashes and the solve settings) and
+        the hash of its triangle map (:func:`map_fingerprint`), so that another map of the same
+        inputs (another file, one edited or solved otherwise) is another correspondence too."""
+        fp = AppState.correspondence_fingerprint(corr) if fingerprint is None else fingerprint
+        return list(fp) + [map_fingerprint(corr)]
 
     def rig_build_record(self) -> dict:
         """What a rig built now is built for, as its origin (and the project) records it: the
@@ -1044,6 +1070,8 @@ class AppState:
         origin = self.rig_origin
         if "correspondence_fingerprint" in origin:
             then, now = origin["correspondence_fingerprint"], self.rig_correspondence()
+            if then is not None and now is not None and len(then) == len(now) - 1:
+                now = now[:-1]        # recorded before the map's hash (an older project): the inputs alone
             if then != now:
                 if then is None:
                     why.append("built without a correspondence (there is one now)")
@@ -1052,7 +1080,8 @@ class AppState:
                     what = [name for name, a, b in zip(("source", "target", "markers", "solve settings"),
                                                         then, current) if a != b]
                     why.append("built through another correspondence" + (
-                        f" (other {', other '.join(what)})" if what else ""))
+                        f" (other {', other '.join(what)})" if what else
+                        " (another triangle map of the same inputs)" if now is not None else ""))
         return "; ".join(why)
 
     def set_rig(self, rig, origin: dict | None = None, built_for: tuple | None = None) -> None:

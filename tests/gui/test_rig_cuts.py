@@ -45,7 +45,7 @@ def lips(window, tmp_path):
 
 def _built(qtbot, window, path, origin):
     # the origin also records the correspondence the build went through (the current one)
-    origin = {**origin, "correspondence_fingerprint": list(window.state.result("correspondence").fingerprint)}
+    origin = {**origin, "correspondence_fingerprint": window.state.rig_correspondence()}
     window.build_rig(path)
     qtbot.waitUntil(lambda: not window.rig_panel.building and window.state.rig_origin == origin, timeout=60000)
 
@@ -113,7 +113,7 @@ def test_keep_cuts_builds_a_rig_that_opens_the_lips_and_a_stale_rig_session_is_n
     window.act["undo"].trigger()
     window.act["undo"].trigger()
     assert not st.transfer_settings.keep_cuts and st.rig_origin == {"built_from": source_rig, "correspondence_fingerprint":
-                                                                 list(st.result("correspondence").fingerprint)}
+                                                                 AppState.built_through(st.correspondence)}
     assert st.result("rig").value is joined
     qtbot.waitUntil(lambda: window.rig_panel.rig_session() is joined, timeout=30000)
 

@@ -37,7 +37,7 @@ def face(tmp_path_factory):
     from dtviewer.app.state import AppState
 
     return dict(scene=scene, corr=corr, root=root, rig=rig, rig_path=root / "rig.npz", source_rig=src_rig,
-                corr_fingerprint=AppState.correspondence_fingerprint(corr))
+                corr_fingerprint=AppState.built_through(corr))   # what a rig built through it records
 
 
 def _open(window, face):

@@ -46,7 +46,7 @@ def test_a_rig_built_through_another_correspondence_is_out_of_date(window, qtbot
 
     _open(window, face)
     st, panel, scene = window.state, window.rig_panel, face["scene"]
-    first = list(AppState.correspondence_fingerprint(face["corr"]))
+    first = AppState.built_through(face["corr"])
     source_rig = str(face["source_rig"])
     window.build_rig(source_rig)
     qtbot.waitUntil(lambda: st.rig is not None and not panel.building, timeout=60000)
@@ -103,7 +103,7 @@ def test_a_rig_built_through_another_correspondence_is_out_of_date(window, qtbot
     diag = bbox_diagonal(scene.target.vertices)
     np.testing.assert_allclose(st.rig.basis, expected.basis, rtol=0, atol=1e-9 * diag)
     assert st.rig_origin == {"built_from": source_rig,
-                             "correspondence_fingerprint": list(AppState.correspondence_fingerprint(corr))}
+                             "correspondence_fingerprint": AppState.built_through(corr)}
     assert st.rig_build_stale() == "" and panel.again_button.isHidden()
 
     # a rig loaded from a file was not built here: no correspondence to compare, never out of date
