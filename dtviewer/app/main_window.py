@@ -152,6 +152,10 @@ class MainWindow(Handlers, FitsTheScreen, QtWidgets.QMainWindow):
         ev.markers.connect(self._fit_markers_dock)
         self.timeline.busyChanged.connect(scene.suppress_labels)
         self.timeline.solveRequested.connect(lambda: self.guard("Solve", self.solve))
+        # the timeline's Build rig again (the rig out of date) is the Rig dock's Build again
+        self.timeline.buildRigRequested.connect(
+            lambda: self.guard("Build rig", self.build_rig, (self.state.rig_origin or {})["built_from"]))
+        self.rig_panel.builder.busyChanged.connect(self.timeline.set_rig_building)
         self.playback.failed.connect(lambda f: self.report("Transfer", f))
         self.playback.message.connect(self.show_status)
         # the target view drew the shown pose's preview or full frame, took the preview off, failed

@@ -456,6 +456,8 @@ class PlaybackController(QtCore.QObject):
         return frame + (" as solved before the last change" if self.showing_old else "")
 
 
+#: the timeline's note in rig mode when the rig is out of date (after its line on the transfer)
+RIG_STALE = "rig out of date ({why}): the frames are its; Build rig again to bring it up to date"
 #: the frame label's ending while the target view shows a frame's proxy-level approximation
 PREVIEW_SUFFIX = " (preview)"
 #: the frame label's ending for a pose whose transfer failed, naming what the target view shows instead
@@ -473,6 +475,7 @@ class TimelinePanel(ReportsFailures, QtWidgets.QWidget):
 
     busyChanged = Signal(bool)          # playing or dragging: the window hides the marker numbers
     solveRequested = Signal()
+    buildRigRequested = Signal()        # Build rig again: the rig is out of date (state.rig_build_stale)
     failed = Signal(str, object)        # (title, exception)
 
     def __init__(self, state, playback: PlaybackController, parent=None) -> None:
@@ -530,6 +533,12 @@ class TimelinePanel(ReportsFailures, QtWidgets.QWidget):
         self.solve_button.setToolTip("the correspondence is out of date: solve it again (Ctrl+R)")
         self.solve_button.setVisible(False)
         self.solve_button.clicked.connect(self.solveRequested)
+        # rig mode, the rig built here for other inputs than the current ones (state.rig_build_stale):
+        # the frames are the out-of-date rig's until it is built again, as the Rig dock says
+        self.rig_button = QtWidgets.QPushButton("Build rig again")
+        self.rig_button.setVisible(False)
+        self.rig_button.clicked.connect(self.buildRigRequested)
+        self._rig_building = False
         self.info = QtWidgets.QLabel("")
         self.info.setStyleSheet("color: #888;")
         self.info.setSizePolicy(QtWidgets.QSizePolicy.Policy.Ignored, QtWidgets.QSizePolicy.Policy.Preferred)
@@ -547,6 +556,7 @@ class TimelinePanel(ReportsFailures, QtWidgets.QWidget):
         row2.addWidget(self.cuts_box)
         row2.addWidget(self.cache_bar)
         row2.addWidget(self.solve_button)
+        row2.addWidget(self.rig_button)
         row2.addWidget(self.info, 1)
         layout = QtWidgets.QVBoxLayout(self)
         layout.setContentsMargins(4, 2, 4, 2)
@@ -638,24 +648,55 @@ class TimelinePanel(ReportsFailures, QtWidgets.QWidget):
         """The correspondence, meshes, poses or pins changed: serve the current transfer (or none)."""
         st = self.state
         self.playback.reset()
-        self.info.setToolTip("")                   # a warning of the session before is no longer true
         stale = st.poses is not None and st.status("correspondence") == "stale"
         self.solve_button.setVisible(stale)
         self._reset_cache_bar()
+        # (the tooltip: a warning of the session before is no longer true)
         if stale:
-            self.info.setText(f"correspondence out of date ({st.stale_reason()}): the poses are not "
-                              "transferred until you solve again")
+            self._say(f"correspondence out of date ({st.stale_reason()}): the poses are not "
+                      "transferred until you solve again")
         elif self.playback.active:
             s = self.playback.session
             if s is None:
-                self.info.setText("factorizing the transfer...")
+                self._say("factorizing the transfer...")
             else:
                 self._session_ready()
         elif st.poses is not None and st.correspondence is None:
-            self.info.setText("solve the correspondence to transfer the poses")
+            self._say("solve the correspondence to transfer the poses")
         else:
-            self.info.setText("")
+            self._say("")
         self.sync(self.current())                  # the label: the frame shown may be from before the change
+
+    def rig_stale(self) -> str:
+        """Why the rig the frames come from is out of date ("" when it is not, or without a rig or
+        poses): built here for other transfer settings or through another correspondence than the
+        current ones (:meth:`~dtviewer.app.state.AppState.rig_build_stale`)."""
+        st = self.state
+        return st.rig_build_stale() if st.rig is not None and st.poses is not None else ""
+
+    def set_rig_building(self, on: bool) -> None:
+        """The Rig dock builds the rig (``on``): no Build rig again meanwhile; the note follows the
+        built rig."""
+        self._rig_building = bool(on)
+        self._say(self._said, self._said_tip)
+
+    _said = _said_tip = ""
+
+    def _say(self, text: str, tip: str = "") -> None:
+        """The info line ``text`` (its tooltip ``tip``), followed in rig mode by the note that the
+        rig is out of date, with Build rig again, as the correspondence's is followed by Solve again."""
+        self._said, self._said_tip = text, tip
+        why = self.rig_stale()
+        self.rig_button.setVisible(bool(why) and not self._rig_building
+                                   and "built_from" in (self.state.rig_origin or {}))
+        if why:
+            note = RIG_STALE.format(why=why)
+            text = f"{text}; {note}" if text else note
+            tip = f"{tip}\n{note}" if tip else note
+            self.rig_button.setToolTip(f"{note}: build it again from its source rig with the current "
+                                       "transfer settings and correspondence (as the Rig dock's Build again)")
+        self.info.setText(text)
+        self.info.setToolTip(tip)
 
     def _session_ready(self) -> None:
         s = self.playback.session
@@ -664,8 +705,7 @@ class TimelinePanel(ReportsFailures, QtWidgets.QWidget):
         names = self.state.poses.names if self.state.poses is not None else []
         warning = "" if cut is None else cut.message(names[cut.pose] if cut.pose < len(names) else None,
                                                      "tick 'Keep cuts open'")
-        self.info.setText(f"{text}; warning: {warning}" if warning else text)
-        self.info.setToolTip(warning)
+        self._say(f"{text}; warning: {warning}" if warning else text, warning)
 
     def _reset_cache_bar(self) -> None:
         """Nothing cached: "cached 0/N" for the N poses, or "no frames" without poses (a bar of 0/1
@@ -730,8 +770,8 @@ class TimelinePanel(ReportsFailures, QtWidgets.QWidget):
     def _playback_failed(self, failure) -> None:
         """The transfer could not be built: the line that said "factorizing..." says so instead."""
         if self.playback.broken:
-            self.info.setText(f"the transfer could not be built: {self.playback.broken}")
-            self.info.setToolTip(self.info.text())
+            text = f"the transfer could not be built: {self.playback.broken}"
+            self._say(text, text)
 
     def _frame_failed(self, index: int) -> None:
         """The shown pose's transfer failed: the label says so (and what is shown), and playback
