@@ -420,6 +420,8 @@ def load_mesh(path: str | os.PathLike, *, validate: bool = True, join_stl_corner
     except OSError as exc:
         raise MeshError(f"{path}: cannot be read ({exc.strerror or exc}); check the path and the file's "
                         "permissions.") from None
+    if suffix == ".ply":
+        data = _ply_lf_header(data)       # header lines ending with CR alone: LF, in place
     obj_text = None
     if suffix == ".obj":
         fast, obj_text = _parse_obj_text(data)
@@ -1117,6 +1119,22 @@ _PLY_CORNERS = (b"vertex_indices", b"vertex_index")
 #: the PLY header's last line (not the words in a comment before it)
 _PLY_END_HEADER = re.compile(rb"(?m)^end_header[ \t\r]*$")
 
+#: a PLY header whose lines end with CR alone, to its ``end_header`` line's CR
+_PLY_CR_HEADER = re.compile(rb"ply[ \t]*\r[^\n]*?\rend_header[ \t]*\r")
+
+
+def _ply_lf_header(data: bytes) -> bytes:
+    """A PLY file's bytes with a header whose lines end with CR alone (an old Mac file's; the PLY
+    description has "carriage-return terminated lines") given LF line ends instead, byte for byte in
+    place (the body, binary or ascii, untouched, and starting where it did: right after the CR of
+    ``end_header``, also when its first byte is a LF); the same object otherwise."""
+    if data.startswith(b"\xef\xbb\xbf"):
+        return data[:3] + _ply_lf_header(data[3:]) if data[3:6] == b"ply" else data
+    m = _PLY_CR_HEADER.match(data) if data[:3] == b"ply" and data[3:4] in b" \t\r" else None
+    if m is None:
+        return data
+    return data[:m.end()].replace(b"\r", b"\n") + data[m.end():]
+
 
 def _read_ply_polygons(path: Path, data: bytes | None = None):
     """``(vertices (n, 3) float64, corner counts, corners)`` of a PLY file's ``vertex`` element and
@@ -1432,7 +1450,19 @@ def _read_off_polygons(path: Path, data: bytes | None = None):
         return None
     first = counts_record + 1
     if len(words) < first + nv + nf:
-        raise _Damaged(f"it has {len(words) - first} vertex and face lines, fewer than the header's {nv + nf}")
+        # fewer lines than records: the records are not one per line (a whole file on one line).
+        # OFF's vertices are free-format numbers; a face's colour runs to the end of its line, so
+        # faces sharing a line are read only when they have no colour: every number then is one
+        # the header's counts and the faces' corner counts account for
+        keyword = data[starts[0]:first_end].upper()
+        free = _off_free_format(numbers, nv, nf) if keyword == b"OFF" else None
+        if free is None:
+            raise _Damaged(f"it has {len(words) - first} vertex and face lines, fewer than the header's {nv + nf}, "
+                           f"and its numbers are not exactly {nv} vertices (x y z) and {nf} faces (a corner count "
+                           "and the corners, no colours) after the header's three counts")
+        V, n, corners = free
+        checked = _checked_polygons(n, corners, nv)
+        return None if checked is None else (V, *checked)
     vw, fw = words[first:first + nv], words[first + nv:first + nv + nf]
     va, fa = at[first:first + nv], at[first + nv:first + nv + nf]
     if (vw < 3).any():
@@ -1452,6 +1482,32 @@ def _read_off_polygons(path: Path, data: bytes | None = None):
         raise _Damaged("a face's corner is not a whole number")
     checked = _checked_polygons(n, np.clip(corners, -2.0 ** 62, 2.0 ** 62).astype(np.int64), nv)
     return None if checked is None else (V, *checked)
+
+
+def _off_free_format(numbers: np.ndarray, nv: int, nf: int):
+    """``(vertices (nv, 3), corner counts, corners)`` of an OFF file's numbers after its keyword read
+    as a stream, records not one per line: the three counts (vertices, faces, edges), ``3 nv``
+    coordinates, then each face's corner count and corners, with nothing left over (no colours: a
+    face's colour would run to the end of its line); None when they do not add up so."""
+    vals = numbers[3 + 3 * nv:]
+    if len(numbers) < 3 + 3 * nv or nf > len(vals) or not (np.isfinite(vals).all() and (vals == np.trunc(vals)).all()):
+        return None
+    V = numbers[3:3 + 3 * nv].reshape(nv, 3)
+    k = int(vals[0]) if len(vals) else 0
+    if k >= 0 and len(vals) == nf * (k + 1) and (nf == 0 or (vals[::k + 1] == k).all()):   # every face of k corners
+        corners = vals.reshape(nf, k + 1)[:, 1:].reshape(-1)
+        return V, np.full(nf, k, np.int64), np.clip(corners, -2.0 ** 62, 2.0 ** 62).astype(np.int64)
+    counts, pos, total = np.empty(nf, np.int64), 0, len(vals)
+    starts = np.empty(nf, np.int64)
+    for i in range(nf):
+        if pos >= total or not 0 <= vals[pos] < total - pos:
+            return None
+        counts[i], starts[i] = int(vals[pos]), pos + 1
+        pos += 1 + counts[i]
+    if pos != total:
+        return None
+    at = np.repeat(starts, counts) + np.arange(int(counts.sum())) - np.repeat(np.cumsum(counts) - counts, counts)
+    return V, counts, np.clip(vals[at], -2.0 ** 62, 2.0 ** 62).astype(np.int64)
 
 
 def _read_obj_fast(path: Path, known_faces: tuple[bytes, np.ndarray] | None = None):
