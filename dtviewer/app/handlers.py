@@ -39,8 +39,11 @@ class Handlers:
             title = note.title if isinstance(note, session.Notice) else "Out of date" if "out of date" in note else ""
             if title:
                 urgent.setdefault(title, []).append(note)
-        for title, texts in urgent.items() if self.interactive else ():
-            QtWidgets.QMessageBox.information(self, title, "\n".join(texts))
+        for title, texts in urgent.items():
+            if self.interactive:
+                QtWidgets.QMessageBox.information(self, title, "\n".join(texts))
+            else:                           # no dialog (--screenshot): on stderr and above the views
+                self.show_notice(title, texts)
 
     def load_source(self, path) -> None:
         self._run(session.load_reference, "source", path, remember=path)

@@ -44,6 +44,47 @@ def scrolled(widget: QtWidgets.QWidget) -> QtWidgets.QScrollArea:
     return area
 
 
+class NoticeBar(QtWidgets.QLabel):
+    """Above the views: the notes the user must act on (a file not loaded, a result out of date)
+    where no dialog can show them (``--screenshot``, not interactive), wrapped, as the status bar
+    cuts a long line at the window's width; each is printed whole on stderr too, as the errors
+    are.  Hidden until there is one; :meth:`clear_notes` (another session) takes them away."""
+
+    def __init__(self) -> None:
+        super().__init__("")
+        self.setObjectName("notice")
+        self.setWordWrap(True)
+        self.setTextInteractionFlags(Qt.TextInteractionFlag.TextSelectableByMouse)
+        self.setStyleSheet("QLabel#notice { background: #fff3cd; color: #664d03; padding: 4px; }")
+        self.setVisible(False)
+        self.notes: list[str] = []
+
+    def add(self, title: str, texts) -> None:
+        import sys
+
+        for text in texts:
+            print(f"dtviewer: {title}: {text}", file=sys.stderr)
+            self.notes.append(f"{title}: {text}")
+        self.setText("\n".join(self.notes))
+        self.setVisible(bool(self.notes))
+
+    def clear_notes(self) -> None:
+        self.notes = []
+        self.clear()
+        self.setVisible(False)
+
+
+def central_area(notice: QtWidgets.QWidget, views: QtWidgets.QWidget) -> QtWidgets.QWidget:
+    """The window's central widget: ``notice`` (hidden: no room taken) above ``views``."""
+    central = QtWidgets.QWidget()
+    column = QtWidgets.QVBoxLayout(central)
+    column.setContentsMargins(0, 0, 0, 0)
+    column.setSpacing(0)
+    column.addWidget(notice)
+    column.addWidget(views, 1)
+    return central
+
+
 class FitsTheScreen:
     """Window sizing (needs ``self.docks``, the docks by title, and ``_tabified``/``_asked_size``)."""
 

@@ -24,7 +24,7 @@ from .autosave import Autosave, RecentFiles
 from .correspondence_panel import CorrespondencePanel
 from .errors import ErrorReporter
 from .handlers import Handlers
-from .layout import AREAS, DEFAULT_SIZE, DOCKS, FitsTheScreen, scrolled
+from .layout import AREAS, DEFAULT_SIZE, DOCKS, FitsTheScreen, NoticeBar, central_area, scrolled
 from .markers_panel import MarkersPanel
 from .neutral_panel import NeutralPanel
 from .pins import PinsPanel
@@ -79,7 +79,8 @@ class MainWindow(Handlers, FitsTheScreen, QtWidgets.QMainWindow):
         self.splitter.addWidget(self.right)
         self.splitter.setSizes([1, 1])
         self.splitter.setChildrenCollapsible(False)
-        self.setCentralWidget(self.splitter)
+        self.notice = NoticeBar()         # above the views: a dialog's notes when there is none
+        self.setCentralWidget(central_area(self.notice, self.splitter))
         self.playback = PlaybackController(st, self.right, self)
         self.scene = Scene(st, self.left, self.right, self.playback, self)
 
@@ -177,6 +178,7 @@ class MainWindow(Handlers, FitsTheScreen, QtWidgets.QMainWindow):
         ev.pose.connect(self._pose_changed)
         ev.results.connect(self._results_changed)
         ev.dirty.connect(self._update_title)
+        ev.new_session.connect(self.notice.clear_notes)
         self.timeline.meshes_changed()
 
     def add_dock(self, widget: QtWidgets.QWidget, title: str,
@@ -252,6 +254,10 @@ class MainWindow(Handlers, FitsTheScreen, QtWidgets.QMainWindow):
         self.statusBar().showMessage(message + (f"  ({'; '.join(notes)})" if notes else ""), 10000)
 
     _status = show_status
+
+    def show_notice(self, title: str, texts) -> None:
+        """Notes the user must act on where no dialog can show them (:class:`~.layout.NoticeBar`)."""
+        self.notice.add(title, texts)
 
     # ------------------------------------------------------------ model -> window
     def _meshes_changed(self) -> None:
