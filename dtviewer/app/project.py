@@ -10,6 +10,9 @@ Current layout (version 5)::
                                  # file the poses belong to
      "markers": [{"id": 0, "source": 750, "target": 3386, "name": "nose"}, ...],
      "correspondence": "horse-camel.corr.npz",          # or null
+     "correspondence_sha256": "9f2c...",   # the file's SHA-256, when the project wrote it itself
+                                 # (its <name>.corr.npz; the rig entry's "sha256" likewise): a
+                                 # reopen that finds another file there does not use it
      "view": {"link_cameras": false, "color_mode": "plain", ...},
      "pins": [{"vertex": 1203, "mode": "reference"}, ...],   # timeline pins (target vertices)
      "transfer": {"unmatched_weight": 0.1},   # the transfer settings (TransferSettings)
@@ -37,8 +40,9 @@ Older layouts keep loading (:func:`migrate`):
 - version 4: no ``transfer`` (they get the defaults of version 5's first release: an
   ``unmatched_weight`` of 0.1).
 
-Writes are atomic and strict JSON (:func:`dtviewer.core.atomic.atomic_write_json`).  Nothing here
-imports Qt.
+Writes are atomic and strict JSON (:func:`dtviewer.core.atomic.atomic_write_json`); a save writes
+the derived files and the project as one unit (:class:`dtviewer.core.atomic.StagedFiles`: all to
+temporary files, then renamed, the project last).  Nothing here imports Qt.
 """
 
 from __future__ import annotations
@@ -48,7 +52,7 @@ import weakref
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from dtviewer.core.atomic import atomic_write_json
+from dtviewer.core.atomic import StagedFiles, atomic_write_json
 
 from .state import AppState, Marker, StateError, TransferSettings, ViewSettings, pose_reference
 from dtviewer.core.errors import DtviewerError
@@ -77,6 +81,7 @@ class Project:
     rig: dict | None = None                       # {"path", "built_from", "settings"} (paths absolute)
     transfer: dict = field(default_factory=dict)  # TransferSettings.to_dict()
     solve: dict | None = None                     # CorrespondenceParams.to_dict(); None: not stored
+    correspondence_sha256: str | None = None      # the file's SHA-256 when the project wrote it itself
     version: int = VERSION
     marker_file: Path | None = None               # the file the markers were read from (version 0)
 
@@ -235,7 +240,11 @@ def read_project(path) -> Project:
         except StateError as exc:
             raise ProjectError(f"{path}: {exc}") from None
         rig = {"path": _abs(rig.get("path"), base), "built_from": _abs(rig.get("built_from"), base),
-               "settings": rig.get("settings") or {}, **built_with}
+               "settings": rig.get("settings") or {}, **built_with,
+               **({"sha256": _sha256_entry(rig["sha256"], path, "'rig' 'sha256'")} if "sha256" in rig else {})}
+    corr_sha = data.get("correspondence_sha256")
+    if corr_sha is not None:
+        corr_sha = _sha256_entry(corr_sha, path, "'correspondence_sha256'")
     try:
         transfer = TransferSettings.from_dict(data.get("transfer"), str(path)).to_dict()
     except StateError as exc:
@@ -254,8 +263,16 @@ def read_project(path) -> Project:
                    poses=[str(_abs(p, base)) for p in poses], markers=markers,
                    correspondence=_abs(data.get("correspondence"), base),
                    view=data.get("view") or {}, pins=[dict(p) for p in pins], source_pose=source_pose,
-                   rig=rig, transfer=transfer, solve=solve, version=int(original),
+                   rig=rig, transfer=transfer, solve=solve, version=int(original), correspondence_sha256=corr_sha,
                    marker_file=_abs(data.get("marker_file"), base) if data.get("marker_file") else None)
+
+
+def _sha256_entry(value, path, what: str) -> str:
+    """A recorded SHA-256 (64 hexadecimal digits), or a ProjectError naming the entry."""
+    if not isinstance(value, str) or len(value) != 64 or any(c not in "0123456789abcdef" for c in value):
+        raise ProjectError(f"{path}: {what} must be the file's SHA-256 (64 hexadecimal digits), got {value!r}; "
+                           "delete the entry to open the project without the check.")
+    return value
 
 
 def write_project(path, project: Project) -> None:
@@ -273,13 +290,16 @@ def write_project(path, project: Project) -> None:
             "pins": [{"vertex": int(p["vertex"]), "mode": str(p.get("mode", "reference"))}
                      for p in project.pins],
             "transfer": TransferSettings.from_dict(project.transfer or None).to_dict()}
+    if project.correspondence is not None and project.correspondence_sha256:
+        data["correspondence_sha256"] = project.correspondence_sha256   # what a reopen expects of it
     if project.solve is not None:
         data["solve"] = dict(project.solve)
     if project.rig is not None:
         data["rig"] = {"path": _rel(project.rig.get("path"), base),
                        "built_from": _rel(project.rig.get("built_from"), base),
                        "settings": dict(project.rig.get("settings") or {}),
-                       **TransferSettings.build_record(project.rig)}   # how it was built
+                       **TransferSettings.build_record(project.rig),   # how it was built
+                       **({"sha256": project.rig["sha256"]} if project.rig.get("sha256") else {})}
     atomic_write_json(path, data, indent=1)
 
 
@@ -363,12 +383,80 @@ def _holds_rig(path, rig) -> bool:
     return ref is None or ref() is rig
 
 
+def file_sha256(path) -> str:
+    """SHA-256 (hex) of the bytes of the file at ``path``."""
+    import hashlib
+
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+#: the SHA-256 of each derived file a save wrote or a reopen checked, with the file's (size, mtime,
+#: inode) then: a save that keeps the file records it without reading it again, and writes the file
+#: anew when it changed since (it no longer holds what the window shows)
+_FILE_SHA: dict[str, tuple[tuple, str]] = {}
+
+
+def _signature(path) -> tuple:
+    st = os.stat(path)
+    return (st.st_size, st.st_mtime_ns, st.st_ino)
+
+
+def _note_sha(path, sha: str) -> None:
+    try:
+        _FILE_SHA[_file_key(path)] = (_signature(path), sha)
+    except OSError:
+        _FILE_SHA.pop(_file_key(path), None)
+
+
+def _own_file_sha(path) -> str | None:
+    """The SHA-256 of the project's own derived file ``path`` that a save keeps: None when it changed
+    since this process wrote or checked it (or is gone), so the save writes it anew; one never
+    written or read here (loaded from the project's folder) is taken as it is."""
+    try:
+        sig = _signature(path)
+    except OSError:
+        return None
+    known = _FILE_SHA.get(_file_key(path))
+    if known is None:
+        sha = file_sha256(path)
+        _FILE_SHA[_file_key(path)] = (sig, sha)
+        return sha
+    return known[1] if known[0] == sig else None
+
+
+def _not_as_saved(path, sha: str | None) -> bool:
+    """Whether the derived file ``path`` is not the one the project recorded (``sha``: its SHA-256 at
+    the save; None: no record, an older project or a file the project did not write).  A missing or
+    unreadable file is not judged here (the load says so)."""
+    if not sha:
+        return False
+    try:
+        actual = file_sha256(path)
+    except OSError:
+        return False
+    if actual != sha:
+        return True
+    _note_sha(path, actual)
+    return False
+
+
+#: why a derived file is not the one its project recorded, as the reopen says it
+_CHANGED = ("it was written after the project, by a save that did not finish or by another program; "
+            "its content is not the one the project recorded")
+
+
 def save_state(path, state: AppState, pins=None) -> list[str]:
     """Save the state as a project at ``path``; an in-memory correspondence is saved beside it
     (``<name>.corr.npz``). An out-of-date correspondence made for these meshes is saved too (it
     reopens out of date); one made for other meshes is left out. ``pins``: default the state's.
     A mesh without a file (other than the source reference taken from the loaded poses) raises
-    :class:`ProjectError` and nothing is written. Marks the state clean. Returns notes."""
+    :class:`ProjectError` and nothing is written. Every file is written to a temporary file first and
+    renamed into place only when all are written, the project last: a failure leaves every file as
+    it was (and the state unsaved). Marks the state clean. Returns notes."""
     path = Path(path)
     notes = []
     origin = state.source_origin if (state.poses is not None and state.pose_specs) else None
@@ -400,43 +488,65 @@ def save_state(path, state: AppState, pins=None) -> list[str]:
         else:
             notes.append(f"the correspondence is out of date ({state.stale_reason('correspondence', res)}); it is "
                          "saved as such: press Solve to recompute it")
-    corr_path = None
-    if res is not None:
-        corr_path = res.path
-        # never saved, or another project's own <name>.corr.npz (a Save As): written beside this
-        # project as its own file (that project rewrites its file when it is saved after a new solve)
-        if corr_path is None or another_projects_file(corr_path, correspondence_path_for(path)):
-            corr_path = correspondence_path_for(path)
-            res.value.save(corr_path)
-            state.holds_file(res, corr_path)     # another kept one saved there before (undo) forgets it
-    rig = None
-    if state.rig is not None:
-        rig_origin = dict(state.rig_origin or {})
-        rig_file = rig_origin.get("path")
-        # built in the viewer, or another project's own <name>.rig.npz (a Save As): the rig shown is
-        # written beside this project as its own file (that project rewrites its file when it is saved)
-        # ... or this project's own file holding another rig now (an undo back to an earlier one)
-        if rig_file is None or another_projects_file(rig_file, rig_path_for(path)) or \
-                not _holds_rig(rig_file, state.rig):
-            rig_file = rig_path_for(path)
-            state.rig.save(rig_file)
-            _RIG_FILES[_file_key(rig_file)] = weakref.ref(state.rig)
-            state.rig_origin = {**rig_origin, "path": str(rig_file)}
-        rig = {"path": rig_file, "built_from": rig_origin.get("built_from"),
-               "settings": state.rig_settings.to_dict(),
-               **(TransferSettings.build_record(rig_origin) if rig_origin.get("built_from") else {})}
-    source_path = state.source.path if state.source is not None else None
-    pins = state.pins if pins is None else pins
-    project = Project(source=origin[1] if origin is not None else source_path,
-                      target=state.target.path if state.target is not None else None,
-                      source_pose=origin[0] if origin is not None else None,
-                      poses=list(state.pose_specs), markers=list(state.markers),
-                      correspondence=corr_path,
-                      view=state.view.to_dict(),
-                      pins=[p.to_dict() if hasattr(p, "to_dict") else dict(p) for p in pins], rig=rig,
-                      transfer=state.transfer_settings.to_dict(),
-                      solve=state.correspondence_params.to_dict())
-    write_project(path, project)
+    # every file is written to a temporary file beside its final one first, the project last, and
+    # only then renamed into place: a failure (disk full, permission denied) changes none of them.
+    # The project records the SHA-256 of the derived files it wrote, so a reopen tells a file that
+    # is not the one it was saved with (a rename that failed half way, a file replaced since)
+    corr_path = corr_sha = None
+    corr_written = rig_written = False
+    rig = rig_origin = None
+    with StagedFiles() as staged:
+        if res is not None:
+            corr_path, own = res.path, correspondence_path_for(path)
+            if corr_path is not None and _same_file(corr_path, own):
+                corr_sha = _own_file_sha(corr_path)     # None: changed since it was written or read here
+            # never saved, another project's own <name>.corr.npz (a Save As), or this project's own
+            # file changed since: written beside this project as its own file (that project rewrites
+            # its file when it is saved after a new solve)
+            if corr_path is None or another_projects_file(corr_path, own) or \
+                    (_same_file(corr_path, own) and corr_sha is None):
+                corr_path, written = own, staged.path(own)
+                res.value.save(written)
+                corr_sha, corr_written = file_sha256(written), True
+        if state.rig is not None:
+            rig_origin = dict(state.rig_origin or {})
+            rig_file, own = rig_origin.get("path"), rig_path_for(path)
+            rig_sha = None
+            if rig_file is not None and _same_file(rig_file, own) and _holds_rig(rig_file, state.rig):
+                rig_sha = _own_file_sha(rig_file)
+            # built in the viewer, or another project's own <name>.rig.npz (a Save As): the rig shown is
+            # written beside this project as its own file (that project rewrites its file when it is saved)
+            # ... or this project's own file holding another rig now (an undo back to an earlier one), or
+            # changed since it was written or read here
+            if rig_file is None or another_projects_file(rig_file, own) or not _holds_rig(rig_file, state.rig) or \
+                    (_same_file(rig_file, own) and rig_sha is None):
+                rig_file, written = own, staged.path(own)
+                state.rig.save(written)
+                rig_sha, rig_written = file_sha256(written), True
+            rig = {"path": rig_file, "built_from": rig_origin.get("built_from"),
+                   "settings": state.rig_settings.to_dict(),
+                   **(TransferSettings.build_record(rig_origin) if rig_origin.get("built_from") else {}),
+                   **({"sha256": rig_sha} if rig_sha else {})}
+        source_path = state.source.path if state.source is not None else None
+        pins = state.pins if pins is None else pins
+        project = Project(source=origin[1] if origin is not None else source_path,
+                          target=state.target.path if state.target is not None else None,
+                          source_pose=origin[0] if origin is not None else None,
+                          poses=list(state.pose_specs), markers=list(state.markers),
+                          correspondence=corr_path, correspondence_sha256=corr_sha,
+                          view=state.view.to_dict(),
+                          pins=[p.to_dict() if hasattr(p, "to_dict") else dict(p) for p in pins], rig=rig,
+                          transfer=state.transfer_settings.to_dict(),
+                          solve=state.correspondence_params.to_dict())
+        write_project(staged.path(path), project)     # beside the project: the same relative paths
+        staged.commit()                               # the derived files first, the project last
+    if corr_written:
+        state.holds_file(res, corr_path)     # another kept one saved there before (undo) forgets it
+        _note_sha(corr_path, corr_sha)
+    if rig_written:
+        _RIG_FILES[_file_key(rig["path"])] = weakref.ref(state.rig)
+        state.rig_origin = {**rig_origin, "path": str(rig["path"])}
+        _note_sha(rig["path"], rig["sha256"])
     state.project_path = path
     state.mark_clean()
     return notes
@@ -509,6 +619,12 @@ def restore_state(project: Project, state: AppState, path=None) -> list[str]:
                     notes.append(Notice(f"the project's correspondence {project.correspondence} could not be "
                                         f"loaded, so the project opened without it: {exc}; press Solve (Ctrl+R) "
                                         "to compute it again"))
+            if corr is not None and _not_as_saved(project.correspondence, project.correspondence_sha256):
+                corr = None            # readable, for these meshes, but not the map the project saved
+                notes.append(Notice(f"the project's correspondence {project.correspondence} is not the file the "
+                                    f"project was saved with ({_CHANGED}), so the project opened without it (the "
+                                    "markers are loaded): press Solve (Ctrl+R) to compute it again, or load the "
+                                    "file with File > Load correspondence if it is the one wanted"))
     state.clear()
     state.source, state.target = source, target
     state.source_origin = origin
@@ -589,17 +705,21 @@ def _restore_rig(data: dict, state: AppState, where) -> list[str]:
         return []
     if state.target is None:
         return ["the rig needs the target; skipped"]
-    try:
-        state.rig = load_target_basis(data["path"], state.target)
-    except (ValueError, OSError) as exc:
-        from .session import Notice
+    from .session import Notice
 
-        again = ("load or build the rig again (File > Load target rig, File > Build target rig)")
+    again = ("load or build the rig again (File > Load target rig, File > Build target rig)")
+    try:
+        rig = load_target_basis(data["path"], state.target)
+    except (ValueError, OSError) as exc:
         if not Path(data["path"]).exists():
             return [Notice(f"the project's rig {data['path']} is missing, so the project opened without rig "
                            f"mode: put the file back there and open the project again, or {again}")]
         return [Notice(f"the project's rig {data['path']} could not be loaded, so the project opened without rig "
                        f"mode: {exc}; {again}")]
+    if _not_as_saved(data["path"], data.get("sha256")):    # a rig of this target, but not the one saved
+        return [Notice(f"the project's rig {data['path']} is not the file the project was saved with ({_CHANGED}), "
+                       f"so the project opened without rig mode: {again}")]
+    state.rig = rig
     _RIG_FILES[_file_key(data["path"])] = weakref.ref(state.rig)
     state.rig_origin = {"path": str(data["path"])}
     if data.get("built_from"):

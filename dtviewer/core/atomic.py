@@ -25,6 +25,8 @@
   is the one way data becomes JSON for a file or the standard output, and
   refuses NaN and inf the same way (JSON cannot hold them: every reader,
   dtviewer's included, rejects the file).
+- :class:`StagedFiles` writes a few files in any folders as one unit: all to
+  temporary files first, then renamed into place (a project and its derived files).
 """
 
 from __future__ import annotations
@@ -201,6 +203,72 @@ def move_into_place(written: str | os.PathLike, path: str | os.PathLike) -> Path
         raise _as_output_error(exc, path) from None
     _fsync_dir(path.parent)
     return path
+
+
+class StagedFiles:
+    """Several files, each in its own folder, written as one unit as far as the file system allows
+    (a project and the derived files beside it)::
+
+        with StagedFiles() as files:
+            corr.save(files.path(corr_path))            # a temporary file beside each final one
+            atomic_write_json(files.path(project_path), data)
+            files.commit()                              # renamed into place, in the order asked
+
+    :meth:`path` gives a temporary name beside the final file (:func:`atomic_write`'s name, so a
+    killed writer's is removed by the next write of that file); nothing under a final name changes
+    until :meth:`commit`, which renames every file into place (:func:`move_into_place`), in the order
+    their paths were asked for: a failure before it (disk full, permission denied) leaves every
+    final file as it was.  Leaving the ``with`` without a commit removes the temporary files, and an
+    error naming one names its final file instead."""
+
+    def __init__(self) -> None:
+        self._staged: list[tuple[Path, Path]] = []      # (final, temporary)
+        self.committed = False
+
+    def path(self, final: str | os.PathLike) -> Path:
+        """Where to write ``final`` until the commit."""
+        final = Path(final)
+        if final.is_dir():
+            raise OutputError(f"{final}: is a folder; give a file name.")
+        try:
+            final.parent.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise _as_output_error(exc, exc.filename or final.parent) from None
+        for stale in _dead_parts(final.parent, [final.name], unrecorded=False):
+            with contextlib.suppress(OSError):
+                stale.unlink()              # a killed writer's; a live one's is never among them
+        with uninterruptible():             # a temporary file made is a temporary file remembered
+            try:
+                fd, tmp = tempfile.mkstemp(prefix=_part_prefix(final.name), suffix=".part", dir=final.parent)
+            except OSError as exc:
+                raise _as_output_error(exc, final) from None
+            os.close(fd)
+            self._staged.append((final, Path(tmp)))
+        return Path(tmp)
+
+    def commit(self) -> None:
+        """Rename every staged file into place, in the order of :meth:`path` (run to its end: an
+        interrupt is raised after it)."""
+        with uninterruptible():
+            for final, tmp in self._staged:
+                move_into_place(tmp, final)
+            self.committed = True
+
+    def __enter__(self) -> "StagedFiles":
+        return self
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        if isinstance(exc, DtviewerError):
+            text = str(exc)
+            for final, tmp in self._staged:
+                text = text.replace(str(tmp), str(final))
+            if text != str(exc):
+                exc.args = (text,) + exc.args[1:]
+        with uninterruptible():
+            for _, tmp in self._staged:
+                with contextlib.suppress(OSError):
+                    if tmp.exists() or tmp.is_symlink():
+                        tmp.unlink()
 
 
 def _umask() -> int:
