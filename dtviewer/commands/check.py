@@ -62,6 +62,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args) -> int:
+    import numpy as np
+
     from dtviewer.core.align import AlignmentError
     from dtviewer.core.check import CheckError, check_neutral
     from dtviewer.core.markers import MarkerError
@@ -85,7 +87,10 @@ def run(args) -> int:
         from dtviewer.core.correspondence import load_correspondence
 
         correspondence = load_correspondence(args.correspondence, source, target, markers)
-    poses = load_poses(args.poses, source) if args.poses else None
+    # a folder's --target file of another topology is no pose (as in transfer); a target of the source's
+    # topology may well be one of its poses (which one is what the check then says)
+    same = target.n_vertices == source.n_vertices and np.array_equal(target.faces, source.faces)
+    poses = load_poses(args.poses, source, None if same else target) if args.poses else None
     if poses is not None:
         _say_opening_cut(args, source, target, poses)
     try:
