@@ -255,3 +255,27 @@ def test_compressed_meshes_are_refused_naming_the_compression(tmp_path, ext, req
         load_mesh(p)
     assert str(info.value) == (f"{p}: its meshes are compressed ({ext}), which dtviewer does not decode; export the "
                                "glTF without mesh compression.")
+
+
+@pytest.mark.parametrize("damage", ["counts", "no-accessor", "no-attributes"])
+def test_damaged_instances_are_refused_not_read_as_one_copy(tmp_path, damage):
+    p, *_ = _instanced(tmp_path, required=False)
+    data = p.read_bytes()
+    n = struct.unpack("<I", data[12:16])[0]
+    doc = json.loads(data[20:20 + n])
+    ext = doc["nodes"][0]["extensions"]["EXT_mesh_gpu_instancing"]
+    if damage == "counts":
+        doc["accessors"][ext["attributes"]["SCALE"]]["count"] = 2
+    elif damage == "no-accessor":
+        ext["attributes"]["ROTATION"] = 99
+    else:
+        del ext["attributes"]
+    js = json.dumps(doc).encode()
+    js += b" " * ((-len(js)) % 4)
+    body = struct.pack("<I4s", len(js), b"JSON") + js + data[20 + n:]
+    p.write_bytes(struct.pack("<4sII", b"glTF", 2, 12 + len(body)) + body)
+    what = "of different counts [2, 3]" if damage == "counts" else "that are not accessors of instances"
+    with pytest.raises(MeshError) as info:
+        load_mesh(p)
+    assert str(info.value) == (f"{p}: node 'grove' has instance attributes (EXT_mesh_gpu_instancing) {what}; the "
+                               "file is damaged.")

@@ -740,15 +740,20 @@ def _read_gltf_document(path: Path, data: bytes, files: dict[str, bytes]
         ext = (node.get("extensions") or {}).get("EXT_mesh_gpu_instancing")
         if ext is None:
             return None
-        attrs = ext["attributes"]
-        counts = {int(accessors[a]["count"]) for a in attrs.values()}
+        where = f"{path}: node {node.get('name') or i!r} has instance attributes (EXT_mesh_gpu_instancing)"
+        try:                          # (not left to trimesh, which would read one copy)
+            attrs = ext["attributes"]
+            counts = {int(accessors[a]["count"]) for a in attrs.values()}
+            n = next(iter(counts))
+            t = accessor(attrs["TRANSLATION"], 3) if "TRANSLATION" in attrs else np.zeros((n, 3))
+            q = accessor(attrs["ROTATION"], 4) if "ROTATION" in attrs else np.tile([0.0, 0.0, 0.0, 1.0], (n, 1))
+            sc = accessor(attrs["SCALE"], 3) if "SCALE" in attrs else np.ones((n, 3))
+        except MeshError:
+            raise
+        except (LookupError, TypeError, ValueError, AttributeError, StopIteration):
+            raise MeshError(f"{where} that are not accessors of instances; the file is damaged.") from None
         if len(counts) != 1:
-            raise MeshError(f"{path}: node {node.get('name') or i!r} has instance attributes (EXT_mesh_gpu_"
-                            f"instancing) of different counts {sorted(counts)}; the file is damaged.")
-        n = counts.pop()
-        t = accessor(attrs["TRANSLATION"], 3) if "TRANSLATION" in attrs else np.zeros((n, 3))
-        q = accessor(attrs["ROTATION"], 4) if "ROTATION" in attrs else np.tile([0.0, 0.0, 0.0, 1.0], (n, 1))
-        sc = accessor(attrs["SCALE"], 3) if "SCALE" in attrs else np.ones((n, 3))
+            raise MeshError(f"{where} of different counts {sorted(counts)}; the file is damaged.")
         return [_gltf_matrix({"translation": t[j].tolist(), "rotation": q[j].tolist(), "scale": sc[j].tolist()})
                 for j in range(n)]
 
