@@ -227,57 +227,70 @@ def main(argv: list[str] | None = None) -> int:
     if not argv or (argv[0].startswith("-") and argv[0] not in ("-h", "--help", "--version")):
         argv = ["gui", *argv]
     # the viewer keeps Qt's own SIGTERM handling; the headless commands clean up on SIGTERM
-    with _Signals(term=argv[0] != "gui") as signals:
+    try:
+        with _Signals(term=argv[0] != "gui") as signals:
+            code = _run(argv, signals)
+    except KeyboardInterrupt as exc:     # came as the command returned, before its handlers left
+        code = _interrupted(exc)
+    return _leave(argv, code)
+
+
+def _run(argv: list[str], signals: _Signals) -> int:
+    """The command's exit code: its own, or the error path's (2 / 70), or an interrupt's."""
+    try:
+        with _Warnings():
+            if _headless_command(argv):
+                defer_unused_numpy_modules()
+                if _started_as_dtviewer():   # Ctrl-C acts during long C calls too
+                    from dtviewer.commands import _calls
+
+                    _calls.enable()
+            parser = build_parser(argv[0])
+            args = parser.parse_args(argv)
+            return int(args.func(args) or 0)
+    except KeyboardInterrupt as exc:
+        return _interrupted(exc)
+    except SystemExit:
+        raise
+    except BrokenPipeError:       # the reader of our output went away (`dtviewer ... | head`)
         try:
-            with _Warnings():
-                if _headless_command(argv):
-                    defer_unused_numpy_modules()
-                    if _started_as_dtviewer():   # Ctrl-C acts during long C calls too
-                        from dtviewer.commands import _calls
+            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())   # no error at exit
+        except (OSError, ValueError, AttributeError):
+            pass
+        return 141                # 128 + SIGPIPE, as a program killed by it
+    except BaseException as exc:  # noqa: BLE001 - the one error path
+        interrupt = _interrupt_behind(exc)
+        if interrupt is not None:    # e.g. Ctrl-C inside numpy's import becomes an ImportError
+            return _interrupted(interrupt)
+        if signals.signum is not None:
+            # a signal came and C code turned it into another error, without a trace of it
+            # (seen: Ctrl-C in numpy's import gave "PyCapsule_Import could not import module")
+            from dtviewer.core.errors import Interrupted
 
-                        _calls.enable()
-                parser = build_parser(argv[0])
-                args = parser.parse_args(argv)
-                return int(args.func(args) or 0)
-        except KeyboardInterrupt as exc:
-            return _interrupted(exc, argv)
-        except SystemExit:
-            raise
-        except BrokenPipeError:       # the reader of our output went away (`dtviewer ... | head`)
-            try:
-                os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())   # no error at exit
-            except (OSError, ValueError, AttributeError):
-                pass
-            return 141                # 128 + SIGPIPE, as a program killed by it
-        except BaseException as exc:  # noqa: BLE001 - the one error path
-            interrupt = _interrupt_behind(exc)
-            if interrupt is not None:    # e.g. Ctrl-C inside numpy's import becomes an ImportError
-                return _interrupted(interrupt, argv)
-            if signals.signum is not None:
-                # a signal came and C code turned it into another error, without a trace of it
-                # (seen: Ctrl-C in numpy's import gave "PyCapsule_Import could not import module")
-                from dtviewer.core.errors import Interrupted
+            return _interrupted(Interrupted(signals.signum))
+        from dtviewer.commands._common import report_error
 
-                return _interrupted(Interrupted(signals.signum), argv)
-            from dtviewer.commands._common import report_error
-
-            return report_error(exc, context=argv[0])
+        return report_error(exc, context=argv[0])
 
 
-def _interrupted(exc: KeyboardInterrupt, argv: list[str]) -> int:
-    """Print the interrupt's line; its exit code (:func:`_leave_interrupted`)."""
+def _interrupted(exc: KeyboardInterrupt) -> int:
+    """Print the interrupt's line; its exit code."""
     code = getattr(exc, "exit_code", 130)
     print("dtviewer: terminated" if code == 143 else "dtviewer: interrupted", file=sys.stderr)
-    return _leave_interrupted(argv, code)
+    return code
 
 
-def _leave_interrupted(argv: list[str], code: int) -> int:
-    """After an interrupt of a headless command (its clean-up has run, its line is printed), the
-    program ends at once with ``code``: the interpreter's finalization, with native threads still
-    in flight (an export's writer threads, BLAS / CHOLMOD's pools in the work process forked by
-    :mod:`dtviewer.commands._calls`), crashed about 1 run in 10 of ``transfer --markers``
-    (segmentation fault, exit 139).  The batch keeps the normal exit (its pool and the
-    multiprocessing resource tracker finish at exit); a caller of :func:`main` gets ``code``."""
+def _leave(argv: list[str], code: int) -> int:
+    """Once a headless command has finished (its outputs written or its clean-up run, its lines
+    printed), the program ends at once with ``code``, without the interpreter's finalization:
+    - with native threads still in flight (an export's writer threads, BLAS / CHOLMOD's pools in
+      the work process forked by :mod:`dtviewer.commands._calls`), finalization crashed about 1
+      interrupted run in 10 of ``transfer --markers`` (segmentation fault, exit 139);
+    - finalization sets SIGINT / SIGTERM back to their default, and tearing down the loaded
+      libraries takes a while (about 0.3 s with USD's): a Ctrl-C there killed a finished
+      ``transfer`` by the signal (exit 130 without its line, though every file was written).
+    The batch keeps the normal exit (its pool and the multiprocessing resource tracker finish at
+    exit); a caller of :func:`main` gets ``code``."""
     if not _started_as_dtviewer() or not _headless_command(argv) or argv[0] == "batch":
         return code
     import contextlib

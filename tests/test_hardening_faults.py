@@ -175,6 +175,30 @@ with cli._Signals() as signals:
     assert out.stderr == "", out
 
 
+def test_ctrl_c_as_a_finished_transfer_exits_is_never_a_death_by_the_signal(big, tmp_path):
+    """Seen by a tester: SIGINT just after `transfer` printed its "wrote" line (USD output) killed
+    the finished program by the signal (the interpreter's finalization sets the default handler
+    back, and tearing down the libraries took 0.3 s): exit 130 without any line, 3 runs in 3.
+    The program now ends as soon as the command has finished: exit 0 (or 130 with its line)."""
+    pytest.importorskip("pxr")
+    d, _, _ = big
+    exe = Path(sys.executable).with_name("dtviewer")
+    cmd = [str(exe)] if exe.exists() else DTVIEWER
+    for run in range(3):
+        out = tmp_path / f"out{run}"
+        args = [a for a in transfer_cmd(d, out, "none", "--format", "usd")[len(DTVIEWER):] if a != "-q"]
+        proc = subprocess.Popen([*cmd, *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                                env=env(tmp_path))
+        line = proc.stdout.readline()
+        assert line.startswith("wrote "), line
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=120)
+        assert proc.returncode in (0, 130), (proc.returncode, err)
+        if proc.returncode == 130:
+            assert err.strip().splitlines()[-1] == "dtviewer: interrupted", err
+        assert (out / "manifest.json").exists() and hidden(out) == []
+
+
 @pytest.mark.parametrize("command,quiet", [("transfer", True), ("correspond", True), ("gui", False)])
 def test_sigterm_before_main_and_after_it_returned_is_one_line_and_143(tmp_path, command, quiet):
     """The windows around main(): the interpreter loading our modules, and shutting down after the
