@@ -103,6 +103,8 @@ class CorrespondencePanel(ReportsFailures, QtWidgets.QWidget):
         self.solver.cancelled.connect(self._cancelled)
         self.solver.busyChanged.connect(self._busy_changed)
         self._inputs = None
+        self._running_words = ""
+        self._landing = False             # True while a finished solve's result is being stored
         self._steps = 0
         self.progress_items = 0
         self._preview_vertices = None
@@ -210,6 +212,9 @@ class CorrespondencePanel(ReportsFailures, QtWidgets.QWidget):
         self.solve_button.clicked.connect(lambda: self._guard("Solve", self.solve))
         self.cancel_button.clicked.connect(self.cancel)
         state.events.correspondence.connect(self.refresh)
+        # an edit while a solve runs: its headline says the result will be out of date (or not any more)
+        for signal in (state.events.markers, state.events.meshes, state.events.solve_settings):
+            signal.connect(lambda: self.running and not self._landing and self._show_running())
         state.events.solve_settings.connect(self._show_params)
         for spin in (self.w_smooth, self.w_identity, self.map_threshold):
             spin.valueChanged.connect(self._params_edited)
@@ -334,7 +339,8 @@ class CorrespondencePanel(ReportsFailures, QtWidgets.QWidget):
         self._steps = len(params.w_closest)
         self.progress_items = 0
         self.bar.setRange(0, 0)
-        self.phase.setText("starting: reading the markers")
+        self._running_words = "starting: reading the markers"
+        self.phase.setText(self._running_words)
         self.phase.setStyleSheet("")
         self.status.emit("solving the correspondence...")
         # a big pair solves in a child process: the GUI stays live during CHOLMOD's calls
@@ -360,7 +366,7 @@ class CorrespondencePanel(ReportsFailures, QtWidgets.QWidget):
         if p.total:
             self.bar.setRange(0, p.total)
             self.bar.setValue(p.done)
-        self.phase.setText(progress_words(p, self._steps))
+        self._show_running(progress_words(p, self._steps))
         V = p.data.get("vertices")
         if V is not None:
             self._preview_vertices = V
@@ -369,6 +375,28 @@ class CorrespondencePanel(ReportsFailures, QtWidgets.QWidget):
                 self._draw_preview()
             elif not self._preview_timer.isActive():
                 self._preview_timer.start(int(PREVIEW_MS - elapsed) + 1)
+
+    def _show_running(self, words: str | None = None) -> None:
+        """The running solve's progress in words, and, once its inputs (markers, meshes, solve
+        settings) changed since it started, that its result will be out of date."""
+        if words is None:
+            words = self._running_words
+        self._running_words = words
+        why = self.running_stale_reason()
+        if why:
+            self.phase.setText(f"{words} -- will be out of date when it ends ({why} since it started)")
+            self.phase.setStyleSheet(STALE_STYLE)
+        else:
+            self.phase.setText(words)
+            self.phase.setStyleSheet("")
+
+    def running_stale_reason(self) -> str:
+        """Which inputs of the running solve changed since it started ("" when none, or idle)."""
+        if not self.running or self._inputs is None or self.state.fingerprint("correspondence") == self._inputs:
+            return ""
+        from types import SimpleNamespace
+
+        return self.state.stale_reason(res=SimpleNamespace(fingerprint=self._inputs))
 
     def _draw_preview(self) -> None:
         if self._preview_vertices is not None and self.solver.busy:
@@ -381,7 +409,12 @@ class CorrespondencePanel(ReportsFailures, QtWidgets.QWidget):
         # stored with the fingerprint of the inputs it was made from: if the markers or meshes
         # changed during the solve it is out of date at once (and says so), never shown as current
         st = self.state
-        made = st.set_correspondence(corr)
+        self._landing = True            # the panel shows the stored result, though the job is not over yet
+        try:
+            made = st.set_correspondence(corr)
+            self.refresh()
+        finally:
+            self._landing = False
         if st.correspondence is corr:
             self.status.emit(f"correspondence solved: {len(corr.pairs)} triangle pairs")
         else:
@@ -434,7 +467,8 @@ class CorrespondencePanel(ReportsFailures, QtWidgets.QWidget):
         self.report.setTitle("Quality (out of date)" if status == "stale" else "Quality")
         self._show_verdict(status, res)
         self.solve_button.setText("Solve again" if status == "stale" else "Solve")
-        if self.running:
+        if self.running and not self._landing:
+            self._show_running()
             return
         if status == "stale":
             self.phase.setText(f"out of date ({st.stale_reason()}) -- Solve again")
