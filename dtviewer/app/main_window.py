@@ -158,7 +158,6 @@ class MainWindow(Handlers, FitsTheScreen, QtWidgets.QMainWindow):
             lambda: self.guard("Build rig", self.build_rig, (self.state.rig_origin or {})["built_from"]))
         self.rig_panel.builder.busyChanged.connect(self.timeline.set_rig_building)
         self.playback.failed.connect(lambda f: self.report("Transfer", f))
-        self.playback.message.connect(self.show_status)
         # the target view drew the shown pose's preview or full frame, took the preview off, failed
         for signal in (self.playback.previewDrawn, self.playback.frameDrawn, self.playback.previewEnded,
                        self.playback.frameFailed):

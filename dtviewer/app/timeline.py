@@ -61,7 +61,7 @@ class PlaybackController(QtCore.QObject):
         view keeps what it showed (``showing``), reported before ``failed``
     cacheProgress(int, int): frames cached, total
     failed(object): a Failure (the session could not be built or a frame could not be solved)
-    message(str): a status-bar line
+    message(str): a line on the factorization (its progress, then its time), which the timeline says
     """
 
     sessionReady = Signal()
@@ -591,6 +591,7 @@ class TimelinePanel(ReportsFailures, QtWidgets.QWidget):
         self.playback.previewEnded.connect(lambda: self.sync(self.current()))
         self.playback.frameFailed.connect(self._frame_failed)
         self.playback.failed.connect(self._playback_failed)
+        self.playback.message.connect(self._build_message)
         ev = state.events
         ev.meshes.connect(self.meshes_changed)
         ev.view.connect(self._view_changed)
@@ -706,6 +707,14 @@ class TimelinePanel(ReportsFailures, QtWidgets.QWidget):
         warning = "" if cut is None else cut.message(names[cut.pose] if cut.pose < len(names) else None,
                                                      "tick 'Keep cuts open'")
         self._say(f"{text}; warning: {warning}" if warning else text, warning)
+
+    def _build_message(self, text: str) -> None:
+        """The factorization's progress ("assembling 8,821 triangle pairs", "factorizing 4,099
+        unknowns"), on this line while it runs: not in the window's status bar, where a build going on
+        in the background replaced the line of what the user did meanwhile (an export's end, which
+        the status bar alone says when the export dialog was closed)."""
+        if self.playback.active and self.playback.session is None:
+            self._say(f"factorizing the transfer: {text}")
 
     def _reset_cache_bar(self) -> None:
         """Nothing cached: "cached 0/N" for the N poses, or "no frames" without poses (a bar of 0/1

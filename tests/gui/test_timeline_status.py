@@ -5,6 +5,7 @@ one about a failed frame becomes the out-of-date line when an edit makes the cor
 from __future__ import annotations
 
 import pytest
+from PySide6 import QtWidgets
 
 from test_timeline_failures import FAIL, click, fail_frames, solved  # noqa: F401 - the fixture
 
@@ -51,3 +52,55 @@ def test_the_line_about_a_failed_frame_goes_with_the_pose_and_with_the_inputs(so
     assert st.status("correspondence") == "stale" and st.correspondence is None
     assert tl.frame_label.text() == f"frame 3 of {n}: {scene.poses.names[2]}"
     assert bar.currentMessage() == f"{scene.poses.label(2)} (out of date: solve again to transfer it)"
+
+
+def test_the_timeline_s_factorization_never_replaces_the_line_of_an_export_s_end(window, qtbot, demo, tmp_path,
+                                                                               monkeypatch, dialogs):
+    """The timeline's factorization goes on in the background while an export fails (here it starts
+    only then, as on a loaded machine, where it ended after the export had): its progress is said on
+    the timeline's own line, and the status bar keeps the export's end, which it alone says once the
+    dialog is closed.  Its progress lines ("assembling 8,821 triangle pairs", then "transfer
+    factorized in ...") replaced the export's line (the export dialog test failed so once)."""
+    import threading
+
+    from dtviewer.app import export_dialog, playback
+    from dtviewer.core.errors import DtviewerError
+    from test_export_dialog import dialog_for
+
+    monkeypatch.setenv("DTVIEWER_PROCESS_ABOVE", str(10**9))
+    ended = threading.Event()
+    real_prepare = playback.TransferSession.prepare.__func__
+
+    def held_prepare(cls, *a, **k):       # the timeline's build: once the export has ended
+        ended.wait(60)
+        return (yield from real_prepare(cls, *a, **k))
+
+    def failing(*a, **k):
+        raise DtviewerError("frame 1 cannot be written: the disk is full")
+        yield
+
+    monkeypatch.setattr(playback.TransferSession, "prepare", classmethod(held_prepare))
+    monkeypatch.setattr(export_dialog, "export_transfer_iter", failing)
+    said = []
+    window.playback.message.connect(said.append)
+    d = None
+    try:
+        window.open_demo("creature")
+        window.state.set_correspondence(demo[1])
+        QtWidgets.QApplication.processEvents()
+        d = dialog_for(window, tmp_path / "out", first=1, last=4, extras=False)
+        d.export_button.click()
+        d.wait(60000)
+        assert d.outcome == "failed"
+        line = "export failed: frame 1 cannot be written: the disk is full"
+        assert window.statusBar().currentMessage() == line
+        ended.set()
+        qtbot.waitUntil(lambda: window.playback.session is not None
+                        and window.timeline.info.text().startswith("factorized in"), timeout=60000)
+        assert said[0] == f"assembling {len(demo[1].pairs):,} triangle pairs" and said[-1].startswith("transfer factorized in")
+        assert window.statusBar().currentMessage() == line
+    finally:
+        ended.set()
+        window.playback.message.disconnect(said.append)
+        if d is not None:
+            d.close()
