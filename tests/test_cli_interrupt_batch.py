@@ -8,6 +8,7 @@ worker's pair."""
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 import subprocess
@@ -53,8 +54,13 @@ def scene(tmp_path):
     return tmp_path
 
 
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
 @pytest.mark.parametrize("where", ["forkserver", "pair"])
-def test_ctrl_c_on_the_batch_s_process_group_is_one_line(scene, where):
+def test_ctrl_c_on_the_batch_s_process_group_is_one_line(scene, where, sig):
+    """Also (seen by a tester): a signal while the first task's submit started the workers (the
+    fork server's preload) was raised outside the driver's clean-up: the batch waited for the
+    running correspondence to finish, wrote no report although its line names it, and a SIGTERM
+    said "interrupted" and exited 130."""
     mark, out = scene / "mark", scene / "out"
     # the installed program: a worker imports its main module (a file, not `-m dtviewer`'s)
     program = Path(sys.executable).parent / "dtviewer"
@@ -66,12 +72,15 @@ def test_ctrl_c_on_the_batch_s_process_group_is_one_line(scene, where):
                             env=site_env(scene, DTVIEWER_STATE_DIR=str(scene / "state"), SLOW=where, MARK=str(mark)))
     try:
         wait_for_mark(proc, mark, "the slow step")
-        os.killpg(proc.pid, signal.SIGINT)
+        os.killpg(proc.pid, sig)
         try:
             _, err = proc.communicate(timeout=60)
         except subprocess.TimeoutExpired:
             pytest.fail("Ctrl-C did not end the batch")
-        assert (proc.returncode, err.splitlines()) == (130, [
-            f"dtviewer: interrupted; finished pairs are kept, rerun to resume ({out / 'batch-report.json'})"])
+        word = "terminated" if sig == signal.SIGTERM else "interrupted"
+        assert (proc.returncode, err.splitlines()) == (128 + sig, [
+            f"dtviewer: {word}; finished pairs are kept, rerun to resume ({out / 'batch-report.json'})"])
+        report = json.loads((out / "batch-report.json").read_text())
+        assert report["interrupted"] is True and [p["status"] for p in report["pairs"]] == []
     finally:
         end(proc)

@@ -92,12 +92,13 @@ def run(args) -> int:
             if r.get("warning"):          # whatever --quiet says: the result may not be what is wanted
                 _line(bar, f"batch: {what}: warning: {r['warning']}")
             bar.update(item)
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as exc:
         work.close()
         bar.close()
-        print(f"dtviewer: interrupted; finished pairs are kept, rerun to resume "
-              f"({args.output / 'batch-report.json'})", file=sys.stderr)
-        return 130
+        code = getattr(exc, "exit_code", 130)      # 143 for SIGTERM, as every command
+        print(f"dtviewer: {'terminated' if code == 143 else 'interrupted'}; finished pairs are kept, "
+              f"rerun to resume ({args.output / 'batch-report.json'})", file=sys.stderr)
+        return code
     finally:
         bar.close()
     counts = report.counts()

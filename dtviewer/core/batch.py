@@ -1157,12 +1157,15 @@ def batch_iter(job: Job, outdir: str | os.PathLike, executor, *, force: bool = F
     for t in pair_tasks:
         if t.computed_from is not None:
             waiting.setdefault(t.correspondence, []).append(t)
-    for t in corr_tasks:
-        pending[executor.submit(run_correspondence, t, force)] = t
-    for t in pair_tasks:
-        if t.computed_from is None:
-            pending[executor.submit(run_pair, t, force)] = t
+    stopped = False    # interrupted (Ctrl-C, SIGTERM, close()): end the running tasks, don't wait
     try:
+        # inside the try: a Ctrl-C held while the first submit starts the workers is raised as it
+        # returns, and must still end them (not wait for their tasks) and write the report
+        for t in corr_tasks:
+            pending[executor.submit(run_correspondence, t, force)] = t
+        for t in pair_tasks:
+            if t.computed_from is None:
+                pending[executor.submit(run_pair, t, force)] = t
         while pending:
             for fut in executor.wait(set(pending)):
                 task = pending.pop(fut)
@@ -1195,11 +1198,11 @@ def batch_iter(job: Job, outdir: str | os.PathLike, executor, *, force: bool = F
                 frames += record.get("frames", 0)
                 yield Progress("batch", finished, total, f"{task.label}: {record['status']}, {frames} frames",
                                record)
-    except GeneratorExit:
-        report.interrupted = True
+    except (GeneratorExit, KeyboardInterrupt):
+        stopped = report.interrupted = True
         raise
     finally:
-        executor.close(cancel=bool(pending))
+        executor.close(cancel=bool(pending) or stopped)
         for task in pending.values() if isinstance(executor, LocalExecutor) else ():
             # what the ended workers left: staging folders, locks, .part files
             if isinstance(task, PairTask):
