@@ -91,6 +91,7 @@ class CorrespondencePanel(ReportsFailures, QtWidgets.QWidget):
     centerRequested = QtCore.Signal(object)   # a worst region (dict): centre the cameras on it
     regionSelected = QtCore.Signal(object)    # {"source": ids, "target": ids} to highlight; {} clears
     status = QtCore.Signal(str)           # a status-bar line
+    landed = QtCore.Signal(str)           # a status-bar line about the solve's result, true of the inputs now
     failed = QtCore.Signal(str, object)   # (title, Failure or exception)
 
     def __init__(self, state, parent=None) -> None:
@@ -416,10 +417,10 @@ class CorrespondencePanel(ReportsFailures, QtWidgets.QWidget):
         finally:
             self._landing = False
         if st.correspondence is corr:
-            self.status.emit(f"correspondence solved: {len(corr.pairs)} triangle pairs")
+            self.landed.emit(f"correspondence solved: {len(corr.pairs)} triangle pairs")
         else:
             why = st.stale_reason(res=made)
-            self.status.emit(f"the finished solve is out of date ({why} while it ran): "
+            self.landed.emit(f"the finished solve is out of date ({why} while it ran): "
                              + ("the correspondence in use stays current" if st.correspondence is not None
                                 else "press Solve again"))
         self.solved.emit(corr)

@@ -171,6 +171,54 @@ class Handlers:
         else:
             self.load_any([p])
 
+    # ------------------------------------------------------- status of work
+    _work_said = None     # (the line shown, its kind, the inputs it was true of) of the last work line
+
+    def wire_work_status(self) -> None:
+        """The status lines of background work (a solve that landed) are replaced as soon as the inputs they were about change (:meth:`show_work_status`)."""
+        ev = self.state.events
+        for signal in (ev.meshes, ev.markers, ev.pins, ev.transfer, ev.solve_settings, ev.correspondence,
+                       ev.results, ev.rig, ev.new_session):
+            signal.connect(lambda *_: self._replace_superseded_status())
+
+    def _work_key(self, kind: str) -> tuple:
+        st = self.state
+        return (st.fingerprint("correspondence"), st.status("correspondence"),
+                st.fingerprint(kind) if kind != "correspondence" else None)
+
+    def show_work_status(self, kind: str, message: str) -> None:
+        """A status line about work on the current inputs (``kind``: "correspondence" for the
+        solve's, another result kind for work on its inputs): shown, and replaced by what is true
+        then as soon as those inputs change (an edit, another session, the correspondence out of
+        date), not left for its timeout."""
+        self.show_status(message)
+        self._work_said = (self.statusBar().currentMessage(), kind, self._work_key(kind))
+
+    def _replace_superseded_status(self) -> None:
+        said = self._work_said
+        if said is None:
+            return
+        bar = self.statusBar()
+        if bar.currentMessage() != said[0]:
+            self._work_said = None          # another line replaced it (or it timed out)
+            return
+        if self._work_key(said[1]) == said[2]:
+            return
+        self._work_said = None
+        line = self.state_line()
+        if line:                        # true of the inputs now: replaced in its turn when they change
+            self.show_work_status("correspondence", line)
+        else:
+            bar.clearMessage()
+
+    def state_line(self) -> str:
+        """The status line for the correspondence as it is now: what to do when it is out of date
+        ("" when it is current or not made: nothing to replace a superseded line with)."""
+        st = self.state
+        if st.status("correspondence") == "stale":
+            return f"the correspondence is out of date ({st.stale_reason()}): Solve again to transfer the poses"
+        return ""
+
     # ---------------------------------------------------------------- dialogs
     def _dir(self, kind: str = "") -> str:
         """Where a file dialog of ``kind`` starts: the project's folder; else, to open a file, the

@@ -158,6 +158,9 @@ class MainWindow(Handlers, FitsTheScreen, QtWidgets.QMainWindow):
             lambda: self.guard("Build rig", self.build_rig, (self.state.rig_origin or {})["built_from"]))
         self.rig_panel.builder.busyChanged.connect(self.timeline.set_rig_building)
         self.playback.failed.connect(lambda f: self.report("Transfer", f))
+        # the solve's line about its result goes when the inputs change
+        self.corr_panel.landed.connect(lambda m: self.show_work_status("correspondence", m))
+        self.wire_work_status()
         # the target view drew the shown pose's preview or full frame, took the preview off, failed
         for signal in (self.playback.previewDrawn, self.playback.frameDrawn, self.playback.previewEnded,
                        self.playback.frameFailed):

@@ -84,3 +84,38 @@ def test_an_edit_undone_during_the_solve_leaves_it_current(window, qtbot, dialog
     assert st.status("correspondence") == "current"
     assert panel.phase.text() == f"{len(st.correspondence.pairs)} triangle pairs"
     assert panel.solve_button.text() == "Solve"
+
+
+OUT_OF_DATE = "the correspondence is out of date (the markers changed): Solve again to transfer the poses"
+
+
+def test_the_status_line_of_a_landed_solve_goes_when_the_inputs_change(window, qtbot, dialogs):
+    """'correspondence solved: N triangle pairs' stayed on the status bar for its 10 s after a marker
+    edit made the correspondence out of date."""
+    window.open_demo("creature")
+    st, panel, bar = window.state, window.corr_panel, window.statusBar()
+    qtbot.mouseClick(panel.solve_button, QtCore.Qt.MouseButton.LeftButton)
+    qtbot.waitUntil(lambda: not panel.running, timeout=120000)
+    QtWidgets.QApplication.processEvents()
+    assert bar.currentMessage() == f"correspondence solved: {len(st.correspondence.pairs)} triangle pairs"
+    m = st.markers[0]
+    st.move_marker(m.id, "target", (m.target + 1) % st.target.n_vertices)
+    QtWidgets.QApplication.processEvents()
+    assert bar.currentMessage() == OUT_OF_DATE
+    st.undo()                       # current again: the out-of-date line is not left either
+    QtWidgets.QApplication.processEvents()
+    assert st.status("correspondence") == "current" and bar.currentMessage() != OUT_OF_DATE
+
+
+def test_the_line_of_a_solve_that_ended_out_of_date_goes_when_it_is_current(window, qtbot, dialogs, gated):
+    gate, panel = _start(window, qtbot, gated)
+    st, bar = window.state, window.statusBar()
+    st.delete_markers([st.markers[0].id])
+    gate.set()
+    qtbot.waitUntil(lambda: not panel.running, timeout=120000)
+    QtWidgets.QApplication.processEvents()
+    said = bar.currentMessage()
+    assert said == "the finished solve is out of date (the markers changed while it ran): press Solve again"
+    st.undo()                       # the solve's inputs again: its result is current, the line goes
+    QtWidgets.QApplication.processEvents()
+    assert st.status("correspondence") == "current" and bar.currentMessage() != said
