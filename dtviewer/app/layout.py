@@ -30,6 +30,9 @@ MARGINS = 8                     # the central area's margins and separators besi
 #: the window manager's decorations around the window (width, height) before the first show, when
 #: Qt does not know them yet: the window fits the screen's available area with them
 FRAME = (2, 30)
+#: the side docks' tab titles in one column, shorter and shorter, taken as far as the column needs
+#: to show each whole (the full title is the tab's tooltip and the View > Panels entry)
+SHORT_TITLES = {"Correspondence": ("Corresp.", "Corr."), "Neutral pose": ("Neutral",)}
 AREAS = {"left": Qt.DockWidgetArea.LeftDockWidgetArea, "right": Qt.DockWidgetArea.RightDockWidgetArea,
          "bottom": Qt.DockWidgetArea.BottomDockWidgetArea}
 
@@ -42,6 +45,95 @@ def scrolled(widget: QtWidgets.QWidget) -> QtWidgets.QScrollArea:
     area.setFrameShape(QtWidgets.QFrame.Shape.NoFrame)
     area.setHorizontalScrollBarPolicy(Qt.ScrollBarPolicy.ScrollBarAlwaysOff)
     return area
+
+
+class FittedLabel(QtWidgets.QLabel):
+    """A one-line label that never widens its parent and shows the longest of its texts that fits
+    (:meth:`set_texts`: the full one first, then shorter ones, each leaving out a less important
+    part), the last with its end part elided in the middle when even it does not fit; the full text
+    is the tooltip whenever a shorter one is shown."""
+
+    def __init__(self, text: str = "", parent=None) -> None:
+        super().__init__(text, parent)
+        self.setSizePolicy(QtWidgets.QSizePolicy.Policy.Ignored, QtWidgets.QSizePolicy.Policy.Fixed)
+        self.setMinimumWidth(10)
+        self._texts: tuple[str, ...] = (text,)
+        self._keep = ""
+
+    def set_texts(self, *texts: str, keep: str = "") -> None:
+        """Show the first of ``texts`` that fits; the last one's part after its prefix ``keep``
+        is what gets elided."""
+        self._texts, self._keep = tuple(texts) or ("",), keep
+        self._fit()
+
+    @property
+    def full_text(self) -> str:
+        return self._texts[0]
+
+    def _fit(self) -> None:
+        metrics, room = self.fontMetrics(), self.contentsRect().width()
+        shown = next((t for t in self._texts if metrics.horizontalAdvance(t) <= room), None)
+        if shown is None:
+            last, keep = self._texts[-1], self._keep if self._texts[-1].startswith(self._keep) else ""
+            rest = room - metrics.horizontalAdvance(keep)
+            shown = keep + metrics.elidedText(last[len(keep):], Qt.TextElideMode.ElideMiddle, max(rest, 0))
+        if shown != self.text():
+            super().setText(shown)
+        self.setToolTip("" if shown == self._texts[0] else self._texts[0])
+
+    def setText(self, text: str) -> None:  # noqa: N802 - Qt API
+        self.set_texts(text)
+
+    def resizeEvent(self, event) -> None:  # noqa: N802 - Qt API
+        super().resizeEvent(event)
+        self._fit()
+
+    def changeEvent(self, event) -> None:  # noqa: N802 - Qt API (a style sheet's font arrives late)
+        super().changeEvent(event)
+        if event.type() in (QtCore.QEvent.Type.FontChange, QtCore.QEvent.Type.StyleChange):
+            self._fit()
+
+
+class TabTips(QtCore.QObject):
+    """The dock tabs' tooltips: a tab showing a short title (:data:`SHORT_TITLES`) gets the dock's
+    full title (Qt gives each tab its text as its tooltip)."""
+
+    def __init__(self, full: dict[str, str], parent=None) -> None:
+        super().__init__(parent)
+        self.full = full                  # a dock's title now -> its full title
+
+    def eventFilter(self, bar, event) -> bool:  # noqa: N802 - Qt API
+        if event.type() == QtCore.QEvent.Type.ToolTip and isinstance(bar, QtWidgets.QTabBar):
+            i = bar.tabAt(event.pos())
+            text = bar.tabText(i).replace("&", "") if i >= 0 else ""
+            if text in self.full:
+                QtWidgets.QToolTip.showText(event.globalPos(), self.full[text], bar)
+                return True
+        return False
+
+
+def tab_widths(titles) -> list[int]:
+    """The width of a dock tab showing each of ``titles`` whole (the style's tab size hints)."""
+    bar = QtWidgets.QTabBar()
+    try:
+        return [bar.tabSizeHint(bar.addTab(t)).width() for t in titles]
+    finally:
+        bar.deleteLater()
+
+
+def side_titles(titles, width: int, most: int) -> tuple[list[str], int]:
+    """The side docks' tab titles in one tab bar ``width`` wide, and the width it needs: the full
+    ``titles`` when they fit, else the first level of :data:`SHORT_TITLES` that fits in ``width``,
+    or else in ``most`` (the column then widened to it), else the shortest."""
+    levels = 1 + max(len(v) for v in SHORT_TITLES.values())
+    options = [[t if k == 0 or t not in SHORT_TITLES else SHORT_TITLES[t][min(k, len(SHORT_TITLES[t])) - 1]
+                for t in titles] for k in range(levels)]
+    needs = [sum(tab_widths(o)) + 4 for o in options]
+    for limit in (width, most):
+        for option, need in zip(options, needs):
+            if need <= limit:
+                return option, need
+    return options[-1], needs[-1]
 
 
 class NoticeBar(QtWidgets.QLabel):
@@ -133,10 +225,39 @@ class FitsTheScreen:
         if one_column:
             least = width - 2 * VIEW_MIN[0] - self.splitter.handleWidth() - MARGINS
             column = max(min(DOCK_MIN, least), min(spare, DOCK_WIDTHS[1]))
+            # tab titles shown whole: shorter ones, the column a little wider (within the views' least)
+            side = [t for t, area, _ in DOCKS if area in ("left", "right")]
+            shown, need = side_titles(side, column, least)
+            self._title_docks(dict(zip(side, shown)))
+            column = max(column, min(need, least))
             self.resizeDocks([self.docks["Markers"]], [column], Qt.Orientation.Horizontal)
         else:
+            self._title_docks({})
             self.resizeDocks([self.docks["Markers"], self.docks["Correspondence"]], list(DOCK_WIDTHS),
                              Qt.Orientation.Horizontal)
+
+    def _title_docks(self, shown: dict[str, str]) -> None:
+        """Give the docks the titles ``shown`` (by full title; the others their full title): their
+        tabs show them, the tooltips and View > Panels keep the full titles."""
+        tips = getattr(self, "_tab_tips", None)
+        if tips is None:
+            tips = self._tab_tips = TabTips({}, self)
+        tips.full = {}
+        for title, dock in self.docks.items():
+            text = shown.get(title, title)
+            if dock.windowTitle() != text:
+                dock.setWindowTitle(text)
+                dock.toggleViewAction().setText(title)      # the menu's entry: the full title
+            tips.full[text] = title
+        QtCore.QTimer.singleShot(0, self._watch_tab_bars)   # Qt makes the tab bars at its next layout
+        self._watch_tab_bars()
+
+    def _watch_tab_bars(self) -> None:
+        full = self._tab_tips.full
+        for bar in self.findChildren(QtWidgets.QTabBar):
+            bar.installEventFilter(self._tab_tips)      # (Qt sets a tab's tooltip to its text again)
+            for i in range(bar.count()):
+                bar.setTabToolTip(i, full.get(bar.tabText(i).replace("&", ""), bar.tabText(i)))
 
     def tab_when_too_tall(self, dock: QtWidgets.QDockWidget, beside: QtWidgets.QDockWidget) -> bool:
         """``dock`` was just shown: when stacking it makes the window's least height more than the
@@ -154,6 +275,9 @@ class FitsTheScreen:
     def event(self, event) -> bool:
         if event.type() == QtCore.QEvent.Type.Polish and self._asked_size is None:
             self._asked_size = self.size()      # before show() grows it to fit the untabbed docks
+        elif event.type() == QtCore.QEvent.Type.ChildPolished and isinstance(event.child(), QtWidgets.QTabBar) \
+                and getattr(self, "_tab_tips", None) is not None:
+            event.child().installEventFilter(self._tab_tips)     # a tab bar Qt made for docks tabbed later
         return super().event(event)
 
     def showEvent(self, event) -> None:  # noqa: N802 - Qt API

@@ -45,6 +45,7 @@ from vtkmodules.vtkRenderingCore import vtkCellPicker, vtkWindowToImageFilter
 from ..core.meshio import VertexNormals, is_closed_outward
 from . import colors, proxy as proxies
 from .canvas import camera_projection, make_canvas
+from .layout import FittedLabel
 from .overlay import project
 from .worker import LatestJob
 
@@ -102,11 +103,9 @@ class MeshView(QtWidgets.QWidget):
     def __init__(self, side: str, parent=None, canvas: str | None = None) -> None:
         super().__init__(parent)
         self.side = side
-        self.title = QtWidgets.QLabel(side.capitalize())
+        # a long mesh name must not widen the view (and so the window): the title shortens to fit
+        self.title = FittedLabel(side.capitalize())
         self.title.setStyleSheet("font-weight: bold; padding: 2px 6px;")
-        # a long mesh name must not widen the view (and so the window): the title may be cut
-        self.title.setSizePolicy(QtWidgets.QSizePolicy.Policy.Ignored, QtWidgets.QSizePolicy.Policy.Fixed)
-        self.title.setMinimumWidth(10)
         # no MSAA: with software GL (Mesa llvmpipe) it multiplies the cost of every frame
         # one headlight instead of pyvista's five-light kit: each light costs per-pixel shading
         # work, and under software OpenGL the kit made every frame ~35 % slower
@@ -216,8 +215,9 @@ class MeshView(QtWidgets.QWidget):
             self.title.setText(self.side.capitalize())
             self.render()
             return
-        self.title.setText(f"{self.side.capitalize()}: {mesh.name}  ({mesh.n_vertices} vertices, "
-                           f"{mesh.n_faces} triangles)")
+        name = f"{self.side.capitalize()}: {mesh.name}"      # the counts go first when it is too narrow
+        self.title.set_texts(f"{name}  ({mesh.n_vertices} vertices, {mesh.n_faces} triangles)",
+                             f"{name}  ({mesh.n_faces} triangles)", name, keep=f"{self.side.capitalize()}: ")
         self.poly = pv.PolyData(mesh.vertices.copy(), faces_to_vtk(mesh.faces))
         self._points = self.poly.points
         big = proxies.wants_proxy(mesh.n_faces, self.proxy_above)

@@ -33,9 +33,24 @@ for _ in range(5):
     app.processEvents()
 avail = win.screen().availableGeometry()
 bars = [b for b in win.findChildren(QtWidgets.QTabBar) if b.isVisible()]
+
+
+def hover(bar, i):              # what a hover over tab i shows: its tooltip event's text
+    from PySide6 import QtCore, QtGui
+    pos = bar.tabRect(i).center()
+    QtWidgets.QToolTip.hideText()
+    app.sendEvent(bar, QtGui.QHelpEvent(QtCore.QEvent.Type.ToolTip, pos, bar.mapToGlobal(pos)))
+    return QtWidgets.QToolTip.text()
+
+
 out = {"fits": avail.contains(win.frameGeometry()), "avail": [avail.width(), avail.height()],
        "views": [[v.widget.width(), v.widget.height()] for v in (win.left, win.right)],
-       "groups": sorted([b.tabText(i).replace("&", "") for i in range(b.count())] for b in bars),
+       "groups": sorted([hover(b, i) for i in range(b.count())] for b in bars),
+       "tabs": sorted([b.tabText(i).replace("&", ""), b.tabRect(i).width() >= b.tabSizeHint(i).width(), hover(b, i)]
+                      for b in bars for i in range(b.count())),
+       "titles": [[v.title.text(), v.title.fontMetrics().horizontalAdvance(v.title.text())
+                   <= v.title.contentsRect().width(), v.title.toolTip()] for v in (win.left, win.right)],
+       "panels": [a.text().replace("&", "") for a in win.panels_menu.actions()],
        "areas": {t: int(win.dockWidgetArea(d).value) for t, d in win.docks.items() if d.isVisible()}}
 win.grab().save(sys.argv[2])
 win.shutdown()
@@ -52,7 +67,7 @@ def probe(tmp_path, screen, scale, demo):
     return json.loads(proc.stdout.split("RESULT ", 1)[1])
 
 
-SIDE_BY_SIDE = [["Correspondence", "Neutral pose"], ["Markers", "Pins"]]
+SIDE_BY_SIDE = [["Correspondence", "Neutral pose"], ["Markers", "Pins"]]      # by their tabs' tooltips
 ONE_COLUMN = [["Markers", "Pins", "Correspondence", "Neutral pose"]]
 
 
@@ -89,6 +104,37 @@ def test_rig_mode_keeps_the_views_and_the_window_within_the_screen(tmp_path, sca
     for width, height in out["views"]:
         assert width >= VIEW_MIN[0] and height >= VIEW_MIN[1], out
     assert (["Timeline", "Rig"] in out["groups"]) == (bottom is not None), out
+
+
+@pytest.mark.skipif(not __import__("shutil").which("xvfb-run"), reason="needs xvfb-run")
+@pytest.mark.parametrize("scale", ["1", "1.5", "2"])
+def test_the_tabs_and_the_view_titles_are_read_whole_at_every_scale(tmp_path, scale):
+    """1366x768 at 150 % and 200 %: the one column's tabs were cut to "Ma...", "P...", "Correspond..."
+    and the view titles lost their ends ("... 4544 triangl").  Now the tabs show shorter titles, each
+    whole (the column a little wider at 200 %), with the full title in the tooltip and in View >
+    Panels; a view title leaves out the vertex count, then the triangle count, before it would be
+    cut, with the full title in its tooltip.  At 100 % all is as before."""
+    from dtviewer.demos import load_demo
+
+    scene = load_demo("creature")
+    out = probe(tmp_path, "1366x768", scale, "creature")
+    assert all(whole for _, whole, _ in out["tabs"]), out["tabs"]
+    shown = {tip: text for text, _, tip in out["tabs"]}
+    full = {"Markers", "Pins", "Correspondence", "Neutral pose"}
+    assert set(shown) == full, out["tabs"]
+    if scale == "1":
+        assert all(shown[t] == t for t in full)
+    else:
+        assert shown == {"Markers": "Markers", "Pins": "Pins", "Correspondence": "Corresp.", "Neutral pose": "Neutral"}
+    assert out["panels"] == ["Markers", "Pins", "Correspondence", "Neutral pose", "Timeline", "Rig"]
+    for (text, fits, tip), side, mesh in zip(out["titles"], ("Source", "Target"), (scene.source, scene.target)):
+        name = f"{side}: {mesh.name}"
+        titles = [f"{name}  ({mesh.n_vertices} vertices, {mesh.n_faces} triangles)", f"{name}  ({mesh.n_faces} triangles)",
+                  name]
+        assert fits and text in titles, out["titles"]
+        assert tip == ("" if text == titles[0] else titles[0])
+        if scale == "1":
+            assert text == titles[0]
 
 
 def test_the_docks_give_way_when_the_window_is_made_narrow(window, qapp):
