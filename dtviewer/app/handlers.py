@@ -599,7 +599,8 @@ class Handlers:
             self.autosave.discard(plan.record)
             return False
         if plan.poses_unread:          # many frames of a big mesh: seconds, read on a worker
-            self._restoring = (plan, self.state.source, self.state.target, self.state.poses)
+            self._restoring = (plan, self.state.source, self.state.target, self.state.poses,
+                               session.recovery_edits(self.state))
             self._restoring_job().start(lambda: session.recovery_poses_iter(plan))
             return None
         return self._restore(plan)
@@ -613,13 +614,31 @@ class Handlers:
 
     def _inputs_kept(self) -> bool:
         """The meshes and poses are the ones the user said Yes over (not replaced while the poses were read)."""
-        _, source, target, poses = self._restoring
+        source, target, poses = self._restoring[1:4]
         st = self.state
         return st.source is source and st.target is target and st.poses is poses
+
+    def _over_edits(self) -> bool:
+        """Whether the restore goes on once the poses are read: nothing was edited meanwhile (markers,
+        pins, transfer settings, the rig), or the user says to replace those edits; on No it stops,
+        the edits and the autosave kept.  The restore replaced them without a word (Undo only brought
+        them back)."""
+        edited = session.edits_since(self.state, self._restoring[4])
+        if not edited:
+            return True
+        B = QtWidgets.QMessageBox.StandardButton
+        answer = QtWidgets.QMessageBox.question(self, "Recover unsaved work", session.over_edits_question(edited),
+                                                B.Yes | B.No, B.No)
+        if answer == B.Yes:
+            return True
+        self._recovery_stopped(f"you edited {edited} while the autosaved poses were read")
+        return False
 
     def _recovery_read(self, plan) -> None:
         if not self._inputs_kept():
             self._recovery_stopped("other meshes or poses were loaded while the autosaved poses were read")
+            return
+        if not self._over_edits():
             return
         self._recovered = self._restore(plan)
 
@@ -629,6 +648,8 @@ class Handlers:
         plan = self._restoring[0]
         if not self._inputs_kept():
             self._recovery_stopped("other meshes or poses were loaded while the autosaved poses were read")
+            return
+        if not self._over_edits():
             return
         self._recovered = self._restore(plan, poses_unread=failure.message)
         if self._recovered and not failure.user:

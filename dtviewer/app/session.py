@@ -13,7 +13,10 @@ poses, markers, pins, view settings) when the window holds nothing of the user's
 and pins when the loaded meshes are the very ones they were made for (same content hash), or the
 whole session *replacing* the loaded meshes, which the dialog then names.  On Yes,
 :func:`recovery_poses_iter` (a worker too) reads the autosaved poses the plan left unread, and
-:func:`apply_recovery` does it as one undo step (poses that cannot be read: the rest, saying so).
+:func:`apply_recovery` does it as one undo step, its transfer settings included (poses that cannot
+be read: the rest, saying so).  The window is usable while the poses are read: what the user edits
+meanwhile (:func:`recovery_edits`, :func:`edits_since`) is not replaced without asking
+(:func:`over_edits_question`).
 """
 
 from __future__ import annotations
@@ -395,6 +398,32 @@ def _pose_names(record: dict) -> str:
     return ", ".join(Path(p).name for p in specs[:2]) + (", ..." if len(specs) > 2 else "")
 
 
+def recovery_edits(state: AppState) -> tuple:
+    """What a restore replaces besides the meshes and poses (the markers, the pins, the transfer
+    settings, the rig), as it is now: taken when the user answers Yes, compared by
+    :func:`edits_since` when the restore lands (the window is usable while the poses are read)."""
+    return (tuple((m.id, m.source, m.target, m.name) for m in state.markers), tuple(state.pins),
+            state.transfer_settings, (state.rig, dict(state.rig_origin or {})))
+
+
+def edits_since(state: AppState, then: tuple) -> str:
+    """What the user edited since :func:`recovery_edits` gave ``then``: ``"the markers and the pins"``,
+    "" when nothing (an edit undone meanwhile is no edit)."""
+    def changed(name, a, b) -> bool:
+        return (a[0] is not b[0] or a[1] != b[1]) if name == "the rig" else a != b   # the rig: the very one
+
+    names = ("the markers", "the pins", "the transfer settings", "the rig")
+    what = [name for name, a, b in zip(names, then, recovery_edits(state)) if changed(name, a, b)]
+    return " and ".join([", ".join(what[:-1]), what[-1]]) if len(what) > 1 else (what[0] if what else "")
+
+
+def over_edits_question(edited: str) -> str:
+    """The question asked when the autosaved poses are read and the user edited ``edited`` meanwhile."""
+    return (f"While the autosaved poses were read, you edited {edited}. Restoring the autosaved session now "
+            f"replaces those edits with the autosaved work (Undo brings them back).\n\nRestore it anyway? No keeps "
+            "your edits, and the autosave, which is offered again at the next start.")
+
+
 def apply_recovery(state: AppState, plan: RecoveryPlan, poses_unread: str | None = None) -> tuple[str, list[str]]:
     """Restore what ``plan`` says, as one undo step; the restored session is unsaved (dirty).
     ``poses_unread``: why the autosaved poses could not be read; the rest is restored without them
@@ -437,14 +466,14 @@ def apply_recovery(state: AppState, plan: RecoveryPlan, poses_unread: str | None
     new.pins = [p for p in pins if new.target is not None and p.vertex < new.target.n_vertices]
     if len(new.pins) != len(pins):
         notes.append(f"{len(pins) - len(new.pins)} pins skipped: beyond the target's vertices")
-    state.replace_session(new, "recover session" if plan.scope == "session" else "recover markers")
+    transfer = None       # the autosaved transfer settings: in the restore's undo step
+    if plan.scope == "session" and rec.get("transfer") is not None:
+        transfer = TransferSettings.from_dict(rec.get("transfer"), "autosave")
+    state.replace_session(new, "recover session" if plan.scope == "session" else "recover markers", transfer)
     if plan.scope == "session":
         view = ViewSettings.from_dict(rec.get("view"))
         keep = {k: v for k, v in view.to_dict().items() if k not in ("pose_index", "cameras")}
         state.set_view(**keep)
-        if rec.get("transfer") is not None:
-            state.transfer_settings = TransferSettings.from_dict(rec.get("transfer"), "autosave")
-            state.emit("transfer")
         if rec.get("project"):
             state.project_path = Path(rec["project"])
     state._other_dirty = True

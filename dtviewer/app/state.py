@@ -530,16 +530,21 @@ def solve_settings_key(params) -> str:
 
 
 class SessionEdit(Command):
-    """A change of meshes or poses (with the markers and pins it drops): one undo step."""
+    """A change of meshes or poses (with the markers and pins it drops): one undo step.
+    ``transfer``: (old, new) transfer settings swapped in the same step (a recovered session's)."""
 
-    def __init__(self, old: Session, new: Session, text: str) -> None:
-        self.old, self.new, self.text = old, new, text
+    def __init__(self, old: Session, new: Session, text: str, transfer: tuple | None = None) -> None:
+        self.old, self.new, self.text, self.transfer = old, new, text, transfer
 
     def do(self, state):
         state._put_session(self.new)
+        if self.transfer is not None:
+            state.transfer_settings = self.transfer[1]
 
     def undo(self, state):
         state._put_session(self.old)
+        if self.transfer is not None:
+            state.transfer_settings = self.transfer[0]
 
 
 # ---------------------------------------------------------------------------
@@ -1160,9 +1165,11 @@ class AppState:
             self.repick = None
         self.pins.changed.emit()
 
-    def _edit_session(self, new: Session, text: str) -> None:
-        self.undo_stack.push(SessionEdit(self.session(), new, text), self)
-        self.emit("meshes", "markers", "pending", "selection", "pins", "dirty")
+    def _edit_session(self, new: Session, text: str, transfer: TransferSettings | None = None) -> None:
+        swap = (self.transfer_settings, transfer) if transfer is not None and transfer != self.transfer_settings \
+            else None
+        self.undo_stack.push(SessionEdit(self.session(), new, text, swap), self)
+        self.emit("meshes", "markers", "pending", "selection", "pins", *(("transfer",) if swap else ()), "dirty")
 
     def set_mesh(self, side: str, mesh: Mesh | None) -> list[str]:
         """Replace the source or target reference (one undo step). Markers out of range for the
@@ -1234,15 +1241,16 @@ class AppState:
         self.view.pose_index = -1
         self._edit_session(new, "load poses")
 
-    def replace_session(self, new: Session, text: str) -> None:
-        """Swap every input at once (a recovered session): one undo step."""
+    def replace_session(self, new: Session, text: str, transfer: TransferSettings | None = None) -> None:
+        """Swap every input at once (a recovered session): one undo step, with the transfer settings
+        ``transfer`` (None: kept as they are)."""
         if new.source is not None and new.poses is not None and \
                 new.poses.vertices.shape[1] != new.source.n_vertices:
             raise StateError("the poses do not match the source")
         self.pending = self.repick = None
         if new.rig is None and self.rig is not None and self._rig_fits(new.target):
             new.rig, new.rig_origin = self.rig, self.rig_origin     # the rig of this very target stays
-        self._edit_session(new, text)
+        self._edit_session(new, text, transfer)
 
     def _rig_fits(self, mesh) -> bool:
         """True when the loaded rig's neutral is ``mesh`` (see :func:`rig_fits`)."""
@@ -1549,7 +1557,8 @@ class AppState:
         if self.repick is not None and all(m.id != self.repick[0] for m in self.markers):
             self.repick = None
         if isinstance(cmd, SessionEdit):
-            self.emit("meshes", "markers", "pending", "selection", "pins", "dirty")
+            self.emit("meshes", "markers", "pending", "selection", "pins", *(("transfer",) if cmd.transfer else ()),
+                      "dirty")
         elif isinstance(cmd, ReplacePins):
             self.emit("pins", "dirty")
         elif isinstance(cmd, SetTransferSettings):
