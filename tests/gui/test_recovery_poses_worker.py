@@ -84,7 +84,9 @@ def test_the_poses_are_read_on_a_worker_after_yes_and_restored(qapp, qtbot, tmp_
         np.testing.assert_array_equal(st.source.vertices, scene.source.vertices)
         np.testing.assert_array_equal(st.target.vertices, scene.target.vertices)
         assert second.statusBar().currentMessage() == "recovered the session: 2 markers and 1 pin"
-        assert st.dirty and second.errors == [] and not second._recovery_poses.busy
+        assert st.dirty and second.errors == []
+        # the worker's last signal (done) follows the restore: busy until it is delivered
+        qtbot.waitUntil(lambda: not second._recovery_poses.busy, timeout=5000)
         st.undo()                                       # one undo step takes the whole restore back
         assert st.source is None and st.poses is None and st.markers == []
     finally:
