@@ -493,14 +493,32 @@ def test_meters_per_unit_scales_the_glb_node_in_plain_and_rig_mode(tmp_path):
     np.testing.assert_array_equal(read_glb(paths[1]).base, read_glb(paths[0]).base)
 
 
-@pytest.mark.parametrize("mpu", [0.0, -1.0, float("nan"), float("inf")])
+@pytest.mark.parametrize("mpu", [0.0, -1.0, float("nan"), float("inf"), 1e39, 1e-46])
 def test_a_bad_meters_per_unit_is_refused_before_the_glb_is_written(tmp_path, mpu):
+    """1e39 was refused as "must be a positive number"; 1e-46 was written as a node scale that is 0
+    in float32 (the mesh invisible in every engine)."""
     from dtviewer.core.export import ExportError, write_glb_sequence
 
     V, F = cylinder(8, 6)
-    with pytest.raises(ExportError, match="meters per unit"):
+    with pytest.raises(ExportError, match="meters per unit") as caught:
         write_glb_sequence(tmp_path / "s.glb", V, F, V[None], ["a"], meters_per_unit=mpu)
+    if mpu in (1e39, 1e-46):
+        assert "32-bit float (1.18e-38 to 3.4e+38); choose a value in that range" in str(caught.value)
     assert list(tmp_path.iterdir()) == []
+
+
+def test_the_smallest_and_largest_float32_scales_are_written_as_given(tmp_path):
+    from dtviewer.core.export import FLOAT32_TINY, write_glb_sequence
+    from dtviewer.core.atomic import FLOAT32_MAX
+
+    V, F = cylinder(8, 6)
+    for mpu in (FLOAT32_TINY, FLOAT32_MAX):
+        path = tmp_path / f"s{mpu:g}.glb"
+        write_glb_sequence(path, V, F, V[None], ["a"], meters_per_unit=mpu)
+        data = path.read_bytes()
+        n = int.from_bytes(data[12:16], "little")
+        scale = json.loads(data[20:20 + n])["nodes"][0]["scale"]
+        assert np.float32(scale[0]) == np.float32(mpu) and np.float32(scale[0]) > 0
 
 
 def test_usd_refuses_values_beyond_float32_before_writing(tmp_path):

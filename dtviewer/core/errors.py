@@ -138,7 +138,21 @@ def os_error_message(exc: OSError, path: str | os.PathLike | None = None) -> str
     """
     where = os.fspath(path) if path is not None else getattr(exc, "filename", None)
     what = _OS_FIXES.get(exc.errno or -1) or (exc.strerror or str(exc) or type(exc).__name__)
+    if exc.errno == errno.EEXIST and getattr(exc, "filename", None):
+        what = _in_the_way(os.fspath(exc.filename)) or what
     return _one_line(f"{where}: {what}" if where else what)
+
+
+def _in_the_way(name: str) -> str | None:
+    """What an "already exists" error's ``name`` is, and the fix (None: nothing there to name)."""
+    if os.path.islink(name) and not os.path.exists(name):
+        return (f"is a symbolic link to {os.readlink(name)!r}, which does not exist; remove the link "
+                "or choose another path")
+    if os.path.isdir(name):
+        return "a folder of that name is in the way; remove it or choose another path"
+    if os.path.lexists(name):
+        return "a file of that name is in the way; remove it or choose another path"
+    return None
 
 
 def user_message(exc: BaseException) -> str:

@@ -48,6 +48,9 @@ from .meshio import VertexNormals, obj_face_text, vertex_normals, write_obj, wri
 from .names import UnsafeNameError, safe_name, text_name, unique_names
 from .progress import Progress, Work, run
 
+#: the smallest normal float32: a glTF scale below it is stored as 0 (or a denormal)
+FLOAT32_TINY = float(np.finfo(np.float32).tiny)
+
 FORMATS = ("obj", "ply", "npz", "glb", "usd", "usda")
 #: the file each single-file format writes
 _SEQUENCE_FILE = {"npz": "sequence.npz", "glb": "sequence.glb", "usd": "sequence.usdc", "usda": "sequence.usda"}
@@ -708,8 +711,11 @@ def _glb_iter(path: Path, base: np.ndarray, F: np.ndarray, targets, n_targets: i
         scale = float(meters_per_unit)
     except (TypeError, ValueError):
         raise ExportError(f"{where}: meters per unit must be a number, got {meters_per_unit!r}") from None
-    if not (math.isfinite(scale) and 0 < scale <= FLOAT32_MAX):
+    if not (math.isfinite(scale) and scale > 0):
         raise ExportError(f"{where}: meters per unit must be a positive number, got {scale}")
+    if not FLOAT32_TINY <= scale <= FLOAT32_MAX:    # 1e39 was "must be positive"; 1e-46 a scale of 0
+        raise ExportError(f"{where}: meters per unit {scale:g} does not fit glTF's node scale, a 32-bit float "
+                          f"({FLOAT32_TINY:.3g} to {FLOAT32_MAX:.3g}); choose a value in that range")
     rotation = list(Z_UP_ROTATION) if check_up_axis(where, up_axis) == "z" else None
     if n_targets == 0:
         raise ExportError(f"{where}: nothing to write (no frames / blendshapes)")
