@@ -24,6 +24,12 @@ Formats:
 :func:`write_glb_blendshapes` writes the subspace variant: the morph targets
 are the target's blendshapes and the animation drives the solved weights.
 
+A target's texture coordinates and materials (a :class:`~dtviewer.core.surface.Surface`, read
+from its file) are written where the format holds them: OBJ ``vt``, ``f v/vt``, ``usemtl`` and
+``mtllib`` (:func:`obj_surface_text`), PLY per-vertex ``u v`` (:func:`write_ply_uv`), glb
+``TEXCOORD_0`` with the vertices split at UV seams (:func:`glb_split`), USD ``primvars:st`` and
+material subsets, npz arrays.
+
 Every file is written atomically, and nothing is overwritten unless
 ``force=True``: existing outputs are detected before anything is written.
 An export is staged and moved into place as one unit
@@ -241,7 +247,7 @@ def export_sequence(outdir: str | os.PathLike | StagedOutput, vertices: np.ndarr
                     normals: bool = False, fps: float = 24.0, reference: np.ndarray | None = None,
                     interpolation: str = "LINEAR", blendshapes=None,
                     meters_per_unit: float = 1.0, name: str | None = None,
-                    up_axis: str = "y") -> Work[list[Path]]:
+                    up_axis: str = "y", surface=None) -> Work[list[Path]]:
     """Write ``vertices (frames, n, 3)`` with ``faces (m, 3)`` as ``fmt`` into ``outdir``.
 
     A generator: yields :class:`Progress` records (one per file for obj/ply,
@@ -269,6 +275,12 @@ def export_sequence(outdir: str | os.PathLike | StagedOutput, vertices: np.ndarr
     default the file stem) and ``blendshapes`` (a
     :class:`dtviewer.core.usd.BlendShapes`: the rig and its weights, written
     as a UsdSkel binding beside the points).
+
+    ``surface``: the target's :class:`~dtviewer.core.surface.Surface` (texture coordinates,
+    materials), written where the format holds them (see :func:`obj_surface_text`,
+    :func:`glb_split`, :func:`dtviewer.core.usd.usd_sequence_iter`, :func:`write_ply_uv`; npz:
+    ``uv``, ``uv_faces``, ``materials``, ``face_materials``); what it cannot hold is the caller's
+    to warn about (:meth:`~dtviewer.core.surface.Surface.warn_unexported`).
     """
     V = np.asarray(vertices, np.float64)
     if V.ndim != 3 or V.shape[2] != 3:
@@ -289,7 +301,7 @@ def export_sequence(outdir: str | os.PathLike | StagedOutput, vertices: np.ndarr
     if fmt == "glb":   # validate everything (check_frames included) before creating the folder
         base = V[0] if reference is None else np.asarray(reference, np.float64)
         _sequence_glb_iter(folder / files[0], base, F, V, list(names), fps, normals, interpolation,
-                           meters_per_unit=meters_per_unit, up_axis=up_axis, name=name).close()
+                           meters_per_unit=meters_per_unit, up_axis=up_axis, name=name, surface=surface).close()
     elif fmt in ("usd", "usda"):
         from .usd import usd_sequence_iter
 
@@ -297,11 +309,11 @@ def export_sequence(outdir: str | os.PathLike | StagedOutput, vertices: np.ndarr
         # validates (and checks usd-core is installed) before creating the folder
         usd_sequence_iter(Path("sequence") / files[0], F, V, list(names), fps, reference=reference,
                           normals=normals, blendshapes=blendshapes, meters_per_unit=meters_per_unit,
-                          name=name, up_axis=up_axis).close()
+                          name=name, up_axis=up_axis, surface=surface).close()
     else:
         check_frames(V, names, fmt, faces=F)
     args = (files, V, F, names, fmt, normals, fps, base, interpolation, reference, blendshapes,
-            meters_per_unit, name, up_axis)
+            meters_per_unit, name, up_axis, _matched(surface, F, V.shape[1]), folder)
     if isinstance(outdir, StagedOutput):
         yield from _write_sequence(outdir, *args)
         return [outdir.final(f) for f in files]
@@ -311,35 +323,141 @@ def export_sequence(outdir: str | os.PathLike | StagedOutput, vertices: np.ndarr
         return [out.final(f) for f in files]
 
 
+def _matched(surface, F: np.ndarray, n: int):
+    """``surface`` when it is of these faces (None: none given)."""
+    if surface is None:
+        return None
+    if surface.n_vertices != n or (surface.faces is not None and not np.array_equal(surface.faces, F)):
+        raise ExportError(f"{surface.path}: its texture coordinates and materials are of another mesh "
+                          f"({surface.n_vertices} vertices) than the one exported ({n})")
+    return surface
+
+
 def _write_sequence(out: StagedOutput, files: list[str], V, F, names, fmt, normals, fps, base,
-                    interpolation, reference, blendshapes, meters_per_unit, name, up_axis) -> Work[None]:
+                    interpolation, reference, blendshapes, meters_per_unit, name, up_axis, surface=None,
+                    folder=None) -> Work[None]:
     if fmt == "glb":
         yield from _sequence_glb_iter(out.path(files[0]), base, F, V, list(names), fps, normals, interpolation,
-                                      meters_per_unit=meters_per_unit, up_axis=up_axis, name=name, checked=True)
+                                      meters_per_unit=meters_per_unit, up_axis=up_axis, name=name, checked=True,
+                                      surface=surface)
     elif fmt in ("usd", "usda"):
         from .usd import usd_sequence_iter
 
         yield from usd_sequence_iter(out.path(files[0]), F, V, list(names), fps, reference=reference,
                                      normals=normals, blendshapes=blendshapes, meters_per_unit=meters_per_unit,
-                                     name=name or Path(files[0]).stem, up_axis=up_axis)
+                                     name=name or Path(files[0]).stem, up_axis=up_axis, surface=surface)
     elif fmt in ("obj", "ply"):
-        frame = _FrameFiles(F, V.shape[1], fmt, normals)
+        frame = _FrameFiles(F, V.shape[1], fmt, normals, surface, folder)
         for i, (fname, X) in enumerate(zip(files, V)):
             frame.write(out.path(fname), X)
             yield Progress("export", i + 1, len(files), fname)
     else:
-        atomic_save_npz(out.path(files[0]), vertices=V, faces=F, names=np.asarray(list(names), dtype=str))
+        atomic_save_npz(out.path(files[0]), vertices=V, faces=F, names=np.asarray(list(names), dtype=str),
+                        **_npz_surface(surface))
         yield Progress("export", 1, 1, files[0])
+
+
+def _npz_surface(surface) -> dict:
+    """The npz arrays of the target's texture coordinates and materials (none without)."""
+    out = {}
+    if surface is not None and surface.uv is not None:
+        out["uv"] = np.asarray(surface.uv, np.float64)                # (k, 2), v up (OBJ's convention)
+        out["uv_faces"] = np.asarray(surface.uv_faces, np.int64)      # (m, 3) each corner's row of uv
+    if surface is not None and surface.face_materials is not None:
+        out["materials"] = np.asarray(list(surface.materials), dtype=str).reshape(-1)
+        out["face_materials"] = np.asarray(surface.face_materials, np.int64)   # -1: no usemtl yet
+    return out
+
+
+def obj_surface_text(faces: np.ndarray, surface, normals: bool, folder: Path | None) -> bytes:
+    """The lines after the vertices (and normals) of an OBJ frame of a target with ``surface``:
+    ``mtllib`` naming the target's material libraries by their path relative to the output
+    ``folder`` (:func:`~dtviewer.core.surface.mtllib_reference`: nothing is copied or written
+    beside them, and no name from the file says where anything is written), its texture
+    coordinates as ``vt`` lines (float32, ``%.9g``: read back exactly), then the faces as
+    ``f v/vt`` (``f v/vt/vn`` with normals, the normal's index the vertex's) in face order, a
+    ``usemtl`` line before each run of faces of one material.  ``surface`` None: the faces as
+    :func:`~dtviewer.core.meshio.obj_face_text` writes them."""
+    from .meshio import _g9_fields, _join_fields, format_int
+    from .surface import mtllib_reference
+
+    F = np.asarray(faces, np.int64)
+    if surface is None or (surface.uv is None and surface.face_materials is None and not surface.mtllibs):
+        return obj_face_text(F, normals)
+    parts = []
+    for mtl in surface.mtllibs if folder is not None else ():
+        ref = mtllib_reference(mtl, folder)
+        if ref is not None:
+            parts.append(b"mtllib " + ref.encode("utf-8", "surrogateescape") + b"\n")
+    if surface.uv is not None:
+        uv32 = np.asarray(surface.uv, np.float32)
+        G = _g9_fields(uv32.ravel()).reshape(len(uv32), 2, -1)
+        parts.append(_join_fields(b"vt ", [G[:, 0], G[:, 1]]))
+    D = format_int((F + 1).ravel()).reshape(len(F), 3, -1)
+    if surface.uv is not None:
+        T = format_int((np.asarray(surface.uv_faces, np.int64) + 1).ravel()).reshape(len(F), 3, -1)
+        slash = np.broadcast_to(np.frombuffer(b"/", np.uint8), (len(F), 1))
+        fields = [np.concatenate([D[:, k], slash, T[:, k]] + ([slash, D[:, k]] if normals else []), axis=1)
+                  for k in range(3)]
+    elif normals:
+        slash = np.broadcast_to(np.frombuffer(b"//", np.uint8), (len(F), 2))
+        fields = [np.concatenate([D[:, k], slash, D[:, k]], axis=1) for k in range(3)]
+    else:
+        fields = [D[:, 0], D[:, 1], D[:, 2]]
+    if surface.face_materials is None:
+        parts.append(_join_fields(b"f ", fields))
+    else:
+        M = np.asarray(surface.face_materials, np.int64)
+        starts = np.flatnonzero(np.r_[True, M[1:] != M[:-1]]) if len(M) else np.zeros(0, np.int64)
+        ends = np.r_[starts[1:], len(M)]
+        for a, b in zip(starts, ends):
+            if M[a] >= 0:
+                parts.append(b"usemtl " + surface.materials[M[a]].encode("utf-8") + b"\n")
+            parts.append(_join_fields(b"f ", [f[a:b] for f in fields]))
+    return b"".join(parts)
+
+
+def write_ply_uv(path: str | os.PathLike, vertices: np.ndarray, faces: np.ndarray,
+                 normals: np.ndarray | None, uv: np.ndarray) -> None:
+    """:func:`~dtviewer.core.meshio.write_ply` with per-vertex texture coordinates ``uv (n, 2)``
+    (float32 properties ``u`` and ``v`` after x y z and the normals)."""
+    from .atomic import check_storable
+
+    check_storable(vertices, f"{path}: the vertices", float32=True)
+    V = np.asarray(vertices, np.float32)
+    F = np.asarray(faces, np.int32)
+    cols = [V]
+    props = ["property float x", "property float y", "property float z"]
+    if normals is not None:
+        check_storable(normals, f"{path}: the normals", float32=True)
+        props += ["property float nx", "property float ny", "property float nz"]
+        cols.append(np.asarray(normals, np.float32))
+    props += ["property float u", "property float v"]
+    cols.append(np.asarray(uv, np.float32))
+    vert = np.concatenate(cols, axis=1)
+    header = "\n".join(["ply", "format binary_little_endian 1.0", f"element vertex {len(V)}", *props,
+                        f"element face {len(F)}", "property list uchar int vertex_indices",
+                        "end_header"]) + "\n"
+    face_rec = np.zeros(len(F), dtype=[("n", "u1"), ("idx", "<i4", (3,))])
+    face_rec["n"] = 3
+    face_rec["idx"] = F
+    with atomic_write(path, "wb") as fh:
+        fh.write(header.encode("ascii"))
+        fh.write(np.ascontiguousarray(vert, "<f4").tobytes())
+        fh.write(face_rec.tobytes())
 
 
 class _FrameFiles:
     """Writes one obj/ply file per frame of one topology (the face lines and the normals' incidence
     built once for all frames); safe to call from several threads at once."""
 
-    def __init__(self, faces: np.ndarray, n_vertices: int, fmt: str, normals: bool) -> None:
+    def __init__(self, faces: np.ndarray, n_vertices: int, fmt: str, normals: bool, surface=None,
+                 folder: Path | None = None) -> None:
         self.F, self.fmt = faces, fmt
         self.normals = VertexNormals(faces, n_vertices) if normals else None   # one topology, every frame
-        self.faces_text = obj_face_text(faces, normals) if fmt == "obj" else None   # the same for every frame
+        # the same for every frame: the face lines (and the target's mtllib, vt, usemtl lines)
+        self.faces_text = obj_surface_text(faces, surface, normals, folder) if fmt == "obj" else None
+        self.uv = surface.vertex_uv() if fmt == "ply" and surface is not None else None
 
     def write(self, path: Path, X: np.ndarray) -> None:
         N = self.normals(X) if self.normals is not None else None
@@ -348,6 +466,8 @@ class _FrameFiles:
         # with %.9g may land one float32 ulp away); PLY stores float32 anyway.
         if self.fmt == "obj":
             write_obj(path, X.astype(np.float32), self.F, N, faces_text=self.faces_text)
+        elif self.uv is not None:
+            write_ply_uv(path, X, self.F, N, self.uv)
         else:
             write_ply(path, X, self.F, N)
 
@@ -380,14 +500,16 @@ class FrameWriter:
     WORKERS = 2
 
     def __init__(self, out: StagedOutput, names: Sequence[str], faces: np.ndarray, fmt: str,
-                 n_vertices: int, *, normals: bool = False, workers: int | None = None) -> None:
+                 n_vertices: int, *, normals: bool = False, workers: int | None = None, surface=None) -> None:
         from .meshio import _tables
 
         if fmt not in ("obj", "ply"):
             raise ExportError(f"FrameWriter writes obj or ply frames, not {fmt!r}")
         self.out, self.names, self.fmt = out, list(names), fmt
         self.files = output_names(self.names, fmt)
-        self._frame = _FrameFiles(np.asarray(faces, np.int64), int(n_vertices), fmt, normals)
+        F = np.asarray(faces, np.int64)
+        self._frame = _FrameFiles(F, int(n_vertices), fmt, normals, _matched(surface, F, int(n_vertices)),
+                                  out.folder)
         _tables()                          # the formatting tables, built before the threads share them
         self._pool = _Threads(max(1, min(workers or self.WORKERS, os.cpu_count() or 1)), "dtviewer-export")
         self._futures: dict = {}
@@ -585,7 +707,7 @@ def write_glb_blendshapes(path: str | os.PathLike, neutral: np.ndarray, faces: n
                           target_names: Sequence[str], fps: float = 24.0, *,
                           normals: bool = False, interpolation: str = "LINEAR",
                           sparse: bool | str = "auto", meters_per_unit: float = 1.0,
-                          up_axis: str = "y", name: str | None = None) -> Path:
+                          up_axis: str = "y", name: str | None = None, surface=None) -> Path:
     """Write a blendshape rig and its animation as one GLB, atomically (overwrites ``path``).
 
     Parameters
@@ -604,6 +726,8 @@ def write_glb_blendshapes(path: str | os.PathLike, neutral: np.ndarray, faces: n
         (glTF's unit is the metre)
     up_axis : "y" or "z" (a Z-up target: the node is turned by :data:`Z_UP_ROTATION`, glTF is +Y up)
     name : the target's name, the node's (:func:`node_name`; default the file stem)
+    surface : the target's :class:`~dtviewer.core.surface.Surface`: its texture coordinates as
+        ``TEXCOORD_0`` (vertices split at UV seams, :func:`glb_split`)
     """
     V0 = np.asarray(neutral, np.float64)
     F = np.asarray(faces, np.int64)
@@ -629,7 +753,7 @@ def write_glb_blendshapes(path: str | os.PathLike, neutral: np.ndarray, faces: n
         normal_targets = (_normal_delta(shape_normals(V0 + B[k]), N0) for k in range(B.shape[0]))
     gen = _glb_iter(Path(path), V0, F, targets, B.shape[0], [str(s) for s in target_names],
                     W, [str(s) for s in names], fps, interpolation, sparse, normals, normal_targets,
-                    meters_per_unit, up_axis, name)
+                    meters_per_unit, up_axis, name, surface)
     run(gen)
     return Path(path)
 
@@ -647,7 +771,7 @@ def _check_base(where: str, V0: np.ndarray, F: np.ndarray) -> None:
 def _sequence_glb_iter(path: Path, base: np.ndarray, F: np.ndarray, V: np.ndarray,
                        names: list[str], fps: float, normals: bool, interpolation: str,
                        sparse: bool | str = "auto", *, meters_per_unit: float = 1.0, up_axis: str = "y",
-                       name: str | None = None, checked: bool = False) -> Work[Path]:
+                       name: str | None = None, checked: bool = False, surface=None) -> Work[Path]:
     """Validate, then return the generator writing the sequence GLB (``checked``: the frames already
     passed :func:`check_frames`, whose precision warning is not given twice)."""
     where = str(path)
@@ -671,7 +795,7 @@ def _sequence_glb_iter(path: Path, base: np.ndarray, F: np.ndarray, V: np.ndarra
         normal_targets = (_normal_delta(frame_normals(X), N0) for X in V)
     return _glb_iter(path, base, F, targets, len(V), [str(s) for s in names], np.eye(len(V), dtype=np.float32),
                      [str(s) for s in names], fps, interpolation, sparse, normals, normal_targets,
-                     meters_per_unit, up_axis, name)
+                     meters_per_unit, up_axis, name, surface)
 
 
 def _normal_delta(N: np.ndarray, N0: np.ndarray) -> np.ndarray:
@@ -693,7 +817,8 @@ def _unit_normals(V: np.ndarray, F: np.ndarray) -> np.ndarray:
 def _glb_iter(path: Path, base: np.ndarray, F: np.ndarray, targets, n_targets: int,
               target_names: list[str], weights: np.ndarray, frame_names: list[str], fps: float,
               interpolation: str, sparse: bool | str, normals: bool, normal_targets,
-              meters_per_unit: float = 1.0, up_axis: str = "y", name: str | None = None) -> Work[Path]:
+              meters_per_unit: float = 1.0, up_axis: str = "y", name: str | None = None,
+              surface=None) -> Work[Path]:
     """Check the animation arguments, then (lazily) build and write the GLB."""
     where = str(path)
     interp = str(interpolation).upper()
@@ -725,9 +850,33 @@ def _glb_iter(path: Path, base: np.ndarray, F: np.ndarray, targets, n_targets: i
         raise ExportError(f"{where}: {weights.shape[0]} frames of {n_targets} morph targets take "
                           f"{smallest / 2**30:.1f} GiB before any morph target's data, and a GLB holds at "
                           f"most 4 GiB; nothing was written. {GLB_ADVICE}")
+    split = glb_split(_matched(surface, F, len(base)))
     return _glb_build(path, base, F, targets, n_targets, [text_name(s) for s in target_names], weights,
                       [text_name(s) for s in frame_names], fps, times, interp, sparse, normals, normal_targets,
-                      scale, rotation, path.stem if name is None else node_name(name, path.stem))
+                      scale, rotation, path.stem if name is None else node_name(name, path.stem), split)
+
+
+def glb_split(surface) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """The GLB's vertices of a target with texture coordinates: ``(source (N,), faces (m, 3),
+    texcoord (N, 2) float32)``, or None (no texture coordinates).
+
+    glTF's ``TEXCOORD_0`` is one coordinate per vertex, so a vertex whose corners have different
+    ones (a UV seam) is split, as every engine and DCC exporter does: vertex ``i`` of the target
+    stays vertex ``i``, each further coordinate of a vertex is a copy appended after the target's
+    vertices (``source[j]``: the target vertex of GLB vertex ``j``), with that vertex's position,
+    morph deltas and normals (:meth:`~dtviewer.core.surface.Surface.split`); the faces use the
+    copies.  ``texcoord`` is ``(u, 1 - v)``: glTF's origin is the image's top left."""
+    if surface is None or surface.uv is None:
+        return None
+    vertex_uv = surface.vertex_uv()
+    if vertex_uv is not None:
+        source, faces, uv = np.arange(surface.n_vertices), np.asarray(surface.faces, np.int64), vertex_uv
+    else:
+        source, faces, uv = surface.split()
+    tex = np.empty((len(uv), 2), np.float32)
+    tex[:, 0] = uv[:, 0]
+    tex[:, 1] = 1.0 - np.asarray(uv[:, 1], np.float64)
+    return source, faces, tex
 
 
 #: the largest GLB: its header stores the file's length as an unsigned 32-bit integer
@@ -772,23 +921,34 @@ def _key_times(where: str, frames: int, fps: float) -> np.ndarray:
 
 
 def _glb_build(path, base, F, targets, n_targets, target_names, weights, frame_names, fps, times,
-               interp, sparse, normals, normal_targets, scale, rotation=None, node=None) -> Work[Path]:
+               interp, sparse, normals, normal_targets, scale, rotation=None, node=None, split=None) -> Work[Path]:
     import pygltflib as g
 
     b = _Blob()
+    # split: a target with texture coordinates (glb_split): the GLB's vertices are source's
+    source = None if split is None else split[0]
+    base_normals = _unit_normals(base, F) if normals else None   # the target's, before any split
+    seam_extras = {}
+    if split is not None:
+        if len(source) > len(base):   # the copies made at UV seams, after the target's vertices
+            seam_extras = {"targetVertices": len(base), "seamCopiesOf": source[len(base):].tolist()}
+        base, F = base[source], split[1]
     n = len(base)
     attrs = g.Attributes(POSITION=b.vec3(base, min_max=True))
     if normals:
-        attrs.NORMAL = b.vec3(_unit_normals(base, F))
+        attrs.NORMAL = b.vec3(base_normals if source is None else base_normals[source])
+    if split is not None:
+        attrs.TEXCOORD_0 = b.add(np.ascontiguousarray(split[2], "<f4"), "VEC2", _FLOAT, target=_ARRAY_BUFFER)
     index_type = _UNSIGNED_SHORT if n < 65535 else _UNSIGNED_INT
     indices = b.add(np.ascontiguousarray(F.ravel(), "<u2" if index_type == _UNSIGNED_SHORT else "<u4"),
                     "SCALAR", index_type, target=_ELEMENT_ARRAY_BUFFER)
     morphs = []
     normal_iter = iter(normal_targets) if normal_targets is not None else None
     for k, D in enumerate(targets):
-        t = g.Attributes(POSITION=b.vec3(D, min_max=True, sparse=sparse))
+        t = g.Attributes(POSITION=b.vec3(D if source is None else D[source], min_max=True, sparse=sparse))
         if normal_iter is not None:
-            t.NORMAL = b.vec3(next(normal_iter), sparse=sparse)
+            ND = next(normal_iter)
+            t.NORMAL = b.vec3(ND if source is None else ND[source], sparse=sparse)
         morphs.append(t)
         yield Progress("export", k + 1, n_targets + 1, f"morph target {target_names[k]}")
     # delete_empty_keys in pygltflib drops None attributes (NORMAL, TEXCOORD_0, ...)
@@ -803,7 +963,7 @@ def _glb_build(path, base, F, targets, n_targets, target_names, weights, frame_n
         nodes=[g.Node(mesh=0, name=path.stem if node is None else node, scale=[scale] * 3 if scale != 1.0 else None,
                       rotation=rotation)],
         meshes=[g.Mesh(name=path.stem, weights=[0.0] * n_targets,
-                       extras={"targetNames": list(target_names)},
+                       extras={"targetNames": list(target_names), **seam_extras},
                        primitives=[g.Primitive(attributes=attrs, indices=indices, mode=g.TRIANGLES,
                                                targets=morphs)])],
         animations=[g.Animation(
@@ -857,7 +1017,7 @@ class _Blob:
             min_max: bool = False) -> int:
         import pygltflib as g
 
-        width = {"SCALAR": 1, "VEC3": 3}[type_]
+        width = {"SCALAR": 1, "VEC2": 2, "VEC3": 3}[type_]
         flat = data.reshape(-1, width)
         acc = g.Accessor(bufferView=self.view(data, target), byteOffset=0, componentType=component,
                          count=len(flat), type=type_)

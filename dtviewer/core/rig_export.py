@@ -123,7 +123,7 @@ def export_rig_sequence(outdir: str | os.PathLike | StagedOutput, target_faces: 
                         source="", target="", correspondence=None, anchor: str = "centroid",
                         source_paths: Sequence | None = None, indices: Sequence[int] | None = None,
                         manifest_extra: dict | None = None, inputs: Sequence[tuple] = (),
-                        replaced: str = "keep") -> Work[list[Path]]:
+                        replaced: str = "keep", target_file=None) -> Work[list[Path]]:
     """Write a rig-mode result into ``outdir`` (see the module docstring); a generator.
 
     Parameters
@@ -143,6 +143,9 @@ def export_rig_sequence(outdir: str | os.PathLike | StagedOutput, target_faces: 
     manifest_extra : more manifest keys (the rig's origin, the solve's options, ...)
     replaced : the replaced export's files this one does not write: ``"keep"`` (warned) or
         ``"remove"`` (see :class:`~dtviewer.core.atomic.StagedOutput`; a folder given)
+    target_file : the target's file (default ``target``), whose texture coordinates and materials
+        the meshes and the rig GLB carry where their format holds them
+        (:func:`~dtviewer.core.transfer_export.target_surface`: what they cannot is warned about)
 
     Yields :class:`Progress` (``phase "export"``) and returns the files written, meshes first and
     the manifest last.  Raises :class:`dtviewer.core.export.ExportError` before writing anything
@@ -179,13 +182,26 @@ def export_rig_sequence(outdir: str | os.PathLike | StagedOutput, target_faces: 
     files = rig_output_names(names, fmt, fit_error=fit is not None)
     refuse_export_inputs(outdir.folder if isinstance(outdir, StagedOutput) else outdir, files,
                          export_inputs(source, target, correspondence, source_paths, inputs), export.ExportError)
+    surface = _rig_surface(target_file if target_file is not None else target, target_faces, len(rig.neutral), fmt)
     args = (target_faces, rig, W, V, names, fmt, normals, fps, (meters_per_unit, up_axis), name, fit, source, target,
-            correspondence, anchor, source_paths, indices, manifest_extra)
+            correspondence, anchor, source_paths, indices, manifest_extra, surface)
     if isinstance(outdir, StagedOutput):
         return (yield from _write(outdir, *args))
     with StagedOutput(outdir, files, force=force, manifest=export.MANIFEST, error=export.ExportError,
                       replaced=replaced) as out:
         return (yield from _write(out, *args))
+
+
+def _rig_surface(path, faces, n: int, fmt: str):
+    """The attributes of the target file ``path`` (None: none, or no file), warned about for
+    ``fmt`` and the rig GLB."""
+    from .meshio import Mesh
+    from .transfer_export import target_surface
+
+    if not path or not Path(path).is_file():
+        return None
+    shape = Mesh(np.zeros((n, 3)), faces, path=Path(path))
+    return target_surface(shape, None, fmt, formats=("glb",))
 
 
 def _with_text_names(rig: TargetBasis) -> TargetBasis:
@@ -200,7 +216,10 @@ def _with_text_names(rig: TargetBasis) -> TargetBasis:
 
 
 def _write(out: StagedOutput, target_faces, rig, W, V, names, fmt, normals, fps, units, name, fit,
-           source, target, correspondence, anchor, source_paths, indices, manifest_extra) -> Work[list[Path]]:
+           source, target, correspondence, anchor, source_paths, indices, manifest_extra,
+           surface=None) -> Work[list[Path]]:
+    from .transfer_export import surface_manifest
+
     meters_per_unit, up_axis = units
     outputs: list[Path] = []
     if fmt != "glb":
@@ -211,10 +230,12 @@ def _write(out: StagedOutput, target_faces, rig, W, V, names, fmt, normals, fps,
             blendshapes = BlendShapes(rig.neutral, rig.basis, rig.names, W)
         outputs = yield from export.export_sequence(out, V, target_faces, names, fmt, normals=normals, fps=fps,
                                                     reference=rig.neutral, blendshapes=blendshapes,
-                                                    meters_per_unit=meters_per_unit, name=name, up_axis=up_axis)
+                                                    meters_per_unit=meters_per_unit, name=name, up_axis=up_axis,
+                                                    surface=surface)
     glb = rig_glb_path("", fmt).name
     export.write_glb_blendshapes(out.path(glb), rig.neutral, target_faces, rig.basis, W, names, rig.names, fps,
-                                 normals=normals, meters_per_unit=meters_per_unit, up_axis=up_axis, name=name)
+                                 normals=normals, meters_per_unit=meters_per_unit, up_axis=up_axis, name=name,
+                                 surface=surface)
     yield Progress("export", 1, 1, glb)
     with atomic_write(out.path(WEIGHTS_FILE)) as fh:
         fh.write(weights_csv(names, rig.names, W))
@@ -224,7 +245,8 @@ def _write(out: StagedOutput, target_faces, rig, W, V, names, fmt, normals, fps,
             fh.write(fit_error_csv(names, *fit))
         written.append(out.final(FIT_ERROR_FILE))
     extra = {"mode": "subspace", "blendshapes": list(rig.names), "weights": WEIGHTS_FILE,
-             "fit_error": FIT_ERROR_FILE if fit is not None else None, "glb": glb, "up_axis": up_axis}
+             "fit_error": FIT_ERROR_FILE if fit is not None else None, "glb": glb, "up_axis": up_axis,
+             **surface_manifest(surface, fmt, out.folder, glb=True)}
     extra.update(manifest_extra or {})
     out.commit(export.manifest_data(outputs or [out.final(glb)], names, source=source, target=target,
                                     correspondence=correspondence, anchor=anchor, output_format=fmt, fps=fps,
@@ -298,5 +320,6 @@ def _solved_into(out: StagedOutput, target, rig, weights, vertices, indices, fra
     extra = {**manifest.pop("extra", {}), "extras": extras}
     written = yield from export_rig_sequence(out, target.faces, rig, weights, vertices, frame_names, fmt,
                                              normals=normals, fps=fps, name=target.name, fit_error=fit,
-                                             indices=indices, manifest_extra=extra, **manifest)
+                                             indices=indices, manifest_extra=extra,
+                                             target_file=getattr(target, "path", None), **manifest)
     return list(written[:-1]) + [out.final(e) for e in extras] + [written[-1]]

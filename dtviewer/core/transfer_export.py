@@ -123,23 +123,54 @@ def export_transfer_iter(out: str | os.PathLike | StagedOutput, target, poses: n
                                                         is None else None, source_paths, inputs), export.ExportError)
     if fmt == "glb":   # before solving: a GLB holds at most 4 GiB
         export.check_glb_size(str(folder / planned[0]), target.n_vertices, target.n_faces, len(names), normals)
+    surface = target_surface(target, target_path, fmt)
     if isinstance(out, StagedOutput):
         missing = [n for n in planned if n not in out.names]
         if missing:
             raise ValueError(f"the staged output does not plan {missing}")
         return (yield from _export(out, target, P, names, transfer, fmt, idx, source_paths, constraint_positions,
                                    normals, fps, (meters_per_unit, up_axis), markers, correspondence, extras, source,
-                                   target_path, correspondence_path, anchor, pins, manifest_extra))
+                                   target_path, correspondence_path, anchor, pins, manifest_extra, surface))
     with StagedOutput(out, planned, force=force, manifest=export.MANIFEST, error=export.ExportError,
                       replaced=replaced) as staged:
         return (yield from _export(staged, target, P, names, transfer, fmt, idx, source_paths, constraint_positions,
                                    normals, fps, (meters_per_unit, up_axis), markers, correspondence, extras, source,
-                                   target_path, correspondence_path, anchor, pins, manifest_extra))
+                                   target_path, correspondence_path, anchor, pins, manifest_extra, surface))
+
+
+def target_surface(target, target_path, fmt: str, formats: Sequence[str] = ()):
+    """The target's texture coordinates and materials (:func:`dtviewer.core.surface.read_surface`
+    of its file: ``target.path``, else ``target_path``), None without; what ``fmt`` (and the other
+    ``formats`` the export writes, a rig's GLB) cannot carry is warned about here, once, before
+    any work: one ``<target file>: ... are not exported (...)`` warning per kind."""
+    from .surface import read_surface
+
+    path = getattr(target, "path", None) or (target_path or None)
+    surface = read_surface(path, target.faces, target.n_vertices) if path else None
+    if surface is not None:
+        surface.warn_unexported(fmt, also=formats, stacklevel=3)
+    return surface
+
+
+def surface_manifest(surface, fmt: str, folder: Path, glb: bool = False) -> dict:
+    """The manifest's ``surface`` entry: what the export carried of the target's attributes."""
+    if surface is None:
+        return {}
+    from .surface import mtllib_reference
+
+    entry = surface.manifest(fmt)
+    if fmt == "obj" and surface.mtllibs:
+        entry["mtllib"] = [r for r in (mtllib_reference(m, folder) for m in surface.mtllibs) if r is not None]
+    if (fmt == "glb" or glb) and surface.uv is not None:
+        split = export.glb_split(surface)
+        entry["glb_vertices"] = len(split[0])
+        entry["glb_seam_copies"] = len(split[0]) - surface.n_vertices
+    return {"surface": entry} if entry else {}
 
 
 def _export(out: StagedOutput, target, P, names, transfer, fmt, idx, source_paths, constraint_positions, normals,
             fps, units, markers, correspondence, extras, source, target_path, correspondence_path,
-            anchor, pins, manifest_extra) -> Work[TransferExport]:
+            anchor, pins, manifest_extra, surface=None) -> Work[TransferExport]:
     from .transfer import Transfer
 
     meters_per_unit, up_axis = units
@@ -148,8 +179,8 @@ def _export(out: StagedOutput, target, P, names, transfer, fmt, idx, source_path
     cps = None if constraint_positions is None else [constraint_positions(p) for p in P]
     per_pose: list[float] = []
     # obj/ply: each solved frame is written on worker threads while the next batch is solved
-    writer = export.FrameWriter(out, names, target.faces, fmt, target.n_vertices, normals=normals) \
-        if fmt in ("obj", "ply") else None
+    writer = export.FrameWriter(out, names, target.faces, fmt, target.n_vertices, normals=normals,
+                                surface=surface) if fmt in ("obj", "ply") else None
     try:
         solving = transfer.sequence(P, cps)        # progress per pose, cancellable between batches
         while True:
@@ -172,7 +203,7 @@ def _export(out: StagedOutput, target, P, names, transfer, fmt, idx, source_path
             outputs = yield from export.export_sequence(out, frames, target.faces, names, fmt, normals=normals,
                                                         fps=fps, reference=target.vertices,
                                                         meters_per_unit=meters_per_unit, name=target.name,
-                                                        up_axis=up_axis)
+                                                        up_axis=up_axis, surface=surface)
     finally:
         if writer is not None:
             writer.close()         # nothing writes into the staging folder once this export is left
@@ -188,7 +219,8 @@ def _export(out: StagedOutput, target, P, names, transfer, fmt, idx, source_path
     share = unmatched_share(target, transfer.unmatched)
     extra = {"pins": [dict(p) for p in pins], "frame_range": [idx[0], idx[-1]],
              "unmatched_weight": transfer.unmatched_weight, "keep_cuts": getattr(transfer, "keep_cuts", False),
-             "target_unmatched": share, "up_axis": up_axis, "extras": extras}
+             "target_unmatched": share, "up_axis": up_axis, "extras": extras,
+             **surface_manifest(surface, fmt, out.folder)}
     extra.update(manifest_extra or {})
     out.commit(export.manifest_data(outputs, names, source=source, target=target_path,
                                     correspondence=correspondence_path, anchor=anchor, output_format=fmt, fps=fps,

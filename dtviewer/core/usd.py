@@ -178,8 +178,15 @@ def usd_sequence_iter(path: str | os.PathLike, faces: np.ndarray, vertices: np.n
                       names: Sequence[str], fps: float = 24.0, *, reference: np.ndarray | None = None,
                       normals: bool = False, blendshapes: BlendShapes | None = None,
                       meters_per_unit: float = 1.0, name: str | None = None,
-                      up_axis: str = "y") -> Work[Path]:
+                      up_axis: str = "y", surface=None) -> Work[Path]:
     """Validate (before anything is written), then return the generator writing the layer.
+
+    ``surface``: the target's :class:`~dtviewer.core.surface.Surface`: its texture coordinates as
+    the mesh's ``primvars:st`` (``texCoord2f[]``; interpolation ``vertex`` when each vertex has one
+    coordinate, else ``faceVarying`` with ``primvars:st:indices``, one per face corner in
+    ``faceVertexIndices``' order), its materials as ``UsdShade.Material`` prims under
+    ``/<T>/Materials`` (named after them; empty, to be filled in) bound to ``GeomSubset`` s of the
+    mesh's faces (family ``materialBind``, one per material, named after it).
 
     Yields one :class:`Progress` per frame and one for the file; returns its path.
     """
@@ -216,9 +223,12 @@ def usd_sequence_iter(path: str | os.PathLike, faces: np.ndarray, vertices: np.n
     axis = check_up_axis(where, up_axis, UsdError)
     if blendshapes is not None:
         _check_blendshapes(where, blendshapes, n, len(V))
+    if surface is not None and (surface.n_vertices != n or (surface.faces is not None
+                                                            and not np.array_equal(surface.faces, F))):
+        raise UsdError(f"{where}: the texture coordinates and materials of {surface.path} are of another mesh")
     require_pxr()
     return _build(path, F, V, base, [text_name(s) for s in names], fps, normals, blendshapes, meters_per_unit,
-                  usd_identifier(name if name is not None else path.stem, "sequence"), axis)
+                  usd_identifier(name if name is not None else path.stem, "sequence"), axis, surface)
 
 
 def _check_blendshapes(where: str, bs: BlendShapes, n: int, frames: int) -> None:
@@ -252,8 +262,38 @@ def _extent(X: np.ndarray):
     return Vt.Vec3fArray.FromNumpy(np.stack([X32.min(axis=0), X32.max(axis=0)]))
 
 
+def _author_surface(stage, root_path, mesh, surface) -> None:
+    """The target's texture coordinates and materials on ``mesh`` (see :func:`usd_sequence_iter`)."""
+    from pxr import Sdf, UsdGeom, UsdShade, Vt
+
+    if surface.uv is not None:
+        primvar = UsdGeom.PrimvarsAPI(mesh.GetPrim())
+        vertex_uv = surface.vertex_uv()
+        if vertex_uv is not None:
+            st = primvar.CreatePrimvar("st", Sdf.ValueTypeNames.TexCoord2fArray, UsdGeom.Tokens.vertex)
+            st.Set(Vt.Vec2fArray.FromNumpy(np.ascontiguousarray(vertex_uv, np.float32)))
+        else:
+            st = primvar.CreatePrimvar("st", Sdf.ValueTypeNames.TexCoord2fArray, UsdGeom.Tokens.faceVarying)
+            st.Set(Vt.Vec2fArray.FromNumpy(np.ascontiguousarray(surface.uv, np.float32)))
+            st.SetIndices(Vt.IntArray.FromNumpy(np.ascontiguousarray(surface.uv_faces.ravel(), np.int32)))
+    if surface.face_materials is not None:
+        M = np.asarray(surface.face_materials, np.int64)
+        used = [k for k in range(len(surface.materials)) if (M == k).any()]
+        tokens = unique_identifiers([surface.materials[k] for k in used], "material")
+        looks = root_path.AppendChild("Materials")
+        UsdGeom.Scope.Define(stage, looks)
+        binding = UsdShade.MaterialBindingAPI.Apply(mesh.GetPrim())
+        for k, token in zip(used, tokens):
+            material = UsdShade.Material.Define(stage, looks.AppendChild(token))
+            material.GetPrim().SetCustomDataByKey("dtviewer:name", surface.materials[k])   # the file's name
+            subset = binding.CreateMaterialBindSubset(token, Vt.IntArray.FromNumpy(
+                np.flatnonzero(M == k).astype(np.int32)), UsdGeom.Tokens.face)
+            UsdShade.MaterialBindingAPI.Apply(subset.GetPrim()).Bind(material)
+        binding.SetMaterialBindSubsetsFamilyType(UsdGeom.Tokens.nonOverlapping)
+
+
 def _build(path: Path, F, V, base, names, fps, normals, bs, meters_per_unit, root_name,
-           up_axis: str = "y") -> Work[Path]:
+           up_axis: str = "y", surface=None) -> Work[Path]:
     from pxr import Sdf, Usd, UsdGeom, UsdSkel, Vt
 
     frames, n = V.shape[0], V.shape[1]
@@ -281,6 +321,8 @@ def _build(path: Path, F, V, base, names, fps, normals, bs, meters_per_unit, roo
     names_attr = mesh.GetPrim().CreateAttribute("dtviewer:frameNames", Sdf.ValueTypeNames.StringArray,
                                                 custom=True, variability=Sdf.VariabilityUniform)
     names_attr.Set(Vt.StringArray(names))
+    if surface is not None:
+        _author_surface(stage, root_path, mesh, surface)
 
     def author_geometry(rest, frames_to_sample):
         """Default points/extent/normals ``rest``, and time samples of ``frames_to_sample``.

@@ -1,0 +1,211 @@
+"""The target's attributes read from PLY and glTF files, the ones no export carries (warned once
+each), and a target file that no longer matches the mesh read from it."""
+
+from __future__ import annotations
+
+import json
+import struct
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from dtviewer.core.meshio import load_mesh, write_obj
+from dtviewer.core.progress import run
+from dtviewer.core.transfer import Transfer
+from dtviewer.core.transfer_export import export_transfer_iter
+from test_export_uv import NX, NY, glb_parts, grid_vertices, quads, read_obj
+
+
+def triangles():
+    return np.array([t for a, b, c, d in quads() for t in ((a, b, c), (c, d, a))])
+
+
+def per_vertex_uv():
+    V = grid_vertices()
+    return np.stack([0.05 + 0.9 * V[:, 0], 0.1 + 0.7 * V[:, 1] ** 2], axis=1)
+
+
+def export(tmp_path, target_path, fmt, out):
+    tgt = load_mesh(target_path)
+    src_path = tmp_path / "src.obj"
+    write_obj(src_path, grid_vertices(), tgt.faces)
+    src = load_mesh(src_path)
+    poses = np.stack([grid_vertices(bend=0.5)])
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        run(export_transfer_iter(tmp_path / out, tgt, poses, ["bend"], transfer=Transfer(tgt, None, source=src),
+                                 fmt=fmt, force=True, target_path=str(target_path)))
+    return [str(w.message) for w in caught if "not exported" in str(w.message)]
+
+
+def write_glb_target(path: Path, V, F, uv_gltf, extra_attributes=()):
+    blob = b""
+    views, accessors = [], []
+
+    def add(arr, type_, comp):
+        nonlocal blob
+        raw = np.ascontiguousarray(arr).tobytes()
+        views.append({"buffer": 0, "byteOffset": len(blob), "byteLength": len(raw)})
+        accessors.append({"bufferView": len(views) - 1, "componentType": comp, "count": len(arr), "type": type_})
+        blob += raw + b"\0" * (-len(raw) % 4)
+        return len(accessors) - 1
+
+    pos = add(V.astype("<f4"), "VEC3", 5126)
+    accessors[pos]["min"] = V.astype(np.float32).min(axis=0).tolist()
+    accessors[pos]["max"] = V.astype(np.float32).max(axis=0).tolist()
+    attrs = {"POSITION": pos, "TEXCOORD_0": add(uv_gltf.astype("<f4"), "VEC2", 5126)}
+    for name in extra_attributes:
+        attrs[name] = add(np.ones((len(V), 4), "<f4"), "VEC4", 5126)
+    idx = add(F.astype("<u4").ravel(), "SCALAR", 5125)
+    doc = {"asset": {"version": "2.0"}, "scene": 0, "scenes": [{"nodes": [0]}], "nodes": [{"mesh": 0}],
+           "meshes": [{"primitives": [{"attributes": attrs, "indices": idx}]}], "accessors": accessors,
+           "bufferViews": views, "buffers": [{"byteLength": len(blob)}]}
+    js = json.dumps(doc).encode()
+    js += b" " * (-len(js) % 4)
+    path.write_bytes(struct.pack("<4sII", b"glTF", 2, 12 + 8 + len(js) + 8 + len(blob))
+                     + struct.pack("<I4s", len(js), b"JSON") + js + struct.pack("<I4s", len(blob), b"BIN\0") + blob)
+
+
+def test_gltf_targets_texcoord_reaches_obj_and_glb_exactly(tmp_path):
+    from test_export import validate
+
+    V, F = grid_vertices((2.0, 1.0)), triangles()
+    t = per_vertex_uv().astype(np.float32)                   # glTF's TEXCOORD_0 as stored
+    write_glb_target(tmp_path / "tgt.glb", V, F, t)
+    assert export(tmp_path, tmp_path / "tgt.glb", "obj", "obj") == []
+    v, vt, corners, mats, libs = read_obj(tmp_path / "obj" / "bend.obj")
+    np.testing.assert_array_equal(corners[:, :, 0], F)
+    flipped = np.stack([t[:, 0].astype(np.float64), 1.0 - t[:, 1].astype(np.float64)], axis=1)
+    np.testing.assert_array_equal(vt[corners[:, :, 1]].astype(np.float32), flipped[F].astype(np.float32))
+    assert export(tmp_path, tmp_path / "tgt.glb", "glb", "glb") == []
+    path = tmp_path / "glb" / "sequence.glb"
+    assert validate([path])[path]["issues"]["numErrors"] == 0
+    doc, acc = glb_parts(path)
+    prim = doc["meshes"][0]["primitives"][0]
+    T = acc(prim["attributes"]["TEXCOORD_0"])
+    assert len(T) == NX * NY                                 # one coordinate per vertex: no copy
+    np.testing.assert_array_equal(T, t)                      # the file's own float32, back exactly
+    np.testing.assert_array_equal(acc(prim["indices"]).reshape(-1, 3), F)
+    assert "seamCopiesOf" not in doc["meshes"][0]["extras"]
+
+
+def test_gltf_targets_colours_are_said_not_exported(tmp_path):
+    V, F = grid_vertices(), triangles()
+    write_glb_target(tmp_path / "tgt.glb", V, F, per_vertex_uv(), extra_attributes=("COLOR_0",))
+    assert export(tmp_path, tmp_path / "tgt.glb", "obj", "obj") == [
+        f"{tmp_path / 'tgt.glb'}: vertex colours are not exported (COLOR_0 belongs to the reference's vertices; "
+        "no export writes it)"]
+
+
+def write_ply_target(path: Path, V, F, uv, names=("u", "v"), binary=True):
+    props = ["x", "y", "z", *names]
+    header = ["ply", f"format {'binary_little_endian' if binary else 'ascii'} 1.0", f"element vertex {len(V)}",
+              *[f"property float {p}" for p in props], f"element face {len(F)}",
+              "property list uchar int vertex_indices", "end_header"]
+    rows = np.concatenate([V, uv], axis=1).astype(np.float32)
+    if binary:
+        face = np.zeros(len(F), [("n", "u1"), ("i", "<i4", (3,))])
+        face["n"], face["i"] = 3, F
+        path.write_bytes(("\n".join(header) + "\n").encode() + rows.astype("<f4").tobytes() + face.tobytes())
+    else:
+        body = ["%.9g %.9g %.9g %.9g %.9g" % tuple(r) for r in rows] + ["3 %d %d %d" % tuple(f) for f in F]
+        path.write_text("\n".join(header + body) + "\n")
+
+
+@pytest.mark.parametrize("names,binary", [(("u", "v"), True), (("s", "t"), False), (("texture_u", "texture_v"), True)])
+def test_ply_targets_uv_reaches_ply_obj_and_usd(tmp_path, names, binary):
+    pytest.importorskip("pxr")
+    from pxr import Usd, UsdGeom
+
+    V, F = grid_vertices((2.0, 1.0)), triangles()
+    uv = per_vertex_uv()
+    write_ply_target(tmp_path / "tgt.ply", V, F, uv, names, binary)
+    uv32 = uv.astype(np.float32)
+    assert export(tmp_path, tmp_path / "tgt.ply", "ply", "ply") == []
+    head, body = (tmp_path / "ply" / "bend.ply").read_bytes().split(b"end_header\n", 1)
+    assert head.decode().splitlines()[3:8] == [f"property float {p}" for p in "x y z u v".split()]
+    np.testing.assert_array_equal(np.frombuffer(body, "<f4", len(V) * 5).reshape(-1, 5)[:, 3:], uv32)
+    export(tmp_path, tmp_path / "tgt.ply", "obj", "obj")
+    v, vt, corners, mats, libs = read_obj(tmp_path / "obj" / "bend.obj")
+    np.testing.assert_array_equal(vt[corners[:, :, 1]].astype(np.float32), uv32[F])
+    export(tmp_path, tmp_path / "tgt.ply", "usda", "usd")
+    stage = Usd.Stage.Open(str(tmp_path / "usd" / "sequence.usda"))
+    st = UsdGeom.PrimvarsAPI(stage.GetDefaultPrim().GetChild("Mesh")).GetPrimvar("st")
+    assert st.GetInterpolation() == UsdGeom.Tokens.vertex and not st.IsIndexed()
+    np.testing.assert_array_equal(np.array(st.Get(), np.float32), uv32)
+
+
+def test_obj_normals_per_corner_are_said_not_exported(tmp_path):
+    """Hard edges: each face its own normal (more vn lines than v lines)."""
+    V, F = grid_vertices(), triangles()
+    lines = ["v %.17g %.17g %.17g" % tuple(v) for v in V] + ["vn 0 0 1"] * len(F)
+    lines += ["f " + " ".join(f"{v + 1}//{k + 1}" for v in f) for k, f in enumerate(F)]
+    (tmp_path / "tgt.obj").write_text("\n".join(lines) + "\n")
+    assert export(tmp_path, tmp_path / "tgt.obj", "obj", "obj") == [
+        f"{tmp_path / 'tgt.obj'}: normals given per corner (hard edges) are not exported (they belong to the "
+        "reference's shape; --normals writes each frame's own smooth normals)"]
+    # one normal per vertex (f v//v): nothing to say
+    lines = ["v %.17g %.17g %.17g" % tuple(v) for v in V] + ["vn 0 0 1"] * len(V)
+    lines += ["f " + " ".join(f"{v + 1}//{v + 1}" for v in f) for f in F]
+    (tmp_path / "smooth.obj").write_text("\n".join(lines) + "\n")
+    assert export(tmp_path, tmp_path / "smooth.obj", "obj", "obj2") == []
+
+
+def test_a_missing_mtllib_is_said_and_the_usemtl_kept(tmp_path):
+    V, F = grid_vertices(), triangles()
+    lines = ["mtllib gone.mtl"] + ["v %.17g %.17g %.17g" % tuple(v) for v in V] + ["usemtl red"]
+    lines += ["f " + " ".join(str(v + 1) for v in f) for f in F]
+    (tmp_path / "tgt.obj").write_text("\n".join(lines) + "\n")
+    assert export(tmp_path, tmp_path / "tgt.obj", "obj", "obj") == [
+        f"{tmp_path / 'tgt.obj'}: material libraries are not exported ('gone.mtl' named by its mtllib are not "
+        "found beside it; the OBJ files name the materials (usemtl) without them)"]
+    text = (tmp_path / "obj" / "bend.obj").read_text()
+    assert "mtllib" not in text and text.count("usemtl red\n") == 1
+    v, vt, corners, mats, libs = read_obj(tmp_path / "obj" / "bend.obj")
+    assert mats == ["red"] * len(F) and len(vt) == 0
+
+
+def test_a_mtllib_name_never_steers_a_write(tmp_path):
+    """An mtllib naming a file elsewhere (../, an absolute path) is only referenced: nothing is
+    written or copied outside the output folder."""
+    V, F = grid_vertices(), triangles()
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    (elsewhere / "m.mtl").write_text("newmtl red\nKd 1 0 0\n")
+    (tmp_path / "in").mkdir()
+    lines = [f"mtllib ../elsewhere/m.mtl"] + ["v %.17g %.17g %.17g" % tuple(v) for v in V] + ["usemtl red"]
+    lines += ["f " + " ".join(str(v + 1) for v in f) for f in F]
+    (tmp_path / "in" / "tgt.obj").write_text("\n".join(lines) + "\n")
+    before = sorted(p.relative_to(tmp_path) for p in tmp_path.rglob("*"))
+    assert export(tmp_path, tmp_path / "in" / "tgt.obj", "obj", "deep/out") == []
+    after = sorted(p.relative_to(tmp_path) for p in tmp_path.rglob("*"))
+    new = sorted(set(after) - set(before))
+    assert new == [Path("deep"), Path("deep/out"), Path("deep/out/bend.obj"), Path("deep/out/manifest.json"),
+                   Path("src.obj")]
+    libs = read_obj(tmp_path / "deep" / "out" / "bend.obj")[4]
+    assert libs == ["../../elsewhere/m.mtl"]
+    assert (tmp_path / "deep" / "out" / libs[0]).resolve() == (elsewhere / "m.mtl").resolve()
+
+
+def test_a_target_file_changed_since_it_was_read_is_said_and_the_shape_exported(tmp_path):
+    from test_export_uv import write_scene
+
+    write_scene(tmp_path / "s")
+    tgt = load_mesh(tmp_path / "s" / "tgt.obj")
+    text = (tmp_path / "s" / "tgt.obj").read_text()
+    # another triangulation order of the file's faces: the mesh read is no longer the file's
+    (tmp_path / "s" / "tgt.obj").write_text(text.replace("usemtl trim\n", "usemtl trim\nf 1/1 2/2 3/3\n"))
+    src = tmp_path / "src.obj"
+    write_obj(src, grid_vertices(), tgt.faces)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        run(export_transfer_iter(tmp_path / "out", tgt, grid_vertices(bend=0.3)[None], ["b"],
+                                 transfer=Transfer(tgt, None, source=load_mesh(src)), fmt="obj"))
+    said = [str(w.message) for w in caught if "not exported" in str(w.message)]
+    assert said == [f"{tmp_path / 's' / 'tgt.obj'}: texture coordinates and materials are not exported (its faces "
+                    "are not those of the mesh read from it (it changed since?); load it again and export)"]
+    back = load_mesh(tmp_path / "out" / "b.obj")
+    np.testing.assert_array_equal(back.faces, tgt.faces)
+    assert "vt " not in (tmp_path / "out" / "b.obj").read_text()
