@@ -706,7 +706,14 @@ class TimelinePanel(ReportsFailures, QtWidgets.QWidget):
         names = self.state.poses.names if self.state.poses is not None else []
         warning = "" if cut is None else cut.message(names[cut.pose] if cut.pose < len(names) else None,
                                                      "tick 'Keep cuts open'")
-        self._say(f"{text}; warning: {warning}" if warning else text, warning)
+        tip = warning
+        # the target turned relative to the source (the transfer's own record, as the CLI says it)
+        o = getattr(getattr(s, "transfer", None) or getattr(s, "solver", None), "orientation", None)
+        turned = o.message() if o is not None else None
+        if turned:
+            text = f"{text}; {'note' if o.kind == 'turned' else 'warning'}: {turned}"
+            tip = f"{turned}\n{tip}" if tip else turned
+        self._say(f"{text}; warning: {warning}" if warning else text, tip)
 
     def _build_message(self, text: str) -> None:
         """The factorization's progress ("assembling 8,821 triangle pairs", "factorizing 4,099

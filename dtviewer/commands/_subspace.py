@@ -147,6 +147,9 @@ def run_subspace(args, source, target, poses, mapping, fmt: str, out) -> int:
     if args.fit_error and free is None:
         free = _free_transfer(args, source, target, mapping)
     opening = say_rig_opening_cut(args, solver, free if args.fit_error else None, poses)   # before the solves
+    from .transfer import say_orientation
+
+    orientation = say_orientation(args, solver)
     per_pose: list[float] = []
     weights, result = drive(solver.sequence(poses.vertices), "subspace", enabled=not args.quiet,
                             on_item=lambda p: per_pose.append(p.data["seconds"]))
@@ -176,7 +179,7 @@ def run_subspace(args, source, target, poses, mapping, fmt: str, out) -> int:
                     "rig_seconds": rig_seconds, "precompute_seconds": solver.precompute_seconds,
                     "per_pose_seconds": per_pose, "write_seconds": write_seconds, "pairs": len(solver.pairs),
                     "unmatched": partial, "keep_cuts": keep_cuts,
-                    "opening_cut": opening, "fit_error": None if fit is None else {
+                    "opening_cut": opening, "orientation": orientation, "fit_error": None if fit is None else {
                         "csv": str(out / "fit-error.csv"), "mean_pct": fit[0].tolist(),
                         "max_pct": fit[1].tolist()}})
     elif not args.quiet:

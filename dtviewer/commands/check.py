@@ -149,6 +149,9 @@ def format_report(result, args, poses=None) -> str:
         f"{result.stretch_score:.0f} % ({stretch}): the largest local rotation and stretch left after "
         f"aligning the meshes; {mode}, {result.details.get('markers')} markers",
     ]
+    o = result.orientation or {}
+    if o.get("message"):
+        lines.append(f"  {dict(turned='note: ', skewed='warning: ').get(o['kind'], '')}{o['message']}")
     if result.regions:
         lines.append(f"  {len(result.regions)} region(s) in a different pose (worst first):")
         for i, r in enumerate(result.regions, 1):
@@ -192,7 +195,7 @@ def format_report(result, args, poses=None) -> str:
         if rest["unjudged"]:
             lines.append(f"  no pose shows a rest state at {'; '.join(rest['unjudged'])} (fewer than "
                          f"{rest['support_frames']} frames at rest there): the rest pose is not judged there")
-    if not result.comparable and b is None:
+    if not result.comparable and b is None and "mirrored" not in result.reasons:
         lines.append("  Pose the meshes alike (or pass --poses to find a source pose that matches) "
                      "before transferring: the difference would be copied into every result.")
     return "\n".join(lines)

@@ -159,4 +159,7 @@ def run(args) -> int:
             print(f"  {label + ':':<26} {fmt.format(report[key])}")
         for line in unmatched_lines(report):
             print(line)
+        text = report.get("orientation_message")
+        if text:
+            print(f"  {'orientation:':<26} {text}")
     return 0

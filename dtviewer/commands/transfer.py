@@ -127,6 +127,27 @@ def warn_opening_cut(args, text: str) -> str:
     return line
 
 
+def say_orientation(args, solver) -> dict | None:
+    """Say how the target's axes sit relative to the source's (:attr:`Transfer.orientation`): a
+    ``dtviewer: note:`` line on stderr (unless --quiet) when the deformation is carried turned by an
+    axis rotation, a warning (whatever --quiet says) when the target is turned by something else or
+    mirrored; returns the JSON-able record (None without a source)."""
+    import warnings
+
+    from dtviewer.core.align import OrientationWarning
+
+    o = getattr(solver, "orientation", None)
+    if o is None:
+        return None
+    text = o.message()
+    if text is not None and o.kind == "turned":
+        if not args.quiet:
+            print(f"dtviewer: note: {args.target}: {text}", file=sys.stderr)
+    elif text is not None:
+        warnings.warn(f"{args.target}: {text}", OrientationWarning, stacklevel=2)
+    return o.to_dict()
+
+
 def load_mapping(args, source, target):
     """The triangle map for ``args`` and the correspondence computed for it: from --correspondence
     ``(pairs, None)``, else computed from --markers ``(pairs, correspondence)`` (to be saved as
@@ -230,6 +251,7 @@ def run(args) -> int:
             raise InputError(f"{args.source} -> {args.target}: {exc}") from None
         partial = say_partial(args, target, solver.unmatched, weight)
         opening = say_opening_cut(args, solver, poses)
+        orientation = say_orientation(args, solver)
         done = drive_phases(export_transfer_iter(
             out, target, poses.vertices, poses.names, transfer=solver, fmt=fmt, source_paths=poses.paths,
             normals=args.normals, fps=args.fps, meters_per_unit=args.meters_per_unit, up_axis=args.up_axis,
@@ -243,7 +265,7 @@ def run(args) -> int:
                     "frames": len(poses), "factor_seconds": solver.factor_seconds,
                     "per_pose_seconds": per_pose, "write_seconds": write_seconds,
                     "solver": solver.backend, "pairs": len(solver.pairs), "unmatched": partial,
-                    "keep_cuts": solver.keep_cuts, "opening_cut": opening})
+                    "keep_cuts": solver.keep_cuts, "opening_cut": opening, "orientation": orientation})
     elif args.quiet is False:
         print(f"wrote {len(outputs)} file(s) to {args.output} (factor {solver.factor_seconds:.2f} s, "
               f"{1000 * sum(per_pose) / max(len(per_pose), 1):.1f} ms per pose)")

@@ -91,7 +91,7 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import dijkstra
 
-from .align import Similarity, fit_similarity
+from .align import Similarity, fit_similarity, orientation_of
 from .progress import Progress, Work
 from .regions import box_name, named_after_markers
 from .errors import DtviewerError
@@ -329,6 +329,11 @@ class CheckResult:
     marker_angles, marker_stretch : (k,) smoothed rotation (degrees) and stretch (per cent) per marker row
     pose_scores, pose_stretch, pose_severity : with poses, each pose's scores
     details : alignment, sizes, the source poses' own spread (JSON-able)
+    orientation : how the target's axes sit relative to the source's, fitted to the control points
+        (:meth:`dtviewer.core.align.Orientation.to_dict`): turned by an axis rotation (Z-up vs Y-up:
+        comparable, the transfer carries the deformation turned so), by no axis rotation (the pose
+        is judged as before, the report warns: the transfer would carry the deformation in the
+        source's axes) or mirrored (not comparable, reason "mirrored")
     rest_pose : with poses and a preset that judges it (face), whether the source reference is
         the rest pose of its own poses (:meth:`NeutralCheck.rest_pose`): ``{"at_rest",
         "severity", "score", "stretch_pct", "threshold_deg", "stretch_threshold_pct", "regions"
@@ -354,6 +359,7 @@ class CheckResult:
     pose_stretch: list[float] | None = None
     pose_severity: list[float] | None = None
     rest_pose: dict | None = None
+    orientation: dict | None = None
 
     def to_dict(self) -> dict:
         """A JSON-able dict (lists and plain numbers only)."""
@@ -368,6 +374,8 @@ def verdict_text(r: CheckResult) -> str:
     """One sentence saying whether ``r``'s references are comparable, and why not."""
     if r.comparable:
         return "comparable reference poses"
+    if r.reasons and r.reasons[0] == "mirrored":
+        return "not comparable: " + r.orientation["message"]
     if r.reasons == ["pose"]:
         b = r.best_source_pose
         return (f"not comparable: source pose #{b['index']} {b['name']} matches the target clearly better "
@@ -999,6 +1007,9 @@ class NeutralCheck:
         us, inv_s = np.unique(self.src_vertex, return_inverse=True)
         ut, inv_t = np.unique(self.tgt_vertex, return_inverse=True)
         sim = fit_similarity(self.reference_points, self.target_points)
+        #: the target's axes relative to the source's (turned, mirrored), from the same points
+        self.orientation = orientation_of(self.reference_points, self.target_points,
+                                          what="markers" if self.k == self.n_markers else "markers and map")
         # with dense points, neighbourhoods hold proportionally more points, so that they
         # cover the same surface as with the markers alone (the analysis scale is set by
         # the markers; dense points add support, not resolution).  They are built for the
@@ -1376,6 +1387,8 @@ class NeutralCheck:
             rest = self.rest_pose(V, names, st)
             if not rest["at_rest"]:
                 reasons.append("rest")
+        if self.orientation.kind == "mirrored":
+            reasons.insert(0, "mirrored")
         sim = a["alignment"]
         details = {"control_points": int(self.k), "markers": int(self.n_markers),
                    "dense": bool(self.k > self.n_markers),
@@ -1402,6 +1415,7 @@ class NeutralCheck:
             pose_stretch=pose_stretch,
             pose_severity=pose_severity,
             rest_pose=rest,
+            orientation=self.orientation.to_dict(),
         )
 
 

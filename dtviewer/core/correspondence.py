@@ -59,6 +59,7 @@ from __future__ import annotations
 import hashlib
 import os
 import time
+import warnings
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 from typing import Callable, Generator
@@ -67,7 +68,7 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 
-from .align import Similarity, fit_similarity
+from .align import OrientationWarning, Similarity, describe_rotation, fit_similarity, orientation_of
 from .atomic import atomic_save_npz, json_text
 from .closest import SurfaceQuery
 from .coarse import carry, decimate, decimation_available, nearest_vertices
@@ -1151,6 +1152,11 @@ def correspond_iter(source, target, markers: Markers, params: CorrespondencePara
         sim = fit_similarity(tgt.vertices[mt], src.vertices[ms])
     except ValueError as exc:
         raise MarkerError(f"markers: {exc}") from None
+    # turned (Z-up vs Y-up: the transfer carries the deformation so) or mirrored (a reflection fits
+    # the markers far better than any rotation: the fit below cannot be right)
+    orientation = orientation_of(src.vertices[ms], tgt.vertices[mt])
+    if orientation.kind == "mirrored":
+        warnings.warn(f"{tgt.path or tgt.name}: {orientation.message()}", OrientationWarning, stacklevel=2)
     s_surface = surface_points(src)              # a vertex no face uses is not measured
     s_center = s_surface.mean(axis=0)
     s_diag = (source_size(s_surface) or 1.0) / params.frame_size
@@ -1205,6 +1211,9 @@ def correspond_iter(source, target, markers: Markers, params: CorrespondencePara
     report = quality_report(file_src, tgt, markers, deformed, pairs, surface=surface_fields)
     report["seconds"] = seconds
     report.update(solve_stats)
+    # flat, as the rest of the report (Orientation.to_dict has the whole record)
+    report.update(orientation=orientation.kind, orientation_turn=describe_rotation(orientation.nearest),
+                  orientation_off_deg=orientation.off_deg, orientation_message=orientation.message())
     info = params.to_dict()
     info["alignment"] = {"scale": float(sim.scale), "rotation": sim.rotation.tolist(),
                          "translation": sim.translation.tolist()}

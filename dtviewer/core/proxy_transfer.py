@@ -46,6 +46,7 @@ import time
 
 import numpy as np
 
+from .align import turn_points
 from .gradients import degenerate_faces, face_normals
 from .meshio import Mesh
 from .progress import Progress, Work, run
@@ -273,8 +274,9 @@ class ProxyTransfer:
             w = np.zeros(len(P))
             w[slice(None) if on is None else on] = 1.0 / (len(P) if on is None else len(on))
             self._src_weights = w
-        mean = self._src_weights @ P - full._src_origin     # one BLAS product (numpy's mean over rows,
-        #                                                     and a gather, cost 20x more at 1 M)
+        # one BLAS product (numpy's mean over rows, and a gather, cost 20x more at 1 M), in the axes
+        # the full transfer measures the source in
+        mean = turn_points(self._src_weights @ P, getattr(full, "_turn", None)) - full._src_origin
         return np.repeat((full._scale * (mean - full._src_centroid))[None], n, axis=0)
 
     def pose(self, source_pose: np.ndarray, constraint_positions: np.ndarray | None = None) -> np.ndarray:
@@ -294,7 +296,8 @@ class ProxyTransfer:
         if P.shape != self.full.source.vertices.shape:
             raise TransferError(f"source pose has shape {P.shape}, the source reference "
                                 f"{self.full.source.vertices.shape}")
-        X = self.transfer.pose(P[self._src_vertices], cp)
+        # the sub-transfer's source is the full one's as it measures it (turned into the target's axes)
+        X = self.transfer.pose(turn_points(P[self._src_vertices], getattr(self.full, "_turn", None)), cp)
         d = self.displacements(P)
         shift = d + self._ref_centroids - self._part_centroids(X)
         for c, f, c_ref in self._median_parts:

@@ -65,6 +65,7 @@ import numpy as np
 import scipy.linalg as sla
 import scipy.sparse as sp
 
+from .align import map_orientation, turn_points
 from .atomic import FLOAT32_MAX, atomic_save_npz
 from .gradients import degenerate_faces, frames, inverse_frames
 from .meshio import MESH_SUFFIXES, Mesh, MeshWarning, _same_file, as_mesh, bbox_diagonal, load_poses, natural_sorted
@@ -702,6 +703,12 @@ class SubspaceTransfer:
         self.pairs = M[keep]
         if len(self.pairs) == 0:
             raise SubspaceError("every triangle pair involves a degenerate (zero-area) triangle")
+        # a target turned by an axis rotation takes the deformation in its axes, as Transfer does
+        self.orientation = map_orientation(src, tgt, self.pairs)
+        self._turn = self.orientation.turn
+        if self._turn is not None:
+            src = self.source = Mesh(turn_points(src.vertices, self._turn), src.faces, name=src.name,
+                                     path=src.path)
         try:
             self.unmatched_weight = check_unmatched_weight(unmatched_weight)
         except DtviewerError as exc:
@@ -883,7 +890,7 @@ class SubspaceTransfer:
 
     def rhs(self, source_pose: np.ndarray) -> np.ndarray:
         """The normal equations' right-hand side ``g (K,)`` for ``source_pose (n_s, 3)``."""
-        P = np.asarray(source_pose, np.float64)
+        P = turn_points(np.asarray(source_pose, np.float64), self._turn)
         if P.shape != self.source.vertices.shape:
             raise SubspaceError(f"source pose has shape {P.shape}, the source reference "
                                 f"{self.source.vertices.shape}")
@@ -898,7 +905,7 @@ class SubspaceTransfer:
     def rhs_many(self, source_poses: np.ndarray) -> np.ndarray:
         """Right-hand sides ``(frames, K)`` for ``source_poses (frames, n_s, 3)``: one matrix-matrix
         product for all frames (the operator is read once, not once per frame)."""
-        P = np.asarray(source_poses, np.float64)
+        P = turn_points(np.asarray(source_poses, np.float64), self._turn)
         if P.ndim != 3 or P.shape[1:] != self.source.vertices.shape:
             raise SubspaceError(f"source poses have shape {P.shape}, expected (frames, "
                                 f"{self.source.n_vertices}, 3)")
@@ -916,7 +923,10 @@ class SubspaceTransfer:
 
     def rhs_from_gradients(self, S: np.ndarray) -> np.ndarray:
         """``g (K,)`` for source gradients ``S (m_s, 3, 3)`` (any 3x3 fields, not only a pose's)."""
-        S = np.asarray(S, np.float64)[self._src_used] - np.eye(3)
+        S = np.asarray(S, np.float64)[self._src_used]
+        if self._turn is not None:                  # in the target's axes: R S R^T
+            S = self._turn @ S @ self._turn.T
+        S = S - np.eye(3)
         return self.gradient_operator() @ S.ravel()
 
     def solve_rhs(self, g: np.ndarray) -> np.ndarray:
@@ -989,7 +999,7 @@ class SubspaceTransfer:
         """The explicit least-squares problem ``(A, b)`` whose solution is :meth:`weights` (unbounded,
         no Tikhonov).  Edge form: 6 rows per pair; full form: ``P Av B`` stacked over x, y, z; then the
         unmatched triangles' rows (zero right-hand side).  For tests on small meshes."""
-        P = np.asarray(source_pose, np.float64)
+        P = turn_points(np.asarray(source_pose, np.float64), self._turn)
         src, tgt, B = self.source, self.target, self.rig.basis
         S = np.matmul(frames(P, src.faces), inverse_frames(frames(src.vertices, src.faces)))[self.pairs[:, 0]]
         N = tgt.vertices

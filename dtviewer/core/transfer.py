@@ -69,6 +69,12 @@ from the source reference's (:func:`_frame_origin`), and adds the target's back 
 a mesh far from the origin for its size keeps the accuracy it has at the origin (pinned vertices
 are written at exactly the positions given).
 
+Axes.  The source's gradients are measured in the target's axes: when the triangle map turns the
+source onto the target by one of the 24 axis rotations (Z-up vs Y-up, facing +X vs -Z; within
+:data:`dtviewer.core.align.AXIS_TOLERANCE_DEG`), the source reference and every pose are turned by
+that exact rotation first (``S' = R S R^T``), :attr:`Transfer.orientation` says so; near the
+identity nothing changes.
+
 Seams.  A target cut at seams (vertices at exactly the same position, each
 side's triangles using its own copy) is solved on its welded mesh
 (:mod:`dtviewer.core.weld`): one unknown per position, faces re-indexed for
@@ -87,6 +93,7 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 
+from .align import map_orientation, turn_points
 from .gradients import (blocks, degenerate_faces, frame_operator_coefficients, frames, inverse_frames,
                         reference_inverses)
 from .linalg import Factor, estimate_factor_seconds, spmm_add
@@ -445,6 +452,13 @@ class Transfer:
         if len(pairs) == 0:
             raise TransferError("every triangle pair involves a degenerate (zero-area) triangle")
         self.pairs = pairs
+        # a target turned by an axis rotation (Z-up vs Y-up) takes the deformation in its own axes:
+        # the source and every pose are measured turned the same way (dtviewer.core.align)
+        self.orientation = map_orientation(self.source, self.target, pairs) if self.source is not None else None
+        self._turn = self.orientation.turn if self.orientation is not None else None
+        if self._turn is not None:
+            self.source = Mesh(turn_points(self.source.vertices, self._turn), self.source.faces,
+                               name=self.source.name, path=self.source.path)
         self.anchor = parse_anchor(anchor)
         if self.anchor[0] == "vertex" and not 0 <= self.anchor[1] < n:
             raise TransferError(f"anchor vertex {self.anchor[1]} is out of range for the target "
@@ -838,7 +852,7 @@ class Transfer:
 
     def gradients(self, source_pose: np.ndarray) -> np.ndarray:
         """Source deformation gradients ``S (m_s, 3, 3)`` for ``source_pose (n_s, 3)``."""
-        P = self._check_pose(source_pose)
+        P = turn_points(self._check_pose(source_pose), self._turn)
         S = np.zeros((self.source.n_faces, 3, 3))
         u = self._src_used
         S[u] = np.matmul(frames(P, self.source.faces[u]), self._src_inv[u])
@@ -849,7 +863,7 @@ class Transfer:
         (of a partly matched target: the matched part's, see the module's docstring)."""
         if self.source is None:
             return np.zeros(3)
-        return self._displacement(np.asarray(source_pose, np.float64) - self._src_origin)
+        return self._displacement(turn_points(np.asarray(source_pose, np.float64), self._turn) - self._src_origin)
 
     def _displacement(self, P: np.ndarray, deltas: np.ndarray | None = None) -> np.ndarray:
         """:meth:`displacement` of a pose ``P (n_s, 3)`` measured from the source's origin (for a
@@ -869,7 +883,8 @@ class Transfer:
         :meth:`_make_component_follow`), else ``(3,)``."""
         if self.source is None:
             return np.zeros(3)
-        return self._part_displacements(np.asarray(source_pose, np.float64) - self._src_origin)
+        return self._part_displacements(turn_points(np.asarray(source_pose, np.float64), self._turn)
+                                        - self._src_origin)
 
     def _part_displacements(self, P: np.ndarray) -> np.ndarray:
         """:meth:`part_displacements` of a pose ``P (n_s, 3)`` measured from the source's origin."""
@@ -1059,7 +1074,7 @@ class Transfer:
             raise TransferError(f"precision must be 'float64' or 'float32', got {precision!r}")
         if self.source is None:
             raise TransferError("Transfer was built without source=; pass the source reference to use pose()")
-        Ps = np.asarray(source_poses, np.float64)
+        Ps = turn_points(np.asarray(source_poses, np.float64), self._turn)
         if Ps.ndim != 3 or Ps.shape[1:] != self.source.vertices.shape:
             raise TransferError(f"source poses have shape {Ps.shape}, expected (b, "
                                 f"{self.source.n_vertices}, 3) like the source reference")
@@ -1291,7 +1306,7 @@ class Transfer:
             t0 = time.perf_counter()
             ws = self._workspace(stop - start, precision)
             for i, P in enumerate(poses[start:stop]):
-                np.subtract(self._check_pose(P), self._src_origin, out=ws["W"][:, i])
+                np.subtract(turn_points(self._check_pose(P), self._turn), self._src_origin, out=ws["W"][:, i])
             cps = None if constraint_positions is None else list(constraint_positions[start:stop])
             if self._weld is None:
                 self._poses(ws, cps, precision, out[start:stop], multi)
