@@ -237,9 +237,17 @@ class StagedFiles:
         for stale in _dead_parts(final.parent, [final.name], unrecorded=False):
             with contextlib.suppress(OSError):
                 stale.unlink()              # a killed writer's; a live one's is never among them
+        name = final.name
+        if len(name) > 80:
+            # the file written there makes a temporary of its own beside it, whose name holds this
+            # one: kept short, so the two fit the file system's 255 bytes (a killed writer's is then
+            # left for the user to remove)
+            import hashlib
+
+            name = f"{name[:40]}~{hashlib.sha256(name.encode('utf-8', 'surrogateescape')).hexdigest()[:12]}"
         with uninterruptible():             # a temporary file made is a temporary file remembered
             try:
-                fd, tmp = tempfile.mkstemp(prefix=_part_prefix(final.name), suffix=".part", dir=final.parent)
+                fd, tmp = tempfile.mkstemp(prefix=_part_prefix(name), suffix=".part", dir=final.parent)
             except OSError as exc:
                 raise _as_output_error(exc, final) from None
             os.close(fd)
