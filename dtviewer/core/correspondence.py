@@ -79,7 +79,7 @@ from .memory import check_memory, estimate_correspondence_bytes
 from .meshio import Mesh, as_mesh, bbox_diagonal, surface_points, vertex_normals
 from .progress import LONG_CALL, Progress, run
 from .regions import Region, regions, unmatched_faces
-from .errors import DtviewerError
+from .errors import DtviewerError, DtviewerWarning
 from .weld import weld
 
 #: unmatched regions listed in a report (the largest; the rest are counted)
@@ -377,6 +377,87 @@ def edge_adjacent_pairs(faces: np.ndarray) -> np.ndarray:
     pair.sort()
     pair = pair[np.concatenate([[True], pair[1:] != pair[:-1]])] if len(pair) else pair
     return np.stack(np.divmod(pair, m), 1)
+
+
+class WindingWarning(DtviewerWarning):
+    """Some faces of a mesh are wound against their neighbours."""
+
+
+def consistent_winding(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(faces, turned)``: ``faces (m, 3)`` with each edge-connected component wound consistently
+    (a face whose shared edges run the same way as its neighbour's is turned, ``a c b``), and the
+    indices of the faces turned.  In each component the winding most of its area has is kept, so a
+    consistently wound mesh comes back as it is (the same array).  Faces keep their index.  Only
+    edges of exactly two faces link faces: around a non-manifold edge the sheets are unknown, so
+    parts joined only there are judged each on their own."""
+    F = np.asarray(faces, np.int64)
+    m = len(F)
+    if m == 0:
+        return F, np.zeros(0, np.int64)
+    e = F[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2)
+    nv = int(F.max()) + 1
+    lo, hi = np.minimum(e[:, 0], e[:, 1]), np.maximum(e[:, 0], e[:, 1])
+    forward = e[:, 0] < e[:, 1]
+    key = lo * nv + hi
+    order = np.argsort(key, kind="stable")
+    k, fid, fw = key[order], np.repeat(np.arange(m), 3)[order], forward[order]
+    # manifold edges only (two faces): around an edge of more, which faces are one sheet is unknown
+    starts = np.flatnonzero(np.concatenate([[True], k[1:] != k[:-1]]))
+    count = np.diff(np.concatenate([starts, [len(k)]]))
+    two = starts[count == 2]
+    a, b = fid[two], fid[two + 1]
+    agree = fw[two] != fw[two + 1]                   # a shared edge runs opposite ways: consistent
+    keep = a != b
+    a, b, agree = a[keep], b[keep], agree[keep]
+    if agree.all():
+        return F, np.zeros(0, np.int64)
+    # flip parity over a spanning forest: turned[j] = turned[i] xor (the edge runs the same way)
+    G = sp.csr_matrix((np.where(agree, 1.0, 2.0), (a, b)), shape=(m, m))
+    G = G + G.T
+    n_comp, labels = connected_components(G, directed=False)
+    turned = np.zeros(m, bool)
+    seen = np.zeros(m, bool)
+    from scipy.sparse.csgraph import breadth_first_order
+
+    for root in np.unique(labels, return_index=True)[1]:
+        if seen[root]:
+            continue
+        nodes, pred = breadth_first_order(G, root, directed=False, return_predecessors=True)
+        seen[nodes] = True
+        rows = nodes[1:]
+        odd = (np.asarray(G[rows, pred[rows]]).ravel() == 2.0).tolist()
+        t = turned                                   # parents come first in breadth-first order
+        for node, p, o in zip(rows.tolist(), pred[rows].tolist(), odd):
+            t[node] = t[p] ^ o
+    # keep the winding most of each component's area has
+    area = np.linalg.norm(face_normals_raw(vertices, F), axis=1)
+    flipped_area = np.bincount(labels, weights=area * turned, minlength=n_comp)
+    total = np.bincount(labels, weights=area, minlength=n_comp)
+    turned ^= (flipped_area > 0.5 * total)[labels]
+    idx = np.flatnonzero(turned)
+    if idx.size == 0:
+        return F, idx
+    out = F.copy()
+    out[idx] = out[idx][:, [0, 2, 1]]
+    return out, idx
+
+
+def face_normals_raw(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """Unnormalized face normals (twice the area) ``(m, 3)``."""
+    V = np.asarray(vertices, np.float64)
+    return np.cross(V[faces[:, 1]] - V[faces[:, 0]], V[faces[:, 2]] - V[faces[:, 0]])
+
+
+def _wound(mesh: Mesh, role: str) -> Mesh:
+    """``mesh`` with its faces wound consistently for the normal tests (:func:`consistent_winding`),
+    warning once when some were not; the same object when all were."""
+    faces, turned = consistent_winding(mesh.vertices, mesh.faces)
+    if turned.size == 0:
+        return mesh
+    warnings.warn(f"{mesh.path or mesh.name or role}: {turned.size:,} faces are wound against their neighbours "
+                  f"(first face {int(turned[0])}): the correspondence treats them as turned; fix the normals "
+                  "in the modeller, e.g. Recalculate Outside", WindingWarning, stacklevel=3)
+    return Mesh(mesh.vertices, faces, name=mesh.name, path=mesh.path)
 
 
 def triangle_map(source_vertices: np.ndarray, source_faces: np.ndarray, target_vertices: np.ndarray,
@@ -1137,6 +1218,11 @@ def correspond_iter(source, target, markers: Markers, params: CorrespondencePara
 
         def expand(Y):
             return src_weld.expand(Y)
+    # faces wound against their neighbours would fail every normal test (closest valid points, the
+    # map's facing): each connected component is wound consistently for the solve, the files' faces
+    # stay as they are (triangles keep their index, so the map is the files')
+    file_tgt = tgt
+    src, tgt = _wound(src, "source"), _wound(tgt, "target")
     big = _big_source(src.n_faces, params)
     coarse = big and decimation_available()
     n_steps = len(_schedule(params))
@@ -1219,7 +1305,7 @@ def correspond_iter(source, target, markers: Markers, params: CorrespondencePara
                          "translation": sim.translation.tolist()}
     corr = Correspondence(pairs=pairs, deformed=deformed, params=info,
                           source_hash=mesh_hash(file_src.vertices, file_src.faces),
-                          target_hash=mesh_hash(tgt.vertices, tgt.faces),
+                          target_hash=mesh_hash(file_tgt.vertices, file_tgt.faces),
                           markers_hash=markers_hash(markers), report=report)
     yield Progress("map", total, total, f"{len(pairs)} triangle pairs",
                    {"step": len(params.w_closest), "steps": steps, "iteration": params.iterations, "energy": energy,

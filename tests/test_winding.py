@@ -1,0 +1,71 @@
+"""A target with faces wound against their neighbours (36 % of a closed sphere's faces reversed, as
+in many game and scan assets): the correspondence winds each connected component consistently for
+its normal tests (the file's faces unchanged) and warns once; the map and the transfer are those of
+the consistently wound target."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from dtviewer.core.correspondence import WindingWarning, consistent_winding, correspond
+from dtviewer.core.markers import Markers
+from dtviewer.core.meshio import Mesh, bbox_diagonal
+from dtviewer.core.transfer import Transfer
+
+
+@pytest.fixture(scope="module")
+def sphere():
+    import trimesh
+
+    s = trimesh.creation.icosphere(3)
+    V, F = np.asarray(s.vertices, np.float64), np.asarray(s.faces, np.int64)
+    flip = V[F].mean(axis=1)[:, 0] > 0.3
+    mixed = F.copy()
+    mixed[flip] = mixed[flip][:, ::-1]
+    P = V.copy()
+    P[:, 1] += 0.5 * np.maximum(P[:, 0], 0) ** 2
+    return V, F, mixed, np.flatnonzero(flip), P
+
+
+def test_consistent_winding(sphere):
+    V, F, mixed, flip, _ = sphere
+    same, none = consistent_winding(V, F)
+    assert same is F and none.size == 0                       # nothing to do: the same array
+    fixed, turned = consistent_winding(V, mixed)
+    assert np.array_equal(turned, flip)                       # the minority is turned back
+    assert np.array_equal(np.sort(fixed, axis=1), np.sort(F, axis=1))
+    n = np.cross(V[fixed[:, 1]] - V[fixed[:, 0]], V[fixed[:, 2]] - V[fixed[:, 0]])
+    n0 = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
+    assert (np.einsum("ij,ij->i", n, n0) > 0).all()
+
+
+def test_mixed_winding_target_maps_and_transfers_as_the_consistent_one(sphere):
+    V, F, mixed, flip, P = sphere
+    src = Mesh(V, F, name="src")
+    ok = Mesh(V * [1.3, 1, 1], F, name="ok")
+    bad = Mesh(V * [1.3, 1, 1], mixed, name="bad")
+    markers = Markers(np.stack([[0, 3, 7, 11, 50, 120, 300, 500]] * 2, axis=1))
+    a = correspond(src, ok, markers)
+    with pytest.warns(WindingWarning) as caught:
+        b = correspond(src, bad, markers)
+    texts = [str(w.message) for w in caught if issubclass(w.category, WindingWarning)]
+    assert texts == [f"bad: {len(flip):,} faces are wound against their neighbours (first face {flip[0]}): the "
+                     "correspondence treats them as turned; fix the normals in the modeller, e.g. Recalculate "
+                     "Outside"]
+    assert np.array_equal(a.pairs, b.pairs)
+    diag = bbox_diagonal(ok.vertices)
+    assert np.abs(a.deformed - b.deformed).max() / diag < 1e-9
+    assert b.report["target_unmatched"] == a.report["target_unmatched"] == 0.0
+    # the transfer's gradients do not depend on the winding: the results agree
+    x = Transfer(ok, a.pairs, source=src).pose(P)
+    y = Transfer(bad, b.pairs, source=src).pose(P)
+    assert np.abs(x - y).max() / diag < 1e-9
+
+
+def test_paper_meshes_are_used_as_they_are(horse, camel):
+    """The paper's meshes are wound consistently (the camel has 26 non-manifold edges, around which
+    sheets are not linked): nothing is turned, the correspondence's inputs are the files' faces."""
+    for mesh in (horse, camel):
+        faces, turned = consistent_winding(mesh.vertices, mesh.faces)
+        assert faces is mesh.faces and turned.size == 0
