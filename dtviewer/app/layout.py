@@ -11,7 +11,12 @@ window too narrow for both side columns of docks at their widths beside views of
 :data:`VIEW_ROOMY` (a small or HiDPI screen: 1366x768 at 150 % is 911x512 logical pixels) puts
 all the side docks in one column of tabs on the right, as wide as the views leave; a dock shown
 later that would make the window taller than the screen (the Rig dock under the timeline, at
-200 %) becomes a tab instead (:meth:`FitsTheScreen.tab_when_too_tall`).
+200 %) becomes a tab instead (:meth:`FitsTheScreen.tab_when_too_tall`).  The side docks' layout
+is chosen again when a resize of the window rests (:data:`RELAYOUT_MS`), unless the user arranged
+them by hand (:meth:`FitsTheScreen.arrange_docks` brings it back); in one column their tabs show
+shorter titles (:data:`SHORT_TITLES`) rather than cut ones, the full ones in the tooltips
+(:class:`TabTips`), and :class:`FittedLabel` is a title that shortens to fit (the views');
+:class:`NoticeBar` shows above the views what a dialog would say when there is none.
 """
 
 from __future__ import annotations
@@ -26,6 +31,7 @@ VIEW_MIN = (200, 140)           # each 3-D view's least size (logical pixels)
 VIEW_ROOMY = 300                # the views' width under which the side docks go into one column
 DOCK_WIDTHS = (300, 330)        # the left and the right dock column on a roomy window
 DOCK_MIN = 240                  # the one column's width when the views leave that much
+RELAYOUT_MS = 300               # the window's size rests this long before its layout is chosen again
 MARGINS = 8                     # the central area's margins and separators beside the views
 #: the window manager's decorations around the window (width, height) before the first show, when
 #: Qt does not know them yet: the window fits the screen's available area with them
@@ -182,6 +188,8 @@ class FitsTheScreen:
 
     _tabified = False           # see showEvent
     _asked_size = None
+    _one_column = None          # the layout made last: the side docks in one column of tabs, or two
+    _arranged = None            # the side docks' arrangement it left; None once the user made their own
 
     def _fit_to_screen(self, width: int, height: int) -> None:
         """Resize to ``width x height`` but never beyond the available screen (the frame included)."""
@@ -202,21 +210,32 @@ class FitsTheScreen:
         self._fit_to_screen(width, height)
         self._asked_size = self.size() if self._asked_size is not None else None
 
-    def _tabify_docks(self, width: int) -> None:
+    def _spare(self, width: int) -> int:
+        return width - 2 * VIEW_ROOMY - self.splitter.handleWidth() - MARGINS
+
+    def _tabify_docks(self, width: int, side_only: bool = False) -> None:
         """Tabs beside the existing docks: stacking them would raise the window's minimum height.
         For a window ``width`` wide too narrow for two side columns beside roomy views, one column
-        (the left docks' tabs first, with the right ones) as wide as the views leave."""
+        (the left docks' tabs first, with the right ones) as wide as the views leave; else the left
+        and the right column.  ``side_only``: the side docks only (a new layout for a new width)."""
         self._tabified = True
         for view in (self.left, self.right):
             view.widget.setMinimumSize(*VIEW_MIN)
-        spare = width - 2 * VIEW_ROOMY - self.splitter.handleWidth() - MARGINS
+        spare = self._spare(width)
         one_column = spare < sum(DOCK_WIDTHS)
         groups: dict[object, list[str]] = {}
         for title, area, group in DOCKS:
-            if one_column and area in ("left", "right"):
-                group = "side"               # one tab bar: the left docks' tabs first
-                if area == "left":
-                    self.addDockWidget(AREAS["right"], self.docks[title])
+            if side_only and area not in ("left", "right"):
+                continue
+            dock = self.docks[title]
+            if area in ("left", "right"):
+                if one_column:
+                    group = "side"           # one tab bar: the left docks' tabs first
+                where = AREAS["right" if one_column else area]
+                if dock.isFloating():
+                    dock.setFloating(False)
+                if self.dockWidgetArea(dock) != where:
+                    self.addDockWidget(where, dock)
             groups.setdefault(group, []).append(title)
         for titles in groups.values():
             for other in titles[1:]:
@@ -235,6 +254,59 @@ class FitsTheScreen:
             self._title_docks({})
             self.resizeDocks([self.docks["Markers"], self.docks["Correspondence"]], list(DOCK_WIDTHS),
                              Qt.Orientation.Horizontal)
+        self._one_column = one_column
+        self._arranged = self._side_arrangement()
+
+    def _side_arrangement(self) -> tuple:
+        """Where the side docks are: each one's area, whether it floats, the docks tabbed with it."""
+        return tuple((t, self.dockWidgetArea(self.docks[t]), self.docks[t].isFloating(),
+                      tuple(sorted(d.objectName() for d in self.tabifiedDockWidgets(self.docks[t]))))
+                     for t, area, _ in DOCKS if area in ("left", "right"))
+
+    def arrange_docks(self) -> None:
+        """View > Panels > Arrange panels for the window: the layout the window's width calls for,
+        which follows the width from now on (again after the user's own arrangement)."""
+        self._retabify(self.width())
+
+    def resizeEvent(self, event) -> None:  # noqa: N802 - Qt API
+        super().resizeEvent(event)
+        if self._tabified and event.size().width() != event.oldSize().width():
+            timer = getattr(self, "_relayout_timer", None)
+            if timer is None:
+                timer = self._relayout_timer = QtCore.QTimer(self)
+                timer.setSingleShot(True)
+                timer.timeout.connect(self._relayout)
+            timer.start(RELAYOUT_MS)          # once the size rests: not at every step of a drag
+
+    def _relayout(self) -> None:
+        """The window's width rested: the side docks in one column or two, as it calls for (and as
+        the window opens at that width), unless the user arranged them: moved, floated or tabbed a
+        dock by hand, which is kept as it is (View > Panels > Arrange panels for the window brings
+        the automatic layout back)."""
+        if self._arranged is None or self._side_arrangement() != self._arranged:
+            self._arranged = None
+            return
+        if (self._spare(self.width()) < sum(DOCK_WIDTHS)) != self._one_column:
+            self._retabify(self.width())
+
+    def _retabify(self, width: int) -> None:
+        """:meth:`_tabify_docks` for the side docks of a shown window, without the docks' animation."""
+        options = self.dockOptions()
+        self.setDockOptions(options & ~QtWidgets.QMainWindow.DockOption.AnimatedDocks)
+        try:
+            # taken out and put back as the window first has them (Qt does not move a dock already
+            # in a tab group into another one), then tabbed as on the first show
+            side = [(self.docks[t], area) for t, area, _ in DOCKS if area in ("left", "right")]
+            shown = {dock: not dock.isHidden() for dock, _ in side}
+            for dock, _ in side:
+                self.removeDockWidget(dock)
+            for dock, area in side:
+                dock.setFloating(False)
+                self.addDockWidget(AREAS[area], dock)
+                dock.setVisible(shown[dock])
+            self._tabify_docks(width, side_only=True)
+        finally:
+            self.setDockOptions(options)
 
     def _title_docks(self, shown: dict[str, str]) -> None:
         """Give the docks the titles ``shown`` (by full title; the others their full title): their

@@ -106,6 +106,8 @@ class MainWindow(Handlers, FitsTheScreen, QtWidgets.QMainWindow):
         for title, area, _ in DOCKS:
             self.add_dock(panels[title] if title == "Timeline" else scrolled(panels[title]), title,
                           AREAS[area])
+        self.panels_menu.addSeparator()      # back to the layout the window's width calls for
+        self.panels_menu.addAction("&Arrange panels for the window", self.arrange_docks)
         # the Rig dock under the timeline (its curves want the width), shown once a rig is loaded
         self.splitDockWidget(self.docks["Timeline"], self.docks["Rig"], Qt.Orientation.Vertical)
         self.docks["Rig"].setVisible(False)

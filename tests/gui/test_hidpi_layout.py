@@ -50,7 +50,7 @@ out = {"fits": avail.contains(win.frameGeometry()), "avail": [avail.width(), ava
                       for b in bars for i in range(b.count())),
        "titles": [[v.title.text(), v.title.fontMetrics().horizontalAdvance(v.title.text())
                    <= v.title.contentsRect().width(), v.title.toolTip()] for v in (win.left, win.right)],
-       "panels": [a.text().replace("&", "") for a in win.panels_menu.actions()],
+       "panels": [a.text().replace("&", "") for a in win.panels_menu.actions() if not a.isSeparator()],
        "areas": {t: int(win.dockWidgetArea(d).value) for t, d in win.docks.items() if d.isVisible()}}
 win.grab().save(sys.argv[2])
 win.shutdown()
@@ -126,7 +126,8 @@ def test_the_tabs_and_the_view_titles_are_read_whole_at_every_scale(tmp_path, sc
         assert all(shown[t] == t for t in full)
     else:
         assert shown == {"Markers": "Markers", "Pins": "Pins", "Correspondence": "Corresp.", "Neutral pose": "Neutral"}
-    assert out["panels"] == ["Markers", "Pins", "Correspondence", "Neutral pose", "Timeline", "Rig"]
+    assert out["panels"] == ["Markers", "Pins", "Correspondence", "Neutral pose", "Timeline", "Rig",
+                             "Arrange panels for the window"]
     for (text, fits, tip), side, mesh in zip(out["titles"], ("Source", "Target"), (scene.source, scene.target)):
         name = f"{side}: {mesh.name}"
         titles = [f"{name}  ({mesh.n_vertices} vertices, {mesh.n_faces} triangles)", f"{name}  ({mesh.n_faces} triangles)",
