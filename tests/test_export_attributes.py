@@ -209,3 +209,72 @@ def test_a_target_file_changed_since_it_was_read_is_said_and_the_shape_exported(
     back = load_mesh(tmp_path / "out" / "b.obj")
     np.testing.assert_array_equal(back.faces, tgt.faces)
     assert "vt " not in (tmp_path / "out" / "b.obj").read_text()
+
+
+def test_obj_face_groups_are_kept_beside_the_materials(tmp_path):
+    """g groups and usemtl materials changing at different faces: each output face has the group and
+    the material the input gave it; formats without groups say so."""
+    V, F = grid_vertices(), triangles()
+    want_g, want_m = [], []
+    lines = ["v %.17g %.17g %.17g" % tuple(v) for v in V]
+    for k, f in enumerate(F):
+        if k % 5 == 0:
+            lines.append("g " + ("arm" if k % 10 == 0 else "leg left"))
+        if k % 7 == 0:
+            lines.append("usemtl " + ("skin" if k % 14 == 0 else "cloth"))
+        want_g.append("arm" if (k // 5) % 2 == 0 else "leg left")
+        want_m.append("skin" if (k // 7) % 2 == 0 else "cloth")
+        lines.append("f " + " ".join(str(v + 1) for v in f))
+    (tmp_path / "tgt.obj").write_text("\n".join(lines) + "\n")
+    assert export(tmp_path, tmp_path / "tgt.obj", "obj", "obj") == []
+    got_g, got_m, group, material = [], [], None, None
+    text = (tmp_path / "obj" / "bend.obj").read_text()
+    for line in text.splitlines():
+        if line.startswith("g "):
+            assert line[2:] != group                 # a g line only where the group changes
+            group = line[2:]
+        elif line.startswith("usemtl "):
+            assert line[7:] != material
+            material = line[7:]
+        elif line.startswith("f "):
+            got_g.append(group)
+            got_m.append(material)
+    assert got_g == want_g and got_m == want_m
+    np.testing.assert_array_equal(load_mesh(tmp_path / "obj" / "bend.obj").faces, F)
+    assert export(tmp_path, tmp_path / "tgt.obj", "npz", "npz") == []
+    with np.load(tmp_path / "npz" / "sequence.npz", allow_pickle=False) as z:
+        assert [str(z["groups"][k]) for k in z["face_groups"]] == want_g
+        assert [str(z["materials"][k]) for k in z["face_materials"]] == want_m
+    assert export(tmp_path, tmp_path / "tgt.obj", "ply", "ply") == [
+        f"{tmp_path / 'tgt.obj'}: materials are not exported (a PLY file has no materials; export obj (usemtl and "
+        "mtllib) or usd (material subsets) to keep them)",
+        f"{tmp_path / 'tgt.obj'}: face groups are not exported (OBJ's g groups have no place in a PLY file; export "
+        "obj or npz to keep them)"]
+
+
+def test_relative_indices_and_continued_lines_give_the_same_export(tmp_path):
+    """The file read line by line (relative indices, a face continued on the next line) exports
+    byte for byte what the same file with absolute indices exports."""
+    from test_export_uv import write_scene
+
+    write_scene(tmp_path / "a")
+    text = (tmp_path / "a" / "tgt.obj").read_text().splitlines()
+    n_v = sum(line.startswith("v ") for line in text)
+    n_vt = sum(line.startswith("vt ") for line in text)
+    out, first = [], True
+    for line in text:
+        if line.startswith("f "):
+            corners = [c.split("/") for c in line.split()[1:]]
+            words = [f"{int(v) - n_v - 1}/{int(t) - n_vt - 1}" for v, t in corners]
+            line = "f " + " ".join(words[:2]) + (" \\\n  " if first else " ") + " ".join(words[2:])
+            first = False
+        out.append(line)
+    (tmp_path / "b").mkdir()
+    (tmp_path / "b" / "tgt.obj").write_text("\n".join(out) + "\n")
+    (tmp_path / "b" / "grid mats.mtl").write_text((tmp_path / "a" / "grid mats.mtl").read_text())
+    np.testing.assert_array_equal(load_mesh(tmp_path / "b" / "tgt.obj").faces, load_mesh(tmp_path / "a" / "tgt.obj").faces)
+    for k in "ab":
+        assert export(tmp_path / k, tmp_path / k / "tgt.obj", "obj", "out") == []
+    a, b = ((tmp_path / k / "out" / "bend.obj").read_bytes() for k in "ab")
+    assert b"vt " in a and b"usemtl" in a
+    assert a == b

@@ -391,7 +391,7 @@ def test_rig_mode_exports_carry_the_texture_coordinates(scene, tmp_path):
                                 target=str(root / "tgt.obj"), name="tgt"))
     said = [str(w.message) for w in caught if "not exported" in str(w.message)]
     assert said == [f"{root / 'tgt.obj'}: materials are not exported (the GLB has one primitive, without "
-                    "materials; export obj (usemtl and mtllib) or usd (material subsets) to keep the face groups)"]
+                    "materials; export obj (usemtl and mtllib) or usd (material subsets) to keep them)"]
     v, vt, corners, mats, libs = read_obj(tmp_path / "rig" / "f1.obj")
     np.testing.assert_array_equal(vt[corners[:, :, 1]].astype(np.float32), want["corner_uv"].astype(np.float32))
     assert mats == want["materials"]

@@ -366,6 +366,9 @@ def _npz_surface(surface) -> dict:
     if surface is not None and surface.face_materials is not None:
         out["materials"] = np.asarray(list(surface.materials), dtype=str).reshape(-1)
         out["face_materials"] = np.asarray(surface.face_materials, np.int64)   # -1: no usemtl yet
+    if surface is not None and surface.face_groups is not None:
+        out["groups"] = np.asarray(list(surface.groups), dtype=str).reshape(-1)
+        out["face_groups"] = np.asarray(surface.face_groups, np.int64)         # -1: no g yet
     return out
 
 
@@ -376,13 +379,15 @@ def obj_surface_text(faces: np.ndarray, surface, normals: bool, folder: Path | N
     beside them, and no name from the file says where anything is written), its texture
     coordinates as ``vt`` lines (float32, ``%.9g``: read back exactly), then the faces as
     ``f v/vt`` (``f v/vt/vn`` with normals, the normal's index the vertex's) in face order, a
-    ``usemtl`` line before each run of faces of one material.  ``surface`` None: the faces as
+    ``g`` line (the file's face groups) and a ``usemtl`` line before each run of faces of one
+    group and material.  ``surface`` None: the faces as
     :func:`~dtviewer.core.meshio.obj_face_text` writes them."""
     from .meshio import _g9_fields, _join_fields, format_int
     from .surface import mtllib_reference
 
     F = np.asarray(faces, np.int64)
-    if surface is None or (surface.uv is None and surface.face_materials is None and not surface.mtllibs):
+    if surface is None or (surface.uv is None and surface.face_materials is None and surface.face_groups is None
+                           and not surface.mtllibs):
         return obj_face_text(F, normals)
     parts = []
     for mtl in surface.mtllibs if folder is not None else ():
@@ -404,16 +409,23 @@ def obj_surface_text(faces: np.ndarray, surface, normals: bool, folder: Path | N
         fields = [np.concatenate([D[:, k], slash, D[:, k]], axis=1) for k in range(3)]
     else:
         fields = [D[:, 0], D[:, 1], D[:, 2]]
-    if surface.face_materials is None:
-        parts.append(_join_fields(b"f ", fields))
-    else:
-        M = np.asarray(surface.face_materials, np.int64)
-        starts = np.flatnonzero(np.r_[True, M[1:] != M[:-1]]) if len(M) else np.zeros(0, np.int64)
-        ends = np.r_[starts[1:], len(M)]
-        for a, b in zip(starts, ends):
-            if M[a] >= 0:
-                parts.append(b"usemtl " + surface.materials[M[a]].encode("utf-8") + b"\n")
-            parts.append(_join_fields(b"f ", [f[a:b] for f in fields]))
+    # a g line (face group) and a usemtl line (material) before each run of faces where they change
+    keys = [(np.asarray(K, np.int64), names, word) for K, names, word in
+            ((surface.face_groups, surface.groups, b"g "), (surface.face_materials, surface.materials, b"usemtl "))
+            if K is not None]
+    m = len(F)
+    change = np.zeros(m, bool)
+    if m:
+        change[0] = True
+    for K, _, _ in keys:
+        change[1:] |= K[1:] != K[:-1]
+    starts = np.flatnonzero(change)
+    ends = np.r_[starts[1:], m].astype(np.int64)
+    for a, b in zip(starts, ends):
+        for K, names, word in keys:
+            if (a == 0 or K[a] != K[a - 1]) and K[a] >= 0:
+                parts.append(word + names[K[a]].encode("utf-8") + b"\n")
+        parts.append(_join_fields(b"f ", [f[a:b] for f in fields]))
     return b"".join(parts)
 
 

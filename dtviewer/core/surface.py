@@ -53,6 +53,8 @@ class Surface:
     materials : material names, in the order of their first face
     face_materials : (m,) int64, each face's index into ``materials``; -1 before the first
         ``usemtl`` (None: no materials)
+    groups, face_groups : the OBJ's face groups (``g`` lines) and each face's index into them, as
+        ``materials`` and ``face_materials``
     mtllibs : the material libraries the file names (resolved against its folder; those found)
     missing_mtllibs : the names of material libraries the file names that are not found
     lost : ``{kind: why}`` what the file holds that no export carries (kind: "vertex colours",
@@ -65,12 +67,15 @@ class Surface:
     uv_faces: np.ndarray | None = None
     materials: list[str] = field(default_factory=list)
     face_materials: np.ndarray | None = None
+    groups: list[str] = field(default_factory=list)
+    face_groups: np.ndarray | None = None
     mtllibs: list[Path] = field(default_factory=list)
     missing_mtllibs: list[str] = field(default_factory=list)
     lost: dict[str, str] = field(default_factory=dict)
     faces: np.ndarray | None = field(default=None, repr=False)
     per_vertex: bool = False          # uv given per vertex by the file (PLY, glTF): uv_faces is faces
     _vertex_uv: object = field(default=False, repr=False)
+    _split: object = field(default=None, repr=False)
 
     @property
     def has_uv(self) -> bool:
@@ -107,6 +112,11 @@ class Surface:
         stays vertex ``i`` (with the texture coordinate of its first corner in face order); each
         other coordinate of a vertex (a seam) is a copy appended after the ``n``, in the order of
         its first corner; ``source[j]`` is the target vertex copy ``j`` is of."""
+        if self._split is None:
+            self._split = self._split_corners()
+        return self._split
+
+    def _split_corners(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         vertex = self.faces.ravel()
         corners = self.corner_uv().reshape(-1, 2)
         n = self.n_vertices
@@ -157,7 +167,10 @@ class Surface:
         if self.face_materials is not None and fmt in ("ply", "glb"):
             lost["materials"] = (("a PLY file has no materials" if fmt == "ply" else "the GLB has one primitive, without materials")
                                  + "; "
-                                 "export obj (usemtl and mtllib) or usd (material subsets) to keep the face groups")
+                                 "export obj (usemtl and mtllib) or usd (material subsets) to keep them")
+        if self.face_groups is not None and len(set(self.face_groups.tolist())) > 1 and fmt not in ("obj", "npz"):
+            lost["face groups"] = ("OBJ's g groups have no place in " + ("a GLB" if fmt == "glb" else "USD" if
+                                   fmt.startswith("usd") else "a PLY file") + "; export obj or npz to keep them")
         if self.missing_mtllibs and fmt == "obj":
             lost["material libraries"] = (f"{', '.join(repr(m) for m in self.missing_mtllibs)} named by its "
                                           "mtllib are not found beside it; the OBJ files name the materials "
@@ -171,6 +184,8 @@ class Surface:
             out["texture_coordinates"] = "per vertex" if self.vertex_uv() is not None else "per corner"
         if self.face_materials is not None and fmt in ("obj", "usd", "usda", "npz"):
             out["materials"] = list(self.materials)
+        if self.face_groups is not None and fmt in ("obj", "npz"):
+            out["groups"] = list(self.groups)
         return out
 
 
@@ -244,19 +259,84 @@ def _read_obj(path: Path, data: bytes, F: np.ndarray, n: int) -> Surface | None:
         if not n_vn or n_vn == data.count(b"\nv ") + data.startswith(b"v "):
             return None
     text = clean_obj(data)
+    read = _obj_lines_fast(text)
+    if read is None:
+        read = _obj_lines(text)
+    (n_v, uv, face_words, face_at, poly_material, poly_group, materials, groups, libraries, colours) = read
+    if not face_words:
+        return None
+    corners = _obj_corners(face_words, face_at)
+    if corners is None:
+        return None                    # the mesh reader refused or read this otherwise
+    counts, v_corners, vt_corners, vn_corners = corners
+    if int(counts.min()) < 3:
+        return None
+    has_vt = np.add.reduceat(vt_corners > 0, np.cumsum(counts) - counts) == counts
+    with_vt, without_vt = int(has_vt.sum()), int((~has_vt).sum())
+    with_vn = int((vn_corners > 0).sum())
+    counts_a = np.asarray(counts, np.int64)
+    Fv = _fan_triangles(counts_a, np.asarray(v_corners, np.int64) - 1)
+    if n_v != n or not np.array_equal(Fv, F):
+        kinds = "texture coordinates and materials" if len(uv) or materials else "the file's attributes"
+        raise _Unmatched(kinds, f"its faces are not those of the mesh read from it (it changed since?); "
+                         "load it again and export")
+    s = Surface(path, n)
+    if colours:
+        s.lost["vertex colours"] = "OBJ's 'v x y z r g b' belong to the reference's vertices; no export writes them"
+    if with_vt and without_vt:
+        s.lost["texture coordinates"] = (f"{without_vt} of its {len(counts)} faces have none (f v, not f v/vt); "
+                                         "give every face its texture coordinates")
+    elif with_vt:
+        T = _fan_triangles(counts_a, np.asarray(vt_corners, np.int64) - 1)
+        if T.min() < 0 or T.max() >= len(uv):
+            s.lost["texture coordinates"] = (f"a face uses texture coordinate {int(T.max()) + 1 if T.max() >= len(uv) else int(T.min()) + 1}"
+                                             f" of {len(uv)}; fix its f lines")
+        else:
+            s.uv = np.asarray(uv, np.float64).reshape(-1, 2)
+            s.uv_faces = T
+    if with_vn:
+        N = _fan_triangles(counts_a, np.asarray(vn_corners, np.int64) - 1).ravel()
+        V = Fv.ravel()
+        first = np.full(n, -2, np.int64)
+        first[V[::-1]] = N[::-1]                      # each vertex's normal at its first corner
+        if not np.array_equal(first[V], N):
+            s.lost["normals given per corner (hard edges)"] = (
+                "they belong to the reference's shape; --normals writes each frame's own smooth normals")
+    if groups:
+        s.groups = list(groups)
+        s.face_groups = np.repeat(np.asarray(poly_group, np.int64), counts_a - 2)
+    if materials:
+        s.materials = list(materials)
+        s.face_materials = np.repeat(np.asarray(poly_material, np.int64), counts_a - 2)
+    for raw in libraries:
+        found = _mtllib_files(path.parent, raw)
+        if found is None:
+            s.missing_mtllibs.append(raw.decode("utf-8", "replace"))
+        else:
+            s.mtllibs += [f for f in found if f not in s.mtllibs]
+    if (s.uv is None and s.face_materials is None and s.face_groups is None and not s.lost and not s.mtllibs
+            and not s.missing_mtllibs):
+        return None
+    return s
+
+
+def _obj_lines(text: bytes):
+    """What :func:`_read_obj` takes of a cleaned OBJ text, line by line (continued lines, relative
+    indices, any layout): ``(v lines, texture coordinates, each face's corner words, the v, vt and
+    vn lines before each face, each face's material and group, the materials and groups by name,
+    the mtllib lines, whether vertices have colours)``."""
     n_v = n_vt = n_vn = 0
     uv: list[tuple[float, float]] = []
-    counts: list[int] = []
-    vt_corners: list[int] = []
-    vn_corners: list[int] = []
-    v_corners: list[int] = []
     poly_material: list[int] = []
+    poly_group: list[int] = []
+    groups: dict[str, int] = {}
+    group = -1
     materials: dict[str, int] = {}
     libraries: list[bytes] = []
     current = -1
     colours = False
-    with_vt = without_vt = 0
-    with_vn = 0
+    face_words: list[list[bytes]] = []
+    face_at: list[tuple[int, int, int]] = []       # the v, vt and vn lines before each face line
     lines = text.split(b"\n")
     i = 0
     while i < len(lines):
@@ -283,82 +363,107 @@ def _read_obj(path: Path, data: bytes, F: np.ndarray, n: int) -> Surface | None:
         elif key == b"vn":
             n_vn += 1
         elif key in (b"f", b"fo"):
-            corners = words[1:]
-            counts.append(len(corners))
+            face_words.append(words[1:])
+            face_at.append((n_v, n_vt, n_vn))
             poly_material.append(current)
-            has = 0
-            for c in corners:
-                parts = c.split(b"/")
-                try:
-                    vi = int(parts[0])
-                    v_corners.append(vi if vi > 0 else n_v + 1 + vi)
-                    if len(parts) > 1 and parts[1]:
-                        t = int(parts[1])
-                        vt_corners.append(t if t > 0 else n_vt + 1 + t)
-                        has += 1
-                    else:
-                        vt_corners.append(0)
-                    if len(parts) > 2 and parts[2]:
-                        k = int(parts[2])
-                        vn_corners.append(k if k > 0 else n_vn + 1 + k)
-                        with_vn += 1
-                    else:
-                        vn_corners.append(0)
-                except ValueError:
-                    return None            # the mesh reader refused or read this otherwise
-            if has == len(corners):
-                with_vt += 1
-            else:
-                without_vt += 1
+            poly_group.append(group)
         elif key == b"usemtl":
             name = line.split(None, 1)[1].strip().decode("utf-8", "replace") if len(words) > 1 else ""
             current = materials.setdefault(name, len(materials))
+        elif key == b"g":
+            name = line.split(None, 1)[1].strip().decode("utf-8", "replace") if len(words) > 1 else ""
+            group = groups.setdefault(name, len(groups))
         elif key == b"mtllib" and len(words) > 1:
             libraries.append(line.split(None, 1)[1].strip())
-    if not counts:
+    return (n_v, uv, face_words, face_at, poly_material, poly_group, materials, groups, libraries, colours)
+
+
+def _obj_lines_fast(text: bytes):
+    """:func:`_obj_lines` of the usual file (no continued line, no ``fo`` line, no relative
+    index), with the lines sorted by keyword in bulk; None for another file."""
+    if b"\\" in text or b"\nfo" in text or text.startswith(b"fo"):
         return None
-    counts_a = np.asarray(counts, np.int64)
-    if int(counts_a.min()) < 3:
+    lines = text.split(b"\n")
+    heads = [line[:2] for line in lines]
+    faces = [i for i, h in enumerate(heads) if h == b"f " or h == b"f\t"]
+    face_words = [lines[i].split()[1:] for i in faces]
+    if any(b"-" in w for words in face_words for w in words):
         return None
-    Fv = _fan_triangles(counts_a, np.asarray(v_corners, np.int64) - 1)
-    if n_v != n or not np.array_equal(Fv, F):
-        kinds = "texture coordinates and materials" if uv or materials else "the file's attributes"
-        raise _Unmatched(kinds, f"its faces are not those of the mesh read from it (it changed since?); "
-                         "load it again and export")
-    s = Surface(path, n)
-    if colours:
-        s.lost["vertex colours"] = "OBJ's 'v x y z r g b' belong to the reference's vertices; no export writes them"
-    if with_vt and without_vt:
-        s.lost["texture coordinates"] = (f"{without_vt} of its {len(counts)} faces have none (f v, not f v/vt); "
-                                         "give every face its texture coordinates")
-    elif with_vt:
-        T = _fan_triangles(counts_a, np.asarray(vt_corners, np.int64) - 1)
-        if T.min() < 0 or T.max() >= len(uv):
-            s.lost["texture coordinates"] = (f"a face uses texture coordinate {int(T.max()) + 1 if T.max() >= len(uv) else int(T.min()) + 1}"
-                                             f" of {len(uv)}; fix its f lines")
-        else:
-            s.uv = np.asarray(uv, np.float64).reshape(-1, 2)
-            s.uv_faces = T
-    if with_vn:
-        N = _fan_triangles(counts_a, np.asarray(vn_corners, np.int64) - 1).ravel()
-        V = Fv.ravel()
-        first = np.full(n, -2, np.int64)
-        first[V[::-1]] = N[::-1]                      # each vertex's normal at its first corner
-        if not np.array_equal(first[V], N):
-            s.lost["normals given per corner (hard edges)"] = (
-                "they belong to the reference's shape; --normals writes each frame's own smooth normals")
-    if materials:
-        s.materials = list(materials)
-        s.face_materials = np.repeat(np.asarray(poly_material, np.int64), counts_a - 2)
-    for raw in libraries:
-        found = _mtllib_files(path.parent, raw)
-        if found is None:
-            s.missing_mtllibs.append(raw.decode("utf-8", "replace"))
-        else:
-            s.mtllibs += [f for f in found if f not in s.mtllibs]
-    if s.uv is None and s.face_materials is None and not s.lost and not s.mtllibs and not s.missing_mtllibs:
-        return None
-    return s
+    n_v = heads.count(b"v ") + heads.count(b"v\t")
+    vt_lines = [lines[i][2:] for i, h in enumerate(heads) if h == b"vt"]
+    numbers = b" ".join(vt_lines).split()
+    uv: list = []
+    if vt_lines:
+        width = len(numbers) // len(vt_lines)
+        if width not in (2, 3) or width * len(vt_lines) != len(numbers):
+            return None
+        try:
+            uv = np.array(list(map(float, numbers)), np.float64).reshape(-1, width)[:, :2]
+        except ValueError:
+            return None
+    first_v = next((lines[i] for i, h in enumerate(heads) if h == b"v " or h == b"v\t"), b"")
+    colours = len(first_v.split()) >= 7
+    special = [i for i, h in enumerate(heads) if h in (b"us", b"g ", b"g\t", b"mt")]
+    materials: dict[str, int] = {}
+    groups: dict[str, int] = {}
+    libraries: list[bytes] = []
+    material_at, group_at = [], []         # (line, index) where each usemtl / g line sets its value
+    for i in special:
+        words = lines[i].split(None, 1)
+        key = words[0] if words else b""
+        rest = words[1].strip() if len(words) > 1 else b""
+        if key == b"usemtl":
+            material_at.append((i, materials.setdefault(rest.decode("utf-8", "replace"), len(materials))))
+        elif key == b"g":
+            group_at.append((i, groups.setdefault(rest.decode("utf-8", "replace"), len(groups))))
+        elif key == b"mtllib" and rest:
+            libraries.append(rest)
+
+    def per_face(at):
+        if not at:
+            return [-1] * len(faces)
+        where = np.searchsorted(np.array([i for i, _ in at]), np.array(faces, np.int64)) - 1
+        values = np.array([v for _, v in at] + [-1], np.int64)       # -1: before the first
+        return values[where].tolist()
+
+    return (n_v, uv, face_words, None, per_face(material_at), per_face(group_at), materials, groups,
+            libraries, colours)
+
+
+def _obj_corners(face_words: list[list[bytes]], face_at: list[tuple[int, int, int]]):
+    """``(corner counts, v, vt, vn)`` of the faces' corner words (``v``, ``v/vt``, ``v//vn``,
+    ``v/vt/vn``), 1-based, 0 for an index not given, relative (negative) ones resolved against the
+    lines before their face (``face_at``); None for a corner that is not whole numbers.  A file
+    whose corners are all of one form, without relative indices (the usual), is read in bulk."""
+    counts = np.fromiter((len(w) for w in face_words), np.int64, len(face_words))
+    flat = [c for w in face_words for c in w]
+    joined = b" ".join(flat)
+    k = flat[0].count(b"/") if flat else 0
+    double = b"//" in joined
+    if b"-" not in joined and joined.count(b"/") == k * len(flat) and k <= 2 and (
+            not double or joined.count(b"//") == len(flat)):
+        fields = (joined.replace(b"//", b"/0/") if double else joined).replace(b"/", b" ").split()
+        if len(fields) == (k + 1) * len(flat):
+            try:
+                A = np.array(list(map(int, fields)), np.int64).reshape(len(flat), k + 1)
+            except ValueError:
+                return None
+            zero = np.zeros(len(flat), np.int64)
+            return (counts, A[:, 0], A[:, 1] if k >= 1 else zero, A[:, 2] if k == 2 else zero)
+    v, t, nrm = [], [], []
+    for words, (n_v, n_vt, n_vn) in zip(face_words, face_at or [(0, 0, 0)] * len(face_words)):
+        for c in words:
+            parts = c.split(b"/")
+            try:
+                vi = int(parts[0])
+                ti = int(parts[1]) if len(parts) > 1 and parts[1] else 0
+                ni = int(parts[2]) if len(parts) > 2 and parts[2] else 0
+            except ValueError:
+                return None
+            v.append(vi if vi > 0 else n_v + 1 + vi)
+            t.append(ti if ti >= 0 else n_vt + 1 + ti)
+            nrm.append(ni if ni >= 0 else n_vn + 1 + ni)
+    return counts, np.array(v, np.int64), np.array(t, np.int64), np.array(nrm, np.int64)
 
 
 def _mtllib_files(folder: Path, raw: bytes) -> list[Path] | None:

@@ -61,7 +61,7 @@ def test_the_dialogs_glb_carries_the_texture_coordinates_and_says_what_it_does_n
                                  fmt="glb", force=True))
     expected = [str(w.message) for w in caught if "not exported" in str(w.message)]
     assert expected == [f"{path}: materials are not exported (the GLB has one primitive, without materials; "
-                        "export obj (usemtl and mtllib) or usd (material subsets) to keep the face groups)"]
+                        "export obj (usemtl and mtllib) or usd (material subsets) to keep them)"]
     out = tmp_path / "gui"
     d = window.export_dialog()
     d.format.setCurrentText("glb")
