@@ -1,0 +1,53 @@
+"""The viewer carries the deformation onto a target turned by an axis rotation (Z-up vs Y-up) as
+the command line does (the same Transfer), and its timeline line says so with the command line's
+words."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+pytestmark = [pytest.mark.gui, pytest.mark.filterwarnings("ignore::dtviewer.core.meshio.MeshWarning")]
+
+
+def test_turned_target_in_the_viewer(window, qtbot, tmp_path):
+    import trimesh
+
+    from dtviewer.core.align import turn_points
+    from dtviewer.core.correspondence import Correspondence, markers_hash, mesh_hash
+    from dtviewer.core.meshio import PoseSequence, bbox_diagonal, load_mesh, write_obj
+    from dtviewer.core.transfer import Transfer, identity_mapping
+
+    s = trimesh.creation.icosphere(2)
+    V = np.asarray(s.vertices) * [1.6, 1.0, 0.7] + 0.15 * np.c_[np.sin(3 * s.vertices[:, 1]),
+                                                              np.zeros(len(s.vertices)), s.vertices[:, 0] ** 2]
+    F = np.asarray(s.faces, np.int64)
+    C = np.array([[1.0, 0, 0], [0, 0, -1], [0, 1, 0]])                  # +90 deg about X: Y-up -> Z-up
+    write_obj(tmp_path / "src.obj", V, F)
+    write_obj(tmp_path / "tgt.obj", (V * [1.2, 0.9, 1.1]) @ C.T, F)
+    source, target = load_mesh(tmp_path / "src.obj"), load_mesh(tmp_path / "tgt.obj")
+    V = source.vertices
+    P = V.copy()
+    P[:, 1] += 0.4 * np.maximum(P[:, 0], 0) ** 2
+    st = window.state
+    st.clear()
+    st.set_mesh("source", source)
+    st.set_mesh("target", target)
+    st.set_poses(PoseSequence(np.stack([V, P]), ["rest", "bent"], [None, None]))
+    st.set_correspondence(Correspondence(
+        pairs=identity_mapping(len(F)), deformed=V, params={}, source_hash=mesh_hash(V, F),
+        target_hash=mesh_hash(target.vertices, F), markers_hash=markers_hash(np.zeros((0, 2), np.int64))))
+    window.set_pose(1)
+    pb = window.playback
+    qtbot.waitUntil(lambda: pb.session is not None and getattr(pb.session, "transfer", None) is not None
+                    and pb.shown == 1, timeout=60000)
+    info = window.timeline.info
+    assert ("note: the target is turned 90 deg about +X relative to the source (the source's +Y is the "
+            "target's +Z, its +Z the target's -Y, e.g. Y-up vs Z-up): the deformation is carried turned the "
+            "same way") in info.text()
+    # the frame shown is the unturned target's result turned
+    base = Transfer((turn_points(target.vertices, C.T), F), None, source=source).pose(P)   # turned back exactly
+    diag = bbox_diagonal(target.vertices)
+    assert np.abs(pb.session.cache[1] - turn_points(base, C)).max() <= 1e-9 * diag
+    shown = np.asarray(window.right.poly.points, np.float64)      # the view holds float32
+    assert np.abs(shown - turn_points(base, C)).max() <= 1e-6 * diag
