@@ -40,6 +40,7 @@ import threading
 import time
 import tomllib
 import traceback
+import warnings
 from collections import OrderedDict
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -809,6 +810,13 @@ def _transfer_pair(task: PairTask, out: Path, hashes: dict, poses_hashes: list, 
     t_solve = time.perf_counter()
     source, target, solver, rig, factorized = _solver(task, {**hashes, "map": map_hash}, map_arrays)
     poses = load_poses(task.poses, source, target)   # a folder's target file is no pose, as in transfer
+    # a target turned relative to the source: said as dtviewer transfer says it (Transfer.orientation)
+    orientation = getattr(solver, "orientation", None)
+    turned = orientation.message() if orientation is not None else None
+    if turned and orientation.kind != "turned":
+        from .align import OrientationWarning
+
+        warnings.warn(f"{task.target}: {turned}", OrientationWarning, stacklevel=2)
     warning = None
     cut = solver.opening_cut(poses.vertices)
     if cut is not None and rig is None:
@@ -851,7 +859,7 @@ def _transfer_pair(task: PairTask, out: Path, hashes: dict, poses_hashes: list, 
         write_seconds = time.perf_counter() - t_write
     solve_seconds = time.perf_counter() - t_solve - write_seconds
     return {"frames": len(poses), "factorized": factorized, "solve_seconds": solve_seconds,
-            **({"warning": warning} if warning else {})}
+            **({"warning": warning} if warning else {}), **({"orientation": turned} if turned else {})}
 
 
 def _tidy(folder: Path) -> None:
