@@ -304,12 +304,18 @@ def load_correspondence(path: str | os.PathLike, source, target, markers: Marker
                                   "`dtviewer correspond`.")
     data = arrays if arrays is not None else load_npz(path, CorrespondenceError, "correspondence file",
                                                       "make it again with `dtviewer correspond`")
-    need = ("format", "pairs", "deformed", "params", "source_hash", "target_hash", "markers_hash")
+    need = ("pairs", "deformed", "params", "source_hash", "target_hash", "markers_hash")
     fmt = data.get("format")
-    if any(k not in data for k in need) or fmt is None or fmt.dtype.kind not in "US" or \
+    if fmt is None or fmt.dtype.kind not in "US" or \
             string_scalar(fmt, where, CorrespondenceError, "format") != FILE_FORMAT:
         raise CorrespondenceError(f"{path}: not a dtviewer correspondence file (make one with "
                                   "`dtviewer correspond`).")
+    _check_version(data, where)
+    missing = [k for k in need if k not in data]
+    if missing:
+        raise CorrespondenceError(f"{path}: a dtviewer correspondence file without "
+                                  f"{', '.join(repr(k) for k in missing)}; it is damaged: make it again with "
+                                  "`dtviewer correspond`.")
     text = {k: string_scalar(data[k], where, CorrespondenceError, k)
             for k in ("params", "source_hash", "target_hash", "markers_hash") + (("report",) if "report" in data
                                                                                  else ())}
@@ -346,6 +352,25 @@ def load_correspondence(path: str | os.PathLike, source, target, markers: Marker
         raise CorrespondenceError(f"{path}: deformed source has shape {corr.deformed.shape}, "
                                   f"the source {src.vertices.shape}.")
     return corr
+
+
+def _check_version(data: dict, where: str) -> None:
+    """The file's ``version`` is one this code reads (:data:`FILE_VERSION`); a file without one is
+    read as version 1 (every version so far wrote it)."""
+    v = data.get("version")
+    if v is None:
+        return
+    if v.shape != () or v.dtype.kind not in "iu":
+        raise CorrespondenceError(f"{where}: 'version' must be one whole number, got {v.dtype} of shape "
+                                  f"{v.shape}; the file is damaged: make it again with `dtviewer correspond`.")
+    version = int(v)
+    if version > FILE_VERSION:
+        raise CorrespondenceError(f"{where}: written by a newer dtviewer (correspondence file version "
+                                  f"{version}; this one reads up to {FILE_VERSION}): update dtviewer, or make "
+                                  "the file again with this one (`dtviewer correspond`).")
+    if version < 1:
+        raise CorrespondenceError(f"{where}: correspondence file version {version} does not exist (versions "
+                                  f"start at 1); the file is damaged: make it again with `dtviewer correspond`.")
 
 
 # ---------------------------------------------------------------------------
