@@ -247,7 +247,9 @@ def _run(argv: list[str], signals: _Signals) -> int:
                     _calls.enable()
             parser = build_parser(argv[0])
             args = parser.parse_args(argv)
-            return int(args.func(args) or 0)
+            code = int(args.func(args) or 0)
+            _flush_stdout()
+            return code
     except KeyboardInterrupt as exc:
         return _interrupted(exc)
     except SystemExit:
@@ -271,6 +273,28 @@ def _run(argv: list[str], signals: _Signals) -> int:
         from dtviewer.commands._common import report_error
 
         return report_error(exc, context=argv[0])
+
+
+def _flush_stdout() -> None:
+    """Write out what the command left in the standard output's buffer (into a file or a pipe it is
+    block-buffered: a command's last lines are still there) while an error can still be said: the
+    program ends with ``os._exit`` (:func:`_leave`), whose own flush can only be silent. A reader
+    gone is a BrokenPipeError (the caller's 141); another failure (a full disk) is an error naming
+    the standard output, not exit 0 with the lines lost."""
+    if sys.stdout is None:
+        return
+    try:
+        sys.stdout.flush()
+    except BrokenPipeError:
+        raise
+    except OSError as exc:
+        from dtviewer.core.errors import DtviewerError, os_error_message
+
+        try:     # what is left can never be written: the interpreter's exit must not try again (120)
+            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        except (OSError, ValueError, AttributeError):
+            pass
+        raise DtviewerError(os_error_message(exc, "the standard output")) from None
 
 
 def _interrupted(exc: KeyboardInterrupt) -> int:
