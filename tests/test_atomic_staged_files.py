@@ -56,3 +56,30 @@ def test_a_long_name_fits_beside_its_writer_s_temporary(tmp_path):
         atomic_write_json(files.path(final), {"ok": 1})
         files.commit()
     assert final.read_text() == '{"ok": 1}\n' and os.listdir(tmp_path) == [final.name]
+
+
+@pytest.mark.parametrize("name", ["p.corr.npz", "a-long-project-name-" * 10 + ".corr.npz"])
+def test_what_a_killed_save_left_is_removed_by_the_next_save(tmp_path, name):
+    """A save killed while it wrote a staged file (the viewer crashed, SIGKILL) leaves the staged
+    temporary and the one its writer (atomic_write) made beside it, which holds the partial bytes.
+    The next save of that file removed the first only when its name was not shortened, and the
+    second never (its name starts with the staged one's, not with the final name's)."""
+    import signal
+    import subprocess
+    import sys
+
+    final = tmp_path / name
+    script = (
+        "import os, signal, sys\n"
+        "from dtviewer.core.atomic import StagedFiles, atomic_write\n"
+        "with StagedFiles() as files:\n"
+        "    with atomic_write(files.path(sys.argv[1]), 'wb') as fh:\n"
+        "        fh.write(b'partial'); fh.flush()\n"
+        "        os.kill(os.getpid(), signal.SIGKILL)\n")
+    proc = subprocess.run([sys.executable, "-c", script, str(final)], capture_output=True)
+    assert proc.returncode == -signal.SIGKILL, proc.stderr
+    assert len(os.listdir(tmp_path)) == 2            # the staged temporary and its writer's
+    with StagedFiles() as files:
+        atomic_write_bytes(files.path(final), b"whole")
+        files.commit()
+    assert final.read_bytes() == b"whole" and os.listdir(tmp_path) == [final.name]

@@ -205,6 +205,22 @@ def move_into_place(written: str | os.PathLike, path: str | os.PathLike) -> Path
     return path
 
 
+def _dead_writers_beside_staged(folder: Path, name: str) -> list[Path]:
+    """The temporary files that writers killed while writing a staged file of ``name`` (its
+    :class:`StagedFiles` name) left beside it: :func:`atomic_write`'s own temporary of the staged
+    one, ``..<name>.<pid>-<start>-<random>.part.<pid>-<start>-<random>.part``, which holds the
+    partial bytes and which the final name's glob does not reach."""
+    out = []
+    for p in folder.glob(f"..{glob_escape(name)}.*.part"):
+        writer = part_writer(p)
+        staged = part_writer(writer[0]) if writer is not None else None
+        if staged is None or staged[0] != name or p.is_symlink() or not p.is_file():
+            continue
+        if not writer_runs(writer[1], writer[2]):
+            out.append(p)
+    return out
+
+
 class StagedFiles:
     """Several files, each in its own folder, written as one unit as far as the file system allows
     (a project and the derived files beside it)::
@@ -234,17 +250,17 @@ class StagedFiles:
             final.parent.mkdir(parents=True, exist_ok=True)
         except OSError as exc:
             raise _as_output_error(exc, exc.filename or final.parent) from None
-        for stale in _dead_parts(final.parent, [final.name], unrecorded=False):
-            with contextlib.suppress(OSError):
-                stale.unlink()              # a killed writer's; a live one's is never among them
         name = final.name
         if len(name) > 80:
             # the file written there makes a temporary of its own beside it, whose name holds this
-            # one: kept short, so the two fit the file system's 255 bytes (a killed writer's is then
-            # left for the user to remove)
+            # one: kept short, so the two fit the file system's 255 bytes
             import hashlib
 
             name = f"{name[:40]}~{hashlib.sha256(name.encode('utf-8', 'surrogateescape')).hexdigest()[:12]}"
+        for stale in _dead_parts(final.parent, dict.fromkeys([final.name, name]), unrecorded=False) + \
+                _dead_writers_beside_staged(final.parent, name):
+            with contextlib.suppress(OSError):
+                stale.unlink()              # a killed writer's; a live one's is never among them
         with uninterruptible():             # a temporary file made is a temporary file remembered
             try:
                 fd, tmp = tempfile.mkstemp(prefix=_part_prefix(name), suffix=".part", dir=final.parent)
