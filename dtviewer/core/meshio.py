@@ -1691,13 +1691,14 @@ def load_npz_poses(path: str | os.PathLike, n_vertices: int | None = None) -> Po
 
 
 def load_poses(specs: Sequence[str | os.PathLike] | str | os.PathLike, reference: Mesh,
-               target: Mesh | None = None) -> PoseSequence:
+               target: Mesh | None = None, item: str = "pose") -> PoseSequence:
     """Load a pose sequence of ``reference``.
 
     ``specs`` is a list of files, folders or globs (see :func:`expand_pose_paths`)
     or a single ``.npz`` with a ``(frames, n, 3)`` array.  Every pose must have
     the reference's vertex count and exactly its faces.  The reference's own file and the
-    ``target``'s, matched by a folder or a glob, are left out with a warning.
+    ``target``'s, matched by a folder or a glob, are left out with a warning.  ``item`` is what
+    the messages call one file (``"blendshape"`` for a folder rig).
 
     Returns
     -------
@@ -1735,7 +1736,7 @@ def load_poses(specs: Sequence[str | os.PathLike] | str | os.PathLike, reference
                     warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
         if mesh.n_vertices != reference.n_vertices:
             raise MeshError(f"{p}: has {mesh.n_vertices} vertices but the reference "
-                            f"{_label(reference.path)} has {reference.n_vertices}; a pose must be "
+                            f"{_label(reference.path)} has {reference.n_vertices}; a {item} must be "
                             "the reference mesh moved, with the same vertices in the same order.")
         if mesh.faces is not reference.faces and (mesh.faces.shape != reference.faces.shape
                                                   or not np.array_equal(mesh.faces, reference.faces)):
@@ -1744,7 +1745,7 @@ def load_poses(specs: Sequence[str | os.PathLike] | str | os.PathLike, reference
             else:
                 row = int(np.flatnonzero((mesh.faces != reference.faces).any(1))[0])
                 what = f"face {row} is {mesh.faces[row].tolist()} vs {reference.faces[row].tolist()}"
-            raise MeshError(f"{p}: its faces differ from the reference's ({what}); export poses "
+            raise MeshError(f"{p}: its faces differ from the reference's ({what}); export {item}s "
                             "with the reference's topology and vertex order.")
         check_coordinates(mesh.vertices, str(p))
         if fast is not None:

@@ -79,10 +79,25 @@ def _cell(text: str) -> str:
     return '"' + text.replace('"', '""') + '"' if any(c in text for c in ',"\r\n') else text
 
 
+def csv_columns(columns: Sequence[str]) -> list[str]:
+    """The header's names after ``frame``: each column's own, unless it is ``frame`` or an earlier
+    one's: then it gets ``_2`` (``_3``, ...: the first free), so every column has its own name (a
+    blendshape named ``frame`` is ``frame_2`` in ``weights.csv``; the rig and the GLB keep its name)."""
+    used, out = {"frame"}, []
+    for c in map(str, columns):
+        name, i = c, 2
+        while name in used:
+            name, i = f"{c}_{i}", i + 1
+        used.add(name)
+        out.append(name)
+    return out
+
+
 def rig_csv(columns: Sequence[str], frame_names: Sequence[str], values) -> str:
-    """CSV text: header ``frame,<columns>``, one row per frame: its name and its ``values`` (``%.9g``),
-    the names as spreadsheet text (:func:`csv_text`). ``weights.csv`` and ``fit-error.csv``."""
-    lines = [",".join(_cell(csv_text(c)) for c in ["frame", *columns])]
+    """CSV text: header ``frame,<columns>`` (each its own name, :func:`csv_columns`), one row per
+    frame: its name and its ``values`` (``%.9g``), the names as spreadsheet text (:func:`csv_text`).
+    ``weights.csv`` and ``fit-error.csv``."""
+    lines = [",".join(_cell(csv_text(c)) for c in ["frame", *csv_columns(columns)])]
     for name, row in zip(frame_names, values):
         lines.append(",".join([_cell(csv_text(name)), *(f"{x:.9g}" for x in row)]))
     return "\n".join(lines) + "\n"

@@ -157,6 +157,37 @@ def _check_neutral(neutral: np.ndarray, mesh: Mesh, where: str, role: str = "tar
             f"another mesh, or pass the rig's neutral as the {role} reference.")
 
 
+#: a blendshape of an ``.npz`` whose ``basis`` entry is closer to the neutral than this fraction of
+#: its own size (``|basis_k - neutral| < ABSOLUTE_RTOL * |basis_k|``, Frobenius norms) holds the
+#: shape's positions, not its delta (an exporter that wrote ``neutral + delta``); a delta that
+#: close to the neutral would be a shape at about twice the neutral's coordinates
+ABSOLUTE_RTOL = 0.5
+
+
+def absolute_shapes(neutral: np.ndarray, basis: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(indices, ratios)``: the entries of ``basis (K, n, 3)`` that look like blendshape positions
+    rather than deltas (``|basis_k - neutral| / |basis_k| < ABSOLUTE_RTOL``) and that ratio for each."""
+    ratio = np.empty(len(basis))
+    for k, b in enumerate(basis):                  # shape by shape: no (K, n, 3) temporary
+        size = float(np.linalg.norm(b))
+        ratio[k] = float(np.linalg.norm(b - neutral)) / size if size > 0 else np.inf
+    hit = np.flatnonzero(ratio < ABSOLUTE_RTOL)
+    return hit, ratio[hit]
+
+
+def _check_deltas(neutral: np.ndarray, basis: np.ndarray, names: list[str], p: Path) -> None:
+    hit, ratio = absolute_shapes(neutral, basis)
+    if not len(hit):
+        return
+    label = [repr(names[k]) if names else f"{k}" for k in hit]
+    shown = ", ".join(label[:4]) + (f" and {len(hit) - 4} more" if len(hit) > 4 else "")
+    every = "every blendshape" if len(hit) == len(basis) else f"blendshape{'s' * (len(hit) != 1)} {shown}"
+    raise SubspaceError(
+        f"{p}: basis holds positions, not deltas: for {every} |basis - neutral| is at most "
+        f"{100 * float(ratio.max()):.2g} % of |basis| (the neutral plus a small offset); save basis as "
+        "each blendshape minus the neutral (basis = shapes - neutral).")
+
+
 _RIG_NPZ_HELP = "a rig .npz holds neutral (n, 3), basis (K, n, 3) deltas and optionally names (K,) strings"
 
 
@@ -229,13 +260,13 @@ def load_target_basis(path_or_dir: str | os.PathLike, target: Mesh, role: str = 
                                 "keep one.")
         neutral = target.vertices
         if neutral_files:
-            neutral = load_poses([neutral_files[0]], target).vertices[0]
+            neutral = load_poses([neutral_files[0]], target, item="blendshape").vertices[0]
             _check_neutral(neutral, target, str(neutral_files[0]), role)
         # the reference's own file in the folder, and a shape equal to the neutral, move nothing:
         # no blendshapes (a zero one makes the solve singular); left out, with a warning
         own = [q for q in shape_files if _same_file(q, target.path)]
         shape_files = [q for q in shape_files if q not in own]
-        shapes = load_poses(shape_files, target) if shape_files else None   # names a file whose topology differs
+        shapes = load_poses(shape_files, target, item="blendshape") if shape_files else None   # names a file whose topology differs
         basis = shapes.vertices - neutral[None] if shapes is not None else np.zeros((0, n, 3))
         moves = basis.any(axis=(1, 2))       # a shape equal to the neutral moves nothing
         left = own + [q for q, m in zip(shape_files, moves) if not m]
@@ -276,6 +307,7 @@ def load_target_basis(path_or_dir: str | os.PathLike, target: Mesh, role: str = 
             raise SubspaceError(f"{p}: neutral or basis holds values beyond float32's range "
                                 f"({FLOAT32_MAX:.3g}); scale the rig down.")
         _check_neutral(neutral, target, str(p), role)
+        _check_deltas(neutral, basis, names, p)
         # an all-zero delta (a copy of the neutral) moves nothing: no blendshape (it would make the
         # solve singular); left out with the folder rig's warning, the others keeping their names
         names = names or [f"shape{k:02d}" for k in range(len(basis))]
