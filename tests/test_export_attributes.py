@@ -278,3 +278,42 @@ def test_relative_indices_and_continued_lines_give_the_same_export(tmp_path):
     a, b = ((tmp_path / k / "out" / "bend.obj").read_bytes() for k in "ab")
     assert b"vt " in a and b"usemtl" in a
     assert a == b
+
+
+@pytest.mark.parametrize("fmt", ["usd", "glb"])
+def test_rig_mode_usd_and_glb_carry_the_texture_coordinates_and_pass_the_checks(tmp_path, fmt):
+    """Rig mode with --format usd (points and blendshapes variants) or glb (the rig GLB is the
+    mesh output): primvars:st / TEXCOORD_0 as in a plain export; Pixar's checks and the Khronos
+    validator pass."""
+    from dtviewer.core.rig_export import export_rig_sequence
+    from dtviewer.core.subspace import TargetBasis
+    from test_export import validate
+    from test_export_uv import write_scene
+
+    want = write_scene(tmp_path / "s")
+    tgt = load_mesh(tmp_path / "s" / "tgt.obj")
+    basis = np.random.default_rng(1).normal(scale=0.01, size=(2, tgt.n_vertices, 3))
+    W = np.array([[0.2, 0.5], [1.0, 0.0]])
+    V = tgt.vertices[None] + np.einsum("fk,knc->fnc", W, basis)
+    run(export_rig_sequence(tmp_path / "out", tgt.faces, TargetBasis(tgt.vertices, basis, ["a", "b"]), W, V,
+                            ["f1", "f2"], fmt, target=str(tmp_path / "s" / "tgt.obj"), name="tgt"))
+    corner32 = want["corner_uv"].astype(np.float32)
+    if fmt == "usd":
+        pytest.importorskip("pxr")
+        from pxr import Usd, UsdGeom
+
+        import usdcheck
+
+        path = tmp_path / "out" / "sequence.usdc"
+        assert usdcheck.check(path) == {"blendshapes": [], "points": []}
+        stage = Usd.Stage.Open(str(path))
+        st = UsdGeom.PrimvarsAPI(stage.GetDefaultPrim().GetChild("Mesh")).GetPrimvar("st")
+        assert st.GetInterpolation() == UsdGeom.Tokens.faceVarying
+        np.testing.assert_array_equal(np.array(st.ComputeFlattened(), np.float32).reshape(-1, 3, 2), corner32)
+    glb = tmp_path / "out" / ("sequence.glb" if fmt == "glb" else "animation.glb")
+    assert validate([glb])[glb]["issues"]["numErrors"] == 0
+    doc, acc = glb_parts(glb)
+    prim = doc["meshes"][0]["primitives"][0]
+    T, I = acc(prim["attributes"]["TEXCOORD_0"]), acc(prim["indices"]).reshape(-1, 3).astype(np.int64)
+    np.testing.assert_array_equal(T[I], np.stack([corner32[..., 0], (1.0 - want["corner_uv"][..., 1]).astype(
+        np.float32)], axis=-1))
