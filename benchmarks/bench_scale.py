@@ -31,8 +31,20 @@ operators), printed with each sub-phase's growth between consecutive sizes next 
 counts the factor's nonzero entries (``entries_M``, millions) and the numeric factorization's
 multiply-adds (``flops_G``, the sum of its columns' counts squared, billions): the work, whatever the load.
 
+``--solver direct,iterative`` measures the transfer twice per (case, size), in the same run: with
+its factorization (``direct``, the default) and with conjugate gradients preconditioned by pyamg's
+root-node multigrid (``iterative``, :class:`AMGSolve`, through ``Transfer.prepare``'s
+``factorize`` hook: the same matrix, operators and placement), and prints the iterative solve's
+time over the direct one's, its iterations, the largest vertex distance of its poses from the
+direct solve's and of its identity pose from the target (in units of the diagonal).  The
+sequence's poses are the pose twisted a little more each frame (:func:`twisted`), so that a
+warm start from the previous pose is close but not the answer; the iterative sequence is timed
+once, one pose a batch (each warm-started from the one before).  Needs pyamg (``pip install
+pyamg``); it is not a dependency of dtviewer (see the README's *Big meshes*: the iterative solve
+was measured and not taken).
+
     python benchmarks/bench_scale.py [--sizes 1,2,4,8] [--cases identity,target,source] [--base DIR]
-                                     [--runs N] [--cholesky-split]
+                                     [--runs N] [--cholesky-split] [--solver direct,iterative]
 """
 
 from __future__ import annotations
@@ -44,6 +56,8 @@ import subprocess
 import sys
 import time
 from pathlib import Path
+
+import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 HERE = Path(__file__).resolve().parent
@@ -65,7 +79,124 @@ def _reset_peak() -> None:
         pass
 
 
-def child(case: str, s: int, coarse_above: int | None = None, cholesky_split: bool = False) -> dict:
+class AMGSolve:
+    """The iterative solve measured against the factorization (``--solver iterative``): conjugate
+    gradients on the transfer's SPD matrix ``K`` (the free vertices' normal equations), all
+    right-hand-side columns together (one product ``K X`` per iteration for every column),
+    preconditioned by one V-cycle of pyamg's root-node (or smoothed-aggregation) multigrid per
+    column, warm-started from the previous solve's solution when it had as many columns, else
+    from ``x0`` (the target reference's free vertices: a pose near the reference starts near its
+    answer).  A column stops once its last step moves no vertex by more than ``tol`` (a length:
+    ``1e-7`` of the target's bounding-box diagonal for the ``1e-6`` goal; with the multigrid's
+    contraction of about 0.3 per iteration the error left is about half the last step).  Stands
+    in for :class:`dtviewer.core.linalg.Factor` through :meth:`Transfer.prepare`'s ``factorize``
+    hook: ``solve`` and ``permutation`` (None: the pose operators stay in the vertices' order)."""
+
+    backend = "pyamg"
+    supernodal = False
+
+    def __init__(self, K, kind: str = "rootnode") -> None:
+        import pyamg
+        import scipy.sparse as sp
+
+        A = K.tocsr()
+        A.sort_indices()
+        make = pyamg.rootnode_solver if kind == "rootnode" else pyamg.smoothed_aggregation_solver
+        self.K = A
+        # the coarsest level by sparse LU (no dense BLAS: its threads spin on a loaded machine, 18 ms
+        # a cycle for a 464 x 464 product), every level's matrices CSR (pyamg's block relaxation on
+        # the levels it makes BSR is several times slower)
+        self.ml = make(A, symmetry="symmetric", max_coarse=500, coarse_solver="splu")
+        for level in self.ml.levels:
+            for name in ("A", "P", "R"):
+                if hasattr(level, name) and sp.issparse(getattr(level, name)):
+                    setattr(level, name, getattr(level, name).tocsr())
+        self._vcycle(0, np.zeros(A.shape[0]))   # (the coarse level's factor is made on first use)
+        self.n = A.shape[0]
+        self.x0 = None
+        self.tol = 0.0
+        self.last = None
+        self.iterations: list[int] = []
+
+    def permutation(self):
+        return None
+
+    def multi_solver(self, dtype=None):
+        return None
+
+    def solve(self, B):
+        B = np.asarray(B, np.float64)
+        vector = B.ndim == 1
+        B = B.reshape(self.n, -1)
+        k = B.shape[1]
+        if self.last is not None and k % 3 == 0:        # every pose from the previous pose's answer
+            X = np.tile(self.last[:, -3:], (1, k // 3))
+        elif self.x0 is not None and k % 3 == 0:
+            X = np.tile(self.x0, (1, k // 3))
+        else:
+            X = np.zeros_like(B)
+        R = B - self.K @ X
+        live = np.abs(R).max(axis=0) > 0
+        Z = self._precondition(R, live)
+        Pd = Z.copy()
+        rz = np.einsum("ij,ij->j", R, Z)
+        its = 0
+        while live.any() and its < 500:
+            its += 1
+            Q = self.K @ Pd
+            pq = np.einsum("ij,ij->j", Pd, Q)
+            alpha = np.where(live & (pq > 0), rz / np.where(pq > 0, pq, 1.0), 0.0)
+            step = Pd * alpha
+            X += step
+            R -= Q * alpha
+            live &= np.abs(step).max(axis=0) > self.tol
+            if not live.any():
+                break
+            Z = self._precondition(R, live)
+            rz_new = np.einsum("ij,ij->j", R, Z)
+            beta = np.where(live & (rz > 0), rz_new / np.where(rz > 0, rz, 1.0), 0.0)
+            rz = rz_new
+            Pd = Z + Pd * beta
+        self.iterations.append(its)
+        self.last = X
+        return X[:, 0] if vector else X
+
+    def _precondition(self, R, live=None):
+        Z = np.zeros_like(R)
+        for j in range(R.shape[1]):
+            if live is None or live[j]:
+                Z[:, j] = self._vcycle(0, np.ascontiguousarray(R[:, j]))
+        return Z
+
+    def _vcycle(self, lvl: int, b):
+        """One V-cycle from zero for ``A_lvl x = b`` (pyamg's, without the residual norms its
+        ``aspreconditioner`` computes each call: BLAS dot products whose threads spin on a loaded
+        machine, 18 ms each at 87 k unknowns)."""
+        levels = self.ml.levels
+        L = levels[lvl]
+        x = np.zeros_like(b)
+        L.presmoother(L.A, x, b)
+        coarse_b = L.R @ (b - L.A @ x)
+        if lvl == len(levels) - 2:
+            coarse_x = self.ml.coarse_solver(levels[-1].A, coarse_b)
+        else:
+            coarse_x = self._vcycle(lvl + 1, coarse_b)
+        x += L.P @ coarse_x
+        L.postsmoother(L.A, x, b)
+        return x
+
+
+def amg_factorize(kind: str = "rootnode"):
+    """A ``factorize`` hook for :meth:`Transfer.prepare` that builds :class:`AMGSolve`."""
+    def factorize(K, backend, step):
+        if False:                       # (a generator without items: the set-up's own step 2 stands)
+            yield step
+        return AMGSolve(K, kind)
+    return factorize
+
+
+def child(case: str, s: int, coarse_above: int | None = None, cholesky_split: bool = False,
+          solver: str = "direct", outputs: str | None = None) -> dict:
     sys.path.insert(0, str(HERE))
     from _util import shared_file
     from meshes import subdivide
@@ -117,9 +248,12 @@ def child(case: str, s: int, coarse_above: int | None = None, cholesky_split: bo
     from dtviewer.core.correspondence import correspond_iter
     from dtviewer.core.markers import Markers
 
+    hook = {}
+    if solver == "iterative":
+        hook = {"factorize": amg_factorize()}
     if case == "identity":
         src = tgt = mesh(camel, s)
-        T, gap = measure("factorize", lambda: drain(Transfer.prepare(tgt, None, source=src)))
+        T, gap = measure("factorize", lambda: drain(Transfer.prepare(tgt, None, source=src, **hook)))
     else:
         if case == "target":
             src, tgt, mk = horse, mesh(camel, s), markers
@@ -138,21 +272,42 @@ def child(case: str, s: int, coarse_above: int | None = None, cholesky_split: bo
         phases["correspond"]["factor_seconds"] = corr.report["factor_seconds"]
         phases["correspond"]["schedule"] = corr.report.get("schedule", "full")
         phases["correspond"]["longest_silence"] = gap_c
-        T, gap = measure("factorize", lambda: drain(Transfer.prepare(tgt, corr.pairs, source=src)))
+        T, gap = measure("factorize", lambda: drain(Transfer.prepare(tgt, corr.pairs, source=src, **hook)))
     phases["factorize"]["longest_silence"] = gap
+    from dtviewer.core.meshio import bbox_diagonal
+
+    diagonal = bbox_diagonal(tgt.vertices)
+    amg = T._factor if isinstance(T._factor, AMGSolve) else None
+    if amg is not None:
+        # the iterative solve's start (the reference's free vertices, in the solve's frame) and its
+        # stopping step (1e-7 of the diagonal: an error within 1e-6 of it)
+        amg.x0 = np.ascontiguousarray(T._mesh.vertices[T._layout.free])
+        amg.tol = ITERATIVE_STEP * diagonal
+        T.BATCH = 1         # one pose a batch: each warm-starts from the pose before it
+        phases["factorize"]["levels"] = len(amg.ml.levels)
+        phases["factorize"]["operator_complexity"] = float(amg.ml.operator_complexity())
+    if amg is not None:
+        amg.last = None
+    identity = np.abs(T.pose(src.vertices) - tgt.vertices).max() / diagonal if case == "identity" else None
     phases["factorize"]["parts"] = factorize_parts(phases["factorize"].pop("start"), stamps, T)
     phases.get("correspond", {}).pop("start", None)
     rng = np.random.default_rng(0)
     P = src.vertices + 0.01 * rng.standard_normal(src.vertices.shape) * np.ptp(src.vertices, axis=0)
-    T.pose(P)
+    if amg is not None:
+        amg.last = None
+    first = T.pose(P)
     times, cpu = [], []
     _reset_peak()
     for _ in range(3):
+        if amg is not None:                     # (one pose on its own: no warm start)
+            amg.last, amg.iterations = None, []
         t0, c0 = time.perf_counter(), time.process_time()
         T.pose(P)
         times.append(time.perf_counter() - t0)
         cpu.append(time.process_time() - c0)
     phases["pose"] = {"seconds": sorted(times)[1], "peak_gib": _peak_gib(), "cpu_seconds": sorted(cpu)[1]}
+    if amg is not None:
+        phases["pose"]["iterations"] = amg.iterations[-1]
     # per pose in a sequence (what `dtviewer transfer` runs): SEQUENCE_POSES poses at every size (the
     # batches are the transfer's own: fewer poses a batch on big meshes, see Transfer.batch_size),
     # the second run timed (the first one's buffers are fresh memory, and it builds the multi-column
@@ -160,25 +315,61 @@ def child(case: str, s: int, coarse_above: int | None = None, cholesky_split: bo
     # so that both sizes of a growth are the same solve
     if hasattr(T, "batch_size"):
         count = SEQUENCE_POSES
-        Ps = P[None] + np.zeros((count, 1, 1))
+        Ps = twisted(P, count)
+        got = {}
 
         def per_pose():
-            for _ in range(2):
+            # (the iterative solve once: its time is the iterations', seconds a pose on big meshes)
+            for _ in range(1 if amg is not None else 2):
+                if amg is not None:             # (each run starts cold; its poses warm-start)
+                    amg.last, amg.iterations = None, []
                 t0, c0 = time.perf_counter(), time.process_time()
-                drain(T.sequence(Ps))
+                got["out"], _ = drain(T.sequence(Ps))
             return (time.perf_counter() - t0) / count, (time.process_time() - c0) / count
 
         batches = T.sequence_batches(count) if hasattr(T, "sequence_batches") else []
         seconds, cpu_seconds = per_pose()
         phases["sequence_pose"] = {"seconds": seconds, "poses": count, "cpu_seconds": cpu_seconds,
                                    "batch": T.batch_size(), "multi": any(m for *_, m in batches)}
-        T.MULTI_MIN = 1 << 30                       # (an instance attribute: this object only)
-        seconds, cpu_seconds = per_pose()
-        phases["sequence_factor_pose"] = {"seconds": seconds, "poses": count, "cpu_seconds": cpu_seconds}
+        if amg is not None:
+            phases["sequence_pose"]["iterations"] = list(amg.iterations)
+        if outputs:                             # for the solvers' comparison (main process)
+            np.savez(outputs, pose=first, sequence=got["out"][list(COMPARED)], diagonal=diagonal)
+        got.clear()
+        if amg is None:
+            T.MULTI_MIN = 1 << 30                       # (an instance attribute: this object only)
+            seconds, cpu_seconds = per_pose()
+            phases["sequence_factor_pose"] = {"seconds": seconds, "poses": count, "cpu_seconds": cpu_seconds}
     if cholesky_split and T.backend == "cholmod":
         phases["factorize"]["parts"].update(cholesky_parts(T))
     return {"case": case, "s": s, "source_triangles": src.n_faces, "target_triangles": tgt.n_faces,
-            "backend": T.backend, "phases": phases, "load": [load_start, os.getloadavg()[0]]}
+            "backend": T.backend, "solver": solver, "identity_error": identity, "phases": phases,
+            "load": [load_start, os.getloadavg()[0]]}
+
+
+#: the iterative solve stops a column once its last step moves no vertex more than this times the
+#: target's bounding-box diagonal (see :class:`AMGSolve`)
+ITERATIVE_STEP = 1e-7
+#: the sequence's poses compared between the solvers
+COMPARED = (0, 14, 29)
+
+
+def twisted(P: np.ndarray, count: int) -> np.ndarray:
+    """``count`` poses ``(count, n, 3)`` of a sequence starting at ``P``: ``P`` twisted about its
+    long axis by up to 0.3 radians along it, 0.01 radians more per pose (consecutive frames close,
+    as an animation's; all different, so a warm start from the previous pose is not its answer)."""
+    axis = int(np.argmax(np.ptp(P, axis=0)))
+    a, b = [i for i in range(3) if i != axis]
+    c = P.mean(axis=0)
+    t = (P[:, axis] - P[:, axis].min()) / max(float(np.ptp(P[:, axis])), 1e-300)
+    out = np.repeat(P[None], count, axis=0)
+    for i in range(count):
+        ang = 0.01 * i * t
+        ca, sa = np.cos(ang), np.sin(ang)
+        u, v = P[:, a] - c[a], P[:, b] - c[b]
+        out[i, :, a] = c[a] + ca * u - sa * v
+        out[i, :, b] = c[b] + sa * u + ca * v
+    return out
 
 
 #: the transfer factorization's sub-phases, between its progress reports (steps 1-5 of
@@ -233,9 +424,12 @@ def cholesky_parts(T) -> dict:
 SEQUENCE_POSES = 30
 
 
-def run_child(case: str, s: int, root: Path, coarse_above: int | None = None, cholesky_split: bool = False) -> dict:
+def run_child(case: str, s: int, root: Path, coarse_above: int | None = None, cholesky_split: bool = False,
+              solver: str = "direct", outputs: Path | None = None) -> dict:
     env = dict(os.environ, PYTHONPATH=str(root))
-    cmd = [sys.executable, str(Path(__file__).resolve()), "--child", case, str(s)]
+    cmd = [sys.executable, str(Path(__file__).resolve()), "--child", case, str(s), "--solver", solver]
+    if outputs is not None:
+        cmd += ["--outputs", str(outputs)]
     if coarse_above is not None:
         cmd += ["--coarse-above", str(coarse_above)]
     if cholesky_split:
@@ -282,11 +476,24 @@ def main() -> None:
                     help="also time CHOLMOD's analysis and numeric factorization apart (one more factorization)")
     ap.add_argument("--runs", type=int, default=1,
                     help="runs per (case, size) and tree; the trees alternate which runs first, medians reported")
+    ap.add_argument("--solver", default="direct",
+                    help="direct (the factorization), iterative (multigrid-preconditioned conjugate gradients, "
+                         "pyamg), or direct,iterative: both in the same run, compared")
+    ap.add_argument("--outputs", help=argparse.SUPPRESS)
     ap.add_argument("--child", nargs=2, help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.child:
-        print(json.dumps(child(args.child[0], int(args.child[1]), args.coarse_above, args.cholesky_split)))
+        print(json.dumps(child(args.child[0], int(args.child[1]), args.coarse_above, args.cholesky_split,
+                               args.solver, args.outputs)))
         return
+    solvers = args.solver.split(",")
+    if any(x not in ("direct", "iterative") for x in solvers):
+        raise SystemExit(f"--solver: direct, iterative or both, got {args.solver!r}")
+    if "iterative" in solvers:
+        try:
+            import pyamg  # noqa: F401
+        except ImportError:
+            raise SystemExit("--solver iterative needs pyamg, which dtviewer does not depend on: pip install pyamg") from None
     sizes = [int(x) for x in args.sizes.split(",")]
     cases = args.cases.split(",")
     roots = {"dtviewer": ROOT} | ({"base": Path(args.base).resolve()} if args.base else {})
@@ -298,8 +505,14 @@ def main() -> None:
           "| load average (1 min) at its start → end |")
     print("| --- | --- | --- | --- | --- | --- | --- |")
     rows: list[dict] = []
-    names = list(roots)
-    turn = 0            # which tree runs first: alternates over every (case, size, run)
+    # the versions measured: each tree with each solver ("dtviewer", "base", "dtviewer iterative", ...)
+    versions = {(name if solver == "direct" else f"{name} {solver}"): (root, solver)
+                for name, root in roots.items() for solver in solvers}
+    names = list(versions)
+    turn = 0            # which version runs first: alternates over every (case, size, run)
+    import tempfile
+
+    scratch = Path(tempfile.mkdtemp(prefix="bench_scale_"))
     for case in cases:
         for s in ([5] if case == "both" else sizes):
             runs: dict[str, list[dict]] = {name: [] for name in names}
@@ -307,22 +520,35 @@ def main() -> None:
                 order = names if turn % 2 == 0 else names[::-1]
                 turn += 1
                 for name in order:
-                    r = run_child(case, s, roots[name], args.coarse_above, args.cholesky_split)
+                    root, solver = versions[name]
+                    out = scratch / f"{name.replace(' ', '-')}.npz" if len(solvers) > 1 else None
+                    r = run_child(case, s, root, args.coarse_above, args.cholesky_split, solver, out)
                     r["version"] = name
                     r["first"] = name == order[0]
+                    if out is not None and out.exists():
+                        r["outputs"] = str(out)
                     if args.json:
                         with open(args.json, "a") as fh:
                             fh.write(json.dumps(r) + "\n")
                     runs[name].append(r)
+            merged = {name: median_result(runs[name]) for name in names}
+            compare_solvers(merged)
             for name in names:
-                r = median_result(runs[name])
+                r = merged[name]
                 rows.append(r)
-                label = f"{case} ({name}{'' if args.runs == 1 else f', median of {args.runs}'})" if args.base or args.runs > 1 else case
+                many = len(names) > 1 or args.runs > 1
+                label = f"{case} ({name}{'' if args.runs == 1 else f', median of {args.runs}'})" if many else case
                 print(row(r).replace(f"| {case} |", f"| {label} |"), flush=True)
+            for f in scratch.glob("*.npz"):
+                f.unlink()
+    scratch.rmdir()
     print(machine_load())
-    if args.base:
+    if len(names) > 1:
         print()
         print(ratio_table(rows))
+    if len(solvers) > 1:
+        print()
+        print(iterative_table(rows))
     print()
     print(parts_table(rows, args.base is not None))
     growth = growth_table(rows)
@@ -356,25 +582,68 @@ def median_result(results: list[dict]) -> dict:
 
 
 def ratio_table(rows: list[dict]) -> str:
-    """Per (case, size): the base tree's median over this tree's, per measured phase (wall / CPU)."""
+    """Per (case, size) and version other than this tree's direct solve ("dtviewer"): that
+    version's median time over this tree's direct one, per measured phase (wall / CPU; above 1:
+    slower than "dtviewer")."""
     by = {}
     for r in rows:
         if "error" not in r:
             by.setdefault((r["case"], r["s"]), {})[r["version"]] = r
     cols = ("correspond", "factorize", "pose", "sequence_pose")
-    lines = ["| ratio base / dtviewer (wall / CPU) | target triangles | " + " | ".join(cols) + " |",
+    lines = ["| ratio version / dtviewer (wall / CPU) | target triangles | " + " | ".join(cols) + " |",
              "| --- | --- |" + " --- |" * len(cols)]
     for (case, s), v in by.items():
-        if "dtviewer" not in v or "base" not in v:
+        if "dtviewer" not in v:
             continue
-        a, b = v["dtviewer"]["phases"], v["base"]["phases"]
+        a = v["dtviewer"]["phases"]
+        for name, other in v.items():
+            if name == "dtviewer":
+                continue
+            b = other["phases"]
 
-        def ratio(name, key):
-            x, y = a.get(name, {}).get(key), b.get(name, {}).get(key)
-            return f"{y / x:.2f}x" if x and y else "—"
+            def ratio(phase, key):
+                x, y = a.get(phase, {}).get(key), b.get(phase, {}).get(key)
+                return f"{y / x:.2f}x" if x and y else "—"
 
-        lines.append(f"| {case} | {v['dtviewer']['target_triangles']:,} | "
-                     + " | ".join(f"{ratio(c, 'seconds')} / {ratio(c, 'cpu_seconds')}" for c in cols) + " |")
+            lines.append(f"| {case} ({name}) | {v['dtviewer']['target_triangles']:,} | "
+                         + " | ".join(f"{ratio(c, 'seconds')} / {ratio(c, 'cpu_seconds')}" for c in cols) + " |")
+    return "\n".join(lines)
+
+
+def compare_solvers(merged: dict[str, dict]) -> None:
+    """For each iterative version, the largest vertex distance (over the vertices, in units of the
+    target's bounding-box diagonal) of its pose and its sequence's compared poses from the direct
+    solve's of the same tree: ``vs_direct`` in its result."""
+    for name, r in merged.items():
+        direct = merged.get(name.rsplit(" ", 1)[0]) if name.endswith(" iterative") else None
+        if direct is None or "outputs" not in r or "outputs" not in direct:
+            continue
+        a, b = np.load(r["outputs"], allow_pickle=False), np.load(direct["outputs"], allow_pickle=False)
+        d = float(b["diagonal"])
+        r["vs_direct"] = {"pose": float(np.abs(a["pose"] - b["pose"]).max() / d),
+                          "sequence": float(np.abs(a["sequence"] - b["sequence"]).max() / d)}
+
+
+def iterative_table(rows: list[dict]) -> str:
+    """The iterative solve's figures per (case, size): its multigrid, iterations, and distance
+    from the direct solve."""
+    lines = ["| case | target triangles | levels (operator complexity) | iterations: one pose; the sequence's first pose, "
+             "then the others (warm-started) | largest vertex distance from the direct solve / diagonal: pose; sequence "
+             "| identity pose's distance from the target / diagonal |",
+             "| --- | --- | --- | --- | --- | --- |"]
+    for r in rows:
+        if "error" in r or r.get("solver") != "iterative":
+            continue
+        ph = r["phases"]
+        f = ph["factorize"]
+        vs = r.get("vs_direct", {})
+        its = ph.get("sequence_pose", {}).get("iterations", [])
+        seq = f"{its[0]}, then {min(its[1:])}–{max(its[1:])}" if len(its) > 1 else str(its)
+        ident = r.get("identity_error")
+        lines.append(f"| {r['case']} ({r['version']}) | {r['target_triangles']:,} | {f.get('levels')} "
+                     f"({f.get('operator_complexity', float('nan')):.2f}) | {ph['pose'].get('iterations')}; "
+                     f"{seq} | {vs.get('pose', float('nan')):.1e}; {vs.get('sequence', float('nan')):.1e} | "
+                     f"{'—' if ident is None else f'{ident:.1e}'} |")
     return "\n".join(lines)
 
 
