@@ -317,3 +317,39 @@ def test_rig_mode_usd_and_glb_carry_the_texture_coordinates_and_pass_the_checks(
     T, I = acc(prim["attributes"]["TEXCOORD_0"]), acc(prim["indices"]).reshape(-1, 3).astype(np.int64)
     np.testing.assert_array_equal(T[I], np.stack([corner32[..., 0], (1.0 - want["corner_uv"][..., 1]).astype(
         np.float32)], axis=-1))
+
+
+def test_a_target_file_gone_or_unreadable_at_export_is_said(tmp_path, monkeypatch):
+    """The target read, then its file removed (or a layout the attribute reader trips on): the
+    export writes the shape and says the attributes are not exported, instead of failing or
+    dropping them without a word."""
+    from dtviewer.core import surface
+    from test_export_uv import write_scene
+
+    write_scene(tmp_path / "s")
+    tgt = load_mesh(tmp_path / "s" / "tgt.obj")
+    (tmp_path / "s" / "tgt.obj").rename(tmp_path / "s" / "moved.obj")
+    src = tmp_path / "src.obj"
+    write_obj(src, grid_vertices(), tgt.faces)
+    transfer = Transfer(tgt, None, source=load_mesh(src))
+
+    def said(out):
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            run(export_transfer_iter(tmp_path / out, tgt, grid_vertices(bend=0.3)[None], ["b"], transfer=transfer,
+                                     fmt="obj"))
+        return [str(w.message) for w in caught if "not exported" in str(w.message)]
+
+    assert said("gone") == [f"{tmp_path / 's' / 'tgt.obj'}: its texture coordinates and materials, if it has any, "
+                            "are not exported (the file cannot be read now: No such file or directory); load it "
+                            "again and export"]
+    np.testing.assert_array_equal(load_mesh(tmp_path / "gone" / "b.obj").faces, tgt.faces)
+    (tmp_path / "s" / "moved.obj").rename(tmp_path / "s" / "tgt.obj")
+
+    def trip(*args):
+        raise IndexError("list index out of range")
+
+    monkeypatch.setattr(surface, "_obj_lines_fast", trip)
+    assert said("tripped") == [f"{tmp_path / 's' / 'tgt.obj'}: its texture coordinates and materials, if it has "
+                               "any, are not exported (they cannot be read: IndexError: list index out of range)"]
+    assert (tmp_path / "tripped" / "b.obj").is_file()

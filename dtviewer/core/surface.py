@@ -194,15 +194,21 @@ def read_surface(path, faces: np.ndarray, n_vertices: int) -> Surface | None:
     :func:`~dtviewer.core.meshio.load_mesh` read them); None when it has none (or no path).
 
     A file whose attributes cannot be matched to ``faces`` (it changed since the mesh was read,
-    or its faces differ) gives a warning and None: the export then carries only the shape."""
+    or its faces differ), cannot be read now, or whose attributes this reader cannot take, gives
+    a warning and None: the export then carries only the shape."""
     if path is None:
         return None
     path = Path(path)
     suffix = path.suffix.lower()
+    if suffix not in (".obj", ".ply", ".glb", ".gltf"):
+        return None
     F = np.asarray(faces, np.int64)
     try:
         data = path.read_bytes()
-    except OSError:
+    except OSError as exc:
+        warnings.warn(f"{path}: its texture coordinates and materials, if it has any, are not exported (the "
+                      f"file cannot be read now: {exc.strerror or exc}); load it again and export",
+                      DtviewerWarning, stacklevel=2)
         return None
     try:
         if suffix == ".obj":
@@ -215,6 +221,11 @@ def read_surface(path, faces: np.ndarray, n_vertices: int) -> Surface | None:
             return None
     except _Unmatched as exc:
         warnings.warn(f"{path}: {exc.kind} are not exported ({exc})", DtviewerWarning, stacklevel=2)
+        return None
+    except (ValueError, IndexError, KeyError, TypeError, OverflowError, struct.error, UnicodeError) as exc:
+        # a layout this reader does not take (the mesh reader read the file): the shape is exported
+        warnings.warn(f"{path}: its texture coordinates and materials, if it has any, are not exported (they "
+                      f"cannot be read: {type(exc).__name__}: {exc})", DtviewerWarning, stacklevel=2)
         return None
     if surface is not None:
         surface.faces = F
