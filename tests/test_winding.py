@@ -57,6 +57,7 @@ def test_mixed_winding_target_maps_and_transfers_as_the_consistent_one(sphere):
     diag = bbox_diagonal(ok.vertices)
     assert np.abs(a.deformed - b.deformed).max() / diag < 1e-9
     assert b.report["target_unmatched"] == a.report["target_unmatched"] == 0.0
+    assert (b.report["target_rewound"], b.report["source_rewound"], a.report["target_rewound"]) == (len(flip), 0, 0)
     # the transfer's gradients do not depend on the winding: the results agree
     x = Transfer(ok, a.pairs, source=src).pose(P)
     y = Transfer(bad, b.pairs, source=src).pose(P)
@@ -69,3 +70,22 @@ def test_paper_meshes_are_used_as_they_are(horse, camel):
     for mesh in (horse, camel):
         faces, turned = consistent_winding(mesh.vertices, mesh.faces)
         assert faces is mesh.faces and turned.size == 0
+
+
+def test_correspond_cli_says_it(sphere, tmp_path, capfd):
+    from dtviewer.cli import main
+    from dtviewer.core.markers import save_markers
+    from dtviewer.core.meshio import write_obj
+
+    V, F, mixed, flip, _ = sphere
+    write_obj(tmp_path / "src.obj", V, F)
+    write_obj(tmp_path / "bad.obj", V * [1.3, 1, 1], mixed)
+    save_markers(tmp_path / "m.cons", Markers(np.stack([[0, 3, 7, 11, 50, 120, 300, 500]] * 2, axis=1)))
+    code = main(["correspond", "--source", str(tmp_path / "src.obj"), "--target", str(tmp_path / "bad.obj"),
+                 "--markers", str(tmp_path / "m.cons"), "-o", str(tmp_path / "c.npz"), "-q"])
+    out, err = capfd.readouterr()
+    assert code == 0
+    assert (f"dtviewer: warning: {tmp_path / 'bad.obj'}: {len(flip):,} faces are wound against their neighbours "
+            f"(first face {flip[0]})") in err
+    assert (f"  target rewound:            {len(flip):,} faces wound against their neighbours, treated as turned "
+            "(fix the normals in the modeller)") in out

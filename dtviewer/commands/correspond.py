@@ -159,6 +159,10 @@ def run(args) -> int:
             print(f"  {label + ':':<26} {fmt.format(report[key])}")
         for line in unmatched_lines(report):
             print(line)
+        for side in ("source", "target"):
+            if report.get(f"{side}_rewound"):
+                print(f"  {side + ' rewound:':<26} {report[f'{side}_rewound']:,} faces wound against their "
+                      "neighbours, treated as turned (fix the normals in the modeller)")
         text = report.get("orientation_message")
         if text:
             print(f"  {'orientation:':<26} {text}")

@@ -473,16 +473,16 @@ def face_normals_raw(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     return np.cross(V[faces[:, 1]] - V[faces[:, 0]], V[faces[:, 2]] - V[faces[:, 0]])
 
 
-def _wound(mesh: Mesh, role: str) -> Mesh:
-    """``mesh`` with its faces wound consistently for the normal tests (:func:`consistent_winding`),
-    warning once when some were not; the same object when all were."""
+def _wound(mesh: Mesh, role: str) -> tuple[Mesh, int]:
+    """``(mesh with its faces wound consistently for the normal tests, how many were turned)``
+    (:func:`consistent_winding`), warning once when some were; the same object when none was."""
     faces, turned = consistent_winding(mesh.vertices, mesh.faces)
     if turned.size == 0:
-        return mesh
+        return mesh, 0
     warnings.warn(f"{mesh.path or mesh.name or role}: {turned.size:,} faces are wound against their neighbours "
                   f"(first face {int(turned[0])}): the correspondence treats them as turned; fix the normals "
                   "in the modeller, e.g. Recalculate Outside", WindingWarning, stacklevel=3)
-    return Mesh(mesh.vertices, faces, name=mesh.name, path=mesh.path)
+    return Mesh(mesh.vertices, faces, name=mesh.name, path=mesh.path), int(turned.size)
 
 
 def triangle_map(source_vertices: np.ndarray, source_faces: np.ndarray, target_vertices: np.ndarray,
@@ -1247,7 +1247,7 @@ def correspond_iter(source, target, markers: Markers, params: CorrespondencePara
     # map's facing): each connected component is wound consistently for the solve, the files' faces
     # stay as they are (triangles keep their index, so the map is the files')
     file_tgt = tgt
-    src, tgt = _wound(src, "source"), _wound(tgt, "target")
+    (src, src_rewound), (tgt, tgt_rewound) = _wound(src, "source"), _wound(tgt, "target")
     big = _big_source(src.n_faces, params)
     coarse = big and decimation_available()
     n_steps = len(_schedule(params))
@@ -1322,6 +1322,8 @@ def correspond_iter(source, target, markers: Markers, params: CorrespondencePara
     report = quality_report(file_src, tgt, markers, deformed, pairs, surface=surface_fields)
     report["seconds"] = seconds
     report.update(solve_stats)
+    # faces wound against their neighbours, treated as turned (see consistent_winding)
+    report.update(source_rewound=src_rewound, target_rewound=tgt_rewound)
     # flat, as the rest of the report (Orientation.to_dict has the whole record)
     report.update(orientation=orientation.kind, orientation_turn=describe_rotation(orientation.nearest),
                   orientation_off_deg=orientation.off_deg, orientation_message=orientation.message())
