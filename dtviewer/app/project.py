@@ -431,14 +431,14 @@ def _own_file_sha(path) -> str | None:
 def _not_as_saved(path, sha: str | None) -> bool:
     """Whether the derived file ``path`` is not the one the project recorded (``sha``: its SHA-256 at
     the save; None: no record, an older project or a file the project did not write).  A missing or
-    unreadable file is not judged here (the load says so)."""
-    if not sha:
-        return False
+    unreadable file is not judged here (the load says so).  The file used is noted as read here,
+    record or not, so a save that keeps it finds out whether it changed since (a file replaced
+    after an older project's open is then written anew, not recorded as the project's)."""
     try:
         actual = file_sha256(path)
     except OSError:
         return False
-    if actual != sha:
+    if sha and actual != sha:
         return True
     _note_sha(path, actual)
     return False

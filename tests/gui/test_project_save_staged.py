@@ -145,3 +145,28 @@ def test_a_failed_project_write_changes_none_of_its_files_and_a_mismatch_is_said
     assert seen == [] and not st.dirty
     np.testing.assert_array_equal(st.correspondence.pairs, other.pairs)
     np.testing.assert_array_equal(st.rig.basis, second_rig.basis)
+
+
+def test_a_project_without_the_record_saves_the_map_it_shows_not_the_file_changed_since(
+        window, qtbot, demo, tmp_path, monkeypatch, dialogs):
+    """A project written before the record opens its own <name>.corr.npz unchecked; a save then kept
+    that file as unchanged when it had not been written or read in this process, and recorded the
+    SHA-256 of whatever it held at the save: a file another program replaced after the open was
+    recorded as the project's, and the project reopened with a map the window never showed."""
+    from dtviewer.app import project as project_module
+    from dtviewer.app.project import file_sha256
+
+    st = demo_from_files(window, demo, tmp_path)
+    project = tmp_path / "p.dtvproj"
+    window.save_project(project)
+    data = json.loads(project.read_text())
+    del data["correspondence_sha256"]                       # as a project of the previous release
+    project.write_text(json.dumps(data))
+    monkeypatch.setattr(project_module, "_FILE_SHA", {})     # opened in another run of the viewer
+    assert _reopen(window, project, monkeypatch, dialogs) == []
+    np.testing.assert_array_equal(st.correspondence.pairs, demo[1].pairs)
+    _other_map(demo[1]).save(tmp_path / "p.corr.npz")       # another program, after the open
+    window.save_project(project)
+    assert json.loads(project.read_text())["correspondence_sha256"] == file_sha256(tmp_path / "p.corr.npz")
+    assert _reopen(window, project, monkeypatch, dialogs) == []
+    np.testing.assert_array_equal(st.correspondence.pairs, demo[1].pairs)   # the map the window showed
