@@ -466,16 +466,20 @@ def apply_recovery(state: AppState, plan: RecoveryPlan, poses_unread: str | None
     new.pins = [p for p in pins if new.target is not None and p.vertex < new.target.n_vertices]
     if len(new.pins) != len(pins):
         notes.append(f"{len(pins) - len(new.pins)} pins skipped: beyond the target's vertices")
-    transfer = None       # the autosaved transfer settings: in the restore's undo step
+    # the autosaved transfer settings and the project the session is the unsaved work of: in the
+    # restore's undo step (an Undo that left the project's name would have Save write the earlier
+    # window over that project)
+    transfer = project = None
     if plan.scope == "session" and rec.get("transfer") is not None:
         transfer = TransferSettings.from_dict(rec.get("transfer"), "autosave")
-    state.replace_session(new, "recover session" if plan.scope == "session" else "recover markers", transfer)
+    if plan.scope == "session" and rec.get("project"):
+        project = Path(rec["project"])
+    state.replace_session(new, "recover session" if plan.scope == "session" else "recover markers", transfer,
+                          project)
     if plan.scope == "session":
         view = ViewSettings.from_dict(rec.get("view"))
         keep = {k: v for k, v in view.to_dict().items() if k not in ("pose_index", "cameras")}
         state.set_view(**keep)
-        if rec.get("project"):
-            state.project_path = Path(rec["project"])
     state._other_dirty = True
     state.emit("dirty")
     what = "session" if plan.scope == "session" else "markers"

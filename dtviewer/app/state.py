@@ -531,20 +531,26 @@ def solve_settings_key(params) -> str:
 
 class SessionEdit(Command):
     """A change of meshes or poses (with the markers and pins it drops): one undo step.
-    ``transfer``: (old, new) transfer settings swapped in the same step (a recovered session's)."""
+    ``transfer``, ``project``: (old, new) transfer settings and project path swapped in the same step
+    (a recovered session's: its settings, and the project it is the unsaved work of)."""
 
-    def __init__(self, old: Session, new: Session, text: str, transfer: tuple | None = None) -> None:
-        self.old, self.new, self.text, self.transfer = old, new, text, transfer
+    def __init__(self, old: Session, new: Session, text: str, transfer: tuple | None = None,
+                 project: tuple | None = None) -> None:
+        self.old, self.new, self.text, self.transfer, self.project = old, new, text, transfer, project
 
     def do(self, state):
         state._put_session(self.new)
         if self.transfer is not None:
             state.transfer_settings = self.transfer[1]
+        if self.project is not None:
+            state.project_path = self.project[1]
 
     def undo(self, state):
         state._put_session(self.old)
         if self.transfer is not None:
             state.transfer_settings = self.transfer[0]
+        if self.project is not None:
+            state.project_path = self.project[0]
 
 
 # ---------------------------------------------------------------------------
@@ -1165,10 +1171,12 @@ class AppState:
             self.repick = None
         self.pins.changed.emit()
 
-    def _edit_session(self, new: Session, text: str, transfer: TransferSettings | None = None) -> None:
+    def _edit_session(self, new: Session, text: str, transfer: TransferSettings | None = None,
+                      project: Path | None = None) -> None:
         swap = (self.transfer_settings, transfer) if transfer is not None and transfer != self.transfer_settings \
             else None
-        self.undo_stack.push(SessionEdit(self.session(), new, text, swap), self)
+        named = (self.project_path, project) if project is not None and project != self.project_path else None
+        self.undo_stack.push(SessionEdit(self.session(), new, text, swap, named), self)
         self.emit("meshes", "markers", "pending", "selection", "pins", *(("transfer",) if swap else ()), "dirty")
 
     def set_mesh(self, side: str, mesh: Mesh | None) -> list[str]:
@@ -1241,16 +1249,17 @@ class AppState:
         self.view.pose_index = -1
         self._edit_session(new, "load poses")
 
-    def replace_session(self, new: Session, text: str, transfer: TransferSettings | None = None) -> None:
+    def replace_session(self, new: Session, text: str, transfer: TransferSettings | None = None,
+                        project: Path | None = None) -> None:
         """Swap every input at once (a recovered session): one undo step, with the transfer settings
-        ``transfer`` (None: kept as they are)."""
+        ``transfer`` and the project path ``project`` (None: kept as they are)."""
         if new.source is not None and new.poses is not None and \
                 new.poses.vertices.shape[1] != new.source.n_vertices:
             raise StateError("the poses do not match the source")
         self.pending = self.repick = None
         if new.rig is None and self.rig is not None and self._rig_fits(new.target):
             new.rig, new.rig_origin = self.rig, self.rig_origin     # the rig of this very target stays
-        self._edit_session(new, text, transfer)
+        self._edit_session(new, text, transfer, project)
 
     def _rig_fits(self, mesh) -> bool:
         """True when the loaded rig's neutral is ``mesh`` (see :func:`rig_fits`)."""

@@ -31,3 +31,22 @@ def test_the_restore_and_its_transfer_settings_are_one_undo_step():
     assert (st.source, st.target) == mine and [(m.source, m.target) for m in st.markers] == [(1, 2)]
     st.redo()
     assert st.transfer_settings == TransferSettings(unmatched_weight=1.0) and st.source is source
+
+
+def test_an_undo_of_the_restore_takes_back_the_autosaved_project_s_name_too(tmp_path):
+    """The restore names the autosaved session's project (its Save target); it was set outside the
+    undo step, so after an Undo of the restore the window held its earlier inputs under that
+    project's name, and Ctrl+S wrote them over the user's project without asking."""
+    st = AppState()
+    mine = (sym_grid(4, 3), sym_grid(5, 2))
+    st.set_mesh("source", mine[0])
+    st.set_mesh("target", mine[1])
+    record = {"markers": [Marker(0, 3, 4, "a")], "pins": [], "poses": [],
+              "project": str(tmp_path / "work.dtvproj")}
+    plan = RecoveryPlan("session", record, "", loaded=(sym_grid(8, 6), sym_grid(10, 4, scale=1.5), None, None))
+    apply_recovery(st, plan)
+    assert st.project_path == tmp_path / "work.dtvproj"
+    assert st.undo() == "recover session"
+    assert st.project_path is None and (st.source, st.target) == mine
+    st.redo()
+    assert st.project_path == tmp_path / "work.dtvproj"
