@@ -169,3 +169,26 @@ def test_the_size_check_and_the_window_count_one_frame_allowance(window, monkeyp
     for size in ((most[0] + 1, most[1]), (most[0], most[1] + 1)):
         with pytest.raises(InputError):
             gui.check_screen_size("more", size, (avail.width(), avail.height()))
+
+
+def test_a_title_too_long_for_every_text_elides_the_name_in_the_middle(qapp):
+    """The last resort of a view's title: its prefix kept, the mesh name elided in the middle (names
+    such as horse-reference-01 differ at their ends), the whole title in the tooltip."""
+    from dtviewer.app.layout import FittedLabel
+    from hosts import hosted
+
+    name = "Source: horse-reference-with-a-very-long-name-01"
+    full = f"{name}  (8431 vertices, 16843 triangles)"
+    label = FittedLabel()
+    with hosted(qapp, [], (160, 60)) as host:
+        host.layout().addWidget(label)
+        qapp.processEvents()
+        label.set_texts(full, f"{name}  (16843 triangles)", name, keep="Source: ")
+        room = label.contentsRect().width()
+        text = label.text()
+        assert text.startswith("Source: horse") and text.endswith("-01") and "\u2026" in text, text
+        assert label.fontMetrics().horizontalAdvance(text) <= room and label.toolTip() == full
+        host.resize(900, 60)                    # room for all of it: the full title, no tooltip
+        for _ in range(3):
+            qapp.processEvents()
+        assert label.text() == full and label.toolTip() == ""
