@@ -6,7 +6,6 @@ and the autosave, which is offered again at the next start."""
 
 from __future__ import annotations
 
-import threading
 
 import numpy as np
 import pytest
@@ -16,7 +15,7 @@ from dtviewer.core.meshio import write_obj
 from meshes import gidx, sym_grid
 from test_editing import click, pixel, settle
 from test_recovery_changed import close, new_window
-from test_recovery_poses_worker import crashed_session_with_poses
+from test_recovery_poses_worker import crashed_session_with_poses, hold_pose_reads
 
 pytestmark = pytest.mark.gui
 
@@ -39,23 +38,11 @@ def answer_in_turn(labels: list, seen: list):
 def _edit_while_reading(qapp, qtbot, tmp_path, monkeypatch, answers):
     """A crashed session with poses; a second window on grids of its own says Yes to restoring it,
     and while the poses are read (held) a marker is added there with two real clicks."""
-    from dtviewer.core import meshio
-
     state_dir = tmp_path / "state"
     scene, first, made = crashed_session_with_poses(tmp_path, state_dir, qtbot)
     for name, mesh in (("grid-src.obj", sym_grid(8, 6)), ("grid-tgt.obj", sym_grid(10, 4, scale=1.5))):
         write_obj(tmp_path / name, mesh.vertices, mesh.faces)
-    gui = threading.current_thread()
-    gate, reads = threading.Event(), []
-    real = meshio.load_poses
-
-    def held_read(*args, **kwargs):
-        reads.append(threading.current_thread())
-        if threading.current_thread() is not gui:
-            assert gate.wait(20)
-        return real(*args, **kwargs)
-
-    monkeypatch.setattr(meshio, "load_poses", held_read)
+    gate, reads = hold_pose_reads(monkeypatch)
     second = new_window(state_dir)
     second.resize(1400, 820)
     second.show()

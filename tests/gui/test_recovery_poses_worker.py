@@ -35,22 +35,29 @@ def crashed_session_with_poses(folder, state_dir, qtbot):
     return scene, win, [(m.source, m.target, m.name) for m in st.markers]
 
 
-def test_the_poses_are_read_on_a_worker_after_yes_and_restored(qapp, qtbot, tmp_path, monkeypatch):
+def hold_pose_reads(monkeypatch):
+    """``(gate, reads)``: meshio.load_poses off the GUI thread waits until ``gate`` is set (on the GUI
+    thread it cannot wait: the test would hang); ``reads`` collects the thread of every read."""
     from dtviewer.core import meshio
 
-    state_dir = tmp_path / "state"
-    scene, first, made = crashed_session_with_poses(tmp_path, state_dir, qtbot)
     gui = threading.current_thread()
     gate, reads = threading.Event(), []
     real = meshio.load_poses
 
     def held_read(*args, **kwargs):
         reads.append(threading.current_thread())
-        if threading.current_thread() is not gui:       # on the GUI thread it cannot wait: the test would hang
+        if threading.current_thread() is not gui:
             assert gate.wait(20), "the test never released the read"
         return real(*args, **kwargs)
 
     monkeypatch.setattr(meshio, "load_poses", held_read)
+    return gate, reads
+
+
+def test_the_poses_are_read_on_a_worker_after_yes_and_restored(qapp, qtbot, tmp_path, monkeypatch):
+    state_dir = tmp_path / "state"
+    scene, first, made = crashed_session_with_poses(tmp_path, state_dir, qtbot)
+    gate, reads = hold_pose_reads(monkeypatch)
     second = new_window(state_dir)
     second.show()
     seen: list = []
@@ -63,7 +70,7 @@ def test_the_poses_are_read_on_a_worker_after_yes_and_restored(qapp, qtbot, tmp_
         beat.start(10)
         qtbot.waitUntil(lambda: bool(reads), timeout=20000)               # Yes clicked: the read began
         assert len(seen) == 1 and "Restore that session (meshes, poses, markers, pins, view settings)?" in seen[0]
-        assert reads[0] is not gui, "the autosaved poses were read on the GUI thread"
+        assert reads[0] is not threading.current_thread(), "the autosaved poses were read on the GUI thread"
         n = len(ticks)
         qtbot.waitUntil(lambda: len(ticks) >= n + 5, timeout=10000)       # the event loop runs meanwhile ...
         assert not gate.is_set() and second.state.poses is None and second.state.markers == []  # ... not restored yet
@@ -137,22 +144,10 @@ def test_meshes_loaded_while_the_poses_are_read_stop_the_restore_and_the_autosav
                                                                                           monkeypatch, dialogs):
     """The window is usable while the poses are read: a target loaded meanwhile is not replaced by
     the restore the user said Yes to before it; nothing is restored and the autosave is offered again."""
-    from dtviewer.core import meshio
-
     state_dir = tmp_path / "state"
     scene, first, made = crashed_session_with_poses(tmp_path, state_dir, qtbot)
     crashed = first.autosave.path
-    gui = threading.current_thread()
-    gate, reads = threading.Event(), []
-    real = meshio.load_poses
-
-    def held_read(*args, **kwargs):
-        reads.append(threading.current_thread())
-        if threading.current_thread() is not gui:
-            assert gate.wait(20)
-        return real(*args, **kwargs)
-
-    monkeypatch.setattr(meshio, "load_poses", held_read)
+    gate, reads = hold_pose_reads(monkeypatch)
     second = new_window(state_dir)
     try:
         assert second.offer_recovery(wait=False) is None
