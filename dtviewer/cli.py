@@ -255,10 +255,7 @@ def _run(argv: list[str], signals: _Signals) -> int:
     except SystemExit:
         raise
     except BrokenPipeError:       # the reader of our output went away (`dtviewer ... | head`)
-        try:
-            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())   # no error at exit
-        except (OSError, ValueError, AttributeError):
-            pass
+        _stdout_to_devnull()      # no error at exit
         return 141                # 128 + SIGPIPE, as a program killed by it
     except BaseException as exc:  # noqa: BLE001 - the one error path
         interrupt = _interrupt_behind(exc)
@@ -290,11 +287,17 @@ def _flush_stdout() -> None:
     except OSError as exc:
         from dtviewer.core.errors import DtviewerError, os_error_message
 
-        try:     # what is left can never be written: the interpreter's exit must not try again (120)
-            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
-        except (OSError, ValueError, AttributeError):
-            pass
+        _stdout_to_devnull()     # what is left can never be written: the exit must not try again (120)
         raise DtviewerError(os_error_message(exc, "the standard output")) from None
+
+
+def _stdout_to_devnull() -> None:
+    """Point the standard output's descriptor at /dev/null (its reader is gone, or it cannot be
+    written), so that nothing tries to write what is left in its buffer again."""
+    try:
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+    except (OSError, ValueError, AttributeError):
+        pass
 
 
 def _interrupted(exc: KeyboardInterrupt) -> int:

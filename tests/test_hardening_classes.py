@@ -182,7 +182,8 @@ def test_marker_names_from_a_file_are_data_never_paths(scene, capsys):
 #: (module, function) allowed to write outside dtviewer.core.atomic, and why
 RAW_WRITES_ALLOWED = {
     ("core/errors.py", "append_log"): "the internal-error log is appended to, never replaced",
-    ("cli.py", "_run"): "standard output pointed at /dev/null after the reader of a pipe left",
+    ("cli.py", "_stdout_to_devnull"): "standard output pointed at /dev/null after the reader of a pipe left "
+                                      "or a write to it failed",
     ("core/meshio.py", "_read_regular"): "reading: os.open O_RDONLY | O_NONBLOCK, checked by fstat",
 }
 #: (module, function) allowed to call json.dump(s) directly: they make no file
