@@ -42,7 +42,7 @@ import numpy as np
 
 from dtviewer.core.errors import DtviewerError
 from dtviewer.core.meshio import VertexNormals
-from dtviewer.core.progress import Progress, Work
+from dtviewer.core.progress import Progress, Work, run
 from dtviewer.core.subspace import OBJECTIVES, RIG_JOINED, SubspaceTransfer, TargetBasis, rig_fit_error
 from dtviewer.core.transfer import UNMATCHED_WEIGHT
 from dtviewer.core.weld import OpeningCut
@@ -128,15 +128,13 @@ class RigSession:
     settings : objective, bounded, Tikhonov
     """
 
-    def __init__(self, free, rig: TargetBasis, settings: RigSettings = RigSettings()) -> None:
-        t0 = time.perf_counter()
+    def __init__(self, free, rig: TargetBasis, settings: RigSettings = RigSettings(), *,
+                 _solver: SubspaceTransfer | None = None, _started: float | None = None) -> None:
+        t0 = time.perf_counter() if _started is None else _started
         self.free = free
         self.rig = rig
         self.settings = settings
-        self.solver = SubspaceTransfer(free.target, rig, free.pairs, source=free.source,
-                                       objective=settings.objective, bounds=settings.bounds,
-                                       tikhonov=settings.tikhonov,
-                                       unmatched_weight=getattr(free, "unmatched_weight", UNMATCHED_WEIGHT))
+        self.solver = _solver if _solver is not None else run(self._solver_work(free, rig, settings))
         self.build_seconds = getattr(free, "build_seconds", 0.0) + time.perf_counter() - t0
         n, K = free.n_frames, rig.K
         self.weights = np.full((n, K), np.nan)
@@ -153,6 +151,23 @@ class RigSession:
         self.solves = 0
         self._lock = threading.Lock()
         self.opening_cut = self._opening_cut()
+
+    @classmethod
+    def prepare(cls, free, rig: TargetBasis, settings: RigSettings = RigSettings()) -> Work["RigSession"]:
+        """:class:`RigSession` as long work: the rig's precompute
+        (:meth:`~dtviewer.core.subspace.SubspaceTransfer.prepare`) yields its ``Progress("precompute",
+        ...)`` items and is cancelled between them (``.close()``); returns the session."""
+        t0 = time.perf_counter()
+        solver = yield from cls._solver_work(free, rig, settings)
+        return cls(free, rig, settings, _solver=solver, _started=t0)
+
+    @staticmethod
+    def _solver_work(free, rig: TargetBasis, settings: RigSettings) -> Work[SubspaceTransfer]:
+        return SubspaceTransfer.prepare(free.target, rig, free.pairs, source=free.source,
+                                        objective=settings.objective, bounds=settings.bounds,
+                                        tikhonov=settings.tikhonov,
+                                        unmatched_weight=getattr(free, "unmatched_weight", UNMATCHED_WEIGHT),
+                                        n_frames=getattr(free, "n_frames", 0))
 
     def _opening_cut(self) -> RigOpeningCut | None:
         """A source cut that opens in the poses while the rig cannot open the target's

@@ -177,7 +177,7 @@ class PlaybackController(QtCore.QObject):
             from .rig_session import RigSession
 
             session = (kept_rig.value if kept_rig is not None
-                       else RigSession((yield from build_free()), rig, settings))
+                       else (yield from RigSession.prepare((yield from build_free()), rig, settings)))
             session.display = display
             return session
 

@@ -136,9 +136,11 @@ def run_subspace(args, source, target, poses, mapping, fmt: str, out) -> int:
         rig = load_target_basis(args.target_basis, target)
         rig_from = str(args.target_basis)
     try:
-        solver = SubspaceTransfer(target, rig, mapping, source=source, objective=args.objective,
-                                  bounds=(0.0, 1.0) if args.bounded else None, tikhonov=args.tikhonov,
-                                  unmatched_weight=args.unmatched_weight)
+        solver = drive(SubspaceTransfer.prepare(target, rig, mapping, source=source, objective=args.objective,
+                                                bounds=(0.0, 1.0) if args.bounded else None,
+                                                tikhonov=args.tikhonov, unmatched_weight=args.unmatched_weight,
+                                                n_frames=len(poses)),
+                       "precompute", enabled=not args.quiet)
     except SubspaceError as exc:
         raise InputError(f"{args.source} -> {args.target}: {exc}") from None
     from .transfer import say_partial

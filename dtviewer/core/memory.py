@@ -125,3 +125,30 @@ def _amount(nbytes: float) -> str:
     if nbytes >= 0.1 * GiB:
         return f"{nbytes / GiB:.1f} GiB"
     return f"{nbytes / (1 << 20):.0f} MiB" if nbytes >= (1 << 20) else f"{nbytes / 1024:.0f} KiB"
+
+
+def estimate_subspace_bytes(n_target: int, shapes: int, pairs: int, n_source_used: int, m_source_used: int,
+                            objective: str = "edge", frames: int = 0) -> int:
+    """Peak bytes of rig mode (:class:`~dtviewer.core.subspace.SubspaceTransfer`: the rig, its
+    per-frame operator and the precompute's blocks, then ``frames`` solved poses) for ``shapes``
+    blendshapes on a target of ``n_target`` vertices, ``pairs`` triangle pairs and the
+    ``n_source_used`` / ``m_source_used`` source vertices / triangles the pairs use.
+
+    Fitted to ``dtviewer transfer --target-basis``'s peak resident memory (``/usr/bin/time -v``) on
+    the camel subdivided 0, 1 and 2 times (22 k to 350 k vertices) with 10 and 40 blendshapes
+    (:data:`SUBSPACE_PEAKS`), about 1.2 times each."""
+    K = max(int(shapes), 1)
+    rig = 60.0 * K * n_target                                # the basis (24 bytes a vertex) and its loading
+    operator = 24.0 * K * (n_source_used + m_source_used)    # [Wv | Wn], one row per blendshape
+    mesh = 650.0 * pairs + (200.0 * pairs if objective == "full" else 0.0)   # meshes, map, workspaces
+    poses = 24.0 * frames * n_target + 8.0 * frames * K      # the solved frames and weights
+    return int(250e6 + rig + operator + mesh + poses)
+
+
+#: peak resident memory of ``dtviewer transfer --target-basis`` (3 frames, source = target), bytes:
+#: ``(n_target, m_target, shapes, objective, peak)``
+SUBSPACE_PEAKS = ((21_887, 43_814, 10, "edge", 242 << 20),
+                  (87_585, 175_256, 10, "edge", 396 << 20),
+                  (87_585, 175_256, 40, "edge", 674 << 20),
+                  (87_585, 175_256, 10, "full", 385 << 20),
+                  (350_423, 701_024, 10, "edge", 947 << 20))

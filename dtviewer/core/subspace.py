@@ -72,6 +72,7 @@ from .meshio import MESH_SUFFIXES, Mesh, MeshWarning, _same_file, as_mesh, bbox_
 from .progress import Progress, Work, run
 from .transfer import UNMATCHED_WEIGHT, Transfer, assemble, check_unmatched_weight, identity_mapping, unmatched_triangles
 from .errors import DtviewerError
+from .memory import check_memory, estimate_subspace_bytes
 from .weld import OPENING_TOLERANCE, OpeningCut, coincident_copies, opening_cut
 
 OBJECTIVES = ("edge", "full")
@@ -631,6 +632,14 @@ def box_qp(G: np.ndarray, g: np.ndarray, lo: np.ndarray, hi: np.ndarray, x0: np.
     return x
 
 
+def _view(a: np.ndarray, shape: tuple) -> np.ndarray:
+    """``a`` reshaped without a copy (what is added to the result lands in ``a``)."""
+    out = a.reshape(shape)
+    if not np.may_share_memory(out, a):
+        raise AssertionError("reshape copied")
+    return out
+
+
 class _NormalsWorkspace:
     """:func:`_scaled_normals` of a fixed face list into preallocated buffers (no per-frame
     allocation: large temporaries are page-faulted in afresh on every call otherwise)."""
@@ -677,6 +686,9 @@ class SubspaceTransfer:
     chunk : pairs (edge) or shapes (full) processed at once while precomputing
     unmatched_weight : weight ``w_u >= 0`` of the identity term on target triangles the map
         does not name (default :data:`~dtviewer.core.transfer.UNMATCHED_WEIGHT`, as the full transfer)
+    n_frames : how many poses will be solved (:meth:`sequence` keeps their results): counted by the
+        memory check (:func:`~dtviewer.core.memory.estimate_subspace_bytes`), which refuses, before
+        the big allocations, a precompute that cannot fit (:class:`~dtviewer.core.memory.MemoryBudgetError`)
 
     Attributes
     ----------
@@ -688,7 +700,25 @@ class SubspaceTransfer:
 
     def __init__(self, target, rig, mapping=None, *, source, objective: str = "edge",
                  bounds=None, tikhonov: float = 0.0, dtype=np.float64, chunk: int | None = None,
-                 unmatched_weight: float = UNMATCHED_WEIGHT) -> None:
+                 unmatched_weight: float = UNMATCHED_WEIGHT, n_frames: int = 0) -> None:
+        run(self._prepare(target, rig, mapping, source=source, objective=objective, bounds=bounds,
+                          tikhonov=tikhonov, dtype=dtype, chunk=chunk, unmatched_weight=unmatched_weight,
+                          n_frames=n_frames))
+
+    @classmethod
+    def prepare(cls, target, rig, mapping=None, **kwargs) -> Work["SubspaceTransfer"]:
+        """:class:`SubspaceTransfer` as long work: yields ``Progress("precompute", done, total,
+        message)`` between its steps (checking the map, the memory it needs, each block of triangle
+        pairs (edge) or of blendshapes (full) folded into the per-frame operator, the unmatched
+        triangles' term, the factorization of the K x K system) and returns the ready object.
+        Cancel with ``.close()`` (between steps).  Same arguments as the constructor."""
+        self = cls.__new__(cls)
+        yield from self._prepare(target, rig, mapping, **kwargs)
+        return self
+
+    def _prepare(self, target, rig, mapping=None, *, source, objective: str = "edge",
+                 bounds=None, tikhonov: float = 0.0, dtype=np.float64, chunk: int | None = None,
+                 unmatched_weight: float = UNMATCHED_WEIGHT, n_frames: int = 0) -> Work[None]:
         t0 = time.perf_counter()
         self.target = as_mesh(target, "target")
         self.source = as_mesh(source, "source")
@@ -763,22 +793,41 @@ class SubspaceTransfer:
         self._inc = [sp.csr_matrix((np.ones(mu), (self._src_local_faces[:, c], np.arange(mu))), shape=(nu, mu))
                      for c in range(3)]
 
-        self._W = np.zeros((K, 3 * nu + 3 * mu))     # [Wv | Wn], one matrix-vector product per frame
-        self._Wv, self._Wn = self._W[:, :3 * nu], self._W[:, 3 * nu:]
-        self._H = None
         self._chunk = chunk
         dtype = np.dtype(dtype)
         if dtype not in (np.float64, np.float32):
             raise SubspaceError(f"dtype must be float64 or float32, got {dtype}")
+        check_memory(estimate_subspace_bytes(tgt.n_vertices, K, k, nu, mu, objective, n_frames),
+                     f"rig mode ({K} blendshapes on the target's {tgt.n_vertices:,} vertices, "
+                     f"{k:,} triangle pairs)")
+        n_passes = self._n_passes()
+        n_unmatched = self._n_unmatched_blocks() if self.unmatched_weight > 0 else 0
+        total = 1 + n_passes + (objective == "full") + n_unmatched + 1
+        done = 1
+        yield Progress("precompute", done, total, f"rig operator: {K} blendshapes, {k:,} triangle pairs")
+        self._W = np.zeros((K, 3 * nu + 3 * mu))     # [Wv | Wn], one matrix-vector product per frame
+        self._Wv, self._Wn = self._W[:, :3 * nu], self._W[:, 3 * nu:]
+        self._H = None
         G = np.zeros((K, K))
+        what = "triangle pairs" if objective == "edge" else "blendshapes"
         for q, Hp, G_part in self._passes():
             self._fold(q, Hp)
             if G_part is not None:
                 G += G_part
+            done += 1
+            yield Progress("precompute", done, total, f"rig operator: {what} block {done - 1}/{n_passes}")
         if objective == "full":
             G = self._full_gram()
+            done += 1
+            yield Progress("precompute", done, total, "rig operator: the K x K system")
         if self.unmatched_weight > 0 and len(self.unmatched):
-            G = G + self.unmatched_weight * self._unmatched_gram()
+            Gu = np.zeros((K, K))
+            for i, part in enumerate(self._unmatched_gram_blocks()):
+                Gu += part
+                done += 1
+                yield Progress("precompute", done, total,
+                               f"rig operator: unmatched triangles block {i + 1}/{n_unmatched}")
+            G = G + self.unmatched_weight * Gu
         if dtype != np.float64:
             self._W = self._W.astype(dtype)
         self._Wv = self._Wn = None
@@ -792,6 +841,7 @@ class SubspaceTransfer:
         self.gram = G + lam * np.eye(K)
         self._factor_gram()
         self.precompute_seconds = time.perf_counter() - t0
+        yield Progress("precompute", total, total, "rig operator ready")
 
     # -- precomputation --------------------------------------------------
 
@@ -803,7 +853,7 @@ class SubspaceTransfer:
         if self.objective == "edge":
             F = tgt.faces[t]
             N = tgt.vertices
-            step = self._chunk or max(1, int(4e6 // (K * 9)))
+            step = self._pass_step()
             for a in range(0, len(pairs), step):
                 Fc = F[a:a + step]
                 Vt = np.stack([N[Fc[:, 1]] - N[Fc[:, 0]], N[Fc[:, 2]] - N[Fc[:, 0]]], axis=2)   # (kp, 3, 2)
@@ -819,7 +869,7 @@ class SubspaceTransfer:
         d = np.asarray(A4.multiply(A4).sum(axis=0)).ravel()
         self._dinv = np.divide(1.0, d, out=np.zeros_like(d), where=d > 0)
         A4T = A4.T.tocsr()
-        step = self._chunk or max(1, int(4e6 // (len(pairs) * 9)))
+        step = self._pass_step()
         n = tgt.n_vertices
         for a in range(0, K, step):
             q = slice(a, min(K, a + step))
@@ -831,21 +881,33 @@ class SubspaceTransfer:
             yield q, (0, H), None
 
     def _fold(self, q: slice, Hp) -> None:
-        """Add per-pair ``H`` for shapes ``q`` (pairs from offset ``a``) into ``Wv`` and ``Wn``."""
+        """Add per-pair ``H`` for shapes ``q`` (pairs from offset ``a``) into ``Wv`` and ``Wn``.
+
+        Only the source triangles the block's pairs name (and their vertices) are computed: the
+        temporaries are as big as the block, not the whole source times the blendshapes."""
         a, H = Hp
         kc, kp = H.shape[0], H.shape[1]
         agg = self._agg[:, a:a + kp]
-        Hs = (agg @ H.transpose(1, 0, 2, 3).reshape(kp, kc * 9)).reshape(-1, kc, 3, 3)   # (mu, kc, 3, 3)
+        rows = np.flatnonzero(np.diff(agg.indptr))                         # source triangles in the block
+        if len(rows) < agg.shape[0]:
+            agg = agg[rows]
+        r = len(rows)
+        Hs = (agg @ H.transpose(1, 0, 2, 3).reshape(kp, kc * 9)).reshape(r, kc, 3, 3)   # (r, kc, 3, 3)
+        mu = self._agg.shape[0]
         if self._H is not None:
-            self._H[q] += Hs.transpose(1, 0, 2, 3).reshape(kc, -1)
-        J = np.einsum("sqrc,sac->sqra", Hs, self._src_inv, optimize=True)                  # (mu, kc, 3, 3)
-        J0 = J[..., 0].reshape(len(Hs), kc * 3)
-        J1 = J[..., 1].reshape(len(Hs), kc * 3)
-        inc = self._inc
-        Wv = inc[1] @ J0 + inc[2] @ J1 - inc[0] @ (J0 + J1)                                # (nu, kc*3)
-        nu = Wv.shape[0]
-        self._Wv[q] += Wv.reshape(nu, kc, 3).transpose(1, 0, 2).reshape(kc, 3 * nu)
-        self._Wn[q] += J[..., 2].transpose(1, 0, 2).reshape(kc, -1)
+            _view(self._H[q], (kc, mu, 9))[:, rows] += Hs.transpose(1, 0, 2, 3).reshape(kc, r, 9)
+        J = np.einsum("sqrc,sac->sqra", Hs, self._src_inv[rows], optimize=True)           # (r, kc, 3, 3)
+        del Hs
+        J0 = J[..., 0].reshape(r, kc * 3)
+        J1 = J[..., 1].reshape(r, kc * 3)
+        inc = [m[:, rows] if r < mu else m for m in self._inc]                          # (nu, r)
+        verts = np.unique(self._src_local_faces[rows]) if r < mu else slice(None)        # their vertices
+        inc = [m[verts] for m in inc] if r < mu else inc
+        Wv = inc[1] @ J0 + inc[2] @ J1 - inc[0] @ (J0 + J1)                                # (nv, kc*3)
+        nv = Wv.shape[0]
+        nu = len(self._src_verts)
+        _view(self._Wv[q], (kc, nu, 3))[:, verts] += Wv.reshape(nv, kc, 3).transpose(1, 0, 2)
+        _view(self._Wn[q], (kc, mu, 3))[:, rows] += J[..., 2].transpose(1, 0, 2)
 
     def _full_gram(self) -> np.ndarray:
         """``G = sum_j B_j^T Av^T P Av B_j`` for the full form."""
@@ -874,15 +936,33 @@ class SubspaceTransfer:
             out.append(Z - A4 @ (dinv[:, None] * (A4.T @ Z)))
         return np.concatenate(out)
 
-    def _unmatched_gram(self) -> np.ndarray:
-        """``G_u (K, K)``: the unmatched triangles' identity term (without ``w_u``)."""
-        B, U, K = self.rig.basis, self.unmatched, self.rig.K
-        G = np.zeros((K, K))
-        step = self._chunk or max(1, int(4e6 // (K * 9)))
+    def _unmatched_step(self) -> int:
+        return self._chunk or max(1, int(4e6 // (self.rig.K * 9)))
+
+    def _n_unmatched_blocks(self) -> int:
+        return -(-len(self.unmatched) // self._unmatched_step())
+
+    def _unmatched_gram_blocks(self):
+        """``G_u (K, K)``, the unmatched triangles' identity term (without ``w_u``), in parts:
+        one per block of :meth:`_unmatched_step` triangles."""
+        B, U = self.rig.basis, self.unmatched
+        step = self._unmatched_step()
         for a in range(0, len(U), step):
             Y = self._unmatched_rows(U[a:a + step], B)
-            G += Y.T @ Y
-        return G
+            yield Y.T @ Y
+
+    def _unmatched_gram(self) -> np.ndarray:
+        """``G_u (K, K)``: the unmatched triangles' identity term (without ``w_u``)."""
+        return sum(self._unmatched_gram_blocks(), np.zeros((self.rig.K, self.rig.K)))
+
+    def _pass_step(self) -> int:
+        """Pairs (edge) or shapes (full) per block of :meth:`_passes`."""
+        if self.objective == "edge":
+            return self._chunk or max(1, int(4e6 // (self.rig.K * 9)))
+        return self._chunk or max(1, int(4e6 // (len(self.pairs) * 9)))
+
+    def _n_passes(self) -> int:
+        return -(-(len(self.pairs) if self.objective == "edge" else self.rig.K) // self._pass_step())
 
     def _factor_gram(self) -> None:
         G = self.gram
