@@ -47,6 +47,21 @@ VERDICT_STYLE = {"good": "font-weight: bold; color: #2e9e4f;", "check": "font-we
                  "poor": "font-weight: bold; color: #d63a3a;"}
 
 
+def report_notes(report: dict) -> list[str]:
+    """What the command line warns about a solve, from its report: the target turned or mirrored
+    relative to the source, faces wound against their neighbours (treated as turned)."""
+    notes = []
+    if report.get("orientation_message"):
+        notes.append(("note: " if report.get("orientation") == "turned" else "warning: ")
+                     + report["orientation_message"])
+    for side in ("source", "target"):
+        if report.get(f"{side}_rewound"):
+            notes.append(f"warning: {report[f'{side}_rewound']:,} {side} faces are wound against their neighbours: "
+                         "the correspondence treats them as turned; fix the normals in the modeller, e.g. "
+                         "Recalculate Outside")
+    return notes
+
+
 def progress_words(p, steps: int = 0) -> str:
     """A progress item of the correspondence solve in words: ``"fitting the source to the target:
     step 2 of 7"``."""
@@ -417,7 +432,8 @@ class CorrespondencePanel(ReportsFailures, QtWidgets.QWidget):
         finally:
             self._landing = False
         if st.correspondence is corr:
-            self.landed.emit(f"correspondence solved: {len(corr.pairs)} triangle pairs")
+            self.landed.emit(f"correspondence solved: {len(corr.pairs)} triangle pairs"
+                             + "".join(f"; {note}" for note in report_notes(corr.report)))
         else:
             why = st.stale_reason(res=made)
             self.landed.emit(f"the finished solve is out of date ({why} while it ran): "

@@ -51,3 +51,50 @@ def test_turned_target_in_the_viewer(window, qtbot, tmp_path):
     assert np.abs(pb.session.cache[1] - turn_points(base, C)).max() <= 1e-9 * diag
     shown = np.asarray(window.right.poly.points, np.float64)      # the view holds float32
     assert np.abs(shown - turn_points(base, C)).max() <= 1e-6 * diag
+
+
+def _solve(window, qtbot):
+    from PySide6.QtCore import Qt
+
+    panel = window.corr_panel
+    said = []
+    panel.landed.connect(said.append)
+    button = panel.solve_button
+    qtbot.mouseClick(button, Qt.MouseButton.LeftButton, pos=button.rect().center())
+    qtbot.waitUntil(lambda: window.state.correspondence is not None and bool(said), timeout=60000)
+    panel.landed.disconnect(said.append)
+    return said[-1]
+
+
+def test_a_solve_says_the_turn_the_mirror_and_the_rewound_faces(window, qtbot):
+    """A real Solve: its status line says what the command line warns (the target turned or
+    mirrored, faces wound against their neighbours)."""
+    import trimesh
+
+    from dtviewer.core.meshio import Mesh
+
+    s = trimesh.creation.icosphere(3)
+    V, F = np.asarray(s.vertices, np.float64), np.asarray(s.faces, np.int64)
+    V = V * [1.6, 1.0, 0.7] + 0.15 * np.c_[np.sin(3 * V[:, 1]), np.zeros(len(V)), V[:, 0] ** 2]
+    flip = np.flatnonzero(V[F].mean(axis=1)[:, 0] > 0.3)
+    mixed = F.copy()
+    mixed[flip] = mixed[flip][:, ::-1]
+    C = np.array([[1.0, 0, 0], [0, 0, -1], [0, 1, 0]])
+    st = window.state
+    for target in (Mesh((V * [1.3, 1, 1]) @ C.T, mixed, name="turned"), Mesh(V * [1, 1, -1], F[:, ::-1], name="mirror")):
+        st.clear()
+        st.set_mesh("source", Mesh(V, F, name="src"))
+        st.set_mesh("target", target)
+        for i in (0, 3, 7, 11, 50, 120, 300, 500):
+            st.add_marker(i, i)
+        line = _solve(window, qtbot)
+        report = st.correspondence.report
+        head = f"correspondence solved: {len(st.correspondence.pairs)} triangle pairs; "
+        if target.name == "turned":
+            assert report["orientation_message"].startswith("the target is turned 90 deg about +X")
+            assert line == (head + "note: " + report["orientation_message"] + f"; warning: {len(flip):,} target faces "
+                            "are wound against their neighbours: the correspondence treats them as turned; fix the "
+                            "normals in the modeller, e.g. Recalculate Outside")
+        else:
+            assert report["orientation_message"].startswith("the target is mirrored relative to the source")
+            assert line == head + "warning: " + report["orientation_message"]
