@@ -412,6 +412,16 @@ def _note_sha(path, sha: str) -> None:
         _FILE_SHA.pop(_file_key(path), None)
 
 
+def note_read(path) -> None:
+    """Note what the derived file at ``path`` holds as it was just read (File > Load correspondence,
+    Load target rig): should it become a project's own file, a save finds out whether it changed
+    since, and writes what the window shows instead of recording another file's hash."""
+    try:
+        _note_sha(path, file_sha256(path))
+    except OSError:
+        _FILE_SHA.pop(_file_key(path), None)
+
+
 def _own_file_sha(path) -> str | None:
     """The SHA-256 of the project's own derived file ``path`` that a save keeps: None when it changed
     since this process wrote or checked it (or is gone), so the save writes it anew; one never

@@ -182,6 +182,10 @@ class RigPanel(ReportsFailures, QtWidgets.QWidget):
             raise DtviewerError(f"{path}: load the target before its rig.")
         with recorded_warnings() as caught:   # e.g. the target's own file left out
             rig = load_target_basis(path, st.target)
+        if Path(path).is_file():
+            from .project import note_read
+
+            note_read(path)      # what it holds, should it become a project's own file
         st.set_rig(rig, {"path": str(Path(path))})
         notes = "; ".join(str(w.message) for w in caught)
         self.status.emit(f"rig {Path(path).name}: {rig.K} blendshapes" + (f"  ({notes})" if notes else ""))

@@ -117,6 +117,9 @@ def load_correspondence(state: AppState, path) -> tuple[str, list[str]]:
     if state.source is None or state.target is None:
         raise SessionError(f"{path}: load the source and the target before their correspondence.")
     corr = read(path, state.source, state.target, None)
+    from .project import note_read
+
+    note_read(path)          # what it holds, should it become a project's own file
     notes = []
     try:
         state.set_correspondence_params(CorrespondenceParams.from_dict(corr.params), undoable=False)

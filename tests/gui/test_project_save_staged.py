@@ -170,3 +170,32 @@ def test_a_project_without_the_record_saves_the_map_it_shows_not_the_file_change
     assert json.loads(project.read_text())["correspondence_sha256"] == file_sha256(tmp_path / "p.corr.npz")
     assert _reopen(window, project, monkeypatch, dialogs) == []
     np.testing.assert_array_equal(st.correspondence.pairs, demo[1].pairs)   # the map the window showed
+
+
+def test_a_loaded_map_that_becomes_the_project_s_own_file_is_saved_as_shown(window, qtbot, demo, tmp_path,
+                                                                            monkeypatch, dialogs):
+    """File > Load correspondence of <name>.corr.npz (and Load target rig of <name>.rig.npz), then
+    Save as <name>.dtvproj: the loaded files are the project's own. Nothing noted what it held when it was read, so a save took it as unchanged
+    and recorded the SHA-256 of whatever it held at the save: replaced in between, the project
+    reopened with a map the window never showed, the check passing."""
+    from dtviewer.app.project import file_sha256
+
+    st = demo_from_files(window, demo, tmp_path, correspondence=False)
+    demo[1].save(tmp_path / "p.corr.npz")
+    window.load_correspondence(tmp_path / "p.corr.npz")
+    qtbot.waitUntil(lambda: st.correspondence is not None, timeout=20000)
+    np.testing.assert_array_equal(st.correspondence.pairs, demo[1].pairs)
+    shown_rig = bumps(st.target, 2, 0.01)                    # and the rig, File > Load target rig
+    shown_rig.save(tmp_path / "p.rig.npz")
+    window.rig_panel.load_rig(tmp_path / "p.rig.npz")
+    np.testing.assert_array_equal(st.rig.basis, shown_rig.basis)
+    _other_map(demo[1]).save(tmp_path / "p.corr.npz")       # another program, after the loads
+    bumps(st.target, 3, 0.02).save(tmp_path / "p.rig.npz")
+    project = tmp_path / "p.dtvproj"
+    window.save_project(project)
+    data = json.loads(project.read_text())
+    assert data["correspondence_sha256"] == file_sha256(tmp_path / "p.corr.npz")
+    assert data["rig"]["sha256"] == file_sha256(tmp_path / "p.rig.npz")
+    assert _reopen(window, project, monkeypatch, dialogs) == []
+    np.testing.assert_array_equal(st.correspondence.pairs, demo[1].pairs)   # the map the window showed
+    np.testing.assert_array_equal(st.rig.basis, shown_rig.basis)            # and its rig
