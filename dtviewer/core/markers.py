@@ -4,26 +4,35 @@ Two file formats:
 
 - ``.cons`` (the public C implementation of Sumner & Popovic): the first line
   is the number of pairs, then one ``source, target`` pair per line, both
-  0-based vertex indices.
+  0-based vertex indices.  ``#`` starts a comment to the end of its line
+  (a whole line or after a pair); blank lines are skipped.
 - ``.json`` (dtviewer's own)::
 
       {"format": "dtviewer-markers", "version": 1,
        "markers": [{"source": 750, "target": 3386, "name": "nose"}, ...]}
 
-  ``name`` is optional.
+  ``name`` is optional.  Names that repeat are numbered on reading (the second
+  ``nose`` is read as ``nose (2)``), with a :class:`MarkerWarning`.
+
+In both formats a vertex index (and the ``.cons`` pair count) is a whole number,
+written ``300`` or, as some exporters write it, ``300.0`` (any number whose
+value is whole); ``300.5``, NaN or infinity are refused naming the line or
+the marker.
 """
 
 from __future__ import annotations
 
 import json
+import math
 import os
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from .atomic import atomic_write, atomic_write_json
-from .errors import DtviewerError
+from .errors import DtviewerError, DtviewerWarning
 from . import reading
 from .meshio import on_used_vertices
 
@@ -34,6 +43,49 @@ MAX_INDEX = 2 ** 53
 
 class MarkerError(DtviewerError):
     """Bad marker input; the message names the file and the fix."""
+
+
+class MarkerWarning(DtviewerWarning):
+    """Marker input that was read, but changed (repeated names numbered)."""
+
+
+def _whole_number(text: str) -> int | None:
+    """The whole number ``text`` writes (``300``, ``300.0``, ``3e2``), else None (``300.5``, ``nan``)."""
+    try:
+        return int(text)
+    except ValueError:
+        pass
+    try:
+        x = float(text)
+    except ValueError:
+        return None
+    return int(x) if math.isfinite(x) and x == math.floor(x) else None
+
+
+def number_repeated_names(names: list[str]) -> tuple[list[str], list[tuple[int, int, str]]]:
+    """``names`` with each repeat of a name numbered: the first keeps it, the next become
+    ``name (2)``, ``name (3)`` ..., skipping every name another marker has.  Names are compared
+    without surrounding blanks (as regions are named after them); unnamed (``""``) markers are not
+    repeats.  Returns the names and, per renamed marker, ``(first marker, marker, new name)``."""
+    keys = [str(n).strip() for n in names]
+    reserved = set(keys)
+    first: dict[str, int] = {}
+    taken: set[str] = set()
+    out, renamed = list(names), []
+    for i, key in enumerate(keys):
+        if not key:
+            continue
+        if key not in first:
+            first[key] = i
+            taken.add(key)
+            continue
+        k = 2
+        while f"{key} ({k})" in taken or f"{key} ({k})" in reserved:
+            k += 1
+        out[i] = f"{key} ({k})"
+        taken.add(out[i])
+        renamed.append((first[key], i, out[i]))
+    return out, renamed
 
 
 @dataclass
@@ -138,28 +190,32 @@ def unused_vertices(vertices: np.ndarray, faces: np.ndarray, idx: np.ndarray) ->
 
 
 def read_cons(path: str | os.PathLike) -> Markers:
-    """Read a ``.cons`` file (count line, then ``source, target`` 0-based pairs)."""
+    """Read a ``.cons`` file (count line, then ``source, target`` 0-based pairs; ``#`` comments)."""
     path = Path(path)
-    lines = [ln.strip() for ln in reading.read_text(path, MarkerError, ".cons marker").splitlines()]
-    lines = [ln for ln in lines if ln and not ln.startswith("#")]
+    text = reading.read_text(path, MarkerError, ".cons marker")
+    # (line number in the file, the line as written, its content before any '#')
+    lines = [(no, ln.strip(), ln.split("#", 1)[0].strip()) for no, ln in enumerate(text.splitlines(), start=1)]
+    lines = [ln for ln in lines if ln[2]]
     if not lines:
         raise MarkerError(f"{path}: is empty; a .cons file starts with the number of pairs.")
-    try:
-        count = int(lines[0])
-    except ValueError:
-        raise MarkerError(f"{path}: first line {lines[0]!r} should be the number of pairs.") from None
+    no, raw, body = lines[0]
+    count = _whole_number(body)
+    if count is None:
+        raise MarkerError(f"{path}: line {no} {raw[:80]!r} should be the number of pairs, a whole number "
+                          "(the first line that is not blank or a comment).")
     pairs = []
-    for lineno, ln in enumerate(lines[1:], start=2):
-        parts = ln.replace(",", " ").split()
-        try:
-            if len(parts) != 2:
-                raise ValueError
-            pair = (int(parts[0]), int(parts[1]))
-        except ValueError:
-            raise MarkerError(f"{path}: line {lineno} {ln[:80]!r} is not 'source, target' (two integers).") \
-                from None
+    for no, raw, body in lines[1:]:
+        parts = body.replace(",", " ").split()
+        if len(parts) != 2:
+            raise MarkerError(f"{path}: line {no} {raw[:80]!r} is not 'source, target' (two whole numbers; "
+                              "'#' starts a comment).")
+        pair = tuple(_whole_number(v) for v in parts)
+        bad = next((v for v, n in zip(parts, pair) if n is None), None)
+        if bad is not None:
+            raise MarkerError(f"{path}: line {no} {raw[:80]!r}: {bad[:40]!r} is not a whole number; vertex "
+                              "indices are whole numbers (300 or 300.0): correct the line.")
         if not all(0 <= v < MAX_INDEX for v in pair):
-            raise MarkerError(f"{path}: line {lineno} {ln[:80]!r}: vertex indices are 0-based and "
+            raise MarkerError(f"{path}: line {no} {raw[:80]!r}: vertex indices are 0-based and "
                               "non-negative; this one cannot be a vertex of any mesh.")
         pairs.append(pair)
     if len(pairs) != count:
@@ -196,18 +252,28 @@ def read_json(path: str | os.PathLike) -> Markers:
     for i, item in enumerate(items):
         try:
             s, t = item["source"], item["target"]
-            if not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in (s, t)) or \
-                    int(s) != s or int(t) != t:
+            if not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in (s, t)):
                 raise TypeError
-        except (KeyError, TypeError, ValueError, OverflowError):
+        except (KeyError, TypeError):
             raise MarkerError(f"{path}: marker {i} needs integer 'source' and 'target' vertex "
                               "indices.") from None
+        for key, v in (("source", s), ("target", t)):
+            if isinstance(v, float) and not (math.isfinite(v) and v == math.floor(v)):
+                raise MarkerError(f"{path}: marker {i} has {key!r} {v!r}, which is not a whole number; vertex "
+                                  "indices are whole numbers (300 or 300.0): correct the entry.")
         if not all(0 <= v < MAX_INDEX for v in (s, t)):
             raise MarkerError(f"{path}: marker {i} uses vertex {s if not 0 <= s < MAX_INDEX else t}: vertex "
                               "indices are 0-based and non-negative; this one cannot be a vertex of any mesh.")
         pairs.append((int(s), int(t)))
         name = item.get("name", "")
         names.append(name if isinstance(name, str) else ("" if name is None else json.dumps(name)))
+    names, renamed = number_repeated_names(names)
+    if renamed:
+        said = "; ".join(f"markers {a} and {b} are both named {names[a].strip()!r}: marker {b} is read as {n!r}"
+                         for a, b, n in renamed[:3])
+        more = f"; and {len(renamed) - 3} more" if len(renamed) > 3 else ""
+        warnings.warn(f"{path}: {said}{more} (names must tell markers apart: "
+                      "dtviewer check names regions after them); rename them in the file to choose other names.", MarkerWarning, stacklevel=2)
     return Markers(np.array(pairs, np.int64).reshape(-1, 2), names)
 
 
