@@ -153,7 +153,7 @@ def run_subspace(args, source, target, poses, mapping, fmt: str, out) -> int:
 
     orientation = say_orientation(args, solver)
     per_pose: list[float] = []
-    weights, result = drive(solver.sequence(poses.vertices), "subspace", enabled=not args.quiet,
+    weights, result = drive(solver.sequence(poses.vertices, names=poses.names), "subspace", enabled=not args.quiet,
                             on_item=lambda p: per_pose.append(p.data["seconds"]))
     fit = None
     if args.fit_error:
@@ -179,6 +179,7 @@ def run_subspace(args, source, target, poses, mapping, fmt: str, out) -> int:
                     "glb": str(glb_path), "manifest": str(out / "manifest.json"), "frames": len(poses),
                     "blendshapes": rig.K, "objective": args.objective, "bounded": bool(args.bounded),
                     "rig_seconds": rig_seconds, "precompute_seconds": solver.precompute_seconds,
+                    "condition_number": solver.condition_number,
                     "per_pose_seconds": per_pose, "write_seconds": write_seconds, "pairs": len(solver.pairs),
                     "unmatched": partial, "keep_cuts": keep_cuts,
                     "opening_cut": opening, "orientation": orientation, "fit_error": None if fit is None else {

@@ -71,7 +71,7 @@ from .gradients import degenerate_faces, frames, inverse_frames
 from .meshio import MESH_SUFFIXES, Mesh, MeshWarning, _same_file, as_mesh, bbox_diagonal, load_poses, natural_sorted
 from .progress import Progress, Work, run
 from .transfer import UNMATCHED_WEIGHT, Transfer, assemble, check_unmatched_weight, identity_mapping, unmatched_triangles
-from .errors import DtviewerError
+from .errors import DtviewerError, DtviewerWarning
 from .memory import check_memory, estimate_subspace_bytes
 from .weld import OPENING_TOLERANCE, OpeningCut, coincident_copies, opening_cut
 
@@ -83,6 +83,60 @@ NEUTRAL_RTOL = 1e-5
 
 class SubspaceError(DtviewerError):
     """Bad rig or subspace-transfer input; the message names the file and the fix."""
+
+
+class RigWarning(DtviewerWarning):
+    """The rig's weights can be solved but should not be trusted as they are (a badly conditioned
+    rig, weights far beyond the artists' range); the message names the rig and the fix."""
+
+
+#: float64's machine epsilon
+EPS = float(np.finfo(np.float64).eps)
+#: the weights' relative rounding error, ``cond * EPS``, beyond which the rig is singular
+SINGULAR_ACCURACY = 1e-4
+#: condition number (of the K x K system scaled to a unit diagonal) beyond which a rig is singular:
+#: refused unless ``tikhonov > 0``
+SINGULAR_COND = SINGULAR_ACCURACY / EPS
+#: condition number beyond which a rig is badly conditioned: warned (unbounded, no Tikhonov), as
+#: the part of a frame the rig cannot express reaches the weights amplified by up to ``sqrt(cond)``
+ILL_COND = 1e6
+#: a solved weight beyond this magnitude (ten times the 0..1 range of artists' weights) is warned
+WEIGHT_LIMIT = 10.0
+
+
+def scaled_condition(G: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
+    """``(cond, v, C)``: the condition number of the Gram matrix ``G (K, K)`` scaled to a unit
+    diagonal (``C = D^-1/2 G D^-1/2``: each blendshape's size does not count, only how far the
+    shapes are from dependent), the eigenvector of its smallest eigenvalue and ``C``.  A diagonal
+    below ``EPS`` times the largest (a shape that moves no triangle shape, to float64 precision,
+    such as a rigid translation) is taken at that floor, which makes it singular; ``inf`` when
+    the smallest eigenvalue is not positive."""
+    K = len(G)
+    if K == 0:
+        return 1.0, np.zeros(0), G
+    d = np.diag(G).copy()
+    top = float(d.max())
+    if not top > 0:
+        return float("inf"), np.ones(K) / np.sqrt(K), G
+    s = 1.0 / np.sqrt(np.maximum(d, EPS * top))
+    C = G * s[:, None] * s[None, :]
+    w, U = np.linalg.eigh(C)
+    cond = float(w[-1] / w[0]) if w[0] > 0 else float("inf")
+    return cond, U[:, 0], C
+
+
+def _ill_conditioned_message(where: str, cond: float, v: np.ndarray, C: np.ndarray, names: list[str]) -> str:
+    top = sorted(i for i in np.argsort(-np.abs(v))[:4] if abs(v[i]) > 0.1 * np.abs(v).max())
+    R = np.abs(C - np.diag(np.diag(C)))
+    i, j = np.unravel_index(int(np.argmax(R)), R.shape)
+    i, j = min(i, j), max(i, j)
+    rho = float(C[i, j])
+    corr = (f"1 - {1 - rho:.2g}" if rho > 0 else f"-1 + {1 + rho:.2g}") if abs(rho) > 0.999 else f"{rho:.4f}"
+    return (f"{where}: the rig's {len(C)} x {len(C)} system is badly conditioned (condition number "
+            f"{cond:.2g}, above {ILL_COND:.0e}): blendshapes {', '.join(repr(names[k]) for k in top)} are nearly "
+            f"dependent as far as triangle shapes go (the closest pair: {names[i]!r} and "
+            f"{names[j]!r}, correlation {corr}); a frame the rig cannot express gets huge, opposing weights "
+            "on them: pass --bounded or --tikhonov 1e-6, or remove one of them")
 
 
 # ---------------------------------------------------------------------------
@@ -966,18 +1020,19 @@ class SubspaceTransfer:
 
     def _factor_gram(self) -> None:
         G = self.gram
-        K = len(G)
-        scale = float(np.abs(np.diag(G)).max()) if K else 1.0
-        w, U = np.linalg.eigh(G)
-        if scale <= 0 or w[0] <= 1e-12 * max(w[-1], 1e-300):
-            v = U[:, 0]
+        cond, v, C = scaled_condition(G)
+        self.condition_number = cond
+        where = self.rig._where
+        if not cond <= SINGULAR_COND:
             top = np.argsort(-np.abs(v))[:3]
             names = [self.names[i] for i in top if abs(v[i]) > 0.1 * np.abs(v).max()]
-            where = self.rig._where
             raise SubspaceError(
-                f"{where}: the rig is singular for this transfer: blendshape(s) {', '.join(map(repr, names))} "
-                "are (nearly) a rigid translation, zero, or a combination of the others as far as triangle "
-                "shapes go; remove them, or pass a small tikhonov (e.g. --tikhonov 1e-6).")
+                f"{where}: the rig is singular for this transfer (condition number {cond:.2g}, above "
+                f"{SINGULAR_COND:.2g}: its weights would keep fewer than 4 digits in float64): blendshape(s) "
+                f"{', '.join(map(repr, names))} are (nearly) a rigid translation, zero, or a combination of the "
+                "others as far as triangle shapes go; remove them, or pass a small tikhonov (e.g. --tikhonov 1e-6).")
+        if cond > ILL_COND and self.bounds is None and not self.tikhonov:
+            warnings.warn(_ill_conditioned_message(where, cond, v, C, self.names), RigWarning, stacklevel=4)
         self._chol = sla.cho_factor(G, lower=False)
 
     def gradient_operator(self) -> np.ndarray:
@@ -1070,14 +1125,16 @@ class SubspaceTransfer:
         d = np.asarray(d, np.float64)
         return float(d @ self._gram_plain @ d - 2 * g @ d)
 
-    def sequence(self, source_poses: Iterable[np.ndarray], batch: int = 16
+    def sequence(self, source_poses: Iterable[np.ndarray], batch: int = 16, names=None
                  ) -> Work[tuple[np.ndarray, np.ndarray]]:
         """Generator over poses: yields ``Progress("pose", i + 1, total, data={"index", "weights",
         "vertices", "seconds"})`` and returns ``(weights (frames, K), vertices (frames, n, 3))``.
 
         Frames are solved ``batch`` at a time (:meth:`weights_many`: one
         matrix-matrix product per batch); ``seconds`` is the batch's time per
-        frame.  Cancel with ``.close()`` (between batches' frames)."""
+        frame.  Cancel with ``.close()`` (between batches' frames).  Once every frame is
+        solved, weights beyond :data:`WEIGHT_LIMIT` are warned once (a :class:`RigWarning` naming the
+        worst frame, by ``names`` when given, and how many frames)."""
         poses = np.asarray(source_poses if isinstance(source_poses, np.ndarray) else list(source_poses),
                            np.float64)
         total = len(poses)
@@ -1093,7 +1150,29 @@ class SubspaceTransfer:
             for i in range(a, b):
                 yield Progress("pose", i + 1, total, f"pose {i + 1}/{total}",
                                {"index": i, "weights": W[i], "vertices": out[i], "seconds": per})
+        text = self.exploded(W, names)
+        if text is not None:
+            warnings.warn(text, RigWarning, stacklevel=2)
         return W, out
+
+    def exploded(self, weights: np.ndarray, names=None) -> str | None:
+        """The warning for solved ``weights (frames, K)`` beyond :data:`WEIGHT_LIMIT` in magnitude
+        (None when there are none): the worst frame (``names``, else its index) and weight, how many
+        frames, and the fixes."""
+        W = np.asarray(weights, np.float64)
+        if not W.size:
+            return None
+        over = np.abs(W).max(axis=1) > WEIGHT_LIMIT
+        if not over.any():
+            return None
+        f, k = np.unravel_index(int(np.argmax(np.abs(W))), W.shape)
+        frame = str(names[f]) if names is not None else str(f)
+        worse = "" if self.condition_number <= ILL_COND else " (the rig is badly conditioned)"
+        return (f"{self.rig._where}: frame {frame}: blendshape {self.names[k]!r} gets weight {W[f, k]:.4g}, "
+                f"beyond +-{WEIGHT_LIMIT:g} (ten times the 0..1 range of artists' weights; {int(over.sum())} of "
+                f"{len(W)} frames): the rig cannot express that frame{worse}, so its weights are no use for "
+                "editing (the meshes still follow the solve); pass --bounded (weights in [0, 1]) or "
+                "--tikhonov 1e-6")
 
     # -- cuts --------------------------------------------------------------
 
