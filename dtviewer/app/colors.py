@@ -138,9 +138,18 @@ def partial_map_report(source, target, corr) -> dict:
     report = getattr(corr, "report", None) or {}
     if "target_unmatched_regions" in report and "source_unmatched_regions" in report:
         return report
+    # computed once per map and pair of meshes (the panel asks on every refresh)
+    kept = getattr(corr, "_dt_partial", None)
+    if kept is not None and kept[0] is source and kept[1] is target and kept[2] is corr.pairs:
+        return kept[3]
     from dtviewer.core.correspondence import partial_map_report as compute
 
-    return compute(source, target, corr.pairs)
+    out = compute(source, target, corr.pairs)
+    try:
+        corr._dt_partial = (source, target, corr.pairs, out)
+    except AttributeError:               # an object that takes no attribute: computed each time
+        pass
+    return out
 
 
 def unmatched_text(report: dict, side: str, regions: int = 3) -> str:

@@ -22,6 +22,7 @@ import time
 from PySide6 import QtCore, QtWidgets
 
 from .errors import ReportsFailures
+from .mesh_facts import MeshFacts
 from .colors import partial_map_report, unmatched_text
 from .state import COLOR_MODES as MODES
 from .worker import LatestJob, sized_work
@@ -239,6 +240,7 @@ class CorrespondencePanel(ReportsFailures, QtWidgets.QWidget):
         self._show_params()
         state.events.results.connect(lambda kind: kind == "distances" and self.refresh())
         state.events.view.connect(self._view_changed)
+        MeshFacts.of(state).ready.connect(self.refresh)     # a big mesh's closed-surface test done
         self.refresh()
 
     @staticmethod
@@ -499,7 +501,6 @@ class CorrespondencePanel(ReportsFailures, QtWidgets.QWidget):
 
     # -- the verdict and the worst regions -------------------------------------------
     def _show_verdict(self, status: str, res) -> None:
-        from dtviewer.core.meshio import is_closed_outward
         from dtviewer.core.quality import verdict
 
         st = self.state
@@ -510,11 +511,18 @@ class CorrespondencePanel(ReportsFailures, QtWidgets.QWidget):
             return
         fit = st.result("distances") if status == "current" else None
         regions = fit.value.regions if fit is not None else None
-        whole = st.target is not None and is_closed_outward(st.source.vertices, st.source.faces) and \
-            is_closed_outward(st.target.vertices, st.target.faces)
+        # both closed surfaces? known once per mesh (a big one's on a worker: ``ready`` refreshes)
+        facts = MeshFacts.of(st)
+        closed = [facts.closed(st.source), facts.closed(st.target)]
+        whole = st.target is not None and all(closed)
         level, text = verdict(report, st.source.n_faces, regions, whole_target=whole)
         self.verdict_level = level
-        if status == "stale":
+        if st.target is not None and None in closed and False not in closed \
+                and verdict(report, st.source.n_faces, regions, whole_target=True) != (level, text):
+            # the verdict depends on it: none until it is known
+            self.verdict.setText("judging the fit: are both meshes closed surfaces? ...")
+            self.verdict.setStyleSheet(GREY)
+        elif status == "stale":
             self.verdict.setText(f"out of date: {text}")
             self.verdict.setStyleSheet(GREY)
         else:

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from PySide6 import QtGui, QtWidgets
+from PySide6 import QtCore, QtGui, QtWidgets
 from PySide6.QtCore import Qt
 
 from dtviewer.core.meshio import MESH_SUFFIXES
@@ -46,12 +46,57 @@ class Handlers:
                 self.show_notice(title, texts)
 
     def load_source(self, path) -> None:
-        self._run(session.load_reference, "source", path, remember=path)
-        self.user_session = True
+        self._load_reference("source", path)
 
     def load_target(self, path) -> None:
-        self._run(session.load_reference, "target", path, remember=path)
+        self._load_reference("target", path)
+
+    def _load_reference(self, side: str, path) -> None:
+        """The mesh read on a worker (the window stays live meanwhile: 1 s at 700,000 triangles),
+        then made the model's; a load asked for meanwhile supersedes this one (nothing of it lands)."""
+        read = self.off_thread(f"reading {Path(path).name}", session.read_reference, path)
+        if read is None:
+            return
+        self._run(session.load_reference, side, path, read[0], remember=path)
         self.user_session = True
+
+    def off_thread(self, what: str, fn, *args):
+        """``(fn(*args),)`` computed on a worker thread while this one keeps handling events; its
+        exception raised here; None when another call superseded it (or the window closes)."""
+        from dtviewer.core.progress import Progress
+
+        from .worker import LatestJob
+
+        job = getattr(self, "_off_thread", None)
+        if job is None:
+            job = self._off_thread = LatestJob("read", self, session=self.state)
+        got, mine = {}, [0]
+
+        def ok(result):
+            if job.generation == mine[0]:
+                got["result"] = result
+
+        def bad(failure):
+            if job.generation == mine[0]:
+                got["failure"] = failure
+
+        def work():
+            yield Progress("read", 0, 1, what)
+            return fn(*args)
+
+        job.finished.connect(ok)
+        job.failed.connect(bad)
+        self.statusBar().showMessage(what + " ...")
+        gen = mine[0] = job.start(work)
+        try:
+            while job.busy and job.generation == gen:
+                QtWidgets.QApplication.processEvents(QtCore.QEventLoop.ProcessEventsFlag.WaitForMoreEvents, 50)
+        finally:
+            job.finished.disconnect(ok)
+            job.failed.disconnect(bad)
+        if "failure" in got:
+            raise got["failure"].exc
+        return (got["result"],) if "result" in got else None
 
     def load_poses(self, specs) -> None:
         self._run(session.load_poses, specs)

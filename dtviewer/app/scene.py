@@ -69,7 +69,12 @@ class Scene(QtCore.QObject):
         self._source_render_timer = QtCore.QTimer(self)   # see show_pose
         self._source_render_timer.setSingleShot(True)
         self._source_render_timer.timeout.connect(lambda: self.left.render())
+        from .mesh_facts import MeshFacts
+
+        self.facts = MeshFacts.of(state)       # the closed-surface test, once per mesh (a big one's on a worker)
         for view in self.views.values():
+            view.facts = self.facts
+            self.facts.ready.connect(view.facts_ready)
             view.anchored |= {"pins", "check-region"}     # at the full mesh's points: hidden in a preview
             view.set_smooth_shading(state.view.smooth_shading)
             view.set_back_face_culling(state.view.cull_back_faces)
@@ -507,3 +512,4 @@ class Scene(QtCore.QObject):
         self._markers_timer.stop()
         self._source_render_timer.stop()
         self.distances.shutdown()
+        self.facts.shutdown()

@@ -62,11 +62,18 @@ def _load_mesh(path):
     return mesh, [str(w.message) for w in caught]
 
 
-def load_reference(state: AppState, side: str, path) -> tuple[str, list[str]]:
-    """Load the source or target reference mesh from ``path``."""
-    mesh, notes = _load_mesh(path)
-    notes += state.set_mesh(side, mesh)
+def load_reference(state: AppState, side: str, path, read=None) -> tuple[str, list[str]]:
+    """Load the source or target reference mesh from ``path``; ``read``: what
+    :func:`read_reference` gave for it already (read on a worker)."""
+    mesh, notes = read if read is not None else _load_mesh(path)
+    notes = list(notes) + state.set_mesh(side, mesh)
     return f"{side}: {mesh.name} ({mesh.n_vertices} vertices)", notes
+
+
+def read_reference(path):
+    """``(mesh, warnings)`` read from ``path``: the reading part of :func:`load_reference`, which
+    touches no model (a worker's)."""
+    return _load_mesh(path)
 
 
 def load_poses(state: AppState, specs) -> tuple[str, list[str]]:

@@ -158,6 +158,7 @@ class MeshView(QtWidgets.QWidget):
         self._normals: tuple | None = None  # (faces array, VertexNormals) of the shown topology
         self._normals_at = -1              # the points version the "Normals" array was made for
         self._closed_for = (None, False)   # (faces array, is_closed_outward) of the shown mesh
+        self.facts = None                   # a MeshFacts giving is_closed_outward once per mesh (or None)
         self.widget.installEventFilter(self)
         self.widget.setMouseTracking(True)
         # the interaction proxy of a big mesh (see the module docstring)
@@ -221,7 +222,7 @@ class MeshView(QtWidgets.QWidget):
         self.poly = pv.PolyData(mesh.vertices.copy(), faces_to_vtk(mesh.faces))
         self._points = self.poly.points
         big = proxies.wants_proxy(mesh.n_faces, self.proxy_above)
-        if big and self._closed_for[0] is not mesh.faces:
+        if big and self._closed_for[0] is not mesh.faces and self.facts is None:
             # the closed-surface test (0.3 s at a million triangles) runs with the proxy's build;
             # the back faces are drawn until it is known
             self._closed_for = (mesh.faces, False)
@@ -232,7 +233,8 @@ class MeshView(QtWidgets.QWidget):
         if big:
             V, F = mesh.vertices, mesh.faces
             self._proxy_for = mesh
-            self._proxy_job.start(lambda: proxies.build_proxy_iter(V, F, closed_test=True))
+            test = self.facts is None          # else the model's MeshFacts test it (once per mesh)
+            self._proxy_job.start(lambda: proxies.build_proxy_iter(V, F, closed_test=test))
 
     def set_points(self, vertices: np.ndarray, render: bool = True,
                    normals: np.ndarray | None = None) -> None:
@@ -369,8 +371,20 @@ class MeshView(QtWidgets.QWidget):
             return False
         F = self.mesh.faces
         if self._closed_for[0] is not F:
-            self._closed_for = (F, is_closed_outward(self.mesh.vertices, F))
+            if self.facts is not None:     # the model's facts: a big mesh's from a worker
+                known = self.facts.closed(self.mesh)
+                if known is None:
+                    return False           # not known yet: back faces drawn (facts_ready applies it)
+                self._closed_for = (F, known)
+            else:
+                self._closed_for = (F, is_closed_outward(self.mesh.vertices, F))
         return self._closed_for[1]
+
+    def facts_ready(self) -> None:
+        """The model's facts of a big mesh arrived: the back faces are skipped if it is closed."""
+        if self.mesh is not None and self._closed_for[0] is not self.mesh.faces and self.closed_surface():
+            self._apply_culling()
+            self.render()
 
     def culling(self) -> bool:
         """Whether the mesh's back faces are skipped now."""
