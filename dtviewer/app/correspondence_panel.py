@@ -63,6 +63,32 @@ def report_notes(report: dict) -> list[str]:
     return notes
 
 
+class WrappedLabel(QtWidgets.QLabel):
+    """A word-wrapped label that is never given fewer lines than its text needs at its width.  In
+    the panel's form, inside the dock's scroll area, a wrapped field got the height of fewer lines
+    than it wrapped to ("Source unmatched" on three lines showed one and two halves)."""
+
+    def __init__(self, text: str = "", parent=None) -> None:
+        super().__init__(text, parent)
+        self.setWordWrap(True)
+
+    def _fit(self) -> None:
+        if self.width() <= 0:
+            return
+        was = self.minimumHeight()
+        self.setMinimumHeight(0)          # heightForWidth counts the minimum in: the text's own height
+        h = self.heightForWidth(self.width())
+        self.setMinimumHeight(max(h, 0) if h > 0 else was)
+
+    def setText(self, text: str) -> None:  # noqa: N802
+        super().setText(text)
+        self._fit()
+
+    def resizeEvent(self, event) -> None:  # noqa: N802
+        super().resizeEvent(event)
+        self._fit()
+
+
 def progress_words(p, steps: int = 0) -> str:
     """A progress item of the correspondence solve in words: ``"fitting the source to the target:
     step 2 of 7"``."""
@@ -191,8 +217,7 @@ class CorrespondencePanel(ReportsFailures, QtWidgets.QWidget):
         # the partial map: each mesh's unmatched share and regions (the "Unmatched triangles" colouring)
         self.unmatched_labels: dict[str, QtWidgets.QLabel] = {}
         for side in ("source", "target"):
-            lab = QtWidgets.QLabel("-")
-            lab.setWordWrap(True)
+            lab = WrappedLabel("-")
             lab.setToolTip(f"{side} triangles the map does not reach, in edge-connected regions named by "
                            "their place in the mesh's bounding box")
             self.unmatched_labels[side] = lab
