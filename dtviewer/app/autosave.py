@@ -31,6 +31,7 @@ from pathlib import Path
 from dtviewer.core.atomic import OutputError, atomic_write_json
 from dtviewer.core.errors import state_dir
 
+from .project import settings_record
 from .state import AppState, Marker, mesh_fingerprint
 
 AUTOSAVE_FORMAT = "dtviewer-autosave"
@@ -100,7 +101,7 @@ class Autosave:
                 "markers": [{"id": m.id, "source": m.source, "target": m.target, "name": m.name}
                             for m in state.markers],
                 "pins": [p.to_dict() for p in state.pins],
-                "transfer": state.transfer_settings.to_dict(),
+                **settings_record(state),        # the transfer and solve settings, as a project keeps them
                 "view": {k: v for k, v in state.view.to_dict().items() if k != "cameras"}}
         try:
             atomic_write_json(self.path, data)

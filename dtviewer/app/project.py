@@ -177,6 +177,27 @@ def _check_types(data: dict, path) -> None:
         raise ProjectError(f"{path}: 'view' must be an object of view settings.")
 
 
+def settings_record(state: AppState) -> dict:
+    """The settings a project file and an autosave keep, as they write them: ``{"transfer": the
+    transfer settings, "solve": the correspondence's solve settings}`` (JSON objects)."""
+    return {"transfer": state.transfer_settings.to_dict(), "solve": state.correspondence_params.to_dict()}
+
+
+def read_solve_settings(solve, where) -> dict | None:
+    """The ``"solve"`` entry of a project file or an autosave (``where``) validated: the solve
+    settings' dict, or None when absent; anything else refused naming ``where``."""
+    if solve is None:
+        return None
+    from dtviewer.core.correspondence import CorrespondenceParams
+
+    if not isinstance(solve, dict):
+        raise ProjectError(f"{where}: 'solve' must be an object of the correspondence's solve settings.")
+    try:
+        return CorrespondenceParams.from_dict(solve).validate().to_dict()
+    except (DtviewerError, TypeError) as exc:
+        raise ProjectError(f"{where}: 'solve': {exc}") from None
+
+
 def read_project(path) -> Project:
     """Parse a project file of any known version (paths made absolute)."""
     from dtviewer.core.reading import read_json
@@ -249,16 +270,7 @@ def read_project(path) -> Project:
         transfer = TransferSettings.from_dict(data.get("transfer"), str(path)).to_dict()
     except StateError as exc:
         raise ProjectError(str(exc)) from None
-    solve = data.get("solve")
-    if solve is not None:
-        from dtviewer.core.correspondence import CorrespondenceParams
-
-        if not isinstance(solve, dict):
-            raise ProjectError(f"{path}: 'solve' must be an object of the correspondence's solve settings.")
-        try:
-            solve = CorrespondenceParams.from_dict(solve).validate().to_dict()
-        except (DtviewerError, TypeError) as exc:
-            raise ProjectError(f"{path}: 'solve': {exc}") from None
+    solve = read_solve_settings(data.get("solve"), path)
     return Project(source=_abs(data.get("source"), base), target=_abs(data.get("target"), base),
                    poses=[str(_abs(p, base)) for p in poses], markers=markers,
                    correspondence=_abs(data.get("correspondence"), base),
@@ -546,8 +558,7 @@ def save_state(path, state: AppState, pins=None) -> list[str]:
                           correspondence=corr_path, correspondence_sha256=corr_sha,
                           view=state.view.to_dict(),
                           pins=[p.to_dict() if hasattr(p, "to_dict") else dict(p) for p in pins], rig=rig,
-                          transfer=state.transfer_settings.to_dict(),
-                          solve=state.correspondence_params.to_dict())
+                          **settings_record(state))
         write_project(staged.path(path), project)     # beside the project: the same relative paths
         staged.commit()                               # the derived files first, the project last
     if corr_written:

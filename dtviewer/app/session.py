@@ -490,10 +490,32 @@ def apply_recovery(state: AppState, plan: RecoveryPlan, poses_unread: str | None
         view = ViewSettings.from_dict(rec.get("view"))
         keep = {k: v for k, v in view.to_dict().items() if k not in ("pose_index", "cameras")}
         state.set_view(**keep)
+        notes += _restore_solve_settings(state, rec)
     state._other_dirty = True
     state.emit("dirty")
     what = "session" if plan.scope == "session" else "markers"
     return f"recovered the {what}: {_counts(rec, strays)}", notes
+
+
+def _restore_solve_settings(state: AppState, rec: dict) -> list[str]:
+    """The autosave's solve settings made the model's (read as a project reads its own); notes when
+    the autosave has none (written before they were kept) or they cannot be read."""
+    from dtviewer.core.correspondence import CorrespondenceParams
+
+    from .project import ProjectError, read_solve_settings
+
+    try:
+        solve = read_solve_settings(rec.get("solve"), "autosave")
+    except ProjectError as exc:
+        return [Notice(f"the solve settings were not restored ({exc}); the ones shown are this session's",
+                       "Solve settings not restored")]
+    if solve is None:
+        return [Notice("the solve settings (w smooth, w identity, w closest steps, map threshold) were not in "
+                       "the autosave (an earlier version's), so they were not restored: the ones shown are this "
+                       "session's; set them again if you had changed them", "Solve settings not restored")]
+    # undoable (a step of its own after the restore's, none when they are the ones shown)
+    state.set_correspondence_params(CorrespondenceParams.from_dict(solve).validate())
+    return []
 
 
 def user_facing(exc: BaseException) -> bool:

@@ -1,0 +1,115 @@
+"""Crash recovery brings back the solve settings (w smooth, w identity, the w closest steps, the map
+threshold, the decimation switch) as a project file does: they were not in the autosave, so after a
+crash and Restore w smooth was back to 1.0 and nothing said so.  An autosave written without them
+(an earlier version's) is restored as before and says they were not restored."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+
+import pytest
+from PySide6 import QtWidgets
+
+from test_recovery_changed import close, new_window, write_meshes
+
+pytestmark = pytest.mark.gui
+
+NOT_SAVED = ("the solve settings (w smooth, w identity, w closest steps, map threshold) were not in the autosave "
+             "(an earlier version's), so they were not restored: the ones shown are this session's; set them "
+             "again if you had changed them")
+
+
+def crashed(folder, state_dir, qtbot):
+    """A window with changed solve and transfer settings and markers, autosaved, then "crashed"."""
+    from dtviewer.app.main_window import MainWindow
+
+    win = MainWindow(state_dir=state_dir)
+    win.ask_on_close = False
+    win.load_source(folder / "src.obj")
+    win.load_target(folder / "tgt.obj")
+    st = win.state
+    params = dataclasses.replace(st.correspondence_params, w_smooth=2.0, w_identity=5e-5, map_threshold=0.05,
+                                 w_closest=(1.0, 10.0, 123.456789), coarse_above=0)
+    st.set_correspondence_params(params)
+    st.set_transfer_settings(unmatched_weight=1.0)
+    st.add_marker(10, 20, "a")
+    st.add_marker(30, 40)
+    st.add_marker(50, 60, "c")
+    qtbot.waitUntil(lambda: win.autosave.path.exists(), timeout=5000)
+    win._autosave_timer.stop()
+    return win, st.correspondence_params
+
+
+def test_the_solve_settings_come_back_exactly(qapp, qtbot, tmp_path, dialogs):
+    from dtviewer.core.correspondence import CorrespondenceParams
+
+    write_meshes(tmp_path)
+    state_dir = tmp_path / "state"
+    first, params = crashed(tmp_path, state_dir, qtbot)
+    record = json.loads(first.autosave.path.read_text())
+    assert record["solve"] == params.to_dict() and record["transfer"]["unmatched_weight"] == 1.0
+    second = new_window(state_dir)
+    try:
+        assert second.state.correspondence_params == CorrespondenceParams()      # the defaults before
+        dialogs.answer = QtWidgets.QMessageBox.StandardButton.Yes
+        assert second.offer_recovery(), (dialogs.warnings, second.errors)
+        st = second.state
+        assert st.correspondence_params == params and st.transfer_settings.unmatched_weight == 1.0
+        panel = second.corr_panel                    # the panel shows them (and Solve uses them as they are)
+        assert panel.w_smooth.value() == 2.0 and panel.map_threshold.value() == 0.05
+        assert panel.schedule.text() == "1, 10, 123.456789" and not panel.decimate_big.isChecked()
+        assert panel.params() == params
+        assert not [w for w in dialogs.warnings if "solve settings" in w[1]]
+        st.undo()                                    # undoable: this session's settings again, the rest kept
+        assert st.correspondence_params == CorrespondenceParams() and len(st.markers) == 3
+        assert panel.w_smooth.value() == 1.0
+    finally:
+        close(qapp, first, second)
+
+
+def test_an_autosave_without_them_is_restored_as_before_saying_so(qapp, qtbot, tmp_path, dialogs):
+    from dtviewer.core.atomic import atomic_write_json
+    from dtviewer.core.correspondence import CorrespondenceParams
+
+    write_meshes(tmp_path)
+    state_dir = tmp_path / "state"
+    first, params = crashed(tmp_path, state_dir, qtbot)
+    record = json.loads(first.autosave.path.read_text())
+    del record["solve"]                              # as an earlier version wrote it
+    atomic_write_json(first.autosave.path, record)
+    second = new_window(state_dir)
+    try:
+        dialogs.answer = QtWidgets.QMessageBox.StandardButton.Yes
+        assert second.offer_recovery(), (dialogs.warnings, second.errors)
+        st = second.state
+        assert [(m.source, m.target) for m in st.markers] == [(10, 20), (30, 40), (50, 60)]
+        assert st.transfer_settings.unmatched_weight == 1.0
+        assert st.correspondence_params == CorrespondenceParams()                  # this session's, as before
+        assert ("Solve settings not restored", NOT_SAVED) in dialogs.warnings
+        assert NOT_SAVED in second.statusBar().currentMessage()
+    finally:
+        close(qapp, first, second)
+
+
+def test_unreadable_solve_settings_are_said_and_the_rest_restored(qapp, qtbot, tmp_path, dialogs):
+    from dtviewer.core.atomic import atomic_write_json
+    from dtviewer.core.correspondence import CorrespondenceParams
+
+    write_meshes(tmp_path)
+    state_dir = tmp_path / "state"
+    first, params = crashed(tmp_path, state_dir, qtbot)
+    record = json.loads(first.autosave.path.read_text())
+    record["solve"] = "w smooth 2"
+    atomic_write_json(first.autosave.path, record)
+    second = new_window(state_dir)
+    try:
+        dialogs.answer = QtWidgets.QMessageBox.StandardButton.Yes
+        assert second.offer_recovery(), (dialogs.warnings, second.errors)
+        st = second.state
+        assert len(st.markers) == 3 and st.correspondence_params == CorrespondenceParams()
+        said = [text for title, text in dialogs.warnings if title == "Solve settings not restored"]
+        assert said == ["the solve settings were not restored (autosave: 'solve' must be an object of the "
+                        "correspondence's solve settings.); the ones shown are this session's"]
+    finally:
+        close(qapp, first, second)
