@@ -417,9 +417,11 @@ def _signature(path) -> tuple:
     return (st.st_size, st.st_mtime_ns, st.st_ino)
 
 
-def _note_sha(path, sha: str) -> None:
+def _note_sha(path, sha: str, signature: tuple | None = None) -> None:
+    """Note ``sha`` as what ``path`` holds, with the file's signature now (or ``signature``: the one
+    it had when it was hashed, which a rename keeps)."""
     try:
-        _FILE_SHA[_file_key(path)] = (_signature(path), sha)
+        _FILE_SHA[_file_key(path)] = (signature or _signature(path), sha)
     except OSError:
         _FILE_SHA.pop(_file_key(path), None)
 
@@ -515,7 +517,9 @@ def save_state(path, state: AppState, pins=None) -> list[str]:
     # The project records the SHA-256 of the derived files it wrote, so a reopen tells a file that
     # is not the one it was saved with (a rename that failed half way, a file replaced since)
     corr_path = corr_sha = None
-    corr_written = rig_written = False
+    # the signature (size, mtime, inode) of each derived file written, as it was hashed: the rename
+    # keeps it, so a file another program puts there after the commit is not noted as this one
+    corr_written = rig_written = None
     rig = rig_origin = None
     with StagedFiles() as staged:
         if res is not None:
@@ -529,7 +533,7 @@ def save_state(path, state: AppState, pins=None) -> list[str]:
                     (_same_file(corr_path, own) and corr_sha is None):
                 corr_path, written = own, staged.path(own)
                 res.value.save(written)
-                corr_sha, corr_written = file_sha256(written), True
+                corr_sha, corr_written = file_sha256(written), _signature(written)
         if state.rig is not None:
             rig_origin = dict(state.rig_origin or {})
             rig_file, own = rig_origin.get("path"), rig_path_for(path)
@@ -544,7 +548,7 @@ def save_state(path, state: AppState, pins=None) -> list[str]:
                     (_same_file(rig_file, own) and rig_sha is None):
                 rig_file, written = own, staged.path(own)
                 state.rig.save(written)
-                rig_sha, rig_written = file_sha256(written), True
+                rig_sha, rig_written = file_sha256(written), _signature(written)
             rig = {"path": rig_file, "built_from": rig_origin.get("built_from"),
                    "settings": state.rig_settings.to_dict(),
                    **(TransferSettings.build_record(rig_origin) if rig_origin.get("built_from") else {}),
@@ -563,11 +567,11 @@ def save_state(path, state: AppState, pins=None) -> list[str]:
         staged.commit()                               # the derived files first, the project last
     if corr_written:
         state.holds_file(res, corr_path)     # another kept one saved there before (undo) forgets it
-        _note_sha(corr_path, corr_sha)
+        _note_sha(corr_path, corr_sha, corr_written)
     if rig_written:
         _RIG_FILES[_file_key(rig["path"])] = weakref.ref(state.rig)
         state.rig_origin = {**rig_origin, "path": str(rig["path"])}
-        _note_sha(rig["path"], rig["sha256"])
+        _note_sha(rig["path"], rig["sha256"], rig_written)
     state.project_path = path
     state.mark_clean()
     return notes

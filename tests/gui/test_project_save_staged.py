@@ -199,3 +199,28 @@ def test_a_loaded_map_that_becomes_the_project_s_own_file_is_saved_as_shown(wind
     assert _reopen(window, project, monkeypatch, dialogs) == []
     np.testing.assert_array_equal(st.correspondence.pairs, demo[1].pairs)   # the map the window showed
     np.testing.assert_array_equal(st.rig.basis, shown_rig.basis)            # and its rig
+
+
+def test_a_file_put_there_right_after_the_save_s_rename_is_not_taken_for_the_one_saved(
+        window, qtbot, demo, tmp_path, monkeypatch, dialogs):
+    """The save noted the file it wrote by the file's signature read after the rename: another
+    program's file put there in between was noted as the save's own, so the next save kept it (and
+    recorded the first map's hash for it), and the project reopened without its map. The signature
+    is the one the written file had when it was hashed (a rename keeps it)."""
+    import dtviewer.core.atomic as atomic
+
+    st = demo_from_files(window, demo, tmp_path)
+    project = tmp_path / "p.dtvproj"
+    real = atomic.StagedFiles.commit
+
+    def commit_then_replaced(self):
+        real(self)
+        _other_map(demo[1]).save(tmp_path / "p.corr.npz")   # another program, right after the rename
+
+    monkeypatch.setattr(atomic.StagedFiles, "commit", commit_then_replaced)
+    window.save_project(project)
+    monkeypatch.setattr(atomic.StagedFiles, "commit", real)
+    st.rename_marker(st.markers[0].id, "renamed")            # more work, saved again
+    window.save_project(project)
+    assert _reopen(window, project, monkeypatch, dialogs) == []
+    np.testing.assert_array_equal(st.correspondence.pairs, demo[1].pairs)   # the map the window showed
