@@ -89,3 +89,29 @@ def test_correspond_cli_says_it(sphere, tmp_path, capfd):
             f"(first face {flip[0]})") in err
     assert (f"  target rewound:            {len(flip):,} faces wound against their neighbours, treated as turned "
             "(fix the normals in the modeller)") in out
+
+
+def test_many_parts_and_a_long_strip_are_each_wound_by_their_own_majority():
+    """The parity walk is one breadth-first walk over every part (a walk per part took parts x faces:
+    165 s for 8,000 parts of 80 faces); a long strip's faces are many steps from its root."""
+    import trimesh
+
+    s = trimesh.creation.icosphere(1)
+    V0, F0 = np.asarray(s.vertices, np.float64), np.asarray(s.faces, np.int64)
+    parts = 300
+    V = np.concatenate([V0 + [3.0 * i, 0, 0] for i in range(parts)])
+    F = np.concatenate([F0 + i * len(V0) for i in range(parts)])
+    n = 2000                                         # a strip of 2 n triangles along x
+    xs = np.arange(n + 1, dtype=np.float64)
+    strip_V = np.concatenate([np.stack([xs, np.zeros_like(xs), np.full_like(xs, 10.0)], 1),
+                              np.stack([xs, np.ones_like(xs), np.full_like(xs, 10.0)], 1)])
+    i = np.arange(n)
+    base = len(V)
+    strip_F = np.concatenate([np.stack([i, i + 1, n + 1 + i], 1), np.stack([i + 1, n + 2 + i, n + 1 + i], 1)]) + base
+    V, F = np.concatenate([V, strip_V]), np.concatenate([F, strip_F])
+    flip = np.random.default_rng(3).random(len(F)) < 0.2
+    mixed = F.copy()
+    mixed[flip] = mixed[flip][:, [0, 2, 1]]
+    out, turned = consistent_winding(V, mixed)
+    np.testing.assert_array_equal(turned, np.flatnonzero(flip))   # each part's majority is the original
+    np.testing.assert_array_equal(out, F)                          # turned back, the rest as they were

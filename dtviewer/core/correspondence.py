@@ -440,20 +440,7 @@ def consistent_winding(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndar
     G = sp.csr_matrix((np.where(agree, 1.0, 2.0), (a, b)), shape=(m, m))
     G = G + G.T
     n_comp, labels = connected_components(G, directed=False)
-    turned = np.zeros(m, bool)
-    seen = np.zeros(m, bool)
-    from scipy.sparse.csgraph import breadth_first_order
-
-    for root in np.unique(labels, return_index=True)[1]:
-        if seen[root]:
-            continue
-        nodes, pred = breadth_first_order(G, root, directed=False, return_predecessors=True)
-        seen[nodes] = True
-        rows = nodes[1:]
-        odd = (np.asarray(G[rows, pred[rows]]).ravel() == 2.0).tolist()
-        t = turned                                   # parents come first in breadth-first order
-        for node, p, o in zip(rows.tolist(), pred[rows].tolist(), odd):
-            t[node] = t[p] ^ o
+    turned = _tree_parity(G, np.unique(labels, return_index=True)[1])
     # keep the winding most of each component's area has
     area = np.linalg.norm(face_normals_raw(vertices, F), axis=1)
     flipped_area = np.bincount(labels, weights=area * turned, minlength=n_comp)
@@ -465,6 +452,29 @@ def consistent_winding(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndar
     out = F.copy()
     out[idx] = out[idx][:, [0, 2, 1]]
     return out, idx
+
+
+def _tree_parity(G: sp.csr_matrix, roots: np.ndarray) -> np.ndarray:
+    """``(m,)`` bool: for each node of the symmetric graph ``G`` (edge weights 1 even, 2 odd), the
+    parity of the odd edges on its path to its component's root (``roots``, one node each) over a
+    breadth-first spanning forest.  One breadth-first walk from an added node joined to every
+    root, then pointer jumping (log of the depth vectorized steps): one walk per component took
+    time proportional to components x faces (165 s for 8,000 parts of 80 faces)."""
+    from scipy.sparse.csgraph import breadth_first_order
+
+    m = G.shape[0]
+    joins = sp.csr_matrix((np.ones(len(roots)), (np.full(len(roots), m), roots)), shape=(m + 1, m + 1))
+    H = sp.block_diag([G, sp.csr_matrix((1, 1))], format="csr") + joins + joins.T
+    nodes, pred = breadth_first_order(H, m, directed=False, return_predecessors=True)
+    rows = nodes[1:]
+    up = np.full(m + 1, m)                          # each node's parent; the added node its own
+    up[rows] = pred[rows]
+    par = np.zeros(m + 1, bool)                     # the parity from a node up to (not past) up[node]
+    par[rows] = np.asarray(H[rows, pred[rows]]).ravel() == 2.0
+    while (up != m).any():
+        par ^= par[up]
+        up = up[up]
+    return par[:m]
 
 
 def face_normals_raw(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
