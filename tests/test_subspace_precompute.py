@@ -129,3 +129,33 @@ def test_cli_memory_limit_one_line(rig, tmp_path, monkeypatch, capsys):
                    f"DTVIEWER_MEMORY_LIMIT=10M allows 10 MiB; raise it (e.g. DTVIEWER_MEMORY_LIMIT="
                    f"{-(-need // (1 << 20))}M) or unset it to compare against the memory the machine has free.\n")
     assert not out.exists()
+
+
+def test_cli_refuses_before_loading_the_rig(rig, tmp_path, monkeypatch, capsys):
+    mesh, r = rig
+    write_obj(tmp_path / "cyl.obj", mesh.vertices, mesh.faces)
+    np.savez(tmp_path / "poses.npz", vertices=r.evaluate(np.eye(4)))
+    r.save(tmp_path / "rig.npz")
+    monkeypatch.setenv("DTVIEWER_MEMORY_LIMIT", "10M")
+    monkeypatch.setattr(subspace, "load_target_basis", lambda *a, **k: pytest.fail("the rig was loaded"))
+    code = main(["transfer", "--source", str(tmp_path / "cyl.obj"), "--target", str(tmp_path / "cyl.obj"),
+                 "--poses", str(tmp_path / "poses.npz"), "--target-basis", str(tmp_path / "rig.npz"), "-o",
+                 str(tmp_path / "out"), "-q"])
+    assert code == 2
+    assert capsys.readouterr().err.startswith(
+        f"dtviewer: error: rig mode (4 blendshapes on the target's {len(mesh.vertices)} vertices, "
+        f"{len(mesh.faces)} triangle pairs) needs about ")
+
+
+def test_rig_shape_count_reads_no_rig(rig, tmp_path):
+    mesh, r = rig
+    r.save(tmp_path / "rig.npz")
+    assert subspace.rig_shape_count(tmp_path / "rig.npz") == 4
+    folder = tmp_path / "shapes"
+    folder.mkdir()
+    for name in ("a", "b", "neutral"):
+        write_obj(folder / f"{name}.obj", mesh.vertices, mesh.faces)
+    assert subspace.rig_shape_count(folder) == 2
+    (tmp_path / "junk.npz").write_bytes(b"not a zip")
+    assert subspace.rig_shape_count(tmp_path / "junk.npz") is None
+    assert subspace.rig_shape_count(tmp_path / "missing.npz") is None

@@ -116,8 +116,8 @@ def run_subspace(args, source, target, poses, mapping, fmt: str, out) -> int:
     :class:`~dtviewer.core.atomic.StagedOutput`, committed with the manifest)."""
     from dtviewer.core import export
     from dtviewer.core.rig_export import export_rig_sequence, rig_glb_path
-    from dtviewer.core.subspace import (SubspaceError, SubspaceTransfer, build_target_rig_iter, load_target_basis,
-                                        rig_fit_error)
+    from dtviewer.core.subspace import (SubspaceError, SubspaceTransfer, build_target_rig_iter, check_rig_memory,
+                                        load_target_basis, rig_fit_error)
 
     keep_cuts = bool(getattr(args, "keep_cuts", False))
     rig_seconds = 0.0
@@ -133,6 +133,9 @@ def run_subspace(args, source, target, poses, mapping, fmt: str, out) -> int:
         rig.path = out.final(RIG)
         rig_from = str(args.source_basis)
     else:
+        # a rig too big to solve is refused before it is loaded (the solver checks again, exactly)
+        check_rig_memory(args.target_basis, target, source, len(mapping) if mapping is not None else target.n_faces,
+                         args.objective, len(poses))
         rig = load_target_basis(args.target_basis, target)
         rig_from = str(args.target_basis)
     try:

@@ -394,6 +394,44 @@ def load_target_basis(path_or_dir: str | os.PathLike, target: Mesh, role: str = 
     return rig
 
 
+def rig_shape_count(path_or_dir: str | os.PathLike) -> int | None:
+    """How many blendshapes the rig at ``path_or_dir`` holds, read without loading it (an ``.npz``'s
+    ``basis`` header; a folder's mesh files other than ``neutral``), or None when that cannot be told
+    (:func:`load_target_basis` then says what is wrong)."""
+    import zipfile
+
+    p = Path(path_or_dir)
+    try:
+        if p.is_dir():
+            return sum(1 for q in p.iterdir() if q.is_file() and q.suffix.lower() in MESH_SUFFIXES
+                       and q.stem.lower() != "neutral") or None
+        with zipfile.ZipFile(p) as z, z.open("basis.npy") as fh:
+            version = np.lib.format.read_magic(fh)
+            read = np.lib.format.read_array_header_1_0 if version == (1, 0) else np.lib.format.read_array_header_2_0
+            shape = read(fh)[0]
+        return int(shape[0]) if len(shape) == 3 else None
+    except (OSError, KeyError, ValueError, zipfile.BadZipFile):
+        return None
+
+
+def memory_subject(shapes: int, n_target: int, pairs: int) -> str:
+    """What the memory check's message calls rig mode's work."""
+    return f"rig mode ({shapes} blendshapes on the target's {n_target:,} vertices, {pairs:,} triangle pairs)"
+
+
+def check_rig_memory(path_or_dir, target: Mesh, source: Mesh, pairs: int, objective: str = "edge",
+                     n_frames: int = 0) -> None:
+    """Refuse (:class:`~dtviewer.core.memory.MemoryBudgetError`) a rig whose rig mode cannot fit
+    before the rig is loaded (its blendshapes counted by :func:`rig_shape_count`; the source's
+    vertices and triangles taken as all used); nothing when the count cannot be told.
+    :class:`SubspaceTransfer` checks again, exactly, before its big allocations."""
+    K = rig_shape_count(path_or_dir)
+    if K:
+        check_memory(estimate_subspace_bytes(target.n_vertices, K, pairs, source.n_vertices, source.n_faces,
+                                             objective, n_frames),
+                     memory_subject(K, target.n_vertices, pairs))
+
+
 def save_target_basis(path: str | os.PathLike, rig: TargetBasis) -> None:
     """Write ``rig`` as an ``.npz`` (see :func:`load_target_basis`)."""
     rig.save(path)
@@ -852,8 +890,7 @@ class SubspaceTransfer:
         if dtype not in (np.float64, np.float32):
             raise SubspaceError(f"dtype must be float64 or float32, got {dtype}")
         check_memory(estimate_subspace_bytes(tgt.n_vertices, K, k, nu, mu, objective, n_frames),
-                     f"rig mode ({K} blendshapes on the target's {tgt.n_vertices:,} vertices, "
-                     f"{k:,} triangle pairs)")
+                     memory_subject(K, tgt.n_vertices, k))
         n_passes = self._n_passes()
         n_unmatched = self._n_unmatched_blocks() if self.unmatched_weight > 0 else 0
         total = 1 + n_passes + (objective == "full") + n_unmatched + 1
