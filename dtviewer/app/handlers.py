@@ -145,7 +145,16 @@ class Handlers:
         self.rig_panel.build_dialog()
 
     def load_correspondence(self, path) -> None:
-        self._run(session.load_correspondence, path)
+        st = self.state
+        source, target = st.source, st.target
+        corr = None
+        if source is not None and target is not None:      # read on a worker, the window live meanwhile
+            got = self.off_thread(f"reading {Path(path).name}", session.read_correspondence, path, source, target)
+            if got is None:
+                return                                     # superseded, or another session opened
+            if st.source is source and st.target is target:
+                corr = got[0]                              # else read again for the meshes loaded meanwhile
+        self._run(session.load_correspondence, path, corr)
 
     def save_correspondence(self, path) -> None:
         self._run(session.save_correspondence, path)

@@ -110,8 +110,18 @@ def save_markers(state: AppState, path) -> tuple[str, list[str]]:
     return f"{len(state.markers)} markers saved to {path}", []
 
 
-def load_correspondence(state: AppState, path) -> tuple[str, list[str]]:
-    """Load a correspondence made for the loaded meshes (another mesh's is refused).
+def read_correspondence(path, source, target):
+    """The correspondence file ``path`` read for the meshes ``source`` and ``target`` (another
+    mesh's refused): the reading part of :func:`load_correspondence`, which touches no model (a
+    worker's)."""
+    from dtviewer.core.correspondence import load_correspondence as read
+
+    return read(path, source, target, None)
+
+
+def load_correspondence(state: AppState, path, corr=None) -> tuple[str, list[str]]:
+    """Load a correspondence made for the loaded meshes (another mesh's is refused); ``corr``: what
+    :func:`read_correspondence` gave for them already (read on a worker).
 
     Its solve settings become the panel's.  Made with other markers than the loaded ones, it is
     loaded *out of date* (shown greyed, used by neither the timeline nor the export) with a note
@@ -119,11 +129,11 @@ def load_correspondence(state: AppState, path) -> tuple[str, list[str]]:
     current ones.  With no markers loaded it is used as it is (it is also current once the markers
     it was made with are loaded; editing markers makes it out of date)."""
     from dtviewer.core.correspondence import CorrespondenceParams
-    from dtviewer.core.correspondence import load_correspondence as read
 
     if state.source is None or state.target is None:
         raise SessionError(f"{path}: load the source and the target before their correspondence.")
-    corr = read(path, state.source, state.target, None)
+    if corr is None:
+        corr = read_correspondence(path, state.source, state.target)
     from .project import note_read
 
     note_read(path)          # what it holds, should it become a project's own file

@@ -139,3 +139,22 @@ def test_the_verdict_waits_for_the_closed_surface_test_it_depends_on(window, qtb
     level, text = verdict(corr.report, st.source.n_faces, None, whole_target=True)
     assert panel.verdict.text() == text[0].upper() + text[1:]
     assert [c for c in watched["closed"] if c[0] == len(F)] == [(len(F), False)]
+
+
+def test_a_correspondence_file_is_read_off_the_gui_thread(window, qtbot, dialogs, demo, tmp_path, monkeypatch):
+    import dtviewer.core.correspondence as correspondence
+
+    real, seen = correspondence.load_correspondence, []
+
+    def load_correspondence(*a, **k):
+        seen.append(threading.current_thread() is threading.main_thread())
+        return real(*a, **k)
+
+    monkeypatch.setattr(correspondence, "load_correspondence", load_correspondence)
+    demo[1].save(tmp_path / "creature.corr.npz")
+    window.open_demo("creature")
+    st = window.state
+    window.load_correspondence(tmp_path / "creature.corr.npz")
+    assert seen == [False]
+    assert st.status("correspondence") == "current" and np.array_equal(st.correspondence.pairs, demo[1].pairs)
+    assert window.statusBar().currentMessage().startswith(f"correspondence loaded: {len(demo[1].pairs)} triangle pairs")
