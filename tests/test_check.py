@@ -64,8 +64,10 @@ def test_horse_camel_comparable(horse, camel, horse_camel_markers):
     r = check_neutral(horse, camel, horse_camel_markers)
     assert r.comparable
     assert r.threshold == DEFAULT_THRESHOLD_DEG
-    # measured 21.5 deg: clearly under the threshold, far from zero (different characters)
-    assert 5.0 < r.score < 0.8 * r.threshold
+    # measured 30.1 deg against the rotation most of the body shares (21.5 against the least-squares
+    # alignment, which halves a difference between two halves): under the threshold, far from zero
+    # (different characters)
+    assert 5.0 < r.score < 0.9 * r.threshold
     assert r.regions == []
     assert len(r.marker_angles) == len(horse_camel_markers)
     assert r.best_source_pose is None

@@ -69,7 +69,8 @@ def test_check_gives_the_same_verdict_and_figures_with_the_thrown_vertex(horse_c
         assert code == 0, err
         obj = json.loads(out)
         best = obj.pop("best_source_pose")
-        assert best["name"] == f"{name}-0001" and best["file"].endswith(f"{name}.npz")
+        # the closest pose is the second, the one with the thrown vertex
+        assert best["name"] == f"{name}-0002" and best["file"].endswith(f"{name}.npz")
         reports[name] = obj
     assert reports["clean"]["comparable"] is True and reports["clean"]["preset"] == "body"
     assert reports["e6"] == reports["clean"]

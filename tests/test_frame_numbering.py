@@ -111,10 +111,10 @@ def test_check_regions_are_named_after_their_named_markers():
             18 * ring + 2, 22 * ring + 6]
     names = [f"m{i}" for i in range(len(rows))]
     pairs = np.array([[r, r] for r in rows])
-    res = check_neutral(Mesh(V, F), Mesh(bent, F), Markers(pairs, names))
+    res = check_neutral(Mesh(V, F), Mesh(bent, F), Markers(pairs, names), threshold_deg=20.0)   # measured 25.7 deg
     assert res.regions, "the bent tube must differ"
     for r in res.regions:
         assert r["name"] == named_after_markers(r["marker_names"], r["place"])
         assert r["name"].startswith(r["marker_names"][0]) and "+" not in r["name"]
-    unnamed = check_neutral(Mesh(V, F), Mesh(bent, F), Markers(pairs))
+    unnamed = check_neutral(Mesh(V, F), Mesh(bent, F), Markers(pairs), threshold_deg=20.0)
     assert [r["name"] for r in unnamed.regions] == [r["place"] for r in unnamed.regions]

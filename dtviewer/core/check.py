@@ -35,10 +35,14 @@ Method (see the README section "dtviewer check")
      the largest principal log-stretch ``max |log s_i|``, reported in per
      cent (``100 (e^x - 1)``).  An open mouth or raised brows stretch the
      skin more than they turn it.
-5. **Robust re-alignment.**  The global alignment is refitted on the points
-   that agree (both measures below ``inlier_fraction`` of their thresholds)
-   and steps 4-5 repeat, so a moved part does not drag the alignment of the
-   rest.
+5. **Robust re-alignment, without thresholds.**  The rotations are measured
+   against the rotation most of the body shares (:func:`consensus_rotation`,
+   the mode of the points' own local rotations), the scale fitted on the
+   points of that mode that stretch least (:data:`SCALE_QUANTILE`): a
+   moved part neither drags the alignment of the rest nor shares its angle
+   with it (a tube bent at its middle reads the bend, not half of it on each
+   half), and the measurement is the same for every threshold (they only
+   judge it).
 6. **Score.**  Each measure is smoothed by the median over the point and its
    ``smooth`` nearest neighbours (one stray marker cannot fail the check; a
    moved part, covered by several points, does).  The scores are the largest
@@ -187,11 +191,13 @@ class CheckParams:
         cent); None: the preset's; ``math.inf``: not judged
     neighbours : control points in each local neighbourhood (besides the point itself); None: the preset's
     smooth : neighbours whose values are median-smoothed with the point's own; None: the preset's
-    iterations : robust re-alignment rounds
+    iterations : robust re-alignment rounds (the scale's refits; the consensus rotation takes
+        up to ``iterations * CONSENSUS_ROUNDS`` mean-shift steps)
     dense_points : control points sampled from a correspondence (0 = markers only)
     region_neighbours : neighbours that link two offending points into one region
     sigma : the Gaussian weights' sigma is the distance to the sigma-th nearest marker (0: uniform)
-    inlier_fraction : points below this fraction of the thresholds refit the global alignment
+    inlier_fraction : not used any more (the alignment no longer depends on the thresholds:
+        :func:`consensus_rotation`); kept so that existing calls still work
     better_ratio, better_margin : a source pose matches the target clearly better than the
         reference when, on the reference's worst points (:func:`improvement`), its mean severity
         is at most the reference's / better_ratio and lower by at least better_margin (severity:
@@ -499,6 +505,96 @@ def kabsch_batch(A: np.ndarray, B: np.ndarray, w: np.ndarray | None = None) -> n
     d[d == 0] = 1.0
     U[:, :, 2] *= d[:, None]
     return U @ Vt
+
+
+#: bandwidth (degrees) of the consensus rotation (:func:`consensus_rotation`): local rotations this
+#: far from it weigh exp(-1) in it; a part turned by twice this, exp(-4) (README "check")
+CONSENSUS_BANDWIDTH_DEG = 15.0
+#: mean-shift steps of the consensus rotation per robust round (``CheckParams.iterations``)
+CONSENSUS_ROUNDS = 10
+#: the alignment's scale is fitted on the points whose stretch is at most this weighted quantile
+SCALE_QUANTILE = 0.7
+
+
+def pairwise_angles_deg(R: np.ndarray) -> np.ndarray:
+    """Angles (degrees) ``(k, k)`` between the rotations ``R (k, 3, 3)``: of ``R_i R_j^T``."""
+    flat = np.asarray(R, np.float64).reshape(len(R), 9)
+    return np.degrees(np.arccos(np.clip((flat @ flat.T - 1.0) / 2.0, -1.0, 1.0)))
+
+
+def project_rotation(M: np.ndarray) -> np.ndarray:
+    """The rotation nearest to ``M (3, 3)`` (Frobenius norm)."""
+    U, _, Vt = np.linalg.svd(M)
+    S = np.eye(3)
+    if np.linalg.det(U @ Vt) < 0:
+        S[2, 2] = -1.0
+    return U @ S @ Vt
+
+
+def consensus_rotation(R: np.ndarray, bandwidth_deg: float = CONSENSUS_BANDWIDTH_DEG,
+                       iterations: int = 3 * CONSENSUS_ROUNDS) -> tuple[np.ndarray, np.ndarray]:
+    """The rotation most of the local rotations ``R (k, 3, 3)`` share, and their weights ``(k,)``.
+
+    A mode, not a mean: it starts at the local rotation with the most others near it (the sum of
+    ``exp(-(angle / bandwidth)^2)`` over the others; ties go to the lowest index) and moves by
+    mean shift (the nearest rotation to the weighted sum of the rotations, weights
+    ``exp(-(angle / bandwidth)^2)``) to the mode of that cluster.  A part turned against the rest
+    by several bandwidths gets no weight, so it does not pull the consensus towards itself: a
+    tube bent by 60 degrees at its middle has the consensus on one half (the other half then reads
+    60 degrees), where a least-squares fit lands halfway (both halves at 30).  No threshold takes
+    part: the check's thresholds judge the angles against this rotation, they do not choose it.
+    """
+    R = np.asarray(R, np.float64)
+    A = pairwise_angles_deg(R)
+    density = np.exp(-(A / bandwidth_deg) ** 2).sum(axis=1)
+    # rounding-level differences do not choose the start (rotated copies of the meshes agree)
+    start = int(np.flatnonzero(density >= density.max() * (1.0 - 1e-9))[0])
+    ref = R[start]
+    weights = np.exp(-(A[start] / bandwidth_deg) ** 2)
+    for _ in range(max(1, int(iterations))):
+        new = project_rotation(np.einsum("k,kij->ij", weights, R))
+        step = float(np.abs(new - ref).max())
+        ref = new
+        weights = np.exp(-(rotation_angle_deg(np.einsum("kij,lj->kil", R, ref)) / bandwidth_deg) ** 2)
+        if step < 1e-13:
+            break
+    return ref, weights
+
+
+def local_scales(A: np.ndarray, B: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """Size ratios ``(k,)`` of the neighbourhoods ``B (k, p, 3)`` to ``A (k, p, 3)`` (root mean
+    square extents about their ``w (k, p)``-weighted means)."""
+    w = w / w.sum(axis=1, keepdims=True)
+    X = A - np.einsum("kp,kpi->ki", w, A)[:, None]
+    Y = B - np.einsum("kp,kpi->ki", w, B)[:, None]
+    ex = np.einsum("kp,kpi,kpi->k", w, X, X)
+    ey = np.einsum("kp,kpi,kpi->k", w, Y, Y)
+    return np.sqrt(ey / np.maximum(ex, 1e-300))
+
+
+def weighted_quantile(x: np.ndarray, w: np.ndarray, q: float = 0.5) -> float:
+    """The ``w``-weighted ``q``-quantile of ``x`` (the lower value on a tie; ``q=0.5``: the median)."""
+    o = np.argsort(x, kind="stable")
+    c = np.cumsum(w[o])
+    return float(x[o][min(int(np.searchsorted(c, q * c[-1])), len(x) - 1)])
+
+
+def fit_similarity_rotation(P: np.ndarray, Q: np.ndarray, rotation: np.ndarray, weights: np.ndarray,
+                            scales: np.ndarray) -> Similarity:
+    """The similarity with the given ``rotation (3, 3)`` taking ``P (k, 3)`` to ``Q (k, 3)``: its
+    scale the ``weights (k,)``-weighted median of the neighbourhoods' size ratios ``scales (k,)``
+    (an opened jaw, larger on the target, does not enlarge the rest), its translation the one
+    matching the weighted means."""
+    w = np.asarray(weights, np.float64)
+    w = w / w.sum()
+    mp, mq = w @ P, w @ Q
+    R = np.asarray(rotation, np.float64)
+    if scales is None:
+        RP = (P - mp) @ R.T
+        scale = float((w * ((Q - mq) * RP).sum(axis=1)).sum() / max((w * (RP * RP).sum(axis=1)).sum(), 1e-300))
+    else:
+        scale = float(np.exp(weighted_quantile(np.log(np.maximum(scales, 1e-300)), w)))
+    return Similarity(scale, R, mq - scale * R @ mp)
 
 
 def rotation_angle_deg(R: np.ndarray) -> np.ndarray:
@@ -1125,32 +1221,36 @@ class NeutralCheck:
         return np.asarray(vertices, np.float64)[self.src_corners].mean(axis=1)
 
     def _local(self, P: np.ndarray, Q: np.ndarray, st: Settings) -> dict:
-        """Local rotation and stretch of the control points ``P (k, 3)`` against ``Q (k, 3)``."""
+        """Local rotation and stretch of the control points ``P (k, 3)`` against ``Q (k, 3)``.
+
+        The measurement does not depend on the thresholds (they only judge it): each point's
+        rotation is taken against the rotation most of the body shares (:func:`consensus_rotation`
+        of the points' own local rotations), and the alignment's scale and translation are fitted
+        with the consensus weights.
+        """
         K = self._columns(st.neighbours)
         nb = self.neighbourhoods[:, :K + 1]
         w = self.weights[:, :K + 1]
         t_log = st.stretch_threshold_log
-        inliers = np.ones(self.k, bool)
-        sim = Similarity.identity()
-        angles = stretch = np.zeros(self.k)
+        R0 = kabsch_batch(P[nb], Q[nb], w)                 # each neighbourhood's own rotation
+        R_ref, weights = consensus_rotation(R0, CONSENSUS_BANDWIDTH_DEG, max(1, st.iterations) * CONSENSUS_ROUNDS)
+        try:
+            fit_similarity(P, Q)                           # raises for collinear or coincident points
+            sim = fit_similarity_rotation(P, Q, R_ref, weights, local_scales(P[nb], Q[nb], w))
+        except ValueError:
+            raise CheckError("the markers are collinear or coincide: the alignment is "
+                             "undefined; add markers off the line.") from None
+        R = np.einsum("kij,lj->kil", R0, R_ref)            # R0 R_ref^T: the rotation left after the alignment
+        angles = rotation_angle_deg(R)
+        scales = local_scales(P[nb], Q[nb], w)
+        stretch = local_stretch(sim.apply(P)[nb], Q[nb], w, R, st.ridge)
         for _ in range(max(1, st.iterations)):
-            try:
-                sim = fit_similarity(P[inliers], Q[inliers])
-            except ValueError:
-                if inliers.all():
-                    raise CheckError("the markers are collinear or coincide: the alignment is "
-                                     "undefined; add markers off the line.") from None
-                break
-            A = sim.apply(P)
-            R = kabsch_batch(A[nb], Q[nb], w)
-            angles = rotation_angle_deg(R)
-            stretch = local_stretch(A[nb], Q[nb], w, R, st.ridge)
-            new = angles <= st.inlier_fraction * st.threshold_deg
-            if t_log is not None:
-                new &= stretch <= st.inlier_fraction * t_log
-            if new.sum() < 3 or np.array_equal(new, inliers):
-                break
-            inliers = new
+            # the scale again from the points that stretch least (a fixed rule, SCALE_QUANTILE): a
+            # stretched part (an opened mouth) does not enlarge the rest
+            calm = weights * (stretch <= weighted_quantile(stretch, weights, SCALE_QUANTILE))
+            sim = fit_similarity_rotation(P, Q, R_ref, calm, None)
+            stretch = local_stretch(sim.apply(P)[nb], Q[nb], w, R, st.ridge)
+        inliers = weights >= 0.5
         s = min(int(round(st.smooth * self.density)) + 1, nb.shape[1])
         sm_angles = np.median(angles[nb[:, :s]], axis=1) if s > 1 else angles
         sm_stretch = np.median(stretch[nb[:, :s]], axis=1) if s > 1 else stretch
