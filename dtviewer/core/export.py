@@ -26,7 +26,7 @@ are the target's blendshapes and the animation drives the solved weights.
 
 A target's texture coordinates and materials (a :class:`~dtviewer.core.surface.Surface`, read
 from its file) are written where the format holds them: OBJ ``vt``, ``f v/vt``, ``usemtl`` and
-``mtllib`` (:func:`obj_surface_text`), PLY per-vertex ``u v`` (:func:`write_ply_uv`), glb
+``mtllib`` (:func:`obj_surface_text`), PLY per-vertex ``u v`` (:func:`~dtviewer.core.meshio.write_ply`), glb
 ``TEXCOORD_0`` with the vertices split at UV seams (:func:`glb_split`), USD ``primvars:st`` and
 material subsets, npz arrays.
 
@@ -278,7 +278,7 @@ def export_sequence(outdir: str | os.PathLike | StagedOutput, vertices: np.ndarr
 
     ``surface``: the target's :class:`~dtviewer.core.surface.Surface` (texture coordinates,
     materials), written where the format holds them (see :func:`obj_surface_text`,
-    :func:`glb_split`, :func:`dtviewer.core.usd.usd_sequence_iter`, :func:`write_ply_uv`; npz:
+    :func:`glb_split`, :func:`dtviewer.core.usd.usd_sequence_iter`, :func:`~dtviewer.core.meshio.write_ply`; npz:
     ``uv``, ``uv_faces``, ``materials``, ``face_materials``); what it cannot hold is the caller's
     to warn about (:meth:`~dtviewer.core.surface.Surface.warn_unexported`).
     """
@@ -429,36 +429,6 @@ def obj_surface_text(faces: np.ndarray, surface, normals: bool, folder: Path | N
     return b"".join(parts)
 
 
-def write_ply_uv(path: str | os.PathLike, vertices: np.ndarray, faces: np.ndarray,
-                 normals: np.ndarray | None, uv: np.ndarray) -> None:
-    """:func:`~dtviewer.core.meshio.write_ply` with per-vertex texture coordinates ``uv (n, 2)``
-    (float32 properties ``u`` and ``v`` after x y z and the normals)."""
-    from .atomic import check_storable
-
-    check_storable(vertices, f"{path}: the vertices", float32=True)
-    V = np.asarray(vertices, np.float32)
-    F = np.asarray(faces, np.int32)
-    cols = [V]
-    props = ["property float x", "property float y", "property float z"]
-    if normals is not None:
-        check_storable(normals, f"{path}: the normals", float32=True)
-        props += ["property float nx", "property float ny", "property float nz"]
-        cols.append(np.asarray(normals, np.float32))
-    props += ["property float u", "property float v"]
-    cols.append(np.asarray(uv, np.float32))
-    vert = np.concatenate(cols, axis=1)
-    header = "\n".join(["ply", "format binary_little_endian 1.0", f"element vertex {len(V)}", *props,
-                        f"element face {len(F)}", "property list uchar int vertex_indices",
-                        "end_header"]) + "\n"
-    face_rec = np.zeros(len(F), dtype=[("n", "u1"), ("idx", "<i4", (3,))])
-    face_rec["n"] = 3
-    face_rec["idx"] = F
-    with atomic_write(path, "wb") as fh:
-        fh.write(header.encode("ascii"))
-        fh.write(np.ascontiguousarray(vert, "<f4").tobytes())
-        fh.write(face_rec.tobytes())
-
-
 class _FrameFiles:
     """Writes one obj/ply file per frame of one topology (the face lines and the normals' incidence
     built once for all frames); safe to call from several threads at once."""
@@ -478,10 +448,8 @@ class _FrameFiles:
         # with %.9g may land one float32 ulp away); PLY stores float32 anyway.
         if self.fmt == "obj":
             write_obj(path, X.astype(np.float32), self.F, N, faces_text=self.faces_text)
-        elif self.uv is not None:
-            write_ply_uv(path, X, self.F, N, self.uv)
         else:
-            write_ply(path, X, self.F, N)
+            write_ply(path, X, self.F, N, uv=self.uv)
 
 
 class FrameWriter:

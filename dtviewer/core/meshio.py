@@ -1793,8 +1793,10 @@ def write_obj(path: str | os.PathLike, vertices: np.ndarray, faces: np.ndarray,
 
 
 def write_ply(path: str | os.PathLike, vertices: np.ndarray, faces: np.ndarray,
-              normals: np.ndarray | None = None) -> None:
-    """Write a binary little-endian PLY atomically (float32 vertices, int32 faces)."""
+              normals: np.ndarray | None = None, uv: np.ndarray | None = None) -> None:
+    """Write a binary little-endian PLY atomically (float32 vertices, int32 faces); ``uv (n, 2)``,
+    when given, are per-vertex texture coordinates (float32 ``u`` and ``v`` after x y z and the
+    normals)."""
     from .atomic import atomic_write, check_storable
 
     check_storable(vertices, f"{path}: the vertices", float32=True)
@@ -1802,12 +1804,15 @@ def write_ply(path: str | os.PathLike, vertices: np.ndarray, faces: np.ndarray,
         check_storable(normals, f"{path}: the normals", float32=True)
     V = np.asarray(vertices, np.float32)
     F = np.asarray(faces, np.int32)
+    cols = [V]
     props = ["property float x", "property float y", "property float z"]
     if normals is not None:
         props += ["property float nx", "property float ny", "property float nz"]
-        vert = np.concatenate([V, np.asarray(normals, np.float32)], axis=1)
-    else:
-        vert = V
+        cols.append(np.asarray(normals, np.float32))
+    if uv is not None:
+        props += ["property float u", "property float v"]
+        cols.append(np.asarray(uv, np.float32))
+    vert = np.concatenate(cols, axis=1) if len(cols) > 1 else V
     header = "\n".join(["ply", "format binary_little_endian 1.0", f"element vertex {len(V)}", *props,
                         f"element face {len(F)}", "property list uchar int vertex_indices",
                         "end_header"]) + "\n"
