@@ -945,6 +945,20 @@ def _trimesh_arrays(loaded, path) -> tuple[np.ndarray, np.ndarray]:
     return V, F
 
 
+def obj_logical_lines(text: bytes):
+    """The lines of an OBJ text as its readers take them: ``(number, line)``, a line ending with
+    ``\\`` joined with the next (the backslash replaced by a space), ``number`` (1-based) that of
+    its first line."""
+    lines = text.split(b"\n")
+    i = 0
+    while i < len(lines):
+        line, i = lines[i], i + 1
+        no = i
+        while line.rstrip().endswith(b"\\") and i < len(lines):      # continued on the next line
+            line, i = line.rstrip()[:-1] + b" " + lines[i], i + 1
+        yield no, line
+
+
 def _fan_triangles(counts: np.ndarray, corners: np.ndarray) -> np.ndarray:
     """Triangles ``(m, 3) int64`` of polygons given by their corner counts and their corners one
     polygon after another: polygon by polygon in that order, each a fan from its first corner,
@@ -1002,19 +1016,13 @@ def _read_obj_lines(text: bytes, path) -> tuple[np.ndarray, np.ndarray, np.ndarr
     face_lines: list[int] = []
     unknown: dict[bytes, int] = {}          # lines of keywords OBJ does not have, by keyword
     cased = None                            # the first line of a mesh keyword in other case ('F')
-    lines = text.split(b"\n")
-    i = 0
 
     def refuse(no: int, line: bytes, what: str, fix: str):
         shown = line.decode("utf-8", "replace").strip()
         shown = shown if len(shown) <= 80 else shown[:77] + "..."
         return MeshError(f"{path}: line {no} ({shown!r}) {what}; {fix}.")
 
-    while i < len(lines):
-        line, i = lines[i], i + 1
-        no = i
-        while line.rstrip().endswith(b"\\") and i < len(lines):      # continued on the next line
-            line, i = line.rstrip()[:-1] + b" " + lines[i], i + 1
+    for no, line in obj_logical_lines(text):
         words = line.split()
         if not words:
             continue
@@ -1073,7 +1081,7 @@ def _read_obj_lines(text: bytes, path) -> tuple[np.ndarray, np.ndarray, np.ndarr
     if bad is not None:
         face = int(np.searchsorted(np.cumsum(counts), bad, side="right"))
         no = face_lines[face]
-        raise refuse(no, lines[no - 1], f"uses vertex {corners[bad]}, but the file has {len(V)} vertices",
+        raise refuse(no, text.split(b"\n")[no - 1], f"uses vertex {corners[bad]}, but the file has {len(V)} vertices",
                      "the file is truncated or its indices are off")
     return V, np.array(counts, np.int64), C - 1
 

@@ -336,6 +336,8 @@ def _obj_lines(text: bytes):
     indices, any layout): ``(v lines, texture coordinates, each face's corner words, the v, vt and
     vn lines before each face, each face's material and group, the materials and groups by name,
     the mtllib lines, whether vertices have colours)``."""
+    from .meshio import obj_logical_lines
+
     n_v = n_vt = n_vn = 0
     uv: list[tuple[float, float]] = []
     poly_material: list[int] = []
@@ -348,12 +350,7 @@ def _obj_lines(text: bytes):
     colours = False
     face_words: list[list[bytes]] = []
     face_at: list[tuple[int, int, int]] = []       # the v, vt and vn lines before each face line
-    lines = text.split(b"\n")
-    i = 0
-    while i < len(lines):
-        line, i = lines[i], i + 1
-        while line.rstrip().endswith(b"\\") and i < len(lines):
-            line, i = line.rstrip()[:-1] + b" " + lines[i], i + 1
+    for i, line in obj_logical_lines(text):
         words = line.split()
         if not words:
             continue
