@@ -14,7 +14,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from dtviewer.core.meshio import (MeshError, MeshWarning, _fan_triangles, _parse_obj_text, _read_obj_lines,
+from dtviewer.core.meshio import (MeshError, MeshWarning, fan_triangles, _parse_obj_text, _read_obj_lines,
                                   clean_obj, load_mesh, parse_obj_fast)
 
 #: three triangles of three objects, written v/vt, v and v/vt/vn
@@ -62,7 +62,7 @@ def test_fast_reader_reads_a_quad_of_mixed_corners_as_the_line_reader():
     text = ("\n".join(CUBE + ["vt 0 0"] * 4 + ["vn 0 0 1"] * 4
                       + ["f 1/1/1 4//4 3/3 2/2", "f 5/1/1 6/2/2 7/3/3"]) + "\n").encode()
     assert parse_obj_fast(text)[1].tolist() == [[0, 3, 2], [2, 1, 0], [4, 5, 6]]
-    assert _fan_triangles(*_read_obj_lines(text, "m.obj")[1:]).tolist() == [[0, 3, 2], [2, 1, 0], [4, 5, 6]]
+    assert fan_triangles(*_read_obj_lines(text, "m.obj")[1:]).tolist() == [[0, 3, 2], [2, 1, 0], [4, 5, 6]]
 
 
 @pytest.mark.parametrize("lines", [
@@ -180,10 +180,10 @@ def obj_files(draw):
 @given(obj_files())
 def test_random_valid_obj_files_read_as_written(tmp_path_factory, case):
     data, V, counts, corners, plain = case
-    want_F = _fan_triangles(counts, corners)
+    want_F = fan_triangles(counts, corners)
     careful = _read_obj_lines(clean_obj(data), "m.obj")
     np.testing.assert_array_equal(careful[0], V)
-    careful_F = _fan_triangles(*careful[1:]) if (careful[1] != 3).any() else careful[2].reshape(-1, 3)
+    careful_F = fan_triangles(*careful[1:]) if (careful[1] != 3).any() else careful[2].reshape(-1, 3)
     np.testing.assert_array_equal(careful_F, want_F)
     fast = _parse_obj_text(data)[0]
     assert fast is not None or not plain          # plain files (polygons too) are the fast reader's
@@ -316,7 +316,7 @@ def test_triangulation_note_counts_the_faces_continued_over_lines(tmp_path, face
     path.write_bytes(end.join(CUBE + faces).encode() + end.encode())
     with pytest.warns(MeshWarning, match=said):
         m = load_mesh(path)
-    assert m.faces.tolist() == _fan_triangles([len(p) for p in polygons], sum(polygons, [])).tolist()
+    assert m.faces.tolist() == fan_triangles([len(p) for p in polygons], sum(polygons, [])).tolist()
     # the same faces one line each, which the fast reader reads, say the same
     flat = tmp_path / "flat.obj"
     flat.write_bytes(("\n".join(CUBE + [" ".join(["f"] + w[1:]) for w in statements]) + "\n").encode())
@@ -367,7 +367,7 @@ def test_relative_corners_of_continued_and_fo_faces_read_as_written(tmp_path, fa
         warnings.simplefilter("ignore", MeshWarning)
         m = load_mesh(path)
     assert m.vertices.tolist() == V
-    assert m.faces.tolist() == _fan_triangles([len(p) for p in polygons], sum(polygons, [])).tolist()
+    assert m.faces.tolist() == fan_triangles([len(p) for p in polygons], sum(polygons, [])).tolist()
     assert len(polygons) == len(faces) + 1 - sum(f.rstrip().endswith("\\") for f in faces)
 
 

@@ -382,7 +382,7 @@ def obj_surface_text(faces: np.ndarray, surface, normals: bool, folder: Path | N
     ``g`` line (the file's face groups) and a ``usemtl`` line before each run of faces of one
     group and material.  ``surface`` None: the faces as
     :func:`~dtviewer.core.meshio.obj_face_text` writes them."""
-    from .meshio import _g9_fields, _join_fields, format_int
+    from .meshio import g9_fields, join_fields, format_int
     from .surface import mtllib_reference
 
     F = np.asarray(faces, np.int64)
@@ -396,8 +396,8 @@ def obj_surface_text(faces: np.ndarray, surface, normals: bool, folder: Path | N
             parts.append(b"mtllib " + ref.encode("utf-8", "surrogateescape") + b"\n")
     if surface.uv is not None:
         uv32 = np.asarray(surface.uv, np.float32)
-        G = _g9_fields(uv32.ravel()).reshape(len(uv32), 2, -1)
-        parts.append(_join_fields(b"vt ", [G[:, 0], G[:, 1]]))
+        G = g9_fields(uv32.ravel()).reshape(len(uv32), 2, -1)
+        parts.append(join_fields(b"vt ", [G[:, 0], G[:, 1]]))
     D = format_int((F + 1).ravel()).reshape(len(F), 3, -1)
     if surface.uv is not None:
         T = format_int((np.asarray(surface.uv_faces, np.int64) + 1).ravel()).reshape(len(F), 3, -1)
@@ -425,7 +425,7 @@ def obj_surface_text(faces: np.ndarray, surface, normals: bool, folder: Path | N
         for K, names, word in keys:
             if (a == 0 or K[a] != K[a - 1]) and K[a] >= 0:
                 parts.append(word + names[K[a]].encode("utf-8") + b"\n")
-        parts.append(_join_fields(b"f ", [f[a:b] for f in fields]))
+        parts.append(join_fields(b"f ", [f[a:b] for f in fields]))
     return b"".join(parts)
 
 

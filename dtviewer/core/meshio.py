@@ -391,7 +391,7 @@ def load_mesh(path: str | os.PathLike, *, validate: bool = True, join_stl_corner
     Supported: OBJ, PLY, OFF, STL, GLB/glTF (a scene's meshes are joined in
     the file's node order, placed by their node transforms, with a warning).  Polygons with more than three corners are
     triangulated, with a :class:`MeshWarning`, the same way in every format: polygon by polygon in
-    file order, each a fan from its first corner (:func:`_fan_triangles`).
+    file order, each a fan from its first corner (:func:`fan_triangles`).
 
     Returns
     -------
@@ -454,7 +454,7 @@ def load_mesh(path: str | os.PathLike, *, validate: bool = True, join_stl_corner
         own = _read_obj_lines(obj_text, path)
     if own is not None:
         V, counts, corners = own
-        F = _fan_triangles(counts, corners) if (counts != 3).any() else corners.reshape(-1, 3)
+        F = fan_triangles(counts, corners) if (counts != 3).any() else corners.reshape(-1, 3)
         declared_f = len(counts)          # the polygons read (an OBJ face may span lines: 'f \\')
     else:
         V, F = _trimesh_read(path, suffix, gltf, data)
@@ -959,7 +959,7 @@ def obj_logical_lines(text: bytes):
         yield no, line
 
 
-def _fan_triangles(counts: np.ndarray, corners: np.ndarray) -> np.ndarray:
+def fan_triangles(counts: np.ndarray, corners: np.ndarray) -> np.ndarray:
     """Triangles ``(m, 3) int64`` of polygons given by their corner counts and their corners one
     polygon after another: polygon by polygon in that order, each a fan from its first corner,
     ``(a, b, c, d, e)`` giving ``(a, b, c), (a, c, d), (a, d, e)``; a quad ``(a, b, c, d)`` gives
@@ -2123,7 +2123,7 @@ def parse_obj_fast(data: bytes, known_faces: tuple[bytes, np.ndarray] | None = N
     whatever its form (``v``, ``v/vt``, ``v//vn``, ``v/vt/vn``, which may differ from corner to
     corner, as in a file of several objects written with and without texture coordinates); a
     relative index (``-1``) is the last vertex before the face line.  Polygons (quads, n-gons,
-    mixed) are fanned by :func:`_fan_triangles` from the per-line corner counts, exactly as the
+    mixed) are fanned by :func:`fan_triangles` from the per-line corner counts, exactly as the
     line reader fans them.
 
     ``known_faces = (face text, faces)`` from an earlier file: when this file's face lines are the
@@ -2183,7 +2183,7 @@ def parse_obj_fast(data: bytes, known_faces: tuple[bytes, np.ndarray] | None = N
     C = C - 1
     if counts is None or not (counts != 3).any():
         return V.reshape(-1, 3), C.reshape(-1, 3), ftext
-    return V.reshape(-1, 3), _fan_triangles(counts, C), ftext
+    return V.reshape(-1, 3), fan_triangles(counts, C), ftext
 
 
 def _digit_table(width: int) -> np.ndarray:
@@ -2316,7 +2316,7 @@ def _twelve_digits(M: np.ndarray, t: dict) -> np.ndarray:
     return words.view(np.uint8)
 
 
-def _g9_fields(values: np.ndarray) -> np.ndarray:
+def g9_fields(values: np.ndarray) -> np.ndarray:
     """The ``"%.9g"`` text of each of ``values`` (as :func:`format_g9` takes them) as an ``(N, w)``
     uint8 array whose non-zero bytes, in order, are the text (the zeros may be anywhere): the
     same bytes as :func:`format_g9`'s rows, built faster for the usual case.
@@ -2376,7 +2376,7 @@ def format_int(values: np.ndarray) -> np.ndarray:
     return out
 
 
-def _join_fields(prefix: bytes, fields: list[np.ndarray], sep: bytes = b" ") -> bytes:
+def join_fields(prefix: bytes, fields: list[np.ndarray], sep: bytes = b" ") -> bytes:
     """One line per row: ``prefix`` then the fields (``(N, w)`` uint8 arrays, 0 = unused)
     separated by ``sep``, then a newline; the unused bytes removed."""
     N = len(fields[0])
@@ -2398,8 +2398,8 @@ def obj_vertex_text(vertices: np.ndarray, prefix: bytes = b"v ") -> bytes:
         # never the case for exports (checked finite float32); keep %-formatting's text
         line = prefix.decode() + "%.9g %.9g %.9g\n"
         return ((line * len(V)) % tuple(np.asarray(V, np.float64).ravel().tolist())).encode()
-    G = _g9_fields(V.ravel()).reshape(len(V), 3, -1)
-    return _join_fields(prefix, [G[:, 0], G[:, 1], G[:, 2]])
+    G = g9_fields(V.ravel()).reshape(len(V), 3, -1)
+    return join_fields(prefix, [G[:, 0], G[:, 1], G[:, 2]])
 
 
 def obj_face_text(faces: np.ndarray, with_normals: bool = False) -> bytes:
@@ -2407,7 +2407,7 @@ def obj_face_text(faces: np.ndarray, with_normals: bool = False) -> bytes:
     F = np.asarray(faces, np.int64) + 1
     D = format_int(F.ravel()).reshape(len(F), 3, -1)
     if not with_normals:
-        return _join_fields(b"f ", [D[:, 0], D[:, 1], D[:, 2]])
+        return join_fields(b"f ", [D[:, 0], D[:, 1], D[:, 2]])
     slash = np.broadcast_to(np.frombuffer(b"//", np.uint8), (len(F), 2))
     fields = [np.concatenate([D[:, k], slash, D[:, k]], axis=1) for k in range(3)]
-    return _join_fields(b"f ", fields)
+    return join_fields(b"f ", fields)

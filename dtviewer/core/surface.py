@@ -260,7 +260,7 @@ def _obj_more(data: bytes) -> bool:
 
 
 def _read_obj(path: Path, data: bytes, F: np.ndarray, n: int) -> Surface | None:
-    from .meshio import _fan_triangles, clean_obj
+    from .meshio import fan_triangles, clean_obj
 
     if not _obj_more(data):
         # at most normals: one per vertex (f v//v, the usual) is what --normals writes again; only
@@ -286,7 +286,7 @@ def _read_obj(path: Path, data: bytes, F: np.ndarray, n: int) -> Surface | None:
     with_vt, without_vt = int(has_vt.sum()), int((~has_vt).sum())
     with_vn = int((vn_corners > 0).sum())
     counts_a = np.asarray(counts, np.int64)
-    Fv = _fan_triangles(counts_a, np.asarray(v_corners, np.int64) - 1)
+    Fv = fan_triangles(counts_a, np.asarray(v_corners, np.int64) - 1)
     if n_v != n or not np.array_equal(Fv, F):
         kinds = "texture coordinates and materials" if len(uv) or materials else "the file's attributes"
         raise _Unmatched(kinds, f"its faces are not those of the mesh read from it (it changed since?); "
@@ -298,7 +298,7 @@ def _read_obj(path: Path, data: bytes, F: np.ndarray, n: int) -> Surface | None:
         s.lost["texture coordinates"] = (f"{without_vt} of its {len(counts)} faces have none (f v, not f v/vt); "
                                          "give every face its texture coordinates")
     elif with_vt:
-        T = _fan_triangles(counts_a, np.asarray(vt_corners, np.int64) - 1)
+        T = fan_triangles(counts_a, np.asarray(vt_corners, np.int64) - 1)
         if T.min() < 0 or T.max() >= len(uv):
             s.lost["texture coordinates"] = (f"a face uses texture coordinate {int(T.max()) + 1 if T.max() >= len(uv) else int(T.min()) + 1}"
                                              f" of {len(uv)}; fix its f lines")
@@ -306,7 +306,7 @@ def _read_obj(path: Path, data: bytes, F: np.ndarray, n: int) -> Surface | None:
             s.uv = np.asarray(uv, np.float64).reshape(-1, 2)
             s.uv_faces = T
     if with_vn:
-        N = _fan_triangles(counts_a, np.asarray(vn_corners, np.int64) - 1).ravel()
+        N = fan_triangles(counts_a, np.asarray(vn_corners, np.int64) - 1).ravel()
         V = Fv.ravel()
         first = np.full(n, -2, np.int64)
         first[V[::-1]] = N[::-1]                      # each vertex's normal at its first corner
