@@ -41,6 +41,20 @@ def crashed(folder, state_dir, qtbot):
     return win, st.correspondence_params
 
 
+def restored_with(folder, qtbot, edit):
+    """``(first, second)``: the crashed window, its autosave's record changed by ``edit(record)``, and
+    a new window on the same state folder (its recovery not offered yet)."""
+    from dtviewer.core.atomic import atomic_write_json
+
+    write_meshes(folder)
+    state_dir = folder / "state"
+    first, _ = crashed(folder, state_dir, qtbot)
+    record = json.loads(first.autosave.path.read_text())
+    edit(record)
+    atomic_write_json(first.autosave.path, record)
+    return first, new_window(state_dir)
+
+
 def test_the_solve_settings_come_back_exactly(qapp, qtbot, tmp_path, dialogs):
     from dtviewer.core.correspondence import CorrespondenceParams
 
@@ -69,16 +83,9 @@ def test_the_solve_settings_come_back_exactly(qapp, qtbot, tmp_path, dialogs):
 
 
 def test_an_autosave_without_them_is_restored_as_before_saying_so(qapp, qtbot, tmp_path, dialogs):
-    from dtviewer.core.atomic import atomic_write_json
     from dtviewer.core.correspondence import CorrespondenceParams
 
-    write_meshes(tmp_path)
-    state_dir = tmp_path / "state"
-    first, params = crashed(tmp_path, state_dir, qtbot)
-    record = json.loads(first.autosave.path.read_text())
-    del record["solve"]                              # as an earlier version wrote it
-    atomic_write_json(first.autosave.path, record)
-    second = new_window(state_dir)
+    first, second = restored_with(tmp_path, qtbot, lambda record: record.pop("solve"))  # as an earlier version wrote it
     try:
         dialogs.answer = QtWidgets.QMessageBox.StandardButton.Yes
         assert second.offer_recovery(), (dialogs.warnings, second.errors)
@@ -93,16 +100,9 @@ def test_an_autosave_without_them_is_restored_as_before_saying_so(qapp, qtbot, t
 
 
 def test_unreadable_solve_settings_are_said_and_the_rest_restored(qapp, qtbot, tmp_path, dialogs):
-    from dtviewer.core.atomic import atomic_write_json
     from dtviewer.core.correspondence import CorrespondenceParams
 
-    write_meshes(tmp_path)
-    state_dir = tmp_path / "state"
-    first, params = crashed(tmp_path, state_dir, qtbot)
-    record = json.loads(first.autosave.path.read_text())
-    record["solve"] = "w smooth 2"
-    atomic_write_json(first.autosave.path, record)
-    second = new_window(state_dir)
+    first, second = restored_with(tmp_path, qtbot, lambda record: record.update(solve="w smooth 2"))
     try:
         dialogs.answer = QtWidgets.QMessageBox.StandardButton.Yes
         assert second.offer_recovery(), (dialogs.warnings, second.errors)
