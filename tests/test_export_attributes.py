@@ -153,6 +153,22 @@ def test_obj_normals_per_corner_are_said_not_exported(tmp_path):
     assert export(tmp_path, tmp_path / "smooth.obj", "obj", "obj2") == []
 
 
+def test_faces_with_and_without_texture_coordinates_in_other_corner_forms_are_said_so(tmp_path):
+    """Corners of three forms (v/vt, v/vt/vn, v) whose slashes add up as if all were v/vt: the faces
+    without texture coordinates are counted, not taken for a file changed since it was read."""
+    V, F = grid_vertices(), triangles()
+    uv = per_vertex_uv()
+    lines = ["v %.17g %.17g %.17g" % tuple(v) for v in V] + ["vt %.17g %.17g" % tuple(t) for t in uv]
+    lines += ["vn 0 0 1"]
+    forms = ["{0}/{0}", "{0}/{0}/1", "{0}"]              # the first face: one corner of each form
+    lines += ["f " + " ".join(forms[c].format(v + 1) for c, v in enumerate(F[0]))]
+    lines += ["f " + " ".join(f"{v + 1}/{v + 1}" for v in f) for f in F[1:]]
+    (tmp_path / "tgt.obj").write_text("\n".join(lines) + "\n")
+    said = [w for w in export(tmp_path, tmp_path / "tgt.obj", "obj", "obj") if "normals" not in w]
+    assert said == [f"{tmp_path / 'tgt.obj'}: texture coordinates are not exported (1 of its {len(F)} faces have "
+                    "none (f v, not f v/vt); give every face its texture coordinates)"]
+
+
 def test_a_missing_mtllib_is_said_and_the_usemtl_kept(tmp_path):
     V, F = grid_vertices(), triangles()
     lines = ["mtllib gone.mtl"] + ["v %.17g %.17g %.17g" % tuple(v) for v in V] + ["usemtl red"]

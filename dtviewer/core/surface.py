@@ -28,6 +28,7 @@ read, or corners without texture coordinates).
 
 from __future__ import annotations
 
+import itertools
 import json
 import os
 import re
@@ -442,13 +443,14 @@ def _obj_corners(face_words: list[list[bytes]], face_at: list[tuple[int, int, in
     """``(corner counts, v, vt, vn)`` of the faces' corner words (``v``, ``v/vt``, ``v//vn``,
     ``v/vt/vn``), 1-based, 0 for an index not given, relative (negative) ones resolved against the
     lines before their face (``face_at``); None for a corner that is not whole numbers.  A file
-    whose corners are all of one form, without relative indices (the usual), is read in bulk."""
+    whose corners are all of one form (each the same count of ``/``), without relative indices (the
+    usual), is read in bulk."""
     counts = np.fromiter((len(w) for w in face_words), np.int64, len(face_words))
     flat = [c for w in face_words for c in w]
     joined = b" ".join(flat)
     k = flat[0].count(b"/") if flat else 0
     double = b"//" in joined
-    if b"-" not in joined and joined.count(b"/") == k * len(flat) and k <= 2 and (
+    if b"-" not in joined and k <= 2 and set(map(bytes.count, flat, itertools.repeat(b"/"))) <= {k} and (
             not double or joined.count(b"//") == len(flat)):
         fields = (joined.replace(b"//", b"/0/") if double else joined).replace(b"/", b" ").split()
         if len(fields) == (k + 1) * len(flat):
