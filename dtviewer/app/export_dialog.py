@@ -60,7 +60,7 @@ from dtviewer.core.export_process import FramePositions, export_in_child
 from dtviewer.core.transfer import Transfer, unmatched_triangles
 from dtviewer.core.transfer_export import export_transfer_iter, unmatched_share
 
-from .playback import PinPositions
+from .playback import PinPositions, map_turn
 from .worker import LatestJob, in_process_above
 
 
@@ -341,7 +341,11 @@ class ExportDialog(QtWidgets.QDialog):
             # on the worker thread (the job's factory runs there), not at the click: the "follow"
             # pins' nearest-vertex search and the meshes' sizes take a few tenths of a second on a
             # million triangles
-            return PinPositions(pins, source, target, deformed) if pins else None
+            if not pins:
+                return None
+            turn = transfer.orientation.turn if transfer is not None and transfer.orientation is not None \
+                else map_turn(source, target, None if corr is None else corr.pairs)
+            return PinPositions(pins, source, target, deformed, turn=turn)
 
         call = dict(fmt=fmt, indices=indices, force=force, normals=normals, fps=fps,
                     source_paths=[st.poses.paths[i] if st.poses.paths else None for i in indices],

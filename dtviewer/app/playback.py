@@ -41,6 +41,7 @@ from typing import Callable, Iterable, Sequence
 
 import numpy as np
 
+from dtviewer.core.align import map_orientation, turn_points
 from dtviewer.core.meshio import Mesh, VertexNormals, bbox_diagonal, surface_points
 from dtviewer.core.progress import Progress, Work
 
@@ -63,19 +64,33 @@ def follow_sources(vertices: Sequence[int], target_reference: np.ndarray,
     return cKDTree(np.asarray(matched, np.float64)).query(np.asarray(target_reference)[idx])[1].astype(np.int64)
 
 
+def map_turn(source: Mesh, target: Mesh, pairs) -> np.ndarray | None:
+    """The axis rotation a :class:`~dtviewer.core.transfer.Transfer` of ``source`` onto ``target``
+    through the triangle map ``pairs`` (None: the identity map) carries the deformation through
+    (its ``orientation.turn``), or None."""
+    P = (np.repeat(np.arange(target.n_faces)[:, None], 2, axis=1) if pairs is None
+         else np.asarray(pairs, np.int64))
+    return map_orientation(source, target, P).turn if len(P) else None
+
+
 class PinPositions:
     """``pose (n_s, 3) -> (c, 3)``: the positions of ``pins`` (target vertices) for a source pose
     (see the module docstring; None without pins). ``deformed (n_s, 3)``: the correspondence's
-    deformed source, which "follow" pins match against (default the source reference)."""
+    deformed source, which "follow" pins match against (default the source reference). ``turn``:
+    the axis rotation the transfer carries the deformation through (``Transfer.orientation.turn``:
+    a target turned relative to the source, Z-up vs Y-up), by which a followed source vertex's
+    movement is turned too; None: as it is."""
 
-    def __init__(self, pins: Sequence[Pin], source: Mesh, target: Mesh, deformed: np.ndarray | None = None) -> None:
+    def __init__(self, pins: Sequence[Pin], source: Mesh, target: Mesh, deformed: np.ndarray | None = None,
+                 turn: np.ndarray | None = None) -> None:
         self.source, self.target = source, target
+        self.turn = turn
         self.scale = bbox_diagonal(surface_points(target)) / max(bbox_diagonal(surface_points(source)), 1e-300)
         self.vertices = np.array([p.vertex for p in pins], np.int64)
         self.follow = np.array([p.mode == "follow" for p in pins], bool)
         self.follow_source = np.zeros(len(self.vertices), np.int64)
         if self.follow.any():
-            matched = deformed if deformed is not None else source.vertices
+            matched = deformed if deformed is not None else turn_points(source.vertices, turn)
             self.follow_source[self.follow] = follow_sources(self.vertices[self.follow], target.vertices, matched)
 
     def followed_source_vertices(self) -> np.ndarray:
@@ -87,7 +102,7 @@ class PinPositions:
         X = self.target.vertices[self.vertices].copy()
         if self.follow.any():
             s = self.follow_source[self.follow]
-            X[self.follow] += self.scale * (np.asarray(pose)[s] - self.source.vertices[s])
+            X[self.follow] += self.scale * turn_points(np.asarray(pose)[s] - self.source.vertices[s], self.turn)
         return X
 
 
@@ -156,7 +171,9 @@ class TransferSession:
         # a source cut that opens in a pose while the target's are joined (the timeline says so)
         self.opening_cut = self.transfer.opening_cut(self.poses)
         self.build_seconds = time.perf_counter() - t0
-        self.pin_positions = PinPositions(self.pins, source, target, deformed)
+        orientation = self.transfer.orientation
+        self.pin_positions = PinPositions(self.pins, source, target, deformed,
+                                          turn=orientation.turn if orientation is not None else None)
         self.cache: dict[int, np.ndarray] = {}
         # smooth shading's vertex normals of each solved frame, (target (n_t, 3), source pose
         # (n_s, 3)) float32, computed on the worker with the frame: playback only uploads them
