@@ -175,6 +175,9 @@ class Handlers:
         if not self.maybe_save("opening the demo"):
             return
         self._run(session.open_demo, name)
+        # its line ("27 preset markers. Press Solve ...") is about the inputs as opened: replaced by what
+        # is true once they change (a correspondence set, the markers deleted)
+        self._work_said = (self.statusBar().currentMessage(), "correspondence", self._work_key("correspondence"))
         self.user_session = False
         # a demo with a source rig (the face) opens in rig mode: once the correspondence is solved,
         # the target's rig is built from the source's blendshapes (Figure 7) and driven

@@ -119,3 +119,14 @@ def test_the_line_of_a_solve_that_ended_out_of_date_goes_when_it_is_current(wind
     st.undo()                       # the solve's inputs again: its result is current, the line goes
     QtWidgets.QApplication.processEvents()
     assert st.status("correspondence") == "current" and bar.currentMessage() != said
+
+
+def test_the_demo_line_goes_when_its_markers_go(window, qtbot, dialogs):
+    """'demo 'creature': 27 preset markers. Press Solve ...' stayed after every marker was deleted."""
+    window.open_demo("creature")
+    st, bar = window.state, window.statusBar()
+    opened = bar.currentMessage()
+    assert opened.startswith(f"demo 'creature': {len(st.markers)} preset markers")
+    st.delete_markers([m.id for m in st.markers])
+    QtWidgets.QApplication.processEvents()
+    assert bar.currentMessage() != opened and "preset markers" not in bar.currentMessage()
