@@ -242,3 +242,34 @@ def test_mirrored_target(scene, tmp_path, capfd, horse_camel_dir, camel):
     assert ("  the target is mirrored relative to the source (the best fit of the markers is a reflection, "
             "leaving 41% of the best rotation's residual); mirror it back in the modeller") in out
     assert "Pose the meshes alike" not in out
+
+
+def test_a_pose_difference_near_a_quarter_turn_is_not_taken_for_a_turn():
+    """A strip and the same strip bent 150 degrees at its middle (one topology, the identity map):
+    the best rotation is 75 degrees about the bend, 15 from a quarter turn, but it leaves 88 % of
+    the target's size unexplained: a pose, not a turn.  The deformation is carried in the source's
+    axes (exactly the transfer of the source's gradients as they are) and the fit is warned about;
+    before, every pose was turned a quarter turn first."""
+    x, y = np.meshgrid(np.linspace(-1, 1, 41), np.linspace(-0.05, 0.05, 3), indexing="ij")
+    V = np.c_[x.ravel(), y.ravel(), 0.02 * np.sin(5 * x.ravel())]
+    F = np.array([t for i in range(40) for j in range(2)
+                  for a, b, c, d in [(i * 3 + j, (i + 1) * 3 + j, (i + 1) * 3 + j + 1, i * 3 + j + 1)]
+                  for t in ((a, b, c), (c, d, a))])
+    bend = np.radians(150.0)
+    T = V.copy()
+    right = V[:, 0] > 0
+    T[right, 0], T[right, 2] = V[right, 0] * np.cos(bend), V[right, 0] * np.sin(bend) + V[right, 2]
+    P = V.copy()
+    P[:, 1] += 0.3 * V[:, 0] ** 2                          # the pose: the ends swing along +Y
+    tr = Transfer(Mesh(T, F, name="tgt"), None, source=Mesh(V, F, name="src"))
+    o = tr.orientation
+    assert o.kind == "skewed" and o.turn is None and o.off_deg <= AXIS_TOLERANCE_DEG
+    assert o.rotation_residual > 0.5
+    assert o.message().startswith("the best rotation fitting the triangle map turns the target ")
+    assert "(a pose?), so the deformation is carried in the source's axes" in o.message()
+    # carried as it is: the same as solving the source's gradients unturned
+    from dtviewer.core.gradients import frames, reference_inverses
+    S = np.matmul(frames(P, F), reference_inverses(V, F))
+    X = tr.pose(P)
+    Y = tr.solve(S, displacement=tr.part_displacements(P))
+    assert _close(X, Y, bbox_diagonal(T)) <= 1e-9

@@ -97,6 +97,14 @@ AXIS_TOLERANCE_DEG = 20.0
 #: that swaps left and right; the camel as it is: 2.4, the reflection worse)
 MIRROR_RATIO = 0.5
 
+#: an axis rotation other than the identity is taken as the target's turn only when the best rotation
+#: fits the points to within this fraction of the target points' RMS radius: two characters in one
+#: pose fit a rotation closely (the paper's horse and camel markers: 0.16; the tests' blob and its
+#: target: 0.11), while a pose difference can fit a rotation near an axis rotation without being
+#: one (a strip bent 150 deg at its middle fits 75 deg about its bend, 15 deg from a quarter turn,
+#: leaving 0.88), and carrying its deformation turned by that quarter turn would be wrong
+TURN_RESIDUAL = 0.5
+
 _AXIS_NAMES = {(1, 0, 0): "+X", (-1, 0, 0): "-X", (0, 1, 0): "+Y", (0, -1, 0): "-Y",
                (0, 0, 1): "+Z", (0, 0, -1): "-Z"}
 
@@ -181,12 +189,15 @@ class Orientation:
     @property
     def kind(self) -> str:
         """``"mirrored"``, ``"aligned"`` (near the identity), ``"turned"`` (near another axis
-        rotation) or ``"skewed"`` (near none)."""
+        rotation, fitted closely: :data:`TURN_RESIDUAL`) or ``"skewed"`` (near none, or fitted too
+        loosely to tell a turn from a pose)."""
         if self.mirrored:
             return "mirrored"
         if self.off_deg > self.tolerance_deg:
             return "skewed"
-        return "aligned" if np.array_equal(self.nearest, np.eye(3)) else "turned"
+        if np.array_equal(self.nearest, np.eye(3)):
+            return "aligned"
+        return "skewed" if self.rotation_residual > TURN_RESIDUAL else "turned"
 
     @property
     def turn(self) -> np.ndarray | None:
@@ -214,6 +225,13 @@ class Orientation:
         if kind == "turned":
             return (f"the target is turned {describe_rotation(self.nearest)} relative to the source "
                     f"({self.hint()}): the deformation is carried turned the same way")
+        if kind == "skewed" and self.off_deg <= self.tolerance_deg:
+            return (f"the best rotation fitting the {self.what} turns the target {describe_rotation(self.rotation)} "
+                    f"relative to the source, {self.off_deg:.0f} deg from {describe_rotation(self.nearest)}, but "
+                    f"leaves {self.rotation_residual:.0%} of the target's size unexplained (a turned target "
+                    f"leaves at most {TURN_RESIDUAL:.0%}): the two differ by more than a turn (a pose?), so "
+                    "the deformation is carried in the source's axes; if the target is turned, turn it to "
+                    "face as the source does in the modeller")
         if kind == "skewed":
             near = ("" if np.array_equal(self.nearest, np.eye(3)) else
                     f", {self.off_deg:.0f} deg from the nearest axis rotation, {describe_rotation(self.nearest)}")
