@@ -273,3 +273,28 @@ def test_a_pose_difference_near_a_quarter_turn_is_not_taken_for_a_turn():
     X = tr.pose(P)
     Y = tr.solve(S, displacement=tr.part_displacements(P))
     assert _close(X, Y, bbox_diagonal(T)) <= 1e-9
+
+
+def test_collinear_or_coplanar_pairs_tell_no_turn_and_no_mirror():
+    """Pairs on a line (two pairs; a straight strip's centroids) leave the turn about that line
+    undetermined: the fit's rotation was the SVD's completion, 22-59 degrees for two identical
+    meshes, and a turn or a warning followed.  Three exactly matching pairs (in one plane) were
+    sometimes called mirrored (the residuals differ only by rounding).  Now: aligned, nothing said,
+    and a transfer along a straight strip is carried as it is."""
+    rng = np.random.default_rng(1)
+    for k in (1, 2, 3):
+        for _ in range(50):
+            P = rng.normal(size=(k, 3))
+            o = orientation_of(P, 1.3 * P + [1.0, 2.0, 3.0])
+            assert o.kind == "aligned" and o.message() is None and not o.mirrored, (k, o.off_deg)
+    t = np.linspace(0.0, 1.0, 12)
+    line = np.c_[t, 2.0 * t, -t]
+    for seed in range(5):
+        R = Rotation.random(random_state=seed).as_matrix()
+        o = orientation_of(line @ R.T, line @ R.T)
+        assert o.kind == "aligned" and o.turn is None and o.off_deg == 0.0
+    # one pair of triangles: its centroids are one point each; the transfer carries the pose as it is
+    V = np.array([[0.0, 0, 0], [1, 0, 0], [0, 1, 0]])
+    F = np.array([[0, 1, 2]])
+    tr = Transfer(Mesh(V * 2.0, F, name="tgt"), None, source=Mesh(V, F, name="src"))
+    assert tr.orientation.kind == "aligned" and tr.orientation.turn is None

@@ -105,6 +105,10 @@ MIRROR_RATIO = 0.5
 #: leaving 0.88), and carrying its deformation turned by that quarter turn would be wrong
 TURN_RESIDUAL = 0.5
 
+#: the fit's second singular value at most this fraction of its first: the points are collinear (or
+#: one point) and no rotation about their line is determined
+UNDETERMINED = 1e-9
+
 _AXIS_NAMES = {(1, 0, 0): "+X", (-1, 0, 0): "-X", (0, 1, 0): "+Y", (0, -1, 0): "-Y",
                (0, 0, 1): "+Z", (0, 0, -1): "-Z"}
 
@@ -263,6 +267,12 @@ def orientation_of(source_points: np.ndarray, target_points: np.ndarray, what: s
     Q = np.asarray(target_points, np.float64)
     Pc, Qc = P - P.mean(axis=0), Q - Q.mean(axis=0)
     U, D, Vt = np.linalg.svd(Qc.T @ Pc)
+    if not D[1] > UNDETERMINED * D[0]:
+        # the points lie on a line (two pairs, a straight strip's centroids) or in one point: the
+        # turn about that line is anyone's (the SVD's completion, even for two identical meshes), so
+        # none is told: carried as it is, nothing said
+        I = np.eye(3)
+        return Orientation(rotation=I, nearest=I, off_deg=0.0, tolerance_deg=tolerance_deg, what=what)
     d = 1.0 if np.linalg.det(U) * np.linalg.det(Vt) > 0 else -1.0
     R = U @ np.diag([1.0, 1.0, d]) @ Vt             # the best proper rotation (d < 0: U Vt reflects)
     pp, qq = float((Pc ** 2).sum()), float((Qc ** 2).sum())
@@ -273,7 +283,9 @@ def orientation_of(source_points: np.ndarray, target_points: np.ndarray, what: s
     size = np.sqrt(qq) or 1.0
     proper = float(np.sqrt(residual(D[0] + D[1] + (D[2] if d > 0 else -D[2])))) / size
     improper = float(np.sqrt(residual(D[0] + D[1] - (D[2] if d > 0 else -D[2])))) / size
-    mirrored = bool(d < 0 and proper > 0 and improper <= MIRROR_RATIO * proper)
+    # points in one plane (three markers): a reflection through it is a rotation's fit, and the two
+    # residuals differ only by rounding, so they say nothing of a mirror
+    mirrored = bool(d < 0 and D[2] > UNDETERMINED * D[0] and proper > 1e-6 and improper <= MIRROR_RATIO * proper)
     cube = axis_rotations()
     off = np.array([rotation_angle_deg(C.T @ R) for C in cube])
     i = int(np.argmin(off))
