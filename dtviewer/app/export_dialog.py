@@ -343,8 +343,8 @@ class ExportDialog(QtWidgets.QDialog):
             # million triangles
             if not pins:
                 return None
-            turn = transfer.orientation.turn if transfer is not None and transfer.orientation is not None \
-                else map_turn(source, target, None if corr is None else corr.pairs)
+            # turned as the transfer carries the deformation (a Z-up target of a Y-up source)
+            turn = map_turn(source, target, None if corr is None else corr.pairs)
             return PinPositions(pins, source, target, deformed, turn=turn)
 
         call = dict(fmt=fmt, indices=indices, force=force, normals=normals, fps=fps,
