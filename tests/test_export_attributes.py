@@ -137,6 +137,31 @@ def test_ply_targets_uv_reaches_ply_obj_and_usd(tmp_path, names, binary):
     np.testing.assert_array_equal(np.array(st.Get(), np.float32), uv32)
 
 
+def test_a_ply_target_written_again_in_another_vertex_order_is_said(tmp_path):
+    """A PLY target saved again with its vertices in another order (the same count) after it was
+    read: its per-vertex texture coordinates belong to other vertices now, so they are not
+    exported, and that is said; before, each vertex got another vertex's coordinate, silently."""
+    V, F = grid_vertices((2.0, 1.0)), triangles()
+    uv = per_vertex_uv()
+    write_ply_target(tmp_path / "tgt.ply", V, F, uv, ("u", "v"), True)
+    tgt = load_mesh(tmp_path / "tgt.ply")
+    order = np.arange(len(V))[::-1]                    # new vertex k is old vertex order[k]
+    where = np.argsort(order)
+    write_ply_target(tmp_path / "tgt.ply", V[order], where[F], uv[order], ("u", "v"), True)
+    src = tmp_path / "src.obj"
+    write_obj(src, grid_vertices(), tgt.faces)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        run(export_transfer_iter(tmp_path / "out", tgt, grid_vertices(bend=0.3)[None], ["b"],
+                                 transfer=Transfer(tgt, None, source=load_mesh(src)), fmt="ply",
+                                 target_path=str(tmp_path / "tgt.ply")))
+    said = [str(w.message) for w in caught if "not exported" in str(w.message)]
+    assert said == [f"{tmp_path / 'tgt.ply'}: texture coordinates are not exported (its vertices are not those of "
+                    "the mesh read from it (it changed since?); load it again and export)"]
+    head = (tmp_path / "out" / "b.ply").read_bytes().split(b"end_header", 1)[0].decode()
+    assert "property float u" not in head
+
+
 def test_obj_normals_per_corner_are_said_not_exported(tmp_path):
     """Hard edges: each face its own normal (more vn lines than v lines)."""
     V, F = grid_vertices(), triangles()

@@ -190,9 +190,12 @@ class Surface:
         return out
 
 
-def read_surface(path, faces: np.ndarray, n_vertices: int) -> Surface | None:
+def read_surface(path, faces: np.ndarray, n_vertices: int, vertices: np.ndarray | None = None) -> Surface | None:
     """The attributes of the target file ``path`` matched to ``faces`` (as
     :func:`~dtviewer.core.meshio.load_mesh` read them); None when it has none (or no path).
+    ``vertices``: the mesh's, which a PLY's per-vertex texture coordinates are matched to too (its
+    x y z, to float32 rounding): a PLY written again with its vertices in another order has the
+    same count.
 
     A file whose attributes cannot be matched to ``faces`` (it changed since the mesh was read,
     or its faces differ), cannot be read now, or whose attributes this reader cannot take, gives
@@ -215,7 +218,7 @@ def read_surface(path, faces: np.ndarray, n_vertices: int) -> Surface | None:
         if suffix == ".obj":
             surface = _read_obj(path, data, F, n_vertices)
         elif suffix == ".ply":
-            surface = _read_ply(path, data, n_vertices)
+            surface = _read_ply(path, data, n_vertices, vertices)
         elif suffix in (".glb", ".gltf"):
             surface = _read_gltf(path, data, n_vertices)
         else:
@@ -514,7 +517,7 @@ _PLY_TYPES = {b"char": "i1", b"int8": "i1", b"uchar": "u1", b"uint8": "u1", b"sh
               b"float": "f4", b"float32": "f4", b"double": "f8", b"float64": "f8"}
 
 
-def _read_ply(path: Path, data: bytes, n: int) -> Surface | None:
+def _read_ply(path: Path, data: bytes, n: int, vertices: np.ndarray | None = None) -> Surface | None:
     if data.startswith(b"\xef\xbb\xbf"):
         data = data[3:]
     end = re.search(rb"(?m)^end_header[ \t\r]*$", data[:1 << 20])
@@ -568,6 +571,13 @@ def _read_ply(path: Path, data: bytes, n: int) -> Surface | None:
             return None
         rec = np.frombuffer(data, dtype, n, body_start)
         col = {p: rec[f"p{i}"] for i, (p, _) in enumerate(vertex[2])}
+    if vertices is not None and all(c in col for c in (b"x", b"y", b"z")):
+        X = np.stack([col[c].astype(np.float64) for c in (b"x", b"y", b"z")], axis=1)
+        V = np.asarray(vertices, np.float64)
+        size = float(np.linalg.norm(np.ptp(V, axis=0))) if len(V) else 0.0
+        if X.shape != V.shape or not (np.abs(X - V) <= 1e-6 * (size or 1.0)).all():
+            raise _Unmatched("texture coordinates", "its vertices are not those of the mesh read from it (it "
+                             "changed since?); load it again and export")
     uv = np.stack([col[pair[0]].astype(np.float64), col[pair[1]].astype(np.float64)], axis=1)
     s.uv = uv
     s.per_vertex = True

@@ -146,7 +146,7 @@ def target_surface(target, target_path, fmt: str, formats: Sequence[str] = ()):
     from .surface import read_surface
 
     path = getattr(target, "path", None) or (target_path or None)
-    surface = read_surface(path, target.faces, target.n_vertices) if path else None
+    surface = read_surface(path, target.faces, target.n_vertices, target.vertices) if path else None
     if surface is not None:
         surface.warn_unexported(fmt, also=formats, stacklevel=3)
     return surface
