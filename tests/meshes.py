@@ -166,3 +166,16 @@ def write_rig_scene(root, mesh: str, rig: str):
     write_obj(root / rig / "bend.obj", bend_twist(V, 0.5, 0.0), F)
     write_obj(root / rig / "twist.obj", bend_twist(V, 0.0, 0.5), F)
     return V, F
+
+
+def bump(V: np.ndarray, centre: np.ndarray, radius: float, offset) -> np.ndarray:
+    """``(n, 3)``: a smooth Gaussian bump of ``offset`` around ``centre`` (a blendshape's delta)."""
+    w = np.exp(-np.sum((V - centre) ** 2, axis=1) / radius ** 2)[:, None]
+    return w * np.asarray(offset, float)
+
+
+def four_bumps(V: np.ndarray) -> np.ndarray:
+    """``(4, n, 3)``: four independent smooth bumps on a ``cylinder(16, 10)`` (a small rig's basis)."""
+    return np.stack([bump(V, V[i], 0.45, off) for i, off in
+                     ((20, [0.0, 0.2, 0.1]), (75, [0.1, -0.15, 0.0]), (130, [0.0, 0.1, -0.2]),
+                      (150, [-0.1, 0.0, 0.15]))])

@@ -13,19 +13,13 @@ from dtviewer.core.meshio import Mesh, write_obj
 from dtviewer.core.progress import Progress
 from dtviewer.core.subspace import SubspaceTransfer, TargetBasis
 
-from meshes import cylinder
-
-
-def _bump(V, centre, radius, offset):
-    w = np.exp(-np.sum((V - centre) ** 2, axis=1) / radius ** 2)[:, None]
-    return w * np.asarray(offset, float)
+from meshes import cylinder, four_bumps
 
 
 @pytest.fixture(scope="module")
 def rig():
     V, F = cylinder(16, 10)
-    B = np.stack([_bump(V, V[i], 0.45, off) for i, off in
-                  ((20, [0.0, 0.2, 0.1]), (75, [0.1, -0.15, 0.0]), (130, [0.0, 0.1, -0.2]), (150, [-0.1, 0.0, 0.15]))])
+    B = four_bumps(V)
     return Mesh(V, F, "cyl"), TargetBasis(V, B, ["a", "b", "c", "d"])
 
 

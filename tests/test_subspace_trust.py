@@ -13,22 +13,16 @@ from dtviewer.core.meshio import Mesh, MeshError, write_obj
 from dtviewer.core.rig_export import csv_columns
 from dtviewer.core.subspace import SubspaceError, SubspaceTransfer, TargetBasis, load_target_basis
 
-from meshes import cylinder
+from meshes import cylinder, four_bumps
 
 TRUTH = np.array([[0.5, 0.0, 0.0, 0.0], [1.5, 0.2, 0.0, 0.0], [-0.5, 0.0, 1.0, 0.0], [0.3, 0.3, 0.3, 0.3]])
-
-
-def _bump(V, centre, radius, offset):
-    w = np.exp(-np.sum((V - centre) ** 2, axis=1) / radius ** 2)[:, None]
-    return w * np.asarray(offset, float)
 
 
 @pytest.fixture(scope="module")
 def rig():
     """A capped cylinder, four smooth bumps as its rig, poses made with the weights ``TRUTH``."""
     V, F = cylinder(16, 10)
-    B = np.stack([_bump(V, V[i], 0.45, off) for i, off in
-                  ((20, [0.0, 0.2, 0.1]), (75, [0.1, -0.15, 0.0]), (130, [0.0, 0.1, -0.2]), (150, [-0.1, 0.0, 0.15]))])
+    B = four_bumps(V)
     return Mesh(V, F, "cyl"), B
 
 
