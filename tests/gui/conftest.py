@@ -96,6 +96,25 @@ def dialogs(monkeypatch):
     return rec
 
 
+def settle_window(win, qapp, timeout: float = 10.0) -> None:
+    """Until the shown window is exposed and each view's render window has its widget's size:
+    a test that projects a vertex to a pixel before a late resize (the X server's configure
+    events come when they come on a loaded machine) would click where the vertex no longer is."""
+    import time
+
+    from PySide6 import QtTest
+
+    QtTest.QTest.qWaitForWindowExposed(win, int(timeout * 1000))
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        qapp.processEvents()
+        sizes = [(v.plotter.render_window.GetSize(), v.widget.size(), v.widget.devicePixelRatioF())
+                 for v in (win.left, win.right)]
+        if all(tuple(rw) == (round(s.width() * r), round(s.height() * r)) for rw, s, r in sizes):
+            return
+        time.sleep(0.01)
+
+
 @pytest.fixture(scope="module")
 def window(qapp, tmp_path_factory):
     """A shown MainWindow, reused by the tests of one module (state cleared before each use)."""
@@ -106,6 +125,7 @@ def window(qapp, tmp_path_factory):
     win.resize(1400, 820)          # the default size (tests click projected vertices)
     win.show()
     qapp.processEvents()
+    settle_window(win, qapp)
     yield win
     win.shutdown()
     win.close()
