@@ -394,3 +394,18 @@ def test_a_target_file_gone_or_unreadable_at_export_is_said(tmp_path, monkeypatc
     assert said("tripped") == [f"{tmp_path / 's' / 'tgt.obj'}: its texture coordinates and materials, if it has "
                                "any, are not exported (they cannot be read: IndexError: list index out of range)"]
     assert (tmp_path / "tripped" / "b.obj").is_file()
+
+
+@pytest.mark.parametrize("text", [
+    b"v 0 0 0\nv 1 0 0\nv 0 1 0\nv 1 1 0\ng body\nf 1 2 3\ng\nf 2 4 3\n",
+    b"v 0 0 0\nv 1 0 0\nv 0 1 0\nv 1 1 0\ng\nf 1 2 3\ng body\nf 2 4 3\ng\n",
+    b"v 0 0 0\nv 1 0 0\nv 0 1 0\nv 1 1 0\nusemtl skin\ng body\nf 1 2 3\ng\nusemtl\nf 2 4 3\n",
+])
+def test_a_bare_g_line_ends_the_group_in_the_bulk_reader_as_line_by_line(text):
+    """A bare ``g`` (no name) was missed by the bulk reader (its first two bytes are ``g`` and the
+    line's end), so the faces after it were exported in the group before it."""
+    from dtviewer.core.surface import _obj_lines, _obj_lines_fast
+
+    fast, slow = _obj_lines_fast(text), _obj_lines(text)
+    assert fast is not None
+    assert (fast[4], fast[5], fast[6], fast[7]) == (slow[4], slow[5], slow[6], slow[7])

@@ -415,7 +415,8 @@ def _obj_lines_fast(text: bytes):
             return None
     first_v = next((lines[i] for i, h in enumerate(heads) if h == b"v " or h == b"v\t"), b"")
     colours = len(first_v.split()) >= 7
-    special = [i for i, h in enumerate(heads) if h in (b"us", b"g ", b"g\t", b"mt")]
+    # a bare "g" line (no name: back to the unnamed group) is its whole line
+    special = [i for i, h in enumerate(heads) if h in (b"us", b"g ", b"g\t", b"g", b"g\r", b"mt")]
     materials: dict[str, int] = {}
     groups: dict[str, int] = {}
     libraries: list[bytes] = []
