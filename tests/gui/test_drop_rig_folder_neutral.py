@@ -30,17 +30,24 @@ def rig_folder(tmp_path, scene):
     return rig, target
 
 
+def drop_rig(window, scene, rig) -> int:
+    """A fresh session with the demo's source and ``rig/camel.obj`` as target, then ``rig/`` dropped
+    on the target view; returns how many errors the window had before the drop."""
+    window.state.clear()
+    window.load_source(scene.source_path)
+    window.load_target(rig / "camel.obj")
+    n = len(window.errors)
+    drop(window, [rig], window.right)
+    return n
+
+
 def test_the_targets_own_mesh_in_a_rig_folder_is_no_blendshape(window, demo, dialogs, tmp_path):
     from dtviewer.core.meshio import load_mesh
 
     scene = demo[0]
     rig, target = rig_folder(tmp_path, scene)
     st = window.state
-    st.clear()
-    window.load_source(scene.source_path)
-    window.load_target(rig / "camel.obj")
-    n = len(window.errors)
-    drop(window, [rig], window.right)
+    n = drop_rig(window, scene, rig)
     assert window.errors[n:] == [] and dialogs.warnings == []
     assert st.rig is not None and st.rig.names == ["blink", "smile"]
     np.testing.assert_array_equal(st.rig.neutral, target.vertices)
@@ -57,11 +64,7 @@ def test_a_rig_folder_of_only_the_neutral_is_refused(window, demo, dialogs, tmp_
     for name in ("blink", "smile"):
         (rig / f"{name}.obj").unlink()
     st = window.state
-    st.clear()
-    window.load_source(scene.source_path)
-    window.load_target(rig / "camel.obj")
-    n = len(window.errors)
-    drop(window, [rig], window.right)
+    n = drop_rig(window, scene, rig)
     assert window.errors[n:] == [("Open", f"{rig}: holds no blendshapes: camel.obj, same.obj are the neutral (the "
                                   "target reference camel.obj) itself; put the target's blendshapes there (one "
                                   "mesh per shape).")]
