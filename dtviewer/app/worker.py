@@ -44,7 +44,7 @@ from typing import Callable
 from PySide6 import QtCore
 from PySide6.QtCore import Signal, Slot
 
-from dtviewer.core.errors import child_error_message
+from dtviewer.core.errors import child_error_message, is_user_error, user_message
 
 
 @dataclass
@@ -57,14 +57,10 @@ class Failure:
 
     @property
     def user(self) -> bool:
-        from .errors import is_user_error
-
         return is_user_error(self.exc)
 
     @property
     def message(self) -> str:
-        from dtviewer.core.errors import user_message
-
         return user_message(self.exc) if self.user else f"{type(self.exc).__name__}: {self.exc}"
 
     def __str__(self) -> str:
