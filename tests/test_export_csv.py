@@ -98,7 +98,7 @@ def test_ordinary_names_keep_the_bytes_of_pythons_csv_writer():
     """The names that need nothing are written as before (csv.writer, lineterminator LF)."""
     import io
 
-    from dtviewer.core.subspace import weights_csv
+    from dtviewer.core.rig_export import weights_csv
 
     frames, shapes = ["walk 1", "walk,2", 'say "a"', "ünï"], ["jaw open", "smile_L"]
     W = np.array([[0.25, -1e-05], [1.0, 0.0], [1 / 3, 2.5], [-0.5, 7.0]])

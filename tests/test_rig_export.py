@@ -14,7 +14,8 @@ from dtviewer.core.export import ExportError, read_glb
 from dtviewer.core.meshio import load_mesh, write_obj
 from dtviewer.core.rig_export import export_rig_sequence, fit_error_csv, rig_output_paths
 from dtviewer.core.progress import run
-from dtviewer.core.subspace import SubspaceTransfer, TargetBasis, load_target_basis, rig_fit_error, weights_csv
+from dtviewer.core.rig_export import weights_csv
+from dtviewer.core.subspace import SubspaceTransfer, TargetBasis, load_target_basis, rig_fit_error
 from dtviewer.core.transfer import Transfer
 from dtviewer.demos import face
 

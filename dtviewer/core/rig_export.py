@@ -36,7 +36,7 @@ from .atomic import StagedOutput, atomic_write, check_storable
 from .inputs import export_inputs, refuse_export_inputs
 from .names import text_name
 from .progress import Progress, Work
-from .subspace import TargetBasis, weights_csv
+from .subspace import TargetBasis
 
 WEIGHTS_FILE = "weights.csv"
 FIT_ERROR_FILE = "fit-error.csv"
@@ -101,6 +101,12 @@ def rig_csv(columns: Sequence[str], frame_names: Sequence[str], values) -> str:
     for name, row in zip(frame_names, values):
         lines.append(",".join([_cell(csv_text(name)), *(f"{x:.9g}" for x in row)]))
     return "\n".join(lines) + "\n"
+
+
+def weights_csv(frame_names: Sequence[str], shape_names: Sequence[str], weights) -> str:
+    """CSV text: header ``frame,<shape names>``, one row per frame (``%.9g``), see :func:`rig_csv`.
+    ``weights``: ``(frames, K)``."""
+    return rig_csv(shape_names, frame_names, weights)
 
 
 def fit_error_csv(frame_names: Sequence[str], mean_pct, max_pct) -> str:

@@ -1278,11 +1278,3 @@ def subspace_transfer(source_reference, source_poses, target_reference, rig, map
     if P.ndim == 2:
         return T.pose(P)
     return run(T.sequence(P))
-
-
-def weights_csv(frame_names, shape_names, weights) -> str:
-    """CSV text: header ``frame,<shape names>``, one row per frame (``%.9g``), the names as
-    spreadsheet text (:func:`dtviewer.core.rig_export.rig_csv`: no name opens as a formula)."""
-    from .rig_export import rig_csv
-
-    return rig_csv(shape_names, frame_names, weights)
