@@ -409,3 +409,100 @@ def test_a_bare_g_line_ends_the_group_in_the_bulk_reader_as_line_by_line(text):
     fast, slow = _obj_lines_fast(text), _obj_lines(text)
     assert fast is not None
     assert (fast[4], fast[5], fast[6], fast[7]) == (slow[4], slow[5], slow[6], slow[7])
+
+
+@pytest.mark.parametrize("change", ["vertices", "faces"])
+def test_a_gltf_target_replaced_by_one_of_the_same_vertex_count_gives_no_texture_coordinates(tmp_path, change):
+    """A glTF target written again after it was read, with as many vertices (moved, or its triangles
+    in another order) and other coordinates: its TEXCOORD_0 belong to another mesh now, so they are
+    not exported, and that is said; before, the count alone was compared and the other file's
+    coordinates were exported on this mesh's vertices."""
+    V, F = grid_vertices((2.0, 1.0)), triangles()
+    write_glb_target(tmp_path / "tgt.glb", V, F, per_vertex_uv().astype(np.float32))
+    tgt = load_mesh(tmp_path / "tgt.glb")
+    other = per_vertex_uv()[::-1].astype(np.float32)
+    if change == "vertices":
+        write_glb_target(tmp_path / "tgt.glb", V[::-1], F, other)
+    else:
+        write_glb_target(tmp_path / "tgt.glb", V, F[::-1], other)
+    src = tmp_path / "src.obj"
+    write_obj(src, grid_vertices(), tgt.faces)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        run(export_transfer_iter(tmp_path / "out", tgt, grid_vertices(bend=0.3)[None], ["b"],
+                                 transfer=Transfer(tgt, None, source=load_mesh(src)), fmt="obj"))
+    said = [str(w.message) for w in caught if "not exported" in str(w.message)]
+    assert said == [f"{tmp_path / 'tgt.glb'}: texture coordinates are not exported (its {change} are not those of "
+                    "the mesh read from it (it changed since?); load it again and export)"]
+    text = (tmp_path / "out" / "b.obj").read_text()
+    assert "vt " not in text
+    np.testing.assert_array_equal(load_mesh(tmp_path / "out" / "b.obj").faces, tgt.faces)
+
+
+def test_obj_normals_on_some_corners_of_a_vertex_only_are_not_said_per_corner(tmp_path):
+    """Faces with a normal (f v//vn) beside faces without (f v), each vertex's given normals the
+    same: no hard edge, nothing to say; before, a corner without a normal counted as another
+    normal, and the file was said to have normals given per corner."""
+    V, F = grid_vertices(), triangles()
+    half = len(F) // 2
+    lines = ["v %.17g %.17g %.17g" % tuple(v) for v in V] + ["vn 0 0 1"]
+    lines += ["f " + " ".join(f"{v + 1}//1" for v in f) for f in F[:half]]
+    lines += ["f " + " ".join(f"{v + 1}" for v in f) for f in F[half:]]
+    (tmp_path / "tgt.obj").write_text("\n".join(lines) + "\n")
+    shared = np.intersect1d(F[:half].ravel(), F[half:].ravel())
+    assert len(shared)                                 # vertices with and without a normal at their corners
+    assert export(tmp_path, tmp_path / "tgt.obj", "obj", "obj") == []
+    # two normals at the corners of one vertex (and corners without): said
+    lines[len(V) + 1] = "f " + " ".join(f"{v + 1}//2" for v in F[0])
+    lines.insert(len(V) + 1, "vn 0 1 0")
+    (tmp_path / "hard.obj").write_text("\n".join(lines) + "\n")
+    assert export(tmp_path, tmp_path / "hard.obj", "obj", "obj2") == [
+        f"{tmp_path / 'hard.obj'}: normals given per corner (hard edges) are not exported (they belong to the "
+        "reference's shape; --normals writes each frame's own smooth normals)"]
+
+
+def glb_payload(n_vertices: int, n_faces: int, frames: int, texcoords: bool) -> int:
+    """The binary chunk of a sequence GLB as this test counts it: positions (and TEXCOORD_0), the
+    indices padded to 4 bytes, one dense POSITION morph target per frame, the key times, the
+    frames x frames weights."""
+    index = 2 if n_vertices < 65535 else 4
+    indices = index * 3 * n_faces
+    return (12 * n_vertices + 8 * n_vertices * texcoords + indices + (-indices % 4) + 12 * n_vertices * frames
+            + 4 * frames + 4 * frames * frames)
+
+
+def test_a_glb_export_whose_seam_copies_do_not_fit_is_refused_before_solving(tmp_path):
+    """The check before the solve counted the target's vertices alone: a GLB whose copies at UV
+    seams and TEXCOORD_0 take it past 4 GiB was solved, then refused when written."""
+    from dtviewer.core.export import ExportError
+    from test_export_uv import write_scene
+
+    want = write_scene(tmp_path / "s")
+    tgt = load_mesh(tmp_path / "s" / "tgt.obj")
+    # the GLB's vertices: one per distinct (vertex, texture coordinate) of the triangles' corners
+    pairs = {(int(v), tuple(t)) for v, t in zip(want["faces"].ravel(), want["corner_uv"].reshape(-1, 2))}
+    n_glb = len(pairs)
+    assert n_glb > tgt.n_vertices
+    limit = 2 ** 32 - 1
+    frames = 1
+    while glb_payload(tgt.n_vertices, tgt.n_faces, frames * 2, False) <= limit:
+        frames *= 2
+    lo, hi = frames, frames * 2                         # the most frames the target's vertices alone fit
+    while hi - lo > 1:
+        mid = (lo + hi) // 2
+        lo, hi = (mid, hi) if glb_payload(tgt.n_vertices, tgt.n_faces, mid, False) <= limit else (lo, mid)
+    frames = lo
+    assert glb_payload(n_glb, tgt.n_faces, frames, True) > limit
+    poses = np.broadcast_to(grid_vertices(), (frames, tgt.n_vertices, 3))
+
+    class Unused:
+        def __getattr__(self, name):
+            raise AssertionError("the transfer ran")
+
+    with pytest.raises(ExportError, match=rf"{frames} frames of a {tgt.n_vertices}-vertex mesh \({n_glb - tgt.n_vertices} "
+                                          r"more copied at UV seams\) take 4\.0 GiB as a GLB"):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            next(export_transfer_iter(tmp_path / "out", tgt, poses, [f"f{k}" for k in range(frames)],
+                                      transfer=Unused(), fmt="glb"))
+    assert not (tmp_path / "out").exists()

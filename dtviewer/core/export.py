@@ -825,12 +825,13 @@ def _glb_iter(path: Path, base: np.ndarray, F: np.ndarray, targets, n_targets: i
     if n_targets == 0:
         raise ExportError(f"{where}: nothing to write (no frames / blendshapes)")
     times = _key_times(where, weights.shape[0], fps)
-    smallest = glb_bytes(len(base), len(F), 0, weights.shape[0], n_targets, normals)
+    split = glb_split(_matched(surface, F, len(base)))
+    smallest = glb_bytes(len(base) if split is None else len(split[0]), len(F), 0, weights.shape[0], n_targets,
+                         normals, split is not None)
     if smallest > GLB_MAX_BYTES:
         raise ExportError(f"{where}: {weights.shape[0]} frames of {n_targets} morph targets take "
                           f"{smallest / 2**30:.1f} GiB before any morph target's data, and a GLB holds at "
                           f"most 4 GiB; nothing was written. {GLB_ADVICE}")
-    split = glb_split(_matched(surface, F, len(base)))
     return _glb_build(path, base, F, targets, n_targets, [text_name(s) for s in target_names], weights,
                       [text_name(s) for s in frame_names], fps, times, interp, sparse, normals, normal_targets,
                       scale, rotation, path.stem if name is None else node_name(name, path.stem), split)
@@ -865,26 +866,40 @@ GLB_ADVICE = "Export the frames in several runs, or --format usd or obj (no size
 
 
 def glb_bytes(n_vertices: int, n_faces: int, dense_targets: int, frames: int, n_targets: int,
-              normals: bool) -> int:
-    """The binary payload of a GLB dtviewer writes (without its JSON, a few KiB) with
+              normals: bool, texcoords: bool = False) -> int:
+    """The binary payload of a GLB dtviewer writes (without its JSON, a few KiB) of ``n_vertices``
+    GLB vertices (the target's and its copies at UV seams, :func:`glb_split`) with
     ``dense_targets`` morph targets stored dense (the others take no bytes when they move no
-    vertex): the base positions (and normals), the indices, the targets, the animation's times and
-    its ``frames x n_targets`` weights (one-hot frames: the weights grow with frames squared)."""
+    vertex): the base positions (and normals, and ``TEXCOORD_0`` with ``texcoords``), the indices,
+    the targets, the animation's times and its ``frames x n_targets`` weights (one-hot frames: the
+    weights grow with frames squared)."""
     def pad(k: int) -> int:
         return k + (-k % 4)
 
     per_vertex = 12 * (2 if normals else 1)
     index = 2 if n_vertices < 65535 else 4
-    return (per_vertex * n_vertices + pad(index * 3 * n_faces) + dense_targets * per_vertex * n_vertices
-            + 4 * frames + 4 * frames * n_targets)
+    return (per_vertex * n_vertices + (8 * n_vertices if texcoords else 0) + pad(index * 3 * n_faces)
+            + dense_targets * per_vertex * n_vertices + 4 * frames + 4 * frames * n_targets)
 
 
-def check_glb_size(where: str, n_vertices: int, n_faces: int, frames: int, normals: bool) -> None:
+def glb_vertex_count(n_vertices: int, surface=None) -> int:
+    """The vertices of the GLB of a target of ``n_vertices`` with ``surface``: its own, and one copy
+    per further texture coordinate of a vertex at a UV seam (:func:`glb_split`)."""
+    split = glb_split(surface)
+    return n_vertices if split is None else len(split[0])
+
+
+def check_glb_size(where: str, n_vertices: int, n_faces: int, frames: int, normals: bool, surface=None) -> None:
     """Refuse, before any work, a sequence GLB of ``frames`` frames (each a dense morph target) that
-    does not fit in a GLB's 4 GiB."""
-    size = glb_bytes(n_vertices, n_faces, frames, frames, frames, normals)
+    does not fit in a GLB's 4 GiB; ``surface``: the target's attributes, whose texture coordinates
+    add ``TEXCOORD_0`` and the vertices' copies at UV seams (:func:`glb_split`), which every frame's
+    morph target holds too."""
+    n = glb_vertex_count(n_vertices, surface)
+    texcoords = surface is not None and surface.uv is not None
+    size = glb_bytes(n, n_faces, frames, frames, frames, normals, texcoords)
     if size > GLB_MAX_BYTES:
-        raise ExportError(f"{where}: {frames} frames of a {n_vertices}-vertex mesh"
+        copies = f" ({n - n_vertices} more copied at UV seams)" if n > n_vertices else ""
+        raise ExportError(f"{where}: {frames} frames of a {n_vertices}-vertex mesh{copies}"
                           f"{' with normals' if normals else ''} take {size / 2**30:.1f} GiB as a GLB, "
                           f"which holds at most 4 GiB; nothing was written. {GLB_ADVICE}")
 

@@ -222,7 +222,7 @@ def _rig_surface(path, faces, n: int, fmt: str):
     if not path or not Path(path).is_file():
         return None
     shape = Mesh(np.zeros((n, 3)), faces, path=Path(path))
-    return target_surface(shape, None, fmt, formats=("glb",))
+    return target_surface(shape, None, fmt, formats=("glb",), vertices=False)
 
 
 def _with_text_names(rig: TargetBasis) -> TargetBasis:

@@ -220,7 +220,7 @@ def read_surface(path, faces: np.ndarray, n_vertices: int, vertices: np.ndarray 
         elif suffix == ".ply":
             surface = _read_ply(path, data, n_vertices, vertices)
         elif suffix in (".glb", ".gltf"):
-            surface = _read_gltf(path, data, n_vertices)
+            surface = _read_gltf(path, data, n_vertices, F, vertices)
         else:
             return None
     except _Unmatched as exc:
@@ -312,9 +312,10 @@ def _read_obj(path: Path, data: bytes, F: np.ndarray, n: int) -> Surface | None:
     if with_vn:
         N = fan_triangles(counts_a, np.asarray(vn_corners, np.int64) - 1).ravel()
         V = Fv.ravel()
+        given = N >= 0                                # a corner without a normal (f v, v/vt) is no hard edge
         first = np.full(n, -2, np.int64)
-        first[V[::-1]] = N[::-1]                      # each vertex's normal at its first corner
-        if not np.array_equal(first[V], N):
+        first[V[given][::-1]] = N[given][::-1]        # each vertex's normal at its first corner that has one
+        if not np.array_equal(first[V[given]], N[given]):
             s.lost["normals given per corner (hard edges)"] = (
                 "they belong to the reference's shape; --normals writes each frame's own smooth normals")
     if groups:
@@ -588,9 +589,13 @@ def _read_ply(path: Path, data: bytes, n: int, vertices: np.ndarray | None = Non
 # ---------------------------------------------------------------------------
 # glTF
 
-def _read_gltf(path: Path, data: bytes, n: int) -> Surface | None:
+def _read_gltf(path: Path, data: bytes, n: int, F: np.ndarray | None = None,
+               vertices: np.ndarray | None = None) -> Surface | None:
     """``TEXCOORD_0`` of a glTF / GLB holding one mesh (its primitives one after another, as the
-    mesh reader joins them); the kinds no export carries (COLOR_0, materials, NORMAL)."""
+    mesh reader joins them); the kinds no export carries (COLOR_0, materials, NORMAL).  The
+    coordinates are taken only when the file's triangles (and, given, its vertices) are ``F`` (and
+    ``vertices``), as the mesh reader reads them now: a file replaced since with one of the same
+    vertex count gives none, and says so."""
     blob = b""
     try:
         if data[:4] == b"glTF":
@@ -632,13 +637,39 @@ def _read_gltf(path: Path, data: bytes, n: int) -> Surface | None:
             uv = np.concatenate(parts).astype(np.float64)
             if uv.shape != (n, 2):
                 why = f"it has {len(uv)} of them for the {n} vertices read"
-            else:
+            elif F is not None:
+                _gltf_same_mesh(path, data, F, vertices)
+            if why is None:
                 uv[:, 1] = 1.0 - uv[:, 1]         # glTF's origin is the image's top left
                 s.uv = uv
                 s.per_vertex = True
     if why is not None:
         s.lost["texture coordinates"] = why
     return s
+
+
+def _gltf_same_mesh(path: Path, data: bytes, F: np.ndarray, vertices: np.ndarray | None) -> None:
+    """Raise :class:`_Unmatched` unless the glTF's bytes ``data`` give the mesh reader's triangles
+    ``F`` (and ``vertices``, to float32 rounding of the bounding box)."""
+    from .meshio import MeshError, _read_gltf as read_mesh
+
+    try:
+        read = read_mesh(path, data)[0]
+    except MeshError:
+        read = None
+    if read is None:
+        raise _Unmatched("texture coordinates", "its triangles cannot be compared with those of the mesh read "
+                         "from it; load it again and export")
+    V, T = read[0], read[1]
+    if T.shape != F.shape or not np.array_equal(T, F):
+        raise _Unmatched("texture coordinates", "its faces are not those of the mesh read from it (it changed "
+                         "since?); load it again and export")
+    if vertices is not None:
+        W = np.asarray(vertices, np.float64)
+        size = float(np.linalg.norm(np.ptp(W, axis=0))) if len(W) else 0.0
+        if V.shape != W.shape or not (np.abs(V - W) <= 1e-6 * (size or 1.0)).all():
+            raise _Unmatched("texture coordinates", "its vertices are not those of the mesh read from it (it "
+                             "changed since?); load it again and export")
 
 
 def _gltf_accessor(doc: dict, blob: bytes, index: int, path: Path) -> np.ndarray:

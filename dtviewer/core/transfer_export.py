@@ -121,9 +121,10 @@ def export_transfer_iter(out: str | os.PathLike | StagedOutput, target, poses: n
     # the correspondence written here replaces the file it was read from, if that is the one: the same map
     refuse_export_inputs(folder, planned, export_inputs(source, target_path, correspondence_path if correspondence
                                                         is None else None, source_paths, inputs), export.ExportError)
-    if fmt == "glb":   # before solving: a GLB holds at most 4 GiB
-        export.check_glb_size(str(folder / planned[0]), target.n_vertices, target.n_faces, len(names), normals)
     surface = target_surface(target, target_path, fmt)
+    if fmt == "glb":   # before solving: a GLB holds at most 4 GiB (with the copies made at UV seams)
+        export.check_glb_size(str(folder / planned[0]), target.n_vertices, target.n_faces, len(names), normals,
+                              surface)
     if isinstance(out, StagedOutput):
         missing = [n for n in planned if n not in out.names]
         if missing:
@@ -138,15 +139,18 @@ def export_transfer_iter(out: str | os.PathLike | StagedOutput, target, poses: n
                                    target_path, correspondence_path, anchor, pins, manifest_extra, surface))
 
 
-def target_surface(target, target_path, fmt: str, formats: Sequence[str] = ()):
+def target_surface(target, target_path, fmt: str, formats: Sequence[str] = (), *, vertices: bool = True):
     """The target's texture coordinates and materials (:func:`dtviewer.core.surface.read_surface`
     of its file: ``target.path``, else ``target_path``), None without; what ``fmt`` (and the other
     ``formats`` the export writes, a rig's GLB) cannot carry is warned about here, once, before
-    any work: one ``<target file>: ... are not exported (...)`` warning per kind."""
+    any work: one ``<target file>: ... are not exported (...)`` warning per kind.  ``vertices``:
+    the file's vertices are compared with the target's too (False: only its faces, a target whose
+    vertices are not at hand)."""
     from .surface import read_surface
 
     path = getattr(target, "path", None) or (target_path or None)
-    surface = read_surface(path, target.faces, target.n_vertices, target.vertices) if path else None
+    surface = read_surface(path, target.faces, target.n_vertices, target.vertices if vertices else None) \
+        if path else None
     if surface is not None:
         surface.warn_unexported(fmt, also=formats, stacklevel=3)
     return surface
