@@ -110,25 +110,70 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--markers", required=True, type=Path, help="marker pairs (.cons or .json)")
     p.add_argument("-o", "--output", required=True, type=Path, help="correspondence file to write (.npz)")
     p.add_argument("--force", action="store_true", help="overwrite an existing output file")
+    p.add_argument("--no-check", action="store_true",
+                   help="do not check that the two references are in a comparable pose (by default the "
+                        "markers-only `dtviewer check` runs after the solve and its verdict is recorded in the "
+                        "file, for `dtviewer transfer` to warn from)")
     add_params_arguments(p)
     p.add_argument("--json", action="store_true", help="print one JSON object (report and timing) on stdout")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
 
 
-def compute(source, target, markers, markers_path, params, quiet: bool = False):
-    """Run the solve with a progress bar; bad markers become an :class:`InputError` naming the file."""
+def compute(source, target, markers, markers_path, params, quiet: bool = False, check: bool = True):
+    """Run the solve with a progress bar, then (``check``) the markers-only pose check, whose record
+    goes into the report (:mod:`dtviewer.core.check_record`); bad markers become an
+    :class:`InputError` naming the file."""
+    from dtviewer.core.check_record import KEY, record_iter
     from dtviewer.core.correspondence import correspond_iter
     from dtviewer.core.markers import MarkerError
 
     try:
         markers.validate(source, target, markers_path)
-        return drive(correspond_iter(source, target, markers, params), "correspond", enabled=not quiet)
+        corr = drive(correspond_iter(source, target, markers, params), "correspond", enabled=not quiet)
     except MarkerError as exc:
         msg = str(exc)
         if not msg.startswith(str(markers_path)):
             msg = f"{markers_path}: {msg.removeprefix('markers: ')}"
         raise InputError(msg) from None
+    if check:
+        hashes = {"source_hash": corr.source_hash, "target_hash": corr.target_hash,
+                  "markers_hash": corr.markers_hash}
+        corr.report[KEY] = drive(record_iter(source, target, markers, hashes), "check", enabled=not quiet)
+    return corr
+
+
+def check_line(record: dict | None) -> str:
+    """The report's line for the pose check's record."""
+    from dtviewer.core.check_record import differs_text, verdict_word
+
+    if record is None:
+        return "not run (--no-check)"
+    if not record["ran"]:
+        return f"not run: {record['why']}"
+    figures = (f"rotation {record['score']:.1f} deg (threshold {record['threshold']:g}), {record['preset']} "
+               f"preset, {record['mode']}, {record['seconds']:.2f} s")
+    if record["comparable"]:
+        return f"{verdict_word(record)}: {figures}"
+    return f"{verdict_word(record)}: {differs_text(record)}; {figures}"
+
+
+def warn_not_comparable(record: dict | None, source, target, markers, where=None, skip: str | None = None
+                        ) -> str | None:
+    """Warn (one ``dtviewer: warning:`` line on stderr, whatever --quiet says) when the record says
+    the references are not comparable (but for a mirrored target only, which the orientation's own
+    warning names); returns the line (None: nothing to say)."""
+    import warnings
+
+    from dtviewer.core.check_record import SKIP, PoseCheckWarning, warning_text
+
+    if record is None or not record.get("ran") or record["comparable"]:
+        return None
+    line = warning_text(record, str(source), str(target), None if markers is None else str(markers),
+                        None if where is None else str(where), skip=skip or SKIP)
+    if (record.get("reasons") or []) != ["mirrored"]:
+        warnings.warn(line, PoseCheckWarning, stacklevel=2)
+    return line
 
 
 def run(args) -> int:
@@ -145,10 +190,13 @@ def run(args) -> int:
     # lock the output and check it can be written before the solve, not after
     with claim_output_file(args.output, force=args.force):
         t0 = time.perf_counter()
-        corr = compute(source, target, markers, args.markers, params, args.quiet)
+        corr = compute(source, target, markers, args.markers, params, args.quiet, check=not args.no_check)
         seconds = time.perf_counter() - t0
         corr.save(args.output)
     report = dict(corr.report)
+    record = report.get("check")
+    warn_not_comparable(record, args.source, args.target, args.markers,
+                        skip="`dtviewer transfer` warns the same from this file (--no-check skips it)")
     if args.json:
         print_json({**report, "seconds": seconds, "solve_seconds": report.get("seconds"),
                     "output": str(args.output), "source": str(args.source), "target": str(args.target),
@@ -166,4 +214,5 @@ def run(args) -> int:
         text = report.get("orientation_message")
         if text:
             print(f"  {'orientation:':<26} {text}")
+        print(f"  {'pose check:':<26} {check_line(record)}")
     return 0

@@ -47,6 +47,14 @@ def register(sub: argparse._SubParsersAction) -> None:
                         "(with --source-basis the rig is built so; a --target-basis rig opens what its "
                         "blendshapes open)")
     p.add_argument("--normals", action="store_true", help="write vertex normals (obj, ply, glb, usd; npz holds none)")
+    p.add_argument("--no-check", action="store_true",
+                   help="do not check that the source and target references are in a comparable pose (by "
+                        "default the verdict --correspondence's file recorded is used, or the check runs: "
+                        "with --markers; not comparable: one warning line, or with --strict exit 1)")
+    p.add_argument("--strict", action="store_true",
+                   help="refuse to transfer (exit 1, nothing written) when the references are not in a "
+                        "comparable pose, or (exit 2) when there is no check to go by: a --correspondence "
+                        "file that records none, without --markers to run it")
     p.add_argument("--force", action="store_true", help="overwrite existing outputs")
     p.add_argument("--solver", default="auto",
                    help="sparse solver: auto (default: cholmod with the [fast] extra, else cholespy), "
@@ -151,20 +159,107 @@ def say_orientation(args, solver) -> dict | None:
 def load_mapping(args, source, target):
     """The triangle map for ``args`` and the correspondence computed for it: from --correspondence
     ``(pairs, None)``, else computed from --markers ``(pairs, correspondence)`` (to be saved as
-    ``correspondence.npz`` with the outputs), else ``(None, None)`` (identity)."""
+    ``correspondence.npz`` with the outputs), else ``(None, None)`` (identity).
+
+    Then, unless --no-check, the pose check (:func:`pose_check`): the record of the computed map, or
+    the one the --correspondence file holds, or the check run now; with --strict a not comparable
+    verdict raises :class:`NotComparable`."""
     markers_path = getattr(args, "markers", None)
     if args.correspondence is None and markers_path is None:
+        # the identity map: no markers to check the poses with
+        if getattr(args, "strict", False) and not getattr(args, "no_check", False):
+            raise InputError(f"{args.target}: --strict needs a pose check, and the identity map (no --correspondence "
+                             "or --markers) has no markers to run it with: run `dtviewer check` with markers first "
+                             "and leave out --strict")
+        args.pose_check = {"from": None, "record": None}
         return None, None
     from dtviewer.core.correspondence import load_correspondence
     from dtviewer.core.markers import load_markers
 
     markers = load_markers(markers_path) if markers_path is not None else None
     if args.correspondence is not None:
-        return load_correspondence(args.correspondence, source, target, markers).pairs, None
+        corr = load_correspondence(args.correspondence, source, target, markers)
+        pose_check(args, source, target, markers, corr, recorded_in=args.correspondence)
+        return corr.pairs, None
     from .correspond import compute
 
-    corr = compute(source, target, markers, markers_path, None, quiet=args.quiet)
+    corr = compute(source, target, markers, markers_path, None, quiet=args.quiet,
+                   check=not getattr(args, "no_check", False))
+    pose_check(args, source, target, markers, corr)
     return corr.pairs, corr
+
+
+class NotComparable(Exception):
+    """--strict: the references are not in a comparable pose (exit 1, nothing written)."""
+
+    def __init__(self, line: str) -> None:
+        super().__init__(line)
+        self.line = line
+
+
+def pose_check(args, source, target, markers, corr, recorded_in=None) -> dict:
+    """Are the references in a comparable pose?  Sets and returns ``args.pose_check``: ``{"from":
+    "recorded" (the file's record, trusted: no cost) | "ran" (checked now: a file without a trusted
+    record, with --markers) | "computed" (the map computed from --markers, checked with it) |
+    "none" (nothing to go by: ``why``) | "skipped" (--no-check), "record": the record or None}``.
+    Warns in one line when not comparable (:func:`~dtviewer.commands.correspond.warn_not_comparable`),
+    says so when there is no check to go by; with --strict raises :class:`NotComparable` (or, with
+    no check to go by, :class:`InputError`)."""
+    from dtviewer.core.check_record import KEY, UNTRUSTED, record_iter, trusted_record
+
+    from .correspond import warn_not_comparable
+
+    markers_path = getattr(args, "markers", None)
+    if getattr(args, "no_check", False):
+        args.pose_check = {"from": "skipped", "record": None}
+        return args.pose_check
+    hashes = {"source_hash": corr.source_hash, "target_hash": corr.target_hash,
+              "markers_hash": corr.markers_hash}
+    record, why = trusted_record(corr.report, hashes)
+    how = "computed" if recorded_in is None else "recorded"
+    if record is None and markers is not None:
+        record = drive(record_iter(source, target, markers, hashes), "check", enabled=not args.quiet)
+        how = "ran" if recorded_in is not None else "computed"
+        if recorded_in is None:
+            corr.report[KEY] = record
+    if record is None:
+        text = (f"{recorded_in}: {UNTRUSTED[why]}, and without --markers the pose check cannot run: pass "
+                f"--markers, or run `dtviewer check --source {args.source} --target {args.target} --markers "
+                "MARKERS` before transferring")
+        args.pose_check = {"from": "none", "record": None, "why": why}
+        if args.strict:
+            raise InputError(f"{text} (--strict)")
+        if not args.quiet:
+            print(f"dtviewer: note: {text}", file=sys.stderr)
+        return args.pose_check
+    args.pose_check = {"from": how, "record": record}
+    if record.get("ran") and not record["comparable"]:
+        if args.strict:
+            from dtviewer.core.check_record import warning_text
+
+            raise NotComparable(warning_text(record, str(args.source), str(args.target),
+                                             None if markers_path is None else str(markers_path),
+                                             None if how != "recorded" else str(recorded_in),
+                                             skip="nothing was written (--strict)"))
+        warn_not_comparable(record, args.source, args.target, markers_path,
+                            where=recorded_in if how == "recorded" else None)
+    elif not record.get("ran") and not args.quiet:
+        print(f"dtviewer: note: {args.target}: the pose check could not run: {record.get('why')}", file=sys.stderr)
+    return args.pose_check
+
+
+def pose_check_json(args) -> dict:
+    """``--json``'s ``pose_check``: ``from`` (see :func:`pose_check`; null for the identity map),
+    ``comparable`` (null when not checked), ``summary`` and the ``record``."""
+    pc = getattr(args, "pose_check", None) or {"from": None, "record": None}
+    rec = pc.get("record")
+    ran = bool(rec and rec.get("ran"))
+    return {"from": pc.get("from"), "comparable": rec["comparable"] if ran else None,
+            "summary": rec.get("summary") if ran else None, "record": rec}
+
+
+#: exit code for --strict when the references are not comparable (as `dtviewer check`)
+NOT_COMPARABLE = 1
 
 
 #: the triangle map computed by ``--markers``, saved with the outputs
@@ -235,7 +330,11 @@ def run(args) -> int:
     # lock the folder, refuse existing outputs (before any long work), stage every file
     with StagedOutput(args.output, planned, force=args.force,
                       manifest=export.MANIFEST) as out:
-        mapping, computed = load_mapping(args, source, target)
+        try:
+            mapping, computed = load_mapping(args, source, target)
+        except NotComparable as exc:      # --strict: leaving without a commit writes nothing
+            print(f"dtviewer: error: {exc.line}", file=sys.stderr)
+            return NOT_COMPARABLE
         if computed is not None:
             args.correspondence = out.final(CORRESPONDENCE)
         if subspace:   # drive a blendshape rig instead of solving free vertices
@@ -265,7 +364,8 @@ def run(args) -> int:
                     "frames": len(poses), "factor_seconds": solver.factor_seconds,
                     "per_pose_seconds": per_pose, "write_seconds": write_seconds,
                     "solver": solver.backend, "pairs": len(solver.pairs), "unmatched": partial,
-                    "keep_cuts": solver.keep_cuts, "opening_cut": opening, "orientation": orientation})
+                    "keep_cuts": solver.keep_cuts, "opening_cut": opening, "orientation": orientation,
+                    "pose_check": pose_check_json(args)})
     elif args.quiet is False:
         print(f"wrote {len(outputs)} file(s) to {args.output} (factor {solver.factor_seconds:.2f} s, "
               f"{1000 * sum(per_pose) / max(len(per_pose), 1):.1f} ms per pose)")
