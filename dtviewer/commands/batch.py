@@ -109,8 +109,12 @@ def run(args) -> int:
                     "factorizations": report.to_dict()["factorizations"], "seconds": report.seconds,
                     "scheduler": report.scheduler, "workers": report.workers,
                     "failures": [{"pair": f"{r['character']}/{r['clip']}", "error": r["error"]}
-                                 for r in report.pairs if r["status"] == "failed"]})
-    elif not args.quiet or report.failed:
+                                 for r in report.pairs if r["status"] == "failed"],
+                    "not_comparable": report.not_comparable()})
+    elif not args.quiet or report.failed or report.not_comparable():
+        apart = report.not_comparable()
+        poses = (f"; references not in a comparable pose (every frame carries the difference; the report's "
+                 f"pose_check says what differs): {', '.join(apart)}" if apart else "")
         print(f"batch: {counts['done']} done, {counts['skipped']} skipped, {counts['failed']} failed in "
-              f"{report.seconds:.1f} s; report {report_path}", file=sys.stderr)
+              f"{report.seconds:.1f} s{poses}; report {report_path}", file=sys.stderr)
     return 1 if report.failed else 0

@@ -570,9 +570,12 @@ def run_correspondence(task: CorrespondenceTask, force: bool = False) -> dict:
         out = Path(task.output)
         if out.exists() and not force:
             try:
-                load_correspondence(out, source, target, markers)
+                corr = load_correspondence(out, source, target, markers)
                 _remove_partial_files(out.parent, out.name)
-                return {**record, "status": "reused", "seconds": time.perf_counter() - t0}
+                if _record_check(corr, source, target, markers):    # made before maps recorded the check
+                    corr.save(out)
+                return {**record, "status": "reused", **_check_entry(task, corr),
+                        "seconds": time.perf_counter() - t0}
             except DtviewerError:
                 pass   # made for other inputs: recompute
         try:
@@ -582,10 +585,78 @@ def run_correspondence(task: CorrespondenceTask, force: bool = False) -> dict:
             msg = str(exc)
             raise MarkerError(msg if msg.startswith(task.markers)
                               else f"{task.markers}: {msg.removeprefix('markers: ')}") from None
+        _record_check(corr, source, target, markers)
         corr.save(out)
-        return {**record, "status": "computed", "seconds": time.perf_counter() - t0}
+        return {**record, "status": "computed", **_check_entry(task, corr),
+                "seconds": time.perf_counter() - t0}
     except Exception as exc:  # noqa: BLE001  (a task reports, never raises)
         return {**record, **_failure(exc), "seconds": time.perf_counter() - t0}
+
+
+def _record_check(corr, source, target, markers) -> bool:
+    """Put the pose check's record (:mod:`dtviewer.core.check_record`) into ``corr``'s report unless
+    it holds a trusted one; whether it did."""
+    from .check_record import KEY, make_record, trusted_record
+
+    hashes = {"source_hash": corr.source_hash, "target_hash": corr.target_hash, "markers_hash": corr.markers_hash}
+    if trusted_record(corr.report, hashes)[0] is not None:
+        return False
+    corr.report[KEY] = make_record(source, target, markers, hashes)
+    return True
+
+
+def _check_entry(task: CorrespondenceTask, corr) -> dict:
+    """A correspondence task's ``pose_check`` (:func:`pose_check_entry`) and, when its references
+    are not comparable, its ``warning`` line."""
+    from .check_record import warning_text
+
+    hashes = {"source_hash": corr.source_hash, "target_hash": corr.target_hash, "markers_hash": corr.markers_hash}
+    entry = pose_check_entry(corr.report, hashes)
+    out = {"pose_check": entry}
+    if entry["comparable"] is False:
+        out["warning"] = warning_text(corr.report["check"], task.source, task.target, task.markers,
+                                      skip="its pairs are transferred all the same")
+    return out
+
+
+def pose_check_entry(report: dict | None, hashes: dict) -> dict:
+    """What a correspondence's report says of the pose check (trusted for the file's ``hashes``:
+    :func:`~dtviewer.core.check_record.trusted_record`), for the batch report: ``comparable``
+    (True, False, or None: not checked), ``verdict`` (``COMPARABLE``, ``NOT COMPARABLE``, ``not
+    checked``), ``summary``, ``score``, ``threshold``, ``preset``, ``regions`` (names) and, when not
+    checked, ``why``."""
+    from .check_record import UNTRUSTED, trusted_record, verdict_word
+
+    rec, why = trusted_record(report, hashes)
+    if rec is None:
+        return {"comparable": None, "verdict": "not checked", "why": UNTRUSTED[why]}
+    if not rec["ran"]:
+        return {"comparable": None, "verdict": "not checked", "why": f"the check could not run: {rec.get('why')}"}
+    return {"comparable": rec["comparable"], "verdict": verdict_word(rec), "summary": rec["summary"],
+            "score": rec["score"], "threshold": rec["threshold"], "preset": rec["preset"],
+            "regions": [r["name"] for r in rec.get("regions", [])]}
+
+
+def _pair_check(task: PairTask, map_arrays: dict | None) -> dict:
+    """A pair's ``pose_check`` (:func:`pose_check_entry`) from its correspondence file's record: the
+    file's own hashes must be the record's (the file's are compared with the meshes when it is
+    loaded); the identity map (no correspondence) has no markers to check with."""
+    from .correspondence import CorrespondenceError
+    from .reading import load_npz, parse_json, string_scalar
+
+    if task.correspondence is None:
+        return {"comparable": None, "verdict": "not checked", "why": "the identity map has no markers to check with"}
+    where = str(task.correspondence)
+    arrays = map_arrays if map_arrays is not None else load_npz(
+        task.correspondence, CorrespondenceError, "correspondence file", "compute it again with dtviewer correspond")
+    try:
+        report = parse_json(string_scalar(arrays["report"], where, CorrespondenceError, "report"), where,
+                            CorrespondenceError, "correspondence") if "report" in arrays else {}
+        hashes = {k: string_scalar(arrays[k], where, CorrespondenceError, k)
+                  for k in ("source_hash", "target_hash", "markers_hash")}
+    except (KeyError, DtviewerError):
+        report, hashes = {}, {"source_hash": ""}     # no hashes to trust a record by
+    return pose_check_entry(report if isinstance(report, dict) else {}, hashes)
 
 
 #: per process: solver key -> (source Mesh, target Mesh, solver, rig or None)
@@ -781,6 +852,7 @@ def run_pair(task: PairTask, force: bool = False) -> dict:
         key = pair_key(hashes, poses_hashes, task.options)
         # a computed map is checked apart from the key (pairs finished before it was recorded keep theirs)
         map_hash, map_arrays = _read_map(task.correspondence) if task.computed_from is not None else (None, None)
+        record["pose_check"] = _pair_check(task, map_arrays)
         if not force and is_complete(out, {key} | _keys_before(task, hashes, poses_hashes, task.options), map_hash):
             _tidy(out)
             manifest = read_manifest(out) or {}
@@ -1111,6 +1183,11 @@ class BatchReport:
             out[r["status"]] = out.get(r["status"], 0) + 1
         return out
 
+    def not_comparable(self) -> list[str]:
+        """``character/clip`` of the pairs whose references the pose check found not comparable."""
+        return [f"{r['character']}/{r['clip']}" for r in self.pairs
+                if (r.get("pose_check") or {}).get("comparable") is False]
+
     @property
     def failed(self) -> bool:
         return self.interrupted or any(r["status"] == "failed" for r in self.pairs) \
@@ -1119,6 +1196,7 @@ class BatchReport:
     def to_dict(self) -> dict:
         d = asdict(self)
         d = {"format": "dtviewer-batch-report", "version": 1, **d, "summary": self.counts(),
+             "not_comparable": self.not_comparable(),
              "factorizations": sum(1 for r in self.pairs if r.get("factorized")),
              "correspondences_computed": sum(1 for r in self.correspondences if r["status"] == "computed")}
         return d
