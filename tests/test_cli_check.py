@@ -226,3 +226,36 @@ def test_poses_without_rest_frames_say_where_the_rest_pose_is_not_judged(capsys,
     code, out, _ = run(capsys, *common)
     assert code == 0 and (f"no pose shows a rest state at {'; '.join(unjudged)} (fewer than 5 frames at rest "
                           "there): the rest pose is not judged there") in out
+
+
+def test_faces_wound_against_their_neighbours_are_a_finding(capsys, tmp_path):
+    """The check measures vertices over the surface's edges, so a mixed winding does not change its
+    verdict, but the report names the faces the correspondence would treat as turned."""
+    import trimesh
+
+    from dtviewer.core.correspondence import consistent_winding
+
+    s = trimesh.creation.icosphere(3)
+    V, F = np.asarray(s.vertices, np.float64), np.asarray(s.faces, np.int64)
+    flip = np.flatnonzero(V[F].mean(axis=1)[:, 0] > 0.3)
+    mixed = F.copy()
+    mixed[flip] = mixed[flip][:, ::-1]
+    write_obj(tmp_path / "src.obj", V, F)
+    write_obj(tmp_path / "bad.obj", V * [1.3, 1, 1], mixed)
+    idx = farthest_point_sample(V, 12)
+    save_markers(tmp_path / "m.cons", Markers(np.stack([idx, idx], axis=1)))
+    args = ["--source", tmp_path / "src.obj", "--target", tmp_path / "bad.obj", "--markers", tmp_path / "m.cons"]
+    code, out, _ = run(capsys, *args, "--json")
+    obj = json.loads(out)
+    assert obj["winding"] == {"source": {"rewound": 0, "first_face": None},
+                              "target": {"rewound": len(flip), "first_face": int(flip[0])}}
+    assert np.array_equal(consistent_winding(V, mixed)[1], flip)
+    write_obj(tmp_path / "good.obj", V * [1.3, 1, 1], F)
+    good = json.loads(run(capsys, *args[:2], "--target", tmp_path / "good.obj", *args[4:], "--json")[1])
+    assert good["winding"]["target"] == {"rewound": 0, "first_face": None}
+    assert code == (0 if good["comparable"] else 1) and obj["comparable"] == good["comparable"]
+    assert abs(obj["score"] - good["score"]) < 1e-9                       # the verdict does not depend on it
+    code, out, _ = run(capsys, *args)
+    assert (f"  note: bad.obj: {len(flip):,} faces are wound against their neighbours (first face {flip[0]}): "
+            "the check is not affected") in out
+    assert "src.obj: " not in out.split("\n", 1)[1]                         # the source is wound consistently

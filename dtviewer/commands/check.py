@@ -101,10 +101,12 @@ def run(args) -> int:
     except (CheckError, AlignmentError, MarkerError) as exc:
         # the files are validated by now: what is left is about the markers
         raise InputError(f"{args.markers}: {str(exc).removeprefix('markers: ')}") from None
+    winding = winding_findings(source, target)
     if args.json:
         out = result.to_dict()
         out["source"] = str(args.source)
         out["target"] = str(args.target)
+        out["winding"] = winding
         if out["best_source_pose"] is not None and poses is not None:
             path = poses.paths[out["best_source_pose"]["index"]]
             out["best_source_pose"]["file"] = str(path) if path is not None else None
@@ -113,8 +115,35 @@ def run(args) -> int:
             out["rest_pose"]["closest_pose"]["file"] = str(path) if path is not None else None
         print_json(out)
     else:
-        print(format_report(result, args, poses))
+        print(format_report(result, args, poses, winding))
     return 0 if result.comparable else NOT_COMPARABLE
+
+
+def winding_findings(source, target) -> dict:
+    """Faces wound against their neighbours on either mesh
+    (:func:`~dtviewer.core.correspondence.consistent_winding`, tens of milliseconds on the paper's
+    camel): ``{"source": {"rewound", "first_face"}, "target": ...}`` (``first_face`` None when
+    none). They do not change the check (it measures the vertices over the surface's edges), but the
+    correspondence treats them as turned and warns; said here so that they are fixed before."""
+    from dtviewer.core.correspondence import consistent_winding
+
+    out = {}
+    for side, mesh in (("source", source), ("target", target)):
+        turned = consistent_winding(mesh.vertices, mesh.faces)[1]
+        out[side] = {"rewound": int(turned.size), "first_face": int(turned[0]) if turned.size else None}
+    return out
+
+
+def winding_lines(args, winding: dict | None) -> list[str]:
+    """The report's lines for :func:`winding_findings` (none when both meshes are wound consistently)."""
+    lines = []
+    for side, path in (("source", args.source), ("target", args.target)):
+        w = (winding or {}).get(side) or {}
+        if w.get("rewound"):
+            lines.append(f"  note: {path.name}: {w['rewound']:,} faces are wound against their neighbours (first "
+                         f"face {w['first_face']}): the check is not affected, the correspondence treats them as "
+                         "turned; fix the normals in the modeller, e.g. Recalculate Outside")
+    return lines
 
 
 def _times(ratio: float) -> str:
@@ -134,8 +163,8 @@ def _say_opening_cut(args, source, target, poses) -> None:
                       OpeningCutWarning, stacklevel=2)
 
 
-def format_report(result, args, poses=None) -> str:
-    """The human-readable report."""
+def format_report(result, args, poses=None, winding: dict | None = None) -> str:
+    """The human-readable report (``winding``: :func:`winding_findings`)."""
     from dtviewer.core.meshio import frame_label
 
     verdict = "COMPARABLE" if result.comparable else "NOT COMPARABLE"
@@ -195,6 +224,7 @@ def format_report(result, args, poses=None) -> str:
         if rest["unjudged"]:
             lines.append(f"  no pose shows a rest state at {'; '.join(rest['unjudged'])} (fewer than "
                          f"{rest['support_frames']} frames at rest there): the rest pose is not judged there")
+    lines += winding_lines(args, winding)
     if not result.comparable and b is None and "mirrored" not in result.reasons:
         lines.append("  Pose the meshes alike (or pass --poses to find a source pose that matches) "
                      "before transferring: the difference would be copied into every result.")
