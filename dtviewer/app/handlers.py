@@ -20,6 +20,41 @@ from dtviewer.core.meshio import MESH_SUFFIXES
 from . import actions, files, session
 from .state import StateError
 
+#: what :meth:`Handlers.work_off_thread` returns for work the user cancelled
+CANCELLED = object()
+
+
+class ReadingBar(QtWidgets.QWidget):
+    """The status bar's progress bar and Cancel button while a read that can be cancelled runs (a
+    project being opened); hidden otherwise."""
+
+    def __init__(self, job) -> None:
+        super().__init__()
+        self.job = job
+        lay = QtWidgets.QHBoxLayout(self)
+        lay.setContentsMargins(0, 0, 0, 0)
+        self.progress = QtWidgets.QProgressBar()
+        self.progress.setMaximumWidth(120)
+        self.progress.setTextVisible(False)
+        self.cancel = QtWidgets.QPushButton("Cancel")
+        self.cancel.clicked.connect(lambda: self.job.cancel())
+        lay.addWidget(self.progress)
+        lay.addWidget(self.cancel)
+        self.hide()
+
+    def start(self, what: str) -> None:
+        self.progress.setRange(0, 0)              # busy until the first step says how many
+        self.cancel.setToolTip(f"Stop {what}: nothing of it is loaded")
+        self.show()
+
+    def show_progress(self, p) -> None:
+        if p.total:
+            self.progress.setRange(0, p.total)
+            self.progress.setValue(p.done)
+
+    def stop(self) -> None:
+        self.hide()
+
 
 class Handlers:
     """Loading, saving, dialogs, editing, view and timeline commands, rendering, recovery."""
@@ -65,6 +100,19 @@ class Handlers:
         exception raised here; None when another call superseded it (or the window closes)."""
         from dtviewer.core.progress import Progress
 
+        def work():
+            yield Progress("read", 0, 1, what)
+            return fn(*args)
+
+        return self.work_off_thread(what, work)
+
+    def work_off_thread(self, what: str, factory, cancellable: bool = False):
+        """``(result,)`` of the generator ``factory()`` run on a worker thread (the viewer's
+        :class:`~dtviewer.app.worker.LatestJob` policy) while this one keeps handling events, its
+        progress said in the status bar; its exception raised here; None when another call
+        superseded it (or another session was opened, or the window closes); :data:`CANCELLED`
+        when the user cancelled it (``cancellable``: a progress bar and a Cancel button in the
+        status bar meanwhile)."""
         from .worker import LatestJob
 
         job = getattr(self, "_off_thread", None)
@@ -80,23 +128,49 @@ class Handlers:
             if job.generation == mine[0]:
                 got["failure"] = failure
 
-        def work():
-            yield Progress("read", 0, 1, what)
-            return fn(*args)
+        def stopped():
+            if job.generation == mine[0]:
+                got["cancelled"] = True
 
-        job.finished.connect(ok)
-        job.failed.connect(bad)
+        def step(p):
+            if job.generation == mine[0]:
+                self.statusBar().showMessage(p.message + " ...")
+                if cancellable:
+                    self._reading_bar(job).show_progress(p)
+
+        for signal, slot in ((job.finished, ok), (job.failed, bad), (job.cancelled, stopped), (job.progress, step)):
+            signal.connect(slot)
         self.statusBar().showMessage(what + " ...")
-        gen = mine[0] = job.start(work)
+        gen = mine[0] = job.start(factory)
+        bar = self._reading_bar(job)
+        if cancellable:
+            bar.start(what)
+        else:
+            bar.stop()                  # this read supersedes one that could be cancelled
+            bar = None
         try:
             while job.busy and job.generation == gen:
                 QtWidgets.QApplication.processEvents(QtCore.QEventLoop.ProcessEventsFlag.WaitForMoreEvents, 50)
         finally:
-            job.finished.disconnect(ok)
-            job.failed.disconnect(bad)
+            for signal, slot in ((job.finished, ok), (job.failed, bad), (job.cancelled, stopped),
+                                 (job.progress, step)):
+                signal.disconnect(slot)
+            if bar is not None and job.generation == gen:
+                bar.stop()
         if "failure" in got:
             raise got["failure"].exc
+        if "cancelled" in got:
+            return CANCELLED
         return (got["result"],) if "result" in got else None
+
+    def _reading_bar(self, job) -> "ReadingBar":
+        """The status bar's progress bar and Cancel button of the reads that can be cancelled (made once)."""
+        bar = getattr(self, "_read_bar", None)
+        if bar is None:
+            bar = self._read_bar = ReadingBar(job)
+            self.statusBar().addPermanentWidget(bar)
+        bar.job = job if job is not None else bar.job
+        return bar
 
     def load_poses(self, specs) -> None:
         self._run(session.load_poses, specs)
@@ -160,11 +234,42 @@ class Handlers:
         self._run(session.save_correspondence, path)
 
     def open_project(self, path) -> None:
+        """The project and its files read on a worker (seconds on big meshes; the window live
+        meanwhile, its progress and a Cancel button in the status bar), then made the session:
+        until then the window's session stays whole and current.  What the user edits meanwhile
+        is not replaced without asking (:meth:`_open_over_edits`)."""
         if not self.maybe_save("opening another project"):
             return
-        self._run(session.open_project, path, remember=path)
+        name = Path(path).name
+        before = session.session_edits(self.state)
+        read = self.work_off_thread(f"opening {name}", lambda: session.read_project_iter(path), cancellable=True)
+        if read is None:
+            return                                     # superseded, or another session opened
+        if read is CANCELLED:
+            self.show_status(f"opening {name} was cancelled: nothing of it was loaded, the window is as it was")
+            return
+        edited = session.session_edits_since(self.state, before)
+        if edited and self.state.dirty and not self._open_over_edits(name, edited):
+            return
+        self._run(session.open_project, path, read[0], remember=path)
         self.user_session = True
         self.scene.restore_cameras(self.state.view.cameras)
+
+    def _open_over_edits(self, name: str, edited: str) -> bool:
+        """The user edited ``edited`` while the project ``name`` was read: ask before the open
+        replaces those edits (Save, Discard or Cancel, as closing asks); False: not opened, the
+        edits kept, the status line says so."""
+        B = QtWidgets.QMessageBox.StandardButton
+        answer = QtWidgets.QMessageBox.question(
+            self, "Unsaved changes", f"While {name} was being read, you edited {edited}. Opening it replaces "
+            "the session, and those edits with it. Save them first?", B.Save | B.Discard | B.Cancel, B.Cancel)
+        if answer == B.Save and self.guard("Save project", self.save_project_action):
+            return True
+        if answer == B.Discard:
+            return True
+        self.show_status(f"{name} was not opened (you edited {edited} while it was read): your edits are kept; "
+                         "open it again to replace them")
+        return False
 
     def save_project(self, path) -> None:
         self.state.view.cameras = self.scene.cameras()

@@ -53,6 +53,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from dtviewer.core.atomic import StagedFiles, atomic_write_json
+from dtviewer.core.progress import Progress, Work
 
 from .state import AppState, Marker, StateError, TransferSettings, ViewSettings, pose_reference
 from dtviewer.core.errors import DtviewerError
@@ -577,35 +578,82 @@ def save_state(path, state: AppState, pins=None) -> list[str]:
     return notes
 
 
-def restore_state(project: Project, state: AppState, path=None) -> list[str]:
-    """Load everything ``project`` names into ``state`` (replacing it; the undo history starts
-    anew).
+@dataclass
+class ProjectInputs:
+    """What the files of a project hold, read and checked (:func:`read_inputs_iter`, on a worker)
+    before anything replaces the window's session (:func:`apply_inputs`, on the GUI thread): the
+    meshes, poses, pins, the correspondence and the rig, and the notes about what was left out."""
 
-    Meshes and poses that fail to load raise their error (naming the file), and so do markers or
-    pins out of range; a correspondence made with other markers is restored out of date (the panel
-    offers to solve again), one made for other meshes is skipped; the notes say so.  A
-    correspondence or a rig file that is missing or cannot be read is left out, with a
-    :class:`~dtviewer.app.session.Notice` naming it and what to do (the window shows it in a dialog).
-    """
+    project: Project
+    path: object = None
+    source: object = None
+    target: object = None
+    poses: object = None
+    origin: tuple | None = None
+    pins: list = field(default_factory=list)
+    corr: object = None
+    rig: object = None                     # the target's rig read from the project's rig file
+    rig_settings: object = None
+    notes: list = field(default_factory=list)
+
+
+def _read_steps(project: Project) -> list[tuple[str, str]]:
+    """(what, file name) of each file :func:`read_inputs_iter` reads, in its order."""
+    steps = [(what, Path(p).name) for what, p in (("the source", project.source), ("the target", project.target))
+             if p]
+    if project.poses and project.source:
+        names = [Path(p).name for p in project.poses]
+        steps.append(("the source poses", ", ".join(names[:2]) + (", ..." if len(names) > 2 else "")))
+    if project.correspondence is not None and project.source and project.target:
+        steps.append(("the correspondence", Path(project.correspondence).name))
+    if project.rig is not None and project.rig.get("path") and project.target:
+        steps.append(("the rig", Path(project.rig["path"]).name))
+    return steps
+
+
+def read_inputs_iter(project: Project, path=None) -> Work[ProjectInputs]:
+    """Read and check the files ``project`` names, as long work for a worker (seconds on
+    million-triangle meshes), yielding ``Progress("project", ...)`` before each file; nothing here
+    touches a model.  Meshes and poses that fail to load raise their error (naming the file), and
+    so do markers or pins out of range; a correspondence made for other meshes, or a correspondence
+    or rig file that is missing, cannot be read or is not the one saved, is left out with a note
+    (a :class:`~dtviewer.app.session.Notice` for the ones the window shows in a dialog)."""
     from dtviewer.core.markers import Markers
     from dtviewer.core.meshio import load_mesh, load_poses
+    from dtviewer.core.thread_warnings import recorded_warnings
     import numpy as np
 
-    from .session import Notice
-    from .state import Pin
+    from .state import Pin, mesh_fingerprint
 
     where = path or "project"
-    source = load_mesh(project.source) if project.source else None
-    target = load_mesh(project.target) if project.target else None
-    poses = load_poses(project.poses, source, target) if (project.poses and source is not None) else None
-    origin = None
+    read = ProjectInputs(project, path)
+    steps = iter(enumerate(_read_steps(project)))
+    total = len(_read_steps(project)) + 1
+    name = Path(path).name if path is not None else "project"
+
+    def step():
+        k, (what, file) = next(steps)
+        return Progress("project", k, total, f"opening {name}: reading {what} ({file})")
+
+    with recorded_warnings() as caught:      # catch_warnings, or this thread's own on a worker
+        if project.source:
+            yield step()
+            read.source = load_mesh(project.source)
+        if project.target:
+            yield step()
+            read.target = load_mesh(project.target)
+        if project.poses and read.source is not None:
+            yield step()
+            read.poses = load_poses(project.poses, read.source, read.target)
+    read.notes += [str(w.message) for w in caught]
+    source, target, poses = read.source, read.target, read.poses
     if project.source_pose is not None and source is not None:
         k = project.source_pose
         if poses is None or k >= len(poses):
             raise ProjectError(f"{where}: 'source_pose' {k} names pose {k + 1}, but the source has "
                                f"{0 if poses is None else len(poses)} poses; fix the poses or set it to null.")
-        origin = (k, project.source)
-        source = pose_reference(source, poses, k)
+        read.origin = (k, project.source)
+        source = read.source = pose_reference(source, poses, k)
     if source is not None and target is not None and project.markers:
         core = Markers(np.array([[m.source, m.target] for m in project.markers]).reshape(-1, 2),
                        [m.name for m in project.markers])
@@ -613,51 +661,92 @@ def restore_state(project: Project, state: AppState, path=None) -> list[str]:
         _refuse_stray_markers(project, core.pairs, source, target, where)
     pins = [Pin.from_dict(p, str(where)) for p in project.pins]
     bad = [p for p in pins if target is None or p.vertex >= target.n_vertices]
-    notes: list[str] = []
+    notes = read.notes
     if bad:
         notes.append(f"{len(bad)} pins skipped: beyond the target's vertices")
         pins = [p for p in pins if p not in bad]
-    corr = None
+    read.pins = pins
     if project.correspondence is not None:
         if source is None or target is None:
             notes.append("the correspondence needs both meshes; skipped")
         else:
-            from dtviewer.core.correspondence import load_correspondence
+            yield step()
+            read.corr = _read_correspondence(project, source, target, notes)
+    if project.rig is not None:
+        from .rig_session import RigSettings
 
-            try:
-                # markers not checked here: one made with other markers is restored out of date
-                corr = load_correspondence(project.correspondence, source, target, None)
-            except (ValueError, OSError) as exc:
-                changed = [side for side in ("source", "target") if f"made for another {side} mesh" in str(exc)]
-                if changed:
-                    # said in a dialog (an "out of date" note): the project's map is gone until solved again
-                    mesh = source if changed[0] == "source" else target
-                    notes.append(f"the saved correspondence {Path(project.correspondence).name} is out of date and "
-                                 f"was not loaded: the {changed[0]} mesh {mesh.path or mesh.name} changed since it "
-                                 "was made; press Solve (Ctrl+R) to compute it again")
-                elif not Path(project.correspondence).exists():
-                    notes.append(Notice(f"the project's correspondence {project.correspondence} is missing, so the "
-                                        "project opened without it (the markers are loaded): put the file back "
-                                        "there and open the project again, or press Solve (Ctrl+R) to compute "
-                                        "it again"))
-                else:
-                    notes.append(Notice(f"the project's correspondence {project.correspondence} could not be "
-                                        f"loaded, so the project opened without it: {exc}; press Solve (Ctrl+R) "
-                                        "to compute it again"))
-            if corr is not None and _not_as_saved(project.correspondence, project.correspondence_sha256):
-                corr = None            # readable, for these meshes, but not the map the project saved
-                notes.append(Notice(f"the project's correspondence {project.correspondence} is not the file the "
-                                    f"project was saved with ({_CHANGED}), so the project opened without it (the "
-                                    "markers are loaded): press Solve (Ctrl+R) to compute it again, or load the "
-                                    "file with File > Load correspondence if it is the one wanted"))
+        read.rig_settings = RigSettings.from_dict(project.rig.get("settings"), str(where))
+        if project.rig.get("path"):
+            if target is None:
+                notes.append("the rig needs the target; skipped")
+            else:
+                yield step()
+                read.rig = _read_rig(project.rig, target, notes)
+    yield Progress("project", total - 1, total, f"opening {name}: comparing the meshes with the saved work")
+    mesh_fingerprint(source), mesh_fingerprint(target)     # hashed here, not on the GUI thread
+    return read
+
+
+def _read_correspondence(project: Project, source, target, notes: list):
+    """The project's correspondence read for ``source`` and ``target``, or None with a note."""
+    from dtviewer.core.correspondence import load_correspondence
+
+    from .session import Notice
+
+    corr = None
+    try:
+        # markers not checked here: one made with other markers is restored out of date
+        corr = load_correspondence(project.correspondence, source, target, None)
+    except (ValueError, OSError) as exc:
+        changed = [side for side in ("source", "target") if f"made for another {side} mesh" in str(exc)]
+        if changed:
+            # said in a dialog (an "out of date" note): the project's map is gone until solved again
+            mesh = source if changed[0] == "source" else target
+            notes.append(f"the saved correspondence {Path(project.correspondence).name} is out of date and "
+                         f"was not loaded: the {changed[0]} mesh {mesh.path or mesh.name} changed since it "
+                         "was made; press Solve (Ctrl+R) to compute it again")
+        elif not Path(project.correspondence).exists():
+            notes.append(Notice(f"the project's correspondence {project.correspondence} is missing, so the "
+                                "project opened without it (the markers are loaded): put the file back "
+                                "there and open the project again, or press Solve (Ctrl+R) to compute "
+                                "it again"))
+        else:
+            notes.append(Notice(f"the project's correspondence {project.correspondence} could not be "
+                                f"loaded, so the project opened without it: {exc}; press Solve (Ctrl+R) "
+                                "to compute it again"))
+    if corr is not None and _not_as_saved(project.correspondence, project.correspondence_sha256):
+        corr = None            # readable, for these meshes, but not the map the project saved
+        notes.append(Notice(f"the project's correspondence {project.correspondence} is not the file the "
+                            f"project was saved with ({_CHANGED}), so the project opened without it (the "
+                            "markers are loaded): press Solve (Ctrl+R) to compute it again, or load the "
+                            "file with File > Load correspondence if it is the one wanted"))
+    return corr
+
+
+def restore_state(project: Project, state: AppState, path=None) -> list[str]:
+    """Load everything ``project`` names into ``state`` (replacing it; the undo history starts
+    anew): :func:`read_inputs_iter` run here, then :func:`apply_inputs`.  The window reads on a
+    worker instead (:meth:`~dtviewer.app.handlers.Handlers.open_project`)."""
+    from dtviewer.core.progress import run
+
+    return apply_inputs(run(read_inputs_iter(project, path)), state)
+
+
+def apply_inputs(read: ProjectInputs, state: AppState) -> list[str]:
+    """Make what :func:`read_inputs_iter` read the model's session (replacing it; the undo history
+    starts anew); returns the notes.  A correspondence made with other markers or solve settings
+    is restored out of date (the panel offers to solve again)."""
+    project, path, corr = read.project, read.path, read.corr
+    where = path or "project"
+    notes = list(read.notes)
     state.clear()
-    state.source, state.target = source, target
-    state.source_origin = origin
-    if poses is not None:
-        state.poses, state.pose_specs = poses, list(project.poses)
+    state.source, state.target = read.source, read.target
+    state.source_origin = read.origin
+    if read.poses is not None:
+        state.poses, state.pose_specs = read.poses, list(project.poses)
     state.markers = [Marker(m.id, m.source, m.target, m.name) for m in project.markers]
     state._next_id = max([m.id for m in state.markers] + [-1]) + 1
-    state.pins.pins = pins
+    state.pins.pins = list(read.pins)
     state.transfer_settings = TransferSettings.from_dict(project.transfer or None, str(where))
     state.view = ViewSettings.from_dict(project.view)
     if state.poses is None or not -1 <= state.view.pose_index < len(state.poses):
@@ -684,7 +773,7 @@ def restore_state(project: Project, state: AppState, path=None) -> list[str]:
             notes.append(f"the saved correspondence was made with {what}: it is out of date; "
                          "press Solve (Ctrl+R) to recompute it")
     if project.rig is not None:
-        notes += _restore_rig(project.rig, state, where)
+        _apply_rig(project.rig, read, state)
     state.project_path = Path(path) if path is not None else None
     state.mark_clean()
     state.emit("meshes", "markers", "pending", "selection", "pins", "transfer", "solve_settings", "pose", "dirty")
@@ -718,33 +807,38 @@ def _refuse_stray_markers(project: Project, pairs, source, target, where) -> Non
                            "and open the project again.")
 
 
-def _restore_rig(data: dict, state: AppState, where) -> list[str]:
-    """Rig mode from the project's ``rig`` entry: the rig file (checked against the target, the
-    CLI's messages) and the solve's settings. A rig that cannot be loaded is skipped with a note."""
+def _read_rig(data: dict, target, notes: list):
+    """The project's rig read from its file for ``target`` (checked as the command line checks it),
+    or None with a note when it cannot be loaded or is not the file the project saved."""
     from dtviewer.core.subspace import load_target_basis
 
-    from .rig_session import RigSettings
-
-    state.rig_settings = RigSettings.from_dict(data.get("settings"), str(where))
-    if not data.get("path"):
-        return []
-    if state.target is None:
-        return ["the rig needs the target; skipped"]
     from .session import Notice
 
     again = ("load or build the rig again (File > Load target rig, File > Build target rig)")
     try:
-        rig = load_target_basis(data["path"], state.target)
+        rig = load_target_basis(data["path"], target)
     except (ValueError, OSError) as exc:
         if not Path(data["path"]).exists():
-            return [Notice(f"the project's rig {data['path']} is missing, so the project opened without rig "
-                           f"mode: put the file back there and open the project again, or {again}")]
-        return [Notice(f"the project's rig {data['path']} could not be loaded, so the project opened without rig "
-                       f"mode: {exc}; {again}")]
+            notes.append(Notice(f"the project's rig {data['path']} is missing, so the project opened without rig "
+                                f"mode: put the file back there and open the project again, or {again}"))
+        else:
+            notes.append(Notice(f"the project's rig {data['path']} could not be loaded, so the project opened "
+                                f"without rig mode: {exc}; {again}"))
+        return None
     if _not_as_saved(data["path"], data.get("sha256")):    # a rig of this target, but not the one saved
-        return [Notice(f"the project's rig {data['path']} is not the file the project was saved with ({_CHANGED}), "
-                       f"so the project opened without rig mode: {again}")]
-    state.rig = rig
+        notes.append(Notice(f"the project's rig {data['path']} is not the file the project was saved with "
+                            f"({_CHANGED}), so the project opened without rig mode: {again}"))
+        return None
+    return rig
+
+
+def _apply_rig(data: dict, read: ProjectInputs, state: AppState) -> None:
+    """Rig mode from the project's ``rig`` entry: the solve's settings, and the rig :func:`_read_rig`
+    read (none: the project opens without rig mode, its note says why)."""
+    state.rig_settings = read.rig_settings
+    if read.rig is None:
+        return
+    state.rig = read.rig
     _RIG_FILES[_file_key(data["path"])] = weakref.ref(state.rig)
     state.rig_origin = {"path": str(data["path"])}
     if data.get("built_from"):
@@ -752,4 +846,3 @@ def _restore_rig(data: dict, state: AppState, where) -> list[str]:
         # the transfer settings and correspondence it was built with (state.rig_build_stale compares them)
         state.rig_origin.update(TransferSettings.build_record(data))
     state.events.rig.emit()
-    return []

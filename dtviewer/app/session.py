@@ -169,10 +169,22 @@ def save_correspondence(state: AppState, path) -> tuple[str, list[str]]:
     return f"correspondence saved to {path}", []
 
 
-def open_project(state: AppState, path) -> tuple[str, list[str]]:
-    from .project import read_project, restore_state
+def read_project_iter(path) -> Work:
+    """The project file ``path`` and every file it names read and checked, as long work for a worker
+    (:func:`dtviewer.app.project.read_inputs_iter`; its progress says which file): the reading part of
+    :func:`open_project`, which touches no model, so the window's session stays whole (and current)
+    until the project is read."""
+    from .project import read_inputs_iter, read_project
 
-    notes = restore_state(read_project(path), state, path)
+    return (yield from read_inputs_iter(read_project(path), path))
+
+
+def open_project(state: AppState, path, read=None) -> tuple[str, list[str]]:
+    """Open the project ``path`` (replacing the session; the undo history starts anew); ``read``:
+    what :func:`read_project_iter` gave for it already (read on a worker)."""
+    from .project import apply_inputs, read_project, restore_state
+
+    notes = apply_inputs(read, state) if read is not None else restore_state(read_project(path), state, path)
     return f"project {Path(path).name} opened", notes
 
 
@@ -434,6 +446,33 @@ def edits_since(state: AppState, then: tuple) -> str:
 
     names = ("the markers", "the pins", "the transfer settings", "the rig")
     what = [name for name, a, b in zip(names, then, recovery_edits(state)) if changed(name, a, b)]
+    return " and ".join([", ".join(what[:-1]), what[-1]]) if len(what) > 1 else (what[0] if what else "")
+
+
+def session_edits(state: AppState) -> tuple:
+    """Everything opening a project replaces, as it is now (the meshes and poses, then as
+    :func:`recovery_edits`, the solve settings, the correspondence shown): taken when the open
+    starts, compared by :func:`session_edits_since` once its files are read (the window is usable
+    meanwhile)."""
+    from .state import solve_settings_key
+
+    return ((state.source, state.target, state.poses),) + recovery_edits(state) + (
+        solve_settings_key(state.correspondence_params), state.shown("correspondence"))
+
+
+def session_edits_since(state: AppState, then: tuple) -> str:
+    """What the user changed since :func:`session_edits` gave ``then`` ("the markers and the pins"),
+    "" when nothing (an edit undone meanwhile is no edit)."""
+    def changed(k, a, b) -> bool:
+        if k == 0:
+            return any(x is not y for x, y in zip(a, b))
+        if k == 4:
+            return a[0] is not b[0] or a[1] != b[1]        # the rig: the very one
+        return a is not b if k == 6 else a != b           # the correspondence shown: the very one
+
+    names = ("the meshes or poses", "the markers", "the pins", "the transfer settings", "the rig",
+             "the solve settings", "the correspondence")
+    what = [name for k, (name, a, b) in enumerate(zip(names, then, session_edits(state))) if changed(k, a, b)]
     return " and ".join([", ".join(what[:-1]), what[-1]]) if len(what) > 1 else (what[0] if what else "")
 
 
