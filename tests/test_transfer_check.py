@@ -265,3 +265,21 @@ def test_camel_with_a_bent_leg(horse_camel_dir, horse, camel, horse_camel_marker
     assert len(lines) == 1 and f"at {expect.regions[0]['name']}" in lines[0]
     assert main([*argv, "-o", str(tmp_path / "strict"), "--strict"]) == 1
     assert not (tmp_path / "strict").exists()
+
+
+def test_paper_pair_records_comparable_and_transfers_without_a_warning(horse_camel_dir, horse, camel,
+                                                                       horse_camel_markers, tmp_path, capsys):
+    d = horse_camel_dir
+    assert main(["correspond", "--source", str(d / "horse-reference.obj"), "--target", str(d / "camel-reference.obj"),
+                 "--markers", str(d / "horse-camel.cons"), "-o", str(tmp_path / "c.npz"), "-q", "--json"]) == 0
+    out, err = capsys.readouterr()
+    assert warnings_of(err) == []
+    expect = check_neutral(horse, camel, horse_camel_markers)
+    rec = json.loads(out)["check"]
+    assert rec == load_correspondence(tmp_path / "c.npz", horse, camel, horse_camel_markers).report["check"]
+    assert rec["comparable"] is True and expect.comparable and abs(rec["score"] - expect.score) < 1e-9
+    assert main(["transfer", "--source", str(d / "horse-reference.obj"), "--target", str(d / "camel-reference.obj"),
+                 "--poses", str(d / "horse-01.obj"), "--correspondence", str(tmp_path / "c.npz"), "-o",
+                 str(tmp_path / "out"), "--strict"]) == 0
+    err = capsys.readouterr().err
+    assert warnings_of(err) == [] and "pose check" not in err
