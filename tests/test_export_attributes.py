@@ -137,17 +137,17 @@ def test_ply_targets_uv_reaches_ply_obj_and_usd(tmp_path, names, binary):
     np.testing.assert_array_equal(np.array(st.Get(), np.float32), uv32)
 
 
-def test_a_ply_target_written_again_in_another_vertex_order_is_said(tmp_path):
+def test_a_ply_target_written_again_in_another_vertex_order_exports_the_coordinates_read(tmp_path):
     """A PLY target saved again with its vertices in another order (the same count) after it was
-    read: its per-vertex texture coordinates belong to other vertices now, so they are not
-    exported, and that is said; before, each vertex got another vertex's coordinate, silently."""
+    read: the export carries the texture coordinates read with the mesh, each vertex its own; the
+    file is not read again (before, its new coordinates would have gone to other vertices)."""
     V, F = grid_vertices((2.0, 1.0)), triangles()
     uv = per_vertex_uv()
     write_ply_target(tmp_path / "tgt.ply", V, F, uv, ("u", "v"), True)
     tgt = load_mesh(tmp_path / "tgt.ply")
     order = np.arange(len(V))[::-1]                    # new vertex k is old vertex order[k]
     where = np.argsort(order)
-    write_ply_target(tmp_path / "tgt.ply", V[order], where[F], uv[order], ("u", "v"), True)
+    write_ply_target(tmp_path / "tgt.ply", V[order], where[F], uv[order] * 0.5, ("u", "v"), True)
     src = tmp_path / "src.obj"
     write_obj(src, grid_vertices(), tgt.faces)
     with warnings.catch_warnings(record=True) as caught:
@@ -155,11 +155,11 @@ def test_a_ply_target_written_again_in_another_vertex_order_is_said(tmp_path):
         run(export_transfer_iter(tmp_path / "out", tgt, grid_vertices(bend=0.3)[None], ["b"],
                                  transfer=Transfer(tgt, None, source=load_mesh(src)), fmt="ply",
                                  target_path=str(tmp_path / "tgt.ply")))
-    said = [str(w.message) for w in caught if "not exported" in str(w.message)]
-    assert said == [f"{tmp_path / 'tgt.ply'}: texture coordinates are not exported (its vertices are not those of "
-                    "the mesh read from it (it changed since?); load it again and export)"]
-    head = (tmp_path / "out" / "b.ply").read_bytes().split(b"end_header", 1)[0].decode()
-    assert "property float u" not in head
+    assert [str(w.message) for w in caught if "not exported" in str(w.message)] == []
+    head, body = (tmp_path / "out" / "b.ply").read_bytes().split(b"end_header\n", 1)
+    assert head.decode().splitlines()[3:8] == [f"property float {p}" for p in "x y z u v".split()]
+    np.testing.assert_array_equal(np.frombuffer(body, "<f4", len(V) * 5).reshape(-1, 5)[:, 3:],
+                                  uv.astype(np.float32))
 
 
 def test_obj_normals_per_corner_are_said_not_exported(tmp_path):
@@ -230,26 +230,28 @@ def test_a_mtllib_name_never_steers_a_write(tmp_path):
     assert (tmp_path / "deep" / "out" / libs[0]).resolve() == (elsewhere / "m.mtl").resolve()
 
 
-def test_a_target_file_changed_since_it_was_read_is_said_and_the_shape_exported(tmp_path):
+def test_a_target_file_changed_since_it_was_read_exports_what_was_read_with_the_mesh(tmp_path):
+    """The target file changed after it was read (another triangle, other texture coordinates):
+    the export carries the coordinates and materials read with the mesh, matched to its faces;
+    the file is not read again (before, a change of its faces dropped them with a warning)."""
     from test_export_uv import write_scene
 
-    write_scene(tmp_path / "s")
+    want = write_scene(tmp_path / "s")
     tgt = load_mesh(tmp_path / "s" / "tgt.obj")
     text = (tmp_path / "s" / "tgt.obj").read_text()
-    # another triangulation order of the file's faces: the mesh read is no longer the file's
-    (tmp_path / "s" / "tgt.obj").write_text(text.replace("usemtl trim\n", "usemtl trim\nf 1/1 2/2 3/3\n"))
+    (tmp_path / "s" / "tgt.obj").write_text(text.replace("usemtl trim\n", "usemtl other\nf 1/1 2/2 3/3\n")
+                                            .replace("vt 0.", "vt 0.5"))
     src = tmp_path / "src.obj"
     write_obj(src, grid_vertices(), tgt.faces)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         run(export_transfer_iter(tmp_path / "out", tgt, grid_vertices(bend=0.3)[None], ["b"],
                                  transfer=Transfer(tgt, None, source=load_mesh(src)), fmt="obj"))
-    said = [str(w.message) for w in caught if "not exported" in str(w.message)]
-    assert said == [f"{tmp_path / 's' / 'tgt.obj'}: texture coordinates and materials are not exported (its faces "
-                    "are not those of the mesh read from it (it changed since?); load it again and export)"]
-    back = load_mesh(tmp_path / "out" / "b.obj")
-    np.testing.assert_array_equal(back.faces, tgt.faces)
-    assert "vt " not in (tmp_path / "out" / "b.obj").read_text()
+    assert [str(w.message) for w in caught if "not exported" in str(w.message)] == []
+    v, vt, corners, mats, libs = read_obj(tmp_path / "out" / "b.obj")
+    np.testing.assert_array_equal(corners[:, :, 0], tgt.faces)
+    np.testing.assert_array_equal(vt[corners[:, :, 1]].astype(np.float32), want["corner_uv"].astype(np.float32))
+    assert mats == want["materials"]
 
 
 def test_obj_face_groups_are_kept_beside_the_materials(tmp_path):
@@ -337,7 +339,8 @@ def test_rig_mode_usd_and_glb_carry_the_texture_coordinates_and_pass_the_checks(
     W = np.array([[0.2, 0.5], [1.0, 0.0]])
     V = tgt.vertices[None] + np.einsum("fk,knc->fnc", W, basis)
     run(export_rig_sequence(tmp_path / "out", tgt.faces, TargetBasis(tgt.vertices, basis, ["a", "b"]), W, V,
-                            ["f1", "f2"], fmt, target=str(tmp_path / "s" / "tgt.obj"), name="tgt"))
+                            ["f1", "f2"], fmt, target=str(tmp_path / "s" / "tgt.obj"), name="tgt",
+                            surface=tgt.surface))
     corner32 = want["corner_uv"].astype(np.float32)
     if fmt == "usd":
         pytest.importorskip("pxr")
@@ -360,40 +363,42 @@ def test_rig_mode_usd_and_glb_carry_the_texture_coordinates_and_pass_the_checks(
         np.float32)], axis=-1))
 
 
-def test_a_target_file_gone_or_unreadable_at_export_is_said(tmp_path, monkeypatch):
-    """The target read, then its file removed (or a layout the attribute reader trips on): the
-    export writes the shape and says the attributes are not exported, instead of failing or
-    dropping them without a word."""
+def test_a_target_file_gone_at_export_or_unreadable_attributes_at_load(tmp_path, monkeypatch):
+    """The target read, then its file removed: the export carries its attributes, read with the
+    mesh. A layout the attribute reader trips on: the mesh loads, and the export writes the shape and
+    says the attributes are not exported, instead of failing or dropping them without a word."""
     from dtviewer.core import surface
     from test_export_uv import write_scene
 
-    write_scene(tmp_path / "s")
+    want = write_scene(tmp_path / "s")
     tgt = load_mesh(tmp_path / "s" / "tgt.obj")
     (tmp_path / "s" / "tgt.obj").rename(tmp_path / "s" / "moved.obj")
     src = tmp_path / "src.obj"
     write_obj(src, grid_vertices(), tgt.faces)
     transfer = Transfer(tgt, None, source=load_mesh(src))
 
-    def said(out):
+    def said(out, target):
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
-            run(export_transfer_iter(tmp_path / out, tgt, grid_vertices(bend=0.3)[None], ["b"], transfer=transfer,
+            run(export_transfer_iter(tmp_path / out, target, grid_vertices(bend=0.3)[None], ["b"], transfer=transfer,
                                      fmt="obj"))
         return [str(w.message) for w in caught if "not exported" in str(w.message)]
 
-    assert said("gone") == [f"{tmp_path / 's' / 'tgt.obj'}: its texture coordinates and materials, if it has any, "
-                            "are not exported (the file cannot be read now: No such file or directory); load it "
-                            "again and export"]
-    np.testing.assert_array_equal(load_mesh(tmp_path / "gone" / "b.obj").faces, tgt.faces)
+    assert said("gone", tgt) == []
+    v, vt, corners, mats, libs = read_obj(tmp_path / "gone" / "b.obj")
+    np.testing.assert_array_equal(vt[corners[:, :, 1]].astype(np.float32), want["corner_uv"].astype(np.float32))
     (tmp_path / "s" / "moved.obj").rename(tmp_path / "s" / "tgt.obj")
 
     def trip(*args):
         raise IndexError("list index out of range")
 
-    monkeypatch.setattr(surface, "_obj_lines_fast", trip)
-    assert said("tripped") == [f"{tmp_path / 's' / 'tgt.obj'}: its texture coordinates and materials, if it has "
-                               "any, are not exported (they cannot be read: IndexError: list index out of range)"]
-    assert (tmp_path / "tripped" / "b.obj").is_file()
+    monkeypatch.setattr(surface, "_obj_bulk", trip)
+    tripped = load_mesh(tmp_path / "s" / "tgt.obj")
+    np.testing.assert_array_equal(tripped.faces, tgt.faces)
+    assert said("tripped", tripped) == [f"{tmp_path / 's' / 'tgt.obj'}: its texture coordinates and materials, if "
+                                        "it has any, are not exported (they cannot be read: IndexError: list index "
+                                        "out of range)"]
+    assert "vt " not in (tmp_path / "tripped" / "b.obj").read_text()
 
 
 @pytest.mark.parametrize("text", [
@@ -412,13 +417,14 @@ def test_a_bare_g_line_ends_the_group_in_the_bulk_reader_as_line_by_line(text):
 
 
 @pytest.mark.parametrize("change", ["vertices", "faces"])
-def test_a_gltf_target_replaced_by_one_of_the_same_vertex_count_gives_no_texture_coordinates(tmp_path, change):
+def test_a_gltf_target_replaced_by_one_of_the_same_vertex_count_exports_the_coordinates_read(tmp_path, change):
     """A glTF target written again after it was read, with as many vertices (moved, or its triangles
-    in another order) and other coordinates: its TEXCOORD_0 belong to another mesh now, so they are
-    not exported, and that is said; before, the count alone was compared and the other file's
-    coordinates were exported on this mesh's vertices."""
+    in another order) and other coordinates: the export carries the TEXCOORD_0 read with the mesh;
+    before, the count alone was compared and the other file's coordinates were exported on this
+    mesh's vertices."""
     V, F = grid_vertices((2.0, 1.0)), triangles()
-    write_glb_target(tmp_path / "tgt.glb", V, F, per_vertex_uv().astype(np.float32))
+    t = per_vertex_uv().astype(np.float32)
+    write_glb_target(tmp_path / "tgt.glb", V, F, t)
     tgt = load_mesh(tmp_path / "tgt.glb")
     other = per_vertex_uv()[::-1].astype(np.float32)
     if change == "vertices":
@@ -431,12 +437,11 @@ def test_a_gltf_target_replaced_by_one_of_the_same_vertex_count_gives_no_texture
         warnings.simplefilter("always")
         run(export_transfer_iter(tmp_path / "out", tgt, grid_vertices(bend=0.3)[None], ["b"],
                                  transfer=Transfer(tgt, None, source=load_mesh(src)), fmt="obj"))
-    said = [str(w.message) for w in caught if "not exported" in str(w.message)]
-    assert said == [f"{tmp_path / 'tgt.glb'}: texture coordinates are not exported (its {change} are not those of "
-                    "the mesh read from it (it changed since?); load it again and export)"]
-    text = (tmp_path / "out" / "b.obj").read_text()
-    assert "vt " not in text
-    np.testing.assert_array_equal(load_mesh(tmp_path / "out" / "b.obj").faces, tgt.faces)
+    assert [str(w.message) for w in caught if "not exported" in str(w.message)] == []
+    v, vt, corners, mats, libs = read_obj(tmp_path / "out" / "b.obj")
+    np.testing.assert_array_equal(corners[:, :, 0], F)
+    flipped = np.stack([t[:, 0].astype(np.float64), 1.0 - t[:, 1].astype(np.float64)], axis=1)
+    np.testing.assert_array_equal(vt[corners[:, :, 1]].astype(np.float32), flipped[F].astype(np.float32))
 
 
 def test_obj_normals_on_some_corners_of_a_vertex_only_are_not_said_per_corner(tmp_path):

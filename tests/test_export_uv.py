@@ -388,7 +388,7 @@ def test_rig_mode_exports_carry_the_texture_coordinates(scene, tmp_path):
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         run(export_rig_sequence(tmp_path / "rig", tgt.faces, rig, W, V, ["f1", "f2"], "obj",
-                                target=str(root / "tgt.obj"), name="tgt"))
+                                target=str(root / "tgt.obj"), name="tgt", surface=tgt.surface))
     said = [str(w.message) for w in caught if "not exported" in str(w.message)]
     assert said == [f"{root / 'tgt.obj'}: materials are not exported (the GLB has one primitive, without "
                     "materials; export obj (usemtl and mtllib) or usd (material subsets) to keep them)"]

@@ -166,7 +166,7 @@ def run_subspace(args, source, target, poses, mapping, fmt: str, out) -> int:
     written = drive(export_rig_sequence(
         out, target.faces, rig, weights, result, poses.names, fmt, normals=args.normals,
         fps=args.fps, meters_per_unit=args.meters_per_unit, up_axis=args.up_axis, name=target.name, fit_error=fit,
-        source=args.source, target=args.target, correspondence=args.correspondence, anchor=args.anchor,
+        surface=target.surface, source=args.source, target=args.target, correspondence=args.correspondence, anchor=args.anchor,
         source_paths=poses.paths,
         manifest_extra={"rig": rig_from, "rig_built": args.source_basis is not None,
                         "objective": args.objective, "bounded": bool(args.bounded), "tikhonov": args.tikhonov,

@@ -922,7 +922,7 @@ def _transfer_pair(task: PairTask, out: Path, hashes: dict, poses_hashes: list, 
         run(export_rig_sequence(
             out, target.faces, rig, weights, result, poses.names, fmt, force=True, normals=o["normals"],
             fps=o["fps"], meters_per_unit=o["meters_per_unit"], up_axis=o["up_axis"], name=target.name,
-            source=task.source,
+            surface=target.surface, source=task.source,
             target=task.target, correspondence=corr, anchor=o["anchor"], source_paths=poses.paths,
             manifest_extra={"rig": task.target_basis, "objective": o["objective"], "bounded": o["bounded"],
                             "tikhonov": o["tikhonov"], "unmatched_weight": o["unmatched_weight"],

@@ -24,8 +24,8 @@ Formats:
 :func:`write_glb_blendshapes` writes the subspace variant: the morph targets
 are the target's blendshapes and the animation drives the solved weights.
 
-A target's texture coordinates and materials (a :class:`~dtviewer.core.surface.Surface`, read
-from its file) are written where the format holds them: OBJ ``vt``, ``f v/vt``, ``usemtl`` and
+A target's texture coordinates and materials (a :class:`~dtviewer.core.surface.Surface`, read with
+its mesh) are written where the format holds them: OBJ ``vt``, ``f v/vt``, ``usemtl`` and
 ``mtllib`` (:func:`obj_surface_text`), PLY per-vertex ``u v`` (:func:`~dtviewer.core.meshio.write_ply`), glb
 ``TEXCOORD_0`` with the vertices split at UV seams (:func:`glb_split`), USD ``primvars:st`` and
 material subsets, npz arrays.

@@ -48,6 +48,10 @@ class Mesh:
     faces : (m, 3) int64, 0-based vertex indices
     name : str, a display name (the file stem when loaded from a file)
     path : Path or None
+    surface : what the file holds besides its shape, read with it (a
+        :class:`dtviewer.core.surface.Surface`: texture coordinates, materials, vertex colours, and
+        what no export carries), matched to ``faces``; None without (or not loaded from a file).
+        The exports write it; nothing reads the file again.
     """
 
     vertices: np.ndarray
@@ -55,6 +59,7 @@ class Mesh:
     name: str = "mesh"
     path: Path | None = None
     notes: list[str] = field(default_factory=list)
+    surface: object = field(default=None, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         self.vertices = np.ascontiguousarray(self.vertices, dtype=np.float64)
@@ -74,6 +79,7 @@ class Mesh:
             self.faces.copy(),
             self.name if name is None else name,
             self.path,
+            surface=self.surface,          # of the same faces
         )
 
 
@@ -422,25 +428,28 @@ def load_mesh(path: str | os.PathLike, *, validate: bool = True, join_stl_corner
                         "permissions.") from None
     if suffix == ".ply":
         data = _ply_lf_header(data)       # header lines ending with CR alone: LF, in place
+    from . import surface as attributes
+
     obj_text = None
     if suffix == ".obj":
-        fast, obj_text = _parse_obj_text(data)
+        info: dict = {}
+        fast, obj_text = _parse_obj_text(data, info=info)
         if fast is not None:
             V, F, ftext = fast
             polygons = ftext.count(b"\n") + (not ftext.endswith(b"\n"))
             return _read_mesh(path, V, F, [_triangulated(polygons, len(F))] if len(F) > polygons else [],
-                              validate)
+                              validate, attributes.obj_attributes(path, obj_text, F, len(V), info))
     gltf = None
     if suffix in (".glb", ".gltf"):
         read, gltf = _read_gltf(path, data)
         if read is not None:
-            V, F, parts, unread = read
+            V, F, parts, unread, found = read
             notes = list(unread)
             if len(parts) > 1:
                 shown = ", ".join(parts[:8]) + (f" and {len(parts) - 8} more" if len(parts) > 8 else "")
                 notes.append(f"{len(parts)} meshes were joined into one, in the file's node order, each "
                              f"placed by its node's transform: {shown}")
-            return _read_mesh(path, V, F, notes, validate)
+            return _read_mesh(path, V, F, notes, validate, attributes.gltf_attributes(path, len(V), F, found))
     # the files the fast readers leave: OBJ indices and PLY/OFF headers are checked first
     declared_v, declared_f = scan_obj(obj_text, path) if obj_text is not None else _declared_counts(path, data)
     own = None
@@ -465,7 +474,14 @@ def load_mesh(path: str | os.PathLike, *, validate: bool = True, join_stl_corner
             notes.append(msg)
     if declared_f is not None and len(F) > declared_f:
         notes.append(_triangulated(declared_f, len(F)))
-    return _read_mesh(path, V, F, notes, validate)
+    surface = None
+    if suffix == ".obj":
+        surface = attributes.obj_attributes(path, obj_text, F, len(V))
+    elif suffix == ".ply":
+        surface = attributes.ply_attributes(path, data, len(V), F)
+    elif suffix in (".glb", ".gltf"):        # read by trimesh: its vertex order is not the accessors'
+        surface = attributes.gltf_unmatched(path, len(V), F, gltf[0] if gltf else data)
+    return _read_mesh(path, V, F, notes, validate, surface)
 
 
 def _triangulated(faces: int, triangles: int) -> str:
@@ -473,15 +489,16 @@ def _triangulated(faces: int, triangles: int) -> str:
             f"{triangles} triangles)")
 
 
-def _read_mesh(path: Path, V: np.ndarray, F: np.ndarray, notes: list[str], validate: bool) -> Mesh:
+def _read_mesh(path: Path, V: np.ndarray, F: np.ndarray, notes: list[str], validate: bool,
+               surface=None) -> Mesh:
     """The :class:`Mesh` a reader read: each of its ``notes`` (what it changed in the file's mesh)
     warned as a :class:`MeshWarning` naming the file, raised at :func:`load_mesh`'s caller, then
-    the validation's notes added."""
+    the validation's notes added; ``surface``: its attributes, read from the same bytes."""
     for msg in notes:
         warnings.warn(f"{path}: {msg}", MeshWarning, stacklevel=3)
     if validate:
         notes = notes + validate_mesh(V, F, path)
-    return Mesh(V, F, name=text_name(path.stem), path=path, notes=notes)
+    return Mesh(V, F, name=text_name(path.stem), path=path, notes=notes, surface=surface)
 
 
 _GLTF_TYPES = {5120: "i1", 5121: "u1", 5122: "<i2", 5123: "<u2", 5125: "<u4", 5126: "<f4"}
@@ -760,7 +777,35 @@ def _read_gltf_document(path: Path, data: bytes, files: dict[str, bytes]
     scenes = doc.get("scenes", [])
     roots = scenes[doc.get("scene", 0)].get("nodes", []) if scenes else range(len(nodes))
     parts_v, parts_f, names = [], [], []
+    parts_uv: list[np.ndarray | None] = []       # each part's TEXCOORD_0 and COLOR_0 (None: none)
+    parts_colour: list[np.ndarray | None] = []
+    unread_attributes: dict[str, str] = {}
     morphs, skinned, instanced = 0, [], []
+    normals, materials = False, bool(doc.get("materials"))
+
+    def attribute(prim: dict, name: str, widths: tuple[int, ...], count: int) -> np.ndarray | None:
+        """A primitive's ``TEXCOORD_0`` or ``COLOR_0`` (float: normalized integers scaled back), None
+        without; one that cannot be read is said (:data:`unread_attributes`), not refused: the
+        shape does not need it."""
+        index = prim["attributes"].get(name)
+        if index is None:
+            return None
+        kind = "texture coordinates" if name == "TEXCOORD_0" else "vertex colours"
+        try:
+            acc = accessors[index]
+            width = {"VEC2": 2, "VEC3": 3, "VEC4": 4}.get(acc.get("type"))
+            if width not in widths:
+                raise ValueError(f"its type is {acc.get('type')!r}")
+            A = accessor(index, width)
+            if len(A) != count:
+                raise ValueError(f"{len(A)} of them for {count} positions")
+            if A.dtype.kind != "f":
+                raise ValueError("they are integers that are not normalized")
+            return A
+        except (MeshError, LookupError, TypeError, ValueError, AttributeError) as exc:
+            unread_attributes.setdefault(kind, f"its {name} (accessor {index}) cannot be read: {exc}")
+            return None
+
     offset = 0
     stack = [(r, np.eye(4)) for r in reversed(list(roots))]
     seen = set()
@@ -786,8 +831,11 @@ def _read_gltf_document(path: Path, data: bytes, files: dict[str, bytes]
                 if T.size % 3 or (T.size and (T.min() < 0 or T.max() >= len(P))):
                     raise MeshError(f"{path}: mesh {mesh.get('name', node['mesh'])!r} has indices that "
                                     "are not triangles of its vertices; the file is damaged.")
-                prims.append((P, T.reshape(-1, 3)))
+                prims.append((P, T.reshape(-1, 3), attribute(prim, "TEXCOORD_0", (2,), len(P)),
+                              attribute(prim, "COLOR_0", (3, 4), len(P))))
                 morphs += len(prim.get("targets", []))
+                normals |= "NORMAL" in prim["attributes"]
+                materials |= prim.get("material") is not None
             label = node.get("name") or mesh.get("name") or f"node {i}"
             copies = instances(i, node)
             if copies is not None:
@@ -796,7 +844,9 @@ def _read_gltf_document(path: Path, data: bytes, files: dict[str, bytes]
             # each placed by its instance's transform, then by the node's
             for j, Mj in enumerate([M] if copies is None else [M @ C for C in copies]):
                 mirrored = np.linalg.det(Mj[:3, :3]) < 0      # a mirroring node: its front faces are clockwise
-                for k, (P, T) in enumerate(prims):
+                for k, (P, T, uv, colour) in enumerate(prims):
+                    parts_uv.append(uv)
+                    parts_colour.append(colour)
                     parts_v.append(P @ Mj[:3, :3].T + Mj[:3, 3])
                     parts_f.append((T[:, [0, 2, 1]] if mirrored else T) + offset)
                     offset += len(P)
@@ -826,7 +876,9 @@ def _read_gltf_document(path: Path, data: bytes, files: dict[str, bytes]
     if doc.get("animations") and not morphs and not skinned:
         unread.append("its animation is not played: the meshes are read at their nodes' static transforms. "
                       "Export one file per frame")
-    return np.concatenate(parts_v), np.concatenate(parts_f).astype(np.int64), names, unread
+    found = {"uv": parts_uv, "colours": parts_colour, "normals": normals, "materials": materials,
+             "unread": unread_attributes}
+    return np.concatenate(parts_v), np.concatenate(parts_f).astype(np.int64), names, unread, found
 
 
 def _stl_pose(path: Path, reference: Mesh) -> Mesh:
@@ -1533,7 +1585,7 @@ def _read_obj_fast(path: Path, known_faces: tuple[bytes, np.ndarray] | None = No
     return _parse_obj_text(data, known_faces)[0]
 
 
-def _parse_obj_text(data: bytes, known_faces: tuple[bytes, np.ndarray] | None = None):
+def _parse_obj_text(data: bytes, known_faces: tuple[bytes, np.ndarray] | None = None, info: dict | None = None):
     """``(parse_obj_fast's result or None, the text the slow reader should read)``.  Lines may
     end with LF, CRLF or (old Mac files) CR alone.  The plain case is parsed as it is (the fast parser refuses everything :func:`clean_obj` changes, so the
     cleaning is paid only by the files that need it)."""
@@ -1541,11 +1593,11 @@ def _parse_obj_text(data: bytes, known_faces: tuple[bytes, np.ndarray] | None = 
         data = data[3:]
     if b"\r" in data and b"\n" not in data:       # old Mac line ends (CR alone)
         data = data.replace(b"\r", b"\n")
-    fast = parse_obj_fast(data, known_faces)
+    fast = parse_obj_fast(data, known_faces, info)
     if fast is not None:
         return fast, data
     cleaned = clean_obj(data)
-    fast = parse_obj_fast(cleaned, known_faces) if cleaned is not data else None
+    fast = parse_obj_fast(cleaned, known_faces, info) if cleaned is not data else None
     return fast, cleaned
 
 
@@ -2111,7 +2163,7 @@ def _corner_vertices(text: bytes, corner_starts: np.ndarray) -> np.ndarray | Non
     return None                                          # more than 18 digits
 
 
-def parse_obj_fast(data: bytes, known_faces: tuple[bytes, np.ndarray] | None = None
+def parse_obj_fast(data: bytes, known_faces: tuple[bytes, np.ndarray] | None = None, info: dict | None = None
                    ) -> tuple[np.ndarray, np.ndarray, bytes] | None:
     """Vertices ``(n, 3)``, triangles ``(m, 3)`` (0-based) and the raw text of the face lines of an
     OBJ file's bytes, parsed with vectorized numpy; ``None`` when the file is not the plain case
@@ -2128,7 +2180,13 @@ def parse_obj_fast(data: bytes, known_faces: tuple[bytes, np.ndarray] | None = N
 
     ``known_faces = (face text, faces)`` from an earlier file: when this file's face lines are the
     same bytes (and use no relative index, whose vertex depends on the lines before), its faces
-    are those (a pose sequence shares its reference's), without parsing."""
+    are those (a pose sequence shares its reference's), without parsing.
+
+    ``info``: a dict that a parse of the faces fills with what it found of the lines (their bytes
+    ``arr``, each line's ``starts``, ``first`` and ``second`` bytes, the face text ``ftext``, its
+    corners' ``corner_starts`` and the polygons' corner ``counts``, None for triangles), which
+    :func:`dtviewer.core.surface.obj_attributes` reads the rest of the file from without a
+    second pass over its bytes."""
     arr = np.frombuffer(data, np.uint8)
     if not len(arr) or b"\\" in data:                  # a line continued on the next: line by line
         return None
@@ -2181,6 +2239,9 @@ def parse_obj_fast(data: bytes, known_faces: tuple[bytes, np.ndarray] | None = N
     if C.min() < 1 or C.max() > nv:
         return None
     C = C - 1
+    if info is not None:
+        info.update(arr=arr, starts=starts, ends=ends, first=first, second=second, ftext=ftext, corner_starts=corners,
+                    counts=counts, n_vertices=nv, relative=relative)
     if counts is None or not (counts != 3).any():
         return V.reshape(-1, 3), C.reshape(-1, 3), ftext
     return V.reshape(-1, 3), fan_triangles(counts, C), ftext

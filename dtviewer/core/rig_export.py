@@ -144,7 +144,7 @@ def export_rig_sequence(outdir: str | os.PathLike | StagedOutput, target_faces: 
                         source="", target="", correspondence=None, anchor: str = "centroid",
                         source_paths: Sequence | None = None, indices: Sequence[int] | None = None,
                         manifest_extra: dict | None = None, inputs: Sequence[tuple] = (),
-                        replaced: str = "keep", target_file=None) -> Work[list[Path]]:
+                        replaced: str = "keep", surface=None) -> Work[list[Path]]:
     """Write a rig-mode result into ``outdir`` (see the module docstring); a generator.
 
     Parameters
@@ -164,9 +164,10 @@ def export_rig_sequence(outdir: str | os.PathLike | StagedOutput, target_faces: 
     manifest_extra : more manifest keys (the rig's origin, the solve's options, ...)
     replaced : the replaced export's files this one does not write: ``"keep"`` (warned) or
         ``"remove"`` (see :class:`~dtviewer.core.atomic.StagedOutput`; a folder given)
-    target_file : the target's file (default ``target``), whose texture coordinates and materials
-        the meshes and the rig GLB carry where their format holds them
-        (:func:`~dtviewer.core.transfer_export.target_surface`: what they cannot is warned about)
+    surface : the target's attributes (``Mesh.surface``, read with it by
+        :func:`~dtviewer.core.meshio.load_mesh`): texture coordinates, materials, colours, which the
+        meshes and the rig GLB carry where their format holds them (what they cannot is warned
+        about, :func:`~dtviewer.core.transfer_export.warned_surface`)
 
     Yields :class:`Progress` (``phase "export"``) and returns the files written, meshes first and
     the manifest last.  Raises :class:`dtviewer.core.export.ExportError` before writing anything
@@ -203,7 +204,12 @@ def export_rig_sequence(outdir: str | os.PathLike | StagedOutput, target_faces: 
     files = rig_output_names(names, fmt, fit_error=fit is not None)
     refuse_export_inputs(outdir.folder if isinstance(outdir, StagedOutput) else outdir, files,
                          export_inputs(source, target, correspondence, source_paths, inputs), export.ExportError)
-    surface = _rig_surface(target_file if target_file is not None else target, target_faces, len(rig.neutral), fmt)
+    from .transfer_export import warned_surface
+
+    if surface is not None and (surface.n_vertices != len(rig.neutral) or not np.array_equal(surface.faces, target_faces)):
+        raise export.ExportError(f"{surface.path}: its texture coordinates and materials are of another mesh "
+                                 f"({surface.n_vertices} vertices) than the rig's ({len(rig.neutral)})")
+    surface = warned_surface(surface, fmt, formats=("glb",), stacklevel=4)
     args = (target_faces, rig, W, V, names, fmt, normals, fps, (meters_per_unit, up_axis), name, fit, source, target,
             correspondence, anchor, source_paths, indices, manifest_extra, surface)
     if isinstance(outdir, StagedOutput):
@@ -211,18 +217,6 @@ def export_rig_sequence(outdir: str | os.PathLike | StagedOutput, target_faces: 
     with StagedOutput(outdir, files, force=force, manifest=export.MANIFEST, error=export.ExportError,
                       replaced=replaced) as out:
         return (yield from _write(out, *args))
-
-
-def _rig_surface(path, faces, n: int, fmt: str):
-    """The attributes of the target file ``path`` (None: none, or no file), warned about for
-    ``fmt`` and the rig GLB."""
-    from .meshio import Mesh
-    from .transfer_export import target_surface
-
-    if not path or not Path(path).is_file():
-        return None
-    shape = Mesh(np.zeros((n, 3)), faces, path=Path(path))
-    return target_surface(shape, None, fmt, formats=("glb",), vertices=False)
 
 
 def _with_text_names(rig: TargetBasis) -> TargetBasis:
@@ -342,5 +336,5 @@ def _solved_into(out: StagedOutput, target, rig, weights, vertices, indices, fra
     written = yield from export_rig_sequence(out, target.faces, rig, weights, vertices, frame_names, fmt,
                                              normals=normals, fps=fps, name=target.name, fit_error=fit,
                                              indices=indices, manifest_extra=extra,
-                                             target_file=getattr(target, "path", None), **manifest)
+                                             surface=getattr(target, "surface", None), **manifest)
     return list(written[:-1]) + [out.final(e) for e in extras] + [written[-1]]

@@ -2,9 +2,12 @@
 vertex colours, its own normals.
 
 The exports write the target's vertices and faces as :func:`dtviewer.core.meshio.load_mesh` reads
-them; :func:`read_surface` reads the rest of the target file once per export (the file's bytes
-are first looked at for the lines or properties that hold any of it: nothing is parsed when there
-is none) and gives a :class:`Surface` matched to those faces, corner by corner:
+them, and the rest of the file as the same reading found it: ``load_mesh`` gives the
+:class:`Surface` of the file's bytes with the mesh (``Mesh.surface``: :func:`obj_attributes`,
+:func:`ply_attributes`, :func:`gltf_attributes`), matched to its faces corner by corner; nothing
+reads the file again at export, so a file changed or replaced since gives nothing of another mesh.
+Nothing is parsed for a file that holds none of it (an OBJ's lines as the mesh reader found them
+are looked at; a plain OBJ's coordinates and corners are read in bulk from them, :func:`_obj_bulk`):
 
 - OBJ: ``vt`` texture coordinates with their per-corner indices (``f v/vt``, ``f v/vt/vn``; a
   seam gives one vertex several coordinates), polygons triangulated as the reader triangulates
@@ -13,8 +16,8 @@ is none) and gives a :class:`Surface` matched to those faces, corner by corner:
   not the same for every corner of a vertex: hard edges, custom normals);
 - PLY: per-vertex texture coordinates (``u v``, ``s t``, ``texture_u texture_v``,
   ``texture_s texture_t``), colours (``red green blue``), normals (``nx ny nz``);
-- glTF / GLB: ``TEXCOORD_0`` of a file of one mesh (its primitives in order), ``COLOR_0``,
-  materials and ``NORMAL``.
+- glTF / GLB: ``TEXCOORD_0`` of every mesh the reader reads, in its vertex order (its glTF reader
+  reads them beside the positions), ``COLOR_0``, materials and ``NORMAL``.
 
 Texture coordinates are kept as the OBJ, PLY and USD conventions have them (``v`` up, the origin
 at the image's bottom left); glTF's ``TEXCOORD_0`` has the origin at the top left and is stored
@@ -22,8 +25,8 @@ at the image's bottom left); glTF's ``TEXCOORD_0`` has the origin at the top lef
 
 What an export format cannot hold is warned about, one :class:`~dtviewer.core.errors.DtviewerWarning`
 per kind, ``<target file>: ... are not exported (...)`` (:meth:`Surface.warn_unexported`), and
-so is a target file whose attributes cannot be matched to the mesh read (changed since it was
-read, or corners without texture coordinates).
+so is a target file whose attributes cannot be read (a layout this reader does not take, or
+corners without texture coordinates).
 """
 
 from __future__ import annotations
@@ -190,52 +193,42 @@ class Surface:
         return out
 
 
-def read_surface(path, faces: np.ndarray, n_vertices: int, vertices: np.ndarray | None = None) -> Surface | None:
-    """The attributes of the target file ``path`` matched to ``faces`` (as
-    :func:`~dtviewer.core.meshio.load_mesh` read them); None when it has none (or no path).
-    ``vertices``: the mesh's, which a PLY's per-vertex texture coordinates are matched to too (its
-    x y z, to float32 rounding): a PLY written again with its vertices in another order has the
-    same count.
+#: the kind said when a file's attributes cannot be read at all
+_UNREAD = "its texture coordinates and materials, if it has any,"
 
-    A file whose attributes cannot be matched to ``faces`` (it changed since the mesh was read,
-    or its faces differ), cannot be read now, or whose attributes this reader cannot take, gives
-    a warning and None: the export then carries only the shape."""
-    if path is None:
-        return None
-    path = Path(path)
-    suffix = path.suffix.lower()
-    if suffix not in (".obj", ".ply", ".glb", ".gltf"):
-        return None
-    F = np.asarray(faces, np.int64)
+
+def _guarded(path: Path, n: int, F: np.ndarray, read) -> Surface | None:
+    """``read()``'s :class:`Surface` of the mesh's triangles ``F``; a layout the attribute reader
+    does not take (the mesh reader read the file) gives a Surface whose ``lost`` says so, which
+    the export warns about: the mesh is loaded, its attributes are not exported."""
     try:
-        data = path.read_bytes()
-    except OSError as exc:
-        warnings.warn(f"{path}: its texture coordinates and materials, if it has any, are not exported (the "
-                      f"file cannot be read now: {exc.strerror or exc}); load it again and export",
-                      DtviewerWarning, stacklevel=2)
-        return None
-    try:
-        if suffix == ".obj":
-            surface = _read_obj(path, data, F, n_vertices)
-        elif suffix == ".ply":
-            surface = _read_ply(path, data, n_vertices, vertices)
-        elif suffix in (".glb", ".gltf"):
-            surface = _read_gltf(path, data, n_vertices, F, vertices)
-        else:
-            return None
+        surface = read()
     except _Unmatched as exc:
-        warnings.warn(f"{path}: {exc.kind} are not exported ({exc})", DtviewerWarning, stacklevel=2)
-        return None
+        surface = Surface(path, n, lost={exc.kind: str(exc)})
     except (ValueError, IndexError, KeyError, TypeError, OverflowError, struct.error, UnicodeError) as exc:
-        # a layout this reader does not take (the mesh reader read the file): the shape is exported
-        warnings.warn(f"{path}: its texture coordinates and materials, if it has any, are not exported (they "
-                      f"cannot be read: {type(exc).__name__}: {exc})", DtviewerWarning, stacklevel=2)
-        return None
+        surface = Surface(path, n, lost={_UNREAD: f"they cannot be read: {type(exc).__name__}: {exc}"})
     if surface is not None:
         surface.faces = F
         if surface.uv is not None and surface.per_vertex:
             surface.uv_faces = F
     return surface
+
+
+def obj_attributes(path, text: bytes, faces: np.ndarray, n_vertices: int, info: dict | None = None
+                   ) -> Surface | None:
+    """The attributes of an OBJ file whose mesh :func:`~dtviewer.core.meshio.load_mesh` read from
+    ``text`` (its bytes as the mesh reader took them), matched to its ``faces``; None when it has
+    none.  ``info``: what :func:`~dtviewer.core.meshio.parse_obj_fast` found of the lines (the
+    plain file: its vt lines and corners read in bulk, nothing scanned again)."""
+    path, F = Path(path), np.asarray(faces, np.int64)
+    return _guarded(path, n_vertices, F, lambda: _read_obj(path, text, F, n_vertices, info))
+
+
+def ply_attributes(path, data: bytes, n_vertices: int, faces: np.ndarray) -> Surface | None:
+    """The attributes of a PLY file of ``n_vertices`` whose mesh was read from its bytes ``data``
+    (per-vertex texture coordinates, colours); None when it has none."""
+    path, F = Path(path), np.asarray(faces, np.int64)
+    return _guarded(path, n_vertices, F, lambda: _read_ply(path, data, n_vertices))
 
 
 class _Unmatched(Exception):
@@ -263,38 +256,46 @@ def _obj_more(data: bytes) -> bool:
 
 
 
-def _read_obj(path: Path, data: bytes, F: np.ndarray, n: int) -> Surface | None:
+def _read_obj(path: Path, text: bytes, F: np.ndarray, n: int, info: dict | None = None) -> Surface | None:
     from .meshio import fan_triangles, clean_obj
 
-    if not _obj_more(data):
-        # at most normals: one per vertex (f v//v, the usual) is what --normals writes again; only
-        # normals given per corner (hard edges: another count of vn lines than of v lines) are
-        # looked at further
-        n_vn = data.count(b"\nvn ") + data.startswith(b"vn ")
-        if not n_vn or n_vn == data.count(b"\nv ") + data.startswith(b"v "):
-            return None
-    text = clean_obj(data)
-    read = _obj_lines_fast(text)
+    read = _obj_bulk(info) if info else None
+    if read is _NOTHING:
+        return None
     if read is None:
-        read = _obj_lines(text)
-    (n_v, uv, face_words, face_at, poly_material, poly_group, materials, groups, libraries, colours) = read
-    if not face_words:
-        return None
-    corners = _obj_corners(face_words, face_at)
-    if corners is None:
-        return None                    # the mesh reader refused or read this otherwise
-    counts, v_corners, vt_corners, vn_corners = corners
-    if int(counts.min()) < 3:
-        return None
+        if not _obj_more(text):
+            # at most normals: one per vertex (f v//v, the usual) is what --normals writes again; only
+            # normals given per corner (hard edges: another count of vn lines than of v lines) are
+            # looked at further
+            n_vn = text.count(b"\nvn ") + text.startswith(b"vn ")
+            if not n_vn or n_vn == text.count(b"\nv ") + text.startswith(b"v "):
+                return None
+        text = clean_obj(text)
+        words = _obj_lines_fast(text)
+        if words is None:
+            words = _obj_lines(text)
+        (n_v, uv, face_words, face_at, poly_material, poly_group, materials, groups, libraries, colours) = words
+        if not face_words:
+            return None
+        corners = _obj_corners(face_words, face_at)
+        if corners is None:
+            return None                    # the mesh reader refused or read this otherwise
+        counts, v_corners, vt_corners, vn_corners = corners
+        if int(counts.min()) < 3:
+            return None
+        Fv = fan_triangles(np.asarray(counts, np.int64), np.asarray(v_corners, np.int64) - 1)
+    else:
+        (n_v, uv, counts, vt_corners, vn_corners, poly_material, poly_group, materials, groups, libraries,
+         colours) = read
+        Fv = F                             # the corners the mesh's triangles were read from
     has_vt = np.add.reduceat(vt_corners > 0, np.cumsum(counts) - counts) == counts
     with_vt, without_vt = int(has_vt.sum()), int((~has_vt).sum())
     with_vn = int((vn_corners > 0).sum())
     counts_a = np.asarray(counts, np.int64)
-    Fv = fan_triangles(counts_a, np.asarray(v_corners, np.int64) - 1)
     if n_v != n or not np.array_equal(Fv, F):
         kinds = "texture coordinates and materials" if len(uv) or materials else "the file's attributes"
-        raise _Unmatched(kinds, f"its faces are not those of the mesh read from it (it changed since?); "
-                         "load it again and export")
+        raise _Unmatched(kinds, "the faces this reader reads them for are not the mesh's triangles (a layout "
+                         "it reads otherwise)")
     s = Surface(path, n)
     if colours:
         s.lost["vertex colours"] = "OBJ's 'v x y z r g b' belong to the reference's vertices; no export writes them"
@@ -334,6 +335,139 @@ def _read_obj(path: Path, data: bytes, F: np.ndarray, n: int) -> Surface | None:
             and not s.missing_mtllibs):
         return None
     return s
+
+
+#: :func:`_obj_bulk`'s answer for a file with nothing besides its shape
+_NOTHING = object()
+
+
+def _keyword_text(arr: np.ndarray, starts: np.ndarray, ends: np.ndarray, sel: np.ndarray, width: int) -> bytes:
+    """The lines ``sel`` of a text (its bytes ``arr``, each line's ``starts`` and ``ends``), their
+    first ``width`` bytes (the keyword) blanked, joined by their newlines (none after the last)."""
+    s, e = starts[sel], ends[sel]
+    if len(s) == 1 or (s[1:] == e[:-1] + 1).all():          # one block of consecutive lines
+        out = arr[s[0]:e[-1]].copy()
+        for k in range(width):
+            out[s - s[0] + k] = 32
+        return out.tobytes()
+    mark = np.zeros(len(arr) + 1, np.int64)
+    np.add.at(mark, s, 1)
+    np.add.at(mark, e, -1)
+    keep = np.cumsum(mark[:-1]) > 0
+    keep[e[:-1]] = True                                     # each line's newline separates it
+    out = arr.copy()
+    for k in range(width):
+        out[s + k] = 32
+    return out[keep].tobytes()
+
+
+def _indices_after(arr: np.ndarray, at: np.ndarray) -> np.ndarray | None:
+    """The whole numbers whose digits start at each of ``at`` in the bytes ``arr`` (0 where no digit
+    is: an index not given, ``v//vn``), each ending at a blank or a ``/``; None for anything else."""
+    value = np.zeros(len(at), np.int64)
+    going = np.arange(len(at))
+    for j in range(19):
+        d = arr[at[going] + j] - np.uint8(48)
+        more = d <= 9
+        ended = going[~more]
+        stop = arr[at[ended] + j]
+        if not ((stop <= 32) | (stop == 47)).all():
+            return None
+        going = going[more]
+        if not len(going):
+            return value
+        value[going] = value[going] * 10 + d[more]
+    return None
+
+
+def _obj_bulk(info: dict):
+    """What :func:`_read_obj` takes of a plain OBJ file (one
+    :func:`~dtviewer.core.meshio.parse_obj_fast` read: ``info``), from the lines and corners it
+    found, in bulk: ``(v lines, texture coordinates, corner counts, each corner's vt and vn (0: none),
+    each polygon's material and group, the materials and groups by name, the mtllib lines, False)``;
+    :data:`_NOTHING` for a file without texture coordinates, materials, groups or normals other than
+    one per vertex (a few comparisons of the lines' first bytes); None for a file this leaves to the
+    line reader (relative indices, vt lines of several widths, a corner of more slashes)."""
+    from .meshio import _fixed_width_floats, _parse_numbers, _word_starts, _words_per_line
+
+    arr, starts, ends, first, second = info["arr"], info["starts"], info["ends"], info["first"], info["second"]
+    nv = info["n_vertices"]
+    vline = first == 118
+    vt = vline & (second == 116)
+    vn = vline & (second == 110)
+    special = np.flatnonzero((first == 117) | (first == 103) | (first == 109))   # usemtl, g, mtllib
+    n_vt, n_vn = int(vt.sum()), int(vn.sum())
+    if not n_vt and not len(special) and (not n_vn or n_vn == nv):
+        return _NOTHING
+    at = starts[vt | vn] + 2                             # the byte after each vt / vn keyword
+    third = arr[np.minimum(at, len(arr) - 1)]
+    if info["relative"] or not (((third == 32) | (third == 9)) & (at < len(arr))).all():
+        return None
+    uv: np.ndarray = np.zeros((0, 2))
+    if n_vt:
+        text = _keyword_text(arr, starts, ends, vt, 2)
+        W = _fixed_width_floats(text, n_vt, 2)
+        if W is not None:
+            uv = W.reshape(-1, 2)
+        else:
+            words = _word_starts(text)
+            width = len(words[1]) // n_vt
+            if width not in (2, 3) or _words_per_line(words, width, n_vt) is None:
+                return None
+            W = _parse_numbers(text, np.float64)
+            if W is None or W.size != width * n_vt:
+                return None
+            uv = W.reshape(-1, width)[:, :2]
+    ftext, corners, counts = info["ftext"], info["corner_starts"], info["counts"]
+    n_faces = int((first == 102).sum())
+    counts = np.full(n_faces, 3, np.int64) if counts is None else np.asarray(counts, np.int64)
+    farr = np.frombuffer(ftext + b"  ", np.uint8)
+    vt_c = np.zeros(len(corners), np.int64)
+    vn_c = np.zeros(len(corners), np.int64)
+    slash = np.flatnonzero(farr == 47)
+    if len(slash):
+        # the slashes before each corner (a corner starts with its vertex's digits): the first slash
+        # of corner i is slash number before[i], and it has before[i + 1] - before[i] of them
+        before = np.cumsum(farr == 47, dtype=np.int64)[corners]
+        per = np.diff(np.append(before, len(slash)))
+        if per.max() > 2:
+            return None
+        first_slash = before
+        one = per >= 1
+        got = _indices_after(farr, slash[first_slash[one]] + 1)
+        if got is None:
+            return None
+        vt_c[one] = got
+        two = per == 2
+        got = _indices_after(farr, slash[first_slash[two] + 1] + 1)
+        if got is None:
+            return None
+        vn_c[two] = got
+    face_lines = np.flatnonzero(first == 102)
+    materials: dict[str, int] = {}
+    groups: dict[str, int] = {}
+    libraries: list[bytes] = []
+    material_at, group_at = [], []         # (line, index) where each usemtl / g line sets its value
+    for i in special.tolist():
+        words = arr[starts[i]:ends[i]].tobytes().split(None, 1)
+        key = words[0] if words else b""
+        rest = words[1].strip() if len(words) > 1 else b""
+        if key == b"usemtl":
+            material_at.append((i, materials.setdefault(rest.decode("utf-8", "replace"), len(materials))))
+        elif key == b"g":
+            group_at.append((i, groups.setdefault(rest.decode("utf-8", "replace"), len(groups))))
+        elif key == b"mtllib" and rest:
+            libraries.append(rest)
+
+    def per_face(at):
+        if not at:
+            return np.full(len(face_lines), -1, np.int64)
+        where = np.searchsorted(np.array([i for i, _ in at]), face_lines) - 1
+        values = np.array([v for _, v in at] + [-1], np.int64)       # -1: before the first
+        return values[where]
+
+    return (nv, uv, counts, vt_c, vn_c, per_face(material_at), per_face(group_at), materials, groups, libraries,
+            False)
 
 
 def _obj_lines(text: bytes):
@@ -589,117 +723,55 @@ def _read_ply(path: Path, data: bytes, n: int, vertices: np.ndarray | None = Non
 # ---------------------------------------------------------------------------
 # glTF
 
-def _read_gltf(path: Path, data: bytes, n: int, F: np.ndarray | None = None,
-               vertices: np.ndarray | None = None) -> Surface | None:
-    """``TEXCOORD_0`` of a glTF / GLB holding one mesh (its primitives one after another, as the
-    mesh reader joins them); the kinds no export carries (COLOR_0, materials, NORMAL).  The
-    coordinates are taken only when the file's triangles (and, given, its vertices) are ``F`` (and
-    ``vertices``), as the mesh reader reads them now: a file replaced since with one of the same
-    vertex count gives none, and says so."""
-    blob = b""
+def gltf_attributes(path, n_vertices: int, faces: np.ndarray, found: dict) -> Surface | None:
+    """The attributes of a glTF / GLB whose mesh :func:`~dtviewer.core.meshio.load_mesh`'s glTF reader
+    read, from what it ``found`` beside each part's positions, in its vertex order (every mesh of
+    the scene, instances' copies included): ``uv`` and ``colours``, one array (or None: the part has
+    none) per part; ``normals``, ``materials``: whether a primitive has them; ``unread``: ``{kind:
+    why}`` for attributes that cannot be read.  None when it has none."""
+    path, F = Path(path), np.asarray(faces, np.int64)
+
+    def read() -> Surface | None:
+        s = Surface(path, n_vertices)
+        s.lost.update(found.get("unread") or {})
+        uv, colours = found.get("uv") or [], found.get("colours") or []
+        if any(c is not None for c in colours):
+            s.lost["vertex colours"] = "COLOR_0 belongs to the reference's vertices; no export writes it"
+        if found.get("normals"):
+            s.lost["normals"] = "they belong to the reference's shape; --normals writes each frame's own"
+        if found.get("materials"):
+            s.lost["materials"] = "the exports do not carry glTF materials"
+        if any(t is not None for t in uv) and "texture coordinates" not in s.lost:
+            if not all(t is not None for t in uv):
+                s.lost["texture coordinates"] = "some of its primitives have none"
+            else:
+                T = np.concatenate(uv).astype(np.float64)
+                if T.shape != (n_vertices, 2):
+                    raise ValueError(f"{len(T)} texture coordinates for the {n_vertices} vertices read")
+                T[:, 1] = 1.0 - T[:, 1]         # glTF's origin is the image's top left
+                s.uv = T
+                s.per_vertex = True
+        return s if s.lost or s.uv is not None else None
+
+    return _guarded(path, n_vertices, F, read)
+
+
+def gltf_unmatched(path, n_vertices: int, faces: np.ndarray, data: bytes) -> Surface | None:
+    """The attributes of a glTF / GLB read by trimesh (what dtviewer's glTF reader leaves: primitives
+    that are not triangles...), whose vertex order is not the accessors': said not exported."""
     try:
         if data[:4] == b"glTF":
             length = struct.unpack("<I", data[12:16])[0]
             doc = json.loads(data[20:20 + length])
-            at = 20 + length + (-length % 4)
-            if len(data) >= at + 8 and data[at + 4:at + 8] == b"BIN\0":
-                blen = struct.unpack("<I", data[at:at + 4])[0]
-                blob = data[at + 8:at + 8 + blen]
         else:
             doc = json.loads(data.decode("utf-8-sig"))
-    except (ValueError, struct.error, UnicodeError):
+        attrs = [p.get("attributes") or {} for m in doc.get("meshes") or [] for p in m.get("primitives") or []]
+    except (ValueError, TypeError, AttributeError, struct.error, UnicodeError):
         return None
-    if not isinstance(doc, dict):
-        return None
-    meshes = doc.get("meshes") or []
-    prims = [p for m in meshes if isinstance(m, dict) for p in (m.get("primitives") or []) if isinstance(p, dict)]
-    attrs = [p.get("attributes") or {} for p in prims]
-    s = Surface(path, n)
-    if any("COLOR_0" in a for a in attrs):
-        s.lost["vertex colours"] = "COLOR_0 belongs to the reference's vertices; no export writes it"
-    if any("NORMAL" in a for a in attrs):
-        s.lost["normals"] = "they belong to the reference's shape; --normals writes each frame's own"
-    if any(p.get("material") is not None for p in prims) or doc.get("materials"):
-        s.lost["materials"] = "the exports do not carry glTF materials"
-    if not any("TEXCOORD_0" in a for a in attrs):
-        return s if s.lost else None
-    why = None
-    if len(meshes) != 1 or len(doc.get("nodes") or []) != 1:
-        why = "the file holds more than one mesh or node; this reader takes TEXCOORD_0 of a file of one"
-    elif not all("TEXCOORD_0" in a for a in attrs):
-        why = "some of its primitives have none"
-    else:
-        try:
-            parts = [_gltf_accessor(doc, blob, a["TEXCOORD_0"], path) for a in attrs]
-        except (KeyError, IndexError, TypeError, ValueError) as exc:
-            parts, why = None, f"its TEXCOORD_0 cannot be read ({exc})"
-        if parts is not None:
-            uv = np.concatenate(parts).astype(np.float64)
-            if uv.shape != (n, 2):
-                why = f"it has {len(uv)} of them for the {n} vertices read"
-            elif F is not None:
-                _gltf_same_mesh(path, data, F, vertices)
-            if why is None:
-                uv[:, 1] = 1.0 - uv[:, 1]         # glTF's origin is the image's top left
-                s.uv = uv
-                s.per_vertex = True
-    if why is not None:
+    s = Surface(Path(path), n_vertices, faces=np.asarray(faces, np.int64))
+    why = "the file is read by trimesh (primitives that are not triangles), whose vertices are not in its accessors' order"
+    if any(isinstance(a, dict) and "TEXCOORD_0" in a for a in attrs):
         s.lost["texture coordinates"] = why
-    return s
-
-
-def _gltf_same_mesh(path: Path, data: bytes, F: np.ndarray, vertices: np.ndarray | None) -> None:
-    """Raise :class:`_Unmatched` unless the glTF's bytes ``data`` give the mesh reader's triangles
-    ``F`` (and ``vertices``, to float32 rounding of the bounding box)."""
-    from .meshio import MeshError, _read_gltf as read_mesh
-
-    try:
-        read = read_mesh(path, data)[0]
-    except MeshError:
-        read = None
-    if read is None:
-        raise _Unmatched("texture coordinates", "its triangles cannot be compared with those of the mesh read "
-                         "from it; load it again and export")
-    V, T = read[0], read[1]
-    if T.shape != F.shape or not np.array_equal(T, F):
-        raise _Unmatched("texture coordinates", "its faces are not those of the mesh read from it (it changed "
-                         "since?); load it again and export")
-    if vertices is not None:
-        W = np.asarray(vertices, np.float64)
-        size = float(np.linalg.norm(np.ptp(W, axis=0))) if len(W) else 0.0
-        if V.shape != W.shape or not (np.abs(V - W) <= 1e-6 * (size or 1.0)).all():
-            raise _Unmatched("texture coordinates", "its vertices are not those of the mesh read from it (it "
-                             "changed since?); load it again and export")
-
-
-def _gltf_accessor(doc: dict, blob: bytes, index: int, path: Path) -> np.ndarray:
-    a = doc["accessors"][index]
-    if a.get("type") != "VEC2" or a.get("sparse") is not None:
-        raise ValueError("not a plain VEC2 accessor")
-    comp = {5126: ("<f4", None), 5121: ("u1", 255.0), 5123: ("<u2", 65535.0)}[a["componentType"]]
-    view = doc["bufferViews"][a["bufferView"]]
-    buffer = doc["buffers"][view["buffer"]]
-    uri = buffer.get("uri")
-    if uri is None:
-        raw = blob
-    elif uri.startswith("data:"):
-        import base64
-
-        raw = base64.b64decode(uri.split(",", 1)[1])
-    else:
-        from urllib.parse import unquote
-
-        name = unquote(uri)
-        if "/" in name or "\\" in name or name.startswith("."):
-            raise ValueError("its buffer is not a file beside it")
-        raw = (path.parent / name).read_bytes()
-    dt = np.dtype(comp[0])
-    stride = view.get("byteStride") or 2 * dt.itemsize
-    start = view.get("byteOffset", 0) + a.get("byteOffset", 0)
-    count = a["count"]
-    out = np.ndarray((count, 2), dt, raw, start, (stride, dt.itemsize)).copy()
-    if comp[1] is not None:
-        if not a.get("normalized"):
-            raise ValueError("integer texture coordinates that are not normalized")
-        out = out.astype(np.float32) / np.float32(comp[1])
-    return out.astype(np.float32)
+    if any(isinstance(a, dict) and "COLOR_0" in a for a in attrs):
+        s.lost["vertex colours"] = why
+    return s if s.lost else None

@@ -139,20 +139,21 @@ def export_transfer_iter(out: str | os.PathLike | StagedOutput, target, poses: n
                                    target_path, correspondence_path, anchor, pins, manifest_extra, surface))
 
 
-def target_surface(target, target_path, fmt: str, formats: Sequence[str] = (), *, vertices: bool = True):
-    """The target's texture coordinates and materials (:func:`dtviewer.core.surface.read_surface`
-    of its file: ``target.path``, else ``target_path``), None without; what ``fmt`` (and the other
-    ``formats`` the export writes, a rig's GLB) cannot carry is warned about here, once, before
-    any work: one ``<target file>: ... are not exported (...)`` warning per kind.  ``vertices``:
-    the file's vertices are compared with the target's too (False: only its faces, a target whose
-    vertices are not at hand)."""
-    from .surface import read_surface
+def target_surface(target, target_path=None, fmt: str = "obj", formats: Sequence[str] = ()):
+    """The target's texture coordinates, materials and colours: ``target.surface``, read with its
+    mesh by :func:`~dtviewer.core.meshio.load_mesh` (the file is not read again: a file changed,
+    moved or replaced since gives nothing of another mesh), None without; what ``fmt`` (and the
+    other ``formats`` the export writes, a rig's GLB) cannot carry is warned about here, once,
+    before any work: one ``<target file>: ... are not exported (...)`` warning per kind.
+    ``target_path`` is what the manifest records, not read."""
+    return warned_surface(getattr(target, "surface", None), fmt, formats, stacklevel=4)
 
-    path = getattr(target, "path", None) or (target_path or None)
-    surface = read_surface(path, target.faces, target.n_vertices, target.vertices if vertices else None) \
-        if path else None
+
+def warned_surface(surface, fmt: str, formats: Sequence[str] = (), stacklevel: int = 3):
+    """``surface`` (a :class:`~dtviewer.core.surface.Surface` or None), what ``fmt`` and ``formats``
+    cannot carry of it warned about once per kind."""
     if surface is not None:
-        surface.warn_unexported(fmt, also=formats, stacklevel=3)
+        surface.warn_unexported(fmt, also=formats, stacklevel=stacklevel)
     return surface
 
 
