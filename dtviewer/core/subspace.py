@@ -73,7 +73,7 @@ from .progress import Progress, Work, run
 from .transfer import UNMATCHED_WEIGHT, Transfer, assemble, check_unmatched_weight, identity_mapping, unmatched_triangles
 from .errors import DtviewerError, DtviewerWarning
 from .memory import check_memory, estimate_subspace_bytes
-from .weld import OPENING_TOLERANCE, OpeningCut, coincident_copies, opening_cut
+from .weld import OPENING_TOLERANCE, OpeningCut, apart, coincident_copies, opening_cut
 
 OBJECTIVES = ("edge", "full")
 
@@ -568,7 +568,7 @@ def _rig_opened_groups(rig: TargetBasis, tolerance: float = OPENING_TOLERANCE, c
     opened = np.zeros(w.n_welded, bool)
     for a in range(0, rig.K, chunk):            # the copies share a position: their deltas' difference
         B = rig.basis[a:a + chunk]
-        over = (np.linalg.norm(B[:, copies] - B[:, lead], axis=2) > limit).any(axis=0)
+        over = apart(B[:, copies], B[:, lead], limit, at=rig.neutral[copies][None]).any(axis=0)
         opened[w.inverse[copies[over]]] = True
     return w, has_copies, opened
 
@@ -599,7 +599,7 @@ def _opening_cuts(vertices: np.ndarray, poses: np.ndarray, tolerance: float = OP
     first = np.full(len(copies), len(P))             # the first pose each copy is apart in
     for start in range(0, len(P), chunk):
         block = np.asarray(P[start:start + chunk], np.float64)
-        over = np.linalg.norm(block[:, copies] - block[:, lead], axis=2) > limit
+        over = apart(block[:, copies], block[:, lead], limit)
         hit = over.any(axis=0) & (first == len(P))
         first[hit] = start + over[:, hit].argmax(axis=0)
     group_of = w.inverse[copies]

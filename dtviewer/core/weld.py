@@ -109,6 +109,21 @@ class OpeningCutWarning(DtviewerWarning):
 #: move in a pose to count as a cut that opens
 OPENING_TOLERANCE = 1e-9
 
+#: copies closer than this times their largest coordinate (in magnitude) are not apart: two float32
+#: roundings of one position differ by at most ``sqrt(3) * eps`` of it (a pose written by a tool that
+#: skins each copy separately in float32), and no cut that opens visibly is that narrow
+ROUNDING = 4 * float(np.finfo(np.float32).eps)
+
+
+def apart(A: np.ndarray, B: np.ndarray, limit: float, at: np.ndarray | None = None) -> np.ndarray:
+    """``(..., c)`` bool: the points ``A`` and ``B`` ``(..., c, 3)`` are farther apart than ``limit``
+    and than float32 rounding (:data:`ROUNDING`) of their coordinates; ``at`` (``(..., c, 3)``,
+    broadcast): the positions whose rounding counts instead of ``A`` and ``B`` (a rig's neutral for
+    its blendshape deltas)."""
+    d = np.linalg.norm(A - B, axis=-1)
+    size = np.maximum(np.abs(A).max(axis=-1), np.abs(B).max(axis=-1)) if at is None else np.abs(at).max(axis=-1)
+    return d > np.maximum(limit, ROUNDING * size)
+
 
 @dataclass(frozen=True)
 class OpeningCut:
@@ -157,8 +172,9 @@ def opening_cut(vertices: np.ndarray, poses: np.ndarray, tolerance: float = OPEN
 
     ``vertices (n, 3)`` the reference, ``poses (frames, n, 3)`` (or one ``(n, 3)`` pose): vertices that
     share one position in the reference (grouped as :func:`weld` groups them) and are farther apart than
-    ``tolerance`` times the reference's bounding-box diagonal in some pose.  A seam's copies move
-    together; a slit written with coincident vertices (closed lips) opens.  Frames are compared
+    ``tolerance`` times the reference's bounding-box diagonal in some pose, and farther than float32
+    rounding of their coordinates (:func:`apart`).  A seam's copies move together; a slit written
+    with coincident vertices (closed lips) opens.  Frames are compared
     ``chunk`` at a time, on the copies only."""
     cuts = coincident_copies(vertices, tolerance)
     if cuts is None:
@@ -170,7 +186,7 @@ def opening_cut(vertices: np.ndarray, poses: np.ndarray, tolerance: float = OPEN
     for start in range(0, len(P), chunk):
         block = np.asarray(P[start:start + chunk], np.float64)
         d = np.linalg.norm(block[:, copies] - block[:, lead], axis=2)         # (b, copies)
-        over = d > limit
+        over = apart(block[:, copies], block[:, lead], limit)
         if over.any():
             f = int(np.flatnonzero(over.any(axis=1))[0])
             j = copies[np.flatnonzero(over[f])[0]]                           # first opening copy
