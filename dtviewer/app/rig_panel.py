@@ -77,6 +77,11 @@ class RigPanel(ReportsFailures, QtWidgets.QWidget):
 
         self.info = QtWidgets.QLabel("no rig: load one, or build it from a source rig")
         self.info.setWordWrap(True)
+        # the rig solve's warnings (a badly conditioned system, weights beyond +-10), as the CLI says them
+        self.warning = QtWidgets.QLabel("")
+        self.warning.setWordWrap(True)
+        self.warning.setVisible(False)
+        self._warned: tuple | None = None     # (the session, its warnings) last shown
         self.load_button = QtWidgets.QPushButton("Load rig...")
         self.load_button.setToolTip("an .npz (neutral, basis, names) or a folder of blendshape meshes")
         self.load_button.clicked.connect(lambda: self._guard("Load rig", self.load_dialog))
@@ -141,6 +146,7 @@ class RigPanel(ReportsFailures, QtWidgets.QWidget):
         layout = QtWidgets.QVBoxLayout(self)
         layout.setContentsMargins(4, 2, 4, 2)
         layout.addWidget(self.info)
+        layout.addWidget(self.warning)
         layout.addLayout(row)
         layout.addLayout(row2)
         layout.addWidget(self.curves, 1)
@@ -164,6 +170,7 @@ class RigPanel(ReportsFailures, QtWidgets.QWidget):
             e.connect(self._drop_stale_build)
         for e in (ev.meshes, ev.correspondence, ev.pins):
             e.connect(self._inputs_changed)
+        ev.results.connect(lambda kind: kind == "rig" and self.show_warnings())
         playback.sessionReady.connect(self._session_ready)
         playback.frameDrawn.connect(self._frame_drawn)
         # the ghost is the drawn frame's free transfer: not drawn over another frame's preview
@@ -368,6 +375,7 @@ class RigPanel(ReportsFailures, QtWidgets.QWidget):
             self.demo_rig = None             # a rig is there (built or loaded): nothing to build any more
         self._update_enabled()
         self._show_rig()
+        self.show_warnings()
         self.curves.set_bounds(s.bounds)
         if rig is None:
             self.curves.clear()
@@ -404,6 +412,7 @@ class RigPanel(ReportsFailures, QtWidgets.QWidget):
         if st.rig is not None and st.poses is not None and self.rig_session() is None:
             self._empty_curves()
             self._set_ghost(None)
+        self.show_warnings()
 
     def _build_note(self) -> str:
         """For a rig built here for other inputs than the current ones (transfer settings, the
@@ -444,10 +453,41 @@ class RigPanel(ReportsFailures, QtWidgets.QWidget):
         self.curves.set_rig(s.names, s.n_frames, st.poses.names if st.poses is not None else None)
         self.curves.set_frame(st.view.pose_index)
         self.sync_curves()
+        self.show_warnings()
+
+    def show_warnings(self) -> None:
+        """The rig solve's warnings (:meth:`~dtviewer.app.rig_session.RigSession.warnings`: a badly
+        conditioned K x K system, weights beyond +-10 among the frames solved so far) under the
+        dock's line, as the command line prints them (with the dock's options as the fixes).  They
+        are the warnings of the rig results the frames come from: once those are out of date (other
+        solve options, poses, pins, correspondence; being solved again), the last ones are greyed
+        and said to be out of date until the new results' replace them."""
+        st = self.state
+        s = self.rig_session()
+        res = st.result("rig")
+        if s is not None and res is not None and res.value is s:
+            texts = s.warnings(st.poses.names if st.poses is not None else None)
+            self._warned = (s, texts) if texts else None
+            self._set_warning("\n".join(f"warning: {t}" for t in texts), stale=False)
+        elif self._warned is not None and st.rig is not None:
+            old = self._warned[0]
+            why = ("the rig's solve options changed" if old.settings != st.rig_settings else "its inputs changed")
+            self._set_warning("\n".join(f"out of date ({why}; solved again): warning: {t}" for t in self._warned[1]),
+                              stale=True)
+        else:
+            self._warned = None
+            self._set_warning("", stale=False)
+
+    def _set_warning(self, text: str, stale: bool) -> None:
+        self.warning.setText(text)
+        self.warning.setToolTip(text)
+        self.warning.setStyleSheet("color: gray;" if stale else "color: #b35900;")
+        self.warning.setVisible(bool(text))
 
     def sync_curves(self) -> None:
-        """All frames solved so far into the curves (one redraw)."""
+        """All frames solved so far into the curves (one redraw), and the warnings about them."""
         s = self.rig_session()
+        self.show_warnings()
         if s is None or self.curves.n_frames != s.n_frames or len(self.curves.names) != s.rig.K:
             return
         self.curves.set_weights(s.weights)

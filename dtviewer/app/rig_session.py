@@ -117,6 +117,20 @@ class RigOpeningCut:
         return self.cut.message(pose_name, self.fix, joined=self.joined)
 
 
+#: the command line's fixes in the rig's warnings, and the Rig dock's options that are the same fixes
+_CLI_FIXES = (("pass --bounded or --tikhonov 1e-6", "tick 'bounded [0, 1]' or set Tikhonov to 1e-6"),
+              ("pass --bounded (weights in [0, 1]) or --tikhonov 1e-6",
+               "tick 'bounded [0, 1]' (weights in [0, 1]) or set Tikhonov to 1e-6"))
+
+
+def viewer_fixes(text: str) -> str:
+    """A rig warning of the core (:class:`~dtviewer.core.subspace.RigWarning`) with the command
+    line's fixes (--bounded, --tikhonov) said as the Rig dock's options."""
+    for cli, dock in _CLI_FIXES:
+        text = text.replace(cli, dock)
+    return text
+
+
 class RigSession:
     """Rig-mode frames of ``free``'s pose sequence (see the module docstring).
 
@@ -312,6 +326,20 @@ class RigSession:
         Y = self.compute_free(index)
         return {"weights": self.weights[index].copy(), "vertices": X, "free": Y,
                 "mean_pct": float(self.fit[index, 0]), "max_pct": float(self.fit[index, 1])}
+
+    def warnings(self, frame_names=None) -> list[str]:
+        """What the command line warns of this rig's solve, in the viewer's words (the Rig dock's
+        options as the fixes): the K x K system badly conditioned
+        (:attr:`~dtviewer.core.subspace.SubspaceTransfer.ill_conditioned`), and weights beyond
+        +-:data:`~dtviewer.core.subspace.WEIGHT_LIMIT` among the frames solved so far
+        (:meth:`~dtviewer.core.subspace.SubspaceTransfer.exploded`, the worst frame named by
+        ``frame_names``)."""
+        said = [getattr(self.solver, "ill_conditioned", None)]
+        solved = np.flatnonzero(np.isfinite(self.weights).all(axis=1))
+        if solved.size:
+            names = [frame_names[i] for i in solved] if frame_names is not None else [str(i) for i in solved]
+            said.append(self.solver.exploded(self.weights[solved], names))
+        return [viewer_fixes(text) for text in said if text]
 
     def complete(self, index: int) -> bool:
         return bool(np.isfinite(self.fit[int(index), 0]))

@@ -1068,8 +1068,11 @@ class SubspaceTransfer:
                 f"{SINGULAR_COND:.2g}: its weights would keep fewer than 4 digits in float64): blendshape(s) "
                 f"{', '.join(map(repr, names))} are (nearly) a rigid translation, zero, or a combination of the "
                 "others as far as triangle shapes go; remove them, or pass a small tikhonov (e.g. --tikhonov 1e-6).")
+        # the warning's text, kept for a consumer that shows it elsewhere than stderr (the viewer)
+        self.ill_conditioned: str | None = None
         if cond > ILL_COND and self.bounds is None and not self.tikhonov:
-            warnings.warn(_ill_conditioned_message(where, cond, v, C, self.names), RigWarning, stacklevel=4)
+            self.ill_conditioned = _ill_conditioned_message(where, cond, v, C, self.names)
+            warnings.warn(self.ill_conditioned, RigWarning, stacklevel=4)
         self._chol = sla.cho_factor(G, lower=False)
 
     def gradient_operator(self) -> np.ndarray:
