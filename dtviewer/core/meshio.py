@@ -1657,6 +1657,39 @@ def expand_pose_paths(specs: Sequence[str | os.PathLike]) -> list[Path]:
     return out
 
 
+def _one_file_per_pose(found: list[Path], spec, folder: bool) -> None:
+    """The files a folder or a glob (``spec``) matched, when they are one sequence: each pose in one
+    file.  Two files of one name (``frame_3.obj`` and a stale ``frame_3.ply`` of another take) would
+    be two frames named ``frame_3``, and an ``.npz`` beside mesh files (a cache, another take's
+    sequence) its frames added to theirs: neither is a sequence a person meant, so both are refused
+    (:class:`MeshError`, naming the files) rather than guessed at."""
+    where = f"{spec}: the folder holds" if folder else f"{spec}: the pattern matches"
+    npz = [q for q in found if q.suffix.lower() == ".npz"]
+    if npz and len(npz) < len(found):
+        meshes = [q for q in found if q.suffix.lower() != ".npz"]
+        fix = "move the .npz out of the folder" if folder else "narrow the pattern to the mesh files"
+        raise MeshError(f"{where} both a pose sequence .npz ({_names(npz)}) and pose mesh files "
+                        f"({_names(meshes)}); the poses are one or the other: {fix} (pass an .npz on its "
+                        "own to use it).")
+    by_stem: dict[str, list[Path]] = {}
+    for q in found:
+        by_stem.setdefault(q.stem, []).append(q)
+    twice = next((qs for qs in by_stem.values() if len(qs) > 1), None)
+    if twice is not None:
+        others = "the other" if len(twice) == 2 else "the others"
+        fix = f"move {others} out of the folder" if folder else f"narrow the pattern, or move {others} out"
+        raise MeshError(f"{where} {_names(twice)}: {len(twice)} files of the one pose {twice[0].stem!r}, which "
+                        f"would be {len(twice)} frames of that name; keep the one of this sequence and {fix}.")
+
+
+def _names(paths: list[Path], most: int = 3) -> str:
+    """``a.obj, b.obj, c.obj and 4 more``: the names of some files, for a message."""
+    names = [q.name for q in paths]
+    more = f" and {len(names) - most} more" if len(names) > most else ""
+    return (", ".join(names[:most]) + more) if more or len(names) < 2 else \
+        ", ".join(names[:-1]) + " and " + names[-1]
+
+
 def _same_file(a, b) -> bool:
     try:
         return a is not None and b is not None and os.path.samefile(a, b)
@@ -1681,9 +1714,12 @@ def _without_reference(specs: Sequence[str | os.PathLike], reference: Mesh,
     for spec in specs:
         found = expand_pose_paths([spec])
         expanded = pose_spec_expands(spec)
-        for p in found:
-            what = "source" if _same_file(p, reference.path) else \
-                "target" if expanded and target is not None and _same_file(p, target.path) else None
+        roles = ["source" if _same_file(p, reference.path) else
+                 "target" if expanded and target is not None and _same_file(p, target.path) else None
+                 for p in found]
+        if expanded:                     # a folder's or a glob's files, the references aside: one sequence
+            _one_file_per_pose([p for p, what in zip(found, roles) if what is None], spec, Path(spec).is_dir())
+        for p, what in zip(found, roles):
             if what is None:
                 out.append(p)
             elif expanded:
