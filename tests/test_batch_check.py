@@ -69,6 +69,10 @@ def test_batch_reports_each_pair_s_verdict(job, capsys):
         rec = load_correspondence(out / name / "correspondences" / "tube.npz", source, target, markers).report["check"]
         assert rec["comparable"] is comparable and abs(rec["score"] - expect.score) < 1e-9
     assert pairs["same"]["comparable"] is None and "identity map" in pairs["same"]["why"]
+    for name in ("bent", "big"):                            # each pair's manifest says it too
+        manifest = json.loads((out / name / "walk" / "manifest.json").read_text())
+        assert manifest["pose_check"] == {"from": "recorded", "comparable": pairs[name]["comparable"],
+                                          "summary": pairs[name]["summary"]}
     corr = {r["character"]: r["pose_check"]["comparable"] for r in report["correspondences"]}
     assert corr == {"bent": False, "big": True}
     # a rerun skips the pairs and still reports their verdicts

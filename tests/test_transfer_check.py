@@ -116,6 +116,11 @@ def test_transfer_warns_from_the_record_without_checking_again(scene, capsys, tm
     info = json.loads(out)
     assert info["pose_check"]["from"] == "recorded" and info["pose_check"]["comparable"] is False
     assert (tmp_path / "out" / "manifest.json").is_file() and len(info["outputs"]) == 1   # transferred anyway
+    source, target, markers = meshes(d)
+    rec = load_correspondence(d / "bent.npz", source, target, markers).report["check"]
+    manifest = json.loads((tmp_path / "out" / "manifest.json").read_text())
+    assert manifest["pose_check"] == {"from": "recorded", "comparable": False, "summary": rec["summary"]}
+    assert rec["summary"] == info["pose_check"]["summary"] and rec["summary"].startswith("not comparable: local rotation")
 
 
 def test_strict_exits_1_and_writes_nothing(scene, capsys, tmp_path):

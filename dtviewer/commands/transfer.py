@@ -258,6 +258,11 @@ def pose_check_json(args) -> dict:
             "summary": rec.get("summary") if ran else None, "record": rec}
 
 
+def pose_check_manifest(args) -> dict:
+    """The manifest's ``pose_check``: ``from``, ``comparable`` and ``summary`` of :func:`pose_check_json`."""
+    return {k: v for k, v in pose_check_json(args).items() if k != "record"}
+
+
 #: exit code for --strict when the references are not comparable (as `dtviewer check`)
 NOT_COMPARABLE = 1
 
@@ -356,7 +361,8 @@ def run(args) -> int:
             normals=args.normals, fps=args.fps, meters_per_unit=args.meters_per_unit, up_axis=args.up_axis,
             correspondence=computed,
             source=args.source, target_path=args.target, correspondence_path=args.correspondence,
-            anchor=args.anchor), {"export": "write", "extras": "write"},
+            anchor=args.anchor, manifest_extra={"pose_check": pose_check_manifest(args)}),
+            {"export": "write", "extras": "write"},
             enabled=not args.quiet)
         outputs, per_pose, write_seconds = done.outputs, done.per_pose_seconds, done.write_seconds
     if args.json:

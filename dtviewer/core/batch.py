@@ -637,6 +637,15 @@ def pose_check_entry(report: dict | None, hashes: dict) -> dict:
             "regions": [r["name"] for r in rec.get("regions", [])]}
 
 
+def _manifest_check(entry: dict | None) -> dict:
+    """A pair manifest's ``pose_check``, as ``dtviewer transfer``'s: ``from`` (``recorded``: the map's
+    record; None: not checked), ``comparable`` and ``summary`` (or why it was not checked)."""
+    entry = entry or {"comparable": None, "why": "not checked"}
+    checked = entry.get("comparable") is not None
+    return {"from": "recorded" if checked else None, "comparable": entry.get("comparable"),
+            "summary": entry.get("summary") if checked else entry.get("why")}
+
+
 def _pair_check(task: PairTask, map_arrays: dict | None) -> dict:
     """A pair's ``pose_check`` (:func:`pose_check_entry`) from its correspondence file's record: the
     file's own hashes must be the record's (the file's are compared with the meshes when it is
@@ -858,17 +867,19 @@ def run_pair(task: PairTask, force: bool = False) -> dict:
             manifest = read_manifest(out) or {}
             return {**record, "status": "skipped", "frames": len(manifest.get("frames", [])),
                     "seconds": time.perf_counter() - t0}
-        record.update(_transfer_pair(task, out, hashes, poses_hashes, key, map_hash, map_arrays))
+        record.update(_transfer_pair(task, out, hashes, poses_hashes, key, map_hash, map_arrays,
+                                     pose_check=record["pose_check"]))
         return {**record, "status": "done", "seconds": time.perf_counter() - t0}
     except Exception as exc:  # noqa: BLE001  (a task reports, never raises)
         return {**record, **_failure(exc), "seconds": time.perf_counter() - t0}
 
 
 def _transfer_pair(task: PairTask, out: Path, hashes: dict, poses_hashes: list, key: str,
-                   map_hash: str | None, map_arrays: dict | None = None) -> dict:
+                   map_hash: str | None, map_arrays: dict | None = None, pose_check: dict | None = None) -> dict:
     """Solve and write one pair through the export path of ``dtviewer transfer`` (free vertices:
     :func:`~dtviewer.core.transfer_export.export_transfer_iter`; a rig:
-    :func:`~dtviewer.core.rig_export.export_rig_sequence`): staged, the manifest last."""
+    :func:`~dtviewer.core.rig_export.export_rig_sequence`): staged, the manifest last, which records
+    ``pose_check`` (:func:`pose_check_entry`) as ``transfer`` does: ``from``, ``comparable``, ``summary``."""
     from .meshio import load_poses
     from .progress import run
     from .rig_export import export_rig_sequence
@@ -906,7 +917,8 @@ def _transfer_pair(task: PairTask, out: Path, hashes: dict, poses_hashes: list, 
     extra = {"batch": {"job": task.job, "character": task.character, "clip": task.clip, "key": key,
                        "inputs": {role: {"path": _input_path(task, role), "sha256": h} for role, h in hashes.items()},
                        "poses": [{"path": p, "sha256": h} for p, h in poses_hashes], "options": task.options,
-                       **({"map": {"path": corr, "sha256": map_hash}} if map_hash is not None else {})}}
+                       **({"map": {"path": corr, "sha256": map_hash}} if map_hash is not None else {})},
+             "pose_check": _manifest_check(pose_check)}
     if rig is None:
         done = run(export_transfer_iter(
             out, target, poses.vertices, poses.names, transfer=solver, fmt=fmt, source_paths=poses.paths,
