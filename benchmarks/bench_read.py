@@ -10,7 +10,7 @@ binary PLY record with struct, one after another, and read every PLY/OFF file wi
 - ``load_mesh``: the whole load (validation off), old trimesh + reader, new the reader alone
   (trimesh for triangle files in the old one).
 
-    .venv/bin/python benchmarks/bench_read.py [--polygons 1000000] [--repeat 5]
+    .venv/bin/python benchmarks/bench_read.py [--polygons 1000000] [--repeat 5] [--baseline faa47df]
 
 Prints the median of ``--repeat`` runs of each, and old / new.
 """
@@ -91,10 +91,11 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--polygons", type=int, default=1_000_000)
     ap.add_argument("--repeat", type=int, default=5)
+    ap.add_argument("--baseline", default=BASELINE, help="the commit whose meshio is the baseline")
     args = ap.parse_args()
     from dtviewer.core import meshio
 
-    old = baseline_meshio()
+    old = baseline_meshio(args.baseline)
     rng = np.random.default_rng(0)
     n = args.polygons
     nv = n // 2 + 8
@@ -106,7 +107,7 @@ def main() -> None:
              ("binary triangles", "binary_little_endian", (3,), n),
              ("ascii mixed", "ascii", (3, 4, 5, 6), n // 4),
              ("OFF triangles", "off", (3,), n // 4)]
-    print(f"# bench_read: {machine()}; median of {args.repeat} runs; baseline meshio at {BASELINE}")
+    print(f"# bench_read: {machine()}; median of {args.repeat} runs; baseline meshio at {args.baseline}")
     print(f"{'file':28s} {'polygons':>9s} {'what':10s} {'old s':>8s} {'new s':>8s} {'old/new':>8s}")
     for label, fmt, sizes, count in cases:
         counts, corners = polygons(rng, nv, count, sizes)

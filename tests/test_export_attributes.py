@@ -91,12 +91,16 @@ def test_gltf_targets_texcoord_reaches_obj_and_glb_exactly(tmp_path):
     assert "seamCopiesOf" not in doc["meshes"][0]["extras"]
 
 
-def test_gltf_targets_colours_are_said_not_exported(tmp_path):
+def test_gltf_targets_colours_reach_glb_ply_and_npz_and_obj_says_so(tmp_path):
     V, F = grid_vertices(), triangles()
     write_glb_target(tmp_path / "tgt.glb", V, F, per_vertex_uv(), extra_attributes=("COLOR_0",))
     assert export(tmp_path, tmp_path / "tgt.glb", "obj", "obj") == [
-        f"{tmp_path / 'tgt.glb'}: vertex colours are not exported (COLOR_0 belongs to the reference's vertices; "
-        "no export writes it)"]
+        f"{tmp_path / 'tgt.glb'}: vertex colours are not exported (OBJ has no standard vertex colours (its "
+        "'v x y z r g b' extension is written for a target that has it); export ply, glb, usd or npz to keep them)"]
+    assert export(tmp_path, tmp_path / "tgt.glb", "glb", "glb") == []
+    doc, acc = glb_parts(tmp_path / "glb" / "sequence.glb")
+    np.testing.assert_array_equal(acc(doc["meshes"][0]["primitives"][0]["attributes"]["COLOR_0"]),
+                                  np.ones((len(V), 4), np.float32))
 
 
 def write_ply_target(path: Path, V, F, uv, names=("u", "v"), binary=True):

@@ -195,7 +195,7 @@ def glb_parts(path: Path):
 
     def acc(i):
         a = doc["accessors"][i]
-        width = {"SCALAR": 1, "VEC2": 2, "VEC3": 3}[a["type"]]
+        width = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4}[a["type"]]
         dt = {5126: "<f4", 5125: "<u4", 5123: "<u2"}[a["componentType"]]
         out = np.zeros((a["count"], width), dt)
         if "bufferView" in a:
@@ -346,14 +346,28 @@ def test_npz_holds_the_texture_coordinates_and_materials(scene):
     assert [mats[k] for k in face_mats] == want["materials"]
 
 
-def test_vertex_colours_are_warned_once_in_every_format(tmp_path):
+def test_obj_vertex_colours_reach_every_format_without_a_warning(tmp_path):
+    """A target of OBJ 'v x y z r g b' with seams: every format carries the colours (OBJ as it had
+    them, the GLB's copies at seams their vertex's), said by no warning; before, every format
+    warned that no export writes them."""
     root = tmp_path / "col"
     write_scene(root, colours=True)
-    for fmt in ("obj", "glb", "npz"):
+    for fmt in ("obj", "glb", "npz", "ply"):
         res = export(root, fmt, f"out_{fmt}")
-        lines = [line for line in warning_lines(res.stderr) if "vertex colours" in line]
-        assert lines == [f"dtviewer: warning: {root / 'tgt.obj'}: vertex colours are not exported (OBJ's "
-                         "'v x y z r g b' belong to the reference's vertices; no export writes them)"]
+        lines = [line for line in warning_lines(res.stderr) if ": vertex colours" in line]
+        assert lines == []
+    text = (root / "out_obj" / "bend-1.obj").read_text()
+    v_lines = [line.split() for line in text.splitlines() if line.startswith("v ")]
+    assert len(v_lines) == NX * NY and all(w[4:] == ["0.5", "0.25", "1"] for w in v_lines)
+    doc, acc = glb_parts(root / "out_glb" / "sequence.glb")
+    prim = doc["meshes"][0]["primitives"][0]
+    C = acc(prim["attributes"]["COLOR_0"])
+    assert len(C) == len(acc(prim["attributes"]["POSITION"])) > NX * NY       # the seam copies too
+    np.testing.assert_array_equal(C, np.tile(np.float32([0.5, 0.25, 1.0]), (len(C), 1)))
+    with np.load(root / "out_npz" / "sequence.npz", allow_pickle=False) as z:
+        np.testing.assert_array_equal(z["colours"], np.tile([0.5, 0.25, 1.0], (NX * NY, 1)))
+    head = (root / "out_ply" / "bend-1.ply").read_bytes().split(b"end_header", 1)[0].decode()
+    assert "property float red\nproperty float green\nproperty float blue\n" in head
 
 
 def test_a_target_without_attributes_writes_what_it_wrote(tmp_path):

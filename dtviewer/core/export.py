@@ -50,7 +50,7 @@ from typing import Sequence
 import numpy as np
 
 from .atomic import FLOAT32_MAX, OutputError, StagedOutput, atomic_save_npz, atomic_write, check_storable
-from .meshio import VertexNormals, obj_face_text, vertex_normals, write_obj, write_ply
+from .meshio import VertexNormals, obj_colour_fields, obj_face_text, vertex_normals, write_obj, write_ply
 from .names import UnsafeNameError, safe_name, text_name, unique_names
 from .progress import Progress, Work, run
 
@@ -369,6 +369,8 @@ def _npz_surface(surface) -> dict:
     if surface is not None and surface.face_groups is not None:
         out["groups"] = np.asarray(list(surface.groups), dtype=str).reshape(-1)
         out["face_groups"] = np.asarray(surface.face_groups, np.int64)         # -1: no g yet
+    if surface is not None and surface.colours is not None:
+        out["colours"] = np.asarray(surface.colours, np.float64)             # (n, 3) rgb or (n, 4) rgba
     return out
 
 
@@ -440,6 +442,11 @@ class _FrameFiles:
         # the same for every frame: the face lines (and the target's mtllib, vt, usemtl lines)
         self.faces_text = obj_surface_text(faces, surface, normals, folder) if fmt == "obj" else None
         self.uv = surface.vertex_uv() if fmt == "ply" and surface is not None else None
+        C = None if surface is None else surface.colours
+        # colours: PLY's red green blue (alpha) properties; OBJ's v x y z r g b, for a target that has them
+        self.colours = C if fmt == "ply" or (C is not None and surface.colours_obj) else None
+        self.colours_8bit = surface is not None and surface.colours_8bit
+        self.colour_text = (obj_colour_fields(C) if fmt == "obj" and self.colours is not None else None)
 
     def write(self, path: Path, X: np.ndarray) -> None:
         N = self.normals(X) if self.normals is not None else None
@@ -447,9 +454,9 @@ class _FrameFiles:
         # prints read back as exactly these float32 values (a float64 printed
         # with %.9g may land one float32 ulp away); PLY stores float32 anyway.
         if self.fmt == "obj":
-            write_obj(path, X.astype(np.float32), self.F, N, faces_text=self.faces_text)
+            write_obj(path, X.astype(np.float32), self.F, N, faces_text=self.faces_text, colour_fields=self.colour_text)
         else:
-            write_ply(path, X, self.F, N, uv=self.uv)
+            write_ply(path, X, self.F, N, uv=self.uv, colours=self.colours, colours_8bit=self.colours_8bit)
 
 
 class FrameWriter:
@@ -826,15 +833,26 @@ def _glb_iter(path: Path, base: np.ndarray, F: np.ndarray, targets, n_targets: i
         raise ExportError(f"{where}: nothing to write (no frames / blendshapes)")
     times = _key_times(where, weights.shape[0], fps)
     split = glb_split(_matched(surface, F, len(base)))
+    colours = surface.colours if glb_colour_width(surface) else None
     smallest = glb_bytes(len(base) if split is None else len(split[0]), len(F), 0, weights.shape[0], n_targets,
-                         normals, split is not None)
+                         normals, split is not None, glb_colour_width(surface))
     if smallest > GLB_MAX_BYTES:
         raise ExportError(f"{where}: {weights.shape[0]} frames of {n_targets} morph targets take "
                           f"{smallest / 2**30:.1f} GiB before any morph target's data, and a GLB holds at "
                           f"most 4 GiB; nothing was written. {GLB_ADVICE}")
     return _glb_build(path, base, F, targets, n_targets, [text_name(s) for s in target_names], weights,
                       [text_name(s) for s in frame_names], fps, times, interp, sparse, normals, normal_targets,
-                      scale, rotation, path.stem if name is None else node_name(name, path.stem), split)
+                      scale, rotation, path.stem if name is None else node_name(name, path.stem), split, colours)
+
+
+def glb_colour_width(surface) -> int:
+    """The components of the GLB's ``COLOR_0`` of a target with ``surface`` (3 or 4), 0 without: none,
+    or values outside 0..1, which glTF's colours cannot hold (warned,
+    :meth:`~dtviewer.core.surface.Surface.warn_unexported`)."""
+    C = None if surface is None else surface.colours
+    if C is None or not (np.isfinite(C).all() and C.min(initial=0.0) >= 0.0 and C.max(initial=0.0) <= 1.0):
+        return 0
+    return int(C.shape[1])
 
 
 def glb_split(surface) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
@@ -866,11 +884,12 @@ GLB_ADVICE = "Export the frames in several runs, or --format usd or obj (no size
 
 
 def glb_bytes(n_vertices: int, n_faces: int, dense_targets: int, frames: int, n_targets: int,
-              normals: bool, texcoords: bool = False) -> int:
+              normals: bool, texcoords: bool = False, colours: int = 0) -> int:
     """The binary payload of a GLB dtviewer writes (without its JSON, a few KiB) of ``n_vertices``
     GLB vertices (the target's and its copies at UV seams, :func:`glb_split`) with
     ``dense_targets`` morph targets stored dense (the others take no bytes when they move no
-    vertex): the base positions (and normals, and ``TEXCOORD_0`` with ``texcoords``), the indices,
+    vertex): the base positions (and normals, ``TEXCOORD_0`` with ``texcoords``, ``COLOR_0`` of
+    ``colours`` float components), the indices,
     the targets, the animation's times and its ``frames x n_targets`` weights (one-hot frames: the
     weights grow with frames squared)."""
     def pad(k: int) -> int:
@@ -878,7 +897,8 @@ def glb_bytes(n_vertices: int, n_faces: int, dense_targets: int, frames: int, n_
 
     per_vertex = 12 * (2 if normals else 1)
     index = 2 if n_vertices < 65535 else 4
-    return (per_vertex * n_vertices + (8 * n_vertices if texcoords else 0) + pad(index * 3 * n_faces)
+    return (per_vertex * n_vertices + (8 * n_vertices if texcoords else 0) + 4 * colours * n_vertices
+            + pad(index * 3 * n_faces)
             + dense_targets * per_vertex * n_vertices + 4 * frames + 4 * frames * n_targets)
 
 
@@ -896,7 +916,7 @@ def check_glb_size(where: str, n_vertices: int, n_faces: int, frames: int, norma
     morph target holds too."""
     n = glb_vertex_count(n_vertices, surface)
     texcoords = surface is not None and surface.uv is not None
-    size = glb_bytes(n, n_faces, frames, frames, frames, normals, texcoords)
+    size = glb_bytes(n, n_faces, frames, frames, frames, normals, texcoords, glb_colour_width(surface))
     if size > GLB_MAX_BYTES:
         copies = f" ({n - n_vertices} more copied at UV seams)" if n > n_vertices else ""
         raise ExportError(f"{where}: {frames} frames of a {n_vertices}-vertex mesh{copies}"
@@ -916,7 +936,8 @@ def _key_times(where: str, frames: int, fps: float) -> np.ndarray:
 
 
 def _glb_build(path, base, F, targets, n_targets, target_names, weights, frame_names, fps, times,
-               interp, sparse, normals, normal_targets, scale, rotation=None, node=None, split=None) -> Work[Path]:
+               interp, sparse, normals, normal_targets, scale, rotation=None, node=None, split=None,
+               colours=None) -> Work[Path]:
     import pygltflib as g
 
     b = _Blob()
@@ -934,6 +955,10 @@ def _glb_build(path, base, F, targets, n_targets, target_names, weights, frame_n
         attrs.NORMAL = b.vec3(base_normals if source is None else base_normals[source])
     if split is not None:
         attrs.TEXCOORD_0 = b.add(np.ascontiguousarray(split[2], "<f4"), "VEC2", _FLOAT, target=_ARRAY_BUFFER)
+    if colours is not None:          # the target's vertex colours, each copy at a seam its vertex's
+        C = np.asarray(colours, np.float64)
+        attrs.COLOR_0 = b.add(np.ascontiguousarray(C if source is None else C[source], "<f4"),
+                              "VEC4" if C.shape[1] == 4 else "VEC3", _FLOAT, target=_ARRAY_BUFFER)
     index_type = _UNSIGNED_SHORT if n < 65535 else _UNSIGNED_INT
     indices = b.add(np.ascontiguousarray(F.ravel(), "<u2" if index_type == _UNSIGNED_SHORT else "<u4"),
                     "SCALAR", index_type, target=_ELEMENT_ARRAY_BUFFER)
@@ -1012,7 +1037,7 @@ class _Blob:
             min_max: bool = False) -> int:
         import pygltflib as g
 
-        width = {"SCALAR": 1, "VEC2": 2, "VEC3": 3}[type_]
+        width = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4}[type_]
         flat = data.reshape(-1, width)
         acc = g.Accessor(bufferView=self.view(data, target), byteOffset=0, componentType=component,
                          count=len(flat), type=type_)

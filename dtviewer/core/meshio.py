@@ -1861,7 +1861,7 @@ def load_poses(specs: Sequence[str | os.PathLike] | str | os.PathLike, reference
 
 def write_obj(path: str | os.PathLike, vertices: np.ndarray, faces: np.ndarray,
               normals: np.ndarray | None = None, header: str | None = None,
-              faces_text: bytes | None = None) -> None:
+              faces_text: bytes | None = None, colour_fields: list[np.ndarray] | None = None) -> None:
     """Write a triangle mesh as OBJ, atomically, in the given vertex order.
 
     ``vertices (n, 3)``, ``faces (m, 3)`` 0-based, optional ``normals (n, 3)``
@@ -1869,7 +1869,9 @@ def write_obj(path: str | os.PathLike, vertices: np.ndarray, faces: np.ndarray,
     :func:`obj_vertex_text`): float32 input reads back exactly; float64 input reads back within
     5e-10 relative, which can be one float32 ulp off after rounding to float32 (round to float32
     first for exactness).  ``faces_text``: the face lines already formatted by
-    :func:`obj_face_text` for these faces (a sequence of frames shares them).
+    :func:`obj_face_text` for these faces (a sequence of frames shares them).  ``colour_fields``:
+    vertex colours as :func:`obj_colour_fields` formats them, written after each vertex's x y z
+    (``v x y z r g b``).
     """
     from .atomic import atomic_write, check_storable
 
@@ -1879,7 +1881,7 @@ def write_obj(path: str | os.PathLike, vertices: np.ndarray, faces: np.ndarray,
     parts = []
     if header:
         parts += [f"# {line}\n".encode() for line in header.splitlines()]
-    parts.append(obj_vertex_text(vertices))
+    parts.append(obj_vertex_text(vertices, colour_fields=colour_fields))
     if normals is not None:
         N = np.asarray(normals, np.float64)
         parts.append((("vn %.6g %.6g %.6g\n" * len(N)) % tuple(N.ravel().tolist())).encode())
@@ -1889,10 +1891,12 @@ def write_obj(path: str | os.PathLike, vertices: np.ndarray, faces: np.ndarray,
 
 
 def write_ply(path: str | os.PathLike, vertices: np.ndarray, faces: np.ndarray,
-              normals: np.ndarray | None = None, uv: np.ndarray | None = None) -> None:
+              normals: np.ndarray | None = None, uv: np.ndarray | None = None,
+              colours: np.ndarray | None = None, colours_8bit: bool = False) -> None:
     """Write a binary little-endian PLY atomically (float32 vertices, int32 faces); ``uv (n, 2)``,
     when given, are per-vertex texture coordinates (float32 ``u`` and ``v`` after x y z and the
-    normals)."""
+    normals); ``colours (n, 3 or 4)`` 0..1, vertex colours after them (``red green blue`` and
+    ``alpha``): ``uchar`` (``round(255 c)``) with ``colours_8bit`` and values 0..1, else float32."""
     from .atomic import atomic_write, check_storable
 
     check_storable(vertices, f"{path}: the vertices", float32=True)
@@ -1908,7 +1912,16 @@ def write_ply(path: str | os.PathLike, vertices: np.ndarray, faces: np.ndarray,
     if uv is not None:
         props += ["property float u", "property float v"]
         cols.append(np.asarray(uv, np.float32))
-    vert = np.concatenate(cols, axis=1) if len(cols) > 1 else V
+    vert = np.ascontiguousarray(np.concatenate(cols, axis=1) if len(cols) > 1 else V, "<f4")
+    if colours is not None:
+        C = np.asarray(colours, np.float64)
+        byte = colours_8bit and C.min(initial=0.0) >= 0.0 and C.max(initial=0.0) <= 1.0
+        names = ["red", "green", "blue", "alpha"][:C.shape[1]]
+        props += [f"property {'uchar' if byte else 'float'} {c}" for c in names]
+        rec = np.zeros(len(V), [("f", "<f4", (vert.shape[1],)), ("c", "u1" if byte else "<f4", (C.shape[1],))])
+        rec["f"] = vert
+        rec["c"] = np.rint(C * 255.0) if byte else C
+        vert = rec
     header = "\n".join(["ply", "format binary_little_endian 1.0", f"element vertex {len(V)}", *props,
                         f"element face {len(F)}", "property list uchar int vertex_indices",
                         "end_header"]) + "\n"
@@ -1917,7 +1930,7 @@ def write_ply(path: str | os.PathLike, vertices: np.ndarray, faces: np.ndarray,
     face_rec["idx"] = F
     with atomic_write(path, "wb") as fh:
         fh.write(header.encode("ascii"))
-        fh.write(np.ascontiguousarray(vert, "<f4").tobytes())
+        fh.write(vert.tobytes())
         fh.write(face_rec.tobytes())
 
 
@@ -2487,16 +2500,39 @@ def join_fields(prefix: bytes, fields: list[np.ndarray], sep: bytes = b" ") -> b
     return block[block != 0].tobytes()
 
 
-def obj_vertex_text(vertices: np.ndarray, prefix: bytes = b"v ") -> bytes:
-    """``"v %.9g %.9g %.9g\\n"`` for every row of ``vertices (n, 3)`` (float32 values), vectorized."""
+def _g9_safe(A: np.ndarray) -> bool:
+    """Whether :func:`g9_fields` formats every value of ``A`` (finite, of exponents it takes)."""
+    A = np.abs(np.asarray(A, np.float64))
+    return bool(np.isfinite(A).all() and not (A.size and (A.max() >= 1e99 or A[A > 0].min(initial=1.0) < 1e-99)))
+
+
+def obj_colour_fields(colours: np.ndarray) -> list:
+    """The r g b of ``colours (n, 3 or 4)`` (alpha left out: OBJ's ``v x y z r g b`` has none), float32
+    ``%.9g``, for :func:`obj_vertex_text`, formatted once for every frame: ``(n, w)`` uint8 fields,
+    or one list of texts per row for values :func:`g9_fields` does not take."""
+    C = np.asarray(colours, np.float64)[:, :3].astype(np.float32)
+    if not _g9_safe(C):
+        return ["%.9g %.9g %.9g" % tuple(r) for r in C.astype(np.float64).tolist()]
+    G = g9_fields(C.ravel()).reshape(len(C), 3, -1)
+    return [G[:, 0], G[:, 1], G[:, 2]]
+
+
+def obj_vertex_text(vertices: np.ndarray, prefix: bytes = b"v ", colour_fields: list | None = None) -> bytes:
+    """``"v %.9g %.9g %.9g\\n"`` for every row of ``vertices (n, 3)`` (float32 values), vectorized;
+    with ``colour_fields`` (:func:`obj_colour_fields`) ``"v x y z r g b"``."""
     V = np.asarray(vertices)
-    A = np.abs(np.asarray(V, np.float64))
-    if not np.isfinite(A).all() or (A.size and (A.max() >= 1e99 or A[A > 0].min(initial=1.0) < 1e-99)):
+    texts = colour_fields is not None and isinstance(colour_fields[0], str)
+    if not _g9_safe(V) or texts:
         # never the case for exports (checked finite float32); keep %-formatting's text
-        line = prefix.decode() + "%.9g %.9g %.9g\n"
-        return ((line * len(V)) % tuple(np.asarray(V, np.float64).ravel().tolist())).encode()
+        rows = np.asarray(V, np.float64).tolist()
+        if colour_fields is None:
+            line = prefix.decode() + "%.9g %.9g %.9g\n"
+            return ((line * len(V)) % tuple(x for r in rows for x in r)).encode()
+        colour = colour_fields if texts else [b" ".join(bytes(f[i][f[i] != 0]) for f in colour_fields).decode()
+                                              for i in range(len(V))]
+        return "".join(prefix.decode() + "%.9g %.9g %.9g " % tuple(r) + c + "\n" for r, c in zip(rows, colour)).encode()
     G = g9_fields(V.ravel()).reshape(len(V), 3, -1)
-    return join_fields(prefix, [G[:, 0], G[:, 1], G[:, 2]])
+    return join_fields(prefix, [G[:, 0], G[:, 1], G[:, 2]] + list(colour_fields or []))
 
 
 def obj_face_text(faces: np.ndarray, with_normals: bool = False) -> bytes:

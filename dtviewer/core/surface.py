@@ -61,8 +61,13 @@ class Surface:
         ``materials`` and ``face_materials``
     mtllibs : the material libraries the file names (resolved against its folder; those found)
     missing_mtllibs : the names of material libraries the file names that are not found
-    lost : ``{kind: why}`` what the file holds that no export carries (kind: "vertex colours",
-        "normals", ...), warned about by every export
+    colours : (n, 3) or (n, 4) float64 vertex colours (red, green, blue, and alpha with 4), as the
+        file gives them with integers scaled to 0..1 (no colour space is converted), or None
+    colours_8bit : the file stores them as bytes (a PLY's ``uchar``): a PLY export writes bytes
+        again, the same ones
+    colours_obj : they are OBJ's ``v x y z r g b``: an OBJ export writes them so too
+    lost : ``{kind: why}`` what the file holds that no export carries (kind: "normals",
+        "materials", ...), warned about by every export
     """
 
     path: Path
@@ -77,6 +82,9 @@ class Surface:
     missing_mtllibs: list[str] = field(default_factory=list)
     lost: dict[str, str] = field(default_factory=dict)
     faces: np.ndarray | None = field(default=None, repr=False)
+    colours: np.ndarray | None = field(default=None, repr=False)
+    colours_8bit: bool = False
+    colours_obj: bool = False
     per_vertex: bool = False          # uv given per vertex by the file (PLY, glTF): uv_faces is faces
     _vertex_uv: object = field(default=False, repr=False)
     _split: object = field(default=None, repr=False)
@@ -164,6 +172,14 @@ class Surface:
 
     def _format_lost(self, fmt: str) -> dict[str, str]:
         lost = {}
+        if self.colours is not None and fmt == "glb" and not _unit(self.colours):
+            lost["vertex colours"] = ("some are outside 0..1, which glTF's COLOR_0 holds; export ply, usd or npz to "
+                                      "keep them")
+        if self.colours is not None and fmt == "obj" and not self.colours_obj:
+            lost["vertex colours"] = ("OBJ has no standard vertex colours (its 'v x y z r g b' extension is written "
+                                      "for a target that has it); export ply, glb, usd or npz to keep them")
+        elif self.colours is not None and fmt == "obj" and self.colours.shape[1] == 4:
+            lost["vertex colours' alpha"] = "OBJ's 'v x y z r g b' has none; export ply, glb, usd or npz to keep it"
         if self.uv is not None:
             if fmt == "ply" and self.vertex_uv() is None:
                 lost["texture coordinates"] = ("they differ between the corners of a vertex at UV seams, and a "
@@ -190,6 +206,8 @@ class Surface:
             out["materials"] = list(self.materials)
         if self.face_groups is not None and fmt in ("obj", "npz"):
             out["groups"] = list(self.groups)
+        if self.colours is not None and (fmt != "obj" or self.colours_obj) and (fmt != "glb" or _unit(self.colours)):
+            out["vertex_colours"] = "rgba" if self.colours.shape[1] == 4 and fmt != "obj" else "rgb"
         return out
 
 
@@ -231,6 +249,11 @@ def ply_attributes(path, data: bytes, n_vertices: int, faces: np.ndarray) -> Sur
     return _guarded(path, n_vertices, F, lambda: _read_ply(path, data, n_vertices))
 
 
+def _unit(C: np.ndarray) -> bool:
+    """Whether every value of ``C`` is within 0..1 (what glTF's ``COLOR_0`` holds)."""
+    return bool(np.isfinite(C).all() and C.min(initial=0.0) >= 0.0 and C.max(initial=0.0) <= 1.0)
+
+
 class _Unmatched(Exception):
     """The file's attributes do not match the mesh read from it."""
 
@@ -242,6 +265,9 @@ class _Unmatched(Exception):
 # ---------------------------------------------------------------------------
 # OBJ
 
+_OBJ_COLOUR_LINE = re.compile(rb"(?m)^[ \t]*v(?:[ \t]+[^ \t\r\n#]+){6}")
+
+
 def _obj_more(data: bytes) -> bool:
     """Whether an OBJ file's bytes may hold texture coordinates, materials or vertex colours
     (``vt``, ``usemtl``, ``mtllib``, a first ``v`` line of more than four numbers): a few scans
@@ -250,8 +276,8 @@ def _obj_more(data: bytes) -> bool:
         return True
     if b"usemtl" in data or b"mtllib" in data:
         return True
-    first = re.search(rb"(?m)^[ \t]*v[ \t][^\n]*", data)
-    return first is not None and len(first.group(0).split(b"#")[0].split()) > 5
+    # a v line of six numbers or more (x y z r g b), anywhere: the files read line by line only
+    return _OBJ_COLOUR_LINE.search(data) is not None
 
 
 
@@ -297,8 +323,11 @@ def _read_obj(path: Path, text: bytes, F: np.ndarray, n: int, info: dict | None 
         raise _Unmatched(kinds, "the faces this reader reads them for are not the mesh's triangles (a layout "
                          "it reads otherwise)")
     s = Surface(path, n)
-    if colours:
-        s.lost["vertex colours"] = "OBJ's 'v x y z r g b' belong to the reference's vertices; no export writes them"
+    if isinstance(colours, str):
+        s.lost["vertex colours"] = colours
+    elif colours is not None and colours is not False:
+        s.colours = np.asarray(colours, np.float64).reshape(n, 3)
+        s.colours_obj = True
     if with_vt and without_vt:
         s.lost["texture coordinates"] = (f"{without_vt} of its {len(counts)} faces have none (f v, not f v/vt); "
                                          "give every face its texture coordinates")
@@ -332,7 +361,7 @@ def _read_obj(path: Path, text: bytes, F: np.ndarray, n: int, info: dict | None 
         else:
             s.mtllibs += [f for f in found if f not in s.mtllibs]
     if (s.uv is None and s.face_materials is None and s.face_groups is None and not s.lost and not s.mtllibs
-            and not s.missing_mtllibs):
+            and not s.missing_mtllibs and s.colours is None):
         return None
     return s
 
@@ -467,7 +496,7 @@ def _obj_bulk(info: dict):
         return values[where]
 
     return (nv, uv, counts, vt_c, vn_c, per_face(material_at), per_face(group_at), materials, groups, libraries,
-            False)
+            None)
 
 
 def _obj_lines(text: bytes):
@@ -486,7 +515,7 @@ def _obj_lines(text: bytes):
     materials: dict[str, int] = {}
     libraries: list[bytes] = []
     current = -1
-    colours = False
+    rows: list = []                                # each v line's r g b words (None: none)
     face_words: list[list[bytes]] = []
     face_at: list[tuple[int, int, int]] = []       # the v, vt and vn lines before each face line
     for i, line in obj_logical_lines(text):
@@ -496,8 +525,7 @@ def _obj_lines(text: bytes):
         key = words[0]
         if key == b"v":
             n_v += 1
-            if len(words) >= 7:
-                colours = True
+            rows.append(words[4:7] if len(words) == 7 else None)
         elif key == b"vt":
             try:
                 u = float(words[1])
@@ -522,7 +550,21 @@ def _obj_lines(text: bytes):
             group = groups.setdefault(name, len(groups))
         elif key == b"mtllib" and len(words) > 1:
             libraries.append(line.split(None, 1)[1].strip())
-    return (n_v, uv, face_words, face_at, poly_material, poly_group, materials, groups, libraries, colours)
+    return (n_v, uv, face_words, face_at, poly_material, poly_group, materials, groups, libraries,
+            _obj_colours(rows))
+
+
+def _obj_colours(rows: list):
+    """The vertex colours of OBJ ``v x y z r g b`` lines (each v line's r g b words, None for one
+    without): ``(n, 3)`` float64, None when no line has them, or why they are not taken (some
+    lines without)."""
+    given = sum(r is not None for r in rows)
+    if not given:
+        return None
+    if given < len(rows):
+        return (f"{len(rows) - given} of its {len(rows)} vertices have none (v x y z, not v x y z r g b); give "
+                "every vertex its colour")
+    return np.array([float(x) for r in rows for x in r], np.float64).reshape(-1, 3)
 
 
 def _obj_lines_fast(text: bytes):
@@ -549,7 +591,10 @@ def _obj_lines_fast(text: bytes):
         except ValueError:
             return None
     first_v = next((lines[i] for i, h in enumerate(heads) if h == b"v " or h == b"v\t"), b"")
-    colours = len(first_v.split()) >= 7
+    colours = None
+    if len(first_v.split()) >= 7 or _OBJ_COLOUR_LINE.search(text) is not None:
+        colours = _obj_colours([(w[4:7] if len(w) == 7 else None) for w in
+                                (lines[i].split() for i, h in enumerate(heads) if h == b"v " or h == b"v\t")])
     # a bare "g" line (no name: back to the unnamed group) is its whole line
     special = [i for i, h in enumerate(heads) if h in (b"us", b"g ", b"g\t", b"g", b"g\r", b"mt")]
     materials: dict[str, int] = {}
@@ -647,6 +692,11 @@ def mtllib_reference(mtl: Path, folder: Path) -> str | None:
 # ---------------------------------------------------------------------------
 # PLY
 
+#: a PLY's vertex colour properties: red green blue (and alpha)
+_PLY_RGB = ((b"red", b"green", b"blue", b"alpha"), (b"r", b"g", b"b", b"a"),
+            (b"diffuse_red", b"diffuse_green", b"diffuse_blue", b"diffuse_alpha"))
+#: what a colour property of each type is divided by: 0..1 (floats as they are)
+_PLY_COLOUR_SCALE = {"u1": 255.0, "u2": 65535.0, "f4": 1.0, "f8": 1.0}
 _PLY_UV = ((b"u", b"v"), (b"s", b"t"), (b"texture_u", b"texture_v"), (b"texture_s", b"texture_t"))
 _PLY_TYPES = {b"char": "i1", b"int8": "i1", b"uchar": "u1", b"uint8": "u1", b"short": "i2", b"int16": "i2",
               b"ushort": "u2", b"uint16": "u2", b"int": "i4", b"int32": "i4", b"uint": "u4", b"uint32": "u4",
@@ -681,14 +731,16 @@ def _read_ply(path: Path, data: bytes, n: int, vertices: np.ndarray | None = Non
         return None
     names = [p[0] for p in vertex[2]]
     pair = next((p for p in _PLY_UV if p[0] in names and p[1] in names), None)
+    rgb = next((c for c in _PLY_RGB if all(x in names for x in c[:3])), None)
     s = Surface(path, n)
-    if all(c in names for c in (b"red", b"green", b"blue")) or all(c in names for c in (b"r", b"g", b"b")):
-        s.lost["vertex colours"] = "no export writes the reference's colours"
-    if pair is None:
-        return s if s.lost else None
+    if pair is None and rgb is None:
+        return None
     # the vertex records: the element must be the first, of scalar properties (as writers make it)
     if elements[0] is not vertex or any(t is None for _, t in vertex[2]):
-        s.lost["texture coordinates"] = "its vertex element is not the first or has list properties, which this reader does not take"
+        why = "its vertex element is not the first or has list properties, which this reader does not take"
+        for kind, there in (("texture coordinates", pair), ("vertex colours", rgb)):
+            if there is not None:
+                s.lost[kind] = why
         return s
     body_start = data.index(b"\n", end.start()) + 1
     if fmt == b"ascii":
@@ -714,9 +766,20 @@ def _read_ply(path: Path, data: bytes, n: int, vertices: np.ndarray | None = Non
         if X.shape != V.shape or not (np.abs(X - V) <= 1e-6 * (size or 1.0)).all():
             raise _Unmatched("texture coordinates", "its vertices are not those of the mesh read from it (it "
                              "changed since?); load it again and export")
-    uv = np.stack([col[pair[0]].astype(np.float64), col[pair[1]].astype(np.float64)], axis=1)
-    s.uv = uv
-    s.per_vertex = True
+    if rgb is not None:
+        channels = [c for c in rgb if c in col]            # red green blue, and alpha when there is one
+        types = {dict(vertex[2])[c] for c in channels}
+        if len(types) == 1 and next(iter(types)) in _PLY_COLOUR_SCALE:
+            t = next(iter(types))
+            s.colours = np.stack([col[c].astype(np.float64) for c in channels], axis=1) / _PLY_COLOUR_SCALE[t]
+            s.colours_8bit = t == "u1"
+        else:
+            s.lost["vertex colours"] = (f"their properties are of types {sorted(types)}; this reader takes uchar, "
+                                        "ushort, float or double ones, all of one type")
+    if pair is not None:
+        uv = np.stack([col[pair[0]].astype(np.float64), col[pair[1]].astype(np.float64)], axis=1)
+        s.uv = uv
+        s.per_vertex = True
     return s
 
 
@@ -735,8 +798,15 @@ def gltf_attributes(path, n_vertices: int, faces: np.ndarray, found: dict) -> Su
         s = Surface(path, n_vertices)
         s.lost.update(found.get("unread") or {})
         uv, colours = found.get("uv") or [], found.get("colours") or []
-        if any(c is not None for c in colours):
-            s.lost["vertex colours"] = "COLOR_0 belongs to the reference's vertices; no export writes it"
+        if any(c is not None for c in colours) and "vertex colours" not in s.lost:
+            if not all(c is not None for c in colours):
+                s.lost["vertex colours"] = "some of its primitives have no COLOR_0"
+            else:
+                width = max(c.shape[1] for c in colours)        # RGB parts beside RGBA ones: alpha 1
+                C = np.concatenate([c if c.shape[1] == width else np.c_[c, np.ones(len(c))] for c in colours])
+                if C.shape != (n_vertices, width):
+                    raise ValueError(f"{len(C)} colours for the {n_vertices} vertices read")
+                s.colours = C.astype(np.float64)
         if found.get("normals"):
             s.lost["normals"] = "they belong to the reference's shape; --normals writes each frame's own"
         if found.get("materials"):
@@ -751,7 +821,7 @@ def gltf_attributes(path, n_vertices: int, faces: np.ndarray, found: dict) -> Su
                 T[:, 1] = 1.0 - T[:, 1]         # glTF's origin is the image's top left
                 s.uv = T
                 s.per_vertex = True
-        return s if s.lost or s.uv is not None else None
+        return s if s.lost or s.uv is not None or s.colours is not None else None
 
     return _guarded(path, n_vertices, F, read)
 

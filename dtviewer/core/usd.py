@@ -276,6 +276,13 @@ def _author_surface(stage, root_path, mesh, surface) -> None:
             st = primvar.CreatePrimvar("st", Sdf.ValueTypeNames.TexCoord2fArray, UsdGeom.Tokens.faceVarying)
             st.Set(Vt.Vec2fArray.FromNumpy(np.ascontiguousarray(surface.uv, np.float32)))
             st.SetIndices(Vt.IntArray.FromNumpy(np.ascontiguousarray(surface.uv_faces.ravel(), np.int32)))
+    if surface.colours is not None:      # the target's vertex colours: displayColor (and displayOpacity)
+        C = np.asarray(surface.colours, np.float64)
+        mesh.CreateDisplayColorPrimvar(UsdGeom.Tokens.vertex).Set(
+            Vt.Vec3fArray.FromNumpy(np.ascontiguousarray(C[:, :3], np.float32)))
+        if C.shape[1] == 4:
+            mesh.CreateDisplayOpacityPrimvar(UsdGeom.Tokens.vertex).Set(
+                Vt.FloatArray.FromNumpy(np.ascontiguousarray(C[:, 3], np.float32)))
     if surface.face_materials is not None:
         M = np.asarray(surface.face_materials, np.int64)
         used = [k for k in range(len(surface.materials)) if (M == k).any()]
