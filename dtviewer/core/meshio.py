@@ -1634,6 +1634,9 @@ def expand_pose_paths(specs: Sequence[str | os.PathLike]) -> list[Path]:
     """Expand pose arguments: files (kept in the given order), folders and globs
     (each expanded in natural order).  A path that exists is that file or folder, even when it
     holds ``*``, ``?`` or ``[`` (``walk [final].obj``); only a path that does not is a pattern.
+    A folder gives its mesh and ``.npz`` files but not hidden ones (a name starting with ``.``, as a
+    glob's ``*`` leaves them out): a folder copied from a Mac holds ``._frame_1.obj``, AppleDouble
+    metadata beside each file, and ``.DS_Store``, which are no poses.
 
     Raises MeshError when a folder or glob matches no mesh file.
     """
@@ -1643,7 +1646,8 @@ def expand_pose_paths(specs: Sequence[str | os.PathLike]) -> list[Path]:
         if not pose_spec_expands(spec):
             out.append(p)
         elif p.is_dir():
-            found = natural_sorted(q for q in p.iterdir() if q.suffix.lower() in MESH_SUFFIXES + (".npz",))
+            found = natural_sorted(q for q in p.iterdir() if q.suffix.lower() in MESH_SUFFIXES + (".npz",)
+                                   and not q.name.startswith("."))   # hidden: ._frame_1.obj, as a glob's *
             if not found:
                 raise MeshError(f"{p}: the folder holds no mesh files ({', '.join(MESH_SUFFIXES)}).")
             out += found
