@@ -288,3 +288,22 @@ def test_paper_pair_records_comparable_and_transfers_without_a_warning(horse_cam
                  str(tmp_path / "out"), "--strict"]) == 0
     err = capsys.readouterr().err
     assert warnings_of(err) == [] and "pose check" not in err
+
+
+def test_driving_a_rig_is_checked_the_same(scene, capsys, tmp_path):
+    """--target-basis (a blendshape rig on the target) goes through the same check before its solve."""
+    d = scene
+    target = load_mesh(d / "bent.obj")
+    rng = np.random.default_rng(7)
+    basis = 0.02 * rng.standard_normal((2, target.n_vertices, 3))
+    np.savez(tmp_path / "rig.npz", neutral=target.vertices, basis=basis, names=np.array(["a", "b"]))
+    argv = [*transfer(d, tmp_path / "out", "--correspondence", d / "bent.npz", "--target-basis", tmp_path / "rig.npz")]
+    assert main([*argv, "--json"]) == 0
+    out, err = capsys.readouterr()
+    assert len(warnings_of(err)) == 1
+    info = json.loads(out)
+    assert info["pose_check"]["from"] == "recorded" and info["pose_check"]["comparable"] is False
+    manifest = json.loads((tmp_path / "out" / "manifest.json").read_text())
+    assert manifest["pose_check"] == {k: info["pose_check"][k] for k in ("from", "comparable", "summary")}
+    strict = [a if a != str(tmp_path / "out") else str(tmp_path / "strict") for a in argv]
+    assert main([*strict, "--strict"]) == 1 and not (tmp_path / "strict").exists()

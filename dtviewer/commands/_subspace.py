@@ -152,7 +152,7 @@ def run_subspace(args, source, target, poses, mapping, fmt: str, out) -> int:
     if args.fit_error and free is None:
         free = _free_transfer(args, source, target, mapping)
     opening = say_rig_opening_cut(args, solver, free if args.fit_error else None, poses)   # before the solves
-    from .transfer import say_orientation
+    from .transfer import pose_check_json, pose_check_manifest, say_orientation
 
     orientation = say_orientation(args, solver)
     per_pose: list[float] = []
@@ -171,7 +171,7 @@ def run_subspace(args, source, target, poses, mapping, fmt: str, out) -> int:
         manifest_extra={"rig": rig_from, "rig_built": args.source_basis is not None,
                         "objective": args.objective, "bounded": bool(args.bounded), "tikhonov": args.tikhonov,
                         "unmatched_weight": args.unmatched_weight, "keep_cuts": keep_cuts,
-                        "target_unmatched": partial["target_unmatched"]}),
+                        "target_unmatched": partial["target_unmatched"], "pose_check": pose_check_manifest(args)}),
         "write", enabled=not args.quiet)
     write_seconds = time.perf_counter() - t0
     out = out.folder
@@ -185,7 +185,7 @@ def run_subspace(args, source, target, poses, mapping, fmt: str, out) -> int:
                     "condition_number": solver.condition_number,
                     "per_pose_seconds": per_pose, "write_seconds": write_seconds, "pairs": len(solver.pairs),
                     "unmatched": partial, "keep_cuts": keep_cuts,
-                    "opening_cut": opening, "orientation": orientation, "fit_error": None if fit is None else {
+                    "opening_cut": opening, "orientation": orientation, "pose_check": pose_check_json(args), "fit_error": None if fit is None else {
                         "csv": str(out / "fit-error.csv"), "mean_pct": fit[0].tolist(),
                         "max_pct": fit[1].tolist()}})
     elif not args.quiet:
