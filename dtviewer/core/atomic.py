@@ -151,10 +151,14 @@ def atomic_write(path: str | os.PathLike, mode: str = "w", **kwargs) -> Iterator
     if "b" not in mode:
         kwargs.setdefault("encoding", "utf-8")
         kwargs.setdefault("newline", "\n")
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise _as_output_error(exc, exc.filename or path.parent) from None
+    if path.parent.name.startswith(STAGING_PREFIX):
+        if not path.parent.is_dir():    # never made again: the output around it went with it
+            raise OutputError(vanished_text(path.parent.parent))
+    else:
+        try:
+            path.parent.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise _as_output_error(exc, exc.filename or path.parent) from None
     if path.is_dir():
         raise OutputError(f"{path}: is a folder; give a file name.")
     if not path.parent.name.startswith(STAGING_PREFIX):     # a staging folder is its own writer's
@@ -183,6 +187,13 @@ def atomic_write(path: str | os.PathLike, mode: str = "w", **kwargs) -> Iterator
         if isinstance(exc, OSError) and getattr(exc, "filename", None) in (None, tmp):
             raise _as_output_error(exc, path) from None
         raise
+
+
+def vanished_text(folder: Path) -> str:
+    """The error of an output whose folder (and the staging folder in it) was removed, moved or
+    replaced while it was written: nothing of it was put in place."""
+    return (f"{folder}: the output folder was removed, moved or replaced while the files were written; "
+            "nothing was put in place. Leave the folder alone until the export ends, and export again.")
 
 
 def move_into_place(written: str | os.PathLike, path: str | os.PathLike) -> Path:
@@ -549,6 +560,12 @@ def _fsync_dir(folder: Path) -> None:
         os.close(fd)
 
 
+def _identity(path: Path) -> tuple[int, int]:
+    """``(device, inode)`` of the folder ``path`` (not following a link in its place)."""
+    st = os.lstat(path)
+    return st.st_dev, st.st_ino
+
+
 def missing_folders(folder: str | os.PathLike) -> list[Path]:
     """``folder`` and its parents that do not exist, innermost first: what writing into ``folder``
     makes (absolute paths)."""
@@ -621,6 +638,7 @@ class StagedOutput:
         self._lock = OutputLock(self.folder, folder=True)
         self._given_made = None if made is None else [Path(d) for d in made]
         self._made: list[Path] = []      # the folders this output made, innermost first
+        self._identity: tuple | None = None   # (device, inode) of the folder and of its staging folder
 
     # -- entering: lock, clean, check ------------------------------------------
     def __enter__(self) -> "StagedOutput":
@@ -650,6 +668,7 @@ class StagedOutput:
             with uninterruptible():   # a staging folder made is a staging folder remembered
                 try:
                     self.staging = Path(tempfile.mkdtemp(prefix=STAGING_PREFIX, dir=folder))
+                    self._identity = (_identity(folder), _identity(self.staging))
                 except OSError as exc:
                     raise _as_output_error(exc, folder) from None
         except BaseException:
@@ -712,8 +731,23 @@ class StagedOutput:
         order = {n: i for i, n in enumerate(self.names)}   # the planned order first, then the others
         return [self.folder / n for n in sorted(files, key=lambda n: (order.get(n, len(order)), n))]
 
+    def _check_whole(self, files: list[str]) -> None:
+        """Refuse to commit when the output folder or the staging folder is not the one entered (removed,
+        moved or replaced meanwhile: the files written before are gone) or a planned file is missing."""
+        try:
+            same = (_identity(self.folder), _identity(self.staging)) == self._identity
+        except OSError:
+            same = False
+        missing = [n for n in self.names if n not in set(files)]
+        if not same or missing:
+            raise self.error(vanished_text(self.folder) if not same else
+                             f"{self.folder}: {len(missing)} of the {len(self.names)} planned files were not "
+                             f"written ({', '.join(missing[:4])}{', ...' if len(missing) > 4 else ''}); nothing "
+                             "was put in place; export again.")
+
     def _commit(self, manifest: dict | None) -> list[str]:
         files = self.staged()
+        self._check_whole(files)
         if manifest is not None and self.manifest:
             manifest = {**manifest, "files": files}
             text = json_text(manifest, str(self.folder / self.manifest), indent=1)
@@ -773,8 +807,17 @@ class StagedOutput:
             shutil.rmtree(self.staging, ignore_errors=True)
             self.staging = None
         self._lock.release()
-        if not self.committed:
+        if not self.committed and self._folder_is_ours():
             remove_made_folders(self._made)      # only those left empty: nothing was written
+
+    def _folder_is_ours(self) -> bool:
+        """The output folder is the one entered, or gone (not one made again by someone else meanwhile)."""
+        if self._identity is None:
+            return True
+        try:
+            return _identity(self.folder) == self._identity[0]
+        except OSError:
+            return True
 
     def __exit__(self, exc_type, exc, tb) -> None:
         if isinstance(exc, DtviewerError) and self.staging is not None and str(self.staging) in str(exc):
