@@ -93,13 +93,20 @@ def load_poses(state: AppState, specs) -> tuple[str, list[str]]:
 def load_markers(state: AppState, path) -> tuple[str, list[str]]:
     from dtviewer.core.markers import load_markers as read
 
+    from dtviewer.core.markers import MarkerWarning
+    from dtviewer.core.thread_warnings import recorded_warnings
+
     if state.source is None or state.target is None:
         raise SessionError(f"{path}: load the source and the target before their markers.")
-    markers = read(path, state.source, state.target)
+    with recorded_warnings() as caught:   # a repeated name read numbered: said in the window, not on stderr
+        markers = read(path, state.source, state.target)
     had = state.status("correspondence") == "current"
     state.set_markers(markers)
-    notes = ["the correspondence is out of date (other markers): press Solve again"] \
-        if had and state.status("correspondence") == "stale" else []
+    # the markers' own warnings (names read otherwise than the file has them) in a dialog
+    notes = [Notice(str(w.message), "Markers renamed") if issubclass(w.category, MarkerWarning) else str(w.message)
+             for w in caught]
+    if had and state.status("correspondence") == "stale":
+        notes.append("the correspondence is out of date (other markers): press Solve again")
     return f"{len(markers)} markers loaded from {Path(path).name}", notes
 
 
