@@ -391,10 +391,39 @@ def recovery_plan_iter(record: dict | None, source, target, user_session: bool) 
     strays = [text for _, text in _strays(record["markers"], *loaded[:2])]
     if strays:
         text += _sentence(_left_out_text(strays)) + ".\n\n"
-    text += "Restore that session (meshes, poses, markers, pins, view settings)?"
+    text += _settings_said(record) + "\n\nRestore that session (meshes, poses, markers, pins, view settings)?"
     if replaces:
         text += " It replaces " + " and ".join(replaces) + " loaded now; Undo brings them back."
     return RecoveryPlan("session", record, text, replaces, changed=changed, loaded=loaded)
+
+
+def _exact(v) -> str:
+    """A number as short as it reads back exactly (``5e-05``, ``123.456789``), as the panel shows it."""
+    return f"{v:g}" if float(f"{v:g}") == float(v) else repr(float(v))
+
+
+def _settings_said(record: dict) -> str:
+    """The solve and transfer settings a session restore brings back, named with their values as the
+    Correspondence panel and the timeline show them (or why the solve settings are not restored)."""
+    from .project import ProjectError, read_solve_settings
+
+    try:
+        transfer = TransferSettings.from_dict(record.get("transfer"), "autosave") \
+            if record.get("transfer") is not None else None
+    except StateError:
+        transfer = None
+    moved = (f"; its transfer settings: unmatched w {_exact(transfer.unmatched_weight)}, Keep cuts open "
+             f"{'on' if transfer.keep_cuts else 'off'}") if transfer is not None else ""
+    try:
+        solve = read_solve_settings(record.get("solve"), "autosave")
+    except ProjectError as exc:
+        return f"Its solve settings cannot be read ({exc}): the ones shown now stay{moved}."
+    if solve is None:
+        return f"The autosave has no solve settings (an earlier version's): the ones shown now stay{moved}."
+    steps = ", ".join(_exact(w) for w in solve["w_closest"])
+    return (f"It restores its solve settings: w smooth {_exact(solve['w_smooth'])}, w identity "
+            f"{_exact(solve['w_identity'])}, w closest steps {steps}, map threshold {_exact(solve['map_threshold'])}, "
+            f"'Big sources: fit a decimated copy first' {'on' if solve['coarse_above'] > 0 else 'off'}{moved}.")
 
 
 def _recorded_inputs(rec: dict, poses: bool = True) -> tuple:

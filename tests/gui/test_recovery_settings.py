@@ -75,6 +75,12 @@ def test_the_solve_settings_come_back_exactly(qapp, qtbot, tmp_path, dialogs):
         assert panel.schedule.text() == "1, 10, 123.456789" and not panel.decimate_big.isChecked()
         assert panel.params() == params
         assert not [w for w in dialogs.warnings if "solve settings" in w[1]]
+        # the question named them, each as the panel shows it, and the transfer settings
+        asked = dialogs.questions[-1].split("\n\n")
+        assert asked[-2] == ("It restores its solve settings: w smooth 2, w identity 5e-05, w closest steps 1, 10, "
+                             "123.456789, map threshold 0.05, 'Big sources: fit a decimated copy first' off; its "
+                             "transfer settings: unmatched w 1, Keep cuts open off.")
+        assert asked[-1].startswith("Restore that session (meshes, poses, markers, pins, view settings)?")
         st.undo()                                    # undoable: this session's settings again, the rest kept
         assert st.correspondence_params == CorrespondenceParams() and len(st.markers) == 3
         assert panel.w_smooth.value() == 1.0
@@ -94,6 +100,9 @@ def test_an_autosave_without_them_is_restored_as_before_saying_so(qapp, qtbot, t
         assert st.transfer_settings.unmatched_weight == 1.0
         assert st.correspondence_params == CorrespondenceParams()                  # this session's, as before
         assert ("Solve settings not restored", NOT_SAVED) in dialogs.warnings
+        assert dialogs.questions[-1].split("\n\n")[-2] == (          # the question said so before
+            "The autosave has no solve settings (an earlier version's): the ones shown now stay; its transfer "
+            "settings: unmatched w 1, Keep cuts open off.")
         assert NOT_SAVED in second.statusBar().currentMessage()
     finally:
         close(qapp, first, second)
@@ -111,5 +120,8 @@ def test_unreadable_solve_settings_are_said_and_the_rest_restored(qapp, qtbot, t
         said = [text for title, text in dialogs.warnings if title == "Solve settings not restored"]
         assert said == ["the solve settings were not restored (autosave: 'solve' must be an object of the "
                         "correspondence's solve settings.); the ones shown are this session's"]
+        assert dialogs.questions[-1].split("\n\n")[-2] == (
+            "Its solve settings cannot be read (autosave: 'solve' must be an object of the correspondence's solve "
+            "settings.): the ones shown now stay; its transfer settings: unmatched w 1, Keep cuts open off.")
     finally:
         close(qapp, first, second)
