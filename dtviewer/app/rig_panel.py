@@ -310,13 +310,18 @@ class RigPanel(ReportsFailures, QtWidgets.QWidget):
             self.info.setText("building the rig was cancelled" + how)
 
     def _build_ended(self, message: str) -> None:
+        """The build ended (``message``: how): said on the dock's own line, not in the window's status
+        bar, where a build ending in the background (the face demo's, or one the user left running)
+        replaced the line of what the user did meanwhile (a save, an export's end).  A built rig is
+        said by the line about the rig (:meth:`_show_rig`, once the model has it)."""
         self._building = False
         self._build_inputs = None
         self.bar.setVisible(False)
         self.cancel_button.setVisible(False)
         self.build_button.setEnabled(True)
-        self.status.emit(message)
         self._rig_changed()
+        if not message.startswith("target rig built"):
+            self.info.setText(message if self.state.rig is None else f"{message}; {self.info.text()}")
 
     def flush(self, timeout_ms: int = 60000) -> bool:
         """Spin the event loop until the rig is built and every frame's weights and fit error are
