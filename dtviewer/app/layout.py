@@ -100,6 +100,57 @@ class FittedLabel(QtWidgets.QLabel):
             self._fit()
 
 
+class ClauseLabel(QtWidgets.QLabel):
+    """A one-line status label that never widens its parent (the timeline's line): a text too long for
+    its width is cut after the last of its clauses ("; "-separated) that fits, with an ellipsis, or
+    elided at its end when not even the first one fits -- never clipped mid-letter at the edge, as it
+    was at 150-200 % scaling.  Whenever it is cut the tooltip holds the full text (then the extra
+    ``tip``); :meth:`text` is always the full text, :attr:`shown` what is painted."""
+
+    def __init__(self, text: str = "", parent=None) -> None:
+        super().__init__(text, parent)
+        self.setSizePolicy(QtWidgets.QSizePolicy.Policy.Ignored, QtWidgets.QSizePolicy.Policy.Preferred)
+        self.setMinimumWidth(10)
+        self._full, self._tip = text, ""
+
+    def set_line(self, text: str, tip: str = "") -> None:
+        self._full, self._tip = text, tip
+        self._fit()
+
+    def setText(self, text: str) -> None:  # noqa: N802 - Qt API
+        self.set_line(text)
+
+    def text(self) -> str:  # noqa: D401 - Qt API
+        return self._full
+
+    @property
+    def shown(self) -> str:
+        """The text painted (the full text, or the part of it that fits)."""
+        return super().text()
+
+    def _fit(self) -> None:
+        full, metrics, room = self._full, self.fontMetrics(), self.contentsRect().width()
+        shown = full
+        if metrics.horizontalAdvance(full) > room:
+            parts = full.split("; ")
+            heads = ["; ".join(parts[:k]) + "; …" for k in range(len(parts) - 1, 0, -1)]
+            shown = next((h for h in heads if metrics.horizontalAdvance(h) <= room), None) or \
+                metrics.elidedText(full, Qt.TextElideMode.ElideRight, max(room, 0))
+        if shown != super().text():
+            super().setText(shown)
+        cut = shown != full
+        self.setToolTip((f"{full}\n{self._tip}" if self._tip else full) if cut else self._tip)
+
+    def resizeEvent(self, event) -> None:  # noqa: N802 - Qt API
+        super().resizeEvent(event)
+        self._fit()
+
+    def changeEvent(self, event) -> None:  # noqa: N802 - Qt API (a style sheet's font arrives late)
+        super().changeEvent(event)
+        if event.type() in (QtCore.QEvent.Type.FontChange, QtCore.QEvent.Type.StyleChange):
+            self._fit()
+
+
 class TabTips(QtCore.QObject):
     """The dock tabs' tooltips: a tab showing a short title (:data:`SHORT_TITLES`) gets the dock's
     full title (Qt gives each tab its text as its tooltip)."""

@@ -37,6 +37,7 @@ from PySide6 import QtCore, QtWidgets
 from PySide6.QtCore import Qt, Signal
 
 from .errors import ReportsFailures
+from .layout import ClauseLabel
 from .playback import SolverLoop, TransferSession
 from .worker import LatestJob, in_process_above
 
@@ -539,9 +540,9 @@ class TimelinePanel(ReportsFailures, QtWidgets.QWidget):
         self.rig_button.setVisible(False)
         self.rig_button.clicked.connect(self.buildRigRequested)
         self._rig_building = False
-        self.info = QtWidgets.QLabel("")
+        # cut after a clause that fits (full text in its tooltip), never clipped at the edge (150-200 %)
+        self.info = ClauseLabel("")
         self.info.setStyleSheet("color: #888;")
-        self.info.setSizePolicy(QtWidgets.QSizePolicy.Policy.Ignored, QtWidgets.QSizePolicy.Policy.Preferred)
 
         row = QtWidgets.QHBoxLayout()
         for w in (self.first_button, self.prev_button, self.play_button, self.next_button, self.last_button):
@@ -558,11 +559,14 @@ class TimelinePanel(ReportsFailures, QtWidgets.QWidget):
         row2.addWidget(self.solve_button)
         row2.addWidget(self.rig_button)
         row2.addWidget(self.info, 1)
+        row2.addStretch(0)             # takes the room the line leaves when it goes to its own row
+        self._row2, self._row3 = row2, QtWidgets.QHBoxLayout()    # the line's own row when row2 has no room
         layout = QtWidgets.QVBoxLayout(self)
         layout.setContentsMargins(4, 2, 4, 2)
         layout.setSpacing(2)
         layout.addLayout(row)
         layout.addLayout(row2)
+        layout.addLayout(self._row3)
 
         # a frame not drawn WAITING_MS after it was asked for is said to be solving (not at once: a
         # frame solved in milliseconds does not make the label flicker)
@@ -696,8 +700,33 @@ class TimelinePanel(ReportsFailures, QtWidgets.QWidget):
             tip = f"{tip}\n{note}" if tip else note
             self.rig_button.setToolTip(f"{note}: build it again from its source rig with the current "
                                        "transfer settings and correspondence (as the Rig dock's Build again)")
-        self.info.setText(text)
-        self.info.setToolTip(tip)
+        self.info.set_line(text, tip)
+        self._place_info()
+
+    #: logical pixels the line needs beside the controls; with less (150-200 % scaling: 282 and 54
+    #: at 1366x768) it goes to a row of its own under them, the dock's whole width
+    INFO_BESIDE = 300
+
+    def _place_info(self) -> None:
+        """The line beside the controls when there is room for it, else on a row of its own."""
+        row2 = self._row2
+        controls = sum(row2.itemAt(i).widget().sizeHint().width() + row2.spacing()
+                       for i in range(row2.count()) if row2.itemAt(i).widget() not in (None, self.info)
+                       and not row2.itemAt(i).widget().isHidden())
+        m = self.layout().contentsMargins()
+        beside = self.width() - m.left() - m.right() - controls >= self.INFO_BESIDE
+        if beside and self._row3.indexOf(self.info) >= 0:
+            self._row3.removeWidget(self.info)
+            row2.insertWidget(row2.count() - 1, self.info, 1)
+            row2.setStretch(row2.count() - 1, 0)
+        elif not beside and row2.indexOf(self.info) >= 0:
+            row2.removeWidget(self.info)
+            row2.setStretch(row2.count() - 1, 1)
+            self._row3.addWidget(self.info, 1)
+
+    def resizeEvent(self, event) -> None:  # noqa: N802 - Qt API
+        super().resizeEvent(event)
+        self._place_info()
 
     def _session_ready(self) -> None:
         s = self.playback.session
