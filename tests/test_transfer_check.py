@@ -307,3 +307,29 @@ def test_driving_a_rig_is_checked_the_same(scene, capsys, tmp_path):
     assert manifest["pose_check"] == {k: info["pose_check"][k] for k in ("from", "comparable", "summary")}
     strict = [a if a != str(tmp_path / "out") else str(tmp_path / "strict") for a in argv]
     assert main([*strict, "--strict"]) == 1 and not (tmp_path / "strict").exists()
+
+
+def test_a_mirrored_target_is_said_once_by_the_orientation_s_line(scene, capsys, tmp_path):
+    d = scene
+    straight = tube()
+    V = straight.vertices * [-1.0, 1.0, 1.0]
+    write_obj(tmp_path / "mirrored.obj", V, straight.faces[:, ::-1])
+    assert main(["correspond", "--source", str(d / "tube.obj"), "--target", str(tmp_path / "mirrored.obj"),
+                 "--markers", str(d / "m.cons"), "-o", str(tmp_path / "c.npz"), "-q"]) == 0
+    err = capsys.readouterr().err
+    source, target, markers = meshes(d)
+    target = load_mesh(tmp_path / "mirrored.obj")
+    rec = load_correspondence(tmp_path / "c.npz", source, target).report["check"]
+    assert rec["comparable"] is False and rec["reasons"][0] == "mirrored"
+    assert warnings_of(err) == [] and err.count("the target is mirrored relative to the source") == 1
+    argv = ["transfer", "--source", str(d / "tube.obj"), "--target", str(tmp_path / "mirrored.obj"), "--poses",
+            str(d / "poses"), "--correspondence", str(tmp_path / "c.npz"), "-q"]
+    assert main([*argv, "-o", str(tmp_path / "out")]) == 0
+    err = capsys.readouterr().err
+    assert warnings_of(err) == [] and err.count("the target is mirrored relative to the source") == 1
+    assert main([*argv, "-o", str(tmp_path / "strict"), "--strict"]) == 1
+    err = capsys.readouterr().err
+    line = [x for x in err.splitlines() if x.startswith("dtviewer: error: ")]
+    assert len(line) == 1 and "the target is mirrored relative to the source" in line[0]
+    assert line[0].endswith(f"(the pose check recorded in {tmp_path / 'c.npz'}); nothing was written (--strict)")
+    assert not (tmp_path / "strict").exists()

@@ -161,8 +161,9 @@ def check_line(record: dict | None) -> str:
 def warn_not_comparable(record: dict | None, source, target, markers, where=None, skip: str | None = None
                         ) -> str | None:
     """Warn (one ``dtviewer: warning:`` line on stderr, whatever --quiet says) when the record says
-    the references are not comparable (but for a mirrored target only, which the orientation's own
-    warning names); returns the line (None: nothing to say)."""
+    the references are not comparable (but for a mirrored target, which the orientation's own
+    warning names, with its fix: the local measures of a mirrored target say nothing more); returns
+    the line (None: nothing to say)."""
     import warnings
 
     from dtviewer.core.check_record import SKIP, PoseCheckWarning, warning_text
@@ -171,7 +172,7 @@ def warn_not_comparable(record: dict | None, source, target, markers, where=None
         return None
     line = warning_text(record, str(source), str(target), None if markers is None else str(markers),
                         None if where is None else str(where), skip=skip or SKIP)
-    if (record.get("reasons") or []) != ["mirrored"]:
+    if "mirrored" not in (record.get("reasons") or []):   # a mirrored target's fix is the orientation's line
         warnings.warn(line, PoseCheckWarning, stacklevel=2)
     return line
 

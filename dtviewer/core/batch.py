@@ -613,7 +613,8 @@ def _check_entry(task: CorrespondenceTask, corr) -> dict:
     hashes = {"source_hash": corr.source_hash, "target_hash": corr.target_hash, "markers_hash": corr.markers_hash}
     entry = pose_check_entry(corr.report, hashes)
     out = {"pose_check": entry}
-    if entry["comparable"] is False:
+    if entry["comparable"] is False and "mirrored" not in corr.report["check"].get("reasons", []):
+        # (a mirrored target is said by the correspondence's own orientation warning)
         out["warning"] = warning_text(corr.report["check"], task.source, task.target, task.markers,
                                       skip="its pairs are transferred all the same")
     return out

@@ -149,6 +149,8 @@ def warning_text(rec: dict, source: str, target: str, markers: str | None, where
                  skip: str = SKIP) -> str:
     """The one line that says the references are not comparable, what differs and the fix."""
     from_ = f", recorded in {where}" if where else ""
+    if "mirrored" in (rec.get("reasons") or []):       # the summary is the orientation's message and fix
+        return f"{target}: {differs_text(rec)} (the pose check{from_.replace(',', '')}); {skip}"
     return (f"{target}: not in a pose comparable to the source {source}'s ({differs_text(rec)}{from_}); every "
             f"transferred frame carries the difference: pose the target like the source (`dtviewer check "
             f"--source {source} --target {target} --markers {markers or 'MARKERS'}` for details); {skip}")
