@@ -10,6 +10,8 @@ updates them), so menus, toolbar and panels never disagree.  From the table:
 - :func:`build` makes the ``QAction`` objects, :func:`build_menus` the menu bar (in table order,
   ``SEPARATOR`` rows between groups, named placeholders for the dynamic submenus), and
   :func:`build_toolbar` the toolbar (``toolbar=True`` rows);
+- every command first commits the edits typed but not yet committed in the window's boxes
+  (:func:`commit_pending_edits`), so Save, Export, Solve and Quit take what the boxes show;
 - :func:`guide_text` is the F1 quick guide and :func:`key_table` the README's key table (a test
   checks that the README holds exactly that table).
 
@@ -273,6 +275,52 @@ def guide_html() -> str:
 # Qt: actions, menus, toolbar
 
 
+def _pending(box) -> bool:
+    """Whether the spin box's text is not its value's (typed, not committed yet)."""
+    return box.cleanText() != box.textFromValue(box.value())
+
+
+def commit_pending_edits(widget) -> int:
+    """Commit every edit typed into a box of ``widget``'s window (its top-level ancestor: the main
+    window, with its docks and dialogs) but not committed yet, as Enter would: a
+    spin box takes its text as its value (``valueChanged`` when it differs) and emits
+    ``editingFinished``; a line edit the user changed emits ``editingFinished``.  A box that
+    commits on Enter or on leaving it (keyboard tracking off, ``editingFinished``) otherwise keeps
+    the model's old value while showing the new one, and focus-out cannot be relied on (no focus
+    change without a window manager, or while the window closes).  Returns how many were committed."""
+    from PySide6 import QtWidgets
+
+    if widget is None:
+        return 0
+    root = widget
+    while root.parentWidget() is not None:
+        root = root.parentWidget()
+    n = 0
+    for box in root.findChildren(QtWidgets.QAbstractSpinBox):
+        if box.signalsBlocked() or not isinstance(box, (QtWidgets.QSpinBox, QtWidgets.QDoubleSpinBox)) \
+                or not _pending(box):
+            continue
+        box.interpretText()
+        box.editingFinished.emit()
+        n += 1
+    for edit in root.findChildren(QtWidgets.QLineEdit):
+        if edit.signalsBlocked() or not edit.isModified() or isinstance(edit.parent(), QtWidgets.QAbstractSpinBox):
+            continue
+        edit.setModified(False)
+        edit.editingFinished.emit()
+        n += 1
+    return n
+
+
+def freeze_edits(root) -> None:
+    """The boxes under ``root`` emit nothing any more (the window is closing: a text committed
+    when the focus leaves it as the views close must not change the model or start work)."""
+    from PySide6 import QtWidgets
+
+    for box in root.findChildren(QtWidgets.QAbstractSpinBox) + root.findChildren(QtWidgets.QLineEdit):
+        box.blockSignals(True)
+
+
 def build(window, controller, state, guard) -> dict:
     """QActions for every row of :data:`ACTIONS` (by id). ``guard(title, fn, *args)`` runs handlers."""
     from PySide6 import QtGui
@@ -296,15 +344,17 @@ def build(window, controller, state, guard) -> dict:
             act.setCheckable(True)
             if a.value is None:
                 act.setChecked(bool(getattr(state.view, a.field)))
-                act.toggled.connect(lambda on, f=a.field, t=title: guard(t, state.set_view, **{f: on}))
+                act.toggled.connect(lambda on, f=a.field, t=title: (commit_pending_edits(window),
+                                                                     guard(t, state.set_view, **{f: on})))
             else:
                 group = groups.setdefault(a.field, QtGui.QActionGroup(window))
                 group.addAction(act)
                 act.setChecked(getattr(state.view, a.field) == a.value)
-                act.triggered.connect(lambda *_, f=a.field, v=a.value, t=title: guard(t, state.set_view, **{f: v}))
+                act.triggered.connect(lambda *_, f=a.field, v=a.value, t=title: (
+                    commit_pending_edits(window), guard(t, state.set_view, **{f: v})))
         else:
             act.triggered.connect(lambda *_, h=a.handler, args=a.args, t=title:
-                                  guard(t, getattr(controller, h), *args))
+                                  (commit_pending_edits(window), guard(t, getattr(controller, h), *args)))
         acts[a.id] = act
 
     def sync(name: str) -> None:

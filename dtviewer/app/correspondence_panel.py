@@ -367,6 +367,9 @@ class CorrespondencePanel(ReportsFailures, QtWidgets.QWidget):
         """Start the solve (superseding a running one); a missing input raises the user-facing error."""
         from dtviewer.core.errors import DtviewerError
 
+        from .actions import commit_pending_edits
+
+        commit_pending_edits(self)          # every setting typed in the window's boxes, this panel's too
         st = self.state
         if st.source is None or st.target is None:
             raise DtviewerError("Load a source and a target mesh first.")

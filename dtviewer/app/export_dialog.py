@@ -299,6 +299,9 @@ class ExportDialog(QtWidgets.QDialog):
         """Start the export (asking before overwriting); False when nothing was started."""
         if self.exporter.busy:
             return False
+        from .actions import commit_pending_edits
+
+        commit_pending_edits(self)          # a setting typed in the window's boxes is what is exported
         outdir, indices, names, fmt = self.plan()
         if self.rig_export and not self._rig_current():
             return False

@@ -837,7 +837,8 @@ class Handlers:
 
     def maybe_save(self, why: str = "closing") -> bool:
         """Ask before ``why`` stops running work (a solve, a rig build, an export), then to save
-        unsaved changes; False when the user cancels."""
+        unsaved changes (a value typed in a box, committed first, among them); False when the user cancels."""
+        actions.commit_pending_edits(self)
         if not self.ask_on_close:
             return True
         B = QtWidgets.QMessageBox.StandardButton

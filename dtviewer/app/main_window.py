@@ -337,7 +337,7 @@ class MainWindow(Handlers, FitsTheScreen, QtWidgets.QMainWindow):
         self.act["solve"].setText("&Solve again" if stale else "&Solve")
 
     def _edited(self) -> None:
-        if self.state.dirty:
+        if self.state.dirty and not getattr(self, "_shut", False):
             self._autosave_timer.start(AUTOSAVE_MS)
 
     def _update_undo_texts(self) -> None:
@@ -384,6 +384,7 @@ class MainWindow(Handlers, FitsTheScreen, QtWidgets.QMainWindow):
         if getattr(self, "_shut", False):
             return
         self._shut = True
+        actions.freeze_edits(self)       # nothing typed changes the model (or starts work) from now on
         self._autosave_timer.stop()
         self.scene.shutdown()
         self.corr_panel.shutdown()

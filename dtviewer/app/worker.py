@@ -19,7 +19,7 @@ transfer -- with one policy:
   lands in the next;
 - **join at shutdown**: every job started is kept until its thread ends, and
   :meth:`Job.shutdown_all` (or :meth:`LatestJob.shutdown`) cancels and joins them when the window
-  closes;
+  closes; a ``LatestJob`` shut down starts nothing any more;
 - **one error path**: a failure arrives as a :class:`Failure` carrying the exception and its
   traceback; :mod:`dtviewer.app.errors` shows a user-facing error's one line, or the internal-error
   dialog.
@@ -316,6 +316,7 @@ class LatestJob(QtCore.QObject):
         # the model the results land in (an AppState: ``session_id``, ``events.new_session``), or None
         self._session = session
         self._started_in = None           # the session_id the newest job was started in
+        self._closed = False              # shut down: nothing starts any more
         if session is not None:
             session.events.new_session.connect(self._new_session)
 
@@ -326,10 +327,13 @@ class LatestJob(QtCore.QObject):
 
     def start(self, factory: Callable[[], object], on_cancel: Callable[[], None] | None = None) -> int:
         """Run ``factory()``'s generator; supersedes (cancels, silences) the running job. Returns the
-        new generation."""
+        new generation.  After :meth:`shutdown` nothing starts (the window is closing: a thread
+        started now would outlive the join)."""
         old = self.job
         self.generation += 1
         gen = self.generation
+        if self._closed:
+            return gen
         if old is not None:
             old.cancel()
         job = Job(factory, self, on_cancel)
@@ -388,7 +392,9 @@ class LatestJob(QtCore.QObject):
         return self.job is None
 
     def shutdown(self, ms: int = 30000) -> None:
-        """Cancel and join the newest job (superseded ones are joined by :meth:`Job.shutdown_all`)."""
+        """Cancel and join the newest job (superseded ones are joined by :meth:`Job.shutdown_all`);
+        no job starts after it."""
+        self._closed = True
         job, self.job = self.job, None
         self.generation += 1
         if job is not None:
