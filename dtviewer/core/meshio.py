@@ -1790,6 +1790,106 @@ def load_npz_poses(path: str | os.PathLike, n_vertices: int | None = None) -> Po
     return PoseSequence(V, names, [path] * len(V))
 
 
+def _winding_rows(F: np.ndarray) -> np.ndarray:
+    """Each triangle rotated to start at its smallest corner, its winding kept (``[c, a, b]`` with
+    ``a`` smallest is ``[a, b, c]``): two rows are one triangle when equal."""
+    k = np.argmin(F, axis=1)[:, None]
+    return np.take_along_axis(F, (k + np.arange(3)) % 3, axis=1)
+
+
+def _distinct(x: np.ndarray) -> np.ndarray:
+    """The sorted distinct values of an int64 array (``np.unique``'s result, by a sort: its hash
+    path is many times slower on such keys)."""
+    x = np.sort(x)
+    return x[np.concatenate(([True], x[1:] != x[:-1]))] if len(x) else x
+
+
+def _polygons_of(F: np.ndarray, other: np.ndarray, n: int):
+    """The polygons the triangles ``F`` tile, given ``other``, the sorted distinct undirected edge
+    keys of the other triangulation: triangles joined across their edges ``other`` lacks (the
+    diagonals only ``F`` draws).  Returns ``(polygon of each boundary half-edge, its directed
+    key)``, or None when a polygon is not one split into triangles: such a diagonal must join two
+    triangles wound alike, and a polygon of ``t`` triangles must be bounded by ``t + 2`` half-edges
+    through ``t + 2`` vertices, none inside (so a renumbering, whose edges are all new, is one
+    region with no boundary, and no polygon)."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    n = np.int64(n)
+    u, v = F.ravel(), F[:, [1, 2, 0]].ravel()
+    key = np.minimum(u, v) * n + np.maximum(u, v)
+    at = np.minimum(np.searchsorted(other, key), len(other) - 1)
+    h = np.flatnonzero(other[at] != key)                  # the diagonals only F draws
+    h = h[np.argsort(key[h], kind="stable")]
+    if len(h) % 2:
+        return None
+    a, b = h[0::2], h[1::2]
+    ka = key[a]
+    if not (np.array_equal(ka, key[b]) and (np.diff(ka) > 0).all()
+            and np.array_equal(u[a], v[b]) and np.array_equal(v[a], u[b])):
+        return None                    # a diagonal of one triangle, of three, or between windings
+    t = len(F)
+    joined = coo_matrix((np.ones(len(a)), (a // 3, b // 3)), shape=(t, t))
+    count, label = connected_components(joined, directed=False)
+    triangles = np.bincount(label, minlength=count)
+    edge = np.ones(3 * t, bool)
+    edge[h] = False
+    edge = np.flatnonzero(edge)
+    where = label[edge // 3]
+    corners = _distinct(np.repeat(label, 3) * n + u)        # (polygon, vertex) pairs
+    on_edge = _distinct(where * n + u[edge])
+    if not (np.array_equal(np.bincount(where, minlength=count), triangles + 2)
+            and np.array_equal(np.bincount(corners // n, minlength=count), triangles + 2)
+            and np.array_equal(np.bincount(on_edge // n, minlength=count), triangles + 2)):
+        return None
+    return where, u[edge] * n + v[edge]
+
+
+def same_polygons(faces: np.ndarray, reference: np.ndarray, n_vertices: int) -> bool:
+    """Whether the triangles ``faces`` are the triangles ``reference`` of the same vertices, up to
+    the order of the triangles, where each begins, and how each polygon was split into triangles
+    (a quad ``a b c d`` as ``a b c, c d a`` or as ``a b d, b c d``): the same polygons, with the
+    same winding.  A pose's positions are all that is read from it, so a pose exported with the
+    reference's polygons triangulated another way is the reference's mesh; a pose whose vertices
+    were renumbered, or whose faces are other faces or wound the other way, is not.
+
+    The triangles both hold are set aside; the others must tile, on either side, polygons whose
+    diagonals the other side lacks (:func:`_polygons_of`), the same polygons: each bounded by the
+    same directed edges on both sides."""
+    if faces.shape != reference.shape:
+        return False
+    m, n = len(faces), np.int64(n_vertices)
+    rows = np.concatenate([_winding_rows(faces), _winding_rows(reference)])
+    if int(n) ** 3 < 2 ** 63:                               # a triangle as one number: one sort
+        code = (rows[:, 0] * n + rows[:, 1]) * n + rows[:, 2]
+        order = np.argsort(code)
+        new_row = code[order][1:] != code[order][:-1]
+    else:
+        order = np.lexsort(rows.T[::-1])
+        new_row = (rows[order][1:] != rows[order][:-1]).any(axis=1)
+    group = np.cumsum(np.concatenate(([True], new_row))) - 1
+    of = np.empty(2 * m, np.int64)
+    of[order] = group                                       # each row's distinct triangle
+    differ = np.bincount(of[:m], minlength=group[-1] + 1) != np.bincount(of[m:], minlength=group[-1] + 1)
+    A, B = rows[:m][differ[of[:m]]], rows[m:][differ[of[m:]]]
+    if len(A) != len(B):
+        return False
+    if not len(A):
+        return True
+    keys = [_distinct((np.minimum(X, X[:, [1, 2, 0]]) * n + np.maximum(X, X[:, [1, 2, 0]])).ravel())
+            for X in (faces, reference)]
+    pa, pb = _polygons_of(A, keys[1], n), _polygons_of(B, keys[0], n)
+    if pa is None or pb is None:
+        return False
+    (ra, ea), (rb, eb) = pa, pb
+    oa, ob = np.argsort(ea, kind="stable"), np.argsort(eb, kind="stable")
+    if not np.array_equal(ea[oa], eb[ob]) or (np.diff(ea[oa]) == 0).any():
+        return False
+    # the same edges bound the same polygons: each polygon of one side meets one of the other's
+    pairs = _distinct(ra[oa] * np.int64(len(B)) + rb[ob])
+    return len(pairs) == ra.max() + 1 == rb.max() + 1
+
+
 def load_poses(specs: Sequence[str | os.PathLike] | str | os.PathLike, reference: Mesh,
                target: Mesh | None = None, item: str = "pose") -> PoseSequence:
     """Load a pose sequence of ``reference``.
@@ -1813,6 +1913,7 @@ def load_poses(specs: Sequence[str | os.PathLike] | str | os.PathLike, reference
     names: list[str] = []
     where: list[Path | None] = []
     known_faces = None       # (face text, faces) of an OBJ pose already checked against the reference
+    resplit = None           # faces of a pose already found to be the reference's polygons split otherwise
     told = set(reference.notes)  # what the reference's loading already said: not repeated per pose
     for p in paths:
         if p.suffix.lower() == ".npz":
@@ -1838,15 +1939,17 @@ def load_poses(specs: Sequence[str | os.PathLike] | str | os.PathLike, reference
             raise MeshError(f"{p}: has {mesh.n_vertices} vertices but the reference "
                             f"{_label(reference.path)} has {reference.n_vertices}; a {item} must be "
                             "the reference mesh moved, with the same vertices in the same order.")
-        if mesh.faces is not reference.faces and (mesh.faces.shape != reference.faces.shape
-                                                  or not np.array_equal(mesh.faces, reference.faces)):
-            if mesh.faces.shape != reference.faces.shape:
-                what = f"{mesh.n_faces} faces vs {reference.n_faces}"
-            else:
-                row = int(np.flatnonzero((mesh.faces != reference.faces).any(1))[0])
-                what = f"face {row} is {mesh.faces[row].tolist()} vs {reference.faces[row].tolist()}"
-            raise MeshError(f"{p}: its faces differ from the reference's ({what}); export {item}s "
-                            "with the reference's topology and vertex order.")
+        if mesh.faces is not reference.faces and not np.array_equal(mesh.faces, reference.faces) \
+                and not (resplit is not None and np.array_equal(mesh.faces, resplit)):
+            if not same_polygons(mesh.faces, reference.faces, reference.n_vertices):
+                if mesh.faces.shape != reference.faces.shape:
+                    what = f"{mesh.n_faces} faces vs {reference.n_faces}"
+                else:
+                    row = int(np.flatnonzero((mesh.faces != reference.faces).any(1))[0])
+                    what = f"face {row} is {mesh.faces[row].tolist()} vs {reference.faces[row].tolist()}"
+                raise MeshError(f"{p}: its faces differ from the reference's ({what}); export {item}s "
+                                "with the reference's topology and vertex order.")
+            resplit = mesh.faces      # the reference's polygons split another way: the next poses' too
         check_coordinates(mesh.vertices, str(p))
         if fast is not None:
             known_faces = (fast[2], reference.faces)
