@@ -142,9 +142,12 @@ def test_anchor_modes_on_a_partial_map(same):
     answer = ph.pose(V, D, "jaw_open")
     np.testing.assert_allclose(X, answer, rtol=0, atol=1e-9)     # vertex 0 is on the back of the head
     Xn = transfer(same["source"], P, (V, F), same["pairs"], anchor="none")
-    tf = F[same["pairs"][:, 1]]
-    # "none": the matched part's median pair-centroid displacement is zero
-    np.testing.assert_allclose(np.median(Xn[tf].mean(axis=1) - V[tf].mean(axis=1), axis=0), 0, atol=1e-12)
+    # "none": the centroid anchor's result less its displacement (the matched part's reference point
+    # stays), that result being the posed head moved as the mask moved
+    T = Transfer((V, F), same["pairs"], source=same["source"])
+    np.testing.assert_allclose(T.pose(P), answer + [0.2, 0, 0], rtol=0, atol=1e-9)
+    np.testing.assert_allclose(Xn, answer + [0.2, 0, 0] - T.displacement(P), rtol=0, atol=1e-9)
+    np.testing.assert_allclose(T.displacement(P), T.displacement(answer[same["idx"]]) + [0.2, 0, 0], rtol=0, atol=1e-12)
 
 
 def test_an_opening_jaw_does_not_move_the_skull(same):

@@ -9,7 +9,7 @@ import pytest
 
 from dtviewer.core.meshio import Mesh, bbox_diagonal
 from dtviewer.core.transfer import Transfer
-from meshes import bend_twist, cylinder
+from meshes import bend_twist, cylinder, rotation
 
 
 def two_parts():
@@ -55,42 +55,12 @@ def test_one_part_targets_keep_the_centroid_rule_bit_for_bit():
     V, F = cylinder(12, 8)
     mesh = Mesh(V, F)
     T = Transfer(mesh, None, source=mesh)
-    assert T._comp_follow is None
+    assert not T._placement
     P = bend_twist(V, 0.4, 0.2) + [0.3, -0.2, 0.1]
     X = T.pose(P)
     d = T.displacement(P)
     assert d.shape == (3,)
     np.testing.assert_allclose(X.mean(axis=0) - V.mean(axis=0), d, rtol=0, atol=1e-12)
-
-
-def test_a_partly_matched_targets_part_displacements_are_the_medians_of_its_pairs():
-    """Each part's displacement is the median (the k // 2-th smallest value, per coordinate) of its
-    pairs' source triangle centroid displacements, the global one that of all pairs: exactly, to the
-    bit, computed here from the definition (the source measured from its box centre, as the solve
-    measures it) for every pose of a batch."""
-    mesh, n = two_parts()
-    m = len(mesh.faces) // 2
-    keep = np.r_[np.arange(0, m, 2), m + np.arange(m // 2)]      # both parts partly matched
-    pairs = np.stack([keep, keep], axis=1)
-    T = Transfer(mesh, pairs, source=mesh, unmatched_weight=0.1)
-    assert len(T.pairs) == len(pairs) and len(T.unmatched) > 0
-    V, F = mesh.vertices, mesh.faces
-    origin = (V.min(axis=0) + V.max(axis=0)) * 0.5
-
-    def centroids(X):
-        X = X - origin
-        return (X[F[keep, 0]] + X[F[keep, 1]] + X[F[keep, 2]]) / 3.0
-
-    def kth(D):
-        return np.sort(D, axis=0)[len(D) // 2]
-
-    part = (keep >= m).astype(int)                               # the target part of each pair
-    for lift in (0.0, 2.0, -0.7):
-        P = pose(mesh, n, lift)
-        delta = centroids(P) - centroids(V)
-        assert T._scale == 1.0                                   # the same mesh: no scaling
-        np.testing.assert_array_equal(T.displacement(P), kth(delta))
-        np.testing.assert_array_equal(T.part_displacements(P), np.stack([kth(delta[part == c]) for c in (0, 1)]))
 
 
 def body_and_prop():
@@ -114,7 +84,7 @@ def test_an_unreached_prop_does_not_move_the_wholly_matched_body(anchor, many):
     P = bend_twist(body.vertices, 0.5, 0.3) + [0.3, -0.2, 0.1]
     with_prop = Transfer(target, pairs, source=body, anchor=anchor, unmatched_weight=0.1)
     alone = Transfer(body, pairs, source=body, anchor=anchor)
-    assert with_prop._partial and not with_prop._median_placement
+    assert with_prop._partial and with_prop._part_lambda[0] == 1.0   # the body: the centroid rule
     X = with_prop.poses(np.stack([P] * 20))[0] if many else with_prop.pose(P)
     want = alone.poses(np.stack([P] * 20))[0] if many else alone.pose(P)
     diag = bbox_diagonal(target.vertices)
@@ -122,22 +92,28 @@ def test_an_unreached_prop_does_not_move_the_wholly_matched_body(anchor, many):
     prop, ref = X[n:], target.vertices[n:]
     # the prop keeps its shape (its identity term) and, unanchored, its place
     assert np.abs((prop - prop.mean(0)) - (ref - ref.mean(0))).max() <= 1e-9 * diag
-    if anchor == "none":
-        assert np.abs(prop.mean(0) - ref.mean(0)).max() <= 1e-9 * diag
+    # ... and follows the body: a rigid motion of the body carries its centroid rigidly (before,
+    # with --anchor none, it stayed at its reference while the body moved)
+    R = rotation([0.2, 1.0, 0.3], 0.7)
+    Xr = with_prop.pose(body.vertices @ R.T + [0.3, -0.2, 0.1])
+    t = Xr[0] - R @ target.vertices[0]
+    assert np.abs(Xr[:n] - (body.vertices @ R.T + t)).max() <= 1e-9 * diag
+    assert np.abs(Xr[n:].mean(0) - (R @ ref.mean(0) + t)).max() <= 1e-9 * diag
 
 
-def test_a_partly_matched_part_keeps_the_median_rule_beside_a_wholly_matched_one():
-    """Two parts, the second half unmatched: the second is placed by the median of its pairs (the
-    partial rule), the first, wholly matched, by the centroid rule: each lands where the pose puts it."""
+def test_a_partly_matched_part_follows_the_wholly_matched_one():
+    """Two parts, the second half unmatched: the first, wholly matched (and the larger of equal
+    ones), takes the anchor rule (none: its centroid stays); the second follows it with its own
+    motion against it (here none: it stays where the first one's placement puts the pose)."""
     mesh, n = two_parts()
     m = len(mesh.faces) // 2
     keep = np.r_[np.arange(m), m + np.arange(m // 2)]
     T = Transfer(mesh, np.stack([keep, keep], axis=1), source=mesh, unmatched_weight=0.1, anchor="none")
-    assert T._median_placement and list(T._partial_parts) == [False, True]
+    assert T._placement and T._root == 0 and list(T._part_lambda) == [1.0, 0.0]
     P = mesh.vertices.copy()
     P[:n] = bend_twist(P[:n], 0.4, 0.2)
     X = T.pose(P)
     first = Transfer(Mesh(mesh.vertices[:n], mesh.faces[:m]), None, source=Mesh(mesh.vertices[:n], mesh.faces[:m]),
                      anchor="none").pose(P[:n])
     assert np.abs(X[:n] - first).max() <= 1e-9 * bbox_diagonal(mesh.vertices)
-    assert np.abs(X[n:] - mesh.vertices[n:]).max() <= 1e-9 * bbox_diagonal(mesh.vertices)
+    assert np.abs(X[n:] - (P[n:] + X[0] - P[0])).max() <= 1e-9 * bbox_diagonal(mesh.vertices)

@@ -17,18 +17,18 @@ proxy triangle over an unmatched region is unmatched too and keeps its shape wit
 the full mesh every triangle takes its own pairs: the proxy transfer is the full one (but for loose
 vertices, below).
 
-Placement.  The full transfer moves each part's vertex centroid by the centroid anchor's
-displacement (:meth:`~dtviewer.core.transfer.Transfer.part_displacements`).  The proxy is solved
-with no anchor of its own and then translated, per part, so that its *weighted* vertex centroid
-moves by the full part's displacement, each proxy vertex weighted by how many of the full target's
-vertices are nearest to it (it stands for them), the weights nudged so that the weighted reference
-centroid is exactly those full vertices' mean: the proxy's centroid is then the full centroid's
-estimate (exact for an affine pose), and the proxy frame does not jump when the full frame
-replaces it.  A part with a pin
-is not translated (as in the full transfer).  On a partly matched target (some triangles
-unmatched, ``unmatched_weight > 0``) a part with pairs is placed as the full transfer places it:
-the median over its (sampled) pairs of the matched triangles' centroid displacements follows the
-displacement.
+Placement.  The full transfer moves each part's weighted vertex centroid (see
+:mod:`dtviewer.core.transfer`'s Placement: the root part by the anchor rule, every other part where
+its host's solved surface carries it).  The proxy is solved with no anchor of its own and then
+translated, per part, so that its *weighted* vertex centroid moves as the full part's does, each
+proxy vertex weighted by the full part's weights of the full vertices nearest to it (it stands for
+them), the weights nudged so that the weighted reference centroid is exactly those full vertices'
+weighted mean: the proxy's centroid is then the full centroid's estimate (exact for an affine
+pose), and the proxy frame does not jump when the full frame replaces it.  The proxy's parts of the
+full root follow the root's displacement; a proxy part of a full part that follows a host follows
+the proxy's part of that host, fitted on the proxy vertices nearest the full host's points, plus
+the full part's source motion against its host.  A part with a pin is not translated (as in the
+full transfer).
 
 Loose vertices.  A proxy vertex that only zero-area proxy triangles use (quadric clustering leaves
 a few) has no equation; it moves with the nearest vertex of a real triangle, so its sliver does not
@@ -50,7 +50,7 @@ from .align import turn_points
 from .gradients import degenerate_faces, face_normals
 from .meshio import Mesh
 from .progress import Progress, Work, run
-from .transfer import PLACEMENT_PAIRS, Transfer, TransferError, _centroids, _median
+from .transfer import Transfer, TransferError, _centroids, _rigid_fit
 
 #: full triangles looked at per proxy triangle (nearest centroids first)
 CANDIDATES = 8
@@ -188,21 +188,25 @@ class ProxyTransfer:
         used[Fp.ravel()] = True                                     # nearest proxy vertex a face uses
         on_faces = np.flatnonzero(used)
         near = on_faces[cKDTree(Vp[on_faces]).query(full_pos)[1]]
-        w = np.bincount(near, minlength=len(Vp)).astype(np.float64)
+        # each full vertex counts with its weight in its part's centroid (all alike but on a target
+        # of several parts or a partly matched one, see Transfer._make_placement)
+        fw = full._vertex_weight[full_used] if full._placement else np.ones(len(full_used))
+        w = np.bincount(near, weights=fw, minlength=len(Vp)).astype(np.float64)
         sums = np.bincount(lab, weights=w, minlength=n_comp)
         w = np.where(sums[lab] > 0, w, 1.0)                         # a part no full vertex is near: plain mean
         sums = np.bincount(lab, weights=w, minlength=n_comp)
         w = w / sums[lab]
         # ... nudged (least change) so that each part's weighted reference centroid is exactly the
-        # mean of the full vertices nearest to it: then an affine pose moves the estimate exactly
-        # as it moves the full centroid
+        # weighted mean of the full vertices nearest to it: then an affine pose moves the estimate
+        # exactly as it moves the full centroid
         lab_full = lab[near]
-        count = np.bincount(lab_full, minlength=n_comp)
-        for c in np.flatnonzero(count):
+        for c in np.flatnonzero(np.bincount(lab_full, minlength=n_comp)):
             members = np.flatnonzero(lab == c)
             if len(members) < 4:
                 continue
-            goal = full_pos[lab_full == c].mean(axis=0)
+            mine = lab_full == c
+            fc = fw[mine] if fw[mine].sum() > 0 else np.ones(int(mine.sum()))
+            goal = fc @ full_pos[mine] / fc.sum()
             A = np.vstack([np.ones(len(members)), Vp[members].T])          # (4, p_c)
             r = np.concatenate([[0.0], goal - w[members] @ Vp[members]])
             w[members] += A.T @ np.linalg.lstsq(A @ A.T, r, rcond=None)[0]
@@ -218,20 +222,27 @@ class ProxyTransfer:
             members = f_of[lab == c]
             if len(members):
                 self._full_part[c] = np.bincount(members).argmax()
-        # a partly matched target: the parts of partly matched full parts placed by the median of
-        # their matched triangles' centroid displacements, as the full transfer places its parts
-        self._median_parts = []
-        if full._median_placement:
-            Tp = T.pairs
-            k = len(Tp)
-            sample = (np.arange(k) if k <= PLACEMENT_PAIRS
-                      else np.unique(np.linspace(0, k - 1, PLACEMENT_PAIRS).round().astype(np.int64)))
-            faces = Fp[Tp[sample, 1]]
-            comp = lab[faces[:, 0]]
-            for c in np.unique(comp):
-                if full._partial_parts[self._full_part[c]]:
-                    f = faces[comp == c]
-                    self._median_parts.append((int(c), f, _centroids(Vp, f)))
+        # a full part that follows its host: the proxy's parts of it follow the proxy's part of the
+        # host (the one with most vertices), fitted on the proxy vertices nearest the full host points
+        self._attached = []
+        if full._placement:
+            size = np.bincount(lab, minlength=n_comp)
+            full_V = full._mesh.vertices + full._origin
+            for at in full._attached:
+                hosts = np.flatnonzero(self._full_part == at["host"])
+                mine = np.flatnonzero(self._full_part == at["part"])
+                if not len(hosts) or not len(mine):
+                    continue
+                h = int(hosts[np.argmax(size[hosts])])
+                hv = np.flatnonzero((lab == h) & used)
+                G = at["G"].tocoo()
+                to = hv[cKDTree(Vp[hv]).query(full_V[G.col])[1]]
+                Gp = sp.csr_matrix((G.data, (G.row, to)), shape=(G.shape[0], len(Vp)))
+                G_ref = np.asarray(Gp @ Vp)
+                for c in mine:
+                    if c != h:
+                        self._attached.append(dict(part=int(c), host=h, full=at["part"], G=Gp,
+                                                   nu0=G_ref.mean(axis=0), G0c=G_ref - G_ref.mean(axis=0)))
         # vertices only degenerate proxy triangles use (quadric clustering leaves a few slivers): no
         # equation holds them, so they would stay at the reference and open their sliver into a
         # spike; they follow the nearest vertex of a real triangle instead
@@ -257,16 +268,16 @@ class ProxyTransfer:
         return np.asarray(self._averaging @ X)
 
     def displacements(self, source_pose: np.ndarray) -> np.ndarray:
-        """The full transfer's anchor displacement ``(n_parts, 3)`` each proxy part follows for
-        ``source_pose (n_s, 3)`` (zero without the centroid anchor)."""
+        """The full transfer's anchor displacement ``(n_parts, 3)`` of the full part (or, on a target
+        of several parts, the root) each proxy part's centroid follows for ``source_pose (n_s, 3)``
+        (zero without the centroid anchor)."""
         full = self.full
         n = len(self._full_part)
         if full.anchor[0] != "centroid":
             return np.zeros((n, 3))
         P = np.asarray(source_pose, np.float64)
-        if full._median_placement or full._comp_follow is not None:
-            d = np.asarray(full.part_displacements(P), np.float64)
-            return d[self._full_part] if d.ndim == 2 else np.repeat(d[None], n, axis=0)
+        if full._placement:
+            return np.repeat(np.asarray(full.part_displacements(P), np.float64)[full._root][None], n, axis=0)
         # one translation: the source surface's mean displacement, scaled (Transfer._displacement's,
         # without copying the pose into the solve's frame first)
         if getattr(self, "_src_weights", None) is None:
@@ -299,10 +310,18 @@ class ProxyTransfer:
         # the sub-transfer's source is the full one's as it measures it (turned into the target's axes)
         X = self.transfer.pose(turn_points(P[self._src_vertices], getattr(self.full, "_turn", None)), cp)
         d = self.displacements(P)
-        shift = d + self._ref_centroids - self._part_centroids(X)
-        for c, f, c_ref in self._median_parts:
-            shift[c] = d[c] - _median(_centroids(X, f) - c_ref)
+        cen = self._part_centroids(X)
+        shift = d + self._ref_centroids - cen
         shift[~self._translate] = 0.0
+        if self._attached:
+            # the full transfer's parts that follow their host: as there (Transfer._part_shifts)
+            D = np.asarray(self.full.part_displacements(P), np.float64)
+            for at in self._attached:
+                c = at["part"]
+                Y = (at["G"] @ X + shift[at["host"]])[None]
+                R, nu = _rigid_fit(at["G0c"], Y)
+                if self._translate[c]:
+                    shift[c] = R[0] @ (self._ref_centroids[c] - at["nu0"] + D[at["full"]]) + nu[0] - cen[c]
         X += shift[self._labels]
         if len(self._loose):
             X[self._loose] = self.vertices[self._loose] + (X[self._loose_lead] - self.vertices[self._loose_lead])

@@ -23,18 +23,34 @@ with the same vertex solution as the full one.
 
 Placement.  Gradients fix each connected component up to a translation.
 One vertex per component is held while solving and the component is then
-translated according to ``anchor``:
+translated.  A target of one part (wholly matched) follows ``anchor``:
 
 - ``"centroid"`` (default): the target's centroid follows the source's
   centroid displacement, scaled by the ratio of the references' bounding-box
-  diagonals; a target of several parts moves each part the map reaches with
-  the mean displacement of the source vertices its pairs use (the median of
-  their triangles' centroids on a partly matched target), so parts moving
-  against each other (eyes, a prop) keep their relative motion;
+  diagonals;
 - ``"none"``: the centroid stays at the target reference's;
 - ``"vertex:K"`` (or an int ``K``): target vertex ``K`` stays at its reference
   position.
 
+A target of several parts (connected components with an equation: a body
+and its eyes, teeth, a prop): one part, the root, takes the anchor rule (the
+part of vertex ``K``; else the largest by area the map reaches; its centroid
+rule over the source vertices its pairs use).  Every other part follows the
+part it sits on, as the eye follows the head: in order (the pinned parts
+placed as they are, then the others by decreasing area) each part's host is
+the nearest part placed before it, and the part's weighted centroid goes where
+the host's solved surface carries it: the least-squares rigid motion
+(reference to solved) of the :data:`NEIGHBOURHOOD` host triangles nearest the
+part, applied at the part's reference centroid.  Where the map reaches the
+part, the source's own motion of the part against its neighbourhood is added:
+the source part's displacement beyond the rigid motion of the source
+triangles paired with those host triangles, in that motion's frame (so eyes
+that roll in the source still roll), scaled, and turned with the host's
+motion.  A self-transfer therefore gives every part back exactly; a rigid
+motion of the source carries every part rigidly whatever the proportions;
+and ``"none"`` / ``"vertex:K"`` hold the root only, the other parts still
+following it.  A part with pins is not translated (but is a host); a vertex
+no equation holds moves as the root's centroid.
 Positional constraints (``constraints=`` target vertex indices, with
 per-pose positions) are eliminated from the unknowns, so they change the
 right-hand side only: no refactorization per pose.
@@ -52,17 +68,24 @@ position and follows the anchor's translation).
 
 Placement of a partly matched target (``unmatched_weight > 0`` and some
 triangles unmatched): the unmatched part says nothing about where the target
-is, so the centroid anchor compares the matched parts only, robustly: the
-translation makes the median over the map's pairs of the target triangle's
-centroid displacement equal the median over the pairs of the source
-triangle's, scaled by the ratio of the matched regions' bounding-box
-diagonals (medians per coordinate over at most :data:`PLACEMENT_PAIRS`
-evenly spaced pairs).  The median keeps what most of the face does: an
-opening jaw does not shift the skull, and the band of extra pairs a
-correspondence adds along the map's border does not bias it.  A component
-without pairs (an unmatched eyeball) has its centroid follow that
-displacement.  When every target triangle is matched the rule above applies
-unchanged.
+is, so a part holding unmatched triangles is placed by the pair rule, linear
+in the pose: the target triangles' centroids of its pairs, each pair weighed by
+a weight set once from the reference (1, falling to 0 over the
+:data:`BAND_RINGS` rings of vertices around the unmatched region, where the
+band of extra pairs a correspondence adds along its border lies), move as the
+source triangles' centroids of the same pairs, with the same weights, scaled
+by the least-squares size ratio of the two weighted centroid sets.  Point
+for point, so a localized motion (an opening jaw) is not read as a shift of
+the whole (the skull stays), and a mask that moves as a whole moves the whole
+head; and a smooth motion stays smooth (the medians per coordinate this
+replaces changed their middle pair from frame to frame).  The pair rule is not
+the centroid rule of a wholly matched part (horse -> camel: 2 % of the diagonal
+apart), so a part whose unmatched share of area is below
+:data:`UNMATCHED_SHARE` blends the two weights, the centroid rule's by ``1 -
+share / UNMATCHED_SHARE``: one unmatched triangle (a double-sided face) changes
+nothing measurable.  A part the map does not reach (a prop, an unmatched
+eyeball) follows its host as above; one the map covers wholly keeps the
+centroid rule.  When every target triangle is matched nothing changes.
 
 Frame.  The solve measures the target from the centre of its bounding box and each source pose
 from the source reference's (:func:`_frame_origin`), and adds the target's back to every output:
@@ -108,8 +131,14 @@ from .weld import OpeningCut, opening_cut, weld
 
 #: default weight ``w_u`` of the identity term on target triangles the map does not reach
 UNMATCHED_WEIGHT = 0.1
-#: pairs sampled (evenly) for the median placement of a partly matched target
-PLACEMENT_PAIRS = 4096
+#: rings of target vertices around the unmatched region over which the placement's pair weights
+#: rise from 0 to 1 (a partly matched target, see the module docstring)
+BAND_RINGS = 3
+#: host triangles nearest a part whose motion it follows (a target of several parts)
+NEIGHBOURHOOD = 48
+#: the unmatched share of a part's area from which its placement is the pair rule alone (below it,
+#: blended with the centroid rule of a wholly matched part, which it is at 0; see the docstring)
+UNMATCHED_SHARE = 0.05
 
 
 class TransferError(DtviewerError):
@@ -318,11 +347,41 @@ def _centroids(V: np.ndarray, F: np.ndarray) -> np.ndarray:
     return (V[F[:, 0]] + V[F[:, 1]] + V[F[:, 2]]) / 3.0
 
 
-def _median(D: np.ndarray) -> np.ndarray:
-    """Per-coordinate median ``(3,)`` of ``D (k, 3)`` (the ``k // 2``-th smallest value, by partition)."""
-    T = np.ascontiguousarray(D.T)
-    h = len(D) // 2
-    return np.partition(T, h, axis=1)[:, h]
+def _ring_hops(F: np.ndarray, seeds: np.ndarray, n: int, rings: int) -> np.ndarray:
+    """Edge hops ``(n,)`` of every vertex of faces ``F`` from ``seeds``, counted up to ``rings`` (``rings``
+    for every vertex farther away or unreachable)."""
+    hops = np.full(n, float(rings))
+    if not len(seeds) or rings <= 0:
+        return hops
+    e = np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]])
+    G = sp.csr_matrix((np.ones(len(e)), (e[:, 0], e[:, 1])), shape=(n, n))
+    G = G + G.T
+    reached = np.zeros(n, bool)
+    reached[seeds] = True
+    hops[seeds] = 0.0
+    for h in range(1, rings):
+        grown = (G @ reached.astype(np.float64)) > 0
+        new = grown & ~reached
+        hops[new] = h
+        reached |= new
+    return hops
+
+
+def _corner_mean(F: np.ndarray, n: int) -> sp.csr_matrix:
+    """``(k, n)``: row ``i`` averages the three corners of triangle ``F[i]`` (its centroid)."""
+    k = len(F)
+    return sp.csr_matrix((np.full(3 * k, 1.0 / 3.0), (np.repeat(np.arange(k), 3), F.ravel())), shape=(k, n))
+
+
+def _rigid_fit(Y0c: np.ndarray, Y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The rotations ``R (b, 3, 3)`` and centroids ``mu (b, 3)`` of the least-squares rigid motions
+    taking the centred reference points ``Y0c (k, 3)`` to ``Y (b, k, 3)`` (``y ~ R y0 + mu``, Kabsch)."""
+    mu = Y.mean(axis=1)
+    C = np.einsum("ki,bkj->bij", Y0c, Y - mu[:, None, :])
+    U, _, Vt = np.linalg.svd(C)
+    d = np.where(np.linalg.det(np.matmul(U, Vt)) < 0, -1.0, 1.0)
+    Vt[:, 2, :] *= d[:, None]
+    return np.matmul(Vt.transpose(0, 2, 1), U.transpose(0, 2, 1)), mu
 
 
 def _same_mesh(a: Mesh, b: Mesh) -> bool:
@@ -446,7 +505,8 @@ class Transfer:
         degenerate_t = degenerate_faces(self.target.vertices, self.target.faces)
         keep = ~degenerate_t[pairs[:, 1]]
         if self.source is not None:
-            keep &= ~(degenerate_t if same else degenerate_faces(self.source.vertices, self.source.faces))[pairs[:, 0]]
+            self._src_degenerate = degenerate_t if same else degenerate_faces(self.source.vertices, self.source.faces)
+            keep &= ~self._src_degenerate[pairs[:, 0]]
         self.dropped_pairs = int((~keep).sum())
         pairs = pairs[keep]
         if len(pairs) == 0:
@@ -550,16 +610,7 @@ class Transfer:
             self._K_fc = Kc[:, fixed].tocsr()
             del Kc
         del K
-        # the parts that hold both pairs and unmatched triangles are placed by the median rule;
-        # a part wholly matched takes the centroid rule of a wholly matched target (scaled by the
-        # matched regions' size ratio, as every part), whatever other parts (a prop) are unmatched
-        self._partial_parts = np.zeros(n_comp, bool)
-        if self._partial:
-            part_of = labels[self._mesh.faces[:, 0]]
-            self._partial_parts[part_of[self.unmatched]] = True
-            self._partial_parts &= np.bincount(part_of[pairs[:, 1]], minlength=n_comp) > 0
-        self._median_placement = bool(self._partial_parts.any())
-        self._pair_groups = self._make_pair_groups() if self._median_placement else None
+        self._make_placement()
         # one call into the sparse Cholesky library: it holds the interpreter lock until it returns,
         # so no progress can be reported and no cancel can act inside it; say how long it may take
         estimate = estimate_factor_seconds(len(free), backend)
@@ -604,17 +655,14 @@ class Transfer:
                 # measured on the surface: a source vertex no face uses moves nothing
                 self._scale = (bbox_diagonal(surface_points(self._mesh))
                                / max(bbox_diagonal(surface_points(src_mesh)), 1e-300))
-            if self._median_placement:
-                self._src_pair_faces = self.source.faces[pairs[self._placement_sample(), 0]]
-                self._src_centroid = _centroids(src_V, self._src_pair_faces)
-            else:
-                used = np.zeros(src_mesh.n_vertices, bool)
-                used[src_mesh.faces.ravel()] = True
-                # each position the faces use, once (the source vertex standing for it)
-                on_surface = np.flatnonzero(used) if src_weld is None else self._src_rep[used]
-                self._src_on_surface = None if len(on_surface) == self.source.n_vertices else on_surface
-                self._src_centroid = self._src_mean(src_V)
-            self._comp_follow = self._make_component_follow(src_V)
+            used = np.zeros(src_mesh.n_vertices, bool)
+            used[src_mesh.faces[~self._src_degenerate].ravel()] = True
+            # each position the faces use, once (the source vertex standing for it; a vertex only
+            # zero-area triangles use moves nothing, as a target vertex they alone use is not counted)
+            on_surface = np.flatnonzero(used) if src_weld is None else self._src_rep[used]
+            self._src_on_surface = None if len(on_surface) == self.source.n_vertices else on_surface
+            self._src_centroid = self._src_mean(src_V)
+            self._make_source_placement(src_V)
             yield Progress("factorize", 4, steps, "pose operators")
             self._build_pose_operators()
         self.__dict__.pop("_pair_H", None)
@@ -647,83 +695,253 @@ class Transfer:
         Uv, U4 = assemble(V, F, np.stack([self.unmatched, self.unmatched], axis=1))
         return sp.vstack([Av, w * Uv]).tocsr(), sp.vstack([A4, w * U4]).tocsr()
 
-    def _placement_sample(self) -> np.ndarray:
-        """Indices of the pairs the median placement looks at: all, or evenly spaced ones."""
-        k = len(self.pairs)
-        if k <= PLACEMENT_PAIRS:
-            return np.arange(k)
-        return np.unique(np.linspace(0, k - 1, PLACEMENT_PAIRS).round().astype(np.int64))
+    # -- placement (see the module docstring's Placement and Partial maps) -------------
 
-    _comp_follow = None
+    _placement = False          # whether the parts' placement below is used (else one translation)
 
-    def _make_component_follow(self, src_V: np.ndarray) -> list[tuple[int, np.ndarray, np.ndarray | None]] | None:
-        """For a target of several parts (connected components: eyes, teeth, props), per part the
-        anchor moves that the map reaches: ``(component, its source vertices (p,), their reference
-        mean (3,))`` (for a partly matched target ``(component, its rows of the sampled pairs (p,),
-        None)``: the rows of :meth:`_pair_deltas` whose median moves it), so that each part follows
-        the source region it maps to
-        (before, every part followed the whole source's centroid, and parts moving against each
-        other came out moving together).  None for a target of one part (the rule above is its).
-        ``src_V``: the source reference's vertices in the frame of the poses (see _frame_origin)."""
+    def _make_placement(self) -> None:
+        """The target's side of the placement, from the reference and the map only: which parts
+        (connected components with an equation) there are, each part's vertex weights, the part the
+        anchor rule places (the root), and for every other part the part it follows (its host) and
+        the points of the host's surface whose motion it follows.  A target of one part, wholly
+        matched, keeps the single translation (``_placement`` False)."""
         lay = self._layout
-        if len(lay.translate) < 2 or self.source is None:
-            return None
-        parts = np.zeros(len(lay.translate), bool)          # components with faces (not a stray vertex)
-        parts[lay.labels[self._mesh.faces[:, 0]]] = True
-        if parts.sum() < 2:
-            return None
-        # the median rule (a part partly matched) looks at evenly spaced pairs; the centroid rule
-        # (a part wholly matched) at every pair's vertices
-        comp = lay.labels[self._mesh.faces[self.pairs[:, 1], 0]]
-        sampled = None
-        if self._median_placement:
-            sampled = lay.labels[self._mesh.faces[self.pairs[self._placement_sample(), 1], 0]]
-        out = []
-        for c in np.unique(comp):
-            if lay.translate[c]:
-                if self._partial_parts[c]:                 # the median rule, over triangle centroids
-                    rows = np.flatnonzero(sampled == c)
-                    if len(rows):                          # (else it keeps the global displacement)
-                        out.append((int(c), rows, None))
-                else:                                      # the centroid rule, over the vertices
-                    v = np.unique(self.source.faces[self.pairs[comp == c, 0]])
-                    if self._src_weld is not None:               # each position once
-                        v = self._src_rep[np.unique(self._src_weld.inverse[v])]
-                    out.append((int(c), v, src_V[v].mean(axis=0)))
-        return out or None
+        labels = lay.labels
+        V, F = self._mesh.vertices, self._mesh.faces
+        n, n_comp = len(V), len(lay.translate)
+        pairs = self.pairs
+        t_faces = F[pairs[:, 1]]
+        eq_faces = np.unique(pairs[:, 1]) if not self._partial else np.union1d(pairs[:, 1], self.unmatched)
+        real = np.zeros(n_comp, bool)                    # parts with an equation (not a stray vertex)
+        real[labels[F[eq_faces, 0]]] = True
+        self._real_parts = real
+        if real.sum() <= 1 and not self._partial:
+            return
+        self._placement = True
+        # each pair's weight: 1, falling to 0 over the BAND_RINGS rings of target vertices around
+        # the unmatched region (the band of extra pairs a correspondence adds along its border)
+        omega = np.ones(len(pairs))
+        if self._partial:
+            matched = np.zeros(len(F), bool)
+            matched[pairs[:, 1]] = True
+            on_matched = np.zeros(n, bool)
+            on_matched[F[matched].ravel()] = True
+            on_unmatched = np.zeros(n, bool)
+            on_unmatched[F[self.unmatched].ravel()] = True
+            hops = _ring_hops(F[eq_faces], np.flatnonzero(on_matched & on_unmatched), n, BAND_RINGS)
+            omega = np.minimum(hops[t_faces].min(axis=1) / BAND_RINGS, 1.0)
+        self._pair_weight = omega
+        part_of_pair = labels[t_faces[:, 0]]
+        has_pairs = np.bincount(part_of_pair, minlength=n_comp) > 0
+        # a part too small to leave the band: all its pairs count
+        part_w = np.bincount(part_of_pair, omega, minlength=n_comp)
+        omega = np.where((part_w > 0)[part_of_pair], omega, 1.0)
+        self._pair_weight = omega
+        self._part_has_pairs = has_pairs
+        # the parts' areas, and the unmatched share of each (the blend of the two rules below)
+        e = F[eq_faces]
+        face_area = 0.5 * np.linalg.norm(np.cross(V[e[:, 1]] - V[e[:, 0]], V[e[:, 2]] - V[e[:, 0]]), axis=1)
+        area = np.bincount(labels[e[:, 0]], face_area, minlength=n_comp)
+        self._part_area = area
+        lam = np.ones(n_comp)
+        if self._partial:
+            um = self.unmatched
+            u_area = 0.5 * np.linalg.norm(np.cross(V[F[um, 1]] - V[F[um, 0]], V[F[um, 2]] - V[F[um, 0]]), axis=1)
+            share = np.bincount(labels[F[um, 0]], u_area, minlength=n_comp) / np.maximum(area, 1e-300)
+            lam = np.clip(1.0 - share / UNMATCHED_SHARE, 0.0, 1.0)
+        self._part_lambda = np.where(has_pairs, lam, 1.0)
+        # target vertex weights: the whole part's vertices alike (the centroid rule), blended with
+        # the pairs' target triangle corners, each pair by its weight (the pair rule)
+        uni = np.bincount(labels, minlength=n_comp).astype(np.float64)
+        pw = np.bincount(t_faces.ravel(), np.repeat(omega / 3.0, 3), minlength=n)
+        psum = np.bincount(labels, pw, minlength=n_comp)
+        lv = self._part_lambda[labels]
+        w = lv / uni[labels] + (1.0 - lv) * np.divide(pw, psum[labels], out=np.zeros(n), where=psum[labels] > 0)
+        self._vertex_weight = w                           # (n,) each part's sum to 1
+        self._part_A = sp.csr_matrix((w, (labels, np.arange(n))), shape=(n_comp, n))
+        self._part_A_ref = np.asarray(self._part_A @ V)
+        # the root: the anchor vertex's part, else the largest part (by area) the map reaches
+        mode = self.anchor[0]
+        self._root_hold = None                            # the vertex the root holds (vertex anchor)
+        if mode == "vertex" and real[labels[self._anchor_w]]:
+            root = int(labels[self._anchor_w])
+            self._root_hold = int(self._anchor_w)
+        else:
+            cand = np.flatnonzero(real & has_pairs) if (real & has_pairs).any() else np.flatnonzero(real)
+            root = int(cand[np.argmax(area[cand])])        # (the first of equal ones)
+        self._root = root
+        # the others in order: each follows the nearest part placed before it (the root, the
+        # pinned parts, then the others by decreasing area: a part follows one at least its size)
+        placed = [root] + [int(c) for c in np.flatnonzero(real & ~lay.translate) if c != root]
+        rest = [int(c) for c in np.flatnonzero(real) if c not in placed]
+        rest.sort(key=lambda c: (-area[c], c))
+        from scipy.spatial import cKDTree
 
-    def _follow(self, d: np.ndarray, W: np.ndarray, deltas: np.ndarray | None = None) -> np.ndarray:
-        """Per-part displacements ``(..., n_comp, 3)`` from the global ``d (..., 3)`` and the source
-        poses ``W (n_s, 3)`` or ``(n_s, b, 3)``: each part the anchor moves and the map reaches
-        follows its pairs' source triangles (their vertices' mean displacement; for a partly matched
-        target the median of their centroids', from the pose's ``deltas`` (:meth:`_pair_deltas`),
-        which ``d`` was the median of), scaled like ``d``; the others keep ``d``."""
-        n_comp = len(self._layout.translate)
-        D = np.repeat(np.asarray(d, np.float64)[..., None, :], n_comp, axis=-2).copy()
-        for c, sel, ref in self._comp_follow:
-            if ref is None:                              # sel: the part's rows of the sampled pairs
-                delta = deltas[sel]
-                move = np.partition(delta, len(delta) // 2, axis=0)[len(delta) // 2]
-            else:                                        # sel: the part's source vertices
-                move = W[sel].mean(axis=0) - ref
-            D[..., c, :] = self._scale * move
+        order = np.argsort(labels, kind="stable")
+        starts = np.searchsorted(labels[order], np.arange(n_comp + 1))
+        members = lambda c: order[starts[c]: starts[c + 1]]
+        trees: dict = {}
+
+        def tree(c):
+            if c not in trees:
+                trees[c] = cKDTree(V[members(c)])
+            return trees[c]
+
+        face_part = labels[F[:, 0]]
+        eq_of = np.zeros(len(F), bool)
+        eq_of[eq_faces] = True
+        pair_order = np.argsort(pairs[:, 1], kind="stable")
+        sorted_t = pairs[pair_order, 1]
+        lo_box = np.full((n_comp, 3), np.inf)
+        hi_box = np.full((n_comp, 3), -np.inf)
+        np.minimum.at(lo_box, labels, V)
+        np.maximum.at(hi_box, labels, V)
+        self._attached = []
+        for c in rest:
+            mine = V[members(c)]
+            best = None
+            # the placed parts nearest first by their boxes' gap (a lower bound of the distance)
+            gap = np.linalg.norm(np.maximum(0.0, np.maximum(lo_box[placed] - hi_box[c], lo_box[c] - hi_box[placed])),
+                                 axis=1)
+            for i in np.argsort(gap, kind="stable"):
+                h = placed[i]
+                if best is not None and gap[i] > best[0]:
+                    break
+                dist, idx = tree(h).query(mine)
+                j = int(np.argmin(dist))
+                if best is None or dist[j] < best[0]:
+                    best = (float(dist[j]), h, int(members(h)[idx[j]]))
+            _, h, contact = best
+            placed.append(c)
+            # the host's triangles nearest the contact (by centroid)
+            hf = np.flatnonzero((face_part == h) & eq_of)
+            cen = _centroids(V, F[hf])
+            k = min(NEIGHBOURHOOD, len(hf))
+            near = hf[np.argsort(np.linalg.norm(cen - V[contact], axis=1), kind="stable")[:k]]
+            # the pairs on them, when the part has pairs of its own (its source motion is measured
+            # against theirs); else the triangles themselves
+            lo = np.searchsorted(sorted_t, near, side="left")
+            hi = np.searchsorted(sorted_t, near, side="right")
+            on = np.concatenate([pair_order[a:b] for a, b in zip(lo, hi)]) if len(near) else np.zeros(0, np.int64)
+            src_pairs = np.sort(on) if has_pairs[c] and len(on) >= 3 else None
+            fit = F[pairs[src_pairs, 1]] if src_pairs is not None else F[near]
+            G = _corner_mean(fit, n)
+            G_ref = np.asarray(G @ V)
+            self._attached.append(dict(part=c, host=h, G=G, nu0=G_ref.mean(axis=0), G0c=G_ref - G_ref.mean(axis=0),
+                                       point=self._part_A_ref[c], src_pairs=src_pairs))
+
+    def _make_source_placement(self, src_V: np.ndarray) -> None:
+        """The source's side of the placement: each part's source vertex weights (the pairs'
+        weights carried to their source triangles' vertices, each position once) and, per part
+        that follows a host and has pairs, the source points its motion is measured against."""
+        if not self._placement:
+            return
+        lay = self._layout
+        n_comp = len(lay.translate)
+        n_s = self.source.n_vertices
+        pairs = self.pairs
+        part_of_pair = lay.labels[self._mesh.faces[pairs[:, 1], 0]]
+        lam = self._part_lambda[self._root]
+        if lam < 1.0:
+            # the pair rule's size ratio: the least-squares scale taking the root's pairs' source
+            # triangle centroids to their target triangles' (weighted as the pairs are), not a ratio
+            # of bounding boxes, which the band of extra pairs along the border widens
+            on = part_of_pair == self._root
+            w = self._pair_weight[on]
+            ct = _centroids(self._mesh.vertices, self._mesh.faces[pairs[on, 1]])
+            cs = _centroids(src_V, self.source.faces[pairs[on, 0]])
+            ct = ct - w @ ct / w.sum()
+            cs = cs - w @ cs / w.sum()
+            ratio = float(w @ (ct * cs).sum(axis=1)) / max(float(w @ (cs * cs).sum(axis=1)), 1e-300)
+            self._scale = lam * self._scale + (1.0 - lam) * ratio
+        corners = self.source.faces[pairs[:, 0]]
+        if self._src_weld is not None:                 # each position once (its standing vertex)
+            corners = self._src_rep[self._src_weld.inverse[corners]]
+        rows = np.repeat(part_of_pair, 3)
+        # the pair rule: each pair's source triangle corners by its weight
+        pw = sp.csr_matrix((np.repeat(self._pair_weight / 3.0, 3), (rows, corners.ravel())), shape=(n_comp, n_s))
+        pw.sum_duplicates()
+        # the centroid rule: the part's pairs' source vertices alike (each position once); of the
+        # only part with pairs, every source vertex a face uses (as a target of one part)
+        uni = pw.copy()
+        uni.data[:] = 1.0
+        if self._part_has_pairs.sum() == 1:
+            on = np.arange(n_s) if self._src_on_surface is None else self._src_on_surface
+            uni = sp.csr_matrix((np.ones(len(on)), (np.full(len(on), self._root), on)), shape=(n_comp, n_s))
+
+        def normalized(M):
+            sums = np.asarray(M.sum(axis=1)).ravel()
+            return sp.diags(np.divide(1.0, sums, out=np.zeros(n_comp), where=sums > 0)) @ M
+
+        lam = self._part_lambda
+        self._part_B = (sp.diags(lam) @ normalized(uni) + sp.diags(1.0 - lam) @ normalized(pw)).tocsr()
+        self._part_B.eliminate_zeros()
+        self._part_B_ref = np.asarray(self._part_B @ src_V)
+        for at in self._attached:
+            at["H"] = None
+            if at["src_pairs"] is not None:
+                f = self.source.faces[pairs[at["src_pairs"], 0]]
+                if self._src_weld is not None:
+                    f = self._src_rep[self._src_weld.inverse[f]]
+                H = _corner_mean(f, n_s)
+                H_ref = np.asarray(H @ src_V)
+                at.update(H=H, mu0=H_ref.mean(axis=0), H0c=H_ref - H_ref.mean(axis=0))
+
+    def _source_moves(self, W: np.ndarray) -> np.ndarray:
+        """``D (b, n_comp, 3)`` of the source poses ``W (n_s, b, 3)`` (from the source's origin): the
+        root's row its anchor displacement (its source vertices' weighted mean displacement,
+        scaled), a following part's row its source motion against its host's source points, in
+        their frame (what is left of it once their rigid motion is taken out), scaled; 0 else."""
+        n_s, b = W.shape[0], W.shape[1]
+        D = np.zeros((b, len(self._layout.translate), 3))
+        Wf = W.reshape(n_s, 3 * b)
+        r = self._root
+        if self._part_has_pairs[r]:
+            D[:, r] = self._scale * ((self._part_B[r] @ Wf).reshape(b, 3) - self._part_B_ref[r])
+        for at in self._attached:
+            if at.get("H") is None:
+                continue
+            c = at["part"]
+            q = (self._part_B[c] @ Wf).reshape(b, 3)
+            Y = (at["H"] @ Wf).reshape(-1, b, 3).transpose(1, 0, 2)
+            R, mu = _rigid_fit(at["H0c"], Y)
+            D[:, c] = self._scale * (np.einsum("bji,bj->bi", R, q - mu) - (self._part_B_ref[c] - at["mu0"]))
         return D
 
-    def _make_pair_groups(self) -> list[tuple[int, np.ndarray, np.ndarray]]:
-        """Per partly matched component holding sampled pairs: ``(component, target faces (p, 3),
-        their reference centroids (p, 3))``, for the median placement."""
-        labels = self._layout.labels
-        t_faces = self._mesh.faces[self.pairs[self._placement_sample(), 1]]
-        comp = labels[t_faces[:, 0]]
-        keep = self._partial_parts[comp]
-        t_faces, comp = t_faces[keep], comp[keep]
-        out = []
-        for c in np.unique(comp):
-            f = t_faces[comp == c]
-            out.append((int(c), f, _centroids(self._mesh.vertices, f)))
-        # the other components the anchor moves (wholly matched, or without pairs): by their centroid
-        self._centroid_comps = np.setdiff1d(np.flatnonzero(self._layout.translate), comp)
-        return out
+    def _part_shifts(self, X: np.ndarray, D: np.ndarray) -> np.ndarray:
+        """Translations ``(b, n_comp, 3)`` (in the solve's frame) of the parts of the solved poses ``X
+        (b, n, 3)`` given :meth:`_source_moves`' ``D (b, n_comp, 3)``: the root by the anchor rule,
+        each other part in order so that its weighted centroid lands where its host's solved surface
+        carries it (the rigid motion of the host's points nearest to it, reference to solved), plus
+        its source motion against its host (turned as the host's points turn); a part with pins
+        is not moved; a stray vertex moves as the root's centroid."""
+        lay = self._layout
+        b, n_comp = X.shape[0], len(lay.translate)
+        cen = np.stack([self._part_A @ x for x in X])                     # (b, n_comp, 3)
+        shift = np.zeros((b, n_comp, 3))
+        r = self._root
+        if lay.translate[r]:
+            if self._root_hold is not None:
+                k = self._root_hold
+                shift[:, r] = self._mesh.vertices[k] - X[:, k]
+            else:
+                shift[:, r] = self._part_A_ref[r] - cen[:, r]
+                if self.anchor[0] == "centroid":
+                    shift[:, r] += D[:, r]
+        for at in self._attached:
+            c, h = at["part"], at["host"]
+            Y = np.stack([at["G"] @ x for x in X]) + shift[:, h][:, None, :]
+            R, nu = _rigid_fit(at["G0c"], Y)
+            p = np.einsum("bij,bj->bi", R, (at["point"] - at["nu0"])[None] + D[:, c]) + nu
+            if lay.translate[c]:
+                shift[:, c] = p - cen[:, c]
+        stray = ~self._real_parts & lay.translate
+        if stray.any():
+            shift[:, stray] = (cen[:, r] + shift[:, r] - self._part_A_ref[r])[:, None, :]
+        if self.anchor[0] == "vertex" and self._root_hold is None:     # held on a stray vertex
+            shift[:, lay.labels[self._anchor_w]] = 0.0
+        return shift
+
 
     _R_free_built = None
 
@@ -865,22 +1083,17 @@ class Transfer:
             return np.zeros(3)
         return self._displacement(turn_points(np.asarray(source_pose, np.float64), self._turn) - self._src_origin)
 
-    def _displacement(self, P: np.ndarray, deltas: np.ndarray | None = None) -> np.ndarray:
-        """:meth:`displacement` of a pose ``P (n_s, 3)`` measured from the source's origin (for a
-        partly matched target, of its :meth:`_pair_deltas` when given)."""
-        if self._median_placement:
-            return self._scale * _median(self._pair_deltas(P) if deltas is None else deltas)
+    def _displacement(self, P: np.ndarray) -> np.ndarray:
+        """:meth:`displacement` of a pose ``P (n_s, 3)`` measured from the source's origin (with
+        several parts or a partly matched target: the root part's, see :meth:`_source_moves`)."""
+        if self._placement:
+            return self._source_moves(P[:, None, :])[0, self._root]
         return self._scale * (self._src_mean(P) - self._src_centroid)
 
-    def _pair_deltas(self, P: np.ndarray) -> np.ndarray:
-        """Displacements ``(p, 3)`` of the sampled pairs' source triangle centroids in the pose ``P
-        (n_s, 3)`` (a partly matched target: the global median and each part's are taken of them,
-        so they are computed once per pose)."""
-        return _centroids(P, self._src_pair_faces) - self._src_centroid
-
     def part_displacements(self, source_pose: np.ndarray) -> np.ndarray:
-        """:meth:`displacement`, per part for a target of several parts ``(n_comp, 3)`` (see
-        :meth:`_make_component_follow`), else ``(3,)``."""
+        """:meth:`displacement`, per part for a target of several parts or a partly matched one
+        ``(n_comp, 3)`` (:meth:`_source_moves`: the root's row its displacement, a following part's
+        its source motion against its host), else ``(3,)``."""
         if self.source is None:
             return np.zeros(3)
         return self._part_displacements(turn_points(np.asarray(source_pose, np.float64), self._turn)
@@ -888,9 +1101,9 @@ class Transfer:
 
     def _part_displacements(self, P: np.ndarray) -> np.ndarray:
         """:meth:`part_displacements` of a pose ``P (n_s, 3)`` measured from the source's origin."""
-        deltas = self._pair_deltas(P) if self._median_placement else None
-        d = self._displacement(P, deltas)
-        return d if self._comp_follow is None else self._follow(d, P, deltas)
+        if self._placement:
+            return self._source_moves(P[:, None, :])[0]
+        return self._displacement(P)
 
     _src_on_surface = None      # source vertices the faces use, None when all are
 
@@ -955,26 +1168,29 @@ class Transfer:
 
     def _place(self, X: np.ndarray, displacement: np.ndarray | None) -> np.ndarray:
         """The solved vertices ``X (n, 3)`` (in the solve's frame, see :func:`_frame_origin`) placed
-        by the anchor rule, in the target's coordinates."""
+        by the anchor rule, in the target's coordinates; ``displacement``: the root's ``(3,)`` or
+        every part's ``(n_comp, 3)`` (:meth:`part_displacements`), None for zero."""
         lay = self._layout
         ref = self._mesh.vertices
         labels = lay.labels
         n_comp = len(lay.translate)
+        if self._placement:
+            D = np.zeros((1, n_comp, 3))
+            if displacement is not None:
+                d = np.asarray(displacement, np.float64)
+                if d.ndim == 1:
+                    D[0, self._root] = d
+                else:
+                    D[0] = d
+            shift = self._part_shifts(X[None], D)[0]
+            return X + (shift + self._origin)[labels]
         counts = np.bincount(labels, minlength=n_comp).astype(np.float64)[:, None]
 
         def centroids(P):
             return np.stack([np.bincount(labels, P[:, j], minlength=n_comp) for j in range(3)], 1) / counts
 
-        # base: the shift that brings each component's reference point (its centroid; for a partly
-        # matched target, the median of its pairs' centroids) back to where it was in the reference
-        if self._pair_groups is None:
-            base = centroids(ref) - centroids(X)
-        else:
-            base = np.zeros((n_comp, 3))
-            if len(self._centroid_comps):
-                base[self._centroid_comps] = (centroids(ref) - centroids(X))[self._centroid_comps]
-            for c, faces, c_ref in self._pair_groups:
-                base[c] = -_median(_centroids(X, faces) - c_ref)
+        # base: the shift that brings each component's centroid back to where it was in the reference
+        base = centroids(ref) - centroids(X)
         mode, k = self.anchor[0], self._anchor_w
         d = np.zeros(3)
         if mode == "centroid" and displacement is not None:
@@ -1193,7 +1409,7 @@ class Transfer:
     def _fast_placement(self) -> bool:
         """The placement of a batch reduces to one translation per pose (a single connected
         component, fully matched, anchor centroid or none)."""
-        return (len(self._layout.translate) == 1 and self._pair_groups is None
+        return (len(self._layout.translate) == 1 and not self._placement
                 and self.anchor[0] in ("centroid", "none"))
 
     def _order_operators(self) -> None:
@@ -1232,9 +1448,10 @@ class Transfer:
         vertices in the solve's frame, ``W (n_s, b, 3)`` the source poses from the source's origin (for
         the displacement)."""
         b = X.shape[0]
-        if self._pair_groups is not None:              # partly matched target: medians, pose by pose
-            for i in range(b):
-                X[i] = self._place(X[i], self._part_displacements(np.ascontiguousarray(W[:, i])))
+        if self._placement:                            # several parts, or partly matched
+            D = self._source_moves(W)
+            shift = self._part_shifts(X, D) + self._origin
+            X += shift[:, self._layout.labels]
             return
         lay = self._layout
         ref = self._mesh.vertices
@@ -1248,7 +1465,7 @@ class Transfer:
         d = np.zeros((b, 3))
         if mode == "centroid" and self.source is not None:
             d = self._scale * (self._src_mean(W) - self._src_centroid[None, :])
-            d = d[:, None] if self._comp_follow is None else self._follow(d, W)     # (b, 1 | n_comp, 3)
+            d = d[:, None]
         elif mode == "vertex" and lay.translate[labels[k]]:
             d = (ref[k][None, :] - X[:, k] - base[:, labels[k]])[:, None]
         else:
