@@ -25,6 +25,44 @@ def settle():
         QtWidgets.QApplication.processEvents()
 
 
+class _MoveSeen(QtCore.QObject):
+    """Event filter: whether its widget has received a mouse move at pixel ``pt``."""
+
+    def __init__(self, pt) -> None:
+        super().__init__()
+        self.pt, self.seen = QtCore.QPointF(pt), False
+
+    def eventFilter(self, obj, event) -> bool:  # noqa: N802 - Qt API
+        if event.type() == QtCore.QEvent.Type.MouseMove and (event.position() - self.pt).manhattanLength() < 1:
+            self.seen = True
+        return False
+
+
+def pointer_to(widget, pt, timeout_ms: int = 10000) -> None:
+    """Put the pointer on pixel ``pt`` of ``widget`` (no button held) and return once the widget has
+    handled that move.
+
+    QTest.mouseMove with no button held (Qt 6.3 on) only warps the X server's pointer
+    (QCursor.setPos) and processes events once: the move itself comes back later, as the server's
+    motion event. On a loaded machine Xvfb answers after a few event-loop passes, after the next
+    click even (a click goes to the widget at once), and a test read the hover of the previous
+    position (-1). A pointer already on that pixel does not move: the server sends nothing."""
+    if QtGui.QCursor.pos() == widget.mapToGlobal(pt):
+        settle()
+        return
+    seen = _MoveSeen(pt)
+    widget.installEventFilter(seen)
+    try:
+        QTest.mouseMove(widget, pt)
+        deadline = QtCore.QDeadlineTimer(timeout_ms)
+        while not seen.seen:
+            assert not deadline.hasExpired(), f"the pointer's move to {pt} never reached {widget}"
+            QTest.qWait(5)
+    finally:
+        widget.removeEventFilter(seen)
+    settle()
+
+
 def load(window, source, target):
     st = window.state
     st.clear()
@@ -37,8 +75,7 @@ def load(window, source, target):
         view.plotter.view_xy()
     settle()
     for view in window.views.values():                    # the cursor over the background
-        QTest.mouseMove(view.widget, QtCore.QPoint(3, 3))
-        settle()
+        pointer_to(view.widget, QtCore.QPoint(3, 3))
         assert view.hover_vertex == -1
 
 
@@ -53,8 +90,8 @@ def pixel(view, vertex) -> QtCore.QPoint:
 
 
 def move(qtbot, view, pt):
-    qtbot.mouseMove(view.widget, pt)
-    settle()
+    """The pointer onto widget pixel ``pt`` of ``view`` (handled when this returns)."""
+    pointer_to(view.widget, pt)
 
 
 def click(qtbot, view, pt, modifier=Qt.KeyboardModifier.NoModifier):
@@ -98,6 +135,53 @@ def test_hover_rings_the_vertex_a_click_picks_on_both_views(window, qtbot):
         if view is window.left:
             assert st.pending == ("source", v)
     assert st.pending is None and [(m.source, m.target) for m in st.markers] == [(gidx(3, 2, 6), gidx(6, 3, 4))]
+
+
+class LateMotion(QtCore.QAbstractNativeEventFilter):
+    """Holds back each pointer motion event of the X server and delivers it ``delay_ms`` later (to
+    the window under it, as Qt does with the server's events): a loaded Xvfb, deterministically."""
+
+    GENERIC, XI_MOTION, MOTION_NOTIFY = 35, 6, 6          # X11 and XInput 2 event codes
+
+    def __init__(self, window: QtGui.QWindow, delay_ms: int) -> None:
+        super().__init__()
+        self.window, self.delay_ms, self.held = window, delay_ms, []
+
+    def nativeEventFilter(self, event_type, message):  # noqa: N802 - Qt API
+        import ctypes
+
+        if bytes(event_type) != b"xcb_generic_event_t":
+            return False, 0
+        raw = (ctypes.c_uint8 * 48).from_address(int(message))
+        kind = raw[0] & 0x7F
+        if kind == self.GENERIC and raw[8] | raw[9] << 8 == self.XI_MOTION:      # xcb_input_motion_event_t
+            x, y = (ctypes.c_int32.from_address(int(message) + k).value / 65536.0 for k in (36, 40))
+        elif kind == self.MOTION_NOTIFY:                                         # xcb_motion_notify_event_t
+            x, y = (ctypes.c_int16.from_address(int(message) + k).value for k in (20, 22))
+        else:
+            return False, 0
+        at = QtCore.QPoint(round(x), round(y))                                   # root (screen) pixels
+        self.held.append(at)
+        QtCore.QTimer.singleShot(self.delay_ms, lambda: QTest.mouseMove(self.window, self.window.mapFromGlobal(at)))
+        return True, 0
+
+
+def test_the_hover_of_a_move_the_x_server_reports_late_is_the_vertex_under_the_pointer(window, qtbot):
+    """The hover tests move the pointer through the X server: a move it reports late (a loaded
+    machine) is waited for, not read before it comes (the hover tests read -1, or the previous vertex)."""
+    load_grids(window)
+    late = LateMotion(window.windowHandle(), 500)
+    dispatcher = QtCore.QAbstractEventDispatcher.instance()
+    dispatcher.installNativeEventFilter(late)
+    try:
+        for view, v in ((window.left, gidx(3, 2, 6)), (window.right, gidx(6, 3, 4))):
+            pt = pixel(view, v) + QtCore.QPoint(4, -3)
+            move(qtbot, view, pt)
+            assert late.held[-1] == view.widget.mapToGlobal(pt)       # the server's move came late
+            assert view.hover_vertex == v and view.marks() == [(v, "hover")]
+            assert f"vertex {v}" in window.hover_label.text()
+    finally:
+        dispatcher.removeNativeEventFilter(late)
 
 
 def back_plane():

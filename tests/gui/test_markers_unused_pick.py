@@ -12,7 +12,7 @@ from PySide6.QtCore import Qt
 from dtviewer.core.markers import MarkerError, Markers, save_markers
 from dtviewer.core.meshio import Mesh
 from meshes import sym_grid
-from test_editing import back_plane, load, settle
+from test_editing import back_plane, load, pointer_to, settle
 
 pytestmark = pytest.mark.gui
 
@@ -35,8 +35,7 @@ def test_a_click_on_a_stray_vertex_picks_the_surface_vertex_nearest_it(window, q
     c = view.from_world(mesh.vertices[centre])
     assert 0 < np.hypot(*(at - c).toTuple()) <= 14          # the centre vertex is within the snap radius
     assert view.visible_points(mesh.vertices[[stray]])[0]     # nothing hides the stray vertex
-    qtbot.mouseMove(view.widget, at)
-    settle()
+    pointer_to(view.widget, at)
     assert view.hover_vertex == centre
     qtbot.mouseClick(view.widget, Qt.MouseButton.LeftButton, Qt.KeyboardModifier.NoModifier, pos=at)
     settle()

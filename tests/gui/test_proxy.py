@@ -15,6 +15,7 @@ from PySide6.QtCore import Qt
 
 from dtviewer.core.meshio import VertexNormals
 from hosts import hosted
+from test_editing import pointer_to
 
 pytestmark = pytest.mark.gui
 
@@ -189,7 +190,7 @@ def test_a_click_picks_the_full_mesh_vertex_even_while_the_proxy_is_shown(big_vi
     qtbot.mouseClick(view.widget, Qt.MouseButton.LeftButton, pos=view.from_world(view.points[v]))
     assert hits == [v, v] and view.proxy_shown
     assert view.pick_vertex(*view.from_world(view.points[v]).toTuple()) >= 0   # the picker sees the full mesh
-    qtbot.mouseMove(view.widget, view.from_world(view.points[v]))
+    pointer_to(view.widget, view.from_world(view.points[v]))      # handled when it returns
     assert view.hover_vertex == v
 
 
