@@ -125,6 +125,22 @@ def steps_text(steps) -> str:
     return ", ".join(f"{w:g}" if float(f"{w:g}") == float(w) else repr(float(w)) for w in steps)
 
 
+def fit_verdict(state) -> tuple[str, str] | None:
+    """``(level, sentence)`` of the current correspondence's fit (:func:`dtviewer.core.quality.verdict`:
+    ``good``, ``check`` or ``poor``), judged as the panel judges it (its worst regions once measured,
+    the whole target when both meshes are known closed surfaces); None without a current one."""
+    from dtviewer.core.quality import verdict
+
+    res = state.result("correspondence")
+    report = getattr(res.value, "report", None) if res is not None else None
+    if not report or state.source is None or state.target is None:
+        return None
+    fit = state.result("distances")
+    facts = MeshFacts.of(state)
+    whole = facts.closed(state.source) is True and facts.closed(state.target) is True
+    return verdict(report, state.source.n_faces, fit.value.regions if fit is not None else None, whole_target=whole)
+
+
 class CorrespondencePanel(ReportsFailures, QtWidgets.QWidget):
     """Solve / Cancel, progress, parameters, colour modes and the quality report."""
 

@@ -128,6 +128,51 @@ def noting_warnings(work, kept: list | None = None):
         work.close()
 
 
+def pose_check_entry(state) -> dict:
+    """The manifest's ``pose_check`` (``from``, ``comparable``, ``summary``), as ``dtviewer transfer``
+    writes it: ``from`` ``recorded`` when the correspondence holds a pose check record trusted for
+    its meshes and markers (:func:`dtviewer.core.check_record.trusted_record`), else ``viewer``
+    when the Neutral pose panel's check of the current inputs (markers, correspondence, poses) is
+    done, else ``none`` (``comparable`` and ``summary`` null)."""
+    from dtviewer.core.check import verdict_text
+    from dtviewer.core.check_record import trusted_record
+
+    corr = state.correspondence
+    if corr is not None:
+        rec, _ = trusted_record(corr.report, {"source_hash": corr.source_hash, "target_hash": corr.target_hash,
+                                              "markers_hash": corr.markers_hash})
+        if rec is not None:
+            ran = bool(rec.get("ran"))
+            return {"from": "recorded", "comparable": rec["comparable"] if ran else None,
+                    "summary": rec.get("summary") if ran else None}
+    checked = state.result("check")
+    if checked is not None:
+        return {"from": "viewer", "comparable": bool(checked.value.comparable),
+                "summary": verdict_text(checked.value)}
+    return {"from": "none", "comparable": None, "summary": None}
+
+
+def check_verdicts(state) -> tuple[dict, list[str]]:
+    """What the export records of the checks before it (``pose_check``: :func:`pose_check_entry`;
+    ``fit_quality``: the correspondence's fit verdict, ``level`` and ``summary``) and the dialog's
+    warning lines: one per verdict that is not good, naming it, its figure and the fix."""
+    from .correspondence_panel import fit_verdict
+
+    pose = pose_check_entry(state)
+    fit = fit_verdict(state)
+    lines = []
+    if pose["comparable"] is False:
+        where = "the correspondence's record" if pose["from"] == "recorded" else "the Neutral pose panel"
+        lines.append(f"Neutral pose: NOT COMPARABLE ({pose['summary'].removeprefix('not comparable: ')}; "
+                     f"{where}): every exported frame carries the difference. Fix: pose the target like the "
+                     "source (the Neutral pose panel's regions, or its 'Use pose k as source reference').")
+    if fit is not None and fit[0] != "good":
+        lines.append(f"Fit: {fit[0].upper()} ({fit[1].split(': ', 1)[-1]}); the exported frames carry it.")
+    record = {"pose_check": pose,
+              "fit_quality": None if fit is None else {"level": fit[0], "summary": fit[1]}}
+    return record, lines
+
+
 class ExportDialog(QtWidgets.QDialog):
     """Format, range, folder, progress, Export / Cancel."""
 
@@ -188,6 +233,12 @@ class ExportDialog(QtWidgets.QDialog):
         self.warning.setStyleSheet("color: #b35900;")
         self.warning.setTextInteractionFlags(QtCore.Qt.TextInteractionFlag.TextSelectableByMouse)
         self.warning.setVisible(False)
+        # the checks' verdicts that are not good (the pose check, the fit), before the export
+        self.check_note = QtWidgets.QLabel()
+        self.check_note.setWordWrap(True)
+        self.check_note.setStyleSheet("color: #b35900; font-weight: bold;")
+        self.check_note.setTextInteractionFlags(QtCore.Qt.TextInteractionFlag.TextSelectableByMouse)
+        self.check_note.setVisible(False)
         self.export_button = QtWidgets.QPushButton("Export")
         self.export_button.setDefault(True)
         self.cancel_button = QtWidgets.QPushButton("Close")
@@ -213,6 +264,7 @@ class ExportDialog(QtWidgets.QDialog):
         layout.addWidget(self.normals)
         layout.addWidget(self.extras)
         layout.addWidget(self.rig_mode)
+        layout.addWidget(self.check_note)
         layout.addWidget(self.bar)
         layout.addWidget(self.status)
         layout.addWidget(self.warning)
@@ -222,6 +274,12 @@ class ExportDialog(QtWidgets.QDialog):
         # the dialog is not modal: poses loaded (or pins edited) while it is open change its range
         self._following = False
         self._follow()
+
+    def _show_checks(self, *_) -> None:
+        """The warning line of the checks' verdicts (:func:`check_verdicts`), following the model."""
+        lines = check_verdicts(self.state)[1]
+        self.check_note.setText("\n".join(lines))
+        self.check_note.setVisible(bool(lines))
 
     def _pose_count(self) -> int:
         return len(self.state.poses) if self.state.poses is not None else 0
@@ -355,7 +413,7 @@ class ExportDialog(QtWidgets.QDialog):
                     markers=markers, correspondence=corr if extras else None,
                     source=source.path or source.name, target_path=target.path or target.name,
                     correspondence_path=st.correspondence_path, anchor="centroid",
-                    pins=[p.to_dict() for p in pins])
+                    pins=[p.to_dict() for p in pins], manifest_extra=check_verdicts(st)[0])
         prepare = ((target, corr.pairs), dict(source=source, anchor="centroid",
                                               constraints=[p.vertex for p in pins] or None, unmatched_weight=weight,
                                               keep_cuts=st.transfer_settings.keep_cuts))
@@ -481,7 +539,8 @@ class ExportDialog(QtWidgets.QDialog):
                  "target_unmatched": None,      # in its place: see with_unmatched
                  "rig": origin.get("path") or origin.get("built_from"), "rig_built": built is not None,
                  "keep_cuts": built is not None and built.keep_cuts,     # how the rig was built, as the CLI writes
-                 "objective": settings.objective, "bounded": settings.bounded, "tikhonov": settings.tikhonov}
+                 "objective": settings.objective, "bounded": settings.bounded, "tikhonov": settings.tikhonov,
+                 **check_verdicts(st)[0]}
         manifest = dict(source=st.source.path or st.source.name, target=st.target.path or st.target.name,
                         correspondence=st.correspondence_path, anchor="centroid",
                         source_paths=[st.poses.paths[i] if st.poses.paths else None for i in indices], extra=extra)
@@ -546,13 +605,18 @@ class ExportDialog(QtWidgets.QDialog):
             self._following = True
             self.state.events.meshes.connect(self._inputs_changed)
             self.state.events.pins.connect(self._inputs_changed)
+            self.state.events.results.connect(self._show_checks)
+            self.state.events.correspondence.connect(self._show_checks)
             self._inputs_changed()
+            self._show_checks()
 
     def _unfollow(self) -> None:
         if self._following:
             self._following = False
             for signal in (self.state.events.meshes, self.state.events.pins):
                 signal.disconnect(self._inputs_changed, missing_ok=True)
+            for signal in (self.state.events.results, self.state.events.correspondence):
+                signal.disconnect(self._show_checks, missing_ok=True)
 
     def cancel_or_close(self) -> None:
         if self.exporter.busy:

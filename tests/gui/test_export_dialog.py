@@ -202,7 +202,14 @@ def test_the_export_writes_the_bytes_the_command_line_writes(window, qtbot, demo
     for name in gui_files:
         a, b = (tmp_path / "gui" / name).read_bytes(), (tmp_path / "cli" / name).read_bytes()
         if name == "manifest.json":
-            assert json.loads(a) == json.loads(b)
+            # the viewer records the checks it ran before the export (its Neutral pose panel's, the fit's);
+            # the command line, given no markers, has none: the rest is the same
+            gui, cli_manifest = json.loads(a), json.loads(b)
+            assert cli_manifest.pop("pose_check") == {"from": "none", "comparable": None, "summary": None}
+            assert gui.pop("pose_check")["from"] in ("viewer", "none") and "fit_quality" in gui
+            gui.pop("fit_quality")
+            assert gui == cli_manifest
+            continue
         assert a == b, name
 
 
