@@ -52,6 +52,11 @@ class Mesh:
         :class:`dtviewer.core.surface.Surface`: texture coordinates, materials, vertex colours, and
         what no export carries), matched to ``faces``; None without (or not loaded from a file).
         The exports write it; nothing reads the file again.
+    surface_read : ``surface`` is what the file holds, read with the mesh (:func:`load_mesh`; kept by
+        :meth:`copy`).  A mesh made from arrays with a ``path`` and no ``surface`` has not had its file
+        read: an export reads the attributes from ``path`` then, only when the file's vertices and
+        triangles are this mesh's (:func:`dtviewer.core.surface.path_surface`), else says they are not
+        exported.
     """
 
     vertices: np.ndarray
@@ -60,6 +65,7 @@ class Mesh:
     path: Path | None = None
     notes: list[str] = field(default_factory=list)
     surface: object = field(default=None, repr=False, compare=False)
+    surface_read: bool = field(default=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         self.vertices = np.ascontiguousarray(self.vertices, dtype=np.float64)
@@ -80,6 +86,7 @@ class Mesh:
             self.name if name is None else name,
             self.path,
             surface=self.surface,          # of the same faces
+            surface_read=self.surface_read,
         )
 
 
@@ -498,7 +505,7 @@ def _read_mesh(path: Path, V: np.ndarray, F: np.ndarray, notes: list[str], valid
         warnings.warn(f"{path}: {msg}", MeshWarning, stacklevel=3)
     if validate:
         notes = notes + validate_mesh(V, F, path)
-    return Mesh(V, F, name=text_name(path.stem), path=path, notes=notes, surface=surface)
+    return Mesh(V, F, name=text_name(path.stem), path=path, notes=notes, surface=surface, surface_read=True)
 
 
 _GLTF_TYPES = {5120: "i1", 5121: "u1", 5122: "<i2", 5123: "<u2", 5125: "<u4", 5126: "<f4"}

@@ -296,7 +296,7 @@ def solve_rig_export_iter(outdir: str | os.PathLike | StagedOutput, target, sour
     export's child process, :mod:`dtviewer.core.export_process`), which this commits.  Returns every
     file written, the manifest last."""
     from .subspace import SubspaceTransfer
-    from .transfer_export import extra_names
+    from .transfer_export import extra_names, mesh_surface
 
     manifest = dict(manifest or {})
     indices = [int(i) for i in indices]
@@ -307,6 +307,7 @@ def solve_rig_export_iter(outdir: str | os.PathLike | StagedOutput, target, sour
                                        manifest.get("correspondence") if correspondence is None else None,
                                        manifest.get("source_paths"), [("rig", getattr(rig, "path", None))]),
                          export.ExportError)
+    surface = mesh_surface(target, stacklevel=3)       # a mesh made from arrays: its file read before the solve
     yield Progress("rig", 0, len(indices), "precomputing the rig's solve")
     kwargs = {} if unmatched_weight is None else {"unmatched_weight": unmatched_weight}
     solver = SubspaceTransfer(target, rig, pairs, source=source, objective=settings.objective,
@@ -314,7 +315,7 @@ def solve_rig_export_iter(outdir: str | os.PathLike | StagedOutput, target, sour
     weights, vertices = yield from solver.sequence(np.asarray(poses)[[i - poses_offset for i in indices]])
     extras = extra_names(markers is not None, correspondence is not None)
     args = (target, rig, weights, vertices, indices, frame_names, fmt, normals, fps, fit, markers, correspondence,
-            manifest, extras)
+            manifest, extras, surface)
     if isinstance(outdir, StagedOutput):
         return (yield from _solved_into(outdir, *args))
     with StagedOutput(outdir, planned, force=force, manifest=export.MANIFEST, error=export.ExportError) as out:
@@ -322,7 +323,7 @@ def solve_rig_export_iter(outdir: str | os.PathLike | StagedOutput, target, sour
 
 
 def _solved_into(out: StagedOutput, target, rig, weights, vertices, indices, frame_names, fmt, normals, fps, fit,
-                 markers, correspondence, manifest, extras) -> Work[list[Path]]:
+                 markers, correspondence, manifest, extras, surface=None) -> Work[list[Path]]:
     from .transfer_export import CORRESPONDENCE_FILE, MARKER_FILES
 
     if markers is not None:
@@ -336,5 +337,5 @@ def _solved_into(out: StagedOutput, target, rig, weights, vertices, indices, fra
     written = yield from export_rig_sequence(out, target.faces, rig, weights, vertices, frame_names, fmt,
                                              normals=normals, fps=fps, name=target.name, fit_error=fit,
                                              indices=indices, manifest_extra=extra,
-                                             surface=getattr(target, "surface", None), **manifest)
+                                             surface=surface, **manifest)
     return list(written[:-1]) + [out.final(e) for e in extras] + [written[-1]]

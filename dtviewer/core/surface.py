@@ -197,6 +197,20 @@ class Surface:
                                           "(usemtl) without them")
         return lost
 
+    def carried(self) -> list[str]:
+        """The kinds of attributes it holds that an export can carry (texture coordinates,
+        materials, face groups, vertex colours), as the warnings name them."""
+        kinds = []
+        if self.uv is not None:
+            kinds.append("texture coordinates")
+        if self.face_materials is not None:
+            kinds.append("materials")
+        if self.face_groups is not None and len(set(self.face_groups.tolist())) > 1:
+            kinds.append("face groups")
+        if self.colours is not None:
+            kinds.append("vertex colours")
+        return kinds
+
     def manifest(self, fmt: str) -> dict:
         """What the export carried, for its manifest's ``surface`` key."""
         out: dict = {}
@@ -213,6 +227,61 @@ class Surface:
 
 #: the kind said when a file's attributes cannot be read at all
 _UNREAD = "its texture coordinates and materials, if it has any,"
+
+#: the formats whose files hold attributes the exports carry
+_ATTRIBUTE_SUFFIXES = (".obj", ".ply", ".glb", ".gltf")
+
+
+def path_surface(path, vertices: np.ndarray, faces: np.ndarray, *, stacklevel: int = 2) -> Surface | None:
+    """The attributes of the file ``path`` for a mesh that was not read from it by
+    :func:`~dtviewer.core.meshio.load_mesh` (a :class:`~dtviewer.core.meshio.Mesh` made from arrays
+    with a ``path``): the file is read now, and its attributes are this mesh's only when the file's
+    vertices and triangles, as ``load_mesh`` reads them, are ``vertices (n, 3)`` (to 1e-6 of their
+    bounding box diagonal) and ``faces (m, 3)``.  A file that holds some that are not this mesh's,
+    or that cannot be read, gives None and one warning line naming what is not exported; a file
+    that holds none, or no file at ``path``, gives None without a word."""
+    path = Path(path)
+    if path.suffix.lower() not in _ATTRIBUTE_SUFFIXES or not path.is_file():
+        return None                       # no file there (a name only): nothing is known of attributes
+    from .meshio import load_mesh
+    from .thread_warnings import recorded_warnings
+
+    try:
+        with recorded_warnings():         # what reading the shape says was said when it was made
+            read = load_mesh(path, validate=False)
+    except (ValueError, OSError) as exc:  # MeshError: gone, unreadable, damaged
+        warnings.warn(f"{path}: {_UNREAD} are not exported (the mesh was not read from the file, which "
+                      f"cannot be read now: {exc}); load the target from its file and export",
+                      DtviewerWarning, stacklevel=stacklevel + 1)
+        return None
+    surface = read.surface
+    if surface is None:
+        return None
+    V, F = np.asarray(vertices, np.float64), np.asarray(faces, np.int64)
+    why = None
+    if read.vertices.shape != V.shape:
+        why = f"it has {read.n_vertices} vertices, the mesh {len(V)}"
+    elif read.faces.shape != F.shape or not np.array_equal(read.faces, F):
+        why = (f"its {read.n_faces} triangles are not the mesh's" if read.faces.shape == F.shape else
+               f"it has {read.n_faces} triangles, the mesh {len(F)}")
+    else:
+        size = float(np.linalg.norm(np.ptp(V, axis=0))) if len(V) else 0.0
+        apart = float(np.abs(read.vertices - V).max(initial=0.0))
+        if not apart <= 1e-6 * (size or 1.0):
+            why = f"its vertices are not the mesh's (up to {apart:.3g} apart)"
+    if why is None:
+        return surface
+    kinds = surface.carried() or list(surface.lost)
+    if kinds:
+        verb = "is" if len(kinds) == 1 and kinds[0].endswith("library") else "are"
+        warnings.warn(f"{path}: {_join(kinds)} {verb} not exported (the mesh given with this file is not the "
+                      f"file's: {why}; it changed since, or the mesh was edited; load the target from its "
+                      "file and export)", DtviewerWarning, stacklevel=stacklevel + 1)
+    return None
+
+
+def _join(kinds: list[str]) -> str:
+    return kinds[0] if len(kinds) == 1 else ", ".join(kinds[:-1]) + " and " + kinds[-1]
 
 
 def _guarded(path: Path, n: int, F: np.ndarray, read) -> Surface | None:

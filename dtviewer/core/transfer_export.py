@@ -140,13 +140,29 @@ def export_transfer_iter(out: str | os.PathLike | StagedOutput, target, poses: n
 
 
 def target_surface(target, target_path=None, fmt: str = "obj", formats: Sequence[str] = ()):
-    """The target's texture coordinates, materials and colours: ``target.surface``, read with its
-    mesh by :func:`~dtviewer.core.meshio.load_mesh` (the file is not read again: a file changed,
-    moved or replaced since gives nothing of another mesh), None without; what ``fmt`` (and the
-    other ``formats`` the export writes, a rig's GLB) cannot carry is warned about here, once,
-    before any work: one ``<target file>: ... are not exported (...)`` warning per kind.
-    ``target_path`` is what the manifest records, not read."""
-    return warned_surface(getattr(target, "surface", None), fmt, formats, stacklevel=4)
+    """The target's texture coordinates, materials and colours (:func:`mesh_surface`), None
+    without; what ``fmt`` (and the other ``formats`` the export writes, a rig's GLB) cannot carry
+    is warned about here, once, before any work: one ``<target file>: ... are not exported (...)``
+    warning per kind."""
+    return warned_surface(mesh_surface(target, target_path, stacklevel=4), fmt, formats, stacklevel=4)
+
+
+def mesh_surface(target, target_path=None, *, stacklevel: int = 2):
+    """The attributes an export of ``target`` writes: ``target.surface``, read with its mesh by
+    :func:`~dtviewer.core.meshio.load_mesh` (the file is not read again: a file changed, moved or
+    replaced since gives nothing of another mesh).  A target made from arrays (``Mesh(V, F,
+    path=...)``, not read by ``load_mesh``) has its file read now, its ``path`` (else
+    ``target_path``), whose attributes are taken only when its vertices and triangles are the
+    target's, else said not exported (:func:`dtviewer.core.surface.path_surface`)."""
+    surface = getattr(target, "surface", None)
+    if surface is not None or getattr(target, "surface_read", False):
+        return surface
+    path = getattr(target, "path", None) or target_path or None
+    if not path:
+        return None
+    from .surface import path_surface
+
+    return path_surface(path, target.vertices, target.faces, stacklevel=stacklevel + 1)
 
 
 def warned_surface(surface, fmt: str, formats: Sequence[str] = (), stacklevel: int = 3):
