@@ -154,8 +154,10 @@ def pose_check_entry(state) -> dict:
 
 def check_verdicts(state) -> tuple[dict, list[str]]:
     """What the export records of the checks before it (``pose_check``: :func:`pose_check_entry`;
-    ``fit_quality``: the correspondence's fit verdict, ``level`` and ``summary``) and the dialog's
-    warning lines: one per verdict that is not good, naming it, its figure and the fix."""
+    ``fit_quality``: the correspondence's fit verdict, ``level`` and ``summary``; ``changed_on_disk``:
+    ``{role: path}`` of the source and target files changed since they were read, when any) and the
+    dialog's warning lines: one per verdict that is not good, naming it, its figure and the fix,
+    and one per file changed on disk."""
     from .correspondence_panel import fit_verdict
 
     pose = pose_check_entry(state)
@@ -168,8 +170,16 @@ def check_verdicts(state) -> tuple[dict, list[str]]:
                      "source (the Neutral pose panel's regions, or its 'Use pose k as source reference').")
     if fit is not None and fit[0] != "good":
         lines.append(f"Fit: {fit[0].upper()} ({fit[1].split(': ', 1)[-1]}); the exported frames carry it.")
+    from .session import changed_on_disk
+
+    changed = changed_on_disk(state)
+    for side, file in changed.items():
+        lines.append(f"{side.capitalize()} {file} changed on disk after it was loaded: the export uses the mesh "
+                     "loaded, not the file's new content, and its manifest says so (load the file again to use it).")
     record = {"pose_check": pose,
               "fit_quality": None if fit is None else {"level": fit[0], "summary": fit[1]}}
+    if changed:      # the manifest names those files: their content is not what was used
+        record["changed_on_disk"] = changed
     return record, lines
 
 

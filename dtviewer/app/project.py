@@ -619,10 +619,11 @@ def read_inputs_iter(project: Project, path=None) -> Work[ProjectInputs]:
     or rig file that is missing, cannot be read or is not the one saved, is left out with a note
     (a :class:`~dtviewer.app.session.Notice` for the ones the window shows in a dialog)."""
     from dtviewer.core.markers import Markers
-    from dtviewer.core.meshio import load_mesh, load_poses
+    from dtviewer.core.meshio import load_poses
     from dtviewer.core.thread_warnings import recorded_warnings
     import numpy as np
 
+    from .session import read_mesh
     from .state import Pin, mesh_fingerprint
 
     where = path or "project"
@@ -638,10 +639,10 @@ def read_inputs_iter(project: Project, path=None) -> Work[ProjectInputs]:
     with recorded_warnings() as caught:      # catch_warnings, or this thread's own on a worker
         if project.source:
             yield step()
-            read.source = load_mesh(project.source)
+            read.source = read_mesh(project.source)
         if project.target:
             yield step()
-            read.target = load_mesh(project.target)
+            read.target = read_mesh(project.target)
         if project.poses and read.source is not None:
             yield step()
             read.poses = load_poses(project.poses, read.source, read.target)

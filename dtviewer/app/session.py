@@ -54,12 +54,51 @@ class Notice(str):
 
 
 def _load_mesh(path):
-    from dtviewer.core.meshio import load_mesh
     from dtviewer.core.thread_warnings import recorded_warnings
 
     with recorded_warnings() as caught:     # catch_warnings, or this thread's own on a worker
-        mesh = load_mesh(path)
+        mesh = read_mesh(path)
     return mesh, [str(w.message) for w in caught]
+
+
+def _file_signature(path) -> tuple | None:
+    try:
+        st = os.stat(path)
+    except OSError:
+        return None
+    return (st.st_size, st.st_mtime_ns, st.st_ino)
+
+
+def read_mesh(path):
+    """The mesh of the file at ``path``, with the file's signature (size, mtime, inode) before it
+    was read: :func:`changed_on_disk` tells a file changed since."""
+    from dtviewer.core.meshio import load_mesh
+
+    signature = _file_signature(path)
+    mesh = load_mesh(path)
+    mesh.file_signature = signature
+    return mesh
+
+
+def changed_on_disk(state: AppState) -> dict[str, str]:
+    """``{role: path}`` of the source and target files that changed on disk since their mesh was
+    read (:func:`read_mesh`): what the project or an export would name is not what was used."""
+    out = {}
+    for side in ("source", "target"):
+        mesh = state.mesh(side)
+        signature = getattr(mesh, "file_signature", None)
+        if mesh is not None and mesh.path is not None and signature is not None \
+                and _file_signature(mesh.path) != signature:
+            out[side] = str(mesh.path)
+    return out
+
+
+def changed_on_disk_note(side: str, path: str) -> "Notice":
+    """Save's note about a file :func:`changed_on_disk` (a dialog titled "Changed on disk")."""
+    return Notice(f"the {side} file {path} changed on disk after it was loaded: the project names that file, which "
+                  "no longer holds the mesh used here, so reopening the project reads the new content and leaves "
+                  f"out the correspondence made on the mesh used. Load the file again (File > Load {side}) to "
+                  "work on its new content, or put the mesh used back in that file.", "Changed on disk")
 
 
 def load_reference(state: AppState, side: str, path, read=None) -> tuple[str, list[str]]:
@@ -198,7 +237,9 @@ def open_project(state: AppState, path, read=None) -> tuple[str, list[str]]:
 def save_project(state: AppState, path) -> tuple[str, list[str]]:
     from .project import save_state
 
-    return f"project saved to {path}", save_state(path, state)
+    notes = save_state(path, state)
+    return f"project saved to {path}", notes + [changed_on_disk_note(side, file)
+                                                for side, file in changed_on_disk(state).items()]
 
 
 def open_demo(state: AppState, name: str = "creature") -> tuple[str, list[str]]:
