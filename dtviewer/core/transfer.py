@@ -781,6 +781,7 @@ class Transfer:
         starts = np.searchsorted(labels[order], np.arange(n_comp + 1))
         members = lambda c: order[starts[c]: starts[c + 1]]
         trees: dict = {}
+        host_faces: dict = {}
 
         def tree(c):
             if c not in trees:
@@ -792,10 +793,9 @@ class Transfer:
         eq_of[eq_faces] = True
         pair_order = np.argsort(pairs[:, 1], kind="stable")
         sorted_t = pairs[pair_order, 1]
-        lo_box = np.full((n_comp, 3), np.inf)
-        hi_box = np.full((n_comp, 3), -np.inf)
-        np.minimum.at(lo_box, labels, V)
-        np.maximum.at(hi_box, labels, V)
+        Vo = V[order]                                     # (every component has a vertex)
+        lo_box = np.minimum.reduceat(Vo, starts[:-1], axis=0)
+        hi_box = np.maximum.reduceat(Vo, starts[:-1], axis=0)
         self._attached = []
         for c in rest:
             mine = V[members(c)]
@@ -814,10 +814,12 @@ class Transfer:
             _, h, contact = best
             placed.append(c)
             # the host's triangles nearest the contact (by centroid)
-            hf = np.flatnonzero((face_part == h) & eq_of)
-            cen = _centroids(V, F[hf])
+            if h not in host_faces:
+                hf = np.flatnonzero((face_part == h) & eq_of)
+                host_faces[h] = (hf, cKDTree(_centroids(V, F[hf])))
+            hf, ctree = host_faces[h]
             k = min(NEIGHBOURHOOD, len(hf))
-            near = hf[np.argsort(np.linalg.norm(cen - V[contact], axis=1), kind="stable")[:k]]
+            near = hf[np.atleast_1d(ctree.query(V[contact], k=k)[1])]
             # the pairs on them, when the part has pairs of its own (its source motion is measured
             # against theirs); else the triangles themselves
             lo = np.searchsorted(sorted_t, near, side="left")
