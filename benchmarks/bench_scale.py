@@ -43,8 +43,19 @@ once, one pose a batch (each warm-started from the one before).  Needs pyamg (``
 pyamg``); it is not a dependency of dtviewer (see the README's *Big meshes*: the iterative solve
 was measured and not taken).
 
+``--ordering current,amd,metis,nesdis`` measures the direct solve once per fill-reducing ordering
+per (case, size), in the same run (alternating which goes first, as the trees): ``current`` is
+the transfer as it is (its own choice of CHOLMOD's ordering), any other name is CHOLMOD's
+``ordering_method`` (``amd``, ``metis``, ``nesdis``, ``colamd``, ``best``, ``default``) given to
+the transfer's :class:`~dtviewer.core.linalg.Factor` through ``Transfer.prepare``'s ``factorize``
+hook (the same matrix, operators and placement); with ``--cholesky-split`` the analysis and
+numeric factorization timed apart, the factor's entries and multiply-adds are that ordering's.
+The table then gives each ordering's times over ``current``'s and the largest vertex distance of
+its poses from ``current``'s (in units of the diagonal).
+
     python benchmarks/bench_scale.py [--sizes 1,2,4,8] [--cases identity,target,source] [--base DIR]
                                      [--runs N] [--cholesky-split] [--solver direct,iterative]
+                                     [--ordering current,metis]
 """
 
 from __future__ import annotations
@@ -195,8 +206,20 @@ def amg_factorize(kind: str = "rootnode"):
     return factorize
 
 
+def ordered_factorize(ordering: str):
+    """A ``factorize`` hook for :meth:`Transfer.prepare` that factorizes as the transfer does
+    (:class:`dtviewer.core.linalg.Factor`) with CHOLMOD's fill-reducing ordering ``ordering``."""
+    def factorize(K, backend, step):
+        from dtviewer.core.linalg import Factor
+
+        if False:                       # (a generator without items: the set-up's own step 2 stands)
+            yield step
+        return Factor(K, backend, ordering=ordering)
+    return factorize
+
+
 def child(case: str, s: int, coarse_above: int | None = None, cholesky_split: bool = False,
-          solver: str = "direct", outputs: str | None = None) -> dict:
+          solver: str = "direct", outputs: str | None = None, ordering: str = "current") -> dict:
     sys.path.insert(0, str(HERE))
     from _util import shared_file
     from meshes import subdivide
@@ -251,6 +274,8 @@ def child(case: str, s: int, coarse_above: int | None = None, cholesky_split: bo
     hook = {}
     if solver == "iterative":
         hook = {"factorize": amg_factorize()}
+    elif ordering != "current":
+        hook = {"factorize": ordered_factorize(ordering)}
     if case == "identity":
         src = tgt = mesh(camel, s)
         T, gap = measure("factorize", lambda: drain(Transfer.prepare(tgt, None, source=src, **hook)))
@@ -343,7 +368,8 @@ def child(case: str, s: int, coarse_above: int | None = None, cholesky_split: bo
     if cholesky_split and T.backend == "cholmod":
         phases["factorize"]["parts"].update(cholesky_parts(T))
     return {"case": case, "s": s, "source_triangles": src.n_faces, "target_triangles": tgt.n_faces,
-            "backend": T.backend, "solver": solver, "identity_error": identity, "phases": phases,
+            "backend": T.backend, "solver": solver, "ordering": ordering, "identity_error": identity,
+            "phases": phases,
             "load": [load_start, os.getloadavg()[0]]}
 
 
@@ -402,8 +428,9 @@ def cholesky_parts(T) -> dict:
     f = T._factor
     L = sp.tril(T._K_ff, format="csc")
     mode = "supernodal" if getattr(f, "supernodal", False) else "simplicial"
+    ordering = getattr(f, "_ordering", "default")      # (the factor's own: its entries are measured)
     t0, c0 = time.perf_counter(), time.process_time()
-    a = analyze(L, mode=mode)
+    a = analyze(L, mode=mode, ordering_method=ordering)
     t1, c1 = time.perf_counter(), time.process_time()
     a.cholesky_inplace(L)
     t2, c2 = time.perf_counter(), time.process_time()
@@ -425,9 +452,11 @@ SEQUENCE_POSES = 30
 
 
 def run_child(case: str, s: int, root: Path, coarse_above: int | None = None, cholesky_split: bool = False,
-              solver: str = "direct", outputs: Path | None = None) -> dict:
+              solver: str = "direct", outputs: Path | None = None, ordering: str = "current") -> dict:
     env = dict(os.environ, PYTHONPATH=str(root))
     cmd = [sys.executable, str(Path(__file__).resolve()), "--child", case, str(s), "--solver", solver]
+    if ordering != "current":
+        cmd += ["--ordering", ordering]
     if outputs is not None:
         cmd += ["--outputs", str(outputs)]
     if coarse_above is not None:
@@ -479,12 +508,15 @@ def main() -> None:
     ap.add_argument("--solver", default="direct",
                     help="direct (the factorization), iterative (multigrid-preconditioned conjugate gradients, "
                          "pyamg), or direct,iterative: both in the same run, compared")
+    ap.add_argument("--ordering", default="current",
+                    help="CHOLMOD orderings of the direct solve, compared in the same run: current (the transfer's "
+                         "own choice), amd, metis, nesdis, colamd, best, default; e.g. current,metis")
     ap.add_argument("--outputs", help=argparse.SUPPRESS)
     ap.add_argument("--child", nargs=2, help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.child:
         print(json.dumps(child(args.child[0], int(args.child[1]), args.coarse_above, args.cholesky_split,
-                               args.solver, args.outputs)))
+                               args.solver, args.outputs, args.ordering)))
         return
     solvers = args.solver.split(",")
     if any(x not in ("direct", "iterative") for x in solvers):
@@ -494,6 +526,12 @@ def main() -> None:
             import pyamg  # noqa: F401
         except ImportError:
             raise SystemExit("--solver iterative needs pyamg, which dtviewer does not depend on: pip install pyamg") from None
+    orderings = args.ordering.split(",")
+    known = ("current", "natural", "amd", "metis", "nesdis", "colamd", "best", "default")
+    if any(x not in known for x in orderings):
+        raise SystemExit(f"--ordering: a list of {', '.join(known)}; got {args.ordering!r}")
+    if orderings != ["current"] and "iterative" in solvers:
+        raise SystemExit("--ordering is the direct solve's: measure it without --solver iterative")
     sizes = [int(x) for x in args.sizes.split(",")]
     cases = args.cases.split(",")
     roots = {"dtviewer": ROOT} | ({"base": Path(args.base).resolve()} if args.base else {})
@@ -505,9 +543,12 @@ def main() -> None:
           "| load average (1 min) at its start → end |")
     print("| --- | --- | --- | --- | --- | --- | --- |")
     rows: list[dict] = []
-    # the versions measured: each tree with each solver ("dtviewer", "base", "dtviewer iterative", ...)
-    versions = {(name if solver == "direct" else f"{name} {solver}"): (root, solver)
-                for name, root in roots.items() for solver in solvers}
+    # the versions measured: each tree with each solver or ordering ("dtviewer", "base", "dtviewer
+    # iterative", "dtviewer metis", ...)
+    versions = {(name if solver == "direct" and ordering == "current"
+                 else f"{name} {solver if solver != 'direct' else ordering}"): (root, solver, ordering)
+                for name, root in roots.items() for solver in solvers for ordering in orderings}
+    compared = len(solvers) > 1 or len(orderings) > 1
     names = list(versions)
     turn = 0            # which version runs first: alternates over every (case, size, run)
     import tempfile
@@ -520,9 +561,9 @@ def main() -> None:
                 order = names if turn % 2 == 0 else names[::-1]
                 turn += 1
                 for name in order:
-                    root, solver = versions[name]
-                    out = scratch / f"{name.replace(' ', '-')}.npz" if len(solvers) > 1 else None
-                    r = run_child(case, s, root, args.coarse_above, args.cholesky_split, solver, out)
+                    root, solver, ordering = versions[name]
+                    out = scratch / f"{name.replace(' ', '-')}.npz" if compared else None
+                    r = run_child(case, s, root, args.coarse_above, args.cholesky_split, solver, out, ordering)
                     r["version"] = name
                     r["first"] = name == order[0]
                     if out is not None and out.exists():
@@ -549,6 +590,10 @@ def main() -> None:
     if len(solvers) > 1:
         print()
         print(iterative_table(rows))
+    if len(orderings) > 1:
+        print()
+        print("ordering (times wall / CPU, ratios CPU over current's; entries and peak: ratios of the values)")
+        print(ordering_table(rows))
     print()
     print(parts_table(rows, args.base is not None))
     growth = growth_table(rows)
@@ -611,17 +656,62 @@ def ratio_table(rows: list[dict]) -> str:
 
 
 def compare_solvers(merged: dict[str, dict]) -> None:
-    """For each iterative version, the largest vertex distance (over the vertices, in units of the
-    target's bounding-box diagonal) of its pose and its sequence's compared poses from the direct
-    solve's of the same tree: ``vs_direct`` in its result."""
+    """For each iterative version or other ordering, the largest vertex distance (over the
+    vertices, in units of the target's bounding-box diagonal) of its pose and its sequence's
+    compared poses from the same tree's direct solve as it is: ``vs_direct`` in its result."""
     for name, r in merged.items():
-        direct = merged.get(name.rsplit(" ", 1)[0]) if name.endswith(" iterative") else None
+        direct = merged.get(name.split(" ", 1)[0]) if " " in name else None
         if direct is None or "outputs" not in r or "outputs" not in direct:
             continue
         a, b = np.load(r["outputs"], allow_pickle=False), np.load(direct["outputs"], allow_pickle=False)
         d = float(b["diagonal"])
         r["vs_direct"] = {"pose": float(np.abs(a["pose"] - b["pose"]).max() / d),
                           "sequence": float(np.abs(a["sequence"] - b["sequence"]).max() / d)}
+
+
+def ordering_table(rows: list[dict]) -> str:
+    """Per (case, size) and ordering: CHOLMOD's analysis and numeric factorization (wall and CPU
+    seconds; with ``--cholesky-split``), the factor's entries, the whole transfer factorization and
+    its peak, one pose and a sequence's pose (as run, and with the factor's own solve), each also
+    over the transfer's current ordering in the same run, and the poses' largest distance from it."""
+    by = {}
+    for r in rows:
+        if "error" not in r and r.get("solver", "direct") == "direct":
+            by.setdefault((r["case"], r["s"], r["version"].split(" ", 1)[0]), []).append(r)
+    cols = ("analysis", "numeric", "entries_M", "factorize", "peak", "pose", "sequence_pose", "sequence_factor_pose")
+    lines = ["| case | target triangles | ordering | " + " | ".join(cols)
+             + " | largest distance from current / diagonal: pose; sequence |",
+             "| --- | --- | --- |" + " --- |" * (len(cols) + 1)]
+
+    def figures(r):
+        p, c = _parts(r), _parts(r, cpu=True)
+        out = {k: (p[k], c[k]) for k in cols if k in p}
+        out["peak"] = (r["phases"]["factorize"]["peak_gib"],) * 2
+        return out
+
+    for (case, s, tree), rs in by.items():
+        base = next((r for r in rs if r.get("ordering", "current") == "current"), None)
+        b = figures(base) if base is not None else None
+        for r in rs:
+            f = figures(r)
+            cells = []
+            for k in cols:
+                w, c = f[k]
+                unit = {"entries_M": "M", "peak": " GiB"}.get(k)
+                if unit:
+                    cell = f"{w:.2f}{unit}"
+                else:
+                    scale = 1000 if k.startswith(("pose", "sequence")) else 1
+                    cell = f"{scale * w:.{0 if scale > 1 else 2}f} / {scale * c:.{0 if scale > 1 else 2}f}"
+                    cell += " ms" if scale > 1 else " s"
+                if b is not None and r is not base and b[k][1] == b[k][1] and b[k][1] > 0:
+                    cell += f" ({c / b[k][1]:.2f}x)" if not unit else f" ({w / b[k][0]:.2f}x)"
+                cells.append(cell)
+            vs = r.get("vs_direct")
+            dist = "—" if vs is None else f"{vs['pose']:.1e}; {vs['sequence']:.1e}"
+            lines.append(f"| {case} | {r['target_triangles']:,} | {tree} {r.get('ordering', 'current')} | "
+                         + " | ".join(cells) + f" | {dist} |")
+    return "\n".join(lines)
 
 
 def iterative_table(rows: list[dict]) -> str:
