@@ -155,8 +155,8 @@ class Handlers:
             for signal, slot in ((job.finished, ok), (job.failed, bad), (job.cancelled, stopped),
                                  (job.progress, step)):
                 signal.disconnect(slot)
-            if bar is not None and job.generation == gen:
-                bar.stop()
+            if bar is not None and (job.generation == gen or not job.busy):
+                bar.stop()              # not when a newer read that can be cancelled holds it
         if "failure" in got:
             raise got["failure"].exc
         if "cancelled" in got:

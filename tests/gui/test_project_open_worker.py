@@ -160,3 +160,30 @@ def test_discard_opens_the_project_over_that_edit(window, qtbot, dialogs, held_r
     assert dialogs.questions == [QUESTION]
     assert st.project_path == project and not st.dirty
     assert [(m.source, m.target) for m in st.markers] == [tuple(p) for p in scene.markers.pairs.tolist()]
+
+
+def test_the_demo_opened_while_the_project_is_read_stops_the_read(window, qtbot, dialogs, held_reads,
+                                                                  grids_and_project):
+    """Another session opened meanwhile (the demo) wins: nothing of the project lands after it, and the
+    read's progress bar and Cancel go with it."""
+    gate, waiting, reads = held_reads
+    project, scene = grids_and_project
+    st = window.state
+    bar = window._reading_bar(None)
+
+    def open_demo():
+        window.open_demo("creature")            # the user opens the demo meanwhile (File > Open demo)
+        gate.set()
+
+    timer, left = in_turn([(waiting.is_set, open_demo)])
+    try:
+        window.open_project(project)
+    finally:
+        gate.set()
+        timer.stop()
+    qtbot.waitUntil(lambda: not window._off_thread.busy, timeout=20000)
+    QtWidgets.QApplication.processEvents()
+    assert left == [] and st.project_path is None and not bar.isVisible()
+    assert st.source.n_faces == scene.source.n_faces and len(st.markers) == len(scene.markers)
+    assert window.statusBar().currentMessage().startswith("demo 'creature': 27 preset markers.")
+    assert window.errors == [] and dialogs.questions == []
