@@ -13,7 +13,8 @@ has settled (the action's own call included): what a user sees as the window fro
 
 Actions: File > Load target (the 701 k OBJ), a solve landing (the Correspondence panel's end of a
 solve with a correspondence made for the loaded inputs), the fit distances arriving (the heatmap's
-worker), a marker moved with the correspondence current, undo, redo; and, as the floor, one frame
+worker), a marker moved with the correspondence current, undo, redo, File > Open project (a project of
+those meshes and markers, saved first); and, as the floor, one frame
 of the full target drawn (what each of those draws at least once).
 
 ``--baseline REV``: each run also runs the same actions with the ``dtviewer`` package of git
@@ -35,7 +36,8 @@ from pathlib import Path
 
 from _util import ROOT, machine_load, shared_file
 
-ACTIONS = ("load target", "solve lands", "distances arrive", "move marker", "undo", "redo", "one frame")
+ACTIONS = ("load target", "solve lands", "distances arrive", "move marker", "undo", "redo", "open project",
+           "one frame")
 
 
 def child(target_path: str) -> dict:
@@ -123,6 +125,11 @@ def child(target_path: str) -> dict:
     out["move marker"] = worst("move marker", lambda: st.move_marker(m.id, "target", m.target + 1))
     out["undo"] = worst("undo", lambda: st.undo())
     out["redo"] = worst("redo", lambda: st.redo())
+    # File > Open project of those meshes and markers (its files read on a worker since 3a5e546)
+    st.set_correspondence(None)
+    project = Path(target_path).with_name("stalls.dtvproj")
+    win.save_project(project)
+    out["open project"] = worst("open project", lambda: win.open_project(project), settle=3.0)
     # the floor: one frame of the full target (VTK's render under this machine's OpenGL)
     out["one frame"] = worst("one frame", lambda: win.right.render_now(), settle=0.5)
     timer.stop()
