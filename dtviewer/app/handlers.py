@@ -610,6 +610,8 @@ class Handlers:
             msg = self.guard("Pin", self.pins_panel.toggle, vertex)
         else:
             msg = self.guard("Pick", self.state.pick, side, vertex)
+            if self.state.selected is not None and self.state.owner(side, vertex) is not None:
+                self.markers_panel.select_only()     # the marker clicked is the selection, in the table too
         if msg:
             self.statusBar().showMessage(msg, 8000)
 

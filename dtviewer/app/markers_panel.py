@@ -151,7 +151,7 @@ class MarkersPanel(QtWidgets.QWidget):
         self.repick_target.clicked.connect(lambda: self.repickRequested.emit("target"))
         ev = state.events
         ev.markers.connect(self.refresh)
-        ev.selection.connect(self._sync_selection)
+        ev.selection.connect(self._selection_event)
         ev.pending.connect(self._update_info)
         ev.view.connect(self._view_changed)
         self.refresh()
@@ -197,7 +197,20 @@ class MarkersPanel(QtWidgets.QWidget):
         self.warning.setText("\n".join(notes[:4] + ([f"... and {len(notes) - 4} more"] if len(notes) > 4 else [])))
         self.warning.setVisible(bool(notes))
 
-    def _sync_selection(self) -> None:
+    def _selection_event(self) -> None:
+        """The model's selection changed: one made elsewhere (a click on a marker in a view) is the
+        table's whole selection, so Del removes what the views and the status line show; the
+        table's own (rows picked with Shift or Ctrl) is left as it is."""
+        self._sync_selection(only=not self._selecting)
+
+    def select_only(self) -> None:
+        """The model's selected marker becomes the table's whole selection (a click on the marker
+        already selected in the model, which changes no selection, still drops the other rows)."""
+        self._sync_selection(only=True)
+
+    _selecting = False                    # the table is telling the model its selection
+
+    def _sync_selection(self, only: bool = False) -> None:
         self._syncing = True
         try:
             sel = self.table.selectionModel()
@@ -206,7 +219,7 @@ class MarkersPanel(QtWidgets.QWidget):
             else:
                 row = self.state.row_of(self.state.selected)
                 current = {i.row() for i in sel.selectedRows()}
-                if row not in current:
+                if row not in current or (only and current != {row}):
                     sel.select(self.model.index(row, 0),
                                QtCore.QItemSelectionModel.SelectionFlag.ClearAndSelect
                                | QtCore.QItemSelectionModel.SelectionFlag.Rows)
@@ -240,7 +253,11 @@ class MarkersPanel(QtWidgets.QWidget):
             return
         ids = self.selected_ids()
         self.delete_button.setEnabled(bool(ids))
-        self.state.select(ids[-1] if ids else None)
+        self._selecting = True
+        try:
+            self.state.select(ids[-1] if ids else None)
+        finally:
+            self._selecting = False
         if ids and self.state.view.center_on_selection:
             self.centerRequested.emit()
 
