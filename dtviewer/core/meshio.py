@@ -1966,7 +1966,62 @@ def load_poses(specs: Sequence[str | os.PathLike] | str | os.PathLike, reference
     if not frames:
         raise MeshError(f"{', '.join(map(str, specs))}: no poses found; pass mesh files, a folder, a glob or "
                         "an .npz with at least one frame.")
-    return PoseSequence(np.stack(frames), names, where)
+    seq = PoseSequence(np.stack(frames), names, where)
+    _warn_other_unit(seq, reference, item)
+    return seq
+
+
+#: how far a pose's size may be from its reference's before it is said to be in another unit: a
+#: pose moves the reference's vertices, and its edges keep their lengths (the median ratio of an
+#: edge's length in a pose to the reference's is 1.0000 in each of the paper's 10 horse poses, 1.69
+#: for a whole tube stretched 2x, its volume kept); a unit mismatch scales every edge by the factor
+#: (2.54 inches to centimetres, 10, 12, 100, 1000)
+UNIT_BAND = 2.0
+
+#: at most this many edges measured per pose (evenly spread): a median, cheap on any mesh
+_SIZE_EDGES = 1024
+
+
+def pose_scales(vertices: np.ndarray, reference: Mesh) -> np.ndarray:
+    """``(frames,)``: each pose's size relative to the reference's, the median over the
+    reference's edges (about ``_SIZE_EDGES`` of them, evenly spread; edges of length 0 left
+    out) of the ratio of an edge's length in the pose to its length in the reference: 1 for a
+    pose that bends, turns or moves the mesh, whatever its bounding box does, and ``k`` exactly
+    for the reference scaled by ``k``.  NaN when the reference has no edge of nonzero length."""
+    F = reference.faces
+    h = np.arange(0, F.size, max(1, F.size // _SIZE_EDGES))    # half-edge 3 t + k: corner k to k + 1
+    u, v = F.ravel()[h], F[:, [1, 2, 0]].ravel()[h]
+    rest = np.linalg.norm(reference.vertices[u] - reference.vertices[v], axis=1)
+    keep = rest > 0
+    if not keep.any():
+        return np.full(len(vertices), np.nan)
+    u, v, rest = u[keep], v[keep], rest[keep]
+    return np.array([np.median(np.linalg.norm(P[u] - P[v], axis=1) / rest) for P in vertices])
+
+
+def _times(factor: float) -> str:
+    """``100 times as long as`` / ``1/100 as long as``: a size ratio for a person."""
+    return f"{factor:.4g} times as long as" if factor >= 1 else f"1/{1 / factor:.4g} as long as"
+
+
+def _warn_other_unit(seq: PoseSequence, reference: Mesh, item: str = "pose") -> None:
+    """One :class:`MeshWarning` when poses are not the reference's size (:func:`pose_scales`
+    beyond :data:`UNIT_BAND` either way): poses exported in centimetres for a reference in metres
+    transfer to a character 100 times its size, without any other sign."""
+    scale = pose_scales(seq.vertices, reference)
+    off = np.flatnonzero((scale > UNIT_BAND) | (scale < 1 / UNIT_BAND))
+    if not len(off):
+        return
+    i = int(off[0])
+    f = float(scale[i])
+    path = seq.paths[i]
+    where = f"{path}: {seq.label(i)}" if path is not None and path.suffix.lower() == ".npz" else _label(path)
+    which = "" if len(seq) == 1 else \
+        f"; {len(off)} of the {len(seq)} {item}s" + (", this one first" if len(off) > 1 else "")
+    warnings.warn(f"{where}: its edges are {_times(f)} the reference {_label(reference.path)}'s (the median "
+                  f"ratio of their lengths{which}): a {item} keeps the reference's size within {UNIT_BAND:g} "
+                  f"times, so the {item}s look exported in another unit; export them in the reference's unit "
+                  f"(scale by {1 / f:.4g}).", MeshWarning, stacklevel=3)
 
 
 # ---------------------------------------------------------------------------
