@@ -53,6 +53,7 @@ from .atomic import FLOAT32_MAX, OutputError, StagedOutput, atomic_save_npz, ato
 from .meshio import VertexNormals, obj_colour_fields, obj_face_text, vertex_normals, write_obj, write_ply
 from .names import UnsafeNameError, safe_name, text_name, unique_names
 from .progress import Progress, Work, run
+from .up_axis import UP_AXES, check_up_axis as up_axis_checked  # noqa: F401 (UP_AXES: the export's too)
 
 #: the smallest normal float32: a glTF scale below it is stored as 0 (or a denormal)
 FLOAT32_TINY = float(np.finfo(np.float32).tiny)
@@ -61,8 +62,6 @@ FORMATS = ("obj", "ply", "npz", "glb", "usd", "usda")
 #: the file each single-file format writes
 _SEQUENCE_FILE = {"npz": "sequence.npz", "glb": "sequence.glb", "usd": "sequence.usdc", "usda": "sequence.usda"}
 INTERPOLATIONS = ("LINEAR", "STEP")
-#: the target's up axis: ``y`` (glTF's and the default USD stage's) or ``z`` (Blender, many scans and CAD)
-UP_AXES = ("y", "z")
 #: the GLB node's rotation of a Z-up target: -90 degrees about X (x, y, z, w), which turns +Z to +Y
 Z_UP_ROTATION = (-math.sqrt(0.5), 0.0, 0.0, math.sqrt(0.5))
 
@@ -105,12 +104,8 @@ def node_name(name, fallback: str) -> str:
 
 def check_up_axis(where: str, up_axis, error: type[Exception] | None = None) -> str:
     """``up_axis`` as ``"y"`` or ``"z"`` (either case), else ``error`` (default
-    :class:`ExportError`) naming ``where``."""
-    axis = up_axis.lower() if isinstance(up_axis, str) else up_axis
-    if axis not in UP_AXES:
-        raise (error or ExportError)(f"{where}: up axis {up_axis!r}; choose y (the default) or z (a Z-up target: "
-                          "Blender, many scans and CAD)")
-    return axis
+    :class:`ExportError`) naming ``where`` (:func:`dtviewer.core.up_axis.check_up_axis`)."""
+    return up_axis_checked(where, up_axis, error or ExportError)
 
 
 def output_names(names: Sequence[str], fmt: str) -> list[str]:

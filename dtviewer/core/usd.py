@@ -57,10 +57,10 @@ import numpy as np
 from .atomic import FLOAT32_MAX, atomic_write, move_into_place
 from .atomic import process_start as _process_start, writer_runs as _writer_runs   # the writers' record
 from .errors import DtviewerError
-from .export import check_up_axis
 from .meshio import VertexNormals
 from .names import text_name, unique_identifiers, usd_identifier
 from .progress import Progress, Work
+from .up_axis import check_up_axis
 
 #: file suffixes written as USD, and which are text
 SUFFIXES = (".usdc", ".usda", ".usd")
