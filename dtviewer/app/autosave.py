@@ -187,29 +187,44 @@ class Autosave:
 
 
 class RecentFiles:
-    """Most recently opened files, newest first, stored as JSON in the state folder."""
+    """Most recently opened files, newest first, stored as JSON in the state folder, each with the
+    role it was opened as (``source``, ``target``, ``poses``, ``markers``, ``project``; None for an
+    entry of an older version, which stored paths only), so File > Open recent opens it as that."""
+
+    ROLES = ("source", "target", "poses", "markers", "project")
 
     def __init__(self, folder: Path | None = None, enabled: bool = True) -> None:
         self.enabled = enabled
         self.path = (Path(folder) if folder is not None else state_dir()) / "recent.json"
 
-    def list(self) -> list[str]:
+    def entries(self) -> list[tuple[str, str | None]]:
+        """``(path, role)`` of each recent file, newest first."""
         if not self.enabled:
             return []
         try:
             items = json.loads(self.path.read_text(encoding="utf-8"))
-            return [str(x) for x in items if isinstance(x, str)][:MAX_RECENT]
+            out = []
+            for x in items:
+                if isinstance(x, str):
+                    out.append((x, None))
+                elif isinstance(x, dict) and isinstance(x.get("path"), str):
+                    out.append((x["path"], x.get("role") if x.get("role") in self.ROLES else None))
+            return out[:MAX_RECENT]
         except (OSError, ValueError, TypeError):
             return []
 
-    def add(self, path) -> list[str]:
+    def list(self) -> list[str]:
+        return [p for p, _ in self.entries()]
+
+    def add(self, path, role: str | None = None) -> list[str]:
+        """Put ``path`` first, opened as ``role``."""
         if not self.enabled:
             return []
         p = str(Path(path).absolute())
-        items = [p] + [x for x in self.list() if x != p]
+        items = [(p, role)] + [(x, r) for x, r in self.entries() if x != p]
         items = items[:MAX_RECENT]
         try:
-            atomic_write_json(self.path, items, indent=0)
+            atomic_write_json(self.path, [{"path": x, "role": r} for x, r in items], indent=0)
         except (OSError, OutputError):
             pass
-        return items
+        return [x for x, _ in items]

@@ -60,13 +60,13 @@ class Handlers:
     """Loading, saving, dialogs, editing, view and timeline commands, rendering, recovery."""
 
     # ---------------------------------------------------------------- loading
-    def _run(self, fn, *args, remember=None):
+    def _run(self, fn, *args, remember=None, role=None):
         """A session function: its message and notes to the status bar; notes that need action
         also in a dialog: an out-of-date result ("Out of date"), a file not loaded (a
         :class:`~dtviewer.app.session.Notice`, under its title)."""
         message, notes = fn(self.state, *args)
         if remember is not None:
-            self.recent.add(remember)
+            self.recent.add(remember, role)
             self._update_recent_menu()
         self.show_status(message, notes)
         urgent: dict[str, list[str]] = {}
@@ -92,7 +92,7 @@ class Handlers:
         read = self.off_thread(f"reading {Path(path).name}", session.read_reference, path)
         if read is None:
             return
-        self._run(session.load_reference, side, path, read[0], remember=path)
+        self._run(session.load_reference, side, path, read[0], remember=path, role=side)
         self.user_session = True
 
     def off_thread(self, what: str, fn, *args):
@@ -173,10 +173,12 @@ class Handlers:
         return bar
 
     def load_poses(self, specs) -> None:
-        self._run(session.load_poses, specs)
+        one = [specs] if isinstance(specs, (str, Path)) else list(specs)
+        # one folder, glob or .npz is the whole sequence: remembered (a list of files is not one file)
+        self._run(session.load_poses, specs, remember=one[0] if len(one) == 1 else None, role="poses")
 
     def load_markers(self, path) -> None:
-        self._run(session.load_markers, path, remember=path)
+        self._run(session.load_markers, path, remember=path, role="markers")
 
     def save_markers(self, path) -> None:
         self._run(session.save_markers, path)
@@ -251,7 +253,7 @@ class Handlers:
         edited = session.session_edits_since(self.state, before)
         if edited and self.state.dirty and not self._open_over_edits(name, edited):
             return
-        self._run(session.open_project, path, read[0], remember=path)
+        self._run(session.open_project, path, read[0], remember=path, role="project")
         self.user_session = True
         self.scene.restore_cameras(self.state.view.cameras)
 
@@ -273,7 +275,7 @@ class Handlers:
 
     def save_project(self, path) -> None:
         self.state.view.cameras = self.scene.cameras()
-        self._run(session.save_project, path, remember=path)
+        self._run(session.save_project, path, remember=path, role="project")
         self.autosave.clear()
 
     def open_demo(self, name: str = "creature") -> None:
@@ -324,11 +326,21 @@ class Handlers:
                 side = "source" if self.state.source is None or self.state.target is not None else "target"
             (self.load_source if side == "source" else self.load_target)(paths[0])
 
-    def open_recent(self, path: str) -> None:
+    def open_recent(self, path: str, role: str | None = None) -> None:
+        """Open a recent file as what it was opened as (``role``, see :class:`~.autosave.RecentFiles`);
+        an entry without one (an older version's) by its kind."""
         p = Path(path)
         if not p.exists():
             raise session.SessionError(f"{p}: the file no longer exists.")
-        if p.suffix.lower() in MESH_SUFFIXES:
+        if role in ("source", "target"):
+            (self.load_source if role == "source" else self.load_target)(p)
+        elif role == "poses":
+            self.load_poses([str(p)])
+        elif role == "markers":
+            self.load_markers(p)
+        elif role == "project":
+            self.open_project(p)
+        elif p.suffix.lower() in MESH_SUFFIXES:
             self.load_any([p], "source" if self.state.source is None else "target")
         else:
             self.load_any([p])
@@ -420,9 +432,10 @@ class Handlers:
 
     def _update_recent_menu(self) -> None:
         self.recent_menu.clear()
-        items = self.recent.list()
-        for p in items:
-            self.recent_menu.addAction(p, lambda p=p: self.guard("Open", self.open_recent, p))
+        items = self.recent.entries()
+        for p, role in items:
+            self.recent_menu.addAction(f"{p} ({role})" if role else p,
+                                       lambda p=p, r=role: self.guard("Open", self.open_recent, p, r))
         self.recent_menu.setEnabled(bool(items))
 
     def show_guide(self) -> QtWidgets.QDialog:
