@@ -417,8 +417,9 @@ def test_load_folder_of_blendshapes(tmp_path, pair):
     with pytest.raises(SubspaceError, match="neutral.obj.*differs"):
         load_target_basis(d, src)
     (d / "neutral.obj").unlink()
-    # a shape with other topology is named
-    write_obj(d / "zbad.obj", src.vertices, src.faces[::-1])
+    # a shape with other topology (its faces wound the other way) is named; its triangles in another
+    # order are the reference's faces (only a shape's positions are read)
+    write_obj(d / "zbad.obj", src.vertices, src.faces[:, ::-1])
     with pytest.raises(ValueError, match="zbad.obj"):
         load_target_basis(d, src)
     empty = tmp_path / "empty"
