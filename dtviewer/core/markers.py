@@ -5,7 +5,10 @@ Two file formats:
 - ``.cons`` (the public C implementation of Sumner & Popovic): the first line
   is the number of pairs, then one ``source, target`` pair per line, both
   0-based vertex indices.  ``#`` starts a comment to the end of its line
-  (a whole line or after a pair); blank lines are skipped.
+  (a whole line or after a pair); blank lines are skipped.  A marker's name is
+  kept as its pair's comment, a JSON string (``12, 40  # "left ear"``), read
+  back as its name; other comments are comments.  Markers without names are
+  written without comments, as before.
 - ``.json`` (dtviewer's own)::
 
       {"format": "dtviewer-markers", "version": 1,
@@ -193,18 +196,19 @@ def read_cons(path: str | os.PathLike) -> Markers:
     """Read a ``.cons`` file (count line, then ``source, target`` 0-based pairs; ``#`` comments)."""
     path = Path(path)
     text = reading.read_text(path, MarkerError, ".cons marker")
-    # (line number in the file, the line as written, its content before any '#')
-    lines = [(no, ln.strip(), ln.split("#", 1)[0].strip()) for no, ln in enumerate(text.splitlines(), start=1)]
+    # (line number in the file, the line as written, its content before any '#', the comment after it)
+    lines = [(no, ln.strip(), ln.split("#", 1)[0].strip(), ln.split("#", 1)[1].strip() if "#" in ln else "")
+             for no, ln in enumerate(text.splitlines(), start=1)]
     lines = [ln for ln in lines if ln[2]]
     if not lines:
         raise MarkerError(f"{path}: is empty; a .cons file starts with the number of pairs.")
-    no, raw, body = lines[0]
+    no, raw, body, _ = lines[0]
     count = _whole_number(body)
     if count is None:
         raise MarkerError(f"{path}: line {no} {raw[:80]!r} should be the number of pairs, a whole number "
                           "(the first line that is not blank or a comment).")
-    pairs = []
-    for no, raw, body in lines[1:]:
+    pairs, names = [], []
+    for no, raw, body, comment in lines[1:]:
         parts = body.replace(",", " ").split()
         if len(parts) != 2:
             raise MarkerError(f"{path}: line {no} {raw[:80]!r} is not 'source, target' (two whole numbers; "
@@ -218,17 +222,35 @@ def read_cons(path: str | os.PathLike) -> Markers:
             raise MarkerError(f"{path}: line {no} {raw[:80]!r}: vertex indices are 0-based and "
                               "non-negative; this one cannot be a vertex of any mesh.")
         pairs.append(pair)
+        names.append(_comment_name(comment))
     if len(pairs) != count:
         raise MarkerError(f"{path}: the first line says {count} pairs but {len(pairs)} follow; "
                           "fix the count.")
-    return Markers(np.array(pairs, np.int64).reshape(-1, 2))
+    return _named(path, pairs, names)
+
+
+def _comment_name(comment: str) -> str:
+    """The name a pair's comment holds (a JSON string, as :func:`write_cons` writes it), else ""."""
+    if not comment.startswith('"'):
+        return ""
+    try:
+        name = json.loads(comment)
+    except ValueError:
+        return ""
+    return name if isinstance(name, str) else ""
 
 
 def write_cons(path: str | os.PathLike, markers: Markers) -> None:
-    """Write a ``.cons`` file atomically (names are not kept by this format)."""
+    """Write a ``.cons`` file atomically; a marker's name is its pair's comment, a JSON string on
+    one line (``12, 40  # "left ear"``), which :func:`read_cons` reads back (no comment without a name)."""
+    from .atomic import json_text
+
+    def line(s, t, name):
+        return f"{s}, {t}  # {json_text(name, str(path))}\n" if name else f"{s}, {t}\n"
+
     with atomic_write(path) as fh:
         fh.write(f"{len(markers)}\n")
-        fh.write("".join(f"{s}, {t}\n" for s, t in markers.pairs.tolist()))
+        fh.write("".join(line(s, t, name) for (s, t), name in zip(markers.pairs.tolist(), markers.names)))
 
 
 def read_json(path: str | os.PathLike) -> Markers:
@@ -267,13 +289,19 @@ def read_json(path: str | os.PathLike) -> Markers:
         pairs.append((int(s), int(t)))
         name = item.get("name", "")
         names.append(name if isinstance(name, str) else ("" if name is None else json.dumps(name)))
+    return _named(path, pairs, names)
+
+
+def _named(path, pairs: list, names: list[str]) -> Markers:
+    """The markers read from ``path``, repeated names numbered (with a :class:`MarkerWarning`)."""
     names, renamed = number_repeated_names(names)
     if renamed:
         said = "; ".join(f"markers {a} and {b} are both named {names[a].strip()!r}: marker {b} is read as {n!r}"
                          for a, b, n in renamed[:3])
         more = f"; and {len(renamed) - 3} more" if len(renamed) > 3 else ""
         warnings.warn(f"{path}: {said}{more} (names must tell markers apart: "
-                      "dtviewer check names regions after them); rename them in the file to choose other names.", MarkerWarning, stacklevel=2)
+                      "dtviewer check names regions after them); rename them in the file to choose other names.",
+                      MarkerWarning, stacklevel=3)
     return Markers(np.array(pairs, np.int64).reshape(-1, 2), names)
 
 
