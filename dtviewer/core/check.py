@@ -435,6 +435,13 @@ def _plain(obj):
 # geometry helpers
 
 
+def _unique_ints(a: np.ndarray) -> np.ndarray:
+    """``np.unique`` of a 1-d integer array, by sorting: numpy 2.4's default (hashing) takes 4 s
+    for the 2 M edge keys of a 700 k triangle mesh, a sort 0.06 s; the result is the same."""
+    s = np.sort(a)
+    return s[np.r_[True, s[1:] != s[:-1]]] if len(s) else s
+
+
 def edge_graph(vertices: np.ndarray, faces: np.ndarray) -> sp.csr_matrix:
     """Symmetric sparse ``(n, n)`` matrix of edge lengths of the mesh ``(V, F)``."""
     V = np.asarray(vertices, np.float64)
@@ -443,7 +450,7 @@ def edge_graph(vertices: np.ndarray, faces: np.ndarray) -> sp.csr_matrix:
     E = E[E[:, 0] != E[:, 1]]
     E = np.sort(E, axis=1)
     n = len(V)
-    key = np.unique(E[:, 0] * n + E[:, 1])
+    key = _unique_ints(E[:, 0] * n + E[:, 1])
     E = np.stack([key // n, key % n], axis=1)
     w = np.linalg.norm(V[E[:, 0]] - V[E[:, 1]], axis=1)
     w = np.maximum(w, 1e-300)  # zero-length edges still connect
@@ -478,13 +485,61 @@ def dijkstra_rows(graph: sp.csr_matrix, sources: np.ndarray, columns: np.ndarray
 
 def geodesic_voronoi(graph: sp.csr_matrix, points: np.ndarray) -> np.ndarray:
     """For every vertex, the row in ``points (k,)`` of its geodesically nearest point (``(n,)``; -1 when unreachable)."""
-    _, _, sources = dijkstra(graph, directed=True, indices=points, min_only=True,
-                             return_predecessors=True)
+    return nearest_points(graph, points)[1]
+
+
+def nearest_points(graph: sp.csr_matrix, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """One multi-source Dijkstra from ``points (k,)``: for every vertex its geodesic distance to
+    the nearest point and that point's row in ``points`` (``(n,)`` each; inf and -1 when unreachable)."""
+    points = np.asarray(points, np.int64)
+    dist, _, sources = dijkstra(graph, directed=True, indices=points, min_only=True,
+                                return_predecessors=True)
     row = np.full(graph.shape[0], -1, np.int64)
-    lookup = {int(v): i for i, v in enumerate(points)}
     ok = sources >= 0
-    row[ok] = [lookup[int(s)] for s in sources[ok]]
-    return row
+    if points.size and ok.any():
+        order = np.argsort(points, kind="stable")
+        # the last row of a repeated point, as a dict from vertex to row would give
+        at = np.searchsorted(points[order], sources[ok], side="right") - 1
+        row[ok] = order[at]
+    return dist, row
+
+
+def cell_bounds(graph: sp.csr_matrix, dist: np.ndarray, row: np.ndarray, k: int) -> np.ndarray:
+    """Upper bounds ``(k, k)`` on the edge-graph geodesic distances between ``k`` points, from
+    their geodesic Voronoi cells (:func:`nearest_points`: ``dist (n,)``, ``row (n,)``).
+
+    Two cells that share an edge ``(u, v)`` are joined by the walk point -> u -> v -> point, of
+    length ``dist[u] + |uv| + dist[v]``; the shortest chains of such walks (a Dijkstra on the
+    ``k`` cells) are walks on the mesh, so no shorter than the geodesics.  inf between
+    components."""
+    g = graph.tocoo()
+    a, b = row[g.row], row[g.col]
+    ok = (a >= 0) & (b >= 0) & (a != b)
+    if not ok.any():
+        out = np.full((k, k), np.inf)
+        np.fill_diagonal(out, 0.0)
+        return out
+    walk = dist[g.row[ok]] + g.data[ok] + dist[g.col[ok]]
+    key = a[ok] * k + b[ok]
+    order = np.argsort(key, kind="stable")
+    key, walk = key[order], walk[order]
+    start = np.flatnonzero(np.r_[True, key[1:] != key[:-1]])
+    shortest = np.maximum(np.minimum.reduceat(walk, start), 1e-300)
+    key = key[start]
+    C = sp.csr_matrix((shortest, (key // k, key % k)), shape=(k, k))
+    return dijkstra(C, directed=True)
+
+
+def bounded_rows(graph: sp.csr_matrix, sources: np.ndarray, columns: np.ndarray,
+                 limits: np.ndarray) -> np.ndarray:
+    """:func:`dijkstra_rows` with a limit per source (``limits (len(sources),)``): exact up to
+    each source's limit, inf beyond it."""
+    sources = np.asarray(sources, np.int64)
+    columns = np.asarray(columns, np.int64)
+    out = np.empty((len(sources), len(columns)))
+    for i, (s, lim) in enumerate(zip(sources, limits)):
+        out[i] = dijkstra(graph, directed=True, indices=s, limit=float(lim))[columns]
+    return out
 
 
 def kabsch_batch(A: np.ndarray, B: np.ndarray, w: np.ndarray | None = None) -> np.ndarray:
@@ -1112,7 +1167,11 @@ class NeutralCheck:
         # largest size a preset may ask for; smaller ones use their first columns.
         self.density = self.k / self.n_markers
         K = self._columns(max(self._candidate_neighbours()))
-        D = self._neighbour_distances(gs, us, inv_s, gt, ut, inv_t, sim.scale, K)
+        # one multi-source Dijkstra per mesh: every vertex's nearest point (the regions' cells)
+        # and its distance (bounds on the geodesics between points)
+        near_s = nearest_points(gs, us)
+        near_t = nearest_points(gt, ut)
+        D = self._neighbour_distances(gs, us, inv_s, gt, ut, inv_t, sim.scale, K, near_s, near_t)
         # unreachable pairs (separate components) rank after all reachable ones, by straight distance
         if not np.isfinite(D).all():
             P = self.target_points
@@ -1136,8 +1195,7 @@ class NeutralCheck:
         else:
             self.weights = np.ones_like(dn)
         # vertex -> control point row, for region vertices
-        rs = geodesic_voronoi(gs, us)
-        rt = geodesic_voronoi(gt, ut)
+        rs, rt = near_s[1], near_t[1]
         # several control rows may share a vertex; the unique row maps to the first of them
         first_s = np.full(len(us), -1, np.int64)
         first_s[inv_s[::-1]] = np.arange(self.k)[::-1]
@@ -1157,17 +1215,82 @@ class NeutralCheck:
         """Neighbours per control point for a preset's ``neighbours`` (grown with the density)."""
         return max(1, min(int(round(neighbours * self.density)), MAX_NEIGHBOURS, self.k - 1))
 
-    def _neighbour_distances(self, gs, us, inv_s, gt, ut, inv_t, scale, K) -> np.ndarray:
-        """``max(scale * d_source, d_target)`` between control points ``(k, k)``, exact up to
-        each point's K-th neighbour (the Dijkstra runs stop at a radius that holds them;
-        rows that need more are redone without the limit); farther entries may be inf."""
+    def _needs(self, D: np.ndarray, K: int) -> np.ndarray:
+        """Per control point, the distance ``(k,)`` within which lie all the entries of its row of
+        ``D (k, k)`` the check reads: its K nearest other points (the neighbourhood), its
+        ``sigma`` nearest other markers (the weights' sigma) and, for a dense point, its nearest
+        marker (the regions' and the rest pose's lookups); inf when the row has fewer."""
+        k, nm = self.k, self.n_markers
+        others = D.copy()
+        others[np.arange(k), np.arange(k)] = np.inf
+        need = np.partition(others, K - 1, axis=1)[:, K - 1]
+        if self.params.sigma > 0:
+            j = min(self.params.sigma, nm - 1) - 1
+            need = np.maximum(need, np.partition(others[:, :nm], j, axis=1)[:, j])
+        if k > nm:
+            need[nm:] = np.maximum(need[nm:], D[nm:, :nm].min(axis=1))
+        return need
+
+    def _neighbour_distances(self, gs, us, inv_s, gt, ut, inv_t, scale, K, near_s, near_t) -> np.ndarray:
+        """``max(scale * d_source, d_target)`` between control points ``(k, k)``: the entries the
+        check reads (:meth:`_needs`) are those of :meth:`_all_neighbour_distances`; others may be inf.
+
+        Each point's Dijkstra runs stop at a radius that holds what it reads, bounded from the
+        geodesic Voronoi cells of the points (:func:`cell_bounds`, from the multi-source runs
+        ``near_s``, ``near_t`` of :func:`nearest_points`), not at the one radius of
+        :meth:`_all_neighbour_distances`, which holds the whole surface with the paper's 107
+        markers (one Dijkstra over each whole mesh per point).  Rows that read past that radius
+        are done as there; when what is read depends on the farthest entries (separate
+        components), the whole computation runs.
+        """
+        limit_t, limit_s = self._limits(us, ut, scale, K)
+        if not (np.isfinite(scale) and scale > 0):
+            return self._all_neighbour_distances(gs, us, inv_s, gt, ut, inv_t, scale, K)
+        bound = np.maximum(scale * cell_bounds(gs, *near_s, len(us))[np.ix_(inv_s, inv_s)],
+                           cell_bounds(gt, *near_t, len(ut))[np.ix_(inv_t, inv_t)])
+        need = self._needs(bound, K)
+        reach = need * (1.0 + 1e-6)               # the bounds are sums of floats too
+        reach_s = np.zeros(len(us))
+        np.maximum.at(reach_s, inv_s, reach / scale)
+        reach_t = np.zeros(len(ut))
+        np.maximum.at(reach_t, inv_t, reach)
+        Ds = bounded_rows(gs, us, us, np.minimum(reach_s, limit_s))[np.ix_(inv_s, inv_s)]
+        Dt = bounded_rows(gt, ut, ut, np.minimum(reach_t, limit_t))[np.ix_(inv_t, inv_t)]
+        D = np.maximum(scale * Ds, Dt)
+        # rows whose reads lie beyond their bound (past the whole computation's limit), as there:
+        # without a limit, kept to what that limit holds unless it holds too few
+        got = self._needs(D, K)
+        redo = np.flatnonzero(~((got <= need) & np.isfinite(got)))
+        short = redo[:0]
+        if redo.size:
+            rows_s = dijkstra_rows(gs, us[inv_s[redo]], us[inv_s])
+            rows_t = dijkstra_rows(gt, ut[inv_t[redo]], ut[inv_t])
+            held = (rows_s <= limit_s) & (rows_t <= limit_t)
+            few = held.sum(axis=1) < K + 1
+            D[redo] = np.where(few[:, None] | held, np.maximum(scale * rows_s, rows_t), np.inf)
+            short = redo[few]
+        if short.size:
+            D[:, short] = D[short].T
+        if not np.isfinite(self._needs(D, K)).all():
+            # what the check reads depends on the farthest finite entry (see __init__)
+            return self._all_neighbour_distances(gs, us, inv_s, gt, ut, inv_t, scale, K)
+        return D
+
+    def _limits(self, us, ut, scale, K) -> tuple[float, float]:
+        """The radius of the whole computation on the target and on the source."""
         def radius(mesh, count):
             area = 0.5 * np.linalg.norm(np.cross(*(mesh.vertices[mesh.faces[:, i]] - mesh.vertices[mesh.faces[:, 0]]
                                                      for i in (1, 2))), axis=1).sum()
             return 4.0 * np.sqrt((K + 1) * area / (np.pi * max(count, 1)))
 
         limit_t = radius(self.target, len(ut))
-        limit_s = limit_t / scale if scale > 0 else np.inf
+        return limit_t, (limit_t / scale if scale > 0 else np.inf)
+
+    def _all_neighbour_distances(self, gs, us, inv_s, gt, ut, inv_t, scale, K) -> np.ndarray:
+        """``max(scale * d_source, d_target)`` between control points ``(k, k)``, exact up to
+        each point's K-th neighbour (the Dijkstra runs stop at a radius that holds them;
+        rows that need more are redone without the limit); farther entries may be inf."""
+        limit_t, limit_s = self._limits(us, ut, scale, K)
         Ds = geodesic_matrix(gs, us, limit_s)[np.ix_(inv_s, inv_s)]
         Dt = geodesic_matrix(gt, ut, limit_t)[np.ix_(inv_t, inv_t)]
         D = np.maximum(scale * Ds, Dt)
