@@ -1653,8 +1653,7 @@ def expand_pose_paths(specs: Sequence[str | os.PathLike]) -> list[Path]:
         if not pose_spec_expands(spec):
             out.append(p)
         elif p.is_dir():
-            found = natural_sorted(q for q in p.iterdir() if q.suffix.lower() in MESH_SUFFIXES + (".npz",)
-                                   and not q.name.startswith("."))   # hidden: ._frame_1.obj, as a glob's *
+            found = _folder_files(p, MESH_SUFFIXES + (".npz",))
             if not found:
                 raise MeshError(f"{p}: the folder holds no mesh files ({', '.join(MESH_SUFFIXES)}).")
             out += found
@@ -1668,7 +1667,34 @@ def expand_pose_paths(specs: Sequence[str | os.PathLike]) -> list[Path]:
     return out
 
 
-def _one_file_per_pose(found: list[Path], spec, folder: bool) -> None:
+def _folder_files(folder: Path, suffixes: Sequence[str]) -> list[Path]:
+    """A folder's files of ``suffixes``, in natural order, hidden ones (a name starting with ``.``:
+    ``._frame_1.obj``, ``.DS_Store``) left out, as a glob's ``*`` leaves them out."""
+    return natural_sorted(q for q in folder.iterdir() if q.suffix.lower() in suffixes
+                          and not q.name.startswith(".") and q.is_file())
+
+
+def pose_folder_files(folder: str | os.PathLike, references: Iterable = (), item: str = "pose",
+                      suffixes: Sequence[str] = MESH_SUFFIXES + (".npz",),
+                      check: bool = True) -> tuple[list[Path], list[Path]]:
+    """The files of a folder of poses (or of blendshapes: ``item``), as :func:`load_poses` reads a
+    folder: files of ``suffixes`` in natural order, hidden ones (``._frame_1.obj``, ``.DS_Store``)
+    left out, and the ``references``' own files (meshes or paths; None for none) set aside.
+
+    Returns ``(files, own)``: the pose files and the references' own files found in the folder.
+    With ``check``, the pose files must be one sequence, each pose in one file (raises
+    :class:`MeshError` naming the files: two files of one name, or an ``.npz`` beside meshes).
+    An empty list is no error here: each reader says what an empty folder is."""
+    refs = [getattr(r, "path", r) for r in references if r is not None]
+    listed = _folder_files(Path(folder), suffixes)
+    own = [q for q in listed if any(_same_file(q, r) for r in refs)]
+    files = [q for q in listed if q not in own]
+    if check:
+        _one_file_per_pose(files, folder, True, item)
+    return files, own
+
+
+def _one_file_per_pose(found: list[Path], spec, folder: bool, item: str = "pose") -> None:
     """The files a folder or a glob (``spec``) matched, when they are one sequence: each pose in one
     file.  Two files of one name (``frame_3.obj`` and a stale ``frame_3.ply`` of another take) would
     be two frames named ``frame_3``, and an ``.npz`` beside mesh files (a cache, another take's
@@ -1689,8 +1715,9 @@ def _one_file_per_pose(found: list[Path], spec, folder: bool) -> None:
     if twice is not None:
         others = "the other" if len(twice) == 2 else "the others"
         fix = f"move {others} out of the folder" if folder else f"narrow the pattern, or move {others} out"
-        raise MeshError(f"{where} {_names(twice)}: {len(twice)} files of the one pose {twice[0].stem!r}, which "
-                        f"would be {len(twice)} frames of that name; keep the one of this sequence and {fix}.")
+        frames, whole = ("frames", "sequence") if item == "pose" else (f"{item}s", "set")
+        raise MeshError(f"{where} {_names(twice)}: {len(twice)} files of the one {item} {twice[0].stem!r}, which "
+                        f"would be {len(twice)} {frames} of that name; keep the one of this {whole} and {fix}.")
 
 
 def _names(paths: list[Path], most: int = 3) -> str:
