@@ -826,11 +826,14 @@ def _read_gltf_document(path: Path, data: bytes, files: dict[str, bytes]
         if "mesh" in node:
             mesh = meshes[node["mesh"]]
             prims = []
+            shared = {}           # primitives of one mesh sharing their vertices (one per material): one part
             for k, prim in enumerate(mesh.get("primitives", [])):
                 if prim.get("mode", 4) != 4 or "POSITION" not in prim.get("attributes", {}) or \
                         not all(_gltf_extension_read(e) for e in prim.get("extensions") or {}):
                     return leave()
-                P = accessor(prim["attributes"]["POSITION"], 3)
+                attrs = prim["attributes"]
+                key = (attrs["POSITION"], attrs.get("TEXCOORD_0"), attrs.get("COLOR_0"))
+                P = prims[shared[key]][0] if key in shared else accessor(attrs["POSITION"], 3)
                 if "indices" in prim:
                     T = accessor(prim["indices"], 1).reshape(-1)
                 else:
@@ -838,6 +841,13 @@ def _read_gltf_document(path: Path, data: bytes, files: dict[str, bytes]
                 if T.size % 3 or (T.size and (T.min() < 0 or T.max() >= len(P))):
                     raise MeshError(f"{path}: mesh {mesh.get('name', node['mesh'])!r} has indices that "
                                     "are not triangles of its vertices; the file is damaged.")
+                if key in shared:     # its triangles after the others' of those vertices
+                    j = shared[key]
+                    prims[j] = (P, np.concatenate([prims[j][1], T.reshape(-1, 3)]), prims[j][2], prims[j][3])
+                    normals |= "NORMAL" in attrs
+                    materials |= prim.get("material") is not None
+                    continue
+                shared[key] = len(prims)
                 prims.append((P, T.reshape(-1, 3), attribute(prim, "TEXCOORD_0", (2,), len(P)),
                               attribute(prim, "COLOR_0", (3, 4), len(P))))
                 morphs += len(prim.get("targets", []))
