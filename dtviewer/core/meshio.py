@@ -1745,8 +1745,17 @@ def _same_file(a, b) -> bool:
         return False
 
 
-def _without_reference(specs: Sequence[str | os.PathLike], reference: Mesh,
-                       target: Mesh | None = None) -> list[Path]:
+def pose_paths(specs: Sequence[str | os.PathLike], reference: Mesh | str | os.PathLike,
+               target: Mesh | str | os.PathLike | None = None) -> list[Path]:
+    """The pose files :func:`load_poses` reads for ``specs``, refused as it refuses them (a folder
+    or a glob of no mesh files, or of only the references' own files; two files of one pose; an
+    ``.npz`` beside mesh files), from the references' paths alone (meshes or paths), reading no
+    pose and warning of nothing: a check to make before a costly step (a solver's factorization)."""
+    return _without_reference(specs, reference, target, warn=False)
+
+
+def _without_reference(specs: Sequence[str | os.PathLike], reference: Mesh | str | os.PathLike,
+                       target: Mesh | str | os.PathLike | None = None, warn: bool = True) -> list[Path]:
     """The pose files of ``specs`` (:func:`expand_pose_paths`), never silently the reference itself.
 
     The source reference's own file matched by a folder or a glob (``horse-*.obj`` next to
@@ -1754,16 +1763,18 @@ def _without_reference(specs: Sequence[str | os.PathLike], reference: Mesh,
     first real pose; so is the ``target``'s own file (the paper's folder holds
     ``camel-reference.obj`` beside the horse's poses).  The source's, named explicitly, is kept (the
     user asked for it), with a warning that this frame is the reference.  Raises
-    :class:`MeshError` when nothing but the references is left.
+    :class:`MeshError` when nothing but the references is left.  The references are meshes or
+    their paths; ``warn=False`` says nothing of the files left out or kept.
     """
+    ref_path, tgt_path = getattr(reference, "path", reference), getattr(target, "path", target)
     out: list[Path] = []
     dropped: list[str] = []
-    left: dict[str, Mesh] = {}          # the references left out
+    left: dict[str, Path] = {}          # the references' files left out
     for spec in specs:
         found = expand_pose_paths([spec])
         expanded = pose_spec_expands(spec)
-        roles = ["source" if _same_file(p, reference.path) else
-                 "target" if expanded and target is not None and _same_file(p, target.path) else None
+        roles = ["source" if _same_file(p, ref_path) else
+                 "target" if expanded and _same_file(p, tgt_path) else None
                  for p in found]
         if expanded:                     # a folder's or a glob's files, the references aside: one sequence
             _one_file_per_pose([p for p, what in zip(found, roles) if what is None], spec, Path(spec).is_dir())
@@ -1772,16 +1783,18 @@ def _without_reference(specs: Sequence[str | os.PathLike], reference: Mesh,
                 out.append(p)
             elif expanded:
                 dropped.append(str(spec))
-                left[what] = reference if what == "source" else target
-                warnings.warn(f"{p.name}: the {what} reference, matched by {spec}; it is not a pose, so it "
-                              "was left out of the frames (name the file on its own to keep it)",
-                              MeshWarning, stacklevel=3)
+                left[what] = ref_path if what == "source" else tgt_path
+                if warn:
+                    warnings.warn(f"{p.name}: the {what} reference, matched by {spec}; it is not a pose, so it "
+                                  "was left out of the frames (name the file on its own to keep it)",
+                                  MeshWarning, stacklevel=3)
             else:
                 out.append(p)
-                warnings.warn(f"{p}: this pose is the source reference itself; it is kept as a frame "
-                              "without any deformation", MeshWarning, stacklevel=3)
+                if warn:
+                    warnings.warn(f"{p}: this pose is the source reference itself; it is kept as a frame "
+                                  "without any deformation", MeshWarning, stacklevel=3)
     if dropped and not out:
-        refs = " and the ".join(f"{what} reference {_label(m.path)}" for what, m in left.items())
+        refs = " and the ".join(f"{what} reference {_label(path)}" for what, path in left.items())
         raise MeshError(f"{', '.join(dict.fromkeys(dropped))}: matches only the {refs}; pass the pose files.")
     return out
 
