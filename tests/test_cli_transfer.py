@@ -136,3 +136,35 @@ def test_a_headless_command_leaves_the_numpy_modules_it_does_not_use_unloaded_un
     first, second = out.stdout.splitlines()
     assert first == "['numpy.f2py', 'numpy.polynomial', 'numpy.testing'] []"
     assert second == "1 module"
+
+
+def test_the_commands_modules_import_one_another_one_way():
+    """No import circle among dtviewer/commands/*.py (imports inside functions count): transfer
+    uses _subspace, and both take what they say from _say (_subspace imported transfer's helpers,
+    and transfer imported _subspace)."""
+    import ast
+    from pathlib import Path
+
+    import dtviewer.commands
+
+    pkg = Path(dtviewer.commands.__file__).parent
+    names = {f.stem for f in pkg.glob("*.py")}
+    uses: dict[str, set[str]] = {}
+    for f in pkg.glob("*.py"):
+        found = set()
+        for node in ast.walk(ast.parse(f.read_text())):
+            if isinstance(node, ast.ImportFrom) and node.level == 1:
+                found |= {node.module.split(".")[0]} if node.module else {a.name for a in node.names}
+            elif isinstance(node, ast.ImportFrom) and (node.module or "").startswith("dtviewer.commands"):
+                parts = node.module.split(".")
+                found |= {parts[2]} if len(parts) > 2 else {a.name for a in node.names}
+            elif isinstance(node, ast.Import):
+                found |= {a.name.split(".")[2] for a in node.names if a.name.startswith("dtviewer.commands.")}
+        uses[f.stem] = (found & names) - {f.stem}
+
+    def reaches(start: str, goal: str, seen: set[str]) -> bool:
+        return any(m == goal or (m not in seen and not seen.add(m) and reaches(m, goal, seen)) for m in uses[start])
+
+    circles = sorted(m for m in uses if reaches(m, m, set()))
+    assert circles == [], f"modules in an import circle: {circles} ({ {m: sorted(uses[m]) for m in circles} })"
+    assert uses["transfer"] >= {"_subspace", "_say"} and "_say" in uses["_subspace"]

@@ -23,6 +23,7 @@ import time
 from pathlib import Path
 
 from ._common import InputError, drive, print_json
+from ._say import pose_check_json, pose_check_manifest, say_orientation, say_partial, warn_opening_cut
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -78,8 +79,6 @@ def say_rig_opening_cut(args, solver, free, poses) -> str | None:
     none), or, with --fit-error, while the free transfer it is measured against joins them; returns
     the warning (None: nothing to say)."""
     from dtviewer.core.subspace import RIG_JOINED
-
-    from .transfer import warn_opening_cut
 
     keep_cuts = bool(getattr(args, "keep_cuts", False))
     cut = solver.opening_cut(poses.vertices)
@@ -146,14 +145,10 @@ def run_subspace(args, source, target, poses, mapping, fmt: str, out) -> int:
                        "precompute", enabled=not args.quiet)
     except SubspaceError as exc:
         raise InputError(f"{args.source} -> {args.target}: {exc}") from None
-    from .transfer import say_partial
-
     partial = say_partial(args, target, solver.unmatched, args.unmatched_weight)
     if args.fit_error and free is None:
         free = _free_transfer(args, source, target, mapping)
     opening = say_rig_opening_cut(args, solver, free if args.fit_error else None, poses)   # before the solves
-    from .transfer import pose_check_json, pose_check_manifest, say_orientation
-
     orientation = say_orientation(args, solver)
     per_pose: list[float] = []
     weights, result = drive(solver.sequence(poses.vertices, names=poses.names), "subspace", enabled=not args.quiet,
