@@ -15,7 +15,7 @@ from dtviewer.core.meshio import load_mesh, write_obj
 from dtviewer.core.progress import run
 from dtviewer.core.transfer import Transfer
 from dtviewer.core.transfer_export import export_transfer_iter
-from test_export_uv import NX, NY, glb_parts, grid_vertices, quads, read_obj
+from test_export_uv import NX, NY, glb_indices, glb_parts, grid_vertices, quads, read_obj
 
 
 def triangles():
@@ -362,7 +362,7 @@ def test_rig_mode_usd_and_glb_carry_the_texture_coordinates_and_pass_the_checks(
     assert validate([glb])[glb]["issues"]["numErrors"] == 0
     doc, acc = glb_parts(glb)
     prim = doc["meshes"][0]["primitives"][0]
-    T, I = acc(prim["attributes"]["TEXCOORD_0"]), acc(prim["indices"]).reshape(-1, 3).astype(np.int64)
+    T, I = acc(prim["attributes"]["TEXCOORD_0"]), glb_indices(doc, acc)
     np.testing.assert_array_equal(T[I], np.stack([corner32[..., 0], (1.0 - want["corner_uv"][..., 1]).astype(
         np.float32)], axis=-1))
 

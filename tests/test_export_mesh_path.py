@@ -152,9 +152,7 @@ def test_a_rig_export_of_a_mesh_made_with_its_files_path_carries_them(scene):
             run(solve_rig_export_iter(root / label, target, src, None, rig, settings, poses, [0], ["f1"], "obj",
                                       force=True, manifest={"source": "src.obj", "target": "tgt.obj"}))
         outs[label] = [str(w.message) for w in caught if "not exported" in str(w.message)]
-    assert outs["made"] == outs["read"] == [
-        f"{root / 'tgt.obj'}: materials are not exported (the GLB has one primitive, without materials; export "
-        "obj (usemtl and mtllib) or usd (material subsets) to keep them)"]
+    assert outs["made"] == outs["read"] == []        # the rig GLB has a primitive per material
     for name in ("f1.obj", "animation.glb"):
         assert (root / "made" / name).read_bytes() == (root / "read" / name).read_bytes()
     v, vt, corners, mats, libs = read_obj(root / "made" / "f1.obj")

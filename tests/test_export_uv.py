@@ -214,13 +214,18 @@ def glb_parts(path: Path):
     return doc, acc
 
 
+def glb_indices(doc, acc):
+    """The GLB's triangles: every primitive's (one per material), one after another (the scene's
+    materials come in runs, so this is the target's face order)."""
+    return np.concatenate([acc(p["indices"]).reshape(-1, 3).astype(np.int64) for p in doc["meshes"][0]["primitives"]])
+
+
 def test_glb_splits_vertices_at_seams_and_keeps_the_target_order(scene):
     from test_export import validate
 
     root, want = scene
     res = export(root, "glb", "out_glb")
-    lines = warning_lines(res.stderr)
-    assert len(lines) == 1 and lines[0].startswith(f"dtviewer: warning: {root / 'tgt.obj'}: materials are not exported")
+    assert warning_lines(res.stderr) == []          # a primitive per material (tests/test_gltf_materials.py)
     path = root / "out_glb" / "sequence.glb"
     report = validate([path])[path]
     assert report["issues"]["numErrors"] == 0 and report["issues"]["numWarnings"] == 0, report["issues"]
@@ -228,7 +233,7 @@ def test_glb_splits_vertices_at_seams_and_keeps_the_target_order(scene):
     prim = doc["meshes"][0]["primitives"][0]
     P = acc(prim["attributes"]["POSITION"])
     T = acc(prim["attributes"]["TEXCOORD_0"])
-    I = acc(prim["indices"]).reshape(-1, 3).astype(np.int64)
+    I = glb_indices(doc, acc)
     n = len(want["vertices"])
     seam = NY                                  # the middle column's vertices have two coordinates
     assert len(P) == len(T) == n + seam
@@ -249,8 +254,8 @@ def test_glb_splits_vertices_at_seams_and_keeps_the_target_order(scene):
         D = acc(target["POSITION"])
         np.testing.assert_array_equal(D[n:], D[copies])
     manifest = json.loads((root / "out_glb" / "manifest.json").read_text())
-    assert manifest["surface"] == {"texture_coordinates": "per corner", "glb_vertices": n + seam,
-                                   "glb_seam_copies": seam}
+    assert manifest["surface"] == {"texture_coordinates": "per corner", "materials": ["left", "right", "trim"],
+                                   "glb_vertices": n + seam, "glb_seam_copies": seam}
 
 
 def test_glb_frames_equal_the_obj_frames(scene):
@@ -404,15 +409,14 @@ def test_rig_mode_exports_carry_the_texture_coordinates(scene, tmp_path):
         run(export_rig_sequence(tmp_path / "rig", tgt.faces, rig, W, V, ["f1", "f2"], "obj",
                                 target=str(root / "tgt.obj"), name="tgt", surface=tgt.surface))
     said = [str(w.message) for w in caught if "not exported" in str(w.message)]
-    assert said == [f"{root / 'tgt.obj'}: materials are not exported (the GLB has one primitive, without "
-                    "materials; export obj (usemtl and mtllib) or usd (material subsets) to keep them)"]
+    assert said == []                               # the GLB has a primitive per material
     v, vt, corners, mats, libs = read_obj(tmp_path / "rig" / "f1.obj")
     np.testing.assert_array_equal(vt[corners[:, :, 1]].astype(np.float32), want["corner_uv"].astype(np.float32))
     assert mats == want["materials"]
     doc, acc = glb_parts(tmp_path / "rig" / "animation.glb")
     prim = doc["meshes"][0]["primitives"][0]
     T = acc(prim["attributes"]["TEXCOORD_0"])
-    I = acc(prim["indices"]).reshape(-1, 3).astype(np.int64)
+    I = glb_indices(doc, acc)
     expect = np.stack([want["corner_uv"][..., 0], 1.0 - want["corner_uv"][..., 1]], axis=-1).astype(np.float32)
     np.testing.assert_array_equal(T[I], expect)
     n = tgt.n_vertices

@@ -11,7 +11,6 @@ its filter and the suffix a saved name gets when it does not end in it (:func:`s
 
 from __future__ import annotations
 
-import os
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -161,15 +160,14 @@ def folder_kind(state, folder, side: str | None = None) -> tuple[str, str, list 
     were left out (else None). A folder whose meshes are not all of one kind (some the source's,
     some the target's or neither's), or a rig dropped before its target, raises
     :class:`SessionError` in one line naming the meshes."""
-    from dtviewer.core.meshio import load_mesh, natural_sorted
+    from dtviewer.core.meshio import load_mesh, pose_folder_files
 
     from .session import SessionError
 
     p = Path(folder)
     src, tgt = state.source, state.target
-    meshes = natural_sorted(q for q in p.iterdir() if q.is_file() and q.suffix.lower() in MESH_SUFFIXES)
-    own = [q for q in meshes if any(m is not None and m.path is not None and _same(q, m.path) for m in (src, tgt))]
-    meshes = [q for q in meshes if q not in own]
+    # as the poses reader lists a folder: hidden files (._frame_1.obj) skipped, the references aside
+    meshes, own = pose_folder_files(p, (src, tgt), suffixes=MESH_SUFFIXES, check=False)
     neutral = [q for q in meshes if q.stem.lower() == "neutral"]
     shapes = [q for q in meshes if q.stem.lower() != "neutral"]
     left_out = f" ({_names(own)}, the loaded meshes' own files, left out)" if own else ""
@@ -203,7 +201,7 @@ def folder_kind(state, folder, side: str | None = None) -> tuple[str, str, list 
         return "ask", f"its meshes have {counts[shapes[0]]} vertices, as the source and the target do{where}", None
     if len(fit_source) == len(shapes):
         return "poses", f"{len(shapes)} meshes of the source's {src.n_vertices} vertices{left_out}", \
-            ([str(q) for q in shapes] if own else None)
+            ([str(q) for q in pose_folder_files(p, (src, tgt))[0]] if own else None)   # one file per pose
     if len(fit_target) == len(shapes):
         return "rig", f"{len(shapes)} blendshapes of the target's {tgt.n_vertices} vertices", None
     if src is None and not fit_target and len(set(counts[q] for q in shapes)) == 1:
@@ -226,13 +224,6 @@ def folder_kind(state, folder, side: str | None = None) -> tuple[str, str, list 
                        + f"{left_out}. A folder of source poses holds only the source's poses, a rig's only the "
                        "target's blendshapes: drop the files themselves (select them), or put them in a folder "
                        "of their own.")
-
-
-def _same(a, b) -> bool:
-    try:
-        return os.path.samefile(a, b)
-    except OSError:
-        return False
 
 
 def ask_rig_or_poses(parent, folder, why: str, side: str | None = None) -> str | None:

@@ -210,9 +210,48 @@ def save_correspondence(state: AppState, path) -> tuple[str, list[str]]:
                            if state.status("correspondence") == "none" else
                            "The correspondence is out of date (" + state.stale_reason() + "): press Solve "
                            "again before saving it.")
-    res.value.save(path)
+    from dtviewer.core.check_record import KEY as CHECK_KEY
+
+    corr = res.value
+    report = {k: v for k, v in corr.report.items() if k != CHECK_KEY}
+    record = pose_check_record(state, corr)
+    if record is not None:
+        report[CHECK_KEY] = record
+    replace(corr, report=report).save(path)     # the model's correspondence stays as it was
     state.holds_file(res, path)
     return f"correspondence saved to {path}", []
+
+
+def pose_check_record(state: AppState, corr) -> dict | None:
+    """The pose check record (:mod:`dtviewer.core.check_record`) a correspondence file saved from
+    the viewer carries, so that ``dtviewer transfer`` on it trusts it: the Neutral pose panel's
+    check of the current source, target and markers when it is the check the record stands for --
+    markers only (no correspondence, no source poses: the panel checks so before a solve and keeps
+    that result), of the auto preset and the default parameters -- and ``corr`` was made for those
+    inputs; else the record ``corr`` holds when it is trusted for its inputs (a file of ``dtviewer
+    correspond`` saved again); else None (never a record of other inputs: a marker edit not
+    checked again records none)."""
+    from dtviewer.core.check_record import hashes_of, record_from, trusted_record
+
+    file_hashes = {"source_hash": corr.source_hash, "target_hash": corr.target_hash,
+                   "markers_hash": corr.markers_hash}
+    if state.source is not None and state.target is not None and state.markers:
+        markers = state.to_markers()
+        if hashes_of(state.source, state.target, markers) == file_hashes:
+            checked = state.kept_result("check", state.markers_only_check_fingerprint())
+            if checked is not None and _markers_only_default(checked.value):
+                return record_from(checked.value, len(markers), file_hashes)
+    rec, _ = trusted_record(corr.report, file_hashes)
+    return rec
+
+
+def _markers_only_default(result) -> bool:
+    """``result`` is a markers-only check of the default parameters (what a record stands for)."""
+    from dtviewer.core.check import CheckParams
+
+    d = result.details
+    return (not d.get("dense") and d.get("requested_preset") == CheckParams().preset
+            and result.best_source_pose is None and result.rest_pose is None)
 
 
 def read_project_iter(path) -> Work:

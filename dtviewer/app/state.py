@@ -880,6 +880,16 @@ class AppState:
             return self.fingerprint("transfer") + (token(self.rig), self.rig_settings)
         raise StateError(f"unknown result kind {kind!r}")
 
+    def markers_only_check_fingerprint(self) -> tuple:
+        """The fingerprint a check of the current meshes and markers alone has (no correspondence,
+        no source poses): the check a correspondence file's pose check record stands for."""
+        return (token(self.source), token(self.target), tuple((m.source, m.target) for m in self.markers), 0, 0)
+
+    def kept_result(self, kind: str, fingerprint: tuple) -> Result | None:
+        """The kept result of ``kind`` made from the inputs with ``fingerprint``, current or not."""
+        fp = tuple(fingerprint)
+        return next((r for r in self._results[kind] if r.fingerprint == fp), None)
+
     def _markers_fingerprint(self) -> str:
         from dtviewer.core.correspondence import markers_hash
 

@@ -881,7 +881,7 @@ def _transfer_pair(task: PairTask, out: Path, hashes: dict, poses_hashes: list, 
     :func:`~dtviewer.core.transfer_export.export_transfer_iter`; a rig:
     :func:`~dtviewer.core.rig_export.export_rig_sequence`): staged, the manifest last, which records
     ``pose_check`` (:func:`pose_check_entry`) as ``transfer`` does: ``from``, ``comparable``, ``summary``."""
-    from .meshio import load_poses
+    from .meshio import load_poses, pose_paths
     from .progress import run
     from .rig_export import export_rig_sequence
     from .transfer_export import export_transfer_iter
@@ -891,6 +891,7 @@ def _transfer_pair(task: PairTask, out: Path, hashes: dict, poses_hashes: list, 
     fmt = o["format"]
     if fmt in ("usd", "usda"):
         require_pxr()
+    pose_paths(task.poses, task.source, task.target)   # a folder load_poses refuses, before the factorization
     t_solve = time.perf_counter()
     source, target, solver, rig, factorized = _solver(task, {**hashes, "map": map_hash}, map_arrays)
     poses = load_poses(task.poses, source, target)   # a folder's target file is no pose, as in transfer

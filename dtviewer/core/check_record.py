@@ -75,8 +75,7 @@ def record_iter(source, target, markers, hashes: dict | None = None) -> Work[dic
     from .markers import MarkerError
 
     hashes = hashes or hashes_of(source, target, markers)
-    base = {"version": RECORD_VERSION, "mode": "markers only", "markers": int(len(markers)),
-            "params": default_params(), **hashes}
+    base = _base(len(markers), hashes)
     t0 = time.perf_counter()
     try:
         result = yield from check_neutral_iter(source, target, markers)
@@ -84,6 +83,19 @@ def record_iter(source, target, markers, hashes: dict | None = None) -> Work[dic
         return {**base, "ran": False, "comparable": None, "why": str(exc).removeprefix("markers: "),
                 "seconds": time.perf_counter() - t0}
     return {**base, **record_of(result), "seconds": time.perf_counter() - t0}
+
+
+def _base(n_markers: int, hashes: dict) -> dict:
+    return {"version": RECORD_VERSION, "mode": "markers only", "markers": int(n_markers),
+            "params": default_params(), **hashes}
+
+
+def record_from(result: CheckResult, n_markers: int, hashes: dict, seconds: float | None = None) -> dict:
+    """The record of a markers-only check of the default parameters already run (``result``, e.g.
+    the viewer's), for the inputs whose ``hashes`` are given (:func:`hashes_of`), as
+    :func:`record_iter` makes it.  The caller vouches that ``result`` is that check of those inputs
+    (no correspondence, no source poses, the default parameters)."""
+    return {**_base(n_markers, hashes), **record_of(result), "seconds": seconds}
 
 
 def record_of(result: CheckResult) -> dict:

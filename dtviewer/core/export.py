@@ -27,8 +27,10 @@ are the target's blendshapes and the animation drives the solved weights.
 A target's texture coordinates and materials (a :class:`~dtviewer.core.surface.Surface`, read with
 its mesh) are written where the format holds them: OBJ ``vt``, ``f v/vt``, ``usemtl`` and
 ``mtllib`` (:func:`obj_surface_text`), PLY per-vertex ``u v`` (:func:`~dtviewer.core.meshio.write_ply`), glb
-``TEXCOORD_0`` with the vertices split at UV seams (:func:`glb_split`), USD ``primvars:st`` and
-material subsets, npz arrays.
+``TEXCOORD_0`` with the vertices split at UV seams (:func:`glb_split`) and a primitive per material
+(:func:`glb_material_groups`: each a material of its name, all sharing the vertex attributes and
+morph targets; a target of one material or none has one primitive, without), USD ``primvars:st``
+and material subsets, npz arrays.
 
 Every file is written atomically, and nothing is overwritten unless
 ``force=True``: existing outputs are detected before anything is written.
@@ -827,7 +829,9 @@ def _glb_iter(path: Path, base: np.ndarray, F: np.ndarray, targets, n_targets: i
     if n_targets == 0:
         raise ExportError(f"{where}: nothing to write (no frames / blendshapes)")
     times = _key_times(where, weights.shape[0], fps)
-    split = glb_split(_matched(surface, F, len(base)))
+    matched = _matched(surface, F, len(base))
+    split = glb_split(matched)
+    groups = glb_material_groups(matched)
     colours = surface.colours if glb_colour_width(surface) else None
     smallest = glb_bytes(len(base) if split is None else len(split[0]), len(F), 0, weights.shape[0], n_targets,
                          normals, split is not None, glb_colour_width(surface))
@@ -837,7 +841,22 @@ def _glb_iter(path: Path, base: np.ndarray, F: np.ndarray, targets, n_targets: i
                           f"most 4 GiB; nothing was written. {GLB_ADVICE}")
     return _glb_build(path, base, F, targets, n_targets, [text_name(s) for s in target_names], weights,
                       [text_name(s) for s in frame_names], fps, times, interp, sparse, normals, normal_targets,
-                      scale, rotation, path.stem if name is None else node_name(name, path.stem), split, colours)
+                      scale, rotation, path.stem if name is None else node_name(name, path.stem), split, colours,
+                      groups)
+
+
+def glb_material_groups(surface) -> list[tuple[str | None, np.ndarray]] | None:
+    """The GLB's primitives of a target of several materials: ``(material name, or None for the
+    faces before the first ``usemtl``; its faces (k,), in the target's order)`` per material, in
+    the order of their first face; None for a target of one material or none (one primitive
+    without a material, as before)."""
+    if surface is None or surface.face_materials is None:
+        return None
+    M = np.asarray(surface.face_materials, np.int64)
+    used = np.unique(M)                    # materials are numbered in the order of their first face
+    if len(used) < 2:
+        return None
+    return [(None if k < 0 else text_name(surface.materials[k]), np.flatnonzero(M == k)) for k in used.tolist()]
 
 
 def glb_colour_width(surface) -> int:
@@ -932,7 +951,7 @@ def _key_times(where: str, frames: int, fps: float) -> np.ndarray:
 
 def _glb_build(path, base, F, targets, n_targets, target_names, weights, frame_names, fps, times,
                interp, sparse, normals, normal_targets, scale, rotation=None, node=None, split=None,
-               colours=None) -> Work[Path]:
+               colours=None, groups=None) -> Work[Path]:
     import pygltflib as g
 
     b = _Blob()
@@ -955,8 +974,11 @@ def _glb_build(path, base, F, targets, n_targets, target_names, weights, frame_n
         attrs.COLOR_0 = b.add(np.ascontiguousarray(C if source is None else C[source], "<f4"),
                               "VEC4" if C.shape[1] == 4 else "VEC3", _FLOAT, target=_ARRAY_BUFFER)
     index_type = _UNSIGNED_SHORT if n < 65535 else _UNSIGNED_INT
-    indices = b.add(np.ascontiguousarray(F.ravel(), "<u2" if index_type == _UNSIGNED_SHORT else "<u4"),
-                    "SCALAR", index_type, target=_ELEMENT_ARRAY_BUFFER)
+    index_dtype = "<u2" if index_type == _UNSIGNED_SHORT else "<u4"
+    # one primitive per material (groups), sharing the vertex attributes and morph targets
+    indices = [b.add(np.ascontiguousarray((F if faces is None else F[faces]).ravel(), index_dtype), "SCALAR",
+                     index_type, target=_ELEMENT_ARRAY_BUFFER) for faces in ([None] if groups is None else
+                                                                            [g_faces for _, g_faces in groups])]
     morphs = []
     normal_iter = iter(normal_targets) if normal_targets is not None else None
     for k, D in enumerate(targets):
@@ -967,6 +989,11 @@ def _glb_build(path, base, F, targets, n_targets, target_names, weights, frame_n
         morphs.append(t)
         yield Progress("export", k + 1, n_targets + 1, f"morph target {target_names[k]}")
     # delete_empty_keys in pygltflib drops None attributes (NORMAL, TEXCOORD_0, ...)
+    materials, material_list = None, None
+    if groups is not None:      # a material per group, by its name; faces before any usemtl: none
+        names = [m for m, _ in groups if m is not None]
+        material_list = [g.Material(name=m) for m in names]
+        materials = [None if m is None else names.index(m) for m, _ in groups]
     t_acc = b.add(times, "SCALAR", _FLOAT, min_max=True)
     w_acc = b.add(np.ascontiguousarray(weights, "<f4").ravel(), "SCALAR", _FLOAT)
     gltf = g.GLTF2(
@@ -979,13 +1006,15 @@ def _glb_build(path, base, F, targets, n_targets, target_names, weights, frame_n
                       rotation=rotation)],
         meshes=[g.Mesh(name=path.stem, weights=[0.0] * n_targets,
                        extras={"targetNames": list(target_names), **seam_extras},
-                       primitives=[g.Primitive(attributes=attrs, indices=indices, mode=g.TRIANGLES,
-                                               targets=morphs)])],
+                       primitives=[g.Primitive(attributes=attrs, indices=i, mode=g.TRIANGLES, targets=morphs,
+                                               material=None if materials is None else materials[k])
+                                   for k, i in enumerate(indices)])],
         animations=[g.Animation(
             name="sequence",
             samplers=[g.AnimationSampler(input=t_acc, output=w_acc, interpolation=interp)],
             channels=[g.AnimationChannel(sampler=0, target=g.AnimationChannelTarget(node=0, path="weights"))],
             extras={"frameNames": list(frame_names), "fps": fps})],
+        materials=material_list or [],
         accessors=b.accessors,
         bufferViews=b.views,
         buffers=[g.Buffer(byteLength=b.size)],
@@ -1080,7 +1109,8 @@ def _min_max(flat: np.ndarray) -> tuple[list[float], list[float]]:
 
 @dataclass
 class GlbMorphs:
-    """What :func:`read_glb` finds in the first mesh primitive and first animation.
+    """What :func:`read_glb` finds in the first mesh primitive and first animation (the faces: of
+    every primitive sharing its vertices, one per material, one after another).
 
     Attributes
     ----------
@@ -1112,7 +1142,8 @@ class GlbMorphs:
 
 
 def read_glb(path: str | os.PathLike) -> GlbMorphs:
-    """Read a GLB's first mesh primitive, its morph targets and first weights animation."""
+    """Read a GLB's first mesh primitive (and the faces of the others sharing its vertices), its
+    morph targets and first weights animation."""
     import pygltflib as g
 
     path = Path(path)
@@ -1147,7 +1178,9 @@ def read_glb(path: str | os.PathLike) -> GlbMorphs:
     mesh = gltf.meshes[0]
     prim = mesh.primitives[0]
     base = acc(prim.attributes.POSITION)
-    faces = acc(prim.indices).reshape(-1, 3).astype(np.int64)
+    # a target of several materials: a primitive per material, sharing the vertices; its faces
+    faces = np.concatenate([acc(p.indices).reshape(-1, 3).astype(np.int64) for p in mesh.primitives
+                            if p.attributes.POSITION == prim.attributes.POSITION])
     targets = [t["POSITION"] if isinstance(t, dict) else t.POSITION for t in prim.targets or []]
     ntargets = [t.get("NORMAL") if isinstance(t, dict) else getattr(t, "NORMAL", None)
                 for t in prim.targets or []]

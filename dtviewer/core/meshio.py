@@ -826,11 +826,14 @@ def _read_gltf_document(path: Path, data: bytes, files: dict[str, bytes]
         if "mesh" in node:
             mesh = meshes[node["mesh"]]
             prims = []
+            shared = {}           # primitives of one mesh sharing their vertices (one per material): one part
             for k, prim in enumerate(mesh.get("primitives", [])):
                 if prim.get("mode", 4) != 4 or "POSITION" not in prim.get("attributes", {}) or \
                         not all(_gltf_extension_read(e) for e in prim.get("extensions") or {}):
                     return leave()
-                P = accessor(prim["attributes"]["POSITION"], 3)
+                attrs = prim["attributes"]
+                key = (attrs["POSITION"], attrs.get("TEXCOORD_0"), attrs.get("COLOR_0"))
+                P = prims[shared[key]][0] if key in shared else accessor(attrs["POSITION"], 3)
                 if "indices" in prim:
                     T = accessor(prim["indices"], 1).reshape(-1)
                 else:
@@ -838,6 +841,13 @@ def _read_gltf_document(path: Path, data: bytes, files: dict[str, bytes]
                 if T.size % 3 or (T.size and (T.min() < 0 or T.max() >= len(P))):
                     raise MeshError(f"{path}: mesh {mesh.get('name', node['mesh'])!r} has indices that "
                                     "are not triangles of its vertices; the file is damaged.")
+                if key in shared:     # its triangles after the others' of those vertices
+                    j = shared[key]
+                    prims[j] = (P, np.concatenate([prims[j][1], T.reshape(-1, 3)]), prims[j][2], prims[j][3])
+                    normals |= "NORMAL" in attrs
+                    materials |= prim.get("material") is not None
+                    continue
+                shared[key] = len(prims)
                 prims.append((P, T.reshape(-1, 3), attribute(prim, "TEXCOORD_0", (2,), len(P)),
                               attribute(prim, "COLOR_0", (3, 4), len(P))))
                 morphs += len(prim.get("targets", []))
@@ -1653,8 +1663,7 @@ def expand_pose_paths(specs: Sequence[str | os.PathLike]) -> list[Path]:
         if not pose_spec_expands(spec):
             out.append(p)
         elif p.is_dir():
-            found = natural_sorted(q for q in p.iterdir() if q.suffix.lower() in MESH_SUFFIXES + (".npz",)
-                                   and not q.name.startswith("."))   # hidden: ._frame_1.obj, as a glob's *
+            found = _folder_files(p, MESH_SUFFIXES + (".npz",))
             if not found:
                 raise MeshError(f"{p}: the folder holds no mesh files ({', '.join(MESH_SUFFIXES)}).")
             out += found
@@ -1668,7 +1677,34 @@ def expand_pose_paths(specs: Sequence[str | os.PathLike]) -> list[Path]:
     return out
 
 
-def _one_file_per_pose(found: list[Path], spec, folder: bool) -> None:
+def _folder_files(folder: Path, suffixes: Sequence[str]) -> list[Path]:
+    """A folder's files of ``suffixes``, in natural order, hidden ones (a name starting with ``.``:
+    ``._frame_1.obj``, ``.DS_Store``) left out, as a glob's ``*`` leaves them out."""
+    return natural_sorted(q for q in folder.iterdir() if q.suffix.lower() in suffixes
+                          and not q.name.startswith(".") and q.is_file())
+
+
+def pose_folder_files(folder: str | os.PathLike, references: Iterable = (), item: str = "pose",
+                      suffixes: Sequence[str] = MESH_SUFFIXES + (".npz",),
+                      check: bool = True) -> tuple[list[Path], list[Path]]:
+    """The files of a folder of poses (or of blendshapes: ``item``), as :func:`load_poses` reads a
+    folder: files of ``suffixes`` in natural order, hidden ones (``._frame_1.obj``, ``.DS_Store``)
+    left out, and the ``references``' own files (meshes or paths; None for none) set aside.
+
+    Returns ``(files, own)``: the pose files and the references' own files found in the folder.
+    With ``check``, the pose files must be one sequence, each pose in one file (raises
+    :class:`MeshError` naming the files: two files of one name, or an ``.npz`` beside meshes).
+    An empty list is no error here: each reader says what an empty folder is."""
+    refs = [getattr(r, "path", r) for r in references if r is not None]
+    listed = _folder_files(Path(folder), suffixes)
+    own = [q for q in listed if any(_same_file(q, r) for r in refs)]
+    files = [q for q in listed if q not in own]
+    if check:
+        _one_file_per_pose(files, folder, True, item)
+    return files, own
+
+
+def _one_file_per_pose(found: list[Path], spec, folder: bool, item: str = "pose") -> None:
     """The files a folder or a glob (``spec``) matched, when they are one sequence: each pose in one
     file.  Two files of one name (``frame_3.obj`` and a stale ``frame_3.ply`` of another take) would
     be two frames named ``frame_3``, and an ``.npz`` beside mesh files (a cache, another take's
@@ -1689,8 +1725,9 @@ def _one_file_per_pose(found: list[Path], spec, folder: bool) -> None:
     if twice is not None:
         others = "the other" if len(twice) == 2 else "the others"
         fix = f"move {others} out of the folder" if folder else f"narrow the pattern, or move {others} out"
-        raise MeshError(f"{where} {_names(twice)}: {len(twice)} files of the one pose {twice[0].stem!r}, which "
-                        f"would be {len(twice)} frames of that name; keep the one of this sequence and {fix}.")
+        frames, whole = ("frames", "sequence") if item == "pose" else (f"{item}s", "set")
+        raise MeshError(f"{where} {_names(twice)}: {len(twice)} files of the one {item} {twice[0].stem!r}, which "
+                        f"would be {len(twice)} {frames} of that name; keep the one of this {whole} and {fix}.")
 
 
 def _names(paths: list[Path], most: int = 3) -> str:
@@ -1708,8 +1745,17 @@ def _same_file(a, b) -> bool:
         return False
 
 
-def _without_reference(specs: Sequence[str | os.PathLike], reference: Mesh,
-                       target: Mesh | None = None) -> list[Path]:
+def pose_paths(specs: Sequence[str | os.PathLike], reference: Mesh | str | os.PathLike,
+               target: Mesh | str | os.PathLike | None = None) -> list[Path]:
+    """The pose files :func:`load_poses` reads for ``specs``, refused as it refuses them (a folder
+    or a glob of no mesh files, or of only the references' own files; two files of one pose; an
+    ``.npz`` beside mesh files), from the references' paths alone (meshes or paths), reading no
+    pose and warning of nothing: a check to make before a costly step (a solver's factorization)."""
+    return _without_reference(specs, reference, target, warn=False)
+
+
+def _without_reference(specs: Sequence[str | os.PathLike], reference: Mesh | str | os.PathLike,
+                       target: Mesh | str | os.PathLike | None = None, warn: bool = True) -> list[Path]:
     """The pose files of ``specs`` (:func:`expand_pose_paths`), never silently the reference itself.
 
     The source reference's own file matched by a folder or a glob (``horse-*.obj`` next to
@@ -1717,16 +1763,18 @@ def _without_reference(specs: Sequence[str | os.PathLike], reference: Mesh,
     first real pose; so is the ``target``'s own file (the paper's folder holds
     ``camel-reference.obj`` beside the horse's poses).  The source's, named explicitly, is kept (the
     user asked for it), with a warning that this frame is the reference.  Raises
-    :class:`MeshError` when nothing but the references is left.
+    :class:`MeshError` when nothing but the references is left.  The references are meshes or
+    their paths; ``warn=False`` says nothing of the files left out or kept.
     """
+    ref_path, tgt_path = getattr(reference, "path", reference), getattr(target, "path", target)
     out: list[Path] = []
     dropped: list[str] = []
-    left: dict[str, Mesh] = {}          # the references left out
+    left: dict[str, Path] = {}          # the references' files left out
     for spec in specs:
         found = expand_pose_paths([spec])
         expanded = pose_spec_expands(spec)
-        roles = ["source" if _same_file(p, reference.path) else
-                 "target" if expanded and target is not None and _same_file(p, target.path) else None
+        roles = ["source" if _same_file(p, ref_path) else
+                 "target" if expanded and _same_file(p, tgt_path) else None
                  for p in found]
         if expanded:                     # a folder's or a glob's files, the references aside: one sequence
             _one_file_per_pose([p for p, what in zip(found, roles) if what is None], spec, Path(spec).is_dir())
@@ -1735,16 +1783,18 @@ def _without_reference(specs: Sequence[str | os.PathLike], reference: Mesh,
                 out.append(p)
             elif expanded:
                 dropped.append(str(spec))
-                left[what] = reference if what == "source" else target
-                warnings.warn(f"{p.name}: the {what} reference, matched by {spec}; it is not a pose, so it "
-                              "was left out of the frames (name the file on its own to keep it)",
-                              MeshWarning, stacklevel=3)
+                left[what] = ref_path if what == "source" else tgt_path
+                if warn:
+                    warnings.warn(f"{p.name}: the {what} reference, matched by {spec}; it is not a pose, so it "
+                                  "was left out of the frames (name the file on its own to keep it)",
+                                  MeshWarning, stacklevel=3)
             else:
                 out.append(p)
-                warnings.warn(f"{p}: this pose is the source reference itself; it is kept as a frame "
-                              "without any deformation", MeshWarning, stacklevel=3)
+                if warn:
+                    warnings.warn(f"{p}: this pose is the source reference itself; it is kept as a frame "
+                                  "without any deformation", MeshWarning, stacklevel=3)
     if dropped and not out:
-        refs = " and the ".join(f"{what} reference {_label(m.path)}" for what, m in left.items())
+        refs = " and the ".join(f"{what} reference {_label(path)}" for what, path in left.items())
         raise MeshError(f"{', '.join(dict.fromkeys(dropped))}: matches only the {refs}; pass the pose files.")
     return out
 

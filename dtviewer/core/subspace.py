@@ -68,7 +68,7 @@ import scipy.sparse as sp
 from .align import map_orientation, turn_points
 from .atomic import FLOAT32_MAX, atomic_save_npz
 from .gradients import degenerate_faces, frames, inverse_frames
-from .meshio import MESH_SUFFIXES, Mesh, MeshWarning, _same_file, as_mesh, bbox_diagonal, load_poses, natural_sorted
+from .meshio import MESH_SUFFIXES, Mesh, MeshWarning, as_mesh, bbox_diagonal, load_poses, pose_folder_files
 from .progress import Progress, Work, run
 from .transfer import UNMATCHED_WEIGHT, Transfer, assemble, check_unmatched_weight, identity_mapping, unmatched_triangles
 from .errors import DtviewerError, DtviewerWarning
@@ -300,14 +300,13 @@ def load_target_basis(path_or_dir: str | os.PathLike, target: Mesh, role: str = 
     n = target.n_vertices
     ref = f"the {role} reference {target.path or target.name}"
     if p.is_dir():
-        try:
-            entries = list(p.iterdir())
+        try:   # as a folder of poses: hidden files (._smile.obj) skipped, one file per blendshape
+            files, own = pose_folder_files(p, [target], "blendshape", MESH_SUFFIXES)
         except OSError as exc:
             raise SubspaceError(f"{p}: cannot list the folder ({exc.strerror or exc}); make it readable.") from None
-        files = natural_sorted(q for q in entries if q.is_file() and q.suffix.lower() in MESH_SUFFIXES)
         neutral_files = [q for q in files if q.stem.lower() == "neutral"]
         shape_files = [q for q in files if q.stem.lower() != "neutral"]
-        if not shape_files:
+        if not shape_files and not own:
             raise SubspaceError(f"{p}: the folder holds no blendshape meshes ({', '.join(MESH_SUFFIXES)}); "
                                 f"put one mesh per blendshape there, with the {role}'s topology.")
         if len(neutral_files) > 1:
@@ -319,8 +318,6 @@ def load_target_basis(path_or_dir: str | os.PathLike, target: Mesh, role: str = 
             _check_neutral(neutral, target, str(neutral_files[0]), role)
         # the reference's own file in the folder, and a shape equal to the neutral, move nothing:
         # no blendshapes (a zero one makes the solve singular); left out, with a warning
-        own = [q for q in shape_files if _same_file(q, target.path)]
-        shape_files = [q for q in shape_files if q not in own]
         shapes = load_poses(shape_files, target, item="blendshape") if shape_files else None   # names a file whose topology differs
         basis = shapes.vertices - neutral[None] if shapes is not None else np.zeros((0, n, 3))
         moves = basis.any(axis=(1, 2))       # a shape equal to the neutral moves nothing

@@ -184,7 +184,7 @@ class Surface:
             if fmt == "ply" and self.vertex_uv() is None:
                 lost["texture coordinates"] = ("they differ between the corners of a vertex at UV seams, and a "
                                                "PLY vertex holds one; export obj, usd or glb to keep them")
-        if self.face_materials is not None and fmt in ("ply", "glb"):
+        if self.face_materials is not None and (fmt == "ply" or (fmt == "glb" and not self.several_materials())):
             lost["materials"] = (("a PLY file has no materials" if fmt == "ply" else "the GLB has one primitive, without materials")
                                  + "; "
                                  "export obj (usemtl and mtllib) or usd (material subsets) to keep them")
@@ -196,6 +196,11 @@ class Surface:
                                           "mtllib are not found beside it; the OBJ files name the materials "
                                           "(usemtl) without them")
         return lost
+
+    def several_materials(self) -> bool:
+        """Whether its faces are of more than one material (the faces before the first ``usemtl``
+        are a group of their own): a GLB has a primitive per material then."""
+        return self.face_materials is not None and len(np.unique(self.face_materials)) > 1
 
     def carried(self) -> list[str]:
         """The kinds of attributes it holds that an export can carry (texture coordinates,
@@ -216,7 +221,8 @@ class Surface:
         out: dict = {}
         if self.uv is not None and not (fmt == "ply" and self.vertex_uv() is None):
             out["texture_coordinates"] = "per vertex" if self.vertex_uv() is not None else "per corner"
-        if self.face_materials is not None and fmt in ("obj", "usd", "usda", "npz"):
+        if self.face_materials is not None and (fmt in ("obj", "usd", "usda", "npz")
+                                                or (fmt == "glb" and self.several_materials())):
             out["materials"] = list(self.materials)
         if self.face_groups is not None and fmt in ("obj", "npz"):
             out["groups"] = list(self.groups)

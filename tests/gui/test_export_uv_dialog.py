@@ -15,7 +15,7 @@ pytestmark = pytest.mark.gui
 
 def textured_target(path, mesh):
     """``mesh`` as an OBJ whose faces carry per-corner texture coordinates (each face's own three:
-    a seam everywhere) in two materials."""
+    a seam everywhere) in two materials, each half a face group of its own (which a GLB cannot hold)."""
     V, F = mesh.vertices, mesh.faces
     lines = ["mtllib skin.mtl"] + ["v %.17g %.17g %.17g" % tuple(v) for v in V]
     uv = np.stack([(np.arange(3 * len(F)) % 97) / 97.0, (np.arange(3 * len(F)) // 97) / (3 * len(F) / 97 + 1)],
@@ -24,6 +24,7 @@ def textured_target(path, mesh):
     half = len(F) // 2
     for k, f in enumerate(F):
         if k in (0, half):
+            lines.append("g " + ("top" if k == 0 else "bottom"))
             lines.append("usemtl " + ("skin" if k == 0 else "cloth"))
         lines.append("f " + " ".join(f"{v + 1}/{3 * k + c + 1}" for c, v in enumerate(f)))
     path.write_text("\n".join(lines) + "\n")
@@ -60,8 +61,8 @@ def test_the_dialogs_glb_carries_the_texture_coordinates_and_says_what_it_does_n
                                  transfer=Transfer(target, corr.pairs, source=scene.source, anchor="centroid"),
                                  fmt="glb", force=True))
     expected = [str(w.message) for w in caught if "not exported" in str(w.message)]
-    assert expected == [f"{path}: materials are not exported (the GLB has one primitive, without materials; "
-                        "export obj (usemtl and mtllib) or usd (material subsets) to keep them)"]
+    assert expected == [f"{path}: face groups are not exported (OBJ's g groups have no place in a GLB; export obj "
+                        "or npz to keep them)"]
     out = tmp_path / "gui"
     d = window.export_dialog()
     d.format.setCurrentText("glb")
@@ -90,8 +91,11 @@ def test_the_dialogs_glb_carries_the_texture_coordinates_and_says_what_it_does_n
 
     prim = doc["meshes"][0]["primitives"][0]
     T = acc(prim["attributes"]["TEXCOORD_0"], 2, "<f4")
-    index = doc["accessors"][prim["indices"]]
-    I = acc(prim["indices"], 1, "<u2" if index["componentType"] == 5123 else "<u4").reshape(-1, 3)
+    # a primitive per material (skin, then cloth: the faces in order)
+    assert [p["material"] for p in doc["meshes"][0]["primitives"]] == [0, 1]
+    assert [m["name"] for m in doc["materials"]] == ["skin", "cloth"]
+    I = np.concatenate([acc(p["indices"], 1, "<u2" if doc["accessors"][p["indices"]]["componentType"] == 5123
+                            else "<u4").reshape(-1, 3) for p in doc["meshes"][0]["primitives"]])
     expect = np.stack([corner_uv[..., 0], 1.0 - corner_uv[..., 1]], axis=-1).astype(np.float32)
     np.testing.assert_array_equal(T[I], expect)
     # the same bytes as the core's export of those frames

@@ -53,7 +53,7 @@ def test_a_project_name_with_another_suffix_gets_dtvproj_and_opens_again(window,
     saved = tmp_path / "horse-camel.v2.dtvproj"
     assert window.errors == [] and st.project_path == saved and not (tmp_path / "horse-camel.v2").exists()
     assert json.loads(saved.read_text())["target"] == "camel-reference.obj"
-    assert window.recent_menu.actions()[0].text() == str(saved)
+    assert window.recent_menu.actions()[0].text() == f"{saved} (project)"
     st.clear()
     window.recent_menu.actions()[0].trigger()                 # File > Recent
     QtWidgets.QApplication.processEvents()

@@ -46,7 +46,7 @@ def test_ctrl_s_saves_a_project_named_without_the_suffix_with_it(window, demo, d
     assert st.project_path == saved and (tmp_path / "horse-camel.v2").read_bytes() == before
     data = json.loads(saved.read_text())
     assert data["transfer"]["unmatched_weight"] == 0.25 and data["target"] == "camel.obj"
-    assert window.recent_menu.actions()[0].text() == str(saved)
+    assert window.recent_menu.actions()[0].text() == f"{saved} (project)"
     st.clear()
     window.recent_menu.actions()[0].trigger()                 # File > Recent opens it
     QtWidgets.QApplication.processEvents()
