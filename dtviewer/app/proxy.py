@@ -95,7 +95,7 @@ def build_proxy_iter(vertices: np.ndarray, faces: np.ndarray, target: int | None
     from scipy.spatial import cKDTree
     from vtkmodules.vtkFiltersCore import vtkQuadricClustering
 
-    from .views import faces_to_vtk
+    from .vtk_arrays import faces_to_vtk
 
     target = PROXY_TRIANGLES if target is None else int(target)
     V = np.asarray(vertices, np.float64)

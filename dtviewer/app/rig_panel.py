@@ -511,7 +511,7 @@ class RigPanel(ReportsFailures, QtWidgets.QWidget):
         """The free transfer drawn translucent over the rig's result (None: no ghost)."""
         import pyvista as pv
 
-        from .views import faces_to_vtk
+        from .vtk_arrays import faces_to_vtk
 
         plotter = self.view.plotter
         if Y is None:

@@ -29,7 +29,8 @@ from PySide6 import QtCore
 
 from . import colors
 from .state import StateError
-from .views import CameraLink, faces_to_vtk
+from .views import CameraLink
+from .vtk_arrays import faces_to_vtk
 from .worker import LatestJob
 
 PIN_COLOR = (1.0, 0.85, 0.1)

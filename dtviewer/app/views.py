@@ -47,6 +47,7 @@ from . import colors, proxy as proxies
 from .canvas import camera_projection, make_canvas
 from .layout import FittedLabel
 from .overlay import project
+from .vtk_arrays import faces_to_vtk
 from .worker import LatestJob
 
 CLICK_SLOP = 4          # pixels of mouse travel that still count as a click
@@ -61,11 +62,6 @@ PREVIEW = (1.0, 0.62, 0.2)
 MULTI_SAMPLES = int(__import__("os").environ.get("DTVIEWER_MSAA", "0"))
 VIEW_DIRECTION = (0.55, 0.3, 1.0)     # default camera direction (from the focal point)
 GLYPH_PIXELS = 10                     # marker glyph diameter on screen (selected/pending: 1.6x)
-
-
-def faces_to_vtk(F: np.ndarray) -> np.ndarray:
-    F = np.asarray(F, np.int64)
-    return np.hstack([np.full((len(F), 1), 3, np.int64), F]).ravel()
 
 
 def _set_normals(poly: pv.PolyData, N: np.ndarray) -> None:
