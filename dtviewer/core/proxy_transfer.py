@@ -50,7 +50,7 @@ from .align import turn_points
 from .gradients import degenerate_faces, face_normals
 from .meshio import Mesh
 from .progress import Progress, Work, run
-from .transfer import Transfer, TransferError, _centroids, _rigid_fit
+from .transfer import Transfer, TransferError, _centroids, _corner_mean, _rigid_fit
 
 #: full triangles looked at per proxy triangle (nearest centroids first)
 CANDIDATES = 8
@@ -235,7 +235,7 @@ class ProxyTransfer:
                     continue
                 h = int(hosts[np.argmax(size[hosts])])
                 hv = np.flatnonzero((lab == h) & used)
-                G = at["G"].tocoo()
+                G = _corner_mean(at["fit"], full._mesh.n_vertices).tocoo()    # the full host points
                 to = hv[cKDTree(Vp[hv]).query(full_V[G.col])[1]]
                 Gp = sp.csr_matrix((G.data, (G.row, to)), shape=(G.shape[0], len(Vp)))
                 G_ref = np.asarray(Gp @ Vp)

@@ -384,6 +384,56 @@ def _rigid_fit(Y0c: np.ndarray, Y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return np.matmul(Vt.transpose(0, 2, 1), U.transpose(0, 2, 1)), mu
 
 
+#: point sets times poses whose 3 x 3 SVDs :func:`_rigid_fits` takes at once
+FIT_CHUNK = 1 << 16
+
+
+def _fit_operators(rows: np.ndarray, counts: np.ndarray, n: int) -> dict:
+    """The operators of :func:`_rigid_fits` for point sets that are centroids of triangles: the
+    triangles ``rows (k, 3)`` (vertex indices into ``n`` vertices), set ``i`` the ``counts[i]``
+    from the sum of the counts before it.  Given the sets' reference points ``Y0 (k, 3)`` (set with
+    ``reference``)."""
+    G = _corner_mean(rows, n)
+    starts = np.r_[0, np.cumsum(counts)[:-1]]
+    set_of = np.repeat(np.arange(len(counts)), counts)
+    return dict(G=G, starts=starts, counts=counts, set_of=set_of)
+
+
+def _fit_reference(ops: dict, Y0: np.ndarray) -> None:
+    """Complete :func:`_fit_operators`' ``ops`` with the reference points ``Y0 (k, 3)`` (each set's
+    rows): ``mu0 (p, 3)`` the sets' centroids, ``Y0c`` the points centred, and ``M (3 p, n)`` whose
+    rows ``3 i + c`` take vertices to ``sum_k Y0c[k, c] (G X)[k]`` of set ``i``, ``A (p, n)`` to
+    its centroid: the fits' cross-covariances and centroids are two sparse products per batch."""
+    counts, starts, set_of, G = ops["counts"], ops["starts"], ops["set_of"], ops["G"]
+    mu0 = np.add.reduceat(Y0, starts, axis=0) / counts[:, None]
+    Y0c = Y0 - mu0[set_of]
+    k, p = len(Y0), len(counts)
+    S = sp.csr_matrix((Y0c.T.ravel(), ((3 * set_of[None, :] + np.arange(3)[:, None]).ravel(),
+                                       np.tile(np.arange(k), 3))), shape=(3 * p, k))
+    A = sp.csr_matrix((1.0 / counts[set_of], (set_of, np.arange(k))), shape=(p, k))
+    ops.update(mu0=mu0, Y0c_sum=np.add.reduceat(Y0c, starts, axis=0), M=(S @ G).tocsr(), A=(A @ G).tocsr())
+
+
+def _rigid_fits(ops: dict, Xf: np.ndarray, b: int) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`_rigid_fit` of many point sets at once (:func:`_fit_reference`'s ``ops``): the
+    rotations ``R (p, b, 3, 3)`` and centroids ``mu (p, b, 3)`` taking each set's centred reference
+    points to its points ``G X`` in the ``b`` poses ``Xf (n, 3 b)`` (each vertex's row the poses'
+    coordinates).  The cross-covariance ``sum_k Y0c_k (Y_k - mu)^T`` is ``M X`` less ``(sum_k Y0c_k)
+    mu^T`` (0 to rounding); the 3 x 3 SVDs stacked, :data:`FIT_CHUNK` at a time."""
+    p = len(ops["counts"])
+    mu = np.asarray(ops["A"] @ Xf).reshape(p, b, 3)
+    C = np.asarray(ops["M"] @ Xf).reshape(p, 3, b, 3).transpose(0, 2, 1, 3)
+    C = C - ops["Y0c_sum"][:, None, :, None] * mu[:, :, None, :]
+    R = np.empty((p, b, 3, 3))
+    step = max(FIT_CHUNK // b, 1)
+    for i in range(0, p, step):
+        U, _, Vt = np.linalg.svd(C[i: i + step])
+        d = np.where(np.linalg.det(np.matmul(U, Vt)) < 0, -1.0, 1.0)
+        Vt[..., 2, :] *= d[..., None]
+        R[i: i + step] = np.matmul(np.swapaxes(Vt, -1, -2), np.swapaxes(U, -1, -2))
+    return R, mu
+
+
 def _same_mesh(a: Mesh, b: Mesh) -> bool:
     """Whether meshes ``a`` and ``b`` have the same vertices and faces (a self-transfer: the same
     object, or equal arrays)."""
@@ -775,62 +825,121 @@ class Transfer:
         placed = [root] + [int(c) for c in np.flatnonzero(real & ~lay.translate) if c != root]
         rest = [int(c) for c in np.flatnonzero(real) if c not in placed]
         rest.sort(key=lambda c: (-area[c], c))
+        self._attached = self._find_hosts(placed, rest, has_pairs, eq_faces)
+
+    def _find_hosts(self, placed: list, rest: list, has_pairs: np.ndarray, eq_faces: np.ndarray) -> list:
+        """Each part of ``rest`` in order: its host (the nearest part, by vertex distance, of those
+        before it: ``placed``, then ``rest``'s earlier ones), the host's triangles nearest the contact
+        (by centroid) whose motion it follows, or the pairs on them when the part has pairs.  One
+        KD-tree of every part's vertices answers all parts at once (each vertex's nearest vertex of a
+        part placed before its own, the query widened for the few whose nearest ones are all of
+        later parts), so thousands of parts (hair cards) cost a few queries, not one per pair of
+        parts; the host's triangles are found host by host.  Sets ``_follow`` (the stacked arrays
+        :meth:`_part_shifts` and :meth:`_source_moves` use); returns one dict per following part
+        (``part``, ``host``, ``fit``: the target triangles its host points are the centroids of,
+        ``src_pairs``: the pairs on them, or None)."""
         from scipy.spatial import cKDTree
 
+        lay = self._layout
+        labels = lay.labels
+        V, F = self._mesh.vertices, self._mesh.faces
+        n, n_comp = len(V), len(lay.translate)
+        pairs = self.pairs
+        self._follow = None
+        if not rest:
+            return []
+        rank = np.full(n_comp, np.iinfo(np.int64).max)
+        rank[np.asarray(placed + rest)] = np.arange(len(placed) + len(rest))
+        # every real part's vertices (the candidates), and the following parts' vertices grouped by part
+        cand = np.flatnonzero(rank[labels] < len(placed) + len(rest))
+        cand_rank = rank[labels[cand]]
+        tree = cKDTree(V[cand])
+        rest_a = np.asarray(rest)
         order = np.argsort(labels, kind="stable")
         starts = np.searchsorted(labels[order], np.arange(n_comp + 1))
-        members = lambda c: order[starts[c]: starts[c + 1]]
-        trees: dict = {}
-        host_faces: dict = {}
-
-        def tree(c):
-            if c not in trees:
-                trees[c] = cKDTree(V[members(c)])
-            return trees[c]
-
+        seg_len = starts[rest_a + 1] - starts[rest_a]
+        q_of = np.repeat(np.arange(len(rest)), seg_len)           # (queried vertex) -> index into rest
+        qv = order[np.concatenate([np.arange(starts[c], starts[c + 1]) for c in rest])]
+        dist = np.full(len(rest), np.inf)
+        contact = np.full(len(rest), -1, np.int64)
+        todo = np.arange(len(rest))
+        k = 16
+        while len(todo):
+            kk = min(k, len(cand))
+            on = np.isin(q_of, todo)
+            qi, verts = q_of[on], qv[on]
+            d, i = tree.query(V[verts], k=kk)
+            d, i = d.reshape(len(verts), kk), i.reshape(len(verts), kk)
+            ok = cand_rank[i] < rank[rest_a[qi]][:, None]        # a vertex of a part placed before
+            first = np.argmax(ok, axis=1)
+            rows = np.arange(len(verts))
+            has = ok[rows, first]
+            dv = np.where(has, d[rows, first], np.inf)
+            # a vertex none of whose kk nearest qualifies: its nearest qualifying one is beyond d[:, -1]
+            bound = np.where(has | (kk == len(cand)), np.inf, d[:, -1])
+            seg = np.flatnonzero(np.r_[True, qi[1:] != qi[:-1]])
+            best = np.minimum.reduceat(dv, seg)
+            idx = np.where(dv == np.repeat(best, np.diff(np.r_[seg, len(qi)])), rows, len(rows))
+            at = np.minimum.reduceat(idx, seg)                  # the first vertex at the least distance
+            done = best <= np.minimum.reduceat(bound, seg)
+            parts_here = qi[seg]
+            dist[parts_here[done]] = best[done]
+            contact[parts_here[done]] = cand[i[at[done], first[at[done]]]]
+            todo = parts_here[~done]
+            k *= 4
+        host = labels[contact]
+        # the host's triangles nearest the contact (by centroid), host by host
         face_part = labels[F[:, 0]]
         eq_of = np.zeros(len(F), bool)
         eq_of[eq_faces] = True
         pair_order = np.argsort(pairs[:, 1], kind="stable")
         sorted_t = pairs[pair_order, 1]
-        Vo = V[order]                                     # (every component has a vertex)
-        lo_box = np.minimum.reduceat(Vo, starts[:-1], axis=0)
-        hi_box = np.maximum.reduceat(Vo, starts[:-1], axis=0)
-        self._attached = []
-        for c in rest:
-            mine = V[members(c)]
-            best = None
-            # the placed parts nearest first by their boxes' gap (a lower bound of the distance)
-            gap = np.linalg.norm(np.maximum(0.0, np.maximum(lo_box[placed] - hi_box[c], lo_box[c] - hi_box[placed])),
-                                 axis=1)
-            for i in np.argsort(gap, kind="stable"):
-                h = placed[i]
-                if best is not None and gap[i] > best[0]:
-                    break
-                dist, idx = tree(h).query(mine)
-                j = int(np.argmin(dist))
-                if best is None or dist[j] < best[0]:
-                    best = (float(dist[j]), h, int(members(h)[idx[j]]))
-            _, h, contact = best
-            placed.append(c)
-            # the host's triangles nearest the contact (by centroid)
-            if h not in host_faces:
-                hf = np.flatnonzero((face_part == h) & eq_of)
-                host_faces[h] = (hf, cKDTree(_centroids(V, F[hf])))
-            hf, ctree = host_faces[h]
-            k = min(NEIGHBOURHOOD, len(hf))
-            near = hf[np.atleast_1d(ctree.query(V[contact], k=k)[1])]
-            # the pairs on them, when the part has pairs of its own (its source motion is measured
-            # against theirs); else the triangles themselves
-            lo = np.searchsorted(sorted_t, near, side="left")
-            hi = np.searchsorted(sorted_t, near, side="right")
-            on = np.concatenate([pair_order[a:b] for a, b in zip(lo, hi)]) if len(near) else np.zeros(0, np.int64)
-            src_pairs = np.sort(on) if has_pairs[c] and len(on) >= 3 else None
-            fit = F[pairs[src_pairs, 1]] if src_pairs is not None else F[near]
-            G = _corner_mean(fit, n)
-            G_ref = np.asarray(G @ V)
-            self._attached.append(dict(part=c, host=h, G=G, nu0=G_ref.mean(axis=0), G0c=G_ref - G_ref.mean(axis=0),
-                                       point=self._part_A_ref[c], src_pairs=src_pairs))
+        eq_sorted = eq_faces[np.argsort(face_part[eq_faces], kind="stable")]     # each part's, in order
+        eq_starts = np.searchsorted(face_part[eq_sorted], np.arange(n_comp + 1))
+        near_of: list = [None] * len(rest)
+        for h in np.unique(host):
+            mine = np.flatnonzero(host == h)
+            hf = eq_sorted[eq_starts[h]: eq_starts[h + 1]]
+            kh = min(NEIGHBOURHOOD, len(hf))
+            got = cKDTree(_centroids(V, F[hf])).query(V[contact[mine]], k=kh)[1]
+            got = hf[np.asarray(got).reshape(len(mine), kh)]
+            for r, g in zip(mine, got):
+                near_of[r] = g
+        # the pairs on them, when the part has pairs of its own (its source motion is measured
+        # against theirs: at least 3); else the triangles themselves; all parts at once
+        near_n = np.array([len(g) for g in near_of])
+        near = np.concatenate(near_of)
+        lo = np.searchsorted(sorted_t, near, side="left")
+        cnt = np.searchsorted(sorted_t, near, side="right") - lo
+        part_of = np.repeat(np.repeat(np.arange(len(rest)), near_n), cnt)
+        on = pair_order[np.repeat(lo - np.r_[0, np.cumsum(cnt)[:-1]], cnt) + np.arange(int(cnt.sum()))]
+        on = on[np.lexsort((on, part_of))]                   # each part's pairs sorted
+        on_n = np.bincount(part_of, minlength=len(rest))
+        use_pairs = has_pairs[rest_a] & (on_n >= 3)
+        on_split = np.split(on, np.cumsum(on_n)[:-1])
+        near_split = np.split(near, np.cumsum(near_n)[:-1])
+        # parts with one contact vertex (cards side by side on a scalp) follow the same host points:
+        # one fit for them all
+        first, fit_set = np.unique(contact * 2 + use_pairs, return_index=True, return_inverse=True)[1:]
+        attached, fits = [], []
+        for r, c in enumerate(rest):
+            src_pairs = on_split[r] if use_pairs[r] else None
+            fit = F[pairs[src_pairs, 1]] if src_pairs is not None else F[near_split[r]]
+            attached.append(dict(part=c, host=int(host[r]), fit=fit, src_pairs=src_pairs, fit_set=int(fit_set[r])))
+        fits = [attached[r]["fit"] for r in first]
+        # stacked: the host points of every set (rows of one operator), their reference positions
+        # centred per set, and the order of placement by depth (a part after its host)
+        fit_all = np.concatenate(fits)
+        ops = _fit_operators(fit_all, np.array([len(f) for f in fits]), n)
+        _fit_reference(ops, _centroids(V, fit_all))
+        depth = np.zeros(n_comp, np.int64)
+        for c, h in zip(rest, host):
+            depth[c] = depth[h] + 1
+        d_rest = depth[rest_a]
+        self._follow = dict(parts=rest_a, hosts=host, fit=ops, set=fit_set.ravel(), first=first,
+                            nu0=ops["mu0"][fit_set.ravel()], point=self._part_A_ref[rest_a],
+                            levels=[np.flatnonzero(d_rest == lv) for lv in range(1, int(d_rest.max()) + 1)])
+        return attached
 
     def _make_source_placement(self, src_V: np.ndarray) -> None:
         """The source's side of the placement: each part's source vertex weights (the pairs'
@@ -879,15 +988,24 @@ class Transfer:
         self._part_B = (sp.diags(lam) @ normalized(uni) + sp.diags(1.0 - lam) @ normalized(pw)).tocsr()
         self._part_B.eliminate_zeros()
         self._part_B_ref = np.asarray(self._part_B @ src_V)
-        for at in self._attached:
-            at["H"] = None
-            if at["src_pairs"] is not None:
-                f = self.source.faces[pairs[at["src_pairs"], 0]]
-                if self._src_weld is not None:
-                    f = self._src_rep[self._src_weld.inverse[f]]
-                H = _corner_mean(f, n_s)
-                H_ref = np.asarray(H @ src_V)
-                at.update(H=H, mu0=H_ref.mean(axis=0), H0c=H_ref - H_ref.mean(axis=0))
+        # the following parts with pairs: their host's source points (the source triangles of the
+        # pairs on the host points), stacked as the target's are
+        self._follow_src = None
+        mine = [i for i, at in enumerate(self._attached) if at["src_pairs"] is not None]
+        if mine:
+            # one fit per set of host points (see _find_hosts)
+            sets, part_set = np.unique(self._follow["set"][mine], return_inverse=True)
+            lead = self._follow["first"][sets]
+            counts = np.array([len(self._attached[i]["src_pairs"]) for i in lead])
+            f = self.source.faces[pairs[np.concatenate([self._attached[i]["src_pairs"] for i in lead]), 0]]
+            if self._src_weld is not None:
+                f = self._src_rep[self._src_weld.inverse[f]]
+            ops = _fit_operators(f, counts, n_s)
+            _fit_reference(ops, _centroids(src_V, f))
+            parts = self._follow["parts"][mine]
+            part_set = part_set.ravel()
+            self._follow_src = dict(parts=parts, fit=ops, set=part_set, mu0=ops["mu0"][part_set], B=self._part_B[parts],
+                                    B_ref=self._part_B_ref[parts])
 
     def _source_moves(self, W: np.ndarray) -> np.ndarray:
         """``D (b, n_comp, 3)`` of the source poses ``W (n_s, b, 3)`` (from the source's origin): the
@@ -900,14 +1018,13 @@ class Transfer:
         r = self._root
         if self._part_has_pairs[r]:
             D[:, r] = self._scale * ((self._part_B[r] @ Wf).reshape(b, 3) - self._part_B_ref[r])
-        for at in self._attached:
-            if at.get("H") is None:
-                continue
-            c = at["part"]
-            q = (self._part_B[c] @ Wf).reshape(b, 3)
-            Y = (at["H"] @ Wf).reshape(-1, b, 3).transpose(1, 0, 2)
-            R, mu = _rigid_fit(at["H0c"], Y)
-            D[:, c] = self._scale * (np.einsum("bji,bj->bi", R, q - mu) - (self._part_B_ref[c] - at["mu0"]))
+        fs = self._follow_src
+        if fs is not None:                     # every following part with pairs at once
+            q = np.asarray(fs["B"] @ Wf).reshape(-1, b, 3)
+            R, mu = _rigid_fits(fs["fit"], Wf, b)
+            R, mu = R[fs["set"]], mu[fs["set"]]
+            D[:, fs["parts"]] = (self._scale * (np.einsum("pbji,pbj->pbi", R, q - mu)
+                                                - (fs["B_ref"] - fs["mu0"])[:, None, :])).transpose(1, 0, 2)
         return D
 
     def _part_shifts(self, X: np.ndarray, D: np.ndarray) -> np.ndarray:
@@ -930,13 +1047,20 @@ class Transfer:
                 shift[:, r] = self._part_A_ref[r] - cen[:, r]
                 if self.anchor[0] == "centroid":
                     shift[:, r] += D[:, r]
-        for at in self._attached:
-            c, h = at["part"], at["host"]
-            Y = np.stack([at["G"] @ x for x in X]) + shift[:, h][:, None, :]
-            R, nu = _rigid_fit(at["G0c"], Y)
-            p = np.einsum("bij,bj->bi", R, (at["point"] - at["nu0"])[None] + D[:, c]) + nu
-            if lay.translate[c]:
-                shift[:, c] = p - cen[:, c]
+        f = self._follow
+        if f is not None:
+            # every following part's host points' rigid motion at once (the host's own shift, a
+            # translation, only moves the fit's centroid), then the shifts host before part, depth
+            # by depth
+            n = X.shape[1]
+            Xf = np.ascontiguousarray(X.transpose(1, 0, 2)).reshape(n, 3 * b)
+            R, nu = _rigid_fits(f["fit"], Xf, b)
+            R, nu = R[f["set"]], nu[f["set"]]
+            v = (f["point"] - f["nu0"])[:, None, :] + D[:, f["parts"]].transpose(1, 0, 2)
+            own = np.einsum("pbij,pbj->pbi", R, v) + nu - cen[:, f["parts"]].transpose(1, 0, 2)
+            for lv in f["levels"]:
+                lv = lv[lay.translate[f["parts"][lv]]]
+                shift[:, f["parts"][lv]] = own[lv].transpose(1, 0, 2) + shift[:, f["hosts"][lv]]
         stray = ~self._real_parts & lay.translate
         if stray.any():
             shift[:, stray] = (cen[:, r] + shift[:, r] - self._part_A_ref[r])[:, None, :]

@@ -1,0 +1,107 @@
+"""A target of many parts (hair cards: 200 separate strips of 3 quads on a tube): the host search
+and the placement run for every part at once (one KD-tree for the host search, the parts' rigid
+fits stacked), and each card lands exactly where it lands as the only card on the tube."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from dtviewer.core.meshio import bbox_diagonal
+from dtviewer.core.transfer import Transfer
+from meshes import bend_twist, cylinder, rotation
+
+AROUND, ALONG = 40, 20
+CARD = 0.03
+
+
+def card(V: np.ndarray, v: int) -> np.ndarray:
+    """A card's 8 vertices (4 rows of 2, along x) just off the tube at its vertex ``v``."""
+    p = V[v]
+    n = np.array([0.0, p[1], p[2]]) / np.hypot(p[1], p[2])
+    t = np.cross([1.0, 0.0, 0.0], n)
+    base = p + 0.15 * CARD * n
+    rows = np.array([0.0, 1.0, 2.0, 3.0]) / 3.0 * CARD
+    return np.concatenate([base + rows[:, None] * [1.0, 0.0, 0.0] + side * 0.15 * CARD * t for side in (-1, 1)])
+
+
+QUADS = np.array([[0, 1, 5], [0, 5, 4], [1, 2, 6], [1, 6, 5], [2, 3, 7], [2, 7, 6]])
+
+
+@pytest.fixture(scope="module")
+def tube():
+    Vb, Fb = cylinder(AROUND, ALONG)
+    # 200 body vertices, 20 around x 10 along (every other ring, every other vertex)
+    at = np.array([i * AROUND + j for i in range(1, ALONG, 2) for j in range(0, AROUND, 2)])
+    cards = [card(Vb, v) for v in at]
+    return Vb, Fb, cards
+
+
+def with_cards(Vb, Fb, cards):
+    V = np.vstack([Vb] + list(cards))
+    F = np.vstack([Fb] + [QUADS + len(Vb) + 8 * i for i in range(len(cards))])
+    return V, F
+
+
+def pose_of(Vb, cards, bend, twist):
+    """The tube bent and twisted; each card carried by its nearest body vertex's rigid motion
+    (the ring around it) and turned a little about its own centre (its own motion)."""
+    Pb = bend_twist(Vb, bend, twist)
+    out = [Pb]
+    for i, c in enumerate(cards):
+        near = np.argsort(np.linalg.norm(Vb - c.mean(0), axis=1))[:12]
+        A, B = Vb[near] - Vb[near].mean(0), Pb[near] - Pb[near].mean(0)
+        U, _, Wt = np.linalg.svd(A.T @ B)
+        R = Wt.T @ np.diag([1.0, 1.0, np.sign(np.linalg.det(Wt.T @ U.T))]) @ U.T
+        own = rotation([0.0, 0.0, 1.0], 0.2 * np.sin(i))
+        m = c.mean(0)
+        out.append(((c - m) @ own.T + m - Vb[near].mean(0)) @ R.T + Pb[near].mean(0))
+    return np.vstack(out)
+
+
+def test_a_self_transfer_of_200_cards_gives_every_card_back_and_poses_agree(tube):
+    """Every card has pairs: its own motion against the body is the source's, so the result is the
+    pose, for each card, one pose at a time and in a batch."""
+    Vb, Fb, cards = tube
+    V, F = with_cards(Vb, Fb, cards)
+    T = Transfer((V, F), None, source=(V, F))
+    assert len(T._attached) == 200 and {at["host"] for at in T._attached} == {T._root}
+    Ps = np.stack([pose_of(Vb, cards, b, t) for b, t in ((0.3, 0.2), (0.9, 0.7), (0.0, 0.0), (1.4, -0.5))])
+    diag = bbox_diagonal(V)
+    many = T.poses(Ps)
+    for P, X in zip(Ps, many):
+        assert np.abs(X - P).max() <= 1e-9 * diag
+        assert np.abs(T.pose(P) - X).max() <= 1e-9 * diag
+
+
+@pytest.mark.parametrize("matched", [False, True])
+def test_each_of_200_cards_lands_where_it_lands_alone(tube, matched):
+    """The source of other proportions; the cards matched (a source with the same cards, scaled by
+    1.25: a size ratio that does not depend on which cards there are) or not (the tube alone
+    stretched per axis: parts the map does not reach).  Each card of the 200, and
+    the body, as in the transfer onto the tube with that card only (to 1e-9 of the diagonal)."""
+    Vb, Fb, cards = tube
+    stretch = np.array([1.25] * 3) if matched else np.array([1.0, 1.3, 0.8])
+    V, F = with_cards(Vb, Fb, cards)
+    P = pose_of(Vb, cards, 0.8, 0.5) * stretch
+
+    def transfer(chosen):
+        Vt, Ft = with_cards(Vb, Fb, [cards[i] for i in chosen])
+        if matched:
+            Vs = Vt * stretch
+            T = Transfer((Vt, Ft), None, source=(Vs, Ft))
+            Ps = np.vstack([P[: len(Vb)]] + [P[len(Vb) + 8 * i: len(Vb) + 8 * i + 8] for i in chosen])
+        else:
+            T = Transfer((Vt, Ft), np.stack([np.arange(len(Fb))] * 2, axis=1), source=(Vb * stretch, Fb))
+            Ps = P[: len(Vb)]
+        return T, T.poses(np.stack([Ps, Ps]))[1]
+
+    everything = list(range(len(cards)))
+    T, X = transfer(everything)
+    assert {at["host"] for at in T._attached} == {T._root}
+    diag = bbox_diagonal(V)
+    for i in range(0, len(cards), 23):
+        _, Xi = transfer([i])
+        assert np.abs(Xi[: len(Vb)] - X[: len(Vb)]).max() <= 1e-9 * diag
+        sl = slice(len(Vb) + 8 * i, len(Vb) + 8 * i + 8)
+        assert np.abs(Xi[len(Vb):] - X[sl]).max() <= 1e-9 * diag
