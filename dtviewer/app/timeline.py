@@ -459,6 +459,8 @@ class PlaybackController(QtCore.QObject):
 
 #: the timeline's note in rig mode when the rig is out of date (after its line on the transfer)
 RIG_STALE = "rig out of date ({why}): the frames are its; Build rig again to bring it up to date"
+#: the line's note while the Neutral pose check of the current inputs says NOT COMPARABLE
+POSE_NOTE = "neutral pose NOT COMPARABLE ({why})"
 #: the frame label's ending while the target view shows a frame's proxy-level approximation
 PREVIEW_SUFFIX = " (preview)"
 #: the frame label's ending for a pose whose transfer failed, naming what the target view shows instead
@@ -598,6 +600,9 @@ class TimelinePanel(ReportsFailures, QtWidgets.QWidget):
         self.playback.message.connect(self._build_message)
         ev = state.events
         ev.meshes.connect(self.meshes_changed)
+        # the Neutral pose check's verdict on the line: a new check, or its inputs changed (out of date)
+        ev.results.connect(self._pose_check_changed)
+        ev.markers.connect(self._pose_check_changed)
         ev.view.connect(self._view_changed)
         ev.transfer.connect(self._transfer_settings_changed)
         ev.pose.connect(lambda: self.sync(state.view.pose_index))
@@ -700,8 +705,40 @@ class TimelinePanel(ReportsFailures, QtWidgets.QWidget):
             tip = f"{tip}\n{note}" if tip else note
             self.rig_button.setToolTip(f"{note}: build it again from its source rig with the current "
                                        "transfer settings and correspondence (as the Rig dock's Build again)")
+        pose = self.pose_check_note()
+        if pose is not None:
+            text = f"{text}; {pose[0]}" if text else pose[0]
+            tip = f"{tip}\n{pose[1]}" if tip else pose[1]
         self.info.set_line(text, tip)
         self._place_info()
+
+    def pose_check_note(self) -> tuple[str, str] | None:
+        """``(short, full)`` when the Neutral pose dock's check of the current inputs says the
+        references are not comparable (with source poses; None otherwise, and while that check is
+        out of date): the line's note, its first reason and figure, and the tooltip's verdict and fix."""
+        st = self.state
+        res = st.result("check") if st.poses is not None else None
+        if res is None or res.value.comparable:
+            return None
+        from dtviewer.core.check import verdict_text
+
+        r = res.value
+        first = (r.reasons or ["rotation"])[0]
+        if first == "rotation":
+            why = f"local rotation {r.score:.1f} deg > {r.threshold:g} deg"
+        elif first == "stretch":
+            why = f"local stretch {r.stretch_score:.0f} % > {r.stretch_threshold:g} %"
+        else:
+            why = {"mirrored": "the target is mirrored", "pose": "a source pose matches the target better",
+                   "rest": "the source reference is not at rest"}.get(first, first)
+        full = (f"Neutral pose: NOT COMPARABLE ({verdict_text(r).removeprefix('not comparable: ')}): every "
+                "transferred frame carries the difference. Fix: pose the target like the source (the Neutral "
+                "pose panel's regions, or its 'Use pose k as source reference').")
+        return POSE_NOTE.format(why=why), full
+
+    def _pose_check_changed(self, kind: str = "check") -> None:
+        if kind == "check":
+            self._say(self._said, self._said_tip)
 
     #: logical pixels the line needs beside the controls; with less (150-200 % scaling: 282 and 54
     #: at 1366x768) it goes to a row of its own under them, the dock's whole width
