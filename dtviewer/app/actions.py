@@ -39,6 +39,7 @@ class Action:
     tip: str = ""
     keys: str = ""                 # the key table row this action belongs to ("" for its own)
     doc: str = ""                  # what the key does, for the guide and the README key table
+    enabled: str = ""              # a rule of ENABLED_WHEN: the action is enabled only when it holds
 
     @property
     def window_only(self) -> bool:
@@ -68,42 +69,61 @@ _LABEL_LABELS = {"auto": f"&Automatic (all up to {LABELS_ALL_UP_TO} markers, the
 _COLOR_LABELS = {"plain": "Plain", "field": "Colour field (source -> matched target)",
                  "heatmap": "Fit distance heatmap", "unmatched": "Unmatched triangles"}
 
+#: When an action can work, from the document model (:class:`~dtviewer.app.state.AppState`): an
+#: action naming a rule (``enabled=``) is disabled while it does not hold, updated on every model
+#: event, so an empty window offers nothing that cannot act (Undo with nothing to undo, Solve
+#: without meshes, Play without poses).  F2, F and Shift+F stay enabled: pressed with no marker
+#: selected they say so in the status line ("select a marker first").
+ENABLED_WHEN = {
+    "any mesh": lambda st: st.source is not None or st.target is not None,
+    "source": lambda st: st.source is not None,
+    "target": lambda st: st.target is not None,
+    "meshes": lambda st: st.source is not None and st.target is not None,
+    "markers": lambda st: st.source is not None and st.target is not None and bool(st.markers),
+    "selected": lambda st: st.selected is not None,
+    "undo": lambda st: st.undo_stack.can_undo,
+    "redo": lambda st: st.undo_stack.can_redo,
+    "poses": lambda st: st.poses is not None and len(st.poses) > 0,
+    "correspondence": lambda st: st.correspondence is not None,
+    "transfer": lambda st: st.correspondence is not None and st.poses is not None and len(st.poses) > 0,
+}
+
 ACTIONS: tuple[Action, ...] = (
     Action("open_project", "&Open project...", "Ctrl+O", "File", "open_project_dialog",
            keys="project", doc="open project"),
-    Action("save_project", "&Save project", "Ctrl+S", "File", "save_project_action", keys="project", doc="save"),
+    Action("save_project", "&Save project", "Ctrl+S", "File", "save_project_action", keys="project", doc="save", enabled="any mesh"),
     Action("save_project_as", "Save project &as...", "Ctrl+Shift+S", "File", "save_project_dialog",
-           keys="project", doc="save as"),
+           keys="project", doc="save as", enabled="any mesh"),
     _submenu("File", "recent"),
     _sep("File"),
     Action("load_source", "Load &source...", "Ctrl+1", "File", "open_dialog", ("source",), keys="load",
            doc="load source"),
     Action("load_poses", "Load source &poses (files or .npz)...", "Ctrl+2", "File", "open_dialog", ("poses",),
-           keys="load", doc="source poses"),
-    Action("load_pose_folder", "Load source poses (&folder)...", "", "File", "open_dialog", ("pose_folder",)),
+           keys="load", doc="source poses", enabled="source"),
+    Action("load_pose_folder", "Load source poses (&folder)...", "", "File", "open_dialog", ("pose_folder",), enabled="source"),
     Action("load_target", "Load &target...", "Ctrl+3", "File", "open_dialog", ("target",), keys="load",
            doc="target"),
     Action("load_rig", "Load target &rig (.npz or folder)...", "", "File", "load_rig_dialog",
-           tip="drive the target's blendshape rig on the timeline (rig mode)"),
+           tip="drive the target's blendshape rig on the timeline (rig mode)", enabled="target"),
     Action("build_rig", "&Build target rig from a source rig...", "", "File", "build_rig_dialog",
-           tip="transfer each source blendshape onto the target (the paper's Figure 7)"),
+           tip="transfer each source blendshape onto the target (the paper's Figure 7)", enabled="meshes"),
     _submenu("File", "demo"),
     _sep("File"),
     Action("export", "&Export transferred sequence...", "Ctrl+E", "File", "export_dialog",
-           doc="export the transferred sequence"),
-    Action("screenshot", "Save screens&hot...", "", "File", "open_dialog", ("screenshot",)),
+           doc="export the transferred sequence", enabled="transfer"),
+    Action("screenshot", "Save screens&hot...", "", "File", "open_dialog", ("screenshot",), enabled="any mesh"),
     Action("quit", "&Quit", "Ctrl+Q", "File", "close", keys="quit", doc="quit"),
-    Action("undo", "&Undo", "Ctrl+Z", "Edit", "undo", keys="undo", doc="undo"),
-    Action("redo", "&Redo", "Ctrl+Shift+Z", "Edit", "redo", keys="undo", doc="redo"),
+    Action("undo", "&Undo", "Ctrl+Z", "Edit", "undo", keys="undo", doc="undo", enabled="undo"),
+    Action("redo", "&Redo", "Ctrl+Shift+Z", "Edit", "redo", keys="undo", doc="redo", enabled="redo"),
     _sep("Edit"),
-    Action("delete", "&Delete marker", "Del", "Edit", "delete_selected", keys="delete", doc="delete marker"),
+    Action("delete", "&Delete marker", "Del", "Edit", "delete_selected", keys="delete", doc="delete marker", enabled="selected"),
     Action("cancel_pick", "Cancel", "Esc", "Edit", "cancel_pick", keys="delete",
            doc="cancel a drag or a pending pick (else deselect)"),
     Action("rename", "Re&name marker", "F2", "Edit", "rename_selected", keys="rename",
            doc="rename the selected marker (or double-click it)"),
     Action("link", "&Link cameras", "Ctrl+L", "View", field="link_cameras", toolbar=True, keys="camera",
            doc="link cameras"),
-    Action("reset", "&Reset cameras", "Ctrl+0", "View", "reset_cameras", keys="camera", doc="reset cameras"),
+    Action("reset", "&Reset cameras", "Ctrl+0", "View", "reset_cameras", keys="camera", doc="reset cameras", enabled="any mesh"),
     Action("center", "&Centre on selected marker", "F", "View", "center_selected", keys="camera",
            doc="centre on the selected marker"),
     Action("center_on_selection", "Centre cameras on the selected &marker", "", "View",
@@ -111,12 +131,12 @@ ACTIONS: tuple[Action, ...] = (
            tip="selecting a row of the marker table centres both cameras on it (a click in a view never "
                "moves the camera)"),
     Action("view_front", "&Front view", "1", "View/Camera", "view_preset", ("front",), keys="presets",
-           doc="front"),
-    Action("view_side", "&Side view", "3", "View/Camera", "view_preset", ("side",), keys="presets", doc="side"),
+           doc="front", enabled="any mesh"),
+    Action("view_side", "&Side view", "3", "View/Camera", "view_preset", ("side",), keys="presets", doc="side", enabled="any mesh"),
     Action("view_top", "&Top view", "7", "View/Camera", "view_preset", ("top",), keys="presets",
-           doc="top view"),
+           doc="top view", enabled="any mesh"),
     Action("frame_all", "Frame &all", "A", "View/Camera", "frame_all", keys="presets",
-           doc="frame all (as posed now)"),
+           doc="frame all (as posed now)", enabled="any mesh"),
     Action("frame_selected", "Frame s&elected", "Shift+F", "View/Camera", "frame_selected", keys="presets",
            doc="frame the selected marker"),
     _sep("View"),
@@ -136,41 +156,41 @@ ACTIONS: tuple[Action, ...] = (
     *(Action(f"color_{mode}", _COLOR_LABELS[mode], f"Alt+{i}", "View", field="color_mode", value=mode,
              keys="colour", doc=mode) for i, mode in enumerate(COLOR_MODES, start=1)),
     _sep("View"),
-    Action("prev_pose", "&Previous pose", "PgUp", "View", "step_pose", (-1,), keys="pose", doc="previous"),
-    Action("next_pose", "&Next pose", "PgDown", "View", "step_pose", (1,), keys="pose", doc="next pose"),
+    Action("prev_pose", "&Previous pose", "PgUp", "View", "step_pose", (-1,), keys="pose", doc="previous", enabled="poses"),
+    Action("next_pose", "&Next pose", "PgDown", "View", "step_pose", (1,), keys="pose", doc="next pose", enabled="poses"),
     Action("play", "&Play / pause", "Space", "View/Timeline", "timeline_play", keys="timeline",
-           doc="play / pause"),
+           doc="play / pause", enabled="poses"),
     Action("frame_back", "Step &back", "Left", "View/Timeline", "timeline_step", (-1,), keys="timeline",
-           doc="step"),
-    Action("frame_forward", "Step &forward", "Right", "View/Timeline", "timeline_step", (1,), keys="timeline"),
+           doc="step", enabled="poses"),
+    Action("frame_forward", "Step &forward", "Right", "View/Timeline", "timeline_step", (1,), keys="timeline", enabled="poses"),
     Action("first_frame", "&First pose", "Home", "View/Timeline", "timeline_go", (0,), keys="timeline",
-           doc="first / last pose (timeline)"),
-    Action("last_frame", "&Last pose", "End", "View/Timeline", "timeline_go", (-1,), keys="timeline"),
+           doc="first / last pose (timeline)", enabled="poses"),
+    Action("last_frame", "&Last pose", "End", "View/Timeline", "timeline_go", (-1,), keys="timeline", enabled="poses"),
     Action("ghost", "&Ghost target reference", "", "View/Timeline", field="ghost_target",
            tip="draw the target reference translucent under the transferred pose"),
     _submenu("View", "panels"),
     Action("load_markers", "&Load markers...", "Ctrl+Shift+O", "Markers", "open_dialog", ("markers",),
-           keys="marker files", doc="load"),
+           keys="marker files", doc="load", enabled="meshes"),
     Action("save_markers", "&Save markers...", "Ctrl+Shift+E", "Markers", "open_dialog", ("save_markers",),
-           keys="marker files", doc="save markers"),
+           keys="marker files", doc="save markers", enabled="markers"),
     _sep("Markers"),
     Action("mirror", "&Mirror selected markers", "Ctrl+Shift+M", "Markers", "mirror_selected",
            tip="create the mirrored partner on both meshes (all markers when none selected)",
-           doc="mirror markers"),
+           doc="mirror markers", enabled="markers"),
     Action("repick_source", "Re-pick &source end", "Ctrl+Shift+1", "Markers", "repick", ("source",),
-           keys="repick", doc="re-pick the source"),
+           keys="repick", doc="re-pick the source", enabled="selected"),
     Action("repick_target", "Re-pick &target end", "Ctrl+Shift+3", "Markers", "repick", ("target",),
-           keys="repick", doc="target end"),
+           keys="repick", doc="target end", enabled="selected"),
     _sep("Markers"),
     *(Action(f"mirror_{axis}", "Mirror plane: automatic" if axis == "auto" else f"Mirror plane: {axis}",
              "", "Markers", field="mirror_axis", value=axis) for axis in MIRROR_AXES),
     Action("solve", "&Solve", "Ctrl+R", "Correspondence", "solve", toolbar=True, keys="solve", doc="solve",
-           tip="compute the triangle map from the markers"),
+           tip="compute the triangle map from the markers", enabled="meshes"),
     Action("cancel_solve", "&Cancel solve", "Ctrl+.", "Correspondence", "cancel_solve", keys="solve",
            doc="cancel"),
     _sep("Correspondence"),
-    Action("load_corr", "&Load correspondence...", "", "Correspondence", "open_dialog", ("correspondence",)),
-    Action("save_corr", "Sa&ve correspondence...", "", "Correspondence", "open_dialog", ("save_correspondence",)),
+    Action("load_corr", "&Load correspondence...", "", "Correspondence", "open_dialog", ("correspondence",), enabled="meshes"),
+    Action("save_corr", "Sa&ve correspondence...", "", "Correspondence", "open_dialog", ("save_correspondence",), enabled="correspondence"),
     Action("guide", "&Quick guide", "F1", "Help", "show_guide", keys="help", doc="quick guide"),
     Action("about", "&About dtviewer", "", "Help", "show_about"),
 )
@@ -368,6 +388,18 @@ def build(window, controller, state, guard) -> dict:
 
     state.events.view.connect(sync)
     window._sync_actions = sync          # kept alive with the window (psygnal holds callbacks weakly)
+
+    def update_enabled(*_) -> None:
+        for a in ACTIONS:
+            if a.enabled and a.id in acts:
+                acts[a.id].setEnabled(bool(ENABLED_WHEN[a.enabled](state)))
+
+    ev = state.events
+    for signal in (ev.meshes, ev.markers, ev.selection, ev.pins, ev.transfer, ev.solve_settings,
+                   ev.correspondence, ev.results, ev.pose, ev.rig, ev.dirty, ev.new_session):
+        signal.connect(update_enabled)
+    window._update_enabled = update_enabled
+    update_enabled()
     return acts
 
 

@@ -329,11 +329,8 @@ class MainWindow(Handlers, FitsTheScreen, QtWidgets.QMainWindow):
             return
         st = self.state
         stale = st.status("correspondence") == "stale"
-        current = st.correspondence is not None
-        self.act["export"].setEnabled(current)
         self.act["export"].setStatusTip("the correspondence is out of date: solve again before exporting"
                                         if stale else "")
-        self.act["save_corr"].setEnabled(current)
         self.act["solve"].setText("&Solve again" if stale else "&Solve")
 
     def _edited(self) -> None:
