@@ -105,3 +105,22 @@ def test_each_of_200_cards_lands_where_it_lands_alone(tube, matched):
         assert np.abs(Xi[: len(Vb)] - X[: len(Vb)]).max() <= 1e-9 * diag
         sl = slice(len(Vb) + 8 * i, len(Vb) + 8 * i + 8)
         assert np.abs(Xi[len(Vb):] - X[sl]).max() <= 1e-9 * diag
+
+
+def test_every_part_follows_the_nearest_part_placed_before_it(tube):
+    """The hosts are those of the search part by part (the nearest part, by vertex distance, among
+    the root and the parts placed before it), also for a stack of cards nearer each other than to
+    the tube (their nearest vertices are all of later cards: the query widens)."""
+    Vb, Fb, cards = tube
+    top = np.array([1.0, 0.0, 0.3 + 0.05])
+    stack = [card(np.array([top + [0.0, 0.0, 0.002 * i]]), 0) for i in range(6)]
+    V, F = with_cards(Vb, Fb, cards[:40] + stack)
+    T = Transfer((V, F), None, source=(V, F))
+    lab = T._layout.labels
+    placed = [T._root]
+    for at in T._attached:
+        gaps = [np.linalg.norm(V[lab == at["part"]][:, None] - V[lab == h][None], axis=2).min() for h in placed]
+        assert at["host"] == placed[int(np.argmin(gaps))]
+        placed.append(at["part"])
+    stacked = {int(lab[len(Vb) + 8 * (40 + i)]) for i in range(6)}
+    assert sum(at["host"] in stacked for at in T._attached) == 5       # each stacked card but one on another

@@ -868,8 +868,11 @@ class Transfer:
             kk = min(k, len(cand))
             on = np.isin(q_of, todo)
             qi, verts = q_of[on], qv[on]
-            d, i = tree.query(V[verts], k=kk)
-            d, i = d.reshape(len(verts), kk), i.reshape(len(verts), kk)
+            # (in chunks: a cluster of parts nearer each other than to what was placed widens the query)
+            step = max(1, (1 << 22) // kk)
+            got = [tree.query(V[verts[a: a + step]], k=kk) for a in range(0, len(verts), step)]
+            d = np.concatenate([g[0].reshape(-1, kk) for g in got])
+            i = np.concatenate([g[1].reshape(-1, kk) for g in got])
             ok = cand_rank[i] < rank[rest_a[qi]][:, None]        # a vertex of a part placed before
             first = np.argmax(ok, axis=1)
             rows = np.arange(len(verts))
