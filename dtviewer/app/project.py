@@ -532,8 +532,10 @@ def save_state(path, state: AppState, pins=None) -> list[str]:
             # its file when it is saved after a new solve)
             if corr_path is None or another_projects_file(corr_path, own) or \
                     (_same_file(corr_path, own) and corr_sha is None):
+                from .session import with_check_record
+
                 corr_path, written = own, staged.path(own)
-                res.value.save(written)
+                with_check_record(state, res.value).save(written)     # with its pose check record
                 corr_sha, corr_written = file_sha256(written), _signature(written)
         if state.rig is not None:
             rig_origin = dict(state.rig_origin or {})

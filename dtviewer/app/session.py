@@ -210,16 +210,21 @@ def save_correspondence(state: AppState, path) -> tuple[str, list[str]]:
                            if state.status("correspondence") == "none" else
                            "The correspondence is out of date (" + state.stale_reason() + "): press Solve "
                            "again before saving it.")
-    from dtviewer.core.check_record import KEY as CHECK_KEY
-
-    corr = res.value
-    report = {k: v for k, v in corr.report.items() if k != CHECK_KEY}
-    record = pose_check_record(state, corr)
-    if record is not None:
-        report[CHECK_KEY] = record
-    replace(corr, report=report).save(path)     # the model's correspondence stays as it was
+    with_check_record(state, res.value).save(path)
     state.holds_file(res, path)
     return f"correspondence saved to {path}", []
+
+
+def with_check_record(state: AppState, corr):
+    """``corr`` as a file saved from the viewer holds it: a copy whose report's pose check record is
+    :func:`pose_check_record` (or none); the model's correspondence stays as it was."""
+    from dtviewer.core.check_record import KEY
+
+    report = {k: v for k, v in corr.report.items() if k != KEY}
+    record = pose_check_record(state, corr)
+    if record is not None:
+        report[KEY] = record
+    return replace(corr, report=report)
 
 
 def pose_check_record(state: AppState, corr) -> dict | None:

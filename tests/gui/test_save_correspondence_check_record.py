@@ -1,4 +1,4 @@
-"""A correspondence saved from the viewer carries the pose check record ``dtviewer correspond``
+"""A correspondence saved from the viewer (Save correspondence, a project's own file) carries the pose check record ``dtviewer correspond``
 writes (core/check_record.py) when the Neutral pose panel's check of exactly these meshes and
 markers is the markers-only check of the default parameters (the one the panel runs before a
 solve and keeps), so that ``dtviewer transfer`` on it trusts it and warns as the verdict says; a
@@ -58,6 +58,13 @@ def test_a_saved_correspondence_records_the_viewers_markers_only_check(window, d
         qtbot.waitUntil(lambda: st.result("check") is not None and st.result("check") is not markers_only,
                         timeout=60000)
         assert st.result("check").value.details["dense"]
+        # a project's own correspondence file carries it too
+        from dtviewer.app.project import correspondence_path_for
+
+        window.save_project(tmp_path / "shot.dtvproj")
+        own = load_correspondence(correspondence_path_for(tmp_path / "shot.dtvproj"), st.source, st.target)
+        in_project, _ = check_record.trusted_record(own.report, check_record.hashes_of(st.source, st.target,
+                                                                                       st.to_markers()))
         out = tmp_path / "saved.npz"
         _save(window, monkeypatch, out)
         assert "check" not in st.correspondence.report           # the model's correspondence is unchanged
@@ -70,6 +77,8 @@ def test_a_saved_correspondence_records_the_viewers_markers_only_check(window, d
         assert {k: v for k, v in rec.items() if k != "seconds"} == \
             {k: v for k, v in expected.items() if k != "seconds"}
         assert rec["comparable"] is (not bend) and rec["ran"] is True
+        assert {k: v for k, v in in_project.items() if k != "seconds"} == \
+            {k: v for k, v in expected.items() if k != "seconds"}
         assert check_record.verdict_word(rec) == ("NOT COMPARABLE" if bend else "COMPARABLE")
 
         # the command line trusts it: warns from it when not comparable, else says nothing of the check
