@@ -270,6 +270,8 @@ class CorrespondencePanel(ReportsFailures, QtWidgets.QWidget):
         self.solve_button.clicked.connect(lambda: self._guard("Solve", self.solve))
         self.cancel_button.clicked.connect(self.cancel)
         state.events.correspondence.connect(self.refresh)
+        state.events.meshes.connect(self._update_solve_button)
+        self._update_solve_button()
         # an edit while a solve runs: its headline says the result will be out of date (or not any more)
         for signal in (state.events.markers, state.events.meshes, state.events.solve_settings):
             signal.connect(lambda: self.running and not self._landing and self._show_running())
@@ -415,8 +417,13 @@ class CorrespondencePanel(ReportsFailures, QtWidgets.QWidget):
             self.phase.setText("cancelling...")
             self.solver.cancel()
 
+    def _update_solve_button(self, *_) -> None:
+        """Solve can work with both meshes loaded and no solve running (as the Solve action's rule)."""
+        st = self.state
+        self.solve_button.setEnabled(st.source is not None and st.target is not None and not self.solver.busy)
+
     def _busy_changed(self, busy: bool) -> None:
-        self.solve_button.setEnabled(not busy)
+        self._update_solve_button()
         self.cancel_button.setEnabled(busy)
         if not busy:
             self._preview_timer.stop()

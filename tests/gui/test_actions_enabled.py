@@ -30,6 +30,7 @@ def test_actions_are_disabled_in_an_empty_window_and_enabled_when_they_can_work(
     st.clear()
     QtWidgets.QApplication.processEvents()
     assert enabled(window) == {a: False for a in RULED}
+    assert not window.corr_panel.solve_button.isEnabled()          # the panel's Solve button too
     # the keys do nothing either: Ctrl+Z, Del, Space, Ctrl+R say nothing and open nothing
     window.statusBar().clearMessage()
     for key in ("Ctrl+Z", "Del", "Space", "Ctrl+R"):
@@ -39,6 +40,7 @@ def test_actions_are_disabled_in_an_empty_window_and_enabled_when_they_can_work(
 
     open_solved_demo(window, demo, precompute=False)        # meshes, poses, markers, a correspondence
     on = enabled(window)
+    assert window.corr_panel.solve_button.isEnabled()
     assert [a for a, e in on.items() if not e] == ["undo", "redo", "delete", "repick_source", "repick_target"]
     st.select(st.markers[0].id)
     assert all(enabled(window)[a] for a in ("delete", "repick_source", "repick_target"))
