@@ -34,8 +34,11 @@ translated.  A target of one part (wholly matched) follows ``anchor``:
 
 A target of several parts (connected components with an equation: a body
 and its eyes, teeth, a prop): one part, the root, takes the anchor rule (the
-part of vertex ``K``; else the largest by area the map reaches; its centroid
-rule over the source vertices its pairs use).  Every other part follows the
+largest by area the map reaches; its centroid rule over the source vertices
+its pairs use).  With ``"vertex:K"`` on another part every moving part is then
+shifted alike so that ``K`` is held (a part of one or two triangles cannot
+lead: its host points' rigid motion is undetermined); when some part has pins,
+the part of ``K`` is the root.  Every other part follows the
 part it sits on, as the eye follows the head: in order (the pinned parts
 placed as they are, then the others by decreasing area) each part's host is
 the nearest part placed before it, and the part's weighted centroid goes where
@@ -813,12 +816,17 @@ class Transfer:
         # the root: the anchor vertex's part, else the largest part (by area) the map reaches
         mode = self.anchor[0]
         self._root_hold = None                            # the vertex the root holds (vertex anchor)
+        self._hold_all = None                             # the vertex every part is shifted to hold
+        cand = np.flatnonzero(real & has_pairs) if (real & has_pairs).any() else np.flatnonzero(real)
+        root = int(cand[np.argmax(area[cand])])            # (the first of equal ones)
         if mode == "vertex" and real[labels[self._anchor_w]]:
-            root = int(labels[self._anchor_w])
-            self._root_hold = int(self._anchor_w)
-        else:
-            cand = np.flatnonzero(real & has_pairs) if (real & has_pairs).any() else np.flatnonzero(real)
-            root = int(cand[np.argmax(area[cand])])        # (the first of equal ones)
+            k = int(self._anchor_w)
+            if labels[k] == root or (real & ~lay.translate).any():
+                root, self._root_hold = int(labels[k]), k  # (pinned parts stay: the vertex's part leads)
+            else:
+                # the largest part leads and the others follow it, then all move so that vertex k
+                # is held: a small part (one triangle) cannot lead, its rigid motion is undetermined
+                self._hold_all = k
         self._root = root
         # the others in order: each follows the nearest part placed before it (the root, the
         # pinned parts, then the others by decreasing area: a part follows one at least its size)
@@ -1067,7 +1075,11 @@ class Transfer:
         stray = ~self._real_parts & lay.translate
         if stray.any():
             shift[:, stray] = (cen[:, r] + shift[:, r] - self._part_A_ref[r])[:, None, :]
-        if self.anchor[0] == "vertex" and self._root_hold is None:     # held on a stray vertex
+        if self._hold_all is not None:          # every moving part alike, so that the vertex is held
+            k = self._hold_all
+            held = self._mesh.vertices[k] - X[:, k] - shift[:, lay.labels[k]]
+            shift[:, lay.translate] += held[:, None, :]
+        elif self.anchor[0] == "vertex" and self._root_hold is None:     # held on a stray vertex
             shift[:, lay.labels[self._anchor_w]] = 0.0
         return shift
 
