@@ -53,7 +53,23 @@ def scrolled(widget: QtWidgets.QWidget) -> QtWidgets.QScrollArea:
     return area
 
 
-class FittedLabel(QtWidgets.QLabel):
+class _RefitLabel(QtWidgets.QLabel):
+    """A label that fits its text again (``_fit``) when its width or font changes."""
+
+    def _fit(self) -> None:
+        raise NotImplementedError
+
+    def resizeEvent(self, event) -> None:  # noqa: N802 - Qt API
+        super().resizeEvent(event)
+        self._fit()
+
+    def changeEvent(self, event) -> None:  # noqa: N802 - Qt API (a style sheet's font arrives late)
+        super().changeEvent(event)
+        if event.type() in (QtCore.QEvent.Type.FontChange, QtCore.QEvent.Type.StyleChange):
+            self._fit()
+
+
+class FittedLabel(_RefitLabel):
     """A one-line label that never widens its parent and shows the longest of its texts that fits
     (:meth:`set_texts`: the full one first, then shorter ones, each leaving out a less important
     part), the last with its end part elided in the middle when even it does not fit; the full text
@@ -90,17 +106,8 @@ class FittedLabel(QtWidgets.QLabel):
     def setText(self, text: str) -> None:  # noqa: N802 - Qt API
         self.set_texts(text)
 
-    def resizeEvent(self, event) -> None:  # noqa: N802 - Qt API
-        super().resizeEvent(event)
-        self._fit()
 
-    def changeEvent(self, event) -> None:  # noqa: N802 - Qt API (a style sheet's font arrives late)
-        super().changeEvent(event)
-        if event.type() in (QtCore.QEvent.Type.FontChange, QtCore.QEvent.Type.StyleChange):
-            self._fit()
-
-
-class ClauseLabel(QtWidgets.QLabel):
+class ClauseLabel(_RefitLabel):
     """A one-line status label that never widens its parent (the timeline's line): a text too long for
     its width is cut after the last of its clauses ("; "-separated) that fits, with an ellipsis, or
     elided at its end when not even the first one fits -- never clipped mid-letter at the edge, as it
@@ -140,15 +147,6 @@ class ClauseLabel(QtWidgets.QLabel):
             super().setText(shown)
         cut = shown != full
         self.setToolTip((f"{full}\n{self._tip}" if self._tip else full) if cut else self._tip)
-
-    def resizeEvent(self, event) -> None:  # noqa: N802 - Qt API
-        super().resizeEvent(event)
-        self._fit()
-
-    def changeEvent(self, event) -> None:  # noqa: N802 - Qt API (a style sheet's font arrives late)
-        super().changeEvent(event)
-        if event.type() in (QtCore.QEvent.Type.FontChange, QtCore.QEvent.Type.StyleChange):
-            self._fit()
 
 
 class TabTips(QtCore.QObject):
