@@ -238,54 +238,6 @@ _UNREAD = "its texture coordinates and materials, if it has any,"
 _ATTRIBUTE_SUFFIXES = (".obj", ".ply", ".glb", ".gltf")
 
 
-def path_surface(path, vertices: np.ndarray, faces: np.ndarray, *, stacklevel: int = 2) -> Surface | None:
-    """The attributes of the file ``path`` for a mesh that was not read from it by
-    :func:`~dtviewer.core.meshio.load_mesh` (a :class:`~dtviewer.core.meshio.Mesh` made from arrays
-    with a ``path``): the file is read now, and its attributes are this mesh's only when the file's
-    vertices and triangles, as ``load_mesh`` reads them, are ``vertices (n, 3)`` (to 1e-6 of their
-    bounding box diagonal) and ``faces (m, 3)``.  A file that holds some that are not this mesh's,
-    or that cannot be read, gives None and one warning line naming what is not exported; a file
-    that holds none, or no file at ``path``, gives None without a word."""
-    path = Path(path)
-    if path.suffix.lower() not in _ATTRIBUTE_SUFFIXES or not path.is_file():
-        return None                       # no file there (a name only): nothing is known of attributes
-    from .meshio import load_mesh
-    from .thread_warnings import recorded_warnings
-
-    try:
-        with recorded_warnings():         # what reading the shape says was said when it was made
-            read = load_mesh(path, validate=False)
-    except (ValueError, OSError) as exc:  # MeshError: gone, unreadable, damaged
-        warnings.warn(f"{path}: {_UNREAD} are not exported (the mesh was not read from the file, which "
-                      f"cannot be read now: {exc}); load the target from its file and export",
-                      DtviewerWarning, stacklevel=stacklevel + 1)
-        return None
-    surface = read.surface
-    if surface is None:
-        return None
-    V, F = np.asarray(vertices, np.float64), np.asarray(faces, np.int64)
-    why = None
-    if read.vertices.shape != V.shape:
-        why = f"it has {read.n_vertices} vertices, the mesh {len(V)}"
-    elif read.faces.shape != F.shape or not np.array_equal(read.faces, F):
-        why = (f"its {read.n_faces} triangles are not the mesh's" if read.faces.shape == F.shape else
-               f"it has {read.n_faces} triangles, the mesh {len(F)}")
-    else:
-        size = float(np.linalg.norm(np.ptp(V, axis=0))) if len(V) else 0.0
-        apart = float(np.abs(read.vertices - V).max(initial=0.0))
-        if not apart <= 1e-6 * (size or 1.0):
-            why = f"its vertices are not the mesh's (up to {apart:.3g} apart)"
-    if why is None:
-        return surface
-    kinds = surface.carried() or list(surface.lost)
-    if kinds:
-        verb = "is" if len(kinds) == 1 and kinds[0].endswith("library") else "are"
-        warnings.warn(f"{path}: {_join(kinds)} {verb} not exported (the mesh given with this file is not the "
-                      f"file's: {why}; it changed since, or the mesh was edited; load the target from its "
-                      "file and export)", DtviewerWarning, stacklevel=stacklevel + 1)
-    return None
-
-
 def _join(kinds: list[str]) -> str:
     return kinds[0] if len(kinds) == 1 else ", ".join(kinds[:-1]) + " and " + kinds[-1]
 
@@ -358,7 +310,7 @@ def _obj_more(data: bytes) -> bool:
 
 
 def _read_obj(path: Path, text: bytes, F: np.ndarray, n: int, info: dict | None = None) -> Surface | None:
-    from .meshio import fan_triangles, clean_obj
+    from .obj_text import fan_triangles, clean_obj
 
     read = _obj_bulk(info) if info else None
     if read is _NOTHING:
@@ -492,7 +444,7 @@ def _obj_bulk(info: dict):
     :data:`_NOTHING` for a file without texture coordinates, materials, groups or normals other than
     one per vertex (a few comparisons of the lines' first bytes); None for a file this leaves to the
     line reader (relative indices, vt lines of several widths, a corner of more slashes)."""
-    from .meshio import _fixed_width_floats, _parse_numbers, _word_starts, _words_per_line
+    from .obj_text import _fixed_width_floats, _parse_numbers, _word_starts, _words_per_line
 
     arr, starts, ends, first, second = info["arr"], info["starts"], info["ends"], info["first"], info["second"]
     nv = info["n_vertices"]
@@ -579,7 +531,7 @@ def _obj_lines(text: bytes):
     indices, any layout): ``(v lines, texture coordinates, each face's corner words, the v, vt and
     vn lines before each face, each face's material and group, the materials and groups by name,
     the mtllib lines, whether vertices have colours)``."""
-    from .meshio import obj_logical_lines
+    from .obj_text import obj_logical_lines
 
     n_v = n_vt = n_vn = 0
     uv: list[tuple[float, float]] = []

@@ -153,14 +153,14 @@ def mesh_surface(target, target_path=None, *, stacklevel: int = 2):
     replaced since gives nothing of another mesh).  A target made from arrays (``Mesh(V, F,
     path=...)``, not read by ``load_mesh``) has its file read now, its ``path`` (else
     ``target_path``), whose attributes are taken only when its vertices and triangles are the
-    target's, else said not exported (:func:`dtviewer.core.surface.path_surface`)."""
+    target's, else said not exported (:func:`dtviewer.core.meshio.path_surface`)."""
     surface = getattr(target, "surface", None)
     if surface is not None or getattr(target, "surface_read", False):
         return surface
     path = getattr(target, "path", None) or target_path or None
     if not path:
         return None
-    from .surface import path_surface
+    from .meshio import path_surface
 
     return path_surface(path, target.vertices, target.faces, stacklevel=stacklevel + 1)
 
