@@ -500,12 +500,22 @@ def _obj_bulk(info: dict):
             return None
         vn_c[two] = got
     face_lines = np.flatnonzero(first == 102)
+    material, group, materials, groups, libraries = _obj_groups(
+        ((i, arr[starts[i]:ends[i]].tobytes()) for i in special.tolist()), face_lines)
+    return (nv, uv, counts, vt_c, vn_c, material, group, materials, groups, libraries, None)
+
+
+def _obj_groups(special, face_lines: np.ndarray):
+    """``(material (f,), group (f,), materials, groups, libraries)`` of an OBJ's ``usemtl`` / ``g`` /
+    ``mtllib`` lines ``special`` (``(line number, line bytes)`` in order) for its faces on the lines
+    ``face_lines (f,)``: each face's material and group index (-1 before the first), the names by
+    index (first use first) and the ``mtllib`` references."""
     materials: dict[str, int] = {}
     groups: dict[str, int] = {}
     libraries: list[bytes] = []
     material_at, group_at = [], []         # (line, index) where each usemtl / g line sets its value
-    for i in special.tolist():
-        words = arr[starts[i]:ends[i]].tobytes().split(None, 1)
+    for i, line in special:
+        words = line.split(None, 1)
         key = words[0] if words else b""
         rest = words[1].strip() if len(words) > 1 else b""
         if key == b"usemtl":
@@ -522,8 +532,7 @@ def _obj_bulk(info: dict):
         values = np.array([v for _, v in at] + [-1], np.int64)       # -1: before the first
         return values[where]
 
-    return (nv, uv, counts, vt_c, vn_c, per_face(material_at), per_face(group_at), materials, groups, libraries,
-            None)
+    return per_face(material_at), per_face(group_at), materials, groups, libraries
 
 
 def _obj_lines(text: bytes):
@@ -624,30 +633,9 @@ def _obj_lines_fast(text: bytes):
                                 (lines[i].split() for i, h in enumerate(heads) if h == b"v " or h == b"v\t")])
     # a bare "g" line (no name: back to the unnamed group) is its whole line
     special = [i for i, h in enumerate(heads) if h in (b"us", b"g ", b"g\t", b"g", b"g\r", b"mt")]
-    materials: dict[str, int] = {}
-    groups: dict[str, int] = {}
-    libraries: list[bytes] = []
-    material_at, group_at = [], []         # (line, index) where each usemtl / g line sets its value
-    for i in special:
-        words = lines[i].split(None, 1)
-        key = words[0] if words else b""
-        rest = words[1].strip() if len(words) > 1 else b""
-        if key == b"usemtl":
-            material_at.append((i, materials.setdefault(rest.decode("utf-8", "replace"), len(materials))))
-        elif key == b"g":
-            group_at.append((i, groups.setdefault(rest.decode("utf-8", "replace"), len(groups))))
-        elif key == b"mtllib" and rest:
-            libraries.append(rest)
-
-    def per_face(at):
-        if not at:
-            return [-1] * len(faces)
-        where = np.searchsorted(np.array([i for i, _ in at]), np.array(faces, np.int64)) - 1
-        values = np.array([v for _, v in at] + [-1], np.int64)       # -1: before the first
-        return values[where].tolist()
-
-    return (n_v, uv, face_words, None, per_face(material_at), per_face(group_at), materials, groups,
-            libraries, colours)
+    material, group, materials, groups, libraries = _obj_groups(((i, lines[i]) for i in special),
+                                                                np.array(faces, np.int64))
+    return (n_v, uv, face_words, None, material.tolist(), group.tolist(), materials, groups, libraries, colours)
 
 
 def _obj_corners(face_words: list[list[bytes]], face_at: list[tuple[int, int, int]]):
