@@ -17,7 +17,7 @@ from PySide6.QtCore import Qt
 
 from dtviewer.core.meshio import MESH_SUFFIXES
 
-from . import actions, files, session
+from . import actions, files, reading, session
 from .state import StateError
 
 #: what :meth:`Handlers.work_off_thread` returns for work the user cancelled
@@ -63,7 +63,7 @@ class Handlers:
     def _run(self, fn, *args, remember=None, role=None):
         """A session function: its message and notes to the status bar; notes that need action
         also in a dialog: an out-of-date result ("Out of date"), a file not loaded (a
-        :class:`~dtviewer.app.session.Notice`, under its title)."""
+        :class:`~dtviewer.app.reading.Notice`, under its title)."""
         message, notes = fn(self.state, *args)
         if remember is not None:
             self.recent.add(remember, role)
@@ -71,7 +71,7 @@ class Handlers:
         self.show_status(message, notes)
         urgent: dict[str, list[str]] = {}
         for note in notes:
-            title = note.title if isinstance(note, session.Notice) else "Out of date" if "out of date" in note else ""
+            title = note.title if isinstance(note, reading.Notice) else "Out of date" if "out of date" in note else ""
             if title:
                 urgent.setdefault(title, []).append(note)
         for title, texts in urgent.items():

@@ -55,6 +55,7 @@ from pathlib import Path
 from dtviewer.core.atomic import StagedFiles, atomic_write_json
 from dtviewer.core.progress import Progress, Work
 
+from .reading import Notice, read_mesh, with_check_record
 from .state import AppState, Marker, StateError, TransferSettings, ViewSettings, pose_reference
 from dtviewer.core.errors import DtviewerError
 
@@ -532,8 +533,6 @@ def save_state(path, state: AppState, pins=None) -> list[str]:
             # its file when it is saved after a new solve)
             if corr_path is None or another_projects_file(corr_path, own) or \
                     (_same_file(corr_path, own) and corr_sha is None):
-                from .session import with_check_record
-
                 corr_path, written = own, staged.path(own)
                 with_check_record(state, res.value).save(written)     # with its pose check record
                 corr_sha, corr_written = file_sha256(written), _signature(written)
@@ -619,13 +618,12 @@ def read_inputs_iter(project: Project, path=None) -> Work[ProjectInputs]:
     touches a model.  Meshes and poses that fail to load raise their error (naming the file), and
     so do markers or pins out of range; a correspondence made for other meshes, or a correspondence
     or rig file that is missing, cannot be read or is not the one saved, is left out with a note
-    (a :class:`~dtviewer.app.session.Notice` for the ones the window shows in a dialog)."""
+    (a :class:`~dtviewer.app.reading.Notice` for the ones the window shows in a dialog)."""
     from dtviewer.core.markers import Markers
     from dtviewer.core.meshio import load_poses
     from dtviewer.core.thread_warnings import recorded_warnings
     import numpy as np
 
-    from .session import read_mesh
     from .state import Pin, mesh_fingerprint
 
     where = path or "project"
@@ -693,8 +691,6 @@ def read_inputs_iter(project: Project, path=None) -> Work[ProjectInputs]:
 def _read_correspondence(project: Project, source, target, notes: list):
     """The project's correspondence read for ``source`` and ``target``, or None with a note."""
     from dtviewer.core.correspondence import load_correspondence
-
-    from .session import Notice
 
     corr = None
     try:
@@ -814,8 +810,6 @@ def _read_rig(data: dict, target, notes: list):
     """The project's rig read from its file for ``target`` (checked as the command line checks it),
     or None with a note when it cannot be loaded or is not the file the project saved."""
     from dtviewer.core.subspace import load_target_basis
-
-    from .session import Notice
 
     again = ("load or build the rig again (File > Load target rig, File > Build target rig)")
     try:

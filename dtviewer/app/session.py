@@ -2,7 +2,7 @@
 
 Every function takes the :class:`~dtviewer.app.state.AppState`, changes it through its methods
 (so each load is one undo step) and returns ``(message, notes)`` for the status bar (a note the
-user must act on, such as a project's file that was not loaded, is a :class:`Notice`); bad input
+user must act on, such as a project's file that was not loaded, is a :class:`~dtviewer.app.reading.Notice`); bad input
 raises the user-facing error (:class:`dtviewer.core.errors.DtviewerError`, naming the file).
 :func:`file_kind` tells what a dropped or opened file is.
 
@@ -33,24 +33,13 @@ from dtviewer.core.errors import DtviewerError
 from dtviewer.core.meshio import MESH_SUFFIXES
 from dtviewer.core.progress import Progress, Work
 
+from .reading import Notice, file_signature, read_mesh, with_check_record
 from .state import SIDES, AppState, Marker, Pin, Session, StateError, TransferSettings, ViewSettings, \
     mesh_fingerprint, pose_reference
 
 
 class SessionError(DtviewerError):
     """A file that cannot be loaded into the session; the message names it and the fix."""
-
-
-class Notice(str):
-    """A note the user must act on (a file of the project that was not loaded): the window shows it
-    in a dialog titled :attr:`title`, not only in the status bar."""
-
-    title = "Not loaded"
-
-    def __new__(cls, text: str, title: str = "Not loaded") -> "Notice":
-        note = super().__new__(cls, text)
-        note.title = title
-        return note
 
 
 def _load_mesh(path):
@@ -61,25 +50,6 @@ def _load_mesh(path):
     return mesh, [str(w.message) for w in caught]
 
 
-def _file_signature(path) -> tuple | None:
-    try:
-        st = os.stat(path)
-    except OSError:
-        return None
-    return (st.st_size, st.st_mtime_ns, st.st_ino)
-
-
-def read_mesh(path):
-    """The mesh of the file at ``path``, with the file's signature (size, mtime, inode) before it
-    was read: :func:`changed_on_disk` tells a file changed since."""
-    from dtviewer.core.meshio import load_mesh
-
-    signature = _file_signature(path)
-    mesh = load_mesh(path)
-    mesh.file_signature = signature
-    return mesh
-
-
 def changed_on_disk(state: AppState) -> dict[str, str]:
     """``{role: path}`` of the source and target files that changed on disk since their mesh was
     read (:func:`read_mesh`): what the project or an export would name is not what was used."""
@@ -88,7 +58,7 @@ def changed_on_disk(state: AppState) -> dict[str, str]:
         mesh = state.mesh(side)
         signature = getattr(mesh, "file_signature", None)
         if mesh is not None and mesh.path is not None and signature is not None \
-                and _file_signature(mesh.path) != signature:
+                and file_signature(mesh.path) != signature:
             out[side] = str(mesh.path)
     return out
 
@@ -213,50 +183,6 @@ def save_correspondence(state: AppState, path) -> tuple[str, list[str]]:
     with_check_record(state, res.value).save(path)
     state.holds_file(res, path)
     return f"correspondence saved to {path}", []
-
-
-def with_check_record(state: AppState, corr):
-    """``corr`` as a file saved from the viewer holds it: a copy whose report's pose check record is
-    :func:`pose_check_record` (or none); the model's correspondence stays as it was."""
-    from dtviewer.core.check_record import KEY
-
-    report = {k: v for k, v in corr.report.items() if k != KEY}
-    record = pose_check_record(state, corr)
-    if record is not None:
-        report[KEY] = record
-    return replace(corr, report=report)
-
-
-def pose_check_record(state: AppState, corr) -> dict | None:
-    """The pose check record (:mod:`dtviewer.core.check_record`) a correspondence file saved from
-    the viewer carries, so that ``dtviewer transfer`` on it trusts it: the Neutral pose panel's
-    check of the current source, target and markers when it is the check the record stands for --
-    markers only (no correspondence, no source poses: the panel checks so before a solve and keeps
-    that result), of the auto preset and the default parameters -- and ``corr`` was made for those
-    inputs; else the record ``corr`` holds when it is trusted for its inputs (a file of ``dtviewer
-    correspond`` saved again); else None (never a record of other inputs: a marker edit not
-    checked again records none)."""
-    from dtviewer.core.check_record import hashes_of, record_from, trusted_record
-
-    file_hashes = {"source_hash": corr.source_hash, "target_hash": corr.target_hash,
-                   "markers_hash": corr.markers_hash}
-    if state.source is not None and state.target is not None and state.markers:
-        markers = state.to_markers()
-        if hashes_of(state.source, state.target, markers) == file_hashes:
-            checked = state.kept_result("check", state.markers_only_check_fingerprint())
-            if checked is not None and _markers_only_default(checked.value):
-                return record_from(checked.value, len(markers), file_hashes)
-    rec, _ = trusted_record(corr.report, file_hashes)
-    return rec
-
-
-def _markers_only_default(result) -> bool:
-    """``result`` is a markers-only check of the default parameters (what a record stands for)."""
-    from dtviewer.core.check import CheckParams
-
-    d = result.details
-    return (not d.get("dense") and d.get("requested_preset") == CheckParams().preset
-            and result.best_source_pose is None and result.rest_pose is None)
 
 
 def read_project_iter(path) -> Work:

@@ -1,0 +1,88 @@
+"""What the session's loaders (:mod:`dtviewer.app.session`) and the project file
+(:mod:`dtviewer.app.project`) both use, so that neither imports the other for it: the
+:class:`Notice` a note the user must act on is, :func:`read_mesh` (a mesh with its file's
+signature) and :func:`with_check_record` (a correspondence as a file saved from the viewer holds
+it).  The session imports the project; the project imports only this.  Nothing here imports Qt.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import replace
+
+from .state import AppState
+
+
+class Notice(str):
+    """A note the user must act on (a file of the project that was not loaded): the window shows it
+    in a dialog titled :attr:`title`, not only in the status bar."""
+
+    title = "Not loaded"
+
+    def __new__(cls, text: str, title: str = "Not loaded") -> "Notice":
+        note = super().__new__(cls, text)
+        note.title = title
+        return note
+
+
+def file_signature(path) -> tuple | None:
+    try:
+        st = os.stat(path)
+    except OSError:
+        return None
+    return (st.st_size, st.st_mtime_ns, st.st_ino)
+
+
+def read_mesh(path):
+    """The mesh of the file at ``path``, with the file's signature (size, mtime, inode) before it
+    was read: :func:`~dtviewer.app.session.changed_on_disk` tells a file changed since."""
+    from dtviewer.core.meshio import load_mesh
+
+    signature = file_signature(path)
+    mesh = load_mesh(path)
+    mesh.file_signature = signature
+    return mesh
+
+
+def with_check_record(state: AppState, corr):
+    """``corr`` as a file saved from the viewer holds it: a copy whose report's pose check record is
+    :func:`pose_check_record` (or none); the model's correspondence stays as it was."""
+    from dtviewer.core.check_record import KEY
+
+    report = {k: v for k, v in corr.report.items() if k != KEY}
+    record = pose_check_record(state, corr)
+    if record is not None:
+        report[KEY] = record
+    return replace(corr, report=report)
+
+
+def pose_check_record(state: AppState, corr) -> dict | None:
+    """The pose check record (:mod:`dtviewer.core.check_record`) a correspondence file saved from
+    the viewer carries, so that ``dtviewer transfer`` on it trusts it: the Neutral pose panel's
+    check of the current source, target and markers when it is the check the record stands for --
+    markers only (no correspondence, no source poses: the panel checks so before a solve and keeps
+    that result), of the auto preset and the default parameters -- and ``corr`` was made for those
+    inputs; else the record ``corr`` holds when it is trusted for its inputs (a file of ``dtviewer
+    correspond`` saved again); else None (never a record of other inputs: a marker edit not
+    checked again records none)."""
+    from dtviewer.core.check_record import hashes_of, record_from, trusted_record
+
+    file_hashes = {"source_hash": corr.source_hash, "target_hash": corr.target_hash,
+                   "markers_hash": corr.markers_hash}
+    if state.source is not None and state.target is not None and state.markers:
+        markers = state.to_markers()
+        if hashes_of(state.source, state.target, markers) == file_hashes:
+            checked = state.kept_result("check", state.markers_only_check_fingerprint())
+            if checked is not None and _markers_only_default(checked.value):
+                return record_from(checked.value, len(markers), file_hashes)
+    rec, _ = trusted_record(corr.report, file_hashes)
+    return rec
+
+
+def _markers_only_default(result) -> bool:
+    """``result`` is a markers-only check of the default parameters (what a record stands for)."""
+    from dtviewer.core.check import CheckParams
+
+    d = result.details
+    return (not d.get("dense") and d.get("requested_preset") == CheckParams().preset
+            and result.best_source_pose is None and result.rest_pose is None)
