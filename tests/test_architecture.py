@@ -138,3 +138,78 @@ def test_the_readme_key_table_is_the_actions_table():
     assert len(shortcuts) == len(set(shortcuts)), "a shortcut is bound twice"
     guide = actions.guide_text()
     assert all(a.shortcut.split("+")[-1] in guide for a in actions.ACTIONS if a.shortcut)
+
+
+def _package_imports() -> dict[str, set[str]]:
+    """Every module of the dtviewer package (``dtviewer.core.meshio``, packages by their name) and
+    the package's modules it imports anywhere in its code (imports inside functions count)."""
+    import ast
+    from pathlib import Path
+
+    import dtviewer
+
+    root = Path(dtviewer.__file__).parent
+    modules = {}
+    for f in root.rglob("*.py"):
+        parts = ("dtviewer",) + f.relative_to(root).with_suffix("").parts
+        modules[".".join(parts[:-1] if parts[-1] == "__init__" else parts)] = f
+
+    def resolve(name: str) -> str | None:
+        while name and name not in modules:
+            name = name.rpartition(".")[0]
+        return name or None
+
+    uses: dict[str, set[str]] = {}
+    for mod, f in modules.items():
+        package = mod if f.name == "__init__.py" else mod.rpartition(".")[0]
+        found: set[str] = set()
+        for node in ast.walk(ast.parse(f.read_text(encoding="utf-8"))):
+            if isinstance(node, ast.Import):
+                found |= {resolve(a.name) for a in node.names}
+            elif isinstance(node, ast.ImportFrom):
+                base = node.module or ""
+                if node.level:
+                    up = package.split(".")[: len(package.split(".")) - node.level + 1]
+                    base = ".".join(up + ([base] if base else []))
+                found |= {resolve(f"{base}.{a.name}") for a in node.names} | {resolve(base)}
+        uses[mod] = {m for m in found if m} - {mod}
+    return uses
+
+
+def test_no_two_modules_import_each_other_round_a_circle():
+    """The package's modules import one another one way: no circle of imports, counting those
+    inside functions (a lazy import only hides a circle).  Circles there were: app.errors <-> app.worker,
+    core.subspace <-> core.rig_export, app.proxy <-> app.views, commands._subspace <-> commands.transfer,
+    core.export <-> core.usd, core.meshio <-> core.surface, app.project <-> app.session.  A package's
+    ``__init__`` importing its own modules is no circle of theirs."""
+    uses = _package_imports()
+    # a module that imports its package's __init__ (for a name it re-exports) is not in a circle with it
+    for mod in uses:
+        uses[mod] = {m for m in uses[mod] if not mod.startswith(m + ".")}
+    index, low, stack, on, circles = {}, {}, [], set(), []
+
+    def visit(v: str) -> None:                     # Tarjan's strongly connected components
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        on.add(v)
+        for w in uses.get(v, ()):
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in on:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            group = []
+            while True:
+                w = stack.pop()
+                on.discard(w)
+                group.append(w)
+                if w == v:
+                    break
+            if len(group) > 1:
+                circles.append(sorted(group))
+
+    for v in sorted(uses):
+        if v not in index:
+            visit(v)
+    assert circles == [], f"modules in an import circle: {circles}"
