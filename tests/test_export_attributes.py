@@ -28,21 +28,29 @@ def per_vertex_uv():
 
 
 def export(tmp_path, target_path, fmt, out):
-    tgt = load_mesh(target_path)
+    """The grid bent by 0.5 transferred onto the target file ``target_path`` and exported as ``fmt``
+    into ``tmp_path / out`` (frame ``bend``); returns the "not exported" warnings."""
+    return export_mesh(tmp_path, load_mesh(target_path), fmt, out, "bend", 0.5, force=True,
+                       target_path=str(target_path))
+
+
+def export_mesh(tmp_path, tgt, fmt="obj", out="out", name="b", bend=0.3, **options) -> list[str]:
+    """The grid bent by ``bend`` transferred onto the loaded target ``tgt`` and exported as ``fmt``
+    into ``tmp_path / out`` (one frame, ``name``); returns the "not exported" warnings."""
     src_path = tmp_path / "src.obj"
     write_obj(src_path, grid_vertices(), tgt.faces)
-    src = load_mesh(src_path)
-    poses = np.stack([grid_vertices(bend=0.5)])
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        run(export_transfer_iter(tmp_path / out, tgt, poses, ["bend"], transfer=Transfer(tgt, None, source=src),
-                                 fmt=fmt, force=True, target_path=str(target_path)))
+        run(export_transfer_iter(tmp_path / out, tgt, grid_vertices(bend=bend)[None], [name],
+                                 transfer=Transfer(tgt, None, source=load_mesh(src_path)), fmt=fmt, **options))
     return [str(w.message) for w in caught if "not exported" in str(w.message)]
 
 
-def write_glb_target(path: Path, V, F, uv_gltf, extra_attributes=()):
+def write_glb(path: Path, meshes, translations=None, extra_attributes=()) -> None:
+    """A GLB of one node per ``(V, F, uv)`` of ``meshes`` (TEXCOORD_0 as given; each of
+    ``extra_attributes``, e.g. COLOR_0, as ones), each node at its translation (none: the origin)."""
     blob = b""
-    views, accessors = [], []
+    views, accessors, gl_meshes = [], [], []
 
     def add(arr, type_, comp):
         nonlocal blob
@@ -52,20 +60,28 @@ def write_glb_target(path: Path, V, F, uv_gltf, extra_attributes=()):
         blob += raw + b"\0" * (-len(raw) % 4)
         return len(accessors) - 1
 
-    pos = add(V.astype("<f4"), "VEC3", 5126)
-    accessors[pos]["min"] = V.astype(np.float32).min(axis=0).tolist()
-    accessors[pos]["max"] = V.astype(np.float32).max(axis=0).tolist()
-    attrs = {"POSITION": pos, "TEXCOORD_0": add(uv_gltf.astype("<f4"), "VEC2", 5126)}
-    for name in extra_attributes:
-        attrs[name] = add(np.ones((len(V), 4), "<f4"), "VEC4", 5126)
-    idx = add(F.astype("<u4").ravel(), "SCALAR", 5125)
-    doc = {"asset": {"version": "2.0"}, "scene": 0, "scenes": [{"nodes": [0]}], "nodes": [{"mesh": 0}],
-           "meshes": [{"primitives": [{"attributes": attrs, "indices": idx}]}], "accessors": accessors,
-           "bufferViews": views, "buffers": [{"byteLength": len(blob)}]}
+    for V, F, uv in meshes:
+        pos = add(V.astype("<f4"), "VEC3", 5126)
+        accessors[pos]["min"] = V.astype(np.float32).min(axis=0).tolist()
+        accessors[pos]["max"] = V.astype(np.float32).max(axis=0).tolist()
+        attrs = {"POSITION": pos, "TEXCOORD_0": add(uv.astype("<f4"), "VEC2", 5126)}
+        for name in extra_attributes:
+            attrs[name] = add(np.ones((len(V), 4), "<f4"), "VEC4", 5126)
+        gl_meshes.append({"primitives": [{"attributes": attrs, "indices": add(F.astype("<u4").ravel(), "SCALAR",
+                                                                             5125)}]})
+    nodes = [{"mesh": k} if translations is None else {"mesh": k, "translation": list(translations[k])}
+             for k in range(len(meshes))]
+    doc = {"asset": {"version": "2.0"}, "scene": 0, "scenes": [{"nodes": list(range(len(nodes)))}], "nodes": nodes,
+           "meshes": gl_meshes, "accessors": accessors, "bufferViews": views, "buffers": [{"byteLength": len(blob)}]}
     js = json.dumps(doc).encode()
     js += b" " * (-len(js) % 4)
     path.write_bytes(struct.pack("<4sII", b"glTF", 2, 12 + 8 + len(js) + 8 + len(blob))
                      + struct.pack("<I4s", len(js), b"JSON") + js + struct.pack("<I4s", len(blob), b"BIN\0") + blob)
+
+
+def write_glb_target(path: Path, V, F, uv_gltf, extra_attributes=()) -> None:
+    """A GLB of one mesh node ``V, F`` with TEXCOORD_0 ``uv_gltf`` (see :func:`write_glb`)."""
+    write_glb(path, [(V, F, uv_gltf)], extra_attributes=extra_attributes)
 
 
 def test_gltf_targets_texcoord_reaches_obj_and_glb_exactly(tmp_path):
@@ -245,13 +261,7 @@ def test_a_target_file_changed_since_it_was_read_exports_what_was_read_with_the_
     text = (tmp_path / "s" / "tgt.obj").read_text()
     (tmp_path / "s" / "tgt.obj").write_text(text.replace("usemtl trim\n", "usemtl other\nf 1/1 2/2 3/3\n")
                                             .replace("vt 0.", "vt 0.5"))
-    src = tmp_path / "src.obj"
-    write_obj(src, grid_vertices(), tgt.faces)
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
-        run(export_transfer_iter(tmp_path / "out", tgt, grid_vertices(bend=0.3)[None], ["b"],
-                                 transfer=Transfer(tgt, None, source=load_mesh(src)), fmt="obj"))
-    assert [str(w.message) for w in caught if "not exported" in str(w.message)] == []
+    assert export_mesh(tmp_path, tgt) == []
     v, vt, corners, mats, libs = read_obj(tmp_path / "out" / "b.obj")
     np.testing.assert_array_equal(corners[:, :, 0], tgt.faces)
     np.testing.assert_array_equal(vt[corners[:, :, 1]].astype(np.float32), want["corner_uv"].astype(np.float32))
@@ -435,13 +445,7 @@ def test_a_gltf_target_replaced_by_one_of_the_same_vertex_count_exports_the_coor
         write_glb_target(tmp_path / "tgt.glb", V[::-1], F, other)
     else:
         write_glb_target(tmp_path / "tgt.glb", V, F[::-1], other)
-    src = tmp_path / "src.obj"
-    write_obj(src, grid_vertices(), tgt.faces)
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
-        run(export_transfer_iter(tmp_path / "out", tgt, grid_vertices(bend=0.3)[None], ["b"],
-                                 transfer=Transfer(tgt, None, source=load_mesh(src)), fmt="obj"))
-    assert [str(w.message) for w in caught if "not exported" in str(w.message)] == []
+    assert export_mesh(tmp_path, tgt) == []
     v, vt, corners, mats, libs = read_obj(tmp_path / "out" / "b.obj")
     np.testing.assert_array_equal(corners[:, :, 0], F)
     flipped = np.stack([t[:, 0].astype(np.float64), 1.0 - t[:, 1].astype(np.float64)], axis=1)

@@ -9,6 +9,7 @@ import pytest
 
 from dtviewer.core import surface
 from dtviewer.core.meshio import load_mesh, parse_obj_fast
+from test_export_attributes import write_glb
 
 SQUARE = "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nv 2 0 0\nv 2 1 0\n"
 
@@ -92,39 +93,6 @@ def test_an_untextured_obj_has_no_attributes_and_the_same_mesh(horse_camel_dir):
     V, F, _ = parse_obj_fast(path.read_bytes())
     np.testing.assert_array_equal(mesh.vertices, V)
     np.testing.assert_array_equal(mesh.faces, F)
-
-
-def write_glb(path, meshes, translations):
-    """A GLB of one node per ``(V, F, uv)`` of ``meshes`` (TEXCOORD_0 as given), each node at its
-    translation."""
-    import json
-    import struct
-
-    blob = b""
-    views, accessors, gl_meshes = [], [], []
-
-    def add(arr, type_, comp):
-        nonlocal blob
-        raw = np.ascontiguousarray(arr).tobytes()
-        views.append({"buffer": 0, "byteOffset": len(blob), "byteLength": len(raw)})
-        accessors.append({"bufferView": len(views) - 1, "componentType": comp, "count": len(arr), "type": type_})
-        blob += raw + b"\0" * (-len(raw) % 4)
-        return len(accessors) - 1
-
-    for V, F, uv in meshes:
-        pos = add(V.astype("<f4"), "VEC3", 5126)
-        accessors[pos]["min"] = V.astype(np.float32).min(axis=0).tolist()
-        accessors[pos]["max"] = V.astype(np.float32).max(axis=0).tolist()
-        gl_meshes.append({"primitives": [{"attributes": {"POSITION": pos, "TEXCOORD_0": add(uv.astype("<f4"), "VEC2",
-                                                                                             5126)},
-                                          "indices": add(F.astype("<u4").ravel(), "SCALAR", 5125)}]})
-    nodes = [{"mesh": k, "translation": list(t)} for k, t in enumerate(translations)]
-    doc = {"asset": {"version": "2.0"}, "scene": 0, "scenes": [{"nodes": list(range(len(nodes)))}], "nodes": nodes,
-           "meshes": gl_meshes, "accessors": accessors, "bufferViews": views, "buffers": [{"byteLength": len(blob)}]}
-    js = json.dumps(doc).encode()
-    js += b" " * (-len(js) % 4)
-    path.write_bytes(struct.pack("<4sII", b"glTF", 2, 12 + 8 + len(js) + 8 + len(blob))
-                     + struct.pack("<I4s", len(js), b"JSON") + js + struct.pack("<I4s", len(blob), b"BIN\0") + blob)
 
 
 def test_gltf_texture_coordinates_of_several_meshes_follow_the_readers_vertex_order(tmp_path):

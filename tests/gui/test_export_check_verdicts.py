@@ -27,15 +27,14 @@ def bent(target):
     return V
 
 
-def test_a_not_comparable_pair_is_said_in_the_export_dialog_and_recorded(window, demo, tmp_path, dialogs,
-                                                                         qtbot):
-    from dtviewer.core.check import check_neutral, verdict_text
-    from dtviewer.core.correspondence import correspond
-    from dtviewer.core.meshio import Mesh, write_obj
+def open_pair(window, demo, tmp_path, bend: bool):
+    """The demo's source, its target (:func:`bent` with ``bend``) and three poses, loaded from files
+    in ``tmp_path``, with the demo's markers; returns the window's state."""
+    from dtviewer.core.meshio import write_obj
 
     scene = demo[0]
     write_obj(tmp_path / "src.obj", scene.source.vertices, scene.source.faces)
-    write_obj(tmp_path / "tgt.obj", bent(scene.target), scene.target.faces)
+    write_obj(tmp_path / "tgt.obj", bent(scene.target) if bend else scene.target.vertices, scene.target.faces)
     paths = []
     for k in range(3):
         paths.append(tmp_path / f"walk-{k:02d}.obj")
@@ -46,6 +45,17 @@ def test_a_not_comparable_pair_is_said_in_the_export_dialog_and_recorded(window,
     window.load_target(tmp_path / "tgt.obj")
     window.load_poses(paths)
     st.set_markers(scene.markers)
+    return st
+
+
+def test_a_not_comparable_pair_is_said_in_the_export_dialog_and_recorded(window, demo, tmp_path, dialogs,
+                                                                         qtbot):
+    from dtviewer.core.check import check_neutral, verdict_text
+    from dtviewer.core.correspondence import correspond
+    from dtviewer.core.meshio import Mesh
+
+    scene = demo[0]
+    st = open_pair(window, demo, tmp_path, True)
     corr = correspond(st.source, st.target, st.to_markers())
     st.set_correspondence(corr)
     qtbot.waitUntil(lambda: st.result("check") is not None, timeout=60000)

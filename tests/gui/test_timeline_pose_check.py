@@ -9,35 +9,16 @@ from __future__ import annotations
 import pytest
 from PySide6 import QtWidgets
 
-from test_export_check_verdicts import bent
+from test_export_check_verdicts import open_pair
 
 pytestmark = pytest.mark.gui
-
-
-def _open(window, demo, tmp_path, bend: bool):
-    from dtviewer.core.meshio import write_obj
-
-    scene = demo[0]
-    write_obj(tmp_path / "src.obj", scene.source.vertices, scene.source.faces)
-    write_obj(tmp_path / "tgt.obj", bent(scene.target) if bend else scene.target.vertices, scene.target.faces)
-    paths = []
-    for k in range(3):
-        paths.append(tmp_path / f"walk-{k:02d}.obj")
-        write_obj(paths[-1], scene.poses.vertices[k], scene.source.faces)
-    st = window.state
-    st.clear()
-    window.load_source(tmp_path / "src.obj")
-    window.load_target(tmp_path / "tgt.obj")
-    window.load_poses(paths)
-    st.set_markers(scene.markers)
-    return st
 
 
 def test_the_timeline_says_a_not_comparable_neutral_pose(window, demo, tmp_path, dialogs, qtbot):
     from dtviewer.core.check import check_neutral, verdict_text
     from dtviewer.core.correspondence import correspond
 
-    st = _open(window, demo, tmp_path, True)
+    st = open_pair(window, demo, tmp_path, True)
     timeline = window.timeline
     try:
         corr = correspond(st.source, st.target, st.to_markers())
@@ -75,7 +56,7 @@ def test_the_timeline_says_a_not_comparable_neutral_pose(window, demo, tmp_path,
 def test_a_comparable_pair_has_no_note(window, demo, tmp_path, dialogs, qtbot):
     from dtviewer.core.correspondence import correspond
 
-    st = _open(window, demo, tmp_path, False)
+    st = open_pair(window, demo, tmp_path, False)
     try:
         st.set_correspondence(correspond(st.source, st.target, st.to_markers()))
         qtbot.waitUntil(lambda: st.result("check") is not None and window.timeline.info.text() != "",
