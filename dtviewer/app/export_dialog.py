@@ -135,21 +135,18 @@ def pose_check_entry(state) -> dict:
     when the Neutral pose panel's check of the current inputs (markers, correspondence, poses) is
     done, else ``none`` (``comparable`` and ``summary`` null)."""
     from dtviewer.core.check import verdict_text
-    from dtviewer.core.check_record import trusted_record
+    from dtviewer.core.check_record import file_hashes, manifest_entry, trusted_record
 
     corr = state.correspondence
     if corr is not None:
-        rec, _ = trusted_record(corr.report, {"source_hash": corr.source_hash, "target_hash": corr.target_hash,
-                                              "markers_hash": corr.markers_hash})
+        rec, _ = trusted_record(corr.report, file_hashes(corr))
         if rec is not None:
-            ran = bool(rec.get("ran"))
-            return {"from": "recorded", "comparable": rec["comparable"] if ran else None,
-                    "summary": rec.get("summary") if ran else None}
+            return manifest_entry("recorded", rec)
     checked = state.result("check")
     if checked is not None:
         return {"from": "viewer", "comparable": bool(checked.value.comparable),
                 "summary": verdict_text(checked.value)}
-    return {"from": "none", "comparable": None, "summary": None}
+    return manifest_entry("none", None)
 
 
 def check_verdicts(state) -> tuple[dict, list[str]]:

@@ -65,10 +65,9 @@ def pose_check_record(state: AppState, corr) -> dict | None:
     inputs; else the record ``corr`` holds when it is trusted for its inputs (a file of ``dtviewer
     correspond`` saved again); else None (never a record of other inputs: a marker edit not
     checked again records none)."""
-    from dtviewer.core.check_record import hashes_of, record_from, trusted_record
+    from dtviewer.core.check_record import file_hashes as hashes_in, hashes_of, record_from, trusted_record
 
-    file_hashes = {"source_hash": corr.source_hash, "target_hash": corr.target_hash,
-                   "markers_hash": corr.markers_hash}
+    file_hashes = hashes_in(corr)
     if state.source is not None and state.target is not None and state.markers:
         markers = state.to_markers()
         if hashes_of(state.source, state.target, markers) == file_hashes:

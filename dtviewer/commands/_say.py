@@ -75,11 +75,10 @@ def say_orientation(args, solver) -> dict | None:
 def pose_check_json(args) -> dict:
     """``--json``'s ``pose_check``: ``from`` (see :func:`pose_check`; null for the identity map),
     ``comparable`` (null when not checked), ``summary`` and the ``record``."""
+    from dtviewer.core.check_record import manifest_entry
+
     pc = getattr(args, "pose_check", None) or {"from": None, "record": None}
-    rec = pc.get("record")
-    ran = bool(rec and rec.get("ran"))
-    return {"from": pc.get("from"), "comparable": rec["comparable"] if ran else None,
-            "summary": rec.get("summary") if ran else None, "record": rec}
+    return {**manifest_entry(pc.get("from"), pc.get("record")), "record": pc.get("record")}
 
 
 def pose_check_manifest(args) -> dict:

@@ -124,7 +124,7 @@ def compute(source, target, markers, markers_path, params, quiet: bool = False, 
     """Run the solve with a progress bar, then (``check``) the markers-only pose check, whose record
     goes into the report (:mod:`dtviewer.core.check_record`); bad markers become an
     :class:`InputError` naming the file."""
-    from dtviewer.core.check_record import KEY, record_iter
+    from dtviewer.core.check_record import KEY, file_hashes, record_iter
     from dtviewer.core.correspondence import correspond_iter
     from dtviewer.core.markers import MarkerError
 
@@ -137,9 +137,7 @@ def compute(source, target, markers, markers_path, params, quiet: bool = False, 
             msg = f"{markers_path}: {msg.removeprefix('markers: ')}"
         raise InputError(msg) from None
     if check:
-        hashes = {"source_hash": corr.source_hash, "target_hash": corr.target_hash,
-                  "markers_hash": corr.markers_hash}
-        corr.report[KEY] = drive(record_iter(source, target, markers, hashes), "check", enabled=not quiet)
+        corr.report[KEY] = drive(record_iter(source, target, markers, file_hashes(corr)), "check", enabled=not quiet)
     return corr
 
 

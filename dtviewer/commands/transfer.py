@@ -141,7 +141,7 @@ def pose_check(args, source, target, markers, corr, recorded_in=None) -> dict:
     Warns in one line when not comparable (:func:`~dtviewer.commands.correspond.warn_not_comparable`),
     says so when there is no check to go by; with --strict raises :class:`NotComparable` (or, with
     no check to go by, :class:`InputError`)."""
-    from dtviewer.core.check_record import KEY, UNTRUSTED, record_iter, trusted_record
+    from dtviewer.core.check_record import KEY, UNTRUSTED, file_hashes, record_iter, trusted_record
 
     from .correspond import warn_not_comparable
 
@@ -149,8 +149,7 @@ def pose_check(args, source, target, markers, corr, recorded_in=None) -> dict:
     if getattr(args, "no_check", False):
         args.pose_check = {"from": "skipped", "record": None}
         return args.pose_check
-    hashes = {"source_hash": corr.source_hash, "target_hash": corr.target_hash,
-              "markers_hash": corr.markers_hash}
+    hashes = file_hashes(corr)
     record, why = trusted_record(corr.report, hashes)
     how = "computed" if recorded_in is None else "recorded"
     if record is None and markers is not None:

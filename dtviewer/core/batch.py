@@ -596,9 +596,9 @@ def run_correspondence(task: CorrespondenceTask, force: bool = False) -> dict:
 def _record_check(corr, source, target, markers) -> bool:
     """Put the pose check's record (:mod:`dtviewer.core.check_record`) into ``corr``'s report unless
     it holds a trusted one; whether it did."""
-    from .check_record import KEY, make_record, trusted_record
+    from .check_record import KEY, file_hashes, make_record, trusted_record
 
-    hashes = {"source_hash": corr.source_hash, "target_hash": corr.target_hash, "markers_hash": corr.markers_hash}
+    hashes = file_hashes(corr)
     if trusted_record(corr.report, hashes)[0] is not None:
         return False
     corr.report[KEY] = make_record(source, target, markers, hashes)
@@ -608,9 +608,9 @@ def _record_check(corr, source, target, markers) -> bool:
 def _check_entry(task: CorrespondenceTask, corr) -> dict:
     """A correspondence task's ``pose_check`` (:func:`pose_check_entry`) and, when its references
     are not comparable, its ``warning`` line."""
-    from .check_record import warning_text
+    from .check_record import file_hashes, warning_text
 
-    hashes = {"source_hash": corr.source_hash, "target_hash": corr.target_hash, "markers_hash": corr.markers_hash}
+    hashes = file_hashes(corr)
     entry = pose_check_entry(corr.report, hashes)
     out = {"pose_check": entry}
     if entry["comparable"] is False and "mirrored" not in corr.report["check"].get("reasons", []):

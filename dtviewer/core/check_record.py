@@ -55,6 +55,20 @@ def hashes_of(source, target, markers) -> dict:
             "target_hash": mesh_hash(target.vertices, target.faces), "markers_hash": markers_hash(markers)}
 
 
+def file_hashes(corr) -> dict:
+    """``{"source_hash", "target_hash", "markers_hash"}`` a correspondence ``corr`` records (what its
+    pose check record must have been made for: :func:`trusted_record`)."""
+    return {"source_hash": corr.source_hash, "target_hash": corr.target_hash, "markers_hash": corr.markers_hash}
+
+
+def manifest_entry(how: str | None, rec: dict | None) -> dict:
+    """A manifest's ``pose_check``: ``from`` (``how`` the verdict was had), and the record's
+    ``comparable`` and ``summary`` when the check ran (else null)."""
+    ran = bool(rec and rec.get("ran"))
+    return {"from": how, "comparable": rec["comparable"] if ran else None,
+            "summary": rec.get("summary") if ran else None}
+
+
 def make_record(source, target, markers, hashes: dict | None = None) -> dict:
     """:func:`record_iter` run to its end."""
     from .progress import run
