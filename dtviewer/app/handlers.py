@@ -42,9 +42,9 @@ class ReadingBar(QtWidgets.QWidget):
         lay.addWidget(self.cancel)
         self.hide()
 
-    def start(self, what: str) -> None:
+    def start(self, what: str, cancels: str | None = None) -> None:
         self.progress.setRange(0, 0)              # busy until the first step says how many
-        self.cancel.setToolTip(f"Stop {what}: nothing of it is loaded")
+        self.cancel.setToolTip(f"Stop {cancels}" if cancels else f"Stop {what}: nothing of it is loaded")
         self.show()
 
     def show_progress(self, p) -> None:
@@ -106,13 +106,14 @@ class Handlers:
 
         return self.work_off_thread(what, work)
 
-    def work_off_thread(self, what: str, factory, cancellable: bool = False):
+    def work_off_thread(self, what: str, factory, cancellable: bool = False, cancels: str | None = None):
         """``(result,)`` of the generator ``factory()`` run on a worker thread (the viewer's
         :class:`~dtviewer.app.worker.LatestJob` policy) while this one keeps handling events, its
         progress said in the status bar; its exception raised here; None when another call
         superseded it (or another session was opened, or the window closes); :data:`CANCELLED`
         when the user cancelled it (``cancellable``: a progress bar and a Cancel button in the
-        status bar meanwhile)."""
+        status bar meanwhile; ``cancels``: what its tooltip says Cancel stops, by default ``what``, of
+        which nothing is loaded)."""
         from .worker import LatestJob
 
         job = getattr(self, "_off_thread", None)
@@ -144,7 +145,7 @@ class Handlers:
         gen = mine[0] = job.start(factory)
         bar = self._reading_bar(job)
         if cancellable:
-            bar.start(what)
+            bar.start(what, cancels)
         else:
             bar.stop()                  # this read supersedes one that could be cancelled
             bar = None
@@ -233,7 +234,35 @@ class Handlers:
         self._run(session.load_correspondence, path, corr)
 
     def save_correspondence(self, path) -> None:
-        self._run(session.save_correspondence, path)
+        """Save the correspondence with the pose check record ``dtviewer transfer`` trusts: when none
+        is current (the panel checked with poses or the map), the markers-only check of exactly the
+        saved inputs runs first on a worker (progress and Cancel in the status bar; the window live
+        meanwhile); cancelled, stopped or failed, the file is saved without it and the status says so."""
+        check, failure = session.save_check(self.state), None
+        if check is not None:
+            from dtviewer.core import check_record
+
+            from .worker import sized_work
+
+            def work(c=check):
+                return sized_work(c.triangles, check_record.record_iter, c.source, c.target, c.markers, c.hashes)
+
+            try:
+                got = self.work_off_thread("checking the reference poses for the saved correspondence", work,
+                                           cancellable=True, cancels="the pose check: the correspondence is "
+                                           "saved without its record")
+            except Exception as exc:  # noqa: BLE001 - the save goes on; reported after it
+                got, failure = None, exc
+            if got is CANCELLED:
+                check.why = "the pose check was cancelled"
+            elif got is not None:
+                check.record = got[0]
+            else:
+                check.why = ("the pose check failed" if failure is not None else
+                             "the pose check was stopped by other work")
+        self._run(session.save_correspondence, path, check)
+        if failure is not None:
+            self.report("Pose check", failure)
 
     def open_project(self, path) -> None:
         """The project and its files read on a worker (seconds on big meshes; the window live

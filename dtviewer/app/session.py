@@ -173,16 +173,93 @@ def load_correspondence(state: AppState, path, corr=None) -> tuple[str, list[str
     return f"correspondence loaded: {len(corr.pairs)} triangle pairs", notes
 
 
-def save_correspondence(state: AppState, path) -> tuple[str, list[str]]:
+@dataclass
+class SaveCheck:
+    """The pose check a correspondence saved now runs first (:func:`save_check`): the markers-only
+    check of the default parameters (:func:`dtviewer.core.check_record.record_iter`) of exactly the
+    meshes and markers the correspondence ``res`` was made for (their ``hashes`` are its own), when
+    its file would otherwise record none.  The window runs it on a worker and fills in ``record``,
+    or ``why`` there is none (the check cancelled, stopped or failed)."""
+
+    res: object                      # the correspondence Result to save (the current one when asked)
+    source: object
+    target: object
+    markers: object
+    hashes: dict
+    record: dict | None = None
+    why: str = "it did not run"
+
+    @property
+    def triangles(self) -> int:
+        return self.source.n_faces + self.target.n_faces
+
+    def current(self, state: AppState) -> bool:
+        """Whether the loaded meshes and markers are still the ones checked (their hashes the
+        correspondence's): only then is the record written."""
+        from dtviewer.core.check_record import hashes_of
+
+        return (state.source is not None and state.target is not None and bool(state.markers)
+                and hashes_of(state.source, state.target, state.to_markers()) == self.hashes)
+
+
+def save_check(state: AppState) -> SaveCheck | None:
+    """The pose check to run before the current correspondence is saved, or None: when its file
+    records a trusted check without it (:func:`~dtviewer.app.reading.pose_check_record`: the Neutral
+    pose panel's markers-only check of these inputs, or the file's own record), when there is no
+    current correspondence, or when it was not made for the loaded meshes and markers (a file read
+    without its markers: the check of other inputs would not be its record)."""
+    from dtviewer.core.check_record import file_hashes, hashes_of
+
+    from .reading import pose_check_record
+
     res = state.result("correspondence")
-    if res is None:
-        raise SessionError("There is no correspondence to save: press Solve first."
-                           if state.status("correspondence") == "none" else
-                           "The correspondence is out of date (" + state.stale_reason() + "): press Solve "
-                           "again before saving it.")
-    with_check_record(state, res.value).save(path)
+    if res is None or state.source is None or state.target is None or not state.markers:
+        return None
+    if pose_check_record(state, res.value) is not None:
+        return None
+    markers = state.to_markers()
+    hashes = hashes_of(state.source, state.target, markers)
+    if hashes != file_hashes(res.value):
+        return None
+    return SaveCheck(res, state.source, state.target, markers, hashes)
+
+
+def save_correspondence(state: AppState, path, check: SaveCheck | None = None) -> tuple[str, list[str]]:
+    """Save the current correspondence at ``path`` with its pose check record
+    (:func:`~dtviewer.app.reading.with_check_record`).  ``check``: the :class:`SaveCheck` run for it
+    (:func:`save_check`): the correspondence it was run for is saved (the one current when Save was
+    asked), with the check's record only when the loaded meshes and markers are still the ones it
+    checked; else without one, and the notes say why."""
+    from dtviewer.core.check_record import KEY, verdict_word
+
+    notes = []
+    if check is None:
+        res = state.result("correspondence")
+        if res is None:
+            raise SessionError("There is no correspondence to save: press Solve first."
+                               if state.status("correspondence") == "none" else
+                               "The correspondence is out of date (" + state.stale_reason() + "): press Solve "
+                               "again before saving it.")
+        corr = with_check_record(state, res.value)
+    else:
+        res, record, why = check.res, check.record, check.why
+        if record is not None and not check.current(state):
+            record, why = None, "the meshes or markers changed while it ran"
+        report = {k: v for k, v in res.value.report.items() if k != KEY}
+        if record is not None:
+            report[KEY] = record
+        else:
+            notes.append(f"it records no pose check ({why}): `dtviewer transfer --correspondence` on it checks "
+                         "the poses only when given --markers")
+        corr = replace(res.value, report=report)
+        if state.result("correspondence") is not res:
+            notes.append("it is the correspondence as it was when Save was chosen; the one shown now is out of "
+                         "date or another")
+    corr.save(path)
     state.holds_file(res, path)
-    return f"correspondence saved to {path}", []
+    rec = corr.report.get(KEY)
+    said = f" (pose check: {verdict_word(rec)})" if check is not None and rec is not None else ""
+    return f"correspondence saved to {path}{said}", notes
 
 
 def read_project_iter(path) -> Work:

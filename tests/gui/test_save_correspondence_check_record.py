@@ -1,8 +1,9 @@
 """A correspondence saved from the viewer (Save correspondence, a project's own file) carries the pose check record ``dtviewer correspond``
 writes (core/check_record.py) when the Neutral pose panel's check of exactly these meshes and
 markers is the markers-only check of the default parameters (the one the panel runs before a
-solve and keeps), so that ``dtviewer transfer`` on it trusts it and warns as the verdict says; a
-marker edit not checked again records none (never a record of other markers)."""
+solve and keeps), so that ``dtviewer transfer`` on it trusts it and warns as the verdict says; after
+a marker edit the panel has not checked, the save checks the saved markers itself (never a record of
+other markers)."""
 
 from __future__ import annotations
 
@@ -93,7 +94,8 @@ def test_a_saved_correspondence_records_the_viewers_markers_only_check(window, d
             assert f"({check_record.differs_text(rec)}, recorded in {out})" in said[0]
         assert "records no pose check" not in err and "records a pose check" not in err
 
-        # a marker edit, solved again but not checked again: nothing recorded
+        # a marker edit, solved again but not checked again by the panel: the save checks the markers
+        # saved (on the window's worker) and records that check, never the panel's of the old markers
         m = st.markers[0]
         st.move_marker(m.id, "target", int(st.target.faces[0][0]) if m.target != st.target.faces[0][0]
                        else int(st.target.faces[0][1]))
@@ -102,11 +104,16 @@ def test_a_saved_correspondence_records_the_viewers_markers_only_check(window, d
         again = tmp_path / "edited.npz"
         _save(window, monkeypatch, again)
         edited = load_correspondence(again, st.source, st.target)
-        assert "check" not in edited.report
-        assert check_record.trusted_record(edited.report, check_record.hashes_of(
-            st.source, st.target, st.to_markers())) == (None, "none")
+        rec, why = check_record.trusted_record(edited.report, check_record.hashes_of(
+            st.source, st.target, st.to_markers()))
+        assert why == "" and rec["markers_hash"] != expected["markers_hash"]
+        assert {k: v for k, v in rec.items() if k != "seconds"} == \
+            {k: v for k, v in check_record.make_record(st.source, st.target, st.to_markers()).items()
+             if k != "seconds"}
         capsys.readouterr()
         assert main(args[:-5] + ["--correspondence", str(again), "-o", str(tmp_path / "out2")]) == 0
-        assert "records no pose check" in capsys.readouterr().err
+        err = capsys.readouterr().err
+        assert "records no pose check" not in err and len([s for s in err.splitlines() if WARNING in s]) == \
+            (0 if rec["comparable"] else 1)
     finally:
         st.clear()
