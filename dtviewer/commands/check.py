@@ -93,6 +93,7 @@ def run(args) -> int:
     poses = load_poses(args.poses, source, None if same else target) if args.poses else None
     if poses is not None:
         _say_opening_cut(args, source, target, poses)
+    units = pose_units(poses, source) if poses is not None else None
     try:
         result = check_neutral(source, target, markers, correspondence, poses, preset=args.preset,
                                threshold_deg=args.threshold, stretch_threshold_pct=args.stretch_threshold,
@@ -107,6 +108,7 @@ def run(args) -> int:
         out["source"] = str(args.source)
         out["target"] = str(args.target)
         out["winding"] = winding
+        out["pose_units"] = units
         if out["best_source_pose"] is not None and poses is not None:
             path = poses.paths[out["best_source_pose"]["index"]]
             out["best_source_pose"]["file"] = str(path) if path is not None else None
@@ -117,6 +119,21 @@ def run(args) -> int:
     else:
         print(format_report(result, args, poses, winding))
     return 0 if result.comparable else NOT_COMPARABLE
+
+
+def pose_units(poses, source) -> dict:
+    """``--json``'s ``pose_units``: the poses that look exported in another unit than the source
+    reference (:func:`~dtviewer.core.meshio.other_unit`: the median ratio of their edges' lengths to
+    the reference's beyond ``band`` times either way), as the warning on stderr says:
+    ``{"band", "other_unit": [{"index", "name", "file", "edge_ratio", "scale_by"}], "warning"}``
+    (``warning`` that line, null when every pose has the reference's size)."""
+    from dtviewer.core.meshio import UNIT_BAND, other_unit
+
+    scale, off, message = other_unit(poses, source)
+    return {"band": UNIT_BAND, "warning": message,
+            "other_unit": [{"index": int(i), "name": poses.names[i],
+                            "file": str(poses.paths[i]) if poses.paths[i] is not None else None,
+                            "edge_ratio": float(scale[i]), "scale_by": float(1 / scale[i])} for i in off]}
 
 
 def winding_findings(source, target) -> dict:

@@ -2050,24 +2050,33 @@ def _times(factor: float) -> str:
     return f"{factor:.4g} times as long as" if factor >= 1 else f"1/{1 / factor:.4g} as long as"
 
 
-def _warn_other_unit(seq: PoseSequence, reference: Mesh, item: str = "pose") -> None:
-    """One :class:`MeshWarning` when poses are not the reference's size (:func:`pose_scales`
-    beyond :data:`UNIT_BAND` either way): poses exported in centimetres for a reference in metres
-    transfer to a character 100 times its size, without any other sign."""
+def other_unit(seq: PoseSequence, reference: Mesh, item: str = "pose") -> tuple[np.ndarray, np.ndarray, str | None]:
+    """``(scales, off, message)``: each pose's :func:`pose_scales`, the indices of those beyond
+    :data:`UNIT_BAND` either way (poses that look exported in another unit), and the one warning
+    that says so (None when none is)."""
     scale = pose_scales(seq.vertices, reference)
     off = np.flatnonzero((scale > UNIT_BAND) | (scale < 1 / UNIT_BAND))
     if not len(off):
-        return
+        return scale, off, None
     i = int(off[0])
     f = float(scale[i])
     path = seq.paths[i]
     where = f"{path}: {seq.label(i)}" if path is not None and path.suffix.lower() == ".npz" else _label(path)
     which = "" if len(seq) == 1 else \
         f"; {len(off)} of the {len(seq)} {item}s" + (", this one first" if len(off) > 1 else "")
-    warnings.warn(f"{where}: its edges are {_times(f)} the reference {_label(reference.path)}'s (the median "
-                  f"ratio of their lengths{which}): a {item} keeps the reference's size within {UNIT_BAND:g} "
-                  f"times, so the {item}s look exported in another unit; export them in the reference's unit "
-                  f"(scale by {1 / f:.4g}).", MeshWarning, stacklevel=3)
+    return scale, off, (f"{where}: its edges are {_times(f)} the reference {_label(reference.path)}'s (the median "
+                        f"ratio of their lengths{which}): a {item} keeps the reference's size within {UNIT_BAND:g} "
+                        f"times, so the {item}s look exported in another unit; export them in the reference's "
+                        f"unit (scale by {1 / f:.4g}).")
+
+
+def _warn_other_unit(seq: PoseSequence, reference: Mesh, item: str = "pose") -> None:
+    """One :class:`MeshWarning` when poses are not the reference's size (:func:`other_unit`): poses
+    exported in centimetres for a reference in metres transfer to a character 100 times its size,
+    without any other sign."""
+    message = other_unit(seq, reference, item)[2]
+    if message is not None:
+        warnings.warn(message, MeshWarning, stacklevel=3)
 
 
 # ---------------------------------------------------------------------------
