@@ -79,3 +79,29 @@ def body_pose(S: dict, V: np.ndarray, bend: float, twist: float, rigid_eyes: boo
         R, t = carried(V, P, body, V[sl].mean(0))
         P[sl] = V[sl] @ R.T + t
     return P
+
+
+def cards(V: np.ndarray, F: np.ndarray, count: int, seed: int = 0):
+    """``count`` cards ``(vertices, faces)`` (8 vertices, 6 triangles each) off the surface of
+    ``V, F``: each at a triangle's centroid (distinct triangles, spread at random), lifted along its
+    normal by a fifth of the card's length, lying along the triangle's first edge."""
+    from dtviewer.core.meshio import bbox_diagonal
+
+    rng = np.random.default_rng(seed)
+    diag = bbox_diagonal(V)
+    length = 0.01 * diag
+    faces = rng.choice(len(F), size=count, replace=False)
+    a, b, c = (V[F[faces, i]] for i in range(3))
+    n = np.cross(b - a, c - a)
+    n /= np.linalg.norm(n, axis=1, keepdims=True)
+    u = b - a
+    u -= (u * n).sum(1, keepdims=True) * n
+    u /= np.linalg.norm(u, axis=1, keepdims=True)
+    w = np.cross(n, u)
+    base = (a + b + c) / 3.0 + 0.2 * length * n
+    s = np.array([0.0, 1.0, 2.0, 3.0]) / 3.0 * length          # 4 rows of 2 vertices: 3 quads
+    Vc = np.concatenate([base[:, None, :] + s[None, :, None] * w[:, None, :]
+                         + side * 0.15 * length * u[:, None, :] for side in (-1.0, 1.0)], axis=1)  # (count, 8, 3)
+    quad = np.array([[0, 1, 5], [0, 5, 4], [1, 2, 6], [1, 6, 5], [2, 3, 7], [2, 7, 6]])
+    Fc = quad[None] + 8 * np.arange(count)[:, None, None]
+    return Vc.reshape(-1, 3), Fc.reshape(-1, 3), faces

@@ -376,19 +376,163 @@ def _corner_mean(F: np.ndarray, n: int) -> sp.csr_matrix:
     return sp.csr_matrix((np.full(3 * k, 1.0 / 3.0), (np.repeat(np.arange(k), 3), F.ravel())), shape=(k, n))
 
 
-def _rigid_fit(Y0c: np.ndarray, Y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The rotations ``R (b, 3, 3)`` and centroids ``mu (b, 3)`` of the least-squares rigid motions
-    taking the centred reference points ``Y0c (k, 3)`` to ``Y (b, k, 3)`` (``y ~ R y0 + mu``, Kabsch)."""
-    mu = Y.mean(axis=1)
-    C = np.einsum("ki,bkj->bij", Y0c, Y - mu[:, None, :])
+def _svd_rotations(C: np.ndarray) -> np.ndarray:
+    """The rotations ``R (..., 3, 3)`` maximizing ``tr(R C)`` for cross-covariances ``C (..., 3, 3)``
+    by the SVD (Kabsch: ``R = V diag(1, 1, d) U^T``, ``d`` the sign making ``det R = 1``): the
+    answer the closed form below is checked against, and its fallback."""
     U, _, Vt = np.linalg.svd(C)
     d = np.where(np.linalg.det(np.matmul(U, Vt)) < 0, -1.0, 1.0)
-    Vt[:, 2, :] *= d[:, None]
-    return np.matmul(Vt.transpose(0, 2, 1), U.transpose(0, 2, 1)), mu
+    Vt[..., 2, :] *= d[..., None]
+    return np.matmul(np.swapaxes(Vt, -1, -2), np.swapaxes(U, -1, -2))
 
 
-#: point sets times poses whose 3 x 3 SVDs :func:`_rigid_fits` takes at once
-FIT_CHUNK = 1 << 16
+#: :func:`_rotations` takes the closed form where the two largest eigenvalues of Horn's matrix are
+#: at least this far apart, relative to the largest (there the rotation is well determined: within
+#: 3e-13 of the exact one, and of the SVD's where that is as accurate); nearer, the SVD (a rank-1 or
+#: zero covariance: collinear or coincident points, a single point)
+ROTATION_GAP = 1e-3
+#: Laguerre steps :func:`_rotations` takes at most (from the upper bound: 4-6 to rounding)
+LAGUERRE_STEPS = 16
+#: matrices :func:`_rotations` works on at once (its arrays stay in the cache: 8192 took half the
+#: time per matrix of 65536)
+ROTATION_CHUNK = 1 << 13
+
+
+def _minors4(m) -> tuple:
+    """The 2 x 2 minors of the top two rows ``s0..s5`` and of the bottom two ``c0..c5`` of the 4 x 4
+    matrices ``m (16, k)`` (row-major entries, one matrix per column)."""
+    return (m[0] * m[5] - m[4] * m[1], m[0] * m[6] - m[4] * m[2], m[0] * m[7] - m[4] * m[3],
+            m[1] * m[6] - m[5] * m[2], m[1] * m[7] - m[5] * m[3], m[2] * m[7] - m[6] * m[3],
+            m[8] * m[13] - m[12] * m[9], m[8] * m[14] - m[12] * m[10], m[8] * m[15] - m[12] * m[11],
+            m[9] * m[14] - m[13] * m[10], m[9] * m[15] - m[13] * m[11], m[10] * m[15] - m[14] * m[11])
+
+
+def _det4(m) -> np.ndarray:
+    """The determinants ``(k,)`` of the 4 x 4 matrices ``m (16, k)``."""
+    s0, s1, s2, s3, s4, s5, c0, c1, c2, c3, c4, c5 = _minors4(m)
+    return s0 * c5 - s1 * c4 + s2 * c3 + s3 * c2 - s4 * c1 + s5 * c0
+
+
+def _adjugate4(m) -> np.ndarray:
+    """The adjugates ``(16, k)`` of the 4 x 4 matrices ``m (16, k)`` (row-major entries, one
+    matrix per column), from their 2 x 2 minors (:func:`_minors4`)."""
+    s0, s1, s2, s3, s4, s5, c0, c1, c2, c3, c4, c5 = _minors4(m)
+    A = np.empty_like(m)
+    A[0] = m[5] * c5 - m[6] * c4 + m[7] * c3
+    A[1] = m[2] * c4 - m[1] * c5 - m[3] * c3
+    A[2] = m[13] * s5 - m[14] * s4 + m[15] * s3
+    A[3] = m[10] * s4 - m[9] * s5 - m[11] * s3
+    A[4] = m[6] * c2 - m[4] * c5 - m[7] * c1
+    A[5] = m[0] * c5 - m[2] * c2 + m[3] * c1
+    A[6] = m[14] * s2 - m[12] * s5 - m[15] * s1
+    A[7] = m[8] * s5 - m[10] * s2 + m[11] * s1
+    A[8] = m[4] * c4 - m[5] * c2 + m[7] * c0
+    A[9] = m[1] * c2 - m[0] * c4 - m[3] * c0
+    A[10] = m[12] * s4 - m[13] * s2 + m[15] * s0
+    A[11] = m[9] * s2 - m[8] * s4 - m[11] * s0
+    A[12] = m[5] * c1 - m[4] * c3 - m[6] * c0
+    A[13] = m[0] * c3 - m[1] * c1 + m[2] * c0
+    A[14] = m[13] * s1 - m[12] * s3 - m[14] * s0
+    A[15] = m[8] * s3 - m[9] * s1 + m[10] * s0
+    return A
+
+
+def _rotations(C: np.ndarray) -> np.ndarray:
+    """:func:`_svd_rotations` of ``C (..., 3, 3)`` in closed form (Horn 1987): the rotation is that of
+    the unit quaternion ``q`` maximizing ``q^T N q``, ``N`` the symmetric 4 x 4 matrix of ``C``'s
+    entries, so ``q`` is the eigenvector of ``N``'s largest eigenvalue ``l``.  ``l`` is the
+    largest root of ``N``'s characteristic polynomial ``l^4 - 2 |C|^2 l^2 - 8 det(C) l + det(N)``,
+    found by Laguerre's iteration from the upper bound ``sqrt(3) |C|`` (all four roots are real,
+    so it falls monotonically onto the largest, cubically); ``q`` is the adjugate of ``N - l I``
+    (rank one, ``q q^T`` times the product of the other eigenvalues' distances to ``l``) applied to
+    its own largest column, an inverse-iteration step that leaves ``q`` right to rounding even
+    where ``l`` is a little off.  Elementwise over the stacked matrices, a few hundred array operations in
+    all, against one LAPACK call per matrix.  A reflection (``det C < 0``) needs nothing more:
+    the quaternion is always a rotation, the best one (Kabsch's ``d = -1``); a planar set
+    (``det C = 0``, a flat card) is as any other.  Where the rotation is not well determined,
+    the gap to the second eigenvalue below :data:`ROTATION_GAP` of ``l`` (bounded below by
+    ``P'(l) / (4 l^2)``: ``P'(l)`` is the product of the three distances, and the product of the
+    other two is at most ``(2 l)^2``; a rank-1 or zero covariance, collinear or coincident points,
+    a one-point set), or the iteration not settled, the matrix takes :func:`_svd_rotations`, the
+    answer before, exactly.  On the horse with 5,000 cards no fit falls back."""
+    flat = C.reshape(-1, 3, 3)
+    R = np.empty(flat.shape)
+    for i in range(0, len(flat), ROTATION_CHUNK):
+        R[i: i + ROTATION_CHUNK] = _rotations_chunk(flat[i: i + ROTATION_CHUNK])
+    return R.reshape(C.shape)
+
+
+def _rotations_chunk(C: np.ndarray) -> np.ndarray:
+    """:func:`_rotations` of ``C (k, 3, 3)``, one matrix per column of each array operation."""
+    c = np.ascontiguousarray(C.reshape(-1, 9).T)                           # (9, k)
+    k = c.shape[1]
+    norm = np.sqrt(np.einsum("ik,ik->k", c, c))
+    usable = np.isfinite(norm) & (norm > 0)
+    c = c / np.where(usable, norm, 1.0)                                     # |C| = 1 from here
+    xx, xy, xz, yx, yy, yz, zx, zy, zz = c
+    N = np.empty((16, k))
+    N[0] = xx + yy + zz
+    N[1] = N[4] = yz - zy
+    N[2] = N[8] = zx - xz
+    N[3] = N[12] = xy - yx
+    N[5] = xx - yy - zz
+    N[6] = N[9] = xy + yx
+    N[7] = N[13] = zx + xz
+    N[10] = yy - xx - zz
+    N[11] = N[14] = yz + zy
+    N[15] = zz - xx - yy
+    # the characteristic polynomial l^4 - 2 l^2 + k1 l + k0
+    k1 = -8.0 * (xx * (yy * zz - yz * zy) - xy * (yx * zz - yz * zx) + xz * (yx * zy - yy * zx))
+    k0 = _det4(N)
+    top = np.sqrt(3.0)
+    lam = np.full(k, top)
+    with np.errstate(all="ignore"):
+        for settled in [False] * (LAGUERRE_STEPS - 1) + [True]:
+            l2 = lam * lam
+            P = (l2 - 2.0) * l2 + k1 * lam + k0
+            dP = 4.0 * lam * (l2 - 1.0) + k1
+            ddP = 12.0 * l2 - 4.0
+            den = dP + np.sqrt(np.maximum(3.0 * (3.0 * dP * dP - 4.0 * P * ddP), 0.0))
+            step = np.where(den > 0, 4.0 * P / den, 0.0)
+            lam = np.clip(lam - step, 0.0, top)
+            if settled or not (np.abs(step[usable]) > 1e-9).any():
+                break
+        # the last step small, l above the deflated cubic's roots (its derivatives at l, P'(l),
+        # 6 l^2 - 2 and 8 l, all positive), and the gap wide enough
+        l2 = lam * lam
+        dP = 4.0 * lam * (l2 - 1.0) + k1
+        good = usable & (np.abs(step) <= 1e-9) & (6.0 * l2 > 2.0) & (dP >= 4.0 * ROTATION_GAP * l2 * lam)
+        N[[0, 5, 10, 15]] -= lam
+        A = _adjugate4(N).reshape(4, 4, k)
+        d = np.abs(A[[0, 1, 2, 3], [0, 1, 2, 3]])                         # (4, k): c q_i^2
+        col = np.where(d[0] >= d[1], 0, 1)
+        col = np.where(d[2] > np.take_along_axis(d, col[None], 0)[0], 2, col)
+        col = np.where(d[3] > np.take_along_axis(d, col[None], 0)[0], 3, col)
+        q = np.take_along_axis(A, col[None, None, :], axis=1)[:, 0]        # (4, k)
+        q = np.einsum("ijk,jk->ik", A, q)
+        q /= np.sqrt(np.einsum("ik,ik->k", q, q))
+        good &= np.isfinite(q).all(axis=0)
+    w, x, y, z = q
+    R = np.empty((k, 3, 3))
+    R[:, 0, 0] = w * w + x * x - y * y - z * z
+    R[:, 1, 1] = w * w - x * x + y * y - z * z
+    R[:, 2, 2] = w * w - x * x - y * y + z * z
+    R[:, 0, 1], R[:, 1, 0] = 2.0 * (x * y - w * z), 2.0 * (x * y + w * z)
+    R[:, 0, 2], R[:, 2, 0] = 2.0 * (x * z + w * y), 2.0 * (x * z - w * y)
+    R[:, 1, 2], R[:, 2, 1] = 2.0 * (y * z - w * x), 2.0 * (y * z + w * x)
+    bad = np.flatnonzero(~good)
+    if len(bad):
+        R[bad] = _svd_rotations(C[bad])
+    return R
+
+
+def _rigid_fit(Y0c: np.ndarray, Y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The rotations ``R (b, 3, 3)`` and centroids ``mu (b, 3)`` of the least-squares rigid motions
+    taking the centred reference points ``Y0c (k, 3)`` to ``Y (b, k, 3)`` (``y ~ R y0 + mu``, Kabsch;
+    the rotation of the cross-covariance by :func:`_rotations`)."""
+    mu = Y.mean(axis=1)
+    C = np.einsum("ki,bkj->bij", Y0c, Y - mu[:, None, :])
+    return _rotations(C), mu
 
 
 def _fit_operators(rows: np.ndarray, counts: np.ndarray, n: int) -> dict:
@@ -422,19 +566,12 @@ def _rigid_fits(ops: dict, Xf: np.ndarray, b: int) -> tuple[np.ndarray, np.ndarr
     rotations ``R (p, b, 3, 3)`` and centroids ``mu (p, b, 3)`` taking each set's centred reference
     points to its points ``G X`` in the ``b`` poses ``Xf (n, 3 b)`` (each vertex's row the poses'
     coordinates).  The cross-covariance ``sum_k Y0c_k (Y_k - mu)^T`` is ``M X`` less ``(sum_k Y0c_k)
-    mu^T`` (0 to rounding); the 3 x 3 SVDs stacked, :data:`FIT_CHUNK` at a time."""
+    mu^T`` (0 to rounding); the rotations by :func:`_rotations`."""
     p = len(ops["counts"])
     mu = np.asarray(ops["A"] @ Xf).reshape(p, b, 3)
     C = np.asarray(ops["M"] @ Xf).reshape(p, 3, b, 3).transpose(0, 2, 1, 3)
     C = C - ops["Y0c_sum"][:, None, :, None] * mu[:, :, None, :]
-    R = np.empty((p, b, 3, 3))
-    step = max(FIT_CHUNK // b, 1)
-    for i in range(0, p, step):
-        U, _, Vt = np.linalg.svd(C[i: i + step])
-        d = np.where(np.linalg.det(np.matmul(U, Vt)) < 0, -1.0, 1.0)
-        Vt[..., 2, :] *= d[..., None]
-        R[i: i + step] = np.matmul(np.swapaxes(Vt, -1, -2), np.swapaxes(U, -1, -2))
-    return R, mu
+    return _rotations(C), mu
 
 
 def _same_mesh(a: Mesh, b: Mesh) -> bool:
@@ -1324,7 +1461,7 @@ class Transfer:
                 else:
                     D[0] = d
             shift = self._part_shifts(X[None], D)[0]
-            return X + (shift + self._origin)[labels]
+            return X + np.take(shift + self._origin, labels, axis=0)
         counts = np.bincount(labels, minlength=n_comp).astype(np.float64)[:, None]
 
         def centroids(P):
@@ -1592,7 +1729,7 @@ class Transfer:
         if self._placement:                            # several parts, or partly matched
             D = self._source_moves(W)
             shift = self._part_shifts(X, D) + self._origin
-            X += shift[:, self._layout.labels]
+            X += np.take(shift, self._layout.labels, axis=1)        # (a gather 5x faster than shift[:, labels])
             return
         lay = self._layout
         ref = self._mesh.vertices
