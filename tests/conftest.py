@@ -26,6 +26,17 @@ def _need_shared() -> Path:
     return SHARED
 
 
+@pytest.fixture(scope="session", autouse=True)
+def _user_cache_in_tmp(tmp_path_factory):
+    """Every test (and every process it starts) keeps dtviewer's user cache (the fill-reducing
+    orderings of dtviewer.core.ordering_cache, the demos) in a temporary folder, never the home's."""
+    patch = pytest.MonkeyPatch()
+    patch.setenv("DTVIEWER_CACHE", str(tmp_path_factory.mktemp("user-cache")))
+    patch.delenv("DTVIEWER_ORDERING_CACHE", raising=False)
+    yield
+    patch.undo()
+
+
 @pytest.fixture(scope="session")
 def horse_camel_dir() -> Path:
     """Folder of the paper's horse/camel data."""

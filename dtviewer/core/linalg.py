@@ -164,6 +164,54 @@ def multi_solve_available() -> bool:
 #: the simplicial one's, of 6 (two poses) 0.8x, so below this size the simplicial factor stays.
 SUPERNODAL_FROM = 700_000
 
+#: from this many unknowns on, a :class:`Factor` with ``"cholmod"`` and ``ordering="auto"`` is
+#: ordered by METIS through :mod:`dtviewer.core.ordering_cache` (computed once per pattern and
+#: kept): its factor has 0.77-0.87x AMD's entries from 87 k unknowns on (175 k triangles), so the
+#: numeric factorization and every solve are faster, and its analysis (5-7x AMD's) is paid once
+#: per target.  Below it the orderings are alike (44 k triangles: METIS 1.07x AMD's entries) and
+#: the factor is CHOLMOD's default, as before.
+ORDERED_FROM = 50_000
+#: a METIS-ordered factor (above) is supernodal from this many unknowns on, simplicial below: at
+#: 1.4 M unknowns (2.8 M triangles) its simplicial numeric factorization takes about the CPU time
+#: of AMD's supernodal one, and its 3-column solve 0.24 s against AMD's supernodal 0.59 s (one
+#: thread, same process).  Above 1.4 M unknowns this is not measured: the simplicial factorization
+#: runs on one core and its work grows as n^1.55, so from here the supernodal one's BLAS threads
+#: take over.
+ORDERED_SUPERNODAL_FROM = 2_000_000
+
+
+def auto_ordering(unknowns: int, backend: str = "auto") -> tuple[str, bool]:
+    """``(ordering, supernodal)`` of a :class:`Factor` of ``unknowns`` unknowns with
+    ``ordering="auto"``: ``"metis"`` (cached) and simplicial from :data:`ORDERED_FROM` on (supernodal
+    from :data:`ORDERED_SUPERNODAL_FROM`), else CHOLMOD's ``"default"``, supernodal from
+    :data:`SUPERNODAL_FROM` on."""
+    if resolve_backend(backend) == "cholmod" and unknowns >= ORDERED_FROM:
+        return "metis", unknowns >= ORDERED_SUPERNODAL_FROM
+    return "default", unknowns >= SUPERNODAL_FROM
+
+
+def permuted_lower(L: sp.csc_matrix, perm: np.ndarray) -> tuple[sp.csc_matrix, np.ndarray]:
+    """The lower triangle of ``A[p][:, p]`` (CSC, canonical) for the symmetric ``A`` whose lower
+    triangle is ``L`` (CSC, canonical) and ``p = perm``, and ``gather``: its entries are
+    ``L.data[gather]`` (so a matrix of the same pattern is permuted by one gather).  Two linear
+    passes of SciPy's compiled conversions (a count per column, a sort within each short column)."""
+    n = L.shape[0]
+    index = np.int32 if max(n, L.nnz) < 2**31 else np.int64
+    at = np.empty(n, index)
+    at[perm] = np.arange(n, dtype=index)
+    a = at[L.indices]
+    b = np.repeat(at, np.diff(L.indptr))
+    lo, hi = np.minimum(a, b), np.maximum(a, b)
+    del a, b
+    # row ``lo`` of the transpose's CSR is column ``lo`` of the permuted lower triangle; tocsr sorts
+    # each row's columns (rows ``hi``), carrying the entries' numbers along
+    T = sp.coo_matrix((np.arange(L.nnz, dtype=np.int64), (lo, hi)), shape=(n, n)).tocsr()
+    del lo, hi
+    gather = T.data
+    P = sp.csc_matrix((L.data[gather], T.indices, T.indptr), shape=(n, n))
+    P.has_sorted_indices = True
+    return P, gather.astype(index, copy=False)
+
 
 def estimate_factor_seconds(unknowns: int, backend: str = "auto") -> float:
     """Rough wall time of one factorization of a transfer's system of ``unknowns`` unknowns (a
@@ -203,19 +251,38 @@ class Factor:
 
     ``lower=True`` says ``K`` holds only its lower triangle (CSC) -- enough for ``"cholmod"``,
     completed to the full matrix for the other backends.  ``supernodal``: CHOLMOD's supernodal
-    factorization (for ``"cholmod"``); None (default): from :data:`SUPERNODAL_FROM` unknowns on.
-    ``ordering``: CHOLMOD's
-    fill-reducing ordering (``"default"``: AMD, and METIS too where AMD's fill is high, keeping
-    the better; ``"amd"``: AMD only, a much shorter analysis for a somewhat bigger factor).
+    factorization (for ``"cholmod"``); None (default): as ``ordering`` says.  ``ordering``:
+    CHOLMOD's fill-reducing ordering: ``"auto"`` is :func:`auto_ordering`'s (METIS, cached, from
+    :data:`ORDERED_FROM` unknowns on; else ``"default"``); ``"default"`` (default): AMD, and
+    METIS too where AMD's fill is high, keeping the better; ``"amd"``: AMD only, a much shorter
+    analysis for a somewhat bigger factor; ``"metis"``, ``"nesdis"``...: that one.  ``cache``:
+    whether the ordering is looked up in and kept by :mod:`dtviewer.core.ordering_cache` (None:
+    for ``"auto"``'s METIS only).
+
+    A cached ordering is applied by this class, not by CHOLMOD: the matrix is permuted
+    (:func:`permuted_lower`) and CHOLMOD factorizes it in its natural order, so the factor is the
+    same whether the ordering was read or computed (a computed one goes the same way), and
+    :meth:`permutation`, :meth:`solve_permuted` and the multi-column solves are in that order.
+    ``ordering_source``: ``"read"``, ``"computed"``, ``"uncached"`` for such a factor, else None.
     """
 
     def __init__(self, K: sp.spmatrix, backend: str = "auto", *, lower: bool = False,
-                 supernodal: bool | None = None, ordering: str = "default") -> None:
+                 supernodal: bool | None = None, ordering: str = "default", cache: bool | None = None) -> None:
         self.backend = resolve_backend(backend)
         self.n = K.shape[0]
         self._lower = lower
-        self._supernodal = self.n >= SUPERNODAL_FROM if supernodal is None else bool(supernodal)
+        if ordering == "auto":
+            ordering, auto_supernodal = auto_ordering(self.n, self.backend)
+            if cache is None:
+                cache = ordering == "metis"
+        else:
+            auto_supernodal = self.n >= SUPERNODAL_FROM
+        self._supernodal = auto_supernodal if supernodal is None else bool(supernodal)
         self._ordering = ordering
+        self._cached = bool(cache) and self.backend == "cholmod"
+        self.ordering_source = None
+        self._perm = None               # a cached ordering's permutation (CHOLMOD's is natural then)
+        self._gather = None
         self._cholmod = None
         self._multi: dict = {}
         self.refactor(K)
@@ -231,6 +298,38 @@ class Factor:
             K = (K + sp.tril(K, -1).T).tocsc()
         return K
 
+    def _analyze_ordered(self, L: sp.csc_matrix) -> sp.csc_matrix:
+        """Analyze for a cached ordering: the ordering read or computed (:mod:`ordering_cache`),
+        ``L`` permuted by it, CHOLMOD's analysis of that in its natural order; returns the permuted
+        matrix."""
+        from sksparse.cholmod import analyze
+
+        from . import ordering_cache
+
+        mode = "supernodal" if self._supernodal else "simplicial"
+        if not L.has_canonical_format:
+            L = L.copy()
+            L.sum_duplicates()
+
+        def compute():
+            return np.asarray(analyze(L, mode=mode, ordering_method=self._ordering).P())
+
+        perm, self.ordering_source = ordering_cache.ordering(L, self._ordering, compute)
+        P, gather = permuted_lower(L, perm)
+        chol = analyze(P, mode=mode, ordering_method="natural")
+        own = np.asarray(chol.P())
+        if not np.array_equal(own, np.arange(self.n)):
+            # (CHOLMOD keeps a natural order as given: not seen; should it not, its own
+            # permutation is composed with the cached one, and the pattern's arrays follow)
+            perm = perm[own]
+            P, gather = permuted_lower(L, perm)
+            chol = analyze(P, mode=mode, ordering_method="natural")
+            if not np.array_equal(np.asarray(chol.P()), np.arange(self.n)):
+                raise RuntimeError("CHOLMOD reorders a matrix analyzed in its natural order")
+        self._cholmod, self._perm, self._gather = chol, perm, gather
+        self._pattern = (P.indices, P.indptr)
+        return P
+
     def refactor(self, K: sp.spmatrix) -> "Factor":
         """Factorize ``K`` anew.  With ``"cholmod"`` and the pattern of the first matrix (same
         ``indptr``/``indices``), the symbolic analysis is reused: a numeric factorization only."""
@@ -240,8 +339,13 @@ class Factor:
             L = sp.csc_matrix(K) if self._lower else lower_triangle(K)
             with all_blas_threads():        # (a solve on another thread may hold one thread)
                 if self._cholmod is None:
-                    self._cholmod = analyze(L, mode="supernodal" if self._supernodal else "simplicial",
-                                            ordering_method=self._ordering)
+                    if self._cached:
+                        L = self._analyze_ordered(L)
+                    else:
+                        self._cholmod = analyze(L, mode="supernodal" if self._supernodal else "simplicial",
+                                                ordering_method=self._ordering)
+                elif self._perm is not None:
+                    L = sp.csc_matrix((L.data[self._gather], *self._pattern), shape=L.shape)
                 self._cholmod.cholesky_inplace(L)
             self._multi.clear()
             return self
@@ -267,7 +371,12 @@ class Factor:
         if self.backend == "cholmod":
             # a supernodal factor's dense blocks are on the BLAS: solved on one BLAS thread
             with one_blas_thread() if self.supernodal else contextlib.nullcontext():
-                return self._cholmod(B)
+                if self._perm is None:
+                    return self._cholmod(B)
+                Y = self._cholmod(B[self._perm])
+            X = np.empty_like(Y)
+            X[self._perm] = Y
+            return X
         if self.backend == "cholespy":
             b = np.ascontiguousarray(B)
             x = np.empty_like(b)
@@ -277,20 +386,25 @@ class Factor:
 
     def solve_permuted(self, B: np.ndarray) -> np.ndarray | None:
         """``(K^-1 B')[p]`` for ``B = B'[p]``, right-hand sides and solution both in the factor's
-        order ``p`` (:meth:`permutation`), for a supernodal CHOLMOD factor: its two triangular
-        solves without the permutations there and back (each a gather of every row, which misses
-        the cache on big systems; the same values as :meth:`solve`'s).  None for other factors."""
-        if not self.supernodal:
+        order ``p`` (:meth:`permutation`), for a supernodal CHOLMOD factor or one of a cached
+        ordering: its triangular solves without the permutations there and back (each a gather of
+        every row, which misses the cache on big systems; the same values as :meth:`solve`'s).
+        None for other factors."""
+        if not (self.supernodal or self._perm is not None):
             return None
         B = np.asarray(B, dtype=np.float64)
-        with one_blas_thread():
+        with one_blas_thread() if self.supernodal else contextlib.nullcontext():
+            if self._perm is not None and not self.supernodal:
+                return self._cholmod(B)         # (its own order is natural: no permutation)
             Y = self._cholmod.solve_L(B, use_LDLt_decomposition=False)
             return self._cholmod.solve_Lt(Y, use_LDLt_decomposition=False)
 
     def permutation(self) -> np.ndarray | None:
         """The fill-reducing permutation ``p (n,)`` of the factor (``K[p][:, p]`` is factorized), for
         ``"cholmod"``; None for the other backends."""
-        return np.asarray(self._cholmod.P(), np.int64) if self.backend == "cholmod" else None
+        if self.backend != "cholmod":
+            return None
+        return self._perm if self._perm is not None else np.asarray(self._cholmod.P(), np.int64)
 
     def multi_solver(self, dtype=np.float64) -> "MultiSolve | None":
         """A :class:`MultiSolve` of this factorization in ``dtype`` (float64 or float32), built on
@@ -298,7 +412,7 @@ class Factor:
         dtype = np.dtype(dtype)
         if dtype not in self._multi:
             ok = self.backend == "cholmod" and multi_solve_available()
-            self._multi[dtype] = MultiSolve(self._cholmod.L(), self._cholmod.P(), dtype) if ok else None
+            self._multi[dtype] = MultiSolve(self._cholmod.L(), self.permutation(), dtype) if ok else None
         return self._multi[dtype]
 
 

@@ -1,0 +1,220 @@
+"""Fill-reducing orderings computed once per sparsity pattern and kept on disk.
+
+A sparse Cholesky factorization first orders the unknowns to keep its factor small.  METIS's
+nested dissection gives a big mesh's system a smaller factor than AMD (0.77-0.87x the entries
+from 175 k triangles on) and so faster solves, but its analysis costs 5-7x AMD's, which one
+factorization does not repay.  The ordering depends only on the matrix's pattern, which is the
+same every time one target is set up (the command line, the viewer's timeline, every batch
+worker of every clip of one character), so it is computed once and kept here:
+
+- **Key**: the SHA-256 of the pattern (the size, the lower triangle's column pointers and row
+  indices, as little-endian int32 or int64), the ordering method and the versions of the
+  libraries that compute it (scikit-sparse, CHOLMOD, METIS, AMD as loaded); a change of any of
+  them is another file.  :func:`pattern_key`.
+- **Where**: ``$DTVIEWER_CACHE/orderings/`` (the variable the built-in demos' cache uses), else
+  the platform's user cache folder (``$XDG_CACHE_HOME/dtviewer`` or ``~/.cache/dtviewer`` on
+  Linux, ``~/Library/Caches/dtviewer`` on macOS, ``%LOCALAPPDATA%\\dtviewer\\Cache`` on
+  Windows).  On a cluster, point ``$DTVIEWER_CACHE`` at a shared folder and every worker uses
+  the orderings any of them computed.  ``$DTVIEWER_ORDERING_CACHE=off`` (or ``0``, ``no``,
+  ``false``) turns the cache off: the orderings are computed every time, nothing is read or written.
+- **Files**: one ``<key>.npz`` (compressed, at most 4 bytes per unknown) holding the permutation
+  and the key it was made for; written with :func:`dtviewer.core.atomic.atomic_save_npz` (a
+  temporary file renamed into place), so a reader sees a complete file or none, and two processes that
+  compute the same ordering at once (two batch workers) each rename a complete file over the
+  other's.  Read with ``np.load(..., allow_pickle=False)``.
+- **Trust**: a file is used only when it holds this key, a permutation of exactly ``n`` indices;
+  anything else (corrupt, truncated, another pattern's, another format) is ignored with a logged
+  warning, the ordering computed again and the file replaced.  A file that cannot be read or
+  written (permissions, a full disk) is also a logged warning, never a failed factorization: the
+  cache only ever saves time.  And whatever the cache holds, the factor is a factorization of
+  the given matrix: a wrong ordering could cost fill, never accuracy.
+
+:func:`ordering` is the one entry point (:class:`dtviewer.core.linalg.Factor` calls it).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import logging
+import os
+import sys
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+log = logging.getLogger(__name__)
+
+#: the variable naming the cache's root folder (shared with the built-in demos' cache)
+ENV_ROOT = "DTVIEWER_CACHE"
+#: the variable that turns the ordering cache off (``off``, ``0``, ``no``, ``false``)
+ENV_SWITCH = "DTVIEWER_ORDERING_CACHE"
+#: bump when the file's layout or the key's make-up changes
+FORMAT = 1
+#: the arrays a file holds
+_NAMES = {"perm", "key"}
+
+
+def enabled() -> bool:
+    """Whether the cache is on (``$DTVIEWER_ORDERING_CACHE`` not ``off``/``0``/``no``/``false``)."""
+    return os.environ.get(ENV_SWITCH, "").strip().lower() not in ("off", "0", "no", "false")
+
+
+def user_cache_root() -> Path:
+    """The platform's user cache folder for dtviewer (not created)."""
+    if sys.platform == "darwin":
+        return Path.home() / "Library" / "Caches" / "dtviewer"
+    if os.name == "nt":
+        base = os.environ.get("LOCALAPPDATA")
+        return (Path(base) if base else Path.home() / "AppData" / "Local") / "dtviewer" / "Cache"
+    xdg = os.environ.get("XDG_CACHE_HOME")
+    return (Path(xdg) if xdg else Path.home() / ".cache") / "dtviewer"
+
+
+def folder() -> Path | None:
+    """The folder the orderings are kept in (``$DTVIEWER_CACHE/orderings`` or the user cache's), or
+    None when the cache is off."""
+    if not enabled():
+        return None
+    root = os.environ.get(ENV_ROOT)
+    return (Path(root) if root else user_cache_root()) / "orderings"
+
+
+_versions: list[str] = []
+
+
+def library_versions() -> str:
+    """The versions of what computes the orderings, as loaded in this process: scikit-sparse's, and
+    the file names of the CHOLMOD, METIS, AMD, CAMD and COLAMD libraries it loaded (they carry the
+    full version, ``libcholmod.so.3.0.14``; where the process's mappings cannot be read, CHOLMOD's
+    own version)."""
+    if not _versions:
+        parts = []
+        try:
+            from importlib.metadata import version
+
+            parts.append(f"scikit-sparse {version('scikit-sparse')}")
+        except Exception:  # noqa: BLE001 - no metadata: the rest still tells versions apart
+            parts.append("scikit-sparse ?")
+        try:
+            import sksparse.cholmod  # noqa: F401 - its libraries loaded, to be named
+
+            with open("/proc/self/maps") as fh:
+                libs = {Path(line.split()[-1]).name for line in fh if ".so" in line}
+            names = sorted(n for n in libs if n.startswith("lib") and any(
+                k in n for k in ("cholmod", "metis", "amd", "colamd", "suitesparseconfig")))
+            parts += names or [_cholmod_version()]
+        except (OSError, ImportError):
+            parts.append(_cholmod_version())
+        _versions.append("; ".join(parts))
+    return _versions[0]
+
+
+def _cholmod_version() -> str:
+    try:
+        import ctypes
+        import ctypes.util
+
+        name = ctypes.util.find_library("cholmod")
+        lib = ctypes.CDLL(name) if name else None
+        v = (ctypes.c_int * 3)()
+        lib.cholmod_version(v)
+        return "cholmod {}.{}.{}".format(*v)
+    except Exception:  # noqa: BLE001 - unknown: the key says so
+        return "cholmod ?"
+
+
+def _index_bytes(a: np.ndarray, wide: bool) -> memoryview:
+    return memoryview(np.ascontiguousarray(a, "<i8" if wide else "<i4")).cast("B")
+
+
+def pattern_key(L, method: str) -> str:
+    """The key of the ordering ``method`` of the symmetric matrix whose lower triangle is ``L``
+    (CSC, canonical: sorted row indices, no duplicates): SHA-256 hex of the format, the method,
+    :func:`library_versions`, the size and the pattern's arrays (the values are not read)."""
+    n = L.shape[0]
+    wide = max(n, L.nnz) >= 2**31
+    h = hashlib.sha256()
+    h.update(f"dtviewer ordering {FORMAT}\0{method}\0{library_versions()}\0{n}\0{L.nnz}\0".encode())
+    h.update(_index_bytes(L.indptr, wide))
+    h.update(_index_bytes(L.indices, wide))
+    return h.hexdigest()
+
+
+def path_for(key: str, where: Path | None = None) -> Path | None:
+    """The file of ``key`` in ``where`` (default :func:`folder`); None when the cache is off."""
+    where = folder() if where is None else where
+    return None if where is None else where / f"{key}.npz"
+
+
+def read(path: Path, key: str, n: int) -> np.ndarray | None:
+    """The permutation kept in ``path`` for ``key``, a permutation of ``range(n)`` (int64); None
+    when there is no file, and None with a logged warning when the file is not such a one
+    (unreadable, corrupt, truncated, another key's or length, not a permutation)."""
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            names = set(z.files)
+            if names != _NAMES:
+                return _ignored(path, f"it holds {sorted(names)}, not {sorted(_NAMES)}")
+            stored = z["key"]
+            perm = z["perm"]
+    except (FileNotFoundError, NotADirectoryError):        # none kept (or no folder for one)
+        return None
+    except Exception as exc:  # noqa: BLE001 - any damage: recomputed, never trusted
+        return _ignored(path, f"it cannot be read ({type(exc).__name__}: {exc})")
+    if stored.shape != () or str(stored) != key:
+        return _ignored(path, "it was written for another matrix or library (its key differs)")
+    if perm.ndim != 1 or perm.dtype.kind not in "iu":
+        return _ignored(path, f"its permutation is {perm.dtype} of shape {perm.shape}")
+    if len(perm) != n:
+        return _ignored(path, f"its permutation has {len(perm):,} entries, the matrix {n:,} unknowns")
+    perm = perm.astype(np.int64)
+    if n and (perm.min() < 0 or perm.max() >= n):
+        return _ignored(path, "its permutation has indices out of range")
+    seen = np.zeros(n, bool)
+    seen[perm] = True
+    if not seen.all():
+        return _ignored(path, "its permutation repeats indices")
+    return perm
+
+
+def _ignored(path: Path, why: str) -> None:
+    log.warning("ordering cache: ignoring %s: %s; computing the ordering again and replacing the file",
+                path, why)
+    return None
+
+
+def write(path: Path, key: str, perm: np.ndarray) -> bool:
+    """Keep ``perm`` for ``key`` in ``path`` (atomically: a temporary file renamed over it); False
+    with a logged warning when it cannot be written (the ordering is then just not kept)."""
+    from .atomic import atomic_save_npz
+    from .errors import DtviewerError
+
+    n = len(perm)
+    stored = np.ascontiguousarray(perm, "<i4" if n < 2**31 else "<i8")
+    try:
+        atomic_save_npz(path, perm=stored, key=np.array(key))
+    except (OSError, DtviewerError) as exc:
+        log.warning("ordering cache: could not keep the ordering in %s (%s); it is computed again "
+                    "next time", path, exc)
+        return False
+    return True
+
+
+def ordering(L, method: str, compute: Callable[[], np.ndarray], *, use_cache: bool = True
+             ) -> tuple[np.ndarray, str]:
+    """The fill-reducing permutation ``p (n,)`` (int64) of ``method`` for the symmetric matrix whose
+    lower triangle is ``L`` (CSC, canonical), and how it was got: ``"read"`` (from the cache),
+    ``"computed"`` (by ``compute()``, then kept) or ``"uncached"`` (computed; the cache off or
+    ``use_cache`` False).  ``compute()`` returns the permutation."""
+    where = folder() if use_cache else None
+    if where is None:
+        return np.asarray(compute(), np.int64), "uncached"
+    key = pattern_key(L, method)
+    path = path_for(key, where)
+    perm = read(path, key, L.shape[0])
+    if perm is not None:
+        return perm, "read"
+    perm = np.asarray(compute(), np.int64)
+    write(path, key, perm)
+    return perm, "computed"
