@@ -37,6 +37,19 @@ def grid_vertices(scale=(1.0, 1.0), bend=0.0):
     return V
 
 
+def png_bytes(width=2, height=2, seed=0) -> bytes:
+    """A small RGBA PNG (hand-made: zlib and struct), different for each ``seed``."""
+    import zlib
+
+    def chunk(kind, data):
+        return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data) & 0xFFFFFFFF)
+
+    rows = b"".join(b"\0" + bytes((seed * 37 + 11 * x + 53 * y + c) % 256 for x in range(width) for c in range(4))
+                    for y in range(height))
+    return (b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", struct.pack(">IIBBBBB", width, height, 8, 6, 0, 0, 0))
+            + chunk(b"IDAT", zlib.compress(rows)) + chunk(b"IEND", b""))
+
+
 def vid(i, j):
     return i * NY + j
 
@@ -83,6 +96,7 @@ def write_scene(root: Path, *, seams=True, colours=False):
     (root / "tgt.obj").write_text("\n".join(lines) + "\n")
     (root / "grid mats.mtl").write_text("newmtl left\nKd 1 0 0\nmap_Kd skin.png\nnewmtl right\nKd 0 1 0\n"
                                         "newmtl trim\nKd 0 0 1\n")
+    (root / "skin.png").write_bytes(png_bytes())
     from dtviewer.core.meshio import write_obj
     F = load_mesh(root / "tgt.obj").faces
     write_obj(root / "src.obj", grid_vertices(), F)

@@ -185,6 +185,7 @@ RAW_WRITES_ALLOWED = {
     ("cli.py", "_stdout_to_devnull"): "standard output pointed at /dev/null after the reader of a pipe left "
                                       "or a write to it failed",
     ("core/meshio.py", "_read_regular"): "reading: os.open O_RDONLY | O_NONBLOCK, checked by fstat",
+    ("core/looks.py", "_read"): "reading a texture image: os.open O_RDONLY | O_NONBLOCK, checked by fstat",
 }
 #: (module, function) allowed to call json.dump(s) directly: they make no file
 JSON_ALLOWED = {

@@ -11,6 +11,7 @@ and warnings.
 from __future__ import annotations
 
 import itertools
+import os
 import tempfile
 from pathlib import Path
 
@@ -52,11 +53,15 @@ def check(path: str | Path) -> dict[str, list[str]]:
         return {"": _compliance_errors(path)}
     out = {}
     choices = [sets.GetVariantSet(n).GetVariantNames() for n in names]
-    with tempfile.TemporaryDirectory() as tmp:
-        for combo in itertools.product(*choices):
-            # a layer beside the file that references it with this selection
-            layer = Sdf.Layer.FindOrOpen(str(path))
-            copy = Path(tmp) / ("-".join(combo) + path.suffix)
+    for combo in itertools.product(*choices):
+        # a layer beside the file (its relative asset paths, textures, resolve as the file's) that
+        # references it with this selection
+        layer = Sdf.Layer.FindOrOpen(str(path))
+        fd, name = tempfile.mkstemp(prefix=f".{path.stem}-" + "-".join(combo) + "-", suffix=path.suffix,
+                                    dir=path.parent)
+        os.close(fd)
+        copy = Path(name)
+        try:
             layer.Export(str(copy))
             variant_stage = Usd.Stage.Open(str(copy))
             prim = variant_stage.GetDefaultPrim()
@@ -64,4 +69,6 @@ def check(path: str | Path) -> dict[str, list[str]]:
                 prim.GetVariantSets().GetVariantSet(n).SetVariantSelection(choice)
             variant_stage.GetRootLayer().Save()
             out["/".join(combo)] = _compliance_errors(copy)
+        finally:
+            copy.unlink(missing_ok=True)
     return out

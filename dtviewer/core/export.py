@@ -51,7 +51,8 @@ from typing import Sequence
 
 import numpy as np
 
-from .atomic import FLOAT32_MAX, OutputError, StagedOutput, atomic_save_npz, atomic_write, check_storable
+from .atomic import (FLOAT32_MAX, OutputError, StagedOutput, atomic_save_npz, atomic_write, check_storable,
+                     json_text)
 from .meshio import VertexNormals, obj_colour_fields, obj_face_text, vertex_normals, write_obj, write_ply
 from .names import UnsafeNameError, safe_name, text_name, unique_names
 from .progress import Progress, Work, run
@@ -342,7 +343,8 @@ def _write_sequence(out: StagedOutput, files: list[str], V, F, names, fmt, norma
 
         yield from usd_sequence_iter(out.path(files[0]), F, V, list(names), fps, reference=reference,
                                      normals=normals, blendshapes=blendshapes, meters_per_unit=meters_per_unit,
-                                     name=name or Path(files[0]).stem, up_axis=up_axis, surface=surface)
+                                     name=name or Path(files[0]).stem, up_axis=up_axis, surface=surface,
+                                     folder=folder)
     elif fmt in ("obj", "ply"):
         frame = _FrameFiles(F, V.shape[1], fmt, normals, surface, folder)
         for i, (fname, X) in enumerate(zip(files, V)):
@@ -845,18 +847,19 @@ def _glb_iter(path: Path, base: np.ndarray, F: np.ndarray, targets, n_targets: i
                       groups)
 
 
-def glb_material_groups(surface) -> list[tuple[str | None, np.ndarray]] | None:
-    """The GLB's primitives of a target of several materials: ``(material name, or None for the
-    faces before the first ``usemtl``; its faces (k,), in the target's order)`` per material, in
-    the order of their first face; None for a target of one material or none (one primitive
-    without a material, as before)."""
-    if surface is None or surface.face_materials is None:
+def glb_material_groups(surface) -> list[tuple[str | None, np.ndarray, object]] | None:
+    """The GLB's primitives of a target with materials: ``(material name, or None for the faces
+    before the first ``usemtl``; its faces (k,), in the target's order; its
+    :class:`~dtviewer.core.looks.Look` or None)`` per material, in the order of their first face;
+    None for a target of one material without a look, or none (one primitive without a material,
+    as before)."""
+    if surface is None or surface.face_materials is None or not surface.glb_materials():
         return None
     M = np.asarray(surface.face_materials, np.int64)
     used = np.unique(M)                    # materials are numbered in the order of their first face
-    if len(used) < 2:
-        return None
-    return [(None if k < 0 else text_name(surface.materials[k]), np.flatnonzero(M == k)) for k in used.tolist()]
+    looks = surface.material_looks()
+    return [(None if k < 0 else text_name(surface.materials[k]), np.flatnonzero(M == k),
+             None if k < 0 else looks[k]) for k in used.tolist()]
 
 
 def glb_colour_width(surface) -> int:
@@ -978,7 +981,7 @@ def _glb_build(path, base, F, targets, n_targets, target_names, weights, frame_n
     # one primitive per material (groups), sharing the vertex attributes and morph targets
     indices = [b.add(np.ascontiguousarray((F if faces is None else F[faces]).ravel(), index_dtype), "SCALAR",
                      index_type, target=_ELEMENT_ARRAY_BUFFER) for faces in ([None] if groups is None else
-                                                                            [g_faces for _, g_faces in groups])]
+                                                                            [g[1] for g in groups])]
     morphs = []
     normal_iter = iter(normal_targets) if normal_targets is not None else None
     for k, D in enumerate(targets):
@@ -989,11 +992,13 @@ def _glb_build(path, base, F, targets, n_targets, target_names, weights, frame_n
         morphs.append(t)
         yield Progress("export", k + 1, n_targets + 1, f"morph target {target_names[k]}")
     # delete_empty_keys in pygltflib drops None attributes (NORMAL, TEXCOORD_0, ...)
-    materials, material_list = None, None
+    materials, material_list, looks = None, None, None
     if groups is not None:      # a material per group, by its name; faces before any usemtl: none
-        names = [m for m, _ in groups if m is not None]
+        names = [m for m, _, _ in groups if m is not None]
         material_list = [g.Material(name=m) for m in names]
-        materials = [None if m is None else names.index(m) for m, _ in groups]
+        materials = [None if m is None else names.index(m) for m, _, _ in groups]
+        if any(look is not None for _, _, look in groups):
+            looks = _glb_looks(b, [look for m, _, look in groups if m is not None], names, split is not None, path)
     t_acc = b.add(times, "SCALAR", _FLOAT, min_max=True)
     w_acc = b.add(np.ascontiguousarray(weights, "<f4").ravel(), "SCALAR", _FLOAT)
     gltf = g.GLTF2(
@@ -1021,7 +1026,15 @@ def _glb_build(path, base, F, targets, n_targets, target_names, weights, frame_n
     )
     # the GLB container (glTF 2.0, section 4.4), written part by part: the JSON chunk padded with
     # spaces so the BIN chunk starts 4-byte aligned, the BIN chunk (its views already padded)
-    doc = gltf.gltf_to_json(separators=(",", ":"), indent=None).encode("utf-8")
+    doc = gltf.gltf_to_json(separators=(",", ":"), indent=None)
+    if looks is not None:       # the materials' looks as the target has them, their images in the buffer
+        import json
+
+        tree = json.loads(doc)
+        tree.update({k: v for k, v in looks.items() if v})
+        tree["buffers"][0]["byteLength"] = b.size
+        doc = json_text(tree, str(path), separators=(",", ":"), ensure_ascii=False)
+    doc = doc.encode("utf-8")
     doc += b" " * (-len(doc) % 4)
     total = 12 + 8 + len(doc) + 8 + b.size
     if total > GLB_MAX_BYTES:
@@ -1036,6 +1049,76 @@ def _glb_build(path, base, F, targets, n_targets, target_names, weights, frame_n
             fh.write(part)
     yield Progress("export", n_targets + 1, n_targets + 1, path.name)
     return path
+
+
+def _glb_looks(b: "_Blob", looks: list, names: list[str], texcoords: bool, path: Path) -> dict:
+    """The GLB's ``materials``, ``textures``, ``images`` and ``samplers`` of the primitives'
+    ``looks`` (one per material named ``names``; None: a material of its name only): each look's
+    material JSON as the target has it, its textures' references renumbered, each image's bytes
+    added to the buffer once (a buffer view, with its ``mimeType``).  Without texture coordinates
+    (``texcoords``) no texture is written; an image that cannot be read is left out with its
+    texture reference (warned before the export, :meth:`~dtviewer.core.surface.Surface.look_problems`;
+    here too when it went missing since)."""
+    import copy
+    import warnings
+
+    from .errors import DtviewerWarning
+
+    materials, textures, images, samplers = [], [], [], []
+    image_index: dict[int, int] = {}        # by id of the Image
+    sampler_index: dict[str, int] = {}
+    for name, look in zip(names, looks):
+        if look is None:
+            materials.append({"name": name})
+            continue
+        mat = copy.deepcopy(look.material)
+        mat["name"] = name
+        for parent, key, info in list(_look_slots(mat)):
+            holder = mat[parent] if parent else mat
+            tex = look.textures[info["index"]]
+            k = image_index.get(id(tex.image))
+            if k is None and texcoords and tex.image.problem() is None:     # else warned before the export
+                try:
+                    data = tex.image.read()
+                except (OSError, ValueError) as exc:
+                    warnings.warn(f"{path}: the texture {tex.image.label} is not exported ({exc}); its material "
+                                  "is written without it", DtviewerWarning, stacklevel=4)
+                    data = None
+                if data is not None:
+                    from .looks import image_type
+
+                    k = image_index[id(tex.image)] = len(images)
+                    images.append({"bufferView": b.view(np.frombuffer(data, np.uint8)), "mimeType": image_type(data)})
+            if k is None:
+                del holder[key]
+                continue
+            entry = {"source": k}
+            if tex.sampler:
+                sk = repr(sorted(tex.sampler.items()))
+                if sk not in sampler_index:
+                    sampler_index[sk] = len(samplers)
+                    samplers.append(tex.sampler)
+                entry["sampler"] = sampler_index[sk]
+            if entry not in textures:
+                textures.append(entry)
+            info["index"] = textures.index(entry)
+        if not mat.get("pbrMetallicRoughness"):
+            mat.pop("pbrMetallicRoughness", None)
+        materials.append(mat)
+    used = sorted({e for m in materials for e in (m.get("extensions") or {})})
+    out = {"materials": materials, "textures": textures, "images": images, "samplers": samplers}
+    if used:
+        out["extensionsUsed"] = used
+    return out
+
+
+def _look_slots(material: dict):
+    from .looks import _TEXTURE_SLOTS
+
+    for parent, key in _TEXTURE_SLOTS:
+        holder = material.get(parent) if parent else material
+        if isinstance(holder, dict) and isinstance(holder.get(key), dict):
+            yield parent, key, holder[key]
 
 
 class _Blob:

@@ -815,6 +815,7 @@ def _read_gltf_document(path: Path, data: bytes, files: dict[str, bytes]
     parts_v, parts_f, names = [], [], []
     parts_uv: list[np.ndarray | None] = []       # each part's TEXCOORD_0 and COLOR_0 (None: none)
     parts_colour: list[np.ndarray | None] = []
+    parts_material: list[np.ndarray] = []        # each part's faces' glTF material (-1: none)
     unread_attributes: dict[str, str] = {}
     morphs, skinned, instanced = 0, [], []
     normals, materials = False, bool(doc.get("materials"))
@@ -870,15 +871,19 @@ def _read_gltf_document(path: Path, data: bytes, files: dict[str, bytes]
                 if T.size % 3 or (T.size and (T.min() < 0 or T.max() >= len(P))):
                     raise MeshError(f"{path}: mesh {mesh.get('name', node['mesh'])!r} has indices that "
                                     "are not triangles of its vertices; the file is damaged.")
+                mat = prim.get("material")
+                mats = np.full(T.size // 3, mat if isinstance(mat, int) and not isinstance(mat, bool) else -1,
+                               np.int64)
                 if key in shared:     # its triangles after the others' of those vertices
                     j = shared[key]
-                    prims[j] = (P, np.concatenate([prims[j][1], T.reshape(-1, 3)]), prims[j][2], prims[j][3])
+                    prims[j] = (P, np.concatenate([prims[j][1], T.reshape(-1, 3)]), prims[j][2], prims[j][3],
+                                np.concatenate([prims[j][4], mats]))
                     normals |= "NORMAL" in attrs
                     materials |= prim.get("material") is not None
                     continue
                 shared[key] = len(prims)
                 prims.append((P, T.reshape(-1, 3), attribute(prim, "TEXCOORD_0", (2,), len(P)),
-                              attribute(prim, "COLOR_0", (3, 4), len(P))))
+                              attribute(prim, "COLOR_0", (3, 4), len(P)), mats))
                 morphs += len(prim.get("targets", []))
                 normals |= "NORMAL" in prim["attributes"]
                 materials |= prim.get("material") is not None
@@ -890,7 +895,8 @@ def _read_gltf_document(path: Path, data: bytes, files: dict[str, bytes]
             # each placed by its instance's transform, then by the node's
             for j, Mj in enumerate([M] if copies is None else [M @ C for C in copies]):
                 mirrored = np.linalg.det(Mj[:3, :3]) < 0      # a mirroring node: its front faces are clockwise
-                for k, (P, T, uv, colour) in enumerate(prims):
+                for k, (P, T, uv, colour, mats) in enumerate(prims):
+                    parts_material.append(mats)
                     parts_uv.append(uv)
                     parts_colour.append(colour)
                     parts_v.append(P @ Mj[:3, :3].T + Mj[:3, 3])
@@ -923,7 +929,14 @@ def _read_gltf_document(path: Path, data: bytes, files: dict[str, bytes]
         unread.append("its animation is not played: the meshes are read at their nodes' static transforms. "
                       "Export one file per frame")
     found = {"uv": parts_uv, "colours": parts_colour, "normals": normals, "materials": materials,
-             "unread": unread_attributes}
+             "unread": unread_attributes, "face_materials": np.concatenate(parts_material)}
+    if materials:
+        from .looks import gltf_looks
+
+        try:
+            found["looks"] = gltf_looks(path, doc, buffers, views)
+        except (LookupError, TypeError, ValueError, AttributeError) as exc:
+            unread_attributes.setdefault("material looks", f"they cannot be read: {exc}")
     return np.concatenate(parts_v), np.concatenate(parts_f).astype(np.int64), names, unread, found
 
 

@@ -68,6 +68,9 @@ class Surface:
     colours_obj : they are OBJ's ``v x y z r g b``: an OBJ export writes them so too
     lost : ``{kind: why}`` what the file holds that no export carries (kind: "normals",
         "materials", ...), warned about by every export
+    looks : each of ``materials``' appearance, a :class:`~dtviewer.core.looks.Look` or None (a
+        glTF's materials, read with the mesh; an OBJ's from its ``mtllibs``, read when first asked,
+        :meth:`material_looks`)
     """
 
     path: Path
@@ -86,6 +89,7 @@ class Surface:
     colours_8bit: bool = False
     colours_obj: bool = False
     per_vertex: bool = False          # uv given per vertex by the file (PLY, glTF): uv_faces is faces
+    looks: list | None = field(default=None, repr=False)   # each material's Look (None: not known)
     _vertex_uv: object = field(default=False, repr=False)
     _split: object = field(default=None, repr=False)
 
@@ -184,18 +188,82 @@ class Surface:
             if fmt == "ply" and self.vertex_uv() is None:
                 lost["texture coordinates"] = ("they differ between the corners of a vertex at UV seams, and a "
                                                "PLY vertex holds one; export obj, usd or glb to keep them")
-        if self.face_materials is not None and (fmt == "ply" or (fmt == "glb" and not self.several_materials())):
+        if self.face_materials is not None and (fmt == "ply" or (fmt == "glb" and not self.glb_materials())):
             lost["materials"] = (("a PLY file has no materials" if fmt == "ply" else "the GLB has one primitive, without materials")
                                  + "; "
                                  "export obj (usemtl and mtllib) or usd (material subsets) to keep them")
         if self.face_groups is not None and len(set(self.face_groups.tolist())) > 1 and fmt not in ("obj", "npz"):
             lost["face groups"] = ("OBJ's g groups have no place in " + ("a GLB" if fmt == "glb" else "USD" if
                                    fmt.startswith("usd") else "a PLY file") + "; export obj or npz to keep them")
+        if self.face_materials is not None and fmt != "ply":
+            lost.update(self.look_problems(fmt))
         if self.missing_mtllibs and fmt == "obj":
             lost["material libraries"] = (f"{', '.join(repr(m) for m in self.missing_mtllibs)} named by its "
                                           "mtllib are not found beside it; the OBJ files name the materials "
                                           "(usemtl) without them")
         return lost
+
+    def material_looks(self) -> list:
+        """Each of :attr:`materials`' :class:`~dtviewer.core.looks.Look`, None for one without
+        (an OBJ's ``usemtl`` that no ``.mtl`` of its ``mtllib`` defines); an OBJ's libraries are
+        read the first time this is asked."""
+        if self.looks is None:
+            from .looks import mtl_looks
+
+            self.looks = mtl_looks(self.mtllibs, self.materials) if self.mtllibs else [None] * len(self.materials)
+        return self.looks
+
+    def used_looks(self):
+        """``(material index, Look)`` of the materials some face uses that have a look."""
+        if self.face_materials is None:
+            return []
+        used = set(np.unique(self.face_materials).tolist())
+        return [(k, look) for k, look in enumerate(self.material_looks()) if look is not None and k in used]
+
+    def glb_materials(self) -> bool:
+        """Whether a GLB writes materials: its faces are of several materials, or a material has a
+        look (colour, texture); else one primitive without a material, as without materials."""
+        return self.several_materials() or bool(self.used_looks())
+
+    def look_problems(self, fmt: str) -> dict[str, str]:
+        """``{kind: why}`` of what the material looks hold that ``fmt`` does not carry: textures
+        whose image is missing or not a PNG or JPEG (the material is written without), what a look
+        itself leaves out, glTF's textures in USD (which references image files: only a file on
+        disk is referenced)."""
+        if fmt not in ("glb", "usd", "usda", "obj"):
+            return {}
+        looks = self.used_looks()
+        out: dict[str, str] = {}
+        if fmt == "obj":
+            if looks and not self.mtllibs:    # a glTF's materials: an OBJ names them, without a .mtl
+                out["material looks"] = ("an OBJ file names its materials (usemtl) and the target has no .mtl "
+                                         "to name; export glb or usd to keep their colours and textures")
+            return out
+        left = [why for _, look in looks for why in look.lost]
+        bad, inside = [], []
+        for _, look in looks:
+            for tex in look.textures:
+                if self.uv is None:
+                    continue
+                if fmt != "glb" and tex.image.path is None:
+                    inside.append(tex.image.label)
+                    continue
+                why = tex.image.problem()
+                if why is not None and why not in bad:
+                    bad.append(why)
+        if looks and self.uv is None and any(look.textures for _, look in looks):
+            out["material textures"] = ("the target has no texture coordinates to show them with; the materials "
+                                        "are written with their colours")
+        if bad:
+            out["material textures"] = "; ".join(bad) + ("; their materials are written without them" if len(bad) > 1
+                                                         else "; its material is written without it")
+        if inside:
+            out["material textures held in the glTF file"] = (
+                ", ".join(inside) + ": USD references image files, and these are inside the target file; "
+                "export glb to keep them")
+        if left:
+            out["material properties"] = "; ".join(left)
+        return out
 
     def several_materials(self) -> bool:
         """Whether its faces are of more than one material (the faces before the first ``usemtl``
@@ -222,7 +290,7 @@ class Surface:
         if self.uv is not None and not (fmt == "ply" and self.vertex_uv() is None):
             out["texture_coordinates"] = "per vertex" if self.vertex_uv() is not None else "per corner"
         if self.face_materials is not None and (fmt in ("obj", "usd", "usda", "npz")
-                                                or (fmt == "glb" and self.several_materials())):
+                                                or (fmt == "glb" and self.glb_materials())):
             out["materials"] = list(self.materials)
         if self.face_groups is not None and fmt in ("obj", "npz"):
             out["groups"] = list(self.groups)
@@ -824,8 +892,9 @@ def gltf_attributes(path, n_vertices: int, faces: np.ndarray, found: dict) -> Su
                 s.colours = C.astype(np.float64)
         if found.get("normals"):
             s.lost["normals"] = "they belong to the reference's shape; --normals writes each frame's own"
-        if found.get("materials"):
-            s.lost["materials"] = "the exports do not carry glTF materials"
+        M = found.get("face_materials")
+        if M is not None and len(M) == len(F) and (M >= 0).any():
+            _gltf_materials(s, np.asarray(M, np.int64), found.get("looks"))
         if any(t is not None for t in uv) and "texture coordinates" not in s.lost:
             if not all(t is not None for t in uv):
                 s.lost["texture coordinates"] = "some of its primitives have none"
@@ -836,9 +905,33 @@ def gltf_attributes(path, n_vertices: int, faces: np.ndarray, found: dict) -> Su
                 T[:, 1] = 1.0 - T[:, 1]         # glTF's origin is the image's top left
                 s.uv = T
                 s.per_vertex = True
-        return s if s.lost or s.uv is not None or s.colours is not None else None
+        return s if s.lost or s.uv is not None or s.colours is not None or s.face_materials is not None else None
 
     return _guarded(path, n_vertices, F, read)
+
+
+def _gltf_materials(s: Surface, M: np.ndarray, looks) -> None:
+    """A glTF's materials on ``s``: each face's glTF material ``M`` (-1: none) renumbered in the
+    order of the faces' first use, named after the material (``material 3`` without a name; a
+    name that repeats gets `` (2)``...), with its look."""
+    given = M[M >= 0]
+    order = given[np.sort(np.unique(given, return_index=True)[1])].tolist()     # by first face
+    index = {k: i for i, k in enumerate(order)}
+    all_looks = list(looks or [])
+    taken: set[str] = set()
+    for k in order:
+        look = all_looks[k] if k < len(all_looks) else None
+        base = (look.name if look is not None and look.name else f"material {k}")
+        name, j = base, 2
+        while name in taken:
+            name, j = f"{base} ({j})", j + 1
+        taken.add(name)
+        s.materials.append(name)
+    s.looks = [all_looks[k] if k < len(all_looks) else None for k in order]
+    lookup = np.full(int(M.max()) + 2, -1, np.int64)
+    for k, i in index.items():
+        lookup[k] = i
+    s.face_materials = lookup[M]
 
 
 def gltf_unmatched(path, n_vertices: int, faces: np.ndarray, data: bytes) -> Surface | None:

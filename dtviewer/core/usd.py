@@ -178,7 +178,7 @@ def usd_sequence_iter(path: str | os.PathLike, faces: np.ndarray, vertices: np.n
                       names: Sequence[str], fps: float = 24.0, *, reference: np.ndarray | None = None,
                       normals: bool = False, blendshapes: BlendShapes | None = None,
                       meters_per_unit: float = 1.0, name: str | None = None,
-                      up_axis: str = "y", surface=None) -> Work[Path]:
+                      up_axis: str = "y", surface=None, folder: str | os.PathLike | None = None) -> Work[Path]:
     """Validate (before anything is written), then return the generator writing the layer.
 
     ``surface``: the target's :class:`~dtviewer.core.surface.Surface`: its texture coordinates as
@@ -186,7 +186,13 @@ def usd_sequence_iter(path: str | os.PathLike, faces: np.ndarray, vertices: np.n
     coordinate, else ``faceVarying`` with ``primvars:st:indices``, one per face corner in
     ``faceVertexIndices``' order), its materials as ``UsdShade.Material`` prims under
     ``/<T>/Materials`` (named after them; empty, to be filled in) bound to ``GeomSubset`` s of the
-    mesh's faces (family ``materialBind``, one per material, named after it).
+    mesh's faces (family ``materialBind``, one per material, named after it); a material with a
+    look (:meth:`~dtviewer.core.surface.Surface.material_looks`: an OBJ's ``.mtl``, a glTF's
+    material) gets a ``UsdPreviewSurface`` of its colour (``diffuseColor``, ``opacity``,
+    ``metallic``, ``roughness`` as glTF's factors) and its base colour texture as a ``UsdUVTexture``
+    reading ``st`` (``UsdPrimvarReader_float2``), scaled by the colour as glTF and MTL multiply them,
+    the image referenced by its path relative to ``folder`` (where the file ends up; default its
+    own folder): nothing is copied.
 
     Yields one :class:`Progress` per frame and one for the file; returns its path.
     """
@@ -228,7 +234,8 @@ def usd_sequence_iter(path: str | os.PathLike, faces: np.ndarray, vertices: np.n
         raise UsdError(f"{where}: the texture coordinates and materials of {surface.path} are of another mesh")
     require_pxr()
     return _build(path, F, V, base, [text_name(s) for s in names], fps, normals, blendshapes, meters_per_unit,
-                  usd_identifier(name if name is not None else path.stem, "sequence"), axis, surface)
+                  usd_identifier(name if name is not None else path.stem, "sequence"), axis, surface,
+                  Path(folder) if folder is not None else path.parent)
 
 
 def _check_blendshapes(where: str, bs: BlendShapes, n: int, frames: int) -> None:
@@ -262,7 +269,7 @@ def _extent(X: np.ndarray):
     return Vt.Vec3fArray.FromNumpy(np.stack([X32.min(axis=0), X32.max(axis=0)]))
 
 
-def _author_surface(stage, root_path, mesh, surface) -> None:
+def _author_surface(stage, root_path, mesh, surface, folder: Path) -> None:
     """The target's texture coordinates and materials on ``mesh`` (see :func:`usd_sequence_iter`)."""
     from pxr import Sdf, UsdGeom, UsdShade, Vt
 
@@ -290,17 +297,74 @@ def _author_surface(stage, root_path, mesh, surface) -> None:
         looks = root_path.AppendChild("Materials")
         UsdGeom.Scope.Define(stage, looks)
         binding = UsdShade.MaterialBindingAPI.Apply(mesh.GetPrim())
+        appearance = surface.material_looks()
         for k, token in zip(used, tokens):
             material = UsdShade.Material.Define(stage, looks.AppendChild(token))
             material.GetPrim().SetCustomDataByKey("dtviewer:name", surface.materials[k])   # the file's name
+            if appearance[k] is not None:
+                _preview_surface(stage, material, appearance[k], surface.uv is not None, folder)
             subset = binding.CreateMaterialBindSubset(token, Vt.IntArray.FromNumpy(
                 np.flatnonzero(M == k).astype(np.int32)), UsdGeom.Tokens.face)
             UsdShade.MaterialBindingAPI.Apply(subset.GetPrim()).Bind(material)
         binding.SetMaterialBindSubsetsFamilyType(UsdGeom.Tokens.nonOverlapping)
 
 
+#: glTF's sampler wrap modes as UsdUVTexture's
+_WRAP = {33071: "clamp", 33648: "mirror", 10497: "repeat"}
+
+
+def _preview_surface(stage, material, look, texcoords: bool, folder: Path) -> None:
+    """``material``'s ``UsdPreviewSurface`` of ``look`` (see :func:`usd_sequence_iter`)."""
+    from pxr import Gf, Sdf, UsdShade
+
+    from .surface import mtllib_reference
+
+    path = material.GetPath()
+    pbr = look.material.get("pbrMetallicRoughness") or {}
+    r, g, b, a = look.base_colour()
+    shader = UsdShade.Shader.Define(stage, path.AppendChild("PreviewSurface"))
+    shader.CreateIdAttr("UsdPreviewSurface")
+    colour = shader.CreateInput("diffuseColor", Sdf.ValueTypeNames.Color3f)
+    colour.Set(Gf.Vec3f(r, g, b))
+    opacity = shader.CreateInput("opacity", Sdf.ValueTypeNames.Float)
+    opacity.Set(float(a))
+    # glTF's factors, whose defaults (1, 1) are not UsdPreviewSurface's (0, 0.5)
+    shader.CreateInput("metallic", Sdf.ValueTypeNames.Float).Set(float(pbr.get("metallicFactor", 1.0)))
+    shader.CreateInput("roughness", Sdf.ValueTypeNames.Float).Set(float(pbr.get("roughnessFactor", 1.0)))
+    mode = look.material.get("alphaMode", "OPAQUE")
+    if mode == "MASK":
+        shader.CreateInput("opacityThreshold", Sdf.ValueTypeNames.Float).Set(float(look.material.get("alphaCutoff", 0.5)))
+    material.CreateSurfaceOutput().ConnectToSource(shader.ConnectableAPI(), "surface")
+    tex = look.base_texture()
+    if tex is None or not texcoords or tex.image.path is None or tex.image.problem() is not None:
+        return                          # said before the export (Surface.look_problems)
+    ref = mtllib_reference(Path(os.path.abspath(tex.image.path)), folder)
+    if ref is None:
+        return
+    if not ref.startswith(("../", "/")) and not re.match(r"^[A-Za-z]:", ref):
+        ref = "./" + ref                # anchored to the layer, not looked up on a search path
+    reader = UsdShade.Shader.Define(stage, path.AppendChild("stReader"))
+    reader.CreateIdAttr("UsdPrimvarReader_float2")
+    reader.CreateInput("varname", Sdf.ValueTypeNames.String).Set("st")
+    reader.CreateOutput("result", Sdf.ValueTypeNames.Float2)
+    texture = UsdShade.Shader.Define(stage, path.AppendChild("diffuseTexture"))
+    texture.CreateIdAttr("UsdUVTexture")
+    texture.CreateInput("file", Sdf.ValueTypeNames.Asset).Set(Sdf.AssetPath(ref))
+    texture.CreateInput("st", Sdf.ValueTypeNames.Float2).ConnectToSource(reader.ConnectableAPI(), "result")
+    texture.CreateInput("scale", Sdf.ValueTypeNames.Float4).Set(Gf.Vec4f(r, g, b, a))   # the factor multiplies
+    texture.CreateInput("sourceColorSpace", Sdf.ValueTypeNames.Token).Set("sRGB")
+    sampler = tex.sampler or {}
+    for key, usd in (("wrapS", "wrapS"), ("wrapT", "wrapT")):
+        texture.CreateInput(usd, Sdf.ValueTypeNames.Token).Set(_WRAP.get(sampler.get(key), "repeat"))
+    colour.ConnectToSource(texture.ConnectableAPI(), "rgb")
+    if mode in ("BLEND", "MASK"):       # the texture's alpha is the opacity then, as glTF's
+        opacity.ConnectToSource(texture.ConnectableAPI(), "a")
+    texture.CreateOutput("rgb", Sdf.ValueTypeNames.Float3)
+    texture.CreateOutput("a", Sdf.ValueTypeNames.Float)
+
+
 def _build(path: Path, F, V, base, names, fps, normals, bs, meters_per_unit, root_name,
-           up_axis: str = "y", surface=None) -> Work[Path]:
+           up_axis: str = "y", surface=None, folder: Path | None = None) -> Work[Path]:
     from pxr import Sdf, Usd, UsdGeom, UsdSkel, Vt
 
     frames, n = V.shape[0], V.shape[1]
@@ -329,7 +393,7 @@ def _build(path: Path, F, V, base, names, fps, normals, bs, meters_per_unit, roo
                                                 custom=True, variability=Sdf.VariabilityUniform)
     names_attr.Set(Vt.StringArray(names))
     if surface is not None:
-        _author_surface(stage, root_path, mesh, surface)
+        _author_surface(stage, root_path, mesh, surface, folder or path.parent)
 
     def author_geometry(rest, frames_to_sample):
         """Default points/extent/normals ``rest``, and time samples of ``frames_to_sample``.

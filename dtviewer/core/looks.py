@@ -1,0 +1,376 @@
+"""What a target's materials look like, for the exports: an OBJ's ``.mtl`` materials and a glTF's
+own materials, as glTF materials (a GLB writes them as they are; USD makes a ``UsdPreviewSurface``
+of each).
+
+A :class:`Look` is a glTF material's JSON (``pbrMetallicRoughness`` factors, ``alphaMode``...) whose
+texture references (``{"index": k}``) name the look's own :attr:`Look.textures` ``k``; each
+:class:`Texture` has an :class:`Image`: bytes held (a GLB's buffer view, a ``data:`` URI) or a
+file (an OBJ's ``map_Kd``, a ``.gltf``'s image ``uri``), resolved against the folder of the file
+that names it.
+
+From an OBJ's material library (``newmtl``):
+
+- ``Kd r g b`` is ``baseColorFactor``'s red, green and blue; ``d`` (else ``1 - Tr``) its alpha,
+  with ``alphaMode`` ``BLEND`` below 1;
+- ``map_Kd`` is ``baseColorTexture`` (multiplied by ``Kd``, as the MTL format says); the image is
+  embedded in the GLB;
+- ``metallicFactor`` is 0: a Phong material (``Ka Kd Ks Ns``) describes no metal, and glTF's
+  default (1, a metal) would show it as one; ``Pm`` and ``Pr`` (the PBR extension of the format)
+  give ``metallicFactor`` and ``roughnessFactor`` as they are;
+- ``Ks`` and ``Ns`` (Phong's specular colour and exponent) have no well-defined mapping to
+  metallic-roughness: they are not carried (``roughnessFactor`` stays glTF's default, 1, without
+  ``Pr``), and an export says so.
+
+An image file is read only when it is a regular file whose first bytes are a PNG's or a JPEG's
+(the images glTF holds without an extension): anything else a file names (a ``.tga``, a device, a
+text file) is never put into an output.  A name or path from a file only says what is read, never
+where anything is written.
+"""
+
+from __future__ import annotations
+
+import base64
+import copy
+import os
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+
+#: the image types glTF holds without an extension, by their first bytes
+_SIGNATURES = ((b"\x89PNG\r\n\x1a\n", "image/png"), (b"\xff\xd8\xff", "image/jpeg"))
+
+#: a glTF material's members a look keeps (those that describe its appearance with TEXCOORD_0)
+_GLTF_MEMBERS = ("name", "pbrMetallicRoughness", "normalTexture", "occlusionTexture", "emissiveTexture",
+                 "emissiveFactor", "alphaMode", "alphaCutoff", "doubleSided", "extensions", "extras")
+_TEXTURE_SLOTS = (("pbrMetallicRoughness", "baseColorTexture"), ("pbrMetallicRoughness", "metallicRoughnessTexture"),
+                  (None, "normalTexture"), (None, "occlusionTexture"), (None, "emissiveTexture"))
+
+
+def image_type(head: bytes) -> str | None:
+    """``image/png`` or ``image/jpeg`` for bytes starting as such an image, else None."""
+    return next((mime for sig, mime in _SIGNATURES if head.startswith(sig)), None)
+
+
+@dataclass
+class Image:
+    """An image a texture shows: ``data`` held, or the file ``path``; ``label`` names it in messages
+    (``'skin.png' (map_Kd of material 'left' in mats.mtl)``)."""
+
+    label: str
+    path: Path | None = None
+    data: bytes | None = field(default=None, repr=False)
+
+    def problem(self) -> str | None:
+        """Why it cannot be embedded (None: it can): a missing file, not a regular file, not PNG or JPEG."""
+        try:
+            head = self._read(16)
+        except FileNotFoundError:
+            return f"{self.label} is not found at {self.path}"
+        except OSError as exc:
+            return f"{self.label} cannot be read at {self.path} ({exc.strerror or exc})"
+        except _NotRegular:
+            return f"{self.label} ({self.path}) is not a regular file"
+        if image_type(head) is None:
+            return f"{self.label} is not a PNG or JPEG image, the images glTF holds"
+        return None
+
+    def read(self) -> bytes:
+        """Its bytes (OSError, :class:`ValueError` for what :meth:`problem` refuses)."""
+        data = self._read(None)
+        if image_type(data[:16]) is None:
+            raise ValueError(f"{self.label} is not a PNG or JPEG image")
+        return data
+
+    @property
+    def mime(self) -> str | None:
+        try:
+            return image_type(self._read(16))
+        except (OSError, _NotRegular):
+            return None
+
+    def _read(self, size: int | None) -> bytes:
+        if self.data is not None:
+            return self.data if size is None else self.data[:size]
+        import stat
+
+        fd = os.open(self.path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_CLOEXEC", 0)
+                     | getattr(os, "O_BINARY", 0))
+        try:
+            if not stat.S_ISREG(os.fstat(fd).st_mode):
+                raise _NotRegular
+            with os.fdopen(fd, "rb") as fh:
+                fd = None
+                return fh.read() if size is None else fh.read(size)
+        finally:
+            if fd is not None:
+                os.close(fd)
+
+
+class _NotRegular(Exception):
+    pass
+
+
+@dataclass
+class Texture:
+    """A texture of a look: its :class:`Image` and glTF sampler (``magFilter``, ``wrapS``...; None:
+    glTF's defaults, repeat)."""
+
+    image: Image
+    sampler: dict | None = None
+
+
+@dataclass
+class Look:
+    """One material's appearance: ``material``, a glTF material's JSON whose texture references'
+    ``index`` is into ``textures``; ``lost``: what of the material in the file it does not hold
+    (said by the exports)."""
+
+    material: dict
+    textures: list[Texture] = field(default_factory=list)
+    lost: list[str] = field(default_factory=list)
+
+    @property
+    def name(self) -> str:
+        return str(self.material.get("name", ""))
+
+    def base_colour(self) -> tuple[float, float, float, float]:
+        pbr = self.material.get("pbrMetallicRoughness") or {}
+        c = pbr.get("baseColorFactor") or [1.0, 1.0, 1.0, 1.0]
+        return tuple(float(x) for x in c)
+
+    def slots(self):
+        """``(parent key or None, slot key, texture info dict)`` of every texture reference."""
+        for parent, key in _TEXTURE_SLOTS:
+            holder = self.material.get(parent) if parent else self.material
+            if isinstance(holder, dict) and isinstance(holder.get(key), dict):
+                yield parent, key, holder[key]
+
+    def base_texture(self) -> Texture | None:
+        pbr = self.material.get("pbrMetallicRoughness") or {}
+        info = pbr.get("baseColorTexture")
+        return self.textures[info["index"]] if isinstance(info, dict) else None
+
+    def without_textures(self, drop) -> "Look":
+        """A copy without the textures ``drop(texture)`` says (their references removed)."""
+        out = Look(copy.deepcopy(self.material), list(self.textures), list(self.lost))
+        for parent, key, info in list(out.slots()):
+            if drop(self.textures[info["index"]]):
+                holder = out.material[parent] if parent else out.material
+                del holder[key]
+        return out
+
+
+# ---------------------------------------------------------------------------
+# OBJ material libraries
+
+#: map_* options and how many arguments each takes (the MTL format's list)
+_MAP_OPTIONS = {b"-blendu": 1, b"-blendv": 1, b"-bm": 1, b"-boost": 1, b"-cc": 1, b"-clamp": 1, b"-imfchan": 1,
+                b"-mm": 2, b"-o": 3, b"-s": 3, b"-t": 3, b"-texres": 1, b"-type": 1}
+_NUMBER = re.compile(rb"^[-+]?(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?$")
+
+
+def _map_file(words: list[bytes]) -> tuple[bytes, list[bytes]]:
+    """``(file name, options given)`` of a ``map_Kd`` line's words after the keyword: the options
+    (each with its arguments; ``-o``, ``-s``, ``-t`` take one to three numbers) skipped, the rest
+    one name (it may hold spaces)."""
+    i, given = 0, []
+    while i < len(words) - 1 and words[i].lower() in _MAP_OPTIONS:
+        opt = words[i].lower()
+        given.append(opt)
+        i += 1
+        if opt in (b"-o", b"-s", b"-t", b"-mm"):      # one to three numbers (two for -mm)
+            took = 0
+            while took < _MAP_OPTIONS[opt] and i < len(words) - 1 and _NUMBER.match(words[i]):
+                i += 1
+                took += 1
+        elif i < len(words) - 1:
+            i += 1
+    return b" ".join(words[i:]), given
+
+
+def _floats(words: list[bytes], k: int) -> list[float] | None:
+    try:
+        values = [float(w) for w in words[:k]]
+    except ValueError:
+        return None
+    return values if len(values) == k and all(v == v and abs(v) != float("inf") for v in values) else None
+
+
+def read_mtl(path: Path) -> dict[str, Look]:
+    """The materials of the material library ``path``, by name (the first of a repeated name)."""
+    try:
+        text = path.read_bytes()
+    except OSError:
+        return {}
+    looks: dict[str, Look] = {}
+    current: dict | None = None
+
+    def finish():
+        if current is None or current["name"] in looks:
+            return
+        looks[current["name"]] = _mtl_look(path, current)
+
+    for raw in text.replace(b"\r", b"\n").split(b"\n"):
+        line = raw.split(b"#", 1)[0].strip() if not raw.lstrip().lower().startswith((b"map_", b"bump")) else raw.strip()
+        words = line.split()
+        if not words:
+            continue
+        key = words[0].lower()
+        if key == b"newmtl":
+            finish()
+            current = {"name": line.split(None, 1)[1].strip().decode("utf-8", "replace") if len(words) > 1 else ""}
+        elif current is not None:
+            current.setdefault(key.decode("latin-1"), words[1:])
+    finish()
+    return looks
+
+
+def _mtl_look(path: Path, m: dict) -> Look:
+    name = m["name"]
+    pbr: dict = {}
+    material: dict = {"name": name, "pbrMetallicRoughness": pbr}
+    look = Look(material)
+    kd = _floats(m.get("kd", []), 3)
+    alpha = None
+    d = _floats(m.get("d", []), 1)
+    tr = _floats(m.get("tr", []), 1)
+    if d is not None:
+        alpha = d[0]
+    elif tr is not None:
+        alpha = 1.0 - tr[0]
+    if alpha is not None:
+        alpha = min(1.0, max(0.0, alpha))
+    if kd is not None or alpha is not None:
+        rgb = [min(1.0, max(0.0, c)) for c in (kd or [1.0, 1.0, 1.0])]
+        pbr["baseColorFactor"] = rgb + [1.0 if alpha is None else alpha]
+    if alpha is not None and alpha < 1.0:
+        material["alphaMode"] = "BLEND"
+    pm, pr = _floats(m.get("pm", []), 1), _floats(m.get("pr", []), 1)
+    pbr["metallicFactor"] = min(1.0, max(0.0, pm[0])) if pm is not None else 0.0
+    if pr is not None:
+        pbr["roughnessFactor"] = min(1.0, max(0.0, pr[0]))
+    elif "ks" in m or "ns" in m:
+        look.lost.append(f"the specular Ks / Ns of material {name!r} (no well-defined mapping to glTF's "
+                         "metallic-roughness; give Pr and Pm, or set the roughness in the look-dev tool)")
+    if "map_kd" in m:
+        file, options = _map_file(m["map_kd"])
+        if file:
+            look.textures.append(Texture(Image(f"{file.decode('utf-8', 'replace')!r} of material {name!r} "
+                                               f"(map_Kd in {path.name})", path.parent / os.fsdecode(file))))
+            pbr["baseColorTexture"] = {"index": 0}
+            if options:
+                look.lost.append(f"the map_Kd options {', '.join(o.decode() for o in options)} of material "
+                                 f"{name!r} (the texture is shown without them)")
+    for key in ("map_ks", "map_ns", "map_d", "map_bump", "bump", "norm", "map_ka", "map_pr", "map_pm"):
+        if key in m:
+            look.lost.append(f"the {key} texture of material {name!r} (only map_Kd is carried)")
+    return look
+
+
+def mtl_looks(libraries, materials: list[str]) -> list[Look | None]:
+    """Each of ``materials``' look, from the first of ``libraries`` defining it (None: none does)."""
+    found: dict[str, Look] = {}
+    for lib in libraries:
+        for name, look in read_mtl(Path(lib)).items():
+            found.setdefault(name, look)
+    return [found.get(name) for name in materials]
+
+
+# ---------------------------------------------------------------------------
+# glTF materials
+
+def gltf_looks(path: Path, doc: dict, buffers: list, views: list) -> list[Look | None]:
+    """Each material of the glTF document ``doc`` (read from ``path``; its buffers' bytes
+    ``buffers``) as a :class:`Look`: the members :data:`_GLTF_MEMBERS` as the file has them, its
+    textures' images and samplers; a texture of another ``TEXCOORD`` than 0, or with an extension
+    (``KHR_texture_transform``), or an extension that holds textures, is left out (said)."""
+    textures, images, samplers = doc.get("textures") or [], doc.get("images") or [], doc.get("samplers") or []
+    out: list[Look | None] = []
+    shared: dict[int, Image] = {}          # each image once, whichever materials show it
+    for i, mat in enumerate(doc.get("materials") or []):
+        if not isinstance(mat, dict):
+            out.append(None)
+            continue
+        name = mat.get("name") or f"material {i}"
+        material = {k: copy.deepcopy(mat[k]) for k in _GLTF_MEMBERS if k in mat}
+        look = Look(material)
+        ext = material.get("extensions")
+        if isinstance(ext, dict):
+            for e in [e for e, v in ext.items() if _holds_texture(v)]:
+                look.lost.append(f"the extension {e} of material {name!r} (it holds textures)")
+                del ext[e]
+            if not ext:
+                del material["extensions"]
+        own: dict[int, int] = {}
+        for parent, key, info in list(look.slots()):
+            holder = material[parent] if parent else material
+            why = None
+            k = info.get("index")
+            if info.get("texCoord", 0) != 0:
+                why = f"uses TEXCOORD_{info.get('texCoord')}, and the exports write TEXCOORD_0 only"
+            elif info.get("extensions"):
+                why = f"has the extension(s) {', '.join(info['extensions'])}"
+            elif not isinstance(k, int) or not 0 <= k < len(textures) or not isinstance(textures[k], dict):
+                why = "names no texture of the file"
+            else:
+                source = textures[k].get("source")
+                if not isinstance(source, int) or not 0 <= source < len(images):
+                    why = "has no image glTF reads (an extension's?)"
+            if why is not None:
+                look.lost.append(f"the {key} of material {name!r} ({why})")
+                del holder[key]
+                continue
+            if k not in own:
+                tex = textures[k]
+                if tex["source"] not in shared:
+                    shared[tex["source"]] = _gltf_image(path, images[tex["source"]], tex["source"], buffers, views,
+                                                        name, key)
+                image = shared[tex["source"]]
+                s = tex.get("sampler")
+                sampler = copy.deepcopy(samplers[s]) if isinstance(s, int) and 0 <= s < len(samplers) else None
+                own[k] = len(look.textures)
+                look.textures.append(Texture(image, sampler))
+            info["index"] = own[k]
+        out.append(look)
+    return out
+
+
+def _holds_texture(value) -> bool:
+    if isinstance(value, dict):
+        return "index" in value or any(_holds_texture(v) for v in value.values())
+    if isinstance(value, list):
+        return any(_holds_texture(v) for v in value)
+    return False
+
+
+_URI_SCHEME = re.compile(r"^[A-Za-z][A-Za-z0-9+.-]*:")
+
+
+def _gltf_image(path: Path, image: dict, index: int, buffers: list, views: list, material: str, slot: str) -> Image:
+    label = f"image {index} of material {material!r} ({slot})"
+    if not isinstance(image, dict):
+        return Image(label, data=b"")
+    if "bufferView" in image:
+        try:
+            view = views[image["bufferView"]]
+            buf = buffers[view.get("buffer", 0)]
+            start = view.get("byteOffset", 0)
+            data = bytes(buf[start:start + view["byteLength"]])
+        except (LookupError, TypeError):
+            data = b""
+        return Image(label, data=data)
+    uri = image.get("uri")
+    if not isinstance(uri, str):
+        return Image(label, data=b"")
+    if uri.startswith("data:"):
+        try:
+            return Image(label, data=base64.b64decode(uri.split(",", 1)[1]))
+        except (ValueError, IndexError):
+            return Image(label, data=b"")
+    from urllib.parse import unquote
+
+    name = unquote(uri)
+    label = f"{uri!r} of material {material!r} ({slot})"
+    if _URI_SCHEME.match(name) or Path(name).is_absolute() or name.startswith(("\\", "/")):
+        return Image(label + " (not a path relative to the .gltf)", data=b"")
+    return Image(label, path.parent / name)
