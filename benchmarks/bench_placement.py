@@ -11,22 +11,35 @@ Two maps:
 
 Per N: set-up (``Transfer(...)``), the ten horse poses one ``pose()`` at a time (per pose) and the
 ten together by ``sequence()`` (per pose of the batch), median of ``--runs`` runs; the horse alone
-(``N = 0``) measured in the same runs, alternating, is the baseline of the ratios.  Peak memory:
-``tracemalloc``'s peak of one set-up (numpy's arrays are traced; the sparse factor's are not).
+(``N = 0``) measured in the same runs, alternating, is the baseline of the "x body" ratios.  Peak
+memory: ``tracemalloc``'s peak of one set-up (numpy's arrays are traced; the sparse factor's are not).
+
+``--base COMMIT`` (default ``a47d1e1^``, the stacked 3 x 3 SVD fits) measures that commit's
+``dtviewer`` too, in the same runs: each code runs in a worker process of its own (the commit's
+package taken from git into a temporary folder, first on the worker's path), the two asked in
+turn for each measurement, in alternating order; the table then gives both and their ratio.
+``--base none``: this tree only.
 
     python benchmarks/bench_placement.py [--runs 3] [--cards 10 100 1000 5000] [--maps matched unmatched]
+                                         [--base a47d1e1^]
 """
 
 from __future__ import annotations
 
 import argparse
+import json
+import os
 import statistics
+import subprocess
+import sys
+import tempfile
 import time
 import tracemalloc
+from pathlib import Path
 
 import numpy as np
 
-from _util import machine_load, shared_file
+from _util import ROOT, machine_load, shared_file
 from placement_scene import cards
 from dtviewer.core.meshio import load_mesh, load_poses
 from dtviewer.core.transfer import Transfer
@@ -72,35 +85,112 @@ def peak_bytes(target, pairs, source) -> int:
     return peak
 
 
+def worker() -> None:
+    """Answer ``{"mode", "N", "memory"}`` lines on stdin with ``{"times": [set-up, pose, sequence],
+    "peak": bytes}`` lines on stdout (the scenes made once each)."""
+    import dtviewer.core.transfer
+
+    print(json.dumps({"module": dtviewer.core.transfer.__file__}), flush=True)
+    ref = shared_file("horse-reference.obj")
+    horse = load_mesh(ref)
+    poses = load_poses(sorted(ref.parent.glob("horse-[0-9]*.obj")), horse).vertices
+    scenes = {}
+    for line in sys.stdin:
+        ask = json.loads(line)
+        key = (ask["mode"], ask["N"])
+        if key not in scenes:
+            scenes[key] = scene(horse, poses, ask["N"], ask["mode"] == "matched")
+        got = {"times": measure(*scenes[key])}
+        if ask.get("memory"):
+            got["peak"] = peak_bytes(*scenes[key][:3])
+        print(json.dumps(got), flush=True)
+
+
+class Worker:
+    """A worker process running the ``dtviewer`` found first on ``path`` (None: this tree's)."""
+
+    def __init__(self, path: str | None):
+        env = dict(os.environ)
+        if path is not None:
+            env["PYTHONPATH"] = path + os.pathsep + env.get("PYTHONPATH", "")
+        self.proc = subprocess.Popen([sys.executable, str(Path(__file__).resolve()), "--worker"],
+                                     stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True, env=env,
+                                     cwd=tempfile.gettempdir())
+        self.module = json.loads(self.proc.stdout.readline())["module"]
+
+    def __call__(self, mode: str, N: int, memory: bool = False) -> dict:
+        self.proc.stdin.write(json.dumps({"mode": mode, "N": N, "memory": memory}) + "\n")
+        self.proc.stdin.flush()
+        line = self.proc.stdout.readline()
+        if not line:
+            raise SystemExit(f"the worker ({self.module}) stopped")
+        return json.loads(line)
+
+    def close(self) -> None:
+        self.proc.stdin.close()
+        self.proc.wait()
+
+
+def base_tree(commit: str, folder: str) -> str:
+    """``commit``'s ``dtviewer`` package, taken from git into ``folder``; its short hash."""
+    short = subprocess.run(["git", "rev-parse", "--short", commit], cwd=ROOT, capture_output=True, text=True,
+                           check=True).stdout.strip()
+    archive = subprocess.run(["git", "archive", short, "dtviewer"], cwd=ROOT, capture_output=True, check=True).stdout
+    subprocess.run(["tar", "-x", "-C", folder], input=archive, check=True)
+    return short
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--runs", type=int, default=3)
     ap.add_argument("--cards", type=int, nargs="+", default=[10, 100, 1000, 5000])
     ap.add_argument("--maps", nargs="+", default=["matched", "unmatched"], choices=["matched", "unmatched"])
+    ap.add_argument("--base", default="a47d1e1^", help="the commit measured as the baseline ('none': no baseline)")
     ap.add_argument("--no-memory", action="store_true", help="skip the peak-memory set-up")
+    ap.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args()
+    if args.worker:
+        return worker()
     print(machine_load())
-    ref = shared_file("horse-reference.obj")
-    horse = load_mesh(ref)
-    poses = load_poses(sorted(ref.parent.glob("horse-[0-9]*.obj")), horse).vertices
-    print(f"horse: {horse.n_vertices:,} vertices, {horse.n_faces:,} triangles; {len(poses)} poses; "
-          f"{args.runs} runs, medians")
-    for mode in args.maps:
-        scenes = {N: scene(horse, poses, N, mode == "matched") for N in [0] + args.cards}
-        times = {N: [] for N in scenes}
-        for r in range(args.runs):
-            order = list(scenes) if r % 2 == 0 else list(scenes)[::-1]
-            for N in order:
-                times[N].append(measure(*scenes[N]))
-        med = {N: [statistics.median(t[i] for t in times[N]) for i in range(3)] for N in scenes}
-        print(f"\n{mode} cards")
-        print(f"  {'parts':>6s}{'set-up s':>10s}{'x body':>8s}{'pose ms':>9s}{'x body':>8s}"
-              f"{'sequence ms/pose':>18s}{'x body':>8s}{'peak MiB':>10s}")
-        s0, p0, q0 = med[0]
-        for N in scenes:
-            s, p, q = med[N]
-            mem = "" if args.no_memory else f"{peak_bytes(*scenes[N][:3]) / 2 ** 20:10.0f}"
-            print(f"  {N + 1:6d}{s:10.3f}{s / s0:8.2f}{1000 * p:9.1f}{p / p0:8.2f}{1000 * q:18.1f}{q / q0:8.2f}{mem}")
+    with tempfile.TemporaryDirectory() as tmp:
+        codes = {"new": Worker(None)}
+        if args.base != "none":
+            short = base_tree(args.base, tmp)
+            codes["base"] = Worker(tmp)
+            print(f"baseline: {args.base} = {short} ({codes['base'].module}); this tree: {codes['new'].module}")
+        print(f"horse with N cards, 10 poses; {args.runs} runs, medians")
+        for mode in args.maps:
+            counts = [0] + args.cards
+            times = {(c, N): [] for c in codes for N in counts}
+            for r in range(args.runs):
+                order = counts if r % 2 == 0 else counts[::-1]
+                for N in order:
+                    for c in (list(codes) if r % 2 == 0 else list(codes)[::-1]):
+                        times[c, N].append(codes[c](mode, N)["times"])
+            med = {key: [statistics.median(t[i] for t in v) for i in range(3)] for key, v in times.items()}
+            print(f"\n{mode} cards: set-up s, per pose ms (pose()), per pose ms of a 10-pose sequence(); "
+                  "x body: against the horse alone, same code")
+            head = "".join(f"{h:>32s}" for h in ("set-up s", "pose ms", "sequence ms/pose"))
+            print(f"  {'parts':>6s}{head}{'peak MiB':>14s}")
+            sub = "".join(f"{'base':>8s}{'new':>8s}{'new/base':>9s}{'x body':>7s}" if "base" in codes else
+                          f"{'':>8s}{'new':>8s}{'':>9s}{'x body':>7s}" for _ in range(3))
+            print(f"  {'':6s}{sub}{'base':>7s}{'new':>7s}")
+            for N in counts:
+                cells = ""
+                for i, unit in enumerate((1.0, 1000.0, 1000.0)):
+                    new, body = med["new", N][i], med["new", 0][i]
+                    if "base" in codes:
+                        old = med["base", N][i]
+                        cells += f"{old * unit:8.3g}{new * unit:8.3g}{new / old:9.2f}{new / body:7.2f}"
+                    else:
+                        cells += f"{'':8s}{new * unit:8.3g}{'':9s}{new / body:7.2f}"
+                mem = ""
+                if not args.no_memory:
+                    mem = "".join(f"{codes[c](mode, N, True)['peak'] / 2 ** 20:7.0f}" if c in codes else f"{'':7s}"
+                                  for c in ("base", "new"))
+                print(f"  {N + 1:6d}{cells}{mem}")
+        for w in codes.values():
+            w.close()
     print(f"\n{machine_load()}")
 
 
