@@ -93,13 +93,13 @@ def test_undetermined_rotations_are_the_svds_exactly(name, singular):
 def test_no_spread_turns_by_the_identity_as_before():
     """A set of one point, or of coincident points: a zero covariance (the SVD's answer, the
     identity); non-finite entries are the SVD's business too (it raises)."""
-    C = np.zeros((5, 3, 3))
-    assert np.array_equal(tr._rotations(C), np.broadcast_to(np.eye(3), (5, 3, 3)))
+    C = np.zeros((tr.ROTATION_MIN, 3, 3))
+    assert np.array_equal(tr._rotations(C), np.broadcast_to(np.eye(3), C.shape))
     assert np.array_equal(tr._rotations(C), tr._svd_rotations(C))
     Y0 = np.zeros((4, 3))
     R, mu = tr._rigid_fit(Y0, np.full((1, 4, 3), 2.0))
     assert np.array_equal(R[0], np.eye(3)) and np.array_equal(mu[0], [2.0, 2.0, 2.0])
-    bad = np.full((2, 3, 3), np.nan)
+    bad = np.full((tr.ROTATION_MIN, 3, 3), np.nan)
     with pytest.raises(np.linalg.LinAlgError):
         tr._svd_rotations(bad)
     with pytest.raises(np.linalg.LinAlgError):
@@ -113,7 +113,7 @@ def test_a_flat_card_moved_rigidly_is_fitted_exactly():
     pts = np.array([[x, y, 0.0] for x in rows for y in (-0.15, 0.15)])
     tri = pts[QUADS].mean(axis=1)                  # (6, 3) coplanar centroids
     Y0c = tri - tri.mean(0)
-    turns = np.stack([rotation([0.3, 1.0, 0.2], a) for a in np.linspace(-3.0, 3.0, 9)])
+    turns = np.stack([rotation([0.3, 1.0, 0.2], a) for a in np.linspace(-3.0, 3.0, tr.ROTATION_MIN)])
     Y = np.einsum("bij,kj->bki", turns, tri) + [0.4, -0.2, 1.0]
     R, mu = tr._rigid_fit(Y0c, Y)
     assert np.abs(R - turns).max() <= 1e-12
@@ -218,3 +218,10 @@ def test_a_rigid_source_motion_carries_every_card_rigidly():
     X = T.pose((V * stretch) @ R.T + [0.2, -0.1, 0.3])
     t = X[0] - R @ V[0]
     assert np.abs(X - (V @ R.T + t)).max() <= 1e-9 * bbox_diagonal(V)
+
+
+def test_a_few_matrices_go_to_the_svd_whole():
+    """Below :data:`ROTATION_MIN` matrices the SVD is the faster: the answer is its own, bit for bit."""
+    C, _ = _covariances([1.0, 0.6, 0.3], m=tr.ROTATION_MIN - 1)
+    assert np.array_equal(tr._rotations(C), tr._svd_rotations(C))
+    assert np.abs(tr._rotations_chunk(C) - tr._svd_rotations(C)).max() <= 1e-12

@@ -396,6 +396,9 @@ LAGUERRE_STEPS = 16
 #: matrices :func:`_rotations` works on at once (its arrays stay in the cache: 8192 took half the
 #: time per matrix of 65536)
 ROTATION_CHUNK = 1 << 13
+#: fewer matrices than this :func:`_rotations` leaves to the SVD (its few hundred array operations
+#: cost 0.2 ms however few the matrices; the SVDs of 128 about as much)
+ROTATION_MIN = 128
 
 
 def _minors4(m) -> tuple:
@@ -454,8 +457,11 @@ def _rotations(C: np.ndarray) -> np.ndarray:
     ``P'(l) / (4 l^2)``: ``P'(l)`` is the product of the three distances, and the product of the
     other two is at most ``(2 l)^2``; a rank-1 or zero covariance, collinear or coincident points,
     a one-point set), or the iteration not settled, the matrix takes :func:`_svd_rotations`, the
-    answer before, exactly.  On the horse with 5,000 cards no fit falls back."""
+    answer before, exactly.  On the horse with 5,000 cards no fit falls back.  Fewer than
+    :data:`ROTATION_MIN` matrices go to the SVD whole (there it is the faster)."""
     flat = C.reshape(-1, 3, 3)
+    if len(flat) < ROTATION_MIN:
+        return _svd_rotations(C)
     R = np.empty(flat.shape)
     for i in range(0, len(flat), ROTATION_CHUNK):
         R[i: i + ROTATION_CHUNK] = _rotations_chunk(flat[i: i + ROTATION_CHUNK])
