@@ -163,21 +163,28 @@ def test_one_material_or_none_writes_the_glb_it_wrote(tmp_path):
 
 def test_load_mesh_reads_primitives_sharing_their_vertices_once(scene):
     """Such a GLB read as a mesh (dtviewer's glTF reader): the primitives of one mesh that share
-    their vertices are one part, the vertices once and the triangles one primitive after another
-    (here the target's order); before, each primitive brought a copy of every vertex."""
+    their vertices are one part, the vertices once and the triangles one primitive after another;
+    before, each primitive brought a copy of every vertex.  dtviewer's own GLB gives its target
+    back: the copies made at UV seams joined into their vertices (``seamCopiesOf``), so the mesh
+    is the target's vertices and triangles, each corner with its texture coordinate."""
     root, want = scene
     tgt, frames, said, _ = export(root, "glb_r")
     path = root / "glb_r" / "sequence.glb"
     doc, acc = glb_parts(path)
     n = tgt.n_vertices
-    source = np.concatenate([np.arange(n), doc["meshes"][0]["extras"]["seamCopiesOf"]])
+    assert len(doc["meshes"][0]["extras"]["seamCopiesOf"]) == 4
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         back = load_mesh(path)
-    assert not any("joined" in str(w.message) for w in caught)
-    assert back.n_vertices == len(source)
-    np.testing.assert_array_equal(back.vertices, acc(doc["meshes"][0]["primitives"][0]["attributes"]["POSITION"]))
-    np.testing.assert_array_equal(source[back.faces], want["faces"])
-    U, cu = back.surface.uv[back.faces], want["corner_uv"]         # TEXCOORD_0 is (u, 1 - v), float32
+    assert not any("joined" in str(w.message) or "lie exactly on" in str(w.message) for w in caught)
+    assert back.n_vertices == n
+    P = acc(doc["meshes"][0]["primitives"][0]["attributes"]["POSITION"])
+    np.testing.assert_array_equal(back.vertices, P[:n])
+    np.testing.assert_array_equal(back.vertices, tgt.vertices.astype(np.float32))
+    np.testing.assert_array_equal(back.faces, want["faces"])
+    np.testing.assert_array_equal(back.faces, tgt.faces)
+    U, cu = back.surface.corner_uv(), want["corner_uv"]         # TEXCOORD_0 is (u, 1 - v), float32
     np.testing.assert_array_equal(np.stack([U[..., 0], 1.0 - U[..., 1]], axis=-1).astype(np.float32),
                                   np.stack([cu[..., 0], 1.0 - cu[..., 1]], axis=-1).astype(np.float32))
+    assert back.surface.materials == tgt.surface.materials
+    np.testing.assert_array_equal(back.surface.face_materials, tgt.surface.face_materials)

@@ -967,6 +967,7 @@ def _glb_build(path, base, F, targets, n_targets, target_names, weights, frame_n
             seam_extras = {"targetVertices": len(base), "seamCopiesOf": source[len(base):].tolist()}
         base, F = base[source], split[1]
     n = len(base)
+    seam_extras.update(face_runs(groups, len(F)))
     attrs = g.Attributes(POSITION=b.vec3(base, min_max=True))
     if normals:
         attrs.NORMAL = b.vec3(base_normals if source is None else base_normals[source])
@@ -1049,6 +1050,25 @@ def _glb_build(path, base, F, targets, n_targets, target_names, weights, frame_n
             fh.write(part)
     yield Progress("export", n_targets + 1, n_targets + 1, path.name)
     return path
+
+
+def face_runs(groups, m: int) -> dict:
+    """``{"faceRuns": [[primitive, count], ...]}``, the mesh's extras that give the target's face
+    order back from its primitives (one per material, :func:`glb_material_groups`): the target's
+    ``m`` faces are ``count`` faces of ``primitive`` (its next ones), then the next run's...; empty
+    when the primitives' faces one after another are already the target's order (the materials'
+    faces in runs, in the order of their first face), as without materials."""
+    if groups is None:
+        return {}
+    order = np.concatenate([faces for _, faces, _ in groups])
+    if np.array_equal(order, np.arange(m)):
+        return {}
+    label = np.empty(m, np.int64)
+    for k, (_, faces, _) in enumerate(groups):
+        label[faces] = k
+    starts = np.flatnonzero(np.r_[True, label[1:] != label[:-1]])
+    counts = np.diff(np.r_[starts, m])
+    return {"faceRuns": [[int(label[a]), int(c)] for a, c in zip(starts, counts)]}
 
 
 def _glb_looks(b: "_Blob", looks: list, names: list[str], texcoords: bool, path: Path) -> dict:
@@ -1193,7 +1213,8 @@ def _min_max(flat: np.ndarray) -> tuple[list[float], list[float]]:
 @dataclass
 class GlbMorphs:
     """What :func:`read_glb` finds in the first mesh primitive and first animation (the faces: of
-    every primitive sharing its vertices, one per material, one after another).
+    every primitive sharing its vertices, one per material, in the target's order when the mesh's
+    ``faceRuns`` give it, else one primitive after another).
 
     Attributes
     ----------
@@ -1262,8 +1283,20 @@ def read_glb(path: str | os.PathLike) -> GlbMorphs:
     prim = mesh.primitives[0]
     base = acc(prim.attributes.POSITION)
     # a target of several materials: a primitive per material, sharing the vertices; its faces
-    faces = np.concatenate([acc(p.indices).reshape(-1, 3).astype(np.int64) for p in mesh.primitives
-                            if p.attributes.POSITION == prim.attributes.POSITION])
+    parts = [(k, acc(p.indices).reshape(-1, 3).astype(np.int64)) for k, p in enumerate(mesh.primitives)
+             if p.attributes.POSITION == prim.attributes.POSITION]
+    runs = (mesh.extras or {}).get("faceRuns")
+    own = {k: len(f) for k, f in parts}
+    if runs and len(parts) == len(mesh.primitives) and sum(c for _, c in runs) == sum(own.values()) and all(
+            sum(c for j, c in runs if j == k) == own[k] for k in own):
+        at = dict.fromkeys(own, 0)       # the target's face order (see face_runs)
+        pieces = []
+        for k, c in runs:
+            pieces.append(parts[k][1][at[k]:at[k] + c])
+            at[k] += c
+        faces = np.concatenate(pieces)
+    else:
+        faces = np.concatenate([f for _, f in parts])
     targets = [t["POSITION"] if isinstance(t, dict) else t.POSITION for t in prim.targets or []]
     ntargets = [t.get("NORMAL") if isinstance(t, dict) else getattr(t, "NORMAL", None)
                 for t in prim.targets or []]

@@ -816,6 +816,7 @@ def _read_gltf_document(path: Path, data: bytes, files: dict[str, bytes]
     parts_uv: list[np.ndarray | None] = []       # each part's TEXCOORD_0 and COLOR_0 (None: none)
     parts_colour: list[np.ndarray | None] = []
     parts_material: list[np.ndarray] = []        # each part's faces' glTF material (-1: none)
+    parts_uv_faces: list[np.ndarray | None] = []  # a part's triangles' rows of its uv (None: its own)
     unread_attributes: dict[str, str] = {}
     morphs, skinned, instanced = 0, [], []
     normals, materials = False, bool(doc.get("materials"))
@@ -857,6 +858,7 @@ def _read_gltf_document(path: Path, data: bytes, files: dict[str, bytes]
             mesh = meshes[node["mesh"]]
             prims = []
             shared = {}           # primitives of one mesh sharing their vertices (one per material): one part
+            counts: list[list[tuple[int, int]]] = []     # each part's (primitive, its triangles)
             for k, prim in enumerate(mesh.get("primitives", [])):
                 if prim.get("mode", 4) != 4 or "POSITION" not in prim.get("attributes", {}) or \
                         not all(_gltf_extension_read(e) for e in prim.get("extensions") or {}):
@@ -878,15 +880,18 @@ def _read_gltf_document(path: Path, data: bytes, files: dict[str, bytes]
                     j = shared[key]
                     prims[j] = (P, np.concatenate([prims[j][1], T.reshape(-1, 3)]), prims[j][2], prims[j][3],
                                 np.concatenate([prims[j][4], mats]))
+                    counts[j].append((k, T.size // 3))
                     normals |= "NORMAL" in attrs
                     materials |= prim.get("material") is not None
                     continue
                 shared[key] = len(prims)
+                counts.append([(k, T.size // 3)])
                 prims.append((P, T.reshape(-1, 3), attribute(prim, "TEXCOORD_0", (2,), len(P)),
                               attribute(prim, "COLOR_0", (3, 4), len(P)), mats))
                 morphs += len(prim.get("targets", []))
                 normals |= "NORMAL" in prim["attributes"]
                 materials |= prim.get("material") is not None
+            prims = _gltf_target_order(mesh, prims, counts)
             label = node.get("name") or mesh.get("name") or f"node {i}"
             copies = instances(i, node)
             if copies is not None:
@@ -895,8 +900,9 @@ def _read_gltf_document(path: Path, data: bytes, files: dict[str, bytes]
             # each placed by its instance's transform, then by the node's
             for j, Mj in enumerate([M] if copies is None else [M @ C for C in copies]):
                 mirrored = np.linalg.det(Mj[:3, :3]) < 0      # a mirroring node: its front faces are clockwise
-                for k, (P, T, uv, colour, mats) in enumerate(prims):
+                for k, (P, T, uv, colour, mats, uv_faces) in enumerate(prims):
                     parts_material.append(mats)
+                    parts_uv_faces.append(None if uv_faces is None else uv_faces[:, [0, 2, 1]] if mirrored else uv_faces)
                     parts_uv.append(uv)
                     parts_colour.append(colour)
                     parts_v.append(P @ Mj[:3, :3].T + Mj[:3, 3])
@@ -929,7 +935,8 @@ def _read_gltf_document(path: Path, data: bytes, files: dict[str, bytes]
         unread.append("its animation is not played: the meshes are read at their nodes' static transforms. "
                       "Export one file per frame")
     found = {"uv": parts_uv, "colours": parts_colour, "normals": normals, "materials": materials,
-             "unread": unread_attributes, "face_materials": np.concatenate(parts_material)}
+             "unread": unread_attributes, "face_materials": np.concatenate(parts_material),
+             "uv_faces": parts_uv_faces}
     if materials:
         from .looks import gltf_looks
 
@@ -938,6 +945,61 @@ def _read_gltf_document(path: Path, data: bytes, files: dict[str, bytes]
         except (LookupError, TypeError, ValueError, AttributeError) as exc:
             unread_attributes.setdefault("material looks", f"they cannot be read: {exc}")
     return np.concatenate(parts_v), np.concatenate(parts_f).astype(np.int64), names, unread, found
+
+
+def _whole(x, low: int = 0) -> bool:
+    return isinstance(x, int) and not isinstance(x, bool) and x >= low
+
+
+def _gltf_target_order(mesh: dict, prims: list, counts: list) -> list:
+    """A mesh's parts (``(positions, triangles, uv, colours, materials)`` each) with the order of
+    the target dtviewer exported it from given back, when its ``extras`` say it and fit exactly:
+    ``faceRuns`` (``[[primitive, count], ...]``: the target's faces are ``count`` next triangles
+    of that primitive, then the next run's...; written when a primitive per material reordered
+    them) puts the triangles in the target's order, and ``targetVertices`` / ``seamCopiesOf``
+    (the copies of vertices made at UV seams, appended after the target's ``n``) join each copy
+    back into its vertex when the copy's position (and colour) is exactly its vertex's: the
+    target's ``n`` vertices, its triangles, each corner's texture coordinate kept
+    (``uv_faces``).  A mesh of more than one part, or extras that do not fit, are read as the
+    file holds them.  Each part gets a sixth item, its triangles' rows of its uv (None: per
+    vertex)."""
+    out = [(*p, None) for p in prims]
+    extras = mesh.get("extras")
+    if not isinstance(extras, dict) or len(prims) != 1:
+        return out
+    P, T, uv, colour, mats, _ = out[0]
+    runs = extras.get("faceRuns")
+    if runs is not None:
+        own = dict(counts[0])                 # primitive -> its triangles
+        first = {}
+        at = 0
+        for k, c in counts[0]:
+            first[k] = at
+            at += c
+        try:
+            pairs = [(int(k), int(c)) for k, c in runs if _whole(k) and _whole(c, 1)]
+        except (TypeError, ValueError):
+            pairs = []
+        taken: dict[int, int] = {}
+        for k, c in pairs:
+            taken[k] = taken.get(k, 0) + c
+        if pairs and len(pairs) == len(runs) and taken == own:
+            nxt = dict(first)
+            order = []
+            for k, c in pairs:
+                order.append(np.arange(nxt[k], nxt[k] + c))
+                nxt[k] += c
+            order = np.concatenate(order)
+            T, mats = T[order], mats[order]
+    n, copies = extras.get("targetVertices"), extras.get("seamCopiesOf")
+    if _whole(n, 1) and isinstance(copies, list) and all(_whole(c) for c in copies) and n + len(copies) == len(P):
+        src = np.asarray(copies, np.int64)
+        if (not len(src) or src.max() < n) and np.array_equal(P[n:], P[src]) and (
+                colour is None or np.array_equal(colour[n:], colour[src])):
+            uv_faces = T if uv is not None else None
+            full = np.concatenate([np.arange(n), src])
+            return [(P[:n], full[T], uv, None if colour is None else colour[:n], mats, uv_faces)]
+    return [(P, T, uv, colour, mats, None)]
 
 
 def _stl_pose(path: Path, reference: Mesh) -> Mesh:

@@ -900,6 +900,12 @@ def gltf_attributes(path, n_vertices: int, faces: np.ndarray, found: dict) -> Su
                 s.lost["texture coordinates"] = "some of its primitives have none"
             else:
                 T = np.concatenate(uv).astype(np.float64)
+                corners = found.get("uv_faces") or []
+                if len(uv) == 1 and corners and corners[0] is not None:
+                    # a dtviewer GLB's copies at UV seams joined back into their vertices: per corner
+                    T[:, 1] = 1.0 - T[:, 1]
+                    s.uv, s.uv_faces = T, np.asarray(corners[0], np.int64)
+                    return s
                 if T.shape != (n_vertices, 2):
                     raise ValueError(f"{len(T)} texture coordinates for the {n_vertices} vertices read")
                 T[:, 1] = 1.0 - T[:, 1]         # glTF's origin is the image's top left
