@@ -19,6 +19,13 @@ to 1e-9).  ``--no-correspondence`` leaves out the correspondence and the dense c
 the subdivided pair).
 
     python benchmarks/bench_check_record.py --subdivide 4 --baseline /tmp/base --runs 3 --no-correspondence
+
+``--rest`` (with ``--baseline``) times instead the check with the horse's 10 poses and the rest-pose
+test asked for (``rest_threshold_deg=5``, ``rest_stretch_threshold_pct=5``; the body preset does not
+run it by default), and the rest-pose test's set-up alone (``RestPose``: its sample points'
+geodesics), the poses subdivided as the meshes; the results are compared as the records are.
+
+    python benchmarks/bench_check_record.py --subdivide 2 --baseline /tmp/base --runs 3 --no-correspondence --rest
 """
 
 from __future__ import annotations
@@ -57,6 +64,34 @@ print(json.dumps({"seconds": time.perf_counter() - t0, "record": rec, "faces": [
 """
 
 
+#: ``--rest``: the check with the horse's 10 poses and the rest-pose test asked for (5 deg, 5 %), and
+#: the rest-pose test's set-up alone (its sample points' geodesics), timed; the check's result printed
+CHILD_REST = r"""
+import glob, json, os, sys, time
+sys.path.insert(0, sys.argv[1]); sys.path.insert(1, sys.argv[2])
+import numpy as np
+from meshes import subdivide
+from dtviewer.core.check import RestPose, check_neutral
+from dtviewer.core.markers import load_markers
+from dtviewer.core.meshio import Mesh, load_mesh, load_poses
+s = int(sys.argv[3])
+horse, camel = (load_mesh(p) for p in sys.argv[4:6])
+markers = load_markers(sys.argv[6], horse, camel)
+poses = load_poses(sorted(glob.glob(os.path.join(os.path.dirname(sys.argv[4]), "horse-[0-9]*.obj"))), horse)
+P = np.stack([subdivide(p, horse.faces, s)[0] for p in poses.vertices])
+horse, camel = (Mesh(*subdivide(m.vertices, m.faces, s)) for m in (horse, camel))
+t0 = time.perf_counter()
+RestPose(horse, P)
+setup = time.perf_counter() - t0
+t0 = time.perf_counter()
+result = check_neutral(horse, camel, markers, poses=P, rest_threshold_deg=5.0, rest_stretch_threshold_pct=5.0)
+seconds = time.perf_counter() - t0
+out = result.to_dict()
+out.pop("details", None)
+print(json.dumps({"seconds": seconds, "setup": setup, "record": out, "faces": [horse.n_faces, camel.n_faces]}))
+"""
+
+
 def differences(a, b, path: str = "") -> list[str]:
     """Where the records ``a`` and ``b`` differ (``seconds`` left out; numbers to 1e-9)."""
     if isinstance(a, dict) and isinstance(b, dict):
@@ -74,8 +109,8 @@ def differences(a, b, path: str = "") -> list[str]:
     return [] if a == b else [f"{path}: {a!r} vs {b!r}"]
 
 
-def child_record(tree: Path, subdivide: int) -> dict:
-    args = [sys.executable, "-c", CHILD, str(tree), str(ROOT / "tests"), str(subdivide),
+def child_record(tree: Path, subdivide: int, rest: bool = False) -> dict:
+    args = [sys.executable, "-c", CHILD_REST if rest else CHILD, str(tree), str(ROOT / "tests"), str(subdivide),
             str(shared_file("horse-reference.obj")), str(shared_file("camel-reference.obj")),
             str(shared_file("horse-camel.cons"))]
     env = {**os.environ, "PYTHONWARNINGS": "ignore"}
@@ -88,18 +123,26 @@ def against_baseline(args) -> None:
     times: dict[str, list[float]] = {name: [] for name in trees}
     records: dict[str, dict] = {}
     faces = None
+    setups: dict[str, list[float]] = {name: [] for name in trees}
     for _ in range(args.runs):
         for name, tree in trees.items():
-            got = child_record(tree, args.subdivide)
+            got = child_record(tree, args.subdivide, args.rest)
             times[name].append(got["seconds"])
+            setups[name].append(got.get("setup", math.nan))
             records[name], faces = got["record"], got["faces"]
     print(f"{machine_load()}; subdivided {args.subdivide}x{args.subdivide}: horse {faces[0]} and camel "
           f"{faces[1]} triangles; {args.runs} interleaved runs (one child process each), medians")
+    what = ("check with the 10 horse poses and the rest-pose test (5 deg, 5 %)" if args.rest
+            else "markers-only check record")
     for name, ts in times.items():
-        print(f"  markers-only check record, {name:<9} {statistics.median(ts):8.2f} s  "
-              f"(runs {', '.join(f'{t:.2f}' for t in ts)} s)")
+        print(f"  {what}, {name:<9} {statistics.median(ts):8.2f} s  (runs {', '.join(f'{t:.2f}' for t in ts)} s)")
     ratio = statistics.median(times["baseline"]) / statistics.median(times["this tree"])
     print(f"  baseline / this tree: {ratio:.2f}")
+    if args.rest:
+        for name, ts in setups.items():
+            print(f"  rest-pose test's set-up (RestPose: sample points, geodesics), {name:<9} "
+                  f"{statistics.median(ts):8.2f} s  (runs {', '.join(f'{t:.2f}' for t in ts)} s)")
+        print(f"  baseline / this tree: {statistics.median(setups['baseline']) / statistics.median(setups['this tree']):.2f}")
     diff = differences(records["this tree"], records["baseline"])
     print("  records: the same (every entry but seconds, numbers to 1e-9)" if not diff else
           "  records DIFFER:\n    " + "\n    ".join(diff[:20]))
@@ -115,6 +158,9 @@ def main() -> None:
     ap.add_argument("--baseline", help="a checkout of an older dtviewer: time its record against this tree's")
     ap.add_argument("--no-correspondence", action="store_true",
                     help="with --baseline: leave out the correspondence and the dense check")
+    ap.add_argument("--rest", action="store_true",
+                    help="with --baseline: time the check with the horse's poses and the rest-pose test "
+                         "(and its set-up alone) instead of the markers-only record; compare the results")
     args = ap.parse_args()
     if args.baseline:
         against_baseline(args)

@@ -941,17 +941,18 @@ class RestPose:
         area = 0.5 * np.linalg.norm(np.cross(V[mesh.faces[:, 1]] - V[mesh.faces[:, 0]],
                                              V[mesh.faces[:, 2]] - V[mesh.faces[:, 0]]), axis=1).sum()
         limit = 4.0 * np.sqrt((K + 1) * area / (np.pi * max(m, 1)))
-        D = geodesic_matrix(graph, self.idx, limit)
-        short = np.flatnonzero(np.isfinite(D).sum(axis=1) < K + 1)
-        if short.size:
-            D[short] = dijkstra_rows(graph, self.idx[short], self.idx)
+        #: the distances' unit for ties: the whole computation's radius (scales with the mesh)
+        self.unit = unit = float(limit) if limit > 0 and np.isfinite(limit) else 1.0
+        # one multi-source Dijkstra: every vertex's nearest sample point (the cells) and its distance
+        # (bounds on the geodesics between sample points)
+        near = nearest_points(graph, self.idx)
+        D = self._sample_distances(graph, K, limit, near)
         if not np.isfinite(D).all():         # separate components rank last, by straight distance
             Eu = np.linalg.norm(V[self.idx][:, None] - V[self.idx][None], axis=2)
             big = np.nanmax(np.where(np.isfinite(D), D, np.nan)) + 1.0
             D = np.where(np.isfinite(D), D, big + Eu)
         # ties (a regular grid has many) go to the lower index whatever the rounding: moved,
         # turned or scaled copies get the same neighbourhoods
-        unit = float(np.median(D[np.isfinite(D) & (D > 0)])) if (np.isfinite(D) & (D > 0)).any() else 1.0
         order = np.argsort(np.round(D / unit, 9), axis=1, kind="stable")
         order = np.concatenate([np.arange(m)[:, None], np.array([r[r != i][:K] for i, r in enumerate(order)])],
                                axis=1)
@@ -961,7 +962,41 @@ class RestPose:
         self.weights = np.exp(-(dn / sigma) ** 2)
         self.smooth = min(int(smooth) + 1, K + 1)
         self.ridge = ridge
-        self.cell = geodesic_voronoi(graph, self.idx)       # vertex -> sample point row (-1: unreachable)
+        self.cell = near[1]                 # vertex -> sample point row (-1: unreachable)
+
+    def _sample_distances(self, graph: sp.csr_matrix, K: int, limit: float, near) -> np.ndarray:
+        """Geodesics ``(m, m)`` between the sample points: the entries the neighbourhoods read (each
+        row's ``K`` nearest others, and every entry that ties with the farthest of them at the
+        rounding of ties) are those of :meth:`_all_sample_distances`; others may be inf.
+
+        Each point's Dijkstra run stops at a radius that holds its ``K`` nearest, bounded from the
+        points' geodesic Voronoi cells (:func:`cell_bounds`, from the multi-source run ``near`` of
+        :func:`nearest_points`), not at the one radius of the whole computation, which holds about
+        two thirds of the surface with 400 points and 16 neighbours.  Rows the radius holds too
+        few of are done as there; when what is read depends on the farthest entries (a separate
+        part with fewer than ``K + 1`` points), the whole computation runs."""
+        m = len(self.idx)
+        bound = cell_bounds(graph, *near, m)
+        bound[np.arange(m), np.arange(m)] = np.inf
+        need = np.partition(bound, K - 1, axis=1)[:, K - 1] if m > 1 else np.zeros(m)
+        # the bounds are sums of floats too; entries within 1e-9 units of the K-th tie with it
+        reach = need * (1.0 + 1e-6) + 1e-6 * self.unit
+        D = bounded_rows(graph, self.idx, self.idx, np.minimum(reach, limit))
+        short = np.flatnonzero(np.isfinite(D).sum(axis=1) < K + 1)
+        if short.size:
+            D[short] = dijkstra_rows(graph, self.idx[short], self.idx)
+        if (np.isfinite(D).sum(axis=1) < K + 1).any():
+            return self._all_sample_distances(graph, K, limit)
+        return D
+
+    def _all_sample_distances(self, graph: sp.csr_matrix, K: int, limit: float) -> np.ndarray:
+        """Geodesics ``(m, m)`` between the sample points up to the whole computation's radius
+        ``limit``, rows that hold fewer than ``K + 1`` points there without a limit."""
+        D = geodesic_matrix(graph, self.idx, limit)
+        short = np.flatnonzero(np.isfinite(D).sum(axis=1) < K + 1)
+        if short.size:
+            D[short] = dijkstra_rows(graph, self.idx[short], self.idx)
+        return D
 
     def median_shape(self, poses: np.ndarray, budget: int = 1 << 24) -> np.ndarray:
         """The per-vertex median ``(n, 3)`` of ``poses (frames, n, 3)``, each aligned onto
