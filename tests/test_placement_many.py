@@ -124,3 +124,75 @@ def test_every_part_follows_the_nearest_part_placed_before_it(tube):
         placed.append(at["part"])
     stacked = {int(lab[len(Vb) + 8 * (40 + i)]) for i in range(6)}
     assert sum(at["host"] in stacked for at in T._attached) == 5       # each stacked card but one on another
+
+
+# -- the viewer's preview (dtviewer.core.proxy_transfer) with many parts --------------------------
+
+def _cards_on_cards(tube):
+    """The tube's 200 cards and a stack of 3 cards on the first card (cards following cards)."""
+    Vb, Fb, cards = tube
+    stack = [cards[0] + [0.0, 0.0, 0.004 * (i + 1)] for i in range(3)]
+    return with_cards(Vb, Fb, cards + stack)
+
+
+@pytest.mark.parametrize("matched", [True, False])
+def test_a_proxy_that_is_the_full_mesh_of_200_cards_is_the_full_transfer(tube, matched):
+    """Every card's proxy part follows the proxy's body as the full card follows the full body (the
+    fits stacked, the shifts host before part): the full transfer to 1e-9 of the diagonal."""
+    from dtviewer.core.proxy_transfer import ProxyTransfer
+
+    Vb, Fb, cards = tube
+    V, F = _cards_on_cards(tube)
+    stretch = np.array([1.0, 1.3, 0.8])
+    P = pose_of(Vb, cards + [cards[0] + [0.0, 0.0, 0.004 * (i + 1)] for i in range(3)], 0.8, 0.5) * stretch
+    if matched:
+        full = Transfer((V, F), None, source=(V * stretch, F))
+    else:
+        full = Transfer((V, F), np.stack([np.arange(len(Fb))] * 2, axis=1), source=(Vb * stretch, Fb))
+        P = P[: len(Vb)]
+    assert len(full._follow["levels"]) >= 2
+    pt = ProxyTransfer(full, F, np.arange(len(V)))
+    assert len(pt._follow["parts"]) == 203 and len(pt._follow["levels"]) >= 2
+    diag = bbox_diagonal(V)
+    for Q in (P, P @ rotation([0.2, 1.0, 0.1], 0.7).T + [0.3, -0.1, 0.2]):
+        assert np.abs(pt.pose(Q) - full.pose(Q)).max() <= 1e-9 * diag
+
+
+def test_the_proxys_weights_and_parts_are_those_of_the_loops_they_replace():
+    """The preview's per-part set-up, every part at once: the weights nudged so that each part's
+    weighted centroid is its full vertices' weighted mean, and each part's most common full part,
+    as the per-part loops gave them (to 1e-12; exactly)."""
+    from dtviewer.core.proxy_transfer import _most_common, _nudged_weights
+
+    rng = np.random.default_rng(3)
+    n_comp, p, n_full = 40, 600, 900
+    lab = np.sort(rng.integers(0, n_comp, p))
+    lab[:3] = 5                                                     # a part of few vertices
+    lab[lab == 7] = 8                                               # a part with no vertex
+    Vp = rng.normal(size=(p, 3))
+    Vp[lab == 9, 2] = 0.25                                          # a flat part (a card): A A^T singular
+    lab_full = rng.choice(np.unique(lab), n_full)
+    fw = rng.uniform(0.0, 1.0, n_full)
+    fw[lab_full == 11] = 0.0                                        # no weight: the plain mean
+    full_pos = rng.normal(size=(n_full, 3))
+    w = rng.uniform(0.5, 1.5, p)
+    w /= np.bincount(lab, w, minlength=n_comp)[lab]
+    want = w.copy()
+    for c in np.flatnonzero(np.bincount(lab_full, minlength=n_comp)):
+        members = np.flatnonzero(lab == c)
+        if len(members) < 4:
+            continue
+        mine = lab_full == c
+        fc = fw[mine] if fw[mine].sum() > 0 else np.ones(int(mine.sum()))
+        goal = fc @ full_pos[mine] / fc.sum()
+        A = np.vstack([np.ones(len(members)), Vp[members].T])
+        r = np.concatenate([[0.0], goal - want[members] @ Vp[members]])
+        want[members] += A.T @ np.linalg.lstsq(A @ A.T, r, rcond=None)[0]
+    got = _nudged_weights(w, lab, n_comp, Vp, lab_full, fw, full_pos)
+    assert np.abs(got - want).max() <= 1e-12
+    f_of = rng.integers(0, 6, p)
+    loop = np.zeros(n_comp, np.int64)
+    for c in range(n_comp):
+        if (lab == c).any():
+            loop[c] = np.bincount(f_of[lab == c]).argmax()
+    assert np.array_equal(_most_common(lab, f_of, n_comp), loop)

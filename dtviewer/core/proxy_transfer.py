@@ -50,7 +50,7 @@ from .align import turn_points
 from .gradients import degenerate_faces, face_normals
 from .meshio import Mesh
 from .progress import Progress, Work, run
-from .transfer import Transfer, TransferError, _centroids, _corner_mean, _rigid_fit
+from .transfer import Transfer, TransferError, _centroids, _corner_mean, _fit_reference, _rigid_fits
 
 #: full triangles looked at per proxy triangle (nearest centroids first)
 CANDIDATES = 8
@@ -76,6 +76,105 @@ def nearest_full_triangles(full_vertices: np.ndarray, full_faces: np.ndarray, pr
     ok = dots >= NORMAL_DOT
     first = np.where(ok.any(axis=1), ok.argmax(axis=1), 0)
     return idx[np.arange(len(Fp)), first]
+
+
+def _nudged_weights(w: np.ndarray, lab: np.ndarray, n_comp: int, Vp: np.ndarray, lab_full: np.ndarray,
+                    fw: np.ndarray, full_pos: np.ndarray) -> np.ndarray:
+    """The proxy vertices' weights ``w (p,)`` (each part's summing to 1) nudged, least change, so that
+    each part's weighted reference centroid is exactly the weighted mean (weights ``fw``, all alike
+    where they sum to 0) of the full vertices ``full_pos`` nearest to it (``lab_full``: their
+    proxy part): each part of 4 vertices or more moves its weights by ``A^T (A A^T)^+ r``, ``A``
+    the rows ``[1, v]`` of its vertices, ``r`` the change ``[0, goal - w v]``; every part at
+    once (sums per part by ``bincount``, the 4 x 4 pseudo-inverses stacked)."""
+    p = len(lab)
+    members = np.bincount(lab, minlength=n_comp)
+    reached = np.bincount(lab_full, minlength=n_comp)
+    parts = np.flatnonzero((reached > 0) & (members >= 4))
+    if not len(parts):
+        return w
+    fsum = np.bincount(lab_full, weights=fw, minlength=n_comp)
+    plain = fsum <= 0                                               # no weight: the plain mean
+    fc = np.where(plain[lab_full], 1.0, fw)
+    total = np.bincount(lab_full, weights=fc, minlength=n_comp)
+    goal = np.stack([np.bincount(lab_full, weights=fc * full_pos[:, j], minlength=n_comp) for j in range(3)], 1)
+    goal /= np.where(total > 0, total, 1.0)[:, None]
+    have = np.stack([np.bincount(lab, weights=w * Vp[:, j], minlength=n_comp) for j in range(3)], 1)
+    A1 = np.c_[np.ones(p), Vp]                                      # (p, 4): each vertex's [1, v]
+    AAt = np.stack([np.stack([np.bincount(lab, weights=A1[:, i] * A1[:, j], minlength=n_comp)
+                              for j in range(4)], 1) for i in range(4)], 1)     # (n_comp, 4, 4)
+    r = np.c_[np.zeros(n_comp), goal - have]                        # (n_comp, 4)
+    sol = np.zeros((n_comp, 4))
+    sol[parts] = np.einsum("pij,pj->pi", np.linalg.pinv(AAt[parts], rcond=4 * np.finfo(float).eps), r[parts])
+    return w + (A1 * sol[lab]).sum(axis=1)
+
+
+def _most_common(lab: np.ndarray, other: np.ndarray, n_comp: int) -> np.ndarray:
+    """Per part ``(n_comp,)``: the value of ``other`` most of its vertices (``lab``) have, the least
+    of equally common ones (0 for a part with no vertex)."""
+    out = np.zeros(n_comp, np.int64)
+    if not len(lab):
+        return out
+    n_o = int(other.max()) + 1
+    keys, counts = np.unique(lab.astype(np.int64) * n_o + other, return_counts=True)
+    part, value = keys // n_o, keys % n_o
+    order = np.lexsort((value, -counts, part))
+    first = order[np.r_[True, part[order][1:] != part[order][:-1]]]
+    out[part[first]] = value[first]
+    return out
+
+
+def _follow_hosts(full: Transfer, full_part: np.ndarray, lab: np.ndarray, used: np.ndarray, Vp: np.ndarray):
+    """The proxy's side of the full transfer's following parts (``full._attached``): each proxy part of
+    a full part that follows a host follows the proxy's part of that host (its part with most
+    vertices, the first of equal ones), fitted on the proxy vertices (of that part, used by a face)
+    nearest the full host points.  One fit per full part (its proxy parts share it), stacked as
+    :func:`~dtviewer.core.transfer._rigid_fits` takes them; the proxy parts in the full parts'
+    order, with their depth (a part after its host).  None when no proxy part follows."""
+    import scipy.sparse as sp
+    from scipy.spatial import cKDTree
+
+    n_comp, n_full = len(full_part), len(full._layout.translate)
+    size = np.bincount(lab, minlength=n_comp)
+    order = np.lexsort((np.arange(n_comp), -size, full_part))
+    keep = np.r_[True, full_part[order][1:] != full_part[order][:-1]]
+    lead = np.full(n_full, -1, np.int64)
+    lead[full_part[order[keep]]] = order[keep]                     # each full part's largest proxy part
+    by_full = np.argsort(full_part, kind="stable")
+    starts = np.searchsorted(full_part[by_full], np.arange(n_full + 1))
+    entries = []                                                    # (proxy host, full part, fit, proxy parts)
+    for at in full._attached:
+        h = int(lead[at["host"]])
+        mine = by_full[starts[at["part"]]: starts[at["part"] + 1]]
+        mine = mine[mine != h]
+        if h < 0 or not len(mine):
+            continue
+        entries.append((h, at["part"], at["fit"], mine))
+    if not entries:
+        return None
+    # the full host points (triangle centroids) of every fit, their corners moved to the nearest
+    # proxy vertex of the host part: one KD-tree per host part
+    fits = [e[2] for e in entries]
+    counts = np.array([len(fit) for fit in fits])
+    G = _corner_mean(np.concatenate(fits), full._mesh.n_vertices).tocoo()
+    host_of_row = np.repeat(np.array([e[0] for e in entries]), counts)[G.row]
+    full_V = full._mesh.vertices + full._origin
+    to = np.empty(len(G.col), np.int64)
+    for h in np.unique(host_of_row):
+        rows = np.flatnonzero(host_of_row == h)
+        hv = np.flatnonzero((lab == h) & used)
+        to[rows] = hv[cKDTree(Vp[hv]).query(full_V[G.col[rows]])[1]]
+    Gp = sp.csr_matrix((G.data, (G.row, to)), shape=(G.shape[0], len(Vp)))
+    ops = dict(G=Gp, starts=np.r_[0, np.cumsum(counts)[:-1]], counts=counts, set_of=np.repeat(np.arange(len(fits)), counts))
+    _fit_reference(ops, np.asarray(Gp @ Vp))
+    parts = np.concatenate([e[3] for e in entries])
+    sets = np.repeat(np.arange(len(entries)), [len(e[3]) for e in entries])
+    hosts = np.array([e[0] for e in entries])[sets]
+    depth = np.zeros(n_comp, np.int64)
+    for c, h in zip(parts.tolist(), hosts.tolist()):
+        depth[c] = depth[h] + 1
+    d = depth[parts]
+    return dict(fit=ops, set=sets, parts=parts, hosts=hosts, full=np.array([e[1] for e in entries])[sets],
+                nu0=ops["mu0"][sets], levels=[np.flatnonzero(d == lv) for lv in range(1, int(d.max()) + 1)])
 
 
 class ProxyTransfer:
@@ -199,50 +298,17 @@ class ProxyTransfer:
         # ... nudged (least change) so that each part's weighted reference centroid is exactly the
         # weighted mean of the full vertices nearest to it: then an affine pose moves the estimate
         # exactly as it moves the full centroid
-        lab_full = lab[near]
-        for c in np.flatnonzero(np.bincount(lab_full, minlength=n_comp)):
-            members = np.flatnonzero(lab == c)
-            if len(members) < 4:
-                continue
-            mine = lab_full == c
-            fc = fw[mine] if fw[mine].sum() > 0 else np.ones(int(mine.sum()))
-            goal = fc @ full_pos[mine] / fc.sum()
-            A = np.vstack([np.ones(len(members)), Vp[members].T])          # (4, p_c)
-            r = np.concatenate([[0.0], goal - w[members] @ Vp[members]])
-            w[members] += A.T @ np.linalg.lstsq(A @ A.T, r, rcond=None)[0]
+        w = _nudged_weights(w, lab, n_comp, Vp, lab[near], fw, full_pos)
         # the parts' weighted centroids of points X (p, 3) are self._averaging @ X
         self._averaging = sp.csr_matrix((w, (lab, np.arange(len(lab)))), shape=(n_comp, len(lab)))
         self._ref_centroids = self._part_centroids(Vp)
         self._translate = T._layout.translate
         # the full part each proxy part follows: the one most of its vertices belong to
         f_lab = full._layout.labels if full._weld is None else full._layout.labels[full._weld.inverse]
-        f_of = f_lab[vmap]
-        self._full_part = np.zeros(n_comp, np.int64)
-        for c in range(n_comp):
-            members = f_of[lab == c]
-            if len(members):
-                self._full_part[c] = np.bincount(members).argmax()
+        self._full_part = _most_common(lab, f_lab[vmap], n_comp)
         # a full part that follows its host: the proxy's parts of it follow the proxy's part of the
         # host (the one with most vertices), fitted on the proxy vertices nearest the full host points
-        self._attached = []
-        if full._placement:
-            size = np.bincount(lab, minlength=n_comp)
-            full_V = full._mesh.vertices + full._origin
-            for at in full._attached:
-                hosts = np.flatnonzero(self._full_part == at["host"])
-                mine = np.flatnonzero(self._full_part == at["part"])
-                if not len(hosts) or not len(mine):
-                    continue
-                h = int(hosts[np.argmax(size[hosts])])
-                hv = np.flatnonzero((lab == h) & used)
-                G = _corner_mean(at["fit"], full._mesh.n_vertices).tocoo()    # the full host points
-                to = hv[cKDTree(Vp[hv]).query(full_V[G.col])[1]]
-                Gp = sp.csr_matrix((G.data, (G.row, to)), shape=(G.shape[0], len(Vp)))
-                G_ref = np.asarray(Gp @ Vp)
-                for c in mine:
-                    if c != h:
-                        self._attached.append(dict(part=int(c), host=h, full=at["part"], G=Gp,
-                                                   nu0=G_ref.mean(axis=0), G0c=G_ref - G_ref.mean(axis=0)))
+        self._follow = _follow_hosts(full, self._full_part, lab, used, Vp) if full._placement else None
         # vertices only degenerate proxy triangles use (quadric clustering leaves a few slivers): no
         # equation holds them, so they would stay at the reference and open their sliver into a
         # spike; they follow the nearest vertex of a real triangle instead
@@ -267,17 +333,19 @@ class ProxyTransfer:
         """The parts' weighted centroids ``(n_parts, 3)`` of the proxy's points ``X (p, 3)``."""
         return np.asarray(self._averaging @ X)
 
-    def displacements(self, source_pose: np.ndarray) -> np.ndarray:
+    def displacements(self, source_pose: np.ndarray, _parts: np.ndarray | None = None) -> np.ndarray:
         """The full transfer's anchor displacement ``(n_parts, 3)`` of the full part (or, on a target
         of several parts, the root) each proxy part's centroid follows for ``source_pose (n_s, 3)``
-        (zero without the centroid anchor)."""
+        (zero without the centroid anchor).  ``_parts``: the full transfer's
+        :meth:`~dtviewer.core.transfer.Transfer.part_displacements` of the pose when known."""
         full = self.full
         n = len(self._full_part)
         if full.anchor[0] != "centroid":
             return np.zeros((n, 3))
         P = np.asarray(source_pose, np.float64)
         if full._placement:
-            return np.repeat(np.asarray(full.part_displacements(P), np.float64)[full._root][None], n, axis=0)
+            D = full.part_displacements(P) if _parts is None else _parts
+            return np.repeat(np.asarray(D, np.float64)[full._root][None], n, axis=0)
         # one translation: the source surface's mean displacement, scaled (Transfer._displacement's,
         # without copying the pose into the solve's frame first)
         if getattr(self, "_src_weights", None) is None:
@@ -309,20 +377,24 @@ class ProxyTransfer:
                                 f"{self.full.source.vertices.shape}")
         # the sub-transfer's source is the full one's as it measures it (turned into the target's axes)
         X = self.transfer.pose(turn_points(P[self._src_vertices], getattr(self.full, "_turn", None)), cp)
-        d = self.displacements(P)
+        f = self._follow
+        D = np.asarray(self.full.part_displacements(P), np.float64) if f is not None else None
+        d = self.displacements(P, D)
         cen = self._part_centroids(X)
         shift = d + self._ref_centroids - cen
         shift[~self._translate] = 0.0
-        if self._attached:
-            # the full transfer's parts that follow their host: as there (Transfer._part_shifts)
-            D = np.asarray(self.full.part_displacements(P), np.float64)
-            for at in self._attached:
-                c = at["part"]
-                Y = (at["G"] @ X + shift[at["host"]])[None]
-                R, nu = _rigid_fit(at["G0c"], Y)
-                if self._translate[c]:
-                    shift[c] = R[0] @ (self._ref_centroids[c] - at["nu0"] + D[at["full"]]) + nu[0] - cen[c]
-        X += shift[self._labels]
+        if f is not None:
+            # the full transfer's parts that follow their host: as there (Transfer._part_shifts), all
+            # fits at once (the host's shift, a translation, only moves a fit's centroid), then the
+            # shifts host before part, depth by depth
+            R, nu = _rigid_fits(f["fit"], X, 1)
+            R, nu = R[f["set"], 0], nu[f["set"], 0]
+            c = f["parts"]
+            own = np.einsum("pij,pj->pi", R, self._ref_centroids[c] - f["nu0"] + D[f["full"]]) + nu - cen[c]
+            for lv in f["levels"]:
+                lv = lv[self._translate[c[lv]]]
+                shift[c[lv]] = own[lv] + shift[f["hosts"][lv]]
+        X += np.take(shift, self._labels, axis=0)
         if len(self._loose):
             X[self._loose] = self.vertices[self._loose] + (X[self._loose_lead] - self.vertices[self._loose_lead])
         if cp is not None:          # pins land exactly where asked
