@@ -110,3 +110,46 @@ def test_an_ascii_stl_whose_solid_name_holds_odd_words_reads_quietly(tmp_path, n
     np.testing.assert_array_equal(m.vertices, V[first])
     renumber = {v: k for k, v in enumerate(first)}
     assert m.faces.tolist() == [[renumber[v] for v in f] for f in np.asarray(F).tolist()]
+
+
+STL_WHY_AND_FIX = (
+    "an STL stores each triangle's corners without vertex numbers, so a pose's vertices are known only through "
+    "the reference's triangles, in their order, with their corners in their order; matching the corners to the "
+    "reference's vertices any other way (by the mesh's shape) can pick the wrong vertex (a symmetric mesh matches "
+    "itself turned or mirrored), so it is not guessed. Export the poses as OBJ, PLY or glTF, which keep the vertex "
+    "numbers (their polygons may be split another way), or as STL from the reference mesh triangulated as "
+    "dtviewer reads it (triangulate the reference, save it as the reference, and export its poses without "
+    "reordering the triangles).")
+
+
+def test_an_stl_pose_of_quads_split_another_way_says_why_and_what_to_do(tmp_path):
+    """A reference of quads (read as a b c, c d a) and a pose exported as STL with each quad split on
+    its other diagonal (a b d, b c d): the STL's corners cannot be told apart from the reference's
+    order, so the pose is refused, saying that it is most likely the reference's mesh split another
+    way, why that is not matched, and what to export instead."""
+    nx, ny = 4, 3
+    V = np.array([[i, j, 0.1 * i * j] for i in range(nx) for j in range(ny)], float)
+    quads = [(i * ny + j, (i + 1) * ny + j, (i + 1) * ny + j + 1, i * ny + j + 1)
+             for i in range(nx - 1) for j in range(ny - 1)]
+    (tmp_path / "ref.obj").write_text("".join("v %r %r %r\n" % tuple(v) for v in V.tolist())
+                                      + "".join("f %d %d %d %d\n" % tuple(k + 1 for k in q) for q in quads))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        ref = load_mesh(tmp_path / "ref.obj")
+    np.testing.assert_array_equal(ref.faces[:2], [[quads[0][0], quads[0][1], quads[0][2]],
+                                                  [quads[0][2], quads[0][3], quads[0][0]]])
+    other = np.array([t for a, b, c, d in quads for t in ((a, b, d), (b, c, d))])
+    path = write_stl(tmp_path / "p.stl", V * 1.25, other)
+    with pytest.raises(MeshError) as info:
+        load_poses([path], ref)
+    text = str(info.value)
+    assert text.startswith(f"{path}: triangle 1 puts vertex 4 of the reference at ")
+    assert (": the triangles are not the reference's in its order (its corners join into 12 vertices at distinct "
+            "positions, as many as the reference uses: most likely the reference's mesh with its polygons split "
+            "into triangles another way, or its triangles or their corners in another order); ") in text
+    assert text.endswith(STL_WHY_AND_FIX)
+    # another count of triangles: the same why and fix
+    with pytest.raises(MeshError) as info:
+        load_poses([write_stl(tmp_path / "q.stl", V, other[:-1])], ref)
+    assert str(info.value) == (f"{tmp_path / 'q.stl'}: has {len(other) - 1} triangles but the reference "
+                               f"{tmp_path / 'ref.obj'} has {len(other)}; " + STL_WHY_AND_FIX)

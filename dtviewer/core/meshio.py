@@ -1002,6 +1002,16 @@ def _gltf_target_order(mesh: dict, prims: list, counts: list) -> list:
     return [(P, T, uv, colour, mats, None)]
 
 
+#: why an STL pose must hold the reference's triangles in its order, and what to do
+_STL_WHY = ("an STL stores each triangle's corners without vertex numbers, so a pose's vertices are known only "
+            "through the reference's triangles, in their order, with their corners in their order; matching the "
+            "corners to the reference's vertices any other way (by the mesh's shape) can pick the wrong vertex "
+            "(a symmetric mesh matches itself turned or mirrored), so it is not guessed.")
+_STL_FIX = ("Export the poses as OBJ, PLY or glTF, which keep the vertex numbers (their polygons may be split "
+            "another way), or as STL from the reference mesh triangulated as dtviewer reads it (triangulate the "
+            "reference, save it as the reference, and export its poses without reordering the triangles).")
+
+
 def _stl_pose(path: Path, reference: Mesh) -> Mesh:
     """A pose stored as STL, its vertices taken through the reference's faces: STL keeps each
     triangle's corners on their own, in the order of the triangles, so vertex ``v`` of the pose is
@@ -1013,8 +1023,7 @@ def _stl_pose(path: Path, reference: Mesh) -> Mesh:
     Fr = reference.faces
     if raw.n_faces != len(Fr):
         raise MeshError(f"{path}: has {raw.n_faces} triangles but the reference {_label(reference.path)} has "
-                        f"{len(Fr)}; a pose must be the reference mesh moved, with the same triangles in the "
-                        "same order.")
+                        f"{len(Fr)}; {_STL_WHY} {_STL_FIX}")
     corners = raw.vertices[raw.faces].reshape(-1, 3)          # (3 m, 3) in the triangles' order
     flat = Fr.ravel()
     first = np.full(reference.n_vertices, -1, np.int64)
@@ -1024,10 +1033,15 @@ def _stl_pose(path: Path, reference: Mesh) -> Mesh:
     apart = np.flatnonzero((corners != V[flat]).any(axis=1))
     if len(apart):
         k = int(apart[0])
+        w = weld(corners)
+        joined = len(corners) if w is None else w.n_welded
+        used = len(np.unique(flat))
+        hint = (f" (its corners join into {joined} vertices at distinct positions, as many as the reference uses: "
+                "most likely the reference's mesh with its polygons split into triangles another way, or its "
+                "triangles or their corners in another order)" if joined == used else "")
         raise MeshError(f"{path}: triangle {k // 3} puts vertex {int(flat[k])} of the reference at "
-                        f"{corners[k].tolist()}, another triangle at {V[flat[k]].tolist()}; the triangles "
-                        "are not the reference's in its order. Export the poses from the reference mesh "
-                        "without reordering its triangles (or as OBJ, PLY or glTF).")
+                        f"{corners[k].tolist()}, an earlier triangle at {V[flat[k]].tolist()}: the triangles are "
+                        f"not the reference's in its order{hint}; {_STL_WHY} {_STL_FIX}")
     return Mesh(V, Fr, name=text_name(path.stem), path=path)
 
 
@@ -1791,14 +1805,30 @@ def _one_file_per_pose(found: list[Path], spec, folder: bool, item: str = "pose"
                         "own to use it).")
     by_stem: dict[str, list[Path]] = {}
     for q in found:
-        by_stem.setdefault(q.stem, []).append(q)
+        by_stem.setdefault(_stem_key(q.stem), []).append(q)
     twice = next((qs for qs in by_stem.values() if len(qs) > 1), None)
     if twice is not None:
         others = "the other" if len(twice) == 2 else "the others"
         fix = f"move {others} out of the folder" if folder else f"narrow the pattern, or move {others} out"
         frames, whole = ("frames", "sequence") if item == "pose" else (f"{item}s", "set")
+        stems = list(dict.fromkeys(q.stem for q in twice))
+        if len(stems) > 1:          # frame_1.obj and Frame_1.obj: named in a fixed order (by code point)
+            twice = sorted(twice, key=lambda q: q.name)
+            stems = list(dict.fromkeys(q.stem for q in twice))
+            raise MeshError(f"{where} {_names(twice)}: {len(twice)} files whose names differ only by case "
+                            f"({', '.join(repr(t) for t in stems)}), which a case-insensitive file system (macOS, "
+                            f"Windows) holds as one file, and whose order in the {whole} would be a guess; keep "
+                            f"the one of this {whole} and {fix}.")
         raise MeshError(f"{where} {_names(twice)}: {len(twice)} files of the one {item} {twice[0].stem!r}, which "
                         f"would be {len(twice)} {frames} of that name; keep the one of this {whole} and {fix}.")
+
+
+def _stem_key(stem: str) -> str:
+    """A file name as a case-insensitive file system compares it: ``Frame_1`` is ``frame_1`` (and a
+    name's composed and decomposed accents, ``é`` and ``e`` + U+0301, are one, as macOS stores them)."""
+    import unicodedata
+
+    return unicodedata.normalize("NFC", stem).casefold()
 
 
 def _names(paths: list[Path], most: int = 3) -> str:
