@@ -556,7 +556,8 @@ def _fit_reference(ops: dict, Y0: np.ndarray) -> None:
     """Complete :func:`_fit_operators`' ``ops`` with the reference points ``Y0 (k, 3)`` (each set's
     rows): ``mu0 (p, 3)`` the sets' centroids, ``Y0c`` the points centred, and ``M (3 p, n)`` whose
     rows ``3 i + c`` take vertices to ``sum_k Y0c[k, c] (G X)[k]`` of set ``i``, ``A (p, n)`` to
-    its centroid: the fits' cross-covariances and centroids are two sparse products per batch."""
+    its centroid, stacked (``MA``): the fits' cross-covariances and centroids are one sparse
+    product per batch."""
     counts, starts, set_of, G = ops["counts"], ops["starts"], ops["set_of"], ops["G"]
     mu0 = np.add.reduceat(Y0, starts, axis=0) / counts[:, None]
     Y0c = Y0 - mu0[set_of]
@@ -564,7 +565,7 @@ def _fit_reference(ops: dict, Y0: np.ndarray) -> None:
     S = sp.csr_matrix((Y0c.T.ravel(), ((3 * set_of[None, :] + np.arange(3)[:, None]).ravel(),
                                        np.tile(np.arange(k), 3))), shape=(3 * p, k))
     A = sp.csr_matrix((1.0 / counts[set_of], (set_of, np.arange(k))), shape=(p, k))
-    ops.update(mu0=mu0, Y0c_sum=np.add.reduceat(Y0c, starts, axis=0), M=(S @ G).tocsr(), A=(A @ G).tocsr())
+    ops.update(mu0=mu0, Y0c_sum=np.add.reduceat(Y0c, starts, axis=0), MA=(sp.vstack([S, A]) @ G).tocsr())
 
 
 def _rigid_fits(ops: dict, Xf: np.ndarray, b: int) -> tuple[np.ndarray, np.ndarray]:
@@ -574,9 +575,9 @@ def _rigid_fits(ops: dict, Xf: np.ndarray, b: int) -> tuple[np.ndarray, np.ndarr
     coordinates).  The cross-covariance ``sum_k Y0c_k (Y_k - mu)^T`` is ``M X`` less ``(sum_k Y0c_k)
     mu^T`` (0 to rounding); the rotations by :func:`_rotations`."""
     p = len(ops["counts"])
-    mu = np.asarray(ops["A"] @ Xf).reshape(p, b, 3)
-    C = np.asarray(ops["M"] @ Xf).reshape(p, 3, b, 3).transpose(0, 2, 1, 3)
-    C = C - ops["Y0c_sum"][:, None, :, None] * mu[:, :, None, :]
+    MAX = np.asarray(ops["MA"] @ Xf)
+    mu = MAX[3 * p:].reshape(p, b, 3)
+    C = MAX[: 3 * p].reshape(p, 3, b, 3).transpose(0, 2, 1, 3) - ops["Y0c_sum"][:, None, :, None] * mu[:, :, None, :]
     return _rotations(C), mu
 
 
@@ -1189,8 +1190,9 @@ class Transfer:
         its source motion against its host (turned as the host's points turn); a part with pins
         is not moved; a stray vertex moves as the root's centroid."""
         lay = self._layout
-        b, n_comp = X.shape[0], len(lay.translate)
-        cen = np.stack([self._part_A @ x for x in X])                     # (b, n_comp, 3)
+        (b, n), n_comp = X.shape[:2], len(lay.translate)
+        Xf = np.ascontiguousarray(X.transpose(1, 0, 2)).reshape(n, 3 * b)   # each vertex's row: the poses
+        cen = np.asarray(self._part_A @ Xf).reshape(n_comp, b, 3).transpose(1, 0, 2)      # (b, n_comp, 3)
         shift = np.zeros((b, n_comp, 3))
         r = self._root
         if lay.translate[r]:
@@ -1206,8 +1208,6 @@ class Transfer:
             # every following part's host points' rigid motion at once (the host's own shift, a
             # translation, only moves the fit's centroid), then the shifts host before part, depth
             # by depth
-            n = X.shape[1]
-            Xf = np.ascontiguousarray(X.transpose(1, 0, 2)).reshape(n, 3 * b)
             R, nu = _rigid_fits(f["fit"], Xf, b)
             R, nu = R[f["set"]], nu[f["set"]]
             v = (f["point"] - f["nu0"])[:, None, :] + D[:, f["parts"]].transpose(1, 0, 2)
