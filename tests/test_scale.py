@@ -358,12 +358,16 @@ def test_the_factorization_step_says_how_long_it_may_take_and_a_cancel_after_it_
     from dtviewer.core import transfer as transfer_mod
     from dtviewer.core.linalg import estimate_factor_seconds
 
-    # the quiet development machine: simplicial 2.8 s at 539 k unknowns (supernodal 3.5 s at 1.4 M:
-    # tests/test_transfer_assembly.py), growing faster than the size
+    from dtviewer.core import linalg
+
+    # the quiet development machine: simplicial 2.8 s at 539 k unknowns with CHOLMOD's default
+    # ordering (supernodal 3.5 s at 1.4 M, METIS-ordered 5.5 s: tests/test_transfer_assembly.py),
+    # growing faster than the size
+    monkeypatch.setattr(linalg, "ORDERED_FROM", 10**9)
     assert estimate_factor_seconds(539_000) == pytest.approx(2.8)
     assert estimate_factor_seconds(22_000) < 0.1
     V, F = cylinder(16, 12)
-    monkeypatch.setattr(transfer_mod, "estimate_factor_seconds", lambda n, backend="auto": 30.0)
+    monkeypatch.setattr(transfer_mod, "estimate_factor_seconds", lambda n, backend="auto", kept=True: 30.0)
     gen = Transfer.prepare((V, F), None, source=(V, F))
     items = [next(gen), next(gen)]
     assert "factorizing" in items[1].message and "estimated 30 s" in items[1].message

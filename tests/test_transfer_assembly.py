@@ -86,12 +86,26 @@ def test_the_multi_column_solve_of_a_supernodal_factor_drops_its_padding_and_equ
     assert np.abs(multi.solve(B) - X).max() <= 1e-12 * np.abs(X).max()
 
 
-def test_the_factorization_estimate_follows_the_supernodal_law_above_its_threshold():
+def test_the_factorization_estimate_follows_the_supernodal_law_above_its_threshold(monkeypatch):
+    monkeypatch.setattr(linalg, "ORDERED_FROM", 10**9)          # CHOLMOD's default ordering at every size
     below, at = linalg.SUPERNODAL_FROM - 1, linalg.SUPERNODAL_FROM
     assert linalg.estimate_factor_seconds(539_000) == pytest.approx(2.8)          # simplicial
     assert linalg.estimate_factor_seconds(1_400_000) == pytest.approx(3.5)        # supernodal
     assert linalg.estimate_factor_seconds(below) == pytest.approx(2.8 * (below / 539_000) ** 1.5)
     assert linalg.estimate_factor_seconds(at) == pytest.approx(3.5 * (at / 1.4e6) ** 1.15)
+
+
+def test_the_factorization_estimate_of_a_metis_ordered_factor_adds_its_analysis_when_not_kept():
+    n = 1_400_000
+    assert linalg.auto_ordering(n) == ("metis", False)
+    assert linalg.estimate_factor_seconds(n) == pytest.approx(5.5)
+    assert linalg.estimate_factor_seconds(n, kept=False) == pytest.approx(5.5 + 8.5)
+    big = linalg.ORDERED_SUPERNODAL_FROM
+    assert linalg.auto_ordering(big) == ("metis", True)
+    assert linalg.estimate_factor_seconds(big) == pytest.approx(3.5 * (big / 1.4e6) ** 1.15)
+    small = linalg.ORDERED_FROM - 1
+    assert linalg.auto_ordering(small) == ("default", False)
+    assert linalg.estimate_factor_seconds(small) == pytest.approx(2.8 * (small / 539_000) ** 1.5)
 
 
 def test_blocked_per_triangle_steps_give_the_whole_arrays_values(camel, monkeypatch):

@@ -73,6 +73,7 @@ from .atomic import atomic_save_npz, json_text
 from .closest import SurfaceQuery
 from .coarse import carry, decimate, decimation_available, nearest_vertices
 from .gradients import degenerate_faces, face_normals, frame_operator_coefficients, frames, inverse_frames
+from . import linalg
 from .linalg import Factor, cholmod_available, estimate_supernodal_seconds
 from .markers import Markers, MarkerError
 from .memory import check_memory, estimate_correspondence_bytes
@@ -1001,7 +1002,10 @@ class _System:
                 # the first call is reused
                 lower = M if self.lower else M.T.tocsc()
                 if self._factor is None:
-                    self._factor = Factor(lower, "cholmod", lower=True, supernodal=True, ordering=self.ordering)
+                    # (a big system's ordering kept per pattern, dtviewer.core.ordering_cache: the
+                    # same source and markers solve again without CHOLMOD's analysis of it)
+                    self._factor = Factor(lower, "cholmod", lower=True, supernodal=True, ordering=self.ordering,
+                                          cache=len(self.free) >= linalg.ORDERED_FROM)
                 else:
                     self._factor.refactor(lower)
                 fac = self._factor

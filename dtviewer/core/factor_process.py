@@ -4,7 +4,9 @@ CHOLMOD (scikit-sparse) keeps the Python interpreter locked for its whole factor
 seconds at a million triangles -- so a program that factorizes on a thread (the viewer's
 timeline) cannot run its other threads meanwhile.  :func:`factorize_in_child` runs that call in a
 child process instead: the parent writes the matrix's CSC arrays into a private temporary folder,
-the child factorizes it exactly as :class:`~dtviewer.core.linalg.Factor` does in process and writes
+the child factorizes it exactly as :class:`~dtviewer.core.linalg.Factor` does in process (the
+transfer's ``ordering="auto"``: a big target's METIS ordering read from, or kept in, the same
+:mod:`~dtviewer.core.ordering_cache` as the command line's and the batch workers') and writes
 back the factor in the form the solves use (:meth:`~dtviewer.core.linalg.MultiSolve.parts`: the
 factor's entries as CSR rows and transposed, its inverse diagonal and its fill-reducing
 permutation), and the parent reads them (``np.load(..., allow_pickle=False)``: nothing is pickled,
@@ -150,7 +152,7 @@ def _child_main(folder: str, backend: str, conn) -> None:
         for name in ("K_data", "K_indices", "K_indptr", "K_shape"):
             (d / f"{name}.npy").unlink()
         t0 = time.perf_counter()
-        factor = Factor(K, backend)
+        factor = Factor(K, backend, ordering="auto")
         seconds = time.perf_counter() - t0
         del K
         parts = multi_parts(factor._cholmod.L(), factor.permutation())
@@ -275,7 +277,7 @@ class ChildFactorization:
         step = Progress("factorize") if step is None else step
         if self.proc is None or not child_possible(backend):
             self.close()
-            return Factor(K, backend)
+            return Factor(K, backend, ordering="auto")
         if self.folder is not None:
             raise RuntimeError("a ChildFactorization factorizes once")
         t0 = time.perf_counter()

@@ -213,18 +213,43 @@ def permuted_lower(L: sp.csc_matrix, perm: np.ndarray) -> tuple[sp.csc_matrix, n
     return P, gather.astype(index, copy=False)
 
 
-def estimate_factor_seconds(unknowns: int, backend: str = "auto") -> float:
+def estimate_factor_seconds(unknowns: int, backend: str = "auto", kept: bool = True) -> float:
     """Rough wall time of one factorization of a transfer's system of ``unknowns`` unknowns (a
-    surface mesh's vertices), for progress messages: power laws through CHOLMOD's factorization on
-    this project's 2-core development machine when quiet (simplicial: 2.8 s at 539 k unknowns;
-    from :data:`SUPERNODAL_FROM` on, supernodal: 3.5 s at 1.4 M); cholespy and SuperLU take about
-    twice the simplicial time.  Only a guide: it scales with the machine and its load (a heavily
-    loaded machine took ten times longer)."""
+    surface mesh's vertices) by ``Factor(K, backend)``, for progress messages: power laws through
+    CHOLMOD's factorization on this project's 2-core development machine when quiet (simplicial
+    with CHOLMOD's default ordering: 2.8 s at 539 k unknowns; supernodal: 3.5 s at 1.4 M); from
+    :data:`ORDERED_FROM` on, METIS-ordered simplicial: 5.5 s at 1.4 M with the ordering ``kept``
+    in the cache, and its analysis, 8.5 s at 1.4 M, when it is not); cholespy and SuperLU take
+    about twice the simplicial time.  Only a guide: it scales with the machine and its load (a
+    heavily loaded machine took ten times longer)."""
     n = max(unknowns, 1)
     simplicial = 2.8 * (n / 539_000.0) ** 1.5
     if resolve_backend(backend) != "cholmod":
         return 2.0 * simplicial
-    return 3.5 * (n / 1_400_000.0) ** 1.15 if n >= SUPERNODAL_FROM else simplicial
+    ordering, supernodal = auto_ordering(n, backend)
+    if ordering == "metis":
+        numeric = 3.5 * (n / 1_400_000.0) ** 1.15 if supernodal else 5.5 * (n / 1_400_000.0) ** 1.55
+        return numeric + (0.0 if kept else 8.5 * (n / 1_400_000.0) ** 1.2)
+    return 3.5 * (n / 1_400_000.0) ** 1.15 if supernodal else simplicial
+
+
+def ordering_kept(K: sp.spmatrix, backend: str = "auto") -> bool:
+    """Whether ``Factor(K, backend, ordering="auto")`` will find its ordering computed already:
+    False only when it orders by METIS through the cache and the cache (on) has no file for
+    ``K``'s pattern (which :func:`estimate_factor_seconds` adds the analysis for).  The file's
+    contents are not checked here (:class:`Factor` does)."""
+    ordering, _ = auto_ordering(K.shape[0], backend)
+    if ordering != "metis":
+        return True
+    from . import ordering_cache
+
+    if ordering_cache.folder() is None:
+        return False
+    L = lower_triangle(sp.csc_matrix(K))
+    if not L.has_canonical_format:
+        L.sum_duplicates()
+    path = ordering_cache.path_for(ordering_cache.pattern_key(L, ordering))
+    return path is not None and path.is_file()
 
 
 def estimate_supernodal_seconds(unknowns: int, first: bool = True) -> float:

@@ -122,7 +122,7 @@ from scipy.sparse.csgraph import connected_components
 from .align import map_orientation, turn_points
 from .gradients import (blocks, degenerate_faces, frame_operator_coefficients, frames, inverse_frames,
                         reference_inverses)
-from .linalg import Factor, estimate_factor_seconds, spmm_add
+from .linalg import Factor, estimate_factor_seconds, ordering_kept, spmm_add
 from .meshio import Mesh, as_mesh, bbox_diagonal, surface_points
 from .memory import check_memory, estimate_transfer_bytes
 from .progress import LONG_CALL, Progress, Work, run
@@ -810,7 +810,9 @@ class Transfer:
         self._make_placement()
         # one call into the sparse Cholesky library: it holds the interpreter lock until it returns,
         # so no progress can be reported and no cancel can act inside it; say how long it may take
-        estimate = estimate_factor_seconds(len(free), backend)
+        # (from linalg.ORDERED_FROM unknowns on, METIS's ordering: read when an earlier set-up of
+        # this target kept it, else computed first, which the estimate includes)
+        estimate = estimate_factor_seconds(len(free), backend, kept=ordering_kept(self._K_ff, backend))
         note = (f" (estimated {estimate:.0f} s; {LONG_CALL})"
                 if estimate >= 2 and factorize is None else "")
         step = Progress("factorize", 2, steps, f"factorizing {len(free):,} unknowns{note}",
@@ -818,7 +820,7 @@ class Transfer:
         yield step
         t_factor = time.perf_counter()
         if factorize is None:
-            self._factor = Factor(self._K_ff, backend)
+            self._factor = Factor(self._K_ff, backend, ordering="auto")
         else:                       # its items: ``step`` again, with data of its own
             self._factor = yield from factorize(self._K_ff, backend, step)
         self.backend = self._factor.backend
