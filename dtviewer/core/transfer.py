@@ -462,15 +462,31 @@ def _rotations(C: np.ndarray) -> np.ndarray:
     flat = C.reshape(-1, 3, 3)
     if len(flat) < ROTATION_MIN:
         return _svd_rotations(C)
-    R = np.empty(flat.shape)
-    for i in range(0, len(flat), ROTATION_CHUNK):
-        R[i: i + ROTATION_CHUNK] = _rotations_chunk(flat[i: i + ROTATION_CHUNK])
-    return R.reshape(C.shape)
+    return _rotations_soa(np.ascontiguousarray(flat.reshape(-1, 9).T)).T.reshape(C.shape)
+
+
+def _rotations_soa(c: np.ndarray) -> np.ndarray:
+    """:func:`_rotations` with the matrices as columns: ``c (9, k)`` (row ``3 i + j`` entry ``(i, j)``
+    of every matrix) to ``R (9, k)`` alike, :data:`ROTATION_CHUNK` columns at a time (the layout
+    the stacked fits make and use: no transposes)."""
+    k = c.shape[1]
+    if k < ROTATION_MIN:
+        return np.ascontiguousarray(_svd_rotations(c.T.reshape(-1, 3, 3)).reshape(k, 9).T)
+    R = np.empty((9, k))
+    for i in range(0, k, ROTATION_CHUNK):
+        R[:, i: i + ROTATION_CHUNK] = _rotations_columns(c[:, i: i + ROTATION_CHUNK])
+    return R
 
 
 def _rotations_chunk(C: np.ndarray) -> np.ndarray:
-    """:func:`_rotations` of ``C (k, 3, 3)``, one matrix per column of each array operation."""
-    c = np.ascontiguousarray(C.reshape(-1, 9).T)                           # (9, k)
+    """:func:`_rotations` of ``C (k, 3, 3)`` by the closed form whatever ``k`` (tests)."""
+    return _rotations_columns(np.ascontiguousarray(C.reshape(-1, 9).T)).T.reshape(C.shape)
+
+
+def _rotations_columns(C: np.ndarray) -> np.ndarray:
+    """The closed form of :func:`_rotations` on ``C (9, k)`` (one matrix per column of each array
+    operation), ``(9, k)``."""
+    c = C
     k = c.shape[1]
     norm = np.sqrt(np.einsum("ik,ik->k", c, c))
     usable = np.isfinite(norm) & (norm > 0)
@@ -519,16 +535,16 @@ def _rotations_chunk(C: np.ndarray) -> np.ndarray:
         q /= np.sqrt(np.einsum("ik,ik->k", q, q))
         good &= np.isfinite(q).all(axis=0)
     w, x, y, z = q
-    R = np.empty((k, 3, 3))
-    R[:, 0, 0] = w * w + x * x - y * y - z * z
-    R[:, 1, 1] = w * w - x * x + y * y - z * z
-    R[:, 2, 2] = w * w - x * x - y * y + z * z
-    R[:, 0, 1], R[:, 1, 0] = 2.0 * (x * y - w * z), 2.0 * (x * y + w * z)
-    R[:, 0, 2], R[:, 2, 0] = 2.0 * (x * z + w * y), 2.0 * (x * z - w * y)
-    R[:, 1, 2], R[:, 2, 1] = 2.0 * (y * z - w * x), 2.0 * (y * z + w * x)
+    R = np.empty((9, k))
+    R[0] = w * w + x * x - y * y - z * z
+    R[4] = w * w - x * x + y * y - z * z
+    R[8] = w * w - x * x - y * y + z * z
+    R[1], R[3] = 2.0 * (x * y - w * z), 2.0 * (x * y + w * z)
+    R[2], R[6] = 2.0 * (x * z + w * y), 2.0 * (x * z - w * y)
+    R[5], R[7] = 2.0 * (y * z - w * x), 2.0 * (y * z + w * x)
     bad = np.flatnonzero(~good)
     if len(bad):
-        R[bad] = _svd_rotations(C[bad])
+        R[:, bad] = _svd_rotations(C[:, bad].T.reshape(-1, 3, 3)).reshape(-1, 9).T
     return R
 
 
@@ -572,13 +588,22 @@ def _rigid_fits(ops: dict, Xf: np.ndarray, b: int) -> tuple[np.ndarray, np.ndarr
     """:func:`_rigid_fit` of many point sets at once (:func:`_fit_reference`'s ``ops``): the
     rotations ``R (p, b, 3, 3)`` and centroids ``mu (p, b, 3)`` taking each set's centred reference
     points to its points ``G X`` in the ``b`` poses ``Xf (n, 3 b)`` (each vertex's row the poses'
-    coordinates).  The cross-covariance ``sum_k Y0c_k (Y_k - mu)^T`` is ``M X`` less ``(sum_k Y0c_k)
-    mu^T`` (0 to rounding); the rotations by :func:`_rotations`."""
+    coordinates); :func:`_rigid_fits_soa`'s, transposed."""
+    R, mu = _rigid_fits_soa(ops, Xf, b)
+    return R.transpose(2, 3, 0, 1), mu.transpose(1, 2, 0)
+
+
+def _rigid_fits_soa(ops: dict, Xf: np.ndarray, b: int) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`_rigid_fits` with the sets and poses last: ``R (3, 3, p, b)``, ``mu (3, p, b)``.  The
+    cross-covariance ``sum_k Y0c_k (Y_k - mu)^T`` is ``M X`` less ``(sum_k Y0c_k) mu^T`` (0 to
+    rounding), both from one sparse product; the rotations by :func:`_rotations_soa`."""
     p = len(ops["counts"])
     MAX = np.asarray(ops["MA"] @ Xf)
-    mu = MAX[3 * p:].reshape(p, b, 3)
-    C = MAX[: 3 * p].reshape(p, 3, b, 3).transpose(0, 2, 1, 3) - ops["Y0c_sum"][:, None, :, None] * mu[:, :, None, :]
-    return _rotations(C), mu
+    mu = MAX[3 * p:].reshape(p, b, 3).transpose(2, 0, 1)                    # (3, p, b)
+    C = np.empty((3, 3, p, b))
+    np.multiply(ops["Y0c_sum"].T[:, None, :, None], mu[None], out=C)
+    np.subtract(MAX[: 3 * p].reshape(p, 3, b, 3).transpose(1, 3, 0, 2), C, out=C)
+    return _rotations_soa(C.reshape(9, p * b)).reshape(3, 3, p, b), mu
 
 
 def _same_mesh(a: Mesh, b: Mesh) -> bool:
@@ -1093,9 +1118,11 @@ class Transfer:
         for c, h in zip(rest, host):
             depth[c] = depth[h] + 1
         d_rest = depth[rest_a]
+        levels = [np.flatnonzero(d_rest == lv) for lv in range(1, int(d_rest.max()) + 1)]
         self._follow = dict(parts=rest_a, hosts=host, fit=ops, set=fit_set.ravel(), first=first,
-                            nu0=ops["mu0"][fit_set.ravel()], point=self._part_A_ref[rest_a],
-                            levels=[np.flatnonzero(d_rest == lv) for lv in range(1, int(d_rest.max()) + 1)])
+                            nu0=ops["mu0"][fit_set.ravel()], point=self._part_A_ref[rest_a], levels=levels,
+                            rel=np.ascontiguousarray((self._part_A_ref[rest_a] - ops["mu0"][fit_set.ravel()]).T),
+                            moving_levels=[lv[lay.translate[rest_a[lv]]] for lv in levels])
         return attached
 
     def _make_source_placement(self, src_V: np.ndarray) -> None:
@@ -1162,7 +1189,8 @@ class Transfer:
             parts = self._follow["parts"][mine]
             part_set = part_set.ravel()
             self._follow_src = dict(parts=parts, fit=ops, set=part_set, mu0=ops["mu0"][part_set], B=self._part_B[parts],
-                                    B_ref=self._part_B_ref[parts])
+                                    B_ref=self._part_B_ref[parts],
+                                    B_rel=np.ascontiguousarray((self._part_B_ref[parts] - ops["mu0"][part_set]).T))
 
     def _source_moves(self, W: np.ndarray) -> np.ndarray:
         """``D (b, n_comp, 3)`` of the source poses ``W (n_s, b, 3)`` (from the source's origin): the
@@ -1177,11 +1205,11 @@ class Transfer:
             D[:, r] = self._scale * ((self._part_B[r] @ Wf).reshape(b, 3) - self._part_B_ref[r])
         fs = self._follow_src
         if fs is not None:                     # every following part with pairs at once
-            q = np.asarray(fs["B"] @ Wf).reshape(-1, b, 3)
-            R, mu = _rigid_fits(fs["fit"], Wf, b)
-            R, mu = R[fs["set"]], mu[fs["set"]]
-            D[:, fs["parts"]] = (self._scale * (np.einsum("pbji,pbj->pbi", R, q - mu)
-                                                - (fs["B_ref"] - fs["mu0"])[:, None, :])).transpose(1, 0, 2)
+            q = np.asarray(fs["B"] @ Wf).reshape(-1, b, 3).transpose(2, 0, 1)          # (3, parts, b)
+            R, mu = _rigid_fits_soa(fs["fit"], Wf, b)
+            R, mu = np.take(R, fs["set"], axis=2), np.take(mu, fs["set"], axis=1)
+            moved = np.einsum("jipb,jpb->ipb", R, q - mu) - fs["B_rel"][:, :, None]     # R^T (q - mu) - (B_ref - mu0)
+            D[:, fs["parts"]] = self._scale * moved.transpose(2, 1, 0)
         return D
 
     def _part_shifts(self, X: np.ndarray, D: np.ndarray) -> np.ndarray:
@@ -1210,13 +1238,12 @@ class Transfer:
             # every following part's host points' rigid motion at once (the host's own shift, a
             # translation, only moves the fit's centroid), then the shifts host before part, depth
             # by depth
-            R, nu = _rigid_fits(f["fit"], Xf, b)
-            R, nu = R[f["set"]], nu[f["set"]]
-            v = (f["point"] - f["nu0"])[:, None, :] + D[:, f["parts"]].transpose(1, 0, 2)
-            own = np.einsum("pbij,pbj->pbi", R, v) + nu - cen[:, f["parts"]].transpose(1, 0, 2)
-            for lv in f["levels"]:
-                lv = lv[lay.translate[f["parts"][lv]]]
-                shift[:, f["parts"][lv]] = own[lv].transpose(1, 0, 2) + shift[:, f["hosts"][lv]]
+            R, nu = _rigid_fits_soa(f["fit"], Xf, b)
+            R, nu = np.take(R, f["set"], axis=2), np.take(nu, f["set"], axis=1)         # (3, 3, parts, b)
+            v = f["rel"][:, :, None] + D[:, f["parts"]].transpose(2, 1, 0)               # (3, parts, b)
+            own = (np.einsum("ijpb,jpb->ipb", R, v) + nu).transpose(2, 1, 0) - cen[:, f["parts"]]   # (b, parts, 3)
+            for lv in f["moving_levels"]:
+                shift[:, f["parts"][lv]] = own[:, lv] + shift[:, f["hosts"][lv]]
         stray = ~self._real_parts & lay.translate
         if stray.any():
             shift[:, stray] = (cen[:, r] + shift[:, r] - self._part_A_ref[r])[:, None, :]
