@@ -1006,7 +1006,8 @@ def _gltf_target_order(mesh: dict, prims: list, counts: list) -> list:
 _STL_WHY = ("an STL stores each triangle's corners without vertex numbers, so a pose's vertices are known only "
             "through the reference's triangles, in their order, with their corners in their order; matching the "
             "corners to the reference's vertices any other way (by the mesh's shape) can pick the wrong vertex "
-            "(a symmetric mesh matches itself turned or mirrored), so it is not guessed.")
+            "(a quad split on its other diagonal holds the triangles of the quad turned by one corner and split "
+            "as the reference, their corners turned; a symmetric mesh matches itself turned), so it is not guessed.")
 _STL_FIX = ("Export the poses as OBJ, PLY or glTF, which keep the vertex numbers (their polygons may be split "
             "another way), or as STL from the reference mesh triangulated as dtviewer reads it (triangulate the "
             "reference, save it as the reference, and export its poses without reordering the triangles).")
