@@ -11,7 +11,9 @@ Two maps:
 
 Per N: set-up (``Transfer(...)``), the ten horse poses one ``pose()`` at a time (per pose) and the
 ten together by ``sequence()`` (per pose of the batch), median of ``--runs`` runs; the horse alone
-(``N = 0``) measured in the same runs, alternating, is the baseline of the "x body" ratios.  Peak
+(``N = 0``) measured in the same runs, alternating, is the baseline of the "x body" ratios.  Times
+are the worker process's CPU time (``time.process_time``: all its threads; on a machine shared
+with other work the wall clock mostly measures the others), ``--clock wall`` for the wall clock.  Peak
 memory: ``tracemalloc``'s peak of one set-up (numpy's arrays are traced; the sparse factor's are not).
 
 ``--base COMMIT`` (default ``a47d1e1^``, the stacked 3 x 3 SVD fits) measures that commit's
@@ -61,19 +63,19 @@ def scene(horse, poses, count: int, matched: bool):
     return target, None, target, P
 
 
-def measure(target, pairs, source, P):
-    t0 = time.perf_counter()
+def measure(target, pairs, source, P, clock=time.perf_counter):
+    t0 = clock()
     T = Transfer(target, pairs, source=source)
-    setup = time.perf_counter() - t0
+    setup = clock() - t0
     each = []
     for X in P:
-        t0 = time.perf_counter()
+        t0 = clock()
         T.pose(X)
-        each.append(time.perf_counter() - t0)
-    t0 = time.perf_counter()
+        each.append(clock() - t0)
+    t0 = clock()
     for _ in T.sequence(P):
         pass
-    seq = (time.perf_counter() - t0) / len(P)
+    seq = (clock() - t0) / len(P)
     return setup, statistics.median(each), seq
 
 
@@ -100,7 +102,8 @@ def worker() -> None:
         key = (ask["mode"], ask["N"])
         if key not in scenes:
             scenes[key] = scene(horse, poses, ask["N"], ask["mode"] == "matched")
-        got = {"times": measure(*scenes[key])}
+        clock = time.process_time if ask.get("clock") == "cpu" else time.perf_counter
+        got = {"times": measure(*scenes[key], clock=clock)}
         if ask.get("memory"):
             got["peak"] = peak_bytes(*scenes[key][:3])
         print(json.dumps(got), flush=True)
@@ -118,8 +121,8 @@ class Worker:
                                      cwd=tempfile.gettempdir())
         self.module = json.loads(self.proc.stdout.readline())["module"]
 
-    def __call__(self, mode: str, N: int, memory: bool = False) -> dict:
-        self.proc.stdin.write(json.dumps({"mode": mode, "N": N, "memory": memory}) + "\n")
+    def __call__(self, mode: str, N: int, memory: bool = False, clock: str = "cpu") -> dict:
+        self.proc.stdin.write(json.dumps({"mode": mode, "N": N, "memory": memory, "clock": clock}) + "\n")
         self.proc.stdin.flush()
         line = self.proc.stdout.readline()
         if not line:
@@ -147,6 +150,8 @@ def main() -> None:
     ap.add_argument("--maps", nargs="+", default=["matched", "unmatched"], choices=["matched", "unmatched"])
     ap.add_argument("--base", default="a47d1e1^", help="the commit measured as the baseline ('none': no baseline)")
     ap.add_argument("--no-memory", action="store_true", help="skip the peak-memory set-up")
+    ap.add_argument("--clock", choices=["cpu", "wall"], default="cpu",
+                    help="time the process's CPU (default: steadier on a loaded machine) or the wall clock")
     ap.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.worker:
@@ -158,7 +163,7 @@ def main() -> None:
             short = base_tree(args.base, tmp)
             codes["base"] = Worker(tmp)
             print(f"baseline: {args.base} = {short} ({codes['base'].module}); this tree: {codes['new'].module}")
-        print(f"horse with N cards, 10 poses; {args.runs} runs, medians")
+        print(f"horse with N cards, 10 poses; {args.runs} runs, medians; {args.clock} time")
         for mode in args.maps:
             counts = [0] + args.cards
             times = {(c, N): [] for c in codes for N in counts}
@@ -166,7 +171,7 @@ def main() -> None:
                 order = counts if r % 2 == 0 else counts[::-1]
                 for N in order:
                     for c in (list(codes) if r % 2 == 0 else list(codes)[::-1]):
-                        times[c, N].append(codes[c](mode, N)["times"])
+                        times[c, N].append(codes[c](mode, N, clock=args.clock)["times"])
             med = {key: [statistics.median(t[i] for t in v) for i in range(3)] for key, v in times.items()}
             print(f"\n{mode} cards: set-up s, per pose ms (pose()), per pose ms of a 10-pose sequence(); "
                   "x body: against the horse alone, same code")
