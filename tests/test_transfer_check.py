@@ -143,7 +143,7 @@ def test_strict_exits_1_and_writes_nothing(scene, capsys, tmp_path):
 def test_no_check_skips_it(scene, capsys, tmp_path, monkeypatch):
     d = scene
     monkeypatch.setattr(check_record, "record_iter", _no_check)
-    assert main(transfer(d, tmp_path / "a", "--correspondence", d / "bent.npz", "--no-check", "--strict",
+    assert main(transfer(d, tmp_path / "a", "--correspondence", d / "bent.npz", "--no-check",
                          "--json")) == 0
     out, err = capsys.readouterr()
     assert warnings_of(err) == [] and json.loads(out)["pose_check"]["from"] == "skipped"
@@ -333,3 +333,58 @@ def test_a_mirrored_target_is_said_once_by_the_orientation_s_line(scene, capsys,
     assert len(line) == 1 and "the target is mirrored relative to the source" in line[0]
     assert line[0].endswith(f"(the pose check recorded in {tmp_path / 'c.npz'}); nothing was written (--strict)")
     assert not (tmp_path / "strict").exists()
+
+
+def test_strict_with_no_check_is_refused_before_any_work(scene, capsys, tmp_path, monkeypatch):
+    """--no-check would silently win over --strict: a pipeline asking for --strict gets no protection."""
+    d = scene
+    monkeypatch.setattr(check_record, "record_iter", _no_check)
+    for extra in (("--correspondence", d / "bent.npz"), ("--markers", d / "m.cons"), ()):
+        out = tmp_path / "made" / "out"
+        assert main(transfer(d, out, *extra, "--strict", "--no-check")) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert err == ["dtviewer: error: --strict --no-check: --strict refuses a transfer the pose check finds not "
+                       "comparable, and --no-check skips that check; leave out one of them"]
+        assert not (tmp_path / "made").exists()
+
+
+def _with_record(d, name, **changes):
+    """The bent pair's correspondence file with its record's fields replaced (a hand-edited file)."""
+    with np.load(d / "bent.npz", allow_pickle=False) as z:
+        arrays = {k: z[k] for k in z.files}
+    report = json.loads(str(arrays["report"]))
+    report["check"] = {**report["check"], **changes}
+    arrays["report"] = np.array(json.dumps(report))
+    np.savez(d / name, **arrays)
+    return d / name
+
+
+@pytest.mark.parametrize("changes", [{"regions": 5}, {"regions": [1, "x", None]}, {"regions": [{"angle_deg": 3}]},
+                                     {"summary": 7}, {"reasons": "rotation"}, {"reasons": [1]},
+                                     {"comparable": "no"}, {"region_count": "many"}],
+                         ids=lambda c: ",".join(f"{k}={v!r}" for k, v in c.items()))
+def test_a_damaged_record_is_not_trusted(scene, capsys, tmp_path, changes):
+    """A record whose fields are not of the types dtviewer writes crashed the warning (exit 70); it
+    is as if there were none: without --markers a note says so, with them the check runs."""
+    d = scene
+    path = _with_record(d, "damaged.npz", **{"comparable": False, **changes})
+    assert main(transfer(d, tmp_path / "a", "--correspondence", path, "--json")) == 0
+    out, err = capsys.readouterr()
+    pc = json.loads(out)["pose_check"]
+    assert pc["from"] == "none" and warnings_of(err) == []
+    assert main(transfer(d, tmp_path / "b", "--correspondence", path, "--markers", d / "m.cons", "--json")) == 0
+    out, err = capsys.readouterr()
+    pc = json.loads(out)["pose_check"]
+    assert pc["from"] == "ran" and pc["comparable"] is False and len(warnings_of(err)) == 1
+    assert main(transfer(d, tmp_path / "c", "--correspondence", path, "--strict")) == 2
+    assert (f"dtviewer: error: {path}: records a pose check that is damaged (not as dtviewer writes it), and "
+            "without --markers the pose check cannot run") in capsys.readouterr().err
+
+
+def test_a_well_formed_edited_record_is_still_trusted(scene, capsys, tmp_path, monkeypatch):
+    """The check of the fields refuses only wrong types: the file's own record passes it."""
+    d = scene
+    monkeypatch.setattr(check_record, "record_iter", _no_check)
+    path = _with_record(d, "same.npz")
+    assert main(transfer(d, tmp_path / "a", "--correspondence", path, "--json")) == 0
+    assert json.loads(capsys.readouterr().out)["pose_check"]["from"] == "recorded"

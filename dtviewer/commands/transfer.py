@@ -103,7 +103,7 @@ def load_mapping(args, source, target):
     markers_path = getattr(args, "markers", None)
     if args.correspondence is None and markers_path is None:
         # the identity map: no markers to check the poses with
-        if getattr(args, "strict", False) and not getattr(args, "no_check", False):
+        if getattr(args, "strict", False):
             raise InputError(f"{args.target}: --strict needs a pose check, and the identity map (no --correspondence "
                              "or --markers) has no markers to run it with: run `dtviewer check` with markers first "
                              "and leave out --strict")
@@ -244,6 +244,9 @@ def run(args) -> int:
 
     if args.solver not in BACKENDS:
         raise InputError(f"--solver {args.solver!r}: choose one of {', '.join(BACKENDS)}")
+    if getattr(args, "strict", False) and getattr(args, "no_check", False):
+        raise InputError("--strict --no-check: --strict refuses a transfer the pose check finds not comparable, and "
+                         "--no-check skips that check; leave out one of them")
     parse_anchor(args.anchor)
     weight = unmatched_weight(args)
     subspace = _subspace.wanted(args)

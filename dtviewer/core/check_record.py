@@ -131,8 +131,8 @@ def trusted_record(report: dict | None, hashes: dict) -> tuple[dict | None, str]
     """``(record, "")`` when ``report`` (a correspondence file's) holds a record this version trusts
     for the inputs whose ``hashes`` are given (:func:`hashes_of`; ``markers_hash`` may be left out
     when the markers are not known); else ``(None, why)``: ``"none"`` (no record), ``"version"``
-    (another record version), ``"params"`` (other check parameters) or ``"inputs"`` (made for
-    other meshes or markers)."""
+    (another record version), ``"params"`` (other check parameters), ``"inputs"`` (made for
+    other meshes or markers) or ``"damaged"`` (its fields not of the types this version writes)."""
     rec = (report or {}).get(KEY)
     if not isinstance(rec, dict):
         return None, "none"
@@ -143,16 +143,31 @@ def trusted_record(report: dict | None, hashes: dict) -> tuple[dict | None, str]
     for key, value in hashes.items():
         if value is not None and rec.get(key) != value:
             return None, "inputs"
-    if not isinstance(rec.get("ran"), bool) or (rec["ran"] and not isinstance(rec.get("comparable"), bool)):
-        return None, "version"
+    if not isinstance(rec.get("ran"), bool) or (rec["ran"] and not _well_formed(rec)):
+        return None, "damaged"
     return rec, ""
+
+
+def _well_formed(rec: dict) -> bool:
+    """Whether a record of a check that ran has the fields a transfer reads, of the types
+    :func:`record_of` writes (a file edited by hand or by a script must not crash the warning)."""
+    def whole(x):
+        return isinstance(x, int) and not isinstance(x, bool)
+
+    regions, reasons = rec.get("regions"), rec.get("reasons")
+    return (isinstance(rec.get("comparable"), bool) and isinstance(rec.get("summary"), str)
+            and isinstance(reasons, list) and all(isinstance(r, str) for r in reasons)
+            and isinstance(regions, list)
+            and all(isinstance(r, dict) and isinstance(r.get("name"), str) for r in regions)
+            and whole(rec.get("region_count", len(regions))))
 
 
 #: why a record is not used, in a sentence's words
 UNTRUSTED = {"none": "records no pose check (made by an older dtviewer or with --no-check)",
              "version": "records a pose check of another dtviewer version",
              "params": "records a pose check made with other parameters",
-             "inputs": "records a pose check made for other meshes or markers"}
+             "inputs": "records a pose check made for other meshes or markers",
+             "damaged": "records a pose check that is damaged (not as dtviewer writes it)"}
 
 
 def differs_text(rec: dict) -> str:
