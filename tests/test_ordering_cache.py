@@ -281,3 +281,26 @@ def test_concurrent_writers_leave_a_valid_file_and_readers_never_see_a_partial_o
     final = ordering_cache.read(folder / f"{key}.npz", key, 5000)
     assert any(np.array_equal(final, q) for q in perms.values())
     assert sorted(p.name for p in folder.iterdir()) == [f"{key}.npz"]
+
+
+def test_a_cholmod_without_metis_orders_by_its_default_and_keeps_that(cache, rng, monkeypatch, caplog):
+    import sksparse.cholmod as cholmod
+
+    real = cholmod.analyze
+
+    def no_metis(A, mode="auto", ordering_method="default", **kw):
+        if ordering_method == "metis":
+            raise cholmod.CholmodError("METIS not installed")
+        return real(A, mode=mode, ordering_method=ordering_method, **kw)
+
+    monkeypatch.setattr(cholmod, "analyze", no_metis)
+    K = grid_matrix()
+    B = rng.standard_normal((K.shape[0], 3))
+    with caplog.at_level(logging.WARNING):
+        f = linalg.Factor(K, ordering="auto")
+    assert f.ordering_source == "computed" and any("cannot order by metis" in r.getMessage() for r in caplog.records)
+    d = linalg.Factor(K, ordering="default")
+    np.testing.assert_array_equal(f.permutation(), d.permutation())
+    x = d.solve(B)
+    assert np.abs(f.solve(B) - x).max() <= 1e-12 * np.abs(x).max()
+    assert linalg.Factor(K, ordering="auto").ordering_source == "read"

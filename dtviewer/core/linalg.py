@@ -327,7 +327,7 @@ class Factor:
         """Analyze for a cached ordering: the ordering read or computed (:mod:`ordering_cache`),
         ``L`` permuted by it, CHOLMOD's analysis of that in its natural order; returns the permuted
         matrix."""
-        from sksparse.cholmod import analyze
+        from sksparse.cholmod import CholmodError, analyze
 
         from . import ordering_cache
 
@@ -337,7 +337,14 @@ class Factor:
             L.sum_duplicates()
 
         def compute():
-            return np.asarray(analyze(L, mode=mode, ordering_method=self._ordering).P())
+            try:
+                return np.asarray(analyze(L, mode=mode, ordering_method=self._ordering).P())
+            except CholmodError as exc:     # a CHOLMOD built without METIS: its default ordering
+                import logging
+
+                logging.getLogger(__name__).warning(
+                    "CHOLMOD cannot order by %s (%s); using its default ordering", self._ordering, exc)
+                return np.asarray(analyze(L, mode=mode, ordering_method="default").P())
 
         perm, self.ordering_source = ordering_cache.ordering(L, self._ordering, compute)
         P, gather = permuted_lower(L, perm)
