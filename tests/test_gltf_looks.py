@@ -129,7 +129,7 @@ def test_a_texture_that_cannot_be_embedded_is_one_line_and_the_material_without_
     tgt = load_mesh(scene / "tgt.obj")
     said = [s for s in export(tgt, scene / "out") if "Ks / Ns" not in s]
     assert len(said) == 1 and said[0].startswith(f"{scene / 'tgt.obj'}: material textures are not exported (")
-    assert "of material 'left'" in said[0] and "its material is written without it" in said[0]
+    assert "of material 'left'" in said[0] and "the materials showing it are written without it" in said[0]
     path = scene / "out" / "sequence.glb"
     validated(path)
     doc, _ = glb_parts(path)
@@ -303,3 +303,51 @@ def test_usd_binds_a_preview_surface_per_material_subset(scene):
     reader = UsdShade.Shader(texture.GetInput("st").GetConnectedSources()[0][0].source.GetPrim())
     assert reader.GetIdAttr().Get() == "UsdPrimvarReader_float2" and reader.GetInput("varname").Get() == "st"
     assert not (scene / "out" / "skin.png").exists()       # referenced, not copied
+
+
+def test_the_glbs_size_counts_its_images(scene):
+    """The size a GLB is checked against before the solve (``glb_bytes``) holds the images'
+    bytes: it is the BIN chunk's length of the file written."""
+    from dtviewer.core.export import glb_bytes, glb_vertex_count
+
+    (scene / "skin.png").write_bytes(png_bytes(64, 32, seed=5))
+    tgt = load_mesh(scene / "tgt.obj")
+    export(tgt, scene / "out")
+    data = (scene / "out" / "sequence.glb").read_bytes()
+    n = struct.unpack("<I", data[12:16])[0]
+    bin_length = struct.unpack("<I", data[20 + n:24 + n])[0]
+    image = len((scene / "skin.png").read_bytes())
+    assert tgt.surface.glb_image_bytes() == image + (-image % 4)
+    N = glb_vertex_count(tgt.n_vertices, tgt.surface)
+    assert bin_length == glb_bytes(N, tgt.n_faces, 2, 2, 2, False, True, 0, tgt.surface.glb_image_bytes())
+
+
+def test_a_gltfs_image_files_are_read_relative_to_it_and_only_so(tmp_path):
+    """A .gltf's images in files of their own: a path relative to the .gltf (up the tree too) is
+    read and embedded; an absolute path or a URI is not followed (said, the material without it)."""
+    images = [png_bytes(seed=6), png_bytes(3, 3, seed=7)]
+    doc = gltf_target(tmp_path / "t.glb", images)
+    data = (tmp_path / "t.glb").read_bytes()
+    n = struct.unpack("<I", data[12:16])[0]
+    blob = data[20 + n + 8:]
+    (tmp_path / "model").mkdir()
+    (tmp_path / "model" / "t.bin").write_bytes(blob)
+    (tmp_path / "shared").mkdir()
+    (tmp_path / "shared" / "skin 1.png").write_bytes(images[0])
+    doc["buffers"] = [{"byteLength": len(blob), "uri": "t.bin"}]
+    doc["images"] = [{"uri": "../shared/skin%201.png"}, {"uri": str(tmp_path / "shared" / "skin 1.png")}]
+    (tmp_path / "model" / "t.gltf").write_text(json.dumps(doc))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        tgt = load_mesh(tmp_path / "model" / "t.gltf")
+    said = export(tgt, tmp_path / "out")
+    textures = [s for s in said if "material textures are not exported" in s]
+    assert textures == [f"{tmp_path / 'model' / 't.gltf'}: material textures are not exported "
+                        f"({str(tmp_path / 'shared' / 'skin 1.png')!r} (image 1) is not a path relative to the .gltf "
+                        "(an absolute path or a URI is not followed); the materials showing it are written without "
+                        "it)"]
+    out, _ = glb_parts(tmp_path / "out" / "sequence.glb")
+    assert len(out["images"]) == 1
+    assert image_bytes(tmp_path / "out" / "sequence.glb", out, 0) == images[0]
+    assert "normalTexture" not in out["materials"][0] and "metallicRoughnessTexture" not in \
+        out["materials"][1]["pbrMetallicRoughness"]

@@ -901,14 +901,14 @@ GLB_ADVICE = "Export the frames in several runs, or --format usd or obj (no size
 
 
 def glb_bytes(n_vertices: int, n_faces: int, dense_targets: int, frames: int, n_targets: int,
-              normals: bool, texcoords: bool = False, colours: int = 0) -> int:
+              normals: bool, texcoords: bool = False, colours: int = 0, images: int = 0) -> int:
     """The binary payload of a GLB dtviewer writes (without its JSON, a few KiB) of ``n_vertices``
     GLB vertices (the target's and its copies at UV seams, :func:`glb_split`) with
     ``dense_targets`` morph targets stored dense (the others take no bytes when they move no
     vertex): the base positions (and normals, ``TEXCOORD_0`` with ``texcoords``, ``COLOR_0`` of
     ``colours`` float components), the indices,
     the targets, the animation's times and its ``frames x n_targets`` weights (one-hot frames: the
-    weights grow with frames squared)."""
+    weights grow with frames squared), and ``images`` bytes of the materials' images."""
     def pad(k: int) -> int:
         return k + (-k % 4)
 
@@ -916,7 +916,7 @@ def glb_bytes(n_vertices: int, n_faces: int, dense_targets: int, frames: int, n_
     index = 2 if n_vertices < 65535 else 4
     return (per_vertex * n_vertices + (8 * n_vertices if texcoords else 0) + 4 * colours * n_vertices
             + pad(index * 3 * n_faces)
-            + dense_targets * per_vertex * n_vertices + 4 * frames + 4 * frames * n_targets)
+            + dense_targets * per_vertex * n_vertices + 4 * frames + 4 * frames * n_targets + images)
 
 
 def glb_vertex_count(n_vertices: int, surface=None) -> int:
@@ -930,12 +930,15 @@ def check_glb_size(where: str, n_vertices: int, n_faces: int, frames: int, norma
     """Refuse, before any work, a sequence GLB of ``frames`` frames (each a dense morph target) that
     does not fit in a GLB's 4 GiB; ``surface``: the target's attributes, whose texture coordinates
     add ``TEXCOORD_0`` and the vertices' copies at UV seams (:func:`glb_split`), which every frame's
-    morph target holds too."""
+    morph target holds too, and whose materials' images are embedded."""
     n = glb_vertex_count(n_vertices, surface)
     texcoords = surface is not None and surface.uv is not None
-    size = glb_bytes(n, n_faces, frames, frames, frames, normals, texcoords, glb_colour_width(surface))
+    images = surface.glb_image_bytes() if surface is not None and surface.face_materials is not None else 0
+    size = glb_bytes(n, n_faces, frames, frames, frames, normals, texcoords, glb_colour_width(surface), images)
     if size > GLB_MAX_BYTES:
         copies = f" ({n - n_vertices} more copied at UV seams)" if n > n_vertices else ""
+        if images >= size / 100:         # the images matter to the size
+            copies += f" and {images / 2**20:.1f} MiB of material images"
         raise ExportError(f"{where}: {frames} frames of a {n_vertices}-vertex mesh{copies}"
                           f"{' with normals' if normals else ''} take {size / 2**30:.1f} GiB as a GLB, "
                           f"which holds at most 4 GiB; nothing was written. {GLB_ADVICE}")

@@ -59,9 +59,13 @@ class Image:
     label: str
     path: Path | None = None
     data: bytes | None = field(default=None, repr=False)
+    refused: str | None = None            # why the file's reference to it is not followed
 
     def problem(self) -> str | None:
-        """Why it cannot be embedded (None: it can): a missing file, not a regular file, not PNG or JPEG."""
+        """Why it cannot be embedded (None: it can): a reference not followed, a missing file, not a
+        regular file, not PNG or JPEG."""
+        if self.refused is not None:
+            return f"{self.label} {self.refused}"
         try:
             head = self._read(16)
         except FileNotFoundError:
@@ -76,6 +80,8 @@ class Image:
 
     def read(self) -> bytes:
         """Its bytes (OSError, :class:`ValueError` for what :meth:`problem` refuses)."""
+        if self.refused is not None:
+            raise ValueError(f"{self.label} {self.refused}")
         data = self._read(None)
         if image_type(data[:16]) is None:
             raise ValueError(f"{self.label} is not a PNG or JPEG image")
@@ -87,6 +93,15 @@ class Image:
             return image_type(self._read(16))
         except (OSError, _NotRegular):
             return None
+
+    def size(self) -> int:
+        """Its length in bytes (0 when it cannot be read)."""
+        if self.data is not None:
+            return len(self.data)
+        try:
+            return os.stat(self.path).st_size if self.path is not None else 0
+        except OSError:
+            return 0
 
     def _read(self, size: int | None) -> bytes:
         if self.data is not None:
@@ -347,30 +362,32 @@ _URI_SCHEME = re.compile(r"^[A-Za-z][A-Za-z0-9+.-]*:")
 
 
 def _gltf_image(path: Path, image: dict, index: int, buffers: list, views: list, material: str, slot: str) -> Image:
-    label = f"image {index} of material {material!r} ({slot})"
+    label = f"image {index}"
     if not isinstance(image, dict):
-        return Image(label, data=b"")
+        return Image(label, refused="is not an image object")
     if "bufferView" in image:
         try:
             view = views[image["bufferView"]]
             buf = buffers[view.get("buffer", 0)]
             start = view.get("byteOffset", 0)
             data = bytes(buf[start:start + view["byteLength"]])
+            if len(data) != view["byteLength"]:
+                raise IndexError
         except (LookupError, TypeError):
-            data = b""
+            return Image(label, refused="names a buffer view that is not in the file")
         return Image(label, data=data)
     uri = image.get("uri")
     if not isinstance(uri, str):
-        return Image(label, data=b"")
+        return Image(label, refused="has neither a buffer view nor a uri")
     if uri.startswith("data:"):
         try:
-            return Image(label, data=base64.b64decode(uri.split(",", 1)[1]))
+            return Image(label, data=base64.b64decode(uri.split(",", 1)[1], validate=True))
         except (ValueError, IndexError):
-            return Image(label, data=b"")
+            return Image(label, refused="has a data: uri that is not base64")
     from urllib.parse import unquote
 
     name = unquote(uri)
-    label = f"{uri!r} of material {material!r} ({slot})"
+    label = f"{uri!r} (image {index})"
     if _URI_SCHEME.match(name) or Path(name).is_absolute() or name.startswith(("\\", "/")):
-        return Image(label + " (not a path relative to the .gltf)", data=b"")
+        return Image(label, refused="is not a path relative to the .gltf (an absolute path or a URI is not followed)")
     return Image(label, path.parent / name)

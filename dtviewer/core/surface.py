@@ -220,6 +220,18 @@ class Surface:
         used = set(np.unique(self.face_materials).tolist())
         return [(k, look) for k, look in enumerate(self.material_looks()) if look is not None and k in used]
 
+    def glb_image_bytes(self) -> int:
+        """The bytes of the images a GLB of it embeds (each once, padded to 4 bytes)."""
+        if self.uv is None:
+            return 0
+        seen: dict[int, int] = {}
+        for _, look in self.used_looks():
+            for tex in look.textures:
+                if id(tex.image) not in seen and tex.image.problem() is None:
+                    size = tex.image.size()
+                    seen[id(tex.image)] = size + (-size % 4)
+        return sum(seen.values())
+
     def glb_materials(self) -> bool:
         """Whether a GLB writes materials: its faces are of several materials, or a material has a
         look (colour, texture); else one primitive without a material, as without materials."""
@@ -245,7 +257,7 @@ class Surface:
             for tex in look.textures:
                 if self.uv is None:
                     continue
-                if fmt != "glb" and tex.image.path is None:
+                if fmt != "glb" and tex.image.path is None and tex.image.refused is None:
                     inside.append(tex.image.label)
                     continue
                 why = tex.image.problem()
@@ -255,8 +267,9 @@ class Surface:
             out["material textures"] = ("the target has no texture coordinates to show them with; the materials "
                                         "are written with their colours")
         if bad:
-            out["material textures"] = "; ".join(bad) + ("; their materials are written without them" if len(bad) > 1
-                                                         else "; its material is written without it")
+            out["material textures"] = "; ".join(bad) + ("; the materials showing them are written without them"
+                                                         if len(bad) > 1 else
+                                                         "; the materials showing it are written without it")
         if inside:
             out["material textures held in the glTF file"] = (
                 ", ".join(inside) + ": USD references image files, and these are inside the target file; "
