@@ -51,7 +51,8 @@ def test_import_linter_contracts_hold():
 
 def test_the_viewers_models_import_no_gui_modules():
     """The viewer's plain state (what its widgets are tested from) needs no Qt or VTK."""
-    models = ("state", "reading", "project", "autosave", "colors", "playback", "session", "actions", "rig_session")
+    models = ("state", "reading", "stamps", "project", "autosave", "colors", "playback", "session", "actions",
+              "rig_session")
     loaded = gui_modules_loaded_by("".join(f"import dtviewer.app.{m}\n" for m in models))
     assert {m for m in loaded.split(",") if m} == {"dtviewer.app"} | {f"dtviewer.app.{m}" for m in models}
 

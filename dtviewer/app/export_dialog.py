@@ -152,9 +152,11 @@ def pose_check_entry(state) -> dict:
 def check_verdicts(state) -> tuple[dict, list[str]]:
     """What the export records of the checks before it (``pose_check``: :func:`pose_check_entry`;
     ``fit_quality``: the correspondence's fit verdict, ``level`` and ``summary``; ``changed_on_disk``:
-    ``{role: path}`` of the source and target files changed since they were read, when any) and the
-    dialog's warning lines: one per verdict that is not good, naming it, its figure and the fix,
-    and one per file changed on disk."""
+    ``{role: file}`` of the inputs whose files changed since they were read, when any: the source,
+    the target, the markers file, the correspondence's, the rig's, and for ``poses`` the list of the
+    pose files, :func:`dtviewer.app.session.changed_on_disk`) and the dialog's warning lines: one
+    per verdict that is not good, naming it, its figure and the fix, and one per input changed on
+    disk."""
     from .correspondence_panel import fit_verdict
 
     pose = pose_check_entry(state)
@@ -167,12 +169,18 @@ def check_verdicts(state) -> tuple[dict, list[str]]:
                      "source (the Neutral pose panel's regions, or its 'Use pose k as source reference').")
     if fit is not None and fit[0] != "good":
         lines.append(f"Fit: {fit[0].upper()} ({fit[1].split(': ', 1)[-1]}); the exported frames carry it.")
-    from .session import changed_on_disk
+    from .session import changed_on_disk, changed_on_disk_text
 
     changed = changed_on_disk(state)
     for side, file in changed.items():
-        lines.append(f"{side.capitalize()} {file} changed on disk after it was loaded: the export uses the mesh "
-                     "loaded, not the file's new content, and its manifest says so (load the file again to use it).")
+        if side in ("source", "target"):
+            lines.append(f"{side.capitalize()} {file} changed on disk after it was loaded: the export uses the mesh "
+                         "loaded, not the file's new content, and its manifest says so (load the file again to use it).")
+        else:
+            what = changed_on_disk_text(side, file)
+            lines.append(f"{what[0].upper()}{what[1:]} changed on disk after {'they were' if side == 'poses' else 'it was'} "
+                         "loaded: the export uses what was loaded, not the new content, and its manifest says so "
+                         "(load it again to use it).")
     record = {"pose_check": pose,
               "fit_quality": None if fit is None else {"level": fit[0], "summary": fit[1]}}
     if changed:      # the manifest names those files: their content is not what was used
@@ -282,11 +290,37 @@ class ExportDialog(QtWidgets.QDialog):
         self._following = False
         self._follow()
 
+    #: the window's question about inputs changed on disk before an export (``changed`` -> True:
+    #: export what was loaded, the manifest saying so; None: not now, reloading them or cancelled);
+    #: None: no question, the warning line and the manifest say it
+    ask_changed_on_disk = None
+
     def _show_checks(self, *_) -> None:
         """The warning line of the checks' verdicts (:func:`check_verdicts`), following the model."""
         lines = check_verdicts(self.state)[1]
+        self._lines_shown = lines
         self.check_note.setText("\n".join(lines))
         self.check_note.setVisible(bool(lines))
+
+    def _checks_as_shown(self) -> bool:
+        """At the click on Export: the warning line is what the checks say now.  It follows the model's
+        events, but a file changed on disk (or anything the events missed) changes no event: then
+        the line is shown anew and the click refused, so nothing is exported under a line that said
+        otherwise.  Inputs changed on disk are then asked about (Reload, Export anyway, Cancel)."""
+        lines = check_verdicts(self.state)[1]
+        if lines != getattr(self, "_lines_shown", None):
+            self._show_checks()
+            self.status.setText("nothing written: the warnings above changed since they were shown; read them, "
+                                "then click Export again")
+            return False
+        from .session import changed_on_disk
+
+        changed = changed_on_disk(self.state)
+        if changed and self.ask_changed_on_disk is not None and self.ask_changed_on_disk(changed) is None:
+            self.status.setText("nothing written: inputs changed on disk (the line above); export again once they "
+                                "are reloaded, or to export what was loaded")
+            return False
+        return True
 
     def _pose_count(self) -> int:
         return len(self.state.poses) if self.state.poses is not None else 0
@@ -368,6 +402,8 @@ class ExportDialog(QtWidgets.QDialog):
 
         commit_pending_edits(self)          # a setting typed in the window's boxes is what is exported
         outdir, indices, names, fmt = self.plan()
+        if not self._checks_as_shown():
+            return False
         if self.rig_export and not self._rig_current():
             return False
         force = False
@@ -612,17 +648,23 @@ class ExportDialog(QtWidgets.QDialog):
             self._following = True
             self.state.events.meshes.connect(self._inputs_changed)
             self.state.events.pins.connect(self._inputs_changed)
-            self.state.events.results.connect(self._show_checks)
-            self.state.events.correspondence.connect(self._show_checks)
+            for signal in self._check_events():
+                signal.connect(self._show_checks)
             self._inputs_changed()
             self._show_checks()
+
+    def _check_events(self) -> tuple:
+        """The model's events after which the warning line is computed again: a check or a fit that
+        lands, and every input (a file reloaded, a marker edited, the rig)."""
+        ev = self.state.events
+        return (ev.results, ev.correspondence, ev.meshes, ev.markers, ev.rig, ev.new_session)
 
     def _unfollow(self) -> None:
         if self._following:
             self._following = False
             for signal in (self.state.events.meshes, self.state.events.pins):
                 signal.disconnect(self._inputs_changed, missing_ok=True)
-            for signal in (self.state.events.results, self.state.events.correspondence):
+            for signal in self._check_events():
                 signal.disconnect(self._show_checks, missing_ok=True)
 
     def cancel_or_close(self) -> None:

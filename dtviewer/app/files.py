@@ -137,6 +137,33 @@ def replace_ok(parent, path) -> bool:
     return answer == B.Yes
 
 
+def changed_on_disk_question(changed: dict, doing: str, verb: str) -> str:
+    """The question :func:`ask_changed_on_disk` asks about the inputs ``changed`` (``{role: file}``,
+    :func:`dtviewer.app.session.changed_on_disk`) before ``doing`` ("saving the project", whose
+    ``verb`` is "save")."""
+    from .session import changed_on_disk_text
+
+    items = [changed_on_disk_text(role, file) for role, file in changed.items()]
+    return (f"Before {doing}: {'; '.join(items)} changed on disk after {'it was' if len(items) == 1 else 'they were'} "
+            "loaded. What is used here is what was loaded, not the new content, so the result would name files "
+            f"that no longer hold it. Reload {'it' if len(items) == 1 else 'them'} (then check the work and "
+            f"{verb} again), {verb} what was loaded anyway (it says which files changed), or cancel.")
+
+
+def ask_changed_on_disk(parent, changed: dict, doing: str, verb: str) -> str:
+    """Ask what to do about the inputs ``changed`` on disk before ``doing`` (its ``verb``):
+    ``"reload"``, ``"anyway"`` (the button "Save anyway", for ``verb`` "save") or ``"cancel"``."""
+    B = QtWidgets.QMessageBox
+    box = B(B.Icon.Warning, "Changed on disk", changed_on_disk_question(changed, doing, verb), B.StandardButton.Cancel,
+            parent)
+    reload = box.addButton("Reload", B.ButtonRole.AcceptRole)
+    go = box.addButton(f"{verb.capitalize()} anyway", B.ButtonRole.DestructiveRole)
+    box.setDefaultButton(reload)
+    box.exec()
+    clicked = box.clickedButton()
+    return "reload" if clicked is reload else "anyway" if clicked is go else "cancel"
+
+
 # ---------------------------------------------------------------------------
 # what a dropped folder is: the target's rig or source poses
 

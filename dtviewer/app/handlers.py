@@ -303,9 +303,44 @@ class Handlers:
         return False
 
     def save_project(self, path) -> None:
+        """Save the project; inputs changed on disk since they were read are asked about first
+        (:meth:`changed_on_disk_ok`): Reload, Save anyway or Cancel."""
+        from .project import own_files
+
+        told = self.changed_on_disk_ok(session.changed_on_disk(self.state, own_files(path)),
+                                       "saving the project", "save")
+        if told is None:
+            return
         self.state.view.cameras = self.scene.cameras()
-        self._run(session.save_project, path, remember=path, role="project")
+        self._run(session.save_project, path, told, remember=path, role="project")
         self.autosave.clear()
+
+    def changed_on_disk_ok(self, changed: dict, doing: str, verb: str) -> bool | None:
+        """Before ``doing`` (a save, an export) with inputs ``changed`` on disk since they were read
+        (:func:`session.changed_on_disk`): ask (:func:`files.ask_changed_on_disk`).  True: go on, the
+        user was told; False: nothing changed on disk (or no dialog: --screenshot); None: not now
+        (cancelled, or reloading them: :meth:`reload_changed`)."""
+        if not changed or not self.interactive:
+            return False
+        answer = files.ask_changed_on_disk(self, changed, doing, verb)
+        if answer == "reload":
+            self.reload_changed(changed)
+        elif answer == "cancel":
+            self.show_status(f"{doing} cancelled: nothing written ({'; '.join(session.changed_on_disk_text(r, f) for r, f in changed.items())} changed on disk)")
+        return True if answer == "anyway" else None
+
+    def reload_changed(self, changed: dict) -> None:
+        """Read the inputs ``changed`` on disk again, each as File > Load reads it (the meshes on a
+        worker, the rig by its panel)."""
+        stamps = session.input_stamps(self.state)
+        for side in ("source", "target"):
+            if side in changed:
+                self._load_reference(side, stamps[side].name)
+        rest = {k: v for k, v in changed.items() if k not in ("source", "target", "rig")}
+        if rest:
+            self._run(session.reload_changed, rest)
+        if "rig" in changed and self.state.rig is not None:
+            self.rig_panel.load_rig(stamps["rig"].name)
 
     def open_demo(self, name: str = "creature") -> None:
         if not self.maybe_save("opening the demo"):
@@ -510,6 +545,7 @@ class Handlers:
         dialog.failed.connect(self.report)
         dialog.status_message.connect(self.show_status)
         dialog.build_rig_again.connect(self._build_rig_again)
+        dialog.ask_changed_on_disk = lambda changed: self.changed_on_disk_ok(changed, "exporting", "export")
         dialog.setAttribute(Qt.WidgetAttribute.WA_DeleteOnClose, False)
         self._export_dialog = dialog
         dialog.show()

@@ -55,7 +55,8 @@ from pathlib import Path
 from dtviewer.core.atomic import StagedFiles, atomic_write_json
 from dtviewer.core.progress import Progress, Work
 
-from .reading import Notice, read_mesh, with_check_record
+from .reading import Notice, read_mesh, read_poses, with_check_record
+from .stamps import stamp_after, stamp_before, stamp_now
 from .state import AppState, Marker, StateError, TransferSettings, ViewSettings, pose_reference
 from dtviewer.core.errors import DtviewerError
 
@@ -322,6 +323,12 @@ def write_project(path, project: Project) -> None:
 CORR_SUFFIX, RIG_SUFFIX = ".corr.npz", ".rig.npz"
 
 
+def own_files(project_path) -> list[Path]:
+    """The derived files a save of the project ``project_path`` owns and writes anew when they
+    changed since (:func:`correspondence_path_for`, :func:`rig_path_for`)."""
+    return [correspondence_path_for(project_path), rig_path_for(project_path)]
+
+
 def correspondence_path_for(project_path) -> Path:
     """Where an unsaved correspondence is written beside the project: the project's own file."""
     p = Path(project_path)
@@ -573,6 +580,7 @@ def save_state(path, state: AppState, pins=None) -> list[str]:
     if rig_written:
         _RIG_FILES[_file_key(rig["path"])] = weakref.ref(state.rig)
         state.rig_origin = {**rig_origin, "path": str(rig["path"])}
+        state.rig.file_stamp = stamp_now(rig["path"])      # what the rig's file holds now: this rig
         _note_sha(rig["path"], rig["sha256"], rig_written)
     state.project_path = path
     state.mark_clean()
@@ -620,7 +628,6 @@ def read_inputs_iter(project: Project, path=None) -> Work[ProjectInputs]:
     or rig file that is missing, cannot be read or is not the one saved, is left out with a note
     (a :class:`~dtviewer.app.reading.Notice` for the ones the window shows in a dialog)."""
     from dtviewer.core.markers import Markers
-    from dtviewer.core.meshio import load_poses
     from dtviewer.core.thread_warnings import recorded_warnings
     import numpy as np
 
@@ -645,7 +652,7 @@ def read_inputs_iter(project: Project, path=None) -> Work[ProjectInputs]:
             read.target = read_mesh(project.target)
         if project.poses and read.source is not None:
             yield step()
-            read.poses = load_poses(project.poses, read.source, read.target)
+            read.poses = read_poses(project.poses, read.source, read.target)
     read.notes += [str(w.message) for w in caught]
     source, target, poses = read.source, read.target, read.poses
     if project.source_pose is not None and source is not None:
@@ -695,7 +702,9 @@ def _read_correspondence(project: Project, source, target, notes: list):
     corr = None
     try:
         # markers not checked here: one made with other markers is restored out of date
+        begun = stamp_before(project.correspondence)
         corr = load_correspondence(project.correspondence, source, target, None)
+        corr.file_stamp = stamp_after(begun)
     except (ValueError, OSError) as exc:
         changed = [side for side in ("source", "target") if f"made for another {side} mesh" in str(exc)]
         if changed:
@@ -760,7 +769,8 @@ def apply_inputs(read: ProjectInputs, state: AppState) -> list[str]:
                 state.correspondence_params = CorrespondenceParams.from_dict(corr.params).validate()
             except (TypeError, ValueError):
                 notes.append("the correspondence's solve settings are not valid; the defaults are shown")
-        state.store("correspondence", corr, AppState.correspondence_fingerprint(corr), project.correspondence)
+        state.store("correspondence", corr, AppState.correspondence_fingerprint(corr), project.correspondence,
+                    stamp=getattr(corr, "file_stamp", None))
         if state.status("correspondence") == "stale":
             from .state import solve_settings_key
 
@@ -813,7 +823,9 @@ def _read_rig(data: dict, target, notes: list):
 
     again = ("load or build the rig again (File > Load target rig, File > Build target rig)")
     try:
+        begun = stamp_before(data["path"])
         rig = load_target_basis(data["path"], target)
+        rig.file_stamp = stamp_after(begun)
     except (ValueError, OSError) as exc:
         if not Path(data["path"]).exists():
             notes.append(Notice(f"the project's rig {data['path']} is missing, so the project opened without rig "

@@ -10,6 +10,7 @@ from __future__ import annotations
 import os
 from dataclasses import replace
 
+from .stamps import InputStamp, file_signature, stamp_after, stamp_before  # noqa: F401
 from .state import AppState
 
 
@@ -25,23 +26,35 @@ class Notice(str):
         return note
 
 
-def file_signature(path) -> tuple | None:
-    try:
-        st = os.stat(path)
-    except OSError:
-        return None
-    return (st.st_size, st.st_mtime_ns, st.st_ino)
-
-
 def read_mesh(path):
-    """The mesh of the file at ``path``, with the file's signature (size, mtime, inode) before it
-    was read: :func:`~dtviewer.app.session.changed_on_disk` tells a file changed since."""
+    """The mesh of the file at ``path``, with its :class:`InputStamp` (``mesh.file_stamp``: the
+    file's stat before it was read and its content's digest): :func:`~dtviewer.app.session.changed_on_disk`
+    tells a file changed since."""
     from dtviewer.core.meshio import load_mesh
 
-    signature = file_signature(path)
+    begun = stamp_before(path)
     mesh = load_mesh(path)
-    mesh.file_signature = signature
+    mesh.file_stamp = stamp_after(begun)
     return mesh
+
+
+def read_poses(specs, source, target=None):
+    """The source poses of ``specs`` (files, folders, globs or an .npz: the core's
+    :func:`~dtviewer.core.meshio.load_poses`), with their :class:`InputStamp` (``poses.file_stamp``)."""
+    from dtviewer.core.meshio import load_poses
+
+    specs = [str(s) for s in ([specs] if isinstance(specs, (str, os.PathLike)) else specs)]
+    begun = stamp_before(", ".join(specs), specs, leave_out=(getattr(source, "path", None), getattr(target, "path", None)))
+    poses = load_poses(specs, source, target)
+    poses.file_stamp = stamp_after(begun)
+    return poses
+
+
+def stamped(obj, stamp: InputStamp | None):
+    """``obj`` with ``obj.file_stamp = stamp`` (a correspondence, a rig); returns it."""
+    if obj is not None:
+        obj.file_stamp = stamp
+    return obj
 
 
 def with_check_record(state: AppState, corr):

@@ -187,8 +187,12 @@ class RigPanel(ReportsFailures, QtWidgets.QWidget):
         st = self.state
         if st.target is None:
             raise DtviewerError(f"{path}: load the target before its rig.")
+        from .stamps import stamp_after, stamp_before
+
+        begun = stamp_before(path)             # what the file (or folder) holds: told if it changes
         with recorded_warnings() as caught:   # e.g. the target's own file left out
             rig = load_target_basis(path, st.target)
+        rig.file_stamp = stamp_after(begun)
         if Path(path).is_file():
             from .project import note_read
 

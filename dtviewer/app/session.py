@@ -33,7 +33,8 @@ from dtviewer.core.errors import DtviewerError
 from dtviewer.core.meshio import MESH_SUFFIXES
 from dtviewer.core.progress import Progress, Work
 
-from .reading import Notice, file_signature, read_mesh, with_check_record
+from .reading import Notice, read_mesh, read_poses, with_check_record
+from .stamps import InputStamp, stamp_after, stamp_before
 from .state import SIDES, AppState, Marker, Pin, Session, StateError, TransferSettings, ViewSettings, \
     mesh_fingerprint, pose_reference
 
@@ -50,25 +51,81 @@ def _load_mesh(path):
     return mesh, [str(w.message) for w in caught]
 
 
-def changed_on_disk(state: AppState) -> dict[str, str]:
-    """``{role: path}`` of the source and target files that changed on disk since their mesh was
-    read (:func:`read_mesh`): what the project or an export would name is not what was used."""
-    out = {}
-    for side in ("source", "target"):
-        mesh = state.mesh(side)
-        signature = getattr(mesh, "file_signature", None)
-        if mesh is not None and mesh.path is not None and signature is not None \
-                and file_signature(mesh.path) != signature:
-            out[side] = str(mesh.path)
+#: the inputs a session holds, in the order they are named and reloaded
+INPUT_ROLES = ("source", "target", "poses", "markers", "correspondence", "rig")
+
+
+def input_stamps(state: AppState) -> dict[str, "InputStamp"]:
+    """``{role: InputStamp}`` of the inputs the session holds that were read from files
+    (:mod:`dtviewer.app.stamps`): the source and target meshes, the source poses, the markers file
+    they were loaded from, the correspondence's file (read or written) and the rig's."""
+    res = state.shown("correspondence")
+    held = {"source": state.source, "target": state.target, "poses": state.poses, "rig": state.rig}
+    out = {role: getattr(obj, "file_stamp", None) for role, obj in held.items() if obj is not None}
+    out["markers"] = state.markers_file
+    out["correspondence"] = getattr(res, "stamp", None) if res is not None else None
+    return {role: out[role] for role in INPUT_ROLES if out.get(role) is not None}
+
+
+def changed_on_disk(state: AppState, leave_out=()) -> dict[str, object]:
+    """``{role: file}`` of the inputs whose files changed on disk since they were read (a mesh,
+    the markers file, the correspondence's, the rig's: its path; the poses: the list of the pose
+    files that changed, or that their folder or glob gives or no longer gives): what the project
+    or an export would name is not what was used.  The stat decides where it can, the content's
+    digest where it cannot (:func:`dtviewer.app.stamps.changed`); ``leave_out``: files not to judge
+    (the project's own files a save writes anew)."""
+    skip = {os.path.abspath(p) for p in leave_out}
+    out: dict[str, object] = {}
+    for role, stamp in input_stamps(state).items():
+        files = [f for f in stamp.changed_files() if os.path.abspath(f) not in skip]
+        if files:
+            out[role] = files if role == "poses" else stamp.name
     return out
 
 
-def changed_on_disk_note(side: str, path: str) -> "Notice":
+def changed_on_disk_text(role: str, file) -> str:
+    """What a file :func:`changed_on_disk` is, in words (``the target file /x/tgt.obj``)."""
+    if role == "poses":
+        names = ", ".join(str(f) for f in file[:3]) + (f" and {len(file) - 3} more" if len(file) > 3 else "")
+        return f"the source poses' file{'s' if len(file) > 1 else ''} {names}"
+    what = {"markers": "markers file", "correspondence": "correspondence file", "rig": "rig file"}.get(role,
+                                                                                                  f"{role} file")
+    return f"the {what} {file}"
+
+
+def changed_on_disk_note(side: str, path) -> "Notice":
     """Save's note about a file :func:`changed_on_disk` (a dialog titled "Changed on disk")."""
-    return Notice(f"the {side} file {path} changed on disk after it was loaded: the project names that file, which "
-                  "no longer holds the mesh used here, so reopening the project reads the new content and leaves "
-                  f"out the correspondence made on the mesh used. Load the file again (File > Load {side}) to "
-                  "work on its new content, or put the mesh used back in that file.", "Changed on disk")
+    if side in ("source", "target"):
+        return Notice(f"the {side} file {path} changed on disk after it was loaded: the project names that file, "
+                      "which no longer holds the mesh used here, so reopening the project reads the new content and "
+                      f"leaves out the correspondence made on the mesh used. Load the file again (File > Load {side}) "
+                      "to work on its new content, or put the mesh used back in that file.", "Changed on disk")
+    held = "the markers are kept in the project" if side == "markers" else \
+        "the project names it, so reopening the project reads the new content"
+    return Notice(f"{changed_on_disk_text(side, path)} changed on disk after it was loaded: {held}, not what is "
+                  "used here. Reload it to work on its new content, or put what was loaded back.", "Changed on disk")
+
+
+def reload_changed(state: AppState, changed: dict) -> tuple[str, list[str]]:
+    """Read again the inputs of ``changed`` (:func:`changed_on_disk`) from their files, each as
+    File > Load reads it (one undo step each), in :data:`INPUT_ROLES` order; the rig is reloaded by
+    the window (its panel's loader).  Returns the message and the notes."""
+    stamps = input_stamps(state)
+    done, notes = [], []
+    for role in INPUT_ROLES:
+        if role not in changed or role == "rig" or role not in stamps:
+            continue
+        if role in ("source", "target"):
+            _, more = load_reference(state, role, stamps[role].name)
+        elif role == "poses":
+            _, more = load_poses(state, list(state.pose_specs))
+        elif role == "markers":
+            _, more = load_markers(state, stamps[role].name)
+        else:
+            _, more = load_correspondence(state, stamps[role].name)
+        done.append(role)
+        notes += more
+    return f"reloaded from disk: {', '.join(done) or 'nothing'}", notes
 
 
 def load_reference(state: AppState, side: str, path, read=None) -> tuple[str, list[str]]:
@@ -86,14 +143,12 @@ def read_reference(path):
 
 
 def load_poses(state: AppState, specs) -> tuple[str, list[str]]:
-    from dtviewer.core.meshio import load_poses as read
-
     if state.source is None:
         raise SessionError("Load the source reference before its poses (File > Load source).")
     specs = [str(s) for s in ([specs] if isinstance(specs, (str, os.PathLike)) else specs)]
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        poses = read(specs, state.source, state.target)   # a folder's target file is no pose
+        poses = read_poses(specs, state.source, state.target)   # a folder's target file is no pose
     state.set_poses(poses, specs)
     # e.g. the source reference matched by a glob and left out of the frames
     return f"{len(poses)} source poses loaded", [str(w.message) for w in caught]
@@ -107,10 +162,11 @@ def load_markers(state: AppState, path) -> tuple[str, list[str]]:
 
     if state.source is None or state.target is None:
         raise SessionError(f"{path}: load the source and the target before their markers.")
+    begun = stamp_before(path)
     with recorded_warnings() as caught:   # a repeated name read numbered: said in the window, not on stderr
         markers = read(path, state.source, state.target)
     had = state.status("correspondence") == "current"
-    state.set_markers(markers)
+    state.set_markers(markers, file=stamp_after(begun))
     # the markers' own warnings (names read otherwise than the file has them) in a dialog
     notes = [Notice(str(w.message), "Markers renamed") if issubclass(w.category, MarkerWarning) else str(w.message)
              for w in caught]
@@ -132,7 +188,10 @@ def read_correspondence(path, source, target):
     worker's)."""
     from dtviewer.core.correspondence import load_correspondence as read
 
-    return read(path, source, target, None)
+    begun = stamp_before(path)
+    corr = read(path, source, target, None)
+    corr.file_stamp = stamp_after(begun)
+    return corr
 
 
 def load_correspondence(state: AppState, path, corr=None) -> tuple[str, list[str]]:
@@ -159,7 +218,7 @@ def load_correspondence(state: AppState, path, corr=None) -> tuple[str, list[str
     except (TypeError, ValueError):
         notes.append(f"{Path(path).name}: its solve settings are not valid; the panel keeps its own")
     aliases = [state.fingerprint("correspondence")] if not state.markers else []
-    state.set_correspondence(corr, Path(path), aliases=aliases)
+    state.set_correspondence(corr, Path(path), aliases=aliases, stamp=getattr(corr, "file_stamp", None))
     name = Path(path).name
     if state.status("correspondence") == "stale":
         n = len(state.markers)
@@ -281,12 +340,17 @@ def open_project(state: AppState, path, read=None) -> tuple[str, list[str]]:
     return f"project {Path(path).name} opened", notes
 
 
-def save_project(state: AppState, path) -> tuple[str, list[str]]:
-    from .project import save_state
+def save_project(state: AppState, path, told: bool = False) -> tuple[str, list[str]]:
+    """Save the session as the project ``path``; the notes name the inputs :func:`changed_on_disk`
+    (the project's own files left out: the save writes them anew), each a dialog's
+    :class:`~dtviewer.app.reading.Notice` unless ``told`` (the user was asked before the save and
+    chose to save what was loaded: the status line only)."""
+    from .project import own_files, save_state
 
+    changed = changed_on_disk(state, own_files(path))      # before: the save rewrites its own files
     notes = save_state(path, state)
-    return f"project saved to {path}", notes + [changed_on_disk_note(side, file)
-                                                for side, file in changed_on_disk(state).items()]
+    said = [changed_on_disk_note(side, file) for side, file in changed.items()]
+    return f"project saved to {path}", notes + ([str(n) for n in said] if told else said)
 
 
 def open_demo(state: AppState, name: str = "creature") -> tuple[str, list[str]]:
@@ -529,8 +593,6 @@ def _recorded_inputs(rec: dict, poses: bool = True) -> tuple:
 
 
 def _recorded_poses(rec: dict, source, target=None):
-    from dtviewer.core.meshio import load_poses as read_poses
-
     return read_poses(rec["poses"], source, target) if rec.get("poses") and source is not None else None
 
 

@@ -434,18 +434,22 @@ class MoveMarker(Command):
 
 
 class ReplaceMarkers(Command):
-    def __init__(self, old: list[Marker], new: list[Marker], text: str = "load markers") -> None:
-        self.old, self.new, self.text = old, new, text
+    """Replace all markers; ``files``: (old, new) stamp of the markers file they were loaded from
+    (:attr:`AppState.markers_file`)."""
 
-    def _put(self, state, items):
+    def __init__(self, old: list[Marker], new: list[Marker], text: str = "load markers", files=(None, None)) -> None:
+        self.old, self.new, self.text, self.files = old, new, text, files
+
+    def _put(self, state, items, file):
         state.markers = [Marker(m.id, m.source, m.target, m.name) for m in items]
         state._next_id = max([m.id for m in state.markers] + [state._next_id - 1]) + 1
+        state.markers_file = file
 
     def do(self, state):
-        self._put(state, self.new)
+        self._put(state, self.new, self.files[1])
 
     def undo(self, state):
-        self._put(state, self.old)
+        self._put(state, self.old, self.files[0])
 
 
 class ReplacePins(Command):
@@ -472,6 +476,7 @@ class Session:
     pins: list = field(default_factory=list)
     rig: object = None               # the target's rig (TargetBasis) or None
     rig_origin: dict | None = None
+    markers_file: object = None      # the stamp of the markers file the markers were loaded from
 
 
 class SetRig(Command):
@@ -758,6 +763,7 @@ class Result:
     fingerprint: tuple
     path: object = None          # the file it was read from or saved to (correspondence)
     aliases: tuple = ()          # other fingerprints it is current for (see AppState.store)
+    stamp: object = None         # its file's stamp then (dtviewer.app.stamps.InputStamp)
 
 
 class AppState:
@@ -773,6 +779,7 @@ class AppState:
         self.poses: PoseSequence | None = None
         self.pose_specs: list[str] = []
         self.markers: list[Marker] = []
+        self.markers_file = None     # the stamp of the file they were loaded from (dtviewer.app.stamps)
         self.pins = PinList(self._commit_pins)
         self.transfer_settings = TransferSettings()
         from dtviewer.core.correspondence import CorrespondenceParams
@@ -896,7 +903,7 @@ class AppState:
         pairs = np.array([[m.source, m.target] for m in self.markers], np.int64).reshape(-1, 2)
         return markers_hash(pairs)
 
-    def store(self, kind: str, value, fingerprint: tuple | None = None, path=None, aliases=()) -> Result:
+    def store(self, kind: str, value, fingerprint: tuple | None = None, path=None, aliases=(), stamp=None) -> Result:
         """Keep a derived result made from the inputs with ``fingerprint`` (default: the current
         ones). The newest result of a kind comes first; older ones are kept for undo. ``aliases``:
         other fingerprints it is current for (a correspondence loaded without markers is current
@@ -906,7 +913,7 @@ class AppState:
         kept = [r for r in self._results[kind] if r.value is not value]
         self._results[kind] = [res] + kept[:KEEP_RESULTS - 1]
         if path is not None:
-            self.holds_file(res, path)
+            self.holds_file(res, path, stamp)
         if kind == "correspondence":
             self._announce_correspondence(force=True)
         else:
@@ -936,10 +943,15 @@ class AppState:
         items = self._results[kind]
         return items[0] if items else None
 
-    def holds_file(self, res: Result, path) -> None:
+    def holds_file(self, res: Result, path, stamp=None) -> None:
         """Note that the file at ``path`` now holds ``res`` (it was written or read there): every
         other kept result of its kind that claimed that file forgets it, so none of them is taken
-        for the file's content later (e.g. an undone one saved in a project by its old path)."""
+        for the file's content later (e.g. an undone one saved in a project by its old path).
+        ``stamp``: the file's stamp taken when it was read (:mod:`dtviewer.app.stamps`); without
+        one (a file just written) it is stamped as it is now."""
+        from .stamps import stamp_now
+
+        res.stamp = stamp if stamp is not None and stamp.name == str(path) else stamp_now(path)
         here = Path(os.path.abspath(path))
         for other in self._results[res.kind]:
             if other is not res and other.path is not None and Path(os.path.abspath(other.path)) == here:
@@ -1006,7 +1018,7 @@ class AppState:
             return None
         return hashes + (solve_settings_key(params),)
 
-    def set_correspondence(self, corr, path=None, aliases=()) -> Result | None:
+    def set_correspondence(self, corr, path=None, aliases=(), stamp=None) -> Result | None:
         """Store a correspondence and return its :class:`Result`. Its fingerprint is the hashes and
         solve settings it carries (a loaded or solved one); an object without them is taken as made
         for the current inputs. None drops them all."""
@@ -1014,7 +1026,7 @@ class AppState:
         if corr is None:
             self.drop("correspondence")
         else:
-            res = self.store("correspondence", corr, self.correspondence_fingerprint(corr), path, aliases)
+            res = self.store("correspondence", corr, self.correspondence_fingerprint(corr), path, aliases, stamp)
         self._other_dirty = True
         self.emit("dirty")
         return res
@@ -1154,7 +1166,7 @@ class AppState:
         """The current inputs as one value."""
         return Session(self.source, self.target, self.poses, list(self.pose_specs), self.source_origin,
                        [Marker(m.id, m.source, m.target, m.name) for m in self.markers], list(self.pins),
-                       self.rig, dict(self.rig_origin) if self.rig_origin else None)
+                       self.rig, dict(self.rig_origin) if self.rig_origin else None, self.markers_file)
 
     def _put_session(self, s: Session) -> None:
         for side in SIDES:
@@ -1165,6 +1177,7 @@ class AppState:
         self.source, self.target, self.poses = s.source, s.target, s.poses
         self.pose_specs, self.source_origin = list(s.pose_specs), s.source_origin
         self.markers = [Marker(m.id, m.source, m.target, m.name) for m in s.markers]
+        self.markers_file = s.markers_file
         self._next_id = max([m.id + 1 for m in self.markers] + [self._next_id])
         self.pins.pins = list(s.pins)
         rig_changed = self.rig is not s.rig
@@ -1412,8 +1425,9 @@ class AppState:
         if v != m.vertex(side):
             self._push(MoveMarker(marker_id, side, m.vertex(side), v))
 
-    def set_markers(self, markers: Markers | list[Marker], text: str = "load markers") -> None:
-        """Replace all markers (undoable). Validates against the loaded meshes."""
+    def set_markers(self, markers: Markers | list[Marker], text: str = "load markers", file=None) -> None:
+        """Replace all markers (undoable). Validates against the loaded meshes. ``file``: the stamp
+        of the markers file they were read from (:attr:`markers_file`; None: not from a file)."""
         if isinstance(markers, Markers):
             if self.source is not None and self.target is not None:
                 markers.validate(self.source.n_vertices, self.target.n_vertices)
@@ -1424,7 +1438,7 @@ class AppState:
         self.pending = None
         self.repick = None
         self.selected = None
-        self._push(ReplaceMarkers(list(self.markers), items, text), "pending", "selection")
+        self._push(ReplaceMarkers(list(self.markers), items, text, (self.markers_file, file)), "pending", "selection")
 
     def to_markers(self) -> Markers:
         """The markers as a core :class:`Markers`, in table order."""
