@@ -22,6 +22,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numpy as np
+
 from .state import COLOR_MODES, LABEL_MODES, LABELS_ALL_UP_TO, MIRROR_AXES
 
 
@@ -72,8 +74,10 @@ _COLOR_LABELS = {"plain": "Plain", "field": "Colour field (source -> matched tar
 #: When an action can work, from the document model (:class:`~dtviewer.app.state.AppState`): an
 #: action naming a rule (``enabled=``) is disabled while it does not hold, updated on every model
 #: event, so an empty window offers nothing that cannot act (Undo with nothing to undo, Solve
-#: without meshes, Play without poses).  F2, F and Shift+F stay enabled: pressed with no marker
-#: selected they say so in the status line ("select a marker first").
+#: without meshes, Play without poses, F2 / F / Shift+F without a selected marker, Build rig
+#: without a correspondence the blendshapes could go through).  A disabled action's shortcut does
+#: nothing.  :data:`ENABLED_WHILE` holds the rules of the window's own work (Cancel solve while a
+#: solve runs).
 ENABLED_WHEN = {
     "any mesh": lambda st: st.source is not None or st.target is not None,
     "source": lambda st: st.source is not None,
@@ -86,6 +90,16 @@ ENABLED_WHEN = {
     "poses": lambda st: st.poses is not None and len(st.poses) > 0,
     "correspondence": lambda st: st.correspondence is not None,
     "transfer": lambda st: st.correspondence is not None and st.poses is not None and len(st.poses) > 0,
+    # a rig is built through the correspondence, or without one between meshes of one topology
+    "rig build": lambda st: st.source is not None and st.target is not None and (
+        st.correspondence is not None or (st.source.faces.shape == st.target.faces.shape
+                                          and np.array_equal(st.source.faces, st.target.faces))),
+}
+
+#: Rules on the window's work rather than the model: ``rule -> (holds(window), the signals after
+#: which it is checked again, from the window)``.
+ENABLED_WHILE = {
+    "solving": (lambda w: w.corr_panel.running, lambda w: (w.corr_panel.solver.busyChanged,)),
 }
 
 ACTIONS: tuple[Action, ...] = (
@@ -106,7 +120,7 @@ ACTIONS: tuple[Action, ...] = (
     Action("load_rig", "Load target &rig (.npz or folder)...", "", "File", "load_rig_dialog",
            tip="drive the target's blendshape rig on the timeline (rig mode)", enabled="target"),
     Action("build_rig", "&Build target rig from a source rig...", "", "File", "build_rig_dialog",
-           tip="transfer each source blendshape onto the target (the paper's Figure 7)", enabled="meshes"),
+           tip="transfer each source blendshape onto the target (the paper's Figure 7)", enabled="rig build"),
     _submenu("File", "demo"),
     _sep("File"),
     Action("export", "&Export transferred sequence...", "Ctrl+E", "File", "export_dialog",
@@ -120,12 +134,12 @@ ACTIONS: tuple[Action, ...] = (
     Action("cancel_pick", "Cancel", "Esc", "Edit", "cancel_pick", keys="delete",
            doc="cancel a drag or a pending pick (else deselect)"),
     Action("rename", "Re&name marker", "F2", "Edit", "rename_selected", keys="rename",
-           doc="rename the selected marker (or double-click it)"),
+           doc="rename the selected marker (or double-click it)", enabled="selected"),
     Action("link", "&Link cameras", "Ctrl+L", "View", field="link_cameras", toolbar=True, keys="camera",
            doc="link cameras"),
     Action("reset", "&Reset cameras", "Ctrl+0", "View", "reset_cameras", keys="camera", doc="reset cameras", enabled="any mesh"),
     Action("center", "&Centre on selected marker", "F", "View", "center_selected", keys="camera",
-           doc="centre on the selected marker"),
+           doc="centre on the selected marker", enabled="selected"),
     Action("center_on_selection", "Centre cameras on the selected &marker", "", "View",
            field="center_on_selection",
            tip="selecting a row of the marker table centres both cameras on it (a click in a view never "
@@ -138,7 +152,7 @@ ACTIONS: tuple[Action, ...] = (
     Action("frame_all", "Frame &all", "A", "View/Camera", "frame_all", keys="presets",
            doc="frame all (as posed now)", enabled="any mesh"),
     Action("frame_selected", "Frame s&elected", "Shift+F", "View/Camera", "frame_selected", keys="presets",
-           doc="frame the selected marker"),
+           doc="frame the selected marker", enabled="selected"),
     _sep("View"),
     Action("show_markers", "Show &markers", "M", "View", field="show_markers", keys="show", doc="markers"),
     Action("cycle_labels", "Next label mode", "Shift+M", "View/Labels", "cycle_labels", keys="show",
@@ -187,7 +201,7 @@ ACTIONS: tuple[Action, ...] = (
     Action("solve", "&Solve", "Ctrl+R", "Correspondence", "solve", toolbar=True, keys="solve", doc="solve",
            tip="compute the triangle map from the markers", enabled="meshes"),
     Action("cancel_solve", "&Cancel solve", "Ctrl+.", "Correspondence", "cancel_solve", keys="solve",
-           doc="cancel"),
+           doc="cancel", enabled="solving"),
     _sep("Correspondence"),
     Action("load_corr", "&Load correspondence...", "", "Correspondence", "open_dialog", ("correspondence",), enabled="meshes"),
     Action("save_corr", "Sa&ve correspondence...", "", "Correspondence", "open_dialog", ("save_correspondence",), enabled="correspondence"),
@@ -392,12 +406,17 @@ def build(window, controller, state, guard) -> dict:
     def update_enabled(*_) -> None:
         for a in ACTIONS:
             if a.enabled and a.id in acts:
-                acts[a.id].setEnabled(bool(ENABLED_WHEN[a.enabled](state)))
+                holds = ENABLED_WHILE[a.enabled][0](controller) if a.enabled in ENABLED_WHILE else \
+                    ENABLED_WHEN[a.enabled](state)
+                acts[a.id].setEnabled(bool(holds))
 
     ev = state.events
     for signal in (ev.meshes, ev.markers, ev.selection, ev.pins, ev.transfer, ev.solve_settings,
                    ev.correspondence, ev.results, ev.pose, ev.rig, ev.dirty, ev.new_session):
         signal.connect(update_enabled)
+    for _, signals in ENABLED_WHILE.values():
+        for signal in signals(controller):
+            signal.connect(update_enabled)
     window._update_enabled = update_enabled
     update_enabled()
     return acts

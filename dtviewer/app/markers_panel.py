@@ -230,6 +230,9 @@ class MarkersPanel(QtWidgets.QWidget):
         for b in (self.repick_source, self.repick_target):
             b.setEnabled(has)
         self.delete_button.setEnabled(bool(self.selected_ids()))
+        # Mirror works on markers of two loaded meshes (the Mirror action's rule)
+        st = self.state
+        self.mirror_button.setEnabled(bool(st.markers) and st.source is not None and st.target is not None)
 
     def _update_info(self) -> None:
         st = self.state

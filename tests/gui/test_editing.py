@@ -386,11 +386,12 @@ def test_rename_by_double_click_in_a_view_in_the_table_and_by_f2(window, qtbot):
     fm = table.fontMetrics()
     assert table.columnWidth(1) >= fm.horizontalAdvance("knee front left")
     assert model.data(model.index(1, 1), Qt.ItemDataRole.ToolTipRole).startswith("knee front left\n")
-    # F2 with nothing selected says what to do
+    # F2 with nothing selected is disabled: it does nothing
     st.select(None)
     window.errors.clear()
+    window.statusBar().clearMessage()
     window.act["rename"].trigger()
-    assert "select a marker to rename" in window.statusBar().currentMessage()
+    assert not window.act["rename"].isEnabled() and window.statusBar().currentMessage() == ""
 
 
 # -- labels -------------------------------------------------------------------------------------------
@@ -517,8 +518,9 @@ def test_view_presets_and_frame_all_follows_the_pose(window, qtbot):
         assert np.linalg.norm(pos - focal) < 0.5 * far[side]
     st.select(None)
     window.errors.clear()
-    window.act["frame_selected"].trigger()
-    assert "select a marker first" in window.statusBar().currentMessage()
+    window.statusBar().clearMessage()
+    window.act["frame_selected"].trigger()          # disabled with nothing selected: nothing happens
+    assert not window.act["frame_selected"].isEnabled() and window.statusBar().currentMessage() == ""
 
 
 def direction_points(view):
