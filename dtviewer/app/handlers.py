@@ -31,13 +31,14 @@ class ReadingBar(QtWidgets.QWidget):
     def __init__(self, job) -> None:
         super().__init__()
         self.job = job
+        self.on_cancel = None               # what a click on Cancel does (default: cancel the job)
         lay = QtWidgets.QHBoxLayout(self)
         lay.setContentsMargins(0, 0, 0, 0)
         self.progress = QtWidgets.QProgressBar()
         self.progress.setMaximumWidth(120)
         self.progress.setTextVisible(False)
         self.cancel = QtWidgets.QPushButton("Cancel")
-        self.cancel.clicked.connect(lambda: self.job.cancel())
+        self.cancel.clicked.connect(lambda: self.on_cancel() if self.on_cancel is not None else self.job.cancel())
         lay.addWidget(self.progress)
         lay.addWidget(self.cancel)
         self.hide()
@@ -139,12 +140,20 @@ class Handlers:
                 if cancellable:
                     self._reading_bar(job).show_progress(p)
 
+        def cancel_now():
+            # at once, not at the worker's next step (a big file is one read): the read is dropped,
+            # its thread ends by itself and nothing of it lands (the model was never touched)
+            if job.generation == mine[0]:
+                got["cancelled"] = True
+                job.drop()
+
         for signal, slot in ((job.finished, ok), (job.failed, bad), (job.cancelled, stopped), (job.progress, step)):
             signal.connect(slot)
         self.statusBar().showMessage(what + " ...")
         gen = mine[0] = job.start(factory)
         bar = self._reading_bar(job)
         if cancellable:
+            bar.on_cancel = cancel_now
             bar.start(what, cancels)
         else:
             bar.stop()                  # this read supersedes one that could be cancelled

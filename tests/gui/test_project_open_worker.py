@@ -101,6 +101,7 @@ def test_the_files_are_read_on_a_worker_and_cancel_leaves_the_window_as_it_was(w
     assert left == []
     assert seen["status"] == f"opening creature.dtvproj: reading the source ({Path(scene.source.path).name}) ..."
     assert seen["shown"] == (*grids, None, title, True)        # the session as it was, a Cancel at hand
+    qtbot.waitUntil(lambda: len(reads) == 1, timeout=30000)   # the read the Cancel dropped ends by itself
     assert reads == [(scene.source.n_faces, False)]            # on a worker; the target never read
     assert (st.source, st.target) == grids and st.project_path is None and window.windowTitle() == title
     assert window.statusBar().currentMessage() == ("opening creature.dtvproj was cancelled: nothing of it was "
@@ -187,3 +188,52 @@ def test_the_demo_opened_while_the_project_is_read_stops_the_read(window, qtbot,
     assert st.source.n_faces == scene.source.n_faces and len(st.markers) == len(scene.markers)
     assert window.statusBar().currentMessage().startswith("demo 'creature': 27 preset markers.")
     assert window.errors == [] and dialogs.questions == []
+
+
+def test_cancel_during_a_long_read_acts_at_once_and_leaves_the_document_exactly_as_it_was(
+        window, qtbot, dialogs, held_reads, grids_and_project):
+    """A big file is one read: a Cancel clicked while it runs ends the open at once (it waited for
+    the read to end), the document exactly as it was and usable; the read, when it ends, lands nothing."""
+    gate, waiting, reads = held_reads
+    project, scene = grids_and_project
+    st = window.state
+    st.add_marker(gidx(2, 2, 6), gidx(3, 1, 4), "before")      # a document with an edit to keep
+    window.state.set_transfer_settings(unmatched_weight=0.5)
+
+    def document():
+        return (st.source, st.target, st.poses, [(m.id, m.source, m.target, m.name) for m in st.markers],
+                list(st.pins), st.transfer_settings, st.correspondence_params, st.project_path, st.view.to_dict(),
+                st.undo_stack.undo_text, st.undo_stack.can_redo, st.dirty, st.session_id, window.windowTitle())
+
+    before = document()
+    bar = window._reading_bar(None)
+    seen = {}
+
+    def cancel():                              # the worker is inside the source's read, held there
+        qtbot.mouseClick(bar.cancel, QtCore.Qt.MouseButton.LeftButton)
+        seen["clicked"] = True
+
+    def reading():
+        return waiting.is_set() and bar.isVisible()
+
+    timer, left = in_turn([(reading, cancel)])
+    try:
+        window.open_project(project)           # returns while the read is still held
+        assert seen.get("clicked") and not gate.is_set() and reads == []
+        assert document() == before
+        assert window.statusBar().currentMessage() == ("opening creature.dtvproj was cancelled: nothing of it "
+                                                       "was loaded, the window is as it was")
+        assert not bar.isVisible() and window.errors == [] and dialogs.questions == []
+        window.undo()                          # usable: the edits undo and redo as before
+        assert [m.name for m in st.markers] == ["before"] and st.transfer_settings.unmatched_weight != 0.5
+        window.redo()
+        assert document()[:12] == before[:12]
+    finally:
+        gate.set()
+        timer.stop()
+    job = window._off_thread.job
+    qtbot.waitUntil(lambda: len(reads) == 1, timeout=30000)   # the held read ends ...
+    for _ in range(20):
+        QtWidgets.QApplication.processEvents()
+        qtbot.wait(20)
+    assert document()[:12] == before[:12] and job is None       # ... and nothing of it lands
