@@ -82,6 +82,7 @@ def run(args) -> int:
     source = load_mesh(args.source)
     target = load_mesh(args.target)
     markers = load_markers(args.markers, source, target)
+    _say_unrelated(args, source, target, markers)
     correspondence = None
     if args.correspondence is not None:
         from dtviewer.core.correspondence import load_correspondence
@@ -246,3 +247,19 @@ def format_report(result, args, poses=None, winding: dict | None = None) -> str:
         lines.append("  Pose the meshes alike (or pass --poses to find a source pose that matches) "
                      "before transferring: the difference would be copied into every result.")
     return "\n".join(lines)
+
+
+def _say_unrelated(args, source, target, markers) -> None:
+    """Warn when the markers fit no rotation and scale (:func:`~dtviewer.core.align.unrelated_text`):
+    the verdict below is then about the markers, not the poses."""
+    import warnings
+
+    import numpy as np
+
+    from dtviewer.core.align import unrelated_text
+    from dtviewer.core.markers import MarkerWarning
+
+    pairs = np.asarray(markers.pairs, np.int64)
+    text = unrelated_text(source.vertices[pairs[:, 0]], target.vertices[pairs[:, 1]])
+    if text is not None:
+        warnings.warn(f"{args.markers}: {text}", MarkerWarning, stacklevel=2)

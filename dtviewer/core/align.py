@@ -105,6 +105,16 @@ MIRROR_RATIO = 0.5
 #: leaving 0.88), and carrying its deformation turned by that quarter turn would be wrong
 TURN_RESIDUAL = 0.5
 
+#: markers whose best rotation-and-scale fit leaves more than this fraction of the target markers'
+#: RMS radius unexplained fit no similarity at all: they are for other meshes, or a mesh's vertices
+#: were renumbered since they were picked.  Two meshes in different poses leave far less (the
+#: paper's horse and camel markers 0.16, the horse's gallop poses against the camel 0.26-0.47),
+#: while the camel renumbered leaves 0.99 (10 of its markers: 0.81-0.94)
+UNRELATED_RESIDUAL = 0.85
+#: ... judged from this many marker pairs on (a few random points can fit a similarity by chance)
+UNRELATED_MIN = 8
+
+
 #: the fit's second singular value at most this fraction of its first: the points are collinear (or
 #: one point) and no rotation about their line is determined
 UNDETERMINED = 1e-9
@@ -313,3 +323,20 @@ def turn_points(points: np.ndarray, turn: np.ndarray | None) -> np.ndarray:
     perm = np.argmax(np.abs(turn), axis=1)
     signs = turn[np.arange(3), perm]
     return P[..., perm] * signs
+
+
+def unrelated_text(source_points: np.ndarray, target_points: np.ndarray) -> str | None:
+    """The warning's words when marker pairs ``source_points (k, 3)`` -> ``target_points (k, 3)``
+    fit no rotation and scale at all (:data:`UNRELATED_RESIDUAL`, from :data:`UNRELATED_MIN` pairs
+    on): the markers are for other meshes, or a mesh was renumbered; else None."""
+    k = len(source_points)
+    if k < UNRELATED_MIN:
+        return None
+    residual = orientation_of(source_points, target_points).rotation_residual
+    if not residual > UNRELATED_RESIDUAL:
+        return None
+    return (f"the {k} markers fit no rotation and scale between the meshes: the best leaves {residual:.0%} of "
+            f"the target markers' spread unexplained, where meshes in different poses leave well under "
+            f"{UNRELATED_RESIDUAL:.0%}; the markers are probably for other meshes, or a mesh's vertices were "
+            "renumbered since they were picked (an export that does not keep the vertex order): pick the "
+            "markers again, or export the mesh keeping its vertex order")

@@ -68,14 +68,15 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 
-from .align import OrientationWarning, Similarity, describe_rotation, fit_similarity, orientation_of
+from .align import (OrientationWarning, Similarity, describe_rotation, fit_similarity, orientation_of,
+                    unrelated_text)
 from .atomic import atomic_save_npz, json_text
 from .closest import SurfaceQuery
 from .coarse import carry, decimate, decimation_available, nearest_vertices
 from .gradients import degenerate_faces, face_normals, frame_operator_coefficients, frames, inverse_frames
 from . import linalg
 from .linalg import Factor, cholmod_available, estimate_supernodal_seconds
-from .markers import Markers, MarkerError
+from .markers import Markers, MarkerError, MarkerWarning
 from .memory import check_memory, estimate_correspondence_bytes
 from .meshio import Mesh, as_mesh, bbox_diagonal, surface_points, vertex_normals
 from .progress import LONG_CALL, Progress, run
@@ -1280,6 +1281,9 @@ def correspond_iter(source, target, markers: Markers, params: CorrespondencePara
     # turned (Z-up vs Y-up: the transfer carries the deformation so) or mirrored (a reflection fits
     # the markers far better than any rotation: the fit below cannot be right)
     orientation = orientation_of(src.vertices[ms], tgt.vertices[mt])
+    unrelated = unrelated_text(src.vertices[ms], tgt.vertices[mt])
+    if unrelated is not None:
+        warnings.warn(f"{tgt.path or tgt.name}: {unrelated}", MarkerWarning, stacklevel=2)
     if orientation.kind == "mirrored":
         warnings.warn(f"{tgt.path or tgt.name}: {orientation.message()}", OrientationWarning, stacklevel=2)
     s_surface = surface_points(src)              # a vertex no face uses is not measured
