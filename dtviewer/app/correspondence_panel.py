@@ -49,9 +49,12 @@ VERDICT_STYLE = {"good": "font-weight: bold; color: #2e9e4f;", "check": "font-we
 
 
 def report_notes(report: dict) -> list[str]:
-    """What the command line warns about a solve, from its report: the target turned or mirrored
-    relative to the source, faces wound against their neighbours (treated as turned)."""
+    """What the command line warns about a solve, from its report: markers that fit no rotation and
+    scale, the target turned or mirrored relative to the source, faces wound against their
+    neighbours (treated as turned)."""
     notes = []
+    if report.get("markers_unrelated"):
+        notes.append("warning: " + report["markers_unrelated"])
     if report.get("orientation_message"):
         notes.append(("note: " if report.get("orientation") == "turned" else "warning: ")
                      + report["orientation_message"])

@@ -1345,6 +1345,7 @@ def correspond_iter(source, target, markers: Markers, params: CorrespondencePara
     # flat, as the rest of the report (Orientation.to_dict has the whole record)
     report.update(orientation=orientation.kind, orientation_turn=describe_rotation(orientation.nearest),
                   orientation_off_deg=orientation.off_deg, orientation_message=orientation.message())
+    report["markers_unrelated"] = unrelated       # the markers fit no similarity (None: they do)
     info = params.to_dict()
     info["alignment"] = {"scale": float(sim.scale), "rotation": sim.rotation.tolist(),
                          "translation": sim.translation.tolist()}

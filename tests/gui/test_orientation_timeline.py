@@ -98,3 +98,28 @@ def test_a_solve_says_the_turn_the_mirror_and_the_rewound_faces(window, qtbot):
         else:
             assert report["orientation_message"].startswith("the target is mirrored relative to the source")
             assert line == head + "warning: " + report["orientation_message"]
+
+
+def test_a_solve_says_the_markers_fit_no_similarity(window, qtbot):
+    """A real Solve onto the same mesh with its vertices renumbered (a re-export that did not keep
+    the vertex order): the status line says the markers fit no rotation and scale, first."""
+    import trimesh
+
+    from dtviewer.core.meshio import Mesh
+
+    s = trimesh.creation.icosphere(3)
+    V, F = np.asarray(s.vertices, np.float64) * [1.6, 1.0, 0.7], np.asarray(s.faces, np.int64)
+    perm = np.random.default_rng(3).permutation(len(V))          # new index -> old vertex
+    inv = np.empty_like(perm)
+    inv[perm] = np.arange(len(perm))
+    st = window.state
+    st.clear()
+    st.set_mesh("source", Mesh(V, F, name="src"))
+    st.set_mesh("target", Mesh(V[perm], inv[F], name="renumbered"))
+    for i in range(0, 640, 32):
+        st.add_marker(i, i)
+    line = _solve(window, qtbot)
+    text = st.correspondence.report["markers_unrelated"]
+    assert text.startswith("the 20 markers fit no rotation and scale between the meshes")
+    head = f"correspondence solved: {len(st.correspondence.pairs)} triangle pairs; "
+    assert line.startswith(head + "warning: " + text)
