@@ -397,7 +397,8 @@ def test_bad_rig_files_raise_the_user_error_naming_the_file(tmp_path, pair):
     write_obj(d / "Neutral.obj.bak", V, src.faces)
     write_obj(d / "NEUTRAL.OBJ", V, src.faces)
     write_obj(d / "smile.obj", V + B[0], src.faces)
-    with pytest.raises(SubspaceError, match="2 neutral files"):
+    # (names that differ only by case are refused for any pose folder, before the rig looks at them)
+    with pytest.raises(DtviewerError, match="holds NEUTRAL.OBJ and neutral.obj: 2 files whose names differ only by case"):
         load_target_basis(d, src)
 
 
