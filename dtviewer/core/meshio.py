@@ -2119,7 +2119,11 @@ def load_poses(specs: Sequence[str | os.PathLike] | str | os.PathLike, reference
         raise MeshError(f"{', '.join(map(str, specs))}: no poses found; pass mesh files, a folder, a glob or "
                         "an .npz with at least one frame.")
     seq = PoseSequence(np.stack(frames), names, where)
-    _warn_other_unit(seq, reference, item)
+    scrambled = scrambled_message(seq, reference, item)
+    if scrambled is not None:               # said instead of another unit: its edges are chords
+        warnings.warn(scrambled, MeshWarning, stacklevel=2)
+    else:
+        _warn_other_unit(seq, reference, item)
     return seq
 
 
@@ -2134,21 +2138,79 @@ UNIT_BAND = 2.0
 _SIZE_EDGES = 1024
 
 
-def pose_scales(vertices: np.ndarray, reference: Mesh) -> np.ndarray:
-    """``(frames,)``: each pose's size relative to the reference's, the median over the
-    reference's edges (about ``_SIZE_EDGES`` of them, evenly spread; edges of length 0 left
-    out) of the ratio of an edge's length in the pose to its length in the reference: 1 for a
-    pose that bends, turns or moves the mesh, whatever its bounding box does, and ``k`` exactly
-    for the reference scaled by ``k``.  NaN when the reference has no edge of nonzero length."""
+def _edge_ratios(vertices: np.ndarray, reference: Mesh) -> np.ndarray | None:
+    """``(frames, e)``: the ratio of each of about ``_SIZE_EDGES`` of the reference's edges (evenly
+    spread; edges of length 0 left out) in each pose to its length in the reference; None when
+    the reference has no edge of nonzero length."""
     F = reference.faces
     h = np.arange(0, F.size, max(1, F.size // _SIZE_EDGES))    # half-edge 3 t + k: corner k to k + 1
     u, v = F.ravel()[h], F[:, [1, 2, 0]].ravel()[h]
     rest = np.linalg.norm(reference.vertices[u] - reference.vertices[v], axis=1)
     keep = rest > 0
     if not keep.any():
-        return np.full(len(vertices), np.nan)
+        return None
     u, v, rest = u[keep], v[keep], rest[keep]
-    return np.array([np.median(np.linalg.norm(P[u] - P[v], axis=1) / rest) for P in vertices])
+    return np.stack([np.linalg.norm(P[u] - P[v], axis=1) / rest for P in vertices]) if len(vertices) else \
+        np.zeros((0, len(rest)))
+
+
+def pose_scales(vertices: np.ndarray, reference: Mesh) -> np.ndarray:
+    """``(frames,)``: each pose's size relative to the reference's, the median over the
+    reference's edges (about ``_SIZE_EDGES`` of them, evenly spread; edges of length 0 left
+    out) of the ratio of an edge's length in the pose to its length in the reference: 1 for a
+    pose that bends, turns or moves the mesh, whatever its bounding box does, and ``k`` exactly
+    for the reference scaled by ``k``.  NaN when the reference has no edge of nonzero length."""
+    ratios = _edge_ratios(vertices, reference)
+    if ratios is None:
+        return np.full(len(vertices), np.nan)
+    return np.median(ratios, axis=1)
+
+
+#: a pose whose edges' length ratios to the reference's spread more than this much (the 90th
+#: percentile over the 10th) looks not to hold the reference's vertices in its order.  A pose bends
+#: and stretches its edges little, and a unit changes them all by one factor: the paper's horse
+#: poses spread 1.18-1.33, the horse in centimetres likewise, a tube stretched 2x with its volume
+#: kept 2.83; the same vertices in another order turn edges into chords across the mesh (the
+#: camel or a horse pose renumbered: 16-19; a tenth of the camel's vertices swapped: 107)
+SCRAMBLED_SPREAD = 10.0
+#: ... over the edges longer than this fraction of the pose's median ratio (shorter ones collapsed)
+COLLAPSED = 0.01
+
+
+def scrambled_poses(vertices: np.ndarray, reference: Mesh) -> tuple[np.ndarray, np.ndarray]:
+    """``(spread, off)``: for each pose the spread of its edges' length ratios to the reference's
+    (the 90th percentile over the 10th, over the sampled edges of :func:`pose_scales` the pose does
+    not collapse: :data:`COLLAPSED`), and the indices of the poses beyond :data:`SCRAMBLED_SPREAD` (vertices not in the reference's order)."""
+    ratios = _edge_ratios(vertices, reference)
+    if ratios is None or not ratios.size:
+        return np.ones(len(vertices)), np.zeros(0, np.int64)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        rel = ratios / np.median(ratios, axis=1, keepdims=True)
+        # edges a pose collapses (a part scaled to nothing to hide it) say nothing of the order
+        rel = np.where(rel > COLLAPSED, rel, np.nan)
+        lo, hi = np.nanpercentile(rel, [10, 90], axis=1) if np.isfinite(rel).any() else (np.ones(2), np.ones(2))
+        spread = np.where(np.isfinite(hi / lo), hi / lo, 1.0)
+    return spread, np.flatnonzero(spread > SCRAMBLED_SPREAD)
+
+
+def scrambled_message(seq: "PoseSequence", reference: Mesh, item: str = "pose") -> str | None:
+    """The warning for poses whose vertices look out of the reference's order
+    (:func:`scrambled_poses`), or None.  Such a pose has the reference's vertex count (and, from an
+    ``.npz``, no faces to compare), and its transfer is noise; its edges' median ratio is a chord's
+    to an edge's, so without this it was said to be in another unit.  A warning, not a refusal:
+    a pose that shrinks a large part of the mesh to a few per cent spreads its edges as much."""
+    spread, off = scrambled_poses(seq.vertices, reference)
+    if not len(off):
+        return None
+    i = int(off[0])
+    path = seq.paths[i]
+    where = f"{path}: {seq.label(i)}" if path is not None and path.suffix.lower() == ".npz" else _label(path)
+    more = "" if len(off) == 1 else f" ({len(off)} of the {len(seq)} {item}s, this one first)"
+    return (f"{where}: its vertices look out of the reference {_label(reference.path)}'s order{more}: its edges' "
+            f"lengths to the reference's spread {spread[i]:.3g} times (the 90th percentile over the 10th), where "
+            f"a {item} bends and stretches its edges little and a unit scales them all alike (at most "
+            f"{SCRAMBLED_SPREAD:g}); unless the {item} shrinks a large part of the mesh to almost nothing, its "
+            f"transfer is noise: export the {item}s keeping the reference's vertex order.")
 
 
 def _times(factor: float) -> str:
