@@ -351,3 +351,20 @@ def test_a_gltfs_image_files_are_read_relative_to_it_and_only_so(tmp_path):
     assert image_bytes(tmp_path / "out" / "sequence.glb", out, 0) == images[0]
     assert "normalTexture" not in out["materials"][0] and "metallicRoughnessTexture" not in \
         out["materials"][1]["pbrMetallicRoughness"]
+
+
+def test_usd_references_a_texture_whose_name_holds_a_hash(scene):
+    """OBJ's mtllib cannot name a file with '#' (a comment), USD's asset path can: the texture of
+    ``skin #2.png`` is referenced, resolving to the file."""
+    pytest.importorskip("pxr")
+    from pxr import Usd, UsdShade
+
+    (scene / "skin #2.png").write_bytes(png_bytes(seed=9))
+    (scene / "grid mats.mtl").write_text(MTL.replace("map_Kd skin.png", "map_Kd skin #2.png"))
+    import usdcheck
+
+    export(load_mesh(scene / "tgt.obj"), scene / "out", "usda")
+    assert usdcheck.check(scene / "out" / "sequence.usda") == {"": []}
+    stage = Usd.Stage.Open(str(scene / "out" / "sequence.usda"))
+    texture = UsdShade.Shader(stage.GetPrimAtPath("/sequence/Materials/left/diffuseTexture"))
+    assert Path(texture.GetInput("file").Get().resolvedPath) == (scene / "skin #2.png").resolve()

@@ -309,6 +309,20 @@ def _author_surface(stage, root_path, mesh, surface, folder: Path) -> None:
         binding.SetMaterialBindSubsetsFamilyType(UsdGeom.Tokens.nonOverlapping)
 
 
+def _asset_reference(file: Path, folder: Path) -> str | None:
+    """The asset path a USD layer written into ``folder`` gives ``file``: its path relative to the
+    folder, with ``/`` (absolute when there is none, another drive); None when an ``@`` (which ends
+    an asset path) or a control character is in it."""
+    try:
+        rel = os.path.relpath(file, os.path.abspath(folder))
+    except ValueError:
+        rel = str(file)
+    rel = rel.replace(os.sep, "/")
+    if "@" in rel or any(ord(c) < 32 for c in rel):
+        return None
+    return rel
+
+
 #: glTF's sampler wrap modes as UsdUVTexture's
 _WRAP = {33071: "clamp", 33648: "mirror", 10497: "repeat"}
 
@@ -316,8 +330,6 @@ _WRAP = {33071: "clamp", 33648: "mirror", 10497: "repeat"}
 def _preview_surface(stage, material, look, texcoords: bool, folder: Path) -> None:
     """``material``'s ``UsdPreviewSurface`` of ``look`` (see :func:`usd_sequence_iter`)."""
     from pxr import Gf, Sdf, UsdShade
-
-    from .surface import mtllib_reference
 
     path = material.GetPath()
     pbr = look.material.get("pbrMetallicRoughness") or {}
@@ -338,9 +350,9 @@ def _preview_surface(stage, material, look, texcoords: bool, folder: Path) -> No
     tex = look.base_texture()
     if tex is None or not texcoords or tex.image.path is None or tex.image.problem() is not None:
         return                          # said before the export (Surface.look_problems)
-    ref = mtllib_reference(Path(os.path.abspath(tex.image.path)), folder)
+    ref = _asset_reference(Path(os.path.abspath(tex.image.path)), folder)
     if ref is None:
-        return
+        return                          # a name USD's asset paths cannot hold (an @, a control character)
     if not ref.startswith(("../", "/")) and not re.match(r"^[A-Za-z]:", ref):
         ref = "./" + ref                # anchored to the layer, not looked up on a search path
     reader = UsdShade.Shader.Define(stage, path.AppendChild("stReader"))
