@@ -1765,9 +1765,15 @@ def expand_pose_paths(specs: Sequence[str | os.PathLike]) -> list[Path]:
 
 def _folder_files(folder: Path, suffixes: Sequence[str]) -> list[Path]:
     """A folder's files of ``suffixes``, in natural order, hidden ones (a name starting with ``.``:
-    ``._frame_1.obj``, ``.DS_Store``) left out, as a glob's ``*`` leaves them out."""
-    return natural_sorted(q for q in folder.iterdir() if q.suffix.lower() in suffixes
-                          and not q.name.startswith(".") and q.is_file())
+    ``._frame_1.obj``, ``.DS_Store``) left out, as a glob's ``*`` leaves them out.  A link to a
+    missing file (a share not mounted, a file moved) is refused naming it, not left out: the
+    sequence (or the rig) would silently lack that frame (or blendshape)."""
+    listed = [q for q in folder.iterdir() if q.suffix.lower() in suffixes and not q.name.startswith(".")]
+    for q in natural_sorted(listed):
+        if q.is_symlink() and not q.exists():
+            raise MeshError(f"{q}: is a link to {os.readlink(q)}, which does not exist (a share not mounted, a "
+                            "file moved?); restore that file, or remove the link if it is no longer wanted.")
+    return natural_sorted(q for q in listed if q.is_file())
 
 
 def pose_folder_files(folder: str | os.PathLike, references: Iterable = (), item: str = "pose",
