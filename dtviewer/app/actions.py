@@ -330,6 +330,16 @@ def commit_pending_edits(widget) -> int:
     while root.parentWidget() is not None:
         root = root.parentWidget()
     n = 0
+    # a table cell's open editor (a marker's name after F2): committed through its delegate, as
+    # Enter does; its line edit's editingFinished reaches no one
+    for view in root.findChildren(QtWidgets.QAbstractItemView):
+        index = view.currentIndex()
+        editor = view.indexWidget(index) if index.isValid() else None
+        if isinstance(editor, QtWidgets.QLineEdit) and editor.isModified():
+            delegate = view.itemDelegateForIndex(index)
+            delegate.commitData.emit(editor)
+            delegate.closeEditor.emit(editor, QtWidgets.QAbstractItemDelegate.EndEditHint.NoHint)
+            n += 1
     for box in root.findChildren(QtWidgets.QAbstractSpinBox):
         if box.signalsBlocked() or not isinstance(box, (QtWidgets.QSpinBox, QtWidgets.QDoubleSpinBox)) \
                 or not _pending(box):
