@@ -493,17 +493,48 @@ def prepare(job: Job, outdir: str | os.PathLike) -> BatchPlan:
 
 
 def file_sha256(path: str | os.PathLike) -> str:
-    """SHA-256 of a file's bytes (a folder: of its files' names and bytes, in name order)."""
+    """SHA-256 of a file's bytes (a folder: of its files' names and bytes, in name order).  A
+    ``.gltf``'s also covers the files its buffers name (``buffers[].uri``: the ``.bin`` the reader
+    takes the vertices and triangles from), so a mesh re-exported with the same JSON and other
+    vertices is another input: the pairs made from it are redone."""
     p = Path(path)
     h = hashlib.sha256()
     if p.is_dir():
         for q in sorted(x for x in p.iterdir() if x.is_file()):
             h.update(q.name.encode("utf-8", "surrogatepass") + b"\0" + file_sha256(q).encode() + b"\0")
         return h.hexdigest()
+    data = bytearray()
+    gltf = p.suffix.lower() == ".gltf"
     with open(p, "rb") as fh:
         for chunk in iter(lambda: fh.read(1 << 20), b""):
             h.update(chunk)
+            if gltf:
+                data += chunk
+    if not gltf:
+        return h.hexdigest()
+    for name in _gltf_buffer_files(bytes(data)):
+        q = p.parent / name
+        digest = file_sha256(q) if q.is_file() else "missing"    # the reader says what is wrong with it
+        h.update(b"\0buffer\0" + name.encode("utf-8", "surrogatepass") + b"\0" + digest.encode())
     return h.hexdigest()
+
+
+def _gltf_buffer_files(text: bytes) -> list[str]:
+    """The files a ``.gltf``'s buffers name (relative paths, percent-decoded; ``data:`` URIs, which
+    hold their bytes in the JSON already, left out), in buffer order; none when it is no JSON (the
+    mesh reader refuses such a file)."""
+    from urllib.parse import unquote
+
+    try:
+        buffers = json.loads(text).get("buffers", [])
+    except (ValueError, AttributeError):
+        return []
+    names = []
+    for b in buffers if isinstance(buffers, list) else []:
+        uri = b.get("uri") if isinstance(b, dict) else None
+        if isinstance(uri, str) and uri and not uri.startswith("data:"):
+            names.append(unquote(uri))
+    return names
 
 
 def _worker_name() -> str:
@@ -684,7 +715,10 @@ def _solver(task: PairTask, hashes: dict, map_arrays: dict | None = None) -> tup
     from .transfer import Transfer
 
     o = task.options
-    key = json.dumps([hashes.get("target"), hashes.get("source"), hashes.get("correspondence"),
+    # the paths too: copies of one mesh under other names are other characters (the target's name,
+    # its materials' mtllib and its warnings are its file's), as dtviewer transfer writes them
+    key = json.dumps([str(task.target), str(task.source), hashes.get("target"), hashes.get("source"),
+                      hashes.get("correspondence"),
                       hashes.get("markers"), hashes.get("map"), hashes.get("target_basis"), o["anchor"], o["solver"],
                       o["bounded"], o["tikhonov"], o["objective"], o["unmatched_weight"],
                       o["keep_cuts"]])
@@ -830,11 +864,15 @@ def _listed_outputs(outdir: Path, manifest: dict) -> list[Path]:
     return [outdir / n for n in sorted(names) if n and n == Path(n).name and n not in (".", "..")]
 
 
-def is_complete(outdir: Path, key: str | set[str], map_hash: str | None = None) -> bool:
+def is_complete(outdir: Path, key: str | set[str], map_hash: str | None = None,
+                poses: list[str] | None = None) -> bool:
     """Whether ``outdir`` holds a finished pair made with ``key`` (or one of a set of keys: the
     pair's, and those a version before gave it, :func:`_keys_before`; its manifest, and every output it
     lists) and, for a map computed from markers, with the map whose :func:`map_sha256` is ``map_hash``
-    (a manifest from before the map was recorded is taken on its key: markers and meshes)."""
+    (a manifest from before the map was recorded is taken on its key: markers and meshes), and, given
+    the ``poses`` files the pair reads now, from files of those names: the key holds the poses' bytes,
+    but the frames and their output files are named after the files, so poses renamed since are
+    transferred again under their new names."""
     manifest = read_manifest(outdir)
     entry = (manifest or {}).get("batch") or {}
     if manifest is None or not any(entry.get("key") == k for k in ({key} if isinstance(key, str) else key)):
@@ -842,7 +880,26 @@ def is_complete(outdir: Path, key: str | set[str], map_hash: str | None = None) 
     made_with = entry.get("map")
     if map_hash is not None and isinstance(made_with, dict) and made_with.get("sha256") != map_hash:
         return False
+    if poses is not None and _pose_names(manifest) not in (None, _name_runs([Path(p).name for p in poses])):
+        return False
     return all(p.is_file() for p in _listed_outputs(outdir, manifest))
+
+
+def _pose_names(manifest: dict) -> list[str] | None:
+    """The names of the pose files a pair's manifest says its frames came from (``frames[].source_pose``;
+    an ``.npz``'s frames once), or None when it does not say."""
+    frames = manifest.get("frames")
+    if not isinstance(frames, list) or not frames:
+        return None
+    names = [f.get("source_pose") if isinstance(f, dict) else None for f in frames]
+    if not all(isinstance(n, str) and n for n in names):
+        return None
+    return _name_runs([Path(n).name for n in names])
+
+
+def _name_runs(names: list[str]) -> list[str]:
+    """``names`` with each run of one name kept once (an ``.npz``'s frames, a file given twice in a row)."""
+    return [n for i, n in enumerate(names) if i == 0 or names[i - 1] != n]
 
 
 @_with_warnings
@@ -863,7 +920,8 @@ def run_pair(task: PairTask, force: bool = False) -> dict:
         # a computed map is checked apart from the key (pairs finished before it was recorded keep theirs)
         map_hash, map_arrays = _read_map(task.correspondence) if task.computed_from is not None else (None, None)
         record["pose_check"] = _pair_check(task, map_arrays)
-        if not force and is_complete(out, {key} | _keys_before(task, hashes, poses_hashes, task.options), map_hash):
+        if not force and is_complete(out, {key} | _keys_before(task, hashes, poses_hashes, task.options), map_hash,
+                                     poses=[p for p, _ in poses_hashes]):
             _tidy(out)
             manifest = read_manifest(out) or {}
             return {**record, "status": "skipped", "frames": len(manifest.get("frames", [])),
