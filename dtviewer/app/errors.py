@@ -3,8 +3,9 @@
 - A **user-facing error** (:class:`dtviewer.core.errors.DtviewerError`, and ``OSError`` of a file
   the user named) shows its one-line message in a warning dialog (:meth:`ErrorReporter.report`).
 - **Anything else** raised by a worker or a slot is an internal error: the traceback is written to
-  the error log (:func:`write_log`) and a dialog says so, with a "Copy details" button that puts the
-  traceback on the clipboard (:class:`InternalErrorDialog`).
+  the error log (:func:`write_log`) and a dialog says so in one line (what failed, not the user's
+  files, where the log is); the traceback is only behind its collapsed "Show details" and its "Copy
+  details" button, which puts it on the clipboard (:class:`InternalErrorDialog`).
 
 :func:`guard` runs a callable under this policy; actions, panels and workers all go through the
 window's :class:`ErrorReporter`, so the event loop never sees an exception.
@@ -13,6 +14,7 @@ window's :class:`ErrorReporter`, so the event loop never sees an exception.
 from __future__ import annotations
 
 import sys
+from html import escape
 from pathlib import Path
 
 from PySide6 import QtGui, QtWidgets
@@ -44,36 +46,49 @@ def write_log(failure: Failure, where: str = "viewer") -> Path | None:
 
 
 class InternalErrorDialog(QtWidgets.QDialog):
-    """"Internal error": what failed, where the log is, the traceback, a "Copy details" button."""
+    """"Internal error": one line -- what failed, that it is not the user's files, where the log
+    is -- and the traceback only behind a collapsed "Show details" (and "Copy details", which puts
+    it on the clipboard); the log file holds it too."""
 
     def __init__(self, parent, title: str, failure: Failure, log: Path | None) -> None:
         super().__init__(parent)
         self.setWindowTitle("Internal error")
         self.failure = failure
-        text = QtWidgets.QLabel(
-            f"<b>{title}</b> failed because of an internal error in dtviewer (not your files):<br>"
-            f"{type(failure.exc).__name__}: {failure.exc}<br><br>"
-            + (f"The details were written to {log}." if log else "The details could not be logged.")
-            + " Please send them with a report.")
-        text.setWordWrap(True)
-        text.setTextInteractionFlags(text.textInteractionFlags() | QtGui.Qt.TextInteractionFlag.TextSelectableByMouse)
+        self.text = QtWidgets.QLabel(
+            f"<b>{escape(title)}</b> failed because of an internal error in dtviewer, not your files; "
+            + (f"the details are in {escape(str(log))}, please send that file with a report."
+               if log else "the details could not be written to the log (use Copy details).")
+            )
+        self.text.setWordWrap(True)
+        self.text.setTextInteractionFlags(self.text.textInteractionFlags()
+                                          | QtGui.Qt.TextInteractionFlag.TextSelectableByMouse)
         self.details = QtWidgets.QPlainTextEdit(failure.details)
         self.details.setReadOnly(True)
         self.details.setMinimumHeight(140)
+        self.details.setVisible(False)                # collapsed: the traceback is for the log
+        self.details_button = QtWidgets.QPushButton("Show details")
+        self.details_button.setCheckable(True)
+        self.details_button.toggled.connect(self.show_details)
         self.copy_button = QtWidgets.QPushButton("Copy details")
         self.copy_button.clicked.connect(self.copy_details)
         close = QtWidgets.QPushButton("Close")
         close.setDefault(True)
         close.clicked.connect(self.accept)
         row = QtWidgets.QHBoxLayout()
+        row.addWidget(self.details_button)
         row.addWidget(self.copy_button)
         row.addStretch(1)
         row.addWidget(close)
         layout = QtWidgets.QVBoxLayout(self)
-        layout.addWidget(text)
+        layout.addWidget(self.text)
         layout.addWidget(self.details, 1)
         layout.addLayout(row)
-        self.resize(560, 320)
+        self.setMinimumWidth(480)
+
+    def show_details(self, shown: bool) -> None:
+        self.details.setVisible(shown)
+        self.details_button.setText("Hide details" if shown else "Show details")
+        self.adjustSize()
 
     def copy_details(self) -> None:
         QtWidgets.QApplication.clipboard().setText(self.failure.details)
