@@ -28,9 +28,11 @@ A target's texture coordinates and materials (a :class:`~dtviewer.core.surface.S
 its mesh) are written where the format holds them: OBJ ``vt``, ``f v/vt``, ``usemtl`` and
 ``mtllib`` (:func:`obj_surface_text`), PLY per-vertex ``u v`` (:func:`~dtviewer.core.meshio.write_ply`), glb
 ``TEXCOORD_0`` with the vertices split at UV seams (:func:`glb_split`) and a primitive per material
-(:func:`glb_material_groups`: each a material of its name, all sharing the vertex attributes and
-morph targets; a target of one material or none has one primitive, without), USD ``primvars:st``
-and material subsets, npz arrays.
+(:func:`glb_material_groups`: each a material of its name with the target's look, its images
+embedded, :mod:`dtviewer.core.looks`; all sharing the vertex attributes and morph targets; the
+target's face order in ``mesh.extras.faceRuns`` when they reorder it, :func:`face_runs`; a target
+of one material without a look, or none, has one primitive, without), USD ``primvars:st`` and
+material subsets with a ``UsdPreviewSurface`` each, npz arrays.
 
 Every file is written atomically, and nothing is overwritten unless
 ``force=True``: existing outputs are detected before anything is written.
