@@ -30,6 +30,7 @@ and returns the :class:`BatchReport`.
 from __future__ import annotations
 
 import concurrent.futures as cf
+import contextlib
 import hashlib
 import json
 import math
@@ -541,8 +542,27 @@ def _worker_name() -> str:
     return f"{socket.gethostname()}:{os.getpid()}"
 
 
+#: how many times a batch starts its local pool again after a worker died (the pairs it held are run
+#: again each time); past that they fail with :data:`LOST_WORKER`
+POOL_RESTARTS = 3
+
+#: a pair's error when its worker process kept dying
+LOST_WORKER = (f"a worker process of the batch ended abruptly {POOL_RESTARTS + 1} times while this ran or waited "
+               "(killed: by the system when memory ran out?); rerun the batch with fewer --workers, or where "
+               "there is more memory")
+
+
+def _lost_worker(exc: BaseException | None) -> bool:
+    """Whether a task's future ended because its pool's worker process died (the pool is broken)."""
+    from concurrent.futures.process import BrokenProcessPool
+
+    return isinstance(exc, BrokenProcessPool)
+
+
 def _failure(exc: BaseException) -> dict:
     """The error fields of a task record: the one-line message of a user error, or an internal error."""
+    if _lost_worker(exc):
+        return {"status": "failed", "error": LOST_WORKER}
     if isinstance(exc, (DtviewerError, ValueError, OSError)):
         msg = str(exc) or type(exc).__name__
         if isinstance(exc, OSError) and getattr(exc, "filename", None) and exc.strerror:
@@ -1124,7 +1144,27 @@ class LocalExecutor:
             _start_forkserver()
         else:
             context = multiprocessing.get_context("spawn")
-        self.pool = cf.ProcessPoolExecutor(self.workers, mp_context=context, initializer=warm_up)
+        self._context = context
+        from .atomic import process_start
+
+        self._batch = (os.getpid(), process_start(os.getpid()))   # the workers end when this process does
+        self.pool = self._new_pool()
+
+    def _new_pool(self) -> cf.ProcessPoolExecutor:
+        return cf.ProcessPoolExecutor(self.workers, mp_context=self._context, initializer=warm_up,
+                                      initargs=self._batch)
+
+    def restart(self, pending: set) -> set:
+        """A new pool after a worker died (killed: the kernel's OOM killer picks the biggest process, a
+        worker holding a factorized character), which breaks the pool: every task it held fails with
+        ``BrokenProcessPool``.  Waits for the old pool's ``pending`` futures (they all end at once) and
+        returns those that ended so, to be submitted again; the others hold their results."""
+        cf.wait(pending)
+        lost = {f for f in pending if _lost_worker(f.exception())}
+        with contextlib.suppress(Exception):
+            self.pool.shutdown(wait=False, cancel_futures=True)
+        self.pool = self._new_pool()
+        return lost
 
     def submit(self, fn, *args):
         from .errors import uninterruptible
@@ -1132,7 +1172,12 @@ class LocalExecutor:
         # the first submit starts the workers: Ctrl-C waits until they are all started (and known to
         # the pool, which ends them), not one half made that dies with a traceback on the screen
         with uninterruptible():
-            return self.pool.submit(fn, *args)
+            try:
+                return self.pool.submit(fn, *args)
+            except cf.BrokenExecutor as exc:     # a worker died: the task fails as those the pool held
+                fut: cf.Future = cf.Future()
+                fut.set_exception(exc)
+                return fut
 
     def wait(self, pending: set) -> set:
         done, _ = cf.wait(pending, return_when=cf.FIRST_COMPLETED)
@@ -1182,12 +1227,54 @@ def _start_forkserver() -> None:
 _WARM = ("correspondence", "export", "meshio", "subspace", "transfer")
 
 
-def warm_up() -> None:
-    """Import what the tasks use when a worker starts, not inside its first task."""
+def warm_up(batch_pid: int | None = None, batch_start: str = "") -> None:
+    """Import what the tasks use when a worker starts, not inside its first task; and, given the
+    batch process (its pid and start time), end this worker when that process is gone (a ``kill -9``,
+    the OOM killer): else the pool's workers, and the fork server they come from, ran on for ever,
+    still finishing the pairs queued to them and writing into the output folder while the batch was
+    run again."""
     import importlib
 
+    if batch_pid is not None:
+        _end_with(batch_pid, batch_start)
     for m in _WARM:
         importlib.import_module(f"{__package__}.{m}")
+
+
+#: how often a pool worker looks whether the batch process still runs (seconds)
+_BATCH_POLL_SECONDS = 0.5
+
+
+def _batch_runs(pid: int, start: str) -> bool:
+    """Whether process ``pid`` started at ``start`` runs (a zombie, killed but not yet reaped, does not)."""
+    from .atomic import writer_runs
+
+    if not writer_runs(pid, start):
+        return False
+    try:
+        with open(f"/proc/{pid}/stat", "rb") as fh:
+            return fh.read().rsplit(b")", 1)[1].split()[0] != b"Z"
+    except (OSError, IndexError):
+        return True
+
+
+def _end_with(batch_pid: int, batch_start: str) -> None:
+    """A daemon thread that ends this worker when the batch process ``batch_pid`` is gone, and the fork
+    server this worker was forked from (its parent, when that is not the batch), which has no one to
+    serve then either."""
+    import signal
+
+    server = os.getppid() if os.getppid() != batch_pid else None
+
+    def watch() -> None:
+        while _batch_runs(batch_pid, batch_start):
+            time.sleep(_BATCH_POLL_SECONDS)
+        if server is not None and os.getppid() == server:
+            with contextlib.suppress(OSError):
+                os.kill(server, signal.SIGKILL)
+        os._exit(128 + signal.SIGKILL)
+
+    threading.Thread(target=watch, name="dtviewer-batch-parent", daemon=True).start()
 
 
 def connect_dask(address: str, timeout: float = 30.0):
@@ -1315,6 +1402,21 @@ def batch_iter(job: Job, outdir: str | os.PathLike, executor, *, force: bool = F
     for t in pair_tasks:
         if t.computed_from is not None:
             waiting.setdefault(t.correspondence, []).append(t)
+    # one batch at a time in a folder (a second is refused at once, not after its solves at the pairs'
+    # locks), and the report there is this run's: the previous one goes now, so a run killed midway
+    # leaves none (as an export leaves no manifest) instead of the last run's, all done
+    from .atomic import OutputLock
+
+    lock = OutputLock(outdir, folder=True)
+    try:
+        lock.acquire()
+    except BaseException:
+        executor.close(cancel=True)
+        raise
+    try:
+        (outdir / REPORT).unlink(missing_ok=True)
+    except OSError:
+        pass               # saving the report says what is wrong with the folder
     stopped = False    # interrupted (Ctrl-C, SIGTERM, close()): end the running tasks, don't wait
     try:
         # inside the try: a Ctrl-C held while the first submit starts the workers is raised as it
@@ -1324,8 +1426,19 @@ def batch_iter(job: Job, outdir: str | os.PathLike, executor, *, force: bool = F
         for t in pair_tasks:
             if t.computed_from is None:
                 pending[executor.submit(run_pair, t, force)] = t
+        restarts = 0
         while pending:
-            for fut in executor.wait(set(pending)):
+            done = executor.wait(set(pending))
+            if restarts < POOL_RESTARTS and hasattr(executor, "restart") and \
+                    any(_lost_worker(f.exception()) for f in done):
+                # a worker died: its pool is broken, every task it held lost; a new pool runs them again
+                restarts += 1
+                for fut in executor.restart(set(pending)):
+                    task = pending.pop(fut)
+                    pending[executor.submit(run_pair if isinstance(task, PairTask) else run_correspondence,
+                                            task, force)] = task
+                continue
+            for fut in done:
                 task = pending.pop(fut)
                 try:
                     record = executor.result(fut)
@@ -1377,8 +1490,11 @@ def batch_iter(job: Job, outdir: str | os.PathLike, executor, *, force: bool = F
         report.pairs.sort(key=lambda r: order.get((r["character"], r.get("clip")), 0))
         if report.interrupted or pending:
             report.interrupted = True
-        outdir.mkdir(parents=True, exist_ok=True)
-        _remove_partial_files(outdir, REPORT)
-        report.save(outdir / REPORT)
+        try:
+            outdir.mkdir(parents=True, exist_ok=True)
+            _remove_partial_files(outdir, REPORT)
+            report.save(outdir / REPORT)
+        finally:
+            lock.release()
     return report
 

@@ -1,0 +1,134 @@
+"""The local pool's workers and the batch process: a worker killed mid-batch (the kernel's OOM
+killer picks the biggest process, a worker holding a factorized character) used to fail every pair
+of the batch with ``internal error: BrokenProcessPool``; now the pool is started again and the pairs
+not finished are run again.  And a batch process killed with SIGKILL used to leave its fork server
+and workers running for ever, still finishing the pairs queued to them; now they end with it."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from dtviewer.core.batch import LOST_WORKER, POOL_RESTARTS, LocalExecutor, batch_iter, load_job
+
+import batchdata
+from test_batch import PAIRS, _report, tree
+
+BIN = Path(sys.executable).parent
+
+
+@pytest.fixture(scope="module")
+def library(tmp_path_factory):
+    return batchdata.write_library(tmp_path_factory.mktemp("lib"))
+
+
+@pytest.fixture(scope="module")
+def clean_run(library, tmp_path_factory):
+    out = tmp_path_factory.mktemp("clean") / "out"
+    executor = LocalExecutor(1)
+    work = batch_iter(load_job(library["job"]), out, executor)
+    try:
+        while True:
+            next(work)
+    except StopIteration:
+        pass
+    return out
+
+
+def test_a_killed_worker_s_pairs_are_run_again_on_a_new_pool(library, clean_run, tmp_path):
+    out = tmp_path / "out"
+    executor = LocalExecutor(1)
+    work = batch_iter(load_job(library["job"]), out, executor)
+    killed = []
+    try:
+        while True:
+            item = next(work)
+            if not killed and item.data.get("kind") == "pair":
+                workers = list(executor.pool._processes.values())
+                assert len(workers) == 1
+                os.kill(workers[0].pid, signal.SIGKILL)          # as the OOM killer would
+                workers[0].join(30)
+                killed.append(workers[0].pid)
+    except StopIteration as stop:
+        report = stop.value
+    assert killed
+    assert {(r["character"], r["clip"]): r["status"] for r in report.pairs} == {p: "done" for p in PAIRS}
+    assert not report.failed and _report(out)["summary"] == {"done": 6, "skipped": 0, "failed": 0}
+    assert tree(out) == tree(clean_run)
+    assert not list(out.rglob(".*.part")) and not list(out.rglob(".dtviewer-staging-*"))
+
+
+def test_pairs_whose_workers_keep_dying_fail_saying_so_and_the_others_are_done(library, clean_run, tmp_path):
+    out = tmp_path / "out"
+    executor = LocalExecutor(1)
+    work = batch_iter(load_job(library["job"]), out, executor)
+    kills = 0
+    try:
+        while True:
+            next(work)                                   # a task finished: kill the worker serving the next
+            if kills <= POOL_RESTARTS:
+                for proc in list(executor.pool._processes.values()):
+                    os.kill(proc.pid, signal.SIGKILL)
+                    proc.join(30)
+                kills += 1
+    except StopIteration as stop:
+        report = stop.value
+    assert kills == POOL_RESTARTS + 1 == 4
+    # the correspondence, then one pair per new pool; the pairs left when the last pool broke fail
+    assert [r["status"] for r in report.correspondences] == ["computed"]
+    status = [r["status"] for r in report.pairs]
+    assert sorted(status) == ["done"] * POOL_RESTARTS + ["failed"] * (6 - POOL_RESTARTS)
+    assert {r["error"] for r in report.pairs if r["status"] == "failed"} == {LOST_WORKER}
+    clean = tree(clean_run)
+    for r in report.pairs:
+        pair = Path(r["outdir"]).relative_to(out).as_posix()
+        mine = {k: v for k, v in tree(out).items() if k.startswith(pair + "/")}
+        if r["status"] == "done":
+            assert mine == {k: v for k, v in clean.items() if k.startswith(pair + "/")}
+        else:
+            assert mine == {}
+
+
+def _group(pgid: int) -> set[int]:
+    """The live (not zombie) processes of process group ``pgid``."""
+    found = set()
+    for d in os.listdir("/proc"):
+        if not d.isdigit():
+            continue
+        try:
+            stat = Path(f"/proc/{d}/stat").read_text()
+        except OSError:
+            continue
+        fields = stat[stat.rindex(")") + 2:].split()
+        if int(fields[2]) == pgid and fields[0] != "Z":
+            found.add(int(d))
+    return found
+
+
+def test_the_pool_ends_with_a_batch_killed_by_sigkill(library, tmp_path):
+    out = tmp_path / "out"
+    proc = subprocess.Popen([str(BIN / "dtviewer"), "batch", str(library["job"]), "-o", str(out), "--workers", "1",
+                             "-q"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+    deadline = time.monotonic() + 300
+    try:
+        while not list(out.glob("*/*/manifest.json")):
+            assert proc.poll() is None, "the batch ended before it could be killed"
+            assert time.monotonic() < deadline
+            time.sleep(0.02)
+        assert len(_group(proc.pid)) >= 3           # the batch, its fork server and worker, the resource tracker
+        os.kill(proc.pid, signal.SIGKILL)           # the batch process alone, not its group
+        proc.wait()
+        deadline = time.monotonic() + 60
+        while _group(proc.pid) and time.monotonic() < deadline:
+            time.sleep(0.1)
+        assert _group(proc.pid) == set()
+    finally:
+        left = _group(proc.pid)
+        if left:
+            os.killpg(proc.pid, signal.SIGKILL)
