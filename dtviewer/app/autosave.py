@@ -69,6 +69,28 @@ def _running(pid, started) -> bool:
 _count = itertools.count()
 
 
+def results_record(state: AppState) -> dict:
+    """The correspondence and the rig the session shows, as an autosave keeps them: by their files
+    (``{"path": file or None}``: one solved or built here and never saved has none, and is not
+    restored), the rig with its solve settings and, for a rig built here, what it was built for
+    (as a project's ``"rig"`` entry).  A restore reads them back (:func:`dtviewer.app.session.recovery_plan_iter`):
+    without them a recovered project's Save wrote it without its correspondence and its rig."""
+    from .state import TransferSettings
+
+    def on_disk(path) -> str | None:
+        return _path(path) if path is not None and Path(path).exists() else None
+
+    res = state.shown("correspondence")
+    corr = {"path": on_disk(res.path)} if res is not None else None
+    rig = None
+    if state.rig is not None:
+        origin = dict(state.rig_origin or {})
+        rig = {"path": on_disk(origin.get("path")), "built_from": _path(origin.get("built_from")),
+               "settings": state.rig_settings.to_dict(),
+               **(TransferSettings.build_record(origin) if origin.get("built_from") else {})}
+    return {"correspondence": corr, "rig": rig}
+
+
 class Autosave:
     """The autosave file of the session (see the module docstring)."""
 
@@ -102,6 +124,7 @@ class Autosave:
                             for m in state.markers],
                 "pins": [p.to_dict() for p in state.pins],
                 **settings_record(state),        # the transfer and solve settings, as a project keeps them
+                **results_record(state),         # the correspondence and the rig shown, by their files
                 "view": {k: v for k, v in state.view.to_dict().items() if k != "cameras"}}
         try:
             atomic_write_json(self.path, data)

@@ -173,7 +173,7 @@ class MainWindow(Handlers, FitsTheScreen, QtWidgets.QMainWindow):
             signal.connect(self.timeline.inputs_changed)
         for signal in (ev.meshes, ev.correspondence, ev.markers, ev.pins, ev.transfer, ev.results):
             signal.connect(lambda *_: self._say_pose())     # after the timeline's reset
-        for signal in (ev.meshes, ev.markers, ev.pins, ev.transfer, ev.solve_settings):
+        for signal in (ev.meshes, ev.markers, ev.pins, ev.transfer, ev.solve_settings, ev.rig):
             signal.connect(self._edited)
         ev.markers.connect(self._update_undo_texts)
         ev.transfer.connect(self._update_undo_texts)

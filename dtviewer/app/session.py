@@ -29,7 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
-from dtviewer.core.errors import DtviewerError
+from dtviewer.core.errors import DtviewerError, user_message
 from dtviewer.core.meshio import MESH_SUFFIXES
 from dtviewer.core.progress import Progress, Work
 
@@ -418,6 +418,8 @@ class RecoveryPlan:
     missing: list[str] = field(default_factory=list)
     changed: list[str] = field(default_factory=list)    # sides whose file changed (same vertex count)
     loaded: tuple | None = None     # (source, target, poses, origin) read from the files for the plan
+    #: the autosaved correspondence and rig read from their files (:func:`_recorded_results`)
+    results: dict = field(default_factory=dict)
 
     @property
     def poses_unread(self) -> bool:
@@ -543,10 +545,70 @@ def recovery_plan_iter(record: dict | None, source, target, user_session: bool) 
     strays = [text for _, text in _strays(record["markers"], *loaded[:2])]
     if strays:
         text += _sentence(_left_out_text(strays)) + ".\n\n"
-    text += _settings_said(record) + "\n\nRestore that session (meshes, poses, markers, pins, view settings)?"
+    results, said = capture(_recorded_results, (record, *loaded[:2]))[0]
+    text += _settings_said(record) + (f"\n\n{said}" if said else "") + \
+        "\n\nRestore that session (meshes, poses, markers, pins, view settings)?"
     if replaces:
         text += " It replaces " + " and ".join(replaces) + " loaded now; Undo brings them back."
-    return RecoveryPlan("session", record, text, replaces, changed=changed, loaded=loaded)
+    return RecoveryPlan("session", record, text, replaces, changed=changed, loaded=loaded, results=results)
+
+
+def _recorded_results(record: dict, source, target) -> tuple[dict, str]:
+    """The autosaved correspondence and rig read from their files for the meshes ``source`` and
+    ``target`` (:func:`dtviewer.app.autosave.results_record`), and the question's sentence on them:
+    ``({"correspondence": (corr, path), "rig": (rig, origin), "rig_settings": settings}, text)``.
+    One that cannot be read (gone, for other meshes) is left out and the sentence says so; a
+    correspondence solved and never saved has no file, and the question says so too."""
+    from dtviewer.core.subspace import load_target_basis
+
+    from .rig_session import RigSettings
+
+    results, restored, not_restored = {}, [], []
+    corr = record.get("correspondence")
+    if isinstance(corr, dict):
+        path = corr.get("path")
+        if not path:
+            not_restored.append("the correspondence solved in that session was never saved to a file: press Solve "
+                                "(Ctrl+R) again after the restore")
+        elif source is not None and target is not None:
+            try:
+                results["correspondence"] = (read_correspondence(path, source, target), Path(path))
+                restored.append(f"its correspondence ({Path(path).name})")
+            except (DtviewerError, OSError) as exc:
+                not_restored.append(f"its correspondence {path} cannot be read now ({user_message(exc)}): press "
+                                    "Solve (Ctrl+R) again after the restore")
+    rig = record.get("rig")
+    if isinstance(rig, dict) and target is not None:
+        try:
+            settings = RigSettings.from_dict(rig.get("settings"), "autosave")
+        except DtviewerError:
+            settings = RigSettings()
+        path = rig.get("path")
+        again = "load or build it again (File > Load target rig, File > Build target rig)"
+        if not path:
+            not_restored.append(f"the rig built in that session was never saved to a file: {again}")
+        else:
+            try:
+                begun = stamp_before(path)             # what the file holds: told if it changes later
+                basis = load_target_basis(path, target)
+                basis.file_stamp = stamp_after(begun)
+                origin = {"path": str(path)}
+                if rig.get("built_from"):
+                    origin["built_from"] = str(rig["built_from"])
+                    origin.update(TransferSettings.build_record(rig))
+                results["rig"], results["rig_settings"] = (basis, origin), settings
+                s = settings
+                restored.append(f"its rig ({Path(path).name}: {s.objective} objective"
+                                f"{', bounded [0, 1]' if s.bounded else ''}"
+                                f"{f', Tikhonov {_exact(s.tikhonov)}' if s.tikhonov else ''})")
+            except (DtviewerError, ValueError, OSError) as exc:
+                not_restored.append(f"its rig {path} cannot be read now ({user_message(exc)}): {again}")
+    said = []
+    if restored:
+        said.append("It restores " + " and ".join(restored) + ".")
+    if not_restored:
+        said.append("Not restored: " + "; ".join(not_restored) + ".")
+    return results, " ".join(said)
 
 
 def _exact(v) -> str:
@@ -719,6 +781,8 @@ def apply_recovery(state: AppState, plan: RecoveryPlan, poses_unread: str | None
         transfer = TransferSettings.from_dict(rec.get("transfer"), "autosave")
     if plan.scope == "session" and rec.get("project"):
         project = Path(rec["project"])
+    if plan.scope == "session" and "rig" in plan.results:     # the rig in the restore's undo step
+        new.rig, new.rig_origin = plan.results["rig"]
     state.replace_session(new, "recover session" if plan.scope == "session" else "recover markers", transfer,
                           project)
     if plan.scope == "session":
@@ -726,6 +790,15 @@ def apply_recovery(state: AppState, plan: RecoveryPlan, poses_unread: str | None
         keep = {k: v for k, v in view.to_dict().items() if k not in ("pose_index", "cameras")}
         state.set_view(**keep)
         notes += _restore_solve_settings(state, rec)
+        if "rig_settings" in plan.results and plan.results["rig_settings"] != state.rig_settings:
+            state.set_rig_settings(**plan.results["rig_settings"].to_dict())     # an undo step of their own
+        if "correspondence" in plan.results:
+            corr, path = plan.results["correspondence"]
+            from .project import note_read
+
+            note_read(path)
+            # out of date when the markers changed since it was made
+            state.set_correspondence(corr, path, stamp=getattr(corr, "file_stamp", None))
     state._other_dirty = True
     state.emit("dirty")
     what = "session" if plan.scope == "session" else "markers"
