@@ -55,7 +55,7 @@ from pathlib import Path
 from dtviewer.core.atomic import StagedFiles, atomic_write_json
 from dtviewer.core.progress import Progress, Work
 
-from .reading import Notice, read_mesh, read_poses, with_check_record
+from .reading import Notice, prepare_display, read_mesh, read_poses, with_check_record
 from .stamps import stamp_after, stamp_before, stamp_now
 from .state import AppState, Marker, StateError, TransferSettings, ViewSettings, pose_reference
 from dtviewer.core.errors import DtviewerError
@@ -646,10 +646,10 @@ def read_inputs_iter(project: Project, path=None) -> Work[ProjectInputs]:
     with recorded_warnings() as caught:      # catch_warnings, or this thread's own on a worker
         if project.source:
             yield step()
-            read.source = read_mesh(project.source)
+            read.source = prepare_display(read_mesh(project.source))
         if project.target:
             yield step()
-            read.target = read_mesh(project.target)
+            read.target = prepare_display(read_mesh(project.target))
         if project.poses and read.source is not None:
             yield step()
             read.poses = read_poses(project.poses, read.source, read.target)

@@ -38,6 +38,21 @@ def read_mesh(path):
     return mesh
 
 
+def prepare_display(mesh):
+    """What a view computes of ``mesh`` before drawing it, computed here instead (a worker, where
+    the mesh was read): its faces as VTK's cell array and its topology's vertex-normals operator
+    with the reference's normals (``mesh.display``; about 1 s of the GUI thread at 700,000
+    triangles).  Plain numpy, no VTK; the view takes them once (:meth:`~dtviewer.app.views.MeshView.set_mesh`).
+    Returns ``mesh``."""
+    from dtviewer.core.meshio import VertexNormals
+
+    from .vtk_arrays import faces_to_vtk
+
+    op = VertexNormals(mesh.faces, mesh.n_vertices)
+    mesh.display = (mesh.faces, mesh.vertices, faces_to_vtk(mesh.faces), op, op(mesh.vertices))
+    return mesh
+
+
 def read_poses(specs, source, target=None):
     """The source poses of ``specs`` (files, folders, globs or an .npz: the core's
     :func:`~dtviewer.core.meshio.load_poses`), with their :class:`InputStamp` (``poses.file_stamp``)."""

@@ -138,8 +138,12 @@ def load_reference(state: AppState, side: str, path, read=None) -> tuple[str, li
 
 def read_reference(path):
     """``(mesh, warnings)`` read from ``path``: the reading part of :func:`load_reference`, which
-    touches no model (a worker's)."""
-    return _load_mesh(path)
+    touches no model (a worker's).  What the view computes before drawing it is computed here too
+    (:func:`~dtviewer.app.reading.prepare_display`)."""
+    from .reading import prepare_display
+
+    mesh, notes = _load_mesh(path)
+    return prepare_display(mesh), notes
 
 
 def load_poses(state: AppState, specs) -> tuple[str, list[str]]:

@@ -152,6 +152,7 @@ class MeshView(QtWidgets.QWidget):
         self._cull = True                  # the window's "hide back faces of closed meshes"
         self._smooth = False               # the window's "smooth shading": per-vertex normals
         self._normals: tuple | None = None  # (faces array, VertexNormals) of the shown topology
+        self._ready_normals = None          # (points version, normals) prepared where the mesh was read
         self._normals_at = -1              # the points version the "Normals" array was made for
         self._closed_for = (None, False)   # (faces array, is_closed_outward) of the shown mesh
         self.facts = None                   # a MeshFacts giving is_closed_outward once per mesh (or None)
@@ -215,7 +216,16 @@ class MeshView(QtWidgets.QWidget):
         name = f"{self.side.capitalize()}: {mesh.name}"      # the counts go first when it is too narrow
         self.title.set_texts(f"{name}  ({mesh.n_vertices} vertices, {mesh.n_faces} triangles)",
                              f"{name}  ({mesh.n_faces} triangles)", name, keep=f"{self.side.capitalize()}: ")
-        self.poly = pv.PolyData(mesh.vertices.copy(), faces_to_vtk(mesh.faces))
+        # what a worker prepared of it where it was read (reading.prepare_display), taken once: its
+        # faces in VTK's layout, its normals operator and the reference's normals
+        self._ready_normals = None
+        ready = mesh.__dict__.pop("display", None)
+        if ready is not None and not (ready[0] is mesh.faces and ready[1] is mesh.vertices):
+            ready = None                           # prepared for other arrays
+        self.poly = pv.PolyData(mesh.vertices.copy(), faces_to_vtk(mesh.faces) if ready is None else ready[2])
+        if ready is not None:
+            self._normals = (mesh.faces, ready[3])
+            self._ready_normals = (self._points_version, ready[4])
         self._points = self.poly.points
         big = proxies.wants_proxy(mesh.n_faces, self.proxy_above)
         if big and self._closed_for[0] is not mesh.faces and self.facts is None:
@@ -350,6 +360,10 @@ class MeshView(QtWidgets.QWidget):
         return self._points
 
     def _update_normals(self, N: np.ndarray | None = None) -> None:
+        ready, self._ready_normals = self._ready_normals, None
+        if (N is None or np.shape(N) != (self.mesh.n_vertices, 3)) and ready is not None \
+                and ready[0] == self._points_version:
+            N = ready[1]                 # the reference's, computed where the mesh was read
         if N is None or np.shape(N) != (self.mesh.n_vertices, 3):
             if self._normals_at == self._points_version and "Normals" in self.poly.point_data:
                 return                   # computed for these points already (a new colouring)
