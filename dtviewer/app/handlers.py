@@ -335,7 +335,8 @@ class Handlers:
         if answer == "reload":
             self.reload_changed(changed)
         elif answer == "cancel":
-            self.show_status(f"{doing} cancelled: nothing written ({'; '.join(session.changed_on_disk_text(r, f) for r, f in changed.items())} changed on disk)")
+            files_ = "; ".join(session.changed_on_disk_text(r, f) for r, f in changed.items())
+            self.show_status(f"{doing} cancelled: nothing written ({files_} changed on disk)")
         return True if answer == "anyway" else None
 
     def reload_changed(self, changed: dict) -> None:

@@ -59,7 +59,8 @@ def read_poses(specs, source, target=None):
     from dtviewer.core.meshio import load_poses
 
     specs = [str(s) for s in ([specs] if isinstance(specs, (str, os.PathLike)) else specs)]
-    begun = stamp_before(", ".join(specs), specs, leave_out=(getattr(source, "path", None), getattr(target, "path", None)))
+    refs = (getattr(source, "path", None), getattr(target, "path", None))     # no poses of a folder
+    begun = stamp_before(", ".join(specs), specs, leave_out=refs)
     poses = load_poses(specs, source, target)
     poses.file_stamp = stamp_after(begun)
     return poses

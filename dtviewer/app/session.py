@@ -182,7 +182,11 @@ def load_markers(state: AppState, path) -> tuple[str, list[str]]:
 def save_markers(state: AppState, path) -> tuple[str, list[str]]:
     from dtviewer.core.markers import save_markers as write
 
+    from .stamps import stamp_now
+
     write(path, state.to_markers())
+    if state.markers_file is not None and os.path.abspath(state.markers_file.name) == os.path.abspath(path):
+        state.markers_file = stamp_now(path)       # the file holds these markers now: no change on disk
     return f"{len(state.markers)} markers saved to {path}", []
 
 

@@ -96,6 +96,8 @@ def test_save_asks_before_saving_a_target_changed_on_disk_and_reload_reads_it(wi
     assert seen["text"].startswith(f"Before saving the project: the target file {target} changed on disk after "
                                    "it was loaded.")
     assert proj.read_bytes() == written and st.dirty
+    assert window.statusBar().currentMessage() == (f"saving the project cancelled: nothing written (the target file "
+                                                   f"{target} changed on disk)")
 
     seen = _answer(qtbot, "Save anyway")                  # saved, the status line names the file
     press(window, "Ctrl+S")
@@ -127,9 +129,14 @@ def test_a_touched_file_is_no_change(window, demo, tmp_path, qtbot, dialogs):
     paths = _with_poses(window, demo, tmp_path)
     for f in [tmp_path / "tgt.obj", paths[0]]:
         f.write_bytes(f.read_bytes())                     # the same bytes written again: a new mtime
+    markers = tmp_path / "m.json"
+    window.save_markers(markers)
+    window.load_markers(markers)
+    st.rename_marker(st.markers[0].id, "renamed")
+    window.save_markers(markers)                          # the window's own write over the file it loaded
     from dtviewer.app.session import changed_on_disk
 
-    assert changed_on_disk(st) == {}
+    assert st.markers_file is not None and changed_on_disk(st) == {}
     d = window.export_dialog()
     try:
         assert not d.check_note.isVisible() and d.check_note.text() == ""
