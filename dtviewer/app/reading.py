@@ -10,7 +10,7 @@ from __future__ import annotations
 import os
 from dataclasses import replace
 
-from .stamps import InputStamp, file_signature, stamp_after, stamp_before  # noqa: F401
+from .stamps import stamp_after, stamp_before
 from .state import AppState
 
 
@@ -64,13 +64,6 @@ def read_poses(specs, source, target=None):
     poses = load_poses(specs, source, target)
     poses.file_stamp = stamp_after(begun)
     return poses
-
-
-def stamped(obj, stamp: InputStamp | None):
-    """``obj`` with ``obj.file_stamp = stamp`` (a correspondence, a rig); returns it."""
-    if obj is not None:
-        obj.file_stamp = stamp
-    return obj
 
 
 def with_check_record(state: AppState, corr):

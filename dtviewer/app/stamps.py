@@ -31,10 +31,6 @@ def _stat(path) -> tuple | None:
     return (st.st_size, st.st_mtime_ns, st.st_ctime_ns, st.st_ino, st.st_dev)
 
 
-def file_signature(path) -> tuple | None:
-    return _stat(path)
-
-
 def file_digest(path) -> str | None:
     """The BLAKE2b digest (hex, 20 bytes) of the file's bytes, read in blocks (0.1 s for 100 MB);
     None when it cannot be read."""
