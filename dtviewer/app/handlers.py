@@ -247,31 +247,38 @@ class Handlers:
         is current (the panel checked with poses or the map), the markers-only check of exactly the
         saved inputs runs first on a worker (progress and Cancel in the status bar; the window live
         meanwhile); cancelled, stopped or failed, the file is saved without it and the status says so."""
-        check, failure = session.save_check(self.state), None
-        if check is not None:
-            from dtviewer.core import check_record
-
-            from .worker import sized_work
-
-            def work(c=check):
-                return sized_work(c.triangles, check_record.record_iter, c.source, c.target, c.markers, c.hashes)
-
-            try:
-                got = self.work_off_thread("checking the reference poses for the saved correspondence", work,
-                                           cancellable=True, cancels="the pose check: the correspondence is "
-                                           "saved without its record")
-            except Exception as exc:  # noqa: BLE001 - the save goes on; reported after it
-                got, failure = None, exc
-            if got is CANCELLED:
-                check.why = "the pose check was cancelled"
-            elif got is not None:
-                check.record = got[0]
-            else:
-                check.why = ("the pose check failed" if failure is not None else
-                             "the pose check was stopped by other work")
+        check, failure = self._save_check("the correspondence")
         self._run(session.save_correspondence, path, check)
         if failure is not None:
             self.report("Pose check", failure)
+
+    def _save_check(self, what: str, needed: bool = True):
+        """``(check, failure)``: the pose check a correspondence saved now needs first
+        (:func:`~dtviewer.app.session.save_check`; None when none is needed or not ``needed``), run
+        on a worker with progress and Cancel, its record or why it has none filled in; ``failure``
+        the exception of a check that failed (reported after the save, which goes on)."""
+        check, failure = session.save_check(self.state) if needed else None, None
+        if check is None:
+            return None, None
+        from dtviewer.core import check_record
+
+        from .worker import sized_work
+
+        def work(c=check):
+            return sized_work(c.triangles, check_record.record_iter, c.source, c.target, c.markers, c.hashes)
+
+        try:
+            got = self.work_off_thread(f"checking the reference poses for {what} saved", work, cancellable=True,
+                                       cancels=f"the pose check: {what} is saved without its record")
+        except Exception as exc:  # noqa: BLE001 - the save goes on; reported after it
+            got, failure = None, exc
+        if got is CANCELLED:
+            check.why = "the pose check was cancelled"
+        elif got is not None:
+            check.record = got[0]
+        else:
+            check.why = "the pose check failed" if failure is not None else "the pose check was stopped by other work"
+        return check, failure
 
     def open_project(self, path) -> None:
         """The project and its files read on a worker (seconds on big meshes; the window live
@@ -313,16 +320,21 @@ class Handlers:
 
     def save_project(self, path) -> None:
         """Save the project; inputs changed on disk since they were read are asked about first
-        (:meth:`changed_on_disk_ok`): Reload, Save anyway or Cancel."""
-        from .project import own_files
+        (:meth:`changed_on_disk_ok`): Reload, Save anyway or Cancel. A correspondence it writes
+        beside it gets the pose check record the command line trusts (:meth:`_save_check`, as
+        Save correspondence)."""
+        from .project import own_files, writes_correspondence
 
         told = self.changed_on_disk_ok(session.changed_on_disk(self.state, own_files(path)),
                                        "saving the project", "save")
         if told is None:
             return
+        check, failure = self._save_check("the project's correspondence", writes_correspondence(path, self.state))
         self.state.view.cameras = self.scene.cameras()
-        self._run(session.save_project, path, told, remember=path, role="project")
+        self._run(session.save_project, path, told, check, remember=path, role="project")
         self.autosave.clear()
+        if failure is not None:
+            self.report("Pose check", failure)
 
     def changed_on_disk_ok(self, changed: dict, doing: str, verb: str) -> bool | None:
         """Before ``doing`` (a save, an export) with inputs ``changed`` on disk since they were read

@@ -482,14 +482,34 @@ _CHANGED = ("it was written after the project, by a save that did not finish or 
             "its content is not the one the project recorded")
 
 
-def save_state(path, state: AppState, pins=None) -> list[str]:
+def _writes_own(corr_path, own) -> tuple[bool, str | None]:
+    """Whether a project saved with its own correspondence file ``own`` writes the correspondence
+    now held at ``corr_path`` there (never saved, another project's own file, or ``own`` changed
+    since it was written or read here), and ``own``'s SHA-256 when it is that unchanged file."""
+    corr_sha = _own_file_sha(corr_path) if corr_path is not None and _same_file(corr_path, own) else None
+    write = corr_path is None or another_projects_file(corr_path, own) or \
+        (_same_file(corr_path, own) and corr_sha is None)
+    return write, corr_sha
+
+
+def writes_correspondence(path, state: AppState) -> bool:
+    """Whether :func:`save_state` at ``path`` writes the current correspondence beside the project
+    (its own ``<name>.corr.npz``): what a pose check run before the save would go into."""
+    res = state.result("correspondence")
+    return res is not None and _writes_own(res.path, correspondence_path_for(path))[0]
+
+
+def save_state(path, state: AppState, pins=None, check=None) -> list[str]:
     """Save the state as a project at ``path``; an in-memory correspondence is saved beside it
     (``<name>.corr.npz``). An out-of-date correspondence made for these meshes is saved too (it
     reopens out of date); one made for other meshes is left out. ``pins``: default the state's.
     A mesh without a file (other than the source reference taken from the loaded poses) raises
     :class:`ProjectError` and nothing is written. Every file is written to a temporary file first and
     renamed into place only when all are written, the project last: a failure leaves every file as
-    it was (and the state unsaved). Marks the state clean. Returns notes."""
+    it was (and the state unsaved). Marks the state clean. Returns notes. ``check``: the
+    :class:`~dtviewer.app.session.SaveCheck` run before the save; its record goes into the
+    correspondence written when it was run for that correspondence and the loaded meshes and
+    markers are still the ones it checked."""
     path = Path(path)
     notes = []
     origin = state.source_origin if (state.poses is not None and state.pose_specs) else None
@@ -533,15 +553,14 @@ def save_state(path, state: AppState, pins=None) -> list[str]:
     with StagedFiles() as staged:
         if res is not None:
             corr_path, own = res.path, correspondence_path_for(path)
-            if corr_path is not None and _same_file(corr_path, own):
-                corr_sha = _own_file_sha(corr_path)     # None: changed since it was written or read here
             # never saved, another project's own <name>.corr.npz (a Save As), or this project's own
-            # file changed since: written beside this project as its own file (that project rewrites
-            # its file when it is saved after a new solve)
-            if corr_path is None or another_projects_file(corr_path, own) or \
-                    (_same_file(corr_path, own) and corr_sha is None):
+            # file changed since (its sha None): written beside this project as its own file (that
+            # project rewrites its file when it is saved after a new solve)
+            write, corr_sha = _writes_own(corr_path, own)
+            if write:
                 corr_path, written = own, staged.path(own)
-                with_check_record(state, res.value).save(written)     # with its pose check record
+                made = check.record if check is not None and check.res is res and check.current(state) else None
+                with_check_record(state, res.value, made).save(written)     # with its pose check record
                 corr_sha, corr_written = file_sha256(written), _signature(written)
         if state.rig is not None:
             rig_origin = dict(state.rig_origin or {})

@@ -66,13 +66,16 @@ def read_poses(specs, source, target=None):
     return poses
 
 
-def with_check_record(state: AppState, corr):
+def with_check_record(state: AppState, corr, made: dict | None = None):
     """``corr`` as a file saved from the viewer holds it: a copy whose report's pose check record is
-    :func:`pose_check_record` (or none); the model's correspondence stays as it was."""
-    from dtviewer.core.check_record import KEY
+    ``made`` (a record :func:`~dtviewer.core.check_record.record_iter` made at the save, used only
+    when it is trusted for ``corr``'s own inputs), else :func:`pose_check_record` (or none); the
+    model's correspondence stays as it was."""
+    from dtviewer.core.check_record import KEY, file_hashes, trusted_record
 
     report = {k: v for k, v in corr.report.items() if k != KEY}
-    record = pose_check_record(state, corr)
+    record = made if made is not None and trusted_record({KEY: made}, file_hashes(corr))[0] is not None \
+        else pose_check_record(state, corr)
     if record is not None:
         report[KEY] = record
     return replace(corr, report=report)

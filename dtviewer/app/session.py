@@ -348,15 +348,20 @@ def open_project(state: AppState, path, read=None) -> tuple[str, list[str]]:
     return f"project {Path(path).name} opened", notes
 
 
-def save_project(state: AppState, path, told: bool = False) -> tuple[str, list[str]]:
+def save_project(state: AppState, path, told: bool = False, check: SaveCheck | None = None
+                 ) -> tuple[str, list[str]]:
     """Save the session as the project ``path``; the notes name the inputs :func:`changed_on_disk`
     (the project's own files left out: the save writes them anew), each a dialog's
     :class:`~dtviewer.app.reading.Notice` unless ``told`` (the user was asked before the save and
-    chose to save what was loaded: the status line only)."""
+    chose to save what was loaded: the status line only). ``check``: the :class:`SaveCheck` run for
+    the correspondence the project writes beside it (:func:`~dtviewer.app.project.save_state`)."""
     from .project import own_files, save_state
 
     changed = changed_on_disk(state, own_files(path))      # before: the save rewrites its own files
-    notes = save_state(path, state)
+    notes = save_state(path, state, check=check)
+    if check is not None and (check.record is None or not check.current(state)):
+        why = check.why if check.record is None else "the meshes or markers changed while it ran"
+        notes.append(f"its correspondence file records no pose check ({why})")
     said = [changed_on_disk_note(side, file) for side, file in changed.items()]
     return f"project saved to {path}", notes + ([str(n) for n in said] if told else said)
 

@@ -205,3 +205,49 @@ def test_a_cancelled_check_still_saves_the_file_without_its_record(window, demo,
     finally:
         gate.set()
         st.clear()
+
+
+def test_a_projects_own_correspondence_file_records_the_check_too(window, demo, tmp_path, dialogs, qtbot,
+                                                                  monkeypatch):
+    from dtviewer.app.project import correspondence_path_for
+    from dtviewer.core import check_record
+    from dtviewer.core.correspondence import load_correspondence
+
+    st = _open(window, demo, tmp_path, qtbot, True)
+    try:
+        project = tmp_path / "shot.dtvproj"
+        _ask(monkeypatch, project)
+        window.act["save_project_as"].trigger()
+        own = load_correspondence(correspondence_path_for(project), st.source, st.target)
+        rec, why = check_record.trusted_record(own.report, check_record.hashes_of(st.source, st.target,
+                                                                                  st.to_markers()))
+        assert why == ""
+        expected = check_record.make_record(st.source, st.target, st.to_markers())
+        assert {k: v for k, v in rec.items() if k != "seconds"} == \
+            {k: v for k, v in expected.items() if k != "seconds"}
+        assert not rec["comparable"]
+        # saved again, the project's own file is kept as it is: no check runs for it
+        started = window._off_thread.started
+        window.save_project(project)
+        assert window._off_thread.started == started
+        assert load_correspondence(correspondence_path_for(project), st.source, st.target).report["check"] == rec
+
+        # Save As another project, the check cancelled: its own file is written without a record, saying so
+        entered, gate = _gate(monkeypatch)
+
+        def cancel():
+            qtbot.mouseClick(window._read_bar.cancel, QtCore.Qt.MouseButton.LeftButton)
+            gate.set()
+
+        other = tmp_path / "other.dtvproj"
+        _ask(monkeypatch, other)
+        timer = _meanwhile(qtbot, entered, cancel)
+        window.act["save_project_as"].trigger()
+        timer.stop()
+        assert entered.is_set() and other.exists()
+        assert "check" not in load_correspondence(correspondence_path_for(other), st.source, st.target).report
+        status = window.statusBar().currentMessage()
+        assert status.startswith(f"project saved to {other}")
+        assert "its correspondence file records no pose check (the pose check was cancelled)" in status
+    finally:
+        st.clear()
