@@ -461,6 +461,18 @@ def _own_file_sha(path) -> str | None:
     return known[1] if known[0] == sig else None
 
 
+def _gone_or_replaced(path) -> bool:
+    """Whether the file ``path`` a result came from (loaded, or saved there) is gone, or changed
+    since this process read or wrote it: it no longer holds what the window shows, so a project
+    that referred to it would reopen without it, or with another one."""
+    try:
+        sig = _signature(path)
+    except OSError:
+        return True
+    known = _FILE_SHA.get(_file_key(path))
+    return known is not None and known[0] != sig
+
+
 def _not_as_saved(path, sha: str | None) -> bool:
     """Whether the derived file ``path`` is not the one the project recorded (``sha``: its SHA-256 at
     the save; None: no record, an older project or a file the project did not write).  A missing or
@@ -488,8 +500,14 @@ def _writes_own(corr_path, own) -> tuple[bool, str | None]:
     since it was written or read here), and ``own``'s SHA-256 when it is that unchanged file."""
     corr_sha = _own_file_sha(corr_path) if corr_path is not None and _same_file(corr_path, own) else None
     write = corr_path is None or another_projects_file(corr_path, own) or \
-        (_same_file(corr_path, own) and corr_sha is None)
+        (_same_file(corr_path, own) and corr_sha is None) or _gone_elsewhere(corr_path, own)
     return write, corr_sha
+
+
+def _gone_elsewhere(path, own) -> bool:
+    """Whether ``path``, a derived file loaded from elsewhere (not the project's ``own``), is gone
+    or changed since it was loaded or saved (:func:`_gone_or_replaced`): the save writes its own."""
+    return path is not None and not _same_file(path, own) and _gone_or_replaced(path)
 
 
 def writes_correspondence(path, state: AppState) -> bool:
@@ -554,9 +572,13 @@ def save_state(path, state: AppState, pins=None, check=None) -> list[str]:
         if res is not None:
             corr_path, own = res.path, correspondence_path_for(path)
             # never saved, another project's own <name>.corr.npz (a Save As), or this project's own
-            # file changed since (its sha None): written beside this project as its own file (that
-            # project rewrites its file when it is saved after a new solve)
+            # file changed since (its sha None), or a file loaded from elsewhere that is gone or changed
+            # since: written beside this project as its own file (that project rewrites its file when
+            # it is saved after a new solve)
             write, corr_sha = _writes_own(corr_path, own)
+            if write and corr_path is not None and _gone_elsewhere(corr_path, own):
+                notes.append(f"{corr_path} is gone or changed since it was loaded or saved: the correspondence "
+                             f"shown is saved with the project, as {Path(own).name}")
             if write:
                 corr_path, written = own, staged.path(own)
                 made = check.record if check is not None and check.res is res and check.current(state) else None
@@ -572,8 +594,12 @@ def save_state(path, state: AppState, pins=None, check=None) -> list[str]:
             # written beside this project as its own file (that project rewrites its file when it is saved)
             # ... or this project's own file holding another rig now (an undo back to an earlier one), or
             # changed since it was written or read here
+            gone = _gone_elsewhere(rig_file, own)
+            if gone:
+                notes.append(f"{rig_file} is gone or changed since it was loaded: the rig shown is saved with "
+                             f"the project, as {Path(own).name}")
             if rig_file is None or another_projects_file(rig_file, own) or not _holds_rig(rig_file, state.rig) or \
-                    (_same_file(rig_file, own) and rig_sha is None):
+                    gone or (_same_file(rig_file, own) and rig_sha is None):
                 rig_file, written = own, staged.path(own)
                 state.rig.save(written)
                 rig_sha, rig_written = file_sha256(written), _signature(written)
