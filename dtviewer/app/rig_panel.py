@@ -48,6 +48,9 @@ def is_rig_npz(path) -> bool:
         return False
 
 
+TIKHONOV_TIP = "Tikhonov: + lambda * mean(diag(A^T A)) * |w|^2"
+
+
 class RigPanel(ReportsFailures, QtWidgets.QWidget):
     """The Rig dock (see the module docstring)."""
 
@@ -121,9 +124,10 @@ class RigPanel(ReportsFailures, QtWidgets.QWidget):
         self.tikhonov.setDecimals(6)
         self.tikhonov.setRange(0.0, 10.0)
         self.tikhonov.setSingleStep(1e-4)
-        self.tikhonov.setToolTip("Tikhonov: + lambda * mean(diag(A^T A)) * |w|^2")
-        self.tikhonov.editingFinished.connect(
-            lambda: self._guard("Rig", self.state.set_rig_settings, tikhonov=self.tikhonov.value()))
+        self.tikhonov.setToolTip(TIKHONOV_TIP)
+        self._tikhonov_typed = False             # the user typed in the box since it last committed
+        self.tikhonov.lineEdit().textEdited.connect(lambda _: setattr(self, "_tikhonov_typed", True))
+        self.tikhonov.editingFinished.connect(lambda: self._guard("Rig", self._tikhonov_edited))
 
         row = QtWidgets.QHBoxLayout()
         for w in (self.load_button, self.folder_button, self.build_button, self.again_button, self.unload_button, self.bar,
@@ -377,6 +381,9 @@ class RigPanel(ReportsFailures, QtWidgets.QWidget):
                 w.setChecked(value)
             else:
                 w.setValue(value)
+                # a value the box rounds is kept exactly (see _tikhonov_edited): the tooltip gives it
+                w.setToolTip(TIKHONOV_TIP + ("" if round(value, w.decimals()) == value else
+                                             f" -- now {value:.10g} (shown rounded; kept exactly unless you edit it)"))
             w.blockSignals(False)
         self._view_changed("rig_display")
         self.unload_button.setEnabled(rig is not None)
@@ -391,6 +398,17 @@ class RigPanel(ReportsFailures, QtWidgets.QWidget):
             self._set_ghost(None)
         elif st.poses is not None:
             self._empty_curves()
+
+    def _tikhonov_edited(self) -> None:
+        """The Tikhonov box committed (Enter, or focus leaving it): the model takes its value, unless
+        the box shows the model's own value rounded to its decimals (a project's 2.5e-7 reads
+        0.000000), which is kept exactly unless the user typed: passing through the box changed the
+        regularisation."""
+        box, model = self.tikhonov, self.state.rig_settings.tikhonov
+        typed, self._tikhonov_typed = self._tikhonov_typed, False   # a 0 typed over 2.5e-7 is a 0
+        if not typed and abs(box.value() - round(model, box.decimals())) <= 0.25 * 10 ** -box.decimals():
+            return
+        self.state.set_rig_settings(tikhonov=box.value())
 
     def _show_rig(self) -> None:
         """The dock's line on the rig (what it is, whether it is out of date) and Build again."""
