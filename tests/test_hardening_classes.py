@@ -186,6 +186,7 @@ RAW_WRITES_ALLOWED = {
                                       "or a write to it failed",
     ("core/meshio.py", "_read_regular"): "reading: os.open O_RDONLY | O_NONBLOCK, checked by fstat",
     ("core/looks.py", "_read"): "reading a texture image: os.open O_RDONLY | O_NONBLOCK, checked by fstat",
+    ("core/ordering_cache.py", "_open_regular"): "reading a kept ordering: os.open O_RDONLY | O_NONBLOCK, checked by fstat",
 }
 #: (module, function) allowed to call json.dump(s) directly: they make no file
 JSON_ALLOWED = {

@@ -23,7 +23,9 @@ worker of every clip of one character), so it is computed once and kept here:
   compute the same ordering at once (two batch workers) each rename a complete file over the
   other's.  Read with ``np.load(..., allow_pickle=False)``.
 - **Trust**: a file is used only when it holds this key, a permutation of exactly ``n`` indices;
-  anything else (corrupt, truncated, another pattern's, another format) is ignored with a logged
+  anything else (corrupt, truncated, another pattern's, another format; not a regular file, such
+  as a FIFO, whose read could wait forever; declaring more bytes than a permutation of ``n``
+  indices takes, so a small file cannot unpack into gigabytes) is ignored with a logged
   warning, the ordering computed again and the file replaced.  A file that cannot be read or
   written (permissions, a full disk) is also a logged warning, never a failed factorization: the
   cache only ever saves time.  And whatever the cache holds, the factor is a factorization of
@@ -152,14 +154,34 @@ def read(path: Path, key: str, n: int) -> np.ndarray | None:
     when there is no file, and None with a logged warning when the file is not such a one
     (unreadable, corrupt, truncated, another key's or length, not a permutation)."""
     try:
-        with np.load(path, allow_pickle=False) as z:
-            names = set(z.files)
-            if names != _NAMES:
-                return _ignored(path, f"it holds {sorted(names)}, not {sorted(_NAMES)}")
-            stored = z["key"]
-            perm = z["perm"]
+        fh = _open_regular(path)
     except (FileNotFoundError, NotADirectoryError):        # none kept (or no folder for one)
         return None
+    except _NotRegular as exc:
+        return _ignored(path, f"it is not a regular file ({exc})")
+    except Exception as exc:  # noqa: BLE001 - any damage: recomputed, never trusted
+        return _ignored(path, f"it cannot be read ({type(exc).__name__}: {exc})")
+    # a permutation of n indices takes at most 8 n bytes (int64), the key a few hundred: a file or
+    # member declaring more is not one of this cache's, and is not decompressed into memory
+    limit = 8 * n + _SLACK
+    try:
+        with fh:
+            size = os.fstat(fh.fileno()).st_size
+            if size > limit:
+                return _ignored(path, f"it holds {size:,} bytes, more than an ordering of {n:,} unknowns")
+            z = np.load(fh, allow_pickle=False)
+            if not isinstance(z, np.lib.npyio.NpzFile):
+                return _ignored(path, "it is not an .npz archive")
+            with z:
+                names = set(z.files)
+                if names != _NAMES:
+                    return _ignored(path, f"it holds {sorted(names)}, not {sorted(_NAMES)}")
+                declared = sum(info.file_size for info in z.zip.infolist())
+                if declared > limit:
+                    return _ignored(path, f"its arrays take {declared:,} bytes, more than an ordering of "
+                                          f"{n:,} unknowns")
+                stored = z["key"]
+                perm = z["perm"]
     except Exception as exc:  # noqa: BLE001 - any damage: recomputed, never trusted
         return _ignored(path, f"it cannot be read ({type(exc).__name__}: {exc})")
     if stored.shape != () or str(stored) != key:
@@ -176,6 +198,37 @@ def read(path: Path, key: str, n: int) -> np.ndarray | None:
     if not seen.all():
         return _ignored(path, "its permutation repeats indices")
     return perm
+
+
+#: bytes an ordering's file holds beyond its permutation's (the .npy headers, the key, the zip's
+#: directory: about 700 in all)
+_SLACK = 1 << 16
+
+
+class _NotRegular(Exception):
+    pass
+
+
+def _open_regular(path: Path):
+    """``path`` opened for reading in binary, when it is a regular file (a FIFO, a device or a
+    socket put where a file is kept is never read: reading one could wait forever or without end);
+    :class:`_NotRegular` else, OSError as ``open``."""
+    import stat
+
+    fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_CLOEXEC", 0)
+                 | getattr(os, "O_BINARY", 0))
+    try:
+        mode = os.fstat(fd).st_mode
+        if not stat.S_ISREG(mode):
+            raise _NotRegular("a FIFO" if stat.S_ISFIFO(mode) else "a device, socket or folder")
+        if hasattr(os, "set_blocking"):
+            os.set_blocking(fd, True)
+        fh = os.fdopen(fd, "rb")
+        fd = None
+        return fh
+    finally:
+        if fd is not None:
+            os.close(fd)
 
 
 def _ignored(path: Path, why: str) -> None:
