@@ -24,6 +24,15 @@ def output_argument(text: str) -> Path | None:
     return Path(text) if text else None
 
 
+def recorded(path):
+    """An input's path as a manifest records it: absolute (a manifest is read from elsewhere than the
+    folder the command ran in, which it does not record; a path relative to that named no file from
+    the output folder), not resolved (the links the user named are kept); None stays None."""
+    import os
+
+    return None if path is None else os.path.abspath(path)
+
+
 def require_output(args, what: str = "an output folder") -> Path:
     """``args.output``, or :class:`InputError` for an empty ``-o``."""
     if args.output is None:

@@ -22,7 +22,7 @@ import argparse
 import time
 from pathlib import Path
 
-from ._common import InputError, drive, print_json
+from ._common import InputError, drive, print_json, recorded
 from ._say import pose_check_json, pose_check_manifest, say_orientation, say_partial, warn_opening_cut
 
 
@@ -161,9 +161,10 @@ def run_subspace(args, source, target, poses, mapping, fmt: str, out) -> int:
     written = drive(export_rig_sequence(
         out, target.faces, rig, weights, result, poses.names, fmt, normals=args.normals,
         fps=args.fps, meters_per_unit=args.meters_per_unit, up_axis=args.up_axis, name=target.name, fit_error=fit,
-        surface=target.surface, source=args.source, target=args.target, correspondence=args.correspondence, anchor=args.anchor,
-        source_paths=poses.paths,
-        manifest_extra={"rig": rig_from, "rig_built": args.source_basis is not None,
+        surface=target.surface, source=recorded(args.source), target=recorded(args.target),
+        correspondence=recorded(args.correspondence), anchor=args.anchor,
+        source_paths=[recorded(p) for p in poses.paths],
+        manifest_extra={"rig": recorded(rig_from), "rig_built": args.source_basis is not None,
                         "objective": args.objective, "bounded": bool(args.bounded), "tikhonov": args.tikhonov,
                         "unmatched_weight": args.unmatched_weight, "keep_cuts": keep_cuts,
                         "target_unmatched": partial["target_unmatched"], "pose_check": pose_check_manifest(args)}),

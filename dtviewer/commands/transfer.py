@@ -7,7 +7,7 @@ import sys
 from pathlib import Path
 
 from . import _subspace
-from ._common import InputError, drive, drive_phases, output_argument, print_json, require_output
+from ._common import InputError, drive, drive_phases, output_argument, print_json, recorded, require_output
 from ._say import pose_check_json, pose_check_manifest, say_orientation, say_partial, warn_opening_cut
 
 
@@ -280,10 +280,12 @@ def run(args) -> int:
         opening = say_opening_cut(args, solver, poses)
         orientation = say_orientation(args, solver)
         done = drive_phases(export_transfer_iter(
-            out, target, poses.vertices, poses.names, transfer=solver, fmt=fmt, source_paths=poses.paths,
+            out, target, poses.vertices, poses.names, transfer=solver, fmt=fmt,
+            source_paths=[recorded(p) for p in poses.paths],
             normals=args.normals, fps=args.fps, meters_per_unit=args.meters_per_unit, up_axis=args.up_axis,
             correspondence=computed,
-            source=args.source, target_path=args.target, correspondence_path=args.correspondence,
+            source=recorded(args.source), target_path=recorded(args.target),
+            correspondence_path=recorded(args.correspondence),
             anchor=args.anchor, manifest_extra={"pose_check": pose_check_manifest(args)}),
             {"export": "write", "extras": "write"},
             enabled=not args.quiet)
