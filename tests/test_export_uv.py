@@ -182,7 +182,7 @@ def test_obj_keeps_texture_coordinates_materials_and_mtllib(scene):
     assert sorted(p.name for p in (root / "out obj").iterdir()) == ["bend-1.obj", "bend-2.obj", "manifest.json"]
     manifest = json.loads((root / "out obj" / "manifest.json").read_text())
     assert manifest["surface"] == {"texture_coordinates": "per corner", "materials": ["left", "right", "trim"],
-                                   "mtllib": ["../grid mats.mtl"]}
+                                   "objects": ["grid"], "mtllib": ["../grid mats.mtl"]}
 
 
 def test_obj_with_normals_writes_v_vt_vn(scene):

@@ -45,6 +45,7 @@ from __future__ import annotations
 
 import math
 import os
+import re
 import struct
 import threading
 from dataclasses import dataclass
@@ -370,6 +371,12 @@ def _npz_surface(surface) -> dict:
     if surface is not None and surface.face_groups is not None:
         out["groups"] = np.asarray(list(surface.groups), dtype=str).reshape(-1)
         out["face_groups"] = np.asarray(surface.face_groups, np.int64)         # -1: no g yet
+    if surface is not None and surface.face_objects is not None:
+        out["objects"] = np.asarray(list(surface.objects), dtype=str).reshape(-1)   # one per o line
+        out["face_objects"] = np.asarray(surface.face_objects, np.int64)       # -1: no o yet
+    if surface is not None and surface.face_smoothing is not None:
+        out["smoothing_groups"] = np.asarray(list(surface.smoothing), dtype=str).reshape(-1)
+        out["face_smoothing"] = np.asarray(surface.face_smoothing, np.int64)   # -1: no s yet
     if surface is not None and surface.colours is not None:
         out["colours"] = np.asarray(surface.colours, np.float64)             # (n, 3) rgb or (n, 4) rgba
     return out
@@ -381,16 +388,20 @@ def obj_surface_text(faces: np.ndarray, surface, normals: bool, folder: Path | N
     ``folder`` (:func:`~dtviewer.core.surface.mtllib_reference`: nothing is copied or written
     beside them, and no name from the file says where anything is written), its texture
     coordinates as ``vt`` lines (float32, ``%.9g``: read back exactly), then the faces as
-    ``f v/vt`` (``f v/vt/vn`` with normals, the normal's index the vertex's) in face order, a
-    ``g`` line (the file's face groups) and a ``usemtl`` line before each run of faces of one
-    group and material.  ``surface`` None: the faces as
+    ``f v/vt`` (``f v/vt/vn`` with normals, the normal's index the vertex's) in face order, an
+    ``o`` line (the file's objects), a ``g`` line (face groups), an ``s`` line (smoothing groups)
+    and a ``usemtl`` line before each run of faces of one object, group, smoothing group and
+    material (each object's own again after its ``o``), the file's ``l`` / ``p`` elements where
+    they were among the faces, in their objects; names as :func:`obj_line_name` makes them.
+    ``surface`` None: the faces as
     :func:`~dtviewer.core.meshio.obj_face_text` writes them."""
     from .meshio import g9_fields, join_fields, format_int
     from .surface import mtllib_reference
 
     F = np.asarray(faces, np.int64)
     if surface is None or (surface.uv is None and surface.face_materials is None and surface.face_groups is None
-                           and not surface.mtllibs):
+                           and not surface.mtllibs and surface.face_objects is None
+                           and surface.face_smoothing is None and not surface.elements):
         return obj_face_text(F, normals)
     parts = []
     for mtl in surface.mtllibs if folder is not None else ():
@@ -412,24 +423,60 @@ def obj_surface_text(faces: np.ndarray, surface, normals: bool, folder: Path | N
         fields = [np.concatenate([D[:, k], slash, D[:, k]], axis=1) for k in range(3)]
     else:
         fields = [D[:, 0], D[:, 1], D[:, 2]]
-    # a g line (face group) and a usemtl line (material) before each run of faces where they change
+    # an o line (object), a g line (face group), an s line (smoothing group) and a usemtl line
+    # (material) before each run of faces where they change; each object's own g, s and usemtl again
+    # after its o line, as the OBJ exporters write them; l and p elements where they were among the faces
     keys = [(np.asarray(K, np.int64), names, word) for K, names, word in
-            ((surface.face_groups, surface.groups, b"g "), (surface.face_materials, surface.materials, b"usemtl "))
+            ((surface.face_groups, surface.groups, b"g "), (surface.face_smoothing, surface.smoothing, b"s "),
+             (surface.face_materials, surface.materials, b"usemtl "))
             if K is not None]
+    O = None if surface.face_objects is None else np.asarray(surface.face_objects, np.int64)
     m = len(F)
     change = np.zeros(m, bool)
     if m:
         change[0] = True
-    for K, _, _ in keys:
+    for K in [K for K, _, _ in keys] + ([O] if O is not None else []):
         change[1:] |= K[1:] != K[:-1]
+    elements = list(surface.elements)
+    for _, _, at, _ in elements:
+        if at < m:
+            change[at] = True
     starts = np.flatnonzero(change)
     ends = np.r_[starts[1:], m].astype(np.int64)
+    state: dict = {"o": -1, "keys": [None] * len(keys)}     # what the lines written so far set
+
+    def object_line(k: int) -> None:
+        if k != state["o"]:
+            parts.append(b"o " + obj_line_name(surface.objects[k]) + b"\n")
+            state["o"], state["keys"] = k, [None] * len(keys)
+
+    def element_lines(at: int) -> None:
+        while elements and elements[0][2] == at:
+            kind, idx, _, k = elements.pop(0)
+            if k >= 0:
+                object_line(k)
+            parts.append(kind.encode() + b" " + b" ".join(b"%d" % (int(i) + 1) for i in idx) + b"\n")
+
     for a, b in zip(starts, ends):
-        for K, names, word in keys:
-            if (a == 0 or K[a] != K[a - 1]) and K[a] >= 0:
-                parts.append(word + names[K[a]].encode("utf-8") + b"\n")
+        element_lines(int(a))
+        if O is not None and O[a] >= 0:
+            object_line(int(O[a]))
+        for j, (K, names, word) in enumerate(keys):
+            if K[a] != state["keys"][j] and K[a] >= 0:
+                parts.append(word + obj_line_name(names[K[a]]) + b"\n")
+            state["keys"][j] = K[a]
         parts.append(join_fields(b"f ", [f[a:b] for f in fields]))
+    element_lines(m)
     return b"".join(parts)
+
+
+def obj_line_name(name: str) -> bytes:
+    """A name read from a target OBJ (an object's, a group's, a material's) as the rest of an OBJ
+    line: its UTF-8 with each run of line breaks, tabs and other control characters made ``_``, so
+    the line stays one line of that name.  The name is text inside the file only: it never says
+    where anything is written."""
+    out = re.sub(r"[\x00-\x1f\x7f\u0085\u2028\u2029]+", "_", name).strip(" ")
+    return out.encode("utf-8", "surrogateescape")
 
 
 class _FrameFiles:

@@ -59,6 +59,13 @@ class Surface:
         ``usemtl`` (None: no materials)
     groups, face_groups : the OBJ's face groups (``g`` lines) and each face's index into them, as
         ``materials`` and ``face_materials``
+    objects, face_objects : the OBJ's objects, one name per ``o`` line in file order (a name may
+        repeat: each line starts an object, as OBJ importers take it), and each face's index into
+        them (-1 before the first)
+    smoothing, face_smoothing : the OBJ's smoothing groups (``s`` lines: ``0``, ``off``, ``1``...),
+        as ``groups``
+    elements : the OBJ's line and point elements (``l``, ``p``) in file order, each ``(keyword,
+        0-based vertices (k,), the triangles before it, its object: index into objects, -1)``
     mtllibs : the material libraries the file names (resolved against its folder; those found)
     missing_mtllibs : the names of material libraries the file names that are not found
     colours : (n, 3) or (n, 4) float64 vertex colours (red, green, blue, and alpha with 4), as the
@@ -81,6 +88,11 @@ class Surface:
     face_materials: np.ndarray | None = None
     groups: list[str] = field(default_factory=list)
     face_groups: np.ndarray | None = None
+    objects: list[str] = field(default_factory=list)
+    face_objects: np.ndarray | None = None
+    smoothing: list[str] = field(default_factory=list)
+    face_smoothing: np.ndarray | None = None
+    elements: list = field(default_factory=list)
     mtllibs: list[Path] = field(default_factory=list)
     missing_mtllibs: list[str] = field(default_factory=list)
     lost: dict[str, str] = field(default_factory=dict)
@@ -195,12 +207,42 @@ class Surface:
         if self.face_groups is not None and len(set(self.face_groups.tolist())) > 1 and fmt not in ("obj", "npz"):
             lost["face groups"] = ("OBJ's g groups have no place in " + ("a GLB" if fmt == "glb" else "USD" if
                                    fmt.startswith("usd") else "a PLY file") + "; export obj or npz to keep them")
+        lost.update(self._obj_structure_lost(fmt))
         if self.face_materials is not None and fmt != "ply":
             lost.update(self.look_problems(fmt))
         if self.missing_mtllibs and fmt == "obj":
             lost["material libraries"] = (f"{', '.join(repr(m) for m in self.missing_mtllibs)} named by its "
                                           "mtllib are not found beside it; the OBJ files name the materials "
                                           "(usemtl) without them")
+        return lost
+
+    def several_objects(self) -> bool:
+        """Whether its faces are of more than one OBJ object (``o``; the faces before the first are
+        one of their own)."""
+        return self.face_objects is not None and len(np.unique(self.face_objects)) > 1
+
+    def several_smoothing(self) -> bool:
+        """Whether its faces are of more than one smoothing group (``s``; none given is one)."""
+        return self.face_smoothing is not None and len(np.unique(self.face_smoothing)) > 1
+
+    def _obj_structure_lost(self, fmt: str) -> dict[str, str]:
+        """What of an OBJ's objects, smoothing groups and line and point elements ``fmt`` does not
+        carry (OBJ carries them all; npz the objects and smoothing groups)."""
+        if fmt == "obj":
+            return {}
+        where = ("a GLB" if fmt == "glb" else "USD" if fmt.startswith("usd") else "an npz" if fmt == "npz"
+                 else "a PLY file")
+        lost = {}
+        if self.several_objects() and fmt != "npz":
+            one = ("a GLB holds the target as one mesh (its morph targets are the frames)" if fmt == "glb" else
+                   "USD holds the target as one Mesh prim" if fmt.startswith("usd") else "a PLY file holds one mesh")
+            lost["OBJ objects (o)"] = f"{one}; export obj or npz to keep them"
+        if self.several_smoothing() and fmt != "npz":
+            lost["OBJ smoothing groups (s)"] = (f"{where} has no smoothing groups (--normals writes smooth "
+                                                "normals); export obj or npz to keep them")
+        if self.elements:
+            lost["OBJ line and point elements (l, p)"] = (f"only the target's triangles are written to {where}; "
+                                                          "export obj to keep them")
         return lost
 
     def material_looks(self) -> list:
@@ -293,6 +335,12 @@ class Surface:
             kinds.append("materials")
         if self.face_groups is not None and len(set(self.face_groups.tolist())) > 1:
             kinds.append("face groups")
+        if self.several_objects():
+            kinds.append("OBJ objects (o)")
+        if self.several_smoothing():
+            kinds.append("OBJ smoothing groups (s)")
+        if self.elements:
+            kinds.append("OBJ line and point elements (l, p)")
         if self.colours is not None:
             kinds.append("vertex colours")
         return kinds
@@ -307,6 +355,13 @@ class Surface:
             out["materials"] = list(self.materials)
         if self.face_groups is not None and fmt in ("obj", "npz"):
             out["groups"] = list(self.groups)
+        if self.face_objects is not None and fmt in ("obj", "npz"):
+            out["objects"] = list(self.objects)
+        if self.face_smoothing is not None and fmt in ("obj", "npz"):
+            out["smoothing_groups"] = list(self.smoothing)
+        if self.elements and fmt == "obj":
+            out["elements"] = {k: sum(e[0] == k for e in self.elements) for k in ("l", "p")
+                               if any(e[0] == k for e in self.elements)}
         if self.colours is not None and (fmt != "obj" or self.colours_obj) and (fmt != "glb" or _unit(self.colours)):
             out["vertex_colours"] = "rgba" if self.colours.shape[1] == 4 and fmt != "obj" else "rgb"
         return out
@@ -384,6 +439,8 @@ def _obj_more(data: bytes) -> bool:
         return True
     if b"usemtl" in data or b"mtllib" in data:
         return True
+    if re.search(rb"(?m)^[ \t]*[olps][ \t]", data):               # objects, elements, smoothing groups
+        return True
     # a v line of six numbers or more (x y z r g b), anywhere: the files read line by line only
     return _OBJ_COLOUR_LINE.search(data) is not None
 
@@ -408,7 +465,8 @@ def _read_obj(path: Path, text: bytes, F: np.ndarray, n: int, info: dict | None 
         words = _obj_lines_fast(text)
         if words is None:
             words = _obj_lines(text)
-        (n_v, uv, face_words, face_at, poly_material, poly_group, materials, groups, libraries, colours) = words
+        (n_v, uv, face_words, face_at, poly_material, poly_group, materials, groups, libraries, colours,
+         more) = words
         if not face_words:
             return None
         corners = _obj_corners(face_words, face_at)
@@ -420,7 +478,7 @@ def _read_obj(path: Path, text: bytes, F: np.ndarray, n: int, info: dict | None 
         Fv = fan_triangles(np.asarray(counts, np.int64), np.asarray(v_corners, np.int64) - 1)
     else:
         (n_v, uv, counts, vt_corners, vn_corners, poly_material, poly_group, materials, groups, libraries,
-         colours) = read
+         colours, more) = read
         Fv = F                             # the corners the mesh's triangles were read from
     has_vt = np.add.reduceat(vt_corners > 0, np.cumsum(counts) - counts) == counts
     with_vt, without_vt = int(has_vt.sum()), int((~has_vt).sum())
@@ -462,6 +520,7 @@ def _read_obj(path: Path, text: bytes, F: np.ndarray, n: int, info: dict | None 
     if materials:
         s.materials = list(materials)
         s.face_materials = np.repeat(np.asarray(poly_material, np.int64), counts_a - 2)
+    _obj_objects(s, more, counts_a, n)
     for raw in libraries:
         found = _mtllib_files(path.parent, raw)
         if found is None:
@@ -469,9 +528,37 @@ def _read_obj(path: Path, text: bytes, F: np.ndarray, n: int, info: dict | None 
         else:
             s.mtllibs += [f for f in found if f not in s.mtllibs]
     if (s.uv is None and s.face_materials is None and s.face_groups is None and not s.lost and not s.mtllibs
-            and not s.missing_mtllibs and s.colours is None):
+            and not s.missing_mtllibs and s.colours is None and s.face_objects is None
+            and s.face_smoothing is None and not s.elements):
         return None
     return s
+
+
+def _obj_objects(s: Surface, more: dict, counts: np.ndarray, n: int) -> None:
+    """The objects (``o``), smoothing groups (``s``) and line and point elements (``l``, ``p``) an
+    OBJ reader found (``more``, :func:`_obj_more_state`) on ``s``, polygons' values given to their
+    triangles (``counts``: each polygon's corners); elements whose vertices are not all among the
+    ``n`` are said not exported (``s.lost``)."""
+    if more["poly_object"] is not None:
+        s.objects = list(more["objects"])
+        s.face_objects = np.repeat(np.asarray(more["poly_object"], np.int64), counts - 2)
+    if more["poly_smooth"] is not None:
+        s.smoothing = list(more["smoothing"])
+        s.face_smoothing = np.repeat(np.asarray(more["poly_smooth"], np.int64), counts - 2)
+    if not more["elements"]:
+        return
+    before = np.concatenate([[0], np.cumsum(counts - 2)])         # the triangles before each polygon
+    elements = []
+    for kind, idx, polygons, obj, no, textured in more["elements"]:
+        if idx is None or not idx or min(idx) < 1 or max(idx) > n:
+            s.lost["OBJ line and point elements (l, p)"] = (
+                f"line {no} is not 'l v1 v2 ...' or 'p v1 ...' of the file's {n} vertices; fix the line")
+            return
+        if textured:
+            s.lost["texture coordinates of OBJ line elements (l v/vt)"] = (
+                f"line {no} gives some; the OBJ files write each element's vertices (l v1 v2 ...)")
+        elements.append((kind, np.asarray(idx, np.int64) - 1, int(before[polygons]), obj))
+    s.elements = elements
 
 
 #: :func:`_obj_bulk`'s answer for a file with nothing besides its shape
@@ -532,7 +619,8 @@ def _obj_bulk(info: dict):
     vline = first == 118
     vt = vline & (second == 116)
     vn = vline & (second == 110)
-    special = np.flatnonzero((first == 117) | (first == 103) | (first == 109))   # usemtl, g, mtllib
+    # usemtl, g, mtllib, o, s (and other keywords of these first bytes, told apart by _obj_groups)
+    special = np.flatnonzero((first == 117) | (first == 103) | (first == 109) | (first == 111) | (first == 115))
     n_vt, n_vn = int(vt.sum()), int(vn.sum())
     if not n_vt and not len(special) and (not n_vn or n_vn == nv):
         return _NOTHING
@@ -581,20 +669,24 @@ def _obj_bulk(info: dict):
             return None
         vn_c[two] = got
     face_lines = np.flatnonzero(first == 102)
-    material, group, materials, groups, libraries = _obj_groups(
+    material, group, materials, groups, libraries, more = _obj_groups(
         ((i, arr[starts[i]:ends[i]].tobytes()) for i in special.tolist()), face_lines)
-    return (nv, uv, counts, vt_c, vn_c, material, group, materials, groups, libraries, None)
+    return (nv, uv, counts, vt_c, vn_c, material, group, materials, groups, libraries, None, more)
 
 
 def _obj_groups(special, face_lines: np.ndarray):
-    """``(material (f,), group (f,), materials, groups, libraries)`` of an OBJ's ``usemtl`` / ``g`` /
-    ``mtllib`` lines ``special`` (``(line number, line bytes)`` in order) for its faces on the lines
-    ``face_lines (f,)``: each face's material and group index (-1 before the first), the names by
-    index (first use first) and the ``mtllib`` references."""
+    """``(material (f,), group (f,), materials, groups, libraries, more)`` of an OBJ's ``usemtl`` /
+    ``g`` / ``mtllib`` / ``o`` / ``s`` lines ``special`` (``(line number, line bytes)`` in order; lines of
+    other keywords are passed over) for its faces on the lines ``face_lines (f,)``: each face's
+    material and group index (-1 before the first), the names by index (first use first), the
+    ``mtllib`` references; ``more``: :func:`_obj_more_state` of the objects and smoothing groups."""
     materials: dict[str, int] = {}
     groups: dict[str, int] = {}
+    smoothing: dict[str, int] = {}
+    objects: list[str] = []                # one per o line, in file order (a name may repeat)
     libraries: list[bytes] = []
     material_at, group_at = [], []         # (line, index) where each usemtl / g line sets its value
+    object_at, smooth_at = [], []
     for i, line in special:
         words = line.split(None, 1)
         key = words[0] if words else b""
@@ -605,6 +697,11 @@ def _obj_groups(special, face_lines: np.ndarray):
             group_at.append((i, groups.setdefault(rest.decode("utf-8", "replace"), len(groups))))
         elif key == b"mtllib" and rest:
             libraries.append(rest)
+        elif key == b"o":
+            object_at.append((i, len(objects)))
+            objects.append(rest.decode("utf-8", "replace"))
+        elif key == b"s":
+            smooth_at.append((i, smoothing.setdefault(rest.decode("utf-8", "replace"), len(smoothing))))
 
     def per_face(at):
         if not at:
@@ -613,7 +710,24 @@ def _obj_groups(special, face_lines: np.ndarray):
         values = np.array([v for _, v in at] + [-1], np.int64)       # -1: before the first
         return values[where]
 
-    return per_face(material_at), per_face(group_at), materials, groups, libraries
+    more = _obj_more_state(per_face(object_at) if objects else None, objects,
+                           per_face(smooth_at) if smoothing else None, list(smoothing), [])
+    return per_face(material_at), per_face(group_at), materials, groups, libraries, more
+
+
+#: the first two bytes of the OBJ lines :func:`_obj_groups` reads (a bare ``g``, ``o``, ``s``: its whole line)
+_OBJ_STATE_HEADS = frozenset((b"us", b"g ", b"g\t", b"g", b"g\r", b"mt", b"o ", b"o\t", b"s ", b"s\t"))
+#: the first two bytes of OBJ's point and line elements
+_OBJ_ELEMENT_HEADS = frozenset((b"l ", b"l\t", b"p ", b"p\t"))
+
+
+def _obj_more_state(poly_object, objects, poly_smooth, smoothing, elements) -> dict:
+    """What an OBJ reader found besides materials and groups: each polygon's object (the index of
+    the ``o`` line before it, -1 before the first; None without) and the objects' names, one per
+    ``o`` line; each polygon's smoothing group (``s``) and their values; the ``l`` / ``p`` elements
+    ``(keyword, 1-based vertex indices, the polygons before it, its object)``."""
+    return {"poly_object": poly_object, "objects": objects, "poly_smooth": poly_smooth, "smoothing": smoothing,
+            "elements": elements}
 
 
 def _obj_lines(text: bytes):
@@ -635,6 +749,12 @@ def _obj_lines(text: bytes):
     rows: list = []                                # each v line's r g b words (None: none)
     face_words: list[list[bytes]] = []
     face_at: list[tuple[int, int, int]] = []       # the v, vt and vn lines before each face line
+    objects: list[str] = []
+    poly_object: list[int] = []
+    smoothing: dict[str, int] = {}
+    poly_smooth: list[int] = []
+    smooth = -1
+    elements: list = []
     for i, line in obj_logical_lines(text):
         words = line.split()
         if not words:
@@ -659,6 +779,8 @@ def _obj_lines(text: bytes):
             face_at.append((n_v, n_vt, n_vn))
             poly_material.append(current)
             poly_group.append(group)
+            poly_object.append(len(objects) - 1)
+            poly_smooth.append(smooth)
         elif key == b"usemtl":
             name = line.split(None, 1)[1].strip().decode("utf-8", "replace") if len(words) > 1 else ""
             current = materials.setdefault(name, len(materials))
@@ -667,8 +789,22 @@ def _obj_lines(text: bytes):
             group = groups.setdefault(name, len(groups))
         elif key == b"mtllib" and len(words) > 1:
             libraries.append(line.split(None, 1)[1].strip())
+        elif key == b"o":
+            objects.append(line.split(None, 1)[1].strip().decode("utf-8", "replace") if len(words) > 1 else "")
+        elif key == b"s":
+            name = line.split(None, 1)[1].strip().decode("utf-8", "replace") if len(words) > 1 else ""
+            smooth = smoothing.setdefault(name, len(smoothing))
+        elif key in (b"l", b"p"):
+            try:
+                idx = [int(w.split(b"/", 1)[0]) for w in words[1:]]
+                idx = [c if c > 0 else n_v + 1 + c for c in idx]      # relative: -1 the last vertex before
+            except ValueError:
+                idx = None                                           # said by _read_obj
+            elements.append((key.decode(), idx, len(face_words), len(objects) - 1, i, b"/" in line))
+    more = _obj_more_state(poly_object if objects else None, objects, poly_smooth if smoothing else None,
+                           list(smoothing), elements)
     return (n_v, uv, face_words, face_at, poly_material, poly_group, materials, groups, libraries,
-            _obj_colours(rows))
+            _obj_colours(rows), more)
 
 
 def _obj_colours(rows: list):
@@ -691,6 +827,8 @@ def _obj_lines_fast(text: bytes):
         return None
     lines = text.split(b"\n")
     heads = [line[:2] for line in lines]
+    if any(h in _OBJ_ELEMENT_HEADS for h in heads):
+        return None                        # l / p elements: their relative indices, line by line
     faces = [i for i, h in enumerate(heads) if h == b"f " or h == b"f\t"]
     face_words = [lines[i].split()[1:] for i in faces]
     if any(b"-" in w for words in face_words for w in words):
@@ -713,10 +851,11 @@ def _obj_lines_fast(text: bytes):
         colours = _obj_colours([(w[4:7] if len(w) == 7 else None) for w in
                                 (lines[i].split() for i, h in enumerate(heads) if h == b"v " or h == b"v\t")])
     # a bare "g" line (no name: back to the unnamed group) is its whole line
-    special = [i for i, h in enumerate(heads) if h in (b"us", b"g ", b"g\t", b"g", b"g\r", b"mt")]
-    material, group, materials, groups, libraries = _obj_groups(((i, lines[i]) for i in special),
-                                                                np.array(faces, np.int64))
-    return (n_v, uv, face_words, None, material.tolist(), group.tolist(), materials, groups, libraries, colours)
+    special = [i for i, h in enumerate(heads) if h in _OBJ_STATE_HEADS]
+    material, group, materials, groups, libraries, more = _obj_groups(((i, lines[i]) for i in special),
+                                                                      np.array(faces, np.int64))
+    return (n_v, uv, face_words, None, material.tolist(), group.tolist(), materials, groups, libraries, colours,
+            more)
 
 
 def _obj_corners(face_words: list[list[bytes]], face_at: list[tuple[int, int, int]]):
