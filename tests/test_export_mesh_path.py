@@ -51,7 +51,7 @@ def test_a_mesh_made_with_its_files_path_exports_what_load_mesh_exports(scene):
     assert mats == want["materials"] and libs == ["../grid mats.mtl"]
     manifest = json.loads((root / "made" / "manifest.json").read_text())
     assert manifest["surface"] == {"texture_coordinates": "per corner", "materials": ["left", "right", "trim"],
-                                   "mtllib": ["../grid mats.mtl"]}
+                                   "objects": ["grid"], "mtllib": ["../grid mats.mtl"]}
 
 
 def test_the_target_path_is_read_for_a_mesh_without_one(scene):
