@@ -19,11 +19,12 @@ stale-request dropping as the free transfer).
 
 from __future__ import annotations
 
+import re
 from dataclasses import asdict
 from pathlib import Path
 
 import numpy as np
-from PySide6 import QtCore, QtWidgets
+from PySide6 import QtCore, QtGui, QtWidgets
 from PySide6.QtCore import Signal
 
 from dtviewer.core.errors import DtviewerError
@@ -49,6 +50,48 @@ def is_rig_npz(path) -> bool:
 
 
 TIKHONOV_TIP = "Tikhonov: + lambda * mean(diag(A^T A)) * |w|^2"
+
+
+class SmallValueSpinBox(QtWidgets.QDoubleSpinBox):
+    """A box for a small non-negative setting (a Tikhonov of 2.5e-7): it shows six significant
+    digits (``2.5e-07``, ``0.001``) instead of a fixed count of decimals that shows a small value as
+    0, and takes a typed number in either form.  (The value it holds is rounded to 15 decimals; the
+    panel keeps the model's exact value while the box is not edited.)"""
+
+    _PARTIAL = re.compile(r"^\s*[0-9]*\.?[0-9]*([eE][-+]?[0-9]*)?\s*$")
+    _WIDEST = "8.88888e-08"
+
+    def __init__(self, parent=None) -> None:
+        super().__init__(parent)
+        self.setDecimals(15)
+
+    def textFromValue(self, value: float) -> str:
+        return f"{value:.6g}"
+
+    def valueFromText(self, text: str) -> float:
+        try:
+            return float(text.strip())
+        except ValueError:
+            return self.value()
+
+    def validate(self, text: str, pos: int):
+        State = QtGui.QValidator.State
+        try:
+            value = float(text.strip())
+        except ValueError:
+            return (State.Intermediate if self._PARTIAL.match(text) else State.Invalid, text, pos)
+        return (State.Acceptable if self.minimum() <= value <= self.maximum() else State.Intermediate, text, pos)
+
+    def _wider(self, hint: QtCore.QSize) -> QtCore.QSize:
+        fm = self.fontMetrics()
+        extra = fm.horizontalAdvance(self._WIDEST) - fm.horizontalAdvance(self.textFromValue(self.maximum()))
+        return QtCore.QSize(hint.width() + max(0, extra), hint.height())
+
+    def sizeHint(self) -> QtCore.QSize:
+        return self._wider(super().sizeHint())
+
+    def minimumSizeHint(self) -> QtCore.QSize:
+        return self._wider(super().minimumSizeHint())
 
 
 class RigPanel(ReportsFailures, QtWidgets.QWidget):
@@ -120,11 +163,11 @@ class RigPanel(ReportsFailures, QtWidgets.QWidget):
             lambda t: self._guard("Rig", self.state.set_rig_settings, objective=t))
         self.bounded = QtWidgets.QCheckBox("bounded [0, 1]")
         self.bounded.toggled.connect(lambda on: self._guard("Rig", self.state.set_rig_settings, bounded=on))
-        self.tikhonov = QtWidgets.QDoubleSpinBox()
-        self.tikhonov.setDecimals(6)
+        self.tikhonov = SmallValueSpinBox()
         self.tikhonov.setRange(0.0, 10.0)
         self.tikhonov.setSingleStep(1e-4)
         self.tikhonov.setToolTip(TIKHONOV_TIP)
+        self._tikhonov_shown = self.tikhonov.value()      # what the box took the model's value as
         self._tikhonov_typed = False             # the user typed in the box since it last committed
         self.tikhonov.lineEdit().textEdited.connect(lambda _: setattr(self, "_tikhonov_typed", True))
         self.tikhonov.editingFinished.connect(lambda: self._guard("Rig", self._tikhonov_edited))
@@ -381,8 +424,9 @@ class RigPanel(ReportsFailures, QtWidgets.QWidget):
                 w.setChecked(value)
             else:
                 w.setValue(value)
+                self._tikhonov_shown = w.value()
                 # a value the box rounds is kept exactly (see _tikhonov_edited): the tooltip gives it
-                w.setToolTip(TIKHONOV_TIP + ("" if round(value, w.decimals()) == value else
+                w.setToolTip(TIKHONOV_TIP + ("" if w.textFromValue(w.value()) == f"{value:.10g}" else
                                              f" -- now {value:.10g} (shown rounded; kept exactly unless you edit it)"))
             w.blockSignals(False)
         self._view_changed("rig_display")
@@ -401,12 +445,12 @@ class RigPanel(ReportsFailures, QtWidgets.QWidget):
 
     def _tikhonov_edited(self) -> None:
         """The Tikhonov box committed (Enter, or focus leaving it): the model takes its value, unless
-        the box shows the model's own value rounded to its decimals (a project's 2.5e-7 reads
-        0.000000), which is kept exactly unless the user typed: passing through the box changed the
-        regularisation."""
-        box, model = self.tikhonov, self.state.rig_settings.tikhonov
-        typed, self._tikhonov_typed = self._tikhonov_typed, False   # a 0 typed over 2.5e-7 is a 0
-        if not typed and abs(box.value() - round(model, box.decimals())) <= 0.25 * 10 ** -box.decimals():
+        the box still holds what the model's value was shown as and the user typed nothing (focus
+        passing through it): a value the box shows rounded (six significant digits; 1.234567891e-7
+        reads 1.23457e-07) is kept exactly unless the user edits it."""
+        box = self.tikhonov
+        typed, self._tikhonov_typed = self._tikhonov_typed, False   # a 0 typed over 1e-16 is a 0
+        if not typed and box.value() == self._tikhonov_shown:
             return
         self.state.set_rig_settings(tikhonov=box.value())
 

@@ -1,5 +1,5 @@
-"""The rig's Tikhonov weight is kept exactly when the Rig dock's box cannot show it (6 decimals: a
-project's 2.5e-7 reads 0.000000): focus passing through the box (Tab) changes nothing, a value
+"""The rig's Tikhonov weight is kept exactly when the Rig dock's box shows it rounded (it had 6
+decimals: a project's 2.5e-7 read 0.000000): focus passing through the box (Tab) changes nothing, a value
 typed there is taken.  Tabbing through it set the model's Tikhonov to the rounded 0.0 (an undo
 step, the rig results out of date and solved again with another regularisation)."""
 
@@ -44,7 +44,7 @@ def test_tabbing_through_the_box_keeps_a_tikhonov_it_shows_rounded(window, demo,
     window.load_rig(tmp_path / "rig.npz")
     st.set_rig_settings(tikhonov=2.5e-7)             # as a project written with it reopens
     box = window.rig_panel.tikhonov
-    assert box.text() == "0.000000" and "2.5e-07" in box.toolTip()
+    assert box.text() == "2.5e-07"                     # shown (it read 0.000000 at 6 decimals)
     steps = st.undo_stack.undo_text
     tab_through(window, box)
     assert st.rig_settings.tikhonov == 2.5e-7 and st.undo_stack.undo_text == steps
