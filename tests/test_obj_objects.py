@@ -236,3 +236,19 @@ def test_texture_coordinates_of_a_line_element_are_said_not_exported(tmp_path, c
     out = (tmp_path / "out-obj" / "p1.obj").read_text()
     assert [line for line in out.splitlines() if line[:2] in ("o ", "l ", "p ")] == \
         ["o CubeA", "l 1 8", "o CubeB", "p 16 15"]
+
+
+def test_a_maya_file_of_groups_and_smoothing_groups_keeps_them_per_face(tmp_path):
+    """Maya writes no o lines: g groups, s and usemtl before the faces (``g default`` before the
+    vertices). Every triangle keeps its group, smoothing group and material, in order."""
+    lines = ["mtllib cubes.mtl", "g default"] + [f"v {x} {y} {z}" for x, y, z in CUBE]
+    lines += ["s off", "g pCube1", "usemtl Material"] + ["f " + " ".join(map(str, q)) for q in QUADS[:2]]
+    lines += ["s 1"] + ["f " + " ".join(map(str, q)) for q in QUADS[2:4]]
+    lines += ["g pCube2", "usemtl Red"] + ["f " + " ".join(map(str, q)) for q in QUADS[4:]]
+    text = ("\n".join(lines) + "\n").encode()
+    path = write_target(tmp_path, text)
+    got = export_obj(tmp_path, path)
+    (want,), _ = structure(text)
+    (back,), _ = structure(got)
+    assert back == want and [f[1:] for f in want[1][::4]] == \
+        [("pCube1", "off", "Material"), ("pCube1", "1", "Material"), ("pCube2", "1", "Red")]
