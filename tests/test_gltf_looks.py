@@ -368,3 +368,30 @@ def test_usd_references_a_texture_whose_name_holds_a_hash(scene):
     stage = Usd.Stage.Open(str(scene / "out" / "sequence.usda"))
     texture = UsdShade.Shader(stage.GetPrimAtPath("/sequence/Materials/left/diffuseTexture"))
     assert Path(texture.GetInput("file").Get().resolvedPath) == (scene / "skin #2.png").resolve()
+
+
+def test_usd_references_a_texture_whose_name_holds_an_at_sign(scene):
+    """An '@' ends a USD asset path written between single '@', not one between '@@@' (as pxr writes
+    one holding an '@'): the texture of ``skin@2x.png`` is referenced, resolving to the file."""
+    pytest.importorskip("pxr")
+    from pxr import Usd, UsdShade
+
+    (scene / "skin@2x.png").write_bytes(png_bytes(seed=5))
+    (scene / "grid mats.mtl").write_text(MTL.replace("map_Kd skin.png", "map_Kd skin@2x.png"))
+    import usdcheck
+
+    for fmt in ("usda", "usd"):
+        said = export(load_mesh(scene / "tgt.obj"), scene / fmt, fmt)
+        assert not any("material textures" in s for s in said), said
+        path = next((scene / fmt).glob("sequence.usd*"))
+        assert usdcheck.check(path) == {"": []}
+        stage = Usd.Stage.Open(str(path))
+        texture = UsdShade.Shader(stage.GetPrimAtPath("/sequence/Materials/left/diffuseTexture"))
+        assert Path(texture.GetInput("file").Get().resolvedPath) == (scene / "skin@2x.png").resolve()
+    # '@@@' no asset path holds: said, the material written without it
+    (scene / "skin@@@.png").write_bytes(png_bytes(seed=6))
+    (scene / "grid mats.mtl").write_text(MTL.replace("map_Kd skin.png", "map_Kd skin@@@.png"))
+    said = export(load_mesh(scene / "tgt.obj"), scene / "three", "usda")
+    assert len([s for s in said if "material textures" in s and "'@@@'" in s]) == 1, said
+    stage = Usd.Stage.Open(str(scene / "three" / "sequence.usda"))
+    assert not stage.GetPrimAtPath("/sequence/Materials/left/diffuseTexture").IsValid()

@@ -391,3 +391,12 @@ def _gltf_image(path: Path, image: dict, index: int, buffers: list, views: list,
     if _URI_SCHEME.match(name) or Path(name).is_absolute() or name.startswith(("\\", "/")):
         return Image(label, refused="is not a path relative to the .gltf (an absolute path or a URI is not followed)")
     return Image(label, path.parent / name)
+
+
+def asset_path_problem(file: Path) -> str | None:
+    """Why a USD layer (:mod:`dtviewer.core.usd`) cannot reference the image ``file`` (None: it
+    can): ``@@@`` or a control character in its path."""
+    text = os.path.abspath(file)
+    if "@@@" in text or any(ord(c) < 32 for c in text):
+        return f"{file} holds '@@@' or a control character, which no USD asset path holds"
+    return None

@@ -303,6 +303,10 @@ class Surface:
                     inside.append(tex.image.label)
                     continue
                 why = tex.image.problem()
+                if why is None and fmt != "glb":
+                    from .looks import asset_path_problem
+
+                    why = asset_path_problem(tex.image.path)
                 if why is not None and why not in bad:
                     bad.append(why)
         if looks and self.uv is None and any(look.textures for _, look in looks):

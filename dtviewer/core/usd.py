@@ -311,14 +311,15 @@ def _author_surface(stage, root_path, mesh, surface, folder: Path) -> None:
 
 def _asset_reference(file: Path, folder: Path) -> str | None:
     """The asset path a USD layer written into ``folder`` gives ``file``: its path relative to the
-    folder, with ``/`` (absolute when there is none, another drive); None when an ``@`` (which ends
-    an asset path) or a control character is in it."""
+    folder, with ``/`` (absolute when there is none, another drive); None when ``@@@`` (which ends
+    an asset path written between ``@@@``, as one holding an ``@`` is: ``skin@2x.png``) or a
+    control character is in it."""
     try:
         rel = os.path.relpath(file, os.path.abspath(folder))
     except ValueError:
         rel = str(file)
     rel = rel.replace(os.sep, "/")
-    if "@" in rel or any(ord(c) < 32 for c in rel):
+    if "@@@" in rel or any(ord(c) < 32 for c in rel):
         return None
     return rel
 
@@ -352,7 +353,7 @@ def _preview_surface(stage, material, look, texcoords: bool, folder: Path) -> No
         return                          # said before the export (Surface.look_problems)
     ref = _asset_reference(Path(os.path.abspath(tex.image.path)), folder)
     if ref is None:
-        return                          # a name USD's asset paths cannot hold (an @, a control character)
+        return                          # said before the export (a name no asset path holds)
     if not ref.startswith(("../", "/")) and not re.match(r"^[A-Za-z]:", ref):
         ref = "./" + ref                # anchored to the layer, not looked up on a search path
     reader = UsdShade.Shader.Define(stage, path.AppendChild("stReader"))
