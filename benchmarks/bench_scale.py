@@ -53,9 +53,21 @@ numeric factorization timed apart, the factor's entries and multiply-adds are th
 The table then gives each ordering's times over ``current``'s and the largest vertex distance of
 its poses from ``current``'s (in units of the diagonal).
 
+``--cache cold,warm`` measures the current ordering (``current``: from
+``linalg.ORDERED_FROM`` unknowns on, METIS kept in ``dtviewer.core.ordering_cache``) with the
+cache empty (``cold``: a new folder for every (case, size, run), the ordering computed and kept)
+and then with the folder the cold run filled (``warm``: the ordering read), each run giving
+``$DTVIEWER_CACHE`` to its process; with ``--ordering current,default`` CHOLMOD's default
+ordering (AMD here, what the transfer used before the cache: no cache) in the same run, the
+three alternating which goes first (the cold run always before its warm one).  The table then
+gives cold and warm over ``default`` (wall and CPU) for the set-up, one pose and a sequence's
+pose, with the poses' largest distance from ``default``'s.  Without ``--cache`` the processes
+use the user's ordering cache as dtviewer does.  ``--sequence-poses N``: poses in the measured
+sequence (default 30).
+
     python benchmarks/bench_scale.py [--sizes 1,2,4,8] [--cases identity,target,source] [--base DIR]
                                      [--runs N] [--cholesky-split] [--solver direct,iterative]
-                                     [--ordering current,metis]
+                                     [--ordering current,metis] [--cache cold,warm]
 """
 
 from __future__ import annotations
@@ -339,7 +351,7 @@ def child(case: str, s: int, coarse_above: int | None = None, cholesky_split: bo
     # solve where the sequence takes it); then the same with the factor's own solve for every batch,
     # so that both sizes of a growth are the same solve
     if hasattr(T, "batch_size"):
-        count = SEQUENCE_POSES
+        count = int(os.environ.get("BENCH_SCALE_SEQUENCE_POSES", SEQUENCE_POSES))
         Ps = twisted(P, count)
         got = {}
 
@@ -359,7 +371,8 @@ def child(case: str, s: int, coarse_above: int | None = None, cholesky_split: bo
         if amg is not None:
             phases["sequence_pose"]["iterations"] = list(amg.iterations)
         if outputs:                             # for the solvers' comparison (main process)
-            np.savez(outputs, pose=first, sequence=got["out"][list(COMPARED)], diagonal=diagonal)
+            np.savez(outputs, pose=first, sequence=got["out"][[i for i in COMPARED if i < count] or [0]],
+                     diagonal=diagonal)
         got.clear()
         if amg is None:
             T.MULTI_MIN = 1 << 30                       # (an instance attribute: this object only)
@@ -367,6 +380,10 @@ def child(case: str, s: int, coarse_above: int | None = None, cholesky_split: bo
             phases["sequence_factor_pose"] = {"seconds": seconds, "poses": count, "cpu_seconds": cpu_seconds}
     if cholesky_split and T.backend == "cholmod":
         phases["factorize"]["parts"].update(cholesky_parts(T))
+    f = T._factor
+    phases["factorize"]["ordering"] = {"method": getattr(f, "_ordering", None),
+                                       "source": getattr(f, "ordering_source", None),
+                                       "supernodal": bool(getattr(f, "supernodal", False))}
     return {"case": case, "s": s, "source_triangles": src.n_faces, "target_triangles": tgt.n_faces,
             "backend": T.backend, "solver": solver, "ordering": ordering, "identity_error": identity,
             "phases": phases,
@@ -430,7 +447,15 @@ def cholesky_parts(T) -> dict:
     mode = "supernodal" if getattr(f, "supernodal", False) else "simplicial"
     ordering = getattr(f, "_ordering", "default")      # (the factor's own: its entries are measured)
     t0, c0 = time.perf_counter(), time.process_time()
-    a = analyze(L, mode=mode, ordering_method=ordering)
+    if getattr(f, "_perm", None) is not None:
+        # a kept ordering: the matrix permuted by it and CHOLMOD's analysis in that natural order
+        # (the analysis of a warm set-up; a cold one computes the ordering as well)
+        from dtviewer.core.linalg import permuted_lower
+
+        L, _ = permuted_lower(L, f.permutation())
+        a = analyze(L, mode=mode, ordering_method="natural")
+    else:
+        a = analyze(L, mode=mode, ordering_method=ordering)
     t1, c1 = time.perf_counter(), time.process_time()
     a.cholesky_inplace(L)
     t2, c2 = time.perf_counter(), time.process_time()
@@ -452,8 +477,14 @@ SEQUENCE_POSES = 30
 
 
 def run_child(case: str, s: int, root: Path, coarse_above: int | None = None, cholesky_split: bool = False,
-              solver: str = "direct", outputs: Path | None = None, ordering: str = "current") -> dict:
+              solver: str = "direct", outputs: Path | None = None, ordering: str = "current",
+              cache: Path | None = None, sequence_poses: int | None = None) -> dict:
     env = dict(os.environ, PYTHONPATH=str(root))
+    if sequence_poses is not None:
+        env["BENCH_SCALE_SEQUENCE_POSES"] = str(sequence_poses)
+    if cache is not None:                   # (--cache: this run's ordering cache)
+        env["DTVIEWER_CACHE"] = str(cache)
+        env.pop("DTVIEWER_ORDERING_CACHE", None)
     cmd = [sys.executable, str(Path(__file__).resolve()), "--child", case, str(s), "--solver", solver]
     if ordering != "current":
         cmd += ["--ordering", ordering]
@@ -511,6 +542,12 @@ def main() -> None:
     ap.add_argument("--ordering", default="current",
                     help="CHOLMOD orderings of the direct solve, compared in the same run: current (the transfer's "
                          "own choice), amd, metis, nesdis, colamd, best, default; e.g. current,metis")
+    ap.add_argument("--cache", default="",
+                    help="cold,warm: the current ordering with an empty ordering cache and then with the one "
+                         "the cold run filled, in the same run (with --ordering current,default: and CHOLMOD's "
+                         "default ordering, uncached)")
+    ap.add_argument("--sequence-poses", type=int, default=None,
+                    help=f"poses in the measured sequence (default {SEQUENCE_POSES})")
     ap.add_argument("--outputs", help=argparse.SUPPRESS)
     ap.add_argument("--child", nargs=2, help=argparse.SUPPRESS)
     args = ap.parse_args()
@@ -545,10 +582,21 @@ def main() -> None:
     rows: list[dict] = []
     # the versions measured: each tree with each solver or ordering ("dtviewer", "base", "dtviewer
     # iterative", "dtviewer metis", ...)
-    versions = {(name if solver == "direct" and ordering == "current"
-                 else f"{name} {solver if solver != 'direct' else ordering}"): (root, solver, ordering)
-                for name, root in roots.items() for solver in solvers for ordering in orderings}
-    compared = len(solvers) > 1 or len(orderings) > 1
+    states = [x for x in args.cache.split(",") if x]
+    if any(x not in ("cold", "warm") for x in states):
+        raise SystemExit(f"--cache: cold, warm or both, got {args.cache!r}")
+    versions = {}
+    for name, root in roots.items():
+        for solver in solvers:
+            for ordering in orderings:
+                if states and solver == "direct" and ordering == "current":
+                    for state in states:
+                        versions[f"{name} {state}"] = (root, solver, ordering, state)
+                    continue
+                label = (name if solver == "direct" and ordering == "current"
+                         else f"{name} {solver if solver != 'direct' else ordering}")
+                versions[label] = (root, solver, ordering, None)
+    compared = len(solvers) > 1 or len(orderings) > 1 or bool(states)
     names = list(versions)
     turn = 0            # which version runs first: alternates over every (case, size, run)
     import tempfile
@@ -560,10 +608,20 @@ def main() -> None:
             for _ in range(args.runs):
                 order = names if turn % 2 == 0 else names[::-1]
                 turn += 1
+                # each tree's cold run before its warm one (which reads what the cold one kept)
+                for tree in roots:
+                    cold, warm = f"{tree} cold", f"{tree} warm"
+                    if cold in order and warm in order and order.index(warm) < order.index(cold):
+                        i, j = order.index(warm), order.index(cold)
+                        order = list(order)
+                        order[i], order[j] = order[j], order[i]
+                caches = {tree: scratch / f"cache-{tree}-{turn}" for tree in roots}
                 for name in order:
-                    root, solver, ordering = versions[name]
+                    root, solver, ordering, state = versions[name]
                     out = scratch / f"{name.replace(' ', '-')}.npz" if compared else None
-                    r = run_child(case, s, root, args.coarse_above, args.cholesky_split, solver, out, ordering)
+                    cache = caches[name.split(" ", 1)[0]] if state else None
+                    r = run_child(case, s, root, args.coarse_above, args.cholesky_split, solver, out, ordering,
+                                  cache, args.sequence_poses)
                     r["version"] = name
                     r["first"] = name == order[0]
                     if out is not None and out.exists():
@@ -582,6 +640,10 @@ def main() -> None:
                 print(row(r).replace(f"| {case} |", f"| {label} |"), flush=True)
             for f in scratch.glob("*.npz"):
                 f.unlink()
+            import shutil
+
+            for d in scratch.glob("cache-*"):
+                shutil.rmtree(d, ignore_errors=True)
     scratch.rmdir()
     print(machine_load())
     if len(names) > 1:
@@ -590,12 +652,15 @@ def main() -> None:
     if len(solvers) > 1:
         print()
         print(iterative_table(rows))
-    if len(orderings) > 1:
+    if len(orderings) > 1 and not states:
         print()
         print("ordering (times wall / CPU, ratios CPU over current's; entries and peak: ratios of the values)")
         print(ordering_table(rows))
+    if states:
+        print()
+        print(cache_table(rows))
     print()
-    print(parts_table(rows, args.base is not None))
+    print(parts_table(rows, len(names) > 1))
     growth = growth_table(rows)
     if growth:
         print()
@@ -660,7 +725,10 @@ def compare_solvers(merged: dict[str, dict]) -> None:
     vertices, in units of the target's bounding-box diagonal) of its pose and its sequence's
     compared poses from the same tree's direct solve as it is: ``vs_direct`` in its result."""
     for name, r in merged.items():
-        direct = merged.get(name.split(" ", 1)[0]) if " " in name else None
+        tree = name.split(" ", 1)[0]
+        direct = (merged.get(tree) or merged.get(f"{tree} default")) if " " in name else None
+        if direct is r:
+            continue
         if direct is None or "outputs" not in r or "outputs" not in direct:
             continue
         a, b = np.load(r["outputs"], allow_pickle=False), np.load(direct["outputs"], allow_pickle=False)
@@ -711,6 +779,46 @@ def ordering_table(rows: list[dict]) -> str:
             dist = "—" if vs is None else f"{vs['pose']:.1e}; {vs['sequence']:.1e}"
             lines.append(f"| {case} | {r['target_triangles']:,} | {tree} {r.get('ordering', 'current')} | "
                          + " | ".join(cells) + f" | {dist} |")
+    return "\n".join(lines)
+
+
+def cache_table(rows: list[dict]) -> str:
+    """Per (case, size): the set-up (the whole transfer factorization), its sparse Cholesky part,
+    one pose and a sequence's pose of the cold and warm cache runs and of CHOLMOD's default
+    ordering (``<tree> default``), wall / CPU (medians), and cold and warm over default (CPU; wall
+    in brackets), the peak, the ordering used, the poses' largest distance from default's."""
+    by = {}
+    for r in rows:
+        if "error" not in r:
+            by.setdefault((r["case"], r["s"], r["version"].split(" ", 1)[0]), {})[r["version"].split(" ", 1)[-1]] = r
+    cols = ("factorize", "cholesky", "pose", "sequence_pose")
+    lines = ["| case | target triangles | run | ordering | " + " | ".join(cols)
+             + " | peak | largest distance from default's / diagonal: pose; sequence | load |",
+             "| --- | --- | --- | --- |" + " --- |" * len(cols) + " --- | --- | --- |"]
+    for (case, s, tree), v in by.items():
+        base = v.get("default")
+        for state in ("default", "cold", "warm"):
+            r = v.get(state)
+            if r is None:
+                continue
+            p, c = _parts(r), _parts(r, cpu=True)
+            cells = []
+            for k in cols:
+                scale, unit = (1000, "ms") if k.startswith(("pose", "sequence")) else (1, "s")
+                cell = f"{scale * p[k]:.{0 if scale > 1 else 2}f} / {scale * c[k]:.{0 if scale > 1 else 2}f} {unit}"
+                if base is not None and r is not base:
+                    bp, bc = _parts(base), _parts(base, cpu=True)
+                    if bc[k] > 0 and bp[k] > 0:
+                        cell += f" (**{c[k] / bc[k]:.2f}x** CPU, {p[k] / bp[k]:.2f}x wall)"
+                cells.append(cell)
+            o = r["phases"]["factorize"].get("ordering", {})
+            how = f"{o.get('method')}{' ' + o['source'] if o.get('source') else ''}, " \
+                  f"{'supernodal' if o.get('supernodal') else 'simplicial'}"
+            vs = r.get("vs_direct")
+            dist = "—" if vs is None else f"{vs['pose']:.1e}; {vs['sequence']:.1e}"
+            load = "—" if "load" not in r else f"{r['load'][0]:.1f} → {r['load'][1]:.1f}"
+            lines.append(f"| {case} | {r['target_triangles']:,} | {state} | {how} | " + " | ".join(cells)
+                         + f" | {r['phases']['factorize']['peak_gib']:.2f} GiB | {dist} | {load} |")
     return "\n".join(lines)
 
 
