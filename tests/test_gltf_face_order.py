@@ -137,3 +137,32 @@ def test_extras_that_do_not_fit_are_not_applied(target):
     walked = read_glb(path).faces
     np.testing.assert_array_equal(back.faces, walked)
     np.testing.assert_array_equal(source[walked], tgt.faces)
+
+
+@pytest.mark.parametrize("runs", [
+    "negative", "fraction", "short pair", "a mapping", "a string", "zero count", "unknown primitive"])
+def test_runs_that_are_not_whole_pairs_fitting_the_primitives_are_not_applied(target, runs):
+    """Both readers (load_mesh's and read_glb) take the faces as the file holds them, primitive
+    after primitive, when the runs are not pairs of whole numbers (counts of at least 1) summing to
+    each primitive's triangles: never an error, never a face twice or left out."""
+    root, tgt = target
+    path = _export(root, tgt)
+    doc, acc = glb_parts(path)
+    good = doc["meshes"][0]["extras"]["faceRuns"]
+    (k0, c0), rest = good[0], good[1:]
+    bad = {"negative": [[k0, c0 + 1], [k0, -1]] + rest, "fraction": [[k0, c0 - 0.5], [k0, 0.5]] + rest,
+           "short pair": [[k0]] + rest, "a mapping": {"0": 1}, "a string": "0,2",
+           "zero count": [[k0, 0]] + good, "unknown primitive": [[9, 1]] + good}[runs]
+
+    def change(d):
+        d["meshes"][0]["extras"]["faceRuns"] = bad
+
+    _rewrite(path, change)
+    source = np.concatenate([np.arange(tgt.n_vertices), doc["meshes"][0]["extras"]["seamCopiesOf"]])
+    as_held = np.concatenate([acc(p["indices"]).reshape(-1, 3).astype(np.int64)
+                              for p in doc["meshes"][0]["primitives"]])
+    np.testing.assert_array_equal(read_glb(path).faces, as_held)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        back = load_mesh(path)
+    np.testing.assert_array_equal(back.faces, source[as_held])

@@ -56,7 +56,7 @@ import numpy as np
 
 from .atomic import (FLOAT32_MAX, OutputError, StagedOutput, atomic_save_npz, atomic_write, check_storable,
                      json_text)
-from .meshio import VertexNormals, obj_colour_fields, obj_face_text, vertex_normals, write_obj, write_ply
+from .meshio import VertexNormals, face_run_order, obj_colour_fields, obj_face_text, vertex_normals, write_obj, write_ply
 from .names import UnsafeNameError, safe_name, text_name, unique_names
 from .progress import Progress, Work, run
 from .up_axis import UP_AXES, check_up_axis as up_axis_checked  # noqa: F401 (UP_AXES: the export's too)
@@ -1337,18 +1337,12 @@ def read_glb(path: str | os.PathLike) -> GlbMorphs:
     # a target of several materials: a primitive per material, sharing the vertices; its faces
     parts = [(k, acc(p.indices).reshape(-1, 3).astype(np.int64)) for k, p in enumerate(mesh.primitives)
              if p.attributes.POSITION == prim.attributes.POSITION]
-    runs = (mesh.extras or {}).get("faceRuns")
-    own = {k: len(f) for k, f in parts}
-    if runs and len(parts) == len(mesh.primitives) and sum(c for _, c in runs) == sum(own.values()) and all(
-            sum(c for j, c in runs if j == k) == own[k] for k in own):
-        at = dict.fromkeys(own, 0)       # the target's face order (see face_runs)
-        pieces = []
-        for k, c in runs:
-            pieces.append(parts[k][1][at[k]:at[k] + c])
-            at[k] += c
-        faces = np.concatenate(pieces)
-    else:
-        faces = np.concatenate([f for _, f in parts])
+    faces = np.concatenate([f for _, f in parts])
+    extras = mesh.extras if isinstance(mesh.extras, dict) else {}
+    order = face_run_order(extras.get("faceRuns"), [(k, len(f)) for k, f in parts]) \
+        if len(parts) == len(mesh.primitives) else None
+    if order is not None:                # the target's face order (see face_runs)
+        faces = faces[order]
     targets = [t["POSITION"] if isinstance(t, dict) else t.POSITION for t in prim.targets or []]
     ntargets = [t.get("NORMAL") if isinstance(t, dict) else getattr(t, "NORMAL", None)
                 for t in prim.targets or []]

@@ -951,6 +951,38 @@ def _whole(x, low: int = 0) -> bool:
     return isinstance(x, int) and not isinstance(x, bool) and x >= low
 
 
+def face_run_order(runs, counts: list[tuple[int, int]]) -> np.ndarray | None:
+    """The target's face order from a dtviewer GLB mesh's ``extras.faceRuns`` (``[[primitive,
+    count], ...]``, see :func:`dtviewer.core.export.face_runs`): indices into the triangles of the
+    primitives ``counts`` (``(primitive, its triangles)`` each, in the order they are concatenated);
+    None when the runs do not fit them exactly (not a list of pairs of whole numbers, counts of
+    at least 1, each primitive's summing to its triangles): such a file is read as it holds it."""
+    if runs is None:
+        return None
+    own = dict(counts)                        # primitive -> its triangles
+    if len(own) != len(counts):
+        return None
+    try:
+        pairs = [(int(k), int(c)) for k, c in runs if _whole(k) and _whole(c, 1)]
+        complete = bool(pairs) and len(pairs) == len(runs)
+    except (TypeError, ValueError):
+        return None
+    taken: dict[int, int] = {}
+    for k, c in pairs:
+        taken[k] = taken.get(k, 0) + c
+    if not complete or taken != own:
+        return None
+    nxt, at = {}, 0
+    for k, c in counts:
+        nxt[k] = at
+        at += c
+    order = []
+    for k, c in pairs:
+        order.append(np.arange(nxt[k], nxt[k] + c))
+        nxt[k] += c
+    return np.concatenate(order)
+
+
 def _gltf_target_order(mesh: dict, prims: list, counts: list) -> list:
     """A mesh's parts (``(positions, triangles, uv, colours, materials)`` each) with the order of
     the target dtviewer exported it from given back, when its ``extras`` say it and fit exactly:
@@ -968,29 +1000,9 @@ def _gltf_target_order(mesh: dict, prims: list, counts: list) -> list:
     if not isinstance(extras, dict) or len(prims) != 1:
         return out
     P, T, uv, colour, mats, _ = out[0]
-    runs = extras.get("faceRuns")
-    if runs is not None:
-        own = dict(counts[0])                 # primitive -> its triangles
-        first = {}
-        at = 0
-        for k, c in counts[0]:
-            first[k] = at
-            at += c
-        try:
-            pairs = [(int(k), int(c)) for k, c in runs if _whole(k) and _whole(c, 1)]
-        except (TypeError, ValueError):
-            pairs = []
-        taken: dict[int, int] = {}
-        for k, c in pairs:
-            taken[k] = taken.get(k, 0) + c
-        if pairs and len(pairs) == len(runs) and taken == own:
-            nxt = dict(first)
-            order = []
-            for k, c in pairs:
-                order.append(np.arange(nxt[k], nxt[k] + c))
-                nxt[k] += c
-            order = np.concatenate(order)
-            T, mats = T[order], mats[order]
+    order = face_run_order(extras.get("faceRuns"), counts[0])
+    if order is not None:
+        T, mats = T[order], mats[order]
     n, copies = extras.get("targetVertices"), extras.get("seamCopiesOf")
     if _whole(n, 1) and isinstance(copies, list) and all(_whole(c) for c in copies) and n + len(copies) == len(P):
         src = np.asarray(copies, np.int64)
