@@ -84,3 +84,30 @@ def test_the_viewers_child_factorization_reads_the_ordering_the_command_line_kep
     assert kept[0].stat().st_mtime_ns == before                  # read, not written again
     P = big.vertices + 0.01 * rng.standard_normal(big.vertices.shape)
     assert np.abs(there.pose(P) - here.pose(P)).max() <= 1e-9 * bbox_diagonal(big.vertices)
+
+
+def test_the_set_up_estimate_includes_metis_analysis_only_while_no_ordering_is_kept(camel, cache, monkeypatch):
+    monkeypatch.setattr(linalg, "ORDERED_FROM", 1000)
+
+    def estimated():
+        gen = Transfer.prepare(camel, None, source=camel)
+        items = []
+        for item in gen:
+            items.append(item)
+        return [i.data["estimated_seconds"] for i in items if i.data and "estimated_seconds" in i.data][0]
+
+    monkeypatch.setenv("DTVIEWER_CACHE", str(cache.parent.parent / "first"))
+    n = len(Transfer(camel, None, source=camel)._layout.free)          # (kept in another folder)
+    monkeypatch.setenv("DTVIEWER_CACHE", str(cache.parent))
+    cold = estimated()
+    assert cold == pytest.approx(linalg.estimate_factor_seconds(n, kept=False))
+    warm = estimated()
+    assert warm == pytest.approx(linalg.estimate_factor_seconds(n, kept=True)) and warm < cold
+    T = Transfer(camel, None, source=camel)
+    assert linalg.ordering_kept(T._K_ff)
+    monkeypatch.setenv("DTVIEWER_CACHE", str(cache.parent.parent / "another"))
+    assert not linalg.ordering_kept(T._K_ff)
+    monkeypatch.setenv("DTVIEWER_ORDERING_CACHE", "off")
+    assert not linalg.ordering_kept(T._K_ff)
+    monkeypatch.setattr(linalg, "ORDERED_FROM", 10**9)          # CHOLMOD's default: nothing to compute
+    assert linalg.ordering_kept(T._K_ff)
