@@ -166,3 +166,38 @@ def test_runs_that_are_not_whole_pairs_fitting_the_primitives_are_not_applied(ta
         warnings.simplefilter("ignore")
         back = load_mesh(path)
     np.testing.assert_array_equal(back.faces, source[as_held])
+
+
+def _reorder_triangles(path, prim: int) -> None:
+    """What an optimizing tool does (a vertex-cache reorder), keeping the mesh's extras: the
+    triangles of primitive ``prim`` in reverse order, in place in the BIN chunk."""
+    data = bytearray(path.read_bytes())
+    n = struct.unpack("<I", data[12:16])[0]
+    doc = json.loads(data[20:20 + n])
+    acc = doc["accessors"][doc["meshes"][0]["primitives"][prim]["indices"]]
+    view = doc["bufferViews"][acc["bufferView"]]
+    dt = {5125: "<u4", 5123: "<u2", 5121: "u1"}[acc["componentType"]]
+    start = 20 + n + 8 + view.get("byteOffset", 0) + acc.get("byteOffset", 0)
+    size = acc["count"] * np.dtype(dt).itemsize
+    T = np.frombuffer(bytes(data[start:start + size]), dt).reshape(-1, 3)
+    assert len(T) > 1
+    data[start:start + size] = np.ascontiguousarray(T[::-1]).tobytes()
+    path.write_bytes(bytes(data))
+
+
+def test_runs_kept_by_a_tool_that_reordered_the_triangles_are_not_applied(target):
+    """The runs' counts still fit, but the triangles are not those they were written for (the
+    faceRunsOf digest): both readers take the file as it holds it, primitive after primitive."""
+    root, tgt = target
+    path = _export(root, tgt)
+    _reorder_triangles(path, 0)
+    doc, acc = glb_parts(path)
+    mesh = doc["meshes"][0]
+    as_held = np.concatenate([acc(p["indices"]).reshape(-1, 3).astype(np.int64) for p in mesh["primitives"]])
+    walked = read_glb(path).faces
+    np.testing.assert_array_equal(walked, as_held)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        back = load_mesh(path)
+    source = np.concatenate([np.arange(tgt.n_vertices), mesh["extras"]["seamCopiesOf"]])
+    np.testing.assert_array_equal(back.faces, source[as_held])

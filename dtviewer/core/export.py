@@ -1019,7 +1019,7 @@ def _glb_build(path, base, F, targets, n_targets, target_names, weights, frame_n
             seam_extras = {"targetVertices": len(base), "seamCopiesOf": source[len(base):].tolist()}
         base, F = base[source], split[1]
     n = len(base)
-    seam_extras.update(face_runs(groups, len(F)))
+    seam_extras.update(face_runs(groups, F))
     attrs = g.Attributes(POSITION=b.vec3(base, min_max=True))
     if normals:
         attrs.NORMAL = b.vec3(base_normals if source is None else base_normals[source])
@@ -1104,14 +1104,20 @@ def _glb_build(path, base, F, targets, n_targets, target_names, weights, frame_n
     return path
 
 
-def face_runs(groups, m: int) -> dict:
-    """``{"faceRuns": [[primitive, count], ...]}``, the mesh's extras that give the target's face
-    order back from its primitives (one per material, :func:`glb_material_groups`): the target's
-    ``m`` faces are ``count`` faces of ``primitive`` (its next ones), then the next run's...; empty
-    when the primitives' faces one after another are already the target's order (the materials'
-    faces in runs, in the order of their first face), as without materials."""
+def face_runs(groups, F: np.ndarray) -> dict:
+    """``{"faceRuns": [[primitive, count], ...], "faceRunsOf": digest}``, the mesh's extras that
+    give the target's face order back from its primitives (one per material,
+    :func:`glb_material_groups`): the target's faces ``F (m, 3)`` (as written: the seams' copies
+    in) are ``count`` faces of ``primitive`` (its next ones), then the next run's...;
+    ``faceRunsOf`` the :func:`~dtviewer.core.meshio.triangles_digest` of the primitives'
+    triangles, so the runs are applied only to the triangles they were written for.  Empty when
+    the primitives' faces one after another are already the target's order (the materials' faces
+    in runs, in the order of their first face), as without materials."""
+    from .meshio import triangles_digest
+
     if groups is None:
         return {}
+    m = len(F)
     order = np.concatenate([faces for _, faces, _ in groups])
     if np.array_equal(order, np.arange(m)):
         return {}
@@ -1120,7 +1126,8 @@ def face_runs(groups, m: int) -> dict:
         label[faces] = k
     starts = np.flatnonzero(np.r_[True, label[1:] != label[:-1]])
     counts = np.diff(np.r_[starts, m])
-    return {"faceRuns": [[int(label[a]), int(c)] for a, c in zip(starts, counts)]}
+    return {"faceRuns": [[int(label[a]), int(c)] for a, c in zip(starts, counts)],
+            "faceRunsOf": triangles_digest(F[order])}
 
 
 def _glb_looks(b: "_Blob", looks: list, names: list[str], texcoords: bool, path: Path) -> dict:
@@ -1339,7 +1346,7 @@ def read_glb(path: str | os.PathLike) -> GlbMorphs:
              if p.attributes.POSITION == prim.attributes.POSITION]
     faces = np.concatenate([f for _, f in parts])
     extras = mesh.extras if isinstance(mesh.extras, dict) else {}
-    order = face_run_order(extras.get("faceRuns"), [(k, len(f)) for k, f in parts]) \
+    order = face_run_order(extras, [(k, len(f)) for k, f in parts], faces) \
         if len(parts) == len(mesh.primitives) else None
     if order is not None:                # the target's face order (see face_runs)
         faces = faces[order]

@@ -951,13 +951,27 @@ def _whole(x, low: int = 0) -> bool:
     return isinstance(x, int) and not isinstance(x, bool) and x >= low
 
 
-def face_run_order(runs, counts: list[tuple[int, int]]) -> np.ndarray | None:
-    """The target's face order from a dtviewer GLB mesh's ``extras.faceRuns`` (``[[primitive,
-    count], ...]``, see :func:`dtviewer.core.export.face_runs`): indices into the triangles of the
-    primitives ``counts`` (``(primitive, its triangles)`` each, in the order they are concatenated);
-    None when the runs do not fit them exactly (not a list of pairs of whole numbers, counts of
-    at least 1, each primitive's summing to its triangles): such a file is read as it holds it."""
+def triangles_digest(T: np.ndarray) -> str:
+    """The digest a dtviewer GLB's ``extras.faceRunsOf`` holds of its primitives' triangles ``T
+    (k, 3)`` one primitive after another (BLAKE2b-128 of them as little-endian int64, hex)."""
+    import hashlib
+
+    return hashlib.blake2b(np.ascontiguousarray(T, "<i8").tobytes(), digest_size=16).hexdigest()
+
+
+def face_run_order(extras, counts: list[tuple[int, int]], T: np.ndarray) -> np.ndarray | None:
+    """The target's face order from a dtviewer GLB mesh's ``extras`` (``faceRuns``: ``[[primitive,
+    count], ...]``, see :func:`dtviewer.core.export.face_runs`): indices into the triangles ``T``
+    of the primitives ``counts`` (``(primitive, its triangles)`` each, in the order they are
+    concatenated into ``T``); None when the runs do not fit them exactly (not a list of pairs of
+    whole numbers, counts of at least 1, each primitive's summing to its triangles), or the
+    triangles are not those the runs were written for (``faceRunsOf``, :func:`triangles_digest`:
+    a tool that reordered or re-indexed the triangles and kept the extras): such a file is read as
+    it holds it."""
+    runs = extras.get("faceRuns") if isinstance(extras, dict) else None
     if runs is None:
+        return None
+    if extras.get("faceRunsOf") != triangles_digest(T):
         return None
     own = dict(counts)                        # primitive -> its triangles
     if len(own) != len(counts):
@@ -1000,7 +1014,7 @@ def _gltf_target_order(mesh: dict, prims: list, counts: list) -> list:
     if not isinstance(extras, dict) or len(prims) != 1:
         return out
     P, T, uv, colour, mats, _ = out[0]
-    order = face_run_order(extras.get("faceRuns"), counts[0])
+    order = face_run_order(extras, counts[0], T)
     if order is not None:
         T, mats = T[order], mats[order]
     n, copies = extras.get("targetVertices"), extras.get("seamCopiesOf")
