@@ -114,9 +114,20 @@ def test_trimesh_and_pygltflib_read_the_factors_and_the_image(scene):
                                   np.asarray(Image.open(io.BytesIO((scene / "skin.png").read_bytes())).convert("RGBA")))
 
 
-@pytest.mark.parametrize("kind", ["missing", "text", "fifo", "tga"])
+@pytest.mark.parametrize("kind", ["missing", "text", "fifo", "tga", "png signature only", "truncated png",
+                                  "jpeg without a frame"])
 def test_a_texture_that_cannot_be_embedded_is_one_line_and_the_material_without_it(scene, kind):
-    if kind == "missing":
+    """Also an image that starts as a PNG or JPEG but is damaged (the Khronos validator refuses a
+    GLB holding one): no header after the PNG's signature, a PNG cut short (no end chunk), a
+    JPEG whose segments end before its frame header."""
+    if kind == "png signature only":
+        (scene / "skin.png").write_bytes(b"\x89PNG\r\n\x1a\n" + bytes(40))
+    elif kind == "truncated png":
+        (scene / "skin.png").write_bytes(png_bytes()[:-5])
+    elif kind == "jpeg without a frame":
+        (scene / "skin.png").write_bytes(b"\xff\xd8\xff\xe0\x00\x10JFIF\x00\x01\x01\x00\x00\x01\x00\x01\x00\x00"
+                                         + b"\xff\xdb\x00\x43" + bytes(20))
+    elif kind == "missing":
         (scene / "skin.png").unlink()
     elif kind == "text":
         (scene / "skin.png").write_text("not an image\n")

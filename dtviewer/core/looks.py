@@ -22,8 +22,9 @@ From an OBJ's material library (``newmtl``):
   ``Pr``), and an export says so.
 
 An image file is read only when it is a regular file whose first bytes are a PNG's or a JPEG's
-(the images glTF holds without an extension): anything else a file names (a ``.tga``, a device, a
-text file) is never put into an output.  A name or path from a file only says what is read, never
+(the images glTF holds without an extension) and whose structure is whole (:func:`image_damage`: a
+PNG's header and end chunks, a JPEG's segments up to its frame header): anything else a file names
+(a ``.tga``, a device, a text file, a truncated PNG) is never put into an output.  A name or path from a file only says what is read, never
 where anything is written.
 """
 
@@ -51,6 +52,50 @@ def image_type(head: bytes) -> str | None:
     return next((mime for sig, mime in _SIGNATURES if head.startswith(sig)), None)
 
 
+#: JPEG's frame headers (SOF0-SOF15 but DHT, JPG and DAC), one of which comes before the scan
+_JPEG_FRAMES = frozenset(range(0xC0, 0xD0)) - {0xC4, 0xC8, 0xCC}
+
+
+def image_damage(span, length: int) -> str | None:
+    """What is wrong with a PNG's or JPEG's structure (None: nothing seen), ``span(at, size)``
+    giving its bytes, ``length`` long: a PNG's first chunk must be its header (IHDR) of a width
+    and height, its last its end (IEND), whole; a JPEG's segments must reach a frame header
+    (SOFn, its size) before its scan or its end.  The pixels are not decoded: this is what glTF
+    readers check (the Khronos validator refuses a GLB holding such an image)."""
+    import struct
+
+    head = span(0, 33)
+    if head.startswith(b"\x89PNG\r\n\x1a\n"):
+        if len(head) < 33 or head[8:16] != b"\x00\x00\x00\x0dIHDR":
+            return "no header chunk (IHDR) after its signature"
+        width, height = struct.unpack(">II", head[16:24])
+        if not width or not height:
+            return f"its header says {width} x {height} pixels"
+        if length < 33 + 12 or span(length - 12, 12) != b"\x00\x00\x00\x00IEND\xaeB`\x82":
+            return "it does not end with its end chunk (IEND): truncated?"
+        return None
+    at = 2
+    for _ in range(4096):
+        seg = span(at, 4)
+        if len(seg) < 2 or seg[0] != 0xFF:
+            return "its segments end before a frame header (SOF): truncated?"
+        marker = seg[1]
+        if marker == 0xFF:
+            at += 1
+            continue
+        if marker in _JPEG_FRAMES:
+            return None if length >= at + 10 else "its frame header (SOF) is cut short"
+        if marker in (0xD9, 0xDA):
+            return "its scan or end comes before a frame header (SOF)"
+        if 0xD0 <= marker <= 0xD7 or marker == 0x01:
+            at += 2
+            continue
+        if len(seg) < 4:
+            return "its segments end before a frame header (SOF): truncated?"
+        at += 2 + int.from_bytes(seg[2:4], "big")
+    return "no frame header (SOF) in its first 4,096 segments"
+
+
 @dataclass
 class Image:
     """An image a texture shows: ``data`` held, or the file ``path``; ``label`` names it in messages
@@ -76,6 +121,12 @@ class Image:
             return f"{self.label} ({self.path}) is not a regular file"
         if image_type(head) is None:
             return f"{self.label} is not a PNG or JPEG image, the images glTF holds"
+        try:
+            damage = image_damage(self._span, self.size())
+        except (OSError, _NotRegular) as exc:
+            return f"{self.label} cannot be read at {self.path} ({exc})"
+        if damage is not None:
+            return f"{self.label} is a damaged {image_type(head)[6:].upper()} image ({damage})"
         return None
 
     def read(self) -> bytes:
@@ -85,7 +136,14 @@ class Image:
         data = self._read(None)
         if image_type(data[:16]) is None:
             raise ValueError(f"{self.label} is not a PNG or JPEG image")
+        damage = image_damage(lambda at, size: data[at:at + size], len(data))
+        if damage is not None:
+            raise ValueError(f"{self.label} is a damaged image ({damage})")
         return data
+
+    def _span(self, at: int, size: int) -> bytes:
+        """``size`` bytes from offset ``at`` (fewer at the end)."""
+        return self._read(size, at)
 
     @property
     def mime(self) -> str | None:
@@ -103,9 +161,9 @@ class Image:
         except OSError:
             return 0
 
-    def _read(self, size: int | None) -> bytes:
+    def _read(self, size: int | None, at: int = 0) -> bytes:
         if self.data is not None:
-            return self.data if size is None else self.data[:size]
+            return self.data[at:] if size is None else self.data[at:at + size]
         import stat
 
         fd = os.open(self.path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_CLOEXEC", 0)
@@ -115,6 +173,7 @@ class Image:
                 raise _NotRegular
             with os.fdopen(fd, "rb") as fh:
                 fd = None
+                fh.seek(at)
                 return fh.read() if size is None else fh.read(size)
         finally:
             if fd is not None:
