@@ -406,3 +406,29 @@ def test_usd_references_a_texture_whose_name_holds_an_at_sign(scene):
     assert len([s for s in said if "material textures" in s and "'@@@'" in s]) == 1, said
     stage = Usd.Stage.Open(str(scene / "three" / "sequence.usda"))
     assert not stage.GetPrimAtPath("/sequence/Materials/left/diffuseTexture").IsValid()
+
+
+def test_one_image_file_named_by_several_materials_is_embedded_once(scene):
+    """Three materials of the .mtl name one file (by two paths and a link): the GLB holds its bytes
+    once, the three textures showing that image, and the size checked before the solve counts it once."""
+    from dtviewer.core.export import glb_bytes, glb_vertex_count
+
+    (scene / "maps").mkdir()
+    os.symlink(scene / "skin.png", scene / "maps" / "linked.png")
+    (scene / "grid mats.mtl").write_text("newmtl left\nmap_Kd skin.png\nnewmtl right\nmap_Kd maps/../skin.png\n"
+                                         "newmtl trim\nmap_Kd maps/linked.png\n")
+    tgt = load_mesh(scene / "tgt.obj")
+    assert export(tgt, scene / "out") == []
+    path = scene / "out" / "sequence.glb"
+    validated(path)
+    doc, _ = glb_parts(path)
+    assert len(doc["images"]) == 1 and image_bytes(path, doc, 0) == (scene / "skin.png").read_bytes()
+    assert [doc["textures"][m["pbrMetallicRoughness"]["baseColorTexture"]["index"]]["source"]
+            for m in doc["materials"]] == [0, 0, 0]
+    data = path.read_bytes()
+    n = struct.unpack("<I", data[12:16])[0]
+    bin_length = struct.unpack("<I", data[20 + n:24 + n])[0]
+    image = len((scene / "skin.png").read_bytes())
+    assert tgt.surface.glb_image_bytes() == image + (-image % 4)
+    N = glb_vertex_count(tgt.n_vertices, tgt.surface)
+    assert bin_length == glb_bytes(N, tgt.n_faces, 2, 2, 2, False, True, 0, tgt.surface.glb_image_bytes())

@@ -1144,7 +1144,7 @@ def _glb_looks(b: "_Blob", looks: list, names: list[str], texcoords: bool, path:
     from .errors import DtviewerWarning
 
     materials, textures, images, samplers = [], [], [], []
-    image_index: dict[int, int] = {}        # by id of the Image
+    image_index: dict = {}                  # by the Image's identity (a file's real path)
     sampler_index: dict[str, int] = {}
     for name, look in zip(names, looks):
         if look is None:
@@ -1155,7 +1155,7 @@ def _glb_looks(b: "_Blob", looks: list, names: list[str], texcoords: bool, path:
         for parent, key, info in list(_look_slots(mat)):
             holder = mat[parent] if parent else mat
             tex = look.textures[info["index"]]
-            k = image_index.get(id(tex.image))
+            k = image_index.get(tex.image.identity())
             if k is None and texcoords and tex.image.problem() is None:     # else warned before the export
                 try:
                     data = tex.image.read()
@@ -1166,7 +1166,7 @@ def _glb_looks(b: "_Blob", looks: list, names: list[str], texcoords: bool, path:
                 if data is not None:
                     from .looks import image_type
 
-                    k = image_index[id(tex.image)] = len(images)
+                    k = image_index[tex.image.identity()] = len(images)
                     images.append({"bufferView": b.view(np.frombuffer(data, np.uint8)), "mimeType": image_type(data)})
             if k is None:
                 del holder[key]

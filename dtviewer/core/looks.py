@@ -141,6 +141,16 @@ class Image:
             raise ValueError(f"{self.label} is a damaged image ({damage})")
         return data
 
+    def identity(self):
+        """What tells this image apart from another: a file's real path (two materials of a
+        ``.mtl`` naming one file, by any path, show one image), else the object (bytes held)."""
+        if self.data is None and self.path is not None:
+            try:
+                return ("file", os.path.realpath(self.path))
+            except (OSError, ValueError):
+                pass
+        return ("object", id(self))
+
     def _span(self, at: int, size: int) -> bytes:
         """``size`` bytes from offset ``at`` (fewer at the end)."""
         return self._read(size, at)

@@ -266,12 +266,12 @@ class Surface:
         """The bytes of the images a GLB of it embeds (each once, padded to 4 bytes)."""
         if self.uv is None:
             return 0
-        seen: dict[int, int] = {}
+        seen: dict = {}
         for _, look in self.used_looks():
             for tex in look.textures:
-                if id(tex.image) not in seen and tex.image.problem() is None:
+                if tex.image.identity() not in seen and tex.image.problem() is None:
                     size = tex.image.size()
-                    seen[id(tex.image)] = size + (-size % 4)
+                    seen[tex.image.identity()] = size + (-size % 4)
         return sum(seen.values())
 
     def glb_materials(self) -> bool:
