@@ -42,6 +42,30 @@ def _release_x_resources():
     pv.close_all()
 
 
+#: seconds a modal dialog may stay open before the watchdog closes it and fails the test
+MODAL_LIMIT = 60.0
+
+
+@pytest.fixture(autouse=True)
+def _no_stuck_modal_dialog(request):
+    """A modal dialog no test answers (opened with ``exec()``: e.g. a question a change added to a
+    save path a test takes) would hang the whole run; closed after :data:`MODAL_LIMIT` seconds and
+    the test failed, naming it (:class:`modal_watch.ModalWatch`)."""
+    if "qapp" not in request.fixturenames and "qtbot" not in request.fixturenames \
+            and "window" not in request.fixturenames:
+        yield
+        return
+    from modal_watch import ModalWatch
+
+    request.getfixturevalue("qapp")           # the timer needs the application
+    watch = ModalWatch(MODAL_LIMIT)
+    yield
+    watch.stop()
+    if watch.stuck:
+        pytest.fail("a modal dialog stayed open %g s with no one to answer it (closed by the test watchdog): %s"
+                    % (MODAL_LIMIT, "; ".join(f"{title!r}: {text!r}" for title, text in watch.stuck)))
+
+
 @pytest.fixture(autouse=True)
 def _no_held_modifiers(request):
     """Each test starts with no modifier key held.  A synthesized key click with modifiers (Ctrl+Z,
