@@ -432,3 +432,32 @@ def test_one_image_file_named_by_several_materials_is_embedded_once(scene):
     assert tgt.surface.glb_image_bytes() == image + (-image % 4)
     N = glb_vertex_count(tgt.n_vertices, tgt.surface)
     assert bin_length == glb_bytes(N, tgt.n_faces, 2, 2, 2, False, True, 0, tgt.surface.glb_image_bytes())
+
+
+def test_a_gltf_materials_nan_is_left_out_not_a_failed_export(tmp_path):
+    """Python's JSON reads NaN and Infinity (some tools write them), which a GLB's JSON cannot hold:
+    the member holding one (a material's extras, a sampler) is left out, said, and the GLB written."""
+    gltf_target(tmp_path / "t.glb", [png_bytes(seed=1), png_bytes(4, 2, seed=2)])
+    data = (tmp_path / "t.glb").read_bytes()
+    n = struct.unpack("<I", data[12:16])[0]
+    doc = json.loads(data[20:20 + n])
+    doc["materials"][0]["extras"] = {"weight": float("nan")}
+    doc["samplers"][0]["wrapS"] = float("inf")
+    text = json.dumps(doc).encode()
+    assert b"NaN" in text and b"Infinity" in text
+    text += b" " * (-len(text) % 4)
+    rest = data[20 + n:]
+    (tmp_path / "t.glb").write_bytes(struct.pack("<4sII", b"glTF", 2, 12 + 8 + len(text) + len(rest))
+                                     + struct.pack("<I4s", len(text), b"JSON") + text + rest)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        tgt = load_mesh(tmp_path / "t.glb")
+    said = export(tgt, tmp_path / "out")
+    assert len(said) == 1 and "the extras of material 'metal' (it holds NaN or infinity" in said[0] \
+        and "the sampler of the baseColorTexture of material 'skin'" in said[0], said
+    path = tmp_path / "out" / "sequence.glb"
+    validated(path, ("MESH_PRIMITIVE_GENERATED_TANGENT_SPACE",))
+    out, _ = glb_parts(path)
+    metal = next(m for m in out["materials"] if m["name"] == "metal")
+    assert "extras" not in metal and metal["extensions"] == doc["materials"][0]["extensions"]
+    assert "samplers" not in out

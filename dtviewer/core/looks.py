@@ -378,6 +378,10 @@ def gltf_looks(path: Path, doc: dict, buffers: list, views: list) -> list[Look |
         name = mat.get("name") or f"material {i}"
         material = {k: copy.deepcopy(mat[k]) for k in _GLTF_MEMBERS if k in mat}
         look = Look(material)
+        for k in [k for k, v in material.items() if not _finite(v)]:
+            # (Python's JSON reads NaN and Infinity, which JSON cannot hold: the GLB could not be written)
+            look.lost.append(f"the {k} of material {name!r} (it holds NaN or infinity, which JSON cannot hold)")
+            del material[k]
         ext = material.get("extensions")
         if isinstance(ext, dict):
             for e in [e for e, v in ext.items() if _holds_texture(v)]:
@@ -412,11 +416,26 @@ def gltf_looks(path: Path, doc: dict, buffers: list, views: list) -> list[Look |
                 image = shared[tex["source"]]
                 s = tex.get("sampler")
                 sampler = copy.deepcopy(samplers[s]) if isinstance(s, int) and 0 <= s < len(samplers) else None
+                if sampler is not None and not (isinstance(sampler, dict) and _finite(sampler)):
+                    look.lost.append(f"the sampler of the {key} of material {name!r} (it is not a sampler "
+                                     "JSON can hold; glTF's default, repeat, instead)")
+                    sampler = None
                 own[k] = len(look.textures)
                 look.textures.append(Texture(image, sampler))
             info["index"] = own[k]
         out.append(look)
     return out
+
+
+def _finite(value) -> bool:
+    """Whether the JSON value holds no NaN or infinity (anywhere within)."""
+    if isinstance(value, float):
+        return value == value and value not in (float("inf"), float("-inf"))
+    if isinstance(value, dict):
+        return all(_finite(v) for v in value.values())
+    if isinstance(value, list):
+        return all(_finite(v) for v in value)
+    return True
 
 
 def _holds_texture(value) -> bool:

@@ -300,7 +300,8 @@ class Surface:
                 if self.uv is None:
                     continue
                 if fmt != "glb" and tex.image.path is None and tex.image.refused is None:
-                    inside.append(tex.image.label)
+                    if tex.image.label not in inside:
+                        inside.append(tex.image.label)
                     continue
                 why = tex.image.problem()
                 if why is None and fmt != "glb":
