@@ -78,3 +78,26 @@ def test_export_refuses_a_line_that_no_longer_holds(window, demo, tmp_path, dial
     finally:
         d.close()
         st.clear()
+
+
+def test_the_line_follows_a_pose_check_landing_while_the_dialog_is_open(window, demo, tmp_path, dialogs, qtbot):
+    """Opened before the Neutral pose check of the markers has landed (its worker), the dialog's
+    line says the verdict once it lands, and goes once the markers are gone."""
+    from test_export_check_verdicts import open_pair
+
+    st = open_pair(window, demo, tmp_path, True)
+    markers = st.to_markers()
+    st.set_markers([])
+    d = window.export_dialog()
+    try:
+        assert d.check_note.text() == "" and st.result("check") is None
+        st.set_markers(markers)                     # the check runs on its worker, the dialog open
+        qtbot.waitUntil(lambda: st.result("check") is not None, timeout=60000)
+        assert not st.result("check").value.comparable
+        qtbot.waitUntil(lambda: d.check_note.isVisible(), timeout=5000)
+        assert d.check_note.text().startswith("Neutral pose: NOT COMPARABLE (local rotation ")
+        st.set_markers([])                          # no check of these inputs: the line goes
+        assert d.check_note.text() == "" and not d.check_note.isVisible()
+    finally:
+        d.close()
+        st.clear()
