@@ -461,3 +461,16 @@ def test_a_gltf_materials_nan_is_left_out_not_a_failed_export(tmp_path):
     metal = next(m for m in out["materials"] if m["name"] == "metal")
     assert "extras" not in metal and metal["extensions"] == doc["materials"][0]["extensions"]
     assert "samplers" not in out
+
+
+def test_a_map_kd_names_its_file_as_the_line_has_it(scene):
+    """Options skipped, the rest of the line is the file's name with its spaces as they are (two
+    in a row, a tab), not its words joined by one space."""
+    (scene / "skin  two\tthree.png").write_bytes(png_bytes(seed=4))
+    (scene / "grid mats.mtl").write_text(MTL.replace("map_Kd skin.png", "map_Kd -s 1 1 1 -clamp on skin  two\tthree.png  "))
+    tgt = load_mesh(scene / "tgt.obj")
+    said = [s for s in export(tgt, scene / "out") if "material textures" in s]
+    assert said == []
+    path = scene / "out" / "sequence.glb"
+    doc, _ = glb_parts(path)
+    assert image_bytes(path, doc, 0) == (scene / "skin  two\tthree.png").read_bytes()

@@ -253,23 +253,34 @@ _MAP_OPTIONS = {b"-blendu": 1, b"-blendv": 1, b"-bm": 1, b"-boost": 1, b"-cc": 1
 _NUMBER = re.compile(rb"^[-+]?(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?$")
 
 
-def _map_file(words: list[bytes]) -> tuple[bytes, list[bytes]]:
-    """``(file name, options given)`` of a ``map_Kd`` line's words after the keyword: the options
+def _map_file(rest: bytes) -> tuple[bytes, list[bytes]]:
+    """``(file name, options given)`` of a ``map_Kd`` line's text after the keyword: the options
     (each with its arguments; ``-o``, ``-s``, ``-t`` take one to three numbers) skipped, the rest
-    one name (it may hold spaces)."""
-    i, given = 0, []
-    while i < len(words) - 1 and words[i].lower() in _MAP_OPTIONS:
-        opt = words[i].lower()
+    one name as the line has it (spaces within kept, two or a tab too; the last word is always the
+    name)."""
+    given = []
+    rest = rest.strip()
+
+    def word(text: bytes):
+        parts = text.split(None, 1)
+        return (parts[0], parts[1].lstrip()) if len(parts) == 2 else (None, text)
+
+    while True:
+        opt, after = word(rest)
+        if opt is None or opt.lower() not in _MAP_OPTIONS:
+            break
+        opt = opt.lower()
         given.append(opt)
-        i += 1
+        rest = after
         if opt in (b"-o", b"-s", b"-t", b"-mm"):      # one to three numbers (two for -mm)
-            took = 0
-            while took < _MAP_OPTIONS[opt] and i < len(words) - 1 and _NUMBER.match(words[i]):
-                i += 1
-                took += 1
-        elif i < len(words) - 1:
-            i += 1
-    return b" ".join(words[i:]), given
+            for _ in range(_MAP_OPTIONS[opt]):
+                number, after = word(rest)
+                if number is None or not _NUMBER.match(number):
+                    break
+                rest = after
+        else:
+            _, rest = word(rest)
+    return rest, given
 
 
 def _floats(words: list[bytes], k: int) -> list[float] | None:
@@ -304,7 +315,8 @@ def read_mtl(path: Path) -> dict[str, Look]:
             finish()
             current = {"name": line.split(None, 1)[1].strip().decode("utf-8", "replace") if len(words) > 1 else ""}
         elif current is not None:
-            current.setdefault(key.decode("latin-1"), words[1:])
+            # a map's file name as the line has it (the words' spaces kept); other keys' words
+            current.setdefault(key.decode("latin-1"), line[len(words[0]):] if key.startswith(b"map_") else words[1:])
     finish()
     return looks
 
