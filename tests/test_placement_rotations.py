@@ -225,3 +225,19 @@ def test_a_few_matrices_go_to_the_svd_whole():
     C, _ = _covariances([1.0, 0.6, 0.3], m=tr.ROTATION_MIN - 1)
     assert np.array_equal(tr._rotations(C), tr._svd_rotations(C))
     assert np.abs(tr._rotations_chunk(C) - tr._svd_rotations(C)).max() <= 1e-12
+
+
+@pytest.mark.parametrize("scale", [1e-300, 1e-160, 1e160, 1e300])
+def test_covariances_of_extreme_magnitudes_turn_in_closed_form_without_warnings(scale):
+    """A rotation does not depend on the covariance's scale: entries near 1e+-160 (whose squared
+    norm under- or overflows) and beyond give the closed form's rotations of the same covariances
+    at scale 1, without floating-point warnings, not the SVD fallback's."""
+    import warnings
+
+    C, exact = _covariances([1.0, 0.6, 0.3], m=300)
+    C = C / np.abs(C).max(axis=(1, 2), keepdims=True)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        R = tr._rotations_chunk(C * scale)
+    assert np.abs(R - exact).max() <= 1e-12
+    assert np.abs(R - tr._rotations_chunk(C)).max() <= 1e-15

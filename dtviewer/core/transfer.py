@@ -486,10 +486,18 @@ def _rotations_chunk(C: np.ndarray) -> np.ndarray:
 def _rotations_columns(C: np.ndarray) -> np.ndarray:
     """The closed form of :func:`_rotations` on ``C (9, k)`` (one matrix per column of each array
     operation), ``(9, k)``."""
+    with np.errstate(all="ignore"):         # (the columns not usable are the SVD's, below)
+        return _rotations_columns_of(C)
+
+
+def _rotations_columns_of(C: np.ndarray) -> np.ndarray:
     c = C
     k = c.shape[1]
+    # scaled by the largest entry first: |C|^2 of entries near 1e-160 or 1e160 under- or overflows
+    big = np.abs(c).max(axis=0)
+    usable = np.isfinite(big) & (big > 0)
+    c = c / np.where(usable, big, 1.0)
     norm = np.sqrt(np.einsum("ik,ik->k", c, c))
-    usable = np.isfinite(norm) & (norm > 0)
     c = c / np.where(usable, norm, 1.0)                                     # |C| = 1 from here
     xx, xy, xz, yx, yy, yz, zx, zy, zz = c
     N = np.empty((16, k))
