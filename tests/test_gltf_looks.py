@@ -474,3 +474,14 @@ def test_a_map_kd_names_its_file_as_the_line_has_it(scene):
     path = scene / "out" / "sequence.glb"
     doc, _ = glb_parts(path)
     assert image_bytes(path, doc, 0) == (scene / "skin  two\tthree.png").read_bytes()
+
+
+@pytest.mark.parametrize("fmt", ["glb", "usda"])
+def test_a_material_library_not_found_is_said_by_the_glb_and_usd_exports(scene, fmt):
+    """The OBJ's mtllib names a file that is not there: the looks it would give are not in the
+    file, which says so (as the OBJ export does), and the materials are written by name."""
+    (scene / "grid mats.mtl").unlink()
+    tgt = load_mesh(scene / "tgt.obj")
+    said = export(tgt, scene / "out", fmt)
+    assert len(said) == 1 and "material looks are not exported ('grid mats.mtl' named by its mtllib are not " \
+        "found beside it" in said[0], said

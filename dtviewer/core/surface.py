@@ -214,6 +214,10 @@ class Surface:
             lost["material libraries"] = (f"{', '.join(repr(m) for m in self.missing_mtllibs)} named by its "
                                           "mtllib are not found beside it; the OBJ files name the materials "
                                           "(usemtl) without them")
+        elif self.missing_mtllibs and self.face_materials is not None and fmt in ("glb", "usd", "usda"):
+            lost["material looks"] = (f"{', '.join(repr(m) for m in self.missing_mtllibs)} named by its mtllib "
+                                      "are not found beside it; the materials are written by name only, without "
+                                      "the colours and textures they would give")
         return lost
 
     def several_objects(self) -> bool:
