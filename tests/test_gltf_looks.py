@@ -485,3 +485,15 @@ def test_a_material_library_not_found_is_said_by_the_glb_and_usd_exports(scene, 
     said = export(tgt, scene / "out", fmt)
     assert len(said) == 1 and "material looks are not exported ('grid mats.mtl' named by its mtllib are not " \
         "found beside it" in said[0], said
+
+
+def test_a_png_with_bytes_after_its_end_chunk_is_embedded(scene):
+    """Bytes after a PNG's end chunk (some tools append metadata) are not damage: glTF readers
+    (the Khronos validator) take the image, so it is embedded, byte for byte the file's."""
+    (scene / "skin.png").write_bytes(png_bytes(8, 8, seed=3) + b"appended by some tool")
+    tgt = load_mesh(scene / "tgt.obj")
+    assert not [s for s in export(tgt, scene / "out") if "material textures" in s]
+    path = scene / "out" / "sequence.glb"
+    validated(path)
+    doc, _ = glb_parts(path)
+    assert image_bytes(path, doc, 0) == (scene / "skin.png").read_bytes()

@@ -59,7 +59,7 @@ _JPEG_FRAMES = frozenset(range(0xC0, 0xD0)) - {0xC4, 0xC8, 0xCC}
 def image_damage(span, length: int) -> str | None:
     """What is wrong with a PNG's or JPEG's structure (None: nothing seen), ``span(at, size)``
     giving its bytes, ``length`` long: a PNG's first chunk must be its header (IHDR) of a width
-    and height, its last its end (IEND), whole; a JPEG's segments must reach a frame header
+    and height, its chunks whole up to its end chunk (IEND); a JPEG's segments must reach a frame header
     (SOFn, its size) before its scan or its end.  The pixels are not decoded: this is what glTF
     readers check (the Khronos validator refuses a GLB holding such an image)."""
     import struct
@@ -71,9 +71,17 @@ def image_damage(span, length: int) -> str | None:
         width, height = struct.unpack(">II", head[16:24])
         if not width or not height:
             return f"its header says {width} x {height} pixels"
-        if length < 33 + 12 or span(length - 12, 12) != b"\x00\x00\x00\x00IEND\xaeB`\x82":
-            return "it does not end with its end chunk (IEND): truncated?"
-        return None
+        at = 8
+        while True:                 # chunk by chunk (length, type, data, CRC) to the end chunk
+            chunk = span(at, 8)
+            if len(chunk) < 8:
+                return "its chunks end before its end chunk (IEND): truncated?"
+            size = struct.unpack(">I", chunk[:4])[0]
+            if at + 12 + size > length:
+                return f"its {chunk[4:8].decode('latin-1')!r} chunk runs past its end: truncated?"
+            if chunk[4:8] == b"IEND":
+                return None         # (bytes after it, which some tools append, are not the image's)
+            at += 12 + size
     at = 2
     for _ in range(4096):
         seg = span(at, 4)
@@ -122,7 +130,7 @@ class Image:
         if image_type(head) is None:
             return f"{self.label} is not a PNG or JPEG image, the images glTF holds"
         try:
-            damage = image_damage(self._span, self.size())
+            damage = self._read(None, walk=image_damage)
         except (OSError, _NotRegular) as exc:
             return f"{self.label} cannot be read at {self.path} ({exc})"
         if damage is not None:
@@ -151,10 +159,6 @@ class Image:
                 pass
         return ("object", id(self))
 
-    def _span(self, at: int, size: int) -> bytes:
-        """``size`` bytes from offset ``at`` (fewer at the end)."""
-        return self._read(size, at)
-
     @property
     def mime(self) -> str | None:
         try:
@@ -171,8 +175,12 @@ class Image:
         except OSError:
             return 0
 
-    def _read(self, size: int | None, at: int = 0) -> bytes:
+    def _read(self, size: int | None, at: int = 0, walk=None):
+        """``size`` bytes (None: all) from offset ``at``; with ``walk``, ``walk(span, length)``'s
+        answer, ``span(at, size)`` reading the one file opened."""
         if self.data is not None:
+            if walk is not None:
+                return walk(lambda a, k: self.data[a:a + k], len(self.data))
             return self.data[at:] if size is None else self.data[at:at + size]
         import stat
 
@@ -183,6 +191,12 @@ class Image:
                 raise _NotRegular
             with os.fdopen(fd, "rb") as fh:
                 fd = None
+                if walk is not None:
+                    def span(a: int, k: int) -> bytes:
+                        fh.seek(a)
+                        return fh.read(k)
+
+                    return walk(span, os.fstat(fh.fileno()).st_size)
                 fh.seek(at)
                 return fh.read() if size is None else fh.read(size)
         finally:
