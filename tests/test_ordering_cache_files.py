@@ -103,3 +103,15 @@ def test_a_big_file_and_a_bare_npy_are_ignored_unread(cache, caplog):
         assert ordering_cache.read(path, key, n) is None
     lines = said(caplog)
     assert len(lines) == 2 and "more than an ordering" in lines[0] and "not an .npz archive" in lines[1], lines
+
+
+def test_kept_is_false_not_an_error_for_a_path_that_cannot_be_looked_at(tmp_path):
+    """A name component longer than the file system allows (as a folder without search permission
+    on the way, which the tests cannot make as root): Path.is_file raises OSError there."""
+    long = tmp_path / ("a" * 300) / "orderings" / "k.npz"
+    with pytest.raises(OSError):
+        long.is_file()
+    assert ordering_cache.kept(long) is False and ordering_cache.kept(None) is False
+    good = tmp_path / "k.npz"
+    good.write_bytes(b"x")
+    assert ordering_cache.kept(good) is True and ordering_cache.kept(tmp_path) is False

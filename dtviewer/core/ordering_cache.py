@@ -149,6 +149,18 @@ def path_for(key: str, where: Path | None = None) -> Path | None:
     return None if where is None else where / f"{key}.npz"
 
 
+def kept(path: Path | None) -> bool:
+    """Whether a regular file is at ``path`` (a kept ordering's file; its contents are not
+    checked); False, never an error, for none, the cache off (None), or a path that cannot be
+    looked at (a folder without search permission on the way, a name too long)."""
+    if path is None:
+        return False
+    try:
+        return path.is_file()
+    except (OSError, ValueError):
+        return False
+
+
 def read(path: Path, key: str, n: int) -> np.ndarray | None:
     """The permutation kept in ``path`` for ``key``, a permutation of ``range(n)`` (int64); None
     when there is no file, and None with a logged warning when the file is not such a one
