@@ -64,7 +64,9 @@ def test_a_killed_worker_s_pairs_are_run_again_on_a_new_pool(library, clean_run,
     assert not list(out.rglob(".*.part")) and not list(out.rglob(".dtviewer-staging-*"))
 
 
-def test_pairs_whose_workers_keep_dying_fail_saying_so_and_the_others_are_done(library, clean_run, tmp_path):
+def test_workers_dying_under_different_pairs_do_not_use_up_the_batch_s_tries(library, clean_run, tmp_path):
+    # four workers killed, each serving another task: every pair is done (the tries are each pair's; they
+    # were the batch's, and the pairs left when the fourth pool broke failed, 3 of the 6)
     out = tmp_path / "out"
     executor = LocalExecutor(1)
     work = batch_iter(load_job(library["job"]), out, executor)
@@ -80,19 +82,49 @@ def test_pairs_whose_workers_keep_dying_fail_saying_so_and_the_others_are_done(l
     except StopIteration as stop:
         report = stop.value
     assert kills == POOL_RESTARTS + 1 == 4
-    # the correspondence, then one pair per new pool; the pairs left when the last pool broke fail
     assert [r["status"] for r in report.correspondences] == ["computed"]
-    status = [r["status"] for r in report.pairs]
-    assert sorted(status) == ["done"] * POOL_RESTARTS + ["failed"] * (6 - POOL_RESTARTS)
-    assert {r["error"] for r in report.pairs if r["status"] == "failed"} == {LOST_WORKER}
+    assert [r["status"] for r in report.pairs] == ["done"] * 6
+    assert tree(out) == tree(clean_run)
+
+
+KILLER = """
+import os
+if os.environ.get("KILL_CLIP"):
+    import dtviewer.core.batch as batch
+    _run_pair = batch.run_pair
+    _batch = os.environ.setdefault("KILL_BATCH_PID", str(os.getpid()))
+
+    def run_pair(task, force=False):
+        if task.clip == os.environ["KILL_CLIP"] and str(os.getpid()) != os.environ["KILL_BATCH_PID"]:
+            with open(os.environ["KILL_LOG"], "a") as fh:
+                fh.write(task.character + "/" + task.clip + "\\n")
+            os.kill(os.getpid(), 9)          # as the OOM killer ends a worker whose pair needs too much, each time
+        return _run_pair(task, force)
+
+    batch.run_pair = run_pair
+"""
+
+
+def test_a_pair_that_kills_its_worker_each_time_fails_alone_after_its_tries(library, clean_run, tmp_path):
+    # one clip's worker dies each time it runs it, on a pool of 2: that clip's pairs fail, each after
+    # 1 + POOL_RESTARTS runs, and the other pairs are done (they failed too: those running or queued
+    # when the batch's 4 restarts were used up, 3 of the 4 here)
+    site = tmp_path / "site"
+    site.mkdir()
+    (site / "sitecustomize.py").write_text(KILLER)
+    log = tmp_path / "kills.log"
+    out = tmp_path / "out"
+    env = {**os.environ, "PYTHONPATH": str(site), "KILL_CLIP": "twist", "KILL_LOG": str(log)}
+    env.pop("KILL_BATCH_PID", None)
+    proc = subprocess.run([str(BIN / "dtviewer"), "batch", str(library["job"]), "-o", str(out), "--workers", "2",
+                           "-q"], env=env, capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 1, proc.stderr
+    report = _report(out)
+    status = {(r["character"], r["clip"]): (r["status"], r.get("error")) for r in report["pairs"]}
+    assert status == {p: ("failed", LOST_WORKER) if p[1] == "twist" else ("done", None) for p in PAIRS}
+    assert sorted(log.read_text().splitlines()) == sorted(["stretched/twist", "fat/twist"] * (POOL_RESTARTS + 1))
     clean = tree(clean_run)
-    for r in report.pairs:
-        pair = Path(r["outdir"]).relative_to(out).as_posix()
-        mine = {k: v for k, v in tree(out).items() if k.startswith(pair + "/")}
-        if r["status"] == "done":
-            assert mine == {k: v for k, v in clean.items() if k.startswith(pair + "/")}
-        else:
-            assert mine == {}
+    assert tree(out) == {k: v for k, v in clean.items() if "/twist/" not in k}
 
 
 def _group(pgid: int) -> set[int]:

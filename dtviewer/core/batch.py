@@ -42,7 +42,7 @@ import time
 import tomllib
 import traceback
 import warnings
-from collections import OrderedDict
+from collections import OrderedDict, deque
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
@@ -547,7 +547,7 @@ def _worker_name() -> str:
 POOL_RESTARTS = 3
 
 #: a pair's error when its worker process kept dying
-LOST_WORKER = (f"a worker process of the batch ended abruptly {POOL_RESTARTS + 1} times while this ran or waited "
+LOST_WORKER = (f"a worker process of the batch ended abruptly {POOL_RESTARTS + 1} times while this ran "
                "(killed: by the system when memory ran out?); rerun the batch with fewer --workers, or where "
                "there is more memory")
 
@@ -1177,6 +1177,7 @@ class LocalExecutor:
             except cf.BrokenExecutor as exc:     # a worker died: the task fails as those the pool held
                 fut: cf.Future = cf.Future()
                 fut.set_exception(exc)
+                fut.dtviewer_unsent = True       # (it did not run: not one of its tries)
                 return fut
 
     def wait(self, pending: set) -> set:
@@ -1418,28 +1419,51 @@ def batch_iter(job: Job, outdir: str | os.PathLike, executor, *, force: bool = F
     except OSError:
         pass               # saving the report says what is wrong with the folder
     stopped = False    # interrupted (Ctrl-C, SIGTERM, close()): end the running tasks, don't wait
+    # the local pool is handed as many tasks as it has workers, the rest wait here: when a worker dies
+    # (which breaks the pool) the tasks lost are those that ran, not the whole queue; a task lost
+    # once runs alone, so the one that kills its worker is told from those that ran beside it
+    local = hasattr(executor, "restart")
+    backlog: deque = deque()
+    lost: dict[int, int] = {}            # id(task): times its worker died while it ran
+    order_of = {id(t): i for i, t in enumerate([*corr_tasks, *pair_tasks])}
+
+    def feed() -> None:
+        while backlog:
+            task = backlog[0]
+            if local and pending and (len(pending) >= executor.workers or lost.get(id(task))
+                                      or any(lost.get(id(t)) for t in pending.values())):
+                return
+            backlog.popleft()
+            pending[executor.submit(run_pair if isinstance(task, PairTask) else run_correspondence,
+                                    task, force)] = task
+
     try:
         # inside the try: a Ctrl-C held while the first submit starts the workers is raised as it
         # returns, and must still end them (not wait for their tasks) and write the report
-        for t in corr_tasks:
-            pending[executor.submit(run_correspondence, t, force)] = t
-        for t in pair_tasks:
-            if t.computed_from is None:
-                pending[executor.submit(run_pair, t, force)] = t
-        restarts = 0
-        while pending:
+        backlog.extend(corr_tasks)
+        backlog.extend(t for t in pair_tasks if t.computed_from is None)
+        while pending or backlog:
+            feed()
             done = executor.wait(set(pending))
-            if restarts < POOL_RESTARTS and hasattr(executor, "restart") and \
-                    any(_lost_worker(f.exception()) for f in done):
-                # a worker died: its pool is broken, every task it held lost; a new pool runs them again
-                restarts += 1
-                for fut in executor.restart(set(pending)):
-                    task = pending.pop(fut)
-                    pending[executor.submit(run_pair if isinstance(task, PairTask) else run_correspondence,
-                                            task, force)] = task
-                continue
-            for fut in done:
-                task = pending.pop(fut)
+            if local and any(_lost_worker(f.exception()) for f in done):
+                # a worker died: its pool is broken, the tasks it ran lost; a new pool runs them again, each
+                # alone then (a pair that kills its worker every time fails by itself, after POOL_RESTARTS
+                # more tries, not the pairs that happened to run or wait beside it)
+                again = []
+                for fut in sorted(executor.restart(set(pending)), key=lambda f: order_of[id(pending[f])]):
+                    task = pending[fut]
+                    if not getattr(fut, "dtviewer_unsent", False):
+                        lost[id(task)] = lost.get(id(task), 0) + 1
+                    if lost.get(id(task), 0) <= POOL_RESTARTS:
+                        pending.pop(fut)
+                        again.append(task)
+                        done.discard(fut)
+                    else:
+                        done.add(fut)           # failed: LOST_WORKER
+                backlog.extendleft(reversed(again))
+            done = [(fut, pending.pop(fut)) for fut in done if fut in pending]
+            feed()
+            for fut, task in done:
                 try:
                     record = executor.result(fut)
                 except Exception as exc:  # noqa: BLE001  (a lost worker, a cancelled future)
@@ -1462,7 +1486,8 @@ def batch_iter(job: Job, outdir: str | os.PathLike, executor, *, force: bool = F
                             finished += 1
                             yield Progress("batch", finished, total, f"{t.label}: failed", rec)
                         else:
-                            pending[executor.submit(run_pair, t, force)] = t
+                            backlog.append(t)
+                    feed()
                     continue
                 report.pairs.append(record)
                 finished += 1
@@ -1473,7 +1498,7 @@ def batch_iter(job: Job, outdir: str | os.PathLike, executor, *, force: bool = F
         stopped = report.interrupted = True
         raise
     finally:
-        executor.close(cancel=bool(pending) or stopped)
+        executor.close(cancel=bool(pending) or bool(backlog) or stopped)
         for task in pending.values() if isinstance(executor, LocalExecutor) else ():
             # what the ended workers left: staging folders, locks, .part files
             if isinstance(task, PairTask):
@@ -1488,7 +1513,7 @@ def batch_iter(job: Job, outdir: str | os.PathLike, executor, *, force: bool = F
         report.seconds = time.perf_counter() - t0
         order = {(t.character, t.clip): i for i, t in enumerate(pair_tasks)}
         report.pairs.sort(key=lambda r: order.get((r["character"], r.get("clip")), 0))
-        if report.interrupted or pending:
+        if report.interrupted or pending or backlog:
             report.interrupted = True
         try:
             outdir.mkdir(parents=True, exist_ok=True)
