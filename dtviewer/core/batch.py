@@ -538,6 +538,68 @@ def _gltf_buffer_files(text: bytes) -> list[str]:
     return names
 
 
+def looks_sha256(path: str | os.PathLike) -> str | None:
+    """SHA-256 of the files a target's materials are read from beside it, or None when it names none:
+    an OBJ's material libraries (``mtllib``) and the images they map (``map_Kd``...), a ``.gltf``'s
+    images (``images[].uri``).  A GLB or USD output carries their colours and images (an OBJ's names
+    its libraries), so a pair whose target's materials changed is made again, not skipped with the old
+    ones (its key held the mesh file's bytes only)."""
+    h = hashlib.sha256()
+    files = _look_files(Path(path))
+    if not files:
+        return None
+    for name, q in files:
+        digest = file_sha256(q) if q is not None and q.is_file() else "missing"
+        h.update(name.encode("utf-8", "surrogatepass") + b"\0" + digest.encode() + b"\0")
+    return h.hexdigest()
+
+
+def _look_files(p: Path) -> list[tuple[str, Path | None]]:
+    """``[(name, file or None when not found)]`` of :func:`looks_sha256`, in the order they are named."""
+    from urllib.parse import unquote
+
+    from .looks import _map_file
+    from .surface import _mtllib_files
+
+    suffix = p.suffix.lower()
+    out: list[tuple[str, Path | None]] = []
+    try:
+        data = p.read_bytes() if suffix in (".obj", ".gltf") else b""
+    except OSError:
+        return out                       # the mesh reader says what is wrong with it
+    if suffix == ".gltf":
+        try:
+            images = json.loads(data).get("images", [])
+        except (ValueError, AttributeError):
+            return out
+        for im in images if isinstance(images, list) else []:
+            uri = im.get("uri") if isinstance(im, dict) else None
+            if isinstance(uri, str) and uri and not uri.startswith("data:"):
+                out.append((f"image {unquote(uri)}", p.parent / unquote(uri)))
+        return out
+    for raw in data.replace(b"\r", b"\n").split(b"\n"):
+        words = raw.split(None, 1)
+        if len(words) < 2 or words[0] != b"mtllib" or not words[1].strip():
+            continue
+        rest = words[1].strip()
+        libraries = _mtllib_files(p.parent, rest)
+        if libraries is None:
+            out.append((f"mtllib {os.fsdecode(rest)}", None))
+            continue
+        for mtl in libraries:
+            out.append((f"mtllib {mtl.name}", mtl))
+            try:
+                text = mtl.read_bytes()
+            except OSError:
+                continue
+            for line in text.replace(b"\r", b"\n").split(b"\n"):
+                w = line.strip().split(None, 1)
+                if len(w) > 1 and w[0].lower().startswith(b"map_"):
+                    name = os.fsdecode(_map_file(w[1])[0])     # as the material reader takes it
+                    out.append((f"map {mtl.name} {name}", mtl.parent / name))
+    return out
+
+
 def _worker_name() -> str:
     return f"{socket.gethostname()}:{os.getpid()}"
 
@@ -801,6 +863,9 @@ def _read_map(path: str | os.PathLike) -> tuple[str, dict]:
 def pair_inputs(task: PairTask) -> tuple[dict, list]:
     """``(hashes by role, [(pose file, sha256)])`` of the files a pair reads."""
     hashes = {"target": file_sha256(task.target), "source": file_sha256(task.source)}
+    looks = looks_sha256(task.target)
+    if looks is not None:                 # (none named: the key as before, the pairs kept)
+        hashes["target_looks"] = looks
     if task.computed_from is not None:
         hashes["markers"] = file_sha256(task.computed_from)       # the map follows from markers + meshes
     elif task.correspondence is not None:
@@ -1112,7 +1177,7 @@ def _open_files(files: set[tuple[int, int]]) -> set[tuple[int, int]]:
 
 
 def _input_path(task: PairTask, role: str) -> str:
-    return {"target": task.target, "source": task.source, "markers": task.computed_from,
+    return {"target": task.target, "target_looks": task.target, "source": task.source, "markers": task.computed_from,
             "correspondence": task.correspondence, "target_basis": task.target_basis}[role]
 
 
