@@ -42,3 +42,21 @@ def test_a_relative_run_records_absolute_input_paths(tmp_path, monkeypatch):
     assert (m["source"], m["target"], m["rig"]) == (
         str(tmp_path / "in" / "source.obj"), str(tmp_path / "in" / "target.obj"), str(tmp_path / "in" / "rig.npz"))
     assert [f["source_pose"] for f in m["frames"]] == [str(tmp_path / "in" / "poses.npz")] * len(d.pose_names)
+
+
+def test_a_parent_after_a_link_names_the_file_read(tmp_path, monkeypatch):
+    # in/link is a link to elsewhere/sub: in/link/../source.obj is elsewhere/source.obj, which the
+    # transfer reads; the manifest named in/source.obj (another file) when '..' was dropped with the link
+    d = scene(tmp_path)
+    (tmp_path / "elsewhere" / "sub").mkdir(parents=True)
+    write_obj(tmp_path / "elsewhere" / "source.obj", d.source_vertices, d.source_faces)
+    os.symlink(tmp_path / "elsewhere" / "sub", tmp_path / "in" / "link")
+    (tmp_path / "in" / "source.obj").write_text("# another file\n")
+    monkeypatch.chdir(tmp_path)
+    assert main(["transfer", "--source", "in/link/../source.obj", "--target", "in/./target.obj",
+                 "--poses", "in//poses.npz", "-o", "out", "-q"]) == 0
+    m = json.loads((tmp_path / "out" / "manifest.json").read_text())
+    assert (m["source"], m["target"]) == (str(tmp_path / "in" / "link" / ".." / "source.obj"),
+                                          str(tmp_path / "in" / "target.obj"))
+    assert os.path.samefile(m["source"], tmp_path / "elsewhere" / "source.obj")
+    assert [f["source_pose"] for f in m["frames"]] == [str(tmp_path / "in" / "poses.npz")] * len(d.pose_names)

@@ -27,10 +27,25 @@ def output_argument(text: str) -> Path | None:
 def recorded(path):
     """An input's path as a manifest records it: absolute (a manifest is read from elsewhere than the
     folder the command ran in, which it does not record; a path relative to that named no file from
-    the output folder), not resolved (the links the user named are kept); None stays None."""
+    the output folder), not resolved (the links the user named are kept); None stays None.  A ``..``
+    after a link is kept: ``link/../x`` is ``x`` beside the link's target, which the system opens, not
+    ``x`` beside the link (``os.path.abspath`` drops both, naming another file)."""
     import os
 
-    return None if path is None else os.path.abspath(path)
+    if path is None:
+        return None
+    full = os.path.join(os.getcwd(), os.fspath(path))
+    if os.name == "nt":   # pragma: no cover
+        return os.path.abspath(full)
+    parts: list[str] = []
+    for part in full.split("/"):
+        if part in ("", "."):
+            continue
+        if part == ".." and parts and parts[-1] != ".." and not os.path.islink("/" + "/".join(parts)):
+            parts.pop()
+        else:
+            parts.append(part)
+    return "/" + "/".join(parts)
 
 
 def require_output(args, what: str = "an output folder") -> Path:
