@@ -27,7 +27,8 @@ def png(rgb: tuple[int, int, int]) -> bytes:
             + chunk(b"IDAT", zlib.compress(b"\x00" + bytes(rgb))) + chunk(b"IEND", b""))
 
 
-def library(root: Path) -> Path:
+def library(root: Path, fmt: str = "glb") -> Path:
+    root.mkdir(parents=True, exist_ok=True)
     V, F = cylinder(10, 6)
     write_obj(root / "tube.obj", V, F)
     write_obj(root / "plain.obj", V * np.array([1.2, 1.0, 1.2]), F)
@@ -40,7 +41,7 @@ def library(root: Path) -> Path:
     for k in (1, 2):
         write_obj(root / "poses" / f"bend-{k}.obj", bend_twist(V, 0.3 * k, 0.2), F)
     job = root / "job.toml"
-    job.write_text('version = 1\n[options]\nformat = "glb"\n[sources]\ntube = "tube.obj"\n'
+    job.write_text(f'version = 1\n[options]\nformat = "{fmt}"\n[sources]\ntube = "tube.obj"\n'
                    '[[characters]]\nname = "char"\ntarget = "char.obj"\n'
                    '[[clips]]\nname = "bend"\nsource = "tube"\nposes = "poses"\n')
     return job
@@ -89,3 +90,42 @@ def test_what_the_materials_hash_covers(tmp_path):
     assert with_image != looks_sha256(gltf) != first
     gltf.write_text(json.dumps({"asset": {"version": "2.0"}, "images": [{"uri": "data:image/png;base64,AAAA"}]}))
     assert looks_sha256(gltf) is None
+
+
+def _tree(out: Path) -> dict[str, bytes]:
+    return {p.relative_to(out).as_posix(): p.read_bytes() for p in sorted(out.rglob("*"))
+            if p.is_file() and p.name != "batch-report.json"}
+
+
+def test_a_moved_library_redoes_the_obj_pairs_whose_mtllib_would_name_no_file(tmp_path):
+    # the library moved, the output folder kept: the OBJ frames name the .mtl by its path from the
+    # pair's folder, which changed (the rerun skipped the pair, its mtllib lines naming no file)
+    job = library(tmp_path / "lib", fmt="obj")
+    out = tmp_path / "out"
+    assert _run(job, out) == ["done"]
+    (tmp_path / "moved").mkdir()
+    (tmp_path / "lib").rename(tmp_path / "moved" / "lib")
+    job = tmp_path / "moved" / "lib" / "job.toml"
+    assert _run(job, out) == ["done"]
+    frame = (out / "char" / "bend" / "bend-1.obj").read_text()
+    assert [ln for ln in frame.splitlines() if ln.startswith("mtllib")] == ["mtllib ../../../moved/lib/char.mtl"]
+    assert (out / "char" / "bend" / "../../../moved/lib/char.mtl").is_file()
+    assert _run(job, tmp_path / "fresh") == ["done"]
+    assert _tree(out) == _tree(tmp_path / "fresh")
+    assert _run(job, out) == ["skipped"]
+
+
+def test_a_target_renamed_with_the_same_bytes_redoes_the_pair(tmp_path):
+    # the GLB's node is named after the target's file: a rerun after the character's file was renamed
+    # (same bytes) skipped the pair and kept the old name
+    job = library(tmp_path)
+    out = tmp_path / "out"
+    assert _run(job, out) == ["done"]
+    before = (out / "char" / "bend" / "sequence.glb").read_bytes()
+    (tmp_path / "char.obj").rename(tmp_path / "hero.obj")
+    job.write_text(job.read_text().replace('target = "char.obj"', 'target = "hero.obj"'))
+    assert _run(job, out) == ["done"]
+    assert _run(job, tmp_path / "fresh") == ["done"]
+    after = (out / "char" / "bend" / "sequence.glb").read_bytes()
+    assert after == (tmp_path / "fresh" / "char" / "bend" / "sequence.glb").read_bytes() != before
+    assert b'"hero"' in after and b'"char"' not in after

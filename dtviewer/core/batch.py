@@ -950,14 +950,15 @@ def _listed_outputs(outdir: Path, manifest: dict) -> list[Path]:
 
 
 def is_complete(outdir: Path, key: str | set[str], map_hash: str | None = None,
-                poses: list[str] | None = None) -> bool:
+                poses: list[str] | None = None, target: str | os.PathLike | None = None) -> bool:
     """Whether ``outdir`` holds a finished pair made with ``key`` (or one of a set of keys: the
     pair's, and those a version before gave it, :func:`_keys_before`; its manifest, and every output it
     lists) and, for a map computed from markers, with the map whose :func:`map_sha256` is ``map_hash``
     (a manifest from before the map was recorded is taken on its key: markers and meshes), and, given
     the ``poses`` files the pair reads now, from files of those names: the key holds the poses' bytes,
     but the frames and their output files are named after the files, so poses renamed since are
-    transferred again under their new names."""
+    transferred again under their new names; and, given the pair's ``target``, with what the outputs
+    hold of its path as it is now (:func:`_same_target_refs`)."""
     manifest = read_manifest(outdir)
     entry = (manifest or {}).get("batch") or {}
     if manifest is None or not any(entry.get("key") == k for k in ({key} if isinstance(key, str) else key)):
@@ -967,7 +968,29 @@ def is_complete(outdir: Path, key: str | set[str], map_hash: str | None = None,
         return False
     if poses is not None and _pose_names(manifest) not in (None, _name_runs([Path(p).name for p in poses])):
         return False
+    if target is not None and not _same_target_refs(manifest, Path(target), outdir):
+        return False
     return all(p.is_file() for p in _listed_outputs(outdir, manifest))
+
+
+def _same_target_refs(manifest: dict, target: Path, outdir: Path) -> bool:
+    """Whether what a pair's outputs hold of its target's path is what they would hold now: the key
+    holds the target's bytes, but its file's name is the GLB node's and the USD prim's, and an OBJ's
+    ``mtllib`` names the target's material libraries by their path from the pair's folder, so a target
+    renamed, or moved (the whole library moved, the output folder kept), was skipped with the old name
+    or with ``mtllib`` lines naming no file.  What the manifest does not record is not compared."""
+    recorded = manifest.get("target")
+    if isinstance(recorded, str) and recorded and Path(recorded).stem != target.stem:
+        return False
+    surface = manifest.get("surface")
+    refs = surface.get("mtllib") if isinstance(surface, dict) else None
+    if not isinstance(refs, list):
+        return True
+    from .surface import mtllib_reference
+
+    now = [r for r in (mtllib_reference(q, outdir) for name, q in _look_files(target)
+                       if name.startswith("mtllib ") and q is not None and q.is_file()) if r is not None]
+    return refs == now
 
 
 def _pose_names(manifest: dict) -> list[str] | None:
@@ -1006,7 +1029,7 @@ def run_pair(task: PairTask, force: bool = False) -> dict:
         map_hash, map_arrays = _read_map(task.correspondence) if task.computed_from is not None else (None, None)
         record["pose_check"] = _pair_check(task, map_arrays)
         if not force and is_complete(out, {key} | _keys_before(task, hashes, poses_hashes, task.options), map_hash,
-                                     poses=[p for p, _ in poses_hashes]):
+                                     poses=[p for p, _ in poses_hashes], target=task.target):
             _tidy(out)
             manifest = read_manifest(out) or {}
             return {**record, "status": "skipped", "frames": len(manifest.get("frames", [])),
