@@ -141,7 +141,19 @@ def fit_verdict(state) -> tuple[str, str] | None:
     fit = state.result("distances")
     facts = MeshFacts.of(state)
     whole = facts.closed(state.source) is True and facts.closed(state.target) is True
-    return verdict(report, state.source.n_faces, fit.value.regions if fit is not None else None, whole_target=whole)
+    return verdict(report, state.source.n_faces, current_regions(state, fit), whole_target=whole)
+
+
+def current_regions(state, fit) -> list[dict] | None:
+    """The worst regions of the fit distances ``fit`` (a result, or None: not measured), named after
+    the markers as they are now: a marker renamed after the fit keeps no old name in the panel, its
+    verdict or an export's manifest (the fit itself does not change with a name).  The fit's own
+    list when no name changed."""
+    from dtviewer.core.quality import named_regions
+
+    if fit is None or state.source is None:
+        return None
+    return named_regions(fit.value.regions, state.to_markers() if state.markers else None, state.source)
 
 
 class CorrespondencePanel(ReportsFailures, QtWidgets.QWidget):
@@ -285,6 +297,9 @@ class CorrespondencePanel(ReportsFailures, QtWidgets.QWidget):
         self.decimate_big.toggled.connect(self._params_edited)
         self._show_params()
         state.events.results.connect(lambda kind: kind == "distances" and self.refresh())
+        # a rename leaves the correspondence current: the regions and the verdict take the new name
+        state.events.markers.connect(lambda: self._show_verdict(state.status("correspondence"),
+                                                                state.shown("correspondence")))
         state.events.view.connect(self._view_changed)
         MeshFacts.of(state).ready.connect(self.refresh)     # a big mesh's closed-surface test done
         self.refresh()
@@ -564,7 +579,8 @@ class CorrespondencePanel(ReportsFailures, QtWidgets.QWidget):
             self._set_regions([], "")
             return
         fit = st.result("distances") if status == "current" else None
-        regions = fit.value.regions if fit is not None else None
+        self._fit_regions = fit.value.regions if fit is not None else None
+        regions = current_regions(st, fit)
         # both closed surfaces? known once per mesh (a big one's on a worker: ``ready`` refreshes)
         facts = MeshFacts.of(st)
         closed = [facts.closed(st.source), facts.closed(st.target)]
@@ -591,7 +607,9 @@ class CorrespondencePanel(ReportsFailures, QtWidgets.QWidget):
             self._set_regions(regions, "no region fits badly" if not regions else "")
 
     def _set_regions(self, regions: list, note: str) -> None:
-        key = (id(regions) if regions else None, note)
+        # one fit's regions, under the names they have: the same list (selection kept) when renamed
+        # copies of it come again, a new list (selection dropped) for another fit
+        key = (id(getattr(self, "_fit_regions", None)) if regions else None, tuple(r["name"] for r in regions), note)
         if key == getattr(self, "_regions_key", None):
             return                      # the same list: keep the selection (and its highlight)
         self._regions_key = key

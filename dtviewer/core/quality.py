@@ -130,6 +130,21 @@ def _near_name(near: list[str]) -> str:
     return "near " + ", ".join(near)
 
 
+def named_regions(regions: list[dict], markers, source) -> list[dict]:
+    """``regions`` (:func:`problem_regions`) named after ``markers`` as they are now (a marker
+    renamed since the fit was measured): the same list when no name changes, else copies with the
+    new ``name``.  The places and the nearest markers are the fit's; only the names are read again."""
+    if not regions:
+        return regions
+    reach = 0.15 * (bbox_diagonal(surface_points(source)) or 1.0)
+    out = []
+    for r in regions:
+        near = _nearest_marker_names(np.asarray(r["source_center"], float), markers, source.vertices, reach)
+        name = _near_name(near) if near else r["place"]
+        out.append(r if name == r["name"] else {**r, "name": name})
+    return regions if all(a is b for a, b in zip(out, regions)) else out
+
+
 def problem_regions(source, target, deformed: np.ndarray, pairs: np.ndarray, details: FitDetails,
                     markers=None, limit: int = MAX_REGIONS) -> list[dict]:
     """The worst regions of the fit, largest first (see the module docstring). Each a dict:
