@@ -57,6 +57,34 @@ class ReadingBar(QtWidgets.QWidget):
         self.hide()
 
 
+#: the order files of several kinds dropped together load in: each needs the ones before it
+DROP_ORDER = ("mesh", "rig", "poses", "markers", "correspondence")
+
+
+def dropped_kinds(paths: list[Path]) -> list[tuple[str, list[Path]]]:
+    """Dropped ``paths`` grouped by kind (:func:`dtviewer.app.session.file_kind` of each), in the
+    order they load (:data:`DROP_ORDER`); one group when they are of one kind (as before: several
+    meshes are the source poses).  Several kinds are refused, naming the files, when the drop is
+    ambiguous: a project with other files, several meshes, markers or correspondences among them.
+    The first file's kind was taken for all of them: a mesh with its markers read the markers file
+    as a pose, markers with a correspondence ignored the correspondence."""
+    kinds = [(session.file_kind([p]), p) for p in paths]
+    if len({k for k, _ in kinds}) == 1:
+        return [(kinds[0][0], paths)]
+    names = ", ".join(p.name for p in paths)
+    if any(k == "project" for k, _ in kinds):
+        raise session.SessionError(f"a project opens on its own: drop it without the other files ({names})")
+    groups = {k: [p for kk, p in kinds if kk == k] for k in DROP_ORDER}
+    several = [k for k, group in groups.items() if len(group) > 1 and k != "poses"]
+    if several:
+        what = {"mesh": "meshes", "markers": "marker files", "correspondence": "correspondences", "rig": "rigs"}
+        raise session.SessionError(
+            f"{', '.join(p.name for p in groups[several[0]])}: several {what[several[0]]} dropped with other kinds of "
+            f"files ({names}); drop the meshes one at a time on their views (several meshes alone are the "
+            "source poses), then the other files")
+    return [(k, group) for k, group in groups.items() if group]
+
+
 class Handlers:
     """Loading, saving, dialogs, editing, view and timeline commands, rendering, recovery."""
 
@@ -394,6 +422,17 @@ class Handlers:
         paths = [Path(p) for p in paths]
         if not paths:
             return
+        groups = dropped_kinds(paths)
+        if len(groups) > 1:                # a mesh with its markers, markers and a correspondence, ...
+            for kind, group in groups:
+                self.load_any(group, side)
+            return
+        if len(paths) > 1 and groups[0][0] == "mesh" and self.state.source is None:
+            raise session.SessionError(
+                f"{len(paths)} meshes were dropped together ({', '.join(p.name for p in paths[:3])}"
+                f"{', ...' if len(paths) > 3 else ''}): several meshes are the source poses, and no source is "
+                "loaded; drop the source reference on the left view and the target on the right view, one at "
+                "a time, then the poses")
         kind, paths = files.drop_kind(self, self.state, paths, side)   # a folder: the target's rig or source poses
         if kind is None:
             return
