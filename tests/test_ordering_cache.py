@@ -304,3 +304,19 @@ def test_a_cholmod_without_metis_orders_by_its_default_and_keeps_that(cache, rng
     x = d.solve(B)
     assert np.abs(f.solve(B) - x).max() <= 1e-12 * np.abs(x).max()
     assert linalg.Factor(K, ordering="auto").ordering_source == "read"
+
+
+def test_a_cache_path_that_cannot_be_looked_at_never_fails_a_transfer(monkeypatch):
+    """``linalg.ordering_kept`` (the set-up's estimate) asked ``is_file()`` of the cache path, which
+    raises OSError for a name too long: the whole transfer failed at set-up because of the cache."""
+    from meshes import cylinder
+
+    from dtviewer.core.transfer import Transfer
+
+    monkeypatch.setenv("DTVIEWER_CACHE", "/tmp/" + "a" * 300)
+    monkeypatch.setattr(linalg, "ORDERED_FROM", 100)
+    V, F = cylinder(16, 12)
+    K = Transfer((V, F))._K_ff
+    assert linalg.ordering_kept(K) is False
+    T = Transfer((V, F), None, source=(V * 1.1, F))
+    assert np.abs(T.pose(V * 1.1) - V).max() < 1e-9 * np.linalg.norm(V.max(0) - V.min(0))

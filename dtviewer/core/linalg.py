@@ -249,7 +249,7 @@ def ordering_kept(K: sp.spmatrix, backend: str = "auto") -> bool:
     if not L.has_canonical_format:
         L.sum_duplicates()
     path = ordering_cache.path_for(ordering_cache.pattern_key(L, ordering))
-    return path is not None and path.is_file()
+    return ordering_cache.kept(path)
 
 
 def estimate_supernodal_seconds(unknowns: int, first: bool = True) -> float:
