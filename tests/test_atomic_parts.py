@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from dtviewer.core.atomic import atomic_write, part_writer, process_start
+from dtviewer.core.atomic import atomic_write, host_tag, part_writer, process_start
 from meshes import bend_twist, cylinder
 
 #: the child: write a GLB sequence through the direct API (export.write_glb_sequence), and stop for
@@ -52,7 +52,7 @@ def _held_writer(out: Path, tmp_path: Path) -> tuple[subprocess.Popen, Path]:
         time.sleep(0.02)
     parts = sorted(out.parent.glob(f".{out.name}.*.part"))
     assert len(parts) == 1 and not out.exists(), sorted(p.name for p in out.parent.iterdir())
-    assert part_writer(parts[0]) == (out.name, proc.pid, process_start(proc.pid))
+    assert part_writer(parts[0]) == (out.name, proc.pid, process_start(proc.pid) + host_tag())
     return proc, parts[0]
 
 
@@ -127,3 +127,26 @@ def test_which_parts_a_write_removes(tmp_path):
     left = sorted(p.name for p in tmp_path.iterdir() if p.name != "a.txt")
     assert left == sorted([n for k, n in names.items() if k not in gone] + [f".a.txt.{dead.pid}--l1nk0000.part"])
     assert out.read_text() == "complete\n"
+
+
+def test_another_hosts_part_in_a_shared_folder_is_never_removed(tmp_path, monkeypatch):
+    """On a folder shared by a cluster's hosts (an ordering cache, a batch's output), another host's
+    writer cannot be judged by its pid here: its .part is left alone; this host's dead writer's, and
+    an earlier dtviewer's name without the host, are judged as before."""
+    import dtviewer.core.atomic as atomic
+
+    out = tmp_path / "cache.npz"
+    dead = 2 ** 22 + 12345                                        # above any pid this test machine gives
+    assert not atomic.writer_runs(dead, "1")
+    other = "h" + ("0" * 8 if host_tag() != "h" + "0" * 8 else "1" * 8)
+    theirs = tmp_path / f".cache.npz.{dead}-1{other}-abc123.part"
+    mine = tmp_path / f".cache.npz.{dead}-1{host_tag()}-def456.part"
+    older = tmp_path / f".cache.npz.{dead}-1-ghi789.part"
+    for p in (theirs, mine, older):
+        p.write_bytes(b"half")
+    assert part_writer(theirs) == ("cache.npz", dead, "1" + other)
+    assert atomic.writer_runs(dead, "1" + other) and not atomic.writer_runs(dead, "1" + host_tag())
+    with atomic_write(out, "wb") as fh:
+        fh.write(b"whole")
+    assert out.read_bytes() == b"whole"
+    assert theirs.exists() and not mine.exists() and not older.exists()

@@ -76,8 +76,9 @@ def _as_output_error(exc: OSError, path) -> OutputError:
 # one file
 
 #: :func:`atomic_write`'s temporary file: ``.<name>.<pid>-<start>-<random>.part`` (the writer's pid
-#: and start time, :func:`process_start`; ``<start>`` empty where there is no /proc)
-_PART_NAME = re.compile(r"^\.(?P<name>.+)\.(?P<pid>\d+)-(?P<start>\d*)-[^.]+\.part$")
+#: and start time, :func:`process_start`, empty where there is no /proc, followed by its
+#: :func:`host_tag`; names without the tag, of an earlier dtviewer, are judged on this host)
+_PART_NAME = re.compile(r"^\.(?P<name>.+)\.(?P<pid>\d+)-(?P<start>\d*(?:h[0-9a-f]{8})?)-[^.]+\.part$")
 
 
 def process_start(pid: int) -> str:
@@ -90,8 +91,23 @@ def process_start(pid: int) -> str:
         return ""
 
 
+def host_tag() -> str:
+    """``h`` and 8 hex digits of this machine's name: a temporary file's writer is judged on the
+    machine that wrote it only (a folder shared by a cluster's hosts holds other hosts' writes)."""
+    import hashlib
+    import socket
+
+    return "h" + hashlib.blake2b(socket.gethostname().encode("utf-8", "replace"), digest_size=4).hexdigest()
+
+
 def writer_runs(pid: int, start: str) -> bool:
-    """Whether process ``pid`` that started at ``start`` (see :func:`process_start`) still runs."""
+    """Whether process ``pid`` that started at ``start`` (see :func:`process_start`; a temporary
+    file's name adds the writer's :func:`host_tag`) still runs.  A writer on another host is taken
+    to run: its pid says nothing here, and removing its temporary file would fail its write."""
+    ticks, _, host = start.partition("h")
+    if host and "h" + host != host_tag():
+        return True
+    start = ticks
     try:
         os.kill(pid, 0)
     except ProcessLookupError:
@@ -109,7 +125,7 @@ def _part_prefix(name: str) -> str:
     global _me
     pid = os.getpid()
     if _me[0] != pid:
-        _me = (pid, process_start(pid))
+        _me = (pid, process_start(pid) + host_tag())
     return f".{name}.{pid}-{_me[1]}-"
 
 
