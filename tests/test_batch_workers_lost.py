@@ -11,6 +11,7 @@ import signal
 import subprocess
 import sys
 import time
+from collections import Counter
 from pathlib import Path
 
 import pytest
@@ -94,11 +95,24 @@ if os.environ.get("KILL_CLIP"):
     _run_pair = batch.run_pair
     _batch = os.environ.setdefault("KILL_BATCH_PID", str(os.getpid()))
 
+    _replace = os.replace
+    _killing = []
+
+    def replace(*args, **kwargs):            # the pair's first file moved into place: mid-export
+        if _killing:
+            # as the OOM killer ends a worker whose pair needs too much, each time (and its export's process)
+            os.kill(_killing[0], 9)
+            os.kill(os.getpid(), 9)
+        return _replace(*args, **kwargs)
+
+    os.replace = replace
+
     def run_pair(task, force=False):
+        _killing[:] = []
         if task.clip == os.environ["KILL_CLIP"] and str(os.getpid()) != os.environ["KILL_BATCH_PID"]:
             with open(os.environ["KILL_LOG"], "a") as fh:
                 fh.write(task.character + "/" + task.clip + "\\n")
-            os.kill(os.getpid(), 9)          # as the OOM killer ends a worker whose pair needs too much, each time
+            _killing.append(os.getpid())
         return _run_pair(task, force)
 
     batch.run_pair = run_pair
@@ -106,9 +120,10 @@ if os.environ.get("KILL_CLIP"):
 
 
 def test_a_pair_that_kills_its_worker_each_time_fails_alone_after_its_tries(library, clean_run, tmp_path):
-    # one clip's worker dies each time it runs it, on a pool of 2: that clip's pairs fail, each after
-    # 1 + POOL_RESTARTS runs, and the other pairs are done (they failed too: those running or queued
-    # when the batch's 4 restarts were used up, 3 of the 4 here)
+    # one clip's worker dies each time it runs it (while it writes), on a pool of 2: that clip's pairs
+    # fail, each after 1 + POOL_RESTARTS runs, leaving nothing of theirs, and the other pairs are done
+    # (they failed too: those running or queued when the batch's 4 restarts were used up, 3 of the 4
+    # here; and the dead workers' staging folders, .part files and locks were left in the pair folders)
     site = tmp_path / "site"
     site.mkdir()
     (site / "sitecustomize.py").write_text(KILLER)
@@ -121,10 +136,16 @@ def test_a_pair_that_kills_its_worker_each_time_fails_alone_after_its_tries(libr
     assert proc.returncode == 1, proc.stderr
     report = _report(out)
     status = {(r["character"], r["clip"]): (r["status"], r.get("error")) for r in report["pairs"]}
-    assert status == {p: ("failed", LOST_WORKER) if p[1] == "twist" else ("done", None) for p in PAIRS}
-    assert sorted(log.read_text().splitlines()) == sorted(["stretched/twist", "fat/twist"] * (POOL_RESTARTS + 1))
+    # (skipped: one that ran beside a dying worker and was complete before its pool broke)
+    assert {p: s if p[1] == "twist" else (s[0] in ("done", "skipped"), s[1]) for p, s in status.items()} == \
+        {p: ("failed", LOST_WORKER) if p[1] == "twist" else (True, None) for p in PAIRS}
+    # 1 + POOL_RESTARTS runs of each
+    runs = Counter(log.read_text().splitlines())
+    assert set(runs) == {"stretched/twist", "fat/twist"}
+    assert runs == {"stretched/twist": POOL_RESTARTS + 1, "fat/twist": POOL_RESTARTS + 1}
     clean = tree(clean_run)
     assert tree(out) == {k: v for k, v in clean.items() if "/twist/" not in k}
+    assert not list(out.rglob("*twist*")) and not list(out.rglob(".*"))
 
 
 def _group(pgid: int) -> set[int]:

@@ -1114,6 +1114,21 @@ def _transfer_pair(task: PairTask, out: Path, hashes: dict, poses_hashes: list, 
             **({"warning": warning} if warning else {}), **({"orientation": turned} if turned else {})}
 
 
+def _tidy_lost(task: PairTask | CorrespondenceTask, existed: set) -> None:
+    """Remove what the dead workers of a task that failed with :data:`LOST_WORKER` left (its folder's
+    lock, staging folder and ``.part`` files; the pair's folder and its character's when this run made
+    them and they are left empty), as an interrupted run does for the tasks it ended."""
+    if isinstance(task, PairTask):
+        folder = Path(task.outdir)
+        if folder.is_dir():
+            _tidy(folder)
+        for made in (folder, folder.parent):
+            if made not in existed and made.is_dir() and not any(made.iterdir()):
+                made.rmdir()
+    else:
+        _remove_partial_files(Path(task.output).parent, Path(task.output).name)
+
+
 def _tidy(folder: Path) -> None:
     """Remove what a writer killed after committing a finished pair left in its folder (its lock,
     staging folder, ``.part`` files: :func:`_remove_partial_files`), unless a live writer holds the
@@ -1548,6 +1563,7 @@ def batch_iter(job: Job, outdir: str | os.PathLike, executor, *, force: bool = F
                         done.discard(fut)
                     else:
                         done.add(fut)           # failed: LOST_WORKER
+                        _tidy_lost(task, existed)
                 backlog.extendleft(reversed(again))
             done = [(fut, pending.pop(fut)) for fut in done if fut in pending]
             feed()
