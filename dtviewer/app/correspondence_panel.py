@@ -310,6 +310,10 @@ class CorrespondencePanel(ReportsFailures, QtWidgets.QWidget):
         s.setDecimals(decimals)
         s.setRange(lo, hi)
         s.setValue(value)
+        # a typed value is committed on Enter or on leaving the box (and before Save, Export and
+        # closing: actions.commit_pending_edits), not per keystroke: typing 12.5 is one undo step
+        # and one out-of-date correspondence, never the 12 on the way
+        s.setKeyboardTracking(False)
         return s
 
     def _view_changed(self, name: str) -> None:

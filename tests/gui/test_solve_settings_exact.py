@@ -12,7 +12,10 @@ pytestmark = pytest.mark.gui
 
 
 def retype(box, text):
-    """Replace the box's text by typing ``text`` and Tab out of it, as a user edits a setting."""
+    """Replace the box's text by typing ``text`` and Tab out of it, as a user edits a setting (the
+    window active, so that Tab moves the focus: the box commits on leaving it, not per keystroke)."""
+    box.window().activateWindow()
+    QTest.qWaitForWindowActive(box.window())
     box.setFocus()
     box.selectAll()
     QTest.keyClicks(box, text)
