@@ -956,6 +956,7 @@ class AppState:
         for other in self._results[res.kind]:
             if other is not res and other.path is not None and Path(os.path.abspath(other.path)) == here:
                 other.path = None            # saved anew when it is saved again
+                other.stamp = None           # and the file's later content is no change on disk of its
         res.path = Path(path)
 
     def shown(self, kind: str) -> Result | None:
