@@ -12,6 +12,7 @@ import json
 import os
 import shutil
 import signal
+import socket
 import subprocess
 import sys
 import threading
@@ -239,7 +240,7 @@ def test_a_second_writer_is_refused_while_the_first_holds_the_output(big, tmp_pa
         assert second.returncode == 2
         line = second.stderr.strip().splitlines()[-1]
         assert line.startswith(f"dtviewer: error: {out}: another dtviewer is writing this output (pid "), line
-        assert f"pid {os.getpid()}" in line
+        assert f"pid {os.getpid()} on {socket.gethostname()}, since " in line     # the host: a shared folder
     assert {p.name: p.read_bytes() for p in out.iterdir()} == before
     done = subprocess.run(transfer_cmd(d, out, "none", "--force"), capture_output=True, text=True,
                           env=env(tmp_path), timeout=300)

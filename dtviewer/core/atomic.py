@@ -91,13 +91,20 @@ def process_start(pid: int) -> str:
         return ""
 
 
+def _host_name() -> str:
+    """This machine's name, as an output's lock records its holder (a folder on a filesystem
+    shared by several hosts: the pid alone names no process on the reader's machine)."""
+    import socket
+
+    return socket.gethostname() or "unknown host"
+
+
 def host_tag() -> str:
     """``h`` and 8 hex digits of this machine's name: a temporary file's writer is judged on the
     machine that wrote it only (a folder shared by a cluster's hosts holds other hosts' writes)."""
     import hashlib
-    import socket
 
-    return "h" + hashlib.blake2b(socket.gethostname().encode("utf-8", "replace"), digest_size=4).hexdigest()
+    return "h" + hashlib.blake2b(_host_name().encode("utf-8", "replace"), digest_size=4).hexdigest()
 
 
 def writer_runs(pid: int, start: str) -> bool:
@@ -489,7 +496,7 @@ class OutputLock:
             os.close(fd)
         import sys
 
-        info = f"pid {os.getpid()}, since {time.strftime('%H:%M:%S')}: {' '.join(sys.argv)[:300]}\n"
+        info = f"pid {os.getpid()} on {_host_name()}, since {time.strftime('%H:%M:%S')}: {' '.join(sys.argv)[:300]}\n"
         with contextlib.suppress(OSError):
             os.ftruncate(fd, 0)
             os.pwrite(fd, info.encode("utf-8", "replace"), 0)
