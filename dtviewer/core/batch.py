@@ -1115,12 +1115,12 @@ def _transfer_pair(task: PairTask, out: Path, hashes: dict, poses_hashes: list, 
 
 
 def _tidy_lost(task: PairTask | CorrespondenceTask, existed: set) -> None:
-    """Remove what the dead workers of a task that failed with :data:`LOST_WORKER` left (its folder's
-    lock, staging folder and ``.part`` files; the pair's folder and its character's when this run made
-    them and they are left empty), as an interrupted run does for the tasks it ended."""
+    """Remove what the ended or dead workers of a task left (its folder's lock, staging folder and
+    ``.part`` files; the pair's folder and its character's when this run made them and they are left
+    empty): for a task that failed with :data:`LOST_WORKER`, and for the tasks an interrupted run ended."""
     if isinstance(task, PairTask):
         folder = Path(task.outdir)
-        if folder.is_dir():
+        if folder.is_dir():                 # a pair still queued made no folder: make none
             _tidy(folder)
         for made in (folder, folder.parent):
             if made not in existed and made.is_dir() and not any(made.iterdir()):
@@ -1604,16 +1604,7 @@ def batch_iter(job: Job, outdir: str | os.PathLike, executor, *, force: bool = F
     finally:
         executor.close(cancel=bool(pending) or bool(backlog) or stopped)
         for task in pending.values() if isinstance(executor, LocalExecutor) else ():
-            # what the ended workers left: staging folders, locks, .part files
-            if isinstance(task, PairTask):
-                folder = Path(task.outdir)
-                if folder.is_dir():                 # a pair still queued made no folder: make none
-                    _tidy(folder)
-                for made in (folder, folder.parent):
-                    if made not in existed and made.is_dir() and not any(made.iterdir()):
-                        made.rmdir()
-            else:
-                _remove_partial_files(Path(task.output).parent, Path(task.output).name)
+            _tidy_lost(task, existed)      # what the ended workers left: staging folders, locks, .part files
         report.seconds = time.perf_counter() - t0
         order = {(t.character, t.clip): i for i, t in enumerate(pair_tasks)}
         report.pairs.sort(key=lambda r: order.get((r["character"], r.get("clip")), 0))
