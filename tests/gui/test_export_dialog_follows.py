@@ -11,22 +11,11 @@ import pytest
 from PySide6 import QtCore
 
 from hosts import demo_from_files, press
+from test_changed_on_disk import _with_poses as _poses   # two poses written and loaded
 
 pytestmark = pytest.mark.gui
 
 LEFT = QtCore.Qt.MouseButton.LeftButton
-
-
-def _poses(window, demo, tmp_path):
-    from dtviewer.core.meshio import write_obj
-
-    scene = demo[0]
-    paths = []
-    for k in range(2):
-        paths.append(tmp_path / f"walk-{k:02d}.obj")
-        write_obj(paths[-1], scene.poses.vertices[k], scene.source.faces)
-    window.load_poses(paths)
-    return paths
 
 
 def _rewrite(path, scale: float) -> None:
