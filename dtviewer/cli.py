@@ -223,6 +223,11 @@ class _Warnings:
 
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
+    # a relative $DTVIEWER_CACHE resolved against the folder the command started in, and made
+    # absolute in the environment its worker processes inherit
+    from dtviewer.core import cache_folder
+
+    cache_folder.root()
     # no command, or options only: they are the viewer's (`dtviewer --screenshot out.png`)
     if not argv or (argv[0].startswith("-") and argv[0] not in ("-h", "--help", "--version")):
         argv = ["gui", *argv]

@@ -11,11 +11,12 @@ worker of every clip of one character), so it is computed once and kept here:
   indices, as little-endian int32 or int64), the ordering method and the versions of the
   libraries that compute it (scikit-sparse, CHOLMOD, METIS, AMD as loaded); a change of any of
   them is another file.  :func:`pattern_key`.
-- **Where**: ``$DTVIEWER_CACHE/orderings/`` (the variable the built-in demos' cache uses), else
-  the platform's user cache folder (``$XDG_CACHE_HOME/dtviewer`` or ``~/.cache/dtviewer`` on
-  Linux, ``~/Library/Caches/dtviewer`` on macOS, ``%LOCALAPPDATA%\\dtviewer\\Cache`` on
-  Windows).  On a cluster, point ``$DTVIEWER_CACHE`` at a shared folder and every worker uses
-  the orderings any of them computed.  ``$DTVIEWER_ORDERING_CACHE=off`` (or ``0``, ``no``,
+- **Where**: ``orderings/`` in :func:`dtviewer.core.cache_folder.root`: ``$DTVIEWER_CACHE`` (the
+  variable the built-in demos' cache uses; a relative one or one starting with ``~`` resolved
+  once, against the folder the process started in), else the platform's user cache folder
+  (``$XDG_CACHE_HOME/dtviewer`` or ``~/.cache/dtviewer`` on Linux, ``~/Library/Caches/dtviewer``
+  on macOS, ``%LOCALAPPDATA%\\dtviewer\\Cache`` on Windows).  On a cluster, point
+  ``$DTVIEWER_CACHE`` at a shared folder and every worker uses the orderings any of them computed.  ``$DTVIEWER_ORDERING_CACHE=off`` (or ``0``, ``no``,
   ``false``) turns the cache off: the orderings are computed every time, nothing is read or written.
 - **Files**: one ``<key>.npz`` (compressed, at most 4 bytes per unknown) holding the permutation
   and the key it was made for; written with :func:`dtviewer.core.atomic.atomic_save_npz` (a
@@ -39,16 +40,17 @@ from __future__ import annotations
 import hashlib
 import logging
 import os
-import sys
 from pathlib import Path
 from typing import Callable
 
 import numpy as np
 
+from . import cache_folder
+
 log = logging.getLogger(__name__)
 
 #: the variable naming the cache's root folder (shared with the built-in demos' cache)
-ENV_ROOT = "DTVIEWER_CACHE"
+ENV_ROOT = cache_folder.ENV_ROOT
 #: the variable that turns the ordering cache off (``off``, ``0``, ``no``, ``false``)
 ENV_SWITCH = "DTVIEWER_ORDERING_CACHE"
 #: bump when the file's layout or the key's make-up changes
@@ -64,22 +66,15 @@ def enabled() -> bool:
 
 def user_cache_root() -> Path:
     """The platform's user cache folder for dtviewer (not created)."""
-    if sys.platform == "darwin":
-        return Path.home() / "Library" / "Caches" / "dtviewer"
-    if os.name == "nt":
-        base = os.environ.get("LOCALAPPDATA")
-        return (Path(base) if base else Path.home() / "AppData" / "Local") / "dtviewer" / "Cache"
-    xdg = os.environ.get("XDG_CACHE_HOME")
-    return (Path(xdg) if xdg else Path.home() / ".cache") / "dtviewer"
+    return cache_folder.platform_root()
 
 
 def folder() -> Path | None:
-    """The folder the orderings are kept in (``$DTVIEWER_CACHE/orderings`` or the user cache's), or
-    None when the cache is off."""
+    """The folder the orderings are kept in (``orderings`` in :func:`cache_folder.root`:
+    ``$DTVIEWER_CACHE`` resolved, or the user cache's), or None when the cache is off."""
     if not enabled():
         return None
-    root = os.environ.get(ENV_ROOT)
-    return (Path(root) if root else user_cache_root()) / "orderings"
+    return cache_folder.root() / "orderings"
 
 
 _versions: list[str] = []

@@ -8,8 +8,8 @@ press Solve and step through the poses.  ``dtviewer`` with no arguments opens
 The files live in the repository's ``resources/demo/<name>/`` (regenerate with
 ``python resources/make_demo.py``).  When that folder is absent (an installed,
 non-editable package) the scene is generated once, deterministically, into
-the user cache (``$DTVIEWER_CACHE``, else ``$XDG_CACHE_HOME/dtviewer``, else
-``~/.cache/dtviewer``) under ``demo/<name>-v<version>-<generator hash>/`` and
+the user cache (:func:`dtviewer.core.cache_folder.root`: ``$DTVIEWER_CACHE``, else the
+platform's, ``$XDG_CACHE_HOME/dtviewer`` or ``~/.cache/dtviewer`` on Linux) under ``demo/<name>-v<version>-<generator hash>/`` and
 read from there.
 
 Adding a scene: a module ``dtviewer/demos/<name>.py`` with ``NAME``,
@@ -23,13 +23,13 @@ from __future__ import annotations
 
 import hashlib
 import importlib
-import os
 from dataclasses import dataclass
 from pathlib import Path
 from types import ModuleType
 
 from dtviewer.core.markers import Markers, load_markers
 from dtviewer.core.meshio import Mesh, PoseSequence, load_mesh, load_poses
+from dtviewer.core import cache_folder
 from dtviewer.core.errors import DtviewerError
 
 # scene name -> module (relative to this package) providing build(outdir) and FILES
@@ -88,12 +88,7 @@ def resources_dir(name: str) -> Path:
 def cache_dir(name: str) -> Path:
     """The user cache folder a demo is regenerated into when ``resources/`` is absent."""
     module = scene_module(name)
-    base = os.environ.get("DTVIEWER_CACHE")
-    if base:
-        root = Path(base)
-    else:
-        xdg = os.environ.get("XDG_CACHE_HOME")
-        root = (Path(xdg) if xdg else Path.home() / ".cache") / "dtviewer"
+    root = cache_folder.root()
     # the generator's own hash too: a changed generator never reads a stale cache
     digest = hashlib.sha256(Path(module.__file__).read_bytes()).hexdigest()[:10]
     return root / "demo" / f"{name}-v{getattr(module, 'VERSION', 1)}-{digest}"
