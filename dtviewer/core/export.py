@@ -882,7 +882,8 @@ def _glb_iter(path: Path, base: np.ndarray, F: np.ndarray, targets, n_targets: i
     times = _key_times(where, weights.shape[0], fps)
     matched = _matched(surface, F, len(base))
     split = glb_split(matched)
-    groups = glb_material_groups(matched)
+    node = path.stem if name is None else node_name(name, path.stem)
+    groups, objects = glb_object_groups(matched, node)
     colours = surface.colours if glb_colour_width(surface) else None
     smallest = glb_bytes(len(base) if split is None else len(split[0]), len(F), 0, weights.shape[0], n_targets,
                          normals, split is not None, glb_colour_width(surface))
@@ -892,8 +893,7 @@ def _glb_iter(path: Path, base: np.ndarray, F: np.ndarray, targets, n_targets: i
                           f"most 4 GiB; nothing was written. {GLB_ADVICE}")
     return _glb_build(path, base, F, targets, n_targets, [text_name(s) for s in target_names], weights,
                       [text_name(s) for s in frame_names], fps, times, interp, sparse, normals, normal_targets,
-                      scale, rotation, path.stem if name is None else node_name(name, path.stem), split, colours,
-                      groups)
+                      scale, rotation, node, split, colours, groups, objects)
 
 
 def glb_material_groups(surface) -> list[tuple[str | None, np.ndarray, object]] | None:
@@ -909,6 +909,38 @@ def glb_material_groups(surface) -> list[tuple[str | None, np.ndarray, object]] 
     looks = surface.material_looks()
     return [(None if k < 0 else text_name(surface.materials[k]), np.flatnonzero(M == k),
              None if k < 0 else looks[k]) for k in used.tolist()]
+
+
+def glb_object_groups(surface, node: str):
+    """``(primitives, objects)`` of the GLB of a target with ``surface``: ``primitives`` as
+    :func:`glb_material_groups` gives them (None: one primitive without a material); ``objects``
+    None, or for a target whose faces are of several OBJ objects (``o``,
+    :meth:`~dtviewer.core.surface.Surface.several_objects`) one ``(name, [primitive, ...])`` per
+    object that has faces, in the order of their first face (the faces before the first ``o``
+    named ``node``, the target's, as OBJ importers name them after the file), the primitives then
+    one per material of each object (in the order of its first face in the object; without
+    materials one per object), object after object."""
+    groups = glb_material_groups(surface)
+    if surface is None or not surface.several_objects():
+        return groups, None
+    O = np.asarray(surface.face_objects, np.int64)
+    M = None if groups is None else np.asarray(surface.face_materials, np.int64)
+    looks = None if groups is None else surface.material_looks()
+    first = np.unique(O, return_index=True)
+    pieces, objects = [], []
+    for k in first[0][np.argsort(first[1], kind="stable")].tolist():
+        faces = np.flatnonzero(O == k)
+        name = node if k < 0 else node_name(surface.objects[k], f"object {k + 1}")
+        at = len(pieces)
+        if M is None:
+            pieces.append((None, faces, None))
+        else:
+            used = np.unique(M[faces], return_index=True)
+            for j in used[0][np.argsort(used[1], kind="stable")].tolist():
+                pieces.append((None if j < 0 else text_name(surface.materials[j]), faces[M[faces] == j],
+                               None if j < 0 else looks[j]))
+        objects.append((name, list(range(at, len(pieces)))))
+    return pieces, objects
 
 
 def glb_colour_width(surface) -> int:
@@ -1006,7 +1038,7 @@ def _key_times(where: str, frames: int, fps: float) -> np.ndarray:
 
 def _glb_build(path, base, F, targets, n_targets, target_names, weights, frame_names, fps, times,
                interp, sparse, normals, normal_targets, scale, rotation=None, node=None, split=None,
-               colours=None, groups=None) -> Work[Path]:
+               colours=None, groups=None, objects=None) -> Work[Path]:
     import pygltflib as g
 
     b = _Blob()
@@ -1047,30 +1079,48 @@ def _glb_build(path, base, F, targets, n_targets, target_names, weights, frame_n
     # delete_empty_keys in pygltflib drops None attributes (NORMAL, TEXCOORD_0, ...)
     materials, material_list, looks = None, None, None
     if groups is not None:      # a material per group, by its name; faces before any usemtl: none
-        names = [m for m, _, _ in groups if m is not None]
+        names, group_looks = [], []        # each material once (objects' primitives may share one)
+        for m, _, look in groups:
+            if m is not None and m not in names:
+                names.append(m)
+                group_looks.append(look)
         material_list = [g.Material(name=m) for m in names]
         materials = [None if m is None else names.index(m) for m, _, _ in groups]
-        if any(look is not None for _, _, look in groups):
-            looks = _glb_looks(b, [look for m, _, look in groups if m is not None], names, split is not None, path)
+        if any(look is not None for look in group_looks):
+            looks = _glb_looks(b, group_looks, names, split is not None, path)
     t_acc = b.add(times, "SCALAR", _FLOAT, min_max=True)
     w_acc = b.add(np.ascontiguousarray(weights, "<f4").ravel(), "SCALAR", _FLOAT)
+    primitives = [g.Primitive(attributes=attrs, indices=i, mode=g.TRIANGLES, targets=morphs,
+                              material=None if materials is None else materials[k]) for k, i in enumerate(indices)]
+    # glTF's unit is the metre: meshes in another unit are scaled by the node (as it is, float64);
+    # glTF is +Y up: a Z-up target's node turns +Z to +Y (the vertices are as they are)
+    top = dict(name=path.stem if node is None else node, scale=[scale] * 3 if scale != 1.0 else None,
+               rotation=rotation)
+    if objects is None:
+        nodes = [g.Node(mesh=0, **top)]
+        meshes = [g.Mesh(name=path.stem, weights=[0.0] * n_targets,
+                         extras={"targetNames": list(target_names), **seam_extras}, primitives=primitives)]
+    else:
+        # an OBJ's objects: a node and a mesh each (the objects Blender and engines list), children of
+        # the target's node (its scale and rotation), their primitives sharing the vertex attributes
+        # and morph targets; the target's vertex and face order in the target node's extras
+        kids = list(range(1, len(objects) + 1))
+        nodes = [g.Node(children=kids, extras={"objectNodes": kids, **seam_extras}, **top)]
+        nodes += [g.Node(mesh=j, name=label) for j, (label, _) in enumerate(objects)]
+        meshes = [g.Mesh(name=label, weights=[0.0] * n_targets, extras={"targetNames": list(target_names)},
+                         primitives=[primitives[k] for k in pieces]) for label, pieces in objects]
     gltf = g.GLTF2(
         asset=g.Asset(version="2.0", generator="dtviewer"),
         scene=0,
         scenes=[g.Scene(nodes=[0], name="dtviewer")],
-        # glTF's unit is the metre: meshes in another unit are scaled by the node (as it is, float64);
-        # glTF is +Y up: a Z-up target's node turns +Z to +Y (the vertices are as they are)
-        nodes=[g.Node(mesh=0, name=path.stem if node is None else node, scale=[scale] * 3 if scale != 1.0 else None,
-                      rotation=rotation)],
-        meshes=[g.Mesh(name=path.stem, weights=[0.0] * n_targets,
-                       extras={"targetNames": list(target_names), **seam_extras},
-                       primitives=[g.Primitive(attributes=attrs, indices=i, mode=g.TRIANGLES, targets=morphs,
-                                               material=None if materials is None else materials[k])
-                                   for k, i in enumerate(indices)])],
+        nodes=nodes,
+        meshes=meshes,
         animations=[g.Animation(
             name="sequence",
             samplers=[g.AnimationSampler(input=t_acc, output=w_acc, interpolation=interp)],
-            channels=[g.AnimationChannel(sampler=0, target=g.AnimationChannelTarget(node=0, path="weights"))],
+            # every object's weights play the one animation (the frames are the target's)
+            channels=[g.AnimationChannel(sampler=0, target=g.AnimationChannelTarget(node=j, path="weights"))
+                      for j in ([0] if objects is None else range(1, len(objects) + 1))],
             extras={"frameNames": list(frame_names), "fps": fps})],
         materials=material_list or [],
         accessors=b.accessors,
@@ -1118,12 +1168,12 @@ def face_runs(groups, F: np.ndarray) -> dict:
     if groups is None:
         return {}
     m = len(F)
-    order = np.concatenate([faces for _, faces, _ in groups])
+    order = np.concatenate([group[1] for group in groups])
     if np.array_equal(order, np.arange(m)):
         return {}
     label = np.empty(m, np.int64)
-    for k, (_, faces, _) in enumerate(groups):
-        label[faces] = k
+    for k, group in enumerate(groups):
+        label[group[1]] = k
     starts = np.flatnonzero(np.r_[True, label[1:] != label[:-1]])
     counts = np.diff(np.r_[starts, m])
     return {"faceRuns": [[int(label[a]), int(c)] for a, c in zip(starts, counts)],
@@ -1341,13 +1391,19 @@ def read_glb(path: str | os.PathLike) -> GlbMorphs:
     mesh = gltf.meshes[0]
     prim = mesh.primitives[0]
     base = acc(prim.attributes.POSITION)
+    extras = mesh.extras if isinstance(mesh.extras, dict) else {}
+    prims = mesh.primitives
+    top = gltf.nodes[0] if gltf.nodes else None
+    if top is not None and top.mesh is None and isinstance(top.extras, dict) and "objectNodes" in top.extras:
+        # an OBJ's objects: a mesh each, their primitives one after another, the order in the node's extras
+        extras = top.extras
+        prims = [p for c in top.children for p in gltf.meshes[gltf.nodes[c].mesh].primitives]
     # a target of several materials: a primitive per material, sharing the vertices; its faces
-    parts = [(k, acc(p.indices).reshape(-1, 3).astype(np.int64)) for k, p in enumerate(mesh.primitives)
+    parts = [(k, acc(p.indices).reshape(-1, 3).astype(np.int64)) for k, p in enumerate(prims)
              if p.attributes.POSITION == prim.attributes.POSITION]
     faces = np.concatenate([f for _, f in parts])
-    extras = mesh.extras if isinstance(mesh.extras, dict) else {}
     order = face_run_order(extras, [(k, len(f)) for k, f in parts], faces) \
-        if len(parts) == len(mesh.primitives) else None
+        if len(parts) == len(prims) else None
     if order is not None:                # the target's face order (see face_runs)
         faces = faces[order]
     targets = [t["POSITION"] if isinstance(t, dict) else t.POSITION for t in prim.targets or []]

@@ -854,8 +854,11 @@ def _read_gltf_document(path: Path, data: bytes, files: dict[str, bytes]
         seen.add(i)
         node = nodes[i]
         M = parent @ _gltf_matrix(node)
-        if "mesh" in node:
+        mesh = _gltf_objects_mesh(node, nodes, meshes)     # a dtviewer GLB's objects: its target, one mesh
+        joined = mesh is not None
+        if mesh is None and "mesh" in node:
             mesh = meshes[node["mesh"]]
+        if mesh is not None:
             prims = []
             shared = {}           # primitives of one mesh sharing their vertices (one per material): one part
             counts: list[list[tuple[int, int]]] = []     # each part's (primitive, its triangles)
@@ -871,7 +874,7 @@ def _read_gltf_document(path: Path, data: bytes, files: dict[str, bytes]
                 else:
                     T = np.arange(len(P))
                 if T.size % 3 or (T.size and (T.min() < 0 or T.max() >= len(P))):
-                    raise MeshError(f"{path}: mesh {mesh.get('name', node['mesh'])!r} has indices that "
+                    raise MeshError(f"{path}: mesh {mesh.get('name', node.get('mesh'))!r} has indices that "
                                     "are not triangles of its vertices; the file is damaged.")
                 mat = prim.get("material")
                 mats = np.full(T.size // 3, mat if isinstance(mat, int) and not isinstance(mat, bool) else -1,
@@ -912,7 +915,8 @@ def _read_gltf_document(path: Path, data: bytes, files: dict[str, bytes]
                     names.append(name if copies is None else f"{name} (instance {j + 1} of {len(copies)})")
             if "skin" in node and label not in skinned:
                 skinned.append(label)
-        stack.extend((c, M) for c in reversed(node.get("children", [])))
+        if not joined:                 # (a joined node's children are its mesh)
+            stack.extend((c, M) for c in reversed(node.get("children", [])))
     if not parts_v:
         return leave()
     unread = []
@@ -945,6 +949,37 @@ def _read_gltf_document(path: Path, data: bytes, files: dict[str, bytes]
         except (LookupError, TypeError, ValueError, AttributeError) as exc:
             unread_attributes.setdefault("material looks", f"they cannot be read: {exc}")
     return np.concatenate(parts_v), np.concatenate(parts_f).astype(np.int64), names, unread, found
+
+
+def _gltf_objects_mesh(node: dict, nodes: list, meshes: list) -> dict | None:
+    """The one mesh of a dtviewer GLB of a target of several OBJ objects (see
+    :func:`dtviewer.core.export.glb_object_groups`): the target's node, without a mesh, whose
+    ``extras.objectNodes`` are its children, each a node of a mesh only (no transform, no children)
+    whose primitives all share one set of vertices: their primitives one after another, with the
+    target node's name and extras (its ``faceRuns``, ``seamCopiesOf``), read as the target they were
+    written from.  None for any other node: a file edited since is read as it holds it."""
+    extras = node.get("extras")
+    if "mesh" in node or not isinstance(extras, dict) or "objectNodes" not in extras:
+        return None
+    kids = node.get("children")
+    if not isinstance(kids, list) or not kids or extras["objectNodes"] != kids:
+        return None
+    prims = []
+    for c in kids:
+        if not _whole(c) or c >= len(nodes) or not isinstance(nodes[c], dict):
+            return None
+        child = nodes[c]
+        if set(child) - {"mesh", "name", "extras"} or not _whole(child.get("mesh")) or child["mesh"] >= len(meshes):
+            return None
+        more = meshes[child["mesh"]].get("primitives") if isinstance(meshes[child["mesh"]], dict) else None
+        if not isinstance(more, list) or not all(isinstance(p, dict) for p in more):
+            return None
+        prims += more
+    keys = {(a.get("POSITION"), a.get("TEXCOORD_0"), a.get("COLOR_0")) if isinstance(a, dict) else None
+            for a in (p.get("attributes") for p in prims)}
+    if len(keys) != 1 or None in keys:
+        return None
+    return {"name": node.get("name"), "primitives": prims, "extras": extras}
 
 
 def _whole(x, low: int = 0) -> bool:
