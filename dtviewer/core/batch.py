@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import concurrent.futures as cf
 import contextlib
+import copy
 import hashlib
 import json
 import math
@@ -1030,7 +1031,11 @@ def run_pair(task: PairTask, force: bool = False) -> dict:
         record["pose_check"] = _pair_check(task, map_arrays)
         if not force and is_complete(out, {key} | _keys_before(task, hashes, poses_hashes, task.options), map_hash,
                                      poses=[p for p, _ in poses_hashes], target=task.target):
-            _tidy(out)
+            if not _tidy(out, lambda: _refresh_provenance(task, out, hashes, poses_hashes)):
+                # its manifest's paths cannot be said for the inputs as they are now: made again
+                record.update(_transfer_pair(task, out, hashes, poses_hashes, key, map_hash, map_arrays,
+                                             pose_check=record["pose_check"]))
+                return {**record, "status": "done", "seconds": time.perf_counter() - t0}
             manifest = read_manifest(out) or {}
             return {**record, "status": "skipped", "frames": len(manifest.get("frames", [])),
                     "seconds": time.perf_counter() - t0}
@@ -1129,17 +1134,84 @@ def _tidy_lost(task: PairTask | CorrespondenceTask, existed: set) -> None:
         _remove_partial_files(Path(task.output).parent, Path(task.output).name)
 
 
-def _tidy(folder: Path) -> None:
+def _tidy(folder: Path, then=None) -> bool:
     """Remove what a writer killed after committing a finished pair left in its folder (its lock,
     staging folder, ``.part`` files: :func:`_remove_partial_files`), unless a live writer holds the
-    folder."""
+    folder; ``then()``, called while the folder is held, may do more there (its result is returned;
+    True when the folder is busy: the live writer's work is left alone)."""
     from .atomic import OutputBusy, StagedOutput
 
     try:
         with StagedOutput(folder, [], force=True, manifest=None):
             _remove_partial_files(folder)
+            return then() if then is not None else True
     except OutputBusy:
-        pass
+        return True
+
+
+def _provenance(task: PairTask, out: Path, hashes: dict, poses_hashes: list) -> dict:
+    """The paths a finished pair's manifest records of its inputs, as a run now would write them
+    (:func:`_transfer_pair`): ``source``, ``target``, ``correspondence`` (a computed map's path from
+    the pair's folder), the rig's, the job file's, each input's and each pose file's."""
+    from .names import text_name
+
+    corr = None
+    if task.correspondence is not None:
+        corr = os.path.relpath(task.correspondence, out) if task.computed_from else task.correspondence
+    return {"source": text_name(task.source), "target": text_name(task.target),
+            "correspondence": text_name(corr) if corr else None, "map": corr, "rig": task.target_basis,
+            "job": task.job, "inputs": {role: _input_path(task, role) for role in hashes},
+            "poses": [p for p, _ in poses_hashes]}
+
+
+def _refresh_provenance(task: PairTask, out: Path, hashes: dict, poses_hashes: list) -> bool:
+    """Make a skipped pair's manifest say where its inputs are now: the pair is skipped because the
+    bytes it was made from are the same, but after the clip library (or a target, a rig, the job
+    file) was moved its manifest named the old paths, which name no file (or another one).  Only the
+    manifest is written again (atomically), its outputs are left as they are; nothing is written when
+    it is true already.  False when its frames' pose files cannot be matched to the poses now (the
+    pair is made again)."""
+    from .atomic import atomic_write_json
+    from .names import text_name
+
+    manifest = read_manifest(out)
+    if manifest is None:
+        return False
+    now = _provenance(task, out, hashes, poses_hashes)
+    new = copy.deepcopy(manifest)
+    entry = new.get("batch") if isinstance(new.get("batch"), dict) else {}
+    for k in ("source", "target", "correspondence"):
+        if k in new:
+            new[k] = now[k]
+    if "rig" in new and now["rig"] is not None:
+        new["rig"] = now["rig"]
+    if "job" in entry:
+        entry["job"] = now["job"]
+    if isinstance(entry.get("map"), dict) and now["map"] is not None:
+        entry["map"]["path"] = now["map"]
+    for role, info in (entry.get("inputs") or {}).items():
+        if isinstance(info, dict) and now["inputs"].get(role) is not None:
+            info["path"] = now["inputs"][role]
+    recorded = entry.get("poses")
+    if isinstance(recorded, list):
+        paths = now["poses"]
+        if len(recorded) != len(paths):      # a key of before (_keys_before): every file the specs matched
+            paths = [str(p) for p, _ in _matched_poses(task)]
+        if len(recorded) != len(paths) or not all(isinstance(r, dict) for r in recorded):
+            return False
+        moved: dict[str, str] = {}
+        for r, path in zip(recorded, paths):
+            if moved.setdefault(text_name(str(r.get("path"))), text_name(path)) != text_name(path):
+                return False                       # one old path, two files now: say nothing false
+            r["path"] = path
+        for f in new.get("frames") or []:
+            if isinstance(f, dict) and isinstance(f.get("source_pose"), str) and f["source_pose"] in moved:
+                f["source_pose"] = moved[f["source_pose"]]
+            elif isinstance(f, dict):
+                return False
+    if new != manifest:
+        atomic_write_json(out / MANIFEST, new, indent=1)
+    return True
 
 
 #: the temporary file of an older dtviewer's atomic write, which records no writer:
