@@ -410,7 +410,62 @@ def obj_attributes(path, text: bytes, faces: np.ndarray, n_vertices: int, info: 
     none.  ``info``: what :func:`~dtviewer.core.meshio.parse_obj_fast` found of the lines (the
     plain file: its vt lines and corners read in bulk, nothing scanned again)."""
     path, F = Path(path), np.asarray(faces, np.int64)
-    return _guarded(path, n_vertices, F, lambda: _read_obj(path, text, F, n_vertices, info))
+    surface = _guarded(path, n_vertices, F, lambda: _read_obj(path, text, F, n_vertices, info))
+    free = _obj_free_form(text, info)
+    if free is not None:
+        if surface is None:
+            surface = Surface(path, n_vertices, faces=F)
+        surface.lost[FREE_FORM] = free
+    return surface
+
+
+#: the kind said of an OBJ's free-form geometry, which no export carries
+FREE_FORM = "OBJ free-form curves and surfaces (cstype, curv, curv2, surf...)"
+#: the keywords of OBJ's free-form geometry (its vertices, attributes, elements and body statements)
+_FREE_FORM_KEYWORDS = (b"cstype", b"curv", b"curv2", b"surf", b"parm", b"trim", b"hole", b"vp", b"deg", b"bmat",
+                       b"step", b"scrv", b"sp", b"end", b"con", b"ctech", b"stech", b"bsp", b"bzp", b"cdc", b"cdp",
+                       b"res")
+#: those that say a file has free-form geometry (``end``, ``sp``... only in a free-form body)
+_FREE_FORM_SIGNS = (b"cstype", b"curv", b"curv2", b"surf", b"parm", b"trim", b"hole", b"vp", b"deg", b"bmat",
+                    b"step", b"bsp", b"bzp", b"cdc", b"cdp")
+#: the first bytes of their lines
+_FREE_FORM_FIRST = np.zeros(256, bool)
+_FREE_FORM_FIRST[list(b"cstphvdber")] = True
+
+
+def _obj_free_form(text: bytes, info: dict | None = None) -> str | None:
+    """Why an OBJ text's free-form geometry (curves and surfaces: ``cstype``, ``curv``, ``curv2``,
+    ``surf``, ``parm``, ``trim``, ``hole``, ``vp``, ``deg``, ``bmat``, ``step``... lines) is not
+    exported, with its count; None for a text without.  The text is the mesh reader's (no comment,
+    no indent); its lines' first bytes are looked at in bulk (``info``: the fast reader's, else
+    found here), and only the lines that may be free-form are split.  The mesh readers read
+    polygons (``f``) only and pass these lines over."""
+    if info and "first" in info:
+        starts, first, second = info["starts"], info["first"], info["second"]
+    else:
+        arr = np.frombuffer(text, np.uint8)
+        starts = np.r_[0, np.flatnonzero(arr == 10) + 1]
+        starts = starts[starts < len(arr)]
+        first = arr[starts]
+        second = arr[np.minimum(starts + 1, len(arr) - 1)] if len(arr) else first
+    blank = (second == 32) | (second == 9)
+    maybe = _FREE_FORM_FIRST[first] & ~((first == 118) & (second != 112)) & ~((first == 115) & blank)
+    at = np.flatnonzero(maybe)
+    if not len(at):
+        return None
+    found = []
+    for k in np.asarray(starts)[at].tolist():
+        word = text[k:k + 8].split(None, 1)
+        if word and word[0] in _FREE_FORM_KEYWORDS:
+            found.append(word[0])
+    if not any(k in _FREE_FORM_SIGNS for k in found):
+        return None
+    elements = sum(k in (b"curv", b"curv2", b"surf") for k in found)
+    kinds = ", ".join(dict.fromkeys(k.decode() for k in found))
+    return (f"its {len(found)} free-form line{'' if len(found) == 1 else 's'} ({kinds}), {elements} "
+            f"curve or surface element{'' if elements == 1 else 's'}, are passed over: dtviewer reads and writes "
+            "polygonal faces (f) only; convert the curves and surfaces to a mesh and export the target again "
+            "to keep them")
 
 
 def ply_attributes(path, data: bytes, n_vertices: int, faces: np.ndarray) -> Surface | None:
