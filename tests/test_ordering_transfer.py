@@ -76,12 +76,12 @@ def test_the_viewers_child_factorization_reads_the_ordering_the_command_line_kep
     assert (here._factor._ordering, here._factor.ordering_source) == ("metis", "computed")
     kept = sorted(cache.glob("*.npz"))
     assert len(kept) == 1
-    before = kept[0].stat().st_mtime_ns
+    before = kept[0].stat().st_ino          # a write renames another file in (a read sets the time)
     child = ChildFactorization()
     there = Transfer(big, None, source=big, factorize=child)
     assert type(there._factor).__name__ == "ShippedFactor"
     np.testing.assert_array_equal(there._factor.permutation(), here._factor.permutation())
-    assert kept[0].stat().st_mtime_ns == before                  # read, not written again
+    assert kept[0].stat().st_ino == before                       # read, not written again
     P = big.vertices + 0.01 * rng.standard_normal(big.vertices.shape)
     assert np.abs(there.pose(P) - here.pose(P)).max() <= 1e-9 * bbox_diagonal(big.vertices)
 

@@ -23,6 +23,16 @@ worker of every clip of one character), so it is computed once and kept here:
   temporary file renamed into place), so a reader sees a complete file or none, and two processes that
   compute the same ordering at once (two batch workers) each rename a complete file over the
   other's.  Read with ``np.load(..., allow_pickle=False)``.
+- **Bounded**: the folder's orderings take at most ``$DTVIEWER_ORDERING_CACHE_SIZE`` (bytes, or
+  with a ``K``/``M``/``G``/``T`` suffix; default 1 G; ``0``: no bound).  Each kept file's use
+  time is its modification time, which a read refreshes as it opens the file; after a file is
+  written the least recently used are removed until the rest fit (:func:`evict`), never the one
+  just written nor one used in the last :data:`EVICT_GRACE` seconds (10 minutes: over NFS, a
+  file removed by another host breaks a read of it in progress).  A file used since the folder
+  was looked at is passed over, and only files named as this cache names them are counted or
+  removed.  On one machine removing a file another process is reading does not break its read
+  (it holds the file open; POSIX keeps an open file's data), and one about to open it finds none
+  and computes the ordering: the eviction, like the cache, only ever costs time.
 - **Trust**: a file is used only when it holds this key, a permutation of exactly ``n`` indices;
   anything else (corrupt, truncated, another pattern's, another format; not a regular file, such
   as a FIFO, whose read could wait forever; declaring more bytes than a permutation of ``n``
@@ -40,6 +50,8 @@ from __future__ import annotations
 import hashlib
 import logging
 import os
+import re
+import stat
 from pathlib import Path
 from typing import Callable
 
@@ -57,11 +69,40 @@ ENV_SWITCH = "DTVIEWER_ORDERING_CACHE"
 FORMAT = 1
 #: the arrays a file holds
 _NAMES = {"perm", "key"}
+#: the variable bounding the size of the kept orderings (bytes, or K/M/G/T; 0: no bound)
+ENV_SIZE = "DTVIEWER_ORDERING_CACHE_SIZE"
+#: the bound without the variable: about 370 orderings of the 2.8 M-triangle camel's 1.4 M
+#: unknowns (2.8 MB each), thousands of smaller targets'
+DEFAULT_SIZE = 1 << 30
+#: seconds since its last use in which a file is never evicted, whatever the bound: on a folder
+#: shared over NFS a file another host removes breaks that host's read of it (ESTALE), and another
+#: host's use reaches this one's view of the file's time late (attribute caching, up to a minute);
+#: a read takes well under a second
+EVICT_GRACE = 600.0
+#: a kept ordering's file name: its key (SHA-256 hex) and ``.npz``
+_FILE = re.compile(r"^[0-9a-f]{64}\.npz$")
 
 
 def enabled() -> bool:
     """Whether the cache is on (``$DTVIEWER_ORDERING_CACHE`` not ``off``/``0``/``no``/``false``)."""
     return os.environ.get(ENV_SWITCH, "").strip().lower() not in ("off", "0", "no", "false")
+
+
+def size_limit() -> int:
+    """The bound on the kept orderings' bytes: ``$DTVIEWER_ORDERING_CACHE_SIZE``, else
+    :data:`DEFAULT_SIZE`; 0 for no bound.  A value that is not a size is a logged warning and the
+    default."""
+    from .memory import _parse_size
+
+    text = os.environ.get(ENV_SIZE, "").strip()
+    if not text:
+        return DEFAULT_SIZE
+    try:
+        return _parse_size(text)
+    except ValueError:
+        log.warning("ordering cache: $%s=%r is not a size (e.g. 2G, 500M, or 0 for no bound); "
+                    "keeping at most %d bytes", ENV_SIZE, text, DEFAULT_SIZE)
+        return DEFAULT_SIZE
 
 
 def user_cache_root() -> Path:
@@ -168,6 +209,7 @@ def read(path: Path, key: str, n: int) -> np.ndarray | None:
         return _ignored(path, f"it is not a regular file ({exc})")
     except Exception as exc:  # noqa: BLE001 - any damage: recomputed, never trusted
         return _ignored(path, f"it cannot be read ({type(exc).__name__}: {exc})")
+    _used(path)        # before the read: an evictor elsewhere sees the file in use
     # a permutation of n indices takes at most 8 n bytes (int64), the key a few hundred: a file or
     # member declaring more is not one of this cache's, and is not decompressed into memory
     limit = 8 * n + _SLACK
@@ -205,6 +247,69 @@ def read(path: Path, key: str, n: int) -> np.ndarray | None:
     if not seen.all():
         return _ignored(path, "its permutation repeats indices")
     return perm
+
+
+def _used(path: Path) -> None:
+    """Set ``path``'s modification time, its use time for :func:`evict`, to now (where it can be
+    set: a file of another user's in a shared folder may not let us, and then keeps its own)."""
+    try:
+        os.utime(path)
+    except OSError:
+        pass
+
+
+def evict(where: Path, keep: Path | None = None, limit: int | None = None,
+          grace: float | None = None) -> list[Path]:
+    """Remove the least recently used orderings in ``where`` (oldest modification time first) until
+    the others take at most ``limit`` bytes (default :func:`size_limit`; 0: none removed), never
+    ``keep`` (the file just written) nor a file used in the last ``grace`` seconds (default
+    :data:`EVICT_GRACE`).  Only regular files named ``<key>.npz`` are counted or removed; one whose
+    modification time changed since the folder was listed (read or written again meanwhile by
+    another process) is passed over, one already gone counts as removed.  Returns the files
+    removed; errors are passed over (the cache only ever saves time)."""
+    import time
+
+    limit = size_limit() if limit is None else limit
+    if not limit:
+        return []
+    recent = time.time_ns() - int(1e9 * (EVICT_GRACE if grace is None else grace))
+    files = []
+    try:
+        with os.scandir(where) as entries:
+            for e in entries:
+                if not _FILE.match(e.name):
+                    continue
+                try:
+                    st = e.stat(follow_symlinks=False)
+                except OSError:
+                    continue
+                if stat.S_ISREG(st.st_mode):
+                    files.append((st.st_mtime_ns, e.name, st.st_size))
+    except OSError:
+        return []
+    total = sum(size for _, _, size in files)
+    removed = []
+    for mtime, name, size in sorted(files):
+        if total <= limit:
+            break
+        if mtime > recent or (keep is not None and name == keep.name):
+            continue
+        p = where / name
+        try:
+            if os.lstat(p).st_mtime_ns != mtime:       # used since it was listed: the newest now
+                continue
+            p.unlink()
+        except FileNotFoundError:                      # another process removed it
+            total -= size
+            continue
+        except OSError:
+            continue
+        total -= size
+        removed.append(p)
+    if removed:
+        log.info("ordering cache: removed %d least recently used file(s) from %s to keep it within %d "
+                 "bytes", len(removed), where, limit)
+    return removed
 
 
 #: bytes an ordering's file holds beyond its permutation's (the .npy headers, the key, the zip's
@@ -276,5 +381,6 @@ def ordering(L, method: str, compute: Callable[[], np.ndarray], *, use_cache: bo
     if perm is not None:
         return perm, "read"
     perm = np.asarray(compute(), np.int64)
-    write(path, key, perm)
+    if write(path, key, perm):
+        evict(where, keep=path)
     return perm, "computed"
