@@ -4,6 +4,12 @@ Current layout (version 5)::
 
     {"format": "dtviewer-project", "version": 5,
      "source": "horse.obj", "target": "camel.obj",       # relative to the project's folder
+     "absolute": {"source": "/data/horse.obj", "target": "/data/camel.obj",   # the same paths, absolute,
+                  "poses": ["/data/poses/"], "correspondence": "/data/horse-camel.corr.npz",
+                  "rig": {"path": ..., "built_from": ...}},   # as they were when the project was saved:
+                                 # a path missing relative to the folder (a project moved or copied
+                                 # without its files) is taken from there, and a note says so; files
+                                 # without it (written before it) use the relative paths only
      "poses": ["poses/"],                                 # files, folders, globs or an .npz
      "source_pose": null,        # or k: the source reference is pose k (0-based) of the poses
                                  # ("Use pose k as source reference"); "source" is then the
@@ -47,6 +53,7 @@ temporary files, then renamed, the project last).  Nothing here imports Qt.
 
 from __future__ import annotations
 
+import glob
 import os
 import weakref
 from dataclasses import dataclass, field
@@ -87,6 +94,11 @@ class Project:
     correspondence_sha256: str | None = None      # the file's SHA-256 when the project wrote it itself
     version: int = VERSION
     marker_file: Path | None = None               # the file the markers were read from (version 0)
+    #: {path used (str): (the entry as written, relative; where it was when the project was saved,
+    #: absolute, or None for a file from before that record)}: what a message about a missing file names
+    saved: dict = field(default_factory=dict)
+    #: the notes of files found where they were when the project was saved, not beside it (:func:`_locate`)
+    located: list = field(default_factory=list)
 
 
 def _rel(path, base: Path) -> str | None:
@@ -103,7 +115,105 @@ def _abs(text, base: Path) -> Path | None:
     if text in (None, ""):
         return None
     p = Path(str(text)).expanduser()
-    return p if p.is_absolute() else (base / p)
+    # lexically, as :func:`_rel` made it (os.path.relpath), so "../x" is the x it was written for
+    return p if p.is_absolute() else Path(os.path.normpath(base / p))
+
+
+def _found(path: Path, pattern: bool = False) -> bool:
+    """``path`` exists (or, a pose entry, matches files as a glob pattern)."""
+    if path.exists():
+        return True
+    return pattern and any(c in str(path) for c in "*?[") and bool(glob.glob(str(path)))
+
+
+#: what each path entry of a project is, in its notes
+_WHAT = {"source": "source mesh", "target": "target mesh", "poses": "source poses", "correspondence":
+         "correspondence", "rig": "rig", "built_from": "source rig"}
+
+
+def _locate(text, there, base: Path, key: str, saved: dict, located: list) -> Path | None:
+    """The file the entry ``text`` (relative to the project's folder ``base``) names: that path
+    when it exists, else ``there`` (the absolute path the project recorded when it was saved) when
+    that one exists -- a project moved or copied without its inputs -- with a note in ``located``
+    saying so; else the relative one, which the reader then says is missing (``saved`` keeps both
+    for that message)."""
+    here = _abs(text, base)
+    if here is None:
+        return None
+    pattern = key == "poses"
+    if _found(here, pattern) or there is None:
+        saved[str(here)] = (str(text), None if there is None else str(there))
+        return here
+    there = Path(os.path.normpath(Path(there).expanduser()))
+    if there != here and _found(there, pattern):
+        saved[str(there)] = (str(text), str(there))
+        if key != "built_from":          # a record of where a rig was built from, not read
+            located.append(f"the {_WHAT[key]} {Path(str(text)).name} is not at {here} (the project's path for it, "
+                           f"'{text}', from its folder), so it was read from {there}, where it was when the "
+                           "project was saved; Save the project to refer to it from the project's new place")
+        return there
+    saved[str(here)] = (str(text), str(there))
+    return here
+
+
+def _absolute_entry(data: dict, path) -> dict:
+    """The project's ``"absolute"`` entry checked: ``{key: absolute path or None}``, ``"poses"`` a list
+    as long as the poses' (or None), ``"rig"`` ``{"path", "built_from"}``; ``{}`` without one."""
+    entry = data.get("absolute")
+    if entry is None:
+        return {}
+    bad = ProjectError(f"{path}: 'absolute' must be an object of absolute paths (strings or null) for 'source', "
+                       "'target', 'poses' (one per pose entry), 'correspondence' and 'rig'; delete the entry to "
+                       "open the project with its relative paths only.")
+    if not isinstance(entry, dict):
+        raise bad
+    out = {}
+    for key in ("source", "target", "correspondence"):
+        value = entry.get(key)
+        if value is not None and not isinstance(value, str):
+            raise bad
+        out[key] = value or None
+    poses = entry.get("poses")
+    wanted = data.get("poses") or []
+    wanted = [wanted] if isinstance(wanted, str) else wanted
+    if poses is not None and not (isinstance(poses, list) and len(poses) == len(wanted)
+                                  and all(isinstance(p, str) for p in poses)):
+        raise bad
+    out["poses"] = poses
+    rig = entry.get("rig")
+    if rig is not None and not (isinstance(rig, dict) and all(rig.get(k) is None or isinstance(rig[k], str)
+                                                              for k in ("path", "built_from"))):
+        raise bad
+    out["rig"] = rig or {}
+    return out
+
+
+def missing_input(project: Project, key: str, file, where) -> ProjectError:
+    """The error for the input ``file`` (the ``key`` entry: "source", "target" or "poses") of
+    ``project`` that is in none of the places the project knows for it: the path from its folder,
+    and where it was when it was saved (or, a file from before that record, that the path is
+    relative to the project's folder, so a project moved without its files does not find them)."""
+    if str(file) not in project.saved:          # a Project not read from a file
+        return ProjectError(f"{file}: no such file; check the path.")
+    text, there = project.saved[str(file)]
+    what = _WHAT[key]
+    if there is None and Path(text).is_absolute():
+        return ProjectError(f"{where}: the {what} {file} is missing; put the file back there and open the "
+                            "project again.")
+    if there is None:
+        return ProjectError(f"{where}: the {what} {file} is missing. The project names it relative to its own "
+                            f"folder ('{text}'), so a project moved or copied without its files does not find them: "
+                            f"put the file there, or open the project from the folder it was saved in.")
+    return ProjectError(f"{where}: the {what} {Path(text).name} is missing: it is neither at {file} (the project's "
+                        f"path for it, '{text}', from its folder) nor at {there}, where it was when the project was "
+                        "saved; put the file back in one of those places and open the project again.")
+
+
+def _missing_also(project: Project, file) -> str:
+    """``" (nor at P, where it was when the project was saved)"``, for a missing ``file`` whose saved
+    place ``P`` is another; else ``""``."""
+    there = project.saved.get(str(file), (None, None))[1]
+    return f" (nor at {there}, where it was when the project was saved)" if there and there != str(file) else ""
 
 
 def migrate(data: dict, path) -> dict:
@@ -214,6 +324,11 @@ def read_project(path) -> Project:
     data = migrate(data, path)
     _check_types(data, path)
     base = path.absolute().parent
+    saved_at, saved, located = _absolute_entry(data, path), {}, []
+
+    def at(key, text, there):
+        return _locate(text, there, base, key, saved, located)
+
     markers = []
     items = data.get("markers") or []
     if not isinstance(items, list):
@@ -263,7 +378,9 @@ def read_project(path) -> Project:
             built_with = TransferSettings.build_record(rig)
         except StateError as exc:
             raise ProjectError(f"{path}: {exc}") from None
-        rig = {"path": _abs(rig.get("path"), base), "built_from": _abs(rig.get("built_from"), base),
+        there = saved_at.get("rig", {})
+        rig = {"path": at("rig", rig.get("path"), there.get("path")),
+               "built_from": at("built_from", rig.get("built_from"), there.get("built_from")),
                "settings": rig.get("settings") or {}, **built_with,
                **({"sha256": _sha256_entry(rig["sha256"], path, "'rig' 'sha256'")} if "sha256" in rig else {})}
     corr_sha = data.get("correspondence_sha256")
@@ -274,9 +391,11 @@ def read_project(path) -> Project:
     except StateError as exc:
         raise ProjectError(str(exc)) from None
     solve = read_solve_settings(data.get("solve"), path)
-    return Project(source=_abs(data.get("source"), base), target=_abs(data.get("target"), base),
-                   poses=[str(_abs(p, base)) for p in poses], markers=markers,
-                   correspondence=_abs(data.get("correspondence"), base),
+    pose_there = saved_at.get("poses") or [None] * len(poses)
+    return Project(source=at("source", data.get("source"), saved_at.get("source")),
+                   target=at("target", data.get("target"), saved_at.get("target")),
+                   poses=[str(at("poses", p, q)) for p, q in zip(poses, pose_there)], markers=markers,
+                   correspondence=at("correspondence", data.get("correspondence"), saved_at.get("correspondence")), saved=saved, located=located,
                    view=data.get("view") or {}, pins=[dict(p) for p in pins], source_pose=source_pose,
                    rig=rig, transfer=transfer, solve=solve, version=int(original), correspondence_sha256=corr_sha,
                    marker_file=_abs(data.get("marker_file"), base) if data.get("marker_file") else None)
@@ -291,12 +410,23 @@ def _sha256_entry(value, path, what: str) -> str:
 
 
 def write_project(path, project: Project) -> None:
-    """Write ``project`` atomically, paths relative to the project's folder."""
+    """Write ``project`` atomically, paths relative to the project's folder, and the same paths
+    absolute (``"absolute"``: where a project moved or copied without its files finds them)."""
     path = Path(path)
     base = path.absolute().parent
+
+    def absolute(p):
+        return None if p is None else Path(p).absolute().as_posix()
+
     data = {"format": FORMAT, "version": VERSION,
             "source": _rel(project.source, base), "target": _rel(project.target, base),
             "poses": [_rel(p, base) for p in project.poses],
+            "absolute": {"source": absolute(project.source), "target": absolute(project.target),
+                         "poses": [absolute(p) for p in project.poses],
+                         "correspondence": absolute(project.correspondence),
+                         **({"rig": {"path": absolute(project.rig.get("path")),
+                                     "built_from": absolute(project.rig.get("built_from"))}}
+                            if project.rig is not None else {})},
             "source_pose": project.source_pose,
             "markers": [{"id": m.id, "source": m.source, "target": m.target, "name": m.name}
                         for m in project.markers],
@@ -680,6 +810,13 @@ def read_inputs_iter(project: Project, path=None) -> Work[ProjectInputs]:
 
     where = path or "project"
     read = ProjectInputs(project, path)
+    read.notes += project.located       # inputs read from where they were when the project was saved
+    for key, file in (("source", project.source), ("target", project.target)):
+        if file is not None and not _found(Path(file)):
+            raise missing_input(project, key, file, where)
+    for spec in project.poses if project.source else ():
+        if not _found(Path(spec), pattern=True):
+            raise missing_input(project, "poses", spec, where)
     steps = iter(enumerate(_read_steps(project)))
     total = len(_read_steps(project)) + 1
     name = Path(path).name if path is not None else "project"
@@ -734,7 +871,7 @@ def read_inputs_iter(project: Project, path=None) -> Work[ProjectInputs]:
                 notes.append("the rig needs the target; skipped")
             else:
                 yield step()
-                read.rig = _read_rig(project.rig, target, notes)
+                read.rig = _read_rig(project.rig, target, notes, project)
     yield Progress("project", total - 1, total, f"opening {name}: comparing the meshes with the saved work")
     mesh_fingerprint(source), mesh_fingerprint(target)     # hashed here, not on the GUI thread
     return read
@@ -759,8 +896,8 @@ def _read_correspondence(project: Project, source, target, notes: list):
                          f"was not loaded: the {changed[0]} mesh {mesh.path or mesh.name} changed since it "
                          "was made; press Solve (Ctrl+R) to compute it again")
         elif not Path(project.correspondence).exists():
-            notes.append(Notice(f"the project's correspondence {project.correspondence} is missing, so the "
-                                "project opened without it (the markers are loaded): put the file back "
+            notes.append(Notice(f"the project's correspondence {project.correspondence} is missing"
+                                f"{_missing_also(project, project.correspondence)}, so the project opened without it (the markers are loaded): put the file back "
                                 "there and open the project again, or press Solve (Ctrl+R) to compute "
                                 "it again"))
         else:
@@ -861,7 +998,7 @@ def _refuse_stray_markers(project: Project, pairs, source, target, where) -> Non
                            "and open the project again.")
 
 
-def _read_rig(data: dict, target, notes: list):
+def _read_rig(data: dict, target, notes: list, project: Project | None = None):
     """The project's rig read from its file for ``target`` (checked as the command line checks it),
     or None with a note when it cannot be loaded or is not the file the project saved."""
     from dtviewer.core.subspace import load_target_basis
@@ -873,8 +1010,10 @@ def _read_rig(data: dict, target, notes: list):
         rig.file_stamp = stamp_after(begun)
     except (ValueError, OSError) as exc:
         if not Path(data["path"]).exists():
-            notes.append(Notice(f"the project's rig {data['path']} is missing, so the project opened without rig "
-                                f"mode: put the file back there and open the project again, or {again}"))
+            notes.append(Notice(f"the project's rig {data['path']} is missing"
+                                f"{_missing_also(project, data['path']) if project else ''}, "
+                                "so the project opened without rig mode: put the file back there and open the project "
+                                f"again, or {again}"))
         else:
             notes.append(Notice(f"the project's rig {data['path']} could not be loaded, so the project opened "
                                 f"without rig mode: {exc}; {again}"))
