@@ -226,6 +226,7 @@ class Look:
     material: dict
     textures: list[Texture] = field(default_factory=list)
     lost: list[str] = field(default_factory=list)
+    notes: list[str] = field(default_factory=list)     # what the exports that show it say of it
 
     @property
     def name(self) -> str:
@@ -250,7 +251,7 @@ class Look:
 
     def without_textures(self, drop) -> "Look":
         """A copy without the textures ``drop(texture)`` says (their references removed)."""
-        out = Look(copy.deepcopy(self.material), list(self.textures), list(self.lost))
+        out = Look(copy.deepcopy(self.material), list(self.textures), list(self.lost), list(self.notes))
         for parent, key, info in list(out.slots()):
             if drop(self.textures[info["index"]]):
                 holder = out.material[parent] if parent else out.material
@@ -365,8 +366,7 @@ def _mtl_look(path: Path, m: dict) -> Look:
     if "map_kd" in m:
         file, options = _map_file(m["map_kd"])
         if file:
-            look.textures.append(Texture(Image(f"{file.decode('utf-8', 'replace')!r} of material {name!r} "
-                                               f"(map_Kd in {path.name})", path.parent / os.fsdecode(file))))
+            look.textures.append(Texture(_map_image(path, name, file, look)))
             pbr["baseColorTexture"] = {"index": 0}
             if options:
                 look.lost.append(f"the map_Kd options {', '.join(o.decode() for o in options)} of material "
@@ -375,6 +375,37 @@ def _mtl_look(path: Path, m: dict) -> Look:
         if key in m:
             look.lost.append(f"the {key} texture of material {name!r} (only map_Kd is carried)")
     return look
+
+
+def _map_image(path: Path, name: str, file: bytes, look: Look) -> Image:
+    """The image of material ``name``'s ``map_Kd`` naming ``file`` in the library ``path``.  A name
+    holding ``#`` is ambiguous: a file name (``skin#2.png``) or a comment after it (``skin.png #
+    baked``, the MTL format's comments run from ``#`` to the end of the line): the name as written
+    when that file exists, else the part before the ``#`` when that one does; when both exist the
+    name as written is used and said (``look.notes``), when neither does both places are named in
+    the image's problem.  Only these names, relative to the library's folder, are looked at."""
+    def text(b: bytes) -> str:
+        return repr(b.decode("utf-8", "replace"))
+
+    label = f"{text(file)} of material {name!r} (map_Kd in {path.name})"
+    whole = path.parent / os.fsdecode(file)
+    cut = file.split(b"#", 1)[0].rstrip()
+    if b"#" not in file or not cut:
+        return Image(label, whole)
+    before = path.parent / os.fsdecode(cut)
+    there, also = os.path.exists(whole), os.path.exists(before)
+    if there and also:
+        look.notes.append(f"the texture of material {name!r} (map_Kd in {path.name}) names {text(file)}, and both "
+                          f"that file and {text(cut)} (the name before its '#', which the MTL format makes a "
+                          f"comment) are beside {path.name}: {text(file)}, the name as written, is shown; rename "
+                          "one of them, or remove the comment, to say which")
+    if there or not also:
+        image = Image(label, whole)
+        if not there:
+            image.refused = (f"is found neither at {whole} nor at {before} (the name before its '#', which the "
+                             "MTL format makes a comment)")
+        return image
+    return Image(f"{text(cut)} of material {name!r} (map_Kd in {path.name}, the name before its '#')", before)
 
 
 def mtl_looks(libraries, materials: list[str]) -> list[Look | None]:

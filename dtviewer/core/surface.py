@@ -184,7 +184,17 @@ class Surface:
             verb = "is" if kind.endswith("library") else "are"
             warnings.warn(f"{self.path}: {kind} {verb} not exported ({why})", DtviewerWarning,
                           stacklevel=stacklevel + 1)
+        for note in dict.fromkeys(self.look_notes(fmt)):
+            warnings.warn(f"{self.path}: {note}", DtviewerWarning, stacklevel=stacklevel + 1)
         return lost
+
+    def look_notes(self, fmt: str) -> list[str]:
+        """What the exports that show the materials' textures (GLB, USD) say of them besides what
+        they leave out: which file an ambiguous ``map_Kd`` name was taken as
+        (:attr:`~dtviewer.core.looks.Look.notes`)."""
+        if fmt not in ("glb", "usd", "usda") or self.uv is None or self.face_materials is None:
+            return []
+        return [note for _, look in self.used_looks() for note in look.notes]
 
     def _format_lost(self, fmt: str) -> dict[str, str]:
         lost = {}
