@@ -30,33 +30,26 @@ def S():
 
 
 def _rigid_offsets(S, X, R):
-    """Per part: how far its vertices (its centroid, for the unmatched hat, which keeps its unturned
-    shape) are from the body's rigid motion ``R`` (the translation read off body vertex 0)."""
+    """Per part: how far its vertices are from the body's rigid motion ``R`` (the translation read
+    off body vertex 0)."""
     V = S["V"]
     t = X[0] - R @ V[0]
-    out = []
-    for i, sl in enumerate(S["parts"]):
-        if i == 3:
-            out.append(np.linalg.norm(X[sl].mean(0) - (R @ V[sl].mean(0) + t)))
-        else:
-            out.append(np.abs(X[sl] - (V[sl] @ R.T + t)).max())
-    return np.array(out)
+    return np.array([np.abs(X[sl] - (V[sl] @ R.T + t)).max() for sl in S["parts"]])
 
 
 @pytest.mark.parametrize("anchor", ["centroid", "none", "vertex:5"])
 @pytest.mark.parametrize("many", [False, True])
 def test_a_rigid_pose_carries_every_part_rigidly(S, anchor, many):
     """The source (other proportions) turned and moved as a whole: the target's body, eyes and the
-    hat the map does not reach move by the body's rigid motion exactly (before: the eyes 1-17 % of
-    the diagonal off, the hat 21-25 %; with none / vertex:K the eyes stayed at their reference)."""
+    hat the map does not reach move by the body's rigid motion exactly, the hat turned too (before:
+    the eyes 1-17 % of the diagonal off, the hat 21-25 %; with none / vertex:K the eyes stayed at
+    their reference; then the hat's centroid exact but the hat unturned, 2.0 % off)."""
     V, F = S["V"], S["F"]
     T = Transfer((V, F), S["pairs"], source=S["source"], anchor=anchor)
     P = S["source"][0] @ R0.T + SHIFT
     X = T.poses(np.stack([P] * 6))[2] if many else T.pose(P)
     diag = bbox_diagonal(V)
     assert (_rigid_offsets(S, X, R0) <= 1e-9 * diag).all()
-    hat = S["parts"][3]                                         # keeps its shape (identity term)
-    np.testing.assert_allclose(X[hat] - X[hat].mean(0), V[hat] - V[hat].mean(0), rtol=0, atol=1e-9 * diag)
     if anchor == "none":                                        # the body's centroid stays
         body = S["parts"][0]
         np.testing.assert_allclose(X[body].mean(0), V[body].mean(0), rtol=0, atol=1e-9 * diag)

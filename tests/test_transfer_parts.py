@@ -90,15 +90,17 @@ def test_an_unreached_prop_does_not_move_the_wholly_matched_body(anchor, many):
     diag = bbox_diagonal(target.vertices)
     assert np.abs(X[:n] - want).max() <= 1e-9 * diag
     prop, ref = X[n:], target.vertices[n:]
-    # the prop keeps its shape (its identity term) and, unanchored, its place
-    assert np.abs((prop - prop.mean(0)) - (ref - ref.mean(0))).max() <= 1e-9 * diag
-    # ... and follows the body: a rigid motion of the body carries its centroid rigidly (before,
-    # with --anchor none, it stayed at its reference while the body moved)
+    # the prop keeps its shape (its identity term; turned as the body under it turns)
+    pc, rc = prop - prop.mean(0), ref - ref.mean(0)
+    U, _, Wt = np.linalg.svd(rc.T @ pc)
+    assert np.abs(pc - rc @ (U @ Wt)).max() <= 1e-9 * diag
+    # ... and follows the body: a rigid motion of the body carries it rigidly, turned too (before,
+    # with --anchor none, it stayed at its reference while the body moved; then it was not turned)
     R = rotation([0.2, 1.0, 0.3], 0.7)
     Xr = with_prop.pose(body.vertices @ R.T + [0.3, -0.2, 0.1])
     t = Xr[0] - R @ target.vertices[0]
     assert np.abs(Xr[:n] - (body.vertices @ R.T + t)).max() <= 1e-9 * diag
-    assert np.abs(Xr[n:].mean(0) - (R @ ref.mean(0) + t)).max() <= 1e-9 * diag
+    assert np.abs(Xr[n:] - (ref @ R.T + t)).max() <= 1e-9 * diag
 
 
 def test_a_partly_matched_part_follows_the_wholly_matched_one():

@@ -50,7 +50,7 @@ from .align import turn_points
 from .gradients import degenerate_faces, face_normals
 from .meshio import Mesh
 from .progress import Progress, Work, run
-from .transfer import Transfer, TransferError, _centroids, _corner_mean, _fit_reference, _rigid_fits
+from .transfer import Transfer, TransferError, _centroids, _corner_mean, _fit_reference, _rigid_fits, _turning
 
 #: full triangles looked at per proxy triangle (nearest centroids first)
 CANDIDATES = 8
@@ -309,6 +309,17 @@ class ProxyTransfer:
         # a full part that follows its host: the proxy's parts of it follow the proxy's part of the
         # host (the one with most vertices), fitted on the proxy vertices nearest the full host points
         self._follow = _follow_hosts(full, self._full_part, lab, used, Vp) if full._placement else None
+        # a full part the map does not reach that the full transfer turns with its host: its proxy
+        # parts are turned so here (Transfer._part_shifts), not by the proxy's own transfer
+        if T._follow is not None:
+            T._follow = dict(T._follow, turn=None)
+        f = self._follow
+        full_turn = None if full._follow is None else full._follow["turn"]
+        if f is not None:
+            turns = np.zeros(len(f["parts"]), bool)
+            if full_turn is not None:
+                turns = (full_turn["of"][f["full"]] >= 0) & self._translate[f["parts"]]
+            f["turn"] = _turning(f["parts"], f["hosts"], turns, lab, n_comp)
         # vertices only degenerate proxy triangles use (quadric clustering leaves a few slivers): no
         # equation holds them, so they would stay at the reference and open their sliver into a
         # spike; they follow the nearest vertex of a real triangle instead
@@ -390,10 +401,22 @@ class ProxyTransfer:
             R, nu = _rigid_fits(f["fit"], X, 1)
             R, nu = R[f["set"], 0], nu[f["set"], 0]
             c = f["parts"]
-            own = np.einsum("pij,pj->pi", R, self._ref_centroids[c] - f["nu0"] + D[f["full"]]) + nu - cen[c]
+            v = self._ref_centroids[c] - f["nu0"] + D[f["full"]]
+            own = np.einsum("pij,pj->pi", R, v) + nu - cen[c]
+            tn = f["turn"]
             for lv in f["levels"]:
                 lv = lv[self._translate[c[lv]]]
                 shift[c[lv]] = own[lv] + shift[f["hosts"][lv]]
+                on = lv[tn["host_turns"][lv]] if tn is not None else lv[:0]
+                if len(on):             # on a turned host: carried by its turn too (as there)
+                    h = f["hosts"][on]
+                    Gh = R[tn["turning"][tn["of"][h]]]
+                    a = np.einsum("pij,pj->pi", R[on], v[on]) + nu[on] - cen[h]
+                    shift[c[on]] = np.einsum("pij,pj->pi", Gh, a) + cen[h] + shift[h] - cen[c[on]]
+                    R[on] = Gh @ R[on]
+            if tn is not None:          # the parts the map does not reach turned about their centroids
+                vs, cv = tn["vertices"], cen[tn["parts"]][tn["index"]]
+                X[vs] = np.einsum("vij,vj->vi", R[tn["turning"]][tn["index"]], X[vs] - cv) + cv
         X += np.take(shift, self._labels, axis=0)
         if len(self._loose):
             X[self._loose] = self.vertices[self._loose] + (X[self._loose_lead] - self.vertices[self._loose_lead])

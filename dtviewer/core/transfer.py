@@ -87,8 +87,12 @@ apart), so a part whose unmatched share of area is below
 :data:`UNMATCHED_SHARE` blends the two weights, the centroid rule's by ``1 -
 share / UNMATCHED_SHARE``: one unmatched triangle (a double-sided face) changes
 nothing measurable.  A part the map does not reach (a prop, an unmatched
-eyeball) follows its host as above; one the map covers wholly keeps the
-centroid rule.  When every target triangle is matched nothing changes.
+eyeball) follows its host as above and, since its solve keeps its reference
+orientation, is also turned about its weighted centroid by that rigid motion;
+a part following it is carried by the turn too (the fit of its host points
+composed with it), so a chain of parts follows a rigid motion rigidly.  One
+the map covers wholly keeps the centroid rule.  When every target triangle is
+matched nothing changes.
 
 Frame.  The solve measures the target from the centre of its bounding box and each source pose
 from the source reference's (:func:`_frame_origin`), and adds the target's back to every output:
@@ -614,6 +618,28 @@ def _rigid_fits_soa(ops: dict, Xf: np.ndarray, b: int) -> tuple[np.ndarray, np.n
     return _rotations_soa(C.reshape(9, p * b)).reshape(3, 3, p, b), mu
 
 
+def _turning(parts: np.ndarray, hosts: np.ndarray, turns: np.ndarray, labels: np.ndarray,
+             n_comp: int) -> dict | None:
+    """What :meth:`Transfer._part_shifts` needs to turn the following ``parts`` that ``turns`` marks
+    (the map does not reach them: their solve keeps their reference orientation) by their host's
+    rigid motion, and to carry a part following one of them by that turn too: ``host_turns`` whether
+    each following part's host turns, ``of`` each part's index among the turning ones (-1: it does not
+    turn), ``turning`` their indices among the following parts, ``parts`` theirs, ``vertices`` their
+    vertices (a slice when they are consecutive) and ``index`` each one's index among the turning
+    parts.  None when no part turns."""
+    if not turns.any():
+        return None
+    turning = np.flatnonzero(turns)
+    of = np.full(n_comp, -1, np.int64)
+    of[parts[turning]] = np.arange(len(turning))
+    vertices = np.flatnonzero(of[labels] >= 0)
+    index = of[labels[vertices]]
+    if vertices[-1] - vertices[0] + 1 == len(vertices):
+        vertices = slice(int(vertices[0]), int(vertices[-1]) + 1)
+    return dict(host_turns=of[hosts] >= 0, of=of, turning=turning, parts=parts[turning],
+                vertices=vertices, index=index)
+
+
 def _same_mesh(a: Mesh, b: Mesh) -> bool:
     """Whether meshes ``a`` and ``b`` have the same vertices and faces (a self-transfer: the same
     object, or equal arrays)."""
@@ -930,6 +956,7 @@ class Transfer:
     # -- placement (see the module docstring's Placement and Partial maps) -------------
 
     _placement = False          # whether the parts' placement below is used (else one translation)
+    _follow = None              # the following parts' stacked arrays (see _find_hosts), None: none
 
     def _make_placement(self) -> None:
         """The target's side of the placement, from the reference and the map only: which parts
@@ -1130,7 +1157,8 @@ class Transfer:
         self._follow = dict(parts=rest_a, hosts=host, fit=ops, set=fit_set.ravel(), first=first,
                             nu0=ops["mu0"][fit_set.ravel()], point=self._part_A_ref[rest_a], levels=levels,
                             rel=np.ascontiguousarray((self._part_A_ref[rest_a] - ops["mu0"][fit_set.ravel()]).T),
-                            moving_levels=[lv[lay.translate[rest_a[lv]]] for lv in levels])
+                            moving_levels=[lv[lay.translate[rest_a[lv]]] for lv in levels], turn=None)
+        self._follow["turn"] = _turning(rest_a, host, ~has_pairs[rest_a] & lay.translate[rest_a], labels, n_comp)
         return attached
 
     def _make_source_placement(self, src_V: np.ndarray) -> None:
@@ -1242,6 +1270,7 @@ class Transfer:
                 if self.anchor[0] == "centroid":
                     shift[:, r] += D[:, r]
         f = self._follow
+        turned = None
         if f is not None:
             # every following part's host points' rigid motion at once (the host's own shift, a
             # translation, only moves the fit's centroid), then the shifts host before part, depth
@@ -1250,18 +1279,59 @@ class Transfer:
             R, nu = np.take(R, f["set"], axis=2), np.take(nu, f["set"], axis=1)         # (3, 3, parts, b)
             v = f["rel"][:, :, None] + D[:, f["parts"]].transpose(2, 1, 0)               # (3, parts, b)
             own = (np.einsum("ijpb,jpb->ipb", R, v) + nu).transpose(2, 1, 0) - cen[:, f["parts"]]   # (b, parts, 3)
+            tn = f["turn"]
             for lv in f["moving_levels"]:
                 shift[:, f["parts"][lv]] = own[:, lv] + shift[:, f["hosts"][lv]]
+                if tn is None:
+                    continue
+                # a host the map does not reach is turned about its centroid by its own host's rigid
+                # motion (its solve keeps its reference orientation): what follows it is carried by
+                # that turn too, its host points' fit composed with it (R <- G R, about the host's
+                # placed centroid), so a chain of parts follows a rigid motion rigidly
+                on = lv[tn["host_turns"][lv]]
+                if len(on):
+                    h = f["hosts"][on]
+                    Gh = np.take(R, tn["turning"][tn["of"][h]], axis=2)                  # (3, 3, k, b)
+                    ch = cen[:, h].transpose(2, 1, 0)                                     # (3, k, b)
+                    a = np.einsum("ijkb,jkb->ikb", R[:, :, on], v[:, on]) + nu[:, on] - ch
+                    at = np.einsum("ijkb,jkb->ikb", Gh, a) + ch + shift[:, h].transpose(2, 1, 0)
+                    shift[:, f["parts"][on]] = at.transpose(2, 1, 0) - cen[:, f["parts"][on]]
+                    R[:, :, on] = np.einsum("ijkb,jlkb->ilkb", Gh, R[:, :, on])
+            if tn is not None:
+                # the turning parts' rotations, and their shifts made such that G x + shift turns
+                # each about its centroid (cen + shift is where it lands, as for any part)
+                turned = np.take(R, tn["turning"], axis=2)                                # (3, 3, t, b)
+                c = cen[:, tn["parts"]].transpose(2, 1, 0)                               # (3, t, b)
+                shift[:, tn["parts"]] += (c - np.einsum("ijtb,jtb->itb", turned, c)).transpose(2, 1, 0)
         stray = ~self._real_parts & lay.translate
         if stray.any():
             shift[:, stray] = (cen[:, r] + shift[:, r] - self._part_A_ref[r])[:, None, :]
         if self._hold_all is not None:          # every moving part alike, so that the vertex is held
             k = self._hold_all
-            held = self._mesh.vertices[k] - X[:, k] - shift[:, lay.labels[k]]
+            xk = X[:, k]
+            i = -1 if turned is None else tn["of"][lay.labels[k]]
+            if i >= 0:                                                                  # K's part turns
+                xk = np.einsum("ijb,bj->bi", turned[:, :, i], xk)
+            held = self._mesh.vertices[k] - xk - shift[:, lay.labels[k]]
             shift[:, lay.translate] += held[:, None, :]
         elif self.anchor[0] == "vertex" and self._root_hold is None:     # held on a stray vertex
             shift[:, lay.labels[self._anchor_w]] = 0.0
-        return shift
+        return shift, turned
+
+    def _turn_parts(self, X: np.ndarray, turned) -> None:
+        """Turn, in place, the vertices of the following parts the map does not reach in the solved
+        poses ``X (b, n, 3)`` by :meth:`_part_shifts`' ``turned`` (their rotations ``(3, 3, t, b)``;
+        its shifts, added after, complete the turn about each part's centroid)."""
+        if turned is None:
+            return
+        tn = self._follow["turn"]
+        vs = tn["vertices"]
+        G = np.take(turned, tn["index"], axis=2)                                 # (3, 3, nv, b)
+        x = np.ascontiguousarray(X[:, vs].transpose(2, 1, 0))                    # (3, nv, b)
+        out = G[:, 0] * x[0]
+        out += G[:, 1] * x[1]
+        out += G[:, 2] * x[2]
+        X[:, vs] = out.transpose(2, 1, 0)
 
 
     _R_free_built = None
@@ -1503,8 +1573,12 @@ class Transfer:
                     D[0, self._root] = d
                 else:
                     D[0] = d
-            shift = self._part_shifts(X[None], D)[0]
-            return X + np.take(shift + self._origin, labels, axis=0)
+            shift, turned = self._part_shifts(X[None], D)
+            if turned is not None:
+                X = X[None].copy()
+                self._turn_parts(X, turned)
+                X = X[0]
+            return X + np.take(shift[0] + self._origin, labels, axis=0)
         counts = np.bincount(labels, minlength=n_comp).astype(np.float64)[:, None]
 
         def centroids(P):
@@ -1771,7 +1845,9 @@ class Transfer:
         b = X.shape[0]
         if self._placement:                            # several parts, or partly matched
             D = self._source_moves(W)
-            shift = self._part_shifts(X, D) + self._origin
+            shift, turned = self._part_shifts(X, D)
+            self._turn_parts(X, turned)
+            shift += self._origin
             X += np.take(shift, self._layout.labels, axis=1)        # (a gather 5x faster than shift[:, labels])
             return
         lay = self._layout
