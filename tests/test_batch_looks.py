@@ -11,9 +11,10 @@ import zlib
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from dtviewer.cli import main
-from dtviewer.core.batch import looks_sha256
+from dtviewer.core.batch import load_job, looks_sha256, pair_inputs, pair_key, plan
 from dtviewer.core.meshio import write_obj
 
 from meshes import bend_twist, cylinder
@@ -129,3 +130,75 @@ def test_a_target_renamed_with_the_same_bytes_redoes_the_pair(tmp_path):
     after = (out / "char" / "bend" / "sequence.glb").read_bytes()
     assert after == (tmp_path / "fresh" / "char" / "bend" / "sequence.glb").read_bytes() != before
     assert b'"hero"' in after and b'"char"' not in after
+
+
+def _change_looks(root: Path) -> None:
+    (root / "char.mtl").write_text("newmtl skin\nKd 0.1 0.9 0.3\nmap_Kd skin.png\n")
+    (root / "skin.png").write_bytes(png((10, 250, 10)))
+
+
+@pytest.mark.parametrize("fmt", ["npz", "ply", "obj"])
+def test_a_format_that_carries_no_looks_keeps_its_pair_after_a_material_change(tmp_path, fmt):
+    # the key held the .mtl and its images whatever the format: an NPZ, PLY or OBJ pair (whose outputs
+    # hold nothing of them: an OBJ's frames name the .mtl by its path) was redone for the same bytes
+    job = library(tmp_path, fmt=fmt)
+    out = tmp_path / "out"
+    assert _run(job, out) == ["done"]
+    _change_looks(tmp_path)
+    assert _run(job, out) == ["skipped"]                          # was "done"
+    assert _run(job, tmp_path / "fresh") == ["done"]
+    assert _tree(out) == _tree(tmp_path / "fresh")                # the same outputs: nothing to redo
+    inputs = json.loads((out / "char" / "bend" / "manifest.json").read_text())["batch"]["inputs"]
+    assert set(inputs) == {"target", "source"} | ({"target_mtllibs"} if fmt == "obj" else set())
+
+
+def test_an_obj_pair_is_redone_when_its_material_library_is_gone_or_back(tmp_path, capsys):
+    # the OBJ frames name the libraries found: one gone (or found again) changes them
+    job = library(tmp_path, fmt="obj")
+    out = tmp_path / "out"
+    frame = out / "char" / "bend" / "bend-1.obj"
+    assert _run(job, out) == ["done"]
+    assert "mtllib char.mtl" in frame.read_text().replace("../../../", "")
+    (tmp_path / "char.mtl").rename(tmp_path / "gone.mtl")
+    capsys.readouterr()
+    assert _run(job, out) == ["done"]
+    assert "'char.mtl' named by its mtllib are not found beside it" in capsys.readouterr().err
+    assert "mtllib" not in frame.read_text()
+    (tmp_path / "gone.mtl").rename(tmp_path / "char.mtl")
+    assert _run(job, out) == ["done"]
+    assert _run(job, tmp_path / "fresh") == ["done"]
+    assert _tree(out) == _tree(tmp_path / "fresh")
+
+
+@pytest.mark.parametrize("fmt", ["glb", "usda"])
+def test_a_format_that_carries_looks_redoes_its_pair_after_a_material_change(tmp_path, fmt):
+    job = library(tmp_path, fmt=fmt)
+    out = tmp_path / "out"
+    assert _run(job, out) == ["done"]
+    before = _tree(out)
+    _change_looks(tmp_path)
+    assert _run(job, out) == ["done"]
+    assert _run(job, tmp_path / "fresh") == ["done"]
+    assert _tree(out) == _tree(tmp_path / "fresh") != before
+    assert _run(job, out) == ["skipped"]
+
+
+def test_a_pair_made_when_every_format_keyed_the_looks_is_kept_while_they_are_the_same(tmp_path):
+    # an NPZ pair finished by the version before: its key held the materials' bytes (target_looks)
+    job = library(tmp_path, fmt="npz")
+    out = tmp_path / "out"
+    assert _run(job, out) == ["done"]
+    task = plan(load_job(job), out)[1][0]
+    hashes, poses = pair_inputs(task)
+    path = out / "char" / "bend" / "manifest.json"
+    manifest = json.loads(path.read_text())
+    looks = looks_sha256(tmp_path / "char.obj")
+    manifest["batch"]["key"] = pair_key({**hashes, "target_looks": looks}, poses, task.options)
+    manifest["batch"]["inputs"]["target_looks"] = {"path": str(tmp_path / "char.obj"), "sha256": looks}
+    path.write_text(json.dumps(manifest, indent=1) + "\n")
+    made = _tree(out)
+    assert _run(job, out) == ["skipped"]                          # not redone after the upgrade
+    assert _tree(out) == made
+    _change_looks(tmp_path)
+    assert _run(job, out) == ["done"]                             # made with other materials: once
+    assert _run(job, out) == ["skipped"]

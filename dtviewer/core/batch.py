@@ -539,18 +539,32 @@ def _gltf_buffer_files(text: bytes) -> list[str]:
     return names
 
 
-def looks_sha256(path: str | os.PathLike) -> str | None:
+#: the output formats that carry a target's materials' looks: a GLB holds their colours and images,
+#: a USD layer their colours and a reference to each image it can read (an OBJ's frames name its
+#: material libraries by their paths, a PLY or an NPZ holds nothing of them)
+LOOKS_FORMATS = ("glb", "usd", "usda")
+
+
+def looks_sha256(path: str | os.PathLike, fmt: str | None = None) -> str | None:
     """SHA-256 of the files a target's materials are read from beside it, or None when it names none:
     an OBJ's material libraries (``mtllib``) and the images they map (``map_Kd``...), a ``.gltf``'s
     images (``images[].uri``).  A GLB or USD output carries their colours and images (an OBJ's names
     its libraries), so a pair whose target's materials changed is made again, not skipped with the old
-    ones (its key held the mesh file's bytes only)."""
+    ones (its key held the mesh file's bytes only).
+
+    ``fmt``, the pair's output format: what of them its outputs hold.  For an ``obj`` output, only
+    which of the libraries an OBJ's ``mtllib`` names are found (the frames name those, by their paths:
+    a library found or gone since changes them, a changed colour or image does not); for ``ply`` and
+    ``npz``, nothing (None); for :data:`LOOKS_FORMATS` (and None), everything."""
     h = hashlib.sha256()
     files = _look_files(Path(path))
+    if fmt is not None and fmt not in LOOKS_FORMATS:
+        files = [(name, q) for name, q in files if fmt == "obj" and name.startswith("mtllib ")]
     if not files:
         return None
     for name, q in files:
-        digest = file_sha256(q) if q is not None and q.is_file() else "missing"
+        found = q is not None and q.is_file()
+        digest = ("found" if fmt == "obj" else file_sha256(q)) if found else "missing"
         h.update(name.encode("utf-8", "surrogatepass") + b"\0" + digest.encode() + b"\0")
     return h.hexdigest()
 
@@ -864,9 +878,10 @@ def _read_map(path: str | os.PathLike) -> tuple[str, dict]:
 def pair_inputs(task: PairTask) -> tuple[dict, list]:
     """``(hashes by role, [(pose file, sha256)])`` of the files a pair reads."""
     hashes = {"target": file_sha256(task.target), "source": file_sha256(task.source)}
-    looks = looks_sha256(task.target)
+    fmt = task.options["format"]
+    looks = looks_sha256(task.target, fmt)   # what of its materials the pair's outputs hold
     if looks is not None:                 # (none named: the key as before, the pairs kept)
-        hashes["target_looks"] = looks
+        hashes["target_looks" if fmt in LOOKS_FORMATS else "target_mtllibs"] = looks
     if task.computed_from is not None:
         hashes["markers"] = file_sha256(task.computed_from)       # the map follows from markers + meshes
     elif task.correspondence is not None:
@@ -889,6 +904,24 @@ def _keys_before(task: PairTask, hashes: dict, poses: list, options: dict) -> se
     hash_of = dict(poses)
     old = [(str(p), hashes["source"] if role == "source" else hash_of[str(p)]) for p, role in matched]
     return {pair_key(hashes, old, options)}
+
+
+def _keys_with_looks(task: PairTask, out: Path, hashes: dict, poses: list, options: dict) -> set[str]:
+    """The key the version before this one gave a pair whose output format carries no looks (an OBJ,
+    a PLY, an NPZ): it held every material file's bytes (``target_looks``) whatever the format, so a
+    changed colour redid such pairs for the same outputs.  A pair finished then with its target's
+    materials as they are now is the same pair: it keeps being skipped (one finished with other
+    materials is redone, once)."""
+    if task.options["format"] in LOOKS_FORMATS:
+        return set()
+    inputs = ((read_manifest(out) or {}).get("batch") or {}).get("inputs")
+    if not isinstance(inputs, dict) or "target_looks" not in inputs:
+        return set()
+    full = looks_sha256(task.target)
+    if full is None:
+        return set()
+    old = {k: v for k, v in hashes.items() if k != "target_mtllibs"}
+    return {pair_key({**old, "target_looks": full}, poses, options)}
 
 
 def _matched_poses(task: PairTask) -> list[tuple[Path, str | None]]:
@@ -1029,7 +1062,8 @@ def run_pair(task: PairTask, force: bool = False) -> dict:
         # a computed map is checked apart from the key (pairs finished before it was recorded keep theirs)
         map_hash, map_arrays = _read_map(task.correspondence) if task.computed_from is not None else (None, None)
         record["pose_check"] = _pair_check(task, map_arrays)
-        if not force and is_complete(out, {key} | _keys_before(task, hashes, poses_hashes, task.options), map_hash,
+        if not force and is_complete(out, {key} | _keys_before(task, hashes, poses_hashes, task.options)
+                                     | _keys_with_looks(task, out, hashes, poses_hashes, task.options), map_hash,
                                      poses=[p for p, _ in poses_hashes], target=task.target):
             if not _tidy(out, lambda: _refresh_provenance(task, out, hashes, poses_hashes)):
                 # its manifest's paths cannot be said for the inputs as they are now: made again
@@ -1287,7 +1321,8 @@ def _open_files(files: set[tuple[int, int]]) -> set[tuple[int, int]]:
 
 
 def _input_path(task: PairTask, role: str) -> str:
-    return {"target": task.target, "target_looks": task.target, "source": task.source, "markers": task.computed_from,
+    return {"target": task.target, "target_looks": task.target, "target_mtllibs": task.target, "source": task.source,
+            "markers": task.computed_from,
             "correspondence": task.correspondence, "target_basis": task.target_basis}[role]
 
 
