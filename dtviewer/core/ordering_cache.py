@@ -33,6 +33,11 @@ worker of every clip of one character), so it is computed once and kept here:
   removed.  On one machine removing a file another process is reading does not break its read
   (it holds the file open; POSIX keeps an open file's data), and one about to open it finds none
   and computes the ordering: the eviction, like the cache, only ever costs time.
+- **Temporary files**: a writer killed mid-write (SIGKILL, the out-of-memory killer, a host that
+  died) leaves its ``.<key>.npz.<writer>.part``.  After each write those of the folder are removed
+  (:func:`remove_stale_parts`): this host's whose writer no longer runs at once, and any host's
+  (or one that names no writer) last written more than :data:`PART_AGE` seconds ago (a day; a
+  write takes seconds).  Another host's recent one is left: its pid means nothing here.
 - **Trust**: a file is used only when it holds this key, a permutation of exactly ``n`` indices;
   anything else (corrupt, truncated, another pattern's, another format; not a regular file, such
   as a FIFO, whose read could wait forever; declaring more bytes than a permutation of ``n``
@@ -81,6 +86,10 @@ DEFAULT_SIZE = 1 << 30
 EVICT_GRACE = 600.0
 #: a kept ordering's file name: its key (SHA-256 hex) and ``.npz``
 _FILE = re.compile(r"^[0-9a-f]{64}\.npz$")
+#: the temporary file of one (:func:`dtviewer.core.atomic.atomic_write`'s, with or without its writer)
+_PART = re.compile(r"^\.[0-9a-f]{64}\.npz\.[^/]+\.part$")
+#: seconds after its last write from which a temporary file is removed whatever its host
+PART_AGE = 86400.0
 
 
 def enabled() -> bool:
@@ -366,6 +375,47 @@ def write(path: Path, key: str, perm: np.ndarray) -> bool:
     return True
 
 
+def remove_stale_parts(where: Path, age: float | None = None) -> list[Path]:
+    """Remove the temporary files of killed writers in ``where``: this host's whose writer no
+    longer runs, and any (another host's, or one whose name records no writer) last written more
+    than ``age`` seconds ago (default :data:`PART_AGE`).  Only regular files named as this cache's
+    temporary files are looked at.  Returns the files removed; errors are passed over."""
+    import time
+
+    from .atomic import host_tag, part_writer, writer_runs
+
+    old = time.time() - (PART_AGE if age is None else age)
+    here = host_tag()
+    removed = []
+    try:
+        with os.scandir(where) as entries:
+            parts = [e for e in entries if _PART.match(e.name)]
+    except OSError:
+        return []
+    for e in parts:
+        try:
+            st = e.stat(follow_symlinks=False)
+        except OSError:
+            continue
+        if not stat.S_ISREG(st.st_mode):
+            continue
+        stale = st.st_mtime < old
+        writer = part_writer(e.name)
+        if not stale and writer is not None and _FILE.match(writer[0]):
+            _, pid, start = writer
+            host = start.partition("h")[2]
+            stale = bool(host) and "h" + host == here and not writer_runs(pid, start)
+        if stale:
+            try:
+                os.unlink(e.path)
+            except OSError:
+                continue
+            removed.append(Path(e.path))
+    if removed:
+        log.info("ordering cache: removed %d temporary file(s) of killed writers from %s", len(removed), where)
+    return removed
+
+
 def ordering(L, method: str, compute: Callable[[], np.ndarray], *, use_cache: bool = True
              ) -> tuple[np.ndarray, str]:
     """The fill-reducing permutation ``p (n,)`` (int64) of ``method`` for the symmetric matrix whose
@@ -383,4 +433,5 @@ def ordering(L, method: str, compute: Callable[[], np.ndarray], *, use_cache: bo
     perm = np.asarray(compute(), np.int64)
     if write(path, key, perm):
         evict(where, keep=path)
+        remove_stale_parts(where)
     return perm, "computed"
