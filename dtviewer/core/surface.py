@@ -312,12 +312,13 @@ class Surface:
             for tex in look.textures:
                 if self.uv is None:
                     continue
-                if fmt != "glb" and tex.image.path is None and tex.image.refused is None:
+                if fmt != "glb" and tex is not look.base_texture():
+                    # USD's UsdPreviewSurface here shows the base colour texture only
                     if tex.image.label not in inside:
                         inside.append(tex.image.label)
                     continue
                 why = tex.image.problem()
-                if why is None and fmt != "glb":
+                if why is None and fmt != "glb" and tex.image.path is not None:    # (held ones: written beside)
                     from .looks import asset_path_problem
 
                     why = asset_path_problem(tex.image.path)
@@ -331,9 +332,9 @@ class Surface:
                                                          if len(bad) > 1 else
                                                          "; the materials showing it are written without it")
         if inside:
-            out["material textures held in the glTF file"] = (
-                ", ".join(inside) + ": USD references image files, and these are inside the target file; "
-                "export glb to keep them")
+            out["material textures other than the base colour's"] = (
+                ", ".join(inside) + ": the USD material (a UsdPreviewSurface) shows the base colour texture "
+                "only; export glb to keep them")
         if left:
             out["material properties"] = "; ".join(left)
         return out

@@ -269,7 +269,34 @@ def _extent(X: np.ndarray):
     return Vt.Vec3fArray.FromNumpy(np.stack([X32.min(axis=0), X32.max(axis=0)]))
 
 
-def _author_surface(stage, root_path, mesh, surface, folder: Path) -> None:
+def held_images(surface, layer: str) -> dict:
+    """``{image identity: (file name, Image)}`` of the base colour images a USD layer named ``layer``
+    shows that are held in the target file (a GLB's images, in its buffer: USD references image
+    files, so they are written beside the layer): each image a PNG or JPEG that can be embedded,
+    once, named ``<layer>.texture-<BLAKE2b-128 of its bytes, hex>.png`` (``.jpg``): the name is the
+    layer's and the bytes' digest, nothing the file names, so no string in it says where a file is
+    written.  Empty without texture coordinates (no texture is shown)."""
+    import hashlib
+
+    from .looks import image_type
+
+    out: dict = {}
+    if surface.uv is None or surface.face_materials is None:
+        return out
+    for _, look in surface.used_looks():
+        tex = look.base_texture()
+        if tex is None or tex.image.path is not None or tex.image.data is None or tex.image.problem() is not None:
+            continue
+        key = tex.image.identity()
+        if key not in out:
+            data = tex.image.read()
+            suffix = ".png" if image_type(data[:16]) == "image/png" else ".jpg"
+            digest = hashlib.blake2b(data, digest_size=16).hexdigest()
+            out[key] = (f"{layer}.texture-{digest}{suffix}", tex.image)
+    return out
+
+
+def _author_surface(stage, root_path, mesh, surface, folder: Path, held: dict | None = None) -> None:
     """The target's texture coordinates and materials on ``mesh`` (see :func:`usd_sequence_iter`)."""
     from pxr import Sdf, UsdGeom, UsdShade, Vt
 
@@ -302,7 +329,7 @@ def _author_surface(stage, root_path, mesh, surface, folder: Path) -> None:
             material = UsdShade.Material.Define(stage, looks.AppendChild(token))
             material.GetPrim().SetCustomDataByKey("dtviewer:name", surface.materials[k])   # the file's name
             if appearance[k] is not None:
-                _preview_surface(stage, material, appearance[k], surface.uv is not None, folder)
+                _preview_surface(stage, material, appearance[k], surface.uv is not None, folder, held or {})
             subset = binding.CreateMaterialBindSubset(token, Vt.IntArray.FromNumpy(
                 np.flatnonzero(M == k).astype(np.int32)), UsdGeom.Tokens.face)
             UsdShade.MaterialBindingAPI.Apply(subset.GetPrim()).Bind(material)
@@ -328,8 +355,9 @@ def _asset_reference(file: Path, folder: Path) -> str | None:
 _WRAP = {33071: "clamp", 33648: "mirror", 10497: "repeat"}
 
 
-def _preview_surface(stage, material, look, texcoords: bool, folder: Path) -> None:
-    """``material``'s ``UsdPreviewSurface`` of ``look`` (see :func:`usd_sequence_iter`)."""
+def _preview_surface(stage, material, look, texcoords: bool, folder: Path, held: dict) -> None:
+    """``material``'s ``UsdPreviewSurface`` of ``look`` (see :func:`usd_sequence_iter`); ``held``:
+    the images of the target file written beside the layer (:func:`held_images`)."""
     from pxr import Gf, Sdf, UsdShade
 
     path = material.GetPath()
@@ -349,13 +377,18 @@ def _preview_surface(stage, material, look, texcoords: bool, folder: Path) -> No
         shader.CreateInput("opacityThreshold", Sdf.ValueTypeNames.Float).Set(float(look.material.get("alphaCutoff", 0.5)))
     material.CreateSurfaceOutput().ConnectToSource(shader.ConnectableAPI(), "surface")
     tex = look.base_texture()
-    if tex is None or not texcoords or tex.image.path is None or tex.image.problem() is not None:
+    if tex is None or not texcoords or tex.image.problem() is not None:
         return                          # said before the export (Surface.look_problems)
-    ref = _asset_reference(Path(os.path.abspath(tex.image.path)), folder)
-    if ref is None:
-        return                          # said before the export (a name no asset path holds)
-    if not ref.startswith(("../", "/")) and not re.match(r"^[A-Za-z]:", ref):
-        ref = "./" + ref                # anchored to the layer, not looked up on a search path
+    if tex.image.path is None:          # held in the target file: written beside the layer
+        if tex.image.identity() not in held:
+            return
+        ref = "./" + held[tex.image.identity()][0]
+    else:
+        ref = _asset_reference(Path(os.path.abspath(tex.image.path)), folder)
+        if ref is None:
+            return                      # said before the export (a name no asset path holds)
+        if not ref.startswith(("../", "/")) and not re.match(r"^[A-Za-z]:", ref):
+            ref = "./" + ref            # anchored to the layer, not looked up on a search path
     reader = UsdShade.Shader.Define(stage, path.AppendChild("stReader"))
     reader.CreateIdAttr("UsdPrimvarReader_float2")
     reader.CreateInput("varname", Sdf.ValueTypeNames.String).Set("st")
@@ -405,8 +438,10 @@ def _build(path: Path, F, V, base, names, fps, normals, bs, meters_per_unit, roo
     names_attr = mesh.GetPrim().CreateAttribute("dtviewer:frameNames", Sdf.ValueTypeNames.StringArray,
                                                 custom=True, variability=Sdf.VariabilityUniform)
     names_attr.Set(Vt.StringArray(names))
+    held: dict = {}                      # images held in a glTF target: written beside the layer
     if surface is not None:
-        _author_surface(stage, root_path, mesh, surface, folder or path.parent)
+        held = held_images(surface, path.name)
+        _author_surface(stage, root_path, mesh, surface, folder or path.parent, held)
 
     def author_geometry(rest, frames_to_sample):
         """Default points/extent/normals ``rest``, and time samples of ``frames_to_sample``.
@@ -445,6 +480,10 @@ def _build(path: Path, F, V, base, names, fps, normals, bs, meters_per_unit, roo
             yield from author_geometry(base, V)
         vset.SetVariantSelection("points")   # the default: what every consumer plays
 
+    # the images a glTF target holds, beside the layer (each once, named by its digest)
+    for name, image in dict(held.values()).items():
+        with atomic_write(path.parent / name, "wb") as fh:
+            fh.write(image.read())
     # beside the output, on its disk (not the system's temporary folder, often a small RAM disk);
     # marked with this process's pid, see _part_folder
     tmp = _part_folder(path)
