@@ -158,3 +158,30 @@ def test_a_vertex_anchor_on_an_unmatched_part_turns_the_whole_target_about_it(ha
         assert (offsets(S, X, R0, V[K] - R0 @ V[K]) <= 1e-9).all()
         assert np.abs(X[K] - V[K]).max() <= 1e-12
 
+
+def test_a_vertex_anchor_on_an_unmatched_part_with_pins_is_refused(hat):
+    """With pins, K's part leads the placement; a part the map does not reach keeps its reference
+    orientation, so the body following it did not turn with the source: under a rigid turn (the
+    pins where it takes them) the body ended 21 % of the diagonal off, the hat 3.6 %.  Refused, one
+    line naming the anchor, the part and the fix; a matched part's vertex, or no pins, still work."""
+    from dtviewer.core.errors import EXIT_USER, DtviewerError, report
+    from dtviewer.core.transfer import TransferError
+
+    S = hat
+    V, F = S["V"], S["F"]
+    K = S["parts"][1].start
+    ball = S["parts"][2]
+    pins = np.arange(ball.start, ball.start + 3)
+    with pytest.raises(TransferError) as got:
+        Transfer((V, F), S["pairs"], source=S["source"], anchor=f"vertex:{K}", constraints=pins)
+    msg = str(got.value)
+    assert isinstance(got.value, DtviewerError) and "\n" not in msg
+    assert msg.startswith(f"anchor vertex:{K} with pins: vertex {K} is on a part of the target the triangle "
+                          f"map does not reach ({len(ps.sphere(0.08, [0, 0, 0])[1])} triangles, all unmatched)")
+    assert msg.endswith("anchor a vertex of a matched part (vertex:0 is on the largest), or use anchor centroid or none")
+    assert report(got.value).exit_code == EXIT_USER
+    # the fix it names: the body's vertex 0 held, every part turned rigidly about it
+    want = (V - V[0]) @ R0.T + V[0]
+    T = Transfer((V, F), S["pairs"], source=S["source"], anchor="vertex:0", constraints=pins)
+    X = T.pose(S["source"][0] @ R0.T + SHIFT, want[pins])
+    assert np.abs(X - want).max() <= 1e-9 * bbox_diagonal(V)

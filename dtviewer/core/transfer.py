@@ -38,7 +38,8 @@ largest by area the map reaches; its centroid rule over the source vertices
 its pairs use).  With ``"vertex:K"`` on another part every moving part is then
 shifted alike so that ``K`` is held (a part of one or two triangles cannot
 lead: its host points' rigid motion is undetermined); when some part has pins,
-the part of ``K`` is the root.  Every other part follows the
+the part of ``K`` is the root (refused when the map does not reach that part:
+it cannot turn, so what follows it would not).  Every other part follows the
 part it sits on, as the eye follows the head: in order (the pinned parts
 placed as they are, then the others by decreasing area) each part's host is
 the nearest part placed before it, and the part's weighted centroid goes where
@@ -1027,6 +1028,19 @@ class Transfer:
         root = int(cand[np.argmax(area[cand])])            # (the first of equal ones)
         if mode == "vertex" and real[labels[self._anchor_w]]:
             k = int(self._anchor_w)
+            if labels[k] != root and (real & ~lay.translate).any() and not has_pairs[labels[k]] \
+                    and lay.translate[labels[k]]:
+                # with pins, K's part leads (below); one the map does not reach keeps its reference
+                # orientation, so what follows it would not turn with the source
+                file_labels = labels if self._weld is None else labels[self._weld.inverse]
+                raise TransferError(
+                    f"anchor vertex:{self.anchor[1]} with pins: vertex {self.anchor[1]} is on a part of the "
+                    f"target the triangle map does not reach "
+                    f"({int(np.bincount(labels[F[:, 0]], minlength=n_comp)[labels[k]])} triangles, all "
+                    "unmatched), which keeps its shape and cannot turn, so the parts following it would not "
+                    "turn with the source; anchor a vertex of a matched part "
+                    f"(vertex:{int(np.flatnonzero(file_labels == root)[0])} is on the largest), or use "
+                    "anchor centroid or none")
             if labels[k] == root or (real & ~lay.translate).any():
                 root, self._root_hold = int(labels[k]), k  # (pinned parts stay: the vertex's part leads)
             else:
