@@ -116,6 +116,9 @@ def _one_line(text: str) -> str:
 _OS_FIXES = {
     errno.ENOSPC: "no space left on the device; free some space or write to another disk",
     errno.EDQUOT: "the disk quota is exceeded; free some space or write to another disk",
+    errno.EFBIG: ("the file would be larger than this process may write (the shell's file-size limit, "
+                  "`ulimit -f`, or the file system's largest file, 4 GiB on FAT32); raise the limit, or "
+                  "write to another disk"),
     errno.EACCES: "permission denied; choose a folder you can write to, or change its permissions",
     errno.EPERM: "operation not permitted; choose a folder you can write to, or change its permissions",
     errno.EROFS: "the file system is read-only; choose another output folder",
