@@ -250,8 +250,9 @@ def format_report(result, args, poses=None, winding: dict | None = None) -> str:
 
 
 def _say_unrelated(args, source, target, markers) -> None:
-    """Warn when the markers fit no rotation and scale (:func:`~dtviewer.core.align.unrelated_text`):
-    the verdict below is then about the markers, not the poses."""
+    """Warn when the markers fit no rotation and scale (:func:`~dtviewer.core.align.unrelated_text`)
+    or look 1-based (:func:`~dtviewer.core.correspondence.one_based_text`): the verdict below is then
+    about the markers, not the poses."""
     import warnings
 
     import numpy as np
@@ -261,5 +262,9 @@ def _say_unrelated(args, source, target, markers) -> None:
 
     pairs = np.asarray(markers.pairs, np.int64)
     text = unrelated_text(source.vertices[pairs[:, 0]], target.vertices[pairs[:, 1]])
+    if text is None:      # markers of a 1-based file read as 0-based: each on the next vertex
+        from dtviewer.core.correspondence import one_based_text
+
+        text = one_based_text(source.vertices, target.vertices, pairs)
     if text is not None:
         warnings.warn(f"{args.markers}: {text}", MarkerWarning, stacklevel=2)

@@ -111,6 +111,43 @@ FEW_FACTORIZATIONS = 2
 #: the smallest decimated source accepted (CorrespondenceParams.coarse_triangles)
 MIN_COARSE_TRIANGLES = 1_000
 
+#: a marker file is said to look 1-based when its pairs, every index less one, fit a rotation and
+#: scale with at most this share of the residual they leave as read.  The demos' and the paper's
+#: markers written 1-based: 0.10 (the face demo: 0.085 shifted back against 0.835 as read), 0.46
+#: (horse -> camel: 0.161 against 0.353), 0.62 (the creature demo: 0.144 against 0.232); their
+#: 0-based files with every index less one get worse instead, 1.7 to 9 times, ...
+ONE_BASED_RATIO = 0.8
+#: ... and leave at least this much of the target markers' spread unexplained as read (markers on
+#: two copies of one mesh leave nothing, and a shifted set cannot do better than that)
+ONE_BASED_MIN_RESIDUAL = 0.02
+#: markers needed for the test (as for "fit no rotation and scale")
+ONE_BASED_MIN = 8
+
+
+def one_based_text(source_vertices: np.ndarray, target_vertices: np.ndarray, pairs: np.ndarray) -> str | None:
+    """The warning's words when marker ``pairs (k, 2)`` (0-based indices into ``source_vertices``
+    and ``target_vertices``) look like a 1-based file read as 0-based: every index at least 1, and
+    the pairs with every index less one fit a rotation and scale far better than as read
+    (:data:`ONE_BASED_RATIO`); else None.  Such a file is read without complaint whenever no index
+    reaches the vertex count, and each marker then sits on the next vertex: the map comes out
+    folded and the pose check blames the pose."""
+    P = np.asarray(pairs, np.int64).reshape(-1, 2)
+    k = len(P)
+    if k < ONE_BASED_MIN or P.min() < 1:
+        return None
+    S, T = np.asarray(source_vertices, np.float64), np.asarray(target_vertices, np.float64)
+    try:
+        as_read = orientation_of(S[P[:, 0]], T[P[:, 1]]).rotation_residual
+        shifted = orientation_of(S[P[:, 0] - 1], T[P[:, 1] - 1]).rotation_residual
+    except ValueError:          # the shifted points in a line: no fit to compare
+        return None
+    if not (as_read >= ONE_BASED_MIN_RESIDUAL and shifted <= ONE_BASED_RATIO * as_read):
+        return None
+    return (f"the {k} markers look 1-based: with every index less one they fit the meshes with "
+            f"{shifted:.0%} of the target markers' spread unexplained, against {as_read:.0%} as read, so each "
+            "marker probably sits on the vertex after the one picked (.cons and dtviewer's JSON are 0-based): "
+            "subtract 1 from every index in the file")
+
 
 def _big_source(n_faces: int, params: "CorrespondenceParams") -> bool:
     """True when a source of ``n_faces`` triangles is for the decimated schedule: more than
@@ -1284,6 +1321,10 @@ def correspond_iter(source, target, markers: Markers, params: CorrespondencePara
     unrelated = unrelated_text(src.vertices[ms], tgt.vertices[mt])
     if unrelated is not None:
         warnings.warn(f"{tgt.path or tgt.name}: {unrelated}", MarkerWarning, stacklevel=2)
+    else:
+        one_based = one_based_text(as_mesh(source, "source").vertices, file_tgt.vertices, markers.pairs)
+        if one_based is not None:
+            warnings.warn(f"{tgt.path or tgt.name}: {one_based}", MarkerWarning, stacklevel=2)
     if orientation.kind == "mirrored":
         warnings.warn(f"{tgt.path or tgt.name}: {orientation.message()}", OrientationWarning, stacklevel=2)
     s_surface = surface_points(src)              # a vertex no face uses is not measured

@@ -1,0 +1,84 @@
+"""A 1-based marker file read as 0-based (every index one too high: read without complaint while no
+index reaches the vertex count) is said as such, by `correspond` (and so by everything that solves a
+correspondence) and by `check`, instead of only as a pose difference ("pose the target like the
+source").  The paper's markers written 1-based leave 35 % of the camel markers' spread unexplained,
+16 % with every index less one; the 0-based file with every index less one leaves 41 %."""
+
+from __future__ import annotations
+
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from dtviewer.cli import main
+from dtviewer.core import correspondence as corr
+from dtviewer.core.markers import MarkerWarning, Markers, save_markers
+from dtviewer.core.meshio import load_mesh
+
+PHRASE = "markers look 1-based"
+
+
+@pytest.fixture(scope="module")
+def one_based(tmp_path_factory, horse_camel_markers):
+    path = tmp_path_factory.mktemp("one-based") / "horse-camel-1.cons"
+    save_markers(path, Markers(np.asarray(horse_camel_markers.pairs) + 1))
+    return path
+
+
+def test_the_papers_markers_are_not_said(horse, camel, horse_camel_markers, horse_camel_dir):
+    P = np.asarray(horse_camel_markers.pairs)
+    assert corr.one_based_text(horse.vertices, camel.vertices, P) is None
+    for path in sorted(horse_camel_dir.glob("horse-*.obj")):      # every pose against the camel
+        assert corr.one_based_text(load_mesh(path).vertices, camel.vertices, P) is None, path
+
+
+def test_one_based_markers_are_said(horse, camel, horse_camel_markers):
+    P = np.asarray(horse_camel_markers.pairs)
+    text = corr.one_based_text(horse.vertices, camel.vertices, P + 1)
+    assert text is not None and text.startswith(f"the {len(P)} {PHRASE}: with every index less one")
+    assert "16% of the target markers' spread unexplained, against 35% as read" in text
+    assert text.endswith("subtract 1 from every index in the file")
+    # a marker on vertex 0 cannot be 1-based; fewer than ONE_BASED_MIN pairs are not judged
+    assert corr.one_based_text(horse.vertices, camel.vertices, np.r_[P + 1, [[0, 5]]]) is None
+    assert corr.one_based_text(horse.vertices, camel.vertices, (P + 1)[: corr.ONE_BASED_MIN - 1]) is None
+
+
+def test_correspond_warns_before_the_solve(horse, camel, horse_camel_markers, one_based):
+    from dtviewer.core.markers import load_markers
+
+    for markers, said in ((horse_camel_markers, 0), (load_markers(one_based, horse, camel), 1)):
+        work = corr.correspond_iter(horse, camel, markers)
+        with warnings.catch_warnings(record=True) as got:
+            warnings.simplefilter("always")
+            next(work)                          # the alignment: the markers are judged there
+            next(work)
+        work.close()
+        hits = [w for w in got if issubclass(w.category, MarkerWarning) and PHRASE in str(w.message)]
+        assert len(hits) == said
+        if said:
+            assert str(hits[0].message).startswith(f"{camel.path}: the 107 {PHRASE}")
+
+
+def test_check_says_it(one_based, horse_camel_dir, capsys):
+    src, tgt = horse_camel_dir / "horse-reference.obj", horse_camel_dir / "camel-reference.obj"
+    for cons, said in ((horse_camel_dir / "horse-camel.cons", 0), (one_based, 1)):
+        main(["check", "--source", str(src), "--target", str(tgt), "--markers", str(cons)])
+        lines = [line for line in capsys.readouterr().err.splitlines() if PHRASE in line]
+        assert len(lines) == said
+        if said:
+            assert lines[0].startswith(f"dtviewer: warning: {cons}: the 107 {PHRASE}")
+
+
+@pytest.mark.parametrize("demo", ["face", "creature"])
+def test_the_demos_markers(demo):
+    from dtviewer.core.markers import load_markers
+
+    root = Path(__file__).resolve().parents[1] / "resources" / "demo" / demo
+    names = {"face": ("source.obj", "target.obj", "markers.json"),
+             "creature": ("pony.obj", "camel.obj", "pony-camel-markers.json")}[demo]
+    S, T = load_mesh(root / names[0]), load_mesh(root / names[1])
+    P = np.asarray(load_markers(root / names[2], S, T).pairs)
+    assert corr.one_based_text(S.vertices, T.vertices, P) is None
+    assert corr.one_based_text(S.vertices, T.vertices, P + 1) is not None
