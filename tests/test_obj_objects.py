@@ -185,7 +185,7 @@ def cli_warnings(tmp_path, path, fmt, capsys):
 @pytest.mark.parametrize("fmt, where, objects", [
     ("glb", "a GLB", None),           # a node and mesh per object: tests/test_gltf_objects.py
     ("ply", "a PLY file", "a PLY file holds one mesh"),
-    ("usda", "USD", "USD holds the target as one Mesh prim"),
+    ("usda", "USD", None),            # a Mesh prim per object: tests/test_usd_objects.py
     ("npz", "an npz", None),
     ("obj", None, None),
 ])
@@ -196,7 +196,7 @@ def test_each_format_that_does_not_hold_them_says_so_in_one_line_per_kind(tmp_pa
     got = cli_warnings(tmp_path, path, fmt, capsys)
     want = []
     if objects:
-        want.append(f"{path}: OBJ objects (o) are not exported ({objects}; export obj, glb or npz to keep them)")
+        want.append(f"{path}: OBJ objects (o) are not exported ({objects}; export obj, glb, usd or npz to keep them)")
     if where and fmt != "npz":
         want.append(f"{path}: OBJ smoothing groups (s) are not exported ({where} has no smoothing groups "
                     "(--normals writes smooth normals); export obj or npz to keep them)")

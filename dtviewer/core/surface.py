@@ -241,15 +241,14 @@ class Surface:
 
     def _obj_structure_lost(self, fmt: str) -> dict[str, str]:
         """What of an OBJ's objects, smoothing groups and line and point elements ``fmt`` does not
-        carry (OBJ carries them all; npz the objects and smoothing groups; a GLB the objects)."""
+        carry (OBJ carries them all; npz the objects and smoothing groups; a GLB and USD the objects)."""
         if fmt == "obj":
             return {}
         where = ("a GLB" if fmt == "glb" else "USD" if fmt.startswith("usd") else "an npz" if fmt == "npz"
                  else "a PLY file")
         lost = {}
-        if self.several_objects() and fmt not in ("npz", "glb"):     # a GLB has a node and mesh per object
-            one = "USD holds the target as one Mesh prim" if fmt.startswith("usd") else "a PLY file holds one mesh"
-            lost["OBJ objects (o)"] = f"{one}; export obj, glb or npz to keep them"
+        if self.several_objects() and fmt == "ply":     # a GLB has a node and mesh per object, USD a Mesh prim
+            lost["OBJ objects (o)"] = "a PLY file holds one mesh; export obj, glb, usd or npz to keep them"
         if self.several_smoothing() and fmt != "npz":
             lost["OBJ smoothing groups (s)"] = (f"{where} has no smoothing groups (--normals writes smooth "
                                                 "normals); export obj or npz to keep them")
@@ -374,7 +373,8 @@ class Surface:
             out["materials"] = list(self.materials)
         if self.face_groups is not None and fmt in ("obj", "npz"):
             out["groups"] = list(self.groups)
-        if self.face_objects is not None and (fmt in ("obj", "npz") or (fmt == "glb" and self.several_objects())):
+        if self.face_objects is not None and (fmt in ("obj", "npz") or (fmt in ("glb", "usd", "usda")
+                                                                        and self.several_objects())):
             out["objects"] = list(self.objects)
         if self.face_smoothing is not None and fmt in ("obj", "npz"):
             out["smoothing_groups"] = list(self.smoothing)

@@ -14,6 +14,10 @@ Layout (``<T>`` is the target's name made a valid identifier)::
                           ``dtviewer:frameNames``
         variantSet "deformation" (rig mode only, see below)
 
+A target of several OBJ objects (``o``) has a Mesh prim per object instead of ``Mesh``, named
+after it (:func:`usd_objects`): its points, faces, primvars and material subsets, with
+``dtviewer:targetVertices`` / ``dtviewer:targetFaces`` giving the target's order back.
+
 Plain transfer: ``Mesh.points`` (and ``normals`` with ``normals=True``,
 interpolation "vertex") and ``extent`` hold one time sample per frame.
 
@@ -296,44 +300,97 @@ def held_images(surface, layer: str) -> dict:
     return out
 
 
-def _author_surface(stage, root_path, mesh, surface, folder: Path, held: dict | None = None) -> None:
-    """The target's texture coordinates and materials on ``mesh`` (see :func:`usd_sequence_iter`)."""
-    from pxr import Sdf, UsdGeom, UsdShade, Vt
+def _author_surface(stage, root_path, mesh, surface, verts=None, faces=None) -> None:
+    """The target's texture coordinates and vertex colours on ``mesh`` (see :func:`usd_sequence_iter`):
+    a mesh of the target's vertices ``verts`` (None: all) and faces ``faces`` (None: all)."""
+    from pxr import Sdf, UsdGeom, Vt
 
     if surface.uv is not None:
         primvar = UsdGeom.PrimvarsAPI(mesh.GetPrim())
         vertex_uv = surface.vertex_uv()
         if vertex_uv is not None:
             st = primvar.CreatePrimvar("st", Sdf.ValueTypeNames.TexCoord2fArray, UsdGeom.Tokens.vertex)
-            st.Set(Vt.Vec2fArray.FromNumpy(np.ascontiguousarray(vertex_uv, np.float32)))
+            st.Set(Vt.Vec2fArray.FromNumpy(np.ascontiguousarray(vertex_uv if verts is None else vertex_uv[verts],
+                                                                np.float32)))
         else:
             st = primvar.CreatePrimvar("st", Sdf.ValueTypeNames.TexCoord2fArray, UsdGeom.Tokens.faceVarying)
-            st.Set(Vt.Vec2fArray.FromNumpy(np.ascontiguousarray(surface.uv, np.float32)))
-            st.SetIndices(Vt.IntArray.FromNumpy(np.ascontiguousarray(surface.uv_faces.ravel(), np.int32)))
+            uv, T = surface.uv, np.asarray(surface.uv_faces, np.int64)
+            if faces is not None:            # the object's corners' coordinates, each once
+                rows, T = np.unique(T[faces].ravel(), return_inverse=True)
+                uv = uv[rows]
+            st.Set(Vt.Vec2fArray.FromNumpy(np.ascontiguousarray(uv, np.float32)))
+            st.SetIndices(Vt.IntArray.FromNumpy(np.ascontiguousarray(T.ravel(), np.int32)))
     if surface.colours is not None:      # the target's vertex colours: displayColor (and displayOpacity)
         C = np.asarray(surface.colours, np.float64)
+        if verts is not None:
+            C = C[verts]
         mesh.CreateDisplayColorPrimvar(UsdGeom.Tokens.vertex).Set(
             Vt.Vec3fArray.FromNumpy(np.ascontiguousarray(C[:, :3], np.float32)))
         if C.shape[1] == 4:
             mesh.CreateDisplayOpacityPrimvar(UsdGeom.Tokens.vertex).Set(
                 Vt.FloatArray.FromNumpy(np.ascontiguousarray(C[:, 3], np.float32)))
-    if surface.face_materials is not None:
-        M = np.asarray(surface.face_materials, np.int64)
-        used = [k for k in range(len(surface.materials)) if (M == k).any()]
-        tokens = unique_identifiers([surface.materials[k] for k in used], "material")
-        looks = root_path.AppendChild("Materials")
-        UsdGeom.Scope.Define(stage, looks)
-        binding = UsdShade.MaterialBindingAPI.Apply(mesh.GetPrim())
-        appearance = surface.material_looks()
-        for k, token in zip(used, tokens):
-            material = UsdShade.Material.Define(stage, looks.AppendChild(token))
-            material.GetPrim().SetCustomDataByKey("dtviewer:name", surface.materials[k])   # the file's name
-            if appearance[k] is not None:
-                _preview_surface(stage, material, appearance[k], surface.uv is not None, folder, held or {})
+
+
+def _author_materials(stage, root_path, surface, folder: Path, held: dict) -> dict:
+    """``{material index: (token, UsdShade.Material)}`` of the materials the target's faces use,
+    under ``/<T>/Materials`` (see :func:`usd_sequence_iter`)."""
+    from pxr import UsdGeom, UsdShade
+
+    M = np.asarray(surface.face_materials, np.int64)
+    used = [k for k in range(len(surface.materials)) if (M == k).any()]
+    tokens = unique_identifiers([surface.materials[k] for k in used], "material")
+    looks = root_path.AppendChild("Materials")
+    UsdGeom.Scope.Define(stage, looks)
+    appearance = surface.material_looks()
+    out = {}
+    for k, token in zip(used, tokens):
+        material = UsdShade.Material.Define(stage, looks.AppendChild(token))
+        material.GetPrim().SetCustomDataByKey("dtviewer:name", surface.materials[k])   # the file's name
+        if appearance[k] is not None:
+            _preview_surface(stage, material, appearance[k], surface.uv is not None, folder, held)
+        out[k] = (token, material)
+    return out
+
+
+def _bind_materials(mesh, surface, materials: dict, faces=None) -> None:
+    """``mesh``'s material subsets (family ``materialBind``): one per material its faces (the
+    target's ``faces``; None: all) use, of its own face indices, bound to the material."""
+    from pxr import UsdGeom, UsdShade, Vt
+
+    M = np.asarray(surface.face_materials, np.int64)
+    if faces is not None:
+        M = M[faces]
+    binding = UsdShade.MaterialBindingAPI.Apply(mesh.GetPrim())
+    for k, (token, material) in materials.items():
+        if (M == k).any():
             subset = binding.CreateMaterialBindSubset(token, Vt.IntArray.FromNumpy(
                 np.flatnonzero(M == k).astype(np.int32)), UsdGeom.Tokens.face)
             UsdShade.MaterialBindingAPI.Apply(subset.GetPrim()).Bind(material)
-        binding.SetMaterialBindSubsetsFamilyType(UsdGeom.Tokens.nonOverlapping)
+    binding.SetMaterialBindSubsetsFamilyType(UsdGeom.Tokens.nonOverlapping)
+
+
+def usd_objects(surface, F: np.ndarray, n: int, name: str) -> list[tuple[str, str | None, object, object]]:
+    """The Mesh prims of a target: ``[("Mesh", None, None, None)]`` (one, of all its vertices and
+    faces), or for a target whose faces are of several OBJ objects (``o``) one ``(prim name, the
+    object's name, its vertices (the target's, in their order), its faces (the target's, in their
+    order))`` per object that has faces, in the order of their first face (the faces before the
+    first ``o`` named ``name``, the target's); the vertices no face uses go with the first object's.
+    A vertex that faces of two objects use is a point of both."""
+    if surface is None or not surface.several_objects():
+        return [("Mesh", None, None, None)]
+    O = np.asarray(surface.face_objects, np.int64)
+    first = np.unique(O, return_index=True)
+    parts = []
+    for k in first[0][np.argsort(first[1], kind="stable")].tolist():
+        faces = np.flatnonzero(O == k)
+        parts.append((name if k < 0 else surface.objects[k], faces, np.unique(F[faces])))
+    stray = np.setdiff1d(np.arange(n), np.unique(F))
+    if len(stray):
+        label, faces, verts = parts[0]
+        parts[0] = (label, faces, np.union1d(verts, stray))
+    # Materials and Skel are the root's own children
+    tokens = unique_identifiers(["Materials", "Skel"] + [label for label, _, _ in parts], "object")[2:]
+    return [(token, label, verts, faces) for token, (label, faces, verts) in zip(tokens, parts)]
 
 
 def _asset_reference(file: Path, folder: Path) -> str | None:
@@ -429,19 +486,40 @@ def _build(path: Path, F, V, base, names, fps, normals, bs, meters_per_unit, roo
     stage.SetDefaultPrim(root.GetPrim())
     UsdGeom.ModelAPI.Apply(root.GetPrim())
     Usd.ModelAPI(root.GetPrim()).SetKind("component")
-    mesh = UsdGeom.Mesh.Define(stage, root_path.AppendChild("Mesh"))
-    mesh.CreateSubdivisionSchemeAttr(UsdGeom.Tokens.none)
-    mesh.CreateOrientationAttr(UsdGeom.Tokens.rightHanded)
-    mesh.CreateFaceVertexCountsAttr(Vt.IntArray.FromNumpy(np.full(len(F), 3, np.int32)))
-    mesh.CreateFaceVertexIndicesAttr(Vt.IntArray.FromNumpy(np.ascontiguousarray(F.ravel(), np.int32)))
     frame_normals = VertexNormals(F, n) if normals else None
-    names_attr = mesh.GetPrim().CreateAttribute("dtviewer:frameNames", Sdf.ValueTypeNames.StringArray,
-                                                custom=True, variability=Sdf.VariabilityUniform)
-    names_attr.Set(Vt.StringArray(names))
     held: dict = {}                      # images held in a glTF target: written beside the layer
     if surface is not None:
         held = held_images(surface, path.name)
-        _author_surface(stage, root_path, mesh, surface, folder or path.parent, held)
+    meshes = []                          # (UsdGeom.Mesh, its vertices: the target's; None: all)
+    for token, label, verts, faces in usd_objects(surface, F, n, root_name):
+        mesh = UsdGeom.Mesh.Define(stage, root_path.AppendChild(token))
+        if verts is None:
+            Fm = F
+        else:                            # an OBJ object: its faces, of its own points
+            lookup = np.full(n, -1, np.int64)
+            lookup[verts] = np.arange(len(verts))
+            Fm = lookup[F[faces]]
+            prim = mesh.GetPrim()
+            prim.SetCustomDataByKey("dtviewer:name", label)     # the object's name in the file
+            # the target's vertex of each point and face of each face: the target's order, read back
+            for attr, values in (("dtviewer:targetVertices", verts), ("dtviewer:targetFaces", faces)):
+                prim.CreateAttribute(attr, Sdf.ValueTypeNames.IntArray, custom=True,
+                                     variability=Sdf.VariabilityUniform).Set(
+                    Vt.IntArray.FromNumpy(np.ascontiguousarray(values, np.int32)))
+        mesh.CreateSubdivisionSchemeAttr(UsdGeom.Tokens.none)
+        mesh.CreateOrientationAttr(UsdGeom.Tokens.rightHanded)
+        mesh.CreateFaceVertexCountsAttr(Vt.IntArray.FromNumpy(np.full(len(Fm), 3, np.int32)))
+        mesh.CreateFaceVertexIndicesAttr(Vt.IntArray.FromNumpy(np.ascontiguousarray(Fm.ravel(), np.int32)))
+        names_attr = mesh.GetPrim().CreateAttribute("dtviewer:frameNames", Sdf.ValueTypeNames.StringArray,
+                                                    custom=True, variability=Sdf.VariabilityUniform)
+        names_attr.Set(Vt.StringArray(names))
+        if surface is not None:
+            _author_surface(stage, root_path, mesh, surface, verts, faces)
+        meshes.append((mesh, verts, faces))
+    if surface is not None and surface.face_materials is not None:
+        materials = _author_materials(stage, root_path, surface, folder or path.parent, held)
+        for mesh, _, faces in meshes:
+            _bind_materials(mesh, surface, materials, faces)
 
     def author_geometry(rest, frames_to_sample):
         """Default points/extent/normals ``rest``, and time samples of ``frames_to_sample``.
@@ -449,19 +527,26 @@ def _build(path: Path, F, V, base, names, fps, normals, bs, meters_per_unit, roo
         In rig mode this runs inside a variant: a default authored outside the
         variant would be a stronger opinion than the variant's time samples.
         """
-        points = mesh.CreatePointsAttr(_vec3f(rest))
-        extent = mesh.CreateExtentAttr(_extent(rest))
-        root_extent = root.CreateExtentAttr(_extent(rest))
-        if normals:
-            mesh.CreateNormalsAttr(_vec3f(frame_normals(rest)))
-            mesh.SetNormalsInterpolation(UsdGeom.Tokens.vertex)
-        for i, X in enumerate(frames_to_sample):
-            points.Set(_vec3f(X), Usd.TimeCode(i))
-            e = _extent(X)
-            extent.Set(e, Usd.TimeCode(i))
-            root_extent.Set(e, Usd.TimeCode(i))
+        def part(X, verts):
+            return X if verts is None else X[verts]
+
+        N = frame_normals(rest) if normals else None
+        attrs = []
+        for mesh, verts, _ in meshes:
+            attrs.append((mesh.CreatePointsAttr(_vec3f(part(rest, verts))),
+                          mesh.CreateExtentAttr(_extent(part(rest, verts)))))
             if normals:
-                mesh.GetNormalsAttr().Set(_vec3f(frame_normals(X)), Usd.TimeCode(i))
+                mesh.CreateNormalsAttr(_vec3f(part(N, verts)))
+                mesh.SetNormalsInterpolation(UsdGeom.Tokens.vertex)
+        root_extent = root.CreateExtentAttr(_extent(rest))
+        for i, X in enumerate(frames_to_sample):
+            N = frame_normals(X) if normals else None
+            for (mesh, verts, _), (points, extent) in zip(meshes, attrs):
+                points.Set(_vec3f(part(X, verts)), Usd.TimeCode(i))
+                extent.Set(_extent(part(X, verts)), Usd.TimeCode(i))
+                if normals:
+                    mesh.GetNormalsAttr().Set(_vec3f(part(N, verts)), Usd.TimeCode(i))
+            root_extent.Set(_extent(X), Usd.TimeCode(i))
             yield Progress("export", i + 1, frames + 1, f"time code {i} ({names[i]})")
 
     if bs is None:
@@ -474,7 +559,7 @@ def _build(path: Path, F, V, base, names, fps, normals, bs, meters_per_unit, roo
         with vset.GetVariantEditContext():
             for _ in author_geometry(np.asarray(bs.neutral, np.float64), ()):
                 pass
-            _author_blendshapes(stage, root, mesh, bs, frames, normals, frame_normals)
+            _author_blendshapes(stage, root, meshes, bs, frames, normals, frame_normals)
         vset.SetVariantSelection("points")
         with vset.GetVariantEditContext():
             yield from author_geometry(base, V)
@@ -538,8 +623,9 @@ def _part_folder(path: Path) -> Path:
     return tmp
 
 
-def _author_blendshapes(stage, root, mesh, bs: BlendShapes, frames: int, normals: bool, frame_normals) -> None:
-    """The UsdSkel binding (inside the ``blendshapes`` variant's edit context)."""
+def _author_blendshapes(stage, root, meshes, bs: BlendShapes, frames: int, normals: bool, frame_normals) -> None:
+    """The UsdSkel binding (inside the ``blendshapes`` variant's edit context) of every mesh
+    (``(UsdGeom.Mesh, its vertices: the target's, None: all, its faces)``) to one Skeleton."""
     from pxr import Usd, UsdSkel, Vt
 
     B = np.asarray(bs.basis, np.float64)
@@ -556,30 +642,34 @@ def _author_blendshapes(stage, root, mesh, bs: BlendShapes, frames: int, normals
         weights_attr.Set(Vt.FloatArray.FromNumpy(np.ascontiguousarray(W[i], np.float32)), Usd.TimeCode(i))
     UsdSkel.BindingAPI.Apply(skel.GetPrim()).CreateAnimationSourceRel().SetTargets([anim.GetPath()])
 
-    binding = UsdSkel.BindingAPI.Apply(mesh.GetPrim())
-    binding.CreateSkeletonRel().SetTargets([skel.GetPath()])
-    binding.CreateBlendShapesAttr(Vt.TokenArray(tokens))
-    targets = []
     n0 = frame_normals(neutral) if normals else None
+    targets: list[list] = [[] for _ in meshes]
     for k, token in enumerate(tokens):
-        shape = UsdSkel.BlendShape.Define(stage, mesh.GetPath().AppendChild(token))
-        D = np.asarray(B[k], np.float32)
-        changed = D.any(axis=1)
-        if normals:
-            N = np.asarray(frame_normals(neutral + B[k]) - n0, np.float32)
-            # a vertex next to the moved ones turns without moving: its normal offset counts too
-            changed |= N.any(axis=1)
-        moved = np.flatnonzero(changed)
-        sparse = len(moved) * (16 + (12 if normals else 0)) < len(D) * (12 + (12 if normals else 0))
-        if sparse:   # 12 bytes of offset (and of normal offset) + 4 of index per listed vertex
-            shape.CreateOffsetsAttr(_vec3f(D[moved]))
-            shape.CreatePointIndicesAttr(Vt.IntArray.FromNumpy(moved.astype(np.int32)))
-        else:
-            shape.CreateOffsetsAttr(_vec3f(D))
-        if normals:
-            shape.CreateNormalOffsetsAttr(_vec3f(N[moved] if sparse else N))
-        targets.append(shape.GetPath())
-    binding.CreateBlendShapeTargetsRel().SetTargets(targets)
+        # one blendshape's normal offsets at a time (a rig of many on a big mesh would not fit at once)
+        Nk = np.asarray(frame_normals(neutral + B[k]) - n0, np.float32) if normals else None
+        for j, (mesh, verts, _) in enumerate(meshes):
+            shape = UsdSkel.BlendShape.Define(stage, mesh.GetPath().AppendChild(token))
+            D = np.asarray(B[k] if verts is None else B[k][verts], np.float32)
+            changed = D.any(axis=1)
+            if normals:
+                N = Nk if verts is None else Nk[verts]
+                # a vertex next to the moved ones turns without moving: its normal offset counts too
+                changed |= N.any(axis=1)
+            moved = np.flatnonzero(changed)
+            sparse = len(moved) * (16 + (12 if normals else 0)) < len(D) * (12 + (12 if normals else 0))
+            if sparse:   # 12 bytes of offset (and of normal offset) + 4 of index per listed vertex
+                shape.CreateOffsetsAttr(_vec3f(D[moved]))
+                shape.CreatePointIndicesAttr(Vt.IntArray.FromNumpy(moved.astype(np.int32)))
+            else:
+                shape.CreateOffsetsAttr(_vec3f(D))
+            if normals:
+                shape.CreateNormalOffsetsAttr(_vec3f(N[moved] if sparse else N))
+            targets[j].append(shape.GetPath())
+    for (mesh, _, _), paths in zip(meshes, targets):
+        binding = UsdSkel.BindingAPI.Apply(mesh.GetPrim())
+        binding.CreateSkeletonRel().SetTargets([skel.GetPath()])
+        binding.CreateBlendShapesAttr(Vt.TokenArray(tokens))
+        binding.CreateBlendShapeTargetsRel().SetTargets(paths)
     # the posed extent per frame, so bounds are right while the blendshapes play
     extent = root.GetExtentAttr()
     for i in range(frames):
