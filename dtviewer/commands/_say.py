@@ -32,9 +32,10 @@ def partial_summary(target, unmatched, weight: float) -> tuple[dict, str | None]
 
 
 def say_partial(args, target, unmatched, weight: float) -> dict:
-    """Print the partial-map line on stderr (unless --quiet) and return the JSON-able summary."""
+    """Print the partial-map line on stderr (--quiet too: it drops the progress bars, not what the run
+    says about its result) and return the JSON-able summary."""
     info, line = partial_summary(target, unmatched, weight)
-    if line and not args.quiet:
+    if line:
         print(line, file=sys.stderr)
     return info
 
@@ -53,7 +54,7 @@ def warn_opening_cut(args, text: str) -> str:
 
 def say_orientation(args, solver) -> dict | None:
     """Say how the target's axes sit relative to the source's (:attr:`Transfer.orientation`): a
-    ``dtviewer: note:`` line on stderr (unless --quiet) when the deformation is carried turned by an
+    ``dtviewer: note:`` line on stderr (--quiet too) when the deformation is carried turned by an
     axis rotation, a warning (whatever --quiet says) when the target is turned by something else or
     mirrored; returns the JSON-able record (None without a source)."""
     import warnings
@@ -65,8 +66,7 @@ def say_orientation(args, solver) -> dict | None:
         return None
     text = o.message()
     if text is not None and o.kind == "turned":
-        if not args.quiet:
-            print(f"dtviewer: note: {args.target}: {text}", file=sys.stderr)
+        print(f"dtviewer: note: {args.target}: {text}", file=sys.stderr)
     elif text is not None:
         warnings.warn(f"{args.target}: {text}", OrientationWarning, stacklevel=2)
     return o.to_dict()

@@ -61,7 +61,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="sparse solver: auto (default: cholmod with the [fast] extra, else cholespy), "
                         "cholmod, cholespy, splu")
     p.add_argument("--json", action="store_true", help="print one JSON summary object on stdout")
-    p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
+    p.add_argument("-q", "--quiet", action="store_true",
+                   help="no progress bar and no closing summary (notes and warnings are still printed)")
     _subspace.add_arguments(p)   # --target-basis/--source-basis/--bounded/--tikhonov/--objective
     p.set_defaults(func=run)
 
@@ -164,8 +165,7 @@ def pose_check(args, source, target, markers, corr, recorded_in=None) -> dict:
         args.pose_check = {"from": "none", "record": None, "why": why}
         if args.strict:
             raise InputError(f"{text} (--strict)")
-        if not args.quiet:
-            print(f"dtviewer: note: {text}", file=sys.stderr)
+        print(f"dtviewer: note: {text}", file=sys.stderr)
         return args.pose_check
     args.pose_check = {"from": how, "record": record}
     if record.get("ran") and not record["comparable"]:
@@ -178,7 +178,7 @@ def pose_check(args, source, target, markers, corr, recorded_in=None) -> dict:
                                              skip="nothing was written (--strict)"))
         warn_not_comparable(record, args.source, args.target, markers_path,
                             where=recorded_in if how == "recorded" else None)
-    elif not record.get("ran") and not args.quiet:
+    elif not record.get("ran"):
         print(f"dtviewer: note: {args.target}: the pose check could not run: {record.get('why')}", file=sys.stderr)
     return args.pose_check
 
