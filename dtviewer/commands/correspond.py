@@ -196,8 +196,10 @@ def run(args) -> int:
     record = report.get("check")
     warn_not_comparable(record, args.source, args.target, args.markers,
                         skip="`dtviewer transfer` warns the same from this file (--no-check skips it)")
+    fit_level, fit_text = warn_fit(report, source, target, args.output)
     if args.json:
-        print_json({**report, "seconds": seconds, "solve_seconds": report.get("seconds"),
+        print_json({**report, "fit_level": fit_level, "fit_verdict": fit_text,
+                    "seconds": seconds, "solve_seconds": report.get("seconds"),
                     "output": str(args.output), "source": str(args.source), "target": str(args.target),
                     "markers": str(args.markers)})
     else:
@@ -214,4 +216,22 @@ def run(args) -> int:
         if text:
             print(f"  {'orientation:':<26} {text}")
         print(f"  {'pose check:':<26} {check_line(record)}")
+        print(f"  {'fit:':<26} {fit_text}")
     return 0
+
+
+def warn_fit(report: dict, source, target, output) -> tuple[str, str]:
+    """The fit's verdict (:func:`dtviewer.core.quality.report_verdict`: ``good``, ``check`` or
+    ``poor``, and its sentence, as the viewer's correspondence panel says it); a ``check`` or
+    ``poor`` fit is warned of on stderr (whatever --quiet says): exit 0 and a report of figures
+    were all a pipeline saw of a map folded by wrong markers."""
+    import warnings
+
+    from dtviewer.core.quality import FitWarning, report_verdict
+
+    level, text = report_verdict(report, source, target)
+    if level != "good":
+        what = "poor" if level == "poor" else "to be checked"
+        warnings.warn(f"{output}: the correspondence's fit is {what}: {text.removeprefix(level + ': ')}",
+                      FitWarning, stacklevel=2)
+    return level, text

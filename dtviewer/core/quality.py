@@ -27,6 +27,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .closest import SurfaceQuery
+from .errors import DtviewerWarning
 from .gradients import degenerate_faces, face_normals
 from .meshio import bbox_diagonal, surface_points
 from .progress import Progress
@@ -203,6 +204,22 @@ def _pct(x: float) -> str:
 
 def _size(pct: float) -> str:
     return f"{pct:.2g} %"
+
+
+class FitWarning(DtviewerWarning):
+    """A correspondence whose fit :func:`verdict` judges ``check`` or ``poor``."""
+
+
+def report_verdict(report: dict, source, target) -> tuple[str, str]:
+    """:func:`verdict` of a correspondence's ``report`` for meshes ``source`` and ``target``
+    (:class:`~dtviewer.core.meshio.Mesh`) as the command line judges it without the per-vertex fit:
+    the whole target when both are closed, outward-facing surfaces; no regions are named (the
+    per-vertex fit that finds them is the viewer's)."""
+    from .meshio import is_closed_outward
+
+    whole = bool(is_closed_outward(source.vertices, source.faces)) and bool(
+        is_closed_outward(target.vertices, target.faces))
+    return verdict(report, source.n_faces, None, whole_target=whole)
 
 
 def verdict(report: dict, n_source_faces: int, regions: list | None = None,
