@@ -184,3 +184,20 @@ def test_the_rig_glb_has_the_objects_too(tmp_path):
     assert np.array_equal(source[g.faces], mesh.faces)
     want = mesh.vertices[None] + np.einsum("fk,knc->fnc", W, B)
     assert np.abs(g.frames() - want[:, source]).max() <= 1e-6
+
+
+def test_the_glb_read_back_as_a_target_has_the_objects_again(tmp_path):
+    """A GLB of objects used as a target keeps them: its OBJ and GLB exports write them again."""
+    mesh, X, glb = export(tmp_path, seamed_text())
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        back = load_mesh(glb, validate=False)
+    assert back.surface.objects == ["CubeA", "CubeB"]
+    assert np.array_equal(back.surface.face_objects, mesh.surface.face_objects)
+    run(export_sequence(tmp_path / "again", X, back.faces, ["p1", "p2", "p3"], "obj", surface=back.surface))
+    text = (tmp_path / "again" / "p1.obj").read_text()
+    assert [line for line in text.splitlines() if line.startswith("o ")] == ["o CubeA", "o CubeB"]
+    run(export_sequence(tmp_path / "twice", X, back.faces, ["p1", "p2", "p3"], "glb", surface=back.surface,
+                        reference=back.vertices, name="cubes"))
+    doc = glb_doc(tmp_path / "twice" / "sequence.glb")
+    assert [doc["nodes"][c]["name"] for c in doc["nodes"][0]["children"]] == ["CubeA", "CubeB"]

@@ -817,6 +817,8 @@ def _read_gltf_document(path: Path, data: bytes, files: dict[str, bytes]
     parts_colour: list[np.ndarray | None] = []
     parts_material: list[np.ndarray] = []        # each part's faces' glTF material (-1: none)
     parts_uv_faces: list[np.ndarray | None] = []  # a part's triangles' rows of its uv (None: its own)
+    parts_object: list[np.ndarray] = []          # each part's faces' object (a dtviewer GLB's objects; -1: none)
+    object_names: list[str] = []
     unread_attributes: dict[str, str] = {}
     morphs, skinned, instanced = 0, [], []
     normals, materials = False, bool(doc.get("materials"))
@@ -894,7 +896,13 @@ def _read_gltf_document(path: Path, data: bytes, files: dict[str, bytes]
                 morphs += len(prim.get("targets", []))
                 normals |= "NORMAL" in prim["attributes"]
                 materials |= prim.get("material") is not None
-            prims = _gltf_target_order(mesh, prims, counts)
+            prims, order = _gltf_target_order(mesh, prims, counts)
+            objects = None                # a dtviewer GLB's objects: each face's (its primitive's node)
+            if joined and len(prims) == 1:
+                labels = np.repeat(np.asarray(mesh["objects"], np.int64) + len(object_names),
+                                   [c for _, c in counts[0]])
+                objects = labels if order is None else labels[order]
+                object_names += mesh["object_names"]
             label = node.get("name") or mesh.get("name") or f"node {i}"
             copies = instances(i, node)
             if copies is not None:
@@ -905,6 +913,7 @@ def _read_gltf_document(path: Path, data: bytes, files: dict[str, bytes]
                 mirrored = np.linalg.det(Mj[:3, :3]) < 0      # a mirroring node: its front faces are clockwise
                 for k, (P, T, uv, colour, mats, uv_faces) in enumerate(prims):
                     parts_material.append(mats)
+                    parts_object.append(np.full(len(T), -1, np.int64) if objects is None else objects)
                     parts_uv_faces.append(None if uv_faces is None else uv_faces[:, [0, 2, 1]] if mirrored else uv_faces)
                     parts_uv.append(uv)
                     parts_colour.append(colour)
@@ -941,6 +950,8 @@ def _read_gltf_document(path: Path, data: bytes, files: dict[str, bytes]
     found = {"uv": parts_uv, "colours": parts_colour, "normals": normals, "materials": materials,
              "unread": unread_attributes, "face_materials": np.concatenate(parts_material),
              "uv_faces": parts_uv_faces}
+    if object_names:
+        found["objects"], found["face_objects"] = object_names, np.concatenate(parts_object)
     if materials:
         from .looks import gltf_looks
 
@@ -964,7 +975,7 @@ def _gltf_objects_mesh(node: dict, nodes: list, meshes: list) -> dict | None:
     kids = node.get("children")
     if not isinstance(kids, list) or not kids or extras["objectNodes"] != kids:
         return None
-    prims = []
+    prims, objects, names = [], [], []
     for c in kids:
         if not _whole(c) or c >= len(nodes) or not isinstance(nodes[c], dict):
             return None
@@ -974,12 +985,15 @@ def _gltf_objects_mesh(node: dict, nodes: list, meshes: list) -> dict | None:
         more = meshes[child["mesh"]].get("primitives") if isinstance(meshes[child["mesh"]], dict) else None
         if not isinstance(more, list) or not all(isinstance(p, dict) for p in more):
             return None
+        objects += [len(names)] * len(more)
+        names.append(str(child.get("name", f"object {len(names) + 1}")))
         prims += more
     keys = {(a.get("POSITION"), a.get("TEXCOORD_0"), a.get("COLOR_0")) if isinstance(a, dict) else None
             for a in (p.get("attributes") for p in prims)}
     if len(keys) != 1 or None in keys:
         return None
-    return {"name": node.get("name"), "primitives": prims, "extras": extras}
+    return {"name": node.get("name"), "primitives": prims, "extras": extras, "objects": objects,
+            "object_names": names}
 
 
 def _whole(x, low: int = 0) -> bool:
@@ -1032,7 +1046,7 @@ def face_run_order(extras, counts: list[tuple[int, int]], T: np.ndarray) -> np.n
     return np.concatenate(order)
 
 
-def _gltf_target_order(mesh: dict, prims: list, counts: list) -> list:
+def _gltf_target_order(mesh: dict, prims: list, counts: list) -> tuple[list, np.ndarray | None]:
     """A mesh's parts (``(positions, triangles, uv, colours, materials)`` each) with the order of
     the target dtviewer exported it from given back, when its ``extras`` say it and fit exactly:
     ``faceRuns`` (``[[primitive, count], ...]``: the target's faces are ``count`` next triangles
@@ -1043,11 +1057,12 @@ def _gltf_target_order(mesh: dict, prims: list, counts: list) -> list:
     target's ``n`` vertices, its triangles, each corner's texture coordinate kept
     (``uv_faces``).  A mesh of more than one part, or extras that do not fit, are read as the
     file holds them.  Each part gets a sixth item, its triangles' rows of its uv (None: per
-    vertex)."""
+    vertex); with the parts, the order the runs gave (indices into the part's triangles as the
+    primitives hold them; None: none applied)."""
     out = [(*p, None) for p in prims]
     extras = mesh.get("extras")
     if not isinstance(extras, dict) or len(prims) != 1:
-        return out
+        return out, None
     P, T, uv, colour, mats, _ = out[0]
     order = face_run_order(extras, counts[0], T)
     if order is not None:
@@ -1059,8 +1074,8 @@ def _gltf_target_order(mesh: dict, prims: list, counts: list) -> list:
                 colour is None or np.array_equal(colour[n:], colour[src])):
             uv_faces = T if uv is not None else None
             full = np.concatenate([np.arange(n), src])
-            return [(P[:n], full[T], uv, None if colour is None else colour[:n], mats, uv_faces)]
-    return [(P, T, uv, colour, mats, None)]
+            return [(P[:n], full[T], uv, None if colour is None else colour[:n], mats, uv_faces)], order
+    return [(P, T, uv, colour, mats, None)], order
 
 
 #: why an STL pose must hold the reference's triangles in its order, and what to do

@@ -1121,6 +1121,9 @@ def gltf_attributes(path, n_vertices: int, faces: np.ndarray, found: dict) -> Su
         M = found.get("face_materials")
         if M is not None and len(M) == len(F) and (M >= 0).any():
             _gltf_materials(s, np.asarray(M, np.int64), found.get("looks"))
+        O = found.get("face_objects")
+        if O is not None and len(O) == len(F) and (O >= 0).any():   # a dtviewer GLB's objects: its nodes
+            s.objects, s.face_objects = list(found["objects"]), np.asarray(O, np.int64)
         if any(t is not None for t in uv) and "texture coordinates" not in s.lost:
             if not all(t is not None for t in uv):
                 s.lost["texture coordinates"] = "some of its primitives have none"
@@ -1137,7 +1140,8 @@ def gltf_attributes(path, n_vertices: int, faces: np.ndarray, found: dict) -> Su
                 T[:, 1] = 1.0 - T[:, 1]         # glTF's origin is the image's top left
                 s.uv = T
                 s.per_vertex = True
-        return s if s.lost or s.uv is not None or s.colours is not None or s.face_materials is not None else None
+        return s if (s.lost or s.uv is not None or s.colours is not None or s.face_materials is not None
+                     or s.face_objects is not None) else None
 
     return _guarded(path, n_vertices, F, read)
 
