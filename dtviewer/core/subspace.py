@@ -758,6 +758,18 @@ class _NormalsWorkspace:
         return n
 
 
+def _check_finite(P: np.ndarray) -> None:
+    """Refuse source poses ``P (frames, n_s, 3)`` holding NaN or inf, naming the first such vertex
+    (and its frame, of several): the solve's Cholesky step refused them with SciPy's own
+    ``array must not contain infs or NaNs``, where :class:`~dtviewer.core.transfer.Transfer` gives NaN."""
+    if np.isfinite(P).all():
+        return
+    f, v = (int(i) for i in np.argwhere(~np.isfinite(P).all(axis=2))[0])
+    frame = f" (frame index {f})" if len(P) > 1 else ""
+    raise SubspaceError(f"source pose{frame}: vertex {v} has a non-finite coordinate (NaN or inf) "
+                        f"{P[f, v].tolist()}; fix the pose (every coordinate must be a finite number)")
+
+
 class SubspaceTransfer:
     """Subspace deformation transfer onto one rig, precomputed once.
 
@@ -1098,6 +1110,7 @@ class SubspaceTransfer:
         if P.shape != self.source.vertices.shape:
             raise SubspaceError(f"source pose has shape {P.shape}, the source reference "
                                 f"{self.source.vertices.shape}")
+        _check_finite(P[None])
         u = self._u
         nv = len(self._src_ref_verts)
         np.take(P, self._src_verts, axis=0, out=self._gather)
@@ -1113,6 +1126,7 @@ class SubspaceTransfer:
         if P.ndim != 3 or P.shape[1:] != self.source.vertices.shape:
             raise SubspaceError(f"source poses have shape {P.shape}, expected (frames, "
                                 f"{self.source.n_vertices}, 3)")
+        _check_finite(P)
         nv = len(self._src_ref_verts)
         U = np.empty((len(P), self._W.shape[1]), self._W.dtype)
         U[:, :nv] = P[:, self._src_verts].reshape(len(P), -1) - self._src_ref_verts
@@ -1174,6 +1188,8 @@ class SubspaceTransfer:
         worst frame, by ``names`` when given, and how many frames)."""
         poses = np.asarray(source_poses if isinstance(source_poses, np.ndarray) else list(source_poses),
                            np.float64)
+        if poses.ndim == 3:
+            _check_finite(poses)        # naming the frame in the sequence, not in its batch
         total = len(poses)
         W = np.empty((total, self.rig.K))
         out = np.empty((total,) + self.target.vertices.shape)
