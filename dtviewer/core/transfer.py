@@ -1156,6 +1156,10 @@ class Transfer:
         for r, c in enumerate(rest):
             src_pairs = on_split[r] if use_pairs[r] else None
             fit = F[pairs[src_pairs, 1]] if src_pairs is not None else F[near_split[r]]
+            if len(fit) < 3:
+                # a host of one or two triangles: their centroids leave the rotation undetermined, so
+                # its fit is on their corners (each as a point: a "triangle" of one vertex thrice)
+                fit = np.repeat(np.unique(fit)[:, None], 3, axis=1)
             attached.append(dict(part=c, host=int(host[r]), fit=fit, src_pairs=src_pairs, fit_set=int(fit_set[r])))
         fits = [attached[r]["fit"] for r in first]
         # stacked: the host points of every set (rows of one operator), their reference positions
