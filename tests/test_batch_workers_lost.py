@@ -16,7 +16,8 @@ from pathlib import Path
 
 import pytest
 
-from dtviewer.core.batch import LOST_WORKER, POOL_RESTARTS, LocalExecutor, batch_iter, load_job
+from dtviewer.core.batch import (LOST_ALONE, LOST_ALONE_RUNS, POOL_RESTARTS, LocalExecutor, _not_run, batch_iter,
+                                 load_job)
 
 import batchdata
 from test_batch import PAIRS, _report, tree
@@ -90,7 +91,7 @@ def test_workers_dying_under_different_pairs_do_not_use_up_the_batch_s_tries(lib
 
 KILLER = """
 import os
-if os.environ.get("KILL_CLIP"):
+if os.environ.get("KILL_CLIP") or os.environ.get("KILL_CHARACTER"):
     import dtviewer.core.batch as batch
     _run_pair = batch.run_pair
     _batch = os.environ.setdefault("KILL_BATCH_PID", str(os.getpid()))
@@ -109,7 +110,8 @@ if os.environ.get("KILL_CLIP"):
 
     def run_pair(task, force=False):
         _killing[:] = []
-        if task.clip == os.environ["KILL_CLIP"] and str(os.getpid()) != os.environ["KILL_BATCH_PID"]:
+        if (task.clip == os.environ.get("KILL_CLIP") or task.character == os.environ.get("KILL_CHARACTER")) \
+                and str(os.getpid()) != os.environ["KILL_BATCH_PID"]:
             with open(os.environ["KILL_LOG"], "a") as fh:
                 fh.write(task.character + "/" + task.clip + "\\n")
             _killing.append(os.getpid())
@@ -119,33 +121,66 @@ if os.environ.get("KILL_CLIP"):
 """
 
 
-def test_a_pair_that_kills_its_worker_each_time_fails_alone_after_its_tries(library, clean_run, tmp_path):
-    # one clip's worker dies each time it runs it (while it writes), on a pool of 2: that clip's pairs
-    # fail, each after 1 + POOL_RESTARTS runs, leaving nothing of theirs, and the other pairs are done
-    # (they failed too: those running or queued when the batch's 4 restarts were used up, 3 of the 4
-    # here; and the dead workers' staging folders, .part files and locks were left in the pair folders)
+def _killing_batch(library, tmp_path, workers: int, **kill) -> tuple[dict, Counter, Path]:
+    """Run the batch with a worker killed each time it runs a pair of ``KILL_CLIP`` or ``KILL_CHARACTER``
+    (while it writes); returns ``{pair: (status, error)}``, the runs of the killed pairs, OUTDIR."""
     site = tmp_path / "site"
     site.mkdir()
     (site / "sitecustomize.py").write_text(KILLER)
     log = tmp_path / "kills.log"
     out = tmp_path / "out"
-    env = {**os.environ, "PYTHONPATH": str(site), "KILL_CLIP": "twist", "KILL_LOG": str(log)}
+    env = {**os.environ, "PYTHONPATH": str(site), "KILL_LOG": str(log), **kill}
     env.pop("KILL_BATCH_PID", None)
-    proc = subprocess.run([str(BIN / "dtviewer"), "batch", str(library["job"]), "-o", str(out), "--workers", "2",
-                           "-q"], env=env, capture_output=True, text=True, timeout=600)
+    proc = subprocess.run([str(BIN / "dtviewer"), "batch", str(library["job"]), "-o", str(out), "--workers",
+                           str(workers), "-q"], env=env, capture_output=True, text=True, timeout=600)
     assert proc.returncode == 1, proc.stderr
     report = _report(out)
     status = {(r["character"], r["clip"]): (r["status"], r.get("error")) for r in report["pairs"]}
-    # (skipped: one that ran beside a dying worker and was complete before its pool broke)
-    assert {p: s if p[1] == "twist" else (s[0] in ("done", "skipped"), s[1]) for p, s in status.items()} == \
-        {p: ("failed", LOST_WORKER) if p[1] == "twist" else (True, None) for p in PAIRS}
-    # 1 + POOL_RESTARTS runs of each
-    runs = Counter(log.read_text().splitlines())
+    assert [r["status"] for r in report["correspondences"]] == ["computed"]
+    return status, Counter(log.read_text().splitlines()), out
+
+
+def _left(clean: dict, status: dict) -> dict:
+    """The clean run's files without those of the pairs that failed."""
+    gone = tuple(f"{c}/{k}/" for (c, k), s in status.items() if s[0] == "failed")
+    return {k: v for k, v in clean.items() if not k.startswith(gone)}
+
+
+def test_a_pair_that_kills_its_worker_each_time_fails_with_its_character_s_pairs_left(library, clean_run, tmp_path):
+    # one clip's worker dies each time it runs it (while it writes), on a pool of 2: that clip's pairs fail
+    # once they ended their worker LOST_ALONE_RUNS times alone, leaving nothing of theirs; their characters'
+    # pairs not done yet fail at once (they were each lost 1 + POOL_RESTARTS times in their turn); the
+    # others are done (and the dead workers' staging folders, .part files and locks were left in the pair
+    # folders)
+    status, runs, out = _killing_batch(library, tmp_path, 2, KILL_CLIP="twist")
+    for (c, k), s in status.items():
+        if k == "twist":
+            assert s == ("failed", LOST_ALONE)
+        elif k == "wave" and s[0] == "failed":        # (it waited behind twist's runs alone)
+            assert s == ("failed", _not_run(f"{c}/twist"))
+        else:
+            assert s[0] in ("done", "skipped") and s[1] is None   # (skipped: complete before its pool broke)
+    assert set(status) == set(PAIRS)
+    # LOST_ALONE_RUNS runs alone each, and one beside another pair before them if it happened to have one
     assert set(runs) == {"stretched/twist", "fat/twist"}
-    assert runs == {"stretched/twist": POOL_RESTARTS + 1, "fat/twist": POOL_RESTARTS + 1}
-    clean = tree(clean_run)
-    assert tree(out) == {k: v for k, v in clean.items() if "/twist/" not in k}
+    assert all(LOST_ALONE_RUNS <= n <= LOST_ALONE_RUNS + 1 < POOL_RESTARTS + 1 for n in runs.values())
+    assert tree(out) == _left(tree(clean_run), status)
     assert not list(out.rglob("*twist*")) and not list(out.rglob(".*"))
+
+
+def test_a_character_whose_pair_kills_its_worker_alone_twice_fails_its_other_pairs_at_once(library, clean_run,
+                                                                                          tmp_path):
+    # a character too big for the machine: each of its pairs' workers dies (the OOM killer); its first pair
+    # fails after LOST_ALONE_RUNS runs, its other pairs at once, without running (each was run
+    # 1 + POOL_RESTARTS times: 12 lost solves here, now 2)
+    status, runs, out = _killing_batch(library, tmp_path, 1, KILL_CHARACTER="fat")
+    assert status == {p: ("failed", LOST_ALONE) if p == ("fat", "bend") else
+                      ("failed", _not_run("fat/bend")) if p[0] == "fat" else ("done", None) for p in PAIRS}
+    assert runs == {"fat/bend": LOST_ALONE_RUNS} and LOST_ALONE_RUNS == 2
+    assert tree(out) == _left(tree(clean_run), status)
+    assert (out / "fat" / "correspondences").is_dir()
+    assert sorted(p.name for p in (out / "fat").iterdir()) == ["correspondences"]
+    assert not list(out.rglob(".*"))
 
 
 def _group(pgid: int) -> set[int]:

@@ -629,6 +629,31 @@ LOST_WORKER = (f"a worker process of the batch ended abruptly {POOL_RESTARTS + 1
                "there is more memory")
 
 
+#: how many times a task's worker must die while it ran alone (nothing else running in the pool)
+#: for the task to fail with :data:`LOST_ALONE`, and a pair's character's pairs not done yet with it
+#: (once could be another program's memory; twice, the task needs more than the machine has)
+LOST_ALONE_RUNS = 2
+
+#: a task's error when its worker died each time it ran alone
+LOST_ALONE = (f"a worker process of the batch ended abruptly the {LOST_ALONE_RUNS} times this ran alone "
+              "(killed: by the system when memory ran out?); it needs more memory than the machine has free "
+              "(fewer --workers would not help: nothing ran beside it): rerun the batch where there is more "
+              "memory, or with a decimated mesh")
+
+
+def _not_run(label: str) -> str:
+    """The error of a pair not run because its character's pair ``label`` failed with :data:`LOST_ALONE`."""
+    return (f"not run: this character's pair {label} ended the batch's worker each of the {LOST_ALONE_RUNS} times "
+            "it ran alone (killed: by the system when memory ran out?), as this pair's solve of the same "
+            "character would; rerun the batch where there is more memory, or with a decimated mesh")
+
+
+def _not_run_record(task: PairTask, error: str) -> dict:
+    """The failed record of a pair that was not run (its correspondence failed, its character cannot fit)."""
+    return {"kind": "pair", "character": task.character, "clip": task.clip, "outdir": task.outdir, "worker": None,
+            "factorized": False, "frames": 0, "status": "failed", "seconds": 0.0, "error": error}
+
+
 def _lost_worker(exc: BaseException | None) -> bool:
     """Whether a task's future ended because its pool's worker process died (the pool is broken)."""
     from concurrent.futures.process import BrokenProcessPool
@@ -1635,6 +1660,9 @@ def batch_iter(job: Job, outdir: str | os.PathLike, executor, *, force: bool = F
     local = hasattr(executor, "restart")
     backlog: deque = deque()
     lost: dict[int, int] = {}            # id(task): times its worker died while it ran
+    alone: dict[int, int] = {}           # id(task): of those, the times nothing ran beside it
+    doomed: dict[str, str] = {}          # character -> its pair that ended its worker alone LOST_ALONE_RUNS times
+    given_up: dict[Any, str] = {}        # future of a task failed for its lost workers -> its error
     order_of = {id(t): i for i, t in enumerate([*corr_tasks, *pair_tasks])}
 
     def feed() -> None:
@@ -1659,19 +1687,38 @@ def batch_iter(job: Job, outdir: str | os.PathLike, executor, *, force: bool = F
                 # a worker died: its pool is broken, the tasks it ran lost; a new pool runs them again, each
                 # alone then (a pair that kills its worker every time fails by itself, after POOL_RESTARTS
                 # more tries, not the pairs that happened to run or wait beside it)
+                # (a pair that ended its worker again when it ran alone needs more memory than the machine
+                # has: it fails, and so do its character's pairs not done yet, at once, instead of each
+                # of them being lost 1 + POOL_RESTARTS times in its turn)
                 again = []
+                solo = len(pending) == 1
                 for fut in sorted(executor.restart(set(pending)), key=lambda f: order_of[id(pending[f])]):
                     task = pending[fut]
                     if not getattr(fut, "dtviewer_unsent", False):
                         lost[id(task)] = lost.get(id(task), 0) + 1
-                    if lost.get(id(task), 0) <= POOL_RESTARTS:
+                        alone[id(task)] = alone.get(id(task), 0) + solo
+                        character = task.character if isinstance(task, PairTask) else None
+                        if alone[id(task)] >= LOST_ALONE_RUNS:
+                            given_up[fut] = LOST_ALONE
+                            if character is not None:
+                                doomed.setdefault(character, task.label)
+                        elif character in doomed:
+                            given_up[fut] = _not_run(doomed[character])
+                    if fut not in given_up and lost.get(id(task), 0) <= POOL_RESTARTS:
                         pending.pop(fut)
                         again.append(task)
                         done.discard(fut)
                     else:
-                        done.add(fut)           # failed: LOST_WORKER
+                        done.add(fut)           # failed: LOST_WORKER, or given_up's error
                         _tidy_lost(task, existed)
                 backlog.extendleft(reversed(again))
+                for task in [t for t in backlog if isinstance(t, PairTask) and t.character in doomed]:
+                    backlog.remove(task)
+                    _tidy_lost(task, existed)
+                    rec = _not_run_record(task, _not_run(doomed[task.character]))
+                    report.pairs.append(rec)
+                    finished += 1
+                    yield Progress("batch", finished, total, f"{task.label}: failed", rec)
             done = [(fut, pending.pop(fut)) for fut in done if fut in pending]
             feed()
             for fut, task in done:
@@ -1680,6 +1727,8 @@ def batch_iter(job: Job, outdir: str | os.PathLike, executor, *, force: bool = F
                 except Exception as exc:  # noqa: BLE001  (a lost worker, a cancelled future)
                     record = {"kind": "pair" if isinstance(task, PairTask) else "correspondence",
                               **_failure(exc), "seconds": 0.0}
+                    if fut in given_up:
+                        record["error"] = given_up.pop(fut)
                     record.update({"character": task.character, "worker": None} |
                                   ({"clip": task.clip, "outdir": task.outdir, "frames": 0, "factorized": False}
                                    if isinstance(task, PairTask) else {"source": task.source_name,
@@ -1689,10 +1738,9 @@ def batch_iter(job: Job, outdir: str | os.PathLike, executor, *, force: bool = F
                     yield Progress("batch", finished, total, f"correspondence {task.character} <- {task.source_name}: "
                                    f"{record['status']}", record)
                     for t in waiting.pop(task.output, []):
-                        if record["status"] == "failed":
-                            rec = {"kind": "pair", "character": t.character, "clip": t.clip, "outdir": t.outdir,
-                                   "worker": None, "factorized": False, "frames": 0, "status": "failed",
-                                   "seconds": 0.0, "error": f"correspondence failed: {record['error']}"}
+                        if record["status"] == "failed" or t.character in doomed:
+                            rec = _not_run_record(t, f"correspondence failed: {record['error']}"
+                                                  if record["status"] == "failed" else _not_run(doomed[t.character]))
                             report.pairs.append(rec)
                             finished += 1
                             yield Progress("batch", finished, total, f"{t.label}: failed", rec)
