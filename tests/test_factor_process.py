@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from dtviewer.core import factor_process
-from dtviewer.core.factor_process import FactorProcessError, ShippedFactor, factorize_in_child, multi_parts
+from dtviewer.core.factor_process import FactorProcessError, ShippedFactor, factorize_in_child
 from dtviewer.core.linalg import Factor, MultiSolve, multi_solve_available
 from dtviewer.core.meshio import bbox_diagonal
 from dtviewer.core.progress import run
@@ -57,18 +57,20 @@ def test_the_childs_factor_gives_the_in_process_transfer(tube):
 
 
 @fast
-def test_the_childs_arrays_are_multisolves_in_every_bit(tube):
+def test_the_childs_arrays_are_the_in_process_multisolves_in_every_bit(tube):
+    """The child ships MultiSolve.columns' arrays (one copy of the factor); the parent's solve of
+    them equals the in-process factor's multi-column solve in every bit (float64 and float32)."""
     V, F, _ = tube
-    f = Transfer((V, F), None, source=(V, F))._factor
-    L, P = f._cholmod.L(), f._cholmod.P()
-    want, got = MultiSolve(L, P).parts(), multi_parts(L, P)
-    assert list(got) == list(MultiSolve.PARTS)
-    for k in MultiSolve.PARTS:
-        assert got[k].dtype == want[k].dtype and np.array_equal(got[k], want[k]), k
-    B = np.random.default_rng(1).normal(size=(L.shape[0], 6))
-    np.testing.assert_array_equal(MultiSolve.from_parts(got).solve(B), MultiSolve(L, P).solve(B))
-    np.testing.assert_array_equal(MultiSolve.from_parts(got, np.float32).solve(B),
-                                  MultiSolve(L, P, np.float32).solve(B))
+    K = Transfer((V, F), None, source=(V, F))._K_ff
+    f = Factor(K, "cholmod", ordering="auto")
+    shipped = run(factorize_in_child(K))
+    want = MultiSolve.columns(f._cholmod.L(), f.permutation()).parts()
+    assert list(shipped._parts) == list(MultiSolve.COLUMN_PARTS) == list(want)
+    for k in MultiSolve.COLUMN_PARTS:
+        assert shipped._parts[k].dtype == want[k].dtype and np.array_equal(shipped._parts[k], want[k]), k
+    B = np.random.default_rng(1).normal(size=(K.shape[0], 6))
+    for dtype in (np.float64, np.float32):
+        np.testing.assert_array_equal(shipped.multi_solver(dtype).solve(B), f.multi_solver(dtype).solve(B))
 
 
 @fast

@@ -82,8 +82,34 @@ def test_the_multi_column_solve_of_a_supernodal_factor_drops_its_padding_and_equ
     X = f.solve(B)
     multi = f.multi_solver()
     assert multi is not None
-    assert not (multi._fwd[2] == 0).any() and not (multi._bwd[2] == 0).any()     # no stored zeros
+    indptr, _, data = multi._bwd
+    zero = data == 0
+    assert zero[indptr[:-1]].all() and zero.sum() == f.n      # no stored zeros but the diagonal's
     assert np.abs(multi.solve(B) - X).max() <= 1e-12 * np.abs(X).max()
+
+
+@needs_multi
+@pytest.mark.parametrize("dtype", [np.float64, np.float32])
+def test_the_one_copy_multi_column_solve_is_the_two_copy_one_to_rounding(camel, rng, dtype):
+    """MultiSolve.columns (the factor's CSC arrays once, the forward substitution by columns)
+    against MultiSolve (CSR rows and their transpose) and CHOLMOD's own solve: the backward arrays
+    bit for bit, the solutions to rounding, for a METIS-ordered (cached) and a default factor."""
+    T = Transfer(camel, None, source=camel)
+    for f in (T._factor, linalg.Factor(T._K_ff, "cholmod", ordering="metis", cache=False)):
+        L, perm = f._cholmod.L(), f.permutation()
+        one, two = linalg.MultiSolve.columns(L, perm, dtype), linalg.MultiSolve(L, perm, dtype)
+        assert one._fwd is None and two._fwd is not None
+        assert one.nbytes < 0.6 * two.nbytes
+        np.testing.assert_array_equal(one.dinv, two.dinv)
+        strict = one._bwd[2] != 0
+        np.testing.assert_array_equal(one._bwd[2][strict], two._bwd[2])
+        B = rng.standard_normal((f.n, 9))
+        X = f.solve(B)
+        tol = 1e-12 if dtype == np.float64 else 1e-5
+        assert np.abs(one.solve(B) - X).max() <= tol * np.abs(X).max()
+        assert np.abs(one.solve(B) - two.solve(B)).max() <= tol * np.abs(X).max()
+        again = linalg.MultiSolve.from_parts(one.parts(), dtype)
+        np.testing.assert_array_equal(again.solve(B), one.solve(B))
 
 
 def test_the_factorization_estimate_follows_the_supernodal_law_above_its_threshold(monkeypatch):
@@ -142,6 +168,29 @@ def test_a_supernodal_factor_solves_at_least_two_poses_a_batch(camel, rng, monke
     S = Transfer(camel, None, source=camel)
     S.BATCH_BYTES = 1
     assert not S._factor.supernodal and S.batch_size() == 1
+
+
+@needs_multi
+def test_a_sequence_on_the_multi_column_solve_takes_at_least_its_minimum_batch(camel, rng):
+    """A big target's memory budget allows 1-2 poses a batch, below MULTI_MIN, so its sequence was
+    solved by the factor's own solve, which costs the same per pose for any batch; a sequence that
+    the multi-column solve repays now solves MULTI_MIN poses a batch with it, to 1e-12 of pose()."""
+    T = Transfer(camel, None, source=camel)
+    T.BATCH_BYTES = 1                                       # the memory budget alone would give 1
+    assert T.batch_size() == 1
+    T.MULTI_SEQUENCE_WORK = 1
+    plan = T.sequence_batches(10)
+    assert [b[:2] for b in plan] == [(0, 4), (4, 8), (8, 10)]
+    assert [b[2] for b in plan] == [True, True, False]
+    assert [b[:2] for b in T.sequence_batches(3)] == [(0, 1), (1, 2), (2, 3)]     # too short for it
+    T.MULTI_SEQUENCE_WORK = 10**12                          # not repaid: the budget's batches
+    assert [b[:2] for b in T.sequence_batches(3)] == [(0, 1), (1, 2), (2, 3)]
+    T.MULTI_SEQUENCE_WORK = 1
+    P = camel.vertices + 0.01 * bbox_diagonal(camel.vertices) * rng.standard_normal((10, *camel.vertices.shape))
+    from dtviewer.core.progress import run
+
+    one_by_one = np.stack([T.pose(p) for p in P])
+    assert np.abs(run(T.sequence(P)) - one_by_one).max() <= 1e-12 * bbox_diagonal(camel.vertices)
 
 
 needs_numba = pytest.mark.skipif(not linalg.numba_available(), reason="needs the [fast] extra (numba)")

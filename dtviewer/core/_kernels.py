@@ -8,7 +8,9 @@ seconds (cached on disk after that).
 Both kernels work in place on ``Z (n, k)``, C order, ``k`` right-hand sides per row, so that every
 stored entry of the factor is read once and used for all ``k`` columns (contiguous in memory).
 The factor is given as CSR arrays ``(indptr, indices, data)`` of ``-D^-1 L_strict`` (forward) or
-``-D^-1 L_strict^T`` (backward), the rows already scaled by the inverse diagonal ``dinv`` of ``L``.
+``-D^-1 L_strict^T`` (backward), the rows already scaled by the inverse diagonal ``dinv`` of ``L``;
+:func:`forward_columns` does the forward substitution from the backward one's arrays (which are the
+CSC arrays of ``L`` scaled by column), so that one copy of the factor serves both.
 """
 
 from __future__ import annotations
@@ -51,6 +53,44 @@ def backward(indptr, indices, data, dinv, Z):  # pragma: no cover - compiled
             a = data[jj]
             for c in range(k):
                 Z[i, c] += a * Z[j, c]
+
+
+@numba.njit(cache=True, fastmath=_FLAGS, nogil=True, boundscheck=False)
+def forward_columns(indptr, indices, data, dinv, Z):  # pragma: no cover - compiled
+    """The forward substitution from the backward one's arrays, column by column: the CSC arrays
+    of ``L`` with column ``j``'s entries ``-L_ij / L_jj`` (its diagonal entry 0).  When column ``j``
+    is reached, ``Z[j]`` holds ``L_jj z_j`` (the right-hand side less the columns before it); it
+    is spread down the column, then divided by ``L_jj``.  Each stored entry is read once for all
+    ``k`` columns, as in :func:`forward`, without a transposed copy of the factor."""
+    n, k = Z.shape
+    for j in range(n):
+        for jj in range(indptr[j], indptr[j + 1]):
+            i = indices[jj]
+            a = data[jj]
+            for c in range(k):
+                Z[i, c] += a * Z[j, c]
+        s = dinv[j]
+        for c in range(k):
+            Z[j, c] *= s
+
+
+@numba.njit(cache=True, nogil=True, boundscheck=False)
+def scale_columns(indptr, indices, data, dinv, out):  # pragma: no cover - compiled
+    """``out``: the CSC entries of ``L`` scaled as :func:`forward_columns` and :func:`backward`
+    use them (``(-1 / L_jj) * L_ij``, the diagonal entry 0), ``dinv[j] = 1 / L_jj``.  Returns
+    False (``out`` incomplete) when a column does not start with its diagonal entry."""
+    n = len(indptr) - 1
+    for j in range(n):
+        start = indptr[j]
+        if start == indptr[j + 1] or indices[start] != j:
+            return False
+        d = 1.0 / data[start]
+        dinv[j] = d
+        out[start] = 0.0
+        m = -d
+        for e in range(start + 1, indptr[j + 1]):
+            out[e] = m * data[e]
+    return True
 
 
 @numba.njit(cache=True, fastmath=_FLAGS, nogil=True, boundscheck=False)

@@ -7,9 +7,9 @@ child process instead: the parent writes the matrix's CSC arrays into a private 
 the child factorizes it exactly as :class:`~dtviewer.core.linalg.Factor` does in process (the
 transfer's ``ordering="auto"``: a big target's METIS ordering read from, or kept in, the same
 :mod:`~dtviewer.core.ordering_cache` as the command line's and the batch workers') and writes
-back the factor in the form the solves use (:meth:`~dtviewer.core.linalg.MultiSolve.parts`: the
-factor's entries as CSR rows and transposed, its inverse diagonal and its fill-reducing
-permutation), and the parent reads them (``np.load(..., allow_pickle=False)``: nothing is pickled,
+back the factor in the form the solves use (:meth:`~dtviewer.core.linalg.MultiSolve.parts` of
+:meth:`~dtviewer.core.linalg.MultiSolve.columns`: the factor's CSC arrays scaled by column, its
+inverse diagonal and its fill-reducing permutation), and the parent reads them (``np.load(..., allow_pickle=False)``: nothing is pickled,
 neither way) into a :class:`ShippedFactor`.  Building that from the arrays is a few copies, so the
 parent's interpreter is free the whole time.
 
@@ -95,50 +95,6 @@ def _load(folder: Path, name: str) -> np.ndarray:
     return np.load(folder / f"{name}.npy", allow_pickle=False)
 
 
-def multi_parts(L: sp.spmatrix, perm: np.ndarray) -> dict[str, np.ndarray]:
-    """``MultiSolve(L, perm).parts()``, the same arrays in every bit, made in a few linear passes
-    over the lower-triangular factor ``L (n, n)`` (CHOLMOD's, CSC): about five times faster than
-    :class:`MultiSolve`'s own construction (two sparse products with a diagonal matrix), which
-    would take longer than the factorization itself at a million triangles.  As there, each entry
-    is ``-L_ij / L_jj``-scaled as the product ``(-1 / L_kk) * L_ij`` (``k`` the row for the forward
-    substitution, the column for the backward one), and a product equal to zero is not stored."""
-    L = sp.csc_matrix(L)
-    L.sum_duplicates()                                 # canonical: sorted rows, no duplicates
-    n = L.shape[0]
-    rows, data = L.indices, L.data
-    cols = np.repeat(np.arange(n, dtype=rows.dtype), np.diff(L.indptr))
-    on_diag = rows == cols
-    d = np.zeros(n)
-    d[cols[on_diag]] = data[on_diag]
-    dinv = 1.0 / d
-    strict = rows > cols
-    r, c, v = rows[strict], cols[strict], data[strict]
-    del rows, cols, data, on_diag, strict
-
-    def csr(row_of, col_of, values, transpose: bool):
-        keep = values != 0
-        if not keep.all():
-            row_of, col_of, values = row_of[keep], col_of[keep], values[keep]
-        # the entries come sorted by column, then row: as CSC rows of S (CSR of S^T) directly,
-        # and as CSR of S through one compiled transposition (which leaves the rows sorted)
-        index = np.int32 if len(values) < 2**31 else np.int64
-        ptr = np.zeros(n + 1, index)
-        np.cumsum(np.bincount(col_of, minlength=n), out=ptr[1:])
-        M = sp.csc_matrix((values, row_of, ptr), shape=(n, n))
-        if transpose:
-            M = M.tocsr()
-            M.sort_indices()
-            ptr, idx, val = M.indptr, M.indices, M.data
-        else:
-            idx, val = row_of, values
-        return (ptr.astype(index, copy=False), idx.astype(index, copy=False),
-                np.asarray(val, np.float64))
-
-    fwd = csr(r, c, (-dinv)[r] * v, transpose=True)      # rows scaled by -1/L_ii: S as CSR
-    bwd = csr(r, c, (-dinv)[c] * v, transpose=False)     # by -1/L_jj: S^T as CSR
-    return dict(zip(MultiSolve.PARTS, (*fwd, *bwd, dinv, np.asarray(perm, np.int64))))
-
-
 def _child_main(folder: str, backend: str, conn) -> None:
     """The child: factorize the matrix in ``folder`` (``K_*.npy``, CSC) as :class:`Factor` does,
     write its solve's :meth:`MultiSolve.parts`, answer ``("done", seconds)`` or
@@ -155,7 +111,7 @@ def _child_main(folder: str, backend: str, conn) -> None:
         factor = Factor(K, backend, ordering="auto")
         seconds = time.perf_counter() - t0
         del K
-        parts = multi_parts(factor._cholmod.L(), factor.permutation())
+        parts = MultiSolve.columns(factor._cholmod.L(), factor.permutation()).parts()
         del factor
         if os.getppid() != parent:              # the parent is gone (killed): leave nothing behind
             shutil.rmtree(d, ignore_errors=True)
@@ -203,14 +159,14 @@ def _temp_root(nbytes: int = 0) -> str:
 
 
 #: the factor's arrays, estimated from the matrix's (fill-in of a Cholesky factor of these
-#: matrices, twice: the forward and the backward substitution's rows)
+#: matrices; one copy: :meth:`~dtviewer.core.linalg.MultiSolve.columns`)
 _FACTOR_FILL = 8
 
 
 def _factor_bytes(K: sp.spmatrix) -> int:
     """The bytes of the matrix's arrays and (an estimate) of the factor's the child writes back."""
     entry = K.data.itemsize + K.indices.itemsize
-    return K.nnz * entry * (1 + 2 * _FACTOR_FILL) + K.indptr.nbytes * 3
+    return K.nnz * entry * (1 + _FACTOR_FILL) + K.indptr.nbytes * 3
 
 
 def _remove_stale(root: str, prefix: str = _PREFIX) -> None:
@@ -319,7 +275,7 @@ class ChildFactorization:
                     exc = FactorProcessError(f"the factorization's process failed: {summary}")
                 exc.add_note(f"in the factorization's process:\n{tb}")
                 raise exc
-            parts = {name: _load(self.folder, name) for name in MultiSolve.PARTS}
+            parts = {name: _load(self.folder, name) for name in MultiSolve.COLUMN_PARTS}
             return ShippedFactor(parts, child_seconds=float(msg[1]), ship_seconds=time.perf_counter() - t0)
         finally:
             self.close()               # on a cancel (GeneratorExit at a yield) too: the child ends now

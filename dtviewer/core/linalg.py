@@ -444,7 +444,7 @@ class Factor:
         dtype = np.dtype(dtype)
         if dtype not in self._multi:
             ok = self.backend == "cholmod" and multi_solve_available()
-            self._multi[dtype] = MultiSolve(self._cholmod.L(), self.permutation(), dtype) if ok else None
+            self._multi[dtype] = MultiSolve.columns(self._cholmod.L(), self.permutation(), dtype) if ok else None
         return self._multi[dtype]
 
 
@@ -479,13 +479,54 @@ class MultiSolve:
         self._fwd = self._arrays((scale @ S).tocsr())
         self._bwd = self._arrays((scale @ S.T.tocsr()).tocsr())
 
+    @classmethod
+    def columns(cls, L: sp.spmatrix, perm: np.ndarray, dtype=np.float64) -> "MultiSolve":
+        """The same solve from one copy of the factor: ``L``'s CSC arrays, each column scaled by
+        ``-1 / L_jj`` (the backward substitution's rows, bit for bit), the forward substitution
+        done column by column from them (:func:`~dtviewer.core._kernels.forward_columns`).  Half
+        the memory of :class:`MultiSolve`'s two copies and a linear pass to build (a 1.4 M-unknown
+        factor of 56.5 M entries: 0.68 GB instead of 1.36 GB, built in a fraction of a second
+        instead of seconds); its float64 solve equals CHOLMOD's to rounding.  A factor whose
+        columns do not each start with their diagonal entry (not CHOLMOD's) gets the two-copy
+        layout."""
+        from . import _kernels
+
+        L = sp.csc_matrix(L)
+        if not L.has_canonical_format:
+            L = L.copy()
+            L.sum_duplicates()
+        if (L.data == 0).any():     # a supernodal factor's padding: zeros its blocks hold
+            L = L.copy()
+            L.eliminate_zeros()
+        index = np.int32 if max(L.nnz, L.shape[0]) < 2**31 else np.int64
+        indptr, indices = L.indptr.astype(index, copy=False), L.indices.astype(index, copy=False)
+        n = L.shape[0]
+        dinv = np.empty(n)
+        data = np.empty(L.nnz, np.dtype(dtype))
+        if not _kernels.scale_columns(indptr, indices, np.asarray(L.data, np.float64), dinv, data):
+            return cls(L, perm, dtype)
+        self = cls.__new__(cls)
+        self._kernels = _kernels
+        self.dtype = np.dtype(dtype)
+        self.n = n
+        self.perm = np.asarray(perm, np.int64)
+        self.dinv = dinv
+        self._fwd = None
+        self._bwd = (indptr, indices, data)
+        return self
+
     #: names of :meth:`parts`, in order
     PARTS = ("fwd_indptr", "fwd_indices", "fwd_data", "bwd_indptr", "bwd_indices", "bwd_data", "dinv", "perm")
+    #: names of :meth:`parts` of a solve made by :meth:`columns`
+    COLUMN_PARTS = ("bwd_indptr", "bwd_indices", "bwd_data", "dinv", "perm")
 
     def parts(self) -> dict[str, np.ndarray]:
         """The arrays this solve is made of (plain numpy arrays, :attr:`PARTS`): the scaled strictly
-        lower part of the factor as CSR rows and transposed, the inverse diagonal, the permutation.
-        :meth:`from_parts` makes the same solve of them (in another process)."""
+        lower part of the factor as CSR rows and transposed, the inverse diagonal, the permutation
+        (:attr:`COLUMN_PARTS` for one made by :meth:`columns`: no CSR rows).  :meth:`from_parts`
+        makes the same solve of them (in another process)."""
+        if self._fwd is None:
+            return dict(zip(self.COLUMN_PARTS, (*self._bwd, self.dinv, self.perm)))
         return dict(zip(self.PARTS, (*self._fwd, *self._bwd, self.dinv, self.perm)))
 
     @classmethod
@@ -498,11 +539,12 @@ class MultiSolve:
         self = cls.__new__(cls)
         self._kernels = _kernels
         self.dtype = np.dtype(dtype)
-        p = {k: np.asarray(parts[k]) for k in cls.PARTS}
+        rows = "fwd_data" in parts
+        p = {k: np.asarray(parts[k]) for k in (cls.PARTS if rows else cls.COLUMN_PARTS)}
         self.perm = p["perm"].astype(np.int64, copy=False)
         self.dinv = p["dinv"].astype(np.float64, copy=False)
         self.n = len(self.dinv)
-        self._fwd = (p["fwd_indptr"], p["fwd_indices"], p["fwd_data"].astype(self.dtype, copy=False))
+        self._fwd = (p["fwd_indptr"], p["fwd_indices"], p["fwd_data"].astype(self.dtype, copy=False)) if rows else None
         self._bwd = (p["bwd_indptr"], p["bwd_indices"], p["bwd_data"].astype(self.dtype, copy=False))
         return self
 
@@ -513,7 +555,7 @@ class MultiSolve:
 
     @property
     def nbytes(self) -> int:
-        return sum(a.nbytes for part in (self._fwd, self._bwd) for a in part)
+        return sum(a.nbytes for part in (self._fwd, self._bwd) if part is not None for a in part)
 
     def solve(self, B: np.ndarray) -> np.ndarray:
         """``A^-1 B`` for ``B (n, k)`` (or ``(n,)``)."""
@@ -528,6 +570,9 @@ class MultiSolve:
         """``(A^-1 B')[perm]`` for ``B = B'[perm] (n, k)``: right-hand sides and solution both in the
         factor's order (no permutation copies); in place when ``B`` is a C-order float64 array."""
         Z = np.ascontiguousarray(B, dtype=np.float64)
-        self._kernels.forward(*self._fwd, self.dinv, Z)
+        if self._fwd is None:
+            self._kernels.forward_columns(*self._bwd, self.dinv, Z)
+        else:
+            self._kernels.forward(*self._fwd, self.dinv, Z)
         self._kernels.backward(*self._bwd, self.dinv, Z)
         return Z

@@ -127,7 +127,7 @@ from scipy.sparse.csgraph import connected_components
 from .align import map_orientation, turn_points
 from .gradients import (blocks, degenerate_faces, frame_operator_coefficients, frames, inverse_frames,
                         reference_inverses)
-from .linalg import Factor, estimate_factor_seconds, ordering_kept, spmm_add
+from .linalg import Factor, estimate_factor_seconds, multi_solve_available, ordering_kept, spmm_add
 from .meshio import Mesh, as_mesh, bbox_diagonal, surface_points
 from .memory import check_memory, estimate_transfer_bytes
 from .progress import LONG_CALL, Progress, Work, run
@@ -1898,25 +1898,32 @@ class Transfer:
     #: bytes the buffers of one batch may take
     BATCH_BYTES = 256 << 20
 
-    def batch_size(self) -> int:
+    def batch_size(self, multi: bool = False) -> int:
         """Poses per batch of :meth:`sequence`: :attr:`BATCH`, or fewer so that one batch's buffers
         (right-hand sides, source poses and normals, solved vertices: about ``24 (2 n + n_s + m_s)``
         bytes per pose) stay within :attr:`BATCH_BYTES` (a 1.4 M-unknown target: 2 poses).  With a
         supernodal factor at least 2: its solve of 6 columns costs little more than of 3 (1.4 M
-        unknowns: 0.36 s against 0.29 s), so two poses together cost 0.18 s each instead of 0.29 s."""
+        unknowns: 0.36 s against 0.29 s), so two poses together cost 0.18 s each instead of 0.29 s.
+        For a sequence on the multi-column solve (``multi``) at least :attr:`MULTI_MIN`: a
+        simplicial factor's own solve costs the same per pose for any number of poses (a METIS-
+        ordered 1.4 M-unknown factor: 0.35-0.48 s CPU a pose), the multi-column one reads the
+        factor once for all of them (4 poses: 0.17-0.31 s a pose), worth the buffers of two more
+        poses (about 100 MB each at that size)."""
         n_s = self.source.n_vertices if self.source is not None else 0
         per_pose = 24 * (len(self._layout.free) + self.target.n_vertices + n_s + len(self._src_corners[0])
                          if self.source is not None else 1)
-        floor = 2 if getattr(self._factor, "supernodal", False) else 1
+        floor = self.MULTI_MIN if multi else 2 if getattr(self._factor, "supernodal", False) else 1
         return max(floor, min(self.BATCH, int(self.BATCH_BYTES // max(per_pose, 1))))
 
     def sequence_batches(self, total: int) -> list[tuple[int, int, bool]]:
         """How :meth:`sequence` solves ``total`` poses: its batches ``(start, stop, multi)``, poses
         ``start:stop`` together, with the multi-column solve when ``multi`` (the sequence's work
         repays its kernels, :meth:`_multi_pays`, and the batch has at least :attr:`MULTI_MIN`
-        poses; a machine without it solves such a batch with the factor's own solve)."""
+        poses, :meth:`batch_size`'s floor for such a sequence; a machine without it solves such a
+        batch with the factor's own solve)."""
         multi = self._multi_pays(total) if self.source is not None else False
-        batch = self.batch_size()
+        batch = self.batch_size(multi and total >= self.MULTI_MIN and self.backend == "cholmod"
+                                and multi_solve_available())
         return [(start, min(start + batch, total), multi and min(start + batch, total) - start >= self.MULTI_MIN)
                 for start in range(0, total, batch)]
 
