@@ -110,12 +110,16 @@ def run(args) -> int:
         out["target"] = str(args.target)
         out["winding"] = winding
         out["pose_units"] = units
+        # ``index`` is the pose's array index (0-based); ``frame`` its number as the report and the
+        # manifests say it (from 1)
         if out["best_source_pose"] is not None and poses is not None:
             path = poses.paths[out["best_source_pose"]["index"]]
             out["best_source_pose"]["file"] = str(path) if path is not None else None
+            out["best_source_pose"]["frame"] = out["best_source_pose"]["index"] + 1
         if out.get("rest_pose") is not None and poses is not None:
             path = poses.paths[out["rest_pose"]["closest_pose"]["index"]]
             out["rest_pose"]["closest_pose"]["file"] = str(path) if path is not None else None
+            out["rest_pose"]["closest_pose"]["frame"] = out["rest_pose"]["closest_pose"]["index"] + 1
         print_json(out)
     else:
         print(format_report(result, args, poses, winding))
@@ -213,11 +217,18 @@ def format_report(result, args, poses=None, winding: dict | None = None) -> str:
                          f"source reference (severity {b['severity']:.2f} against {result.severity:.2f}; "
                          f"{_times(b['improvement_ratio'])} lower where the reference differs most)")
             lines.append("  -> use that pose as the source reference instead.")
+        elif b["severity"] >= result.severity:
+            # no pose is closer: naming the least far one "closest to the target's pose" read as a
+            # pose closer than the reference
+            count = f"its {len(poses)} poses" if poses is not None else "its poses"
+            lines.append(f"  the source reference is closer to the target's pose than any of {count} "
+                         f"(severity {result.severity:.2f}; the closest pose, {frame_label(b['index'], b['name'])}, "
+                         f"{b['severity']:.2f})")
         else:
             lines.append(f"  closest source pose to the target's pose: "
                          f"{frame_label(b['index'], b['name'])} "
-                         f"(severity {b['severity']:.2f} against {result.severity:.2f} for the reference"
-                         f"{'' if b['comparable'] else ', still not comparable'})")
+                         f"(severity {b['severity']:.2f} against {result.severity:.2f} for the reference, not "
+                         f"clearly better{'; not comparable either' if not b['comparable'] else ''})")
     rest = result.rest_pose
     if rest is not None:
         c = rest["closest_pose"]
