@@ -31,8 +31,10 @@ its mesh) are written where the format holds them: OBJ ``vt``, ``f v/vt``, ``use
 (:func:`glb_material_groups`: each a material of its name with the target's look, its images
 embedded, :mod:`dtviewer.core.looks`; all sharing the vertex attributes and morph targets; the
 target's face order in ``mesh.extras.faceRuns`` when they reorder it, :func:`face_runs`; a target
-of one material without a look, or none, has one primitive, without), USD ``primvars:st`` and
-material subsets with a ``UsdPreviewSurface`` each, npz arrays.
+of one material without a look, or none, has one primitive, without; a target of several OBJ
+objects a node and a mesh per object, :func:`glb_object_groups`), USD ``primvars:st`` and
+material subsets with a ``UsdPreviewSurface`` each (a Mesh prim per OBJ object,
+:func:`dtviewer.core.usd.usd_objects`), npz arrays.
 
 Every file is written atomically, and nothing is overwritten unless
 ``force=True``: existing outputs are detected before anything is written.
