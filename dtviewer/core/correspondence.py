@@ -375,6 +375,12 @@ def load_correspondence(path: str | os.PathLike, source, target, markers: Marker
     corr = Correspondence(pairs=pairs, deformed=deformed, params=params,
                           source_hash=text["source_hash"], target_hash=text["target_hash"],
                           markers_hash=text["markers_hash"], report=report)
+    hashes = mesh_hash(src.vertices, src.faces), mesh_hash(tgt.vertices, tgt.faces)
+    if hashes != (corr.source_hash, corr.target_hash) and hashes == (corr.target_hash, corr.source_hash):
+        raise CorrespondenceError(
+            f"{path}: was made for these meshes the other way round: from {tgt.path or tgt.name} (its "
+            f"source) onto {src.path or src.name} (its target); swap the source and the target, or "
+            "make a correspondence in this direction with `dtviewer correspond`.")
     for side, mesh, stored in (("source", src, corr.source_hash), ("target", tgt, corr.target_hash)):
         if mesh_hash(mesh.vertices, mesh.faces) != stored:
             label = f" ({mesh.path})" if mesh.path else ""

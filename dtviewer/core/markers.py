@@ -156,9 +156,14 @@ class Markers:
             bad = np.flatnonzero((idx < 0) | (idx >= n))
             if bad.size:
                 k = int(bad[0])
+                counts = [int(m) if not hasattr(m, "faces") else int(len(m.vertices)) for m in (n_source, n_target)]
+                swapped = bool(len(self.pairs)) and bool((self.pairs[:, 0] < counts[1]).all()
+                                                         and (self.pairs[:, 1] < counts[0]).all())
+                why = ("every index fits the other mesh: the columns are probably (target, source); write "
+                       "each pair as source, target" if swapped else
+                       "the markers belong to other meshes, or the file is 1-based (.cons is 0-based)")
                 raise MarkerError(f"{label}: marker {k} uses {side} vertex {int(idx[k])}, but the {side} "
-                                  f"mesh has {n} vertices (valid 0..{n - 1}); the markers belong to "
-                                  "other meshes, or the file is 1-based (.cons is 0-based).")
+                                  f"mesh has {n} vertices (valid 0..{n - 1}); {why}.")
             uniq, counts = np.unique(idx, return_counts=True)
             if (counts > 1).any():
                 v = int(uniq[counts > 1][0])
