@@ -984,15 +984,38 @@ def _mtllib_files(folder: Path, raw: bytes) -> list[Path] | None:
     return None if any(f is None for f in found) else found
 
 
+def relative_reference(file, folder) -> str:
+    """How a file written into ``folder`` names ``file``: its path relative to the folder, when that
+    names the file both as the system reads it (``..`` taken after the links are followed) and as
+    readers that shorten ``..`` first do (Blender; USD, from the layer's path as opened); else (an
+    output folder or a file reached through a symbolic link, where the two differ) the file's
+    absolute path without links; the path as given when there is no relative one (another drive)."""
+    folder, whole = os.path.abspath(folder), os.path.abspath(file)
+    real = os.path.realpath(whole)
+
+    def names(rel: str) -> bool:
+        return (os.path.realpath(os.path.join(folder, rel)) == real
+                and os.path.realpath(os.path.normpath(os.path.join(folder, rel))) == real)
+
+    try:
+        rel = os.path.relpath(whole, folder)
+    except ValueError:
+        return str(file)
+    if names(rel):
+        return rel
+    try:
+        rel = os.path.relpath(real, os.path.realpath(folder))
+    except ValueError:
+        return real
+    return rel if names(rel) else real
+
+
 def mtllib_reference(mtl: Path, folder: Path) -> str | None:
     """The ``mtllib`` name an OBJ written into ``folder`` gives the material library ``mtl``: its
-    path relative to the folder, with ``/`` (absolute when there is none, another drive); None when
-    that text cannot be an OBJ line's name (a control character)."""
-    try:
-        rel = os.path.relpath(mtl, os.path.abspath(folder))
-    except ValueError:
-        rel = str(mtl)
-    rel = rel.replace(os.sep, "/")
+    path relative to the folder, with ``/`` (:func:`relative_reference`: absolute when no relative
+    path names it from the folder both ways, or there is none); None when that text cannot be an
+    OBJ line's name (a control character)."""
+    rel = relative_reference(mtl, folder).replace(os.sep, "/")
     if any(ord(c) < 32 or c == "#" for c in rel):
         return None
     return rel

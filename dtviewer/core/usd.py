@@ -395,14 +395,13 @@ def usd_objects(surface, F: np.ndarray, n: int, name: str) -> list[tuple[str, st
 
 def _asset_reference(file: Path, folder: Path) -> str | None:
     """The asset path a USD layer written into ``folder`` gives ``file``: its path relative to the
-    folder, with ``/`` (absolute when there is none, another drive); None when ``@@@`` (which ends
+    folder, with ``/`` (:func:`~dtviewer.core.surface.relative_reference`: absolute when no relative
+    path names it from the folder both ways, or there is none); None when ``@@@`` (which ends
     an asset path written between ``@@@``, as one holding an ``@`` is: ``skin@2x.png``) or a
     control character is in it."""
-    try:
-        rel = os.path.relpath(file, os.path.abspath(folder))
-    except ValueError:
-        rel = str(file)
-    rel = rel.replace(os.sep, "/")
+    from .surface import relative_reference
+
+    rel = relative_reference(file, folder).replace(os.sep, "/")
     if "@@@" in rel or any(ord(c) < 32 for c in rel):
         return None
     return rel
