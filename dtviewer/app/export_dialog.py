@@ -64,6 +64,56 @@ from .playback import PinPositions, map_turn
 from .worker import LatestJob, in_process_above
 
 
+def pose_check_first(state, corr):
+    """``(corr, check)`` for an export that writes ``corr`` as ``correspondence.npz``: the file as Save
+    correspondence writes it (:func:`~dtviewer.app.reading.with_check_record`: the pose check record
+    ``dtviewer transfer --correspondence`` trusts, when the viewer holds one for its inputs), and the
+    :class:`~dtviewer.app.session.SaveCheck` to run first when it holds none (the markers-only check of
+    the meshes and markers the map was made for, as Save correspondence runs it), else None."""
+    from dtviewer.core.check_record import KEY
+
+    from .reading import with_check_record
+    from .session import save_check
+
+    written = with_check_record(state, corr)
+    if KEY in written.report:
+        return written, None
+    check = save_check(state)
+    return written, check if check is not None and check.res.value is corr else None
+
+
+def checked_first(call: dict, check, export, said: list):
+    """The export ``export()`` (a generator; it reads ``call["correspondence"]``), after the pose
+    check ``check`` (:func:`pose_check_first`; None: none) on this worker -- its steps yielded, so the
+    export's Cancel stops it between them: nothing written -- and its record put in the correspondence
+    the export writes when it is trusted for that map's inputs; ``said`` gets the verdict's word."""
+    if check is not None:
+        from dataclasses import replace
+
+        from dtviewer.core.check_record import KEY, file_hashes, record_iter, trusted_record, verdict_word
+        from dtviewer.core.progress import Progress
+
+        from .worker import InProcess, child_iter
+
+        args = (check.source, check.target, check.markers, check.hashes)
+        steps = child_iter(InProcess(record_iter, args)) if in_process_above(check.triangles) else record_iter(*args)
+        made = None
+        try:
+            while True:
+                p = next(steps)
+                yield Progress("check", p.done, p.total, f"checking the reference poses for correspondence.npz: "
+                               f"{p.message}")
+        except StopIteration as stop:
+            made = stop.value
+        finally:
+            steps.close()
+        corr = call["correspondence"]
+        if made is not None and trusted_record({KEY: made}, file_hashes(corr))[0] is not None:
+            call["correspondence"] = replace(corr, report={**corr.report, KEY: made})
+            said.append(verdict_word(made))
+    return (yield from export())
+
+
 def export_words(p) -> str:
     """An export progress item in words (``"writing camel-03.obj (3 of 10)"``)."""
     if p.phase == "transfer":
@@ -202,6 +252,7 @@ class ExportDialog(QtWidgets.QDialog):
         self.reused_factorization = False   # the last export used the timeline's factorization
         self.in_child = False               # the last export ran in a child process (big meshes)
         self._cancel_asked = False          # Cancel was pressed during the running export
+        self._check_said: list = []         # the verdict of the pose check the export ran first, if any
         self.setWindowTitle("Export transferred sequence")
         self.exporter = LatestJob("export", self)
         self.exporter.progress.connect(self._progress)
@@ -451,9 +502,10 @@ class ExportDialog(QtWidgets.QDialog):
             turn = map_turn(source, target, None if corr is None else corr.pairs)
             return PinPositions(pins, source, target, deformed, turn=turn)
 
+        written, check = pose_check_first(st, corr) if extras else (None, None)
         call = dict(fmt=fmt, indices=indices, force=force, normals=normals, fps=fps,
                     source_paths=[st.poses.paths[i] if st.poses.paths else None for i in indices],
-                    markers=markers, correspondence=corr if extras else None,
+                    markers=markers, correspondence=written,
                     source=source.path or source.name, target_path=target.path or target.name,
                     correspondence_path=st.correspondence_path, anchor="centroid",
                     pins=[p.to_dict() for p in pins], manifest_extra=check_verdicts(st)[0])
@@ -462,6 +514,7 @@ class ExportDialog(QtWidgets.QDialog):
                                               keep_cuts=st.transfer_settings.keep_cuts))
         self.in_child = transfer is None and in_process_above(source.n_faces + target.n_faces)
         self._starting(f"exporting {len(indices)} frames as {fmt} to {outdir}...")
+        said = self._check_said
         if self.in_child:
             # big meshes: the whole export in a child process, in step with this dialog (CHOLMOD's
             # call would keep this process's interpreter locked: the window froze)
@@ -471,12 +524,12 @@ class ExportDialog(QtWidgets.QDialog):
                 return export_in_child(outdir, target, poses, names, prepare=prepare,
                                        constraint_positions=frames, **call)
 
-            self._export(in_child)
+            self._export(lambda: checked_first(call, check, in_child, said))
             return True
         if transfer is None:
             transfer = Transfer.prepare(*prepare[0], **prepare[1])
-        self._export(lambda: self._files(export_transfer_iter(outdir, target, poses, names, transfer=transfer,
-                                                              constraint_positions=pin_positions(), **call)))
+        self._export(lambda: self._files(checked_first(call, check, lambda: export_transfer_iter(
+            outdir, target, poses, names, transfer=transfer, constraint_positions=pin_positions(), **call), said)))
         return True
 
     def current_transfer(self) -> Transfer | None:
@@ -511,6 +564,7 @@ class ExportDialog(QtWidgets.QDialog):
 
     def _starting(self, text: str) -> None:
         self._cancel_asked = False
+        self._check_said = []          # the verdict of the pose check the export ran for its correspondence.npz
         self.outcome = ""
         self.outputs = None
         self.warnings = []
@@ -589,6 +643,8 @@ class ExportDialog(QtWidgets.QDialog):
                         source_paths=[st.poses.paths[i] if st.poses.paths else None for i in indices], extra=extra)
         self._starting(f"exporting {len(indices)} frames of the rig ({rig.K} blendshapes) as {fmt} to {outdir}...")
         source, target, V = st.source, st.target, st.poses.vertices
+        written, check = pose_check_first(st, corr) if corr is not None else (None, None)
+        box, said = {"correspondence": written}, self._check_said
 
         def with_unmatched() -> dict:
             # on the worker thread (the job's factory runs there), not at the click: the target's
@@ -609,13 +665,15 @@ class ExportDialog(QtWidgets.QDialog):
                                     tikhonov=settings.tikhonov)
             job = dict(source=source, pairs=pairs, rig=rig, settings=plain, indices=indices)
             poses = V[indices[0]: indices[-1] + 1]          # the range: a view, not a copy
-            self._export(lambda: export_in_child(
+            self._export(lambda: checked_first(box, check, lambda: export_in_child(
                 outdir, target, poses, names, rig_job=job, fmt=fmt, force=force, normals=normals, fps=fps, fit=fit,
-                markers=markers, correspondence=corr, manifest=with_unmatched(), unmatched_weight=weight))
+                markers=markers, correspondence=box["correspondence"], manifest=with_unmatched(),
+                unmatched_weight=weight), said))
             return True
-        self._export(lambda: solve_rig_export_iter(
+        self._export(lambda: checked_first(box, check, lambda: solve_rig_export_iter(
             outdir, target, source, pairs, rig, settings, V, indices, names, fmt, force=force, normals=normals,
-            fps=fps, fit=fit, markers=markers, correspondence=corr, manifest=with_unmatched(), unmatched_weight=weight))
+            fps=fps, fit=fit, markers=markers, correspondence=box["correspondence"], manifest=with_unmatched(),
+            unmatched_weight=weight), said))
         return True
 
     def _inputs_fingerprint(self, rig: bool, extras: bool) -> tuple:
@@ -693,8 +751,9 @@ class ExportDialog(QtWidgets.QDialog):
         if clicked is not None and self._inputs_fingerprint(*clicked[:2]) != clicked[2]:
             changed = ("; they hold the inputs as they were at the click on Export, which have changed "
                        "since: export again for the current ones")
+        checked = f" (correspondence.npz records its pose check: {self._check_said[0]})" if self._check_said else ""
         self.status.setText(f"done: {len(self.outputs)} files written to {self.outputs[-1].parent}{late}{changed}"
-                            f"{self._warnings_said()}")
+                            f"{checked}{self._warnings_said()}")
         self._show_warnings()
         self.status_message.emit(self.status.text(), list(self.warnings))
 

@@ -179,6 +179,53 @@ def _run_in_child(spec: InProcess, cancel: threading.Event, emit_item) -> tuple[
             proc.join(5)
 
 
+def child_iter(spec: InProcess, beat: float = 0.05):
+    """``spec``'s generator run in a child process (as :func:`_run_in_child`), as a generator of
+    this thread: the child's items yielded as they come, and its last item yielded again every
+    ``beat`` seconds while the child is inside a long step, so that a job running this between
+    other steps (the export's pose check before its files) is cancelled at once, not at the
+    child's next item; its result returned.  Closing it (a cancel) terminates the child."""
+    import multiprocessing as mp
+
+    ctx = mp.get_context("spawn")
+    parent, child = ctx.Pipe(duplex=False)
+    proc = ctx.Process(target=_child_main, args=(child, spec), daemon=True, name="dtviewer-work")
+    proc.start()
+    child.close()
+    last = None
+    try:
+        while True:
+            if not parent.poll(beat):
+                if not proc.is_alive() and not parent.poll():
+                    raise ChildFailed(_ended(proc))
+                if last is not None:
+                    yield last
+                continue
+            try:
+                msg = parent.recv()
+            except EOFError:
+                raise ChildFailed(_ended(proc)) from None
+            if msg[0] == "item":
+                last = msg[1]
+                yield last
+            elif msg[0] == "done":
+                return msg[1]
+            else:
+                _, exc, tb, summary = msg
+                if exc is None:
+                    exc = ChildFailed(summary)
+                exc.add_note(f"in the worker process:\n{tb}")
+                raise exc
+    finally:
+        parent.close()
+        if proc.is_alive():
+            proc.terminate()
+        proc.join(5)
+        if proc.is_alive():
+            proc.kill()
+            proc.join(5)
+
+
 class GeneratorWorker(QtCore.QObject):
     progress = Signal(object)
     finished = Signal(object)
