@@ -258,7 +258,10 @@ def load_job(path: str | os.PathLike) -> Job:
             source_name = source.stem
         poses = entry["poses"]
         poses = [poses] if isinstance(poses, str) else poses
-        if not isinstance(poses, list) or not poses or not all(isinstance(p, str) for p in poses):
+        if poses == []:
+            raise BatchError(_where(path, f"{where}.poses is an empty list; give a path (files, a folder, a glob "
+                                          "or an .npz) or a list of paths"))
+        if not isinstance(poses, list) or not all(isinstance(p, str) for p in poses):
             raise BatchError(_where(path, f"{where}.poses must be a path or a list of paths"))
         poses = [str(_path(base, p, path, f"{where}.poses")) for p in poses]
         name = str(entry.get("name", Path(poses[0]).stem if len(poses) == 1 else f"clip-{i + 1}"))
