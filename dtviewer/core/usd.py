@@ -540,12 +540,14 @@ def _build(path: Path, F, V, base, names, fps, normals, bs, meters_per_unit, roo
         root_extent = root.CreateExtentAttr(_extent(rest))
         for i, X in enumerate(frames_to_sample):
             N = frame_normals(X) if normals else None
+            X32 = np.asarray(X, np.float32)          # rounded once, each object's points taken from it
             for (mesh, verts, _), (points, extent) in zip(meshes, attrs):
-                points.Set(_vec3f(part(X, verts)), Usd.TimeCode(i))
-                extent.Set(_extent(part(X, verts)), Usd.TimeCode(i))
+                P = part(X32, verts)
+                points.Set(_vec3f(P), Usd.TimeCode(i))
+                extent.Set(_extent(P), Usd.TimeCode(i))
                 if normals:
                     mesh.GetNormalsAttr().Set(_vec3f(part(N, verts)), Usd.TimeCode(i))
-            root_extent.Set(_extent(X), Usd.TimeCode(i))
+            root_extent.Set(_extent(X32), Usd.TimeCode(i))
             yield Progress("export", i + 1, frames + 1, f"time code {i} ({names[i]})")
 
     if bs is None:
