@@ -1607,6 +1607,188 @@ class BatchReport:
         return path
 
 
+#: the mark of the batch writing an output folder, beside its lock (a ``flock``, which some network
+#: file systems honour only within one host: two hosts' batches could both write the folder)
+RUN_MARK = ".dtviewer-batch.json"
+#: how often the batch writing a folder renews its mark's modification time (seconds)
+HEARTBEAT_SECONDS = 30.0
+#: how long another host's mark may go without a heartbeat before a batch takes the folder over
+STALE_SECONDS = 10 * 60.0
+
+
+class RunMark:
+    """The host-independent guard of an output folder: ``OUTDIR/.dtviewer-batch.json``, made only
+    where there is none (a hard link of a complete file, which fails when the name exists, also on
+    NFS), holding the batch's host, pid, process start and start time, and its modification time
+    renewed every :data:`HEARTBEAT_SECONDS` while the batch runs.  Another batch refuses the folder
+    (:class:`~dtviewer.core.atomic.OutputBusy`, naming the host and the pid) while the mark is fresh,
+    takes over one with no heartbeat for :data:`STALE_SECONDS` (saying so), and one of its own host
+    whose process no longer runs at once.  Ages are measured against the folder's file system's
+    clock (a file just written there), not this host's."""
+
+    def __init__(self, outdir: str | os.PathLike) -> None:
+        import secrets
+
+        self.folder = Path(outdir)
+        self.path = self.folder / RUN_MARK
+        self.token = secrets.token_hex(8)
+        self.lost: dict | None = None       # another batch's mark, found by a heartbeat in our mark's place
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        self._held = False
+        self._made: dict = {}
+
+    def _info(self) -> dict:
+        import sys
+
+        from . import atomic
+
+        return {"format": "dtviewer-batch-run", "version": 1, "host": atomic._host_name(), "pid": os.getpid(),
+                "process_start": atomic.process_start(os.getpid()),
+                "started": time.strftime("%Y-%m-%d %H:%M:%S %z"), "token": self.token,
+                "command": " ".join(sys.argv)[:300]}
+
+    def acquire(self) -> "RunMark":
+        from .atomic import OutputError, atomic_write_json
+        from .errors import os_error_message
+
+        own = self.folder / f".dtviewer-batch.{self.token}.json"
+        self._made = self._info()
+        atomic_write_json(own, self._made, indent=1)
+        try:
+            for _ in range(8):
+                try:
+                    os.link(own, self.path)
+                except FileExistsError:
+                    self._refuse_or_take_over(own.stat().st_mtime)
+                    continue
+                except OSError as exc:
+                    raise OutputError(f"{self.folder}: cannot write there ({os_error_message(exc, None)}).",
+                                      exc.errno) from None
+                self._held = True
+                break
+        finally:
+            own.unlink(missing_ok=True)
+        if not self._held:
+            raise OutputError(f"{self.path}: other batches keep making this file; wait for them to finish, or "
+                              "choose another output folder (-o).")
+        self._thread = threading.Thread(target=self._beat_until_stopped, name="dtviewer-batch-heartbeat",
+                                        daemon=True)
+        self._thread.start()
+        return self
+
+    def _read(self, path: Path | None = None) -> dict:
+        try:
+            data = json.loads((path or self.path).read_text(encoding="utf-8"))
+        except (OSError, ValueError):
+            return {}
+        return data if isinstance(data, dict) else {}
+
+    def _refuse_or_take_over(self, now: float) -> None:
+        """The folder holds another batch's mark: refuse while it is fresh, else take it over; ``now``:
+        the folder's file system's time."""
+        from . import atomic
+
+        info = self._read()
+        try:
+            age = now - self.path.stat().st_mtime
+        except FileNotFoundError:
+            return                          # gone meanwhile: make ours
+        host, pid = str(info.get("host") or "an unknown host"), info.get("pid")
+        who = f"pid {pid} on {host}, since {info.get('started', '?')}"
+        if host == atomic._host_name():
+            if isinstance(pid, int) and not isinstance(pid, bool) and \
+                    atomic.writer_runs(pid, str(info.get("process_start") or "")):
+                raise atomic.OutputBusy(f"{self.folder}: another dtviewer batch is writing this output folder "
+                                        f"({who}); wait for it to finish, or choose another output folder (-o).")
+            why = f"the batch of {who} no longer runs"
+        elif age < STALE_SECONDS:
+            raise atomic.OutputBusy(
+                f"{self.folder}: another dtviewer batch is writing this output folder ({who}; its last heartbeat "
+                f"{max(age, 0.0):.0f} s ago); wait for it to finish, or choose another output folder (-o) (a batch "
+                f"not heard from for {STALE_SECONDS / 60:.0f} minutes, killed or its host down, is taken over).")
+        else:
+            why = f"the batch of {who} has not been heard from for {age / 60:.0f} minutes (killed, or its host down?)"
+        # take over: move the stale mark aside (one batch does; the others find no file), and keep it
+        # only if it is the one judged stale (else another batch's fresh mark was moved: put it back)
+        aside = self.folder / f".dtviewer-batch.{self.token}.stale"
+        try:
+            os.rename(self.path, aside)
+        except FileNotFoundError:
+            return
+        try:
+            if self._read(aside).get("token") != info.get("token"):
+                with contextlib.suppress(FileExistsError):
+                    os.link(aside, self.path)
+                return
+        finally:
+            aside.unlink(missing_ok=True)
+        from .errors import DtviewerWarning
+
+        warnings.warn(f"{self.folder}: taken over from another dtviewer batch: {why}.", DtviewerWarning,
+                      stacklevel=3)
+
+    def beat(self) -> bool:
+        """Renew the mark's modification time (made again when it was removed); False (and
+        :attr:`lost` set) when it is another batch's.  A mark that cannot be read now (a network file
+        system's hiccup) is left for the next beat."""
+        try:
+            info = json.loads(self.path.read_text(encoding="utf-8"))
+        except FileNotFoundError:
+            info = self._make_again()
+        except (OSError, ValueError):
+            return True
+        if not isinstance(info, dict) or info.get("token") != self.token:
+            self.lost = info if isinstance(info, dict) else {}
+            return False
+        with contextlib.suppress(OSError):
+            os.utime(self.path)
+        return True
+
+    def _make_again(self) -> dict:
+        """Our mark, made again where it was removed; or the one another batch made there meanwhile."""
+        from .atomic import atomic_write_json
+
+        own = self.folder / f".dtviewer-batch.{self.token}.json"
+        try:
+            atomic_write_json(own, self._made, indent=1)
+            os.link(own, self.path)
+            return self._made
+        except FileExistsError:
+            return self._read()
+        except (OSError, DtviewerError):
+            return self._made              # (the next beat tries again)
+        finally:
+            own.unlink(missing_ok=True)
+
+    def check(self) -> None:
+        """Raise :class:`~dtviewer.core.atomic.OutputBusy` when a heartbeat found the mark another
+        batch's: that batch took the folder over (this one was not heard from for
+        :data:`STALE_SECONDS`: suspended, or its file system unreachable), and both would write it."""
+        from .atomic import OutputBusy
+
+        if self.lost is not None:
+            info = self.lost
+            raise OutputBusy(f"{self.folder}: another dtviewer batch (pid {info.get('pid', '?')} on "
+                             f"{info.get('host', 'an unknown host')}) took this output folder over, this batch "
+                             f"not having been heard from for {STALE_SECONDS / 60:.0f} minutes (suspended, or the "
+                             "folder unreachable?); this batch stops: rerun it when that one has finished.")
+
+    def _beat_until_stopped(self) -> None:
+        while not self._stop.wait(HEARTBEAT_SECONDS):
+            if not self.beat():
+                return
+
+    def release(self) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join()
+            self._thread = None
+        if self._held and self._read().get("token") == self.token:
+            self.path.unlink(missing_ok=True)
+        self._held = False
+
+
 def batch_iter(job: Job, outdir: str | os.PathLike, executor, *, force: bool = False,
                planned: BatchPlan | None = None) -> Work[BatchReport]:
     """Run ``job`` on ``executor``; yields ``Progress("batch", pairs finished, pairs, data=record)``.
@@ -1647,8 +1829,14 @@ def batch_iter(job: Job, outdir: str | os.PathLike, executor, *, force: bool = F
     from .atomic import OutputLock
 
     lock = OutputLock(outdir, folder=True)
+    mark = RunMark(outdir)         # and across hosts, which the lock may not be on a network file system
     try:
         lock.acquire()
+        try:
+            mark.acquire()
+        except BaseException:
+            lock.release()
+            raise
     except BaseException:
         executor.close(cancel=True)
         raise
@@ -1684,6 +1872,7 @@ def batch_iter(job: Job, outdir: str | os.PathLike, executor, *, force: bool = F
         backlog.extend(corr_tasks)
         backlog.extend(t for t in pair_tasks if t.computed_from is None)
         while pending or backlog:
+            mark.check()
             feed()
             done = executor.wait(set(pending))
             if local and any(_lost_worker(f.exception()) for f in done):
@@ -1769,10 +1958,12 @@ def batch_iter(job: Job, outdir: str | os.PathLike, executor, *, force: bool = F
         if report.interrupted or pending or backlog:
             report.interrupted = True
         try:
-            outdir.mkdir(parents=True, exist_ok=True)
-            _remove_partial_files(outdir, REPORT)
-            report.save(outdir / REPORT)
+            if mark.lost is None:      # (taken over: the folder's report is the other batch's)
+                outdir.mkdir(parents=True, exist_ok=True)
+                _remove_partial_files(outdir, REPORT)
+                report.save(outdir / REPORT)
         finally:
+            mark.release()
             lock.release()
     return report
 
