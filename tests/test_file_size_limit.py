@@ -45,3 +45,22 @@ def test_a_transfer_past_the_file_size_limit_names_the_output_and_the_limit(tmp_
         env={**os.environ, "DTVIEWER_STATE_DIR": str(tmp_path / "state")})
     assert (proc.returncode, proc.stderr.splitlines()) == (2, [f"dtviewer: error: {out / name}: {FIX}"])
     assert not out.exists()         # nothing half-written is left: the folder it made is removed
+
+
+def test_a_usd_layer_past_the_file_size_limit_is_not_said_to_need_free_space(tmp_path):
+    pytest.importorskip("pxr")
+    V, F = cylinder(40, 30)
+    write_obj(tmp_path / "src.obj", V, F)
+    write_obj(tmp_path / "tgt.obj", V * [1.0, 1.4, 0.7], F)
+    np.savez(tmp_path / "poses.npz", vertices=np.stack([bend_twist(V, 0.05 * k, 0.02) for k in range(4)]))
+    out = tmp_path / "out"
+    proc = subprocess.run(
+        [sys.executable, "-m", "dtviewer", "transfer", "--source", str(tmp_path / "src.obj"),
+         "--target", str(tmp_path / "tgt.obj"), "--poses", str(tmp_path / "poses.npz"), "-o", str(out),
+         "--format", "usd", "-q"],
+        capture_output=True, text=True, timeout=300, preexec_fn=_limit,
+        env={**os.environ, "DTVIEWER_STATE_DIR": str(tmp_path / "state")})
+    assert (proc.returncode, proc.stderr.splitlines()) == (2, [
+        f"dtviewer: error: {out / 'sequence.usdc'}: USD could not write the layer (Error occurred writing file: "
+        f"File too large): {FIX}"])
+    assert not out.exists()

@@ -580,7 +580,15 @@ def _build(path: Path, F, V, base, names, fps, normals, bs, meters_per_unit, roo
         try:
             written = layer.Export(str(staging))
         except Exception as exc:    # pxr's Tf.ErrorException: the write failed (a full disk)
-            raise UsdError(f"{path}: USD could not write the layer ({_usd_reason(exc)}); free space on its "
+            reason = _usd_reason(exc)
+            if "file too large" in reason.lower():    # EFBIG: a file-size limit, not a full disk
+                import errno
+
+                from .errors import os_error_message
+
+                raise UsdError(f"{path}: USD could not write the layer ({reason}): "
+                               f"{os_error_message(OSError(errno.EFBIG, reason))}") from None
+            raise UsdError(f"{path}: USD could not write the layer ({reason}); free space on its "
                            "disk, or write to another.") from None
         if not written:
             raise UsdError(f"{path}: USD could not write the layer (is the disk full?); free space on its "
