@@ -211,9 +211,23 @@ class Handlers:
         return bar
 
     def load_poses(self, specs) -> None:
+        """The poses read, and their files hashed (what tells a change on disk later), on a worker
+        (the window live meanwhile), then made the model's; poses read for a source or target that
+        was replaced meanwhile are not loaded (the status says so)."""
         one = [specs] if isinstance(specs, (str, Path)) else list(specs)
+        source, target, read = self.state.source, self.state.target, None
+        if source is not None:
+            what = f"reading the poses {Path(one[0]).name}" + (f" and {len(one) - 1} more" if len(one) > 1 else "")
+            read = self.off_thread(what, session.read_source_poses, one, source, target)
+            if read is None:
+                return                                      # superseded, or another session opened
+            if self.state.source is not source or self.state.target is not target:
+                self.show_status("the poses were not loaded: the source or the target was replaced while they "
+                                 "were read; load them again")
+                return
         # one folder, glob or .npz is the whole sequence: remembered (a list of files is not one file)
-        self._run(session.load_poses, specs, remember=one[0] if len(one) == 1 else None, role="poses")
+        self._run(session.load_poses, specs, None if read is None else read[0],
+                  remember=one[0] if len(one) == 1 else None, role="poses")
 
     def load_markers(self, path) -> None:
         self._run(session.load_markers, path, remember=path, role="markers")

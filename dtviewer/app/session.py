@@ -23,7 +23,6 @@ from __future__ import annotations
 
 import os
 import time
-import warnings
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
@@ -146,16 +145,28 @@ def read_reference(path):
     return prepare_display(mesh), notes
 
 
-def load_poses(state: AppState, specs) -> tuple[str, list[str]]:
+def read_source_poses(specs, source, target) -> tuple:
+    """``(poses, warnings)``: the poses of ``specs`` for ``source`` read and their files hashed (their
+    :class:`~dtviewer.app.stamps.InputStamp`): the reading part of :func:`load_poses`, which touches
+    no model (a worker's: the window reads them off its thread, the hashing with them)."""
+    from dtviewer.core.thread_warnings import recorded_warnings
+
+    specs = [str(s) for s in ([specs] if isinstance(specs, (str, os.PathLike)) else specs)]
+    with recorded_warnings() as caught:      # catch_warnings, or this thread's own on a worker
+        poses = read_poses(specs, source, target)   # a folder's target file is no pose
+    # e.g. the source reference matched by a glob and left out of the frames
+    return poses, [str(w.message) for w in caught]
+
+
+def load_poses(state: AppState, specs, read=None) -> tuple[str, list[str]]:
+    """Load the source poses of ``specs``; ``read``: what :func:`read_source_poses` gave for them
+    already (read on a worker for the loaded source and target)."""
     if state.source is None:
         raise SessionError("Load the source reference before its poses (File > Load source).")
     specs = [str(s) for s in ([specs] if isinstance(specs, (str, os.PathLike)) else specs)]
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
-        poses = read_poses(specs, state.source, state.target)   # a folder's target file is no pose
+    poses, notes = read if read is not None else read_source_poses(specs, state.source, state.target)
     state.set_poses(poses, specs)
-    # e.g. the source reference matched by a glob and left out of the frames
-    return f"{len(poses)} source poses loaded", [str(w.message) for w in caught]
+    return f"{len(poses)} source poses loaded", list(notes)
 
 
 def load_markers(state: AppState, path) -> tuple[str, list[str]]:
