@@ -185,3 +185,53 @@ def test_a_vertex_anchor_on_an_unmatched_part_with_pins_is_refused(hat):
     T = Transfer((V, F), S["pairs"], source=S["source"], anchor="vertex:0", constraints=pins)
     X = T.pose(S["source"][0] @ R0.T + SHIFT, want[pins])
     assert np.abs(X - want).max() <= 1e-9 * bbox_diagonal(V)
+
+
+@pytest.mark.parametrize("turn", [False, True])
+def test_a_matched_part_on_an_unmatched_one_keeps_its_own_source_motion(turn):
+    """The source's ball slides on the head (the source has no hat) while the source stands still or
+    turns rigidly: the target's ball, on the hat, slides by as much, turned with the head, exactly
+    (its source motion measured against the head's pairs nearest its contact, the hat having
+    none; before, none was measured: the slide was lost, 1.6 % of the diagonal)."""
+    from dtviewer.core.proxy_transfer import ProxyTransfer
+
+    S = stack_scene(HAT, stretch=np.ones(3))                 # the proportions alike: a known answer
+    V, F = S["V"], S["F"]
+    T = Transfer((V, F), S["pairs"], source=S["source"])
+    src = S["source"][0]
+    body, ball = S["parts"][0], S["parts"][2]
+    slide = np.array([0.03, 0.0, 0.02])
+    P = src.copy()
+    P[body.stop:] += slide                                 # the source's ball: after the body
+    R, t = (R0, SHIFT) if turn else (np.eye(3), np.zeros(3))
+    P = P @ R.T + t
+    want = V @ R.T + t
+    want[ball] = (V[ball] + slide) @ R.T + t
+    diag = bbox_diagonal(V)
+    pt = ProxyTransfer(T, F, np.arange(len(V)))
+    for X in (T.pose(P), T.poses(np.stack([src, P]))[1], pt.pose(P)):
+        t_X = X[0] - R @ V[0]                               # (the anchor's translation)
+        assert np.abs(X - (want - t + t_X)).max() <= 1e-9 * diag
+
+
+def test_a_matched_part_on_the_unmatched_region_of_its_host_keeps_its_own_source_motion():
+    """A ball over the half of the body the map does not reach (the source: the other half and the
+    ball): its host triangles nearest it have no pairs, so its slide in the source is measured
+    against the body's pairs nearest it, and the target's ball slides as much (before: lost)."""
+    Vb, Fb = cylinder(16, 12)
+    vb, fb = ps.sphere(0.04, [1.8, 0.0, 0.35])
+    V, F = np.vstack([Vb, vb]), np.vstack([Fb, fb + len(Vb)])
+    body_f = np.flatnonzero(Vb[Fb].mean(axis=1)[:, 0] < 1.0)
+    keep_f = np.r_[body_f, np.arange(len(Fb), len(F))]
+    used, src_f = np.unique(F[keep_f], return_inverse=True)
+    source = (V[used], src_f.reshape(-1, 3))
+    pairs = np.stack([np.arange(len(keep_f)), keep_f], axis=1)
+    T = Transfer((V, F), pairs, source=source)
+    assert [(at["part"], at["src_pairs"] is not None) for at in T._attached] == [(1, True)]
+    slide = np.array([0.03, 0.0, 0.02])
+    P = source[0].copy()
+    P[used >= len(Vb)] += slide
+    X = T.pose(P)
+    diag = bbox_diagonal(V)
+    assert np.abs(X[len(Vb):] - (V[len(Vb):] + slide)).max() <= 1e-9 * diag
+    assert np.abs(X[: len(Vb)] - Vb).max() <= 1e-9 * diag

@@ -50,7 +50,9 @@ part, the source's own motion of the part against its neighbourhood is added:
 the source part's displacement beyond the rigid motion of the source
 triangles paired with those host triangles, in that motion's frame (so eyes
 that roll in the source still roll), scaled, and turned with the host's
-motion.  A self-transfer therefore gives every part back exactly; a rigid
+motion (with fewer than 3 pairs on those host triangles, a host the map does
+not reach or its unmatched region, against the pairs nearest the contact of
+the host or of its nearest ancestor with pairs).  A self-transfer therefore gives every part back exactly; a rigid
 motion of the source carries every part rigidly whatever the proportions;
 and ``"none"`` / ``"vertex:K"`` hold the root only, the other parts still
 following it.  A part with pins is not translated (but is a host); a vertex
@@ -641,6 +643,14 @@ def _turning(parts: np.ndarray, hosts: np.ndarray, turns: np.ndarray, labels: np
                 vertices=vertices, index=index)
 
 
+def _nearest(points: np.ndarray, queries: np.ndarray, k: int) -> np.ndarray:
+    """The indices ``(q, k)`` of the ``k`` of ``points`` nearest each of ``queries`` (a KD-tree)."""
+    from scipy.spatial import cKDTree
+
+    got = cKDTree(points).query(queries, k=k)[1]
+    return np.asarray(got).reshape(len(queries), k)
+
+
 def _same_mesh(a: Mesh, b: Mesh) -> bool:
     """Whether meshes ``a`` and ``b`` have the same vertices and faces (a self-transfer: the same
     object, or equal arrays)."""
@@ -1065,7 +1075,8 @@ class Transfer:
         parts; the host's triangles are found host by host.  Sets ``_follow`` (the stacked arrays
         :meth:`_part_shifts` and :meth:`_source_moves` use); returns one dict per following part
         (``part``, ``host``, ``fit``: the target triangles its host points are the centroids of,
-        ``src_pairs``: the pairs on them, or None)."""
+        ``src_pairs``: the pairs on them, or on the host's or an ancestor's triangles nearest the
+        contact when they have too few (:meth:`_ancestor_pairs`), or None)."""
         from scipy.spatial import cKDTree
 
         lay = self._layout
@@ -1149,13 +1160,20 @@ class Transfer:
         use_pairs = has_pairs[rest_a] & (on_n >= 3)
         on_split = np.split(on, np.cumsum(on_n)[:-1])
         near_split = np.split(near, np.cumsum(near_n)[:-1])
+        # a part with pairs on host points with too few (a host the map does not reach: the source
+        # has nothing of it; or the unmatched region of one): its source motion is measured against
+        # the pairs nearest its contact of the host itself or its nearest ancestor with pairs (the
+        # host's host, ...), its host points staying the host's triangles
+        anc_src = self._ancestor_pairs(rest_a, host, contact, has_pairs & self._real_parts,
+                                       ~use_pairs & has_pairs[rest_a], eq_sorted, eq_starts, sorted_t, pair_order)
+        kind = np.where(use_pairs, 1, np.where([a is not None for a in anc_src], 2, 0))
         # parts with one contact vertex (cards side by side on a scalp) follow the same host points:
         # one fit for them all
-        first, fit_set = np.unique(contact * 2 + use_pairs, return_index=True, return_inverse=True)[1:]
+        first, fit_set = np.unique(contact * 3 + kind, return_index=True, return_inverse=True)[1:]
         attached, fits = [], []
         for r, c in enumerate(rest):
-            src_pairs = on_split[r] if use_pairs[r] else None
-            fit = F[pairs[src_pairs, 1]] if src_pairs is not None else F[near_split[r]]
+            src_pairs = on_split[r] if use_pairs[r] else anc_src[r]
+            fit = F[pairs[src_pairs, 1]] if use_pairs[r] else F[near_split[r]]
             if len(fit) < 3:
                 # a host of one or two triangles: their centroids leave the rotation undetermined, so
                 # its fit is on their corners (each as a point: a "triangle" of one vertex thrice)
@@ -1178,6 +1196,38 @@ class Transfer:
                             moving_levels=[lv[lay.translate[rest_a[lv]]] for lv in levels], turn=None)
         self._follow["turn"] = _turning(rest_a, host, ~has_pairs[rest_a] & lay.translate[rest_a], labels, n_comp)
         return attached
+
+    def _ancestor_pairs(self, rest_a, host, contact, with_pairs, ask, eq_sorted, eq_starts, sorted_t,
+                        pair_order) -> list:
+        """For each following part ``rest_a[r]`` that ``ask`` marks: the pairs (sorted, at least 3) on
+        the :data:`NEIGHBOURHOOD` triangles, nearest its contact vertex, of its nearest ancestor in
+        ``with_pairs`` (its host's host, ...), else None; None for the others.  One KD-tree per
+        ancestor."""
+        V, F = self._mesh.vertices, self._mesh.faces
+        out: list = [None] * len(rest_a)
+        if not ask.any():
+            return out
+        host_of = np.full(len(with_pairs), -1, np.int64)
+        host_of[rest_a] = host
+        anc = np.full(len(rest_a), -1, np.int64)
+        for r in np.flatnonzero(ask):
+            a = int(host[r])
+            while not with_pairs[a] and host_of[a] >= 0:
+                a = int(host_of[a])
+            anc[r] = a if with_pairs[a] else -1
+        for a in np.unique(anc[anc >= 0]):
+            mine = np.flatnonzero(anc == a)
+            hf = eq_sorted[eq_starts[a]: eq_starts[a + 1]]
+            hf = hf[np.searchsorted(sorted_t, hf, side="right") > np.searchsorted(sorted_t, hf, side="left")]
+            kh = min(NEIGHBOURHOOD, len(hf))
+            got = _nearest(_centroids(V, F[hf]), V[contact[mine]], kh)
+            for r, g in zip(mine, hf[got]):
+                lo = np.searchsorted(sorted_t, g, side="left")
+                hi = np.searchsorted(sorted_t, g, side="right")
+                on = np.sort(pair_order[np.concatenate([np.arange(x, y) for x, y in zip(lo, hi)])])
+                if len(on) >= 3:
+                    out[r] = on
+        return out
 
     def _make_source_placement(self, src_V: np.ndarray) -> None:
         """The source's side of the placement: each part's source vertex weights (the pairs'
