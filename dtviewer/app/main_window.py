@@ -347,7 +347,9 @@ class MainWindow(Handlers, FitsTheScreen, QtWidgets.QMainWindow):
         self.setWindowModified(self.state.dirty)
         self._update_undo_texts()
         if not self.state.dirty:
+            # nothing unsaved (an undo back to the saved state too): no autosave of edits taken back
             self._autosave_timer.stop()
+            self.autosave.clear()
 
     # ----------------------------------------------------------- drag & drop
     def dragEnterEvent(self, event) -> None:  # noqa: N802

@@ -142,13 +142,17 @@ def test_recovery_says_what_it_restores_and_never_replaces_loaded_meshes_silentl
         st = second.state
         assert st.target.path.name == "tgt.obj" and [(m.source, m.target) for m in st.markers] == [(10, 20)]
         assert st.pins.vertices() == [5]
+        restored = second.autosave.path.read_text()        # the restored work, this window's autosave now
         # one undo brings back what was loaded, poses included
         second.act["undo"].trigger()
         assert st.target.path == other and st.poses is not None and len(st.poses) == 3 and st.markers == []
         # with the very meshes loaded, only the markers and pins are restored onto them
-        second.state.clear()
+        second.state.clear()                # clean: nothing unsaved, so no autosave of its own
+        assert not second.autosave.path.exists()
         second.load_source(tmp_path / "src.obj")
         second.load_target(tmp_path / "tgt.obj")
+        second._autosave_timer.stop()
+        second.autosave.path.write_text(restored)           # as if the restored work had crashed again
         assert second.offer_recovery()
         assert "made on the meshes loaded now" in dialogs.questions[-1]
         assert st.source.path.name == "src.obj" and [(m.source, m.target) for m in st.markers] == [(10, 20)]
