@@ -202,3 +202,33 @@ def test_a_pair_made_when_every_format_keyed_the_looks_is_kept_while_they_are_th
     _change_looks(tmp_path)
     assert _run(job, out) == ["done"]                             # made with other materials: once
     assert _run(job, out) == ["skipped"]
+
+
+def _with_uv(obj: Path) -> None:
+    """Give ``obj`` a texture coordinate per vertex (``f v/vt``), so that its texture is exported."""
+    lines = obj.read_text().splitlines()
+    n = sum(line.startswith("v ") for line in lines)
+    out = [("f " + " ".join(f"{i}/{i}" for i in line.split()[1:])) if line.startswith("f ") else line for line in lines]
+    at = next(i for i, line in enumerate(out) if line.startswith("usemtl"))
+    obj.write_text("\n".join(out[:at] + [f"vt {k % 10 / 10:.1f} {k // 10 / 10:.1f}" for k in range(n)] + out[at:]) + "\n")
+
+
+@pytest.mark.parametrize("fmt", ["usda", "glb"])
+def test_a_moved_library_redoes_the_usd_pairs_whose_textures_would_name_no_file(tmp_path, fmt):
+    # a USD layer references the texture's image by its path from the pair's folder: the library moved, the
+    # output folder kept, the pair was skipped, its texture naming ../../../lib/skin.png, gone; a GLB holds
+    # the image's bytes (skipped, rightly)
+    job = library(tmp_path / "lib", fmt=fmt)
+    _with_uv(tmp_path / "lib" / "char.obj")
+    out = tmp_path / "out"
+    assert _run(job, out) == ["done"]
+    (tmp_path / "moved").mkdir()
+    (tmp_path / "lib").rename(tmp_path / "moved" / "lib")
+    job = tmp_path / "moved" / "lib" / "job.toml"
+    assert _run(job, out) == (["done"] if fmt == "usda" else ["skipped"])
+    assert _run(job, tmp_path / "fresh") == ["done"]
+    assert _tree(out) == _tree(tmp_path / "fresh")
+    if fmt == "usda":
+        layer = (out / "char" / "bend" / "sequence.usda").read_text()
+        assert "@../../../moved/lib/skin.png@" in layer and "@../../../lib/skin.png@" not in layer
+    assert _run(job, out) == ["skipped"]

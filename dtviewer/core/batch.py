@@ -1040,11 +1040,20 @@ def _same_target_refs(manifest: dict, target: Path, outdir: Path) -> bool:
     holds the target's bytes, but its file's name is the GLB node's and the USD prim's, and an OBJ's
     ``mtllib`` names the target's material libraries by their path from the pair's folder, so a target
     renamed, or moved (the whole library moved, the output folder kept), was skipped with the old name
-    or with ``mtllib`` lines naming no file.  What the manifest does not record is not compared."""
+    or with ``mtllib`` lines naming no file.  A USD layer references its textures' images by their
+    paths from the pair's folder too: a textured USD pair whose target's folder is another than the one
+    it was made from (a moved library) is made again (it was skipped, its textures naming no file).
+    What the manifest does not record is not compared."""
     recorded = manifest.get("target")
     if isinstance(recorded, str) and recorded and Path(recorded).stem != target.stem:
         return False
     surface = manifest.get("surface")
+    if manifest.get("output_format") in ("usd", "usda") and isinstance(surface, dict) \
+            and surface.get("texture_coordinates") and isinstance(recorded, str) and recorded \
+            and os.path.normpath(Path(recorded).parent) != os.path.normpath(target.parent) \
+            and any(name.startswith(("map ", "image ")) and q is not None and q.is_file()
+                    for name, q in _look_files(target)):
+        return False
     refs = surface.get("mtllib") if isinstance(surface, dict) else None
     if not isinstance(refs, list):
         return True
