@@ -54,7 +54,15 @@ def scrolled(widget: QtWidgets.QWidget) -> QtWidgets.QScrollArea:
 
 
 class _RefitLabel(QtWidgets.QLabel):
-    """A label that fits its text again (``_fit``) when its width or font changes."""
+    """A label that fits its text again (``_fit``) when its width or font changes.  Its text starts
+    at its contents' left edge (indent 0): a style sheet's padding gives a QLabel a frame width, and
+    with one Qt indents the text by half an "x" (3-4 pixels) that the contents' width did not leave
+    out, so a text that measured as fitting painted that much past the edge and lost its end (the
+    view titles' closing parenthesis)."""
+
+    def __init__(self, text: str = "", parent=None) -> None:
+        super().__init__(text, parent)
+        self.setIndent(0)
 
     def _fit(self) -> None:
         raise NotImplementedError
