@@ -7,7 +7,8 @@ Two maps:
 - ``matched``: a self-transfer (source = target, identity map): every card has pairs, so each one's
   own source motion against its host is measured as well;
 - ``unmatched``: the source is the horse alone, the map the horse's triangles: the cards are parts
-  the map does not reach (identity rows, ``unmatched_weight`` default), each following its host.
+  the map does not reach (identity rows, ``unmatched_weight`` default), each following its host and
+  turned by its host's rigid motion (every card's vertices turned, each pose).
 
 Per N: set-up (``Transfer(...)``), the ten horse poses one ``pose()`` at a time (per pose) and the
 ten together by ``sequence()`` (per pose of the batch), median of ``--runs`` runs; the horse alone
