@@ -53,8 +53,8 @@ def test_a_source_moving_as_a_whole_is_said_not_to_move_the_rig(files, tmp_path,
     assert np.abs(moving - still).max() < 1e-12 * bbox_diagonal(still[0])     # what the warning says
     assert said == [
         f"dtviewer: warning: {root / 'source.obj'}: the source poses move as a whole by up to 20 % of its size "
-        f"(frame 3 ({names[2]})): a blendshape rig carries no translation, so the rig's meshes stay where its "
-        "neutral is; move the rig's node by the poses' motion, or transfer without --target-basis"]
+        f"(frame 3 ({names[2]}); the rig's meshes 0 %): a blendshape rig carries no translation, so the rig's "
+        "meshes stay where its neutral is; move the rig's node by the poses' motion, or transfer without --target-basis"]
 
 
 @pytest.mark.parametrize("anchor", ["none", "vertex:5"])
@@ -67,3 +67,25 @@ def test_an_anchor_given_to_a_target_rig_is_said_to_do_nothing(files, tmp_path, 
         f"dtviewer: warning: --anchor {anchor}: the meshes of a --target-basis rig are its neutral plus the "
         "weighted blendshapes, which no anchor places (it places the free transfer only, which --fit-error "
         "compares after removing the best translation); leave --anchor out"]
+
+
+def test_a_batch_rig_character_says_so_too(files, tmp_path, capfd):
+    import json
+
+    root, names = files
+    job = tmp_path / "job.toml"
+    job.write_text(f'version = 1\n[options]\nformat = "npz"\n[sources]\nface = "{root / "source.obj"}"\n'
+                   f'[[characters]]\nname = "head"\ntarget = "{root / "target.obj"}"\n'
+                   f'target_basis = "{root / "rig.npz"}"\n'
+                   f'[[clips]]\nname = "moving"\nsource = "face"\nposes = "{root / "moving.npz"}"\n'
+                   f'[[clips]]\nname = "still"\nsource = "face"\nposes = "{root / "still.npz"}"\n')
+    capfd.readouterr()
+    assert main(["batch", str(job), "-o", str(tmp_path / "out"), "--workers", "1", "-q"]) == 0
+    err = capfd.readouterr()[1]
+    line = (f"{root / 'source.obj'}: the source poses move as a whole by up to 20 % of its size (frame 3 "
+            f"({names[2]}); the rig's meshes 0 %): a blendshape rig carries no translation, so the rig's meshes "
+            "stay where its neutral is; move the rig's node by the poses' motion, or give the character no target_basis")
+    assert [ln for ln in err.splitlines() if "warning" in ln] == [f"batch: head/moving: warning: {line}"]
+    report = json.loads((tmp_path / "out" / "batch-report.json").read_text())
+    pairs = {p["clip"]: p for p in report["pairs"]}
+    assert pairs["moving"]["warnings"] == [line] and "warnings" not in pairs["still"]

@@ -22,8 +22,6 @@ import argparse
 import time
 from pathlib import Path
 
-from dtviewer.core.errors import DtviewerWarning
-
 from ._common import InputError, drive, print_json, recorded
 from ._say import pose_check_json, pose_check_manifest, say_orientation, say_partial, warn_opening_cut
 
@@ -101,47 +99,28 @@ def say_rig_opening_cut(args, solver, free, poses) -> str | None:
 #: the rig built by --source-basis, saved with the outputs
 RIG = "target-rig.npz"
 
-#: a source whose poses move as a whole by more than this share of its bounding-box diagonal (the
-#: mean of its surface's vertices' displacements) is warned of: the rig's meshes carry no
-#: translation.  Expressions alone move the face demo's mask by up to 2 %.
-ROOT_MOTION = 0.05
 
-
-class RigPlacementWarning(DtviewerWarning):
-    """Rig mode cannot carry what places the free transfer's frames: the source's motion as a whole,
-    an ``--anchor``."""
-
-
-def say_rig_placement(args, source, poses) -> list[str]:
-    """Warn (whatever --quiet says) when the source poses move as a whole by more than
-    :data:`ROOT_MOTION` of the source's size, which a rig's meshes (neutral + weighted blendshapes)
-    do not follow, and when ``--anchor`` is given with a ``--target-basis`` rig, whose meshes no anchor
-    places; returns the warnings' lines."""
+def say_rig_placement(args, source, poses, target, result) -> list[str]:
+    """Warn (whatever --quiet says) when the rig's meshes ``result`` stay behind the source poses'
+    motion as a whole (:func:`~dtviewer.core.subspace.warn_root_motion`: a rig's meshes, neutral +
+    weighted blendshapes, carry no translation), and when ``--anchor`` is given with a ``--target-basis`` rig,
+    whose meshes no anchor places; returns the warnings' lines."""
     import warnings
 
-    import numpy as np
-
-    from dtviewer.core.meshio import bbox_diagonal, frame_label
+    from dtviewer.core.subspace import RigPlacementWarning, warn_root_motion
     from dtviewer.core.transfer import parse_anchor
 
     lines = []
-    if source is not None and len(poses):
-        used = np.unique(np.asarray(source.faces))
-        S = np.asarray(source.vertices, np.float64)[used]
-        moved = np.asarray(poses.vertices, np.float64)[:, used].mean(axis=1) - S.mean(axis=0)
-        share = np.linalg.norm(moved, axis=1) / max(bbox_diagonal(S), 1e-300)
-        worst = int(share.argmax())
-        if share[worst] > ROOT_MOTION:
-            lines.append(f"{args.source}: the source poses move as a whole by up to {100 * share[worst]:.0f} % of "
-                         f"its size ({frame_label(worst, poses.names[worst])}): a blendshape rig carries no "
-                         "translation, so the rig's meshes stay where its neutral is; move the rig's node by "
-                         "the poses' motion, or transfer without --target-basis")
+    if source is not None:
+        line = warn_root_motion(source, poses.vertices, target, result, poses.names, args.source,
+                                "move the rig's node by the poses' motion, or transfer without --target-basis")
+        lines += [line] if line else []
     if args.target_basis is not None and parse_anchor(args.anchor) != ("centroid", None):
-        lines.append(f"--anchor {args.anchor}: the meshes of a --target-basis rig are its neutral plus the weighted "
-                     "blendshapes, which no anchor places (it places the free transfer only, which --fit-error "
-                     "compares after removing the best translation); leave --anchor out")
-    for line in lines:
+        line = (f"--anchor {args.anchor}: the meshes of a --target-basis rig are its neutral plus the weighted "
+                "blendshapes, which no anchor places (it places the free transfer only, which --fit-error "
+                "compares after removing the best translation); leave --anchor out")
         warnings.warn(line, RigPlacementWarning, stacklevel=2)
+        lines.append(line)
     return lines
 
 
@@ -195,10 +174,10 @@ def run_subspace(args, source, target, poses, mapping, fmt: str, out) -> int:
         free = _free_transfer(args, source, target, mapping)
     opening = say_rig_opening_cut(args, solver, free if args.fit_error else None, poses)   # before the solves
     orientation = say_orientation(args, solver)
-    say_rig_placement(args, source, poses)
     per_pose: list[float] = []
     weights, result = drive(solver.sequence(poses.vertices, names=poses.names), "subspace", enabled=not args.quiet,
                             on_item=lambda p: per_pose.append(p.data["seconds"]))
+    say_rig_placement(args, source, poses, target, result)
     fit = None
     if args.fit_error:
         free_result = drive(free.sequence(poses.vertices), "free transfer", enabled=not args.quiet)

@@ -1174,6 +1174,10 @@ def _transfer_pair(task: PairTask, out: Path, hashes: dict, poses_hashes: list, 
         from .transfer_export import unmatched_share
 
         weights, result = run(solver.sequence(poses.vertices))
+        from .subspace import warn_root_motion   # a rig's meshes do not follow the source's motion as a whole
+
+        warn_root_motion(source, poses.vertices, target, result, poses.names, task.source,
+                         "move the rig's node by the poses' motion, or give the character no target_basis")
         t_write = time.perf_counter()
         run(export_rig_sequence(
             out, target.faces, rig, weights, result, poses.names, fmt, force=True, normals=o["normals"],

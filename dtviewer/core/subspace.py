@@ -492,6 +492,54 @@ def build_target_rig(source, source_rig: TargetBasis, target, mapping=None, call
 FIT_ALIGN = ("translation", "none")
 
 
+#: a rig's meshes that stay behind the source's motion as a whole by more than this share of the
+#: meshes' bounding-box diagonals (:func:`moved_share`, the source's less the rig's) are warned of by
+#: :func:`warn_root_motion`: a rig carries no translation.  Expressions, a bend or a twist leave part
+#: of a mesh in place, which keeps the share near 0 (0 on the face demo's expressions, 0.16 % for its
+#: rig's meshes).
+ROOT_MOTION = 0.05
+
+
+class RigPlacementWarning(DtviewerWarning):
+    """Rig mode cannot carry what places the free transfer's frames: the source's motion as a whole,
+    an anchor."""
+
+
+def moved_share(mesh: Mesh, frames: np.ndarray) -> np.ndarray:
+    """Per frame of ``frames (k, n, 3)``, how far ``mesh`` moves as a whole: the distance nine in ten
+    of its surface's vertices move at least (the 10th percentile of their displacements from the
+    reference), as a share of its bounding-box diagonal.  A translation moves every vertex; an
+    expression, a bend or a twist leaves part of the mesh in place (vertices no face uses are left
+    out, as every size is measured)."""
+    used = np.unique(np.asarray(mesh.faces))
+    S = np.asarray(mesh.vertices, np.float64)[used]
+    moved = np.linalg.norm(np.asarray(frames, np.float64)[:, used] - S, axis=2)
+    return np.percentile(moved, 10, axis=1) / max(bbox_diagonal(S), 1e-300)
+
+
+def warn_root_motion(source: Mesh, poses: np.ndarray, target: Mesh, result: np.ndarray, names, label,
+                     fix: str) -> str | None:
+    """Warn (a :class:`RigPlacementWarning`) when the rig's meshes ``result (k, n_t, 3)`` stay behind
+    the source poses' motion as a whole by more than :data:`ROOT_MOTION` (each measured by
+    :func:`moved_share` on its own mesh): a blendshape rig's meshes, its neutral plus the weighted
+    blendshapes, carry no translation, where the free transfer's anchor would move the target with
+    the source.  ``label``: the source as the user named it; ``fix``: how to drive the motion
+    otherwise.  Returns the warning's text (None: nothing to say)."""
+    from .meshio import frame_label
+
+    if not len(poses):
+        return None
+    src, rig = moved_share(source, poses), moved_share(target, result)
+    worst = int((src - rig).argmax())
+    if src[worst] - rig[worst] <= ROOT_MOTION:
+        return None
+    text = (f"{label}: the source poses move as a whole by up to {100 * src[worst]:.0f} % of its size "
+            f"({frame_label(worst, names[worst])}; the rig's meshes {100 * rig[worst]:.0f} %): a blendshape rig "
+            f"carries no translation, so the rig's meshes stay where its neutral is; {fix}")
+    warnings.warn(text, RigPlacementWarning, stacklevel=2)
+    return text
+
+
 def rig_fit_error(rig_vertices: np.ndarray, free_vertices: np.ndarray, reference: np.ndarray, *,
                   align: str = "translation") -> tuple[np.ndarray, np.ndarray]:
     """Distance between the rig's result ``v(d)`` and the free transfer, per frame.
