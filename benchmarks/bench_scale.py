@@ -367,7 +367,8 @@ def child(case: str, s: int, coarse_above: int | None = None, cholesky_split: bo
         batches = T.sequence_batches(count) if hasattr(T, "sequence_batches") else []
         seconds, cpu_seconds = per_pose()
         phases["sequence_pose"] = {"seconds": seconds, "poses": count, "cpu_seconds": cpu_seconds,
-                                   "batch": T.batch_size(), "multi": any(m for *_, m in batches)}
+                                   "batch": max((b - a for a, b, _ in batches), default=T.batch_size()),
+                                   "multi": any(m for *_, m in batches)}
         if amg is not None:
             phases["sequence_pose"]["iterations"] = list(amg.iterations)
         if outputs:                             # for the solvers' comparison (main process)
