@@ -62,12 +62,14 @@ ordering (AMD here, what the transfer used before the cache: no cache) in the sa
 three alternating which goes first (the cold run always before its warm one).  The table then
 gives cold and warm over ``default`` (wall and CPU) for the set-up, one pose and a sequence's
 pose, with the poses' largest distance from ``default``'s.  Without ``--cache`` the processes
-use the user's ordering cache as dtviewer does.  ``--sequence-poses N``: poses in the measured
+use the user's ordering cache as dtviewer does; ``off`` in the list adds a run with the cache
+turned off (``DTVIEWER_ORDERING_CACHE=off``: every ordering computed, nothing kept), the baseline
+of the ratios when there is no ``default`` run.  ``--sequence-poses N``: poses in the measured
 sequence (default 30).
 
     python benchmarks/bench_scale.py [--sizes 1,2,4,8] [--cases identity,target,source] [--base DIR]
                                      [--runs N] [--cholesky-split] [--solver direct,iterative]
-                                     [--ordering current,metis] [--cache cold,warm]
+                                     [--ordering current,metis] [--cache off,cold,warm]
 """
 
 from __future__ import annotations
@@ -305,7 +307,15 @@ def child(case: str, s: int, coarse_above: int | None = None, cholesky_split: bo
         names = {f for f in CorrespondenceParams.__dataclass_fields__}
         params = CorrespondenceParams(**({"coarse_above": coarse_above}
                                          if coarse_above is not None and "coarse_above" in names else {}))
+        from dtviewer.core import ordering_cache
+
+        def kept_orderings() -> int:        # the ordering cache's files (0 with it off)
+            where = ordering_cache.folder()
+            return len(list(where.glob("*.npz"))) if where is not None and where.is_dir() else 0
+
+        kept_before = kept_orderings()
         corr, gap_c = measure("correspond", lambda: drain(correspond_iter(src, tgt, mk, params)))
+        phases["correspond"]["kept_orderings"] = [kept_before, kept_orderings()]
         phases["correspond"]["factor_seconds"] = corr.report["factor_seconds"]
         phases["correspond"]["schedule"] = corr.report.get("schedule", "full")
         phases["correspond"]["longest_silence"] = gap_c
@@ -479,13 +489,15 @@ SEQUENCE_POSES = 30
 
 def run_child(case: str, s: int, root: Path, coarse_above: int | None = None, cholesky_split: bool = False,
               solver: str = "direct", outputs: Path | None = None, ordering: str = "current",
-              cache: Path | None = None, sequence_poses: int | None = None) -> dict:
+              cache: Path | None = None, sequence_poses: int | None = None, cache_off: bool = False) -> dict:
     env = dict(os.environ, PYTHONPATH=str(root))
     if sequence_poses is not None:
         env["BENCH_SCALE_SEQUENCE_POSES"] = str(sequence_poses)
     if cache is not None:                   # (--cache: this run's ordering cache)
         env["DTVIEWER_CACHE"] = str(cache)
         env.pop("DTVIEWER_ORDERING_CACHE", None)
+        if cache_off:                       # (--cache off: the cache turned off)
+            env["DTVIEWER_ORDERING_CACHE"] = "off"
     cmd = [sys.executable, str(Path(__file__).resolve()), "--child", case, str(s), "--solver", solver]
     if ordering != "current":
         cmd += ["--ordering", ordering]
@@ -584,8 +596,8 @@ def main() -> None:
     # the versions measured: each tree with each solver or ordering ("dtviewer", "base", "dtviewer
     # iterative", "dtviewer metis", ...)
     states = [x for x in args.cache.split(",") if x]
-    if any(x not in ("cold", "warm") for x in states):
-        raise SystemExit(f"--cache: cold, warm or both, got {args.cache!r}")
+    if any(x not in ("cold", "warm", "off") for x in states):
+        raise SystemExit(f"--cache: a list of cold, warm, off, got {args.cache!r}")
     versions = {}
     for name, root in roots.items():
         for solver in solvers:
@@ -622,7 +634,7 @@ def main() -> None:
                     out = scratch / f"{name.replace(' ', '-')}.npz" if compared else None
                     cache = caches[name.split(" ", 1)[0]] if state else None
                     r = run_child(case, s, root, args.coarse_above, args.cholesky_split, solver, out, ordering,
-                                  cache, args.sequence_poses)
+                                  cache, args.sequence_poses, state == "off")
                     r["version"] = name
                     r["first"] = name == order[0]
                     if out is not None and out.exists():
@@ -787,18 +799,23 @@ def cache_table(rows: list[dict]) -> str:
     """Per (case, size): the set-up (the whole transfer factorization), its sparse Cholesky part,
     one pose and a sequence's pose of the cold and warm cache runs and of CHOLMOD's default
     ordering (``<tree> default``), wall / CPU (medians), and cold and warm over default (CPU; wall
-    in brackets), the peak, the ordering used, the poses' largest distance from default's."""
+    in brackets), the peak, the ordering used, the poses' largest distance from default's.  With
+    ``--cache off`` (the cache turned off) and without a default run, the ratios are over the off
+    run's; a correspondence (the source and target cases) adds its column, and its factorizations'
+    wall seconds (``factor``) beside it."""
     by = {}
     for r in rows:
         if "error" not in r:
             by.setdefault((r["case"], r["s"], r["version"].split(" ", 1)[0]), {})[r["version"].split(" ", 1)[-1]] = r
     cols = ("factorize", "cholesky", "pose", "sequence_pose")
+    if any("correspond" in r.get("phases", {}) for r in rows if "error" not in r):
+        cols = ("correspond",) + cols
     lines = ["| case | target triangles | run | ordering | " + " | ".join(cols)
              + " | peak | largest distance from default's / diagonal: pose; sequence | load |",
              "| --- | --- | --- | --- |" + " --- |" * len(cols) + " --- | --- | --- |"]
     for (case, s, tree), v in by.items():
-        base = v.get("default")
-        for state in ("default", "cold", "warm"):
+        base = v.get("default", v.get("off"))
+        for state in ("default", "off", "cold", "warm"):
             r = v.get(state)
             if r is None:
                 continue
@@ -811,6 +828,11 @@ def cache_table(rows: list[dict]) -> str:
                     bp, bc = _parts(base), _parts(base, cpu=True)
                     if bc[k] > 0 and bp[k] > 0:
                         cell += f" (**{c[k] / bc[k]:.2f}x** CPU, {p[k] / bp[k]:.2f}x wall)"
+                if k == "correspond":
+                    rc = r["phases"]["correspond"]
+                    kept = rc.get("kept_orderings")
+                    cell += f"; factor {rc.get('factor_seconds', float('nan')):.2f} s" + (
+                        f"; orderings kept {kept[0]} → {kept[1]}" if kept else "")
                 cells.append(cell)
             o = r["phases"]["factorize"].get("ordering", {})
             how = f"{o.get('method')}{' ' + o['source'] if o.get('source') else ''}, " \
@@ -853,7 +875,7 @@ def _parts(r: dict, cpu: bool = False) -> dict:
     key = "cpu_seconds" if cpu else "seconds"
     out = {c: parts.get(("cpu_" if cpu else "") + c, float("nan")) for c in COLUMNS}
     out["factorize"] = ph.get("factorize", {}).get(key, float("nan"))
-    for name in ("pose", "sequence_pose", "sequence_factor_pose"):
+    for name in ("pose", "sequence_pose", "sequence_factor_pose", "correspond"):
         out[name] = ph.get(name, {}).get(key, float("nan"))
     return out
 
