@@ -16,7 +16,8 @@ from pathlib import Path
 
 import pytest
 
-from dtviewer.core.batch import (LOST_ALONE, LOST_ALONE_RUNS, POOL_RESTARTS, LocalExecutor, _not_run, batch_iter,
+from dtviewer.core.batch import (LOST_ALONE, LOST_ALONE_RUNS, POOL_RESTARTS, LocalExecutor, _lost_too, _not_run,
+                                 batch_iter,
                                  load_job)
 
 import batchdata
@@ -148,16 +149,14 @@ def _left(clean: dict, status: dict) -> dict:
 
 def test_a_pair_that_kills_its_worker_each_time_fails_with_its_character_s_pairs_left(library, clean_run, tmp_path):
     # one clip's worker dies each time it runs it (while it writes), on a pool of 2: that clip's pairs fail
-    # once they ended their worker LOST_ALONE_RUNS times alone, leaving nothing of theirs; their characters'
-    # pairs not done yet fail at once (they were each lost 1 + POOL_RESTARTS times in their turn); the
-    # others are done (and the dead workers' staging folders, .part files and locks were left in the pair
-    # folders)
+    # once they ended their worker LOST_ALONE_RUNS times alone, leaving nothing of theirs (they were each
+    # lost 1 + POOL_RESTARTS times); the others are done, their characters' too (the next of them is
+    # solved: it was the clip's, not the character's), and the dead workers' staging folders, .part files
+    # and locks were left in the pair folders
     status, runs, out = _killing_batch(library, tmp_path, 2, KILL_CLIP="twist")
     for (c, k), s in status.items():
         if k == "twist":
             assert s == ("failed", LOST_ALONE)
-        elif k == "wave" and s[0] == "failed":        # (it waited behind twist's runs alone)
-            assert s == ("failed", _not_run(f"{c}/twist"))
         else:
             assert s[0] in ("done", "skipped") and s[1] is None   # (skipped: complete before its pool broke)
     assert set(status) == set(PAIRS)
@@ -171,16 +170,29 @@ def test_a_pair_that_kills_its_worker_each_time_fails_with_its_character_s_pairs
 def test_a_character_whose_pair_kills_its_worker_alone_twice_fails_its_other_pairs_at_once(library, clean_run,
                                                                                           tmp_path):
     # a character too big for the machine: each of its pairs' workers dies (the OOM killer); its first pair
-    # fails after LOST_ALONE_RUNS runs, its other pairs at once, without running (each was run
-    # 1 + POOL_RESTARTS times: 12 lost solves here, now 2)
+    # fails after LOST_ALONE_RUNS runs, its next after one run alone (two of its clips end the worker: the
+    # character's, not one clip's), its other pairs at once, without running (each was run
+    # 1 + POOL_RESTARTS times: 12 lost solves here, now 3)
     status, runs, out = _killing_batch(library, tmp_path, 1, KILL_CHARACTER="fat")
     assert status == {p: ("failed", LOST_ALONE) if p == ("fat", "bend") else
+                      ("failed", _lost_too("fat/bend")) if p == ("fat", "twist") else
                       ("failed", _not_run("fat/bend")) if p[0] == "fat" else ("done", None) for p in PAIRS}
-    assert runs == {"fat/bend": LOST_ALONE_RUNS} and LOST_ALONE_RUNS == 2
+    assert runs == {"fat/bend": LOST_ALONE_RUNS, "fat/twist": 1} and LOST_ALONE_RUNS == 2
     assert tree(out) == _left(tree(clean_run), status)
     assert (out / "fat" / "correspondences").is_dir()
     assert sorted(p.name for p in (out / "fat").iterdir()) == ["correspondences"]
     assert not list(out.rglob(".*"))
+
+
+def test_a_clip_that_kills_its_worker_alone_does_not_fail_its_character_s_other_clips(library, clean_run, tmp_path):
+    # one clip ends its worker each time (a clip too long for the machine: its poses and its frames are
+    # held whole), the character's other clips do not: they were failed at once, 'not run', with the claim
+    # that their solve of the same character would end it too; now the next one runs, is done, and so
+    # are the rest, on every rerun alike
+    status, runs, out = _killing_batch(library, tmp_path, 1, KILL_CLIP="bend")
+    assert status == {p: ("failed", LOST_ALONE) if p[1] == "bend" else ("done", None) for p in PAIRS}
+    assert runs == {"stretched/bend": LOST_ALONE_RUNS, "fat/bend": LOST_ALONE_RUNS}
+    assert tree(out) == _left(tree(clean_run), status)
 
 
 def _group(pgid: int) -> set[int]:

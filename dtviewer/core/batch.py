@@ -644,8 +644,19 @@ LOST_ALONE = (f"a worker process of the batch ended abruptly the {LOST_ALONE_RUN
               "memory, or with a decimated mesh")
 
 
+def _lost_too(label: str) -> str:
+    """The error of a pair whose worker died when it ran alone after its character's pair ``label`` had
+    failed with :data:`LOST_ALONE`: two of the character's pairs end the worker, so the character (its
+    factorization, not one clip's poses) needs more than the machine has."""
+    return (f"a worker process of the batch ended abruptly when this ran alone, as it did each of the "
+            f"{LOST_ALONE_RUNS} times this character's pair {label} ran alone (killed: by the system when memory "
+            "ran out?); the character needs more memory than the machine has free (fewer --workers would not "
+            "help: nothing ran beside it): rerun the batch where there is more memory, or with a decimated mesh")
+
+
 def _not_run(label: str) -> str:
-    """The error of a pair not run because its character's pair ``label`` failed with :data:`LOST_ALONE`."""
+    """The error of a pair not run because its character's pair ``label`` failed with :data:`LOST_ALONE`
+    and another of its pairs with :func:`_lost_too`."""
     return (f"not run: this character's pair {label} ended the batch's worker each of the {LOST_ALONE_RUNS} times "
             "it ran alone (killed: by the system when memory ran out?), as this pair's solve of the same "
             "character would; rerun the batch where there is more memory, or with a decimated mesh")
@@ -1865,6 +1876,11 @@ def batch_iter(job: Job, outdir: str | os.PathLike, executor, *, force: bool = F
     backlog: deque = deque()
     lost: dict[int, int] = {}            # id(task): times its worker died while it ran
     alone: dict[int, int] = {}           # id(task): of those, the times nothing ran beside it
+    # character -> its pair that ended its worker alone LOST_ALONE_RUNS times: its next pair is run; when that
+    # one ends its worker alone too, the character needs more than the machine has (doomed: its pairs not
+    # done yet fail at once); when it finishes, it was that one pair's clip (its poses and frames are held
+    # whole: a long clip can need more than a short one), and the others run as any
+    suspect: dict[str, str] = {}
     doomed: dict[str, str] = {}          # character -> its pair that ended its worker alone LOST_ALONE_RUNS times
     given_up: dict[Any, str] = {}        # future of a task failed for its lost workers -> its error
     order_of = {id(t): i for i, t in enumerate([*corr_tasks, *pair_tasks])}
@@ -1903,10 +1919,14 @@ def batch_iter(job: Job, outdir: str | os.PathLike, executor, *, force: bool = F
                         lost[id(task)] = lost.get(id(task), 0) + 1
                         alone[id(task)] = alone.get(id(task), 0) + solo
                         character = task.character if isinstance(task, PairTask) else None
-                        if alone[id(task)] >= LOST_ALONE_RUNS:
+                        if solo and character in suspect and suspect[character] != task.label \
+                                and character not in doomed:
+                            given_up[fut] = _lost_too(suspect[character])
+                            doomed[character] = suspect[character]
+                        elif alone[id(task)] >= LOST_ALONE_RUNS:
                             given_up[fut] = LOST_ALONE
                             if character is not None:
-                                doomed.setdefault(character, task.label)
+                                suspect.setdefault(character, task.label)
                         elif character in doomed:
                             given_up[fut] = _not_run(doomed[character])
                     if fut not in given_up and lost.get(id(task), 0) <= POOL_RESTARTS:
@@ -1927,9 +1947,11 @@ def batch_iter(job: Job, outdir: str | os.PathLike, executor, *, force: bool = F
             done = [(fut, pending.pop(fut)) for fut in done if fut in pending]
             feed()
             for fut, task in done:
+                ran = True
                 try:
                     record = executor.result(fut)
                 except Exception as exc:  # noqa: BLE001  (a lost worker, a cancelled future)
+                    ran = False
                     record = {"kind": "pair" if isinstance(task, PairTask) else "correspondence",
                               **_failure(exc), "seconds": 0.0}
                     if fut in given_up:
@@ -1953,6 +1975,8 @@ def batch_iter(job: Job, outdir: str | os.PathLike, executor, *, force: bool = F
                             backlog.append(t)
                     feed()
                     continue
+                if ran and record.get("status") == "done":
+                    suspect.pop(task.character, None)     # it was solved: the character fits
                 report.pairs.append(record)
                 finished += 1
                 frames += record.get("frames", 0)
