@@ -367,6 +367,16 @@ class Handlers:
         Save correspondence)."""
         from .project import own_files, writes_correspondence
 
+        if self.interactive and session.project_changed_on_disk(self.state, path):
+            B = QtWidgets.QMessageBox.StandardButton
+            if QtWidgets.QMessageBox.question(
+                    self, "Project changed on disk",
+                    f"{Path(path).name} changed on disk since this window opened or saved it (another window "
+                    "or program saved it). Saving replaces that version with this window's session, and "
+                    "what was saved there is lost. Save anyway?", B.Yes | B.No, B.No) != B.Yes:
+                self.show_status(f"saving the project cancelled: nothing written ({path} changed on disk; "
+                                 "open it in another window to compare, or Save project as another file)")
+                return
         told = self.changed_on_disk_ok(session.changed_on_disk(self.state, own_files(path)),
                                        "saving the project", "save")
         if told is None:

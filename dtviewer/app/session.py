@@ -33,7 +33,7 @@ from dtviewer.core.meshio import MESH_SUFFIXES
 from dtviewer.core.progress import Progress, Work
 
 from .reading import Notice, read_mesh, read_poses, with_check_record
-from .stamps import InputStamp, stamp_after, stamp_before
+from .stamps import InputStamp, stamp_after, stamp_before, stamp_now
 from .state import SIDES, AppState, Marker, Pin, Session, StateError, TransferSettings, ViewSettings, \
     mesh_fingerprint, pose_reference
 
@@ -347,7 +347,10 @@ def read_project_iter(path) -> Work:
     until the project is read."""
     from .project import read_inputs_iter, read_project
 
-    return (yield from read_inputs_iter(read_project(path), path))
+    begun = stamp_before(path)
+    read = yield from read_inputs_iter(read_project(path), path)
+    read.project_stamp = stamp_after(begun)         # what the window read: a later write is another's
+    return read
 
 
 def open_project(state: AppState, path, read=None) -> tuple[str, list[str]]:
@@ -355,8 +358,24 @@ def open_project(state: AppState, path, read=None) -> tuple[str, list[str]]:
     what :func:`read_project_iter` gave for it already (read on a worker)."""
     from .project import apply_inputs, read_project, restore_state
 
-    notes = apply_inputs(read, state) if read is not None else restore_state(read_project(path), state, path)
+    if read is not None:
+        notes, stamp = apply_inputs(read, state), getattr(read, "project_stamp", None)
+    else:
+        begun = stamp_before(path)
+        notes = restore_state(read_project(path), state, path)
+        stamp = stamp_after(begun)
+    state.project_stamp = stamp
     return f"project {Path(path).name} opened", notes
+
+
+def project_changed_on_disk(state: AppState, path) -> bool:
+    """Whether the project file ``path`` this window opened or last saved was written since by
+    someone else (another window, a colleague, a version-control update): a save there replaces
+    that version.  A file this window never read or wrote, or one gone since, is not asked about."""
+    stamp = state.project_stamp
+    if stamp is None or not os.path.exists(path) or os.path.abspath(stamp.name) != os.path.abspath(path):
+        return False
+    return bool(stamp.changed_files())
 
 
 def save_project(state: AppState, path, told: bool = False, check: SaveCheck | None = None
@@ -370,6 +389,7 @@ def save_project(state: AppState, path, told: bool = False, check: SaveCheck | N
 
     changed = changed_on_disk(state, own_files(path))      # before: the save rewrites its own files
     notes = save_state(path, state, check=check)
+    state.project_stamp = stamp_now(path)           # the file holds this window's session now
     if check is not None and (check.record is None or not check.current(state)):
         why = check.why if check.record is None else "the meshes or markers changed while it ran"
         notes.append(f"its correspondence file records no pose check ({why})")

@@ -793,6 +793,7 @@ class AppState:
         self.source_origin: tuple[int, object] | None = None
         self.view = ViewSettings()
         self.project_path = None
+        self.project_stamp = None       # the project file as this window read or wrote it (stamps.py)
         self.undo_stack = UndoStack()
         self._next_id = 0
         self._other_dirty = False
