@@ -110,6 +110,39 @@ def test_the_one_copy_multi_column_solve_is_the_two_copy_one_to_rounding(camel, 
         assert np.abs(one.solve(B) - two.solve(B)).max() <= tol * np.abs(X).max()
         again = linalg.MultiSolve.from_parts(one.parts(), dtype)
         np.testing.assert_array_equal(again.solve(B), one.solve(B))
+        # given away (a fresh L() of CHOLMOD's): the same solve, scaled in place in float64
+        mine = f._cholmod.L()
+        kept = mine.data.copy()
+        given = linalg.MultiSolve.columns(mine, perm, dtype, owned=True)
+        np.testing.assert_array_equal(given.solve(B), one.solve(B))
+        assert np.shares_memory(given._bwd[2], mine.data) == (dtype == np.float64)
+        if dtype == np.float32:
+            np.testing.assert_array_equal(mine.data, kept)
+        np.testing.assert_array_equal(L.data, f._cholmod.L().data)       # not owned: left as it was
+
+
+@needs_multi
+def test_the_one_copy_solve_of_an_unsorted_factor_sorts_a_copy_unless_given_away(rng):
+    """A lower-triangular CSC with a column's entries out of order: the one-copy build sorts it (a
+    copy, the caller's matrix untouched; in place when given away) and solves right."""
+    n = 6
+    A = sp.random(n, n, density=0.5, random_state=3) + sp.identity(n) * 4
+    A = (A @ A.T).tocsc()
+    L = sp.csc_matrix(np.linalg.cholesky(A.toarray()))
+    perm = np.arange(n)
+    B = rng.standard_normal((n, 2))
+    want = np.linalg.solve(A.toarray(), B)
+    for owned in (False, True):
+        odd = L.copy()
+        a, b = odd.indptr[2], odd.indptr[3]
+        odd.indices[a:b] = odd.indices[a:b][::-1].copy()
+        odd.data[a:b] = odd.data[a:b][::-1].copy()
+        odd.has_sorted_indices = False
+        before = odd.data.copy()
+        m = linalg.MultiSolve.columns(odd, perm, owned=owned)
+        assert m._fwd is None
+        np.testing.assert_allclose(m.solve(B), want, rtol=1e-12)
+        assert np.array_equal(odd.data, before) == (not owned)
 
 
 def test_the_factorization_estimate_follows_the_supernodal_law_above_its_threshold(monkeypatch):

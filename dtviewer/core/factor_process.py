@@ -111,7 +111,7 @@ def _child_main(folder: str, backend: str, conn) -> None:
         factor = Factor(K, backend, ordering="auto")
         seconds = time.perf_counter() - t0
         del K
-        parts = MultiSolve.columns(factor._cholmod.L(), factor.permutation()).parts()
+        parts = MultiSolve.columns(factor._cholmod.L(), factor.permutation(), owned=True).parts()
         del factor
         if os.getppid() != parent:              # the parent is gone (killed): leave nothing behind
             shutil.rmtree(d, ignore_errors=True)

@@ -444,7 +444,8 @@ class Factor:
         dtype = np.dtype(dtype)
         if dtype not in self._multi:
             ok = self.backend == "cholmod" and multi_solve_available()
-            self._multi[dtype] = MultiSolve.columns(self._cholmod.L(), self.permutation(), dtype) if ok else None
+            self._multi[dtype] = (MultiSolve.columns(self._cholmod.L(), self.permutation(), dtype, owned=True)
+                                  if ok else None)
         return self._multi[dtype]
 
 
@@ -480,7 +481,7 @@ class MultiSolve:
         self._bwd = self._arrays((scale @ S.T.tocsr()).tocsr())
 
     @classmethod
-    def columns(cls, L: sp.spmatrix, perm: np.ndarray, dtype=np.float64) -> "MultiSolve":
+    def columns(cls, L: sp.spmatrix, perm: np.ndarray, dtype=np.float64, *, owned: bool = False) -> "MultiSolve":
         """The same solve from one copy of the factor: ``L``'s CSC arrays, each column scaled by
         ``-1 / L_jj`` (the backward substitution's rows, bit for bit), the forward substitution
         done column by column from them (:func:`~dtviewer.core._kernels.forward_columns`).  Half
@@ -488,23 +489,33 @@ class MultiSolve:
         factor of 56.5 M entries: 0.68 GB instead of 1.36 GB, built in a fraction of a second
         instead of seconds); its float64 solve equals CHOLMOD's to rounding.  A factor whose
         columns do not each start with their diagonal entry (not CHOLMOD's) gets the two-copy
-        layout."""
+        layout.  ``owned``: ``L`` is the caller's to give away (a fresh ``L()`` of CHOLMOD's):
+        its zeros are dropped and, in float64, its entries scaled in place, so that the build
+        holds no second copy of the factor."""
         from . import _kernels
 
-        L = sp.csc_matrix(L)
+        given = L
+        L = L if getattr(L, "format", None) == "csc" else sp.csc_matrix(L)
+        owned = owned and L is given and L.data.dtype == np.float64
         if not L.has_canonical_format:
-            L = L.copy()
+            L = L.copy() if not owned else L
             L.sum_duplicates()
         if (L.data == 0).any():     # a supernodal factor's padding: zeros its blocks hold
-            L = L.copy()
+            L = L.copy() if not owned else L
             L.eliminate_zeros()
         index = np.int32 if max(L.nnz, L.shape[0]) < 2**31 else np.int64
         indptr, indices = L.indptr.astype(index, copy=False), L.indices.astype(index, copy=False)
         n = L.shape[0]
+        starts = indptr[:-1]
+        if not ((indptr[1:] > starts).all() and (indices[np.minimum(starts, max(L.nnz - 1, 0))]
+                                                 == np.arange(n)).all()):
+            return cls(L, perm, dtype)      # (checked before anything is scaled in place)
         dinv = np.empty(n)
-        data = np.empty(L.nnz, np.dtype(dtype))
-        if not _kernels.scale_columns(indptr, indices, np.asarray(L.data, np.float64), dinv, data):
-            return cls(L, perm, dtype)
+        source = np.asarray(L.data, np.float64)
+        in_place = owned and np.dtype(dtype) == np.float64
+        data = source if in_place else np.empty(L.nnz, np.dtype(dtype))
+        if not _kernels.scale_columns(indptr, indices, source, dinv, data):
+            raise RuntimeError("a factor's column does not start with its diagonal entry")
         self = cls.__new__(cls)
         self._kernels = _kernels
         self.dtype = np.dtype(dtype)
