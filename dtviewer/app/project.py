@@ -126,6 +126,30 @@ def _found(path: Path, pattern: bool = False) -> bool:
     return pattern and any(c in str(path) for c in "*?[") and bool(glob.glob(str(path)))
 
 
+def _other_file(here: Path, there: Path) -> bool:
+    """Whether the files ``here`` and ``there`` both exist and hold other bytes (a project copied
+    into a folder holding other files of its inputs' names, beside the ones it was saved with):
+    their sizes differ, or, of one size, their first or last MiB (not the whole of two big meshes)."""
+    try:
+        if not (here.is_absolute() and there.is_absolute() and here.is_file() and there.is_file()) \
+                or os.path.samefile(here, there):
+            return False
+        size = here.stat().st_size
+        if size != there.stat().st_size:
+            return True
+        chunk = 1 << 20
+        with open(here, "rb") as a, open(there, "rb") as b:
+            if a.read(chunk) != b.read(chunk):
+                return True
+            if size > chunk:
+                a.seek(max(chunk, size - chunk))
+                b.seek(max(chunk, size - chunk))
+                return a.read(chunk) != b.read(chunk)
+    except OSError:
+        return False
+    return False
+
+
 #: what each path entry of a project is, in its notes
 _WHAT = {"source": "source mesh", "target": "target mesh", "poses": "source poses", "correspondence":
          "correspondence", "rig": "rig", "built_from": "source rig"}
@@ -143,6 +167,12 @@ def _locate(text, there, base: Path, key: str, saved: dict, located: list) -> Pa
     pattern = key == "poses"
     if _found(here, pattern) or there is None:
         saved[str(here)] = (str(text), None if there is None else str(there))
+        there = None if there is None else Path(os.path.normpath(Path(there).expanduser()))
+        if there is not None and key != "built_from" and _other_file(here, there):
+            located.append(f"the {_WHAT[key]} {Path(str(text)).name} was read from {here} (the project's path for "
+                           f"it, '{text}', from its folder), which is another file than {there}, the one the project "
+                           "was saved with, which is there too: if that one is meant, open the project from the "
+                           "folder it was saved in")
         return here
     there = Path(os.path.normpath(Path(there).expanduser()))
     if there != here and _found(there, pattern):
