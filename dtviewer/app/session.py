@@ -131,7 +131,16 @@ def load_reference(state: AppState, side: str, path, read=None) -> tuple[str, li
     """Load the source or target reference mesh from ``path``; ``read``: what
     :func:`read_reference` gave for it already (read on a worker)."""
     mesh, notes = read if read is not None else _load_mesh(path)
+    old = state.mesh(side)
     notes = list(notes) + state.set_mesh(side, mesh)
+    kept = len(state.markers)
+    if old is not None and old.n_vertices != mesh.n_vertices and kept:
+        # another mesh: the markers' vertex numbers on this side are the previous mesh's
+        notes.append(Notice(
+            f"{kept} marker{'s were' if kept > 1 else ' was'} kept with {side} vertex numbers of the previous "
+            f"{side} ({old.name}, {old.n_vertices} vertices); on {mesh.name} ({mesh.n_vertices} vertices) they "
+            f"mark other places. Check them, or load the markers made for {mesh.name} (Markers > Load "
+            f"markers); Ctrl+Z brings the previous {side} back with its markers.", "Markers kept"))
     return f"{side}: {mesh.name} ({mesh.n_vertices} vertices)", notes
 
 
