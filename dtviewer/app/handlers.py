@@ -288,17 +288,25 @@ class Handlers:
         """Save the correspondence with the pose check record ``dtviewer transfer`` trusts: when none
         is current (the panel checked with poses or the map), the markers-only check of exactly the
         saved inputs runs first on a worker (progress and Cancel in the status bar; the window live
-        meanwhile); cancelled, stopped or failed, the file is saved without it and the status says so."""
+        meanwhile); its Cancel cancels the save at once (nothing written, the status says so); stopped
+        by other work or failed, the file is saved without it and the status says so."""
         check, failure = self._save_check("the correspondence")
+        if check is CANCELLED:
+            self.show_status(f"saving the correspondence was cancelled: nothing was written ({Path(path).name} "
+                             "is as it was)")
+            return False
         self._run(session.save_correspondence, path, check)
         if failure is not None:
             self.report("Pose check", failure)
+        return True
 
     def _save_check(self, what: str, needed: bool = True):
         """``(check, failure)``: the pose check a correspondence saved now needs first
         (:func:`~dtviewer.app.session.save_check`; None when none is needed or not ``needed``), run
         on a worker with progress and Cancel, its record or why it has none filled in; ``failure``
-        the exception of a check that failed (reported after the save, which goes on)."""
+        the exception of a check that failed (reported after the save, which goes on).  ``check`` is
+        :data:`CANCELLED` when the user pressed Cancel: the save is cancelled, at once (the check's
+        thread is dropped, as a cancelled read is, and ends by itself), before anything is written."""
         check, failure = session.save_check(self.state) if needed else None, None
         if check is None:
             return None, None
@@ -311,12 +319,13 @@ class Handlers:
 
         try:
             got = self.work_off_thread(f"checking the reference poses for {what} saved", work, cancellable=True,
-                                       cancels=f"the pose check: {what} is saved without its record")
+                                       cancels=f"the save: the pose check {what} needs first is stopped and "
+                                       "nothing is written")
         except Exception as exc:  # noqa: BLE001 - the save goes on; reported after it
             got, failure = None, exc
         if got is CANCELLED:
-            check.why = "the pose check was cancelled"
-        elif got is not None:
+            return CANCELLED, None
+        if got is not None:
             check.record = got[0]
         else:
             check.why = "the pose check failed" if failure is not None else "the pose check was stopped by other work"
@@ -360,11 +369,12 @@ class Handlers:
                          "open it again to replace them")
         return False
 
-    def save_project(self, path) -> None:
+    def save_project(self, path) -> bool:
         """Save the project; inputs changed on disk since they were read are asked about first
         (:meth:`changed_on_disk_ok`): Reload, Save anyway or Cancel. A correspondence it writes
         beside it gets the pose check record the command line trusts (:meth:`_save_check`, as
-        Save correspondence)."""
+        Save correspondence; its Cancel cancels the save).  False: not saved (closing then does
+        not go on as if it were)."""
         from .project import own_files, writes_correspondence
 
         if self.interactive and session.project_changed_on_disk(self.state, path):
@@ -380,13 +390,18 @@ class Handlers:
         told = self.changed_on_disk_ok(session.changed_on_disk(self.state, own_files(path)),
                                        "saving the project", "save")
         if told is None:
-            return
+            return False
         check, failure = self._save_check("the project's correspondence", writes_correspondence(path, self.state))
+        if check is CANCELLED:
+            self.show_status(f"saving the project was cancelled: nothing was written ({Path(path).name} and its "
+                             "files are as they were)")
+            return False
         self.state.view.cameras = self.scene.cameras()
         self._run(session.save_project, path, told, check, remember=path, role="project")
         self.autosave.clear()
         if failure is not None:
             self.report("Pose check", failure)
+        return True
 
     def changed_on_disk_ok(self, changed: dict, doing: str, verb: str) -> bool | None:
         """Before ``doing`` (a save, an export) with inputs ``changed`` on disk since they were read
@@ -559,8 +574,7 @@ class Handlers:
                    "save_markers": self.save_markers, "correspondence": self.load_correspondence,
                    "save_correspondence": self.save_correspondence, "project": self.open_project,
                    "save_project": self.save_project, "screenshot": self.save_screenshot}[kind]
-        handler(chosen)
-        return True
+        return handler(chosen) is not False         # a save cancelled (nothing written) is False
 
     def open_project_dialog(self) -> None:
         self.open_dialog("project")
@@ -573,8 +587,7 @@ class Handlers:
         path = files.saved_name("save_project", str(self.state.project_path))
         if path != str(self.state.project_path) and Path(path).exists() and not files.replace_ok(self, path):
             return False
-        self.save_project(Path(path))
-        return True
+        return self.save_project(Path(path))
 
     def save_project_dialog(self) -> bool:
         return bool(self.open_dialog("save_project"))

@@ -226,3 +226,26 @@ def test_export_cancelled_at_the_question_writes_nothing(window, demo, tmp_path,
     finally:
         d.close()
         st.clear()
+
+
+def test_closing_answered_save_whose_changed_on_disk_question_is_cancelled_does_not_close(window, demo, tmp_path,
+                                                                                         qtbot, dialogs):
+    """Closing with unsaved changes, answered Save; the save asks about a target changed on disk and
+    that is cancelled: nothing is saved, so the window must not close (Save project reported the
+    save as done and the window closed, the changes lost)."""
+    st = demo_from_files(window, demo, tmp_path)
+    proj = tmp_path / "p.dtvproj"
+    window.save_project(proj)
+    saved = proj.read_bytes()
+    st.set_transfer_settings(unmatched_weight=0.5)             # an unsaved change
+    target = tmp_path / "tgt.obj"
+    target.write_bytes(_moved_obj(target, 0.25))
+    dialogs.answer = QtWidgets.QMessageBox.StandardButton.Save  # "Save them before closing?"
+    seen = _answer(qtbot, "Cancel")
+    window.ask_on_close = True
+    try:
+        assert window.maybe_save("closing") is False
+    finally:
+        window.ask_on_close = False
+        _stop(seen)
+    assert "text" in seen and st.dirty and proj.read_bytes() == saved

@@ -3,8 +3,8 @@ pose panel's checks are not the markers-only one a record stands for -- writes t
 ``dtviewer correspond`` writes: the markers-only check of the default parameters of exactly the
 saved inputs runs first on the viewer's worker (progress and Cancel in the status bar).  The record is
 the one ``dtviewer transfer --correspondence`` trusts and warns by exactly as ``dtviewer check``
-says; it is never written when the markers changed while it ran; a cancelled check still saves the
-file, without it, and the status says so."""
+says; it is never written when the markers changed while it ran; Cancel while the check runs
+cancels the save at once, nothing written, and the status says so."""
 
 from __future__ import annotations
 
@@ -174,10 +174,11 @@ def test_no_record_when_the_markers_change_while_the_check_runs(window, demo, tm
         st.clear()
 
 
-def test_a_cancelled_check_still_saves_the_file_without_its_record(window, demo, tmp_path, dialogs, qtbot,
-                                                                   monkeypatch):
-    from dtviewer.core.correspondence import load_correspondence
-
+def test_cancel_of_the_check_cancels_the_save_at_once(window, demo, tmp_path, dialogs, qtbot, monkeypatch):
+    """Cancel while the check is inside its step (held there until the save has returned): the save
+    returns at once, before that step ends, and writes nothing -- a file of that name left as it
+    was; it waited for the step (about a second on the horse and camel) and then saved the file
+    without its record."""
     st = _open(window, demo, tmp_path, qtbot, True)
     try:
         entered, gate = _gate(monkeypatch)
@@ -185,23 +186,22 @@ def test_a_cancelled_check_still_saves_the_file_without_its_record(window, demo,
 
         def cancel():
             bar = window._read_bar
-            assert bar.isVisible() and "saved without its record" in bar.cancel.toolTip()
+            assert bar.isVisible() and "nothing is written" in bar.cancel.toolTip()
             qtbot.mouseClick(bar.cancel, QtCore.Qt.MouseButton.LeftButton)
             clicked.append(True)
-            gate.set()
 
         out = tmp_path / "saved.npz"
+        out.write_bytes(b"an older file")
         _ask(monkeypatch, out)
         timer = _meanwhile(qtbot, entered, cancel)
         window.act["save_corr"].trigger()
         timer.stop()
-        assert clicked and not window._read_bar.isVisible()
-        saved = load_correspondence(out, st.source, st.target)
-        assert saved.markers_hash == st.correspondence.markers_hash and "check" not in saved.report
-        assert (saved.pairs == st.correspondence.pairs).all()
-        status = window.statusBar().currentMessage()
-        assert status.startswith(f"correspondence saved to {out}")
-        assert "records no pose check (the pose check was cancelled)" in status
+        assert clicked and not gate.is_set()            # returned while the check is still in its step
+        assert not window._read_bar.isVisible()
+        assert out.read_bytes() == b"an older file"
+        assert sorted(p.name for p in tmp_path.iterdir() if p.name.startswith("saved")) == ["saved.npz"]
+        assert window.statusBar().currentMessage() == ("saving the correspondence was cancelled: nothing was "
+                                                       "written (saved.npz is as it was)")
     finally:
         gate.set()
         st.clear()
@@ -232,22 +232,37 @@ def test_a_projects_own_correspondence_file_records_the_check_too(window, demo, 
         assert window._off_thread.started == started
         assert load_correspondence(correspondence_path_for(project), st.source, st.target).report["check"] == rec
 
-        # Save As another project, the check cancelled: its own file is written without a record, saying so
+        # Save As another project, the check cancelled: the save is cancelled, nothing of it written
         entered, gate = _gate(monkeypatch)
 
         def cancel():
             qtbot.mouseClick(window._read_bar.cancel, QtCore.Qt.MouseButton.LeftButton)
-            gate.set()
 
         other = tmp_path / "other.dtvproj"
         _ask(monkeypatch, other)
         timer = _meanwhile(qtbot, entered, cancel)
-        window.act["save_project_as"].trigger()
+        st.set_transfer_settings(unmatched_weight=0.5)            # an unsaved change
+        assert st.dirty and window.save_project_dialog() is False
         timer.stop()
-        assert entered.is_set() and other.exists()
-        assert "check" not in load_correspondence(correspondence_path_for(other), st.source, st.target).report
-        status = window.statusBar().currentMessage()
-        assert status.startswith(f"project saved to {other}")
-        assert "its correspondence file records no pose check (the pose check was cancelled)" in status
+        assert entered.is_set() and not gate.is_set()
+        assert not other.exists() and not correspondence_path_for(other).exists()
+        assert not [p for p in tmp_path.iterdir() if p.name.startswith("other")]
+        assert st.dirty and st.project_path == project               # still the first project's, unsaved
+        assert window.statusBar().currentMessage() == ("saving the project was cancelled: nothing was written "
+                                                       "(other.dtvproj and its files are as they were)")
+        gate.set()
+        # closing, answered Save, the check cancelled: not saved, so the window does not close
+        st.project_path = None            # as a session never saved: Save asks for the file (other.dtvproj)
+        entered, gate = _gate(monkeypatch)
+        timer = _meanwhile(qtbot, entered, cancel)
+        dialogs.answer = QtWidgets.QMessageBox.StandardButton.Save
+        window.ask_on_close = True
+        try:
+            assert window.maybe_save("closing") is False
+        finally:
+            window.ask_on_close = False
+            timer.stop()
+            gate.set()
+        assert entered.is_set() and not other.exists() and st.dirty
     finally:
         st.clear()
