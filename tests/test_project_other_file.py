@@ -46,3 +46,21 @@ def test_a_project_copied_with_its_files_or_opened_where_it_was_saved_says_nothi
     shutil.copytree(tmp_path / "A", tmp_path / "C")                   # the folder copied: the same bytes
     p = read_project(tmp_path / "C" / "p.dtvproj")
     assert (p.target, p.located) == (tmp_path / "C" / "camel.obj", [])
+
+
+def test_a_saved_place_that_is_not_absolute_is_not_read_from_the_working_folder(tmp_path, monkeypatch):
+    # a hand-edited (or foreign) "absolute" entry holding a relative path: it was looked up from the
+    # viewer's working folder, and a file of that name there was opened as the project's target
+    import json
+
+    path = _saved(tmp_path)
+    data = json.loads(path.read_text())
+    data["absolute"]["target"] = "camel.obj"
+    (tmp_path / "B").mkdir()
+    (tmp_path / "B" / "p.dtvproj").write_text(json.dumps(data))
+    shutil.copyfile(tmp_path / "A" / "src.obj", tmp_path / "B" / "src.obj")
+    (tmp_path / "cwd").mkdir()
+    shutil.copyfile(tmp_path / "A" / "camel.obj", tmp_path / "cwd" / "camel.obj")
+    monkeypatch.chdir(tmp_path / "cwd")
+    p = read_project(tmp_path / "B" / "p.dtvproj")
+    assert (p.target, p.located) == (tmp_path / "B" / "camel.obj", [])

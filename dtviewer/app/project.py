@@ -175,7 +175,8 @@ def _locate(text, there, base: Path, key: str, saved: dict, located: list) -> Pa
                            "folder it was saved in")
         return here
     there = Path(os.path.normpath(Path(there).expanduser()))
-    if there != here and _found(there, pattern):
+    # (a relative one, hand-edited or another system's, would be looked up from the working folder)
+    if there != here and there.is_absolute() and _found(there, pattern):
         saved[str(there)] = (str(text), str(there))
         if key != "built_from":          # a record of where a rig was built from, not read
             located.append(f"the {_WHAT[key]} {Path(str(text)).name} is not at {here} (the project's path for it, "
