@@ -174,9 +174,10 @@ ORDERED_FROM = 50_000
 #: a METIS-ordered factor (above) is supernodal from this many unknowns on, simplicial below: at
 #: 1.4 M unknowns (2.8 M triangles) its simplicial numeric factorization takes about the CPU time
 #: of AMD's supernodal one, and its 3-column solve 0.24 s against AMD's supernodal 0.59 s (one
-#: thread, same process).  Above 1.4 M unknowns this is not measured: the simplicial factorization
-#: runs on one core and its work grows as n^1.55, so from here the supernodal one's BLAS threads
-#: take over.
+#: thread, same process).  The simplicial factorization runs on one core and its work grows as
+#: n^1.55, so from here the supernodal one's BLAS threads take over: at 2.2 M unknowns its numeric
+#: factorization takes 12.2 s CPU against 16.6 s, its 3-column solve 0.8-1.3 s against 0.6 s, and a
+#: sequence's multi-column solve the same (benchmarks/bench_factor_mode.py).
 ORDERED_SUPERNODAL_FROM = 2_000_000
 
 
