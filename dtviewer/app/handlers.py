@@ -386,7 +386,7 @@ class Handlers:
                     "what was saved there is lost. Save anyway?", B.Yes | B.No, B.No) != B.Yes:
                 self.show_status(f"saving the project cancelled: nothing written ({path} changed on disk; "
                                  "open it in another window to compare, or Save project as another file)")
-                return
+                return False
         told = self.changed_on_disk_ok(session.changed_on_disk(self.state, own_files(path)),
                                        "saving the project", "save")
         if told is None:
