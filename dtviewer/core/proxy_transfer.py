@@ -233,6 +233,17 @@ class ProxyTransfer:
         steps = 3
         yield Progress("proxy-transfer", 0, steps, "proxy transfer: triangle map")
         tri = nearest_full_triangles(target.vertices, target.faces, Vp, Fp)
+        # a proxy triangle whose corners are vertices of different full parts (quadric clustering joins
+        # a hat to the head under it, an eye to its socket) is drawn but not solved: in the solve it
+        # made the two one part, solved and placed as one, unlike the full transfer (a rigid turn of the
+        # source: the preview 24 % of the diagonal off the full frame with one such triangle); a vertex
+        # only those use follows the nearest solved one
+        f_lab = full._layout.labels if full._weld is None else full._layout.labels[full._weld.inverse]
+        corner_parts = f_lab[vmap][Fp]
+        solved = (corner_parts == corner_parts[:, :1]).all(axis=1)
+        if not solved.any():
+            solved[:] = True
+        Fs = Fp if solved.all() else Fp[solved]
         # every pair of the full triangle standing for each proxy triangle, renamed to the proxy's
         P = full.pairs
         order = np.argsort(P[:, 1], kind="stable")
@@ -244,6 +255,8 @@ class ProxyTransfer:
         starts = np.repeat(lo - np.concatenate([[0], np.cumsum(count)[:-1]]), count)
         rows = order[starts + np.arange(len(proxy_tri))]
         self.pairs = np.stack([P[rows, 0], proxy_tri], axis=1).astype(np.int64)
+        if Fs is not Fp:
+            self.pairs = self.pairs[solved[self.pairs[:, 1]]]
         self.full_triangles = tri
         if len(self.pairs) == 0:
             raise TransferError("no proxy triangle lies over a matched triangle of the target")
@@ -268,8 +281,9 @@ class ProxyTransfer:
         s_tri, s_pairs = np.unique(self.pairs[:, 0], return_inverse=True)
         self._src_vertices, s_faces = np.unique(src.faces[s_tri], return_inverse=True)
         sub_source = Mesh(src.vertices[self._src_vertices], s_faces.reshape(-1, 3), name="proxy source")
+        in_solve = np.cumsum(solved) - 1                            # a proxy triangle's index in Fs
         self.transfer = yield from Transfer.prepare(
-            Mesh(Vp, Fp, name="proxy"), np.stack([s_pairs.ravel(), self.pairs[:, 1]], axis=1),
+            Mesh(Vp, Fs, name="proxy"), np.stack([s_pairs.ravel(), in_solve[self.pairs[:, 1]]], axis=1),
             source=sub_source, anchor="none",
             constraints=self._pin_vertices if len(self._pin_vertices) else None,
             unmatched_weight=full.unmatched_weight, keep_cuts=full.keep_cuts, backend=full.backend)
@@ -284,7 +298,7 @@ class ProxyTransfer:
         full_used = np.flatnonzero(np.bincount(full._mesh.faces.ravel(), minlength=full._mesh.n_vertices))
         full_pos = full._mesh.vertices[full_used] + full._origin
         used = np.zeros(len(Vp), bool)                              # each full vertex stands with the
-        used[Fp.ravel()] = True                                     # nearest proxy vertex a face uses
+        used[Fs.ravel()] = True                                     # nearest proxy vertex a face uses
         on_faces = np.flatnonzero(used)
         near = on_faces[cKDTree(Vp[on_faces]).query(full_pos)[1]]
         # each full vertex counts with its weight in its part's centroid (all alike but on a target
@@ -304,7 +318,6 @@ class ProxyTransfer:
         self._ref_centroids = self._part_centroids(Vp)
         self._translate = T._layout.translate
         # the full part each proxy part follows: the one most of its vertices belong to
-        f_lab = full._layout.labels if full._weld is None else full._layout.labels[full._weld.inverse]
         self._full_part = _most_common(lab, f_lab[vmap], n_comp)
         # a full part that follows its host: the proxy's parts of it follow the proxy's part of the
         # host (the one with most vertices), fitted on the proxy vertices nearest the full host points
@@ -324,8 +337,12 @@ class ProxyTransfer:
         # equation holds them, so they would stay at the reference and open their sliver into a
         # spike; they follow the nearest vertex of a real triangle instead
         real = np.zeros(n_comp, bool)
-        real[lab[Fp[~degenerate_faces(Vp, Fp), 0]]] = True
+        real[lab[Fs[~degenerate_faces(Vp, Fs), 0]]] = True
         loose = used & ~real[lab]
+        if Fs is not Fp:                                            # only on triangles not solved
+            drawn = np.zeros(len(Vp), bool)
+            drawn[Fp.ravel()] = True
+            loose |= drawn & ~used
         self._loose = np.flatnonzero(loose)
         self._loose_lead = np.zeros(0, np.int64)
         if len(self._loose) and real[lab].any():
