@@ -340,7 +340,19 @@ class Handlers:
             return
         name = Path(path).name
         before = session.session_edits(self.state)
-        read = self.work_off_thread(f"opening {name}", lambda: session.read_project_iter(path), cancellable=True)
+        from .project import MissingInput
+
+        located: dict = {}              # {missing mesh: the file the user located for it}
+        while True:
+            try:
+                read = self.work_off_thread(f"opening {name}", lambda: session.read_project_iter(path, located),
+                                            cancellable=True)
+                break
+            except MissingInput as missing:
+                chosen = self._locate_missing(missing)
+                if chosen is None or missing.file in located:
+                    raise
+                located[missing.file] = chosen         # read again, that mesh from the file located
         if read is None:
             return                                     # superseded, or another session opened
         if read is CANCELLED:
@@ -352,6 +364,21 @@ class Handlers:
         self._run(session.open_project, path, read[0], remember=path, role="project")
         self.user_session = True
         self.scene.restore_cameras(self.state.view.cameras)
+
+    def _locate_missing(self, missing) -> str | None:
+        """A project's source or target mesh is in none of its places (:class:`MissingInput`): the
+        message, and whether to locate the file (a file dialog); the file chosen, or None (not
+        asked without a user, not a mesh, declined)."""
+        if not self.interactive or missing.key not in ("source", "target"):
+            return None
+        B = QtWidgets.QMessageBox.StandardButton
+        if QtWidgets.QMessageBox.question(self, "Mesh not found", f"{missing}\n\nLocate the {missing.key} mesh "
+                                          "now? The project then opens with it, and Save refers to it there.",
+                                          B.Yes | B.No, B.Yes) != B.Yes:
+            return None
+        chosen = files.ask(self, missing.key, str(Path(missing.file).parent if Path(missing.file).parent.exists()
+                                                  else self._dir(missing.key)), Path(missing.file).name)
+        return str(chosen) if chosen else None
 
     def _open_over_edits(self, name: str, edited: str) -> bool:
         """The user edited ``edited`` while the project ``name`` was read: ask before the open

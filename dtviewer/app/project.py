@@ -219,25 +219,53 @@ def _absolute_entry(data: dict, path) -> dict:
     return out
 
 
+class MissingInput(ProjectError):
+    """A mesh of the project that is in none of the places the project knows for it
+    (:func:`missing_input`): ``key`` ("source", "target" or "poses") and ``file``, the path tried,
+    so that the window can offer to locate it (:func:`relocate`)."""
+
+    def __init__(self, message: str, key: str = "", file: str = "") -> None:
+        super().__init__(message)
+        self.key, self.file = key, str(file)
+
+    def __reduce__(self):
+        return (type(self), (str(self), self.key, self.file))
+
+
+def relocate(project: Project, located: dict) -> Project:
+    """``project`` with the source or target mesh that was missing at ``path`` read from
+    ``located[path]`` instead (a file the user located: :class:`MissingInput`), each with a note in
+    ``project.located`` naming both; a later save refers to the located file."""
+    for key in ("source", "target"):
+        file = getattr(project, key)
+        if file is not None and str(file) in located:
+            chosen = Path(located[str(file)]).absolute()
+            setattr(project, key, chosen)
+            project.saved[str(chosen)] = project.saved.get(str(file), (str(file), None))
+            project.located.append(f"the {_WHAT[key]} {Path(file).name} was missing, so it was read from {chosen}, "
+                                   "the file you located; Save the project to refer to it there")
+    return project
+
+
 def missing_input(project: Project, key: str, file, where) -> ProjectError:
     """The error for the input ``file`` (the ``key`` entry: "source", "target" or "poses") of
     ``project`` that is in none of the places the project knows for it: the path from its folder,
     and where it was when it was saved (or, a file from before that record, that the path is
     relative to the project's folder, so a project moved without its files does not find them)."""
     if str(file) not in project.saved:          # a Project not read from a file
-        return ProjectError(f"{file}: no such file; check the path.")
+        return MissingInput(f"{file}: no such file; check the path.", key, file)
     text, there = project.saved[str(file)]
     what = _WHAT[key]
     if there is None and Path(text).is_absolute():
-        return ProjectError(f"{where}: the {what} {file} is missing; put the file back there and open the "
-                            "project again.")
+        return MissingInput(f"{where}: the {what} {file} is missing; put the file back there and open the "
+                            "project again.", key, file)
     if there is None:
-        return ProjectError(f"{where}: the {what} {file} is missing. The project names it relative to its own "
+        return MissingInput(f"{where}: the {what} {file} is missing. The project names it relative to its own "
                             f"folder ('{text}'), so a project moved or copied without its files does not find them: "
-                            f"put the file there, or open the project from the folder it was saved in.")
-    return ProjectError(f"{where}: the {what} {Path(text).name} is missing: it is neither at {file} (the project's "
+                            f"put the file there, or open the project from the folder it was saved in.", key, file)
+    return MissingInput(f"{where}: the {what} {Path(text).name} is missing: it is neither at {file} (the project's "
                         f"path for it, '{text}', from its folder) nor at {there}, where it was when the project was "
-                        "saved; put the file back in one of those places and open the project again.")
+                        "saved; put the file back in one of those places and open the project again.", key, file)
 
 
 def _missing_also(project: Project, file) -> str:

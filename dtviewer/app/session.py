@@ -349,15 +349,16 @@ def save_correspondence(state: AppState, path, check: SaveCheck | None = None) -
     return f"correspondence saved to {path}{said}", notes
 
 
-def read_project_iter(path) -> Work:
+def read_project_iter(path, located: dict | None = None) -> Work:
     """The project file ``path`` and every file it names read and checked, as long work for a worker
     (:func:`dtviewer.app.project.read_inputs_iter`; its progress says which file): the reading part of
     :func:`open_project`, which touches no model, so the window's session stays whole (and current)
-    until the project is read."""
-    from .project import read_inputs_iter, read_project
+    until the project is read.  ``located``: {missing mesh's path: the file the user located for it}
+    (:func:`dtviewer.app.project.relocate`)."""
+    from .project import read_inputs_iter, read_project, relocate
 
     begun = stamp_before(path)
-    read = yield from read_inputs_iter(read_project(path), path)
+    read = yield from read_inputs_iter(relocate(read_project(path), located or {}), path)
     read.project_stamp = stamp_after(begun)         # what the window read: a later write is another's
     return read
 

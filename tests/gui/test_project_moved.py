@@ -148,7 +148,10 @@ def test_a_mesh_in_neither_place_is_named_with_both_and_the_fix(window, demo, tm
     before = [(m.id, m.source, m.target) for m in window.state.markers]
     n = len(window.errors)
     moved = tmp_path / "proj" / "p.dtvproj"
+    dialogs.answer = QtWidgets.QMessageBox.StandardButton.No      # not located: "Locate the target mesh now?"
     open_project(window, moved, monkeypatch)
+    assert dialogs.questions[-1].endswith("Locate the target mesh now? The project then opens with it, and Save "
+                                          "refers to it there.")
     assert window.errors[n:] == [("Open project", (
         f"{moved}: the target mesh tgt.obj is missing: it is neither at {tmp_path / 'meshes' / 'tgt.obj'} (the "
         f"project's path for it, '../meshes/tgt.obj', from its folder) nor at {root / 'meshes' / 'tgt.obj'}, where "
@@ -175,8 +178,44 @@ def test_a_project_from_before_the_absolute_paths_keeps_opening(window, demo, tm
     shutil.move(root / "proj", tmp_path / "proj")
     moved = tmp_path / "proj" / "p.dtvproj"
     n = len(window.errors)
+    dialogs.answer = QtWidgets.QMessageBox.StandardButton.No
     open_project(window, moved, monkeypatch)
     assert window.errors[n:] == [("Open project", (
         f"{moved}: the source mesh {tmp_path / 'meshes' / 'src.obj'} is missing. The project names it relative to "
         "its own folder ('../meshes/src.obj'), so a project moved or copied without its files does not find them: "
         "put the file there, or open the project from the folder it was saved in."))]
+
+
+def test_a_missing_mesh_can_be_located_and_the_project_opens_with_it(window, demo, tmp_path, monkeypatch, dialogs):
+    """Answered Yes to "Locate the target mesh now?", the file chosen is read in its place (the
+    note says so), and a save refers to it there."""
+    from dtviewer.app import files
+
+    root = tmp_path / "work"
+    saved(window, demo, root)
+    shutil.move(root / "proj", tmp_path / "proj")
+    (tmp_path / "found").mkdir()
+    (root / "meshes" / "tgt.obj").rename(tmp_path / "found" / "camel.obj")     # renamed and moved away
+    moved = tmp_path / "proj" / "p.dtvproj"
+    asked = []
+
+    def ask(parent, kind, folder, name=""):
+        asked.append((kind, name))
+        return str(moved) if kind == "project" else str(tmp_path / "found" / "camel.obj")
+
+    monkeypatch.setattr(files, "ask", ask)
+    window.open_demo("creature")
+    n = len(window.errors)
+    dialogs.answer = QtWidgets.QMessageBox.StandardButton.Yes
+    window.act["open_project"].trigger()
+    QtWidgets.QApplication.processEvents()
+    st = window.state
+    assert window.errors[n:] == [] and asked == [("project", ""), ("target", "tgt.obj")]
+    assert st.project_path == moved and Path(st.target.path) == tmp_path / "found" / "camel.obj"
+    assert Path(st.source.path) == root / "meshes" / "src.obj"
+    assert st.status("correspondence") == "current" and len(st.poses) == 2
+    assert (f"the target mesh tgt.obj was missing, so it was read from {tmp_path / 'found' / 'camel.obj'}, the file "
+            "you located; Save the project to refer to it there") in window.statusBar().currentMessage()
+    window.save_project(moved)
+    data = json.loads(moved.read_text())
+    assert data["target"] == "../found/camel.obj" and data["absolute"]["target"] == str(tmp_path / "found" / "camel.obj")
