@@ -124,30 +124,35 @@ class Handlers:
         self._run(session.load_reference, side, path, read[0], remember=path, role=side)
         self.user_session = True
 
-    def off_thread(self, what: str, fn, *args):
+    def off_thread(self, what: str, fn, *args, slot: str = "_off_thread"):
         """``(fn(*args),)`` computed on a worker thread while this one keeps handling events; its
-        exception raised here; None when another call superseded it (or the window closes)."""
+        exception raised here; None when another call superseded it (or the window closes).
+        ``slot``: the worker (:meth:`work_off_thread`)."""
         from dtviewer.core.progress import Progress
 
         def work():
             yield Progress("read", 0, 1, what)
             return fn(*args)
 
-        return self.work_off_thread(what, work)
+        return self.work_off_thread(what, work, slot=slot)
 
-    def work_off_thread(self, what: str, factory, cancellable: bool = False, cancels: str | None = None):
+    def work_off_thread(self, what: str, factory, cancellable: bool = False, cancels: str | None = None,
+                        slot: str = "_off_thread"):
         """``(result,)`` of the generator ``factory()`` run on a worker thread (the viewer's
         :class:`~dtviewer.app.worker.LatestJob` policy) while this one keeps handling events, its
         progress said in the status bar; its exception raised here; None when another call
         superseded it (or another session was opened, or the window closes); :data:`CANCELLED`
         when the user cancelled it (``cancellable``: a progress bar and a Cancel button in the
         status bar meanwhile; ``cancels``: what its tooltip says Cancel stops, by default ``what``, of
-        which nothing is loaded)."""
+        which nothing is loaded).  ``slot``: the worker, the attribute holding it; a call supersedes
+        the earlier ones of its slot only (the source poses have their own: a mesh read meanwhile
+        dropped them, or they the mesh, without a word)."""
         from .worker import LatestJob
 
-        job = getattr(self, "_off_thread", None)
+        job = getattr(self, slot, None)
         if job is None:
-            job = self._off_thread = LatestJob("read", self, session=self.state)
+            job = LatestJob("read", self, session=self.state)
+            setattr(self, slot, job)
         got, mine = {}, [0]
 
         def ok(result):
@@ -179,13 +184,13 @@ class Handlers:
             signal.connect(slot)
         self.statusBar().showMessage(what + " ...")
         gen = mine[0] = job.start(factory)
-        bar = self._reading_bar(job)
+        bar = None
         if cancellable:
+            bar = self._reading_bar(job)
             bar.on_cancel = cancel_now
             bar.start(what, cancels)
-        else:
-            bar.stop()                  # this read supersedes one that could be cancelled
-            bar = None
+        elif slot == "_off_thread":
+            self._reading_bar(job).stop()    # this read supersedes one that could be cancelled
         try:
             while job.busy and job.generation == gen:
                 QtWidgets.QApplication.processEvents(QtCore.QEventLoop.ProcessEventsFlag.WaitForMoreEvents, 50)
@@ -218,7 +223,7 @@ class Handlers:
         source, target, read = self.state.source, self.state.target, None
         if source is not None:
             what = f"reading the poses {Path(one[0]).name}" + (f" and {len(one) - 1} more" if len(one) > 1 else "")
-            read = self.off_thread(what, session.read_source_poses, one, source, target)
+            read = self.off_thread(what, session.read_source_poses, one, source, target, slot="_poses_read")
             if read is None:
                 return                                      # superseded, or another session opened
             if self.state.source is not source or self.state.target is not target:
