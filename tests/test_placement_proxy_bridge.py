@@ -3,7 +3,10 @@ across two of them: quadric clustering joins a hat to the head under it, an eye 
 they are closer than a cell.  Such a triangle made the two one part in the proxy's solve, solved and
 placed as one, unlike the full transfer: under a rigid turn of the source the preview was 24 % of
 the diagonal off the full frame with one such triangle (the hat scene), 11 % under a bend.  It is
-drawn but not solved now, and a vertex only such triangles use follows the nearest solved one."""
+drawn but not solved now, and a vertex only such triangles use follows the nearest solved one.  And a
+part following a host the proxy keeps a few vertices of, whose host points all went to one or two of
+them, is fitted on the host's proxy vertices nearest those points (a fit to a line left its turn
+undetermined)."""
 
 from __future__ import annotations
 
@@ -56,3 +59,36 @@ def test_a_vertex_only_a_triangle_across_two_parts_uses_follows_the_nearest_solv
     lead = pt._loose_lead[list(pt._loose).index(len(V))]
     assert np.abs(X[len(V)] - (Vx[len(V)] + X[lead] - Vx[lead])).max() <= 1e-12
     assert np.isfinite(X).all()
+
+
+
+def test_a_part_on_a_host_the_proxy_keeps_few_vertices_of_turns_rigidly(monkeypatch):
+    # the stack of spheres, finer, and the viewer's proxy of half its triangles: the third sphere's
+    # proxy part keeps 14 vertices, and the full host points under the fourth all went to two of them,
+    # a fit to a line, whose turn about it is undetermined: under a rigid turn of the source the fourth
+    # sphere turned 1.5 off the source's rotation (and the fifth, on it, was placed 9 % of the diagonal
+    # off). Now such a fit is on the host part's proxy vertices nearest its points: every proxy part
+    # turns by the source's rotation
+    import placement_scene as ps
+    import test_placement_chain as chain
+    from dtviewer.app.proxy import build_proxy_iter
+    from dtviewer.core.progress import run
+
+    fine_sphere, tube = ps.sphere, chain.cylinder
+    monkeypatch.setattr(chain, "cylinder", lambda a, b: tube(64, 48))
+    monkeypatch.setattr(ps, "sphere", lambda r, c, subdivisions=1: fine_sphere(r, c, 3))
+    S = stack_scene(STACK)
+    V, F = S["V"], S["F"]
+    full = Transfer((V, F), S["pairs"], source=S["source"])
+    proxy = run(build_proxy_iter(V, F, len(F) // 2))
+    pt = ProxyTransfer(full, proxy.faces, proxy.vertex_map)
+    X, Vp = pt.pose(S["source"][0] @ R0.T + SHIFT), V[proxy.vertex_map]
+    part = np.zeros(len(V), np.int64)
+    for i, sl in enumerate(S["parts"]):
+        part[sl] = i
+    of = part[proxy.vertex_map]
+    assert sorted(set(of.tolist())) == list(range(len(S["parts"])))
+    for i in range(len(S["parts"])):
+        R, t = ps.kabsch(Vp[of == i], X[of == i])
+        assert np.abs(R - R0).max() <= 1e-9
+        assert np.abs(Vp[of == i] @ R.T + t - X[of == i]).max() <= 1e-9 * bbox_diagonal(V)

@@ -123,6 +123,17 @@ def _most_common(lab: np.ndarray, other: np.ndarray, n_comp: int) -> np.ndarray:
     return out
 
 
+def _flat_sets(points: np.ndarray, set_of: np.ndarray, n: int) -> np.ndarray:
+    """Whether each of the ``n`` point sets (``points (k, 3)``, ``set_of (k,)`` each one's set) is one
+    point or on a line, to rounding: a rigid fit to it leaves a turn undetermined."""
+    count = np.maximum(np.bincount(set_of, minlength=n), 1)
+    mu = np.stack([np.bincount(set_of, points[:, i], n) for i in range(3)], axis=1) / count[:, None]
+    q = points - mu[set_of]
+    C = np.stack([np.bincount(set_of, q[:, i] * q[:, j], n) for i in range(3) for j in range(3)], axis=1)
+    ev = np.linalg.eigvalsh(C.reshape(n, 3, 3))                    # ascending
+    return ev[:, 1] <= 1e-12 * ev[:, 2]
+
+
 def _follow_hosts(full: Transfer, full_part: np.ndarray, lab: np.ndarray, used: np.ndarray, Vp: np.ndarray):
     """The proxy's side of the full transfer's following parts (``full._attached``): each proxy part of
     a full part that follows a host follows the proxy's part of that host (its part with most
@@ -163,8 +174,36 @@ def _follow_hosts(full: Transfer, full_part: np.ndarray, lab: np.ndarray, used: 
         rows = np.flatnonzero(host_of_row == h)
         hv = np.flatnonzero((lab == h) & used)
         to[rows] = hv[cKDTree(Vp[hv]).query(full_V[G.col[rows]])[1]]
+    set_of = np.repeat(np.arange(len(fits)), counts)
     Gp = sp.csr_matrix((G.data, (G.row, to)), shape=(G.shape[0], len(Vp)))
-    ops = dict(G=Gp, starts=np.r_[0, np.cumsum(counts)[:-1]], counts=counts, set_of=np.repeat(np.arange(len(fits)), counts))
+    points = np.asarray(Gp @ Vp)
+    flat = _flat_sets(points, set_of, len(fits))
+    if flat.any():
+        # a fit whose points the proxy took to one or two of its vertices, or onto a line (a small
+        # host's proxy part has a few): its rotation is undetermined (under a rigid turn of the source
+        # the part following it turned another way), so it is fitted on the host part's proxy
+        # vertices nearest its points' centroid instead
+        add_set, add_col = [], []
+        for k in np.flatnonzero(flat):
+            hv = np.flatnonzero((lab == entries[k][0]) & used)
+            near = hv[np.atleast_1d(cKDTree(Vp[hv]).query(points[set_of == k].mean(axis=0), k=min(len(hv), 8))[1])]
+            add_set.append(np.full(len(near), k))
+            add_col.append(near)
+        add_set, add_col = np.concatenate(add_set), np.concatenate(add_col)
+        kept = np.flatnonzero(~flat[set_of])
+        every = np.concatenate([set_of[kept], add_set])            # the points' sets, kept then added
+        order = np.argsort(every, kind="stable")                   # renumbered set by set
+        new = np.empty(len(order), np.int64)
+        new[order] = np.arange(len(order))
+        old_to_new = np.full(len(set_of), -1, np.int64)
+        old_to_new[kept] = new[:len(kept)]
+        stays = old_to_new[G.row] >= 0
+        Gp = sp.csr_matrix((np.r_[G.data[stays], np.ones(len(add_col))],
+                            (np.r_[old_to_new[G.row[stays]], new[len(kept):]], np.r_[to[stays], add_col])),
+                           shape=(len(order), len(Vp)))
+        set_of = every[order]
+        counts = np.bincount(set_of, minlength=len(fits))
+    ops = dict(G=Gp, starts=np.r_[0, np.cumsum(counts)[:-1]], counts=counts, set_of=set_of)
     _fit_reference(ops, np.asarray(Gp @ Vp))
     parts = np.concatenate([e[3] for e in entries])
     sets = np.repeat(np.arange(len(entries)), [len(e[3]) for e in entries])
