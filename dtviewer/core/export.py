@@ -60,6 +60,7 @@ from .atomic import (FLOAT32_MAX, OutputError, StagedOutput, atomic_save_npz, at
                      json_text)
 from .meshio import VertexNormals, face_run_order, obj_colour_fields, obj_face_text, vertex_normals, write_obj, write_ply
 from .names import UnsafeNameError, safe_name, text_name, unique_names
+from .surface import label_runs
 from .progress import Progress, Work, run
 from .up_axis import UP_AXES, check_up_axis as up_axis_checked  # noqa: F401 (UP_AXES: the export's too)
 
@@ -907,10 +908,9 @@ def glb_material_groups(surface) -> list[tuple[str | None, np.ndarray, object]] 
     if surface is None or surface.face_materials is None or not surface.glb_materials():
         return None
     M = np.asarray(surface.face_materials, np.int64)
-    used = np.unique(M)                    # materials are numbered in the order of their first face
-    looks = surface.material_looks()
-    return [(None if k < 0 else text_name(surface.materials[k]), np.flatnonzero(M == k),
-             None if k < 0 else looks[k]) for k in used.tolist()]
+    looks = surface.material_looks()       # materials are numbered in the order of their first face
+    return [(None if k < 0 else text_name(surface.materials[k]), faces, None if k < 0 else looks[k])
+            for k, faces in label_runs(M, first=False)]
 
 
 def glb_object_groups(surface, node: str):
@@ -928,18 +928,15 @@ def glb_object_groups(surface, node: str):
     O = np.asarray(surface.face_objects, np.int64)
     M = None if groups is None else np.asarray(surface.face_materials, np.int64)
     looks = None if groups is None else surface.material_looks()
-    first = np.unique(O, return_index=True)
     pieces, objects = [], []
-    for k in first[0][np.argsort(first[1], kind="stable")].tolist():
-        faces = np.flatnonzero(O == k)
+    for k, faces in label_runs(O):           # the faces grouped by object once (not a scan per object)
         name = node if k < 0 else node_name(surface.objects[k], f"object {k + 1}")
         at = len(pieces)
         if M is None:
             pieces.append((None, faces, None))
         else:
-            used = np.unique(M[faces], return_index=True)
-            for j in used[0][np.argsort(used[1], kind="stable")].tolist():
-                pieces.append((None if j < 0 else text_name(surface.materials[j]), faces[M[faces] == j],
+            for j, rows in label_runs(M[faces]):
+                pieces.append((None if j < 0 else text_name(surface.materials[j]), faces[rows],
                                None if j < 0 else looks[j]))
         objects.append((name, list(range(at, len(pieces)))))
     return pieces, objects
@@ -1081,57 +1078,67 @@ def _glb_build(path, base, F, targets, n_targets, target_names, weights, frame_n
     # delete_empty_keys in pygltflib drops None attributes (NORMAL, TEXCOORD_0, ...)
     materials, material_list, looks = None, None, None
     if groups is not None:      # a material per group, by its name; faces before any usemtl: none
-        names, group_looks = [], []        # each material once (objects' primitives may share one)
+        number: dict[str, int] = {}        # each material once (objects' primitives may share one)
+        group_looks = []
         for m, _, look in groups:
-            if m is not None and m not in names:
-                names.append(m)
+            if m is not None and m not in number:
+                number[m] = len(number)
                 group_looks.append(look)
+        names = list(number)
         material_list = [g.Material(name=m) for m in names]
-        materials = [None if m is None else names.index(m) for m, _, _ in groups]
+        materials = [None if m is None else number[m] for m, _, _ in groups]
         if any(look is not None for look in group_looks):
             looks = _glb_looks(b, group_looks, names, split is not None, path)
     t_acc = b.add(times, "SCALAR", _FLOAT, min_max=True)
     w_acc = b.add(np.ascontiguousarray(weights, "<f4").ravel(), "SCALAR", _FLOAT)
-    primitives = [g.Primitive(attributes=attrs, indices=i, mode=g.TRIANGLES, targets=morphs,
-                              material=None if materials is None else materials[k]) for k, i in enumerate(indices)]
-    # glTF's unit is the metre: meshes in another unit are scaled by the node (as it is, float64);
-    # glTF is +Y up: a Z-up target's node turns +Z to +Y (the vertices are as they are)
-    top = dict(name=path.stem if node is None else node, scale=[scale] * 3 if scale != 1.0 else None,
-               rotation=rotation)
-    if objects is None:
-        nodes = [g.Node(mesh=0, **top)]
-        meshes = [g.Mesh(name=path.stem, weights=[0.0] * n_targets,
-                         extras={"targetNames": list(target_names), **seam_extras}, primitives=primitives)]
-    else:
-        # an OBJ's objects: a node and a mesh each (the objects Blender and engines list), children of
-        # the target's node (its scale and rotation), their primitives sharing the vertex attributes
-        # and morph targets; the target's vertex and face order in the target node's extras
-        kids = list(range(1, len(objects) + 1))
-        nodes = [g.Node(children=kids, extras={"objectNodes": kids, **seam_extras}, **top)]
-        nodes += [g.Node(mesh=j, name=label) for j, (label, _) in enumerate(objects)]
-        meshes = [g.Mesh(name=label, weights=[0.0] * n_targets, extras={"targetNames": list(target_names)},
-                         primitives=[primitives[k] for k in pieces]) for label, pieces in objects]
-    gltf = g.GLTF2(
-        asset=g.Asset(version="2.0", generator="dtviewer"),
-        scene=0,
-        scenes=[g.Scene(nodes=[0], name="dtviewer")],
-        nodes=nodes,
-        meshes=meshes,
-        animations=[g.Animation(
-            name="sequence",
-            samplers=[g.AnimationSampler(input=t_acc, output=w_acc, interpolation=interp)],
-            # every object's weights play the one animation (the frames are the target's)
-            channels=[g.AnimationChannel(sampler=0, target=g.AnimationChannelTarget(node=j, path="weights"))
-                      for j in ([0] if objects is None else range(1, len(objects) + 1))],
-            extras={"frameNames": list(frame_names), "fps": fps})],
-        materials=material_list or [],
-        accessors=b.accessors,
-        bufferViews=b.views,
-        buffers=[g.Buffer(byteLength=b.size)],
-    )
+
+    def document(targets, zeros, names) -> str:
+        """The glTF JSON, each primitive's morph targets ``targets``, each mesh's ``weights``
+        ``zeros`` and ``extras.targetNames`` ``names``."""
+        primitives = [g.Primitive(attributes=attrs, indices=i, mode=g.TRIANGLES, targets=targets,
+                                  material=None if materials is None else materials[k])
+                      for k, i in enumerate(indices)]
+        # glTF's unit is the metre: meshes in another unit are scaled by the node (as it is, float64);
+        # glTF is +Y up: a Z-up target's node turns +Z to +Y (the vertices are as they are)
+        top = dict(name=path.stem if node is None else node, scale=[scale] * 3 if scale != 1.0 else None,
+                   rotation=rotation)
+        if objects is None:
+            nodes = [g.Node(mesh=0, **top)]
+            meshes = [g.Mesh(name=path.stem, weights=zeros, extras={"targetNames": names, **seam_extras},
+                             primitives=primitives)]
+        else:
+            # an OBJ's objects: a node and a mesh each (the objects Blender and engines list), children of
+            # the target's node (its scale and rotation), their primitives sharing the vertex attributes
+            # and morph targets; the target's vertex and face order in the target node's extras
+            kids = list(range(1, len(objects) + 1))
+            nodes = [g.Node(children=kids, extras={"objectNodes": kids, **seam_extras}, **top)]
+            nodes += [g.Node(mesh=j, name=label) for j, (label, _) in enumerate(objects)]
+            meshes = [g.Mesh(name=label, weights=zeros, extras={"targetNames": names},
+                             primitives=[primitives[k] for k in pieces]) for label, pieces in objects]
+        gltf = g.GLTF2(
+            asset=g.Asset(version="2.0", generator="dtviewer"),
+            scene=0,
+            scenes=[g.Scene(nodes=[0], name="dtviewer")],
+            nodes=nodes,
+            meshes=meshes,
+            animations=[g.Animation(
+                name="sequence",
+                samplers=[g.AnimationSampler(input=t_acc, output=w_acc, interpolation=interp)],
+                # every object's weights play the one animation (the frames are the target's)
+                channels=[g.AnimationChannel(sampler=0, target=g.AnimationChannelTarget(node=j, path="weights"))
+                          for j in ([0] if objects is None else range(1, len(objects) + 1))],
+                extras={"frameNames": list(frame_names), "fps": fps})],
+            materials=material_list or [],
+            accessors=b.accessors,
+            bufferViews=b.views,
+            buffers=[g.Buffer(byteLength=b.size)],
+        )
+        return gltf.gltf_to_json(separators=(",", ":"), indent=None)
+
     # the GLB container (glTF 2.0, section 4.4), written part by part: the JSON chunk padded with
     # spaces so the BIN chunk starts 4-byte aligned, the BIN chunk (its views already padded)
-    doc = gltf.gltf_to_json(separators=(",", ":"), indent=None)
+    doc = _glb_json(document, morphs, n_targets, list(target_names), len(indices),
+                    1 if objects is None else len(objects), str(path))
     if looks is not None:       # the materials' looks as the target has them, their images in the buffer
         import json
 
@@ -1154,6 +1161,35 @@ def _glb_build(path, base, F, targets, n_targets, target_names, weights, frame_n
             fh.write(part)
     yield Progress("export", n_targets + 1, n_targets + 1, path.name)
     return path
+
+
+#: stand-ins for the lists every primitive and mesh repeats (see _glb_json): numbers no GLB holds
+_JSON_STAND_INS = (7318926405512983011, 7318926405512983012, 7318926405512983013)
+
+
+def _glb_json(document, morphs: list, n_targets: int, target_names: list[str], n_primitives: int,
+              n_meshes: int, where: str) -> str:
+    """The GLB's JSON ``document(targets, weights, target names)`` of ``morphs``, ``n_targets``
+    zero weights and ``target_names``: pygltflib's text, made with a stand-in for each of these
+    lists (every primitive holds the morph targets, every mesh the weights and names: an OBJ's
+    thousands of objects over thousands of frames are millions of entries, which pygltflib
+    copies one Python object at a time) and each stand-in then replaced by the list's text,
+    written once: the same text (json_text's json.dumps, as pygltflib's, of what pygltflib makes
+    of them).  A document whose stand-ins are not each where they stand (a number in it equal to
+    one) is made whole by pygltflib."""
+    import pygltflib as g
+
+    entries = g.delete_empty_keys({"targets": [dict(t.__dict__) for t in morphs]})["targets"]
+    texts = [json_text(x, where, separators=(",", ":")) for x in (entries, [0.0] * n_targets, target_names)]
+    t, w, n = _JSON_STAND_INS
+    doc = document([t], [w], [n])
+    keys = [(f'"targets":[{t}]', n_primitives), (f'"weights":[{w}]', n_meshes), (f'"targetNames":[{n}]', n_meshes)]
+    if all(doc.count(key) == count for key, count in keys) and not any(
+            str(x) in doc.replace(key, "") for x, (key, _) in zip(_JSON_STAND_INS, keys)):
+        for (key, _), text in zip(keys, texts):
+            doc = doc.replace(key, key.split(":", 1)[0] + ":" + text)
+        return doc
+    return document(morphs, [0.0] * n_targets, target_names)
 
 
 def face_runs(groups, F: np.ndarray) -> dict:

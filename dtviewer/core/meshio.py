@@ -882,20 +882,22 @@ def _read_gltf_document(path: Path, data: bytes, files: dict[str, bytes]
                 mats = np.full(T.size // 3, mat if isinstance(mat, int) and not isinstance(mat, bool) else -1,
                                np.int64)
                 if key in shared:     # its triangles after the others' of those vertices
-                    j = shared[key]
-                    prims[j] = (P, np.concatenate([prims[j][1], T.reshape(-1, 3)]), prims[j][2], prims[j][3],
-                                np.concatenate([prims[j][4], mats]))
+                    j = shared[key]   # (joined once after the loop: a GLB of thousands of objects'
+                    prims[j][1].append(T.reshape(-1, 3))    # primitives is not a copy per primitive)
+                    prims[j][4].append(mats)
                     counts[j].append((k, T.size // 3))
                     normals |= "NORMAL" in attrs
                     materials |= prim.get("material") is not None
                     continue
                 shared[key] = len(prims)
                 counts.append([(k, T.size // 3)])
-                prims.append((P, T.reshape(-1, 3), attribute(prim, "TEXCOORD_0", (2,), len(P)),
-                              attribute(prim, "COLOR_0", (3, 4), len(P)), mats))
+                prims.append((P, [T.reshape(-1, 3)], attribute(prim, "TEXCOORD_0", (2,), len(P)),
+                              attribute(prim, "COLOR_0", (3, 4), len(P)), [mats]))
                 morphs += len(prim.get("targets", []))
                 normals |= "NORMAL" in prim["attributes"]
                 materials |= prim.get("material") is not None
+            prims = [(P, T[0] if len(T) == 1 else np.concatenate(T), uv, colour,
+                      mats[0] if len(mats) == 1 else np.concatenate(mats)) for P, T, uv, colour, mats in prims]
             prims, order = _gltf_target_order(mesh, prims, counts)
             objects = None                # a dtviewer GLB's objects: each face's (its primitive's node)
             if joined and len(prims) == 1:

@@ -1212,3 +1212,20 @@ def gltf_unmatched(path, n_vertices: int, faces: np.ndarray, data: bytes) -> Sur
     if any(isinstance(a, dict) and "COLOR_0" in a for a in attrs):
         s.lost["vertex colours"] = why
     return s if s.lost else None
+
+
+def label_runs(labels: np.ndarray, first: bool = True) -> list[tuple[int, np.ndarray]]:
+    """``[(label, its indices ascending), ...]`` of ``labels (m,)``, each label once, in the order of
+    its first index (``first``) or of its value: what ``np.flatnonzero(labels == k)`` per label
+    gives, from one stable sort (linear in ``m`` whatever the labels: thousands of OBJ objects or
+    materials are not thousands of scans of every face)."""
+    L = np.asarray(labels, np.int64)
+    if not len(L):
+        return []
+    values, at, counts = np.unique(L, return_index=True, return_counts=True)
+    order = np.argsort(L, kind="stable")    # grouped by value, each group's indices ascending
+    ends = np.cumsum(counts)
+    starts = ends - counts
+    ranks = np.argsort(at, kind="stable") if first else range(len(values))
+    return [(int(values[r]), order[starts[r]:ends[r]]) for r in ranks]
+

@@ -336,8 +336,8 @@ def _author_materials(stage, root_path, surface, folder: Path, held: dict) -> di
     under ``/<T>/Materials`` (see :func:`usd_sequence_iter`)."""
     from pxr import UsdGeom, UsdShade
 
-    M = np.asarray(surface.face_materials, np.int64)
-    used = [k for k in range(len(surface.materials)) if (M == k).any()]
+    present = set(np.unique(np.asarray(surface.face_materials, np.int64)).tolist())
+    used = [k for k in range(len(surface.materials)) if k in present]
     tokens = unique_identifiers([surface.materials[k] for k in used], "material")
     looks = root_path.AppendChild("Materials")
     UsdGeom.Scope.Define(stage, looks)
@@ -352,19 +352,25 @@ def _author_materials(stage, root_path, surface, folder: Path, held: dict) -> di
     return out
 
 
-def _bind_materials(mesh, surface, materials: dict, faces=None) -> None:
+def _bind_materials(mesh, surface, materials: dict, faces=None, M=None) -> None:
     """``mesh``'s material subsets (family ``materialBind``): one per material its faces (the
-    target's ``faces``; None: all) use, of its own face indices, bound to the material."""
+    target's ``faces``; None: all) use, of its own face indices, bound to the material (in the
+    order of ``materials``, the materials' numbers); ``M``: the target's face materials as int64
+    (given once for all the objects)."""
     from pxr import UsdGeom, UsdShade, Vt
 
-    M = np.asarray(surface.face_materials, np.int64)
+    from .surface import label_runs
+
+    M = np.asarray(surface.face_materials, np.int64) if M is None else M
     if faces is not None:
         M = M[faces]
     binding = UsdShade.MaterialBindingAPI.Apply(mesh.GetPrim())
-    for k, (token, material) in materials.items():
-        if (M == k).any():
+    # its faces grouped by material once, by number (the order of materials' keys, ascending)
+    for k, rows in label_runs(M, first=False):
+        if k in materials:
+            token, material = materials[k]
             subset = binding.CreateMaterialBindSubset(token, Vt.IntArray.FromNumpy(
-                np.flatnonzero(M == k).astype(np.int32)), UsdGeom.Tokens.face)
+                rows.astype(np.int32)), UsdGeom.Tokens.face)
             UsdShade.MaterialBindingAPI.Apply(subset.GetPrim()).Bind(material)
     binding.SetMaterialBindSubsetsFamilyType(UsdGeom.Tokens.nonOverlapping)
 
@@ -378,11 +384,10 @@ def usd_objects(surface, F: np.ndarray, n: int, name: str) -> list[tuple[str, st
     A vertex that faces of two objects use is a point of both."""
     if surface is None or not surface.several_objects():
         return [("Mesh", None, None, None)]
-    O = np.asarray(surface.face_objects, np.int64)
-    first = np.unique(O, return_index=True)
+    from .surface import label_runs
+
     parts = []
-    for k in first[0][np.argsort(first[1], kind="stable")].tolist():
-        faces = np.flatnonzero(O == k)
+    for k, faces in label_runs(surface.face_objects):     # the faces grouped by object once
         parts.append((name if k < 0 else surface.objects[k], faces, np.unique(F[faces])))
     stray = np.setdiff1d(np.arange(n), np.unique(F))
     if len(stray):
@@ -490,14 +495,17 @@ def _build(path: Path, F, V, base, names, fps, normals, bs, meters_per_unit, roo
     if surface is not None:
         held = held_images(surface, path.name)
     meshes = []                          # (UsdGeom.Mesh, its vertices: the target's; None: all)
+    lookup = None                        # the target's vertex -> the object's point, one array for all
     for token, label, verts, faces in usd_objects(surface, F, n, root_name):
         mesh = UsdGeom.Mesh.Define(stage, root_path.AppendChild(token))
         if verts is None:
             Fm = F
         else:                            # an OBJ object: its faces, of its own points
-            lookup = np.full(n, -1, np.int64)
+            if lookup is None:
+                lookup = np.full(n, -1, np.int64)
             lookup[verts] = np.arange(len(verts))
             Fm = lookup[F[faces]]
+            lookup[verts] = -1           # cleared for the next object: each object costs its own size
             prim = mesh.GetPrim()
             prim.SetCustomDataByKey("dtviewer:name", label)     # the object's name in the file
             # the target's vertex of each point and face of each face: the target's order, read back
@@ -517,8 +525,9 @@ def _build(path: Path, F, V, base, names, fps, normals, bs, meters_per_unit, roo
         meshes.append((mesh, verts, faces))
     if surface is not None and surface.face_materials is not None:
         materials = _author_materials(stage, root_path, surface, folder or path.parent, held)
+        M = np.asarray(surface.face_materials, np.int64)
         for mesh, _, faces in meshes:
-            _bind_materials(mesh, surface, materials, faces)
+            _bind_materials(mesh, surface, materials, faces, M)
 
     def author_geometry(rest, frames_to_sample):
         """Default points/extent/normals ``rest``, and time samples of ``frames_to_sample``.
