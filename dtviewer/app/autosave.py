@@ -4,9 +4,10 @@ Both live in the per-user state folder: ``$DTVIEWER_STATE_DIR``, else
 ``$XDG_STATE_HOME/dtviewer``, else ``~/.local/state/dtviewer``.
 
 The autosave holds the whole session's inputs -- the mesh and pose files, the SHA-256 content hash
-of each mesh, the markers, the pins, the view settings and the project path -- and is rewritten
-atomically shortly after an edit, only while there are unsaved changes: an untouched session (a
-demo just opened, a project just loaded) writes none.  It is removed on a clean save or close.
+of each mesh, the markers, the pins, the view settings and the project path (with the digest of the
+project file as the window read or saved it) -- and is rewritten atomically shortly after an edit,
+only while there are unsaved changes: an untouched session (a demo just opened, a project just
+loaded) writes none.  It is removed on a clean save or close.
 Each session writes its own file, ``session-autosave-<start time>-<pid>-<n>.json``, recording the
 process that writes it: a session's saves and clean exit delete only that file, never another
 window's.  At start-up the autosaves of sessions that did not close cleanly (their file is still
@@ -69,6 +70,15 @@ def _running(pid, started) -> bool:
 _count = itertools.count()
 
 
+def _project_digest(state: AppState) -> str | None:
+    """The digest of the project file as this window opened or last saved it (its stamp's), None
+    when unknown: a recovered session's Save over a project saved since by another asks first."""
+    stamp, path = state.project_stamp, state.project_path
+    if stamp is None or path is None or not stamp.files or os.path.abspath(stamp.name) != os.path.abspath(path):
+        return None
+    return stamp.files[0].digest
+
+
 def results_record(state: AppState) -> dict:
     """The correspondence and the rig the session shows, as an autosave keeps them: by their files
     (``{"path": file or None}``: one solved or built here and never saved has none, and is not
@@ -119,7 +129,7 @@ class Autosave:
                 "source_hash": mesh_fingerprint(state.source), "target_hash": mesh_fingerprint(state.target),
                 "n_source": state.source.n_vertices if state.source is not None else None,
                 "n_target": state.target.n_vertices if state.target is not None else None,
-                "project": _path(state.project_path),
+                "project": _path(state.project_path), "project_digest": _project_digest(state),
                 "markers": [{"id": m.id, "source": m.source, "target": m.target, "name": m.name}
                             for m in state.markers],
                 "pins": [p.to_dict() for p in state.pins],

@@ -840,6 +840,12 @@ def apply_recovery(state: AppState, plan: RecoveryPlan, poses_unread: str | None
     state.replace_session(new, "recover session" if plan.scope == "session" else "recover markers", transfer,
                           project)
     if plan.scope == "session":
+        if project is not None and rec.get("project_digest"):
+            # the project as the crashed window had it: Save over a version saved since asks first (a
+            # stat no file has: the content decides)
+            from .stamps import FileStamp, InputStamp
+
+            state.project_stamp = InputStamp(str(project), (FileStamp(str(project), (), str(rec["project_digest"])),))
         view = ViewSettings.from_dict(rec.get("view"))
         keep = {k: v for k, v in view.to_dict().items() if k not in ("pose_index", "cameras")}
         state.set_view(**keep)
