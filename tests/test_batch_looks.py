@@ -210,7 +210,8 @@ def _with_uv(obj: Path) -> None:
     n = sum(line.startswith("v ") for line in lines)
     out = [("f " + " ".join(f"{i}/{i}" for i in line.split()[1:])) if line.startswith("f ") else line for line in lines]
     at = next(i for i, line in enumerate(out) if line.startswith("usemtl"))
-    obj.write_text("\n".join(out[:at] + [f"vt {k % 10 / 10:.1f} {k // 10 / 10:.1f}" for k in range(n)] + out[at:]) + "\n")
+    uv = [f"vt {k % 10 / 10:.1f} {k // 10 / 10:.1f}" for k in range(n)]
+    obj.write_text("\n".join(out[:at] + uv + out[at:]) + "\n")
 
 
 @pytest.mark.parametrize("fmt", ["usda", "glb"])

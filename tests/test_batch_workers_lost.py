@@ -232,3 +232,14 @@ def test_the_pool_ends_with_a_batch_killed_by_sigkill(library, tmp_path):
         left = _group(proc.pid)
         if left:
             os.killpg(proc.pid, signal.SIGKILL)
+
+
+def test_a_killed_dask_worker_s_error_names_memory_not_an_internal_error():
+    from distributed.scheduler import KilledWorker
+
+    from dtviewer.core.batch import _failure, lost_dask_worker
+
+    assert _failure(KilledWorker("run_pair-1234", None, 3)) == {"status": "failed", "error": lost_dask_worker(4)}
+    assert lost_dask_worker(4).startswith("the Dask workers this was handed to ended abruptly (4 of them) before it "
+                                          "finished (killed: by the system or their nanny when memory ran out?); "
+                                          "give each worker more memory")

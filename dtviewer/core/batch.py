@@ -662,6 +662,26 @@ def _not_run(label: str) -> str:
             "character would; rerun the batch where there is more memory, or with a decimated mesh")
 
 
+_DASK_FIX = ("give each worker more memory (fewer `dask worker --nworkers` or --nthreads per machine, a higher "
+             "--memory-limit) or rerun where there is more; the workers' logs say why they ended")
+
+
+def _dask_runs(exc: BaseException | None) -> int | None:
+    """How many Dask workers died running a task whose future ended with ``exc``, when it is
+    ``distributed``'s ``KilledWorker`` (the scheduler gave the task up: ``allowed-failures`` + 1
+    workers died while it ran); else None."""
+    if exc is None or type(exc).__name__ != "KilledWorker" or not type(exc).__module__.startswith("distributed"):
+        return None
+    allowed = exc.args[2] if len(exc.args) > 2 else None
+    return allowed + 1 if isinstance(allowed, int) and not isinstance(allowed, bool) else 0
+
+
+def lost_dask_worker(runs: int) -> str:
+    """A task's error when the Dask workers that ran it kept dying (``runs`` of them; 0: not known)."""
+    return (f"the Dask workers this was handed to ended abruptly{f' ({runs} of them)' if runs else ''} before it "
+            f"finished (killed: by the system or their nanny when memory ran out?); {_DASK_FIX}")
+
+
 def _not_run_record(task: PairTask, error: str) -> dict:
     """The failed record of a pair that was not run (its correspondence failed, its character cannot fit)."""
     return {"kind": "pair", "character": task.character, "clip": task.clip, "outdir": task.outdir, "worker": None,
@@ -679,6 +699,8 @@ def _failure(exc: BaseException) -> dict:
     """The error fields of a task record: the one-line message of a user error, or an internal error."""
     if _lost_worker(exc):
         return {"status": "failed", "error": LOST_WORKER}
+    if _dask_runs(exc) is not None:          # was "internal error: KilledWorker: ...", with a traceback
+        return {"status": "failed", "error": lost_dask_worker(_dask_runs(exc))}
     if isinstance(exc, (DtviewerError, ValueError, OSError)):
         msg = str(exc) or type(exc).__name__
         if isinstance(exc, OSError) and getattr(exc, "filename", None) and exc.strerror:
