@@ -888,8 +888,11 @@ def _glb_iter(path: Path, base: np.ndarray, F: np.ndarray, targets, n_targets: i
     node = path.stem if name is None else node_name(name, path.stem)
     groups, objects = glb_object_groups(matched, node)
     colours = surface.colours if glb_colour_width(surface) else None
-    smallest = glb_bytes(len(base) if split is None else len(split[0]), len(F), 0, weights.shape[0], n_targets,
-                         normals, split is not None, glb_colour_width(surface))
+    nv = len(base) if split is None else len(split[0])
+    smallest = glb_bytes(nv, len(F), 0, weights.shape[0], n_targets, normals, split is not None,
+                         glb_colour_width(surface)) + glb_json_bytes(nv, n_targets, frame_names, target_names,
+                                                                     normals, split is not None,
+                                                                     glb_colour_width(surface), matched)
     if smallest > GLB_MAX_BYTES:
         raise ExportError(f"{where}: {weights.shape[0]} frames of {n_targets} morph targets take "
                           f"{smallest / 2**30:.1f} GiB before any morph target's data, and a GLB holds at "
@@ -1006,19 +1009,65 @@ def glb_vertex_count(n_vertices: int, surface=None) -> int:
     return n_vertices if split is None else len(split[0])
 
 
-def check_glb_size(where: str, n_vertices: int, n_faces: int, frames: int, normals: bool, surface=None) -> None:
+def glb_json_bytes(n_vertices: int, n_targets: int, frame_names: Sequence[str], target_names: Sequence[str],
+                   normals: bool, texcoords: bool, colours: int, surface=None) -> int:
+    """The bytes the JSON and the chunk headers of a GLB dtviewer writes surely take (a lower bound:
+    a file that fits is never refused by it): of ``n_vertices`` GLB vertices, ``n_targets`` morph
+    targets named ``target_names``, frames named ``frame_names``, with a primitive per material
+    of each object and a mesh per object of ``surface`` (:func:`glb_object_groups`).  Every
+    primitive lists every morph target (``{"POSITION":k,"NORMAL":k}``, its accessors' numbers known
+    from the attributes and primitives before them) and every mesh has a weight (``0.0``) and a
+    name per target: a target of 100 objects over 10,000 frames holds about 20 MB of them.  Each
+    target's accessors are counted at their least (``componentType``, ``count``, ``type``, the
+    position's ``min``/``max``), the frames' and targets' names as JSON strings; the rest of the
+    JSON (buffer views, numbers written in full) is not."""
+    groups, objects = glb_object_groups(surface, "") if surface is not None else (None, None)
+    primitives = 1 if groups is None else len(groups)
+    meshes = 1 if objects is None else len(objects)
+    per = 2 if normals else 1                       # each target's accessors
+    first = 1 + int(normals) + int(texcoords) + int(colours > 0) + primitives   # the first target's
+    k = np.arange(first, first + per * n_targets, per, dtype=np.int64)
+    digits = int(np.char.str_len(k.astype(str)).sum())
+    if normals:
+        digits += int(np.char.str_len((k + 1).astype(str)).sum())
+    entries = digits + n_targets * (len('{"POSITION":}') + (len(',"NORMAL":') if normals else 0))
+    targets = len('"targets":[]') + entries + max(n_targets - 1, 0)
+    weights = len('"weights":[]') + 4 * n_targets - 1
+    def listed(names) -> int:          # a JSON list of the names, each at its shortest (UTF-8, not \u escapes)
+        return sum(len(json_text(text_name(t), "", ensure_ascii=False).encode("utf-8")) + 1 for t in names) + 1
+
+    names_text = len('"targetNames":') + listed(target_names)
+    frames_text = len('"frameNames":') + listed(frame_names)
+    count = len(str(n_vertices))
+    accessor = len('{"componentType":5126,"normalized":false,"count":,"type":"VEC3"},') + count
+    min_max = len(',"max":[0.0,0.0,0.0],"min":[0.0,0.0,0.0]')
+    accessors = n_targets * (accessor + min_max + (accessor if normals else 0))
+    return 28 + primitives * targets + meshes * (weights + names_text) + frames_text + accessors
+
+
+def check_glb_size(where: str, n_vertices: int, n_faces: int, frames: int, normals: bool, surface=None,
+                   names: Sequence[str] | None = None) -> None:
     """Refuse, before any work, a sequence GLB of ``frames`` frames (each a dense morph target) that
     does not fit in a GLB's 4 GiB; ``surface``: the target's attributes, whose texture coordinates
     add ``TEXCOORD_0`` and the vertices' copies at UV seams (:func:`glb_split`), which every frame's
-    morph target holds too, and whose materials' images are embedded."""
+    morph target holds too, and whose materials' images are embedded; its objects and materials
+    (a mesh per object, a primitive per material of each) with the frames' ``names`` make the
+    JSON, counted too (:func:`glb_json_bytes`: each primitive lists every frame's morph target)."""
     n = glb_vertex_count(n_vertices, surface)
     texcoords = surface is not None and surface.uv is not None
     images = surface.glb_image_bytes() if surface is not None and surface.face_materials is not None else 0
     size = glb_bytes(n, n_faces, frames, frames, frames, normals, texcoords, glb_colour_width(surface), images)
+    names = [str(i + 1) for i in range(frames)] if names is None else list(names)
+    json_bytes = glb_json_bytes(n, frames, names, names, normals, texcoords, glb_colour_width(surface), surface)
+    size += json_bytes
     if size > GLB_MAX_BYTES:
         copies = f" ({n - n_vertices} more copied at UV seams)" if n > n_vertices else ""
         if images >= size / 100:         # the images matter to the size
             copies += f" and {images / 2**20:.1f} MiB of material images"
+        if json_bytes >= size / 100:     # the JSON matters: a mesh per object lists every frame
+            copies += f" and {json_bytes / 2**20:.1f} MiB of JSON"
+            if surface is not None and surface.several_objects():
+                copies += " (each object's primitives list every frame's morph target)"
         raise ExportError(f"{where}: {frames} frames of a {n_vertices}-vertex mesh{copies}"
                           f"{' with normals' if normals else ''} take {size / 2**30:.1f} GiB as a GLB, "
                           f"which holds at most 4 GiB; nothing was written. {GLB_ADVICE}")

@@ -124,7 +124,7 @@ def export_transfer_iter(out: str | os.PathLike | StagedOutput, target, poses: n
     surface = target_surface(target, target_path, fmt)
     if fmt == "glb":   # before solving: a GLB holds at most 4 GiB (with the copies made at UV seams)
         export.check_glb_size(str(folder / planned[0]), target.n_vertices, target.n_faces, len(names), normals,
-                              surface)
+                              surface, names)
     if isinstance(out, StagedOutput):
         missing = [n for n in planned if n not in out.names]
         if missing:
