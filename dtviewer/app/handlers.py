@@ -311,7 +311,8 @@ class Handlers:
         on a worker with progress and Cancel, its record or why it has none filled in; ``failure``
         the exception of a check that failed (reported after the save, which goes on).  ``check`` is
         :data:`CANCELLED` when the user pressed Cancel: the save is cancelled, at once (the check's
-        thread is dropped, as a cancelled read is, and ends by itself), before anything is written."""
+        thread is dropped, as a cancelled read is, and ends by itself), before anything is written;
+        also when another session was opened while it ran (nothing of that one is written there)."""
         check, failure = session.save_check(self.state) if needed else None, None
         if check is None:
             return None, None
@@ -322,13 +323,16 @@ class Handlers:
         def work(c=check):
             return sized_work(c.triangles, check_record.record_iter, c.source, c.target, c.markers, c.hashes)
 
+        sid = self.state.session_id
         try:
             got = self.work_off_thread(f"checking the reference poses for {what} saved", work, cancellable=True,
                                        cancels=f"the save: the pose check {what} needs first is stopped and "
                                        "nothing is written")
         except Exception as exc:  # noqa: BLE001 - the save goes on; reported after it
             got, failure = None, exc
-        if got is CANCELLED:
+        if got is CANCELLED or self.state.session_id != sid:
+            # cancelled, or another session opened meanwhile (a project, the demo, File > New): the save
+            # would write that session into the file chosen for the one shown at the click
             return CANCELLED, None
         if got is not None:
             check.record = got[0]
