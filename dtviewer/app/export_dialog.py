@@ -64,12 +64,13 @@ from .playback import PinPositions, map_turn
 from .worker import LatestJob, in_process_above
 
 
-def pose_check_first(state, corr):
+def pose_check_first(state, corr, said: list):
     """``(corr, check)`` for an export that writes ``corr`` as ``correspondence.npz``: the file as Save
     correspondence writes it (:func:`~dtviewer.app.reading.with_check_record`: the pose check record
     ``dtviewer transfer --correspondence`` trusts, when the viewer holds one for its inputs), and the
     :class:`~dtviewer.app.session.SaveCheck` to run first when it holds none (the markers-only check of
-    the meshes and markers the map was made for, as Save correspondence runs it), else None."""
+    the meshes and markers the map was made for, as Save correspondence runs it), else None; a record
+    an export made for the same inputs before is used again (its verdict's word put in ``said``)."""
     from dtviewer.core.check_record import KEY
 
     from .reading import with_check_record
@@ -79,7 +80,26 @@ def pose_check_first(state, corr):
     if KEY in written.report:
         return written, None
     check = save_check(state)
-    return written, check if check is not None and check.res.value is corr else None
+    if check is None or check.res.value is not corr:
+        return written, None
+    made = _RECORDS.get(_record_key(check.hashes))
+    if made is not None:          # made by an export of these inputs before: the same file again
+        from dataclasses import replace
+
+        from dtviewer.core.check_record import verdict_word
+
+        said.append(verdict_word(made))
+        return replace(written, report={**written.report, KEY: made}), None
+    return written, check
+
+
+#: {the inputs' hashes: the pose check record an export made for them}: exporting the same map again
+#: writes the same correspondence.npz (a record holds its run time) without running the check again
+_RECORDS: dict = {}
+
+
+def _record_key(hashes: dict) -> tuple:
+    return tuple(sorted((str(k), str(v)) for k, v in hashes.items()))
 
 
 def checked_first(call: dict, check, export, said: list):
@@ -111,6 +131,9 @@ def checked_first(call: dict, check, export, said: list):
         if made is not None and trusted_record({KEY: made}, file_hashes(corr))[0] is not None:
             call["correspondence"] = replace(corr, report={**corr.report, KEY: made})
             said.append(verdict_word(made))
+            while len(_RECORDS) >= 8:
+                _RECORDS.pop(next(iter(_RECORDS)))
+            _RECORDS[_record_key(check.hashes)] = made
     return (yield from export())
 
 
@@ -502,7 +525,8 @@ class ExportDialog(QtWidgets.QDialog):
             turn = map_turn(source, target, None if corr is None else corr.pairs)
             return PinPositions(pins, source, target, deformed, turn=turn)
 
-        written, check = pose_check_first(st, corr) if extras else (None, None)
+        said: list = []
+        written, check = pose_check_first(st, corr, said) if extras else (None, None)
         call = dict(fmt=fmt, indices=indices, force=force, normals=normals, fps=fps,
                     source_paths=[st.poses.paths[i] if st.poses.paths else None for i in indices],
                     markers=markers, correspondence=written,
@@ -514,7 +538,7 @@ class ExportDialog(QtWidgets.QDialog):
                                               keep_cuts=st.transfer_settings.keep_cuts))
         self.in_child = transfer is None and in_process_above(source.n_faces + target.n_faces)
         self._starting(f"exporting {len(indices)} frames as {fmt} to {outdir}...")
-        said = self._check_said
+        self._check_said = said
         if self.in_child:
             # big meshes: the whole export in a child process, in step with this dialog (CHOLMOD's
             # call would keep this process's interpreter locked: the window froze)
@@ -643,8 +667,10 @@ class ExportDialog(QtWidgets.QDialog):
                         source_paths=[st.poses.paths[i] if st.poses.paths else None for i in indices], extra=extra)
         self._starting(f"exporting {len(indices)} frames of the rig ({rig.K} blendshapes) as {fmt} to {outdir}...")
         source, target, V = st.source, st.target, st.poses.vertices
-        written, check = pose_check_first(st, corr) if corr is not None else (None, None)
-        box, said = {"correspondence": written}, self._check_said
+        said: list = []
+        written, check = pose_check_first(st, corr, said) if corr is not None else (None, None)
+        box = {"correspondence": written}
+        self._check_said = said
 
         def with_unmatched() -> dict:
             # on the worker thread (the job's factory runs there), not at the click: the target's

@@ -19,7 +19,13 @@ from test_check_record_save import WARNING, _gate, _meanwhile, _open
 pytestmark = pytest.mark.gui
 
 
-def _dialog(window, out):
+def _dialog(window, out, fresh=True):
+    """The export dialog for ``out`` (obj, the extras); ``fresh``: the records earlier exports made
+    forgotten, so that this one runs the check."""
+    from dtviewer.app import export_dialog
+
+    if fresh:
+        export_dialog._RECORDS.clear()
     d = window.export_dialog()
     d.folder.setText(str(out))
     d.extras.setChecked(True)
@@ -29,7 +35,7 @@ def _dialog(window, out):
 
 @pytest.mark.parametrize("bend", [True, False], ids=["not-comparable", "comparable"])
 def test_the_exported_correspondence_records_the_check_the_command_line_trusts(window, demo, tmp_path, dialogs,
-                                                                             qtbot, capsys, bend):
+                                                                             qtbot, capsys, monkeypatch, bend):
     from dtviewer.cli import main
     from dtviewer.core import check_record
     from dtviewer.core.correspondence import load_correspondence
@@ -52,6 +58,16 @@ def test_the_exported_correspondence_records_the_check_the_command_line_trusts(w
         assert (saved.pairs == st.correspondence.pairs).all()
         assert f"(correspondence.npz records its pose check: {check_record.verdict_word(rec)})" in d.status.text()
         d.close()
+        # exported again: the same record (a record holds its run time), the check not run again
+        monkeypatch.setattr(check_record, "record_iter", None)
+        d = _dialog(window, tmp_path / "again", fresh=False)
+        qtbot.mouseClick(d.export_button, QtCore.Qt.MouseButton.LeftButton)
+        d.wait(120000)
+        assert d.outcome == "done", d.status.text()
+        assert (tmp_path / "again" / "correspondence.npz").read_bytes() == (out / "correspondence.npz").read_bytes()
+        assert f"(correspondence.npz records its pose check: {check_record.verdict_word(rec)})" in d.status.text()
+        d.close()
+        monkeypatch.undo()
 
         # dtviewer transfer --correspondence (no --markers) on it goes by the record
         capsys.readouterr()
