@@ -117,8 +117,11 @@ class Handlers:
 
     def _load_reference(self, side: str, path) -> None:
         """The mesh read on a worker (the window stays live meanwhile: 1 s at 700,000 triangles),
-        then made the model's; a load asked for meanwhile supersedes this one (nothing of it lands)."""
-        read = self.off_thread(f"reading {Path(path).name}", session.read_reference, path)
+        then made the model's; a load of that side asked for meanwhile supersedes this one (nothing of
+        it lands).  Each side is read on a worker of its own: the other side's mesh, the poses or a
+        save's pose check asked for meanwhile dropped this read, without a word."""
+        read = self.off_thread(f"reading {Path(path).name}", session.read_reference, path,
+                               slot=f"_{side}_read")
         if read is None:
             return
         self._run(session.load_reference, side, path, read[0], remember=path, role=side)

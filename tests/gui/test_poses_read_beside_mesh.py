@@ -35,8 +35,9 @@ def _meanwhile(monkeypatch, module, name, then):
     started, done = threading.Event(), threading.Event()
 
     def held(*args):
-        started.set()
-        assert done.wait(60)
+        if not started.is_set():          # the first read only: the one asked for meanwhile is not held
+            started.set()
+            assert done.wait(60)
         return real(*args)
 
     monkeypatch.setattr(module, name, held)
@@ -89,3 +90,21 @@ def test_poses_loaded_while_a_mesh_is_read_do_not_drop_the_mesh(window, demo, tm
     np.testing.assert_array_equal(st.poses.vertices[2], load_mesh(paths[2]).vertices)
     np.testing.assert_array_equal(st.target.vertices, load_mesh(tmp_path / "tgt2.obj").vertices)   # and the target
     assert st.target.path is not None and Path(st.target.path).name == "tgt2.obj"
+
+
+def test_a_source_loaded_while_the_target_is_read_drops_neither(window, demo, tmp_path, monkeypatch, dialogs):
+    """The source and the target read at once (the window live while a big target is read): both are
+    loaded; the later read left the earlier mesh not loaded, without a word."""
+    from dtviewer.app import session
+    from dtviewer.core.meshio import load_mesh, write_obj
+
+    scene = demo[0]
+    st = demo_from_files(window, demo, tmp_path)
+    write_obj(tmp_path / "src2.obj", scene.source.vertices - 0.25, scene.source.faces)
+    write_obj(tmp_path / "tgt2.obj", scene.target.vertices + 0.5, scene.target.faces)
+    timer = _meanwhile(monkeypatch, session, "read_reference", lambda: window.load_source(tmp_path / "src2.obj"))
+    window.load_target(tmp_path / "tgt2.obj")
+    timer.stop()
+    np.testing.assert_array_equal(st.source.vertices, load_mesh(tmp_path / "src2.obj").vertices)
+    np.testing.assert_array_equal(st.target.vertices, load_mesh(tmp_path / "tgt2.obj").vertices)
+    assert Path(st.source.path).name == "src2.obj" and Path(st.target.path).name == "tgt2.obj"
