@@ -351,7 +351,7 @@ class Handlers:
         if not self.maybe_save("opening another project"):
             return
         name = Path(path).name
-        before = session.session_edits(self.state)
+        before, sid = session.session_edits(self.state), self.state.session_id
         from .project import MissingInput
 
         located: dict = {}              # {missing mesh: the file the user located for it}
@@ -365,8 +365,12 @@ class Handlers:
                 if chosen is None or missing.file in located:
                     raise
                 located[missing.file] = chosen         # read again, that mesh from the file located
-        if read is None:
-            return                                     # superseded, or another session opened
+        if read is None:                               # superseded, or another session opened
+            if self.state.session_id == sid and not getattr(self, "_shut", False):
+                # by other work of the worker (a save's pose check, a correspondence read): not silently
+                self.show_status(f"{name} was not opened: other work on the worker (a save's pose check, a "
+                                 "correspondence read) started while its files were read; open it again")
+            return
         if read is CANCELLED:
             self.show_status(f"opening {name} was cancelled: nothing of it was loaded, the window is as it was")
             return
