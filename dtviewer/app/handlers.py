@@ -327,16 +327,22 @@ class Handlers:
             return sized_work(c.triangles, check_record.record_iter, c.source, c.target, c.markers, c.hashes)
 
         sid = self.state.session_id
-        try:
-            got = self.work_off_thread(f"checking the reference poses for {what} saved", work, cancellable=True,
-                                       cancels=f"the save: the pose check {what} needs first is stopped and "
-                                       "nothing is written")
-        except Exception as exc:  # noqa: BLE001 - the save goes on; reported after it
-            got, failure = None, exc
-        if got is CANCELLED or self.state.session_id != sid:
-            # cancelled, or another session opened meanwhile (a project, the demo, File > New): the save
-            # would write that session into the file chosen for the one shown at the click
-            return CANCELLED, None
+        while True:
+            try:
+                got = self.work_off_thread(f"checking the reference poses for {what} saved", work, cancellable=True,
+                                           cancels=f"the save: the pose check {what} needs first is stopped and "
+                                           "nothing is written")
+            except Exception as exc:  # noqa: BLE001 - the save goes on; reported after it
+                got, failure = None, exc
+            if got is CANCELLED or self.state.session_id != sid:
+                # cancelled, or another session opened meanwhile (a project, the demo, File > New): the save
+                # would write that session into the file chosen for the one shown at the click
+                return CANCELLED, None
+            if got is not None or failure is not None or getattr(self, "_shut", False) \
+                    or not check.current(self.state):
+                break
+            # superseded by other work of the worker (another save's check, chosen meanwhile) for the same
+            # inputs: run again, or this file was written without the record that one got
         if got is not None:
             check.record = got[0]
         else:
