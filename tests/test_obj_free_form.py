@@ -14,6 +14,7 @@ from dtviewer.cli import main
 from dtviewer.core.export import export_sequence
 from dtviewer.core.meshio import load_mesh
 from dtviewer.core.progress import run
+from test_obj_objects import cli_warnings
 
 KEYWORDS = {"cstype", "curv", "curv2", "surf", "parm", "trim", "hole", "vp", "deg", "bmat", "step", "scrv", "sp",
             "end", "con", "ctech", "stech", "bsp", "bzp", "cdc", "cdp", "res"}
@@ -51,16 +52,7 @@ def said(path, text: bytes) -> str:
 
 
 def transfer_warnings(tmp_path, path, fmt, capsys):
-    poses = tmp_path / "poses"
-    poses.mkdir(exist_ok=True)
-    (poses / "p1.obj").write_bytes(path.read_bytes().replace(b"v 1 3 0", b"v 1.5 3 0"))
-    out = tmp_path / f"out-{fmt}"
-    capsys.readouterr()
-    assert main(["transfer", "--source", str(path), "--target", str(path), "--poses", str(poses), "-o",
-                 str(out), "--format", fmt, "-q"]) == 0
-    prefix = "dtviewer: warning: "
-    return [line[len(prefix):] for line in capsys.readouterr().err.splitlines()
-            if line.startswith(prefix) and "free-form" in line]
+    return cli_warnings(tmp_path, path, fmt, capsys, moved=(b"v 1 3 0", b"v 1.5 3 0"), about="free-form")
 
 
 @pytest.mark.parametrize("fmt", ["obj", "ply", "npz", "glb", "usda"])

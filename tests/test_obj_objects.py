@@ -167,19 +167,20 @@ def test_names_from_the_file_are_made_one_line_and_never_say_where_outputs_go(tm
     assert sorted(os.listdir(tmp_path)) == ["cubes.mtl", "cubes.obj", "out"]
 
 
-def cli_warnings(tmp_path, path, fmt, capsys):
-    """``dtviewer transfer`` of a pose of the target onto itself as ``fmt``: its warning lines about
-    OBJ's structure."""
+def cli_warnings(tmp_path, path, fmt, capsys, moved=(b"v 5.000000", b"v 5.500000"), about="OBJ "):
+    """``dtviewer transfer`` of a pose of the target onto itself as ``fmt`` (the pose: the target
+    with the line ``moved[0]`` replaced by ``moved[1]``): its warning lines holding ``about`` (those
+    about OBJ's structure)."""
     poses = tmp_path / "poses"
     poses.mkdir(exist_ok=True)
-    (poses / "p1.obj").write_bytes(path.read_bytes().replace(b"v 5.000000", b"v 5.500000"))
+    (poses / "p1.obj").write_bytes(path.read_bytes().replace(*moved))
     out = tmp_path / f"out-{fmt}"
     capsys.readouterr()
     assert main(["transfer", "--source", str(path), "--target", str(path), "--poses", str(poses), "-o",
                  str(out), "--format", fmt, "-q"]) == 0
     prefix = "dtviewer: warning: "
     return [line[len(prefix):] for line in capsys.readouterr().err.splitlines()
-            if line.startswith(prefix) and "OBJ " in line]
+            if line.startswith(prefix) and about in line]
 
 
 @pytest.mark.parametrize("fmt, where, objects", [
