@@ -6,6 +6,7 @@ source").  The paper's markers written 1-based leave 35 % of the camel markers' 
 
 from __future__ import annotations
 
+import json
 import warnings
 from pathlib import Path
 
@@ -57,18 +58,60 @@ def test_correspond_warns_before_the_solve(horse, camel, horse_camel_markers, on
         work.close()
         hits = [w for w in got if issubclass(w.category, MarkerWarning) and PHRASE in str(w.message)]
         assert len(hits) == said
-        if said:
-            assert str(hits[0].message).startswith(f"{camel.path}: the 107 {PHRASE}")
+        if said:      # of the marker file, whose indices are to be fixed (not of the target mesh)
+            assert str(hits[0].message).startswith(f"{one_based}: the 107 {PHRASE}")
+    # markers not read from a file (picked in the viewer): said of the target
+    work = corr.correspond_iter(horse, camel, Markers(np.asarray(load_markers(one_based, horse, camel).pairs)))
+    with warnings.catch_warnings(record=True) as got:
+        warnings.simplefilter("always")
+        next(work)
+        next(work)
+    work.close()
+    hits = [str(w.message) for w in got if issubclass(w.category, MarkerWarning) and PHRASE in str(w.message)]
+    assert len(hits) == 1 and hits[0].startswith(f"{camel.path}: the 107 {PHRASE}")
+
+
+def test_correspond_and_transfer_name_the_marker_file(tmp_path, capsys):
+    """The command lines' warning names the marker file to fix ("subtract 1 from every index in the
+    file"); it named the target mesh, whose OBJ face indices are 1-based by right."""
+    from dtviewer.core.markers import load_markers
+
+    face = Path(__file__).resolve().parents[1] / "resources" / "demo" / "face"
+    S, T = load_mesh(face / "source.obj"), load_mesh(face / "target.obj")
+    wrong = tmp_path / "face-1.json"
+    save_markers(wrong, Markers(np.asarray(load_markers(face / "markers.json", S, T).pairs) + 1))
+    common = ["--source", str(face / "source.obj"), "--target", str(face / "target.obj"), "--markers", str(wrong),
+              "--no-check", "-q"]
+    np.savez(tmp_path / "poses.npz", vertices=S.vertices[None])
+    for argv in (["correspond", *common, "-o", str(tmp_path / "c.npz")],
+                 ["transfer", *common, "--poses", str(tmp_path / "poses.npz"), "-o", str(tmp_path / "out"),
+                  "--format", "npz"]):
+        assert main(argv) == 0
+        lines = [line for line in capsys.readouterr().err.splitlines()
+                 if PHRASE in line and "the correspondence's fit is" not in line]      # (the fit's advice says it too)
+        assert len(lines) == 1 and lines[0].startswith(f"dtviewer: warning: {wrong}: the 22 {PHRASE}: ")
+        assert lines[0].endswith("subtract 1 from every index in the file")
 
 
 def test_check_says_it(one_based, horse_camel_dir, capsys):
     src, tgt = horse_camel_dir / "horse-reference.obj", horse_camel_dir / "camel-reference.obj"
     for cons, said in ((horse_camel_dir / "horse-camel.cons", 0), (one_based, 1)):
         main(["check", "--source", str(src), "--target", str(tgt), "--markers", str(cons)])
-        lines = [line for line in capsys.readouterr().err.splitlines() if PHRASE in line]
+        got = capsys.readouterr()
+        lines = [line for line in got.err.splitlines() if PHRASE in line]
         assert len(lines) == said
         if said:
             assert lines[0].startswith(f"dtviewer: warning: {cons}: the 107 {PHRASE}")
+            # the advice is to fix the file, not to re-pose a correct target (143.5 deg "not comparable")
+            assert "NOT COMPARABLE" in got.out and "Pose the meshes alike" not in got.out
+            assert got.out.splitlines()[-1] == (f"  Fix the marker file {cons} first (see the warning above): with "
+                                                "its markers on other vertices than picked, this verdict is about "
+                                                "the markers, not the poses.")
+        main(["check", "--source", str(src), "--target", str(tgt), "--markers", str(cons), "--json"])
+        got = capsys.readouterr()
+        doc = json.loads(got.out)
+        warned = [line for line in got.err.splitlines() if PHRASE in line]
+        assert doc["markers_warning"] == (warned[0].removeprefix(f"dtviewer: warning: {cons}: ") if said else None)
 
 
 @pytest.mark.parametrize("demo", ["face", "creature"])

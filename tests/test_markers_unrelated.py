@@ -76,7 +76,7 @@ def test_check_and_correspond_say_it(renumbered, horse_camel_dir, capsys):
         except Exception:      # noqa: BLE001 - what the solve makes of such markers is not the point
             pass
     said = [w for w in got if issubclass(w.category, MarkerWarning) and PHRASE in str(w.message)]
-    assert len(said) == 1 and str(said[0].message).startswith(f"{renumbered}: the 107 markers")
+    assert len(said) == 1 and str(said[0].message).startswith(f"{cons}: the 107 markers")    # the marker file
 
 
 def test_the_papers_pair_is_not_warned(horse_camel_dir, capsys):

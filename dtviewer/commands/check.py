@@ -82,7 +82,7 @@ def run(args) -> int:
     source = load_mesh(args.source)
     target = load_mesh(args.target)
     markers = load_markers(args.markers, source, target)
-    _say_unrelated(args, source, target, markers)
+    args.markers_doubt = _say_unrelated(args, source, target, markers)
     correspondence = None
     if args.correspondence is not None:
         from dtviewer.core.correspondence import load_correspondence
@@ -110,6 +110,8 @@ def run(args) -> int:
         out["target"] = str(args.target)
         out["winding"] = winding
         out["pose_units"] = units
+        # the markers fit no rotation and scale, or look 1-based (the warning's words; None: neither)
+        out["markers_warning"] = args.markers_doubt
         # ``index`` is the pose's array index (0-based); ``frame`` its number as the report and the
         # manifests say it (from 1)
         if out["best_source_pose"] is not None and poses is not None:
@@ -254,16 +256,20 @@ def format_report(result, args, poses=None, winding: dict | None = None) -> str:
             lines.append(f"  no pose shows a rest state at {'; '.join(rest['unjudged'])} (fewer than "
                          f"{rest['support_frames']} frames at rest there): the rest pose is not judged there")
     lines += winding_lines(args, winding)
-    if not result.comparable and b is None and "mirrored" not in result.reasons:
+    if not result.comparable and getattr(args, "markers_doubt", None):
+        # markers on the wrong vertices (1-based, or for other meshes): posing would not help
+        lines.append(f"  Fix the marker file {args.markers} first (see the warning above): with its markers on other "
+                     "vertices than picked, this verdict is about the markers, not the poses.")
+    elif not result.comparable and b is None and "mirrored" not in result.reasons:
         lines.append("  Pose the meshes alike (or pass --poses to find a source pose that matches) "
                      "before transferring: the difference would be copied into every result.")
     return "\n".join(lines)
 
 
-def _say_unrelated(args, source, target, markers) -> None:
+def _say_unrelated(args, source, target, markers) -> str | None:
     """Warn when the markers fit no rotation and scale (:func:`~dtviewer.core.align.unrelated_text`)
     or look 1-based (:func:`~dtviewer.core.correspondence.one_based_text`): the verdict below is then
-    about the markers, not the poses."""
+    about the markers, not the poses.  Returns the warning's words (None: neither)."""
     import warnings
 
     import numpy as np
@@ -279,3 +285,4 @@ def _say_unrelated(args, source, target, markers) -> None:
         text = one_based_text(source.vertices, target.vertices, pairs)
     if text is not None:
         warnings.warn(f"{args.markers}: {text}", MarkerWarning, stacklevel=2)
+    return text

@@ -1325,12 +1325,16 @@ def correspond_iter(source, target, markers: Markers, params: CorrespondencePara
     # the markers far better than any rotation: the fit below cannot be right)
     orientation = orientation_of(src.vertices[ms], tgt.vertices[mt])
     unrelated = unrelated_text(src.vertices[ms], tgt.vertices[mt])
+    # said of the marker file when it is known ("subtract 1 from every index in the file": the
+    # markers', never the target mesh's), else of the target
+    said_of = getattr(markers, "path", None) or tgt.path or tgt.name
+    one_based = None
     if unrelated is not None:
-        warnings.warn(f"{tgt.path or tgt.name}: {unrelated}", MarkerWarning, stacklevel=2)
+        warnings.warn(f"{said_of}: {unrelated}", MarkerWarning, stacklevel=2)
     else:
         one_based = one_based_text(as_mesh(source, "source").vertices, file_tgt.vertices, markers.pairs)
         if one_based is not None:
-            warnings.warn(f"{tgt.path or tgt.name}: {one_based}", MarkerWarning, stacklevel=2)
+            warnings.warn(f"{said_of}: {one_based}", MarkerWarning, stacklevel=2)
     if orientation.kind == "mirrored":
         warnings.warn(f"{tgt.path or tgt.name}: {orientation.message()}", OrientationWarning, stacklevel=2)
     s_surface = surface_points(src)              # a vertex no face uses is not measured
@@ -1393,6 +1397,7 @@ def correspond_iter(source, target, markers: Markers, params: CorrespondencePara
     report.update(orientation=orientation.kind, orientation_turn=describe_rotation(orientation.nearest),
                   orientation_off_deg=orientation.off_deg, orientation_message=orientation.message())
     report["markers_unrelated"] = unrelated       # the markers fit no similarity (None: they do)
+    report["markers_one_based"] = one_based       # the markers look 1-based (None: they do not)
     info = params.to_dict()
     info["alignment"] = {"scale": float(sim.scale), "rotation": sim.rotation.tolist(),
                          "translation": sim.translation.tolist()}

@@ -103,6 +103,9 @@ class Markers:
 
     pairs: np.ndarray = field(default_factory=lambda: np.zeros((0, 2), np.int64))
     names: list[str] = field(default_factory=list)
+    #: the file the markers were read from (:func:`load_markers`), for what is said of them; None
+    #: for markers made otherwise (the viewer's, picked by hand).  Not part of their identity.
+    path: str | None = field(default=None, compare=False, repr=False)
 
     def __post_init__(self) -> None:
         try:
@@ -138,7 +141,7 @@ class Markers:
         return self.pairs[:, 1]
 
     def copy(self) -> "Markers":
-        return Markers(self.pairs.copy(), list(self.names))
+        return Markers(self.pairs.copy(), list(self.names), self.path)
 
     def validate(self, n_source, n_target, where: str | os.PathLike | None = None) -> "Markers":
         """Raise :class:`MarkerError` on out-of-range indices, a vertex used twice on one side, or
@@ -336,6 +339,7 @@ def load_markers(path: str | os.PathLike, n_source=None, n_target=None) -> Marke
         raise MarkerError(f"{path}: unknown marker format {suffix!r}; use .cons or .json.")
     if n_source is not None and n_target is not None:
         markers.validate(n_source, n_target, path)
+    markers.path = str(path)
     return markers
 
 
