@@ -137,6 +137,24 @@ def _ended(proc) -> str:
             "memory")
 
 
+def _receive(parent, proc) -> tuple[str, object]:
+    """The child's next message from ``parent`` (its end of the pipe): ``("item", item)`` or
+    ``("done", result)``; its failure raised (its exception, or :class:`ChildFailed` when it could
+    not be sent, with the child's traceback as a note), and :class:`ChildFailed` when the pipe
+    closed without an answer (the child died)."""
+    try:
+        msg = parent.recv()
+    except EOFError:
+        raise ChildFailed(_ended(proc)) from None
+    if msg[0] in ("item", "done"):
+        return msg[0], msg[1]
+    _, exc, tb, summary = msg
+    if exc is None:
+        exc = ChildFailed(summary)
+    exc.add_note(f"in the worker process:\n{tb}")
+    raise exc
+
+
 def _run_in_child(spec: InProcess, cancel: threading.Event, emit_item) -> tuple[str, object]:
     """Run ``spec`` in a child process (spawned: the parent has threads and Qt); ``emit_item`` per
     item.  Returns ``("done", result)``, ``("cancelled", None)`` or raises the child's exception
@@ -157,20 +175,11 @@ def _run_in_child(spec: InProcess, cancel: threading.Event, emit_item) -> tuple[
                 if not proc.is_alive() and not parent.poll():
                     raise ChildFailed(_ended(proc))
                 continue
-            try:
-                msg = parent.recv()
-            except EOFError:
-                raise ChildFailed(_ended(proc)) from None
-            if msg[0] == "item":
-                emit_item(msg[1])
-            elif msg[0] == "done":
-                return "done", msg[1]
+            kind, value = _receive(parent, proc)
+            if kind == "item":
+                emit_item(value)
             else:
-                _, exc, tb, summary = msg
-                if exc is None:
-                    exc = ChildFailed(summary)
-                exc.add_note(f"in the worker process:\n{tb}")
-                raise exc
+                return "done", value
     finally:
         parent.close()
         proc.join(5)
@@ -201,21 +210,12 @@ def child_iter(spec: InProcess, beat: float = 0.05):
                 if last is not None:
                     yield last
                 continue
-            try:
-                msg = parent.recv()
-            except EOFError:
-                raise ChildFailed(_ended(proc)) from None
-            if msg[0] == "item":
-                last = msg[1]
+            kind, value = _receive(parent, proc)
+            if kind == "item":
+                last = value
                 yield last
-            elif msg[0] == "done":
-                return msg[1]
             else:
-                _, exc, tb, summary = msg
-                if exc is None:
-                    exc = ChildFailed(summary)
-                exc.add_note(f"in the worker process:\n{tb}")
-                raise exc
+                return value
     finally:
         parent.close()
         if proc.is_alive():
