@@ -196,7 +196,7 @@ def run(args) -> int:
     record = report.get("check")
     warn_not_comparable(record, args.source, args.target, args.markers,
                         skip="`dtviewer transfer` warns the same from this file (--no-check skips it)")
-    fit_level, fit_text = warn_fit(report, source, target, args.output)
+    fit_level, fit_text = warn_fit(report, source, target, args.output, corr, markers)
     if args.json:
         print_json({**report, "fit_level": fit_level, "fit_verdict": fit_text,
                     "seconds": seconds, "solve_seconds": report.get("seconds"),
@@ -220,18 +220,17 @@ def run(args) -> int:
     return 0
 
 
-def warn_fit(report: dict, source, target, output) -> tuple[str, str]:
-    """The fit's verdict (:func:`dtviewer.core.quality.report_verdict`: ``good``, ``check`` or
-    ``poor``, and its sentence, as the viewer's correspondence panel says it); a ``check`` or
-    ``poor`` fit is warned of on stderr (whatever --quiet says): exit 0 and a report of figures
-    were all a pipeline saw of a map folded by wrong markers."""
+def warn_fit(report: dict, source, target, output, correspondence=None, markers=None) -> tuple[str, str]:
+    """The fit's verdict (:func:`dtviewer.core.quality.fit_verdict`: ``good``, ``check`` or
+    ``poor``, and its sentence, as the viewer's correspondence panel says it, naming the regions
+    that fit worst); a ``check`` or ``poor`` fit is warned of on stderr (whatever --quiet says):
+    exit 0 and a report of figures were all a pipeline saw of a map folded by wrong markers."""
     import warnings
 
-    from dtviewer.core.quality import FitWarning, report_verdict
+    from dtviewer.core.quality import FitWarning, fit_verdict, fit_warning_text
 
-    level, text = report_verdict(report, source, target)
-    if level != "good":
-        what = "poor" if level == "poor" else "to be checked"
-        warnings.warn(f"{output}: the correspondence's fit is {what}: {text.removeprefix(level + ': ')}",
-                      FitWarning, stacklevel=2)
+    level, text = fit_verdict(report, source, target, correspondence, markers)
+    line = fit_warning_text(level, text, output)
+    if line is not None:
+        warnings.warn(line, FitWarning, stacklevel=2)
     return level, text

@@ -109,6 +109,7 @@ def load_mapping(args, source, target):
                              "or --markers) has no markers to run it with: run `dtviewer check` with markers first "
                              "and leave out --strict")
         args.pose_check = {"from": None, "record": None}
+        args.fit = None
         return None, None
     from dtviewer.core.correspondence import load_correspondence
     from dtviewer.core.markers import load_markers
@@ -117,13 +118,28 @@ def load_mapping(args, source, target):
     if args.correspondence is not None:
         corr = load_correspondence(args.correspondence, source, target, markers)
         pose_check(args, source, target, markers, corr, recorded_in=args.correspondence)
+        say_fit(args, corr, source, target, markers, args.correspondence, computed=False)
         return corr.pairs, None
     from .correspond import compute
 
     corr = compute(source, target, markers, markers_path, None, quiet=args.quiet,
                    check=not getattr(args, "no_check", False))
     pose_check(args, source, target, markers, corr)
+    say_fit(args, corr, source, target, markers, Path(args.output) / CORRESPONDENCE)
     return corr.pairs, corr
+
+
+def say_fit(args, corr, source, target, markers, where, computed: bool = True) -> None:
+    """Warn of the map's fit as `dtviewer correspond` does (one line when
+    :func:`~dtviewer.core.quality.verdict` says ``check`` or ``poor``, whatever --quiet says), for
+    the map computed from --markers (``where``: the ``correspondence.npz`` written with the
+    outputs) and for a --correspondence file (judged from the report it holds; a report without
+    its figures is not judged).  Sets ``args.fit``: ``{"level", "verdict"}`` or None.  Without it a
+    map folded by wrong markers went through `transfer` with exit 0 and no word."""
+    from dtviewer.core.quality import warn_fit
+
+    got = warn_fit(corr.report, source, target, where, corr if computed else None, markers)
+    args.fit = None if got is None else {"level": got[0], "verdict": got[1]}
 
 
 class NotComparable(Exception):
@@ -296,7 +312,7 @@ def run(args) -> int:
                     "per_pose_seconds": per_pose, "write_seconds": write_seconds,
                     "solver": solver.backend, "pairs": len(solver.pairs), "unmatched": partial,
                     "keep_cuts": solver.keep_cuts, "opening_cut": opening, "orientation": orientation,
-                    "pose_check": pose_check_json(args)})
+                    "pose_check": pose_check_json(args), "fit": getattr(args, "fit", None)})
     elif args.quiet is False:
         print(f"wrote {len(outputs)} file(s) to {args.output} (factor {solver.factor_seconds:.2f} s, "
               f"{1000 * sum(per_pose) / max(len(per_pose), 1):.1f} ms per pose)")

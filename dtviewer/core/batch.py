@@ -763,6 +763,7 @@ def run_correspondence(task: CorrespondenceTask, force: bool = False) -> dict:
                 _remove_partial_files(out.parent, out.name)
                 if _record_check(corr, source, target, markers):    # made before maps recorded the check
                     corr.save(out)
+                _warn_fit(corr, source, target, markers, out, computed=False)
                 return {**record, "status": "reused", **_check_entry(task, corr),
                         "seconds": time.perf_counter() - t0}
             except DtviewerError:
@@ -776,10 +777,21 @@ def run_correspondence(task: CorrespondenceTask, force: bool = False) -> dict:
                               else f"{task.markers}: {msg.removeprefix('markers: ')}") from None
         _record_check(corr, source, target, markers)
         corr.save(out)
+        _warn_fit(corr, source, target, markers, out)
         return {**record, "status": "computed", **_check_entry(task, corr),
                 "seconds": time.perf_counter() - t0}
     except Exception as exc:  # noqa: BLE001  (a task reports, never raises)
         return {**record, **_failure(exc), "seconds": time.perf_counter() - t0}
+
+
+def _warn_fit(corr, source, target, markers, out, computed: bool = True) -> None:
+    """Warn of the map's fit as `dtviewer correspond` does (:func:`dtviewer.core.quality.warn_fit`:
+    one line when it is ``check`` or ``poor``; the task's warnings carry it; the advice names the
+    worst regions of a map ``computed`` now, a reused one is judged from its report): a map folded
+    by wrong markers was transferred onto every clip of the character without a word."""
+    from .quality import warn_fit
+
+    warn_fit(corr.report, source, target, out, corr if computed else None, markers)
 
 
 def _record_check(corr, source, target, markers) -> bool:

@@ -210,20 +210,81 @@ class FitWarning(DtviewerWarning):
     """A correspondence whose fit :func:`verdict` judges ``check`` or ``poor``."""
 
 
-def report_verdict(report: dict, source, target) -> tuple[str, str]:
+def report_verdict(report: dict, source, target, regions: list | None = None, listed: bool = True
+                   ) -> tuple[str, str]:
     """:func:`verdict` of a correspondence's ``report`` for meshes ``source`` and ``target``
-    (:class:`~dtviewer.core.meshio.Mesh`) as the command line judges it without the per-vertex fit:
-    the whole target when both are closed, outward-facing surfaces; no regions are named (the
-    per-vertex fit that finds them is the viewer's)."""
+    (:class:`~dtviewer.core.meshio.Mesh`) as the viewer's panel judges it: the whole target when
+    both are closed, outward-facing surfaces; ``regions``: the fit's worst regions
+    (:func:`problem_regions`), which the advice names (``listed`` False: no list of them is shown
+    where the verdict is said)."""
     from .meshio import is_closed_outward
 
     whole = bool(is_closed_outward(source.vertices, source.faces)) and bool(
         is_closed_outward(target.vertices, target.faces))
-    return verdict(report, source.n_faces, None, whole_target=whole)
+    return verdict(report, source.n_faces, regions, whole_target=whole, listed=listed)
+
+
+def fit_verdict(report: dict, source, target, correspondence=None, markers=None) -> tuple[str, str]:
+    """:func:`report_verdict` as the command line says it, where no list of regions is shown: when
+    it is not ``good`` and the ``correspondence`` (its ``deformed`` source and ``pairs``) is given,
+    the advice names the regions :func:`fit_details` finds (after the nearest ``markers``), as the
+    viewer's panel names them; without one, it says where they are named.  Before, a folded map
+    was told to "add markers near the regions listed", and none of those regions was listed."""
+    level, text = report_verdict(report, source, target, listed=False)
+    deformed = getattr(correspondence, "deformed", None)
+    pairs = getattr(correspondence, "pairs", None)
+    if level == "good" or deformed is None or pairs is None or report.get("markers_one_based") \
+            or report.get("markers_unrelated"):       # (then the advice is to fix the marker file)
+        return level, text
+    regions = fit_details(source, target, deformed, pairs, markers).regions
+    return report_verdict(report, source, target, regions, listed=False)
+
+
+#: the report's figures :func:`verdict` judges (a correspondence file's report holds them all)
+JUDGED = ("flipped", "p95_distance_pct", "source_coverage", "target_coverage")
+
+
+def judgeable(report) -> bool:
+    """Whether a correspondence ``report`` (a file's, perhaps hand-edited or damaged) holds the
+    figures :func:`verdict` judges, each a finite number (a bool is no figure)."""
+    if not isinstance(report, dict):
+        return False
+    for key in JUDGED:
+        value = report.get(key)
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value):
+            return False
+    return True
+
+
+def fit_warning_text(level: str, text: str, where) -> str | None:
+    """The one warning line for a fit :func:`verdict` judged ``level`` (``check`` or ``poor``;
+    None for ``good``), ``text`` its sentence, ``where`` the correspondence file it is about."""
+    if level == "good":
+        return None
+    what = "poor" if level == "poor" else "to be checked"
+    return f"{where}: the correspondence's fit is {what}: {text.removeprefix(level + ': ')}"
+
+
+def warn_fit(report: dict, source, target, where, correspondence=None, markers=None
+             ) -> tuple[str, str] | None:
+    """:func:`fit_verdict` of ``report``, warned of (:class:`FitWarning`, one line naming
+    ``where``) when it is ``check`` or ``poor``: ``(level, sentence)``, or None (nothing judged)
+    for a report without its figures (:func:`judgeable`).  ``correspondence``: the map just
+    computed, whose worst regions the advice names (finding them costs about a quality report: a
+    map read from a file, already judged when it was made, is judged from its report alone)."""
+    import warnings
+
+    if not judgeable(report):
+        return None
+    level, text = fit_verdict(report, source, target, correspondence, markers)
+    line = fit_warning_text(level, text, where)
+    if line is not None:
+        warnings.warn(line, FitWarning, stacklevel=2)
+    return level, text
 
 
 def verdict(report: dict, n_source_faces: int, regions: list | None = None,
-            whole_target: bool = False) -> tuple[str, str]:
+            whole_target: bool = False, listed: bool = True) -> tuple[str, str]:
     """``(level, sentence)`` for a correspondence's quality ``report``: level ``good``, ``check`` or
     ``poor`` (see :data:`LIMITS`), the sentence saying what to do. ``whole_target``: the source
     and the target are both closed surfaces, so the source should reach all of the target (a face
@@ -259,4 +320,13 @@ def verdict(report: dict, n_source_faces: int, regions: list | None = None,
         names = list(dict.fromkeys(r["name"].removeprefix("near ") for r in regions[:2]))
         where = " near " + ", ".join(names)
     advice = f"add markers{where or ' near the regions listed'}, then solve again"
+    if not where and not listed:     # said where no list of the regions is shown
+        advice = ("add markers where the fit is worst (`dtviewer correspond` names those regions, the viewer's "
+                  "correspondence panel shows them), then solve again")
+    # markers a file holds wrong as a whole (1-based, or for other meshes): more markers cannot help
+    if report.get("markers_one_based"):
+        advice = "the markers look 1-based: subtract 1 from every index in the marker file first, then solve again"
+    elif report.get("markers_unrelated"):
+        advice = ("the markers fit no rotation and scale between the meshes: check that they are for these meshes "
+                  "first, then solve again")
     return level, f"{level}: " + "; ".join(problems) + f" -- {advice}" + note
