@@ -125,3 +125,35 @@ def test_the_demos_markers(demo):
     P = np.asarray(load_markers(root / names[2], S, T).pairs)
     assert corr.one_based_text(S.vertices, T.vertices, P) is None
     assert corr.one_based_text(S.vertices, T.vertices, P + 1) is not None
+
+
+def test_the_pose_warning_under_such_markers_says_to_fix_them(tmp_path, capsys):
+    """The pose check finds the references not comparable under markers that look 1-based (the face
+    demo's: 48 deg); its line said "pose the target like the source", a correct target.  It now says
+    the difference is the markers' and to fix the file, from `correspond` and from `transfer`
+    reading the map."""
+    from dtviewer.core.check_record import differs_text
+    from dtviewer.core.markers import load_markers
+
+    face = Path(__file__).resolve().parents[1] / "resources" / "demo" / "face"
+    S, T = load_mesh(face / "source.obj"), load_mesh(face / "target.obj")
+    wrong = tmp_path / "face-1.json"
+    save_markers(wrong, Markers(np.asarray(load_markers(face / "markers.json", S, T).pairs) + 1))
+    src, tgt, out = face / "source.obj", face / "target.obj", tmp_path / "c.npz"
+    assert main(["correspond", "--source", str(src), "--target", str(tgt), "--markers", str(wrong), "-o", str(out),
+                 "-q"]) == 0
+    record = json.loads(str(np.load(out, allow_pickle=False)["report"]))["check"]
+    assert record["comparable"] is False
+    start = f"dtviewer: warning: {tgt}: the pose check finds it not in a pose comparable to the source {src}'s"
+    lines = [line for line in capsys.readouterr().err.splitlines() if line.startswith(start)]
+    assert lines == [f"{start} ({differs_text(record)}), but the markers of {wrong} look 1-based (see above): that "
+                     "difference is theirs, not the poses'; fix the marker file first, then solve again; `dtviewer "
+                     "transfer` warns the same from this file (--no-check skips it)"]
+    np.savez(tmp_path / "poses.npz", vertices=S.vertices[None])
+    assert main(["transfer", "--source", str(src), "--target", str(tgt), "--correspondence", str(out), "--poses",
+                 str(tmp_path / "poses.npz"), "-o", str(tmp_path / "o"), "--format", "npz", "-q"]) == 0
+    err = capsys.readouterr().err
+    assert "pose the target like the source" not in err
+    lines = [line for line in err.splitlines() if line.startswith(start)]
+    assert len(lines) == 1 and lines[0].startswith(f"{start} ({differs_text(record)}, recorded in {out}), but the "
+                                                   "markers look 1-based (see above): that difference is theirs")

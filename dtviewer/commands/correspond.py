@@ -156,20 +156,31 @@ def check_line(record: dict | None) -> str:
     return f"{verdict_word(record)}: {differs_text(record)}; {figures}"
 
 
-def warn_not_comparable(record: dict | None, source, target, markers, where=None, skip: str | None = None
-                        ) -> str | None:
+def warn_not_comparable(record: dict | None, source, target, markers, where=None, skip: str | None = None,
+                        report: dict | None = None) -> str | None:
     """Warn (one ``dtviewer: warning:`` line on stderr, whatever --quiet says) when the record says
     the references are not comparable (but for a mirrored target, which the orientation's own
     warning names, with its fix: the local measures of a mirrored target say nothing more); returns
-    the line (None: nothing to say)."""
+    the line (None: nothing to say).  ``report``: the correspondence's; when it says the markers
+    look 1-based or fit no rotation and scale, the line says to fix the marker file, not to pose
+    the target (a correct camel was "143.5 deg" off under the paper's markers written 1-based)."""
     import warnings
 
-    from dtviewer.core.check_record import SKIP, PoseCheckWarning, warning_text
+    from dtviewer.core.check_record import SKIP, PoseCheckWarning, differs_text, warning_text
 
     if record is None or not record.get("ran") or record["comparable"]:
         return None
     line = warning_text(record, str(source), str(target), None if markers is None else str(markers),
                         None if where is None else str(where), skip=skip or SKIP)
+    report = report if isinstance(report, dict) else {}
+    doubt = ("look 1-based" if report.get("markers_one_based")
+             else "fit no rotation and scale between the meshes" if report.get("markers_unrelated") else None)
+    if doubt is not None and "mirrored" not in (record.get("reasons") or []):
+        recorded = f", recorded in {where}" if where else ""
+        line = (f"{target}: the pose check finds it not in a pose comparable to the source {source}'s "
+                f"({differs_text(record)}{recorded}), but the markers{'' if markers is None else f' of {markers}'} "
+                f"{doubt} (see above): that difference is theirs, not the poses'; fix the marker file first, "
+                f"then solve again; {skip or SKIP}")
     if "mirrored" not in (record.get("reasons") or []):   # a mirrored target's fix is the orientation's line
         warnings.warn(line, PoseCheckWarning, stacklevel=2)
     return line
@@ -195,7 +206,7 @@ def run(args) -> int:
     report = dict(corr.report)
     record = report.get("check")
     warn_not_comparable(record, args.source, args.target, args.markers,
-                        skip="`dtviewer transfer` warns the same from this file (--no-check skips it)")
+                        skip="`dtviewer transfer` warns the same from this file (--no-check skips it)", report=report)
     fit_level, fit_text = warn_fit(report, source, target, args.output, corr, markers)
     if args.json:
         print_json({**report, "fit_level": fit_level, "fit_verdict": fit_text,

@@ -193,7 +193,7 @@ def pose_check(args, source, target, markers, corr, recorded_in=None) -> dict:
                                              None if how != "recorded" else str(recorded_in),
                                              skip="nothing was written (--strict)"))
         warn_not_comparable(record, args.source, args.target, markers_path,
-                            where=recorded_in if how == "recorded" else None)
+                            where=recorded_in if how == "recorded" else None, report=corr.report)
     elif not record.get("ran"):
         print(f"dtviewer: note: {args.target}: the pose check could not run: {record.get('why')}", file=sys.stderr)
     return args.pose_check
