@@ -285,7 +285,9 @@ class Handlers:
         source, target = st.source, st.target
         corr = None
         if source is not None and target is not None:      # read on a worker, the window live meanwhile
-            got = self.off_thread(f"reading {Path(path).name}", session.read_correspondence, path, source, target)
+            # a worker of its own: a save's pose check chosen meanwhile dropped this read without a word
+            got = self.off_thread(f"reading {Path(path).name}", session.read_correspondence, path, source, target,
+                                  slot="_correspondence_read")
             if got is None:
                 return                                     # superseded, or another session opened
             if st.source is source and st.target is target:
@@ -373,9 +375,9 @@ class Handlers:
                 located[missing.file] = chosen         # read again, that mesh from the file located
         if read is None:                               # superseded, or another session opened
             if self.state.session_id == sid and not getattr(self, "_shut", False):
-                # by other work of the worker (a save's pose check, a correspondence read): not silently
-                self.show_status(f"{name} was not opened: other work on the worker (a save's pose check, a "
-                                 "correspondence read) started while its files were read; open it again")
+                # by a save's pose check (the worker's other work): not silently
+                self.show_status(f"{name} was not opened: a save's pose check started on the worker while "
+                                 "its files were read; open it again")
             return
         if read is CANCELLED:
             self.show_status(f"opening {name} was cancelled: nothing of it was loaded, the window is as it was")

@@ -55,7 +55,7 @@ def test_a_project_open_superseded_by_a_saves_check_says_it_was_not_opened(windo
         assert out.exists(), (window.errors, dialogs.warnings, window.statusBar().currentMessage())
         assert (st.source, st.target, st.project_path, st.transfer_settings) == before          # not opened ...
         assert window.statusBar().currentMessage() == (                    # ... and said so
-            "shot.dtvproj was not opened: other work on the worker (a save's pose check, a correspondence "
-            "read) started while its files were read; open it again")
+            "shot.dtvproj was not opened: a save's pose check started on the worker while its files were "
+            "read; open it again")
     finally:
         st.clear()
