@@ -157,3 +157,12 @@ def test_the_pose_warning_under_such_markers_says_to_fix_them(tmp_path, capsys):
     lines = [line for line in err.splitlines() if line.startswith(start)]
     assert len(lines) == 1 and lines[0].startswith(f"{start} ({differs_text(record)}, recorded in {out}), but the "
                                                    "markers look 1-based (see above): that difference is theirs")
+    # a batch's map of those markers: its warning line says the same
+    from dtviewer.core.batch import CorrespondenceTask, run_correspondence
+
+    task = CorrespondenceTask("head", "face", str(src), str(tgt), str(wrong), str(tmp_path / "b.npz"))
+    got = run_correspondence(task)
+    assert got["status"] == "computed" and got["warning"] == (
+        f"{tgt}: the pose check finds it not in a pose comparable to the source {src}'s ({differs_text(record)}), "
+        f"but the markers of {wrong} look 1-based (see above): that difference is theirs, not the poses'; fix the "
+        "marker file first, then solve again; its pairs are transferred all the same")

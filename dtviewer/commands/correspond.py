@@ -166,21 +166,14 @@ def warn_not_comparable(record: dict | None, source, target, markers, where=None
     the target (a correct camel was "143.5 deg" off under the paper's markers written 1-based)."""
     import warnings
 
-    from dtviewer.core.check_record import SKIP, PoseCheckWarning, differs_text, warning_text
+    from dtviewer.core.check_record import SKIP, PoseCheckWarning, warning_text
+    from dtviewer.core.check_record import markers_doubt_line
 
     if record is None or not record.get("ran") or record["comparable"]:
         return None
     line = warning_text(record, str(source), str(target), None if markers is None else str(markers),
                         None if where is None else str(where), skip=skip or SKIP)
-    report = report if isinstance(report, dict) else {}
-    doubt = ("look 1-based" if report.get("markers_one_based")
-             else "fit no rotation and scale between the meshes" if report.get("markers_unrelated") else None)
-    if doubt is not None and "mirrored" not in (record.get("reasons") or []):
-        recorded = f", recorded in {where}" if where else ""
-        line = (f"{target}: the pose check finds it not in a pose comparable to the source {source}'s "
-                f"({differs_text(record)}{recorded}), but the markers{'' if markers is None else f' of {markers}'} "
-                f"{doubt} (see above): that difference is theirs, not the poses'; fix the marker file first, "
-                f"then solve again; {skip or SKIP}")
+    line = markers_doubt_line(report, record, source, target, markers, where, skip or SKIP) or line
     if "mirrored" not in (record.get("reasons") or []):   # a mirrored target's fix is the orientation's line
         warnings.warn(line, PoseCheckWarning, stacklevel=2)
     return line

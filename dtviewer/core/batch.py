@@ -809,15 +809,17 @@ def _record_check(corr, source, target, markers) -> bool:
 def _check_entry(task: CorrespondenceTask, corr) -> dict:
     """A correspondence task's ``pose_check`` (:func:`pose_check_entry`) and, when its references
     are not comparable, its ``warning`` line."""
-    from .check_record import file_hashes, warning_text
+    from .check_record import file_hashes, markers_doubt_line, warning_text
 
     hashes = file_hashes(corr)
     entry = pose_check_entry(corr.report, hashes)
     out = {"pose_check": entry}
     if entry["comparable"] is False and "mirrored" not in corr.report["check"].get("reasons", []):
         # (a mirrored target is said by the correspondence's own orientation warning)
-        out["warning"] = warning_text(corr.report["check"], task.source, task.target, task.markers,
-                                      skip="its pairs are transferred all the same")
+        skip = "its pairs are transferred all the same"
+        out["warning"] = (markers_doubt_line(corr.report, corr.report["check"], task.source, task.target,
+                                             task.markers, skip=skip)
+                          or warning_text(corr.report["check"], task.source, task.target, task.markers, skip=skip))
     return out
 
 

@@ -197,6 +197,25 @@ def warning_text(rec: dict, source: str, target: str, markers: str | None, where
             f"--source {source} --target {target} --markers {markers or 'MARKERS'}` for details); {skip}")
 
 
+def markers_doubt_line(report, record: dict, source, target, markers=None, where=None, skip: str = "") -> str | None:
+    """The pose check's not-comparable line when the correspondence's ``report`` records markers
+    that look 1-based or fit no rotation and scale (``markers_one_based``, ``markers_unrelated``):
+    the difference the check measures is then the markers', so the line says to fix the marker
+    file, not to pose the target; None for other markers (or a mirrored target, whose line is the
+    orientation's).  ``record``: the pose check's (:mod:`dtviewer.core.check_record`), not
+    comparable; ``where``: the file it was recorded in; ``skip``: the line's last clause."""
+    report = report if isinstance(report, dict) else {}
+    doubt = ("look 1-based" if report.get("markers_one_based")
+             else "fit no rotation and scale between the meshes" if report.get("markers_unrelated") else None)
+    if doubt is None or "mirrored" in (record.get("reasons") or []):
+        return None
+    recorded = f", recorded in {where}" if where else ""
+    return (f"{target}: the pose check finds it not in a pose comparable to the source {source}'s "
+            f"({differs_text(record)}{recorded}), but the markers{'' if markers is None else f' of {markers}'} "
+            f"{doubt} (see above): that difference is theirs, not the poses'; fix the marker file first, "
+            f"then solve again" + (f"; {skip}" if skip else ""))
+
+
 def verdict_word(rec: dict | None) -> str:
     """``COMPARABLE``, ``NOT COMPARABLE`` or ``not checked`` (no record, or the check could not run)."""
     if rec is None or not rec.get("ran"):
