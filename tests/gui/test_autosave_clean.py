@@ -9,21 +9,10 @@ import pytest
 from PySide6 import QtWidgets
 
 from hosts import press
+from test_project_changed_on_disk import shown
 from test_recovery_changed import close, write_meshes
 
 pytestmark = pytest.mark.gui
-
-
-def shown(state_dir, qapp, qtbot):
-    from dtviewer.app.main_window import MainWindow
-
-    win = MainWindow(state_dir=state_dir)
-    win.ask_on_close = False
-    win.resize(1366, 740)
-    win.show()
-    qtbot.waitExposed(win)
-    qapp.processEvents()
-    return win
 
 
 def offered(state_dir):

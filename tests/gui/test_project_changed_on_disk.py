@@ -16,6 +16,7 @@ pytestmark = pytest.mark.gui
 
 
 def shown(state_dir, qapp, qtbot):
+    """A main window of its own state folder, shown at a laptop's size and drawn."""
     from dtviewer.app.main_window import MainWindow
 
     win = MainWindow(state_dir=state_dir)
