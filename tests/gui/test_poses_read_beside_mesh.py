@@ -14,19 +14,9 @@ import pytest
 from PySide6 import QtCore
 
 from hosts import demo_from_files
+from test_poses_hashed_on_worker import _write_poses
 
 pytestmark = pytest.mark.gui
-
-
-def _write_poses(scene, folder):
-    from dtviewer.core.meshio import write_obj
-
-    folder.mkdir()
-    paths = []
-    for k in range(3):
-        paths.append(folder / f"walk-{k:02d}.obj")
-        write_obj(paths[-1], scene.poses.vertices[k], scene.source.faces)
-    return paths
 
 
 def _meanwhile(monkeypatch, module, name, then):

@@ -36,9 +36,9 @@ def names(path) -> list[str]:
 # windows in one process it is ambiguous (two processes, as a user has them, each have one)
 
 
-def test_saving_over_a_project_another_window_saved_asks_first(qapp, qtbot, tmp_path, dialogs):
-    write_meshes(tmp_path)
-    project = tmp_path / "p.dtvproj"
+def two_windows_on(project, tmp_path, qapp, qtbot):
+    """Window A (state folder ``state-a``) saves ``project`` of the meshes ``write_meshes`` wrote
+    in ``tmp_path`` with two unnamed markers; window B (``state-b``) opens it.  Returns ``(a, b)``."""
     a = shown(tmp_path / "state-a", qapp, qtbot)
     a.load_source(tmp_path / "src.obj")
     a.load_target(tmp_path / "tgt.obj")
@@ -47,6 +47,13 @@ def test_saving_over_a_project_another_window_saved_asks_first(qapp, qtbot, tmp_
     a.save_project(project)
     b = shown(tmp_path / "state-b", qapp, qtbot)
     b.open_project(project)
+    return a, b
+
+
+def test_saving_over_a_project_another_window_saved_asks_first(qapp, qtbot, tmp_path, dialogs):
+    write_meshes(tmp_path)
+    project = tmp_path / "p.dtvproj"
+    a, b = two_windows_on(project, tmp_path, qapp, qtbot)
     assert [m.name for m in b.state.markers] == ["", ""]
     a.state.rename_marker(a.state.markers[0].id, "from A")
     a.act["save_project"].trigger()

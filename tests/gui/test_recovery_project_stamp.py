@@ -5,31 +5,18 @@ content and replaced the other's saved work without a word."""
 
 from __future__ import annotations
 
-import json
-
 import pytest
 from PySide6 import QtWidgets
 
-from test_project_changed_on_disk import shown
+from test_project_changed_on_disk import names, shown, two_windows_on
 from test_recovery_changed import close, write_meshes
 
 pytestmark = pytest.mark.gui
 
 
-def names(path) -> list[str]:
-    return [m["name"] for m in json.loads(path.read_text())["markers"]]
-
-
 def _crashed_over(project, tmp_path, qapp, qtbot):
     """Window A saves ``project`` and window B opens it; A edits a marker, is autosaved and crashes."""
-    a = shown(tmp_path / "state-a", qapp, qtbot)
-    a.load_source(tmp_path / "src.obj")
-    a.load_target(tmp_path / "tgt.obj")
-    a.state.add_marker(10, 20, "")
-    a.state.add_marker(30, 40, "")
-    a.save_project(project)
-    b = shown(tmp_path / "state-b", qapp, qtbot)
-    b.open_project(project)
+    a, b = two_windows_on(project, tmp_path, qapp, qtbot)
     a.state.rename_marker(a.state.markers[0].id, "from A")
     qtbot.waitUntil(lambda: a.autosave.path.exists(), timeout=5000)
     a._autosave_timer.stop()                       # A "crashes": its autosave stays
