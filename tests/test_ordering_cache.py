@@ -320,3 +320,23 @@ def test_a_cache_path_that_cannot_be_looked_at_never_fails_a_transfer(monkeypatc
     assert linalg.ordering_kept(K) is False
     T = Transfer((V, F), None, source=(V * 1.1, F))
     assert np.abs(T.pose(V * 1.1) - V).max() < 1e-9 * np.linalg.norm(V.max(0) - V.min(0))
+
+
+def test_the_key_names_the_ordering_libraries_only_not_others_whose_names_hold_theirs():
+    """Mesa maps libdrm_amdgpu.so once a window draws: its name holds "amd", and the key took it
+    for one of the ordering's libraries, so a process that had drawn (the viewer, a test run after
+    the window tests) computed other keys than the command line's for the same matrix and read
+    none of its orderings."""
+    maps = [f"7f00-7f01 r-xp 00000000 08:01 1 /usr/lib/x86_64-linux-gnu/{name}\n" for name in (
+        "libamd.so.2.4.6", "libcamd.so.2.4.6", "libccolamd.so.2.9.6", "libcholmod.so.3.0.14",
+        "libcolamd.so.2.9.6", "libmetis.so.5.1.0", "libsuitesparseconfig.so.5.12.0",
+        "libdrm_amdgpu.so.1.0.0", "libamdhip64.so.5", "libLLVM-15.so.1", "libvtkCommonCore-9.3.so.1")]
+    maps.append("7f02-7f03 rw-p 00000000 00:00 0 [heap]\n")
+    assert ordering_cache.solver_libraries(maps) == [
+        "libamd.so.2.4.6", "libcamd.so.2.4.6", "libccolamd.so.2.9.6", "libcholmod.so.3.0.14",
+        "libcolamd.so.2.9.6", "libmetis.so.5.1.0", "libsuitesparseconfig.so.5.12.0"]
+    pytest.importorskip("sksparse.cholmod")    # the libraries loaded, as library_versions loads them
+
+    with open("/proc/self/maps") as fh:
+        here = ordering_cache.solver_libraries(fh)
+    assert here and all("amdgpu" not in n for n in here)

@@ -130,6 +130,19 @@ def folder() -> Path | None:
 _versions: list[str] = []
 
 
+#: the libraries that compute the orderings, by the start of their file names (``libamd.so.2.4.6``,
+#: ``libmetis.so.5.1.0``): a name only holding one of them (Mesa's ``libdrm_amdgpu.so.1``, loaded
+#: once a window draws) is not one of them
+_SOLVER_LIBRARY = re.compile(r"lib(?:cholmod|metis|amd|camd|colamd|ccolamd|suitesparseconfig)(?:\.so|[-.]\d|\.dylib|\.dll)")
+
+
+def solver_libraries(maps_lines) -> list[str]:
+    """The file names, sorted, of the ordering's libraries among the mapped files of
+    ``maps_lines`` (lines of ``/proc/self/maps``)."""
+    names = {Path(line.split()[-1]).name for line in maps_lines if ".so" in line}
+    return sorted(n for n in names if _SOLVER_LIBRARY.match(n))
+
+
 def library_versions() -> str:
     """The versions of what computes the orderings, as loaded in this process: scikit-sparse's, and
     the file names of the CHOLMOD, METIS, AMD, CAMD and COLAMD libraries it loaded (they carry the
@@ -147,9 +160,7 @@ def library_versions() -> str:
             import sksparse.cholmod  # noqa: F401 - its libraries loaded, to be named
 
             with open("/proc/self/maps") as fh:
-                libs = {Path(line.split()[-1]).name for line in fh if ".so" in line}
-            names = sorted(n for n in libs if n.startswith("lib") and any(
-                k in n for k in ("cholmod", "metis", "amd", "colamd", "suitesparseconfig")))
+                names = solver_libraries(fh)
             parts += names or [_cholmod_version()]
         except (OSError, ImportError):
             parts.append(_cholmod_version())
