@@ -319,15 +319,21 @@ def test_usd_binds_a_preview_surface_per_material_subset(scene):
 def test_the_glbs_size_counts_its_images(scene):
     """The size a GLB is checked against before the solve (``glb_bytes``) holds the images'
     bytes: it is the BIN chunk's length of the file written."""
-    from dtviewer.core.export import glb_bytes, glb_vertex_count
-
     (scene / "skin.png").write_bytes(png_bytes(64, 32, seed=5))
     tgt = load_mesh(scene / "tgt.obj")
     export(tgt, scene / "out")
-    data = (scene / "out" / "sequence.glb").read_bytes()
+    assert_checked_size_holds_the_image(scene / "out" / "sequence.glb", tgt, scene / "skin.png")
+
+
+def assert_checked_size_holds_the_image(path, tgt, image_path):
+    """The GLB at ``path`` (``tgt``'s 2-frame export) has the BIN chunk the size check before the
+    solve (``glb_bytes``) counts, the image at ``image_path`` embedded once, padded to 4 bytes."""
+    from dtviewer.core.export import glb_bytes, glb_vertex_count
+
+    data = path.read_bytes()
     n = struct.unpack("<I", data[12:16])[0]
     bin_length = struct.unpack("<I", data[20 + n:24 + n])[0]
-    image = len((scene / "skin.png").read_bytes())
+    image = len(image_path.read_bytes())
     assert tgt.surface.glb_image_bytes() == image + (-image % 4)
     N = glb_vertex_count(tgt.n_vertices, tgt.surface)
     assert bin_length == glb_bytes(N, tgt.n_faces, 2, 2, 2, False, True, 0, tgt.surface.glb_image_bytes())
@@ -411,8 +417,6 @@ def test_usd_references_a_texture_whose_name_holds_an_at_sign(scene):
 def test_one_image_file_named_by_several_materials_is_embedded_once(scene):
     """Three materials of the .mtl name one file (by two paths and a link): the GLB holds its bytes
     once, the three textures showing that image, and the size checked before the solve counts it once."""
-    from dtviewer.core.export import glb_bytes, glb_vertex_count
-
     (scene / "maps").mkdir()
     os.symlink(scene / "skin.png", scene / "maps" / "linked.png")
     (scene / "grid mats.mtl").write_text("newmtl left\nmap_Kd skin.png\nnewmtl right\nmap_Kd maps/../skin.png\n"
@@ -425,13 +429,7 @@ def test_one_image_file_named_by_several_materials_is_embedded_once(scene):
     assert len(doc["images"]) == 1 and image_bytes(path, doc, 0) == (scene / "skin.png").read_bytes()
     assert [doc["textures"][m["pbrMetallicRoughness"]["baseColorTexture"]["index"]]["source"]
             for m in doc["materials"]] == [0, 0, 0]
-    data = path.read_bytes()
-    n = struct.unpack("<I", data[12:16])[0]
-    bin_length = struct.unpack("<I", data[20 + n:24 + n])[0]
-    image = len((scene / "skin.png").read_bytes())
-    assert tgt.surface.glb_image_bytes() == image + (-image % 4)
-    N = glb_vertex_count(tgt.n_vertices, tgt.surface)
-    assert bin_length == glb_bytes(N, tgt.n_faces, 2, 2, 2, False, True, 0, tgt.surface.glb_image_bytes())
+    assert_checked_size_holds_the_image(path, tgt, scene / "skin.png")
 
 
 def test_a_gltf_materials_nan_is_left_out_not_a_failed_export(tmp_path):
