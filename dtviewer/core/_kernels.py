@@ -75,22 +75,19 @@ def forward_columns(indptr, indices, data, dinv, Z):  # pragma: no cover - compi
 
 
 @numba.njit(cache=True, nogil=True, boundscheck=False)
-def scale_columns(indptr, indices, data, dinv, out):  # pragma: no cover - compiled
+def scale_columns(indptr, data, dinv, out):  # pragma: no cover - compiled
     """``out``: the CSC entries of ``L`` scaled as :func:`forward_columns` and :func:`backward`
-    use them (``(-1 / L_jj) * L_ij``, the diagonal entry 0), ``dinv[j] = 1 / L_jj``.  Returns
-    False (``out`` incomplete) when a column does not start with its diagonal entry."""
+    use them (``(-1 / L_jj) * L_ij``, the diagonal entry 0), ``dinv[j] = 1 / L_jj``; each column
+    must start with its diagonal entry (checked by the caller)."""
     n = len(indptr) - 1
     for j in range(n):
         start = indptr[j]
-        if start == indptr[j + 1] or indices[start] != j:
-            return False
         d = 1.0 / data[start]
         dinv[j] = d
         out[start] = 0.0
         m = -d
         for e in range(start + 1, indptr[j + 1]):
             out[e] = m * data[e]
-    return True
 
 
 @numba.njit(cache=True, fastmath=_FLAGS, nogil=True, boundscheck=False)

@@ -515,8 +515,7 @@ class MultiSolve:
         source = np.asarray(L.data, np.float64)
         in_place = owned and np.dtype(dtype) == np.float64
         data = source if in_place else np.empty(L.nnz, np.dtype(dtype))
-        if not _kernels.scale_columns(indptr, indices, source, dinv, data):
-            raise RuntimeError("a factor's column does not start with its diagonal entry")
+        _kernels.scale_columns(indptr, source, dinv, data)
         self = cls.__new__(cls)
         self._kernels = _kernels
         self.dtype = np.dtype(dtype)
